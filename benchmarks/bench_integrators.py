@@ -430,8 +430,8 @@ def accuracy(system, omega: float, Ss: list[int], cache: Path, grids=("uniform",
     pc = system.period_cycles
     S0 = 2048
     pm = period_map(system, method="compiled", cache_dir=cache, steps_per_period=S0, grid="aligned")
-    s = simulate(system, p=p, periods=2 * pc, discard=60 * pc, section="fault", period_map=pm)
-    xs, c0 = s.samples[-1], int(s.cycle_samples[-1])
+    s = simulate(system, p, samples=2, transient=60 * pc, section="fault", integrator=pm)
+    xs, c0 = s.samples[-1], int(s.cycles[-1])
     print(f"\naccuracy at omega = {omega:g}: aligned RK4 orbit at S = {S0} repeats to "
           f"{np.abs(s.samples[-1] - s.samples[0]).max():.1e} over {s.samples.shape[0]} fault periods")
     t0 = time.perf_counter()

@@ -48,7 +48,7 @@ def main() -> None:
     args = ap.parse_args()
 
     from casgear.dynamics import default_workers, same_attractor, sweep
-    from casgear.dynamics.sweep import _static
+    from casgear.solve import static_state as _static
     from casgear.model.planetary import build_planetary
     from casgear.solve import period_map
     from casgear.spec import load_model
@@ -64,7 +64,7 @@ def main() -> None:
     om = np.linspace(0.1, 2.0, args.points)
     n_per = args.transient + args.samples
     kw = dict(fix={"backlash": 2.0}, transient=args.transient, samples=args.samples,
-              steps_per_period=args.steps_per_period, show_progress=False)
+              integrator=pm, show_progress=False)
 
     # --- baseline: the integration floor ---------------------------------
     x0 = _static(system, system.p(omega=1.0, backlash=2.0))

@@ -617,8 +617,7 @@ class StudyContext:
 
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                pm = self._pms[kind] = period_map(self.system(kind), steps_per_period=self.mode.steps_per_period,
-                                                  method="compiled")
+                pm = self._pms[kind] = period_map(self.system(kind), steps_per_period=self.mode.steps_per_period)
         return pm
 
     def samples_for(self, kind: str) -> int:
@@ -645,8 +644,8 @@ class StudyContext:
         axes = dict(params) if isinstance(params, Mapping) else dict([params])
         t0 = time.perf_counter()
         res = sweep(system, axes, fix=fix, transient=self.mode.transient if transient is None else transient,
-                    samples=n_samp, steps_per_period=self.mode.steps_per_period, section="mesh",
-                    lyapunov=lyapunov, keep_samples=n_samp, method="compiled", workers=self.workers,
+                    samples=n_samp, integrator=self.period_map(kind), section="mesh",
+                    lyapunov=lyapunov, keep_samples=n_samp, workers=self.workers,
                     chunk_size=chunk_size, out=self.sweep_dir / name, resume=self.resume,
                     show_progress=self.show_progress, classify={"rtol": self.mode.rtol},
                     meta={"study_sweep": name, "model_file": MODELS[kind], "reproduce_mode": self.mode.name})

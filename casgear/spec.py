@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
+from casgear.errors import SpecError
+
 __all__ = [
     "SpecError",
     "Field",
@@ -30,11 +32,6 @@ __all__ = [
     "parse_overrides",
     "schema_markdown",
 ]
-
-
-class SpecError(ValueError):
-    """A model file or override is invalid.  The message is one line that
-    names the key, the value, the unit and what is allowed."""
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ import pytest
 from scipy.integrate import quad
 
 from casgear.gears.chip import ChipPlane, SectionProperties, flank_sag_width, healthy_sections
-from casgear.spec import SpecError
+from casgear.errors import InputError
 
 L = 20e-3  # face width [m]
 
@@ -472,7 +472,7 @@ BAD = [
 @pytest.mark.parametrize("bad,needle", BAD)
 def test_bad_inputs_one_line_spec_error(bad, needle):
     base = dict(x_a=5.5e-3, h_a=1.2e-3, x_tip=7e-3, h_tip=1.0e-3, length=10e-3, width=None, face_width=L)
-    with pytest.raises(SpecError) as e:
+    with pytest.raises(InputError) as e:
         ChipPlane.from_dimensions(**{**base, **bad})
     msg = str(e.value)
     assert needle in msg and "\n" not in msg
@@ -484,7 +484,7 @@ def test_width_full_and_face_width_mismatch():
     b = ChipPlane.from_dimensions(**base, width=None)
     c = ChipPlane.from_dimensions(**base, width=2.0e-3)
     assert a == b == c
-    with pytest.raises(SpecError, match="built for"):
+    with pytest.raises(InputError, match="built for"):
         a.sections(np.array([6e-3]), np.array([1e-3]), 2 * L)
 
 

@@ -6,7 +6,7 @@ import pytest
 
 from casgear.dynamics import (MOTION_KINDS, classify_motion, cluster_points, find_period, motion_intervals,
                               neighbour_divergence, same_attractor)
-from casgear.spec import SpecError
+from casgear.errors import InputError
 
 
 def henon(n, skip=1000):
@@ -100,7 +100,7 @@ def test_diverged_and_kinds():
     X[50:] = np.nan
     assert classify_motion(X).kind == "diverged"
     assert set(MOTION_KINDS) == {"periodic", "quasi-periodic", "chaotic", "diverged", "failed", "unresolved"}
-    with pytest.raises(SpecError):
+    with pytest.raises(InputError):
         classify_motion(X, section="carrier")
 
 

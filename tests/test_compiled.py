@@ -116,7 +116,7 @@ def test_no_compiler_warns_and_falls_back(monkeypatch, tmp_path):
     with pytest.warns(RuntimeWarning, match="falling back to the interpreted RK4"):
         pm = period_map(sysm, steps_per_period=24, method="compiled", cache_dir=tmp_path)
     assert pm.method == "rk4" and pm.library_path is None
-    ref = period_map(sysm, steps_per_period=24).advance([0.1, 0.0], None, 5)
+    ref = period_map(sysm, steps_per_period=24, method="rk4").advance([0.1, 0.0], None, 5)
     np.testing.assert_array_equal(pm.advance([0.1, 0.0], None, 5), ref)
     assert not list(tmp_path.glob("*.so"))
 

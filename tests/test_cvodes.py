@@ -3,9 +3,9 @@ failure reporting."""
 import numpy as np
 import pytest
 
-from casgear.solve import CvodesMap, period_map, simulate
+from casgear.solve import CvodesMap, period_map, simulate, CVODES, RK4
 from casgear.solve.examples import duffing, forced_oscillator, forced_oscillator_exact, table_oscillator
-from casgear.spec import SpecError
+from casgear.errors import InputError
 
 
 @pytest.mark.parametrize("forcing", ["tau", "excitation"])
@@ -22,10 +22,9 @@ def _poincare_pair(sysm, x0, S=256, n_cv=16, **kw):
     """RK4 onto its periodic orbit, then CVODES from RK4's Poincaré point for
     ``n_cv`` sampling periods (enough for the difference of the two orbits to
     be reached: the transient decays by a factor < 1e-2 over them)."""
-    a = simulate(sysm, x0, periods=3, discard=300, steps_per_period=S, method="rk4", **kw)
-    c = int(a.cycle_samples[-1])
-    b = simulate(sysm, a.samples[-1], periods=n_cv * (sysm.period_cycles if kw.get("section") == "fault" else 1),
-                 discard=0, steps_per_period=S, method="cvodes", cycle0=c, **kw)
+    a = simulate(sysm, x0=x0, samples=3, transient=300, integrator=RK4(S, compiled=False), **kw)
+    c = int(a.cycles[-1])
+    b = simulate(sysm, x0=a.samples[-1], samples=n_cv, transient=0, integrator=CVODES(dense_points=S), cycle0=c, **kw)
     assert a.status == "ok" and b.status == "ok", (a.message, b.message)
     assert np.ptp(b.samples[-3:], axis=0).max() < 1e-8  # CVODES settled on its orbit
     return a, b
@@ -56,7 +55,7 @@ def test_cvodes_and_rk4_agree_on_tabulated_faulty_excitation():
     sysm = table_oscillator(period_cycles=3, points_per_cycle=64, backlash=0.2)
     assert CvodesMap(sysm).excitation_mode == "table"
     a, b = _poincare_pair(sysm, [1.5, 0.0], n_cv=7, section="fault")
-    assert np.all(a.cycle_samples % 3 == 0) and np.all(b.cycle_samples % 3 == 0)
+    assert np.all(a.cycles % 3 == 0) and np.all(b.cycles % 3 == 0)
     assert np.ptp(a.samples, axis=0).max() < 1e-8  # periodic with the fault period
     err = np.max(np.abs(a.samples[-1] - b.samples[-1]))
     print(f"\ntabulated 3-cycle excitation: max |RK4 - CVODES| = {err:.2e}")
@@ -77,8 +76,8 @@ def test_failure_and_divergence_are_reported():
     sysm = duffing()
     X, status, msg = CvodesMap(sysm, max_num_steps=5).run([0.1, 0.0], None, 3)
     assert status == "failed" and "CVODES failed" in msg and np.isnan(X).all()
-    sol = simulate(sysm, [0.1, 0.0], periods=2, discard=0, method="cvodes", rtol=1e-6, atol=1e-8,
-                   p=sysm.p(alpha=-1.0, beta=-5.0, delta=0.0))  # softening spring escapes to infinity
+    sol = simulate(sysm, {"alpha": -1.0, "beta": -5.0, "delta": 0.0}, x0=[0.1, 0.0], samples=2, transient=0,
+                   integrator=CVODES(rtol=1e-6, atol=1e-8))  # softening spring escapes to infinity
     assert sol.status in ("diverged", "failed") and sol.message
     assert not np.all(np.isfinite(sol.x_final))
 
@@ -92,7 +91,7 @@ def test_dense_grid_matches_rk4_grid():
 
 
 def test_bad_tolerance_is_spec_error():
-    with pytest.raises(SpecError, match="rtol"):
+    with pytest.raises(InputError, match="rtol"):
         CvodesMap(duffing(), rtol=-1)
 
 
@@ -107,9 +106,9 @@ def test_cvodes_and_rk4_agree_on_planetary_with_smooth_stiffness():
                       phase_sun_planet=[0, 1 / 3, 2 / 3], phase_ring_planet=[0.1, 0.4, 0.7])
     sysm = build_planetary(load_model("paper-health"), backlash="none", tvms=tv)
     p = sysm.p(omega=1.0)
-    a = simulate(sysm, p=p, periods=6, discard=200, method="rk4")
+    a = simulate(sysm, p, samples=6, transient=200, integrator="rk4")
     assert np.ptp(a.samples, axis=0).max() < 1e-10
-    b = simulate(sysm, a.samples[0], p=p, periods=14, discard=0, method="cvodes", cycle0=int(a.cycle_samples[0]))
+    b = simulate(sysm, p, x0=a.samples[0], samples=14, transient=0, integrator="cvodes", cycle0=int(a.cycles[0]))
     assert b.status == "ok" and b.extra["excitation"] == "exact"
     assert np.ptp(b.samples[-3:], axis=0).max() < 1e-8
     err = np.max(np.abs(b.samples[-1] - a.samples[0]))

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from casgear.gears.geometry import external_gear, internal_gear, inv, inv_inverse, planetary_set
-from casgear.spec import SpecError, load_model
+from casgear.errors import InputError
+from casgear.spec import load_model
 
 A20 = math.radians(20.0)
 
@@ -89,7 +90,7 @@ def test_undercut_limit():
     # h* = ha + c - rho (1 - sin a) = 1.0 for the default rack: z_min = 2 / sin^2(20 deg) = 17.10
     g = external_gear("sun", 18, 3e-3, A20, 1.0, 0.25, 0.38, 0.0, 5e-3)
     assert g.roll_form > 0
-    with pytest.raises(SpecError, match=r"gears.teeth_sun = 17 .*undercut.*z >= 17.10.*gears.shift_sun >= 0.006"):
+    with pytest.raises(InputError, match=r"gears.teeth_sun = 17 .*undercut.*z >= 17.10.*gears.shift_sun >= 0.006"):
         external_gear("sun", 17, 3e-3, A20, 1.0, 0.25, 0.38, 0.0, 5e-3)
     external_gear("sun", 17, 3e-3, A20, 1.0, 0.25, 0.38, 0.01, 5e-3)
 
@@ -182,7 +183,7 @@ BAD = [
 
 @pytest.mark.parametrize("over,needles", BAD)
 def test_impossible_sets_one_clear_line(over, needles):
-    with pytest.raises(SpecError) as ei:
+    with pytest.raises(InputError) as ei:
         default(**over)
     msg = str(ei.value)
     assert "\n" not in msg

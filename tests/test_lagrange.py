@@ -6,7 +6,7 @@ import pytest
 
 from casgear.model.components import Body, Coupling, Ground, Load, dead_zone, dead_zone_potential
 from casgear.model.lagrange import Assembly, derive, null_space
-from casgear.spec import SpecError
+from casgear.errors import InputError
 
 
 def _num(expr, syms, vals):
@@ -164,7 +164,7 @@ def test_null_space_of_full_rank_is_empty():
                     rigid=np.array([[1.0], [0.0]])), ["rigid mode deflects"]),
 ])
 def test_bad_components_rejected(make, words):
-    with pytest.raises(SpecError) as err:
+    with pytest.raises(InputError) as err:
         make()
     msg = str(err.value)
     assert "\n" not in msg

@@ -14,7 +14,7 @@ import pytest
 
 from casgear.dynamics import benettin, lyapunov, lyapunov_spectrum
 from casgear.model.system import System
-from casgear.solve import period_map
+from casgear.solve import RK4, period_map
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +40,7 @@ def test_linear_oscillator_exact(cache):
     zeta, w0 = 0.1, 1.3
     sysl = linear_oscillator(zeta, w0)
     pm = period_map(sysl, steps_per_period=128, method="compiled", cache_dir=cache)
-    ex = lyapunov_spectrum(sysl, x0=[0.3, 0.0], transient=0, periods=400, period_map=pm)
+    ex = lyapunov_spectrum(sysl, x0=[0.3, 0.0], transient=0, samples=400, integrator=pm)
     # eigenvalues -zeta w0 +- i w_d: both exponents are the real part (the
     # per-period QR logs oscillate, so average over many periods)
     assert ex == pytest.approx([-zeta * w0, -zeta * w0], abs=2e-3)
@@ -52,14 +52,14 @@ def test_lorenz(cache):
 
     L = lorenz(sample=1.0)  # base period = sampling interval 1 time unit, h = 0.01
     pm = period_map(L, steps_per_period=100, method="compiled", cache_dir=cache)
-    r = lyapunov_spectrum(L, x0=[1.0, 1.0, 1.0], transient=50, periods=2000, period_map=pm, full_output=True)
+    r = lyapunov_spectrum(L, x0=[1.0, 1.0, 1.0], transient=50, samples=2000, integrator=pm, full_output=True)
     assert r.exponents[0] == pytest.approx(0.906, rel=0.03)
     assert abs(r.exponents[1]) < 0.02  # the flow direction
     # sum = trace of the Jacobian = -(sigma + 1 + beta), a constant for Lorenz
     assert r.exponents.sum() == pytest.approx(-(10 + 1 + 8 / 3), rel=1e-4)
     assert r.history.shape == (2000, 3)
     # the LLE alone (k = 1) on the same orbit agrees with the spectrum's first
-    lle = lyapunov(L, x0=[1.0, 1.0, 1.0], transient=50, periods=2000, period_map=pm)
+    lle = lyapunov(L, x0=[1.0, 1.0, 1.0], transient=50, samples=2000, integrator=pm)
     assert lle == pytest.approx(r.exponents[0], rel=0.02)
 
 
@@ -70,7 +70,7 @@ def test_ueda(cache):
     pm = period_map(U, steps_per_period=128, method="compiled", cache_dir=cache)
     # The finite-time LLE of Ueda's attractor scatters: +-0.003 over 2000
     # forcing periods, +-0.0012 over 10000.  Average four orbits of 4000.
-    ex = np.array([lyapunov_spectrum(U, x0=x0, transient=100, periods=4000, period_map=pm)
+    ex = np.array([lyapunov_spectrum(U, x0=x0, transient=100, samples=4000, integrator=pm)
                    for x0 in ([1.0, 0.0], [-1.5, 0.5], [0.3, 2.0], [2.0, -1.0])])
     lle = ex[:, 0].mean()
     # Reference: 16 orbits of 20000 forcing periods here give 0.1036 +- 0.0002
@@ -127,7 +127,7 @@ def test_gear_lle_sign(cache, omega, sign):
 
     sysg = _planetary("paper-health")
     a = attractor(sysg, {"omega": omega, "backlash": 2.0}, transient=500, samples=200, lyapunov=True,
-                  cache_dir=cache)
+                  integrator=RK4(cache_dir=cache))
     assert a.status == "ok"
     if sign < 0:
         assert a.lle < -0.01 and a.motion.kind == "periodic" and a.motion.period == 1

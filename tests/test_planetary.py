@@ -13,7 +13,8 @@ from scipy.integrate import solve_ivp
 
 from casgear.model.planetary import (AnalyticTVMS, PlanetaryExcitation, build_planetary, linear_model,
                                      planetary_geometry, planetary_model)
-from casgear.spec import SpecError, load_model
+from casgear.errors import InputError
+from casgear.spec import load_model
 
 TEETH = {3: (18, 18, 54), 4: (18, 18, 54), 5: (21, 19, 59)}
 K_SP, K_RP = 4.1e8, 5.3e8
@@ -78,7 +79,7 @@ def test_static_equilibrium_every_mesh_carries_ts_over_n_rbs(n, law):
     F_expect = geo.T_s / (n * geo.r_bs)
     p = sysm.p(ste=0.0)
     s = sysm.excitation_at(0.0, p)[:, 0]
-    x0 = np.array(sysm.meta["static_state"](p, s)).ravel()
+    x0 = np.array(sysm.static_guess(p, s)).ravel()
     assert np.abs(sysm.f(0.0, x0, p)).max() < 1e-12 * max(1.0, np.abs(x0).max())
     y = sysm.output([0.0], x0[None, :], p)
     for mesh in sysm.meta["mesh_names"]:
@@ -183,9 +184,9 @@ def test_energy_balance_along_trajectory(law, ste, zeta):
     spec = load_model("paper-health")
     sysm = build_planetary(spec, law, tvms=AnalyticTVMS(3, K_SP, K_RP, k_ref=4e8), smooth_width=0.3)
     p = sysm.p(omega=1.3, backlash=1.0, ste=ste, zeta_sp=zeta, zeta_rp=zeta, load=0.5)
-    en = sysm.meta["energy"]
+    en = sysm.energy
     s0 = sysm.excitation_at(0.0, p)[:, 0]
-    x0 = np.array(sysm.meta["static_state"](p, s0)).ravel()
+    x0 = np.array(sysm.static_guess(p, s0)).ravel()
     x0[: 4] += np.array([2.0, -1.5, 0.5, 1.0])  # start away from equilibrium: meshes separate and hit back flanks
     nx = sysm.nx
 
@@ -279,7 +280,7 @@ def test_smooth_law_close_to_exact_and_backlash_free_variant():
     (lambda: build_planetary(load_model("paper-health"), tvms=tvms_for(3)).p(omega=0.0), ["omega", "0"]),
 ])
 def test_bad_parameters_rejected(call, words):
-    with pytest.raises(SpecError) as err:
+    with pytest.raises(InputError) as err:
         call()
     msg = str(err.value)
     assert "\n" not in msg
@@ -291,7 +292,7 @@ def test_zero_stiffness_table_rejected():
     class Dead(AnalyticTVMS):
         def k_ring_planet(self, i, phi):
             return 0.0 * np.asarray(phi)
-    with pytest.raises(SpecError, match="ring_planet of planet 1.*not all zero"):
+    with pytest.raises(InputError, match="ring_planet of planet 1.*not all zero"):
         build_planetary(load_model("paper-health"), tvms=Dead(3, 1e8, 1e8))
 
 
@@ -314,7 +315,7 @@ def test_with_pem_stiffness_fault_changes_data_not_code():
     geo = f.geometry
     p = sf.p(ste=0.0)
     s = f.mean_excitation()
-    x0 = np.array(sf.meta["static_state"](p, s)).ravel()
+    x0 = np.array(sf.static_guess(p, s)).ravel()
     y = sf.outputs(0.0, x0, p, s).full().ravel()
     forces = y[[sf.output_names.index(f"force_{m}_N") for m in sf.meta["mesh_names"]]]
     assert np.allclose(forces, geo.T_s / (3 * geo.r_bs), rtol=1e-9)

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from casgear.model.system import System
-from casgear.solve import hyperplane_section, period_map, simulate, static_state
+from casgear.solve import CVODES, RK4, Section, hyperplane_section, period_map, simulate, static_state
 from casgear.solve.examples import duffing, forced_oscillator, forced_oscillator_exact, table_oscillator
 from casgear.solve.poincare import mean_excitation
-from casgear.spec import SpecError
+from casgear.errors import InputError
 
 
 def test_static_state_linear_two_dof():
@@ -36,18 +36,24 @@ def test_static_state_dead_zone_via_relaxation():
 
 def test_simulate_sections_and_continuation():
     sysm = table_oscillator(period_cycles=3)
-    a = simulate(sysm, periods=12, discard=7, steps_per_period=64, cycle0=2)
-    f = simulate(sysm, periods=12, discard=7, steps_per_period=64, cycle0=2, section="fault")
+    rk = RK4(steps_per_period=64)
+    a = simulate(sysm, samples=12, transient=7, integrator=rk, cycle0=2)
+    f = simulate(sysm, samples=4, transient=7, integrator=rk, cycle0=2, section="fault")
     assert a.status == "ok" and a.section == "mesh" and a.samples.shape == (12, 2)
-    np.testing.assert_array_equal(a.cycle_samples, 2 + 7 + 1 + np.arange(12))
-    np.testing.assert_allclose(a.tau_samples, a.cycle_samples * a.period)
-    assert np.all(f.cycle_samples % 3 == 0) and f.samples.shape == (4, 2)
-    sel = np.isin(a.cycle_samples, f.cycle_samples)
+    np.testing.assert_array_equal(a.cycles, 2 + 7 + 1 + np.arange(12))
+    np.testing.assert_allclose(a.tau_samples, a.cycles * a.period)
+    assert np.all(f.cycles % 3 == 0) and f.samples.shape == (4, 2)
+    np.testing.assert_array_equal(f.cycles, [12, 15, 18, 21])
+    sel = np.isin(a.cycles, f.cycles)
     np.testing.assert_array_equal(f.samples, a.samples[sel])
     assert a.cycle_final == 2 + 19
+    # the transient is rounded up to the section's phase: from cycle 2 with 8
+    # discarded periods the first fault sample is at cycle 15
+    g = simulate(sysm, samples=2, transient=8, integrator=rk, cycle0=2, section="fault")
+    assert g.transient == 10 and list(g.cycles) == [15, 18]
     # continue from the end: identical to one longer run
-    b = simulate(sysm, a.x_final, periods=5, discard=0, steps_per_period=64, cycle0=a.cycle_final)
-    c = simulate(sysm, periods=24, discard=0, steps_per_period=64, cycle0=2)
+    b = simulate(sysm, x0=a.x_final, samples=5, transient=0, integrator=rk, cycle0=a.cycle_final)
+    c = simulate(sysm, samples=24, transient=0, integrator=rk, cycle0=2)
     np.testing.assert_allclose(np.vstack([a.samples, b.samples]), c.samples[7:], rtol=0, atol=1e-13)
     df = a.frame()
     assert list(df.columns) == ["tau", "cycle", "x", "v"] and len(df) == 12
@@ -56,22 +62,22 @@ def test_simulate_sections_and_continuation():
 def test_simulate_dense_output_and_methods():
     sysm = forced_oscillator(forcing="excitation")
     x0 = np.array([0.2, 0.0])
-    s = simulate(sysm, x0, periods=3, discard=2, steps_per_period=128, dense=True)
+    s = simulate(sysm, x0=x0, samples=3, transient=2, integrator=RK4(128), dense=True)
     assert s.tau.shape == (3 * 128 + 1,) and s.X.shape == (3 * 128 + 1, 2)
     np.testing.assert_allclose(s.tau[[0, -1]], [2 * s.period, 5 * s.period])
     np.testing.assert_allclose(s.X, forced_oscillator_exact(s.tau, x0, sysm.defaults), atol=1e-6)
     np.testing.assert_array_equal(s.X[128::128], s.samples)
     pm = period_map(sysm, steps_per_period=128)
-    s2 = simulate(sysm, x0, periods=3, discard=2, period_map=pm)
+    s2 = simulate(sysm, x0=x0, samples=3, transient=2, integrator=pm)
     np.testing.assert_array_equal(s2.samples, s.samples)
-    s3 = simulate(sysm, x0, periods=3, discard=2, steps_per_period=16, method="cvodes", dense=True)
-    assert s3.method == "cvodes" and s3.rtol == 1e-10 and s3.X.shape == (3 * 16 + 1, 2)
+    s3 = simulate(sysm, x0=x0, samples=3, transient=2, integrator=CVODES(dense_points=16), dense=True)
+    assert s3.method == "cvodes" and s3.integrator.rtol == 1e-10 and s3.X.shape == (3 * 16 + 1, 2)
     np.testing.assert_allclose(s3.X, forced_oscillator_exact(s3.tau, x0, sysm.defaults), atol=1e-8)
 
 
 def test_divergence_is_a_status_not_a_crash():
     sysm = duffing()
-    sol = simulate(sysm, [3.0, 0.0], p=sysm.p(beta=50.0), periods=50, discard=10, steps_per_period=16)
+    sol = simulate(sysm, {"beta": 50.0}, x0=[3.0, 0.0], samples=50, transient=10, integrator=RK4(16))
     assert sol.status == "diverged" and "non-finite" in sol.message
     assert np.isnan(sol.x_final).all()
     assert sol.samples.shape == (50, 2)
@@ -103,13 +109,34 @@ def test_hyperplane_crossings_refined_to_fourth_order():
 
 def test_input_errors():
     sysm = duffing()
-    with pytest.raises(SpecError, match="section"):
-        simulate(sysm, [0, 0], section="hyper", periods=2, discard=0)
-    with pytest.raises(SpecError, match="periods"):
-        simulate(sysm, [0, 0], periods=0, discard=0)
-    with pytest.raises(SpecError, match="x0"):
-        simulate(sysm, [0, 0, 0], periods=2, discard=0)
-    with pytest.raises(SpecError, match="method"):
-        simulate(sysm, [0, 0], periods=2, discard=0, method="euler")
-    with pytest.raises(SpecError, match="direction"):
+    with pytest.raises(InputError, match="section"):
+        simulate(sysm, x0=[0, 0], section="hyper", samples=2, transient=0)
+    with pytest.raises(InputError, match="samples"):
+        simulate(sysm, x0=[0, 0], samples=0, transient=0)
+    with pytest.raises(InputError, match="x0"):
+        simulate(sysm, x0=[0, 0, 0], samples=2, transient=0)
+    with pytest.raises(InputError, match="integrator"):
+        simulate(sysm, x0=[0, 0], samples=2, transient=0, integrator="euler")
+    with pytest.raises(InputError, match="steps_per_period"):
+        RK4(steps_per_period=1)
+    with pytest.raises(InputError, match="parameter omega"):
+        simulate(sysm, {"omega": "abc"}, x0=[0, 0])
+    with pytest.raises(InputError, match="did you mean 'beta'"):
+        simulate(sysm, {"betta": 1.0}, x0=[0, 0])
+    with pytest.raises(InputError, match="direction"):
         hyperplane_section([0, 1], [[0, 0], [1, 1]], 0, 0.5, direction=2)
+
+
+def test_hyperplane_section_in_simulate():
+    """A hyperplane section from simulate: the upward zero crossings of x of
+    the forced linear oscillator's periodic response, at its exact phase."""
+    sysm = forced_oscillator(forcing="excitation")
+    om, ze, w, F = sysm.defaults
+    H = F / (w ** 2 - om ** 2 + 2j * ze * w * om)   # x = |H| cos(om tau + arg H)
+    sol = simulate(sysm, transient=400, samples=6, integrator=RK4(128),
+                   section=Section("hyperplane", state="x", value=0.0, direction=+1))
+    assert sol.ok and len(sol.tau_samples) == 6
+    phase = (om * sol.tau_samples + np.angle(H)) % (2 * np.pi)   # upward zero: phase 3 pi / 2
+    np.testing.assert_allclose(phase, 1.5 * np.pi, atol=1e-6)
+    np.testing.assert_allclose(sol.samples[:, 0], 0.0, atol=1e-12)
+    np.testing.assert_allclose(sol.samples[:, 1], abs(H) * om, rtol=1e-6)

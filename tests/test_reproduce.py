@@ -85,8 +85,7 @@ def test_fault_section_equals_direct_fault_section(smoke):
     # transient rounded up to whole fault periods: the first fault-section sample of the mesh sweep
     first = int(S["cycle"].iloc[0])
     a = attractor(system, {"omega": float(row["omega"]), "backlash": 2.0}, transient=first - pc,
-                  samples=len(S), section="fault", steps_per_period=m.steps_per_period,
-                  period_map=ctx.period_map("fault"), classify={"rtol": m.rtol})
+                  samples=len(S), section="fault", integrator=ctx.period_map("fault"), classify={"rtol": m.rtol})
     assert list(a.cycles) == list(S["cycle"])
     np.testing.assert_allclose(a.samples, S[list(system.states)].to_numpy(), rtol=0, atol=1e-12)
     assert a.motion.label == row["label"]

@@ -8,7 +8,7 @@ import pytest
 from casgear.solve import period_map
 from casgear.solve.examples import duffing, forced_oscillator, forced_oscillator_exact, table_oscillator
 from casgear.solve.rk4 import excitation_samples
-from casgear.spec import SpecError
+from casgear.errors import InputError
 
 
 @pytest.mark.parametrize("forcing", ["tau", "excitation"])
@@ -183,18 +183,18 @@ def test_divergence_gives_nan_rows_not_an_exception():
 
 def test_input_errors_are_spec_errors():
     sysm = duffing()
-    with pytest.raises(SpecError, match="steps_per_period"):
+    with pytest.raises(InputError, match="steps_per_period"):
         period_map(sysm, steps_per_period=0)
-    with pytest.raises(SpecError, match="method"):
+    with pytest.raises(InputError, match="method"):
         period_map(sysm, method="euler")
     pm = period_map(sysm, steps_per_period=8)
-    with pytest.raises(SpecError, match="x0"):
+    with pytest.raises(InputError, match="x0"):
         pm.advance([1.0, 2.0, 3.0], None, 2)
-    with pytest.raises(SpecError, match="p:"):
+    with pytest.raises(InputError, match="p:"):
         pm.advance([1.0, 2.0], [1.0], 2)
-    with pytest.raises(SpecError, match="n_periods"):
+    with pytest.raises(InputError, match="n_periods"):
         pm.advance([1.0, 2.0], None, -1)
-    with pytest.raises(SpecError, match="cycle0"):
+    with pytest.raises(InputError, match="cycle0"):
         pm.advance([1.0, 2.0], None, 2, cycle0=1.5)
 
 

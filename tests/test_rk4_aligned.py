@@ -10,10 +10,10 @@ import pytest
 from scipy.linalg import expm
 
 from casgear.model.system import Excitation, System
-from casgear.solve import period_map, simulate
+from casgear.solve import RK4, period_map, simulate
 from casgear.solve.examples import duffing, forced_oscillator, table_oscillator
 from casgear.solve.rk4 import aligned_grid, aligned_samples
-from casgear.spec import SpecError
+from casgear.errors import InputError
 
 
 class SquareWave:
@@ -117,7 +117,7 @@ def test_aligned_grid_puts_every_breakpoint_on_a_step_boundary():
     k = int(np.argmin(np.abs(phi - EDGES3[1])))
     assert E[2, k] == -1 and E[4, k - 1] == 1 and E[3, k] == -1
     assert E[4, 3 * S - 1] == -1  # left limit at the wrap (s(3 - eps), not s(0) = +1)
-    with pytest.raises(SpecError, match="at least 3 steps"):
+    with pytest.raises(InputError, match="at least 3 steps"):
         aligned_grid(square_oscillator(EDGES3, 3), 2)
 
 
@@ -170,13 +170,13 @@ def test_multi_cycle_excitation_exact_and_bookkeeping():
     for b in (3 + 0.4142135623730951, 4.2, 4.75, 8.7320508075688772):  # jumps are dense-output times
         assert np.min(np.abs(tau / T - b)) < 1e-12
     # simulate passes the grid through
-    sol = simulate(sysm, x0, p, periods=3, discard=4, cycle0=2, steps_per_period=24, grid="aligned")
-    assert np.array_equal(sol.samples, X[4:]) and sol.extra["grid"] == "aligned"
-    assert simulate(sysm, x0, p, periods=3, discard=4).extra["grid"] == "uniform"
-    with pytest.raises(SpecError, match="grid"):
+    sol = simulate(sysm, p, x0=x0, samples=3, transient=4, cycle0=2, integrator=RK4(24, grid="aligned"))
+    assert np.array_equal(sol.samples, X[4:]) and sol.integrator.grid == "aligned"
+    assert simulate(sysm, p, x0=x0, samples=3, transient=4).integrator.grid == "uniform"
+    with pytest.raises(InputError, match="grid"):
         period_map(sysm, grid="adaptive")
-    with pytest.raises(SpecError, match="grid"):
-        simulate(sysm, x0, p, periods=1, discard=0, grid="adaptive")
+    with pytest.raises(InputError, match="grid"):
+        RK4(grid="adaptive")
 
 
 def test_monodromy_is_product_of_rk4_stability_polynomials():
@@ -313,8 +313,8 @@ def test_planetary_against_cvodes(fault_models, tmp_path):
     p = sysm.p(omega=0.5)
     pc = sysm.period_cycles
     pm = period_map(sysm, steps_per_period=1024, grid="aligned", method="compiled", cache_dir=tmp_path)
-    s = simulate(sysm, p=p, periods=pc, discard=60 * pc, section="fault", period_map=pm)
-    xs, c0 = s.samples[-1], int(s.cycle_samples[-1])
+    s = simulate(sysm, p, samples=1, transient=60 * pc, section="fault", integrator=pm)
+    xs, c0 = s.samples[-1], int(s.cycles[-1])
     Xc, status, _ = CvodesMap(sysm, rtol=1e-8, atol=1e-10).run(xs, p, pc, cycle0=c0)
     assert status == "ok"
     err = {}

@@ -10,7 +10,7 @@ import pytest
 from casgear.cli import simulate as sim_cli
 from casgear.cli.main import main
 from casgear.model.planetary import build_planetary
-from casgear.solve import simulate
+from casgear.solve import RK4, simulate
 from casgear.spec import load_model
 
 FAST = ["--steps-per-period", "64", "--method", "rk4"]
@@ -44,7 +44,7 @@ def test_single_run_files_and_samples_match_the_solver(tmp_path, fault_system, m
     assert r["solver"]["steps_per_period"] == 64 and r["solver"]["method"] == "rk4"
     # the same run in one solver call
     p = fault_system.p(omega=0.5, backlash=2.0)
-    sol = simulate(fault_system, np.array(r["x0"]), p, periods=80, discard=40, steps_per_period=64, method="rk4")
+    sol = simulate(fault_system, p, x0=np.array(r["x0"]), samples=80, transient=40, integrator=RK4(64, compiled=False))
     csv = pd.read_csv(out / "paper-fault.poincare.csv")
     assert csv["cycle"].tolist() == list(range(41, 121))
     np.testing.assert_allclose(csv[list(fault_system.states)].to_numpy(), sol.samples, rtol=0, atol=1e-12)

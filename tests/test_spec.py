@@ -4,7 +4,8 @@ import sys
 
 import pytest
 
-from casgear.spec import SCHEMA, SpecError, load_model, schema_markdown
+from casgear.errors import InputError
+from casgear.spec import SCHEMA, load_model, schema_markdown
 
 
 def test_bundled_models_load():
@@ -48,7 +49,7 @@ BAD = [
 
 @pytest.mark.parametrize("override,needles", BAD)
 def test_bad_values_give_one_clear_line(override, needles):
-    with pytest.raises(SpecError) as ei:
+    with pytest.raises(InputError) as ei:
         load_model("paper-fault", [override])
     msg = str(ei.value)
     assert "\n" not in msg
@@ -59,9 +60,9 @@ def test_bad_values_give_one_clear_line(override, needles):
 def test_bad_file(tmp_path):
     p = tmp_path / "m.toml"
     p.write_text("[gears]\nmodule_mm = 3\nteeth_sun = \n")
-    with pytest.raises(SpecError, match="not valid TOML"):
+    with pytest.raises(InputError, match="not valid TOML"):
         load_model(p)
-    with pytest.raises(SpecError, match="not found"):
+    with pytest.raises(InputError, match="not found"):
         load_model(tmp_path / "nothere.toml")
 
 

@@ -6,7 +6,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from casgear.model.spur import CosineStiffness, build_spur_pair
-from casgear.spec import SpecError
+from casgear.errors import InputError
 
 
 def _dz(x, b, law):
@@ -45,7 +45,7 @@ def test_constant_stiffness_linear_pair_has_exact_solution():
 def test_energy_balance_with_backlash():
     sysm = build_spur_pair(stiffness=1.0, backlash="exact", zeta=0.02, b=0.5, F_m=0.1, F_e=0.2, omega=1.1)
     p = sysm.defaults
-    en = sysm.meta["energy"]
+    en = sysm.energy
 
     def parts(t, x):
         s = sysm.excitation_at(t, p)[:, 0]
@@ -80,9 +80,9 @@ def test_smooth_variant_and_period():
     ({"period_cycles": 0}, ["period_cycles", ">= 1"]),
 ])
 def test_bad_input(kw, words):
-    with pytest.raises(SpecError) as err:
+    with pytest.raises(InputError) as err:
         build_spur_pair(**kw)
     for w in words:
         assert w in str(err.value), (w, str(err.value))
-    with pytest.raises(SpecError, match="parameter zeta"):
+    with pytest.raises(InputError, match="parameter zeta"):
         build_spur_pair().p(zeta=-1)

@@ -20,7 +20,8 @@ from scipy.optimize import brentq
 from casgear.gears import (FitRangeWarning, Material, ToothModel, chip_plane_for, iso6336_check, iso6336_stiffness,
                            planetary_set, planetary_tvms, sainsot_coefficients, single_pair_stiffness)
 from casgear.gears.stiffness import TERMS
-from casgear.spec import SpecError, load_model
+from casgear.errors import InputError
+from casgear.spec import load_model
 
 pytestmark = pytest.mark.filterwarnings("ignore::casgear.gears.stiffness.FitRangeWarning")
 
@@ -388,7 +389,7 @@ def test_pickle_and_api(T_f):
     phi = np.linspace(0, 18, 999)
     assert np.array_equal(T2.k_all(phi), T_f.k_all(phi))
     assert T_f.k_all(phi).shape == (6, 999)
-    with pytest.raises(SpecError, match="planet index 3"):
+    with pytest.raises(InputError, match="planet index 3"):
         T_f.k_sun_planet(3, phi)
     assert T_f.summary()["fault.max_reduction_percent"] > 30
 

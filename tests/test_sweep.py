@@ -16,7 +16,8 @@ import pytest
 from casgear.dynamics import attractor, load_sweep, sweep
 from casgear.dynamics.sweep import hysteresis
 from casgear.model.examples import duffing
-from casgear.spec import SpecError
+from casgear.errors import InputError
+from casgear.solve import RK4
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -42,13 +43,13 @@ def same_tables(a, b):
     pd.testing.assert_frame_equal(a.samples, b.samples, check_exact=True)
 
 
-KW = dict(transient=150, samples=80, steps_per_period=64, show_progress=False)
+KW = dict(transient=150, samples=80, show_progress=False)
 
 
 def test_cold_sweep_table_and_metadata(cache, tmp_path):
     s = double_well()
     g = np.linspace(0.2, 0.5, 12)
-    res = sweep(s, {"gamma": g}, workers=1, cache_dir=cache, out=tmp_path / "sw", **KW)
+    res = sweep(s, {"gamma": g}, workers=1, integrator=RK4(64, cache_dir=cache), out=tmp_path / "sw", **KW)
     P, S = res.points, res.samples
     assert len(P) == 12 and len(S) == 12 * 80
     assert (P["status"] == "ok").all() and (P["direction"] == "cold").all() and (P["start"] == "cold").all()
@@ -60,7 +61,7 @@ def test_cold_sweep_table_and_metadata(cache, tmp_path):
     assert first["cycle"].tolist() == list(range(151, 231))
     assert np.allclose(first["tau"], first["cycle"] * T)
     # a point equals the single-point analysis with the same settings
-    a = attractor(s, {"gamma": g[3]}, cache_dir=cache, **{k: v for k, v in KW.items() if k != "show_progress"})
+    a = attractor(s, {"gamma": g[3]}, integrator=RK4(64, cache_dir=cache), **{k: v for k, v in KW.items() if k != "show_progress"})
     assert np.array_equal(S[S["point"] == 3][["x", "v"]].to_numpy(), a.samples)
     assert P.loc[3, "label"] == a.motion.label
     # the period-1 point at small forcing, chaos somewhere in the range
@@ -83,8 +84,8 @@ def test_cold_sweep_table_and_metadata(cache, tmp_path):
 def test_processes_equal_serial(cache):
     s = double_well()
     g = np.linspace(0.25, 0.45, 10)
-    a = sweep(s, {"gamma": g}, workers=1, cache_dir=cache, chunk_size=3, **KW)
-    b = sweep(s, {"gamma": g}, workers=2, cache_dir=cache, chunk_size=3, **KW)
+    a = sweep(s, {"gamma": g}, workers=1, integrator=RK4(64, cache_dir=cache), chunk_size=3, **KW)
+    b = sweep(s, {"gamma": g}, workers=2, integrator=RK4(64, cache_dir=cache), chunk_size=3, **KW)
     assert b.meta["execution"]["backend"] == "processes" and b.meta["execution"]["workers"] == 2
     same_tables(a, b)
 
@@ -93,13 +94,13 @@ def test_warm_chain_continues_state_and_cycle(cache):
     s = hardening()
     om = np.array([1.2, 1.4, 1.6])
     kw = {k: v for k, v in KW.items() if k != "show_progress"}
-    res = sweep(s, {"omega": om[::-1]}, warm="up", workers=1, cache_dir=cache, show_progress=False, **kw)
+    res = sweep(s, {"omega": om[::-1]}, warm="up", workers=1, integrator=RK4(64, cache_dir=cache), show_progress=False, **kw)
     P = res.points.sort_values("omega")
     assert P["start"].tolist() == ["cold", "warm", "warm"]
     # by hand: each point starts from the previous final state and cycle
     x0, c0 = None, 0
     for k, w in enumerate(om):
-        a = attractor(s, {"omega": w}, x0=x0, cycle0=c0, cache_dir=cache, **kw)
+        a = attractor(s, {"omega": w}, x0=x0, cycle0=c0, integrator=RK4(64, cache_dir=cache), **kw)
         got = res.samples[res.samples["omega"] == w][["x", "v"]].to_numpy()
         assert np.array_equal(got, a.samples), w
         assert P.iloc[k]["cycle0"] == c0
@@ -109,7 +110,7 @@ def test_warm_chain_continues_state_and_cycle(cache):
 def test_hysteresis_of_the_hardening_duffing(cache):
     s = hardening()
     om = np.linspace(1.0, 2.2, 13)
-    res = sweep(s, {"omega": om}, warm="both", workers=1, cache_dir=cache, **KW)
+    res = sweep(s, {"omega": om}, warm="both", workers=1, integrator=RK4(64, cache_dir=cache), **KW)
     assert set(res.points["direction"]) == {"up", "down"}
     H = hysteresis(res)
     assert len(H) == 13
@@ -129,7 +130,7 @@ def test_fault_section_counts_excitation_periods(cache):
     from casgear.solve.examples import table_oscillator
 
     s = table_oscillator(period_cycles=3)
-    kw = dict(transient=100, samples=30, steps_per_period=64, cache_dir=cache)
+    kw = dict(transient=100, samples=30, integrator=RK4(64, cache_dir=cache))
     am = attractor(s, section="mesh", **kw)
     af = attractor(s, section="fault", **kw)
     assert (af.cycles % 3 == 0).all() and len(af.samples) == 30
@@ -140,62 +141,64 @@ def test_fault_section_counts_excitation_periods(cache):
         assert af.motion.period == max(am.motion.period // 3, 1)
     # warm continuation from an odd cycle realigns the fault phase
     a2 = attractor(s, section="fault", x0=af.x_final, cycle0=af.cycle_final + 1, **kw)
-    assert ((a2.cycles + af.cycle_final + 1) % 3 == 0).all()
+    assert (a2.cycles % 3 == 0).all() and a2.cycles[0] > (af.cycle_final + 1) % 3
 
 
 def test_failures_recorded_and_sweep_goes_on(cache):
     s = double_well()
     # negative damping: the orbit grows until it overflows (diverged)
-    res = sweep(s, {"delta": [0.2, -3.0, 0.2]}, workers=1, cache_dir=cache, **KW)
+    res = sweep(s, {"delta": [0.2, -3.0, 0.2]}, workers=1, integrator=RK4(64, cache_dir=cache), **KW)
     st = res.points["status"].tolist()
     assert st == ["ok", "diverged", "ok"]
     assert res.points.loc[1, "motion"] == "diverged" and "non-finite" in res.points.loc[1, "message"]
-    # a computation that raises is 'failed' with the message
-    a = attractor(s, np.array([0.2, -1.0, 1.0, np.nan, 1.2]), cache_dir=cache, transient=5, samples=5)
-    assert a.status == "failed" and a.motion.kind == "failed" and "finite" in a.message
+    # a parameter that is not finite is bad input, rejected before anything runs
+    with pytest.raises(InputError, match="parameter gamma = nan"):
+        attractor(s, np.array([0.2, -1.0, 1.0, np.nan, 1.2]), integrator=RK4(64, cache_dir=cache), transient=5,
+                  samples=5)
 
 
 def test_grid_sweep_and_plots(cache, tmp_path):
     from casgear.plots_bifurcation import plot_bifurcation, plot_motion_map, save_sweep_figures
 
     s = double_well()
-    res = sweep(s, {"gamma": np.linspace(0.2, 0.45, 6), "delta": [0.15, 0.25]}, workers=1, cache_dir=cache,
+    res = sweep(s, {"gamma": np.linspace(0.2, 0.45, 6), "delta": [0.15, 0.25]}, workers=1, integrator=RK4(64, cache_dir=cache),
                 out=tmp_path / "grid", **KW)
     P = res.points
     assert len(P) == 12 and set(P["j"]) == {0, 1} and set(P["i"]) == set(range(6))
     assert res.samples.groupby("point").size().max() == 16  # keep_samples default for grids
     paths = save_sweep_figures(res, tmp_path / "grid")
     assert [p.name for p in paths] == ["motion_map_duffing.png"] and paths[0].stat().st_size > 5000
-    r1 = sweep(s, {"gamma": np.linspace(0.2, 0.45, 6)}, workers=1, cache_dir=cache, lyapunov=True, **KW)
+    r1 = sweep(s, {"gamma": np.linspace(0.2, 0.45, 6)}, workers=1, integrator=RK4(64, cache_dir=cache), lyapunov=True, **KW)
     fig = plot_bifurcation(r1, "x")
     assert len(fig.axes) == 3  # diagram, motion band, LLE
-    with pytest.raises(SpecError):
+    with pytest.raises(InputError):
         plot_motion_map(r1)
 
 
 def test_bad_arguments():
     s = double_well()
-    with pytest.raises(SpecError, match="omegaa"):
+    with pytest.raises(InputError, match="omegaa"):
         sweep(s, {"omegaa": [1.0]})
-    with pytest.raises(SpecError, match="warm"):
+    with pytest.raises(InputError, match="warm"):
         sweep(s, {"omega": [1.0]}, warm="sideways")
-    with pytest.raises(SpecError, match="section"):
+    with pytest.raises(InputError, match="section"):
         sweep(s, {"omega": [1.0]}, section="carrier")
-    with pytest.raises(SpecError, match="transient"):
+    with pytest.raises(InputError, match="transient"):
         sweep(s, {"omega": [1.0]}, transient=-1)
-    with pytest.raises(SpecError, match="fix"):
+    with pytest.raises(InputError, match="fix"):
         sweep(s, {"omega": [1.0]}, fix={"omega": 2.0})
-    with pytest.raises(SpecError, match="lyapunov"):
+    with pytest.raises(InputError, match="lyapunov"):
         sweep(s, {"omega": [1.0]}, lyapunov=5)
 
 
 SCRIPT = """
 import sys, numpy as np
 from casgear.dynamics import sweep
+from casgear.solve import RK4
 from casgear.model.examples import duffing
 # no __main__ guard on purpose: the sweep must not restart in spawned workers
 sweep(duffing(), {{"gamma": np.linspace(0.2, 0.5, 24)}}, warm={warm!r}, transient=3000, samples=60,
-      steps_per_period=64, workers={workers}, chunk_size=2, cache_dir={cache!r}, out={out!r},
+      integrator=RK4(64, cache_dir={cache!r}), workers={workers}, chunk_size=2, out={out!r},
       show_progress=False)
 """
 
@@ -223,7 +226,7 @@ def test_killed_sweep_resumes_to_the_same_table(cache, tmp_path, warm, workers):
     with pytest.warns(UserWarning, match="unfinished"):
         partial = load_sweep(out)
     assert not partial.complete and 0 < len(partial.points) < (24 if warm is None else 48)
-    kw = dict(warm=warm, transient=3000, samples=60, steps_per_period=64, chunk_size=2, cache_dir=cache,
+    kw = dict(warm=warm, transient=3000, samples=60, chunk_size=2, integrator=RK4(64, cache_dir=cache),
               show_progress=False)
     # serial here: the backends give identical tables (test_processes_equal_serial)
     resumed = sweep(duffing(), {"gamma": np.linspace(0.2, 0.5, 24)}, workers=1, out=out, resume=True, **kw)
@@ -232,7 +235,7 @@ def test_killed_sweep_resumes_to_the_same_table(cache, tmp_path, warm, workers):
     same_tables(resumed, fresh)
     same_tables(load_sweep(out), fresh)
     # a resume with other settings is refused
-    with pytest.raises(SpecError, match="different sweep"):
+    with pytest.raises(InputError, match="different sweep"):
         (out / "points.parquet").unlink()
         sweep(duffing(), {"gamma": np.linspace(0.2, 0.5, 24)}, workers=1, out=out, resume=True,
               **{**kw, "samples": 61})

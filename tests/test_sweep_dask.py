@@ -4,6 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from casgear.solve import RK4
 from casgear.dynamics import sweep
 from casgear.model.examples import duffing
 
@@ -25,8 +26,8 @@ def _same(a, b):
 @pytest.mark.parametrize("warm", [None, "both"])
 def test_dask_equals_local(cluster, tmp_path, warm):
     s = duffing()
-    kw = dict(transient=150, samples=60, steps_per_period=64, warm=warm, lyapunov=True, chunk_size=3,
-              cache_dir=tmp_path / "cache", show_progress=False)
+    kw = dict(transient=150, samples=60, integrator=RK4(64, cache_dir=tmp_path / "cache"), warm=warm, lyapunov=True,
+              chunk_size=3, show_progress=False)
     g = np.linspace(0.2, 0.45, 12)
     local = sweep(s, {"gamma": g}, workers=1, **kw)
     remote = sweep(s, {"gamma": g}, scheduler=cluster.scheduler_address, out=tmp_path / "dask", **kw)

@@ -2,9 +2,10 @@
 each defines ``register(subparsers)`` which adds its parser and sets
 ``func`` to a ``run(args) -> int``.
 
-Input errors (:class:`casgear.spec.SpecError`, ``ValueError`` raised for
-user input) print one line ``casgear: error: ...`` and exit with status 2,
-never a traceback.
+Input errors (:class:`casgear.errors.InputError`, the model file's
+``SpecError`` among them) print one line ``casgear: error: ...`` and exit
+with status 2, never a traceback; a solver that cannot run
+(:class:`casgear.errors.SolverError`) prints one line and exits with 1.
 """
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ import importlib
 import sys
 
 from casgear import __version__
-from casgear.spec import SpecError
+from casgear.errors import InputError, SolverError
 
 #: Subcommand modules, in the order ``--help`` lists them.
 COMMANDS = [
@@ -57,9 +58,12 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         return int(args.func(args) or 0)
-    except SpecError as exc:
+    except InputError as exc:
         print(f"casgear: error: {exc}", file=sys.stderr)
         return 2
+    except SolverError as exc:
+        print(f"casgear: error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("casgear: interrupted; finished work is kept (resume with --resume where offered)", file=sys.stderr)
         return 130

@@ -18,6 +18,8 @@ through the model's equations, not from finite differences of the samples.
 """
 from __future__ import annotations
 
+import dataclasses
+
 import argparse
 import json
 import math
@@ -36,6 +38,7 @@ import numpy as np
 
 from casgear import __version__
 from casgear.cli.main import add_model_args
+from casgear.errors import StaticStateError
 from casgear.spec import ModelSpec, SpecError, load_model
 
 DEFAULT_SIGNAL = "dte_sp1"
@@ -228,13 +231,20 @@ def _integrate(run: Run, args, pm, bar) -> None:
     system = run.system
     pc = system.period_cycles
     chunk = max(pc, (CHUNK_PERIODS // pc) * pc)
-    kw = dict(steps_per_period=args.steps_per_period, method=args.method, rtol=args.rtol, atol=args.atol,
-              period_map=pm)
+    from casgear.solve import CVODES
+
+    integ = pm if pm is not None else CVODES(rtol=args.rtol, atol=args.atol, dense_points=args.steps_per_period)
     x, c = run.x0, run.cycle0
     t0 = time.perf_counter()
 
     def call(n, dense, section):
-        return simulate(system, x, run.p, periods=n, discard=0, section=section, dense=dense, cycle0=c, **kw)
+        sol = simulate(system, run.p, x0=x, cycle0=c, transient=0, samples=n, section="mesh", dense=dense,
+                       integrator=integ)
+        if section == "fault":  # the kept samples at the excitation period's phase
+            sel = sol.cycles % pc == 0
+            sol = dataclasses.replace(sol, samples=sol.samples[sel], cycles=sol.cycles[sel],
+                                      tau_samples=sol.tau_samples[sel])
+        return sol
 
     left = args.discard
     while left > 0:
@@ -293,9 +303,9 @@ def _message(sol, c_start: int, where: str) -> str:
     if bad_at is None and len(sol.samples):
         bad = ~np.all(np.isfinite(sol.samples), axis=1)
         if bad.any():
-            bad_at = int(sol.cycle_samples[int(np.argmax(bad))])
+            bad_at = int(sol.cycles[int(np.argmax(bad))])
     if bad_at is None:
-        bad_at = c_start + sol.discard + sol.periods
+        bad_at = sol.cycle_final
     return (f"state non-finite (NaN or overflow) in the {where}, by the end of base cycle {bad_at} "
             f"(tau = {bad_at * T:.6g}); try more --steps-per-period or check the parameters")
 
@@ -346,22 +356,12 @@ def _signal_meta(system, name: str) -> tuple[str, str]:
 
 
 def _static(system, p: np.ndarray) -> np.ndarray:
-    """:func:`casgear.solve.static_state`, started from the model's closed form
-    (``meta["static_state"]``, every mesh on its drive flank) when it has one:
-    Newton then converges at once instead of relaxing out of the dead zone."""
+    """:func:`casgear.solve.static_state` with a one-line input error."""
     from casgear.solve import static_state
-    from casgear.solve.poincare import mean_excitation
 
-    guess = None
-    closed = system.meta.get("static_state") if hasattr(system.meta, "get") else None
-    if closed is not None:
-        try:
-            guess = np.asarray(closed(p, mean_excitation(system)), dtype=float).ravel()
-        except Exception:  # noqa: BLE001 - a broken hint only costs time
-            guess = None
     try:
-        return np.asarray(static_state(system, p, x_guess=guess), dtype=float)
-    except Exception as exc:  # StaticStateError: one line, no traceback
+        return np.asarray(static_state(system, p), dtype=float)
+    except StaticStateError as exc:
         raise SpecError(f"{system.name}: no static deflection found ({str(exc).splitlines()[0]}); "
                         "give --x0") from None
 

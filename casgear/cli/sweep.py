@@ -193,13 +193,16 @@ def run(args) -> int:
         out.mkdir(parents=True, exist_ok=True)
         (out / "sweeps.json").write_text(json.dumps({"order": labels}))
     lyap = (s0.nx if args.spectrum else 1) if (args.lyapunov or args.spectrum) else False
+    from casgear.solve import RK4
+
     results = []
     t0 = time.perf_counter()
     for spec, sysm, lab in zip(specs, systems, labels):
         d = out if len(systems) == 1 else out / lab
         res = sweep(sysm, axes, fix=fix, transient=args.transient, samples=args.samples,
-                    steps_per_period=args.steps_per_period, section=args.section, warm=args.warm,
-                    lyapunov=lyap, method=args.method, workers=args.workers, scheduler=args.scheduler,
+                    integrator=RK4(args.steps_per_period, compiled=args.method == "compiled"),
+                    section=args.section, warm=args.warm,
+                    lyapunov=lyap, workers=args.workers, scheduler=args.scheduler,
                     chunk_size=args.chunk_size, out=d, resume=args.resume, show_progress=not args.quiet,
                     keep_samples=args.keep_samples,
                     meta={"model_file": spec.source, "model_label": lab, "command": " ".join(sys.argv)})

@@ -41,7 +41,7 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
-from casgear.spec import SpecError
+from casgear.errors import InputError
 
 __all__ = [
     "MOTION_KINDS",
@@ -108,7 +108,7 @@ def _check_samples(samples) -> np.ndarray:
     if X.ndim == 1:
         X = X[:, None]
     if X.ndim != 2:
-        raise SpecError(f"samples: shape {X.shape}, must be (n_samples, n_states)")
+        raise InputError(f"samples: shape {X.shape}, must be (n_samples, n_states)")
     return X
 
 
@@ -243,9 +243,9 @@ def classify_motion(samples, *, lle: float | None = None, section: str = "mesh",
     Motion
     """
     if section not in ("mesh", "fault"):
-        raise SpecError(f"section = {section!r}: must be 'mesh' or 'fault'")
+        raise InputError(f"section = {section!r}: must be 'mesh' or 'fault'")
     if max_period < 1 or max_period > 4096:
-        raise SpecError(f"max_period = {max_period!r} (section periods): must be an integer 1..4096")
+        raise InputError(f"max_period = {max_period!r} (section periods): must be an integer 1..4096")
     X = _check_samples(samples)
     lle_f = float("nan") if lle is None else float(lle)
     if len(X) == 0:
@@ -320,7 +320,7 @@ def motion_intervals(points: pd.DataFrame, param: str, *, label: str = "label",
     and ``stop`` are the first and last parameter values of the run.
     """
     if param not in points.columns:
-        raise SpecError(f"param = {param!r}: not a column of the table; columns: {', '.join(points.columns)}")
+        raise InputError(f"param = {param!r}: not a column of the table; columns: {', '.join(points.columns)}")
     rows = []
     groups = points.groupby(list(by), sort=False) if by else [((), points)]
     for key, g in groups:

@@ -31,9 +31,10 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from casgear.spec import SpecError
+from casgear.errors import InputError, Status
+from casgear.solve.settings import check_int
 
-__all__ = ["LyapunovResult", "benettin", "lyapunov", "lyapunov_spectrum", "param_vector"]
+__all__ = ["LyapunovResult", "benettin", "lyapunov", "lyapunov_spectrum"]
 
 
 @dataclass(frozen=True)
@@ -55,9 +56,8 @@ class LyapunovResult:
         Base cycle at the end (``cycle0 + periods``).
     time : float
         Averaging time (``periods * T``).
-    status : str
-        "ok", "diverged" (non-finite state or tangent) or "failed".
-    message : str
+    status : casgear.errors.Status
+        ``ok`` or ``diverged`` (non-finite state or tangent), with its message.
     """
 
     exponents: np.ndarray
@@ -67,29 +67,19 @@ class LyapunovResult:
     x_final: np.ndarray
     cycle_final: int
     time: float
-    status: str = "ok"
-    message: str = ""
+    status: Status = Status()
+
+    @property
+    def ok(self) -> bool:
+        return self.status.ok
+
+    @property
+    def message(self) -> str:
+        return self.status.message
 
     @property
     def lle(self) -> float:
         return float(self.exponents[0])
-
-
-def param_vector(system, p: Any = None) -> np.ndarray:
-    """The parameter vector: defaults (``None``), named overrides (a
-    mapping) or a full vector."""
-    if p is None:
-        return system.defaults.copy()
-    if isinstance(p, Mapping):
-        try:
-            return system.p(p)
-        except KeyError as exc:
-            raise SpecError(str(exc.args[0])) from None
-    v = np.asarray(p, dtype=float).ravel()
-    if v.size != system.n_params:
-        raise SpecError(f"p: {v.size} values given, the system {system.name!r} has {system.n_params} "
-                        f"parameters ({', '.join(system.params)})")
-    return v
 
 
 def _initial_tangent(nx: int, k: int, seed: int) -> np.ndarray:
@@ -100,7 +90,7 @@ def _initial_tangent(nx: int, k: int, seed: int) -> np.ndarray:
     return Q
 
 
-def benettin(pm, x0, p, periods: int, *, k: int = 1, cycle0: int = 0, sample_every: int = 1,
+def benettin(pm, x0, p, n_periods: int, *, k: int = 1, cycle0: int = 0, sample_every: int = 1,
              Q0: np.ndarray | None = None, seed: int = 0) -> LyapunovResult:
     """Benettin's algorithm with QR renormalisation every base period.
 
@@ -111,7 +101,7 @@ def benettin(pm, x0, p, periods: int, *, k: int = 1, cycle0: int = 0, sample_eve
     x0 : array (nx,)
         State at the start (after any transient).
     p : array (n_params,)
-    periods : int
+    n_periods : int
         Number of base periods averaged over.
     k : int
         Number of tangent vectors: 1 for the LLE, ``nx`` for the spectrum.
@@ -135,11 +125,10 @@ def benettin(pm, x0, p, periods: int, *, k: int = 1, cycle0: int = 0, sample_eve
     system = pm.system
     nx = system.nx
     if not (1 <= k <= nx):
-        raise SpecError(f"k = {k!r} (tangent vectors): must be 1..{nx} for the system {system.name!r}")
-    if periods < 1:
-        raise SpecError(f"periods = {periods!r} (base periods): must be >= 1")
+        raise InputError(f"k = {k!r} (tangent vectors): must be 1..{nx} for the system {system.name!r}")
+    periods = check_int("n_periods", n_periods, 1, "base periods")
     if sample_every < 1:
-        raise SpecError(f"sample_every = {sample_every!r} (base periods): must be >= 1")
+        raise InputError(f"sample_every = {sample_every!r} (base periods): must be >= 1")
     p = np.asarray(p, dtype=float)
     T = float(system.period(p))
     pc = max(int(system.period_cycles), 1)
@@ -149,14 +138,15 @@ def benettin(pm, x0, p, periods: int, *, k: int = 1, cycle0: int = 0, sample_eve
     logs = np.zeros(k)
     history = np.empty((periods, k))
     samples, taus = [], []
-    status, message = "ok", ""
+    status = Status()
     n_done = 0
     for j in range(periods):
         x, Q1 = pm.advance_tangent(x, Q, p, cycle0=(c0 + j) % pc)
         x = np.asarray(x, dtype=float).ravel()
         Q1 = np.asarray(Q1, dtype=float).reshape(nx, k)
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(Q1))):
-            status, message = "diverged", f"non-finite state or tangent in base period {j + 1} (tau = {(cycle0 + j + 1) * T:.6g})"
+            status = Status("diverged", f"non-finite state or tangent in base period {j + 1} "
+                                        f"(tau = {(cycle0 + j + 1) * T:.6g})")
             break
         Q, R = np.linalg.qr(Q1)
         with np.errstate(divide="ignore"):
@@ -166,42 +156,18 @@ def benettin(pm, x0, p, periods: int, *, k: int = 1, cycle0: int = 0, sample_eve
         if n_done % sample_every == 0:
             samples.append(x.copy())
             taus.append((cycle0 + n_done) * T)
-    if status == "ok":
+    if status.ok:
         exps = logs / (periods * T)
     else:
         exps = np.full(k, np.nan)
     return LyapunovResult(
         exponents=exps, history=history[:n_done],
         samples=np.asarray(samples).reshape(-1, nx), tau_samples=np.asarray(taus),
-        x_final=x, cycle_final=int(cycle0) + n_done, time=periods * T, status=status, message=message)
+        x_final=x, cycle_final=int(cycle0) + n_done, time=periods * T, status=status)
 
 
-def _period_map(system, period_map, steps_per_period, method, cache_dir):
-    if period_map is not None:
-        return period_map
-    from casgear.solve import period_map as make
-
-    return make(system, steps_per_period=steps_per_period, method=method, cache_dir=cache_dir)
-
-
-def _start(system, pm, p, x0, transient, cycle0):
-    from casgear.solve import static_state
-
-    x = static_state(system, p) if x0 is None else np.asarray(x0, dtype=float).ravel()
-    if x.size != system.nx:
-        raise SpecError(f"x0: {x.size} values given, the system {system.name!r} has {system.nx} states "
-                        f"({', '.join(system.states)})")
-    if transient < 0:
-        raise SpecError(f"transient = {transient!r} (base periods): must be >= 0")
-    if transient:
-        X = pm.advance(x, p, int(transient), cycle0=int(cycle0))
-        x = np.asarray(X)[-1]
-    return x, int(cycle0) + int(transient)
-
-
-def lyapunov_spectrum(system, p: Any = None, *, k: int | None = None, periods: int = 1000,
-                      transient: int = 500, x0=None, steps_per_period: int = 256,
-                      method: str = "compiled", cache_dir=None, period_map=None, cycle0: int = 0,
+def lyapunov_spectrum(system, p: Any = None, *, x0=None, cycle0: int = 0, transient: int = 500,
+                      samples: int = 1000, integrator=None, section="mesh", k: int | None = None,
                       seed: int = 0, full_output: bool = False):
     """Lyapunov spectrum (``k`` largest exponents) per unit dimensionless time.
 
@@ -209,22 +175,25 @@ def lyapunov_spectrum(system, p: Any = None, *, k: int | None = None, periods: i
     ----------
     system : casgear.System
     p : None, mapping of name -> value, or full vector
-        Parameters (default: ``system.defaults``).
-    k : int, optional
-        Number of exponents (default: all ``nx``).
-    periods : int
-        Base periods averaged over (after the transient).
-    transient : int
-        Base periods discarded first.
+        Parameters (:meth:`casgear.System.p_vector`).
     x0 : array, optional
         Initial state; default ``static_state(system, p)``, which suits
         forced systems; give one for autonomous systems (the static state of
         Lorenz is an unstable equilibrium).
-    steps_per_period, method, cache_dir :
-        Passed to :func:`casgear.solve.period_map` (unless ``period_map``
-        is given).
     cycle0 : int
         Base cycle at which ``x0`` is given.
+    transient : int
+        Base periods discarded first (rounded up to the section's phase).
+    samples : int
+        Section periods averaged over (``samples * period_cycles`` base
+        periods for the fault section); the states at the section are kept
+        in the full output.
+    integrator : RK4, optional
+        The period map's settings (the exponents are those of the discrete
+        RK4 map, by its exact tangent).
+    section : {"mesh", "fault"}
+    k : int, optional
+        Number of exponents (default: all ``nx``).
     seed : int
         Seed of the initial tangent frame.
     full_output : bool
@@ -234,23 +203,39 @@ def lyapunov_spectrum(system, p: Any = None, *, k: int | None = None, periods: i
     -------
     ndarray (k,) or LyapunovResult
     """
-    p = param_vector(system, p)
-    pm = _period_map(system, period_map, steps_per_period, method, cache_dir)
-    x, c = _start(system, pm, p, x0, transient, cycle0)
-    res = benettin(pm, x, p, int(periods), k=system.nx if k is None else int(k), cycle0=c, seed=seed)
+    from casgear.solve.poincare import initial_state, section_transient, solver_for
+    from casgear.solve.settings import as_integrator, as_section
+
+    p = system.p_vector(p)
+    cycle0 = check_int("cycle0", cycle0, 0, "base cycles")
+    transient = check_int("transient", transient, 0, "base periods")
+    samples = check_int("samples", samples, 1, "section periods")
+    every = as_section(section, stroboscopic=True).every(system)
+    k = system.nx if k is None else check_int("k", k, 1, "exponents", hi=system.nx)
+    integ = as_integrator(integrator)
+    if getattr(integ, "kind", None) == "cvodes" or getattr(getattr(integ, "settings", None), "kind", None) == "cvodes":
+        raise InputError("integrator: Lyapunov exponents need the tangent of the RK4 map; give RK4(...)")
+    pm = solver_for(system, integ)
+    x = initial_state(system, p, x0)
+    ntr = section_transient(transient, cycle0, every)
+    if ntr:
+        x = np.asarray(pm.advance(x, p, ntr, cycle0=cycle0))[-1]
+    res = benettin(pm, x, p, samples * every, k=k, cycle0=cycle0 + ntr, sample_every=every, seed=seed)
     return res if full_output else res.exponents
 
 
-def lyapunov(system, p: Any = None, **kw) -> float:
+def lyapunov(system, p: Any = None, *, x0=None, cycle0: int = 0, transient: int = 500, samples: int = 1000,
+             integrator=None, section="mesh", seed: int = 0, full_output: bool = False):
     """Largest Lyapunov exponent per unit dimensionless time.
 
-    Same keywords as :func:`lyapunov_spectrum` (``k`` is 1).  Returns NaN if
-    the orbit diverged.
+    The keywords of :func:`lyapunov_spectrum` (with ``k = 1``).  Returns NaN
+    if the orbit diverged (or the :class:`LyapunovResult` with
+    ``full_output=True``).
 
     Examples
     --------
-    >>> lle = lyapunov(system, {"omega": 1.0}, transient=500, periods=2000)  # doctest: +SKIP
+    >>> lle = lyapunov(system, {"omega": 1.0}, transient=500, samples=2000)  # doctest: +SKIP
     """
-    kw.pop("k", None)
-    out = lyapunov_spectrum(system, p, k=1, **kw)
-    return out if kw.get("full_output") else float(out[0])
+    out = lyapunov_spectrum(system, p, x0=x0, cycle0=cycle0, transient=transient, samples=samples,
+                            integrator=integrator, section=section, k=1, seed=seed, full_output=full_output)
+    return out if full_output else float(out[0])

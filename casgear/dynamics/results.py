@@ -50,7 +50,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from casgear.spec import SpecError
+from casgear.errors import InputError
 
 __all__ = [
     "SweepResult",
@@ -287,7 +287,7 @@ def load_sweep(path: str | Path) -> SweepResult:
 
     Raises
     ------
-    SpecError
+    InputError
         When ``path`` holds no sweep.
     """
     path = Path(path)
@@ -299,7 +299,7 @@ def load_sweep(path: str | Path) -> SweepResult:
         order = [path / d for d in json.loads(order_file.read_text()).get("order", [])]
         subs = [p for p in order if p in subs] + [p for p in subs if p not in order]
     if not subs:
-        raise SpecError(f"load_sweep({str(path)!r}): no sweep there (no points.parquet or sweep.json, "
+        raise InputError(f"load_sweep({str(path)!r}): no sweep there (no points.parquet or sweep.json, "
                         f"nor subdirectories holding them)")
     parts = [_load_one(p) for p in subs]
     points = _concat([r.points for r in parts])

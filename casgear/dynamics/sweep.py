@@ -13,8 +13,9 @@ transient : int
 samples : int
     Poincaré samples kept per point, in *section* periods (``samples *
     period_cycles`` base periods for the fault section).
-steps_per_period : int
-    RK4 steps per base period.
+integrator : RK4, optional
+    The period map's settings (default ``RK4()``: 256 steps per base
+    period, compiled); see :mod:`casgear.solve.settings`.
 section : {"mesh", "fault"}
     ``mesh``: a sample every base period; ``fault``: every excitation period
     (``period_cycles`` base periods, 18 for a chipped 18-tooth sun).  Motion
@@ -77,13 +78,14 @@ import numpy as np
 import pandas as pd
 
 from casgear.dynamics.classify import Motion, classify_motion
-from casgear.dynamics.lyapunov import benettin, param_vector
+from casgear.dynamics.lyapunov import benettin
 from casgear.dynamics.results import SweepResult, _sort, read_table, run_metadata, write_table
-from casgear.spec import SpecError
+from casgear.errors import InputError, Status
+from casgear.solve.poincare import initial_state, solver_for, static_state
+from casgear.solve.settings import RK4, as_integrator, as_section, check_int
 
 __all__ = ["Attractor", "attractor", "sweep", "orbit_diagram", "hysteresis", "default_workers"]
 
-_SECTIONS = ("mesh", "fault")
 _WARM = (None, "up", "down", "both")
 
 
@@ -94,62 +96,58 @@ _WARM = (None, "up", "down", "both")
 class _Settings:
     transient: int = 500
     samples: int = 200
-    steps_per_period: int = 256
+    integrator: RK4 = RK4()
     section: str = "mesh"
     lyapunov: int = 0
-    method: str = "compiled"
-    cache_dir: str | None = None
     outputs: bool = True
     keep_samples: int | None = None
     x0: tuple[float, ...] | None = None
     classify: tuple[tuple[str, Any], ...] = ()
 
     def as_dict(self) -> dict[str, Any]:
-        d = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        d = {k: getattr(self, k) for k in self.__dataclass_fields__ if k != "integrator"}
         d["classify"] = dict(self.classify)
         d["x0"] = None if self.x0 is None else list(self.x0)
         return d
 
 
-def _validate_settings(system, *, transient, samples, steps_per_period, section, lyapunov, method,
-                       cache_dir, outputs, keep_samples, x0, classify) -> _Settings:
-    def _int(name, v, lo, unit):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
-            raise SpecError(f"{name} = {v!r} ({unit}): must be an integer >= {lo}")
-        return int(v)
-
-    transient = _int("transient", transient, 0, "base periods")
-    samples = _int("samples", samples, 1, "section periods")
-    steps_per_period = _int("steps_per_period", steps_per_period, 1, "RK4 steps per base period")
-    if section not in _SECTIONS:
-        raise SpecError(f"section = {section!r}: must be 'mesh' or 'fault'")
+def _validate_settings(system, *, transient, samples, integrator, section, lyapunov, outputs, keep_samples, x0,
+                       classify) -> tuple[_Settings, Any]:
+    """Validated settings and the built period map (a map given as
+    ``integrator`` is used as is)."""
+    transient = check_int("transient", transient, 0, "base periods")
+    samples = check_int("samples", samples, 1, "section periods")
+    sec = as_section(section, stroboscopic=True).kind
     if lyapunov is True:
         k = 1
     elif lyapunov is False or lyapunov is None:
         k = 0
     else:
-        k = _int("lyapunov", lyapunov, 0, "exponents")
+        k = check_int("lyapunov", lyapunov, 0, "exponents")
         if k > system.nx:
-            raise SpecError(f"lyapunov = {k} (exponents): the system {system.name!r} has {system.nx} states, "
-                            f"must be True/False or 1..{system.nx}")
-    if method not in ("rk4", "compiled"):
-        raise SpecError(f"method = {method!r}: must be 'rk4' or 'compiled' (sweeps use the period map)")
+            raise InputError(f"lyapunov = {k} (exponents): the system {system.name!r} has {system.nx} states, "
+                             f"must be True/False or 1..{system.nx}")
+    integ = as_integrator(integrator)
+    if getattr(integ, "kind", None) == "cvodes" or getattr(getattr(integ, "settings", None), "kind", None) == "cvodes":
+        raise InputError("integrator: sweeps and attractors iterate the RK4 period map; give RK4(...) "
+                         "(CVODES is for accuracy checks with simulate)")
+    pm = solver_for(system, integ)
     if keep_samples is not None:
-        keep_samples = _int("keep_samples", keep_samples, 0, "samples")
+        keep_samples = check_int("keep_samples", keep_samples, 0, "samples")
     if x0 is not None:
         x0 = np.asarray(x0, dtype=float).ravel()
         if x0.size != system.nx or not np.all(np.isfinite(x0)):
-            raise SpecError(f"x0: {x0.size} values, must be {system.nx} finite values "
-                            f"({', '.join(system.states)})")
+            raise InputError(f"x0: {x0.size} values, must be {system.nx} finite values "
+                             f"({', '.join(system.states)})")
         x0 = tuple(float(v) for v in x0)
     cl = dict(classify or {})
     allowed = {"rtol", "max_period", "lle_tol", "floor", "scale", "divergence_threshold"}
     bad = set(cl) - allowed
     if bad:
-        raise SpecError(f"classify: unknown keys {sorted(bad)}; allowed: {', '.join(sorted(allowed))}")
-    return _Settings(transient, samples, steps_per_period, section, k, method,
-                     None if cache_dir is None else str(cache_dir), bool(outputs), keep_samples, x0,
-                     tuple(sorted(cl.items())))
+        raise InputError(f"classify: unknown keys {sorted(bad)}; allowed: {', '.join(sorted(allowed))}")
+    st = _Settings(transient, samples, pm.settings, sec, k, bool(outputs), keep_samples, x0,
+                   tuple(sorted(cl.items())))
+    return st, pm
 
 
 @dataclass(frozen=True)
@@ -164,7 +162,9 @@ class Attractor:
         Poincaré samples (section states after the transient).
     tau_samples : ndarray (n,)
     cycles : ndarray (n,) of int
-        Base cycle of each sample, counted from the start of this run.
+        Base cycle of each sample (``tau_samples = cycles * T``), counted
+        from ``tau = 0`` of this point's run, which starts at base cycle
+        ``cycle0 mod period_cycles``.
     outputs : dict of name -> ndarray (n,)
         System outputs at the samples (e.g. the dynamic transmission errors).
     motion : Motion
@@ -173,10 +173,12 @@ class Attractor:
     x_final : ndarray (nx,)
     cycle_final : int
         Base cycle at the end (continue with ``x0=x_final, cycle0=cycle_final``).
-    status : {"ok", "diverged", "failed"}
-    message : str
+    status : casgear.errors.Status
+        ``ok``, ``diverged`` or ``failed`` with its message; ``.ok``.
     section : str
     states : tuple of str
+    x0 : ndarray or None
+        The start state of the run.
     """
 
     p: np.ndarray
@@ -188,11 +190,18 @@ class Attractor:
     exponents: np.ndarray
     x_final: np.ndarray
     cycle_final: int
-    status: str
-    message: str
+    status: Status
     section: str
     states: tuple[str, ...] = ()
     x0: np.ndarray | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.status.ok
+
+    @property
+    def message(self) -> str:
+        return self.status.message
 
     @property
     def lle(self) -> float:
@@ -209,66 +218,6 @@ class Attractor:
         return df
 
 
-_OUT_CACHE: dict[tuple[int, int], Any] = {}
-
-
-def _eval_outputs(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray) -> dict[str, np.ndarray]:
-    if system.outputs is None or len(tau) == 0:
-        return {}
-    key = (id(system.outputs), len(tau))
-    Fm = _OUT_CACHE.get(key)
-    if Fm is None:
-        if len(_OUT_CACHE) > 64:
-            _OUT_CACHE.clear()
-        Fm = _OUT_CACHE[key] = system.outputs.map(len(tau))
-    S = system.excitation_at(tau, p)
-    Y = np.asarray(Fm(tau[None, :], X.T, np.repeat(p[:, None], len(tau), 1), S)).reshape(-1, len(tau))
-    return {n: Y[i].copy() for i, n in enumerate(system.output_names)}
-
-
-_STATIC_CACHE: dict[int, tuple[Any, np.ndarray, Any]] = {}
-
-
-def _static(system, p: np.ndarray, *, tol: float = 1e-11) -> np.ndarray:
-    """``casgear.solve.static_state``, started from the model's own closed-form
-    static state when it provides one (``meta['static_state'](p, s_mean)``,
-    every mesh on its drive flank): from zeros Newton stalls inside the
-    backlash dead zone and the solver falls back to a slow relaxation.
-
-    When the closed form already meets ``static_state``'s own convergence
-    test (mean rhs over 64 times of a base period, at the mean excitation,
-    ``max |r| <= tol (1 + max |x|)``) it is returned as is -- exactly what
-    ``static_state`` would return at its first iteration -- which saves the
-    solver's per-call Jacobian build (~5 ms a point).
-    """
-    from casgear.solve import static_state
-    from casgear.solve.poincare import mean_excitation
-
-    fn = (system.meta or {}).get("static_state") if isinstance(system.meta, Mapping) else None
-    guess = None
-    if fn is not None and system.excitation is not None:
-        try:
-            key = id(system)
-            hit = _STATIC_CACHE.get(key)
-            if hit is None or hit[0] is not system:
-                if len(_STATIC_CACHE) > 16:
-                    _STATIC_CACHE.clear()
-                hit = _STATIC_CACHE[key] = (system, mean_excitation(system), system.rhs.map(64))
-            _, s_mean, F = hit
-            guess = np.asarray(fn(p, s_mean), dtype=float).ravel()
-            if guess.size != system.nx or not np.all(np.isfinite(guess)):
-                guess = None
-            else:
-                T = float(system.period(p))
-                taus = T * np.arange(64)[None, :] / 64
-                r = np.asarray(F(taus, guess, p, s_mean)).sum(axis=1) / 64
-                if np.max(np.abs(r)) <= tol * (1 + np.max(np.abs(guess))):
-                    return guess
-        except Exception:  # noqa: BLE001 - only a starting guess
-            guess = None
-    return np.asarray(static_state(system, p, x_guess=guess, tol=tol), dtype=float).ravel()
-
-
 def _compute_point(pm, system, p: np.ndarray, x0: np.ndarray | None, cycle0: int, st: _Settings) -> Attractor:
     """Transient, samples (and tangent) at one point; never raises."""
     nx = system.nx
@@ -280,7 +229,7 @@ def _compute_point(pm, system, p: np.ndarray, x0: np.ndarray | None, cycle0: int
     xs = None
     try:
         if x0 is None:
-            xs = _static(system, p) if st.x0 is None else np.asarray(st.x0, dtype=float)
+            xs = static_state(system, p) if st.x0 is None else np.asarray(st.x0, dtype=float)
         else:
             xs = np.asarray(x0, dtype=float).ravel()
         if not np.all(np.isfinite(xs)):
@@ -294,7 +243,7 @@ def _compute_point(pm, system, p: np.ndarray, x0: np.ndarray | None, cycle0: int
             bad = ~np.all(np.isfinite(X), axis=1)
             rows = np.arange(ntr + c - 1, ntr + nsp, c)
             S = X[rows]
-            cyc = rows + 1
+            cyc = cycle0 + rows + 1
             x_final = X[-1]
             status, message, exps = "ok", "", np.empty(0)
             if bad.any():
@@ -318,35 +267,28 @@ def _compute_point(pm, system, p: np.ndarray, x0: np.ndarray | None, cycle0: int
             else:
                 br = benettin(pm, xt, p, nsp, k=st.lyapunov, cycle0=cycle0 + ntr, sample_every=c)
                 S = br.samples
-                cyc = ntr + c * np.arange(1, len(S) + 1)
+                cyc = cycle0 + ntr + c * np.arange(1, len(S) + 1)
                 x_final, exps, status, message = br.x_final, br.exponents, br.status, br.message
         cycle_final = cycle0 + ntr + nsp
-        tau = (cycle0 + cyc) * T
+        tau = cyc * T
         if status == "ok":
             motion = classify_motion(S, lle=(exps[0] if len(exps) else None), section=st.section, **cl)
         else:
             motion = Motion("diverged", section=st.section, lle=float(exps[0]) if len(exps) else float("nan"))
-        outputs = _eval_outputs(system, tau, S, p) if (st.outputs and len(S)) else {}
+        outputs = system.output(tau, S, p) if (st.outputs and len(S)) else {}
         return Attractor(p, S, tau, cyc.astype(int), outputs, motion, np.asarray(exps, dtype=float),
-                         np.asarray(x_final, dtype=float), int(cycle_final), status, message, st.section,
+                         np.asarray(x_final, dtype=float), int(cycle_final), Status(str(status), message), st.section,
                          tuple(system.states), xs)
     except Exception as exc:  # a sweep records the failure and goes on
         msg = f"{type(exc).__name__}: {exc}".replace("\n", " ")[:500]
         nanx = np.full(nx, np.nan)
         return Attractor(p, empty, np.empty(0), np.empty(0, int), {}, Motion("failed", section=st.section),
-                         np.full(st.lyapunov, np.nan), nanx, int(cycle0), "failed", msg, st.section,
+                         np.full(st.lyapunov, np.nan), nanx, int(cycle0), Status("failed", msg), st.section,
                          tuple(system.states), xs)
 
 
-def _make_period_map(system, st: _Settings):
-    from casgear.solve import period_map
-
-    return period_map(system, steps_per_period=st.steps_per_period, method=st.method, cache_dir=st.cache_dir)
-
-
-def attractor(system, p: Any = None, *, transient: int = 500, samples: int = 200, steps_per_period: int = 256,
-              section: str = "mesh", x0=None, cycle0: int = 0, lyapunov: bool | int = False,
-              method: str = "compiled", cache_dir=None, period_map=None, outputs: bool = True,
+def attractor(system, p: Any = None, *, x0=None, cycle0: int = 0, transient: int = 500, samples: int = 200,
+              integrator=None, section="mesh", lyapunov: bool | int = False, outputs: bool = True,
               classify: Mapping[str, Any] | None = None) -> Attractor:
     """Poincaré samples, motion type and (optionally) Lyapunov exponents at
     one parameter point.
@@ -356,14 +298,9 @@ def attractor(system, p: Any = None, *, transient: int = 500, samples: int = 200
     system : casgear.System
     p : None, mapping name -> value, or full vector
         Parameters (default ``system.defaults``).
-    transient, samples, steps_per_period, section, x0, lyapunov :
-        The shared keywords (module docstring).
-    cycle0 : int
-        Base cycle at which ``x0`` is given (continue a previous run with
-        ``x0=a.x_final, cycle0=a.cycle_final``).
-    method, cache_dir, period_map :
-        Period map to use (built with :func:`casgear.solve.period_map` when
-        not given).
+    x0, cycle0, transient, samples, integrator, section, lyapunov :
+        The shared keywords (module docstring); continue a previous run with
+        ``x0=a.x_final, cycle0=a.cycle_final``.
     outputs : bool
         Evaluate the system outputs at the samples.
     classify : mapping
@@ -380,16 +317,13 @@ def attractor(system, p: Any = None, *, transient: int = 500, samples: int = 200
     >>> a.motion.label, a.lle                                     # doctest: +SKIP
     ('period-1 (mesh)', -0.049)
     """
-    pv = param_vector(system, p)
-    st = _validate_settings(system, transient=transient, samples=samples, steps_per_period=steps_per_period,
-                            section=section, lyapunov=lyapunov, method=method, cache_dir=cache_dir,
-                            outputs=outputs, keep_samples=None, x0=None, classify=classify)
-    pm = period_map if period_map is not None else _make_period_map(system, st)
+    pv = system.p_vector(p)
+    st, pm = _validate_settings(system, transient=transient, samples=samples, integrator=integrator,
+                                section=section, lyapunov=lyapunov, outputs=outputs, keep_samples=None, x0=None,
+                                classify=classify)
+    cycle0 = check_int("cycle0", cycle0, 0, "base cycles")
     if x0 is not None:
-        x0 = np.asarray(x0, dtype=float).ravel()
-        if x0.size != system.nx:
-            raise SpecError(f"x0: {x0.size} values, the system {system.name!r} has {system.nx} states "
-                            f"({', '.join(system.states)})")
+        x0 = initial_state(system, pv, x0)
     return _compute_point(pm, system, pv, x0, cycle0, st)
 
 
@@ -443,7 +377,7 @@ def _pm_for(ctx: _Context):
         return ctx.pm
     pm = _PM_CACHE.get(ctx.token)
     if pm is None:
-        pm = _PM_CACHE[ctx.token] = _make_period_map(ctx.system, ctx.settings)
+        pm = _PM_CACHE[ctx.token] = solver_for(ctx.system, ctx.settings.integrator)
     return pm
 
 
@@ -471,7 +405,7 @@ def _run_task(ctx: _Context, task: _Task) -> _ChunkOut:
             row[n] = float(v)
         m = a.motion
         pf, label = _fault_period(m, system.period_cycles)
-        row.update(start="warm" if warm_here else "cold", status=a.status, message=a.message,
+        row.update(start="warm" if warm_here else "cold", status=a.status.code, message=a.status.message,
                    motion=m.kind, period=m.period, section=m.section, period_fault=pf, label=label,
                    n_distinct=m.n_distinct,
                    size=m.size, residual=m.residual, divergence=m.divergence,
@@ -689,18 +623,18 @@ def _axes(system, params) -> list[tuple[str, np.ndarray]]:
     else:
         items = list(params)
     if not 1 <= len(items) <= 2:
-        raise SpecError(f"params: {len(items)} parameters given, a sweep takes 1 (a diagram) or 2 (a grid)")
+        raise InputError(f"params: {len(items)} parameters given, a sweep takes 1 (a diagram) or 2 (a grid)")
     out = []
     for name, vals in items:
         if name not in system.params:
-            raise SpecError(f"param = {name!r}: not a parameter of the system {system.name!r}; "
+            raise InputError(f"param = {name!r}: not a parameter of the system {system.name!r}; "
                             f"parameters: {', '.join(system.params)}")
         v = np.atleast_1d(np.asarray(vals, dtype=float)).ravel()
         if v.size == 0 or not np.all(np.isfinite(v)):
-            raise SpecError(f"values of {name!r}: must be a non-empty sequence of finite numbers")
+            raise InputError(f"values of {name!r}: must be a non-empty sequence of finite numbers")
         out.append((name, v))
     if len(out) == 2 and out[0][0] == out[1][0]:
-        raise SpecError(f"params: {out[0][0]!r} given twice; a grid needs two different parameters")
+        raise InputError(f"params: {out[0][0]!r} given twice; a grid needs two different parameters")
     return out
 
 
@@ -759,7 +693,8 @@ def _definition(system, axes, fix, base_p, warm, st: _Settings) -> dict[str, Any
         "fix": {k: float(v) for k, v in (fix or {}).items()},
         "base_p": [float(x) for x in base_p],
         "warm": warm,
-        **{k: v for k, v in st.as_dict().items() if k != "cache_dir"},
+        **st.as_dict(),
+        "integrator": {k: v for k, v in st.integrator.as_dict().items() if k != "cache_dir"},
     }
 
 
@@ -779,12 +714,11 @@ def _clear(out: Path) -> None:
         shutil.rmtree(out / "chunks")
 
 
-def sweep(system, params, *, fix: Mapping[str, float] | None = None, transient: int = 500, samples: int = 200,
-          steps_per_period: int = 256, section: str = "mesh", x0=None, warm: str | None = None,
-          lyapunov: bool | int = False, outputs: bool = True, keep_samples: int | None = None,
-          method: str = "compiled", cache_dir=None, workers: int | None = None, scheduler=None,
-          chunk_size: int | None = None, out: str | Path | None = None, resume: bool = False,
-          show_progress: bool = True, classify: Mapping[str, Any] | None = None,
+def sweep(system, params, *, fix: Mapping[str, float] | None = None, x0=None, transient: int = 500,
+          samples: int = 200, integrator=None, section="mesh", lyapunov: bool | int = False,
+          warm: str | None = None, outputs: bool = True, keep_samples: int | None = None,
+          workers: int | None = None, scheduler=None, chunk_size: int | None = None, out: str | Path | None = None,
+          resume: bool = False, show_progress: bool = True, classify: Mapping[str, Any] | None = None,
           meta: Mapping[str, Any] | None = None) -> SweepResult:
     """Sweep one parameter (a bifurcation diagram) or two (a grid).
 
@@ -797,8 +731,9 @@ def sweep(system, params, *, fix: Mapping[str, float] | None = None, transient: 
         selects the line.
     fix : mapping name -> value, optional
         Other parameters set for the whole sweep (default: ``system.defaults``).
-    transient, samples, steps_per_period, section, x0, lyapunov, show_progress :
-        The shared keywords (module docstring).
+    x0, transient, samples, integrator, section, lyapunov, show_progress :
+        The shared keywords (module docstring); the integrator must be an
+        RK4 (the period map is built, and compiled, once).
     warm : {None, "up", "down", "both"}
         None: cold start at every point (the paper's protocol).  Otherwise
         continue from the previous point's final state and cycle, in order
@@ -810,10 +745,6 @@ def sweep(system, params, *, fix: Mapping[str, float] | None = None, transient: 
         Keep only the last ``keep_samples`` samples per point in the samples
         table (classification still uses all).  Default: all for a 1-D
         sweep, 16 for a grid.
-    method : {"compiled", "rk4"}
-        Period map implementation; "compiled" builds C once (disk cache).
-    cache_dir : path, optional
-        Compiled-code cache (default: the solver's).
     workers : int, optional
         Local processes (default: every core); 1 runs in this process.
     scheduler : str or distributed.Client, optional
@@ -841,7 +772,7 @@ def sweep(system, params, *, fix: Mapping[str, float] | None = None, transient: 
 
     Raises
     ------
-    SpecError
+    InputError
         Bad arguments, or ``resume=True`` on a directory holding another sweep.
 
     Examples
@@ -852,22 +783,26 @@ def sweep(system, params, *, fix: Mapping[str, float] | None = None, transient: 
     """
     axes = _axes(system, params)
     if warm not in _WARM:
-        raise SpecError(f"warm = {warm!r}: must be None (cold start), 'up', 'down' or 'both'")
+        raise InputError(f"warm = {warm!r}: must be None (cold start), 'up', 'down' or 'both'")
     if keep_samples is None and len(axes) == 2:
         keep_samples = 16
-    st = _validate_settings(system, transient=transient, samples=samples, steps_per_period=steps_per_period,
-                            section=section, lyapunov=lyapunov, method=method, cache_dir=cache_dir,
-                            outputs=outputs, keep_samples=keep_samples, x0=x0, classify=classify)
-    try:
-        base_p = system.p(fix or {})
-    except KeyError as exc:
-        raise SpecError(f"fix: {exc.args[0]}") from None
+    base_p = system.p_vector(dict(fix or {}))
+    for name, vals in axes:  # every swept value inside the parameter's bounds
+        for v in (vals.min(), vals.max()):
+            q = base_p.copy()
+            q[system.param_index(name)] = v
+            system.check_params(q)
+    t_build = time.perf_counter()
+    st, pm = _validate_settings(system, transient=transient, samples=samples, integrator=integrator,
+                                section=section, lyapunov=lyapunov, outputs=outputs, keep_samples=keep_samples,
+                                x0=x0, classify=classify)
+    t_build = time.perf_counter() - t_build
     swept = {n for n, _ in axes}
     clash = swept & set(fix or {})
     if clash:
-        raise SpecError(f"fix: {sorted(clash)} are swept; fix only the other parameters")
+        raise InputError(f"fix: {sorted(clash)} are swept; fix only the other parameters")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1):
-        raise SpecError(f"workers = {workers!r}: must be an integer >= 1")
+        raise InputError(f"workers = {workers!r}: must be an integer >= 1")
     defn = _definition(system, axes, fix, base_p, warm, st)
     dhash = _def_hash(defn)
 
@@ -878,11 +813,11 @@ def sweep(system, params, *, fix: Mapping[str, float] | None = None, transient: 
         old = json.loads((outp / "sweep.json").read_text()) if (outp / "sweep.json").exists() else None
         if resume and old is not None:
             if old.get("sweep", {}).get("definition_hash") != dhash:
-                raise SpecError(f"resume: {outp} holds a different sweep (model, parameters, values or settings "
+                raise InputError(f"resume: {outp} holds a different sweep (model, parameters, values or settings "
                                 f"differ); use another --out or run without --resume to replace it")
             stored = int(old["sweep"]["chunk_size"])
             if chunk_size is not None and int(chunk_size) != stored:
-                raise SpecError(f"chunk_size = {chunk_size} (points): {outp} was started with chunk_size = {stored}; "
+                raise InputError(f"chunk_size = {chunk_size} (points): {outp} was started with chunk_size = {stored}; "
                                 f"resume with the same value (or leave it out)")
             chunk_size = stored
             if (outp / "points.parquet").exists() and not (outp / "chunks").is_dir():
@@ -895,7 +830,7 @@ def sweep(system, params, *, fix: Mapping[str, float] | None = None, transient: 
     if chunk_size is None:
         chunk_size = _default_chunk(n_total_guess, warm)
     if isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1:
-        raise SpecError(f"chunk_size = {chunk_size!r} (points): must be an integer >= 1")
+        raise InputError(f"chunk_size = {chunk_size!r} (points): must be an integer >= 1")
     chunks, chains, n_points = _plan(axes, warm, int(chunk_size))
 
     if scheduler is not None:
@@ -907,10 +842,7 @@ def sweep(system, params, *, fix: Mapping[str, float] | None = None, transient: 
         n_workers = max(n_workers, 1)
         backend = "serial" if n_workers == 1 else "processes"
 
-    # Build (and compile) the period map once, here: workers hit the cache.
-    t_build = time.perf_counter()
-    pm = _make_period_map(system, st)
-    t_build = time.perf_counter() - t_build
+    # The period map was built (and compiled) once, above: workers load its library.
     ctx = _Context(uuid.uuid4().hex, system, st, base_p, tuple(system.param_index(n) for n, _ in axes),
                    tuple(n for n, _ in axes), pm)
 
@@ -924,11 +856,9 @@ def sweep(system, params, *, fix: Mapping[str, float] | None = None, transient: 
         "n_points": n_points,
         "chunk_size": int(chunk_size),
         "definition_hash": dhash,
-        **{k: v for k, v in st.as_dict().items() if k not in ("method", "steps_per_period")},
+        **st.as_dict(),
     }
-    solver_meta = {"method": st.method, "method_used": getattr(pm, "method", st.method),
-                   "steps_per_period": st.steps_per_period, "integrator": "RK4 (fixed step)",
-                   "build_s": t_build}
+    solver_meta = {**st.integrator.as_dict(), "method": st.integrator.method, "build_s": t_build}
     meta_all = run_metadata(system, sweep=sweep_meta, solver=solver_meta, **dict(meta or {}))
     if outp is not None:
         (outp / "sweep.json").write_text(json.dumps(meta_all, indent=1))

@@ -32,7 +32,7 @@ from typing import Any, Mapping
 
 import casadi as ca
 
-from casgear.spec import SpecError
+from casgear.errors import InputError
 
 __all__ = [
     "Body",
@@ -62,11 +62,11 @@ def _check_number(what: str, value: Any, *, unit: str, positive: bool = False, n
     if not _is_number(value):
         return
     if not math.isfinite(value):
-        raise SpecError(f"{what} = {value!r} ({unit}): must be finite")
+        raise InputError(f"{what} = {value!r} ({unit}): must be finite")
     if positive and not value > 0:
-        raise SpecError(f"{what} = {value!r} ({unit}): must be > 0")
+        raise InputError(f"{what} = {value!r} ({unit}): must be > 0")
     if nonneg and value < 0:
-        raise SpecError(f"{what} = {value!r} ({unit}): must be >= 0")
+        raise InputError(f"{what} = {value!r} ({unit}): must be >= 0")
 
 
 @dataclass(frozen=True)
@@ -100,7 +100,7 @@ class Body:
     def __post_init__(self):
         for what, v in (("inertia", self.inertia), ("radius", self.radius), ("carried_mass", self.carried_mass)):
             if not _is_number(v):
-                raise SpecError(f"body {self.name!r}: {what} = {v!r}: must be a number (masses are constant)")
+                raise InputError(f"body {self.name!r}: {what} = {v!r}: must be a number (masses are constant)")
         _check_number(f"body {self.name!r}: inertia", self.inertia, unit="kg m^2", positive=True)
         _check_number(f"body {self.name!r}: radius", self.radius, unit="m", positive=True)
         _check_number(f"body {self.name!r}: carried_mass", self.carried_mass, unit="kg", nonneg=True)
@@ -156,19 +156,19 @@ class Coupling:
 
     def __post_init__(self):
         if not self.terms:
-            raise SpecError(f"coupling {self.name!r}: terms is empty; give at least one body coefficient")
+            raise InputError(f"coupling {self.name!r}: terms is empty; give at least one body coefficient")
         for b, a in self.terms.items():
             if not _is_number(a) or not math.isfinite(a):
-                raise SpecError(f"coupling {self.name!r}: coefficient of body {b!r} = {a!r}: must be a finite number")
+                raise InputError(f"coupling {self.name!r}: coefficient of body {b!r} = {a!r}: must be a finite number")
         if self.law not in BACKLASH_LAWS:
-            raise SpecError(f"coupling {self.name!r}: law = {self.law!r}: must be one of "
+            raise InputError(f"coupling {self.name!r}: law = {self.law!r}: must be one of "
                             + ", ".join(repr(x) for x in BACKLASH_LAWS))
         _check_number(f"coupling {self.name!r}: stiffness", self.stiffness, unit="N/m", positive=True)
         _check_number(f"coupling {self.name!r}: backlash", self.backlash, unit="m", nonneg=True)
         _check_number(f"coupling {self.name!r}: damping", self.damping, unit="N s/m", nonneg=True)
         if self.law == "smooth":
             if not _is_number(self.smooth_width) or not self.smooth_width > 0:
-                raise SpecError(f"coupling {self.name!r}: smooth_width = {self.smooth_width!r} (m): "
+                raise InputError(f"coupling {self.name!r}: smooth_width = {self.smooth_width!r} (m): "
                                 "must be a number > 0 for law 'smooth'")
 
     def force_law(self, d):
@@ -209,7 +209,7 @@ class Load:
 
     def __post_init__(self):
         if _is_number(self.torque) and not math.isfinite(self.torque):
-            raise SpecError(f"load {self.name!r}: torque = {self.torque!r} (N m): must be finite")
+            raise InputError(f"load {self.name!r}: torque = {self.torque!r} (N m): must be finite")
 
 
 def dead_zone(d, b, law: str = "exact", width: float = 0.0):
@@ -249,7 +249,7 @@ def dead_zone(d, b, law: str = "exact", width: float = 0.0):
     if law == "smooth":
         e2 = width * width
         return d + 0.5 * (ca.sqrt((d - b) ** 2 + e2) - ca.sqrt((d + b) ** 2 + e2))
-    raise SpecError(f"backlash law {law!r}: must be one of " + ", ".join(repr(x) for x in BACKLASH_LAWS))
+    raise InputError(f"backlash law {law!r}: must be one of " + ", ".join(repr(x) for x in BACKLASH_LAWS))
 
 
 def _G(x, eps):
@@ -270,7 +270,7 @@ def dead_zone_potential(d, b, law: str = "exact", width: float = 0.0):
         return 0.5 * f * f
     if law == "smooth":
         return 0.5 * d * d + 0.5 * (_G(d - b, width) - _G(d + b, width) + 2 * _G(b, width))
-    raise SpecError(f"backlash law {law!r}: must be one of " + ", ".join(repr(x) for x in BACKLASH_LAWS))
+    raise InputError(f"backlash law {law!r}: must be one of " + ", ".join(repr(x) for x in BACKLASH_LAWS))
 
 
 def contact_state(d, b, law: str = "exact"):

@@ -53,7 +53,7 @@ import casadi as ca
 import numpy as np
 
 from casgear.model.components import Body, Coupling, Ground, Load
-from casgear.spec import SpecError
+from casgear.errors import InputError
 
 __all__ = ["Assembly", "Equations", "derive", "null_space"]
 
@@ -89,26 +89,26 @@ class Assembly:
         self.loads = tuple(loads)
         self.grounds = tuple(grounds)
         if not self.bodies:
-            raise SpecError("assembly: no bodies; give at least one Body")
+            raise InputError("assembly: no bodies; give at least one Body")
         names = [b.name for b in self.bodies] + [g.name for g in self.grounds]
         dup = sorted({n for n in names if names.count(n) > 1})
         if dup:
-            raise SpecError(f"assembly: body names {dup} used twice; names must be unique")
+            raise InputError(f"assembly: body names {dup} used twice; names must be unique")
         cnames = [c.name for c in self.couplings]
         dup = sorted({n for n in cnames if cnames.count(n) > 1})
         if dup:
-            raise SpecError(f"assembly: coupling names {dup} used twice; names must be unique")
+            raise InputError(f"assembly: coupling names {dup} used twice; names must be unique")
         free = {b.name for b in self.bodies}
         ground = {g.name for g in self.grounds}
         for c in self.couplings:
             for b in c.terms:
                 if b not in free and b not in ground:
-                    raise SpecError(f"coupling {c.name!r}: unknown body {b!r}; bodies are: " + ", ".join(names))
+                    raise InputError(f"coupling {c.name!r}: unknown body {b!r}; bodies are: " + ", ".join(names))
             if all(b in ground or c.terms[b] == 0 for b in c.terms):
-                raise SpecError(f"coupling {c.name!r}: connects no moving body")
+                raise InputError(f"coupling {c.name!r}: connects no moving body")
         for ld in self.loads:
             if ld.body not in free:
-                raise SpecError(f"load {ld.name!r}: body {ld.body!r} is not a moving body; moving bodies are: "
+                raise InputError(f"load {ld.name!r}: body {ld.body!r} is not a moving body; moving bodies are: "
                                 + ", ".join(sorted(free)))
 
     @property
@@ -247,7 +247,7 @@ class Equations:
         for expr in (K, Cd):
             e = ca.substitute([expr], syms, vals)[0]
             if not e.is_constant():
-                raise SpecError("linearize: the forcing depends on symbols that were not substituted: "
+                raise InputError("linearize: the forcing depends on symbols that were not substituted: "
                                 + ", ".join(str(v) for v in ca.symvar(e)))
             out.append(np.array(ca.evalf(e)))
         return out[0], out[1]
@@ -306,25 +306,25 @@ def derive(assembly: Assembly, *, relative: tuple[Sequence[str], np.ndarray] | N
 
     Raises
     ------
-    SpecError
+    InputError
         Inconsistent coordinates, rigid modes that deflect a coupling,
         masses that are not constant.
     """
     if forces not in ("constitutive", "potential"):
-        raise SpecError(f"derive: forces = {forces!r}: must be 'constitutive' or 'potential'")
+        raise InputError(f"derive: forces = {forces!r}: must be 'constitutive' or 'potential'")
     A = assembly.deflection_matrix()
     n = A.shape[1]
     R = assembly.rigid_modes() if rigid is None else np.atleast_2d(np.asarray(rigid, dtype=float))
     if R.shape[0] != n and R.size:
-        raise SpecError(f"derive: rigid has shape {R.shape}, expected ({n}, r)")
+        raise InputError(f"derive: rigid has shape {R.shape}, expected ({n}, r)")
     R = R.reshape(n, -1)
     r = R.shape[1]
     scale = max(1.0, np.abs(A).max(initial=0.0))
     if r and np.abs(A @ R).max() > 1e-9 * scale * max(1.0, np.abs(R).max()):
-        raise SpecError("derive: a given rigid mode deflects a coupling (A R != 0); rigid modes must be "
+        raise InputError("derive: a given rigid mode deflects a coupling (A R != 0); rigid modes must be "
                         "motions that strain nothing")
     if r and np.linalg.matrix_rank(R, tol=rtol * max(1.0, np.abs(R).max())) < r:
-        raise SpecError("derive: the given rigid modes are linearly dependent")
+        raise InputError("derive: the given rigid modes are linearly dependent")
     nq = n - r
     if relative is None:
         if r == 0:
@@ -342,16 +342,16 @@ def derive(assembly: Assembly, *, relative: tuple[Sequence[str], np.ndarray] | N
     else:
         names, C = tuple(relative[0]), np.atleast_2d(np.asarray(relative[1], dtype=float))
     if C.shape != (nq, n):
-        raise SpecError(f"derive: relative coordinates have shape {C.shape}, need ({nq}, {n}) "
+        raise InputError(f"derive: relative coordinates have shape {C.shape}, need ({nq}, {n}) "
                         f"({n} bodies, {r} rigid modes)")
     if len(names) != nq:
-        raise SpecError(f"derive: {len(names)} names for {nq} relative coordinates")
+        raise InputError(f"derive: {len(names)} names for {nq} relative coordinates")
     if r and np.abs(C @ R).max() > 1e-9 * max(1.0, np.abs(C).max()) * max(1.0, np.abs(R).max()):
-        raise SpecError("derive: the relative coordinates change along a rigid mode (C R != 0)")
+        raise InputError("derive: the relative coordinates change along a rigid mode (C R != 0)")
     L = np.linalg.pinv(R) if r else np.zeros((0, n))
     Tmat = np.vstack([C, L])
     if np.linalg.matrix_rank(Tmat, tol=rtol) < n:
-        raise SpecError("derive: relative and rigid coordinates do not span the body coordinates")
+        raise InputError("derive: relative and rigid coordinates do not span the body coordinates")
     P = np.linalg.inv(Tmat)
     P[np.abs(P) < 1e-14 * np.abs(P).max()] = 0.0  # exact zeros keep the expressions sparse
     S, R = P[:, :nq], P[:, nq:]
@@ -398,7 +398,7 @@ def derive(assembly: Assembly, *, relative: tuple[Sequence[str], np.ndarray] | N
     # --- Lagrange by AD ---------------------------------------------------
     M_sx = ca.hessian(T, Qd)[0]
     if ca.depends_on(M_sx, ca.vertcat(Q, Qd)) or not M_sx.is_constant():
-        raise SpecError("derive: the mass matrix is not constant; give numeric inertias and radii")
+        raise InputError("derive: the mass matrix is not constant; give numeric inertias and radii")
     M = np.array(ca.evalf(M_sx))
     dTdQd = ca.gradient(T, Qd)
     gyro = ca.mtimes(ca.jacobian(dTdQd, Q), Qd) - ca.gradient(T, Q)
@@ -416,7 +416,7 @@ def derive(assembly: Assembly, *, relative: tuple[Sequence[str], np.ndarray] | N
         Fq, Fw = forcing_full[:nq], forcing_full[nq:]
         # by construction d and d' contain no w, w': this check guards the derivation
         if ca.depends_on(forcing_full, ca.vertcat(w, wd)):
-            raise SpecError("derive: the rigid coordinates are not cyclic (forcing depends on w or w')")
+            raise InputError("derive: the rigid coordinates are not cyclic (forcing depends on w or w')")
         Mqq, Mqw, Mww = M[:nq, :nq], M[:nq, nq:], M[nq:, nq:]
         G = Mqw @ np.linalg.inv(Mww)
         M_red = Mqq - G @ Mqw.T
@@ -436,7 +436,7 @@ def derive(assembly: Assembly, *, relative: tuple[Sequence[str], np.ndarray] | N
     M_red = 0.5 * (M_red + M_red.T)
     ev = np.linalg.eigvalsh(M_red)
     if ev.min() <= 1e-12 * ev.max():
-        raise SpecError("derive: the reduced mass matrix is singular; every moving body needs a mass > 0")
+        raise InputError("derive: the reduced mass matrix is singular; every moving body needs a mass > 0")
     Minv = np.linalg.inv(M_red)
     Minv = 0.5 * (Minv + Minv.T)
     # Factored accelerations for cheap code: q'' = B_F F + B_L m with numeric

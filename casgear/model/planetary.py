@@ -51,7 +51,8 @@ import numpy as np
 from casgear.model.components import Body, Coupling, Ground, Load, contact_state
 from casgear.model.lagrange import Assembly, Equations, derive
 from casgear.model.system import Excitation, System
-from casgear.spec import ModelSpec, SpecError
+from casgear.errors import InputError, SpecError
+from casgear.spec import ModelSpec
 
 __all__ = [
     "PARAMS",
@@ -122,10 +123,10 @@ class AnalyticTVMS:
                  k_ref: float | None = None, period_cycles: int = 1):
         for what, v in (("mean_sun_planet", mean_sun_planet), ("mean_ring_planet", mean_ring_planet)):
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise SpecError(f"AnalyticTVMS {what} = {v!r} (N/m): must be a number > 0")
+                raise InputError(f"AnalyticTVMS {what} = {v!r} (N/m): must be a number > 0")
         for what, v in (("amp_sun_planet", amp_sun_planet), ("amp_ring_planet", amp_ring_planet)):
             if not 0 <= v < 1:
-                raise SpecError(f"AnalyticTVMS {what} = {v!r} (-): must be >= 0 and < 1 (stiffness stays > 0)")
+                raise InputError(f"AnalyticTVMS {what} = {v!r} (-): must be >= 0 and < 1 (stiffness stays > 0)")
         self.n_planets = int(n_planets)
         self.mean_sun_planet = float(mean_sun_planet)
         self.mean_ring_planet = float(mean_ring_planet)
@@ -151,26 +152,26 @@ def default_tvms(spec: ModelSpec):
     try:
         from casgear.gears.stiffness import planetary_tvms
     except ImportError as exc:  # pragma: no cover - only while the stiffness layer is missing
-        raise SpecError(f"mesh stiffness: casgear.gears.stiffness is not available ({exc}); "
+        raise InputError(f"mesh stiffness: casgear.gears.stiffness is not available ({exc}); "
                         "pass tvms=AnalyticTVMS(...)") from None
     return planetary_tvms(spec)
 
 
 def _check_tvms(tvms, n: int) -> None:
     if int(tvms.n_planets) != n:
-        raise SpecError(f"tvms.n_planets = {tvms.n_planets}: the model has planets.count = {n}")
+        raise InputError(f"tvms.n_planets = {tvms.n_planets}: the model has planets.count = {n}")
     for what in ("k_ref", "mean_sun_planet", "mean_ring_planet"):
         v = float(getattr(tvms, what))
         if not (math.isfinite(v) and v > 0):
-            raise SpecError(f"mesh stiffness {what} = {v!r} (N/m): must be > 0")
+            raise InputError(f"mesh stiffness {what} = {v!r} (N/m): must be > 0")
     if int(tvms.period_cycles) < 1:
-        raise SpecError(f"mesh stiffness period_cycles = {tvms.period_cycles!r}: must be an integer >= 1")
+        raise InputError(f"mesh stiffness period_cycles = {tvms.period_cycles!r}: must be an integer >= 1")
     phi = np.linspace(0, int(tvms.period_cycles), 64 * int(tvms.period_cycles), endpoint=False)
     for i in range(n):
         for kind, fn in (("sun_planet", tvms.k_sun_planet), ("ring_planet", tvms.k_ring_planet)):
             k = np.asarray(fn(i, phi), dtype=float)
             if not np.all(np.isfinite(k)) or k.min() < 0 or k.max() <= 0:
-                raise SpecError(f"mesh stiffness {kind} of planet {i + 1}: values in [{k.min():g}, {k.max():g}] N/m; "
+                raise InputError(f"mesh stiffness {kind} of planet {i + 1}: values in [{k.min():g}, {k.max():g}] N/m; "
                                 "must be finite, >= 0 and not all zero")
 
 
@@ -326,7 +327,7 @@ def planetary_geometry(spec: ModelSpec) -> PlanetaryGeometry:
 
     Raises
     ------
-    SpecError
+    InputError
         Non-positive inertia or an impossible ring-planet centre distance.
     """
     g = spec.values["gears"]
@@ -340,17 +341,17 @@ def planetary_geometry(spec: ModelSpec) -> PlanetaryGeometry:
     rc = (rbs + rbp) / math.cos(a_sp)
     crp = (rbr - rbp) / rc
     if not 0 < crp < 1:
-        raise SpecError(f"gears.shift_ring = {g['shift_ring']} (-): the ring-planet mesh cannot work at the "
+        raise InputError(f"gears.shift_ring = {g['shift_ring']} (-): the ring-planet mesh cannot work at the "
                         f"carrier radius {rc * 1e3:.4g} mm (cos alpha_rp = {crp:.4g}, must be in (0, 1))")
     a_rp = math.acos(crp)
     for key in ("sun_inertia_kg_m2", "planet_inertia_kg_m2", "carrier_inertia_kg_m2"):
         if not b[key] > 0:
-            raise SpecError(f"bodies.{key} = {b[key]!r} (kg m^2): must be > 0")
+            raise InputError(f"bodies.{key} = {b[key]!r} (kg m^2): must be > 0")
     if b["planet_mass_kg"] < 0:
-        raise SpecError(f"bodies.planet_mass_kg = {b['planet_mass_kg']!r} (kg): must be >= 0")
+        raise InputError(f"bodies.planet_mass_kg = {b['planet_mass_kg']!r} (kg): must be >= 0")
     Tc = float(spec.values["load"]["input_torque_N_m"])
     if Tc < 0 or not math.isfinite(Tc):
-        raise SpecError(f"load.input_torque_N_m = {Tc!r} (N m): must be >= 0")
+        raise InputError(f"load.input_torque_N_m = {Tc!r} (N m): must be >= 0")
     return PlanetaryGeometry(
         n_planets=n, z_s=zs, z_p=zp, z_r=zr, r_bs=rbs, r_bp=rbp, r_br=rbr, r_c=rc,
         alpha_sp=a_sp, alpha_rp=a_rp,
@@ -445,7 +446,7 @@ class PlanetaryModel:
         eq = self.equations
         subs = [(self.symbols["p"], p), (self.symbols["s"], self.mean_excitation())]
         if self.backlash != "none":
-            raise SpecError("linear_matrices: build the model with backlash='none'")
+            raise InputError("linear_matrices: build the model with backlash='none'")
         K, D = eq.linearize(subs)
         F0 = ca.substitute([eq.forcing], [eq.q, eq.qd, self.symbols["p"], self.symbols["s"]],
                            [ca.DM.zeros(eq.n_dof), ca.DM.zeros(eq.n_dof), ca.DM(p), ca.DM(self.mean_excitation())])[0]
@@ -456,9 +457,9 @@ def planetary_model(spec: ModelSpec, backlash: str = "exact", *, smooth_width: f
                     tvms=None, forces: str = "constitutive", name: str | None = None) -> PlanetaryModel:
     """Derive the dimensionless planetary model; see :func:`build_planetary`."""
     if backlash not in ("exact", "smooth", "none"):
-        raise SpecError(f"backlash = {backlash!r}: must be 'exact', 'smooth' or 'none'")
+        raise InputError(f"backlash = {backlash!r}: must be 'exact', 'smooth' or 'none'")
     if backlash == "smooth" and not (isinstance(smooth_width, (int, float)) and smooth_width > 0):
-        raise SpecError(f"smooth_width = {smooth_width!r} (-, in units of b_c): must be > 0")
+        raise InputError(f"smooth_width = {smooth_width!r} (-, in units of b_c): must be > 0")
     geo = planetary_geometry(spec)
     n = geo.n_planets
     tvms = default_tvms(spec) if tvms is None else tvms
@@ -589,8 +590,6 @@ def planetary_model(spec: ModelSpec, backlash: str = "exact", *, smooth_width: f
         "deflection_matrix": np.array([[float(ca.evalf(ca.jacobian(di, eq.q)[0, k])) for k in range(n + 1)]
                                        for di in d]),
         "transform_S": eq.S.copy(), "rigid_mode": eq.R.copy(), "relative_C": eq.C.copy(),
-        "energy": energy,
-        "static_state": static,
         "param_units": {k: v[0] for k, v in PARAMS.items()},
         "param_doc": {k: v[1] for k, v in PARAMS.items()},
         "period_cycles": int(tvms.period_cycles),
@@ -598,7 +597,7 @@ def planetary_model(spec: ModelSpec, backlash: str = "exact", *, smooth_width: f
     }
     system = System(name=sysname, states=states, params=pnames, defaults=np.array([defaults[k] for k in pnames]),
                     rhs=rhs, period=period, excitation=excitation, outputs=outputs, output_names=tuple(onames),
-                    output_units=units, meta=meta, param_bounds=PARAM_BOUNDS)
+                    output_units=units, meta=meta, param_bounds=PARAM_BOUNDS, static_guess=static, energy=energy)
     system.check_params(system.defaults)
     return PlanetaryModel(system=system, equations=eq, geometry=geo, scales=scales, tvms=tvms, spec=spec,
                           backlash=backlash, smooth_width=float(smooth_width), ste_weights=(w_sp, w_rp),
@@ -640,8 +639,8 @@ def build_planetary(spec: ModelSpec, backlash: str = "exact", *, smooth_width: f
         unit ``tau``); parameters :data:`PARAMS`; excitation
         :class:`PlanetaryExcitation`; outputs ``dte_<mesh>`` (-),
         ``dte_<mesh>_m`` (m), ``force_<mesh>_N`` (N), ``contact_<mesh>``;
-        ``meta['static_state'](p, s)`` the static state with every mesh on its
-        drive flank, ``meta['energy'](tau, x, p, s)`` the energy terms.
+        ``system.static_guess(p, s)`` the static state with every mesh on its
+        drive flank, ``system.energy(tau, x, p, s)`` the energy terms.
 
     Notes
     -----

@@ -20,7 +20,7 @@ import numpy as np
 from casgear.model.components import Body, Coupling, Load, contact_state
 from casgear.model.lagrange import Assembly, derive
 from casgear.model.system import Excitation, System
-from casgear.spec import SpecError
+from casgear.errors import InputError
 
 __all__ = ["CosineStiffness", "SpurExcitation", "build_spur_pair", "SPUR_PARAMS"]
 
@@ -33,7 +33,7 @@ class CosineStiffness:
 
     def __init__(self, mean: float = 1.0, amplitude: float = 0.2, harmonic: int = 1):
         if not mean > 0 or not 0 <= abs(amplitude) < mean:
-            raise SpecError(f"CosineStiffness mean = {mean!r}, amplitude = {amplitude!r} (-): need mean > 0 and "
+            raise InputError(f"CosineStiffness mean = {mean!r}, amplitude = {amplitude!r} (-): need mean > 0 and "
                             "|amplitude| < mean so the stiffness stays > 0")
         self.mean, self.amplitude, self.harmonic = float(mean), float(amplitude), int(harmonic)
 
@@ -84,22 +84,22 @@ def build_spur_pair(*, stiffness: float | Callable = None, period_cycles: int = 
 
     Raises
     ------
-    SpecError
+    InputError
         Negative damping, backlash or frequency, stiffness that is not > 0.
     """
     if backlash not in ("exact", "smooth", "none"):
-        raise SpecError(f"backlash = {backlash!r}: must be 'exact', 'smooth' or 'none'")
+        raise InputError(f"backlash = {backlash!r}: must be 'exact', 'smooth' or 'none'")
     for what, v, cond, allowed in (("omega", omega, omega > 0, "> 0"), ("zeta", zeta, zeta >= 0, ">= 0"),
                                    ("b", b, b >= 0, ">= 0"), ("smooth_width", smooth_width, smooth_width > 0, "> 0")):
         if not (math.isfinite(v) and cond):
-            raise SpecError(f"build_spur_pair {what} = {v!r} (-): must be {allowed}")
+            raise InputError(f"build_spur_pair {what} = {v!r} (-): must be {allowed}")
     if not (isinstance(period_cycles, int) and period_cycles >= 1):
-        raise SpecError(f"build_spur_pair period_cycles = {period_cycles!r}: must be an integer >= 1")
+        raise InputError(f"build_spur_pair period_cycles = {period_cycles!r}: must be an integer >= 1")
     stiffness = CosineStiffness() if stiffness is None else stiffness
     exc_fn = SpurExcitation(stiffness)
     kk = exc_fn(np.linspace(0, period_cycles, 256 * period_cycles, endpoint=False))[0]
     if not np.all(np.isfinite(kk)) or kk.min() <= 0:
-        raise SpecError(f"build_spur_pair stiffness: values in [{kk.min():g}, {kk.max():g}] (-); must be > 0")
+        raise InputError(f"build_spur_pair stiffness: values in [{kk.min():g}, {kk.max():g}] (-); must be > 0")
 
     p = ca.SX.sym("p", len(SPUR_PARAMS))
     P = {k: p[i] for i, k in enumerate(SPUR_PARAMS)}
@@ -130,6 +130,7 @@ def build_spur_pair(*, stiffness: float | Callable = None, period_cycles: int = 
         output_units={"dte": "-", "force": "-", "contact": "+1 drive flank, 0 separated, -1 back flank"},
         meta={"kind": "spur_pair", "backlash_law": backlash,
               "smooth_width": float(smooth_width) if backlash == "smooth" else None,
-              "energy": energy, "equation": "x'' + 2 zeta x' + k(tau) f(x) = F_m + F_e Omega^2 cos(Omega tau)"},
+              "equation": "x'' + 2 zeta x' + k(tau) f(x) = F_m + F_e Omega^2 cos(Omega tau)"},
         param_bounds={"omega": (1e-9, np.inf), "zeta": (0.0, np.inf), "backlash": (0.0, np.inf)},
+        energy=energy,
     )

@@ -196,9 +196,22 @@ class System:
     output_names: tuple[str, ...] = ()
     output_units: Mapping[str, str] = field(default_factory=dict)
     meta: Mapping[str, Any] = field(default_factory=dict)
-    #: Allowed ranges ``name -> (lo, hi)`` (inclusive) checked by :meth:`p`
-    #: and :meth:`check_params`; parameters not listed are unchecked.
+    #: Allowed ranges ``name -> (lo, hi)`` (inclusive) checked by
+    #: :meth:`p_vector` (and so by every verb); parameters not listed are
+    #: only required to be finite.
     param_bounds: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    #: Optional closed-form static state ``(p, s_mean) -> x`` (a CasADi
+    #: Function or callable): a starting guess that
+    #: :func:`casgear.solve.static_state` returns as is when it already meets
+    #: its convergence test (the planetary model: every mesh on its drive
+    #: flank).
+    static_guess: Callable[..., Any] | None = None
+    #: Optional energy terms ``(tau, x, p, s) -> (T, V, P_loads, P_error,
+    #: P_dissipated)`` for energy-balance checks.
+    energy: ca.Function | None = None
+    #: Per-object caches keyed by content (mapped functions, mean excitation);
+    #: never compared, hashed, printed or pickled.
+    _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False, hash=False)
 
     def __post_init__(self):
         nx, npar, ns = len(self.states), len(self.params), self.n_exc
@@ -212,6 +225,27 @@ class System:
             raise ValueError(f"System {self.name!r}: {len(self.defaults)} defaults for {npar} params")
         object.__setattr__(self, "defaults", np.asarray(self.defaults, dtype=float).copy())
         self.defaults.setflags(write=False)
+
+    # --- pickling: drop the caches (workers rebuild what they need) ---------
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state["_cache"] = {}
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self.__dict__["_cache"] = {}
+
+    def cached(self, key: Any, make: Callable[[], Any]) -> Any:
+        """``make()`` once per ``key`` for this object (e.g. a mapped CasADi
+        function); the cache lives on the System, so it can never serve
+        another System's value."""
+        c = self._cache
+        if key not in c:
+            if len(c) > 256:
+                c.clear()
+            c[key] = make()
+        return c[key]
 
     # --- sizes and names ---------------------------------------------------
     @property
@@ -244,34 +278,107 @@ class System:
             raise KeyError(f"System {self.name!r} has no state {name!r}; states: {', '.join(self.states)}") from None
 
     def p(self, values: Mapping[str, float] | None = None, **kw: float) -> np.ndarray:
-        """Parameter vector from the defaults with named overrides.
+        """Parameter vector from the defaults with named overrides
+        (``system.p(omega=0.5)``); :meth:`p_vector` of the merged mapping."""
+        return self.p_vector({**(values or {}), **kw})
+
+    def p_vector(self, p: Any = None) -> np.ndarray:
+        """The validated parameter vector, from what every verb's ``p`` accepts.
+
+        Parameters
+        ----------
+        p : None, mapping name -> value, or sequence of ``n_params`` values
+            None: the defaults.  A mapping: the defaults with these named
+            overrides.  A sequence or array: the full vector, in the order of
+            :attr:`params`.
+
+        Returns
+        -------
+        ndarray (n_params,)
+            A fresh copy.
 
         Raises
         ------
-        casgear.spec.SpecError
-            A value outside :attr:`param_bounds`.
+        casgear.errors.InputError
+            An unknown name (with the closest match), a value that is not a
+            finite number, a vector of the wrong length, or a value outside
+            :attr:`param_bounds` (naming the parameter, the value, its unit
+            and the allowed range).
         """
-        out = self.defaults.copy()
-        for k, v in {**(values or {}), **kw}.items():
-            out[self.param_index(k)] = float(v)
+        from casgear.errors import InputError
+
+        if p is None:
+            out = self.defaults.copy()
+        elif isinstance(p, Mapping):
+            out = self.defaults.copy()
+            for k, v in p.items():
+                out[self._index_or_error(k)] = self._number(k, v)
+        else:
+            if isinstance(p, (str, bytes)):
+                raise InputError(f"p = {p!r}: must be None, a mapping name -> value or {self.n_params} numbers")
+            try:
+                out = np.array(p, dtype=float).ravel()
+            except (TypeError, ValueError):
+                raise InputError(f"p = {p!r}: must be None, a mapping name -> value or {self.n_params} numbers "
+                                 f"({', '.join(self.params)})") from None
+            if out.size != self.n_params:
+                raise InputError(f"p: {out.size} values given, system {self.name!r} has {self.n_params} parameters "
+                                 f"({', '.join(self.params)})")
         self.check_params(out)
         return out
 
+    def _index_or_error(self, name: Any) -> int:
+        from casgear.errors import InputError
+
+        if isinstance(name, str) and name in self.params:
+            return self.params.index(name)
+        import difflib
+
+        close = difflib.get_close_matches(str(name), self.params, n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise InputError(f"parameter {name!r}: system {self.name!r} has no such parameter{hint}; "
+                         f"parameters: {', '.join(self.params)}")
+
+    def _number(self, name: str, v: Any) -> float:
+        from casgear.errors import InputError
+
+        unit = self.param_unit(name)
+        if isinstance(v, (bool, np.bool_)):
+            raise InputError(f"parameter {name} = {v!r} ({unit}): must be a number")
+        try:
+            return float(v)
+        except (TypeError, ValueError):
+            raise InputError(f"parameter {name} = {v!r} ({unit}): must be a number") from None
+
+    def param_unit(self, name: str) -> str:
+        """Unit of a parameter (``meta['param_units']``), ``"-"`` if not given."""
+        units = self.meta.get("param_units", {}) if isinstance(self.meta, Mapping) else {}
+        return str(units.get(name, "-"))
+
     def check_params(self, p: np.ndarray) -> None:
-        """Raise :class:`casgear.spec.SpecError` naming the first parameter of
-        ``p`` outside :attr:`param_bounds` (or not finite)."""
-        from casgear.spec import SpecError
+        """Raise :class:`casgear.errors.InputError` naming the first parameter
+        of ``p`` outside :attr:`param_bounds` (or not finite)."""
+        from casgear.errors import InputError
+
         p = np.asarray(p, dtype=float).ravel()
         if p.size != self.n_params:
-            raise SpecError(f"System {self.name!r}: parameter vector has {p.size} values, expected {self.n_params}")
+            raise InputError(f"System {self.name!r}: parameter vector has {p.size} values, expected {self.n_params}")
         for i, name in enumerate(self.params):
             v = p[i]
+            unit = self.param_unit(name)
             if not np.isfinite(v):
-                raise SpecError(f"parameter {name} = {v!r}: must be finite")
+                raise InputError(f"parameter {name} = {float(v)} ({unit}): must be finite")
             lo, hi = self.param_bounds.get(name, (-np.inf, np.inf))
             if not lo <= v <= hi:
-                unit = self.meta.get("param_units", {}).get(name, "-") if isinstance(self.meta, Mapping) else "-"
-                raise SpecError(f"parameter {name} = {v:g} ({unit}): must be in [{lo:g}, {hi:g}]")
+                raise InputError(f"parameter {name} = {v:g} ({unit}): must be in [{lo:g}, {hi:g}]")
+
+    def base_period(self, p: Any = None) -> float:
+        """The base (mesh) period ``T(p)`` in ``tau`` (``2 pi / Omega`` for a
+        gearbox), for a parameter vector as :meth:`p_vector` accepts it
+        (unchecked vectors are evaluated as given)."""
+        if p is None or isinstance(p, Mapping):
+            p = self.p_vector(p)
+        return float(self.period(np.asarray(p, dtype=float)))
 
     # --- numeric helpers ---------------------------------------------------
     def excitation_at(self, tau: float | np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -279,7 +386,7 @@ class System:
         tau = np.atleast_1d(np.asarray(tau, dtype=float))
         if self.excitation is None:
             return np.zeros((0, tau.size))
-        T = float(self.period(p))
+        T = float(self.period(np.asarray(p, dtype=float)))
         return self.excitation.sample(tau / T)
 
     def f(self, tau: float, x: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -300,9 +407,10 @@ class System:
         tau = np.atleast_1d(np.asarray(tau, dtype=float))
         X = np.atleast_2d(X)
         S = self.excitation_at(tau, p)
-        Fm = self.outputs.map(tau.size)
-        Y = np.asarray(Fm(tau[None, :], X.T, np.repeat(np.asarray(p)[:, None], tau.size, 1), S))
-        return {n: Y[i] for i, n in enumerate(self.output_names)}
+        n = tau.size
+        Fm = self.cached(("outputs_map", n), lambda: self.outputs.map(n))
+        Y = np.asarray(Fm(tau[None, :], X.T, np.repeat(np.asarray(p, dtype=float)[:, None], n, 1), S)).reshape(-1, n)
+        return {name: Y[i].copy() for i, name in enumerate(self.output_names)}
 
     def code_hash(self) -> str:
         """Hash of the serialized rhs, period and outputs: keys compiled code."""

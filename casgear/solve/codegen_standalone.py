@@ -9,7 +9,7 @@ What is generated (``generate(system, out_dir)``)::
             cycle ``cycle`` (tau0 = cycle T(p)); E is that cycle's block of the
             excitation table below.
         <prefix>_static(p[np], s[ns]) -> x0[nx]
-            the model's closed-form static state (System.meta["static_state"],
+            the model's closed-form static state (System.static_guess,
             every mesh on its drive flank), when the System has one; else
         <prefix>_residual(x[nx], p[np], s[ns]) -> r[nx], J[nx x nx]
             the rhs averaged over one base period and its Jacobian, for the
@@ -50,7 +50,7 @@ import numpy as np
 
 from casgear.model.system import System
 from casgear.solve.rk4 import excitation_samples
-from casgear.spec import SpecError
+from casgear.errors import InputError
 
 __all__ = ["StandaloneSolver", "generate", "GCC_FLAGS"]
 
@@ -122,7 +122,7 @@ def _functions(system: System, N: int, prefix: str) -> list[ca.Function]:
     # densify: main.c indexes every result as a dense column-major array
     fns = [ca.Function(f"{prefix}_period", [x0, p, cyc, E], [ca.densify(x1)], ["x0", "p", "cycle", "E"], ["x1"])]
     xs, ps, ss = ca.SX.sym("x", nx), ca.SX.sym("p", npar), ca.SX.sym("s", ns)
-    static = system.meta.get("static_state") if isinstance(system.meta, dict) or hasattr(system.meta, "get") else None
+    static = system.static_guess
     if isinstance(static, ca.Function) and static.n_in() == 2:
         # the model's own closed-form static state (p, s) -> x0
         fns.append(ca.Function(f"{prefix}_static", [ps, ss], [ca.densify(_symbolic(static)(ps, ss))],
@@ -156,7 +156,7 @@ def _c_doubles(a: np.ndarray, per_line: int = 4) -> str:
     flat = [f"{v:.17g}" for v in np.asarray(a, dtype=float).ravel()]
     for i, v in enumerate(flat):
         if v in ("nan", "inf", "-inf"):
-            raise SpecError(f"excitation value {v} at index {i}: the standalone solver needs finite tables")
+            raise InputError(f"excitation value {v} at index {i}: the standalone solver needs finite tables")
     return ",\n".join(", ".join(flat[i:i + per_line]) for i in range(0, len(flat), per_line)) or "0"
 
 
@@ -168,7 +168,7 @@ def _find_param(system: System, candidates) -> str:
     for c in candidates:
         if c in system.params:
             return c
-    raise SpecError(f"System {system.name!r} has none of the parameters {list(candidates)} for the "
+    raise InputError(f"System {system.name!r} has none of the parameters {list(candidates)} for the "
                     f"positional arguments of main.c; its parameters are: {', '.join(system.params)}")
 
 
@@ -205,9 +205,9 @@ def generate(system: System, out_dir: str | os.PathLike, *, steps_per_period: in
     StandaloneSolver
     """
     if not isinstance(steps_per_period, (int, np.integer)) or steps_per_period < 4:
-        raise SpecError(f"--steps-per-period = {steps_per_period!r} (-): must be an integer >= 4")
+        raise InputError(f"--steps-per-period = {steps_per_period!r} (-): must be an integer >= 4")
     if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", prefix):
-        raise SpecError(f"prefix = {prefix!r}: must be a C identifier")
+        raise InputError(f"prefix = {prefix!r}: must be a C identifier")
     N = int(steps_per_period)
     if positional is None:
         positional = (_find_param(system, ("omega", "Omega")), _find_param(system, ("backlash", "b")))

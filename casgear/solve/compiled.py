@@ -49,6 +49,8 @@ from typing import Iterable, Sequence
 
 import casadi as ca
 
+from casgear.errors import CompileError
+
 __all__ = [
     "CompileError",
     "cache_dir",
@@ -65,10 +67,6 @@ __all__ = [
 
 DEFAULT_FLAGS = ("-O3",)
 _ALWAYS = ("-fPIC", "-shared")
-
-
-class CompileError(RuntimeError):
-    """No working C compiler, or the compiler failed on the generated code."""
 
 
 def cache_dir(path: str | Path | None = None) -> Path:

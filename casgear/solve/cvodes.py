@@ -39,7 +39,7 @@ import numpy as np
 import casadi as ca
 
 from casgear.model.system import System, TableExcitation
-from casgear.spec import SpecError
+from casgear.errors import InputError
 
 __all__ = ["CvodesMap", "excitation_interpolant", "ExactExcitation"]
 
@@ -114,11 +114,12 @@ class CvodesMap:
                  excitation: str = "auto", table_points_per_cycle: int | None = None,
                  max_num_steps: int = 200000, chunk: int = 200):
         if excitation not in ("auto", "table"):
-            raise SpecError(f"excitation = {excitation!r}: must be 'auto' or 'table'")
+            raise InputError(f"excitation = {excitation!r}: must be 'auto' or 'table'")
         for name, v in (("rtol", rtol), ("atol", atol)):
             if not (np.isfinite(v) and v > 0):
-                raise SpecError(f"{name} = {v!r}: must be a positive number")
+                raise InputError(f"{name} = {v!r}: must be a positive number")
         self.system = system
+        self._excitation_asked = excitation
         self.rtol, self.atol = float(rtol), float(atol)
         self.period_cycles = system.period_cycles
         self.max_num_steps = int(max_num_steps)
@@ -149,6 +150,16 @@ class CvodesMap:
         self._dae = {"x": x, "p": ca.vertcat(pp, phi0), "t": t, "ode": ode}
         self._integrators: dict[tuple, ca.Function] = {}
 
+    @property
+    def settings(self):
+        """The :class:`~casgear.solve.CVODES` settings of this map."""
+        from casgear.solve.settings import CVODES
+
+        if getattr(self, "_settings", None) is not None:
+            return self._settings
+        return CVODES(rtol=self.rtol, atol=self.atol, max_num_steps=self.max_num_steps,
+                      excitation=self._excitation_asked)
+
     def _integrator(self, grid: tuple) -> ca.Function:
         key = grid
         if key not in self._integrators:
@@ -173,11 +184,9 @@ class CvodesMap:
         """
         nx = self.system.nx
         x0 = np.asarray(x0, dtype=float).ravel()
-        p = self.system.defaults if p is None else np.asarray(p, dtype=float).ravel()
+        p = self.system.p_vector(p)
         if x0.size != nx:
-            raise SpecError(f"x0: {x0.size} values given, system {self.system.name!r} has {nx} states")
-        if p.size != self.system.n_params:
-            raise SpecError(f"p: {p.size} values given, system {self.system.name!r} has {self.system.n_params} parameters")
+            raise InputError(f"x0: {x0.size} values given, system {self.system.name!r} has {nx} states")
         m = int(points_per_period)
         n_out = int(n_periods) * m
         X = np.full((n_out, nx), np.nan)
@@ -218,7 +227,7 @@ class CvodesMap:
         """States on the uniform grid of ``points_per_period`` per base period,
         start included: ``(tau (m+1,), X (m+1, nx))``."""
         X, _, _ = self.run(x0, p, n_periods, cycle0=cycle0, points_per_period=points_per_period)
-        T = float(self.system.period(self.system.defaults if p is None else p))
+        T = self.system.base_period(self.system.p_vector(p))
         g = np.arange(X.shape[0] + 1)
         tau = (cycle0 + g / points_per_period) * T
         return tau, np.vstack([np.asarray(x0, dtype=float).ravel(), X])

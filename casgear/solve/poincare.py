@@ -23,14 +23,11 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from casgear.errors import InputError, StaticStateError, Status
 from casgear.model.system import System
-from casgear.spec import SpecError
+from casgear.solve.settings import CVODES, RK4, Section
 
-__all__ = ["Solution", "simulate", "static_state", "StaticStateError", "hyperplane_section"]
-
-
-class StaticStateError(RuntimeError):
-    """Newton (and the relaxation fallback) found no static state."""
+__all__ = ["Solution", "simulate", "static_state", "solver_for", "initial_state", "hyperplane_section"]
 
 
 @dataclass(frozen=True)
@@ -40,30 +37,29 @@ class Solution:
     Attributes
     ----------
     tau_samples : ndarray (n,)
-        Times of the Poincaré (stroboscopic) samples.
+        Times of the Poincaré samples.
     samples : ndarray (n, nx)
-    cycle_samples : ndarray (n,) of int
-        Base cycle index of each sample (``tau = cycle * T``).
+    cycles : ndarray (n,) of int
+        Base cycle of each stroboscopic sample (``tau = cycle * T``, counted
+        from ``tau = 0``, absolute whatever ``cycle0`` was); for a hyperplane
+        section the base cycle the crossing falls in.
     tau, X : ndarray (m,), (m, nx) or None
-        Dense output of the kept part (start of the kept part included) if
-        requested: every RK4 step, or the same grid for CVODES.
+        Dense output of the kept part (its start included) if requested:
+        every RK4 step, or the same grid for CVODES.
     x_final : ndarray (nx,)
         State at the end (NaN after a divergence).
     cycle_final : int
         Base cycle at the end: ``simulate(..., x0=sol.x_final,
-        cycle0=sol.cycle_final)`` continues seamlessly.
-    status : {"ok", "diverged", "failed"}
-    message : str
-        Why, when the status is not "ok" (empty otherwise).
-    method : str
-        What ran ("rk4", "compiled" or "cvodes").
-    steps_per_period : int or None
-        RK4 steps per base period (also the dense grid of CVODES).
-    section : {"mesh", "fault"}
+        cycle0=sol.cycle_final, transient=0)`` continues seamlessly.
+    status : casgear.errors.Status
+        ``ok``, ``diverged`` (non-finite state) or ``failed`` (solver
+        error, no static state), with its message.
+    integrator : RK4 or CVODES
+        The settings of what ran (``compiled=False`` after a fallback).
+    section : Section
     p : ndarray
         Parameter vector used.
     params, states : tuple of str
-        Names of the parameters and states.
     system : str
         The system's name.
     period : float
@@ -72,28 +68,26 @@ class Solution:
         Base periods per excitation period.
     x0 : ndarray
         Initial state at ``tau = cycle0 * T``.
-    cycle0, discard, periods : int
-    rtol, atol : float or None
-        CVODES tolerances (None for RK4).
+    cycle0, transient : int
+        Start cycle; base periods discarded (already rounded up to the
+        section's phase).
     seconds : float
         Wall time of the integration.
     extra : dict
-        ``library`` (compiled RK4: the shared library), ``grid`` (RK4:
-        "uniform" or "aligned"), ``excitation`` (CVODES: its excitation mode).
+        ``library`` (compiled RK4: the shared library), ``excitation``
+        (CVODES: its excitation mode).
     """
 
     tau_samples: np.ndarray
     samples: np.ndarray
-    cycle_samples: np.ndarray
+    cycles: np.ndarray
     tau: np.ndarray | None
     X: np.ndarray | None
     x_final: np.ndarray
     cycle_final: int
-    status: str
-    message: str
-    method: str
-    steps_per_period: int | None
-    section: str
+    status: Status
+    integrator: Any
+    section: Section
     p: np.ndarray
     params: tuple[str, ...]
     states: tuple[str, ...]
@@ -102,16 +96,27 @@ class Solution:
     period_cycles: int
     x0: np.ndarray
     cycle0: int
-    discard: int
-    periods: int
-    rtol: float | None = None
-    atol: float | None = None
+    transient: int
     seconds: float = 0.0
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
-        return self.status == "ok"
+        return self.status.ok
+
+    @property
+    def message(self) -> str:
+        return self.status.message
+
+    @property
+    def method(self) -> str:
+        """``"compiled"``, ``"rk4"`` or ``"cvodes"``: what ran."""
+        return self.integrator.method
+
+    @property
+    def steps_per_period(self) -> int:
+        """RK4 steps per base period (CVODES: points of dense output)."""
+        return int(self.integrator.steps_per_period)
 
     def frame(self):
         """The Poincaré samples as a pandas DataFrame: columns ``tau``,
@@ -119,7 +124,7 @@ class Solution:
         import pandas as pd
 
         df = pd.DataFrame(self.samples, columns=list(self.states))
-        df.insert(0, "cycle", self.cycle_samples.astype(np.int64))
+        df.insert(0, "cycle", self.cycles.astype(np.int64))
         df.insert(0, "tau", self.tau_samples)
         return df
 
@@ -134,46 +139,38 @@ class Solution:
         return df
 
 
-def _int(name: str, v: Any, lo: int) -> int:
-    try:
-        iv = int(v)
-    except (TypeError, ValueError):
-        raise SpecError(f"{name} = {v!r}: must be an integer >= {lo}") from None
-    if iv != v or iv < lo:
-        raise SpecError(f"{name} = {v!r}: must be an integer >= {lo}")
-    return iv
-
-
-def _params(system: System, p) -> np.ndarray:
-    p = system.defaults.copy() if p is None else np.asarray(p, dtype=float).ravel()
-    if p.size != system.n_params:
-        raise SpecError(f"p: {p.size} values given, system {system.name!r} has {system.n_params} parameters "
-                        f"({', '.join(system.params)})")
-    if not np.all(np.isfinite(p)):
-        raise SpecError(f"p = {p.tolist()}: parameters must be finite")
-    return p
-
-
 # --- static state -----------------------------------------------------------
 
 def mean_excitation(system: System) -> np.ndarray:
     """Mean of every excitation signal over one excitation period (``(ns,)``)."""
     if system.excitation is None:
         return np.zeros(0)
-    _, vals = system.excitation.table()
-    return vals[:, :-1].mean(axis=1)  # the endpoint repeats phase 0
+
+    def make():
+        _, vals = system.excitation.table()
+        return vals[:, :-1].mean(axis=1)  # the endpoint repeats phase 0
+
+    return system.cached("mean_excitation", make).copy()
 
 
-def _mean_rhs(system: System, p: np.ndarray, n_tau: int = 64) -> ca.Function:
-    """``x -> (r, J)``: the rhs at the mean excitation, averaged over one base
-    period in ``tau`` (removes explicit-time forcing such as ``cos(tau)``)."""
-    x = ca.MX.sym("x", system.nx)
-    T = float(system.period(p))
-    taus = ca.DM(T * np.arange(n_tau) / n_tau).T
-    sm = ca.DM(mean_excitation(system))
-    F = system.rhs.map(n_tau)
-    r = ca.sum2(F(taus, x, ca.DM(p), sm)) / n_tau
-    return ca.Function("mean_rhs", [x], [r, ca.jacobian(r, x)])
+_N_TAU = 64  # times of one base period the static residual is averaged over
+
+
+def _mean_rhs(system: System, p: np.ndarray) -> ca.Function:
+    """``(x, taus) -> (r, J)``: the rhs at the mean excitation, averaged over
+    ``taus`` (one base period; removes explicit-time forcing such as
+    ``cos(tau)``).  Built once per System (cached on it)."""
+
+    def make():
+        x = ca.MX.sym("x", system.nx)
+        taus = ca.MX.sym("taus", 1, _N_TAU)
+        pp = ca.MX.sym("p", system.n_params)
+        sm = ca.DM(mean_excitation(system))
+        F = system.rhs.map(_N_TAU)
+        r = ca.sum2(F(taus, x, pp, sm)) / _N_TAU
+        return ca.Function("mean_rhs", [x, taus, pp], [r, ca.jacobian(r, x)])
+
+    return system.cached("mean_rhs", make)
 
 
 def static_state(system: System, p=None, *, x_guess=None, tol: float = 1e-11, max_iter: int = 50) -> np.ndarray:
@@ -182,14 +179,14 @@ def static_state(system: System, p=None, *, x_guess=None, tol: float = 1e-11, ma
     Parameters
     ----------
     system : System
-    p : array, optional
-        Parameters (default ``system.defaults``).
+    p : None, mapping or vector
+        Parameters (:meth:`System.p_vector`).
     x_guess : array, optional
-        Newton's start.  Default: ``system.meta["static_state"](p, s_mean)``
-        when the model provides that closed form (the planetary builder does:
+        Newton's start.  Default: ``system.static_guess(p, s_mean)`` when
+        the model provides that closed form (the planetary builder does:
         every mesh on its drive flank), else zeros.
     tol : float
-        Convergence on ``max |rhs| <= tol * (1 + max |x|)``.
+        Convergence on ``max |r| <= tol * (1 + max |x|)``.
     max_iter : int
 
     Returns
@@ -198,8 +195,8 @@ def static_state(system: System, p=None, *, x_guess=None, tol: float = 1e-11, ma
 
     Raises
     ------
-    StaticStateError
-        No solution found.
+    casgear.errors.StaticStateError
+        No solution found (a :class:`~casgear.errors.ConvergenceError`).
 
     Notes
     -----
@@ -207,17 +204,21 @@ def static_state(system: System, p=None, *, x_guess=None, tol: float = 1e-11, ma
     ``tau_j`` of one base period, ``s_mean`` the mean of each excitation
     signal over the excitation period.  For a mechanical system ``x = (q, v)``
     the first block of ``r = 0`` forces ``v = 0`` (zero velocities) and the
-    second is static equilibrium at the mean stiffness.  Newton's method
-    (with step halving) runs from ``x_guess``; when it stalls -- e.g. inside
-    a backlash dead zone, where the stiffness, hence the Jacobian, vanishes
-    -- the damped dynamics ``x' = r(x)`` are relaxed with CVODES and Newton
-    polishes the result.
+    second is static equilibrium at the mean stiffness.  A start that
+    already meets the test is returned unchanged (the model's closed form
+    usually does: no Newton step, no Jacobian).  Otherwise Newton's method
+    (with step halving) runs; when it stalls -- e.g. inside a backlash dead
+    zone, where the stiffness, hence the Jacobian, vanishes -- the damped
+    dynamics ``x' = r(x)`` are relaxed with CVODES and Newton polishes the
+    result.
     """
-    p = _params(system, p)
+    p = system.p_vector(p)
     fr = _mean_rhs(system, p)
+    T = system.base_period(p)
+    taus = T * np.arange(_N_TAU)[None, :] / _N_TAU
     x = None if x_guess is None else np.asarray(x_guess, dtype=float).ravel().copy()
-    closed = system.meta.get("static_state") if hasattr(system.meta, "get") else None
-    if x is None and callable(closed):
+    closed = system.static_guess
+    if x is None and closed is not None:
         try:
             x = np.asarray(closed(p, mean_excitation(system)), dtype=float).ravel()
         except Exception:  # noqa: BLE001 - only a starting guess
@@ -227,11 +228,14 @@ def static_state(system: System, p=None, *, x_guess=None, tol: float = 1e-11, ma
     if x is None:
         x = np.zeros(system.nx)
     elif x.size != system.nx:
-        raise SpecError(f"x_guess: {x.size} values given, system {system.name!r} has {system.nx} states")
+        raise InputError(f"x_guess: {x.size} values given, system {system.name!r} has {system.nx} states")
+
+    def resid(x):
+        return np.asarray(fr(x, taus, p)[0]).ravel()
 
     def newton(x):
         for _ in range(max_iter):
-            r, J = (np.asarray(v) for v in fr(x))
+            r, J = (np.asarray(v) for v in fr(x, taus, p))
             r = r.ravel()
             nr = np.max(np.abs(r))
             if not np.isfinite(nr):
@@ -247,21 +251,19 @@ def static_state(system: System, p=None, *, x_guess=None, tol: float = 1e-11, ma
             lam = 1.0
             while lam > 1e-6:  # step halving on max|r|
                 xn = x + lam * dx
-                rn = np.max(np.abs(np.asarray(fr(xn)[0]).ravel()))
+                rn = np.max(np.abs(resid(xn)))
                 if np.isfinite(rn) and rn < nr:
                     break
                 lam /= 2
             x = xn
-        r = np.asarray(fr(x)[0]).ravel()
-        return x, bool(np.max(np.abs(r)) <= tol * (1 + np.max(np.abs(x))) * 10)
+        return x, bool(np.max(np.abs(resid(x))) <= tol * (1 + np.max(np.abs(x))) * 10)
 
     x1, ok = newton(x)
     if ok:
         return x1
     # relaxation: integrate the averaged (autonomous) dynamics towards rest
     xs = ca.MX.sym("x", system.nx)
-    xr = fr(xs)[0]
-    T = float(system.period(p))
+    xr = fr(xs, taus, p)[0]
     try:
         I = ca.integrator("relax", "cvodes", {"x": xs, "ode": xr}, 0.0, 50 * T,
                           {"abstol": 1e-10, "reltol": 1e-8, "max_num_steps": 100000})
@@ -280,140 +282,197 @@ def static_state(system: System, p=None, *, x_guess=None, tol: float = 1e-11, ma
 
 # --- simulate ---------------------------------------------------------------
 
-def simulate(system: System, x0=None, p=None, *, periods: int = 200, discard: int = 500,
-             steps_per_period: int = 256, method: str = "rk4", section: str = "mesh", dense: bool = False,
-             rtol: float = 1e-10, atol: float = 1e-12, cycle0: int = 0, period_map=None,
-             grid: str = "uniform") -> Solution:
-    """Integrate a system and sample it stroboscopically.
+def solver_for(system: System, integrator: Any = None):
+    """The built map (:class:`PeriodMap` or :class:`CvodesMap`) for a verb's
+    ``integrator`` keyword (:func:`casgear.solve.settings.as_integrator`).
+
+    Settings are built into a map once per System and settings (cached on
+    the System); a built map is checked to belong to ``system``.
+    """
+    from casgear.solve.settings import as_integrator
+
+    integ = as_integrator(integrator)
+    if not isinstance(integ, (RK4, CVODES)):  # a built map
+        ms = integ.system
+        if ms is not system and (ms.name != system.name or ms.nx != system.nx or ms.code_hash() != system.code_hash()):
+            raise InputError(f"integrator: a map built for system {ms.name!r}, not for {system.name!r}")
+        return integ
+    return system.cached(("solver", integ), lambda: integ.build(system))
+
+
+def initial_state(system: System, p: np.ndarray, x0=None) -> np.ndarray:
+    """``x0`` checked (``nx`` finite values), or the static state."""
+    if x0 is None:
+        return static_state(system, p)
+    x = np.asarray(x0, dtype=float).ravel()
+    if x.size != system.nx:
+        raise InputError(f"x0: {x.size} values given, system {system.name!r} has {system.nx} states "
+                         f"({', '.join(system.states)})")
+    if not np.all(np.isfinite(x)):
+        raise InputError(f"x0 = {x.tolist()}: must be finite")
+    return x
+
+
+def section_transient(transient: int, cycle0: int, every: int) -> int:
+    """``transient`` rounded up so that the first sample after it falls on
+    the section's phase (``cycle0 + transient + every`` a multiple of ``every``)."""
+    return int(transient) + (-(int(cycle0) + int(transient))) % int(every)
+
+
+def simulate(system: System, p=None, *, x0=None, cycle0: int = 0, transient: int = 500, samples: int = 200,
+             integrator=None, section="mesh", dense: bool = False, show_progress: bool = False) -> Solution:
+    """Integrate a system and sample it on a Poincaré section.
 
     Parameters
     ----------
     system : System
+    p : None, mapping or vector
+        Parameters (:meth:`System.p_vector`).
     x0 : array (nx,), optional
-        State at ``tau = cycle0 * T(p)``; default the static deflection at rest
-        (:func:`static_state`).
-    p : array (n_params,), optional
-        Parameters (default ``system.defaults``).
-    periods : int
-        Base periods kept (after ``discard``).
-    discard : int
-        Transient base periods dropped first.
-    steps_per_period : int
-        RK4 steps per base period; for CVODES the dense-output grid.
-    method : {"rk4", "compiled", "cvodes"}
-        Fixed-step RK4 interpreted or compiled (:func:`casgear.solve.period_map`),
-        or adaptive CVODES (``rtol``, ``atol``).
-    section : {"mesh", "fault"}
-        A sample every base period, or every ``period_cycles`` base periods
-        (at ``tau`` a multiple of the excitation period).
-    dense : bool
-        Keep every step of the kept part (``Solution.tau``, ``Solution.X``).
-    rtol, atol : float
-        CVODES tolerances.
+        State at ``tau = cycle0 * T(p)``; default the static deflection at
+        rest (:func:`static_state`).
     cycle0 : int
         Base cycle of ``x0`` (continue a run with ``x0=sol.x_final,
-        cycle0=sol.cycle_final``).
-    period_map : PeriodMap, optional
-        A prebuilt map (e.g. compiled once for a sweep); overrides ``method``,
-        ``steps_per_period`` and ``grid``.
-    grid : {"uniform", "aligned"}
-        RK4 step grid (:func:`casgear.solve.period_map`): ``"aligned"`` puts
-        step boundaries on the excitation's jumps.  Ignored by CVODES (its
-        dense output stays on the uniform grid).
+        cycle0=sol.cycle_final, transient=0``).
+    transient : int
+        Base periods discarded first (rounded up so that the samples fall on
+        the section's phase).
+    samples : int
+        Poincaré samples kept: ``samples`` section periods are integrated
+        after the transient (for a hyperplane section: ``samples`` base
+        periods, and the crossings found in them).
+    integrator : RK4, CVODES, str or a built map, optional
+        Default ``RK4()`` (compiled, 256 steps per base period).
+    section : Section or {"mesh", "fault"}
+        ``"mesh"`` a sample every base period, ``"fault"`` every
+        ``period_cycles`` base periods (at ``tau`` a multiple of the
+        excitation period); a hyperplane ``Section("hyperplane", state=...,
+        value=..., direction=...)`` uses the dense output.
+    dense : bool
+        Keep every step of the kept part (``Solution.tau``, ``Solution.X``).
+    show_progress : bool
+        A progress bar over the integrated periods.
 
     Returns
     -------
     Solution
-        ``status`` "diverged" (non-finite state) or "failed" (solver error,
-        no static state) with a message; never raises for those.
+        ``status`` ``diverged`` (non-finite state) or ``failed`` (solver
+        error, no static state) with a message; never raises for those.
+
+    Raises
+    ------
+    casgear.errors.InputError
+        Bad arguments.
     """
-    from casgear.solve.rk4 import PeriodMap, period_map as _build_pm
-    from casgear.solve.cvodes import CvodesMap
+    from casgear.solve.settings import as_section, check_int
 
     if not isinstance(system, System):
-        raise SpecError(f"system: got {type(system).__name__}, must be a casgear System")
-    periods = _int("periods", periods, 1)
-    discard = _int("discard", discard, 0)
-    cycle0 = _int("cycle0", cycle0, 0)
-    S = _int("steps_per_period", steps_per_period, 1)
-    if section not in ("mesh", "fault"):
-        raise SpecError(f"section = {section!r}: must be 'mesh' or 'fault'")
-    if period_map is None and method not in ("rk4", "compiled", "cvodes"):
-        raise SpecError(f"method = {method!r}: must be 'rk4', 'compiled' or 'cvodes'")
-    if grid not in ("uniform", "aligned"):
-        raise SpecError(f"grid = {grid!r}: must be 'uniform' or 'aligned'")
-    p = _params(system, p)
-    T = float(system.period(p))
+        raise InputError(f"system: got {type(system).__name__}, must be a casgear System")
+    p = system.p_vector(p)
+    cycle0 = check_int("cycle0", cycle0, 0, "base cycles")
+    transient = check_int("transient", transient, 0, "base periods")
+    samples = check_int("samples", samples, 1, "section periods")
+    sec = as_section(section)
+    solver = solver_for(system, integrator)
+    T = system.base_period(p)
     pc = system.period_cycles
     nx = system.nx
     t_start = time.perf_counter()
 
-    status, message = "ok", ""
-    if x0 is None:
-        try:
-            x0 = static_state(system, p)
-        except StaticStateError as exc:
-            x0 = np.full(nx, np.nan)
-            status, message = "failed", str(exc)
-    x0 = np.asarray(x0, dtype=float).ravel()
-    if x0.size != nx:
-        raise SpecError(f"x0: {x0.size} values given, system {system.name!r} has {nx} states ({', '.join(system.states)})")
-
-    if period_map is not None:
-        if not isinstance(period_map, PeriodMap) or period_map.system.name != system.name or \
-                period_map.system.nx != nx:
-            raise SpecError(f"period_map: must be a PeriodMap of system {system.name!r}")
-        solver = period_map
-        S = period_map.steps_per_period
-    elif method == "cvodes":
-        solver = CvodesMap(system, rtol=rtol, atol=atol)
-    else:
-        solver = _build_pm(system, steps_per_period=S, method=method, grid=grid)
-    used = solver.method
-    total = discard + periods
+    status = Status()
+    try:
+        x0v = initial_state(system, p, x0)
+    except StaticStateError as exc:
+        x0v = np.full(nx, np.nan)
+        status = Status("failed", str(exc))
+    every = sec.every(system) if sec.stroboscopic else 1
+    ntr = section_transient(transient, cycle0, every)
+    nkeep = samples * every
+    total = ntr + nkeep
+    want_dense = dense or not sec.stroboscopic
+    used = solver.settings
+    S = used.steps_per_period
 
     rows = np.full((total, nx), np.nan)
     tau_d = X_d = None
-    if status == "ok":
-        if used == "cvodes":
-            rows, status, message = solver.run(x0, p, total, cycle0=cycle0)
-        else:
-            rows = solver.advance(x0, p, total, cycle0=cycle0)
-        if dense and status == "ok":
-            xs = x0 if discard == 0 else rows[discard - 1]
-            if np.all(np.isfinite(xs)):
-                if used == "cvodes":
-                    tau_d, X_d = solver.dense(xs, p, periods, cycle0=cycle0 + discard, points_per_period=S)
-                else:
-                    tau_d, X_d = solver.dense(xs, p, periods, cycle0=cycle0 + discard)
-                    rows[discard:] = X_d[S::S]  # the samples are the dense grid's period ends
+    if status.ok:
+        rows, status = _advance(solver, x0v, p, total, cycle0, show_progress, system.name)
+        if want_dense and status.ok:
+            xs = x0v if ntr == 0 else rows[ntr - 1]
+            if used.kind == "cvodes":
+                tau_d, X_d = solver.dense(xs, p, nkeep, cycle0=cycle0 + ntr, points_per_period=used.dense_points)
+            else:
+                tau_d, X_d = solver.dense(xs, p, nkeep, cycle0=cycle0 + ntr)
+            if used.kind == "rk4":
+                rows[ntr:] = X_d[S::S]  # the samples are the dense grid's period ends
         bad = ~np.all(np.isfinite(rows), axis=1)
-        if status == "ok" and bad.any():
+        if status.ok and bad.any():
             j = int(np.argmax(bad))
             c = cycle0 + j + 1
-            status = "diverged"
-            message = (f"state non-finite (NaN or overflow) in base period {j + 1} of {total} "
-                       f"(by tau = {c * T:.6g}, cycle {c}); try more steps_per_period or check parameters")
+            status = Status("diverged", f"state non-finite (NaN or overflow) in base period {j + 1} of {total} "
+                                        f"(by tau = {c * T:.6g}, cycle {c}); try more steps_per_period or check "
+                                        f"the parameters")
 
-    cyc = cycle0 + discard + 1 + np.arange(periods)
-    kept = rows[discard:]
-    if section == "fault":
-        sel = cyc % pc == 0
-        cyc, kept = cyc[sel], kept[sel]
+    cyc = cycle0 + ntr + 1 + np.arange(nkeep)
+    kept = rows[ntr:]
+    if sec.stroboscopic:
+        if every > 1:
+            sel = cyc % every == 0
+            cyc, kept = cyc[sel], kept[sel]
+        tau_s = cyc * T
+    else:
+        ok_rows = np.all(np.isfinite(X_d), axis=1) if X_d is not None else np.zeros(0, bool)
+        if X_d is not None and ok_rows.any():
+            n_ok = int(np.argmin(ok_rows)) if not ok_rows.all() else len(ok_rows)
+            tau_s, kept = hyperplane_section(tau_d[:n_ok], X_d[:n_ok], sec.state, sec.value, sec.direction, system=system, p=p)
+        else:
+            tau_s, kept = np.zeros(0), np.zeros((0, nx))
+        cyc = np.floor(tau_s / T + 1e-12).astype(int)
     extra = {}
-    if used != "cvodes" and getattr(solver, "library_path", None) is not None:
+    if getattr(solver, "library_path", None) is not None:
         extra["library"] = str(solver.library_path)
-    if used != "cvodes":
-        extra["grid"] = solver.grid
-    if used == "cvodes":
+    if used.kind == "cvodes":
         extra["excitation"] = solver.excitation_mode
     return Solution(
-        tau_samples=cyc * T, samples=kept, cycle_samples=cyc, tau=tau_d, X=X_d,
-        x_final=rows[-1].copy(), cycle_final=cycle0 + total, status=status, message=message, method=used,
-        steps_per_period=S, section=section, p=p, params=system.params, states=system.states,
-        system=system.name, period=T, period_cycles=pc, x0=x0, cycle0=cycle0, discard=discard,
-        periods=periods, rtol=rtol if used == "cvodes" else None, atol=atol if used == "cvodes" else None,
-        seconds=time.perf_counter() - t_start, extra=extra)
+        tau_samples=np.asarray(tau_s, dtype=float), samples=kept, cycles=np.asarray(cyc, dtype=np.int64),
+        tau=tau_d if dense else None, X=X_d if dense else None,
+        x_final=rows[-1].copy(), cycle_final=cycle0 + total, status=status, integrator=used, section=sec, p=p,
+        params=system.params, states=system.states, system=system.name, period=T, period_cycles=pc, x0=x0v,
+        cycle0=cycle0, transient=ntr, seconds=time.perf_counter() - t_start, extra=extra)
+
+
+def _advance(solver, x0, p, total: int, cycle0: int, show_progress: bool, name: str):
+    """Period-end states of ``total`` base periods, in chunks with a progress
+    bar when asked; ``(rows, Status)`` (CVODES failures become a status)."""
+    nx = x0.size
+    rows = np.full((total, nx), np.nan)
+    chunk = total if not show_progress else max(1, min(total, max(64, total // 100)))
+    from contextlib import nullcontext
+
+    bar = nullcontext()
+    if show_progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=total, unit="period", desc=f"simulate {name}", leave=False)
+    with bar as b:
+        x, j = x0, 0
+        while j < total:
+            k = min(chunk, total - j)
+            if hasattr(solver, "run"):  # CVODES reports failures
+                X, code, msg = solver.run(x, p, k, cycle0=cycle0 + j)
+                if code != "ok":
+                    rows[j:j + k] = X
+                    return rows, Status(code, msg)
+            else:
+                X = solver.advance(x, p, k, cycle0=cycle0 + j)
+            rows[j:j + k] = X
+            j += k
+            if b is not None and show_progress:
+                b.update(k)
+            x = X[-1]
+            if not np.all(np.isfinite(x)):
+                break
+    return rows, Status()
 
 
 # --- hyperplane section -----------------------------------------------------
@@ -460,19 +519,19 @@ def hyperplane_section(tau, X, index, value: float = 0.0, direction: int = +1, *
     tau = np.asarray(tau, dtype=float).ravel()
     X = np.atleast_2d(np.asarray(X, dtype=float))
     if X.shape[0] != tau.size:
-        raise SpecError(f"X: {X.shape[0]} rows, tau has {tau.size} points; they must match")
+        raise InputError(f"X: {X.shape[0]} rows, tau has {tau.size} points; they must match")
     if isinstance(index, str):
         if system is None:
-            raise SpecError(f"index = {index!r}: a state name needs system=")
+            raise InputError(f"index = {index!r}: a state name needs system=")
         try:
             index = system.state_index(index)
         except KeyError as exc:
-            raise SpecError(str(exc).strip('"')) from None
+            raise InputError(str(exc).strip('"')) from None
     if not (0 <= int(index) < X.shape[1]):
-        raise SpecError(f"index = {index!r}: must be a state index 0..{X.shape[1] - 1}")
+        raise InputError(f"index = {index!r}: must be a state index 0..{X.shape[1] - 1}")
     index = int(index)
     if direction not in (-1, 0, 1):
-        raise SpecError(f"direction = {direction!r}: must be +1, -1 or 0")
+        raise InputError(f"direction = {direction!r}: must be +1, -1 or 0")
     g = X[:, index] - value
     a, b = g[:-1], g[1:]
     up = (a < 0) & (b >= 0)
@@ -483,7 +542,7 @@ def hyperplane_section(tau, X, index, value: float = 0.0, direction: int = +1, *
         return np.zeros(0), np.zeros((0, X.shape[1]))
     if dX is None:
         if system is not None:
-            pp = system.defaults if p is None else np.asarray(p, dtype=float)
+            pp = system.p_vector(p)
             S = system.excitation_at(tau, pp)
             F = system.rhs.map(tau.size)
             dX = np.asarray(F(tau[None, :], X.T, np.repeat(pp[:, None], tau.size, 1), S)).T

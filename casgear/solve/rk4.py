@@ -70,8 +70,9 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from casgear.errors import InputError
 from casgear.model.system import System
-from casgear.spec import SpecError
+from casgear.solve.settings import GRIDS, RK4, check_int
 
 __all__ = ["PeriodMap", "period_map", "excitation_samples", "compact_samples", "aligned_grid",
            "aligned_samples", "build_functions", "FUNCTION_NAMES", "GRIDS", "ONE_SIDED_EPS"]
@@ -79,8 +80,6 @@ __all__ = ["PeriodMap", "period_map", "excitation_samples", "compact_samples", "
 #: Names of the functions in a period-map library, in generation order.
 FUNCTION_NAMES = ("block", "exc", "base", "dense", "tangent_1", "tangent_n")
 
-#: Step grids of :func:`period_map`.
-GRIDS = ("uniform", "aligned")
 
 #: Offset (cycles) of a stage sample from a breakpoint it lies on, into the
 #: step: far below any step (>= 1e-9 cycles after merging) and far above the
@@ -111,7 +110,7 @@ def excitation_samples(system: System, steps_per_period: int) -> np.ndarray:
     s1 = exc.sample((g + 1.0) / S)
     E = np.vstack([frac[None, :], s0, sm, s1])
     if not np.all(np.isfinite(E)):
-        raise SpecError(f"system {system.name!r}: excitation.sample returned non-finite values "
+        raise InputError(f"system {system.name!r}: excitation.sample returned non-finite values "
                         f"at the RK4 stage phases (steps_per_period = {S})")
     return E
 
@@ -156,7 +155,7 @@ def aligned_grid(system: System, steps_per_period: int) -> dict[str, np.ndarray]
 
     Raises
     ------
-    casgear.spec.SpecError
+    casgear.spec.InputError
         ``S`` smaller than the pieces of some base cycle.
     """
     S = int(steps_per_period)
@@ -179,7 +178,7 @@ def aligned_grid(system: System, steps_per_period: int) -> dict[str, np.ndarray]
         inner = b[(b > r) & (b < r + 1)] - r
         edges = np.concatenate([[0.0], inner, [1.0]])
         if edges.size - 1 > S:
-            raise SpecError(f"steps_per_period = {S}: the aligned grid needs at least {edges.size - 1} steps per base "
+            raise InputError(f"steps_per_period = {S}: the aligned grid needs at least {edges.size - 1} steps per base "
                       f"period (base cycle {r} of the excitation has {edges.size - 1} pieces between breakpoints)")
         n = _allocate(np.diff(edges), S)
         start_bp = [r in on_cycle] + [True] * inner.size
@@ -220,7 +219,7 @@ def aligned_samples(system: System, steps_per_period: int) -> np.ndarray:
     s1 = exc.sample(end - np.where(g["jump_end"], ONE_SIDED_EPS, 0.0))
     E = np.vstack([g["frac"][None, :], dphi[None, :], s0, sm, s1])
     if not np.all(np.isfinite(E)):
-        raise SpecError(f"system {system.name!r}: excitation.sample returned non-finite values "
+        raise InputError(f"system {system.name!r}: excitation.sample returned non-finite values "
                         f"at the aligned RK4 stage phases (steps_per_period = {steps_per_period})")
     return E
 
@@ -405,13 +404,7 @@ def build_functions(system: System, steps_per_period: int = 256, *, block_period
 
 
 def _int_arg(name: str, value: Any, lo: int) -> int:
-    try:
-        iv = int(value)
-    except (TypeError, ValueError):
-        raise SpecError(f"{name} = {value!r}: must be an integer >= {lo}") from None
-    if iv != value or iv < lo:
-        raise SpecError(f"{name} = {value!r}: must be an integer >= {lo}")
-    return iv
+    return check_int(name, value, lo)
 
 
 class PeriodMap:
@@ -440,8 +433,10 @@ class PeriodMap:
 
     def __init__(self, system: System, steps_per_period: int, method: str, fns: dict[str, ca.Function],
                  library_path: Path | None, E: np.ndarray, block_periods: int, tangent_dirs: int,
-                 grid: str = "uniform"):
+                 grid: str = "uniform", cache_dir: str | None = None, block_periods_asked: int | None = None):
         self.system = system
+        self.cache_dir = cache_dir
+        self.block_periods_asked = int(block_periods_asked or block_periods)
         self.steps_per_period = int(steps_per_period)
         self.method = method
         self.grid = grid
@@ -468,7 +463,7 @@ class PeriodMap:
     # --- pickling: ship the library path, rebuild nothing -----------------
     def __reduce__(self):
         return (_restore, (self.system, self.steps_per_period, self.method, self.library_path,
-                           self.block_periods, self.tangent_dirs, self.grid))
+                           self.block_periods, self.tangent_dirs, self.grid, self.cache_dir, self.block_periods_asked))
 
     def __repr__(self) -> str:
         lib = f", library={self.library_path.name}" if self.library_path else ""
@@ -493,16 +488,18 @@ class PeriodMap:
         sysm = self.system
         x0 = np.asarray(x0, dtype=float).ravel()
         if x0.size != sysm.nx:
-            raise SpecError(f"x0: {x0.size} values given, system {sysm.name!r} has {sysm.nx} states "
-                            f"({', '.join(sysm.states)})")
-        p = sysm.defaults if p is None else np.asarray(p, dtype=float).ravel()
-        if p.size != sysm.n_params:
-            raise SpecError(f"p: {p.size} values given, system {sysm.name!r} has {sysm.n_params} parameters "
-                            f"({', '.join(sysm.params)})")
-        if not np.all(np.isfinite(p)):
-            raise SpecError(f"p = {p.tolist()}: parameters must be finite")
+            raise InputError(f"x0: {x0.size} values given, system {sysm.name!r} has {sysm.nx} states "
+                             f"({', '.join(sysm.states)})")
+        p = sysm.p_vector(p)
         cycle0 = _int_arg("cycle0", cycle0, 0)
         return x0, p, cycle0
+
+    @property
+    def settings(self) -> RK4:
+        """The :class:`~casgear.solve.RK4` settings of what actually runs
+        (``compiled=False`` after a compiler fallback)."""
+        return RK4(steps_per_period=self.steps_per_period, grid=self.grid, compiled=self.method == "compiled",
+                   cache_dir=self.cache_dir, block_periods=self.block_periods_asked)
 
     def period(self, p=None) -> float:
         """Base period ``T(p)`` (dimensionless time)."""
@@ -608,7 +605,7 @@ class PeriodMap:
         vec = Q0.ndim == 1
         Q0 = Q0.reshape(nx, -1) if vec or Q0.shape[0] == nx else Q0
         if Q0.ndim != 2 or Q0.shape[0] != nx:
-            raise SpecError(f"Q0: shape {np.shape(Q0)}, must be ({nx}, k) or ({nx},)")
+            raise InputError(f"Q0: shape {np.shape(Q0)}, must be ({nx}, k) or ({nx},)")
         k = Q0.shape[1]
         r = cycle0 % self.period_cycles
         E, s0 = self._table_cycle(r), self._s_start[r]
@@ -646,38 +643,53 @@ class PeriodMap:
         return x, M
 
 
-def _restore(system, S, method, library_path, block_periods, tangent_dirs, grid="uniform"):
+def _restore(system, S, method, library_path, block_periods, tangent_dirs, grid="uniform", cache_dir=None,
+             block_asked=None):
     """Unpickle a PeriodMap: load the compiled library by path (no code
     generation) when it is there, else rebuild."""
     if method == "compiled" and library_path is not None and Path(library_path).exists():
         from casgear.solve import compiled
         fns = compiled.load_library(Path(library_path), FUNCTION_NAMES)
         return PeriodMap(system, S, "compiled", fns, Path(library_path), _samples(system, S, grid),
-                         block_periods, tangent_dirs, grid)
-    return period_map(system, steps_per_period=S, method=method, block_periods=block_periods, grid=grid)
+                         block_periods, tangent_dirs, grid, cache_dir, block_asked)
+    return period_map(system, RK4(steps_per_period=S, grid=grid, compiled=method == "compiled", cache_dir=cache_dir,
+                                  block_periods=block_asked or block_periods))
 
 
 def _samples(system: System, S: int, grid: str) -> np.ndarray:
     return aligned_samples(system, S) if grid == "aligned" else excitation_samples(system, S)
 
 
-def period_map(system: System, *, steps_per_period: int = 256, method: str = "rk4",
-               cache_dir: str | Path | None = None, block_periods: int = 64, compiler: str | None = None,
-               flags: tuple[str, ...] | None = None, grid: str = "uniform") -> PeriodMap:
+def period_map(system: System, settings: RK4 | None = None, *, steps_per_period: int | None = None,
+               method: str | None = None, grid: str | None = None, cache_dir: str | Path | None = None,
+               block_periods: int | None = None, compiler: str | None = None,
+               flags: tuple[str, ...] | None = None) -> PeriodMap:
     """The RK4 base-period map of ``system``.
 
     Parameters
     ----------
     system : System
+    settings : RK4, optional
+        The integrator settings (default ``RK4()``: 256 steps per base
+        period, uniform grid, compiled).  The keywords below, when given,
+        replace the corresponding fields (a shorthand for tests and
+        scripts: ``period_map(system, steps_per_period=64)``).
     steps_per_period : int
-        Fixed RK4 steps per base period ``S`` (default 256, the paper's choice
-        order).  The step is ``h = T(p) / S``.
+        ``S`` fixed RK4 steps per base period, ``h = T(p) / S``.
     method : {"rk4", "compiled"}
         ``"rk4"``: the CasADi graph, interpreted by CasADi's virtual machine.
         ``"compiled"``: the same graph generated as C, compiled (``gcc -O3``)
         and loaded with ``casadi.external``; cached on disk by the SHA-256 of
         the C source, compiler and flags.  Falls back to ``"rk4"`` with a
         warning if no compiler works.
+    grid : {"uniform", "aligned"}
+        ``"uniform"``: ``h = T(p)/S``, the paper's scheme.  ``"aligned"``:
+        still ``S`` steps per base period, spread over the pieces between
+        the excitation's breakpoints so that every jump of the TVMS is a
+        step boundary, sampled from inside each step (:func:`aligned_grid`);
+        fourth order again where the excitation jumps.  Needs ``S`` at
+        least the pieces per base cycle.  A different graph: its own
+        compiled library.
     cache_dir : path, optional
         Library cache (default ``$CASGEAR_CACHE_DIR`` or ``~/.cache/casgear``).
     block_periods : int
@@ -687,41 +699,43 @@ def period_map(system: System, *, steps_per_period: int = 256, method: str = "rk
         C compiler (default ``$CASGEAR_CC``, ``$CC`` or ``gcc``) and flags
         (default ``$CASGEAR_CFLAGS`` or ``-O3``; ``-fPIC -shared``
         are always added).
-    grid : {"uniform", "aligned"}
-        ``"uniform"`` (default): ``h = T(p)/S``, the paper's scheme.
-        ``"aligned"``: still ``S`` steps per base period, but spread over the
-        pieces between the excitation's breakpoints so that every jump of
-        the TVMS is a step boundary, sampled from inside each step
-        (:func:`aligned_grid`); fourth order again where the excitation
-        jumps.  Needs ``S`` at least the pieces per base cycle; equals the
-        uniform grid (to rounding) when the excitation publishes no
-        breakpoints.  A different graph: its own compiled library.
 
     Returns
     -------
     PeriodMap
+        ``pm.settings`` is the :class:`~casgear.solve.RK4` of what runs.
     """
+    import dataclasses
+
     if not isinstance(system, System):
-        raise SpecError(f"system: got {type(system).__name__}, must be a casgear System")
-    S = _int_arg("steps_per_period", steps_per_period, 1)
-    B = _int_arg("block_periods", block_periods, 1)
-    if method not in ("rk4", "compiled"):
-        raise SpecError(f"method = {method!r}: must be 'rk4' or 'compiled'")
-    if grid not in GRIDS:
-        raise SpecError(f"grid = {grid!r}: must be 'uniform' or 'aligned'")
+        raise InputError(f"system: got {type(system).__name__}, must be a casgear System")
+    if settings is None:
+        settings = RK4()
+    elif not isinstance(settings, RK4):
+        raise InputError(f"settings: got {type(settings).__name__}, must be an RK4(...) object")
+    if method is not None and method not in ("rk4", "compiled"):
+        raise InputError(f"method = {method!r}: must be 'rk4' or 'compiled'")
+    over = {k: v for k, v in dict(steps_per_period=steps_per_period, grid=grid,
+                                  cache_dir=None if cache_dir is None else str(cache_dir),
+                                  block_periods=block_periods).items() if v is not None}
+    if method is not None:
+        over["compiled"] = method == "compiled"
+    st = dataclasses.replace(settings, **over) if over else settings
+    S, B, grid = st.steps_per_period, st.block_periods, st.grid
     E = _samples(system, S, grid)
     pc = system.period_cycles
     Bp = max(1, math.ceil(B / pc)) * pc
     kn = system.nx
-    if method == "compiled":
+    extra = (st.cache_dir, B)
+    if st.compiled:
         from casgear.solve import compiled
-        opts = dict(cache_dir=cache_dir, compiler=compiler, flags=flags)
+        opts = dict(cache_dir=st.cache_dir, compiler=compiler, flags=flags)
         fp = _fingerprint(system, S, B, grid)
         path = compiled.index_lookup(fp, **opts)
         if path is not None:  # fast cache hit: no graph, no code generation
             try:
                 return PeriodMap(system, S, "compiled", compiled.load_library(path, FUNCTION_NAMES), path, E, Bp, kn,
-                                 grid)
+                                 grid, *extra)
             except compiled.CompileError:
                 pass
         fns = build_functions(system, S, block_periods=B, grid=grid)
@@ -730,13 +744,14 @@ def period_map(system: System, *, steps_per_period: int = 256, method: str = "rk
             path = compiled.build_library([fns[k] for k in FUNCTION_NAMES], label=label, **opts)
             loaded = compiled.load_library(path, FUNCTION_NAMES)
             compiled.index_store(fp, path, **opts)
-            return PeriodMap(system, S, "compiled", loaded, path, E, Bp, kn, grid)
+            return PeriodMap(system, S, "compiled", loaded, path, E, Bp, kn, grid, *extra)
         except compiled.CompileError as exc:
             warnings.warn(f"casgear: cannot compile the period map of {system.name!r} ({exc}); "
                           f"falling back to the interpreted RK4 (same results, much slower)",
                           RuntimeWarning, stacklevel=2)
-        return PeriodMap(system, S, "rk4", fns, None, E, Bp, kn, grid)
-    return PeriodMap(system, S, "rk4", build_functions(system, S, block_periods=B, grid=grid), None, E, Bp, kn, grid)
+        return PeriodMap(system, S, "rk4", fns, None, E, Bp, kn, grid, *extra)
+    return PeriodMap(system, S, "rk4", build_functions(system, S, block_periods=B, grid=grid), None, E, Bp, kn, grid,
+                     *extra)
 
 
 def _generator_digest() -> str:

@@ -1,0 +1,294 @@
+"""One home for writing results: atomic files, strict JSON, parquet tables
+with metadata, file names from model names, git revision and provenance.
+
+Every layer may import this module (it imports nothing from casgear but
+:mod:`casgear.errors`); heavy libraries (pandas, pyarrow) load on first use.
+
+Rules it enforces
+-----------------
+* Nothing half-written: every file is written to a temporary name in its
+  own directory and moved into place with ``os.replace`` (atomic on POSIX),
+  so an interrupted run leaves the previous file or the new one, never a
+  fragment, and a crash never deletes a finished result.
+* Strict JSON: non-finite floats become ``null``; numpy scalars and arrays,
+  paths and dataclasses become plain JSON types.
+* Results carry their provenance (:func:`provenance`): package, CasADi,
+  numpy and Python versions, git revision, host, time, and for a System its
+  name, model hash, code hash and excitation digest.
+"""
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import math
+import os
+import platform
+import re
+import subprocess
+import tempfile
+import time
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from casgear.errors import InputError
+
+__all__ = [
+    "atomic_write",
+    "write_text",
+    "write_json",
+    "read_json",
+    "jsonable",
+    "write_table",
+    "read_table",
+    "safe_filename",
+    "git_revision",
+    "provenance",
+    "META_KEY",
+]
+
+#: Key of the casgear metadata in a parquet file's schema metadata.
+META_KEY = b"casgear"
+
+
+def atomic_write(path: str | os.PathLike, data: str | bytes | Callable[[str], Any], *, mode: int = 0o644) -> Path:
+    """Write ``path`` atomically.
+
+    Parameters
+    ----------
+    path : path
+        Target file; its directory is created if missing.
+    data : str, bytes or callable
+        The content, or ``writer(tmp_path)`` that writes the content to the
+        temporary path it is given (e.g. ``lambda t: fig.savefig(t)`` or
+        ``lambda t: df.to_csv(t)``).
+    mode : int
+        Permissions of the result (``mkstemp`` makes 0600).
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    InputError
+        The directory cannot be created or written (names the path).
+    """
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=path.parent)
+    except FileExistsError:
+        raise InputError(f"cannot write {path}: {path.parent} exists and is not a directory") from None
+    except PermissionError:
+        raise InputError(f"cannot write {path}: permission denied in {path.parent}") from None
+    except OSError as exc:
+        raise InputError(f"cannot write {path}: {exc.strerror or exc}") from None
+    try:
+        if callable(data):
+            os.close(fd)
+            data(tmp)
+        else:
+            with os.fdopen(fd, "wb" if isinstance(data, bytes) else "w") as fh:
+                fh.write(data)
+        os.chmod(tmp, mode)
+        os.replace(tmp, path)
+    finally:
+        with contextlib.suppress(OSError):
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+    return path
+
+
+def write_text(path: str | os.PathLike, text: str) -> Path:
+    """:func:`atomic_write` of a text."""
+    return atomic_write(path, text)
+
+
+def jsonable(obj: Any) -> Any:
+    """Plain JSON types; non-finite floats become None (strict JSON)."""
+    if isinstance(obj, Mapping):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return jsonable({f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)})
+    if isinstance(obj, (list, tuple, set, frozenset)):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        if np.iscomplexobj(obj):
+            return [jsonable(v) for v in obj.tolist()]
+        return [jsonable(v) for v in obj.tolist()]
+    if isinstance(obj, (complex, np.complexfloating)):
+        return {"re": jsonable(float(obj.real)), "im": jsonable(float(obj.imag))}
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, Path):
+        return str(obj)
+    if obj is None or isinstance(obj, (str, int)):
+        return obj
+    return str(obj)
+
+
+def write_json(path: str | os.PathLike, obj: Any, *, indent: int = 1) -> Path:
+    """Strict JSON (:func:`jsonable`), written atomically, newline-terminated."""
+    return atomic_write(path, json.dumps(jsonable(obj), indent=indent, allow_nan=False) + "\n")
+
+
+def read_json(path: str | os.PathLike) -> Any:
+    """Read a JSON file.
+
+    Raises
+    ------
+    InputError
+        Missing, unreadable, truncated or otherwise invalid (the message
+        names the file).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise InputError(f"{path}: file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: cannot be read ({type(exc).__name__})") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{path}: not valid JSON (truncated or corrupt: {exc.msg} at line {exc.lineno})") from None
+
+
+def write_table(df, path: str | os.PathLike, meta: Mapping[str, Any] | None = None) -> Path:
+    """Write a DataFrame to parquet atomically with ``meta`` as JSON in the
+    schema metadata under :data:`META_KEY`."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pa.Table.from_pandas(df.reset_index(drop=True), preserve_index=False)
+    md = dict(table.schema.metadata or {})
+    md[META_KEY] = json.dumps(jsonable(dict(meta or {})), allow_nan=False).encode()
+    table = table.replace_schema_metadata(md)
+    return atomic_write(path, lambda tmp: pq.write_table(table, tmp))
+
+
+def read_table(path: str | os.PathLike):
+    """Read a parquet table written by :func:`write_table`: ``(df, meta)``.
+
+    Raises
+    ------
+    InputError
+        Missing, truncated or not parquet (the message names the file).
+    """
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    path = Path(path)
+    try:
+        table = pq.read_table(path)
+    except FileNotFoundError:
+        raise InputError(f"{path}: file not found") from None
+    except (pa.ArrowException, OSError) as exc:
+        raise InputError(f"{path}: not a readable parquet table (truncated or corrupt: "
+                         f"{str(exc).splitlines()[0][:120]})") from None
+    raw = (table.schema.metadata or {}).get(META_KEY)
+    try:
+        meta = json.loads(raw) if raw else {}
+    except json.JSONDecodeError:
+        raise InputError(f"{path}: its casgear metadata is not valid JSON (corrupt file)") from None
+    return table.to_pandas(), meta
+
+
+_UNSAFE = re.compile(r"[^A-Za-z0-9._+-]+")
+
+
+def safe_filename(name: Any, *, what: str = "name") -> str:
+    """A file-name component from a free-text name (a model's ``meta.name``).
+
+    Path separators, ``..`` and every character outside ``[A-Za-z0-9._+-]``
+    become ``_``, leading dots are dropped, so the result can never leave the
+    directory it is joined to.
+
+    Raises
+    ------
+    InputError
+        An empty name, or one with nothing usable left.
+    """
+    text = "" if name is None else str(name)
+    out = _UNSAFE.sub("_", text).strip("._")
+    out = out.replace("..", "_")
+    if not out:
+        raise InputError(f"{what} = {text!r}: must contain at least one letter or digit "
+                         f"(it names output files)")
+    return out[:120]
+
+
+@lru_cache(maxsize=1)
+def git_revision() -> str:
+    """Revision of the casgear source tree: the commit hash, with ``-dirty``
+    when tracked files have uncommitted changes, or ``"unknown"`` outside a
+    git checkout (an installed wheel).  Cached per process."""
+    here = Path(__file__).resolve().parent
+    try:
+        rev = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True,
+                             text=True, timeout=10).stdout.strip()
+        if not rev:
+            return "unknown"
+        dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+        return rev + ("-dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def provenance(system=None, **extra: Any) -> dict[str, Any]:
+    """Provenance of a result: versions, revision, host, time, the model.
+
+    Parameters
+    ----------
+    system : casgear.System, optional
+        Adds ``model`` (name), ``model_hash`` (the model file's hash when the
+        model layer set it), ``code_hash`` (hash of the CasADi functions),
+        ``excitation_digest``, the state, parameter and output names, the
+        default parameters and ``period_cycles``.
+    **extra
+        Merged in last (solver, sweep or orbit settings).
+
+    Returns
+    -------
+    dict
+        Plain JSON types (:func:`jsonable`).
+    """
+    import casadi
+
+    from casgear import __version__
+
+    meta: dict[str, Any] = {
+        "casgear_version": __version__,
+        "git_revision": git_revision(),
+        "casadi_version": casadi.__version__,
+        "numpy_version": np.__version__,
+        "python_version": platform.python_version(),
+        "host": platform.node(),
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
+    if system is not None:
+        smeta = dict(system.meta or {})
+        meta.update({
+            "model": system.name,
+            "model_hash": str(smeta.get("model_hash", smeta.get("spec_hash", "n/a"))),
+            "code_hash": system.code_hash(),
+            "excitation_digest": system.excitation.digest() if system.excitation is not None else "none",
+            "states": list(system.states),
+            "params": list(system.params),
+            "param_defaults": [float(v) for v in system.defaults],
+            "outputs": list(system.output_names),
+            "period_cycles": int(system.period_cycles),
+        })
+    meta.update(extra)
+    return jsonable(meta)
