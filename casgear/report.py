@@ -59,7 +59,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from casgear.dynamics.results import _jsonable
+from casgear.io import jsonable as _jsonable
 from casgear.spec import SpecError
 
 __all__ = [
@@ -991,7 +991,7 @@ def run_metadata(mode: Mode, *, wall_s: float | None = None, studies: Sequence[S
     import casadi
 
     from casgear import __version__
-    from casgear.dynamics.results import git_revision
+    from casgear.io import git_revision
 
     meta: dict[str, Any] = {
         "mode": mode.name,

@@ -35,22 +35,15 @@ all of it back.
 from __future__ import annotations
 
 import json
-import math
-import os
-import platform
-import subprocess
-import time
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Sequence
 
-import numpy as np
 import pandas as pd
-import pyarrow as pa
-import pyarrow.parquet as pq
 
 from casgear.errors import InputError
+from casgear.io import META_KEY, git_revision, jsonable, provenance, read_json, read_table, write_table
 
 __all__ = [
     "SweepResult",
@@ -61,109 +54,8 @@ __all__ = [
     "git_revision",
 ]
 
-META_KEY = b"casgear"
-
-
-def git_revision() -> str:
-    """``git describe``-like revision of the casgear source tree: the commit
-    hash, with ``-dirty`` when the tree has uncommitted changes, or
-    ``"unknown"`` outside a git checkout."""
-    here = Path(__file__).resolve().parent
-    try:
-        rev = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True,
-                             text=True, timeout=10).stdout.strip()
-        if not rev:
-            return "unknown"
-        dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, timeout=10).stdout.strip()
-        return rev + ("-dirty" if dirty else "")
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-
-
-def run_metadata(system=None, **extra: Any) -> dict[str, Any]:
-    """Provenance of a run: versions, revision, host, model and code hashes.
-
-    Parameters
-    ----------
-    system : casgear.System, optional
-        Adds ``model`` (name), ``model_hash`` (``system.meta['model_hash']``
-        when the model layer set it), ``code_hash`` (hash of the CasADi
-        functions) and ``excitation_digest``.
-    **extra
-        Merged in (solver and sweep settings).
-    """
-    import casadi
-
-    from casgear import __version__
-
-    meta: dict[str, Any] = {
-        "casgear_version": __version__,
-        "git_revision": git_revision(),
-        "casadi_version": casadi.__version__,
-        "numpy_version": np.__version__,
-        "python_version": platform.python_version(),
-        "host": platform.node(),
-        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-    }
-    if system is not None:
-        smeta = dict(system.meta or {})
-        meta.update({
-            "model": system.name,
-            "model_hash": str(smeta.get("model_hash", smeta.get("spec_hash", "n/a"))),
-            "code_hash": system.code_hash(),
-            "excitation_digest": system.excitation.digest() if system.excitation is not None else "none",
-            "states": list(system.states),
-            "params": list(system.params),
-            "param_defaults": [float(v) for v in system.defaults],
-            "outputs": list(system.output_names),
-            "period_cycles": int(system.period_cycles),
-        })
-    meta.update(extra)
-    return _jsonable(meta)
-
-
-def _jsonable(obj: Any) -> Any:
-    """Plain JSON types; non-finite floats become None (strict JSON)."""
-    if isinstance(obj, Mapping):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return [_jsonable(v) for v in obj.tolist()]
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.floating):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, Path):
-        return str(obj)
-    return obj
-
-
-def write_table(df: pd.DataFrame, path: str | Path, meta: Mapping[str, Any] | None = None) -> Path:
-    """Write ``df`` to parquet atomically (temp name, then ``os.replace``)
-    with ``meta`` as JSON in the schema metadata under ``casgear``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    table = pa.Table.from_pandas(df.reset_index(drop=True), preserve_index=False)
-    md = dict(table.schema.metadata or {})
-    md[META_KEY] = json.dumps(_jsonable(dict(meta or {}))).encode()
-    table = table.replace_schema_metadata(md)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    pq.write_table(table, tmp)
-    os.replace(tmp, path)
-    return path
-
-
-def read_table(path: str | Path) -> tuple[pd.DataFrame, dict[str, Any]]:
-    """Read a parquet table written by :func:`write_table`: ``(df, meta)``."""
-    table = pq.read_table(path)
-    raw = (table.schema.metadata or {}).get(META_KEY)
-    meta = json.loads(raw) if raw else {}
-    return table.to_pandas(), meta
+#: Provenance of a run (the one builder, :func:`casgear.io.provenance`).
+run_metadata = provenance
 
 
 @dataclass
