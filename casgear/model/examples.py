@@ -8,14 +8,18 @@ fixed points, Lyapunov exponents, stability charts.
 * :func:`ueda`     ``x'' + k x' + x^3 = B cos(tau)`` (Ueda's chaotic attractor at k = 0.05, B = 7.5)
 * :func:`mathieu`  ``x'' + 2 zeta x' + (delta + epsilon cos(tau)) x = 0``
 * :func:`lorenz`   ``x' = sigma (y - x), y' = x (rho - z) - y, z' = x y - beta z``
+* :func:`deadzone_oscillator`  ``x'' + 2 zeta x' + f_b(x) = F_m + F_a cos(Omega tau)``, ``f_b`` the
+  backlash dead zone: piecewise linear, solvable exactly between switchings
+* :func:`van_der_pol`  ``x'' - mu (1 - x^2) x' + x = 0`` (autonomous)
 """
 from __future__ import annotations
 
 import casadi as ca
+import numpy as np
 
 from casgear.model.system import System
 
-__all__ = ["duffing", "ueda", "mathieu", "lorenz"]
+__all__ = ["duffing", "ueda", "mathieu", "lorenz", "deadzone_oscillator", "van_der_pol"]
 
 
 def duffing(*, delta: float = 0.2, alpha: float = -1.0, beta: float = 1.0, gamma: float = 0.3,
@@ -69,3 +73,43 @@ def lorenz(*, sigma: float = 10.0, rho: float = 28.0, beta: float = 8.0 / 3.0, s
     return System.from_ode("lorenz", x, rhs, p=p, states=("x", "y", "z"), params=("sigma", "rho", "beta"),
                            defaults=[sigma, rho, beta], period=float(sample),
                            meta={"equation": "x' = sigma (y - x), y' = x (rho - z) - y, z' = x y - beta z"})
+
+
+def deadzone_oscillator(*, zeta: float = 0.05, F_m: float = 0.1, F_a: float = 0.3, omega: float = 1.0,
+                        b: float = 1.0) -> System:
+    """The piecewise-linear backlash oscillator
+    ``x'' + 2 zeta x' + f_b(x) = F_m + F_a cos(omega tau)``.
+
+    ``f_b(x) = x - b`` for ``x > b`` (drive flank), ``0`` for ``|x| <= b``
+    (separated), ``x + b`` for ``x < -b`` (back flank): the gear mesh of
+    DESIGN.md reduced to one degree of freedom with unit stiffness and unit
+    natural frequency.  Linear with constant coefficients between
+    switchings, so it has an exact solution (the test oracle).  States
+    ``x, v``; params ``zeta, F_m, F_a, omega, b``; base period
+    ``2 pi / omega``; output ``x`` (the deflection).
+    """
+    x = ca.SX.sym("x", 2)
+    p = ca.SX.sym("p", 5)
+    t = ca.SX.sym("tau")
+    ze, Fm, Fa, w, bb = (p[i] for i in range(5))
+    f = ca.fmax(x[0] - bb, 0) + ca.fmin(x[0] + bb, 0)
+    rhs = ca.vertcat(x[1], -2 * ze * x[1] - f + Fm + Fa * ca.cos(w * t))
+    sysm = System.from_ode("deadzone_oscillator", x, rhs, p=p, tau=t, states=("x", "v"),
+                           params=("zeta", "F_m", "F_a", "omega", "b"), defaults=[zeta, F_m, F_a, omega, b],
+                           period=2 * ca.pi / w, outputs={"x": x[0]},
+                           meta={"equation": "x'' + 2 zeta x' + f_b(x) = F_m + F_a cos(omega tau)"})
+    import dataclasses
+
+    return dataclasses.replace(sysm, param_bounds={"zeta": (0.0, np.inf), "omega": (1e-9, np.inf),
+                                                   "b": (0.0, np.inf)})
+
+
+def van_der_pol(*, mu: float = 1.0, sample: float = 1.0) -> System:
+    """Van der Pol's oscillator ``x'' - mu (1 - x^2) x' + x = 0`` (autonomous;
+    the base period is the sampling interval ``sample``).  Its limit cycle
+    at ``mu = 1`` has period 6.663286859323130."""
+    x = ca.SX.sym("x", 2)
+    p = ca.SX.sym("p", 1)
+    rhs = ca.vertcat(x[1], p[0] * (1 - x[0] ** 2) * x[1] - x[0])
+    return System.from_ode("van_der_pol", x, rhs, p=p, states=("x", "v"), params=("mu",), defaults=[mu],
+                           period=float(sample), meta={"equation": "x'' - mu (1 - x^2) x' + x = 0"})

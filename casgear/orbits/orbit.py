@@ -1,0 +1,418 @@
+"""The result of the orbit layer, :class:`PeriodicOrbit`, and the method settings.
+
+Conventions (docs/orbits.md)
+----------------------------
+* **Where an orbit starts.**  A forced orbit starts at ``tau0 = cycle0 *
+  T(p)``, the beginning of base cycle ``cycle0`` (the forcing phase of the
+  excitation); ``x0`` is the state there.  It repeats after ``periods = k``
+  base periods: ``x(tau0 + k T) = x0``.  An autonomous orbit (no forcing)
+  starts on its phase condition (see the method) and its period is an
+  unknown, ``orbit.period``.
+* **Multipliers** are the eigenvalues of the monodromy matrix ``M`` (the
+  Jacobian of the k-period map at ``x0``), sorted by modulus, largest
+  first; equal moduli by argument, largest first (so of a complex pair the
+  one with positive imaginary part comes first).
+* **Stability**: ``stable`` when every multiplier has ``|mu| < 1``
+  (autonomous orbits: every one but the trivial multiplier 1).
+* **Instability kind** (:data:`INSTABILITY_KINDS`), from the multipliers
+  outside the unit circle: ``"none"`` (stable), ``"real-positive"`` (a real
+  ``mu > 1``: a saddle, beyond a fold or a branch point), ``"real-negative"``
+  (a real ``mu < -1``: beyond a period doubling), ``"complex"`` (a complex
+  pair outside: beyond a Neimark-Sacker bifurcation).  When several kinds
+  are present the largest ``|mu|`` decides.
+* **Liouville defect**: ``|det M - exp(int_0^{kT} tr J dtau)| /
+  exp(int_0^{kT} tr J dtau)``, a check of ``M`` that can fail.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import asdict, dataclass, field
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from casgear.errors import InputError, Status
+from casgear.solve.settings import check_float, check_int
+
+__all__ = [
+    "PeriodicOrbit",
+    "Shooting",
+    "MultipleShooting",
+    "Collocation",
+    "METHODS",
+    "INSTABILITY_KINDS",
+    "sort_multipliers",
+    "instability_kind",
+    "as_method",
+]
+
+#: Orbit methods, by name.
+METHODS = ("shooting", "multiple-shooting", "collocation")
+
+#: Kinds of instability (module docstring).
+INSTABILITY_KINDS = ("none", "real-positive", "real-negative", "complex")
+
+#: Tolerance on |mu| - 1 and on imaginary parts used to classify multipliers.
+_UNIT_TOL = 1e-9
+
+
+def sort_multipliers(mu: np.ndarray) -> np.ndarray:
+    """Multipliers sorted by modulus descending, ties by argument descending."""
+    mu = np.asarray(mu, dtype=complex).ravel()
+    order = np.lexsort((-np.angle(mu), -np.round(np.abs(mu), 12)))
+    return mu[order]
+
+
+def instability_kind(mu: np.ndarray, *, trivial: int | None = None, tol: float = _UNIT_TOL) -> str:
+    """The kind of instability (:data:`INSTABILITY_KINDS`) of sorted multipliers.
+
+    Parameters
+    ----------
+    mu : complex array
+        Floquet multipliers.
+    trivial : int, optional
+        Index of the trivial multiplier (autonomous orbits), left out.
+    tol : float
+        ``|mu| > 1 + tol`` counts as outside; ``|Im mu| <= tol |mu|`` as real.
+    """
+    mu = np.asarray(mu, dtype=complex).ravel()
+    keep = np.ones(mu.size, bool)
+    if trivial is not None:
+        keep[trivial] = False
+    out = mu[keep & (np.abs(mu) > 1 + tol)]
+    if out.size == 0:
+        return "none"
+    m = out[np.argmax(np.abs(out))]
+    if abs(m.imag) > tol * abs(m):
+        return "complex"
+    return "real-positive" if m.real > 0 else "real-negative"
+
+
+@dataclass(frozen=True)
+class Shooting:
+    """Newton on ``P^k(x) - x`` with the exact tangent of the RK4 map.
+
+    Parameters
+    ----------
+    tol : float
+        Convergence on ``max|P^k(x) - x| <= tol (1 + max|x|)``.
+    max_iter : int
+        Newton iterations.
+    line_search : bool
+        Globalise Newton by backtracking on ``|P^k(x) - x|``.
+    """
+
+    tol: float = 1e-11
+    max_iter: int = 40
+    line_search: bool = True
+
+    name = "shooting"
+
+    def __post_init__(self):
+        object.__setattr__(self, "tol", check_float("tol", self.tol, "-", lo=0, lo_open=True))
+        object.__setattr__(self, "max_iter", check_int("max_iter", self.max_iter, 1, "iterations"))
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"method": self.name, **asdict(self)}
+
+
+@dataclass(frozen=True)
+class MultipleShooting:
+    """Newton on the segments' matching conditions: one segment per base
+    period (or ``segments_per_period`` per base period), each segment's map
+    and Jacobian evaluated independently.
+
+    Parameters
+    ----------
+    tol, max_iter, line_search :
+        As :class:`Shooting`.
+    segments_per_period : int
+        Segments per base period (>= 1).
+    """
+
+    tol: float = 1e-11
+    max_iter: int = 40
+    line_search: bool = True
+    segments_per_period: int = 1
+
+    name = "multiple-shooting"
+
+    def __post_init__(self):
+        object.__setattr__(self, "tol", check_float("tol", self.tol, "-", lo=0, lo_open=True))
+        object.__setattr__(self, "max_iter", check_int("max_iter", self.max_iter, 1, "iterations"))
+        object.__setattr__(self, "segments_per_period",
+                           check_int("segments_per_period", self.segments_per_period, 1, "segments"))
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"method": self.name, **asdict(self)}
+
+
+@dataclass(frozen=True)
+class Collocation:
+    """Orthogonal collocation of the boundary-value problem, event-aware.
+
+    Parameters
+    ----------
+    degree : int
+        Collocation polynomial degree ``d`` per interval (Gauss-Legendre:
+        superconvergent order ``2d`` at the interval ends).
+    scheme : {"legendre", "radau"}
+        Collocation points.
+    intervals_per_period : int
+        Mesh intervals per base period, distributed over the segments
+        between events (TVMS breakpoints and dead-zone switchings).
+    tol : float
+        Newton convergence on the residual (max-norm).
+    max_iter : int
+        Newton iterations.
+    events : bool
+        Put a segment boundary on every dead-zone switching (unknown time,
+        closed by its switching condition) and every excitation breakpoint
+        (known time).  Without it the mesh is uniform and the order drops
+        at the kinks.
+    """
+
+    degree: int = 4
+    scheme: str = "legendre"
+    intervals_per_period: int = 64
+    tol: float = 1e-11
+    max_iter: int = 30
+    events: bool = True
+
+    name = "collocation"
+
+    def __post_init__(self):
+        object.__setattr__(self, "degree", check_int("degree", self.degree, 1, "-", hi=12))
+        if self.scheme not in ("legendre", "radau"):
+            raise InputError(f"scheme = {self.scheme!r}: must be 'legendre' or 'radau'")
+        object.__setattr__(self, "intervals_per_period",
+                           check_int("intervals_per_period", self.intervals_per_period, 1, "intervals"))
+        object.__setattr__(self, "tol", check_float("tol", self.tol, "-", lo=0, lo_open=True))
+        object.__setattr__(self, "max_iter", check_int("max_iter", self.max_iter, 1, "iterations"))
+        object.__setattr__(self, "events", bool(self.events))
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"method": self.name, **asdict(self)}
+
+
+_METHOD_TYPES = {"shooting": Shooting, "multiple-shooting": MultipleShooting, "collocation": Collocation}
+
+
+def as_method(method: Any):
+    """Method settings from a name (:data:`METHODS`) or a settings object."""
+    if isinstance(method, (Shooting, MultipleShooting, Collocation)):
+        return method
+    if isinstance(method, str) and method in _METHOD_TYPES:
+        return _METHOD_TYPES[method]()
+    raise InputError(f"method = {method!r}: must be one of {', '.join(repr(m) for m in METHODS)} "
+                     f"or a Shooting/MultipleShooting/Collocation settings object")
+
+
+@dataclass(frozen=True, eq=False)
+class PeriodicOrbit:
+    """A periodic orbit of a System at one parameter point, with its Floquet
+    multipliers.
+
+    Attributes
+    ----------
+    system : System
+        The system (not compared, not printed).
+    p : ndarray (n_params,)
+    x0 : ndarray (nx,)
+        State at the orbit's start, ``tau0 = cycle0 * T(p)`` (module docstring).
+    periods : int
+        ``k``: the orbit repeats after ``k`` base periods (18 for a
+        fault-period orbit of the chipped 18-tooth sun).
+    cycle0 : int
+        Base cycle of the start.
+    period : float
+        The orbit's period in ``tau`` (``k T(p)`` when forced).
+    autonomous : bool
+    method : str
+        One of :data:`METHODS`.
+    settings : Shooting, MultipleShooting or Collocation
+    integrator : RK4 or None
+        The RK4 settings of the map (shooting methods), or None.
+    status : casgear.errors.Status
+        ``ok``; ``not-converged`` (Newton stopped before its tolerance:
+        ``x0`` is the last iterate); ``diverged`` or ``failed``.
+    residual : float
+        Max-norm of the final residual (shooting: ``P^k(x0) - x0``).
+    iterations : int
+        Newton iterations used.
+    monodromy : ndarray (nx, nx)
+        Jacobian of the k-period map at ``x0``.
+    multipliers : complex ndarray (nx,)
+        Sorted (module docstring).
+    points : ndarray (k, nx)
+        The orbit's Poincaré points, one per base period: row ``j`` at
+        ``tau0 + j T``.
+    extrema : dict name -> (min, max)
+        Over the whole orbit (continuous time, not only at the points) of
+        every output of the system (and every state).
+    contact : dict
+        For systems with dead-zone switching surfaces
+        (``system.switching``): per switching variable the fraction of
+        the period in each region (``drive``, ``separated``, ``back``),
+        whether contact is lost and whether the back flank is touched, and
+        the number of contact changes per orbit period.  Empty otherwise.
+    liouville_defect : float
+        Module docstring; NaN where not computed.
+    accuracy : float
+        Estimate of the distance (max-norm of ``x0``) to the exact orbit of
+        the ODE: shooting, the difference to the orbit of the map at twice
+        the steps; collocation, the difference to a refined mesh.  NaN if not
+        estimated.
+    iterations_history : tuple of float
+        Residual after each Newton iteration.
+    seconds : float
+        Wall time.
+    extra : dict
+        Method-specific data (e.g. the contact signature of a collocated orbit).
+    """
+
+    system: Any = field(repr=False)
+    p: np.ndarray
+    x0: np.ndarray
+    periods: int
+    cycle0: int
+    period: float
+    autonomous: bool
+    method: str
+    settings: Any
+    integrator: Any
+    status: Status
+    residual: float
+    iterations: int
+    monodromy: np.ndarray
+    multipliers: np.ndarray
+    points: np.ndarray
+    extrema: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    contact: Mapping[str, Any] = field(default_factory=dict)
+    liouville_defect: float = float("nan")
+    accuracy: float = float("nan")
+    iterations_history: tuple[float, ...] = ()
+    seconds: float = 0.0
+    extra: Mapping[str, Any] = field(default_factory=dict, repr=False)
+    #: ``dense(points_per_period) -> (tau, X)`` set by the method.
+    _dense: Callable[[int], tuple[np.ndarray, np.ndarray]] | None = field(default=None, repr=False)
+
+    # --- status ----------------------------------------------------------
+    @property
+    def ok(self) -> bool:
+        return self.status.ok
+
+    @property
+    def trivial_index(self) -> int | None:
+        """Index of the trivial multiplier (autonomous orbits), else None."""
+        if not self.autonomous or self.multipliers.size == 0:
+            return None
+        return int(np.argmin(np.abs(self.multipliers - 1.0)))
+
+    @property
+    def stable(self) -> bool:
+        """Every multiplier (but the trivial one) inside the unit circle."""
+        if not self.ok or not np.all(np.isfinite(self.multipliers)):
+            return False
+        return self.instability == "none"
+
+    @property
+    def instability(self) -> str:
+        """One of :data:`INSTABILITY_KINDS` (module docstring)."""
+        return instability_kind(self.multipliers, trivial=self.trivial_index)
+
+    @property
+    def max_multiplier(self) -> complex:
+        """The multiplier of largest modulus (the trivial one excluded)."""
+        mu = self.multipliers
+        if self.trivial_index is not None:
+            mu = np.delete(mu, self.trivial_index)
+        return complex(mu[0]) if mu.size else complex("nan")
+
+    @property
+    def tau0(self) -> float:
+        """Start time ``cycle0 * T(p)``."""
+        return float(self.cycle0 * self.period / max(self.periods, 1)) if not self.autonomous else 0.0
+
+    # --- data ---------------------------------------------------------------
+    def dense(self, points_per_period: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The orbit over one whole period, for plotting: ``(tau, X)``, the
+        start included and repeated at the end.
+
+        Parameters
+        ----------
+        points_per_period : int, optional
+            Points per base period (default: the method's own grid).
+        """
+        if self._dense is None:
+            raise InputError("this orbit has no dense representation (it did not converge)")
+        return self._dense(points_per_period)
+
+    def frame(self):
+        """The Poincaré points as a tidy DataFrame: ``j`` (base period),
+        ``cycle``, ``tau``, one column per state and per output."""
+        import pandas as pd
+
+        T = self.period / max(self.periods, 1)
+        sysm = self.system
+        j = np.arange(len(self.points))
+        df = pd.DataFrame(self.points, columns=list(sysm.states))
+        df.insert(0, "tau", (self.cycle0 + j) * T)
+        df.insert(0, "cycle", self.cycle0 + j)
+        df.insert(0, "j", j)
+        if sysm.outputs is not None and len(self.points) and np.all(np.isfinite(self.points)):
+            for k, v in sysm.output(df["tau"].to_numpy(), self.points, self.p).items():
+                df[k] = v
+        return df
+
+    def summary(self) -> dict[str, Any]:
+        """Everything but the arrays' bulk: plain types (for printing, JSON, tables)."""
+        mu = self.multipliers
+        return {
+            "system": self.system.name,
+            "params": dict(zip(self.system.params, map(float, self.p))),
+            "periods": int(self.periods),
+            "cycle0": int(self.cycle0),
+            "period": float(self.period),
+            "autonomous": bool(self.autonomous),
+            "method": self.method,
+            "settings": self.settings.as_dict() if hasattr(self.settings, "as_dict") else str(self.settings),
+            "integrator": self.integrator.as_dict() if hasattr(self.integrator, "as_dict") else None,
+            "status": self.status.code,
+            "message": self.status.message,
+            "stable": bool(self.stable),
+            "instability": self.instability,
+            "max_abs_multiplier": float(np.abs(self.max_multiplier)),
+            "max_multiplier_arg": float(np.angle(self.max_multiplier)),
+            "residual": float(self.residual),
+            "iterations": int(self.iterations),
+            "liouville_defect": float(self.liouville_defect),
+            "accuracy": float(self.accuracy),
+            "seconds": float(self.seconds),
+            "x0": dict(zip(self.system.states, map(float, self.x0))),
+            "multipliers": [{"re": float(m.real), "im": float(m.imag), "abs": float(abs(m)),
+                             "arg": float(np.angle(m))} for m in mu],
+            "extrema": {k: [float(a), float(b)] for k, (a, b) in self.extrema.items()},
+            "contact": dict(self.contact),
+        }
+
+    def as_dict(self) -> dict[str, Any]:
+        """:meth:`summary` plus the monodromy, the Poincaré points and the provenance."""
+        from casgear.io import provenance
+
+        d = self.summary()
+        d["monodromy"] = np.asarray(self.monodromy, dtype=float).tolist()
+        d["points"] = np.asarray(self.points, dtype=float).tolist()
+        d["iterations_history"] = list(map(float, self.iterations_history))
+        d["provenance"] = provenance(self.system)
+        return d
+
+    def to_json(self, path) -> Any:
+        """Write :meth:`as_dict` as strict JSON (atomic); returns the path."""
+        from casgear.io import write_json
+
+        return write_json(path, self.as_dict())
+
+    def replace(self, **changes) -> "PeriodicOrbit":
+        """A copy with fields replaced (``dataclasses.replace``)."""
+        return dataclasses.replace(self, **changes)
