@@ -27,7 +27,7 @@ def faulty():
 
 @pytest.fixture(scope="module")
 def pm_pair(faulty, cache):
-    return (period_map(faulty, steps_per_period=64, block_periods=6),
+    return (period_map(faulty, steps_per_period=64, block_periods=6, method="rk4"),
             period_map(faulty, steps_per_period=64, block_periods=6, method="compiled", cache_dir=cache))
 
 
@@ -48,24 +48,32 @@ def test_compiled_matches_interpreted(pm_pair):
     np.testing.assert_allclose(xc, xi, rtol=1e-12, atol=1e-12)
 
 
-def test_cache_hit_same_path_and_fast(faulty, cache, pm_pair):
+def test_cache_hit_same_path_no_rebuild(faulty, cache, pm_pair, monkeypatch):
     path = pm_pair[1].library_path
     n_before = len(list(cache.glob("*.so")))
-    t0 = time.perf_counter()
-    pm = period_map(faulty, steps_per_period=64, block_periods=6, method="compiled", cache_dir=cache)
-    dt = time.perf_counter() - t0
-    print(f"\ncache hit: period_map(..., method='compiled') in {dt:.3f} s")
-    assert pm.library_path == path
+
+    def no_build(*a, **k):
+        raise AssertionError("a cache hit must not generate or compile code")
+
+    with monkeypatch.context() as m:  # the hit goes through the fingerprint index: nothing is built
+        m.setattr(compiled, "build_library", no_build)
+        m.setattr("casgear.solve.rk4.build_functions", no_build)
+        pm = period_map(faulty, steps_per_period=64, block_periods=6, method="compiled", cache_dir=cache)
+        # parameter values are inputs: other defaults, same library
+        other = table_oscillator(period_cycles=3, omega=1.7, backlash=0.1)
+        assert period_map(other, steps_per_period=64, block_periods=6, method="compiled",
+                          cache_dir=cache).library_path == path
+    assert pm.library_path == path and pm.method == "compiled"
     assert len(list(cache.glob("*.so"))) == n_before
-    # parameter values are inputs: other defaults, same library
-    other = table_oscillator(period_cycles=3, omega=1.7, backlash=0.1)
-    assert period_map(other, steps_per_period=64, block_periods=6, method="compiled",
-                      cache_dir=cache).library_path == path
     # a different graph (steps per period) is a different key
     assert period_map(faulty, steps_per_period=32, block_periods=6, method="compiled",
                       cache_dir=cache).library_path != path
-    entries = compiled.cache_entries(cache)
-    assert all(not e["key"].startswith(faulty.name) for e in entries)  # keyed by content, not by name
+    # keyed by content, not by name: the smooth variant (same structure, other rhs) gets its own library,
+    # and no file of the cache is named after a model
+    smooth = table_oscillator(period_cycles=3, smooth=True)
+    assert period_map(smooth, steps_per_period=64, block_periods=6, method="compiled",
+                      cache_dir=cache).library_path != path
+    assert not [f for f in cache.iterdir() if "table_oscillator" in f.name]
     assert not list(cache.glob(".casgear_*"))  # no temporary files left
 
 
@@ -202,3 +210,53 @@ def test_default_fault_model_compiled_matches_interpreted(paper_fault, cache):
     fd = np.column_stack([(pmc.advance(x1 + eps * e, p, 1, cycle0=43)[0] - pmc.advance(x1 - eps * e, p, 1, cycle0=43)[0])
                           / (2 * eps) for e in np.eye(8)])
     np.testing.assert_allclose(M, fd, rtol=1e-5, atol=1e-6 * np.abs(M).max())
+
+
+def _fresh_library(cache):
+    pm = period_map(duffing(), steps_per_period=20, method="compiled", cache_dir=cache)
+    return pm, pm.library_path
+
+
+@pytest.mark.parametrize("damage", ["truncate", "empty", "garble"])
+def test_corrupt_cached_library_is_rebuilt_not_loaded(tmp_path, damage):
+    """A damaged library in the cache would crash the process in dlopen
+    (SIGSEGV/SIGBUS): its recorded size and SHA-256 are checked first and it
+    is rebuilt, with one warning, in a fresh process as in this one."""
+    pm, so = _fresh_library(tmp_path)
+    ref = pm.advance([0.1, 0.0], None, 4)
+    data = so.read_bytes()
+    # damage a copy and move it into place (a new inode: this process keeps its mapping of the loaded original)
+    bad = tmp_path / "damaged.tmp"
+    bad.write_bytes({"truncate": data[: len(data) // 3], "empty": b"", "garble": data[:-64] + bytes(64)}[damage])
+    bad.replace(so)
+    assert compiled.verify_library(so) is not None
+    script = textwrap.dedent(f"""
+        import warnings, numpy as np
+        from casgear.solve import period_map
+        from casgear.solve.examples import duffing
+        with warnings.catch_warnings(record=True) as w:
+            warnings.simplefilter("always")
+            pm = period_map(duffing(), steps_per_period=20, method="compiled", cache_dir={str(tmp_path)!r})
+        print(pm.method, [str(x.message) for x in w])
+        np.save({str(tmp_path / "x.npy")!r}, pm.advance([0.1, 0.0], None, 4))
+    """)
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.startswith("compiled") and "rebuilding" in r.stdout
+    np.testing.assert_array_equal(np.load(tmp_path / "x.npy"), ref)
+    assert compiled.verify_library(so) is None  # rebuilt in place
+
+
+@pytest.mark.parametrize("kind", ["uncreatable", "file"])
+def test_unusable_cache_dir_falls_back_to_a_private_one(tmp_path, monkeypatch, kind):
+    # (a read-only directory cannot be tested as root, who may write anyway;
+    # _usable checks os.access, the same test as for these two cases)
+    (tmp_path / "a-file").write_text("not a directory")
+    bad = tmp_path / "a-file" / "cache" if kind == "uncreatable" else tmp_path / "a-file"
+    monkeypatch.setenv("CASGEAR_CACHE_DIR", str(bad))
+    compiled._FALLBACK_DIRS.clear()
+    with pytest.warns(RuntimeWarning, match="cannot be used"):
+        pm = period_map(duffing(), steps_per_period=20, method="compiled")
+    assert pm.method == "compiled" and bad not in pm.library_path.parents
+    ref = period_map(duffing(), steps_per_period=20, method="rk4").advance([0.1, 0.0], None, 3)
+    np.testing.assert_allclose(pm.advance([0.1, 0.0], None, 3), ref, rtol=1e-12, atol=1e-14)

@@ -63,22 +63,88 @@ __all__ = [
     "index_store",
     "cache_entries",
     "clear_cache",
+    "verify_library",
 ]
 
 DEFAULT_FLAGS = ("-O3",)
 _ALWAYS = ("-fPIC", "-shared")
 
 
+_FALLBACK_DIRS: dict[str, Path] = {}
+
+
+def _usable(d: Path) -> bool:
+    """``d`` exists (or can be created), is a directory and is writable."""
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return False
+    return d.is_dir() and os.access(d, os.W_OK | os.X_OK)
+
+
 def cache_dir(path: str | Path | None = None) -> Path:
     """The library cache directory (created if missing).
 
-    ``path``, else ``$CASGEAR_CACHE_DIR``, else ``~/.cache/casgear``.
+    ``path``, else ``$CASGEAR_CACHE_DIR``, else ``~/.cache/casgear``.  When
+    that directory cannot be created or written (read-only, a file in the
+    way, no permission), a private temporary directory of this process is
+    used instead, with one warning: compiled code still works, it is only
+    not kept for the next run.
     """
     p = Path(path) if path is not None else Path(os.environ.get("CASGEAR_CACHE_DIR") or
                                                    Path.home() / ".cache" / "casgear")
     p = p.expanduser()
-    p.mkdir(parents=True, exist_ok=True)
-    return p
+    if _usable(p):
+        return p
+    key = str(p)
+    if key not in _FALLBACK_DIRS:
+        import warnings
+
+        tmp = Path(tempfile.mkdtemp(prefix="casgear-cache-"))
+        _FALLBACK_DIRS[key] = tmp
+        warnings.warn(f"casgear: the compiled-code cache {p} cannot be used (not a writable directory); "
+                      f"using the temporary {tmp} for this run (set CASGEAR_CACHE_DIR to a writable directory "
+                      f"to keep compiled code)", RuntimeWarning, stacklevel=3)
+    return _FALLBACK_DIRS[key]
+
+
+def _file_digest(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def verify_library(path: str | Path) -> str | None:
+    """Why the cached library at ``path`` must not be loaded, or None if it
+    is sound: its size and SHA-256 must match what :func:`build_library`
+    recorded in the metadata file next to it (a truncated or zero-length
+    library would crash the process in ``dlopen``)."""
+    so = Path(path)
+    meta_file = so.with_suffix(".json")
+    try:
+        size = so.stat().st_size
+    except OSError:
+        return "missing"
+    if size == 0:
+        return "empty file"
+    try:
+        meta = json.loads(meta_file.read_text())
+        want_bytes, want_hash = int(meta["library_bytes"]), str(meta["library_sha256"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return "no valid metadata (size and hash) recorded"
+    if size != want_bytes:
+        return f"size {size} bytes, {want_bytes} recorded (truncated?)"
+    if _file_digest(so) != want_hash:
+        return "content differs from the recorded SHA-256"
+    return None
+
+
+def _discard(so: Path) -> None:
+    for f in (so, so.with_suffix(".json")):
+        with contextlib.suppress(OSError):
+            f.unlink()
 
 
 _cache_dir = cache_dir  # build_library's argument shadows the name
@@ -224,11 +290,18 @@ def build_library(functions: Sequence[ca.Function], *, cache_dir: str | Path | N
     key = _key(src, cc_id, fl)[:24]
     d = _cache_dir(cache_dir)
     so = d / f"casgear_{key}.so"
-    if so.exists():
+    if so.exists() and verify_library(so) is None:
         return so
     with _locked(d / f"casgear_{key}.lock"):
-        if so.exists():  # another process compiled it while we waited
-            return so
+        if so.exists():  # another process may have compiled it while we waited
+            why = verify_library(so)
+            if why is None:
+                return so
+            import warnings
+
+            warnings.warn(f"casgear: cached library {so.name} is corrupt ({why}); rebuilding it",
+                          RuntimeWarning, stacklevel=2)
+            _discard(so)
         c_file = d / f"casgear_{key}.c"
         _atomic_write(c_file, src)
         fd, tmp_so = tempfile.mkstemp(dir=d, prefix=f".casgear_{key}.", suffix=".so")
@@ -246,7 +319,7 @@ def build_library(functions: Sequence[ca.Function], *, cache_dir: str | Path | N
             raise CompileError(f"{' '.join(cmd[:1] + list(fl))} failed (exit {r.returncode}): {err}")
         t_cc = time.perf_counter() - t1
         os.chmod(tmp_so, 0o755)
-        os.replace(tmp_so, so)
+        lib_bytes, lib_hash = os.path.getsize(tmp_so), _file_digest(Path(tmp_so))
         meta = {
             "label": label,
             "functions": [f.name() for f in functions],
@@ -257,8 +330,12 @@ def build_library(functions: Sequence[ca.Function], *, cache_dir: str | Path | N
             "seconds_generate": round(t_gen, 3),
             "seconds_compile": round(t_cc, 3),
             "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
+            "library_bytes": lib_bytes,
+            "library_sha256": lib_hash,
         }
+        # metadata first: a library without it is never loaded (verify_library)
         _atomic_write(d / f"casgear_{key}.json", json.dumps(meta, indent=1))
+        os.replace(tmp_so, so)
     return so
 
 
@@ -280,7 +357,9 @@ def index_lookup(fingerprint: str, *, cache_dir: str | Path | None = None, compi
         so = d / idx.read_text().strip()
     except OSError:
         return None
-    return so if so.name.startswith("casgear_") and so.suffix == ".so" and so.exists() else None
+    if not (so.name.startswith("casgear_") and so.suffix == ".so") or verify_library(so) is not None:
+        return None
+    return so
 
 
 def index_store(fingerprint: str, library: Path, *, cache_dir: str | Path | None = None,
@@ -296,6 +375,9 @@ def load_library(path: str | Path, names: Iterable[str]) -> dict[str, ca.Functio
 
     Returns a dict ``name -> casadi.Function`` (``casadi.external``).
     """
+    why = verify_library(path)
+    if why is not None:
+        raise CompileError(f"cannot load {path}: {why}")
     path = str(Path(path))
     try:
         return {n: ca.external(f"cg_{n}", path) for n in names}
