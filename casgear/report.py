@@ -883,7 +883,7 @@ def write_index(out: str | Path, studies: Sequence[StudyResult], meta: Mapping[s
     out = Path(out)
     claims = [(s, c) for s in studies for c in s.claims]
     counts = {k: sum(1 for _, c in claims if c.agree == k) for k in ("yes", "partly", "no", "n/a")}
-    h = ["<!DOCTYPE html>", "<html lang='en'><head><meta charset='utf-8'>",
+    h = ["<!DOCTYPE html>", "<html lang='en'><head><meta charset='utf-8'><link rel='icon' href='data:,'>",
          "<title>casgear reproduce: nonlinear dynamics of a planetary gear set with a chipped sun tooth</title>",
          f"<style>{_CSS}</style></head><body>",
          "<h1>casgear reproduce: the paper's figure set, health vs fault</h1>",

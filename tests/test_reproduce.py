@@ -23,11 +23,8 @@ STUDIES = ["fig04_05_tvms", "fig06_09_omega", "fig10_omega_backlash", "fig11_15_
 
 
 @pytest.fixture(scope="module")
-def smoke(tmp_path_factory):
-    out = tmp_path_factory.mktemp("reproduce")
-    rc = main(["reproduce", "--smoke", "--quiet", "--out", str(out)])
-    assert rc == 0
-    return out
+def smoke(smoke_report):
+    return smoke_report  # tests/conftest.py: one smoke run shared with the browser test
 
 
 def test_every_figure_in_index(smoke):
