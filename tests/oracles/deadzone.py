@@ -79,6 +79,8 @@ REGION_NAMES = {1: "drive", 0: "separated", -1: "back"}
 _CELLS_PER_PERIOD = 48
 _BRENT_XTOL = 1e-16
 _BRENT_RTOL = 4 * np.finfo(float).eps
+#: a dip of less than this below a boundary at an extremum of x is a tangency, not a switch
+_PEN_TOL = 1e-13
 
 
 # ----------------------------------------------------------------------------------------
@@ -165,12 +167,16 @@ class _Reg:
         return e * (C + z / wd * S), e * S / wd, -e * S / wd, e * (C - z / wd * S)
 
     def acc_bound(self, h0):
-        """Rigorous bound of |x''| on s >= 0 for homogeneous initial value ``h0``."""
-        harm = self.Om ** 2 * math.hypot(self.P, self.Q)
+        """Rigorous bounds ``(Amax, Jmax)`` of the second and third derivative of x on
+        s >= 0 for the homogeneous initial value ``h0`` (every derivative of the
+        homogeneous part is bounded by its amplitude, since |eigenvalue| = 1 in contact
+        and 2 zeta in the gap; the harmonic part gains a factor Omega per derivative)."""
+        H = math.hypot(self.P, self.Q)
         if self.kappa == 0.0:
-            return 2 * self.zeta * abs(h0[1]) + harm
+            amp2 = 2 * self.zeta * abs(h0[1])
+            return amp2 + self.Om ** 2 * H, 2 * self.zeta * amp2 + self.Om ** 3 * H
         amp = math.hypot(h0[0], (h0[1] + self.zeta * h0[0]) / self.wd)
-        return amp + harm
+        return amp + self.Om ** 2 * H, amp + self.Om ** 3 * H
 
     def phi_mat(self, s):
         a, b_, c, d = self.phi(float(s))
@@ -259,7 +265,7 @@ def _segment(reg, tau0, y0, s_end, h, entry_bound, extrema):
     uncertified cells are subdivided.)
     """
     h0 = reg.start(tau0, y0)
-    amax = reg.acc_bound(h0)
+    amax, jmax = reg.acc_bound(h0)
     bounds = reg.bounds
     nb = len(bounds)
     want = isinstance(extrema, list)
@@ -299,17 +305,24 @@ def _segment(reg, tau0, y0, s_end, h, entry_bound, extrema):
             pts = [lo] + crit + [hi]
             gv = [Gl] + [np.array([sg * (xx - lv) for (sg, lv, _) in bounds]) for xx in xs] + [Gh]
             for j in range(len(pts) - 1):
+                crit_end = j + 1 < len(pts) - 1          # the piece ends at an extremum of x
                 for bi, (sg, lv, target) in enumerate(bounds):
                     gl, gr = gv[j][bi], gv[j + 1][bi]
-                    if gl > 0 and gr <= 0:
-                        if gr == 0:
-                            sr = pts[j + 1]
-                        else:
-                            sr = brentq(lambda s: sg * (X(s) - lv), pts[j], pts[j + 1],
-                                        xtol=_BRENT_XTOL, rtol=_BRENT_RTOL)
-                        if want:
-                            extrema.extend((tau0 + s, xx) for s, xx in zip(crit, xs) if s <= sr)
-                        return sr, target
+                    cross = (gl > 0 and gr <= 0) or (gr < 0 and gl >= -_PEN_TOL and (pts[j] > 0 or gl == 0))
+                    if not cross:
+                        continue
+                    if crit_end and gr >= -_PEN_TOL:
+                        continue    # touches the boundary without penetrating (tangency): no switch
+                    if gl > 0 and gr < 0:
+                        sr = brentq(lambda s: sg * (X(s) - lv), pts[j], pts[j + 1],
+                                    xtol=_BRENT_XTOL, rtol=_BRENT_RTOL)
+                    elif gl > 0:
+                        sr = pts[j + 1]
+                    else:           # already on/behind the boundary at the piece start (round-off)
+                        sr = pts[j]
+                    if want:
+                        extrema.extend((tau0 + s, xx) for s, xx in zip(crit, xs) if s <= sr)
+                    return sr, target
         if want:
             extrema.extend((tau0 + s, xx) for s, xx in zip(crit, xs))
         return None
@@ -325,13 +338,15 @@ def _segment(reg, tau0, y0, s_end, h, entry_bound, extrema):
             G[entry_bound, 0] = 0.0
         w = grid[1:] - grid[:-1]
         Gl, Gr, Dl, Dr = G[:, :-1], G[:, 1:], D[:, :-1], D[:, 1:]
-        q = amax * w * w / 8 * (1 + 1e-9)
+        # local bound of |x''| on the cell: |a(s)| <= max(|a(lo)|, |a(hi)|) + Jmax w / 2
+        aloc = np.minimum(amax, np.maximum(np.abs(a[:-1]), np.abs(a[1:])) + jmax * w / 2)
+        q = aloc * w * w / 8 * (1 + 1e-9) + 1e-300
         # rigorous: g >= Gl + Dl t - amax t^2/2 on the left half, mirrored on the right half
         safe_b = ((Gl >= 0) & (Gr > 0) & ((Gl > 0) | (Dl > 0))
                   & (Gl + Dl * w / 2 - q > 0) & (Gr - Dr * w / 2 - q > 0))
         safe = safe_b.all(axis=0)
         # rigorous: one transversal crossing (g' < 0 on the whole cell)
-        mono = (Gl > 0) & (Gr <= 0) & ((Dl + amax * w < 0) | (Dr + amax * w < 0))
+        mono = (Gl > 0) & (Gr <= 0) & ((Dl + aloc * w < 0) | (Dr + aloc * w < 0))
         simple = (mono & (safe_b | mono).all(axis=0)).any(axis=0)
         cand = ~safe
         if want:
@@ -615,8 +630,8 @@ def locate_period_doubling(p, name="Omega", bracket=None, k=1, x_guess=None, xto
     Returns dict: ``value`` (the parameter), ``x0``, ``multipliers``,
     ``residual`` (|det(M + I)| at the root), ``events_per_period``.
     """
-    q = _params(p)
     a, b_ = map(float, bracket)
+    q = _params({name: a, **dict(p)})      # the parameter ``name`` may be omitted from p
     br = _Branch(q, name, k, x_guess if x_guess is not None else [q["b"] + q["F_m"], 0.0], a)
 
     def g(lam):
@@ -648,8 +663,8 @@ def locate_fold(p, name="Omega", x_guess=None, lam_guess=None, k=1, tol=1e-13, m
     Returns dict: ``value``, ``x0``, ``multipliers``, ``residual``,
     ``events_per_period``.
     """
-    q = dict(_params(p))
-    lam = float(lam_guess if lam_guess is not None else q[name])
+    lam = float(lam_guess if lam_guess is not None else p[name])
+    q = dict(_params({**dict(p), name: lam}))
     z = np.array([*np.asarray(x_guess, float), lam])
 
     def G(zz, need_M=False):
