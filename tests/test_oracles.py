@@ -429,11 +429,12 @@ def test_linear_oscillator_closed_form(zeta):
                        rtol=1e-9, atol=1e-14)
 
 
-def test_stuart_landau_closed_form():
-    p = dict(lam=0.7, w=2.0, beta=0.8)
+@pytest.mark.parametrize("w", [2.0, -2.0])
+def test_stuart_landau_closed_form(w):
+    p = dict(lam=0.7, w=w, beta=0.8)
     o = sm.stuart_landau_orbit(p)
 
-    lam, w, beta = p["lam"], p["w"], p["beta"]
+    lam, beta = p["lam"], p["beta"]
 
     def f(t, y):
         x, yy = y[0], y[1]
@@ -446,7 +447,7 @@ def test_stuart_landau_closed_form():
     assert np.max(np.abs(s.y[:2, -1] - o["x0"])) < 1e-10
     assert np.max(np.abs(s.y[2:, -1].reshape(2, 2) - o["monodromy"])) < 1e-10
     assert np.allclose(o["multipliers"], [1.0, math.exp(-2 * 0.7 * o["T"])], rtol=0, atol=1e-15)
-    assert o["T"] == pytest.approx(2 * math.pi / (2.0 - 0.8 * 0.7), rel=1e-15)
+    assert o["T"] == pytest.approx(2 * math.pi / abs(w - 0.8 * 0.7), rel=1e-15)
 
 
 def test_van_der_pol_mu1_against_dop853():

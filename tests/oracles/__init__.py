@@ -1,0 +1,1 @@
+"""Independent numerical oracles (numpy/scipy/mpmath only; no casgear imports). See README.md."""

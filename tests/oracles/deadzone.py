@@ -26,17 +26,27 @@ solution ``P cos + Q sin``, a constant (``kappa = 1``) or a linear drift
 ``Phi_r(s) y0`` with the exact matrix exponential ``Phi_r(s) = exp(A_r s)``,
 ``A_r = [[0, 1], [-kappa, -2 zeta]]``.
 
-Switching times (``x = +-b``) are found on the closed form: the segment is
-sampled on a grid of 48 points per shortest period (``2 pi / max(1, Omega)``);
-in every grid cell the zeros of ``v`` (extrema of ``x``) are located by Brent's
-method -- a zero of the acceleration inside the cell (extremum of ``v``) is
-located first, so that a pair of extrema inside one cell is not missed -- which
-splits the cell into pieces on which ``x`` is monotone.  A switching time is
-the first monotone piece on which the region's distance to its boundary
-changes sign; it is found by Brent's method to ~1e-16 (absolute, in local
-time) and the state is then put exactly on the boundary.  A near-grazing pair
-of crossings inside one cell is therefore resolved (both crossings are
-bracketed by the extremum between them).
+Switching times (``x = +-b``) are found on the closed form, never by
+sampling alone.  The segment is cut into cells of 1/48 of the shortest period
+(``2 pi / max(1, Omega)``).  With ``g`` the distance to a boundary
+(``g' = +-v``) and a rigorous bound ``A`` of ``|x''|`` on the cell (from the
+closed form: ``max(|a(lo)|, |a(hi)|) + Jmax w/2`` with ``Jmax`` a bound of
+the third derivative), a cell is *certified crossing-free* when the
+quadratic lower bounds ``g(lo) + g'(lo) t - A t^2/2`` (left half) and its
+mirror from ``hi`` (right half) stay positive, and *certified to hold exactly
+one crossing* when ``g`` changes sign and ``g' + A w < 0`` at one end (then
+Brent's method on the cell).  Every other cell -- in practice only cells
+where x comes close to a boundary with small speed, i.e. near grazing -- is
+subdivided into 8 sub-cells, recursively, down to ``A w^2/8 < 1e-14``; there
+the zero of the acceleration and the zeros of ``v`` (extrema of x) are
+located by Brent's method, which splits the cell into pieces on which x is
+monotone, and the first piece on which ``g`` changes sign holds the
+crossing (Brent, ~1e-16 in local time).  The state is then put exactly on the
+boundary.  So a near-grazing pair of crossings inside one cell is found
+(tested down to a penetration of ~1e-9, crossings 1e-4 apart), and a pair
+can only be missed if it penetrates by less than ``_PEN_TOL = 1e-13``: such
+a touch is treated as a tangency without switching (an error of order
+``1e-13 * sqrt(1e-13)`` in the state).
 
 Saltation and monodromy
 -----------------------
@@ -52,10 +62,14 @@ flow, DOP853 with event location).
 
 Accuracy
 --------
-End states agree with ``solve_ivp(DOP853, rtol=1e-12, atol=1e-14)`` (with
-event location and restart at each switch) to ~1e-10 over several periods;
-the closed form itself is accurate to a few ulp per segment.  Periodic orbits
-are converged by Newton on the exact map to ``|P(x0) - x0| < 1e-13``.
+Over 4 forcing periods with 8-16 switchings, end states and switching
+times agree with ``solve_ivp(DOP853)`` with event location and restart at
+each switch to 1.6e-11 / 5e-11 at rtol 1e-12 and to 7e-13 / 2e-12 at rtol
+1e-13: the differences are the reference's and shrink with its tolerance;
+the closed form is accurate to a few ulp per segment.  ``det M`` equals
+``exp(-2 zeta k T)`` to ~1e-15 (round-off ``eps ||M||^2``).  Periodic
+orbits are converged by Newton on the exact map to ``|P(x0) - x0| < 1e-13``;
+located bifurcation parameters are reproducible to ~3e-15.
 
 Everything here is numpy/scipy only and shares no code with casgear.
 """
@@ -247,22 +261,9 @@ def _segment(reg, tau0, y0, s_end, h, entry_bound, extrema):
     Returns ``(s_stop, new_region_or_None)`` and appends the extrema
     ``(tau, x)`` found on ``[0, s_stop]`` to ``extrema`` (if it is a list).
 
-    Crossing search.  ``Amax`` is a rigorous bound of ``|x''|`` on the segment
-    (closed form: every derivative of the homogeneous part is bounded by its
-    amplitude, of the harmonic part by ``Omega^2`` times its amplitude).  Near
-    an extremum ``s*`` inside a cell of width ``w``, ``|x(s) - x(s*)| <=
-    Amax w^2 / 2``, so a cell whose two end values stay farther than that from
-    the boundary contains no crossing.  Every other cell is subdivided (8
-    sub-cells, recursively) until ``Amax w^2/2 < 1e-13``; there the zeros of
-    ``a`` and ``v`` are located (Brent) and the first monotone piece with a
-    sign change of the boundary distance gives the root (Brent).
-
-    (Implementation: with ``g`` the distance to a boundary, ``g' = +-v`` and
-    ``|g''| <= Amax``, a cell is certified crossing-free when the quadratic
-    lower bounds ``g(lo) + g'(lo) t - Amax t^2/2`` (left half) and its mirror
-    from ``hi`` (right half) stay positive, and certified to hold exactly one
-    crossing when ``g`` changes sign and ``g' + Amax w < 0`` at an end.  Only
-    uncertified cells are subdivided.)
+    Crossing search: see the module docstring (certified crossing-free cells,
+    certified single crossings, recursive subdivision of the rest, Brent on
+    monotone pieces; tangencies shallower than ``_PEN_TOL`` are not switches).
     """
     h0 = reg.start(tau0, y0)
     amax, jmax = reg.acc_bound(h0)

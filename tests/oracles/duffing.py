@@ -257,10 +257,10 @@ CASE: dict = {
     "params": {"delta": 0.2, "alpha": 1.0, "beta": 1.0, "gamma": 0.5},
     # folds by harmonic balance, H = 25 (unchanged to the last digit from H = 11 up to H = 31)
     "folds": [
-        {"name": "lower (jump up when omega increases)", "omega": 1.4230561001645887,
+        {"name": "lower (small-amplitude branch ends: jump up when omega decreases)", "omega": 1.4230561001645887,
          "x0": [-0.65127204271395, 0.4319627023537923], "multipliers": [1.0, 0.41351761],
          "guess": {"omega": 1.4233, "a1b1": [-0.6358, 0.2726]}},
-        {"name": "upper (jump down when omega increases)", "omega": 1.6576704518580696,
+        {"name": "upper (large-amplitude branch ends: jump down when omega increases)", "omega": 1.6576704518580696,
          "x0": [-0.13585564059502037, 2.271439315319269], "multipliers": [1.0, 0.46856797],
          "guess": {"omega": 1.6576, "a1b1": [0.1716, 1.4783]}},
     ],

@@ -113,9 +113,8 @@ def stuart_landau_orbit(p=None, **kw):
     ``T = 2 pi / |Om|``.  Phase condition: start at ``y = 0, x > 0``, i.e.
     ``x0 = (sqrt(lam), 0)``.  Linearising, ``dr(T) = e^{-2 lam T} dr0`` and
     ``d theta(T) = d theta0 - 2 beta sqrt(lam) dr0 (1 - e^{-2 lam T}) / (2 lam)``,
-    so with ``e = exp(-2 lam T)`` the monodromy at ``x0`` is
-    ``[[e, 0], [-beta (1 - e) sign(Om) ... ]]`` -- precisely
-    ``M = [[e, 0], [-beta (1 - e), 1]]`` (``dx = dr``, ``dy = sqrt(lam) dtheta``; the
+    so with ``e = exp(-2 lam T)`` and ``dx = dr``, ``dy = sqrt(lam) dtheta`` the
+    monodromy at ``x0`` is ``M = [[e, 0], [-beta (1 - e), 1]]`` (the
     formula holds for either sign of ``Om``).  Multipliers ``1, e``.
     """
     lam, w, beta = _get(p, kw, ("lam", "w", "beta"))
