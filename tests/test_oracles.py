@@ -24,7 +24,7 @@ DOP = dict(method="DOP853", rtol=1e-12, atol=1e-14)
 # =====================================================================================
 # dead zone: independent reference = DOP853 with event location, restarted at each switch
 # =====================================================================================
-def _dz_reference(x0, t0, t1, p):
+def _dz_reference(x0, t0, t1, p, max_step=np.inf):
     b = p["b"]
 
     def f(t, y, r):
@@ -42,7 +42,7 @@ def _dz_reference(x0, t0, t1, p):
     r = 1 if x > b else (-1 if x < -b else 0)
     while t < t1:
         evs = {1: [ev(b, -1)], -1: [ev(-b, 1)], 0: [ev(b, 1), ev(-b, -1)]}[r]
-        s = solve_ivp(f, (t, t1), y, events=evs, args=(r,), **DOP)
+        s = solve_ivp(f, (t, t1), y, events=evs, args=(r,), max_step=max_step, **DOP)
         y, t = s.y[:, -1], s.t[-1]
         if s.status == 1:
             nr = 0 if r != 0 else (1 if len(s.t_events[0]) else -1)
@@ -62,6 +62,35 @@ def test_deadzone_flow_matches_dop853_with_events(case):
     assert np.max(np.abs(y - yr)) < 1e-9
     assert [e[1:] for e in events] == [e[1:] for e in evr]
     assert max(abs(a[0] - b[0]) for a, b in zip(events, evr)) < 1e-9
+
+
+def test_deadzone_flow_random_regimes_vs_dop853():
+    """Random parameters / initial states (seeded), 2 periods, all regimes."""
+    rng = np.random.default_rng(20261216)
+    for _ in range(6):
+        p = dict(zeta=rng.uniform(0.01, 0.3), F_m=rng.uniform(0, 0.5), F_a=rng.uniform(0.05, 1.5),
+                 Omega=rng.uniform(0.3, 2.5), b=rng.uniform(0.1, 1.0))
+        x0 = rng.uniform(-2, 2, 2)
+        T = 2 * math.pi / p["Omega"]
+        y, _, events = dz.flow(x0, 0.0, 2 * T, p)
+        yr, evr = _dz_reference(x0, 0.0, 2 * T, p, max_step=T / 100)
+        assert np.max(np.abs(y - yr)) < 1e-9
+        assert [e[1:] for e in events] == [e[1:] for e in evr]
+
+
+def test_deadzone_shallow_excursion_missed_by_coarse_event_detection():
+    """A back-flank excursion 6.5e-4 deep and 0.08 long: DOP853 with its default steps
+    missed it (events are only checked at step ends); the exact flow finds it, and a
+    DOP853 run with small max_step confirms the exact result."""
+    p = {"zeta": 0.02275643069635515, "F_m": 0.4413463264213502, "F_a": 0.861096921940071,
+         "Omega": 1.870005868109354, "b": 0.27333547784111806}
+    x0 = np.array([0.19476550396397263, -0.8428883035123231])
+    T = 2 * math.pi / p["Omega"]
+    y, _, events = dz.flow(x0, 0.0, 2 * T, p)
+    assert [e[1:] for e in events] == [(0, -1), (-1, 0), (0, 1)]
+    assert 0.07 < events[1][0] - events[0][0] < 0.09
+    yr, evr = _dz_reference(x0, 0.0, 2 * T, p, max_step=0.01)
+    assert np.max(np.abs(y - yr)) < 1e-9 and len(evr) == 3
 
 
 def test_deadzone_stm_equals_finite_differences_of_exact_flow():

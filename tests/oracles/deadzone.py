@@ -454,6 +454,8 @@ def flow(x0, tau0, tau1, p):
         Switching events, regions +1 (drive, x > b), 0 (separated), -1 (back).
     """
     q = _params(p)
+    if tau1 < tau0:
+        raise ValueError("flow needs tau1 >= tau0")
     y, Phi, ev, _, _ = _flow(x0, tau0, tau1, q)
     return y, Phi, [e[:3] for e in ev]
 
