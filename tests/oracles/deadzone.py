@@ -84,7 +84,7 @@ from scipy.optimize import brentq
 __all__ = [
     "PARAM_NAMES", "REGION_NAMES", "flow", "period_map", "periodic_orbit", "grazing_omegas",
     "locate_period_doubling", "locate_fold", "continue_orbit", "sort_multipliers", "region_of",
-    "rhs", "CASES",
+    "rhs", "permanent_contact_orbit", "CASES",
 ]
 
 PARAM_NAMES = ("zeta", "F_m", "F_a", "Omega", "b")
@@ -268,7 +268,6 @@ def _segment(reg, tau0, y0, s_end, h, entry_bound, extrema):
     h0 = reg.start(tau0, y0)
     amax, jmax = reg.acc_bound(h0)
     bounds = reg.bounds
-    nb = len(bounds)
     want = isinstance(extrema, list)
 
     def X(s):

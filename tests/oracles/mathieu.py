@@ -147,22 +147,30 @@ def _g(delta, epsilon, zeta):
     return 1.0 + M[0, 0] + M[1, 1] + (M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0])
 
 
-def tongue_boundary(epsilon, branch=+1, zeta=0.0, xtol=1e-15):
+def tongue_boundary(epsilon, branch=+1, zeta=0.0, xtol=1e-15, bracket=None):
     r"""``delta`` on the boundary of the first (2:1) tongue: a multiplier equals -1.
 
     Solves ``det(M + I) = 1 + tr M + det M = 0`` for ``delta`` by Brent's
-    method on a bracket around the series value (branch +1: upper boundary
-    ``1/4 + eps/2 + ...``, branch -1: lower ``1/4 - eps/2 + ...``).  For
-    ``zeta > 0`` the tongue exists only above a threshold ``epsilon``
+    method (branch +1: upper boundary ``1/4 + eps/2 + ...``, branch -1:
+    lower ``1/4 - eps/2 + ...``).  The default bracket runs from the tongue's
+    centre line (even part of the series, inside the tongue) to the
+    series value of the boundary plus a margin; it is valid for
+    ``0 < epsilon <= 1.5``.  Outside that range pass ``bracket=(lo, hi)``.
+    For ``zeta > 0`` the tongue exists only above a threshold ``epsilon``
     (about ``4 zeta`` for small zeta); a ValueError is raised when the
     bracket holds no root.  Accuracy ~1e-15 in delta (limited by round-off
     of ``tr M``; checked against the 30-digit reference).
     """
     eps = float(epsilon)
-    guess = tongue_series(eps, branch, order=8) if eps < 1.5 else 0.25 + branch * eps / 2
-    w = max(0.02, 0.05 * eps ** 2, 1e-3)
-    inside = tongue_series(eps, 0, order=8) if eps < 1.5 else 0.25 - eps ** 2 / 8
-    lo, hi = (inside, guess + w) if branch > 0 else (guess - w, inside)
+    if bracket is None:
+        if not 0 < eps <= 1.5:
+            raise ValueError("default bracket only for 0 < epsilon <= 1.5; pass bracket=(lo, hi)")
+        guess = tongue_series(eps, branch, order=8)
+        w = max(0.02, 0.05 * eps ** 2)
+        inside = tongue_series(eps, 0, order=8)
+        lo, hi = (inside, guess + w) if branch > 0 else (guess - w, inside)
+    else:
+        lo, hi = map(float, bracket)
     glo, ghi = _g(lo, eps, zeta), _g(hi, eps, zeta)
     if glo * ghi > 0:
         raise ValueError(f"no tongue boundary bracketed for epsilon={eps}, zeta={zeta}")
