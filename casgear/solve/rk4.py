@@ -13,6 +13,9 @@ vector ``p`` is an input, so one build and one compiled library serve every
     dense(x0, s0, E_c, p, c) -> X   mapaccum of ``step``: the state after every step
     tangent_k(z0, s0, E_c, p, c)    fold of the RK4 step and its forward derivative:
                                     z = [x; vec(Q)], Q (nx x k) pushed through every step
+    tangent_xp(z0, s0, E_c, p, c)   the same with the parameter derivative as well:
+                                    z = [x; vec(A); vec(B)], A = dx/dx0 (nx x nx),
+                                    B = dx/dp (nx x n_params), T(p) inside h and tau included
 
 ``mapaccum``/``fold`` build a tower of nested loops of at most ``base``
 calls (CasADi option, default 10), never an unrolled SX expression:
@@ -78,7 +81,7 @@ __all__ = ["PeriodMap", "period_map", "excitation_samples", "compact_samples", "
            "aligned_samples", "build_functions", "FUNCTION_NAMES", "GRIDS", "ONE_SIDED_EPS"]
 
 #: Names of the functions in a period-map library, in generation order.
-FUNCTION_NAMES = ("block", "exc", "base", "dense", "tangent_1", "tangent_n")
+FUNCTION_NAMES = ("block", "exc", "base", "dense", "tangent_1", "tangent_n", "tangent_xp")
 
 
 #: Offset (cycles) of a stage sample from a breakpoint it lies on, into the
@@ -400,7 +403,49 @@ def build_functions(system: System, steps_per_period: int = 256, *, block_period
             zf = tf(ca.vertcat(Zt[:nx], S0, Zt[nx:]), Ec, TW(P, C))
         fns[key] = ca.Function(f"cg_{key}", [Zt, S0, Ec, P, C], [ca.vertcat(zf[:nx], _rows(zf, nx + nc, zf.numel()))],
                                ["z0", "s0", "E", "p", "c"], ["zf"])
+    fns["tangent_xp"] = _tangent_xp(system, S, f, T, Sym, opts_sx, e, p, c, aligned, nc, ns, (X0, S0, Ec, P, C))
     return fns
+
+
+def _tangent_xp(system, S, f, T, Sym, opts_sx, e, p, c, aligned, nc, ns, mx_inputs):
+    """``cg_tangent_xp``: one base period of ``x``, ``A = dx/dx0 A0`` and
+    ``B = dx/dx0 B0 + dx/dp`` (forward AD of every step, ``nx + n_params``
+    directions), for pseudo-arclength continuation.
+
+    The step is differentiated with respect to ``x`` and ``p`` at once, so
+    ``B`` includes ``p``'s way into the step size ``h = T(p)/S`` and the
+    stage times ``tau = (c + k/S) T(p)``: it is the exact derivative of the
+    discrete map that ``base`` evaluates, not of the ODE's flow.  Built after
+    the other functions and from its own step function, so their generated
+    code (and results) do not change.
+    """
+    nx, npar = system.nx, system.n_params
+    X0, S0, Ec, P, C = mx_inputs
+    nd = nx + npar
+    z = Sym.sym("z", nx + nc + nx * nd)
+    xz = z[:nx]
+    if aligned:
+        xn = _rk4_stages_aligned(f, T, xz, e, p, c, ns)
+        out = [xn]
+    else:
+        sz = _rows(z, nx, nx + ns)
+        xn = _rk4_stages(f, T, xz, sz, e, p, c, S, ns)
+        out = [xn, _rows(e, 1 + ns, 1 + 2 * ns)]
+    AB = ca.reshape(z[nx + nc:], nx, nd)
+    # seed [A B; 0 I]: d xn = dxn/dx (A, B) + dxn/dp (0, I)
+    seed_p = ca.horzcat(Sym(npar, nx), Sym.eye(npar)) if npar else Sym(0, nd)
+    out.append(ca.vec(ca.jtimes(xn, ca.vertcat(xz, p), ca.vertcat(AB, seed_p))))
+    w = ca.vertcat(p, c)
+    W = ca.Function("cg_tstep_xp_w", [p, c], [w], ["p", "c"], ["w"], opts_sx)
+    stepf = ca.Function("cg_tstep_xp", [z, e, w], [ca.vertcat(*out)], ["z", "e", "w"], ["zf"], opts_sx)
+    tf = stepf.fold(S)
+    Zt = ca.MX.sym("z0", nx * (1 + nd))  # [x; vec(A); vec(B)]
+    if aligned:
+        zf = tf(Zt, Ec, W(P, C))
+    else:
+        zf = tf(ca.vertcat(Zt[:nx], S0, Zt[nx:]), Ec, W(P, C))
+    return ca.Function("cg_tangent_xp", [Zt, S0, Ec, P, C], [ca.vertcat(zf[:nx], _rows(zf, nx + nc, zf.numel()))],
+                       ["z0", "s0", "E", "p", "c"], ["zf"])
 
 
 def _int_arg(name: str, value: Any, lo: int) -> int:
@@ -624,6 +669,52 @@ class PeriodMap:
                 cols.append(z[nx:].reshape(nx, kn, order="F")[:, :min(kn, k - a)])
             Q1 = np.hstack(cols)
         return x1, (Q1[:, 0] if vec else Q1)
+
+    def advance_tangent_p(self, x0, p=None, *, cycle0: int = 0, A0=None, B0=None
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One base period of the state with its state and parameter tangents.
+
+        Parameters
+        ----------
+        x0 : array (nx,)
+            State at ``tau = cycle0 * T(p)``.
+        p : array (n_params,), optional
+        cycle0 : int
+        A0, B0 : arrays (nx, nx) and (nx, n_params), optional
+            Seeds (default ``I`` and ``0``): chain periods with
+            ``A0, B0 = A, B`` of the period before.
+
+        Returns
+        -------
+        x1 : ndarray (nx,)
+            ``P(x0, p)``, the same map as :meth:`advance` (to rounding).
+        A : ndarray (nx, nx)
+            ``dP/dx0 @ A0``.
+        B : ndarray (nx, n_params)
+            ``dP/dx0 @ B0 + dP/dp``: exact for the discrete RK4 map,
+            including ``p``'s way into the step ``h = T(p)/S`` and the stage
+            times (e.g. the column of ``omega``).
+
+        Notes
+        -----
+        One compiled call (``cg_tangent_xp``): the forward derivative in
+        ``nx + n_params`` directions pushed through every step of the same
+        loop, for pseudo-arclength continuation (``[A - I, B]`` is the
+        Jacobian of the shooting residual in ``(x, p)``).
+        """
+        x0, p, cycle0 = self._check(x0, p, cycle0)
+        nx, npar = self.system.nx, self.system.n_params
+        A0 = np.eye(nx) if A0 is None else np.asarray(A0, dtype=float)
+        B0 = np.zeros((nx, npar)) if B0 is None else np.asarray(B0, dtype=float)
+        if A0.shape != (nx, nx):
+            raise InputError(f"A0: shape {A0.shape}, must be ({nx}, {nx})")
+        if B0.shape != (nx, npar):
+            raise InputError(f"B0: shape {B0.shape}, must be ({nx}, {npar})")
+        r = cycle0 % self.period_cycles
+        z0 = np.concatenate([x0, A0.ravel(order="F"), B0.ravel(order="F")])
+        z = self._f["tangent_xp"](z0, self._s_start[r], self._table_cycle(r), ca.DM(p), cycle0).full().ravel()
+        AB = z[nx:].reshape(nx, nx + npar, order="F")
+        return z[:nx], AB[:, :nx], AB[:, nx:]
 
     def monodromy(self, x0, p=None, *, n_periods: int | None = None, cycle0: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """Jacobian ``M = d x(n_periods) / d x0`` of the map over ``n_periods``
