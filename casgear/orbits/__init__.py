@@ -8,11 +8,22 @@ so a Duffing or Mathieu oscillator runs through the same code as the gearbox.
   conventions in :mod:`casgear.orbits.orbit` and docs/orbits.md.
 * Method settings: :class:`Shooting`, :class:`MultipleShooting`,
   :class:`Collocation`.
+* :func:`find_orbit` -- the verb (shooting, multiple shooting; collocation
+  when :mod:`casgear.orbits.collocation` is there), seeds
+  :func:`seed_from_solution`, :func:`seed_from_sweep`, :func:`seed_from_static`.
+* :mod:`casgear.orbits.floquet` -- multipliers of a product of segment
+  Jacobians without losing the small ones.
 """
 from casgear.orbits.orbit import (INSTABILITY_KINDS, METHODS, Collocation, MultipleShooting, PeriodicOrbit, Shooting,
                                   as_method, instability_kind, sort_multipliers)
+from casgear.orbits.find import find_orbit, is_autonomous, seed_from_solution, seed_from_static, seed_from_sweep
 
 __all__ = [
+    "find_orbit",
+    "is_autonomous",
+    "seed_from_solution",
+    "seed_from_sweep",
+    "seed_from_static",
     "PeriodicOrbit",
     "Shooting",
     "MultipleShooting",
