@@ -28,8 +28,9 @@ the ``m``-th roots of the multipliers, each root of every multiplier once
 ``eps ||M|| / |mu|``, 1e20 here.  This is the eigenvalue problem the
 periodic Schur decomposition (Bojanczyk, Golub & Van Dooren 1992; SLICOT
 MB03WD) solves with the structure kept; the unstructured ``eig`` of the lift
-is the cheaper equivalent we use (``O((m n)^3)``: 144 x 144 for the fault
-orbit, a millisecond), with two safeguards:
+is the cheaper equivalent we use (``O((m n)^3)``: 72 x 72 for the fault
+orbit, pairs of factors multiplied first, :data:`MAX_LIFT`), with two
+safeguards:
 
 * every factor is scaled to unit norm first (the scales multiply back in,
   in logarithms), so factors of very different size do not swamp each
@@ -59,9 +60,12 @@ from casgear.orbits.orbit import sort_multipliers
 
 __all__ = ["multipliers", "product", "log_det", "naive_multipliers", "liouville_defect"]
 
-#: Largest lift (m n) solved by one dense eig; above it the factors are
-#: combined pairwise first (see :func:`multipliers`, ``max_lift``).
-MAX_LIFT = 1200
+#: Largest lift (m n) solved by one dense eig; above it neighbouring
+#: factors are multiplied in pairs first (see :func:`multipliers`).  The QR
+#: algorithm converges slowly on the lift (its eigenvalues come in circles
+#: of equal modulus) and multi-threaded OpenBLAS makes that far worse on a
+#: loaded machine: measured 1.8 s for 144 x 144 against 15 ms for 72 x 72.
+MAX_LIFT = 96
 
 
 def _check(jacobians) -> list[np.ndarray]:

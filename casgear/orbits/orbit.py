@@ -59,7 +59,11 @@ _UNIT_TOL = 1e-9
 def sort_multipliers(mu: np.ndarray) -> np.ndarray:
     """Multipliers sorted by modulus descending, ties by argument descending."""
     mu = np.asarray(mu, dtype=complex).ravel()
-    order = np.lexsort((-np.angle(mu), -np.round(np.abs(mu), 12)))
+    # moduli equal to 1e-9 relative count as ties (a conjugate pair, whatever its size:
+    # the multipliers of a fault orbit reach 1e-30 and below)
+    with np.errstate(divide="ignore"):
+        key = np.round(np.log(np.abs(mu)), 9)
+    order = np.lexsort((-np.angle(mu), -key))
     return mu[order]
 
 
