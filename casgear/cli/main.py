@@ -26,6 +26,7 @@ COMMANDS = [
     "model",
     "sweep",
     "reproduce",
+    "orbit",
 
 ]
 

@@ -1,0 +1,248 @@
+"""``casgear orbit``: one periodic orbit of a gearbox model, its Floquet
+multipliers and stability.
+
+Writes into ``--out DIR`` (each file atomically: nothing half-written)::
+
+    orbit.json      the orbit (casgear.orbits.PeriodicOrbit.as_dict): status,
+                    x0, multipliers, monodromy, Poincaré points, extrema
+                    over the whole orbit, contact, provenance, command
+    orbit.parquet   the Poincaré points (PeriodicOrbit.frame()): j, cycle,
+                    tau, states, outputs
+    orbit.png       phase portrait (sun-planet DTE against its rate) of the
+                    orbit and its Poincaré points over the attractor found
+                    by simulation; the multipliers with the unit circle
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from casgear.cli.main import add_model_args
+from casgear.errors import InputError
+
+EPILOG = """\
+examples:
+  casgear orbit paper-health --omega 0.5 --backlash 2 --out runs/orbit_h05
+  casgear orbit paper-fault --omega 0.5 --backlash 2 --periods 18 --method multiple-shooting --out runs/orbit_f05
+  casgear orbit paper-health --omega 1.0 --backlash 2 --seed results/omega_b2:120 --out runs/unstable
+  casgear orbit paper-health --omega 0.3 --backlash 2 --seed static --json --out runs/low
+
+Seeds: "simulate" (default) integrates --transient mesh periods from the
+static deflection and starts Newton from the end; "static" starts from the
+static deflection (good at low speed); SWEEP_DIR:ROW takes the final state,
+cycle, parameters and detected period of row ROW of a stored sweep
+(casgear sweep --out SWEEP_DIR).
+
+The orbit is the fixed point of the same RK4 map the sweeps iterate (same
+--steps-per-period): a period-k orbit repeats after k mesh periods (k a
+multiple of z_s = 18 with a chipped sun tooth).
+
+Exit status: 0 orbit found; 1 Newton did not converge (recorded in
+orbit.json); 2 bad input.
+"""
+
+
+def register(sub) -> None:
+    p = sub.add_parser("orbit", help="a periodic orbit by shooting: Floquet multipliers, stability, figure",
+                       description=__doc__.split("\n\n")[0], epilog=EPILOG,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_model_args(p)
+    g = p.add_argument_group("operating point")
+    g.add_argument("--omega", type=float, metavar="W", help="dimensionless mesh frequency (default: the model's)")
+    g.add_argument("--backlash", type=float, metavar="B", help="dimensionless backlash b (default: the model's)")
+    g = p.add_argument_group("orbit")
+    g.add_argument("--periods", type=int, default=None, metavar="K",
+                   help="base (mesh) periods of the orbit (default: the excitation period, 1 or z_s)")
+    g.add_argument("--method", choices=("shooting", "multiple-shooting", "collocation"), default="shooting",
+                   help="shooting (default), multiple-shooting (one segment per mesh period) or collocation")
+    g.add_argument("--seed", default="simulate", metavar="simulate|static|SWEEP_DIR:ROW",
+                   help="initial guess (default simulate)")
+    g.add_argument("--transient", type=int, default=500, metavar="P",
+                   help="mesh periods of the seeding simulation (default 500)")
+    g.add_argument("--steps-per-period", type=int, default=256, metavar="S", help="RK4 steps per mesh period")
+    g.add_argument("--no-accuracy", action="store_true", help="skip the accuracy estimate (orbit at 2S steps)")
+    g = p.add_argument_group("output")
+    g.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
+    g.add_argument("--json", action="store_true", help="print the orbit's summary as JSON instead of text")
+    g.add_argument("--signal", default=None, metavar="NAME", help="phase-portrait signal (default dte_sp1)")
+    g.add_argument("--no-figures", action="store_true", help="write orbit.json and orbit.parquet only")
+    p.set_defaults(func=run)
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"casgear: warning: {str(message).splitlines()[0]}", file=sys.stderr if file is None else file)
+
+
+def _parse_seed(text: str):
+    if text in ("simulate", "static"):
+        return text, None, None
+    if ":" not in text:
+        raise InputError(f"--seed {text!r}: must be 'simulate', 'static' or SWEEP_DIR:ROW (e.g. results/omega:12)")
+    d, row = text.rsplit(":", 1)
+    try:
+        r = int(row)
+    except ValueError:
+        raise InputError(f"--seed {text!r}: ROW {row!r} is not an integer (SWEEP_DIR:ROW)") from None
+    if not Path(d).is_dir():
+        raise InputError(f"--seed {text!r}: {d} is not a directory (give the --out of a casgear sweep)")
+    return "sweep", d, r
+
+
+def run(args) -> int:
+    warnings.showwarning = _one_line_warning
+    from casgear.spec import load_model
+    from casgear.model.planetary import build_planetary
+    from casgear.orbits import MultipleShooting, as_method, find_orbit, seed_from_static, seed_from_sweep
+    from casgear.solve import RK4, simulate
+    from casgear.solve.settings import check_int
+
+    # validate everything before anything is built or written
+    check_int("--steps-per-period", args.steps_per_period, 4, "RK4 steps per mesh period")
+    check_int("--transient", args.transient, 0, "mesh periods")
+    if args.periods is not None:
+        check_int("--periods", args.periods, 1, "mesh periods")
+    for opt, v, lo_open in (("--omega", args.omega, True), ("--backlash", args.backlash, False)):
+        if v is not None and not (math.isfinite(v) and (v > 0 if lo_open else v >= 0)):
+            raise InputError(f"{opt} = {v} (-): must be a finite number {'> 0' if lo_open else '>= 0'}")
+    kind, sweep_dir, row = _parse_seed(args.seed)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: exists and is not a directory")
+
+    spec = load_model(args.model, args.overrides)
+    t0 = time.perf_counter()
+    sysm = build_planetary(spec)
+    t_build = time.perf_counter() - t0
+    if args.signal is not None and args.signal not in sysm.output_names and args.signal not in sysm.states:
+        raise InputError(f"--signal {args.signal!r}: not an output or state of {sysm.name!r}; outputs: "
+                         + ", ".join(sysm.output_names[:8]) + ", ...")
+    integ = RK4(steps_per_period=args.steps_per_period)
+    over = {k: v for k, v in (("omega", args.omega), ("backlash", args.backlash)) if v is not None}
+    method = as_method(args.method)
+    if isinstance(method, MultipleShooting):
+        method = MultipleShooting()
+    seed_kw: dict = {}
+    if kind == "sweep":
+        from casgear.dynamics import load_sweep
+
+        res = load_sweep(sweep_dir)
+        seed_kw = seed_from_sweep(res, row, model=sysm.name if sysm.name in set(res.points.get("model", [])) else None)
+        p = seed_kw.pop("p")
+        for k, v in over.items():
+            sv = float(p[sysm.param_index(k)])
+            if not math.isclose(sv, v, rel_tol=1e-12, abs_tol=1e-12):
+                raise InputError(f"--{k} = {v:g}: the sweep point {sweep_dir}:{row} has {k} = {sv:g}; give one or "
+                                 f"the other")
+        sysm.check_params(p)
+        if "integrator" in seed_kw and seed_kw["integrator"].steps_per_period != args.steps_per_period:
+            print(f"casgear: note: using the sweep's {seed_kw['integrator'].steps_per_period} steps per period",
+                  file=sys.stderr)
+        integ = seed_kw.pop("integrator", integ)
+        if args.periods is not None:
+            seed_kw["periods"] = args.periods
+    else:
+        p = sysm.p(**over)
+    periods = seed_kw.pop("periods", args.periods if args.periods is not None else sysm.period_cycles)
+    if periods % sysm.period_cycles:
+        raise InputError(f"--periods = {periods} (mesh periods): the excitation of {sysm.name!r} repeats after "
+                         f"{sysm.period_cycles} mesh periods; give a multiple of {sysm.period_cycles}")
+
+    # the seed, and the attractor for the figure
+    attractor_sol = None
+    if kind == "simulate":
+        attractor_sol = simulate(sysm, p, transient=args.transient, samples=max(2 * periods, 40), dense=True,
+                                 integrator=integ)
+        if not attractor_sol.ok:
+            x0, cycle0 = None, 0
+        else:
+            x0, cycle0 = attractor_sol.x_final, attractor_sol.cycle_final
+    elif kind == "static":
+        s = seed_from_static(sysm, p)
+        x0, cycle0 = s["x0"], s["cycle0"]
+    else:
+        x0, cycle0 = seed_kw["x0"], seed_kw["cycle0"]
+    t1 = time.perf_counter()
+    orbit = find_orbit(sysm, p, periods=periods, x0=x0, cycle0=cycle0, method=method, integrator=integ,
+                       transient=args.transient, estimate_accuracy=not args.no_accuracy)
+    t_orbit = time.perf_counter() - t1
+    if attractor_sol is None and orbit.ok and not args.no_figures:
+        attractor_sol = simulate(sysm, p, x0=orbit.x0, cycle0=orbit.cycle0, transient=args.transient,
+                                 samples=max(2 * periods, 40), dense=True, integrator=integ)
+
+    from casgear.io import provenance, write_json, write_table, atomic_write
+
+    out.mkdir(parents=True, exist_ok=True)
+    d = orbit.as_dict()
+    d["command"] = {"argv": ["casgear", "orbit", *sys.argv[2:]] if sys.argv and sys.argv[0].endswith("casgear")
+                    else None, "seed": args.seed, "model_source": spec.source, "model_hash": spec.model_hash(),
+                    "overrides": list(args.overrides), "seconds_build": t_build, "seconds_orbit": t_orbit}
+    files = [write_json(out / "orbit.json", d).name]
+    if orbit.ok:
+        files.append(write_table(orbit.frame(), out / "orbit.parquet",
+                                 provenance(sysm, orbit=orbit.summary())).name)
+        if not args.no_figures:
+            files.append(_figure(orbit, attractor_sol, out / "orbit.png", args.signal, atomic_write).name)
+
+    summ = orbit.summary()
+    if args.json:
+        from casgear.io import jsonable
+
+        print(json.dumps(jsonable(summ), indent=1, allow_nan=False))
+    else:
+        _print_text(orbit, summ, t_orbit)
+    print(f"files in {out}: {', '.join(files)}", file=sys.stderr if args.json else sys.stdout)
+    if not orbit.ok:
+        print(f"casgear: error: orbit: {orbit.status.code}: {orbit.status.message} (recorded in {out / 'orbit.json'})",
+              file=sys.stderr)
+        return 1
+    return 0
+
+
+def _print_text(orbit, summ, seconds) -> None:
+    sysm = orbit.system
+    pv = dict(zip(sysm.params, orbit.p))
+    print(f"{sysm.name}: omega = {pv.get('omega', float('nan')):g}, backlash = {pv.get('backlash', float('nan')):g}: "
+          f"{orbit.status.code} by {orbit.method}, {orbit.iterations} Newton iterations, residual "
+          f"{orbit.residual:.2e}, {seconds:.3f} s")
+    print(f"  period-{orbit.periods} orbit (mesh periods), period {orbit.period:.6g} (tau), starts at base cycle "
+          f"{orbit.cycle0}")
+    if not orbit.ok:
+        print(f"  {orbit.status.message}")
+        return
+    print(f"  {'stable' if orbit.stable else 'unstable'} ({orbit.instability}); multipliers (sorted by |mu|):")
+    for m in orbit.multipliers:
+        print(f"    {m.real:+.6e} {m.imag:+.6e}i   |mu| = {abs(m):.6e}")
+    print(f"  Liouville defect {orbit.liouville_defect:.2e}; accuracy (vs 2S) {orbit.accuracy:.2e}")
+    for k in ("dte_sp1", "dte_rp1"):
+        if k in orbit.extrema:
+            lo, hi = orbit.extrema[k]
+            print(f"  {k}: min {lo:.6g}, max {hi:.6g} over the orbit")
+    c = orbit.contact
+    if c:
+        print(f"  contact changes per orbit period: {c['changes_per_period']}; loses contact: "
+              f"{c['any_loses_contact']}; back flank: {c['any_back_flank']}")
+
+
+def _figure(orbit, attractor_sol, path: Path, signal, atomic_write) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from casgear.plots_orbits import plot_multipliers, plot_orbit
+
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10.5, 4.6), gridspec_kw={"width_ratios": [1.35, 1]})
+    plot_orbit(orbit, a1, attractor=attractor_sol, signal=signal)
+    plot_multipliers(orbit, a2)
+    fig.tight_layout()
+    try:
+        return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=130, format="png"))
+    finally:
+        plt.close(fig)

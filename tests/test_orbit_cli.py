@@ -1,0 +1,54 @@
+"""``casgear orbit``: files, printed multipliers, bad input (exit 2, nothing written)."""
+import json
+
+import numpy as np
+import pytest
+
+from casgear.cli.main import main
+from casgear.io import read_table
+
+
+@pytest.mark.slow
+def test_orbit_command_writes_json_table_and_figure(tmp_path, capsys):
+    out = tmp_path / "o"
+    rc = main(["orbit", "paper-health", "--omega", "0.5", "--backlash", "2", "--transient", "200",
+               "--no-accuracy", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert rc == 0
+    assert "stable" in text and "multipliers" in text and "|mu|" in text
+    d = json.loads((out / "orbit.json").read_text())
+    assert d["status"] == "ok" and d["stable"] and d["periods"] == 1 and len(d["multipliers"]) == 8
+    assert d["params"]["omega"] == 0.5 and d["params"]["backlash"] == 2.0
+    df, meta = read_table(out / "orbit.parquet")
+    assert len(df) == 1 and "dte_sp1" in df.columns and meta["orbit"]["status"] == "ok"
+    png = (out / "orbit.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20000
+    # --json: the summary on stdout, parseable
+    rc = main(["orbit", "paper-health", "--omega", "0.5", "--backlash", "2", "--transient", "200", "--seed", "static",
+               "--no-accuracy", "--no-figures", "--json", "--out", str(tmp_path / "j")])
+    s = json.loads(capsys.readouterr().out)
+    assert rc == 0 and s["status"] == "ok"
+    np.testing.assert_allclose([s["x0"][k] for k in d["x0"]], list(d["x0"].values()), rtol=1e-9)
+
+
+@pytest.mark.parametrize("argv,match", [
+    (["--omega", "-1"], "--omega = -1"),
+    (["--backlash", "nan"], "--backlash"),
+    (["--periods", "0"], "--periods = 0"),
+    (["--seed", "nowhere:3"], "not a directory"),
+    (["--seed", "simulation"], "--seed 'simulation'"),
+    (["--steps-per-period", "2"], "--steps-per-period = 2"),
+])
+def test_bad_input_one_line_exit_2_nothing_written(tmp_path, capsys, argv, match):
+    out = tmp_path / "o"
+    rc = main(["orbit", "paper-health", *argv, "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2
+    assert len(err) == 1 and err[0].startswith("casgear: error:") and match in err[0]
+    assert not out.exists()
+
+
+def test_bad_sweep_row(tmp_path, capsys):
+    (tmp_path / "sw").mkdir()
+    rc = main(["orbit", "paper-health", "--seed", f"{tmp_path / 'sw'}:x", "--out", str(tmp_path / "o")])
+    assert rc == 2 and "ROW 'x'" in capsys.readouterr().err
