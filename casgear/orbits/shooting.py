@@ -459,7 +459,7 @@ def _segment_map(system: System, pm, sp: int):
 
 def shoot(system: System, p: np.ndarray, pm, *, periods: int, x0: np.ndarray, cycle0: int,
           settings: Shooting | MultipleShooting, estimate_accuracy: bool = True,
-          show_progress: bool = False) -> PeriodicOrbit:
+          show_progress: bool = False, post: bool = True) -> PeriodicOrbit:
     """A forced periodic orbit by shooting or multiple shooting (module
     docstring); called by :func:`casgear.orbits.find_orbit`, which validates
     the arguments.
@@ -479,6 +479,9 @@ def shoot(system: System, p: np.ndarray, pm, *, periods: int, x0: np.ndarray, cy
     settings : Shooting or MultipleShooting
     estimate_accuracy : bool
         Solve again at twice the steps (:func:`_accuracy`).
+    post : bool
+        Compute the multipliers, dense orbit, Liouville defect (False: only
+        ``x0``, ``points`` and the status, for the accuracy solve).
     """
     t_start = time.perf_counter()
     nx, k = system.nx, int(periods)
@@ -568,7 +571,7 @@ def shoot(system: System, p: np.ndarray, pm, *, periods: int, x0: np.ndarray, cy
         extra = {"segments": k}
     return _finish(system, p, pm, spm, xs, points, seg_jacobians, r, it, hist, status, periods=k, cycle0=cycle0,
                    settings=settings, t_start=t_start, extra=extra, estimate_accuracy=estimate_accuracy,
-                   show_progress=show_progress)
+                   show_progress=show_progress, post=post)
 
 
 def _advance_points(pm, p, x0, m, c0) -> np.ndarray:
@@ -577,19 +580,19 @@ def _advance_points(pm, p, x0, m, c0) -> np.ndarray:
 
 
 def _finish(system, p, pm, spm, xs, points, seg_jacobians, r, it, hist, status, *, periods, cycle0, settings,
-            t_start, extra, estimate_accuracy, show_progress) -> PeriodicOrbit:
+            t_start, extra, estimate_accuracy, show_progress, post=True) -> PeriodicOrbit:
     nx, k = system.nx, periods
     T = system.base_period(p)
     resid = float(np.max(np.abs(r))) if np.size(r) else float("nan")
     finite = np.all(np.isfinite(points)) and all(np.all(np.isfinite(J)) for J in seg_jacobians)
-    if finite and seg_jacobians:
+    if finite and seg_jacobians and post:
         M = floquet.product(seg_jacobians)
         mu = floquet.multipliers(seg_jacobians)
     else:
         M, mu = np.full((nx, nx), np.nan), np.full(nx, np.nan, dtype=complex)
     extrema, contact, liou, acc, dense_fn = {}, {}, float("nan"), float("nan"), None
     extra = dict(extra)
-    if status.ok and finite:
+    if status.ok and finite and post:
         tau, X = _dense_segments(pm, p, points, cycle0 + np.arange(k))
         Sx = system.excitation_at(tau, p)
         F = rhs_along(system, tau, X, p, Sx)
@@ -630,7 +633,8 @@ def _accuracy(system, p, pm, xs, k, cycle0, settings) -> tuple[float, dict]:
     st2 = dataclasses.replace(pm.settings, steps_per_period=2 * pm.settings.steps_per_period)
     pm2 = solver_for(system, st2)
     o2 = shoot(system, p, pm2, periods=k, x0=xs, cycle0=cycle0,
-               settings=dataclasses.replace(settings, max_iter=min(settings.max_iter, 20)), estimate_accuracy=False)
+               settings=dataclasses.replace(settings, max_iter=min(settings.max_iter, 20)), estimate_accuracy=False,
+               post=False)
     if not o2.ok:
         return float("nan"), {"accuracy_status": o2.status.code}
     return float(np.max(np.abs(o2.x0 - xs))), {"accuracy_method": "orbit at 2S steps (max-norm difference of x0)",
