@@ -443,3 +443,18 @@ def test_gearbox_fault_orbit_18_periods():
     assert abs(o.liouville_defect - o.extra["det_defect"]) < 1e-9
     np.testing.assert_allclose(np.abs(m.multipliers), np.abs(o.multipliers), rtol=1e-8)
     assert np.isfinite(o.accuracy)
+
+
+def test_parameter_tangent_compiled_matches_interpreted(tmp_path):
+    """cg_tangent_xp is in the compiled library (a new library: the generator's
+    fingerprint changed), with the interpreted graph's numbers."""
+    from casgear.solve.rk4 import FUNCTION_NAMES
+
+    assert FUNCTION_NAMES[-1] == "tangent_xp"
+    sysm = table_oscillator(period_cycles=3)
+    pmi = period_map(sysm, RK4(steps_per_period=32, compiled=False))
+    pmc = period_map(sysm, RK4(steps_per_period=32, cache_dir=str(tmp_path)))
+    assert pmc.method == "compiled"
+    x0 = np.array([1.2, 0.1])
+    for a, b in zip(pmi.advance_tangent_p(x0, None, cycle0=2), pmc.advance_tangent_p(x0, None, cycle0=2)):
+        np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12)
