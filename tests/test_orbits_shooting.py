@@ -446,15 +446,20 @@ def test_gearbox_fault_orbit_18_periods():
 
 
 def test_parameter_tangent_compiled_matches_interpreted(tmp_path):
-    """cg_tangent_xp is in the compiled library (a new library: the generator's
-    fingerprint changed), with the interpreted graph's numbers."""
+    """cg_tangent_xp: compiled (its own library, on first use) with the
+    interpreted graph's numbers; the main library does not change."""
     from casgear.solve.rk4 import FUNCTION_NAMES
 
-    assert FUNCTION_NAMES[-1] == "tangent_xp"
+    assert "tangent_xp" not in FUNCTION_NAMES
     sysm = table_oscillator(period_cycles=3)
     pmi = period_map(sysm, RK4(steps_per_period=32, compiled=False))
     pmc = period_map(sysm, RK4(steps_per_period=32, cache_dir=str(tmp_path)))
     assert pmc.method == "compiled"
     x0 = np.array([1.2, 0.1])
+    n_before = len(list(tmp_path.glob("*.so")))
     for a, b in zip(pmi.advance_tangent_p(x0, None, cycle0=2), pmc.advance_tangent_p(x0, None, cycle0=2)):
         np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12)
+    assert len(list(tmp_path.glob("*.so"))) == n_before + 1  # the parameter-tangent library
+    pm2 = period_map(sysm, RK4(steps_per_period=32, cache_dir=str(tmp_path)))
+    pm2.advance_tangent_p(x0, None)  # found by the index: nothing compiled
+    assert len(list(tmp_path.glob("*.so"))) == n_before + 1

@@ -16,6 +16,8 @@ vector ``p`` is an input, so one build and one compiled library serve every
     tangent_xp(z0, s0, E_c, p, c)   the same with the parameter derivative as well:
                                     z = [x; vec(A); vec(B)], A = dx/dx0 (nx x nx),
                                     B = dx/dp (nx x n_params), T(p) inside h and tau included
+                                    (its own library, built on first use: see
+                                    :func:`build_param_tangent`)
 
 ``mapaccum``/``fold`` build a tower of nested loops of at most ``base``
 calls (CasADi option, default 10), never an unrolled SX expression:
@@ -78,10 +80,17 @@ from casgear.model.system import System
 from casgear.solve.settings import GRIDS, RK4, check_int
 
 __all__ = ["PeriodMap", "period_map", "excitation_samples", "compact_samples", "aligned_grid",
-           "aligned_samples", "build_functions", "FUNCTION_NAMES", "GRIDS", "ONE_SIDED_EPS"]
+           "aligned_samples", "build_functions", "build_param_tangent", "FUNCTION_NAMES", "PARAM_TANGENT_NAMES",
+           "GRIDS", "ONE_SIDED_EPS"]
 
 #: Names of the functions in a period-map library, in generation order.
-FUNCTION_NAMES = ("block", "exc", "base", "dense", "tangent_1", "tangent_n", "tangent_xp")
+FUNCTION_NAMES = ("block", "exc", "base", "dense", "tangent_1", "tangent_n")
+
+#: The parameter-tangent library (pseudo-arclength continuation), compiled
+#: on the first :meth:`PeriodMap.advance_tangent_p`.  Not part of the main
+#: library: for the planetary model it doubles the C source and took the
+#: compile from 5 s to 28 s, which every sweep would pay without using it.
+PARAM_TANGENT_NAMES = ("tangent_xp",)
 
 
 #: Offset (cycles) of a stage sample from a breakpoint it lies on, into the
@@ -403,8 +412,24 @@ def build_functions(system: System, steps_per_period: int = 256, *, block_period
             zf = tf(ca.vertcat(Zt[:nx], S0, Zt[nx:]), Ec, TW(P, C))
         fns[key] = ca.Function(f"cg_{key}", [Zt, S0, Ec, P, C], [ca.vertcat(zf[:nx], _rows(zf, nx + nc, zf.numel()))],
                                ["z0", "s0", "E", "p", "c"], ["zf"])
-    fns["tangent_xp"] = _tangent_xp(system, S, f, T, Sym, opts_sx, e, p, c, aligned, nc, ns, (X0, S0, Ec, P, C))
     return fns
+
+
+def build_param_tangent(system: System, steps_per_period: int = 256, *, grid: str = "uniform") -> dict[str, ca.Function]:
+    """The parameter-tangent function ``cg_tangent_xp`` of a period map
+    (keys :data:`PARAM_TANGENT_NAMES`), built like :func:`build_functions`
+    builds the others: the same step, stage phases and table."""
+    S = int(steps_per_period)
+    nx, npar, ns = system.nx, system.n_params, system.n_exc
+    aligned = grid == "aligned"
+    ne = 2 + 3 * ns if aligned else 1 + 2 * ns
+    nc = 0 if aligned else ns
+    f, T, Sym = _symbolic_rhs(system)
+    opts_sx = {"cse": True} if Sym is ca.SX else {}
+    e, p, c = Sym.sym("e", ne), Sym.sym("p", npar), Sym.sym("c")
+    X0, S0, P, C = ca.MX.sym("x0", nx), ca.MX.sym("s0", ns), ca.MX.sym("p", npar), ca.MX.sym("c")
+    Ec = ca.MX.sym("E", ne, S)
+    return {"tangent_xp": _tangent_xp(system, S, f, T, Sym, opts_sx, e, p, c, aligned, nc, ns, (X0, S0, Ec, P, C))}
 
 
 def _tangent_xp(system, S, f, T, Sym, opts_sx, e, p, c, aligned, nc, ns, mx_inputs):
@@ -415,8 +440,8 @@ def _tangent_xp(system, S, f, T, Sym, opts_sx, e, p, c, aligned, nc, ns, mx_inpu
     The step is differentiated with respect to ``x`` and ``p`` at once, so
     ``B`` includes ``p``'s way into the step size ``h = T(p)/S`` and the
     stage times ``tau = (c + k/S) T(p)``: it is the exact derivative of the
-    discrete map that ``base`` evaluates, not of the ODE's flow.  Built after
-    the other functions and from its own step function, so their generated
+    discrete map that ``base`` evaluates, not of the ODE's flow.  Its own
+    step function and its own library, so the other functions' generated
     code (and results) do not change.
     """
     nx, npar = system.nx, system.n_params
@@ -697,8 +722,9 @@ class PeriodMap:
 
         Notes
         -----
-        One compiled call (``cg_tangent_xp``): the forward derivative in
-        ``nx + n_params`` directions pushed through every step of the same
+        One compiled call (``cg_tangent_xp``, its own library, compiled on
+        the first call and cached): the forward derivative in ``nx +
+        n_params`` directions pushed through every step of the same
         loop, for pseudo-arclength continuation (``[A - I, B]`` is the
         Jacobian of the shooting residual in ``(x, p)``).
         """
@@ -712,9 +738,36 @@ class PeriodMap:
             raise InputError(f"B0: shape {B0.shape}, must be ({nx}, {npar})")
         r = cycle0 % self.period_cycles
         z0 = np.concatenate([x0, A0.ravel(order="F"), B0.ravel(order="F")])
-        z = self._f["tangent_xp"](z0, self._s_start[r], self._table_cycle(r), ca.DM(p), cycle0).full().ravel()
+        z = self._param_tangent()(z0, self._s_start[r], self._table_cycle(r), ca.DM(p), cycle0).full().ravel()
         AB = z[nx:].reshape(nx, nx + npar, order="F")
         return z[:nx], AB[:, :nx], AB[:, nx:]
+
+    def _param_tangent(self) -> ca.Function:
+        """``cg_tangent_xp``, built (and for method "compiled" compiled and
+        cached by content hash, like the main library) on first use."""
+        fn = self._f.get("tangent_xp")
+        if fn is not None:
+            return fn
+        sysm, S, grid = self.system, self.steps_per_period, self.grid
+        fns = None
+        if self.method == "compiled":
+            from casgear.solve import compiled
+            fp = _fingerprint(sysm, S, 0, grid) + ":tangent_xp"
+            try:
+                path = compiled.index_lookup(fp, cache_dir=self.cache_dir)
+                if path is None:
+                    built = build_param_tangent(sysm, S, grid=grid)
+                    path = compiled.build_library([built[k] for k in PARAM_TANGENT_NAMES],
+                                                  label=f"{sysm.name} (parameter tangent)", cache_dir=self.cache_dir)
+                    compiled.index_store(fp, path, cache_dir=self.cache_dir)
+                fns = compiled.load_library(path, PARAM_TANGENT_NAMES)
+            except compiled.CompileError as exc:
+                warnings.warn(f"casgear: cannot compile the parameter tangent of {sysm.name!r} ({exc}); "
+                              f"using the interpreted graph (same results, slower)", RuntimeWarning, stacklevel=3)
+        if fns is None:
+            fns = build_param_tangent(sysm, S, grid=grid)
+        self._f = {**self._f, "tangent_xp": fns["tangent_xp"]}
+        return self._f["tangent_xp"]
 
     def monodromy(self, x0, p=None, *, n_periods: int | None = None, cycle0: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """Jacobian ``M = d x(n_periods) / d x0`` of the map over ``n_periods``
