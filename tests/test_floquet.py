@@ -115,8 +115,10 @@ def test_agrees_with_slicot_periodic_schur_if_installed():
         A[:, :, i] = J
     from slycot import mb03vd, mb03vy, mb03wd
 
-    H, tau = mb03vd(n, m, 1, n, A)
-    Q = mb03vy(n, m, 1, n, H, tau)
-    _, _, wr, wi = mb03wd("E", "N", n, m, 1, n, 1, n, H, Q)
-    ref = floquet.sort_multipliers(wr + 1j * wi)
+    H, tau = mb03vd(n, 1, n, A)
+    Q = mb03vy(n, 1, n, H, tau)
+    out = mb03wd("E", "N", n, 1, n, 1, n, H, Q)
+    W = out[-1]
+    ref = floquet.sort_multipliers(np.asarray(W).ravel() if np.iscomplexobj(W) else W)
     np.testing.assert_allclose(floquet.multipliers(Js), ref, rtol=1e-8)
+    np.testing.assert_allclose(ref, exact, rtol=1e-8)
