@@ -6,7 +6,7 @@ matplotlib is imported when a function runs and no backend is chosen here
 """
 from __future__ import annotations
 
-from typing import Any
+
 
 import numpy as np
 

@@ -424,7 +424,7 @@ def test_gearbox_fault_orbit_18_periods():
     import casgear
     from casgear.dynamics import attractor
     from casgear.model.planetary import build_planetary
-    from casgear.orbits import floquet
+
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -22,7 +22,6 @@ import time
 import warnings
 from pathlib import Path
 
-import numpy as np
 
 from casgear.cli.main import add_model_args
 from casgear.errors import InputError

@@ -11,14 +11,14 @@
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from casgear.errors import InputError, StaticStateError, Status
 from casgear.model.system import System
-from casgear.orbits.orbit import Collocation, MultipleShooting, PeriodicOrbit, Shooting, as_method
+from casgear.orbits.orbit import Collocation, PeriodicOrbit, as_method
 from casgear.solve.poincare import hyperplane_section, initial_state, simulate, solver_for, static_state
 from casgear.solve.settings import RK4, as_integrator, check_float, check_int
 
