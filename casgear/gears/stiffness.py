@@ -103,6 +103,10 @@ __all__ = [
     "iso6336_stiffness",
     "iso6336_check",
     "chip_plane_for",
+    "chebyshev_coefficients",
+    "chebyshev_fit",
+    "chebyshev_eval",
+    "CHEBYSHEV_TOL",
 ]
 
 
@@ -390,6 +394,63 @@ def pair_compliances(mesh: MeshGeometry, planet: ToothModel, mate: ToothModel, u
     return out
 
 
+def chebyshev_coefficients(values: np.ndarray) -> np.ndarray:
+    """Chebyshev coefficients of the polynomial interpolating ``values`` at the
+    Chebyshev-Lobatto points ``t_j = -cos(pi j / n)``, ``j = 0..n`` (increasing
+    in ``[-1, 1]``): ``p(t) = sum_k c_k T_k(t)``, exact for degree ``<= n``.
+
+    A discrete cosine transform of type I (O(n^2) here; ``n`` is a few hundred
+    at most).
+    """
+    v = np.asarray(values, dtype=float)
+    n = v.size - 1
+    if n < 1:
+        return v.copy()
+    # t_j = -cos(pi j/n) = cos(pi (n - j)/n): reverse to the usual DCT-I order
+    f = v[::-1]
+    j = np.arange(n + 1)
+    w = np.ones(n + 1)
+    w[0] = w[-1] = 0.5
+    c = (2.0 / n) * (np.cos(np.pi * np.outer(j, j) / n) @ (w * f))
+    c[0] *= 0.5
+    c[-1] *= 0.5
+    return c
+
+
+def chebyshev_truncate(c: np.ndarray, scale: float, tol: float) -> np.ndarray:
+    """``c`` without its trailing coefficients below ``tol * scale`` (at least one kept)."""
+    c = np.asarray(c, dtype=float)
+    big = np.nonzero(np.abs(c) > tol * scale)[0]
+    return c[:(int(big[-1]) + 1 if big.size else 1)].copy()
+
+
+def chebyshev_fit(f, a: float, b: float, *, scale: float, tol: float = 1e-14, n0: int = 32,
+                  n_max: int = 1024) -> np.ndarray:
+    """Chebyshev series of ``f`` on ``[a, b]`` (in ``t = (2u - a - b)/(b - a)``),
+    by interpolation at ``n + 1`` Chebyshev-Lobatto points, ``n`` doubled from
+    ``n0`` until the last eighth of the coefficients is below ``tol * scale``;
+    truncated at ``tol * scale``."""
+    n = int(n0)
+    while True:
+        u = a + 0.5 * (b - a) * (1.0 - np.cos(np.pi * np.arange(n + 1) / n))
+        c = chebyshev_coefficients(np.asarray(f(u), dtype=float))
+        if np.max(np.abs(c[-(n // 8 + 1):])) <= tol * scale or 2 * n > n_max:
+            return chebyshev_truncate(c, scale, tol)
+        n *= 2
+
+
+def chebyshev_eval(c: np.ndarray, a: float, b: float, u) -> np.ndarray:
+    """Evaluate the Chebyshev series ``c`` on ``[a, b]`` at ``u`` (numpy)."""
+    t = (2.0 * np.asarray(u, dtype=float) - (a + b)) / (b - a)
+    return np.polynomial.chebyshev.chebval(t, c)
+
+
+#: Truncation tolerance of the Chebyshev series of the pair curves, relative to
+#: the curve's maximum: the series then agree with the PEM values they
+#: interpolate to ~1e-14 of the maximum (docs/stiffness.md).
+CHEBYSHEV_TOL = 1e-14
+
+
 class PairCurve:
     """Stiffness of one tooth pair along its path of contact, exact support.
 
@@ -486,6 +547,62 @@ class PairCurve:
             if seg is not None:
                 total += float(seg[0].integrate(self.breaks[j], self.breaks[j + 1]))
         return total
+
+    def chebyshev(self, tol: float = CHEBYSHEV_TOL) -> list:
+        """The smooth pieces of ``k(u)`` as Chebyshev series (for symbolic and
+        compiled evaluation; ``__call__`` stays the spline).
+
+        Each segment's spline was built on the Chebyshev-Lobatto points of
+        its own domain (:meth:`tabulate`), so the polynomial interpolating
+        the PEM values at exactly those points is the natural smooth
+        representation: its coefficients fall to ~1e-15 of the maximum by
+        degree ~30 (the PEM is analytic along a segment), and it is closer
+        to the PEM than the cubic spline is (docs/stiffness.md, "Chebyshev
+        form").
+
+        Parameters
+        ----------
+        tol : float
+            Trailing coefficients below ``tol`` times the curve's largest
+            node value are dropped.
+
+        Returns
+        -------
+        list
+            Per segment ``j`` (on ``[breaks[j], breaks[j + 1]]``) ``None``
+            (no load) or ``(a, b, c)``: the series ``sum_k c_k T_k(t)``,
+            ``t = (2u - a - b)/(b - a)``, on the domain ``[a, b]`` of the
+            segment's spline (wider than the segment where the chipped curve
+            reuses the healthy spline).
+        """
+        key = float(tol)
+        cache = self.__dict__.setdefault("_chebyshev_cache", {})
+        if key in cache:
+            return cache[key]
+        out = []
+        for seg in self.segments:
+            if seg is None:
+                out.append(None)
+                continue
+            cs = seg[0]
+            a, b = float(cs.x[0]), float(cs.x[-1])
+            n = cs.x.size - 1
+            y = cs(cs.x)  # at its own knots: the PEM values the spline interpolates
+            # truncation relative to the segment's own values, so that a segment shared with
+            # the healthy curve gets exactly the healthy coefficients
+            scale = float(np.max(np.abs(y))) or 1.0
+            lobatto = a + 0.5 * (b - a) * (1.0 - np.cos(np.pi * np.arange(n + 1) / n))
+            if n >= 1 and np.allclose(cs.x, lobatto, rtol=0.0, atol=1e-12 * (b - a)):
+                c = chebyshev_truncate(chebyshev_coefficients(y), scale, tol)
+            else:  # knots of some other layout: fit the spline itself
+                c = chebyshev_fit(cs, a, b, scale=scale, tol=tol)
+            out.append((a, b, c))
+        cache[key] = out
+        return out
+
+    def __getstate__(self):
+        # the Chebyshev cache is derived data: never pickled
+        return {k: v for k, v in self.__dict__.items() if k != "_chebyshev_cache"}
 
 
 # ---------------------------------------------------------------------------
@@ -689,6 +806,66 @@ class PlanetaryTVMS:
                     out.append((rule[0].breaks[:, None] + reps[None, :]).ravel())
         b = np.unique(np.mod(np.concatenate(out), P))
         return b[b < P]  # mod can round up to P itself
+
+    def chebyshev_data(self, tol: float = CHEBYSHEV_TOL) -> list[dict[str, Any]]:
+        """Everything a symbolic (CasADi) evaluation of the meshes needs, as
+        numbers: per mesh (order of :meth:`k_all`) a dict with
+
+        * ``kind``, ``planet`` (0-based), ``phase`` (cycles);
+        * ``pair``: the healthy pair curve's pieces, a list of
+          ``(lo, hi, a, b, c)``: on ``lo <= u < hi`` the pair adds
+          ``sum_k c_k T_k((2u - a - b)/(b - a))`` (N/m), from
+          :meth:`PairCurve.chebyshev`; ``pairs``: how many pairs
+          ``u = u0 + m``, ``m = 0..pairs-1``, can be in contact;
+        * ``chip``: ``None`` or ``{"start", "modulus", "pieces"}``: the
+          chipped pair starts its contact at ``phi = start`` (cycles, in
+          ``[0, modulus)``) and every ``modulus`` cycles after; while it is at
+          ``u = (phi - start) mod modulus`` in ``[lo, hi)`` the mesh gets
+          ``chipped(u) - healthy(u)`` added, a Chebyshev series of its own
+          (``(lo, hi, a, b, c)``); pieces where the chipped curve reuses the
+          healthy spline contribute exactly nothing and are left out.
+
+        Supports are half-open (``lo <= u < hi``): a symbolic evaluation built
+        on this data is right-continuous at every jump, while :meth:`k_all`
+        counts both pairs at the exact jump phase (closed supports).
+        """
+        out = []
+        for kind in ("sun_planet", "ring_planet"):
+            pair = self.pair_sun_planet if kind == "sun_planet" else self.pair_ring_planet
+            phases = self.phase_sun_planet if kind == "sun_planet" else self.phase_ring_planet
+            hser = pair.chebyshev(tol)
+            pieces = [(float(pair.breaks[j]), float(pair.breaks[j + 1])) + tuple(sc)
+                      for j, sc in enumerate(hser) if sc is not None]
+            scale = max(float(np.max(np.abs(seg[0](seg[0].x)))) for seg in pair.segments if seg is not None)
+
+            def healthy(u, pieces=pieces):
+                v = np.zeros(np.shape(u))
+                for lo, hi, a, b, c in pieces:
+                    m = (u >= lo) & (u <= hi)
+                    v = np.where(m, chebyshev_eval(c, a, b, u), v)
+                return v
+
+            for i in range(self.n_planets):
+                chip = None
+                rule = self._chip_rule(kind, i)
+                if rule is not None:
+                    curve, _, mod = rule
+                    cser = curve.chebyshev(tol)
+                    cp = []
+                    for j, sc in enumerate(cser):
+                        lo, hi = float(curve.breaks[j]), float(curve.breaks[j + 1])
+                        if sc is None:
+                            f = lambda u: -healthy(u)  # noqa: E731 - no load: remove the healthy pair
+                        else:
+                            f = lambda u, sc=sc: chebyshev_eval(sc[2], sc[0], sc[1], u) - healthy(u)  # noqa: E731
+                        probe = lo + (hi - lo) * np.linspace(0.0, 1.0, 33)
+                        if np.all(f(probe) == 0.0):
+                            continue  # the healthy series itself: nothing to add
+                        cp.append((lo, hi, lo, hi, chebyshev_fit(f, lo, hi, scale=scale, tol=tol)))
+                    chip = {"start": float(self.chipped_pair_start(i, kind)), "modulus": int(mod), "pieces": cp}
+                out.append({"kind": kind, "planet": i, "phase": float(phases[i]), "pair": pieces,
+                            "pairs": int(math.ceil(pair.support)) + 1, "chip": chip})
+        return out
 
     def k_all(self, phi) -> np.ndarray:
         """All meshes, shape (2N, len(phi)): sun-planet 0..N-1, then

@@ -50,7 +50,7 @@ import numpy as np
 
 from casgear.model.components import Body, Coupling, Ground, Load, contact_state
 from casgear.model.lagrange import Assembly, Equations, derive
-from casgear.model.system import Excitation, System
+from casgear.model.system import SNAP, Excitation, System, chebyshev_casadi, wrap_phase
 from casgear.spec import ModelSpec, SpecError
 
 __all__ = [
@@ -144,6 +144,13 @@ class AnalyticTVMS:
         phi = np.asarray(phi, dtype=float)
         return self.mean_ring_planet * (1 + self.amp_ring_planet * np.cos(2 * np.pi * (phi + self.phase_ring_planet[i])))
 
+    def k_casadi(self, kind: str, i: int, phi, at=None):
+        """Mesh ``kind`` of planet ``i`` (N/m) as CasADi SX of the phase
+        ``phi`` (cycles): the same cosine, smooth everywhere (``at`` unused)."""
+        mean, amp, ph = ((self.mean_sun_planet, self.amp_sun_planet, self.phase_sun_planet[i]) if kind == "sun_planet"
+                         else (self.mean_ring_planet, self.amp_ring_planet, self.phase_ring_planet[i]))
+        return mean * (1 + amp * ca.cos(2 * np.pi * (phi + float(ph))))
+
 
 def default_tvms(spec: ModelSpec):
     """The potential-energy-method TVMS of a spec
@@ -231,6 +238,93 @@ class PlanetaryExcitation:
             a = 2 * np.pi * (phi + self.gamma_rp[i]) + self.ste_phase
             out[4 * n + i], out[5 * n + i] = np.sin(a), np.cos(a)
         return out
+
+    def casadi(self, phi, at=None):
+        """The signals as CasADi SX ``(6N, 1)`` of the symbolic phase ``phi``
+        (cycles; see :meth:`casgear.model.system.Excitation.function`).
+
+        PEM stiffness (:class:`~casgear.gears.stiffness.PlanetaryTVMS`): every
+        mesh is the sum of its pairs' curves, each a truncated Chebyshev
+        series of the PEM per smooth segment, evaluated by Clenshaw's
+        recurrence (:meth:`~casgear.gears.stiffness.PlanetaryTVMS.chebyshev_data`):
+        degree ~30, about 120 flops per pair.  A pair ``u = u0 + m`` of mesh
+        phase ``gamma`` has ``u0 = phi + gamma - floor(phi + gamma)`` and adds
+        its series while ``0 <= u < contact ratio`` (half-open: right-continuous
+        at contact changes).  The chipped pair is a distinct curve in its own
+        cycles of the fault period: while it is at ``u = (phi - start) mod
+        modulus`` inside a piece of its curve, the difference
+        ``chipped(u) - healthy(u)`` (one more series) is added.  ``at`` takes
+        every floor and comparison (module docstring of ``system``).
+
+        The series agree with the PEM values the splines of ``sample``
+        interpolate to ~1e-14 of the pair maximum; ``sample`` itself (cubic
+        splines) is off the PEM by up to ~1e-9 of it, so that is the
+        difference between the two paths (docs/stiffness.md).
+
+        Raises
+        ------
+        NotImplementedError
+            A stiffness provider with neither ``chebyshev_data()`` nor
+            ``k_casadi()``.
+        """
+        n = self.n
+        tv = self.tvms
+        P = float(tv.period_cycles)
+        A, Phi = wrap_phase(phi, at, P)
+        if hasattr(tv, "chebyshev_data"):
+            k = [_pem_mesh_casadi(d, A, Phi) for d in tv.chebyshev_data()]
+        elif hasattr(tv, "k_casadi"):
+            k = [tv.k_casadi(kind, i, Phi, A) for kind in ("sun_planet", "ring_planet") for i in range(n)]
+        else:
+            raise NotImplementedError(f"{type(tv).__name__} has no symbolic form (chebyshev_data or k_casadi)")
+        rows = [kj / self.k_ref for kj in k]
+        sins = {"sp": [], "rp": []}
+        coss = {"sp": [], "rp": []}
+        for i in range(n):
+            # the same arithmetic as __call__ (raw phi: the STE is smooth and 1-periodic)
+            for key, g in (("sp", self.gamma_sp[i]), ("rp", self.gamma_rp[i])):
+                a = (2 * np.pi) * (phi + float(g)) + self.ste_phase
+                sins[key].append(ca.sin(a))
+                coss[key].append(ca.cos(a))
+        return ca.vertcat(*rows, *sins["sp"], *coss["sp"], *sins["rp"], *coss["rp"])
+
+
+def _pieces_casadi(pieces, u, ua):
+    """``sum`` over pieces ``(lo, hi, a, b, c)`` of ``[lo <= ua < hi] * series(u)``."""
+    out = ca.SX(0)
+    for lo, hi, a, b, c in pieces:
+        t = u * (2.0 / (b - a)) - (a + b) / (b - a)
+        val = chebyshev_casadi(t, c)
+        # SNAP: a selector within rounding below an edge is on it (right-continuous at the
+        # float breakpoints whatever their last bit)
+        cond = ua < hi - SNAP if lo <= 0.0 else ca.logic_and(ua >= lo - SNAP, ua < hi - SNAP)
+        out = out + ca.if_else(cond, val, 0)
+    return out
+
+
+def _pem_mesh_casadi(d: Mapping[str, Any], A, Phi):
+    """One mesh of :meth:`PlanetaryTVMS.chebyshev_data` as SX (N/m): ``A`` the
+    wrapped selector phase, ``Phi`` the phase the series are evaluated at."""
+    phase = d["phase"]
+    va = A + phase
+    f = ca.floor(va + SNAP)
+    u0a = va - f            # in [0, 1): position of the youngest pair (selector)
+    u0 = (Phi + phase) - f  # the same, continuous in Phi
+    hi = max(p[1] for p in d["pair"])
+    k = ca.SX(0)
+    for m in range(d["pairs"]):
+        if m >= hi:  # u0 + m >= m >= the contact ratio: never in contact
+            break
+        k = k + _pieces_casadi(d["pair"], u0 + m, u0a + m)
+    chip = d["chip"]
+    if chip is not None and chip["pieces"]:
+        mod = float(chip["modulus"])
+        da = A - chip["start"]
+        nc = ca.floor((da + SNAP) / mod)
+        uca = da - mod * nc
+        uc = (Phi - chip["start"]) - mod * nc
+        k = k + _pieces_casadi(chip["pieces"], uc, uca)
+    return k
 
 
 # ---------------------------------------------------------------------------

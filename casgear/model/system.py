@@ -21,6 +21,25 @@ Conventions
   (1 for a healthy gearbox, ``z_s`` with a chipped sun tooth).
 * The right-hand side is ``rhs(tau, x, p, s) -> dx/dtau``.  A system may use
   ``tau`` directly (Ueda: ``cos(tau)``), the excitation ``s``, or both.
+
+Symbolic excitation
+-------------------
+An ``evaluate`` callable may also offer ``casadi(phi, at=None)``: the same
+signals as a CasADi SX column ``(ns, 1)`` of a symbolic scalar phase ``phi``
+(cycles, any real value, wrapped over ``period_cycles``), C-infinity between
+the breakpoints (:meth:`Excitation.breakpoints`).  At a breakpoint it is
+*right-continuous* (the value of the piece that starts there; a phase less
+than :data:`SNAP` = 1e-13 cycles below a breakpoint counts as on it, so that
+the float phases ``breakpoints()`` returns select the piece that starts
+there whatever their last-bit rounding).  ``at``
+(optional, SX scalar) selects the smooth piece: the piece that contains
+``at`` is evaluated at ``phi`` (continued analytically beyond its ends), so
+an integrator that knows which interval it is in gets the one-sided limit
+at both ends of it (e.g. ``at`` = the interval's midpoint).  Every floor,
+comparison and wrap is taken from ``at``, only the smooth formulas see
+``phi``.  :meth:`Excitation.function` wraps it as a cached
+``casadi.Function``.  ``sample`` (the numeric path every RK4 table comes
+from) is never changed by any of this.
 """
 from __future__ import annotations
 
@@ -31,7 +50,37 @@ from typing import Any, Callable, Mapping, Sequence
 import casadi as ca
 import numpy as np
 
-__all__ = ["Excitation", "TableExcitation", "System"]
+__all__ = ["Excitation", "TableExcitation", "System", "chebyshev_casadi", "wrap_phase", "SNAP"]
+
+
+#: Snapping tolerance (cycles) of the symbolic piece selection: a selector phase
+#: this close below a breakpoint counts as on it (so the float breakpoints that
+#: ``breakpoints()`` returns select the piece that starts there, whatever their
+#: last-bit rounding); a jump thus sits at most this far before its phase.
+SNAP = 1e-13
+
+
+def chebyshev_casadi(t, c) -> ca.SX:
+    """``sum_k c_k T_k(t)`` by Clenshaw's recurrence (numerically stable for
+    ``|t| <= 1`` and a little beyond), ``t`` symbolic, ``c`` numbers."""
+    c = [float(v) for v in np.asarray(c, dtype=float).ravel()]
+    if len(c) == 1:
+        return ca.SX(c[0]) + 0 * t
+    b1, b2 = ca.SX(0), ca.SX(0)
+    t2 = 2 * t
+    for ck in c[:0:-1]:
+        b1, b2 = ck + t2 * b1 - b2, b1
+    return c[0] + t * b1 - b2
+
+
+def wrap_phase(phi, at, period: float):
+    """``(A, Phi)``: the selector ``at`` wrapped into ``[0, period)`` and
+    ``phi`` shifted by the same whole number of periods (so ``Phi`` is
+    continuous where ``A`` wraps).  ``at=None`` uses ``phi`` for both."""
+    sel = phi if at is None else at
+    n = ca.floor((sel + SNAP) / period)
+    A = sel - period * n
+    return A, (A if at is None else phi - period * n)
 
 
 @dataclass(frozen=True)
@@ -132,6 +181,57 @@ class Excitation:
         _, vals = self.table(64)
         return hashlib.sha256(np.ascontiguousarray(vals).tobytes()).hexdigest()[:16]
 
+    def function(self, *, select: bool = False) -> ca.Function | None:
+        """The signals as CasADi code: ``casadi.Function("excitation", [phi], [s])``
+        (SX, ``phi`` scalar in cycles, ``s`` of shape ``(n, 1)``), built once
+        from ``evaluate.casadi(phi)`` and cached.
+
+        Parameters
+        ----------
+        select : bool
+            ``True``: ``Function("excitation_at", [phi, at], [s])``, the smooth
+            piece containing phase ``at`` evaluated at ``phi`` (one-sided
+            limits for integrators that restart at breakpoints; module
+            docstring, "Symbolic excitation").
+
+        Returns
+        -------
+        casadi.Function or None
+            ``None`` when ``evaluate`` has no ``casadi`` method (or it raises
+            ``NotImplementedError``, e.g. a stiffness provider without a
+            symbolic form).  C-infinity between :meth:`breakpoints`,
+            right-continuous at them; agrees with :meth:`sample` up to the
+            representation error stated by the evaluate class
+            (docs/solvers.md, "Symbolic excitation").
+        """
+        cache = self.__dict__.get("_function_cache")
+        if cache is None:
+            cache = {}
+            object.__setattr__(self, "_function_cache", cache)  # derived data on a frozen dataclass
+        if select in cache:
+            return cache[select]
+        fn = getattr(self.evaluate, "casadi", None)
+        out = None
+        if callable(fn):
+            phi = ca.SX.sym("phi")
+            at = ca.SX.sym("at") if select else None
+            try:
+                s = fn(phi) if at is None else fn(phi, at)
+            except NotImplementedError:
+                s = None
+            if s is not None:
+                s = ca.SX(s)
+                if s.shape != (self.n, 1):
+                    raise ValueError(f"excitation.casadi returned shape {s.shape}, expected {(self.n, 1)}")
+                ins, names = ([phi], ["phi"]) if at is None else ([phi, at], ["phi", "at"])
+                out = ca.Function("excitation" if at is None else "excitation_at", ins, [s], names, ["s"])
+        cache[select] = out
+        return out
+
+    def __getstate__(self):
+        # the cached CasADi functions are derived data: never pickled (workers rebuild them)
+        return {k: v for k, v in self.__dict__.items() if k != "_function_cache"}
+
 
 class TableExcitation:
     """Picklable ``evaluate`` for signals given as periodic tables sampled
@@ -154,6 +254,32 @@ class TableExcitation:
         i0 = np.floor(u).astype(int) % m
         w = u - np.floor(u)
         return self.values[:, i0] * (1 - w) + self.values[:, (i0 + 1) % m] * w
+
+    def casadi(self, phi, at=None) -> ca.SX:
+        """The same linear interpolation as CasADi SX (see
+        :meth:`Excitation.function`): exact up to rounding, C-infinity
+        (linear) between consecutive samples, a kink at every sample (the
+        samples are not published as breakpoints).
+
+        Cost: one comparison and one multiply-add per sample and signal
+        (SX has no indexed lookup), so meant for short tables; the piece is
+        selected by ``at`` (default ``phi``).
+        """
+        m = self.values.shape[1]
+        P = float(self.period_cycles)
+        A, Phi = wrap_phase(phi, at, P)
+        ua = A * (m / P)
+        ia = ca.floor(ua)
+        w = Phi * (m / P) - ia
+        v0 = self.values
+        dv = np.roll(self.values, -1, axis=1) - self.values
+        rows = [ca.SX(0)] * v0.shape[0]
+        for i in range(m):
+            # the last piece also takes ia == m (A rounded up to P)
+            sel = (ia >= m - 1) if i == m - 1 else (ia == i)
+            for r in range(v0.shape[0]):
+                rows[r] = rows[r] + ca.if_else(sel, float(v0[r, i]) + float(dv[r, i]) * w, 0)
+        return ca.vertcat(*rows)
 
 
 @dataclass(frozen=True)

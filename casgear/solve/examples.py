@@ -12,20 +12,29 @@ They run through exactly the same code as the gearbox: each is a
 * :func:`table_oscillator` -- a parametrically excited oscillator with a
   dead zone whose stiffness is a jumpy periodic table over ``period_cycles``
   base periods (a one-mesh caricature of a faulty TVMS).
+* :func:`square_oscillator` -- a linear oscillator driven by a square wave
+  with jumps at published breakpoints, with its exact solution
+  :func:`square_oscillator_exact` (piecewise matrix exponentials).
+
+Every excitation here also has its symbolic form ``casadi(phi, at=None)``
+(:meth:`casgear.model.system.Excitation.function`).
 """
 from __future__ import annotations
 
 import casadi as ca
 import numpy as np
 
-from casgear.model.system import Excitation, System, TableExcitation
+from casgear.model.system import SNAP, Excitation, System, TableExcitation, wrap_phase
 
 __all__ = [
     "forced_oscillator",
     "forced_oscillator_exact",
     "duffing",
     "table_oscillator",
+    "square_oscillator",
+    "square_oscillator_exact",
     "CosSinPhase",
+    "SquareWave",
 ]
 
 
@@ -35,6 +44,46 @@ class CosSinPhase:
     def __call__(self, phi: np.ndarray) -> np.ndarray:
         a = 2 * np.pi * np.asarray(phi, dtype=float)
         return np.vstack([np.cos(a), np.sin(a)])
+
+    def casadi(self, phi, at=None) -> ca.SX:
+        """The same signals as CasADi SX of the phase ``phi`` (smooth; ``at`` unused)."""
+        a = 2 * np.pi * phi
+        return ca.vertcat(ca.cos(a), ca.sin(a))
+
+
+class SquareWave:
+    """Picklable square wave: ``s = +1`` on ``[e_0, e_1)``, ``-1`` on
+    ``[e_1, e_2)``, ``+1`` on ``[e_2, e_3)``, ... over ``[0, period_cycles)``
+    (``edges`` sorted, ``e_0 = 0``), periodic; right-continuous (at a jump
+    ``sample`` gives the value after it).  Publishes its jumps as
+    ``breakpoints()``.
+    """
+
+    def __init__(self, edges, period_cycles: int = 1):
+        self.edges = np.asarray(edges, dtype=float)
+        self.period_cycles = int(period_cycles)
+        if not (self.edges.size and self.edges[0] == 0.0 and np.all(np.diff(self.edges) > 0)
+                and self.edges[-1] < self.period_cycles):
+            raise ValueError(f"SquareWave edges {self.edges.tolist()}: must start at 0, increase and stay "
+                             f"below period_cycles = {self.period_cycles}")
+
+    def __call__(self, phi: np.ndarray) -> np.ndarray:
+        u = np.mod(np.asarray(phi, dtype=float), self.period_cycles)
+        n = np.searchsorted(self.edges, u, side="right")
+        return np.where(n % 2 == 1, 1.0, -1.0)[None, :]
+
+    def breakpoints(self) -> np.ndarray:
+        return self.edges
+
+    def casadi(self, phi, at=None) -> ca.SX:
+        """``s`` as CasADi SX: constant between breakpoints, the piece chosen
+        by ``at`` (default ``phi``), right-continuous."""
+        u, _ = wrap_phase(phi, at, float(self.period_cycles))
+        # number of edges <= u, mod 2 (SNAP: a float breakpoint selects the piece it starts)
+        cnt = ca.SX(0)
+        for e in self.edges[1:]:
+            cnt = cnt + ca.if_else(u >= float(e) - SNAP, 1, 0)
+        return ca.if_else(ca.fmod(cnt, 2) == 0, 1.0, -1.0)
 
 
 def forced_oscillator(*, forcing: str = "tau", omega: float = 1.3, zeta: float = 0.05, w0: float = 1.0,
@@ -165,3 +214,53 @@ class _SmoothK:
     def __call__(self, phi: np.ndarray) -> np.ndarray:
         a = 2 * np.pi * np.asarray(phi, dtype=float)
         return np.vstack([1 + 0.2 * np.cos(a), np.cos(a), np.sin(a)])
+
+    def casadi(self, phi, at=None) -> ca.SX:
+        a = 2 * np.pi * phi
+        return ca.vertcat(1 + 0.2 * ca.cos(a), ca.cos(a), ca.sin(a))
+
+
+def square_oscillator(edges=(0.0, 1 / np.pi), period_cycles: int = 1, *, omega: float = 0.8, zeta: float = 0.05,
+                      force: float = 0.3, square: float = 0.5) -> System:
+    """``x'' + 2 zeta x' + x = F1 cos(omega tau) + F2 s(phi)``, ``s`` a
+    :class:`SquareWave` with jumps at ``edges`` (cycles over
+    ``period_cycles``): a linear system whose forcing jumps at known phases.
+
+    States ``(x, v)``; params ``(omega, zeta, F1, F2)``; base period
+    ``2 pi / omega``.  Exact solution: :func:`square_oscillator_exact`.
+    """
+    x, p, t, s = ca.SX.sym("x", 2), ca.SX.sym("p", 4), ca.SX.sym("tau"), ca.SX.sym("s", 1)
+    rhs = ca.vertcat(x[1], -2 * p[1] * x[1] - x[0] + p[2] * ca.cos(p[0] * t) + p[3] * s[0])
+    exc = Excitation(("square",), int(period_cycles), SquareWave(edges, period_cycles))
+    return System(name="square_oscillator", states=("x", "v"), params=("omega", "zeta", "F1", "F2"),
+                  defaults=np.array([omega, zeta, force, square]),
+                  rhs=ca.Function("square_oscillator_rhs", [t, x, p, s], [rhs], ["tau", "x", "p", "s"], ["xdot"]),
+                  period=ca.Function("square_oscillator_period", [p], [2 * ca.pi / p[0]], ["p"], ["T"]),
+                  excitation=exc)
+
+
+def square_oscillator_exact(system: System, x0, p, n_periods: int, cycle0: int = 0) -> np.ndarray:
+    """States ``(n_periods, 2)`` of :func:`square_oscillator` at the ends of
+    base cycles ``cycle0 + 1 .. cycle0 + n_periods`` from ``x0`` at
+    ``tau = cycle0 T``: the augmented system ``[x, v, cos, sin, s]`` is linear
+    and autonomous between jumps, so each piece is one matrix exponential."""
+    from scipy.linalg import expm
+
+    om, zeta, F1, F2 = (float(v) for v in p)
+    T = 2 * np.pi / om
+    A = np.zeros((5, 5))
+    A[0, 1], A[1, 0], A[1, 1], A[1, 2], A[1, 4] = 1, -1, -2 * zeta, F1, F2
+    A[2, 3], A[3, 2] = -om, om  # (cos, sin)(omega tau)
+    t0 = cycle0 * T
+    z = np.array([x0[0], x0[1], np.cos(om * t0), np.sin(om * t0), 0.0])
+    pc = system.period_cycles
+    edges = system.excitation.breakpoints()
+    jumps = np.concatenate([edges + k * pc for k in range(cycle0 // pc, (cycle0 + n_periods) // pc + 2)])
+    out = []
+    for c in range(cycle0, cycle0 + n_periods):
+        cuts = np.concatenate([[c], jumps[(jumps > c) & (jumps < c + 1)], [c + 1]])
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            z[4] = system.excitation.sample(np.array([0.5 * (a + b)]))[0, 0]
+            z = expm(A * (b - a) * T) @ z
+        out.append(z[:2].copy())
+    return np.array(out)
