@@ -49,8 +49,11 @@ __all__ = [
 #: Force laws of a coupling: ``"none"`` linear spring (no backlash), ``"exact"``
 #: dead zone by ``if_else``, ``"smooth"`` C-infinity dead zone of stated width,
 #: ``"drive"`` drive flank always in contact (``f = d - b``; used for statics);
-#: ``"exact_if_else"`` the exact law written with nested ``if_else`` (reference).
-BACKLASH_LAWS = ("none", "exact", "exact_if_else", "smooth", "drive")
+#: ``"exact_if_else"`` the exact law written with nested ``if_else`` (reference);
+#: ``"mode"`` one smooth branch of the exact law, chosen by the coupling's
+#: ``mode`` (+1 drive flank, 0 separated, -1 back flank; the orbit layer's
+#: multi-segment collocation, see :class:`casgear.model.system.Switching`).
+BACKLASH_LAWS = ("none", "exact", "exact_if_else", "smooth", "drive", "mode")
 
 
 def _is_number(v: Any) -> bool:
@@ -142,6 +145,10 @@ class Coupling:
         Transmission error ``e(t)`` and its time derivative ``e'(t)``.
     damping : float or CasADi expression
         Viscous coefficient ``c`` on the deflection rate (N s/m), >= 0.
+    mode : float or CasADi expression, optional
+        For ``law="mode"`` only: the branch of the dead zone, +1 (drive
+        flank, ``f = d - b``), 0 (separated, ``f = 0``) or -1 (back flank,
+        ``f = d + b``); usually a symbol that a solver sets per segment.
     """
 
     name: str
@@ -153,6 +160,7 @@ class Coupling:
     error: Any = 0.0
     error_rate: Any = 0.0
     damping: Any = 0.0
+    mode: Any = None
 
     def __post_init__(self):
         if not self.terms:
@@ -170,14 +178,19 @@ class Coupling:
             if not _is_number(self.smooth_width) or not self.smooth_width > 0:
                 raise InputError(f"coupling {self.name!r}: smooth_width = {self.smooth_width!r} (m): "
                                 "must be a number > 0 for law 'smooth'")
+        if self.law == "mode":
+            if self.mode is None:
+                raise InputError(f"coupling {self.name!r}: law 'mode' needs mode= (+1, 0, -1 or a symbol)")
+            if _is_number(self.mode) and self.mode not in (-1, 0, 1):
+                raise InputError(f"coupling {self.name!r}: mode = {self.mode!r}: must be +1, 0 or -1")
 
     def force_law(self, d):
         """``f(d)``, the elastic deflection beyond the backlash."""
-        return dead_zone(d, self.backlash, self.law, self.smooth_width)
+        return dead_zone(d, self.backlash, self.law, self.smooth_width, mode=self.mode)
 
     def potential_law(self, d):
         """``W(d) = int_0^d f``, so that ``V = k W(d)``."""
-        return dead_zone_potential(d, self.backlash, self.law, self.smooth_width)
+        return dead_zone_potential(d, self.backlash, self.law, self.smooth_width, mode=self.mode)
 
 
 #: A gear mesh is a coupling; the alias names the intent.
@@ -212,7 +225,7 @@ class Load:
             raise InputError(f"load {self.name!r}: torque = {self.torque!r} (N m): must be finite")
 
 
-def dead_zone(d, b, law: str = "exact", width: float = 0.0):
+def dead_zone(d, b, law: str = "exact", width: float = 0.0, *, mode=None):
     """Backlash force law ``f(d)``.
 
     Parameters
@@ -230,9 +243,14 @@ def dead_zone(d, b, law: str = "exact", width: float = 0.0):
         the exact law (the largest error, at the corners ``d = +-b``); away
         from them the error falls off as ``eps^2 b / (2 (d^2 - b^2))``.
         ``"drive"``: ``f = d - b`` (drive flank in
-        permanent contact; the static solution).
+        permanent contact; the static solution).  ``"mode"``: the branch
+        ``mode`` of the exact law, ``m^2 d - m b`` (``d - b``, ``0``,
+        ``d + b`` for ``m = +1, 0, -1``): smooth in ``d``, and equal to
+        ``"exact"`` bit for bit wherever ``m = contact_state(d, b)``.
     width : float
         ``eps`` for ``"smooth"``.
+    mode : CasADi expression or number
+        ``m`` for ``"mode"``.
     """
     if law == "none":
         return d
@@ -246,6 +264,12 @@ def dead_zone(d, b, law: str = "exact", width: float = 0.0):
         return ca.fmax(d - b, 0) + ca.fmin(d + b, 0)
     if law == "exact_if_else":
         return ca.if_else(d > b, d - b, ca.if_else(d < -b, d + b, 0))
+    if law == "mode":
+        if mode is None:
+            raise InputError("backlash law 'mode': give mode= (+1 drive, 0 separated, -1 back flank)")
+        # branch-free; for m = +-1 the arithmetic is the exact law's (m*m*d = d,
+        # d - m*b = d -+ b exactly in IEEE), for m = 0 it is a (signed) zero
+        return mode * mode * d - mode * b
     if law == "smooth":
         e2 = width * width
         return d + 0.5 * (ca.sqrt((d - b) ** 2 + e2) - ca.sqrt((d + b) ** 2 + e2))
@@ -258,9 +282,10 @@ def _G(x, eps):
     return 0.5 * (x * r + eps * eps * ca.asinh(x / eps))
 
 
-def dead_zone_potential(d, b, law: str = "exact", width: float = 0.0):
+def dead_zone_potential(d, b, law: str = "exact", width: float = 0.0, *, mode=None):
     """``W(d) = int_0^d f(s) ds`` for the laws of :func:`dead_zone`, so that
-    ``V = k W(d)`` has ``dV/dd = k f(d)`` exactly (W is C^1 for every law)."""
+    ``V = k W(d)`` has ``dV/dd = k f(d)`` exactly (W is C^1 for every law;
+    for ``"mode"`` the branch's own integral, ``W = m^2 d^2 / 2 - m b d``)."""
     if law == "none":
         return 0.5 * d * d
     if law == "drive":
@@ -268,6 +293,10 @@ def dead_zone_potential(d, b, law: str = "exact", width: float = 0.0):
     if law in ("exact", "exact_if_else"):
         f = dead_zone(d, b, law)
         return 0.5 * f * f
+    if law == "mode":
+        if mode is None:
+            raise InputError("backlash law 'mode': give mode= (+1 drive, 0 separated, -1 back flank)")
+        return 0.5 * mode * mode * d * d - mode * b * d
     if law == "smooth":
         return 0.5 * d * d + 0.5 * (_G(d - b, width) - _G(d + b, width) + 2 * _G(b, width))
     raise InputError(f"backlash law {law!r}: must be one of " + ", ".join(repr(x) for x in BACKLASH_LAWS))

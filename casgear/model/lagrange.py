@@ -55,7 +55,10 @@ import numpy as np
 from casgear.model.components import Body, Coupling, Ground, Load
 from casgear.errors import InputError
 
-__all__ = ["Assembly", "Equations", "derive", "null_space"]
+__all__ = ["Assembly", "Equations", "derive", "null_space", "switching_spec", "DEAD_ZONE_LAWS"]
+
+#: Backlash laws whose dead zone switches (non-smooth): they get a switching spec.
+DEAD_ZONE_LAWS = ("exact", "exact_if_else")
 
 
 def null_space(A: np.ndarray, rtol: float = 1e-10) -> np.ndarray:
@@ -486,4 +489,72 @@ def derive(assembly: Assembly, *, relative: tuple[Sequence[str], np.ndarray] | N
         force_map=force_map, load_map=load_map, load_multipliers=list(load_mult) if force_map is not None else [],
         coupling_names=tuple(c.name for c in assembly.couplings),
         meta={"forces": forces, "n_rigid": r},
+    )
+
+
+def switching_spec(assembly: Assembly, *, tau, p, s, relative: tuple[Sequence[str], np.ndarray] | None = None,
+                   rigid: np.ndarray | None = None, forces: str = "constitutive", name: str = "model",
+                   cse: bool = False):
+    """The :class:`~casgear.model.system.Switching` of an assembly: its exact
+    dead zones as switching surfaces and the smooth branches of its rhs.
+
+    Every coupling with an exact dead zone (:data:`DEAD_ZONE_LAWS`) becomes a
+    switching variable; the assembly is derived once more with those
+    couplings on law ``"mode"`` (:func:`casgear.model.components.dead_zone`),
+    their branches ``m`` a new input, so ``rhs_mode(tau, x, p, s, m)`` is
+    the same expression graph as the rhs with each ``max``/``min`` pair
+    replaced by its branch.
+
+    Parameters
+    ----------
+    assembly : Assembly
+        As passed to :func:`derive` for the system's rhs.
+    tau, p, s : CasADi SX symbols
+        The rhs's inputs (time, parameters, excitation); the state is the
+        derived ``[q; q']``, in the same coordinates when ``relative`` and
+        ``rigid`` are the ones the rhs was derived with.
+    relative, rigid, forces :
+        As :func:`derive`.
+    name : str
+        Prefix of the CasADi function names.
+    cse : bool
+        Apply ``casadi.cse`` to ``rhs_mode`` (when the rhs was).
+
+    Returns
+    -------
+    Switching or None
+        None when no coupling has an exact dead zone.
+
+    Raises
+    ------
+    InputError
+        A backlash that depends on anything but the parameters ``p``.
+    """
+    from dataclasses import replace
+
+    from casgear.model.system import Switching
+
+    idx = [j for j, c in enumerate(assembly.couplings) if c.law in DEAD_ZONE_LAWS]
+    if not idx:
+        return None
+    m = ca.SX.sym("m", len(idx))
+    couplings = list(assembly.couplings)
+    for k, j in enumerate(idx):
+        couplings[j] = replace(couplings[j], law="mode", mode=m[k])
+    eq = derive(Assembly(assembly.bodies, couplings, assembly.loads, assembly.grounds), relative=relative,
+                rigid=rigid, forces=forces)
+    x, xdot = eq.first_order()
+    if cse:
+        xdot = ca.cse(xdot)
+    args, argn = [tau, x, p, s], ["tau", "x", "p", "s"]
+    b = ca.vertcat(*[_as_sx(assembly.couplings[j].backlash) for j in idx])
+    if ca.depends_on(b, ca.vertcat(tau, x, s)):
+        raise InputError("switching_spec: a backlash depends on time, state or excitation; it must be a "
+                         "function of the parameters only")
+    return Switching(
+        names=tuple(assembly.couplings[j].name for j in idx),
+        deflection=ca.Function(f"{name}_deflection", args, [ca.vertcat(*[eq.deflections[j] for j in idx])],
+                               argn, ["d"]),
+        half_width=ca.Function(f"{name}_half_width", [p], [b], ["p"], ["b"]),
+        rhs_mode=ca.Function(f"{name}_rhs_mode", args + [m], [xdot], argn + ["m"], ["xdot"]),
     )

@@ -49,7 +49,7 @@ import casadi as ca
 import numpy as np
 
 from casgear.model.components import Body, Coupling, Ground, Load, contact_state
-from casgear.model.lagrange import Assembly, Equations, derive
+from casgear.model.lagrange import Assembly, Equations, derive, switching_spec
 from casgear.model.system import SNAP, Excitation, System, chebyshev_casadi, wrap_phase
 from casgear.errors import InputError, SpecError
 from casgear.spec import ModelSpec
@@ -599,7 +599,8 @@ def planetary_model(spec: ModelSpec, backlash: str = "exact", *, smooth_width: f
             load_sun=F_s, load_carrier=-F_c, load_multiplier=P["load"])
 
     qnames, C, R = _coordinates(geo)
-    eq = derive(make(backlash), relative=(qnames, C), rigid=R, forces=forces)
+    asm = make(backlash)
+    eq = derive(asm, relative=(qnames, C), rigid=R, forces=forces)
     x, xdot = eq.first_order()
     states = qnames + tuple(f"{v}_dot" for v in qnames)
     args = [tau, x, p, s]
@@ -689,9 +690,13 @@ def planetary_model(spec: ModelSpec, backlash: str = "exact", *, smooth_width: f
         "period_cycles": int(tvms.period_cycles),
         "n_planets": n,
     }
+    # the meshes' dead zones as switching surfaces (exact backlash only: the smooth law has none)
+    switching = switching_spec(asm, tau=tau, p=p, s=s, relative=(qnames, C), rigid=R, forces=forces, name=fname,
+                               cse=True)
     system = System(name=sysname, states=states, params=pnames, defaults=np.array([defaults[k] for k in pnames]),
                     rhs=rhs, period=period, excitation=excitation, outputs=outputs, output_names=tuple(onames),
-                    output_units=units, meta=meta, param_bounds=PARAM_BOUNDS, static_guess=static, energy=energy)
+                    output_units=units, meta=meta, param_bounds=PARAM_BOUNDS, static_guess=static, energy=energy,
+                    switching=switching)
     system.check_params(system.defaults)
     return PlanetaryModel(system=system, equations=eq, geometry=geo, scales=scales, tvms=tvms, spec=spec,
                           backlash=backlash, smooth_width=float(smooth_width), ste_weights=(w_sp, w_rp),

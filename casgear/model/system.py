@@ -50,7 +50,7 @@ from typing import Any, Callable, Mapping, Sequence
 import casadi as ca
 import numpy as np
 
-__all__ = ["Excitation", "TableExcitation", "System", "chebyshev_casadi", "wrap_phase", "SNAP"]
+__all__ = ["Excitation", "TableExcitation", "Switching", "System", "chebyshev_casadi", "wrap_phase", "SNAP"]
 
 
 #: Snapping tolerance (cycles) of the symbolic piece selection: a selector phase
@@ -255,6 +255,15 @@ class TableExcitation:
         w = u - np.floor(u)
         return self.values[:, i0] * (1 - w) + self.values[:, (i0 + 1) % m] * w
 
+    def knots(self) -> np.ndarray:
+        """Phases of the samples (cycles, ``[0, period_cycles)``): the
+        interpolant is linear between them and has a kink at each.  They are
+        deliberately not :meth:`Excitation.breakpoints` (the RK4 grids keep
+        treating a table as smooth); a method that wants every smooth piece
+        (collocation) asks for them."""
+        m = self.values.shape[1]
+        return np.arange(m) * (self.period_cycles / m)
+
     def casadi(self, phi, at=None) -> ca.SX:
         """The same linear interpolation as CasADi SX (see
         :meth:`Excitation.function`): exact up to rounding, C-infinity
@@ -280,6 +289,85 @@ class TableExcitation:
             for r in range(v0.shape[0]):
                 rows[r] = rows[r] + ca.if_else(sel, float(v0[r, i]) + float(dv[r, i]) * w, 0)
         return ca.vertcat(*rows)
+
+
+@dataclass(frozen=True, eq=False)
+class Switching:
+    """Where a system's dead zones are: the switching surfaces ``d_i = +-b_i``.
+
+    A piecewise-smooth system built with exact dead zones (backlash) is smooth
+    between contact changes; this object names its switching variables and
+    gives each smooth branch of the vector field, so that an orbit method can
+    put a segment boundary on every contact change (the multi-segment
+    collocation of :mod:`casgear.orbits.collocation`).  The model layer builds
+    it from the couplings (:func:`casgear.model.lagrange.switching_spec`);
+    nothing in it knows gears.
+
+    Parameters
+    ----------
+    names : tuple of str
+        One per dead-zone variable (the meshes ``sp1..spN, rp1..rpN``).
+    deflection : casadi.Function
+        ``(tau, x, p, s) -> d[n]``, the deflections.
+    half_width : casadi.Function
+        ``(p) -> b[n]``, the dead zones' half-widths (>= 0).
+    rhs_mode : casadi.Function
+        ``(tau, x, p, s, m[n]) -> xdot``: the vector field with dead zone
+        ``i`` on its smooth branch ``m_i`` (+1 drive flank ``f = d - b``, 0
+        separated ``f = 0``, -1 back flank ``f = d + b``).  With ``m =
+        contact(d)`` it equals the system's ``rhs`` (bit for bit up to the
+        sign of a zero; tested).
+
+    Notes
+    -----
+    The dead zone ``f`` is continuous, so the vector field is continuous
+    across every switching surface: the two branches agree on it.  Hence the
+    saltation matrix of a contact change is the identity (docs/orbits.md).
+    """
+
+    names: tuple[str, ...]
+    deflection: ca.Function
+    half_width: ca.Function
+    rhs_mode: ca.Function
+
+    #: Branch codes and their names.
+    MODES = {1: "drive", 0: "separated", -1: "back"}
+
+    def __post_init__(self):
+        object.__setattr__(self, "names", tuple(str(v) for v in self.names))
+        n = len(self.names)
+        if self.deflection.n_in() != 4 or tuple(self.deflection.size_out(0)) != (n, 1):
+            raise ValueError(f"Switching: deflection must be (tau, x, p, s) -> d[{n}], got "
+                             f"{self.deflection.n_in()} inputs and output {self.deflection.size_out(0)}")
+        if self.half_width.n_in() != 1 or tuple(self.half_width.size_out(0)) != (n, 1):
+            raise ValueError(f"Switching: half_width must be (p) -> b[{n}]")
+        if self.rhs_mode.n_in() != 5 or tuple(self.rhs_mode.size_in(4)) != (n, 1):
+            raise ValueError(f"Switching: rhs_mode must be (tau, x, p, s, m[{n}]) -> xdot")
+
+    @property
+    def n(self) -> int:
+        return len(self.names)
+
+    @staticmethod
+    def contact(d: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Branch codes ``+1`` (``d > b``), ``-1`` (``d < -b``), else 0, as
+        :func:`casgear.model.components.contact_state`; ``d`` of shape
+        ``(n, ...)`` and ``b`` of ``(n,)``."""
+        d = np.asarray(d, dtype=float)
+        b = np.asarray(b, dtype=float).reshape((-1,) + (1,) * (d.ndim - 1))
+        return np.where(d > b, 1, np.where(d < -b, -1, 0)).astype(int)
+
+    def check(self, system: "System") -> None:
+        """Raise ``ValueError`` unless the functions fit ``system``'s sizes."""
+        want = [(1, 1), (system.nx, 1), (system.n_params, 1), (system.n_exc, 1)]
+        for fn, what in ((self.deflection, "deflection"), (self.rhs_mode, "rhs_mode")):
+            got = [tuple(fn.size_in(i)) for i in range(4)]
+            if got != want:
+                raise ValueError(f"System {system.name!r}: switching.{what} takes {got}, expected {want} (+ m)")
+        if tuple(self.rhs_mode.size_out(0)) != (system.nx, 1):
+            raise ValueError(f"System {system.name!r}: switching.rhs_mode must return x'[{system.nx}]")
+        if tuple(self.half_width.size_in(0)) != (system.n_params, 1):
+            raise ValueError(f"System {system.name!r}: switching.half_width must take p[{system.n_params}]")
 
 
 @dataclass(frozen=True)
@@ -335,6 +423,9 @@ class System:
     #: Optional energy terms ``(tau, x, p, s) -> (T, V, P_loads, P_error,
     #: P_dissipated)`` for energy-balance checks.
     energy: ca.Function | None = None
+    #: Optional dead-zone switching surfaces and the smooth branches of
+    #: ``rhs`` (:class:`Switching`); None for smooth systems or when unknown.
+    switching: Switching | None = None
     #: Per-object caches keyed by content (mapped functions, mean excitation);
     #: never compared, hashed, printed or pickled.
     _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False, hash=False)
@@ -351,6 +442,8 @@ class System:
             raise ValueError(f"System {self.name!r}: {len(self.defaults)} defaults for {npar} params")
         object.__setattr__(self, "defaults", np.asarray(self.defaults, dtype=float).copy())
         self.defaults.setflags(write=False)
+        if self.switching is not None:
+            self.switching.check(self)
 
     # --- pickling: drop the caches (workers rebuild what they need) ---------
     def __getstate__(self):

@@ -170,6 +170,15 @@ class Collocation:
         closed by its switching condition) and every excitation breakpoint
         (known time).  Without it the mesh is uniform and the order drops
         at the kinks.
+    refine_guess : bool
+        Close the simulated guess first by a few Newton steps on the RK4
+        map over ``periods`` (so its signature is a periodic one).
+    max_resegment : int
+        Re-segmentations allowed when the signature turns out inconsistent
+        (an event reaching its neighbour, a deflection leaving its branch).
+    estimate_accuracy : bool
+        Solve again on a mesh refined twice and report the change of ``x0``
+        as ``orbit.accuracy`` (costs about twice the solve).
     """
 
     degree: int = 4
@@ -178,6 +187,9 @@ class Collocation:
     tol: float = 1e-11
     max_iter: int = 30
     events: bool = True
+    refine_guess: bool = True
+    max_resegment: int = 4
+    estimate_accuracy: bool = True
 
     name = "collocation"
 
@@ -190,6 +202,9 @@ class Collocation:
         object.__setattr__(self, "tol", check_float("tol", self.tol, "-", lo=0, lo_open=True))
         object.__setattr__(self, "max_iter", check_int("max_iter", self.max_iter, 1, "iterations"))
         object.__setattr__(self, "events", bool(self.events))
+        object.__setattr__(self, "refine_guess", bool(self.refine_guess))
+        object.__setattr__(self, "max_resegment", check_int("max_resegment", self.max_resegment, 0, "-"))
+        object.__setattr__(self, "estimate_accuracy", bool(self.estimate_accuracy))
 
     def as_dict(self) -> dict[str, Any]:
         return {"method": self.name, **asdict(self)}
