@@ -94,6 +94,10 @@ MODE_TOL = 1e-9
 #: Fixed boundaries closer than this (fraction of the window) are merged.
 MERGE_TOL = 1e-12
 
+#: Switchings of different variables closer than this (fraction of the
+#: window) in the guess are one event (symmetric meshes switch together).
+SIMULTANEOUS_TOL = 1e-9
+
 
 # ---------------------------------------------------------------------------
 # the collocation tableau
@@ -175,12 +179,23 @@ class Boundary:
     level : int
         Events: +1 for ``d = +b`` (drive flank), -1 for ``d = -b`` (back
         flank); fixed: 0.
+    also : tuple of (var, level)
+        Events: further switching variables that change at the same instant
+        (identical meshes of a symmetric gear set switch together); the time
+        is closed by ``var``'s condition, the others must then hold too
+        (checked on the solution).
     """
 
     kind: str
     sigma: float = float("nan")
     var: int = -1
     level: int = 0
+    also: tuple[tuple[int, int], ...] = ()
+
+    @property
+    def changes(self) -> tuple[tuple[int, int], ...]:
+        """Every ``(var, level)`` this boundary toggles."""
+        return ((self.var, self.level),) + tuple(self.also) if self.kind == "event" else ()
 
 
 @dataclass(frozen=True, eq=False)
@@ -220,22 +235,23 @@ class Signature:
         """One dict per event: time, variable name, level, modes before/after."""
         out = []
         for j in self.event_index:
-            b = self.boundaries[j]
-            out.append({"tau": float(self.times[j]), "var": self.names[b.var] if self.names else b.var,
-                        "level": int(b.level), "before": int(self.modes[j - 1, b.var]),
-                        "after": int(self.modes[j, b.var])})
+            for var, lev in self.boundaries[j].changes:
+                out.append({"tau": float(self.times[j]), "var": self.names[var] if self.names else var,
+                            "level": int(lev), "before": int(self.modes[j - 1, var]),
+                            "after": int(self.modes[j, var])})
         return out
 
     def same_pattern(self, other: "Signature") -> bool:
         """Same boundaries (kinds, variables, levels) and the same modes."""
         return (len(self.boundaries) == len(other.boundaries)
-                and all((a.kind, a.var, a.level) == (b.kind, b.var, b.level)
+                and all((a.kind, a.var, a.level, a.also) == (b.kind, b.var, b.level, b.also)
                         for a, b in zip(self.boundaries, other.boundaries))
                 and np.array_equal(self.modes, other.modes))
 
     def as_dict(self) -> dict[str, Any]:
         return {"boundaries": [{"kind": b.kind, "sigma": None if b.kind == "event" else float(b.sigma),
-                                "var": int(b.var), "level": int(b.level)} for b in self.boundaries],
+                                "var": int(b.var), "level": int(b.level),
+                                "also": [list(map(int, a)) for a in b.also]} for b in self.boundaries],
                 "times": [float(t) for t in self.times], "modes": self.modes.tolist(), "names": list(self.names)}
 
 
@@ -271,7 +287,7 @@ def _fixed_sigmas(system, settings: Collocation, periods: int, cycle0: int, auto
 
 def signature_from_trajectory(system, p, trajectory: Callable[[np.ndarray], np.ndarray], *, tau0: float,
                               duration: float, fixed: Sequence[float], samples: np.ndarray | None = None,
-                              events: bool = True) -> Signature:
+                              events: bool = True, compiled: bool = True) -> Signature:
     """Detect the contact signature of a trajectory over one orbit window.
 
     Parameters
@@ -293,6 +309,8 @@ def signature_from_trajectory(system, p, trajectory: Callable[[np.ndarray], np.n
         missed (a re-segmentation of the solved orbit finds them).
     events : bool
         False: fixed boundaries only.
+    compiled : bool
+        Evaluate through compiled C (as :class:`~casgear.orbits.Collocation`).
 
     Returns
     -------
@@ -302,8 +320,6 @@ def signature_from_trajectory(system, p, trajectory: Callable[[np.ndarray], np.n
         unmatched last change (a guess that is not quite periodic, with a
         switching within its error of the end) is dropped.
     """
-    from scipy.optimize import brentq
-
     fixed = np.asarray(fixed, dtype=float)
     tf = tau0 + duration * fixed
     sw = system.switching if events else None
@@ -316,28 +332,23 @@ def signature_from_trajectory(system, p, trajectory: Callable[[np.ndarray], np.n
         samples = np.unique(np.concatenate([np.linspace(tf[j], tf[j + 1], 9) for j in range(len(tf) - 1)]
                                            + [np.linspace(tau0, tau0 + duration, 4096 + 1)]))
     ts = np.asarray(samples, dtype=float)
-    dfun = _deflection_along(system, p, trajectory, tf)
+    dfun = _deflection_along(system, p, trajectory, tf, compiled)
     D = dfun(ts)  # (n, len)
     m0 = sw.contact(D[:, :1], b)[:, 0]
-    evs = []  # (time, var, level)
+    brackets = []  # (ta, tb, var, level)
     for i in range(n):
         mi = sw.contact(D[i:i + 1], b[i:i + 1])[0]
         ch = np.nonzero(mi[1:] != mi[:-1])[0]
         for c in ch:
-            ta, tb = ts[c], ts[c + 1]
             ma, mb = mi[c], mi[c + 1]
             levels = [ma or mb] if abs(ma - mb) == 1 else ([ma, mb])  # +1 -> -1 passes through 0
             for lev in levels:
-                g = lambda t, lev=lev: dfun(np.array([t]))[i, 0] - lev * b[i]
-                ga, gb = g(ta), g(tb)
-                if ga == 0.0:
-                    te = ta
-                elif gb == 0.0 or ga * gb > 0:
-                    te = tb if gb == 0.0 else 0.5 * (ta + tb)
-                else:
-                    te = brentq(g, ta, tb, xtol=1e-14, rtol=1e-15, maxiter=200)
-                evs.append((te, i, int(lev)))
-    evs.sort()
+                brackets.append((ts[c], ts[c + 1], i, int(lev)))
+    evs = []
+    if brackets:
+        ta, tb_, var, lev = (np.array(v) for v in zip(*brackets))
+        te = _locate(lambda t: dfun(t)[var, np.arange(var.size)] - lev * b[var], ta, tb_)
+        evs = sorted(zip(te.tolist(), var.tolist(), lev.tolist()))
     # periodic consistency: the branch toggles of each variable must return to the start
     for i in range(n):
         cnt = [e for e in evs if e[1] == i]
@@ -348,11 +359,19 @@ def signature_from_trajectory(system, p, trajectory: Callable[[np.ndarray], np.n
             # drop the change nearest to either end of the window
             far = min(cnt, key=lambda e: min(e[0] - tau0, tau0 + duration - e[0]))
             evs.remove(far)
+    # simultaneous changes (identical meshes of a symmetric set) share one boundary:
+    # separate boundaries would bound segments of zero length
+    groups = []
+    for e in evs:
+        if groups and e[0] - groups[-1][0][0] <= SIMULTANEOUS_TOL * max(duration, 1.0):
+            groups[-1].append(e)
+        else:
+            groups.append([e])
     # boundaries in time order; an event on a fixed boundary is nudged inside
     bounds, times = [], []
-    fi, ei = 0, 0
     allb = [(t, 0, Boundary("fixed", float(s))) for t, s in zip(tf, fixed)]
-    allb += [(t, 1, Boundary("event", float("nan"), i, lev)) for t, i, lev in evs]
+    allb += [(g[0][0], 1, Boundary("event", float("nan"), g[0][1], g[0][2],
+                                   tuple((i, lev) for _, i, lev in g[1:]))) for g in groups]
     allb.sort(key=lambda r: (r[0], r[1]))
     # the first boundary must be the start; events at tau0 go just after it
     for t, kind, bd in allb:
@@ -369,11 +388,40 @@ def signature_from_trajectory(system, p, trajectory: Callable[[np.ndarray], np.n
     modes = np.zeros((len(bounds) - 1, n), dtype=int)
     m = m0.copy()
     for j in range(len(bounds) - 1):
-        bd = bounds[j]
-        if bd.kind == "event":
-            m[bd.var] = _toggle(m[bd.var], bd.level)
+        for var, lev in bounds[j].changes:
+            m[var] = _toggle(m[var], lev)
         modes[j] = m
     return Signature(tuple(bounds), modes, times, tuple(sw.names))
+
+
+def _locate(g: Callable[[np.ndarray], np.ndarray], a: np.ndarray, b: np.ndarray, iters: int = 60) -> np.ndarray:
+    """Roots of ``g_q(t)`` in brackets ``[a_q, b_q]``, all at once (one
+    vectorised call per step): Illinois regula falsi, which keeps a bracket
+    and converges superlinearly; where a bracket has no sign change its
+    midpoint is returned."""
+    a, b = np.asarray(a, dtype=float).copy(), np.asarray(b, dtype=float).copy()
+    fa, fb = g(a), g(b)
+    ok = fa * fb <= 0
+    side = np.zeros(a.size, dtype=int)
+    for _ in range(iters):
+        width = b - a
+        if np.all(width <= 4e-16 * np.maximum(1.0, np.abs(a))):
+            break
+        denom = fb - fa
+        t = np.where(ok & (denom != 0), b - fb * width / np.where(denom != 0, denom, 1.0), 0.5 * (a + b))
+        t = np.clip(t, a, b)
+        ft = g(t)
+        left = fa * ft > 0           # root in [t, b]
+        # Illinois: halve the value kept twice in a row
+        fb = np.where(left & (side == 1), 0.5 * fb, fb)
+        fa = np.where(~left & (side == -1), 0.5 * fa, fa)
+        a, fa = np.where(left, t, a), np.where(left, ft, fa)
+        b, fb = np.where(left, b, t), np.where(left, fb, ft)
+        side = np.where(left, 1, -1)
+        if np.all(ft == 0):
+            break
+    out = np.where(np.abs(fa) < np.abs(fb), a, b)
+    return np.where(ok, out, 0.5 * (a + b))
 
 
 def _toggle(m: int, level: int) -> int:
@@ -381,23 +429,23 @@ def _toggle(m: int, level: int) -> int:
     return 0 if m == level else level
 
 
-def _deflection_along(system, p, trajectory, tf):
+def _deflection_along(system, p, trajectory, tf, compiled: bool = True):
     """``d(tau)`` of every switching variable along a trajectory: ``(n, len(tau))``,
     the excitation of each time taken from the fixed piece it lies in."""
     sw = system.switching
-    exc_fn = system.excitation.function(select=True) if system.n_exc else None
-    T = system.base_period(p)
+    fns = _NodeFunctions.of(system, True, compiled)
+    T = system.base_period(p) if system.n_exc else 1.0
 
     def dfun(t):
         t = np.atleast_1d(np.asarray(t, dtype=float))
         X = np.atleast_2d(trajectory(t))
-        if exc_fn is not None:
+        if system.n_exc:
             j = np.clip(np.searchsorted(tf, t, side="right") - 1, 0, len(tf) - 2)
             at = 0.5 * (tf[j] + tf[j + 1]) / T
-            S = np.asarray(exc_fn.map(t.size)(t[None, :] / T, at[None, :]))
+            S = fns.mapped("exc", t.size)(t[None, :] / T, at[None, :])[0]
         else:
             S = np.zeros((0, t.size))
-        D = sw.deflection.map(t.size)(t[None, :], X.T, p, S)
+        D = fns.mapped("defl", t.size)(t[None, :], X.T, p, S)[0]
         return np.asarray(D).reshape(sw.n, t.size)
 
     return dfun
@@ -456,53 +504,10 @@ class _Problem:
 
     # --- CasADi functions ---------------------------------------------------
     def _build_functions(self):
-        sysm = self.system
-        key = ("collocation_fns", self.use_modes)
-
-        def make():
-            nx, npar, ns = sysm.nx, sysm.n_params, sysm.n_exc
-            tau = ca.SX.sym("tau")
-            x = ca.SX.sym("x", nx)
-            p = ca.SX.sym("p", npar)
-            s = ca.SX.sym("s", ns)
-            sd = ca.SX.sym("sd", ns)  # ds/dtau
-            if self.use_modes:
-                m = ca.SX.sym("m", sysm.switching.n)
-                f = sysm.switching.rhs_mode(tau, x, p, s, m)
-            else:
-                m = ca.SX.sym("m", 0)
-                f = sysm.rhs(tau, x, p, s)
-            fx = ca.jacobian(f, x)
-            ft = ca.jacobian(f, tau) + (ca.mtimes(ca.jacobian(f, s), sd) if ns else 0)
-            out = {"f": ca.Function("coll_f", [tau, x, p, s, m], [f]),
-                   "fj": ca.Function("coll_fj", [tau, x, p, s, sd, m], [f, fx, ft])}
-            if sysm.switching is not None:
-                dd = sysm.switching.deflection(tau, x, p, s)
-                out["g"] = ca.Function("coll_g", [tau, x, p, s, sd],
-                                       [dd, ca.jacobian(dd, x),
-                                        ca.jacobian(dd, tau) + (ca.mtimes(ca.jacobian(dd, s), sd) if ns else 0)])
-            if ns:
-                phi = ca.SX.sym("phi")
-                at = ca.SX.sym("at")
-                fn = sysm.excitation.function(select=True)
-                if fn is None:
-                    raise InputError(f"system {sysm.name!r}: collocation needs the excitation as CasADi code "
-                                     "(excitation.function() returned None: its evaluate has no casadi method)")
-                sv = fn(phi, at)
-                out["exc"] = ca.Function("coll_exc", [phi, at], [sv, ca.jacobian(sv, phi)])
-                fn0 = sysm.excitation.function()
-                sv0 = fn0(phi)
-                out["exc_plain"] = ca.Function("coll_exc0", [phi], [sv0, ca.jacobian(sv0, phi)])
-            return out
-
-        self.fns = sysm.cached(key, make)
-        self._maps = sysm.cached(("collocation_maps", self.use_modes), dict)
+        self.fns = _NodeFunctions.of(self.system, self.use_modes, bool(getattr(self.settings, "compiled", False)))
 
     def _map(self, name: str, n: int):
-        k = (name, n)
-        if k not in self._maps:
-            self._maps[k] = self.fns[name].map(n)
-        return self._maps[k]
+        return self.fns.mapped(name, n)
 
     # --- layout -------------------------------------------------------------
     @property
@@ -585,7 +590,7 @@ class _Problem:
             fx = np.asarray(fx).reshape(nx, N, nx).transpose(1, 0, 2).reshape(M, d, nx, nx)
             ft = np.asarray(ft).reshape(nx, N).T.reshape(M, d, nx)
         else:
-            f = self._map("f", N)(tflat[None, :], Xn, self.p, S, mn)
+            f = self._map("f", N)(tflat[None, :], Xn, self.p, S, mn)[0]
         f = np.asarray(f).reshape(nx, N).T.reshape(M, d, nx)
         rcol = np.einsum("jk,ikn->ijn", tab.C, X) - h[:, None, None] * f
         Xend = np.einsum("k,ikn->in", tab.D, X)
@@ -667,10 +672,36 @@ class _Problem:
         c = -DcY[:, :, nx + 2] - ev["rcont"]
         return T, alpha, beta, c, Y
 
+    def _linear(self, ev):
+        """Interval eliminations and their products along each segment
+        (cached in ``ev``).  With ``v = [dX; da; db; 1]`` an interval maps
+        ``v`` by ``A_i = [[T_i, alpha_i, beta_i, c_i], [0, I_3]]``;
+        ``prefix[i]`` is the product of the ``A`` of the intervals before
+        ``i`` in its segment, ``seg[j]`` the product over segment ``j``."""
+        if "_lin" in ev:
+            return ev["_lin"]
+        nx, M = self.nx, self.M
+        T, alpha, beta, c, Y = self._intervals_linear(ev)
+        A = np.zeros((M, nx + 3, nx + 3))
+        A[:, :nx, :nx] = T
+        A[:, :nx, nx], A[:, :nx, nx + 1], A[:, :nx, nx + 2] = alpha, beta, c
+        A[:, nx:, nx:] = np.eye(3)
+        prefix = np.empty_like(A)
+        segp = np.empty((self.nb - 1, nx + 3, nx + 3))
+        I = np.eye(nx + 3)
+        for j in range(self.nb - 1):
+            P = I
+            for i in range(self.first[j], self.first[j] + self.N[j]):
+                prefix[i] = P
+                P = A[i] @ P
+            segp[j] = P
+        ev["_lin"] = (prefix, segp, Y)
+        return ev["_lin"]
+
     def newton_step(self, ev) -> np.ndarray:
         """The Newton step by condensation (module docstring)."""
         nx, M, d = self.nx, self.M, self.tab.degree
-        T, alpha, beta, c, Y = self._intervals_linear(ev)
+        prefix, segp, Y = self._linear(ev)
         auto = self.autonomous
         nz = nx + int(auto)
         # boundary time sensitivities: dt_b = tP[b] . z + tq[b]
@@ -681,36 +712,27 @@ class _Problem:
         P = np.zeros((nx, nz))
         P[:, :nx] = np.eye(nx)
         q = np.zeros(nx)
-        Ps = np.zeros((M, nx, nz))
-        Qs = np.zeros((M, nx))
-        qs = np.zeros((M, nx))
+        nseg = self.nb - 1
+        Pseg = np.zeros((nseg, nx, nz))
+        qseg = np.zeros((nseg, nx))
         ev_pos = {int(bi): e for e, bi in enumerate(self.ev_b)}
-        for j in range(self.nb - 1):
-            a_b, b_b = j, j + 1
-            end_event = bool(self.kind[b_b])
-            Qb = np.zeros(nx)
-            i0, i1 = self.first[j], self.first[j] + self.N[j]
-            for i in range(i0, i1):
-                Ps[i], Qs[i], qs[i] = P, Qb, q
-                Ti = T[i]
-                P = Ti @ P + np.outer(alpha[i], tP[a_b])
-                q = Ti @ q + alpha[i] * tq[a_b] + c[i]
-                if end_event:
-                    Qb = Ti @ Qb + beta[i]
-                else:
-                    P = P + np.outer(beta[i], tP[b_b])
-                    q = q + beta[i] * tq[b_b]
-            if end_event:
-                e = ev_pos[b_b]
+        for j in range(nseg):
+            Pseg[j], qseg[j] = P, q
+            S = segp[j]
+            Phi, ab, bb, cb = S[:nx, :nx], S[:nx, nx], S[:nx, nx + 1], S[:nx, nx + 2]
+            P = Phi @ P + np.outer(ab, tP[j])
+            q = Phi @ q + ab * tq[j] + cb
+            if self.kind[j + 1]:
+                e = ev_pos[j + 1]
                 gx, gt = ev["gx"][e], ev["gt"][e]
-                den = gx @ Qb + gt
+                den = gx @ bb + gt
                 if not np.isfinite(den) or den == 0.0:
                     raise ConvergenceError("collocation: a switching condition is tangent to the orbit "
                                            "(grazing): its event time is undetermined")
-                tP[b_b] = -(gx @ P) / den
-                tq[b_b] = -(ev["rev"][e] + gx @ q) / den
-                P = P + np.outer(Qb, tP[b_b])
-                q = q + Qb * tq[b_b]
+                tP[j + 1] = -(gx @ P) / den
+                tq[j + 1] = -(ev["rev"][e] + gx @ q) / den
+            P = P + np.outer(bb, tP[j + 1])
+            q = q + bb * tq[j + 1]
         # periodicity (and phase condition)
         Amat = P.copy()
         Amat[:, :nx] -= np.eye(nx)
@@ -720,11 +742,13 @@ class _Problem:
             rhs = np.concatenate([rhs, -ev["rphase"]])
         z = np.linalg.solve(Amat, rhs)
         tb_d = tP @ z + tq
-        dX0 = np.einsum("ina,a->in", Ps, z) + qs + Qs * tb_d[self.seg_of + 1][:, None] * \
-            self.kind[self.seg_of + 1][:, None]
+        # back-substitution: v_i = prefix_i [dX_seg_start; da; db; 1]
+        dXs = np.einsum("jna,a->jn", Pseg, z) + qseg
+        seg = self.seg_of
+        v = np.concatenate([dXs[seg], tb_d[seg][:, None], tb_d[seg + 1][:, None], np.ones((M, 1))], axis=1)
+        dX0 = np.einsum("imk,ik->im", prefix[:, :nx, :], v)
+        da, db = tb_d[seg], tb_d[seg + 1]
         # collocation states: dXc = -(Y_B dX0 + Y_a da + Y_b db + Y_r)
-        da = tb_d[self.seg_of]
-        db = tb_d[self.seg_of + 1]
         dXc = -(np.einsum("ika,ia->ik", Y[:, :, :nx], dX0) + Y[:, :, nx] * da[:, None]
                 + Y[:, :, nx + 1] * db[:, None] + Y[:, :, nx + 2])
         dX = np.concatenate([dX0[:, None, :], dXc.reshape(M, d, nx)], axis=1)
@@ -739,28 +763,23 @@ class _Problem:
         switching conditions; ``frozen_events``: held fixed instead, the
         saltation check).  Their product is the monodromy."""
         nx = self.nx
-        T, alpha, beta, c, Y = self._intervals_linear(ev)
+        _, segp, _ = self._linear(ev)
         ev_pos = {int(bi): e for e, bi in enumerate(self.ev_b)}
         out = []
         P = np.eye(nx)
         tP = np.zeros((self.nb, nx))
         for j in range(self.nb - 1):
-            a_b, b_b = j, j + 1
-            if not self.kind[a_b]:
+            if not self.kind[j]:
                 P = np.eye(nx)  # restart at a fixed boundary (its time does not move)
-            end_event = bool(self.kind[b_b]) and not frozen_events
-            Qb = np.zeros(nx)
-            for i in range(self.first[j], self.first[j] + self.N[j]):
-                P = T[i] @ P + (0 if frozen_events else np.outer(alpha[i], tP[a_b]))
-                if end_event:
-                    Qb = T[i] @ Qb + beta[i]
-            if end_event:
-                e = ev_pos[b_b]
+            S = segp[j]
+            Phi, ab, bb = S[:nx, :nx], S[:nx, nx], S[:nx, nx + 1]
+            P = Phi @ P if frozen_events else Phi @ P + np.outer(ab, tP[j])
+            if self.kind[j + 1] and not frozen_events:
+                e = ev_pos[j + 1]
                 gx, gt = ev["gx"][e], ev["gt"][e]
-                den = gx @ Qb + gt
-                tP[b_b] = -(gx @ P) / den
-                P = P + np.outer(Qb, tP[b_b])
-            if not self.kind[b_b]:
+                tP[j + 1] = -(gx @ P) / (gx @ bb + gt)
+                P = P + np.outer(bb, tP[j + 1])
+            if not self.kind[j + 1]:
                 out.append(P.copy())
         return out
 
@@ -781,11 +800,142 @@ class _Problem:
         return xf
 
 
+class _NodeFunctions:
+    """The CasADi functions evaluated at collocation nodes and events, built
+    (and compiled) once per system, called through zero-copy buffers."""
+
+    def __init__(self, fns: dict[str, ca.Function]):
+        self.fns = fns
+        self._maps: dict = {}
+
+    @classmethod
+    def of(cls, system, use_modes: bool, compiled: bool) -> "_NodeFunctions":
+        return system.cached(("collocation_fns", use_modes, compiled),
+                             lambda: cls(_compile(system, _make_functions(system, use_modes)) if compiled
+                                         else _make_functions(system, use_modes)))
+
+    def __contains__(self, name):
+        return name in self.fns
+
+    def mapped(self, name: str, n: int):
+        """A callable ``(*args) -> outputs`` of ``fns[name]`` mapped over ``n``
+        columns; an argument with a single column is broadcast."""
+        k = (name, n)
+        if k not in self._maps:
+            if len(self._maps) > 64:
+                self._maps.clear()
+            F = self.fns[name].map(n) if n > 1 else self.fns[name]
+            self._maps[k] = lambda *args, F=F: _call(F, args)
+        return self._maps[k]
+
+
+def _call(F: ca.Function, args) -> list[np.ndarray]:
+    """Evaluate ``F`` on numpy arrays through ``Function.buffer`` (no DM
+    conversions: 30x faster than a DM call for ~10^4 columns).  Outputs are
+    dense ``(rows, cols)`` arrays."""
+    buf, run = F.buffer()
+    keep = []
+    for i, a in enumerate(args):
+        r, c = F.size_in(i)
+        a = np.asarray(a, dtype=float)
+        if a.size == r * c:
+            a = a.reshape(c, r) if a.ndim == 1 or c == 1 else a.reshape(r, c).T
+        elif a.size == r:
+            a = np.broadcast_to(a.reshape(1, r), (c, r))
+        else:
+            raise ValueError(f"{F.name()}: input {i} has {a.size} values, expected {r} x {c}")
+        a = np.ascontiguousarray(a)
+        keep.append(a)
+        buf.set_arg(i, memoryview(a))
+    outs = []
+    for i in range(F.n_out()):
+        r, c = F.size_out(i)
+        o = np.empty((c, r))
+        outs.append(o)
+        buf.set_res(i, memoryview(o))
+    run()
+    return [o.T for o in outs]
+
+
+def _make_functions(sysm, use_modes: bool) -> dict[str, ca.Function]:
+    """``f``, ``fj`` (f, df/dx, total df/dtau), ``g`` (deflections and their
+    derivatives), ``defl``, ``out`` (outputs), ``exc``/``exc_plain``
+    (excitation and ds/dphi, on a selected piece or right-continuous)."""
+    nx, npar, ns = sysm.nx, sysm.n_params, sysm.n_exc
+    tau = ca.SX.sym("tau")
+    x = ca.SX.sym("x", nx)
+    p = ca.SX.sym("p", npar)
+    s = ca.SX.sym("s", ns)
+    sd = ca.SX.sym("sd", ns)  # ds/dtau
+    if use_modes:
+        m = ca.SX.sym("m", sysm.switching.n)
+        f = sysm.switching.rhs_mode(tau, x, p, s, m)
+    else:
+        m = ca.SX.sym("m", 0)
+        f = sysm.rhs(tau, x, p, s)
+    dn = ca.densify
+    fx = ca.jacobian(f, x)
+    ft = ca.jacobian(f, tau) + (ca.mtimes(ca.jacobian(f, s), sd) if ns else 0)
+    out = {"f": ca.Function("coll_f", [tau, x, p, s, m], [dn(f)]),
+           "fj": ca.Function("coll_fj", [tau, x, p, s, sd, m], [dn(f), dn(fx), dn(ft)])}
+    if sysm.switching is not None:
+        dd = sysm.switching.deflection(tau, x, p, s)
+        out["g"] = ca.Function("coll_g", [tau, x, p, s, sd],
+                               [dn(dd), dn(ca.jacobian(dd, x)),
+                                dn(ca.jacobian(dd, tau) + (ca.mtimes(ca.jacobian(dd, s), sd) if ns else 0))])
+        out["defl"] = ca.Function("coll_defl", [tau, x, p, s], [dn(dd)])
+    if sysm.outputs is not None:
+        out["out"] = ca.Function("coll_out", [tau, x, p, s], [dn(sysm.outputs(tau, x, p, s))])
+    if ns:
+        phi = ca.SX.sym("phi")
+        at = ca.SX.sym("at")
+        fn = sysm.excitation.function(select=True)
+        if fn is None:
+            raise InputError(f"system {sysm.name!r}: collocation needs the excitation as CasADi code "
+                             "(excitation.function() returned None: its evaluate has no casadi method)")
+        sv = fn(phi, at)
+        out["exc"] = ca.Function("coll_exc", [phi, at], [dn(sv), dn(ca.jacobian(sv, phi))])
+        sv0 = sysm.excitation.function()(phi)
+        out["exc_plain"] = ca.Function("coll_exc0", [phi], [dn(sv0), dn(ca.jacobian(sv0, phi))])
+    return out
+
+
+def _compile(system, fns: dict[str, ca.Function]) -> dict[str, ca.Function]:
+    """The node functions as compiled C (``gcc -O3``, cached on disk by content
+    hash, :mod:`casgear.solve.compiled`): the CasADi virtual machine is the
+    bottleneck of the residual (the PEM excitation is ~1300 operations per
+    node).  Falls back to the interpreted functions with one warning."""
+    import hashlib
+
+    from casgear.solve import compiled
+
+    names = sorted(fns)
+    h = hashlib.sha256()
+    for nm in names:
+        ser = fns[nm].serialize()
+        h.update(ser.encode() if isinstance(ser, str) else bytes(ser))
+    h.update(("collocation", ca.__version__).__repr__().encode())
+    fp = h.hexdigest()
+    try:
+        path = compiled.index_lookup(fp)
+        if path is None:
+            path = compiled.build_library([fns[nm] for nm in names], label=f"{system.name} (collocation)")
+            compiled.index_store(fp, path)
+        try:
+            return {nm: ca.external(fns[nm].name(), str(path)) for nm in names}
+        except RuntimeError as exc:
+            raise compiled.CompileError(f"cannot load {path}: {str(exc).splitlines()[0][:200]}") from None
+    except compiled.CompileError as exc:
+        warnings.warn(f"casgear: cannot compile the collocation functions of {system.name!r} ({exc}); "
+                      "using the interpreted CasADi functions (same results, slower)", RuntimeWarning, stacklevel=3)
+        return fns
+
+
 # ---------------------------------------------------------------------------
 # Floquet multipliers of a product
 # ---------------------------------------------------------------------------
 
-def product_eigenvalues(factors: Sequence[np.ndarray], max_blocks: int = 48) -> np.ndarray:
+def product_eigenvalues(factors: Sequence[np.ndarray], max_blocks: int = 8) -> np.ndarray:
     """Eigenvalues of ``F_K ... F_2 F_1`` without forming the product.
 
     The factors are grouped into at most ``max_blocks`` consecutive blocks
@@ -795,7 +945,9 @@ def product_eigenvalues(factors: Sequence[np.ndarray], max_blocks: int = 48) -> 
     is taken from its root with argument in ``(-pi/K, pi/K]``; their
     absolute error ``eps |G|`` is a relative error ``K eps |G| / |mu|^(1/K)``
     in ``mu``, so multipliers far below ``eps`` times the largest one keep
-    digits (an explicit product loses them).
+    digits (an explicit product loses them).  ``max_blocks`` is small
+    because LAPACK's QR iteration converges slowly on the block-cyclic
+    structure (measured: 8 ms for 8 blocks of 8 x 8, 0.6 s for 16).
 
     Returns
     -------
@@ -905,6 +1057,7 @@ def _newton(prob: _Problem, w: np.ndarray, settings: Collocation, history: list)
     """Damped Newton.  Returns ``(w, ev, code, message)``; code ``ok``,
     ``not-converged`` or ``resegment`` (a segment collapsed)."""
     xscale = 1.0
+    small = 0
     ev = prob.evaluate(w)
     for it in range(settings.max_iter + 1):
         r = prob.residual_vector(ev)
@@ -946,6 +1099,11 @@ def _newton(prob: _Problem, w: np.ndarray, settings: Collocation, history: list)
             alpha *= 0.5
         if not np.isfinite(phin):
             return w, ev, "diverged", "collocation residual not finite after a Newton step"
+        # Newton near a solution takes full steps; repeated short ones mean the
+        # signature does not fit (a switching the guess has and the orbit has not)
+        small = small + 1 if alpha < 0.25 else 0
+        if small >= 3 and prob.E:
+            return wn, evn, "resegment", "Newton stagnated (steps cut by the line search)"
         w, ev = wn, evn
     return w, ev, "not-converged", (f"Newton stopped after {settings.max_iter} iterations, residual "
                                     f"{history[-1]:.3g} > tol {settings.tol:g} (x scale {xscale:.3g})")
@@ -967,7 +1125,7 @@ def _mode_violation(prob: _Problem, X, tb) -> float:
     seg = np.repeat(prob.seg_of, ns_)
     S, _ = prob.excitation_points(tt, seg)
     n = tt.size
-    D = np.asarray(sysm.switching.deflection.map(n)(tt[None, :], Xs.T, prob.p, S)).reshape(prob.nsw, n)
+    D = prob.fns.mapped("defl", n)(tt[None, :], Xs.T, prob.p, S)[0].reshape(prob.nsw, n)
     m = prob.modes[seg].T
     b = prob.b[:, None]
     viol = np.where(m > 0, b - D, np.where(m < 0, D + b, np.abs(D) - b))
@@ -997,7 +1155,8 @@ def resegment(orbit_or_problem, *, fixed=None) -> Signature:
     samples = np.unique(np.concatenate([(t0[:, None] + h[:, None] * np.linspace(0, 1, k + 1)[None, :]).ravel(),
                                         tb]))
     return signature_from_trajectory(prob.system, prob.p, xf, tau0=prob.tau0, duration=float(tb[-1] - tb[0]),
-                                     fixed=fixed, samples=samples, events=prob.settings.events)
+                                     fixed=fixed, samples=samples, events=prob.settings.events,
+                                     compiled=prob.settings.compiled)
 
 
 def saltation_defects(orbit: PeriodicOrbit) -> dict[str, float]:
@@ -1132,7 +1291,7 @@ def solve_collocation(system, p=None, *, periods: int = 1, x0=None, cycle0: int 
         if autonomous:
             Ttot = float(gtb[-1] - gtb[0]) if period_guess is None else Ttot
         sig = signature or signature_from_trajectory(system, p, xf_new, tau0=tau0, duration=Ttot, fixed=fixed,
-                                                     events=settings.events)
+                                                     events=settings.events, compiled=settings.compiled)
         xfun = xf_new
         x_ref = np.asarray(guess.x0, dtype=float)
     else:
@@ -1162,7 +1321,8 @@ def solve_collocation(system, p=None, *, periods: int = 1, x0=None, cycle0: int 
                            Status("diverged", "the seeding simulation diverged"), t_start)
         xfun = _hermite(system, p, tau_d, X_d)
         sig = signature or signature_from_trajectory(system, p, xfun, tau0=tau0, duration=Ttot, fixed=fixed,
-                                                     samples=None, events=settings.events)
+                                                     samples=None, events=settings.events,
+                                                     compiled=settings.compiled)
     # --- solve, re-segmenting when the signature does not fit ---------------
     code, msg = "not-converged", ""
     prob = w = ev = None
@@ -1190,6 +1350,9 @@ def solve_collocation(system, p=None, *, periods: int = 1, x0=None, cycle0: int 
             sig_new = resegment((prob, X, tb))
         except Exception as exc:  # noqa: BLE001 - reported in the status
             code, msg = "not-converged", f"re-segmentation failed: {exc}"
+            break
+        if sig_new.same_pattern(sig) and code == "resegment" and "collapsed" in msg:
+            code, msg = "not-converged", f"inconsistent contact signature (re-segmentation found it again): {msg}"
             break
         resegs += 1
         xfun = prob.trajectory(X, tb)
@@ -1301,8 +1464,6 @@ def _extrema(prob: _Problem, X, tb) -> dict[str, tuple[float, float]]:
     """Min and max of every state (exact extrema of the piecewise polynomial)
     and output (sampled on every interval, refined by Brent's method on the
     polynomial) over the whole orbit."""
-    from scipy.optimize import minimize_scalar
-
     sysm, tab = prob.system, prob.tab
     d = tab.degree
     t0, h = prob.interval_times(tb)
@@ -1338,23 +1499,38 @@ def _extrema(prob: _Problem, X, tb) -> dict[str, tuple[float, float]]:
     tt, seg = tt[order], seg[order]
 
     def outputs(t, sg):
-        t = np.atleast_1d(t)
-        S, _ = prob.excitation_points(t, np.atleast_1d(sg))
+        S, _ = prob.excitation_points(t, sg)
         n = t.size
-        return np.asarray(sysm.outputs.map(n)(t[None, :], xf(t).T, prob.p, S)).reshape(-1, n)
+        return prob.fns.mapped("out", n)(t[None, :], xf(t).T, prob.p, S)[0].reshape(-1, n)
 
     Y = outputs(tt, seg)
+    ny = Y.shape[0]
+    # zoom on every output's min and max at once: brackets of the best sample's
+    # neighbours, 17 points each, four rounds (bracket / 8^4 -> value error ~1e-9 of a
+    # smooth extremum's curvature scale); each bracket stays within one segment
+    lo_v, hi_v = Y.min(axis=1), Y.max(axis=1)
+    cand = [(j, 1.0, int(Y[j].argmin())) for j in range(ny)] + [(j, -1.0, int(Y[j].argmax())) for j in range(ny)]
+    A = np.array([tt[max(i - 1, 0)] for _, _, i in cand])
+    B = np.array([tt[min(i + 1, tt.size - 1)] for _, _, i in cand])
+    SG = np.array([seg[i] for _, _, i in cand])
+    J = np.array([j for j, _, _ in cand])
+    SGN = np.array([sg for _, sg, _ in cand])
+    grid = np.linspace(0, 1, 17)
+    for _ in range(4):
+        pts = A[:, None] + (B - A)[:, None] * grid[None, :]
+        # keep the bracket inside its segment (branch and excitation piece)
+        pts = np.clip(pts, tb[SG][:, None], tb[SG + 1][:, None])
+        Yp = outputs(pts.ravel(), np.repeat(SG, grid.size)).reshape(ny, len(cand), grid.size)
+        vals = SGN[:, None] * Yp[J, np.arange(len(cand))]
+        best = vals.argmin(axis=1)
+        width = (B - A) / (grid.size - 1)
+        c = pts[np.arange(len(cand)), best]
+        A, B = c - width, c + width
+        for q, (j, sg, _) in enumerate(cand):
+            v = sg * vals[q, best[q]]
+            lo_v[j], hi_v[j] = (min(lo_v[j], v), hi_v[j]) if sg > 0 else (lo_v[j], max(hi_v[j], v))
     for j, name in enumerate(sysm.output_names):
-        lo, hi = float(Y[j].min()), float(Y[j].max())
-        for sign, idx in ((1.0, int(Y[j].argmin())), (-1.0, int(Y[j].argmax()))):
-            a, b = tt[max(idx - 1, 0)], tt[min(idx + 1, tt.size - 1)]
-            if b > a:
-                sg = seg[idx]
-                r = minimize_scalar(lambda t: sign * outputs(np.array([t]), np.array([sg]))[j, 0],
-                                    bounds=(a, b), method="bounded", options={"xatol": 1e-12 * max(1, abs(b))})
-                v = sign * float(r.fun)
-                lo, hi = (min(lo, v), hi) if sign > 0 else (lo, max(hi, v))
-        out[name] = (lo, hi)
+        out[name] = (float(lo_v[j]), float(hi_v[j]))
     return out
 
 
@@ -1374,7 +1550,7 @@ def _contact(prob: _Problem, tb) -> dict[str, Any]:
     for i, name in enumerate(sysm.switching.names):
         m = modes[:, i]
         fr = {key: float(dur[m == v].sum() / Ttot) for v, key in ((1, "drive"), (0, "separated"), (-1, "back"))}
-        n_changes = int(np.sum(prob.ev_var == i))
+        n_changes = sum(1 for bd in prob.sig.boundaries for v, _ in bd.changes if v == i)
         out[name] = {**fr, "loses_contact": bool(fr["separated"] + fr["back"] > 0),
                      "touches_back": bool(fr["back"] > 0), "changes": n_changes,
                      "changes_per_base_period": n_changes / prob.periods}

@@ -179,6 +179,10 @@ class Collocation:
     estimate_accuracy : bool
         Solve again on a mesh refined twice and report the change of ``x0``
         as ``orbit.accuracy`` (costs about twice the solve).
+    compiled : bool
+        Generate and compile C for the functions evaluated at the
+        collocation nodes (cached on disk by content hash); False: CasADi's
+        interpreter.
     """
 
     degree: int = 4
@@ -190,6 +194,7 @@ class Collocation:
     refine_guess: bool = True
     max_resegment: int = 4
     estimate_accuracy: bool = True
+    compiled: bool = True
 
     name = "collocation"
 
@@ -205,6 +210,7 @@ class Collocation:
         object.__setattr__(self, "refine_guess", bool(self.refine_guess))
         object.__setattr__(self, "max_resegment", check_int("max_resegment", self.max_resegment, 0, "-"))
         object.__setattr__(self, "estimate_accuracy", bool(self.estimate_accuracy))
+        object.__setattr__(self, "compiled", bool(self.compiled))
 
     def as_dict(self) -> dict[str, Any]:
         return {"method": self.name, **asdict(self)}
