@@ -1400,7 +1400,11 @@ def _result(prob: _Problem, w, ev, status: Status, history, resegs, integrator, 
             evj = ev if "fx" in ev else prob.evaluate(w)
             facs = prob.factors(evj)
             mono = _prod(facs)
-            mult = product_eigenvalues(facs)
+            try:  # the package's product-eigenvalue routine (the shooting layer's)
+                from casgear.orbits.floquet import multipliers as _floquet_multipliers
+            except ImportError:  # pragma: no cover - older trees
+                _floquet_multipliers = product_eigenvalues
+            mult = _floquet_multipliers(facs)
             extra["factors"] = np.array(facs)
             # Liouville: det M = exp(int tr J) by the collocation quadrature
             trJ = np.trace(evj["fx"], axis1=2, axis2=3)          # (M, d)
