@@ -1,0 +1,338 @@
+"""Pseudo-arclength continuation (casgear.orbits.continuation) against independent oracles.
+
+* The exact piecewise-linear dead-zone oscillator (tests/oracles/deadzone.py):
+  the resonance branch's folds and grazings (CASES['resonance_folds']), the
+  period-doubling cascade by branch switching (CASES['pd_cascade']), the
+  grazing of the no-impact orbit against its closed form
+  ``(1 - W)^2 + 4 zeta^2 W = (F_a/F_m)^2``.
+* Duffing's resonance folds against harmonic balance (tests/oracles/duffing.py).
+* A closed branch (a circle of equilibria of a forced system): closed-loop stop,
+  two folds at known places.
+* Statuses, input errors, tables, checkpoints and resume.
+"""
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from casgear.errors import InputError, Status
+from casgear.model.examples import deadzone_oscillator, duffing
+from casgear.model.system import System
+from casgear.orbits import (SPECIAL_KINDS, Branch, Collocation, ContinuationSettings, continuation, find_orbit,
+                            pd_cascade, switch_period_doubling)
+from casgear.solve.settings import RK4
+from tests.oracles import deadzone as dz
+from tests.oracles import duffing as df
+
+COLL = Collocation(estimate_accuracy=False)
+
+
+@pytest.fixture(scope="module")
+def dzsys():
+    return deadzone_oscillator()
+
+
+def _dzp(q, omega):
+    return {"zeta": q["zeta"], "F_m": q["F_m"], "F_a": q["F_a"], "b": q["b"], "omega": omega}
+
+
+# ---------------------------------------------------------------------------
+# dead zone: resonance folds and grazings (collocation: the ODE's own orbits)
+# ---------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def resonance(dzsys):
+    case = dz.CASES["resonance_folds"]
+    small = dz.CASES["hysteresis_small"]
+    o = find_orbit(dzsys, _dzp(case["params"], 0.6), x0=small["x_guess"], method=COLL)
+    assert o.ok
+    return continuation(o, "omega", (0.4, 1.3), ds=0.02)
+
+
+def test_resonance_folds_against_exact_flow(resonance):
+    br = resonance
+    assert br.ok, br.status.message
+    assert br.stops == {"forward": "bound", "backward": "bound"}
+    folds = br.special("fold")
+    want = sorted(f["value"] for f in dz.CASES["resonance_folds"]["folds"])
+    got = sorted(sp.value for sp in folds)
+    assert len(got) == 2
+    for g, w in zip(got, want):
+        assert abs(g - w) <= 1e-8 * w, (g, w)        # measured: 4e-13 and 5e-15
+    for sp in folds:
+        assert abs(sp.multiplier - 1) < 1e-6
+        assert sp.converged
+
+
+def test_resonance_grazings_against_closed_form(resonance):
+    q = dz.CASES["resonance_folds"]["params"]
+    want = sorted(dz.grazing_omegas(q["zeta"], q["F_m"], q["F_a"]))
+    gr = sorted(resonance.special("grazing"), key=lambda sp: sp.value)
+    assert [round(sp.value, 6) for sp in gr] == [round(w, 6) for w in want]
+    for sp, w in zip(gr, want):
+        assert abs(sp.value - w) <= 1e-10 * w, (sp.value, w)   # measured: 7e-14, 1.4e-14
+        assert sp.mesh == "x" and sp.flank == "drive" and sp.event == "contact-loss"
+    # below the low grazing the contact loss exists for increasing Omega, above the high one for decreasing
+    assert [sp.appears for sp in gr] == ["increasing", "decreasing"]
+
+
+def test_resonance_stability_and_order(resonance):
+    br = resonance
+    vals = br.values
+    assert np.all(np.diff(br.s) > 0)
+    assert len(br.points) == len(vals) == len(br.s)
+    # between the folds the middle branch is unstable (a real multiplier > 1), elsewhere stable
+    f_lo, f_hi = sorted(sp.value for sp in br.special("fold"))
+    unstable = [o for o in br.points if not o.stable]
+    assert unstable and all(f_lo - 1e-9 <= o.p[3] <= f_hi + 1e-9 for o in unstable)
+    assert all(o.instability == "real-positive" for o in unstable)
+    df_ = br.frame()
+    assert set(df_["point_type"]) == {"regular", "special"}
+    assert (df_["special"] != "").sum() == len(br.special_points)
+    assert {"x_min", "x_max", "mu_max_abs", "mu_max_arg", "stable", "omega", "s"} <= set(df_.columns)
+    # the orbit's extrema in the table are the orbit's own (collocation polynomial)
+    i = int(np.argmin(np.abs(vals - 0.6)))
+    lo, hi = br.points[i].extrema["x"]
+    assert abs(df_[df_.point_type == "regular"]["x_min"].iloc[i] - lo) < 1e-6
+
+
+# ---------------------------------------------------------------------------
+# dead zone: period-doubling cascade by branch switching
+# ---------------------------------------------------------------------------
+def _cascade(dzsys, depth, lo):
+    case = dz.CASES["double_sided_p1"]
+    o = find_orbit(dzsys, _dzp(case["params"], case["params"]["Omega"]), x0=case["x_guess"], method=COLL)
+    return continuation(o, "omega", (lo, 0.6), ds=0.02, direction="backward", switch_pd=depth)
+
+
+def test_pd_cascade_two_levels(dzsys):
+    br = _cascade(dzsys, 1, 0.468)
+    pts = dz.CASES["pd_cascade"]["points"]
+    c = pd_cascade(br)
+    assert list(c["periods"]) == [1, 2]
+    for v, ref in zip(c["value"], pts):
+        assert abs(v - ref["value"]) <= 1e-8 * ref["value"], (v, ref["value"])   # measured 4e-13, 1e-13
+    child = br.children[0]
+    assert child.parent is br.special("period-doubling")[0]
+    assert child.periods == 2 and child.label == "P1>P2"
+    # the doubled orbit starts on the parent's orbit twice over, then splits
+    o0 = child.points[0]
+    assert np.allclose(o0.points[1], o0.points[0], atol=1e-8)
+    assert np.max(np.abs(child.points[-1].points[1] - child.points[-1].points[0])) > 1e-2
+    # period 2 is stable right after the PD (supercritical), period 1 is not
+    stable2 = [o.stable for o in child.points[1:4]]
+    assert all(stable2)
+
+
+@pytest.mark.slow
+def test_pd_cascade_to_period_8_and_ratios(dzsys):
+    br = _cascade(dzsys, 3, 0.466)
+    ref = dz.CASES["pd_cascade"]
+    c = pd_cascade(br)
+    assert list(c["periods"]) == [1, 2, 4, 8]
+    for v, r in zip(c["value"], ref["points"]):
+        assert abs(v - r["value"]) <= 1e-8 * r["value"], (v, r["value"])     # measured <= 4e-13
+    assert np.allclose(c["ratio"].to_numpy()[2:], ref["ratios"], rtol=1e-6)   # 4.480009, 4.454283
+    # between PD2 and PD4 the period-4 orbit loses a back-flank contact (a grazing), and its
+    # branch has two folds close together, both confirmed by the exact flow
+    p4 = br.children[0].children[0]
+    assert any(sp.flank == "back" for sp in p4.special("grazing"))
+    for sp in p4.special("fold"):
+        ex = dz.locate_fold(ref["params"], "Omega", x_guess=sp.orbit.x0, lam_guess=sp.value, k=4)
+        assert abs(ex["value"] - sp.value) < 1e-8
+
+
+# ---------------------------------------------------------------------------
+# grazing of the no-impact orbit: closed form, collocation and shooting
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize("method,tol", [("collocation", 1e-10), ("shooting", 1e-5)])
+def test_grazing_of_no_impact_orbit(dzsys, method, tol):
+    g = dz.CASES["grazing"]
+    q = g["params"]
+    om = 1.6
+    x0 = dz.permanent_contact_orbit({**q, "Omega": om})
+    meth = COLL if method == "collocation" else "shooting"
+    o = find_orbit(dzsys, _dzp(q, om), x0=x0, method=meth, integrator=RK4(steps_per_period=512),
+                   estimate_accuracy=False)
+    br = continuation(o, "omega", (1.3, 1.6), ds=0.02, direction="backward", detect=["grazing"])
+    (sp,) = br.special("grazing")
+    W = sp.value ** 2
+    closed = (1 - W) ** 2 + 4 * q["zeta"] ** 2 * W - (q["F_a"] / q["F_m"]) ** 2
+    assert abs(sp.value - g["omegas"][0]) <= tol * g["omegas"][0], (sp.value, g["omegas"][0])
+    assert abs(closed) < 1e3 * tol
+    assert sp.event == "contact-loss" and sp.flank == "drive" and sp.appears == "decreasing"
+
+
+# ---------------------------------------------------------------------------
+# Duffing's folds (harmonic balance)
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize("method,integ,tol", [("collocation", None, 1e-9),
+                                              ("shooting", RK4(steps_per_period=256), 1e-7),
+                                              ("multiple-shooting", RK4(steps_per_period=256), 1e-7)])
+def test_duffing_folds(method, integ, tol):
+    c = df.CASE
+    s = duffing(**c["params"], omega=1.2)
+    b0 = c["branch"][1]
+    meth = COLL if method == "collocation" else method
+    o = find_orbit(s, {"omega": 1.2}, x0=b0["x0"], method=meth, integrator=integ, estimate_accuracy=False)
+    br = continuation(o, "omega", (1.2, 2.0), ds=0.05)
+    assert br.ok
+    got = sorted(sp.value for sp in br.special("fold"))
+    want = sorted(f["omega"] for f in c["folds"])
+    assert len(got) == 2
+    for g_, w in zip(got, want):
+        assert abs(g_ - w) <= tol * w, (method, g_, w)   # collocation 5e-11, RK4 S=256: 4e-9
+    assert not br.special("period-doubling") and not br.special("neimark-sacker")
+    # the saddle between the folds (omega = 1.5: real multiplier 1.70)
+    sad = df.CASE["branch"][3]
+    i = np.argmin([np.linalg.norm(o_.x0 - sad["x0"]) + abs(o_.p[4] - 1.5) for o_ in br.points])
+    assert not br.points[i].stable
+
+
+# ---------------------------------------------------------------------------
+# a closed branch with two folds
+# ---------------------------------------------------------------------------
+def _circle():
+    """``x' = (x^2 + lam^2 - 1) / 10 + 1e-3 cos(tau)``: its periodic orbits
+    lie close to the circle ``x^2 + lam^2 = 1`` (a closed branch) with folds
+    near ``lam = +-1``; multiplier ``exp(0.2 x T)`` to first order."""
+    x = ca.SX.sym("x", 1)
+    p = ca.SX.sym("p", 1)
+    t = ca.SX.sym("tau")
+    rhs = 0.1 * (x[0] ** 2 + p[0] ** 2 - 1) + 1e-3 * ca.cos(t)
+    return System.from_ode("circle", x, ca.vertcat(rhs), p=p, tau=t, states=("x",), params=("lam",),
+                           defaults=[0.6], period=2 * ca.pi)
+
+
+def test_closed_loop_and_its_folds():
+    s = _circle()
+    o = find_orbit(s, {"lam": 0.6}, x0=[-0.8], integrator=RK4(steps_per_period=128), estimate_accuracy=False)
+    assert o.ok
+    br = continuation(o, "lam", (-2, 2), ds=0.05, ds_max=0.1)
+    assert br.stops["forward"] == "closed-loop"
+    assert br.stops["backward"].startswith("closed-loop")
+    folds = sorted(sp.value for sp in br.special("fold"))
+    assert len(folds) == 2
+    assert abs(folds[0] + folds[1]) < 1e-6 and 0.99 < folds[1] < 1.0
+    # the lower half (x < 0) is stable (mu = exp(2 x T) < 1), the upper unstable
+    for orb in br.points:
+        assert orb.stable == (orb.x0[0] < -1e-3) or abs(orb.x0[0]) < 0.05
+
+
+# ---------------------------------------------------------------------------
+# statuses, inputs, settings
+# ---------------------------------------------------------------------------
+def test_settings_validated():
+    with pytest.raises(InputError, match="ds"):
+        ContinuationSettings(ds=-1)
+    with pytest.raises(InputError, match="ds_min"):
+        ContinuationSettings(ds=1e-9)
+    with pytest.raises(InputError, match="theta"):
+        ContinuationSettings(theta=1.0)
+    with pytest.raises(InputError, match="detect"):
+        ContinuationSettings(detect=("cusp",))
+    st = ContinuationSettings(detect=False)
+    assert st.detect == ()
+    assert ContinuationSettings(detect=True).detect == SPECIAL_KINDS
+
+
+def test_input_errors(dzsys):
+    case = dz.CASES["double_sided_p1"]
+    o = find_orbit(dzsys, _dzp(case["params"], 0.6), x0=case["x_guess"], integrator=RK4(steps_per_period=128),
+                   estimate_accuracy=False)
+    with pytest.raises(InputError, match="param"):
+        continuation(o, "Omega", (0.5, 0.7))
+    with pytest.raises(InputError, match="outside"):
+        continuation(o, "omega", (0.7, 0.9))
+    with pytest.raises(InputError, match="bounds"):
+        continuation(o, "omega", (0.7, 0.5))
+    with pytest.raises(InputError, match="direction"):
+        continuation(o, "omega", (0.5, 0.7), direction="sideways")
+    with pytest.raises(InputError, match="orbit"):
+        continuation(o.replace(status=Status("not-converged", "x")), "omega", (0.5, 0.7))
+    with pytest.raises(InputError, match="orbit"):
+        continuation("orbit", "omega", (0.5, 0.7))
+
+
+def test_failing_corrector_is_a_status(dzsys):
+    case = dz.CASES["double_sided_p1"]
+    o = find_orbit(dzsys, _dzp(case["params"], 0.6), x0=case["x_guess"], integrator=RK4(steps_per_period=128),
+                   estimate_accuracy=False)
+    # one Newton iteration at an impossible tolerance: every corrector fails, the step shrinks to ds_min
+    st = ContinuationSettings(ds=0.01, ds_min=0.0025, max_iter=1, tol=1e-16)
+    br = continuation(o, "omega", (0.5, 0.7), settings=st, direction="forward")
+    assert br.status == "not-converged"
+    assert "forward" in br.status.message and "ds_min" in br.stops["forward"]
+    assert len(br.points) == 1   # the start only
+
+
+def test_one_direction_and_max_steps(dzsys):
+    case = dz.CASES["double_sided_p1"]
+    o = find_orbit(dzsys, _dzp(case["params"], 0.6), x0=case["x_guess"], integrator=RK4(steps_per_period=128),
+                   estimate_accuracy=False)
+    br = continuation(o, "omega", (0.5, 0.7), direction="up", max_steps=3, ds=0.01, ds_max=0.01)
+    assert br.stops == {"forward": "max-steps"}
+    assert len(br.points) == 4
+    assert np.all(np.diff(br.values) > 0)
+    br = continuation(o, "omega", (0.55, 0.7), direction="down", ds=0.02)
+    assert br.stops == {"backward": "bound"}
+    assert abs(br.values[0] - 0.55) < 1e-12   # corrected onto the bound
+    assert br.s[0] < 0 and br.s[-1] == 0
+
+
+def test_switch_needs_a_period_doubling(resonance):
+    with pytest.raises(InputError, match="period doubling"):
+        switch_period_doubling(resonance, resonance.special("fold")[0])
+
+
+# ---------------------------------------------------------------------------
+# tables and checkpoints
+# ---------------------------------------------------------------------------
+def test_save_tables_with_metadata(resonance, tmp_path):
+    from casgear.io import read_table
+
+    paths = resonance.save(tmp_path)
+    df_, meta = read_table(paths["frame"])
+    assert len(df_) == len(resonance.points) + len(resonance.special_points)
+    cm = meta["continuation"]
+    assert cm["param"] == "omega" and cm["method"] == "collocation" and cm["status"] == "ok"
+    assert len(cm["special_points"]) == len(resonance.special_points)
+    assert meta["model"] == "deadzone_oscillator" and "git_revision" in meta
+    sp, _ = read_table(paths["special"])
+    assert set(sp["kind"]) == {"fold", "grazing"}
+    pc, _ = read_table(paths["poincare"])
+    assert {"j", "cycle", "x", "v", "omega", "stable"} <= set(pc.columns)
+
+
+def test_checkpoint_resume_gives_the_same_branch(dzsys, tmp_path, monkeypatch):
+    import casgear.orbits.branches as B
+
+    q = dz.CASES["resonance_folds"]["params"]
+    o = find_orbit(dzsys, _dzp(q, 0.6), x0=dz.CASES["hysteresis_small"]["x_guess"],
+                   integrator=RK4(steps_per_period=256), estimate_accuracy=False)
+    ref = continuation(o, "omega", (0.42, 0.9), ds=0.02)
+    ck = tmp_path / "branch.npz"
+    calls = {"n": 0}
+    real = B._Engine.step_from
+
+    def interrupted(self, *a, **kw):
+        calls["n"] += 1
+        if calls["n"] == 40:
+            raise KeyboardInterrupt
+        return real(self, *a, **kw)
+
+    monkeypatch.setattr(B._Engine, "step_from", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        continuation(o, "omega", (0.42, 0.9), ds=0.02, checkpoint=ck)
+    monkeypatch.setattr(B._Engine, "step_from", real)
+    assert ck.exists()
+    br = continuation(o, "omega", (0.42, 0.9), ds=0.02, checkpoint=ck, resume=True)
+    assert len(br.points) == len(ref.points)
+    assert np.allclose(br.values, ref.values, rtol=0, atol=1e-12)
+    assert [sp.kind for sp in br.special_points] == [sp.kind for sp in ref.special_points]
+    assert np.allclose([sp.value for sp in br.special_points], [sp.value for sp in ref.special_points], atol=1e-12)
+    # another definition refuses the checkpoint
+    with pytest.raises(InputError, match="another continuation"):
+        continuation(o, "omega", (0.42, 0.8), ds=0.02, checkpoint=ck, resume=True)
