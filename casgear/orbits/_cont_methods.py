@@ -195,6 +195,90 @@ class _ShootLin(_Lin):
         return floquet.multipliers(self.Js)
 
 
+class _Buffered:
+    """A CasADi function called through ``Function.buffer`` on numpy arrays
+    (no DM conversions; the per-call cost of the PeriodMap wrappers is
+    several times the compiled loop's own for one base period)."""
+
+    def __init__(self, fn: ca.Function):
+        self.fn = fn
+        self.buf, self.run = fn.buffer()
+        self.outs = [np.empty(fn.nnz_out(i)) for i in range(fn.n_out())]
+        for i, o in enumerate(self.outs):
+            self.buf.set_res(i, memoryview(o))
+        self.keep = [None] * fn.n_in()
+
+    def __call__(self, *args):
+        for i, a in enumerate(args):
+            a = np.ascontiguousarray(a, dtype=float).ravel()
+            self.keep[i] = a
+            self.buf.set_arg(i, memoryview(a))
+        self.run()
+        return [o.copy() for o in self.outs]
+
+
+class _FastMap:
+    """One base period of a PeriodMap (state; state and parameter tangents)
+    through buffered calls of its compiled functions; the PeriodMap's
+    public methods when its internals are not what this expects."""
+
+    def __init__(self, pm):
+        self.pm = pm
+        self.nx, self.npar = pm.system.nx, pm.system.n_params
+        self.pc = pm.period_cycles
+        self._st: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        try:
+            self.base = _Buffered(pm._f["base"])
+            self.tang = _Buffered(pm._param_tangent())
+            self.dns = _Buffered(pm._f["dense"]) if pm.grid == "uniform" else None
+            self.ok = True
+        except Exception:  # noqa: BLE001 - fall back to the public methods
+            self.ok = False
+            self.dns = None
+
+    def _static(self, c: int):
+        r = c % self.pc
+        if r not in self._st:
+            s0 = np.asarray(self.pm._s_start[r].full(), dtype=float).ravel(order="F")
+            E = np.asarray(self.pm._table_cycle(r).full(), dtype=float).ravel(order="F")
+            self._st[r] = (s0, E)
+        return self._st[r]
+
+    def advance(self, x, p, c):
+        if not self.ok:
+            return self.pm.advance(x, p, 1, cycle0=c)[0]
+        s0, E = self._static(c)
+        return self.base(x, s0, E, p, float(c))[0]
+
+    def dense(self, starts, p, cycle0):
+        """``(tau, X)`` of consecutive base periods, each from its own start
+        (the uniform grid's step ends; the start once)."""
+        pm = self.pm
+        if not self.ok or self.dns is None:
+            return _dense_rk4(pm, p, starts, cycle0)
+        S, nx = pm.steps_per_period, self.nx
+        T = float(pm.system.base_period(p))
+        k = len(starts)
+        X = np.empty((k * S + 1, nx))
+        X[0] = starts[0]
+        for j, x in enumerate(starts):
+            s0, E = self._static(cycle0 + j)
+            X[1 + j * S:1 + (j + 1) * S] = self.dns(x, s0, E, p, float(cycle0 + j))[0].reshape(S, nx)
+        g = np.arange(k * S + 1)
+        tau = (cycle0 + g // S + (g % S) / S) * T
+        return tau, X
+
+    def tangent_p(self, x, p, c):
+        if not self.ok:
+            return self.pm.advance_tangent_p(x, p, cycle0=c)
+        nx, npar = self.nx, self.npar
+        z0 = np.concatenate([x, np.eye(nx).ravel(order="F"), np.zeros(nx * npar)])
+        s0, E = self._static(c)
+        z = self.tang(z0, s0, E, p, float(c))[0]
+        AB = z[nx:].reshape(nx, nx + npar, order="F")
+        return z[:nx], AB[:, :nx], AB[:, nx:]
+
+
 class ShootingMethod(_Method):
     """Single shooting on the RK4 map: ``F(x, lam) = P^k(x; lam) - x``."""
 
@@ -203,6 +287,7 @@ class ShootingMethod(_Method):
     def __init__(self, system, p, index, periods, cycle0, settings, pm):
         super().__init__(system, p, index, periods, cycle0, settings)
         self.pm = pm
+        self.fast = _FastMap(pm)
 
     def w_from_orbit(self, orbit):
         return np.asarray(orbit.x0, dtype=float).copy(), None
@@ -220,7 +305,7 @@ class ShootingMethod(_Method):
         Bt = np.zeros(self.nx)
         xj = x
         for j in range(self.periods):
-            xj, A, B = self.pm.advance_tangent_p(xj, p, cycle0=self.cycle0 + j)
+            xj, A, B = self.fast.tangent_p(xj, p, self.cycle0 + j)
             if not (np.all(np.isfinite(xj)) and np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
                 raise ConvergenceError(f"shooting: the RK4 map diverged (base period {j})")
             Bt = A @ Bt + B[:, self.index]
@@ -236,7 +321,11 @@ class ShootingMethod(_Method):
         periods): the chord corrector's cheap evaluation."""
         self.check_lam(lam)
         x = np.asarray(w, dtype=float)
-        xe = self.pm.advance(x, self.p_at(lam), self.periods, cycle0=self.cycle0)[-1]
+        p = self.p_at(lam)
+        if self.periods == 1:
+            xe = self.fast.advance(x, p, self.cycle0)
+        else:
+            xe = self.pm.advance(x, p, self.periods, cycle0=self.cycle0)[-1]
         return xe - x, 1.0 + float(np.max(np.abs(x)))
 
     def orbit(self, ctx, w, lam, lin: _ShootLin, mu=None, iterations=0, status=None) -> PeriodicOrbit:
@@ -281,7 +370,7 @@ class ShootingMethod(_Method):
         sysm = self.system
         p = self.p_at(lam)
         out: dict[str, Any] = {}
-        tau, X = _dense_rk4(self.pm, p, lin.points, self.cycle0)
+        tau, X = self.fast.dense(lin.points, p, self.cycle0)
         out.update(_deflection_extrema(sysm, p, tau[:-1], X[:-1]))
         out["poincare"] = _poincare_outputs(sysm, p, lin.points, self.cycle0, sysm.base_period(p))
         return out
@@ -355,7 +444,8 @@ def _deflection_extrema(sysm, p, tau, X) -> dict[str, Any]:
 
 
 def _poincare_outputs(sysm, p, points, cycle0, T) -> dict[str, np.ndarray]:
-    """Outputs (or states) at the orbit's Poincaré points (one per base period)."""
+    """Outputs (or states) at the orbit's Poincaré points (one per base
+    period; the excitation there is cached: its phases are whole cycles)."""
     pts = np.asarray(points, dtype=float)
     cyc = cycle0 + np.arange(len(pts))
     vals = {"cycle": cyc}
@@ -363,8 +453,12 @@ def _poincare_outputs(sysm, p, points, cycle0, T) -> dict[str, np.ndarray]:
         vals[s] = pts[:, i]
     if sysm.outputs is not None and len(pts):
         tau = cyc * T
-        for k, v in sysm.output(tau, pts, p).items():
-            vals[k] = np.asarray(v, dtype=float)
+        n = len(pts)
+        S = (np.zeros((0, n)) if sysm.excitation is None else
+             _phase_samples(sysm, np.asarray(cyc % sysm.period_cycles, dtype=float)))
+        Y = _node_fns(sysm).mapped("cout", n)(tau[None, :], pts.T, p, S)[0].reshape(-1, n)
+        for i, k in enumerate(sysm.output_names):
+            vals[k] = Y[i].copy()
     return vals
 
 
@@ -462,6 +556,7 @@ class MultipleShootingMethod(ShootingMethod):
 
         self.sp = settings.segments_per_period
         self.spm, self.ssys = _segment_map(system, pm, self.sp)
+        self.sfast = _FastMap(self.spm)
         self.m = self.periods * self.sp
 
     def w_from_orbit(self, orbit):
@@ -482,7 +577,7 @@ class MultipleShootingMethod(ShootingMethod):
         m, n = self.m, self.nx
         X = np.asarray(w, dtype=float).reshape(m, n)
         c0 = self.cycle0 * self.sp
-        ends = np.array([self.spm.advance(X[j], p, 1, cycle0=c0 + j)[0] for j in range(m)])
+        ends = np.array([self.sfast.advance(X[j], p, c0 + j) for j in range(m)])
         return (ends - np.roll(X, -1, axis=0)).ravel(), 1.0 + float(np.max(np.abs(X)))
 
     def linearize(self, ctx, w, lam) -> _MultiLin:
@@ -495,7 +590,7 @@ class MultipleShootingMethod(ShootingMethod):
         c0 = self.cycle0 * self.sp
         ends, Js, Bs = np.empty((m, n)), [], []
         for j in range(m):
-            e, A, B = self.spm.advance_tangent_p(X[j], p, cycle0=c0 + j)
+            e, A, B = self.sfast.tangent_p(X[j], p, c0 + j)
             if not (np.all(np.isfinite(e)) and np.all(np.isfinite(A))):
                 raise ConvergenceError(f"multiple shooting: the RK4 map diverged (segment {j})")
             ends[j] = e

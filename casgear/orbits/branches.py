@@ -145,6 +145,17 @@ class ContinuationSettings:
         that two crossings close together (a period doubling and its
         reverse) are not stepped over; as for the angle, three rejections
         in a row accept the step (a non-smooth map's multipliers jump).
+    scan : int, optional
+        Interior points at which a step is sampled before the search for
+        special points when a multiplier is near the unit circle (within
+        0.1); default 0.
+    near_step : float, optional
+        Largest parameter step (relative to ``max(1, |lam|)``) while a
+        multiplier is within 0.1 of the unit circle; default 5e-4 for
+        shooting, none for collocation.  The RK4 map's multipliers jump by
+        O(h) where a contact change crosses a stage time (measured 0.08 on
+        the gearbox at 256 steps per period: a saw-tooth in the parameter),
+        so a crossing and its return can both fall inside a longer step.
     loc_tol : float
         Localisation: relative bracket width in the parameter.
     loc_max_iter : int
@@ -170,6 +181,8 @@ class ContinuationSettings:
     slow_iter: int = 6
     max_angle: float = 0.35
     max_dmu: float = 0.2
+    scan: int | None = None
+    near_step: float | None = None
     loc_tol: float = 1e-12
     loc_max_iter: int = 60
     detect: tuple[str, ...] = SPECIAL_KINDS
@@ -194,6 +207,10 @@ class ContinuationSettings:
         object.__setattr__(self, "slow_iter", check_int("slow_iter", self.slow_iter, 1, "iterations"))
         f("max_angle", self.max_angle, lo=0, hi=math.pi, lo_open=True)
         f("max_dmu", self.max_dmu, lo=0, lo_open=True)
+        if self.scan is not None:
+            object.__setattr__(self, "scan", check_int("scan", self.scan, 0, "points"))
+        if self.near_step is not None:
+            f("near_step", self.near_step, lo=0)
         f("loc_tol", self.loc_tol, lo=0, lo_open=True)
         object.__setattr__(self, "loc_max_iter", check_int("loc_max_iter", self.loc_max_iter, 1, "trials"))
         object.__setattr__(self, "detect", _kinds(self.detect))
@@ -432,24 +449,34 @@ class Branch:
         return df
 
     def poincare_frame(self):
-        """One row per Poincaré point of every orbit (the brute-force
-        diagram's coordinates): ``branch``, ``point_type``, ``step``, ``s``,
-        ``value``, the parameter, ``j`` (base period), ``cycle``, ``stable``,
-        states and outputs."""
+        """One row per Poincaré point of every orbit and special point (the
+        brute-force diagram's coordinates): ``branch``, ``point_type``,
+        ``special``, ``step``, ``s``, ``value``, the parameter, ``j`` (base
+        period), ``cycle``, ``stable``, ``periods``, states and outputs."""
         import pandas as pd
 
         parts = []
-        for r in self._records:
+        rows = [(r, "regular", "") for r in self._records]
+        for sp in self.special_points:
+            if sp._pt is not None and sp.orbit is not None:
+                r = _record(self, sp._pt, sp.orbit, sp.index, sp.s)
+                r["value"] = float(sp.value)
+                rows.append((r, "special", sp.kind))
+        for r, typ, kind in rows:
             pc = r.get("_poincare")
             if not pc:
                 continue
             n = len(pc["cycle"])
-            d = {"branch": [self.label] * n, "point_type": ["regular"] * n, "step": [r["step"]] * n, "s": [r["s"]] * n,
-                 "value": [r["value"]] * n, self.param: [r["value"]] * n, "j": np.arange(n),
-                 "stable": [r["stable"]] * n, "periods": [r["periods"]] * n}
+            d = {"branch": [self.label] * n, "point_type": [typ] * n, "special": [kind] * n,
+                 "step": [r["step"]] * n, "s": [r["s"]] * n, "value": [r["value"]] * n,
+                 self.param: [r["value"]] * n, "j": np.arange(n), "stable": [r["stable"]] * n,
+                 "periods": [r["periods"]] * n}
             d.update({k: np.asarray(v) for k, v in pc.items()})
             parts.append(pd.DataFrame(d))
-        return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
+        if not parts:
+            return pd.DataFrame()
+        return pd.concat(parts, ignore_index=True).sort_values(["s", "point_type", "j"], kind="stable",
+                                                              ignore_index=True)
 
     def metadata(self) -> dict[str, Any]:
         """Provenance and the branch's definition (plain JSON types)."""
@@ -572,6 +599,8 @@ class _Engine:
         self.param = param
         nx = meth.nx
         self._sb = 1.0
+        shooting = hasattr(meth, "residual")
+        self.near_step = settings.near_step if settings.near_step is not None else (5e-4 if shooting else 0.0)
         self.A, self.B = settings.theta / nx, 1.0 - settings.theta
         self.show_progress = show_progress
 
@@ -621,11 +650,31 @@ class _Engine:
         raise ConvergenceError(f"corrector: no convergence in {max_iter} iterations (residual {lin.res:.3g})")
 
     def _chord(self, ctx, w, lam, row, target, lin0):
+        """Quasi-Newton corrector: the bordered matrix of ``lin0`` (the step's
+        start), updated by Broyden's rank-one formula when it is small and
+        dense (single shooting), reused as it is otherwise (multiple
+        shooting: a chord iteration).  Residuals cost one map evaluation
+        without tangents; the tangent is taken once, at the converged point."""
         cx, cl = row
         st = self.st
         m = self.m
         prev = None
-        w0, lam0 = w, lam
+        H = None
+        if hasattr(lin0, "Px") and not hasattr(lin0, "Bs"):
+            nx = lin0.Px.shape[0]
+            K = np.empty((nx + 1, nx + 1))
+            K[:nx, :nx] = lin0.Px - np.eye(nx)
+            K[:nx, nx] = lin0.Pl
+            K[nx, :nx] = cx
+            K[nx, nx] = cl
+            try:
+                H = np.linalg.inv(K)
+            except np.linalg.LinAlgError:
+                return None
+            if not np.all(np.isfinite(H)):
+                return None
+        G_old = du_old = None
+        u = None
         for it in range(2 * st.max_iter):
             try:
                 F, xs = m.residual(ctx, w, lam)
@@ -638,17 +687,31 @@ class _Engine:
             if r <= st.tol * xs and abs(N) <= st.tol * (1.0 + abs(target)):
                 lin = m.linearize(ctx, w, lam)
                 if lin.res <= 10 * st.tol * lin.xscale:
-                    # chord iterations converge linearly: count two as one Newton
-                    # iteration for the step control
+                    # quasi-Newton iterations converge more slowly than Newton's:
+                    # count two as one for the step control
                     return ctx, w, lam, lin, (it + 1) // 2
                 return None
             if prev is not None and r > 0.5 * prev:
                 break  # not contracting: Newton instead
             prev = r
-            try:
-                dw, dl = lin0.solve(cx, cl, N, F=F)
-            except (ConvergenceError, np.linalg.LinAlgError):
-                return None
+            if H is not None:
+                G = np.append(F, N)
+                if G_old is not None:
+                    y = G - G_old
+                    Hy = H @ y
+                    den = du_old @ Hy
+                    if abs(den) > 1e-300:
+                        H = H + np.outer(du_old - Hy, du_old @ H) / den
+                du = -(H @ G)
+                if not np.all(np.isfinite(du)):
+                    return None
+                G_old, du_old = G, du
+                dw, dl = du[:-1], float(du[-1])
+            else:
+                try:
+                    dw, dl = lin0.solve(cx, cl, N, F=F)
+                except (ConvergenceError, np.linalg.LinAlgError):
+                    return None
             w = m.step(ctx, w, dw)
             lam = lam + dl
         return None
@@ -766,6 +829,36 @@ class _Engine:
 
     # --- detection -------------------------------------------------------------
     def detect(self, a: _Pt, b: _Pt, sigma_b: float, switched: bool = False) -> list[SpecialPoint]:
+        """Special points between consecutive points ``a`` and ``b``.
+
+        Near the unit circle (a multiplier within 0.15 of it at either end)
+        the step is first sampled at ``scan`` interior points (shooting:
+        the RK4 map's multipliers jump where a contact change crosses a
+        stage time, so a crossing and its return may both lie inside one
+        step), and every sub-interval is searched."""
+        n = self.st.scan if self.st.scan is not None else 0
+        near = min(float(np.min(np.abs(np.abs(p.mu) - 1.0))) if np.all(np.isfinite(p.mu)) else 1.0
+                   for p in (a, b))
+        if n <= 0 or near > 0.1 or not self.st.detect or abs(sigma_b) < 4 * self.st.ds_min or \
+                abs(b.lam - a.lam) < 1e-4 * max(1.0, abs(a.lam)):
+            return self._detect_pair(a, b, sigma_b, switched)
+        self._sb = sigma_b
+        pts = [(0.0, a)]
+        for i in range(1, n + 1):
+            s_i = sigma_b * i / (n + 1)
+            pt = self.trial(a, b, s_i)
+            if pt is not None:
+                pts.append((s_i, pt))
+        pts.append((sigma_b, b))
+        out: list[SpecialPoint] = []
+        for (s0, p0), (s1, p1) in zip(pts[:-1], pts[1:]):
+            sub = self.dot(p0.tx, p0.tl, p1.x0 - p0.x0, p1.lam - p0.lam)
+            for sp in self._detect_pair(p0, p1, sub, switched and s0 == 0.0):
+                sp.s += s0
+                out.append(sp)
+        return out
+
+    def _detect_pair(self, a: _Pt, b: _Pt, sigma_b: float, switched: bool = False) -> list[SpecialPoint]:
         kinds = self.st.detect
         if switched:
             kinds = tuple(k for k in kinds if k in ("period-doubling", "neimark-sacker", "grazing"))
@@ -821,9 +914,7 @@ class _Engine:
             if use_det:
                 return float(pt.det)
             mu = pt.mu
-            cand = mu if kind != "neimark-sacker" else mu[mu.imag >= 0]
-            if cand.size == 0:
-                cand = mu
+            cand = mu
             if s in known:
                 est = known[s]
             else:
@@ -859,7 +950,8 @@ class _Engine:
                           multiplicity=int(cross["n"]) if cross else 1, error=err, converged=conv,
                           info={"test": "t_param" if kind == "fold" else ("bordered determinant" if use_det else
                                                                           "|mu| - 1"),
-                                "trials": trials, "bordered_det_changes": bool(a.det != b.det)})
+                                "trials": trials, "bordered_det_changes": bool(a.det != b.det),
+                                "test_jumps": bool(self._jump)})
         sp._pt = pt
         sp.s = float(self.dot(a.tx, a.tl, pt.x0 - a.x0, pt.lam - a.lam))
         return sp
@@ -869,6 +961,8 @@ class _Engine:
         st = self.st
         best = None   # (|f|, pt)
         pts = {}
+        hist: list[float] = []
+        self._jump = False
         side = 0
         trials = 0
         lam0, lam1 = a.lam, b.lam
@@ -913,6 +1007,14 @@ class _Engine:
             dl = abs(lam1 - lam0)
             ds_ = abs(s1 - s0)
             scale = max(1.0, abs(pt.lam))
+            hist.append(abs(f))
+            if len(hist) >= 7 and min(hist[-3:]) > 0.1 * min(hist[-6:-3]) and \
+                    dl <= 1e-8 * scale:
+                # |psi| stops decreasing while the bracket shrinks: the test function
+                # jumps there (a non-smooth map); the bracket is the answer
+                conv = True
+                self._jump = True
+                break
             if kind == "fold":
                 if ds_ <= 1e-7 * abs(self._sb) or abs(f) <= 1e-13:
                     conv = True
@@ -1211,15 +1313,27 @@ def _crossings(mu_a: np.ndarray, mu_b: np.ndarray) -> list[dict]:
             ang = abs(np.angle(mx))
             if real_a and real_b:
                 typ = "-1" if mx.real < 0 else "+1"
+            elif real_a or real_b:
+                # a complex pair that met on the real axis within the step (or split
+                # from it): the real end decides; the localisation checks
+                rr = mu_a[i] if real_a else mu_b[j]
+                typ = "-1" if rr.real < 0 else "+1"
             elif ang < 1e-3:
                 typ = "+1"
             elif ang > math.pi - 1e-3:
                 typ = "-1"
             else:
                 typ = "complex"
-                if mx.imag < 0:
-                    continue  # one of each conjugate pair
             raw.append({"type": typ, "mu_x": complex(mx), "mu_a": mu_a[i], "mu_b": mu_b[j]})
+    # one of each conjugate pair crossing together
+    keep = []
+    for c in raw:
+        if c["type"] == "complex" and c["mu_x"].imag < 0 and any(
+                o["type"] == "complex" and abs(o["mu_x"] - np.conj(c["mu_x"])) <= 1e-6 * (1 + abs(c["mu_x"]))
+                for o in raw):
+            continue
+        keep.append(c)
+    raw = keep
     # equal multipliers crossing together (symmetric systems): one crossing
     out: list[dict] = []
     for c in raw:
@@ -1429,18 +1543,22 @@ def _direction(eng: _Engine, start: _Pt, d: int, h: dict, bounds, st, store, hal
         s_acc = abs(cur.s)
         n_done = len(h["pts"])
         detect_first = restored_first or n_done > 0
-        turned = 0  # consecutive rejections for the angle: a corner (non-smooth map) is accepted after 3
+        # consecutive rejections for the angle or the multipliers' move: a change that
+        # does not shrink with the step (a corner, a jump of a non-smooth map's
+        # multipliers) is accepted
+        turned, last_bad = 0, None
         while n_done < st.max_steps:
             try:
                 new = eng.step_from(cur, ds_)
                 cosang = eng.dot(cur.tx, cur.tl, new.tx, new.tl)
-                if cosang < math.cos(st.max_angle) and ds_ > st.ds_min * 1.0001 and turned < 3:
-                    turned += 1
-                    raise _Turned(f"tangent turned by {math.degrees(math.acos(max(-1, min(1, cosang)))):.1f} deg")
+                ang = math.acos(max(-1.0, min(1.0, cosang)))
                 dmu = _mu_move(cur.mu, new.mu)
-                if dmu > st.max_dmu and ds_ > st.ds_min * 1.0001 and turned < 3:
+                bad = max(ang / st.max_angle, dmu / st.max_dmu)
+                if bad > 1 and ds_ > st.ds_min * 1.0001 and turned < 3 and \
+                        (last_bad is None or bad < 0.9 * last_bad):
                     turned += 1
-                    raise _Turned(f"a multiplier moved by {dmu:.3g}")
+                    last_bad = bad
+                    raise _Turned(f"tangent turned by {math.degrees(ang):.1f} deg, a multiplier moved by {dmu:.3g}")
                 if not detect_first and ds_ > st.ds_min * 1.0001:
                     # leaving a pitchfork (a switched branch): lam - lam* ~ c sigma^2, so the
                     # half step must lie on the same side, closer; otherwise the branch turns
@@ -1452,14 +1570,14 @@ def _direction(eng: _Engine, start: _Pt, d: int, h: dict, bounds, st, store, hal
                         continue
             except (ConvergenceError, np.linalg.LinAlgError, ValueError) as exc:
                 if not isinstance(exc, _Turned):
-                    turned = 0
+                    turned, last_bad = 0, None
                 if ds_ <= st.ds_min * 1.0001:
                     h["reason"] = (f"corrector failed at {eng.param} = {cur.lam:.10g} with the step shrunk to "
                                    f"ds_min = {st.ds_min:g} ({exc})")
                     break
                 ds_ = max(0.5 * ds_, st.ds_min)
                 continue
-            turned = 0
+            turned, last_bad = 0, None
             sigma = ds_
             out_of = new.lam < lo or new.lam > hi
             if out_of:
@@ -1496,12 +1614,21 @@ def _direction(eng: _Engine, start: _Pt, d: int, h: dict, bounds, st, store, hal
                 if dist < 0.75 * sigma and eng.dot(new.tx, new.tl, *(_flipped(start, d).tx, _flipped(start, d).tl)) > 0:
                     h["reason"] = "closed-loop"
                     break
+            # near the unit circle a multiplier may cross and cross back within one
+            # step unseen (a period-doubling bubble): shorter steps there
+            near = float(np.min(np.abs(np.abs(new.mu) - 1.0))) if np.all(np.isfinite(new.mu)) else 1.0
+            cap = st.ds_max * min(1.0, max(near / 0.05, 0.1))
+            if near < 0.1 and eng.near_step and abs(new.tl) > 0:
+                # the RK4 map's multipliers jump (contact changes crossing stage times):
+                # parameter steps below the jumps' spacing near the unit circle
+                cap = min(cap, eng.near_step * max(1.0, abs(new.lam)) / abs(new.tl))
             if new.iters <= st.fast_iter:
-                ds_ = min(ds_ * st.grow, st.ds_max)
+                ds_ = min(ds_ * st.grow, cap)
             elif new.iters >= st.slow_iter:
                 ds_ = max(ds_ * st.shrink, st.ds_min)
             else:
-                ds_ = min(ds_ * (1 + 0.2 * (st.grow - 1)), st.ds_max)
+                ds_ = min(ds_ * (1 + 0.2 * (st.grow - 1)), cap)
+            ds_ = max(ds_, st.ds_min)
             h["ds"] = ds_
             cur = new
             if store is not None and n_done % store.every == 0:

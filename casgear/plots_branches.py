@@ -1,0 +1,289 @@
+"""Branches of periodic orbits drawn over brute-force diagrams.
+
+* :func:`plot_branches`: continuation branches (:class:`casgear.orbits.Branch`)
+  in the coordinates of a bifurcation diagram (a Poincaré variable, by
+  default the first sun-planet DTE, over the parameter): one curve per
+  Poincaré point of each orbit, stable parts solid, unstable dashed, special
+  points marked and labelled; over a sweep's samples when one is given.
+* :func:`plot_codim2`: two-parameter curves of folds or period doublings
+  (:func:`casgear.orbits.continuation_2p`) over a sweep's 2-D motion map.
+
+Both accept the objects or the tables they saved (``Branch.poincare_frame()``,
+``Curve2p.frame()``, read back with :func:`casgear.io.read_table`), so a figure
+can be redrawn without recomputing.  The sweep figures come from the
+bifurcation-plot module, imported lazily (it moves into ``casgear.plots``).
+"""
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+from casgear.errors import InputError
+
+__all__ = ["plot_branches", "plot_codim2", "SPECIAL_STYLE", "branch_tables"]
+
+#: Marker, colour and short label of each kind of special point.
+SPECIAL_STYLE: dict[str, tuple[str, str, str]] = {
+    "fold": ("s", "#d62728", "F"),
+    "period-doubling": ("o", "#1f77b4", "PD"),
+    "neimark-sacker": ("D", "#9467bd", "NS"),
+    "branch-point": ("^", "#2ca02c", "BP"),
+    "grazing": ("v", "#ff7f0e", "G"),
+}
+_BRANCH_COLORS = ["#111111", "#1f3b73", "#7b3294", "#008837", "#a6611a", "#c51b7d"]
+
+
+def _bif():
+    """The bifurcation-plot module (``casgear.plots.bifurcation`` after the
+    refactor, ``casgear.plots_bifurcation`` before)."""
+    try:
+        from casgear.plots import bifurcation as mod  # type: ignore[attr-defined]
+    except ImportError:
+        from casgear import plots_bifurcation as mod
+    return mod
+
+
+def branch_tables(branches) -> list[tuple[str, pd.DataFrame, str]]:
+    """``[(label, poincare_frame, param), ...]`` from Branches (with their
+    descendants), Poincaré tables, or ``(label, table)`` pairs."""
+    from casgear.orbits.branches import Branch
+
+    if isinstance(branches, (Branch, pd.DataFrame)):
+        branches = [branches]
+    out = []
+    for b in branches:
+        if isinstance(b, Branch):
+            for c in b.all_branches():
+                out.append((c.label, c.poincare_frame(), c.param))
+        elif isinstance(b, pd.DataFrame):
+            if not len(b):
+                continue
+            param = _param_of(b)
+            for lab in dict.fromkeys(b["branch"]):
+                out.append((str(lab), b[b["branch"] == lab], param))
+        elif isinstance(b, tuple) and len(b) == 2 and isinstance(b[1], pd.DataFrame):
+            out.append((str(b[0]), b[1], _param_of(b[1])))
+        else:
+            raise InputError(f"branches: got {type(b).__name__}; give Branch objects or their poincare_frame() tables")
+    return out
+
+
+def _param_of(df: pd.DataFrame) -> str:
+    fixed = {"branch", "point_type", "step", "s", "value", "j", "cycle", "stable", "periods", "special"}
+    for c in df.columns:
+        if c not in fixed and np.allclose(df[c].to_numpy(dtype=float, na_value=np.nan), df["value"].to_numpy(float),
+                                          equal_nan=True):
+            return c
+    return "value"
+
+
+def _default_variable(df: pd.DataFrame) -> str:
+    for c in df.columns:
+        low = str(c).lower()
+        if low.startswith("dte_sp") and not low.endswith("_m"):
+            return c
+    skip = {"branch", "point_type", "step", "s", "value", "j", "cycle", "stable", "periods", "special"}
+    cands = [c for c in df.columns if c not in skip and c != _param_of(df)]
+    if not cands:
+        raise InputError("branches: no variable to plot")
+    return cands[0]
+
+
+def plot_branches(branches, ax=None, sweep=None, *, variable: str | None = None, section: str = "mesh",
+                  period_cycles: int | None = None, model: str | None = None, special: bool = True,
+                  annotate: bool = True, kinds: Sequence[str] | None = None, title: str | None = None,
+                  legend: bool = True, linewidth: float = 1.4, sweep_kw: dict[str, Any] | None = None):
+    """Continuation branches in the coordinates of a bifurcation diagram.
+
+    Parameters
+    ----------
+    branches : Branch, list of Branch, or Poincaré tables
+        Every branch and its switched descendants (``branch.children``) are
+        drawn; or tables from ``Branch.poincare_frame()``.
+    ax : matplotlib Axes, optional
+        Draw into it.  Without ``ax`` and with ``sweep``, the sweep's own
+        bifurcation diagram is drawn first (motion bands included) and the
+        branches go on its diagram panel.
+    sweep : SweepResult, optional
+        A brute-force sweep of the same parameter: its Poincaré samples are
+        drawn under the branches (light grey when ``ax`` is given).
+    variable : str, optional
+        Output or state on the vertical axis (default: the first sun-planet
+        DTE, as the sweep diagrams).
+    section : {"mesh", "fault"}
+        Which Poincaré points of an orbit to draw: every base period, or
+        one per excitation period (base cycle a multiple of
+        ``period_cycles``), as the sweep's section.
+    period_cycles : int, optional
+        The excitation period (default: from the branch's system).
+    model : str, optional
+        The sweep's model to draw (default: its first).
+    special : bool
+        Mark the special points.
+    annotate : bool
+        Label each special point with its kind's short name (F, PD, NS, BP, G).
+    kinds : sequence of str, optional
+        Only these kinds of special points.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Notes
+    -----
+    Each orbit contributes its Poincaré points (one per base period, ``k``
+    of them for a period-``k`` orbit); the branch's ``j``-th points form one
+    curve, so a period-2 branch is two curves, as the sweep shows two
+    points.  Solid: every multiplier inside the unit circle; dashed: not.
+    """
+    if section not in ("mesh", "fault"):
+        raise InputError(f"section = {section!r}: must be 'mesh' or 'fault'")
+    tabs = branch_tables(branches)
+    if not tabs:
+        raise InputError("branches: nothing to plot")
+    param = tabs[0][2]
+    variable = variable or _default_variable(tabs[0][1])
+    if ax is None:
+        if sweep is not None:
+            mod = _bif()
+            fig = mod.plot_bifurcation(sweep, variable, lle=False, **(sweep_kw or {}))
+            ax = fig.axes[0]
+        else:
+            fig, ax = plt.subplots(figsize=(8.0, 4.2))
+    else:
+        fig = ax.figure
+        if sweep is not None:
+            S = sweep.samples
+            if model is not None:
+                S = S[S["model"] == model]
+            elif len(S) and "model" in S:
+                S = S[S["model"] == S["model"].iloc[0]]
+            if variable not in S.columns:
+                raise InputError(f"variable = {variable!r}: not a column of the sweep's samples")
+            ax.plot(S[param], S[variable], ".", ms=1.5, mew=0, color="0.6", rasterized=True, zorder=1,
+                    label="brute force")
+    if period_cycles is None:
+        period_cycles = 1
+        from casgear.orbits.branches import Branch
+
+        bl = [b for b in (branches if isinstance(branches, (list, tuple)) else [branches]) if isinstance(b, Branch)]
+        if bl:
+            period_cycles = int(bl[0].system.period_cycles)
+    kinds = set(kinds) if kinds is not None else set(SPECIAL_STYLE)
+    seen_kinds: set[str] = set()
+    for bi, (label, df, _) in enumerate(tabs):
+        if variable not in df.columns:
+            raise InputError(f"variable = {variable!r}: not a column of branch {label}'s table "
+                             f"({', '.join(map(str, df.columns))})")
+        col = _BRANCH_COLORS[bi % len(_BRANCH_COLORS)]
+        reg = df[df["point_type"] == "regular"]
+        if section == "fault":
+            reg = reg[(reg["cycle"] % period_cycles) == 0]
+        first = True
+        for j in sorted(dict.fromkeys(reg["j"])):
+            d = reg[reg["j"] == j].sort_values("s")
+            x, y, st = d["value"].to_numpy(), d[variable].to_numpy(), d["stable"].to_numpy(bool)
+            if len(x) == 0:
+                continue
+            # split where the stability changes (the segment shares its end point)
+            start = 0
+            for i in range(1, len(x) + 1):
+                if i == len(x) or st[i] != st[start]:
+                    sl = slice(start, min(i + 1, len(x)))
+                    ax.plot(x[sl], y[sl], "-" if st[start] else "--", color=col, lw=linewidth,
+                            zorder=3, label=(f"{label} (stable solid, unstable dashed)" if first else None))
+                    first = False
+                    start = i
+        if not special:
+            continue
+        sp = df[df["point_type"] == "special"]
+        if section == "fault":
+            sp = sp[(sp["cycle"] % period_cycles) == 0]
+        for kind, g in sp.groupby("special"):
+            if kind not in kinds:
+                continue
+            mk, c, short = SPECIAL_STYLE.get(kind, ("x", "k", kind))
+            ax.plot(g["value"], g[variable], mk, ms=6, mfc=c, mec="k", mew=0.6, zorder=5,
+                    label=kind if kind not in seen_kinds else None)
+            seen_kinds.add(kind)
+            if annotate:
+                # one label per special point (its first Poincaré point)
+                for _, r in g.drop_duplicates(subset=["step", "value"]).iterrows():
+                    ax.annotate(short, (r["value"], r[variable]), xytext=(3, 3), textcoords="offset points",
+                                fontsize=7, color=c, zorder=6)
+    ax.set_xlabel(param)
+    ax.set_ylabel(variable)
+    if title:
+        ax.set_title(title, fontsize=10)
+    if legend:
+        ax.legend(loc="best", fontsize=7, framealpha=0.85)
+    return fig
+
+
+def plot_codim2(curves, ax=None, sweep=None, *, model: str | None = None, direction: str | None = None,
+                title: str | None = None, legend: bool = True, linewidth: float = 1.8):
+    """Two-parameter curves of folds or period doublings, over a sweep's
+    motion map.
+
+    Parameters
+    ----------
+    curves : Curve2p, list of Curve2p, or their ``frame()`` tables
+    ax : Axes, optional
+    sweep : SweepResult, optional
+        A 2-D grid sweep of the same two parameters: its motion map is drawn
+        under the curves (:func:`plot_motion_map` of the bifurcation-plot
+        module).
+    model, direction : str, optional
+        Passed to the motion map.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from casgear.orbits.codim2 import Curve2p
+
+    if isinstance(curves, (Curve2p, pd.DataFrame)):
+        curves = [curves]
+    frames = []
+    for c in curves:
+        if isinstance(c, Curve2p):
+            frames.append((c.kind, c.frame(), c.params))
+        elif isinstance(c, pd.DataFrame):
+            p1, p2 = [k for k in c.columns if k.startswith("p1_") or k.startswith("p2_")][:2] if False else (None, None)
+            frames.append((str(c["kind"].iloc[0]) if "kind" in c and len(c) else "curve", c,
+                           (str(c.attrs.get("p1", c.columns[3])), str(c.attrs.get("p2", c.columns[4])))))
+        else:
+            raise InputError(f"curves: got {type(c).__name__}; give Curve2p objects or their frame() tables")
+    if not frames:
+        raise InputError("curves: nothing to plot")
+    p1, p2 = frames[0][2]
+    if ax is None:
+        if sweep is not None:
+            fig = _bif().plot_motion_map(sweep, model=model, direction=direction)
+            ax = fig.axes[0]
+        else:
+            fig, ax = plt.subplots(figsize=(7.0, 5.0))
+    else:
+        fig = ax.figure
+        if sweep is not None:
+            raise InputError("plot_codim2: give either ax or sweep (the motion map makes its own axes)")
+    styles = {"period-doubling": ("#1f77b4", "-"), "fold": ("#d62728", "-"), "neimark-sacker": ("#9467bd", "-")}
+    seen = set()
+    for kind, df, _ in frames:
+        col, ls = styles.get(kind, ("k", "-"))
+        lab = f"{kind} curve" if kind not in seen else None
+        seen.add(kind)
+        ax.plot(df[p1], df[p2], ls, color="white", lw=linewidth + 1.6, zorder=4)
+        ax.plot(df[p1], df[p2], ls, color=col, lw=linewidth, zorder=5, label=lab)
+    ax.set_xlabel(p1)
+    ax.set_ylabel(p2)
+    if title:
+        ax.set_title(title, fontsize=10)
+    if legend:
+        handles, labels = ax.get_legend_handles_labels()
+        if handles:
+            ax.legend(handles, labels, loc="lower left", fontsize=7, framealpha=0.85)
+    return fig
