@@ -336,3 +336,61 @@ def test_checkpoint_resume_gives_the_same_branch(dzsys, tmp_path, monkeypatch):
     # another definition refuses the checkpoint
     with pytest.raises(InputError, match="another continuation"):
         continuation(o, "omega", (0.42, 0.8), ds=0.02, checkpoint=ck, resume=True)
+
+
+# ---------------------------------------------------------------------------
+# Neimark-Sacker and branch point: closed forms
+# ---------------------------------------------------------------------------
+def _forced_linear(omega):
+    """``x'' + 2 zeta x' + x = cos(omega tau)`` with ``zeta`` free of sign:
+    multipliers ``exp((-zeta +- i sqrt(1 - zeta^2)) T)``, ``T = 2 pi / omega``;
+    a complex pair crosses the unit circle at ``zeta = 0`` with angle
+    ``T`` (mod 2 pi)."""
+    x = ca.SX.sym("x", 2)
+    p = ca.SX.sym("p", 1)
+    t = ca.SX.sym("tau")
+    rhs = ca.vertcat(x[1], -2 * p[0] * x[1] - x[0] + ca.cos(omega * t))
+    return System.from_ode("forced_linear", x, rhs, p=p, tau=t, states=("x", "v"), params=("zeta",),
+                           defaults=[0.05], period=2 * ca.pi / omega)
+
+
+@pytest.mark.parametrize("method", ["shooting", "collocation"])
+def test_neimark_sacker_of_the_forced_linear_oscillator(method):
+    om = 0.7
+    s = _forced_linear(om)
+    meth = COLL if method == "collocation" else "shooting"
+    o = find_orbit(s, {"zeta": 0.05}, x0=[0.0, 0.0], method=meth, integrator=RK4(steps_per_period=256),
+                   estimate_accuracy=False)
+    br = continuation(o, "zeta", (-0.05, 0.05), ds=0.01, direction="backward")
+    (ns,) = br.special("neimark-sacker")
+    T = 2 * math.pi / om
+    want_angle = abs(math.remainder(T, 2 * math.pi))
+    assert abs(ns.value) < (1e-12 if method == "collocation" else 1e-9), ns.value
+    assert abs(ns.angle - want_angle) < (1e-9 if method == "collocation" else 1e-6)   # RK4: 1.1e-7
+    assert abs(abs(ns.multiplier) - 1) < 1e-10
+    assert not br.special("period-doubling") and not br.special("fold")
+    # stable for zeta > 0, unstable (complex pair outside) below
+    assert all(orb.stable == (orb.p[0] > 0) for orb in br.points if abs(orb.p[0]) > 1e-9)
+    assert all(orb.instability == "complex" for orb in br.points if orb.p[0] < -1e-9)
+
+
+def _pitchfork():
+    """``x' = lam x - x^3 + 0.3 x cos(tau)``: the orbit ``x = 0`` has the
+    multiplier ``exp(2 pi lam)``; a pitchfork (branch point) at ``lam = 0``."""
+    x = ca.SX.sym("x", 1)
+    p = ca.SX.sym("p", 1)
+    t = ca.SX.sym("tau")
+    rhs = p[0] * x[0] - x[0] ** 3 + 0.3 * x[0] * ca.cos(t)
+    return System.from_ode("pitchfork", x, ca.vertcat(rhs), p=p, tau=t, states=("x",), params=("lam",),
+                           defaults=[-0.3], period=2 * ca.pi)
+
+
+def test_branch_point_of_a_pitchfork():
+    s = _pitchfork()
+    o = find_orbit(s, {"lam": -0.3}, x0=[0.0], integrator=RK4(steps_per_period=256), estimate_accuracy=False)
+    br = continuation(o, "lam", (-0.3, 0.3), ds=0.05, direction="forward")
+    (bp,) = br.special("branch-point")
+    assert abs(bp.value) < 1e-9
+    assert bp.info["bordered_det_changes"]
+    assert not br.special("fold")
+    assert abs(bp.multiplier - 1) < 1e-8

@@ -24,6 +24,7 @@ so a Duffing or Mathieu oscillator runs through the same code as the gearbox.
 from casgear.orbits.orbit import (INSTABILITY_KINDS, METHODS, Collocation, MultipleShooting, PeriodicOrbit, Shooting,
                                   as_method, instability_kind, sort_multipliers)
 from casgear.orbits.find import find_orbit, is_autonomous, seed_from_solution, seed_from_static, seed_from_sweep
+from casgear.orbits.codim2 import CODIM2_KINDS, Curve2p, continuation_2p
 from casgear.orbits.branches import (SPECIAL_KINDS, Branch, ContinuationSettings, SpecialPoint, continuation,
                                          pd_cascade, period1_branches, switch_period_doubling)
 
@@ -50,4 +51,7 @@ __all__ = [
     "switch_period_doubling",
     "pd_cascade",
     "period1_branches",
+    "continuation_2p",
+    "Curve2p",
+    "CODIM2_KINDS",
 ]
