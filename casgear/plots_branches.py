@@ -194,7 +194,7 @@ def plot_branches(branches, ax=None, sweep=None, *, variable: str | None = None,
                 if i == len(x) or st[i] != st[start]:
                     sl = slice(start, min(i + 1, len(x)))
                     ax.plot(x[sl], y[sl], "-" if st[start] else "--", color=col, lw=linewidth,
-                            zorder=3, label=(f"{label} (stable solid, unstable dashed)" if first else None))
+                            zorder=3, label=(f"{label} (period {int(d['periods'].iloc[0])})" if first else None))
                     first = False
                     start = i
         if not special:
@@ -219,7 +219,18 @@ def plot_branches(branches, ax=None, sweep=None, *, variable: str | None = None,
     if title:
         ax.set_title(title, fontsize=10)
     if legend:
-        ax.legend(loc="best", fontsize=7, framealpha=0.85)
+        from matplotlib.lines import Line2D
+
+        handles, labels = ax.get_legend_handles_labels()
+        seen, hh, ll = set(), [], []
+        for h_, l_ in zip(handles, labels):
+            if l_ not in seen:
+                seen.add(l_)
+                hh.append(h_)
+                ll.append(l_)
+        hh += [Line2D([], [], color="k", ls="-"), Line2D([], [], color="k", ls="--")]
+        ll += ["stable", "unstable"]
+        ax.legend(hh, ll, loc="best", fontsize=7, framealpha=0.85, ncol=2 if len(ll) > 8 else 1)
     return fig
 
 

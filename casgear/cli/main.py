@@ -27,7 +27,7 @@ COMMANDS = [
     "sweep",
     "reproduce",
     "orbit",
-
+    "continue_",
 ]
 
 

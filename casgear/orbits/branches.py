@@ -102,6 +102,8 @@ __all__ = [
     "switch_period_doubling",
     "pd_cascade",
     "period1_branches",
+    "switchable",
+    "child_label",
 ]
 
 #: The kinds of special points (module docstring).
@@ -1673,7 +1675,7 @@ def _flipped(pt: _Pt, d: int) -> _Pt:
 # ---------------------------------------------------------------------------
 def switch_period_doubling(branch: Branch, sp: SpecialPoint, *, ds: float | None = None,
                            settings: ContinuationSettings | None = None, show_progress: bool = False,
-                           label: str | None = None) -> Branch:
+                           label: str | None = None, checkpoint=None, resume: bool = False) -> Branch:
     """Follow the branch of doubled period born at a period doubling.
 
     At a period doubling of the ``k``-period orbit ``x*`` (multiplier -1,
@@ -1693,6 +1695,8 @@ def switch_period_doubling(branch: Branch, sp: SpecialPoint, *, ds: float | None
         A ``period-doubling`` point of ``branch``.
     ds : float, optional
         First step (default the settings' ``ds``).
+    checkpoint, resume :
+        As :func:`continuation`.
 
     Returns
     -------
@@ -1750,8 +1754,10 @@ def switch_period_doubling(branch: Branch, sp: SpecialPoint, *, ds: float | None
     start.det = lin2.bordered_sign(eng.A * dz, eng.B * dl)
     start.key = m2.signature_key(start.ctx)
     lab = label or f"{branch.label}>P{2 * k}"
+    store = (_Checkpoint(checkpoint, start.orbit, branch.param, branch.bounds, st, "forward", label=lab)
+             if checkpoint is not None else None)
     child = _run(eng, start, (1,), start.orbit, branch.param, branch.bounds, st, label=lab, first_step_detect=False,
-                 parent_periods=k)
+                 parent_periods=k, store=store, resume=resume)
     child.parent = sp
     child.seconds = time.perf_counter() - t_start
     return child
@@ -1784,16 +1790,30 @@ def _doubled_problem(m2, prob, w, lam):
                     intervals=m2.settings.intervals_per_period * k2, Ttot=k2 * T, tau0=prob.cycle0 * T)
 
 
+def switchable(sp: SpecialPoint) -> bool:
+    """A period doubling a doubled branch can leave from: its multiplier is
+    -1 (not a crossing by a jump of a non-smooth map's multiplier)."""
+    return (sp.kind == "period-doubling" and sp._pt is not None and not sp.info.get("test_jumps")
+            and abs(sp.multiplier + 1) < 1e-3)
+
+
+def child_label(branch: Branch) -> str:
+    """``P1>P2``, then ``P1>P2b``, ``P1>P2c``, ... for more children of the same branch."""
+    base = f"{branch.label}>P{2 * branch.periods}"
+    n = len(branch.children)
+    return base if n == 0 else base + "bcdefghijklmnopqrstuvwxyz"[min(n - 1, 24)]
+
+
 def _switch_all(branch: Branch, depth: int, show_progress: bool) -> None:
     if depth <= 0:
         return
-    pds = [sp for sp in branch.special_points if sp.kind == "period-doubling"][: branch.settings.max_switch]
+    pds = [sp for sp in branch.special_points if switchable(sp)][: branch.settings.max_switch]
     for sp in pds:
         # a PD the previous child already reached (a period-doubling bubble) gives the same branch
         if any(_passes(c, sp) for c in branch.children):
             continue
         try:
-            child = switch_period_doubling(branch, sp, show_progress=show_progress)
+            child = switch_period_doubling(branch, sp, show_progress=show_progress, label=child_label(branch))
         except (InputError, ConvergenceError, np.linalg.LinAlgError) as exc:
             sp.info["switch_error"] = str(exc)
             continue
@@ -1912,14 +1932,15 @@ class _Checkpoint:
 
     every = 5
 
-    def __init__(self, path, orbit, param, bounds, st, direction):
+    def __init__(self, path, orbit, param, bounds, st, direction, label=""):
         from pathlib import Path
 
         self.path = Path(path)
         self.definition = {"system": orbit.system.code_hash(), "model": orbit.system.name, "param": param,
                            "bounds": list(bounds), "settings": st.as_dict(), "direction": direction,
-                           "periods": int(orbit.periods), "method": orbit.method,
-                           "x0": [float(v) for v in orbit.x0], "p": [float(v) for v in orbit.p]}
+                           "periods": int(orbit.periods), "method": orbit.method, "label": label,
+                           "x0": [float(v) for v in np.round(orbit.x0, 12)],
+                           "p": [float(v) for v in np.round(orbit.p, 12)]}
 
     def save(self, eng, start, halves):
         from casgear.io import atomic_write, jsonable
