@@ -143,7 +143,8 @@ class ContinuationSettings:
         Largest angle (rad) between consecutive tangents; a larger one is
         rejected (the step halved) unless the step is already ``ds_min``.
     max_dmu : float
-        Largest move of a multiplier (matched by proximity) in one step, so
+        Largest move of a multiplier (matched by proximity) in one step,
+        times the orbit's number of base periods, so
         that two crossings close together (a period doubling and its
         reverse) are not stepped over; as for the angle, three rejections
         in a row accept the step (a non-smooth map's multipliers jump).
@@ -626,7 +627,7 @@ class _Engine:
         st = self.st
         max_iter = st.max_iter if max_iter is None else max_iter
         m = self.m
-        if chord is not None and hasattr(m, "residual") and hasattr(chord, "Js"):
+        if chord is not None and hasattr(m, "residual") and hasattr(chord, "Js") and not hasattr(chord, "Bs"):
             out = self._chord(ctx, w, lam, row, target, chord)
             if out is not None:
                 return out
@@ -652,23 +653,26 @@ class _Engine:
         raise ConvergenceError(f"corrector: no convergence in {max_iter} iterations (residual {lin.res:.3g})")
 
     def _chord(self, ctx, w, lam, row, target, lin0):
-        """Quasi-Newton corrector: the bordered matrix of ``lin0`` (the step's
-        start), updated by Broyden's rank-one formula when it is small and
-        dense (single shooting), reused as it is otherwise (multiple
-        shooting: a chord iteration).  Residuals cost one map evaluation
+        """Quasi-Newton corrector: the inverse of the bordered matrix of
+        ``lin0`` (the step's start), updated by Broyden's rank-one formula
+        (good Broyden; superlinear).  Residuals cost one map evaluation
         without tangents; the tangent is taken once, at the converged point."""
         cx, cl = row
         st = self.st
         m = self.m
         prev = None
         H = None
-        if hasattr(lin0, "Px") and not hasattr(lin0, "Bs"):
+        K = None
+        if hasattr(lin0, "Bs"):          # multiple shooting: the sparse bordered matrix, densified
+            K = lin0._matrix(cx, cl).toarray()
+        elif hasattr(lin0, "Px"):
             nx = lin0.Px.shape[0]
             K = np.empty((nx + 1, nx + 1))
             K[:nx, :nx] = lin0.Px - np.eye(nx)
             K[:nx, nx] = lin0.Pl
             K[nx, :nx] = cx
             K[nx, nx] = cl
+        if K is not None:
             try:
                 H = np.linalg.inv(K)
             except np.linalg.LinAlgError:
@@ -1010,8 +1014,8 @@ class _Engine:
             ds_ = abs(s1 - s0)
             scale = max(1.0, abs(pt.lam))
             hist.append(abs(f))
-            if len(hist) >= 7 and min(hist[-3:]) > 0.1 * min(hist[-6:-3]) and \
-                    dl <= 1e-8 * scale:
+            if len(hist) >= 5 and min(hist[-2:]) > 0.1 * min(hist[-5:-2]) and \
+                    dl <= 1e-7 * scale:
                 # |psi| stops decreasing while the bracket shrinks: the test function
                 # jumps there (a non-smooth map); the bracket is the answer
                 conv = True
@@ -1555,7 +1559,9 @@ def _direction(eng: _Engine, start: _Pt, d: int, h: dict, bounds, st, store, hal
                 cosang = eng.dot(cur.tx, cur.tl, new.tx, new.tl)
                 ang = math.acos(max(-1.0, min(1.0, cosang)))
                 dmu = _mu_move(cur.mu, new.mu)
-                bad = max(ang / st.max_angle, dmu / st.max_dmu)
+                # a k-period map's multipliers are products of k factors: their moves
+                # (and a non-smooth map's jumps) scale with k
+                bad = max(ang / st.max_angle, dmu / (st.max_dmu * eng.m.periods))
                 if bad > 1 and ds_ > st.ds_min * 1.0001 and turned < 3 and \
                         (last_bad is None or bad < 0.9 * last_bad):
                     turned += 1
