@@ -163,8 +163,10 @@ def plot_branches(branches, ax=None, sweep=None, *, variable: str | None = None,
                 S = S[S["model"] == S["model"].iloc[0]]
             if variable not in S.columns:
                 raise InputError(f"variable = {variable!r}: not a column of the sweep's samples")
-            ax.plot(S[param], S[variable], ".", ms=1.5, mew=0, color="0.6", rasterized=True, zorder=1,
-                    label="brute force")
+            # on top of the branches, small: where a stable stretch coincides with the sweep's
+            # points it shows through them
+            ax.plot(S[param], S[variable], ".", ms=2.2, mew=0, color="#e6550d", rasterized=True, zorder=4,
+                    label="brute force (Poincaré samples)")
     if period_cycles is None:
         period_cycles = 1
         from casgear.orbits.branches import Branch

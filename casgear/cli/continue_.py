@@ -211,7 +211,7 @@ def run(args) -> int:
 
     from casgear.io import provenance, write_json, write_table
     from casgear.orbits import pd_cascade
-    from casgear.orbits.branches import _passes, child_label, switch_period_doubling, switchable
+    from casgear.orbits.branches import _passes, child_label, switch_order, switch_period_doubling
 
     out.mkdir(parents=True, exist_ok=True)
     ck = out / "checkpoints"
@@ -248,7 +248,7 @@ def run(args) -> int:
     def cascade(br, depth):
         if depth <= 0:
             return
-        for sp in [q for q in br.special("period-doubling") if switchable(q)][: st.max_switch]:
+        for sp in switch_order(br)[: st.max_switch]:
             if any(c.parent is sp or _passes(c, sp) for c in br.children):
                 continue
             lab = child_label(br)

@@ -103,6 +103,7 @@ __all__ = [
     "pd_cascade",
     "period1_branches",
     "switchable",
+    "switch_order",
     "child_label",
 ]
 
@@ -1803,6 +1804,31 @@ def switchable(sp: SpecialPoint) -> bool:
             and abs(sp.multiplier + 1) < 1e-3)
 
 
+def switch_order(branch: Branch) -> list[SpecialPoint]:
+    """The switchable period doublings of a branch, those of orbits whose
+    other multipliers all lie inside the unit circle first (the ones a
+    sweep can see: the doubled orbit born there may be stable), then along
+    the branch."""
+    def others_out(sp):
+        mu = np.asarray(sp.orbit.multipliers) if sp.orbit is not None else np.zeros(0)
+        if mu.size == 0:
+            return 0
+        i = int(np.argmin(np.abs(mu - sp.multiplier)))
+        return int(np.sum(np.abs(np.delete(mu, i)) > 1 + 1e-6))
+
+    pds = [sp for sp in branch.special_points if switchable(sp)]
+    # a return of the period-1 orbit to stability (the end of a bubble) after a PD
+    # of the same stretch comes after the other PDs: its doubled branch is the bubble
+    return sorted(pds, key=lambda sp: (others_out(sp), _stable_side(branch, sp), sp.s))
+
+
+def _stable_side(branch: Branch, sp: SpecialPoint) -> int:
+    """0 when the orbit just before ``sp`` along the branch is stable (a
+    period doubling that destabilises a stable stretch), else 1."""
+    i = sp.index
+    return 0 if 0 <= i < len(branch.points) and branch.points[i].stable else 1
+
+
 def child_label(branch: Branch) -> str:
     """``P1>P2``, then ``P1>P2b``, ``P1>P2c``, ... for more children of the same branch."""
     base = f"{branch.label}>P{2 * branch.periods}"
@@ -1813,7 +1839,7 @@ def child_label(branch: Branch) -> str:
 def _switch_all(branch: Branch, depth: int, show_progress: bool) -> None:
     if depth <= 0:
         return
-    pds = [sp for sp in branch.special_points if switchable(sp)][: branch.settings.max_switch]
+    pds = switch_order(branch)[: branch.settings.max_switch]
     for sp in pds:
         # a PD the previous child already reached (a period-doubling bubble) gives the same branch
         if any(_passes(c, sp) for c in branch.children):
@@ -1828,10 +1854,16 @@ def _switch_all(branch: Branch, depth: int, show_progress: bool) -> None:
 
 
 def _passes(child: Branch, sp: SpecialPoint) -> bool:
-    if not child.points:
+    """The doubled branch ``child`` reached the period doubling ``sp`` of its
+    parent (a period-doubling bubble: it returns to its parent there, where
+    its parameter turns: a fold of the doubled branch)."""
+    if sp.kind != "period-doubling":
         return False
-    vals = child.values
-    return bool(np.min(np.abs(vals - sp.value)) < 1e-6 * (1 + abs(sp.value))) and child.stops.get("forward", "").startswith("merged")
+    tol = 1e-7 * (1 + abs(sp.value))
+    if child.parent is not None and abs(child.parent.value - sp.value) <= tol:
+        return True
+    return any(q.kind == "fold" and abs(q.value - sp.value) <= 1e-6 * (1 + abs(sp.value))
+               for q in child.special_points)
 
 
 def pd_cascade(branch: Branch):
