@@ -2,6 +2,7 @@
 equations, all measured in this run, on one core.
 
     python benchmarks/bench_integrators.py [--model paper-fault] [--periods 720] [--repeat 5]
+    python benchmarks/bench_integrators.py --cvodes-only --cvodes [--cvodes-accuracy]
 
 Rows of the table:
 
@@ -451,6 +452,147 @@ def accuracy(system, omega: float, Ss: list[int], cache: Path, grids=("uniform",
             print(f"| {S} | {grid} | {d:.2e} | {d / np.abs(xc).max():.1e} | {dt:.3f} |", flush=True)
 
 
+def deadzone_events(system):
+    """``g = d^2 - b^2`` of every mesh deflection (the dte outputs): its sign
+    changes are the contact changes d = +-b of the dead zone."""
+    import casadi as ca
+    tau, x = ca.SX.sym("tau"), ca.SX.sym("x", system.nx)
+    p, s = ca.SX.sym("p", system.n_params), ca.SX.sym("s", system.n_exc)
+    n = int(system.meta["n_planets"])
+    d = system.outputs(tau, x, p, s)[:2 * n]
+    b = p[system.param_index("backlash")]
+    return ca.Function("deadzone", [tau, x, p, s], [d ** 2 - b ** 2])
+
+
+def cvodes_speed(system, S: int, repeat: int, cache: Path, old_periods: int = 1) -> None:
+    """CVODES on the compiled path against the compiled RK4 and the old
+    callback path, time per mesh period (CPU seconds of this process), over
+    18 and 36 periods from the static state at the defaults."""
+    import casadi as ca
+    from casgear.solve import CvodesMap, period_map, static_state
+    from casgear.solve.cvodes import dae_function
+
+    p = system.defaults
+    x0 = static_state(system, p)
+    print(f"\nCVODES (rtol 1e-10, atol 1e-12, the defaults) at the defaults "
+          f"({', '.join(f'{k}={v:g}' for k, v in zip(system.params[:2], p[:2]))}), "
+          f"{system.excitation.breakpoints().size if system.excitation.breakpoints() is not None else 0} "
+          f"breakpoints per {system.period_cycles} periods")
+    t0 = time.perf_counter()
+    cv = CvodesMap(system, cache_dir=cache)
+    t_cold = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    CvodesMap(system, cache_dir=cache)
+    t_hit = time.perf_counter() - t0
+    print(f"compiled CVODES library (rhs + Jacobian + forward derivative): cold build {t_cold:.1f} s, "
+          f"from the cache {t_hit:.3f} s; C source {cv.library_path.with_suffix('.c').stat().st_size / 1e3:.0f} kB")
+    variants = [
+        ("compiled, Adams (default)", CvodesMap(system, cache_dir=cache)),
+        ("compiled, BDF + compiled Jacobian", CvodesMap(system, cache_dir=cache, multistep="bdf")),
+        ("compiled, Adams, no restarts", CvodesMap(system, cache_dir=cache, restart=False)),
+        ("compiled, BDF, no restarts", CvodesMap(system, cache_dir=cache, restart=False, multistep="bdf")),
+    ]
+    pm = period_map(system, steps_per_period=S, method="compiled", cache_dir=cache)
+    rows = {}
+    for n in (18, 36):
+        for name, m in variants:
+            m.run(x0, p, n)  # builds the integrator of this grid (timed separately below)
+        t_rk, t_cv = [], {name: [] for name, _ in variants}
+        for _ in range(repeat):  # interleaved rounds
+            t0 = time.process_time()
+            pm.advance(x0, p, n)
+            t_rk.append(time.process_time() - t0)
+            for name, m in variants:
+                m.stats = dict.fromkeys(m.stats, 0)
+                t0 = time.process_time()
+                X, status, msg = m.run(x0, p, n)
+                t_cv[name].append(time.process_time() - t0)
+                if status != "ok":
+                    print(f"  {name}: {status} {msg}")
+        rows[n] = (min(t_rk) / n, {name: (min(t) / n, m.stats["rhs_evaluations"] / n, m.stats["jacobian_evaluations"] / n,
+                                          m.stats["restarts"] / n) for (name, m), t in zip(variants, t_cv.values())})
+    # the old path: the callback to excitation.sample (BDF), a few periods only
+    old = CvodesMap(system, excitation="exact")
+    t0 = time.process_time()
+    _, status, msg = old.run(x0, p, old_periods)
+    t_old = (time.process_time() - t0) / old_periods
+    t0 = time.perf_counter()
+    CvodesMap(system, cache_dir=cache).run(x0, p, 5)  # fresh map: library from the cache + integrator build
+    t_first = time.perf_counter() - t0
+    print(f"old path (excitation='exact', callback, BDF): {t_old:.2f} s per period ({old_periods} periods, {status})")
+    print(f"a fresh CvodesMap and its first 5 periods (library from the cache, integrator built): {t_first:.2f} s wall")
+    print("| variant | periods | ms per period | vs RK4 S=%d | speed-up vs old path | rhs evals / period | "
+          "Jacobians / period | restarts / period |" % S)
+    print("|---|---|---|---|---|---|---|---|")
+    for n, (trk, d) in rows.items():
+        print(f"| compiled RK4, S = {S} | {n} | {trk * 1e3:.3f} | 1 | {t_old / trk:.0f} | {4 * S} | - | - |")
+        for name, (t, nf, nj, nr) in d.items():
+            print(f"| CVODES {name} | {n} | {t * 1e3:.2f} | {t / trk:.0f} | {t_old / t:.0f} | {nf:.0f} | {nj:.1f} | {nr:.2f} |")
+    # CasADi's event support at the dead-zone contact changes d = +-b
+    ev = deadzone_events(system)
+    for ms in ("adams", "bdf"):
+        dae = dae_function(system, select=True, events=ev)
+        grid, sel, _ = cv._call_grid(0.0, np.arange(1.0, 3.0))
+        opts = {"abstol": 1e-12, "reltol": 1e-10, "linear_multistep_method": ms, "max_events": 10 ** 9,
+                "max_event_iter": 20, "event_tol": 1e-10}
+        if ms == "adams":
+            opts["nonlinear_solver_iteration"] = "functional"
+        import contextlib
+        import io
+        buf = io.StringIO()
+        with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(buf):
+            I = ca.integrator("events", "cvodes", dae, 0.0, grid, opts)
+        t0 = time.process_time()
+        try:
+            I(x0=x0, p=np.r_[p, 0.0], u=sel[None, :])
+            res = f"ok in {time.process_time() - t0:.2f} s for 2 periods"
+        except RuntimeError as exc:
+            flag = next((w for w in str(exc).replace('"', " ").split() if w.startswith("CV_")), str(exc)[-80:])
+            res = f"fails after {time.process_time() - t0:.2f} s: {flag}"
+        print(f"dead-zone events (g = d^2 - b^2 per mesh, CasADi event support, {ms}, SX interpreted): {res}")
+
+
+def cvodes_accuracy(system, omega: float, Ss: list[int], cache: Path) -> None:
+    """CVODES on the compiled path (Chebyshev TVMS) at rtol 1e-10 and 1e-13,
+    and the callback path (the splines of sample, what RK4 samples), against
+    RK4 on the aligned grid at increasing S, on a periodic regime (Poincaré
+    point at the fault section)."""
+    from casgear.solve import CvodesMap, period_map, simulate
+
+    p = system.p(omega=omega)
+    pc = system.period_cycles
+    pm = period_map(system, method="compiled", cache_dir=cache, steps_per_period=2048, grid="aligned")
+    s = simulate(system, p=p, periods=2 * pc, discard=60 * pc, section="fault", period_map=pm)
+    xs, c0 = s.samples[-1], int(s.cycle_samples[-1])
+    print(f"\nCVODES accuracy at omega = {omega:g} (periodic with the fault period), start: aligned RK4 orbit at "
+          f"S = 2048; |x| up to {np.abs(xs).max():.2f}; each CVODES run 2 fault periods, each RK4 run 20 fault periods")
+    refs = {}
+    for label, kw in (("compiled Adams rtol 1e-13", dict(rtol=1e-13, atol=1e-15)),
+                      ("compiled BDF rtol 1e-13", dict(rtol=1e-13, atol=1e-15, multistep="bdf")),
+                      ("compiled Adams rtol 1e-10 (default)", dict()),
+                      ("compiled BDF rtol 1e-10", dict(multistep="bdf")),
+                      ("callback (sample) BDF rtol 1e-10", dict(excitation="exact"))):
+        cv = CvodesMap(system, cache_dir=cache, **kw)
+        t0 = time.process_time()
+        X, status, msg = cv.run(xs, p, 2 * pc, cycle0=c0)
+        dt = (time.process_time() - t0) / (2 * pc)
+        refs[label] = X[-1]
+        print(f"  {label}: {status} {msg} {dt * 1e3:.1f} ms per period; orbit repeats to "
+              f"{np.abs(X[-1] - X[pc - 1]).max():.1e}", flush=True)
+    r13 = refs["compiled Adams rtol 1e-13"]
+    for k, v in refs.items():
+        print(f"  |{k} - compiled Adams rtol 1e-13| = {np.abs(v - r13).max():.2e}")
+    cols = ["compiled Adams rtol 1e-13", "compiled Adams rtol 1e-10 (default)", "callback (sample) BDF rtol 1e-10"]
+    print("| S | grid | " + " | ".join(f"max abs diff to {c}" for c in cols) + " |")
+    print("|---|---|" + "---|" * len(cols))
+    for S in Ss:
+        for grid in ("aligned", "uniform") if S <= 1024 else ("aligned",):
+            pmS = period_map(system, method="compiled", steps_per_period=S, cache_dir=cache, grid=grid)
+            X = pmS.advance(xs, p, 20 * pc, cycle0=c0)
+            print(f"| {S} | {grid} | " + " | ".join(f"{np.abs(X[-1] - refs[c]).max():.2e}" for c in cols) + " |",
+                  flush=True)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", default="paper-fault")
@@ -465,6 +607,15 @@ def main(argv=None) -> int:
     ap.add_argument("--accuracy", action="store_true",
                     help="also compare RK4 (uniform and aligned grids) at S = 64 .. 32768 with CVODES on a "
                          "periodic regime (minutes)")
+    ap.add_argument("--cvodes", action="store_true",
+                    help="also time CVODES (compiled excitation path, variants, old callback path) against the "
+                         "compiled RK4 over 18 and 36 periods at the defaults, and try CasADi's dead-zone events")
+    ap.add_argument("--cvodes-only", action="store_true", help="only the --cvodes part (skip the RK4 table)")
+    ap.add_argument("--cvodes-accuracy", action="store_true",
+                    help="also compare CVODES (compiled and callback) with RK4 grid='aligned' at S = 64 .. 16384 "
+                         "on a periodic regime (minutes)")
+    ap.add_argument("--old-periods", type=int, default=1,
+                    help="periods integrated on the old callback path in --cvodes (2.3 s each; default 1)")
     args = ap.parse_args(argv)
 
     import casadi as ca
@@ -485,6 +636,14 @@ def main(argv=None) -> int:
     print(f"casadi {ca.__version__}, python {sys.version.split()[0]}, one core")
     steps = n * S
     rows = []
+    if args.cvodes_only:
+        with tempfile.TemporaryDirectory(prefix="casgear-bench-") as tmp:
+            if args.cvodes:
+                cvodes_speed(system, S, args.repeat, Path(tmp), args.old_periods)
+            if args.cvodes_accuracy:
+                cvodes_accuracy(system, args.periodic_omega, [64, 128, 256, 512, 1024, 2048, 4096, 8192, 16384],
+                                Path(tmp))
+        return 0
 
     with tempfile.TemporaryDirectory(prefix="casgear-bench-") as tmp:
         tmp = Path(tmp)
@@ -613,6 +772,13 @@ def main(argv=None) -> int:
         with tempfile.TemporaryDirectory(prefix="casgear-bench-") as tmp:
             accuracy(system, args.periodic_omega, [64, 128, 256, 512, 1024, 2048, 4096, 8192, 16384, 32768],
                      Path(tmp))
+    if args.cvodes or args.cvodes_accuracy:
+        with tempfile.TemporaryDirectory(prefix="casgear-bench-") as tmp:
+            if args.cvodes:
+                cvodes_speed(system, S, args.repeat, Path(tmp), args.old_periods)
+            if args.cvodes_accuracy:
+                cvodes_accuracy(system, args.periodic_omega, [64, 128, 256, 512, 1024, 2048, 4096, 8192, 16384],
+                                Path(tmp))
     return 0
 
 

@@ -418,3 +418,149 @@ def test_healthy_mate_foundation_uses_the_shortened_contact_line(fault, health):
     ratio = kc.c_foundation_planet_m_per_N.values / kh.c_foundation_planet_m_per_N.values
     np.testing.assert_allclose(ratio, L / lc, rtol=1e-12)
     np.testing.assert_allclose(kc.c_bending_planet_m_per_N.values, kh.c_bending_planet_m_per_N.values, rtol=1e-12)
+
+
+# ---------------------------------------------------------------- the TVMS cache
+def _same_tvms(a, b):
+    """Every number a PlanetaryTVMS gives, compared bit for bit."""
+    P = a.period_cycles
+    assert b.period_cycles == P
+    phi = np.concatenate([np.linspace(-2.0, P + 3.0, 40001), a.jump_phases(), a.jump_phases() + 1e-12])
+    assert np.array_equal(a.k_all(phi), b.k_all(phi))
+    for kind in ("sun_planet", "ring_planet"):
+        for i in range(a.n_planets):
+            assert np.array_equal(a.terms(kind, i, phi[::7]), b.terms(kind, i, phi[::7]))
+            assert np.array_equal(a.pairs_in_contact(kind, i, phi), b.pairs_in_contact(kind, i, phi))
+            assert np.array_equal(a.k_healthy(kind, i, phi), b.k_healthy(kind, i, phi))
+    assert np.array_equal(a.jump_phases(), b.jump_phases())
+    sa, sb = a.summary(), b.summary()
+    assert sa.keys() == sb.keys() and all(sa[k] == sb[k] for k in sa)
+    assert a.reduction_percent() == b.reduction_percent()
+    for att in ("k_ref", "mean_sun_planet", "mean_ring_planet", "healthy_mean_ring_planet", "spec_hash"):
+        assert getattr(a, att) == getattr(b, att)
+    assert a.table(64).equals(b.table(64))
+    da, db = a.chebyshev_data(), b.chebyshev_data()
+    assert repr(da) == repr(db)
+
+
+@pytest.fixture
+def tvms_cache(tmp_path, monkeypatch):
+    d = tmp_path / "cache"
+    monkeypatch.setenv("CASGEAR_CACHE_DIR", str(d))
+    return d
+
+
+@pytest.mark.parametrize("over", [{}, {"fault.type": "none"},
+                                  {"fault.gear": "planet", "fault.planet": 2, "fault.tooth": 4,
+                                   "mesh.ring_foundation": "sainsot"}])
+def test_cached_tvms_is_bit_identical(fault, tvms_cache, over):
+    spec = fault.with_overrides(over)
+    computed = planetary_tvms(spec, cache=False)
+    assert not tvms_cache.exists() or not list(tvms_cache.glob("casgear_tvms_*"))
+    first = planetary_tvms(spec)                      # computes and stores
+    files = list(tvms_cache.glob("casgear_tvms_*.npz"))
+    assert len(files) == 1 and not list(tvms_cache.glob(".casgear_tvms_*"))  # atomic: no temporary left
+    with np.load(files[0], allow_pickle=False) as z:  # plain arrays, no pickle
+        assert "__meta__" in z.files and any(n.endswith(".k") for n in z.files)
+    loaded = planetary_tvms(spec)                     # from the file
+    _same_tvms(computed, first)
+    _same_tvms(computed, loaded)
+    if spec.has_fault and over.get("fault.gear", "sun") == "sun":  # the shared healthy spline stays shared
+        assert loaded.chipped_sun_planet.segments[-1] is loaded.pair_sun_planet.segments[0]
+
+
+def test_cache_hit_warns_like_a_computation(fault, tvms_cache):
+    planetary_tvms(fault)
+    with pytest.warns(FitRangeWarning):
+        planetary_tvms(fault)
+
+
+def test_cache_key_covers_what_planetary_tvms_reads(fault):
+    """Record every model-file value the computation reads: all must be in the key."""
+    from casgear.gears.stiffness import TVMS_SPEC_KEYS, tvms_cache_key
+    from casgear.spec import ModelSpec
+
+    seen = set()
+
+    class Rec(dict):
+        def __init__(self, d, sec=None):
+            super().__init__({k: (Rec(v, k) if isinstance(v, dict) and sec is None else v) for k, v in d.items()})
+            self.sec = sec
+
+        def __getitem__(self, k):
+            if self.sec is not None:
+                seen.add((self.sec, k))
+            return super().__getitem__(k)
+
+        def get(self, k, default=None):
+            if self.sec is not None:
+                seen.add((self.sec, k))
+            return super().get(k, default)
+
+    for over in ({}, {"fault.gear": "planet", "mesh.ring_foundation": "sainsot"}, {"fault.type": "none"}):
+        spec = fault.with_overrides(over)
+        rec = ModelSpec(raw=Rec({s: dict(v) for s, v in spec.raw.items()}),
+                        values=Rec({s: dict(v) for s, v in spec.values.items()}), source=spec.source)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            planetary_tvms(rec, cache=False)
+    covered = {(sec, k) for sec, k in seen if sec in TVMS_SPEC_KEYS and
+               (TVMS_SPEC_KEYS[sec] == "*" or k in TVMS_SPEC_KEYS[sec])}
+    assert len(seen) > 20 and seen - covered == {("numerics", "points_per_cycle")}, seen - covered
+    key = tvms_cache_key(fault)
+    for same in ({"dynamics.omega": 1.7}, {"meta.name": "other"}, {"mesh.damping_ratio_sun_planet": 0.02},
+                 {"numerics.points_per_cycle": 512}, {"bodies.sun_inertia_kg_m2": 2e-4}):
+        assert tvms_cache_key(fault.with_overrides(same)) == key, same
+    for other in ({"fault.depth_mm": 1.4}, {"numerics.quadrature_points": 32}, {"mesh.ring_foundation": "sainsot"},
+                  {"material.youngs_modulus_GPa": 200.0}, {"gears.face_width_mm": 21.0}):
+        assert tvms_cache_key(fault.with_overrides(other)) != key, other
+    assert tvms_cache_key(fault, nodes_per_segment=80) != key
+    assert tvms_cache_key(fault, quadrature_points=64) == key  # resolved: the spec's own value
+
+
+@pytest.mark.parametrize("damage", ["truncate", "garbage", "other_key", "bad_shape"])
+def test_corrupt_cache_file_is_rebuilt_with_one_warning(fault, tvms_cache, damage):
+    ref = planetary_tvms(fault, cache=False)
+    planetary_tvms(fault)
+    (f,) = tvms_cache.glob("casgear_tvms_*.npz")
+    if damage == "truncate":
+        f.write_bytes(f.read_bytes()[: f.stat().st_size // 2])
+    elif damage == "garbage":
+        f.write_bytes(b"not a zip file at all")
+    else:
+        with np.load(f, allow_pickle=False) as z:
+            arrays = {n: z[n] for n in z.files}
+        if damage == "other_key":
+            import json
+            meta = json.loads(str(arrays["__meta__"]))
+            meta["key"] = "0" * 64
+            arrays["__meta__"] = np.array(json.dumps(meta))
+        else:  # a coefficient array of the wrong shape (digest recomputed so only the shape check can catch it)
+            name = next(n for n in arrays if n.endswith(".k"))
+            arrays[name] = arrays[name][:, :-1]
+            import json
+            from casgear.gears.stiffness import _arrays_digest
+            meta = json.loads(str(arrays.pop("__meta__")))
+            meta["digest"] = _arrays_digest(arrays)
+            arrays["__meta__"] = np.array(json.dumps(meta))
+        with open(f, "wb") as fh:
+            np.savez(fh, **arrays)
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        t = planetary_tvms(fault, warn=False)
+    msgs = [str(x.message) for x in w if issubclass(x.category, RuntimeWarning)]
+    assert len(msgs) == 1 and "TVMS cache file" in msgs[0], msgs
+    _same_tvms(ref, t)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        _same_tvms(ref, planetary_tvms(fault, warn=False))  # rewritten: a clean hit now
+
+
+def test_unusable_cache_directory_means_silent_computation(fault, tmp_path, monkeypatch):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    monkeypatch.setenv("CASGEAR_CACHE_DIR", str(blocker / "cache"))  # cannot be created
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        t = planetary_tvms(fault, warn=False)
+    _same_tvms(planetary_tvms(fault, cache=False, warn=False), t)

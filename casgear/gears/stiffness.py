@@ -74,9 +74,15 @@ ISO 6336-1:2006, section 9 (method B single and mesh stiffness).
 """
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import json
 import math
+import os
+import tempfile
 import warnings
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
@@ -107,6 +113,8 @@ __all__ = [
     "chebyshev_fit",
     "chebyshev_eval",
     "CHEBYSHEV_TOL",
+    "tvms_cache_key",
+    "TVMS_SPEC_KEYS",
 ]
 
 
@@ -1062,7 +1070,7 @@ def _chipped_curve(mesh: MeshGeometry, planet: ToothModel, mate: ToothModel, hea
 
 
 def planetary_tvms(spec: ModelSpec, *, nodes_per_segment: int = 160, warn: bool = True,
-                   quadrature_points: int | None = None) -> PlanetaryTVMS:
+                   quadrature_points: int | None = None, cache: bool = True) -> PlanetaryTVMS:
     """The mesh stiffness of every mesh of the model over its fault period.
 
     Parameters
@@ -1071,9 +1079,16 @@ def planetary_tvms(spec: ModelSpec, *, nodes_per_segment: int = 160, warn: bool 
     nodes_per_segment : int
         Spline nodes per smooth piece of a pair curve.
     warn : bool
-        Issue :class:`FitRangeWarning` when Sainsot's fit is extrapolated.
+        Issue :class:`FitRangeWarning` when Sainsot's fit is extrapolated
+        (also on a cache hit).
     quadrature_points : int, optional
         Override of ``numerics.quadrature_points``.
+    cache : bool
+        Look the pair curves up in the on-disk cache and store them there
+        after computing them (:func:`tvms_cache_key`; docs/stiffness.md,
+        "TVMS cache").  A loaded TVMS is bit-identical to a computed one.
+        An unwritable cache directory silently means computing; a corrupt
+        or truncated file is rebuilt with one ``RuntimeWarning``.
 
     Returns
     -------
@@ -1087,37 +1102,238 @@ def planetary_tvms(spec: ModelSpec, *, nodes_per_segment: int = 160, warn: bool 
     geo = planetary_set(spec)
     mat = Material(spec.get("material.youngs_modulus_GPa"), spec.get("material.poisson_ratio"))
     nq = int(quadrature_points or spec.get("numerics.quadrature_points"))
+    n_seg = int(nodes_per_segment)
+    path = None
+    curves = None
+    if cache:
+        key = tvms_cache_key(spec, nodes_per_segment=n_seg, quadrature_points=nq)
+        try:
+            path = _cache_dir() / f"casgear_tvms_{key[:24]}.npz"
+        except OSError:  # no cache directory to be had: just compute
+            path = None
+        if path is not None and path.exists():
+            try:
+                curves = _tvms_load(path, key)
+            except _CacheFileError as err:
+                warnings.warn(f"casgear: TVMS cache file {path} is unusable ({err}); recomputing and rewriting it",
+                              RuntimeWarning, stacklevel=2)
+    if curves is None:
+        curves = _tvms_curves(spec, geo, mat, nq, n_seg)
+        if path is not None:
+            try:
+                _tvms_save(path, key, curves)
+            except OSError:  # read-only or full cache directory: the result stands without it
+                pass
+    if warn:
+        for g in (geo.sun, geo.planet) + ((geo.ring,) if spec.get("mesh.ring_foundation") == "sainsot" else ()):
+            _tooth(g, spec, mat, 4, warn=True)
+    fault = None
+    if spec.has_fault:
+        f = spec.values["fault"]
+        gear = geo.sun if f["gear"] == "sun" else geo.planet
+        fault = _Fault(gear=f["gear"], planet=int(f["planet"]) - 1, tooth=int(f["tooth"]),
+                       plane=chip_plane_for(gear, spec))
+    return PlanetaryTVMS(geo, curves["pair_sp"], curves["pair_rp"], fault=fault, chip_sp=curves.get("chip_sp"),
+                         chip_rp=curves.get("chip_rp"), points_per_cycle=spec.get("numerics.points_per_cycle"),
+                         spec_hash=spec.model_hash())
+
+
+def _tvms_curves(spec: ModelSpec, geo: PlanetarySet, mat: Material, nq: int, nodes_per_segment: int) -> dict:
+    """The PEM pair curves of the model (the expensive part of :func:`planetary_tvms`)."""
     with warnings.catch_warnings():
-        # the same gear appears in several tooth models: warn once per gear
+        # the same gear appears in several tooth models: warn once per gear (planetary_tvms)
         warnings.simplefilter("ignore", FitRangeWarning)
         sun = _tooth(geo.sun, spec, mat, nq, warn=False)
         planet = _tooth(geo.planet, spec, mat, nq, warn=False)
         ring = _tooth(geo.ring, spec, mat, nq, warn=False)
-    if warn:
-        for g in (geo.sun, geo.planet) + ((geo.ring,) if spec.get("mesh.ring_foundation") == "sainsot" else ()):
-            _tooth(g, spec, mat, 4, warn=True)
     sp, rp = geo.sun_planet, geo.ring_planet
-    pair_sp = PairCurve.tabulate(sp, planet, sun, [0.0, sp.contact_ratio], nodes_per_segment)
-    pair_rp = PairCurve.tabulate(rp, planet, ring, [0.0, rp.contact_ratio], nodes_per_segment)
-    fault, chip_sp, chip_rp = None, None, None
+    out = {"pair_sp": PairCurve.tabulate(sp, planet, sun, [0.0, sp.contact_ratio], nodes_per_segment),
+           "pair_rp": PairCurve.tabulate(rp, planet, ring, [0.0, rp.contact_ratio], nodes_per_segment)}
     if spec.has_fault:
         f = spec.values["fault"]
         gear = geo.sun if f["gear"] == "sun" else geo.planet
         plane = chip_plane_for(gear, spec)
-        fault = _Fault(gear=f["gear"], planet=int(f["planet"]) - 1, tooth=int(f["tooth"]), plane=plane)
         if plane is not None:
+            pair_sp, pair_rp = out["pair_sp"], out["pair_rp"]
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", FitRangeWarning)
                 if f["gear"] == "sun":
                     csun = _tooth(geo.sun, spec, mat, nq, chip=plane, warn=False)
-                    chip_sp = _chipped_curve(sp, planet, csun, pair_sp, csun, nodes_per_segment)
+                    out["chip_sp"] = _chipped_curve(sp, planet, csun, pair_sp, csun, nodes_per_segment)
                 else:
                     cpl = _tooth(geo.planet, spec, mat, nq, chip=plane, chip_side=+1, warn=False)
-                    chip_sp = _chipped_curve(sp, cpl, sun, pair_sp, cpl, nodes_per_segment)
+                    out["chip_sp"] = _chipped_curve(sp, cpl, sun, pair_sp, cpl, nodes_per_segment)
                     cpr = _tooth(geo.planet, spec, mat, nq, chip=plane, chip_side=-1, warn=False)
-                    chip_rp = _chipped_curve(rp, cpr, ring, pair_rp, cpr, nodes_per_segment)
-    return PlanetaryTVMS(geo, pair_sp, pair_rp, fault=fault, chip_sp=chip_sp, chip_rp=chip_rp,
-                         points_per_cycle=spec.get("numerics.points_per_cycle"), spec_hash=spec.model_hash())
+                    out["chip_rp"] = _chipped_curve(rp, cpr, ring, pair_rp, cpr, nodes_per_segment)
+    return out
+
+
+# ---------------------------------------------------------------------------
+# TVMS cache (content hash, .npz, never pickle)
+# ---------------------------------------------------------------------------
+
+#: The model-file values the pair curves depend on, per section (``"*"``: the
+#: whole section): what :func:`tvms_cache_key` hashes.  A test records every
+#: value :func:`planetary_tvms` reads and checks it is here (except
+#: ``numerics.points_per_cycle``, read on every call, never cached).
+TVMS_SPEC_KEYS = {
+    "gears": "*",
+    "planets": "*",
+    "fault": "*",
+    "material": ("youngs_modulus_GPa", "poisson_ratio"),
+    "mesh": ("ring_foundation",),
+    "numerics": ("quadrature_points",),
+}
+
+#: Format of the cache files; part of the key.
+TVMS_CACHE_VERSION = 1
+
+#: healthy curve of the mesh each chipped curve may share its spline with
+_SHARES = {"chip_sp": "pair_sp", "chip_rp": "pair_rp"}
+
+_SOURCES_DIGEST: str | None = None
+
+
+class _CacheFileError(Exception):
+    """A cache file that cannot be used (truncated, corrupt, another key)."""
+
+
+def _cache_dir() -> Path:
+    from casgear.cachedir import cache_dir
+    return cache_dir()
+
+
+def _sources_digest() -> str:
+    """SHA-256 of the code the pair curves come from: every module of
+    ``casgear/gears`` plus ``casgear/spec.py`` (units) and ``casgear/cachedir.py``."""
+    global _SOURCES_DIGEST
+    if _SOURCES_DIGEST is None:
+        import casgear.cachedir
+        import casgear.spec
+        here = Path(__file__).resolve().parent
+        h = hashlib.sha256()
+        for f in sorted(here.glob("*.py")) + [Path(casgear.spec.__file__), Path(casgear.cachedir.__file__)]:
+            h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
+        _SOURCES_DIGEST = h.hexdigest()
+    return _SOURCES_DIGEST
+
+
+def tvms_cache_key(spec: ModelSpec, *, nodes_per_segment: int = 160, quadrature_points: int | None = None) -> str:
+    """SHA-256 (hex) of everything the pair curves of :func:`planetary_tvms` depend on.
+
+    The file-unit values of :data:`TVMS_SPEC_KEYS` (not the model name,
+    bodies, loads, damping, STE or dynamics), the keyword arguments (``quadrature_points``
+    resolved), the source of ``casgear/gears/*.py``, ``casgear/spec.py`` and
+    ``casgear/cachedir.py``, the numpy and scipy versions (full version
+    strings: a spline solve that changes in a minor release would otherwise
+    serve stale bits) and :data:`TVMS_CACHE_VERSION`.
+    """
+    import scipy
+    nq = int(quadrature_points or spec.get("numerics.quadrature_points"))
+    blob = {
+        "version": TVMS_CACHE_VERSION,
+        "spec": {sec: {k: v for k, v in spec.raw[sec].items() if keys == "*" or k in keys}
+                 for sec, keys in TVMS_SPEC_KEYS.items() if sec in spec.raw},
+        "nodes_per_segment": int(nodes_per_segment),
+        "quadrature_points": nq,
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "sources": _sources_digest(),
+    }
+    return hashlib.sha256(json.dumps(blob, sort_keys=True, default=repr).encode()).hexdigest()
+
+
+def _arrays_digest(arrays: dict[str, np.ndarray]) -> str:
+    h = hashlib.sha256()
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        h.update(f"{name}|{a.dtype.str}|{a.shape}|".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def _tvms_save(path: Path, key: str, curves: dict) -> None:
+    """Write the pair curves (breaks, spline knots and coefficients) as .npz:
+    a temporary file in the cache directory, then ``os.replace``."""
+    arrays: dict[str, np.ndarray] = {}
+    layout = {}
+    for name, curve in curves.items():
+        shared = curves.get(_SHARES.get(name, ""), None)
+        arrays[f"{name}.breaks"] = np.asarray(curve.breaks, dtype=float)
+        kinds = []
+        for j, seg in enumerate(curve.segments):
+            if seg is None:
+                kinds.append("zero")
+            elif shared is not None and seg is shared.segments[0]:
+                kinds.append("shared")  # the healthy spline itself (bitwise healthy there)
+            else:
+                kinds.append("own")
+                ks, ts = seg
+                arrays[f"{name}.{j}.x"] = ks.x
+                arrays[f"{name}.{j}.k"] = ks.c
+                arrays[f"{name}.{j}.terms"] = ts.c
+                if not (ks.extrapolate is True and ts.extrapolate is True and ks.axis == 0 and ts.axis == 1
+                        and np.array_equal(ts.x, ks.x)):
+                    raise ValueError("pair curve splines of an unexpected form (not from PairCurve.tabulate)")
+        layout[name] = kinds
+    meta = {"version": TVMS_CACHE_VERSION, "key": key, "layout": layout, "digest": _arrays_digest(arrays)}
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, __meta__=np.array(json.dumps(meta)), **arrays)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def _tvms_load(path: Path, key: str) -> dict:
+    """Read and verify a cache file (format, key, layout, shapes, digest of
+    every array); :class:`_CacheFileError` when anything is off."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {name: z[name] for name in z.files}
+    except Exception as err:  # noqa: BLE001 - zip, npy or OS errors of a damaged file all mean: rebuild
+        raise _CacheFileError(f"unreadable: {type(err).__name__}: {str(err)[:120]}") from None
+    try:
+        meta = json.loads(str(arrays.pop("__meta__")))
+        if meta.get("version") != TVMS_CACHE_VERSION or meta.get("key") != key:
+            raise _CacheFileError("written for another key or format")
+        if meta.get("digest") != _arrays_digest(arrays):
+            raise _CacheFileError("array digest mismatch")
+        curves = {}
+        for name in ("pair_sp", "pair_rp", "chip_sp", "chip_rp"):  # healthy curves first (shared splines)
+            if name not in meta["layout"]:
+                continue
+            breaks = arrays[f"{name}.breaks"]
+            kinds = meta["layout"][name]
+            if breaks.ndim != 1 or breaks.size != len(kinds) + 1 or not np.all(np.diff(breaks) > 0):
+                raise _CacheFileError(f"{name}: bad breaks")
+            segs = []
+            for j, kind in enumerate(kinds):
+                if kind == "zero":
+                    segs.append(None)
+                elif kind == "shared":
+                    segs.append(curves[_SHARES[name]].segments[0])
+                elif kind == "own":
+                    x, kc, tc = arrays[f"{name}.{j}.x"], arrays[f"{name}.{j}.k"], arrays[f"{name}.{j}.terms"]
+                    n = x.size - 1
+                    if (x.ndim != 1 or n < 1 or kc.shape != (4, n) or tc.shape != (4, n, len(TERMS))
+                            or not (np.all(np.isfinite(kc)) and np.all(np.isfinite(tc)) and np.all(np.diff(x) > 0))):
+                        raise _CacheFileError(f"{name}: segment {j} has bad shapes or values")
+                    segs.append((CubicSpline.construct_fast(kc, x, True, 0), CubicSpline.construct_fast(tc, x, True, 1)))
+                else:
+                    raise _CacheFileError(f"{name}: unknown segment kind {kind!r}")
+            curves[name] = PairCurve(breaks, segs)
+        if "pair_sp" not in curves or "pair_rp" not in curves:
+            raise _CacheFileError("healthy curves missing")
+    except _CacheFileError:
+        raise
+    except (KeyError, ValueError, TypeError, IndexError) as err:
+        raise _CacheFileError(f"inconsistent: {type(err).__name__}: {str(err)[:120]}") from None
+    return curves
 
 
 def single_pair_stiffness(spec: ModelSpec, mesh: str = "sun_planet", u=None, *, points: int = 201,

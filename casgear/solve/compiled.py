@@ -49,6 +49,8 @@ from typing import Iterable, Sequence
 
 import casadi as ca
 
+from casgear.cachedir import cache_dir as _shared_cache_dir
+
 __all__ = [
     "CompileError",
     "cache_dir",
@@ -74,13 +76,10 @@ class CompileError(RuntimeError):
 def cache_dir(path: str | Path | None = None) -> Path:
     """The library cache directory (created if missing).
 
-    ``path``, else ``$CASGEAR_CACHE_DIR``, else ``~/.cache/casgear``.
+    ``path``, else ``$CASGEAR_CACHE_DIR``, else ``~/.cache/casgear``
+    (:func:`casgear.cachedir.cache_dir`, shared with the TVMS cache).
     """
-    p = Path(path) if path is not None else Path(os.environ.get("CASGEAR_CACHE_DIR") or
-                                                   Path.home() / ".cache" / "casgear")
-    p = p.expanduser()
-    p.mkdir(parents=True, exist_ok=True)
-    return p
+    return _shared_cache_dir(path)
 
 
 _cache_dir = cache_dir  # build_library's argument shadows the name
