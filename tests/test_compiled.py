@@ -254,7 +254,8 @@ def test_unusable_cache_dir_falls_back_to_a_private_one(tmp_path, monkeypatch, k
     (tmp_path / "a-file").write_text("not a directory")
     bad = tmp_path / "a-file" / "cache" if kind == "uncreatable" else tmp_path / "a-file"
     monkeypatch.setenv("CASGEAR_CACHE_DIR", str(bad))
-    compiled._FALLBACK_DIRS.clear()
+    from casgear import cachedir
+    cachedir._FALLBACK_DIRS.clear()
     with pytest.warns(RuntimeWarning, match="cannot be used"):
         pm = period_map(duffing(), steps_per_period=20, method="compiled")
     assert pm.method == "compiled" and bad not in pm.library_path.parents

@@ -74,9 +74,15 @@ ISO 6336-1:2006, section 9 (method B single and mesh stiffness).
 """
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import json
 import math
+import os
+import tempfile
 import warnings
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
@@ -103,6 +109,12 @@ __all__ = [
     "iso6336_stiffness",
     "iso6336_check",
     "chip_plane_for",
+    "chebyshev_coefficients",
+    "chebyshev_fit",
+    "chebyshev_eval",
+    "CHEBYSHEV_TOL",
+    "tvms_cache_key",
+    "TVMS_SPEC_KEYS",
 ]
 
 
@@ -390,6 +402,63 @@ def pair_compliances(mesh: MeshGeometry, planet: ToothModel, mate: ToothModel, u
     return out
 
 
+def chebyshev_coefficients(values: np.ndarray) -> np.ndarray:
+    """Chebyshev coefficients of the polynomial interpolating ``values`` at the
+    Chebyshev-Lobatto points ``t_j = -cos(pi j / n)``, ``j = 0..n`` (increasing
+    in ``[-1, 1]``): ``p(t) = sum_k c_k T_k(t)``, exact for degree ``<= n``.
+
+    A discrete cosine transform of type I (O(n^2) here; ``n`` is a few hundred
+    at most).
+    """
+    v = np.asarray(values, dtype=float)
+    n = v.size - 1
+    if n < 1:
+        return v.copy()
+    # t_j = -cos(pi j/n) = cos(pi (n - j)/n): reverse to the usual DCT-I order
+    f = v[::-1]
+    j = np.arange(n + 1)
+    w = np.ones(n + 1)
+    w[0] = w[-1] = 0.5
+    c = (2.0 / n) * (np.cos(np.pi * np.outer(j, j) / n) @ (w * f))
+    c[0] *= 0.5
+    c[-1] *= 0.5
+    return c
+
+
+def chebyshev_truncate(c: np.ndarray, scale: float, tol: float) -> np.ndarray:
+    """``c`` without its trailing coefficients below ``tol * scale`` (at least one kept)."""
+    c = np.asarray(c, dtype=float)
+    big = np.nonzero(np.abs(c) > tol * scale)[0]
+    return c[:(int(big[-1]) + 1 if big.size else 1)].copy()
+
+
+def chebyshev_fit(f, a: float, b: float, *, scale: float, tol: float = 1e-14, n0: int = 32,
+                  n_max: int = 1024) -> np.ndarray:
+    """Chebyshev series of ``f`` on ``[a, b]`` (in ``t = (2u - a - b)/(b - a)``),
+    by interpolation at ``n + 1`` Chebyshev-Lobatto points, ``n`` doubled from
+    ``n0`` until the last eighth of the coefficients is below ``tol * scale``;
+    truncated at ``tol * scale``."""
+    n = int(n0)
+    while True:
+        u = a + 0.5 * (b - a) * (1.0 - np.cos(np.pi * np.arange(n + 1) / n))
+        c = chebyshev_coefficients(np.asarray(f(u), dtype=float))
+        if np.max(np.abs(c[-(n // 8 + 1):])) <= tol * scale or 2 * n > n_max:
+            return chebyshev_truncate(c, scale, tol)
+        n *= 2
+
+
+def chebyshev_eval(c: np.ndarray, a: float, b: float, u) -> np.ndarray:
+    """Evaluate the Chebyshev series ``c`` on ``[a, b]`` at ``u`` (numpy)."""
+    t = (2.0 * np.asarray(u, dtype=float) - (a + b)) / (b - a)
+    return np.polynomial.chebyshev.chebval(t, c)
+
+
+#: Truncation tolerance of the Chebyshev series of the pair curves, relative to
+#: the curve's maximum: the series then agree with the PEM values they
+#: interpolate to ~1e-14 of the maximum (docs/stiffness.md).
+CHEBYSHEV_TOL = 1e-14
+
+
 class PairCurve:
     """Stiffness of one tooth pair along its path of contact, exact support.
 
@@ -486,6 +555,62 @@ class PairCurve:
             if seg is not None:
                 total += float(seg[0].integrate(self.breaks[j], self.breaks[j + 1]))
         return total
+
+    def chebyshev(self, tol: float = CHEBYSHEV_TOL) -> list:
+        """The smooth pieces of ``k(u)`` as Chebyshev series (for symbolic and
+        compiled evaluation; ``__call__`` stays the spline).
+
+        Each segment's spline was built on the Chebyshev-Lobatto points of
+        its own domain (:meth:`tabulate`), so the polynomial interpolating
+        the PEM values at exactly those points is the natural smooth
+        representation: its coefficients fall to ~1e-15 of the maximum by
+        degree ~30 (the PEM is analytic along a segment), and it is closer
+        to the PEM than the cubic spline is (docs/stiffness.md, "Chebyshev
+        form").
+
+        Parameters
+        ----------
+        tol : float
+            Trailing coefficients below ``tol`` times the curve's largest
+            node value are dropped.
+
+        Returns
+        -------
+        list
+            Per segment ``j`` (on ``[breaks[j], breaks[j + 1]]``) ``None``
+            (no load) or ``(a, b, c)``: the series ``sum_k c_k T_k(t)``,
+            ``t = (2u - a - b)/(b - a)``, on the domain ``[a, b]`` of the
+            segment's spline (wider than the segment where the chipped curve
+            reuses the healthy spline).
+        """
+        key = float(tol)
+        cache = self.__dict__.setdefault("_chebyshev_cache", {})
+        if key in cache:
+            return cache[key]
+        out = []
+        for seg in self.segments:
+            if seg is None:
+                out.append(None)
+                continue
+            cs = seg[0]
+            a, b = float(cs.x[0]), float(cs.x[-1])
+            n = cs.x.size - 1
+            y = cs(cs.x)  # at its own knots: the PEM values the spline interpolates
+            # truncation relative to the segment's own values, so that a segment shared with
+            # the healthy curve gets exactly the healthy coefficients
+            scale = float(np.max(np.abs(y))) or 1.0
+            lobatto = a + 0.5 * (b - a) * (1.0 - np.cos(np.pi * np.arange(n + 1) / n))
+            if n >= 1 and np.allclose(cs.x, lobatto, rtol=0.0, atol=1e-12 * (b - a)):
+                c = chebyshev_truncate(chebyshev_coefficients(y), scale, tol)
+            else:  # knots of some other layout: fit the spline itself
+                c = chebyshev_fit(cs, a, b, scale=scale, tol=tol)
+            out.append((a, b, c))
+        cache[key] = out
+        return out
+
+    def __getstate__(self):
+        # the Chebyshev cache is derived data: never pickled
+        return {k: v for k, v in self.__dict__.items() if k != "_chebyshev_cache"}
 
 
 # ---------------------------------------------------------------------------
@@ -690,6 +815,66 @@ class PlanetaryTVMS:
         b = np.unique(np.mod(np.concatenate(out), P))
         return b[b < P]  # mod can round up to P itself
 
+    def chebyshev_data(self, tol: float = CHEBYSHEV_TOL) -> list[dict[str, Any]]:
+        """Everything a symbolic (CasADi) evaluation of the meshes needs, as
+        numbers: per mesh (order of :meth:`k_all`) a dict with
+
+        * ``kind``, ``planet`` (0-based), ``phase`` (cycles);
+        * ``pair``: the healthy pair curve's pieces, a list of
+          ``(lo, hi, a, b, c)``: on ``lo <= u < hi`` the pair adds
+          ``sum_k c_k T_k((2u - a - b)/(b - a))`` (N/m), from
+          :meth:`PairCurve.chebyshev`; ``pairs``: how many pairs
+          ``u = u0 + m``, ``m = 0..pairs-1``, can be in contact;
+        * ``chip``: ``None`` or ``{"start", "modulus", "pieces"}``: the
+          chipped pair starts its contact at ``phi = start`` (cycles, in
+          ``[0, modulus)``) and every ``modulus`` cycles after; while it is at
+          ``u = (phi - start) mod modulus`` in ``[lo, hi)`` the mesh gets
+          ``chipped(u) - healthy(u)`` added, a Chebyshev series of its own
+          (``(lo, hi, a, b, c)``); pieces where the chipped curve reuses the
+          healthy spline contribute exactly nothing and are left out.
+
+        Supports are half-open (``lo <= u < hi``): a symbolic evaluation built
+        on this data is right-continuous at every jump, while :meth:`k_all`
+        counts both pairs at the exact jump phase (closed supports).
+        """
+        out = []
+        for kind in ("sun_planet", "ring_planet"):
+            pair = self.pair_sun_planet if kind == "sun_planet" else self.pair_ring_planet
+            phases = self.phase_sun_planet if kind == "sun_planet" else self.phase_ring_planet
+            hser = pair.chebyshev(tol)
+            pieces = [(float(pair.breaks[j]), float(pair.breaks[j + 1])) + tuple(sc)
+                      for j, sc in enumerate(hser) if sc is not None]
+            scale = max(float(np.max(np.abs(seg[0](seg[0].x)))) for seg in pair.segments if seg is not None)
+
+            def healthy(u, pieces=pieces):
+                v = np.zeros(np.shape(u))
+                for lo, hi, a, b, c in pieces:
+                    m = (u >= lo) & (u <= hi)
+                    v = np.where(m, chebyshev_eval(c, a, b, u), v)
+                return v
+
+            for i in range(self.n_planets):
+                chip = None
+                rule = self._chip_rule(kind, i)
+                if rule is not None:
+                    curve, _, mod = rule
+                    cser = curve.chebyshev(tol)
+                    cp = []
+                    for j, sc in enumerate(cser):
+                        lo, hi = float(curve.breaks[j]), float(curve.breaks[j + 1])
+                        if sc is None:
+                            f = lambda u: -healthy(u)  # noqa: E731 - no load: remove the healthy pair
+                        else:
+                            f = lambda u, sc=sc: chebyshev_eval(sc[2], sc[0], sc[1], u) - healthy(u)  # noqa: E731
+                        probe = lo + (hi - lo) * np.linspace(0.0, 1.0, 33)
+                        if np.all(f(probe) == 0.0):
+                            continue  # the healthy series itself: nothing to add
+                        cp.append((lo, hi, lo, hi, chebyshev_fit(f, lo, hi, scale=scale, tol=tol)))
+                    chip = {"start": float(self.chipped_pair_start(i, kind)), "modulus": int(mod), "pieces": cp}
+                out.append({"kind": kind, "planet": i, "phase": float(phases[i]), "pair": pieces,
+                            "pairs": int(math.ceil(pair.support)) + 1, "chip": chip})
+        return out
+
     def k_all(self, phi) -> np.ndarray:
         """All meshes, shape (2N, len(phi)): sun-planet 0..N-1, then
         ring-planet 0..N-1 (N/m)."""
@@ -885,7 +1070,7 @@ def _chipped_curve(mesh: MeshGeometry, planet: ToothModel, mate: ToothModel, hea
 
 
 def planetary_tvms(spec: ModelSpec, *, nodes_per_segment: int = 160, warn: bool = True,
-                   quadrature_points: int | None = None) -> PlanetaryTVMS:
+                   quadrature_points: int | None = None, cache: bool = True) -> PlanetaryTVMS:
     """The mesh stiffness of every mesh of the model over its fault period.
 
     Parameters
@@ -894,9 +1079,16 @@ def planetary_tvms(spec: ModelSpec, *, nodes_per_segment: int = 160, warn: bool 
     nodes_per_segment : int
         Spline nodes per smooth piece of a pair curve.
     warn : bool
-        Issue :class:`FitRangeWarning` when Sainsot's fit is extrapolated.
+        Issue :class:`FitRangeWarning` when Sainsot's fit is extrapolated
+        (also on a cache hit).
     quadrature_points : int, optional
         Override of ``numerics.quadrature_points``.
+    cache : bool
+        Look the pair curves up in the on-disk cache and store them there
+        after computing them (:func:`tvms_cache_key`; docs/stiffness.md,
+        "TVMS cache").  A loaded TVMS is bit-identical to a computed one.
+        An unwritable cache directory silently means computing; a corrupt
+        or truncated file is rebuilt with one ``RuntimeWarning``.
 
     Returns
     -------
@@ -910,37 +1102,238 @@ def planetary_tvms(spec: ModelSpec, *, nodes_per_segment: int = 160, warn: bool 
     geo = planetary_set(spec)
     mat = Material(spec.get("material.youngs_modulus_GPa"), spec.get("material.poisson_ratio"))
     nq = int(quadrature_points or spec.get("numerics.quadrature_points"))
+    n_seg = int(nodes_per_segment)
+    path = None
+    curves = None
+    if cache:
+        key = tvms_cache_key(spec, nodes_per_segment=n_seg, quadrature_points=nq)
+        try:
+            path = _cache_dir() / f"casgear_tvms_{key[:24]}.npz"
+        except OSError:  # no cache directory to be had: just compute
+            path = None
+        if path is not None and path.exists():
+            try:
+                curves = _tvms_load(path, key)
+            except _CacheFileError as err:
+                warnings.warn(f"casgear: TVMS cache file {path} is unusable ({err}); recomputing and rewriting it",
+                              RuntimeWarning, stacklevel=2)
+    if curves is None:
+        curves = _tvms_curves(spec, geo, mat, nq, n_seg)
+        if path is not None:
+            try:
+                _tvms_save(path, key, curves)
+            except OSError:  # read-only or full cache directory: the result stands without it
+                pass
+    if warn:
+        for g in (geo.sun, geo.planet) + ((geo.ring,) if spec.get("mesh.ring_foundation") == "sainsot" else ()):
+            _tooth(g, spec, mat, 4, warn=True)
+    fault = None
+    if spec.has_fault:
+        f = spec.values["fault"]
+        gear = geo.sun if f["gear"] == "sun" else geo.planet
+        fault = _Fault(gear=f["gear"], planet=int(f["planet"]) - 1, tooth=int(f["tooth"]),
+                       plane=chip_plane_for(gear, spec))
+    return PlanetaryTVMS(geo, curves["pair_sp"], curves["pair_rp"], fault=fault, chip_sp=curves.get("chip_sp"),
+                         chip_rp=curves.get("chip_rp"), points_per_cycle=spec.get("numerics.points_per_cycle"),
+                         spec_hash=spec.model_hash())
+
+
+def _tvms_curves(spec: ModelSpec, geo: PlanetarySet, mat: Material, nq: int, nodes_per_segment: int) -> dict:
+    """The PEM pair curves of the model (the expensive part of :func:`planetary_tvms`)."""
     with warnings.catch_warnings():
-        # the same gear appears in several tooth models: warn once per gear
+        # the same gear appears in several tooth models: warn once per gear (planetary_tvms)
         warnings.simplefilter("ignore", FitRangeWarning)
         sun = _tooth(geo.sun, spec, mat, nq, warn=False)
         planet = _tooth(geo.planet, spec, mat, nq, warn=False)
         ring = _tooth(geo.ring, spec, mat, nq, warn=False)
-    if warn:
-        for g in (geo.sun, geo.planet) + ((geo.ring,) if spec.get("mesh.ring_foundation") == "sainsot" else ()):
-            _tooth(g, spec, mat, 4, warn=True)
     sp, rp = geo.sun_planet, geo.ring_planet
-    pair_sp = PairCurve.tabulate(sp, planet, sun, [0.0, sp.contact_ratio], nodes_per_segment)
-    pair_rp = PairCurve.tabulate(rp, planet, ring, [0.0, rp.contact_ratio], nodes_per_segment)
-    fault, chip_sp, chip_rp = None, None, None
+    out = {"pair_sp": PairCurve.tabulate(sp, planet, sun, [0.0, sp.contact_ratio], nodes_per_segment),
+           "pair_rp": PairCurve.tabulate(rp, planet, ring, [0.0, rp.contact_ratio], nodes_per_segment)}
     if spec.has_fault:
         f = spec.values["fault"]
         gear = geo.sun if f["gear"] == "sun" else geo.planet
         plane = chip_plane_for(gear, spec)
-        fault = _Fault(gear=f["gear"], planet=int(f["planet"]) - 1, tooth=int(f["tooth"]), plane=plane)
         if plane is not None:
+            pair_sp, pair_rp = out["pair_sp"], out["pair_rp"]
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", FitRangeWarning)
                 if f["gear"] == "sun":
                     csun = _tooth(geo.sun, spec, mat, nq, chip=plane, warn=False)
-                    chip_sp = _chipped_curve(sp, planet, csun, pair_sp, csun, nodes_per_segment)
+                    out["chip_sp"] = _chipped_curve(sp, planet, csun, pair_sp, csun, nodes_per_segment)
                 else:
                     cpl = _tooth(geo.planet, spec, mat, nq, chip=plane, chip_side=+1, warn=False)
-                    chip_sp = _chipped_curve(sp, cpl, sun, pair_sp, cpl, nodes_per_segment)
+                    out["chip_sp"] = _chipped_curve(sp, cpl, sun, pair_sp, cpl, nodes_per_segment)
                     cpr = _tooth(geo.planet, spec, mat, nq, chip=plane, chip_side=-1, warn=False)
-                    chip_rp = _chipped_curve(rp, cpr, ring, pair_rp, cpr, nodes_per_segment)
-    return PlanetaryTVMS(geo, pair_sp, pair_rp, fault=fault, chip_sp=chip_sp, chip_rp=chip_rp,
-                         points_per_cycle=spec.get("numerics.points_per_cycle"), spec_hash=spec.model_hash())
+                    out["chip_rp"] = _chipped_curve(rp, cpr, ring, pair_rp, cpr, nodes_per_segment)
+    return out
+
+
+# ---------------------------------------------------------------------------
+# TVMS cache (content hash, .npz, never pickle)
+# ---------------------------------------------------------------------------
+
+#: The model-file values the pair curves depend on, per section (``"*"``: the
+#: whole section): what :func:`tvms_cache_key` hashes.  A test records every
+#: value :func:`planetary_tvms` reads and checks it is here (except
+#: ``numerics.points_per_cycle``, read on every call, never cached).
+TVMS_SPEC_KEYS = {
+    "gears": "*",
+    "planets": "*",
+    "fault": "*",
+    "material": ("youngs_modulus_GPa", "poisson_ratio"),
+    "mesh": ("ring_foundation",),
+    "numerics": ("quadrature_points",),
+}
+
+#: Format of the cache files; part of the key.
+TVMS_CACHE_VERSION = 1
+
+#: healthy curve of the mesh each chipped curve may share its spline with
+_SHARES = {"chip_sp": "pair_sp", "chip_rp": "pair_rp"}
+
+_SOURCES_DIGEST: str | None = None
+
+
+class _CacheFileError(Exception):
+    """A cache file that cannot be used (truncated, corrupt, another key)."""
+
+
+def _cache_dir() -> Path:
+    from casgear.cachedir import cache_dir
+    return cache_dir()
+
+
+def _sources_digest() -> str:
+    """SHA-256 of the code the pair curves come from: every module of
+    ``casgear/gears`` plus ``casgear/spec.py`` (units) and ``casgear/cachedir.py``."""
+    global _SOURCES_DIGEST
+    if _SOURCES_DIGEST is None:
+        import casgear.cachedir
+        import casgear.spec
+        here = Path(__file__).resolve().parent
+        h = hashlib.sha256()
+        for f in sorted(here.glob("*.py")) + [Path(casgear.spec.__file__), Path(casgear.cachedir.__file__)]:
+            h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
+        _SOURCES_DIGEST = h.hexdigest()
+    return _SOURCES_DIGEST
+
+
+def tvms_cache_key(spec: ModelSpec, *, nodes_per_segment: int = 160, quadrature_points: int | None = None) -> str:
+    """SHA-256 (hex) of everything the pair curves of :func:`planetary_tvms` depend on.
+
+    The file-unit values of :data:`TVMS_SPEC_KEYS` (not the model name,
+    bodies, loads, damping, STE or dynamics), the keyword arguments (``quadrature_points``
+    resolved), the source of ``casgear/gears/*.py``, ``casgear/spec.py`` and
+    ``casgear/cachedir.py``, the numpy and scipy versions (full version
+    strings: a spline solve that changes in a minor release would otherwise
+    serve stale bits) and :data:`TVMS_CACHE_VERSION`.
+    """
+    import scipy
+    nq = int(quadrature_points or spec.get("numerics.quadrature_points"))
+    blob = {
+        "version": TVMS_CACHE_VERSION,
+        "spec": {sec: {k: v for k, v in spec.raw[sec].items() if keys == "*" or k in keys}
+                 for sec, keys in TVMS_SPEC_KEYS.items() if sec in spec.raw},
+        "nodes_per_segment": int(nodes_per_segment),
+        "quadrature_points": nq,
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "sources": _sources_digest(),
+    }
+    return hashlib.sha256(json.dumps(blob, sort_keys=True, default=repr).encode()).hexdigest()
+
+
+def _arrays_digest(arrays: dict[str, np.ndarray]) -> str:
+    h = hashlib.sha256()
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        h.update(f"{name}|{a.dtype.str}|{a.shape}|".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def _tvms_save(path: Path, key: str, curves: dict) -> None:
+    """Write the pair curves (breaks, spline knots and coefficients) as .npz:
+    a temporary file in the cache directory, then ``os.replace``."""
+    arrays: dict[str, np.ndarray] = {}
+    layout = {}
+    for name, curve in curves.items():
+        shared = curves.get(_SHARES.get(name, ""), None)
+        arrays[f"{name}.breaks"] = np.asarray(curve.breaks, dtype=float)
+        kinds = []
+        for j, seg in enumerate(curve.segments):
+            if seg is None:
+                kinds.append("zero")
+            elif shared is not None and seg is shared.segments[0]:
+                kinds.append("shared")  # the healthy spline itself (bitwise healthy there)
+            else:
+                kinds.append("own")
+                ks, ts = seg
+                arrays[f"{name}.{j}.x"] = ks.x
+                arrays[f"{name}.{j}.k"] = ks.c
+                arrays[f"{name}.{j}.terms"] = ts.c
+                if not (ks.extrapolate is True and ts.extrapolate is True and ks.axis == 0 and ts.axis == 1
+                        and np.array_equal(ts.x, ks.x)):
+                    raise ValueError("pair curve splines of an unexpected form (not from PairCurve.tabulate)")
+        layout[name] = kinds
+    meta = {"version": TVMS_CACHE_VERSION, "key": key, "layout": layout, "digest": _arrays_digest(arrays)}
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, __meta__=np.array(json.dumps(meta)), **arrays)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def _tvms_load(path: Path, key: str) -> dict:
+    """Read and verify a cache file (format, key, layout, shapes, digest of
+    every array); :class:`_CacheFileError` when anything is off."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {name: z[name] for name in z.files}
+    except Exception as err:  # noqa: BLE001 - zip, npy or OS errors of a damaged file all mean: rebuild
+        raise _CacheFileError(f"unreadable: {type(err).__name__}: {str(err)[:120]}") from None
+    try:
+        meta = json.loads(str(arrays.pop("__meta__")))
+        if meta.get("version") != TVMS_CACHE_VERSION or meta.get("key") != key:
+            raise _CacheFileError("written for another key or format")
+        if meta.get("digest") != _arrays_digest(arrays):
+            raise _CacheFileError("array digest mismatch")
+        curves = {}
+        for name in ("pair_sp", "pair_rp", "chip_sp", "chip_rp"):  # healthy curves first (shared splines)
+            if name not in meta["layout"]:
+                continue
+            breaks = arrays[f"{name}.breaks"]
+            kinds = meta["layout"][name]
+            if breaks.ndim != 1 or breaks.size != len(kinds) + 1 or not np.all(np.diff(breaks) > 0):
+                raise _CacheFileError(f"{name}: bad breaks")
+            segs = []
+            for j, kind in enumerate(kinds):
+                if kind == "zero":
+                    segs.append(None)
+                elif kind == "shared":
+                    segs.append(curves[_SHARES[name]].segments[0])
+                elif kind == "own":
+                    x, kc, tc = arrays[f"{name}.{j}.x"], arrays[f"{name}.{j}.k"], arrays[f"{name}.{j}.terms"]
+                    n = x.size - 1
+                    if (x.ndim != 1 or n < 1 or kc.shape != (4, n) or tc.shape != (4, n, len(TERMS))
+                            or not (np.all(np.isfinite(kc)) and np.all(np.isfinite(tc)) and np.all(np.diff(x) > 0))):
+                        raise _CacheFileError(f"{name}: segment {j} has bad shapes or values")
+                    segs.append((CubicSpline.construct_fast(kc, x, True, 0), CubicSpline.construct_fast(tc, x, True, 1)))
+                else:
+                    raise _CacheFileError(f"{name}: unknown segment kind {kind!r}")
+            curves[name] = PairCurve(breaks, segs)
+        if "pair_sp" not in curves or "pair_rp" not in curves:
+            raise _CacheFileError("healthy curves missing")
+    except _CacheFileError:
+        raise
+    except (KeyError, ValueError, TypeError, IndexError) as err:
+        raise _CacheFileError(f"inconsistent: {type(err).__name__}: {str(err)[:120]}") from None
+    return curves
 
 
 def single_pair_stiffness(spec: ModelSpec, mesh: str = "sun_planet", u=None, *, points: int = 201,

@@ -49,6 +49,7 @@ from typing import Iterable, Sequence
 
 import casadi as ca
 
+from casgear.cachedir import cache_dir as _shared_cache_dir
 from casgear.errors import CompileError
 
 __all__ = [
@@ -70,42 +71,14 @@ DEFAULT_FLAGS = ("-O3",)
 _ALWAYS = ("-fPIC", "-shared")
 
 
-_FALLBACK_DIRS: dict[str, Path] = {}
-
-
-def _usable(d: Path) -> bool:
-    """``d`` exists (or can be created), is a directory and is writable."""
-    try:
-        d.mkdir(parents=True, exist_ok=True)
-    except OSError:
-        return False
-    return d.is_dir() and os.access(d, os.W_OK | os.X_OK)
-
-
 def cache_dir(path: str | Path | None = None) -> Path:
     """The library cache directory (created if missing).
 
-    ``path``, else ``$CASGEAR_CACHE_DIR``, else ``~/.cache/casgear``.  When
-    that directory cannot be created or written (read-only, a file in the
-    way, no permission), a private temporary directory of this process is
-    used instead, with one warning: compiled code still works, it is only
-    not kept for the next run.
+    ``path``, else ``$CASGEAR_CACHE_DIR``, else ``~/.cache/casgear``
+    (:func:`casgear.cachedir.cache_dir`, shared with the TVMS cache; a
+    private temporary directory, with one warning, when it is not usable).
     """
-    p = Path(path) if path is not None else Path(os.environ.get("CASGEAR_CACHE_DIR") or
-                                                   Path.home() / ".cache" / "casgear")
-    p = p.expanduser()
-    if _usable(p):
-        return p
-    key = str(p)
-    if key not in _FALLBACK_DIRS:
-        import warnings
-
-        tmp = Path(tempfile.mkdtemp(prefix="casgear-cache-"))
-        _FALLBACK_DIRS[key] = tmp
-        warnings.warn(f"casgear: the compiled-code cache {p} cannot be used (not a writable directory); "
-                      f"using the temporary {tmp} for this run (set CASGEAR_CACHE_DIR to a writable directory "
-                      f"to keep compiled code)", RuntimeWarning, stacklevel=3)
-    return _FALLBACK_DIRS[key]
+    return _shared_cache_dir(path)
 
 
 def _file_digest(path: Path) -> str:
