@@ -557,11 +557,18 @@ def test_corrupt_cache_file_is_rebuilt_with_one_warning(fault, tvms_cache, damag
         _same_tvms(ref, planetary_tvms(fault, warn=False))  # rewritten: a clean hit now
 
 
-def test_unusable_cache_directory_means_silent_computation(fault, tmp_path, monkeypatch):
+def test_unusable_cache_directory_falls_back_with_one_warning(fault, tmp_path, monkeypatch):
+    from casgear import cachedir
+
     blocker = tmp_path / "a_file"
     blocker.write_text("x")
     monkeypatch.setenv("CASGEAR_CACHE_DIR", str(blocker / "cache"))  # cannot be created
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", RuntimeWarning)
+    cachedir._FALLBACK_DIRS.clear()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         t = planetary_tvms(fault, warn=False)
+        t2 = planetary_tvms(fault, warn=False)  # the private directory serves the second call, silently
+    msgs = [str(w.message) for w in caught if "cannot be used" in str(w.message)]
+    assert len(msgs) == 1, msgs
     _same_tvms(planetary_tvms(fault, cache=False, warn=False), t)
+    _same_tvms(t, t2)
