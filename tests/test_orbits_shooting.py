@@ -331,18 +331,21 @@ def test_input_errors():
         find_orbit(fo, method=MultipleShooting(segments_per_period=5), integrator=integ)
 
 
-def test_collocation_is_dispatched_or_clearly_unavailable():
+def test_collocation_is_dispatched_and_exact_on_the_linear_oscillator():
+    """find_orbit(method="collocation") seeds like shooting and solves the
+    ODE itself: the forced linear oscillator's closed-form orbit to 1e-10
+    (shooting on the RK4 map is off by its discretisation error)."""
     fo = forced_oscillator(forcing="excitation")
-    try:
-        import casgear.orbits.collocation  # noqa: F401
-    except ImportError:
-        with pytest.raises(InputError, match="collocation.*not available"):
-            find_orbit(fo, method="collocation")
-    else:  # pragma: no cover - when the collocation branch is merged
-        o = find_orbit(fo, method="collocation")
-        assert o.method == "collocation"
-
-
+    om, ze, w, F = fo.defaults
+    H = F / (w ** 2 - om ** 2 + 2j * ze * w * om)   # x = Re(H e^{i om tau})
+    exact = np.array([H.real, -H.imag * om])
+    o = find_orbit(fo, method="collocation", transient=50)
+    assert o.ok and o.method == "collocation"
+    np.testing.assert_allclose(o.x0, exact, rtol=0, atol=1e-10)
+    T = 2 * np.pi / om
+    lam = -ze * w + 1j * w * np.sqrt(1 - ze ** 2)
+    np.testing.assert_allclose(np.sort_complex(o.multipliers), np.sort_complex(np.exp([lam * T, np.conj(lam) * T])),
+                               rtol=1e-8)
 def test_seeds_and_json(tmp_path):
     from casgear.dynamics import sweep
 

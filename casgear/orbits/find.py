@@ -101,9 +101,7 @@ def find_orbit(system: System, p: Any = None, *, periods: int = 1, x0=None, cycl
     Raises
     ------
     InputError
-        Bad arguments (naming the key, value, unit and what is allowed);
-        ``method="collocation"`` while :mod:`casgear.orbits.collocation` is
-        not available.
+        Bad arguments (naming the key, value, unit and what is allowed).
     """
     if not isinstance(system, System):
         raise InputError(f"system: got {type(system).__name__}, must be a casgear System")
@@ -215,11 +213,14 @@ def _autonomous(system, p, x0, st, integ, transient, period_guess, show_progress
 
 
 def _collocation(system, p, k, x0, cycle0, st, integ, transient, aut, period_guess, show_progress):
-    try:
-        from casgear.orbits.collocation import solve_collocation
-    except ImportError:
-        raise InputError("method = 'collocation': not available in this version of casgear "
-                         "(casgear.orbits.collocation is missing); use 'shooting' or 'multiple-shooting'") from None
+    from casgear.orbits.collocation import solve_collocation
+
+    if x0 is None and not aut:  # the same seed as shooting: a transient from the static state
+        kind = getattr(integ, "kind", None) or getattr(getattr(integ, "settings", None), "kind", None)
+        pm = solver_for(system, integ if kind == "rk4" else None)
+        x0, status = _seed_by_transient(system, p, pm, cycle0, transient)
+        if not status.ok:
+            return _failed(system, p, k, cycle0, st, pm.settings, status)
     return solve_collocation(system, p, periods=k, x0=x0, cycle0=cycle0, settings=st, integrator=integ,
                              autonomous=aut, period_guess=period_guess)
 
