@@ -17,18 +17,15 @@ the System states for it (the dynamic transmission error is a length over
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from casgear.dynamics.spectrum import Sideband, Spectrum  # noqa: E402
+from casgear.dynamics.spectrum import Sideband, Spectrum
+from casgear.io import atomic_write
 
 __all__ = [
     "Trace",
@@ -38,6 +35,7 @@ __all__ = [
     "spectrum_figure",
     "overview_figure",
     "save_figure",
+    "signal_label",
     "FIGURES",
 ]
 
@@ -110,22 +108,23 @@ class Trace:
         return f"d({self.signal_label})/d$\\tau$ [{unit}]"
 
 
+def signal_label(system, name: str) -> tuple[str, str]:
+    """Axis label and unit of a state or output of ``system`` (a gearbox's
+    ``dte_sp1`` reads "DTE sun-planet 1" in ``b_c``)."""
+    if name.startswith("dte_") and system.output_units.get(name) == "-":
+        mesh = name[4:]
+        kind = {"sp": "sun-planet", "rp": "ring-planet"}.get(mesh[:2], mesh)
+        return f"DTE {kind} {mesh[2:]}", "$b_c$"
+    return name, system.output_units.get(name, "-")
+
+
 def save_figure(fig, path: str | os.PathLike, *, dpi: int = 150) -> Path:
-    """Save ``fig`` to ``path`` atomically (temp file in the same directory,
-    then ``os.replace``) and close it."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
+    """Save ``fig`` to ``path`` atomically (:func:`casgear.io.atomic_write`:
+    temporary file in the same directory, then ``os.replace``) and close it."""
     try:
-        fig.savefig(tmp, dpi=dpi)
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600; a figure is an ordinary file
-        os.replace(tmp, path)
+        return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=dpi, format=Path(path).suffix.lstrip(".") or None))
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
 
 
 def _grid(traces: Sequence[Trace], rows: int = 1, *, height: float = 3.6, sharey: bool = False):

@@ -5,30 +5,18 @@ Plots layer: imports :mod:`casgear.gears` only (no model or solver).
 from __future__ import annotations
 
 import math
-import os
-import tempfile
-from pathlib import Path
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from casgear.gears.stiffness import PlanetaryTVMS
 
-from casgear.gears.stiffness import PlanetaryTVMS  # noqa: E402
-
-__all__ = ["stiffness_figure", "save_figure_atomic"]
+__all__ = ["stiffness_figure"]
 
 _HEALTHY = "#9a9a9a"
 _COLORS = ["#1f5fa8", "#c0392b", "#2e8b57", "#8e44ad", "#d35400", "#16a085"]
 
 
-
-def _chmod_like_open(path) -> None:
-    """mkstemp creates 0600; give the file the mode ``open()`` would (umask)."""
-    um = os.umask(0)
-    os.umask(um)
-    os.chmod(path, 0o666 & ~um)
 
 def _k(v):
     return np.asarray(v) / 1e8
@@ -151,21 +139,3 @@ def stiffness_figure(tvms: PlanetaryTVMS, *, title: str = "", points_per_cycle: 
     if title:
         fig.suptitle(title, fontsize=11)
     return fig
-
-
-def save_figure_atomic(fig, path: str | os.PathLike, dpi: int = 130) -> Path:
-    """Save a figure through a temporary file and ``os.replace`` (no
-    half-written PNG if interrupted)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp" + path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=dpi)
-        _chmod_like_open(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    plt.close(fig)
-    return path

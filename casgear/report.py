@@ -50,7 +50,6 @@ import math
 import os
 import platform
 import sys
-import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -60,6 +59,7 @@ import numpy as np
 import pandas as pd
 
 from casgear.io import jsonable as _jsonable
+from casgear.io import write_text
 from casgear.spec import SpecError
 
 __all__ = [
@@ -229,17 +229,6 @@ class StudyResult:
         d["figures"] = [Figure(**f) for f in d.get("figures", [])]
         d["claims"] = [Claim(**c) for c in d.get("claims", [])]
         return cls(**d)
-
-
-def _write_text(path: Path, text: str) -> Path:
-    """Atomic write: temp file in the same directory, then ``os.replace``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
-    return path
 
 
 # --------------------------------------------------------------------------
@@ -701,8 +690,8 @@ class StudyContext:
         -------
         {"health": [Portrait, ...], "fault": [...]} in the order of ``points``.
         """
-        from casgear.cli.simulate import _rate, _signal_meta
-        from casgear.plots import Trace
+        from casgear.dynamics import signal_rate
+        from casgear.plots import Trace, signal_label
 
         names = sorted(points[0])
         out: dict[str, list[Portrait]] = {}
@@ -726,7 +715,7 @@ class StudyContext:
                 pvec = system.p({**fix, var: float(vals[q])})
                 S = res.samples[res.samples["point"] == row["point"]]
                 omega, b = float(pvec[system.param_index("omega")]), float(pvec[system.param_index("backlash")])
-                T = 2 * np.pi / omega
+                T = system.base_period(pvec)
                 labels = {"mesh": str(row["label"])}
                 motions = {"mesh": (str(row["motion"]), int(row["period"]))}
                 if fres is not None:
@@ -740,12 +729,12 @@ class StudyContext:
                 xf = np.array([row[f"xf_{s}"] for s in system.states], dtype=float)
                 tau_d, Xd = pm.dense(xf, pvec, mode.dense_periods, cycle0=int(row["cycle_final"]))
                 y = system.output(tau_d, Xd, pvec)[VARIABLE]
-                yd = _rate(system, VARIABLE, tau_d, Xd, pvec)
+                yd = signal_rate(system, VARIABLE, tau_d, Xd, pvec)
                 tau_s = S["tau"].to_numpy()
                 Xs = S[list(system.states)].to_numpy()
                 y_s = S[VARIABLE].to_numpy()
-                yd_s = _rate(system, VARIABLE, tau_s, Xs, pvec)
-                lab, unit = _signal_meta(system, VARIABLE)
+                yd_s = signal_rate(system, VARIABLE, tau_s, Xs, pvec)
+                lab, unit = signal_label(system, VARIABLE)
                 traces = {}
                 for sec in (("mesh", "fault") if pc > 1 else ("mesh",)):
                     sel = np.ones(len(S), bool) if sec == "mesh" else (S["cycle"].to_numpy() % pc == 0)
@@ -947,10 +936,10 @@ def write_index(out: str | Path, studies: Sequence[StudyResult], meta: Mapping[s
     h.append("</table>")
     h.append("<p class='small'>Sweep tables: <code>casgear.dynamics.load_sweep(OUT/sweeps/NAME)</code>.</p>")
     h.append("</body></html>")
-    path = _write_text(out / "index.html", "\n".join(h) + "\n")
+    path = write_text(out / "index.html", "\n".join(h) + "\n")
     doc = {"meta": _jsonable(dict(meta)), "studies": [s.as_dict() for s in studies]}
-    _write_text(out / "reproduce.json", json.dumps(doc, indent=1, default=str))
-    _write_text(out / "claims.md", claims_markdown(studies))
+    write_text(out / "reproduce.json", json.dumps(doc, indent=1, default=str))
+    write_text(out / "claims.md", claims_markdown(studies))
     return path
 
 
@@ -1055,7 +1044,7 @@ def study_main(run, name: str, argv: Sequence[str] | None = None) -> int:
 
 
 def save_study(out: str | Path, res: StudyResult) -> Path:
-    return _write_text(Path(out) / "studies" / f"{res.name}.json", json.dumps(res.as_dict(), indent=1, default=str))
+    return write_text(Path(out) / "studies" / f"{res.name}.json", json.dumps(res.as_dict(), indent=1, default=str))
 
 
 def load_study(out: str | Path, name: str) -> StudyResult | None:

@@ -25,11 +25,9 @@ def _run(*argv):
     return main([str(a) for a in argv])
 
 
-def test_single_run_files_and_samples_match_the_solver(tmp_path, fault_system, monkeypatch):
-    # force several chunks (progress granularity) to check that chunking changes nothing
-    monkeypatch.setattr(sim_cli, "CHUNK_PERIODS", 36)
+def test_single_run_files_and_samples_match_the_solver(tmp_path, fault_system):
     out = tmp_path / "r"
-    rc = _run("simulate", "paper-fault", "--omega", 0.5, "--backlash", 2, "--discard", 40, "--periods", 80,
+    rc = _run("simulate", "paper-fault", "--omega", 0.5, "--backlash", 2, "--transient", 40, "--samples", 80,
               *FAST, "--out", out)
     assert rc == 0
     for f in ("run.json", "paper-fault.timeseries.parquet", "paper-fault.poincare.csv", "time_history.png",
@@ -61,10 +59,10 @@ def test_single_run_files_and_samples_match_the_solver(tmp_path, fault_system, m
 
 def test_continue_is_seamless(tmp_path):
     a, b, ref = tmp_path / "a", tmp_path / "b", tmp_path / "ref"
-    assert _run("simulate", "paper-fault", "--omega", 0.5, "--discard", 30, "--periods", 25, *FAST, "--out", a,
+    assert _run("simulate", "paper-fault", "--omega", 0.5, "--transient", 30, "--samples", 25, *FAST, "--out", a,
                 "--no-figures") == 0
-    assert _run("simulate", "paper-fault", "--continue", a, "--periods", 20, *FAST, "--out", b, "--no-figures") == 0
-    assert _run("simulate", "paper-fault", "--omega", 0.5, "--discard", 30, "--periods", 45, *FAST, "--out", ref,
+    assert _run("simulate", "paper-fault", "--continue", a, "--samples", 20, *FAST, "--out", b, "--no-figures") == 0
+    assert _run("simulate", "paper-fault", "--omega", 0.5, "--transient", 30, "--samples", 45, *FAST, "--out", ref,
                 "--no-figures") == 0
     cb = pd.read_csv(b / "paper-fault.poincare.csv")
     cr = pd.read_csv(ref / "paper-fault.poincare.csv")
@@ -72,7 +70,7 @@ def test_continue_is_seamless(tmp_path):
     np.testing.assert_allclose(cb.drop(columns=["tau"]).to_numpy(), cr.iloc[25:].drop(columns=["tau"]).to_numpy(),
                                rtol=0, atol=1e-12)
     mb = json.loads((b / "run.json").read_text())["runs"][0]
-    assert mb["omega"] == 0.5 and mb["cycle0"] == 55 and mb["solver"]["discard"] == 0
+    assert mb["omega"] == 0.5 and mb["cycle0"] == 55 and mb["solver"]["transient"] == 0
     assert mb["x0_source"].startswith("continued")
 
 
@@ -80,16 +78,21 @@ def test_fault_section_samples_at_multiples_of_the_fault_period(tmp_path, fault_
     pc = fault_system.period_cycles
     assert pc == 18
     out = tmp_path / "f"
-    assert _run("simulate", "paper-fault", "--omega", 0.5, "--discard", 10, "--periods", 3 * pc, "--section",
+    # --samples counts section periods; the transient (10) is rounded up to the fault phase (18)
+    assert _run("simulate", "paper-fault", "--omega", 0.5, "--transient", 10, "--samples", 3, "--section",
                 "fault", *FAST, "--out", out, "--no-figures") == 0
     csv = pd.read_csv(out / "paper-fault.poincare.csv")
-    assert csv["cycle"].tolist() == [18, 36, 54]
+    assert csv["cycle"].tolist() == [36, 54, 72]
+    r = json.loads((out / "run.json").read_text())["runs"][0]
+    assert r["solver"]["transient"] == 18 and r["cycle_final"] == 72
+    ts = pd.read_parquet(out / "paper-fault.timeseries.parquet")
+    assert ts["cycle"].iloc[0] == pytest.approx(18) and ts["cycle"].iloc[-1] == pytest.approx(72)
 
 
 def test_health_and_fault_side_by_side(tmp_path):
     out = tmp_path / "hf"
-    rc = _run("simulate", "paper-health", "paper-fault", "--omega", 1.0, "--backlash", 2, "--discard", 20,
-              "--periods", 36, *FAST, "--out", out)
+    rc = _run("simulate", "paper-health", "paper-fault", "--omega", 1.0, "--backlash", 2, "--transient", 20,
+              "--samples", 36, *FAST, "--out", out)
     assert rc == 0
     meta = json.loads((out / "run.json").read_text())
     assert [r["label"] for r in meta["runs"]] == ["paper-health", "paper-fault"]
@@ -97,7 +100,7 @@ def test_health_and_fault_side_by_side(tmp_path):
     import matplotlib.image as mpimg
     w2 = mpimg.imread(out / "phase_portrait.png").shape[1]
     one = tmp_path / "one"
-    assert _run("simulate", "paper-health", "--omega", 1.0, "--discard", 20, "--periods", 36, *FAST,
+    assert _run("simulate", "paper-health", "--omega", 1.0, "--transient", 20, "--samples", 36, *FAST,
                 "--out", one) == 0
     assert w2 > 1.7 * mpimg.imread(one / "phase_portrait.png").shape[1]  # two panels
 
@@ -105,7 +108,7 @@ def test_health_and_fault_side_by_side(tmp_path):
 def test_diverging_run_records_status_and_exits_1(tmp_path, capsys):
     out = tmp_path / "d"
     # 4 RK4 steps per mesh period at Omega = 0.02: the step (~80 natural periods) is far outside RK4's stability
-    rc = _run("simulate", "paper-health", "--omega", 0.02, "--discard", 5, "--periods", 20,
+    rc = _run("simulate", "paper-health", "--omega", 0.02, "--transient", 5, "--samples", 20,
               "--steps-per-period", 4, "--method", "rk4", "--out", out)
     assert rc == 1
     err = [x for x in capsys.readouterr().err.strip().splitlines() if not x.startswith("casgear: warning:")]
@@ -143,11 +146,19 @@ def test_help_reads_well():
         assert w in r.stdout
 
 
-def test_period_guess_on_exact_sequences():
+def test_renamed_flags_say_their_new_name(tmp_path):
+    for old, new in (("--periods", "--samples"), ("--discard", "--transient")):
+        r = subprocess.run([sys.executable, "-m", "casgear.cli.main", "simulate", "paper-health", old, "10",
+                            "--out", str(tmp_path / "x")], capture_output=True, text=True)
+        assert r.returncode == 2 and new in r.stderr and "renamed" in r.stderr
+
+
+def test_period_of_exact_sequences():
+    # the one period finder of casgear.dynamics (also used by the sweep's classifier)
     rng = np.random.default_rng(1)
     base = rng.normal(size=(7, 3))
-    assert sim_cli.period_guess(np.tile(base[:1], (40, 1))) == 1
-    assert sim_cli.period_guess(np.tile(base[:3], (20, 1))) == 3
-    assert sim_cli.period_guess(np.tile(base, (10, 1))) == 7
-    assert sim_cli.period_guess(rng.normal(size=(90, 3))) is None
+    assert sim_cli._period(np.tile(base[:1], (40, 1))) == 1
+    assert sim_cli._period(np.tile(base[:3], (20, 1))) == 3
+    assert sim_cli._period(np.tile(base, (10, 1))) == 7
+    assert sim_cli._period(rng.normal(size=(90, 3))) is None
     assert "period-1 (fault periods)" in sim_cli._period_text(18, "mesh", 18, 100)

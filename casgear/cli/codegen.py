@@ -42,10 +42,6 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    import warnings
-
-    from casgear.cli.simulate import _one_line_warning
-    warnings.showwarning = _one_line_warning  # one line per warning, no source dump
     from casgear.model.planetary import build_planetary
     from casgear.solve.codegen_standalone import generate
 

@@ -77,15 +77,12 @@ def load_study(name: str, path: Path):
     return mod
 
 
-def _one_line_warning(message, category, filename, lineno, file=None, line=None):
-    print(f"casgear: warning: {str(message).splitlines()[0]}", file=sys.stderr if file is None else file)
 
 
 def run(args) -> int:
     from casgear.report import (StudyContext, load_study as load_result, mode_for, run_metadata, save_study,
                                 write_index)
 
-    warnings.showwarning = _one_line_warning
     studies = discover()
     if args.list:
         for name, path in studies:

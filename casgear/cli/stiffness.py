@@ -11,21 +11,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import sys
-import tempfile
 import warnings
 from pathlib import Path
 
+from casgear.io import atomic_write
+
 __all__ = ["register", "run", "summarize"]
 
-
-
-def _chmod_like_open(path) -> None:
-    """mkstemp creates 0600; give the file the mode ``open()`` would (umask)."""
-    um = os.umask(0)
-    os.umask(um)
-    os.chmod(path, 0o666 & ~um)
 
 def register(sub) -> None:
     from casgear.cli.main import add_model_args
@@ -113,19 +105,6 @@ def _human(s: dict, written: list[str]) -> str:
     return "\n".join(L)
 
 
-def _write_csv_atomic(df, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        df.to_csv(tmp, index=False, float_format="%.10g")
-        _chmod_like_open(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
 def run(args: argparse.Namespace) -> int:
     from casgear.gears.stiffness import FitRangeWarning, planetary_tvms
     from casgear.spec import load_model
@@ -134,18 +113,19 @@ def run(args: argparse.Namespace) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", FitRangeWarning)
         tvms = planetary_tvms(spec)
-    for w in caught:
-        print(f"casgear: warning: {w.message}", file=sys.stderr)
+    for w in caught:  # said only when the stiffness could be computed (an input error is the one line)
+        warnings.showwarning(w.message, w.category, w.filename, w.lineno)
     s = summarize(spec, tvms)
     written = []
     if not args.no_files:
-        from casgear.plots_stiffness import save_figure_atomic, stiffness_figure
+        from casgear.plots import save_figure
+        from casgear.plots_stiffness import stiffness_figure
 
         out = Path(args.out)
-        csv = out / "stiffness.csv"
-        _write_csv_atomic(tvms.table(), csv)
-        png = save_figure_atomic(stiffness_figure(tvms, title=f"{spec.name}: time-varying mesh stiffness"),
-                                 out / "stiffness.png")
+        csv = atomic_write(out / "stiffness.csv", lambda tmp: tvms.table().to_csv(tmp, index=False,
+                                                                                  float_format="%.10g"))
+        png = save_figure(stiffness_figure(tvms, title=f"{spec.name}: time-varying mesh stiffness"),
+                          out / "stiffness.png", dpi=130)
         written = [str(csv), str(png)]
         s["files"] = written
     if args.json:

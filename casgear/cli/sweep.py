@@ -144,12 +144,9 @@ def _labels(specs) -> list[str]:
     return names if len(set(names)) == len(names) else [f"{n}-{i + 1}" for i, n in enumerate(names)]
 
 
-def _one_line_warning(message, category, filename, lineno, file=None, line=None):
-    print(f"casgear: warning: {str(message).splitlines()[0]}", file=sys.stderr if file is None else file)
 
 
 def run(args) -> int:
-    warnings.showwarning = _one_line_warning
     from casgear.dynamics import sweep
     from casgear.model.planetary import AnalyticTVMS, build_planetary
 

@@ -25,6 +25,7 @@ from casgear.dynamics.classify import (
     same_attractor,
 )
 from casgear.dynamics.lyapunov import LyapunovResult, benettin, lyapunov, lyapunov_spectrum
+from casgear.dynamics.signals import signal, signal_rate
 from casgear.dynamics.results import SweepResult, load_sweep, read_table, run_metadata, write_table
 from casgear.dynamics.sweep import Attractor, attractor, default_workers, orbit_diagram, sweep
 from casgear.dynamics.spectrum import (
@@ -66,6 +67,9 @@ __all__ = [
     "write_table",
     "read_table",
     "run_metadata",
+    # signals along a trajectory
+    "signal",
+    "signal_rate",
     # spectra
     "WINDOWS",
     "Spectrum",

@@ -208,11 +208,11 @@ class Attractor:
         return float(self.exponents[0]) if len(self.exponents) else float("nan")
 
     def frame(self) -> pd.DataFrame:
-        """Samples as a DataFrame: ``sample, cycle, tau``, states, outputs."""
+        """Samples as a DataFrame: ``tau``, ``cycle``, states, outputs (the
+        schema of every result's ``frame()``)."""
         df = pd.DataFrame(self.samples, columns=list(self.states) or None)
-        df.insert(0, "tau", self.tau_samples)
         df.insert(0, "cycle", self.cycles)
-        df.insert(0, "sample", np.arange(len(df)))
+        df.insert(0, "tau", self.tau_samples)
         for k, v in self.outputs.items():
             df[k] = v
         return df

@@ -41,7 +41,6 @@ import platform
 import shlex
 import shutil
 import subprocess
-import tempfile
 import time
 from functools import lru_cache
 from pathlib import Path
@@ -50,6 +49,7 @@ from typing import Iterable, Sequence
 import casadi as ca
 
 from casgear.errors import CompileError
+from casgear.io import atomic_write
 
 __all__ = [
     "CompileError",
@@ -159,20 +159,6 @@ def _key(source: str, cc_id: str, flags: tuple[str, ...]) -> str:
     return h.hexdigest()
 
 
-def _atomic_write(path: Path, data: str | bytes) -> None:
-    mode = "wb" if isinstance(data, bytes) else "w"
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, mode) as fh:
-            fh.write(data)
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600; the cache may be shared
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
 @contextlib.contextmanager
 def _locked(path: Path):
     try:
@@ -230,23 +216,21 @@ def build_library(functions: Sequence[ca.Function], *, cache_dir: str | Path | N
         if so.exists():  # another process compiled it while we waited
             return so
         c_file = d / f"casgear_{key}.c"
-        _atomic_write(c_file, src)
-        fd, tmp_so = tempfile.mkstemp(dir=d, prefix=f".casgear_{key}.", suffix=".so")
-        os.close(fd)
-        cmd = [shutil.which(cc) or cc, *fl, *_ALWAYS, str(c_file), "-o", tmp_so, "-lm"]
+        atomic_write(c_file, src)
         t1 = time.perf_counter()
-        try:
-            r = subprocess.run(cmd, capture_output=True, text=True)
-        except OSError as exc:
-            os.unlink(tmp_so)
-            raise CompileError(f"{cc!r} failed to start: {exc}") from None
-        if r.returncode != 0:
-            os.unlink(tmp_so)
-            err = " | ".join(r.stderr.strip().splitlines()[:3])
-            raise CompileError(f"{' '.join(cmd[:1] + list(fl))} failed (exit {r.returncode}): {err}")
+
+        def compile_to(tmp_so: str) -> None:
+            cmd = [shutil.which(cc) or cc, *fl, *_ALWAYS, str(c_file), "-o", tmp_so, "-lm"]
+            try:
+                r = subprocess.run(cmd, capture_output=True, text=True)
+            except OSError as exc:
+                raise CompileError(f"{cc!r} failed to start: {exc}") from None
+            if r.returncode != 0:
+                err = " | ".join(r.stderr.strip().splitlines()[:3])
+                raise CompileError(f"{' '.join(cmd[:1] + list(fl))} failed (exit {r.returncode}): {err}")
+
+        atomic_write(so, compile_to, mode=0o755)
         t_cc = time.perf_counter() - t1
-        os.chmod(tmp_so, 0o755)
-        os.replace(tmp_so, so)
         meta = {
             "label": label,
             "functions": [f.name() for f in functions],
@@ -258,7 +242,7 @@ def build_library(functions: Sequence[ca.Function], *, cache_dir: str | Path | N
             "seconds_compile": round(t_cc, 3),
             "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
         }
-        _atomic_write(d / f"casgear_{key}.json", json.dumps(meta, indent=1))
+        atomic_write(d / f"casgear_{key}.json", json.dumps(meta, indent=1))
     return so
 
 
@@ -288,7 +272,7 @@ def index_store(fingerprint: str, library: Path, *, cache_dir: str | Path | None
     """Record ``library`` as the build of ``fingerprint`` (atomic write)."""
     cc_id = _compiler_identity(compiler_command(compiler))
     d = _cache_dir(cache_dir)
-    _atomic_write(_index_file(d, fingerprint, cc_id, default_flags(flags)), Path(library).name)
+    atomic_write(_index_file(d, fingerprint, cc_id, default_flags(flags)), Path(library).name)
 
 
 def load_library(path: str | Path, names: Iterable[str]) -> dict[str, ca.Function]:

@@ -118,14 +118,18 @@ class Solution:
         """RK4 steps per base period (CVODES: points of dense output)."""
         return int(self.integrator.steps_per_period)
 
-    def frame(self):
+    def frame(self, system: System | None = None):
         """The Poincaré samples as a pandas DataFrame: columns ``tau``,
-        ``cycle`` and one per state."""
+        ``cycle``, one per state and, given the ``system`` that ran, one per
+        output (the schema of every result's ``frame()``)."""
         import pandas as pd
 
         df = pd.DataFrame(self.samples, columns=list(self.states))
         df.insert(0, "cycle", self.cycles.astype(np.int64))
         df.insert(0, "tau", self.tau_samples)
+        if system is not None and len(df):
+            for k, v in system.output(self.tau_samples, self.samples, self.p).items():
+                df[k] = v
         return df
 
     def dense_frame(self):
