@@ -12,7 +12,8 @@ import pytest
 
 from casgear.cli.main import main as cli_main
 from casgear.solve import compiled, period_map
-from casgear.solve.examples import duffing, table_oscillator
+from casgear.model.examples import duffing
+from casgear.solve.examples import table_oscillator
 
 
 @pytest.fixture(scope="module")
@@ -94,8 +95,8 @@ def test_concurrent_compiles_share_one_library(tmp_path):
     script = textwrap.dedent(f"""
         import sys, numpy as np
         from casgear.solve import period_map
-        from casgear.solve.examples import duffing
-        pm = period_map(duffing(), steps_per_period=24, method="compiled", cache_dir={str(tmp_path)!r})
+        from casgear.model.examples import duffing
+        pm = period_map(duffing(alpha=1.0, beta=0.1), steps_per_period=24, method="compiled", cache_dir={str(tmp_path)!r})
         x = pm.advance([0.1, 0.0], None, 3)[-1]
         print(pm.method, pm.library_path, repr(float(x[0])))
     """)
@@ -112,7 +113,7 @@ def test_concurrent_compiles_share_one_library(tmp_path):
 
 def test_no_compiler_warns_and_falls_back(monkeypatch, tmp_path):
     monkeypatch.setenv("CASGEAR_CC", str(tmp_path / "no-such-cc"))
-    sysm = duffing()
+    sysm = duffing(alpha=1.0, beta=0.1)
     with pytest.warns(RuntimeWarning, match="falling back to the interpreted RK4"):
         pm = period_map(sysm, steps_per_period=24, method="compiled", cache_dir=tmp_path)
     assert pm.method == "rk4" and pm.library_path is None
@@ -128,7 +129,7 @@ def test_broken_compiler_warns_and_falls_back(monkeypatch, tmp_path):
     cc.chmod(0o755)
     monkeypatch.setenv("CASGEAR_CC", str(cc))
     with pytest.warns(RuntimeWarning, match="badcc: internal error"):
-        pm = period_map(duffing(), steps_per_period=8, method="compiled", cache_dir=tmp_path)
+        pm = period_map(duffing(alpha=1.0, beta=0.1), steps_per_period=8, method="compiled", cache_dir=tmp_path)
     assert pm.method == "rk4"
     assert not list(tmp_path.glob("*.so")) and not list(tmp_path.glob(".casgear_*"))
 

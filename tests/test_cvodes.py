@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from casgear.solve import CvodesMap, period_map, simulate, CVODES, RK4
-from casgear.solve.examples import duffing, forced_oscillator, forced_oscillator_exact, table_oscillator
+from casgear.model.examples import duffing
+from casgear.solve.examples import forced_oscillator, forced_oscillator_exact, table_oscillator
 from casgear.errors import InputError
 
 
@@ -30,8 +31,8 @@ def _poincare_pair(sysm, x0, S=256, n_cv=16, **kw):
     return a, b
 
 
-def test_cvodes_and_rk4_agree_on_periodic_duffing():
-    a, b = _poincare_pair(duffing(), [0.1, 0.0])
+def test_cvodes_and_rk4_agree_on_periodic_duffing(alpha=1.0, beta=0.1):
+    a, b = _poincare_pair(duffing(alpha=1.0, beta=0.1), [0.1, 0.0])
     assert np.ptp(a.samples, axis=0).max() < 1e-9  # period-1 at the mesh section: converged
     err = np.max(np.abs(a.samples[-1] - b.samples[-1]))
     print(f"\nDuffing period-1: max |RK4 - CVODES| = {err:.2e}")
@@ -73,7 +74,7 @@ def test_tolerances_are_used():
 
 
 def test_failure_and_divergence_are_reported():
-    sysm = duffing()
+    sysm = duffing(alpha=1.0, beta=0.1)
     X, status, msg = CvodesMap(sysm, max_num_steps=5).run([0.1, 0.0], None, 3)
     assert status == "failed" and "CVODES failed" in msg and np.isnan(X).all()
     sol = simulate(sysm, {"alpha": -1.0, "beta": -5.0, "delta": 0.0}, x0=[0.1, 0.0], samples=2, transient=0,
@@ -83,7 +84,7 @@ def test_failure_and_divergence_are_reported():
 
 
 def test_dense_grid_matches_rk4_grid():
-    sysm = duffing()
+    sysm = duffing(alpha=1.0, beta=0.1)
     tau_c, Xc = CvodesMap(sysm).dense([0.1, 0.0], None, 2, cycle0=3, points_per_period=64)
     tau_r, Xr = period_map(sysm, steps_per_period=64).dense([0.1, 0.0], None, 2, cycle0=3)
     np.testing.assert_allclose(tau_c, tau_r, rtol=1e-14)
@@ -92,7 +93,7 @@ def test_dense_grid_matches_rk4_grid():
 
 def test_bad_tolerance_is_spec_error():
     with pytest.raises(InputError, match="rtol"):
-        CvodesMap(duffing(), rtol=-1)
+        CvodesMap(duffing(alpha=1.0, beta=0.1), rtol=-1)
 
 
 def test_cvodes_and_rk4_agree_on_planetary_with_smooth_stiffness():

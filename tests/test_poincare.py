@@ -5,7 +5,8 @@ import pytest
 
 from casgear.model.system import System
 from casgear.solve import CVODES, RK4, Section, hyperplane_section, period_map, simulate, static_state
-from casgear.solve.examples import duffing, forced_oscillator, forced_oscillator_exact, table_oscillator
+from casgear.model.examples import duffing
+from casgear.solve.examples import forced_oscillator, forced_oscillator_exact, table_oscillator
 from casgear.solve.poincare import mean_excitation
 from casgear.errors import InputError
 
@@ -76,7 +77,7 @@ def test_simulate_dense_output_and_methods():
 
 
 def test_divergence_is_a_status_not_a_crash():
-    sysm = duffing()
+    sysm = duffing(alpha=1.0, beta=0.1)
     sol = simulate(sysm, {"beta": 50.0}, x0=[3.0, 0.0], samples=50, transient=10, integrator=RK4(16))
     assert sol.status == "diverged" and "non-finite" in sol.message
     assert np.isnan(sol.x_final).all()
@@ -108,7 +109,7 @@ def test_hyperplane_crossings_refined_to_fourth_order():
 
 
 def test_input_errors():
-    sysm = duffing()
+    sysm = duffing(alpha=1.0, beta=0.1)
     with pytest.raises(InputError, match="section"):
         simulate(sysm, x0=[0, 0], section="hyper", samples=2, transient=0)
     with pytest.raises(InputError, match="samples"):

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from casgear.solve import period_map
-from casgear.solve.examples import duffing, forced_oscillator, forced_oscillator_exact, table_oscillator
+from casgear.model.examples import duffing
+from casgear.solve.examples import forced_oscillator, forced_oscillator_exact, table_oscillator
 from casgear.solve.rk4 import excitation_samples
 from casgear.errors import InputError
 
@@ -142,7 +143,7 @@ def test_monodromy_of_linear_system_is_rk4_polynomial_power():
     np.testing.assert_allclose(x1, pm.advance([0.3, 0.1], p, 1)[0], atol=1e-14)
 
 
-@pytest.mark.parametrize("make,x0", [(duffing, [0.4, -0.1]), (lambda: table_oscillator(period_cycles=3), [1.9, 0.2])])
+@pytest.mark.parametrize("make,x0", [(lambda: duffing(alpha=1.0, beta=0.1), [0.4, -0.1]), (lambda: table_oscillator(period_cycles=3), [1.9, 0.2])])
 def test_tangent_equals_finite_differences(make, x0):
     sysm = make()
     pm = period_map(sysm, steps_per_period=64)
@@ -168,7 +169,7 @@ def test_tangent_equals_finite_differences(make, x0):
 
 
 def test_divergence_gives_nan_rows_not_an_exception():
-    sysm = duffing()
+    sysm = duffing(alpha=1.0, beta=0.1)
     pm = period_map(sysm, steps_per_period=16)
     X = pm.advance([3.0, 0.0], sysm.p(beta=50.0), 100)  # h too large for the hard spring: blows up
     bad = ~np.all(np.isfinite(X), axis=1)
@@ -182,7 +183,7 @@ def test_divergence_gives_nan_rows_not_an_exception():
 
 
 def test_input_errors_are_spec_errors():
-    sysm = duffing()
+    sysm = duffing(alpha=1.0, beta=0.1)
     with pytest.raises(InputError, match="steps_per_period"):
         period_map(sysm, steps_per_period=0)
     with pytest.raises(InputError, match="method"):

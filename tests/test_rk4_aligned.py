@@ -11,7 +11,8 @@ from scipy.linalg import expm
 
 from casgear.model.system import Excitation, System
 from casgear.solve import RK4, period_map, simulate
-from casgear.solve.examples import duffing, forced_oscillator, table_oscillator
+from casgear.model.examples import duffing
+from casgear.solve.examples import forced_oscillator, table_oscillator
 from casgear.solve.rk4 import aligned_grid, aligned_samples
 from casgear.errors import InputError
 
@@ -125,7 +126,7 @@ def test_aligned_equals_uniform_without_breakpoints():
     """No breakpoints: the same steps (to rounding of h = dphi T vs T/S)."""
     for sysm, p, x0 in ((forced_oscillator(forcing="excitation"), None, [0.7, -0.2]),
                         (table_oscillator(period_cycles=3), None, [0.1, 0.2]),
-                        (duffing(), None, [0.5, 0.0])):
+                        (duffing(alpha=1.0, beta=0.1), None, [0.5, 0.0])):
         p = sysm.defaults
         u = period_map(sysm, steps_per_period=32).advance(x0, p, 9, cycle0=1)
         a = period_map(sysm, steps_per_period=32, grid="aligned").advance(x0, p, 9, cycle0=1)

@@ -129,8 +129,8 @@ def benettin(pm, x0, p, n_periods: int, *, k: int = 1, cycle0: int = 0, sample_e
     periods = check_int("n_periods", n_periods, 1, "base periods")
     if sample_every < 1:
         raise InputError(f"sample_every = {sample_every!r} (base periods): must be >= 1")
-    p = np.asarray(p, dtype=float)
-    T = float(system.period(p))
+    p = system.p_vector(p)
+    T = system.base_period(p)
     pc = max(int(system.period_cycles), 1)
     c0 = int(cycle0) % pc
     x = np.asarray(x0, dtype=float).ravel().copy()

@@ -237,7 +237,7 @@ def _compute_point(pm, system, p: np.ndarray, x0: np.ndarray | None, cycle0: int
         # round the transient up so that the samples fall on the section's phase
         ntr = st.transient + (-(cycle0 + st.transient)) % c
         nsp = st.samples * c
-        T = float(system.period(p))
+        T = system.base_period(p)
         if st.lyapunov == 0:
             X = np.asarray(pm.advance(xs, p, ntr + nsp, cycle0=cycle0), dtype=float).reshape(-1, nx)
             bad = ~np.all(np.isfinite(X), axis=1)

@@ -124,6 +124,16 @@ def inv_inverse(v: float) -> float:
     return a
 
 
+def operating_pressure_angle(alpha0: float, z1: int, z2: int, x_sum: float) -> float:
+    """Working pressure angle of a pair with profile-shift sum ``x_sum``:
+    ``inv a_w = inv a_0 + 2 tan a_0 x_sum / (z1 + z2)`` (rad); exactly
+    ``alpha0`` for an unshifted pair.  For an internal pair pass
+    ``z1 + z2 = z_r - z_p`` (``z2 = -z_p``) and ``x_sum = x_r - x_p``."""
+    if not x_sum:
+        return alpha0
+    return inv_inverse(float(inv(alpha0)) + 2 * math.tan(alpha0) * x_sum / (z1 + z2))
+
+
 def _mm(v: float) -> str:
     return f"{v * 1e3:.4f} mm"
 

@@ -238,20 +238,6 @@ class PlanetaryExcitation:
 # geometry and body data
 # ---------------------------------------------------------------------------
 
-def _inv(a: float) -> float:
-    return math.tan(a) - a
-
-
-def _inv_inverse(v: float) -> float:
-    a = (3 * v) ** (1 / 3)  # start of the Newton iteration for tan a - a = v
-    for _ in range(50):
-        da = (math.tan(a) - a - v) / math.tan(a) ** 2
-        a -= da
-        if abs(da) < 1e-15:
-            break
-    return a
-
-
 @dataclass(frozen=True)
 class PlanetaryGeometry:
     """Radii and masses the dynamic model needs (SI).
@@ -330,20 +316,19 @@ def planetary_geometry(spec: ModelSpec) -> PlanetaryGeometry:
     InputError
         Non-positive inertia or an impossible ring-planet centre distance.
     """
+    from casgear.gears.geometry import operating_pressure_angle, planetary_set
+
     g = spec.values["gears"]
     b = spec.values["bodies"]
-    n = int(spec.values["planets"]["count"])
-    m, a0 = g["module_mm"], g["pressure_angle_deg"]
-    zs, zp, zr = int(g["teeth_sun"]), int(g["teeth_planet"]), int(g["teeth_ring"])
-    rbs, rbp, rbr = (0.5 * m * z * math.cos(a0) for z in (zs, zp, zr))
-    xs, xp = g["shift_sun"], g["shift_planet"]
-    a_sp = _inv_inverse(_inv(a0) + 2 * math.tan(a0) * (xs + xp) / (zs + zp)) if (xs + xp) else a0
-    rc = (rbs + rbp) / math.cos(a_sp)
-    crp = (rbr - rbp) / rc
-    if not 0 < crp < 1:
-        raise InputError(f"gears.shift_ring = {g['shift_ring']} (-): the ring-planet mesh cannot work at the "
-                        f"carrier radius {rc * 1e3:.4g} mm (cos alpha_rp = {crp:.4g}, must be in (0, 1))")
-    a_rp = math.acos(crp)
+    ps = planetary_set(spec)  # the gear layer's kinematics and every geometric check
+    n = ps.n_planets
+    zs, zp, zr = ps.sun.z, ps.planet.z, ps.ring.z
+    rbs, rbp, rbr = ps.sun.r_b, ps.planet.r_b, ps.ring.r_b
+    rc = ps.a
+    # the involute's working angle (exactly alpha0 unshifted); the mesh geometry's
+    # acos((r_bs + r_bp) / a) is the same angle to the last bit or so
+    a_sp = operating_pressure_angle(ps.sun.alpha0, zs, zp, ps.sun.x + ps.planet.x)
+    a_rp = ps.ring_planet.alpha_w
     for key in ("sun_inertia_kg_m2", "planet_inertia_kg_m2", "carrier_inertia_kg_m2"):
         if not b[key] > 0:
             raise InputError(f"bodies.{key} = {b[key]!r} (kg m^2): must be > 0")
@@ -442,7 +427,7 @@ class PlanetaryModel:
         """Dimensionless ``M``, ``K``, ``D`` (``M q'' + D q' + K q = Q``) at mean
         stiffness without backlash and STE, at parameters ``p`` (default the
         defaults), and the load vector ``Q``."""
-        p = self.system.defaults if p is None else np.asarray(p, dtype=float)
+        p = self.system.p_vector(p)
         eq = self.equations
         subs = [(self.symbols["p"], p), (self.symbols["s"], self.mean_excitation())]
         if self.backlash != "none":

@@ -8,7 +8,9 @@ They run through exactly the same code as the gearbox: each is a
   uses the time symbol directly, ``forcing="excitation"`` takes
   ``cos``/``sin`` of the forcing phase from an :class:`Excitation` (the path
   the gearbox uses).
-* :func:`duffing` -- ``x'' + delta x' + alpha x + beta x^3 = gamma cos(Omega tau)``.
+* The Duffing oscillator is :func:`casgear.model.examples.duffing` (one
+  definition; ``duffing(alpha=1.0, beta=0.1)`` is the stable period-1 case
+  these tests use).
 * :func:`table_oscillator` -- a parametrically excited oscillator with a
   dead zone whose stiffness is a jumpy periodic table over ``period_cycles``
   base periods (a one-mesh caricature of a faulty TVMS).
@@ -23,7 +25,6 @@ from casgear.model.system import Excitation, System, TableExcitation
 __all__ = [
     "forced_oscillator",
     "forced_oscillator_exact",
-    "duffing",
     "table_oscillator",
     "CosSinPhase",
 ]
@@ -90,25 +91,6 @@ def forced_oscillator_exact(tau: np.ndarray, x0: np.ndarray, p: np.ndarray) -> n
     xh = e * (c1 * np.cos(wd * tau) + c2 * np.sin(wd * tau))
     vh = e * ((-a * c1 + wd * c2) * np.cos(wd * tau) + (-a * c2 - wd * c1) * np.sin(wd * tau))
     return np.column_stack([xp + xh, vp + vh])
-
-
-def duffing(*, omega: float = 1.2, delta: float = 0.2, alpha: float = 1.0, beta: float = 0.1,
-            gamma: float = 0.3) -> System:
-    """Forced Duffing oscillator ``x'' + delta x' + alpha x + beta x^3 = gamma cos(omega tau)``.
-
-    States ``(x, v)``; params ``(omega, delta, alpha, beta, gamma)``; base period
-    ``2 pi / omega``.  The defaults give a stable period-1 orbit (hardening
-    spring, moderate forcing).
-    """
-    x = ca.SX.sym("x", 2)
-    p = ca.SX.sym("p", 5)
-    tau = ca.SX.sym("tau")
-    om, de, al, be, ga = (p[i] for i in range(5))
-    rhs = ca.vertcat(x[1], -de * x[1] - al * x[0] - be * x[0] ** 3 + ga * ca.cos(om * tau))
-    return System.from_ode("duffing", x, rhs, p=p, tau=tau, states=("x", "v"),
-                           params=("omega", "delta", "alpha", "beta", "gamma"),
-                           defaults=[omega, delta, alpha, beta, gamma], period=2 * ca.pi / om,
-                           outputs={"x": x[0]})
 
 
 def _jumpy_table(period_cycles: int, points_per_cycle: int, fault_depth: float) -> np.ndarray:

@@ -503,7 +503,7 @@ class PeriodMap:
 
     def period(self, p=None) -> float:
         """Base period ``T(p)`` (dimensionless time)."""
-        return float(self.system.period(self.system.defaults if p is None else p))
+        return self.system.base_period(p)
 
     # --- the verbs ----------------------------------------------------------
     def advance(self, x0, p=None, n_periods: int = 1, *, cycle0: int = 0) -> np.ndarray:
