@@ -274,11 +274,12 @@ def fault_section(result, period_cycles: int, *, rtol: float = 1e-5, max_period:
         samples) and the fault-section samples only.
     """
     from casgear.dynamics import SweepResult, classify_motion
+    from casgear.dynamics.results import POINTS
 
     pc = int(period_cycles)
     P, S = result.points.copy(), result.samples
     S = S[(S["cycle"] % pc) == 0].reset_index(drop=True) if len(S) else S
-    states = [c[3:] for c in P.columns if c.startswith("xf_")]
+    states = POINTS.states(P)
     groups = {k: g for k, g in S.groupby("point")} if len(S) else {}
     kinds, periods, labels, nd = [], [], [], []
     for _, r in P.iterrows():
@@ -691,6 +692,7 @@ class StudyContext:
         {"health": [Portrait, ...], "fault": [...]} in the order of ``points``.
         """
         from casgear.dynamics import signal_rate
+        from casgear.dynamics.results import POINTS
         from casgear.plots import Trace, signal_label
 
         names = sorted(points[0])
@@ -726,7 +728,7 @@ class StudyContext:
                     lst.append(Portrait(kind, omega, b, {}, labels, motions, float(row["lle"]), float("nan"),
                                         str(row["status"])))
                     continue
-                xf = np.array([row[f"xf_{s}"] for s in system.states], dtype=float)
+                xf = POINTS.final_state(row, system.states)
                 tau_d, Xd = pm.dense(xf, pvec, mode.dense_periods, cycle0=int(row["cycle_final"]))
                 y = system.output(tau_d, Xd, pvec)[VARIABLE]
                 yd = signal_rate(system, VARIABLE, tau_d, Xd, pvec)

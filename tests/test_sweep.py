@@ -262,3 +262,65 @@ def test_cli_sweep_two_models(tmp_path):
     assert "dte_sp1" in res.samples.columns
     # a bad parameter name is one line, exit status 2
     assert main(["sweep", "paper-health", "--param", "omegga", "--range", "0.4", "0.6", "--out", str(out)]) == 2
+
+
+def _scaled_output_system(k: float):
+    """A damped forced oscillator whose one output is ``y = k x`` (same sizes
+    and names for every k, so only the content tells two of them apart)."""
+    import casadi as ca
+
+    from casgear.model.system import System
+
+    x, t, p = ca.SX.sym("x", 2), ca.SX.sym("tau"), ca.SX.sym("p", 1)
+    rhs = ca.vertcat(x[1], -0.3 * x[1] - x[0] + ca.cos(p[0] * t))
+    return System.from_ode("scaled", x, rhs, p=p, tau=t, states=("x", "v"), params=("omega",), defaults=[1.0],
+                           period=2 * ca.pi / p[0], outputs={"y": k * x[0]})
+
+
+def test_outputs_are_the_systems_own_when_an_address_is_reused(cache):
+    """Regression: the old module-level output cache was keyed by
+    ``id(system.outputs)``; once a System was freed and its address reused,
+    a new System got the freed one's outputs.  Caches now live on the
+    System (keyed by content), so each System's outputs are its own."""
+    import gc
+
+    for k in range(1, 7):
+        first = _scaled_output_system(float(k))
+        a = attractor(first, transient=5, samples=6, integrator=RK4(16, compiled=False))
+        np.testing.assert_allclose(a.outputs["y"], k * a.samples[:, 0], rtol=0, atol=1e-14)
+        del first, a
+        gc.collect()
+        second = _scaled_output_system(-10.0 * k)
+        b = attractor(second, transient=5, samples=6, integrator=RK4(16, compiled=False))
+        np.testing.assert_allclose(b.outputs["y"], -10.0 * k * b.samples[:, 0], rtol=0, atol=1e-13)
+        r = sweep(second, {"omega": [0.9, 1.1]}, transient=5, samples=6, integrator=RK4(16, compiled=False),
+                  workers=1, show_progress=False)
+        np.testing.assert_allclose(r.samples["y"], -10.0 * k * r.samples["x"], rtol=0, atol=1e-13)
+        del second, b, r
+        gc.collect()
+
+
+def test_no_module_level_cache_holds_functions_or_systems():
+    """The mechanism behind the old bug: a module-level cache that outlives
+    the objects it was keyed on.  After sweeps and attractors, no module of
+    the analysis layers (model, solve, dynamics, orbits) keeps a dict (or list) of CasADi Functions, Systems or period
+    maps: every cache lives on its System."""
+    import casadi as ca
+
+    from casgear.model.system import System
+
+    s = _scaled_output_system(3.0)
+    attractor(s, transient=5, samples=6, integrator=RK4(16, compiled=False))
+    sweep(s, {"omega": [0.9, 1.1]}, transient=5, samples=6, integrator=RK4(16, compiled=False), workers=1,
+          show_progress=False)
+    assert any(isinstance(v, ca.Function) for v in s._cache.values())  # the caches are on the object
+
+    def holds(v):
+        vals = list(v.values()) if isinstance(v, dict) else list(v) if isinstance(v, list) else []
+        return [x for x in vals if isinstance(x, (ca.Function, System)) or type(x).__name__ == "PeriodMap"
+                or (isinstance(x, tuple) and any(isinstance(y, (ca.Function, System)) for y in x))]
+
+    layers = ("casgear.model", "casgear.solve", "casgear.dynamics", "casgear.orbits")
+    offenders = [f"{name}.{k}" for name, mod in list(sys.modules.items()) if name.startswith(layers)
+                 for k, v in vars(mod).items() if isinstance(v, (dict, list)) and holds(v)]
+    assert not offenders, offenders

@@ -14,7 +14,6 @@ import json
 import shutil
 import sys
 import time
-import warnings
 from pathlib import Path
 
 from casgear.spec import SpecError

@@ -38,14 +38,17 @@ import json
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
+import numpy as np
 import pandas as pd
 
 from casgear.errors import InputError
 from casgear.io import META_KEY, git_revision, jsonable, provenance, read_json, read_table, write_table
 
 __all__ = [
+    "POINTS",
+    "PointSchema",
     "SweepResult",
     "load_sweep",
     "write_table",
@@ -56,6 +59,80 @@ __all__ = [
 
 #: Provenance of a run (the one builder, :func:`casgear.io.provenance`).
 run_metadata = provenance
+
+
+@dataclass(frozen=True)
+class PointSchema:
+    """The columns of a sweep's ``points`` table, declared once.
+
+    Order: :attr:`key` columns, the swept parameters, :attr:`motion`
+    columns, one ``lyap_<k>`` per Lyapunov exponent of a spectrum,
+    :attr:`cycles`, ``x0_<state>`` and ``xf_<state>`` per state, then
+    :attr:`tail`.  Every writer and reader of the table (the sweep, resume,
+    hysteresis, the report) goes through this object, so a column is named
+    in one place.
+    """
+
+    key: tuple[str, ...] = ("model", "direction", "point", "chain", "i", "j")
+    motion: tuple[str, ...] = ("start", "status", "message", "motion", "period", "section", "period_fault",
+                               "label", "n_distinct", "size", "residual", "divergence", "lle")
+    cycles: tuple[str, ...] = ("cycle0", "cycle_final")
+    tail: tuple[str, ...] = ("wall_s",)
+    initial_prefix: str = "x0_"
+    final_prefix: str = "xf_"
+    exponent_prefix: str = "lyap_"
+
+    @property
+    def fixed(self) -> frozenset[str]:
+        """Every column name that is neither a swept parameter nor prefixed."""
+        return frozenset(self.key + self.motion + self.cycles + self.tail)
+
+    def initial(self, state: str) -> str:
+        """Column of a state's initial value, ``x0_<state>``."""
+        return self.initial_prefix + state
+
+    def final(self, state: str) -> str:
+        """Column of a state's final value, ``xf_<state>``."""
+        return self.final_prefix + state
+
+    def exponent(self, k: int) -> str:
+        """Column of the ``k``-th Lyapunov exponent of a spectrum, ``lyap_<k>``."""
+        return f"{self.exponent_prefix}{int(k)}"
+
+    def states(self, points: pd.DataFrame) -> list[str]:
+        """State names of a points table, in order (from its final-state columns)."""
+        n = len(self.final_prefix)
+        return [c[n:] for c in points.columns if c.startswith(self.final_prefix)]
+
+    def params(self, points: pd.DataFrame) -> list[str]:
+        """Swept-parameter columns of a points table (what is neither fixed nor prefixed)."""
+        pre = (self.initial_prefix, self.final_prefix, self.exponent_prefix)
+        return [c for c in points.columns if c not in self.fixed and not c.startswith(pre)]
+
+    def final_state(self, row: Any, states: Sequence[str]) -> np.ndarray:
+        """The final state of one points row (a Series or mapping)."""
+        return np.array([row[self.final(s)] for s in states], dtype=float)
+
+    def row(self, *, key: Mapping[str, Any], params: Mapping[str, float], motion: Mapping[str, Any],
+            exponents: Sequence[float] = (), cycles: Sequence[int], states: Sequence[str],
+            x0: Sequence[float], x_final: Sequence[float], wall_s: float) -> dict[str, Any]:
+        """One points row in the declared column order."""
+        r = {k: key[k] for k in self.key if k in key}
+        r.update({n: float(v) for n, v in params.items()})
+        r.update({k: motion[k] for k in self.motion})
+        for q, v in enumerate(exponents):
+            r[self.exponent(q)] = float(v)
+        r.update(dict(zip(self.cycles, cycles)))
+        for n, v in zip(states, x0):
+            r[self.initial(n)] = float(v)
+        for n, v in zip(states, x_final):
+            r[self.final(n)] = float(v)
+        r["wall_s"] = wall_s
+        return r
+
+
+#: The schema of every points table (:class:`PointSchema`).
+POINTS = PointSchema()
 
 
 @dataclass

@@ -1,0 +1,169 @@
+"""A sweep's plan: its axes, chunks and chains, its definition hash, and the
+checkpoints that let an interrupted sweep resume.
+
+* Points are grouped in chunks (:func:`_plan`); a cold sweep's chunks are
+  independent, a warm sweep's chunks form chains along the first parameter
+  (each chunk starts from the previous one's final state and cycle).
+* The chunk size (:func:`_default_chunk`) does not depend on the worker
+  count, so a sweep resumed with other workers keeps its plan.
+* Each finished chunk is written to ``out/chunks/chunk-NNNNN.{samples,points}.parquet``
+  (the points file last: it marks the chunk done); :func:`load_checkpoints`
+  reads them back and :func:`first_tasks` continues every chain after its
+  last done chunk.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import shutil
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import pandas as pd
+
+from casgear.dynamics.point import _Settings
+from casgear.dynamics.execution import _ChunkOut, _Task
+from casgear.dynamics.results import POINTS, read_table
+from casgear.errors import InputError
+
+__all__: list[str] = []
+
+
+def _axes(system, params) -> list[tuple[str, np.ndarray]]:
+    if isinstance(params, Mapping):
+        items = list(params.items())
+    elif isinstance(params, tuple) and len(params) == 2 and isinstance(params[0], str):
+        items = [params]
+    else:
+        items = list(params)
+    if not 1 <= len(items) <= 2:
+        raise InputError(f"params: {len(items)} parameters given, a sweep takes 1 (a diagram) or 2 (a grid)")
+    out = []
+    for name, vals in items:
+        if name not in system.params:
+            raise InputError(f"param = {name!r}: not a parameter of the system {system.name!r}; "
+                            f"parameters: {', '.join(system.params)}")
+        v = np.atleast_1d(np.asarray(vals, dtype=float)).ravel()
+        if v.size == 0 or not np.all(np.isfinite(v)):
+            raise InputError(f"values of {name!r}: must be a non-empty sequence of finite numbers")
+        out.append((name, v))
+    if len(out) == 2 and out[0][0] == out[1][0]:
+        raise InputError(f"params: {out[0][0]!r} given twice; a grid needs two different parameters")
+    return out
+
+
+def _plan(axes, warm, chunk_size):
+    """Chunks of points.  Returns (tasks list, chain -> ordered chunk ids, n_points)."""
+    n1 = len(axes[0][1])
+    n2 = len(axes[1][1]) if len(axes) > 1 else 1
+    v1 = axes[0][1]
+    v2 = axes[1][1] if len(axes) > 1 else None
+    dirs = ["cold"] if warm is None else (["up", "down"] if warm == "both" else [warm])
+    order_up = np.argsort(v1, kind="stable")
+    chunks: list[dict] = []
+    chains: dict[int, list[int]] = {}
+
+    def row(q, i, j):
+        pid = q * n1 * n2 + j * n1 + int(i)
+        r = (pid, int(i), int(j), float(v1[i]))
+        return r + ((float(v2[j]),) if v2 is not None else ())
+
+    if warm is None:
+        rows = [row(0, i, j) for j in range(n2) for i in range(n1)]
+        for c0 in range(0, len(rows), chunk_size):
+            cid = len(chunks)
+            chunks.append(dict(chunk=cid, chain=cid, direction="cold", warm=False,
+                               points=tuple(rows[c0:c0 + chunk_size])))
+            chains[cid] = [cid]
+    else:
+        chain = 0
+        for q, d in enumerate(dirs):
+            order = order_up if d == "up" else order_up[::-1]
+            for j in range(n2):
+                rows = [row(q, i, j) for i in order]
+                chains[chain] = []
+                for c0 in range(0, len(rows), chunk_size):
+                    cid = len(chunks)
+                    chunks.append(dict(chunk=cid, chain=chain, direction=d, warm=True,
+                                       points=tuple(rows[c0:c0 + chunk_size])))
+                    chains[chain].append(cid)
+                chain += 1
+    return chunks, chains, n1 * n2 * len(dirs)
+
+
+def _default_chunk(n_points: int, warm) -> int:
+    # Independent of the worker count, so a sweep resumed with other
+    # workers keeps its chunk plan.
+    return int(min(64, max(1, math.ceil(n_points / (8 if warm else 32)))))
+
+
+def _definition(system, axes, fix, base_p, warm, st: _Settings) -> dict[str, Any]:
+    return {
+        "model": system.name,
+        "code_hash": system.code_hash(),
+        "excitation_digest": system.excitation.digest() if system.excitation is not None else "none",
+        "params": [n for n, _ in axes],
+        "values": {n: [float(x) for x in v] for n, v in axes},
+        "fix": {k: float(v) for k, v in (fix or {}).items()},
+        "base_p": [float(x) for x in base_p],
+        "warm": warm,
+        **st.as_dict(),
+        "integrator": {k: v for k, v in st.integrator.as_dict().items() if k != "cache_dir"},
+    }
+
+
+def _def_hash(d: Mapping[str, Any]) -> str:
+    return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _chunk_paths(out: Path, cid: int) -> tuple[Path, Path]:
+    base = out / "chunks" / f"chunk-{cid:05d}"
+    return Path(f"{base}.points.parquet"), Path(f"{base}.samples.parquet")
+
+
+def _clear(out: Path) -> None:
+    for name in ("points.parquet", "samples.parquet", "sweep.json"):
+        (out / name).unlink(missing_ok=True)
+    if (out / "chunks").is_dir():
+        shutil.rmtree(out / "chunks")
+
+
+def load_checkpoints(outp: Path, chunks: list[dict], system) -> dict[int, _ChunkOut]:
+    """The chunks already written to ``outp/chunks`` (a resumed sweep)."""
+    done: dict[int, _ChunkOut] = {}
+    for c in chunks:
+        pp, sp = _chunk_paths(outp, c["chunk"])
+        if pp.exists():
+            P, _ = read_table(pp)
+            S = read_table(sp)[0] if sp.exists() else pd.DataFrame()
+            last = P.iloc[-1]
+            xf = POINTS.final_state(last, system.states)
+            ok = last["status"] == "ok" and np.all(np.isfinite(xf))
+            done[c["chunk"]] = _ChunkOut(c["chunk"], c["chain"], P, S, xf, int(last["cycle_final"]), ok)
+    return done
+
+
+def task_for(chunks: list[dict], cid: int, prev: _ChunkOut | None) -> _Task:
+    """The task of chunk ``cid``; a warm chunk starts from ``prev``'s final state and cycle."""
+    c = chunks[cid]
+    x0t, c0t = None, 0
+    if c["warm"] and prev is not None and prev.ok_final:
+        x0t, c0t = tuple(float(v) for v in prev.x_final), int(prev.cycle_final)
+    return _Task(cid, c["chain"], c["direction"], c["warm"], c["points"], x0t, c0t)
+
+
+def first_tasks(chunks: list[dict], chains: Mapping[int, list[int]], done: Mapping[int, _ChunkOut]) -> list[_Task]:
+    """Per chain, the first chunk not done (a chain's done chunks are a
+    prefix: the next chunk starts only when the previous one is written)."""
+    ready: list[_Task] = []
+    for cids in chains.values():
+        prev = None
+        for cid in cids:
+            if cid in done:
+                prev = done[cid]
+                continue
+            ready.append(task_for(chunks, cid, prev))
+            break
+    return ready
