@@ -490,7 +490,7 @@ def _sweep_meta(result) -> dict[str, Any]:
 
 def relabel(result, label: str):
     """A copy of a SweepResult whose ``model`` column reads ``label`` (the
-    panel label of :func:`casgear.plots_bifurcation.plot_bifurcation`)."""
+    panel label of :func:`casgear.plots.plot_bifurcation`)."""
     from casgear.dynamics import SweepResult
 
     P = result.points.copy()

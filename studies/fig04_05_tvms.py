@@ -22,7 +22,7 @@ def run(out_dir, quick: bool = False, *, smoke: bool = False, resume: bool = Fal
     -------
     StudyResult
     """
-    from casgear.plots_stiffness import stiffness_figure
+    from casgear.plots import stiffness_figure
 
     ctx = study_context(context, out_dir, quick, smoke, resume=resume, workers=workers,
                         show_progress=show_progress)

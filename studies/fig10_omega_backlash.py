@@ -63,7 +63,7 @@ def _distinct_lle_colours(ax) -> None:
 def run(out_dir, quick: bool = False, *, smoke: bool = False, resume: bool = False, workers=None,
         show_progress: bool = True, context: StudyContext | None = None) -> StudyResult:
     """One grid sweep (Omega x b lines), health, with LLE; Fig 10 and two claims."""
-    from casgear.plots_bifurcation import plot_bifurcation
+    from casgear.plots import plot_bifurcation
 
     ctx = study_context(context, out_dir, quick, smoke, resume=resume, workers=workers,
                         show_progress=show_progress)

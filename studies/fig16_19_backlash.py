@@ -155,7 +155,7 @@ def run(out_dir, quick: bool = False, *, smoke: bool = False, resume: bool = Fal
     """Sweeps b at Omega = 1.6 for both models (with LLE); draws Figs 16-19."""
     import matplotlib.pyplot as plt
 
-    from casgear.plots_bifurcation import plot_bifurcation, plot_lle
+    from casgear.plots import plot_bifurcation, plot_lle
 
     ctx = study_context(context, out_dir, quick, smoke, resume=resume, workers=workers,
                         show_progress=show_progress)

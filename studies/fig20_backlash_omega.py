@@ -25,7 +25,7 @@ OMEGAS = (1.2, 1.6, 2.0)
 def run(out_dir, quick: bool = False, *, smoke: bool = False, resume: bool = False, workers=None,
         show_progress: bool = True, context: StudyContext | None = None) -> StudyResult:
     """One grid sweep (b x Omega lines) of the fault system, with LLE; Fig 20."""
-    from casgear.plots_bifurcation import plot_bifurcation
+    from casgear.plots import plot_bifurcation
 
     ctx = study_context(context, out_dir, quick, smoke, resume=resume, workers=workers,
                         show_progress=show_progress)

@@ -158,7 +158,7 @@ def test_failures_recorded_and_sweep_goes_on(cache):
 
 
 def test_grid_sweep_and_plots(cache, tmp_path):
-    from casgear.plots_bifurcation import plot_bifurcation, plot_motion_map, save_sweep_figures
+    from casgear.plots import plot_bifurcation, plot_motion_map, save_sweep_figures
 
     s = double_well()
     res = sweep(s, {"gamma": np.linspace(0.2, 0.45, 6), "delta": [0.15, 0.25]}, workers=1, integrator=RK4(64, cache_dir=cache),

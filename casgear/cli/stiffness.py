@@ -118,8 +118,7 @@ def run(args: argparse.Namespace) -> int:
     s = summarize(spec, tvms)
     written = []
     if not args.no_files:
-        from casgear.plots import save_figure
-        from casgear.plots_stiffness import stiffness_figure
+        from casgear.plots import save_figure, stiffness_figure
 
         out = Path(args.out)
         csv = atomic_write(out / "stiffness.csv", lambda tmp: tvms.table().to_csv(tmp, index=False,

@@ -208,7 +208,7 @@ def run(args) -> int:
               f"({ex.get('backend')}, {ex.get('workers')} workers) -> {d}")
         _print_summary(res)
     if not args.no_figures:
-        from casgear.plots_bifurcation import save_sweep_figures
+        from casgear.plots import save_sweep_figures
 
         what = f"{res.params[0]}" + (f" x {res.params[1]}" if len(res.params) > 1 else "")
         fixed = ", ".join(f"{k} = {v:g}" for k, v in fix.items())

@@ -16,7 +16,7 @@ decreasing ("down") value, each starting from the previous point's final
 state *and* excitation cycle, so the sweep follows one attractor until it
 disappears; "both" runs the two directions, and where they differ two
 attractors coexist (hysteresis, marked by
-:func:`casgear.plots_bifurcation.plot_bifurcation`).  A line of a warm
+:func:`casgear.plots.plot_bifurcation`).  A line of a warm
 sweep is sequential; lines (and the two directions) run in parallel.
 
 Execution

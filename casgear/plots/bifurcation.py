@@ -25,9 +25,10 @@ import pandas as pd
 from matplotlib.colors import ListedColormap
 from matplotlib.patches import Patch
 
+from casgear.dynamics.hysteresis import hysteresis
 from casgear.dynamics.results import SweepResult
-from casgear.dynamics.sweep import hysteresis
-from casgear.spec import SpecError
+from casgear.errors import InputError
+from casgear.plots.base import new_axes, save_figure
 
 __all__ = ["MOTION_COLORS", "motion_category", "default_variable", "plot_bifurcation", "plot_motion_map",
            "plot_lle", "save_sweep_figures"]
@@ -83,7 +84,7 @@ def default_variable(result: SweepResult) -> str:
     states = m.get("states", [])
     if states:
         return states[0]
-    raise SpecError("the sweep has no outputs and no states to plot")
+    raise InputError("the sweep has no outputs and no states to plot")
 
 
 def _edges(v: np.ndarray) -> np.ndarray:
@@ -120,7 +121,7 @@ def plot_bifurcation(results: SweepResult | Sequence[SweepResult], variable: str
                      layout: str = "stacked", lle: bool | None = None, bands: bool = True,
                      mark_hysteresis: bool = True, j: int | None = None, markersize: float = 2.0,
                      title: str | None = None, ylabel: str | None = None, figsize=None,
-                     labels: Sequence[str] | None = None):
+                     labels: Sequence[str] | None = None, ax=None):
     """Bifurcation diagram(s) of a 1-D sweep, motion bands and LLE curve.
 
     Parameters
@@ -146,16 +147,21 @@ def plot_bifurcation(results: SweepResult | Sequence[SweepResult], variable: str
         draw; default 0.
     labels : sequence of str, optional
         Panel labels per model (default: the model names).
+    ax : matplotlib Axes, optional
+        Draw only the diagram points into ``ax`` (every model and
+        direction overlaid; no bands, LLE or hysteresis shading).
 
     Returns
     -------
     matplotlib.figure.Figure
     """
+    if ax is not None:
+        return _diagram_into(ax, results, variable, j=j, markersize=markersize, ylabel=ylabel)
     if layout not in ("stacked", "overlay"):
-        raise SpecError(f"layout = {layout!r}: must be 'stacked' or 'overlay'")
+        raise InputError(f"layout = {layout!r}: must be 'stacked' or 'overlay'")
     res_list = [results] if isinstance(results, SweepResult) else list(results)
     if not res_list:
-        raise SpecError("results: nothing to plot")
+        raise InputError("results: nothing to plot")
     param = res_list[0].params[0]
     variable = variable or default_variable(res_list[0])
     runs = []  # (name, points, samples)
@@ -194,7 +200,7 @@ def plot_bifurcation(results: SweepResult | Sequence[SweepResult], variable: str
             k += 2 if bands else 1
         dirs = dirs_all[r_i]
         if len(S) and variable not in S.columns:
-            raise SpecError(f"variable = {variable!r}: not a column of the samples; "
+            raise InputError(f"variable = {variable!r}: not a column of the samples; "
                             f"choose one of {', '.join(c for c in S.columns if c not in ('model', 'direction'))}")
         for d in dirs:
             Sd = S[S["direction"] == d] if len(S) else S
@@ -262,14 +268,35 @@ def plot_bifurcation(results: SweepResult | Sequence[SweepResult], variable: str
     return fig
 
 
+def _diagram_into(ax, results, variable, *, j, markersize, ylabel):
+    res_list = [results] if isinstance(results, SweepResult) else list(results)
+    param = res_list[0].params[0]
+    variable = variable or default_variable(res_list[0])
+    ci = 0
+    for r in res_list:
+        S = r.samples
+        if len(r.params) > 1 and len(S):
+            S = S[S["j"] == (0 if j is None else int(j))]
+        if not len(S):
+            continue
+        for (name, d), g in S.groupby(["model", "direction"], sort=False):
+            ax.plot(g[param], g[variable], ".", ms=markersize, mew=0, rasterized=True,
+                    color=_MODEL_COLORS[ci % len(_MODEL_COLORS)], label=name + ("" if d == "cold" else f" ({d})"))
+            ci += 1
+    ax.set_xlabel(param)
+    ax.set_ylabel(ylabel or variable)
+    if ci > 1:
+        ax.legend(fontsize=7, markerscale=3)
+    return ax.figure
+
+
 def plot_lle(results: SweepResult | Sequence[SweepResult], *, ax=None, j: int | None = None,
              labels: dict[str, str] | None = None):
     """The largest Lyapunov exponent over the first swept parameter, one
     curve per model and direction (per unit dimensionless time); ``labels``
-    maps model names to legend names."""
+    maps model names to legend names.  Returns the figure."""
     res_list = [results] if isinstance(results, SweepResult) else list(results)
-    if ax is None:
-        _, ax = plt.subplots(figsize=(8, 2.2))
+    fig, ax = new_axes(ax, figsize=(8, 2.2))
     param = res_list[0].params[0]
     ci = 0
     for r in res_list:
@@ -289,7 +316,7 @@ def plot_lle(results: SweepResult | Sequence[SweepResult], *, ax=None, j: int | 
     ax.set_ylabel("LLE")
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="best", fontsize=7, ncol=2, framealpha=0.8)
-    return ax
+    return fig
 
 
 def plot_motion_map(result: SweepResult, *, model: str | None = None, direction: str | None = None,
@@ -308,7 +335,7 @@ def plot_motion_map(result: SweepResult, *, model: str | None = None, direction:
     matplotlib.figure.Figure
     """
     if len(result.params) != 2:
-        raise SpecError(f"plot_motion_map: the sweep has {len(result.params)} swept parameter(s), needs 2")
+        raise InputError(f"plot_motion_map: the sweep has {len(result.params)} swept parameter(s), needs 2")
     p1, p2 = result.params
     P = result.points
     model = model or P["model"].iloc[0]
@@ -351,10 +378,7 @@ def save_sweep_figures(results: SweepResult | Sequence[SweepResult], out: str | 
     paths = []
     if len(res_list[0].params) == 1:
         fig = plot_bifurcation(res_list, variable, labels=labels, title=title)
-        p = out / "bifurcation.png"
-        fig.savefig(p, dpi=dpi)
-        plt.close(fig)
-        paths.append(p)
+        paths.append(save_figure(fig, out / "bifurcation.png", dpi=dpi))
     else:
         names = [n for r in res_list for n in dict.fromkeys(r.points["model"])]
         to_label = dict(zip(names, labels)) if labels is not None else {}
@@ -367,8 +391,6 @@ def save_sweep_figures(results: SweepResult | Sequence[SweepResult], out: str | 
                         if title:
                             lab = f"{title}\n{lab}"
                     fig = plot_motion_map(r, model=name, direction=d, title=lab)
-                    p = out / (f"motion_map_{name}" + ("" if d == "cold" else f"_{d}") + ".png")
-                    fig.savefig(p, dpi=dpi)
-                    plt.close(fig)
-                    paths.append(p)
+                    stem = f"motion_map_{name}" + ("" if d == "cold" else f"_{d}")
+                    paths.append(save_figure(fig, out / f"{stem}.png", dpi=dpi))
     return paths

@@ -4,9 +4,10 @@ and labelled sidebands.
 
 Every figure takes one or two :class:`Trace` objects and draws them side by
 side (health left, fault right, as in the paper's Figs 11-15 and 21-24), with
-the same axis limits where that helps comparing.  Matplotlib runs on the Agg
-backend (no display needed); files are written atomically (temporary name,
-then ``os.replace``), so a figure on disk is never half-written.
+the same axis limits where that helps comparing.  :meth:`Trace.from_solution`
+reduces any System's :class:`casgear.solve.Solution` (dense output kept) to a
+Trace, so these figures draw a Duffing oscillator as well as the gearbox.
+Files are written with :func:`casgear.plots.save_figure` (atomic).
 
 Units: time is the dimensionless ``tau = w_n t``; the signal is in the unit
 the System states for it (the dynamic transmission error is a length over
@@ -16,16 +17,15 @@ the System states for it (the dynamic transmission error is a length over
 """
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Sequence
 
 import matplotlib.pyplot as plt
 import numpy as np
 
+from casgear.dynamics.signals import signal, signal_rate
 from casgear.dynamics.spectrum import Sideband, Spectrum
-from casgear.io import atomic_write
+from casgear.plots.base import signal_label
 
 __all__ = [
     "Trace",
@@ -34,8 +34,6 @@ __all__ = [
     "poincare_figure",
     "spectrum_figure",
     "overview_figure",
-    "save_figure",
-    "signal_label",
     "FIGURES",
 ]
 
@@ -53,8 +51,10 @@ class Trace:
     ----------
     label : str
         Model name (figure titles).
-    omega, backlash : float
-        Dimensionless mesh frequency ``Omega`` and backlash ``b``.
+    omega, backlash : float or None
+        Dimensionless mesh frequency ``Omega`` and backlash ``b`` of a
+        gearbox (titles, the ``+-b`` contact limits); None for a System
+        without them.
     section : {"mesh", "fault"}
         Which stroboscopic section the Poincaré points belong to.
     period_cycles : int
@@ -76,8 +76,8 @@ class Trace:
     """
 
     label: str
-    omega: float
-    backlash: float
+    omega: float | None
+    backlash: float | None
     section: str
     period_cycles: int
     T: float
@@ -96,9 +96,35 @@ class Trace:
     f_fault: float | None = None
     period_guess: str = ""
 
+    @classmethod
+    def from_solution(cls, system, sol, signal_name: str | None = None, *, label: str | None = None,
+                      period_guess: str = "", spectrum: Spectrum | None = None,
+                      sidebands: Sequence[Sideband] = ()) -> "Trace":
+        """The Trace of a :class:`casgear.solve.Solution` of any ``system``
+        (run with ``dense=True``): ``signal_name`` a state or output (default
+        the first output, else the first state); its rate by the chain rule
+        (:func:`casgear.dynamics.signal_rate`)."""
+        name = signal_name or (system.output_names[0] if system.output_names else system.states[0])
+        if sol.tau is None:
+            raise ValueError("Trace.from_solution: the Solution has no dense output (simulate(..., dense=True))")
+        ok = np.all(np.isfinite(sol.X), axis=1)
+        tau, X = sol.tau[ok], sol.X[ok]
+        okp = np.all(np.isfinite(sol.samples), axis=1)
+        tp, Xp = sol.tau_samples[okp], sol.samples[okp]
+        lab, unit = signal_label(system, name)
+        par = dict(zip(system.params, sol.p))
+        return cls(label=label or system.name, omega=par.get("omega"), backlash=par.get("backlash"),
+                   section=str(sol.section), period_cycles=system.period_cycles, T=float(sol.period),
+                   signal=name, signal_label=lab, signal_unit=unit, tau=tau, y=signal(system, name, tau, X, sol.p),
+                   ydot=signal_rate(system, name, tau, X, sol.p), tau_p=tp, y_p=signal(system, name, tp, Xp, sol.p),
+                   ydot_p=signal_rate(system, name, tp, Xp, sol.p), spectrum=spectrum, sidebands=list(sidebands),
+                   period_guess=period_guess)
+
     def title(self) -> str:
         sec = "mesh" if self.section == "mesh" or self.period_cycles == 1 else f"fault ({self.period_cycles} T)"
-        return f"{self.label}: $\\Omega$ = {self.omega:g}, b = {self.backlash:g}, {sec} section"
+        point = ", ".join(t for t in (f"$\\Omega$ = {self.omega:g}" if self.omega is not None else "",
+                                      f"b = {self.backlash:g}" if self.backlash is not None else "") if t)
+        return f"{self.label}: " + (f"{point}, " if point else "") + f"{sec} section"
 
     def ylabel(self) -> str:
         return f"{self.signal_label} [{self.signal_unit}]" if self.signal_unit else self.signal_label
@@ -106,25 +132,6 @@ class Trace:
     def ydotlabel(self) -> str:
         unit = f"{self.signal_unit} per unit $\\tau$" if self.signal_unit and self.signal_unit != "-" else "-"
         return f"d({self.signal_label})/d$\\tau$ [{unit}]"
-
-
-def signal_label(system, name: str) -> tuple[str, str]:
-    """Axis label and unit of a state or output of ``system`` (a gearbox's
-    ``dte_sp1`` reads "DTE sun-planet 1" in ``b_c``)."""
-    if name.startswith("dte_") and system.output_units.get(name) == "-":
-        mesh = name[4:]
-        kind = {"sp": "sun-planet", "rp": "ring-planet"}.get(mesh[:2], mesh)
-        return f"DTE {kind} {mesh[2:]}", "$b_c$"
-    return name, system.output_units.get(name, "-")
-
-
-def save_figure(fig, path: str | os.PathLike, *, dpi: int = 150) -> Path:
-    """Save ``fig`` to ``path`` atomically (:func:`casgear.io.atomic_write`:
-    temporary file in the same directory, then ``os.replace``) and close it."""
-    try:
-        return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=dpi, format=Path(path).suffix.lstrip(".") or None))
-    finally:
-        plt.close(fig)
 
 
 def _grid(traces: Sequence[Trace], rows: int = 1, *, height: float = 3.6, sharey: bool = False):
@@ -189,7 +196,7 @@ def time_history_figure(traces: Sequence[Trace], *, periods: float | None = None
                 ax.axvline(k * Tf, color=_FAULT, lw=0.7, ls="--", zorder=0,
                            label=f"fault period {tr.period_cycles}T" if k == int(np.ceil(t0 / Tf - 1e-9)) else None)
         for sgn in (1, -1):
-            if tr.backlash > 0 and ylim[0] < sgn * tr.backlash < ylim[1]:
+            if tr.backlash is not None and tr.backlash > 0 and ylim[0] < sgn * tr.backlash < ylim[1]:
                 ax.axhline(sgn * tr.backlash, color="0.45", lw=0.7, ls=":", zorder=0,
                            label="$\\pm b$ (contact limits)" if sgn == 1 or not ylim[0] < tr.backlash < ylim[1] else None)
         ax.set_ylim(ylim)
@@ -266,7 +273,7 @@ def spectrum_figure(traces: Sequence[Trace], *, harmonics: int = 3, orders: int 
     (violet) markers, and a zoom on the mesh frequency with every identified
     sideband ``f_m +- k f_f`` labelled."""
     fig, axes = _grid(traces, rows=2, height=3.3)
-    wmax = (harmonics + 0.5) * max(t.omega for t in traces)
+    wmax = (harmonics + 0.5) * max(2 * np.pi / t.T for t in traces)
     top = max(float(t.spectrum.amplitude[1:].max()) for t in traces if t.spectrum is not None) * 1.15
     for col, tr in enumerate(traces):
         ax, az = axes[0][col], axes[1][col]
