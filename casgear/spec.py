@@ -360,10 +360,11 @@ def load_model(source: str | Path | Mapping[str, Any], overrides: Sequence[str] 
 
 
 def _models_dir() -> Path:
-    # The repository's models/ (editable install) first, then a copy shipped as package data.
+    # An installed wheel ships the repository's models/ as package data, casgear/models
+    # (pyproject.toml maps it); a checkout has them next to casgear/.
     here = Path(__file__).resolve().parent
-    repo = here.parent / "models"
-    return repo if repo.is_dir() else here / "data" / "models"
+    pkg = here / "models"
+    return pkg if pkg.is_dir() else here.parent / "models"
 
 
 def bundled_models() -> list[str]:

@@ -6,16 +6,13 @@ No dynamics: the quick and full runs draw the same figure.
 """
 from __future__ import annotations
 
-import time
-
-from casgear.report import Claim, StudyContext, StudyResult, study_context, study_main
+from casgear.report import Claim, StudyContext, StudyResult, Study
 
 NAME = "fig04_05_tvms"
 TITLE = "Figs 4-5: time-varying mesh stiffness, chipped sun tooth (sun-planet) and healthy ring-planet"
 
 
-def run(out_dir, quick: bool = False, *, smoke: bool = False, resume: bool = False, workers=None,
-        show_progress: bool = True, context: StudyContext | None = None) -> StudyResult:
+def compute(ctx: StudyContext) -> StudyResult:
     """Draw the stiffness figure of the fault model and summarise the chip's effect.
 
     Returns
@@ -24,9 +21,6 @@ def run(out_dir, quick: bool = False, *, smoke: bool = False, resume: bool = Fal
     """
     from casgear.plots import stiffness_figure
 
-    ctx = study_context(context, out_dir, quick, smoke, resume=resume, workers=workers,
-                        show_progress=show_progress)
-    t0 = time.perf_counter()
     tv = ctx.tvms("fault")
     s = tv.summary()
     fig = stiffness_figure(tv, title="paper-fault: PEM mesh stiffness (tip chip 1.5 mm deep, whole face, on sun tooth 0)")
@@ -53,9 +47,10 @@ def run(out_dir, quick: bool = False, *, smoke: bool = False, resume: bool = Fal
     ]
     tables = {"stiffness summary (N/m, %)": [{"quantity": k, "value": v} for k, v in s.items()
                                               if not isinstance(v, str)]}
-    return StudyResult(NAME, TITLE, [f], claims, wall_s=time.perf_counter() - t0, mode=ctx.mode.name,
-                       tables=tables)
+    return StudyResult(NAME, TITLE, [f], claims, tables=tables)
 
+
+STUDY = Study(NAME, TITLE, compute)
 
 if __name__ == "__main__":
-    raise SystemExit(study_main(run, NAME))
+    raise SystemExit(STUDY.main())

@@ -14,12 +14,10 @@ Run alone: ``python studies/fig06_09_omega.py [--quick] --out DIR``.
 """
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
-from casgear.report import (Claim, StudyContext, StudyResult, study_context, coarse_kind, compare_motions, complexity_summary,
-                            intervals_text, relabel, study_main)
+from casgear.report import (Claim, StudyContext, StudyResult, coarse_kind, compare_motions, complexity_summary,
+                            intervals_text, relabel, Study)
 
 NAME = "fig06_09_omega"
 TITLE = "Figs 6-9: Omega sweep at b = 2, health and fault, largest Lyapunov exponents, zoom"
@@ -147,27 +145,19 @@ def omega_claims(cmp, param="omega"):
     return claims, cs
 
 
-def run(out_dir, quick: bool = False, *, smoke: bool = False, resume: bool = False, workers=None,
-        show_progress: bool = True, context: StudyContext | None = None) -> StudyResult:
+def compute(ctx: StudyContext) -> StudyResult:
     """Sweeps Omega at b = 2 for both models (with LLE) and the zoom; draws Figs 6-9."""
     import matplotlib.pyplot as plt
 
     from casgear.plots import plot_bifurcation, plot_lle
 
-    ctx = study_context(context, out_dir, quick, smoke, resume=resume, workers=workers,
-                        show_progress=show_progress)
     m = ctx.mode
-    t0 = time.perf_counter()
     om = np.linspace(*OMEGA, m.points)
     fix = {"backlash": BACKLASH}
-    h = ctx.sweep("omega_b2-health", "health", {"omega": om}, fix=fix)
-    f = ctx.sweep("omega_b2-fault", "fault", {"omega": om}, fix=fix)
-    ff = ctx.fault_section(f)
+    h, f, ff = ctx.sweep_pair("omega_b2", {"omega": om}, fix=fix)
     pc = ctx.system("fault").period_cycles
     zm = np.linspace(*ZOOM, m.zoom_points)
-    hz = ctx.sweep("omega_zoom-health", "health", {"omega": zm}, fix=fix)
-    fz = ctx.sweep("omega_zoom-fault", "fault", {"omega": zm}, fix=fix)
-    fzf = ctx.fault_section(fz)
+    hz, fz, fzf = ctx.sweep_pair("omega_zoom", {"omega": zm}, fix=fix)
 
     sizes = (f"{m.points} Omega values, {m.transient} transient mesh periods, {ctx.samples_for('health')} sampled "
              f"(health) / {ctx.samples_for('fault')} = {m.fault_periods} fault periods (fault)")
@@ -227,9 +217,10 @@ def run(out_dir, quick: bool = False, *, smoke: bool = False, resume: bool = Fal
         hk = sum(coarse_kind(a, n) == k for a, n in zip(cmp["h_kind"], cmp["h_period"]))
         fk = sum(coarse_kind(a, n) == k for a, n in zip(cmp["f_kind"], cmp["f_period"]))
         table.append({"motion (own excitation period)": k, "health points": int(hk), "fault points": int(fk)})
-    return StudyResult(NAME, TITLE, figs, claims, notes=notes, wall_s=time.perf_counter() - t0, sweeps=dict(ctx.sweeps),
-                       mode=m.name, tables={"motion counts over the Omega sweep, b = 2": table})
+    return StudyResult(NAME, TITLE, figs, claims, notes=notes, tables={"motion counts over the Omega sweep, b = 2": table})
 
+
+STUDY = Study(NAME, TITLE, compute)
 
 if __name__ == "__main__":
-    raise SystemExit(study_main(run, NAME))
+    raise SystemExit(STUDY.main())

@@ -15,12 +15,10 @@ Run alone: ``python studies/fig10_omega_backlash.py [--quick] --out DIR``.
 """
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
-from casgear.report import (VARIABLE, Claim, StudyContext, StudyResult, study_context, back_contact, chaotic_amplitude,
-                            intervals_text, line_results, study_main)
+from casgear.report import (VARIABLE, Claim, StudyContext, StudyResult, back_contact, chaotic_amplitude,
+                            intervals_text, line_results, Study)
 
 NAME = "fig10_omega_backlash"
 TITLE = "Fig 10: Omega sweeps at b = 0.25, 0.5, 1, 2, 3 (health)"
@@ -60,15 +58,11 @@ def _distinct_lle_colours(ax) -> None:
         ax.legend(loc="upper left", fontsize=7, ncol=3, framealpha=0.8)
 
 
-def run(out_dir, quick: bool = False, *, smoke: bool = False, resume: bool = False, workers=None,
-        show_progress: bool = True, context: StudyContext | None = None) -> StudyResult:
+def compute(ctx: StudyContext) -> StudyResult:
     """One grid sweep (Omega x b lines), health, with LLE; Fig 10 and two claims."""
     from casgear.plots import plot_bifurcation
 
-    ctx = study_context(context, out_dir, quick, smoke, resume=resume, workers=workers,
-                        show_progress=show_progress)
     m = ctx.mode
-    t0 = time.perf_counter()
     om = np.linspace(*OMEGA, m.line_points)
     res = ctx.sweep("omega_by_b-health", "health", {"omega": om, "backlash": np.array(BACKLASHES)})
     lines = line_results(res, "backlash", name="health")
@@ -120,9 +114,10 @@ def run(out_dir, quick: bool = False, *, smoke: bool = False, resume: bool = Fal
               "partly" if np.isfinite(first3[0]) and np.isfinite(first3[-1]) and first3[-1] < first3[0] else "no"),
     ]
     notes = ["Dead-zone invariance: " + inv + "."]
-    return StudyResult(NAME, TITLE, figs, claims, notes=notes, wall_s=time.perf_counter() - t0,
-                       sweeps=dict(ctx.sweeps), mode=m.name, tables={"chaos onset and amplitude per backlash": table})
+    return StudyResult(NAME, TITLE, figs, claims, notes=notes, tables={"chaos onset and amplitude per backlash": table})
 
+
+STUDY = Study(NAME, TITLE, compute)
 
 if __name__ == "__main__":
-    raise SystemExit(study_main(run, NAME))
+    raise SystemExit(STUDY.main())

@@ -10,9 +10,7 @@ Run alone: ``python studies/fig11_15_phase_omega.py [--quick] --out DIR``.
 """
 from __future__ import annotations
 
-import time
-
-from casgear.report import StudyContext, StudyResult, study_context, portrait_figures, study_main
+from casgear.report import StudyContext, StudyResult, portrait_figures, Study
 
 NAME = "fig11_15_phase_omega"
 TITLE = "Figs 11-15: phase portraits and Poincaré maps at Omega = 0.5, 1, 1.34, 1.4, 1.47 (b = 2)"
@@ -25,21 +23,18 @@ EXPECT = (("period-1", "multi-period"), ("chaotic", "chaotic"), ("period-1", "mu
           ("quasi-periodic", "chaotic"), ("period-1", "chaotic"))
 
 
-def run(out_dir, quick: bool = False, *, smoke: bool = False, resume: bool = False, workers=None,
-        show_progress: bool = True, context: StudyContext | None = None) -> StudyResult:
+def compute(ctx: StudyContext) -> StudyResult:
     """Attractors, LLE and figures at the five Omega values of the paper."""
-    ctx = study_context(context, out_dir, quick, smoke, resume=resume, workers=workers,
-                        show_progress=show_progress)
-    t0 = time.perf_counter()
     pts = [{"omega": w, "backlash": BACKLASH} for w in OMEGAS]
     por = ctx.portraits("phase_omega", pts)
     figs, claims, rows = portrait_figures(ctx, por, fig_numbers=FIGS, tag="omega", expect=EXPECT,
                                           where="Figs 11-15")
     notes = ["The paper's text gives Fig 14 at 'Omega = 4'; between 1.34 and 1.47 this is 1.4 with the decimal "
              "point lost in the text extraction, and the figure list of DESIGN.md says 1.4."]
-    return StudyResult(NAME, TITLE, figs, claims, notes=notes, wall_s=time.perf_counter() - t0,
-                       sweeps=dict(ctx.sweeps), mode=ctx.mode.name, tables={"motion at the portrait points": rows})
+    return StudyResult(NAME, TITLE, figs, claims, notes=notes, tables={"motion at the portrait points": rows})
 
+
+STUDY = Study(NAME, TITLE, compute)
 
 if __name__ == "__main__":
-    raise SystemExit(study_main(run, NAME))
+    raise SystemExit(STUDY.main())

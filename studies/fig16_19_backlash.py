@@ -9,12 +9,10 @@ Run alone: ``python studies/fig16_19_backlash.py [--quick] --out DIR``.
 """
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
-from casgear.report import (Claim, StudyContext, StudyResult, study_context, back_contact, compare_motions, complexity_summary,
-                            intervals_text, relabel, study_main)
+from casgear.report import (Claim, StudyContext, StudyResult, back_contact, compare_motions, complexity_summary,
+                            intervals_text, relabel, Study)
 
 NAME = "fig16_19_backlash"
 TITLE = "Figs 16-19: backlash sweep 0..3 at Omega = 1.6, health and fault, LLE, overlay"
@@ -150,22 +148,16 @@ def backlash_claims(cmp, param="backlash"):
     return claims, cs
 
 
-def run(out_dir, quick: bool = False, *, smoke: bool = False, resume: bool = False, workers=None,
-        show_progress: bool = True, context: StudyContext | None = None) -> StudyResult:
+def compute(ctx: StudyContext) -> StudyResult:
     """Sweeps b at Omega = 1.6 for both models (with LLE); draws Figs 16-19."""
     import matplotlib.pyplot as plt
 
     from casgear.plots import plot_bifurcation, plot_lle
 
-    ctx = study_context(context, out_dir, quick, smoke, resume=resume, workers=workers,
-                        show_progress=show_progress)
     m = ctx.mode
-    t0 = time.perf_counter()
     bb = np.linspace(*BACKLASH, m.points)
     fix = {"omega": OMEGA}
-    h = ctx.sweep("b_om1.6-health", "health", {"backlash": bb}, fix=fix)
-    f = ctx.sweep("b_om1.6-fault", "fault", {"backlash": bb}, fix=fix)
-    ff = ctx.fault_section(f)
+    h, f, ff = ctx.sweep_pair("b_om1.6", {"backlash": bb}, fix=fix)
     pc = ctx.system("fault").period_cycles
     sizes = (f"{m.points} b values, {m.transient} transient mesh periods, {ctx.samples_for('health')} sampled "
              f"(health) / {ctx.samples_for('fault')} = {m.fault_periods} fault periods (fault)")
@@ -202,9 +194,10 @@ def run(out_dir, quick: bool = False, *, smoke: bool = False, resume: bool = Fal
     claims, cs = backlash_claims(cmp)
     notes = [f"Measured intervals (health, mesh section): {intervals_text(cmp, 'backlash', 'h_label', min_points=2)}.",
              f"Measured intervals (fault, fault section): {intervals_text(cmp, 'backlash', 'f_label', min_points=2)}."]
-    return StudyResult(NAME, TITLE, figs, claims, notes=notes, wall_s=time.perf_counter() - t0,
-                       sweeps=dict(ctx.sweeps), mode=m.name)
+    return StudyResult(NAME, TITLE, figs, claims, notes=notes)
 
+
+STUDY = Study(NAME, TITLE, compute)
 
 if __name__ == "__main__":
-    raise SystemExit(study_main(run, NAME))
+    raise SystemExit(STUDY.main())

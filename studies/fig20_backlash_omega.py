@@ -8,12 +8,9 @@ Run alone: ``python studies/fig20_backlash_omega.py [--quick] --out DIR``.
 """
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
-from casgear.report import (Claim, StudyContext, StudyResult, study_context, chaotic_amplitude, intervals_text, line_results,
-                            study_main)
+from casgear.report import (Claim, StudyContext, StudyResult, chaotic_amplitude, intervals_text, line_results, Study)
 
 NAME = "fig20_backlash_omega"
 TITLE = "Fig 20: b sweeps of the fault system at Omega = 1.2, 1.6, 2.0"
@@ -22,15 +19,11 @@ BACKLASH = (0.0, 3.0)
 OMEGAS = (1.2, 1.6, 2.0)
 
 
-def run(out_dir, quick: bool = False, *, smoke: bool = False, resume: bool = False, workers=None,
-        show_progress: bool = True, context: StudyContext | None = None) -> StudyResult:
+def compute(ctx: StudyContext) -> StudyResult:
     """One grid sweep (b x Omega lines) of the fault system, with LLE; Fig 20."""
     from casgear.plots import plot_bifurcation
 
-    ctx = study_context(context, out_dir, quick, smoke, resume=resume, workers=workers,
-                        show_progress=show_progress)
     m = ctx.mode
-    t0 = time.perf_counter()
     bb = np.linspace(*BACKLASH, m.line_points)
     res = ctx.sweep("b_by_omega-fault", "fault", {"backlash": bb, "omega": np.array(OMEGAS)})
     lines = line_results(res, "omega", name="fault")
@@ -57,9 +50,10 @@ def run(out_dir, quick: bool = False, *, smoke: bool = False, resume: bool = Fal
                     ours="mean peak-to-peak DTE over the chaotic points: " +
                          ", ".join(f"Omega = {w:g}: {a:.3g}" for w, a in zip(OMEGAS, amp)),
                     agree=agree)]
-    return StudyResult(NAME, TITLE, figs, claims, wall_s=time.perf_counter() - t0, sweeps=dict(ctx.sweeps),
-                       mode=m.name, tables={"chaotic amplitude per Omega (fault)": table})
+    return StudyResult(NAME, TITLE, figs, claims, tables={"chaotic amplitude per Omega (fault)": table})
 
+
+STUDY = Study(NAME, TITLE, compute)
 
 if __name__ == "__main__":
-    raise SystemExit(study_main(run, NAME))
+    raise SystemExit(STUDY.main())

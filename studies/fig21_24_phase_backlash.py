@@ -7,9 +7,7 @@ Run alone: ``python studies/fig21_24_phase_backlash.py [--quick] --out DIR``.
 """
 from __future__ import annotations
 
-import time
-
-from casgear.report import StudyContext, StudyResult, study_context, portrait_figures, study_main
+from casgear.report import StudyContext, StudyResult, portrait_figures, Study
 
 NAME = "fig21_24_phase_backlash"
 TITLE = "Figs 21-24: phase portraits and Poincaré maps at b = 0.5, 1, 1.2, 1.4 (Omega = 1.6)"
@@ -21,18 +19,15 @@ FIGS = (21, 22, 23, 24)
 EXPECT = (("period-1", "chaotic"), ("period-1", "chaotic"), ("chaotic", "chaotic"), ("period-1", "chaotic"))
 
 
-def run(out_dir, quick: bool = False, *, smoke: bool = False, resume: bool = False, workers=None,
-        show_progress: bool = True, context: StudyContext | None = None) -> StudyResult:
+def compute(ctx: StudyContext) -> StudyResult:
     """Attractors, LLE and figures at the four backlash values of the paper."""
-    ctx = study_context(context, out_dir, quick, smoke, resume=resume, workers=workers,
-                        show_progress=show_progress)
-    t0 = time.perf_counter()
     pts = [{"omega": OMEGA, "backlash": b} for b in BACKLASHES]
     por = ctx.portraits("phase_backlash", pts)
     figs, claims, rows = portrait_figures(ctx, por, fig_numbers=FIGS, tag="b", expect=EXPECT, where="Figs 21-24")
-    return StudyResult(NAME, TITLE, figs, claims, wall_s=time.perf_counter() - t0, sweeps=dict(ctx.sweeps),
-                       mode=ctx.mode.name, tables={"motion at the portrait points": rows})
+    return StudyResult(NAME, TITLE, figs, claims, tables={"motion at the portrait points": rows})
 
+
+STUDY = Study(NAME, TITLE, compute)
 
 if __name__ == "__main__":
-    raise SystemExit(study_main(run, NAME))
+    raise SystemExit(STUDY.main())

@@ -152,12 +152,25 @@ def test_unknown_study_is_an_input_error(tmp_path, capsys):
 
 
 def test_study_script_runs_alone(tmp_path):
-    """``python studies/NAME.py --out DIR`` (here its ``run`` through ``study_main``)."""
-    from casgear.cli.reproduce import discover, load_study
-    from casgear.report import study_main
+    """``python studies/NAME.py --out DIR`` (here its ``STUDY.main``)."""
+    from casgear.report import Study, discover, load_study_module
 
     path = dict(discover())["fig04_05_tvms"]
-    mod = load_study("fig04_05_tvms", path)
-    assert study_main(mod.run, mod.NAME, ["--smoke", "--quiet", "--out", str(tmp_path)]) == 0
+    study = load_study_module("fig04_05_tvms", path).STUDY
+    assert isinstance(study, Study) and study.name == "fig04_05_tvms"
+    assert study.main(["--smoke", "--quiet", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "figures" / "fig04_05_tvms.png").exists()
     assert "fig04_05_tvms.png" in (tmp_path / "index.html").read_text()
+
+
+def test_studies_are_data():
+    """Every study declares STUDY = Study(name, title, compute) with compute(ctx), no run preamble."""
+    import inspect
+
+    from casgear.report import discover, load_study_module
+
+    for name, path in discover():
+        study = load_study_module(name, path).STUDY
+        assert study.name == name and study.title
+        assert list(inspect.signature(study.compute).parameters) == ["ctx"]
+        assert "study_context" not in path.read_text()

@@ -1,18 +1,16 @@
 """``casgear reproduce``: run the paper's studies and write ``index.html``.
 
-The studies are the scripts ``studies/fig*.py`` of the repository (one per
-group of the paper's figures, each with a ``run(out_dir, quick, ...)`` entry
-point and runnable on its own); they run in the order of the paper's figure
+The studies are the scripts ``studies/fig*.py`` (one per group of the
+paper's figures, each declaring ``STUDY = Study(name, title, compute)`` and
+runnable on its own; shipped in the wheel as ``casgear/studies``); they run in the order of the paper's figure
 numbers, in one process sharing the two built models, and every sweep uses
 every core.  See docs/reproduce.md.
 """
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import shutil
-import sys
 import time
 from pathlib import Path
 
@@ -54,39 +52,14 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def discover(directory: Path | None = None) -> list[tuple[str, Path]]:
-    """The study scripts ``fig*.py`` of ``studies/``, in paper order."""
-    from casgear.report import studies_dir
-
-    d = Path(directory) if directory is not None else studies_dir()
-    if not d.is_dir():
-        raise SpecError(f"studies directory {str(d)!r} not found: casgear reproduce needs the repository's "
-                        f"studies/ (install casgear from a checkout, e.g. pip install -e .)")
-    return [(p.stem, p) for p in sorted(d.glob("fig*.py"))]
-
-
-def load_study(name: str, path: Path):
-    """Import a study script as a module (it is not part of the package)."""
-    spec = importlib.util.spec_from_file_location(f"casgear_studies.{name}", path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod
-    spec.loader.exec_module(mod)
-    if not callable(getattr(mod, "run", None)):
-        raise SpecError(f"study {path}: has no run(out_dir, quick, ...) function")
-    return mod
-
-
-
-
 def run(args) -> int:
-    from casgear.report import (StudyContext, load_study as load_result, mode_for, run_metadata, save_study,
-                                write_index)
+    from casgear.report import (StudyContext, discover, load_study as load_result, load_study_module, mode_for,
+                                run_metadata, save_study, write_index)
 
     studies = discover()
     if args.list:
         for name, path in studies:
-            mod = load_study(name, path)
-            print(f"{name:26s} {getattr(mod, 'TITLE', '')}")
+            print(f"{name:26s} {load_study_module(name, path).STUDY.title}")
         return 0
     if args.workers is not None and args.workers < 1:
         raise SpecError(f"--workers = {args.workers}: must be an integer >= 1")
@@ -118,19 +91,14 @@ def run(args) -> int:
     print(f"casgear reproduce ({mode.name}): {len(studies)} studies -> {out}", flush=True)
     done = []
     for k, (name, path) in enumerate(studies, 1):
-        mod = load_study(name, path)
-        title = getattr(mod, "TITLE", name)
+        study = load_study_module(name, path).STUDY
         old = load_result(out, name) if args.resume else None
         if old is not None and old.mode == mode.name and all((out / f.file).exists() for f in old.figures):
             print(f"[{k}/{len(studies)}] {name}: finished earlier ({len(old.figures)} figures), kept", flush=True)
             done.append(old)
             continue
-        print(f"[{k}/{len(studies)}] {name}: {title}", flush=True)
-        ctx.sweeps = {}
-        ts = time.perf_counter()
-        res = mod.run(out, args.quick, smoke=args.smoke, resume=args.resume, workers=args.workers,
-                      show_progress=not args.quiet, context=ctx)
-        res.wall_s = time.perf_counter() - ts
+        print(f"[{k}/{len(studies)}] {name}: {study.title}", flush=True)
+        res = study.run(ctx)
         save_study(out, res)
         done.append(res)
         agree = {a: sum(c.agree == a for c in res.claims) for a in ("yes", "partly", "no")}

@@ -1,0 +1,276 @@
+"""Where a study runs: output directory, run sizes, the two default models
+(built once per process), checkpointed sweeps and phase portraits."""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from casgear.errors import InputError
+from casgear.report.analysis import fault_section
+from casgear.report.modes import MODELS, VARIABLE, Mode
+from casgear.report.records import Figure
+
+__all__ = ["StudyContext", "Portrait", "SweepPair"]
+
+
+_BUILT: dict[str, tuple[Any, Any, Any]] = {}
+
+
+def _build(kind: str):
+    """(spec, tvms, System) of the health or fault default model, built once
+    per process (the TVMS over the fault period takes ~1 s)."""
+    hit = _BUILT.get(kind)
+    if hit is None:
+        import warnings
+
+        from casgear.model import build_planetary, default_tvms
+        from casgear.spec import load_model
+
+        spec = load_model(MODELS[kind])
+        with warnings.catch_warnings():
+            # Sainsot's fit range warning: documented in docs/stiffness.md, said once per run in the report
+            warnings.simplefilter("ignore")
+            tvms = default_tvms(spec)
+            system = build_planetary(spec, tvms=tvms)
+        hit = _BUILT[kind] = (spec, tvms, system)
+    return hit
+
+
+@dataclass
+class Portrait:
+    """One operating point of a phase-portrait study, for one model.
+
+    ``traces`` maps the section ("mesh", and "fault" for the fault system) to
+    a :class:`casgear.plots.Trace`; ``labels`` to the motion label in that
+    section; ``lle`` is the largest Lyapunov exponent (per unit tau).
+    """
+
+    kind: str
+    omega: float
+    backlash: float
+    traces: dict[str, Any]
+    labels: dict[str, str]
+    motions: dict[str, tuple[str, int]]
+    lle: float
+    amplitude: float
+    status: str
+
+
+@dataclass
+class SweepPair:
+    """The health and fault sweeps over the same values (cold starts: point
+    ``i`` of one matches point ``i`` of the other), and the fault sweep in
+    its own section (one sample per fault period)."""
+
+    health: Any
+    fault: Any
+    fault_fs: Any
+
+    def __iter__(self):  # h, f, ff = ctx.sweep_pair(...)
+        return iter((self.health, self.fault, self.fault_fs))
+
+
+class StudyContext:
+    """Where a study runs: output directory, run sizes, resume flag, models.
+
+    Parameters
+    ----------
+    out : path
+        The reproduce output directory (figures go to ``out/figures``,
+        sweeps to ``out/sweeps``).
+    mode : Mode
+    resume : bool
+        Continue interrupted sweeps (and reuse finished ones) found in
+        ``out/sweeps``.
+    workers : int, optional
+        Override the mode's worker count.
+    show_progress : bool
+    """
+
+    def __init__(self, out: str | Path, mode: Mode, *, resume: bool = False, workers: int | None = None,
+                 show_progress: bool = True):
+        self.out = Path(out)
+        self.mode = mode
+        self.resume = bool(resume)
+        self.workers = workers if workers is not None else mode.workers
+        self.show_progress = show_progress
+        self.fig_dir = self.out / "figures"
+        self.sweep_dir = self.out / "sweeps"
+        self.fig_dir.mkdir(parents=True, exist_ok=True)
+        self.sweep_dir.mkdir(parents=True, exist_ok=True)
+        self.sweeps: dict[str, dict[str, Any]] = {}
+        self._pms: dict[str, Any] = {}
+
+    # models -------------------------------------------------------------
+    def spec(self, kind: str):
+        return _build(kind)[0]
+
+    def tvms(self, kind: str):
+        return _build(kind)[1]
+
+    def system(self, kind: str):
+        return _build(kind)[2]
+
+    def period_map(self, kind: str):
+        pm = self._pms.get(kind)
+        if pm is None:
+            import warnings
+
+            from casgear.solve import period_map
+
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                pm = self._pms[kind] = period_map(self.system(kind), steps_per_period=self.mode.steps_per_period)
+        return pm
+
+    def samples_for(self, kind: str) -> int:
+        """Mesh-period samples per point: ``samples_health``, or whole fault
+        periods for the fault system."""
+        if kind == "fault":
+            return self.mode.fault_periods * self.system("fault").period_cycles
+        return self.mode.samples_health
+
+    # sweeps -------------------------------------------------------------
+    def sweep(self, name: str, kind: str, params, *, fix: Mapping[str, float] | None = None,
+              lyapunov: bool = True, samples: int | None = None, transient: int | None = None,
+              chunk_size: int | None = None):
+        """A checkpointed sweep of the health or fault model into
+        ``out/sweeps/<name>`` (mesh section, cold starts: the paper's
+        protocol), resumed when the context resumes.
+
+        Returns the SweepResult; its wall time is recorded in :attr:`sweeps`.
+        """
+        from casgear.dynamics import sweep
+
+        system = self.system(kind)
+        n_samp = samples if samples is not None else self.samples_for(kind)
+        axes = dict(params) if isinstance(params, Mapping) else dict([params])
+        t0 = time.perf_counter()
+        res = sweep(system, axes, fix=fix, transient=self.mode.transient if transient is None else transient,
+                    samples=n_samp, integrator=self.period_map(kind), section="mesh",
+                    lyapunov=lyapunov, keep_samples=n_samp, workers=self.workers,
+                    chunk_size=chunk_size, out=self.sweep_dir / name, resume=self.resume,
+                    show_progress=self.show_progress, classify={"rtol": self.mode.rtol},
+                    meta={"study_sweep": name, "model_file": MODELS[kind], "reproduce_mode": self.mode.name})
+        wall = time.perf_counter() - t0
+        ex = res.meta.get("execution", {})
+        # compute_s: the sweep's own execution time when it ran (a resumed or reloaded sweep keeps it)
+        self.sweeps[name] = {"model": MODELS[kind], "points": int(len(res.points)), "wall_s": round(wall, 2),
+                             "compute_s": round(float(ex.get("wall_s", wall)), 2),
+                             "backend": ex.get("backend"), "workers": ex.get("workers"),
+                             "resumed_chunks": ex.get("resumed_chunks"),
+                             "dir": str(Path("sweeps") / name)}
+        return res
+
+    def sweep_pair(self, name: str, params, *, fix: Mapping[str, float] | None = None) -> SweepPair:
+        """The health and the fault model swept over the same ``params``
+        (``<name>-health``, ``<name>-fault``), and the fault sweep's fault
+        section: the pair every health-vs-fault comparison starts from."""
+        h = self.sweep(f"{name}-health", "health", params, fix=fix)
+        f = self.sweep(f"{name}-fault", "fault", params, fix=fix)
+        return SweepPair(h, f, self.fault_section(f))
+
+    def fault_section(self, result):
+        return fault_section(result, self.system("fault").period_cycles, rtol=self.mode.rtol)
+
+    @staticmethod
+    def no_lle(result):
+        """A copy without the LLE column's values (figures drawing it once)."""
+        from casgear.dynamics import SweepResult
+
+        P = result.points.copy()
+        P["lle"] = np.nan
+        return SweepResult(P, result.samples, dict(result.meta), result.path, result.complete)
+
+    # figures ------------------------------------------------------------
+    def save(self, fig, stem: str, caption: str, paper: str = "") -> Figure:
+        """Save a matplotlib figure as ``figures/<stem>.png`` (atomic) and
+        return its record."""
+        from casgear.plots import save_figure
+
+        path = save_figure(fig, self.fig_dir / f"{stem}.png", dpi=self.mode.dpi)
+        return Figure(str(path.relative_to(self.out)), caption, paper)
+
+    # phase portraits ----------------------------------------------------
+    def portraits(self, name: str, points: Sequence[Mapping[str, float]]) -> dict[str, list[Portrait]]:
+        """Phase portraits and Poincaré maps of both models at a few points.
+
+        The attractor of each point (transient, Poincaré samples, LLE) comes
+        from a checkpointed "sweep" over the listed points (one per chunk, so
+        they run in parallel and resume); the drawn trajectory is a dense
+        continuation of ``dense_periods`` mesh periods from each point's
+        final state (RK4 steps of the same compiled map).
+
+        Parameters
+        ----------
+        name : str
+            Sweep directory stem (``<name>-health``, ``<name>-fault``).
+        points : sequence of {"omega": .., "backlash": ..}
+            Every point must set the same parameters.
+
+        Returns
+        -------
+        {"health": [Portrait, ...], "fault": [...]} in the order of ``points``.
+        """
+        from casgear.dynamics import signal_rate
+        from casgear.dynamics.results import POINTS
+        from casgear.plots import Trace, signal_label
+
+        names = sorted(points[0])
+        out: dict[str, list[Portrait]] = {}
+        mode = self.mode
+        for kind in ("health", "fault"):
+            system = self.system(kind)
+            pc = system.period_cycles
+            n_samp = mode.portrait_health if kind == "health" else mode.portrait_fault_periods * pc
+            varying = [k for k in names if len({float(p[k]) for p in points}) > 1]
+            if len(varying) != 1:
+                raise InputError(f"portraits: the points must differ in exactly one parameter, got {varying}")
+            var = varying[0]
+            fix = {k: float(points[0][k]) for k in names if k != var}
+            vals = np.array([float(p[var]) for p in points])
+            res = self.sweep(f"{name}-{kind}", kind, {var: vals}, fix=fix, samples=n_samp, chunk_size=1)
+            fres = self.fault_section(res) if pc > 1 else None
+            pm = self.period_map(kind)
+            lst = []
+            for q, pt in enumerate(points):
+                row = res.points[np.isclose(res.points[var], vals[q])].iloc[0]
+                pvec = system.p({**fix, var: float(vals[q])})
+                S = res.samples[res.samples["point"] == row["point"]]
+                omega, b = float(pvec[system.param_index("omega")]), float(pvec[system.param_index("backlash")])
+                T = system.base_period(pvec)
+                labels = {"mesh": str(row["label"])}
+                motions = {"mesh": (str(row["motion"]), int(row["period"]))}
+                if fres is not None:
+                    fr = fres.points[fres.points["point"] == row["point"]].iloc[0]
+                    labels["fault"] = str(fr["label"])
+                    motions["fault"] = (str(fr["motion"]), int(fr["period"]))
+                if row["status"] != "ok" or len(S) == 0:
+                    lst.append(Portrait(kind, omega, b, {}, labels, motions, float(row["lle"]), float("nan"),
+                                        str(row["status"])))
+                    continue
+                xf = POINTS.final_state(row, system.states)
+                tau_d, Xd = pm.dense(xf, pvec, mode.dense_periods, cycle0=int(row["cycle_final"]))
+                y = system.output(tau_d, Xd, pvec)[VARIABLE]
+                yd = signal_rate(system, VARIABLE, tau_d, Xd, pvec)
+                tau_s = S["tau"].to_numpy()
+                Xs = S[list(system.states)].to_numpy()
+                y_s = S[VARIABLE].to_numpy()
+                yd_s = signal_rate(system, VARIABLE, tau_s, Xs, pvec)
+                lab, unit = signal_label(system, VARIABLE)
+                traces = {}
+                for sec in (("mesh", "fault") if pc > 1 else ("mesh",)):
+                    sel = np.ones(len(S), bool) if sec == "mesh" else (S["cycle"].to_numpy() % pc == 0)
+                    guess = labels[sec] + f"; LLE {float(row['lle']):+.3f}"
+                    traces[sec] = Trace(label=kind, omega=omega, backlash=b, section=sec, period_cycles=pc, T=T,
+                                        signal=VARIABLE, signal_label=lab, signal_unit=unit, tau=tau_d, y=y,
+                                        ydot=yd, tau_p=tau_s[sel], y_p=y_s[sel], ydot_p=yd_s[sel],
+                                        period_guess=guess)
+                lst.append(Portrait(kind, omega, b, traces, labels, motions, float(row["lle"]),
+                                    float(np.ptp(y_s)), "ok"))
+            out[kind] = lst
+        return out

@@ -1,0 +1,153 @@
+"""``OUT/index.html``, ``OUT/reproduce.json`` and ``OUT/claims.md``."""
+from __future__ import annotations
+
+import html
+import json
+import math
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from casgear.io import jsonable as _jsonable
+from casgear.io import write_text
+from casgear.report.records import StudyResult
+
+__all__ = ["write_index", "claims_markdown"]
+
+
+_AGREE_COLORS = {"yes": "#d9f2d9", "partly": "#fff2cc", "no": "#f8d7da", "n/a": "#eeeeee"}
+
+_CSS = """
+body { font-family: system-ui, -apple-system, Segoe UI, sans-serif; max-width: 1250px; margin: 2em auto;
+       padding: 0 1em; color: #222; line-height: 1.45; }
+h1 { font-size: 1.6em; } h2 { border-bottom: 1px solid #ccc; padding-bottom: .2em; margin-top: 2em; }
+table { border-collapse: collapse; margin: 1em 0; font-size: .92em; }
+th, td { border: 1px solid #ccc; padding: .35em .6em; vertical-align: top; text-align: left; }
+th { background: #f3f3f3; }
+figure { margin: 1.5em 0; } figure img { max-width: 100%; border: 1px solid #ddd; }
+figcaption { font-size: .93em; color: #333; margin-top: .4em; }
+.small { font-size: .85em; color: #555; } code { background: #f5f5f5; padding: 0 .2em; }
+.note { background: #f7f7fb; border-left: 4px solid #88a; padding: .5em 1em; }
+"""
+
+
+def _esc(s: Any) -> str:
+    return html.escape(str(s))
+
+
+def write_index(out: str | Path, studies: Sequence[StudyResult], meta: Mapping[str, Any]) -> Path:
+    """Write ``out/index.html``, ``out/reproduce.json`` and ``out/claims.md``.
+
+    Parameters
+    ----------
+    out : path
+    studies : the finished studies, in paper order
+    meta : run metadata (versions, revision, model hashes, solver settings,
+        mode, wall times); shown in a table.
+
+    Returns
+    -------
+    Path of index.html
+    """
+    out = Path(out)
+    claims = [(s, c) for s in studies for c in s.claims]
+    counts = {k: sum(1 for _, c in claims if c.agree == k) for k in ("yes", "partly", "no", "n/a")}
+    h = ["<!DOCTYPE html>", "<html lang='en'><head><meta charset='utf-8'>",
+         "<title>casgear reproduce: nonlinear dynamics of a planetary gear set with a chipped sun tooth</title>",
+         f"<style>{_CSS}</style></head><body>",
+         "<h1>casgear reproduce: the paper's figure set, health vs fault</h1>",
+         "<p class='note'>Model: DESIGN.md's default planetary set (18/18/54 teeth, 3 planets, m = 3 mm, "
+         "100 N m on the carrier, tip chip 1.5 mm deep on sun tooth 0), <b>not</b> the paper's own tables, "
+         "which did not survive. The paper's intervals are quoted for comparison; our intervals are measured "
+         "on our model and are expected to differ in position. Dimensionless: Ω = ω<sub>m</sub>/ω<sub>n</sub>, "
+         "b = backlash/b<sub>c</sub> (b<sub>c</sub> = 10 µm); the diagram variable is the sun-planet dynamic "
+         "transmission error of planet 1 over b<sub>c</sub>. Every period-n says the Poincaré section it counts "
+         "in: <i>(mesh)</i> one sample per mesh period T, <i>(fault)</i> one per fault period 18 T.</p>",
+         f"<p>Mode <b>{_esc(meta.get('mode', '?'))}</b>; wall time of the studies "
+         f"<b>{_fmt_s(meta.get('wall_s_all_studies', meta.get('wall_s')))}</b> (this session "
+         f"{_fmt_s(meta.get('wall_s'))}); {len(studies)} studies, "
+         f"{sum(len(s.figures) for s in studies)} figures, {len(claims)} claims "
+         f"({counts['yes']} agree, {counts['partly']} partly, {counts['no']} disagree, {counts['n/a']} n/a).</p>",
+         "<h2 id='contents'>Contents</h2><ul>"]
+    h.append("<li><a href='#claims'>Claims table: paper vs our result</a></li>")
+    for s in studies:
+        h.append(f"<li><a href='#{_esc(s.name)}'>{_esc(s.title)}</a> ({len(s.figures)} figures, "
+                 f"{_fmt_s(s.wall_s)})</li>")
+    h.append("<li><a href='#meta'>Run metadata</a></li></ul>")
+
+    h.append("<h2 id='claims'>Claims table: paper's claim | our result</h2>")
+    h.append("<table><tr><th>#</th><th>paper (figure)</th><th>paper's claim</th><th>our result</th>"
+             "<th>agree?</th></tr>")
+    for k, (s, c) in enumerate(claims, 1):
+        col = _AGREE_COLORS.get(c.agree, "#fff")
+        note = f"<br><span class='small'>{_esc(c.note)}</span>" if c.note else ""
+        h.append(f"<tr><td>{k}</td><td>{_esc(c.where)}</td><td>{_esc(c.paper)}</td><td>{_esc(c.ours)}{note}</td>"
+                 f"<td style='background:{col}'><b>{_esc(c.agree)}</b></td></tr>")
+    h.append("</table>")
+
+    for s in studies:
+        h.append(f"<h2 id='{_esc(s.name)}'>{_esc(s.title)}</h2>")
+        h.append(f"<p class='small'>study <code>studies/{_esc(s.name)}.py</code>, wall time {_fmt_s(s.wall_s)}"
+                 + (", sweeps (points, compute time when run): " +
+                    ", ".join(f"<code>{_esc(n)}</code> {v.get('points')} pts {_fmt_s(v.get('compute_s', v.get('wall_s')))}"
+                              for n, v in s.sweeps.items())
+                    if s.sweeps else "") + "</p>")
+        for n in s.notes:
+            h.append(f"<p>{_esc(n)}</p>")
+        for f in s.figures:
+            tag = f"Fig. {_esc(f.paper)} (paper) &mdash; " if f.paper else ""
+            h.append(f"<figure id='{_esc(Path(f.file).stem)}'><a href='{_esc(f.file)}'><img src='{_esc(f.file)}' "
+                     f"alt='{_esc(Path(f.file).stem)}' loading='lazy'></a>"
+                     f"<figcaption><b>{tag}<code>{_esc(f.file)}</code></b>: {_esc(f.caption)}</figcaption></figure>")
+        for tname, rows in (s.tables or {}).items():
+            if not rows:
+                continue
+            cols = list(rows[0])
+            h.append(f"<p><b>{_esc(tname)}</b></p><table><tr>" + "".join(f"<th>{_esc(c)}</th>" for c in cols) + "</tr>")
+            for r in rows:
+                h.append("<tr>" + "".join(f"<td>{_esc(_fmt_cell(r.get(c)))}</td>" for c in cols) + "</tr>")
+            h.append("</table>")
+
+    h.append("<h2 id='meta'>Run metadata</h2><table>")
+    for k, v in meta.items():
+        if isinstance(v, (dict, list)):
+            v = json.dumps(v, indent=None, default=str)
+        h.append(f"<tr><th>{_esc(k)}</th><td><code>{_esc(v)}</code></td></tr>")
+    h.append("</table>")
+    h.append("<p class='small'>Sweep tables: <code>casgear.dynamics.load_sweep(OUT/sweeps/NAME)</code>.</p>")
+    h.append("</body></html>")
+    path = write_text(out / "index.html", "\n".join(h) + "\n")
+    doc = {"meta": _jsonable(dict(meta)), "studies": [s.as_dict() for s in studies]}
+    write_text(out / "reproduce.json", json.dumps(doc, indent=1, default=str))
+    write_text(out / "claims.md", claims_markdown(studies))
+    return path
+
+
+def claims_markdown(studies: Sequence[StudyResult]) -> str:
+    """The claims table as Markdown (``OUT/claims.md``, docs/reproduce.md)."""
+    def cell(s: str) -> str:
+        return str(s).replace("|", "/").replace("\n", " ")
+
+    lines = ["| # | paper (figure) | paper's claim | our result | agree? |", "| --- | --- | --- | --- | --- |"]
+    k = 0
+    for s in studies:
+        for c in s.claims:
+            k += 1
+            ours = cell(c.ours) + (f" *({cell(c.note)})*" if c.note else "")
+            lines.append(f"| {k} | {cell(c.where)} | {cell(c.paper)} | {ours} | **{c.agree}** |")
+    return "\n".join(lines) + "\n"
+
+
+def _fmt_cell(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}" if math.isfinite(v) else "-"
+    return "" if v is None else str(v)
+
+
+def _fmt_s(v: Any) -> str:
+    try:
+        v = float(v)
+    except (TypeError, ValueError):
+        return "?"
+    if not math.isfinite(v):
+        return "?"
+    return f"{v:.0f} s" if v < 120 else f"{v / 60:.1f} min"
