@@ -167,7 +167,7 @@ def benettin(pm, x0, p, n_periods: int, *, k: int = 1, cycle0: int = 0, sample_e
 
 
 def lyapunov_spectrum(system, p: Any = None, *, x0=None, cycle0: int = 0, transient: int = 500,
-                      samples: int = 1000, integrator=None, section="mesh", k: int | None = None,
+                      samples: int = 200, integrator=None, section="mesh", k: int | None = None,
                       seed: int = 0, full_output: bool = False):
     """Lyapunov spectrum (``k`` largest exponents) per unit dimensionless time.
 
@@ -224,7 +224,7 @@ def lyapunov_spectrum(system, p: Any = None, *, x0=None, cycle0: int = 0, transi
     return res if full_output else res.exponents
 
 
-def lyapunov(system, p: Any = None, *, x0=None, cycle0: int = 0, transient: int = 500, samples: int = 1000,
+def lyapunov(system, p: Any = None, *, x0=None, cycle0: int = 0, transient: int = 500, samples: int = 200,
              integrator=None, section="mesh", seed: int = 0, full_output: bool = False):
     """Largest Lyapunov exponent per unit dimensionless time.
 

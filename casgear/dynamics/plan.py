@@ -31,15 +31,24 @@ from casgear.errors import InputError
 __all__: list[str] = []
 
 
-def _axes(system, params) -> list[tuple[str, np.ndarray]]:
+def _axes(system, params) -> tuple[list[tuple[str, np.ndarray]], dict[str, float]]:
+    """The swept axes (name, values) and the fixed values of a sweep's ``p``:
+    in a mapping, a sequence of values is an axis and a number is fixed."""
+    fixed: dict[str, float] = {}
     if isinstance(params, Mapping):
-        items = list(params.items())
+        items = []
+        for k, v in params.items():
+            if np.ndim(v) == 0 and not isinstance(v, (str, bytes)):
+                fixed[k] = v
+            else:
+                items.append((k, v))
     elif isinstance(params, tuple) and len(params) == 2 and isinstance(params[0], str):
         items = [params]
     else:
         items = list(params)
     if not 1 <= len(items) <= 2:
-        raise InputError(f"params: {len(items)} parameters given, a sweep takes 1 (a diagram) or 2 (a grid)")
+        raise InputError(f"p: {len(items)} parameters with several values given, a sweep takes 1 (a diagram) or "
+                         f"2 (a grid)")
     out = []
     for name, vals in items:
         if name not in system.params:
@@ -51,7 +60,7 @@ def _axes(system, params) -> list[tuple[str, np.ndarray]]:
         out.append((name, v))
     if len(out) == 2 and out[0][0] == out[1][0]:
         raise InputError(f"params: {out[0][0]!r} given twice; a grid needs two different parameters")
-    return out
+    return out, fixed
 
 
 def _plan(axes, warm, chunk_size):

@@ -59,23 +59,25 @@ __all__ = ["Attractor", "attractor", "sweep", "orbit_diagram", "hysteresis", "de
 _WARM = (None, "up", "down", "both")
 
 
-def sweep(system, params, *, fix: Mapping[str, float] | None = None, x0=None, transient: int = 500,
+def sweep(system, p, *, fix: Mapping[str, float] | None = None, x0=None, transient: int = 500,
           samples: int = 200, integrator=None, section="mesh", lyapunov: bool | int = False,
           warm: str | None = None, outputs: bool = True, keep_samples: int | None = None,
           workers: int | None = None, scheduler=None, chunk_size: int | None = None, out: str | Path | None = None,
-          resume: bool = False, show_progress: bool = True, classify: Mapping[str, Any] | None = None,
+          resume: bool = False, show_progress: bool = False, classify: Mapping[str, Any] | None = None,
           meta: Mapping[str, Any] | None = None) -> SweepResult:
     """Sweep one parameter (a bifurcation diagram) or two (a grid).
 
     Parameters
     ----------
     system : casgear.System
-    params : mapping name -> values, or (name, values), or a list of pairs
-        One or two symbolic parameters of ``system`` and their values.  The
-        first is the one warm-start chains run along; on a grid the second
-        selects the line.
+    p : mapping name -> values (or value), or (name, values), or a list of pairs
+        The parameters, as every verb's ``p``: in a mapping, one or two
+        symbolic parameters of ``system`` with a sequence of values are
+        swept (the first is the one warm-start chains run along; on a grid
+        the second selects the line), and the ones with a single number are
+        fixed for the whole sweep.
     fix : mapping name -> value, optional
-        Other parameters set for the whole sweep (default: ``system.defaults``).
+        More fixed parameters (default: ``system.defaults``).
     x0, transient, samples, integrator, section, lyapunov, show_progress :
         The shared keywords (module docstring); the integrator must be an
         RK4 (the period map is built, and compiled, once).
@@ -126,7 +128,12 @@ def sweep(system, params, *, fix: Mapping[str, float] | None = None, x0=None, tr
     ...             lyapunov=True, out="results/omega")            # doctest: +SKIP
     >>> res.points[["omega", "label", "lle"]]                       # doctest: +SKIP
     """
-    axes = _axes(system, params)
+    axes, fixed = _axes(system, p)
+    if fixed:
+        twice = set(fixed) & set(fix or {})
+        if twice:
+            raise InputError(f"p and fix both set {sorted(twice)}; give each parameter once")
+        fix = {**fixed, **dict(fix or {})}
     if warm not in _WARM:
         raise InputError(f"warm = {warm!r}: must be None (cold start), 'up', 'down' or 'both'")
     if keep_samples is None and len(axes) == 2:
