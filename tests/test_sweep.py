@@ -221,8 +221,10 @@ def test_killed_sweep_resumes_to_the_same_table(cache, tmp_path, warm, workers):
     finally:
         os.killpg(proc.pid, signal.SIGKILL)  # the whole group: the script and its workers
         proc.wait()
+        err = proc.stderr.read()
+        proc.stderr.close()
     n_done = len(list(chunks.glob("*.points.parquet")))
-    assert 4 <= n_done < 24, f"the run was not stopped midway ({n_done} chunks); stderr: {proc.stderr.read()[-2000:]}"
+    assert 4 <= n_done < 24, f"the run was not stopped midway ({n_done} chunks); stderr: {err[-2000:]}"
     with pytest.warns(UserWarning, match="unfinished"):
         partial = load_sweep(out)
     assert not partial.complete and 0 < len(partial.points) < (24 if warm is None else 48)
