@@ -50,7 +50,7 @@ def timed(fn, repeat):
 def direct_models(spec, tvms):
     """Tooth models for direct PEM evaluation (the same the build uses)."""
     geo = tvms.geometry
-    mat = Material(spec.get("material.youngs_modulus_GPa"), spec.get("material.poisson_ratio"))
+    mat = Material(spec.get("material.youngs_modulus"), spec.get("material.poisson_ratio"))
     nq = spec.get("numerics.quadrature_points")
     sun, planet, ring = (_tooth(g, spec, mat, nq, warn=False) for g in (geo.sun, geo.planet, geo.ring))
     chip = {}

@@ -2,8 +2,11 @@
 
 A model file is TOML.  Every key that is not SI names its unit
 (``module_mm``, ``face_width_mm``, ``youngs_modulus_GPa``); values are
-converted to SI exactly once, here, and the rest of casgear works in SI
-(or, after the model layer, in the dimensionless units of DESIGN.md).
+converted to SI exactly once, here, and stored under SI names, the file key
+without its unit (``module``, ``face_width``, ``youngs_modulus``: see
+:func:`si_key`), so a name never lies about its unit.  The rest of casgear
+works in SI (or, after the model layer, in the dimensionless units of
+DESIGN.md).
 
 The schema below is the single source of truth: ``models/README.md`` is
 generated from it (``python -m casgear.spec --markdown``) and every error
@@ -27,6 +30,8 @@ __all__ = [
     "SpecError",
     "Field",
     "SCHEMA",
+    "SI_KEYS",
+    "si_key",
     "ModelSpec",
     "load_model",
     "parse_overrides",
@@ -151,13 +156,40 @@ SCHEMA: dict[str, dict[str, Field]] = {
 del F
 
 
+#: File-unit suffix of a key, by the unit its Field states.
+_UNIT_SUFFIX = {"mm": "_mm", "um": "_um", "m": "_m", "deg": "_deg", "GPa": "_GPa", "kg": "_kg",
+                "kg m^2": "_kg_m2", "kg/m^3": "_kg_per_m3", "N m": "_N_m"}
+
+
+def si_key(key: str, fld: Field) -> str:
+    """The SI name of a file key: the key without its unit suffix
+    (``module_mm`` -> ``module``, ``pressure_angle_deg`` -> ``pressure_angle``,
+    ``sun_inertia_kg_m2`` -> ``sun_inertia``); a key in SI or dimensionless
+    already is its own SI name."""
+    suffix = _UNIT_SUFFIX.get(fld.unit)
+    return key[: -len(suffix)] if suffix and key.endswith(suffix) else key
+
+
+#: ``SI_KEYS[section][file key] = SI name``.
+SI_KEYS: dict[str, dict[str, str]] = {sec: {k: si_key(k, f) for k, f in fields.items()}
+                                      for sec, fields in SCHEMA.items()}
+
+
 @dataclass(frozen=True)
 class ModelSpec:
-    """A validated model.  ``values[section][key]`` holds SI values
-    (keys keep their file names, e.g. ``values['gears']['module_mm']`` is in
-    metres); ``raw`` holds the file-unit values after overrides.
+    """A validated model.
 
-    Use :meth:`get` for SI values; the model hash covers ``raw``.
+    Attributes
+    ----------
+    raw : mapping section -> file key -> value
+        The file-unit values after overrides, under the file's keys
+        (``raw['gears']['module_mm'] == 3.0``).  The model hash covers these.
+    values : mapping section -> SI name -> value
+        The same values in SI under SI names (``values['gears']['module'] ==
+        0.003``, ``values['gears']['pressure_angle']`` in radians); see
+        :data:`SI_KEYS`.
+    source : str
+        Where the model came from.
     """
 
     raw: Mapping[str, Mapping[str, Any]]
@@ -165,8 +197,30 @@ class ModelSpec:
     source: str = "<dict>"
 
     def get(self, dotted: str) -> Any:
-        sec, key = dotted.split(".", 1)
-        return self.values[sec][key]
+        """The value of ``"section.key"``.
+
+        An SI name (``"gears.module"``) gives the SI value; a file key whose
+        name carries no unit (``"gears.teeth_sun"``, ``"dynamics.omega"``)
+        is its own SI name.  A unit-suffixed file key (``"gears.module_mm"``)
+        is refused with the SI name to use (its file value is
+        ``spec.raw["gears"]["module_mm"]``): a key must not be read in
+        another unit than the one it names.
+
+        Raises
+        ------
+        SpecError
+            Unknown section or key, or a unit-suffixed file key.
+        """
+        sec, _, key = dotted.partition(".")
+        if sec not in self.values:
+            raise SpecError(f"{dotted}: unknown section [{sec}]{_suggest(sec, SCHEMA)}")
+        vals = self.values[sec]
+        if key in vals:
+            return vals[key]
+        if key in SI_KEYS[sec]:
+            raise SpecError(f"{dotted}: a file key in {SCHEMA[sec][key].unit}; the SI value is "
+                            f"{sec}.{SI_KEYS[sec][key]}, the file value spec.raw[{sec!r}][{key!r}]")
+        raise SpecError(f"{dotted}: unknown key{_suggest(key, list(vals))}; SI names of [{sec}]: {', '.join(vals)}")
 
     @property
     def name(self) -> str:
@@ -285,10 +339,11 @@ def _build(data: Mapping[str, Any], source: str) -> ModelSpec:
         for key, fld in fields.items():
             v = _check_value(sec, key, body.get(key, fld.default), fld, where)
             raw[sec][key] = v
+            name = SI_KEYS[sec][key]
             if fld.kind in ("float", "float_or_full") and not isinstance(v, str):
-                si[sec][key] = v * fld.si
+                si[sec][name] = v * fld.si
             else:
-                si[sec][key] = v
+                si[sec][name] = v
     _cross_checks(raw, where)
     return ModelSpec(raw=raw, values=si, source=source)
 

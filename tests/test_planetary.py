@@ -102,7 +102,7 @@ def _hand_absolute(spec, tv, p_named, tau, u, ud, law):
     ms, mp = geo.I_s / geo.r_bs ** 2, geo.I_p / geo.r_bp ** 2
     me = ms * mp / (ms + mp)
     mc = geo.I_c / geo.r_c ** 2 + n * geo.m_p
-    bc = spec.get("dynamics.length_scale_m")
+    bc = spec.get("dynamics.length_scale")
     wn = math.sqrt(k_ref / me)
     Om, b = p_named["omega"], p_named["backlash"]
     phi = tau * Om / (2 * math.pi)
@@ -111,11 +111,11 @@ def _hand_absolute(spec, tv, p_named, tau, u, ud, law):
     U, Ud = np.asarray(u) * bc, np.asarray(ud) * bc * wn
     us, up, uc = U[0], U[1:-1], U[-1]
     vs, vp, vc = Ud[0], Ud[1:-1], Ud[-1]
-    esp_a = p_named["ste"] * bc * spec.get("mesh.ste_amplitude_sun_planet_um") / max(
-        spec.get("mesh.ste_amplitude_sun_planet_um"), spec.get("mesh.ste_amplitude_ring_planet_um"))
-    erp_a = p_named["ste"] * bc * spec.get("mesh.ste_amplitude_ring_planet_um") / max(
-        spec.get("mesh.ste_amplitude_sun_planet_um"), spec.get("mesh.ste_amplitude_ring_planet_um"))
-    ph0 = spec.get("mesh.ste_phase_deg")
+    esp_a = p_named["ste"] * bc * spec.get("mesh.ste_amplitude_sun_planet") / max(
+        spec.get("mesh.ste_amplitude_sun_planet"), spec.get("mesh.ste_amplitude_ring_planet"))
+    erp_a = p_named["ste"] * bc * spec.get("mesh.ste_amplitude_ring_planet") / max(
+        spec.get("mesh.ste_amplitude_sun_planet"), spec.get("mesh.ste_amplitude_ring_planet"))
+    ph0 = spec.get("mesh.ste_phase")
     wm = Om * wn
 
     def dz(d, bb):

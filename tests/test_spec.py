@@ -1,4 +1,5 @@
 """Model-file validation: every kind of bad input gives one clear line."""
+import math
 import subprocess
 import sys
 
@@ -12,16 +13,16 @@ def test_bundled_models_load():
     h = load_model("paper-health")
     f = load_model("models/paper-fault.toml")
     assert not h.has_fault and f.has_fault
-    assert h.get("gears.module_mm") == pytest.approx(3e-3)
-    assert h.get("material.youngs_modulus_GPa") == pytest.approx(206e9)
-    assert f.get("fault.depth_mm") == pytest.approx(1.5e-3)
+    assert h.get("gears.module") == pytest.approx(3e-3)
+    assert h.get("material.youngs_modulus") == pytest.approx(206e9)
+    assert f.get("fault.depth") == pytest.approx(1.5e-3)
     assert h.model_hash() != f.model_hash()
 
 
 def test_override_changes_value_and_hash():
     h = load_model("paper-health")
     h2 = h.with_overrides(["gears.module_mm=2.5"])
-    assert h2.get("gears.module_mm") == pytest.approx(2.5e-3)
+    assert h2.get("gears.module") == pytest.approx(2.5e-3)
     assert h2.model_hash() != h.model_hash()
     assert load_model("paper-health", {"planets.count": 4}).raw["planets"]["count"] == 4
 
@@ -79,3 +80,26 @@ def test_cli_version_and_help():
     assert out.returncode == 0 and out.stdout.startswith("casgear ")
     out = subprocess.run([sys.executable, "-m", "casgear.cli.main", "--help"], capture_output=True, text=True)
     assert out.returncode == 0 and "usage: casgear" in out.stdout
+
+
+def test_si_values_under_si_names_and_get_semantics():
+    from casgear.spec import SI_KEYS, SpecError
+
+    h = load_model("paper-health")
+    assert h.values["gears"]["module"] == pytest.approx(3e-3) and h.raw["gears"]["module_mm"] == 3.0
+    assert h.get("gears.pressure_angle") == pytest.approx(math.radians(20.0))
+    assert h.get("gears.face_width") == pytest.approx(0.02)
+    assert h.get("gears.teeth_sun") == 18 and h.get("dynamics.omega") == h.raw["dynamics"]["omega"]
+    with pytest.raises(SpecError, match=r"the SI value is gears\.module"):
+        h.get("gears.module_mm")  # a file key must not be read in another unit than it names
+    with pytest.raises(SpecError, match="unknown key"):
+        h.get("gears.modul")
+    units = ("_mm", "_um", "_deg", "_GPa", "_kg", "_kg_m2", "_kg_per_m3", "_N_m")
+    for sec, keys in SI_KEYS.items():
+        assert set(h.values[sec]) == set(keys.values())
+        assert not [k for k in keys.values() if k.endswith(units)], sec
+
+
+def test_model_hash_is_that_of_the_file_values():
+    # the hash covers the file-unit values (raw), so the SI renaming left it unchanged
+    assert load_model("paper-fault").model_hash() == "8e6f5bd31cb84f03"

@@ -413,7 +413,7 @@ def test_healthy_mate_foundation_uses_the_shortened_contact_line(fault, health):
     u = np.linspace(0.02, 0.3, 8)  # inside the chipped region (contact starts at the sun's tip)
     kc = single_pair_stiffness(fault, "sun_planet", u, chipped=True)
     kh = single_pair_stiffness(health, "sun_planet", u)
-    L = health.get("gears.face_width_mm")
+    L = health.get("gears.face_width")
     lc = kc.contact_length_m.values
     assert np.all((lc > 0) & (lc < L))
     ratio = kc.c_foundation_planet_m_per_N.values / kh.c_foundation_planet_m_per_N.values

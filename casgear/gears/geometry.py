@@ -756,13 +756,13 @@ def planetary_set(spec: ModelSpec) -> PlanetarySet:
     """
     g = spec.values["gears"]
     n = int(spec.values["planets"]["count"])
-    m, al = g["module_mm"], g["pressure_angle_deg"]
+    m, al = g["module"], g["pressure_angle"]
     ha, c, rho = g["addendum_coeff"], g["clearance_coeff"], g["tip_radius_coeff"]
     zs, zp, zr = int(g["teeth_sun"]), int(g["teeth_planet"]), int(g["teeth_ring"])
     xs, xp, xr = g["shift_sun"], g["shift_planet"], g["shift_ring"]
-    L = g["face_width_mm"]
-    sun = external_gear("sun", zs, m, al, ha, c, rho, xs, g["bore_radius_sun_mm"])
-    planet = external_gear("planet", zp, m, al, ha, c, rho, xp, g["bore_radius_planet_mm"])
+    L = g["face_width"]
+    sun = external_gear("sun", zs, m, al, ha, c, rho, xs, g["bore_radius_sun"])
+    planet = external_gear("planet", zp, m, al, ha, c, rho, xp, g["bore_radius_planet"])
 
     # operating centre distances of the two meshes (no-backlash condition)
     ta = math.tan(al)

@@ -500,8 +500,8 @@ def chip_plane_for(gear: SpurGear, spec: ModelSpec) -> ChipPlane | None:
     ``h_tip``.  None for a zero-size chip.
     """
     f = spec.values["fault"]
-    L = spec.get("gears.face_width_mm")
-    depth = f["depth_mm"]
+    L = spec.get("gears.face_width")
+    depth = f["depth"]
     r_A = gear.r_a - depth
     if r_A <= gear.r_f:
         raise SpecError(f"fault.depth_mm = {depth * 1e3:g} (mm): the chip reaches the {gear.name}'s root circle "
@@ -510,8 +510,8 @@ def chip_plane_for(gear: SpurGear, spec: ModelSpec) -> ChipPlane | None:
     x_tip, h_tip = gear.tip_point
     if depth == 0.0:
         x_a, h_a = x_tip, h_tip
-    width = f["width_mm"]
-    return ChipPlane.from_dimensions(x_a=x_a, h_a=h_a, x_tip=x_tip, h_tip=h_tip, length=f["length_mm"],
+    width = f["width"]
+    return ChipPlane.from_dimensions(x_a=x_a, h_a=h_a, x_tip=x_tip, h_tip=h_tip, length=f["length"],
                                      width=width, face_width=L)
 
 
@@ -813,7 +813,7 @@ class PlanetaryTVMS:
 
 def _tooth(gear: SpurGear, spec: ModelSpec, material: Material, n_quad: int, *, chip=None, chip_side=1,
            warn=True) -> ToothModel:
-    L = spec.get("gears.face_width_mm")
+    L = spec.get("gears.face_width")
     if gear.internal:
         rf = spec.get("mesh.ring_foundation")
         return ToothModel(gear, material, L, n_quad, foundation=rf, h_fi=RING_H_FI if rf == "sainsot" else None,
@@ -908,7 +908,7 @@ def planetary_tvms(spec: ModelSpec, *, nodes_per_segment: int = 160, warn: bool 
         Impossible geometry or chip (one line naming the key).
     """
     geo = planetary_set(spec)
-    mat = Material(spec.get("material.youngs_modulus_GPa"), spec.get("material.poisson_ratio"))
+    mat = Material(spec.get("material.youngs_modulus"), spec.get("material.poisson_ratio"))
     nq = int(quadrature_points or spec.get("numerics.quadrature_points"))
     with warnings.catch_warnings():
         # the same gear appears in several tooth models: warn once per gear
@@ -969,7 +969,7 @@ def single_pair_stiffness(spec: ModelSpec, mesh: str = "sun_planet", u=None, *, 
     if mesh not in ("sun_planet", "ring_planet"):
         raise SpecError(f"mesh = {mesh!r}: must be 'sun_planet' or 'ring_planet'")
     geo = planetary_set(spec)
-    mat = Material(spec.get("material.youngs_modulus_GPa"), spec.get("material.poisson_ratio"))
+    mat = Material(spec.get("material.youngs_modulus"), spec.get("material.poisson_ratio"))
     nq = int(quadrature_points or spec.get("numerics.quadrature_points"))
     mg = geo.sun_planet if mesh == "sun_planet" else geo.ring_planet
     with warnings.catch_warnings():
@@ -1072,9 +1072,9 @@ def iso6336_check(tvms: PlanetaryTVMS, spec: ModelSpec) -> dict[str, float]:
     for kind, z2, x2, eps, mean in (
             ("sun_planet", g["teeth_sun"], g["shift_sun"], geo.sun_planet.contact_ratio, tvms.k_ref),
             ("ring_planet", None, g["shift_ring"], geo.ring_planet.contact_ratio, tvms.healthy_mean_ring_planet)):
-        iso = iso6336_stiffness(g["teeth_planet"], z2, g["shift_planet"], x2, eps, g["face_width_mm"],
+        iso = iso6336_stiffness(g["teeth_planet"], z2, g["shift_planet"], x2, eps, g["face_width"],
                                 rack_dedendum=g["addendum_coeff"] + g["clearance_coeff"],
-                                pressure_angle=g["pressure_angle_deg"])
+                                pressure_angle=g["pressure_angle"])
         for k, v in iso.items():
             out[f"iso6336.{kind}.{k}"] = v
         out[f"iso6336.ratio_{kind}"] = mean / iso["k_mesh_N_per_m"]

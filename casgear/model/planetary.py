@@ -329,19 +329,19 @@ def planetary_geometry(spec: ModelSpec) -> PlanetaryGeometry:
     # acos((r_bs + r_bp) / a) is the same angle to the last bit or so
     a_sp = operating_pressure_angle(ps.sun.alpha0, zs, zp, ps.sun.x + ps.planet.x)
     a_rp = ps.ring_planet.alpha_w
-    for key in ("sun_inertia_kg_m2", "planet_inertia_kg_m2", "carrier_inertia_kg_m2"):
+    for key in ("sun_inertia", "planet_inertia", "carrier_inertia"):
         if not b[key] > 0:
-            raise InputError(f"bodies.{key} = {b[key]!r} (kg m^2): must be > 0")
-    if b["planet_mass_kg"] < 0:
-        raise InputError(f"bodies.planet_mass_kg = {b['planet_mass_kg']!r} (kg): must be >= 0")
-    Tc = float(spec.values["load"]["input_torque_N_m"])
+            raise InputError(f"bodies.{key}_kg_m2 = {b[key]!r} (kg m^2): must be > 0")
+    if b["planet_mass"] < 0:
+        raise InputError(f"bodies.planet_mass_kg = {b['planet_mass']!r} (kg): must be >= 0")
+    Tc = float(spec.values["load"]["input_torque"])
     if Tc < 0 or not math.isfinite(Tc):
         raise InputError(f"load.input_torque_N_m = {Tc!r} (N m): must be >= 0")
     return PlanetaryGeometry(
         n_planets=n, z_s=zs, z_p=zp, z_r=zr, r_bs=rbs, r_bp=rbp, r_br=rbr, r_c=rc,
         alpha_sp=a_sp, alpha_rp=a_rp,
-        I_s=b["sun_inertia_kg_m2"], I_p=b["planet_inertia_kg_m2"], I_c=b["carrier_inertia_kg_m2"],
-        m_p=b["planet_mass_kg"], T_c=Tc, T_s=Tc * zs / (zs + zr))
+        I_s=b["sun_inertia"], I_p=b["planet_inertia"], I_c=b["carrier_inertia"],
+        m_p=b["planet_mass"], T_c=Tc, T_s=Tc * zs / (zs + zr))
 
 
 def _assembly(geo: PlanetaryGeometry, *, masses: Mapping[str, float], stiffness_sp, stiffness_rp,
@@ -450,12 +450,12 @@ def planetary_model(spec: ModelSpec, backlash: str = "exact", *, smooth_width: f
     tvms = default_tvms(spec) if tvms is None else tvms
     _check_tvms(tvms, n)
     k_ref = float(tvms.k_ref)
-    b_c = float(spec.get("dynamics.length_scale_m"))
+    b_c = float(spec.get("dynamics.length_scale"))
     m_e = geo.m_e
     w_n = math.sqrt(k_ref / m_e)
     F_ref = k_ref * b_c
     mesh = spec.values["mesh"]
-    e_sp, e_rp = mesh["ste_amplitude_sun_planet_um"], mesh["ste_amplitude_ring_planet_um"]
+    e_sp, e_rp = mesh["ste_amplitude_sun_planet"], mesh["ste_amplitude_ring_planet"]
     e_max = max(e_sp, e_rp)
     w_sp, w_rp = (e_sp / e_max, e_rp / e_max) if e_max > 0 else (1.0, 1.0)
 
@@ -463,7 +463,7 @@ def planetary_model(spec: ModelSpec, backlash: str = "exact", *, smooth_width: f
     pnames = tuple(PARAMS)
     p = ca.SX.sym("p", len(pnames))
     P = {k: p[i] for i, k in enumerate(pnames)}
-    exc = PlanetaryExcitation(tvms, mesh["ste_phase_deg"], mesh["ste_phasing"])
+    exc = PlanetaryExcitation(tvms, mesh["ste_phase"], mesh["ste_phasing"])
     snames = exc.names()
     s = ca.SX.sym("s", len(snames))
     tau = ca.SX.sym("tau")
