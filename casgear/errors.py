@@ -39,6 +39,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 __all__ = [
+    "HasStatus",
     "CasgearError",
     "InputError",
     "SpecError",
@@ -153,3 +154,20 @@ class Status:
 
     def as_dict(self) -> dict[str, str]:
         return {"status": self.code, "message": self.message}
+
+
+class HasStatus:
+    """What every result offers about its :class:`Status`: ``.ok`` and
+    ``.message`` (a mixin for result dataclasses with a ``status`` field)."""
+
+    __slots__ = ()
+
+    @property
+    def ok(self) -> bool:
+        """True when the result's status is ``"ok"``."""
+        return self.status.ok
+
+    @property
+    def message(self) -> str:
+        """The status message (empty when ok)."""
+        return self.status.message

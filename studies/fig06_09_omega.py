@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from casgear.report import (Claim, StudyContext, StudyResult, coarse_kind, compare_motions, complexity_summary,
-                            intervals_text, relabel, Study)
+                            intervals_text, lle_figure, pair_diagrams, relabel, Study)
 
 NAME = "fig06_09_omega"
 TITLE = "Figs 6-9: Omega sweep at b = 2, health and fault, largest Lyapunov exponents, zoom"
@@ -147,14 +147,13 @@ def omega_claims(cmp, param="omega"):
 
 def compute(ctx: StudyContext) -> StudyResult:
     """Sweeps Omega at b = 2 for both models (with LLE) and the zoom; draws Figs 6-9."""
-    import matplotlib.pyplot as plt
-
-    from casgear.plots import plot_bifurcation, plot_lle
+    from casgear.plots import plot_bifurcation
 
     m = ctx.mode
     om = np.linspace(*OMEGA, m.points)
     fix = {"backlash": BACKLASH}
-    h, f, ff = ctx.sweep_pair("omega_b2", {"omega": om}, fix=fix)
+    pair = ctx.sweep_pair("omega_b2", {"omega": om}, fix=fix)
+    h, f, ff = pair
     pc = ctx.system("fault").period_cycles
     zm = np.linspace(*ZOOM, m.zoom_points)
     hz, fz, fzf = ctx.sweep_pair("omega_zoom", {"omega": zm}, fix=fix)
@@ -163,23 +162,19 @@ def compute(ctx: StudyContext) -> StudyResult:
              f"(health) / {ctx.samples_for('fault')} = {m.fault_periods} fault periods (fault)")
     figs = []
     lh, lf, lff = "health (mesh section, T)", "fault (mesh section, T)", f"fault (fault section, {pc} T)"
-    fig = plot_bifurcation(relabel(h, "health"), labels=[lh], title=f"Health, b = {BACKLASH:g}: DTE sun-planet 1 over Omega")
-    figs.append(ctx.save(fig, "fig06_omega_health",
+    fig_h, fig_f = pair_diagrams(pair, health_title=f"Health, b = {BACKLASH:g}: DTE sun-planet 1 over Omega",
+                                 fault_title=f"Fault (chipped sun tooth), b = {BACKLASH:g}: both Poincaré sections",
+                                 period_cycles=pc)
+    figs.append(ctx.save(fig_h, "fig06_omega_health",
                          f"Bifurcation diagram of the health system over Omega at b = {BACKLASH:g}: the DTE of "
                          f"sun-planet mesh 1 (over b_c) at every mesh period after the transient, the motion type "
                          f"band under it (mesh section) and the LLE (per unit tau). {sizes}.", "6"))
-    fig = plot_bifurcation([relabel(f, lf), relabel(ff, lff)], lle=False,
-                           title=f"Fault (chipped sun tooth), b = {BACKLASH:g}: both Poincaré sections")
-    figs.append(ctx.save(fig, "fig07_omega_fault",
+    figs.append(ctx.save(fig_f, "fig07_omega_fault",
                          f"Bifurcation diagram of the fault system at b = {BACKLASH:g}. Top: sampled every mesh "
                          f"period (the paper's diagram; a fault-periodic orbit has {pc} points, banded "
                          f"'period-1 (fault)'). Bottom: sampled once per fault period ({pc} T, at fault phase 0); "
                          f"the band counts periods in fault periods. {sizes}.", "7"))
-    fig, ax = plt.subplots(figsize=(8, 3.0), constrained_layout=True)
-    plot_lle([relabel(h, "health"), relabel(f, "fault")], ax=ax)
-    ax.set_xlabel("omega")
-    ax.set_title(f"Largest Lyapunov exponent over Omega, b = {BACKLASH:g} (per unit tau)", fontsize=10)
-    ax.margins(x=0)
+    fig = lle_figure(pair, "omega", f"Largest Lyapunov exponent over Omega, b = {BACKLASH:g} (per unit tau)")
     figs.append(ctx.save(fig, "fig08_lle_omega",
                          "Largest Lyapunov exponent (Benettin, exact tangent map of the RK4 step, per unit "
                          "dimensionless time) of the health system (the paper's Fig 8) and of the fault system "

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from casgear.report import (Claim, StudyContext, StudyResult, back_contact, compare_motions, complexity_summary,
-                            intervals_text, relabel, Study)
+                            intervals_text, lle_figure, pair_diagrams, relabel, Study)
 
 NAME = "fig16_19_backlash"
 TITLE = "Figs 16-19: backlash sweep 0..3 at Omega = 1.6, health and fault, LLE, overlay"
@@ -150,34 +150,27 @@ def backlash_claims(cmp, param="backlash"):
 
 def compute(ctx: StudyContext) -> StudyResult:
     """Sweeps b at Omega = 1.6 for both models (with LLE); draws Figs 16-19."""
-    import matplotlib.pyplot as plt
-
-    from casgear.plots import plot_bifurcation, plot_lle
+    from casgear.plots import plot_bifurcation
 
     m = ctx.mode
     bb = np.linspace(*BACKLASH, m.points)
     fix = {"omega": OMEGA}
-    h, f, ff = ctx.sweep_pair("b_om1.6", {"backlash": bb}, fix=fix)
+    pair = ctx.sweep_pair("b_om1.6", {"backlash": bb}, fix=fix)
+    h, f, ff = pair
     pc = ctx.system("fault").period_cycles
     sizes = (f"{m.points} b values, {m.transient} transient mesh periods, {ctx.samples_for('health')} sampled "
              f"(health) / {ctx.samples_for('fault')} = {m.fault_periods} fault periods (fault)")
-    lh, lf, lff = "health (mesh section, T)", "fault (mesh section, T)", f"fault (fault section, {pc} T)"
     figs = []
-    fig = plot_bifurcation(relabel(h, "health"), labels=[lh], title=f"Health, Omega = {OMEGA:g}: DTE sun-planet 1 over b")
-    figs.append(ctx.save(fig, "fig16_backlash_health",
+    fig_h, fig_f = pair_diagrams(pair, health_title=f"Health, Omega = {OMEGA:g}: DTE sun-planet 1 over b",
+                                 fault_title=f"Fault, Omega = {OMEGA:g}: both Poincaré sections", period_cycles=pc)
+    figs.append(ctx.save(fig_h, "fig16_backlash_health",
                          f"Bifurcation diagram of the health system over the backlash b at Omega = {OMEGA:g} (DTE of "
                          f"sun-planet mesh 1 every mesh period), motion band and LLE. {sizes}.", "16"))
-    fig = plot_bifurcation([relabel(f, lf), relabel(ff, lff)], lle=False,
-                           title=f"Fault, Omega = {OMEGA:g}: both Poincaré sections")
-    figs.append(ctx.save(fig, "fig17_backlash_fault",
+    figs.append(ctx.save(fig_f, "fig17_backlash_fault",
                          f"Bifurcation diagram of the fault system over b at Omega = {OMEGA:g}: every mesh period "
                          f"(top) and once per fault period {pc} T (bottom), with motion bands in each section. {sizes}.",
                          "17"))
-    fig, ax = plt.subplots(figsize=(8, 3.0), constrained_layout=True)
-    plot_lle([relabel(h, "health"), relabel(f, "fault")], ax=ax)
-    ax.set_xlabel("backlash")
-    ax.set_title(f"Largest Lyapunov exponent over b, Omega = {OMEGA:g} (per unit tau)", fontsize=10)
-    ax.margins(x=0)
+    fig = lle_figure(pair, "backlash", f"Largest Lyapunov exponent over b, Omega = {OMEGA:g} (per unit tau)")
     figs.append(ctx.save(fig, "fig18_lle_backlash",
                          f"Largest Lyapunov exponent of the health system (the paper's Fig 18) and of the fault "
                          f"system (beyond the paper) over b at Omega = {OMEGA:g}.", "18"))

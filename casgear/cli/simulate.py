@@ -19,7 +19,6 @@ through the model's equations, not from finite differences of the samples.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -32,7 +31,7 @@ import pandas as pd
 
 from casgear.cli.main import add_model_args
 from casgear.errors import InputError, StaticStateError, Status
-from casgear.io import atomic_write, jsonable, provenance, write_json
+from casgear.io import atomic_write, jsonable, provenance, read_json, write_json
 from casgear.spec import ModelSpec, SpecError, load_model
 
 DEFAULT_SIGNAL = "dte_sp1"
@@ -180,9 +179,9 @@ def _read_previous(run_dir: str) -> dict:
     if not path.is_file():
         raise SpecError(f"--continue {run_dir}: no run.json there (give the --out directory of a previous simulate)")
     try:
-        prev = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise SpecError(f"--continue {run_dir}: run.json is not valid JSON ({exc})") from None
+        prev = read_json(path)
+    except InputError as exc:
+        raise SpecError(f"--continue {run_dir}: {exc}") from None
     if not prev.get("runs"):
         raise SpecError(f"--continue {run_dir}: run.json records no runs")
     return prev

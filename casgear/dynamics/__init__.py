@@ -1,14 +1,15 @@
 """Analysis of a System's attractors: sweeps (bifurcation diagrams, 2-D
 maps), Lyapunov exponents, motion classification, spectra.
 
-One function per analysis with shared keywords (``transient``, ``samples``,
-``steps_per_period``, ``section``, ``x0``, ``show_progress``)::
+One function per analysis with the shared keywords of
+:mod:`casgear.solve.settings` (``p``, ``x0``, ``cycle0``, ``transient``,
+``samples``, ``integrator``, ``section``, ``show_progress``)::
 
     from casgear.dynamics import attractor, sweep, lyapunov, load_sweep
 
     a = attractor(system, {"omega": 0.5}, lyapunov=True)      # one point
-    res = sweep(system, {"omega": np.linspace(0.1, 2, 500)},   # a diagram
-                fix={"backlash": 2.0}, lyapunov=True, out="results/omega")
+    res = sweep(system, {"omega": np.linspace(0.1, 2, 500),     # a diagram
+                         "backlash": 2.0}, lyapunov=True, out="results/omega")
     res = load_sweep("results/omega")                          # later
     res.points, res.samples, res.intervals()
 
@@ -28,17 +29,9 @@ from casgear.dynamics.lyapunov import LyapunovResult, benettin, lyapunov, lyapun
 from casgear.dynamics.signals import signal, signal_rate
 from casgear.dynamics.results import SweepResult, load_sweep, read_table, run_metadata, write_table
 from casgear.dynamics.sweep import Attractor, attractor, default_workers, orbit_diagram, sweep
-from casgear.dynamics.spectrum import (
-    WINDOWS,
-    Peak,
-    Sideband,
-    Spectrum,
-    amplitude_spectrum,
-    mesh_markers,
-    peak,
-    sidebands,
-    trim_to_periods,
-)
+from casgear.dynamics import spectrum as _spectrum
+from casgear.dynamics.spectrum import (WINDOWS, Peak, Sideband, Spectrum, amplitude_spectrum, mesh_markers, peak,
+                                       sidebands, trim_to_periods)
 
 __all__ = [
     # sweeps
@@ -70,14 +63,6 @@ __all__ = [
     # signals along a trajectory
     "signal",
     "signal_rate",
-    # spectra
-    "WINDOWS",
-    "Spectrum",
-    "Peak",
-    "Sideband",
-    "amplitude_spectrum",
-    "peak",
-    "sidebands",
-    "mesh_markers",
-    "trim_to_periods",
+    # spectra: every public name of casgear.dynamics.spectrum
+    *_spectrum.__all__,
 ]

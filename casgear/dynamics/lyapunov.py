@@ -31,14 +31,14 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from casgear.errors import InputError, Status
+from casgear.errors import HasStatus, InputError, Status
 from casgear.solve.settings import check_int
 
 __all__ = ["LyapunovResult", "benettin", "lyapunov", "lyapunov_spectrum"]
 
 
 @dataclass(frozen=True)
-class LyapunovResult:
+class LyapunovResult(HasStatus):
     """Outcome of :func:`benettin`.
 
     Attributes
@@ -68,14 +68,6 @@ class LyapunovResult:
     cycle_final: int
     time: float
     status: Status = Status()
-
-    @property
-    def ok(self) -> bool:
-        return self.status.ok
-
-    @property
-    def message(self) -> str:
-        return self.status.message
 
     @property
     def lle(self) -> float:

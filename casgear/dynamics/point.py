@@ -37,7 +37,7 @@ import pandas as pd
 
 from casgear.dynamics.classify import Motion, classify_motion
 from casgear.dynamics.lyapunov import benettin
-from casgear.errors import InputError, Status
+from casgear.errors import HasStatus, InputError, Status
 from casgear.solve.poincare import initial_state, solver_for, static_state
 from casgear.solve.settings import RK4, as_integrator, as_section, check_int
 
@@ -103,7 +103,7 @@ def _validate_settings(system, *, transient, samples, integrator, section, lyapu
 
 
 @dataclass(frozen=True)
-class Attractor:
+class Attractor(HasStatus):
     """The attractor reached at one parameter point.
 
     Attributes
@@ -146,14 +146,6 @@ class Attractor:
     section: str
     states: tuple[str, ...] = ()
     x0: np.ndarray | None = None
-
-    @property
-    def ok(self) -> bool:
-        return self.status.ok
-
-    @property
-    def message(self) -> str:
-        return self.status.message
 
     @property
     def lle(self) -> float:

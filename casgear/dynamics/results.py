@@ -43,7 +43,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from casgear.errors import InputError
+from casgear.errors import InputError, Status
 from casgear.io import META_KEY, git_revision, jsonable, provenance, read_json, read_table, write_table
 
 __all__ = [
@@ -160,6 +160,21 @@ class SweepResult:
     meta: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
     complete: bool = True
+
+    @property
+    def status(self) -> Status:
+        """``ok`` for a complete sweep whose chunks all ran (diverged points
+        are results, recorded per point in ``points.status``); ``failed``
+        with the reason otherwise."""
+        if not self.complete:
+            return Status("failed", "unfinished sweep (loaded from its checkpoints; resume it)")
+        runs = [self.meta] if "execution" in self.meta else list(self.meta.get("runs", {}).values())
+        errors = [e for m in runs for e in m.get("execution", {}).get("worker_errors", [])]
+        return Status("failed", f"{len(errors)} chunk(s) failed in a worker: {errors[0]}") if errors else Status()
+
+    @property
+    def ok(self) -> bool:
+        return self.status.ok
 
     @property
     def params(self) -> list[str]:

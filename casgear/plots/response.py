@@ -217,20 +217,25 @@ def _phase(ax, tr, *, line=True):
             mew=0.5 if line else 0, label=f"Poincaré points ({tr.y_p.size})", zorder=3)
 
 
+def _phase_panel(ax, tr, xlim, ylim, *, legend_size: float) -> None:
+    """The phase portrait of one trace in common limits, titled and labelled."""
+    _phase(ax, tr)
+    ax.set_xlim(xlim)
+    ax.set_ylim(ylim)
+    ax.set_title(tr.title(), fontsize=10)
+    ax.set_xlabel(tr.ylabel(), fontsize=9)
+    ax.set_ylabel(tr.ydotlabel(), fontsize=9)
+    ax.legend(fontsize=legend_size, loc="upper right", framealpha=0.85)
+    _style(ax)
+
+
 def phase_portrait_figure(traces: Sequence[Trace]):
     """Phase portrait (signal, its ``tau`` derivative) of the kept trajectory
     with the Poincaré points on it."""
     fig, axes = _grid(traces, height=4.2)
     xlim, ylim = _common_limits(traces, [t.y for t in traces], [t.ydot for t in traces])
     for ax, tr in zip(axes[0], traces):
-        _phase(ax, tr)
-        ax.set_xlim(xlim)
-        ax.set_ylim(ylim)
-        ax.set_title(tr.title(), fontsize=10)
-        ax.set_xlabel(tr.ylabel(), fontsize=9)
-        ax.set_ylabel(tr.ydotlabel(), fontsize=9)
-        ax.legend(fontsize=8, loc="upper right", framealpha=0.85)
-        _style(ax)
+        _phase_panel(ax, tr, xlim, ylim, legend_size=8)
     fig.suptitle("Phase portrait with Poincaré points", fontsize=11)
     return fig
 
@@ -339,14 +344,7 @@ def overview_figure(traces: Sequence[Trace]):
     xlim, ylim = _common_limits(traces, [t.y for t in traces], [t.ydot for t in traces])
     for col, tr in enumerate(traces):
         ax, ap = axes[0][col], axes[1][col]
-        _phase(ax, tr)
-        ax.set_xlim(xlim)
-        ax.set_ylim(ylim)
-        ax.set_title(tr.title(), fontsize=10)
-        ax.set_xlabel(tr.ylabel(), fontsize=9)
-        ax.set_ylabel(tr.ydotlabel(), fontsize=9)
-        ax.legend(fontsize=7.5, loc="upper right", framealpha=0.85)
-        _style(ax)
+        _phase_panel(ax, tr, xlim, ylim, legend_size=7.5)
         _phase(ap, tr, line=False)
         pxl, pyl = _poincare_limits(tr)
         ap.set_xlim(pxl)

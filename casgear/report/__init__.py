@@ -55,7 +55,8 @@ Conventions
 """
 from casgear.report.analysis import (amplitudes, back_contact, chaotic_amplitude, coarse_kind, compare_motions,
                                      complexity_rank, complexity_summary, fault_section, intervals_text,
-                                     line_results, matches, portrait_figures, relabel)
+                                     line_results, lle_figure, matches, pair_diagrams, portrait_figures,
+                                     relabel)
 from casgear.report.context import Portrait, StudyContext, SweepPair
 from casgear.report.modes import MODELS, MODES, VARIABLE, Mode, mode_for
 from casgear.report.page import claims_markdown, write_index
@@ -90,6 +91,8 @@ __all__ = [
     "relabel",
     "matches",
     "portrait_figures",
+    "pair_diagrams",
+    "lle_figure",
     "write_index",
     "claims_markdown",
     "run_metadata",

@@ -18,7 +18,7 @@ if TYPE_CHECKING:
 
 __all__ = ["complexity_rank", "coarse_kind", "fault_section", "intervals_text", "chaotic_amplitude",
            "back_contact", "amplitudes", "compare_motions", "complexity_summary", "line_results", "relabel",
-           "matches", "portrait_figures"]
+           "matches", "portrait_figures", "pair_diagrams", "lle_figure"]
 
 
 def complexity_rank(kind: str, period: int = 0) -> float:
@@ -335,7 +335,7 @@ def portrait_figures(ctx: StudyContext, portraits: Mapping[str, Sequence[Portrai
         val = hp.omega if tag == "omega" else hp.backlash
         at = f"Omega = {hp.omega:g}, b = {hp.backlash:g}"
         stem = f"fig{num:02d}_{tag}{val:g}"
-        if hp.status == "ok" and fp.status == "ok":
+        if hp.ok and fp.ok:
             fig = overview_figure([hp.traces["mesh"], fp.traces["mesh"]])
             fig.suptitle(f"Fig {num} equivalent: {at}; health (left), fault (right), one Poincaré point per mesh period",
                          fontsize=11)
@@ -369,3 +369,31 @@ def portrait_figures(ctx: StudyContext, portraits: Mapping[str, Sequence[Portrai
                      "ours: fault (mesh)": fp.labels["mesh"], "ours: fault (fault)": fp.labels.get("fault", ""),
                      "LLE fault": fp.lle, "DTE range health": hp.amplitude, "DTE range fault": fp.amplitude})
     return figs, claims, rows
+
+
+def pair_diagrams(pair, *, health_title: str, fault_title: str, period_cycles: int):
+    """The two diagrams of a health-vs-fault sweep pair (the paper's Figs 6-7
+    and 16-17): health in the mesh section with its LLE, and the fault system
+    in both sections (mesh above, fault below, no LLE).  Returns ``(fig_h, fig_f)``."""
+    from casgear.plots import plot_bifurcation
+
+    lh, lf, lff = ("health (mesh section, T)", "fault (mesh section, T)",
+                   f"fault (fault section, {period_cycles} T)")
+    fig_h = plot_bifurcation(relabel(pair.health, "health"), labels=[lh], title=health_title)
+    fig_f = plot_bifurcation([relabel(pair.fault, lf), relabel(pair.fault_fs, lff)], lle=False, title=fault_title)
+    return fig_h, fig_f
+
+
+def lle_figure(pair, param: str, title: str):
+    """The largest Lyapunov exponents of a sweep pair over ``param`` in one
+    panel (the paper's Figs 8 and 18, with the fault system added)."""
+    import matplotlib.pyplot as plt
+
+    from casgear.plots import plot_lle
+
+    fig, ax = plt.subplots(figsize=(8, 3.0), constrained_layout=True)
+    plot_lle([relabel(pair.health, "health"), relabel(pair.fault, "fault")], ax=ax)
+    ax.set_xlabel(param)
+    ax.set_title(title, fontsize=10)
+    ax.margins(x=0)
+    return fig

@@ -9,7 +9,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from casgear.errors import InputError
+from casgear.errors import InputError, Status
 from casgear.report.analysis import fault_section
 from casgear.report.modes import MODELS, VARIABLE, Mode
 from casgear.report.records import Figure
@@ -57,7 +57,11 @@ class Portrait:
     motions: dict[str, tuple[str, int]]
     lle: float
     amplitude: float
-    status: str
+    status: Status
+
+    @property
+    def ok(self) -> bool:
+        return self.status.ok
 
 
 @dataclass
@@ -250,8 +254,9 @@ class StudyContext:
                     labels["fault"] = str(fr["label"])
                     motions["fault"] = (str(fr["motion"]), int(fr["period"]))
                 if row["status"] != "ok" or len(S) == 0:
-                    lst.append(Portrait(kind, omega, b, {}, labels, motions, float(row["lle"]), float("nan"),
-                                        str(row["status"])))
+                    st = Status(str(row["status"]), str(row.get("message") or "")) if row["status"] != "ok" else \
+                        Status("failed", "no Poincaré samples")
+                    lst.append(Portrait(kind, omega, b, {}, labels, motions, float(row["lle"]), float("nan"), st))
                     continue
                 xf = POINTS.final_state(row, system.states)
                 tau_d, Xd = pm.dense(xf, pvec, mode.dense_periods, cycle0=int(row["cycle_final"]))
@@ -271,6 +276,6 @@ class StudyContext:
                                         ydot=yd, tau_p=tau_s[sel], y_p=y_s[sel], ydot_p=yd_s[sel],
                                         period_guess=guess)
                 lst.append(Portrait(kind, omega, b, traces, labels, motions, float(row["lle"]),
-                                    float(np.ptp(y_s)), "ok"))
+                                    float(np.ptp(y_s)), Status()))
             out[kind] = lst
         return out

@@ -23,7 +23,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from casgear.errors import InputError, StaticStateError, Status
+from casgear.errors import HasStatus, InputError, StaticStateError, Status
 from casgear.model.system import System
 from casgear.solve.settings import CVODES, RK4, Section
 
@@ -31,7 +31,7 @@ __all__ = ["Solution", "simulate", "static_state", "solver_for", "initial_state"
 
 
 @dataclass(frozen=True)
-class Solution:
+class Solution(HasStatus):
     """Result of :func:`simulate`.
 
     Attributes
@@ -99,14 +99,6 @@ class Solution:
     transient: int
     seconds: float = 0.0
     extra: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def ok(self) -> bool:
-        return self.status.ok
-
-    @property
-    def message(self) -> str:
-        return self.status.message
 
     @property
     def method(self) -> str:
