@@ -17,7 +17,6 @@ Load the tables back with ``casgear.dynamics.load_sweep(DIR)``.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -26,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from casgear.cli.main import add_model_args
+from casgear.io import write_json
 from casgear.spec import SpecError, load_model
 
 EPILOG = """\
@@ -187,7 +187,7 @@ def run(args) -> int:
     out = Path(args.out)
     if len(systems) > 1:
         out.mkdir(parents=True, exist_ok=True)
-        (out / "sweeps.json").write_text(json.dumps({"order": labels}))
+        write_json(out / "sweeps.json", {"order": labels})
     lyap = (s0.nx if args.spectrum else 1) if (args.lyapunov or args.spectrum) else False
     from casgear.solve import RK4
 

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from casgear.io import jsonable as _jsonable
-from casgear.io import write_text
+from casgear.io import write_json, write_text
 from casgear.report.records import StudyResult
 
 __all__ = ["write_index", "claims_markdown"]
@@ -117,7 +117,7 @@ def write_index(out: str | Path, studies: Sequence[StudyResult], meta: Mapping[s
     h.append("</body></html>")
     path = write_text(out / "index.html", "\n".join(h) + "\n")
     doc = {"meta": _jsonable(dict(meta)), "studies": [s.as_dict() for s in studies]}
-    write_text(out / "reproduce.json", json.dumps(doc, indent=1, default=str))
+    write_json(out / "reproduce.json", doc)
     write_text(out / "claims.md", claims_markdown(studies))
     return path
 

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from casgear.io import jsonable as _jsonable
-from casgear.io import write_text
+from casgear.io import write_json
 
 __all__ = ["Figure", "Claim", "StudyResult", "save_study", "load_study"]
 
@@ -70,7 +70,7 @@ class StudyResult:
 
 
 def save_study(out: str | Path, res: StudyResult) -> Path:
-    return write_text(Path(out) / "studies" / f"{res.name}.json", json.dumps(res.as_dict(), indent=1, default=str))
+    return write_json(Path(out) / "studies" / f"{res.name}.json", res.as_dict())
 
 
 def load_study(out: str | Path, name: str) -> StudyResult | None:
