@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from casgear.report import (Claim, StudyContext, StudyResult, coarse_kind, compare_motions, complexity_summary,
-                            intervals_text, lle_figure, pair_diagrams, relabel, Study)
+                            intervals_text, lle_figure, pair_diagrams, relabel, Study, true_runs)
 
 NAME = "fig06_09_omega"
 TITLE = "Figs 6-9: Omega sweep at b = 2, health and fault, largest Lyapunov exponents, zoom"
@@ -43,18 +43,7 @@ def _first_run(cmp, col, value):
 
 def _windows(x, periodic, start_idx, min_points=2):
     """Periodic windows (start, stop, n) of at least ``min_points`` points after index ``start_idx``."""
-    out, k, n = [], start_idx, len(x)
-    while k < n:
-        if periodic[k]:
-            j = k
-            while j + 1 < n and periodic[j + 1]:
-                j += 1
-            if j - k + 1 >= min_points:
-                out.append((float(x[k]), float(x[j]), j - k + 1))
-            k = j + 1
-        else:
-            k += 1
-    return out
+    return [(float(x[a]), float(x[b]), b - a + 1) for a, b in true_runs(periodic, start_idx) if b - a + 1 >= min_points]
 
 
 def omega_claims(cmp, param="omega"):
@@ -150,13 +139,10 @@ def compute(ctx: StudyContext) -> StudyResult:
     from casgear.plots import plot_bifurcation
 
     m = ctx.mode
-    om = np.linspace(*OMEGA, m.points)
-    fix = {"backlash": BACKLASH}
-    pair = ctx.sweep_pair("omega_b2", {"omega": om}, fix=fix)
-    h, f, ff = pair
+    h, f, ff = pair = ctx.sweep_pair("omega_b2", {"omega": np.linspace(*OMEGA, m.points)}, fix={"backlash": BACKLASH})
+    hz, fz, fzf = ctx.sweep_pair("omega_zoom", {"omega": np.linspace(*ZOOM, m.zoom_points)},
+                                 fix={"backlash": BACKLASH})
     pc = ctx.system("fault").period_cycles
-    zm = np.linspace(*ZOOM, m.zoom_points)
-    hz, fz, fzf = ctx.sweep_pair("omega_zoom", {"omega": zm}, fix=fix)
 
     sizes = (f"{m.points} Omega values, {m.transient} transient mesh periods, {ctx.samples_for('health')} sampled "
              f"(health) / {ctx.samples_for('fault')} = {m.fault_periods} fault periods (fault)")

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from casgear.report import (Claim, StudyContext, StudyResult, back_contact, compare_motions, complexity_summary,
-                            intervals_text, lle_figure, pair_diagrams, relabel, Study)
+                            intervals_text, lle_figure, pair_diagrams, relabel, Study, true_runs)
 
 NAME = "fig16_19_backlash"
 TITLE = "Figs 16-19: backlash sweep 0..3 at Omega = 1.6, health and fault, LLE, overlay"
@@ -20,21 +20,6 @@ TITLE = "Figs 16-19: backlash sweep 0..3 at Omega = 1.6, health and fault, LLE, 
 BACKLASH = (0.0, 3.0)
 OMEGA = 1.6
 PAPER = {"period1_end": 1.095, "chaos": (1.095, 1.29), "period1_again": (1.29, 1.53)}
-
-
-def _runs(x, mask):
-    """Contiguous runs (i0, i1) of True in ``mask``."""
-    out, k, n = [], 0, len(x)
-    while k < n:
-        if mask[k]:
-            j = k
-            while j + 1 < n and mask[j + 1]:
-                j += 1
-            out.append((k, j))
-            k = j + 1
-        else:
-            k += 1
-    return out
 
 
 def backlash_claims(cmp, param="backlash"):
@@ -89,7 +74,7 @@ def backlash_claims(cmp, param="backlash"):
                         note="a jump at the end of the period-1 interval, at another b"))
 
     chaotic = cmp["h_kind"].to_numpy() == "chaotic"
-    runs = _runs(x, chaotic)
+    runs = true_runs(chaotic)
     if runs:
         i0, i1 = runs[0]
         n_first = min(i1 - i0 + 1, max(3, len(x) // 20))
@@ -105,7 +90,7 @@ def backlash_claims(cmp, param="backlash"):
 
     per = cmp["h_kind"].to_numpy() == "periodic"
     first_c = runs[0][0] if runs else len(x)
-    wins = [(a, b) for a, b in _runs(x, per) if a > first_c and b - a + 1 >= 2]
+    wins = [(a, b) for a, b in true_runs(per) if a > first_c and b - a + 1 >= 2]
     if wins:
         ours = "periodic windows (>= 2 points) after the first chaos: " + ", ".join(
             f"b {x[a]:.3g}..{x[b]:.3g} ({', '.join(dict.fromkeys(cmp['h_label'].iloc[a:b + 1]))})" for a, b in wins[:6])
@@ -152,12 +137,8 @@ def compute(ctx: StudyContext) -> StudyResult:
     """Sweeps b at Omega = 1.6 for both models (with LLE); draws Figs 16-19."""
     from casgear.plots import plot_bifurcation
 
-    m = ctx.mode
-    bb = np.linspace(*BACKLASH, m.points)
-    fix = {"omega": OMEGA}
-    pair = ctx.sweep_pair("b_om1.6", {"backlash": bb}, fix=fix)
-    h, f, ff = pair
-    pc = ctx.system("fault").period_cycles
+    m, pc = ctx.mode, ctx.system("fault").period_cycles
+    h, f, ff = pair = ctx.sweep_pair("b_om1.6", {"backlash": np.linspace(*BACKLASH, m.points)}, fix={"omega": OMEGA})
     sizes = (f"{m.points} b values, {m.transient} transient mesh periods, {ctx.samples_for('health')} sampled "
              f"(health) / {ctx.samples_for('fault')} = {m.fault_periods} fault periods (fault)")
     figs = []

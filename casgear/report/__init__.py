@@ -56,7 +56,7 @@ Conventions
 from casgear.report.analysis import (amplitudes, back_contact, chaotic_amplitude, coarse_kind, compare_motions,
                                      complexity_rank, complexity_summary, fault_section, intervals_text,
                                      line_results, lle_figure, matches, pair_diagrams, portrait_figures,
-                                     relabel)
+                                     relabel, true_runs)
 from casgear.report.context import Portrait, StudyContext, SweepPair
 from casgear.report.modes import MODELS, MODES, VARIABLE, Mode, mode_for
 from casgear.report.page import claims_markdown, write_index
@@ -93,6 +93,7 @@ __all__ = [
     "portrait_figures",
     "pair_diagrams",
     "lle_figure",
+    "true_runs",
     "write_index",
     "claims_markdown",
     "run_metadata",

@@ -18,7 +18,23 @@ if TYPE_CHECKING:
 
 __all__ = ["complexity_rank", "coarse_kind", "fault_section", "intervals_text", "chaotic_amplitude",
            "back_contact", "amplitudes", "compare_motions", "complexity_summary", "line_results", "relabel",
-           "matches", "portrait_figures", "pair_diagrams", "lle_figure"]
+           "matches", "portrait_figures", "pair_diagrams", "lle_figure", "true_runs"]
+
+
+def true_runs(mask, start: int = 0) -> list[tuple[int, int]]:
+    """Contiguous runs ``(i0, i1)`` (inclusive indices) of True in ``mask``,
+    scanning from index ``start`` (a run crossing ``start`` begins there)."""
+    out, k, n = [], int(start), len(mask)
+    while k < n:
+        if mask[k]:
+            j = k
+            while j + 1 < n and mask[j + 1]:
+                j += 1
+            out.append((k, j))
+            k = j + 1
+        else:
+            k += 1
+    return out
 
 
 def complexity_rank(kind: str, period: int = 0) -> float:
