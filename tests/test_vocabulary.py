@@ -45,10 +45,11 @@ def test_verbs_share_names_and_defaults(verb):
         q = sig.parameters[name]
         assert q.kind is inspect.Parameter.KEYWORD_ONLY, f"{verb.__name__}: {name} must be keyword-only"
         assert q.default == default, f"{verb.__name__}: {name} defaults to {q.default!r}, the vocabulary says {default!r}"
-    # the words every time-stepping verb has (a sweep's points start at phase 0 or carry a warm
-    # chain's cycle, so it has no cycle0)
-    for name in ("x0", "transient", "samples", "integrator", "section"):
-        assert name in sig.parameters, f"{verb.__name__} lacks the shared keyword {name}"
+    # the words every sampling verb has (a sweep's points start at phase 0 or carry a warm chain's
+    # cycle, so it has no cycle0); the orbit verbs take those of them they need
+    if verb in VERBS:
+        for name in ("x0", "transient", "samples", "integrator", "section"):
+            assert name in sig.parameters, f"{verb.__name__} lacks the shared keyword {name}"
 
 
 def test_no_retired_words():
