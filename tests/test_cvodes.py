@@ -8,9 +8,15 @@ import numpy as np
 import pytest
 
 from casgear.errors import InputError
+from casgear.model.examples import duffing as _duffing
 from casgear.solve import CVODES, RK4, CvodesMap, period_map, simulate
-from casgear.solve.examples import (duffing, forced_oscillator, forced_oscillator_exact, square_oscillator,
+from casgear.solve.examples import (forced_oscillator, forced_oscillator_exact, square_oscillator,
                                     square_oscillator_exact, table_oscillator)
+
+
+def duffing():
+    """The hardening Duffing's stable period-1 case (omega 1.2, delta 0.2, gamma 0.3)."""
+    return _duffing(alpha=1.0, beta=0.1)
 
 #: square wave with jumps off any simple grid over a 3-cycle period
 EDGES3 = (0.0, 0.4142135623730951, 1.2, 1.75, 2.0, 2.7320508075688772)
@@ -38,8 +44,8 @@ def _poincare_pair(sysm, x0, S=256, n_cv=16, **kw):
     return a, b
 
 
-def test_cvodes_and_rk4_agree_on_periodic_duffing():
-    a, b = _poincare_pair(duffing(), [0.1, 0.0])
+def test_cvodes_and_rk4_agree_on_periodic_duffing(alpha=1.0, beta=0.1):
+    a, b = _poincare_pair(duffing(alpha=1.0, beta=0.1), [0.1, 0.0])
     assert np.ptp(a.samples, axis=0).max() < 1e-9  # period-1 at the mesh section: converged
     err = np.max(np.abs(a.samples[-1] - b.samples[-1]))
     print(f"\nDuffing period-1: max |RK4 - CVODES| = {err:.2e}")
@@ -83,7 +89,7 @@ def test_tolerances_are_used():
 
 
 def test_failure_and_divergence_are_reported():
-    sysm = duffing()
+    sysm = duffing(alpha=1.0, beta=0.1)
     X, status, msg = CvodesMap(sysm, max_num_steps=5).run([0.1, 0.0], None, 3)
     assert status == "failed" and "CVODES failed" in msg and np.isnan(X).all()
     sol = simulate(sysm, {"alpha": -1.0, "beta": -5.0, "delta": 0.0}, x0=[0.1, 0.0], samples=2, transient=0,
@@ -93,7 +99,7 @@ def test_failure_and_divergence_are_reported():
 
 
 def test_dense_grid_matches_rk4_grid():
-    sysm = duffing()
+    sysm = duffing(alpha=1.0, beta=0.1)
     tau_c, Xc = CvodesMap(sysm).dense([0.1, 0.0], None, 2, cycle0=3, points_per_period=64)
     tau_r, Xr = period_map(sysm, steps_per_period=64).dense([0.1, 0.0], None, 2, cycle0=3)
     np.testing.assert_allclose(tau_c, tau_r, rtol=1e-14)
@@ -102,7 +108,7 @@ def test_dense_grid_matches_rk4_grid():
 
 def test_bad_tolerance_is_spec_error():
     with pytest.raises(InputError, match="rtol"):
-        CvodesMap(duffing(), rtol=-1)
+        CvodesMap(duffing(alpha=1.0, beta=0.1), rtol=-1)
 
 
 @pytest.mark.slow

@@ -31,14 +31,14 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from casgear.errors import InputError, Status
+from casgear.errors import HasStatus, InputError, Status
 from casgear.solve.settings import check_int
 
 __all__ = ["LyapunovResult", "benettin", "lyapunov", "lyapunov_spectrum"]
 
 
 @dataclass(frozen=True)
-class LyapunovResult:
+class LyapunovResult(HasStatus):
     """Outcome of :func:`benettin`.
 
     Attributes
@@ -68,14 +68,6 @@ class LyapunovResult:
     cycle_final: int
     time: float
     status: Status = Status()
-
-    @property
-    def ok(self) -> bool:
-        return self.status.ok
-
-    @property
-    def message(self) -> str:
-        return self.status.message
 
     @property
     def lle(self) -> float:
@@ -129,8 +121,8 @@ def benettin(pm, x0, p, n_periods: int, *, k: int = 1, cycle0: int = 0, sample_e
     periods = check_int("n_periods", n_periods, 1, "base periods")
     if sample_every < 1:
         raise InputError(f"sample_every = {sample_every!r} (base periods): must be >= 1")
-    p = np.asarray(p, dtype=float)
-    T = float(system.period(p))
+    p = system.p_vector(p)
+    T = system.base_period(p)
     pc = max(int(system.period_cycles), 1)
     c0 = int(cycle0) % pc
     x = np.asarray(x0, dtype=float).ravel().copy()
@@ -167,7 +159,7 @@ def benettin(pm, x0, p, n_periods: int, *, k: int = 1, cycle0: int = 0, sample_e
 
 
 def lyapunov_spectrum(system, p: Any = None, *, x0=None, cycle0: int = 0, transient: int = 500,
-                      samples: int = 1000, integrator=None, section="mesh", k: int | None = None,
+                      samples: int = 200, integrator=None, section="mesh", k: int | None = None,
                       seed: int = 0, full_output: bool = False):
     """Lyapunov spectrum (``k`` largest exponents) per unit dimensionless time.
 
@@ -224,7 +216,7 @@ def lyapunov_spectrum(system, p: Any = None, *, x0=None, cycle0: int = 0, transi
     return res if full_output else res.exponents
 
 
-def lyapunov(system, p: Any = None, *, x0=None, cycle0: int = 0, transient: int = 500, samples: int = 1000,
+def lyapunov(system, p: Any = None, *, x0=None, cycle0: int = 0, transient: int = 500, samples: int = 200,
              integrator=None, section="mesh", seed: int = 0, full_output: bool = False):
     """Largest Lyapunov exponent per unit dimensionless time.
 

@@ -124,6 +124,16 @@ def inv_inverse(v: float) -> float:
     return a
 
 
+def operating_pressure_angle(alpha0: float, z1: int, z2: int, x_sum: float) -> float:
+    """Working pressure angle of a pair with profile-shift sum ``x_sum``:
+    ``inv a_w = inv a_0 + 2 tan a_0 x_sum / (z1 + z2)`` (rad); exactly
+    ``alpha0`` for an unshifted pair.  For an internal pair pass
+    ``z1 + z2 = z_r - z_p`` (``z2 = -z_p``) and ``x_sum = x_r - x_p``."""
+    if not x_sum:
+        return alpha0
+    return inv_inverse(float(inv(alpha0)) + 2 * math.tan(alpha0) * x_sum / (z1 + z2))
+
+
 def _mm(v: float) -> str:
     return f"{v * 1e3:.4f} mm"
 
@@ -746,13 +756,13 @@ def planetary_set(spec: ModelSpec) -> PlanetarySet:
     """
     g = spec.values["gears"]
     n = int(spec.values["planets"]["count"])
-    m, al = g["module_mm"], g["pressure_angle_deg"]
+    m, al = g["module"], g["pressure_angle"]
     ha, c, rho = g["addendum_coeff"], g["clearance_coeff"], g["tip_radius_coeff"]
     zs, zp, zr = int(g["teeth_sun"]), int(g["teeth_planet"]), int(g["teeth_ring"])
     xs, xp, xr = g["shift_sun"], g["shift_planet"], g["shift_ring"]
-    L = g["face_width_mm"]
-    sun = external_gear("sun", zs, m, al, ha, c, rho, xs, g["bore_radius_sun_mm"])
-    planet = external_gear("planet", zp, m, al, ha, c, rho, xp, g["bore_radius_planet_mm"])
+    L = g["face_width"]
+    sun = external_gear("sun", zs, m, al, ha, c, rho, xs, g["bore_radius_sun"])
+    planet = external_gear("planet", zp, m, al, ha, c, rho, xp, g["bore_radius_planet"])
 
     # operating centre distances of the two meshes (no-backlash condition)
     ta = math.tan(al)

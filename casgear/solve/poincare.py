@@ -23,7 +23,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from casgear.errors import InputError, StaticStateError, Status
+from casgear.errors import HasStatus, InputError, StaticStateError, Status
 from casgear.model.system import System
 from casgear.solve.settings import CVODES, RK4, Section
 
@@ -31,7 +31,7 @@ __all__ = ["Solution", "simulate", "static_state", "solver_for", "initial_state"
 
 
 @dataclass(frozen=True)
-class Solution:
+class Solution(HasStatus):
     """Result of :func:`simulate`.
 
     Attributes
@@ -101,14 +101,6 @@ class Solution:
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property
-    def ok(self) -> bool:
-        return self.status.ok
-
-    @property
-    def message(self) -> str:
-        return self.status.message
-
-    @property
     def method(self) -> str:
         """``"compiled"``, ``"rk4"`` or ``"cvodes"``: what ran."""
         return self.integrator.method
@@ -118,14 +110,18 @@ class Solution:
         """RK4 steps per base period (CVODES: points of dense output)."""
         return int(self.integrator.steps_per_period)
 
-    def frame(self):
+    def frame(self, system: System | None = None):
         """The Poincaré samples as a pandas DataFrame: columns ``tau``,
-        ``cycle`` and one per state."""
+        ``cycle``, one per state and, given the ``system`` that ran, one per
+        output (the schema of every result's ``frame()``)."""
         import pandas as pd
 
         df = pd.DataFrame(self.samples, columns=list(self.states))
         df.insert(0, "cycle", self.cycles.astype(np.int64))
         df.insert(0, "tau", self.tau_samples)
+        if system is not None and len(df):
+            for k, v in system.output(self.tau_samples, self.samples, self.p).items():
+                df[k] = v
         return df
 
     def dense_frame(self):
