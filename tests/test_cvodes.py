@@ -8,15 +8,11 @@ import numpy as np
 import pytest
 
 from casgear.errors import InputError
-from casgear.model.examples import duffing as _duffing
+from casgear.model.examples import duffing
 from casgear.solve import CVODES, RK4, CvodesMap, period_map, simulate
 from casgear.solve.examples import (forced_oscillator, forced_oscillator_exact, square_oscillator,
                                     square_oscillator_exact, table_oscillator)
 
-
-def duffing():
-    """The hardening Duffing's stable period-1 case (omega 1.2, delta 0.2, gamma 0.3)."""
-    return _duffing(alpha=1.0, beta=0.1)
 
 #: square wave with jumps off any simple grid over a 3-cycle period
 EDGES3 = (0.0, 0.4142135623730951, 1.2, 1.75, 2.0, 2.7320508075688772)
@@ -221,9 +217,9 @@ def test_no_compiler_falls_back_with_a_warning(monkeypatch, tmp_path):
 
 def test_mode_errors():
     with pytest.raises(InputError, match="excitation"):
-        CvodesMap(duffing(), excitation="fast")
+        CvodesMap(duffing(alpha=1.0, beta=0.1), excitation="fast")
     with pytest.raises(InputError, match="multistep"):
-        CvodesMap(duffing(), multistep="rk45")
+        CvodesMap(duffing(alpha=1.0, beta=0.1), multistep="rk45")
     from casgear.model.system import Excitation, System
     sysm = forced_oscillator(forcing="excitation")
     opaque = Excitation(("c", "s"), 1, lambda phi: np.vstack([np.cos(2 * np.pi * phi), np.sin(2 * np.pi * phi)]))

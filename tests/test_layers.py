@@ -14,7 +14,7 @@ PKG = ROOT / "casgear"
 
 #: Layer of each top-level part of the package, in the order of the data flow.
 LAYERS = {
-    "casgear.errors": 0, "casgear.io": 0, "casgear.spec": 0,
+    "casgear.errors": 0, "casgear.io": 0, "casgear.spec": 0, "casgear.cachedir": 0,
     "casgear.gears": 1,
     "casgear.model": 2,
     "casgear.solve": 3,

@@ -505,6 +505,11 @@ def test_cache_key_covers_what_planetary_tvms_reads(fault):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             planetary_tvms(rec, cache=False)
+    from casgear.spec import SI_KEYS
+
+    # the key names file keys (spec.raw); the computation reads SI names (spec.values)
+    file_key = {(sec, si): fk for sec, m in SI_KEYS.items() for fk, si in m.items()}
+    seen = {(sec, file_key.get((sec, k), k)) for sec, k in seen}
     covered = {(sec, k) for sec, k in seen if sec in TVMS_SPEC_KEYS and
                (TVMS_SPEC_KEYS[sec] == "*" or k in TVMS_SPEC_KEYS[sec])}
     assert len(seen) > 20 and seen - covered == {("numerics", "points_per_cycle")}, seen - covered

@@ -41,6 +41,7 @@ import platform
 import shlex
 import shutil
 import subprocess
+import tempfile
 import time
 from functools import lru_cache
 from pathlib import Path
@@ -89,6 +90,9 @@ def _file_digest(path: Path) -> str:
     return h.hexdigest()
 
 
+_NO_METADATA = "no valid metadata (size and hash) recorded"
+
+
 def verify_library(path: str | Path) -> str | None:
     """Why the cached library at ``path`` must not be loaded, or None if it
     is sound: its size and SHA-256 must match what :func:`build_library`
@@ -106,7 +110,7 @@ def verify_library(path: str | Path) -> str | None:
         meta = json.loads(meta_file.read_text())
         want_bytes, want_hash = int(meta["library_bytes"]), str(meta["library_sha256"])
     except (OSError, ValueError, KeyError, TypeError):
-        return "no valid metadata (size and hash) recorded"
+        return _NO_METADATA
     if size != want_bytes:
         return f"size {size} bytes, {want_bytes} recorded (truncated?)"
     if _file_digest(so) != want_hash:
@@ -256,10 +260,11 @@ def build_library(functions: Sequence[ca.Function], *, cache_dir: str | Path | N
             why = verify_library(so)
             if why is None:
                 return so
-            import warnings
+            if why != _NO_METADATA:  # a library of an older casgear has none: rebuilt silently
+                import warnings
 
-            warnings.warn(f"casgear: cached library {so.name} is corrupt ({why}); rebuilding it",
-                          RuntimeWarning, stacklevel=2)
+                warnings.warn(f"casgear: cached library {so.name} is corrupt ({why}); rebuilding it",
+                              RuntimeWarning, stacklevel=2)
             _discard(so)
         c_file = d / f"casgear_{key}.c"
         atomic_write(c_file, src)
