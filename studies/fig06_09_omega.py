@@ -14,12 +14,10 @@ Run alone: ``python studies/fig06_09_omega.py [--quick] --out DIR``.
 """
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
-from casgear.report import (Claim, StudyContext, StudyResult, study_context, coarse_kind, compare_motions, complexity_summary,
-                            intervals_text, relabel, study_main)
+from casgear.report import (Claim, StudyContext, StudyResult, coarse_kind, compare_motions, complexity_summary,
+                            intervals_text, lle_figure, pair_diagrams, relabel, Study, true_runs)
 
 NAME = "fig06_09_omega"
 TITLE = "Figs 6-9: Omega sweep at b = 2, health and fault, largest Lyapunov exponents, zoom"
@@ -45,18 +43,7 @@ def _first_run(cmp, col, value):
 
 def _windows(x, periodic, start_idx, min_points=2):
     """Periodic windows (start, stop, n) of at least ``min_points`` points after index ``start_idx``."""
-    out, k, n = [], start_idx, len(x)
-    while k < n:
-        if periodic[k]:
-            j = k
-            while j + 1 < n and periodic[j + 1]:
-                j += 1
-            if j - k + 1 >= min_points:
-                out.append((float(x[k]), float(x[j]), j - k + 1))
-            k = j + 1
-        else:
-            k += 1
-    return out
+    return [(float(x[a]), float(x[b]), b - a + 1) for a, b in true_runs(periodic, start_idx) if b - a + 1 >= min_points]
 
 
 def omega_claims(cmp, param="omega"):
@@ -147,49 +134,33 @@ def omega_claims(cmp, param="omega"):
     return claims, cs
 
 
-def run(out_dir, quick: bool = False, *, smoke: bool = False, resume: bool = False, workers=None,
-        show_progress: bool = True, context: StudyContext | None = None) -> StudyResult:
+def compute(ctx: StudyContext) -> StudyResult:
     """Sweeps Omega at b = 2 for both models (with LLE) and the zoom; draws Figs 6-9."""
-    import matplotlib.pyplot as plt
+    from casgear.plots import plot_bifurcation
 
-    from casgear.plots_bifurcation import plot_bifurcation, plot_lle
-
-    ctx = study_context(context, out_dir, quick, smoke, resume=resume, workers=workers,
-                        show_progress=show_progress)
     m = ctx.mode
-    t0 = time.perf_counter()
-    om = np.linspace(*OMEGA, m.points)
-    fix = {"backlash": BACKLASH}
-    h = ctx.sweep("omega_b2-health", "health", {"omega": om}, fix=fix)
-    f = ctx.sweep("omega_b2-fault", "fault", {"omega": om}, fix=fix)
-    ff = ctx.fault_section(f)
+    h, f, ff = pair = ctx.sweep_pair("omega_b2", {"omega": np.linspace(*OMEGA, m.points)}, fix={"backlash": BACKLASH})
+    hz, fz, fzf = ctx.sweep_pair("omega_zoom", {"omega": np.linspace(*ZOOM, m.zoom_points)},
+                                 fix={"backlash": BACKLASH})
     pc = ctx.system("fault").period_cycles
-    zm = np.linspace(*ZOOM, m.zoom_points)
-    hz = ctx.sweep("omega_zoom-health", "health", {"omega": zm}, fix=fix)
-    fz = ctx.sweep("omega_zoom-fault", "fault", {"omega": zm}, fix=fix)
-    fzf = ctx.fault_section(fz)
 
     sizes = (f"{m.points} Omega values, {m.transient} transient mesh periods, {ctx.samples_for('health')} sampled "
              f"(health) / {ctx.samples_for('fault')} = {m.fault_periods} fault periods (fault)")
     figs = []
     lh, lf, lff = "health (mesh section, T)", "fault (mesh section, T)", f"fault (fault section, {pc} T)"
-    fig = plot_bifurcation(relabel(h, "health"), labels=[lh], title=f"Health, b = {BACKLASH:g}: DTE sun-planet 1 over Omega")
-    figs.append(ctx.save(fig, "fig06_omega_health",
+    fig_h, fig_f = pair_diagrams(pair, health_title=f"Health, b = {BACKLASH:g}: DTE sun-planet 1 over Omega",
+                                 fault_title=f"Fault (chipped sun tooth), b = {BACKLASH:g}: both Poincaré sections",
+                                 period_cycles=pc)
+    figs.append(ctx.save(fig_h, "fig06_omega_health",
                          f"Bifurcation diagram of the health system over Omega at b = {BACKLASH:g}: the DTE of "
                          f"sun-planet mesh 1 (over b_c) at every mesh period after the transient, the motion type "
                          f"band under it (mesh section) and the LLE (per unit tau). {sizes}.", "6"))
-    fig = plot_bifurcation([relabel(f, lf), relabel(ff, lff)], lle=False,
-                           title=f"Fault (chipped sun tooth), b = {BACKLASH:g}: both Poincaré sections")
-    figs.append(ctx.save(fig, "fig07_omega_fault",
+    figs.append(ctx.save(fig_f, "fig07_omega_fault",
                          f"Bifurcation diagram of the fault system at b = {BACKLASH:g}. Top: sampled every mesh "
                          f"period (the paper's diagram; a fault-periodic orbit has {pc} points, banded "
                          f"'period-1 (fault)'). Bottom: sampled once per fault period ({pc} T, at fault phase 0); "
                          f"the band counts periods in fault periods. {sizes}.", "7"))
-    fig, ax = plt.subplots(figsize=(8, 3.0), constrained_layout=True)
-    plot_lle([relabel(h, "health"), relabel(f, "fault")], ax=ax)
-    ax.set_xlabel("omega")
-    ax.set_title(f"Largest Lyapunov exponent over Omega, b = {BACKLASH:g} (per unit tau)", fontsize=10)
-    ax.margins(x=0)
+    fig = lle_figure(pair, "omega", f"Largest Lyapunov exponent over Omega, b = {BACKLASH:g} (per unit tau)")
     figs.append(ctx.save(fig, "fig08_lle_omega",
                          "Largest Lyapunov exponent (Benettin, exact tangent map of the RK4 step, per unit "
                          "dimensionless time) of the health system (the paper's Fig 8) and of the fault system "
@@ -227,9 +198,10 @@ def run(out_dir, quick: bool = False, *, smoke: bool = False, resume: bool = Fal
         hk = sum(coarse_kind(a, n) == k for a, n in zip(cmp["h_kind"], cmp["h_period"]))
         fk = sum(coarse_kind(a, n) == k for a, n in zip(cmp["f_kind"], cmp["f_period"]))
         table.append({"motion (own excitation period)": k, "health points": int(hk), "fault points": int(fk)})
-    return StudyResult(NAME, TITLE, figs, claims, notes=notes, wall_s=time.perf_counter() - t0, sweeps=dict(ctx.sweeps),
-                       mode=m.name, tables={"motion counts over the Omega sweep, b = 2": table})
+    return StudyResult(NAME, TITLE, figs, claims, notes=notes, tables={"motion counts over the Omega sweep, b = 2": table})
 
+
+STUDY = Study(NAME, TITLE, compute)
 
 if __name__ == "__main__":
-    raise SystemExit(study_main(run, NAME))
+    raise SystemExit(STUDY.main())

@@ -9,12 +9,10 @@ Run alone: ``python studies/fig16_19_backlash.py [--quick] --out DIR``.
 """
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
-from casgear.report import (Claim, StudyContext, StudyResult, study_context, back_contact, compare_motions, complexity_summary,
-                            intervals_text, relabel, study_main)
+from casgear.report import (Claim, StudyContext, StudyResult, back_contact, compare_motions, complexity_summary,
+                            intervals_text, lle_figure, pair_diagrams, relabel, Study, true_runs)
 
 NAME = "fig16_19_backlash"
 TITLE = "Figs 16-19: backlash sweep 0..3 at Omega = 1.6, health and fault, LLE, overlay"
@@ -22,21 +20,6 @@ TITLE = "Figs 16-19: backlash sweep 0..3 at Omega = 1.6, health and fault, LLE, 
 BACKLASH = (0.0, 3.0)
 OMEGA = 1.6
 PAPER = {"period1_end": 1.095, "chaos": (1.095, 1.29), "period1_again": (1.29, 1.53)}
-
-
-def _runs(x, mask):
-    """Contiguous runs (i0, i1) of True in ``mask``."""
-    out, k, n = [], 0, len(x)
-    while k < n:
-        if mask[k]:
-            j = k
-            while j + 1 < n and mask[j + 1]:
-                j += 1
-            out.append((k, j))
-            k = j + 1
-        else:
-            k += 1
-    return out
 
 
 def backlash_claims(cmp, param="backlash"):
@@ -91,7 +74,7 @@ def backlash_claims(cmp, param="backlash"):
                         note="a jump at the end of the period-1 interval, at another b"))
 
     chaotic = cmp["h_kind"].to_numpy() == "chaotic"
-    runs = _runs(x, chaotic)
+    runs = true_runs(chaotic)
     if runs:
         i0, i1 = runs[0]
         n_first = min(i1 - i0 + 1, max(3, len(x) // 20))
@@ -107,7 +90,7 @@ def backlash_claims(cmp, param="backlash"):
 
     per = cmp["h_kind"].to_numpy() == "periodic"
     first_c = runs[0][0] if runs else len(x)
-    wins = [(a, b) for a, b in _runs(x, per) if a > first_c and b - a + 1 >= 2]
+    wins = [(a, b) for a, b in true_runs(per) if a > first_c and b - a + 1 >= 2]
     if wins:
         ours = "periodic windows (>= 2 points) after the first chaos: " + ", ".join(
             f"b {x[a]:.3g}..{x[b]:.3g} ({', '.join(dict.fromkeys(cmp['h_label'].iloc[a:b + 1]))})" for a, b in wins[:6])
@@ -150,42 +133,25 @@ def backlash_claims(cmp, param="backlash"):
     return claims, cs
 
 
-def run(out_dir, quick: bool = False, *, smoke: bool = False, resume: bool = False, workers=None,
-        show_progress: bool = True, context: StudyContext | None = None) -> StudyResult:
+def compute(ctx: StudyContext) -> StudyResult:
     """Sweeps b at Omega = 1.6 for both models (with LLE); draws Figs 16-19."""
-    import matplotlib.pyplot as plt
+    from casgear.plots import plot_bifurcation
 
-    from casgear.plots_bifurcation import plot_bifurcation, plot_lle
-
-    ctx = study_context(context, out_dir, quick, smoke, resume=resume, workers=workers,
-                        show_progress=show_progress)
-    m = ctx.mode
-    t0 = time.perf_counter()
-    bb = np.linspace(*BACKLASH, m.points)
-    fix = {"omega": OMEGA}
-    h = ctx.sweep("b_om1.6-health", "health", {"backlash": bb}, fix=fix)
-    f = ctx.sweep("b_om1.6-fault", "fault", {"backlash": bb}, fix=fix)
-    ff = ctx.fault_section(f)
-    pc = ctx.system("fault").period_cycles
+    m, pc = ctx.mode, ctx.system("fault").period_cycles
+    h, f, ff = pair = ctx.sweep_pair("b_om1.6", {"backlash": np.linspace(*BACKLASH, m.points)}, fix={"omega": OMEGA})
     sizes = (f"{m.points} b values, {m.transient} transient mesh periods, {ctx.samples_for('health')} sampled "
              f"(health) / {ctx.samples_for('fault')} = {m.fault_periods} fault periods (fault)")
-    lh, lf, lff = "health (mesh section, T)", "fault (mesh section, T)", f"fault (fault section, {pc} T)"
     figs = []
-    fig = plot_bifurcation(relabel(h, "health"), labels=[lh], title=f"Health, Omega = {OMEGA:g}: DTE sun-planet 1 over b")
-    figs.append(ctx.save(fig, "fig16_backlash_health",
+    fig_h, fig_f = pair_diagrams(pair, health_title=f"Health, Omega = {OMEGA:g}: DTE sun-planet 1 over b",
+                                 fault_title=f"Fault, Omega = {OMEGA:g}: both Poincaré sections", period_cycles=pc)
+    figs.append(ctx.save(fig_h, "fig16_backlash_health",
                          f"Bifurcation diagram of the health system over the backlash b at Omega = {OMEGA:g} (DTE of "
                          f"sun-planet mesh 1 every mesh period), motion band and LLE. {sizes}.", "16"))
-    fig = plot_bifurcation([relabel(f, lf), relabel(ff, lff)], lle=False,
-                           title=f"Fault, Omega = {OMEGA:g}: both Poincaré sections")
-    figs.append(ctx.save(fig, "fig17_backlash_fault",
+    figs.append(ctx.save(fig_f, "fig17_backlash_fault",
                          f"Bifurcation diagram of the fault system over b at Omega = {OMEGA:g}: every mesh period "
                          f"(top) and once per fault period {pc} T (bottom), with motion bands in each section. {sizes}.",
                          "17"))
-    fig, ax = plt.subplots(figsize=(8, 3.0), constrained_layout=True)
-    plot_lle([relabel(h, "health"), relabel(f, "fault")], ax=ax)
-    ax.set_xlabel("backlash")
-    ax.set_title(f"Largest Lyapunov exponent over b, Omega = {OMEGA:g} (per unit tau)", fontsize=10)
-    ax.margins(x=0)
+    fig = lle_figure(pair, "backlash", f"Largest Lyapunov exponent over b, Omega = {OMEGA:g} (per unit tau)")
     figs.append(ctx.save(fig, "fig18_lle_backlash",
                          f"Largest Lyapunov exponent of the health system (the paper's Fig 18) and of the fault "
                          f"system (beyond the paper) over b at Omega = {OMEGA:g}.", "18"))
@@ -202,9 +168,10 @@ def run(out_dir, quick: bool = False, *, smoke: bool = False, resume: bool = Fal
     claims, cs = backlash_claims(cmp)
     notes = [f"Measured intervals (health, mesh section): {intervals_text(cmp, 'backlash', 'h_label', min_points=2)}.",
              f"Measured intervals (fault, fault section): {intervals_text(cmp, 'backlash', 'f_label', min_points=2)}."]
-    return StudyResult(NAME, TITLE, figs, claims, notes=notes, wall_s=time.perf_counter() - t0,
-                       sweeps=dict(ctx.sweeps), mode=m.name)
+    return StudyResult(NAME, TITLE, figs, claims, notes=notes)
 
+
+STUDY = Study(NAME, TITLE, compute)
 
 if __name__ == "__main__":
-    raise SystemExit(study_main(run, NAME))
+    raise SystemExit(STUDY.main())

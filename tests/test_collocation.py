@@ -18,11 +18,11 @@ import numpy as np
 import pytest
 
 from casgear.errors import InputError
-from casgear.model.examples import deadzone_oscillator, mathieu, van_der_pol
+from casgear.model.examples import deadzone_oscillator, mathieu, van_der_pol, duffing
 from casgear.orbits.collocation import (Signature, product_eigenvalues, resegment, saltation_defects,
                                         signature_from_trajectory, solve_collocation, tableau)
 from casgear.orbits.orbit import Collocation, sort_multipliers
-from casgear.solve.examples import duffing, table_oscillator
+from casgear.solve.examples import table_oscillator
 from casgear.solve.settings import RK4
 
 
@@ -303,7 +303,7 @@ def test_status_not_converged_and_input_errors(dzsys):
 # smooth systems against shooting, autonomous orbit
 # ---------------------------------------------------------------------------
 
-@pytest.mark.parametrize("make,x0", [(duffing, [0.5, 0.0]), (lambda: mathieu(delta=0.4, epsilon=0.2, zeta=0.05),
+@pytest.mark.parametrize("make,x0", [(lambda: duffing(alpha=1.0, beta=0.1), [0.5, 0.0]), (lambda: mathieu(delta=0.4, epsilon=0.2, zeta=0.05),
                                                             [0.0, 0.0])])
 def test_smooth_against_shooting(make, x0):
     from casgear.orbits.find import find_orbit

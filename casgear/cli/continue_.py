@@ -362,7 +362,7 @@ def _figures(out: Path, branches, curve, args, two) -> list[str]:
     import matplotlib.pyplot as plt
 
     from casgear.io import atomic_write
-    from casgear.plots_branches import plot_branches, plot_codim2
+    from casgear.plots.branches import plot_branches, plot_codim2
 
     files = []
     sweep = None

@@ -235,7 +235,7 @@ def _figure(orbit, attractor_sol, path: Path, signal, atomic_write) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from casgear.plots_orbits import plot_multipliers, plot_orbit
+    from casgear.plots import plot_multipliers, plot_orbit
 
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10.5, 4.6), gridspec_kw={"width_ratios": [1.35, 1]})
     plot_orbit(orbit, a1, attractor=attractor_sol, signal=signal)

@@ -17,16 +17,15 @@ Load the tables back with ``casgear.dynamics.load_sweep(DIR)``.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
-import warnings
 from pathlib import Path
 
 import numpy as np
 
 from casgear.cli.main import add_model_args
+from casgear.io import write_json
 from casgear.spec import SpecError, load_model
 
 EPILOG = """\
@@ -144,12 +143,9 @@ def _labels(specs) -> list[str]:
     return names if len(set(names)) == len(names) else [f"{n}-{i + 1}" for i, n in enumerate(names)]
 
 
-def _one_line_warning(message, category, filename, lineno, file=None, line=None):
-    print(f"casgear: warning: {str(message).splitlines()[0]}", file=sys.stderr if file is None else file)
 
 
 def run(args) -> int:
-    warnings.showwarning = _one_line_warning
     from casgear.dynamics import sweep
     from casgear.model.planetary import AnalyticTVMS, build_planetary
 
@@ -191,7 +187,7 @@ def run(args) -> int:
     out = Path(args.out)
     if len(systems) > 1:
         out.mkdir(parents=True, exist_ok=True)
-        (out / "sweeps.json").write_text(json.dumps({"order": labels}))
+        write_json(out / "sweeps.json", {"order": labels})
     lyap = (s0.nx if args.spectrum else 1) if (args.lyapunov or args.spectrum) else False
     from casgear.solve import RK4
 
@@ -212,7 +208,7 @@ def run(args) -> int:
               f"({ex.get('backend')}, {ex.get('workers')} workers) -> {d}")
         _print_summary(res)
     if not args.no_figures:
-        from casgear.plots_bifurcation import save_sweep_figures
+        from casgear.plots import save_sweep_figures
 
         what = f"{res.params[0]}" + (f" x {res.params[1]}" if len(res.params) > 1 else "")
         fixed = ", ".join(f"{k} = {v:g}" for k, v in fix.items())

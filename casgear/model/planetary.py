@@ -50,8 +50,8 @@ import numpy as np
 
 from casgear.model.components import Body, Coupling, Ground, Load, contact_state
 from casgear.model.lagrange import Assembly, Equations, derive, switching_spec
-from casgear.model.system import SNAP, Excitation, System, chebyshev_casadi, wrap_phase
 from casgear.errors import InputError, SpecError
+from casgear.model.system import SNAP, Excitation, System, chebyshev_casadi, wrap_phase
 from casgear.spec import ModelSpec
 
 __all__ = [
@@ -332,20 +332,6 @@ def _pem_mesh_casadi(d: Mapping[str, Any], A, Phi):
 # geometry and body data
 # ---------------------------------------------------------------------------
 
-def _inv(a: float) -> float:
-    return math.tan(a) - a
-
-
-def _inv_inverse(v: float) -> float:
-    a = (3 * v) ** (1 / 3)  # start of the Newton iteration for tan a - a = v
-    for _ in range(50):
-        da = (math.tan(a) - a - v) / math.tan(a) ** 2
-        a -= da
-        if abs(da) < 1e-15:
-            break
-    return a
-
-
 @dataclass(frozen=True)
 class PlanetaryGeometry:
     """Radii and masses the dynamic model needs (SI).
@@ -424,33 +410,32 @@ def planetary_geometry(spec: ModelSpec) -> PlanetaryGeometry:
     InputError
         Non-positive inertia or an impossible ring-planet centre distance.
     """
+    from casgear.gears.geometry import operating_pressure_angle, planetary_set
+
     g = spec.values["gears"]
     b = spec.values["bodies"]
-    n = int(spec.values["planets"]["count"])
-    m, a0 = g["module_mm"], g["pressure_angle_deg"]
-    zs, zp, zr = int(g["teeth_sun"]), int(g["teeth_planet"]), int(g["teeth_ring"])
-    rbs, rbp, rbr = (0.5 * m * z * math.cos(a0) for z in (zs, zp, zr))
-    xs, xp = g["shift_sun"], g["shift_planet"]
-    a_sp = _inv_inverse(_inv(a0) + 2 * math.tan(a0) * (xs + xp) / (zs + zp)) if (xs + xp) else a0
-    rc = (rbs + rbp) / math.cos(a_sp)
-    crp = (rbr - rbp) / rc
-    if not 0 < crp < 1:
-        raise InputError(f"gears.shift_ring = {g['shift_ring']} (-): the ring-planet mesh cannot work at the "
-                        f"carrier radius {rc * 1e3:.4g} mm (cos alpha_rp = {crp:.4g}, must be in (0, 1))")
-    a_rp = math.acos(crp)
-    for key in ("sun_inertia_kg_m2", "planet_inertia_kg_m2", "carrier_inertia_kg_m2"):
+    ps = planetary_set(spec)  # the gear layer's kinematics and every geometric check
+    n = ps.n_planets
+    zs, zp, zr = ps.sun.z, ps.planet.z, ps.ring.z
+    rbs, rbp, rbr = ps.sun.r_b, ps.planet.r_b, ps.ring.r_b
+    rc = ps.a
+    # the involute's working angle (exactly alpha0 unshifted); the mesh geometry's
+    # acos((r_bs + r_bp) / a) is the same angle to the last bit or so
+    a_sp = operating_pressure_angle(ps.sun.alpha0, zs, zp, ps.sun.x + ps.planet.x)
+    a_rp = ps.ring_planet.alpha_w
+    for key in ("sun_inertia", "planet_inertia", "carrier_inertia"):
         if not b[key] > 0:
-            raise InputError(f"bodies.{key} = {b[key]!r} (kg m^2): must be > 0")
-    if b["planet_mass_kg"] < 0:
-        raise InputError(f"bodies.planet_mass_kg = {b['planet_mass_kg']!r} (kg): must be >= 0")
-    Tc = float(spec.values["load"]["input_torque_N_m"])
+            raise InputError(f"bodies.{key}_kg_m2 = {b[key]!r} (kg m^2): must be > 0")
+    if b["planet_mass"] < 0:
+        raise InputError(f"bodies.planet_mass_kg = {b['planet_mass']!r} (kg): must be >= 0")
+    Tc = float(spec.values["load"]["input_torque"])
     if Tc < 0 or not math.isfinite(Tc):
         raise InputError(f"load.input_torque_N_m = {Tc!r} (N m): must be >= 0")
     return PlanetaryGeometry(
         n_planets=n, z_s=zs, z_p=zp, z_r=zr, r_bs=rbs, r_bp=rbp, r_br=rbr, r_c=rc,
         alpha_sp=a_sp, alpha_rp=a_rp,
-        I_s=b["sun_inertia_kg_m2"], I_p=b["planet_inertia_kg_m2"], I_c=b["carrier_inertia_kg_m2"],
-        m_p=b["planet_mass_kg"], T_c=Tc, T_s=Tc * zs / (zs + zr))
+        I_s=b["sun_inertia"], I_p=b["planet_inertia"], I_c=b["carrier_inertia"],
+        m_p=b["planet_mass"], T_c=Tc, T_s=Tc * zs / (zs + zr))
 
 
 def _assembly(geo: PlanetaryGeometry, *, masses: Mapping[str, float], stiffness_sp, stiffness_rp,
@@ -536,7 +521,7 @@ class PlanetaryModel:
         """Dimensionless ``M``, ``K``, ``D`` (``M q'' + D q' + K q = Q``) at mean
         stiffness without backlash and STE, at parameters ``p`` (default the
         defaults), and the load vector ``Q``."""
-        p = self.system.defaults if p is None else np.asarray(p, dtype=float)
+        p = self.system.p_vector(p)
         eq = self.equations
         subs = [(self.symbols["p"], p), (self.symbols["s"], self.mean_excitation())]
         if self.backlash != "none":
@@ -559,12 +544,12 @@ def planetary_model(spec: ModelSpec, backlash: str = "exact", *, smooth_width: f
     tvms = default_tvms(spec) if tvms is None else tvms
     _check_tvms(tvms, n)
     k_ref = float(tvms.k_ref)
-    b_c = float(spec.get("dynamics.length_scale_m"))
+    b_c = float(spec.get("dynamics.length_scale"))
     m_e = geo.m_e
     w_n = math.sqrt(k_ref / m_e)
     F_ref = k_ref * b_c
     mesh = spec.values["mesh"]
-    e_sp, e_rp = mesh["ste_amplitude_sun_planet_um"], mesh["ste_amplitude_ring_planet_um"]
+    e_sp, e_rp = mesh["ste_amplitude_sun_planet"], mesh["ste_amplitude_ring_planet"]
     e_max = max(e_sp, e_rp)
     w_sp, w_rp = (e_sp / e_max, e_rp / e_max) if e_max > 0 else (1.0, 1.0)
 
@@ -572,7 +557,7 @@ def planetary_model(spec: ModelSpec, backlash: str = "exact", *, smooth_width: f
     pnames = tuple(PARAMS)
     p = ca.SX.sym("p", len(pnames))
     P = {k: p[i] for i, k in enumerate(pnames)}
-    exc = PlanetaryExcitation(tvms, mesh["ste_phase_deg"], mesh["ste_phasing"])
+    exc = PlanetaryExcitation(tvms, mesh["ste_phase"], mesh["ste_phasing"])
     snames = exc.names()
     s = ca.SX.sym("s", len(snames))
     tau = ca.SX.sym("tau")

@@ -49,7 +49,9 @@ from typing import Iterable, Sequence
 
 import casadi as ca
 
+from casgear.cachedir import cache_dir as _shared_cache_dir
 from casgear.errors import CompileError
+from casgear.io import atomic_write
 
 __all__ = [
     "CompileError",
@@ -70,42 +72,14 @@ DEFAULT_FLAGS = ("-O3",)
 _ALWAYS = ("-fPIC", "-shared")
 
 
-_FALLBACK_DIRS: dict[str, Path] = {}
-
-
-def _usable(d: Path) -> bool:
-    """``d`` exists (or can be created), is a directory and is writable."""
-    try:
-        d.mkdir(parents=True, exist_ok=True)
-    except OSError:
-        return False
-    return d.is_dir() and os.access(d, os.W_OK | os.X_OK)
-
-
 def cache_dir(path: str | Path | None = None) -> Path:
     """The library cache directory (created if missing).
 
-    ``path``, else ``$CASGEAR_CACHE_DIR``, else ``~/.cache/casgear``.  When
-    that directory cannot be created or written (read-only, a file in the
-    way, no permission), a private temporary directory of this process is
-    used instead, with one warning: compiled code still works, it is only
-    not kept for the next run.
+    ``path``, else ``$CASGEAR_CACHE_DIR``, else ``~/.cache/casgear``
+    (:func:`casgear.cachedir.cache_dir`, shared with the TVMS cache; a
+    private temporary directory, with one warning, when it is not usable).
     """
-    p = Path(path) if path is not None else Path(os.environ.get("CASGEAR_CACHE_DIR") or
-                                                   Path.home() / ".cache" / "casgear")
-    p = p.expanduser()
-    if _usable(p):
-        return p
-    key = str(p)
-    if key not in _FALLBACK_DIRS:
-        import warnings
-
-        tmp = Path(tempfile.mkdtemp(prefix="casgear-cache-"))
-        _FALLBACK_DIRS[key] = tmp
-        warnings.warn(f"casgear: the compiled-code cache {p} cannot be used (not a writable directory); "
-                      f"using the temporary {tmp} for this run (set CASGEAR_CACHE_DIR to a writable directory "
-                      f"to keep compiled code)", RuntimeWarning, stacklevel=3)
-    return _FALLBACK_DIRS[key]
+    return _shared_cache_dir(path)
 
 
 def _file_digest(path: Path) -> str:
@@ -114,6 +88,9 @@ def _file_digest(path: Path) -> str:
         for block in iter(lambda: fh.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
+
+
+_NO_METADATA = "no valid metadata (size and hash) recorded"
 
 
 def verify_library(path: str | Path) -> str | None:
@@ -133,7 +110,7 @@ def verify_library(path: str | Path) -> str | None:
         meta = json.loads(meta_file.read_text())
         want_bytes, want_hash = int(meta["library_bytes"]), str(meta["library_sha256"])
     except (OSError, ValueError, KeyError, TypeError):
-        return "no valid metadata (size and hash) recorded"
+        return _NO_METADATA
     if size != want_bytes:
         return f"size {size} bytes, {want_bytes} recorded (truncated?)"
     if _file_digest(so) != want_hash:
@@ -225,20 +202,6 @@ def _key(source: str, cc_id: str, flags: tuple[str, ...]) -> str:
     return h.hexdigest()
 
 
-def _atomic_write(path: Path, data: str | bytes) -> None:
-    mode = "wb" if isinstance(data, bytes) else "w"
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, mode) as fh:
-            fh.write(data)
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600; the cache may be shared
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
 @contextlib.contextmanager
 def _locked(path: Path):
     try:
@@ -297,45 +260,50 @@ def build_library(functions: Sequence[ca.Function], *, cache_dir: str | Path | N
             why = verify_library(so)
             if why is None:
                 return so
-            import warnings
+            if why != _NO_METADATA:  # a library of an older casgear has none: rebuilt silently
+                import warnings
 
-            warnings.warn(f"casgear: cached library {so.name} is corrupt ({why}); rebuilding it",
-                          RuntimeWarning, stacklevel=2)
+                warnings.warn(f"casgear: cached library {so.name} is corrupt ({why}); rebuilding it",
+                              RuntimeWarning, stacklevel=2)
             _discard(so)
         c_file = d / f"casgear_{key}.c"
-        _atomic_write(c_file, src)
+        atomic_write(c_file, src)
+        t1 = time.perf_counter()
+
         fd, tmp_so = tempfile.mkstemp(dir=d, prefix=f".casgear_{key}.", suffix=".so")
         os.close(fd)
         cmd = [shutil.which(cc) or cc, *fl, *_ALWAYS, str(c_file), "-o", tmp_so, "-lm"]
-        t1 = time.perf_counter()
         try:
-            r = subprocess.run(cmd, capture_output=True, text=True)
-        except OSError as exc:
-            os.unlink(tmp_so)
-            raise CompileError(f"{cc!r} failed to start: {exc}") from None
-        if r.returncode != 0:
-            os.unlink(tmp_so)
-            err = " | ".join(r.stderr.strip().splitlines()[:3])
-            raise CompileError(f"{' '.join(cmd[:1] + list(fl))} failed (exit {r.returncode}): {err}")
-        t_cc = time.perf_counter() - t1
-        os.chmod(tmp_so, 0o755)
-        lib_bytes, lib_hash = os.path.getsize(tmp_so), _file_digest(Path(tmp_so))
-        meta = {
-            "label": label,
-            "functions": [f.name() for f in functions],
-            "compiler": cc_id,
-            "flags": list(fl) + list(_ALWAYS),
-            "casadi": ca.__version__,
-            "source_bytes": len(src),
-            "seconds_generate": round(t_gen, 3),
-            "seconds_compile": round(t_cc, 3),
-            "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
-            "library_bytes": lib_bytes,
-            "library_sha256": lib_hash,
-        }
-        # metadata first: a library without it is never loaded (verify_library)
-        _atomic_write(d / f"casgear_{key}.json", json.dumps(meta, indent=1))
-        os.replace(tmp_so, so)
+            try:
+                r = subprocess.run(cmd, capture_output=True, text=True)
+            except OSError as exc:
+                raise CompileError(f"{cc!r} failed to start: {exc}") from None
+            if r.returncode != 0:
+                err = " | ".join(r.stderr.strip().splitlines()[:3])
+                raise CompileError(f"{' '.join(cmd[:1] + list(fl))} failed (exit {r.returncode}): {err}")
+            t_cc = time.perf_counter() - t1
+            os.chmod(tmp_so, 0o755)
+            lib_bytes, lib_hash = os.path.getsize(tmp_so), _file_digest(Path(tmp_so))
+            meta = {
+                "label": label,
+                "functions": [f.name() for f in functions],
+                "compiler": cc_id,
+                "flags": list(fl) + list(_ALWAYS),
+                "casadi": ca.__version__,
+                "source_bytes": len(src),
+                "seconds_generate": round(t_gen, 3),
+                "seconds_compile": round(t_cc, 3),
+                "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
+                "library_bytes": lib_bytes,
+                "library_sha256": lib_hash,
+            }
+            # metadata first: a library without it is never loaded (verify_library)
+            atomic_write(d / f"casgear_{key}.json", json.dumps(meta, indent=1))
+            os.replace(tmp_so, so)
+        finally:
+            with contextlib.suppress(OSError):
+                if os.path.exists(tmp_so):
+                    os.unlink(tmp_so)
     return so
 
 
@@ -367,7 +335,7 @@ def index_store(fingerprint: str, library: Path, *, cache_dir: str | Path | None
     """Record ``library`` as the build of ``fingerprint`` (atomic write)."""
     cc_id = _compiler_identity(compiler_command(compiler))
     d = _cache_dir(cache_dir)
-    _atomic_write(_index_file(d, fingerprint, cc_id, default_flags(flags)), Path(library).name)
+    atomic_write(_index_file(d, fingerprint, cc_id, default_flags(flags)), Path(library).name)
 
 
 def load_library(path: str | Path, names: Iterable[str]) -> dict[str, ca.Function]:

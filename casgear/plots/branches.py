@@ -10,8 +10,8 @@
 
 Both accept the objects or the tables they saved (``Branch.poincare_frame()``,
 ``Curve2p.frame()``, read back with :func:`casgear.io.read_table`), so a figure
-can be redrawn without recomputing.  The sweep figures come from the
-bifurcation-plot module, imported lazily (it moves into ``casgear.plots``).
+can be redrawn without recomputing.  The sweep figures come from
+:mod:`casgear.plots.bifurcation`.
 """
 from __future__ import annotations
 
@@ -37,12 +37,9 @@ _BRANCH_COLORS = ["#111111", "#1f3b73", "#7b3294", "#008837", "#a6611a", "#c51b7
 
 
 def _bif():
-    """The bifurcation-plot module (``casgear.plots.bifurcation`` after the
-    refactor, ``casgear.plots_bifurcation`` before)."""
-    try:
-        from casgear.plots import bifurcation as mod  # type: ignore[attr-defined]
-    except ImportError:
-        from casgear import plots_bifurcation as mod
+    """The bifurcation-plot module (imported on first use)."""
+    from casgear.plots import bifurcation as mod
+
     return mod
 
 
