@@ -22,7 +22,7 @@ def _orbit_verbs():
     except ImportError as exc:  # pragma: no cover
         return [pytest.param(None, marks=pytest.mark.skip(reason=f"casgear.orbits not importable: {exc}"))] * 2
     out = []
-    for name in ("find_orbit", "continuation"):
+    for name in ("find_orbit",):
         fn = getattr(orbits, name, None)
         out.append(pytest.param(fn, id=name) if fn is not None else pytest.param(
             None, id=name, marks=pytest.mark.skip(reason=f"casgear.orbits.{name} not written yet (the orbit "
@@ -50,6 +50,22 @@ def test_verbs_share_names_and_defaults(verb):
     if verb in VERBS:
         for name in ("x0", "transient", "samples", "integrator", "section"):
             assert name in sig.parameters, f"{verb.__name__} lacks the shared keyword {name}"
+
+
+def test_continuation_verbs_start_from_an_orbit():
+    """continuation(orbit, param, bounds, ...) and continuation_2p(point, params, bounds, ...) (issue 10's
+    contract): they start from a found orbit, so its system and p are not repeated; the shared keywords
+    they take are keyword-only with the vocabulary's defaults."""
+    from casgear.orbits import continuation, continuation_2p
+
+    for verb, names in ((continuation, ["orbit", "param", "bounds"]), (continuation_2p, ["point", "params", "bounds"])):
+        sig = inspect.signature(verb)
+        positional = [q.name for q in sig.parameters.values() if q.kind is inspect.Parameter.POSITIONAL_OR_KEYWORD]
+        assert positional == names, verb.__name__
+        for name, default in SHARED.items():
+            if name in sig.parameters:
+                q = sig.parameters[name]
+                assert q.kind is inspect.Parameter.KEYWORD_ONLY and q.default == default, (verb.__name__, name)
 
 
 def test_no_retired_words():
