@@ -33,7 +33,7 @@ COMMANDS = [
     "sweep",
     "reproduce",
     "orbit",
-
+    "continue_",
 ]
 
 

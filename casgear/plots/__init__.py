@@ -17,11 +17,13 @@ Poincaré map of a Solution or Attractor), :mod:`~casgear.plots.response`
 (the ``casgear simulate`` figures of :class:`Trace` objects: spectra,
 side-by-side health/fault), :mod:`~casgear.plots.bifurcation` (diagrams,
 LLE curves, motion maps of sweeps), :mod:`~casgear.plots.stiffness` (TVMS),
-:mod:`~casgear.plots.orbits` (periodic orbits and Floquet multipliers: the
-orbit layer's figures go there).
+:mod:`~casgear.plots.orbits` (periodic orbits and Floquet multipliers),
+:mod:`~casgear.plots.branches` (continuation branches over brute-force
+diagrams, two-parameter curves over motion maps).
 """
 from casgear.plots.base import new_axes, save_figure, signal_label
 from casgear.plots.orbits import orbit_signal, plot_multipliers, plot_orbit
+from casgear.plots.branches import SPECIAL_STYLE, plot_branches, plot_codim2
 from casgear.plots.bifurcation import (MOTION_COLORS, default_variable, motion_category, plot_bifurcation,
                                        plot_lle, plot_motion_map, save_sweep_figures)
 from casgear.plots.response import (FIGURES, Trace, overview_figure, phase_portrait_figure, poincare_figure,
@@ -41,6 +43,10 @@ __all__ = [
     "plot_orbit",
     "plot_multipliers",
     "orbit_signal",
+    # continuation branches and two-parameter curves
+    "plot_branches",
+    "plot_codim2",
+    "SPECIAL_STYLE",
     # sweeps
     "plot_bifurcation",
     "plot_lle",
