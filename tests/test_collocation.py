@@ -8,10 +8,7 @@ and 4 with single- and double-sided impacts.
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
-import sys
 import warnings
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -19,23 +16,13 @@ import pytest
 
 from casgear.errors import InputError
 from casgear.model.examples import deadzone_oscillator, mathieu, van_der_pol, duffing
-from casgear.orbits.collocation import (Signature, product_eigenvalues, resegment, saltation_defects,
-                                        signature_from_trajectory, solve_collocation, tableau)
+from casgear.orbits.collocation import (product_eigenvalues, resegment, saltation_defects,
+                                        solve_collocation, tableau)
 from casgear.orbits.orbit import Collocation, sort_multipliers
 from casgear.solve.examples import table_oscillator
 from casgear.solve.settings import RK4
+from tests.oracles import deadzone as dz
 
-
-def _load_oracle():
-    path = Path(__file__).parent / "oracles" / "deadzone.py"
-    spec = importlib.util.spec_from_file_location("casgear_test_deadzone_oracle", path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-dz = _load_oracle()
 SEED = RK4(steps_per_period=512, compiled=False)
 FAST = Collocation(estimate_accuracy=False)
 

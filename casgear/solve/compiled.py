@@ -180,6 +180,17 @@ _MINMAX_PATCH = (
 )
 
 
+@lru_cache(maxsize=8)
+def generator_digest(module_file: str) -> str:
+    """SHA-256 of the code that turns a System into a library: ``module_file``
+    (the generator module, e.g. rk4.py or cvodes.py) and this module.  Part of
+    every fingerprint, so a changed generator never finds an old library."""
+    h = hashlib.sha256()
+    for mod in (module_file, __file__):
+        h.update(Path(mod).read_bytes())
+    return h.hexdigest()
+
+
 def generate_source(functions: Iterable[ca.Function], *, inline_minmax: bool = True) -> str:
     """C source of ``functions`` in one translation unit (CasADi CodeGenerator),
     with ``casadi_fmax``/``casadi_fmin`` made inlinable (see ``_MINMAX_PATCH``;

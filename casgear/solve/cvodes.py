@@ -187,24 +187,11 @@ def dae_function(system: System, *, select: bool, events: ca.Function | None = N
                        ["t", "x", "z", "p", "u"], ["ode", "alg", "quad", "zero"], {"cse": True})
 
 
-def _generator_digest() -> str:
-    """Hash of the code that turns a System into the CVODES library."""
-    global _GEN_DIGEST
-    if _GEN_DIGEST is None:
-        from casgear.solve import compiled
-        h = hashlib.sha256()
-        for mod in (__file__, compiled.__file__):
-            h.update(Path(mod).read_bytes())
-        _GEN_DIGEST = h.hexdigest()
-    return _GEN_DIGEST
-
-
-_GEN_DIGEST: str | None = None
-
-
 def _fingerprint(system: System, select: bool, events: ca.Function | None) -> str:
     """Everything the generated source depends on (keys the cache index only;
     the library itself is named by the hash of its source)."""
+    from casgear.solve import compiled
+
     h = hashlib.sha256(b"cvodes-dae\0")
     fns = [system.rhs, system.period]
     if system.excitation is not None:
@@ -215,7 +202,7 @@ def _fingerprint(system: System, select: bool, events: ca.Function | None) -> st
         ser = fn.serialize()
         h.update(ser.encode() if isinstance(ser, str) else bytes(ser))
     h.update(repr((system.nx, system.n_params, system.n_exc, select, events is not None,
-                   ca.__version__, _generator_digest())).encode())
+                   ca.__version__, compiled.generator_digest(__file__))).encode())
     return h.hexdigest()
 
 

@@ -898,29 +898,16 @@ def period_map(system: System, settings: RK4 | None = None, *, steps_per_period:
                      *extra)
 
 
-def _generator_digest() -> str:
-    """Hash of the code that turns a System into C (this module and compiled.py)."""
-    global _GEN_DIGEST
-    if _GEN_DIGEST is None:
-        from casgear.solve import compiled
-        h = hashlib.sha256()
-        for mod in (__file__, compiled.__file__):
-            h.update(Path(mod).read_bytes())
-        _GEN_DIGEST = h.hexdigest()
-    return _GEN_DIGEST
-
-
-_GEN_DIGEST: str | None = None
-
-
 def _fingerprint(system: System, S: int, B: int, grid: str = "uniform") -> str:
     """Everything the generated source depends on (keys the cache index only)."""
+    from casgear.solve import compiled
+
     h = hashlib.sha256()
     for fn in (system.rhs, system.period):
         ser = fn.serialize()
         h.update(ser.encode() if isinstance(ser, str) else bytes(ser))
     h.update(repr((system.nx, system.n_params, system.n_exc, system.period_cycles, S, B,
-                   ca.__version__, _generator_digest())).encode())
+                   ca.__version__, compiled.generator_digest(__file__))).encode())
     if grid != "uniform":  # the uniform key as before
         h.update(grid.encode())
     return h.hexdigest()

@@ -81,6 +81,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import brentq
 
+from ._common import sort_multipliers
+
 __all__ = [
     "PARAM_NAMES", "REGION_NAMES", "flow", "period_map", "periodic_orbit", "grazing_omegas",
     "locate_period_doubling", "locate_fold", "continue_orbit", "sort_multipliers", "region_of",
@@ -114,13 +116,6 @@ def _params(p=None, **kw):
     return q
 
 
-def sort_multipliers(mu):
-    """Sort eigenvalues by modulus descending, ties (to 1e-12 relative) by argument ascending."""
-    mu = np.asarray(mu, dtype=complex).ravel()
-    mods = np.abs(mu)
-    scale = max(float(mods.max(initial=0.0)), 1e-300)
-    keys = sorted(range(len(mu)), key=lambda i: (-round(mods[i] / scale, 12), float(np.angle(mu[i]))))
-    return mu[keys]
 
 
 def rhs(tau, y, p):

@@ -38,6 +38,8 @@ import math
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from ._common import sort_multipliers
+
 __all__ = ["PARAM_NAMES", "rhs", "HB", "hb_orbit", "hb_fold", "monodromy_dop853", "shooting_fold", "sort_multipliers",
            "CASE"]
 
@@ -54,13 +56,6 @@ def _get(p, kw, need_omega=True):
     return {n: float(d[n]) for n in names}
 
 
-def sort_multipliers(mu):
-    """Sort by modulus descending, ties (1e-12 relative) by argument ascending."""
-    mu = np.asarray(mu, dtype=complex).ravel()
-    mods = np.abs(mu)
-    scale = max(float(mods.max(initial=0.0)), 1e-300)
-    keys = sorted(range(len(mu)), key=lambda i: (-round(mods[i] / scale, 12), float(np.angle(mu[i]))))
-    return mu[keys]
 
 
 def rhs(tau, y, p=None, **kw):

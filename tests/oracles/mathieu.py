@@ -51,6 +51,8 @@ from fractions import Fraction
 import numpy as np
 from scipy.optimize import brentq
 
+from ._common import sort_multipliers
+
 __all__ = ["rhs", "monodromy", "monodromy_mp", "multipliers", "tongue_boundary",
            "tongue_series_coefficients", "tongue_series", "sort_multipliers", "TONGUE_SERIES"]
 
@@ -65,13 +67,6 @@ def _get(p, kw):
     return float(d["delta"]), float(d["epsilon"]), float(d["zeta"])
 
 
-def sort_multipliers(mu):
-    """Sort by modulus descending, ties (1e-12 relative) by argument ascending."""
-    mu = np.asarray(mu, dtype=complex).ravel()
-    mods = np.abs(mu)
-    scale = max(float(mods.max(initial=0.0)), 1e-300)
-    keys = sorted(range(len(mu)), key=lambda i: (-round(mods[i] / scale, 12), float(np.angle(mu[i]))))
-    return mu[keys]
 
 
 def rhs(tau, y, p=None, **kw):

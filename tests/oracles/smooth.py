@@ -25,6 +25,8 @@ import math
 
 import numpy as np
 
+from ._common import sort_multipliers
+
 __all__ = [
     "linear_orbit", "linear_monodromy", "linear_rhs",
     "stuart_landau_rhs", "stuart_landau_orbit",
@@ -32,13 +34,6 @@ __all__ = [
 ]
 
 
-def sort_multipliers(mu):
-    """Sort by modulus descending, ties (1e-12 relative) by argument ascending."""
-    mu = np.asarray(mu, dtype=complex).ravel()
-    mods = np.abs(mu)
-    scale = max(float(mods.max(initial=0.0)), 1e-300)
-    keys = sorted(range(len(mu)), key=lambda i: (-round(mods[i] / scale, 12), float(np.angle(mu[i]))))
-    return mu[keys]
 
 
 def _get(p, kw, names):
