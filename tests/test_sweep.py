@@ -1,6 +1,7 @@
 """Sweeps: cold and warm protocols, local processes against serial,
 checkpoint/resume after a kill, failures recorded, results I/O, plots."""
 import json
+import contextlib
 import os
 import signal
 import subprocess
@@ -219,7 +220,8 @@ def test_killed_sweep_resumes_to_the_same_table(cache, tmp_path, warm, workers):
                 break
             time.sleep(0.05)
     finally:
-        os.killpg(proc.pid, signal.SIGKILL)  # the whole group: the script and its workers
+        with contextlib.suppress(ProcessLookupError):  # the group may have ended by itself (see stderr below)
+            os.killpg(proc.pid, signal.SIGKILL)  # the whole group: the script and its workers
         proc.wait()
         err = proc.stderr.read()
         proc.stderr.close()
