@@ -13,3 +13,11 @@ def smoke_report(tmp_path_factory):
     rc = main(["reproduce", "--smoke", "--quiet", "--out", str(out)])
     assert rc == 0
     return out
+
+
+def pytest_collection_modifyitems(config, items):
+    """Keep each test module on one xdist worker (its module-scoped fixtures are built once), except the
+    modules marked ``xdist_group("smoke_report")``, which share one worker (and the one smoke run)."""
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__))

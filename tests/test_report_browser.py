@@ -18,6 +18,9 @@ from pathlib import Path
 
 import pytest
 
+#: One xdist worker runs every test of the session's reproduce smoke run (conftest.smoke_report).
+pytestmark = pytest.mark.xdist_group("smoke_report")
+
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 DRIVER = shutil.which("chromedriver")
 

@@ -18,6 +18,9 @@ import pytest
 
 from casgear.cli.main import main
 
+#: One xdist worker runs every test of the session's reproduce smoke run (conftest.smoke_report).
+pytestmark = pytest.mark.xdist_group("smoke_report")
+
 STUDIES = ["fig04_05_tvms", "fig06_09_omega", "fig10_omega_backlash", "fig11_15_phase_omega",
            "fig16_19_backlash", "fig20_backlash_omega", "fig21_24_phase_backlash"]
 
