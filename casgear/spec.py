@@ -19,6 +19,9 @@ import difflib
 import hashlib
 import json
 import math
+import numbers
+import os
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -58,6 +61,9 @@ class Field:
         Bounds in file units; ``min_open`` / ``max_open`` make them strict.
     choices : sequence of str, optional
         Allowed values for ``kind == "str"``.
+    pattern : str, optional
+        Regular expression a ``kind == "str"`` value must match as a whole
+        (``re.fullmatch``); ``pattern_doc`` says it in words.
     """
 
     kind: str
@@ -70,10 +76,14 @@ class Field:
     min_open: bool = False
     max_open: bool = False
     choices: Sequence[str] | None = None
+    pattern: str | None = None
+    pattern_doc: str | None = None
 
     def allowed(self) -> str:
         if self.choices is not None:
             return "one of " + ", ".join(repr(c) for c in self.choices)
+        if self.pattern is not None:
+            return self.pattern_doc or f"a string matching {self.pattern}"
         parts = []
         if self.min is not None:
             parts.append(("> " if self.min_open else ">= ") + f"{self.min:g}")
@@ -85,11 +95,21 @@ class Field:
         return what + (" " + " and ".join(parts) if parts else "")
 
 
+#: What a model name may be: it names output files (``<name>.timeseries.parquet``,
+#: a sweep's ``<name>/`` subdirectory), so it must never be a path (no ``/``, no
+#: ``..``, no leading dot) nor empty.  Letters (any script), digits, spaces and
+#: ``. _ + - ( )``, starting with a letter or digit, at most 120 characters.
+NAME_PATTERN = r"(?!.*\.\.)[^\W_][\w .+()-]{0,119}"
+NAME_RULE = ("a name of 1 to 120 letters, digits, spaces and . _ + - ( ), starting with a letter or digit, "
+             "without '..' (it names output files, never a path)")
+
 F = Field
 #: The schema: section -> key -> Field.  File units; ``si`` converts.
 SCHEMA: dict[str, dict[str, Field]] = {
     "meta": {
-        "name": F("str", "-", "unnamed", "Model name, used in figure titles and result metadata."),
+        "name": F("str", "-", "unnamed", "Model name, used in figure titles, result metadata and output file names "
+                  "(`<name>.poincare.csv`), so it can never name a path.", pattern=NAME_PATTERN,
+                  pattern_doc=NAME_RULE),
         "description": F("str", "-", "", "Free text: where the values come from."),
     },
     "gears": {
@@ -266,15 +286,21 @@ def _check_value(sec: str, key: str, value: Any, fld: Field, where: str) -> Any:
     if kind == "str":
         if not isinstance(value, str):
             raise SpecError(f"{label}: wrong type {type(value).__name__}, must be {fld.allowed()}")
+        value = str(value)
         if fld.choices is not None and value not in fld.choices:
             raise SpecError(f"{label}: must be {fld.allowed()}{_suggest(value, fld.choices)}")
+        if fld.pattern is not None and re.fullmatch(fld.pattern, value) is None:
+            raise SpecError(f"{label}: must be {fld.allowed()}")
         return value
+    # numbers: Python's and numpy's alike (np.int64(18) is an integer), never a bool
+    is_bool = isinstance(value, bool) or type(value).__name__ == "bool_"
     if kind == "int":
-        if isinstance(value, bool) or not (isinstance(value, int) or (isinstance(value, float) and value.is_integer())):
+        if is_bool or not (isinstance(value, numbers.Integral)
+                           or (isinstance(value, numbers.Real) and float(value).is_integer())):
             raise SpecError(f"{label}: wrong type {type(value).__name__}, must be {fld.allowed()}")
         value = int(value)
     elif kind == "float":
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        if is_bool or not isinstance(value, numbers.Real):
             raise SpecError(f"{label}: wrong type {type(value).__name__}, must be {fld.allowed()}")
         value = float(value)
         if not math.isfinite(value):
@@ -368,8 +394,24 @@ def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
 
 
 def _apply_overrides(data: dict[str, dict[str, Any]], overrides: Sequence[str] | Mapping[str, Any]) -> None:
-    pairs = overrides.items() if isinstance(overrides, Mapping) else parse_overrides(overrides).items()
+    if isinstance(overrides, (str, bytes)):
+        raise SpecError(f"overrides = {overrides!r}: must be a list of 'section.key=value' strings or a mapping "
+                        "{'section.key': value}")
+    if isinstance(overrides, Mapping):
+        pairs = overrides.items()
+    else:
+        try:
+            items = list(overrides)
+        except TypeError:
+            raise SpecError(f"overrides = {overrides!r}: must be a list of 'section.key=value' strings or a "
+                            "mapping {'section.key': value}") from None
+        bad = [it for it in items if not isinstance(it, str)]
+        if bad:
+            raise SpecError(f"overrides: {bad[0]!r} is not a 'section.key=value' string")
+        pairs = parse_overrides(items).items()
     for dotted, val in pairs:
+        if not isinstance(dotted, str) or dotted.count(".") != 1 or not all(dotted.split(".")):
+            raise SpecError(f"override key {dotted!r}: must be 'section.key', e.g. 'gears.module_mm'")
         sec, key = dotted.split(".", 1)
         if sec not in SCHEMA:
             raise SpecError(f"--set {dotted}: unknown section [{sec}]{_suggest(sec, SCHEMA)}")
@@ -398,20 +440,43 @@ def load_model(source: str | Path | Mapping[str, Any], overrides: Sequence[str] 
         data = {s: dict(v) if isinstance(v, Mapping) else v for s, v in source.items()}
         name = "<dict>"
     else:
+        if not isinstance(source, (str, os.PathLike)) or not str(source):
+            raise SpecError(f"model = {source!r}: must be a model file path, a bundled model's name "
+                            f"({', '.join(bundled_models())}) or a mapping of sections")
         path = Path(source)
         if not path.exists() and not path.suffix:
             bundled = bundled_model_path(str(source))
             if bundled is not None:
                 path = bundled
-        if not path.exists():
-            raise SpecError(f"model file {str(source)!r} not found (bundled models: {', '.join(bundled_models())})")
-        try:
-            data = tomllib.loads(path.read_text())
-        except tomllib.TOMLDecodeError as exc:
-            raise SpecError(f"{path}: not valid TOML: {exc}") from None
+        data = _parse_model_file(path, source)
         name = str(path)
     _apply_overrides(data, overrides)
     return _build(data, name)
+
+
+def _parse_model_file(path: Path, source) -> dict:
+    """The parsed TOML of a model file; every way a file can fail to be one
+    is a one-line :class:`SpecError` naming the path."""
+    if not path.exists():
+        raise SpecError(f"model file {str(source)!r} not found (bundled models: {', '.join(bundled_models())})")
+    if path.is_dir():
+        raise SpecError(f"model file {str(path)!r} is a directory; give a .toml model file or a bundled model's name")
+    try:
+        blob = path.read_bytes()
+    except PermissionError:
+        raise SpecError(f"model file {str(path)!r} cannot be read: permission denied") from None
+    except OSError as exc:
+        raise SpecError(f"model file {str(path)!r} cannot be read: {exc.strerror or type(exc).__name__}") from None
+    try:
+        text = blob.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise SpecError(f"model file {str(path)!r} is not a text (UTF-8) file: byte 0x{blob[exc.start]:02x} at "
+                        f"offset {exc.start}; a model file is TOML text") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SpecError(f"{path}: not valid TOML: {exc}") from None
+    return data
 
 
 def _models_dir() -> Path:

@@ -10,14 +10,29 @@ Warnings print as one line each (``casgear: warning: ...``, never a source
 dump) while a command runs (:func:`one_line_warnings`).  Figures use
 matplotlib's Agg backend, chosen here (the plotting modules do not choose a
 backend at import).
+
+Output directories: every command's ``--out`` is checked here, before the
+command starts (:func:`check_out_dir`: not an existing file, creatable and
+writable), so a bad ``--out`` costs nothing and touches nothing.  File names
+that come from a model's name go through :func:`output_labels` (never a path).
+An ``OSError`` while a command runs (disk full, a file removed under it) is
+one line and exit status 1, not a traceback.
+
+Start-up: this module and the command modules import only the standard
+library and casgear's light modules at import; numpy, CasADi, pandas, scipy
+and matplotlib load inside the command that needs them (``--help`` and input
+errors stay fast; benchmarks/bench_startup.py).
 """
 from __future__ import annotations
 
 import argparse
 import contextlib
 import importlib
+import os
 import sys
+import tempfile
 import warnings
+from pathlib import Path
 
 from casgear import __version__
 from casgear.errors import InputError, SolverError
@@ -43,6 +58,65 @@ def add_model_args(parser: argparse.ArgumentParser, *, nargs: str | None = None)
                         help="model file (models/*.toml) or bundled name, e.g. paper-fault")
     parser.add_argument("--set", dest="overrides", metavar="SECTION.KEY=VALUE", action="append", default=[],
                         help="override a model value, e.g. --set gears.module_mm=2.5 (repeatable)")
+
+
+def check_out_dir(path, opt: str = "--out") -> Path:
+    """Check that ``path`` can be the output directory of a command, without
+    creating it.
+
+    It must be a directory or not exist yet; the nearest existing ancestor
+    must be a directory in which this process can create one (tried: a
+    temporary directory is made and removed there, which is what the
+    permission bits and read-only mounts decide, for root too).
+
+    Returns
+    -------
+    pathlib.Path
+
+    Raises
+    ------
+    InputError
+        One line naming ``opt``, the path and what is wrong.
+    """
+    out = Path(path)
+    if not str(path):
+        raise InputError(f"{opt} '': must be a directory path")
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{opt} {out}: exists and is not a directory; give a directory (created if missing)")
+    probe_in = out
+    while not probe_in.exists():
+        parent = probe_in.parent
+        if parent == probe_in:
+            break
+        probe_in = parent
+    if probe_in.exists() and not probe_in.is_dir():
+        raise InputError(f"{opt} {out}: {probe_in} is a file, so the directory cannot be created there")
+    try:
+        probe = tempfile.mkdtemp(prefix=".casgear-probe-", dir=probe_in)
+    except PermissionError:
+        raise InputError(f"{opt} {out}: permission denied, cannot create or write in {probe_in}") from None
+    except OSError as exc:
+        raise InputError(f"{opt} {out}: cannot create or write in {probe_in} ({exc.strerror or exc})") from None
+    with contextlib.suppress(OSError):
+        os.rmdir(probe)
+    return out
+
+
+def output_labels(specs) -> list[str]:
+    """File-name stems for the models of one command: each model's name made
+    safe by :func:`casgear.io.safe_filename` (never a path, never empty), with
+    ``-1``, ``-2`` ... appended when two are alike.
+
+    Every command that names files or directories after models uses this
+    (``simulate``: ``<label>.poincare.csv``; ``sweep``: ``<label>/``), so a
+    model's ``meta.name`` can never choose a path outside ``--out``.
+    """
+    from casgear.io import safe_filename
+
+    names = [safe_filename(s.name, what="meta.name") for s in specs]
+    if len(set(names)) < len(names):
+        return [f"{n}-{i + 1}" for i, n in enumerate(names)]
+    return names
 
 
 def _one_line_warning(message, category, filename, lineno, file=None, line=None):
@@ -86,19 +160,38 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
-    use_agg_backend()
     try:
+        _check_out(args)
+        use_agg_backend()
         with one_line_warnings():
             return int(args.func(args) or 0)
     except InputError as exc:
-        print(f"casgear: error: {exc}", file=sys.stderr)
+        print(f"casgear: error: {_first_line(exc)}", file=sys.stderr)
         return 2
     except SolverError as exc:
-        print(f"casgear: error: {exc}", file=sys.stderr)
+        print(f"casgear: error: {_first_line(exc)}", file=sys.stderr)
+        return 1
+    except OSError as exc:  # the machine, not the input: a disk that fills up, a file removed under us
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        print(f"casgear: error: {where}{exc.strerror or _first_line(exc) or type(exc).__name__} "
+              f"({type(exc).__name__}); finished files are kept", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("casgear: interrupted; finished work is kept (resume with --resume where offered)", file=sys.stderr)
         return 130
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def _check_out(args) -> None:
+    """``--out`` of any command that writes there (:func:`check_out_dir`)."""
+    out = getattr(args, "out", None)
+    if out is None or getattr(args, "no_files", False) or getattr(args, "list", False):
+        return
+    check_out_dir(out)
 
 
 if __name__ == "__main__":  # pragma: no cover

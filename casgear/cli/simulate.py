@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from casgear.cli.main import add_model_args
+from casgear.cli.main import add_model_args, check_out_dir, output_labels
 from casgear.errors import InputError, StaticStateError, Status
 from casgear.io import atomic_write, jsonable, provenance, read_json, write_json
 from casgear.spec import ModelSpec, SpecError, load_model
@@ -187,13 +187,6 @@ def _read_previous(run_dir: str) -> dict:
     return prev
 
 
-def _labels(specs: list[ModelSpec]) -> list[str]:
-    names = [s.name for s in specs]
-    if len(set(names)) < len(names):
-        return [f"{n}-{i + 1}" for i, n in enumerate(names)]
-    return names
-
-
 def _integrate(run: Run, args, integrator, show_progress: bool) -> None:
     """One :func:`casgear.solve.simulate` call: the transient, then the
     kept samples with the dense trajectory of the kept part."""
@@ -270,6 +263,28 @@ def _check_args(args, prev) -> None:
     for opt, v in (("--rtol", args.rtol), ("--atol", args.atol)):
         if not (v > 0 and math.isfinite(v)):
             raise SpecError(f"{opt} = {v}: must be a number > 0")
+    if args.plot_periods is not None and not (math.isfinite(args.plot_periods) and args.plot_periods > 0):
+        raise SpecError(f"--plot-periods = {args.plot_periods:g} (mesh periods): must be a number > 0 "
+                        "(the span of the time history; default 2 excitation periods, at least 20)")
+    for opt, v, lo_open in (("--omega", args.omega, True), ("--backlash", args.backlash, False)):
+        if v is not None and not (math.isfinite(v) and (v > 0 if lo_open else v >= 0)):
+            raise SpecError(f"{opt} = {v:g} (-): must be a finite number {'> 0' if lo_open else '>= 0'}")
+    from casgear.model.planetary import PARAM_BOUNDS  # the ranges _setup checks again, known before any build
+    for opt, name, v in (("--omega", "omega", args.omega), ("--backlash", "backlash", args.backlash)):
+        if v is not None:
+            _check_point(opt, name, v, PARAM_BOUNDS)
+
+
+def _check_point(opt: str, name: str, v: float, bounds) -> None:
+    """``--omega`` / ``--backlash`` within the model's parameter bounds (one line)."""
+    lo, hi = bounds.get(name, (-math.inf, math.inf))
+    if math.isfinite(v) and lo <= v <= hi and (v > 0 or name != "omega"):
+        return
+    if name == "omega":
+        raise SpecError(f"{opt} = {v:g} (-): the dimensionless mesh frequency Omega = w_m/w_n must be > 0 and "
+                        f"<= {hi:g} (far above the model's highest natural frequency, see casgear modes, the "
+                        "lumped model means nothing)")
+    raise SpecError(f"{opt} = {v:g} (-): the dimensionless backlash b = b_real/b_c must be >= {lo:g} and <= {hi:g}")
 
 
 def _setup(args, spec, sysm, label, pr) -> Run:
@@ -281,10 +296,8 @@ def _setup(args, spec, sysm, label, pr) -> Run:
     defaults = sysm.p()
     omega = args.omega if args.omega is not None else (pr["omega"] if pr else float(defaults[sysm.param_index("omega")]))
     b = args.backlash if args.backlash is not None else (pr["backlash"] if pr else float(defaults[sysm.param_index("backlash")]))
-    if not (omega > 0 and math.isfinite(omega)):
-        raise SpecError(f"--omega = {omega} (-): the dimensionless mesh frequency must be > 0")
-    if not (b >= 0 and math.isfinite(b)):
-        raise SpecError(f"--backlash = {b} (-): the dimensionless backlash must be >= 0")
+    for opt, name, v in (("--omega", "omega", omega), ("--backlash", "backlash", b)):
+        _check_point(opt, name, v, sysm.param_bounds)
     p = sysm.p(omega=omega, backlash=b)
     if pr is not None:
         x0, src, c0 = np.asarray(pr["x_final"], dtype=float), f"continued from {args.continue_dir}", int(pr["cycle_final"])
@@ -307,11 +320,10 @@ def run(args) -> int:
 
     prev = _read_previous(args.continue_dir) if args.continue_dir else None
     _check_args(args, prev)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_out_dir(args.out)  # created once every input is known to be good
 
     specs = [load_model(m, args.overrides) for m in args.model]
-    labels = _labels(specs)
+    labels = output_labels(specs)
     t_build = time.perf_counter()
     systems = [build_planetary(s) for s in specs]
     t_build = time.perf_counter() - t_build
@@ -342,6 +354,7 @@ def run(args) -> int:
     t_all = time.perf_counter() - t_all
 
     # data files
+    out.mkdir(parents=True, exist_ok=True)
     for r in runs:
         sysm, sol = r.system, r.sol
         if sol is None:

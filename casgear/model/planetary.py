@@ -57,6 +57,8 @@ from casgear.spec import ModelSpec
 __all__ = [
     "PARAMS",
     "PARAM_BOUNDS",
+    "OMEGA_MAX",
+    "BACKLASH_MAX",
     "AnalyticTVMS",
     "default_tvms",
     "PlanetaryExcitation",
@@ -82,9 +84,22 @@ PARAMS: dict[str, tuple[str, str]] = {
     "k_mean_rp": ("-", "mean ring-planet stiffness over k_ref (enters the damping only)"),
 }
 
+#: Highest mesh frequency the model accepts, over ``w_n`` (``PARAM_BOUNDS["omega"]``).
+#: The lumped torsional model (rigid teeth bodies, the TVMS and STE as the only
+#: excitation, no tooth or rim modes) describes a gearbox up to a few times its
+#: highest natural frequency: 1.53 ``w_n`` for the default model (``casgear
+#: modes``), whose ``w_n`` is 9.66 kHz, so Omega = 100 is a 1 MHz mesh frequency,
+#: 65 times the highest mode.  Far above it the response is the static
+#: deflection filtered to nothing and the period ``2 pi / Omega`` underflows the
+#: RK4 step; it is the same bound as the model file's ``dynamics.omega``.
+OMEGA_MAX = 100.0
+
+#: Largest dimensionless backlash (``b / b_c``): the model file's ``dynamics.backlash`` bound.
+BACKLASH_MAX = 1e4
+
 #: Allowed parameter ranges (inclusive); ``System.p`` rejects values outside.
 PARAM_BOUNDS: dict[str, tuple[float, float]] = {
-    "omega": (1e-9, np.inf), "backlash": (0.0, np.inf), "zeta_sp": (0.0, np.inf), "zeta_rp": (0.0, np.inf),
+    "omega": (1e-9, OMEGA_MAX), "backlash": (0.0, BACKLASH_MAX), "zeta_sp": (0.0, np.inf), "zeta_rp": (0.0, np.inf),
     "ste": (0.0, np.inf), "load": (0.0, np.inf), "k_mean_sp": (1e-9, np.inf), "k_mean_rp": (1e-9, np.inf),
 }
 
@@ -164,7 +179,16 @@ def default_tvms(spec: ModelSpec):
     return planetary_tvms(spec)
 
 
+#: What a stiffness provider must offer (PlanetaryTVMS, AnalyticTVMS or alike).
+_TVMS_ATTRS = ("n_planets", "k_ref", "mean_sun_planet", "mean_ring_planet", "period_cycles", "k_sun_planet",
+               "k_ring_planet", "phase_sun_planet", "phase_ring_planet")
+
+
 def _check_tvms(tvms, n: int) -> None:
+    missing = [a for a in _TVMS_ATTRS if not hasattr(tvms, a)]
+    if missing:
+        raise InputError(f"tvms = {tvms!r:.60}: not a mesh-stiffness provider (no {', '.join(missing[:3])}); "
+                         "pass casgear.gears.planetary_tvms(spec), an AnalyticTVMS(...) or None (the PEM TVMS)")
     if int(tvms.n_planets) != n:
         raise InputError(f"tvms.n_planets = {tvms.n_planets}: the model has planets.count = {n}")
     for what in ("k_ref", "mean_sun_planet", "mean_ring_planet"):
@@ -535,8 +559,15 @@ class PlanetaryModel:
 def planetary_model(spec: ModelSpec, backlash: str = "exact", *, smooth_width: float = 0.05,
                     tvms=None, forces: str = "constitutive", name: str | None = None) -> PlanetaryModel:
     """Derive the dimensionless planetary model; see :func:`build_planetary`."""
+    if not isinstance(spec, ModelSpec):
+        raise InputError(f"spec = {spec!r:.60}: must be a ModelSpec (casgear.load_model('paper-fault') or "
+                         "load_model('models/my.toml'))")
     if backlash not in ("exact", "smooth", "none"):
         raise InputError(f"backlash = {backlash!r}: must be 'exact', 'smooth' or 'none'")
+    if forces not in ("constitutive", "potential"):
+        raise InputError(f"forces = {forces!r}: must be 'constitutive' or 'potential'")
+    if name is not None and not isinstance(name, str):
+        raise InputError(f"name = {name!r}: must be a string or None")
     if backlash == "smooth" and not (isinstance(smooth_width, (int, float)) and smooth_width > 0):
         raise InputError(f"smooth_width = {smooth_width!r} (-, in units of b_c): must be > 0")
     geo = planetary_geometry(spec)
