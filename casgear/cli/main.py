@@ -136,10 +136,15 @@ def one_line_warnings():
 
 
 def use_agg_backend() -> None:
-    """Draw without a display (the command line writes PNG files only)."""
-    import matplotlib
+    """Draw without a display (the command line writes PNG files only).
 
-    matplotlib.use("Agg")
+    Without importing matplotlib (a third of a second that most commands
+    never need): ``MPLBACKEND`` is what matplotlib reads when it is first
+    imported; if it already is (a caller that imported it), it is switched."""
+    if "matplotlib" in sys.modules:
+        sys.modules["matplotlib"].use("Agg")
+    else:
+        os.environ["MPLBACKEND"] = "Agg"
 
 
 def build_parser() -> argparse.ArgumentParser:

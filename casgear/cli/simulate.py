@@ -27,7 +27,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from casgear.cli.main import add_model_args, check_out_dir, output_labels
 from casgear.errors import InputError, StaticStateError, Status
@@ -312,18 +311,21 @@ def _setup(args, spec, sysm, label, pr) -> Run:
 
 
 def run(args) -> int:
+    # every input that can be checked without a model first (fast, nothing written)
+    prev = _read_previous(args.continue_dir) if args.continue_dir else None
+    _check_args(args, prev)
+    out = check_out_dir(args.out)  # created once every input is known to be good
+    specs = [load_model(m, args.overrides) for m in args.model]
+    labels = output_labels(specs)
+
+    import pandas as pd
+
     from casgear.dynamics import signal, signal_rate
     from casgear.dynamics.spectrum import amplitude_spectrum, mesh_markers, sidebands, trim_to_periods
     from casgear.dynamics.signals import check_signal
     from casgear.model.planetary import build_planetary
     from casgear.solve import CVODES, RK4
 
-    prev = _read_previous(args.continue_dir) if args.continue_dir else None
-    _check_args(args, prev)
-    out = check_out_dir(args.out)  # created once every input is known to be good
-
-    specs = [load_model(m, args.overrides) for m in args.model]
-    labels = output_labels(specs)
     t_build = time.perf_counter()
     systems = [build_planetary(s) for s in specs]
     t_build = time.perf_counter() - t_build

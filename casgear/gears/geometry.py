@@ -89,9 +89,16 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.optimize import brentq
 
 from casgear.spec import ModelSpec, SpecError
+
+
+def brentq(f, a, b, **kw):
+    """:func:`scipy.optimize.brentq`, imported on first use (scipy.optimize
+    costs a second of start-up; most commands never need a root here)."""
+    from scipy.optimize import brentq as _brentq
+
+    return _brentq(f, a, b, **kw)
 
 __all__ = [
     "inv",

@@ -86,13 +86,116 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
-import pandas as pd
-from scipy.interpolate import CubicSpline
-from scipy.optimize import brentq
 
 from casgear.gears.chip import ChipPlane, healthy_sections
 from casgear.gears.geometry import MeshGeometry, PlanetarySet, SpurGear, planetary_set
 from casgear.spec import ModelSpec, SpecError
+
+
+# scipy.interpolate, scipy.optimize and pandas cost about two seconds of start-up
+# together: imported on first use (a cached TVMS needs no root and no table).
+def brentq(f, a, b, **kw):
+    """:func:`scipy.optimize.brentq`, imported on first use."""
+    from scipy.optimize import brentq as _brentq
+
+    return _brentq(f, a, b, **kw)
+
+
+def _cubic_spline():
+    from scipy.interpolate import CubicSpline
+
+    return CubicSpline
+
+
+class PiecewiseCubic:
+    """A cubic spline in scipy's piecewise-polynomial form, evaluated and
+    integrated with numpy alone, bit for bit as :class:`scipy.interpolate.PPoly`
+    does it (same interval search, same Horner order, same antiderivative
+    sum; tested against scipy).
+
+    Why: the pair curves are fitted once with :class:`scipy.interpolate.CubicSpline`
+    and then only evaluated; loading them from the TVMS cache must not import
+    scipy.interpolate (with scipy.optimize and scipy.special it costs about
+    as much as the whole rest of a command's start-up).
+
+    Parameters
+    ----------
+    c : ndarray (4, n, ...)
+        Coefficients of ``(u - x_j)^3 .. (u - x_j)^0`` on piece ``j``.
+    x : ndarray (n + 1,)
+        Knots, increasing.
+    axis : int
+        Where the interpolation axis goes in the result (scipy's ``axis``).
+    """
+
+    __slots__ = ("c", "x", "axis")
+    #: as scipy's ``extrapolate=True``: the end pieces continue beyond the knots
+    extrapolate = True
+
+    def __init__(self, c, x, axis: int = 0):
+        self.c = np.asarray(c, dtype=float)
+        self.x = np.asarray(x, dtype=float)
+        self.axis = int(axis)
+
+    @classmethod
+    def from_spline(cls, sp) -> "PiecewiseCubic":
+        """The same polynomial as a fitted scipy ``CubicSpline``/``PPoly``."""
+        return cls(sp.c, sp.x, sp.axis)
+
+    def __getstate__(self):
+        return (self.c, self.x, self.axis)
+
+    def __setstate__(self, state):
+        self.c, self.x, self.axis = state
+
+    def _interval(self, u: np.ndarray) -> np.ndarray:
+        return np.clip(np.searchsorted(self.x, u, side="right") - 1, 0, self.x.size - 2)
+
+    def __call__(self, u) -> np.ndarray:
+        u = np.asarray(u, dtype=float)
+        shape = u.shape
+        uf = u.ravel()
+        i = self._interval(uf)
+        s = uf - self.x[i]
+        c = self.c[:, i]
+        if c.ndim > 2:
+            s = s.reshape(s.shape + (1,) * (c.ndim - 2))
+        # scipy's evaluate_poly1: res = c3 + c2 s + c1 s^2 + c0 s^3, left to right, z = s, s s, (s s) s
+        z = s
+        res = c[3] + c[2] * z
+        z = z * s
+        res = res + c[1] * z
+        z = z * s
+        res = res + c[0] * z
+        res = res.reshape(shape + self.c.shape[2:])
+        if self.axis and self.c.ndim > 2 and len(shape):
+            res = np.moveaxis(res, list(range(len(shape))), list(range(self.axis, self.axis + len(shape))))
+        return res
+
+    def _antiderivative(self, s: float, ip: int):
+        res = 0.0
+        z = s
+        for kp in range(4):
+            res = res + self.c[3 - kp, ip] * z * (1.0 / (kp + 1))
+            if kp < 3:
+                z = z * s
+        return res
+
+    def integrate(self, a: float, b: float):
+        """``int_a^b`` of the spline (extrapolated beyond the knots), as
+        ``PPoly.integrate``: the sum over the pieces of the local
+        antiderivative's differences."""
+        sign = 1.0
+        if b < a:
+            a, b, sign = b, a, -1.0
+        x = self.x
+        i0, i1 = (int(v) for v in self._interval(np.array([a, b], dtype=float)))
+        tot = 0.0
+        for ip in range(i0, i1 + 1):
+            va = self._antiderivative(b - x[ip] if ip == i1 else x[ip + 1] - x[ip], ip)
+            vb = self._antiderivative(a - x[ip] if ip == i0 else 0.0, ip)
+            tot = tot + (va - vb)
+        return sign * tot
 
 __all__ = [
     "FitRangeWarning",
@@ -213,19 +316,10 @@ class ToothModel:
         self.foundation = foundation
         self.theta_f = gear.theta_f
         if foundation == "sainsot":
-            if h_fi is None:
-                if gear.bore is None:
-                    raise SpecError(f"{gear.name}: no bore radius for the fillet-foundation term")
-                h_fi = gear.r_f / gear.bore
-            self.h_fi = float(h_fi)
+            self.h_fi = _sainsot_h_fi(gear, h_fi)
             self.coef = sainsot_coefficients(self.h_fi, self.theta_f)
-            lo, hi = SAINSOT_RANGE["h_fi"]
-            tlo, thi = SAINSOT_RANGE["theta_f"]
-            if warn and not (lo <= self.h_fi <= hi and tlo <= self.theta_f <= thi):
-                warnings.warn(
-                    f"{gear.name}: Sainsot's fillet-foundation fit used outside its range: h_fi = r_f/r_bore = "
-                    f"{self.h_fi:.3f} (fitted {lo:g}..{hi:g}), theta_f = {self.theta_f:.4f} rad (fitted "
-                    f"{tlo:g}..{thi:g})", FitRangeWarning, stacklevel=3)
+            if warn:
+                _warn_fit_range(gear, self.h_fi, self.theta_f, stacklevel=4)
         elif foundation == "none":
             self.h_fi, self.coef = None, None
         else:
@@ -510,13 +604,14 @@ class PairCurve:
             s = 0.5 * (1 - np.cos(np.pi * np.arange(n + 1) / n))
             u = a + (b - a) * s
             c = pair_compliances(mesh, planet, mate, u)
+            CubicSpline = _cubic_spline()
             ks = CubicSpline(u, c["k"])
             # fractions k c_t of the pair's compliance: bounded (they add up to 1), unlike c_t
             # itself, which grows without bound where the contact line vanishes
             with np.errstate(invalid="ignore"):
                 fr = np.stack([np.where(c["k"] > 0, c["k"] * c[t], 0.0) for t in TERMS], axis=0)
             ts = CubicSpline(u, fr, axis=1)
-            segs.append((ks, ts))
+            segs.append((PiecewiseCubic.from_spline(ks), PiecewiseCubic.from_spline(ts)))
         return cls(breaks, segs)
 
     def __call__(self, u) -> np.ndarray:
@@ -936,8 +1031,10 @@ class PlanetaryTVMS:
                      "n_pairs": self.pairs_in_contact(kind, i, phi)}
                 for t, row in zip(TERMS, C):
                     d[f"c_{t}_m_per_N"] = row
-                frames.append(pd.DataFrame(d))
-        return pd.concat(frames, ignore_index=True)
+                frames.append(d)
+        import pandas as pd
+
+        return pd.concat([pd.DataFrame(d) for d in frames], ignore_index=True)
 
     def healthy_cycle(self, kind: str = "sun_planet", points_per_cycle: int | None = None):
         """The healthy reference TVMS ``K(phi)`` over one mesh cycle:
@@ -994,6 +1091,37 @@ class PlanetaryTVMS:
         out["fault.max_reduction_sun_planet_percent"] = red["sun_planet"]
         out["fault.max_reduction_ring_planet_percent"] = red["ring_planet"]
         return out
+
+
+def _sainsot_h_fi(gear: SpurGear, h_fi: float | None) -> float:
+    """``h_fi = r_f / r_bore`` of Sainsot's fit (or the given override)."""
+    if h_fi is None:
+        if gear.bore is None:
+            raise SpecError(f"{gear.name}: no bore radius for the fillet-foundation term")
+        h_fi = gear.r_f / gear.bore
+    return float(h_fi)
+
+
+def _warn_fit_range(gear: SpurGear, h_fi: float, theta_f: float, *, stacklevel: int = 3) -> None:
+    """:class:`FitRangeWarning` when ``(h_fi, theta_f)`` leave Sainsot's fitted range."""
+    lo, hi = SAINSOT_RANGE["h_fi"]
+    tlo, thi = SAINSOT_RANGE["theta_f"]
+    if not (lo <= h_fi <= hi and tlo <= theta_f <= thi):
+        warnings.warn(
+            f"{gear.name}: Sainsot's fillet-foundation fit used outside its range: h_fi = r_f/r_bore = "
+            f"{h_fi:.3f} (fitted {lo:g}..{hi:g}), theta_f = {theta_f:.4f} rad (fitted "
+            f"{tlo:g}..{thi:g})", FitRangeWarning, stacklevel=stacklevel)
+
+
+def _warn_fit_ranges(geo: PlanetarySet, spec: ModelSpec) -> None:
+    """The fit-range warnings of the tooth models :func:`planetary_tvms` uses,
+    without building them (a cached TVMS needs no tooth model)."""
+    if spec.get("mesh.ring_foundation") == "sainsot":
+        gears = ((geo.sun, None), (geo.planet, None), (geo.ring, RING_H_FI))
+    else:
+        gears = ((geo.sun, None), (geo.planet, None))
+    for g, h in gears:
+        _warn_fit_range(g, _sainsot_h_fi(g, h), g.theta_f, stacklevel=4)
 
 
 def _tooth(gear: SpurGear, spec: ModelSpec, material: Material, n_quad: int, *, chip=None, chip_side=1,
@@ -1125,8 +1253,7 @@ def planetary_tvms(spec: ModelSpec, *, nodes_per_segment: int = 160, warn: bool 
             except OSError:  # read-only or full cache directory: the result stands without it
                 pass
     if warn:
-        for g in (geo.sun, geo.planet) + ((geo.ring,) if spec.get("mesh.ring_foundation") == "sainsot" else ()):
-            _tooth(g, spec, mat, 4, warn=True)
+        _warn_fit_ranges(geo, spec)
     fault = None
     if spec.has_fault:
         f = spec.values["fault"]
@@ -1323,7 +1450,7 @@ def _tvms_load(path: Path, key: str) -> dict:
                     if (x.ndim != 1 or n < 1 or kc.shape != (4, n) or tc.shape != (4, n, len(TERMS))
                             or not (np.all(np.isfinite(kc)) and np.all(np.isfinite(tc)) and np.all(np.diff(x) > 0))):
                         raise _CacheFileError(f"{name}: segment {j} has bad shapes or values")
-                    segs.append((CubicSpline.construct_fast(kc, x, True, 0), CubicSpline.construct_fast(tc, x, True, 1)))
+                    segs.append((PiecewiseCubic(kc, x, 0), PiecewiseCubic(tc, x, 1)))
                 else:
                     raise _CacheFileError(f"{name}: unknown segment kind {kind!r}")
             curves[name] = PairCurve(breaks, segs)
@@ -1384,6 +1511,8 @@ def single_pair_stiffness(spec: ModelSpec, mesh: str = "sun_planet", u=None, *, 
     d = {"u": u, "roll_planet_m": rp, "roll_mate_m": rm, "k_N_per_m": c["k"], "contact_length_m": c["contact_length"]}
     for t in TERMS:
         d[f"c_{t}_m_per_N"] = c[t]
+    import pandas as pd
+
     return pd.DataFrame(d)
 
 

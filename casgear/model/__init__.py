@@ -1,15 +1,46 @@
 """The dynamic model layer: acausal components, Lagrange's equations by CasADi
 AD, the planetary set, the single spur pair and classic example ODEs, all
 delivered as a frozen :class:`System`.  See docs/model.md."""
-from casgear.model.components import (Body, Coupling, Ground, Load, Mesh, contact_state, dead_zone,
-                                      dead_zone_potential)
-from casgear.model.examples import deadzone_oscillator, duffing, lorenz, mathieu, ueda, van_der_pol
-from casgear.model.lagrange import Assembly, Equations, derive, null_space
-from casgear.model.planetary import (PARAM_BOUNDS, PARAMS, AnalyticTVMS, default_tvms, LinearModel, PlanetaryExcitation, PlanetaryGeometry,
-                                     PlanetaryModel, build_planetary, linear_model, planetary_geometry,
-                                     planetary_model)
-from casgear.model.spur import CosineStiffness, build_spur_pair
-from casgear.model.system import Excitation, System, TableExcitation
+from casgear import _lazy_attributes
+
+# name -> module: imported on first use (PEP 562), so importing the package is cheap
+__getattr__, __dir__ = _lazy_attributes(__name__, {
+    "Body": "casgear.model.components",
+    "Coupling": "casgear.model.components",
+    "Ground": "casgear.model.components",
+    "Load": "casgear.model.components",
+    "Mesh": "casgear.model.components",
+    "contact_state": "casgear.model.components",
+    "dead_zone": "casgear.model.components",
+    "dead_zone_potential": "casgear.model.components",
+    "deadzone_oscillator": "casgear.model.examples",
+    "duffing": "casgear.model.examples",
+    "lorenz": "casgear.model.examples",
+    "mathieu": "casgear.model.examples",
+    "ueda": "casgear.model.examples",
+    "van_der_pol": "casgear.model.examples",
+    "Assembly": "casgear.model.lagrange",
+    "Equations": "casgear.model.lagrange",
+    "derive": "casgear.model.lagrange",
+    "null_space": "casgear.model.lagrange",
+    "PARAM_BOUNDS": "casgear.model.planetary",
+    "PARAMS": "casgear.model.planetary",
+    "AnalyticTVMS": "casgear.model.planetary",
+    "default_tvms": "casgear.model.planetary",
+    "LinearModel": "casgear.model.planetary",
+    "PlanetaryExcitation": "casgear.model.planetary",
+    "PlanetaryGeometry": "casgear.model.planetary",
+    "PlanetaryModel": "casgear.model.planetary",
+    "build_planetary": "casgear.model.planetary",
+    "linear_model": "casgear.model.planetary",
+    "planetary_geometry": "casgear.model.planetary",
+    "planetary_model": "casgear.model.planetary",
+    "CosineStiffness": "casgear.model.spur",
+    "build_spur_pair": "casgear.model.spur",
+    "Excitation": "casgear.model.system",
+    "System": "casgear.model.system",
+    "TableExcitation": "casgear.model.system",
+})
 
 __all__ = [
     "System", "Excitation", "TableExcitation",

@@ -14,9 +14,25 @@ so a Duffing or Mathieu oscillator runs through the same code as the gearbox.
 * :mod:`casgear.orbits.floquet` -- multipliers of a product of segment
   Jacobians without losing the small ones.
 """
-from casgear.orbits.orbit import (INSTABILITY_KINDS, METHODS, Collocation, MultipleShooting, PeriodicOrbit, Shooting,
-                                  as_method, instability_kind, sort_multipliers)
-from casgear.orbits.find import find_orbit, is_autonomous, seed_from_solution, seed_from_static, seed_from_sweep
+from casgear import _lazy_attributes
+
+# name -> module: imported on first use (PEP 562), so importing the package is cheap
+__getattr__, __dir__ = _lazy_attributes(__name__, {
+    "INSTABILITY_KINDS": "casgear.orbits.orbit",
+    "METHODS": "casgear.orbits.orbit",
+    "Collocation": "casgear.orbits.orbit",
+    "MultipleShooting": "casgear.orbits.orbit",
+    "PeriodicOrbit": "casgear.orbits.orbit",
+    "Shooting": "casgear.orbits.orbit",
+    "as_method": "casgear.orbits.orbit",
+    "instability_kind": "casgear.orbits.orbit",
+    "sort_multipliers": "casgear.orbits.orbit",
+    "find_orbit": "casgear.orbits.find",
+    "is_autonomous": "casgear.orbits.find",
+    "seed_from_solution": "casgear.orbits.find",
+    "seed_from_static": "casgear.orbits.find",
+    "seed_from_sweep": "casgear.orbits.find",
+})
 
 __all__ = [
     "find_orbit",

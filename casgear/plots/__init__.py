@@ -20,14 +20,35 @@ LLE curves, motion maps of sweeps), :mod:`~casgear.plots.stiffness` (TVMS),
 :mod:`~casgear.plots.orbits` (periodic orbits and Floquet multipliers: the
 orbit layer's figures go there).
 """
-from casgear.plots.base import new_axes, save_figure, signal_label
-from casgear.plots.orbits import orbit_signal, plot_multipliers, plot_orbit
-from casgear.plots.bifurcation import (MOTION_COLORS, default_variable, motion_category, plot_bifurcation,
-                                       plot_lle, plot_motion_map, save_sweep_figures)
-from casgear.plots.response import (FIGURES, Trace, overview_figure, phase_portrait_figure, poincare_figure,
-                                    spectrum_figure, time_history_figure)
-from casgear.plots.stiffness import stiffness_figure
-from casgear.plots.trajectory import plot_phase_portrait, plot_poincare, plot_time_history
+from casgear import _lazy_attributes
+
+# name -> module: imported on first use (PEP 562), so importing the package is cheap
+__getattr__, __dir__ = _lazy_attributes(__name__, {
+    "new_axes": "casgear.plots.base",
+    "save_figure": "casgear.plots.base",
+    "signal_label": "casgear.plots.base",
+    "orbit_signal": "casgear.plots.orbits",
+    "plot_multipliers": "casgear.plots.orbits",
+    "plot_orbit": "casgear.plots.orbits",
+    "MOTION_COLORS": "casgear.plots.bifurcation",
+    "default_variable": "casgear.plots.bifurcation",
+    "motion_category": "casgear.plots.bifurcation",
+    "plot_bifurcation": "casgear.plots.bifurcation",
+    "plot_lle": "casgear.plots.bifurcation",
+    "plot_motion_map": "casgear.plots.bifurcation",
+    "save_sweep_figures": "casgear.plots.bifurcation",
+    "FIGURES": "casgear.plots.response",
+    "Trace": "casgear.plots.response",
+    "overview_figure": "casgear.plots.response",
+    "phase_portrait_figure": "casgear.plots.response",
+    "poincare_figure": "casgear.plots.response",
+    "spectrum_figure": "casgear.plots.response",
+    "time_history_figure": "casgear.plots.response",
+    "stiffness_figure": "casgear.plots.stiffness",
+    "plot_phase_portrait": "casgear.plots.trajectory",
+    "plot_poincare": "casgear.plots.trajectory",
+    "plot_time_history": "casgear.plots.trajectory",
+})
 
 __all__ = [
     "save_figure",

@@ -53,15 +53,48 @@ Conventions
   fault-periodic orbit is "multi-period" (18 points), which is the paper's
   view and is reported too.
 """
-from casgear.report.analysis import (amplitudes, back_contact, chaotic_amplitude, coarse_kind, compare_motions,
-                                     complexity_rank, complexity_summary, fault_section, intervals_text,
-                                     line_results, lle_figure, matches, pair_diagrams, portrait_figures,
-                                     relabel, true_runs)
-from casgear.report.context import Portrait, StudyContext, SweepPair
-from casgear.report.modes import MODELS, MODES, VARIABLE, Mode, mode_for
-from casgear.report.page import claims_markdown, write_index
-from casgear.report.records import Claim, Figure, StudyResult, load_study, save_study
-from casgear.report.runner import Study, discover, load_study_module, run_metadata, studies_dir, study_main
+from casgear import _lazy_attributes
+
+# name -> module: imported on first use (PEP 562), so importing the package is cheap
+__getattr__, __dir__ = _lazy_attributes(__name__, {
+    "amplitudes": "casgear.report.analysis",
+    "back_contact": "casgear.report.analysis",
+    "chaotic_amplitude": "casgear.report.analysis",
+    "coarse_kind": "casgear.report.analysis",
+    "compare_motions": "casgear.report.analysis",
+    "complexity_rank": "casgear.report.analysis",
+    "complexity_summary": "casgear.report.analysis",
+    "fault_section": "casgear.report.analysis",
+    "intervals_text": "casgear.report.analysis",
+    "line_results": "casgear.report.analysis",
+    "lle_figure": "casgear.report.analysis",
+    "matches": "casgear.report.analysis",
+    "pair_diagrams": "casgear.report.analysis",
+    "portrait_figures": "casgear.report.analysis",
+    "relabel": "casgear.report.analysis",
+    "true_runs": "casgear.report.analysis",
+    "Portrait": "casgear.report.context",
+    "StudyContext": "casgear.report.context",
+    "SweepPair": "casgear.report.context",
+    "MODELS": "casgear.report.modes",
+    "MODES": "casgear.report.modes",
+    "VARIABLE": "casgear.report.modes",
+    "Mode": "casgear.report.modes",
+    "mode_for": "casgear.report.modes",
+    "claims_markdown": "casgear.report.page",
+    "write_index": "casgear.report.page",
+    "Claim": "casgear.report.records",
+    "Figure": "casgear.report.records",
+    "StudyResult": "casgear.report.records",
+    "load_study": "casgear.report.records",
+    "save_study": "casgear.report.records",
+    "Study": "casgear.report.runner",
+    "discover": "casgear.report.runner",
+    "load_study_module": "casgear.report.runner",
+    "run_metadata": "casgear.report.runner",
+    "studies_dir": "casgear.report.runner",
+    "study_main": "casgear.report.runner",
+})
 
 __all__ = [
     "Mode",

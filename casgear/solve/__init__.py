@@ -15,12 +15,26 @@
 
 Contract: ``docs/solve-api.md``; method notes: ``docs/solvers.md``.
 """
-from casgear.errors import CompileError, StaticStateError
-from casgear.solve.compiled import cache_dir
-from casgear.solve.cvodes import CvodesMap
-from casgear.solve.poincare import Solution, hyperplane_section, simulate, solver_for, static_state
-from casgear.solve.rk4 import PeriodMap, excitation_samples, period_map
-from casgear.solve.settings import CVODES, RK4, Section
+from casgear import _lazy_attributes
+
+# name -> module: imported on first use (PEP 562), so importing the package is cheap
+__getattr__, __dir__ = _lazy_attributes(__name__, {
+    "CompileError": "casgear.errors",
+    "StaticStateError": "casgear.errors",
+    "cache_dir": "casgear.solve.compiled",
+    "CvodesMap": "casgear.solve.cvodes",
+    "Solution": "casgear.solve.poincare",
+    "hyperplane_section": "casgear.solve.poincare",
+    "simulate": "casgear.solve.poincare",
+    "solver_for": "casgear.solve.poincare",
+    "static_state": "casgear.solve.poincare",
+    "PeriodMap": "casgear.solve.rk4",
+    "excitation_samples": "casgear.solve.rk4",
+    "period_map": "casgear.solve.rk4",
+    "CVODES": "casgear.solve.settings",
+    "RK4": "casgear.solve.settings",
+    "Section": "casgear.solve.settings",
+})
 
 __all__ = [
     "RK4",
