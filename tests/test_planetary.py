@@ -275,7 +275,7 @@ def test_smooth_law_close_to_exact_and_backlash_free_variant():
     (lambda: load_model("paper-health", {"bodies.sun_inertia_kg_m2": -1e-4}), ["bodies.sun_inertia_kg_m2", "> 0"]),
     (lambda: load_model("paper-health", {"dynamics.backlash": -1}), ["dynamics.backlash", ">= 0"]),
     (lambda: build_planetary(load_model("paper-health"), tvms=tvms_for(3)).p(backlash=-0.5),
-     ["parameter backlash", "-0.5", "[0, inf]"]),
+     ["parameter backlash", "-0.5", "[0, 10000]"]),
     (lambda: build_planetary(load_model("paper-health"), tvms=tvms_for(3)).p(zeta_sp=-0.1), ["zeta_sp", "-0.1"]),
     (lambda: build_planetary(load_model("paper-health"), tvms=tvms_for(3)).p(omega=0.0), ["omega", "0"]),
 ])
