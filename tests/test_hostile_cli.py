@@ -346,3 +346,46 @@ def test_operating_point_out_of_range(cli, work, argv, needles):
     r = cli(work, "simulate", "paper-health", *argv, *FAST, "--out", out)
     assert_one_line_error(r, *needles)
     assert_nothing_written(work, before, out)
+
+
+# --------------------------------------------------------------------------------------
+# sweep: a grid over one parameter twice, schedulers that are not there
+# --------------------------------------------------------------------------------------
+
+SWEEP2 = ["sweep", "paper-health", "--param", "omega", "--range", "0.5", "0.6", "--points", "2", "--workers", "1",
+          "--transient", "2", "--samples", "4", "--steps-per-period", "16", "--quiet"]
+
+
+@pytest.mark.parametrize("second", ["omega", "Omega"])
+def test_sweep_param2_the_same_parameter_is_refused(cli, work, second):
+    out = work / "out"
+    before = _tree(work)
+    r = cli(work, *SWEEP2, "--param2", second, "--range2", "0.5", "0.6", "--points2", "2", "--out", out)
+    assert_one_line_error(r, "--param2", repr(second), "the same parameter as --param 'omega'", "two different")
+    assert_nothing_written(work, before, out)
+
+
+def _scheduler_checked() -> bool:
+    import casgear.dynamics.execution as ex
+
+    return hasattr(ex, "check_scheduler")
+
+
+@pytest.mark.skipif(not _scheduler_checked(), reason="the scheduler is checked before the sweep starts by "
+                    "casgear.dynamics.execution.check_scheduler (branch sturdy-sweep, issue 11), not merged here")
+@pytest.mark.parametrize("address,needles", [
+    ("notanaddress", ["scheduler", "'notanaddress'", "host:port"]),
+    ("tcp://127.0.0.1:1", ["scheduler", "'tcp://127.0.0.1:1'", "cannot connect"]),
+])
+def test_sweep_scheduler_that_is_not_there(cli, work, address, needles):
+    # a finished sweep directory survives a rerun with a bad --scheduler (the data-loss case of the issue)
+    out = work / "a" / "b" / "out"
+    assert cli(work, *SWEEP2, "--out", out).returncode == 0
+    finished = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    assert "points.parquet" in finished
+    before = _tree(work)
+    argv = [a for i, a in enumerate(SWEEP2) if a != "--workers" and SWEEP2[i - 1] != "--workers"]
+    r = cli(work, *argv, "--scheduler", address, "--out", out)
+    assert_one_line_error(r, *needles)
+    assert_nothing_written(work, before)
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == finished

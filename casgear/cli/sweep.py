@@ -172,6 +172,9 @@ def run(args) -> int:
     axes = {p1: _values("--range", args.range1, args.points)}
     if args.param2:
         p2 = _param_name(args.param2, s0)
+        if p2 == p1:
+            raise SpecError(f"--param2 {args.param2!r}: the same parameter as --param {args.param!r} ({p1}); "
+                            f"a 2-D grid needs two different parameters (omit --param2 for a 1-D sweep)")
         axes[p2] = _values("--range2", args.range2, args.points2)
     fix = _fixes(args.fix, s0)
     for name, vals in axes.items():
