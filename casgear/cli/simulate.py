@@ -320,15 +320,15 @@ def run(args) -> int:
 
     import pandas as pd
 
-    from casgear.dynamics import signal, signal_rate
+    from casgear.dynamics import along, signal, signal_rate
     from casgear.dynamics.spectrum import amplitude_spectrum, mesh_markers, sidebands, trim_to_periods
     from casgear.dynamics.signals import check_signal
     from casgear.model.planetary import build_planetary
     from casgear.solve import CVODES, RK4
 
-    t_build = time.perf_counter()
+    t_build, c_build = time.perf_counter(), time.process_time()
     systems = [build_planetary(s) for s in specs]
-    t_build = time.perf_counter() - t_build
+    t_build, c_build = time.perf_counter() - t_build, time.process_time() - c_build
     for sysm in systems:
         try:
             check_signal(sysm, args.signal)
@@ -344,7 +344,7 @@ def run(args) -> int:
         integrator = CVODES(rtol=args.rtol, atol=args.atol, dense_points=args.steps_per_period)
     else:
         integrator = RK4(args.steps_per_period, compiled=args.method == "compiled")
-    t_all = time.perf_counter()
+    t_all, c_all = time.perf_counter(), time.process_time()
     for r in runs:
         try:
             _integrate(r, args, integrator, show_progress=sys.stderr.isatty())
@@ -353,9 +353,10 @@ def run(args) -> int:
         except Exception as exc:  # a solver failure is a recorded status, not a traceback
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
             r.status = Status("failed", f"{type(exc).__name__}: {first}")
-    t_all = time.perf_counter() - t_all
+    t_all, c_all = time.perf_counter() - t_all, time.process_time() - c_all
 
     # data files
+    t_data, c_data = time.perf_counter(), time.process_time()
     out.mkdir(parents=True, exist_ok=True)
     for r in runs:
         sysm, sol = r.system, r.sol
@@ -369,8 +370,9 @@ def run(args) -> int:
         if sol.tau is not None and len(sol.tau):
             ok = np.all(np.isfinite(sol.X), axis=1)
             tau, X = sol.tau[ok], sol.X[ok]
-            outs = sysm.output(tau, X, r.p)
-            r.y, r.ydot = signal(sysm, args.signal, tau, X, r.p, outs), signal_rate(sysm, args.signal, tau, X, r.p)
+            # every output and the signal's rate in one vectorised pass (compiled for long runs)
+            outs, rates = along(sysm, tau, X, r.p, [args.signal])
+            r.y, r.ydot = signal(sysm, args.signal, tau, X, r.p, outs), rates[args.signal]
             cols = {"tau": tau, "cycle": tau / T}
             cols.update({s: X[:, j] for j, s in enumerate(sysm.states)})
             cols.update(outs)
@@ -379,8 +381,12 @@ def run(args) -> int:
                 if k.startswith("contact_") and np.isin(v, (-1.0, 0.0, 1.0)).all():
                     cols[k] = v.astype(np.int8)  # contact states: exactly -1, 0, +1
             df = pd.DataFrame(cols)
+            # dictionary encoding only for the int8 contact columns: tried on a million distinct
+            # floats it costs 3x the whole write and saves nothing
+            dict_cols = [k for k, v in cols.items() if v.dtype.kind == "i"]
             path = atomic_write(out / f"{r.label}.timeseries.parquet",
-                                lambda tmp: df.to_parquet(tmp, index=False, compression="zstd"))
+                                lambda tmp: df.to_parquet(tmp, index=False, compression="zstd",
+                                                          use_dictionary=dict_cols))
             r.files["timeseries"] = path.name
         if fin.any():
             dfp = sol.frame(sysm)[fin]
@@ -391,8 +397,10 @@ def run(args) -> int:
                                 lambda tmp: dfp.to_csv(tmp, index=False, float_format="%.17g"))
             r.files["poincare"] = path.name
 
+    t_data, c_data = time.perf_counter() - t_data, time.process_time() - c_data
     ok_all = all(r.ok for r in runs)
     figures = []
+    t_fig, c_fig = time.perf_counter(), time.process_time()
     if ok_all and not args.no_figures:
         from casgear.plots import FIGURES, Trace, save_figure, signal_label
         traces = []
@@ -418,11 +426,16 @@ def run(args) -> int:
             path = save_figure(fn(traces, **kw), out / f"{stem}.png")
             figures.append(path.name)
 
+    t_fig, c_fig = time.perf_counter() - t_fig, time.process_time() - c_fig
+
     # run.json
     meta = provenance(
         command=["casgear", "simulate", *sys.argv[2:]] if sys.argv and sys.argv[0].endswith("casgear") else None,
         status="ok" if ok_all else "error",
-        elapsed_s={"build_models": round(t_build, 3), "integrate": round(t_all, 3)},
+        elapsed_s={"build_models": round(t_build, 3), "integrate": round(t_all, 3),
+                   "outputs_and_files": round(t_data, 3), "figures": round(t_fig, 3)},
+        cpu_s={"build_models": round(c_build, 3), "integrate": round(c_all, 3),
+               "outputs_and_files": round(c_data, 3), "figures": round(c_fig, 3), "process": round(time.process_time(), 3)},
         figures=figures, runs=[])
     for r in runs:
         sysm, sol = r.system, r.sol

@@ -26,7 +26,7 @@ from casgear.dynamics.classify import (
     same_attractor,
 )
 from casgear.dynamics.lyapunov import LyapunovResult, benettin, lyapunov, lyapunov_spectrum
-from casgear.dynamics.signals import signal, signal_rate
+from casgear.dynamics.signals import along, signal, signal_rate
 from casgear.dynamics.results import SweepResult, load_sweep, read_table, run_metadata, write_table
 from casgear.dynamics.sweep import Attractor, attractor, default_workers, orbit_diagram, sweep
 from casgear.dynamics import spectrum as _spectrum
@@ -61,6 +61,7 @@ __all__ = [
     "read_table",
     "run_metadata",
     # signals along a trajectory
+    "along",
     "signal",
     "signal_rate",
     # spectra: every public name of casgear.dynamics.spectrum

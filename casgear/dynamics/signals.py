@@ -18,7 +18,7 @@ import numpy as np
 
 from casgear.errors import InputError
 
-__all__ = ["signal", "signal_rate", "check_signal"]
+__all__ = ["signal", "signal_rate", "check_signal", "along"]
 
 
 def check_signal(system, name: str) -> None:
@@ -93,13 +93,186 @@ def signal_rate(system, name: str, tau: np.ndarray, X: np.ndarray, p: np.ndarray
         return np.zeros(0)
     p = np.asarray(p, dtype=float)
     S = system.excitation_at(tau, p)
-    if system.n_exc:
-        T = system.base_period(p)
-        h = 1e-6
-        phi = tau / T
-        dS = (system.excitation.sample(phi + h) - system.excitation.sample(phi - h)) / (2 * h * T)
-    else:
-        dS = np.zeros((0, tau.size))
+    dS = _phase_rate(system, tau, p)
     F = _rate_function(system, name).map(tau.size)
     out = F(tau[None, :], np.asarray(X, dtype=float).T, np.repeat(p[:, None], tau.size, 1), S, dS)
     return np.asarray(out).ravel()
+
+
+#: Phase step (cycles) of the central difference ``ds/dtau``.
+_H = 1e-6
+
+
+def _reduced_phase(system, tau: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """``tau / T`` reduced modulo the excitation period (exact: ``np.mod`` of
+    a float by an integer is)."""
+    return np.mod(tau / system.base_period(p), system.period_cycles)
+
+
+def _phase_rate(system, tau: np.ndarray, p: np.ndarray, phi: np.ndarray | None = None) -> np.ndarray:
+    """``ds/dtau`` (ns, n): central difference of ``excitation.sample`` at the
+    phase reduced modulo the excitation period, so that ``phi +- h`` keeps
+    its digits however long the run (unreduced, the difference lost
+    ``ulp(phi) / 2h`` of its value: 1e-9 at 36 cycles, 1e-7 at 2500)."""
+    if not system.n_exc:
+        return np.zeros((0, np.size(tau)))
+    T = system.base_period(p)
+    phi = _reduced_phase(system, tau, p) if phi is None else phi
+    return (system.excitation.sample(phi + _H) - system.excitation.sample(phi - _H)) / (2 * _H * T)
+
+
+# --------------------------------------------------------------------------------------
+# long trajectories: every output and some rates in one vectorised (compiled) pass
+# --------------------------------------------------------------------------------------
+
+#: Points per call of the mapped (compiled) function in :func:`along`.
+CHUNK = 8192
+#: Trajectories from this many points on are evaluated by compiled code when ``compiled=None``.
+COMPILE_FROM = 50_000
+
+
+def _excitation_along(system, tau: np.ndarray, p: np.ndarray, rate: bool) -> tuple[np.ndarray, np.ndarray]:
+    """``s`` and ``ds/dtau`` (ns, n) along ``tau``, each distinct reduced phase sampled once.
+
+    The values are those of :meth:`System.excitation_at` at the reduced phase
+    (the excitation is periodic; a long run on a fixed grid has a few
+    distinct phases per grid point).  At a breakpoint ``sample`` may return
+    either one-sided limit depending on the last digits of its argument, so
+    there the unreduced phase is sampled, as ``System.output`` does.
+    """
+    n, ns = tau.size, system.n_exc
+    if not ns:
+        return np.zeros((0, n)), np.zeros((0, n))
+    T = system.base_period(p)
+    phi = tau / T
+    r = np.mod(phi, system.period_cycles)
+    u, inv = np.unique(r, return_inverse=True)
+    S = system.excitation.sample(u)[:, inv]
+    dS = _phase_rate(system, None, p, phi=u)[:, inv] if rate else np.zeros((ns, n))
+    bp = system.excitation.breakpoints()
+    if bp is not None and bp.size:
+        pc = system.period_cycles
+        edges = np.concatenate([bp - pc, bp, bp + pc])
+        j = np.clip(np.searchsorted(edges, r), 1, edges.size - 1)
+        dist = np.minimum(np.abs(r - edges[j - 1]), np.abs(edges[j] - r))
+        tol = 1e-8 + 8 * np.finfo(float).eps * float(np.max(np.abs(phi)))
+        near = dist <= tol
+        if near.any():
+            S[:, near] = system.excitation.sample(phi[near])
+    return S, dS
+
+
+def _along_function(system, rates: tuple[str, ...]):
+    """``(tau, x, p, s, ds) -> [outputs; rates]`` (SX), cached on the System."""
+
+    def make():
+        import casadi as ca
+
+        t, x, pp, ss, ds = (ca.SX.sym(nm, k) for nm, k in (("t", 1), ("x", system.nx), ("p", system.n_params),
+                                                          ("s", system.n_exc), ("ds", system.n_exc)))
+        rows = [system.outputs(t, x, pp, ss)] if system.outputs is not None else []
+        rows += [_rate_function(system, nm)(t, x, pp, ss, ds) for nm in rates]
+        return ca.Function("along", [t, x, pp, ss, ds], [ca.densify(ca.vertcat(*rows))])
+
+    return system.cached(("along", rates), make)
+
+
+def _along_mapped(system, rates: tuple[str, ...], compiled: bool, cache_dir):
+    """The chunk function (``CHUNK`` points, ``p`` not mapped) and whether it is compiled."""
+
+    def interpreted():
+        return _along_function(system, rates).map("along_map", "serial", CHUNK, [2], [])
+
+    if not compiled:
+        return system.cached(("along_map", rates), interpreted), False
+
+    def build():
+        from casgear.errors import CompileError
+        from casgear.solve.compiled import build_library, load_library
+
+        fn = _along_function(system, rates).map("cg_along", "serial", CHUNK, [2], [])
+        try:
+            so = build_library([fn], cache_dir=cache_dir, label=f"{system.name} outputs along a trajectory")
+            return load_library(so, ["along"])["along"], True
+        except (CompileError, OSError):  # no compiler, unwritable cache: the same values, interpreted
+            return interpreted(), False
+
+    return system.cached(("along_compiled", rates, str(cache_dir)), build)
+
+
+def along(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, rates=(), *, compiled: bool | None = None,
+          cache_dir=None) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """Every output of ``system`` and the rates of the signals ``rates`` along a
+    (long) trajectory, in one vectorised pass.
+
+    The values of ``system.output(tau, X, p)`` and ``signal_rate(system, name,
+    tau, X, p)`` (tests/test_simulate_fast.py: 1e-12), at a fraction of their
+    cost on a dense trajectory of many points: the excitation is sampled
+    once per distinct phase (reduced modulo the excitation period; a fixed
+    RK4 grid has a few per grid point) and the outputs and the chain-rule
+    rates are one CasADi function mapped over chunks of ``CHUNK`` points,
+    compiled to C (cached by content hash like the RK4 kernels) when
+    ``compiled`` is True, or by default from ``COMPILE_FROM`` points on;
+    interpreted (CasADi's SX virtual machine) otherwise or when no compiler
+    works.
+
+    Parameters
+    ----------
+    system : casgear.System
+    tau : array (n,)
+    X : array (n, nx)
+        Finite states at ``tau``.
+    p : array (n_params,)
+    rates : sequence of str
+        States or outputs whose ``d/dtau`` is wanted.
+    compiled : bool or None
+    cache_dir : path, optional
+        Compiled-code cache (``casgear.solve.compiled``).
+
+    Returns
+    -------
+    outputs : dict name -> ndarray (n,)
+        In ``system.output_names`` order.
+    rates : dict name -> ndarray (n,)
+    """
+    rates = tuple(rates)
+    for nm in rates:
+        check_signal(system, nm)
+    tau = np.atleast_1d(np.asarray(tau, dtype=float))
+    X = np.asarray(X, dtype=float).reshape(tau.size, system.nx)
+    p = np.asarray(p, dtype=float)
+    n = tau.size
+    names = list(system.output_names if system.outputs is not None else [])
+    if n == 0:
+        return {k: np.zeros(0) for k in names}, {k: np.zeros(0) for k in rates}
+    S, dS = _excitation_along(system, tau, p, rate=bool(rates))
+    use_c = (n >= COMPILE_FROM) if compiled is None else bool(compiled)
+    F, _ = _along_mapped(system, rates, use_c, cache_dir)
+    m = len(names) + len(rates)
+    # CasADi's buffer interface: the arrays' memory is the function's (column-major: a C-ordered
+    # (points, rows) block is a rows x points matrix), no conversion to and from DM per call
+    cols = [tau[:, None], np.ascontiguousarray(X), np.ascontiguousarray(S.T), np.ascontiguousarray(dS.T)]
+    Yt = np.empty((n, m))
+    buf, run = F.buffer()
+    pbuf = np.ascontiguousarray(p)
+    buf.set_arg(2, memoryview(pbuf))
+    pad = [np.empty((CHUNK, c.shape[1])) for c in cols]
+    ypad = np.empty((CHUNK, m))
+    for a in range(0, n, CHUNK):
+        b = min(a + CHUNK, n)
+        if b - a == CHUNK:
+            ins, res = [c[a:b] for c in cols], Yt[a:b]
+        else:  # the last chunk, padded with its last point
+            for c, q in zip(cols, pad):
+                q[:b - a] = c[a:b]
+                q[b - a:] = c[b - 1]
+            ins, res = pad, ypad
+        for i, arr in zip((0, 1, 3, 4), ins):
+            buf.set_arg(i, memoryview(arr))
+        buf.set_res(0, memoryview(res))
+        run()
+        if res is ypad:
+            Yt[a:b] = ypad[:b - a]
+    Y = Yt.T
+    outs = {k: Y[i].copy() for i, k in enumerate(names)}
+    return outs, {k: Y[len(names) + i].copy() for i, k in enumerate(rates)}

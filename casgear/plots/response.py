@@ -210,9 +210,54 @@ def time_history_figure(traces: Sequence[Trace], *, periods: float | None = None
     return fig
 
 
+#: Vertex budget of a phase-portrait line: longer records are drawn by :func:`_phase` as
+#: their last ``PHASE_VERTICES`` points (a line) over the whole record's occupancy (shaded).
+PHASE_VERTICES = 60_000
+#: Bins of the occupancy raster (about 1.5 figure pixels each at 150 dpi).
+OCCUPANCY_BINS = (480, 360)
+
+
+def occupancy(x: np.ndarray, y: np.ndarray, bins=OCCUPANCY_BINS):
+    """Which cells of a ``bins`` grid over the finite points' range any point
+    falls in: ``(mask (ny, nx) bool, (x0, x1, y0, y1))``.  Every point counts,
+    so the envelope of the record is exact to one cell."""
+    ok = np.isfinite(x) & np.isfinite(y)
+    x, y = x[ok], y[ok]
+    x0, x1, y0, y1 = float(x.min()), float(x.max()), float(y.min()), float(y.max())
+    x1, y1 = (x1 if x1 > x0 else x0 + 1.0), (y1 if y1 > y0 else y0 + 1.0)
+    nx, ny = bins
+    i = np.minimum(((x - x0) / (x1 - x0) * nx).astype(np.intp), nx - 1)
+    j = np.minimum(((y - y0) / (y1 - y0) * ny).astype(np.intp), ny - 1)
+    mask = np.zeros(ny * nx, dtype=bool)
+    mask[j * nx + i] = True
+    return mask.reshape(ny, nx), (x0, x1, y0, y1)
+
+
+def _phase_line(ax, tr) -> None:
+    """The trajectory in the phase plane: all of it as a line up to
+    ``PHASE_VERTICES`` points; beyond, the last ``PHASE_VERTICES`` as a line
+    over the occupancy of the whole record (a phase portrait of 2000 periods
+    does not need a million vertices, and its envelope stays exact)."""
+    x, y = tr.y, tr.ydot
+    if x.size <= PHASE_VERTICES:
+        ax.plot(x, y, color=_LINE, lw=0.5, alpha=0.75, label="trajectory")
+        return
+    from matplotlib.colors import to_rgba
+
+    mask, ext = occupancy(x, y)
+    img = np.zeros(mask.shape + (4,))
+    img[mask] = to_rgba(_LINE, 0.3)
+    span = (tr.tau[-1] - tr.tau[0]) / tr.T
+    last = (tr.tau[-1] - tr.tau[-PHASE_VERTICES]) / tr.T
+    ax.imshow(img, extent=ext, origin="lower", aspect="auto", interpolation="nearest", zorder=1)
+    ax.plot([], [], color=to_rgba(_LINE, 0.3), lw=5, label=f"all {span:.0f} periods (shaded)")
+    ax.plot(x[-PHASE_VERTICES:], y[-PHASE_VERTICES:], color=_LINE, lw=0.5, alpha=0.75, zorder=2,
+            label=f"trajectory, last {last:.0f} periods")
+
+
 def _phase(ax, tr, *, line=True):
     if line:
-        ax.plot(tr.y, tr.ydot, color=_LINE, lw=0.5, alpha=0.75, label="trajectory")
+        _phase_line(ax, tr)
     ax.plot(tr.y_p, tr.ydot_p, "o", ms=4 if line else 3, color=_POINT, mec="white" if line else _POINT,
             mew=0.5 if line else 0, label=f"Poincaré points ({tr.y_p.size})", zorder=3)
 
