@@ -168,3 +168,29 @@ def test_occupancy_counts_every_point():
     assert (x0, x1, y0, y1) == (x[ok].min(), x[ok].max(), y[ok].min(), y[ok].max())
     H, _, _ = np.histogram2d(y[ok], x[ok], bins=(30, 40), range=((y0, y1), (x0, x1)))
     assert np.array_equal(mask, H > 0)
+
+
+@pytest.mark.parametrize("fig_name", ["time_history_figure", "overview_figure", "spectrum_figure"])
+def test_save_figure_png_has_the_pixels_of_savefig(tmp_path, fig_name):
+    # save_figure draws a PNG in one pass (layout and rendering at once); savefig lays out, then renders
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from PIL import Image
+
+    from casgear.dynamics.spectrum import amplitude_spectrum
+    from casgear.plots import response
+    from casgear.plots.base import save_figure
+
+    tr = _trace(100_000)
+    tr.spectrum = amplitude_spectrum(tr.y[-65536:], float(tr.tau[1] - tr.tau[0]))
+    tr.f_mesh = 1 / tr.T
+    fn = getattr(response, fig_name)
+    fig = fn([tr])
+    fig.savefig(tmp_path / "a.png", dpi=150)
+    matplotlib.pyplot.close(fig)
+    save_figure(fn([tr]), tmp_path / "b.png")
+    with Image.open(tmp_path / "a.png") as ia, Image.open(tmp_path / "b.png") as ib:
+        a, b, dpi = np.asarray(ia), np.asarray(ib), ib.info["dpi"]
+    assert a.shape == b.shape and np.array_equal(a, b)
+    assert dpi == pytest.approx((150, 150), abs=0.05)

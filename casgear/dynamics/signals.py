@@ -131,24 +131,28 @@ CHUNK = 8192
 COMPILE_FROM = 50_000
 
 
-def _excitation_along(system, tau: np.ndarray, p: np.ndarray, rate: bool) -> tuple[np.ndarray, np.ndarray]:
-    """``s`` and ``ds/dtau`` (ns, n) along ``tau``, each distinct reduced phase sampled once.
+def _excitation_along(system, tau: np.ndarray, p: np.ndarray, rate: bool):
+    """The excitation along ``tau`` as tables and an index: row ``index[i]``
+    of ``s_table`` (rows: points, columns: the ``ns`` signals) and of
+    ``ds_table`` are ``s`` and ``ds/dtau`` at ``tau[i]``.
 
-    The values are those of :meth:`System.excitation_at` at the reduced phase
-    (the excitation is periodic; a long run on a fixed grid has a few
-    distinct phases per grid point).  At a breakpoint ``sample`` may return
-    either one-sided limit depending on the last digits of its argument, so
-    there the unreduced phase is sampled, as ``System.output`` does.
+    The values are those of :meth:`System.excitation_at` at the phase reduced
+    modulo the excitation period, each distinct reduced phase sampled once (a
+    long run on a fixed grid has a few per grid point).  At a breakpoint
+    ``sample`` may return either one-sided limit depending on the last digits
+    of its argument, so there the unreduced phase is sampled, as
+    ``System.output`` does (one more row each).
     """
     n, ns = tau.size, system.n_exc
     if not ns:
-        return np.zeros((0, n)), np.zeros((0, n))
+        return np.zeros((1, 0)), np.zeros((1, 0)), np.zeros(n, dtype=np.intp)
     T = system.base_period(p)
     phi = tau / T
     r = np.mod(phi, system.period_cycles)
-    u, inv = np.unique(r, return_inverse=True)
-    S = system.excitation.sample(u)[:, inv]
-    dS = _phase_rate(system, None, p, phi=u)[:, inv] if rate else np.zeros((ns, n))
+    u, index = np.unique(r, return_inverse=True)
+    index = index.reshape(n)
+    s_tab = system.excitation.sample(u).T
+    ds_tab = _phase_rate(system, None, p, phi=u).T if rate else np.zeros_like(s_tab)
     bp = system.excitation.breakpoints()
     if bp is not None and bp.size:
         pc = system.period_cycles
@@ -156,10 +160,12 @@ def _excitation_along(system, tau: np.ndarray, p: np.ndarray, rate: bool) -> tup
         j = np.clip(np.searchsorted(edges, r), 1, edges.size - 1)
         dist = np.minimum(np.abs(r - edges[j - 1]), np.abs(edges[j] - r))
         tol = 1e-8 + 8 * np.finfo(float).eps * float(np.max(np.abs(phi)))
-        near = dist <= tol
-        if near.any():
-            S[:, near] = system.excitation.sample(phi[near])
-    return S, dS
+        near = np.flatnonzero(dist <= tol)
+        if near.size:
+            s_tab = np.vstack([s_tab, system.excitation.sample(phi[near]).T])
+            ds_tab = np.vstack([ds_tab, ds_tab[index[near]]])
+            index[near] = u.size + np.arange(near.size)
+    return np.ascontiguousarray(s_tab), np.ascontiguousarray(ds_tab), index
 
 
 def _along_function(system, rates: tuple[str, ...]):
@@ -245,34 +251,33 @@ def along(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, rates=(), *, co
     names = list(system.output_names if system.outputs is not None else [])
     if n == 0:
         return {k: np.zeros(0) for k in names}, {k: np.zeros(0) for k in rates}
-    S, dS = _excitation_along(system, tau, p, rate=bool(rates))
+    s_tab, ds_tab, index = _excitation_along(system, tau, p, rate=bool(rates))
     use_c = (n >= COMPILE_FROM) if compiled is None else bool(compiled)
     F, _ = _along_mapped(system, rates, use_c, cache_dir)
     m = len(names) + len(rates)
     # CasADi's buffer interface: the arrays' memory is the function's (column-major: a C-ordered
-    # (points, rows) block is a rows x points matrix), no conversion to and from DM per call
-    cols = [tau[:, None], np.ascontiguousarray(X), np.ascontiguousarray(S.T), np.ascontiguousarray(dS.T)]
-    Yt = np.empty((n, m))
+    # (points, rows) block is a rows x points matrix), no conversion to and from DM per call;
+    # the excitation rows of a chunk are gathered from the tables into fixed buffers
+    Xc = np.ascontiguousarray(X)
+    tb, xb = np.empty((CHUNK, 1)), np.empty((CHUNK, system.nx))
+    sb, db = np.empty((CHUNK, s_tab.shape[1])), np.empty((CHUNK, ds_tab.shape[1]))
+    yb = np.empty((CHUNK, m))
+    Y = np.empty((m, n))
     buf, run = F.buffer()
     pbuf = np.ascontiguousarray(p)
-    buf.set_arg(2, memoryview(pbuf))
-    pad = [np.empty((CHUNK, c.shape[1])) for c in cols]
-    ypad = np.empty((CHUNK, m))
+    for i, arr in ((0, tb), (1, xb), (2, pbuf), (3, sb), (4, db)):
+        buf.set_arg(i, memoryview(arr))
+    buf.set_res(0, memoryview(yb))
     for a in range(0, n, CHUNK):
         b = min(a + CHUNK, n)
-        if b - a == CHUNK:
-            ins, res = [c[a:b] for c in cols], Yt[a:b]
-        else:  # the last chunk, padded with its last point
-            for c, q in zip(cols, pad):
-                q[:b - a] = c[a:b]
-                q[b - a:] = c[b - 1]
-            ins, res = pad, ypad
-        for i, arr in zip((0, 1, 3, 4), ins):
-            buf.set_arg(i, memoryview(arr))
-        buf.set_res(0, memoryview(res))
+        k = b - a
+        idx = index[a:b] if k == CHUNK else np.concatenate([index[a:b], np.repeat(index[b - 1], CHUNK - k)])
+        tb[:k, 0], xb[:k] = tau[a:b], Xc[a:b]
+        if k < CHUNK:  # the last chunk, padded with its last point
+            tb[k:, 0], xb[k:] = tau[b - 1], Xc[b - 1]
+        np.take(s_tab, idx, axis=0, out=sb)
+        np.take(ds_tab, idx, axis=0, out=db)
         run()
-        if res is ypad:
-            Yt[a:b] = ypad[:b - a]
-    Y = Yt.T
-    outs = {k: Y[i].copy() for i, k in enumerate(names)}
-    return outs, {k: Y[len(names) + i].copy() for i, k in enumerate(rates)}
+        Y[:, a:b] = yb[:k].T
+    outs = {k: Y[i] for i, k in enumerate(names)}
+    return outs, {k: Y[len(names) + i] for i, k in enumerate(rates)}

@@ -244,7 +244,10 @@ def _phase_line(ax, tr) -> None:
         return
     from matplotlib.colors import to_rgba
 
-    mask, ext = occupancy(x, y)
+    # the segments' points at 1/4, 1/2, 3/4 too: the shade of fast stretches stays continuous
+    fx, fy = np.diff(x), np.diff(y)
+    mask, ext = occupancy(np.concatenate([x, *(x[:-1] + f * fx for f in (0.25, 0.5, 0.75))]),
+                          np.concatenate([y, *(y[:-1] + f * fy for f in (0.25, 0.5, 0.75))]))
     img = np.zeros(mask.shape + (4,))
     img[mask] = to_rgba(_LINE, 0.3)
     span = (tr.tau[-1] - tr.tau[0]) / tr.T
