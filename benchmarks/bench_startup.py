@@ -50,8 +50,17 @@ CASES = [
 ]
 
 
+#: Bytecode cache of the measured processes (set in main): an installed package has its .pyc files,
+#: so the figures must not include compiling casgear's sources, as they would under
+#: PYTHONDONTWRITEBYTECODE=1 (0.3-0.7 s per process here); ``--no-bytecode`` measures that case.
+PYCACHE: Path | None = None
+
+
 def _env(tree: Path | None) -> dict:
     env = dict(os.environ)
+    if PYCACHE is not None:
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        env["PYTHONPYCACHEPREFIX"] = str(PYCACHE)
     if tree is not None:
         env["PYTHONPATH"] = str(tree) + os.pathsep + env.get("PYTHONPATH", "")
     return env
@@ -102,11 +111,15 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=5, help="processes per figure (median; default 5)")
     ap.add_argument("--baseline", type=Path, default=None, help="an older checkout to compare with")
     ap.add_argument("--importtime", action="store_true", help="also print the import breakdown of the sweep command")
+    ap.add_argument("--no-bytecode", action="store_true",
+                    help="keep PYTHONDONTWRITEBYTECODE as set (sources compiled in every process)")
     args = ap.parse_args(argv)
     trees = [("this", ROOT)] + ([("baseline", args.baseline.resolve())] if args.baseline else [])
     with tempfile.TemporaryDirectory() as td:
         tmp = Path(td)
-        for _, tree in trees:  # warm the TVMS and compiled-code caches
+        global PYCACHE
+        PYCACHE = None if args.no_bytecode else tmp / "pycache"
+        for _, tree in trees:  # warm the TVMS, compiled-code and bytecode caches
             _time(["-m", "casgear.cli.main", *SWEEP, "--out", "{out}"], tree, tmp)
         res: dict[tuple[str, str], list[float]] = {}
         for _ in range(args.repeat):
@@ -117,7 +130,8 @@ def main(argv=None) -> int:
         cas = statistics.median(res[("import casadi", "this")])
         head = f"{'command':<52} {'this tree':>10}" + (f" {'baseline':>10} {'speed-up':>9}" if args.baseline else "")
         print(f"median of {args.repeat} fresh processes each (s); python -c pass = {ref:.3f} s, "
-              f"import casadi = {cas:.3f} s on this machine now")
+              f"import casadi = {cas:.3f} s on this machine now (load average {os.getloadavg()[0]:.1f}); "
+              f"bytecode {'not cached' if args.no_bytecode else 'cached'}")
         print(head)
         for label, _, per_tree in CASES:
             a = statistics.median(res[(label, "this")])
