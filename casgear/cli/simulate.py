@@ -27,9 +27,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
-from casgear.cli.main import add_model_args
+from casgear.cli.main import add_model_args, check_out_dir, output_labels
 from casgear.errors import InputError, StaticStateError, Status
 from casgear.io import atomic_write, jsonable, provenance, read_json, write_json
 from casgear.spec import ModelSpec, SpecError, load_model
@@ -187,13 +186,6 @@ def _read_previous(run_dir: str) -> dict:
     return prev
 
 
-def _labels(specs: list[ModelSpec]) -> list[str]:
-    names = [s.name for s in specs]
-    if len(set(names)) < len(names):
-        return [f"{n}-{i + 1}" for i, n in enumerate(names)]
-    return names
-
-
 def _integrate(run: Run, args, integrator, show_progress: bool) -> None:
     """One :func:`casgear.solve.simulate` call: the transient, then the
     kept samples with the dense trajectory of the kept part."""
@@ -270,6 +262,28 @@ def _check_args(args, prev) -> None:
     for opt, v in (("--rtol", args.rtol), ("--atol", args.atol)):
         if not (v > 0 and math.isfinite(v)):
             raise SpecError(f"{opt} = {v}: must be a number > 0")
+    if args.plot_periods is not None and not (math.isfinite(args.plot_periods) and args.plot_periods > 0):
+        raise SpecError(f"--plot-periods = {args.plot_periods:g} (mesh periods): must be a number > 0 "
+                        "(the span of the time history; default 2 excitation periods, at least 20)")
+    for opt, v, lo_open in (("--omega", args.omega, True), ("--backlash", args.backlash, False)):
+        if v is not None and not (math.isfinite(v) and (v > 0 if lo_open else v >= 0)):
+            raise SpecError(f"{opt} = {v:g} (-): must be a finite number {'> 0' if lo_open else '>= 0'}")
+    from casgear.model.planetary import PARAM_BOUNDS  # the ranges _setup checks again, known before any build
+    for opt, name, v in (("--omega", "omega", args.omega), ("--backlash", "backlash", args.backlash)):
+        if v is not None:
+            _check_point(opt, name, v, PARAM_BOUNDS)
+
+
+def _check_point(opt: str, name: str, v: float, bounds) -> None:
+    """``--omega`` / ``--backlash`` within the model's parameter bounds (one line)."""
+    lo, hi = bounds.get(name, (-math.inf, math.inf))
+    if math.isfinite(v) and lo <= v <= hi and (v > 0 or name != "omega"):
+        return
+    if name == "omega":
+        raise SpecError(f"{opt} = {v:g} (-): the dimensionless mesh frequency Omega = w_m/w_n must be > 0 and "
+                        f"<= {hi:g} (far above the model's highest natural frequency, see casgear modes, the "
+                        "lumped model means nothing)")
+    raise SpecError(f"{opt} = {v:g} (-): the dimensionless backlash b = b_real/b_c must be >= {lo:g} and <= {hi:g}")
 
 
 def _setup(args, spec, sysm, label, pr) -> Run:
@@ -281,10 +295,8 @@ def _setup(args, spec, sysm, label, pr) -> Run:
     defaults = sysm.p()
     omega = args.omega if args.omega is not None else (pr["omega"] if pr else float(defaults[sysm.param_index("omega")]))
     b = args.backlash if args.backlash is not None else (pr["backlash"] if pr else float(defaults[sysm.param_index("backlash")]))
-    if not (omega > 0 and math.isfinite(omega)):
-        raise SpecError(f"--omega = {omega} (-): the dimensionless mesh frequency must be > 0")
-    if not (b >= 0 and math.isfinite(b)):
-        raise SpecError(f"--backlash = {b} (-): the dimensionless backlash must be >= 0")
+    for opt, name, v in (("--omega", "omega", omega), ("--backlash", "backlash", b)):
+        _check_point(opt, name, v, sysm.param_bounds)
     p = sysm.p(omega=omega, backlash=b)
     if pr is not None:
         x0, src, c0 = np.asarray(pr["x_final"], dtype=float), f"continued from {args.continue_dir}", int(pr["cycle_final"])
@@ -299,22 +311,24 @@ def _setup(args, spec, sysm, label, pr) -> Run:
 
 
 def run(args) -> int:
-    from casgear.dynamics import signal, signal_rate
+    # every input that can be checked without a model first (fast, nothing written)
+    prev = _read_previous(args.continue_dir) if args.continue_dir else None
+    _check_args(args, prev)
+    out = check_out_dir(args.out)  # created once every input is known to be good
+    specs = [load_model(m, args.overrides) for m in args.model]
+    labels = output_labels(specs)
+
+    import pandas as pd
+
+    from casgear.dynamics import along, signal, signal_rate
     from casgear.dynamics.spectrum import amplitude_spectrum, mesh_markers, sidebands, trim_to_periods
     from casgear.dynamics.signals import check_signal
     from casgear.model.planetary import build_planetary
     from casgear.solve import CVODES, RK4
 
-    prev = _read_previous(args.continue_dir) if args.continue_dir else None
-    _check_args(args, prev)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-
-    specs = [load_model(m, args.overrides) for m in args.model]
-    labels = _labels(specs)
-    t_build = time.perf_counter()
+    t_build, c_build = time.perf_counter(), time.process_time()
     systems = [build_planetary(s) for s in specs]
-    t_build = time.perf_counter() - t_build
+    t_build, c_build = time.perf_counter() - t_build, time.process_time() - c_build
     for sysm in systems:
         try:
             check_signal(sysm, args.signal)
@@ -330,7 +344,7 @@ def run(args) -> int:
         integrator = CVODES(rtol=args.rtol, atol=args.atol, dense_points=args.steps_per_period)
     else:
         integrator = RK4(args.steps_per_period, compiled=args.method == "compiled")
-    t_all = time.perf_counter()
+    t_all, c_all = time.perf_counter(), time.process_time()
     for r in runs:
         try:
             _integrate(r, args, integrator, show_progress=sys.stderr.isatty())
@@ -339,9 +353,11 @@ def run(args) -> int:
         except Exception as exc:  # a solver failure is a recorded status, not a traceback
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
             r.status = Status("failed", f"{type(exc).__name__}: {first}")
-    t_all = time.perf_counter() - t_all
+    t_all, c_all = time.perf_counter() - t_all, time.process_time() - c_all
 
     # data files
+    t_data, c_data = time.perf_counter(), time.process_time()
+    out.mkdir(parents=True, exist_ok=True)
     for r in runs:
         sysm, sol = r.system, r.sol
         if sol is None:
@@ -354,8 +370,9 @@ def run(args) -> int:
         if sol.tau is not None and len(sol.tau):
             ok = np.all(np.isfinite(sol.X), axis=1)
             tau, X = sol.tau[ok], sol.X[ok]
-            outs = sysm.output(tau, X, r.p)
-            r.y, r.ydot = signal(sysm, args.signal, tau, X, r.p, outs), signal_rate(sysm, args.signal, tau, X, r.p)
+            # every output and the signal's rate in one vectorised pass (compiled for long runs)
+            outs, rates = along(sysm, tau, X, r.p, [args.signal])
+            r.y, r.ydot = signal(sysm, args.signal, tau, X, r.p, outs), rates[args.signal]
             cols = {"tau": tau, "cycle": tau / T}
             cols.update({s: X[:, j] for j, s in enumerate(sysm.states)})
             cols.update(outs)
@@ -364,8 +381,12 @@ def run(args) -> int:
                 if k.startswith("contact_") and np.isin(v, (-1.0, 0.0, 1.0)).all():
                     cols[k] = v.astype(np.int8)  # contact states: exactly -1, 0, +1
             df = pd.DataFrame(cols)
+            # dictionary encoding only for the int8 contact columns: tried on a million distinct
+            # floats it costs 3x the whole write and saves nothing
+            dict_cols = [k for k, v in cols.items() if v.dtype.kind == "i"]
             path = atomic_write(out / f"{r.label}.timeseries.parquet",
-                                lambda tmp: df.to_parquet(tmp, index=False, compression="zstd"))
+                                lambda tmp: df.to_parquet(tmp, index=False, compression="zstd",
+                                                          use_dictionary=dict_cols))
             r.files["timeseries"] = path.name
         if fin.any():
             dfp = sol.frame(sysm)[fin]
@@ -376,8 +397,10 @@ def run(args) -> int:
                                 lambda tmp: dfp.to_csv(tmp, index=False, float_format="%.17g"))
             r.files["poincare"] = path.name
 
+    t_data, c_data = time.perf_counter() - t_data, time.process_time() - c_data
     ok_all = all(r.ok for r in runs)
     figures = []
+    t_fig, c_fig = time.perf_counter(), time.process_time()
     if ok_all and not args.no_figures:
         from casgear.plots import FIGURES, Trace, save_figure, signal_label
         traces = []
@@ -403,11 +426,16 @@ def run(args) -> int:
             path = save_figure(fn(traces, **kw), out / f"{stem}.png")
             figures.append(path.name)
 
+    t_fig, c_fig = time.perf_counter() - t_fig, time.process_time() - c_fig
+
     # run.json
     meta = provenance(
         command=["casgear", "simulate", *sys.argv[2:]] if sys.argv and sys.argv[0].endswith("casgear") else None,
         status="ok" if ok_all else "error",
-        elapsed_s={"build_models": round(t_build, 3), "integrate": round(t_all, 3)},
+        elapsed_s={"build_models": round(t_build, 3), "integrate": round(t_all, 3),
+                   "outputs_and_files": round(t_data, 3), "figures": round(t_fig, 3)},
+        cpu_s={"build_models": round(c_build, 3), "integrate": round(c_all, 3),
+               "outputs_and_files": round(c_data, 3), "figures": round(c_fig, 3), "process": round(time.process_time(), 3)},
         figures=figures, runs=[])
     for r in runs:
         sysm, sol = r.system, r.sol

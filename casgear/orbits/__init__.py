@@ -21,12 +21,36 @@ so a Duffing or Mathieu oscillator runs through the same code as the gearbox.
 * :func:`continuation_2p` -- two-parameter continuation of a fold or a
   period doubling (:class:`Curve2p`).
 """
-from casgear.orbits.orbit import (INSTABILITY_KINDS, METHODS, Collocation, MultipleShooting, PeriodicOrbit, Shooting,
-                                  as_method, instability_kind, sort_multipliers)
-from casgear.orbits.find import find_orbit, is_autonomous, seed_from_solution, seed_from_static, seed_from_sweep
-from casgear.orbits.codim2 import CODIM2_KINDS, Curve2p, continuation_2p
-from casgear.orbits.branches import (SPECIAL_KINDS, Branch, ContinuationSettings, SpecialPoint, continuation,
-                                         pd_cascade, period1_branches, switch_period_doubling)
+from casgear import _lazy_attributes
+
+# name -> module: imported on first use (PEP 562), so importing the package is cheap
+__getattr__, __dir__ = _lazy_attributes(__name__, {
+    "INSTABILITY_KINDS": "casgear.orbits.orbit",
+    "METHODS": "casgear.orbits.orbit",
+    "Collocation": "casgear.orbits.orbit",
+    "MultipleShooting": "casgear.orbits.orbit",
+    "PeriodicOrbit": "casgear.orbits.orbit",
+    "Shooting": "casgear.orbits.orbit",
+    "as_method": "casgear.orbits.orbit",
+    "instability_kind": "casgear.orbits.orbit",
+    "sort_multipliers": "casgear.orbits.orbit",
+    "find_orbit": "casgear.orbits.find",
+    "is_autonomous": "casgear.orbits.find",
+    "seed_from_solution": "casgear.orbits.find",
+    "seed_from_static": "casgear.orbits.find",
+    "seed_from_sweep": "casgear.orbits.find",
+    "CODIM2_KINDS": "casgear.orbits.codim2",
+    "Curve2p": "casgear.orbits.codim2",
+    "continuation_2p": "casgear.orbits.codim2",
+    "SPECIAL_KINDS": "casgear.orbits.branches",
+    "Branch": "casgear.orbits.branches",
+    "ContinuationSettings": "casgear.orbits.branches",
+    "SpecialPoint": "casgear.orbits.branches",
+    "continuation": "casgear.orbits.branches",
+    "pd_cascade": "casgear.orbits.branches",
+    "period1_branches": "casgear.orbits.branches",
+    "switch_period_doubling": "casgear.orbits.branches",
+})
 
 __all__ = [
     "find_orbit",
