@@ -47,6 +47,7 @@ __all__ = [
     "ConvergenceError",
     "StaticStateError",
     "CompileError",
+    "SweepIncompleteError",
     "STATUS_CODES",
     "Status",
 ]
@@ -80,6 +81,30 @@ class StaticStateError(ConvergenceError):
 
 class CompileError(SolverError):
     """No working C compiler, or the compiler failed on the generated code."""
+
+
+class SweepIncompleteError(SolverError):
+    """Points of a sweep could not be computed for a reason that is not theirs
+    (their worker process died on every attempt, the Dask cluster lost its
+    workers).  They are *missing*, never stored as results; the finished
+    chunks are kept in the sweep's ``chunks/`` directory and
+    ``resume=True`` (``--resume``) computes the rest.
+
+    Attributes
+    ----------
+    missing : tuple of int
+        Point ids that were not computed.
+    n_points : int
+        Points of the whole sweep.
+    result : SweepResult or None
+        The finished points (``complete`` False).
+    """
+
+    def __init__(self, message: str, *, missing=(), n_points: int = 0, result=None):
+        super().__init__(message)
+        self.missing = tuple(int(i) for i in missing)
+        self.n_points = int(n_points)
+        self.result = result
 
 
 #: The closed set of status codes (module docstring).

@@ -3,30 +3,35 @@
 A chunk (:class:`_Task`) is the unit of work and of checkpointing.  Every
 backend offers ``submit(task) -> future``, ``wait(futures) -> finished``
 and ``close(cancel)``; the sweep driver (:mod:`casgear.dynamics.sweep`)
-does not know which one runs.
+does not know which one runs.  A future's ``result()`` returns the chunk's
+:class:`_ChunkOut` or raises: then the chunk could not be computed (its
+worker was lost, the cluster went away) and its points are *missing*, never
+results.
 
 * :class:`_Serial` (``workers=1``): in this process, one chunk per ``wait``
   so that every finished chunk is checkpointed before the next starts.
-* :class:`_Processes` (``workers=N``): a spawn-context
-  ``ProcessPoolExecutor``, all workers started at once with one BLAS thread
-  each; ``__main__`` hidden while they start.
+* :class:`_Processes` (``workers=N``): the process's persistent
+  :class:`~casgear.dynamics.pool.WorkerPool` (started once, reused by every
+  later sweep; workers die with their parent, a dead worker is replaced and
+  its chunk rerun).
 * :class:`_Dask` (``scheduler=ADDRESS`` or a ``distributed.Client``): the
-  context scattered once (``broadcast=True``).
+  model scattered once (``broadcast=True``); lost workers are Dask's to
+  replace, a cluster left without workers ends the sweep with the missing
+  points named.
 
-Workers get the System, the settings and the period map once (the map
-pickles as its compiled library's path: a worker loads it, it generates and
-compiles nothing).
+Workers get the model -- the System and its period map, which pickles as
+its compiled library's path: a worker loads it, it generates and compiles
+nothing -- once (:class:`_Model`, cached in the worker under a token), and
+the sweep's settings (:class:`_Context`, small) with every chunk.
 """
 from __future__ import annotations
 
-import concurrent.futures as cf
-import contextlib
-import multiprocessing
 import os
 import pickle
-import sys
+import re
+import socket
 import time
-import types
+import uuid
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,24 +40,30 @@ import pandas as pd
 
 from casgear.dynamics.point import _compute_point, _Settings, fault_period
 from casgear.dynamics.results import POINTS
+from casgear.errors import InputError
 from casgear.solve.poincare import solver_for
 
 __all__ = ["default_workers"]
 
 
 @dataclass(frozen=True)
+class _Model:
+    """What a worker loads once per model: the System and its period map
+    (the map pickles as its compiled library's path)."""
+
+    system: Any
+    pm: Any = None
+
+
+@dataclass(frozen=True)
 class _Context:
-    """What every worker needs once: the system, settings and the sweep axes."""
+    """What every chunk of one sweep needs besides the model: the settings and the sweep axes."""
 
     token: str
-    system: Any
     settings: _Settings
     base_p: np.ndarray
     param_idx: tuple[int, ...]
     param_names: tuple[str, ...]
-    # The PeriodMap pickles as its compiled library's path: a worker loads
-    # the library without generating or compiling code.
-    pm: Any = None
 
 
 @dataclass(frozen=True)
@@ -78,21 +89,19 @@ class _ChunkOut:
     ok_final: bool
 
 
-_WORKER_CTX: _Context | None = None
+def _pm_for(model: _Model, st: _Settings):
+    # the map travels with the model; else it is built once per System (cached on it, by content)
+    return model.pm if model.pm is not None else solver_for(model.system, st.integrator)
 
 
-def _pm_for(ctx: _Context):
-    # the map travels with the context; else it is built once per System (cached on it, by content)
-    return ctx.pm if ctx.pm is not None else solver_for(ctx.system, ctx.settings.integrator)
-
-
-def _run_task(ctx: _Context, task: _Task) -> _ChunkOut:
+def _run_task(model: _Model, ctx: _Context, task: _Task) -> _ChunkOut:
+    """One chunk of points (in whatever process runs it)."""
     import warnings as _w
 
-    system, st = ctx.system, ctx.settings
+    system, st = model.system, ctx.settings
     with _w.catch_warnings():
         _w.simplefilter("ignore")  # the driver already reported fallbacks
-        pm = _pm_for(ctx)
+        pm = _pm_for(model, st)
     prev_x = None if task.x0 is None else np.asarray(task.x0, dtype=float)
     prev_c = int(task.cycle0)
     prow, srows = [], []
@@ -144,15 +153,6 @@ def _run_task(ctx: _Context, task: _Task) -> _ChunkOut:
     return _ChunkOut(task.chunk, task.chain, points, samples, xf, prev_c, prev_x is not None)
 
 
-def _init_worker(ctx: _Context) -> None:
-    global _WORKER_CTX
-    _WORKER_CTX = ctx
-
-
-def _run_task_in_worker(task: _Task) -> _ChunkOut:
-    return _run_task(_WORKER_CTX, task)
-
-
 def default_workers() -> int:
     """Every core this process may use."""
     try:
@@ -177,8 +177,10 @@ class _Serial:
     """In-process execution, one task per ``wait`` so that every finished
     chunk is checkpointed before the next one starts."""
 
-    def __init__(self, ctx):
-        self.ctx = ctx
+    n_workers = 1
+
+    def __init__(self, model: _Model, ctx: _Context):
+        self.model, self.ctx = model, ctx
 
     def submit(self, task):
         return _Done(task)
@@ -187,7 +189,7 @@ class _Serial:
         f = futs[0]
         task, f._v = f._v, None
         try:
-            f._v = _run_task(self.ctx, task)
+            f._v = _run_task(self.model, self.ctx, task)
         except Exception as exc:  # noqa: BLE001 - re-raised by result()
             f._e = exc
         return [f]
@@ -195,115 +197,183 @@ class _Serial:
     def close(self, cancel=False):
         pass
 
-
-def _ping() -> int:
-    return os.getpid()
-
-
-@contextlib.contextmanager
-def _main_hidden(obj):
-    """Hide the ``__main__`` module while worker processes are spawned.
-
-    A spawned child re-imports the parent's main script, so a study script
-    that calls :func:`sweep` at top level (no ``if __name__ ==
-    "__main__"`` guard) would start the sweep again in every worker.  The
-    workers run casgear functions only, so they do not need ``__main__``
-    -- unless the pickled context refers to it (a System whose excitation
-    is a class defined in the script): then nothing is hidden and the
-    script needs the guard, as usual with spawn.
-    """
-    try:
-        refers = b"__main__" in pickle.dumps(obj)
-    except Exception:  # noqa: BLE001 - the pool will report unpicklable objects
-        refers = True
-    main = sys.modules.get("__main__")
-    if refers or main is None:
-        yield
-        return
-    sys.modules["__main__"] = types.ModuleType("__main__")
-    try:
-        yield
-    finally:
-        sys.modules["__main__"] = main
+    def events(self) -> list[str]:
+        return []
 
 
-_BLAS_THREADS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS")
+def _payload(model: _Model) -> tuple[str, bytes]:
+    """Token and pickled bytes of a model, made once per System and map
+    (cached on the System): every sweep of the same model in this process
+    sends workers the same token, and a worker that holds it loads nothing."""
+    pm = model.pm
 
+    def make():
+        return uuid.uuid4().hex, pickle.dumps(model, protocol=pickle.HIGHEST_PROTOCOL), pm
 
-@contextlib.contextmanager
-def _single_threaded_blas():
-    """One BLAS thread per worker (unless the user set a number): each
-    worker is one core's worth of work, and OpenBLAS threads spinning after
-    the tiny LAPACK calls (static state, QR) steal the other workers' cores.
-    Spawned children copy the environment when they start, so it is set
-    only while they start."""
-    saved = {k: os.environ.get(k) for k in _BLAS_THREADS}
-    for k in _BLAS_THREADS:
-        os.environ.setdefault(k, "1")
-    try:
-        yield
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+    token, blob, _ = model.system.cached(("pool-payload", id(pm)), make)
+    return token, blob
 
 
 class _Processes:
-    def __init__(self, ctx, n):
-        self.pool = cf.ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"),
-                                           initializer=_init_worker, initargs=(ctx,))
-        # Start every worker now, main hidden: with spawn the pool starts a
-        # process per submit while no worker is idle, so n quick submits
-        # start n processes; later submits find all n and start none.
-        with _main_hidden(ctx), _single_threaded_blas():
-            pings = [self.pool.submit(_ping) for _ in range(n)]
-        cf.wait(pings)
+    """Local worker processes: the persistent pool of this process
+    (:func:`casgear.dynamics.pool.worker_pool`), or a pool of this sweep's
+    own when the model refers to the main script (its classes must be
+    importable in the workers, so ``__main__`` cannot be hidden) or another
+    thread holds the persistent one."""
+
+    def __init__(self, model: _Model, ctx: _Context, n: int):
+        from casgear.dynamics.pool import WorkerPool, worker_pool
+
+        self.ctx, self.n_workers = ctx, int(n)
+        self.token, blob = _payload(model)
+        self._own = None
+        if b"__main__" not in blob:
+            pool = worker_pool(self.n_workers)
+            self._hold = pool.acquire()
+            if self._hold.__enter__():
+                self.pool = pool
+            else:
+                self._hold.__exit__(None, None, None)
+                self.pool = self._own = WorkerPool(self.n_workers)
+        else:
+            self._hold = None
+            self.pool = self._own = WorkerPool(self.n_workers, hide_main=False)
+        self.pool.register(self.token, blob)
+        self.group = object()
+        self._events0 = len(self.pool.events)
+        self.cpu0 = self.pool.cpu_seconds()
 
     def submit(self, task):
-        return self.pool.submit(_run_task_in_worker, task)
+        return self.pool.submit(_run_task, (self.ctx, task), token=self.token, group=self.group)
 
     def wait(self, futs):
-        done, _ = cf.wait(futs, return_when=cf.FIRST_COMPLETED)
-        return done
+        return self.pool.wait(futs, limit=self.n_workers)
+
+    def events(self) -> list[str]:
+        """Worker deaths during this sweep (one line each)."""
+        return self.pool.events[self._events0:]
 
     def close(self, cancel=False):
-        self.pool.shutdown(wait=not cancel, cancel_futures=cancel)
+        if cancel:
+            self.pool.cancel(self.group)
+        if self._own is not None:
+            self._own.shutdown()
+        elif self._hold is not None:
+            self._hold.__exit__(None, None, None)
+            self._hold = None
+
+
+#: Seconds a Dask cluster may have no worker before the sweep gives up on it.
+DASK_NO_WORKERS_TIMEOUT = 60.0
+#: Seconds to connect to a Dask scheduler.
+DASK_CONNECT_TIMEOUT = 10.0
+
+_ADDRESS = re.compile(r"^(?:(?P<proto>[a-z]+)://)?(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):(?P<port>[0-9]{1,5})$")
+
+
+def check_scheduler(address: Any, timeout: float = 3.0) -> Any:
+    """Check a Dask scheduler address before anything else happens: its
+    syntax (``[tcp://]host:port``) and that something listens there (a TCP
+    connection within ``timeout`` seconds).  A ``distributed.Client`` is
+    returned as is.
+
+    Raises
+    ------
+    InputError
+        Naming the address and what is wrong with it.
+    """
+    if not isinstance(address, str):
+        if type(address).__name__ == "Client" and hasattr(address, "submit"):
+            return address
+        raise InputError(f"scheduler = {address!r}: must be an address like tcp://host:8786 or a distributed.Client")
+    addr = address.strip()
+    if addr.startswith("inproc://"):
+        return addr
+    m = _ADDRESS.match(addr)
+    if m is None:
+        raise InputError(f"scheduler = {address!r}: not a Dask scheduler address; must be [tcp://]host:port, "
+                         f"e.g. tcp://10.0.0.5:8786")
+    proto = m["proto"] or "tcp"
+    if proto not in ("tcp", "tls", "ws", "wss", "ucx"):
+        raise InputError(f"scheduler = {address!r}: protocol {proto!r} unknown; use tcp://host:port")
+    port = int(m["port"])
+    if not 1 <= port <= 65535:
+        raise InputError(f"scheduler = {address!r}: port {port} must be 1..65535")
+    host = m["host"].strip("[]")
+    if proto in ("tcp", "tls", "ws", "wss"):
+        try:
+            with socket.create_connection((host, port), timeout=timeout):
+                pass
+        except OSError as exc:
+            why = exc.strerror or type(exc).__name__
+            if isinstance(exc, socket.timeout):
+                why = f"no answer within {timeout:g} s"
+            raise InputError(f"scheduler = {address!r}: cannot connect to {host}:{port} ({why}); is the Dask "
+                             f"scheduler running there?") from None
+    return addr if m["proto"] else f"tcp://{addr}"
 
 
 class _Dask:
-    def __init__(self, ctx, scheduler):
+    def __init__(self, model: _Model, ctx: _Context, scheduler, *, no_workers_timeout: float | None = None):
         import distributed
 
+        self.ctx = ctx
+        self.address = scheduler if isinstance(scheduler, str) else getattr(scheduler, "scheduler", None)
         self._own = not isinstance(scheduler, distributed.Client)
-        self.client = distributed.Client(scheduler) if self._own else scheduler
-        self.ctx_future = self.client.scatter(ctx, broadcast=True, hash=False)
+        if self._own:
+            addr = check_scheduler(scheduler)
+            try:
+                self.client = distributed.Client(addr, timeout=DASK_CONNECT_TIMEOUT)
+            except (OSError, TimeoutError) as exc:
+                raise InputError(f"scheduler = {scheduler!r}: no Dask scheduler answered within "
+                                 f"{DASK_CONNECT_TIMEOUT:g} s ({type(exc).__name__})") from None
+        else:
+            self.client = scheduler
+        self.no_workers_timeout = DASK_NO_WORKERS_TIMEOUT if no_workers_timeout is None else no_workers_timeout
+        self.model_future = self.client.scatter(model, broadcast=True, hash=False)
         self._wait = distributed.wait
+        self._since_no_workers: float | None = None
 
     def submit(self, task):
-        return self.client.submit(_run_task, self.ctx_future, task, pure=False)
+        return self.client.submit(_run_task, self.model_future, self.ctx, task, pure=False)
 
     def wait(self, futs):
-        return set(self._wait(list(futs), return_when="FIRST_COMPLETED").done)
+        from concurrent.futures import CancelledError
+
+        from casgear.dynamics.pool import WorkerLost
+
+        futs = list(futs)
+        while True:
+            try:
+                done = set(self._wait(futs, timeout=2.0, return_when="FIRST_COMPLETED").done)
+            except (TimeoutError, OSError):
+                done = set()
+            except CancelledError:  # FuturesCancelledError: the scheduler dropped them
+                done = {f for f in futs if f.done()} or set(futs)
+            if done:
+                return done
+            n = self.n_workers
+            if n:
+                self._since_no_workers = None
+            elif self._since_no_workers is None:
+                self._since_no_workers = time.perf_counter()
+            elif time.perf_counter() - self._since_no_workers > self.no_workers_timeout:
+                raise WorkerLost(f"the Dask cluster{' at ' + self.address if self.address else ''} has had no "
+                                 f"worker for {self.no_workers_timeout:g} s")
+
+    def events(self) -> list[str]:
+        return []
 
     def close(self, cancel=False):
         if self._own:
-            self.client.close()
+            import contextlib
+
+            with contextlib.suppress(Exception):
+                self.client.close(timeout=5)
 
     @property
     def n_workers(self) -> int:
-        return len(self.client.scheduler_info().get("workers", {}))
-
-
-def _failed_chunk(system, chunk: dict, ctx: _Context, exc: BaseException) -> _ChunkOut:
-    msg = f"worker error: {type(exc).__name__}: {exc}".replace("\n", " ")[:500]
-    rows = []
-    for (pid, i, j, *vals) in chunk["points"]:
-        r = dict(zip(POINTS.key, (system.name, chunk["direction"], pid, chunk["chain"], i, j)))
-        r.update({n: float(v) for n, v in zip(ctx.param_names, vals)})
-        r.update(start="cold", status="failed", message=msg, motion="failed", period=0,
-                 section=ctx.settings.section, label="failed")
-        rows.append(r)
-    return _ChunkOut(chunk["chunk"], chunk["chain"], pd.DataFrame(rows), pd.DataFrame(),
-                     np.full(system.nx, np.nan), 0, False)
+        try:
+            return len(self.client.scheduler_info().get("workers", {}))
+        except Exception:  # noqa: BLE001 - a lost connection counts as no workers
+            return 0

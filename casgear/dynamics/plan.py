@@ -17,11 +17,11 @@ import hashlib
 import json
 import math
 import shutil
+import warnings
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-import pandas as pd
 
 from casgear.dynamics.point import _Settings
 from casgear.dynamics.execution import _ChunkOut, _Task
@@ -139,18 +139,54 @@ def _clear(out: Path) -> None:
         shutil.rmtree(out / "chunks")
 
 
-def load_checkpoints(outp: Path, chunks: list[dict], system) -> dict[int, _ChunkOut]:
-    """The chunks already written to ``outp/chunks`` (a resumed sweep)."""
+def load_checkpoints(outp: Path, chunks: list[dict], chains: Mapping[int, list[int]], system,
+                     definition_hash: str | None = None) -> dict[int, _ChunkOut]:
+    """The chunks already written to ``outp/chunks`` (a resumed sweep).
+
+    A chunk whose files are unreadable (truncated, corrupt, the samples file
+    missing), hold another number of points than planned, or carry another
+    sweep's definition hash is removed and computed again, with a warning
+    naming the file; so are the later chunks of its warm chain (each starts
+    from the one before).  Chunks written before the hash was recorded are
+    accepted as they are (the directory's ``sweep.json`` vouches for them).
+    """
     done: dict[int, _ChunkOut] = {}
     for c in chunks:
         pp, sp = _chunk_paths(outp, c["chunk"])
-        if pp.exists():
-            P, _ = read_table(pp)
-            S = read_table(sp)[0] if sp.exists() else pd.DataFrame()
-            last = P.iloc[-1]
-            xf = POINTS.final_state(last, system.states)
-            ok = last["status"] == "ok" and np.all(np.isfinite(xf))
-            done[c["chunk"]] = _ChunkOut(c["chunk"], c["chain"], P, S, xf, int(last["cycle_final"]), ok)
+        if not pp.exists():
+            continue
+        why = None
+        try:
+            P, pmeta = read_table(pp)
+            if not sp.exists():
+                raise InputError(f"{sp}: file not found (written before its points file)")
+            S, _ = read_table(sp)
+            if len(P) != len(c["points"]) or "status" not in P.columns:
+                raise InputError(f"{pp}: {len(P)} points, the chunk has {len(c['points'])}")
+            stored = pmeta.get("definition_hash")
+            if definition_hash is not None and stored is not None and stored != definition_hash:
+                raise InputError(f"{pp}: written by another sweep (definition hash {stored}, this sweep "
+                                 f"{definition_hash})")
+        except InputError as exc:
+            why = str(exc)
+        if why is not None:
+            warnings.warn(f"{why}; chunk {c['chunk']} is computed again", RuntimeWarning, stacklevel=3)
+            for f in (pp, sp):
+                f.unlink(missing_ok=True)
+            continue
+        last = P.iloc[-1]
+        xf = POINTS.final_state(last, system.states)
+        ok = last["status"] == "ok" and np.all(np.isfinite(xf))
+        done[c["chunk"]] = _ChunkOut(c["chunk"], c["chain"], P, S, xf, int(last["cycle_final"]), ok)
+    # a warm chain continues from its last done chunk: keep only the prefix of done chunks
+    for cids in chains.values():
+        if len(cids) < 2:
+            continue
+        gap = False
+        for cid in cids:
+            gap = gap or cid not in done
+            if gap:
+                done.pop(cid, None)
     return done
 
 

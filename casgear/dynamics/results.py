@@ -34,7 +34,6 @@ all of it back.
 """
 from __future__ import annotations
 
-import json
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -169,6 +168,7 @@ class SweepResult:
         if not self.complete:
             return Status("failed", "unfinished sweep (loaded from its checkpoints; resume it)")
         runs = [self.meta] if "execution" in self.meta else list(self.meta.get("runs", {}).values())
+        # tables of an older casgear stored chunks that failed in a worker as points
         errors = [e for m in runs for e in m.get("execution", {}).get("worker_errors", [])]
         return Status("failed", f"{len(errors)} chunk(s) failed in a worker: {errors[0]}") if errors else Status()
 
@@ -233,13 +233,23 @@ def _load_one(path: Path) -> SweepResult:
         samples = read_table(smp_path)[0] if smp_path.exists() else pd.DataFrame()
         return SweepResult(points, samples, meta, path, True)
     chunks = sorted((path / "chunks").glob("chunk-*.points.parquet"))
-    meta = json.loads((path / "sweep.json").read_text()) if (path / "sweep.json").exists() else {}
+    meta = {}
+    if (path / "sweep.json").exists():
+        try:
+            meta = read_json(path / "sweep.json")
+        except InputError as exc:
+            warnings.warn(f"{exc}; loading the chunks without it", RuntimeWarning, stacklevel=3)
     P, S = [], []
     for c in chunks:
-        P.append(read_table(c)[0])
         s = c.with_name(c.name.replace(".points.", ".samples."))
-        if s.exists():
-            S.append(read_table(s)[0])
+        try:
+            p_c = read_table(c)[0]
+            s_c = read_table(s)[0] if s.exists() else pd.DataFrame()
+        except InputError as exc:  # a resume computes it again
+            warnings.warn(f"{exc}; chunk skipped", RuntimeWarning, stacklevel=3)
+            continue
+        P.append(p_c)
+        S.append(s_c)
     points, samples = _sort(_concat(P), _concat(S))
     n_total = meta.get("sweep", {}).get("n_points")
     warnings.warn(f"{path}: unfinished sweep, loaded {len(points)} of {n_total} points from chunks/", stacklevel=3)
@@ -280,7 +290,8 @@ def load_sweep(path: str | Path) -> SweepResult:
     subs = sorted(p for p in path.iterdir() if p.is_dir() and _is_sweep_dir(p)) if path.is_dir() else []
     order_file = path / "sweeps.json"
     if subs and order_file.exists():  # the order the sweeps were made in (health before fault)
-        order = [path / d for d in json.loads(order_file.read_text()).get("order", [])]
+        stored = read_json(order_file)
+        order = [path / str(d) for d in (stored.get("order", []) if isinstance(stored, dict) else [])]
         subs = [p for p in order if p in subs] + [p for p in subs if p not in order]
     if not subs:
         raise InputError(f"load_sweep({str(path)!r}): no sweep there (no points.parquet or sweep.json, "

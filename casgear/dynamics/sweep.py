@@ -34,7 +34,7 @@ is recorded with its status and message; the sweep goes on.
 """
 from __future__ import annotations
 
-import json
+import os
 import shutil
 import time
 import uuid
@@ -46,13 +46,15 @@ import numpy as np
 import pandas as pd
 
 from casgear.dynamics.point import Attractor, _validate_settings, attractor
-from casgear.dynamics.execution import _ChunkOut, _Context, _Dask, _failed_chunk, _Processes, _Serial, default_workers
+from casgear.dynamics.execution import (_ChunkOut, _Context, _Dask, _Model, _Processes, _Serial, check_scheduler,
+                                        default_workers)
+from casgear.dynamics.pool import WorkerLost
 from casgear.dynamics.hysteresis import hysteresis
 from casgear.dynamics.plan import (_axes, _chunk_paths, _clear, _def_hash, _default_chunk, _definition, _plan,
                                    first_tasks, load_checkpoints, task_for)
 from casgear.dynamics.results import SweepResult, _sort, run_metadata, write_table
-from casgear.errors import InputError
-from casgear.io import write_json
+from casgear.errors import InputError, SweepIncompleteError
+from casgear.io import read_json, write_json
 
 __all__ = ["Attractor", "attractor", "sweep", "orbit_diagram", "hysteresis", "default_workers"]
 
@@ -157,12 +159,20 @@ def sweep(system, p, *, fix: Mapping[str, float] | None = None, x0=None, transie
         raise InputError(f"workers = {workers!r}: must be an integer >= 1")
     defn = _definition(system, axes, fix, base_p, warm, st)
     dhash = _def_hash(defn)
+    n_total_guess = len(axes[0][1]) * (len(axes[1][1]) if len(axes) > 1 else 1)
+    if chunk_size is not None and (isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer))
+                                   or chunk_size < 1):
+        raise InputError(f"chunk_size = {chunk_size!r} (points): must be an integer >= 1")
+    if scheduler is not None:
+        scheduler = check_scheduler(scheduler)  # syntax and reachability, before anything is touched
 
+    # Everything is checked before the output directory is touched: a failed
+    # start never destroys a finished result.
     outp = Path(out) if out is not None else None
-    done: dict[int, _ChunkOut] = {}
+    old = None
     if outp is not None:
-        outp.mkdir(parents=True, exist_ok=True)
-        old = json.loads((outp / "sweep.json").read_text()) if (outp / "sweep.json").exists() else None
+        _check_out_dir(outp)
+        old = _read_definition(outp, resume)
         if resume and old is not None:
             if old.get("sweep", {}).get("definition_hash") != dhash:
                 raise InputError(f"resume: {outp} holds a different sweep (model, parameters, values or settings "
@@ -175,14 +185,13 @@ def sweep(system, p, *, fix: Mapping[str, float] | None = None, x0=None, transie
             if (outp / "points.parquet").exists() and not (outp / "chunks").is_dir():
                 from casgear.dynamics.results import load_sweep
 
-                return load_sweep(outp)
-        elif not resume:
-            _clear(outp)
-    n_total_guess = len(axes[0][1]) * (len(axes[1][1]) if len(axes) > 1 else 1)
+                try:
+                    return load_sweep(outp)
+                except InputError as exc:
+                    raise InputError(f"{exc}; the finished sweep in {outp} cannot be read: run without "
+                                     f"--resume (resume=False) to recompute it") from None
     if chunk_size is None:
         chunk_size = _default_chunk(n_total_guess, warm)
-    if isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1:
-        raise InputError(f"chunk_size = {chunk_size!r} (points): must be an integer >= 1")
     chunks, chains, n_points = _plan(axes, warm, int(chunk_size))
 
     if scheduler is not None:
@@ -195,8 +204,9 @@ def sweep(system, p, *, fix: Mapping[str, float] | None = None, x0=None, transie
         backend = "serial" if n_workers == 1 else "processes"
 
     # The period map was built (and compiled) once, above: workers load its library.
-    ctx = _Context(uuid.uuid4().hex, system, st, base_p, tuple(system.param_index(n) for n, _ in axes),
-                   tuple(n for n, _ in axes), pm)
+    model = _Model(system, pm)
+    ctx = _Context(uuid.uuid4().hex, st, base_p, tuple(system.param_index(n) for n, _ in axes),
+                   tuple(n for n, _ in axes))
 
     sweep_meta = {
         "params": [n for n, _ in axes],
@@ -212,11 +222,69 @@ def sweep(system, p, *, fix: Mapping[str, float] | None = None, x0=None, transie
     }
     solver_meta = {**st.integrator.as_dict(), "method": st.integrator.method, "build_s": t_build}
     meta_all = run_metadata(system, sweep=sweep_meta, solver=solver_meta, **dict(meta or {}))
-    if outp is not None:
-        write_json(outp / "sweep.json", meta_all)
-        (outp / "chunks").mkdir(exist_ok=True)
-        done = load_checkpoints(outp, chunks, system)
 
+    # the backend starts (the scheduler answers, the workers run) before the directory changes
+    if backend == "serial":
+        ex = _Serial(model, ctx)
+    elif backend == "processes":
+        ex = _Processes(model, ctx, n_workers)
+    else:
+        ex = _Dask(model, ctx, scheduler)
+        n_workers = ex.n_workers
+    try:
+        done: dict[int, _ChunkOut] = {}
+        if outp is not None:
+            if not resume:
+                _clear(outp)
+            outp.mkdir(parents=True, exist_ok=True)
+            write_json(outp / "sweep.json", meta_all)
+            (outp / "chunks").mkdir(exist_ok=True)
+            done = load_checkpoints(outp, chunks, chains, system, dhash)
+        result = _run(system, ex, chunks, chains, done, outp, n_points, dhash, meta_all, backend, n_workers,
+                      show_progress, axes)
+    finally:
+        ex.close()
+    return result
+
+
+def _check_out_dir(outp: Path) -> None:
+    """``out`` must be a directory, or creatable: checked before anything is written."""
+    if outp.exists() and not outp.is_dir():
+        raise InputError(f"out = {str(outp)!r}: exists and is not a directory")
+    probe = outp
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if probe.exists() and not probe.is_dir():
+        raise InputError(f"out = {str(outp)!r}: {probe} is a file, so the directory cannot be created")
+    if probe.exists() and not os.access(probe, os.W_OK | os.X_OK):
+        raise InputError(f"out = {str(outp)!r}: {probe} is not writable (permission denied)")
+
+
+def _read_definition(outp: Path, resume: bool) -> dict | None:
+    """The stored sweep's metadata (``sweep.json``), None if there is none.
+    A corrupt file is an error only when resuming, and then only if the
+    chunks cannot vouch for themselves (they carry the definition hash)."""
+    path = outp / "sweep.json"
+    if not path.exists():
+        return None
+    try:
+        old = read_json(path)
+    except InputError as exc:
+        if not resume:
+            return None  # replaced anyway
+        warnings.warn(f"{exc}; resuming from the chunks, each checked against this sweep's definition hash",
+                      RuntimeWarning, stacklevel=3)
+        return None
+    return old if isinstance(old, dict) else None
+
+
+def _run(system, ex, chunks, chains, done, outp, n_points, dhash, meta_all, backend, n_workers, show_progress,
+         axes):
+    """Run the chunks not done, checkpoint each, consolidate; raise
+    :class:`SweepIncompleteError` naming the missing points if some chunks
+    could not be computed (their checkpoints are kept for a resume)."""
     ready = first_tasks(chunks, chains, done)
     next_in_chain = {cid: (cids[k + 1] if k + 1 < len(cids) else None)
                      for cids in chains.values() for k, cid in enumerate(cids)}
@@ -226,32 +294,32 @@ def sweep(system, p, *, fix: Mapping[str, float] | None = None, x0=None, transie
     n_done_pts = sum(len(d.points) for d in done.values())
     bar = tqdm(total=n_points, initial=n_done_pts, disable=not show_progress, unit="pt",
                desc=f"sweep {system.name} {'x'.join(n for n, _ in axes)}", smoothing=0.1)
-    if backend == "serial":
-        ex = _Serial(ctx)
-    elif backend == "processes":
-        ex = _Processes(ctx, n_workers)
-    else:
-        ex = _Dask(ctx, scheduler)
-        n_workers = ex.n_workers
     t0 = time.perf_counter()
     n_resumed = len(done)
     inflight: dict[Any, int] = {}
-    failed_chunks: list[str] = []
+    lost: dict[int, str] = {}  # chunk -> why it could not be computed
     try:
         for t in ready:
             inflight[ex.submit(t)] = t.chunk
         while inflight:
-            for f in ex.wait(list(inflight)):
+            try:
+                finished = ex.wait(list(inflight))
+            except WorkerLost as exc:  # the backend itself is gone (a Dask cluster without workers)
+                for f, cid in inflight.items():
+                    lost[cid] = str(exc)
+                inflight.clear()
+                break
+            for f in finished:
                 cid = inflight.pop(f)
                 try:
                     res = f.result()
-                except Exception as exc:  # a worker crashed: record and go on
-                    res = _failed_chunk(system, chunks[cid], ctx, exc)
-                    failed_chunks.append(f"chunk {cid}: {type(exc).__name__}: {exc}")
+                except Exception as exc:  # noqa: BLE001 - infrastructure: the chunk is missing, not a result
+                    lost[cid] = f"{type(exc).__name__}: {exc}".replace("\n", " ")[:300]
+                    continue
                 if outp is not None:
                     pp, sp = _chunk_paths(outp, cid)
-                    write_table(res.samples, sp, {"chunk": cid})
-                    write_table(res.points, pp, {"chunk": cid})
+                    write_table(res.samples, sp, {"chunk": cid, "definition_hash": dhash})
+                    write_table(res.points, pp, {"chunk": cid, "definition_hash": dhash})
                 done[cid] = res
                 bar.update(len(res.points))
                 nxt = next_in_chain[cid]
@@ -262,18 +330,30 @@ def sweep(system, p, *, fix: Mapping[str, float] | None = None, x0=None, transie
         ex.close(cancel=True)
         bar.close()
         raise
-    ex.close()
     bar.close()
     wall = time.perf_counter() - t0
+    events = ex.events()
+    for e in events:
+        warnings.warn(f"sweep {system.name}: {e}" + ("" if lost else "; its chunk ran again on another worker"),
+                      RuntimeWarning, stacklevel=3)
 
-    points, samples_df = _sort(pd.concat([d.points for d in done.values()], ignore_index=True),
-                               pd.concat([d.samples for d in done.values() if len(d.samples)], ignore_index=True)
-                               if any(len(d.samples) for d in done.values()) else pd.DataFrame())
+    P = [d.points for d in done.values()]
+    Sm = [d.samples for d in done.values() if len(d.samples)]
+    points, samples_df = _sort(pd.concat(P, ignore_index=True) if P else pd.DataFrame(),
+                               pd.concat(Sm, ignore_index=True) if Sm else pd.DataFrame())
     meta_all["execution"] = {"backend": backend, "workers": n_workers, "wall_s": wall,
-                             "resumed_chunks": n_resumed,
-                             "worker_errors": failed_chunks}
-    if failed_chunks:
-        warnings.warn(f"sweep: {len(failed_chunks)} chunk(s) failed in a worker: {failed_chunks[0]}", stacklevel=2)
+                             "resumed_chunks": n_resumed, "worker_events": events}
+    missing_chunks = [c for c in chunks if c["chunk"] not in done]
+    if missing_chunks:
+        missing = [r[0] for c in missing_chunks for r in c["points"]]
+        why = next(iter(lost.values()), "not run")
+        where = (f"the {len(points)} finished points are kept in {outp / 'chunks'}: rerun with --resume "
+                 f"(resume=True) to compute the rest" if outp is not None else
+                 "give out= to keep the finished chunks and resume")
+        result = SweepResult(points, samples_df, meta_all, outp, False)
+        raise SweepIncompleteError(
+            f"sweep {system.name}: {len(missing)} of {n_points} points missing ({len(missing_chunks)} chunk(s) "
+            f"not computed: {why}); {where}", missing=missing, n_points=n_points, result=result)
     result = SweepResult(points, samples_df, meta_all, outp, True)
     if outp is not None:
         write_table(samples_df, outp / "samples.parquet", meta_all)
