@@ -27,7 +27,7 @@ characteristic exponents for smooth dynamical systems, Meccanica 15, 9-30.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -127,35 +127,22 @@ def benettin(pm, x0, p, n_periods: int, *, k: int = 1, cycle0: int = 0, sample_e
     c0 = int(cycle0) % pc
     x = np.asarray(x0, dtype=float).ravel().copy()
     Q = _initial_tangent(nx, k, seed) if Q0 is None else np.asarray(Q0, dtype=float).reshape(nx, k)
-    logs = np.zeros(k)
-    history = np.empty((periods, k))
-    samples, taus = [], []
+    # the loop itself (one compiled call per period, QR after each) is the map's
+    X, logR, Q, n_done = pm.tangent_run(x, Q, p, periods, cycle0=c0)
     status = Status()
-    n_done = 0
-    for j in range(periods):
-        x, Q1 = pm.advance_tangent(x, Q, p, cycle0=(c0 + j) % pc)
-        x = np.asarray(x, dtype=float).ravel()
-        Q1 = np.asarray(Q1, dtype=float).reshape(nx, k)
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(Q1))):
-            status = Status("diverged", f"non-finite state or tangent in base period {j + 1} "
-                                        f"(tau = {(cycle0 + j + 1) * T:.6g})")
-            break
-        Q, R = np.linalg.qr(Q1)
-        with np.errstate(divide="ignore"):
-            logs += np.log(np.abs(np.diag(R)))
-        n_done = j + 1
-        history[j] = logs / (n_done * T)
-        if n_done % sample_every == 0:
-            samples.append(x.copy())
-            taus.append((cycle0 + n_done) * T)
-    if status.ok:
-        exps = logs / (periods * T)
-    else:
-        exps = np.full(k, np.nan)
+    if n_done < periods:
+        status = Status("diverged", f"non-finite state or tangent in base period {n_done + 1} "
+                                    f"(tau = {(cycle0 + n_done + 1) * T:.6g})")
+    history = np.cumsum(logR, axis=0) / (np.arange(1, n_done + 1)[:, None] * T)
+    sel = np.arange(sample_every - 1, n_done, sample_every)
+    samples = X[sel]
+    taus = (cycle0 + sel + 1) * T
+    x_final = X[n_done - 1].copy() if n_done == periods else np.full(nx, np.nan)
+    exps = logR.sum(axis=0) / (periods * T) if status.ok else np.full(k, np.nan)
     return LyapunovResult(
-        exponents=exps, history=history[:n_done],
-        samples=np.asarray(samples).reshape(-1, nx), tau_samples=np.asarray(taus),
-        x_final=x, cycle_final=int(cycle0) + n_done, time=periods * T, status=status)
+        exponents=exps, history=history, samples=np.asarray(samples).reshape(-1, nx),
+        tau_samples=np.asarray(taus, dtype=float), x_final=x_final, cycle_final=int(cycle0) + n_done,
+        time=periods * T, status=status)
 
 
 def lyapunov_spectrum(system, p: Any = None, *, x0=None, cycle0: int = 0, transient: int = 500,

@@ -84,7 +84,7 @@ __all__ = ["PeriodMap", "period_map", "excitation_samples", "compact_samples", "
            "GRIDS", "ONE_SIDED_EPS"]
 
 #: Names of the functions in a period-map library, in generation order.
-FUNCTION_NAMES = ("block", "exc", "base", "dense", "tangent_1", "tangent_n")
+FUNCTION_NAMES = ("block", "exc", "base", "dense", "tangent_1", "tangent_n", "lle_block", "lle_small")
 
 #: The parameter-tangent library (pseudo-arclength continuation), compiled
 #: on the first :meth:`PeriodMap.advance_tangent_p`.  Not part of the main
@@ -412,7 +412,46 @@ def build_functions(system: System, steps_per_period: int = 256, *, block_period
             zf = tf(ca.vertcat(Zt[:nx], S0, Zt[nx:]), Ec, TW(P, C))
         fns[key] = ca.Function(f"cg_{key}", [Zt, S0, Ec, P, C], [ca.vertcat(zf[:nx], _rows(zf, nx + nc, zf.numel()))],
                                ["z0", "s0", "E", "p", "c"], ["zf"])
+        if k == 1:
+            t1_fold, t1_w = tf, TW
+    fns.update(_lle_functions(t1_fold, t1_w, nx, npar, nc, ns, pc, S, ne, m, lo))
     return fns
+
+
+def _lle_functions(tfold, TW, nx: int, npar: int, nc: int, ns: int, pc: int, S: int, ne: int, m: int, lo):
+    """``lle_block`` and ``lle_small``: many base periods of the state and one
+    tangent direction, the direction renormalised after every period, in one
+    call (Benettin's loop for the largest exponent without a Python call per
+    period).  Inputs ``(z0 = [x; v], s0, E, p, c)`` with ``E`` the table of
+    an excitation period rolled to the start cycle (as ``exc``); output
+    ``X`` with one column ``[x; log |v|]`` per base period and ``v`` the
+    unit direction at the end.  ``lle_block`` covers the periods of
+    ``block``, ``lle_small`` one excitation period (at least 8 base
+    periods)."""
+    zz = ca.MX.sym("zz", nx + nc + nx + 1)  # [x; s_start; v; log|v| of the period before (unused)]
+    Ec = ca.MX.sym("E", ne, S)
+    P, C = ca.MX.sym("p", npar), ca.MX.sym("c")
+    zf = tfold(zz[:-1], Ec, TW(P, C))
+    v = zf[nx + nc:]
+    nv = ca.norm_2(v)
+    per = ca.Function("cg_lle_period", [zz, Ec, P, C], [ca.vertcat(zf[:nx + nc], v / nv, ca.log(nv))],
+                      ["z0", "E", "p", "c"], ["zf"])
+    Ee = ca.MX.sym("E", ne, S * pc)
+    cyc = C + ca.DM(np.arange(pc, dtype=float)).T
+    acc = per.mapaccum("cg_lle_acc", pc, 1, lo)
+    exc_z = ca.Function("cg_lle_exc_z", [zz, Ee, P, C], [acc(zz, Ee, P, cyc)], ["z0", "E", "p", "c"], ["Z"])
+    Zt, S0 = ca.MX.sym("z0", 2 * nx), ca.MX.sym("s0", ns)
+    z0 = ca.vertcat(Zt[:nx], _rows(S0, 0, nc), Zt[nx:], ca.MX(0))
+    out = {}
+    for key, nodes in (("lle_block", m), ("lle_small", max(1, math.ceil(8 / pc)))):
+        zc, cols = z0, []
+        for i in range(nodes):  # call nodes sharing the one table E (no repmat copies)
+            Zi = exc_z(zc, Ee, P, C + i * pc)
+            cols.append(ca.vertcat(Zi[:nx, :], Zi[-1, :]))
+            zc = Zi[:, -1]
+        out[key] = ca.Function(f"cg_{key}", [Zt, S0, Ee, P, C], [ca.horzcat(*cols), zc[nx + nc:nx + nc + nx]],
+                               ["z0", "s0", "E", "p", "c"], ["X", "v"])
+    return out
 
 
 def build_param_tangent(system: System, steps_per_period: int = 256, *, grid: str = "uniform") -> dict[str, ca.Function]:
@@ -694,6 +733,91 @@ class PeriodMap:
                 cols.append(z[nx:].reshape(nx, kn, order="F")[:, :min(kn, k - a)])
             Q1 = np.hstack(cols)
         return x1, (Q1[:, 0] if vec else Q1)
+
+    def tangent_run(self, x0, Q0, p=None, n_periods: int = 1, *, cycle0: int = 0
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+        """``n_periods`` base periods of the state and an orthonormal tangent
+        frame, re-orthonormalised (QR) after every period: the loop of
+        Benettin's algorithm.
+
+        Parameters
+        ----------
+        x0 : array (nx,)
+        Q0 : array (nx, k)
+            Orthonormal frame at ``x0``.
+        p, cycle0 :
+            As for :meth:`advance` (validated once for the whole run).
+
+        Returns
+        -------
+        X : ndarray (n, nx)
+            State at the end of each period (``n <= n_periods``: the run
+            stops at the first non-finite state or tangent).
+        logR : ndarray (n, k)
+            ``log |R_jj|`` of each period's QR (the growth of each direction).
+        Q : ndarray (nx, k)
+            The frame after the last good period.
+        n : int
+            Periods done.
+
+        Notes
+        -----
+        One compiled call per period, as :meth:`advance_tangent`, with the
+        arguments prepared once; for one direction the QR is a
+        normalisation.  The states are those of :meth:`advance_tangent`
+        called period by period with ``cycle0`` reduced modulo
+        ``period_cycles`` (the right-hand side is periodic in it), as
+        Benettin's loop always did.
+        """
+        x0, p, cycle0 = self._check(x0, p, cycle0)
+        n = _int_arg("n_periods", n_periods, 0)
+        nx, pc = self.system.nx, self.period_cycles
+        Q = np.asarray(Q0, dtype=float).reshape(nx, -1).copy()
+        k = Q.shape[1]
+        X = np.empty((n, nx))
+        logR = np.empty((n, k))
+        pd_ = ca.DM(p)
+        x = np.asarray(x0, dtype=float)
+        j = 0
+        if k == 1:
+            f1 = self._f["tangent_1"]
+            blk, small = self._f.get("lle_block"), self._f.get("lle_small")
+            B = self.block_periods
+            q = pc * max(1, math.ceil(8 / pc))
+            v = Q[:, 0].copy()
+            while j < n:
+                left, r = n - j, (cycle0 + j) % pc
+                if blk is not None and left >= q:
+                    fn, cnt = (blk, B) if left >= B else (small, q)
+                    Xo, vo = fn(np.concatenate([x, v]), self._s_start[r], self._table_phase(r), pd_, r)
+                    Xo, vo = Xo.full(), vo.full().ravel()
+                    good = np.all(np.isfinite(Xo), axis=0)
+                    if not good.all() or not np.all(np.isfinite(vo)):
+                        i = int(np.argmin(good)) if not good.all() else cnt - 1
+                        X[j:j + i], logR[j:j + i, 0] = Xo[:nx, :i].T, Xo[nx, :i]
+                        return X[:j + i], logR[:j + i], np.full((nx, 1), np.nan), j + i
+                    X[j:j + cnt], logR[j:j + cnt, 0] = Xo[:nx].T, Xo[nx]
+                    x, v = Xo[:nx, -1], vo
+                    j += cnt
+                    continue
+                z1 = f1(np.concatenate([x, v]), self._s_start[r], self._table_cycle(r), pd_, r).full().ravel()
+                v1 = z1[nx:]
+                nv = math.sqrt(float(v1 @ v1))
+                if not (np.all(np.isfinite(z1)) and math.isfinite(nv) and nv > 0):
+                    return X[:j], logR[:j], v.reshape(nx, 1).copy(), j
+                X[j], logR[j, 0] = z1[:nx], math.log(nv)
+                x, v = z1[:nx], v1 / nv
+                j += 1
+            return X, logR, v.reshape(nx, 1).copy(), n
+        for j in range(n):
+            x1, Q1 = self.advance_tangent(x, Q, p, cycle0=(cycle0 + j) % pc)
+            if not (np.all(np.isfinite(x1)) and np.all(np.isfinite(Q1))):
+                return X[:j], logR[:j], Q, j
+            Q, R = np.linalg.qr(Q1)
+            with np.errstate(divide="ignore"):
+                logR[j] = np.log(np.abs(np.diag(R)))
+            X[j] = x = x1
+        return X, logR, Q, n
 
     def advance_tangent_p(self, x0, p=None, *, cycle0: int = 0, A0=None, B0=None
                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
