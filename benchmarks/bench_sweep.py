@@ -45,7 +45,11 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=None, help="default: every core")
     ap.add_argument("--skip-warm", action="store_true")
     ap.add_argument("--repeat", type=int, default=1, help="rounds of the cold 1-worker / W-worker pair")
+    ap.add_argument("--auto", type=int, default=0, metavar="N",
+                    help="only the adaptive-transient comparison: N Omega values of the Fig 6/7 sweeps")
     args = ap.parse_args()
+    if args.auto:
+        return bench_auto(args.auto, args.steps_per_period, args.workers)
 
     from casgear.dynamics import default_workers, same_attractor, sweep
     from casgear.solve import static_state as _static
@@ -149,6 +153,56 @@ def main() -> None:
     print(f"  up vs down: different motion labels at {coexist} of {args.points} Omega values "
           f"(coexisting attractors, or chaotic windows that a sweep enters at different points)")
     print(f"\nload average after: {os.getloadavg()}")
+
+
+def bench_auto(points: int, steps: int, workers) -> None:
+    """``transient="auto"`` against the paper's 500 fixed periods on the
+    Fig 6/7 sweeps (studies/fig06_09_omega.py, the full reproduce mode's
+    protocol): Omega 0.05..2.0 at b = 2, health (200 mesh-period samples) and
+    fault (36 fault periods = 648 samples), LLE at every point, mesh
+    section, classification rtol 1e-5, cold starts.  Prints CPU time of
+    both, their ratio and the share of points with the same motion label."""
+    from casgear.dynamics import sweep
+    from casgear.model.planetary import build_planetary
+    from casgear.report.modes import MODES
+    from casgear.solve import period_map
+    from casgear.spec import load_model
+
+    m = MODES["full"]
+    om = np.linspace(0.05, 2.0, points)
+    print(f"cores: {os.cpu_count()}; load average before: {os.getloadavg()}; {points} Omega values in 0.05..2.0")
+    tot = {"fixed": 0.0, "auto": 0.0}
+    agree_all, n_all = 0, 0
+    for kind in ("health", "fault"):
+        system = build_planetary(load_model(f"paper-{kind}"))
+        pm = period_map(system, steps_per_period=steps, method="compiled")
+        samples = m.samples_health if kind == "health" else m.fault_periods * system.period_cycles
+        kw = dict(fix={"backlash": 2.0}, samples=samples, integrator=pm, lyapunov=True, section="mesh",
+                  keep_samples=samples, classify={"rtol": m.rtol}, workers=workers or 1, show_progress=False)
+        res, cpus = {}, {}
+        for tr in (500, "auto"):
+            c0, t = _cpu(), time.perf_counter()
+            res[tr] = sweep(system, {"omega": om}, transient=tr, **kw)
+            cpu, wall = _cpu() - c0, time.perf_counter() - t
+            tot["fixed" if tr == 500 else "auto"] += cpu
+            cpus[tr] = cpu
+            print(f"{kind:6s} transient {str(tr):>4s}: {cpu:7.2f} s CPU, {wall:7.2f} s wall; "
+                  f"load {os.getloadavg()[0]:.2f}")
+        a, b = res[500].points, res["auto"].points
+        same = (a["label"].to_numpy() == b["label"].to_numpy())
+        agree_all += int(same.sum())
+        n_all += len(same)
+        ntr = b["transient"].to_numpy()
+        print(f"{kind:6s} fixed / auto CPU: {cpus[500] / cpus['auto']:.2f}x")
+        print(f"{kind:6s} same motion label at {same.mean():.1%} of {len(same)} points; auto transient "
+              f"median {np.median(ntr):.0f}, mean {ntr.mean():.0f} periods (min {ntr.min()}, max {ntr.max()})")
+        for i in np.flatnonzero(~same):
+            print(f"    Omega = {om[i]:.4f}: fixed {a['label'].iloc[i]!r} (lle {a['lle'].iloc[i]:+.4f}), "
+                  f"auto {b['label'].iloc[i]!r} (lle {b['lle'].iloc[i]:+.4f}, transient {ntr[i]})")
+    print(f"\nboth sweeps: fixed 500 {tot['fixed']:.2f} s CPU, auto {tot['auto']:.2f} s CPU, "
+          f"ratio {tot['fixed'] / tot['auto']:.2f}x (target >= 3x); same label at {agree_all / n_all:.1%} "
+          f"(target >= 99 %)")
+    print(f"load average after: {os.getloadavg()}")
 
 
 if __name__ == "__main__":

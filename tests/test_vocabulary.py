@@ -15,6 +15,11 @@ SHARED = {"x0": None, "cycle0": 0, "transient": 500, "samples": 200, "integrator
 
 VERBS = [simulate, attractor, sweep, lyapunov, lyapunov_spectrum]
 
+#: The one documented exception (casgear/solve/settings.py, docs/dynamics.md "Adaptive transients"): a
+#: sweep discards ``transient="auto"`` periods by default -- brute-force diagrams spend most of their time
+#: on transients -- while the single-point verbs keep the paper's fixed 500; both accept both.
+EXCEPTIONS = {("sweep", "transient"): "auto"}
+
 
 def _orbit_verbs():
     try:
@@ -44,6 +49,7 @@ def test_verbs_share_names_and_defaults(verb):
             continue
         q = sig.parameters[name]
         assert q.kind is inspect.Parameter.KEYWORD_ONLY, f"{verb.__name__}: {name} must be keyword-only"
+        default = EXCEPTIONS.get((verb.__name__, name), default)
         assert q.default == default, f"{verb.__name__}: {name} defaults to {q.default!r}, the vocabulary says {default!r}"
     # the words every sampling verb has (a sweep's points start at phase 0 or carry a warm chain's
     # cycle, so it has no cycle0); the orbit verbs take those of them they need
@@ -66,3 +72,5 @@ def test_settings_table_lists_every_shared_keyword():
     for name, default in SHARED.items():
         assert f"``{name}``" in doc, name
     assert "``p``" in doc
+    for (verb, name), default in EXCEPTIONS.items():
+        assert f"``{verb}``" in doc and repr(default) in doc.replace("``", ""), (verb, name)

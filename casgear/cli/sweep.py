@@ -17,7 +17,9 @@ Load the tables back with ``casgear.dynamics.load_sweep(DIR)``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import signal
 import sys
 import time
 from pathlib import Path
@@ -52,8 +54,11 @@ Parameters (dimensionless): omega (Omega = w_m / w_n), backlash (b / b_c),
 zeta_sp, zeta_rp (damping ratios), ste (STE amplitude / b_c), load (torque
 multiplier), k_mean_sp, k_mean_rp.
 
-Exit status: 0 done (diverged or failed points are recorded in the table);
-2 bad input; 130 interrupted (finished chunks are kept: rerun with --resume).
+Exit status: 0 done (diverged points, and points whose computation failed,
+are recorded in the table); 1 points missing (their worker process died on
+every attempt, or the Dask cluster lost its workers: the finished chunks are
+kept, rerun with --resume); 2 bad input (nothing written); 130 interrupted
+(Ctrl-C or SIGTERM; finished chunks are kept: rerun with --resume).
 """
 
 #: Friendly aliases of System parameter names.
@@ -80,7 +85,9 @@ def register(sub) -> None:
                    help="continue each point from the previous one's final state (default: cold start)")
     g.add_argument("--section", choices=("mesh", "fault"), default="mesh",
                    help="Poincaré section: every mesh period or every fault (excitation) period")
-    g.add_argument("--transient", type=int, default=500, metavar="P", help="base periods discarded (default 500)")
+    g.add_argument("--transient", type=_transient, default="auto", metavar="P|auto",
+                   help="base periods discarded, or 'auto' (default): until the motion has settled -- a periodic "
+                        "orbit recurring to a tenth of the classification tolerance -- at most 500 (docs/dynamics.md)")
     g.add_argument("--samples", type=int, default=200, metavar="N",
                    help="Poincaré samples kept per point, in section periods (default 200)")
     g.add_argument("--steps-per-period", type=int, default=256, metavar="S",
@@ -106,6 +113,22 @@ def register(sub) -> None:
                    help="samples per point kept in samples.parquet (default: all; 16 for a grid)")
     g.add_argument("--no-figures", action="store_true", help="tables only")
     p.set_defaults(func=run)
+
+
+def _transient(text: str):
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a number of base periods (an integer >= 0) "
+                                         f"or 'auto'") from None
+    return v
+
+
+def _canonical(name: str) -> str:
+    """A parameter name with its alias resolved, for comparisons before the model is built."""
+    return ALIASES.get(name, name).lower()
 
 
 def _param_name(name: str, system) -> str:
@@ -147,17 +170,31 @@ def _labels(specs) -> list[str]:
 
 def run(args) -> int:
     from casgear.dynamics import sweep
+    from casgear.dynamics.execution import check_scheduler
+    from casgear.dynamics.sweep import check_output_dir
     from casgear.model.planetary import AnalyticTVMS, build_planetary
 
     for opt, v, lo in (("--points", args.points, 1), ("--points2", args.points2, 1),
-                       ("--transient", args.transient, 0), ("--samples", args.samples, 1),
-                       ("--steps-per-period", args.steps_per_period, 4)):
+                       ("--samples", args.samples, 1), ("--steps-per-period", args.steps_per_period, 4)):
         if v < lo:
             raise SpecError(f"{opt} = {v}: must be an integer >= {lo}")
+    if args.transient != "auto" and args.transient < 0:
+        raise SpecError(f"--transient = {args.transient} (base periods): must be an integer >= 0 or 'auto'")
     if args.workers is not None and args.workers < 1:
         raise SpecError(f"--workers = {args.workers}: must be an integer >= 1")
+    if args.chunk_size is not None and args.chunk_size < 1:
+        raise SpecError(f"--chunk-size = {args.chunk_size} (points): must be an integer >= 1")
+    if args.keep_samples is not None and args.keep_samples < 0:
+        raise SpecError(f"--keep-samples = {args.keep_samples}: must be an integer >= 0")
     if (args.param2 is None) != (args.range2 is None):
         raise SpecError("--param2 and --range2 go together: give both for a 2-D grid, or neither")
+    if args.param2 is not None and _canonical(args.param2) == _canonical(args.param):
+        raise SpecError(f"--param2 {args.param2!r}: the same parameter as --param {args.param!r}; a 2-D grid "
+                        f"needs two different parameters")
+    # everything is checked before anything is written: a failed start never destroys a finished result
+    out = Path(args.out)
+    check_output_dir(out)
+    scheduler = check_scheduler(args.scheduler) if args.scheduler else None
     specs = [load_model(m, args.overrides) for m in args.model]
     labels = _labels(specs)
     systems = []
@@ -172,8 +209,14 @@ def run(args) -> int:
     axes = {p1: _values("--range", args.range1, args.points)}
     if args.param2:
         p2 = _param_name(args.param2, s0)
+        if p2 == p1:
+            raise SpecError(f"--param2 {args.param2!r}: the same parameter as --param {args.param!r} ({p1}); a "
+                            f"2-D grid needs two different parameters")
         axes[p2] = _values("--range2", args.range2, args.points2)
     fix = _fixes(args.fix, s0)
+    clash = sorted(set(fix) & set(axes))
+    if clash:
+        raise SpecError(f"--fix {', '.join(clash)}: swept by --param/--param2; fix only the other parameters")
     for name, vals in axes.items():
         for sysm in systems:
             sysm.p({**fix, name: float(np.min(vals))})  # bounds (SpecError naming the parameter)
@@ -184,40 +227,58 @@ def run(args) -> int:
             if variable not in sysm.output_names and variable not in sysm.states:
                 raise SpecError(f"--variable {variable!r}: not an output or state of {sysm.name!r}; "
                                 f"e.g. {', '.join(sysm.output_names[:6])} or {', '.join(sysm.states[:4])}")
-    out = Path(args.out)
-    if len(systems) > 1:
-        out.mkdir(parents=True, exist_ok=True)
-        write_json(out / "sweeps.json", {"order": labels})
     lyap = (s0.nx if args.spectrum else 1) if (args.lyapunov or args.spectrum) else False
     from casgear.solve import RK4
 
     results = []
     t0 = time.perf_counter()
-    for spec, sysm, lab in zip(specs, systems, labels):
-        d = out if len(systems) == 1 else out / lab
-        res = sweep(sysm, axes, fix=fix, transient=args.transient, samples=args.samples,
-                    integrator=RK4(args.steps_per_period, compiled=args.method == "compiled"),
-                    section=args.section, warm=args.warm,
-                    lyapunov=lyap, workers=args.workers, scheduler=args.scheduler,
-                    chunk_size=args.chunk_size, out=d, resume=args.resume, show_progress=not args.quiet,
-                    keep_samples=args.keep_samples,
-                    meta={"model_file": spec.source, "model_label": lab, "command": " ".join(sys.argv)})
-        results.append(res)
-        ex = res.meta.get("execution", {})
-        print(f"{lab}: {len(res.points)} points in {ex.get('wall_s', float('nan')):.1f} s "
-              f"({ex.get('backend')}, {ex.get('workers')} workers) -> {d}")
-        _print_summary(res)
-    if not args.no_figures:
-        from casgear.plots import save_sweep_figures
+    with _sigterm_as_interrupt():
+        if len(systems) > 1:
+            out.mkdir(parents=True, exist_ok=True)
+            write_json(out / "sweeps.json", {"order": labels})
+        for spec, sysm, lab in zip(specs, systems, labels):
+            d = out if len(systems) == 1 else out / lab
+            res = sweep(sysm, axes, fix=fix, transient=args.transient, samples=args.samples,
+                        integrator=RK4(args.steps_per_period, compiled=args.method == "compiled"),
+                        section=args.section, warm=args.warm,
+                        lyapunov=lyap, workers=args.workers, scheduler=scheduler,
+                        chunk_size=args.chunk_size, out=d, resume=args.resume, show_progress=not args.quiet,
+                        keep_samples=args.keep_samples,
+                        meta={"model_file": spec.source, "model_label": lab, "command": " ".join(sys.argv)})
+            results.append(res)
+            ex = res.meta.get("execution", {})
+            print(f"{lab}: {len(res.points)} points in {ex.get('wall_s', float('nan')):.1f} s "
+                  f"({ex.get('backend')}, {ex.get('workers')} workers) -> {d}")
+            _print_summary(res)
+        if not args.no_figures:
+            from casgear.plots import save_sweep_figures
 
-        what = f"{res.params[0]}" + (f" x {res.params[1]}" if len(res.params) > 1 else "")
-        fixed = ", ".join(f"{k} = {v:g}" for k, v in fix.items())
-        title = f"{what} sweep" + (f" ({fixed})" if fixed else "") + (f", {args.warm} sweep" if args.warm else "")
-        paths = save_sweep_figures(results, out, variable=variable, labels=labels, title=title)
-        for pth in paths:
-            print(f"figure: {pth}")
+            what = f"{res.params[0]}" + (f" x {res.params[1]}" if len(res.params) > 1 else "")
+            fixed = ", ".join(f"{k} = {v:g}" for k, v in fix.items())
+            title = f"{what} sweep" + (f" ({fixed})" if fixed else "") + (f", {args.warm} sweep" if args.warm else "")
+            paths = save_sweep_figures(results, out, variable=variable, labels=labels, title=title)
+            for pth in paths:
+                print(f"figure: {pth}")
     print(f"total {time.perf_counter() - t0:.1f} s")
     return 0
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    """SIGTERM ends the command like Ctrl-C (the workers are stopped, the
+    finished chunks kept, exit status 130), not abruptly."""
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    try:
+        old = signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
 
 
 def _print_summary(res) -> None:

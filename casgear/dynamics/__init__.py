@@ -28,6 +28,7 @@ from casgear.dynamics.classify import (
 from casgear.dynamics.lyapunov import LyapunovResult, benettin, lyapunov, lyapunov_spectrum
 from casgear.dynamics.signals import signal, signal_rate
 from casgear.dynamics.results import SweepResult, load_sweep, read_table, run_metadata, write_table
+from casgear.dynamics.point import AutoTransient
 from casgear.dynamics.sweep import Attractor, attractor, default_workers, orbit_diagram, sweep
 from casgear.dynamics import spectrum as _spectrum
 from casgear.dynamics.spectrum import (WINDOWS, Peak, Sideband, Spectrum, amplitude_spectrum, mesh_markers, peak,
@@ -39,6 +40,7 @@ __all__ = [
     "orbit_diagram",
     "attractor",
     "Attractor",
+    "AutoTransient",
     "default_workers",
     # Lyapunov exponents
     "lyapunov",

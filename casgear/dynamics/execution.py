@@ -26,6 +26,7 @@ the sweep's settings (:class:`_Context`, small) with every chunk.
 """
 from __future__ import annotations
 
+import math
 import os
 import pickle
 import re
@@ -122,7 +123,8 @@ def _run_task(model: _Model, ctx: _Context, task: _Task) -> _ChunkOut:
             motion=dict(start="warm" if warm_here else "cold", status=a.status.code, message=a.status.message,
                         motion=m.kind, period=m.period, section=m.section, period_fault=pf, label=label,
                         n_distinct=m.n_distinct, size=m.size, residual=m.residual, divergence=m.divergence,
-                        lle=a.lle if st.lyapunov else float("nan")),
+                        lle=a.lle if st.lyapunov else float("nan"), transient=a.transient,
+                        diverged_period=a.diverged_period, diverged_tau=a.diverged_tau),
             exponents=a.exponents[:st.lyapunov] if st.lyapunov > 1 else (),
             cycles=(prev_c if warm_here else 0, a.cycle_final), states=sname,
             x0=a.x0 if a.x0 is not None else np.full(system.nx, np.nan), x_final=a.x_final, wall_s=wall)
@@ -263,7 +265,8 @@ class _Processes:
             self._hold = None
 
 
-#: Seconds a Dask cluster may have no worker before the sweep gives up on it.
+#: Seconds a Dask cluster may have no worker before the sweep gives up on it
+#: (the environment variable ``CASGEAR_DASK_NO_WORKERS_TIMEOUT`` overrides it).
 DASK_NO_WORKERS_TIMEOUT = 60.0
 #: Seconds to connect to a Dask scheduler.
 DASK_CONNECT_TIMEOUT = 10.0
@@ -313,6 +316,19 @@ def check_scheduler(address: Any, timeout: float = 3.0) -> Any:
     return addr if m["proto"] else f"tcp://{addr}"
 
 
+def _env_seconds(name: str, default: float) -> float:
+    text = os.environ.get(name, "").strip()
+    if not text:
+        return default
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not (math.isfinite(v) and v > 0):
+        raise InputError(f"{name} = {text!r} (seconds): must be a positive number")
+    return v
+
+
 class _Dask:
     def __init__(self, model: _Model, ctx: _Context, scheduler, *, no_workers_timeout: float | None = None):
         import distributed
@@ -329,7 +345,9 @@ class _Dask:
                                  f"{DASK_CONNECT_TIMEOUT:g} s ({type(exc).__name__})") from None
         else:
             self.client = scheduler
-        self.no_workers_timeout = DASK_NO_WORKERS_TIMEOUT if no_workers_timeout is None else no_workers_timeout
+        if no_workers_timeout is None:
+            no_workers_timeout = _env_seconds("CASGEAR_DASK_NO_WORKERS_TIMEOUT", DASK_NO_WORKERS_TIMEOUT)
+        self.no_workers_timeout = float(no_workers_timeout)
         self.model_future = self.client.scatter(model, broadcast=True, hash=False)
         self._wait = distributed.wait
         self._since_no_workers: float | None = None
@@ -363,6 +381,18 @@ class _Dask:
 
     def events(self) -> list[str]:
         return []
+
+    def failure_reason(self, exc: BaseException) -> str:
+        """Why a chunk's future failed, in words (the chunk is missing, not a result)."""
+        from concurrent.futures import CancelledError
+
+        where = f" at {self.address}" if self.address else ""
+        if isinstance(exc, CancelledError):
+            return (f"the Dask cluster{where} lost its workers and cancelled the work "
+                    f"({self.n_workers} worker(s) left)")
+        if type(exc).__name__ == "KilledWorker":
+            return f"the Dask worker running it died on every attempt (cluster{where})"
+        return f"{type(exc).__name__}: {exc}".replace("\n", " ")[:300]
 
     def close(self, cancel=False):
         if self._own:

@@ -6,10 +6,11 @@ keywords of :mod:`casgear.solve.settings`).
 
 Shared keywords
 ---------------
-transient : int
+transient : int, "auto" or AutoTransient
     Base periods discarded at each point (rounded up so that samples fall
     on the section's phase: a multiple of ``period_cycles`` for the fault
-    section).
+    section); ``"auto"`` (:class:`AutoTransient`): as many as the motion
+    needs to settle, at most 500.
 samples : int
     Poincaré samples kept per point, in *section* periods (``samples *
     period_cycles`` base periods for the fault section).
@@ -35,18 +36,99 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 
-from casgear.dynamics.classify import Motion, classify_motion
-from casgear.dynamics.lyapunov import benettin
+from casgear.dynamics.classify import Motion, _size, classify_motion, find_period, same_attractor
+from casgear.dynamics.lyapunov import _initial_tangent
 from casgear.errors import HasStatus, InputError, Status
 from casgear.solve.poincare import initial_state, solver_for, static_state
-from casgear.solve.settings import RK4, as_integrator, as_section, check_int
+from casgear.solve.settings import RK4, as_integrator, as_section, check_float, check_int
 
-__all__ = ["Attractor", "attractor", "fault_period"]
+__all__ = ["Attractor", "AutoTransient", "attractor", "fault_period"]
+
+
+@dataclass(frozen=True)
+class AutoTransient:
+    """``transient="auto"``: discard base periods until the motion has settled.
+
+    Parameters
+    ----------
+    max : int
+        Base periods discarded at most (default 500, the paper's fixed
+        protocol): a motion that has not settled by then is sampled after
+        exactly ``max`` periods, as the fixed protocol would.
+    rtol : float, optional
+        Recurrence tolerance relative to the attractor size (max-norm over
+        all states, the classifier's size and floor); default a tenth of
+        the classification's ``rtol`` (1e-3 unless ``classify`` sets it),
+        so that the samples that follow pass the classifier's test with a
+        margin.
+
+    Notes
+    -----
+    The state is integrated in blocks (``block_periods`` of the period
+    map: 64 base periods, 72 = 4 fault periods for the chipped sun) and
+    checked after each block:
+
+    * **periodic**: for a window of the last ``W`` base periods, ``W`` = 2, 4
+      or 8 times ``L`` (``L`` the excitation period, 16 base periods without
+      a fault), some lag ``n <= W/2`` gives ``max_k |x_{k+n} - x_k| <= rtol *
+      size`` over the whole window (the recurrence of a period-``n`` orbit
+      over at least two of its periods and whole excitation periods), and the
+      mismatch is not growing (its maximum over the last ``n`` lags is
+      at most that over the first ``n`` lags: the map contracts onto the
+      orbit), and no divisor ``m`` of ``n`` has a mismatch that still
+      shrinks over the window (a transient decaying onto a period-``m``
+      orbit can recur at a multiple of ``m`` first).
+      Sampling starts at the window's start (its states are on the orbit to
+      the tolerance), so a period-1 orbit that settles after 40 periods is
+      sampled from period 64 - 32 = 32 or 64 on.
+    * **not periodic**: a motion that never recurs is sampled after ``max -
+      samples`` periods when it looks stationary then (the last two windows
+      of ``4 L`` periods agree in their 10/50/90 % quantiles to 25 % of the
+      size, :func:`same_attractor` for clouds), so the samples end where the
+      fixed protocol's transient ends; and it is watched until ``max``
+      periods all the same (the checks go on through the samples): a
+      chaotic transient that settles onto a periodic orbit before ``max``
+      restarts the samples there.  So auto gives the fixed protocol's
+      answer for every motion that settles within ``max`` periods, and saves
+      time where it settles early (periodic points: the transient shrinks to
+      the settling time) and where samples and watch overlap (non-periodic
+      points: ``samples`` periods fewer).
+    * no Newton step confirms the fixed point: the recurrence over whole
+      windows is the confirmation, and a Newton step on the orbit's
+      monodromy (``nx`` tangent directions over the orbit's period) costs
+      more than the periods it would save.
+
+    The transient used is recorded per point (``transient`` in the points
+    table).
+    """
+
+    max: int = 500
+    rtol: float | None = None
+
+    def __post_init__(self):
+        object.__setattr__(self, "max", check_int("transient max", self.max, 0, "base periods"))
+        if self.rtol is not None:
+            object.__setattr__(self, "rtol", check_float("transient rtol", self.rtol, "-", lo=0, hi=1,
+                                                         lo_open=True, hi_open=True))
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"mode": "auto", "max": self.max, "rtol": self.rtol}
+
+
+def as_transient(value: Any) -> "int | AutoTransient":
+    """An int (fixed), or :class:`AutoTransient` for ``"auto"``."""
+    if isinstance(value, AutoTransient):
+        return value
+    if isinstance(value, str):
+        if value.strip().lower() == "auto":
+            return AutoTransient()
+        raise InputError(f"transient = {value!r}: must be a number of base periods (an integer >= 0) or 'auto'")
+    return check_int("transient", value, 0, "base periods")
 
 
 @dataclass(frozen=True)
 class _Settings:
-    transient: int = 500
+    transient: "int | AutoTransient" = 500
     samples: int = 200
     integrator: RK4 = RK4()
     section: str = "mesh"
@@ -60,6 +142,8 @@ class _Settings:
         d = {k: getattr(self, k) for k in self.__dataclass_fields__ if k != "integrator"}
         d["classify"] = dict(self.classify)
         d["x0"] = None if self.x0 is None else list(self.x0)
+        if isinstance(self.transient, AutoTransient):
+            d["transient"] = self.transient.as_dict()
         return d
 
 
@@ -67,7 +151,7 @@ def _validate_settings(system, *, transient, samples, integrator, section, lyapu
                        classify) -> tuple[_Settings, Any]:
     """Validated settings and the built period map (a map given as
     ``integrator`` is used as is)."""
-    transient = check_int("transient", transient, 0, "base periods")
+    transient = as_transient(transient)
     samples = check_int("samples", samples, 1, "section periods")
     sec = as_section(section, stroboscopic=True).kind
     if lyapunov is True:
@@ -131,6 +215,14 @@ class Attractor(HasStatus):
     states : tuple of str
     x0 : ndarray or None
         The start state of the run.
+    transient : int
+        Base periods discarded before the first sample (what ``"auto"``
+        chose, or the fixed number rounded up to the section's phase).
+    diverged_period, diverged_tau : int, float
+        Where a diverged run became non-finite: the base period of this run
+        (1 = the first) and the time at its end; 0 and NaN otherwise.  A
+        diverged run keeps no samples (its last finite states may be
+        anything up to 1e308).
     """
 
     p: np.ndarray
@@ -146,6 +238,9 @@ class Attractor(HasStatus):
     section: str
     states: tuple[str, ...] = ()
     x0: np.ndarray | None = None
+    transient: int = 0
+    diverged_period: int = 0
+    diverged_tau: float = float("nan")
 
     @property
     def lle(self) -> float:
@@ -162,6 +257,113 @@ class Attractor(HasStatus):
         return df
 
 
+class _Diverged(Exception):
+    def __init__(self, period: int):
+        self.period = int(period)
+
+
+def _first_bad(X: np.ndarray) -> int | None:
+    bad = ~np.all(np.isfinite(X), axis=1)
+    return int(np.argmax(bad)) if bad.any() else None
+
+
+class _Watch:
+    """The checks of ``transient="auto"`` on a growing record of period-end
+    states (:class:`AutoTransient`)."""
+
+    def __init__(self, system, st: _Settings, cl: dict):
+        pc = max(int(system.period_cycles), 1)
+        L = pc if pc > 1 else 16
+        self.windows = (2 * L, 4 * L, 8 * L)
+        self.W_est = 4 * L
+        # a tenth of the classification's tolerance: the samples that follow must pass it with margin
+        self.rtol = st.transient.rtol if st.transient.rtol is not None else 0.1 * float(cl.get("rtol", 1e-3))
+        self.floor = float(cl.get("floor", 1e-3))
+        self.scale = cl.get("scale")
+
+    def settled(self, X: np.ndarray, t: int) -> int | None:
+        """Start (base periods) of a window ending at ``t`` that recurs; None if none does."""
+        for W in self.windows:
+            if W > t:
+                break
+            Y = X[t - W:t]
+            tol = self.rtol * _size(Y, self.floor, self.scale)
+            N = W // 2
+            # candidate lags from the last state alone (cheap: a chaotic window has none)
+            last = np.max(np.abs(Y[-1] - Y[W - 1 - np.arange(1, N + 1)]), axis=1)
+            for n in np.flatnonzero(last <= tol) + 1:
+                d = np.max(np.abs(Y[n:] - Y[:-n]), axis=1)
+                if d.max() > tol or not self._not_growing(d, n, tol):
+                    continue
+                if any(self._converging_to(Y, m, tol) for m in range(1, n) if n % m == 0):
+                    return None  # still settling onto a shorter period: not yet
+                return t - W
+        return None
+
+    @staticmethod
+    def _not_growing(d: np.ndarray, n: int, tol: float) -> bool:
+        # compare whole orbit periods (the first n and the last n lags): a
+        # converged orbit repeats its phases, a contracting one shrinks
+        return float(np.max(d[-n:])) <= max(float(np.max(d[:n])), 1e-6 * tol)
+
+    @staticmethod
+    def _converging_to(Y: np.ndarray, m: int, tol: float) -> bool:
+        """The mismatch at lag ``m`` still shrinks by more than 10 % over the
+        window: a transient decaying onto a period-``m`` orbit, which a
+        longer lag can match first (e.g. a period-5 orbit whose transient
+        rotates with period 3 recurs at lag 15 before it does at lag 5)."""
+        d = np.max(np.abs(Y[m:] - Y[:-m]), axis=1)
+        first, last = float(np.max(d[:m])), float(np.max(d[-m:]))
+        return first > tol and last < 0.9 * first
+
+    def near(self, X: np.ndarray, t: int) -> bool:
+        """Some window ending at ``t`` recurs at ten times the watch's
+        tolerance (the classifier's)."""
+        rtol, self.rtol = self.rtol, 10 * self.rtol
+        try:
+            return self.settled(X, t) is not None
+        finally:
+            self.rtol = rtol
+
+    def stationary(self, X: np.ndarray, t: int) -> bool:
+        W = self.W_est
+        if t < 2 * W:
+            return False
+        return same_attractor(X[t - 2 * W:t - W], X[t - W:t], floor=self.floor, cloud=True)
+
+
+def _align(n: int, cycle0: int, c: int) -> int:
+    """``n`` rounded up so that the samples fall on the section's phase."""
+    return int(n) + (-(int(cycle0) + int(n))) % int(c)
+
+
+def _auto_run(pm, xs, p, cycle0: int, c: int, nsp: int, st: _Settings, watch: _Watch):
+    """``transient="auto"``: returns ``(ntr, H)`` with ``H`` the period-end
+    states integrated so far (``ntr`` may be below ``len(H)``); raises
+    :class:`_Diverged`."""
+    Z = st.transient.max
+    nx = xs.size
+    B = max(int(getattr(pm, "block_periods", 64)), 1)
+    H = np.empty((0, nx))
+    t, x = 0, xs
+    targets = sorted({Z, max(Z - nsp, 0)})
+    while True:
+        nxt = min([(t // B + 1) * B] + [q for q in targets if q > t])
+        X = np.asarray(pm.advance(x, p, nxt - t, cycle0=cycle0 + t), dtype=float).reshape(-1, nx)
+        bad = _first_bad(X)
+        if bad is not None:
+            raise _Diverged(t + bad + 1)
+        H = np.vstack([H, X])
+        t, x = nxt, X[-1]
+        s0 = watch.settled(H, t)
+        if s0 is not None:
+            return _align(s0, cycle0, c), H, True
+        if t >= Z:
+            return _align(Z, cycle0, c), H, True
+        if t >= Z - nsp and watch.stationary(H, t):
+            return _align(t, cycle0, c), H, False
+
+
 def _compute_point(pm, system, p: np.ndarray, x0: np.ndarray | None, cycle0: int, st: _Settings) -> Attractor:
     """Transient, samples (and tangent) at one point; never raises."""
     nx = system.nx
@@ -171,6 +373,7 @@ def _compute_point(pm, system, p: np.ndarray, x0: np.ndarray | None, cycle0: int
     cl = dict(st.classify)
     empty = np.empty((0, nx))
     xs = None
+    auto = isinstance(st.transient, AutoTransient)
     try:
         if x0 is None:
             xs = static_state(system, p) if st.x0 is None else np.asarray(st.x0, dtype=float)
@@ -178,57 +381,110 @@ def _compute_point(pm, system, p: np.ndarray, x0: np.ndarray | None, cycle0: int
             xs = np.asarray(x0, dtype=float).ravel()
         if not np.all(np.isfinite(xs)):
             raise FloatingPointError("non-finite initial state")
-        # round the transient up so that the samples fall on the section's phase
-        ntr = st.transient + (-(cycle0 + st.transient)) % c
         nsp = st.samples * c
         T = system.base_period(p)
-        if st.lyapunov == 0:
-            X = np.asarray(pm.advance(xs, p, ntr + nsp, cycle0=cycle0), dtype=float).reshape(-1, nx)
-            bad = ~np.all(np.isfinite(X), axis=1)
-            rows = np.arange(ntr + c - 1, ntr + nsp, c)
-            S = X[rows]
-            cyc = cycle0 + rows + 1
-            x_final = X[-1]
-            status, message, exps = "ok", "", np.empty(0)
-            if bad.any():
-                first = int(np.argmax(bad))
-                status = "diverged"
-                message = f"non-finite state in base period {first + 1} (tau = {(cycle0 + first + 1) * T:.6g})"
-                keep = np.all(np.isfinite(S), axis=1)
-                S, cyc = S[keep], cyc[keep]
-        else:
-            if ntr:
-                Xt = np.asarray(pm.advance(xs, p, ntr, cycle0=cycle0), dtype=float).reshape(-1, nx)
-                xt = Xt[-1]
+        k = st.lyapunov
+        try:
+            if auto:
+                watch = _Watch(system, st, cl)
+                ntr, H, final = _auto_run(pm, xs, p, cycle0, c, nsp, st, watch)
             else:
-                xt = xs
-            if not np.all(np.isfinite(xt)):
-                bad = ~np.all(np.isfinite(Xt), axis=1)
-                first = int(np.argmax(bad))
-                status = "diverged"
-                message = f"non-finite state in base period {first + 1} (tau = {(cycle0 + first + 1) * T:.6g})"
-                S, cyc, x_final, exps = empty, np.empty(0, int), xt, np.full(st.lyapunov, np.nan)
-            else:
-                br = benettin(pm, xt, p, nsp, k=st.lyapunov, cycle0=cycle0 + ntr, sample_every=c)
-                S = br.samples
-                cyc = cycle0 + ntr + c * np.arange(1, len(S) + 1)
-                x_final, exps, status, message = br.x_final, br.exponents, br.status, br.message
+                ntr = _align(st.transient, cycle0, c)
+                H, final, watch = np.empty((0, nx)), True, None
+            S_all, logR, ntr = _sample(pm, xs, p, cycle0, ntr, nsp, k, H, final, watch, st, c)
+        except _Diverged as dv:
+            first = dv.period
+            tau_d = (cycle0 + first) * T
+            motion = Motion("diverged", section=st.section)
+            return Attractor(p, empty, np.empty(0), np.empty(0, int), {}, motion, np.full(k, np.nan),
+                             np.full(nx, np.nan), int(cycle0 + first), Status(
+                                 "diverged", f"non-finite state in base period {first} (tau = {tau_d:.6g})"),
+                             st.section, tuple(system.states), xs, 0, first, float(tau_d))
+        rows = np.arange(c - 1, nsp, c)
+        S = S_all[rows]
+        cyc = cycle0 + ntr + rows + 1
+        x_final = S_all[-1]
+        exps = logR.sum(axis=0) / (nsp * T) if k else np.empty(0)
         cycle_final = cycle0 + ntr + nsp
         tau = cyc * T
-        if status == "ok":
-            motion = classify_motion(S, lle=(exps[0] if len(exps) else None), section=st.section, **cl)
-        else:
-            motion = Motion("diverged", section=st.section, lle=float(exps[0]) if len(exps) else float("nan"))
+        motion = classify_motion(S, lle=(exps[0] if len(exps) else None), section=st.section, **cl)
         outputs = system.output(tau, S, p) if (st.outputs and len(S)) else {}
         return Attractor(p, S, tau, cyc.astype(int), outputs, motion, np.asarray(exps, dtype=float),
-                         np.asarray(x_final, dtype=float), int(cycle_final), Status(str(status), message), st.section,
-                         tuple(system.states), xs)
+                         np.asarray(x_final, dtype=float), int(cycle_final), Status(), st.section,
+                         tuple(system.states), xs, int(ntr))
     except Exception as exc:  # a sweep records the failure and goes on
         msg = f"{type(exc).__name__}: {exc}".replace("\n", " ")[:500]
         nanx = np.full(nx, np.nan)
         return Attractor(p, empty, np.empty(0), np.empty(0, int), {}, Motion("failed", section=st.section),
                          np.full(st.lyapunov, np.nan), nanx, int(cycle0), Status("failed", msg), st.section,
                          tuple(system.states), xs)
+
+
+def _sample(pm, xs, p, cycle0: int, ntr: int, nsp: int, k: int, H: np.ndarray, final: bool, watch, st, c):
+    """The ``nsp`` sampled base periods after ``ntr``: their period-end
+    states and (``k`` > 0) the per-period log growths of ``k`` tangent
+    directions.  ``H`` holds the states already integrated from the start;
+    a provisional start (``final`` False, transient "auto") is watched up to
+    the auto maximum and moved to where the motion settles.  Returns
+    ``(states, logR, ntr)``; raises :class:`_Diverged`."""
+    nx = xs.size
+    Z = st.transient.max if watch is not None else 0
+    B = max(int(getattr(pm, "block_periods", 64)), 1)
+    Q0 = _initial_tangent(nx, k, 0) if k else None
+    while True:
+        if len(H) < ntr:  # the rest of the transient (all of it for the fixed protocol)
+            t0 = len(H)
+            Xt = np.asarray(pm.advance(H[-1] if t0 else xs, p, ntr - t0, cycle0=cycle0 + t0),
+                            dtype=float).reshape(-1, nx)
+            bad = _first_bad(Xt)
+            if bad is not None:
+                raise _Diverged(t0 + bad + 1)
+            H = np.vstack([H, Xt]) if t0 else Xt
+        x = xs if ntr == 0 else H[ntr - 1]
+        if k == 0:
+            have = H[ntr:ntr + nsp]
+            pieces, logs = [have], []
+            done = len(have)
+        else:
+            pieces, logs, done = [], [], 0
+        Q = Q0
+        moved = False
+        while done < nsp:
+            # watch in blocks while a provisional start can still move (t <= Z), else in one go
+            t_abs = ntr + done
+            step = nsp - done
+            if not final and t_abs < Z:
+                step = min(step, (t_abs // B + 1) * B - t_abs)
+            xc = x if done == 0 else pieces[-1][-1]
+            if k == 0:
+                X = np.asarray(pm.advance(xc, p, step, cycle0=cycle0 + t_abs), dtype=float).reshape(-1, nx)
+                bad = _first_bad(X)
+                if bad is not None:
+                    raise _Diverged(t_abs + bad + 1)
+            else:
+                X, lr, Q, n_ok = pm.tangent_run(xc, Q, p, step, cycle0=(cycle0 + t_abs) % max(int(pm.period_cycles), 1))
+                if n_ok < step:
+                    raise _Diverged(t_abs + n_ok + 1)
+                logs.append(lr)
+            pieces.append(X)
+            done += len(X)
+            if not final and t_abs < Z:
+                if len(H) < ntr + done:
+                    H = np.vstack([H[:ntr]] + [q for q in pieces if len(q)])
+                s0 = watch.settled(H, ntr + done)
+                if s0 is not None and s0 <= Z:
+                    ntr, final, moved = _align(s0, cycle0, c), True, True
+                    break
+        if moved:
+            continue
+        if not final and watch.near(H, min(len(H), Z)):
+            # recurs at the classifier's tolerance (not yet at the watch's) as the watch ends: settling
+            # right at the end, where the fixed protocol's samples begin -- sample as it would
+            ntr, final = _align(Z, cycle0, c), True
+            continue
+        states = np.vstack([q for q in pieces if len(q)])[:nsp]
+        logR = np.vstack(logs)[:nsp] if k else np.empty((nsp, 0))
+        return states, logR, ntr
 
 
 def attractor(system, p: Any = None, *, x0=None, cycle0: int = 0, transient: int = 500, samples: int = 200,

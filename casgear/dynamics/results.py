@@ -12,7 +12,11 @@ A sweep directory holds
     system has a fault (else 0), ``label`` e.g. "period-18 (mesh) =
     period-1 (fault)", ``n_distinct``, ``size``, ``residual``,
     ``divergence``), ``start`` ("cold" or "warm"), ``lle`` (per unit dimensionless time,
-    NaN if not computed), ``lyap_0..`` for a spectrum, ``cycle0`` and
+    NaN if not computed), ``transient`` (base periods discarded before the
+    first sample: what ``transient="auto"`` chose), ``diverged_period`` and
+    ``diverged_tau`` (where a diverged point's state became non-finite: the
+    base period of its run, 1 = the first, and the time at its end; 0 and
+    NaN for the others; a diverged point has no samples), ``lyap_0..`` for a spectrum, ``cycle0`` and
     ``cycle_final`` (base cycles), ``x0_<state>`` and ``xf_<state>`` (the
     initial and final states, so any point can be continued), ``wall_s``.
 ``samples.parquet``
@@ -74,7 +78,8 @@ class PointSchema:
 
     key: tuple[str, ...] = ("model", "direction", "point", "chain", "i", "j")
     motion: tuple[str, ...] = ("start", "status", "message", "motion", "period", "section", "period_fault",
-                               "label", "n_distinct", "size", "residual", "divergence", "lle")
+                               "label", "n_distinct", "size", "residual", "divergence", "lle", "transient",
+                               "diverged_period", "diverged_tau")
     cycles: tuple[str, ...] = ("cycle0", "cycle_final")
     tail: tuple[str, ...] = ("wall_s",)
     initial_prefix: str = "x0_"

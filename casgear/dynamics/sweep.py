@@ -56,12 +56,12 @@ from casgear.dynamics.results import SweepResult, _sort, run_metadata, write_tab
 from casgear.errors import InputError, SweepIncompleteError
 from casgear.io import read_json, write_json
 
-__all__ = ["Attractor", "attractor", "sweep", "orbit_diagram", "hysteresis", "default_workers"]
+__all__ = ["Attractor", "attractor", "sweep", "orbit_diagram", "hysteresis", "default_workers", "check_output_dir"]
 
 _WARM = (None, "up", "down", "both")
 
 
-def sweep(system, p, *, fix: Mapping[str, float] | None = None, x0=None, transient: int = 500,
+def sweep(system, p, *, fix: Mapping[str, float] | None = None, x0=None, transient: "int | str" = "auto",
           samples: int = 200, integrator=None, section="mesh", lyapunov: bool | int = False,
           warm: str | None = None, outputs: bool = True, keep_samples: int | None = None,
           workers: int | None = None, scheduler=None, chunk_size: int | None = None, out: str | Path | None = None,
@@ -82,7 +82,11 @@ def sweep(system, p, *, fix: Mapping[str, float] | None = None, x0=None, transie
         More fixed parameters (default: ``system.defaults``).
     x0, transient, samples, integrator, section, lyapunov, show_progress :
         The shared keywords (module docstring); the integrator must be an
-        RK4 (the period map is built, and compiled, once).
+        RK4 (the period map is built, and compiled, once).  ``transient``
+        defaults to ``"auto"`` here (:class:`AutoTransient`: discard until
+        the motion has settled, at most 500 base periods; the period used
+        is the points table's ``transient`` column); give ``transient=500``
+        for the paper's fixed protocol.
     warm : {None, "up", "down", "both"}
         None: cold start at every point (the paper's protocol).  Otherwise
         continue from the previous point's final state and cycle, in order
@@ -171,7 +175,7 @@ def sweep(system, p, *, fix: Mapping[str, float] | None = None, x0=None, transie
     outp = Path(out) if out is not None else None
     old = None
     if outp is not None:
-        _check_out_dir(outp)
+        check_output_dir(outp)
         old = _read_definition(outp, resume)
         if resume and old is not None:
             if old.get("sweep", {}).get("definition_hash") != dhash:
@@ -247,8 +251,17 @@ def sweep(system, p, *, fix: Mapping[str, float] | None = None, x0=None, transie
     return result
 
 
-def _check_out_dir(outp: Path) -> None:
-    """``out`` must be a directory, or creatable: checked before anything is written."""
+def check_output_dir(outp: str | Path) -> None:
+    """An output directory must be a directory, or creatable: checked before
+    anything is written.
+
+    Raises
+    ------
+    InputError
+        It is a file, lies under a file, or its nearest existing ancestor is
+        not writable.
+    """
+    outp = Path(outp)
     if outp.exists() and not outp.is_dir():
         raise InputError(f"out = {str(outp)!r}: exists and is not a directory")
     probe = outp
@@ -314,7 +327,8 @@ def _run(system, ex, chunks, chains, done, outp, n_points, dhash, meta_all, back
                 try:
                     res = f.result()
                 except Exception as exc:  # noqa: BLE001 - infrastructure: the chunk is missing, not a result
-                    lost[cid] = f"{type(exc).__name__}: {exc}".replace("\n", " ")[:300]
+                    why = getattr(ex, "failure_reason", None)
+                    lost[cid] = why(exc) if why else f"{type(exc).__name__}: {exc}".replace("\n", " ")[:300]
                     continue
                 if outp is not None:
                     pp, sp = _chunk_paths(outp, cid)

@@ -84,7 +84,7 @@ __all__ = ["PeriodMap", "period_map", "excitation_samples", "compact_samples", "
            "GRIDS", "ONE_SIDED_EPS"]
 
 #: Names of the functions in a period-map library, in generation order.
-FUNCTION_NAMES = ("block", "exc", "base", "dense", "tangent_1", "tangent_n", "lle_block", "lle_small")
+FUNCTION_NAMES = ("block", "exc", "base", "dense", "tangent_1", "tangent_n", "lle_block", "lle_small", "small")
 
 #: The parameter-tangent library (pseudo-arclength continuation), compiled
 #: on the first :meth:`PeriodMap.advance_tangent_p`.  Not part of the main
@@ -399,8 +399,14 @@ def build_functions(system: System, steps_per_period: int = 256, *, block_period
         outs.append(Zi[:nx, :])
         zc = Zi[:, -1]
     block = ca.Function("cg_block", [X0, S0, Ee, P, C], [ca.horzcat(*outs)], ["x0", "s0", "E", "p", "c"], ["X"])
+    zc, outs = Z0, []
+    for i in range(max(1, math.ceil(8 / pc))):  # at least 8 base periods: remainders without a call per period
+        Zi = exc_z(zc, Ee, P, C + i * pc)
+        outs.append(Zi[:nx, :])
+        zc = Zi[:, -1]
+    small = ca.Function("cg_small", [X0, S0, Ee, P, C], [ca.horzcat(*outs)], ["x0", "s0", "E", "p", "c"], ["X"])
 
-    fns = {"block": block, "exc": exc, "base": base, "dense": dense}
+    fns = {"block": block, "exc": exc, "base": base, "dense": dense, "small": small}
     kn = nx if tangent_dirs is None else int(tangent_dirs)
     for key, k in (("tangent_1", 1), ("tangent_n", kn)):
         tstep, TW = make_step(f"cg_tstep_{k}", k)
@@ -642,11 +648,15 @@ class PeriodMap:
             return out
         pd = ca.DM(p)
         B = self.block_periods
+        small = self._f.get("small")
+        q = pc * max(1, math.ceil(8 / pc))
         x, c, j = x0, cycle0, 0
         while j < n:
             left = n - j
             if left >= B:
                 X = self._f["block"](x, self._s_start[c % pc], self._table_phase(c % pc), pd, c).full()
+            elif small is not None and left >= q:
+                X = small(x, self._s_start[c % pc], self._table_phase(c % pc), pd, c).full()
             elif left >= pc and pc > 1:
                 X = self._f["exc"](x, self._s_start[c % pc], self._table_phase(c % pc), pd, c).full()
             else:

@@ -12,7 +12,14 @@ keywords for the same things (docs/architecture.md, "One vocabulary"):
                    static state (:func:`casgear.solve.static_state`).
 ``cycle0``         base cycle of ``x0`` (the excitation phase).
 ``transient``      base periods discarded before anything is kept (rounded
-                   up so that the samples fall on the section's phase).
+                   up so that the samples fall on the section's phase);
+                   default 500, the paper's protocol.  The verbs that
+                   sample attractors also take ``'auto'`` (as many as the
+                   motion needs to settle, at most 500:
+                   :class:`casgear.dynamics.AutoTransient`), and for
+                   ``sweep`` it is the default (``transient='auto'``):
+                   brute-force diagrams spend most of their time on
+                   transients.
 ``samples``        Poincaré samples kept, one per section period.
 ``integrator``     an :class:`RK4` or :class:`CVODES` settings object (or
                    ``"rk4"``, ``"compiled"``, ``"cvodes"``, or a map already

@@ -1,0 +1,122 @@
+"""Issue 11: adaptive transients, diverged points kept out of the tables and
+figures, refused parameter grids."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from casgear.dynamics import AutoTransient, attractor, same_attractor, sweep
+from casgear.errors import InputError
+from casgear.model.examples import duffing
+from casgear.solve import RK4
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("cg-cache")
+
+
+def hardening():
+    return duffing(delta=0.1, alpha=1.0, beta=0.1, gamma=1.0, omega=1.0)
+
+
+# --- transient="auto" ---------------------------------------------------------------------------------------
+def test_auto_transient_stops_early_on_a_periodic_orbit(cache):
+    s = hardening()
+    kw = dict(integrator=RK4(64, cache_dir=cache), samples=60, lyapunov=True)
+    fixed = attractor(s, transient=500, **kw)
+    auto = attractor(s, transient="auto", **kw)
+    assert fixed.transient == 500 and fixed.motion.label == "period-1 (mesh)"
+    assert auto.motion.label == fixed.motion.label
+    assert auto.transient < 200  # settles within a few windows, not the fixed 500
+    assert same_attractor(auto.samples, fixed.samples, rtol=1e-3)
+    assert abs(auto.lle - fixed.lle) < 1e-3 * abs(fixed.lle)
+    # the samples really follow the chosen transient
+    assert auto.cycles[0] == auto.transient + 1
+
+
+def test_auto_transient_period5_and_chaos_agree_with_the_fixed_protocol(cache):
+    s = duffing()  # double well: period-5 at gamma = 0.3, chaos at 0.35
+    kw = dict(integrator=RK4(64, cache_dir=cache), samples=200, lyapunov=True)
+    for gamma, label in ((0.3, "period-5 (mesh)"), (0.35, "chaotic")):
+        fixed = attractor(s, {"gamma": gamma}, transient=500, **kw)
+        auto = attractor(s, {"gamma": gamma}, transient="auto", **kw)
+        assert fixed.motion.label == auto.motion.label == label, gamma
+        assert auto.transient <= 500
+    # a chaotic set never recurs: sampled so that its samples end where the fixed protocol's transient does
+    assert auto.transient == 500 - 200
+
+
+def test_auto_transient_settings_are_validated():
+    assert AutoTransient().max == 500 and AutoTransient(max=80).max == 80
+    with pytest.raises(InputError, match="transient max"):
+        AutoTransient(max=-1)
+    with pytest.raises(InputError, match="transient rtol"):
+        AutoTransient(rtol=2.0)
+    with pytest.raises(InputError, match="'auto'"):
+        attractor(duffing(), transient="soon", integrator=RK4(16, compiled=False), samples=2)
+
+
+def test_sweep_defaults_to_auto_and_records_the_transient(cache):
+    s = duffing()
+    g = np.linspace(0.25, 0.5, 6)
+    res = sweep(s, {"gamma": g}, integrator=RK4(64, cache_dir=cache), samples=100, workers=1)
+    fixed = sweep(s, {"gamma": g}, integrator=RK4(64, cache_dir=cache), samples=100, workers=1, transient=500)
+    assert res.meta["sweep"]["transient"]["mode"] == "auto"
+    assert fixed.meta["sweep"]["transient"] == 500
+    tr = res.points["transient"].to_numpy()
+    assert (tr <= 500).all() and (tr < 500).any() and (fixed.points["transient"] == 500).all()
+    assert (res.points["label"].to_numpy() == fixed.points["label"].to_numpy()).mean() >= 5 / 6
+    # the samples of each point start right after its own transient
+    first = res.samples.groupby("point")["cycle"].min()
+    np.testing.assert_array_equal(first.to_numpy(), tr[first.index] + 1)
+
+
+# --- diverged points ----------------------------------------------------------------------------------------
+def test_diverged_points_keep_where_but_not_their_samples(cache, tmp_path):
+    """RK4 with 4 steps per period is unstable at low Omega: the point at
+    0.63 blows up in its 7th period, i.e. during the samples (transient 2).
+    Its finite pre-blow-up samples must not reach the tables or figures."""
+    from casgear.plots import save_sweep_figures
+
+    s = hardening()
+    om = [0.4, 0.63, 0.7, 1.0]
+    res = sweep(s, {"omega": om}, integrator=RK4(4, compiled=False), transient=2, samples=40, workers=1,
+                out=tmp_path / "sw")
+    P = res.points
+    assert P["status"].tolist() == ["diverged", "diverged", "ok", "ok"]
+    assert P.loc[1, "diverged_period"] == 7
+    assert np.isclose(P.loc[1, "diverged_tau"], 7 * 2 * np.pi / 0.63)
+    assert (P.loc[2:, "diverged_period"] == 0).all() and P.loc[2:, "diverged_tau"].isna().all()
+    assert "base period 7" in P.loc[1, "message"]
+    assert set(res.samples["point"]) == {2, 3}
+    num = res.samples.select_dtypes("number")
+    assert np.isfinite(num.to_numpy()).all() and num[["x", "v"]].abs().max().max() < 10
+    paths = save_sweep_figures(res, tmp_path / "sw", variable="x")
+    assert paths
+    from casgear.plots import plot_bifurcation
+
+    fig = plot_bifurcation(res, "x")
+    lo, hi = fig.axes[0].get_ylim()
+    assert np.isfinite([lo, hi]).all() and hi - lo < 10
+    # the same from disk
+    from casgear.dynamics import load_sweep
+
+    back = load_sweep(tmp_path / "sw")
+    assert set(back.samples["point"]) == {2, 3} and back.points.loc[1, "diverged_period"] == 7
+
+
+# --- refused grids ------------------------------------------------------------------------------------------
+def test_cli_refuses_a_grid_over_one_parameter_twice(tmp_path, capsys):
+    from casgear.cli.main import main
+
+    out = tmp_path / "out"
+    rc = main(["sweep", "paper-health", "--param", "omega", "--range", "0.1", "1", "--points", "2",
+               "--param2", "Omega", "--range2", "0.1", "1", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "--param2" in lines[0] and "same parameter" in lines[0]
+    assert not out.exists()
