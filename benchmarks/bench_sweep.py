@@ -30,10 +30,14 @@ import numpy as np
 
 
 def _cpu() -> float:
-    """CPU seconds of this process and of its finished children (the pool's
-    workers are joined when a sweep ends, so their time is counted)."""
+    """CPU seconds of this process, of its finished children and of the
+    persistent pool's live workers (which report their CPU time after each
+    task: :meth:`casgear.dynamics.pool.WorkerPool.cpu_seconds`)."""
+    from casgear.dynamics import pool as _pool
+
     t = os.times()
-    return t.user + t.system + t.children_user + t.children_system
+    live = _pool._POOL.cpu_seconds() if _pool._POOL is not None else 0.0
+    return t.user + t.system + t.children_user + t.children_system + live
 
 
 def main() -> None:
@@ -85,6 +89,8 @@ def main() -> None:
     # the wall-time speed-up understates what the cores would give; the
     # CPU time shows whether the parallel run wastes any work.
     best = {}
+    # the persistent pool: started by the first W-worker sweep and reused by the later ones (as in
+    # casgear reproduce, which runs dozens of sweeps in one process); round 1 includes its start-up
     for rnd in range(args.repeat):  # interleaved rounds; the best of each is reported
         c0, t = _cpu(), time.perf_counter()
         r1 = sweep(system, {"omega": om}, workers=1, **kw)
@@ -95,7 +101,8 @@ def main() -> None:
         rW = sweep(system, {"omega": om}, workers=W, **kw)
         tW, cpuW = time.perf_counter() - t, _cpu() - c0
         print(f"[round {rnd + 1}] sweep, {W} workers: {tW:6.2f} s wall, {cpuW:6.2f} s CPU; "
-              f"the workers had {cpuW / (W * tW):.0%} of their {W} cores; load {os.getloadavg()[0]:.2f}")
+              f"the workers had {cpuW / (W * tW):.0%} of their {W} cores; speed-up {t1 / tW:.2f}x; "
+              f"load {os.getloadavg()[0]:.2f}")
         for k, v in (("t1", t1), ("cpu1", cpu1), ("tW", tW), ("cpuW", cpuW)):
             best[k] = min(best.get(k, np.inf), v)
     t1, cpu1, tW, cpuW = best["t1"], best["cpu1"], best["tW"], best["cpuW"]
@@ -103,7 +110,7 @@ def main() -> None:
           f"{(cpu1 - c_floor) / args.points * 1e3:+.1f} ms/point against the floor: static state, "
           f"classification, tables)")
     print(f"sweep, {W} workers (best): {tW:6.2f} s wall (target < 60 s), {cpuW:6.2f} s CPU")
-    print(f"  speed-up {t1 / tW:.2f}x wall (target >= 1.8x); CPU-time ratio {cpuW / cpu1:.2f} "
+    print(f"  speed-up {t1 / tW:.2f}x wall (target >= 1.85x); CPU-time ratio {cpuW / cpu1:.2f} "
           f"(1.00 = no parallel overhead)")
     print(f"  idle-machine projection: {cpuW / W:.1f} s wall, speed-up {W * cpu1 / cpuW:.2f}x "
           f"(the CPU seconds spread over {W} cores)")

@@ -144,7 +144,7 @@ def compute(ctx: StudyContext) -> StudyResult:
                                  fix={"backlash": BACKLASH})
     pc = ctx.system("fault").period_cycles
 
-    sizes = (f"{m.points} Omega values, {m.transient} transient mesh periods, {ctx.samples_for('health')} sampled "
+    sizes = (f"{m.points} Omega values, {'at most ' if m.auto_transient else ''}{m.transient} transient mesh periods{' (adaptive)' if m.auto_transient else ''}, {ctx.samples_for('health')} sampled "
              f"(health) / {ctx.samples_for('fault')} = {m.fault_periods} fault periods (fault)")
     figs = []
     lh, lf, lff = "health (mesh section, T)", "fault (mesh section, T)", f"fault (fault section, {pc} T)"

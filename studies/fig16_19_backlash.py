@@ -139,7 +139,7 @@ def compute(ctx: StudyContext) -> StudyResult:
 
     m, pc = ctx.mode, ctx.system("fault").period_cycles
     h, f, ff = pair = ctx.sweep_pair("b_om1.6", {"backlash": np.linspace(*BACKLASH, m.points)}, fix={"omega": OMEGA})
-    sizes = (f"{m.points} b values, {m.transient} transient mesh periods, {ctx.samples_for('health')} sampled "
+    sizes = (f"{m.points} b values, {'at most ' if m.auto_transient else ''}{m.transient} transient mesh periods{' (adaptive)' if m.auto_transient else ''}, {ctx.samples_for('health')} sampled "
              f"(health) / {ctx.samples_for('fault')} = {m.fault_periods} fault periods (fault)")
     figs = []
     fig_h, fig_f = pair_diagrams(pair, health_title=f"Health, Omega = {OMEGA:g}: DTE sun-planet 1 over b",

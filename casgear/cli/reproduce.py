@@ -106,6 +106,7 @@ def run(args) -> int:
               f"{agree['partly']}, no {agree['no']}) in {res.wall_s:.1f} s", flush=True)
         # the page is rewritten after every study: an interrupted run still shows what is done
         write_index(out, done, run_metadata(mode, wall_s=time.perf_counter() - t0, studies=done))
+    ctx.finish_figures()  # the figures drawn by the worker pool (each study's while the next one runs)
     wall = time.perf_counter() - t0
     path = write_index(out, done, run_metadata(mode, wall_s=wall, studies=done))
     n_fig = sum(len(s.figures) for s in done)

@@ -15,7 +15,7 @@ import matplotlib.pyplot as plt
 
 from casgear.io import atomic_write
 
-__all__ = ["save_figure", "signal_label", "new_axes"]
+__all__ = ["save_figure", "render_pickled_figure", "signal_label", "new_axes"]
 
 
 def save_figure(fig, path: str | os.PathLike, *, dpi: int = 150) -> Path:
@@ -27,6 +27,19 @@ def save_figure(fig, path: str | os.PathLike, *, dpi: int = 150) -> Path:
         return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=dpi, format=fmt))
     finally:
         plt.close(fig)
+
+
+def render_pickled_figure(blob: bytes, path: str, dpi: int) -> str:
+    """Draw a pickled figure and save it (:func:`save_figure`): the same
+    file as saving the figure itself, drawn in another process (the worker
+    pool renders a report's figures while the next sweep runs)."""
+    import pickle
+
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    fig = pickle.loads(blob)
+    return str(save_figure(fig, path, dpi=dpi))
 
 
 def signal_label(system, name: str) -> tuple[str, str]:

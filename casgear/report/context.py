@@ -108,6 +108,9 @@ class StudyContext:
         self.sweep_dir.mkdir(parents=True, exist_ok=True)
         self.sweeps: dict[str, dict[str, Any]] = {}
         self._pms: dict[str, Any] = {}
+        #: figures being drawn by the worker pool (:meth:`save`), and whether to use it
+        self._renders: list[tuple[Any, Path]] = []
+        self.render_in_pool = True
 
     # models -------------------------------------------------------------
     def spec(self, kind: str):
@@ -153,8 +156,11 @@ class StudyContext:
         system = self.system(kind)
         n_samp = samples if samples is not None else self.samples_for(kind)
         axes = dict(params) if isinstance(params, Mapping) else dict([params])
+        if chunk_size is None and self.mode.chunks:
+            n = int(np.prod([np.size(v) for v in axes.values() if np.ndim(v) > 0]))
+            chunk_size = max(1, -(-n // int(self.mode.chunks)))
         t0 = time.perf_counter()
-        res = sweep(system, axes, fix=fix, transient=self.mode.transient if transient is None else transient,
+        res = sweep(system, axes, fix=fix, transient=self.mode.transient_setting() if transient is None else transient,
                     samples=n_samp, integrator=self.period_map(kind), section="mesh",
                     lyapunov=lyapunov, keep_samples=n_samp, workers=self.workers,
                     chunk_size=chunk_size, out=self.sweep_dir / name, resume=self.resume,
@@ -193,11 +199,65 @@ class StudyContext:
     # figures ------------------------------------------------------------
     def save(self, fig, stem: str, caption: str, paper: str = "") -> Figure:
         """Save a matplotlib figure as ``figures/<stem>.png`` (atomic) and
-        return its record."""
+        return its record.
+
+        With worker processes (``workers`` not 1) the figure is pickled and
+        drawn by the persistent worker pool while this process goes on (the
+        next figure, the next sweep): drawing (text layout, rasterising, PNG
+        encoding) is most of a figure's cost.  :meth:`finish_figures` waits
+        for them; a figure that does not pickle is drawn here."""
+        import pickle
+
         from casgear.plots import save_figure
 
-        path = save_figure(fig, self.fig_dir / f"{stem}.png", dpi=self.mode.dpi)
+        path = self.fig_dir / f"{stem}.png"
+        pool = self._figure_pool()
+        blob = None
+        if pool is not None:
+            try:
+                blob = pickle.dumps(fig, protocol=pickle.HIGHEST_PROTOCOL)
+            except Exception:  # noqa: BLE001 - an unpicklable artist: draw it here
+                blob = None
+        if blob is None:
+            save_figure(fig, path, dpi=self.mode.dpi)
+        else:
+            import matplotlib.pyplot as plt
+
+            from casgear.plots.base import render_pickled_figure
+
+            plt.close(fig)
+            self._renders.append((pool.submit(render_pickled_figure, (blob, str(path), self.mode.dpi)), path))
         return Figure(str(path.relative_to(self.out)), caption, paper)
+
+    def _figure_pool(self):
+        if self.workers == 1 or not self.render_in_pool:
+            return None
+        from casgear.dynamics import default_workers
+        from casgear.dynamics.pool import worker_pool
+
+        return worker_pool(self.workers or default_workers()) if (self.workers or default_workers()) > 1 else None
+
+    def finish_figures(self) -> None:
+        """Wait until every figure given to the worker pool is written;
+        raise :class:`casgear.errors.SolverError` naming those that were not."""
+        if not self._renders:
+            return
+        from casgear.dynamics.pool import worker_pool
+        from casgear.errors import SolverError
+
+        pool = worker_pool(1)
+        tasks = [t for t, _ in self._renders]
+        while not all(t.done() for t in tasks):
+            pool.wait([t for t in tasks if not t.done()])
+        bad = []
+        for t, path in self._renders:
+            try:
+                t.result()
+            except Exception as exc:  # noqa: BLE001 - reported below
+                bad.append(f"{path.name} ({type(exc).__name__}: {exc})")
+        self._renders = []
+        if bad:
+            raise SolverError(f"figures not written: {'; '.join(bad)}")
 
     # phase portraits ----------------------------------------------------
     def portraits(self, name: str, points: Sequence[Mapping[str, float]]) -> dict[str, list[Portrait]]:

@@ -29,7 +29,13 @@ class Mode:
         Values of the zoom sweep (Fig 9) and per line of the several-b /
         several-Omega sweeps (Figs 10, 20).
     transient : int
-        Mesh periods discarded at every point (the paper: 500).
+        Mesh periods discarded at every point (the paper: 500); with
+        ``auto_transient`` the most discarded.
+    auto_transient : bool
+        Discard only until the motion has settled
+        (:class:`casgear.dynamics.AutoTransient` with ``max=transient``):
+        the quick mode, which does not claim the paper's protocol.  False in
+        the full mode: the paper's fixed 500 periods at every point.
     samples_health : int
         Mesh periods sampled per point for the health system (>= 2 x 64 to
         resolve every period up to 64).
@@ -52,6 +58,10 @@ class Mode:
         period-6.
     workers : int or None
         Local processes per sweep (None: every core).
+    chunks : int or None
+        Chunks (units of work and checkpoints) per sweep; None: the sweep's
+        default (``ceil(n / 32)`` points each).  Fewer chunks write fewer
+        checkpoint files (the quick mode: 12).
     dpi : int
     """
 
@@ -65,20 +75,40 @@ class Mode:
     portrait_health: int
     portrait_fault_periods: int
     dense_periods: int
+    auto_transient: bool = False
     steps_per_period: int = 256
     rtol: float = 1e-5
     workers: int | None = None
+    chunks: int | None = None
     dpi: int = 130
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+    def transient_setting(self):
+        """What the sweeps get as ``transient``: the fixed number, or
+        ``AutoTransient(max=transient)``."""
+        if not self.auto_transient:
+            return self.transient
+        from casgear.dynamics.point import AutoTransient
+
+        return AutoTransient(max=self.transient)
+
+    def transient_text(self) -> str:
+        if self.auto_transient:
+            return (f"adaptive transient: mesh periods discarded until the Poincaré section recurs (a periodic "
+                    f"orbit to 1/10 of the classification tolerance), at most {self.transient}; not the "
+                    f"paper's fixed 500")
+        return f"{self.transient} transient mesh periods discarded at every point" + (
+            " (the paper's protocol)" if self.transient == 500 else "")
 
 
 MODES: dict[str, Mode] = {
     "full": Mode("full", points=1000, zoom_points=400, line_points=400, transient=500, samples_health=200,
                  fault_periods=36, portrait_health=1000, portrait_fault_periods=300, dense_periods=72),
     "quick": Mode("quick", points=200, zoom_points=150, line_points=120, transient=300, samples_health=144,
-                  fault_periods=12, portrait_health=400, portrait_fault_periods=100, dense_periods=36),
+                  fault_periods=12, portrait_health=400, portrait_fault_periods=100, dense_periods=36,
+                  auto_transient=True, chunks=12),
     # tests: a few points and periods, in-process (no worker start-up)
     "smoke": Mode("smoke", points=5, zoom_points=4, line_points=3, transient=20, samples_health=24,
                   fault_periods=2, portrait_health=24, portrait_fault_periods=2, dense_periods=4,

@@ -67,7 +67,8 @@ def run_metadata(mode: Mode, *, wall_s: float | None = None, studies: Sequence[S
         meta[f"model_{kind}"] = f"{MODELS[kind]} (model hash {spec.model_hash()}, code hash {system.code_hash()}, " \
                                 f"excitation {system.excitation.digest() if system.excitation else 'none'})"
     meta["solver"] = (f"RK4 fixed step, {mode.steps_per_period} steps per mesh period, generated C (compiled, "
-                      f"cached by content hash); cold start from the static deflection at every point")
+                      f"cached by content hash); cold start from the static deflection at every point; "
+                      f"{mode.transient_text()}")
     meta["sizes"] = {k: v for k, v in mode.as_dict().items() if k not in ("name", "dpi")}
     meta["classification"] = (f"period-n: x_(k+n) = x_k to {mode.rtol:g} of the attractor size (max-norm, all "
                               f"states), n <= 64 and <= samples/2; otherwise chaotic if LLE > 5e-3, "
@@ -130,6 +131,7 @@ def study_main(study: Study, argv: Sequence[str] | None = None) -> int:
     mode = mode_for(a.quick, a.smoke)
     ctx = StudyContext(a.out, mode, resume=a.resume, workers=a.workers, show_progress=not a.quiet)
     res = study.run(ctx)
+    ctx.finish_figures()
     save_study(a.out, res)
     write_index(a.out, [res], run_metadata(mode, wall_s=time.perf_counter() - t0, studies=[res]))
     print(f"{study.name}: {len(res.figures)} figures, {len(res.claims)} claims, {res.wall_s:.1f} s -> "
