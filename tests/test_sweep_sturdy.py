@@ -108,6 +108,20 @@ def test_diverged_points_keep_where_but_not_their_samples(cache, tmp_path):
     assert set(back.samples["point"]) == {2, 3} and back.points.loc[1, "diverged_period"] == 7
 
 
+def test_a_run_growing_past_1e100_is_diverged_though_still_finite():
+    """Negative damping, linear: x grows like exp(0.25 tau), past 1e100 near
+    tau = 921 (period 147 at Omega = 1) and would overflow only near period
+    452: 300 sampled periods used to be 'ok' samples up to 1e160."""
+    from casgear.dynamics.point import DIVERGED_ABS
+
+    s = duffing(delta=-0.5, alpha=1.0, beta=0.0, gamma=0.1, omega=1.0)
+    a = attractor(s, x0=[1.0, 0.0], transient=0, samples=300, integrator=RK4(16, compiled=False))
+    assert a.status.code == "diverged" and len(a.samples) == 0
+    T = 2 * np.pi
+    assert 140 <= a.diverged_period <= 155 and np.isclose(a.diverged_tau, a.diverged_period * T)
+    assert f"{DIVERGED_ABS:.0e}" in a.status.message
+
+
 # --- refused grids ------------------------------------------------------------------------------------------
 def test_cli_refuses_a_grid_over_one_parameter_twice(tmp_path, capsys):
     from casgear.cli.main import main

@@ -262,8 +262,15 @@ class _Diverged(Exception):
         self.period = int(period)
 
 
+#: A state beyond this magnitude counts as diverged (dimensionless states are O(1..1e3); a run past
+#: 1e100 is on its way to overflow, and its samples would scale every figure to them).
+DIVERGED_ABS = 1e100
+
+
 def _first_bad(X: np.ndarray) -> int | None:
-    bad = ~np.all(np.isfinite(X), axis=1)
+    """Row of the first period-end state that is non-finite or beyond :data:`DIVERGED_ABS`."""
+    with np.errstate(invalid="ignore"):
+        bad = ~np.all(np.abs(X) < DIVERGED_ABS, axis=1)
     return int(np.argmax(bad)) if bad.any() else None
 
 
@@ -398,7 +405,8 @@ def _compute_point(pm, system, p: np.ndarray, x0: np.ndarray | None, cycle0: int
             motion = Motion("diverged", section=st.section)
             return Attractor(p, empty, np.empty(0), np.empty(0, int), {}, motion, np.full(k, np.nan),
                              np.full(nx, np.nan), int(cycle0 + first), Status(
-                                 "diverged", f"non-finite state in base period {first} (tau = {tau_d:.6g})"),
+                                 "diverged", f"non-finite state (or beyond {DIVERGED_ABS:.0e}) in base period {first} "
+                                             f"(tau = {tau_d:.6g})"),
                              st.section, tuple(system.states), xs, 0, first, float(tau_d))
         rows = np.arange(c - 1, nsp, c)
         S = S_all[rows]
@@ -465,6 +473,9 @@ def _sample(pm, xs, p, cycle0: int, ntr: int, nsp: int, k: int, H: np.ndarray, f
                 X, lr, Q, n_ok = pm.tangent_run(xc, Q, p, step, cycle0=(cycle0 + t_abs) % max(int(pm.period_cycles), 1))
                 if n_ok < step:
                     raise _Diverged(t_abs + n_ok + 1)
+                bad = _first_bad(X)
+                if bad is not None:
+                    raise _Diverged(t_abs + bad + 1)
                 logs.append(lr)
             pieces.append(X)
             done += len(X)
