@@ -134,3 +134,35 @@ def test_cli_refuses_a_grid_over_one_parameter_twice(tmp_path, capsys):
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "--param2" in lines[0] and "same parameter" in lines[0]
     assert not out.exists()
+
+
+@pytest.mark.slow  # builds the fault model and compiles its 4-step map
+def test_cli_fault_sweep_at_a_coarse_step_keeps_diverged_points_out_of_samples_and_figures(tmp_path):
+    """The issue's case (range up to 1.5 instead of 0.6 so that some points
+    survive): RK4 with 4 steps per mesh period diverges at low Omega; the diverged points are in the points table (status, period,
+    tau), their samples are not, and the diagram's axis fits the good points."""
+    import subprocess
+    import sys
+
+    from casgear.dynamics import load_sweep
+    from casgear.plots import plot_bifurcation
+
+    out = tmp_path / "sw"
+    r = subprocess.run([sys.executable, "-m", "casgear.cli.main", "sweep", "paper-fault", "--param", "omega",
+                        "--range", "0.02", "1.5", "--points", "8", "--steps-per-period", "4", "--samples", "20",
+                        "--workers", "1", "--quiet", "--out", str(out)],
+                       capture_output=True, text=True, timeout=900, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-3000:]
+    res = load_sweep(out)
+    P = res.points
+    div = P[P["status"] == "diverged"]
+    assert len(div) >= 1 and (div["diverged_period"] >= 1).all() and np.isfinite(div["diverged_tau"]).all()
+    assert (P["status"] == "ok").sum() >= 2  # the upper points are stable at this step
+    assert not set(div["point"]) & set(res.samples["point"])
+    num = res.samples.select_dtypes("number").to_numpy()
+    assert np.isfinite(num).all() and np.abs(num).max() < 1e6
+    assert (out / "bifurcation.png").stat().st_size > 5000
+    fig = plot_bifurcation(res)
+    for ax in fig.axes:
+        lo, hi = ax.get_ylim()
+        assert np.isfinite([lo, hi]).all() and abs(hi - lo) < 1e6
