@@ -33,10 +33,22 @@ os.environ.setdefault("MKL_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 
+class _T:
+    """Wall and CPU seconds of one call (CPU: this process, every thread; the
+    sweep runs in-process with one worker, BLAS on one thread, so on a loaded
+    machine the CPU time is the one-core time the targets mean)."""
+
+    def __init__(self, wall, cpu):
+        self.wall, self.cpu = wall, cpu
+
+    def __format__(self, spec):
+        return f"{self.wall:7.1f} s wall {self.cpu:6.1f} s cpu"
+
+
 def _timed(fn):
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     out = fn()
-    return time.perf_counter() - t0, out
+    return _T(time.perf_counter() - t0, time.process_time() - c0), out
 
 
 def _kinds(br):
@@ -93,10 +105,11 @@ def main(argv=None) -> None:
         rows.append(("fault 18T, multiple shooting", t_swf, nf, t_f, len(brf.points), _kinds(brf), 120.0,
                      brf.status.code + (f" ({brf.stops['forward'][:60]})" if not brf.stops['forward'] == "bound"
                                         else "")))
-    print(f"{'branch':30s} {'sweep (points)':>16s} {'continuation':>13s} {'orbits':>7s} {'target':>7s}  "
+    print(f"load average at the end: {os.getloadavg()[0]:.1f} (2 cores)")
+    print(f"{'branch':30s} {'sweep (points)':>34s} {'continuation':>28s} {'orbits':>7s} {'target':>7s}  "
           f"status, special points")
     for name, t_sw_, nsw, t_c_, npts, kinds, targ, stat in rows:
-        print(f"{name:30s} {t_sw_:9.1f} s ({nsw:3d}) {t_c_:10.1f} s {npts:7d} {targ:6.0f} s  {stat}; {kinds}")
+        print(f"{name:30s} {t_sw_} ({nsw:3d}) {t_c_} {npts:7d} {targ:6.0f} s  {stat}; {kinds}")
     print("sweep: cold start, 500 transient + 200 samples per point, one worker; continuation: one core, "
           "multipliers at every orbit, every special point localised")
 

@@ -18,6 +18,7 @@ import numpy as np
 
 from casgear.report import (Claim, StudyContext, StudyResult, coarse_kind, compare_motions, complexity_summary,
                             intervals_text, lle_figure, pair_diagrams, relabel, Study, true_runs)
+from casgear.report.branches import BranchStudy, claim_text, continue_intervals, overlay_figure
 
 NAME = "fig06_09_omega"
 TITLE = "Figs 6-9: Omega sweep at b = 2, health and fault, largest Lyapunov exponents, zoom"
@@ -175,8 +176,30 @@ def compute(ctx: StudyContext) -> StudyResult:
                          f"fault sampled every mesh period (multi-period: {pc} points per fault-periodic orbit) and "
                          f"once per fault period; LLE of both at the bottom.", "9"))
 
+    # beyond the paper: the continued branches over Figs 6 and 9 (docs/continuation.md)
+    bs6, bs9 = _branches(ctx, h, hz)
+    figs.append(ctx.save(overlay_figure(bs6, title=f"Health, b = {BACKLASH:g}: continued branches over the "
+                                                   f"brute-force diagram ({bs6.method})", xlim=_span(bs6, OMEGA)),
+                         "fig06_branches_health",
+                         f"Fig 6 with the periodic orbits continued in Omega ({bs6.method_text()}): every periodic "
+                         f"interval of the diagram is followed from the orbit the sweep sits on; stable orbits "
+                         f"solid, unstable dashed, one curve per Poincaré point (a period-n orbit has n); special "
+                         f"points: F fold, PD period doubling, NS Neimark-Sacker, BP branch point, G grazing. "
+                         f"The brute-force samples are the orange dots. Values in the section 'beyond the paper'.",
+                         "6"))
+    figs.append(ctx.save(overlay_figure(bs9, branches=bs6.branches + bs9.branches,
+                                        title=f"Zoom Omega {ZOOM[0]:g}..{ZOOM[1]:g}, health: branches, the "
+                                              f"period-doubling cascade and the period-3 window ({bs9.method})",
+                                        xlim=ZOOM),
+                         "fig09_branches_zoom",
+                         f"Fig 9's health diagram with the continued branches: the period-1 branch with its "
+                         f"folds (coexisting period-1 orbits) and grazings, the period-doubled branches switched "
+                         f"at each period doubling (P1>P2>P4>P8: the cascade into chaos) and the periodic windows. "
+                         f"Line styles and labels as in fig06_branches_health.", "9"))
+
     cmp = compare_motions(h, f, ff, "omega", pc)
     claims, cs = omega_claims(cmp)
+    _continuation_claims(claims, bs6)
     czoom = compare_motions(hz, fz, fzf, "omega", pc)
     csz = complexity_summary(czoom)
     claims.append(Claim(where="Fig 9", paper="Zoom: the fault system is multi-periodic where the health system "
@@ -198,7 +221,47 @@ def compute(ctx: StudyContext) -> StudyResult:
         hk = sum(coarse_kind(a, n) == k for a, n in zip(cmp["h_kind"], cmp["h_period"]))
         fk = sum(coarse_kind(a, n) == k for a, n in zip(cmp["f_kind"], cmp["f_period"]))
         table.append({"motion (own excitation period)": k, "health points": int(hk), "fault points": int(fk)})
-    return StudyResult(NAME, TITLE, figs, claims, notes=notes, tables={"motion counts over the Omega sweep, b = 2": table})
+    bz = bs9.end_of("period-1 (mesh)")
+    if bz is not None:
+        claims[-1].continuation = "; ".join(claim_text(r, bs9.method) for r in bs9.intervals[:4])
+    return StudyResult(NAME, TITLE, figs, claims, notes=notes, tables={"motion counts over the Omega sweep, b = 2": table},
+                       beyond=bs6.records() + bs9.records())
+
+
+def _branches(ctx: StudyContext, h, hz):
+    """Continuation of Fig 6's periodic intervals (with the period-doubling
+    cascade) and of the zoom's (Fig 9; Fig 6's branches matched first)."""
+    fix = {"backlash": BACKLASH}
+    bs6 = continue_intervals(ctx, h, "omega", fix, "6")
+    bs9 = BranchStudy(ctx, hz, "omega", fix, "9")
+    bs9.pool = list(bs6.branches)
+    bs9.run(cascade=False)
+    return bs6, bs9
+
+
+def _span(bs, full):
+    """The Omega range of the overlay: the continued branches' (the periodic part of the diagram)."""
+    v = [float(x) for b in bs.branches for c in b.all_branches() for x in c.values]
+    if not v:
+        return full
+    pad = 0.03 * (full[1] - full[0])
+    return max(full[0], min(v) - pad), min(full[1], max(v) + pad)
+
+
+def _continuation_claims(claims, bs):
+    """The continuation's bifurcation values next to the brute-force intervals of the claims."""
+    p1 = bs.end_of("period-1 (mesh)")
+    if p1 is not None:
+        claims[0].continuation = claim_text(p1, bs.method)
+    if bs.cascade:
+        casc = "; ".join(r["text"] for r in bs.cascade)
+        rt = [f"{r['ratio']:.3g}" for r in bs.cascade if r["ratio"] == r["ratio"]]
+        claims[1].continuation = (f"period-doubling cascade ({bs.method}): {casc}"
+                                  + (f"; ratios of successive intervals {', '.join(rt)}" if rt else ""))
+    wins = [r for r in bs.intervals if r["motion"] != "period-1 (mesh)" and r["lo"] > (p1["hi"] if p1 else -1)]
+    if wins:
+        big = max(wins, key=lambda r: r["hi"] - r["lo"])
+        claims[2].continuation = claim_text(big, bs.method)
 
 
 STUDY = Study(NAME, TITLE, compute)

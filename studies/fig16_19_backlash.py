@@ -13,6 +13,7 @@ import numpy as np
 
 from casgear.report import (Claim, StudyContext, StudyResult, back_contact, compare_motions, complexity_summary,
                             intervals_text, lle_figure, pair_diagrams, relabel, Study, true_runs)
+from casgear.report.branches import claim_text, continue_intervals, overlay_figure
 
 NAME = "fig16_19_backlash"
 TITLE = "Figs 16-19: backlash sweep 0..3 at Omega = 1.6, health and fault, LLE, overlay"
@@ -163,12 +164,31 @@ def compute(ctx: StudyContext) -> StudyResult:
                          f"The two diagrams over b at Omega = {OMEGA:g} overlaid, as in the paper's Fig 19: fault "
                          f"(dark blue, every mesh period, drawn first) and health (red, on top). Motion bands: "
                          f"Figs 16 and 17.", "19"))
+    # beyond the paper: the continued branches over Fig 16 (docs/continuation.md)
+    bs = continue_intervals(ctx, h, "backlash", {"omega": OMEGA}, "16")
+    v = [float(x) for b in bs.branches for c in b.all_branches() for x in c.values]
+    span = (BACKLASH[0], min(BACKLASH[1], max(v) + 0.05 * (max(v) - BACKLASH[0]))) if v else BACKLASH
+    figs.append(ctx.save(overlay_figure(bs, title=f"Health, Omega = {OMEGA:g}: continued branches over the "
+                                                  f"brute-force diagram ({bs.method})", xlim=span),
+                         "fig16_branches_health",
+                         f"Fig 16 (zoomed on b {span[0]:.3g}..{span[1]:.3g}, where the periodic motions are) with the "
+                         f"periodic orbits continued in b ({bs.method_text()}): stable solid, unstable dashed; F "
+                         f"fold, PD period doubling, NS Neimark-Sacker, BP branch point, G grazing; the brute-force "
+                         f"samples are the orange dots. Values in the section 'beyond the paper'.", "16"))
     cmp = compare_motions(h, f, ff, "backlash", pc)
     cmp["h_back"] = back_contact(h).reindex(h.points.sort_values("i")["point"]).fillna(False).to_numpy()
     claims, cs = backlash_claims(cmp)
+    p1 = bs.end_of("period-1 (mesh)")
+    if p1 is not None:
+        claims[1].continuation = claim_text(p1, bs.method)
+        claims[2].continuation = (f"period-1 ends at a {p1['end_kind'] or '?'} at b = {p1['end_value']:.6f} "
+                                  f"({bs.method}): {p1['ends']}")
+    wins = [r for r in bs.intervals if p1 is not None and r["lo"] > p1["hi"]]
+    if wins:
+        claims[4].continuation = "; ".join(claim_text(r, bs.method) for r in wins[:3])
     notes = [f"Measured intervals (health, mesh section): {intervals_text(cmp, 'backlash', 'h_label', min_points=2)}.",
              f"Measured intervals (fault, fault section): {intervals_text(cmp, 'backlash', 'f_label', min_points=2)}."]
-    return StudyResult(NAME, TITLE, figs, claims, notes=notes)
+    return StudyResult(NAME, TITLE, figs, claims, notes=notes, beyond=bs.records())
 
 
 STUDY = Study(NAME, TITLE, compute)

@@ -155,7 +155,7 @@ class ContinuationSettings:
         0.1); default 0.
     near_step : float, optional
         Largest parameter step (relative to ``max(1, |lam|)``) while a
-        multiplier is within 0.1 of the unit circle; default 5e-4 for
+        multiplier is within 0.15 of the unit circle (the first step too); default 5e-4 for
         shooting, none for collocation.  The RK4 map's multipliers jump by
         O(h) where a contact change crosses a stage time (measured 0.08 on
         the gearbox at 256 steps per period: a saw-tooth in the parameter),
@@ -1547,6 +1547,9 @@ def _direction(eng: _Engine, start: _Pt, d: int, h: dict, bounds, st, store, hal
             # the start's tangent points forward; backward flips it
             cur = _flipped(start, d)
         ds_ = h.get("ds", st.ds)
+        if not h["pts"]:
+            # the first step too: a start next to a crossing must not step over it
+            ds_ = max(min(ds_, _step_cap(eng, cur)), st.ds_min)
         s_acc = abs(cur.s)
         n_done = len(h["pts"])
         detect_first = restored_first or n_done > 0
@@ -1623,14 +1626,7 @@ def _direction(eng: _Engine, start: _Pt, d: int, h: dict, bounds, st, store, hal
                 if dist < 0.75 * sigma and eng.dot(new.tx, new.tl, *(_flipped(start, d).tx, _flipped(start, d).tl)) > 0:
                     h["reason"] = "closed-loop"
                     break
-            # near the unit circle a multiplier may cross and cross back within one
-            # step unseen (a period-doubling bubble): shorter steps there
-            near = float(np.min(np.abs(np.abs(new.mu) - 1.0))) if np.all(np.isfinite(new.mu)) else 1.0
-            cap = st.ds_max * min(1.0, max(near / 0.05, 0.1))
-            if near < 0.1 and eng.near_step and abs(new.tl) > 0:
-                # the RK4 map's multipliers jump (contact changes crossing stage times):
-                # parameter steps below the jumps' spacing near the unit circle
-                cap = min(cap, eng.near_step * max(1.0, abs(new.lam)) / abs(new.tl))
+            cap = _step_cap(eng, new)
             if new.iters <= st.fast_iter:
                 ds_ = min(ds_ * st.grow, cap)
             elif new.iters >= st.slow_iter:
@@ -1650,6 +1646,20 @@ def _direction(eng: _Engine, start: _Pt, d: int, h: dict, bounds, st, store, hal
     finally:
         if bar is not None:
             bar.close()
+
+
+def _step_cap(eng: _Engine, pt: _Pt) -> float:
+    """Largest next step from ``pt``: near the unit circle a multiplier may
+    cross and cross back within one step unseen (a period-doubling bubble),
+    so shorter steps there; for shooting, parameter steps below
+    ``near_step`` (the RK4 map's multipliers jump where contact changes cross
+    stage times)."""
+    st = eng.st
+    near = float(np.min(np.abs(np.abs(pt.mu) - 1.0))) if pt.mu is not None and np.all(np.isfinite(pt.mu)) else 1.0
+    cap = st.ds_max * min(1.0, max(near / 0.05, 0.1))
+    if near < 0.15 and eng.near_step and pt.tl is not None and abs(pt.tl) > 0:
+        cap = min(cap, eng.near_step * max(1.0, abs(pt.lam)) / abs(pt.tl))
+    return cap
 
 
 class _Turned(ConvergenceError):

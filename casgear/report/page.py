@@ -69,6 +69,8 @@ def write_index(out: str | Path, studies: Sequence[StudyResult], meta: Mapping[s
          f"({counts['yes']} agree, {counts['partly']} partly, {counts['no']} disagree, {counts['n/a']} n/a).</p>",
          "<h2 id='contents'>Contents</h2><ul>"]
     h.append("<li><a href='#claims'>Claims table: paper vs our result</a></li>")
+    if any(s.beyond for s in studies):
+        h.append("<li><a href='#beyond'>Beyond the paper: what bounds each motion (continuation)</a></li>")
     for s in studies:
         h.append(f"<li><a href='#{_esc(s.name)}'>{_esc(s.title)}</a> ({len(s.figures)} figures, "
                  f"{_fmt_s(s.wall_s)})</li>")
@@ -80,9 +82,11 @@ def write_index(out: str | Path, studies: Sequence[StudyResult], meta: Mapping[s
     for k, (s, c) in enumerate(claims, 1):
         col = _AGREE_COLORS.get(c.agree, "#fff")
         note = f"<br><span class='small'>{_esc(c.note)}</span>" if c.note else ""
+        note += _continuation_html(c)
         h.append(f"<tr><td>{k}</td><td>{_esc(c.where)}</td><td>{_esc(c.paper)}</td><td>{_esc(c.ours)}{note}</td>"
                  f"<td style='background:{col}'><b>{_esc(c.agree)}</b></td></tr>")
     h.append("</table>")
+    h += _beyond_html(studies)
 
     for s in studies:
         h.append(f"<h2 id='{_esc(s.name)}'>{_esc(s.title)}</h2>")
@@ -133,8 +137,69 @@ def claims_markdown(studies: Sequence[StudyResult]) -> str:
         for c in s.claims:
             k += 1
             ours = cell(c.ours) + (f" *({cell(c.note)})*" if c.note else "")
+            ours += f" [{cell(c.continuation)}]" if getattr(c, "continuation", "") else ""
             lines.append(f"| {k} | {cell(c.where)} | {cell(c.paper)} | {ours} | **{c.agree}** |")
     return "\n".join(lines) + "\n"
+
+
+def _continuation_html(c) -> str:
+    """The continuation's bifurcation values under a claim's brute-force result."""
+    txt = getattr(c, "continuation", "")
+    return f"<br><span class='small'><b>continuation:</b> {_esc(txt)}</span>" if txt else ""
+
+
+#: Columns of the "beyond the paper" tables, per kind of record.
+_BEYOND_COLUMNS = {
+    "periodic interval": ("figure", "motion", "brute force", "begins", "ends", "branch"),
+    "grazing": ("figure", "text"),
+    "period-doubling cascade": ("figure", "text", "interval", "ratio"),
+}
+_BEYOND_TITLES = {
+    "periodic interval": "Every periodic interval of the brute-force diagrams (health), bounded by what ends it",
+    "grazing": "Grazing onsets: where a mesh first loses contact (drive flank) or first touches its back flank",
+    "period-doubling cascade": "The period-doubling cascade into chaos (branch switching) and the ratios of its "
+                               "successive intervals (Feigenbaum's 4.669 in the limit)",
+}
+
+
+def _beyond_html(studies: Sequence[StudyResult]) -> list[str]:
+    """Section "beyond the paper": the records of :mod:`casgear.report.branches`."""
+    recs = [r for s in studies for r in (getattr(s, "beyond", None) or [])]
+    if not recs:
+        return []
+    h = ["<h2 id='beyond'>Beyond the paper: what bounds each motion (continuation)</h2>",
+         "<p>The paper reads its intervals off the brute-force diagrams. Here each periodic interval of our "
+         "diagrams is followed by pseudo-arclength continuation of the periodic orbit the sweep sits on "
+         "(<code>casgear.orbits.continuation</code>), and the bifurcation that bounds its stable stretch is "
+         "located: a fold (a multiplier through +1), a period doubling (through -1), a Neimark-Sacker point (a "
+         "complex pair), a branch point; the brute-force interval ends within one grid step of it when the sweep "
+         "follows that orbit. Grazings are where an extremum of a mesh deflection (from the orbit's true "
+         "extrema, not from samples) reaches the dead-zone edge. Values in the diagrams' dimensionless "
+         "parameter; periods in mesh periods.</p>"]
+    for r in recs:
+        if r.get("item") == "method":
+            h.append(f"<p class='small'>Fig. {_esc(r.get('figure'))}: continuation in <code>{_esc(r.get('param'))}"
+                     f"</code> over {_esc(_fmt_range(r.get('range')))} by <b>{_esc(r.get('method'))}</b> "
+                     f"({_esc(r.get('mode'))} mode), {_esc(r.get('branches'))} branches, {_esc(r.get('orbits'))} "
+                     f"orbits, {_fmt_s(r.get('seconds'))}"
+                     + (f"; not continued: {_esc(r.get('errors'))}" if r.get("errors") else "") + ".</p>")
+    for item, cols in _BEYOND_COLUMNS.items():
+        rows = [r for r in recs if r.get("item") == item]
+        if not rows:
+            continue
+        h.append(f"<p><b>{_esc(_BEYOND_TITLES[item])}</b></p><table><tr>"
+                 + "".join(f"<th>{_esc(c)}</th>" for c in cols) + "</tr>")
+        for r in rows:
+            h.append("<tr>" + "".join(f"<td>{_esc(_fmt_cell(r.get(c)))}</td>" for c in cols) + "</tr>")
+        h.append("</table>")
+    return h
+
+
+def _fmt_range(v: Any) -> str:
+    try:
+        return f"{float(v[0]):.4g}..{float(v[1]):.4g}"
+    except (TypeError, ValueError, IndexError):
+        return str(v)
 
 
 def _fmt_cell(v: Any) -> str:

@@ -38,6 +38,7 @@ class Claim:
     agree: str      # yes | partly | no | n/a
     where: str = ""  # paper figure / section
     note: str = ""  # why the verdict
+    continuation: str = ""  # the bifurcation values from continuation next to a brute-force interval
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -56,6 +57,7 @@ class StudyResult:
     sweeps: dict[str, dict[str, Any]] = field(default_factory=dict)  # name -> {wall_s, points, dir}
     mode: str = ""
     tables: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
+    beyond: list[dict[str, Any]] = field(default_factory=list)  # "beyond the paper" records (report.branches)
 
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)

@@ -1,0 +1,117 @@
+"""casgear reproduce's continuation part (casgear.report.branches): the
+overlays on Figs 6, 9 and 16 and the section "beyond the paper".
+
+* On a short health sweep across the end of the period-1 interval at b = 2
+  (the sweep's period-1 ends at a period doubling of the branch it sits on,
+  tests/test_continuation_gearbox.py), the interval record names that
+  period doubling with the value a direct ``continuation`` call gives, the
+  period-2 interval begins at it, and the overlay figure marks exactly
+  those values.
+* The smoke report has the three overlay figures, the section and its
+  records (method stated), and the claims table carries the continuation's
+  values next to the brute-force intervals.
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from casgear.report import MODES, StudyContext
+from casgear.report.branches import BranchStudy, overlay_figure, periodic_runs, stretches
+
+OMEGAS = np.round(np.linspace(0.515, 0.555, 9), 6)
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    import dataclasses
+
+    # the quick mode's continuation (shooting, its settings) on a sweep of a few points
+    mode = dataclasses.replace(MODES["smoke"], name="quick")
+    ctx = StudyContext(tmp_path_factory.mktemp("rb"), mode, workers=1, show_progress=False)
+    res = ctx.sweep("pd", "health", {"omega": OMEGAS}, fix={"backlash": 2.0}, transient=300, samples=64)
+    bs = BranchStudy(ctx, res, "omega", {"backlash": 2.0}, "6")
+    return ctx, res, bs.run()
+
+
+def test_periodic_runs_of_the_sweep(study):
+    _, res, _ = study
+    runs = periodic_runs(res, "omega", min_points=1)
+    assert [r["label"] for r in runs][:2] == ["period-1 (mesh)", "period-2 (mesh)"]
+    assert runs[0]["hi"] < runs[1]["lo"]
+    assert runs[0]["hi"] == pytest.approx(0.535) and runs[1]["lo"] == pytest.approx(0.54)
+
+
+def test_interval_ends_at_the_period_doubling_of_a_direct_continuation(study):
+    ctx, res, bs = study
+    from casgear.orbits import continuation, find_orbit, seed_from_sweep
+
+    p1, p2 = bs.intervals[0], bs.intervals[1]
+    assert p1["motion"] == "period-1 (mesh)" and p1["end_kind"] == "period-doubling"
+    assert p1["ends"].startswith("period doubling at omega = 0.5")
+    # the sweep's period-1 ends within its grid step after the period doubling
+    assert p1["hi"] <= p1["end_value"] <= p2["lo"]
+    # period-2 begins at the same period doubling (its branch was switched there) and goes on
+    assert p2["begin_kind"] == "period-doubling" and p2["begin_value"] == p1["end_value"]
+    assert "period-1 orbit" in p2["begins"]
+    # a direct continuation from the same sweep point gives the same value
+    P = res.points.sort_values("omega")
+    row = int(np.flatnonzero(P["omega"].to_numpy() == p1["hi"])[0])
+    kw = seed_from_sweep(res, row)
+    o = find_orbit(ctx.system("health"), kw["p"], periods=kw["periods"], x0=kw["x0"], cycle0=kw["cycle0"],
+                   integrator=ctx.period_map("health"), estimate_accuracy=False)
+    br = bs.branches[0]
+    direct = continuation(o, "omega", br.bounds, settings=bs._settings())
+    pds = [sp.value for sp in direct.special("period-doubling")]
+    assert min(abs(v - p1["end_value"]) for v in pds) < 1e-9, (pds, p1["end_value"])
+
+
+def test_cascade_records_and_stretches(study):
+    _, _, bs = study
+    casc = [r for r in bs.records() if r["item"] == "period-doubling cascade"]
+    assert casc and casc[0]["periods"] == 1 and casc[0]["value"] == bs.intervals[0]["end_value"]
+    # the stretch the sweep ends on is stable and ends at that period doubling
+    br = bs.branches[0]
+    ends = [s["ends"][1] for s in stretches(br) if s["stable"]]
+    assert any(e is not None and e.kind == "period-doubling" and e.value == casc[0]["value"] for e in ends)
+    meth = [r for r in bs.records() if r["item"] == "method"]
+    assert meth and meth[0]["method"] == "shooting" and meth[0]["orbits"] > 10
+
+
+def test_overlay_marks_the_special_points(study):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from casgear.plots.branches import SPECIAL_STYLE
+
+    _, _, bs = study
+    fig = overlay_figure(bs, title="t")
+    try:
+        mk, col, _ = SPECIAL_STYLE["period-doubling"]
+        xs = [x for ln in fig.axes[0].get_lines() if ln.get_marker() == mk and ln.get_markerfacecolor() == col
+              for x in np.atleast_1d(ln.get_xdata())]
+        want = [sp.value for b in bs._all() for sp in b.special("period-doubling")]
+        assert want and all(min(abs(x - v) for x in xs) < 1e-12 for v in want)
+        # stable branches solid, unstable dashed
+        styles = {ln.get_linestyle() for ln in fig.axes[0].get_lines() if ln.get_marker() in ("None", "", None)}
+        assert {"-", "--"} <= styles
+    finally:
+        plt.close(fig)
+
+
+def test_smoke_report_has_overlays_and_beyond_section(smoke_report):
+    html = (smoke_report / "index.html").read_text()
+    for stem in ("fig06_branches_health", "fig09_branches_zoom", "fig16_branches_health"):
+        assert (smoke_report / "figures" / f"{stem}.png").exists(), stem
+        assert f"src='figures/{stem}.png'" in html
+    assert "<h2 id='beyond'>Beyond the paper" in html
+    doc = json.loads((smoke_report / "reproduce.json").read_text())
+    recs = [r for s in doc["studies"] for r in s.get("beyond", [])]
+    meth = [r for r in recs if r["item"] == "method"]
+    assert {r["figure"] for r in meth} == {"6", "9", "16"}
+    assert all(r["method"] == "shooting" and r["mode"] == "smoke" for r in meth)
+    assert "by <b>shooting</b>" in html
