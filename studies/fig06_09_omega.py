@@ -185,14 +185,14 @@ def compute(ctx: StudyContext) -> StudyResult:
                          f"interval of the diagram is followed from the orbit the sweep sits on; stable orbits "
                          f"solid, unstable dashed, one curve per Poincaré point (a period-n orbit has n); special "
                          f"points: F fold, PD period doubling, NS Neimark-Sacker, BP branch point, G grazing. "
-                         f"The brute-force samples are the orange dots. Values in the section 'beyond the paper'.",
+                         f"The brute-force Poincaré samples are the small dots, the motion band under the diagram is the sweep's. Values in the section 'beyond the paper'.",
                          "6"))
     figs.append(ctx.save(overlay_figure(bs9, branches=bs6.branches + bs9.branches,
                                         title=f"Zoom Omega {ZOOM[0]:g}..{ZOOM[1]:g}, health: branches, the "
                                               f"period-doubling cascade and the period-3 window ({bs9.method})",
                                         xlim=ZOOM),
                          "fig09_branches_zoom",
-                         f"Fig 9's health diagram with the continued branches: the period-1 branch with its "
+                         "Fig 9's health diagram with the continued branches: the period-1 branch with its "
                          f"folds (coexisting period-1 orbits) and grazings, the period-doubled branches switched "
                          f"at each period doubling (P1>P2>P4>P8: the cascade into chaos) and the periodic windows. "
                          f"Line styles and labels as in fig06_branches_health.", "9"))
@@ -258,7 +258,9 @@ def _continuation_claims(claims, bs):
         rt = [f"{r['ratio']:.3g}" for r in bs.cascade if r["ratio"] == r["ratio"]]
         claims[1].continuation = (f"period-doubling cascade ({bs.method}): {casc}"
                                   + (f"; ratios of successive intervals {', '.join(rt)}" if rt else ""))
-    wins = [r for r in bs.intervals if r["motion"] != "period-1 (mesh)" and r["lo"] > (p1["hi"] if p1 else -1)]
+    # the windows after the first chaos: beyond the cascade
+    last = max([r["value"] for r in bs.cascade] + [p1["hi"] if p1 else -1.0])
+    wins = [r for r in bs.intervals if r["lo"] > last]
     if wins:
         big = max(wins, key=lambda r: r["hi"] - r["lo"])
         claims[2].continuation = claim_text(big, bs.method)

@@ -173,8 +173,7 @@ def compute(ctx: StudyContext) -> StudyResult:
                          "fig16_branches_health",
                          f"Fig 16 (zoomed on b {span[0]:.3g}..{span[1]:.3g}, where the periodic motions are) with the "
                          f"periodic orbits continued in b ({bs.method_text()}): stable solid, unstable dashed; F "
-                         f"fold, PD period doubling, NS Neimark-Sacker, BP branch point, G grazing; the brute-force "
-                         f"samples are the orange dots. Values in the section 'beyond the paper'.", "16"))
+                         f"fold, PD period doubling, NS Neimark-Sacker, BP branch point, G grazing; the brute-force Poincaré samples are the small dots. Values in the section 'beyond the paper'.", "16"))
     cmp = compare_motions(h, f, ff, "backlash", pc)
     cmp["h_back"] = back_contact(h).reindex(h.points.sort_values("i")["point"]).fillna(False).to_numpy()
     claims, cs = backlash_claims(cmp)

@@ -30,8 +30,9 @@ def smoke(smoke_report):
 def test_every_figure_in_index(smoke):
     html = (smoke / "index.html").read_text()
     pngs = sorted(p.relative_to(smoke).as_posix() for p in (smoke / "figures").glob("*.png"))
-    # Figs 4-5, 6, 7, 8, 9, 10, 2 x (11..15), 16, 17, 18, 19, 20, 2 x (21..24)
-    assert len(pngs) == 1 + 4 + 1 + 10 + 4 + 1 + 8
+    # Figs 4-5, 6, 7, 8, 9, 10, 2 x (11..15), 16, 17, 18, 19, 20, 2 x (21..24); the continued branches over
+    # Figs 6, 9 and 16 (tests/test_reproduce_branches.py)
+    assert len(pngs) == 1 + 4 + 1 + 10 + 4 + 1 + 8 + 3
     for p in pngs:
         assert f"src='{p}'" in html, p
     doc = json.loads((smoke / "reproduce.json").read_text())

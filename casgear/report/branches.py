@@ -38,16 +38,16 @@ __all__ = ["METHOD_BY_MODE", "periodic_runs", "stretches", "BranchStudy", "conti
 #: Orbit method of the continuation per reproduce mode.
 METHOD_BY_MODE = {"smoke": "shooting", "quick": "shooting", "full": "collocation"}
 #: Switching depth of the period-doubling cascade per mode (1 -> 2 -> 4 -> 8 for 3).
-CASCADE_DEPTH = {"smoke": 1, "quick": 3, "full": 3}
+CASCADE_DEPTH = {"smoke": 1, "quick": 2, "full": 3}
 #: Periodic runs of fewer points are not continued.
 MIN_POINTS = {"smoke": 1, "quick": 3, "full": 4}
 #: At most this many runs per diagram (the longest first).
-MAX_RUNS = {"smoke": 2, "quick": 8, "full": 14}
+MAX_RUNS = {"smoke": 2, "quick": 6, "full": 14}
 #: Longest period continued (mesh periods).
 MAX_PERIOD = {"smoke": 2, "quick": 6, "full": 8}
 
 #: Continuation settings per mode (quick and smoke: localisation to 1e-9 instead of 1e-12).
-SETTINGS = {"smoke": {"loc_tol": 1e-9, "max_steps": 60},
+SETTINGS = {"smoke": {"loc_tol": 1e-9, "max_steps": 25},
             "quick": {"loc_tol": 1e-9},
             "full": {}}
 #: Quick mode: the period-1 branch is continued from this fraction of the diagram's range below the end
@@ -197,6 +197,7 @@ class BranchStudy:
         self.cascade: list[dict[str, Any]] = []
         self.grazings: list[dict[str, Any]] = []
         self.seconds = 0.0
+        self.cpu_seconds = 0.0
         self.errors: list[str] = []
         self.pool: list[Any] = []          # branches of another diagram to match first (the zoom)
 
@@ -232,7 +233,7 @@ class BranchStudy:
 
     # --- the analysis ---------------------------------------------------------
     def run(self, *, cascade: bool = True) -> "BranchStudy":
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         mode = self.mode
         res = self.result
         runs = periodic_runs(res, self.param, min_points=MIN_POINTS.get(mode, 3))
@@ -280,6 +281,7 @@ class BranchStudy:
             self.intervals.append(self._record(run, found["lo"], found["hi"]))
         self._collect()
         self.seconds = time.perf_counter() - t0
+        self.cpu_seconds = time.process_time() - c0
         return self
 
     def _cascade(self, branch, stretch, depth: int) -> None:
@@ -372,7 +374,7 @@ class BranchStudy:
             b_, s_ = hi_match
             lo_c = float(b_.values.min())
             rec["begins"] = (f"at the diagram's start ({p} = {run['lo']:.4g}; the branch continued from "
-                             f"{lo_c:.4g})" if lo_c > run["lo"] + 1e-9 else f"stable from the diagram's start")
+                             f"{lo_c:.4g})" if lo_c > run["lo"] + 1e-9 else "stable from the diagram's start")
             rec["begin_kind"], rec["begin_value"] = "bound", float(run["lo"])
             lo_match = None
         for key, m in (("begin", lo_match), ("end", hi_match)):
@@ -400,7 +402,8 @@ class BranchStudy:
                 rec[f"{key}_value"] = float(sp.value)
                 continue
             if sp is None:
-                at_bound = abs(edge - (self.bounds[0] if key == "begin" else self.bounds[1])) <= 1e-9 * (1 + abs(edge))
+                at_bound = abs(edge - (self.bounds[0] if key == "begin" else self.bounds[1])) <= \
+                    1e-6 * (self.bounds[1] - self.bounds[0])
                 rec[f"{key}s"] = (f"stable {'from' if key == 'begin' else 'to'} the diagram's "
                                   f"{'start' if key == 'begin' else 'end'}" if at_bound else
                                   f"stable beyond the continued range ({p} = {edge:.4g})")
@@ -447,7 +450,7 @@ class BranchStudy:
         out += [{"item": "grazing", **r} for r in self.grazings]
         out += [{"item": "period-doubling cascade", **r} for r in self.cascade]
         out.append({"item": "method", "figure": self.figure, "method": self.method, "mode": self.mode,
-                    "param": self.param, "range": list(self.bounds), "seconds": round(self.seconds, 2),
+                    "param": self.param, "range": list(self.bounds), "seconds": round(self.seconds, 2), "cpu_s": round(self.cpu_seconds, 2),
                     "branches": len(self._all()), "orbits": int(sum(len(b.points) for b in self._all())),
                     "errors": "; ".join(self.errors)})
         return out
@@ -495,6 +498,7 @@ def overlay_figure(bs: BranchStudy, *, title: str, xlim: Sequence[float] | None 
     fig = plot_branches(brs, sweep=res, variable=VARIABLE, title=title, kinds=None,
                         sweep_kw={"figsize": (10.0, 6.0)})
     ax = fig.axes[0]
+    ax.set_xlabel("")   # the motion band below carries the axis label
     if xlim is not None:
         ax.set_xlim(*xlim)
     # the branches' unstable parts can run far outside the attractors: keep the diagram's range

@@ -181,7 +181,7 @@ def _beyond_html(studies: Sequence[StudyResult]) -> list[str]:
             h.append(f"<p class='small'>Fig. {_esc(r.get('figure'))}: continuation in <code>{_esc(r.get('param'))}"
                      f"</code> over {_esc(_fmt_range(r.get('range')))} by <b>{_esc(r.get('method'))}</b> "
                      f"({_esc(r.get('mode'))} mode), {_esc(r.get('branches'))} branches, {_esc(r.get('orbits'))} "
-                     f"orbits, {_fmt_s(r.get('seconds'))}"
+                     f"orbits, {_fmt_s(r.get('seconds'))} ({_fmt_s(r.get('cpu_s'))} CPU)"
                      + (f"; not continued: {_esc(r.get('errors'))}" if r.get("errors") else "") + ".</p>")
     for item, cols in _BEYOND_COLUMNS.items():
         rows = [r for r in recs if r.get("item") == item]
