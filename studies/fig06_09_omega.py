@@ -193,9 +193,9 @@ def compute(ctx: StudyContext) -> StudyResult:
                                         xlim=ZOOM),
                          "fig09_branches_zoom",
                          "Fig 9's health diagram with the continued branches: the period-1 branch with its "
-                         f"folds (coexisting period-1 orbits) and grazings, the period-doubled branches switched "
-                         f"at each period doubling (P1>P2>P4>P8: the cascade into chaos) and the periodic windows. "
-                         f"Line styles and labels as in fig06_branches_health.", "9"))
+                         "folds (coexisting period-1 orbits) and grazings, the period-doubled branches switched "
+                         "at each period doubling (P1>P2>P4...: the cascade into chaos) and the periodic windows. "
+                         "Line styles and labels as in fig06_branches_health.", "9"))
 
     cmp = compare_motions(h, f, ff, "omega", pc)
     claims, cs = omega_claims(cmp)
