@@ -1016,7 +1016,9 @@ class _Engine:
             scale = max(1.0, abs(pt.lam))
             hist.append(abs(f))
             if len(hist) >= 5 and min(hist[-2:]) > 0.1 * min(hist[-5:-2]) and \
-                    dl <= 1e-7 * scale:
+                    dl <= 1e-7 * scale and min(hist[-2:]) > 1e-8:
+                # (a test function stalled at its round-off, 1e-14, is converged, not jumping;
+                # the RK4 map's jumps are 1e-3..1e-1)
                 # |psi| stops decreasing while the bracket shrinks: the test function
                 # jumps there (a non-smooth map); the bracket is the answer
                 conv = True
@@ -1879,9 +1881,9 @@ def _passes(child: Branch, sp: SpecialPoint) -> bool:
 def pd_cascade(branch: Branch):
     """The period-doubling cascade reached by branch switching.
 
-    From ``branch``, take its first period doubling (along the branch),
-    the child branch switched there, that child's first period doubling,
-    and so on.
+    From ``branch``, take its first period doubling along the branch that a
+    child was switched at (without children: its first period doubling),
+    that child, its own first switched (or first) period doubling, and so on.
 
     Returns
     -------
@@ -1901,7 +1903,9 @@ def pd_cascade(branch: Branch):
         pds = [sp for sp in b.special_points if sp.kind == "period-doubling"]
         if not pds:
             break
-        sp = pds[0]
+        # the first (along the branch) that a child was switched at, else the first
+        switched = [q for q in pds if any(c.parent is q for c in b.children)]
+        sp = switched[0] if switched else pds[0]
         rows.append({"level": level, "label": b.label, "periods": int(b.periods), "value": float(sp.value),
                      "error": float(sp.error)})
         nxt = [c for c in b.children if c.parent is sp]
