@@ -40,15 +40,16 @@ METHOD_BY_MODE = {"smoke": "shooting", "quick": "shooting", "full": "collocation
 #: Switching depth of the period-doubling cascade per mode (1 -> 2 -> 4 -> 8 for 3).
 CASCADE_DEPTH = {"smoke": 1, "quick": 2, "full": 3}
 #: Periodic runs of fewer points are not continued.
-MIN_POINTS = {"smoke": 1, "quick": 3, "full": 4}
+MIN_POINTS = {"smoke": 1, "quick": 4, "full": 4}
 #: At most this many runs per diagram (the longest first).
 MAX_RUNS = {"smoke": 2, "quick": 6, "full": 14}
 #: Longest period continued (mesh periods).
 MAX_PERIOD = {"smoke": 2, "quick": 6, "full": 8}
 
-#: Continuation settings per mode (quick and smoke: localisation to 1e-9 instead of 1e-12).
+#: Continuation settings per mode (quick and smoke: localisation to 1e-8 or 1e-9 instead of 1e-12, and at
+#: most 14 trials per point in quick mode: the RK4 map's jumping test functions take up to 20).
 SETTINGS = {"smoke": {"loc_tol": 1e-9, "max_steps": 25},
-            "quick": {"loc_tol": 1e-9},
+            "quick": {"loc_tol": 1e-8, "loc_max_iter": 14},
             "full": {}}
 #: Quick mode: the period-1 branch is continued from this fraction of the diagram's range below the end
 #: of the first period-1 interval (the full run continues it from the diagram's start).
@@ -256,7 +257,7 @@ class BranchStudy:
                     # the cascade runs on into chaos: to the first chaotic point after the run
                     after = cx[cx > run["hi"]]
                     if len(after):
-                        hi = min(hi_b, max(hi, min(float(after[0]) + 2 * run["step"], run["hi"] + 3 * self._pad(run))))
+                        hi = min(hi_b, max(hi, min(float(after[0]) + run["step"], run["hi"] + 3 * self._pad(run))))
                     first_p1 = False
                     if self.mode != "full":
                         # quick: the period-1 branch from a little below the interval's end (its folds,
