@@ -19,7 +19,7 @@ import pytest
 from casgear.cli.main import main
 
 STUDIES = ["fig04_05_tvms", "fig06_09_omega", "fig10_omega_backlash", "fig11_15_phase_omega",
-           "fig16_19_backlash", "fig20_backlash_omega", "fig21_24_phase_backlash"]
+           "fig16_19_backlash", "fig20_backlash_omega", "fig21_24_phase_backlash", "paper_fit"]
 
 
 @pytest.fixture(scope="module")

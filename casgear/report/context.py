@@ -134,8 +134,8 @@ class StudyContext:
     def samples_for(self, kind: str) -> int:
         """Mesh-period samples per point: ``samples_health``, or whole fault
         periods for the fault system."""
-        if kind == "fault":
-            return self.mode.fault_periods * self.system("fault").period_cycles
+        if kind == "fault" or self.system(kind).period_cycles > 1:
+            return self.mode.fault_periods * self.system(kind).period_cycles
         return self.mode.samples_health
 
     # sweeps -------------------------------------------------------------

@@ -9,6 +9,8 @@ __all__ = ["MODELS", "VARIABLE", "Mode", "MODES", "mode_for"]
 
 #: Health and fault model files of the studies (bundled names, DESIGN.md's default model).
 MODELS = {"health": "paper-health", "fault": "paper-fault"}
+#: The model fitted to the paper's interval ends (studies/paper_fit.py; the default model stays the default).
+MODELS.update({"fitted": "paper-fitted", "fitted-fault": "paper-fitted-fault"})
 #: The diagram variable: sun-planet dynamic transmission error of planet 1 (over b_c).
 VARIABLE = "dte_sp1"
 

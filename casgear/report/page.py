@@ -50,6 +50,7 @@ def write_index(out: str | Path, studies: Sequence[StudyResult], meta: Mapping[s
     """
     out = Path(out)
     claims = [(s, c) for s in studies for c in s.claims]
+    fitted = _fitted_column(studies, claims)
     counts = {k: sum(1 for _, c in claims if c.agree == k) for k in ("yes", "partly", "no", "n/a")}
     h = ["<!DOCTYPE html>", "<html lang='en'><head><meta charset='utf-8'><link rel='icon' href='data:,'>",
          "<title>casgear reproduce: nonlinear dynamics of a planetary gear set with a chipped sun tooth</title>",
@@ -76,12 +77,18 @@ def write_index(out: str | Path, studies: Sequence[StudyResult], meta: Mapping[s
 
     h.append("<h2 id='claims'>Claims table: paper's claim | our result</h2>")
     h.append("<table><tr><th>#</th><th>paper (figure)</th><th>paper's claim</th><th>our result</th>"
-             "<th>agree?</th></tr>")
+             "<th>agree?</th>" + ("<th>fitted model (models/paper-fitted.toml)</th><th>agree? (fitted)</th>"
+                                  if fitted else "") + "</tr>")
     for k, (s, c) in enumerate(claims, 1):
         col = _AGREE_COLORS.get(c.agree, "#fff")
         note = f"<br><span class='small'>{_esc(c.note)}</span>" if c.note else ""
+        fc = ""
+        if fitted:
+            fo, fa = fitted[k - 1]
+            fc = (f"<td>{_esc(fo)}</td><td style='background:{_AGREE_COLORS.get(fa, '#fff')}'><b>{_esc(fa)}</b></td>"
+                  if fo else "<td class='small'>not run on the fitted model</td><td></td>")
         h.append(f"<tr><td>{k}</td><td>{_esc(c.where)}</td><td>{_esc(c.paper)}</td><td>{_esc(c.ours)}{note}</td>"
-                 f"<td style='background:{col}'><b>{_esc(c.agree)}</b></td></tr>")
+                 f"<td style='background:{col}'><b>{_esc(c.agree)}</b></td>{fc}</tr>")
     h.append("</table>")
 
     for s in studies:
@@ -123,18 +130,43 @@ def write_index(out: str | Path, studies: Sequence[StudyResult], meta: Mapping[s
 
 
 def claims_markdown(studies: Sequence[StudyResult]) -> str:
-    """The claims table as Markdown (``OUT/claims.md``, docs/reproduce.md)."""
+    """The claims table as Markdown (``OUT/claims.md``, docs/reproduce.md); with the
+    fitted model's column when a study evaluated claims on it."""
     def cell(s: str) -> str:
         return str(s).replace("|", "/").replace("\n", " ")
 
-    lines = ["| # | paper (figure) | paper's claim | our result | agree? |", "| --- | --- | --- | --- | --- |"]
-    k = 0
-    for s in studies:
-        for c in s.claims:
-            k += 1
-            ours = cell(c.ours) + (f" *({cell(c.note)})*" if c.note else "")
-            lines.append(f"| {k} | {cell(c.where)} | {cell(c.paper)} | {ours} | **{c.agree}** |")
+    claims = [(s, c) for s in studies for c in s.claims]
+    fitted = _fitted_column(studies, claims)
+    head = "| # | paper (figure) | paper's claim | our result | agree? |"
+    if fitted:
+        head += " fitted model | agree? (fitted) |"
+    lines = [head, "| " + " | ".join(["---"] * (head.count("|") - 1)) + " |"]
+    for k, (s, c) in enumerate(claims, 1):
+        ours = cell(c.ours) + (f" *({cell(c.note)})*" if c.note else "")
+        row = f"| {k} | {cell(c.where)} | {cell(c.paper)} | {ours} | **{c.agree}** |"
+        if fitted:
+            fo, fa = fitted[k - 1]
+            row += f" {cell(fo) or '(not run)'} | {'**' + fa + '**' if fa else ''} |"
+        lines.append(row)
     return "\n".join(lines) + "\n"
+
+
+def _fitted_column(studies: Sequence[StudyResult], claims) -> list[tuple[str, str]] | None:
+    """(result, verdict) on the fitted model for every claim, or None when no study ran the fitted
+    model: a claim's own ``fitted`` fields, else the row of the same study, place and claim in some
+    study's ``fitted_claims``."""
+    lookup = {}
+    for s in studies:
+        for name, rows in (getattr(s, "fitted_claims", None) or {}).items():
+            for r in rows:
+                lookup[(name, r.get("where", ""), r.get("paper", ""))] = (r.get("ours", ""), r.get("agree", ""))
+    col = []
+    for s, c in claims:
+        if getattr(c, "fitted", ""):
+            col.append((c.fitted, c.fitted_agree))
+        else:
+            col.append(lookup.get((s.name, c.where, c.paper), ("", "")))
+    return col if any(fo for fo, _ in col) else None
 
 
 def _fmt_cell(v: Any) -> str:

@@ -38,6 +38,8 @@ class Claim:
     agree: str      # yes | partly | no | n/a
     where: str = ""  # paper figure / section
     note: str = ""  # why the verdict
+    fitted: str = ""  # the same claim on the fitted model (models/paper-fitted.toml), "" if not run
+    fitted_agree: str = ""  # its verdict
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -56,6 +58,8 @@ class StudyResult:
     sweeps: dict[str, dict[str, Any]] = field(default_factory=dict)  # name -> {wall_s, points, dir}
     mode: str = ""
     tables: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
+    #: claims of other studies evaluated on the fitted model: {study name: [{where, paper, ours, agree}]}
+    fitted_claims: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)

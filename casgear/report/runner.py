@@ -92,12 +92,15 @@ def studies_dir() -> Path:
 
 
 def discover(directory: Path | None = None) -> list[tuple[str, Path]]:
-    """The study scripts ``fig*.py``, in paper order."""
+    """The study scripts ``fig*.py``, in paper order, then ``paper_fit.py``."""
     d = Path(directory) if directory is not None else studies_dir()
     if not d.is_dir():
         raise InputError(f"studies directory {str(d)!r} not found: the studies ship with casgear "
                          f"(casgear/studies in a wheel, studies/ in a checkout)")
-    return [(p.stem, p) for p in sorted(d.glob("fig*.py"))]
+    found = [(p.stem, p) for p in sorted(d.glob("fig*.py"))]
+    # beyond the paper, after its figures: the fit of the unknown parameters (docs/paper-fit.md)
+    found += [(p.stem, p) for p in [d / "paper_fit.py"] if p.exists()]
+    return found
 
 
 def load_study_module(name: str, path: Path):
