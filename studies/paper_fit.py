@@ -485,8 +485,8 @@ def fit_main(argv=None) -> int:
 # the study
 # ---------------------------------------------------------------------------
 #: One-at-a-time values of the sensitivity scan (full mode), around the default model.
-SCAN = {"ste_um": (0.3, 0.6, 1.0, 1.5, 2.0, 3.0, 5.0), "zeta": (0.02, 0.035, 0.05, 0.075, 0.1, 0.15),
-        "torque": (30.0, 60.0, 100.0, 200.0, 400.0), "scale": (0.5, 0.75, 1.0, 1.5, 2.0)}
+SCAN = {"ste_um": (0.3, 0.6, 1.0, 2.0, 4.0), "zeta": (0.02, 0.035, 0.05, 0.1, 0.15),
+        "torque": (30.0, 60.0, 100.0, 200.0, 400.0), "scale": (0.5, 1.0, 2.0)}
 LABELS = {"ste_um": "STE amplitude (um)", "zeta": "mesh damping ratio", "torque": "input torque (N m)",
           "scale": "backlash scale s (b_c = s x 10 um)", "phasing": "STE phasing"}
 
@@ -513,12 +513,17 @@ def sensitivity(out: Path, *, scan=SCAN, base: Params = DEFAULT, show=None) -> d
             pass
     rows, stretches = [], []
     points = [(k, v) for k, vals in scan.items() for v in vals] + [("phasing", ph) for ph in PHASINGS]
+    done: dict = {}
     for k, v in points:
         par = dataclasses.replace(base, **{k: v})
         which = ("omega", "b") if k == "scale" else ("omega",)
         br: dict = {}
         try:
-            e = interval_ends(par, which=which, branches=br)
+            key = (par, which)
+            if key not in done:  # the base point recurs in every parameter's scan
+                done[key] = (interval_ends(par, which=which, branches=br), br)
+            e, br = done[key]
+            e = dict(e)
         except Exception as exc:  # noqa: BLE001 - a failed point is a gap in the figure, said in the table
             from casgear.errors import CasgearError
 
@@ -537,6 +542,47 @@ def sensitivity(out: Path, *, scan=SCAN, base: Params = DEFAULT, show=None) -> d
     doc = {"definition": defn, "rows": rows, "stretches": stretches}
     write_json(path, doc)
     return json.loads(path.read_text())
+
+
+def local_sensitivity(out: Path, par: Params, *, rel: float = 0.1) -> list[dict[str, Any]]:
+    """d(end)/d(log parameter) of the Omega sweep's ends at ``par`` by central differences (+-``rel``
+    relative), and the ends with the other STE phasing; cached in ``out/local_sensitivity.json``."""
+    from casgear.io import write_json
+
+    path = out / "local_sensitivity.json"
+    defn = {"par": par.as_dict(), "rel": rel, "version": 1}
+    if path.exists():
+        try:
+            old = json.loads(path.read_text())
+            if old.get("definition") == defn:
+                return old["rows"]
+        except ValueError:
+            pass
+    keys = ("omega_p1_end", "omega_window_lo", "omega_window_hi")
+
+    def ends_at(p):
+        from casgear.errors import CasgearError
+
+        try:
+            return interval_ends(p, which=("omega",))
+        except (CasgearError, np.linalg.LinAlgError):
+            return {k: float("nan") for k in keys}
+    rows = []
+    for k in ("ste_um", "zeta", "torque", "scale"):
+        v = getattr(par, k)
+        lo, hi = (ends_at(dataclasses.replace(par, **{k: v * f})) for f in (1 - rel, 1 + rel))
+        row = {"parameter": k, "value": v}
+        for e in keys:
+            d = (hi[e] - lo[e]) / (2 * rel)
+            row[f"d {e} / d ln {k}"] = d
+            row[f"{e} at -{rel:.0%} / +{rel:.0%}"] = f"{lo[e]:.4g} / {hi[e]:.4g}"
+        rows.append(row)
+    other = "common" if par.phasing == "mesh" else "mesh"
+    e = ends_at(dataclasses.replace(par, phasing=other))
+    rows.append({"parameter": f"phasing = {other}", "value": float("nan"),
+                 **{f"{k} at -{rel:.0%} / +{rel:.0%}": f"{e[k]:.4g}" for k in keys}})
+    write_json(path, {"definition": defn, "rows": rows})
+    return json.loads(path.read_text())["rows"]
 
 
 def _ends_figure(sens):
@@ -785,6 +831,9 @@ def compute(ctx: StudyContext) -> StudyResult:
         figs.append(ctx.save(_chart_figure(sens), "paper_fit_stability_chart",
                              "Stability chart in (Omega, parameter) at b = 2: where the healthy period-1 orbit "
                              "(continued from Omega = 0.3) is stable, for each value of the sensitivity scan."))
+        if fitted is not None:
+            tables["local sensitivity of the Omega sweep's ends at the fitted model (central differences)"] = \
+                local_sensitivity(work, fitted)
         tables["sensitivity (one at a time around the default model)"] = [
             {k: r[k] for k in ("param", "value", "omega_p1_end", "omega_window_lo", "omega_window_hi", "b_p1_end",
                                "seconds")} for r in sens["rows"]]

@@ -135,3 +135,22 @@ def test_fitted_file_reproduces_its_declared_first_end(pf, rec):
     v, kind = pf.first_loss(br)
     assert kind == rec["ends"]["omega_p1_kind"]
     assert v == pytest.approx(e, abs=1e-4)  # the same RK4 map in other length units
+
+
+def test_claims_table_gets_the_fitted_column(tmp_path):
+    """A study's ``fitted_claims`` fill the fitted-model column of another study's matching rows."""
+    from casgear.report import Claim, StudyResult, claims_markdown, write_index
+
+    a = StudyResult("fig06_09_omega", "A", claims=[Claim("Health: p1 to 0.69.", "to 0.536", "partly", where="Fig 6"),
+                                                   Claim("Fault: similar.", "94 %", "yes", where="Fig 7")])
+    b = StudyResult("paper_fit", "B", claims=[Claim("end", "0.535", "no", fitted="0.658", fitted_agree="partly")],
+                    fitted_claims={"fig06_09_omega": [{"where": "Fig 6", "paper": "Health: p1 to 0.69.",
+                                                       "ours": "to 0.66", "agree": "partly"}]})
+    md = claims_markdown([a, b]).splitlines()
+    assert md[0].endswith("fitted model | agree? (fitted) |")
+    assert "| to 0.66 | **partly** |" in md[2]
+    assert "(not run)" in md[3]
+    assert "| 0.658 | **partly** |" in md[4]
+    assert claims_markdown([a]).splitlines()[0].endswith("| agree? |")  # no fitted model: no column
+    html = write_index(tmp_path, [a, b], {"mode": "smoke"}).read_text()
+    assert "fitted model (models/paper-fitted.toml)" in html and "to 0.66" in html
