@@ -446,6 +446,20 @@ def _short(ends):
                      if k in TARGETS)
 
 
+def _cmdline(argv) -> str:
+    """The fit's options as typed (without --out/--models, which change where, not what)."""
+    out, skip = [], False
+    for x in argv:
+        if skip:
+            skip = False
+            continue
+        if x in ("--out", "--models"):
+            skip = True
+            continue
+        out.append(x if re.fullmatch(r"[-\w.]+", x) else f"'{x}'")
+    return "".join(f" {x}" for x in out)
+
+
 def fit_main(argv=None) -> int:
     """``python studies/paper_fit.py fit [--max-evals N] [--out DIR]``: run the fit, write
     models/paper-fitted.toml (+ -fault) and DIR/paper_fit_log.json."""
@@ -471,8 +485,7 @@ def fit_main(argv=None) -> int:
     ends = interval_ends(par)  # a fresh run at the chosen point: the declared numbers
     extra = {"objective": objective(residuals(ends)), "evaluations": res["evaluations"],
              "fit_seconds": round(res["seconds"], 1),
-             "command": "python studies/paper_fit.py fit" + "".join(
-                 f" {x}" if x.startswith("-") else f" '{x}'" for x in (argv if argv is not None else sys.argv[2:]))}
+             "command": "python studies/paper_fit.py fit" + _cmdline(argv if argv is not None else sys.argv[2:])}
     mdir = Path(a.models) if a.models else models_dir()
     write_text(mdir / f"{FITTED_MODEL}.toml", model_text(par, ends, extra))
     write_text(mdir / f"{FITTED_MODEL}-fault.toml", model_text(par, ends, extra, fault=True))
