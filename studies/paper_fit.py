@@ -11,15 +11,16 @@ sweeps (the paper's protocol: cold starts, 500 transient mesh periods, RK4).
 
 Interval ends computed by continuation (:func:`interval_ends`):
 
-* ``omega_p1_end``: the first period doubling (or Neimark-Sacker) that ends
-  a stable stretch of the period-1 branch continued in Omega from 0.3 at b =
-  2 (the paper: 0.69);
-* ``omega_window``: the stable stretch of the same branch above it that
-  overlaps the paper's periodic window 1.28..1.48 most (the paper reports
-  period-1 at 1.34 and 1.47);
-* ``b_p1_end``: the first loss of stability of the period-1 branch continued
-  in b from 0 at Omega = 1.6 (the paper: 1.095), and ``b_window`` its stable
-  stretch nearest the paper's 1.29..1.53.
+* ``omega_p1_end``: where the union of the stable stretches of the period-1
+  branch continued in Omega from 0.3 at b = 2 ends (the paper: 0.69): a
+  cold-start sweep on the branch jumps across its folds onto another stable
+  stretch and stays period-1 until no stable period-1 orbit is left;
+* ``omega_window``: the next interval of that union that overlaps the
+  paper's periodic window 1.28..1.48 most (the paper reports period-1 at
+  1.34 and 1.47);
+* ``b_p1_end``: the same for the period-1 branch continued in b from 0 at
+  Omega = 1.6 (the paper: 1.095), and ``b_window`` the next interval
+  nearest the paper's 1.29..1.53.
 
 Parameters (:class:`Params`, ranges :data:`RANGES`): STE amplitude (um),
 mesh damping ratio (both meshes), input torque (N m), STE phasing (``mesh`` |
@@ -196,6 +197,34 @@ def first_loss(branch) -> tuple[float, str]:
     return float("nan"), ""
 
 
+def covered(stretches, tol: float = 1e-6) -> list[tuple[float, float]]:
+    """The union of the stable stretches as disjoint intervals, sorted: where *some* stable orbit of the
+    branch exists.  A cold-start sweep that is on the branch stays period-1 across a fold as long as
+    another stable stretch covers the next value (it jumps onto it), so its period-1 interval ends where
+    the union ends, not at the first loss of stability along the branch."""
+    out: list[list[float]] = []
+    for a, b in sorted(stretches):
+        if out and a <= out[-1][1] + tol:
+            out[-1][1] = max(out[-1][1], b)
+        else:
+            out.append([a, b])
+    return [(a, b) for a, b in out]
+
+
+def p1_end(branch, start: float) -> tuple[float, str]:
+    """(value, kind) where the union of the branch's stable stretches that holds ``start`` ends, and the
+    kind of the special point there (period-doubling, neimark-sacker or fold); (nan, "") if the branch
+    is stable up to its bound or not stable at the start."""
+    cov = covered(stable_stretches(branch))
+    first = next(((a, b) for a, b in cov if a <= start + 1e-9 <= b + 2e-9), None)
+    if first is None or first[1] >= branch.bounds[1] - 1e-9:
+        return float("nan"), ""
+    e = first[1]
+    sps = [sp for sp in branch.special_points if sp.kind in ("period-doubling", "neimark-sacker", "fold")]
+    kind = min(sps, key=lambda sp: abs(sp.value - e)).kind if sps else ""
+    return float(e), kind
+
+
 def _window(stretches, after: float, lo_t: float, hi_t: float, width: float = 0.01):
     """The stable stretch above ``after`` that overlaps [lo_t, hi_t] most, else the nearest; (nan, nan) if none."""
     cand = [(a, b) for a, b in stretches if a > after + 1e-9 and b - a >= width]
@@ -223,17 +252,17 @@ def interval_ends(par: Params, *, which=("omega", "b"), omega_hi: float = 1.6, b
     t0 = time.perf_counter()
     if "omega" in which:
         br = branch_omega(par, omega_hi)
-        e, kind = first_loss(br)
-        lo, hi = _window(stable_stretches(br), e if math.isfinite(e) else omega_hi, TARGETS["omega_window_lo"],
-                         TARGETS["omega_window_hi"])
+        e, kind = p1_end(br, br.values[0])
+        lo, hi = _window(covered(stable_stretches(br)), e if math.isfinite(e) else omega_hi,
+                         TARGETS["omega_window_lo"], TARGETS["omega_window_hi"])
         out.update(omega_p1_end=e, omega_p1_kind=kind, omega_window_lo=lo, omega_window_hi=hi,
                    omega_status=br.stops.get("forward", ""))
         if branches is not None:
             branches["omega"] = br
     if "b" in which:
         br = branch_backlash(par, b_hi)
-        e, kind = first_loss(br)
-        st = [(a / par.scale, b / par.scale) for a, b in stable_stretches(br)]
+        e, kind = p1_end(br, 0.0)
+        st = [(a / par.scale, b / par.scale) for a, b in covered(stable_stretches(br))]
         lo, hi = _window(st, e / par.scale if math.isfinite(e) else b_hi, TARGETS["b_window_lo"],
                          TARGETS["b_window_hi"])
         out.update(b_p1_end=e / par.scale, b_p1_kind=kind, b_window_lo=lo, b_window_hi=hi,
@@ -515,7 +544,7 @@ def sensitivity(out: Path, *, scan=SCAN, base: Params = DEFAULT, show=None) -> d
     ``out/sensitivity.json`` (reused when its definition is the same)."""
     from casgear.io import write_json
 
-    defn = {"scan": {k: list(v) for k, v in scan.items()}, "base": base.as_dict(), "version": 1}
+    defn = {"scan": {k: list(v) for k, v in scan.items()}, "base": base.as_dict(), "version": 2}
     path = out / "sensitivity.json"
     if path.exists():
         try:
@@ -563,7 +592,7 @@ def local_sensitivity(out: Path, par: Params, *, rel: float = 0.1) -> list[dict[
     from casgear.io import write_json
 
     path = out / "local_sensitivity.json"
-    defn = {"par": par.as_dict(), "rel": rel, "version": 1}
+    defn = {"par": par.as_dict(), "rel": rel, "version": 2}
     if path.exists():
         try:
             old = json.loads(path.read_text())
@@ -780,13 +809,10 @@ def compute(ctx: StudyContext) -> StudyResult:
         ends_def = interval_ends(DEFAULT, which=("omega",), omega_hi=0.56)
         ends_def = {k: ends_def[k] for k in ("omega_p1_end", "omega_p1_kind")}
         ends_fit = {k: v for k, v in (rec.get("ends") or {}).items() if v is not None}
-        if fitted is not None and ends_fit.get("omega_p1_end") is not None:
-            e = interval_ends(fitted, which=("omega",), omega_hi=min(1.6, ends_fit["omega_p1_end"] + 0.03))
-            ends_fit.update({k: e[k] for k in ("omega_p1_end", "omega_p1_kind")})
-        notes.append("quick mode: the first end of the Omega sweep is continued afresh (default model up to "
-                     "Omega = 0.56, fitted model just past its declared end); the other ends of the fitted model "
-                     "are the fit's declared values (models/paper-fitted.toml), the default model's are computed "
-                     "in the full run.")
+        notes.append("quick mode: the default model's first end of the Omega sweep is continued afresh (up to "
+                     "Omega = 0.56); the fitted model's ends are the fit's declared values "
+                     "(models/paper-fitted.toml; the full run continues them afresh), checked here by the "
+                     "brute-force sweeps.")
     fnum = lambda v: f"{v:.4g}" if isinstance(v, (int, float)) and v is not None and math.isfinite(v) else "-"  # noqa: E731
     rows = []
     for k, t in TARGETS.items():
@@ -816,8 +842,8 @@ def compute(ctx: StudyContext) -> StudyResult:
                   agree=verdict(d) if d is not None else "n/a",
                   fitted=f"continuation: {fnum(f)} (residual {fnum(f - t) if f is not None else '-'})"
                   if f is not None else "", fitted_agree=verdict(f) if f is not None else "",
-                  note="first period doubling / Neimark-Sacker ending a stable stretch of the period-1 branch; "
-                       "windows: the stable stretch of the branch nearest the paper's")
+                  note="where the union of the stable stretches of the healthy period-1 branch ends; windows: "
+                       "the next interval of that union nearest the paper's (docs/paper-fit.md)")
         claims.append(c)
     # brute-force confirmation of the fitted ends
     if mode != "smoke" and fitted is not None:

@@ -84,10 +84,25 @@ def test_params_are_validated(pf):
     assert ov["dynamics.length_scale_m"] == pytest.approx(5e-6) and ov["load.input_torque_N_m"] == 200.0
 
 
-def _fake_branch(values, stable, specials):
+def _fake_branch(values, stable, specials, bounds=(0.3, 1.6)):
     pts = [SimpleNamespace(stable=s) for s in stable]
     sps = [SimpleNamespace(kind=k, value=v, index=i) for k, v, i in specials]
-    return SimpleNamespace(points=pts, values=np.asarray(values, float), special_points=sps)
+    return SimpleNamespace(points=pts, values=np.asarray(values, float), special_points=sps, bounds=bounds)
+
+
+def test_period1_end_is_where_the_union_of_stable_stretches_ends(pf):
+    """An S-shaped branch: stable to a fold at 0.84, back (unstable) to 0.63, stable again 0.63..0.66 (a
+    Neimark-Sacker there), unstable forward, stable 0.72..0.9: a cold-start sweep on the branch stays
+    period-1 up to 0.9 (it jumps at the fold onto the stretch above), not to the first NS at 0.66."""
+    v = [0.3, 0.5, 0.84, 0.7, 0.63, 0.66, 0.68, 0.72, 0.9, 1.0, 1.2, 1.3, 1.5]
+    st = [True, True, True, False, True, True, False, True, True, False, True, True, False]
+    br = _fake_branch(v, st, [("fold", 0.84, 2), ("neimark-sacker", 0.66, 5), ("period-doubling", 0.9, 8),
+                              ("period-doubling", 1.25, 10)])
+    cov = pf.covered(pf.stable_stretches(br))
+    assert cov == [(0.3, 0.9), (1.2, 1.3)]
+    assert pf.p1_end(br, 0.3) == (0.9, "period-doubling")
+    assert pf.first_loss(br) == (0.66, "neimark-sacker")
+    assert math.isnan(pf.p1_end(_fake_branch([0.3, 1.6], [True, True], []), 0.3)[0])  # stable to the bound
 
 
 def test_first_loss_skips_folds_and_unstable_crossings(pf):
@@ -111,10 +126,12 @@ def test_window_and_bracket(pf):
 
 
 @pytest.mark.slow
-def test_interval_end_of_the_default_model_is_its_first_period_doubling(pf):
+def test_interval_end_of_the_default_model_is_its_period_doubling_where_the_sweep_ends(pf):
+    """tests/test_continuation_gearbox.py: the branch's first PD along it is 0.5349 (stretch A), the cold
+    sweep's period-1 ends at the PD of stretch C, 0.5379, where the union of stable stretches ends."""
     ends = pf.interval_ends(pf.DEFAULT, which=("omega",), omega_hi=0.56)
     assert ends["omega_p1_kind"] == "period-doubling"
-    assert ends["omega_p1_end"] == pytest.approx(0.5349, abs=1e-3)   # tests/test_continuation_gearbox.py
+    assert ends["omega_p1_end"] == pytest.approx(0.5379, abs=5e-4)
 
 
 @pytest.mark.slow
@@ -131,8 +148,9 @@ def test_fitted_file_reproduces_its_declared_first_end(pf, rec):
         o = find_orbit(sysm, {"omega": start, "backlash": 2.0}, estimate_accuracy=False)
         if o.ok and o.stable:
             break
-    br = continuation(o, "omega", (start, e + 0.03), direction="forward", detect=pf.DETECT)
-    v, kind = pf.first_loss(br)
+    br = continuation(o, "omega", (start, 1.6), direction="forward", detect=pf.DETECT, max_steps=1500)
+    assert br.stops["forward"] == "bound", br.stops
+    v, kind = pf.p1_end(br, start)
     assert kind == rec["ends"]["omega_p1_kind"]
     assert v == pytest.approx(e, abs=1e-4)  # the same RK4 map in other length units
 
