@@ -650,6 +650,10 @@ def _ends_figure(sens):
             ax.set_xticks(x, [r["value"] for r in R])
         elif k in _LOG:
             ax.set_xscale("log")
+            ax.xaxis.set_minor_locator(plt.NullLocator())
+            ax.set_xticks(x, [f"{v:g}" for v in x])
+        if k == "scale":
+            ax.legend(fontsize=7, loc="upper right")
         ax.set_xlabel(LABELS[k])
         ax.axvline(getattr(DEFAULT, k) if k != "phasing" else 0, color="k", lw=0.6, alpha=0.4)
         ax.grid(alpha=0.3)
@@ -683,9 +687,9 @@ def _chart_figure(sens):
         ax.set_ylabel(LABELS[k])
         ax.set_xlabel("Omega (b = 2)")
         ax.set_xlim(OMEGA_START - 0.02, 1.62)
-    fig.suptitle("Stability chart of the healthy period-1 branch in (Omega, parameter): green = stable "
-                 "period-1 orbit (grey: unstable or not continued), red = first period doubling; dotted: the "
-                 "paper's 0.69, 1.28, 1.48", fontsize=10)
+    fig.suptitle("Stability chart of the healthy period-1 branch in (Omega, parameter): green = a stable "
+                 "period-1 orbit of the branch exists (grey: none), red = end of period-1 (where the union of "
+                 "the stable stretches ends); dotted: the paper's 0.69, 1.28, 1.48", fontsize=10)
     return fig
 
 
