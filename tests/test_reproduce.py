@@ -22,7 +22,7 @@ from casgear.cli.main import main
 pytestmark = pytest.mark.xdist_group("smoke_report")
 
 STUDIES = ["fig04_05_tvms", "fig06_09_omega", "fig10_omega_backlash", "fig11_15_phase_omega",
-           "fig16_19_backlash", "fig20_backlash_omega", "fig21_24_phase_backlash"]
+           "fig16_19_backlash", "fig20_backlash_omega", "fig21_24_phase_backlash", "paper_fit"]
 
 
 @pytest.fixture(scope="module")

@@ -39,6 +39,8 @@ class Claim:
     where: str = ""  # paper figure / section
     note: str = ""  # why the verdict
     continuation: str = ""  # the bifurcation values from continuation next to a brute-force interval
+    fitted: str = ""  # the same claim on the fitted model (models/paper-fitted.toml), "" if not run
+    fitted_agree: str = ""  # its verdict
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -58,6 +60,8 @@ class StudyResult:
     mode: str = ""
     tables: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
     beyond: list[dict[str, Any]] = field(default_factory=list)  # "beyond the paper" records (report.branches)
+    #: claims of other studies evaluated on the fitted model: {study name: [{where, paper, ours, agree}]}
+    fitted_claims: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
