@@ -388,14 +388,19 @@ class BranchStudy:
             labels.append(branch.label)
             sp = s["ends"][0 if key == "begin" else 1]
             edge = s["lo"] if key == "begin" else s["hi"]
-            jumps_only = all(q.info.get("test_jumps") for q in branch.special_points
-                             if q.kind != "grazing" and q.index < s["i0"])
+            # folds only (no period doubling or Neimark-Sacker point) between the switched
+            # branch's start and this stretch, close to the start
+            flicker = all(q.kind in ("fold", "branch-point") for q in branch.special_points
+                          if q.kind != "grazing" and q.index < s["i0"])
+            near = branch.parent is not None and abs(edge - branch.parent.value) <= \
+                max(2 * run["step"], 0.01 * (self.bounds[1] - self.bounds[0]))
             if key == "begin" and branch.parent is not None and (
                     (sp is None and s["i0"] == 0 and abs(edge - branch.parent.value) <= 1e-9 * (1 + abs(edge)))
-                    or (s["i0"] > 0 and jumps_only)):
+                    or (s["i0"] > 0 and flicker and near)):
                 # a switched branch begins at its parent's period doubling (the RK4 map's
                 # multipliers may jump across the unit circle a few times next to it)
-                note = "" if s["i0"] == 0 else " (the RK4 map's multipliers jump across the unit circle next to it)"
+                note = "" if s["i0"] == 0 else (f" (the doubled branch's stability flickers next to it, folds of "
+                                                 f"the RK4 map up to {p} = {edge:.4g})")
                 sp = branch.parent
                 rec[f"{key}s"] = (f"period doubling of the period-{branch.periods // 2} orbit at {p} = "
                                   f"{sp.value:.6f}{note}")
@@ -496,8 +501,9 @@ def overlay_figure(bs: BranchStudy, *, title: str, xlim: Sequence[float] | None 
         from casgear.plots import plot_bifurcation
 
         return plot_bifurcation(res, lle=False, title=title + " (no branch continued)")
-    fig = plot_branches(brs, sweep=res, variable=VARIABLE, title=title, kinds=None,
-                        sweep_kw={"figsize": (10.0, 6.0)})
+    # the title as the figure's (plot_bifurcation leaves room for it above its motion legend)
+    fig = plot_branches(brs, sweep=res, variable=VARIABLE, kinds=None,
+                        sweep_kw={"figsize": (10.0, 6.0), "title": title})
     ax = fig.axes[0]
     ax.set_xlabel("")   # the motion band below carries the axis label
     if xlim is not None:
