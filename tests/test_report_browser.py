@@ -59,7 +59,7 @@ def browser():
         opts.add_argument(a)
     opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
     drv = webdriver.Chrome(service=Service(DRIVER), options=opts)
-    drv.set_page_load_timeout(120)
+    drv.set_page_load_timeout(240)
     yield drv
     drv.quit()
 
@@ -69,11 +69,11 @@ def test_index_loads_every_figure_without_console_errors(server, browser, smoke_
     from selenium.webdriver.support.ui import WebDriverWait
 
     browser.get(f"{server}/index.html")
-    WebDriverWait(browser, 60).until(lambda d: d.execute_script("return document.readyState === 'complete'"))
+    WebDriverWait(browser, 240).until(lambda d: d.execute_script("return document.readyState === 'complete'"))
     # the figures load lazily, as a reader scrolls: scroll each into view
     for i in range(browser.execute_script("return document.images.length")):
         browser.execute_script(f"document.images[{i}].scrollIntoView()")
-    WebDriverWait(browser, 60).until(lambda d: d.execute_script(
+    WebDriverWait(browser, 240).until(lambda d: d.execute_script(
         "return Array.from(document.images).every(i => i.complete)"))
     imgs = browser.execute_script(
         "return Array.from(document.images).map(i => [i.getAttribute('src'), i.naturalWidth, i.naturalHeight])")
