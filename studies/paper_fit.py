@@ -702,7 +702,8 @@ def _bracket(x, is_p1, e, rising: bool):
     on the other); ``rising``: period-1 above ``e`` (a window's lower end)."""
     x = np.asarray(x)
     ok = np.asarray(is_p1, bool)
-    side = (x > e) if rising else (x <= e)
+    tol = 1e-6  # the grid is rounded to 1e-6: a point at the end itself belongs to the period-1 side
+    side = (x > e - tol) if rising else (x <= e + tol)
     left = x[ok & side]
     right = x[(~ok) & ~side]
     if not len(left) or not len(right):
@@ -740,12 +741,12 @@ def confirm(ctx: StudyContext, kind: str, ends: dict[str, Any], *, steps=None, n
         x_all = P[param].to_numpy()
         lab_all = P["label"].to_numpy()
         for key, rising, e in todo:
-            sel = np.abs(x_all - e) <= n * step + 1e-9
+            sel = np.abs(x_all - e) <= n * step + 1e-6
             x, lab = x_all[sel], lab_all[sel]
             is_p1 = lab == "period-1 (mesh)"
             lo, hi = _bracket(x, is_p1, e, rising)
-            ok = math.isfinite(lo) and min(lo, hi) - 1e-9 <= e <= max(lo, hi) + 1e-9 and abs(hi - lo) <= step + 1e-9
-            near = math.isfinite(lo) and min(abs(e - lo), abs(e - hi)) <= step + 1e-9
+            ok = math.isfinite(lo) and min(lo, hi) - 1e-6 <= e <= max(lo, hi) + 1e-6 and abs(hi - lo) <= step + 1e-6
+            near = math.isfinite(lo) and min(abs(e - lo), abs(e - hi)) <= step + 1e-6
             rows.append({"end": key, "continuation": e, "paper": TARGETS[key], "brute force: last period-1": lo,
                          "brute force: first other": hi, "grid step": step,
                          "labels": "; ".join(f"{v:g}: {lb}" for v, lb in zip(x, lab)),
