@@ -129,7 +129,7 @@ def test_resume_keeps_finished_studies(smoke, capsys):
     assert rc == 0
     out = capsys.readouterr().out
     assert out.count("finished earlier") == len(STUDIES) - 1
-    assert "[6/7] fig20_backlash_omega: Fig 20" in out
+    assert f"[6/{len(STUDIES)}] fig20_backlash_omega: Fig 20" in out
     after = {p.name: p.stat().st_mtime_ns for p in (smoke / "studies").glob("*.json")}
     assert set(after) == set(before)
     assert all(after[k] == before[k] for k in before if k != study.name)
