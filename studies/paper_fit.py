@@ -702,10 +702,11 @@ def _bracket(x, is_p1, e, rising: bool):
     on the other); ``rising``: period-1 above ``e`` (a window's lower end)."""
     x = np.asarray(x)
     ok = np.asarray(is_p1, bool)
-    tol = 1e-6  # the grid is rounded to 1e-6: a point at the end itself belongs to the period-1 side
-    side = (x > e - tol) if rising else (x <= e + tol)
-    left = x[ok & side]
-    right = x[(~ok) & ~side]
+    tol = 1e-6  # the grid point at the end itself (rounded to 1e-6) sits on the bifurcation: on neither side
+    off = np.abs(x - e) > tol
+    side = (x > e) if rising else (x < e)
+    left = x[ok & side & off]
+    right = x[(~ok) & ~side & off]
     if not len(left) or not len(right):
         return float("nan"), float("nan")
     return (float(left.min()), float(right.max())) if rising else (float(left.max()), float(right.min()))
@@ -745,7 +746,9 @@ def confirm(ctx: StudyContext, kind: str, ends: dict[str, Any], *, steps=None, n
             x, lab = x_all[sel], lab_all[sel]
             is_p1 = lab == "period-1 (mesh)"
             lo, hi = _bracket(x, is_p1, e, rising)
-            ok = math.isfinite(lo) and min(lo, hi) - 1e-6 <= e <= max(lo, hi) + 1e-6 and abs(hi - lo) <= step + 1e-6
+            on_grid = bool(np.any(np.abs(x - e) <= 1e-6))  # then the bracket spans the two neighbours
+            ok = math.isfinite(lo) and min(lo, hi) - 1e-6 <= e <= max(lo, hi) + 1e-6 and \
+                abs(hi - lo) <= (2 if on_grid else 1) * step + 1e-6
             near = math.isfinite(lo) and min(abs(e - lo), abs(e - hi)) <= step + 1e-6
             rows.append({"end": key, "continuation": e, "paper": TARGETS[key], "brute force: last period-1": lo,
                          "brute force: first other": hi, "grid step": step,

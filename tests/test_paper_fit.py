@@ -123,8 +123,9 @@ def test_window_and_bracket(pf):
     x = np.array([0.68, 0.684, 0.688, 0.692, 0.696])
     assert pf._bracket(x, [True, True, True, False, False], 0.690, rising=False) == (0.688, 0.692)
     assert pf._bracket(x, [False, False, True, True, True], 0.686, rising=True) == (0.688, 0.684)
-    # the grid point at the end itself (rounded to 1e-6 above it) counts on the period-1 side
-    assert pf._bracket(x, [True, True, True, False, False], 0.6879996, rising=False) == (0.688, 0.692)
+    # the grid point at the end itself (rounded to 1e-6) is on the bifurcation: it counts on neither side
+    assert pf._bracket(x, [True, True, False, False, False], 0.6880004, rising=False) == (0.684, 0.692)
+    assert pf._bracket(x, [True, True, True, False, False], 0.6879996, rising=False) == (0.684, 0.692)
 
 
 @pytest.mark.slow
