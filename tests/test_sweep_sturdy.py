@@ -10,16 +10,9 @@ from casgear.errors import InputError
 from casgear.model.examples import duffing
 from casgear.solve import RK4
 
+from tests.test_sweep import cache, hardening  # noqa: F401 (the module's compiled-code cache fixture, the Duffing)
+
 REPO = Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture(scope="module")
-def cache(tmp_path_factory):
-    return tmp_path_factory.mktemp("cg-cache")
-
-
-def hardening():
-    return duffing(delta=0.1, alpha=1.0, beta=0.1, gamma=1.0, omega=1.0)
 
 
 # --- transient="auto" ---------------------------------------------------------------------------------------
