@@ -204,7 +204,9 @@ def van_der_pol_taylor_orbit(mu=1.0, dps=30, order=30, h=None, x_guess=2.0086, T
                 v.append(vn1)
                 I_.append(In1)
             series = [x, v, I_, cols[0][0], cols[0][1], cols[1][0], cols[1][1]]
-            return [mp.polyval(list(reversed(s)), hstep) for s in series]
+            # Horner by hand: mpmath's polyval changed its coefficient order convention (1.4 deprecates
+            # descending order without asc=, which older versions do not accept)
+            return [_horner(s, hstep) for s in series]
 
         def shoot(x0, T):
             n = int(mp.ceil(T / (h if h is not None else mp.mpf("0.1"))))
@@ -229,3 +231,13 @@ def van_der_pol_taylor_orbit(mu=1.0, dps=30, order=30, h=None, x_guess=2.0086, T
         y = shoot(x0, T)
         return {"T": T, "x0": x0, "trace_integral": y[2], "mu2": mp.exp(y[2]),
                 "residual": max(abs(y[0] - x0), abs(y[1]))}
+
+
+def _horner(coeffs, t):
+    """``sum_k coeffs[k] t^k`` (ascending coefficients) in the current mpmath precision."""
+    import mpmath as mp
+
+    acc = mp.mpf(0)
+    for c in reversed(coeffs):
+        acc = acc * t + c
+    return acc
