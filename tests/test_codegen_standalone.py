@@ -48,6 +48,7 @@ def _csv(r):
     return pd.read_csv(io.StringIO(r.stdout))
 
 
+@pytest.mark.slow
 def test_files_and_build(fault_build):
     system, gen = fault_build
     names = {p.name for p in gen.out_dir.iterdir()}

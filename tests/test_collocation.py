@@ -396,6 +396,7 @@ def health():
         return build_planetary(load_model("paper-health"))
 
 
+@pytest.mark.slow
 def test_gearbox_health_against_shooting(health):
     """Omega = 0.5, b = 2: collocation is the ODE's orbit; shooting on the RK4
     map (aligned grid) converges to it as S grows, fourth order."""

@@ -49,6 +49,7 @@ def test_compiled_matches_interpreted(pm_pair):
     np.testing.assert_allclose(xc, xi, rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_cache_hit_same_path_no_rebuild(faulty, cache, pm_pair, monkeypatch):
     path = pm_pair[1].library_path
     n_before = len(list(cache.glob("*.so")))
@@ -97,6 +98,7 @@ def test_workers_load_library_by_path(pm_pair, cache):
         np.testing.assert_array_equal(X, pmc.advance(x, None, 9))
 
 
+@pytest.mark.slow
 def test_concurrent_compiles_share_one_library(tmp_path):
     """Several processes compiling the same model at once: one library, every
     process gets it, no partial or temporary files."""
@@ -159,6 +161,7 @@ def test_cache_dir_from_environment_and_cli(monkeypatch, tmp_path, capsys, pm_pa
     assert "libraries: 0" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_stale_index_entry_rebuilds(faulty, tmp_path):
     pm = period_map(faulty, steps_per_period=16, method="compiled", cache_dir=tmp_path)
     lib = pm.library_path
@@ -182,6 +185,7 @@ def paper_fault():
         return build_planetary(load_model("paper-fault"))
 
 
+@pytest.mark.slow
 def test_default_fault_model_compiled_matches_interpreted(paper_fault, cache):
     from casgear.solve import static_state
 
@@ -219,6 +223,7 @@ def _fresh_library(cache):
 
 
 @pytest.mark.parametrize("damage", ["truncate", "empty", "garble"])
+@pytest.mark.slow
 def test_corrupt_cached_library_is_rebuilt_not_loaded(tmp_path, damage):
     """A damaged library in the cache would crash the process in dlopen
     (SIGSEGV/SIGBUS): its recorded size and SHA-256 are checked first and it
@@ -249,6 +254,7 @@ def test_corrupt_cached_library_is_rebuilt_not_loaded(tmp_path, damage):
 
 
 @pytest.mark.parametrize("kind", ["uncreatable", "file"])
+@pytest.mark.slow
 def test_unusable_cache_dir_falls_back_to_a_private_one(tmp_path, monkeypatch, kind):
     # (a read-only directory cannot be tested as root, who may write anyway;
     # _usable checks os.access, the same test as for these two cases)

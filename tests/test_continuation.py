@@ -51,6 +51,7 @@ def resonance(dzsys):
     return continuation(o, "omega", (0.4, 1.3), ds=0.02)
 
 
+@pytest.mark.slow
 def test_resonance_folds_against_exact_flow(resonance):
     br = resonance
     assert br.ok, br.status.message
@@ -107,6 +108,7 @@ def _cascade(dzsys, depth, lo):
     return continuation(o, "omega", (lo, 0.6), ds=0.02, direction="backward", switch_pd=depth)
 
 
+@pytest.mark.slow
 def test_pd_cascade_two_levels(dzsys):
     br = _cascade(dzsys, 1, 0.468)
     pts = dz.CASES["pd_cascade"]["points"]
@@ -171,6 +173,7 @@ def test_grazing_of_no_impact_orbit(dzsys, method, tol):
 @pytest.mark.parametrize("method,integ,tol", [("collocation", None, 1e-9),
                                               ("shooting", RK4(steps_per_period=256), 1e-7),
                                               ("multiple-shooting", RK4(steps_per_period=256), 1e-7)])
+@pytest.mark.slow
 def test_duffing_folds(method, integ, tol):
     c = df.CASE
     s = duffing(**c["params"], omega=1.2)

@@ -84,6 +84,7 @@ def test_tolerances_are_used():
     assert loose > 100 * tight
 
 
+@pytest.mark.slow
 def test_failure_and_divergence_are_reported():
     sysm = duffing(alpha=1.0, beta=0.1)
     X, status, msg = CvodesMap(sysm, max_num_steps=5).run([0.1, 0.0], None, 3)

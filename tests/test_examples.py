@@ -29,6 +29,7 @@ def test_ueda_and_duffing_rhs():
     assert float(D.period(D.defaults)) == pytest.approx(2 * math.pi / w)
 
 
+@pytest.mark.slow
 def test_duffing_conserves_energy_without_damping_and_forcing():
     D = duffing()
     p = D.p(delta=0.0, gamma=0.0)

@@ -214,6 +214,7 @@ def _smoothness_defect(F, pieces, rows, order=4, h=1e-4, n=157):
 
 
 @pytest.mark.parametrize("name", ["paper-health", "paper-fault"])
+@pytest.mark.slow
 def test_derivatives_are_smooth_inside_pieces(models, name):
     """Inside each piece between breakpoints the AD derivatives of orders 1..4
     match central differences of the order below to O(h^2): no hidden kinks."""

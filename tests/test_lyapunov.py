@@ -36,6 +36,7 @@ def van_der_pol(mu=1.0, A=5.0, w=2.466):
     return System.from_ode("vdp", x, rhs, tau=t, period=2 * np.pi / w)
 
 
+@pytest.mark.slow
 def test_linear_oscillator_exact(cache):
     zeta, w0 = 0.1, 1.3
     sysl = linear_oscillator(zeta, w0)
@@ -47,6 +48,7 @@ def test_linear_oscillator_exact(cache):
     assert ex.sum() == pytest.approx(-2 * zeta * w0, rel=1e-5)  # RK4: det of the discrete map, O(h^4)
 
 
+@pytest.mark.slow
 def test_lorenz(cache):
     from casgear.model.examples import lorenz
 
@@ -63,6 +65,7 @@ def test_lorenz(cache):
     assert lle == pytest.approx(r.exponents[0], rel=0.02)
 
 
+@pytest.mark.slow
 def test_ueda(cache):
     from casgear.model.examples import ueda
 
@@ -84,6 +87,7 @@ def test_ueda(cache):
     assert ex.sum(axis=1) == pytest.approx(np.full(4, -0.05), rel=1e-3)  # = -k exactly (RK4: to O(h^4))
 
 
+@pytest.mark.slow
 def test_spectrum_sum_equals_mean_trace(cache):
     vdp = van_der_pol()
     S = 200
@@ -122,6 +126,7 @@ def _planetary(name):
 
 
 @pytest.mark.parametrize("omega, sign", [(0.5, -1), (1.0, +1)])
+@pytest.mark.slow
 def test_gear_lle_sign(cache, omega, sign):
     from casgear.dynamics import attractor
 

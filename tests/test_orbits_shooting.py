@@ -176,6 +176,7 @@ def test_mathieu_multipliers_against_dop853(delta, epsilon, zeta):
 VDP_PERIOD = 6.663286859323130
 
 
+@pytest.mark.slow
 def test_van_der_pol_period():
     sysm = van_der_pol(mu=1.0)
     assert is_autonomous(sysm)
@@ -240,6 +241,7 @@ def deadzone():
     return sysm, x_ref, events, T
 
 
+@pytest.mark.slow
 def test_deadzone_orbit_converges_to_the_exact_orbit(deadzone):
     sysm, x_ref, events, T = deadzone
     Ss = np.array([256, 512, 1024, 2048])
@@ -267,6 +269,7 @@ class _StandIn:
         self.rhs_mode = "continuous"
 
 
+@pytest.mark.slow
 def test_deadzone_contact_statistics_and_extrema(deadzone):
     sysm, x_ref, events, T = deadzone
     sysm = dataclasses.replace(sysm)
@@ -448,6 +451,7 @@ def test_gearbox_fault_orbit_18_periods():
     assert np.isfinite(o.accuracy)
 
 
+@pytest.mark.slow
 def test_parameter_tangent_compiled_matches_interpreted(tmp_path):
     """cg_tangent_xp: compiled (its own library, on first use) with the
     interpreted graph's numbers; the main library does not change."""

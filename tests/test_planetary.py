@@ -178,6 +178,7 @@ def test_equations_equal_hand_written_absolute_formulation(n, law):
 
 
 @pytest.mark.parametrize("law, ste, zeta", [("exact", 0.3, 0.05), ("none", 0.0, 0.0), ("smooth", 0.2, 0.1)])
+@pytest.mark.slow
 def test_energy_balance_along_trajectory(law, ste, zeta):
     """d(T + V)/dtau = P_loads + P_error - P_dissipated with constant stiffness,
     integrated along a solve_ivp trajectory through contact changes."""

@@ -23,6 +23,7 @@ def _pixels(fig, path):
     return float(np.std(img[..., :3]))  # a blank canvas has zero spread
 
 
+@pytest.mark.slow
 def test_duffing_solution_and_attractor_draw(tmp_path):
     s = duffing(alpha=1.0, beta=0.1)
     sol = simulate(s, x0=[0.1, 0.0], transient=20, samples=12, integrator=RK, dense=True)

@@ -64,6 +64,7 @@ def browser():
     drv.quit()
 
 
+@pytest.mark.slow
 def test_index_loads_every_figure_without_console_errors(server, browser, smoke_report, tmp_path):
     from selenium.webdriver.common.by import By
     from selenium.webdriver.support.ui import WebDriverWait

@@ -30,6 +30,7 @@ def smoke(smoke_report):
     return smoke_report  # tests/conftest.py: one smoke run shared with the browser test
 
 
+@pytest.mark.slow
 def test_every_figure_in_index(smoke):
     html = (smoke / "index.html").read_text()
     pngs = sorted(p.relative_to(smoke).as_posix() for p in (smoke / "figures").glob("*.png"))
@@ -46,6 +47,7 @@ def test_every_figure_in_index(smoke):
         assert re.search(rf"fig{n:02d}_", html), n
 
 
+@pytest.mark.slow
 def test_claims_table_rows(smoke):
     html = (smoke / "index.html").read_text()
     doc = json.loads((smoke / "reproduce.json").read_text())
@@ -69,6 +71,7 @@ def test_claims_table_rows(smoke):
     assert set(meta["wall_s_per_study"]) == set(STUDIES)
 
 
+@pytest.mark.slow
 def test_fault_section_equals_direct_fault_section(smoke):
     """The fault-section samples of a mesh-section sweep are the states a
     direct fault-section integration (``section="fault"``) visits."""
@@ -92,6 +95,7 @@ def test_fault_section_equals_direct_fault_section(smoke):
     assert a.motion.label == row["label"]
 
 
+@pytest.mark.slow
 def test_complexity_fractions_recounted(smoke):
     """``complexity_summary`` of the Omega sweep against a per-point recount
     from the stored tables (periods in fault periods: lcm(n, 18)/18)."""
@@ -125,6 +129,7 @@ def test_complexity_fractions_recounted(smoke):
     assert cs["less"] == pytest.approx(less / max(ranked, 1))
 
 
+@pytest.mark.slow
 def test_resume_keeps_finished_studies(smoke, capsys):
     study = smoke / "studies" / "fig20_backlash_omega.json"
     before = {p.name: p.stat().st_mtime_ns for p in (smoke / "studies").glob("*.json")}
@@ -139,6 +144,7 @@ def test_resume_keeps_finished_studies(smoke, capsys):
     assert all(after[k] == before[k] for k in before if k != study.name)
 
 
+@pytest.mark.slow
 def test_resume_other_mode_is_an_input_error(smoke, capsys):
     rc = main(["reproduce", "--quick", "--resume", "--only", "fig04_05_tvms", "--out", str(smoke)])
     assert rc == 2

@@ -36,6 +36,7 @@ def study(tmp_path_factory):
     return ctx, res, bs.run()
 
 
+@pytest.mark.slow
 def test_periodic_runs_of_the_sweep(study):
     _, res, _ = study
     runs = periodic_runs(res, "omega", min_points=1)
@@ -103,6 +104,7 @@ def test_overlay_marks_the_special_points(study):
         plt.close(fig)
 
 
+@pytest.mark.slow
 def test_smoke_report_has_overlays_and_beyond_section(smoke_report):
     html = (smoke_report / "index.html").read_text()
     for stem in ("fig06_branches_health", "fig09_branches_zoom", "fig16_branches_health"):

@@ -201,6 +201,7 @@ def test_monodromy_is_product_of_rk4_stability_polynomials():
     assert q.shape == (2,) and np.isfinite(q).all()
 
 
+@pytest.mark.slow
 def test_compiled_matches_interpreted_and_pickles(tmp_path):
     sysm = square_oscillator(EDGES3, 3)
     p, x0 = sysm.defaults, np.array([0.2, 0.4])
@@ -270,6 +271,7 @@ def _errors(sysm, x0, p, n, Ss, S_ref, grids=("uniform", "aligned")):
                          for S in Ss]) for g in grids}
 
 
+@pytest.mark.slow
 def test_planetary_linear_meshes_order_four(fault_models):
     """Real PEM TVMS, no backlash (no state kinks): aligned order 4, uniform 1."""
     from casgear.solve import static_state
@@ -284,6 +286,7 @@ def test_planetary_linear_meshes_order_four(fault_models):
     assert e["aligned"][2] < 1e-3 * e["uniform"][2]
 
 
+@pytest.mark.slow
 def test_planetary_backlash_aligned_much_closer(fault_models):
     """Omega = 0.5, b = 2 (the ring-planet meshes lose contact): the aligned
     grid is far ahead of the uniform one, but the dead-zone kinks, which

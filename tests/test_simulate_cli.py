@@ -25,6 +25,7 @@ def _run(*argv):
     return main([str(a) for a in argv])
 
 
+@pytest.mark.slow
 def test_single_run_files_and_samples_match_the_solver(tmp_path, fault_system):
     out = tmp_path / "r"
     rc = _run("simulate", "paper-fault", "--omega", 0.5, "--backlash", 2, "--transient", 40, "--samples", 80,
@@ -89,6 +90,7 @@ def test_fault_section_samples_at_multiples_of_the_fault_period(tmp_path, fault_
     assert ts["cycle"].iloc[0] == pytest.approx(18) and ts["cycle"].iloc[-1] == pytest.approx(72)
 
 
+@pytest.mark.slow
 def test_health_and_fault_side_by_side(tmp_path):
     out = tmp_path / "hf"
     rc = _run("simulate", "paper-health", "paper-fault", "--omega", 1.0, "--backlash", 2, "--transient", 20,
@@ -127,6 +129,7 @@ def test_diverging_run_records_status_and_exits_1(tmp_path, capsys):
     (["paper-health", "--omega", "-1"], ["--omega", "> 0"]),
     (["paper-health", "--continue", "/nonexistent"], ["--continue", "run.json"]),
 ])
+@pytest.mark.slow
 def test_bad_input_one_line_exit_2(tmp_path, argv, words):
     r = subprocess.run([sys.executable, "-m", "casgear.cli.main", "simulate", *argv, "--out", str(tmp_path / "x")],
                        capture_output=True, text=True)

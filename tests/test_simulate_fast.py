@@ -172,6 +172,7 @@ def test_occupancy_counts_every_point():
 
 @pytest.mark.parametrize("fig_name", ["time_history_figure", "spectrum_figure",
                                       pytest.param("overview_figure", marks=pytest.mark.slow)])  # ~7 s loaded
+@pytest.mark.slow
 def test_save_figure_png_has_the_pixels_of_savefig(tmp_path, fig_name):
     # save_figure draws a PNG in one pass (layout and rendering at once); savefig lays out, then renders
     import matplotlib

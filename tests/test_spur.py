@@ -42,6 +42,7 @@ def test_constant_stiffness_linear_pair_has_exact_solution():
     assert np.allclose(sol.sol(t)[0], exact, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_energy_balance_with_backlash():
     sysm = build_spur_pair(stiffness=1.0, backlash="exact", zeta=0.02, b=0.5, F_m=0.1, F_e=0.2, omega=1.1)
     p = sysm.defaults

@@ -454,6 +454,7 @@ def tvms_cache(tmp_path, monkeypatch):
 @pytest.mark.parametrize("over", [{}, {"fault.type": "none"},
                                   {"fault.gear": "planet", "fault.planet": 2, "fault.tooth": 4,
                                    "mesh.ring_foundation": "sainsot"}])
+@pytest.mark.slow
 def test_cached_tvms_is_bit_identical(fault, tvms_cache, over):
     spec = fault.with_overrides(over)
     computed = planetary_tvms(spec, cache=False)
@@ -525,6 +526,7 @@ def test_cache_key_covers_what_planetary_tvms_reads(fault):
 
 
 @pytest.mark.parametrize("damage", ["truncate", "garbage", "other_key", "bad_shape"])
+@pytest.mark.slow
 def test_corrupt_cache_file_is_rebuilt_with_one_warning(fault, tvms_cache, damage):
     ref = planetary_tvms(fault, cache=False)
     planetary_tvms(fault)

@@ -21,6 +21,7 @@ def run(argv, capsys):
     return code, out.out, out.err
 
 
+@pytest.mark.slow
 def test_fault_model_files_and_summary(tmp_path, capsys):
     code, out, err = run(["stiffness", "paper-fault", "--out", str(tmp_path)], capsys)
     assert code == 0

@@ -47,6 +47,7 @@ def same_tables(a, b):
 KW = dict(transient=150, samples=80, show_progress=False)
 
 
+@pytest.mark.slow
 def test_cold_sweep_table_and_metadata(cache, tmp_path):
     s = double_well()
     g = np.linspace(0.2, 0.5, 12)
@@ -82,6 +83,7 @@ def test_cold_sweep_table_and_metadata(cache, tmp_path):
     assert iv["points"].sum() == 12
 
 
+@pytest.mark.slow
 def test_processes_equal_serial(cache):
     s = double_well()
     g = np.linspace(0.25, 0.45, 10)
@@ -127,6 +129,7 @@ def test_hysteresis_of_the_hardening_duffing(cache):
     assert len(up) == len(dn) == 13
 
 
+@pytest.mark.slow
 def test_fault_section_counts_excitation_periods(cache):
     from casgear.solve.examples import table_oscillator
 
@@ -204,7 +207,8 @@ sweep(duffing(), {{"gamma": np.linspace(0.2, 0.5, 24)}}, warm={warm!r}, transien
 """
 
 
-@pytest.mark.parametrize("warm, workers", [(None, 2), pytest.param("both", 1, marks=pytest.mark.slow)])
+@pytest.mark.slow
+@pytest.mark.parametrize("warm, workers", [(None, 2), ("both", 1)])
 def test_killed_sweep_resumes_to_the_same_table(cache, tmp_path, warm, workers):
     out = tmp_path / "killed"
     script = tmp_path / "run.py"
@@ -281,6 +285,7 @@ def _scaled_output_system(k: float):
                            period=2 * ca.pi / p[0], outputs={"y": k * x[0]})
 
 
+@pytest.mark.slow
 def test_outputs_are_the_systems_own_when_an_address_is_reused(cache):
     """Regression: the old module-level output cache was keyed by
     ``id(system.outputs)``; once a System was freed and its address reused,

@@ -24,6 +24,7 @@ def _same(a, b):
 
 
 @pytest.mark.parametrize("warm", [None, "both"])
+@pytest.mark.slow
 def test_dask_equals_local(cluster, tmp_path, warm):
     s = duffing()
     kw = dict(transient=150, samples=60, integrator=RK4(64, cache_dir=tmp_path / "cache"), warm=warm, lyapunov=True,

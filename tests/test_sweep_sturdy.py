@@ -16,6 +16,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 # --- transient="auto" ---------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_auto_transient_stops_early_on_a_periodic_orbit(cache):
     s = hardening()
     kw = dict(integrator=RK4(64, cache_dir=cache), samples=60, lyapunov=True)
