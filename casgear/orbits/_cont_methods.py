@@ -626,20 +626,7 @@ class _CollLin(_Lin):
         tab, nx, M, d = prob.tab, prob.nx, prob.M, prob.tab.degree
         h = ev["h"]
         I = np.eye(nx)
-        A = np.zeros((M, d, nx, d, nx))
-        for j in range(d):
-            for k in range(d):
-                A[:, j, :, k, :] = tab.C[j, k + 1] * I
-            A[:, j, :, j, :] -= h[:, None, None] * ev["fx"][:, j]
-        A = A.reshape(M, d * nx, d * nx)
-        Bm = np.kron(tab.C[:, :1], I)
-        f, ft = ev["f"], ev["ft"]
-        dr_dt0 = -(h[:, None, None] * ft)
-        dr_dh = -f - h[:, None, None] * tab.c[None, :, None] * ft
-        Nn = prob.N[prob.seg_of].astype(float)
-        fr = prob.frac
-        ga = dr_dt0 * (1 - fr)[:, None, None] - dr_dh / Nn[:, None, None]
-        gb = dr_dt0 * fr[:, None, None] + dr_dh / Nn[:, None, None]
+        A, Bm, ga, gb = prob.interval_blocks(ev)
         glam = -(h[:, None, None] * fl)                   # d rcol / d lam at fixed node times
         rhs = np.concatenate([np.broadcast_to(Bm, (M, d * nx, nx)), ga.reshape(M, d * nx, 1),
                               gb.reshape(M, d * nx, 1), glam.reshape(M, d * nx, 1),

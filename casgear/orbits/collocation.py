@@ -640,10 +640,13 @@ class _Problem:
         return np.concatenate(parts)
 
     # --- condensation ------------------------------------------------------
-    def _intervals_linear(self, ev):
-        """Per interval: eliminate the collocation states.  Returns T (M, nx, nx),
-        alpha, beta, c (M, nx) with ``dX_{i+1} = T dX_i + alpha da + beta db + c``
-        and the solved pieces for the back-substitution."""
+    def interval_blocks(self, ev):
+        """Per interval the linearised collocation equations: the block ``A``
+        (M, d nx, d nx) of the collocation states, ``Bm`` (d nx, nx) of the
+        interval's start state, and ``ga``, ``gb`` (M, d, nx), the derivatives
+        of the residuals by the segment's boundary times a and b (the node
+        times move with them).  Shared by the orbit's condensation and the
+        continuation's bordered one (:mod:`casgear.orbits._cont_methods`)."""
         tab, nx, M, d = self.tab, self.nx, self.M, self.tab.degree
         h = ev["h"]
         I = np.eye(nx)
@@ -661,6 +664,15 @@ class _Problem:
         fr = self.frac
         ga = dr_dt0 * (1 - fr)[:, None, None] - dr_dh / Nn[:, None, None]
         gb = dr_dt0 * fr[:, None, None] + dr_dh / Nn[:, None, None]
+        return A, Bm, ga, gb
+
+    def _intervals_linear(self, ev):
+        """Per interval: eliminate the collocation states.  Returns T (M, nx, nx),
+        alpha, beta, c (M, nx) with ``dX_{i+1} = T dX_i + alpha da + beta db + c``
+        and the solved pieces for the back-substitution."""
+        tab, nx, M, d = self.tab, self.nx, self.M, self.tab.degree
+        I = np.eye(nx)
+        A, Bm, ga, gb = self.interval_blocks(ev)
         rhs = np.concatenate([np.broadcast_to(Bm, (M, d * nx, nx)), ga.reshape(M, d * nx, 1),
                               gb.reshape(M, d * nx, 1), ev["rcol"].reshape(M, d * nx, 1)], axis=2)
         Y = np.linalg.solve(A, rhs)                      # (M, d nx, nx + 3)
