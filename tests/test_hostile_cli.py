@@ -282,6 +282,10 @@ def test_out_not_writable_permission_denied(tmp_path, monkeypatch, capsys):
 def test_oserror_while_writing_is_one_line(tmp_path, monkeypatch, capsys):
     # a disk that fills up in the middle of a command: one line, exit 1, no traceback
     import casgear.io
+    # imported before the patch: a module first imported (lazily) while casgear.io.atomic_write is patched
+    # would keep the patched function for the rest of the session (the later sweep tests saw a "full disk")
+    import casgear.plots.base  # noqa: F401
+    import casgear.plots.stiffness  # noqa: F401
 
     def full(path, data, **kw):
         raise OSError(28, "No space left on device", str(path))
@@ -365,14 +369,6 @@ def test_sweep_param2_the_same_parameter_is_refused(cli, work, second):
     assert_nothing_written(work, before, out)
 
 
-def _scheduler_checked() -> bool:
-    import casgear.dynamics.execution as ex
-
-    return hasattr(ex, "check_scheduler")
-
-
-@pytest.mark.skipif(not _scheduler_checked(), reason="the scheduler is checked before the sweep starts by "
-                    "casgear.dynamics.execution.check_scheduler (branch sturdy-sweep, issue 11), not merged here")
 @pytest.mark.parametrize("address,needles", [
     ("notanaddress", ["scheduler", "'notanaddress'", "host:port"]),
     ("tcp://127.0.0.1:1", ["scheduler", "'tcp://127.0.0.1:1'", "cannot connect"]),

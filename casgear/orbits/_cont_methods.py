@@ -728,26 +728,7 @@ class _CollLin(_Lin):
 
     def factors(self) -> list[np.ndarray]:
         """Transition matrices between fixed boundaries (their product is the monodromy)."""
-        prob, ev = self.prob, self.ev
-        nx = prob.nx
-        ev_pos = {int(bi): e for e, bi in enumerate(prob.ev_b)}
-        out = []
-        P = np.eye(nx)
-        tP = np.zeros((prob.nb, nx))
-        for j in range(prob.nb - 1):
-            if not prob.kind[j]:
-                P = np.eye(nx)
-            S = self.segp[j]
-            Phi, ab, bb = S[:nx, :nx], S[:nx, nx], S[:nx, nx + 1]
-            P = Phi @ P + np.outer(ab, tP[j])
-            if prob.kind[j + 1]:
-                e = ev_pos[j + 1]
-                gx, gt = ev["gx"][e], ev["gt"][e]
-                tP[j + 1] = -(gx @ P) / (gx @ bb + gt)
-                P = P + np.outer(bb, tP[j + 1])
-            if not prob.kind[j + 1]:
-                out.append(P.copy())
-        return out
+        return self.prob.segment_factors(self.segp, self.ev)
 
     def multipliers(self):
         return floquet.multipliers(self.factors())

@@ -774,8 +774,14 @@ class _Problem:
         fixed boundary to fixed boundary (event times eliminated by their
         switching conditions; ``frozen_events``: held fixed instead, the
         saltation check).  Their product is the monodromy."""
-        nx = self.nx
         _, segp, _ = self._linear(ev)
+        return self.segment_factors(segp, ev, frozen_events=frozen_events)
+
+    def segment_factors(self, segp, ev, *, frozen_events: bool = False) -> list[np.ndarray]:
+        """:meth:`factors` from the segment products ``segp`` (``[Phi, alpha,
+        beta, ...]`` in their first ``nx + 2`` columns), also those of the
+        continuation's bordered condensation."""
+        nx = self.nx
         ev_pos = {int(bi): e for e, bi in enumerate(self.ev_b)}
         out = []
         P = np.eye(nx)
