@@ -7,12 +7,11 @@ import warnings
 import casadi as ca
 import numpy as np
 import pytest
-from scipy.linalg import expm
 
 from casgear.model.system import Excitation, System
 from casgear.solve import RK4, period_map, simulate
 from casgear.model.examples import duffing
-from casgear.solve.examples import forced_oscillator, table_oscillator
+from casgear.solve.examples import forced_oscillator, square_oscillator_exact, table_oscillator
 from casgear.solve.rk4 import aligned_grid, aligned_samples
 from casgear.errors import InputError
 
@@ -35,6 +34,10 @@ class SquareWave:
         return self.edges
 
 
+#: The exact solution (piecewise matrix exponentials), shared with casgear.solve.examples' own square oscillator.
+square_exact = square_oscillator_exact
+
+
 def square_oscillator(edges, period_cycles=1, publish=True):
     """``x'' + 2 zeta x' + x = F1 cos(omega tau) + F2 s(phi)``, s a square wave
     with jumps at ``edges``: linear, exact solution piecewise by expm."""
@@ -47,28 +50,6 @@ def square_oscillator(edges, period_cycles=1, publish=True):
                   period=ca.Function("T", [p], [2 * ca.pi / p[0]]), excitation=exc)
 
 
-def square_exact(sysm, x0, p, n, cycle0=0):
-    """States at the ends of base cycles ``cycle0 + 1 .. cycle0 + n``: the
-    augmented linear system ``[x, v, cos, sin, s]`` is autonomous between
-    jumps, so each piece is one matrix exponential."""
-    om, zeta, F1, F2 = p
-    T = 2 * np.pi / om
-    A = np.zeros((5, 5))
-    A[0, 1], A[1, 0], A[1, 1], A[1, 2], A[1, 4] = 1, -1, -2 * zeta, F1, F2
-    A[2, 3], A[3, 2] = -om, om  # (cos, sin)(omega tau)
-    t0 = cycle0 * T
-    z = np.array([x0[0], x0[1], np.cos(om * t0), np.sin(om * t0), 0.0])
-    pc = sysm.period_cycles
-    edges = sysm.excitation.breakpoints()
-    jumps = np.concatenate([edges + k * pc for k in range(cycle0 // pc, (cycle0 + n) // pc + 2)])
-    out = []
-    for c in range(cycle0, cycle0 + n):
-        cuts = np.concatenate([[c], jumps[(jumps > c) & (jumps < c + 1)], [c + 1]])
-        for a, b in zip(cuts[:-1], cuts[1:]):
-            z[4] = sysm.excitation.sample(np.array([0.5 * (a + b)]))[0, 0]
-            z = expm(A * (b - a) * T) @ z
-        out.append(z[:2].copy())
-    return np.array(out)
 
 
 EDGES1 = np.array([0.0, 1 / np.pi])                      # one cycle, jumps at 0 and 0.3183
