@@ -121,3 +121,30 @@ def test_motion_intervals():
     iv = motion_intervals(pts.sample(frac=1, random_state=0), "omega", by=["model"])
     assert iv["label"].tolist() == ["period-1 (mesh)", "chaotic", "period-1 (mesh)"]
     assert iv[["start", "stop", "points"]].to_numpy().tolist() == [[0.1, 0.3, 3], [0.4, 0.5, 2], [0.6, 0.6, 1]]
+
+
+def test_cluster_points_equals_the_point_by_point_greedy_pass():
+    """The k-d tree pass gives the labels of the plain greedy definition
+    (a point joins its nearest seed if that lies within tol, ties to the
+    earliest seed), written out here as the oracle, on sets full of exact
+    duplicates and ties."""
+    def greedy(X, tol):
+        labels, seeds = np.full(len(X), -1, dtype=int), []
+        for i, x in enumerate(X):
+            if seeds:
+                d = np.max(np.abs(X[seeds] - x), axis=1)
+                j = int(np.argmin(d))
+                if d[j] <= tol:
+                    labels[i] = labels[seeds[j]]
+                    continue
+            labels[i] = len(seeds)
+            seeds.append(i)
+        return labels
+
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        n, d = int(rng.integers(1, 300)), int(rng.integers(1, 5))
+        X = np.round(rng.random((n, d)) * int(rng.integers(2, 30))) / 7
+        tol = float(rng.choice([0.0, 0.05, 0.15, 0.3, 1.0]))
+        np.testing.assert_array_equal(cluster_points(X, tol), greedy(X, tol))
+    assert len(cluster_points(np.empty((0, 3)), 0.1)) == 0

@@ -26,7 +26,16 @@ def test_auto_transient_stops_early_on_a_periodic_orbit(cache):
     assert auto.motion.label == fixed.motion.label
     assert auto.transient < 200  # settles within a few windows, not the fixed 500
     assert same_attractor(auto.samples, fixed.samples, rtol=1e-3)
-    assert abs(auto.lle - fixed.lle) < 1e-3 * abs(fixed.lle)
+    # auto refines the orbit by a Newton step on its monodromy: the samples repeat to round-off, not to the
+    # watch's tolerance, and the exponent is the Floquet exponent.  Oracle (Liouville): the trace of the
+    # Jacobian is -delta everywhere, so the multipliers' product is exp(-delta T); they are a complex pair
+    # here, so both exponents are -delta / 2 exactly (up to RK4's O(h^4) error of the map).
+    assert np.max(np.abs(np.diff(auto.samples, axis=0))) < 1e-10
+    assert abs(auto.lle + 0.05) < 1e-5
+    assert abs(fixed.lle + 0.05) < 0.03 * 0.05  # Benettin over 60 periods only approaches it
+    two = attractor(s, transient="auto", **{**kw, "lyapunov": 2})
+    np.testing.assert_allclose(two.exponents, [-0.05, -0.05], atol=1e-5)
+    assert abs(two.exponents.sum() + 0.1) < 1e-6
     # the samples really follow the chosen transient
     assert auto.cycles[0] == auto.transient + 1
 
@@ -160,3 +169,36 @@ def test_cli_fault_sweep_at_a_coarse_step_keeps_diverged_points_out_of_samples_a
     for ax in fig.axes:
         lo, hi = ax.get_ylim()
         assert np.isfinite([lo, hi]).all() and abs(hi - lo) < 1e6
+
+
+def test_auto_on_the_chipped_sun_refines_its_period_18_orbit():
+    """The chipped sun forces every 18 mesh periods: its period-1 (fault)
+    orbit at Omega = 0.3 contracts by ~e^-20 per fault period, so auto must
+    settle within a few fault periods (it waited the whole 500 while the
+    divisor test compared different phases of the 18-cycle).  Oracle: the
+    orbit and multipliers of ``find_orbit`` (shooting, its own Newton
+    iteration on the same RK4 map): the samples are its points and the LLE
+    is its Floquet exponent log|mu_1| / (18 T)."""
+    import warnings
+
+    import casgear
+    from casgear.model.planetary import build_planetary
+    from casgear.orbits import find_orbit
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fault = build_planetary(casgear.load_model("paper-fault"))
+    p = fault.p(omega=0.3, backlash=2.0)
+    kw = dict(samples=108, lyapunov=True, classify={"rtol": 1e-5})
+    auto = attractor(fault, p, transient="auto", **kw)
+    fixed = attractor(fault, p, transient=500, **kw)
+    assert auto.motion.label == fixed.motion.label == "period-18 (mesh)"
+    assert auto.transient <= 72
+    o = find_orbit(fault, p, periods=18, x0=auto.x_final, cycle0=auto.cycle_final)
+    assert o.ok
+    scale = np.max(np.abs(o.points))
+    # the orbit's points start at its x0 = the last sample: the last 18 samples are its points one on
+    np.testing.assert_allclose(auto.samples[-18:], np.roll(o.points, -1, axis=0), atol=1e-8 * scale)
+    T = fault.base_period(p)
+    assert abs(auto.lle - np.log(np.abs(o.multipliers[0])) / (18 * T)) < 1e-6 * abs(auto.lle)
+    assert abs(fixed.lle - auto.lle) < 0.05 * abs(auto.lle)

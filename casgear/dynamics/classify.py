@@ -153,18 +153,28 @@ def cluster_points(samples, tol: float) -> np.ndarray:
     """Greedy clustering: a point joins the first cluster whose seed lies
     within ``tol`` (max-norm).  Returns an integer label per sample."""
     X = _check_samples(samples)
-    labels = np.full(len(X), -1, dtype=int)
-    seeds = np.empty_like(X)
+    N = len(X)
+    labels = np.full(N, -1, dtype=int)
+    if N == 0:
+        return labels
+    from scipy.spatial import cKDTree  # on first use: start-up
+
+    # Only points with an earlier point within tol can join a cluster: find those pairs at once (a k-d tree
+    # in the max-norm), and run the greedy pass over them alone.  Same labels as the point-by-point pass: a
+    # point joins its nearest seed when that lies within tol (ties: the earliest seed).
+    pairs = cKDTree(X).query_pairs(float(tol), p=np.inf, output_type="ndarray")
+    near: dict[int, list[int]] = {}
+    for a, b in pairs:
+        near.setdefault(int(max(a, b)), []).append(int(min(a, b)))
+    seed_label = np.full(N, -1, dtype=int)
     ns = 0
-    for i, x in enumerate(X):
-        if ns:
-            d = np.max(np.abs(seeds[:ns] - x), axis=1)
-            j = int(np.argmin(d))
-            if d[j] <= tol:
-                labels[i] = j
-                continue
-        seeds[ns] = x
-        labels[i] = ns
+    for i in range(N):
+        cand = sorted(j for j in near.get(i, ()) if seed_label[j] >= 0)
+        if cand:
+            d = np.max(np.abs(X[cand] - X[i]), axis=1)
+            labels[i] = seed_label[cand[int(np.argmin(d))]]
+            continue
+        seed_label[i] = labels[i] = ns
         ns += 1
     return labels
 

@@ -76,7 +76,8 @@ class AutoTransient:
       mismatch is not growing (its maximum over the last ``n`` lags is
       at most that over the first ``n`` lags: the map contracts onto the
       orbit), and no divisor ``m`` of ``n`` has a mismatch that still
-      shrinks over the window (a transient decaying onto a period-``m``
+      shrinks over the window, compared over a whole period ``n`` at its
+      start and at its end (a transient decaying onto a period-``m``
       orbit can recur at a multiple of ``m`` first).
       Sampling starts at the window's start (its states are on the orbit to
       the tolerance), so a period-1 orbit that settles after 40 periods is
@@ -93,10 +94,22 @@ class AutoTransient:
       time where it settles early (periodic points: the transient shrinks to
       the settling time) and where samples and watch overlap (non-periodic
       points: ``samples`` periods fewer).
-    * no Newton step confirms the fixed point: the recurrence over whole
-      windows is the confirmation, and a Newton step on the orbit's
-      monodromy (``nx`` tangent directions over the orbit's period) costs
-      more than the periods it would save.
+    * **the orbit refined**: once the window recurs at lag ``n``, one Newton
+      step on ``P^n(x) = x`` from the state at the sampling start, with the
+      exact tangent of the RK4 map (the monodromy ``M`` over the ``n``
+      periods, ``nx`` directions), lands on the fixed point to round-off;
+      the samples are the refined orbit's ``n`` period-end states repeated,
+      and the Lyapunov exponents are its Floquet exponents ``log|mu_i| /
+      (n T)`` (``mu`` the eigenvalues of ``M``, sorted by modulus,
+      largest first): exact for the map, where Benettin's loop over the
+      samples only approaches them (its error ~ 1/samples).  The step is
+      kept only if the residual after it is within the watch's tolerance
+      and not above the one before, ``M - I`` is regular and the orbit
+      attracts (``|mu_1| < 1``); otherwise the samples are integrated as
+      the fixed protocol does.  Without exponents the step is taken only
+      where it is cheaper than integrating the samples (``n (nx + 2) <
+      samples``).  Non-periodic motions keep Benettin's loop over their
+      samples.
 
     The transient used is recorded per point (``transient`` in the points
     table).
@@ -288,8 +301,9 @@ class _Watch:
         self.floor = float(cl.get("floor", 1e-3))
         self.scale = cl.get("scale")
 
-    def settled(self, X: np.ndarray, t: int) -> int | None:
-        """Start (base periods) of a window ending at ``t`` that recurs; None if none does."""
+    def settled(self, X: np.ndarray, t: int) -> tuple[int, int, float] | None:
+        """``(start, n, tol)`` of a window ending at ``t`` that recurs at lag
+        ``n`` (base periods) to ``tol`` (state units); None if none does."""
         for W in self.windows:
             if W > t:
                 break
@@ -302,9 +316,9 @@ class _Watch:
                 d = np.max(np.abs(Y[n:] - Y[:-n]), axis=1)
                 if d.max() > tol or not self._not_growing(d, n, tol):
                     continue
-                if any(self._converging_to(Y, m, tol) for m in range(1, n) if n % m == 0):
+                if any(self._converging_to(Y, m, n, tol) for m in range(1, n) if n % m == 0):
                     return None  # still settling onto a shorter period: not yet
-                return t - W
+                return t - W, int(n), float(tol)
         return None
 
     @staticmethod
@@ -314,13 +328,18 @@ class _Watch:
         return float(np.max(d[-n:])) <= max(float(np.max(d[:n])), 1e-6 * tol)
 
     @staticmethod
-    def _converging_to(Y: np.ndarray, m: int, tol: float) -> bool:
+    def _converging_to(Y: np.ndarray, m: int, n: int, tol: float) -> bool:
         """The mismatch at lag ``m`` still shrinks by more than 10 % over the
         window: a transient decaying onto a period-``m`` orbit, which a
-        longer lag can match first (e.g. a period-5 orbit whose transient
-        rotates with period 3 recurs at lag 15 before it does at lag 5)."""
+        longer lag ``n`` can match first (e.g. a period-5 orbit whose
+        transient rotates with period 3 recurs at lag 15 before it does at
+        lag 5).  The mismatch is compared over whole periods ``n`` of the
+        recurrence at its start and end (on a converged period-``n`` orbit
+        the lag-``m`` mismatch is itself ``n``-periodic: comparing ``m``
+        phases at the start with ``m`` other phases at the end would call a
+        period-18 orbit of the chipped sun "still converging" for ever)."""
         d = np.max(np.abs(Y[m:] - Y[:-m]), axis=1)
-        first, last = float(np.max(d[:m])), float(np.max(d[-m:]))
+        first, last = float(np.max(d[:n])), float(np.max(d[-n:]))
         return first > tol and last < 0.9 * first
 
     def near(self, X: np.ndarray, t: int) -> bool:
@@ -345,9 +364,10 @@ def _align(n: int, cycle0: int, c: int) -> int:
 
 
 def _auto_run(pm, xs, p, cycle0: int, c: int, nsp: int, st: _Settings, watch: _Watch):
-    """``transient="auto"``: returns ``(ntr, H)`` with ``H`` the period-end
-    states integrated so far (``ntr`` may be below ``len(H)``); raises
-    :class:`_Diverged`."""
+    """``transient="auto"``: returns ``(ntr, H, final, rec)`` with ``H`` the
+    period-end states integrated so far (``ntr`` may be below ``len(H)``)
+    and ``rec`` the watch's ``(start, lag, tol)`` when the motion recurs
+    (else None); raises :class:`_Diverged`."""
     Z = st.transient.max
     nx = xs.size
     B = max(int(getattr(pm, "block_periods", 64)), 1)
@@ -362,13 +382,13 @@ def _auto_run(pm, xs, p, cycle0: int, c: int, nsp: int, st: _Settings, watch: _W
             raise _Diverged(t + bad + 1)
         H = np.vstack([H, X])
         t, x = nxt, X[-1]
-        s0 = watch.settled(H, t)
-        if s0 is not None:
-            return _align(s0, cycle0, c), H, True
+        rec = watch.settled(H, t)
+        if rec is not None:
+            return _align(rec[0], cycle0, c), H, True, rec
         if t >= Z:
-            return _align(Z, cycle0, c), H, True
+            return _align(Z, cycle0, c), H, True, None
         if t >= Z - nsp and watch.stationary(H, t):
-            return _align(t, cycle0, c), H, False
+            return _align(t, cycle0, c), H, False, None
 
 
 def _compute_point(pm, system, p: np.ndarray, x0: np.ndarray | None, cycle0: int, st: _Settings) -> Attractor:
@@ -394,11 +414,21 @@ def _compute_point(pm, system, p: np.ndarray, x0: np.ndarray | None, cycle0: int
         try:
             if auto:
                 watch = _Watch(system, st, cl)
-                ntr, H, final = _auto_run(pm, xs, p, cycle0, c, nsp, st, watch)
+                ntr, H, final, rec = _auto_run(pm, xs, p, cycle0, c, nsp, st, watch)
             else:
                 ntr = _align(st.transient, cycle0, c)
-                H, final, watch = np.empty((0, nx)), True, None
-            S_all, logR, ntr = _sample(pm, xs, p, cycle0, ntr, nsp, k, H, final, watch, st, c)
+                H, final, watch, rec = np.empty((0, nx)), True, None, None
+            got = None
+            while got is None:
+                if rec is not None:  # auto found a recurring orbit: refine it, its exponents from its multipliers
+                    got = _orbit_samples(pm, H, xs, p, cycle0, ntr, rec, nsp, k, T)
+                    if got is not None:
+                        break
+                    final = True
+                got = _sample(pm, xs, p, cycle0, ntr, nsp, k, H, final, watch, st, c, refine=rec is None)
+                if len(got) == 4:  # the watch found the orbit during the samples: refine it there
+                    ntr, H, rec, got = *got[:3], None
+            S_all, exps, ntr = got
         except _Diverged as dv:
             first = dv.period
             tau_d = (cycle0 + first) * T
@@ -412,7 +442,6 @@ def _compute_point(pm, system, p: np.ndarray, x0: np.ndarray | None, cycle0: int
         S = S_all[rows]
         cyc = cycle0 + ntr + rows + 1
         x_final = S_all[-1]
-        exps = logR.sum(axis=0) / (nsp * T) if k else np.empty(0)
         cycle_final = cycle0 + ntr + nsp
         tau = cyc * T
         motion = classify_motion(S, lle=(exps[0] if len(exps) else None), section=st.section, **cl)
@@ -428,13 +457,57 @@ def _compute_point(pm, system, p: np.ndarray, x0: np.ndarray | None, cycle0: int
                          tuple(system.states), xs)
 
 
-def _sample(pm, xs, p, cycle0: int, ntr: int, nsp: int, k: int, H: np.ndarray, final: bool, watch, st, c):
+def _orbit_samples(pm, H, xs, p, cycle0: int, ntr: int, rec, nsp: int, k: int, T: float):
+    """The samples of a motion that ``transient="auto"`` found recurring at
+    lag ``n`` (``rec = (start, n, tol)``): one Newton step on ``P^n(x) = x``
+    from the state at the sampling start, with the exact tangent of the
+    period map (its monodromy ``M``); the ``nsp`` samples are the refined
+    orbit's ``n`` period-end states, repeated, and the ``k`` exponents are
+    its Floquet exponents ``log |mu_i| / (n T)`` (``mu`` the eigenvalues of
+    ``M``, largest modulus first), which Benettin's loop over the samples
+    would only approach.  Returns ``(states, exponents, ntr)``, or None when
+    the step does not confirm the orbit (the residual after it above the
+    watch's tolerance or above the one before it, ``M - I`` singular, the
+    orbit not attracting, no tangent map): the caller then integrates the
+    samples as the fixed protocol does."""
+    _, n, tol = rec
+    mono = getattr(pm, "monodromy", None)
+    nx = xs.size
+    if mono is None or (k == 0 and n * (nx + 2) >= nsp):  # plain samples are cheaper than the monodromy
+        return None
+    x = xs if ntr == 0 else H[ntr - 1]
+    xe, M = mono(x, p, n_periods=n, cycle0=cycle0 + ntr)
+    if not (np.all(np.isfinite(xe)) and np.all(np.isfinite(M))):
+        return None
+    r0 = float(np.max(np.abs(xe - x)))
+    try:
+        xr = x + np.linalg.solve(M - np.eye(nx), x - xe)
+    except np.linalg.LinAlgError:
+        return None
+    X = np.asarray(pm.advance(xr, p, n, cycle0=cycle0 + ntr), dtype=float).reshape(-1, nx)
+    if _first_bad(X) is not None:
+        return None
+    r1 = float(np.max(np.abs(X[-1] - xr)))
+    mu = np.linalg.eigvals(M)
+    if not (r1 <= tol and r1 <= max(r0, 1e-12 * max(float(np.max(np.abs(xr))), 1.0))) or np.max(np.abs(mu)) >= 1:
+        return None
+    with np.errstate(divide="ignore"):
+        le = np.sort(np.log(np.abs(mu)))[::-1] / (n * T)
+    S = np.tile(X, (-(-nsp // n), 1))[:nsp]
+    return S, np.asarray(le[:k], dtype=float), ntr
+
+
+def _sample(pm, xs, p, cycle0: int, ntr: int, nsp: int, k: int, H: np.ndarray, final: bool, watch, st, c,
+            refine: bool = False):
     """The ``nsp`` sampled base periods after ``ntr``: their period-end
-    states and (``k`` > 0) the per-period log growths of ``k`` tangent
-    directions.  ``H`` holds the states already integrated from the start;
-    a provisional start (``final`` False, transient "auto") is watched up to
-    the auto maximum and moved to where the motion settles.  Returns
-    ``(states, logR, ntr)``; raises :class:`_Diverged`."""
+    states and (``k`` > 0) the exponents of ``k`` tangent directions
+    (Benettin's loop over the samples).  ``H`` holds the states already
+    integrated from the start; a provisional start (``final`` False,
+    transient "auto") is watched up to the auto maximum and moved to where
+    the motion settles.  Returns ``(states, exponents, ntr)``, or with
+    ``refine`` and a move ``(ntr, H, rec, None)`` (the caller refines the
+    orbit found, :func:`_orbit_samples`); raises :class:`_Diverged`."""
+    T = pm.system.base_period(p) if k else 1.0
     nx = xs.size
     Z = st.transient.max if watch is not None else 0
     B = max(int(getattr(pm, "block_periods", 64)), 1)
@@ -482,9 +555,11 @@ def _sample(pm, xs, p, cycle0: int, ntr: int, nsp: int, k: int, H: np.ndarray, f
             if not final and t_abs < Z:
                 if len(H) < ntr + done:
                     H = np.vstack([H[:ntr]] + [q for q in pieces if len(q)])
-                s0 = watch.settled(H, ntr + done)
-                if s0 is not None and s0 <= Z:
-                    ntr, final, moved = _align(s0, cycle0, c), True, True
+                rec = watch.settled(H, ntr + done)
+                if rec is not None and rec[0] <= Z:
+                    ntr, final, moved = _align(rec[0], cycle0, c), True, True
+                    if refine:
+                        return ntr, H, rec, None
                     break
         if moved:
             continue
@@ -494,8 +569,8 @@ def _sample(pm, xs, p, cycle0: int, ntr: int, nsp: int, k: int, H: np.ndarray, f
             ntr, final = _align(Z, cycle0, c), True
             continue
         states = np.vstack([q for q in pieces if len(q)])[:nsp]
-        logR = np.vstack(logs)[:nsp] if k else np.empty((nsp, 0))
-        return states, logR, ntr
+        exps = np.vstack(logs)[:nsp].sum(axis=0) / (nsp * T) if k else np.empty(0)
+        return states, exps, ntr
 
 
 def attractor(system, p: Any = None, *, x0=None, cycle0: int = 0, transient: int = 500, samples: int = 200,
