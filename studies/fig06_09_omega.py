@@ -140,7 +140,10 @@ def compute(ctx: StudyContext) -> StudyResult:
     from casgear.plots import plot_bifurcation
 
     m = ctx.mode
-    h, f, ff = pair = ctx.sweep_pair("omega_b2", {"omega": np.linspace(*OMEGA, m.points)}, fix={"backlash": BACKLASH})
+    jobs = {}  # the continuation of the health diagram runs in a thread while the next sweeps run
+    h, f, ff = pair = ctx.sweep_pair("omega_b2", {"omega": np.linspace(*OMEGA, m.points)}, fix={"backlash": BACKLASH},
+                                     then=lambda hr: jobs.setdefault("6", ctx.background(
+                                         continue_intervals, ctx, hr, "omega", {"backlash": BACKLASH}, "6")))
     hz, fz, fzf = ctx.sweep_pair("omega_zoom", {"omega": np.linspace(*ZOOM, m.zoom_points)},
                                  fix={"backlash": BACKLASH})
     pc = ctx.system("fault").period_cycles
@@ -177,7 +180,7 @@ def compute(ctx: StudyContext) -> StudyResult:
                          f"once per fault period; LLE of both at the bottom.", "9"))
 
     # beyond the paper: the continued branches over Figs 6 and 9 (docs/continuation.md)
-    bs6, bs9 = _branches(ctx, h, hz)
+    bs6, bs9 = _branches(ctx, jobs["6"].result(), hz)
     figs.append(ctx.save(overlay_figure(bs6, title=f"Health, b = {BACKLASH:g}: continued branches over the "
                                                    f"brute-force diagram ({bs6.method})", xlim=_span(bs6, OMEGA)),
                          "fig06_branches_health",
@@ -228,11 +231,11 @@ def compute(ctx: StudyContext) -> StudyResult:
                        beyond=bs6.records() + bs9.records())
 
 
-def _branches(ctx: StudyContext, h, hz):
-    """Continuation of Fig 6's periodic intervals (with the period-doubling
-    cascade) and of the zoom's (Fig 9; Fig 6's branches matched first)."""
+def _branches(ctx: StudyContext, bs6, hz):
+    """Fig 6's continued periodic intervals (with the period-doubling
+    cascade, ``bs6``: :func:`continue_intervals` of the health sweep) and the
+    zoom's (Fig 9; Fig 6's branches matched first)."""
     fix = {"backlash": BACKLASH}
-    bs6 = continue_intervals(ctx, h, "omega", fix, "6")
     bs9 = BranchStudy(ctx, hz, "omega", fix, "9")
     bs9.pool = list(bs6.branches)
     bs9.run(cascade=False)

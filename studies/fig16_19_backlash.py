@@ -139,7 +139,10 @@ def compute(ctx: StudyContext) -> StudyResult:
     from casgear.plots import plot_bifurcation
 
     m, pc = ctx.mode, ctx.system("fault").period_cycles
-    h, f, ff = pair = ctx.sweep_pair("b_om1.6", {"backlash": np.linspace(*BACKLASH, m.points)}, fix={"omega": OMEGA})
+    jobs = {}  # the continuation of the health diagram runs in a thread while the fault sweep runs
+    h, f, ff = pair = ctx.sweep_pair("b_om1.6", {"backlash": np.linspace(*BACKLASH, m.points)}, fix={"omega": OMEGA},
+                                     then=lambda hr: jobs.setdefault("16", ctx.background(
+                                         continue_intervals, ctx, hr, "backlash", {"omega": OMEGA}, "16")))
     sizes = (f"{m.points} b values, {'at most ' if m.auto_transient else ''}{m.transient} transient mesh periods{' (adaptive)' if m.auto_transient else ''}, {ctx.samples_for('health')} sampled "
              f"(health) / {ctx.samples_for('fault')} = {m.fault_periods} fault periods (fault)")
     figs = []
@@ -165,7 +168,7 @@ def compute(ctx: StudyContext) -> StudyResult:
                          f"(dark blue, every mesh period, drawn first) and health (red, on top). Motion bands: "
                          f"Figs 16 and 17.", "19"))
     # beyond the paper: the continued branches over Fig 16 (docs/continuation.md)
-    bs = continue_intervals(ctx, h, "backlash", {"omega": OMEGA}, "16")
+    bs = jobs["16"].result()
     v = [float(x) for b in bs.branches for c in b.all_branches() for x in c.values]
     span = (BACKLASH[0], min(BACKLASH[1], max(v) + 0.05 * (max(v) - BACKLASH[0]))) if v else BACKLASH
     figs.append(ctx.save(overlay_figure(bs, title=f"Health, Omega = {OMEGA:g}: continued branches over the "

@@ -87,6 +87,7 @@ def run(args) -> int:
             shutil.rmtree(out / sub, ignore_errors=True)
     out.mkdir(parents=True, exist_ok=True)
     ctx = StudyContext(out, mode, resume=args.resume, workers=args.workers, show_progress=not args.quiet)
+    ctx.prepare()  # the two models' compiled code, side by side in the worker pool
     t0 = time.perf_counter()
     print(f"casgear reproduce ({mode.name}): {len(studies)} studies -> {out}", flush=True)
     done = []

@@ -177,9 +177,15 @@ class Excitation:
 
     def digest(self) -> str:
         """Hash of the excitation's values (tables are inputs, not code, so
-        this never keys compiled code; it keys results)."""
-        _, vals = self.table(64)
-        return hashlib.sha256(np.ascontiguousarray(vals).tobytes()).hexdigest()[:16]
+        this never keys compiled code; it keys results).  Computed once
+        (the signals of an excitation do not change; every sweep's
+        provenance asks for it)."""
+        d = self.__dict__.get("_digest")
+        if d is None:
+            _, vals = self.table(64)
+            d = hashlib.sha256(np.ascontiguousarray(vals).tobytes()).hexdigest()[:16]
+            object.__setattr__(self, "_digest", d)
+        return d
 
     def function(self, *, select: bool = False) -> ca.Function | None:
         """The signals as CasADi code: ``casadi.Function("excitation", [phi], [s])``

@@ -459,28 +459,27 @@ class Branch:
         period), ``cycle``, ``stable``, ``periods``, states and outputs."""
         import pandas as pd
 
-        parts = []
         rows = [(r, "regular", "") for r in self._records]
         for sp in self.special_points:
             if sp._pt is not None and sp.orbit is not None:
                 r = _record(self, sp._pt, sp.orbit, sp.index, sp.s)
                 r["value"] = float(sp.value)
                 rows.append((r, "special", sp.kind))
-        for r, typ, kind in rows:
-            pc = r.get("_poincare")
-            if not pc:
-                continue
-            n = len(pc["cycle"])
-            d = {"branch": [self.label] * n, "point_type": [typ] * n, "special": [kind] * n,
-                 "step": [r["step"]] * n, "s": [r["s"]] * n, "value": [r["value"]] * n,
-                 self.param: [r["value"]] * n, "j": np.arange(n), "stable": [r["stable"]] * n,
-                 "periods": [r["periods"]] * n}
-            d.update({k: np.asarray(v) for k, v in pc.items()})
-            parts.append(pd.DataFrame(d))
-        if not parts:
+        rows = [(r, typ, kind) for r, typ, kind in rows if r.get("_poincare")]
+        if not rows:
             return pd.DataFrame()
-        return pd.concat(parts, ignore_index=True).sort_values(["s", "point_type", "j"], kind="stable",
-                                                              ignore_index=True)
+        # one column at a time over all orbits (a frame per orbit and a concat cost ~1 ms each)
+        ns = np.array([len(r["_poincare"]["cycle"]) for r, _, _ in rows])
+        rep = lambda vals: np.repeat(np.asarray(vals), ns)  # noqa: E731 - one value per orbit, per point
+        d = {"branch": np.repeat(self.label, ns.sum()), "point_type": rep([t for _, t, _ in rows]),
+             "special": rep([k for _, _, k in rows]), "step": rep([r["step"] for r, _, _ in rows]),
+             "s": rep([r["s"] for r, _, _ in rows]), "value": rep([r["value"] for r, _, _ in rows])}
+        d[self.param] = d["value"]
+        d.update({"j": np.concatenate([np.arange(n) for n in ns]), "stable": rep([r["stable"] for r, _, _ in rows]),
+                  "periods": rep([r["periods"] for r, _, _ in rows])})
+        for k in rows[0][0]["_poincare"]:
+            d[k] = np.concatenate([np.asarray(r["_poincare"][k]) for r, _, _ in rows])
+        return pd.DataFrame(d).sort_values(["s", "point_type", "j"], kind="stable", ignore_index=True)
 
     def metadata(self) -> dict[str, Any]:
         """Provenance and the branch's definition (plain JSON types)."""

@@ -83,9 +83,15 @@ def fault_section(result, period_cycles: int, *, rtol: float = 1e-5, max_period:
     P, S = result.points.copy(), result.samples
     S = S[(S["cycle"] % pc) == 0].reset_index(drop=True) if len(S) else S
     states = POINTS.states(P)
-    groups = {k: g for k, g in S.groupby("point")} if len(S) else {}
+    groups = {}
+    if len(S):  # each point's fault-section states (in sample order), as arrays: one pass over the table
+        pts = S["point"].to_numpy()
+        order = np.argsort(pts, kind="stable")
+        X = S[states].to_numpy()[order]
+        keys, starts = np.unique(pts[order], return_index=True)
+        groups = dict(zip(keys.tolist(), np.split(X, starts[1:])))
     kinds, periods, labels, nd = [], [], [], []
-    for _, r in P.iterrows():
+    for r in P[["point", "status", "motion", "lle"]].to_dict("records"):
         g = groups.get(r["point"])
         if r["status"] != "ok" or g is None or len(g) == 0:
             kinds.append(r["motion"] if r["status"] != "ok" else "failed")
@@ -94,7 +100,7 @@ def fault_section(result, period_cycles: int, *, rtol: float = 1e-5, max_period:
             nd.append(0)
             continue
         lle = r["lle"] if np.isfinite(r["lle"]) else None
-        m = classify_motion(g[states].to_numpy(), lle=lle, section="fault", rtol=rtol,
+        m = classify_motion(g, lle=lle, section="fault", rtol=rtol,
                             max_period=max(1, min(max_period, len(g) // 2)))
         kinds.append(m.kind)
         periods.append(m.period)

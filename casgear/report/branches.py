@@ -234,7 +234,7 @@ class BranchStudy:
 
     # --- the analysis ---------------------------------------------------------
     def run(self, *, cascade: bool = True) -> "BranchStudy":
-        t0, c0 = time.perf_counter(), time.process_time()
+        t0, c0 = time.perf_counter(), time.thread_time()
         mode = self.mode
         res = self.result
         runs = periodic_runs(res, self.param, min_points=MIN_POINTS.get(mode, 3))
@@ -282,7 +282,7 @@ class BranchStudy:
             self.intervals.append(self._record(run, found["lo"], found["hi"]))
         self._collect()
         self.seconds = time.perf_counter() - t0
-        self.cpu_seconds = time.process_time() - c0
+        self.cpu_seconds = time.thread_time() - c0  # this thread's: it may run beside the sweeps
         return self
 
     def _cascade(self, branch, stretch, depth: int) -> None:

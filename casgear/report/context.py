@@ -111,6 +111,8 @@ class StudyContext:
         #: figures being drawn by the worker pool (:meth:`save`), and whether to use it
         self._renders: list[tuple[Any, Path]] = []
         self.render_in_pool = True
+        self._executor = None  # the thread of background()
+        self._builds: dict[str, Any] = {}  # period maps being compiled by the pool (prepare())
 
     # models -------------------------------------------------------------
     def spec(self, kind: str):
@@ -122,8 +124,29 @@ class StudyContext:
     def system(self, kind: str):
         return _build(kind)[2]
 
+    def prepare(self, kinds: Sequence[str] = ("health", "fault")) -> None:
+        """Start compiling the period maps of ``kinds`` in the worker pool,
+        one model per worker, while this process goes on (the C compiler is
+        most of a cold start: ~5 s per model, and two compile side by side
+        on two cores).  :meth:`period_map` waits for its model's build and
+        then finds the library in the compiled-code cache; a build that
+        failed there is simply done again (and fails with its own message)
+        in this process.  Nothing happens with one worker."""
+        pool = self._pool()
+        if pool is None:
+            return
+        for kind in kinds:
+            if kind not in self._pms and kind not in self._builds:
+                self._builds[kind] = pool.submit(_prebuild_period_map, (self.system(kind),
+                                                                        self.mode.steps_per_period))
+
     def period_map(self, kind: str):
         pm = self._pms.get(kind)
+        build = self._builds.pop(kind, None)
+        if pm is None and build is not None:
+            pool = self._pool()
+            while pool is not None and not build.done():
+                pool.wait([build])
         if pm is None:
             import warnings
 
@@ -176,13 +199,37 @@ class StudyContext:
                              "dir": str(Path("sweeps") / name)}
         return res
 
-    def sweep_pair(self, name: str, params, *, fix: Mapping[str, float] | None = None) -> SweepPair:
+    def sweep_pair(self, name: str, params, *, fix: Mapping[str, float] | None = None,
+                   then: Any = None) -> SweepPair:
         """The health and the fault model swept over the same ``params``
         (``<name>-health``, ``<name>-fault``), and the fault sweep's fault
-        section: the pair every health-vs-fault comparison starts from."""
+        section: the pair every health-vs-fault comparison starts from.
+
+        ``then(health_result)``, when given, is called between the two
+        sweeps: the place to start work on the health sweep with
+        :meth:`background` while the fault sweep runs."""
         h = self.sweep(f"{name}-health", "health", params, fix=fix)
+        if then is not None:
+            then(h)
         f = self.sweep(f"{name}-fault", "fault", params, fix=fix)
         return SweepPair(h, f, self.fault_section(f))
+
+    def background(self, fn, *args, **kwargs):
+        """Run ``fn(*args, **kwargs)`` in a thread of this process and return
+        its :class:`concurrent.futures.Future` (``.result()`` waits, and
+        raises what ``fn`` raised).
+
+        For in-process work that depends on one sweep only (the continuation
+        of its periodic intervals) while the next sweeps run in the worker
+        pool: this process only waits for the pool then, so the thread gets
+        the CPU that would otherwise idle.  ``fn`` must not use the pool or
+        matplotlib (neither is shared between threads); its result does not
+        depend on the timing."""
+        import concurrent.futures
+
+        if self._executor is None:
+            self._executor = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="casgear-study")
+        return self._executor.submit(fn, *args, **kwargs)
 
     def fault_section(self, result):
         return fault_section(result, self.system("fault").period_cycles, rtol=self.mode.rtol)
@@ -230,7 +277,11 @@ class StudyContext:
         return Figure(str(path.relative_to(self.out)), caption, paper)
 
     def _figure_pool(self):
-        if self.workers == 1 or not self.render_in_pool:
+        return self._pool() if self.render_in_pool else None
+
+    def _pool(self):
+        """The persistent worker pool of the sweeps, or None with one worker."""
+        if self.workers == 1:
             return None
         from casgear.dynamics import default_workers
         from casgear.dynamics.pool import worker_pool
@@ -280,7 +331,7 @@ class StudyContext:
         -------
         {"health": [Portrait, ...], "fault": [...]} in the order of ``points``.
         """
-        from casgear.dynamics import signal_rate
+        from casgear.dynamics import along, signal_rate
         from casgear.dynamics.results import POINTS
         from casgear.plots import Trace, signal_label
 
@@ -320,8 +371,8 @@ class StudyContext:
                     continue
                 xf = POINTS.final_state(row, system.states)
                 tau_d, Xd = pm.dense(xf, pvec, mode.dense_periods, cycle0=int(row["cycle_final"]))
-                y = system.output(tau_d, Xd, pvec)[VARIABLE]
-                yd = signal_rate(system, VARIABLE, tau_d, Xd, pvec)
+                outs, rts = along(system, tau_d, Xd, pvec, rates=(VARIABLE,))  # the excitation once per phase
+                y, yd = outs[VARIABLE], rts[VARIABLE]
                 tau_s = S["tau"].to_numpy()
                 Xs = S[list(system.states)].to_numpy()
                 y_s = S[VARIABLE].to_numpy()
@@ -339,3 +390,15 @@ class StudyContext:
                                     float(np.ptp(y_s)), Status()))
             out[kind] = lst
         return out
+
+
+def _prebuild_period_map(system, steps_per_period: int) -> None:
+    """A worker's job of :meth:`StudyContext.prepare`: build (compile and
+    cache) the period map of ``system``."""
+    import warnings
+
+    from casgear.solve import period_map
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        period_map(system, steps_per_period=steps_per_period)
