@@ -71,11 +71,14 @@ def test_index_loads_every_figure_without_console_errors(server, browser, smoke_
 
     browser.get(f"{server}/index.html")
     WebDriverWait(browser, 240).until(lambda d: d.execute_script("return document.readyState === 'complete'"))
-    # the figures load lazily, as a reader scrolls: scroll each into view
+    # the figures load lazily, as a reader scrolls: scroll each into view; an image the browser skipped
+    # while it scrolled past (a busy machine) is scrolled to again until every one has loaded
     for i in range(browser.execute_script("return document.images.length")):
         browser.execute_script(f"document.images[{i}].scrollIntoView()")
-    WebDriverWait(browser, 240).until(lambda d: d.execute_script(
-        "return Array.from(document.images).every(i => i.complete)"))
+    WebDriverWait(browser, 240, poll_frequency=1).until(lambda d: d.execute_script(
+        "const late = Array.from(document.images).filter(i => !i.complete);"
+        "if (late.length) late[0].scrollIntoView();"
+        "return late.length === 0"))
     imgs = browser.execute_script(
         "return Array.from(document.images).map(i => [i.getAttribute('src'), i.naturalWidth, i.naturalHeight])")
     pngs = sorted(p.relative_to(smoke_report).as_posix() for p in (smoke_report / "figures").glob("*.png"))

@@ -131,7 +131,7 @@ def _run_task(model: _Model, ctx: _Context, task: _Task) -> _ChunkOut:
         prow.append(row)
         n_s = len(a.samples)
         keep = slice(None) if st.keep_samples is None else slice(max(n_s - st.keep_samples, 0), None)
-        if n_s:
+        if n_s:  # the columns of this point's samples (one frame per chunk below, not one per point)
             sd = {"direction": np.full(n_s, task.direction), "point": np.full(n_s, pid),
                   "i": np.full(n_s, i), "j": np.full(n_s, j)}
             for n, v in zip(ctx.param_names, vals):
@@ -143,12 +143,12 @@ def _run_task(model: _Model, ctx: _Context, task: _Task) -> _ChunkOut:
                 sd[n] = a.samples[:, q]
             for n, v in a.outputs.items():
                 sd[n] = v
-            srows.append(pd.DataFrame(sd).iloc[keep])
+            srows.append({k: np.asarray(v)[keep] for k, v in sd.items()})
         ok = a.status == "ok" and np.all(np.isfinite(a.x_final))
         prev_x, prev_c = (a.x_final, a.cycle_final) if ok else (None, 0)
     points = pd.DataFrame(prow)
     points.insert(0, "model", system.name)
-    samples = pd.concat(srows, ignore_index=True) if srows else pd.DataFrame()
+    samples = pd.DataFrame({k: np.concatenate([r[k] for r in srows]) for k in srows[0]}) if srows else pd.DataFrame()
     if len(samples):
         samples.insert(0, "model", system.name)
     xf = prev_x if prev_x is not None else np.full(system.nx, np.nan)

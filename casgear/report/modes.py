@@ -108,7 +108,7 @@ class Mode:
 MODES: dict[str, Mode] = {
     "full": Mode("full", points=1000, zoom_points=400, line_points=400, transient=500, samples_health=200,
                  fault_periods=36, portrait_health=1000, portrait_fault_periods=300, dense_periods=72),
-    "quick": Mode("quick", points=200, zoom_points=150, line_points=120, transient=300, samples_health=144,
+    "quick": Mode("quick", points=200, zoom_points=150, line_points=80, transient=300, samples_health=144,
                   fault_periods=12, portrait_health=400, portrait_fault_periods=100, dense_periods=36,
                   auto_transient=True, chunks=12),
     # tests: a few points and periods, in-process (no worker start-up)
