@@ -84,6 +84,13 @@ def main() -> None:
     print(f"\nbaseline, bare advance loop, 1 core: {t_floor:.2f} s wall, {c_floor:.2f} s CPU for {args.points} "
           f"points ({steps / c_floor / 1e6:.2f} M RK4 steps per CPU second)")
 
+    # --- the machine's own parallel scaling: W bare loops side by side ------
+    # (each its share of the points, in its own process, timed between a barrier and its end): what
+    # two cores of this host give to perfectly parallel work, the ceiling of any pool's speed-up
+    t_par = _bare_parallel(W, om, n_per, args.steps_per_period)
+    print(f"baseline, {W} bare advance loops side by side: {t_par:.2f} s wall for the same points; "
+          f"the host's own speed-up {t_floor / t_par:.2f}x (ideal {W}x)")
+
     # --- the sweep: 1 worker and every core --------------------------------
     # CPU seconds as well as wall time: on a machine shared with other work
     # the wall-time speed-up understates what the cores would give; the
@@ -162,6 +169,41 @@ def main() -> None:
     print(f"\nload average after: {os.getloadavg()}")
 
 
+def _bare_loop(args) -> float:
+    """One process's share of the bare advance loop (after a barrier): its seconds."""
+    import warnings
+
+    from casgear.model.planetary import build_planetary
+    from casgear.solve import period_map
+    from casgear.solve import static_state as _static
+    from casgear.spec import load_model
+
+    barrier, om, n_per, steps = args
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        system = build_planetary(load_model("paper-health"))
+        pm = period_map(system, steps_per_period=steps, method="compiled")
+    x0 = _static(system, system.p(omega=1.0, backlash=2.0))
+    pm.advance(x0, system.p(omega=1.0, backlash=2.0), 2)  # library loaded before the clock starts
+    barrier.wait()
+    t = time.perf_counter()
+    for w in om:
+        pm.advance(x0, system.p(omega=w, backlash=2.0), n_per)
+    return time.perf_counter() - t
+
+
+def _bare_parallel(W: int, om, n_per: int, steps: int) -> float:
+    """Wall time of ``W`` processes each running the bare loop over its share of ``om``."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    with ctx.Manager() as man:
+        barrier = man.Barrier(W)
+        with ctx.Pool(W) as pool:
+            times = pool.map(_bare_loop, [(barrier, om[k::W], n_per, steps) for k in range(W)])
+    return max(times)
+
+
 def bench_auto(points: int, steps: int, workers) -> None:
     """``transient="auto"`` against the paper's 500 fixed periods on the
     Fig 6/7 sweeps (studies/fig06_09_omega.py, the full reproduce mode's
@@ -186,16 +228,27 @@ def bench_auto(points: int, steps: int, workers) -> None:
         samples = m.samples_health if kind == "health" else m.fault_periods * system.period_cycles
         kw = dict(fix={"backlash": 2.0}, samples=samples, integrator=pm, lyapunov=True, section="mesh",
                   keep_samples=samples, classify={"rtol": m.rtol}, workers=workers or 1, show_progress=False)
-        res, cpus = {}, {}
-        for tr in (500, "auto"):
-            c0, t = _cpu(), time.perf_counter()
-            res[tr] = sweep(system, {"omega": om}, transient=tr, **kw)
-            cpu, wall = _cpu() - c0, time.perf_counter() - t
-            tot["fixed" if tr == 500 else "auto"] += cpu
-            cpus[tr] = cpu
-            print(f"{kind:6s} transient {str(tr):>4s}: {cpu:7.2f} s CPU, {wall:7.2f} s wall; "
-                  f"load {os.getloadavg()[0]:.2f}")
+        res, cpus = {}, {500: float("inf"), "auto": float("inf")}
+        # alternated and repeated, the least CPU of each kept: this machine's speed drifts by up to 30 %
+        # between minutes (a shared host), which would otherwise enter the ratio
+        for rnd in range(2):
+            for tr in (500, "auto"):
+                c0, t = _cpu(), time.perf_counter()
+                res[tr] = sweep(system, {"omega": om}, transient=tr, **kw)
+                cpu, wall = _cpu() - c0, time.perf_counter() - t
+                cpus[tr] = min(cpus[tr], cpu)
+                print(f"{kind:6s} transient {str(tr):>4s} (round {rnd + 1}): {cpu:7.2f} s CPU, {wall:7.2f} s wall; "
+                      f"load {os.getloadavg()[0]:.2f}")
+        tot["fixed"] += cpus[500]
+        tot["auto"] += cpus["auto"]
         a, b = res[500].points, res["auto"].points
+        # where the time goes: per motion kind of the fixed protocol, the points' own compute time
+        for k in ("periodic", "chaotic"):
+            sel = a["motion"].astype(str).to_numpy() == k
+            if sel.any():
+                wa, wb = float(a["wall_s"].to_numpy()[sel].sum()), float(b["wall_s"].to_numpy()[sel].sum())
+                print(f"{kind:6s}   {k:8s} points: {sel.sum():3d} of {len(sel)}, fixed {wa:6.2f} s, auto {wb:6.2f} s "
+                      f"({wa / wb:.2f}x)")
         same = (a["label"].to_numpy() == b["label"].to_numpy())
         agree_all += int(same.sum())
         n_all += len(same)
