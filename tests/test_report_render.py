@@ -65,3 +65,32 @@ def test_an_unwritable_figure_is_reported(tmp_path):
     ctx.save(_figure(), "g", "caption")
     with pytest.raises(SolverError, match="figures not written: g.png"):
         ctx.finish_figures()
+
+
+def test_background_runs_beside_this_thread_and_reraises(tmp_path):
+    import threading
+
+    ctx = StudyContext(tmp_path / "r", MODES["smoke"], workers=1, show_progress=False)
+    main = threading.get_ident()
+    assert ctx.background(threading.get_ident).result() != main
+    with pytest.raises(ZeroDivisionError):
+        ctx.background(lambda: 1 / 0).result()
+    ctx.prepare()  # one worker: nothing given to a pool
+    assert ctx._builds == {}
+
+
+@pytest.mark.slow  # starts the worker pool
+def test_prepare_builds_the_period_maps_in_the_pool(tmp_path):
+    import os
+
+    mode = replace(MODES["smoke"], workers=2)
+    ctx = StudyContext(tmp_path / "r", mode, workers=2, show_progress=False)
+    ctx.prepare()
+    tasks = dict(ctx._builds)
+    assert set(tasks) == {"health", "fault"}
+    pm = ctx.period_map("health")  # waits for its build, then finds the library in the cache
+    assert "health" not in ctx._builds and "fault" in ctx._builds
+    assert tasks["health"].done() and tasks["health"].worker != os.getpid()
+    assert pm.method == "compiled" and pm.library_path.exists()
+    ctx.prepare()  # idempotent: nothing submitted twice
+    assert set(ctx._builds) == {"fault"} and ctx._builds["fault"] is tasks["fault"]

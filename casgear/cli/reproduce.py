@@ -87,7 +87,6 @@ def run(args) -> int:
             shutil.rmtree(out / sub, ignore_errors=True)
     out.mkdir(parents=True, exist_ok=True)
     ctx = StudyContext(out, mode, resume=args.resume, workers=args.workers, show_progress=not args.quiet)
-    ctx.prepare()  # the two models' compiled code, side by side in the worker pool
     t0 = time.perf_counter()
     print(f"casgear reproduce ({mode.name}): {len(studies)} studies -> {out}", flush=True)
     done = []
@@ -99,6 +98,7 @@ def run(args) -> int:
             done.append(old)
             continue
         print(f"[{k}/{len(studies)}] {name}: {study.title}", flush=True)
+        ctx.prepare()  # once, before the first study that runs: both models compiled side by side in the pool
         res = study.run(ctx)
         save_study(out, res)
         done.append(res)
