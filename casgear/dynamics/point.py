@@ -97,7 +97,8 @@ class AutoTransient:
     * **the orbit refined**: once the window recurs at lag ``n``, one Newton
       step on ``P^n(x) = x`` from the state at the sampling start, with the
       exact tangent of the RK4 map (the monodromy ``M`` over the ``n``
-      periods, ``nx`` directions), lands on the fixed point to round-off;
+      periods, ``nx`` directions), lands on the fixed point (quadratic
+      convergence from the watch's tolerance: ~1e-12 of the orbit's size);
       the samples are the refined orbit's ``n`` period-end states repeated,
       and the Lyapunov exponents are its Floquet exponents ``log|mu_i| /
       (n T)`` (``mu`` the eigenvalues of ``M``, sorted by modulus,
