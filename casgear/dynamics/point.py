@@ -31,7 +31,7 @@ lyapunov : bool or int
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Mapping, NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -419,16 +419,16 @@ def _compute_point(pm, system, p: np.ndarray, x0: np.ndarray | None, cycle0: int
             else:
                 ntr = _align(st.transient, cycle0, c)
                 H, final, watch, rec = np.empty((0, nx)), True, None, None
-            got = None
-            while got is None:
+            while True:
                 if rec is not None:  # auto found a recurring orbit: refine it, its exponents from its multipliers
                     got = _orbit_samples(pm, H, xs, p, cycle0, ntr, rec, nsp, k, T)
                     if got is not None:
                         break
-                    final = True
-                got = _sample(pm, xs, p, cycle0, ntr, nsp, k, H, final, watch, st, c, refine=rec is None)
-                if len(got) == 4:  # the watch found the orbit during the samples: refine it there
-                    ntr, H, rec, got = *got[:3], None
+                    final = True  # not confirmed: integrate the samples from there
+                got = _sample(pm, xs, p, cycle0, ntr, nsp, k, T, H, final, watch, st, c, refine=rec is None)
+                if not isinstance(got, _Recurs):
+                    break
+                ntr, H, rec = got  # the watch found the orbit during the samples: refine it there
             S_all, exps, ntr = got
         except _Diverged as dv:
             first = dv.period
@@ -498,17 +498,26 @@ def _orbit_samples(pm, H, xs, p, cycle0: int, ntr: int, rec, nsp: int, k: int, T
     return S, np.asarray(le[:k], dtype=float), ntr
 
 
-def _sample(pm, xs, p, cycle0: int, ntr: int, nsp: int, k: int, H: np.ndarray, final: bool, watch, st, c,
-            refine: bool = False):
+class _Recurs(NamedTuple):
+    """What :func:`_sample` returns when the watch finds the motion recurring
+    during a provisional sampling (with ``refine``): the new start, the
+    states so far and the watch's ``(start, lag, tol)``."""
+
+    ntr: int
+    H: np.ndarray
+    rec: tuple
+
+
+def _sample(pm, xs, p, cycle0: int, ntr: int, nsp: int, k: int, T: float, H: np.ndarray, final: bool, watch,
+            st, c, refine: bool = False):
     """The ``nsp`` sampled base periods after ``ntr``: their period-end
     states and (``k`` > 0) the exponents of ``k`` tangent directions
     (Benettin's loop over the samples).  ``H`` holds the states already
     integrated from the start; a provisional start (``final`` False,
     transient "auto") is watched up to the auto maximum and moved to where
     the motion settles.  Returns ``(states, exponents, ntr)``, or with
-    ``refine`` and a move ``(ntr, H, rec, None)`` (the caller refines the
+    ``refine`` and a move a :class:`_Recurs` (the caller refines the
     orbit found, :func:`_orbit_samples`); raises :class:`_Diverged`."""
-    T = pm.system.base_period(p) if k else 1.0
     nx = xs.size
     Z = st.transient.max if watch is not None else 0
     B = max(int(getattr(pm, "block_periods", 64)), 1)
@@ -560,7 +569,7 @@ def _sample(pm, xs, p, cycle0: int, ntr: int, nsp: int, k: int, H: np.ndarray, f
                 if rec is not None and rec[0] <= Z:
                     ntr, final, moved = _align(rec[0], cycle0, c), True, True
                     if refine:
-                        return ntr, H, rec, None
+                        return _Recurs(ntr, H, rec)
                     break
         if moved:
             continue
