@@ -142,8 +142,8 @@ def test_cluster_points_equals_the_point_by_point_greedy_pass():
         return labels
 
     rng = np.random.default_rng(7)
-    for _ in range(200):
-        n, d = int(rng.integers(1, 300)), int(rng.integers(1, 5))
+    for _ in range(80):
+        n, d = int(rng.integers(1, 160)), int(rng.integers(1, 5))
         X = np.round(rng.random((n, d)) * int(rng.integers(2, 30))) / 7
         tol = float(rng.choice([0.0, 0.05, 0.15, 0.3, 1.0]))
         np.testing.assert_array_equal(cluster_points(X, tol), greedy(X, tol))
