@@ -69,21 +69,33 @@ def test_files_and_build(fault_build):
 
 @pytest.mark.parametrize("omega", [0.5, 1.0])
 def test_matches_python_rk4(fault_build, omega):
+    """The C's period map is Python's, compared map by map, never along a trajectory.
+
+    At Omega = 1 the motion is chaotic: two compilers that contract a*b + c differently (FMA) differ
+    by ulps per step, and a trajectory amplifies that by e^(lambda n) over n periods (1e-5 after 36
+    periods on one machine, 1e-10 on another).  So each row of the C run starts from Python's own
+    state of the cycle before (``--cycle0 k --x0 X[k]``): one period of 128 steps, whose round-off
+    (ulps of |x| ~ 4 per step, times the one-period growth of a few) stays far below 1e-10 |x|."""
     system, gen = fault_build
     p = system.p(omega=omega, backlash=2.0)
     x0 = _static(system, p)
     pm = period_map(system, steps_per_period=128, method="rk4")
-    X = pm.advance(x0, p, 60)
-    # the same start, bit for bit (a chaotic regime amplifies any difference)
-    df = _csv(_run(gen, omega, 2.0, 24, 36, "--x0", ",".join(f"{v:.17g}" for v in x0)))
-    assert np.array_equal(df["cycle"].to_numpy(), np.arange(25, 61))
-    C = df[list(system.states)].to_numpy()
+    X = np.vstack([x0, pm.advance(x0, p, 60)])  # X[k]: the state at the start of cycle k
     scale = np.abs(X).max()
-    assert np.abs(C - X[24:]).max() <= 1e-10 * scale
-    assert df["tau"].to_numpy() == pytest.approx(np.arange(25, 61) * 2 * np.pi / omega, rel=1e-15)
-    # outputs at the samples (the excitation at phase 0 of each cycle)
-    Y = system.output(df["tau"].to_numpy(), X[24:], p)
-    assert np.abs(df["dte_sp1"].to_numpy() - Y["dte_sp1"]).max() <= 1e-10 * scale
+    for k in (0, 7, 24, 41, 59):
+        row = ",".join(f"{v:.17g}" for v in X[k])
+        df = _csv(_run(gen, omega, 2.0, 0, 1, "--cycle0", k, "--x0", row))
+        assert df["cycle"].tolist() == [k + 1]
+        assert np.abs(df[list(system.states)].to_numpy()[0] - X[k + 1]).max() <= 1e-10 * scale
+        assert df["tau"].iloc[0] == pytest.approx((k + 1) * 2 * np.pi / omega, rel=1e-15)
+        # outputs at the sample (the excitation at phase 0 of the cycle)
+        Y = system.output(df["tau"].to_numpy(), X[k + 1][None, :], p)
+        assert abs(df["dte_sp1"].iloc[0] - Y["dte_sp1"][0]) <= 1e-10 * scale
+    # a non-chaotic start over many periods: the whole trajectory, bit for bit up to round-off
+    if omega == 0.5:
+        df = _csv(_run(gen, omega, 2.0, 24, 36, "--x0", ",".join(f"{v:.17g}" for v in x0)))
+        assert np.array_equal(df["cycle"].to_numpy(), np.arange(25, 61))
+        assert np.abs(df[list(system.states)].to_numpy() - X[25:]).max() <= 1e-10 * scale
 
 
 def test_default_start_is_the_static_deflection(fault_build):

@@ -189,16 +189,30 @@ def test_radau_scheme(dzsys):
 
 
 def test_tableau_orders():
-    """Gauss collocation integrates x' = x to order 2d over one interval."""
+    """Gauss collocation with d points is the (d, d) Pade approximant of exp on x' = x: order 2d.
+
+    The oracle is exact (the closed-form Pade coefficients), so the tolerance is round-off only: the
+    d x d collocation solve and the quadrature sum, a few ulp times the size of the values (<= e)."""
+    from math import factorial
     for d in (1, 2, 3, 4):
         tab = tableau(d, "legendre")
-        errs = []
-        for h in ((0.1, 0.05) if d < 3 else (0.5, 0.25)):
+        coef = [factorial(2 * d - j) * factorial(d) / (factorial(2 * d) * factorial(j) * factorial(d - j))
+                for j in range(d + 1)]
+        for h in (1.0, 0.5, 0.25, 0.1):
             # linear collocation system for x' = x on [0, h], x(0) = 1
             A = tab.C[:, 1:] - h * np.eye(d)
             xc = np.linalg.solve(A, -tab.C[:, 0])
-            errs.append(abs(tab.D[0] + tab.D[1:] @ xc - np.exp(h)))
-        assert abs(np.log2(errs[0] / errs[1]) - (2 * d + 1)) < 0.5  # local error h^(2d+1), not h^(d+1)
+            num = sum(c * h ** j for j, c in enumerate(coef))
+            den = sum(c * (-h) ** j for j, c in enumerate(coef))
+            assert abs(tab.D[0] + tab.D[1:] @ xc - num / den) < 64 * d * np.finfo(float).eps * np.exp(h)
+        # and the Pade error is h^(2d+1) (mpmath, 30 digits): not h^(d+1), as plain interpolation would give
+        import mpmath
+        with mpmath.workdps(30):
+            mc = [mpmath.mpf(factorial(2 * d - j) * factorial(d)) / (factorial(2 * d) * factorial(j) * factorial(d - j))
+                  for j in range(d + 1)]
+            err = [abs(mpmath.exp(h) - sum(c * h ** j for j, c in enumerate(mc))
+                       / sum(c * (-h) ** j for j, c in enumerate(mc))) for h in (mpmath.mpf(1) / 50, mpmath.mpf(1) / 100)]
+            assert abs(float(mpmath.log(err[0] / err[1], 2)) - (2 * d + 1)) < 0.05
     assert abs(tableau(3, "radau").c[-1] - 1.0) < 1e-14
     assert abs(tableau(4).weights.sum() - 1.0) < 1e-14
 

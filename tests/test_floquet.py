@@ -33,6 +33,7 @@ def _factors(rng, m, blocks):
                 j += 2
         Ds.append(D)
     Js = [S[i] @ Ds[i] @ np.linalg.inv(S[i - 1]) for i in range(m)]
+    _factors.last_bases = S
     exact = []
     for b in blocks:
         if b[0] == "real":
@@ -41,6 +42,29 @@ def _factors(rng, m, blocks):
             r, th = np.prod(b[1]), np.sum(b[2])
             exact += [r * np.exp(1j * th), r * np.exp(-1j * th)]
     return Js, floquet.sort_multipliers(np.array(exact))
+
+
+def _error_bound(blocks, S, max_lift=floquet.MAX_LIFT):
+    """First-order bound of the relative error of each multiplier, from the conditioning.
+
+    A backward-stable method perturbs each factor by ``dJ_i`` with ``|dJ_i| <= c eps |J_i|``.  In
+    the factors' own bases (``D_i = S_i^-1 J_i S_{i-1}``, diagonal blocks) that is
+    ``|dD_i| <= c eps kappa(S_i) kappa(S_{i-1}) |D_i|``, and the multiplier ``prod_i d_{k,i}`` moves
+    by the relative ``sum_i |dD_i| / |d_{k,i}|``.  ``c = q n^2``: ``n^2`` for the ``eig`` of the lift
+    (and an ``n``-term inner product per entry), ``q`` for the products of ``q`` neighbouring
+    factors :func:`floquet.multipliers` forms when the lift would exceed ``max_lift``.  This is the
+    problem's conditioning times the method's backward error, not one machine's round-off."""
+    m, n = len(S), S[0].shape[0]
+    q, mm = 1, m
+    while mm > 1 and mm * n > max_lift:
+        mm, q = (mm + 1) // 2, 2 * q
+    kappa = np.array([np.linalg.cond(Si, 2) for Si in S])
+    dmax = np.max([np.abs(b[1]) for b in blocks], axis=0)
+    out = []
+    for b in blocks:
+        total = q * n ** 2 * np.finfo(float).eps * np.sum(kappa * np.roll(kappa, 1) * dmax / np.abs(b[1]))
+        out += [total] * (1 if b[0] == "real" else 2)
+    return np.array(out)  # in the order of the blocks, which is the sorted order here
 
 
 def _rel_err(mu, exact):
@@ -59,8 +83,10 @@ def test_small_multipliers_exact_where_naive_product_fails(m):
     mu = floquet.multipliers(Js)
     err = _rel_err(mu, exact)
     naive = _rel_err(floquet.naive_multipliers(Js), exact)
-    print(f"\nm = {m}: |mu| {np.abs(exact)}\n  relative errors, lift: {err}\n  naive: {naive}")
-    assert np.all(err < 1e-9)
+    bound = _error_bound(blocks, _factors.last_bases)
+    print(f"\nm = {m}: |mu| {np.abs(exact)}\n  relative errors, lift: {err}\n  bound: {bound}\n  naive: {naive}")
+    assert np.all(err < bound)
+    assert bound.max() < 1e-6  # the bound is still 1e15 below what the naive product gets wrong
     # conjugate pairs exactly conjugate, real ones exactly real
     assert np.sum(mu.imag == 0) == 3
     if m >= 18:  # the naive product must fail there (the test can tell the two apart)

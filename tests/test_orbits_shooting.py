@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 import scipy.linalg as sl
 from scipy.integrate import solve_ivp
-from scipy.optimize import fsolve
 
 from casgear.errors import InputError
 from casgear.model.examples import deadzone_oscillator, mathieu, van_der_pol
@@ -17,6 +16,7 @@ from casgear.orbits import (MultipleShooting, Shooting, find_orbit, is_autonomou
                             seed_from_static, seed_from_sweep)
 from casgear.solve import RK4, period_map, simulate
 from casgear.solve.examples import forced_oscillator, forced_oscillator_exact, table_oscillator
+from tests.oracles import deadzone as dz_oracle
 
 INTERP = dict(compiled=False)  # small systems: the interpreted map, no compile in the test run
 
@@ -203,34 +203,15 @@ def test_van_der_pol_period():
 
 
 # --------------------------------------------------------------------------
-# dead-zone oscillator: exact orbit (DOP853 with event location)
+# dead-zone oscillator: the exact orbit (closed-form piecewise-linear flow, tests/oracles/deadzone.py)
 # --------------------------------------------------------------------------
 def _deadzone_reference(p, guess):
+    """The exact period-1 orbit: Newton on the closed-form map (residual < 1e-13, the oracle's own
+    test), its switching times in [0, T) and T."""
     ze, Fm, Fa, w, b = p
-    T = 2 * np.pi / w
-
-    def f(t, y):
-        x, v = y
-        fb = x - b if x > b else (x + b if x < -b else 0.0)
-        return [v, -2 * ze * v - fb + Fm + Fa * np.cos(w * t)]
-
-    ev = [lambda t, y: y[0] - b, lambda t, y: y[0] + b]
-    for e in ev:
-        e.terminal = True
-
-    def flow(y0):
-        t, y, events = 0.0, np.array(y0, float), []
-        while t < T - 1e-13:
-            s = solve_ivp(f, (t, T), y, method="DOP853", rtol=1e-12, atol=1e-13, events=ev)
-            t, y = s.t[-1], s.y[:, -1]
-            if s.status == 1:
-                events.append(t)
-                s = solve_ivp(f, (t, min(t + 1e-9, T)), y, method="DOP853", rtol=1e-12, atol=1e-13)
-                t, y = s.t[-1], s.y[:, -1]
-        return y, events
-
-    x = fsolve(lambda y: flow(y)[0] - y, guess, xtol=1e-13)
-    return x, flow(x)[1], T
+    ref = dz_oracle.periodic_orbit(guess, dict(zeta=ze, F_m=Fm, F_a=Fa, Omega=w, b=b))
+    assert ref["residual"] < 1e-12
+    return ref["x0"], [e[0] for e in ref["events"]], ref["T"]
 
 
 @pytest.fixture(scope="module")
