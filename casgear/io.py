@@ -7,9 +7,10 @@ Every layer may import this module (it imports nothing from casgear but
 Rules it enforces
 -----------------
 * Nothing half-written: every file is written to a temporary name in its
-  own directory and moved into place with ``os.replace`` (atomic on POSIX),
-  so an interrupted run leaves the previous file or the new one, never a
-  fragment, and a crash never deletes a finished result.
+  own directory, flushed to disk (``fsync``) and moved into place with
+  ``os.replace`` (atomic on POSIX; the directory is synced after it), so an
+  interrupted run, a kill or a power cut leaves the previous file or the new
+  one, never a fragment, and a crash never deletes a finished result.
 * Strict JSON: non-finite floats become ``null``; numpy scalars and arrays,
   paths and dataclasses become plain JSON types.
 * Results carry their provenance (:func:`provenance`): package, CasADi,
@@ -81,7 +82,9 @@ def atomic_write(path: str | os.PathLike, data: str | bytes | Callable[[str], An
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=path.parent)
+        _remove_orphans(path)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp" + path.suffix,
+                                   dir=path.parent)
     except FileExistsError:
         raise InputError(f"cannot write {path}: {path.parent} exists and is not a directory") from None
     except PermissionError:
@@ -92,16 +95,62 @@ def atomic_write(path: str | os.PathLike, data: str | bytes | Callable[[str], An
         if callable(data):
             os.close(fd)
             data(tmp)
+            _fsync_path(tmp)
         else:
             with os.fdopen(fd, "wb" if isinstance(data, bytes) else "w") as fh:
                 fh.write(data)
+                fh.flush()
+                os.fsync(fh.fileno())
         os.chmod(tmp, mode)
         os.replace(tmp, path)
+        _fsync_path(path.parent)  # the rename itself reaches the disk: a power cut keeps old or new
     finally:
         with contextlib.suppress(OSError):
             if os.path.exists(tmp):
                 os.unlink(tmp)
     return path
+
+
+def _remove_orphans(path: Path) -> None:
+    """Remove the temporary files of ``path`` that a killed process left (``SIGKILL`` runs no clean-up):
+    their names carry the writer's process id (``.NAME.PID.XXXX.tmp.SUFFIX``); one whose process is
+    gone is an orphan.  A live writer's file is never touched."""
+    pat = re.compile(re.escape(f".{path.name}.") + r"(\d+)\.[^.]+\.tmp" + re.escape(path.suffix) + "$")
+    try:
+        names = os.listdir(path.parent)
+    except OSError:
+        return
+    for name in names:
+        m = pat.match(name)
+        if m is None or int(m.group(1)) == os.getpid() or _alive(int(m.group(1))):
+            continue
+        with contextlib.suppress(OSError):
+            os.unlink(path.parent / name)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # exists, owned by someone else
+        return True
+    return True
+
+
+def _fsync_path(path) -> None:
+    """``fsync`` a file or a directory by path (content, or a directory's entries); a file system
+    that cannot (some network mounts refuse it on directories) is not an error."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 def write_text(path: str | os.PathLike, text: str) -> Path:

@@ -181,3 +181,28 @@ def test_studies_are_data():
         assert study.name == name and study.title
         assert list(inspect.signature(study.compute).parameters) == ["ctx"]
         assert "study_context" not in path.read_text()
+
+
+def test_interrupted_run_is_marked_incomplete(tmp_path, monkeypatch, capsys):
+    """An interrupted reproduce leaves index.html and claims.md saying so (which studies did not run),
+    and the mark goes when a run finishes."""
+    from casgear.report import Study
+
+    real = Study.run
+
+    def run(self, ctx):
+        if self.name == "fig06_09_omega":
+            raise KeyboardInterrupt
+        return real(self, ctx)
+
+    monkeypatch.setattr(Study, "run", run)
+    rc = main(["reproduce", "--smoke", "--quiet", "--only", "fig04_05_tvms", "fig06_09_omega", "--out", str(tmp_path)])
+    assert rc == 130 and "interrupted" in capsys.readouterr().err
+    html = (tmp_path / "index.html").read_text()
+    assert "Incomplete run" in html and "1 of 2 studies finished" in html and "fig06_09_omega" in html
+    assert (tmp_path / "claims.md").read_text().startswith("**Incomplete run**: 1 of 2")
+    assert json.loads((tmp_path / "reproduce.json").read_text())["meta"]["pending_studies"] == ["fig06_09_omega"]
+    monkeypatch.setattr(Study, "run", real)
+    assert main(["reproduce", "--smoke", "--quiet", "--resume", "--only", "fig04_05_tvms", "--out", str(tmp_path)]) == 0
+    assert "Incomplete run" not in (tmp_path / "index.html").read_text()
+    assert not (tmp_path / "claims.md").read_text().startswith("**Incomplete")

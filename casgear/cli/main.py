@@ -29,6 +29,7 @@ import argparse
 import contextlib
 import importlib
 import os
+import signal
 import sys
 import tempfile
 import warnings
@@ -159,12 +160,44 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so that a command stops as on Ctrl-C: ``finally`` blocks
+    run (worker pools stopped, temporary files removed), finished files and checkpoints are kept."""
+
+
+def _raise_terminated(signum, frame):
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second SIGTERM must not interrupt the clean-up
+    raise Terminated
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt():
+    """While the block runs, SIGTERM raises :class:`Terminated` (a ``KeyboardInterrupt``); outside
+    the main thread (where Python cannot install handlers) nothing changes."""
+    try:
+        old = signal.signal(signal.SIGTERM, _raise_terminated)
+    except ValueError:  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; exit status 0 done, 1 a solver or the machine failed, 2 bad input, 130
+    interrupted (Ctrl-C or SIGTERM: finished work is kept, ``--resume`` continues where offered)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
+    with sigterm_as_interrupt():
+        return _run(args)
+
+
+def _run(args) -> int:
     try:
         _check_out(args)
         use_agg_backend()
@@ -181,8 +214,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"casgear: error: {where}{exc.strerror or _first_line(exc) or type(exc).__name__} "
               f"({type(exc).__name__}); finished files are kept", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print("casgear: interrupted; finished work is kept (resume with --resume where offered)", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        what = "terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted"
+        print(f"casgear: {what}; finished work is kept (resume with --resume where offered)", file=sys.stderr)
         return 130
 
 

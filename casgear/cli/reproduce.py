@@ -90,6 +90,10 @@ def run(args) -> int:
     t0 = time.perf_counter()
     print(f"casgear reproduce ({mode.name}): {len(studies)} studies -> {out}", flush=True)
     done = []
+    if not args.resume:  # an earlier run's page must not stand for this one while it runs
+        meta = run_metadata(mode, wall_s=0.0)
+        meta["pending_studies"] = [n for n, _ in studies]
+        write_index(out, done, meta)
     for k, (name, path) in enumerate(studies, 1):
         study = load_study_module(name, path).STUDY
         old = load_result(out, name) if args.resume else None
@@ -105,8 +109,11 @@ def run(args) -> int:
         agree = {a: sum(c.agree == a for c in res.claims) for a in ("yes", "partly", "no")}
         print(f"      {len(res.figures)} figures, {len(res.claims)} claims (yes {agree['yes']}, partly "
               f"{agree['partly']}, no {agree['no']}) in {res.wall_s:.1f} s", flush=True)
-        # the page is rewritten after every study: an interrupted run still shows what is done
-        write_index(out, done, run_metadata(mode, wall_s=time.perf_counter() - t0, studies=done))
+        # the page is rewritten after every study: an interrupted run still shows what is done, and
+        # says that it is incomplete (which studies have not run) until the last one has
+        meta = run_metadata(mode, wall_s=time.perf_counter() - t0, studies=done)
+        meta["pending_studies"] = [n for n, _ in studies[k:]]
+        write_index(out, done, meta)
     ctx.finish_figures()  # the figures drawn by the worker pool (each study's while the next one runs)
     wall = time.perf_counter() - t0
     path = write_index(out, done, run_metadata(mode, wall_s=wall, studies=done))

@@ -17,9 +17,7 @@ Load the tables back with ``casgear.dynamics.load_sweep(DIR)``.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import math
-import signal
 import sys
 import time
 from pathlib import Path
@@ -232,53 +230,34 @@ def run(args) -> int:
 
     results = []
     t0 = time.perf_counter()
-    with _sigterm_as_interrupt():
-        if len(systems) > 1:
-            out.mkdir(parents=True, exist_ok=True)
-            write_json(out / "sweeps.json", {"order": labels})
-        for spec, sysm, lab in zip(specs, systems, labels):
-            d = out if len(systems) == 1 else out / lab
-            res = sweep(sysm, axes, fix=fix, transient=args.transient, samples=args.samples,
-                        integrator=RK4(args.steps_per_period, compiled=args.method == "compiled"),
-                        section=args.section, warm=args.warm,
-                        lyapunov=lyap, workers=args.workers, scheduler=scheduler,
-                        chunk_size=args.chunk_size, out=d, resume=args.resume, show_progress=not args.quiet,
-                        keep_samples=args.keep_samples,
-                        meta={"model_file": spec.source, "model_label": lab, "command": " ".join(sys.argv)})
-            results.append(res)
-            ex = res.meta.get("execution", {})
-            print(f"{lab}: {len(res.points)} points in {ex.get('wall_s', float('nan')):.1f} s "
-                  f"({ex.get('backend')}, {ex.get('workers')} workers) -> {d}")
-            _print_summary(res)
-        if not args.no_figures:
-            from casgear.plots import save_sweep_figures
+    if len(systems) > 1:
+        out.mkdir(parents=True, exist_ok=True)
+        write_json(out / "sweeps.json", {"order": labels})
+    for spec, sysm, lab in zip(specs, systems, labels):
+        d = out if len(systems) == 1 else out / lab
+        res = sweep(sysm, axes, fix=fix, transient=args.transient, samples=args.samples,
+                    integrator=RK4(args.steps_per_period, compiled=args.method == "compiled"),
+                    section=args.section, warm=args.warm,
+                    lyapunov=lyap, workers=args.workers, scheduler=scheduler,
+                    chunk_size=args.chunk_size, out=d, resume=args.resume, show_progress=not args.quiet,
+                    keep_samples=args.keep_samples,
+                    meta={"model_file": spec.source, "model_label": lab, "command": " ".join(sys.argv)})
+        results.append(res)
+        ex = res.meta.get("execution", {})
+        print(f"{lab}: {len(res.points)} points in {ex.get('wall_s', float('nan')):.1f} s "
+              f"({ex.get('backend')}, {ex.get('workers')} workers) -> {d}")
+        _print_summary(res)
+    if not args.no_figures:
+        from casgear.plots import save_sweep_figures
 
-            what = f"{res.params[0]}" + (f" x {res.params[1]}" if len(res.params) > 1 else "")
-            fixed = ", ".join(f"{k} = {v:g}" for k, v in fix.items())
-            title = f"{what} sweep" + (f" ({fixed})" if fixed else "") + (f", {args.warm} sweep" if args.warm else "")
-            paths = save_sweep_figures(results, out, variable=variable, labels=labels, title=title)
-            for pth in paths:
-                print(f"figure: {pth}")
+        what = f"{res.params[0]}" + (f" x {res.params[1]}" if len(res.params) > 1 else "")
+        fixed = ", ".join(f"{k} = {v:g}" for k, v in fix.items())
+        title = f"{what} sweep" + (f" ({fixed})" if fixed else "") + (f", {args.warm} sweep" if args.warm else "")
+        paths = save_sweep_figures(results, out, variable=variable, labels=labels, title=title)
+        for pth in paths:
+            print(f"figure: {pth}")
     print(f"total {time.perf_counter() - t0:.1f} s")
     return 0
-
-
-@contextlib.contextmanager
-def _sigterm_as_interrupt():
-    """SIGTERM ends the command like Ctrl-C (the workers are stopped, the
-    finished chunks kept, exit status 130), not abruptly."""
-    def handler(signum, frame):
-        raise KeyboardInterrupt
-
-    try:
-        old = signal.signal(signal.SIGTERM, handler)
-    except ValueError:  # not the main thread
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, old)
 
 
 def _print_summary(res) -> None:

@@ -27,6 +27,7 @@ figure { margin: 1.5em 0; } figure img { max-width: 100%; border: 1px solid #ddd
 figcaption { font-size: .93em; color: #333; margin-top: .4em; }
 .small { font-size: .85em; color: #555; } code { background: #f5f5f5; padding: 0 .2em; }
 .note { background: #f7f7fb; border-left: 4px solid #88a; padding: .5em 1em; }
+.incomplete { background: #fff3cd; border-left: 4px solid #c90; padding: .5em 1em; }
 """
 
 
@@ -51,11 +52,16 @@ def write_index(out: str | Path, studies: Sequence[StudyResult], meta: Mapping[s
     out = Path(out)
     claims = [(s, c) for s in studies for c in s.claims]
     fitted = _fitted_column(studies, claims)
+    pending = list(meta.get("pending_studies") or [])
     counts = {k: sum(1 for _, c in claims if c.agree == k) for k in ("yes", "partly", "no", "n/a")}
     h = ["<!DOCTYPE html>", "<html lang='en'><head><meta charset='utf-8'><link rel='icon' href='data:,'>",
          "<title>casgear reproduce: nonlinear dynamics of a planetary gear set with a chipped sun tooth</title>",
          f"<style>{_CSS}</style></head><body>",
          "<h1>casgear reproduce: the paper's figure set, health vs fault</h1>",
+         *([f"<p class='incomplete' id='incomplete'><b>Incomplete run</b>: {len(studies)} of "
+            f"{len(studies) + len(pending)} studies finished; not yet run: {_esc(', '.join(pending))}. "
+            f"Rerun the same command with <code>--resume</code> to finish it (finished studies are kept).</p>"]
+           if pending else []),
          "<p class='note'>Model: DESIGN.md's default planetary set (18/18/54 teeth, 3 planets, m = 3 mm, "
          "100 N m on the carrier, tip chip 1.5 mm deep on sun tooth 0), <b>not</b> the paper's own tables, "
          "which did not survive. The paper's intervals are quoted for comparison; our intervals are measured "
@@ -129,13 +135,14 @@ def write_index(out: str | Path, studies: Sequence[StudyResult], meta: Mapping[s
     path = write_text(out / "index.html", "\n".join(h) + "\n")
     doc = {"meta": _jsonable(dict(meta)), "studies": [s.as_dict() for s in studies]}
     write_json(out / "reproduce.json", doc)
-    write_text(out / "claims.md", claims_markdown(studies))
+    write_text(out / "claims.md", claims_markdown(studies, pending=pending))
     return path
 
 
-def claims_markdown(studies: Sequence[StudyResult]) -> str:
+def claims_markdown(studies: Sequence[StudyResult], *, pending: Sequence[str] = ()) -> str:
     """The claims table as Markdown (``OUT/claims.md``, docs/reproduce.md); with the
-    fitted model's column when a study evaluated claims on it."""
+    fitted model's column when a study evaluated claims on it.  ``pending``: the
+    studies of an unfinished run that have not run yet (an "incomplete" line first)."""
     def cell(s: str) -> str:
         return str(s).replace("|", "/").replace("\n", " ")
 
@@ -145,6 +152,9 @@ def claims_markdown(studies: Sequence[StudyResult]) -> str:
     if fitted:
         head += " fitted model | agree? (fitted) |"
     lines = [head, "| " + " | ".join(["---"] * (head.count("|") - 1)) + " |"]
+    if pending:
+        lines = [f"**Incomplete run**: {len(studies)} of {len(studies) + len(pending)} studies finished; not yet "
+                 f"run: {', '.join(pending)} (rerun with --resume).", ""] + lines
     for k, (s, c) in enumerate(claims, 1):
         ours = cell(c.ours) + (f" *({cell(c.note)})*" if c.note else "")
         ours += f" [{cell(c.continuation)}]" if getattr(c, "continuation", "") else ""

@@ -1,0 +1,72 @@
+"""casgear.io: atomic files leave nothing half-written, even after a kill."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from casgear.io import atomic_write, read_json, write_json
+
+
+def test_killed_writer_leaves_the_old_file_and_its_orphan_is_removed_later(tmp_path):
+    """SIGKILL in the middle of a write: the target keeps its old content; the killed writer's
+    temporary file is removed by the next write of the same target; a live writer's is kept."""
+    target = tmp_path / "fig.png"
+    atomic_write(target, b"old")
+    code = textwrap.dedent(f"""
+        import os, sys, time
+        from casgear.io import atomic_write
+        def slow(tmp):
+            open(tmp, "wb").write(b"half")
+            print("writing", flush=True)
+            time.sleep(60)
+        atomic_write({str(target)!r}, slow)
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "writing"
+    orphans = [p for p in tmp_path.iterdir() if p.name != "fig.png"]
+    assert len(orphans) == 1 and f".fig.png.{proc.pid}." in orphans[0].name
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    proc.stdout.close()
+    assert target.read_bytes() == b"old"
+    # a temporary file of a live process (this one's parent) with the same target: never touched
+    live = tmp_path / f".fig.png.{os.getppid()}.abcd1234.tmp.png"
+    live.write_bytes(b"busy")
+    atomic_write(target, b"new")
+    assert target.read_bytes() == b"new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["fig.png", live.name])
+
+
+def test_json_round_trip_and_no_temporary_left(tmp_path):
+    write_json(tmp_path / "a.json", {"x": float("nan"), "y": [1, 2]})
+    assert read_json(tmp_path / "a.json") == {"x": None, "y": [1, 2]}
+    assert [p.name for p in tmp_path.iterdir()] == ["a.json"]
+
+
+@pytest.mark.slow
+def test_sigterm_stops_a_command_like_ctrl_c(tmp_path):
+    """SIGTERM to a running ``casgear sweep``: exit status 130 and one line saying so (not a silent
+    rc 143), the finished chunks kept for --resume, no temporary file left."""
+    import time
+
+    out = tmp_path / "sw"
+    proc = subprocess.Popen([sys.executable, "-m", "casgear.cli.main", "sweep", "paper-health", "--param", "omega",
+                             "--range", "0.3", "1.5", "--points", "2000", "--transient", "400", "--workers", "1",
+                             "--quiet", "--no-figures", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    t0 = time.monotonic()
+    while not any((out / "chunks").glob("[!.]*")) and proc.poll() is None and time.monotonic() - t0 < 120:
+        time.sleep(0.2)
+    assert proc.poll() is None, proc.communicate()
+    proc.send_signal(signal.SIGTERM)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    assert "casgear: terminated (SIGTERM); finished work is kept" in stderr
+    assert "Traceback" not in stderr
+    assert not [p for p in out.rglob(".*.tmp*")]
+    assert any((out / "chunks").glob("[!.]*"))  # the finished chunks, for --resume
