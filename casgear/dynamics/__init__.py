@@ -27,7 +27,7 @@ from casgear.dynamics.classify import (
 )
 from casgear.dynamics.lyapunov import LyapunovResult, benettin, lyapunov, lyapunov_spectrum
 from casgear.dynamics.signals import along, signal, signal_rate
-from casgear.dynamics.results import SweepResult, load_sweep, read_table, run_metadata, write_table
+from casgear.dynamics.results import SweepResult, fault_section, load_sweep, read_table, write_table
 from casgear.dynamics.point import AutoTransient
 from casgear.dynamics.sweep import Attractor, attractor, default_workers, orbit_diagram, sweep
 from casgear.dynamics import spectrum as _spectrum
@@ -61,7 +61,7 @@ __all__ = [
     "load_sweep",
     "write_table",
     "read_table",
-    "run_metadata",
+    "fault_section",
     # signals along a trajectory
     "along",
     "signal",

@@ -52,9 +52,9 @@ from casgear.dynamics.pool import WorkerLost
 from casgear.dynamics.hysteresis import hysteresis
 from casgear.dynamics.plan import (_axes, _chunk_paths, _clear, _def_hash, _default_chunk, _definition, _plan,
                                    first_tasks, load_checkpoints, task_for)
-from casgear.dynamics.results import SweepResult, _sort, run_metadata, write_table
+from casgear.dynamics.results import SweepResult, _sort, write_table
 from casgear.errors import InputError, SweepIncompleteError
-from casgear.io import read_json, write_json
+from casgear.io import provenance, read_json, write_json
 
 __all__ = ["Attractor", "attractor", "sweep", "orbit_diagram", "hysteresis", "default_workers", "check_output_dir"]
 
@@ -225,7 +225,7 @@ def sweep(system, p, *, fix: Mapping[str, float] | None = None, x0=None, transie
         **st.as_dict(),
     }
     solver_meta = {**st.integrator.as_dict(), "method": st.integrator.method, "build_s": t_build}
-    meta_all = run_metadata(system, sweep=sweep_meta, solver=solver_meta, **dict(meta or {}))
+    meta_all = provenance(system, sweep=sweep_meta, solver=solver_meta, **dict(meta or {}))
 
     # the backend starts (the scheduler answers, the workers run) before the directory changes
     if backend == "serial":

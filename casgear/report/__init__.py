@@ -64,7 +64,7 @@ __getattr__, __dir__ = _lazy_attributes(__name__, {
     "compare_motions": "casgear.report.analysis",
     "complexity_rank": "casgear.report.analysis",
     "complexity_summary": "casgear.report.analysis",
-    "fault_section": "casgear.report.analysis",
+    "fault_section": "casgear.dynamics.results",
     "intervals_text": "casgear.report.analysis",
     "line_results": "casgear.report.analysis",
     "lle_figure": "casgear.report.analysis",

@@ -54,65 +54,6 @@ def coarse_kind(kind: str, period: int = 0) -> str:
     return kind
 
 
-def fault_section(result, period_cycles: int, *, rtol: float = 1e-5, max_period: int = 64):
-    """The fault section of a fault system's mesh-section sweep.
-
-    Keeps the samples at base cycles that are multiples of ``period_cycles``
-    (fault phase 0, one per fault period) and classifies each point again from
-    them, with the same LLE (an exponent does not depend on the section).
-
-    Parameters
-    ----------
-    result : casgear.dynamics.SweepResult
-        A sweep with ``section="mesh"`` whose samples cover whole fault periods.
-    period_cycles : int
-        Mesh periods per fault period (``system.period_cycles``).
-    rtol, max_period : see :func:`casgear.dynamics.classify_motion`.
-
-    Returns
-    -------
-    SweepResult
-        Same points (``section`` "fault"; ``motion``, ``period``,
-        ``period_fault``, ``label``, ``n_distinct`` from the fault-section
-        samples) and the fault-section samples only.
-    """
-    from casgear.dynamics import SweepResult, classify_motion
-    from casgear.dynamics.results import POINTS
-
-    pc = int(period_cycles)
-    P, S = result.points.copy(), result.samples
-    S = S[(S["cycle"] % pc) == 0].reset_index(drop=True) if len(S) else S
-    states = POINTS.states(P)
-    groups = {}
-    if len(S):  # each point's fault-section states (in sample order), as arrays: one pass over the table
-        pts = S["point"].to_numpy()
-        order = np.argsort(pts, kind="stable")
-        X = S[states].to_numpy()[order]
-        keys, starts = np.unique(pts[order], return_index=True)
-        groups = dict(zip(keys.tolist(), np.split(X, starts[1:])))
-    kinds, periods, labels, nd = [], [], [], []
-    for r in P[["point", "status", "motion", "lle"]].to_dict("records"):
-        g = groups.get(r["point"])
-        if r["status"] != "ok" or g is None or len(g) == 0:
-            kinds.append(r["motion"] if r["status"] != "ok" else "failed")
-            periods.append(0)
-            labels.append(kinds[-1])
-            nd.append(0)
-            continue
-        lle = r["lle"] if np.isfinite(r["lle"]) else None
-        m = classify_motion(g, lle=lle, section="fault", rtol=rtol,
-                            max_period=max(1, min(max_period, len(g) // 2)))
-        kinds.append(m.kind)
-        periods.append(m.period)
-        labels.append(m.label)
-        nd.append(m.n_distinct)
-    P["motion"], P["period"], P["label"], P["n_distinct"] = kinds, periods, labels, nd
-    P["section"] = "fault"
-    P["period_fault"] = [n if k == "periodic" else 0 for k, n in zip(kinds, periods)]
-    meta = dict(result.meta)
-    return SweepResult(P, S, meta, result.path, result.complete)
-
-
 def intervals_text(points: pd.DataFrame, param: str, label: str = "label", *, min_points: int = 1,
                    limit: int = 12, fmt: str = "{:.3g}") -> str:
     """Motion intervals along ``param`` as text: "0.05..0.53 period-1 (mesh); ...".

@@ -10,7 +10,6 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from casgear.errors import InputError, Status
-from casgear.report.analysis import fault_section
 from casgear.report.modes import MODELS, VARIABLE, Mode
 from casgear.report.records import Figure
 
@@ -232,6 +231,9 @@ class StudyContext:
         return self._executor.submit(fn, *args, **kwargs)
 
     def fault_section(self, result):
+        """:func:`casgear.dynamics.fault_section` of a fault-model sweep, at this mode's ``rtol``."""
+        from casgear.dynamics import fault_section
+
         return fault_section(result, self.system("fault").period_cycles, rtol=self.mode.rtol)
 
     @staticmethod
