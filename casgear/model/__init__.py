@@ -35,6 +35,9 @@ __getattr__, __dir__ = _lazy_attributes(__name__, {
     "linear_model": "casgear.model.planetary",
     "planetary_geometry": "casgear.model.planetary",
     "planetary_model": "casgear.model.planetary",
+    "Speeds": "casgear.model.speeds",
+    "omega_for": "casgear.model.speeds",
+    "operating_speeds": "casgear.model.speeds",
     "CosineStiffness": "casgear.model.spur",
     "build_spur_pair": "casgear.model.spur",
     "Excitation": "casgear.model.system",
@@ -48,6 +51,7 @@ __all__ = [
     "Assembly", "Equations", "derive", "null_space",
     "PARAMS", "PARAM_BOUNDS", "AnalyticTVMS", "default_tvms", "PlanetaryExcitation", "PlanetaryGeometry", "PlanetaryModel", "LinearModel",
     "planetary_geometry", "planetary_model", "build_planetary", "linear_model",
+    "Speeds", "operating_speeds", "omega_for",
     "CosineStiffness", "build_spur_pair",
     "duffing", "ueda", "mathieu", "lorenz", "deadzone_oscillator", "van_der_pol",
 ]

@@ -705,6 +705,7 @@ def planetary_model(spec: ModelSpec, backlash: str = "exact", *, smooth_width: f
         "param_doc": {k: v[1] for k, v in PARAMS.items()},
         "period_cycles": int(tvms.period_cycles),
         "n_planets": n,
+        "gear_set": _gear_set_meta(geo, tvms, spec),
     }
     # the meshes' dead zones as switching surfaces (exact backlash only: the smooth law has none)
     switching = switching_spec(asm, tau=tau, p=p, s=s, relative=(qnames, C), rigid=R, forces=forces, name=fname,
@@ -717,6 +718,42 @@ def planetary_model(spec: ModelSpec, backlash: str = "exact", *, smooth_width: f
     return PlanetaryModel(system=system, equations=eq, geometry=geo, scales=scales, tvms=tvms, spec=spec,
                           backlash=backlash, smooth_width=float(smooth_width), ste_weights=(w_sp, w_rp),
                           dimensionless=dimless, symbols={"p": p, "s": s, "tau": tau})
+
+
+def _gear_set_meta(geo: PlanetaryGeometry, tvms, spec: ModelSpec) -> dict[str, Any]:
+    """What a transducer and a design engineer need to know of the gear set
+    (``System.meta["gear_set"]``, read by :mod:`casgear.model.speeds` and
+    :mod:`casgear.diagnosis`, which know no gears): tooth counts, where the
+    planets sit, the mesh phases, radii, the static mesh force and the fault.
+
+    Planets are numbered in the sense of the carrier's rotation; planet ``i``
+    (0-based) sits ``2 pi i / N`` ahead of planet 0 (``planet_angles_rad``).
+    ``mesh_phase_*[i]`` (cycles): ``k_j(phi) = K(phi + phase_j)``
+    (:mod:`casgear.gears.geometry`).  The ring is fixed, the carrier is the
+    input, the sun the output.  SI units; plain floats and tuples (JSON)."""
+    n = geo.n_planets
+    fault = None
+    if spec.has_fault:
+        f = spec.values["fault"]
+        fault = {"type": str(spec.raw["fault"]["type"]), "gear": str(f["gear"]), "tooth": int(f["tooth"]),
+                 "planet": int(f["planet"]), "depth_m": float(f["depth"]), "length_m": float(f["length"])}
+    start = getattr(tvms, "chipped_pair_start", None)
+    chip_start = (tuple(start(i) for i in range(n)) if callable(start) and fault is not None else None)
+    return {
+        "teeth_sun": int(geo.z_s), "teeth_planet": int(geo.z_p), "teeth_ring": int(geo.z_r), "n_planets": int(n),
+        "fixed": "ring", "input": "carrier", "output": "sun",
+        "planet_angles_rad": tuple(2 * math.pi * i / n for i in range(n)),
+        "mesh_phase_sun_planet": tuple(float(v) for v in np.asarray(tvms.phase_sun_planet, dtype=float)),
+        "mesh_phase_ring_planet": tuple(float(v) for v in np.asarray(tvms.phase_ring_planet, dtype=float)),
+        "base_radius_sun_m": float(geo.r_bs), "base_radius_planet_m": float(geo.r_bp),
+        "base_radius_ring_m": float(geo.r_br), "carrier_radius_m": float(geo.r_c),
+        "pressure_angle_sun_planet_rad": float(geo.alpha_sp), "pressure_angle_ring_planet_rad": float(geo.alpha_rp),
+        "input_torque_N_m": float(geo.T_c), "output_torque_N_m": float(geo.T_s),
+        "static_mesh_force_N": float(geo.static_mesh_force),
+        "fault": fault,
+        # phase (cycles, in [0, period_cycles)) at which the chipped tooth starts its contact with each planet
+        "chipped_pair_start_sun_planet": chip_start,
+    }
 
 
 def _ident(name: str) -> str:
