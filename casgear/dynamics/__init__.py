@@ -12,6 +12,7 @@ One function per analysis with the shared keywords of
                          "backlash": 2.0}, lyapunov=True, out="results/omega")
     res = load_sweep("results/omega")                          # later
     res.points, res.samples, res.intervals()
+    b = basins(system, p, {"x": (-2, 2, 100), "v": (-2, 2, 100)})  # which start reaches which motion
 
 See docs/dynamics.md.
 """
@@ -30,6 +31,8 @@ from casgear.dynamics.signals import along, signal, signal_rate
 from casgear.dynamics.results import SweepResult, fault_section, load_sweep, read_table, write_table
 from casgear.dynamics.point import AutoTransient
 from casgear.dynamics.sweep import Attractor, attractor, default_workers, orbit_diagram, sweep
+from casgear.dynamics.basins import (BasinAttractor, Basins, Fractions, attractor_continuation, basin_fractions,
+                                     basins)
 from casgear.dynamics import spectrum as _spectrum
 from casgear.dynamics.spectrum import (WINDOWS, Peak, Sideband, Spectrum, amplitude_spectrum, mesh_markers, peak,
                                        sidebands, trim_to_periods)
@@ -42,6 +45,13 @@ __all__ = [
     "Attractor",
     "AutoTransient",
     "default_workers",
+    # basins of attraction
+    "basins",
+    "basin_fractions",
+    "attractor_continuation",
+    "Basins",
+    "BasinAttractor",
+    "Fractions",
     # Lyapunov exponents
     "lyapunov",
     "lyapunov_spectrum",

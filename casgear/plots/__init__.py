@@ -19,7 +19,8 @@ side-by-side health/fault), :mod:`~casgear.plots.bifurcation` (diagrams,
 LLE curves, motion maps of sweeps), :mod:`~casgear.plots.stiffness` (TVMS),
 :mod:`~casgear.plots.orbits` (periodic orbits and Floquet multipliers),
 :mod:`~casgear.plots.branches` (continuation branches over brute-force
-diagrams, two-parameter curves over motion maps).
+diagrams, two-parameter curves over motion maps), :mod:`~casgear.plots.basins`
+(basins of attraction, basin fractions along a parameter).
 """
 from casgear import _lazy_attributes
 
@@ -49,6 +50,9 @@ __getattr__, __dir__ = _lazy_attributes(__name__, {
     "plot_phase_portrait": "casgear.plots.trajectory",
     "plot_poincare": "casgear.plots.trajectory",
     "plot_time_history": "casgear.plots.trajectory",
+    "ATTRACTOR_COLORS": "casgear.plots.basins",
+    "plot_basins": "casgear.plots.basins",
+    "plot_fractions": "casgear.plots.basins",
     "SPECIAL_STYLE": "casgear.plots.branches",
     "plot_branches": "casgear.plots.branches",
     "plot_codim2": "casgear.plots.branches",
@@ -78,6 +82,10 @@ __all__ = [
     "MOTION_COLORS",
     "motion_category",
     "default_variable",
+    # basins of attraction
+    "plot_basins",
+    "plot_fractions",
+    "ATTRACTOR_COLORS",
     # casgear simulate's figures
     "Trace",
     "FIGURES",

@@ -1,0 +1,250 @@
+"""Basins of attraction and basin fractions (casgear.dynamics.basins) against an independent brute force.
+
+Oracle: the hardening Duffing oscillator x'' + 0.1 x' + x + x^3 = 0.3 cos(1.6 tau), inside its hysteresis
+band (a small and a large period-1 orbit coexist), integrated here by a plain numpy RK4 (128 steps per
+period, a fixed 200-period transient: 0.82^200 ~ 1e-17 of any start's distance left) over the same initial
+conditions; each end state is given to the orbit it lands on.  The basin boundary is a smooth curve at this
+forcing, so the two labelings may differ only within a cell or two of it (the two RK4 maps differ by their
+discretisation error, which decides only starts on the boundary).  Periodic attractors are checked against
+find_orbit started from the oracle's end state (1e-8) and against Liouville's formula for the multipliers
+(|mu_1 mu_2| = exp(-delta T), closed form).
+"""
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from casgear.dynamics import basin_fractions, basins
+from casgear.errors import InputError
+from casgear.model.examples import duffing
+from casgear.model.system import System
+from casgear.orbits import find_orbit
+
+DELTA, F, W = 0.1, 0.3, 1.6
+BOX = {"x": (-3.0, 3.0), "v": (-3.0, 3.0)}
+
+
+def _rk4_duffing(x, v, *, delta=DELTA, alpha=1.0, beta=1.0, gamma=F, omega=W, periods=200, steps=128,
+                 escape=1e3):
+    """Own brute force: numpy RK4 over arrays of starts at tau = 0; NaN once |x| or |v| passes ``escape``."""
+    x, v = np.array(x, dtype=float), np.array(v, dtype=float)
+    h = 2 * np.pi / omega / steps
+
+    def f(t, x, v):
+        return v, -delta * v - alpha * x - beta * x ** 3 + gamma * np.cos(omega * t)
+
+    with np.errstate(over="ignore", invalid="ignore"):
+        for n in range(periods * steps):
+            t = n * h
+            a1, b1 = f(t, x, v)
+            a2, b2 = f(t + h / 2, x + h / 2 * a1, v + h / 2 * b1)
+            a3, b3 = f(t + h / 2, x + h / 2 * a2, v + h / 2 * b2)
+            a4, b4 = f(t + h, x + h * a3, v + h * b3)
+            x = x + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+            v = v + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4)
+            gone = ~(np.abs(x) < escape) | ~(np.abs(v) < escape)
+            x, v = np.where(gone, np.nan, x), np.where(gone, np.nan, v)
+    return x, v
+
+
+def _nearest(points_by_label: dict[int, np.ndarray], X: np.ndarray) -> np.ndarray:
+    """Label of the attractor point nearest each row of X (-2 for NaN rows)."""
+    labs, pts = zip(*[(k, P) for k, P in points_by_label.items()])
+    d = np.stack([np.min(np.max(np.abs(X[:, None, :] - P[None]), axis=-1), axis=1) for P in pts], axis=1)
+    out = np.asarray(labs)[np.argmin(np.nan_to_num(d, nan=np.inf), axis=1)]
+    return np.where(np.all(np.isfinite(X), axis=1), out, -2)
+
+
+def _near_boundary(ref: np.ndarray, i: int, j: int, lab: int, reach: int = 2) -> bool:
+    win = ref[max(0, i - reach):i + reach + 1, max(0, j - reach):j + reach + 1]
+    return bool(np.any(win == lab))
+
+
+@pytest.fixture(scope="module")
+def system():
+    return duffing(delta=DELTA, alpha=1.0, beta=1.0, gamma=F, omega=W)
+
+
+@pytest.fixture(scope="module")
+def grid_result(system):
+    return basins(system, None, {"x": (*BOX["x"], 30), "v": (*BOX["v"], 30)}, base=[0.0, 0.0],
+                  find_orbit=find_orbit)
+
+
+@pytest.fixture(scope="module")
+def oracle(grid_result):
+    X, V = np.meshgrid(grid_result.axes["x"], grid_result.axes["v"], indexing="ij")
+    xe, ve = _rk4_duffing(X.ravel(), V.ravel())
+    return np.column_stack([xe, ve])
+
+
+def test_two_period1_attractors_with_exact_orbits(system, grid_result, oracle):
+    b = grid_result
+    assert [a.kind for a in b.attractors] == ["period-1 (mesh)"] * 2
+    T = 2 * np.pi / W
+    amps = sorted(float(np.hypot(a.points[0, 0], a.points[0, 1] / W)) for a in b.attractors)
+    assert amps[0] < 0.5 < 1.0 < amps[1]  # the small and the large orbit of the hysteresis band
+    for a in b.attractors:
+        assert a.orbit is not None and a.orbit.ok
+        assert a.stable
+        mu = np.abs(a.orbit.multipliers)
+        # Liouville: det M = exp(-delta T) for the flow; the RK4 map's determinant differs per step by
+        # O((|lambda| h)^5 / 5!), |lambda| <= 3 on these orbits, h = T / 256: 256 * 0.046^5 / 120 ~ 4e-7
+        assert np.prod(mu) == pytest.approx(math.exp(-DELTA * T), rel=1e-6)
+        # find_orbit from the oracle's end state that landed on this attractor: the same orbit
+        near = np.max(np.abs(oracle - a.points[0]), axis=1)
+        seed = oracle[int(np.nanargmin(near))]
+        ref = find_orbit(system, None, x0=seed)
+        assert ref.ok
+        assert np.max(np.abs(ref.x0 - a.orbit.x0)) <= 1e-8
+        np.testing.assert_allclose(a.points[0], a.orbit.x0, atol=1e-12)
+
+
+def test_labels_agree_with_brute_force_except_at_the_boundary(grid_result, oracle):
+    b = grid_result
+    ref = _nearest({a.id: a.points for a in b.attractors}, oracle).reshape(b.labels.shape)
+    assert not np.any(b.labels < 0) and not np.any(ref < 0)
+    bad = np.argwhere(b.labels != ref)
+    assert len(bad) <= 0.03 * b.labels.size
+    for i, j in bad:  # every disagreement sits next to the other basin
+        assert _near_boundary(ref, i, j, b.labels[i, j]), (i, j)
+    for a in b.attractors:
+        f_ref = float(np.mean(ref == a.id))
+        assert abs(a.fraction - f_ref) <= 3 * a.stderr
+        assert a.count == int(np.sum(b.labels == a.id))
+    assert sum(a.fraction for a in b.attractors) == pytest.approx(1.0)
+
+
+def test_most_starts_stop_early(grid_result):
+    # recurrence, not a fixed transient: the brute force above needs 200 periods for every start
+    assert np.median(grid_result.periods) <= 48
+    assert grid_result.periods.max() < 600
+
+
+def test_fractions_within_their_standard_error(system, grid_result):
+    fr = basin_fractions(system, None, samples=300, box=BOX, seed=7, base=[0.0, 0.0])
+    S = fr.samples
+    xe, ve = _rk4_duffing(S[:, 0], S[:, 1])
+    ref = _nearest({a.id: a.points for a in fr.attractors}, np.column_stack([xe, ve]))
+    assert np.mean(ref != fr.labels) <= 0.03
+    # the oracle on a fine grid: the area fraction (its own error ~ the boundary cells, far below 3 se)
+    g = np.linspace(-3, 3, 50)
+    X, V = np.meshgrid(g, g, indexing="ij")
+    xe, ve = _rk4_duffing(X.ravel(), V.ravel())
+    area = _nearest({a.id: a.points for a in fr.attractors}, np.column_stack([xe, ve]))
+    for a in fr.attractors:
+        assert a.stderr == pytest.approx(math.sqrt(a.fraction * (1 - a.fraction) / 300))
+        assert abs(a.fraction - float(np.mean(area == a.id))) <= 3 * a.stderr
+    assert fr.undecided == (0.0, 0.0) and fr.diverged == (0.0, 0.0)
+    df = fr.frame()
+    assert set(df["kind"]) == {"period-1 (mesh)", "undecided", "diverged"}
+
+
+def test_diverging_region_is_labelled_minus_two():
+    # softening Duffing (escape from a potential well): inside the well a period-1 orbit, outside blow-up
+    sysd = duffing(delta=0.1, alpha=1.0, beta=-1.0, gamma=0.05, omega=1.0)
+    b = basins(sysd, None, {"x": (-1.5, 1.5, 21), "v": (-1.5, 1.5, 21)}, base=[0.0, 0.0], find_orbit=find_orbit)
+    assert len(b.attractors) == 1 and b.attractors[0].kind == "period-1 (mesh)" and b.attractors[0].stable
+    X, V = np.meshgrid(b.axes["x"], b.axes["v"], indexing="ij")
+    xe, ve = _rk4_duffing(X.ravel(), V.ravel(), alpha=1.0, beta=-1.0, gamma=0.05, omega=1.0, periods=60)
+    ref = np.where(np.isfinite(xe), 0, -2).reshape(b.labels.shape)
+    assert 0.2 < np.mean(ref == -2) < 0.9  # both regions are there
+    assert np.all(b.labels[b.labels != ref] >= -2)
+    bad = np.argwhere(b.labels != ref)
+    assert len(bad) <= 0.03 * b.labels.size
+    for i, j in bad:
+        assert _near_boundary(ref, i, j, b.labels[i, j]), (i, j)
+    assert b.fractions.get(-2, 0.0) == pytest.approx(np.mean(ref == -2), abs=0.03)
+    assert b.frame().query("label == -2")["kind"].eq("diverged").all()
+
+
+def _two_duffings() -> System:
+    """Two uncoupled copies of the oracle oscillator: four states, four product attractors."""
+    x = ca.SX.sym("x", 4)
+    t = ca.SX.sym("tau")
+    p = ca.SX.sym("p", 1)
+
+    def acc(y, v):
+        return -DELTA * v - y - y ** 3 + F * ca.cos(p[0] * t)
+
+    rhs = ca.vertcat(x[1], acc(x[0], x[1]), x[3], acc(x[2], x[3]))
+    return System.from_ode("two_duffings", x, rhs, p=p, tau=t, states=("x1", "v1", "x2", "v2"),
+                           params=("omega",), defaults=[W], period=2 * ca.pi / p[0])
+
+
+def test_fractions_in_four_dimensions_are_products(grid_result):
+    sys4 = _two_duffings()
+    fr = basin_fractions(sys4, None, samples=150, seed=3, base=np.zeros(4),
+                         box={"x1": BOX["x"], "v1": BOX["v"], "x2": BOX["x"], "v2": BOX["v"]})
+    assert len(fr.attractors) == 4 and all(a.kind == "period-1 (mesh)" for a in fr.attractors)
+    # each 4-D start reaches the pair of the attractors its two halves reach in 2-D (same map, exact split)
+    S = fr.samples
+    pts = {a.id: a.points for a in grid_result.attractors}
+    x1, v1 = _rk4_duffing(S[:, 0], S[:, 1])
+    x2, v2 = _rk4_duffing(S[:, 2], S[:, 3])
+    l1 = _nearest(pts, np.column_stack([x1, v1]))
+    l2 = _nearest(pts, np.column_stack([x2, v2]))
+    pair = {}
+    for a in fr.attractors:
+        i = int(_nearest(pts, a.points[:, :2])[0])
+        j = int(_nearest(pts, a.points[:, 2:])[0])
+        pair[a.id] = (i, j)
+    got = np.array([pair[int(k)] for k in fr.labels])
+    assert np.mean((got[:, 0] == l1) & (got[:, 1] == l2)) >= 0.95
+    assert sum(a.fraction for a in fr.attractors) == pytest.approx(1.0)
+
+
+def test_frame_and_save_with_provenance(grid_result, tmp_path):
+    from casgear.io import read_table
+
+    b = grid_result
+    df = b.frame()
+    assert len(df) == b.labels.size and list(df.columns[:2]) == ["x", "v"]
+    assert df.loc[(df.x == b.axes["x"][3]) & (df.v == b.axes["v"][5]), "label"].item() == b.labels[3, 5]
+    out = b.save(tmp_path / "basin")
+    t, meta = read_table(out / "basins.parquet")
+    assert t["label"].to_numpy().tolist() == b.labels.ravel().tolist()
+    assert meta["model"] == "duffing" and meta["analysis"] == "basins" and "git_revision" in meta
+    att, _ = read_table(out / "attractors.parquet")
+    assert att["stable"].all() and (att["max_abs_multiplier"] < 1).all()
+    pts, _ = read_table(out / "attractor_points.parquet")
+    assert set(pts["attractor"]) == {0, 1}
+
+
+@pytest.mark.parametrize("kw, words", [
+    ({"grid": {"q": (0, 1, 5), "v": (0, 1, 5)}}, ["grid", "'q'", "states"]),
+    ({"grid": {"x": (0, 1, 1), "v": (0, 1, 5)}}, ["grid['x']", "n = 1", ">= 2"]),
+    ({"grid": {"x": (1, 0, 5), "v": (0, 1, 5)}}, ["grid['x']", "lo < hi"]),
+    ({"grid": {"x": (0, 1, 5)}}, ["grid", "two or three"]),
+    ({"grid": {"x": (0, 1, 5), "v": (0, 1, 5)}, "cell": -1}, ["cell = -1"]),
+    ({"grid": {"x": (0, 1, 5), "v": (0, 1, 5)}, "base": [0.0]}, ["base", "2"]),
+])
+def test_bad_input_is_named(system, kw, words):
+    with pytest.raises(InputError) as e:
+        basins(system, None, **kw)
+    for w in words:
+        assert w in str(e.value)
+
+
+def test_bad_fraction_input_is_named(system):
+    with pytest.raises(InputError, match=r"box\['x'\]"):
+        basin_fractions(system, None, samples=10, box={"x": (1, 1)})
+    with pytest.raises(InputError, match="samples = 0"):
+        basin_fractions(system, None, samples=0, box=BOX)
+
+
+def test_basin_figure(grid_result, tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from casgear.plots import plot_basins, save_figure
+
+    fig = plot_basins(grid_result)
+    texts = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert len(texts) == 2 and all("period-1 (mesh)" in t for t in texts)
+    assert sum(float(t.split(", ")[-1].rstrip(" %")) for t in texts) == pytest.approx(100.0, abs=0.2)
+    path = save_figure(fig, tmp_path / "basins.png")
+    assert path.stat().st_size > 10_000
