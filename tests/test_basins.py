@@ -248,3 +248,36 @@ def test_basin_figure(grid_result, tmp_path):
     assert sum(float(t.split(", ")[-1].rstrip(" %")) for t in texts) == pytest.approx(100.0, abs=0.2)
     path = save_figure(fig, tmp_path / "basins.png")
     assert path.stat().st_size > 10_000
+
+
+def test_workers_and_resume_give_the_same_labels(system, tmp_path):
+    grid = {"x": (-3.0, 3.0, 16), "v": (-3.0, 3.0, 16)}
+    one = basins(system, None, grid, base=[0.0, 0.0], chunk_size=64, out=tmp_path / "a")
+    two = basins(system, None, grid, base=[0.0, 0.0], chunk_size=64, workers=2)
+    np.testing.assert_array_equal(one.labels, two.labels)
+    assert [a.kind for a in one.attractors] == [a.kind for a in two.attractors]
+    chunks = sorted((tmp_path / "a" / "chunks").glob("chunk_*.json"))
+    assert len(chunks) == 4
+    for f in chunks[2:]:  # an interrupted run: two chunks missing
+        f.unlink()
+    again = basins(system, None, grid, base=[0.0, 0.0], chunk_size=64, out=tmp_path / "a", resume=True)
+    np.testing.assert_array_equal(one.labels, again.labels)
+    with pytest.raises(InputError, match="different basins run"):
+        basins(system, {"omega": 1.5}, grid, base=[0.0, 0.0], chunk_size=64, out=tmp_path / "a", resume=True)
+
+
+def test_continuation_matches_attractors_along_omega(system):
+    from casgear.dynamics import attractor_continuation
+
+    # below the band only the large orbit, in it both, above it only the small one (steps of 0.1 move the
+    # section points by less than the matching distance: the same id all along each orbit)
+    vals = np.round(np.linspace(1.3, 1.9, 7), 10)
+    df = attractor_continuation(system, "omega", vals, samples=40, box=BOX, seed=2, base=[0.0, 0.0])
+    att = df[df["attractor"] >= 0]
+    per = {round(k, 6): v for k, v in att.groupby("omega")["attractor"].apply(list).to_dict().items()}
+    assert len(per[1.3]) == 1 and len(per[1.6]) == 2 and len(per[1.9]) == 1
+    big, small = per[1.3][0], per[1.9][0]
+    assert big != small and set(per[1.6]) == {big, small}
+    assert set(att["attractor"]) == {big, small}  # nothing re-numbered on the way
+    for v, g in df.groupby("omega"):
+        assert g["fraction"].sum() == pytest.approx(1.0)

@@ -401,7 +401,8 @@ def _advance(pm, x, p, n_base: int, cycle0: int, pc: int) -> np.ndarray:
 
 def _settle(system, pm, p: np.ndarray, X0: np.ndarray, *, scale: np.ndarray, cell: float, hits: int, batch: int,
             lanes: int, max_periods: int, max_period: int, rtol: float, escape: float, cloud_samples: int,
-            find_orbit: Callable | None, classify: Mapping[str, Any], show_progress: bool, desc: str) -> _Run:
+            find_orbit: Callable | None, classify: Mapping[str, Any], show_progress: bool, desc: str,
+            seeds: Sequence[BasinAttractor] = (), bar=None) -> _Run:
     """Run every row of ``X0`` to an attractor (module notes).
 
     ``lanes`` initial conditions are advanced together, ``batch`` excitation
@@ -417,13 +418,17 @@ def _settle(system, pm, p: np.ndarray, X0: np.ndarray, *, scale: np.ndarray, cel
     L = 2 * max_period  # history find_period needs to see every period up to max_period twice
     Lh = max(L, cloud_samples)
     known = _Known(scale, cell)
+    for a in seeds:  # attractors found before (other chunks): their cells stop points from the start
+        known.add(BasinAttractor(len(known.items), a.kind, a.motion, np.array(a.points), a.orbit))
     labels = np.full(N, UNDECIDED, dtype=int)
     periods = np.zeros(N, dtype=int)
     cl = dict(classify or {})
     cl.setdefault("rtol", rtol)
     cl.setdefault("max_period", max_period)
     floor = float(cl.get("floor", 1e-3))
-    bar = _progress(show_progress, N, desc)
+    own_bar = bar is None
+    if own_bar:
+        bar = _progress(show_progress, N, desc)
     nxt = 0  # next waiting initial condition
     idx = np.zeros(0, dtype=int)
     x = np.zeros((0, nx))
@@ -506,7 +511,7 @@ def _settle(system, pm, p: np.ndarray, X0: np.ndarray, *, scale: np.ndarray, cel
             for j in np.flatnonzero(out):
                 lab[j] = _cloud(system, pm, p, H[j], x[j], int(cyc[j]), pc, section, cl, known, cloud_samples)
             retire(out, lab)
-    if bar is not None:
+    if bar is not None and own_bar:
         bar.close()
     return _Run(labels, periods, known.items, time.perf_counter() - t0, {})
 
@@ -521,38 +526,44 @@ def _least_period(P: np.ndarray, tol: float) -> int:
 
 
 def _new_periodic(system, pm, p, W, n, pc, section, cl, known, find_orbit, rtol, floor) -> int:
-    """Register the period-``n`` attractor whose settled samples end ``W``.
+    """Register the period-``n`` attractor whose settled samples end ``W``."""
+    motion = classify_motion(W, section=section, **cl)
+    tol = rtol * max(float(np.max(np.ptp(W, axis=0))), floor * float(np.max(np.abs(W))))
+    a = BasinAttractor(len(known.items), motion.label, motion, W[-n:].copy())
+    _refine(system, pm, p, a, find_orbit, tol)
+    known.add(a)
+    return a.id
+
+
+def _refine(system, pm, p, a: BasinAttractor, find_orbit, tol: float) -> None:
+    """Reduce ``a`` to its least period and refine it by ``find_orbit`` (in place).
 
     A transient spiralling in with a rotation near ``2 pi / n`` passes
     :func:`find_period` at ``n`` before it passes at the orbit's true period
     ``d`` (a divisor of ``n``); the orbit refined at ``n`` periods shows it
-    (its points repeat after ``d``), and the attractor is recorded at ``d``.
+    (its points repeat after ``d`` to 1e-8), and the attractor is recorded
+    at ``d``.  ``tol``: the repetition tolerance of unrefined points.
     """
     import dataclasses
 
-    motion = classify_motion(W, section=section, **cl)
-    pts = W[-n:].copy()
-    orbit = None
+    pc = int(system.period_cycles)
+    pts, n, orbit = np.asarray(a.points, dtype=float), len(a.points), None
     if find_orbit is not None:
         orbit = find_orbit(system, p, periods=n * pc, x0=pts[0], cycle0=0, integrator=pm)
-        if orbit.ok:
+        if orbit.ok:  # exact points: repeated ones agree to round-off
             pts = np.asarray(orbit.points)[::pc].copy()
-    if orbit is not None and orbit.ok:  # exact points: repeated ones agree to round-off
-        tol = 1e-8 * max(1.0, float(np.max(np.abs(pts))))
-    else:  # the settled samples: find_period's tolerance
-        tol = rtol * max(float(np.max(np.ptp(W, axis=0))), floor * float(np.max(np.abs(W))))
+            tol = 1e-8 * max(1.0, float(np.max(np.abs(pts))))
     d = _least_period(pts, tol)
     if d < n:
         pts = pts[:d]
-        if orbit is not None:
+        if find_orbit is not None:
             orbit = find_orbit(system, p, periods=d * pc, x0=pts[0], cycle0=0, integrator=pm)
             if orbit.ok:
                 pts = np.asarray(orbit.points)[::pc].copy()
+    motion = a.motion
     if motion.kind != "periodic" or motion.period != d:
         motion = dataclasses.replace(motion, kind="periodic", period=d, n_distinct=d)
-    a = BasinAttractor(len(known.items), motion.label, motion, pts, orbit)
-    known.add(a)
-    return a.id
+    a.motion, a.kind, a.points, a.orbit = motion, motion.label, pts, orbit
 
 
 def _cloud(system, pm, p, Hj, xj, cycle, pc, section, cl, known, cloud_samples) -> int:
@@ -629,12 +640,221 @@ def _escape(escape, X0: np.ndarray, base: np.ndarray) -> float:
     return 1e3 * ref if escape is None else float(escape)
 
 
+# --- chunks: workers, checkpoints, resume ----------------------------------------------------------------------
+def _chunk_task(payload, X0: np.ndarray, seeds: list) -> tuple:
+    """One chunk in a worker process: labels local to the chunk (seeds first)."""
+    system, pm, p, kw = payload
+    r = _settle(system, pm, p, X0, seeds=seeds, find_orbit=None, show_progress=False, desc="", **kw)
+    return r.labels, r.periods, [_strip(a) for a in r.attractors]
+
+
+def _strip(a: BasinAttractor) -> BasinAttractor:
+    """The attractor without its orbit (a PeriodicOrbit holds closures: it does not travel)."""
+    return BasinAttractor(a.id, a.kind, a.motion, np.array(a.points))
+
+
+class _Merger:
+    """The attractors of all chunks, merged: a chunk's attractor is a known
+    one when its points lie in that one's cells (periodic) or it matches a
+    cloud of the same kind (:func:`same_attractor`, ``cloud=True``)."""
+
+    def __init__(self, scale, cell):
+        self.known = _Known(scale, cell)
+
+    def add(self, labels: np.ndarray, attractors: Sequence[BasinAttractor]) -> np.ndarray:
+        gmap = {}
+        for a in attractors:
+            if a.periodic:
+                g = self.known.match(np.asarray(a.points))
+            else:
+                g = next((b.id for b in self.known.items if not b.periodic and b.motion.kind == a.motion.kind
+                          and same_attractor(b.points, a.points, cloud=True)), -1)
+            if g < 0:
+                g = len(self.known.items)
+                self.known.add(BasinAttractor(g, a.kind, a.motion, np.array(a.points), a.orbit))
+            gmap[a.id] = g
+        lab = np.asarray(labels)
+        return np.array([gmap[int(v)] if v >= 0 else int(v) for v in lab], dtype=int)
+
+
+def _chunk_json(labels, periods, attractors) -> dict:
+    return {"labels": [int(v) for v in labels], "periods": [int(v) for v in periods],
+            "attractors": [{"id": a.id, "motion": a.motion.as_dict(), "points": np.asarray(a.points).tolist()}
+                           for a in attractors]}
+
+
+def _chunk_from_json(d: dict) -> tuple:
+    atts = []
+    for r in d["attractors"]:
+        m = Motion(**r["motion"])
+        atts.append(BasinAttractor(int(r["id"]), m.label, m, np.asarray(r["points"], dtype=float)))
+    return np.asarray(d["labels"], dtype=int), np.asarray(d["periods"], dtype=int), atts
+
+
+def _definition_hash(system, p, X0, st) -> str:
+    import hashlib
+    import json
+
+    from casgear.io import jsonable
+
+    h = hashlib.sha256()
+    h.update(json.dumps(jsonable({"code": system.code_hash(), "p": [float(v) for v in p], "settings": st}),
+                        sort_keys=True).encode())
+    h.update(np.ascontiguousarray(X0, dtype=float).tobytes())
+    return h.hexdigest()[:24]
+
+
+def _check_out(out, resume: bool, dhash: str, what: str):
+    """The output directory, checked before any work (a resume must find the same definition)."""
+    from casgear.io import read_json
+
+    if out is None:
+        if resume:
+            raise InputError("resume=True needs out= (the directory holding the interrupted run)")
+        return None
+    outp = Path(out)
+    if outp.exists() and not outp.is_dir():
+        raise InputError(f"out = {str(outp)!r}: exists and is not a directory")
+    defn = outp / f"{what}.json"
+    if resume and defn.exists():
+        old = read_json(defn)
+        if old.get("definition_hash") != dhash:
+            raise InputError(f"resume: {outp} holds a different {what} run (model, parameters, starts or settings "
+                             f"differ); use another out or run without resume to replace it")
+    elif (outp / "chunks").is_dir():
+        import shutil
+
+        shutil.rmtree(outp / "chunks")
+    return outp
+
+
+def _run(system, pm, p, X0, *, st: dict, scale, find_orbit, classify, workers: int, chunk_size: int | None,
+         out: Path | None, show_progress: bool, desc: str, dhash: str, meta: dict) -> _Run:
+    """Run the starts in chunks: in this process (``workers=1``; each chunk
+    seeded with the attractors found so far) or in the worker pool (the
+    first chunk here, then the others in parallel, seeded with its
+    attractors); each finished chunk is checkpointed in ``out/chunks`` and
+    reused by a resumed run.  Merged in chunk order, so the result does not
+    depend on ``workers``."""
+    from casgear.io import read_json
+
+    t0 = time.perf_counter()
+    N = len(X0)
+    size = int(chunk_size) if chunk_size else max(64, math.ceil(N / 16))
+    bounds = [(i, min(N, i + size)) for i in range(0, N, size)]
+    kw = {k: v for k, v in st.items()}
+    kw.update(scale=scale, classify=classify)
+    if out is not None:
+        (out / "chunks").mkdir(parents=True, exist_ok=True)
+        write_json(out / f"{desc}.json", {**meta, "definition_hash": dhash, "chunk_size": size, "n_starts": N})
+    done: dict[int, tuple] = {}
+    for k in range(len(bounds)):
+        f = out / "chunks" / f"chunk_{k:05d}.json" if out is not None else None
+        if f is not None and f.exists():
+            try:
+                done[k] = _chunk_from_json(read_json(f))
+            except (InputError, KeyError, TypeError, ValueError):
+                pass  # a corrupt checkpoint is recomputed
+    bar = _progress(show_progress, N, desc)
+    if bar is not None:
+        bar.update(sum(bounds[k][1] - bounds[k][0] for k in done))
+    merger = _Merger(scale, st["cell"])
+
+    def store(k, res):
+        done[k] = res
+        if out is not None:
+            write_json(out / "chunks" / f"chunk_{k:05d}.json", _chunk_json(*res), indent=None)
+
+    def merged_seeds():
+        for k in sorted(done):
+            merger.add(done[k][0], done[k][2])
+        return list(merger.known.items)
+
+    todo = [k for k in range(len(bounds)) if k not in done]
+    if workers <= 1 or len(todo) <= 1:
+        for k in todo:
+            seeds = merged_seeds()
+            merger = _Merger(scale, st["cell"])
+            lo, hi = bounds[k]
+            r = _settle(system, pm, p, X0[lo:hi], find_orbit=find_orbit, show_progress=False, desc=desc,
+                        seeds=seeds, bar=bar, **kw)
+            store(k, (r.labels, r.periods, r.attractors))
+    else:
+        if todo[0] == 0:  # the first chunk here: its attractors seed the others
+            lo, hi = bounds[0]
+            r = _settle(system, pm, p, X0[lo:hi], find_orbit=find_orbit, show_progress=False, desc=desc, bar=bar,
+                        **kw)
+            store(0, (r.labels, r.periods, r.attractors))
+            todo = todo[1:]
+        seeds = [_strip(a) for a in merged_seeds()]
+        merger = _Merger(scale, st["cell"])
+        _pool_chunks(system, pm, p, X0, bounds, todo, seeds, kw, workers, store, bar)
+    if bar is not None:
+        bar.close()
+    merger = _Merger(scale, st["cell"])
+    labels = np.full(N, UNDECIDED, dtype=int)
+    periods = np.zeros(N, dtype=int)
+    for k, (lo, hi) in enumerate(bounds):
+        labels[lo:hi] = merger.add(done[k][0], done[k][2])
+        periods[lo:hi] = done[k][1]
+    atts = merger.known.items
+    for a in atts:  # refine here what was found without an orbit (workers, checkpoints)
+        if a.periodic and a.orbit is None and find_orbit is not None:
+            _refine(system, pm, p, a, find_orbit, st["rtol"] * max(1.0, float(np.max(np.abs(a.points)))))
+    # drop attractors nobody reached (seeds of a chunk that found nothing of theirs), keep ids dense
+    used = sorted({int(v) for v in labels if v >= 0})
+    remap = {old: new for new, old in enumerate(used)}
+    atts = [atts[i] for i in used]
+    for a in atts:
+        a.id = remap[a.id]
+    labels = np.array([remap.get(int(v), int(v)) if v >= 0 else int(v) for v in labels], dtype=int)
+    return _Run(labels, periods, atts, time.perf_counter() - t0, {})
+
+
+def _pool_chunks(system, pm, p, X0, bounds, todo, seeds, kw, workers, store, bar):
+    import pickle
+    import uuid
+
+    from casgear.dynamics.pool import WorkerLost, WorkerPool, worker_pool
+
+    blob = pickle.dumps((system, pm, p, kw), protocol=pickle.HIGHEST_PROTOCOL)
+    own = b"__main__" in blob
+    pool = WorkerPool(workers, hide_main=False) if own else worker_pool(workers)
+    token = uuid.uuid4().hex
+    pool.register(token, blob)
+    group = object()
+    tasks = {}
+    try:
+        for k in todo:
+            lo, hi = bounds[k]
+            tasks[pool.submit(_chunk_task, (X0[lo:hi], seeds), token=token, group=group)] = k
+        left = set(tasks)
+        while left:
+            for t in pool.wait(list(left), limit=workers):
+                left.discard(t)
+                k = tasks[t]
+                try:
+                    store(k, t.result())
+                except WorkerLost as exc:
+                    raise InputError(f"chunk {k} of the starts was lost with its worker ({exc}); rerun with "
+                                     f"resume to continue from the finished chunks") from None
+                if bar is not None:
+                    bar.update(bounds[k][1] - bounds[k][0])
+    except BaseException:
+        pool.cancel(group)
+        raise
+    finally:
+        if own:
+            pool.shutdown()
+
+
 # --- the verbs ------------------------------------------------------------------------------------------------
 def basins(system, p=None, grid=None, *, base=None, integrator=None, find_orbit: Callable | None = None,
            cell: float = 0.01, hits: int = 3, batch: int = 8, lanes: int = 32, max_periods: int = 600,
            max_period: int = 16,
            rtol: float = 1e-3, escape: float | None = None, scale: Mapping[str, float] | None = None,
-           cloud_samples: int = 200, classify: Mapping[str, Any] | None = None,
+           cloud_samples: int = 200, classify: Mapping[str, Any] | None = None, workers: int = 1,
+           chunk_size: int | None = None, out: str | Path | None = None, resume: bool = False,
            show_progress: bool = False) -> Basins:
     """Basins of attraction on a grid of initial conditions.
 
@@ -681,6 +901,19 @@ def basins(system, p=None, grid=None, *, base=None, integrator=None, find_orbit:
         Samples that classify an undecided point and seed a cloud.
     classify : mapping
         More keywords of :func:`casgear.dynamics.classify_motion`.
+    workers : int
+        1 (default): in this process.  N: the first chunk here, the others
+        in N worker processes (:mod:`casgear.dynamics.pool`, as sweeps),
+        seeded with the first chunk's attractors; the merged result is the
+        same for every ``workers``.
+    chunk_size : int, optional
+        Starts per chunk (checkpoint granularity; default ``max(64, N/16)``).
+    out : path, optional
+        Directory for the result tables (:meth:`Basins.save`) and per-chunk
+        checkpoints (``out/chunks``).
+    resume : bool
+        Continue the run found in ``out`` (same definition required);
+        without it the chunks in ``out`` are replaced.
     show_progress : bool
         A tqdm bar over the initial conditions.
 
@@ -705,14 +938,31 @@ def basins(system, p=None, grid=None, *, base=None, integrator=None, find_orbit:
     for s, m in zip(names, mesh):
         X0[:, system.states.index(s)] = m.ravel()
     st["escape"] = _escape(st["escape"], X0, x_base)
-    r = _settle(system, pm, p, X0, scale=sc, find_orbit=find_orbit, classify=classify or {},
-                show_progress=show_progress, desc="basins", **st)
+    workers = _check_positive("workers", workers, integer=True)
+    if chunk_size is not None:
+        chunk_size = _check_positive("chunk_size (starts)", chunk_size, integer=True)
+    dhash = _definition_hash(system, p, X0, st)
+    outp = _check_out(out, resume, dhash, "basins")
+    info = {"integrator": _settings_dict(pm), "scale": sc.tolist(), "refined": find_orbit is not None,
+            "workers": workers}
+    meta = provenance(system, analysis="basins", p=[float(v) for v in p], settings={**st, **info})
+    r = _run(system, pm, p, X0, st=st, scale=sc, find_orbit=find_orbit, classify=classify or {}, workers=workers,
+             chunk_size=chunk_size, out=outp, show_progress=show_progress, desc="basins", dhash=dhash, meta=meta)
     _finish(r.attractors, r.labels)
     shape = mesh[0].shape
-    st.update({"integrator": pm.settings.__dict__ if hasattr(pm.settings, "__dict__") else str(pm.settings),
-               "scale": sc.tolist(), "refined": find_orbit is not None})
-    return Basins(system, p, axes, x_base, r.labels.reshape(shape), r.periods.reshape(shape), r.attractors,
-                  r.seconds, _jsonable_settings(st))
+    st.update(info)
+    res = Basins(system, p, axes, x_base, r.labels.reshape(shape), r.periods.reshape(shape), r.attractors,
+                 r.seconds, _jsonable_settings(st))
+    if outp is not None:
+        res.save(outp)
+    return res
+
+
+def _settings_dict(pm) -> dict:
+    import dataclasses
+
+    st = pm.settings
+    return dataclasses.asdict(st) if dataclasses.is_dataclass(st) else {"settings": str(st)}
 
 
 def _jsonable_settings(st: dict) -> dict:
@@ -726,14 +976,17 @@ def basin_fractions(system, p=None, *, samples: int = 1000, box=None, seed: int 
                     lanes: int = 32,
                     max_periods: int = 600, max_period: int = 16, rtol: float = 1e-3, escape: float | None = None,
                     scale: Mapping[str, float] | None = None, cloud_samples: int = 200,
-                    classify: Mapping[str, Any] | None = None, show_progress: bool = False) -> Fractions:
+                    classify: Mapping[str, Any] | None = None, workers: int = 1, chunk_size: int | None = None,
+                    out: str | Path | None = None, resume: bool = False,
+                    show_progress: bool = False) -> Fractions:
     """Monte-Carlo basin fractions with binomial standard errors.
 
     ``samples`` initial conditions uniform in ``box`` (independent per
     state, ``numpy.random.default_rng(seed)``), the states not in ``box``
     from ``base``, each run to its attractor as in :func:`basins` (same
-    keywords).  Any state dimension: ``box`` may list every state of the
-    8-state gearbox.
+    keywords, ``workers``/``chunk_size``/``out``/``resume`` included; ``out``
+    receives ``fractions.parquet`` and ``attractor_points.parquet``).  Any
+    state dimension: ``box`` may list every state of the 8-state gearbox.
 
     Returns
     -------
@@ -755,12 +1008,24 @@ def basin_fractions(system, p=None, *, samples: int = 1000, box=None, seed: int 
     for k, (lo, hi) in bx.items():
         X0[:, system.states.index(k)] = rng.uniform(lo, hi, n)
     st["escape"] = _escape(st["escape"], X0, x_base)
-    r = _settle(system, pm, p, X0, scale=sc, find_orbit=find_orbit, classify=classify or {},
-                show_progress=show_progress, desc="fractions", **st)
+    workers = _check_positive("workers", workers, integer=True)
+    if chunk_size is not None:
+        chunk_size = _check_positive("chunk_size (starts)", chunk_size, integer=True)
+    dhash = _definition_hash(system, p, X0, st)
+    outp = _check_out(out, resume, dhash, "fractions")
+    info = {"integrator": _settings_dict(pm), "scale": sc.tolist(), "seed": int(seed), "samples": n,
+            "box": {k: list(v) for k, v in bx.items()}, "refined": find_orbit is not None, "workers": workers}
+    meta = provenance(system, analysis="basin_fractions", p=[float(v) for v in p], settings={**st, **info})
+    r = _run(system, pm, p, X0, st=st, scale=sc, find_orbit=find_orbit, classify=classify or {}, workers=workers,
+             chunk_size=chunk_size, out=outp, show_progress=show_progress, desc="fractions", dhash=dhash, meta=meta)
     _finish(r.attractors, r.labels)
-    st.update({"scale": sc.tolist(), "seed": int(seed), "samples": n, "refined": find_orbit is not None})
-    return Fractions(system, p, bx, X0, r.labels, r.periods, r.attractors, _binomial(r.labels, UNDECIDED),
-                     _binomial(r.labels, DIVERGED), r.seconds, _jsonable_settings(st))
+    st.update(info)
+    res = Fractions(system, p, bx, X0, r.labels, r.periods, r.attractors, _binomial(r.labels, UNDECIDED),
+                    _binomial(r.labels, DIVERGED), r.seconds, _jsonable_settings(st))
+    if outp is not None:
+        write_table(res.frame(), outp / "fractions.parquet", meta)
+        write_table(_points_frame(res.attractors, system), outp / "attractor_points.parquet", meta)
+    return res
 
 
 def _distance(A: np.ndarray, B: np.ndarray, scale: np.ndarray) -> float:
