@@ -1035,8 +1035,8 @@ def _distance(A: np.ndarray, B: np.ndarray, scale: np.ndarray) -> float:
 
 
 def attractor_continuation(system, param: str, values: Sequence[float], *, p=None, samples: int = 500, box=None,
-                           seed: int = 0, match: float = 0.1, show_progress: bool = False,
-                           **kw: Any) -> pd.DataFrame:
+                           seed: int = 0, match: float = 0.1, out: str | Path | None = None, resume: bool = False,
+                           show_progress: bool = False, **kw: Any) -> pd.DataFrame:
     """Basin fractions along a parameter, the attractors matched value to value.
 
     At each value :func:`basin_fractions` runs on the same initial
@@ -1059,6 +1059,13 @@ def attractor_continuation(system, param: str, values: Sequence[float], *, p=Non
         The other parameters.
     match : float
         Largest scaled Hausdorff distance of a match.
+    out : path, optional
+        Directory: each value's run in ``out/values/value_NNNN`` (its
+        checkpoints, :func:`basin_fractions`' ``out``) and the table as
+        ``out/fractions.parquet`` with provenance.
+    resume : bool
+        Continue an interrupted run in ``out`` (finished values are read
+        back from their checkpoints).
     **kw
         More keywords of :func:`basin_fractions` (``find_orbit``, ``cell``, ...).
 
@@ -1087,7 +1094,8 @@ def attractor_continuation(system, param: str, values: Sequence[float], *, p=Non
     for iv, v in enumerate(vals):
         q = base_p.copy()
         q[system.param_index(param)] = v
-        fr = basin_fractions(system, q, samples=samples, box=box, seed=seed, **kw)
+        vout = None if out is None else Path(out) / "values" / f"value_{iv:04d}"
+        fr = basin_fractions(system, q, samples=samples, box=box, seed=seed, out=vout, resume=resume, **kw)
         sc = np.asarray(fr.settings["scale"])
         pairs = sorted((_distance(a.points, b.points, sc), i, j) for i, (gid, a) in enumerate(prev)
                        for j, b in enumerate(fr.attractors) if a.kind == b.kind)
@@ -1113,5 +1121,10 @@ def attractor_continuation(system, param: str, values: Sequence[float], *, p=Non
     if bar is not None:
         bar.close()
     df = pd.DataFrame(rows)
+    if out is not None:
+        write_table(df, Path(out) / "fractions.parquet",
+                    provenance(system, analysis="attractor_continuation", param=param, values=vals.tolist(),
+                               p=[float(v) for v in base_p], samples=samples, seed=seed, match=match,
+                               box={k: list(v) for k, v in dict(box or {}).items()}))
     df.attrs["points"] = points
     return df
