@@ -402,14 +402,16 @@ def _advance(pm, x, p, n_base: int, cycle0: int, pc: int) -> np.ndarray:
 def _settle(system, pm, p: np.ndarray, X0: np.ndarray, *, scale: np.ndarray, cell: float, hits: int, batch: int,
             lanes: int, max_periods: int, max_period: int, rtol: float, escape: float, cloud_samples: int,
             find_orbit: Callable | None, classify: Mapping[str, Any], show_progress: bool, desc: str,
-            seeds: Sequence[BasinAttractor] = (), bar=None) -> _Run:
+            seeds: Sequence[BasinAttractor] = (), bar=None, kernel=None) -> _Run:
     """Run every row of ``X0`` to an attractor (module notes).
 
     ``lanes`` initial conditions are advanced together, ``batch`` excitation
     periods per round; a finished one is replaced by the next waiting one,
     which starts at its own ``cycle0 = 0``.  Lanes, not the whole set: the
     first attractors are found after a few rounds, and every point that
-    enters later can stop at their cells.
+    enters later can stop at their cells.  ``kernel``: a
+    :class:`casgear.dynamics.batch.BatchMap` advancing all lanes in one
+    call, else one ``pm.advance`` call per lane.
     """
     t0 = time.perf_counter()
     N, nx = X0.shape
@@ -458,9 +460,14 @@ def _settle(system, pm, p: np.ndarray, X0: np.ndarray, *, scale: np.ndarray, cel
             run = np.concatenate([run, np.zeros(k, dtype=int)])
             last = np.concatenate([last, np.full(k, -1)])
         nb = np.minimum(batch, max_periods - cyc)
-        m = int(nb.max())
-        Y = np.full((idx.size, m, nx), np.nan)
-        for j in range(idx.size):
+        if kernel is not None:  # every lane in one call of the batch kernel (lock step)
+            m = int(nb.min())
+            nb = np.full(idx.size, m)
+            Y = kernel.advance(x, p, m, cyc * pc)
+        else:
+            m = int(nb.max())
+            Y = np.full((idx.size, m, nx), np.nan)
+        for j in range(idx.size if kernel is None else 0):
             s = _advance(pm, x[j], p, int(nb[j]) * pc, int(cyc[j]) * pc, pc)
             Y[j, m - len(s):] = s  # right-aligned: the last column is the newest sample
             if len(s) < nb[j]:  # diverged inside the batch
@@ -728,8 +735,24 @@ def _check_out(out, resume: bool, dhash: str, what: str):
     return outp
 
 
+def _kernel_for(system, pm, p, x0, choice: str):
+    """The batch kernel for ``pm`` (``choice`` "auto": when it builds and is ``pm``'s map), or None."""
+    if choice not in ("auto", "batch", "scalar"):
+        raise InputError(f"kernel = {choice!r}: must be 'auto', 'batch' or 'scalar'")
+    if choice == "scalar":
+        return None
+    from casgear.dynamics.batch import batch_map
+
+    bm = batch_map(system, pm.steps_per_period, cache_dir=getattr(pm, "cache_dir", None))
+    ok = bm is not None and bm.matches(pm, p, x0)
+    if choice == "batch" and not ok:
+        raise InputError("kernel = 'batch': the batch kernel is not this integrator's map (it is the uniform-grid "
+                         "RK4 map) or could not be compiled; use kernel='auto' or 'scalar'")
+    return bm if ok else None
+
+
 def _run(system, pm, p, X0, *, st: dict, scale, find_orbit, classify, workers: int, chunk_size: int | None,
-         out: Path | None, show_progress: bool, desc: str, dhash: str, meta: dict) -> _Run:
+         out: Path | None, show_progress: bool, desc: str, dhash: str, meta: dict, kernel=None) -> _Run:
     """Run the starts in chunks: in this process (``workers=1``; each chunk
     seeded with the attractors found so far) or in the worker pool (the
     first chunk here, then the others in parallel, seeded with its
@@ -743,7 +766,7 @@ def _run(system, pm, p, X0, *, st: dict, scale, find_orbit, classify, workers: i
     size = int(chunk_size) if chunk_size else max(64, math.ceil(N / 16))
     bounds = [(i, min(N, i + size)) for i in range(0, N, size)]
     kw = {k: v for k, v in st.items()}
-    kw.update(scale=scale, classify=classify)
+    kw.update(scale=scale, classify=classify, kernel=kernel)
     if out is not None:
         (out / "chunks").mkdir(parents=True, exist_ok=True)
         write_json(out / f"{desc}.json", {**meta, "definition_hash": dhash, "chunk_size": size, "n_starts": N})
@@ -853,7 +876,8 @@ def basins(system, p=None, grid=None, *, base=None, integrator=None, find_orbit:
            cell: float = 0.01, hits: int = 3, batch: int = 8, lanes: int = 32, max_periods: int = 600,
            max_period: int = 16,
            rtol: float = 1e-3, escape: float | None = None, scale: Mapping[str, float] | None = None,
-           cloud_samples: int = 200, classify: Mapping[str, Any] | None = None, workers: int = 1,
+           cloud_samples: int = 200, classify: Mapping[str, Any] | None = None, kernel: str = "auto",
+           workers: int = 1,
            chunk_size: int | None = None, out: str | Path | None = None, resume: bool = False,
            show_progress: bool = False) -> Basins:
     """Basins of attraction on a grid of initial conditions.
@@ -901,6 +925,11 @@ def basins(system, p=None, grid=None, *, base=None, integrator=None, find_orbit:
         Samples that classify an undecided point and seed a cloud.
     classify : mapping
         More keywords of :func:`casgear.dynamics.classify_motion`.
+    kernel : {"auto", "batch", "scalar"}
+        "auto": the batch kernel (:mod:`casgear.dynamics.batch`: all lanes
+        in lock step, compiled SIMD C) when it is ``integrator``'s map
+        (checked on one period), else one period-map call per start;
+        "batch" requires it, "scalar" never uses it.
     workers : int
         1 (default): in this process.  N: the first chunk here, the others
         in N worker processes (:mod:`casgear.dynamics.pool`, as sweeps),
@@ -941,13 +970,15 @@ def basins(system, p=None, grid=None, *, base=None, integrator=None, find_orbit:
     workers = _check_positive("workers", workers, integer=True)
     if chunk_size is not None:
         chunk_size = _check_positive("chunk_size (starts)", chunk_size, integer=True)
+    bm = _kernel_for(system, pm, p, x_base, kernel)
     dhash = _definition_hash(system, p, X0, st)
     outp = _check_out(out, resume, dhash, "basins")
     info = {"integrator": _settings_dict(pm), "scale": sc.tolist(), "refined": find_orbit is not None,
-            "workers": workers}
+            "workers": workers, "kernel": "batch" if bm is not None else "scalar"}
     meta = provenance(system, analysis="basins", p=[float(v) for v in p], settings={**st, **info})
     r = _run(system, pm, p, X0, st=st, scale=sc, find_orbit=find_orbit, classify=classify or {}, workers=workers,
-             chunk_size=chunk_size, out=outp, show_progress=show_progress, desc="basins", dhash=dhash, meta=meta)
+             chunk_size=chunk_size, out=outp, show_progress=show_progress, desc="basins", dhash=dhash, meta=meta,
+             kernel=bm)
     _finish(r.attractors, r.labels)
     shape = mesh[0].shape
     st.update(info)
@@ -976,7 +1007,8 @@ def basin_fractions(system, p=None, *, samples: int = 1000, box=None, seed: int 
                     lanes: int = 32,
                     max_periods: int = 600, max_period: int = 16, rtol: float = 1e-3, escape: float | None = None,
                     scale: Mapping[str, float] | None = None, cloud_samples: int = 200,
-                    classify: Mapping[str, Any] | None = None, workers: int = 1, chunk_size: int | None = None,
+                    classify: Mapping[str, Any] | None = None, kernel: str = "auto", workers: int = 1,
+                    chunk_size: int | None = None,
                     out: str | Path | None = None, resume: bool = False,
                     show_progress: bool = False) -> Fractions:
     """Monte-Carlo basin fractions with binomial standard errors.
@@ -1011,13 +1043,16 @@ def basin_fractions(system, p=None, *, samples: int = 1000, box=None, seed: int 
     workers = _check_positive("workers", workers, integer=True)
     if chunk_size is not None:
         chunk_size = _check_positive("chunk_size (starts)", chunk_size, integer=True)
+    bm = _kernel_for(system, pm, p, x_base, kernel)
     dhash = _definition_hash(system, p, X0, st)
     outp = _check_out(out, resume, dhash, "fractions")
     info = {"integrator": _settings_dict(pm), "scale": sc.tolist(), "seed": int(seed), "samples": n,
-            "box": {k: list(v) for k, v in bx.items()}, "refined": find_orbit is not None, "workers": workers}
+            "box": {k: list(v) for k, v in bx.items()}, "refined": find_orbit is not None, "workers": workers,
+            "kernel": "batch" if bm is not None else "scalar"}
     meta = provenance(system, analysis="basin_fractions", p=[float(v) for v in p], settings={**st, **info})
     r = _run(system, pm, p, X0, st=st, scale=sc, find_orbit=find_orbit, classify=classify or {}, workers=workers,
-             chunk_size=chunk_size, out=outp, show_progress=show_progress, desc="fractions", dhash=dhash, meta=meta)
+             chunk_size=chunk_size, out=outp, show_progress=show_progress, desc="fractions", dhash=dhash, meta=meta,
+             kernel=bm)
     _finish(r.attractors, r.labels)
     st.update(info)
     res = Fractions(system, p, bx, X0, r.labels, r.periods, r.attractors, _binomial(r.labels, UNDECIDED),

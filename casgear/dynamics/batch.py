@@ -1,0 +1,276 @@
+"""A batch kernel: the RK4 period map advancing many states in lock step.
+
+:class:`BatchMap` integrates ``L`` initial conditions of one System at one
+parameter vector together.  The states are stored as a structure of arrays
+(``X[i * L + l]``: state ``i`` of lane ``l``), and the RK4 step is generated
+as C straight from the CasADi SX graph of ``system.rhs`` (one C statement
+per SX instruction) inside a ``#pragma omp simd`` loop over the lanes, so
+that the C compiler vectorises across initial conditions (gcc ``-O3
+-march=native -ffast-math -fopenmp-simd``: 4 lanes per AVX2 instruction).  The loop
+over the steps of a base period is outside the lane loop: every lane reads
+the same excitation column (the stage samples of
+:func:`casgear.solve.rk4.excitation_samples`).
+
+It is the same discrete map as the uniform-grid :class:`casgear.solve.PeriodMap`
+(the same RK4 formula, excitation samples, ``tau = (c + k/S) T(p)``), to
+round-off: :meth:`BatchMap.matches` checks it against a given period map,
+and :func:`casgear.dynamics.basins` uses the batch kernel only where that
+check passes (it falls back to calling the period map per start
+otherwise, e.g. for an event-located or aligned-grid map).
+
+Early retirement is the caller's: :meth:`advance` moves whatever lanes it
+is given, and the recurrence engine of :mod:`casgear.dynamics.basins`
+drops finished starts and refills the lanes between calls.
+
+The library is cached in :func:`casgear.cachedir.cache_dir` under the
+SHA-256 of its C source and flags (never a model name); compiled to a
+temporary name and moved into place.
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shlex
+import subprocess
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from casgear.errors import CompileError, InputError
+
+__all__ = ["BatchMap", "batch_map", "BATCH_FLAGS"]
+
+#: Compiler flags of the batch kernel (``$CASGEAR_BATCH_CFLAGS`` replaces them).
+#: ``-ffast-math``: gcc vectorises ``fmax``/``fmin`` (the dead zones) only with finite-math semantics and
+#: calls libmvec's vector ``sin``/``cos`` only under ``__FAST_MATH__``; without it no loop is vectorised
+#: (measured, gcc 12).  Its reassociation changes results at round-off level (:meth:`BatchMap.matches`).
+#: A lane that diverges still ends non-finite or huge; the caller tests that.
+BATCH_FLAGS = ("-O3", "-march=native", "-ffast-math", "-fopenmp-simd")
+
+_UNARY = {"OP_NEG": "(-{0})", "OP_TWICE": "(2.0*{0})", "OP_SQ": "({0}*{0})", "OP_SQRT": "sqrt({0})",
+          "OP_FABS": "fabs({0})", "OP_SIN": "sin({0})", "OP_COS": "cos({0})", "OP_TAN": "tan({0})",
+          "OP_EXP": "exp({0})", "OP_LOG": "log({0})", "OP_INV": "(1.0/{0})", "OP_TANH": "tanh({0})",
+          "OP_FLOOR": "floor({0})", "OP_CEIL": "ceil({0})", "OP_NOT": "(!{0})", "OP_ASSIGN": "{0}",
+          "OP_SIGN": "(({0})>0 ? 1.0 : (({0})<0 ? -1.0 : 0.0))", "OP_ERF": "erf({0})",
+          "OP_ATAN": "atan({0})", "OP_SINH": "sinh({0})", "OP_COSH": "cosh({0})"}
+_BINARY = {"OP_ADD": "({0}+{1})", "OP_SUB": "({0}-{1})", "OP_MUL": "({0}*{1})", "OP_DIV": "({0}/{1})",
+           "OP_FMAX": "fmax({0},{1})", "OP_FMIN": "fmin({0},{1})", "OP_POW": "pow({0},{1})",
+           "OP_CONSTPOW": "pow({0},{1})", "OP_LT": "({0}<{1})", "OP_LE": "({0}<={1})", "OP_EQ": "({0}=={1})",
+           "OP_NE": "({0}!={1})", "OP_AND": "({0}&&{1})", "OP_OR": "({0}||{1})",
+           "OP_IF_ELSE_ZERO": "({0} ? {1} : 0.0)", "OP_ATAN2": "atan2({0},{1})", "OP_FMOD": "fmod({0},{1})",
+           "OP_COPYSIGN": "copysign({0},{1})", "OP_HYPOT": "hypot({0},{1})"}
+_OPS = {getattr(ca, k): k for k in dir(ca) if k.startswith("OP_")}
+
+
+def _step_sx(system, S: int) -> ca.Function:
+    """One uniform-grid RK4 step ``(x, e, p, c) -> x+`` as an SX function,
+    ``e`` a column of :func:`excitation_samples` (``[k/S; s_start; s_mid; s_end]``)."""
+    f, T = system.rhs, system.period
+    if not f.is_a("SXFunction"):
+        f = f.expand()
+    if not T.is_a("SXFunction"):
+        T = T.expand()
+    nx, ns, npar = system.nx, system.n_exc, system.n_params
+    x, e, p, c = ca.SX.sym("x", nx), ca.SX.sym("e", 1 + 3 * ns), ca.SX.sym("p", npar), ca.SX.sym("c")
+
+    def rows(a, b):
+        return e[a:b] if b > a else ca.SX(0, 1)
+
+    s1, s2, s3 = rows(1, 1 + ns), rows(1 + ns, 1 + 2 * ns), rows(1 + 2 * ns, 1 + 3 * ns)
+    Tp = T(p)
+    h = Tp / S
+    t0 = (c + e[0]) * Tp
+    k1 = f(t0, x, p, s1)
+    k2 = f(t0 + h / 2, x + (h / 2) * k1, p, s2)
+    k3 = f(t0 + h / 2, x + (h / 2) * k2, p, s2)
+    k4 = f(t0 + h, x + h * k3, p, s3)
+    xn = x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("batch_step", [x, e, p, c], [xn], {"cse": True})
+
+
+def _c_body(fn: ca.Function) -> tuple[str, int]:
+    """C statements of ``fn`` for one lane: inputs ``x`` (lane-strided), ``e``, ``p`` (shared), ``cc``."""
+    src = {0: "X{nz}[l]", 1: "e[{nz}]", 2: "p[{nz}]", 3: "cc"}
+    lines = []
+    for k in range(fn.n_instructions()):
+        op = _OPS.get(fn.instruction_id(k), "?")
+        i, o = fn.instruction_input(k), fn.instruction_output(k)
+        if op == "OP_INPUT":
+            lines.append(f"w{o[0]} = {src[i[0]].format(nz=i[1])};")
+        elif op == "OP_OUTPUT":
+            lines.append(f"Y{o[1]} = w{i[0]};")
+        elif op == "OP_CONST":
+            lines.append(f"w{o[0]} = {float(fn.instruction_constant(k))!r};")
+        elif op in _UNARY:
+            lines.append(f"w{o[0]} = {_UNARY[op].format(f'w{i[0]}')};")
+        elif op in _BINARY:
+            lines.append(f"w{o[0]} = {_BINARY[op].format(f'w{i[0]}', f'w{i[1]}')};")
+        else:
+            raise CompileError(f"batch kernel: CasADi operation {op} is not supported; basins falls back to "
+                               f"the scalar period map")
+    return "\n            ".join(lines).replace("inf;", "INFINITY;").replace("nan;", "NAN;"), fn.sz_w()
+
+
+def _source(system, S: int) -> str:
+    fn = _step_sx(system, S)
+    body, nw = _c_body(fn)
+    nx = system.nx
+    decl = ", ".join(f"w{j}" for j in range(nw))
+    ydecl = ", ".join(f"Y{j}" for j in range(nx))
+    store = " ".join(f"X{j}[l] = Y{j};" for j in range(nx))
+    rows = " ".join(f"double *restrict X{j} = X + {j}L * nl;" for j in range(nx))
+    return f"""/* casgear batch kernel: {system.name}, {S} RK4 steps per base period, lanes in lock step */
+#include <math.h>
+#include <string.h>
+#define NX {nx}
+#define NE {1 + 3 * system.n_exc}
+
+/* Advance nl lanes (X: NX x nl, structure of arrays, in place) by ncyc base periods starting at cycle
+   cyc[l] (a multiple of pc, so every lane reads excitation column (c % pc) * S + k); after every pc-th
+   period the states go to out[(c + 1) / pc - 1] (NX x nl each). */
+void casgear_batch(int nl, int ncyc, int pc, int S, double *restrict X, const double *restrict cyc,
+                   const double *restrict p, const double *restrict E, double *restrict out) {{
+    for (int c = 0; c < ncyc; ++c) {{
+        const int r = c % pc;
+        for (int k = 0; k < S; ++k) {{
+            const double *restrict e = E + (long)(r * S + k) * NE;
+            {rows}
+#pragma omp simd
+            for (int l = 0; l < nl; ++l) {{
+            const double cc = cyc[l] + (double)c;
+            double {decl};
+            double {ydecl};
+            {body}
+            {store}
+            }}
+        }}
+        if ((c + 1) % pc == 0)
+            memcpy(out + (long)((c + 1) / pc - 1) * NX * nl, X, sizeof(double) * NX * nl);
+    }}
+}}
+"""
+
+
+def _flags() -> tuple[str, ...]:
+    env = os.environ.get("CASGEAR_BATCH_CFLAGS")
+    return tuple(shlex.split(env)) if env else BATCH_FLAGS
+
+
+def _cpu() -> str:
+    """The CPU model (``-march=native`` builds for this CPU: a shared cache must not serve another)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    import platform
+
+    return platform.processor() or platform.machine()
+
+
+def _library(source: str, cache_dir: str | Path | None) -> Path:
+    from casgear.cachedir import cache_dir as shared
+    from casgear.solve.compiled import compiler_command
+
+    cc = compiler_command()
+    flags = _flags()
+    key = hashlib.sha256("\0".join([source, cc, " ".join(flags), _cpu()]).encode()).hexdigest()[:24]
+    d = Path(cache_dir) if cache_dir is not None else Path(shared())
+    d.mkdir(parents=True, exist_ok=True)
+    so = d / f"casgear_batch_{key}.so"
+    if so.exists():
+        return so
+    c = d / f"casgear_batch_{key}.c"
+    tmp_c = d / f".casgear_batch_{key}.{os.getpid()}.c"
+    tmp_so = d / f".casgear_batch_{key}.{os.getpid()}.so"
+    try:
+        tmp_c.write_text(source)
+        r = subprocess.run([cc, *flags, "-fPIC", "-shared", "-o", str(tmp_so), str(tmp_c), "-lm"],
+                           capture_output=True, text=True)
+        if r.returncode != 0:
+            raise CompileError(f"batch kernel: {cc} failed ({r.stderr.strip().splitlines()[-1:]})")
+        os.replace(tmp_c, c)
+        os.replace(tmp_so, so)
+    finally:
+        for t in (tmp_c, tmp_so):
+            if t.exists():
+                t.unlink()
+    return so
+
+
+class BatchMap:
+    """Lock-step RK4 period map of ``system`` over many initial conditions (module docstring).
+
+    Attributes
+    ----------
+    system : System
+    steps_per_period : int
+    library_path : pathlib.Path
+    """
+
+    def __init__(self, system, steps_per_period: int = 256, *, cache_dir: str | Path | None = None):
+        from casgear.solve.rk4 import excitation_samples
+
+        self.system = system
+        self.steps_per_period = S = int(steps_per_period)
+        self.library_path = _library(_source(system, S), cache_dir)
+        self._lib = ctypes.CDLL(str(self.library_path))
+        self._fn = self._lib.casgear_batch
+        dp = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
+        self._fn.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int, dp, dp, dp, dp, dp]
+        self._fn.restype = None
+        self._E = np.ascontiguousarray(excitation_samples(system, S).T)  # one contiguous column per step
+
+    def __reduce__(self):  # workers rebuild it from the cache (the library is found by its source hash)
+        return (BatchMap, (self.system, self.steps_per_period))
+
+    def advance(self, X0, p, n_sections: int, cycle0) -> np.ndarray:
+        """Section samples of every lane.
+
+        Parameters
+        ----------
+        X0 : array (L, nx)
+            States at the start of base cycle ``cycle0[l]``.
+        p : array (n_params,)
+        n_sections : int
+            Excitation periods (``period_cycles`` base periods each).
+        cycle0 : array (L,) of int
+            Start cycles, multiples of ``period_cycles``.
+
+        Returns
+        -------
+        ndarray (L, n_sections, nx)
+            The state after each excitation period (NaN/inf once a lane diverged).
+        """
+        sysm = self.system
+        X0 = np.asarray(X0, dtype=float)
+        L, nx = X0.shape
+        pc = int(sysm.period_cycles)
+        cyc = np.ascontiguousarray(np.asarray(cycle0, dtype=float).ravel())
+        if cyc.size != L or np.any(np.mod(cyc, pc) != 0):
+            raise InputError(f"cycle0: {cyc.size} start cycles for {L} lanes, each a multiple of period_cycles = {pc}")
+        X = np.ascontiguousarray(X0.T).ravel().copy()
+        out = np.empty(int(n_sections) * nx * L)
+        pv = np.ascontiguousarray(sysm.p_vector(p), dtype=float)
+        with np.errstate(all="ignore"):
+            self._fn(L, int(n_sections) * pc, pc, self.steps_per_period, X, cyc, pv, self._E, out)
+        return out.reshape(int(n_sections), nx, L).transpose(2, 0, 1)
+
+    def matches(self, pm, p, x0, *, rtol: float = 1e-9) -> bool:
+        """Whether this kernel is ``pm``'s map: one excitation period from ``x0`` by both agrees to
+        ``rtol`` of the state's size (round-off of a different operation order is ~1e-14)."""
+        pc = int(self.system.period_cycles)
+        a = pm.advance(np.asarray(x0, dtype=float), p, pc)[-1]
+        b = self.advance(np.asarray(x0, dtype=float)[None, :], p, 1, [0])[0, -1]
+        return bool(np.all(np.isfinite(a)) and np.max(np.abs(a - b)) <= rtol * max(1.0, float(np.max(np.abs(a)))))
+
+
+def batch_map(system, steps_per_period: int = 256, *, cache_dir=None) -> BatchMap | None:
+    """A :class:`BatchMap`, or None when it cannot be built (an operation it does not know, no compiler)."""
+    try:
+        return BatchMap(system, steps_per_period, cache_dir=cache_dir)
+    except (CompileError, OSError, RuntimeError):
+        return None

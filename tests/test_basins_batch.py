@@ -1,0 +1,98 @@
+"""The batch kernel (casgear.dynamics.batch): the uniform-grid RK4 period map, many lanes in lock step.
+
+Oracle: the scalar PeriodMap of casgear.solve, the same discrete map.  The two differ only by the order of
+floating-point operations (-ffast-math reassociates; SIMD lanes and the scalar epilogue use FMA alike), so
+over a few non-chaotic periods they agree to round-off times the map's Lipschitz growth: 1e-10 relative is
+a bound with room (measured 1e-15 .. 1e-14).  Checked on a time-forced system (Duffing: tau enters the
+rhs, so the per-lane start cycle matters), on a three-cycle table excitation (period_cycles = 3: the
+section is every third base period, the table column (c mod 3) S + k), on the dead-zone gearbox, and with a
+diverging lane among finite ones.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from casgear.dynamics import basins
+from casgear.dynamics.batch import BatchMap
+from casgear.model.examples import duffing
+from casgear.solve import period_map
+from casgear.solve.examples import table_oscillator
+
+TOL = 1e-10
+
+
+def _rel(a, b):
+    return float(np.max(np.abs(a - b)) / max(1.0, float(np.max(np.abs(b)))))
+
+
+@pytest.fixture(scope="module")
+def duff():
+    s = duffing(delta=0.1, alpha=1.0, beta=1.0, gamma=0.3, omega=1.6)
+    return s, period_map(s), BatchMap(s)
+
+
+def test_lanes_equal_the_scalar_map_with_their_own_start_cycles(duff):
+    s, pm, bm = duff
+    rng = np.random.default_rng(0)
+    X = rng.uniform(-2, 2, (13, 2))  # 13: SIMD body and scalar remainder both used
+    cyc = np.arange(13) * 5  # every lane at its own excitation phase / time
+    Y = bm.advance(X, None, 6, cyc)
+    assert Y.shape == (13, 6, 2)
+    for l in range(13):
+        ref = pm.advance(X[l], None, 6, cycle0=int(cyc[l]))
+        assert _rel(Y[l], ref) <= TOL
+    assert bm.matches(pm, None, X[0])
+
+
+def test_three_cycle_excitation():
+    s = table_oscillator(period_cycles=3)
+    pm = period_map(s)
+    bm = BatchMap(s)
+    X = np.array([[0.1, 0.0], [0.8, -0.3], [-0.5, 0.2]])
+    cyc = np.array([0, 3, 9])
+    Y = bm.advance(X, None, 4, cyc)  # 4 sections = 12 base periods
+    for l in range(3):
+        ref = pm.advance(X[l], None, 12, cycle0=int(cyc[l]))[2::3]
+        assert _rel(Y[l], ref) <= TOL
+    with pytest.raises(Exception, match="multiple of period_cycles"):
+        bm.advance(X, None, 1, [0, 1, 3])
+
+
+def test_gearbox_lanes():
+    import warnings
+
+    from casgear import load_model
+    from casgear.model import build_planetary
+    from casgear.solve import static_state
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        s = build_planetary(load_model("paper-health"))
+    p = s.p_vector({"omega": 0.5, "backlash": 2.0})
+    xs = static_state(s, p)
+    pm = period_map(s)
+    bm = BatchMap(s)
+    X = xs + np.random.default_rng(1).uniform(-1, 1, (6, 8))
+    Y = bm.advance(X, p, 3, np.zeros(6))
+    for l in range(6):
+        assert _rel(Y[l], pm.advance(X[l], p, 3)) <= TOL
+
+
+def test_a_diverging_lane_leaves_the_others_alone(duff):
+    s, pm, bm = duff
+    X = np.array([[0.5, 0.1], [1e120, 1e120], [-0.3, 0.4]])
+    Y = bm.advance(X, None, 3, [0, 0, 0])
+    assert not np.all(np.isfinite(Y[1, -1])) or np.max(np.abs(Y[1, -1])) > 1e100
+    for l in (0, 2):
+        assert _rel(Y[l], pm.advance(X[l], None, 3)) <= TOL
+
+
+def test_basins_same_labels_with_either_kernel(duff):
+    s, pm, bm = duff
+    grid = {"x": (-3.0, 3.0, 12), "v": (-3.0, 3.0, 12)}
+    a = basins(s, None, grid, base=[0.0, 0.0], integrator=pm, kernel="batch")
+    b = basins(s, None, grid, base=[0.0, 0.0], integrator=pm, kernel="scalar")
+    assert a.settings["kernel"] == "batch" and b.settings["kernel"] == "scalar"
+    np.testing.assert_array_equal(a.labels, b.labels)
+    np.testing.assert_array_equal(a.periods, b.periods)
