@@ -1,8 +1,9 @@
 """Basins of attraction and basin fractions (casgear.dynamics.basins) against an independent brute force.
 
 Oracle: the hardening Duffing oscillator x'' + 0.1 x' + x + x^3 = 0.3 cos(1.6 tau), inside its hysteresis
-band (a small and a large period-1 orbit coexist), integrated here by a plain numpy RK4 (128 steps per
-period, a fixed 200-period transient: 0.82^200 ~ 1e-17 of any start's distance left) over the same initial
+band (a small and a large period-1 orbit coexist), integrated here by a plain numpy RK4 (64 steps per
+period, a fixed 120-period transient: the multipliers' modulus is 0.82, 0.82^120 ~ 5e-11 of any start's
+distance to its orbit is left, far below the 1.3 between the two orbits) over the same initial
 conditions; each end state is given to the orbit it lands on.  The basin boundary is a smooth curve at this
 forcing, so the two labelings may differ only within a cell or two of it (the two RK4 maps differ by their
 discretisation error, which decides only starts on the boundary).  Periodic attractors are checked against
@@ -27,7 +28,7 @@ DELTA, F, W = 0.1, 0.3, 1.6
 BOX = {"x": (-3.0, 3.0), "v": (-3.0, 3.0)}
 
 
-def _rk4_duffing(x, v, *, delta=DELTA, alpha=1.0, beta=1.0, gamma=F, omega=W, periods=200, steps=128,
+def _rk4_duffing(x, v, *, delta=DELTA, alpha=1.0, beta=1.0, gamma=F, omega=W, periods=120, steps=64,
                  escape=1e3):
     """Own brute force: numpy RK4 over arrays of starts at tau = 0; NaN once |x| or |v| passes ``escape``."""
     x, v = np.array(x, dtype=float), np.array(v, dtype=float)
@@ -127,14 +128,14 @@ def test_most_starts_stop_early(grid_result):
 def test_fractions_within_their_standard_error(system, grid_result):
     fr = basin_fractions(system, None, samples=300, box=BOX, seed=7, base=[0.0, 0.0])
     S = fr.samples
-    xe, ve = _rk4_duffing(S[:, 0], S[:, 1])
-    ref = _nearest({a.id: a.points for a in fr.attractors}, np.column_stack([xe, ve]))
-    assert np.mean(ref != fr.labels) <= 0.03
-    # the oracle on a fine grid: the area fraction (its own error ~ the boundary cells, far below 3 se)
+    # the oracle on the same starts and on a fine grid (the area fraction: its own error ~ the boundary
+    # cells, 2 % of them, far below 3 se = 8 %), in one run of the brute force
     g = np.linspace(-3, 3, 50)
     X, V = np.meshgrid(g, g, indexing="ij")
-    xe, ve = _rk4_duffing(X.ravel(), V.ravel())
-    area = _nearest({a.id: a.points for a in fr.attractors}, np.column_stack([xe, ve]))
+    xe, ve = _rk4_duffing(np.concatenate([S[:, 0], X.ravel()]), np.concatenate([S[:, 1], V.ravel()]))
+    lab = _nearest({a.id: a.points for a in fr.attractors}, np.column_stack([xe, ve]))
+    ref, area = lab[:300], lab[300:]
+    assert np.mean(ref != fr.labels) <= 0.03
     for a in fr.attractors:
         assert a.stderr == pytest.approx(math.sqrt(a.fraction * (1 - a.fraction) / 300))
         assert abs(a.fraction - float(np.mean(area == a.id))) <= 3 * a.stderr
@@ -183,10 +184,10 @@ def test_fractions_in_four_dimensions_are_products(grid_result):
     # each 4-D start reaches the pair of the attractors its two halves reach in 2-D (same map, exact split)
     S = fr.samples
     pts = {a.id: a.points for a in grid_result.attractors}
-    x1, v1 = _rk4_duffing(S[:, 0], S[:, 1])
-    x2, v2 = _rk4_duffing(S[:, 2], S[:, 3])
-    l1 = _nearest(pts, np.column_stack([x1, v1]))
-    l2 = _nearest(pts, np.column_stack([x2, v2]))
+    n = len(S)
+    xe, ve = _rk4_duffing(np.concatenate([S[:, 0], S[:, 2]]), np.concatenate([S[:, 1], S[:, 3]]))
+    lab = _nearest(pts, np.column_stack([xe, ve]))
+    l1, l2 = lab[:n], lab[n:]
     pair = {}
     for a in fr.attractors:
         i = int(_nearest(pts, a.points[:, :2])[0])
