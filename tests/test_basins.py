@@ -282,3 +282,44 @@ def test_continuation_matches_attractors_along_omega(system):
     assert set(att["attractor"]) == {big, small}  # nothing re-numbered on the way
     for v, g in df.groupby("omega"):
         assert g["fraction"].sum() == pytest.approx(1.0)
+
+
+def _uncertain_fraction(labels: np.ndarray, k: int) -> float:
+    """Share of grid neighbours k cells apart (both directions) with different labels: f(eps = k h)."""
+    d = np.concatenate([(labels[k:, :] != labels[:-k, :]).ravel(), (labels[:, k:] != labels[:, :-k]).ravel()])
+    return float(d.mean())
+
+
+def _uncertainty_exponent(labels: np.ndarray) -> float:
+    """alpha in f(eps) ~ eps^alpha (Grebogi, McDonald, Ott & Yorke 1983): 1 for a smooth basin boundary
+    in the plane (f is then the boundary's length times eps), 2 - D below 1 for a fractal one of
+    box-counting dimension D."""
+    ks = np.array([1, 2, 4])
+    f = np.array([_uncertain_fraction(labels, k) for k in ks])
+    return float(np.polyfit(np.log(ks), np.log(f), 1)[0])
+
+
+@pytest.mark.parametrize("delta, gamma, smooth", [(0.25, 0.1, True), (0.15, 0.15, False)])
+def test_fractal_boundary_by_the_uncertainty_exponent(delta, gamma, smooth):
+    # the double-well Duffing x'' + delta x' - x + x^3 = gamma cos(tau): two period-1 orbits, one per well.
+    # At delta = 0.25, gamma = 0.1 their basins are separated by smooth curves (alpha ~ 1); at delta = 0.15,
+    # gamma = 0.15 they interleave in ever thinner strips (Moon & Li 1985): alpha measured 0.18 on this grid.
+    s = duffing(delta=delta, alpha=-1.0, beta=1.0, gamma=gamma, omega=1.0)
+    b = basins(s, None, {"x": (-2.0, 2.0, 60), "v": (-2.0, 2.0, 60)}, base=[0.0, 0.0], find_orbit=find_orbit)
+    assert len(b.attractors) == 2 and all(a.kind == "period-1 (mesh)" and a.stable for a in b.attractors)
+    assert np.all(b.labels >= 0)
+    # the brute force on the same grid (150 periods: the multipliers' modulus exp(-delta pi) <= 0.63), its
+    # own labels, its own exponent
+    X, V = np.meshgrid(b.axes["x"], b.axes["v"], indexing="ij")
+    xe, ve = _rk4_duffing(X.ravel(), V.ravel(), delta=delta, alpha=-1.0, beta=1.0, gamma=gamma, omega=1.0,
+                          periods=150)
+    ref = _nearest({a.id: a.points for a in b.attractors}, np.column_stack([xe, ve])).reshape(b.labels.shape)
+    a_ours, a_ref = _uncertainty_exponent(b.labels), _uncertainty_exponent(ref)
+    assert abs(a_ours - a_ref) < 0.1
+    if smooth:
+        assert a_ours > 0.75 and a_ref > 0.75
+        assert np.mean(ref != b.labels) <= 0.01
+    else:  # labels may differ anywhere near the boundary -- and the boundary is everywhere: compare statistics
+        assert a_ours < 0.4 and a_ref < 0.4
+    for a in b.attractors:
+        assert abs(a.fraction - float(np.mean(ref == a.id))) <= 0.05
