@@ -323,3 +323,27 @@ def test_fractal_boundary_by_the_uncertainty_exponent(delta, gamma, smooth):
         assert a_ours < 0.4 and a_ref < 0.4
     for a in b.attractors:
         assert abs(a.fraction - float(np.mean(ref == a.id))) <= 0.05
+
+
+def test_a_chaotic_attractor_becomes_a_cloud():
+    # Ueda's oscillator x'' + 0.05 x' + x^3 = 7.5 cos(tau): one chaotic attractor takes every start.  The
+    # first lanes run to max_periods and classify as chaotic; the cloud's cells then stop the later starts.
+    from casgear.model.examples import ueda
+
+    s = ueda()
+    b = basins(s, None, {"x": (-4.0, 4.0, 10), "v": (-6.0, 6.0, 10)}, base=[0.0, 0.0], max_periods=150,
+               cloud_samples=100, lanes=16)
+    assert [a.kind for a in b.attractors] == ["chaotic"] and b.attractors[0].orbit is None
+    assert np.all(b.labels == 0)
+    assert np.median(b.periods) < 150  # most starts stopped at the cloud's cells
+    # the cloud against a long brute-force trajectory of the same attractor: per-state quantiles
+    x, v = np.array([1.0]), np.array([0.0])
+    pts = []
+    x, v = _rk4_duffing(x, v, delta=0.05, alpha=0.0, beta=1.0, gamma=7.5, omega=1.0, periods=100)
+    for _ in range(100):
+        x, v = _rk4_duffing(x, v, delta=0.05, alpha=0.0, beta=1.0, gamma=7.5, omega=1.0, periods=1, steps=256)
+        pts.append([x[0], v[0]])
+    P, C = np.array(pts), b.attractors[0].points
+    size = np.ptp(P, axis=0)
+    for q in (10, 50, 90):
+        assert np.all(np.abs(np.percentile(C, q, axis=0) - np.percentile(P, q, axis=0)) <= 0.25 * size)

@@ -379,14 +379,26 @@ class _Known:
 
         pts = [a.points / self.scale for a in self.items]
         self._owner = np.concatenate([np.full(len(a.points), a.id) for a in self.items])
+        self._radius = np.concatenate([np.full(len(P), self._cell_of(a, P)) for a, P in zip(self.items, pts)])
         self._tree = cKDTree(np.vstack(pts))
+
+    def _cell_of(self, a: BasinAttractor, P: np.ndarray) -> float:
+        """``cell`` for a periodic orbit; for a cloud at least twice the median distance between its
+        neighbouring points (a finite sample of a chaotic set has gaps far wider than a fine cell)."""
+        if a.periodic or len(P) < 3:
+            return self.cell
+        from scipy.spatial import cKDTree
+
+        d, _ = cKDTree(P).query(P, k=2, p=np.inf)
+        return max(self.cell, 2.0 * float(np.median(d[:, 1])))
 
     def owner(self, X: np.ndarray) -> np.ndarray:
         """Attractor whose cell holds each row of ``X`` (-1 for none)."""
         if self._tree is None or len(X) == 0:
             return np.full(len(X), -1)
         d, i = self._tree.query(X / self.scale, k=1, p=np.inf)
-        return np.where(d <= self.cell, self._owner[np.minimum(i, len(self._owner) - 1)], -1)
+        i = np.minimum(i, len(self._owner) - 1)
+        return np.where(d <= self._radius[i], self._owner[i], -1)
 
     def match(self, P: np.ndarray) -> int:
         """The known attractor holding every point of ``P``, else -1."""
