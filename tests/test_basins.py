@@ -347,3 +347,30 @@ def test_a_chaotic_attractor_becomes_a_cloud():
     size = np.ptp(P, axis=0)
     for q in (10, 50, 90):
         assert np.all(np.abs(np.percentile(C, q, axis=0) - np.percentile(P, q, axis=0)) <= 0.25 * size)
+
+
+def test_gearbox_fractions_over_all_eight_states():
+    # the healthy gearbox at b = 2, Omega = 0.5: two stable period-1 orbits coexist (continuation:
+    # 0.4399 < Omega < 0.5349); starts drawn in all 8 states around the static deflection
+    import warnings
+
+    from casgear import load_model
+    from casgear.model import build_planetary
+    from casgear.solve import static_state
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        s = build_planetary(load_model("paper-health"))
+    p = s.p_vector({"omega": 0.5, "backlash": 2.0})
+    xs = static_state(s, p)
+    box = {name: (x - 0.5, x + 0.5) for name, x in zip(s.states, xs)}
+    fr = basin_fractions(s, p, samples=40, box=box, seed=5, find_orbit=find_orbit)
+    assert fr.settings["kernel"] == "batch"
+    assert fr.samples.shape == (40, 8) and np.all(np.ptp(fr.samples, axis=0) > 0.5)
+    assert [a.kind for a in fr.attractors] == ["period-1 (mesh)"] * 2
+    for a in fr.attractors:
+        assert a.orbit.ok and a.stable and a.orbit.residual < 1e-9
+        np.testing.assert_allclose(a.points[0], a.orbit.x0, atol=1e-12)
+    assert np.max(np.abs(fr.attractors[0].orbit.x0 - fr.attractors[1].orbit.x0)) > 0.05  # two orbits
+    assert sum(a.fraction for a in fr.attractors) + fr.undecided[0] + fr.diverged[0] == pytest.approx(1.0)
+    assert fr.diverged[0] == 0.0
