@@ -374,3 +374,31 @@ def test_gearbox_fractions_over_all_eight_states():
     assert np.max(np.abs(fr.attractors[0].orbit.x0 - fr.attractors[1].orbit.x0)) > 0.05  # two orbits
     assert sum(a.fraction for a in fr.attractors) + fr.undecided[0] + fr.diverged[0] == pytest.approx(1.0)
     assert fr.diverged[0] == 0.0
+
+
+def test_attractors_named_after_the_stable_stretches_of_a_branch(system, tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from casgear.dynamics import attractor_continuation
+    from casgear.orbits import continuation
+    from casgear.plots import plot_fractions, save_figure
+
+    # the continued period-1 branch is an S: a large-amplitude stable stretch, a fold, an unstable middle,
+    # a fold, the small-amplitude stable stretch; each attractor lies on one stretch
+    big = find_orbit(system, {"omega": 1.3}, x0=[1.0, 0.0])
+    br = continuation(big, "omega", (1.2, 2.0), label="P")
+    assert [sp.kind for sp in br.special_points].count("fold") == 2
+    df = attractor_continuation(system, "omega", np.round(np.linspace(1.3, 1.9, 7), 10), samples=30, box=BOX,
+                                seed=4, base=[0.0, 0.0], branches=[br])
+    att = df[df["attractor"] >= 0]
+    assert att["branch"].str.match(r"^P/[12]$").all()
+    names = {(round(v, 6), a): n for v, a, n in att[["omega", "attractor", "branch"]].itertuples(index=False)}
+    a_big = att[att["omega"] == 1.3]["attractor"].item()
+    a_small = att[att["omega"] == 1.9]["attractor"].item()
+    assert names[(1.3, a_big)] == names[(1.6, a_big)] != names[(1.6, a_small)] == names[(1.9, a_small)]
+    fig = plot_fractions(df, "omega", branches=[br])
+    texts = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert any(t.endswith(names[(1.3, a_big)]) for t in texts)
+    assert {t.get_text().strip() for t in fig.axes[0].texts} == {"P/1 stable", "P/2 stable"}
+    save_figure(fig, tmp_path / "fractions.png")

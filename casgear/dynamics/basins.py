@@ -1081,8 +1081,35 @@ def _distance(A: np.ndarray, B: np.ndarray, scale: np.ndarray) -> float:
     return float(max(D.min(axis=1).max(), D.min(axis=0).max()))
 
 
+def _branch_name(a: BasinAttractor, value: float, branches, scale, match: float, pc: int) -> str:
+    """The stable stretch of a continued branch that ``a`` lies on at ``value``, as ``"<label>/<k>"``
+    (``k``: the stretch's number along the branch, from 1), or "".  Candidates: the stable ends of the
+    branch steps that bracket ``value`` (an S-shaped branch has several), of branches with the same
+    number of base periods; the nearest by the scaled Hausdorff distance of the section points, if
+    within ``match``."""
+    if not a.periodic:
+        return ""
+    best, name = match, ""
+    for b in branches:
+        if int(b.periods) != a.motion.period * pc or len(b.points) < 2:
+            continue
+        vals = np.asarray(b.values, dtype=float)
+        stable = np.array([bool(getattr(o, "stable", False)) for o in b.points])
+        stretch = np.cumsum(np.concatenate([[stable[0]], stable[1:] & ~stable[:-1]]))
+        lo, hi = np.minimum(vals[:-1], vals[1:]), np.maximum(vals[:-1], vals[1:])
+        seg = np.flatnonzero((lo <= value + 1e-12) & (value - 1e-12 <= hi))  # the steps that bracket value
+        near = np.zeros(vals.size, dtype=bool)
+        near[seg] = near[seg + 1] = True
+        for i in np.flatnonzero(near & stable):
+            d = _distance(np.asarray(b.points[i].points)[::pc], np.asarray(a.points), scale)
+            if d <= best:
+                best, name = d, f"{b.label}/{int(stretch[i])}"
+    return name
+
+
 def attractor_continuation(system, param: str, values: Sequence[float], *, p=None, samples: int = 500, box=None,
-                           seed: int = 0, match: float = 0.1, out: str | Path | None = None, resume: bool = False,
+                           seed: int = 0, match: float = 0.1, branches: Sequence[Any] = (),
+                           out: str | Path | None = None, resume: bool = False,
                            show_progress: bool = False, **kw: Any) -> pd.DataFrame:
     """Basin fractions along a parameter, the attractors matched value to value.
 
@@ -1106,6 +1133,15 @@ def attractor_continuation(system, param: str, values: Sequence[float], *, p=Non
         The other parameters.
     match : float
         Largest scaled Hausdorff distance of a match.
+    branches : sequence of Branch, optional
+        Continued branches (:func:`casgear.orbits.continuation`) in ``param``:
+        a periodic attractor at a value is named after the branch whose
+        stable orbit near that value (same number of base periods) has its
+        section points within ``match`` (the same scaled Hausdorff
+        distance), column ``branch``: ``"<label>/<k>"``, the ``k``-th stable
+        stretch along that branch ("" for none).  Each attractor is then a
+        named stable stretch of a branch, and a cold-start diagram's jump is
+        the static start leaving one stretch's basin for another's.
     out : path, optional
         Directory: each value's run in ``out/values/value_NNNN`` (its
         checkpoints, :func:`basin_fractions`' ``out``) and the table as
@@ -1158,10 +1194,11 @@ def attractor_continuation(system, param: str, values: Sequence[float], *, p=Non
             cur.append((gids[j], a))
             points[(iv, gids[j])] = a.points
             rows.append({param: v, "attractor": gids[j], "kind": a.kind, "fraction": a.fraction,
-                         "stderr": a.stderr, "count": a.count, "stable": a.stable})
+                         "stderr": a.stderr, "count": a.count, "stable": a.stable,
+                         "branch": _branch_name(a, v, branches, sc, match, int(system.period_cycles))})
         for lab, name, (f, se) in ((UNDECIDED, "undecided", fr.undecided), (DIVERGED, "diverged", fr.diverged)):
             rows.append({param: v, "attractor": lab, "kind": name, "fraction": f, "stderr": se,
-                         "count": int(round(f * fr.labels.size)), "stable": None})
+                         "count": int(round(f * fr.labels.size)), "stable": None, "branch": ""})
         prev = cur
         if bar is not None:
             bar.update(1)

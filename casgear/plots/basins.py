@@ -87,10 +87,13 @@ def plot_basins(result, ax=None, *, slice_index: int | None = None, points: bool
     return fig
 
 
-def plot_fractions(frame, param: str, ax=None, *, title: str | None = None):
+def plot_fractions(frame, param: str, ax=None, *, branches=(), title: str | None = None):
     """Fractions along ``param`` from :func:`~casgear.dynamics.attractor_continuation`: one line per
-    matched attractor (label "A<id>: kind"), a band of +-1 standard error; diverged and undecided
-    starts as dashed lines when present."""
+    matched attractor (label "A<id>: kind", plus "= <branch>" when the table names the continued
+    branch it lies on), a band of +-1 standard error; diverged and undecided starts as dashed lines
+    when present.  ``branches``: continued branches whose stable stretches are drawn as bars above the
+    fractions, one bar per stable stretch ("<label>/<k>", in the colour of the attractor matched to
+    it)."""
     fig, ax = new_axes(ax)
     for gid, g in frame.groupby("attractor", sort=True):
         g = g.sort_values(param)
@@ -98,12 +101,37 @@ def plot_fractions(frame, param: str, ax=None, *, title: str | None = None):
             continue
         c = _color(int(gid))
         name = g["kind"].iloc[0] if gid < 0 else f"A{gid}: {g['kind'].iloc[0]}"
+        if gid >= 0 and "branch" in g:
+            named = sorted({b for b in g["branch"] if b})
+            if named:
+                name += " = " + ", ".join(named)
         ax.plot(g[param], g["fraction"], "-o" if gid >= 0 else "--", color=c, ms=3, label=name)
         ax.fill_between(g[param], g["fraction"] - g["stderr"], g["fraction"] + g["stderr"], color=c, alpha=0.2,
                         lw=0)
+    top = 1.02
+    colour = {}  # stretch name -> the colour of the attractor the table matched to it
+    if "branch" in frame:
+        for gid, name in frame.loc[(frame["attractor"] >= 0) & (frame["branch"] != ""),
+                                   ["attractor", "branch"]].itertuples(index=False):
+            colour.setdefault(name, _color(int(gid)))
+    row = 0
+    for b in branches:  # one bar per stable stretch, named as attractor_continuation names them
+        vals = np.asarray(b.values, dtype=float)
+        stable = np.array([bool(getattr(o, "stable", False)) for o in b.points])
+        if not stable.any():
+            continue
+        k = np.cumsum(np.concatenate([[stable[0]], stable[1:] & ~stable[:-1]]))
+        for j in range(1, int(k.max()) + 1):
+            sel = stable & (k == j)
+            name = f"{b.label}/{j}"
+            y = 1.06 + 0.05 * row
+            ax.plot([vals[sel].min(), vals[sel].max()], [y, y], "-", color=colour.get(name, "k"), lw=3,
+                    solid_capstyle="butt")
+            ax.text(vals[sel].max(), y, f" {name} stable", va="center", fontsize=7)
+            top, row = y + 0.04, row + 1
     ax.set_xlabel(param)
     ax.set_ylabel("basin fraction")
-    ax.set_ylim(-0.02, 1.02)
+    ax.set_ylim(-0.02, top)
     ax.legend(fontsize=7)
     if title:
         ax.set_title(title, fontsize=9)
