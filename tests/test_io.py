@@ -70,3 +70,32 @@ def test_sigterm_stops_a_command_like_ctrl_c(tmp_path):
     assert "Traceback" not in stderr
     assert not [p for p in out.rglob(".*.tmp*")]
     assert any((out / "chunks").glob("[!.]*"))  # the finished chunks, for --resume
+
+
+def _limited(limit_bytes):
+    """preexec_fn of a child whose writes stop at ``limit_bytes`` per file (a real EFBIG from the
+    kernel, as a full disk gives ENOSPC; SIGXFSZ ignored so that write() fails instead of killing)."""
+    import resource
+
+    def apply():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
+    return apply
+
+
+def test_a_write_that_fails_in_the_kernel_keeps_the_finished_result(tmp_path):
+    """A rerun whose figure cannot be written (file-size limit: the kernel refuses the write) exits 1
+    with one line that says what to do, leaves the earlier run's files byte for byte and no temporary
+    file behind."""
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "casgear.cli.main", "stiffness", "paper-health", "--out", str(out)]
+    subprocess.run(cmd, check=True, capture_output=True, text=True)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert any(n.endswith(".png") for n in before) and all(len(b) for b in before.values())
+    big = max(len(b) for b in before.values())
+    proc = subprocess.run(cmd, capture_output=True, text=True, preexec_fn=_limited(big // 4))
+    assert proc.returncode == 1, proc.stderr
+    err = [x for x in proc.stderr.strip().splitlines() if not x.startswith("casgear: warning:")]
+    assert len(err) == 1 and "finished files are kept" in err[0] and "ulimit -f" in err[0], err
+    assert "Traceback" not in proc.stderr
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before

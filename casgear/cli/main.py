@@ -27,8 +27,10 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import errno
 import importlib
 import os
+import shutil
 import signal
 import sys
 import tempfile
@@ -212,12 +214,32 @@ def _run(args) -> int:
     except OSError as exc:  # the machine, not the input: a disk that fills up, a file removed under us
         where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
         print(f"casgear: error: {where}{exc.strerror or _first_line(exc) or type(exc).__name__} "
-              f"({type(exc).__name__}); finished files are kept", file=sys.stderr)
+              f"({type(exc).__name__}); finished files are kept{_full_disk_hint(exc, args)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt as exc:
         what = "terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted"
         print(f"casgear: {what}; finished work is kept (resume with --resume where offered)", file=sys.stderr)
         return 130
+
+
+def _full_disk_hint(exc: OSError, args) -> str:
+    """What to do when a write failed for want of room: the disk of ``--out`` is
+    full (ENOSPC; pyarrow reports it only in its message) or a file-size limit
+    was reached (EFBIG, ``ulimit -f``)."""
+    text = str(exc)
+    full = exc.errno == errno.ENOSPC or "errno 28" in text or "No space left" in text
+    big = exc.errno == errno.EFBIG or "errno 27" in text or "File too large" in text
+    if not (full or big):
+        return ""
+    out = getattr(args, "out", None)
+    if full:
+        free = ""
+        with contextlib.suppress(OSError, TypeError, ValueError):
+            use = shutil.disk_usage(out)
+            free = f" ({use.total / 1e6:.1f} MB in all, {use.free / 1e6:.1f} MB free now)"
+        where = f"the disk of --out {out}{free}" if out else "the disk"
+        return f"; {where} is full: free space or choose another --out, then rerun with --resume where offered"
+    return "; a file-size limit (ulimit -f) stopped the write: raise it, then rerun with --resume where offered"
 
 
 def _first_line(exc: BaseException) -> str:
