@@ -177,7 +177,7 @@ def run(args) -> int:
         print(f"{len(res.labels.ravel())} starts in {time.perf_counter() - t0:.1f} s ({workers} workers), "
               f"median {int(np.median(res.periods))} excitation periods -> {out}")
         for a in res.attractors:
-            mu = (f", max |multiplier| {np.max(np.abs(a.orbit.multipliers)):.4f}" if a.orbit is not None
+            mu = (f", max |multiplier| {np.max(np.abs(a.orbit.multipliers)):.4g}" if a.orbit is not None
                   and a.orbit.ok else "")
             print(f"  A{a.id}: {a.kind}: {100 * a.fraction:.1f} % +- {100 * a.stderr:.1f}{mu}")
         for v, name in ((-2, "diverged"), (-1, "undecided")):
