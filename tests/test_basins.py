@@ -402,3 +402,21 @@ def test_attractors_named_after_the_stable_stretches_of_a_branch(system, tmp_pat
     assert any(t.endswith(names[(1.3, a_big)]) for t in texts)
     assert {t.get_text().strip() for t in fig.axes[0].texts} == {"P/1 stable", "P/2 stable"}
     save_figure(fig, tmp_path / "fractions.png")
+
+
+def test_a_three_cycle_excitation_counts_in_the_fault_section():
+    # period_cycles = 3 (a "fault" table over three base cycles): the section is every third base period,
+    # a period-1 attractor there is a 3-base-period orbit, labelled in the fault section
+    from casgear.solve.examples import table_oscillator
+
+    s = table_oscillator(period_cycles=3)
+    b = basins(s, None, {"x": (-2.0, 2.0, 6), "v": (-2.0, 2.0, 6)}, base=[0.0, 0.0], find_orbit=find_orbit)
+    assert [a.kind for a in b.attractors] == ["period-1 (fault)"]
+    o = b.attractors[0].orbit
+    assert o.ok and o.periods == 3 and b.attractors[0].stable
+    # the section point is the orbit's start, and three base periods of the map bring it back
+    np.testing.assert_allclose(b.attractors[0].points[0], o.x0, atol=1e-12)
+    from casgear.solve import period_map
+
+    back = period_map(s).advance(o.x0, None, 3)[-1]
+    assert np.max(np.abs(back - o.x0)) <= 1e-9
