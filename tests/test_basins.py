@@ -420,3 +420,21 @@ def test_a_three_cycle_excitation_counts_in_the_fault_section():
 
     back = period_map(s).advance(o.x0, None, 3)[-1]
     assert np.max(np.abs(back - o.x0)) <= 1e-9
+
+
+def test_three_state_grid(grid_result):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from casgear.plots import plot_basins
+
+    sys4 = _two_duffings()
+    g = {"x1": (-3.0, 3.0, 5), "v1": (-3.0, 3.0, 4), "x2": (-3.0, 3.0, 3)}
+    b = basins(sys4, None, g, base=np.zeros(4))
+    assert b.labels.shape == (5, 4, 3) and np.all(b.labels >= 0)
+    df = b.frame()
+    assert list(df.columns[:3]) == ["x1", "v1", "x2"] and len(df) == 60
+    row = df[(df.x1 == b.axes["x1"][2]) & (df.v1 == b.axes["v1"][1]) & (df.x2 == b.axes["x2"][0])]
+    assert row["label"].item() == b.labels[2, 1, 0]
+    fig = plot_basins(b)
+    assert "x2 = 0)" in fig.axes[0].get_title()  # the middle slice
