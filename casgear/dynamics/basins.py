@@ -84,7 +84,7 @@ UNDECIDED = -1
 DIVERGED = -2
 
 
-@dataclass
+@dataclass(repr=False)
 class BasinAttractor:
     """One attractor found by :func:`basins` or :func:`basin_fractions`.
 
@@ -120,6 +120,10 @@ class BasinAttractor:
     fraction: float = float("nan")
     stderr: float = float("nan")
     count: int = 0
+
+    def __repr__(self) -> str:
+        orb = "" if self.orbit is None else f", orbit {self.orbit.status.code}"
+        return f"BasinAttractor(A{self.id}: {self.kind}, {100 * self.fraction:.1f} %, {len(self.points)} points{orb})"
 
     @property
     def periodic(self) -> bool:
@@ -185,6 +189,11 @@ class Basins:
     attractors: list[BasinAttractor]
     seconds: float = 0.0
     settings: dict[str, Any] = field(default_factory=dict)
+
+    def __repr__(self) -> str:
+        shape = "x".join(str(n) for n in self.labels.shape)
+        att = ", ".join(f"A{a.id} {a.kind} {100 * a.fraction:.1f} %" for a in self.attractors)
+        return f"Basins({self.system.name!r}, {shape} grid over {', '.join(self.axes)}: {att or 'no attractor'})"
 
     @property
     def fractions(self) -> dict[int, float]:
@@ -254,6 +263,11 @@ class Fractions:
     diverged: tuple[float, float] = (0.0, 0.0)
     seconds: float = 0.0
     settings: dict[str, Any] = field(default_factory=dict)
+
+    def __repr__(self) -> str:
+        att = ", ".join(f"A{a.id} {a.kind} {100 * a.fraction:.1f} +- {100 * a.stderr:.1f} %" for a in self.attractors)
+        return (f"Fractions({self.system.name!r}, {len(self.labels)} starts: {att or 'no attractor'}; "
+                f"undecided {100 * self.undecided[0]:.1f} %, diverged {100 * self.diverged[0]:.1f} %)")
 
     def frame(self) -> pd.DataFrame:
         """One row per attractor, then ``undecided`` and ``diverged``."""
