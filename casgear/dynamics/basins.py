@@ -564,6 +564,9 @@ def _new_periodic(system, pm, p, W, n, pc, section, cl, known, find_orbit, rtol,
     tol = rtol * max(float(np.max(np.ptp(W, axis=0))), floor * float(np.max(np.abs(W))))
     a = BasinAttractor(len(known.items), motion.label, motion, W[-n:].copy())
     _refine(system, pm, p, a, find_orbit, tol)
+    same = known.match(a.points)  # reduced to its least period, it may be one we know
+    if same >= 0:
+        return same
     known.add(a)
     return a.id
 
