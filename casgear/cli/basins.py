@@ -188,7 +188,7 @@ def run(args) -> int:
 
             fixed = ", ".join(f"{k} = {v:g}" for k, v in fix.items())
             path = save_figure(plot_basins(res, title=f"basins of attraction, {system.name}"
-                                           + (f" ({fixed})" if fixed else "")), out / "basins.png")
+                                           + (f"\n{fixed}" if fixed else "")), out / "basins.png")
             print(f"figure: {path}")
         return 0
     param = _param_name(args.param, system)

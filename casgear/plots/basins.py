@@ -71,8 +71,13 @@ def plot_basins(result, ax=None, *, slice_index: int | None = None, points: bool
         if points and len(a.points):
             P = np.asarray(a.points)[:2000]
             marker = "o" if a.periodic else "."
-            ax.plot(P[:, i0], P[:, i1], marker, ms=6 if a.periodic else 1.5, mfc="white" if a.periodic else "k",
-                    mec="k", ls="none", clip_on=True)
+            # the attractor's own section points, ringed in its basin's colour and named (a point of
+            # attractor A1 may lie in A0's colour: the picture is a slice through the other states)
+            ax.plot(P[:, i0], P[:, i1], marker, ms=7 if a.periodic else 1.5,
+                    mfc="white" if a.periodic else "k", mec=_color(a.id) if a.periodic else "k", mew=1.2, ls="none", clip_on=True)
+            if a.periodic:
+                ax.annotate(f"A{a.id}", (P[0, i0], P[0, i1]), xytext=(6, 6) if a.id % 2 == 0 else (-18, -14), textcoords="offset points",
+                            fontsize=8, fontweight="bold")
     fr = result.fractions
     for v, name in ((-2, "diverged"), (-1, "undecided")):
         if v in fr:
@@ -83,7 +88,7 @@ def plot_basins(result, ax=None, *, slice_index: int | None = None, points: bool
         label, unit = signal_label(result.system, s)
         setter(f"{label} at $\\tau = 0$ [{unit}]")
     ax.legend(handles=handles, loc="upper right", fontsize=7, framealpha=0.85)
-    ax.set_title(title or f"basins of attraction ({result.system.name}{note})", fontsize=9)
+    ax.set_title(title or f"basins of attraction\n{result.system.name}{note}", fontsize=9)
     return fig
 
 
