@@ -143,7 +143,8 @@ def test_sainsot_polynomial_and_foundation(health):
 
 def test_fit_range_warning(health):
     ps = planetary_set(health)
-    with pytest.warns(FitRangeWarning, match=r"theta_f = 0.1674 rad \(fitted 0.01..0.12\)"):
+    with pytest.warns(FitRangeWarning, match=r"theta_f = 0.1674 rad \(sun, z = 18\) outside the fitted 0.01..0.12 rad; "
+                      r"theta_f = 3.013/z .* \(inside for 26 <= z <= 301\), no bore radius changes it"):
         ToothModel(ps.sun, Material(206e9, 0.3), 20e-3, 8)
     big = planetary_set(load_model("paper-health", {"gears.teeth_sun": 40, "gears.teeth_planet": 40,
                                                     "gears.teeth_ring": 120, "planets.count": 4,
