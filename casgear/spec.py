@@ -24,6 +24,7 @@ import os
 import re
 import tomllib
 from dataclasses import dataclass, field
+from fractions import Fraction
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
@@ -39,6 +40,10 @@ __all__ = [
     "load_model",
     "parse_overrides",
     "schema_markdown",
+    "mesh_phasing",
+    "phasing_text",
+    "nearest_tooth_sets",
+    "fault_period_text",
 ]
 
 
@@ -247,6 +252,15 @@ class ModelSpec:
         return self.raw["meta"]["name"]
 
     @property
+    def fault_period_cycles(self) -> int:
+        """Mesh cycles per excitation period: 1 healthy, else the chipped
+        gear's tooth count (``z_s`` or ``z_p``; :func:`fault_period_text`)."""
+        if not self.has_fault:
+            return 1
+        g = self.raw["gears"]
+        return int(g["teeth_sun"] if self.raw["fault"]["gear"] == "sun" else g["teeth_planet"])
+
+    @property
     def has_fault(self) -> bool:
         return self.raw["fault"]["type"] != "none"
 
@@ -313,6 +327,94 @@ def _check_value(sec: str, key: str, value: Any, fld: Field, where: str) -> Any:
     return value
 
 
+# --------------------------------------------------------------------------------------
+# the gear set's arithmetic: assembly, mesh phasing, the fault period
+# --------------------------------------------------------------------------------------
+
+def mesh_phasing(teeth_sun: int, planets: int) -> tuple[str, tuple[float, ...]]:
+    """The phasing of the sun-planet meshes of ``planets`` equally spaced
+    planets (Parker & Lin 2004).
+
+    Planet ``i`` (0-based, counted in the sense of the carrier's rotation)
+    sits at ``psi_i = 2 pi i / N``; a sun tooth passes from one planet to the
+    next in ``z_s / N`` mesh cycles, so the mesh of planet ``i`` runs
+    ``gamma_i = (-i z_s / N) mod 1`` cycles from the first planet's
+    (``casgear.gears.geometry`` uses the same sign).  For an assemblable set
+    ``z_r / N = -z_s / N`` (mod 1): the ring-planet meshes have the same
+    phases between planets (plus one sun-to-ring offset for all).
+
+    Returns
+    -------
+    (kind, phases)
+        ``kind`` is ``"in phase"`` when ``z_s / N`` is an integer (every
+        mesh in the same state: ``z_r / N`` is then an integer too),
+        ``"sequential"`` otherwise; ``phases`` the ``gamma_i`` in cycles.
+        Sequentially phased sets have ``N / gcd(z_s, N)`` distinct phases
+        (``gcd(z_s, N)`` planets share each).
+    """
+    n = int(planets)
+    zs = int(teeth_sun)
+    phases = tuple(((-i * zs) % n) / n for i in range(n))
+    return ("in phase" if zs % n == 0 else "sequential"), phases
+
+
+def phasing_text(teeth_sun: int, planets: int) -> str:
+    """``"in phase (z_s/N = 5)"`` or ``"sequential (z_s/N = 5.25: phases 0, 3/4, 1/2, 1/4)"``."""
+    kind, _ = mesh_phasing(teeth_sun, planets)
+    n, zs = int(planets), int(teeth_sun)
+    q = zs / n
+    qt = f"{q:g}" if q == int(q) or len(f"{q:g}") <= 6 else f"{zs}/{n}"
+    if kind == "in phase":
+        return f"in phase (z_s/N = {qt})"
+    phases = ", ".join(str(Fraction((-i * zs) % n, n)) for i in range(n))
+    return f"sequential (z_s/N = {qt}: phases {phases})"
+
+
+def nearest_tooth_sets(teeth_sun: int, teeth_planet: int, planets: int, *, count: int = 4,
+                       max_change: int = 3) -> list[tuple[int, int, int]]:
+    """The assemblable tooth sets ``(z_s, z_p, z_r)`` nearest to a given one
+    for ``planets`` equally spaced planets.
+
+    Coaxial (``z_r = z_s + 2 z_p``) and assemblable (``(z_s + z_r) / N`` an
+    integer) sets with ``z_s`` and ``z_p`` changed by at most ``max_change``
+    teeth each, the nearest first: fewest teeth changed, then the smallest
+    change of the ratio ``1 + z_r / z_s`` (carrier in, sun out, ring fixed).
+    Arithmetic only: the geometric checks (undercut, planets that fit) of
+    :mod:`casgear.gears.geometry` come later.
+    """
+    zs0, zp0, n = int(teeth_sun), int(teeth_planet), int(planets)
+    ratio0 = 1 + (zs0 + 2 * zp0) / zs0
+    cands = []
+    for dzs in range(-max_change, max_change + 1):
+        for dzp in range(-max_change, max_change + 1):
+            zs, zp = zs0 + dzs, zp0 + dzp
+            if (dzs, dzp) == (0, 0) or zs < 6 or zp < 6:
+                continue
+            zr = zs + 2 * zp
+            if (zs + zr) % n:
+                continue
+            cands.append((abs(dzs) + abs(dzp), abs(1 + zr / zs - ratio0), (zs, zp, zr)))
+    cands.sort()
+    return [c[2] for c in cands[:count]]
+
+
+def fault_period_text(gear: str | None, teeth: int, planet: int | None = None) -> str:
+    """The fault (excitation) period in words: ``"chipped planet 1 tooth:
+    fault period z_p = 25 mesh periods"``, ``"healthy: the excitation repeats
+    every mesh period"``.
+
+    A chipped tooth meets its mate once per revolution of its gear relative
+    to the carrier, and one mesh cycle is one tooth: the period is the
+    chipped gear's tooth count of mesh periods (``z_s`` for a sun tooth,
+    ``z_p`` for a planet tooth).
+    """
+    if gear is None:
+        return "healthy: the excitation repeats every mesh period"
+    who = f"planet {planet}" if gear == "planet" and planet is not None else gear
+    sym = {"sun": "z_s", "planet": "z_p"}[gear]
+    return f"chipped {who} tooth: fault period {sym} = {int(teeth)} mesh periods"
+
+
 def _cross_checks(raw: Mapping[str, Mapping[str, Any]], where: str) -> None:
     """Checks that need only arithmetic.  Geometric checks (undercut, contact
     ratio, planets that fit) live in :mod:`casgear.gears.geometry`."""
@@ -323,10 +425,14 @@ def _cross_checks(raw: Mapping[str, Mapping[str, Any]], where: str) -> None:
             f"{where}gears.teeth_ring = {zr} (-): must equal teeth_sun + 2 teeth_planet = {zs + 2 * zp} "
             f"for a coaxial planetary set (teeth_sun = {zs}, teeth_planet = {zp})")
     if (zs + zr) % n:
+        near = nearest_tooth_sets(zs, zp, n)
+        sets = "; ".join(f"{a}/{b}/{c} (ratio {1 + c / a:.4g}, {phasing_text(a, n)})" for a, b, c in near)
         raise SpecError(
-            f"{where}planets.count = {n} (-): {n} equally spaced planets cannot be assembled, "
-            f"(teeth_sun + teeth_ring)/count = ({zs} + {zr})/{n} must be an integer; allowed counts: "
-            + ", ".join(str(k) for k in range(1, 33) if (zs + zr) % k == 0))
+            f"{where}planets.count = {n} (-): {n} equally spaced planets cannot be assembled on "
+            f"{zs}/{zp}/{zr}, (teeth_sun + teeth_ring)/count = ({zs} + {zr})/{n} must be an integer; counts "
+            f"that assemble: " + ", ".join(str(k) for k in range(1, 33) if (zs + zr) % k == 0)
+            + (f"; nearest tooth sets z_s/z_p/z_r for {n} planets: {sets}" if sets else "")
+            + " (docs/gears.md, 'Assembly and mesh phasing')")
     f = raw["fault"]
     if f["type"] != "none":
         zt = zs if f["gear"] == "sun" else zp

@@ -40,7 +40,7 @@ def test_modes_json_planet_modes(capsys, n):
 def test_modes_text(capsys):
     assert main(["modes", "paper-health", "--mean-stiffness", "4e8", "5e8"]) == 0
     text = capsys.readouterr().out
-    assert "planet-mode formula" in text and "rotational" in text and "Hz" in text
+    assert "planet modes (multiplicity N - 1 = 2)" in text and "rotational" in text and "Hz" in text
 
 
 def test_model_prints_equations_and_parameters(capsys):

@@ -120,8 +120,15 @@ def output_labels(specs) -> list[str]:
     return names
 
 
+_SAID: set[str] = set()
+
+
 def _one_line_warning(message, category, filename, lineno, file=None, line=None):
-    print(f"casgear: warning: {str(message).splitlines()[0]}", file=sys.stderr if file is None else file)
+    text = str(message).splitlines()[0]
+    if text in _SAID:  # once per process: two models or two builds of one say it once
+        return
+    _SAID.add(text)
+    print(f"casgear: warning: {text}", file=sys.stderr if file is None else file)
 
 
 @contextlib.contextmanager

@@ -16,7 +16,7 @@ import sys
 import numpy as np
 
 from casgear.cli.main import add_model_args
-from casgear.cli.modes import add_stiffness_arg, tvms_from_args
+from casgear.cli.options import add_stiffness_arg, tvms_from_args
 from casgear.spec import load_model
 
 EPILOG = """\

@@ -7,6 +7,12 @@ line-of-action body coordinates (sun, planets, carrier; zero rigid
 momentum, largest entry 1) and in the reduced coordinates ``z, y_i``.
 Modes are classified after Lin & Parker (1999): *planet* modes (sun and
 carrier at rest, multiplicity N - 1) and *rotational* modes.
+
+With sun and carrier at rest only the planets' spin moves in a planet mode,
+so its frequency is sqrt((k_sp + k_rp) / m_p) / 2 pi with m_p = I_p / r_bp^2
+(bodies.planet_inertia_kg_m2 on the planet's base circle); the planet's
+orbiting mass (bodies.planet_mass_kg) moves with the carrier and enters
+the rotational modes only.
 """
 from __future__ import annotations
 
@@ -18,6 +24,7 @@ import sys
 import numpy as np
 
 from casgear.cli.main import add_model_args
+from casgear.cli.options import add_stiffness_arg, tvms_from_args
 from casgear.spec import SpecError, load_model
 
 EPILOG = """\
@@ -36,24 +43,6 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     add_stiffness_arg(p)
     p.set_defaults(func=run)
-
-
-def add_stiffness_arg(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--mean-stiffness", nargs=2, type=float, metavar=("K_SP", "K_RP"), default=None,
-                   help="use constant mesh stiffness (N/m) for the sun-planet and ring-planet meshes instead of "
-                        "the potential-energy-method TVMS")
-
-
-def tvms_from_args(spec, args):
-    """The stiffness provider: constant stiffness from ``--mean-stiffness`` or the PEM TVMS."""
-    if getattr(args, "mean_stiffness", None):
-        from casgear.model.planetary import AnalyticTVMS
-        ksp, krp = args.mean_stiffness
-        for opt, v in (("K_SP", ksp), ("K_RP", krp)):
-            if not (math.isfinite(v) and v > 0):
-                raise SpecError(f"--mean-stiffness {opt} = {v:g} (N/m): must be > 0")
-        return AnalyticTVMS(int(spec.get("planets.count")), ksp, krp)
-    return None
 
 
 def modes_summary(spec, tvms=None) -> dict:
@@ -88,7 +77,11 @@ def modes_summary(spec, tvms=None) -> dict:
         "reduced_coordinates": list(lm.coordinates),
         "mode_shapes_reduced": [{c: float(Vn[i, k]) for i, c in enumerate(lm.coordinates)} for k in range(len(f))],
         "mean_stiffness_N_per_m": {"sun_planet": lm.k_sun_planet, "ring_planet": lm.k_ring_planet},
+        # planet modes (Lin & Parker 1999): sun and carrier at rest, so only the planets' spin moves; the
+        # orbiting mass planet_mass_kg rides with the carrier and takes no part
         "planet_mode_formula_hz": math.sqrt((lm.k_sun_planet + lm.k_ring_planet) / lm.geometry.m_p_eq) / (2 * math.pi),
+        "planet_mode_mass_kg": lm.geometry.m_p_eq,
+        "planet_mass_kg": lm.geometry.m_p,
         "w_n_rad_per_s": sc["w_n"],
         "f_n_hz": sc["f_n"],
     }
@@ -104,8 +97,12 @@ def run(args) -> int:
     ms = out["mean_stiffness_N_per_m"]
     print(f"{out['model']}: linear model ({out['n_planets']} planets, mean stiffness, no backlash, undamped)")
     print(f"  mean mesh stiffness: sun-planet {ms['sun_planet']:.4e} N/m, ring-planet {ms['ring_planet']:.4e} N/m")
-    print(f"  w_n = {out['w_n_rad_per_s']:.6g} rad/s ({out['f_n_hz']:.6g} Hz); "
-          f"planet-mode formula sqrt((k_sp + k_rp)/m_p)/(2 pi) = {out['planet_mode_formula_hz']:.6g} Hz")
+    print(f"  w_n = {out['w_n_rad_per_s']:.6g} rad/s ({out['f_n_hz']:.6g} Hz)")
+    if out["n_planets"] > 1:
+        print(f"  planet modes (multiplicity N - 1 = {out['n_planets'] - 1}): sqrt((k_sp + k_rp)/m_p)/(2 pi) = "
+              f"{out['planet_mode_formula_hz']:.6g} Hz with m_p = I_p/r_bp^2 = {out['planet_mode_mass_kg']:.4g} kg, "
+              f"the planet's spin inertia on its base circle (sun and carrier at rest; the orbiting "
+              f"bodies.planet_mass_kg = {out['planet_mass_kg']:.4g} kg moves with the carrier, not in these modes)")
     names = out["body_coordinates"]
     head = f"  {'mode':>4}  {'f (Hz)':>12}  {'w/w_n':>8}  {'type':<10} {'mult':>4}  " + " ".join(f"{b:>9}" for b in names)
     print(head)

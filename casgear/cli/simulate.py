@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from casgear.cli.main import add_model_args, check_out_dir, output_labels
+from casgear.cli.options import speed_text
 from casgear.errors import InputError, StaticStateError, Status
 from casgear.io import atomic_write, jsonable, provenance, read_json, write_json
 from casgear.spec import ModelSpec, SpecError, load_model
@@ -51,8 +52,16 @@ periods are integrated and dropped (rounded up so that the samples fall on
 the section's phase), then --samples section periods are kept.
 
 Poincaré sections are stroboscopic: every mesh period T = 2 pi/Omega
-("mesh"), or every excitation period ("fault": z_s mesh periods with a
-chipped sun tooth).  "period-n" in the summary says which period it counts.
+("mesh"), or every excitation period ("fault"): the chipped gear's tooth
+count of mesh periods (z_s for a chipped sun tooth, z_p for a chipped
+planet tooth; T when healthy).  The summary names the model's fault period,
+and "period-n" there says which period it counts.
+
+Sizes are checked before anything runs: a run whose data would not fit in
+half the machine's memory (CASGEAR_MAX_MEMORY_MB sets the limit) is refused
+with the memory it would need.  Options that would have no effect
+(--rtol/--atol without --method cvodes, --window/--plot-periods with
+--no-figures) are refused, not ignored.
 
 Exit status: 0 ok; 1 the run diverged or the solver failed (status and
 message in run.json); 2 bad input.
@@ -87,8 +96,9 @@ def register(sub) -> None:
                    help="dimensionless backlash half-width b = b_real/b_c (default: dynamics.backlash)")
     g = p.add_argument_group("integration")
     g.add_argument("--samples", type=int, default=None, metavar="N",
-                   help="Poincaré samples kept after the transient, in section periods (default: 360 mesh "
-                        "periods' worth: 360 in the mesh section, 20 fault periods of z_s = 18)")
+                   help="Poincaré samples kept after the transient, in section periods (default: 360 in the mesh "
+                        "section; in the fault section max(20, 360/P) fault periods, P the model's fault period in "
+                        "mesh periods, i.e. the chipped gear's tooth count)")
     g.add_argument("--transient", type=int, default=None, metavar="D",
                    help="mesh periods integrated and dropped first, rounded up to the section's phase "
                         "(default 500; 0 with --continue)")
@@ -100,10 +110,13 @@ def register(sub) -> None:
     g.add_argument("--method", choices=("rk4", "cvodes", "compiled"), default="compiled",
                    help="compiled: generated C RK4, cached (default; falls back to rk4 without a compiler); "
                         "rk4: the same RK4 interpreted; cvodes: adaptive SUNDIALS CVODES for accuracy checks")
-    g.add_argument("--rtol", type=float, default=1e-10, help="CVODES relative tolerance (default 1e-10)")
-    g.add_argument("--atol", type=float, default=1e-12, help="CVODES absolute tolerance (default 1e-12)")
+    g.add_argument("--rtol", type=float, default=None, help="CVODES relative tolerance (default 1e-10; "
+                                                             "with --method cvodes only)")
+    g.add_argument("--atol", type=float, default=None, help="CVODES absolute tolerance (default 1e-12; "
+                                                             "with --method cvodes only)")
     g.add_argument("--section", choices=("mesh", "fault"), default="mesh",
-                   help="Poincaré section: every mesh period (default) or every excitation (fault) period")
+                   help="Poincaré section: every mesh period (default) or every excitation (fault) period, "
+                        "the chipped gear's tooth count of mesh periods")
     ic = g.add_mutually_exclusive_group()
     ic.add_argument("--x0", metavar="V1,V2,...",
                     help="initial state (comma separated, one value per state; default: static deflection)")
@@ -113,7 +126,7 @@ def register(sub) -> None:
     g.add_argument("--out", metavar="DIR", required=True, help="output directory (created)")
     g.add_argument("--signal", default=DEFAULT_SIGNAL, metavar="NAME",
                    help="output or state to plot (default dte_sp1: sun-planet DTE of planet 1, over b_c)")
-    g.add_argument("--window", default="hann", choices=("hann", "rect", "hamming", "blackman", "flattop"),
+    g.add_argument("--window", default=None, choices=("hann", "rect", "hamming", "blackman", "flattop"),
                    help="FFT window of the spectrum (default hann)")
     g.add_argument("--plot-periods", type=float, default=None, metavar="N",
                    help="mesh periods shown in the time history (default: 2 excitation periods, at least 20)")
@@ -260,8 +273,18 @@ def _check_args(args, prev) -> None:
         if v is not None and v < lo:
             raise SpecError(f"{opt} = {v} ({unit}): must be an integer >= {lo}")
     for opt, v in (("--rtol", args.rtol), ("--atol", args.atol)):
-        if not (v > 0 and math.isfinite(v)):
+        if v is not None and args.method != "cvodes":
+            raise SpecError(f"{opt} = {v:g}: a CVODES tolerance, used with --method cvodes only (the {args.method} "
+                            f"RK4 has a fixed step: set --steps-per-period)")
+        if v is not None and not (v > 0 and math.isfinite(v)):
             raise SpecError(f"{opt} = {v}: must be a number > 0")
+    args.rtol = 1e-10 if args.rtol is None else args.rtol
+    args.atol = 1e-12 if args.atol is None else args.atol
+    if args.no_figures:
+        for opt, v in (("--window", args.window), ("--plot-periods", args.plot_periods)):
+            if v is not None:
+                raise SpecError(f"{opt} {v}: shapes a figure, and --no-figures draws none; drop one of the two")
+    args.window = args.window or "hann"
     if args.plot_periods is not None and not (math.isfinite(args.plot_periods) and args.plot_periods > 0):
         raise SpecError(f"--plot-periods = {args.plot_periods:g} (mesh periods): must be a number > 0 "
                         "(the span of the time history; default 2 excitation periods, at least 20)")
@@ -272,6 +295,54 @@ def _check_args(args, prev) -> None:
     for opt, name, v in (("--omega", "omega", args.omega), ("--backlash", "backlash", args.backlash)):
         if v is not None:
             _check_point(opt, name, v, PARAM_BOUNDS)
+
+
+def default_samples(section: str, period_cycles: int) -> int:
+    """The default ``--samples``: 360 in the mesh section; in the fault
+    section at least 20 fault periods and at least 360 mesh periods'
+    worth, ``max(20, ceil(360 / P))`` (the help's promise)."""
+    if section == "mesh":
+        return 360
+    return max(20, -(-360 // int(period_cycles)))
+
+
+def check_memory(args, spec) -> None:
+    """Refuse, before any work, a run whose data would not fit
+    (:func:`casgear.cli.options.check_size`).
+
+    What one model's run holds at once: the state at every base period of
+    the transient and of the kept part (``nx`` doubles each), the kept dense
+    trajectory on the output grid with every output, the signal's rate and
+    the table built from it (``S`` rows per mesh period, ``nx + 8 N + 4``
+    columns, about three copies while the table is written), and the
+    excitation pre-sampled at the RK4 stages (``2 S`` points per mesh
+    period, ``6 N`` channels) over the excitation period.
+    """
+    from casgear.cli.options import check_size
+
+    n = int(spec.raw["planets"]["count"])
+    pc = spec.fault_period_cycles
+    every = pc if args.section == "fault" else 1
+    nx, S = 2 * (n + 1), int(args.steps_per_period)
+    cols = nx + 8 * n + 4
+    per_period_kept = S * cols * 8 * 3 + nx * 8          # bytes per kept mesh period
+    exc = pc * 2 * S * 6 * n * 8
+    ntr = int(args.transient) + every
+    kept = int(args.samples) * every
+    terms = {  # option -> (value, unit, bytes per unit, what)
+        "--transient": (int(args.transient), "mesh periods", nx * 8,
+                        f"the state at every transient period ({nx} doubles each)"),
+        "--samples": (int(args.samples), "section periods", every * per_period_kept,
+                      f"the kept trajectory and its table ({S} rows x {cols} columns per mesh period"
+                      + (f", {every} mesh periods per fault-section sample" if every > 1 else "") + ")"),
+        "--steps-per-period": (S, "steps", kept * cols * 8 * 3 + pc * 2 * 6 * n * 8,
+                               f"the kept trajectory ({kept} mesh periods x {cols} columns per step) and the "
+                               f"pre-sampled excitation"),
+    }
+    total = ntr * nx * 8 + kept * per_period_kept + exc
+    opt = max(terms, key=lambda k: terms[k][0] * terms[k][2])
+    v, unit, each, what = terms[opt]
+    check_size(opt, v, unit=unit, bytes_each=each, what=what, fixed=total - v * each)
 
 
 def _check_point(opt: str, name: str, v: float, bounds) -> None:
@@ -311,12 +382,18 @@ def _setup(args, spec, sysm, label, pr) -> Run:
 
 
 def run(args) -> int:
+    from casgear.model.speeds import fault_period, speed_meta
+
     # every input that can be checked without a model first (fast, nothing written)
     prev = _read_previous(args.continue_dir) if args.continue_dir else None
     _check_args(args, prev)
     out = check_out_dir(args.out)  # created once every input is known to be good
     specs = [load_model(m, args.overrides) for m in args.model]
     labels = output_labels(specs)
+    if args.samples is None:
+        args.samples = default_samples(args.section, max(s.fault_period_cycles for s in specs))
+    for spec in specs:
+        check_memory(args, spec)
 
     import pandas as pd
 
@@ -336,8 +413,6 @@ def run(args) -> int:
             raise SpecError(f"--{exc}") from None
     runs = [_setup(args, spec, sysm, label, prev["runs"][i] if prev else None)
             for i, (spec, sysm, label) in enumerate(zip(specs, systems, labels))]
-    if args.samples is None:  # 360 mesh periods' worth (20 fault periods of z_s = 18)
-        args.samples = max(1, 360 // (systems[0].period_cycles if args.section == "fault" else 1))
 
     # integrate: one solver call per model (its own progress bar on a terminal)
     if args.method == "cvodes":
@@ -418,7 +493,8 @@ def run(args) -> int:
                                 section=args.section, period_cycles=pc, T=sysm.base_period(r.p), signal=args.signal,
                                 signal_label=lab, signal_unit=unit, tau=sol.tau, y=r.y, ydot=r.ydot,
                                 tau_p=sol.tau_samples, y_p=r.y_p, ydot_p=r.ydot_p, spectrum=spec, sidebands=sbs,
-                                f_mesh=fm, f_fault=ff, period_guess=r.period_text))
+                                f_mesh=fm, f_fault=ff, period_guess=r.period_text,
+                                fault_symbol=fault_period(sysm).symbol, speed=speed_meta(sysm)))
             r.files["sidebands"] = [dict(label=s.label, expected=s.expected, freq=s.freq, amplitude=s.amplitude)
                                     for s in sbs if s.found]
         for stem, fn in FIGURES.items():
@@ -468,11 +544,15 @@ def run(args) -> int:
         sysm = r.system
         om, b = float(r.p[sysm.param_index("omega")]), float(r.p[sysm.param_index("backlash")])
         ntr = r.sol.transient if r.sol is not None else args.transient
-        print(f"{r.label}: {r.status.code}, Omega = {om:g}, b = {b:g}, {ntr} mesh periods transient + "
-              f"{args.samples} {args.section} samples, {r.method or args.method}, {args.steps_per_period} "
-              f"steps/period, {r.elapsed:.2f} s; x0: {r.x0_source}")
+        speed = speed_text(sysm, om)
+        print(f"{r.label}: {r.status.code}, Omega = {om:g}" + (f" ({speed})" if speed else "")
+              + f", b = {b:g}, {ntr} mesh periods transient + {args.samples} {args.section} samples, "
+              f"{r.method or args.method}, {args.steps_per_period} steps/period, {r.elapsed:.2f} s; x0: {r.x0_source}")
         if r.ok:
-            print(f"  Poincaré ({args.section} section): {len(r.sol.samples)} points"
+            sec = (f"every {sysm.period_cycles} T, {fault_period(sysm).text()}"
+                   if args.section == "fault" and sysm.period_cycles > 1 else
+                   "every T")
+            print(f"  Poincaré ({args.section} section, {sec}): {len(r.sol.samples)} points"
                   + (f", {r.period_text}" if r.period_text else ""))
     files = ["run.json"] + [f for r in runs for k, f in r.files.items() if k in ("timeseries", "poincare")] + figures
     print(f"files in {out}: " + ", ".join(files))

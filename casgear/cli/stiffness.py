@@ -71,6 +71,8 @@ def _fmt_list(v) -> str:
 
 
 def _human(s: dict, written: list[str]) -> str:
+    from casgear.spec import phasing_text
+
     L = []
     L.append(f"casgear stiffness: {s['model.name']} (model hash {s['model.hash']})")
     zs, zp, zr = s["geometry.teeth"]
@@ -85,11 +87,13 @@ def _human(s: dict, written: list[str]) -> str:
                  f"  max {s[f'{kind}.max_N_per_m']:.4e}  mean {s[f'{kind}.mean_N_per_m']:.4e} N/m"
                  f"  (healthy mean {s[f'{kind}.healthy_mean_N_per_m']:.4e})")
     if s["fault.type"] != "none":
-        where = f"planet {s['fault.planet']} " if s.get("fault.gear") == "planet" else ""
+        planet = s.get("fault.gear") == "planet"
+        where = f"planet {s['fault.planet']}" if planet else "the sun"
+        sym = "z_p" if planet else "z_s"
         w = s["fault.width_mm"]
-        L.append(f"  fault: tip chip on {where}{s['fault.gear']} tooth {s['fault.tooth']} (depth {s['fault.depth_mm']:g} mm, "
+        L.append(f"  fault: tip chip on {where}, tooth {s['fault.tooth']} (depth {s['fault.depth_mm']:g} mm, "
                  f"length {s['fault.length_mm']:g} mm, width {w if isinstance(w, str) else f'{w:g} mm'}); period "
-                 f"{s['fault.period_cycles']} mesh cycles; largest reduction {s['fault.max_reduction_percent']:.2f} %, "
+                 f"{sym} = {s['fault.period_cycles']} mesh cycles (the chipped gear's tooth count); largest reduction {s['fault.max_reduction_percent']:.2f} %, "
                  f"mean sun-planet stiffness -{s['fault.mean_reduction_sun_planet_percent']:.3f} %"
                  + (" (zero-size chip: healthy)" if s.get("fault.zero_size") else ""))
     else:
@@ -99,7 +103,7 @@ def _human(s: dict, written: list[str]) -> str:
              f"{s['iso6336.sun_planet.k_mesh_N_per_m']:.4e} N/m; PEM mean / ISO = {s['iso6336.ratio_sun_planet']:.3f}"
              f"  (ring-planet, z_n2 = inf, informative: {s['iso6336.ratio_ring_planet']:.3f})")
     L.append(f"  mesh phases (cycles): sun-planet {_fmt_list(s['phase.sun_planet'])}, ring-planet "
-             f"{_fmt_list(s['phase.ring_planet'])}")
+             f"{_fmt_list(s['phase.ring_planet'])}; {phasing_text(zs, s['geometry.n_planets'])}")
     if written:
         L.append("  wrote " + ", ".join(written))
     return "\n".join(L)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -25,6 +26,9 @@ from pathlib import Path
 import numpy as np
 
 from casgear.cli.main import add_model_args
+# _fixes and _param_name: cli/continue_.py still imports them from here
+from casgear.cli.options import (FAULT_PERIOD_RULE, canonical as _canonical, check_size,
+                                 param_name as _param_name, parse_fixes as _fixes, section_text)
 from casgear.io import write_json
 from casgear.spec import SpecError, load_model
 
@@ -45,8 +49,17 @@ the paper's protocol) unless --warm continues each point from the previous
 one's final state and excitation cycle, sweeping up, down or both (both
 shows coexisting attractors).  --transient base (mesh) periods are dropped,
 then --samples Poincaré samples are kept (in section periods: every mesh
-period, or every fault period = z_s mesh periods with --section fault).
-"period-n" counts in that section.
+period, or with --section fault every fault period: the chipped gear's
+tooth count of mesh periods, z_s for a chipped sun tooth, z_p for a chipped
+planet tooth).  "period-n" counts in that section; the summary and the
+figure's title name the model's section.
+
+Sizes are checked before anything runs: a sweep whose tables (or whose
+points' transients, per worker) would not fit in half the machine's memory
+(CASGEAR_MAX_MEMORY_MB sets the limit) is refused with the memory it would
+need; --keep-samples makes the samples table smaller.  Options that would
+have no effect (--points2 without --param2, --variable with --no-figures)
+are refused, not ignored.
 
 Parameters (dimensionless): omega (Omega = w_m / w_n), backlash (b / b_c),
 zeta_sp, zeta_rp (damping ratios), ste (STE amplitude / b_c), load (torque
@@ -58,10 +71,6 @@ every attempt, or the Dask cluster lost its workers: the finished chunks are
 kept, rerun with --resume); 2 bad input (nothing written); 130 interrupted
 (Ctrl-C or SIGTERM; finished chunks are kept: rerun with --resume).
 """
-
-#: Friendly aliases of System parameter names.
-ALIASES = {"b": "backlash", "Omega": "omega", "Om": "omega", "zeta": "zeta_sp", "e": "ste"}
-
 
 def register(sub) -> None:
     p = sub.add_parser("sweep", help="bifurcation diagrams, Lyapunov exponents and motion maps over parameters",
@@ -75,14 +84,15 @@ def register(sub) -> None:
     g.add_argument("--points", type=int, default=200, metavar="N", help="values of --param (default 200)")
     g.add_argument("--param2", metavar="NAME", help="second parameter: a 2-D grid")
     g.add_argument("--range2", nargs=2, type=float, metavar=("LO", "HI"), help="first and last value of --param2")
-    g.add_argument("--points2", type=int, default=20, metavar="N", help="values of --param2 (default 20)")
+    g.add_argument("--points2", type=int, default=None, metavar="N", help="values of --param2 (default 20)")
     g.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE",
                    help="hold a parameter at a value, e.g. --fix backlash=2 (repeatable; default: the model file)")
     g = p.add_argument_group("protocol")
     g.add_argument("--warm", choices=("up", "down", "both"), default=None,
                    help="continue each point from the previous one's final state (default: cold start)")
     g.add_argument("--section", choices=("mesh", "fault"), default="mesh",
-                   help="Poincaré section: every mesh period or every fault (excitation) period")
+                   help="Poincaré section: every mesh period or every fault (excitation) period, "
+                        + FAULT_PERIOD_RULE)
     g.add_argument("--transient", type=_transient, default="auto", metavar="P|auto",
                    help="base periods discarded, or 'auto' (default): until the motion has settled -- a periodic "
                         "orbit recurring to a tenth of the classification tolerance -- at most 500 (docs/dynamics.md)")
@@ -124,20 +134,6 @@ def _transient(text: str):
     return v
 
 
-def _canonical(name: str) -> str:
-    """A parameter name with its alias resolved, for comparisons before the model is built."""
-    return ALIASES.get(name, name).lower()
-
-
-def _param_name(name: str, system) -> str:
-    if name in system.params:
-        return name
-    alias = ALIASES.get(name) or next((q for q in system.params if q.lower() == name.lower()), None)
-    if alias in system.params:
-        return alias
-    raise SpecError(f"--param {name!r}: not a parameter of {system.name!r}; parameters: {', '.join(system.params)}")
-
-
 def _values(opt: str, rng, n: int) -> np.ndarray:
     lo, hi = rng
     if not (math.isfinite(lo) and math.isfinite(hi)):
@@ -145,33 +141,25 @@ def _values(opt: str, rng, n: int) -> np.ndarray:
     return np.linspace(lo, hi, n)
 
 
-def _fixes(items, system) -> dict[str, float]:
-    out = {}
-    for it in items:
-        if "=" not in it:
-            raise SpecError(f"--fix {it!r}: must be NAME=VALUE, e.g. --fix backlash=2")
-        k, v = it.split("=", 1)
-        try:
-            val = float(v)
-        except ValueError:
-            raise SpecError(f"--fix {it!r}: the value {v!r} is not a number") from None
-        out[_param_name(k.strip(), system)] = val
-    return out
-
-
 def _labels(specs) -> list[str]:
     names = [s.name for s in specs]
     return names if len(set(names)) == len(names) else [f"{n}-{i + 1}" for i, n in enumerate(names)]
 
 
-
-
 def run(args) -> int:
     from casgear.dynamics import sweep
+    from casgear.model.speeds import speed_meta
     from casgear.dynamics.execution import check_scheduler
     from casgear.dynamics.sweep import check_output_dir
     from casgear.model.planetary import AnalyticTVMS, build_planetary
 
+    if args.points2 is not None and args.param2 is None:
+        raise SpecError(f"--points2 {args.points2}: the values of --param2, and no --param2 is given; give "
+                        f"--param2 NAME --range2 LO HI for a 2-D grid, or drop --points2")
+    args.points2 = 20 if args.points2 is None else args.points2
+    if args.variable is not None and args.no_figures:
+        raise SpecError(f"--variable {args.variable}: the diagram's ordinate, and --no-figures draws no diagram "
+                        f"(the tables hold every output); drop one of the two")
     for opt, v, lo in (("--points", args.points, 1), ("--points2", args.points2, 1),
                        ("--samples", args.samples, 1), ("--steps-per-period", args.steps_per_period, 4)):
         if v < lo:
@@ -195,6 +183,8 @@ def run(args) -> int:
     scheduler = check_scheduler(args.scheduler) if args.scheduler else None
     specs = [load_model(m, args.overrides) for m in args.model]
     labels = _labels(specs)
+    for spec in specs:
+        check_memory(args, spec)
     systems = []
     for s, lab in zip(specs, labels):
         tvms = None
@@ -241,36 +231,99 @@ def run(args) -> int:
                     lyapunov=lyap, workers=args.workers, scheduler=scheduler,
                     chunk_size=args.chunk_size, out=d, resume=args.resume, show_progress=not args.quiet,
                     keep_samples=args.keep_samples,
-                    meta={"model_file": spec.source, "model_label": lab, "command": " ".join(sys.argv)})
+                    meta={"model_file": spec.source, "model_label": lab, "command": " ".join(sys.argv),
+                          "model_name": spec.name, "speeds": speed_meta(sysm)})
         results.append(res)
         ex = res.meta.get("execution", {})
         print(f"{lab}: {len(res.points)} points in {ex.get('wall_s', float('nan')):.1f} s "
               f"({ex.get('backend')}, {ex.get('workers')} workers) -> {d}")
-        _print_summary(res)
+        print(f"  Poincaré section: {args.section} ({section_text(sysm)})")
+        _print_summary(res, sysm)
     if not args.no_figures:
         from casgear.plots import save_sweep_figures
 
-        what = f"{res.params[0]}" + (f" x {res.params[1]}" if len(res.params) > 1 else "")
-        fixed = ", ".join(f"{k} = {v:g}" for k, v in fix.items())
-        title = f"{what} sweep" + (f" ({fixed})" if fixed else "") + (f", {args.warm} sweep" if args.warm else "")
-        paths = save_sweep_figures(results, out, variable=variable, labels=labels, title=title)
+        paths = save_sweep_figures(results, out, variable=variable, labels=labels,
+                                   title=sweep_title(specs, systems, res.params, fix, args.section, args.warm))
         for pth in paths:
             print(f"figure: {pth}")
     print(f"total {time.perf_counter() - t0:.1f} s")
     return 0
 
 
-def _print_summary(res) -> None:
+def sweep_title(specs, systems, params, fix, section: str, warm) -> str:
+    """The figure's title: the models, what is swept with what held, and the
+    Poincaré section it samples (with the model's fault period)."""
+    from casgear.model.speeds import fault_period
+
+    names = " and ".join(dict.fromkeys(s.name for s in specs))
+    what = " x ".join(params)
+    fixed = ", ".join(f"{k} = {v:g}" for k, v in fix.items())
+    pcs = sorted({int(s.period_cycles) for s in systems})
+    if section == "mesh":
+        sec = "mesh section (every T)"
+    elif pcs == [1]:
+        sec = "fault section (healthy: every T)"
+    else:
+        per = " / ".join(f"{p} T" for p in pcs)
+        sec = f"fault section (every {per}: " + "; ".join(dict.fromkeys(fault_period(s).text() for s in systems
+                                                                       if s.period_cycles > 1)) + ")"
+    return (f"{names}: {what} sweep" + (f" ({fixed})" if fixed else "") + (f", {warm} sweep" if warm else "")
+            + f"\nPoincaré {sec}")
+
+
+def check_memory(args, spec) -> None:
+    """Refuse, before any work, a sweep whose data would not fit
+    (:func:`casgear.cli.options.check_size`).
+
+    The parent holds the samples table (``--keep-samples`` rows per point,
+    ``nx + 8 N + 8`` columns, about three copies while it is concatenated
+    and written) and the points table; each worker holds the states of one
+    point's transient and kept samples (``nx`` doubles per base period,
+    twice while they are stacked).
+    """
+    n = int(spec.raw["planets"]["count"])
+    nx = 2 * (n + 1)
+    every = spec.fault_period_cycles if args.section == "fault" else 1
+    n_points = int(args.points) * (int(args.points2) if args.param2 else 1)
+    keep = args.keep_samples if args.keep_samples is not None else (16 if args.param2 else args.samples)
+    keep = min(int(keep), int(args.samples))
+    per_point = keep * (nx + 8 * n + 8) * 8 * 3 + (3 * nx + 24) * 8
+    transient = 500 if args.transient == "auto" else int(args.transient)
+    workers = int(args.workers) if args.workers else (os.cpu_count() or 1)
+    per_worker_period = nx * 8 * 2
+    worker = workers * (transient + int(args.samples) * every) * per_worker_period
+    tables = n_points * per_point
+    if tables >= worker:
+        check_size("--points", int(args.points), unit="values" + (f" x {args.points2} of --param2" if args.param2
+                                                                    else ""),
+                   bytes_each=per_point * (int(args.points2) if args.param2 else 1),
+                   what=f"the tables ({keep} samples kept per point x {nx + 8 * n + 8} columns; --keep-samples "
+                        f"keeps fewer)", fixed=worker)
+    else:
+        check_size("--transient", transient, unit="base periods", bytes_each=workers * per_worker_period,
+                   what=f"each of {workers} workers' point ({nx} doubles per base period of transient and samples)",
+                   fixed=tables + workers * int(args.samples) * every * per_worker_period)
+
+
+def _print_summary(res, system=None) -> None:
     P = res.points
     bad = P[P["status"] != "ok"]
     if len(bad):
         print(f"  {len(bad)} point(s) not ok: " + ", ".join(f"{s} x{n}" for s, n in bad["status"].value_counts().items())
               + f"; first: {bad.iloc[0]['message']}")
     if len(res.params) == 1:
+        from casgear.model.speeds import operating_speeds, speed_meta
+
+        sc = speed_meta(system) if system is not None and res.params[0] == "omega" else None
         iv = res.intervals()
         for _, r in iv.iterrows():
             d = "" if r["direction"] == "cold" else f" [{r['direction']}]"
-            print(f"  {res.params[0]} {r['start']:.4g} .. {r['stop']:.4g}: {r['label']} ({r['points']} pts){d}")
+            hz = ""
+            if sc is not None:
+                a, b = operating_speeds(sc, r["start"]), operating_speeds(sc, r["stop"])
+                hz = (f" ({float(a.mesh_hz):.4g} .. {float(b.mesh_hz):.4g} Hz mesh, {float(a.carrier_rpm):.4g} .. "
+                      f"{float(b.carrier_rpm):.4g} rpm input)")
+            print(f"  {res.params[0]} {r['start']:.4g} .. {r['stop']:.4g}{hz}: {r['label']} ({r['points']} pts){d}")
     else:
         counts = P["label"].value_counts()
         print("  " + ", ".join(f"{k}: {v}" for k, v in counts.items()))

@@ -90,7 +90,7 @@ from typing import Any
 
 import numpy as np
 
-from casgear.spec import ModelSpec, SpecError
+from casgear.spec import ModelSpec, SpecError, mesh_phasing
 
 
 def brentq(f, a, b, **kw):
@@ -685,9 +685,8 @@ class PlanetarySet:
 
     @property
     def phase_sun_planet(self) -> np.ndarray:
-        """``(-z_s i / N) mod 1`` (cycles), planet i = 0..N-1."""
-        i = np.arange(self.n_planets)
-        return np.mod(-self.sun.z * i / self.n_planets, 1.0)
+        """``(-z_s i / N) mod 1`` (cycles), planet i = 0..N-1 (:func:`casgear.spec.mesh_phasing`)."""
+        return np.array(mesh_phasing(self.sun.z, self.n_planets)[1])
 
     @property
     def phase_ring_planet(self) -> np.ndarray:

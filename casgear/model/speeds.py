@@ -27,11 +27,15 @@ import numpy as np
 
 from casgear.errors import InputError
 
-__all__ = ["Speeds", "operating_speeds", "omega_for", "gear_set"]
+__all__ = ["Speeds", "operating_speeds", "omega_for", "gear_set", "FaultPeriod", "fault_period", "speed_meta"]
 
 
 def gear_set(system) -> Mapping[str, Any]:
     """``system.meta["gear_set"]`` and the scales, checked.
+
+    ``system`` may also be the mapping :func:`speed_meta` returns (what a
+    result file keeps of its System: a sweep's metadata), so a figure drawn
+    from a file has the same Hz and rpm axes as one drawn from the System.
 
     Raises
     ------
@@ -39,7 +43,7 @@ def gear_set(system) -> Mapping[str, Any]:
         A system that is not a planetary model built by
         :func:`casgear.model.build_planetary` (no gear-set metadata).
     """
-    meta = getattr(system, "meta", None)
+    meta = system if isinstance(system, Mapping) else getattr(system, "meta", None)
     gs = meta.get("gear_set") if isinstance(meta, Mapping) else None
     scales = meta.get("scales") if isinstance(meta, Mapping) else None
     if not isinstance(gs, Mapping) or not isinstance(scales, Mapping) or "f_n" not in scales:
@@ -123,7 +127,7 @@ def operating_speeds(system, omega) -> Speeds:
     if om.size and not (np.all(np.isfinite(om)) and np.all(om > 0)):
         bad = om[~(np.isfinite(om) & (om > 0))].ravel()[0]
         raise InputError(f"omega = {bad!r} (-): the dimensionless mesh frequency must be a finite number > 0")
-    f_n = float(system.meta["scales"]["f_n"])
+    f_n = _f_n(system)
     zs, zr, n = int(gs["teeth_sun"]), int(gs["teeth_ring"]), int(gs["n_planets"])
     fm = om * f_n
     fc = fm / zr
@@ -151,8 +155,74 @@ def omega_for(system, *, mesh_hz=None, carrier_rpm=None) -> np.ndarray:
         raise InputError(f"{key} = {val!r} ({unit}): must be a number > 0") from None
     if not (np.all(np.isfinite(v)) and np.all(v > 0)):
         raise InputError(f"{key} = {val!r} ({unit}): must be a finite number > 0")
-    f_n = float(system.meta["scales"]["f_n"])
+    f_n = _f_n(system)
     fm = v if key == "mesh_hz" else v / 60.0 * int(gs["teeth_ring"])
     out = fm / f_n
     return out if out.ndim else np.asarray(float(out))
 
+
+
+def _f_n(system) -> float:
+    meta = system if isinstance(system, Mapping) else system.meta
+    return float(meta["scales"]["f_n"])
+
+
+def speed_meta(system) -> dict[str, Any] | None:
+    """What :func:`operating_speeds` and :func:`fault_period` read of a
+    System, as plain JSON (``{"gear_set": ..., "scales": {"f_n": ...}}``)
+    for result metadata; None for a System without gear-set metadata."""
+    meta = getattr(system, "meta", None)
+    if not isinstance(meta, Mapping) or not isinstance(meta.get("gear_set"), Mapping):
+        return None
+    sc = meta.get("scales")
+    if not isinstance(sc, Mapping) or "f_n" not in sc:
+        return None
+    return {"gear_set": dict(meta["gear_set"]), "scales": {"f_n": float(sc["f_n"])}}
+
+
+@dataclass(frozen=True)
+class FaultPeriod:
+    """Which gear is chipped and the excitation period it sets.
+
+    Attributes
+    ----------
+    gear : {"sun", "planet"} or None
+        The chipped gear (None: healthy).
+    planet : int or None
+        Which planet (1..N, the model file's ``fault.planet``) for a planet chip.
+    cycles : int
+        Mesh periods per excitation period: the chipped gear's tooth count
+        (1 healthy).
+    symbol : str or None
+        ``"z_s"`` or ``"z_p"``: the tooth count that sets it.
+    """
+
+    gear: str | None
+    planet: int | None
+    cycles: int
+    symbol: str | None
+
+    def text(self) -> str:
+        """``"chipped planet 1 tooth: fault period z_p = 25 mesh periods"`` (:func:`casgear.spec.fault_period_text`)."""
+        from casgear.spec import fault_period_text
+
+        return fault_period_text(self.gear, self.cycles, self.planet)
+
+
+def fault_period(system) -> FaultPeriod:
+    """The fault of a planetary model (``System.meta["gear_set"]["fault"]``)
+    and its period: the chipped gear's tooth count of mesh periods.
+
+    Raises
+    ------
+    InputError
+        A system without gear-set metadata (:func:`gear_set`).
+    """
+    gs = gear_set(system)
+    f = gs.get("fault")
+    if not f:
+        return FaultPeriod(None, None, 1, None)
+    gear = str(f["gear"])
+    teeth = int(gs["teeth_sun"] if gear == "sun" else gs["teeth_planet"])
+    return FaultPeriod(gear, int(f["planet"]) if gear == "planet" else None, teeth,
+                       "z_s" if gear == "sun" else "z_p")

@@ -12,8 +12,10 @@ Files are written with :func:`casgear.plots.save_figure` (atomic).
 Units: time is the dimensionless ``tau = w_n t``; the signal is in the unit
 the System states for it (the dynamic transmission error is a length over
 ``b_c``); spectra are drawn against the dimensionless angular frequency
-``w / w_n``, on which the mesh line sits at ``Omega`` and the fault lines at
-``Omega / z_s``.
+``w / w_n`` (and, for a gearbox, in Hz on a secondary axis), on which the
+mesh line sits at ``Omega`` and the fault lines at ``Omega / P``, ``P`` the
+fault period in mesh periods: the chipped gear's tooth count (``z_s`` for a
+chipped sun tooth, ``z_p`` for a chipped planet tooth).
 """
 from __future__ import annotations
 
@@ -25,7 +27,7 @@ import numpy as np
 
 from casgear.dynamics.signals import signal, signal_rate
 from casgear.dynamics.spectrum import Sideband, Spectrum
-from casgear.plots.base import signal_label
+from casgear.plots.base import model_label, signal_label, speed_axes
 
 __all__ = [
     "Trace",
@@ -58,7 +60,8 @@ class Trace:
     section : {"mesh", "fault"}
         Which stroboscopic section the Poincaré points belong to.
     period_cycles : int
-        Mesh periods per excitation period (``z_s`` with a chipped sun tooth).
+        Mesh periods per excitation period: the chipped gear's tooth count
+        (``z_s`` or ``z_p``), 1 when healthy.
     T : float
         Mesh period in ``tau`` (``2 pi / Omega``).
     signal, signal_label, signal_unit : str
@@ -73,6 +76,13 @@ class Trace:
         In cycles per ``tau``.
     period_guess : str
         Short text, e.g. "period-1 (mesh)", shown on the Poincaré map.
+    fault_symbol : str or None
+        The tooth count that sets the fault period (``"z_s"``, ``"z_p"``);
+        None when unknown (the legend then gives the number).
+    speed : dict or None
+        What :func:`casgear.model.speeds.speed_meta` keeps of the System
+        (a secondary axis in Hz on the spectrum); None for a System without
+        gear-set metadata.
     """
 
     label: str
@@ -95,6 +105,8 @@ class Trace:
     f_mesh: float = 0.0
     f_fault: float | None = None
     period_guess: str = ""
+    fault_symbol: str | None = None
+    speed: object = None
 
     @classmethod
     def from_solution(cls, system, sol, signal_name: str | None = None, *, label: str | None = None,
@@ -113,12 +125,14 @@ class Trace:
         tp, Xp = sol.tau_samples[okp], sol.samples[okp]
         lab, unit = signal_label(system, name)
         par = dict(zip(system.params, sol.p))
-        return cls(label=label or system.name, omega=par.get("omega"), backlash=par.get("backlash"),
+        from casgear.model.speeds import speed_meta
+
+        return cls(label=label or model_label(system), omega=par.get("omega"), backlash=par.get("backlash"),
                    section=str(sol.section), period_cycles=system.period_cycles, T=float(sol.period),
                    signal=name, signal_label=lab, signal_unit=unit, tau=tau, y=signal(system, name, tau, X, sol.p),
                    ydot=signal_rate(system, name, tau, X, sol.p), tau_p=tp, y_p=signal(system, name, tp, Xp, sol.p),
                    ydot_p=signal_rate(system, name, tp, Xp, sol.p), spectrum=spectrum, sidebands=list(sidebands),
-                   period_guess=period_guess)
+                   period_guess=period_guess, fault_symbol=fault_symbol(system), speed=speed_meta(system))
 
     def title(self) -> str:
         sec = "mesh" if self.section == "mesh" or self.period_cycles == 1 else f"fault ({self.period_cycles} T)"
@@ -132,6 +146,14 @@ class Trace:
     def ydotlabel(self) -> str:
         unit = f"{self.signal_unit} per unit $\\tau$" if self.signal_unit and self.signal_unit != "-" else "-"
         return f"d({self.signal_label})/d$\\tau$ [{unit}]"
+
+
+def fault_symbol(system) -> str | None:
+    """``"z_s"`` / ``"z_p"``: the tooth count that sets ``system``'s fault
+    period (from ``system.meta["gear_set"]``), None when healthy or unknown."""
+    from casgear.model.speeds import fault_period, speed_meta
+
+    return fault_period(system).symbol if speed_meta(system) is not None else None
 
 
 def _grid(traces: Sequence[Trace], rows: int = 1, *, height: float = 3.6, sharey: bool = False):
@@ -346,7 +368,7 @@ def spectrum_figure(traces: Sequence[Trace], *, harmonics: int = 3, orders: int 
         ax.set_title(tr.title(), fontsize=10)
         ax.set_xlabel(r"dimensionless frequency $\omega/\omega_n$", fontsize=9)
         ax.set_ylabel(f"amplitude of {tr.signal_label} [{tr.signal_unit}]", fontsize=9)
-        # the largest non-mesh line: worth naming (a subharmonic or the fault)
+        speed_axes(ax, tr.speed, kind="frequency", fontsize=7.5)
         _style(ax)
 
         # zoom on the mesh line: +-(orders + 1/2) fault spacings, or +-Omega/2 if healthy
@@ -358,7 +380,10 @@ def spectrum_figure(traces: Sequence[Trace], *, harmonics: int = 3, orders: int 
             for k in range(-orders, orders + 1):
                 if k:
                     az.axvline(wm + k * wf, color=_FAULT, lw=0.6, ls=":", zorder=0)
-            az.plot([], [], color=_FAULT, lw=0.6, ls=":", label=r"$\Omega \pm k\Omega_f$, $\Omega_f = \Omega/z_s$")
+            den = tr.fault_symbol or str(tr.period_cycles)
+            az.plot([], [], color=_FAULT, lw=0.6, ls=":",
+                    label=rf"$\Omega \pm k\Omega_f$, $\Omega_f = \Omega/{den}$"
+                    + (rf" (${den}$ = {tr.period_cycles})" if tr.fault_symbol else ""))
         ax.legend(fontsize=7.5, loc="upper right", framealpha=0.85)
         zt = float(sp.amplitude[mz].max()) if mz.any() else 1.0
         found = [s for s in tr.sidebands if s.harmonic == 1 and s.found and abs(2 * np.pi * s.freq - wm) <= half]

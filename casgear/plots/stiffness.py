@@ -78,7 +78,12 @@ def stiffness_figure(tvms: PlanetaryTVMS, *, title: str = "", points_per_cycle: 
         ax.legend(loc="lower right", fontsize=8, ncol=2, framealpha=0.9)
         if row < n_top - 1:
             ax.tick_params(labelbottom=False)
-    what = f"fault period {P} mesh cycles" if P > 1 else "healthy, one mesh cycle repeats"
+    if P > 1:
+        g = tvms.fault.gear
+        who = f"planet {tvms.fault.planet + 1}" if g == "planet" else "sun"
+        what = f"fault period {'z_p' if g == 'planet' else 'z_s'} = {P} mesh cycles (chipped {who} tooth)"
+    else:
+        what = "healthy, one mesh cycle repeats"
     top_axes[0].set_title(f"Sun-planet mesh stiffness, {what}" + (f" (chipped pair shaded)" if faulty else ""),
                           fontsize=10)
     top_axes[-1].set_xlabel("mesh cycle $\\varphi$ (sun teeth passing a planet)")
@@ -106,8 +111,8 @@ def stiffness_figure(tvms: PlanetaryTVMS, *, title: str = "", points_per_cycle: 
     ax.grid(alpha=0.3)
     ax.set_xlabel("mesh cycle $\\varphi$")
     ax.set_ylabel(r"$k$ [$10^8$ N/m]")
-    ax.set_title(f"Sun-planet, planet {i0 + 1}: contact of the {'chipped ' if start is not None else ''}pair "
-                 f"($\\varepsilon_\\alpha$ = {eps_sp:.3f})", fontsize=10)
+    ax.set_title(f"Sun-planet mesh, planet {i0 + 1} ($\\varepsilon_\\alpha$ = {eps_sp:.3f})\n"
+                 f"contact of the {'chipped ' if start is not None else ''}pair", fontsize=10)
     ax.legend(fontsize=8, loc="lower center", ncol=2, framealpha=0.9)
 
     # --- ring-planet ----------------------------------------------------------
@@ -130,11 +135,12 @@ def stiffness_figure(tvms: PlanetaryTVMS, *, title: str = "", points_per_cycle: 
     ax.set_ylabel(r"$k_{rp}$ [$10^8$ N/m]")
     if ring_chip:
         red = tvms.reduction_percent()["ring_planet"]
-        state = f"planet {ring_chip[0][0] + 1} chipped (largest reduction {red:.2f} %)"
+        state = f"planet {ring_chip[0][0] + 1} chipped: largest reduction {red:.2f} %"
     else:
         state = "healthy"
-    ax.set_title(f"Ring-planet mesh stiffness, {state} ($\\varepsilon_\\alpha$ = "
-                 f"{tvms.contact_ratio_ring_planet:.3f})", fontsize=10)
+    # two lines: a half-width panel holds ~60 characters at this size (one line was clipped)
+    ax.set_title(f"Ring-planet mesh stiffness ($\\varepsilon_\\alpha$ = {tvms.contact_ratio_ring_planet:.3f})\n"
+                 f"{state}", fontsize=10)
     ax.legend(fontsize=8, loc="lower center", ncol=1 if N <= 3 else 2, framealpha=0.9)
     if title:
         fig.suptitle(title, fontsize=11)
