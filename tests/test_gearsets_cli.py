@@ -65,13 +65,26 @@ def test_every_command_runs_on_each_set(name, tmp_path, capsys):
     for png in ("time_history", "phase_portrait", "poincare_map", "spectrum", "overview"):
         assert (tmp_path / "sim" / f"{png}.png").stat().st_size > 0
 
+    section = "fault" if gear else "mesh"
     assert _run("sweep", model, *_sets(over), "--param", "omega", "--range", 0.6, 0.8, "--points", 2,
-                "--transient", 2, "--samples", 2, "--workers", 1, "--quiet", *FAST,
+                "--transient", 2, "--samples", 2, "--workers", 1, "--quiet", "--section", section, *FAST,
                 "--out", tmp_path / "sw") == 0
     text = capsys.readouterr().out
-    assert "Poincaré section: mesh (mesh: every mesh period T; fault:" in text
+    assert f"Poincaré section: {section} (mesh: every mesh period T; fault:" in text
+    if gear:
+        assert f"fault: every {P} T (chipped" in text and f"{sym} = {P} mesh periods" in text
     assert "Hz mesh" in text and "rpm input" in text
     assert (tmp_path / "sw" / "bifurcation.png").stat().st_size > 0
+    # the diagram names the model (not its CasADi function) and carries Hz and rpm axes over Omega
+    from casgear.dynamics import load_sweep
+    from casgear.plots import plot_bifurcation
+
+    fig = plot_bifurcation(load_sweep(tmp_path / "sw"))
+    assert spec.name in [t.get_text() for a in fig.axes for t in a.texts]
+    labels = [c.get_xlabel() for a in fig.axes for c in a.child_axes]
+    zr = spec.raw["gears"]["teeth_ring"]
+    assert "mesh frequency [Hz]" in labels and f"input (carrier) speed [rpm], z_r = {zr}" in labels
+    plt.close(fig)
 
     assert _run("modes", model, *_sets(over)) == 0
     text = capsys.readouterr().out
@@ -100,6 +113,20 @@ def test_help_texts_name_no_shipped_tooth_count(capsys):
             main([cmd, "--help"])
         text = capsys.readouterr().out
         assert "z_s = 18" not in text and "18/18/54" not in text, cmd
+
+
+def test_sweep_title_names_its_poincare_section():
+    from casgear.cli.sweep import sweep_title
+    from casgear.model.planetary import build_planetary
+    from test_gearsets import family_spec
+
+    specs = [family_spec("4-sequential-planet-chip")]
+    systems = [build_planetary(specs[0])]
+    t = sweep_title(specs, systems, ["omega"], {"backlash": 2.0}, "fault", None)
+    assert t == ("newgear-A: omega sweep (backlash = 2)\n"
+                 "Poincaré fault section: every z_p = 25 T (chipped planet 1 tooth)")
+    assert sweep_title(specs, systems, ["omega"], {}, "mesh", "up").endswith(
+        ", up sweep\nPoincaré mesh section: every mesh period T")
 
 
 def test_labels_follow_the_chipped_gear():

@@ -62,3 +62,23 @@ def test_gearbox_solution_draws(tmp_path):
     assert tr.omega == pytest.approx(0.5) and tr.signal_label.startswith("DTE sun-planet")
     assert _pixels(FIGURES["overview"]([tr, tr]), tmp_path / "g.png") > 0
     assert _pixels(plot_phase_portrait(sol, "dte_sp1", "y1", system=gb), tmp_path / "g2.png") > 0
+
+
+def test_special_point_labels_that_would_overlap_share_one():
+    """Issue 23: the N - 1 = 3 Neimark-Sacker crossings of 4 identical planets land within 0.002 in
+    Omega; their "NS" labels printed over each other.  Points closer than 2.5 % of the axes' span share
+    one label with their count; a point further away keeps its own."""
+    import matplotlib.pyplot as plt
+
+    from casgear.plots.branches import _label_groups
+
+    fig, ax = plt.subplots()
+    ax.set_xlim(0.3, 1.0)
+    ax.set_ylim(0.0, 4.0)
+    x = np.array([0.6512, 0.6500, 0.6519, 0.90, 0.6505])
+    y = np.array([2.00, 2.01, 2.02, 2.0, 3.5])  # the last one: same Omega, far away in the diagram
+    groups = _label_groups(ax, x, y)
+    assert sorted(c for _, c in groups) == [1, 1, 3]
+    assert ((0.6500, 2.01), 3) in groups and ((0.90, 2.0), 1) in groups
+    assert _label_groups(ax, np.array([]), np.array([])) == []
+    plt.close(fig)

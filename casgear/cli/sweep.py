@@ -260,13 +260,16 @@ def sweep_title(specs, systems, params, fix, section: str, warm) -> str:
     fixed = ", ".join(f"{k} = {v:g}" for k, v in fix.items())
     pcs = sorted({int(s.period_cycles) for s in systems})
     if section == "mesh":
-        sec = "mesh section (every T)"
+        sec = "mesh section: every mesh period T"
     elif pcs == [1]:
-        sec = "fault section (healthy: every T)"
+        sec = "fault section: every T (healthy)"
     else:
-        per = " / ".join(f"{p} T" for p in pcs)
-        sec = f"fault section (every {per}: " + "; ".join(dict.fromkeys(fault_period(s).text() for s in systems
-                                                                       if s.period_cycles > 1)) + ")"
+        def every(fp):
+            who = f"planet {fp.planet}" if fp.gear == "planet" else "sun"
+            return f"every {fp.symbol} = {fp.cycles} T (chipped {who} tooth)"
+
+        sec = "fault section: " + "; ".join(dict.fromkeys(every(fault_period(s)) for s in systems
+                                                           if s.period_cycles > 1))
     return (f"{names}: {what} sweep" + (f" ({fixed})" if fixed else "") + (f", {warm} sweep" if warm else "")
             + f"\nPoincaré {sec}")
 

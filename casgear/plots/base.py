@@ -137,7 +137,8 @@ def speed_axes(ax, source, *, axis: str = "x", kind: str = "omega", rpm: bool = 
     axis : {"x", "y"}
     rpm : bool
         Also the input (carrier) speed in rpm (``kind = "omega"`` only),
-        outside the Hz axis.
+        0.45 in outside the Hz axis (call this after the figure's layout is
+        set: the offset is computed from the axes' size then).
 
     Returns
     -------
@@ -166,7 +167,10 @@ def speed_axes(ax, source, *, axis: str = "x", kind: str = "omega", rpm: bool = 
     label(a, "mesh frequency [Hz]" if kind == "omega" else "frequency [Hz]")
     out.append(a)
     if rpm and kind == "omega":
-        b = make(1.0 + (0.22 if axis == "x" else 0.16), functions=(lambda w: w * k, lambda n: n / k))
+        # 0.45 in beyond the Hz axis (its ticks and label), whatever the axes' size
+        pos, (fw, fh) = ax.get_position(), ax.figure.get_size_inches()
+        span = pos.height * fh if axis == "x" else pos.width * fw
+        b = make(1.0 + 0.45 / max(span, 0.5), functions=(lambda w: w * k, lambda n: n / k))
         label(b, f"input (carrier) speed [rpm], z_r = {int(meta['gear_set']['teeth_ring'])}")
         out.append(b)
     return out

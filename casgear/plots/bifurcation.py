@@ -28,7 +28,7 @@ from matplotlib.patches import Patch
 from casgear.dynamics.hysteresis import hysteresis
 from casgear.dynamics.results import SweepResult
 from casgear.errors import InputError
-from casgear.plots.base import new_axes, save_figure
+from casgear.plots.base import new_axes, omega_label, save_figure, speed_axes
 
 __all__ = ["MOTION_COLORS", "motion_category", "default_variable", "plot_bifurcation", "plot_motion_map",
            "plot_lle", "save_sweep_figures"]
@@ -176,7 +176,7 @@ def plot_bifurcation(results: SweepResult | Sequence[SweepResult], variable: str
     if lle is None:
         lle = any(np.isfinite(P["lle"]).any() for _, P, _ in runs if "lle" in P)
     n_diag = len(runs) if layout == "stacked" else 1
-    names = list(labels) if labels is not None else [n for n, _, _ in runs]
+    names = list(labels) if labels is not None else [_display_name(res_list, n) for n, _, _ in runs]
     dirs_all = [list(dict.fromkeys(P["direction"])) for _, P, _ in runs]
     n_band_rows = max(len(d) for d in dirs_all)
     band_h = 0.07 * n_band_rows
@@ -185,8 +185,12 @@ def plot_bifurcation(results: SweepResult | Sequence[SweepResult], variable: str
         heights += [1.0] + ([band_h] if bands else [])
     if lle:
         heights.append(0.55)
+    # the engineer's units over the first diagram: mesh frequency (Hz) and input speed (rpm), when every
+    # model shares one gear set's scale (what the sweep kept of its System, casgear.model.speeds)
+    speeds = _shared_speeds(res_list) if param == "omega" else None
     if figsize is None:
-        figsize = (8.0, 1.0 + 2.6 * n_diag + (1.5 if lle else 0) + (0.2 * n_band_rows * n_diag if bands else 0))
+        figsize = (8.0, 1.0 + 2.6 * n_diag + (1.5 if lle else 0) + (0.2 * n_band_rows * n_diag if bands else 0)
+                   + (0.95 if speeds else 0))
     fig, axes = plt.subplots(len(heights), 1, sharex=True, figsize=figsize,
                              gridspec_kw={"height_ratios": heights, "hspace": 0.08})
     axes = np.atleast_1d(axes)
@@ -254,18 +258,46 @@ def plot_bifurcation(results: SweepResult | Sequence[SweepResult], variable: str
     for _, P, _ in runs:
         used += _cats(P)
     used = [c for c in _CATS if c in set(used)]
-    axes[-1].set_xlabel(param)
-    top_in = 0.3 * bool(title) + 0.22 * (bands and bool(used)) * (1 + (len(used) > 6))
+    axes[-1].set_xlabel(omega_label(param))
+    n_title = title.count("\n") + 1 if title else 0
+    top_in = (0.3 * n_title + 0.22 * (bands and bool(used)) * (1 + (len(used) > 6))
+              + 0.95 * bool(speeds))
     fig.subplots_adjust(left=0.1, right=0.97, bottom=0.55 / figsize[1], top=1 - (0.15 + top_in) / figsize[1])
+    if speeds:
+        speed_axes(diag_axes[0], speeds, fontsize=7.0)
     if title:
         fig.suptitle(title, y=1 - 0.08 / figsize[1], va="top")
     if bands and used:
         fig.legend([Patch(color=MOTION_COLORS[c]) for c in used], used, loc="upper center",
                    ncol=min(len(used), 6), fontsize=7, frameon=False,
-                   bbox_to_anchor=(0.5, 1 - (0.05 + 0.3 * bool(title)) / figsize[1]))
+                   bbox_to_anchor=(0.5, 1 - (0.05 + 0.3 * n_title) / figsize[1]))
     for ax in diag_axes:
         ax.margins(x=0)
     return fig
+
+
+def _display_name(res_list, name: str) -> str:
+    """The model's own name (``meta.name``, e.g. ``newgear-A``) for the System ``name``
+    (``planetary_newgear_A_exact``) when the sweep recorded it, else ``name``."""
+    for r in res_list:
+        runs = r.meta.get("runs")
+        for m in (list(runs.values()) if isinstance(runs, dict) else []) + [r.meta]:
+            if isinstance(m, dict) and m.get("model") == name and m.get("model_name"):
+                return str(m["model_name"])
+    return name
+
+
+def _shared_speeds(res_list):
+    """``meta["speeds"]`` (:func:`casgear.model.speeds.speed_meta`) of the results when they all
+    have the same one, else None (no common Hz axis)."""
+    found = []
+    for r in res_list:
+        metas = [m for m in (r.meta.get("runs") or {}).values()] if isinstance(r.meta.get("runs"), dict) else []
+        for m in metas or [r.meta]:
+            found.append(m.get("speeds") if isinstance(m, dict) else None)
+    if not found or any(f is None for f in found) or any(f != found[0] for f in found[1:]):
+        return None
+    return found[0]
 
 
 def _diagram_into(ax, results, variable, *, j, markersize, ylabel):

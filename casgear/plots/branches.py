@@ -89,6 +89,27 @@ def _default_variable(df: pd.DataFrame) -> str:
     return cands[0]
 
 
+def _label_groups(ax, x, y, *, dx: float = 0.025, dy: float = 0.04):
+    """Points closer than ``dx`` / ``dy`` of the axes' data span (x and y), grouped greedily in
+    order of x: ``[((x, y) of the group's first point, count), ...]``."""
+    if not len(x):
+        return []
+    ax.autoscale_view()
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    sx, sy = max(abs(x1 - x0), 1e-300), max(abs(y1 - y0), 1e-300)
+    order = np.argsort(x, kind="stable")
+    groups: list[list[int]] = []
+    for i in order:
+        for grp in groups:
+            j = grp[0]
+            if abs(x[i] - x[j]) < dx * sx and abs(y[i] - y[j]) < dy * sy:
+                grp.append(i)
+                break
+        else:
+            groups.append([i])
+    return [((float(x[grp[0]]), float(y[grp[0]])), len(grp)) for grp in groups]
+
+
 def plot_branches(branches, ax=None, sweep=None, *, variable: str | None = None, section: str = "mesh",
                   period_cycles: int | None = None, model: str | None = None, special: bool = True,
                   annotate: bool = True, kinds: Sequence[str] | None = None, title: str | None = None,
@@ -209,10 +230,13 @@ def plot_branches(branches, ax=None, sweep=None, *, variable: str | None = None,
                     label=kind if kind not in seen_kinds else None)
             seen_kinds.add(kind)
             if annotate:
-                # one label per special point (its first Poincaré point)
-                for _, r in g.drop_duplicates(subset=["step", "value"]).iterrows():
-                    ax.annotate(short, (r["value"], r[variable]), xytext=(3, 3), textcoords="offset points",
-                                fontsize=7, color=c, zorder=6)
+                # one label per special point (its first Poincaré point); points of one kind that would
+                # print over each other (the N - 1 degenerate planet-mode crossings of identical planets
+                # land within 1e-3 in Omega) share one label with their count, "NS x3"
+                pts = g.drop_duplicates(subset=["step", "value"])
+                for (x, y), count in _label_groups(ax, pts["value"].to_numpy(float), pts[variable].to_numpy(float)):
+                    ax.annotate(short if count == 1 else f"{short} x{count}", (x, y), xytext=(3, 3),
+                                textcoords="offset points", fontsize=7, color=c, zorder=6)
     ax.set_xlabel(param)
     ax.set_ylabel(variable)
     if title:

@@ -85,7 +85,10 @@ def plot_orbit(orbit, ax=None, attractor=None, *, signal: str | None = None):
     ax.set_ylabel(f"d {name} / d tau")
     om = dict(zip(sysm.params, p))
     title = ", ".join(f"{k} = {om[k]:g}" for k in ("omega", "backlash") if k in om)
-    ax.set_title(f"{sysm.name}: {title}" if title else sysm.name, fontsize=9)
+    from casgear.plots.base import model_label
+
+    name = model_label(sysm)  # the model's own name (newgear-A), not its CasADi function's
+    ax.set_title(f"{name}: {title}" if title else name, fontsize=9)
     ax.legend(fontsize=7, loc="best")
     ax.grid(alpha=0.3)
     return ax
