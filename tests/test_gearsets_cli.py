@@ -52,8 +52,10 @@ def test_every_command_runs_on_each_set(name, tmp_path, capsys):
         assert f"period {sym} = {P} mesh cycles" in text
 
     samples = 3
+    figures = name == "4-sequential-planet-chip"  # drawing every set's five figures costs the suite ~15 s
     assert _run("simulate", model, *_sets(over), "--omega", 0.7, "--transient", 4, "--samples", samples,
-                "--section", "fault", *FAST, "--out", tmp_path / "sim") == 0
+                "--section", "fault", *FAST, *([] if figures else ["--no-figures"]),
+                "--out", tmp_path / "sim") == 0
     text = capsys.readouterr().out
     run = json.loads((tmp_path / "sim" / "run.json").read_text())["runs"][0]
     assert run["status"] == "ok"
@@ -62,7 +64,7 @@ def test_every_command_runs_on_each_set(name, tmp_path, capsys):
     assert "Hz mesh" in text and "rpm input" in text
     if gear:
         assert f"every {P} T, chipped" in text and f"{sym} = {P} mesh periods" in text
-    for png in ("time_history", "phase_portrait", "poincare_map", "spectrum", "overview"):
+    for png in ("time_history", "phase_portrait", "poincare_map", "spectrum", "overview") if figures else ():
         assert (tmp_path / "sim" / f"{png}.png").stat().st_size > 0
 
     section = "fault" if gear else "mesh"
