@@ -164,6 +164,7 @@ def plot_branches(branches, ax=None, sweep=None, *, variable: str | None = None,
         raise InputError("branches: nothing to plot")
     param = tabs[0][2]
     variable = variable or _default_variable(tabs[0][1])
+    own_axes = False
     if ax is None:
         if sweep is not None:
             mod = _bif()
@@ -171,6 +172,7 @@ def plot_branches(branches, ax=None, sweep=None, *, variable: str | None = None,
             ax = fig.axes[0]
         else:
             fig, ax = plt.subplots(figsize=(8.0, 4.2))
+            own_axes = True
     else:
         fig = ax.figure
         if sweep is not None:
@@ -185,13 +187,11 @@ def plot_branches(branches, ax=None, sweep=None, *, variable: str | None = None,
             # points it shows through them
             ax.plot(S[param], S[variable], ".", ms=2.2, mew=0, color="#e6550d", rasterized=True, zorder=4,
                     label="brute force (Poincaré samples)")
-    if period_cycles is None:
-        period_cycles = 1
-        from casgear.orbits.branches import Branch
+    from casgear.orbits.branches import Branch
 
-        bl = [b for b in (branches if isinstance(branches, (list, tuple)) else [branches]) if isinstance(b, Branch)]
-        if bl:
-            period_cycles = int(bl[0].system.period_cycles)
+    bl = [b for b in (branches if isinstance(branches, (list, tuple)) else [branches]) if isinstance(b, Branch)]
+    if period_cycles is None:
+        period_cycles = int(bl[0].system.period_cycles) if bl else 1
     kinds = set(kinds) if kinds is not None else set(SPECIAL_STYLE)
     seen_kinds: set[str] = set()
     for bi, (label, df, _) in enumerate(tabs):
@@ -237,8 +237,17 @@ def plot_branches(branches, ax=None, sweep=None, *, variable: str | None = None,
                 for (x, y), count in _label_groups(ax, pts["value"].to_numpy(float), pts[variable].to_numpy(float)):
                     ax.annotate(short if count == 1 else f"{short} x{count}", (x, y), xytext=(3, 3),
                                 textcoords="offset points", fontsize=7, color=c, zorder=6)
-    ax.set_xlabel(param)
+    from casgear.plots.base import omega_label, speed_axes
+
+    ax.set_xlabel(omega_label(param))
     ax.set_ylabel(variable)
+    if own_axes and param == "omega" and bl:
+        # a figure of its own: the engineer's units over Omega (a gearbox's mesh Hz and input rpm)
+        fig.subplots_adjust(top=0.72 if title else 0.76)
+        speed_axes(ax, bl[0].system, fontsize=7.0)
+        if title:
+            fig.suptitle(title, fontsize=10)
+            title = None
     if title:
         ax.set_title(title, fontsize=10)
     if legend:
