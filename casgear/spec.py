@@ -371,7 +371,8 @@ def phasing_text(teeth_sun: int, planets: int) -> str:
 
 
 def nearest_tooth_sets(teeth_sun: int, teeth_planet: int, planets: int, *, count: int = 4,
-                       max_change: int = 3) -> list[tuple[int, int, int]]:
+                       max_change: int = 3, fits: Callable[[int, int], bool] | None = None
+                       ) -> list[tuple[int, int, int]]:
     """The assemblable tooth sets ``(z_s, z_p, z_r)`` nearest to a given one
     for ``planets`` equally spaced planets.
 
@@ -379,8 +380,10 @@ def nearest_tooth_sets(teeth_sun: int, teeth_planet: int, planets: int, *, count
     integer) sets with ``z_s`` and ``z_p`` changed by at most ``max_change``
     teeth each, the nearest first: fewest teeth changed, then the smallest
     change of the ratio ``1 + z_r / z_s`` (carrier in, sun out, ring fixed).
-    Arithmetic only: the geometric checks (undercut, planets that fit) of
-    :mod:`casgear.gears.geometry` come later.
+    ``fits(z_s, z_p)``, when given, drops the sets it rejects (the model's
+    rack: :func:`_rack_fits`).  Arithmetic only: the geometric checks of
+    :mod:`casgear.gears.geometry` (contact ratio, interference, the exact
+    fillet) come when the gears are built.
     """
     zs0, zp0, n = int(teeth_sun), int(teeth_planet), int(planets)
     ratio0 = 1 + (zs0 + 2 * zp0) / zs0
@@ -391,11 +394,31 @@ def nearest_tooth_sets(teeth_sun: int, teeth_planet: int, planets: int, *, count
             if (dzs, dzp) == (0, 0) or zs < 6 or zp < 6:
                 continue
             zr = zs + 2 * zp
-            if (zs + zr) % n:
+            if (zs + zr) % n or (fits is not None and not fits(zs, zp)):
                 continue
             cands.append((abs(dzs) + abs(dzp), abs(1 + zr / zs - ratio0), (zs, zp, zr)))
     cands.sort()
     return [c[2] for c in cands[:count]]
+
+
+def _rack_fits(g: Mapping[str, Any], n: int) -> Callable[[int, int], bool]:
+    """``fits(z_s, z_p)`` for :func:`nearest_tooth_sets`: sun and planet not
+    undercut by the model's rack, ``z >= 2 (h_s - x) / sin^2 alpha0`` with
+    ``h_s = ha* + c* - rho* (1 - sin alpha0)`` (the rounding's lowest point,
+    as :mod:`casgear.gears.geometry` checks it), and ``n`` planets whose tip
+    circles clear each other on the reference centre distance,
+    ``(z_s + z_p) sin(pi / n) > z_p + 2 (ha* + x_p)`` (in modules)."""
+    a0 = math.radians(g["pressure_angle_deg"])
+    ha, c, rho = g["addendum_coeff"], g["clearance_coeff"], g["tip_radius_coeff"]
+    hs = ha + c - rho * (1 - math.sin(a0))
+    s2 = math.sin(a0) ** 2
+
+    def fits(zs: int, zp: int) -> bool:
+        if zs < 2 * (hs - g["shift_sun"]) / s2 or zp < 2 * (hs - g["shift_planet"]) / s2:
+            return False
+        return n < 2 or (zs + zp) * math.sin(math.pi / n) > zp + 2 * (ha + g["shift_planet"])
+
+    return fits
 
 
 def fault_period_text(gear: str | None, teeth: int, planet: int | None = None) -> str:
@@ -425,7 +448,7 @@ def _cross_checks(raw: Mapping[str, Mapping[str, Any]], where: str) -> None:
             f"{where}gears.teeth_ring = {zr} (-): must equal teeth_sun + 2 teeth_planet = {zs + 2 * zp} "
             f"for a coaxial planetary set (teeth_sun = {zs}, teeth_planet = {zp})")
     if (zs + zr) % n:
-        near = nearest_tooth_sets(zs, zp, n)
+        near = nearest_tooth_sets(zs, zp, n, fits=_rack_fits(g, n))
         sets = "; ".join(f"{a}/{b}/{c} (ratio {1 + c / a:.4g}, {phasing_text(a, n)})" for a, b, c in near)
         raise SpecError(
             f"{where}planets.count = {n} (-): {n} equally spaced planets cannot be assembled on "

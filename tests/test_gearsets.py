@@ -140,21 +140,27 @@ def test_fault_period_is_the_chipped_gears_tooth_count(name, gear):
     assert np.max(np.abs(tv.k_sun_planet(i, phi + 1) - k)) > 0.05 * k.max()
 
 
-def test_assembly_error_lists_the_nearest_valid_sets_and_their_phasing():
-    """Issue 23's 21/24/69 with 4 planets: (21 + 69) / 4 is not an integer."""
+@pytest.mark.parametrize("model,over,n", [(NEWGEAR, {"gears.teeth_planet": 24, "gears.teeth_ring": 69}, 4),
+                                           ("paper-health", {"planets.count": 5}, 5)])
+def test_assembly_error_lists_the_nearest_valid_sets_and_their_phasing(model, over, n):
+    """Issue 23's 21/24/69 with 4 planets ((21 + 69) / 4 is not an integer), and 5 planets on 18/18/54:
+    every suggested set assembles, passes the geometric checks (undercut, planets that collide, contact
+    ratio: the gears are built) and is labelled with its phasing."""
     with pytest.raises(SpecError) as e:
-        load_model(NEWGEAR, {"gears.teeth_planet": 24, "gears.teeth_ring": 69})
+        load_model(model, over)
     msg = str(e.value)
-    assert "(21 + 69)/4" in msg and "docs/gears.md" in msg
+    assert "docs/gears.md" in msg
     sets = re.findall(r"(\d+)/(\d+)/(\d+) \(ratio [\d.]+, (in phase|sequential) \(z_s/N = ([\d./]+)", msg)
     assert len(sets) >= 3
     for zs, zp, zr, kind, q in sets:
         zs, zp, zr = int(zs), int(zp), int(zr)
-        assert zr == zs + 2 * zp and (zs + zr) % 4 == 0
-        assert kind == ("in phase" if zs % 4 == 0 else "sequential")
-        assert float(Fraction(q)) == pytest.approx(zs / 4)
-        load_model(NEWGEAR, {"gears.teeth_sun": zs, "gears.teeth_planet": zp, "gears.teeth_ring": zr})  # valid
-    # the nearest first: one tooth changed before two
+        assert zr == zs + 2 * zp and (zs + zr) % n == 0
+        assert kind == ("in phase" if zs % n == 0 else "sequential")
+        assert float(Fraction(q)) == pytest.approx(zs / n)
+        planetary_set(load_model(model, {**over, "gears.teeth_sun": zs, "gears.teeth_planet": zp,
+                                         "gears.teeth_ring": zr}))  # a valid gear set
+
+def test_nearest_tooth_sets_nearest_first():
     near = nearest_tooth_sets(21, 24, 4)
     changes = [abs(a - 21) + abs(b - 24) for a, b, _ in near]
     assert changes == sorted(changes) and changes[0] == 1
