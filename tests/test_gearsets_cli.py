@@ -194,6 +194,16 @@ def test_sizes_and_contradictions_refused_before_any_work(argv, words, tmp_path,
     assert not out.exists()
 
 
+def test_speeds_printed_as_an_engineer_writes_them(tmp_path, capsys):
+    """Omega = 1 on the default set: w_n / 2 pi = 9659.8 Hz mesh, 60 f_m / z_r = 10733 rpm input."""
+    from casgear.cli.options import speed_number
+
+    assert [speed_number(v) for v in (10733.1, 466.66, 0.5, 1.0e6)] == ["10733", "466.7", "0.5", "1000000"]
+    assert _run("simulate", "paper-health", "--transient", 2, "--samples", 2, "--no-figures", *FAST,
+                "--out", tmp_path / "o") == 0
+    assert "Omega = 1 (9660 Hz mesh, 10733 rpm input)" in capsys.readouterr().out
+
+
 def test_size_bound_is_the_memory_budget(monkeypatch):
     """check_size refuses exactly what would not fit, and its 'at most' fits."""
     from casgear.cli.options import check_size, memory_budget

@@ -24,7 +24,7 @@ from pathlib import Path
 from casgear.errors import InputError
 
 __all__ = ["ALIASES", "canonical", "param_name", "parse_fixes", "parse_seed", "add_stiffness_arg", "tvms_from_args",
-           "check_size", "memory_budget", "section_text", "speed_text", "FAULT_PERIOD_RULE"]
+           "check_size", "memory_budget", "section_text", "speed_text", "speed_number", "FAULT_PERIOD_RULE"]
 
 #: Friendly aliases of System parameter names.
 ALIASES = {"b": "backlash", "Omega": "omega", "Om": "omega", "zeta": "zeta_sp", "e": "ste"}
@@ -195,4 +195,10 @@ def speed_text(system, omega: float) -> str:
     if speed_meta(system) is None:
         return ""
     sp = operating_speeds(system, omega)
-    return f"{float(sp.mesh_hz):.4g} Hz mesh, {float(sp.carrier_rpm):.4g} rpm input"
+    return f"{speed_number(sp.mesh_hz)} Hz mesh, {speed_number(sp.carrier_rpm)} rpm input"
+
+
+def speed_number(v) -> str:
+    """A speed or frequency as an engineer writes it: ``10733`` (not ``1.073e+04``), ``466.7``, ``0.5``."""
+    v = float(v)
+    return f"{v:.0f}" if abs(v) >= 1000 else f"{v:.4g}"

@@ -28,7 +28,7 @@ import numpy as np
 from casgear.cli.main import add_model_args
 # _fixes and _param_name: cli/continue_.py still imports them from here
 from casgear.cli.options import (FAULT_PERIOD_RULE, canonical as _canonical, check_size,
-                                 param_name as _param_name, parse_fixes as _fixes, section_text)
+                                 param_name as _param_name, parse_fixes as _fixes, section_text, speed_number)
 from casgear.io import write_json
 from casgear.spec import SpecError, load_model
 
@@ -324,8 +324,8 @@ def _print_summary(res, system=None) -> None:
             hz = ""
             if sc is not None:
                 a, b = operating_speeds(sc, r["start"]), operating_speeds(sc, r["stop"])
-                hz = (f" ({float(a.mesh_hz):.4g} .. {float(b.mesh_hz):.4g} Hz mesh, {float(a.carrier_rpm):.4g} .. "
-                      f"{float(b.carrier_rpm):.4g} rpm input)")
+                hz = (f" ({speed_number(a.mesh_hz)} .. {speed_number(b.mesh_hz)} Hz mesh, "
+                      f"{speed_number(a.carrier_rpm)} .. {speed_number(b.carrier_rpm)} rpm input)")
             print(f"  {res.params[0]} {r['start']:.4g} .. {r['stop']:.4g}{hz}: {r['label']} ({r['points']} pts){d}")
     else:
         counts = P["label"].value_counts()
