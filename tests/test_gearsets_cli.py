@@ -88,6 +88,12 @@ def test_every_command_runs_on_each_set(name, tmp_path, capsys):
     assert "mesh frequency [Hz]" in labels and f"input (carrier) speed [rpm], z_r = {zr}" in labels
     plt.close(fig)
 
+    assert _run("model", model, *_sets(over)) == 0
+    text = capsys.readouterr().out
+    assert f"{n} planets, " + ("in phase" if zs % n == 0 else "sequential") + " (z_s/N = " in text
+    assert (f"fault period {sym} = {P} mesh periods)" if gear else "(healthy: the excitation repeats every mesh "
+            "period)") in text
+
     assert _run("modes", model, *_sets(over)) == 0
     text = capsys.readouterr().out
     assert f"{spec.name}: linear model ({n} planets" in text

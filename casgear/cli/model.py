@@ -67,6 +67,9 @@ def _lin_text(coeffs, names) -> str:
 def describe(model) -> dict:
     """Everything ``casgear model`` prints, as a dict."""
     from casgear.model.planetary import PARAMS, planetary_model
+    from casgear.model.speeds import fault_period
+    from casgear.spec import phasing_text
+
     sysm = model.system
     lin = model if model.backlash == "none" else planetary_model(model.spec, "none", tvms=model.tvms)
     mats = lin.linear_matrices(sysm.defaults)
@@ -103,6 +106,8 @@ def describe(model) -> dict:
         "coordinates": dict(sysm.meta["coordinates"]),
         "excitation": list(sysm.excitation.names),
         "period_cycles": sysm.period_cycles,
+        "fault_period": fault_period(sysm).text(),
+        "phasing": phasing_text(geo.z_s, geo.n_planets),
         "mass_matrix": mats["M"].tolist(),
         "stiffness_matrix_mean": mats["K"].tolist(),
         "damping_matrix": mats["D"].tolist(),
@@ -139,7 +144,8 @@ def _text(d: dict) -> str:
     L = []
     L.append(f"{d['model']} (model hash {d['model_hash']}): {d['system']}, code hash {d['code_hash']}")
     law = d["backlash_law"] + (f" (smoothed, width {d['smooth_width']:g})" if d["smooth_width"] else "")
-    L.append(f"  backlash law: {law}; {d['n_planets']} planets; excitation period {d['period_cycles']} mesh cycle(s)")
+    L.append(f"  backlash law: {law}; {d['n_planets']} planets, {d['phasing']}; excitation period "
+             f"{d['period_cycles']} mesh cycle(s) ({d['fault_period']})")
     L.append("")
     L.append("Equations of motion (dimensionless, tau = w_n t, lengths over b_c, ' = d/dtau):")
     L.append("  M q'' = -sum_j F_j dd_j/dq + Q,   q = (" + ", ".join(d["coordinates"]) + ")")
