@@ -89,6 +89,27 @@ def _default_variable(df: pd.DataFrame) -> str:
     return cands[0]
 
 
+def _label_groups(ax, x, y, *, dx: float = 0.025, dy: float = 0.04):
+    """Points closer than ``dx`` / ``dy`` of the axes' data span (x and y), grouped greedily in
+    order of x: ``[((x, y) of the group's first point, count), ...]``."""
+    if not len(x):
+        return []
+    ax.autoscale_view()
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    sx, sy = max(abs(x1 - x0), 1e-300), max(abs(y1 - y0), 1e-300)
+    order = np.argsort(x, kind="stable")
+    groups: list[list[int]] = []
+    for i in order:
+        for grp in groups:
+            j = grp[0]
+            if abs(x[i] - x[j]) < dx * sx and abs(y[i] - y[j]) < dy * sy:
+                grp.append(i)
+                break
+        else:
+            groups.append([i])
+    return [((float(x[grp[0]]), float(y[grp[0]])), len(grp)) for grp in groups]
+
+
 def plot_branches(branches, ax=None, sweep=None, *, variable: str | None = None, section: str = "mesh",
                   period_cycles: int | None = None, model: str | None = None, special: bool = True,
                   annotate: bool = True, kinds: Sequence[str] | None = None, title: str | None = None,
@@ -143,6 +164,7 @@ def plot_branches(branches, ax=None, sweep=None, *, variable: str | None = None,
         raise InputError("branches: nothing to plot")
     param = tabs[0][2]
     variable = variable or _default_variable(tabs[0][1])
+    own_axes = False
     if ax is None:
         if sweep is not None:
             mod = _bif()
@@ -150,6 +172,7 @@ def plot_branches(branches, ax=None, sweep=None, *, variable: str | None = None,
             ax = fig.axes[0]
         else:
             fig, ax = plt.subplots(figsize=(8.0, 4.2))
+            own_axes = True
     else:
         fig = ax.figure
         if sweep is not None:
@@ -164,13 +187,11 @@ def plot_branches(branches, ax=None, sweep=None, *, variable: str | None = None,
             # points it shows through them
             ax.plot(S[param], S[variable], ".", ms=2.2, mew=0, color="#e6550d", rasterized=True, zorder=4,
                     label="brute force (Poincaré samples)")
-    if period_cycles is None:
-        period_cycles = 1
-        from casgear.orbits.branches import Branch
+    from casgear.orbits.branches import Branch
 
-        bl = [b for b in (branches if isinstance(branches, (list, tuple)) else [branches]) if isinstance(b, Branch)]
-        if bl:
-            period_cycles = int(bl[0].system.period_cycles)
+    bl = [b for b in (branches if isinstance(branches, (list, tuple)) else [branches]) if isinstance(b, Branch)]
+    if period_cycles is None:
+        period_cycles = int(bl[0].system.period_cycles) if bl else 1
     kinds = set(kinds) if kinds is not None else set(SPECIAL_STYLE)
     seen_kinds: set[str] = set()
     for bi, (label, df, _) in enumerate(tabs):
@@ -209,12 +230,24 @@ def plot_branches(branches, ax=None, sweep=None, *, variable: str | None = None,
                     label=kind if kind not in seen_kinds else None)
             seen_kinds.add(kind)
             if annotate:
-                # one label per special point (its first Poincaré point)
-                for _, r in g.drop_duplicates(subset=["step", "value"]).iterrows():
-                    ax.annotate(short, (r["value"], r[variable]), xytext=(3, 3), textcoords="offset points",
-                                fontsize=7, color=c, zorder=6)
-    ax.set_xlabel(param)
+                # one label per special point (its first Poincaré point); points of one kind that would
+                # print over each other (the N - 1 degenerate planet-mode crossings of identical planets
+                # land within 1e-3 in Omega) share one label with their count, "NS x3"
+                pts = g.drop_duplicates(subset=["step", "value"])
+                for (x, y), count in _label_groups(ax, pts["value"].to_numpy(float), pts[variable].to_numpy(float)):
+                    ax.annotate(short if count == 1 else f"{short} x{count}", (x, y), xytext=(3, 3),
+                                textcoords="offset points", fontsize=7, color=c, zorder=6)
+    from casgear.plots.base import omega_label, speed_axes
+
+    ax.set_xlabel(omega_label(param))
     ax.set_ylabel(variable)
+    if own_axes and param == "omega" and bl:
+        # a figure of its own: the engineer's units over Omega (a gearbox's mesh Hz and input rpm)
+        fig.subplots_adjust(top=0.72 if title else 0.76)
+        speed_axes(ax, bl[0].system, fontsize=7.0)
+        if title:
+            fig.suptitle(title, fontsize=10)
+            title = None
     if title:
         ax.set_title(title, fontsize=10)
     if legend:
