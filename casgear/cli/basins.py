@@ -185,9 +185,10 @@ def run(args) -> int:
                 print(f"  {name}: {100 * res.fractions[v]:.1f} %")
         if not args.no_figures:
             from casgear.plots import plot_basins, save_figure
+            from casgear.plots.base import model_label
 
             fixed = ", ".join(f"{k} = {v:g}" for k, v in fix.items())
-            path = save_figure(plot_basins(res, title=f"basins of attraction, {system.name}"
+            path = save_figure(plot_basins(res, title=f"basins of attraction, {model_label(system)}"
                                            + (f"\n{fixed}" if fixed else "")), out / "basins.png")
             print(f"figure: {path}")
         return 0
@@ -212,8 +213,9 @@ def run(args) -> int:
               f"fraction {g['fraction'].min():.2f} .. {g['fraction'].max():.2f}")
     if not args.no_figures:
         from casgear.plots import plot_fractions, save_figure
+        from casgear.plots.base import model_label
 
-        path = save_figure(plot_fractions(df, param, title=f"basin fractions along {param}, {system.name}"),
+        path = save_figure(plot_fractions(df, param, title=f"basin fractions along {param}, {model_label(system)}"),
                            out / "fractions.png")
         print(f"figure: {path}")
     sys.stdout.flush()

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from casgear.plots.base import new_axes, signal_label
+from casgear.plots.base import model_label, new_axes, signal_label
 
 __all__ = ["plot_basins", "plot_fractions", "ATTRACTOR_COLORS"]
 
@@ -88,7 +88,7 @@ def plot_basins(result, ax=None, *, slice_index: int | None = None, points: bool
         label, unit = signal_label(result.system, s)
         setter(f"{label} at $\\tau = 0$ [{unit}]")
     ax.legend(handles=handles, loc="upper right", fontsize=7, framealpha=0.85)
-    ax.set_title(title or f"basins of attraction\n{result.system.name}{note}", fontsize=9)
+    ax.set_title(title or f"basins of attraction\n{model_label(result.system)}{note}", fontsize=9)
     return fig
 
 
