@@ -20,9 +20,10 @@ LAYERS = {
     "casgear.solve": 3,
     "casgear.dynamics": 4,
     "casgear.orbits": 5,
-    "casgear.plots": 6,
-    "casgear.report": 7, "casgear.studies": 7,
-    "casgear.cli": 8,
+    "casgear.diagnosis": 6,
+    "casgear.plots": 7,
+    "casgear.report": 8, "casgear.studies": 8,
+    "casgear.cli": 9,
 }
 #: What a layer must not know although it sits below (docs/architecture.md's table).
 FORBIDDEN = {
@@ -33,6 +34,7 @@ FORBIDDEN = {
     "casgear.solve": ("casgear.gears",),
     "casgear.dynamics": ("casgear.gears",),
     "casgear.orbits": ("casgear.gears",),
+    "casgear.diagnosis": ("casgear.gears",),
     "casgear.gears": ("casadi",),
     "casgear.spec": ("casadi",),
 }

@@ -1,0 +1,45 @@
+"""What a sensor sees: vibration at the fixed ring, order spectra, condition
+indicators and where a fault can be detected (docs/diagnosis.md).
+
+The layer sits between the orbits and the plots in the data flow (DESIGN.md):
+it reads a planetary System's outputs (mesh forces, deflections, contact
+states) and its ``meta["gear_set"]`` through :mod:`casgear.model.speeds`,
+and uses the orbit layer only through its public API.
+
+* :func:`sensor_signal` -- the time-synchronous average over carrier
+  revolutions of what a ring transducer sees (:class:`SensorSignal`), from a
+  periodic orbit, a simulation or an attractor; planet-pass windows
+  (:class:`PlanetPassWindow`), output in N or m/s^2 (:class:`Structure`).
+* :func:`order_spectrum` -- its exact spectrum in carrier orders, labelled
+  ``k f_m + n f_c`` (:class:`OrderSpectrum`); :func:`dominant_sidebands`,
+  :func:`energy_outside` for the sideband rules.
+"""
+from casgear import _lazy_attributes
+
+__getattr__, __dir__ = _lazy_attributes(__name__, {
+    "SENSORS": "casgear.diagnosis.sensor",
+    "PlanetPassWindow": "casgear.diagnosis.sensor",
+    "Structure": "casgear.diagnosis.sensor",
+    "SensorSignal": "casgear.diagnosis.sensor",
+    "sensor_signal": "casgear.diagnosis.sensor",
+    "mesh_forces": "casgear.diagnosis.sensor",
+    "OrderSpectrum": "casgear.diagnosis.orders",
+    "order_spectrum": "casgear.diagnosis.orders",
+    "dominant_sidebands": "casgear.diagnosis.orders",
+    "allowed_orders": "casgear.diagnosis.orders",
+    "energy_outside": "casgear.diagnosis.orders",
+})
+
+__all__ = [
+    "SENSORS",
+    "PlanetPassWindow",
+    "Structure",
+    "SensorSignal",
+    "sensor_signal",
+    "mesh_forces",
+    "OrderSpectrum",
+    "order_spectrum",
+    "dominant_sidebands",
+    "allowed_orders",
+    "energy_outside",
+]

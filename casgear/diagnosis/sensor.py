@@ -1,0 +1,506 @@
+"""What a transducer on the fixed ring sees: :func:`sensor_signal`.
+
+Signal model (McFadden & Smith 1985; Inalpolat & Kahraman 2009)
+----------------------------------------------------------------
+A transducer fixed on the ring at angle ``theta_s`` sees the mesh forces of
+every planet, each through a transfer path whose gain depends on the planet's
+angular distance to it: the planet-pass *window*.  With the carrier angle
+``theta`` (rad, ``theta = 2 pi phi / z_r`` for the mesh phase ``phi`` in mesh
+cycles: one carrier revolution passes the ``z_r`` ring teeth through each ring
+mesh), planet ``i`` (0-based) sits at ``theta + psi_i``, ``psi_i = 2 pi i / N``
+(``System.meta["gear_set"]["planet_angles_rad"]``), and the sensor sees
+
+``s(theta) = sum_i w(Delta_i) (g_r F_rp_i(theta) + g_s F_sp_i(theta))``,
+``Delta_i = wrap(theta + psi_i - theta_s)`` in ``(-pi, pi]``,
+
+``F_rp_i``, ``F_sp_i`` the planet's ring- and sun-mesh forces (N; the model's
+own outputs ``force_rp<i>_N``, ``force_sp<i>_N``: stiffness times the dead
+zone ``f(d)`` plus the damper, :mod:`casgear.model.planetary`), ``g_r``,
+``g_s`` the path gains of the two meshes (``ring_gain``, ``sun_gain``).
+
+Window (:class:`PlanetPassWindow`): a Hann (raised-cosine) bump of half-width
+``theta_w``, ``w(Delta) = (1 + cos(pi Delta / theta_w)) / 2`` for ``|Delta| <
+theta_w``, 0 beyond.  McFadden & Smith (1985) explained the asymmetric and
+missing sidebands of epicyclic gearboxes by exactly this mechanism, each
+planet's vibration attenuated as it moves away from the transducer, with a
+Hann-shaped attenuation; Inalpolat & Kahraman (2009) write the same
+amplitude modulation as a general periodic function of the carrier angle
+(window width and shape as parameters) and classify gear sets by the
+sidebands that survive.  The default ``theta_w = 1 rad`` (a planet is seen
+within 57 degrees of the sensor) is a choice, not a measured path: the
+sideband *rules* below do not depend on it, the sideband *levels* do.  A
+half-width that is a simple fraction of ``pi`` zeroes whole families of
+window harmonics (``pi / 2``: every even harmonic from 4 on, so that N = 4
+planets would show no planet-pass modulation at all); 1 rad zeroes none.
+
+Sideband rule: with equally spaced identical planets in a symmetric motion
+(planet ``i``'s forces are planet 0's shifted by its mesh phase ``z_r i / N``
+cycles) every window harmonic ``n`` pairs with mesh harmonic ``k`` only when
+``k z_r + n`` is a multiple of ``N``: the spectrum lives on the carrier orders
+``m = k z_r + n = 0 (mod N)``.  For ``z_r / N`` an integer (in phase; the
+default 18/18/54, N = 3) that is ``k f_m + n N f_c``; for a sequentially
+phased set (N = 4 on the same ring) the mesh harmonics ``k`` with ``k z_r``
+not a multiple of ``N`` vanish and their energy moves to ``k f_m + n f_c``
+with ``n = -k z_r (mod N)`` (:func:`casgear.diagnosis.dominant_sidebands`).
+
+Units and structural model
+--------------------------
+Output in N (``structure=None``) or in m/s^2 through a stated structural
+model (:class:`Structure`): the sensor point is one mode of the ring and
+housing, a single-degree-of-freedom oscillator of modal mass ``m``, natural
+frequency ``f_r`` and damping ratio ``zeta`` driven by ``s``; its steady
+acceleration is, order by order of the periodic signal,
+``A(w) = -w^2 S(w) / (m (w_r^2 - w^2 + 2 i zeta w_r w))``.  Its default values
+are illustrative (a ring mode of a small gearbox near a few kHz), not data
+of the default model, whose ring is rigid.
+
+Sampling and averaging
+----------------------
+The signal is sampled on the carrier angle, ``M = S z_r`` points per carrier
+revolution (``S`` the samples per mesh cycle of the source: the RK4 steps of
+a shooting orbit or a simulation), starting at ``theta = 0`` (``tau = 0``,
+planet 1 at angle 0), endpoint excluded.  The time-synchronous average (TSA)
+on the carrier averages the revolutions: for a :class:`~casgear.orbits.PeriodicOrbit`
+of ``k`` mesh periods the signal repeats after ``lcm(k, z_r)`` mesh cycles, so
+the average over those ``lcm(k, z_r) / z_r`` revolutions is the exact
+infinite average (no transient, no noise); for a simulation it is the mean of
+the whole revolutions in the record.  A component not synchronous with the
+carrier (a chipped sun tooth when ``z_r / z_s`` is not an integer) averages
+out, as it does in a measured TSA.
+
+References
+----------
+McFadden, P. D., Smith, J. D. (1985). An explanation for the asymmetry of the
+modulation sidebands about the tooth meshing frequency in epicyclic gear
+vibration. Proc. IMechE 199(C1), 65-70.
+Inalpolat, M., Kahraman, A. (2009). A theoretical and experimental
+investigation of modulation sidebands of planetary gear sets. J. Sound Vib.
+323, 677-696.
+McFadden, P. D. (1994). Window functions for the calculation of the time
+domain averages of the vibration of the individual planet gears and sun gear
+in an epicyclic gearbox. J. Vib. Acoust. 116, 179-187.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from casgear.errors import InputError
+from casgear.model.speeds import gear_set, operating_speeds
+
+__all__ = ["PlanetPassWindow", "Structure", "SensorSignal", "SENSORS", "sensor_signal", "mesh_forces"]
+
+#: Sensors :func:`sensor_signal` offers: ``ring`` (a transducer on the ring,
+#: planet-pass windows), ``torque`` (the ring's reaction: the plain sum of the
+#: ring-mesh forces, no window, what a torque cell under the ring sees).
+SENSORS = ("ring", "torque")
+
+
+def _finite(name: str, v: Any, unit: str, *, lo: float | None = None, lo_open: bool = False,
+            hi: float | None = None) -> float:
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise InputError(f"{name} = {v!r} ({unit}): must be a number")
+    v = float(v)
+    ok = math.isfinite(v) and (lo is None or (v > lo if lo_open else v >= lo)) and (hi is None or v <= hi)
+    if not ok:
+        rng = f"{'>' if lo_open else '>='} {lo:g}" if lo is not None else "finite"
+        if hi is not None:
+            rng += f" and <= {hi:g}"
+        raise InputError(f"{name} = {v!r} ({unit}): must be {rng}")
+    return v
+
+
+@dataclass(frozen=True)
+class PlanetPassWindow:
+    """The planet-pass window: gain of a planet's path to the sensor against
+    its angular distance ``Delta`` (rad) to it.
+
+    ``w(Delta) = (1 + cos(pi Delta / half_width)) / 2`` for ``|Delta| <
+    half_width``, else 0 (Hann; McFadden & Smith 1985, module docstring).
+
+    Parameters
+    ----------
+    half_width : float
+        ``theta_w`` (rad), in ``(0, pi]``; default 1 rad.  ``pi`` is a
+        raised cosine over the whole revolution (its harmonics are 0 and +-1
+        only).
+    """
+
+    half_width: float = 1.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "half_width", _finite("window half_width", self.half_width, "rad", lo=0.0,
+                                                       lo_open=True, hi=math.pi))
+
+    def __call__(self, delta) -> np.ndarray:
+        d = np.abs(np.angle(np.exp(1j * np.asarray(delta, dtype=float))))  # wrapped into [0, pi]
+        return np.where(d < self.half_width, 0.5 * (1.0 + np.cos(np.pi * d / self.half_width)), 0.0)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"shape": "hann", "half_width_rad": self.half_width}
+
+
+@dataclass(frozen=True)
+class Structure:
+    """A single-degree-of-freedom structural model of the sensor point
+    (module docstring): force (N) in, acceleration (m/s^2) out.
+
+    Parameters
+    ----------
+    mass_kg : float
+        Modal mass (kg), > 0.  Default 2 kg.
+    natural_hz : float
+        Natural frequency (Hz), > 0.  Default 5000 Hz.
+    damping_ratio : float
+        ``zeta``, in ``(0, 1)``.  Default 0.05.
+
+    The defaults are illustrative, not a property of any model file.
+    """
+
+    mass_kg: float = 2.0
+    natural_hz: float = 5000.0
+    damping_ratio: float = 0.05
+
+    def __post_init__(self):
+        object.__setattr__(self, "mass_kg", _finite("structure mass_kg", self.mass_kg, "kg", lo=0.0, lo_open=True))
+        object.__setattr__(self, "natural_hz", _finite("structure natural_hz", self.natural_hz, "Hz", lo=0.0,
+                                                       lo_open=True))
+        object.__setattr__(self, "damping_ratio", _finite("structure damping_ratio", self.damping_ratio, "-",
+                                                          lo=0.0, lo_open=True, hi=1.0))
+
+    def accelerance(self, f_hz) -> np.ndarray:
+        """``A / F`` (m/s^2 per N) at frequencies ``f_hz`` (>= 0)."""
+        w = 2 * np.pi * np.asarray(f_hz, dtype=float)
+        wr = 2 * np.pi * self.natural_hz
+        return -w ** 2 / (self.mass_kg * (wr ** 2 - w ** 2 + 2j * self.damping_ratio * wr * w))
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"model": "sdof", "mass_kg": self.mass_kg, "natural_hz": self.natural_hz,
+                "damping_ratio": self.damping_ratio}
+
+
+@dataclass(frozen=True, eq=False)
+class SensorSignal:
+    """The time-synchronous average of what a sensor sees over one carrier revolution.
+
+    Attributes
+    ----------
+    angle : ndarray (M,)
+        Carrier angle (rad), ``2 pi j / M``, endpoint excluded.
+    values : ndarray (M,)
+        The signal, in :attr:`unit`.
+    unit : str
+        ``"N"`` or ``"m/s^2"``.
+    samples_per_mesh : int
+        ``S``: ``M = S z_r``.
+    revolutions : int
+        Carrier revolutions averaged (for an orbit: ``lcm(k, z_r) / z_r``, exact).
+    forces : dict name -> ndarray (M,)
+        The TSA of every mesh force (N), ``force_sp1_N`` ... ``force_rpN_N``,
+        before any window (item 6 reads the dynamic factor from them).
+    dte_m : dict name -> ndarray (M,)
+        The TSA of every mesh's dynamic transmission error (m), ``dte_sp1_m`` ...
+    contact : dict name -> ndarray (M,)
+        Contact state of every mesh at the samples (+1 drive flank, 0
+        separated, -1 back flank), of the first revolution (not averaged).
+    windows : ndarray (N, M)
+        ``w(Delta_i)`` of each planet along the revolution.
+    omega : float
+        Dimensionless mesh frequency.
+    teeth_sun, teeth_ring, n_planets : int
+    mesh_hz, carrier_hz : float
+        ``f_m``, ``f_c`` (Hz) at ``omega``.
+    static_mesh_force_N : float
+    sensor : str
+    source : str
+        ``"orbit"``, ``"solution"`` or ``"attractor"``.
+    settings : dict
+        Sensor angle, window, gains, structure (plain types).
+    """
+
+    angle: np.ndarray
+    values: np.ndarray
+    unit: str
+    samples_per_mesh: int
+    revolutions: int
+    forces: Mapping[str, np.ndarray]
+    dte_m: Mapping[str, np.ndarray]
+    contact: Mapping[str, np.ndarray]
+    windows: np.ndarray
+    omega: float
+    teeth_sun: int
+    teeth_ring: int
+    n_planets: int
+    mesh_hz: float
+    carrier_hz: float
+    static_mesh_force_N: float
+    sensor: str
+    source: str
+    settings: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def samples_per_rev(self) -> int:
+        return int(self.values.size)
+
+    @property
+    def mesh_order(self) -> int:
+        """The mesh frequency in carrier orders: ``z_r``."""
+        return int(self.teeth_ring)
+
+    @property
+    def fault_order(self) -> float:
+        """A sun tooth meets one given planet ``z_r / z_s`` times per carrier
+        revolution (``f_m / z_s``), so a chipped sun tooth hits some planet
+        at ``N z_r / z_s`` carrier orders."""
+        return self.teeth_ring / self.teeth_sun
+
+    @property
+    def time_s(self) -> np.ndarray:
+        """Time (s) of each sample from the revolution's start, ``angle / (2 pi f_c)``."""
+        return self.angle / (2 * np.pi * self.carrier_hz)
+
+    def frame(self):
+        """A tidy DataFrame: ``angle_rad``, ``time_s``, ``signal`` (in :attr:`unit`),
+        the windows ``window_p<i>``, the mesh forces (N) and DTEs (m)."""
+        import pandas as pd
+
+        df = pd.DataFrame({"angle_rad": self.angle, "time_s": self.time_s, f"signal_{_unit_tag(self.unit)}": self.values})
+        for i, w in enumerate(self.windows):
+            df[f"window_p{i + 1}"] = w
+        for k, v in self.forces.items():
+            df[k] = v
+        for k, v in self.dte_m.items():
+            df[k] = v
+        return df
+
+
+def _unit_tag(unit: str) -> str:
+    return {"N": "N", "m/s^2": "m_s2"}.get(unit, unit)
+
+
+# ---------------------------------------------------------------------------
+# the mesh forces of a source, on the carrier-angle grid
+# ---------------------------------------------------------------------------
+
+def _uniform(tau: np.ndarray, T: float, what: str) -> int:
+    """Samples per base period of a uniform grid starting on a base cycle, else InputError."""
+    d = np.diff(tau)
+    S = int(round(T / d.mean())) if d.size else 0
+    if S < 4 or not np.allclose(d, T / S, rtol=1e-9, atol=1e-12 * T) or abs(tau[0] / T - round(tau[0] / T)) > 1e-9:
+        raise InputError(f"{what}: its dense output is not a uniform grid of whole base periods "
+                         f"(an RK4 'aligned' grid or CVODES?); simulate with RK4(grid='uniform') and dense=True")
+    return S
+
+
+def _outputs(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S: int) -> dict[str, np.ndarray]:
+    """:meth:`System.output` with the excitation sampled at the exact grid
+    phases ``j / S`` (reduced over the excitation period in integers), so that
+    a sample on a TVMS jump takes the same side in every revolution (the
+    float ``tau / T`` may round either way there)."""
+    T = float(system.period(p))
+    j = np.rint(tau / T * S).astype(np.int64)
+    pc = system.period_cycles
+    phase = (j % (pc * S)) / S
+    Sx = system.excitation.sample(phase) if system.excitation is not None else np.zeros((0, j.size))
+    n = j.size
+    Fm = system.cached(("outputs_map", n), lambda: system.outputs.map(n))
+    Y = np.asarray(Fm(tau[None, :], np.asarray(X).T, np.repeat(p[:, None], n, 1), Sx)).reshape(-1, n)
+    return {name: Y[i].copy() for i, name in enumerate(system.output_names)}
+
+
+def mesh_forces(system, source, *, samples_per_mesh: int | None = None, revolutions: int = 1):
+    """The outputs of ``system`` along ``source`` on a uniform grid of whole
+    mesh cycles: ``(phi, outputs, p, kind)``.
+
+    ``phi`` (mesh cycles, absolute, ``tau / T``) has ``S`` points per cycle
+    and covers whole carrier revolutions' worth of data (an orbit: one signal
+    period ``lcm(k, z_r)`` cycles; a solution: its whole record).
+
+    Parameters
+    ----------
+    source : PeriodicOrbit, Solution (``simulate(..., dense=True)``) or an
+        attractor (``x_final``, ``cycle_final``, ``p``: simulated on for
+        ``revolutions`` carrier revolutions from its end).
+    samples_per_mesh : int, optional
+        Orbit only: resample to ``S`` points per mesh cycle (default: the
+        orbit's own RK4 steps when uniform, else 256).
+    """
+    gs = gear_set(system)
+    zr = int(gs["teeth_ring"])
+    if hasattr(source, "periods") and hasattr(source, "dense") and hasattr(source, "x0"):  # PeriodicOrbit
+        if not getattr(source, "ok", False):
+            raise InputError(f"source: the periodic orbit did not converge (status {source.status.code}); "
+                             "a sensor signal needs a converged orbit")
+        if source.system is not system and getattr(source.system, "name", None) != system.name:
+            raise InputError(f"source: an orbit of system {source.system.name!r}, not of {system.name!r}")
+        k = int(source.periods)
+        T = float(source.period) / k
+        if samples_per_mesh is None:
+            tau, X = source.dense()
+            try:
+                S = _uniform(tau, T, "orbit")
+            except InputError:
+                S = 256
+                tau, X = source.dense(S)
+        else:
+            S = int(samples_per_mesh)
+            if S < 4:
+                raise InputError(f"samples_per_mesh = {samples_per_mesh!r}: must be an integer >= 4")
+            tau, X = source.dense(S)
+        tau, X = tau[:-1], X[:-1]                    # one period, endpoint excluded
+        p = np.asarray(source.p, dtype=float)
+        out = _outputs(system, tau, X, p, S)
+        c0 = int(round(tau[0] / T))
+        L = k * zr // math.gcd(k, zr)                # signal period (mesh cycles)
+        # absolute cycles 0..L: the orbit's sample at phase phi is at index ((phi - c0) mod k) * S
+        j = np.arange(L * S)
+        idx = (j - c0 * S) % (k * S)
+        phi = j / S
+        return phi, {n: v[idx] for n, v in out.items()}, p, "orbit"
+    if hasattr(source, "tau") and hasattr(source, "X") and hasattr(source, "section"):  # Solution
+        if source.X is None or source.tau is None:
+            raise InputError("source: a Solution without dense output; simulate(..., dense=True)")
+        if not source.ok:
+            raise InputError(f"source: the simulation did not finish ({source.status.message})")
+        T = float(source.period)
+        S = _uniform(source.tau, T, "solution")
+        ncyc = (source.tau.size - 1) // S
+        if ncyc < zr:
+            raise InputError(f"source: the record holds {ncyc} mesh cycles, fewer than one carrier revolution "
+                             f"(z_r = {zr} mesh cycles); simulate with samples >= {zr} and dense=True")
+        tau, X = source.tau[:ncyc * S], source.X[:ncyc * S]
+        p = np.asarray(source.p, dtype=float)
+        return tau / T, _outputs(system, tau, X, p, S), p, "solution"
+    if hasattr(source, "x_final") and hasattr(source, "cycle_final") and hasattr(source, "p"):  # an attractor
+        from casgear.solve.poincare import simulate
+        p = np.asarray(source.p, dtype=float)
+        n = _int("revolutions", revolutions, 1)
+        c = int(source.cycle_final)
+        # start on a whole carrier revolution so the record covers n of them
+        sol = simulate(system, p, x0=source.x_final, cycle0=c, transient=(-c) % zr, samples=n * zr, dense=True)
+        if not sol.ok:
+            raise InputError(f"source: continuing the attractor failed ({sol.status.message})")
+        phi, out, p, _ = mesh_forces(system, sol)
+        return phi, out, p, "attractor"
+    raise InputError(f"source = {type(source).__name__}: must be a PeriodicOrbit (find_orbit), a Solution "
+                     "(simulate(..., dense=True)) or an attractor (x_final, cycle_final, p)")
+
+
+def _int(name: str, v: Any, lo: int) -> int:
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < lo:
+        raise InputError(f"{name} = {v!r}: must be an integer >= {lo}")
+    return int(v)
+
+
+def _tsa(phi: np.ndarray, v: np.ndarray, S: int, zr: int) -> tuple[np.ndarray, int]:
+    """Mean over the whole carrier revolutions of ``v`` sampled at ``phi``
+    (``S`` per mesh cycle), rolled so the result starts at ``theta = 0``."""
+    M = S * zr
+    R = v.size // M
+    start = int(round(phi[0] * S)) % M             # grid index of the first sample within its revolution
+    avg = v[:R * M].reshape(R, M).mean(axis=0)
+    return np.roll(avg, start), R
+
+
+def sensor_signal(system, source, *, sensor: str = "ring", sensor_angle: float = 0.0,
+                  window: PlanetPassWindow | float | None = None, ring_gain: float = 1.0, sun_gain: float = 0.0,
+                  structure: Structure | None = None, samples_per_mesh: int | None = None,
+                  revolutions: int = 1) -> SensorSignal:
+    """What a sensor on the fixed ring sees, averaged over carrier revolutions.
+
+    Parameters
+    ----------
+    system : casgear.System
+        A planetary model (:func:`casgear.model.build_planetary`).
+    source : PeriodicOrbit, Solution or attractor
+        A periodic orbit (:func:`casgear.orbits.find_orbit`; exact, no
+        transient), a simulation with dense output
+        (``simulate(..., dense=True)``, uniform RK4 grid, at least ``z_r``
+        mesh cycles), or an attractor (``x_final``, ``cycle_final``, ``p``:
+        simulated on for ``revolutions`` carrier revolutions).
+    sensor : {"ring", "torque"}
+        ``ring``: a transducer on the ring at ``sensor_angle`` with
+        planet-pass windows (module docstring); ``torque``: the ring's
+        reaction force, ``sum_i (g_r F_rp_i + g_s F_sp_i)``, no window.
+    sensor_angle : float
+        ``theta_s`` (rad), in the carrier's sense of rotation from planet 1's
+        position at ``tau = 0``.
+    window : PlanetPassWindow or float, optional
+        The window, or its half-width (rad); default ``PlanetPassWindow()``
+        (Hann, half-width 1 rad).
+    ring_gain, sun_gain : float
+        Path gains ``g_r``, ``g_s`` (-) of the ring- and sun-mesh forces;
+        default 1 and 0: the ring-mesh force acts on the ring itself, the
+        sun-mesh force reaches it only through the planet (already in the
+        ring-mesh force of this torsional model) and the carrier bearings
+        (not modelled).
+    structure : Structure, optional
+        ``None``: output in N.  A :class:`Structure`: acceleration (m/s^2).
+    samples_per_mesh : int, optional
+        Orbit only: samples per mesh cycle (default the orbit's RK4 steps).
+    revolutions : int
+        Attractor only: carrier revolutions to simulate and average.
+
+    Returns
+    -------
+    SensorSignal
+
+    Raises
+    ------
+    InputError
+        Before any work: an unknown sensor, a bad angle, gain, window or
+        structure, a system without gear-set metadata, a source of another
+        kind, not converged, or shorter than one carrier revolution.
+    """
+    if sensor not in SENSORS:
+        raise InputError(f"sensor = {sensor!r}: must be one of {', '.join(repr(s) for s in SENSORS)}")
+    theta_s = _finite("sensor_angle", sensor_angle, "rad")
+    g_r = _finite("ring_gain", ring_gain, "-")
+    g_s = _finite("sun_gain", sun_gain, "-")
+    if window is None:
+        window = PlanetPassWindow()
+    elif not isinstance(window, PlanetPassWindow):
+        window = PlanetPassWindow(window)
+    if structure is not None and not isinstance(structure, Structure):
+        raise InputError(f"structure = {structure!r}: must be None (output in N) or a Structure(...)")
+    gs = gear_set(system)
+    zs, zr, n = int(gs["teeth_sun"]), int(gs["teeth_ring"]), int(gs["n_planets"])
+    psi = np.asarray(gs["planet_angles_rad"], dtype=float)
+
+    phi, out, p, kind = mesh_forces(system, source, samples_per_mesh=samples_per_mesh, revolutions=revolutions)
+    S = int(round(1.0 / (phi[1] - phi[0])))
+    M = S * zr
+    forces, dte, R = {}, {}, 1
+    for name in system.output_names:
+        if name.startswith("force_") and name.endswith("_N"):
+            forces[name], R = _tsa(phi, out[name], S, zr)
+        elif name.startswith("dte_") and name.endswith("_m"):
+            dte[name], _ = _tsa(phi, out[name], S, zr)
+    first = int(round(phi[0] * S)) % M
+    contact = {name: np.roll(out[name][:M], first) for name in system.output_names if name.startswith("contact_")}
+    theta = 2 * np.pi * np.arange(M) / M
+    if sensor == "ring":
+        windows = np.array([window(theta + psi[i] - theta_s) for i in range(n)])
+    else:
+        windows = np.ones((n, M))
+    s = np.zeros(M)
+    for i in range(n):
+        s += windows[i] * (g_r * forces[f"force_rp{i + 1}_N"] + g_s * forces[f"force_sp{i + 1}_N"])
+    omega = float(p[system.param_index("omega")])
+    sp = operating_speeds(system, omega)
+    unit = "N"
+    if structure is not None:
+        orders = np.fft.rfftfreq(M, 1.0 / M)
+        H = structure.accelerance(orders * float(sp.carrier_hz))
+        s = np.fft.irfft(np.fft.rfft(s) * H, n=M)
+        unit = "m/s^2"
+    settings = {"sensor_angle_rad": theta_s, "window": window.as_dict(), "ring_gain": g_r, "sun_gain": g_s,
+                "structure": None if structure is None else structure.as_dict()}
+    return SensorSignal(angle=theta, values=s, unit=unit, samples_per_mesh=S, revolutions=int(R), forces=forces,
+                        dte_m=dte, contact=contact, windows=windows, omega=omega, teeth_sun=zs, teeth_ring=zr,
+                        n_planets=n, mesh_hz=float(sp.mesh_hz), carrier_hz=float(sp.carrier_hz),
+                        static_mesh_force_N=float(gs["static_mesh_force_N"]), sensor=sensor, source=kind,
+                        settings=settings)
