@@ -13,6 +13,9 @@ and uses the orbit layer only through its public API.
 * :func:`order_spectrum` -- its exact spectrum in carrier orders, labelled
   ``k f_m + n f_c`` (:class:`OrderSpectrum`); :func:`dominant_sidebands`,
   :func:`energy_outside` for the sideband rules.
+* :func:`indicators` -- RMS, crest factor, kurtosis, FM0, FM4, NA4, M6A, M8A,
+  energy ratio, sideband level factor (:data:`INDICATORS`, definitions and
+  sources in :mod:`casgear.diagnosis.condition`) as a tidy table.
 """
 from casgear import _lazy_attributes
 
@@ -28,6 +31,10 @@ __getattr__, __dir__ = _lazy_attributes(__name__, {
     "dominant_sidebands": "casgear.diagnosis.orders",
     "allowed_orders": "casgear.diagnosis.orders",
     "energy_outside": "casgear.diagnosis.orders",
+    "INDICATORS": "casgear.diagnosis.condition",
+    "indicators": "casgear.diagnosis.condition",
+    "indicator_values": "casgear.diagnosis.condition",
+    "split_signal": "casgear.diagnosis.condition",
 })
 
 __all__ = [
@@ -42,4 +49,8 @@ __all__ = [
     "dominant_sidebands",
     "allowed_orders",
     "energy_outside",
+    "INDICATORS",
+    "indicators",
+    "indicator_values",
+    "split_signal",
 ]

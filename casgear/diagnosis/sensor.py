@@ -136,7 +136,7 @@ class PlanetPassWindow:
                                                        lo_open=True, hi=math.pi))
 
     def __call__(self, delta) -> np.ndarray:
-        d = np.abs(np.angle(np.exp(1j * np.asarray(delta, dtype=float))))  # wrapped into [0, pi]
+        d = np.abs(np.mod(np.asarray(delta, dtype=float) + np.pi, 2 * np.pi) - np.pi)  # |Delta| wrapped into [0, pi]
         return np.where(d < self.half_width, 0.5 * (1.0 + np.cos(np.pi * d / self.half_width)), 0.0)
 
     def as_dict(self) -> dict[str, Any]:
@@ -241,6 +241,25 @@ class SensorSignal:
     source: str
     settings: Mapping[str, Any] = field(default_factory=dict)
 
+    @classmethod
+    def from_values(cls, values, *, teeth_ring: int, n_planets: int, teeth_sun: int | None = None,
+                    carrier_hz: float = 1.0, unit: str = "N") -> "SensorSignal":
+        """A signal given by its samples over one carrier revolution (a
+        synthetic test signal, a measured TSA): ``values`` ``(M,)`` with
+        ``M`` a multiple of ``teeth_ring``; no forces, no contact data."""
+        v = np.asarray(values, dtype=float).ravel()
+        zr = _int("teeth_ring", teeth_ring, 1)
+        n = _int("n_planets", n_planets, 1)
+        zs = zr if teeth_sun is None else _int("teeth_sun", teeth_sun, 1)
+        if v.size < 4 or v.size % zr or not np.all(np.isfinite(v)):
+            raise InputError(f"values: {v.size} samples; must be finite and a multiple (>= 4) of teeth_ring = {zr}")
+        fc = _finite("carrier_hz", carrier_hz, "Hz", lo=0.0, lo_open=True)
+        M = v.size
+        return cls(angle=2 * np.pi * np.arange(M) / M, values=v, unit=str(unit), samples_per_mesh=M // zr,
+                   revolutions=1, forces={}, dte_m={}, contact={}, windows=np.ones((n, M)), omega=float("nan"),
+                   teeth_sun=zs, teeth_ring=zr, n_planets=n, mesh_hz=fc * zr, carrier_hz=fc,
+                   static_mesh_force_N=float("nan"), sensor="given", source="values")
+
     @property
     def samples_per_rev(self) -> int:
         return int(self.values.size)
@@ -296,19 +315,36 @@ def _uniform(tau: np.ndarray, T: float, what: str) -> int:
 
 
 def _outputs(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S: int) -> dict[str, np.ndarray]:
-    """:meth:`System.output` with the excitation sampled at the exact grid
-    phases ``j / S`` (reduced over the excitation period in integers), so that
-    a sample on a TVMS jump takes the same side in every revolution (the
-    float ``tau / T`` may round either way there)."""
+    """The system's outputs along ``X`` with the excitation sampled at the
+    exact grid phases ``j / S`` reduced over the excitation period in
+    integers.
+
+    A TVMS jumps where a tooth pair starts its contact, and for the default
+    model that is on the grid (phase 0 of the sun meshes, 0.5 of the ring
+    meshes): the float ``tau / T`` may round either way there, so the
+    excitation is sampled here from the exact phase (the same side of the
+    jump in every revolution, and for a healthy and a zero-depth chipped
+    model alike), once per distinct phase.  The outputs function is mapped
+    and called through CasADi's buffer interface (no DM conversion: what
+    :func:`casgear.dynamics.signals.along` does, which samples ``tau / T``).
+    """
     T = float(system.period(p))
-    j = np.rint(tau / T * S).astype(np.int64)
-    pc = system.period_cycles
-    phase = (j % (pc * S)) / S
-    Sx = system.excitation.sample(phase) if system.excitation is not None else np.zeros((0, j.size))
-    n = j.size
-    Fm = system.cached(("outputs_map", n), lambda: system.outputs.map(n))
-    Y = np.asarray(Fm(tau[None, :], np.asarray(X).T, np.repeat(p[:, None], n, 1), Sx)).reshape(-1, n)
-    return {name: Y[i].copy() for i, name in enumerate(system.output_names)}
+    n = tau.size
+    j = np.rint(tau / T * S).astype(np.int64) % (system.period_cycles * S)
+    uj, inv = np.unique(j, return_inverse=True)
+    Sx = np.ascontiguousarray(system.excitation.sample(uj / S).T[inv]) if system.excitation is not None \
+        else np.zeros((n, 0))
+    F = system.cached(("diagnosis_outputs_map", n), lambda: system.outputs.map(n))
+    tb = np.ascontiguousarray(tau, dtype=float).reshape(n, 1)
+    xb = np.ascontiguousarray(X, dtype=float)
+    pb = np.ascontiguousarray(np.repeat(np.asarray(p, dtype=float)[None, :], n, 0))
+    yb = np.empty((n, len(system.output_names)))
+    buf, run = F.buffer()
+    for i, arr in enumerate((tb, xb, pb, Sx)):
+        buf.set_arg(i, memoryview(arr))
+    buf.set_res(0, memoryview(yb))
+    run()
+    return {name: yb[:, i].copy() for i, name in enumerate(system.output_names)}
 
 
 def mesh_forces(system, source, *, samples_per_mesh: int | None = None, revolutions: int = 1):

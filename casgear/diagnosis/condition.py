@@ -1,0 +1,197 @@
+"""Condition indicators of a time-synchronous average: :func:`indicators`.
+
+Every indicator is computed on one carrier revolution of a
+:class:`~casgear.diagnosis.SensorSignal` (its mean removed: the static load
+a force sensor carries, and an accelerometer does not see, is no
+diagnostic), ``M`` samples ``x_j``, with ``mean``, ``m_p = (1/M) sum (x_j -
+mean)^p`` the central moments.  Three signals, all from the exact order
+spectrum (orders ``m = k z_r + n``, :mod:`casgear.diagnosis.orders`):
+
+* the *raw* TSA ``x``;
+* the *residual* ``r``: ``x`` without the mesh harmonics ``k z_r`` (``k >=
+  1``) and the carrier's own low orders ``1..s`` (Zakrajsek et al. 1993: TSA
+  minus shaft and mesh harmonics);
+* the *difference* ``d``: ``x`` without the *regular* signal ``y``: the mesh
+  harmonics, their first-order sidebands ``k z_r +- s`` and the low orders
+  ``1..s`` (Stewart 1977; Lebold et al. 2000: shaft frequency and harmonics,
+  mesh frequency and harmonics, and their first-order sidebands).
+
+On a planetary TSA synchronised on the carrier every line is a carrier order,
+so "first-order sidebands" are taken at the planet-pass step ``s = N``
+(``sideband_order``): for in-phase planets the sideband rule lets no
+``k f_m +- f_c`` through, and ``k f_m +- N f_c`` are the modulation's first
+sidebands.  That adaptation is ours; the formulas are the published ones.
+
+Definitions (Lebold, McClintic, Campbell, Byington, Maynard 2000, the review
+that collects them; original sources per line)
+-----------------------------------------------------------------------------
+===========  ====================================================  =========================
+``rms``      ``sqrt(m_2)`` of ``x``                                 --
+``crest``    ``max |x - mean| / rms`` (crest factor)                Lebold et al. 2000
+``kurtosis`` ``m_4 / m_2^2`` of ``x`` (sine 1.5, Gaussian 3)        Lebold et al. 2000
+``fm0``      ``(max x - min x) / sum_k A(k z_r)``: peak-to-peak      Stewart 1977
+             over the sum of the mesh-harmonic amplitudes
+``fm4``      ``m_4 / m_2^2`` of ``d``                               Stewart 1977
+``na4``      ``m_4(r) / (mean over the run of m_2(r_j))^2``: the     Zakrajsek et al. 1993
+             residual's fourth moment over the squared variance
+             averaged over the records of the run (``reference``
+             records and this one; without a reference, the
+             kurtosis of ``r``)
+``m6a``      ``m_6 / m_2^3`` of ``d``                               Martin 1989 (in Lebold)
+``m8a``      ``m_8 / m_2^4`` of ``d``                               Martin 1989 (in Lebold)
+``er``       ``rms(d) / rms(y)`` (energy ratio)                     Swansson 1980 (in Lebold)
+``slf``      ``(A(z_r - s) + A(z_r + s)) / rms(x)``: first-order    Lebold et al. 2000
+             sidebands of the mesh frequency over the TSA's rms
+             (sideband level factor)
+===========  ====================================================  =========================
+
+``A(m)`` the one-sided amplitude of order ``m``.  Closed forms the tests use:
+a sine has kurtosis 1.5, ``m_6/m_2^3 = 2.5``, ``m_8/m_2^4 = 4.375``; a pure
+mesh tone has FM0 = 2; one impulse in ``Q`` samples per period has kurtosis
+``(Q^2 - 3Q + 3)/(Q - 1)`` and crest factor ``sqrt(Q - 1)``.
+
+References
+----------
+Stewart, R. M. (1977). Some useful data analysis techniques for gearbox
+diagnostics. Report MHM/R/10/77, Machine Health Monitoring Group, Institute
+of Sound and Vibration Research, University of Southampton.
+Zakrajsek, J. J., Townsend, D. P., Decker, H. J. (1993). An analysis of gear
+fault detection methods as applied to pitting fatigue failure data. NASA
+TM-105950.
+Lebold, M., McClintic, K., Campbell, R., Byington, C., Maynard, K. (2000).
+Review of vibration analysis methods for gearbox diagnostics and
+prognostics. Proc. 54th Meeting of the Society for Machinery Failure
+Prevention Technology, 623-634.
+Decker, H. J. (2002). Gear crack detection using tooth analysis. NASA
+TM-2002-211491 (the same indicators on a test rig).
+"""
+from __future__ import annotations
+
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from casgear.errors import InputError
+
+__all__ = ["INDICATORS", "indicators", "indicator_values", "split_signal"]
+
+#: Indicator name -> (signal it reads, definition, source).
+INDICATORS: dict[str, tuple[str, str, str]] = {
+    "rms": ("raw", "sqrt(m2) of the mean-free TSA", "-"),
+    "crest": ("raw", "max|x - mean| / rms", "Lebold et al. 2000"),
+    "kurtosis": ("raw", "m4 / m2^2", "Lebold et al. 2000"),
+    "fm0": ("raw", "(max x - min x) / sum of mesh-harmonic amplitudes", "Stewart 1977"),
+    "fm4": ("difference", "m4 / m2^2 of the difference signal", "Stewart 1977"),
+    "na4": ("residual", "m4 of the residual / (run-averaged m2 of the residual)^2", "Zakrajsek et al. 1993"),
+    "m6a": ("difference", "m6 / m2^3 of the difference signal", "Martin 1989 (Lebold et al. 2000)"),
+    "m8a": ("difference", "m8 / m2^4 of the difference signal", "Martin 1989 (Lebold et al. 2000)"),
+    "er": ("difference", "rms(difference) / rms(regular)", "Swansson 1980 (Lebold et al. 2000)"),
+    "slf": ("raw", "(A(f_m - s f_c) + A(f_m + s f_c)) / rms", "Lebold et al. 2000"),
+}
+
+
+def _step(signal, sideband_order) -> int:
+    s = int(signal.n_planets) if sideband_order is None else sideband_order
+    if isinstance(s, (bool, np.bool_)) or not isinstance(s, (int, np.integer)) or not 1 <= s < signal.teeth_ring:
+        raise InputError(f"sideband_order = {sideband_order!r} (carrier orders): must be an integer in "
+                         f"[1, {int(signal.teeth_ring) - 1}] (default: the number of planets)")
+    return int(s)
+
+
+def split_signal(signal, *, sideband_order: int | None = None) -> dict[str, np.ndarray]:
+    """The mean-free raw TSA and its ``regular``, ``difference`` and
+    ``residual`` parts (module docstring), each ``(M,)``, plus ``mesh``
+    (the mesh-harmonic amplitudes ``A(k z_r)``, ``k = 1, 2, ...``)."""
+    x = np.asarray(signal.values, dtype=float)
+    M = x.size
+    zr = int(signal.teeth_ring)
+    s = _step(signal, sideband_order)
+    X = np.fft.rfft(x)
+    X[0] = 0.0
+    m = np.arange(X.size)
+    k = np.rint(m / zr).astype(int)
+    n = m - k * zr
+    mesh = (k >= 1) & (n == 0)
+    low = (m >= 1) & (m <= s)
+    regular = mesh | low | ((k >= 1) & (np.abs(n) == s))
+    amp = np.abs(X) * 2.0 / M
+    if M % 2 == 0:
+        amp[-1] /= 2.0
+    return {"raw": np.fft.irfft(X, n=M),
+            "regular": np.fft.irfft(np.where(regular, X, 0), n=M),
+            "difference": np.fft.irfft(np.where(regular, 0, X), n=M),
+            "residual": np.fft.irfft(np.where(mesh | low, 0, X), n=M),
+            "mesh": amp[mesh], "amplitude": amp}
+
+
+def _moment(v: np.ndarray, p: int) -> float:
+    c = v - v.mean()
+    return float(np.mean(c ** p))
+
+
+def _ratio(num: float, den: float, level: float, scale: float) -> float:
+    """``num / den``, NaN when the signal part behind ``den`` (its amplitude
+    ``level``) is round-off against ``scale``: a part that is not there, e.g.
+    FM4 of a pure mesh tone (no difference signal)."""
+    return num / den if level > 1e-12 * scale and den > 0 else float("nan")
+
+
+def indicator_values(signal, *, reference: Sequence[Any] = (), sideband_order: int | None = None) -> dict[str, float]:
+    """The indicators of :data:`INDICATORS` as a plain dict (name -> value);
+    :func:`indicators` is its tidy table.  NaN where a denominator is zero
+    (e.g. FM4 of a signal without a difference part)."""
+    parts = split_signal(signal, sideband_order=sideband_order)
+    x, d, r, y = parts["raw"], parts["difference"], parts["residual"], parts["regular"]
+    zr = int(signal.teeth_ring)
+    s = _step(signal, sideband_order)
+    m2x = _moment(x, 2)
+    rms = float(np.sqrt(m2x))
+    m2d = _moment(d, 2)
+    ref_var = [_moment(split_signal(ref, sideband_order=sideband_order)["residual"], 2) for ref in reference]
+    var_run = float(np.mean(ref_var + [_moment(r, 2)]))
+    amp = parts["amplitude"]
+    big = float(amp.sum())                       # the amplitude scale of the whole signal
+    rd, rr = float(np.sqrt(m2d)), float(np.sqrt(var_run))
+    ry = float(np.sqrt(_moment(y, 2)))
+    mesh = float(parts["mesh"].sum())
+    return {
+        "rms": rms,
+        "crest": _ratio(float(np.max(np.abs(x - x.mean()))), rms, rms, big),
+        "kurtosis": _ratio(_moment(x, 4), m2x ** 2, rms, big),
+        "fm0": _ratio(float(x.max() - x.min()), mesh, mesh, big),
+        "fm4": _ratio(_moment(d, 4), m2d ** 2, rd, big),
+        "na4": _ratio(_moment(r, 4), var_run ** 2, rr, big),
+        "m6a": _ratio(_moment(d, 6), m2d ** 3, rd, big),
+        "m8a": _ratio(_moment(d, 8), m2d ** 4, rd, big),
+        "er": _ratio(rd, ry, ry, big),
+        "slf": _ratio(float(amp[zr - s] + (amp[zr + s] if zr + s < amp.size else 0.0)), rms, rms, big),
+    }
+
+
+def indicators(signal, *, reference: Sequence[Any] = (), sideband_order: int | None = None):
+    """Condition indicators of a sensor signal as a tidy table.
+
+    Parameters
+    ----------
+    signal : SensorSignal
+    reference : sequence of SensorSignal
+        Earlier records of the run (e.g. the healthy signal): NA4 divides by
+        the residual variance averaged over them and ``signal``
+        (Zakrajsek et al. 1993).  Default none.
+    sideband_order : int, optional
+        The first-order sideband step ``s`` (carrier orders); default the
+        number of planets (module docstring).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per indicator: ``indicator``, ``value``, ``unit`` (the
+        signal's unit for ``rms``, ``-`` otherwise), ``signal`` (raw,
+        difference, residual), ``definition``, ``source``.
+    """
+    import pandas as pd
+
+    vals = indicator_values(signal, reference=reference, sideband_order=sideband_order)
+    rows = [{"indicator": k, "value": v, "unit": signal.unit if k == "rms" else "-", "signal": INDICATORS[k][0],
+             "definition": INDICATORS[k][1], "source": INDICATORS[k][2]} for k, v in vals.items()]
+    return pd.DataFrame(rows)
