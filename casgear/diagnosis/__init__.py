@@ -16,6 +16,10 @@ and uses the orbit layer only through its public API.
 * :func:`indicators` -- RMS, crest factor, kurtosis, FM0, FM4, NA4, M6A, M8A,
   energy ratio, sideband level factor (:data:`INDICATORS`, definitions and
   sources in :mod:`casgear.diagnosis.condition`) as a tidy table.
+* :func:`detectability_map` -- chip depth x Omega: indicator change, threshold
+  crossing, the healthy system's own false alarms, and the design outputs
+  (:func:`design_outputs`: dynamic factor K_v, separation and back-flank
+  fractions, DTE in micrometres) along the continued orbits.
 """
 from casgear import _lazy_attributes
 
@@ -35,6 +39,9 @@ __getattr__, __dir__ = _lazy_attributes(__name__, {
     "indicators": "casgear.diagnosis.condition",
     "indicator_values": "casgear.diagnosis.condition",
     "split_signal": "casgear.diagnosis.condition",
+    "design_outputs": "casgear.diagnosis.maps",
+    "DetectabilityMap": "casgear.diagnosis.maps",
+    "detectability_map": "casgear.diagnosis.maps",
 })
 
 __all__ = [
@@ -53,4 +60,7 @@ __all__ = [
     "indicators",
     "indicator_values",
     "split_signal",
+    "design_outputs",
+    "DetectabilityMap",
+    "detectability_map",
 ]

@@ -1,0 +1,252 @@
+"""Where a chipped sun tooth can be detected: :func:`detectability_map`, and
+the design engineer's outputs of one operating point (:func:`design_outputs`).
+
+Design outputs (issue 21 item 6), from a :class:`~casgear.diagnosis.SensorSignal`
+(the TSA of every mesh over one carrier revolution; for an orbit the exact
+periodic motion):
+
+* ``kv_<mesh>``: dynamic factor, peak dynamic mesh force over the static one
+  ``T_s / (N r_bs)`` (the quantity ISO 6336-1 calls ``K_v``);
+* ``separated_<mesh>``, ``back_<mesh>``: fraction of the samples with the
+  mesh in the dead zone (contact lost) and on its back flank (rattle);
+* ``dte_pp_um_<mesh>``, ``dte_max_um_<mesh>``: peak-to-peak and largest
+  dynamic transmission error (micrometres);
+* ``mesh_hz``, ``carrier_rpm``: the operating point in the model's physical
+  units (:func:`casgear.model.operating_speeds`).
+
+Detectability (item 4).  For every fault severity (chip depth, at the model
+file's chip length unless given) the fault model's orbit of ``z_s`` mesh
+periods is continued in Omega (natural-parameter continuation: each Newton
+solve starts from the orbit at the previous Omega,
+:func:`casgear.orbits.find_orbit` with ``x0``; a transient seeds it again
+where the branch is lost), and so is the same model at depth 0, the healthy
+tooth *on the same motion* (zero depth gives back the healthy TVMS exactly,
+so this is the healthy gearbox, counted in fault periods), and the healthy
+model's period-1 orbit, the baseline a linear or design calculation expects.
+Columns per (depth, Omega, indicator): ``period1``, ``healthy`` (depth 0),
+``faulty``; ``change = (faulty - healthy) / |healthy|``; ``detected`` (``|change|
+>= threshold``); ``bifurcation_change = (healthy - period1) / |period1|``, zero
+to round-off where the healthy motion is the period-1 orbit and large where
+the healthy gearbox has period-doubled or jumped to another branch; and
+``false_alarm`` (``|bifurcation_change| >= threshold``): a threshold set on the
+period-1 baseline raises an alarm there with no fault at all, the false alarm
+a nonlinear model predicts.  A point where an orbit is not found (chaos, a
+period that does not divide ``z_s``) has NaN values.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from casgear.errors import InputError
+from casgear.diagnosis.condition import INDICATORS, indicator_values
+from casgear.diagnosis.sensor import sensor_signal
+from casgear.model.speeds import operating_speeds
+
+__all__ = ["design_outputs", "DetectabilityMap", "detectability_map"]
+
+
+def design_outputs(signal) -> dict[str, float]:
+    """Dynamic factor, separation and back-flank fractions and DTE (um) of
+    every mesh of a sensor signal (module docstring), plus ``kv_sp`` /
+    ``kv_rp`` (the largest over the planets) and the operating speeds."""
+    out: dict[str, float] = {"mesh_hz": float(signal.mesh_hz), "carrier_rpm": float(60.0 * signal.carrier_hz)}
+    F0 = float(signal.static_mesh_force_N)
+    for kind in ("sp", "rp"):
+        kv = []
+        for i in range(1, int(signal.n_planets) + 1):
+            m = f"{kind}{i}"
+            f = signal.forces.get(f"force_{m}_N")
+            if f is not None:
+                out[f"kv_{m}"] = float(np.max(f) / F0)
+                kv.append(out[f"kv_{m}"])
+            c = signal.contact.get(f"contact_{m}")
+            if c is not None:
+                out[f"separated_{m}"] = float(np.mean(np.rint(c) == 0))
+                out[f"back_{m}"] = float(np.mean(np.rint(c) < 0))
+            d = signal.dte_m.get(f"dte_{m}_m")
+            if d is not None:
+                out[f"dte_pp_um_{m}"] = float(1e6 * (d.max() - d.min()))
+                out[f"dte_max_um_{m}"] = float(1e6 * d.max())
+        if kv:
+            out[f"kv_{kind}"] = float(max(kv))
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class DetectabilityMap:
+    """The result of :func:`detectability_map`.
+
+    Attributes
+    ----------
+    table : pandas.DataFrame
+        Tidy: one row per (depth_mm, omega, indicator) with ``mesh_hz``,
+        ``carrier_rpm``, ``period1``, ``healthy``, ``faulty``, ``change``,
+        ``detected``, ``bifurcation_change``, ``false_alarm``,
+        ``healthy_stable``, ``fault_stable``, ``fault_ok`` (module docstring).
+    points : pandas.DataFrame
+        One row per (depth_mm, omega): each orbit's status, stability and
+        largest multiplier (``fault_``, ``healthy_``, ``period1_``), and the
+        design outputs (:func:`design_outputs`) of the faulty motion
+        (prefixed ``fault_``) and of the healthy one (``health_``).
+    threshold : float
+    seconds : float
+    settings : dict
+    """
+
+    table: Any
+    points: Any
+    threshold: float
+    seconds: float
+    settings: Mapping[str, Any] = field(default_factory=dict)
+
+    def detected(self, indicator: str):
+        """``depth_mm x omega`` boolean table of one indicator's threshold crossing."""
+        t = self.table[self.table["indicator"] == indicator]
+        if t.empty:
+            raise InputError(f"indicator = {indicator!r}: not in this map ({', '.join(self.table['indicator'].unique())})")
+        return t.pivot(index="depth_mm", columns="omega", values="detected")
+
+
+def _orbit(system, p, periods, x0):
+    from casgear.orbits import find_orbit
+
+    orb = find_orbit(system, p, periods=periods, x0=x0, estimate_accuracy=False)
+    return orb
+
+
+def detectability_map(model, fault_model=None, *, omega: Sequence[float], depths_mm: Sequence[float],
+                      backlash: float | None = None, length_mm: float | None = None, threshold: float = 0.1,
+                      indicators: Sequence[str] | None = None, overrides: Sequence[str] = (),
+                      sensor_kw: Mapping[str, Any] | None = None, show_progress: bool = False) -> DetectabilityMap:
+    """Fault severity x Omega: indicator change over the healthy value, its
+    threshold crossing, and the healthy system's own false alarms.
+
+    Parameters
+    ----------
+    model : str, path or ModelSpec
+        The healthy model (its fault section, if any, is switched off).
+    fault_model : str, path or ModelSpec, optional
+        The model with the chip (default: ``model`` itself, which must then
+        have one); its depth is replaced by each of ``depths_mm``.
+    omega : sequence of float
+        Dimensionless mesh frequencies, continued in the given order.
+    depths_mm : sequence of float
+        Chip depths (mm), >= 0 (0 gives back the healthy tooth).
+    backlash : float, optional
+        Dimensionless backlash ``b`` (default the model file's).
+    length_mm : float, optional
+        Chip length (mm) along the face width (default the fault model's).
+    threshold : float
+        Relative indicator change that counts as a detection, > 0.
+    indicators : sequence of str, optional
+        Names of :data:`casgear.diagnosis.INDICATORS` (default all).
+    overrides : sequence of "section.key=value"
+        Applied to both models (e.g. ``planets.count=4``).
+    sensor_kw : mapping, optional
+        Keywords of :func:`sensor_signal` (sensor, window, gains, structure).
+
+    Returns
+    -------
+    DetectabilityMap
+
+    Raises
+    ------
+    InputError
+        Before any work: empty or invalid Omega or depths, unknown
+        indicators, a threshold <= 0, a fault model without a fault.
+    """
+    import pandas as pd
+
+    from casgear.model import build_planetary
+    from casgear.spec import ModelSpec, load_model
+
+    om = np.asarray(omega, dtype=float).ravel()
+    dep = np.asarray(depths_mm, dtype=float).ravel()
+    if om.size == 0 or not np.all(np.isfinite(om)) or np.any(om <= 0):
+        raise InputError(f"omega = {omega!r} (-): must be a non-empty sequence of finite numbers > 0")
+    if dep.size == 0 or not np.all(np.isfinite(dep)) or np.any(dep < 0):
+        raise InputError(f"depths_mm = {depths_mm!r} (mm): must be a non-empty sequence of finite numbers >= 0")
+    if not (isinstance(threshold, (int, float)) and np.isfinite(threshold) and threshold > 0):
+        raise InputError(f"threshold = {threshold!r} (-): the relative indicator change must be a number > 0")
+    names = list(INDICATORS) if indicators is None else list(indicators)
+    bad = [n for n in names if n not in INDICATORS]
+    if bad or not names:
+        raise InputError(f"indicators = {indicators!r}: unknown {bad}; allowed: {', '.join(INDICATORS)}")
+    skw = dict(sensor_kw or {})
+    ov = list(overrides)
+
+    def spec(src, extra):
+        if isinstance(src, ModelSpec):
+            return load_model(src.raw, ov + extra) if extra or ov else src
+        return load_model(src, ov + extra)
+
+    fsrc = model if fault_model is None else fault_model
+    fspec0 = spec(fsrc, [])
+    if not fspec0.has_fault:
+        raise InputError(f"fault model {fspec0.name!r}: has no fault (fault.type = 'none'); give MODEL_FAULT "
+                         "with a tip chip (e.g. paper-fault)")
+    hsys = build_planetary(spec(model, ["fault.type=none"]))
+    p_fix = {} if backlash is None else {"backlash": float(backlash)}
+    hsys.p(p_fix)                                          # validates backlash before any work
+    extra_len = [] if length_mm is None else [f"fault.length_mm={float(length_mm)}"]
+    levels = [0.0] + [float(d) for d in dep]                 # depth 0: the healthy tooth on the same motion
+    fsys = [build_planetary(spec(fsrc, [f"fault.depth_mm={d}"] + extra_len)) for d in levels]
+
+    t0 = time.perf_counter()
+
+    def branch(system, periods, label):
+        """Orbits continued in Omega (each Newton solve from the previous
+        orbit; a transient where the branch is lost) and their signals."""
+        recs, x = [], None
+        for w in om:
+            p = system.p({**p_fix, "omega": float(w)})
+            orb = _orbit(system, p, periods, x)
+            if not orb.ok:
+                orb = _orbit(system, p, periods, None)
+            x = orb.x0 if orb.ok else None
+            rec = {"ok": bool(orb.ok), "stable": bool(orb.ok and orb.stable),
+                   "mu": float(abs(orb.max_multiplier)) if orb.ok else float("nan"), "values": {}, "design": {}}
+            if orb.ok:
+                sig = sensor_signal(system, orb, **skw)
+                rec["values"], rec["design"] = indicator_values(sig), design_outputs(sig)
+            recs.append(rec)
+            if show_progress:
+                print(f"{label}, Omega = {w:g}: {orb.status.code}, stable {rec['stable']}", flush=True)
+        return recs
+
+    # the period-1 healthy branch: the baseline a design calculation expects
+    base = branch(hsys, 1, "healthy period-1")
+    runs = [branch(fs, int(fs.period_cycles), f"depth {d:g} mm") for d, fs in zip(levels, fsys)]
+    ref = runs[0]
+
+    rows, pts = [], []
+    for d, fs, run in zip(levels[1:], fsys[1:], runs[1:]):
+        for w, b1, h, f in zip(om, base, ref, run):
+            sp = operating_speeds(fs, float(w))
+            pt = {"depth_mm": d, "omega": float(w), "mesh_hz": float(sp.mesh_hz), "carrier_rpm": float(sp.carrier_rpm),
+                  "fault_ok": f["ok"], "fault_stable": f["stable"], "fault_max_multiplier": f["mu"],
+                  "healthy_ok": h["ok"], "healthy_stable": h["stable"], "healthy_max_multiplier": h["mu"],
+                  "period1_ok": b1["ok"], "period1_stable": b1["stable"], "period1_max_multiplier": b1["mu"]}
+            pt.update({f"fault_{k}": v for k, v in f["design"].items() if k not in ("mesh_hz", "carrier_rpm")})
+            pt.update({f"health_{k}": v for k, v in h["design"].items() if k not in ("mesh_hz", "carrier_rpm")})
+            pts.append(pt)
+            for n in names:
+                hval, fval, bval = (r["values"].get(n, np.nan) for r in (h, f, b1))
+                ch = (fval - hval) / abs(hval) if np.isfinite(hval) and hval != 0 else np.nan
+                bch = (hval - bval) / abs(bval) if np.isfinite(bval) and bval != 0 else np.nan
+                rows.append({"depth_mm": d, "omega": float(w), "mesh_hz": pt["mesh_hz"],
+                             "carrier_rpm": pt["carrier_rpm"], "indicator": n, "period1": bval, "healthy": hval,
+                             "faulty": fval, "change": ch, "detected": bool(np.isfinite(ch) and abs(ch) >= threshold),
+                             "bifurcation_change": bch,
+                             "false_alarm": bool(np.isfinite(bch) and abs(bch) >= threshold),
+                             "healthy_stable": h["stable"], "fault_stable": f["stable"], "fault_ok": f["ok"]})
+    settings = {"backlash": float(hsys.p(p_fix)[hsys.param_index("backlash")]), "length_mm": length_mm,
+                "threshold": float(threshold), "indicators": names,
+                "overrides": ov, "sensor": {k: (v.as_dict() if hasattr(v, "as_dict") else v) for k, v in skw.items()},
+                "healthy_model": hsys.meta.get("model_name"), "fault_model": fspec0.name}
+    return DetectabilityMap(table=pd.DataFrame(rows), points=pd.DataFrame(pts), threshold=float(threshold),
+                            seconds=time.perf_counter() - t0, settings=settings)

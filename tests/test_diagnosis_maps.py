@@ -1,0 +1,68 @@
+"""detectability_map and design_outputs (casgear.diagnosis.maps) on the default model.
+
+Oracles: zero chip depth is the healthy tooth exactly, so its change over the
+healthy value is round-off (Newton's tolerance, 1e-8 relative); where the
+healthy gearbox runs on its period-1 orbit (Omega = 0.45, 0.5 at b = 2,
+|mu| < 0.5) the healthy orbit counted in fault periods is that orbit, so the
+bifurcation change is round-off and no false alarm is raised; the chip of
+1.5 mm changes FM4 by more than 10 % there (measured 1.98 = 198 %); the mean
+mesh force is the static one (torque balance), so the dynamic factor is >= 1.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from casgear.diagnosis import detectability_map
+from casgear.errors import InputError
+
+
+@pytest.fixture(scope="module")
+def dmap():
+    return detectability_map("paper-health", "paper-fault", omega=[0.45, 0.5], depths_mm=[0.0, 1.5], backlash=2.0,
+                             indicators=["fm4", "er", "rms"])
+
+
+def test_zero_depth_is_healthy(dmap):
+    t = dmap.table
+    z = t[t.depth_mm == 0.0]
+    assert len(z) == 2 * 3 and not z.detected.any()
+    assert np.nanmax(np.abs(z.change.to_numpy())) < 1e-8
+
+
+def test_period1_region_has_no_false_alarm(dmap):
+    t = dmap.table
+    assert t.healthy_stable.all()
+    assert np.nanmax(np.abs(t.bifurcation_change.to_numpy())) < 1e-8
+    assert not t.false_alarm.any()
+
+
+def test_chip_detected_by_fm4(dmap):
+    t = dmap.table
+    f = t[(t.depth_mm == 1.5) & (t.indicator == "fm4")]
+    assert f.detected.all() and (f.change > 0.1).all()
+    assert dmap.detected("fm4").loc[1.5].all()
+    with pytest.raises(InputError, match="indicator"):
+        dmap.detected("fm9")
+
+
+def test_design_outputs(dmap):
+    pts = dmap.points
+    assert {"mesh_hz", "carrier_rpm", "fault_kv_sp", "fault_kv_rp1", "fault_separated_sp1", "fault_back_rp1",
+            "fault_dte_pp_um_sp1", "health_kv_sp"} <= set(pts.columns)
+    assert (pts.fault_kv_sp >= 1.0).all() and (pts.health_kv_sp >= 1.0).all()
+    assert ((pts.fault_separated_sp1 >= 0) & (pts.fault_separated_sp1 <= 1)).all()
+    # 20 um of static deflection is not reached: DTE of the order of the backlash (2 x 10 um) plus the load
+    assert (pts.fault_dte_pp_um_sp1 > 0).all() and (pts.fault_dte_max_um_sp1 < 100).all()
+    assert pts.mesh_hz.to_numpy() == pytest.approx(np.array([0.45, 0.5, 0.45, 0.5]) * 9659.8, rel=1e-3)
+
+
+@pytest.mark.parametrize("kw,match", [
+    ({"omega": []}, "omega"), ({"omega": [0.5, -1]}, "omega"), ({"depths_mm": [-0.1]}, "depths_mm"),
+    ({"threshold": 0}, "threshold"), ({"indicators": ["fm5"]}, "indicators"), ({"backlash": -1.0}, "backlash")])
+def test_bad_input(kw, match):
+    args = {"omega": [0.5], "depths_mm": [1.0], **kw}
+    with pytest.raises(InputError, match=match):
+        detectability_map("paper-health", "paper-fault", **args)
+    with pytest.raises(InputError, match="no fault"):
+        detectability_map("paper-health", omega=[0.5], depths_mm=[1.0])
