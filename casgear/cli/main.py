@@ -50,6 +50,7 @@ COMMANDS = [
     "reproduce",
     "orbit",
     "continue_",
+    "diagnose",
 ]
 
 

@@ -316,23 +316,28 @@ def _uniform(tau: np.ndarray, T: float, what: str) -> int:
 
 def _outputs(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S: int) -> dict[str, np.ndarray]:
     """The system's outputs along ``X`` with the excitation sampled at the
-    exact grid phases ``j / S`` reduced over the excitation period in
-    integers.
+    exact grid phases ``j / S`` (reduced over the excitation period in
+    integers), from the right.
 
     A TVMS jumps where a tooth pair starts its contact, and for the default
     model that is on the grid (phase 0 of the sun meshes, 0.5 of the ring
-    meshes): the float ``tau / T`` may round either way there, so the
-    excitation is sampled here from the exact phase (the same side of the
-    jump in every revolution, and for a healthy and a zero-depth chipped
-    model alike), once per distinct phase.  The outputs function is mapped
-    and called through CasADi's buffer interface (no DM conversion: what
+    meshes).  The float ``tau / T`` may round either way there, so the
+    excitation is sampled here at the exact phase plus
+    :data:`casgear.solve.rk4.ONE_SIDED_EPS` (1e-12 cycles): the right limit,
+    the value the RK4 step that starts there uses; the same in every
+    revolution and for a healthy and a zero-depth chipped model alike (off a
+    breakpoint the shift changes a value by ~1e-12 relative).  Sampled once
+    per distinct phase.  The outputs function is mapped and called through
+    CasADi's buffer interface (no DM conversion: what
     :func:`casgear.dynamics.signals.along` does, which samples ``tau / T``).
     """
+    from casgear.solve.rk4 import ONE_SIDED_EPS
+
     T = float(system.period(p))
     n = tau.size
     j = np.rint(tau / T * S).astype(np.int64) % (system.period_cycles * S)
     uj, inv = np.unique(j, return_inverse=True)
-    Sx = np.ascontiguousarray(system.excitation.sample(uj / S).T[inv]) if system.excitation is not None \
+    Sx = np.ascontiguousarray(system.excitation.sample(uj / S + ONE_SIDED_EPS).T[inv]) if system.excitation is not None \
         else np.zeros((n, 0))
     F = system.cached(("diagnosis_outputs_map", n), lambda: system.outputs.map(n))
     tb = np.ascontiguousarray(tau, dtype=float).reshape(n, 1)

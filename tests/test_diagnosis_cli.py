@@ -1,0 +1,49 @@
+"""``casgear diagnose``: one operating point end to end, and bad input caught before any work."""
+import json
+
+import pandas as pd
+import pytest
+
+from casgear.cli.main import main
+
+
+@pytest.mark.slow
+def test_point(tmp_path, capsys):
+    out = tmp_path / "d"
+    rc = main(["diagnose", "paper-health", "paper-fault", "--omega", "0.5", "--backlash", "2", "--depth", "1.5",
+               "--out", str(out), "--quiet"])
+    assert rc == 0
+    names = {p.name for p in out.iterdir()}
+    assert {"signal.csv", "spectrum.csv", "indicators.csv", "design.csv", "signal.png", "spectrum.png",
+            "diagnose.json"} <= names
+    assert not [n for n in names if n.startswith(".")]          # nothing half-written left behind
+    ind = pd.read_csv(out / "indicators.csv").set_index("indicator")
+    assert ind.loc["fm4", "change"] > 0.1                          # the chip shows in FM4 at this point
+    d = json.loads((out / "diagnose.json").read_text())["summary"]
+    assert d["energy_outside_sideband_rule"]["healthy"] < 1e-9      # in-phase planets: the rule holds
+    assert d["mesh_hz"] == pytest.approx(0.5 * 9659.8, rel=1e-3)
+    sp = pd.read_csv(out / "spectrum.csv")
+    assert sp.loc[54, "label"] == "f_m" and "healthy_N" in sp and "faulty_N" in sp
+
+
+@pytest.mark.parametrize("argv,match", [
+    (["--omega", "-1"], "--omega"),
+    (["--window", "200"], "--window"),
+    (["--depths", "a,b", "--param", "omega", "--range", "0.4", "0.6", "3"], "--depths"),
+    (["--param", "omega"], "--range"),
+    (["--param", "omega", "--range", "0.4", "0.6", "x"], "--range"),
+    (["--omega", "0.5", "--param", "omega", "--range", "0.4", "0.6", "3"], "--omega"),
+    (["--indicators", "fm4,fm7", "--param", "omega", "--range", "0.4", "0.6", "3"], "--indicators"),
+    (["--accel", "--mode-zeta", "2"], "--mode-zeta"),
+])
+def test_bad_input(tmp_path, capsys, argv, match):
+    out = tmp_path / "bad"
+    rc = main(["diagnose", "paper-health", "paper-fault", *argv, "--out", str(out)])
+    assert rc == 2
+    assert match in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_healthy_model_alone_is_refused(tmp_path, capsys):
+    rc = main(["diagnose", "paper-health", "--omega", "0.5", "--out", str(tmp_path / "x")])
+    assert rc == 2 and "no fault" in capsys.readouterr().err
