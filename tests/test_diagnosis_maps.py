@@ -20,7 +20,7 @@ from casgear.errors import InputError
 @pytest.fixture(scope="module")
 def dmap():
     return detectability_map("paper-health", "paper-fault", omega=[0.45, 0.5], depths_mm=[0.0, 1.5], backlash=2.0,
-                             indicators=["fm4", "er", "rms"])
+                             indicators=["fm4", "er", "rms"], workers=1)
 
 
 def test_zero_depth_is_healthy(dmap):
@@ -59,7 +59,8 @@ def test_design_outputs(dmap):
 
 @pytest.mark.parametrize("kw,match", [
     ({"omega": []}, "omega"), ({"omega": [0.5, -1]}, "omega"), ({"depths_mm": [-0.1]}, "depths_mm"),
-    ({"threshold": 0}, "threshold"), ({"indicators": ["fm5"]}, "indicators"), ({"backlash": -1.0}, "backlash")])
+    ({"threshold": 0}, "threshold"), ({"indicators": ["fm5"]}, "indicators"), ({"backlash": -1.0}, "backlash"),
+    ({"workers": 0}, "workers")])
 def test_bad_input(kw, match):
     args = {"omega": [0.5], "depths_mm": [1.0], **kw}
     with pytest.raises(InputError, match=match):

@@ -16,10 +16,10 @@ periodic motion):
 
 Detectability (item 4).  For every fault severity (chip depth, at the model
 file's chip length unless given) the fault model's orbit of ``z_s`` mesh
-periods is continued in Omega (natural-parameter continuation: each Newton
-solve starts from the orbit at the previous Omega,
-:func:`casgear.orbits.find_orbit` with ``x0``; a transient seeds it again
-where the branch is lost), and so is the same model at depth 0, the healthy
+periods is continued in Omega (natural-parameter continuation from the orbit
+at the previous Omega: the map iterated where the orbit is stable, Newton by
+:func:`casgear.orbits.find_orbit` with ``x0`` where it is not, a transient
+where the branch is lost; :func:`_branch`), and so is the same model at depth 0, the healthy
 tooth *on the same motion* (zero depth gives back the healthy TVMS exactly,
 so this is the healthy gearbox, counted in fault periods), and the healthy
 model's period-1 orbit, the baseline a linear or design calculation expects.
@@ -35,6 +35,7 @@ period that does not divide ``z_s``) has NaN values.
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
@@ -46,7 +47,12 @@ from casgear.diagnosis.condition import INDICATORS, indicator_values
 from casgear.diagnosis.sensor import sensor_signal
 from casgear.model.speeds import operating_speeds
 
-__all__ = ["design_outputs", "DetectabilityMap", "detectability_map"]
+__all__ = ["design_outputs", "DetectabilityMap", "detectability_map", "RECURRENCE_TOL"]
+
+#: Relative recurrence ``max|x(t + kT) - x(t)| / (1 + max|x|)`` below which an
+#: iterated motion counts as the period-k orbit (the map's fixed point to this
+#: tolerance, far below the indicators' resolution).
+RECURRENCE_TOL = 1e-9
 
 
 def design_outputs(signal) -> dict[str, float]:
@@ -111,17 +117,110 @@ class DetectabilityMap:
         return t.pivot(index="depth_mm", columns="omega", values="detected")
 
 
-def _orbit(system, p, periods, x0):
-    from casgear.orbits import find_orbit
+def _workers(workers, jobs: int) -> int:
+    import os
 
-    orb = find_orbit(system, p, periods=periods, x0=x0, estimate_accuracy=False)
-    return orb
+    if workers is None:
+        workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise InputError(f"workers = {workers!r}: must be None (every core) or an integer >= 1")
+    return int(max(1, min(workers, jobs)))
+
+
+def _iterate(system, p, periods: int, x0, cycle0: int, transient: int):
+    """Iterate the map from ``x0`` (at base cycle ``cycle0``; None: the static
+    state) for ``transient`` base periods, then record the signal period
+    ``lcm(periods, z_r)`` plus one orbit period densely.
+
+    Returns ``(solution, recurrence)``: the relative recurrence
+    ``max|x(t + kT) - x(t)| / (1 + max|x|)`` of the record's last orbit
+    period (NaN after a divergence)."""
+    from casgear.solve import simulate
+
+    zr = int(system.meta["gear_set"]["teeth_ring"])
+    L = periods * zr // math.gcd(periods, zr)
+    sol = simulate(system, p, x0=x0, cycle0=cycle0, transient=transient, samples=L + periods, dense=True)
+    if not sol.ok or sol.samples.shape[0] <= periods:
+        return sol, float("nan")
+    a, b = sol.samples[-1 - periods], sol.samples[-1]
+    return sol, float(np.max(np.abs(b - a)) / (1 + np.max(np.abs(b))))
+
+
+def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: bool) -> list[dict]:
+    """Orbits of ``system`` continued along ``om``, with each orbit's
+    indicators and design outputs (plain dicts: runs in a worker process).
+
+    At each Omega, from the previous orbit: (1) the map is iterated ``2 z_s``
+    mesh periods (a stable orbit is the attractor, reached from its neighbour
+    at the rate of its multipliers; the same count on every branch, so that
+    the healthy branches follow the same attractor where two coexist) and accepted when it recurs to
+    :data:`RECURRENCE_TOL`; (2) else Newton from the neighbour
+    (:func:`casgear.orbits.find_orbit`, unstable orbits too); (3) else, with no
+    neighbour, a transient (500 base periods from the static state, 100 from
+    the last simulated state of the branch, as a warm sweep would), accepted
+    when it recurs, refined by Newton when it nearly does (1e-3), given up
+    otherwise (chaos, a period that does not divide ``periods``); a period-1
+    branch (cheap, and the baseline everywhere) tries Newton from that state
+    anyway, which finds the unstable period-1 orbit amid a period-doubled or
+    chaotic attractor."""
+    from casgear.orbits import Shooting, find_orbit
+
+    # a long orbit's failed Newton solve costs ~10 of its periods' tangents per iteration: give up early
+    # on those; the period-1 orbits are cheap and are the baseline everywhere, so they get the full budget
+    newton = Shooting(max_iter=10) if periods > 1 else Shooting()
+    # iterate the same number of mesh periods on every branch (2 z_s), so that the healthy
+    # period-1 branch and the depth-0 branch follow the same attractor where two coexist
+    settle = 2 * int(system.meta["gear_set"]["teeth_sun"])
+    settle += (-settle) % periods
+    recs, x, c = [], None, 0
+    last = None                                      # (state, cycle) of the branch's last simulation
+    for w in om:
+        p = system.p({**p_fix, "omega": float(w)})
+        src, how, stable, mu = None, "", False, float("nan")
+        if x is not None:
+            sol, r = _iterate(system, p, periods, x, c, settle)
+            if r <= RECURRENCE_TOL:
+                src, how, stable = sol, "iterated", True
+            else:
+                orb = find_orbit(system, p, periods=periods, x0=x, cycle0=c, method=newton, estimate_accuracy=False)
+                if orb.ok:
+                    src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
+        if src is None:
+            x0, c0, tr = (None, 0, 500) if last is None else (last[0], last[1], 100)
+            sol, r = _iterate(system, p, periods, x0, c0, tr)
+            if sol.ok:
+                last = (sol.x_final, int(sol.cycle_final))
+            if r <= RECURRENCE_TOL:
+                src, how, stable = sol, "transient", True
+            elif r <= 1e-3:
+                orb = find_orbit(system, p, periods=periods, x0=sol.x_final, cycle0=int(sol.cycle_final),
+                                 method=newton, estimate_accuracy=False)
+                if orb.ok:
+                    src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
+            if src is None and periods == 1:               # unstable period-1 orbits amid other attractors
+                orb = find_orbit(system, p, periods=1, x0=sol.x_final if sol.ok else None,
+                                 cycle0=int(sol.cycle_final) if sol.ok else 0, estimate_accuracy=False)
+                if orb.ok:
+                    src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
+        rec = {"ok": src is not None, "stable": stable, "mu": mu, "how": how, "values": {}, "design": {}}
+        if src is not None:
+            sig = sensor_signal(system, src, **skw)
+            rec["values"], rec["design"] = indicator_values(sig), design_outputs(sig)
+            x, c = (src.x_final, int(src.cycle_final)) if how in ("iterated", "transient") else (src.x0, int(src.cycle0))
+            last = (x, c)
+        else:
+            x, c = None, 0
+        recs.append(rec)
+        if show_progress:
+            print(f"{label}, Omega = {w:g}: {how or 'no orbit'}, stable {stable}", flush=True)
+    return recs
 
 
 def detectability_map(model, fault_model=None, *, omega: Sequence[float], depths_mm: Sequence[float],
                       backlash: float | None = None, length_mm: float | None = None, threshold: float = 0.1,
                       indicators: Sequence[str] | None = None, overrides: Sequence[str] = (),
-                      sensor_kw: Mapping[str, Any] | None = None, show_progress: bool = False) -> DetectabilityMap:
+                      sensor_kw: Mapping[str, Any] | None = None, workers: int | None = None,
+                      show_progress: bool = False) -> DetectabilityMap:
     """Fault severity x Omega: indicator change over the healthy value, its
     threshold crossing, and the healthy system's own false alarms.
 
@@ -148,6 +247,9 @@ def detectability_map(model, fault_model=None, *, omega: Sequence[float], depths
         Applied to both models (e.g. ``planets.count=4``).
     sensor_kw : mapping, optional
         Keywords of :func:`sensor_signal` (sensor, window, gains, structure).
+    workers : int, optional
+        Processes running the branches (``2 + len(depths_mm)`` of them) side
+        by side; default every core.  1: serial, in this process.
 
     Returns
     -------
@@ -178,6 +280,7 @@ def detectability_map(model, fault_model=None, *, omega: Sequence[float], depths
         raise InputError(f"indicators = {indicators!r}: unknown {bad}; allowed: {', '.join(INDICATORS)}")
     skw = dict(sensor_kw or {})
     ov = list(overrides)
+    _workers(workers, 1)
 
     def spec(src, extra):
         if isinstance(src, ModelSpec):
@@ -198,29 +301,26 @@ def detectability_map(model, fault_model=None, *, omega: Sequence[float], depths
 
     t0 = time.perf_counter()
 
-    def branch(system, periods, label):
-        """Orbits continued in Omega (each Newton solve from the previous
-        orbit; a transient where the branch is lost) and their signals."""
-        recs, x = [], None
-        for w in om:
-            p = system.p({**p_fix, "omega": float(w)})
-            orb = _orbit(system, p, periods, x)
-            if not orb.ok:
-                orb = _orbit(system, p, periods, None)
-            x = orb.x0 if orb.ok else None
-            rec = {"ok": bool(orb.ok), "stable": bool(orb.ok and orb.stable),
-                   "mu": float(abs(orb.max_multiplier)) if orb.ok else float("nan"), "values": {}, "design": {}}
-            if orb.ok:
-                sig = sensor_signal(system, orb, **skw)
-                rec["values"], rec["design"] = indicator_values(sig), design_outputs(sig)
-            recs.append(rec)
-            if show_progress:
-                print(f"{label}, Omega = {w:g}: {orb.status.code}, stable {rec['stable']}", flush=True)
-        return recs
+    jobs = [(hsys, 1, "healthy period-1")] + [(fs, int(fs.period_cycles), f"depth {d:g} mm")
+                                               for d, fs in zip(levels, fsys)]
+    nw = _workers(workers, len(jobs))
+    if nw == 1:
+        res = [_branch(s_, k_, om, p_fix, skw, lab, show_progress) for s_, k_, lab in jobs]
+    else:
+        # the sweeps' persistent worker processes (casgear.dynamics.pool): spawned once, reused, die with us
+        from casgear.dynamics.pool import worker_pool
 
-    # the period-1 healthy branch: the baseline a design calculation expects
-    base = branch(hsys, 1, "healthy period-1")
-    runs = [branch(fs, int(fs.period_cycles), f"depth {d:g} mm") for d, fs in zip(levels, fsys)]
+        pool = worker_pool(nw)
+        with pool.acquire() as got:
+            if got:
+                tasks = [pool.submit(_branch, (s_, k_, om, p_fix, skw, lab, show_progress)) for s_, k_, lab in jobs]
+                pending = set(tasks)
+                while pending:
+                    pending -= pool.wait(pending)
+                res = [t.result() for t in tasks]
+            else:                                            # another thread holds the pool: run here
+                res = [_branch(s_, k_, om, p_fix, skw, lab, show_progress) for s_, k_, lab in jobs]
+    base, runs = res[0], res[1:]
     ref = runs[0]
 
     rows, pts = [], []

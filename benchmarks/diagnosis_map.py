@@ -1,0 +1,55 @@
+"""Benchmark: a detectability map over 100 Omega values x 5 chip depths, on
+orbits continued in Omega, beside one brute-force 100-point sweep of the
+fault model (issue 21 target: the map no slower than the sweep).
+
+Rows, measured in one run:
+* ``sweep``: ``casgear.dynamics.sweep`` of the fault model over the same 100
+  Omega values, the paper's protocol (cold starts, 500 transient mesh
+  periods, 200 Poincare samples), every core;
+* ``map``: :func:`casgear.diagnosis.detectability_map` over the same Omega
+  values and 5 depths: 7 branches of orbits (the period-1 healthy baseline,
+  depth 0 and the 5 depths of z_s = 18 mesh periods), each point a Newton
+  solve from its neighbour plus its sensor signal and indicators.
+
+Model building and the compiled-code cache are outside the timings (a
+warm-up builds them).  ``--quick`` runs 20 Omega values instead of 100.
+Run: ``PYTHONPATH=. python benchmarks/diagnosis_map.py [--quick]``.
+"""
+from __future__ import annotations
+
+import sys
+import time
+import warnings
+
+import numpy as np
+
+from casgear.diagnosis import detectability_map
+from casgear.dynamics import sweep
+from casgear.model import build_planetary
+from casgear.orbits import find_orbit
+from casgear.spec import load_model
+
+
+def main():
+    n = 20 if "--quick" in sys.argv else 100
+    omega = np.linspace(0.3, 1.6, n)
+    depths = [0.25, 0.5, 0.75, 1.0, 1.5]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fault = build_planetary(load_model("paper-fault"))
+        find_orbit(fault, {"omega": 0.5, "backlash": 2.0}, periods=18, estimate_accuracy=False)   # warm-up
+        t = time.perf_counter()
+        res = sweep(fault, {"omega": omega, "backlash": 2.0}, transient=500, samples=200)
+        t_sweep = time.perf_counter() - t
+        m = detectability_map("paper-health", "paper-fault", omega=omega, depths_mm=depths, backlash=2.0)
+    pts = m.points
+    print(f"{'row':58s} {'seconds':>9s}")
+    print(f"{f'sweep: fault model, {n} Omega, 500 + 200 periods, all cores':58s} {t_sweep:9.1f}")
+    print(f"{f'map: {n} Omega x {len(depths)} depths, 7 orbit branches':58s} {m.seconds:9.1f}  "
+          f"(= {m.seconds / t_sweep:.2f} sweeps; target <= 1)")
+    print(f"  orbits found: faulty {pts.fault_ok.mean():.0%}, healthy same motion {pts.healthy_ok.mean():.0%}, "
+          f"period-1 {pts.period1_ok.mean():.0%}; sweep points ok {float(np.mean(res.points['status'] == 'ok')):.0%}")
+
+
+if __name__ == "__main__":
+    main()
