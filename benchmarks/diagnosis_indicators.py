@@ -13,7 +13,9 @@ Rows, one core, side by side in one run:
   a detectability map costs anyway).
 
 Model building, the compiled-code cache and the first orbit are outside the
-timings.  Run: ``PYTHONPATH=. python benchmarks/diagnosis_indicators.py``.
+timings; so is the first sensor signal of a system, which samples the
+excitation on the grid once (about 20 ms for the fault model's 18 x 256
+phases; every later orbit of that system, at any Omega, reuses it).  Run: ``PYTHONPATH=. python benchmarks/diagnosis_indicators.py``.
 """
 from __future__ import annotations
 

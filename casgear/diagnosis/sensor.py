@@ -335,10 +335,15 @@ def _outputs(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S: int) -> d
 
     T = float(system.period(p))
     n = tau.size
-    j = np.rint(tau / T * S).astype(np.int64) % (system.period_cycles * S)
-    uj, inv = np.unique(j, return_inverse=True)
-    Sx = np.ascontiguousarray(system.excitation.sample(uj / S + ONE_SIDED_EPS).T[inv]) if system.excitation is not None \
-        else np.zeros((n, 0))
+    G = system.period_cycles * S
+    j = np.rint(tau / T * S).astype(np.int64) % G
+    if system.excitation is not None:
+        # the grid phases are the same at every Omega: sample them once per system and grid
+        table = system.cached(("diagnosis_excitation", S),
+                              lambda: np.ascontiguousarray(system.excitation.sample(np.arange(G) / S + ONE_SIDED_EPS).T))
+        Sx = np.ascontiguousarray(table[j])
+    else:
+        Sx = np.zeros((n, 0))
     F = system.cached(("diagnosis_outputs_map", n), lambda: system.outputs.map(n))
     tb = np.ascontiguousarray(tau, dtype=float).reshape(n, 1)
     xb = np.ascontiguousarray(X, dtype=float)
@@ -409,8 +414,10 @@ def mesh_forces(system, source, *, samples_per_mesh: int | None = None, revoluti
         T = float(source.period)
         S = _uniform(source.tau, T, "solution")
         ncyc = (source.tau.size - 1) // S
+        ncyc -= ncyc % zr                           # whole carrier revolutions only: the rest is not averaged
         if ncyc < zr:
-            raise InputError(f"source: the record holds {ncyc} mesh cycles, fewer than one carrier revolution "
+            raise InputError(f"source: the record holds {(source.tau.size - 1) // S} mesh cycles, fewer than one "
+                             f"carrier revolution "
                              f"(z_r = {zr} mesh cycles); simulate with samples >= {zr} and dense=True")
         tau, X = source.tau[:ncyc * S], source.X[:ncyc * S]
         p = np.asarray(source.p, dtype=float)
