@@ -12,7 +12,9 @@ Rows, measured in one run:
   solve from its neighbour plus its sensor signal and indicators.
 
 Model building and the compiled-code cache are outside the timings (a
-warm-up builds them).  ``--quick`` runs 20 Omega values instead of 100.
+warm-up builds them).  Wall time and CPU time (this process plus the sweep's
+worker processes; the serial map runs in this process): on a loaded machine
+the CPU ratio is the fairer one.  ``--quick`` runs 20 Omega values instead of 100.
 Run: ``PYTHONPATH=. python benchmarks/diagnosis_map.py [--quick]``.
 """
 from __future__ import annotations
@@ -38,15 +40,26 @@ def main():
         warnings.simplefilter("ignore")
         fault = build_planetary(load_model("paper-fault"))
         find_orbit(fault, {"omega": 0.5, "backlash": 2.0}, periods=18, estimate_accuracy=False)   # warm-up
-        t = time.perf_counter()
+        from casgear.dynamics.pool import worker_pool
+
+        pool = worker_pool(2)
+        pool.wait_ready()
+        cpu0, w0, t = time.process_time(), pool.cpu_seconds(), time.perf_counter()
         res = sweep(fault, {"omega": omega, "backlash": 2.0}, transient=500, samples=200)
         t_sweep = time.perf_counter() - t
+        c_sweep = time.process_time() - cpu0 + pool.cpu_seconds() - w0
         m = detectability_map("paper-health", "paper-fault", omega=omega, depths_mm=depths, backlash=2.0)
+        cpu0 = time.process_time()
+        m1 = detectability_map("paper-health", "paper-fault", omega=omega, depths_mm=depths, backlash=2.0,
+                               workers=1)
+        c_map = time.process_time() - cpu0
     pts = m.points
-    print(f"{'row':58s} {'seconds':>9s}")
-    print(f"{f'sweep: fault model, {n} Omega, 500 + 200 periods, all cores':58s} {t_sweep:9.1f}")
-    print(f"{f'map: {n} Omega x {len(depths)} depths, 7 orbit branches':58s} {m.seconds:9.1f}  "
-          f"(= {m.seconds / t_sweep:.2f} sweeps; target <= 1)")
+    print(f"{'row':58s} {'wall s':>9s} {'CPU s':>9s}")
+    print(f"{f'sweep: fault model, {n} Omega, 500 + 200 periods, all cores':58s} {t_sweep:9.1f} {c_sweep:9.1f}")
+    print(f"{f'map: {n} Omega x {len(depths)} depths, 7 branches, all cores':58s} {m.seconds:9.1f} {'':>9s}  "
+          f"(wall = {m.seconds / t_sweep:.2f} sweeps; target <= 1)")
+    print(f"{f'map: the same, one process':58s} {m1.seconds:9.1f} {c_map:9.1f}  "
+          f"(CPU = {c_map / c_sweep:.2f} sweeps)")
     print(f"  orbits found: faulty {pts.fault_ok.mean():.0%}, healthy same motion {pts.healthy_ok.mean():.0%}, "
           f"period-1 {pts.period1_ok.mean():.0%}; sweep points ok {float(np.mean(res.points['status'] == 'ok')):.0%}")
 

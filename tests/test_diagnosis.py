@@ -162,3 +162,16 @@ def test_sequentially_phased_sidebands_move():
     near = {o: sp.at(o) for o in range(54 - 8, 54 + 9)}
     assert max(near, key=near.get) in (52, 56)                   # ... its energy sits at f_m +- 2 f_c
     assert sp.at(108) > 1e-3 * peak                              # the second harmonic survives
+
+
+def test_attractor_source(health):
+    # an attractor (casgear.dynamics.attractor) is simulated on from its end: on the stable orbit's basin the
+    # TSA of 2 revolutions equals the orbit's signal (the transient's remainder |mu|^500 is nothing)
+    from casgear.dynamics import attractor
+
+    s, orb = health
+    att = attractor(s, P, x0=orb.x0, transient=10, samples=5)
+    sig = sensor_signal(s, att, revolutions=2)
+    assert sig.source == "attractor" and sig.revolutions == 2
+    a = sensor_signal(s, orb).values
+    np.testing.assert_allclose(sig.values, a, atol=1e-7 * np.abs(a).max())

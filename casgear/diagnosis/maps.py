@@ -127,23 +127,31 @@ def _workers(workers, jobs: int) -> int:
     return int(max(1, min(workers, jobs)))
 
 
-def _iterate(system, p, periods: int, x0, cycle0: int, transient: int):
+def _iterate(system, p, periods: int, x0, cycle0: int, transient: int, tol: float = RECURRENCE_TOL):
     """Iterate the map from ``x0`` (at base cycle ``cycle0``; None: the static
-    state) for ``transient`` base periods, then record the signal period
-    ``lcm(periods, z_r)`` plus one orbit period densely.
+    state) for ``transient`` base periods and one orbit period more, and test
+    the recurrence ``r = max|x(t + kT) - x(t)| / (1 + max|x|)`` of that last
+    orbit period; only when ``r <= tol`` record the signal period
+    ``lcm(periods, z_r)`` densely from there (a failed test costs no dense
+    record).
 
-    Returns ``(solution, recurrence)``: the relative recurrence
-    ``max|x(t + kT) - x(t)| / (1 + max|x|)`` of the record's last orbit
-    period (NaN after a divergence)."""
+    Returns ``(solution or None, r, (x_end, cycle_end))``: the dense record
+    when ``r <= tol``, the recurrence (NaN after a divergence) and the state
+    reached (None after a divergence)."""
     from casgear.solve import simulate
 
     zr = int(system.meta["gear_set"]["teeth_ring"])
     L = periods * zr // math.gcd(periods, zr)
-    sol = simulate(system, p, x0=x0, cycle0=cycle0, transient=transient, samples=L + periods, dense=True)
-    if not sol.ok or sol.samples.shape[0] <= periods:
-        return sol, float("nan")
-    a, b = sol.samples[-1 - periods], sol.samples[-1]
-    return sol, float(np.max(np.abs(b - a)) / (1 + np.max(np.abs(b))))
+    probe = simulate(system, p, x0=x0, cycle0=cycle0, transient=transient, samples=periods + 1)
+    if not probe.ok or probe.samples.shape[0] <= periods:
+        return None, float("nan"), None
+    a, b = probe.samples[-1 - periods], probe.samples[-1]
+    r = float(np.max(np.abs(b - a)) / (1 + np.max(np.abs(b))))
+    end = (probe.x_final, int(probe.cycle_final))
+    if not r <= tol:
+        return None, r, end
+    sol = simulate(system, p, x0=end[0], cycle0=end[1], transient=0, samples=L, dense=True)
+    return (sol if sol.ok else None), r, end
 
 
 def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: bool) -> list[dict]:
@@ -178,8 +186,8 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
         p = system.p({**p_fix, "omega": float(w)})
         src, how, stable, mu = None, "", False, float("nan")
         if x is not None:
-            sol, r = _iterate(system, p, periods, x, c, settle)
-            if r <= RECURRENCE_TOL:
+            sol, r, _ = _iterate(system, p, periods, x, c, settle)
+            if sol is not None:
                 src, how, stable = sol, "iterated", True
             else:
                 orb = find_orbit(system, p, periods=periods, x0=x, cycle0=c, method=newton, estimate_accuracy=False)
@@ -187,19 +195,19 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
                     src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
         if src is None:
             x0, c0, tr = (None, 0, 500) if last is None else (last[0], last[1], 100)
-            sol, r = _iterate(system, p, periods, x0, c0, tr)
-            if sol.ok:
-                last = (sol.x_final, int(sol.cycle_final))
-            if r <= RECURRENCE_TOL:
+            sol, r, end = _iterate(system, p, periods, x0, c0, tr)
+            if end is not None:
+                last = end
+            if sol is not None:
                 src, how, stable = sol, "transient", True
-            elif r <= 1e-3:
-                orb = find_orbit(system, p, periods=periods, x0=sol.x_final, cycle0=int(sol.cycle_final),
-                                 method=newton, estimate_accuracy=False)
+            elif end is not None and r <= 1e-3:
+                orb = find_orbit(system, p, periods=periods, x0=end[0], cycle0=end[1], method=newton,
+                                 estimate_accuracy=False)
                 if orb.ok:
                     src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
             if src is None and periods == 1:               # unstable period-1 orbits amid other attractors
-                orb = find_orbit(system, p, periods=1, x0=sol.x_final if sol.ok else None,
-                                 cycle0=int(sol.cycle_final) if sol.ok else 0, estimate_accuracy=False)
+                orb = find_orbit(system, p, periods=1, x0=None if end is None else end[0],
+                                 cycle0=0 if end is None else end[1], estimate_accuracy=False)
                 if orb.ok:
                     src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
         rec = {"ok": src is not None, "stable": stable, "mu": mu, "how": how, "values": {}, "design": {}}
