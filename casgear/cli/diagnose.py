@@ -90,6 +90,8 @@ def register(sub) -> None:
     g.add_argument("--threshold", type=float, default=0.1, metavar="X",
                    help="relative indicator change counted as a detection (default 0.1)")
     g.add_argument("--indicators", default=None, metavar="NAME,...", help="indicators of the map (default all)")
+    g.add_argument("--cold-start", action="store_true",
+                   help="where a branch is lost, also seek the orbit from the static state (more orbits, slower)")
     g = p.add_argument_group("output")
     g.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     g.add_argument("--no-figures", action="store_true", help="tables and JSON only")
@@ -294,7 +296,8 @@ def _run_map(args, rng, depths, names, skw, out: Path) -> int:
     omega = np.linspace(rng[0], rng[1], rng[2])
     m = detectability_map(args.model, fsrc, omega=omega, depths_mm=depths, backlash=args.backlash,
                           length_mm=args.length, threshold=args.threshold, indicators=names,
-                          overrides=list(args.overrides), sensor_kw=skw, show_progress=not args.quiet)
+                          overrides=list(args.overrides), sensor_kw=skw, cold_start=args.cold_start,
+                          show_progress=not args.quiet)
     out.mkdir(parents=True, exist_ok=True)
     files = [atomic_write(out / "map.csv", lambda t: m.table.to_csv(t, index=False)).name,
              atomic_write(out / "points.csv", lambda t: m.points.to_csv(t, index=False)).name]
