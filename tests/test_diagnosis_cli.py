@@ -35,6 +35,8 @@ def test_point(tmp_path, capsys):
     (["--omega", "0.5", "--param", "omega", "--range", "0.4", "0.6", "3"], "--omega"),
     (["--indicators", "fm4,fm7", "--param", "omega", "--range", "0.4", "0.6", "3"], "--indicators"),
     (["--accel", "--mode-zeta", "2"], "--mode-zeta"),
+    (["--backlash", "2", "--param", "backlash", "--range", "0", "3", "4"], "--backlash"),
+    (["--param", "backlash", "--range", "-1", "3", "4"], "--range START"),
 ])
 def test_bad_input(tmp_path, capsys, argv, match):
     out = tmp_path / "bad"

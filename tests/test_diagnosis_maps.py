@@ -67,3 +67,15 @@ def test_bad_input(kw, match):
         detectability_map("paper-health", "paper-fault", **args)
     with pytest.raises(InputError, match="no fault"):
         detectability_map("paper-health", omega=[0.5], depths_mm=[1.0])
+
+
+def test_backlash_map():
+    # severity x b at Omega = 0.5: the same orbits at b = 2 as the Omega map's, the swept column is backlash
+    m = detectability_map("paper-health", "paper-fault", omega=0.5, backlash=[1.5, 2.0], depths_mm=[1.5],
+                          indicators=["fm4"], workers=1)
+    t = m.table
+    assert m.settings["param"] == "backlash" and m.settings["fixed"] == {"omega": 0.5}
+    assert list(t.backlash) == [1.5, 2.0] and (t.omega == 0.5).all()
+    assert list(m.detected("fm4").columns) == [1.5, 2.0]
+    with pytest.raises(InputError, match="both sequences"):
+        detectability_map("paper-health", "paper-fault", omega=[0.4, 0.5], backlash=[1.0, 2.0], depths_mm=[1.0])

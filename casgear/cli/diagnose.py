@@ -18,7 +18,7 @@ One operating point (``--omega``, ``--backlash``) writes into ``--out DIR``
                      planet-pass sidebands and the chip's order marked
     diagnose.json    summary and provenance
 
-A map (``--param omega --range START STOP N`` with ``--depths``) writes
+A map (``--param omega|backlash --range START STOP N`` with ``--depths``) writes
 ``map.csv`` (one row per depth, Omega and indicator), ``points.csv`` (the
 orbits and the design outputs), ``map.png`` (indicator change over chip depth
 and Omega, detections and false alarms) and ``diagnose.json``.
@@ -40,6 +40,7 @@ examples:
   casgear diagnose paper-fault --omega 0.5 --accel --out runs/diag05a
   casgear diagnose paper-health paper-fault --param omega --range 0.3 1.6 40 --depths 0.25,0.5,1,1.5 --out runs/map
   casgear diagnose paper-health paper-fault --set planets.count=4 --omega 0.5 --out runs/diag4
+  casgear diagnose paper-health paper-fault --omega 1.6 --param backlash --range 0 3 31 --out runs/bmap
 
 MODEL is the healthy gearbox (a fault section in it is switched off);
 MODEL_FAULT the one with the chipped sun tooth (default: MODEL itself, which
@@ -82,7 +83,8 @@ def register(sub) -> None:
     g.add_argument("--mode-mass", type=float, default=2.0, metavar="KG", help="structure's modal mass (kg)")
     g.add_argument("--mode-zeta", type=float, default=0.05, metavar="Z", help="structure's damping ratio")
     g = p.add_argument_group("map")
-    g.add_argument("--param", choices=("omega",), default=None, help="sweep this parameter (a detectability map)")
+    g.add_argument("--param", choices=("omega", "backlash"), default=None,
+                   help="sweep this parameter (a detectability map; backlash: at --omega)")
     g.add_argument("--range", nargs=3, metavar=("START", "STOP", "N"), default=None,
                    help="START STOP N: N values from START to STOP, continued in this order")
     g.add_argument("--depths", default="0.5,1.0,1.5", metavar="MM,MM,...",
@@ -152,8 +154,10 @@ def run(args) -> int:
     skw = _sensor_kw(args)
     if (args.param is None) != (args.range is None):
         raise InputError("--param and --range go together: --param omega --range START STOP N")
-    if args.param is not None and args.omega is not None:
+    if args.param == "omega" and args.omega is not None:
         raise InputError("--omega is the single operating point; a map sweeps it with --param omega --range ...")
+    if args.param == "backlash" and args.backlash is not None:
+        raise InputError("--backlash is the single operating point; a map sweeps it with --param backlash --range ...")
     rng = None
     if args.range is not None:
         try:
@@ -161,8 +165,8 @@ def run(args) -> int:
         except ValueError:
             raise InputError(f"--range {' '.join(args.range)}: must be START STOP N (two numbers and an integer)") \
                 from None
-        _finite("--range START", a, lo=0.0, lo_open=True)
-        _finite("--range STOP", b, lo=0.0, lo_open=True)
+        _finite("--range START", a, lo=0.0, lo_open=args.param == "omega")
+        _finite("--range STOP", b, lo=0.0, lo_open=args.param == "omega")
         if n < 1:
             raise InputError(f"--range N = {n}: must be an integer >= 1")
         rng = (a, b, n)
@@ -293,8 +297,13 @@ def _run_map(args, rng, depths, names, skw, out: Path) -> int:
     from casgear.io import atomic_write, write_json
 
     fsrc, _ = _models(args)
-    omega = np.linspace(rng[0], rng[1], rng[2])
-    m = detectability_map(args.model, fsrc, omega=omega, depths_mm=depths, backlash=args.backlash,
+    vals = np.linspace(rng[0], rng[1], rng[2])
+    omega, backlash = (vals, args.backlash) if args.param == "omega" else (args.omega, vals)
+    if omega is None:                                   # a b map at the model file's Omega
+        from casgear.spec import load_model
+
+        omega = float(load_model(fsrc, args.overrides).get("dynamics.omega"))
+    m = detectability_map(args.model, fsrc, omega=omega, depths_mm=depths, backlash=backlash,
                           length_mm=args.length, threshold=args.threshold, indicators=names,
                           overrides=list(args.overrides), sensor_kw=skw, cold_start=args.cold_start,
                           show_progress=not args.quiet)
@@ -309,7 +318,7 @@ def _run_map(args, rng, depths, names, skw, out: Path) -> int:
             "false_alarm_fraction": {n: float(g.false_alarm.mean()) for n, g in t.groupby("indicator")}}
     files.append(write_json(out / "diagnose.json", _provenance(args, {"summary": summ})).name)
     if not args.quiet:
-        print(f"map: {len(depths)} depths x {len(omega)} Omega values in {m.seconds:.1f} s")
+        print(f"map: {len(depths)} depths x {len(vals)} {args.param} values in {m.seconds:.1f} s")
         print(pd.DataFrame({"detected": summ["detected_fraction"],
                             "false alarm": summ["false_alarm_fraction"]}).to_string(float_format=lambda v: f"{v:.2f}"))
     print(f"files in {out}: {', '.join(files)}")
@@ -398,20 +407,22 @@ def _map_figure(m, path: Path) -> Path:
     import numpy as np
 
     t = m.table
+    par = m.settings.get("param", "omega")
     avail = list(dict.fromkeys(t["indicator"]))
     pick = [n for n in ("fm4", "er", "na4", "m6a", "kurtosis", "fm0") if n in avail][:4] or avail[:4]
     pts = m.points
-    om = np.sort(t["omega"].unique())
+    om = np.sort(t[par].unique())
     dep = np.sort(t["depth_mm"].unique())
-    g = pts.drop_duplicates("omega").set_index("omega").loc[om]
-    hz_per_omega = float(g["mesh_hz"].iloc[0] / om[0])
-    rpm_per_omega = float(g["carrier_rpm"].iloc[0] / om[0])
+    g = pts.drop_duplicates("omega").set_index("omega")
+    w0 = float(g.index[0])
+    hz_per_omega = float(g["mesh_hz"].iloc[0] / w0)
+    rpm_per_omega = float(g["carrier_rpm"].iloc[0] / w0)
     fig, axes = plt.subplots(len(pick), 1, figsize=(10, 2.3 * len(pick) + 2.4), sharex=True, squeeze=False)
     for ax, name in zip(axes[:, 0], pick):
         sub = t[t.indicator == name]
-        C = sub.pivot(index="depth_mm", columns="omega", values="change").loc[dep, om].to_numpy()
-        D = sub.pivot(index="depth_mm", columns="omega", values="detected").loc[dep, om].to_numpy()
-        F = sub.drop_duplicates("omega").set_index("omega").loc[om, "false_alarm"].to_numpy()
+        C = sub.pivot(index="depth_mm", columns=par, values="change").loc[dep, om].to_numpy()
+        D = sub.pivot(index="depth_mm", columns=par, values="detected").loc[dep, om].to_numpy().astype(bool)
+        F = sub.drop_duplicates(par).set_index(par).loc[om, "false_alarm"].to_numpy().astype(bool)
         with np.errstate(divide="ignore", invalid="ignore"):
             L = np.log10(np.abs(C))
         y = np.arange(dep.size)
@@ -433,12 +444,18 @@ def _map_figure(m, path: Path) -> Path:
                      label=f"false alarm: the healthy gearbox's own bifurcation changes it by >= {m.threshold:g}"),
                Patch(facecolor="w", edgecolor="0.5", label="white: no orbit of z_s mesh periods found (chaos, other period)")]
     fig.legend(handles=handles, loc="lower center", ncol=1, fontsize=8, frameon=False)
-    axes[-1, 0].set_xlabel("Omega = w_m / w_n")
-    top = axes[0, 0].secondary_xaxis("top", functions=(lambda w: w * hz_per_omega, lambda f: f / hz_per_omega))
-    top.set_xlabel("mesh frequency (Hz)", fontsize=8)
-    bot = axes[-1, 0].secondary_xaxis(-0.45, functions=(lambda w: w * rpm_per_omega, lambda r: r / rpm_per_omega))
-    bot.set_xlabel("input (carrier) speed (rpm)", fontsize=8)
+    if par == "omega":
+        axes[-1, 0].set_xlabel("Omega = w_m / w_n")
+        top = axes[0, 0].secondary_xaxis("top", functions=(lambda w: w * hz_per_omega, lambda f: f / hz_per_omega))
+        top.set_xlabel("mesh frequency (Hz)", fontsize=8)
+        bot = axes[-1, 0].secondary_xaxis(-0.45, functions=(lambda w: w * rpm_per_omega,
+                                                             lambda r: r / rpm_per_omega))
+        bot.set_xlabel("input (carrier) speed (rpm)", fontsize=8)
+        fixed = f"b = {float(t['backlash'].iloc[0]):g}"
+    else:
+        axes[-1, 0].set_xlabel("backlash b = b_real / b_c (b_c = 10 um)")
+        fixed = (f"Omega = {w0:g}: mesh {w0 * hz_per_omega:.0f} Hz, carrier {w0 * rpm_per_omega:.0f} rpm")
     fig.suptitle(f"Where the chipped sun tooth shows: relative indicator change over the healthy value on the same "
-                 f"motion (b = {m.settings.get('backlash', float('nan')):g})", fontsize=10)
+                 f"motion\n({fixed})", fontsize=10)
     fig.tight_layout(rect=(0, 0.08, 1, 1))
     return _save(fig, path)

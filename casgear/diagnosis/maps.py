@@ -89,7 +89,8 @@ class DetectabilityMap:
     Attributes
     ----------
     table : pandas.DataFrame
-        Tidy: one row per (depth_mm, omega, indicator) with ``mesh_hz``,
+        Tidy: one row per (depth_mm, swept value, indicator) with ``omega``,
+        ``backlash``, ``mesh_hz``,
         ``carrier_rpm``, ``period1``, ``healthy``, ``faulty``, ``change``,
         ``detected``, ``bifurcation_change``, ``false_alarm``,
         ``healthy_stable``, ``fault_stable``, ``fault_ok`` (module docstring).
@@ -101,6 +102,7 @@ class DetectabilityMap:
     threshold : float
     seconds : float
     settings : dict
+        ``param`` (the swept parameter), ``fixed``, threshold, indicators, ...
     """
 
     table: Any
@@ -110,11 +112,11 @@ class DetectabilityMap:
     settings: Mapping[str, Any] = field(default_factory=dict)
 
     def detected(self, indicator: str):
-        """``depth_mm x omega`` boolean table of one indicator's threshold crossing."""
+        """``depth_mm x <swept parameter>`` boolean table of one indicator's threshold crossing."""
         t = self.table[self.table["indicator"] == indicator]
         if t.empty:
             raise InputError(f"indicator = {indicator!r}: not in this map ({', '.join(self.table['indicator'].unique())})")
-        return t.pivot(index="depth_mm", columns="omega", values="detected")
+        return t.pivot(index="depth_mm", columns=self.settings.get("param", "omega"), values="detected")
 
 
 def _workers(workers, jobs: int) -> int:
@@ -155,8 +157,8 @@ def _iterate(system, p, periods: int, x0, cycle0: int, transient: int, tol: floa
 
 
 def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: bool,
-            cold_start: bool = False) -> list[dict]:
-    """Orbits of ``system`` continued along ``om``, with each orbit's
+            cold_start: bool = False, param: str = "omega") -> list[dict]:
+    """Orbits of ``system`` continued along the values ``om`` of ``param``, with each orbit's
     indicators and design outputs (plain dicts: runs in a worker process).
 
     At each Omega, from the previous orbit: (1) the map is iterated ``2 z_s``
@@ -187,7 +189,7 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
     recs, x, c = [], None, 0
     last = None                                      # (state, cycle) of the branch's last simulation
     for w in om:
-        p = system.p({**p_fix, "omega": float(w)})
+        p = system.p({**p_fix, param: float(w)})
         src, how, stable, mu = None, "", False, float("nan")
         if x is not None:
             sol, r, _ = _iterate(system, p, periods, x, c, settle)
@@ -226,12 +228,11 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
             x, c = None, 0
         recs.append(rec)
         if show_progress:
-            print(f"{label}, Omega = {w:g}: {how or 'no orbit'}, stable {stable}", flush=True)
+            print(f"{label}, {param} = {w:g}: {how or 'no orbit'}, stable {stable}", flush=True)
     return recs
 
 
-def detectability_map(model, fault_model=None, *, omega: Sequence[float], depths_mm: Sequence[float],
-                      backlash: float | None = None, length_mm: float | None = None, threshold: float = 0.1,
+def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[float], backlash=None, length_mm: float | None = None, threshold: float = 0.1,
                       indicators: Sequence[str] | None = None, overrides: Sequence[str] = (),
                       sensor_kw: Mapping[str, Any] | None = None, workers: int | None = None,
                       cold_start: bool = False, show_progress: bool = False) -> DetectabilityMap:
@@ -245,12 +246,14 @@ def detectability_map(model, fault_model=None, *, omega: Sequence[float], depths
     fault_model : str, path or ModelSpec, optional
         The model with the chip (default: ``model`` itself, which must then
         have one); its depth is replaced by each of ``depths_mm``.
-    omega : sequence of float
-        Dimensionless mesh frequencies, continued in the given order.
+    omega : float or sequence of float
+        Dimensionless mesh frequencies, continued in the given order (a
+        number when ``backlash`` is the swept one).
     depths_mm : sequence of float
         Chip depths (mm), >= 0 (0 gives back the healthy tooth).
-    backlash : float, optional
-        Dimensionless backlash ``b`` (default the model file's).
+    backlash : float or sequence of float, optional
+        Dimensionless backlash ``b`` (default the model file's); a sequence
+        sweeps ``b`` at the one ``omega`` (a severity x b map).
     length_mm : float, optional
         Chip length (mm) along the face width (default the fault model's).
     threshold : float
@@ -285,10 +288,31 @@ def detectability_map(model, fault_model=None, *, omega: Sequence[float], depths
     from casgear.model import build_planetary
     from casgear.spec import ModelSpec, load_model
 
-    om = np.asarray(omega, dtype=float).ravel()
+    def values(name, v, lo_open):
+        try:
+            a = np.asarray(v, dtype=float)
+        except (TypeError, ValueError):
+            a = np.array([np.nan])
+        ok = a.size > 0 and np.all(np.isfinite(a)) and np.all(a > 0 if lo_open else a >= 0)
+        if not ok:
+            raise InputError(f"{name} = {v!r} (-): must be a finite number or a non-empty sequence of them, "
+                             f"{'> 0' if lo_open else '>= 0'}")
+        return a
+
+    if omega is None and backlash is None:
+        raise InputError("omega = None and backlash = None: give the values to sweep (one of them a sequence)")
+    om = None if omega is None else values("omega", omega, True)
+    bl = None if backlash is None else values("backlash", backlash, False)
+    if bl is not None and bl.ndim >= 1 and (om is None or om.ndim == 0):
+        param, sweep_vals, p_fix = "backlash", bl.ravel(), ({} if om is None else {"omega": float(om)})
+    elif om is not None and bl is not None and bl.ndim >= 1:
+        raise InputError("omega and backlash are both sequences: sweep one of them, fix the other to a number")
+    elif om is not None:
+        param, sweep_vals, p_fix = "omega", om.ravel(), ({} if bl is None else {"backlash": float(bl)})
+    else:
+        raise InputError(f"backlash = {backlash!r}: give a sequence to sweep it, or omega values")
+    om = sweep_vals
     dep = np.asarray(depths_mm, dtype=float).ravel()
-    if om.size == 0 or not np.all(np.isfinite(om)) or np.any(om <= 0):
-        raise InputError(f"omega = {omega!r} (-): must be a non-empty sequence of finite numbers > 0")
     if dep.size == 0 or not np.all(np.isfinite(dep)) or np.any(dep < 0):
         raise InputError(f"depths_mm = {depths_mm!r} (mm): must be a non-empty sequence of finite numbers >= 0")
     if not (isinstance(threshold, (int, float)) and np.isfinite(threshold) and threshold > 0):
@@ -312,8 +336,8 @@ def detectability_map(model, fault_model=None, *, omega: Sequence[float], depths
         raise InputError(f"fault model {fspec0.name!r}: has no fault (fault.type = 'none'); give MODEL_FAULT "
                          "with a tip chip (e.g. paper-fault)")
     hsys = build_planetary(spec(model, ["fault.type=none"]))
-    p_fix = {} if backlash is None else {"backlash": float(backlash)}
-    hsys.p(p_fix)                                          # validates backlash before any work
+    for v in om:                                            # validates every value before any work
+        hsys.p({**p_fix, param: float(v)})
     extra_len = [] if length_mm is None else [f"fault.length_mm={float(length_mm)}"]
     levels = [0.0] + [float(d) for d in dep]                 # depth 0: the healthy tooth on the same motion
     fsys = [build_planetary(spec(fsrc, [f"fault.depth_mm={d}"] + extra_len)) for d in levels]
@@ -324,7 +348,7 @@ def detectability_map(model, fault_model=None, *, omega: Sequence[float], depths
                                                for d, fs in zip(levels, fsys)]
     nw = _workers(workers, len(jobs))
     if nw == 1:
-        res = [_branch(s_, k_, om, p_fix, skw, lab, show_progress, cold_start) for s_, k_, lab in jobs]
+        res = [_branch(s_, k_, om, p_fix, skw, lab, show_progress, cold_start, param) for s_, k_, lab in jobs]
     else:
         # the sweeps' persistent worker processes (casgear.dynamics.pool): spawned once, reused, die with us
         from casgear.dynamics.pool import worker_pool
@@ -332,22 +356,24 @@ def detectability_map(model, fault_model=None, *, omega: Sequence[float], depths
         pool = worker_pool(nw)
         with pool.acquire() as got:
             if got:
-                tasks = [pool.submit(_branch, (s_, k_, om, p_fix, skw, lab, show_progress, cold_start))
+                tasks = [pool.submit(_branch, (s_, k_, om, p_fix, skw, lab, show_progress, cold_start, param))
                          for s_, k_, lab in jobs]
                 pending = set(tasks)
                 while pending:
                     pending -= pool.wait(pending)
                 res = [t.result() for t in tasks]
             else:                                            # another thread holds the pool: run here
-                res = [_branch(s_, k_, om, p_fix, skw, lab, show_progress, cold_start) for s_, k_, lab in jobs]
+                res = [_branch(s_, k_, om, p_fix, skw, lab, show_progress, cold_start, param) for s_, k_, lab in jobs]
     base, runs = res[0], res[1:]
     ref = runs[0]
 
     rows, pts = [], []
     for d, fs, run in zip(levels[1:], fsys[1:], runs[1:]):
         for w, b1, h, f in zip(om, base, ref, run):
-            sp = operating_speeds(fs, float(w))
-            pt = {"depth_mm": d, "omega": float(w), "mesh_hz": float(sp.mesh_hz), "carrier_rpm": float(sp.carrier_rpm),
+            pv = fs.p({**p_fix, param: float(w)})
+            wo, wb = float(pv[fs.param_index("omega")]), float(pv[fs.param_index("backlash")])
+            sp = operating_speeds(fs, wo)
+            pt = {"depth_mm": d, "omega": wo, "backlash": wb, "mesh_hz": float(sp.mesh_hz), "carrier_rpm": float(sp.carrier_rpm),
                   "fault_ok": f["ok"], "fault_stable": f["stable"], "fault_max_multiplier": f["mu"],
                   "healthy_ok": h["ok"], "healthy_stable": h["stable"], "healthy_max_multiplier": h["mu"],
                   "period1_ok": b1["ok"], "period1_stable": b1["stable"], "period1_max_multiplier": b1["mu"]}
@@ -358,13 +384,13 @@ def detectability_map(model, fault_model=None, *, omega: Sequence[float], depths
                 hval, fval, bval = (r["values"].get(n, np.nan) for r in (h, f, b1))
                 ch = (fval - hval) / abs(hval) if np.isfinite(hval) and hval != 0 else np.nan
                 bch = (hval - bval) / abs(bval) if np.isfinite(bval) and bval != 0 else np.nan
-                rows.append({"depth_mm": d, "omega": float(w), "mesh_hz": pt["mesh_hz"],
+                rows.append({"depth_mm": d, "omega": wo, "backlash": wb, "mesh_hz": pt["mesh_hz"],
                              "carrier_rpm": pt["carrier_rpm"], "indicator": n, "period1": bval, "healthy": hval,
                              "faulty": fval, "change": ch, "detected": bool(np.isfinite(ch) and abs(ch) >= threshold),
                              "bifurcation_change": bch,
                              "false_alarm": bool(np.isfinite(bch) and abs(bch) >= threshold),
                              "healthy_stable": h["stable"], "fault_stable": f["stable"], "fault_ok": f["ok"]})
-    settings = {"backlash": float(hsys.p(p_fix)[hsys.param_index("backlash")]), "length_mm": length_mm,
+    settings = {"param": param, "fixed": dict(p_fix), "length_mm": length_mm,
                 "threshold": float(threshold), "indicators": names, "cold_start": bool(cold_start),
                 "overrides": ov, "sensor": {k: (v.as_dict() if hasattr(v, "as_dict") else v) for k, v in skw.items()},
                 "healthy_model": hsys.meta.get("model_name"), "fault_model": fspec0.name}
