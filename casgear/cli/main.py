@@ -53,6 +53,7 @@ COMMANDS = [
     "orbit",
     "continue_",
     "basins",
+    "diagnose",
 ]
 
 

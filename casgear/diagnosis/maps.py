@@ -1,0 +1,398 @@
+"""Where a chipped sun tooth can be detected: :func:`detectability_map`, and
+the design engineer's outputs of one operating point (:func:`design_outputs`).
+
+Design outputs (issue 21 item 6), from a :class:`~casgear.diagnosis.SensorSignal`
+(the TSA of every mesh over one carrier revolution; for an orbit the exact
+periodic motion):
+
+* ``kv_<mesh>``: dynamic factor, peak dynamic mesh force over the static one
+  ``T_s / (N r_bs)`` (the quantity ISO 6336-1 calls ``K_v``);
+* ``separated_<mesh>``, ``back_<mesh>``: fraction of the samples with the
+  mesh in the dead zone (contact lost) and on its back flank (rattle);
+* ``dte_pp_um_<mesh>``, ``dte_max_um_<mesh>``: peak-to-peak and largest
+  dynamic transmission error (micrometres);
+* ``mesh_hz``, ``carrier_rpm``: the operating point in the model's physical
+  units (:func:`casgear.model.operating_speeds`).
+
+Detectability (item 4).  For every fault severity (chip depth, at the model
+file's chip length unless given) the fault model's orbit of ``z_s`` mesh
+periods is continued in Omega (natural-parameter continuation from the orbit
+at the previous Omega: the map iterated where the orbit is stable, Newton by
+:func:`casgear.orbits.find_orbit` with ``x0`` where it is not, a transient
+where the branch is lost; :func:`_branch`), and so is the same model at depth 0, the healthy
+tooth *on the same motion* (zero depth gives back the healthy TVMS exactly,
+so this is the healthy gearbox, counted in fault periods), and the healthy
+model's period-1 orbit, the baseline a linear or design calculation expects.
+Columns per (depth, Omega, indicator): ``period1``, ``healthy`` (depth 0),
+``faulty``; ``change = (faulty - healthy) / |healthy|``; ``detected`` (``|change|
+>= threshold``); ``bifurcation_change = (healthy - period1) / |period1|``, zero
+to round-off where the healthy motion is the period-1 orbit and large where
+the healthy gearbox has period-doubled or jumped to another branch; and
+``false_alarm`` (``|bifurcation_change| >= threshold``): a threshold set on the
+period-1 baseline raises an alarm there with no fault at all, the false alarm
+a nonlinear model predicts.  A point where an orbit is not found (chaos, a
+period that does not divide ``z_s``) has NaN values.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from casgear.errors import InputError
+from casgear.diagnosis.condition import INDICATORS, indicator_values
+from casgear.diagnosis.sensor import sensor_signal
+from casgear.model.speeds import operating_speeds
+
+__all__ = ["design_outputs", "DetectabilityMap", "detectability_map", "RECURRENCE_TOL"]
+
+#: Relative recurrence ``max|x(t + kT) - x(t)| / (1 + max|x|)`` below which an
+#: iterated motion counts as the period-k orbit (the map's fixed point to this
+#: tolerance, far below the indicators' resolution).
+RECURRENCE_TOL = 1e-9
+
+
+def design_outputs(signal) -> dict[str, float]:
+    """Dynamic factor, separation and back-flank fractions and DTE (um) of
+    every mesh of a sensor signal (module docstring), plus ``kv_sp`` /
+    ``kv_rp`` (the largest over the planets) and the operating speeds."""
+    out: dict[str, float] = {"mesh_hz": float(signal.mesh_hz), "carrier_rpm": float(60.0 * signal.carrier_hz)}
+    F0 = float(signal.static_mesh_force_N)
+    for kind in ("sp", "rp"):
+        kv = []
+        for i in range(1, int(signal.n_planets) + 1):
+            m = f"{kind}{i}"
+            f = signal.forces.get(f"force_{m}_N")
+            if f is not None:
+                out[f"kv_{m}"] = float(np.max(f) / F0)
+                kv.append(out[f"kv_{m}"])
+            c = signal.contact.get(f"contact_{m}")
+            if c is not None:
+                out[f"separated_{m}"] = float(np.mean(np.rint(c) == 0))
+                out[f"back_{m}"] = float(np.mean(np.rint(c) < 0))
+            d = signal.dte_m.get(f"dte_{m}_m")
+            if d is not None:
+                out[f"dte_pp_um_{m}"] = float(1e6 * (d.max() - d.min()))
+                out[f"dte_max_um_{m}"] = float(1e6 * d.max())
+        if kv:
+            out[f"kv_{kind}"] = float(max(kv))
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class DetectabilityMap:
+    """The result of :func:`detectability_map`.
+
+    Attributes
+    ----------
+    table : pandas.DataFrame
+        Tidy: one row per (depth_mm, swept value, indicator) with ``omega``,
+        ``backlash``, ``mesh_hz``,
+        ``carrier_rpm``, ``period1``, ``healthy``, ``faulty``, ``change``,
+        ``detected``, ``bifurcation_change``, ``false_alarm``,
+        ``healthy_stable``, ``fault_stable``, ``fault_ok`` (module docstring).
+    points : pandas.DataFrame
+        One row per (depth_mm, omega): each orbit's status, stability and
+        largest multiplier (``fault_``, ``healthy_``, ``period1_``), and the
+        design outputs (:func:`design_outputs`) of the faulty motion
+        (prefixed ``fault_``) and of the healthy one (``health_``).
+    threshold : float
+    seconds : float
+    settings : dict
+        ``param`` (the swept parameter), ``fixed``, threshold, indicators, ...
+    """
+
+    table: Any
+    points: Any
+    threshold: float
+    seconds: float
+    settings: Mapping[str, Any] = field(default_factory=dict)
+
+    def detected(self, indicator: str):
+        """``depth_mm x <swept parameter>`` boolean table of one indicator's threshold crossing."""
+        t = self.table[self.table["indicator"] == indicator]
+        if t.empty:
+            raise InputError(f"indicator = {indicator!r}: not in this map ({', '.join(self.table['indicator'].unique())})")
+        return t.pivot(index="depth_mm", columns=self.settings.get("param", "omega"), values="detected")
+
+
+def _workers(workers, jobs: int) -> int:
+    import os
+
+    if workers is None:
+        workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise InputError(f"workers = {workers!r}: must be None (every core) or an integer >= 1")
+    return int(max(1, min(workers, jobs)))
+
+
+def _iterate(system, p, periods: int, x0, cycle0: int, transient: int, tol: float = RECURRENCE_TOL):
+    """Iterate the map from ``x0`` (at base cycle ``cycle0``; None: the static
+    state) for ``transient`` base periods and one orbit period more, and test
+    the recurrence ``r = max|x(t + kT) - x(t)| / (1 + max|x|)`` of that last
+    orbit period; only when ``r <= tol`` record the signal period
+    ``lcm(periods, z_r)`` densely from there (a failed test costs no dense
+    record).
+
+    Returns ``(solution or None, r, (x_end, cycle_end))``: the dense record
+    when ``r <= tol``, the recurrence (NaN after a divergence) and the state
+    reached (None after a divergence)."""
+    from casgear.solve import simulate
+
+    zr = int(system.meta["gear_set"]["teeth_ring"])
+    L = periods * zr // math.gcd(periods, zr)
+    probe = simulate(system, p, x0=x0, cycle0=cycle0, transient=transient, samples=periods + 1)
+    if not probe.ok or probe.samples.shape[0] <= periods:
+        return None, float("nan"), None
+    a, b = probe.samples[-1 - periods], probe.samples[-1]
+    r = float(np.max(np.abs(b - a)) / (1 + np.max(np.abs(b))))
+    end = (probe.x_final, int(probe.cycle_final))
+    if not r <= tol:
+        return None, r, end
+    sol = simulate(system, p, x0=end[0], cycle0=end[1], transient=0, samples=L, dense=True)
+    return (sol if sol.ok else None), r, end
+
+
+def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: bool,
+            cold_start: bool = False, param: str = "omega") -> list[dict]:
+    """Orbits of ``system`` continued along the values ``om`` of ``param``, with each orbit's
+    indicators and design outputs (plain dicts: runs in a worker process).
+
+    At each Omega, from the previous orbit: (1) the map is iterated ``2 z_s``
+    mesh periods (a stable orbit is the attractor, reached from its neighbour
+    at the rate of its multipliers; the same count on every branch, so that
+    the healthy branches follow the same attractor where two coexist) and accepted when it recurs to
+    :data:`RECURRENCE_TOL`; (2) else Newton from the neighbour
+    (:func:`casgear.orbits.find_orbit`, unstable orbits too); (3) else, with no
+    neighbour, a transient (500 base periods from the static state, 100 from
+    the last simulated state of the branch, as a warm sweep would), accepted
+    when it recurs, refined by Newton (its full budget) when it nearly does
+    (1e-3), given up
+    otherwise (chaos, a period that does not divide ``periods``); a period-1
+    branch (cheap, and the baseline everywhere) tries Newton from that state
+    anyway, which finds the unstable period-1 orbit amid a period-doubled or
+    chaotic attractor; with ``cold_start`` the other branches try
+    :func:`casgear.orbits.find_orbit` from the static state there (a
+    coexisting attractor the warm start missed, at the cost of a sweep point)."""
+    from casgear.orbits import Shooting, find_orbit
+
+    # a long orbit's failed Newton solve costs ~10 of its periods' tangents per iteration: give up early
+    # on those; the period-1 orbits are cheap and are the baseline everywhere, so they get the full budget
+    newton = Shooting(max_iter=10) if periods > 1 else Shooting()
+    # iterate the same number of mesh periods on every branch (2 z_s), so that the healthy
+    # period-1 branch and the depth-0 branch follow the same attractor where two coexist
+    settle = 2 * int(system.meta["gear_set"]["teeth_sun"])
+    settle += (-settle) % periods
+    recs, x, c = [], None, 0
+    last = None                                      # (state, cycle) of the branch's last simulation
+    for w in om:
+        p = system.p({**p_fix, param: float(w)})
+        src, how, stable, mu = None, "", False, float("nan")
+        if x is not None:
+            sol, r, _ = _iterate(system, p, periods, x, c, settle)
+            if sol is not None:
+                src, how, stable = sol, "iterated", True
+            else:
+                orb = find_orbit(system, p, periods=periods, x0=x, cycle0=c, method=newton, estimate_accuracy=False)
+                if orb.ok:
+                    src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
+        if src is None:
+            x0, c0, tr = (None, 0, 500) if last is None else (last[0], last[1], 100)
+            sol, r, end = _iterate(system, p, periods, x0, c0, tr)
+            if end is not None:
+                last = end
+            if sol is not None:
+                src, how, stable = sol, "transient", True
+            elif end is not None and r <= 1e-3:              # nearly periodic: worth Newton's full budget
+                orb = find_orbit(system, p, periods=periods, x0=end[0], cycle0=end[1], estimate_accuracy=False)
+                if orb.ok:
+                    src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
+            if src is None and (periods == 1 or cold_start):
+                # period 1: the unstable orbit amid other attractors; cold_start: another attractor
+                # than the warm start's, from the static state (a sweep point's cost)
+                warm = end is not None and periods == 1
+                orb = find_orbit(system, p, periods=periods, x0=end[0] if warm else None,
+                                 cycle0=end[1] if warm else 0, estimate_accuracy=False)
+                if orb.ok:
+                    src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
+        rec = {"ok": src is not None, "stable": stable, "mu": mu, "how": how, "values": {}, "design": {}}
+        if src is not None:
+            sig = sensor_signal(system, src, **skw)
+            rec["values"], rec["design"] = indicator_values(sig), design_outputs(sig)
+            x, c = (src.x_final, int(src.cycle_final)) if how in ("iterated", "transient") else (src.x0, int(src.cycle0))
+            last = (x, c)
+        else:
+            x, c = None, 0
+        recs.append(rec)
+        if show_progress:
+            print(f"{label}, {param} = {w:g}: {how or 'no orbit'}, stable {stable}", flush=True)
+    return recs
+
+
+def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[float], backlash=None, length_mm: float | None = None, threshold: float = 0.1,
+                      indicators: Sequence[str] | None = None, overrides: Sequence[str] = (),
+                      sensor_kw: Mapping[str, Any] | None = None, workers: int | None = None,
+                      cold_start: bool = False, show_progress: bool = False) -> DetectabilityMap:
+    """Fault severity x Omega: indicator change over the healthy value, its
+    threshold crossing, and the healthy system's own false alarms.
+
+    Parameters
+    ----------
+    model : str, path or ModelSpec
+        The healthy model (its fault section, if any, is switched off).
+    fault_model : str, path or ModelSpec, optional
+        The model with the chip (default: ``model`` itself, which must then
+        have one); its depth is replaced by each of ``depths_mm``.
+    omega : float or sequence of float
+        Dimensionless mesh frequencies, continued in the given order (a
+        number when ``backlash`` is the swept one).
+    depths_mm : sequence of float
+        Chip depths (mm), >= 0 (0 gives back the healthy tooth).
+    backlash : float or sequence of float, optional
+        Dimensionless backlash ``b`` (default the model file's); a sequence
+        sweeps ``b`` at the one ``omega`` (a severity x b map).
+    length_mm : float, optional
+        Chip length (mm) along the face width (default the fault model's).
+    threshold : float
+        Relative indicator change that counts as a detection, > 0.
+    indicators : sequence of str, optional
+        Names of :data:`casgear.diagnosis.INDICATORS` (default all).
+    overrides : sequence of "section.key=value"
+        Applied to both models (e.g. ``planets.count=4``).
+    sensor_kw : mapping, optional
+        Keywords of :func:`sensor_signal` (sensor, window, gains, structure).
+    workers : int, optional
+        Processes running the branches (``2 + len(depths_mm)`` of them) side
+        by side; default every core.  1: serial, in this process.
+    cold_start : bool
+        Where a branch is lost, also seek its orbit from the static state
+        (finds coexisting attractors a warm start misses; measured on the
+        default model at b = 2, 27 Omega values 0.3..1.6, 4 depths: 44 %
+        instead of 29 % of the fault orbits found, at 3 times the CPU time).
+
+    Returns
+    -------
+    DetectabilityMap
+
+    Raises
+    ------
+    InputError
+        Before any work: empty or invalid Omega or depths, unknown
+        indicators, a threshold <= 0, a fault model without a fault.
+    """
+    import pandas as pd
+
+    from casgear.model import build_planetary
+    from casgear.spec import ModelSpec, load_model
+
+    def values(name, v, lo_open):
+        try:
+            a = np.asarray(v, dtype=float)
+        except (TypeError, ValueError):
+            a = np.array([np.nan])
+        ok = a.size > 0 and np.all(np.isfinite(a)) and np.all(a > 0 if lo_open else a >= 0)
+        if not ok:
+            raise InputError(f"{name} = {v!r} (-): must be a finite number or a non-empty sequence of them, "
+                             f"{'> 0' if lo_open else '>= 0'}")
+        return a
+
+    if omega is None and backlash is None:
+        raise InputError("omega = None and backlash = None: give the values to sweep (one of them a sequence)")
+    om = None if omega is None else values("omega", omega, True)
+    bl = None if backlash is None else values("backlash", backlash, False)
+    if bl is not None and bl.ndim >= 1 and (om is None or om.ndim == 0):
+        param, sweep_vals, p_fix = "backlash", bl.ravel(), ({} if om is None else {"omega": float(om)})
+    elif om is not None and bl is not None and bl.ndim >= 1:
+        raise InputError("omega and backlash are both sequences: sweep one of them, fix the other to a number")
+    elif om is not None:
+        param, sweep_vals, p_fix = "omega", om.ravel(), ({} if bl is None else {"backlash": float(bl)})
+    else:
+        raise InputError(f"backlash = {backlash!r}: give a sequence to sweep it, or omega values")
+    om = sweep_vals
+    dep = np.asarray(depths_mm, dtype=float).ravel()
+    if dep.size == 0 or not np.all(np.isfinite(dep)) or np.any(dep < 0):
+        raise InputError(f"depths_mm = {depths_mm!r} (mm): must be a non-empty sequence of finite numbers >= 0")
+    if not (isinstance(threshold, (int, float)) and np.isfinite(threshold) and threshold > 0):
+        raise InputError(f"threshold = {threshold!r} (-): the relative indicator change must be a number > 0")
+    names = list(INDICATORS) if indicators is None else list(indicators)
+    bad = [n for n in names if n not in INDICATORS]
+    if bad or not names:
+        raise InputError(f"indicators = {indicators!r}: unknown {bad}; allowed: {', '.join(INDICATORS)}")
+    skw = dict(sensor_kw or {})
+    ov = list(overrides)
+    _workers(workers, 1)
+
+    def spec(src, extra):
+        if isinstance(src, ModelSpec):
+            return load_model(src.raw, ov + extra) if extra or ov else src
+        return load_model(src, ov + extra)
+
+    fsrc = model if fault_model is None else fault_model
+    fspec0 = spec(fsrc, [])
+    if not fspec0.has_fault:
+        raise InputError(f"fault model {fspec0.name!r}: has no fault (fault.type = 'none'); give MODEL_FAULT "
+                         "with a tip chip (e.g. paper-fault)")
+    hsys = build_planetary(spec(model, ["fault.type=none"]))
+    for v in om:                                            # validates every value before any work
+        hsys.p({**p_fix, param: float(v)})
+    extra_len = [] if length_mm is None else [f"fault.length_mm={float(length_mm)}"]
+    levels = [0.0] + [float(d) for d in dep]                 # depth 0: the healthy tooth on the same motion
+    fsys = [build_planetary(spec(fsrc, [f"fault.depth_mm={d}"] + extra_len)) for d in levels]
+
+    t0 = time.perf_counter()
+
+    jobs = [(hsys, 1, "healthy period-1")] + [(fs, int(fs.period_cycles), f"depth {d:g} mm")
+                                               for d, fs in zip(levels, fsys)]
+    nw = _workers(workers, len(jobs))
+    if nw == 1:
+        res = [_branch(s_, k_, om, p_fix, skw, lab, show_progress, cold_start, param) for s_, k_, lab in jobs]
+    else:
+        # the sweeps' persistent worker processes (casgear.dynamics.pool): spawned once, reused, die with us
+        from casgear.dynamics.pool import worker_pool
+
+        pool = worker_pool(nw)
+        with pool.acquire() as got:
+            if got:
+                tasks = [pool.submit(_branch, (s_, k_, om, p_fix, skw, lab, show_progress, cold_start, param))
+                         for s_, k_, lab in jobs]
+                pending = set(tasks)
+                while pending:
+                    pending -= pool.wait(pending)
+                res = [t.result() for t in tasks]
+            else:                                            # another thread holds the pool: run here
+                res = [_branch(s_, k_, om, p_fix, skw, lab, show_progress, cold_start, param) for s_, k_, lab in jobs]
+    base, runs = res[0], res[1:]
+    ref = runs[0]
+
+    rows, pts = [], []
+    for d, fs, run in zip(levels[1:], fsys[1:], runs[1:]):
+        for w, b1, h, f in zip(om, base, ref, run):
+            pv = fs.p({**p_fix, param: float(w)})
+            wo, wb = float(pv[fs.param_index("omega")]), float(pv[fs.param_index("backlash")])
+            sp = operating_speeds(fs, wo)
+            pt = {"depth_mm": d, "omega": wo, "backlash": wb, "mesh_hz": float(sp.mesh_hz), "carrier_rpm": float(sp.carrier_rpm),
+                  "fault_ok": f["ok"], "fault_stable": f["stable"], "fault_max_multiplier": f["mu"],
+                  "healthy_ok": h["ok"], "healthy_stable": h["stable"], "healthy_max_multiplier": h["mu"],
+                  "period1_ok": b1["ok"], "period1_stable": b1["stable"], "period1_max_multiplier": b1["mu"]}
+            pt.update({f"fault_{k}": v for k, v in f["design"].items() if k not in ("mesh_hz", "carrier_rpm")})
+            pt.update({f"health_{k}": v for k, v in h["design"].items() if k not in ("mesh_hz", "carrier_rpm")})
+            pts.append(pt)
+            for n in names:
+                hval, fval, bval = (r["values"].get(n, np.nan) for r in (h, f, b1))
+                ch = (fval - hval) / abs(hval) if np.isfinite(hval) and hval != 0 else np.nan
+                bch = (hval - bval) / abs(bval) if np.isfinite(bval) and bval != 0 else np.nan
+                rows.append({"depth_mm": d, "omega": wo, "backlash": wb, "mesh_hz": pt["mesh_hz"],
+                             "carrier_rpm": pt["carrier_rpm"], "indicator": n, "period1": bval, "healthy": hval,
+                             "faulty": fval, "change": ch, "detected": bool(np.isfinite(ch) and abs(ch) >= threshold),
+                             "bifurcation_change": bch,
+                             "false_alarm": bool(np.isfinite(bch) and abs(bch) >= threshold),
+                             "healthy_stable": h["stable"], "fault_stable": f["stable"], "fault_ok": f["ok"]})
+    settings = {"param": param, "fixed": dict(p_fix), "length_mm": length_mm,
+                "threshold": float(threshold), "indicators": names, "cold_start": bool(cold_start),
+                "overrides": ov, "sensor": {k: (v.as_dict() if hasattr(v, "as_dict") else v) for k, v in skw.items()},
+                "healthy_model": hsys.meta.get("model_name"), "fault_model": fspec0.name}
+    return DetectabilityMap(table=pd.DataFrame(rows), points=pd.DataFrame(pts), threshold=float(threshold),
+                            seconds=time.perf_counter() - t0, settings=settings)
