@@ -318,7 +318,7 @@ def test_checkpoint_resume_gives_the_same_branch(dzsys, tmp_path, monkeypatch):
     ref = continuation(o, "omega", (0.42, 0.9), ds=0.02)
     ck = tmp_path / "branch.npz"
     calls = {"n": 0}
-    real = B._Engine.step_from
+    real = B.Engine.step_from
 
     def interrupted(self, *a, **kw):
         calls["n"] += 1
@@ -326,10 +326,10 @@ def test_checkpoint_resume_gives_the_same_branch(dzsys, tmp_path, monkeypatch):
             raise KeyboardInterrupt
         return real(self, *a, **kw)
 
-    monkeypatch.setattr(B._Engine, "step_from", interrupted)
+    monkeypatch.setattr(B.Engine, "step_from", interrupted)
     with pytest.raises(KeyboardInterrupt):
         continuation(o, "omega", (0.42, 0.9), ds=0.02, checkpoint=ck)
-    monkeypatch.setattr(B._Engine, "step_from", real)
+    monkeypatch.setattr(B.Engine, "step_from", real)
     assert ck.exists()
     br = continuation(o, "omega", (0.42, 0.9), ds=0.02, checkpoint=ck, resume=True)
     assert len(br.points) == len(ref.points)

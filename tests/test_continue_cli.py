@@ -46,7 +46,7 @@ def test_interrupted_run_resumes_to_the_same_tables(tmp_path, capsys, monkeypatc
     want, _ = read_table(ref / "P1.parquet")
     out = tmp_path / "r"
     calls = {"n": 0}
-    real = B._Engine.step_from
+    real = B.Engine.step_from
 
     def interrupted(self, *a, **kw):
         calls["n"] += 1
@@ -54,12 +54,12 @@ def test_interrupted_run_resumes_to_the_same_tables(tmp_path, capsys, monkeypatc
             raise KeyboardInterrupt
         return real(self, *a, **kw)
 
-    monkeypatch.setattr(B._Engine, "step_from", interrupted)
+    monkeypatch.setattr(B.Engine, "step_from", interrupted)
     assert main([*RUN, "--no-figures", "--out", str(out)]) == 130
     assert "resume" in capsys.readouterr().err
     assert (out / "checkpoints" / "P1.npz").exists()
     assert not (out / "P1.parquet").exists()       # nothing half-written
-    monkeypatch.setattr(B._Engine, "step_from", real)
+    monkeypatch.setattr(B.Engine, "step_from", real)
     assert main([*RUN, "--no-figures", "--resume", "--out", str(out)]) == 0
     got, _ = read_table(out / "P1.parquet")
     assert len(got) == len(want)

@@ -144,11 +144,74 @@ class Curve2p:
         return write_table(self.frame(), path, self.metadata())
 
 
+class _Buffered:
+    """A CasADi function called through ``Function.buffer`` on numpy arrays
+    (no DM conversions; the per-call cost of the PeriodMap wrappers is
+    several times the compiled loop's own for one base period)."""
+
+    def __init__(self, fn):
+        self.fn = fn
+        self.buf, self.run = fn.buffer()
+        self.outs = [np.empty(fn.nnz_out(i)) for i in range(fn.n_out())]
+        for i, o in enumerate(self.outs):
+            self.buf.set_res(i, memoryview(o))
+        self.keep = [None] * fn.n_in()
+
+    def __call__(self, *args):
+        for i, a in enumerate(args):
+            a = np.ascontiguousarray(a, dtype=float).ravel()
+            self.keep[i] = a
+            self.buf.set_arg(i, memoryview(a))
+        self.run()
+        return [o.copy() for o in self.outs]
+
+
+class _FastMap:
+    """One base period of a PeriodMap (state and parameter tangents) through
+    buffered calls of its compiled functions; the PeriodMap's public methods
+    when its internals are not what this expects."""
+
+    def __init__(self, pm):
+        self.pm = pm
+        self.nx, self.npar = pm.system.nx, pm.system.n_params
+        self.pc = pm.period_cycles
+        self._st: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        try:
+            self.base = _Buffered(pm._f["base"])
+            self.tang = _Buffered(pm._param_tangent())
+            self.ok = True
+        except Exception:  # noqa: BLE001 - fall back to the public methods
+            self.ok = False
+
+    def _static(self, c: int):
+        r = c % self.pc
+        if r not in self._st:
+            s0 = np.asarray(self.pm._s_start[r].full(), dtype=float).ravel(order="F")
+            E = np.asarray(self.pm._table_cycle(r).full(), dtype=float).ravel(order="F")
+            self._st[r] = (s0, E)
+        return self._st[r]
+
+    def advance(self, x, p, c):
+        if not self.ok:
+            return self.pm.advance(x, p, 1, cycle0=c)[0]
+        s0, E = self._static(c)
+        return self.base(x, s0, E, p, float(c))[0]
+
+    def tangent_p(self, x, p, c):
+        if not self.ok:
+            return self.pm.advance_tangent_p(x, p, cycle0=c)
+        nx, npar = self.nx, self.npar
+        z0 = np.concatenate([x, np.eye(nx).ravel(order="F"), np.zeros(nx * npar)])
+        s0, E = self._static(c)
+        z = self.tang(z0, s0, E, p, float(c))[0]
+        AB = z[nx:].reshape(nx, nx + npar, order="F")
+        return z[:nx], AB[:, :nx], AB[:, nx:]
+
+
 class _Shoot2:
     """The k-period RK4 map and its derivatives in ``(x, p1, p2)``."""
 
     def __init__(self, orbit: PeriodicOrbit, i1: int, i2: int):
-        from casgear.orbits._cont_methods import _FastMap
         from casgear.solve.poincare import solver_for
 
         self.system = orbit.system
@@ -250,7 +313,7 @@ def continuation_2p(point, params: Sequence[str], bounds, *, kind: str | None = 
     InputError
         Bad parameters, bounds, kind or point.
     """
-    from casgear.orbits.branches import SpecialPoint
+    from casgear.orbits.points import SpecialPoint
 
     t_start = time.perf_counter()
     if isinstance(point, SpecialPoint):

@@ -1,4 +1,4 @@
-"""The orbit verb, :func:`find_orbit`, and its seeds.
+"""The orbit verb, :func:`find_orbit`, its seeds, and the one solve loop every method shares.
 
 ::
 
@@ -6,23 +6,31 @@
     orbit = find_orbit(system, {"omega": 0.5, "backlash": 2.0})            # seeded by a transient
     orbit = find_orbit(system, p, periods=18, **seed_from_solution(sol))    # from a simulation
     orbit = find_orbit(system, **seed_from_sweep(res, row=12))              # from a sweep point
+    orbit = find_orbit(van_der_pol(mu=1.0))                                 # autonomous: period estimated
     orbit.x0, orbit.multipliers, orbit.stable, orbit.status
 """
 from __future__ import annotations
 
 import math
+import time
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from casgear.errors import InputError, StaticStateError, Status
+from casgear.errors import ConvergenceError, InputError, StaticStateError, Status
 from casgear.model.system import System
-from casgear.orbits.orbit import Collocation, PeriodicOrbit, as_method
-from casgear.solve.poincare import hyperplane_section, initial_state, simulate, solver_for, static_state
+from casgear.orbits.newton import newton
+from casgear.orbits.orbit import PeriodicOrbit, as_method, failed_orbit
+from casgear.orbits.protocol import method_for
+from casgear.solve.poincare import hyperplane_section, simulate, solver_for, static_state
 from casgear.solve.settings import RK4, as_integrator, check_float, check_int
 
-__all__ = ["find_orbit", "is_autonomous", "seed_from_solution", "seed_from_sweep", "seed_from_static"]
+__all__ = ["find_orbit", "is_autonomous", "seed_from_solution", "seed_from_sweep", "seed_from_static", "solve",
+           "check_state", "MAX_CYCLE0"]
+
+#: Largest start cycle accepted: ``tau = cycle0 T`` must keep its fraction of a period in a float.
+MAX_CYCLE0 = 2 ** 31 - 1
 
 
 def is_autonomous(system: System) -> bool:
@@ -38,6 +46,28 @@ def is_autonomous(system: System) -> bool:
         return not bool(ca.depends_on(system.rhs(tau, x, p, s), tau))
 
     return system.cached("orbits_is_autonomous", make)
+
+
+def check_state(system: System, x0, name: str = "x0") -> np.ndarray:
+    """``x0`` as ``nx`` finite floats, or InputError naming the states."""
+    if isinstance(x0, (str, bytes)):
+        raise InputError(f"{name} = {x0!r}: must be {system.nx} numbers ({', '.join(system.states)})")
+    try:
+        x = np.asarray(x0, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise InputError(f"{name} = {x0!r}: must be {system.nx} numbers ({', '.join(system.states)})") from None
+    if x.size != system.nx:
+        raise InputError(f"{name}: {x.size} values given, system {system.name!r} has {system.nx} states "
+                         f"({', '.join(system.states)})")
+    if not np.all(np.isfinite(x)):
+        raise InputError(f"{name} = {x.tolist()}: must be finite")
+    return x
+
+
+def _flag(name: str, value) -> bool:
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    raise InputError(f"{name} = {value!r}: must be True or False")
 
 
 def find_orbit(system: System, p: Any = None, *, periods: int = 1, x0=None, cycle0: int = 0, method="shooting",
@@ -69,7 +99,8 @@ def find_orbit(system: System, p: Any = None, *, periods: int = 1, x0=None, cycl
         Base cycle of ``x0``, the excitation phase where the orbit starts.
     method : {"shooting", "multiple-shooting", "collocation"} or settings
         A name (default settings) or a :class:`Shooting`,
-        :class:`MultipleShooting`, :class:`Collocation` object.
+        :class:`MultipleShooting`, :class:`Collocation` object (or the
+        settings of a registered method, :mod:`casgear.orbits.protocol`).
     integrator : RK4, str or a built PeriodMap, optional
         The RK4 map (default ``RK4()``: compiled, 256 steps per base
         period): the very map sweeps iterate, so shooting finds their fixed
@@ -81,16 +112,17 @@ def find_orbit(system: System, p: Any = None, *, periods: int = 1, x0=None, cycl
     autonomous : bool, optional
         ``None``: decided by :func:`is_autonomous` (no excitation and no
         explicit ``tau`` in the right-hand side).  Autonomous orbits have an
-        unknown period and a phase condition (:mod:`casgear.orbits.shooting`).
+        unknown period and a phase condition.
     period_guess : float, optional
         Autonomous orbits: guess of the period (``tau``).  Default: the time
         between the last two upward crossings of the first state's mean in
-        a simulation of ``200`` base periods after the transient.
+        a simulation of ``200`` base periods after the transient (any method).
     show_progress : bool
         A progress bar over the Newton iterations.
     estimate_accuracy : bool
-        Shooting methods: solve again with twice the RK4 steps and report
-        the difference as ``orbit.accuracy`` (costs about one more solve).
+        Solve again at twice the resolution (shooting: twice the RK4 steps;
+        collocation: twice the intervals) and report the change of ``x0`` as
+        ``orbit.accuracy`` (costs about one more solve).
 
     Returns
     -------
@@ -103,12 +135,15 @@ def find_orbit(system: System, p: Any = None, *, periods: int = 1, x0=None, cycl
     InputError
         Bad arguments (naming the key, value, unit and what is allowed).
     """
+    t_start = time.perf_counter()
     if not isinstance(system, System):
         raise InputError(f"system: got {type(system).__name__}, must be a casgear System")
     pv = system.p_vector(p)
     k = check_int("periods", periods, 1, "base periods")
-    cycle0 = check_int("cycle0", cycle0, 0, "base cycles")
+    cycle0 = check_int("cycle0", cycle0, 0, "base cycles", hi=MAX_CYCLE0)
     transient = check_int("transient", transient, 0, "base periods")
+    show_progress = _flag("show_progress", show_progress)
+    estimate_accuracy = _flag("estimate_accuracy", estimate_accuracy)
     st = as_method(method)
     if autonomous is None:
         aut = is_autonomous(system)
@@ -130,28 +165,143 @@ def find_orbit(system: System, p: Any = None, *, periods: int = 1, x0=None, cycl
         period_guess = check_float("period_guess", period_guess, "tau", lo=0, lo_open=True)
         if not aut:
             raise InputError("period_guess: only for autonomous orbits (a forced orbit's period is periods * T(p))")
+    x_given = None if x0 is None else check_state(system, x0)
     integ = as_integrator(integrator)
-    if isinstance(st, Collocation):
-        return _collocation(system, pv, k, x0, cycle0, st, integ, transient, aut, period_guess, show_progress)
-    kind = getattr(integ, "kind", None) or getattr(getattr(integ, "settings", None), "kind", None)
-    if kind != "rk4":
-        raise InputError(f"integrator = {integ!r}: shooting iterates the RK4 period map; give RK4(...), "
-                         f"'compiled', 'rk4' or a PeriodMap (CVODES is for accuracy checks with simulate)")
+    m = method_for(st, system, pv, index=None, periods=k, cycle0=cycle0, autonomous=aut, integrator=integ)
+    seed_map = _seed_map(system, integ)
     if aut:
-        return _autonomous(system, pv, x0, st, integ, transient, period_guess, show_progress, estimate_accuracy)
-    from casgear.orbits.shooting import shoot
-
-    pm = solver_for(system, integ)
-    if x0 is None:
-        x_seed, status = _seed_by_transient(system, pv, pm, cycle0, transient)
+        try:
+            x_seed, period_guess = _autonomous_seed(system, pv, x_given, period_guess, seed_map, transient)
+        except ConvergenceError as exc:
+            return failed_orbit(system, pv, periods=1, cycle0=0, method=st.name, settings=st, integrator=None,
+                                status=Status("diverged", str(exc)), autonomous=True,
+                                seconds=time.perf_counter() - t_start)
+    elif x_given is None:
+        x_seed, status = _seed_by_transient(system, pv, seed_map, cycle0, transient)
         if not status.ok:
-            return _failed(system, pv, k, cycle0, st, pm.settings, status)
+            return failed_orbit(system, pv, periods=k, cycle0=cycle0, method=st.name, settings=st,
+                                integrator=seed_map.settings, status=status, seconds=time.perf_counter() - t_start)
     else:
-        x_seed = initial_state(system, pv, x0)
-    return shoot(system, pv, pm, periods=k, x0=x_seed, cycle0=cycle0, settings=st,
-                 estimate_accuracy=estimate_accuracy, show_progress=show_progress)
+        x_seed = x_given
+    try:
+        ctx, w = m.initial(x_seed, period_guess=period_guess)
+    except ConvergenceError as exc:
+        return failed_orbit(system, pv, periods=k, cycle0=cycle0, method=st.name, settings=st, integrator=None,
+                            status=Status("diverged", str(exc)), x0=x_seed, autonomous=aut,
+                            period=period_guess if aut else None, seconds=time.perf_counter() - t_start)
+    return solve(m, ctx, w, estimate_accuracy=estimate_accuracy, show_progress=show_progress, t_start=t_start)
 
 
+def _seed_map(system, integ):
+    """The RK4 map that seeds (shooting's own; collocation's seeding simulation)."""
+    kind = getattr(integ, "kind", None) or getattr(getattr(integ, "settings", None), "kind", None)
+    return solver_for(system, integ if kind == "rk4" else None)
+
+
+# --------------------------------------------------------------------------
+# the solve loop (every method)
+# --------------------------------------------------------------------------
+def _loop(m, ctx, w, *, tol, max_iter, max_reseg, line_search=True, show_progress=False):
+    """Newton, then the method's consistency check; a re-segmented (or
+    re-meshed) problem, or a repaired one after a stagnation, is solved again,
+    at most ``max_reseg`` times.  Returns ``(result, resegmentations,
+    history, iterations, status)``."""
+    history: list[float] = []
+    iters = 0
+    resegs = 0
+    while True:
+        out = newton(m, ctx, w, None, tol=tol, max_iter=max_iter, line_search=line_search,
+                     show_progress=show_progress, label=m.system.name, short_step=m.short_step_for(ctx))
+        history += out.history
+        iters += out.iterations
+        if out.ok:
+            ok, ctx2, w2 = m.accept(out.ctx, out.w, None, out.lin)
+            if ok:
+                return out, resegs, history, iters, Status()
+            if resegs >= max_reseg:
+                return out, resegs, history, iters, Status(
+                    "not-converged", f"inconsistent contact signature after {resegs} re-segmentations (a "
+                                     f"deflection left its segment's branch); try other settings or a nearby "
+                                     f"parameter")
+            resegs += 1
+            ctx, w = ctx2, w2
+            continue
+        if out.code in ("stagnated", "collapsed") and resegs < max_reseg:
+            rep = m.repair(out.ctx, out.w, None, out.lin)
+            if rep is not None:
+                resegs += 1
+                ctx, w = rep
+                continue
+        code = "diverged" if out.code == "diverged" else "not-converged"
+        msg = out.message
+        if out.code in ("stagnated", "collapsed") and max_reseg:
+            msg = f"inconsistent contact signature after {resegs} re-segmentations: {msg}"
+        return out, resegs, history, iters, Status(code, msg)
+
+
+def solve(m, ctx, w, *, estimate_accuracy: bool = True, show_progress: bool = False,
+          t_start: float | None = None) -> PeriodicOrbit:
+    """The orbit of a method from its initial unknowns: the shared Newton loop
+    (:func:`_loop`), the :class:`PeriodicOrbit` (with the checks of a
+    dense pass), and the accuracy estimate at twice the resolution."""
+    t_start = time.perf_counter() if t_start is None else t_start
+    st = m.settings
+    out, resegs, history, iters, status = _loop(m, ctx, w, tol=st.tol, max_iter=st.max_iter,
+                                                 max_reseg=getattr(st, "max_resegment", 0),
+                                                 line_search=getattr(st, "line_search", True),
+                                                 show_progress=show_progress)
+    if out.lin is None:
+        orbit = failed_orbit(m.system, m.p_base, periods=m.periods, cycle0=m.cycle0, method=m.name, settings=st,
+                             integrator=None, status=status, x0=m.x0(out.ctx, out.w), autonomous=m.autonomous,
+                             iterations=iters, history=history)
+    else:
+        try:
+            orbit = m.orbit(out.ctx, out.w, None, out.lin, iterations=iters, status=status, history=history,
+                            full=status.ok)
+        except (np.linalg.LinAlgError, ConvergenceError, ValueError) as exc:
+            orbit = failed_orbit(m.system, m.p_base, periods=m.periods, cycle0=m.cycle0, method=m.name, settings=st,
+                                 integrator=None, x0=m.x0(out.ctx, out.w), autonomous=m.autonomous,
+                                 status=Status("not-converged", f"{status.message} ({exc})".strip()),
+                                 iterations=iters, history=history)
+    if "resegmentations" in orbit.extra:
+        orbit.extra["resegmentations"] = resegs
+    if orbit.ok and estimate_accuracy:
+        acc, info = _accuracy(m, orbit)
+        orbit.extra.update(info)
+        orbit = orbit.replace(accuracy=acc)
+    return orbit.replace(seconds=time.perf_counter() - t_start)
+
+
+def _accuracy(m, orbit) -> tuple[float, dict]:
+    """``max|x0 - x0'|``, ``x0'`` the orbit of the method at twice the
+    resolution from this orbit (shooting: the map at 2S steps, ``2^q / (2^q -
+    1)`` times the error at order q: 16/15 for RK4 in its asymptotic range;
+    collocation: twice the intervals)."""
+    m2 = m.refined()
+    st = m2.settings
+    try:
+        ctx2, w2 = m2.transfer(orbit)
+    except (ConvergenceError, InputError) as exc:
+        return float("nan"), {"accuracy_status": f"failed ({exc})"}
+    out, _, _, _, status = _loop(m2, ctx2, w2, tol=st.tol, max_iter=min(st.max_iter, 20),
+                                 max_reseg=getattr(st, "max_resegment", 0), line_search=getattr(st, "line_search", True))
+    if not status.ok:
+        return float("nan"), {"accuracy_status": status.code}
+    x2 = m2.x0(out.ctx, out.w)
+    info: dict[str, Any] = {"accuracy_method": m.accuracy_method, "refined_x0": x2.copy()}
+    try:
+        info["refined_multipliers"] = out.lin.multipliers()
+    except (np.linalg.LinAlgError, ConvergenceError, ValueError):
+        pass
+    if m.autonomous:
+        T2 = float(out.w[-1])
+        info.update(period_refined=T2, period_accuracy=abs(T2 - orbit.period))
+    return float(np.max(np.abs(x2 - orbit.x0))), info
+
+
+# --------------------------------------------------------------------------
+# seeds
+# --------------------------------------------------------------------------
 def _seed_by_transient(system, p, pm, cycle0: int, transient: int) -> tuple[np.ndarray, Status]:
     """The state after ``transient`` base periods (rounded up to whole
     excitation periods, so it sits at the phase of ``cycle0``) from the
@@ -170,64 +320,35 @@ def _seed_by_transient(system, p, pm, cycle0: int, transient: int) -> tuple[np.n
     return sol.x_final, Status()
 
 
-def _failed(system, p, k, cycle0, st, integ, status) -> PeriodicOrbit:
-    nx = system.nx
-    return PeriodicOrbit(system=system, p=p, x0=np.full(nx, np.nan), periods=k, cycle0=cycle0,
-                         period=k * system.base_period(p), autonomous=False, method=st.name, settings=st,
-                         integrator=integ, status=status, residual=float("nan"), iterations=0,
-                         monodromy=np.full((nx, nx), np.nan), multipliers=np.full(nx, np.nan, dtype=complex),
-                         points=np.full((k, nx), np.nan))
+def _autonomous_seed(system, p, x0, period_guess, pm, transient):
+    """A point near the orbit and its period: given, or from a simulation
+    (the time between the last two upward crossings of the first state's
+    mean in 200 base periods after ``transient``)."""
+    if x0 is not None and period_guess is not None:
+        return x0, period_guess
+    try:
+        xs = x0 if x0 is not None else static_state(system, p)
+    except StaticStateError:
+        xs = np.zeros(system.nx)
+    if x0 is None:
+        xs = xs + 1e-3 * (1 + float(np.max(np.abs(xs))))
+    sol = simulate(system, p, x0=xs, transient=transient, samples=200, integrator=pm.settings, dense=True)
+    if not sol.ok:
+        raise ConvergenceError(f"the seeding simulation of {system.name!r} {sol.status.code} ({sol.message}); "
+                               f"give x0 and period_guess")
+    xi = sol.X[:, 0]
+    tc, Xc = hyperplane_section(sol.tau, sol.X, 0, float(np.mean(xi)), +1, system=system, p=p)
+    if tc.size < 2:
+        raise InputError(f"period_guess: no oscillation found in a simulation of {system.name!r} "
+                         f"({tc.size} upward crossings of the first state's mean in 200 base periods); "
+                         f"give x0 (a point of the orbit) and period_guess")
+    if period_guess is None:
+        period_guess = float(tc[-1] - tc[-2])
+    if x0 is None:
+        x0 = Xc[-1]
+    return np.asarray(x0, dtype=float), float(period_guess)
 
 
-def _autonomous(system, p, x0, st, integ, transient, period_guess, show_progress, estimate_accuracy):
-    from casgear.orbits.shooting import shoot_autonomous
-
-    if isinstance(integ, (RK4,)):
-        rk = integ
-    else:
-        rk = integ.settings  # a built map of the original system: its settings
-    if x0 is None or period_guess is None:
-        try:
-            xs = initial_state(system, p, x0) if x0 is not None else static_state(system, p)
-        except StaticStateError:
-            xs = np.zeros(system.nx)
-        if x0 is None:
-            xs = xs + 1e-3 * (1 + float(np.max(np.abs(xs))))
-        sol = simulate(system, p, x0=xs, transient=transient, samples=200, integrator=rk, dense=True)
-        if not sol.ok:
-            raise InputError(f"x0/period_guess: the seeding simulation of {system.name!r} {sol.status.code} "
-                             f"({sol.message}); give x0 and period_guess")
-        xi = sol.X[:, 0]
-        tc, Xc = hyperplane_section(sol.tau, sol.X, 0, float(np.mean(xi)), +1, system=system, p=p)
-        if tc.size < 2:
-            raise InputError(f"period_guess: no oscillation found in a simulation of {system.name!r} "
-                             f"({tc.size} upward crossings of the first state's mean in 200 base periods); "
-                             f"give x0 (a point of the orbit) and period_guess")
-        if period_guess is None:
-            period_guess = float(tc[-1] - tc[-2])
-        if x0 is None:
-            x0 = Xc[-1]
-    x0 = initial_state(system, p, x0)
-    return shoot_autonomous(system, p, rk, x0=x0, period_guess=period_guess, settings=st,
-                            estimate_accuracy=estimate_accuracy, show_progress=show_progress)
-
-
-def _collocation(system, p, k, x0, cycle0, st, integ, transient, aut, period_guess, show_progress):
-    from casgear.orbits.collocation import solve_collocation
-
-    if x0 is None and not aut:  # the same seed as shooting: a transient from the static state
-        kind = getattr(integ, "kind", None) or getattr(getattr(integ, "settings", None), "kind", None)
-        pm = solver_for(system, integ if kind == "rk4" else None)
-        x0, status = _seed_by_transient(system, p, pm, cycle0, transient)
-        if not status.ok:
-            return _failed(system, p, k, cycle0, st, pm.settings, status)
-    return solve_collocation(system, p, periods=k, x0=x0, cycle0=cycle0, settings=st, integrator=integ,
-                             autonomous=aut, period_guess=period_guess)
-
-
-# --------------------------------------------------------------------------
-# seeds
-# --------------------------------------------------------------------------
 def seed_from_solution(sol) -> dict[str, Any]:
     """Keywords of :func:`find_orbit` from a :class:`casgear.solve.Solution`:
     ``p``, ``x0 = sol.x_final``, ``cycle0 = sol.cycle_final`` and the

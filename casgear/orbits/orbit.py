@@ -31,7 +31,8 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from casgear.errors import InputError, Status
+from casgear.errors import HasStatus, InputError, Status
+from casgear.orbits import protocol
 from casgear.solve.settings import check_float, check_int
 
 __all__ = [
@@ -44,6 +45,7 @@ __all__ = [
     "sort_multipliers",
     "instability_kind",
     "as_method",
+    "failed_orbit",
 ]
 
 #: Orbit methods, by name.
@@ -227,14 +229,17 @@ def as_method(method: Any):
     """Method settings from a name (:data:`METHODS`) or a settings object."""
     if isinstance(method, (Shooting, MultipleShooting, Collocation)):
         return method
+    if any(isinstance(method, typ) for typ in protocol.registered()):
+        return method
     if isinstance(method, str) and method in _METHOD_TYPES:
         return _METHOD_TYPES[method]()
     raise InputError(f"method = {method!r}: must be one of {', '.join(repr(m) for m in METHODS)} "
-                     f"or a Shooting/MultipleShooting/Collocation settings object")
+                     f"or a Shooting/MultipleShooting/Collocation settings object (or one registered with "
+                     f"casgear.orbits.protocol.register)")
 
 
 @dataclass(frozen=True, eq=False)
-class PeriodicOrbit:
+class PeriodicOrbit(HasStatus):
     """A periodic orbit of a System at one parameter point, with its Floquet
     multipliers.
 
@@ -324,15 +329,25 @@ class PeriodicOrbit:
 
     # --- status ----------------------------------------------------------
     @property
-    def ok(self) -> bool:
-        return self.status.ok
-
-    @property
     def trivial_index(self) -> int | None:
-        """Index of the trivial multiplier (autonomous orbits), else None."""
-        if not self.autonomous or self.multipliers.size == 0:
+        """Index in :attr:`multipliers` of the trivial multiplier (autonomous
+        orbits: the one nearest 1, the flow's direction along the orbit), else None."""
+        if not self.autonomous or self.multipliers.size == 0 or not np.all(np.isfinite(self.multipliers)):
             return None
         return int(np.argmin(np.abs(self.multipliers - 1.0)))
+
+    @property
+    def trivial_multiplier(self) -> complex | None:
+        """The trivial multiplier of an autonomous orbit (1 up to the
+        discretisation error: a check), None for a forced orbit."""
+        i = self.trivial_index
+        return None if i is None else complex(self.multipliers[i])
+
+    @property
+    def nontrivial_multipliers(self) -> np.ndarray:
+        """The multipliers without the trivial one (sorted); all of them for a forced orbit."""
+        i = self.trivial_index
+        return self.multipliers if i is None else np.delete(self.multipliers, i)
 
     @property
     def stable(self) -> bool:
@@ -417,6 +432,10 @@ class PeriodicOrbit:
             "x0": dict(zip(self.system.states, map(float, self.x0))),
             "multipliers": [{"re": float(m.real), "im": float(m.imag), "abs": float(abs(m)),
                              "arg": float(np.angle(m))} for m in mu],
+            "trivial_multiplier": (None if self.trivial_multiplier is None else
+                                   {"re": float(self.trivial_multiplier.real),
+                                    "im": float(self.trivial_multiplier.imag),
+                                    "defect": float(abs(self.trivial_multiplier - 1.0))}),
             "extrema": {k: [float(a), float(b)] for k, (a, b) in self.extrema.items()},
             "contact": dict(self.contact),
         }
@@ -441,3 +460,26 @@ class PeriodicOrbit:
     def replace(self, **changes) -> "PeriodicOrbit":
         """A copy with fields replaced (``dataclasses.replace``)."""
         return dataclasses.replace(self, **changes)
+
+
+def failed_orbit(system, p, *, periods: int, cycle0: int, method: str, settings, integrator, status: Status,
+                 x0=None, period: float | None = None, autonomous: bool = False, iterations: int = 0,
+                 history=(), seconds: float = 0.0, residual: float = float("nan")) -> PeriodicOrbit:
+    """The result of a search that found no orbit (NaN arrays, the status saying why)."""
+    nx = system.nx
+    k = int(periods)
+    p = np.asarray(p, dtype=float).copy()
+    if period is None:
+        period = k * system.base_period(p) if not autonomous else float("nan")
+    x = np.full(nx, np.nan) if x0 is None else np.asarray(x0, dtype=float).copy()
+    return PeriodicOrbit(system=system, p=p, x0=x, periods=k, cycle0=int(cycle0), period=float(period),
+                         autonomous=bool(autonomous), method=method, settings=settings, integrator=integrator,
+                         status=status, residual=float(residual), iterations=int(iterations),
+                         monodromy=np.full((nx, nx), np.nan), multipliers=np.full(nx, np.nan, dtype=complex),
+                         points=np.full((k, nx), np.nan), iterations_history=tuple(history), seconds=float(seconds))
+
+
+# the shipped methods (imported on first use)
+protocol.register(Shooting, "casgear.orbits.shooting:ShootingMethod")
+protocol.register(MultipleShooting, "casgear.orbits.shooting:ShootingMethod")
+protocol.register(Collocation, "casgear.orbits.collocation:CollocationMethod")

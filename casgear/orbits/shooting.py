@@ -1,129 +1,68 @@
-"""Shooting and multiple shooting on the RK4 period map; autonomous orbits.
+"""The shooting family on the RK4 period map: single and multiple shooting,
+forced and autonomous orbits (one method of the protocol, :class:`ShootingMethod`).
 
-Both methods find a fixed point of the *discrete* map that the brute-force
-sweeps iterate (:func:`casgear.solve.solver_for`, the same steps per period,
-grid and compiled library), so an orbit found here is the point a converged
-bifurcation diagram shows, to the Newton tolerance, not an approximation of
-it.  The difference from the ODE's own orbit is the RK4 discretisation
-error; ``orbit.accuracy`` estimates it (:func:`_accuracy`).
+Both find a fixed point of the *discrete* map that the brute-force sweeps
+iterate (:func:`casgear.solve.solver_for`: the same steps per period, grid and
+compiled library), so an orbit found here is the point a converged bifurcation
+diagram shows, to the Newton tolerance, not an approximation of it.  The
+difference from the ODE's own orbit is the RK4 discretisation error;
+``orbit.accuracy`` estimates it (the orbit of the map with twice the steps).
+The map is used through its public interface only (``advance``,
+``advance_tangent``, ``advance_tangent_p``, ``dense``, ``settings``).
 
-Forced orbits (``periods = k`` base periods, start at base cycle ``cycle0``)
----------------------------------------------------------------------------
-* **shooting**: Newton on ``r(x) = P^k(x) - x``.  One sweep of
-  ``advance_tangent`` over the k base periods gives ``P^k(x)`` and the k
-  per-period Jacobians ``J_j`` (the exact derivative of the discrete map);
-  ``M = J_k ... J_1``, the step solves ``(M - I) dx = -r``.
-* **multiple shooting**: unknowns ``x_0 .. x_{m-1}``, one per segment
-  (``m = k * segments_per_period``); residuals ``r_j = Phi_j(x_j) -
-  x_{j+1 mod m}``.  Each segment's map and Jacobian is evaluated on its own;
-  the block-cyclic Newton system (``J_j`` on the diagonal, ``-I`` beside it)
-  is solved as a sparse matrix (SuperLU).  Unstable orbits with large
-  multipliers stay well conditioned because no segment is long.
+Segments
+--------
+The orbit's window (``k`` base periods from base cycle ``cycle0``) is cut into
+``m = k * segments_per_period`` segments, each a run of consecutive steps of
+the same map (``segments_per_period > 1``: the same ODE with base period ``T /
+n``, :func:`subdivided_system`).  Each segment's end ``e_j`` and its Jacobians
+``J_j = de_j/dx_j``, ``B_j = de_j/dlam`` come from one compiled tangent call.
 
-Globalisation (``line_search=True``): backtracking on ``||r||_2`` (Armijo,
-``||r(u + l du)|| <= (1 - 1e-4 l) ||r(u)||``, ``l`` halved down to 2^-12).
-Convergence: ``max|r| <= tol (1 + max|x|)``.  A failure is a status
-(``not-converged``, ``diverged``), never an exception.
+* **shooting** (``Shooting``): the unknown is the start ``x0``; the segments
+  are chained, ``F(x0) = P^k(x0) - x0``, and the Newton matrix is condensed,
+  ``M - I`` with ``M = J_m ... J_1``.
+* **multiple shooting** (``MultipleShooting``): every segment start is an
+  unknown, ``F_j = e_j(x_j) - x_{j+1 mod m}``, and the block-cyclic matrix
+  (``J_j`` on the diagonal, ``-I`` beside it) is solved sparse (SuperLU).
+  Unstable orbits with large multipliers stay well conditioned because no
+  segment is long.
 
 Autonomous orbits (unknown period)
 ----------------------------------
 The time is scaled, ``x' = T f(x)`` over unit time, and ``T`` becomes an extra
-parameter of an augmented System (built and compiled once per System): the
-RK4 map of one unit "base period" with ``S`` steps is the flow over ``T``
-with ``h = T / S``, and the parameter tangent (``advance_tangent_p``) gives
-``dPhi/dT`` exactly.  Newton on ``(x, T)`` with the **phase condition**
-
-    ``g(x) = f(x_ref) . (x - x_ref) = 0``
-
-(the hyperplane through the initial guess ``x_ref`` orthogonal to the flow
-there): the bordered Jacobian ``[[M - I, dPhi/dT], [f(x_ref)^T, 0]]``.  So the
-orbit starts where it crosses that hyperplane, and ``steps_per_period``
-counts steps per orbit period.  The trivial multiplier is 1 up to the RK4
-error (the discrete map has no exact one).
+parameter of an augmented System (built and compiled once per System,
+:func:`autonomous_system`): the RK4 map of one unit "base period" with ``S``
+steps is the flow over ``T`` with ``h = T / S``, and the parameter tangent
+gives ``dPhi/dT`` exactly.  ``T`` is an unknown, closed by the **phase
+condition** ``g . (x0 - x_ref) = 0``, ``g = f(x_ref) / |f(x_ref)|``: the
+hyperplane through a reference point orthogonal to the flow there (the guess
+for :func:`~casgear.orbits.find_orbit`; along a branch the previous point's
+start, so the section moves with the orbit).  ``steps_per_period`` counts
+steps per orbit period.  The discrete map has no exact trivial multiplier:
+it is 1 to the RK4 error.
 """
 from __future__ import annotations
 
 import dataclasses
-import time
+import math
 from typing import Any, Callable, Mapping
 
 import casadi as ca
 import numpy as np
 
-from casgear.errors import InputError, Status
+from casgear.errors import ConvergenceError, InputError, Status
 from casgear.model.system import Excitation, System
 from casgear.orbits import floquet
 from casgear.orbits.orbit import MultipleShooting, PeriodicOrbit, Shooting, sort_multipliers
+from casgear.orbits.profile import deflection_extrema, poincare_outputs
+from casgear.orbits.protocol import (CondensedLinearisation, GrazingTest, Linearisation, OrbitMethod,
+                                     bordered_sign)
+from casgear.orbits.switching import DeadZones
 from casgear.solve.poincare import solver_for
-from casgear.solve.settings import RK4
+from casgear.solve.settings import RK4, as_integrator
 
-__all__ = ["shoot", "shoot_autonomous", "autonomous_system", "subdivided_system", "orbit_extrema",
-           "contact_statistics", "hermite_eval"]
-
-
-# --------------------------------------------------------------------------
-# generic globalised Newton
-# --------------------------------------------------------------------------
-def _newton(u0: np.ndarray, full: Callable, cheap: Callable, solve: Callable, conv: Callable, settings,
-            show_progress: bool = False, label: str = "orbit"):
-    """Newton with backtracking.
-
-    ``full(u) -> (r, data)`` (residual and what ``solve`` needs),
-    ``cheap(u) -> r``, ``solve(data, r) -> du``, ``conv(u, r) -> bool``.
-    Returns ``(u, r, data, iterations, history, status)``.
-    """
-    u = np.asarray(u0, dtype=float).copy()
-    hist: list[float] = []
-    bar = None
-    if show_progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=settings.max_iter, desc=f"newton {label}", unit="it", leave=False)
-    try:
-        r, data = full(u)
-        it = 0
-        while True:
-            if not np.all(np.isfinite(r)):
-                return u, r, data, it, tuple(hist), Status(
-                    "diverged", f"the map of the guess is not finite (Newton iteration {it}); give a better x0")
-            nr = float(np.max(np.abs(r)))
-            hist.append(nr)
-            if bar is not None:
-                bar.set_postfix(residual=f"{nr:.2e}")
-            if conv(u, r):
-                return u, r, data, it, tuple(hist), Status()
-            if it >= settings.max_iter:
-                return u, r, data, it, tuple(hist), Status(
-                    "not-converged", f"Newton stopped after {it} iterations at residual {nr:.3e} "
-                                     f"(tol {settings.tol:g}); try a better x0, more max_iter or multiple shooting")
-            try:
-                du = solve(data, r)
-            except (np.linalg.LinAlgError, RuntimeError) as exc:
-                return u, r, data, it, tuple(hist), Status(
-                    "not-converged", f"singular Newton matrix at iteration {it} ({type(exc).__name__}); "
-                                     f"an orbit with a multiplier 1 (fold, branch point) or a bad guess")
-            if not np.all(np.isfinite(du)):
-                return u, r, data, it, tuple(hist), Status(
-                    "not-converged", f"singular Newton matrix at iteration {it} (non-finite step)")
-            lam, n2 = 1.0, float(np.linalg.norm(r))
-            if settings.line_search:
-                while True:
-                    rt = cheap(u + lam * du)
-                    if np.all(np.isfinite(rt)) and np.linalg.norm(rt) <= (1 - 1e-4 * lam) * n2:
-                        break
-                    lam *= 0.5
-                    if lam < 2.0 ** -12:
-                        return u, r, data, it, tuple(hist), Status(
-                            "not-converged", f"line search failed at iteration {it} (residual {nr:.3e}): no "
-                                             f"descent along the Newton step; try another x0 or multiple shooting")
-            u = u + lam * du
-            it += 1
-            if bar is not None:
-                bar.update(1)
-            r, data = full(u)
-    finally:
-        if bar is not None:
-            bar.close()
+__all__ = ["ShootingMethod", "autonomous_system", "subdivided_system", "orbit_extrema", "contact_statistics",
+           "hermite_eval", "LazyMapping", "rhs_along"]
 
 
 class LazyMapping(Mapping):
@@ -254,6 +193,21 @@ def rhs_along(system: System, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S=N
     return np.asarray(F(tau[None, :], X.T, np.repeat(p[:, None], n, 1), S)).T
 
 
+def trace_integral(system, p, tau, X, Sx=None) -> float:
+    """``int tr J dtau`` along a dense orbit: composite Simpson on the step
+    points (irregular spacing allowed; exact for a constant trace such as the
+    gearbox's)."""
+    from scipy.integrate import simpson
+
+    n = tau.size
+    Sx = system.excitation_at(tau, p) if Sx is None else Sx
+    fn = _mapped(system, "orbits_trace_map", _trace_fn(system), n)
+    tr = np.asarray(fn(tau[None, :], X.T, np.repeat(p[:, None], n, 1), Sx)).ravel()
+    if np.ptp(tr) == 0.0:
+        return float(tr[0] * (tau[-1] - tau[0]))
+    return float(simpson(tr, x=tau))
+
+
 # --------------------------------------------------------------------------
 # dense orbit, Hermite refinement, extrema, contact
 # --------------------------------------------------------------------------
@@ -307,13 +261,12 @@ def _signal_extrema(values: dict[str, np.ndarray], t: np.ndarray, evaluate: Call
     """Min and max of signals sampled at ``t``, each refined on ``_FINE``
     Hermite points around the coarse extremum (one batched evaluation)."""
     names = list(values)
-    pos, chunks = [], []
+    chunks = []
     for k in names:
         v = values[k]
         for idx in (int(np.nanargmin(v)), int(np.nanargmax(v))):
             a, b = t[max(idx - 1, 0)], t[min(idx + 1, t.size - 1)]
             chunks.append(np.linspace(a, b, _FINE + 1))
-            pos.append(k)
     if not chunks:
         return {}
     tq = np.concatenate(chunks)
@@ -350,17 +303,15 @@ def orbit_extrema(system: System, p: np.ndarray, tau: np.ndarray, X: np.ndarray,
 
 def contact_statistics(system: System, p: np.ndarray, tau: np.ndarray, X: np.ndarray, F: np.ndarray | None = None,
                        *, periods: int = 1) -> dict[str, Any]:
-    """Dead-zone contact along a dense orbit, for ``system.switching``.
+    """Dead-zone contact along a dense orbit (:class:`~casgear.orbits.switching.DeadZones`).
 
-    ``system.switching`` (model layer): ``names``, ``deflection`` (CasADi
-    ``(tau, x, p, s) -> d[n]``), ``half_width`` (``(p) -> b[n]``).  Regions:
-    ``drive`` ``d > b``, ``separated`` ``|d| <= b``, ``back`` ``d < -b``.
+    Regions: ``drive`` ``d > b``, ``separated`` ``|d| <= b``, ``back`` ``d < -b``.
 
     Returns
     -------
     dict
-        Empty without ``system.switching``.  Else ``meshes``: per name
-        ``min``, ``max`` (refined as in :func:`orbit_extrema`), ``b``,
+        Empty without dead zones.  Else ``meshes``: per name ``min``, ``max``
+        (refined as in :func:`orbit_extrema`), ``b``,
         ``fraction_drive``/``fraction_separated``/``fraction_back`` (of the
         orbit period, from 4 Hermite points per step), ``loses_contact``
         (the range of ``d`` meets the dead zone ``[-b, b]``), ``back_flank``
@@ -369,19 +320,15 @@ def contact_statistics(system: System, p: np.ndarray, tau: np.ndarray, X: np.nda
         orbit period), ``changes_per_base_period``, ``any_loses_contact``,
         ``any_back_flank``.
     """
-    sw = getattr(system, "switching", None)
-    if sw is None:
+    dz = DeadZones.of(system)
+    if dz is None:
         return {}
     F = rhs_along(system, tau, X, p) if F is None else F
-    names = list(sw.names)
-    bvec = np.asarray(sw.half_width(p), dtype=float).ravel()
-    dfn = sw.deflection
+    names = list(dz.names)
+    bvec = dz.half_width(p)
 
     def deflections(tq, Xq):
-        n = tq.size
-        S = system.excitation_at(tq, p)
-        D = np.asarray(_mapped(system, "orbits_defl_map", dfn, n)(tq[None, :], Xq.T, np.repeat(p[:, None], n, 1),
-                                                                   S)).reshape(len(names), n)
+        D = dz.deflections(tq, Xq, p, system.excitation_at(tq, p), compiled=False)
         return {k: D[i] for i, k in enumerate(names)}
 
     t, Xr = _refined(tau, X, F)
@@ -406,8 +353,8 @@ def contact_statistics(system: System, p: np.ndarray, tau: np.ndarray, X: np.nda
             "any_back_flank": any(m["back_flank"] for m in meshes.values())}
 
 
-def _dense_segments(pm, p, starts: np.ndarray, cycles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Dense RK4 output of consecutive segments, each from its own start
+def _dense_segments(pm, p, starts: np.ndarray, cycles) -> tuple[np.ndarray, np.ndarray]:
+    """Dense RK4 output of consecutive base periods, each from its own start
     (an unstable orbit is not integrated across the whole period)."""
     taus, Xs = [], []
     for j, (x, c) in enumerate(zip(starts, cycles)):
@@ -427,23 +374,249 @@ def _resample(tau, X, F, t0, T, k, points_per_period):
     return t, hermite_eval(tau, X, F, t)
 
 
-def _trace_integral(system, p, tau, X, Sx=None) -> float:
-    """``int tr J dtau`` along the dense orbit: composite Simpson on the step
-    points (``scipy.integrate.simpson``, irregular spacing allowed; exact
-    for a constant trace such as the gearbox's)."""
-    from scipy.integrate import simpson
+# --------------------------------------------------------------------------
+# linearisations
+# --------------------------------------------------------------------------
+class _Phase:
+    """The phase condition of an autonomous orbit: ``normal . (x0 - x_ref) = 0``."""
 
-    n = tau.size
-    Sx = system.excitation_at(tau, p) if Sx is None else Sx
-    fn = _mapped(system, "orbits_trace_map", _trace_fn(system), n)
-    tr = np.asarray(fn(tau[None, :], X.T, np.repeat(p[:, None], n, 1), Sx)).ravel()
-    if np.ptp(tr) == 0.0:
-        return float(tr[0] * (tau[-1] - tau[0]))
-    return float(simpson(tr, x=tau))
+    __slots__ = ("x_ref", "normal")
+
+    def __init__(self, x_ref, normal):
+        self.x_ref = np.asarray(x_ref, dtype=float).copy()
+        self.normal = np.asarray(normal, dtype=float).copy()
+
+    @classmethod
+    def through(cls, system, p, x_ref) -> "_Phase":
+        g = system.f(0.0, np.asarray(x_ref, dtype=float), p)
+        gn = float(np.linalg.norm(g))
+        if not (np.isfinite(gn) and gn > 0):
+            raise InputError("x0: the vector field vanishes there (an equilibrium); an autonomous orbit's guess must "
+                             "be a point of the orbit")
+        return cls(x_ref, g / gn)
+
+    def residual(self, x0) -> float:
+        return float(self.normal @ (np.asarray(x0) - self.x_ref))
+
+    def as_dict(self) -> dict:
+        return {"kind": "orthogonal hyperplane through a reference point: f(x_ref) . (x - x_ref) = 0",
+                "x_ref": self.x_ref.tolist(), "normal": self.normal.tolist()}
+
+
+class _Sweep:
+    """The segments evaluated at one point: ends, Jacobians, parameter columns."""
+
+    def __init__(self, starts, ends, Js, Bs, Cs):
+        self.starts, self.ends, self.Js, self.Bs, self.Cs = starts, ends, Js, Bs, Cs
+
+
+class _SingleLin(CondensedLinearisation):
+    """Single shooting: ``w = z = (x0[, T])``."""
+
+    def __init__(self, meth: "ShootingMethod", w, sweep: _Sweep, phase: _Phase | None):
+        nx = meth.nx
+        self.nx = nx
+        self.x0 = np.asarray(w[:nx], dtype=float).copy()
+        self.sweep = sweep
+        Js = sweep.Js
+        M = floquet.product(Js)
+        Bt = np.zeros(nx)
+        Ct = np.zeros(nx)
+        for J, B, C in zip(Js, sweep.Bs, sweep.Cs):
+            Bt = J @ Bt + B
+            Ct = J @ Ct + C
+        self.Px, self.Pl, self.PT = M, Bt, Ct
+        Fx = sweep.ends[-1] - self.x0
+        if phase is None:
+            self.A = M - np.eye(nx)
+            self.b = Bt
+            self.F = Fx
+        else:
+            A = np.zeros((nx + 1, nx + 1))
+            A[:nx, :nx] = M - np.eye(nx)
+            A[:nx, nx] = Ct
+            A[nx, :nx] = phase.normal
+            self.A = A
+            self.b = np.append(Bt, 0.0)
+            self.F = np.append(Fx, phase.residual(self.x0))
+        self.q = self.F
+        self.res = float(np.max(np.abs(self.F)))
+        self.xscale = 1.0 + float(np.max(np.abs(self.x0)))
+        self.points = np.asarray(sweep.starts)
+        self.ctx = phase
+
+    def back(self, z, dl, residual):
+        return z
+
+    def condensed_rhs(self, F):
+        return self.q if F is None else F
+
+    def factors(self):
+        return list(self.sweep.Js)
+
+    def matrix(self, cx, cl):
+        n = self.A.shape[0]
+        K = np.empty((n + 1, n + 1))
+        K[:n, :n] = self.A
+        K[:n, n] = self.b
+        K[n, :n] = self._cz(cx)
+        K[n, n] = cl
+        return K
+
+
+class _MultiLin(Linearisation):
+    """Multiple shooting: ``w = (x_0, ..., x_{m-1}[, T])``, solved sparse."""
+
+    def __init__(self, meth: "ShootingMethod", w, sweep: _Sweep, phase: _Phase | None):
+        nx, m = meth.nx, meth.m
+        self.nx, self.m = nx, m
+        X = np.asarray(w[:m * nx], dtype=float).reshape(m, nx)
+        self.X = X
+        self.x0 = X[0].copy()
+        self.sweep = sweep
+        self.phase = phase
+        self.ctx = phase
+        self.aut = phase is not None
+        Js = sweep.Js
+        self.Px = floquet.product(Js)
+        Bt = np.zeros(nx)
+        Ct = np.zeros(nx)
+        for J, B, C in zip(Js, sweep.Bs, sweep.Cs):
+            Bt = J @ Bt + B
+            Ct = J @ Ct + C
+        self.Pl, self.PT = Bt, Ct
+        Fx = (np.asarray(sweep.ends) - np.roll(X, -1, axis=0)).ravel()
+        self.F = np.append(Fx, phase.residual(self.x0)) if self.aut else Fx
+        self.res = float(np.max(np.abs(self.F)))
+        self.xscale = 1.0 + float(np.max(np.abs(X)))
+        self.points = X
+        self._lu: dict = {}
+
+    # the sparse matrix [F_w | F_lam] with an optional bordering row
+    def _sparse(self, row=None):
+        import scipy.sparse as sps
+
+        nx, m = self.nx, self.m
+        nw = m * nx + int(self.aut)
+        rows, cols, vals = [], [], []
+        ii, jj = np.meshgrid(np.arange(nx), np.arange(nx), indexing="ij")
+        for j, J in enumerate(self.sweep.Js):
+            r0 = j * nx
+            rows.append((r0 + ii).ravel())
+            cols.append((j * nx + jj).ravel())
+            vals.append(np.asarray(J).ravel())
+            jn = ((j + 1) % m) * nx
+            rows.append(r0 + np.arange(nx))
+            cols.append(jn + np.arange(nx))
+            vals.append(-np.ones(nx))
+            if self.aut:
+                rows.append(r0 + np.arange(nx))
+                cols.append(np.full(nx, m * nx))
+                vals.append(self.sweep.Cs[j])
+        if self.aut:
+            rows.append(np.full(nx, m * nx))
+            cols.append(np.arange(nx))
+            vals.append(self.phase.normal)
+        n = nw
+        if row is not None:
+            cx, cl = row
+            for j in range(m):
+                rows.append(j * nx + np.arange(nx))
+                cols.append(np.full(nx, nw))
+                vals.append(self.sweep.Bs[j])
+            rows.append(np.full(nx, nw))
+            cols.append(np.arange(nx))
+            vals.append(np.asarray(cx, dtype=float))
+            rows.append(np.array([nw]))
+            cols.append(np.array([nw]))
+            vals.append(np.array([cl], dtype=float))
+            n = nw + 1
+        return sps.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
+
+    def _factor(self, row):
+        import scipy.sparse.linalg as spl
+
+        key = None if row is None else (id(row[0]), float(row[1]))
+        hit = self._lu.get(key)
+        if hit is None or (row is not None and hit[0] is not row[0]):
+            try:
+                lu = spl.splu(self._sparse(row))
+            except RuntimeError as exc:
+                raise ConvergenceError(f"multiple shooting: singular Newton matrix ({exc})") from None
+            hit = (None if row is None else row[0], lu)
+            self._lu[key] = hit
+        return hit[1]
+
+    def _check(self, sol):
+        if not np.all(np.isfinite(sol)):
+            raise ConvergenceError("multiple shooting: non-finite step")
+        return sol
+
+    def step(self):
+        return self._check(self._factor(None).solve(-self.F))
+
+    def solve(self, cx, cl, N, F=None):
+        F = self.F if F is None else F
+        sol = self._check(self._factor((cx, cl)).solve(np.concatenate([-F, [-N]])))
+        return sol[:-1], float(sol[-1])
+
+    def null(self, cx, cl):
+        rhs = np.zeros(self.F.size + 1)
+        rhs[-1] = 1.0
+        sol = self._check(self._factor((cx, cl)).solve(rhs))
+        return sol[:-1], sol[:self.nx], float(sol[-1])
+
+    def _condensed(self):
+        nx = self.nx
+        if not self.aut:
+            return self.Px - np.eye(nx), self.Pl
+        A = np.zeros((nx + 1, nx + 1))
+        A[:nx, :nx] = self.Px - np.eye(nx)
+        A[:nx, nx] = self.PT
+        A[nx, :nx] = self.phase.normal
+        return A, np.append(self.Pl, 0.0)
+
+    def kernel(self):
+        A, b = self._condensed()
+        v = np.linalg.svd(np.hstack([A, b[:, None]]))[2][-1]
+        z, dl = v[:-1], float(v[-1])
+        return self._chain(z, dl), z[:self.nx], dl
+
+    def _chain(self, z, dl):
+        nx = self.nx
+        dT = float(z[nx]) if self.aut else 0.0
+        out = [np.asarray(z[:nx], dtype=float)]
+        v = out[0]
+        for J, B, C in zip(self.sweep.Js[:-1], self.sweep.Bs[:-1], self.sweep.Cs[:-1]):
+            v = J @ v + B * dl + C * dT
+            out.append(v)
+        w = np.concatenate(out)
+        return np.append(w, dT) if self.aut else w
+
+    def direction(self, dx0, dl):
+        A, b = self._condensed()
+        z = np.zeros(A.shape[0])
+        z[:self.nx] = dx0
+        if self.aut:
+            rhs = -(A[:, :self.nx] @ dx0 + b * dl)
+            z[self.nx:] = np.linalg.lstsq(A[:, self.nx:], rhs, rcond=None)[0]
+        return self._chain(z, dl)
+
+    def factors(self):
+        return list(self.sweep.Js)
+
+    def bordered_sign(self, cx, cl):
+        A, b = self._condensed()
+        cz = np.zeros(A.shape[0])
+        cz[:self.nx] = cx
+        return bordered_sign(A, b, cz, cl)
+
+    def matrix(self, cx, cl):
+        return self._sparse((cx, cl)).toarray()
 
 
 # --------------------------------------------------------------------------
-# forced orbits
+# the method
 # --------------------------------------------------------------------------
 def _segment_map(system: System, pm, sp: int):
     """The map of one segment (``pm`` itself for ``sp = 1``)."""
@@ -457,283 +630,333 @@ def _segment_map(system: System, pm, sp: int):
     return solver_for(sub, dataclasses.replace(st, steps_per_period=st.steps_per_period // sp)), sub
 
 
-def shoot(system: System, p: np.ndarray, pm, *, periods: int, x0: np.ndarray, cycle0: int,
-          settings: Shooting | MultipleShooting, estimate_accuracy: bool = True,
-          show_progress: bool = False, post: bool = True) -> PeriodicOrbit:
-    """A forced periodic orbit by shooting or multiple shooting (module
-    docstring); called by :func:`casgear.orbits.find_orbit`, which validates
-    the arguments.
-
-    Parameters
-    ----------
-    system : System
-    p : ndarray
-        Validated parameter vector.
-    pm : PeriodMap
-        The RK4 map (``solver_for(system, integrator)``).
-    periods : int
-        ``k``, base periods of the orbit.
-    x0 : ndarray
-        Guess at ``tau = cycle0 T``.
-    cycle0 : int
-    settings : Shooting or MultipleShooting
-    estimate_accuracy : bool
-        Solve again at twice the steps (:func:`_accuracy`).
-    post : bool
-        Compute the multipliers, dense orbit, Liouville defect (False: only
-        ``x0``, ``points`` and the status, for the accuracy solve).
-    """
-    t_start = time.perf_counter()
-    nx, k = system.nx, int(periods)
-    I = np.eye(nx)
-    scale = lambda u: 1.0 + float(np.max(np.abs(u)))  # noqa: E731
-    if isinstance(settings, MultipleShooting):
-        sp = settings.segments_per_period
-        spm, ssys = _segment_map(system, pm, sp)
-        m = k * sp
-        c0 = cycle0 * sp
-        starts = _advance_points(spm, p, x0, m, c0)
-        u0 = starts.ravel()
-
-        def seg(u, tangent):
-            X = u.reshape(m, nx)
-            ends, Js = np.empty((m, nx)), []
-            for j in range(m):
-                if tangent:
-                    e, J = spm.advance_tangent(X[j], I, p, cycle0=c0 + j)
-                    Js.append(J)
-                else:
-                    e = spm.advance(X[j], p, 1, cycle0=c0 + j)[0]
-                ends[j] = e
-            return (ends - np.roll(X, -1, axis=0)).ravel(), Js
-
-        def full(u):
-            return seg(u, True)
-
-        def cheap(u):
-            return seg(u, False)[0]
-
-        def solve(Js, r):
-            import scipy.sparse as sps
-            import scipy.sparse.linalg as spl
-
-            # block-cyclic: J_j at (j, j), -I at (j, j + 1 mod m)
-            blocks = [[None] * m for _ in range(m)]
-            for j, J in enumerate(Js):
-                blocks[j][j] = sps.csr_matrix(J)
-                jn = (j + 1) % m
-                blocks[j][jn] = (blocks[j][jn] if blocks[j][jn] is not None else 0) - sps.identity(nx, format="csr")
-            return spl.splu(sps.bmat(blocks, format="csc")).solve(-r)
-
-        def conv(u, r):
-            return float(np.max(np.abs(r))) <= settings.tol * scale(u)
-
-        u, r, Js, it, hist, status = _newton(u0, full, cheap, solve, conv, settings, show_progress, system.name)
-        X = u.reshape(m, nx)
-        xs = X[0]
-        points = X[::sp]
-        seg_jacobians = Js
-        extra = {"segments": m, "segment_residuals": np.max(np.abs(r.reshape(m, nx)), axis=1).tolist()}
-    else:
-        spm = pm
-
-        def sweep(x, tangent):
-            pts, Js = [x], []
-            for j in range(k):
-                if tangent:
-                    x, J = pm.advance_tangent(x, I, p, cycle0=cycle0 + j)
-                    Js.append(J)
-                else:
-                    x = pm.advance(x, p, 1, cycle0=cycle0 + j)[0]
-                pts.append(x)
-            return np.asarray(pts), Js
-
-        def full(x):
-            pts, Js = sweep(x, True)
-            return pts[-1] - x, (pts, Js)
-
-        def cheap(x):
-            if k > 1:  # one call for all k periods
-                return pm.advance(x, p, k, cycle0=cycle0)[-1] - x
-            return pm.advance(x, p, 1, cycle0=cycle0)[0] - x
-
-        def solve(data, r):
-            M = floquet.product(data[1])
-            return np.linalg.solve(M - I, -r)
-
-        def conv(x, r):
-            return float(np.max(np.abs(r))) <= settings.tol * scale(x)
-
-        xs, r, data, it, hist, status = _newton(np.asarray(x0, float), full, cheap, solve, conv, settings,
-                                                show_progress, system.name)
-        points = data[0][:-1]
-        seg_jacobians = data[1]
-        extra = {"segments": k}
-    return _finish(system, p, pm, spm, xs, points, seg_jacobians, r, it, hist, status, periods=k, cycle0=cycle0,
-                   settings=settings, t_start=t_start, extra=extra, estimate_accuracy=estimate_accuracy,
-                   show_progress=show_progress, post=post)
+def rk4_settings(integrator) -> RK4:
+    """The RK4 settings of an ``integrator`` keyword (settings or a built map);
+    InputError for anything that is not the RK4 map."""
+    integ = as_integrator(integrator)
+    if isinstance(integ, RK4):
+        return integ
+    st = getattr(integ, "settings", None)
+    if isinstance(st, RK4):
+        return st
+    raise InputError(f"integrator = {integ!r}: shooting iterates the RK4 period map; give RK4(...), "
+                     f"'compiled', 'rk4' or a PeriodMap (CVODES is for accuracy checks with simulate)")
 
 
-def _advance_points(pm, p, x0, m, c0) -> np.ndarray:
-    X = pm.advance(x0, p, m - 1, cycle0=c0) if m > 1 else np.zeros((0, x0.size))
-    return np.vstack([x0[None, :], X])
+class ShootingMethod(OrbitMethod):
+    """Shooting and multiple shooting on the RK4 map (module docstring)."""
 
+    supports_chord = True
+    #: The RK4 map's multipliers jump where a contact change crosses a stage time:
+    #: parameter steps near the unit circle are capped (ContinuationSettings.near_step).
+    near_step_default = 5e-4
 
-def _finish(system, p, pm, spm, xs, points, seg_jacobians, r, it, hist, status, *, periods, cycle0, settings,
-            t_start, extra, estimate_accuracy, show_progress, post=True) -> PeriodicOrbit:
-    nx, k = system.nx, periods
-    T = system.base_period(p)
-    resid = float(np.max(np.abs(r))) if np.size(r) else float("nan")
-    finite = np.all(np.isfinite(points)) and all(np.all(np.isfinite(J)) for J in seg_jacobians)
-    if finite and seg_jacobians and post:
-        M = floquet.product(seg_jacobians)
-        mu = floquet.multipliers(seg_jacobians)
-    else:
-        M, mu = np.full((nx, nx), np.nan), np.full(nx, np.nan, dtype=complex)
-    extrema, contact, liou, acc, dense_fn = {}, {}, float("nan"), float("nan"), None
-    extra = dict(extra)
-    if status.ok and finite and post:
-        tau, X = _dense_segments(pm, p, points, cycle0 + np.arange(k))
-        Sx = system.excitation_at(tau, p)
-        F = rhs_along(system, tau, X, p, Sx)
-        extrema = LazyMapping(lambda: orbit_extrema(system, p, tau, X, F))
-        contact = LazyMapping(lambda: contact_statistics(system, p, tau, X, F, periods=k))
-        trI = _trace_integral(system, p, tau, X, Sx)
-        liou = floquet.liouville_defect(mu, trI)
-        sgn, ld = floquet.log_det(seg_jacobians)
-        extra.update(trace_integral=trI, log_det_factors=ld,
-                     det_defect=float(abs(sgn * np.exp(ld - trI) - 1.0)))
-        t0 = cycle0 * T
+    def __init__(self, system, p, *, index=None, periods=1, cycle0=0, settings=None, autonomous=False,
+                 integrator=None):
+        settings = Shooting() if settings is None else settings
+        if not isinstance(settings, (Shooting, MultipleShooting)):
+            raise InputError(f"settings: {type(settings).__name__}, not Shooting or MultipleShooting")
+        super().__init__(system, p, index=index, periods=1 if autonomous else periods,
+                         cycle0=0 if autonomous else cycle0, settings=settings, autonomous=autonomous)
+        self.name = settings.name
+        self.multiple = isinstance(settings, MultipleShooting)
+        self.sp = settings.segments_per_period if self.multiple else 1
+        integ = as_integrator(integrator)
+        rk = rk4_settings(integ)
+        if autonomous:
+            self.base = autonomous_system(system)
+            self.pm_base = solver_for(self.base, rk)
+        else:
+            self.base = system
+            self.pm_base = solver_for(system, integ)
+        self.rk = self.pm_base.settings
+        self.seg_pm, self.seg_sys = _segment_map(self.base, self.pm_base, self.sp)
+        self.m = self.periods * self.sp
+        self.c0 = self.cycle0 * self.sp
+        # parameter columns taken from the map's parameter tangent
+        self._cols = ([] if index is None else [int(index)]) + ([system.n_params] if autonomous else [])
 
-        def dense_fn(points_per_period=None, _t=tau, _X=X, _F=F):
+    # --- parameters ------------------------------------------------------------
+    def _pa(self, lam, T=None) -> np.ndarray:
+        p = self.p_at(lam)
+        return np.append(p, T) if self.autonomous else p
+
+    def _split(self, w):
+        nx = self.nx
+        n = self.m * nx if self.multiple else nx
+        X = np.asarray(w[:n], dtype=float)
+        T = float(w[n]) if self.autonomous else None
+        return X, T
+
+    # --- unknowns ----------------------------------------------------------------
+    def _starts(self, x0, pa):
+        m, c0 = self.m, self.c0
+        X = self.seg_pm.advance(x0, pa, m - 1, cycle0=c0) if m > 1 else np.zeros((0, self.nx))
+        return np.vstack([np.asarray(x0, float)[None, :], X])
+
+    def initial(self, x0, *, period_guess=None, lam=None, phase=None):
+        x0 = np.asarray(x0, dtype=float).ravel()
+        ctx = None
+        if self.autonomous:
+            if period_guess is None or not period_guess > 0:
+                raise InputError(f"period_guess = {period_guess!r} (tau): an autonomous orbit needs a period > 0")
+            ctx = phase if phase is not None else _Phase.through(self.system, self.p_at(lam), x0)
+        pa = self._pa(lam, period_guess)
+        w = self._starts(x0, pa).ravel() if self.multiple else x0.copy()
+        if self.autonomous:
+            w = np.append(w, float(period_guess))
+        return ctx, w
+
+    def start(self, orbit):
+        lam = None if self.index is None else float(orbit.p[self.index])
+        phase = None
+        if self.autonomous:
+            pc = orbit.extra.get("phase_condition")
+            phase = _Phase(pc["x_ref"], pc["normal"]) if pc else None
+        return self.initial(orbit.x0, period_guess=orbit.period if self.autonomous else None, lam=lam, phase=phase)
+
+    transfer = start
+
+    def x0(self, ctx, w):
+        return np.asarray(w[:self.nx], dtype=float)
+
+    # --- evaluation -------------------------------------------------------------
+    def _sweep(self, X, pa, tangent: bool) -> _Sweep:
+        nx, m = self.nx, self.m
+        I = np.eye(nx)
+        multiple = self.multiple
+        starts = [X[0] if multiple else X]
+        ends, Js, Bs, Cs = [], [], [], []
+        need_p = bool(self._cols)
+        xj = starts[0]
+        zero = np.zeros(nx)
+        for j in range(m):
+            c = self.c0 + j
+            if multiple and j:
+                xj = X[j]
+                starts.append(xj)
+            if not tangent:
+                e = self.seg_pm.advance(xj, pa, 1, cycle0=c)[0]
+                A = None
+            elif need_p:
+                e, A, B = self.seg_pm.advance_tangent_p(xj, pa, cycle0=c)
+                Bs.append(B[:, self._cols[0]] if self.index is not None else zero)
+                Cs.append(B[:, -1] if self.autonomous else zero)
+            else:
+                e, A = self.seg_pm.advance_tangent(xj, I, pa, cycle0=c)
+                Bs.append(zero)
+                Cs.append(zero)
+            if not (np.all(np.isfinite(e)) and (A is None or np.all(np.isfinite(A)))):
+                raise ConvergenceError(f"shooting: the RK4 map diverged (segment {j})")
+            ends.append(e)
+            if A is not None:
+                Js.append(A)
+            if not multiple:
+                xj = e
+                if j < m - 1:
+                    starts.append(e)
+        return _Sweep(np.asarray(starts), np.asarray(ends), Js, Bs, Cs)
+
+    def linearize(self, ctx, w, lam) -> Linearisation:
+        self.check_lam(lam)
+        X, T = self._split(w)
+        if self.autonomous and not (T is not None and T > 0):
+            raise ConvergenceError(f"shooting: the period left its range (T = {T!r})")
+        if not np.all(np.isfinite(X)):
+            raise ConvergenceError("shooting: non-finite state")
+        pa = self._pa(lam, T)
+        if self.multiple:
+            sw = self._sweep(X.reshape(self.m, self.nx), pa, True)
+            return _MultiLin(self, w, sw, ctx)
+        sw = self._sweep(X, pa, True)
+        return _SingleLin(self, w, sw, ctx)
+
+    def residual(self, ctx, w, lam):
+        self.check_lam(lam)
+        X, T = self._split(w)
+        if self.autonomous and not (T is not None and T > 0):
+            raise ConvergenceError(f"shooting: the period left its range (T = {T!r})")
+        pa = self._pa(lam, T)
+        if self.multiple:
+            Xs = X.reshape(self.m, self.nx)
+            ends = np.array([self.seg_pm.advance(Xs[j], pa, 1, cycle0=self.c0 + j)[0] for j in range(self.m)])
+            F = (ends - np.roll(Xs, -1, axis=0)).ravel()
+            xs = 1.0 + float(np.max(np.abs(Xs)))
+            x0 = Xs[0]
+        else:
+            F = self.seg_pm.advance(X, pa, self.m, cycle0=self.c0)[-1] - X
+            xs = 1.0 + float(np.max(np.abs(X)))
+            x0 = X
+        if self.autonomous:
+            F = np.append(F, ctx.residual(x0))
+        return F, xs
+
+    def predict(self, ctx, w, lam, tw, tl, sigma, *, force=False):
+        if force:
+            return None
+        wn, ln = w + sigma * tw, lam + sigma * tl
+        if self.autonomous:
+            # the section moves with the orbit: through the predicted start, orthogonal to the flow there
+            try:
+                ctx = _Phase.through(self.system, self.p_at(ln), wn[:self.nx])
+            except InputError:
+                pass
+        return ctx, wn, ln
+
+    # --- results ------------------------------------------------------------------
+    def _points(self, lin) -> np.ndarray:
+        pts = np.asarray(lin.points)
+        return pts[::self.sp] if self.multiple else pts
+
+    def _dense(self, pa, points, T):
+        """``(tau, X, F)`` over the whole orbit from the Poincaré points."""
+        if self.autonomous:
+            ts, X = self.pm_base.dense(points[0], pa, 1)
+            tau = ts * T
+            p = pa[:-1]
+        else:
+            p = pa
+            tau, X = _dense_segments(self.pm_base, p, points, self.cycle0 + np.arange(self.periods))
+        return tau, X, rhs_along(self.system, tau, X, p)
+
+    def orbit(self, ctx, w, lam, lin, *, mu=None, iterations=0, status=None, history=(), full=False):
+        sysm, k = self.system, self.periods
+        X, T_aut = self._split(w)
+        p = self.p_at(lam)
+        pa = self._pa(lam, T_aut)
+        points = self._points(lin)
+        mu = lin.multipliers() if mu is None else mu
+        finite = bool(np.all(np.isfinite(mu)))
+        if self.autonomous:
+            T, period, t0 = T_aut, T_aut, 0.0
+        else:
+            T = sysm.base_period(p)
+            period, t0 = k * T, self.cycle0 * T
+        cache: dict = {}
+
+        def dense_data():
+            if "d" not in cache:
+                cache["d"] = self._dense(pa, points, T_aut)
+            return cache["d"]
+
+        def dense_fn(points_per_period=None):
+            tau, Xd, F = dense_data()
             if points_per_period is None:
-                return _t.copy(), _X.copy()
-            return _resample(_t, _X, _F, t0, T, k, points_per_period)
+                return tau.copy(), Xd.copy()
+            return _resample(tau, Xd, F, t0, T, k, points_per_period)
 
-        if estimate_accuracy:
-            acc, info = _accuracy(system, p, pm, xs, k, cycle0, settings)
-            extra.update(info)
-    return PeriodicOrbit(system=system, p=np.asarray(p, float).copy(), x0=np.asarray(xs, float).copy(), periods=k,
-                         cycle0=int(cycle0), period=k * T, autonomous=False, method=settings.name, settings=settings,
-                         integrator=pm.settings, status=status, residual=resid, iterations=int(it), monodromy=M,
-                         multipliers=sort_multipliers(mu), points=np.asarray(points, float), extrema=extrema,
-                         contact=contact, liouville_defect=liou, accuracy=acc, iterations_history=tuple(hist),
-                         seconds=time.perf_counter() - t_start, extra=extra, _dense=dense_fn)
+        st = status or Status()
+        good = st.ok and finite and bool(np.all(np.isfinite(points)))
+        extrema = LazyMapping(lambda: orbit_extrema(sysm, p, *dense_data())) if good else {}
+        contact = LazyMapping(lambda: contact_statistics(sysm, p, *dense_data(), periods=k)) if good else {}
+        extra: dict[str, Any] = {"segments": self.m}
+        if self.multiple:
+            extra["segment_residuals"] = np.max(np.abs(lin.F[:self.m * self.nx].reshape(self.m, self.nx)),
+                                                axis=1).tolist()
+        if self.autonomous:
+            extra["phase_condition"] = ctx.as_dict()
+        liou = float("nan")
+        if full and good:
+            tau, Xd, F = dense_data()
+            trI = trace_integral(sysm, p, tau, Xd)
+            facs = lin.factors()
+            liou = floquet.liouville_defect(mu, trI)
+            sgn, ld = floquet.log_det(facs)
+            extra.update(trace_integral=trI, log_det_factors=ld, det_defect=float(abs(sgn * np.exp(ld - trI) - 1.0)))
+            if self.autonomous:
+                extra["trivial_multiplier_defect"] = float(np.min(np.abs(np.asarray(mu) - 1.0)))
+        return PeriodicOrbit(system=sysm, p=p.copy(), x0=self.x0(ctx, w).copy(), periods=k, cycle0=self.cycle0,
+                             period=float(period), autonomous=self.autonomous, method=self.name,
+                             settings=self.settings, integrator=self.rk, status=st, residual=float(lin.res),
+                             iterations=int(iterations), monodromy=np.asarray(lin.Px),
+                             multipliers=sort_multipliers(mu), points=np.asarray(points, dtype=float).copy(),
+                             extrema=extrema, contact=contact, liouville_defect=liou,
+                             iterations_history=tuple(history), extra=extra,
+                             _dense=dense_fn if good else None)
+
+    def profile(self, ctx, w, lam, lin):
+        sysm = self.system
+        X, T_aut = self._split(w)
+        p = self.p_at(lam)
+        points = self._points(lin)
+        if self.autonomous:
+            ts, Xd = self.pm_base.dense(points[0], self._pa(lam, T_aut), 1)
+            tau, T = ts * T_aut, T_aut
+        else:
+            tau, Xd = _dense_segments(self.pm_base, p, points, self.cycle0 + np.arange(self.periods))
+            T = sysm.base_period(p)
+        out = deflection_extrema(sysm, p, tau[:-1], Xd[:-1], period=None if not self.autonomous else 1.0)
+        out["poincare"] = poincare_outputs(sysm, p, points, self.cycle0, T)
+        return out
+
+    def grazing_tests(self, a, b):
+        """The orbit's global extrema of each dead-zone deflection crossing ``+-b``
+        (from the RK4 steps, parabola-refined): two-sided tests."""
+        dz = DeadZones.of(self.system)
+        if dz is None:
+            return []
+        ba, bb = dz.half_width(self.p_at(a.lam)), dz.half_width(self.p_at(b.lam))
+        ea, eb = a.profile["extrema"], b.profile["extrema"]
+        names = list(dz.names)
+        groups: dict = {}
+        for i, nm in enumerate(names):
+            for test, (ext, lev) in _GRAZE_TESTS.items():
+                ga = ea[nm][ext] - lev * ba[i]
+                gb = eb[nm][ext] - lev * bb[i]
+                if np.sign(ga) != np.sign(gb) and ga != 0 and gb != 0:
+                    # symmetric meshes graze together: one special point
+                    groups.setdefault((test, round(ga, 9), round(gb, 9)), []).append(i)
+        out = []
+        for (test, _, _), idx in groups.items():
+            i0 = idx[0]
+            ext, lev = _GRAZE_TESTS[test]
+
+            def psi(pt, *, i0=i0, ext=ext, lev=lev):
+                bi = float(dz.half_width(self.p_at(pt.lam))[i0])
+                return float(pt.profile["extrema"][names[i0]][ext] - lev * bi)
+
+            gb = eb[names[i0]][ext] - lev * bb[i0]
+            exists_b = (gb < 0) if ext == 0 else (gb > 0)
+            out.append(GrazingTest(psi=psi, two_sided=True, mesh=names[i0], meshes=tuple(names[i] for i in idx),
+                                   flank="drive" if lev > 0 else "back", event=_GRAZE_EVENT[test],
+                                   exists_at=b if exists_b else a,
+                                   test=f"{'min' if ext == 0 else 'max'} d {'-' if lev > 0 else '+'} b "
+                                        "(RK4 steps, parabola-refined)"))
+        return out
+
+    # --- more problems ------------------------------------------------------------
+    def _like(self, **change):
+        kw = dict(index=self.index, periods=self.periods, cycle0=self.cycle0, settings=self.settings,
+                  autonomous=self.autonomous, integrator=self.rk)
+        kw.update(change)
+        p = kw.pop("p", self.p_base)
+        return type(self)(self.system, p, **kw)
+
+    def doubled(self, ctx, w, lam):
+        if self.autonomous:
+            raise InputError("period-doubling switching of autonomous orbits is not implemented")
+        m2 = self._like(p=self.p_at(lam), periods=2 * self.periods, integrator=self.pm_base)
+        w2 = np.concatenate([w, w]) if self.multiple else np.asarray(w, dtype=float).copy()
+        return m2, None, w2
+
+    def refined(self):
+        return self._like(integrator=dataclasses.replace(self.rk, steps_per_period=2 * self.rk.steps_per_period))
+
+    accuracy_method = "orbit of the map at 2S steps (max-norm difference of x0)"
+
+    # --- checkpoints ----------------------------------------------------------------
+    def ctx_state(self, ctx):
+        return None if ctx is None else {"x_ref": ctx.x_ref.tolist(), "normal": ctx.normal.tolist()}
+
+    def ctx_from_state(self, state, lam):
+        return None if state is None else _Phase(state["x_ref"], state["normal"])
+
+    def describe(self):
+        d = super().describe()
+        d["integrator"] = self.rk.as_dict()
+        return d
 
 
-def _accuracy(system, p, pm, xs, k, cycle0, settings) -> tuple[float, dict]:
-    """``max|x0(S) - x0(2S)|``: the orbit of the map with twice the steps,
-    by the same method from this orbit's start.
-
-    The difference estimates the S-orbit's distance to the ODE's orbit:
-    exactly ``2^q / (2^q - 1)`` times it for a method of order ``q`` in its
-    asymptotic range (16/15 at RK4's order 4; 2 where a TVMS jump inside a
-    step of the uniform grid drops the order to 1).
-    """
-    st2 = dataclasses.replace(pm.settings, steps_per_period=2 * pm.settings.steps_per_period)
-    pm2 = solver_for(system, st2)
-    o2 = shoot(system, p, pm2, periods=k, x0=xs, cycle0=cycle0,
-               settings=dataclasses.replace(settings, max_iter=min(settings.max_iter, 20)), estimate_accuracy=False,
-               post=False)
-    if not o2.ok:
-        return float("nan"), {"accuracy_status": o2.status.code}
-    return float(np.max(np.abs(o2.x0 - xs))), {"accuracy_method": "orbit at 2S steps (max-norm difference of x0)",
-                                               "x0_2S": o2.x0.tolist()}
-
-
-# --------------------------------------------------------------------------
-# autonomous orbits
-# --------------------------------------------------------------------------
-def shoot_autonomous(system: System, p: np.ndarray, integrator: RK4, *, x0: np.ndarray, period_guess: float,
-                     settings: Shooting, estimate_accuracy: bool = True, show_progress: bool = False,
-                     x_ref: np.ndarray | None = None) -> PeriodicOrbit:
-    """An autonomous periodic orbit: Newton on ``(x, T)`` with the phase
-    condition ``f(x_ref) . (x - x_ref) = 0`` (module docstring).
-
-    Parameters
-    ----------
-    integrator : RK4
-        ``steps_per_period`` counts RK4 steps per orbit period.
-    x0, period_guess :
-        Guess of a point on the orbit and of its period (``tau``).
-    x_ref : ndarray, optional
-        The phase condition's point (default ``x0``).
-    """
-    t_start = time.perf_counter()
-    if not isinstance(settings, Shooting):
-        raise InputError(f"method = {settings.name!r}: autonomous orbits are solved by 'shooting' here "
-                         f"(or 'collocation'); multiple shooting of autonomous orbits is not implemented")
-    aut = autonomous_system(system)
-    pm = solver_for(aut, integrator)
-    nx = system.nx
-    x_ref = np.asarray(x0 if x_ref is None else x_ref, dtype=float).copy()
-    g = system.f(0.0, x_ref, p)
-    gn = float(np.linalg.norm(g))
-    if not gn > 0:
-        raise InputError("x0: the vector field vanishes there (an equilibrium); an autonomous orbit's guess must "
-                         "be a point of the orbit")
-    g = g / gn
-    I = np.eye(nx)
-
-    def pa(u):
-        return np.append(p, u[-1])
-
-    def full(u):
-        if not u[-1] > 0:
-            return np.full(nx + 1, np.nan), None
-        x1, A, B = pm.advance_tangent_p(u[:nx], pa(u))
-        return np.append(x1 - u[:nx], g @ (u[:nx] - x_ref)), (A, B[:, -1])
-
-    def cheap(u):
-        if not u[-1] > 0:
-            return np.full(nx + 1, np.nan)
-        return np.append(pm.advance(u[:nx], pa(u), 1)[0] - u[:nx], g @ (u[:nx] - x_ref))
-
-    def solve(data, r):
-        A, b = data
-        K = np.block([[A - I, b[:, None]], [g[None, :], np.zeros((1, 1))]])
-        return np.linalg.solve(K, -r)
-
-    def conv(u, r):
-        return float(np.max(np.abs(r))) <= settings.tol * (1 + float(np.max(np.abs(u[:nx]))))
-
-    u0 = np.append(np.asarray(x0, float), float(period_guess))
-    u, r, data, it, hist, status = _newton(u0, full, cheap, solve, conv, settings, show_progress, system.name)
-    xs, Torb = u[:nx], float(u[-1])
-    A = data[0] if data is not None else np.full((nx, nx), np.nan)
-    finite = np.all(np.isfinite(A)) and np.all(np.isfinite(u))
-    mu = floquet.multipliers([A]) if finite else np.full(nx, np.nan, dtype=complex)
-    extrema, liou, acc, dense_fn, extra = {}, float("nan"), float("nan"), None, {"phase_condition": {
-        "kind": "orthogonal hyperplane through the guess: f(x_ref) . (x - x_ref) = 0",
-        "x_ref": x_ref.tolist(), "normal": g.tolist()}}
-    if status.ok and finite:
-        ts, Xs = pm.dense(xs, pa(u), 1)
-        tau = ts * Torb
-        F = rhs_along(system, tau, Xs, p)
-        extrema = LazyMapping(lambda: orbit_extrema(system, p, tau, Xs, F))
-        trI = _trace_integral(system, p, tau, Xs)
-        liou = floquet.liouville_defect(mu, trI)
-        extra["trace_integral"] = trI
-        triv = int(np.argmin(np.abs(mu - 1)))
-        extra["trivial_multiplier_defect"] = float(abs(mu[triv] - 1))
-
-        def dense_fn(points_per_period=None, _t=tau, _X=Xs, _F=F):
-            if points_per_period is None:
-                return _t.copy(), _X.copy()
-            return _resample(_t, _X, _F, 0.0, Torb, 1, points_per_period)
-
-        if estimate_accuracy:
-            o2 = shoot_autonomous(system, p, dataclasses.replace(integrator, steps_per_period=2 *
-                                                                 integrator.steps_per_period),
-                                  x0=xs, period_guess=Torb, settings=settings, estimate_accuracy=False, x_ref=x_ref)
-            if o2.ok:
-                acc = float(np.max(np.abs(o2.x0 - xs)))
-                extra.update(accuracy_method="orbit at 2S steps (max-norm difference of x0)",
-                             period_2S=o2.period, period_accuracy=abs(o2.period - Torb))
-    return PeriodicOrbit(system=system, p=np.asarray(p, float).copy(), x0=xs.copy(), periods=1, cycle0=0,
-                         period=Torb, autonomous=True, method=settings.name, settings=settings,
-                         integrator=pm.settings, status=status, residual=float(np.max(np.abs(r))),
-                         iterations=int(it), monodromy=A, multipliers=sort_multipliers(mu), points=xs[None, :].copy(),
-                         extrema=extrema, contact={}, liouville_defect=liou, accuracy=acc,
-                         iterations_history=tuple(hist), seconds=time.perf_counter() - t_start, extra=extra,
-                         _dense=dense_fn)
+#: Shooting's global grazing tests: name -> (0 min / 1 max, level sign).
+_GRAZE_TESTS = {"min+": (0, 1), "min-": (0, -1), "max+": (1, 1), "max-": (1, -1)}
+_GRAZE_EVENT = {"min+": "contact-loss", "min-": "back-contact", "max+": "impact", "max-": "back-release"}

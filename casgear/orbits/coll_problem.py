@@ -1,0 +1,491 @@
+"""The discretised collocation problem of one contact signature and mesh, and
+its one condensation chain.
+
+Layout
+------
+The window ``[tau0, tau0 + Ttot]`` is cut at the signature's boundaries into
+segments; segment ``j`` is divided into intervals at fixed *fractions* of its
+duration (``mesh[j]``: equal by default, equidistributed by the adaptive
+mesh), so the nodes move with the segment's end times (events are
+unknowns).  On every interval the state is a polynomial of degree ``d``
+(values at the interval start and the ``d`` collocation points).  Unknowns
+``w = (X, t_e[, T])``: the interval states, the event times and, for an
+autonomous orbit, the period.  Residuals: collocation ``C X_i - h f``,
+continuity ``X_{i+1,0} - D X_i`` (the last interval closes periodically),
+switching conditions ``d(t_e, x(t_e)) - level b`` and the phase condition.
+
+Condensation (:meth:`Problem.chain`)
+------------------------------------
+Each interval's collocation states are eliminated (batched dense solves),
+leaving the interval transition ``dX_{i+1,0} = T_i dX_{i,0} + alpha_i da +
+beta_i db + l_i dlam + c_i`` (``a``, ``b`` the segment's boundary times).  The
+transitions are chained along every segment; each event time is eliminated by
+its linearised switching condition on the way; the boundary times of fixed
+boundaries move with ``T`` (autonomous) or with ``T(lam)`` (forced).  What is
+left is the condensed system in ``z = (dx0[, dT], dlam)``: periodicity ``(P -
+I) z + q = 0`` (and the phase row).  This is block elimination of the sparse
+Jacobian in O(intervals) work with no fill-in; the same chain, restarted at
+each fixed boundary with the events eliminated, gives the transition
+matrices whose product is the monodromy (:meth:`Problem.factors`).
+"""
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import numpy as np
+
+from casgear.errors import ConvergenceError
+from casgear.orbits.coll_signature import Signature, collocation_functions, tableau
+from casgear.orbits.switching import DeadZones
+
+__all__ = ["Problem", "Chain", "uniform_mesh"]
+
+
+def uniform_mesh(intervals: int, durations: np.ndarray, total: float) -> list[np.ndarray]:
+    """Interval fractions per segment: ``N_j = max(1, round(intervals * dur_j /
+    total))`` equal intervals (the fractions ``0, 1/N_j, ..., 1``)."""
+    N = np.maximum(1, np.round(intervals * np.asarray(durations) / total).astype(int))
+    return [np.linspace(0.0, 1.0, int(n) + 1) for n in N]
+
+
+class Chain:
+    """The condensation of one linearisation (module docstring): the
+    per-segment start sensitivities ``Pseg``/``qseg``, the boundary-time
+    sensitivities ``tP``/``tq`` (in ``z``), the window-end ``P``/``q``, and
+    what the back-substitution needs (``prefix``, ``segp``, ``Y``)."""
+
+    __slots__ = ("Pseg", "qseg", "tP", "tq", "P", "q", "prefix", "segp", "Y", "nz", "i_T", "i_l")
+
+
+class Problem:
+    """The multi-segment collocation problem of one signature and mesh.
+
+    Parameters
+    ----------
+    system, p :
+        The system and the parameter vector.
+    sig : Signature
+    settings : Collocation
+    periods, cycle0, autonomous :
+        The orbit's window (forced: ``tau0 = cycle0 T``, ``Ttot = periods T``).
+    Ttot, tau0 : float
+        The window (autonomous: ``tau0 = 0`` and ``Ttot`` the period guess).
+    mesh : list of ndarray, optional
+        Interval fractions per segment (each from 0 to 1, increasing);
+        default :func:`uniform_mesh` with ``intervals`` intervals in all.
+    intervals : int
+        Intervals of the default mesh.
+    """
+
+    def __init__(self, system, p, sig: Signature, settings, *, periods: int, cycle0: int, autonomous: bool,
+                 Ttot: float, tau0: float, intervals: int | None = None, mesh: list[np.ndarray] | None = None):
+        self.system, self.p, self.sig, self.settings = system, np.asarray(p, dtype=float), sig, settings
+        self.periods, self.cycle0, self.autonomous = int(periods), int(cycle0), bool(autonomous)
+        self.tab = tableau(settings.degree, settings.scheme)
+        self.nx = system.nx
+        self.tau0 = float(tau0)
+        self.Ttot = float(Ttot)
+        self.T = float(system.base_period(p)) if not autonomous else float("nan")
+        bd = sig.boundaries
+        self.nb = len(bd)
+        self.kind = np.array([b.kind == "event" for b in bd])
+        self.sigma = np.array([b.sigma if b.kind == "fixed" else 0.0 for b in bd])
+        self.ev_b = np.nonzero(self.kind)[0]          # boundary index of each event
+        self.E = self.ev_b.size
+        self.ev_var = np.array([bd[j].var for j in self.ev_b], dtype=int)
+        self.ev_level = np.array([bd[j].level for j in self.ev_b], dtype=float)
+        self.dz = DeadZones.of(system)
+        self.use_modes = bool(settings.events) and self.dz is not None
+        self.nsw = self.dz.n if self.use_modes else 0
+        self.b = self.dz.half_width(p) if self.use_modes else np.zeros(0)
+        # fixed piece of every segment: the excitation's smooth piece is selected
+        # by the phase of the fixed piece's midpoint (right-continuous jumps do not
+        # matter then: every node and event is evaluated on its own piece)
+        times = np.asarray(sig.times, dtype=float)
+        fixed_idx = np.nonzero(~self.kind)[0]
+        nseg = self.nb - 1
+        self.seg_piece = np.searchsorted(fixed_idx, np.arange(nseg), side="right") - 1
+        self.fixed_idx = fixed_idx
+        if mesh is None:
+            mesh = uniform_mesh(intervals, np.diff(times), self.Ttot)
+        if len(mesh) != nseg:
+            raise ValueError(f"mesh: {len(mesh)} segments given, the signature has {nseg}")
+        self.mesh = [np.asarray(m, dtype=float) for m in mesh]
+        self.N = np.array([m.size - 1 for m in self.mesh], dtype=int)
+        self.M = int(self.N.sum())
+        self.seg_of = np.repeat(np.arange(nseg), self.N)
+        self.first = np.concatenate([[0], np.cumsum(self.N)[:-1]]).astype(int)
+        self.frac = np.concatenate([m[:-1] for m in self.mesh])      # interval start, fraction of its segment
+        self.wfrac = np.concatenate([np.diff(m) for m in self.mesh])  # interval width, fraction of its segment
+        self.fns = collocation_functions(system, self.use_modes, bool(getattr(settings, "compiled", False)))
+        self._exc_cache = None
+        self.x_ref = self.f_ref = None   # phase condition (autonomous)
+
+    # --- layout -------------------------------------------------------------
+    @property
+    def n_unknowns(self) -> int:
+        return self.M * (self.tab.degree + 1) * self.nx + self.E + int(self.autonomous)
+
+    def pack(self, X, te, Ttot=None) -> np.ndarray:
+        parts = [np.asarray(X, dtype=float).ravel(), np.asarray(te, dtype=float).ravel()]
+        if self.autonomous:
+            parts.append([self.Ttot if Ttot is None else Ttot])
+        return np.concatenate(parts)
+
+    def unpack(self, w):
+        d, nx, M = self.tab.degree, self.nx, self.M
+        n = M * (d + 1) * nx
+        X = w[:n].reshape(M, d + 1, nx)
+        te = w[n:n + self.E]
+        Ttot = float(w[n + self.E]) if self.autonomous else self.Ttot
+        return X, te, Ttot
+
+    def boundary_times(self, te, Ttot) -> np.ndarray:
+        t = self.tau0 + self.sigma * Ttot
+        t[self.ev_b] = te
+        return t
+
+    def times(self, w) -> np.ndarray:
+        X, te, Ttot = self.unpack(w)
+        return self.boundary_times(te, Ttot)
+
+    def durations(self, w) -> np.ndarray:
+        return np.diff(self.times(w))
+
+    def interval_times(self, tb):
+        seg = self.seg_of
+        a, b = tb[seg], tb[seg + 1]
+        h = (b - a) * self.wfrac
+        t0 = a + (b - a) * self.frac
+        return t0, h
+
+    def node_times(self, t0, h):
+        return t0[:, None] + self.tab.c[None, :] * h[:, None]
+
+    def at(self, p) -> "Problem":
+        """The same signature and mesh at another parameter vector (the window
+        follows ``T(p)``)."""
+        import copy
+
+        q = copy.copy(self)
+        q.p = np.asarray(p, dtype=float)
+        if not self.autonomous:
+            T = float(self.system.base_period(q.p))
+            q.T = T
+            q.Ttot = self.periods * T
+            q.tau0 = self.cycle0 * T
+        if self.use_modes:
+            q.b = self.dz.half_width(q.p)
+        q._exc_cache = None
+        return q
+
+    # --- excitation at nodes -------------------------------------------------
+    def _selector(self, seg_idx):
+        """Phase (cycles) selecting the excitation piece of segments."""
+        fi = self.fixed_idx
+        ps = self.seg_piece[seg_idx]
+        ta = self.tau0 + self.sigma[fi[ps]] * self.Ttot
+        tb = self.tau0 + self.sigma[fi[ps + 1]] * self.Ttot
+        return 0.5 * (ta + tb) / self.T
+
+    def excitation(self, tn: np.ndarray, seg_idx: np.ndarray):
+        """``(s, ds/dtau)`` at times ``tn`` (flat) of segments ``seg_idx`` (cached)."""
+        ns = self.system.n_exc
+        n = tn.size
+        if ns == 0:
+            return np.zeros((0, n)), np.zeros((0, n))
+        c = self._exc_cache
+        if c is not None and c[0].shape == tn.shape and np.array_equal(c[0], tn) and np.array_equal(c[1], seg_idx):
+            return c[2], c[3]
+        S, dS = self.excitation_points(tn, seg_idx)
+        self._exc_cache = (tn.copy(), np.asarray(seg_idx).copy(), S, dS)
+        return S, dS
+
+    def excitation_points(self, t, seg):
+        """Excitation and its rate at times ``t`` of segments ``seg`` (no cache)."""
+        ns = self.system.n_exc
+        t = np.asarray(t, dtype=float)
+        if ns == 0:
+            return np.zeros((0, t.size)), np.zeros((0, t.size))
+        phi = t / self.T
+        if self.settings.events:
+            S, dS = self.fns.mapped("exc", t.size)(phi[None, :], self._selector(np.asarray(seg))[None, :])
+        else:
+            S, dS = self.fns.mapped("exc_plain", t.size)(phi[None, :])
+        return np.asarray(S).reshape(ns, t.size), np.asarray(dS).reshape(ns, t.size) / self.T
+
+    # --- residual and linearisation ----------------------------------------
+    def evaluate(self, w, jac: bool = True) -> dict[str, Any]:
+        tab, nx, M, d = self.tab, self.nx, self.M, self.tab.degree
+        X, te, Ttot = self.unpack(w)
+        tb = self.boundary_times(te, Ttot)
+        t0, h = self.interval_times(tb)
+        tn = self.node_times(t0, h)                      # (M, d)
+        seg_n = np.repeat(self.seg_of, d)
+        tflat = tn.ravel()
+        S, dS = self.excitation(tflat, seg_n)
+        Xn = X[:, 1:, :].reshape(M * d, nx).T             # (nx, M d)
+        mn = self.sig.modes[seg_n].T.astype(float) if self.nsw else np.zeros((0, M * d))
+        N = M * d
+        if jac:
+            f, fx, ft = self.fns.mapped("fj", N)(tflat[None, :], Xn, self.p, S, dS, mn)
+            fx = np.asarray(fx).reshape(nx, N, nx).transpose(1, 0, 2).reshape(M, d, nx, nx)
+            ft = np.asarray(ft).reshape(nx, N).T.reshape(M, d, nx)
+        else:
+            f = self.fns.mapped("f", N)(tflat[None, :], Xn, self.p, S, mn)[0]
+        f = np.asarray(f).reshape(nx, N).T.reshape(M, d, nx)
+        rcol = np.einsum("jk,ikn->ijn", tab.C, X) - h[:, None, None] * f
+        Xend = np.einsum("k,ikn->in", tab.D, X)
+        Xnext = np.roll(X[:, 0, :], -1, axis=0)
+        rcont = Xnext - Xend
+        out = {"X": X, "te": te, "Ttot": Ttot, "tb": tb, "t0": t0, "h": h, "tn": tn, "f": f,
+               "rcol": rcol, "rcont": rcont}
+        # switching conditions at the events: the state at an event is the start of the next segment
+        if self.E:
+            Xe = X[self.first[self.ev_b], 0, :]          # (E, nx)
+            Se, dSe = self.excitation_points(te, self.ev_b)
+            g, gx, gt = self.fns.mapped("g", self.E)(te[None, :], Xe.T, self.p, Se, dSe)
+            nsw = self.dz.n
+            g = np.asarray(g).reshape(nsw, self.E)
+            gx = np.asarray(gx).reshape(nsw, self.E, nx)
+            gt = np.asarray(gt).reshape(nsw, self.E)
+            e = np.arange(self.E)
+            out["rev"] = g[self.ev_var, e] - self.ev_level * self.b[self.ev_var]
+            out["gx"] = gx[self.ev_var, e, :]
+            out["gt"] = gt[self.ev_var, e]
+        else:
+            out["rev"] = np.zeros(0)
+        if self.autonomous:
+            out["rphase"] = np.array([self.f_ref @ (X[0, 0] - self.x_ref)])
+        if jac:
+            out["fx"], out["ft"] = fx, ft
+        return out
+
+    @staticmethod
+    def residual_vector(ev) -> np.ndarray:
+        parts = [ev["rcol"].ravel(), ev["rcont"].ravel(), ev["rev"]]
+        if "rphase" in ev:
+            parts.append(ev["rphase"])
+        return np.concatenate(parts)
+
+    # --- condensation ------------------------------------------------------
+    def interval_blocks(self, ev):
+        """Per interval the linearised collocation equations: the block ``A``
+        (M, d nx, d nx) of the collocation states, ``Bm`` (d nx, nx) of the
+        interval's start state, and ``ga``, ``gb`` (M, d, nx), the derivatives
+        of the residuals by the segment's boundary times a and b (the node
+        times move with them)."""
+        tab, nx, M, d = self.tab, self.nx, self.M, self.tab.degree
+        h = ev["h"]
+        I = np.eye(nx)
+        A = np.zeros((M, d, nx, d, nx))
+        for j in range(d):
+            for k in range(d):
+                A[:, j, :, k, :] = tab.C[j, k + 1] * I
+            A[:, j, :, j, :] -= h[:, None, None] * ev["fx"][:, j]
+        A = A.reshape(M, d * nx, d * nx)
+        Bm = np.kron(tab.C[:, :1], I)                    # (d nx, nx)
+        f, ft = ev["f"], ev["ft"]
+        dr_dt0 = -(h[:, None, None] * ft)                # (M, d, nx)
+        dr_dh = -f - h[:, None, None] * tab.c[None, :, None] * ft
+        fr, wf = self.frac, self.wfrac
+        ga = dr_dt0 * (1 - fr)[:, None, None] - dr_dh * wf[:, None, None]
+        gb = dr_dt0 * fr[:, None, None] + dr_dh * wf[:, None, None]
+        return A, Bm, ga, gb
+
+    def chain(self, ev, fl=None, gl=None, dT_dlam: float = 0.0) -> Chain:
+        """The condensation of the linearisation ``ev`` (module docstring).
+
+        ``fl`` (M, d, nx) and ``gl`` (E,): the explicit parameter derivatives of
+        the field at the nodes and of the switching conditions (None: no
+        parameter); ``dT_dlam``: the base period's (forced orbits)."""
+        if "_chain" in ev and fl is None:
+            return ev["_chain"]
+        tab, nx, M, d = self.tab, self.nx, self.M, self.tab.degree
+        I = np.eye(nx)
+        A, Bm, ga, gb = self.interval_blocks(ev)
+        h = ev["h"]
+        glam = np.zeros((M, d, nx)) if fl is None else -(h[:, None, None] * fl)
+        rhs = np.concatenate([np.broadcast_to(Bm, (M, d * nx, nx)), ga.reshape(M, d * nx, 1),
+                              gb.reshape(M, d * nx, 1), glam.reshape(M, d * nx, 1),
+                              ev["rcol"].reshape(M, d * nx, 1)], axis=2)
+        Y = np.linalg.solve(A, rhs)                      # (M, d nx, nx + 4)
+        if not np.all(np.isfinite(Y)):
+            raise ConvergenceError("collocation: singular interval block")
+        Yr = Y.reshape(M, d, nx, nx + 4)
+        DcY = np.einsum("k,ikna->ina", tab.D[1:], Yr)    # (M, nx, nx + 4)
+        Aint = np.zeros((M, nx + 4, nx + 4))
+        Aint[:, :nx, :nx] = tab.D[0] * I[None] - DcY[:, :, :nx]
+        Aint[:, :nx, nx] = -DcY[:, :, nx]
+        Aint[:, :nx, nx + 1] = -DcY[:, :, nx + 1]
+        Aint[:, :nx, nx + 2] = -DcY[:, :, nx + 2]
+        Aint[:, :nx, nx + 3] = -DcY[:, :, nx + 3] - ev["rcont"]
+        Aint[:, nx:, nx:] = np.eye(4)
+        nb, nseg = self.nb, self.nb - 1
+        prefix = np.empty_like(Aint)
+        segp = np.empty((nseg, nx + 4, nx + 4))
+        I4 = np.eye(nx + 4)
+        for j in range(nseg):
+            P = I4
+            for i in range(self.first[j], self.first[j] + self.N[j]):
+                prefix[i] = P
+                P = Aint[i] @ P
+            segp[j] = P
+        aut = self.autonomous
+        nz = nx + int(aut) + 1
+        i_T = nx if aut else -1
+        i_l = nz - 1
+        tP = np.zeros((nb, nz))
+        tq = np.zeros(nb)
+        fixed = ~self.kind
+        if aut:
+            tP[fixed, i_T] = self.sigma[fixed]
+        else:
+            # fixed boundaries tau0 + sigma k T move with T(lam)
+            tP[fixed, i_l] = (self.cycle0 + self.sigma[fixed] * self.periods) * dT_dlam
+        el = np.zeros(nz)
+        el[i_l] = 1.0
+        P = np.zeros((nx, nz))
+        P[:, :nx] = I
+        q = np.zeros(nx)
+        Pseg = np.zeros((nseg, nx, nz))
+        qseg = np.zeros((nseg, nx))
+        ev_pos = {int(bi): e for e, bi in enumerate(self.ev_b)}
+        for j in range(nseg):
+            Pseg[j], qseg[j] = P, q
+            S = segp[j]
+            Phi, ab, bb, lb, cb = S[:nx, :nx], S[:nx, nx], S[:nx, nx + 1], S[:nx, nx + 2], S[:nx, nx + 3]
+            P = Phi @ P + np.outer(ab, tP[j]) + np.outer(lb, el)
+            q = Phi @ q + ab * tq[j] + cb
+            if self.kind[j + 1]:
+                e = ev_pos[j + 1]
+                gx, gt = ev["gx"][e], ev["gt"][e]
+                den = gx @ bb + gt
+                if not np.isfinite(den) or abs(den) < 1e-300:
+                    raise ConvergenceError("collocation: a switching condition is tangent to the orbit "
+                                           "(grazing): its event time is undetermined")
+                gle = 0.0 if gl is None else gl[e]
+                tP[j + 1] = -(gx @ P + gle * el) / den
+                tq[j + 1] = -(ev["rev"][e] + gx @ q) / den
+            P = P + np.outer(bb, tP[j + 1])
+            q = q + bb * tq[j + 1]
+        ch = Chain()
+        ch.Pseg, ch.qseg, ch.tP, ch.tq, ch.P, ch.q = Pseg, qseg, tP, tq, P, q
+        ch.prefix, ch.segp, ch.Y, ch.nz, ch.i_T, ch.i_l = prefix, segp, Y, nz, i_T, i_l
+        if fl is None:
+            ev["_chain"] = ch
+        return ch
+
+    def back(self, ch: Chain, z: np.ndarray, residual: bool) -> np.ndarray:
+        """``dw`` from the condensed ``z = (dx0[, dT], dlam)``; ``residual``: the
+        inhomogeneous part included."""
+        nx, M, d = self.nx, self.M, self.tab.degree
+        dl = float(z[ch.i_l])
+        dXs = np.einsum("jna,a->jn", ch.Pseg, z) + (ch.qseg if residual else 0.0)
+        tb_d = ch.tP @ z + (ch.tq if residual else 0.0)
+        seg = self.seg_of
+        one = np.ones((M, 1)) if residual else np.zeros((M, 1))
+        v = np.concatenate([dXs[seg], tb_d[seg][:, None], tb_d[seg + 1][:, None], np.full((M, 1), dl), one], axis=1)
+        dX0 = np.einsum("imk,ik->im", ch.prefix[:, :nx, :], v)
+        da, db = tb_d[seg], tb_d[seg + 1]
+        Y = ch.Y
+        dXc = -(np.einsum("ika,ia->ik", Y[:, :, :nx], dX0) + Y[:, :, nx] * da[:, None]
+                + Y[:, :, nx + 1] * db[:, None] + Y[:, :, nx + 2] * dl)
+        if residual:
+            dXc = dXc - Y[:, :, nx + 3]
+        dX = np.concatenate([dX0[:, None, :], dXc.reshape(M, d, nx)], axis=1)
+        parts = [dX.ravel(), tb_d[self.ev_b]]
+        if self.autonomous:
+            parts.append([z[ch.i_T]])
+        return np.concatenate(parts)
+
+    def factors(self, ev, *, frozen_events: bool = False, ch: Chain | None = None) -> list[np.ndarray]:
+        """Transition matrices of the linearised collocation equations from
+        fixed boundary to fixed boundary (event times eliminated by their
+        switching conditions; ``frozen_events``: held fixed instead, the
+        saltation check).  Their product is the monodromy."""
+        segp = (self.chain(ev) if ch is None else ch).segp
+        nx = self.nx
+        ev_pos = {int(bi): e for e, bi in enumerate(self.ev_b)}
+        out = []
+        P = np.eye(nx)
+        tP = np.zeros((self.nb, nx))
+        for j in range(self.nb - 1):
+            if not self.kind[j]:
+                P = np.eye(nx)  # restart at a fixed boundary (its time does not move)
+            S = segp[j]
+            Phi, ab, bb = S[:nx, :nx], S[:nx, nx], S[:nx, nx + 1]
+            P = Phi @ P if frozen_events else Phi @ P + np.outer(ab, tP[j])
+            if self.kind[j + 1] and not frozen_events:
+                e = ev_pos[j + 1]
+                gx, gt = ev["gx"][e], ev["gt"][e]
+                tP[j + 1] = -(gx @ P) / (gx @ bb + gt)
+                P = P + np.outer(bb, tP[j + 1])
+            if not self.kind[j + 1]:
+                out.append(P.copy())
+        return out
+
+    # --- polynomials -------------------------------------------------------
+    def trajectory(self, X, tb) -> Callable[[np.ndarray], np.ndarray]:
+        """``x(tau)`` from the interval polynomials (vectorised callable)."""
+        t0, h = self.interval_times(tb)
+        tab = self.tab
+
+        def xf(tau):
+            tau = np.atleast_1d(np.asarray(tau, dtype=float))
+            i = np.clip(np.searchsorted(t0, tau, side="right") - 1, 0, self.M - 1)
+            s = np.clip((tau - t0[i]) / h[i], 0.0, 1.0)
+            Bv = tab.basis(s)                                # (n, d+1)
+            return np.einsum("nk,nkx->nx", Bv, X[i])
+
+        return xf
+
+    def initial_values(self, xf: Callable) -> np.ndarray:
+        """The unknown vector from a trajectory and the signature's times."""
+        tb = np.asarray(self.sig.times, dtype=float)
+        te = tb[self.ev_b]
+        t0, h = self.interval_times(tb)
+        tn = self.node_times(t0, h)
+        pts = np.concatenate([t0[:, None], tn], axis=1)
+        X = xf(pts.ravel()).reshape(self.M, self.tab.degree + 1, self.nx)
+        return self.pack(X, te, self.Ttot)
+
+    def mode_violation(self, w) -> float:
+        """Largest excursion of a deflection off its segment's branch, sampled
+        on every interval (0 when the signature is consistent)."""
+        if not self.use_modes:
+            return 0.0
+        X, te, Ttot = self.unpack(w)
+        tb = self.boundary_times(te, Ttot)
+        tab = self.tab
+        t0, h = self.interval_times(tb)
+        ns_ = 2 * tab.degree + 2
+        s = (np.arange(ns_) + 0.5) / ns_
+        tt = (t0[:, None] + s[None, :] * h[:, None]).ravel()
+        Bv = tab.basis(s)
+        Xs = np.einsum("sk,ikx->isx", Bv, X).reshape(-1, self.nx)
+        seg = np.repeat(self.seg_of, ns_)
+        S, _ = self.excitation_points(tt, seg)
+        n = tt.size
+        D = self.fns.mapped("defl", n)(tt[None, :], Xs.T, self.p, S)[0].reshape(self.nsw, n)
+        m = self.sig.modes[seg].T
+        b = self.b[:, None]
+        viol = np.where(m > 0, b - D, np.where(m < 0, D + b, np.abs(D) - b))
+        return float(max(0.0, viol.max()))
+
+    def deflections(self, tt, xs, seg) -> np.ndarray:
+        """Deflections ``(nsw, len(tt))`` at states ``xs`` of segments ``seg``."""
+        S, _ = self.excitation_points(tt, seg)
+        n = np.size(tt)
+        return self.fns.mapped("defl", n)(np.atleast_1d(tt)[None, :], np.atleast_2d(xs).T, self.p,
+                                          S)[0].reshape(self.dz.n, n)
+
+    def signature_key(self):
+        """Events per (variable, level): changes between neighbours mean a grazing."""
+        from collections import Counter
+
+        c = Counter()
+        for j in self.ev_b:
+            for v, lev in self.sig.boundaries[j].changes:
+                c[(int(v), int(lev))] += 1
+        return c

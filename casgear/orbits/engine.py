@@ -1,0 +1,772 @@
+"""The pseudo-arclength engine: one, written against the method protocol.
+
+The engine steps along a branch of periodic orbits of any method of
+:mod:`casgear.orbits.protocol` (shooting, multiple shooting, collocation) and
+never asks which one it holds: the predictor, the consistency check of a
+converged point, the contact-structure key, the grazing tests and the doubled
+problem of branch switching are the method's (:class:`OrbitMethod`); the
+corrector is the one Newton (:func:`casgear.orbits.newton.newton`, bordered
+by the arclength row, with its Broyden option where the method supports it).
+
+* metric: ``<(x1, l1), (x2, l2)> = theta/nx x1.x2 + (1 - theta) l1 l2`` on the
+  start state and the parameter only (docs/continuation.md);
+* :class:`Engine` -- corrector, tangent, predictor, one step, detection and
+  localisation of special points (Illinois on the test functions; grazings
+  from the method's :class:`~casgear.orbits.protocol.GrazingTest`);
+* :func:`run_direction` -- one direction of a branch: step control, bounds,
+  closed loops, merging of a doubled branch, checkpoints.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from casgear.errors import ConvergenceError
+from casgear.orbits.kinds import Kind
+from casgear.orbits.newton import newton
+from casgear.orbits.points import ContinuationSettings, SpecialPoint
+
+__all__ = ["Engine", "Point", "run_direction", "flipped", "step_cap"]
+
+#: Multipliers closer than this (relative) to each other are one crossing.
+_SAME_MU = 1e-6
+
+
+class Point:
+    """An accepted (or trial) point: the method's context and unknowns, the
+    linearisation there, the unit tangent in ``(x0, lam)`` and ``w``."""
+
+    __slots__ = ("ctx", "w", "lam", "lin", "x0", "tx", "tl", "tw", "mu", "det", "iters", "s", "_profile",
+                 "_orbit", "meth", "key")
+
+    def __init__(self, meth, ctx, w, lam, lin, iters=0):
+        self.meth, self.ctx, self.w, self.lam, self.lin, self.iters = meth, ctx, w, float(lam), lin, iters
+        self.x0 = np.asarray(lin.x0, dtype=float).copy()
+        self.tx = self.tl = self.tw = None
+        self.mu = None
+        self.det = 0.0
+        self.s = 0.0
+        self._profile = None
+        self._orbit = None
+        self.key = None
+
+    @property
+    def profile(self):
+        if self._profile is None:
+            self._profile = self.meth.profile(self.ctx, self.w, self.lam, self.lin)
+        return self._profile
+
+    @property
+    def orbit(self):
+        if self._orbit is None:
+            self._orbit = self.meth.orbit(self.ctx, self.w, self.lam, self.lin, mu=self.mu, iterations=self.iters)
+        return self._orbit
+
+    def slim(self):
+        """Drop the linearisation's bulk (keep what the orbit and the table need)."""
+        if isinstance(self.lin, _Slim):
+            return
+        _ = self.orbit
+        _ = self.profile
+        self.lin = _Slim(self.lin)
+
+
+class _Slim:
+    """What remains of a linearisation on a stored point."""
+
+    def __init__(self, lin):
+        self.x0 = lin.x0
+        self.res = lin.res
+        self.Px = lin.Px
+        self.Pl = lin.Pl
+        self.ctx = lin.ctx
+
+
+class _Turned(ConvergenceError):
+    """A step rejected for the angle between its tangents."""
+
+
+class Engine:
+    """Pseudo-arclength continuation of one method's orbits in one parameter.
+
+    Parameters
+    ----------
+    meth : OrbitMethod
+        Bound to the problem (its ``index`` the continuation parameter).
+    settings : ContinuationSettings
+    bounds : (lo, hi)
+    param : str
+    show_progress : bool
+    """
+
+    def __init__(self, meth, settings: ContinuationSettings, bounds, param: str, show_progress=False):
+        self.m = meth
+        self.st = settings
+        self.lo, self.hi = bounds
+        self.param = param
+        nx = meth.nx
+        self._sb = 1.0
+        self._jump = False
+        self._best_s = 0.0
+        self.near_step = settings.near_step if settings.near_step is not None else float(meth.near_step_default)
+        self.A, self.B = settings.theta / nx, 1.0 - settings.theta
+        self.show_progress = show_progress
+
+    # --- metric ---------------------------------------------------------------
+    def dot(self, x1, l1, x2, l2) -> float:
+        return float(self.A * np.dot(x1, x2) + self.B * l1 * l2)
+
+    def norm(self, x, l) -> float:
+        return math.sqrt(max(self.dot(x, l, x, l), 0.0))
+
+    # --- corrector -------------------------------------------------------------
+    def correct(self, ctx, w, lam, row, target, max_iter=None, chord=None):
+        """Newton on ``F = 0, cx.x0 + cl lam = target``; ``(ctx, w, lam, lin, iterations)``.
+
+        ``chord``: a linearisation near the solution (the step's start) for the
+        quasi-Newton variant (methods with ``supports_chord``); raises
+        ConvergenceError when the corrector fails."""
+        st = self.st
+        max_iter = st.max_iter if max_iter is None else max_iter
+        out = newton(self.m, ctx, w, lam, tol=st.tol, max_iter=max_iter, row=row, target=target,
+                     line_search=False, broyden=chord)
+        if not out.ok:
+            raise ConvergenceError(f"corrector: {out.message or out.code}")
+        return out.lin.ctx, out.w, out.lam, out.lin, out.iterations
+
+    def row(self, pt: Point):
+        return self.A * pt.tx, self.B * pt.tl
+
+    def arc_target(self, pt: Point, sigma: float) -> float:
+        cx, cl = self.row(pt)
+        return float(cx @ pt.x0 + cl * pt.lam + sigma)
+
+    # --- tangent, multipliers --------------------------------------------------
+    def finish(self, pt: Point, ref):
+        """Tangent oriented along ``ref`` (``(tx, tl)``; None: increasing
+        parameter), multipliers, bordered determinant sign, contact key."""
+        lin = pt.lin
+        nx = self.m.nx
+        if ref is None:
+            rx, rl = np.zeros(nx), 1.0
+        else:
+            rx, rl = ref
+        try:
+            dw, dz, dl = lin.null(self.A * rx, self.B * rl)
+        except (ConvergenceError, np.linalg.LinAlgError):
+            # the reference is orthogonal to the tangent (a start at a fold): the kernel
+            dw, dz, dl = lin.kernel()
+            if self.dot(dz, dl, rx, rl) < 0:
+                dw, dz, dl = -dw, -dz, -dl
+        nrm = self.norm(dz, dl)
+        if not (np.isfinite(nrm) and nrm > 0):
+            raise ConvergenceError("tangent: zero or non-finite")
+        pt.tx, pt.tl, pt.tw = dz / nrm, dl / nrm, dw / nrm
+        pt.mu = lin.multipliers()
+        pt.det = lin.bordered_sign(self.A * pt.tx, self.B * pt.tl)
+        pt.key = self.m.key(pt.ctx)
+        return pt
+
+    # --- one step --------------------------------------------------------------
+    def predict(self, pt: Point, sigma: float, force: bool = False):
+        """``(ctx, w, lam)`` of the method's predictor (None: no fallback)."""
+        return self.m.predict(pt.ctx, pt.w, pt.lam, pt.tw, pt.tl, sigma, force=force)
+
+    def step_from(self, pt: Point, sigma: float, anchor: Point | None = None) -> Point:
+        """Predictor from ``pt``, corrector on the hyperplane of ``anchor``
+        (default ``pt``) at ``sigma`` from it.  Raises ConvergenceError."""
+        anchor = pt if anchor is None else anchor
+        if anchor is pt:
+            dsig = sigma
+        else:
+            c = self.dot(anchor.tx, anchor.tl, pt.tx, pt.tl)
+            s_pt = self.dot(anchor.tx, anchor.tl, pt.x0 - anchor.x0, pt.lam - anchor.lam)
+            dsig = (sigma - s_pt) / c if abs(c) > 1e-3 else sigma - s_pt
+        row, target = self.row(anchor), self.arc_target(anchor, sigma)
+        ctx, w, lam = self.predict(pt, dsig)
+        try:
+            ctx, w, lam, lin, it = self.correct(ctx, w, lam, row, target, chord=pt.lin)
+        except ConvergenceError:
+            # the method's fallback predictor (collocation: an event may cross a
+            # boundary inside the corrector: the signature of the predicted orbit)
+            again = self.predict(pt, dsig, force=True)
+            if again is None:
+                raise
+            ctx, w, lam = again
+            ctx, w, lam, lin, it = self.correct(ctx, w, lam, row, target)
+        for _ in range(3):
+            ok, ctx2, w2 = self.m.accept(ctx, w, lam, lin)
+            if ok:
+                break
+            ctx, w, lam, lin, it2 = self.correct(ctx2, w2, lam, row, target)
+            it += it2
+        else:
+            raise ConvergenceError(f"{self.m.name}: the point does not fit its context after three corrections")
+        new = Point(self.m, ctx, w, lam, lin, it)
+        return self.finish(new, (anchor.tx, anchor.tl))
+
+    def natural(self, pt: Point, lam_target: float) -> Point:
+        """The point at ``lam = lam_target`` near ``pt`` (a bound)."""
+        sig = (lam_target - pt.lam) / pt.tl if abs(pt.tl) > 1e-12 else 0.0
+        ctx, w, lam = self.predict(pt, sig)
+        row = (np.zeros(self.m.nx), 1.0)
+        ctx, w, lam, lin, it = self.correct(ctx, w, lam_target, row, lam_target)
+        ok, ctx2, w2 = self.m.accept(ctx, w, lam, lin)
+        if not ok:
+            ctx, w, lam, lin, it = self.correct(ctx2, w2, lam, row, lam_target)
+        new = Point(self.m, ctx, w, lam, lin, it)
+        return self.finish(new, (pt.tx, pt.tl))
+
+    def start(self, ctx, w, lam0, ref=None) -> Point:
+        """Correct an orbit at fixed ``lam`` (to the continuation's tolerance) and take its tangent."""
+        ctx, w, lam, lin, it = self.correct(ctx, w, lam0, (np.zeros(self.m.nx), 1.0), lam0,
+                                            max_iter=self.st.max_iter + 6)
+        return self.finish(Point(self.m, ctx, w, lam, lin, it), ref)
+
+    def detect(self, a: Point, b: Point, sigma_b: float, switched: bool = False) -> list[SpecialPoint]:
+        """Special points between consecutive points ``a`` and ``b``.
+
+        Near the unit circle (a multiplier within 0.15 of it at either end)
+        the step is first sampled at ``scan`` interior points (shooting:
+        the RK4 map's multipliers jump where a contact change crosses a
+        stage time, so a crossing and its return may both lie inside one
+        step), and every sub-interval is searched."""
+        n = self.st.scan if self.st.scan is not None else 0
+        near = min(float(np.min(np.abs(np.abs(p.mu) - 1.0))) if np.all(np.isfinite(p.mu)) else 1.0
+                   for p in (a, b))
+        if n <= 0 or near > 0.1 or not self.st.detect or abs(sigma_b) < 4 * self.st.ds_min or \
+                abs(b.lam - a.lam) < 1e-4 * max(1.0, abs(a.lam)):
+            return self._detect_pair(a, b, sigma_b, switched)
+        self._sb = sigma_b
+        pts = [(0.0, a)]
+        for i in range(1, n + 1):
+            s_i = sigma_b * i / (n + 1)
+            pt = self.trial(a, b, s_i)
+            if pt is not None:
+                pts.append((s_i, pt))
+        pts.append((sigma_b, b))
+        out: list[SpecialPoint] = []
+        for (s0, p0), (s1, p1) in zip(pts[:-1], pts[1:]):
+            sub = self.dot(p0.tx, p0.tl, p1.x0 - p0.x0, p1.lam - p0.lam)
+            for sp in self._detect_pair(p0, p1, sub, switched and s0 == 0.0):
+                sp.s += s0
+                out.append(sp)
+        return out
+
+    def _detect_pair(self, a: Point, b: Point, sigma_b: float, switched: bool = False) -> list[SpecialPoint]:
+        kinds = self.st.detect
+        if switched:
+            kinds = tuple(k for k in kinds if k in ("period-doubling", "neimark-sacker", "grazing"))
+        if not kinds:
+            return []
+        found: list[SpecialPoint] = []
+        fold = np.sign(a.tl) != np.sign(b.tl) and a.tl != 0 and b.tl != 0 and not switched
+        crossings = _crossings(a.mu, b.mu)
+        plus = [c for c in crossings if c["type"] == "+1"] if not switched else []
+        if fold:
+            if plus:
+                plus.sort(key=lambda c: abs(c["mu_x"] - 1))
+                plus = plus[1:]
+            if "fold" in kinds:
+                found.append(self.localise(a, b, sigma_b, "fold", None))
+        for c in plus:
+            if "branch-point" in kinds:
+                found.append(self.localise(a, b, sigma_b, "branch-point", c))
+        if not fold and not plus and a.det != b.det and a.det != 0 and b.det != 0 and "branch-point" in kinds \
+                and not switched:
+            found.append(self.localise(a, b, sigma_b, "branch-point", {"type": "det", "mu_x": 1.0 + 0j, "n": 1}))
+        for c in crossings:
+            if c["type"] == "-1" and "period-doubling" in kinds:
+                found.append(self.localise(a, b, sigma_b, "period-doubling", c))
+            elif c["type"] == "complex" and "neimark-sacker" in kinds:
+                found.append(self.localise(a, b, sigma_b, "neimark-sacker", c))
+        if "grazing" in kinds:
+            found += self.grazings(a, b, sigma_b)
+        return [sp for sp in found if sp is not None]
+
+    def trial(self, a: Point, b: Point, sigma: float) -> Point | None:
+        """Corrected point on ``a``'s hyperplane at ``sigma``, from ``a``'s
+        context first, then from ``b``'s."""
+        for start in ((a, b) if sigma <= 0.5 * self._sb else (b, a)):
+            try:
+                return self.step_from(start, sigma, anchor=a)
+            except (ConvergenceError, np.linalg.LinAlgError, ValueError):
+                continue
+        return None
+
+    def localise(self, a: Point, b: Point, sigma_b: float, kind: str, cross: dict | None) -> SpecialPoint | None:
+        self._sb = sigma_b
+        use_det = cross is not None and cross.get("type") == "det"
+        # the crossing multiplier at every evaluated sigma: a trial takes the
+        # multiplier nearest to the interpolation between its bracket's ends
+        known: dict[float, complex] = {}
+        if cross is not None and not use_det:
+            known = {0.0: complex(cross["mu_a"]), float(sigma_b): complex(cross["mu_b"])}
+
+        def psi(pt: Point, s: float | None = None) -> float:
+            if kind == "fold":
+                return float(pt.tl)
+            if use_det:
+                return float(pt.det)
+            mu = pt.mu
+            cand = mu
+            if s in known:
+                est = known[s]
+            else:
+                ks = np.array(sorted(known))
+                lo_ = ks[ks <= s].max() if np.any(ks <= s) else ks.min()
+                hi_ = ks[ks >= s].min() if np.any(ks >= s) else ks.max()
+                th = 0.0 if hi_ == lo_ else (s - lo_) / (hi_ - lo_)
+                est = known[lo_] + th * (known[hi_] - known[lo_])
+            c = complex(cand[np.argmin(np.abs(cand - est))])
+            known[s] = c
+            return float(abs(c) - 1.0)
+
+        fa = psi(a, 0.0)
+        fb = psi(b, float(sigma_b))
+        best, info = self._illinois(a, b, 0.0, fa, sigma_b, fb, psi, kind)
+        if best is None:
+            return None
+        pt, err, conv, trials = best
+        if kind != "fold" and not use_det:
+            c = known[self._best_s]
+        else:
+            c = pt.mu[np.argmin(np.abs(pt.mu - 1.0))]
+        if kind in ("period-doubling", "neimark-sacker", "branch-point") and not use_det:
+            # the localised multiplier decides the kind (a crossing near -1 that is complex is NS)
+            real = abs(c.imag) <= 1e-6 * max(abs(c), 1e-300)
+            if real and c.real < 0:
+                kind = "period-doubling"
+            elif real:
+                kind = "branch-point" if kind != "fold" else kind
+            else:
+                kind = "neimark-sacker"
+        sp = SpecialPoint(kind=kind, value=pt.lam, orbit=pt.orbit, multiplier=complex(c), angle=float(abs(np.angle(c))),
+                          multiplicity=int(cross["n"]) if cross else 1, error=err, converged=conv,
+                          info={"test": "t_param" if kind == "fold" else ("bordered determinant" if use_det else
+                                                                          "|mu| - 1"),
+                                "trials": trials, "bordered_det_changes": bool(a.det != b.det),
+                                "test_jumps": bool(self._jump)})
+        sp._pt = pt
+        sp.s = float(self.dot(a.tx, a.tl, pt.x0 - a.x0, pt.lam - a.lam))
+        return sp
+
+    def _illinois(self, a, b, s0, f0, s1, f1, psi, kind):
+        """Illinois (modified regula falsi) on ``psi(trial(sigma))``."""
+        st = self.st
+        best = None   # (|f|, pt)
+        pts = {}
+        hist: list[float] = []
+        self._jump = False
+        side = 0
+        trials = 0
+        lam0, lam1 = a.lam, b.lam
+        conv = False
+        for it in range(st.loc_max_iter):
+            if f1 == f0:
+                s = 0.5 * (s0 + s1)
+            else:
+                s = (s0 * f1 - s1 * f0) / (f1 - f0)
+            lo, hi = min(s0, s1), max(s0, s1)
+            if not (lo < s < hi):
+                s = 0.5 * (s0 + s1)
+            pt = self.trial(a, b, s)
+            trials += 1
+            if pt is None:
+                # no orbit there on either signature: bisect towards the nearer end
+                s_alt = 0.5 * (s0 + s)
+                pt = self.trial(a, b, s_alt)
+                trials += 1
+                if pt is None:
+                    break
+                s = s_alt
+            f = psi(pt, s)
+            pts[s] = pt
+            if best is None or abs(f) < best[0]:
+                best = (abs(f), pt, s)
+            if f == 0.0:
+                s0 = s1 = s
+                lam0 = lam1 = pt.lam
+                conv = True
+                break
+            if np.sign(f) == np.sign(f1):
+                s1, f1, lam1 = s, f, pt.lam
+                if side == -1:
+                    f0 *= 0.5
+                side = -1
+            else:
+                s0, f0, lam0 = s, f, pt.lam
+                if side == 1:
+                    f1 *= 0.5
+                side = 1
+            dl = abs(lam1 - lam0)
+            ds_ = abs(s1 - s0)
+            scale = max(1.0, abs(pt.lam))
+            hist.append(abs(f))
+            if len(hist) >= 5 and min(hist[-2:]) > 0.1 * min(hist[-5:-2]) and \
+                    dl <= 1e-7 * scale and min(hist[-2:]) > 1e-8:
+                # (a test function stalled at its round-off, 1e-14, is converged, not jumping;
+                # the RK4 map's jumps are 1e-3..1e-1)
+                # |psi| stops decreasing while the bracket shrinks: the test function
+                # jumps there (a non-smooth map); the bracket is the answer
+                conv = True
+                self._jump = True
+                break
+            if kind == "fold":
+                if ds_ <= 1e-7 * abs(self._sb) or abs(f) <= 1e-13:
+                    conv = True
+                    break
+            elif dl <= st.loc_tol * scale or ds_ <= 1e-14 * abs(self._sb) or abs(f) <= 1e-15:
+                conv = True
+                break
+        if best is None:
+            return None, {}
+        err = abs(lam1 - lam0)
+        self._best_s = best[2]
+        return (best[1], err, conv, trials), {}
+
+    # --- grazing ------------------------------------------------------------
+    def grazings(self, a: Point, b: Point, sigma_b: float) -> list[SpecialPoint]:
+        """The method's grazing tests between ``a`` and ``b``, localised:
+        two-sided ones by Illinois, one-sided ones from their side."""
+        out = []
+        for test in self.m.grazing_tests(a, b):
+            sp = self._two_sided(a, b, sigma_b, test) if test.two_sided else self._one_sided(a, b, sigma_b, test)
+            if sp is not None:
+                out.append(sp)
+        return out
+
+    def _two_sided(self, a, b, sigma_b, test):
+        def psi(pt, s=None):
+            return test.psi(pt)
+
+        self._sb = sigma_b
+        fa, fb = psi(a), psi(b)
+        best, _ = self._illinois(a, b, 0.0, fa, sigma_b, fb, psi, "grazing")
+        if best is None:
+            return None
+        pt, err, conv, trials = best
+        exc, other = (b, a) if test.exists_at is b else (a, b)
+        sp = SpecialPoint(kind=Kind.GRAZING, value=pt.lam, orbit=pt.orbit, error=err, converged=conv, mesh=test.mesh,
+                          meshes=test.meshes, flank=test.flank, event=test.event,
+                          appears="increasing" if exc.lam > other.lam else "decreasing",
+                          info={"test": test.test, "trials": trials})
+        sp._pt = pt
+        sp.s = float(self.dot(a.tx, a.tl, pt.x0 - a.x0, pt.lam - a.lam))
+        return sp
+
+    def _one_sided(self, a, b, sigma_b, test):
+        """Localise a grazing from the side where the excursion exists: its
+        depth (``test.psi``) is linear in the parameter near the grazing, its
+        duration goes like a square root.  The first step is Newton on the
+        squared duration (its rate from the tangent), then secant steps on
+        the depth, each damped to 0.9 so the trials stay on the valid side;
+        the value is the secant's zero."""
+        self._sb = sigma_b
+        side = test.side
+        other = a if side is b else b
+        sig_side = sigma_b if side is b else 0.0
+        accepted = test.extra.get("accepted")
+
+        def dlds(pt):
+            return pt.tl / self.dot(a.tx, a.tl, pt.tx, pt.tl)
+
+        def rate(pt):
+            return test.duration_rate(pt) / self.dot(a.tx, a.tl, pt.tx, pt.tl)
+
+        cur, s_in = side, sig_side
+        s_out = 0.0 if sig_side != 0.0 else sigma_b
+        D0 = test.psi(cur)
+        if D0 is None:
+            return None
+        hist = [(s_in, D0, test.duration(cur))]        # (sigma, depth, duration) of valid trials
+        trials, conv = 0, False
+        s_g = s_in
+        for _ in range(self.st.loc_max_iter):
+            s_c, D_c, d_c = hist[-1]
+            if len(hist) >= 2 and hist[-2][1] != D_c:
+                s_p, D_p, _ = hist[-2]
+                s_g = s_c - D_c * (s_c - s_p) / (D_c - D_p)
+            else:
+                r = rate(cur)
+                s_g = s_c - 0.5 * d_c / r if r else float("nan")
+            if not np.isfinite(s_g):
+                s_g = s_c
+                break
+            step = s_g - s_c
+            if abs(step) <= 1e-13 * abs(sigma_b) or \
+                    abs(step * dlds(cur)) <= self.st.loc_tol * max(1.0, abs(cur.lam)):
+                conv = True
+                break
+            target = s_in + 0.9 * step
+            if not (min(s_in, s_out) < target < max(s_in, s_out)):
+                target = 0.5 * (s_in + s_out)
+            trials += 1
+            try:
+                pt = self.step_from(cur, target, anchor=a)
+                if pt.key != side.key:
+                    raise ConvergenceError("the events per mesh changed")
+                Dn = test.psi(pt)
+                if Dn is None or not Dn > 0:
+                    raise ConvergenceError("excursion gone")
+                dn = test.duration(pt)
+            except (ConvergenceError, np.linalg.LinAlgError, ValueError):
+                s_out = target
+                continue
+            if accepted is not None:
+                accepted(pt)
+            cur, s_in = pt, target
+            hist.append((target, Dn, dn))
+        # the parameter at the zero of the depth (first order from the last valid trial)
+        lam_g = cur.lam + (s_g - s_in) * dlds(cur)
+        sp = SpecialPoint(kind=Kind.GRAZING, value=float(lam_g), orbit=cur.orbit, error=abs(lam_g - cur.lam),
+                          converged=conv, mesh=test.mesh, meshes=test.meshes, flank=test.flank, event=test.event,
+                          appears="increasing" if side.lam > other.lam else "decreasing",
+                          info={"test": test.test, "trials": trials, "depth": float(hist[-1][1]),
+                                "duration": float(hist[-1][2]), "distance": float(abs(lam_g - cur.lam))})
+        sp._pt = cur
+        sp.s = float(self.dot(a.tx, a.tl, cur.x0 - a.x0, cur.lam - a.lam))
+        return sp
+
+
+def _match(mu_a: np.ndarray, mu_b: np.ndarray) -> list[tuple[int, int]]:
+    """Greedy nearest pairs of two multiplier sets."""
+    n = mu_a.size
+    D = np.abs(mu_a[:, None] - mu_b[None, :])
+    pairs, used_a, used_b = [], set(), set()
+    for flat in np.argsort(D, axis=None):
+        i, j = divmod(int(flat), n)
+        if i in used_a or j in used_b:
+            continue
+        pairs.append((i, j))
+        used_a.add(i)
+        used_b.add(j)
+        if len(pairs) == n:
+            break
+    return pairs
+
+
+def _mu_move(mu_a, mu_b) -> float:
+    """Largest distance between matched multipliers of two points, among
+    those near the unit circle (``|mu|`` in [1/2, 2] at either point: only
+    these can cross it)."""
+    mu_a, mu_b = np.asarray(mu_a, complex), np.asarray(mu_b, complex)
+    if mu_a.size != mu_b.size or not (np.all(np.isfinite(mu_a)) and np.all(np.isfinite(mu_b))):
+        return 0.0
+    out = 0.0
+    for i, j in _match(mu_a, mu_b):
+        r = (abs(mu_a[i]), abs(mu_b[j]))
+        if any(0.5 <= v <= 2.0 for v in r):
+            out = max(out, float(abs(mu_a[i] - mu_b[j])))
+    return out
+
+
+def _crossings(mu_a: np.ndarray, mu_b: np.ndarray) -> list[dict]:
+    """Multipliers crossing the unit circle between two points (matched by
+    proximity): ``type`` "+1", "-1" or "complex", ``mu_x`` the interpolated
+    crossing, ``n`` how many equal ones cross together."""
+    mu_a = np.asarray(mu_a, dtype=complex)
+    mu_b = np.asarray(mu_b, dtype=complex)
+    if mu_a.size != mu_b.size or not (np.all(np.isfinite(mu_a)) and np.all(np.isfinite(mu_b))):
+        return []
+    pairs = _match(mu_a, mu_b)
+    raw = []
+    for i, j in pairs:
+        ra, rb = abs(mu_a[i]) - 1.0, abs(mu_b[j]) - 1.0
+        if ra * rb < 0:
+            th = ra / (ra - rb)
+            mx = mu_a[i] + th * (mu_b[j] - mu_a[i])
+            real_a = abs(mu_a[i].imag) <= 1e-9 * abs(mu_a[i])
+            real_b = abs(mu_b[j].imag) <= 1e-9 * abs(mu_b[j])
+            ang = abs(np.angle(mx))
+            if real_a and real_b:
+                typ = "-1" if mx.real < 0 else "+1"
+            elif real_a or real_b:
+                # a complex pair that met on the real axis within the step (or split
+                # from it): the real end decides; the localisation checks
+                rr = mu_a[i] if real_a else mu_b[j]
+                typ = "-1" if rr.real < 0 else "+1"
+            elif ang < 1e-3:
+                typ = "+1"
+            elif ang > math.pi - 1e-3:
+                typ = "-1"
+            else:
+                typ = "complex"
+            raw.append({"type": typ, "mu_x": complex(mx), "mu_a": mu_a[i], "mu_b": mu_b[j]})
+    # one of each conjugate pair crossing together
+    keep = []
+    for c in raw:
+        if c["type"] == "complex" and c["mu_x"].imag < 0 and any(
+                o["type"] == "complex" and abs(o["mu_x"] - np.conj(c["mu_x"])) <= 1e-6 * (1 + abs(c["mu_x"]))
+                for o in raw):
+            continue
+        keep.append(c)
+    raw = keep
+    # equal multipliers crossing together (symmetric systems): one crossing
+    out: list[dict] = []
+    for c in raw:
+        for o in out:
+            if o["type"] == c["type"] and abs(o["mu_a"] - c["mu_a"]) <= _SAME_MU * (1 + abs(c["mu_a"])) \
+                    and abs(o["mu_b"] - c["mu_b"]) <= _SAME_MU * (1 + abs(c["mu_b"])):
+                o["n"] += 1
+                break
+        else:
+            out.append({**c, "n": 1})
+    return out
+
+
+# ---------------------------------------------------------------------------
+# one direction
+# ---------------------------------------------------------------------------
+def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store, halves, restored_first=True,
+                  parent_periods=None):
+    """One direction ``d`` (+1 / -1) of a branch from ``start``, into ``h``
+    (``pts``, ``special``, ``done``, ``reason``, ``ds``: a checkpoint's half)."""
+    lo, hi = bounds
+    bar = None
+    if eng.show_progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=st.max_steps, desc=f"continuation {'forward' if d > 0 else 'backward'}", unit="step",
+                   leave=False)
+    try:
+        cur = h["pts"][-1] if h["pts"] else start
+        if not h["pts"]:
+            # the start's tangent points forward; backward flips it
+            cur = flipped(start, d)
+        ds_ = h.get("ds", st.ds)
+        if not h["pts"]:
+            # the first step too: a start next to a crossing must not step over it
+            ds_ = max(min(ds_, step_cap(eng, cur)), st.ds_min)
+        s_acc = abs(cur.s)
+        n_done = len(h["pts"])
+        detect_first = restored_first or n_done > 0
+        # consecutive rejections for the angle or the multipliers' move: a change that
+        # does not shrink with the step (a corner, a jump of a non-smooth map's
+        # multipliers) is accepted
+        turned, last_bad = 0, None
+        while n_done < st.max_steps:
+            try:
+                new = eng.step_from(cur, ds_)
+                cosang = eng.dot(cur.tx, cur.tl, new.tx, new.tl)
+                ang = math.acos(max(-1.0, min(1.0, cosang)))
+                dmu = _mu_move(cur.mu, new.mu)
+                # a k-period map's multipliers are products of k factors: their moves
+                # (and a non-smooth map's jumps) scale with k
+                bad = max(ang / st.max_angle, dmu / (st.max_dmu * eng.m.periods))
+                if bad > 1 and ds_ > st.ds_min * 1.0001 and turned < 3 and \
+                        (last_bad is None or bad < 0.9 * last_bad):
+                    turned += 1
+                    last_bad = bad
+                    raise _Turned(f"tangent turned by {math.degrees(ang):.1f} deg, a multiplier moved by {dmu:.3g}")
+                if not detect_first and ds_ > st.ds_min * 1.0001:
+                    # leaving a pitchfork (a switched branch): lam - lam* ~ c sigma^2, so the
+                    # half step must lie on the same side, closer; otherwise the branch turns
+                    # (a fold, a grazing) inside this first step: take a shorter one
+                    half = eng.step_from(cur, 0.5 * ds_)
+                    d1, dh = new.lam - cur.lam, half.lam - cur.lam
+                    if not (d1 * dh > 0 and abs(dh) < abs(d1)) or half.key != new.key:
+                        ds_ = max(0.25 * ds_, st.ds_min)
+                        continue
+            except (ConvergenceError, np.linalg.LinAlgError, ValueError) as exc:
+                if not isinstance(exc, _Turned):
+                    turned, last_bad = 0, None
+                if ds_ <= st.ds_min * 1.0001:
+                    h["reason"] = (f"corrector failed at {eng.param} = {cur.lam:.10g} with the step shrunk to "
+                                   f"ds_min = {st.ds_min:g} ({exc})")
+                    break
+                ds_ = max(0.5 * ds_, st.ds_min)
+                continue
+            turned, last_bad = 0, None
+            sigma = ds_
+            out_of = new.lam < lo or new.lam > hi
+            if out_of:
+                bound = hi if new.lam > hi else lo
+                try:
+                    edge = eng.natural(cur, bound)
+                    sigma = eng.dot(cur.tx, cur.tl, edge.x0 - cur.x0, edge.lam - cur.lam)
+                    new = edge
+                except (ConvergenceError, np.linalg.LinAlgError):
+                    pass
+            # the first step from a switching point starts on a multiplier +1 (the
+            # doubled map's pitchfork): only grazings and -1/complex crossings there
+            sps = eng.detect(cur, new, sigma, switched=not detect_first)
+            detect_first = True
+            for sp in sps:
+                sp.s = s_acc + sp.s
+            s_acc += sigma
+            new.s = s_acc * (1 if d > 0 else -1)
+            h["pts"].append(new)
+            for sp in sps:
+                h["special"].append(sp)
+            n_done += 1
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix({eng.param: f"{new.lam:.5g}", "ds": f"{ds_:.2g}"})
+            if parent_periods and any(sp.kind == "fold" and _merged(sp, parent_periods) for sp in sps):
+                h["reason"] = "merged (the doubled branch returned to its parent at a period doubling)"
+                break
+            if out_of:
+                h["reason"] = "bound"
+                break
+            if st.closed_loop and n_done >= 3:
+                dist = eng.norm(new.x0 - start.x0, new.lam - start.lam)
+                if dist < 0.75 * sigma and eng.dot(new.tx, new.tl, *(flipped(start, d).tx, flipped(start, d).tl)) > 0:
+                    h["reason"] = "closed-loop"
+                    break
+            cap = step_cap(eng, new)
+            if new.iters <= st.fast_iter:
+                ds_ = min(ds_ * st.grow, cap)
+            elif new.iters >= st.slow_iter:
+                ds_ = max(ds_ * st.shrink, st.ds_min)
+            else:
+                ds_ = min(ds_ * (1 + 0.2 * (st.grow - 1)), cap)
+            ds_ = max(ds_, st.ds_min)
+            h["ds"] = ds_
+            cur = new
+            if store is not None and n_done % store.every == 0:
+                store.save(eng, start, halves | {d: h})
+        else:
+            h["reason"] = "max-steps"
+        h["done"] = True
+        if store is not None:
+            store.save(eng, start, halves | {d: h})
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def step_cap(eng: Engine, pt: Point) -> float:
+    """Largest next step from ``pt``: near the unit circle a multiplier may
+    cross and cross back within one step unseen (a period-doubling bubble),
+    so shorter steps there; for shooting, parameter steps below
+    ``near_step`` (the RK4 map's multipliers jump where contact changes cross
+    stage times)."""
+    st = eng.st
+    near = float(np.min(np.abs(np.abs(pt.mu) - 1.0))) if pt.mu is not None and np.all(np.isfinite(pt.mu)) else 1.0
+    cap = st.ds_max * min(1.0, max(near / 0.05, 0.1))
+    if near < 0.15 and eng.near_step and pt.tl is not None and abs(pt.tl) > 0:
+        cap = min(cap, eng.near_step * max(1.0, abs(pt.lam)) / abs(pt.tl))
+    return cap
+
+
+def _merged(sp: SpecialPoint, parent_periods: int) -> bool:
+    """The doubled orbit equals its parent twice over (its halves agree)."""
+    o = sp.orbit
+    if o is None or o.periods != 2 * parent_periods:
+        return False
+    pts = np.asarray(o.points)
+    half = pts[parent_periods]
+    return float(np.max(np.abs(half - pts[0]))) <= 1e-5 * (1 + float(np.max(np.abs(pts[0]))))
+
+
+def flipped(pt: Point, d: int) -> Point:
+    if d > 0:
+        return pt
+    q = Point.__new__(Point)
+    for k in Point.__slots__:
+        setattr(q, k, getattr(pt, k))
+    q.tx, q.tl, q.tw = -pt.tx, -pt.tl, -pt.tw
+    q.det = -pt.det  # the bordered matrix has the tangent as its last row
+    return q

@@ -1,0 +1,108 @@
+"""CasADi functions evaluated at many points at once (collocation nodes, dense
+orbits), compiled once per system and called through zero-copy buffers.
+
+The CasADi virtual machine is the bottleneck of a collocation residual (the
+gearbox's excitation is ~1300 operations per node), so the node functions are
+generated as C, compiled with the package's compiler (:mod:`casgear.solve.compiled`,
+cached on disk by content hash) and loaded lazily: nothing is built at import.
+"""
+from __future__ import annotations
+
+import hashlib
+import warnings
+from typing import Callable
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["NodeFunctions", "node_functions", "call"]
+
+
+def call(F: ca.Function, args) -> list[np.ndarray]:
+    """Evaluate ``F`` on numpy arrays through ``Function.buffer`` (no DM
+    conversions: 30x faster than a DM call for ~10^4 columns).  An argument
+    with a single column is broadcast over a mapped function's columns.
+    Outputs are dense ``(rows, cols)`` arrays."""
+    buf, run = F.buffer()
+    keep = []
+    for i, a in enumerate(args):
+        r, c = F.size_in(i)
+        a = np.asarray(a, dtype=float)
+        if a.size == r * c:
+            a = a.reshape(c, r) if a.ndim == 1 or c == 1 else a.reshape(r, c).T
+        elif a.size == r:
+            a = np.broadcast_to(a.reshape(1, r), (c, r))
+        else:
+            raise ValueError(f"{F.name()}: input {i} has {a.size} values, expected {r} x {c}")
+        a = np.ascontiguousarray(a)
+        keep.append(a)
+        buf.set_arg(i, memoryview(a))
+    outs = []
+    for i in range(F.n_out()):
+        r, c = F.size_out(i)
+        o = np.empty((c, r))
+        outs.append(o)
+        buf.set_res(i, memoryview(o))
+    run()
+    return [o.T for o in outs]
+
+
+class NodeFunctions:
+    """A set of CasADi functions of one system, mapped over ``n`` columns on demand."""
+
+    def __init__(self, fns: dict[str, ca.Function]):
+        self.fns = fns
+        self._maps: dict = {}
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.fns
+
+    def mapped(self, name: str, n: int) -> Callable[..., list[np.ndarray]]:
+        """``(*args) -> outputs`` of ``fns[name]`` over ``n`` columns."""
+        k = (name, int(n))
+        if k not in self._maps:
+            if len(self._maps) > 96:
+                self._maps.clear()
+            F = self.fns[name].map(int(n)) if n > 1 else self.fns[name]
+            self._maps[k] = lambda *args, F=F: call(F, args)
+        return self._maps[k]
+
+
+def _compile(label: str, fns: dict[str, ca.Function]) -> dict[str, ca.Function]:
+    """``fns`` as compiled C (cached by content hash); the interpreted
+    functions, with one warning, when no compiler works."""
+    from casgear.solve import compiled
+
+    names = sorted(fns)
+    h = hashlib.sha256()
+    for nm in names:
+        ser = fns[nm].serialize()
+        h.update(ser.encode() if isinstance(ser, str) else bytes(ser))
+    h.update(("orbit-nodes", ca.__version__).__repr__().encode())
+    fp = h.hexdigest()
+    try:
+        path = compiled.index_lookup(fp)
+        if path is None:
+            path = compiled.build_library([fns[nm] for nm in names], label=label)
+            compiled.index_store(fp, path)
+        try:
+            return {nm: ca.external(fns[nm].name(), str(path)) for nm in names}
+        except RuntimeError as exc:
+            raise compiled.CompileError(f"cannot load {path}: {str(exc).splitlines()[0][:200]}") from None
+    except compiled.CompileError as exc:
+        warnings.warn(f"casgear: cannot compile {label} ({exc}); using the interpreted CasADi functions "
+                      "(same results, slower)", RuntimeWarning, stacklevel=4)
+        return fns
+
+
+def node_functions(system, key, make: Callable[[], dict[str, ca.Function]], *, compiled: bool = True,
+                   label: str = "") -> NodeFunctions:
+    """The :class:`NodeFunctions` ``make()`` builds, compiled or not, cached on
+    ``system`` under ``key``."""
+    def build():
+        fns = make()
+        if compiled:
+            fns = _compile(label or f"{system.name} (orbit nodes)", fns)
+        return NodeFunctions(fns)
+
+    return system.cached(("orbit_nodes", key, bool(compiled)), build)
