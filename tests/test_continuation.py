@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import casadi as ca
 import numpy as np
@@ -316,7 +317,7 @@ def test_checkpoint_resume_gives_the_same_branch(dzsys, tmp_path, monkeypatch):
     o = find_orbit(dzsys, _dzp(q, 0.6), x0=dz.CASES["hysteresis_small"]["x_guess"],
                    integrator=RK4(steps_per_period=256), estimate_accuracy=False)
     ref = continuation(o, "omega", (0.42, 0.9), ds=0.02)
-    ck = tmp_path / "branch.npz"
+    ck = tmp_path / "branch"
     calls = {"n": 0}
     real = B.Engine.step_from
 
@@ -331,14 +332,28 @@ def test_checkpoint_resume_gives_the_same_branch(dzsys, tmp_path, monkeypatch):
         continuation(o, "omega", (0.42, 0.9), ds=0.02, checkpoint=ck)
     monkeypatch.setattr(B.Engine, "step_from", real)
     assert ck.exists()
+    log = {f.name: f.read_bytes() for f in ck.iterdir()}
+    assert "definition.json" in log and len(log) >= 3
     br = continuation(o, "omega", (0.42, 0.9), ds=0.02, checkpoint=ck, resume=True)
+    # bit for bit the uninterrupted branch: every point, tangent-driven step and special point
     assert len(br.points) == len(ref.points)
-    assert np.allclose(br.values, ref.values, rtol=0, atol=1e-12)
-    assert [sp.kind for sp in br.special_points] == [sp.kind for sp in ref.special_points]
-    assert np.allclose([sp.value for sp in br.special_points], [sp.value for sp in ref.special_points], atol=1e-12)
+    assert np.array_equal(br.values, ref.values) and np.array_equal(br.s, ref.s)
+    assert np.array_equal(np.array([q.x0 for q in br.points]), np.array([q.x0 for q in ref.points]))
+    assert [repr(sp.summary()) for sp in br.special_points] == [repr(sp.summary()) for sp in ref.special_points]
+    # append-only: the interrupted run's log is still there, unchanged; the resumed run added to it
+    after = {f.name: f.read_bytes() for f in ck.iterdir()}
+    assert all(after[k] == v for k, v in log.items()) and len(after) > len(log)
     # another definition refuses the checkpoint
     with pytest.raises(InputError, match="another continuation"):
         continuation(o, "omega", (0.42, 0.8), ds=0.02, checkpoint=ck, resume=True)
+    # a truncated log entry: an error naming the file (not a zip error), nothing resumed
+    entry = sorted(f for f in ck.iterdir() if f.suffix == ".npz")[1]
+    entry.write_bytes(entry.read_bytes()[:100])
+    with pytest.raises(InputError, match=re.escape(f"{entry.name}: truncated or corrupt continuation checkpoint")):
+        continuation(o, "omega", (0.42, 0.9), ds=0.02, checkpoint=ck, resume=True)
+    # without resume the old log is replaced
+    continuation(o, "omega", (0.42, 0.9), ds=0.02, checkpoint=ck, max_steps=3)
+    assert entry.name not in {f.name for f in ck.iterdir()} or entry.read_bytes() != log[entry.name][:100]
 
 
 # ---------------------------------------------------------------------------
@@ -397,3 +412,71 @@ def test_branch_point_of_a_pitchfork():
     assert bp.info["bordered_det_changes"]
     assert not br.special("fold")
     assert abs(bp.multiplier - 1) < 1e-8
+
+
+# ---------------------------------------------------------------------------
+# bad API input, bounds (issue 19: 5, 10, 12)
+# ---------------------------------------------------------------------------
+def _duffing_c():
+    """``x'' + 0.1 x' + x + c x^3 = 0.3 cos(tau)``, ``c >= 0`` (param_bounds)."""
+    x, p, t = ca.SX.sym("x", 2), ca.SX.sym("p", 1), ca.SX.sym("tau")
+    rhs = ca.vertcat(x[1], -0.1 * x[1] - x[0] - p[0] * x[0] ** 3 + 0.3 * ca.cos(t))
+    import dataclasses
+
+    sysm = System.from_ode("duffing_c", x, rhs, p=p, tau=t, states=("x", "v"), params=("c",), defaults=[0.1],
+                           period=2 * ca.pi)
+    return dataclasses.replace(sysm, param_bounds={"c": (0.0, np.inf)})
+
+
+@pytest.fixture(scope="module")
+def duff_c():
+    sysm = _duffing_c()
+    return sysm, find_orbit(sysm, estimate_accuracy=False)
+
+
+def test_a_branch_reaching_the_parameters_limit_stops_on_it(duff_c):
+    # c < 0 is outside the allowed range: the step across c = 0 cannot be corrected,
+    # so the branch ends on the bound itself, complete ("bound", not a corrector failure)
+    sysm, o = duff_c
+    br = continuation(o, "c", (0.0, 0.2), ds=0.05)
+    assert br.ok and br.stops == {"forward": "bound", "backward": "bound"}
+    assert br.values[0] == 0.0 and br.values[-1] == pytest.approx(0.2, abs=1e-12)
+    with pytest.raises(InputError, match=re.escape("bounds = (-1, 0.2): c must lie in [0, inf]")):
+        continuation(o, "c", (-1.0, 0.2))
+
+
+@pytest.mark.parametrize("call,needle", [
+    (lambda o, b: switch_period_doubling(None, None), "branch: got NoneType, must be a Branch"),
+    (lambda o, b: switch_period_doubling(o, None), "branch: got PeriodicOrbit"),
+    (lambda o, b: switch_period_doubling(b, None), "sp: got NoneType, must be a SpecialPoint"),
+    (lambda o, b: switch_period_doubling(b, 3), "sp: got int"),
+    (lambda o, b: pd_cascade(None), "branch: got NoneType"),
+    (lambda o, b: pd_cascade(o), "branch: got PeriodicOrbit"),
+    (lambda o, b: continuation(o, "c", (0, 1), detect=42), "detect = 42"),
+    (lambda o, b: continuation(o, "c", (0, 1), ds="abc"), "ds = 'abc': must be a number"),
+    (lambda o, b: continuation(o, "c", (0, 1), resume="yes"), "resume = 'yes': must be True or False"),
+    (lambda o, b: continuation(o, "c", (0, 1), resume=True), "resume = True needs checkpoint="),
+    (lambda o, b: continuation(o, "c", (0, 1), switch_pd=10 ** 6), "switch_pd = 1000000"),
+    (lambda o, b: find_orbit(o.system, x0="abc"), "x0 = 'abc'"),
+    (lambda o, b: find_orbit(o.system, cycle0=1e20), "cycle0 = 1e+20"),
+    (lambda o, b: find_orbit(o.system, estimate_accuracy="no"), "estimate_accuracy = 'no': must be True or False"),
+])
+def test_bad_api_arguments_are_named(duff_c, call, needle):
+    sysm, o = duff_c
+    b = continuation(o, "c", (0.05, 0.15), max_steps=2)
+    with pytest.raises(InputError) as ei:     # InputError is a ValueError
+        call(o, b)
+    assert isinstance(ei.value, ValueError) and needle in str(ei.value) and "\n" not in str(ei.value)
+
+
+def test_an_orbit_not_found_reports_no_stability(duff_c):
+    from casgear.orbits import Shooting
+
+    sysm, _ = duff_c
+    o = find_orbit(sysm, x0=[40.0, -30.0], method=Shooting(max_iter=1), estimate_accuracy=False)
+    assert not o.ok
+    d = o.as_dict()
+    assert d["status"] != "ok" and "x0" in d
+    for k in ("stable", "instability", "multipliers", "max_abs_multiplier", "monodromy", "accuracy",
+              "liouville_defect"):
+        assert k not in d, k

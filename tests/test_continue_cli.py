@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from pandas.testing import assert_frame_equal
 
 from casgear.cli.main import main
 from casgear.io import read_table
@@ -57,14 +58,13 @@ def test_interrupted_run_resumes_to_the_same_tables(tmp_path, capsys, monkeypatc
     monkeypatch.setattr(B.Engine, "step_from", interrupted)
     assert main([*RUN, "--no-figures", "--out", str(out)]) == 130
     assert "resume" in capsys.readouterr().err
-    assert (out / "checkpoints" / "P1.npz").exists()
+    assert (out / "checkpoints" / "P1" / "definition.json").exists()
     assert not (out / "P1.parquet").exists()       # nothing half-written
     monkeypatch.setattr(B.Engine, "step_from", real)
     assert main([*RUN, "--no-figures", "--resume", "--out", str(out)]) == 0
     got, _ = read_table(out / "P1.parquet")
-    assert len(got) == len(want)
-    np.testing.assert_allclose(got["omega"], want["omega"], rtol=0, atol=1e-12)
-    assert list(got["special"]) == list(want["special"])
+    # the resumed run is the uninterrupted one, bit for bit
+    assert_frame_equal(got, want, check_exact=True)
 
 
 @pytest.mark.parametrize("argv,match", [
@@ -98,4 +98,117 @@ def test_bad_model_input_exit_2(tmp_path, capsys, argv, match):
     rc = main(["continue", "paper-health", "--param", "omega", "--range", "0.4", "0.5", *argv, "--out", str(out)])
     err = [ln for ln in capsys.readouterr().err.strip().splitlines() if not ln.startswith("casgear: warning:")]
     assert rc == 2 and len(err) == 1 and err[0].startswith("casgear: error:") and match in err[0], err
+    assert not out.exists()
+
+
+# ---------------------------------------------------------------------------
+# kill, resume, corrupt, rerun (issue 19: 1, 2, 3, 8, 9)
+# ---------------------------------------------------------------------------
+#: a period doubling of the period-1 branch at 0.537897 and its doubled branch (~5 s)
+SW = ["continue", "paper-health", "--param", "omega", "--range", "0.534", "0.542", "--start", "0.536", "--backlash",
+      "2", "--switch-pd", "1", "--transient", "200", "--quiet", "--no-figures"]
+
+
+def _tables(out):
+    return {f.name: read_table(f)[0] for f in sorted(out.glob("*.parquet"))}
+
+
+def test_sigterm_resume_corrupt_child_and_rerun(tmp_path, capsys):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    ref = tmp_path / "ref"
+    assert main([*SW, "--out", str(ref)]) == 0
+    want = _tables(ref)
+    assert {"P1.parquet", "P1-P2.parquet", "cascade.parquet"} <= set(want)
+    # SIGTERM while the doubled branch runs: exit 130 with a message, its checkpoint kept
+    out = tmp_path / "r"
+    child_ck = out / "checkpoints" / "P1-P2"
+    for _attempt in range(3):      # a loaded machine may starve this process until the run is over: again
+        proc = subprocess.Popen([sys.executable, "-m", "casgear.cli.main", *SW, "--out", str(out)],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                env={**os.environ, "PYTHONWARNINGS": "ignore"})
+        t0 = time.monotonic()
+        while not (child_ck / "definition.json").exists() and proc.poll() is None and time.monotonic() - t0 < 300:
+            time.sleep(0.002)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=120)
+        if proc.returncode != 0:
+            break
+    assert proc.returncode == 130, err
+    assert "terminated (SIGTERM)" in err and "--resume" in err
+    assert not (out / "P1-P2.parquet").exists() and not (out / "continuation.json").exists()
+    # resumed: the uninterrupted run, bit for bit, children and cascade included
+    assert main([*SW, "--resume", "--out", str(out)]) == 0
+    got = _tables(out)
+    assert set(got) == set(want)
+    for name, df in want.items():
+        assert_frame_equal(got[name], df, check_exact=True, obj=name)
+    # an unreadable child checkpoint: refused, naming the file; nothing dropped or rewritten
+    before = {f.name: f.read_bytes() for f in out.iterdir() if f.is_file()}
+    entry = sorted(child_ck.glob("*.npz"))[0]
+    entry.write_bytes(entry.read_bytes()[: entry.stat().st_size // 2])
+    capsys.readouterr()
+    assert main([*SW, "--resume", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(entry) in err[0] and "truncated or corrupt" in err[0], err
+    assert {f.name: f.read_bytes() for f in out.iterdir() if f.is_file()} == before
+    # a rerun without --switch-pd replaces the previous run's files: no stale child, no old cascade
+    i = SW.index("--switch-pd")
+    assert main([*SW[:i], *SW[i + 2:], "--out", str(out)]) == 0
+    names = {f.name for f in out.iterdir() if f.is_file()}
+    s = json.loads((out / "continuation.json").read_text())
+    assert [b["label"] for b in s["branches"]] == ["P1"]
+    assert names == set(s["files"]) and not any(n.startswith("P1-P2") for n in names)
+    assert "cascade.parquet" not in names
+    assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ["P1"]
+
+
+def test_seed_from_a_sweep_refuses_contradicting_options(tmp_path, capsys):
+    sw = tmp_path / "sw"
+    assert main(["sweep", "paper-health", "--param", "omega", "--range", "0.5", "0.6", "--points", "2",
+                 "--workers", "1", "--transient", "2", "--samples", "4", "--steps-per-period", "16",
+                 "--fix", "backlash=2", "--quiet", "--out", str(sw)]) == 0
+    base = ["continue", "paper-health", "--param", "omega", "--range", "0.4", "0.7", "--seed", f"{sw}:0"]
+    for extra, needle in ((["--backlash", "5"], "the sweep point has backlash = 2, the options say 5"),
+                          (["--fix", "zeta_sp=0.9"], "zeta_sp"),
+                          (["--start", "0.55"], "--start 0.55 and --seed")):
+        out = tmp_path / "o"
+        capsys.readouterr()
+        assert main([*base, *extra, "--out", str(out)]) == 2
+        err = [ln for ln in capsys.readouterr().err.strip().splitlines() if not ln.startswith("casgear: warning:")]
+        assert len(err) == 1 and needle in err[0], err
+        assert not out.exists()
+
+
+@pytest.mark.parametrize("argv,match", [
+    (["--fix", "nope=1"], "--fix 'nope=1'"),
+    (["--range", "-1", "0.5"], "omega must lie in [1e-09, 100]"),
+    (["--range", "0.4", "200"], "its allowed range"),
+    (["--param", "backlash", "--range", "-1", "3"], "backlash must lie in [0, 10000]"),
+    (["--steps-per-period", "100000000"], "GiB"),
+    (["--transient", "1000000000"], "--transient = 1000000000: at most"),
+    (["--max-steps", "100000000"], "--max-steps"),
+    (["--two-param", "backlash", "3", "5"], "the branch's backlash"),
+    (["--two-param", "nope", "3", "5"], "--two-param 'nope'"),
+])
+def test_checked_before_any_work(tmp_path, capsys, argv, match):
+    out = tmp_path / "o"
+    rc = main(["continue", "paper-health", "--param", "omega", "--range", "0.4", "0.5", "--backlash", "2", *argv,
+               "--out", str(out)])
+    err = [ln for ln in capsys.readouterr().err.strip().splitlines() if not ln.startswith("casgear: warning:")]
+    assert rc == 2 and len(err) == 1 and err[0].startswith("casgear: error:") and match in err[0], err
+    assert not out.exists()
+
+
+def test_not_a_sweep_refused_before_any_work(tmp_path, capsys):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    out = tmp_path / "o"
+    rc = main([*RUN, "--sweep", str(empty), "--out", str(out)])
+    err = [ln for ln in capsys.readouterr().err.strip().splitlines() if not ln.startswith("casgear: warning:")]
+    assert rc == 2 and len(err) == 1 and "--sweep" in err[0] and "not a readable casgear sweep" in err[0], err
     assert not out.exists()

@@ -12,7 +12,11 @@ Writes into ``--out DIR`` (each file atomically: nothing half-written)::
     codim2_<NAME>.parquet      the two-parameter curve (--two-param)
     continuation.json          summary: special points, stops, statuses, timings, command, provenance
     branches.png, codim2_<NAME>.png
-    checkpoints/<LABEL>.npz    the running state of every branch (--resume continues from it)
+    checkpoints/<LABEL>/       the running state of every branch, an append-only log
+                               (--resume continues from it; a fresh run removes it)
+
+A rerun into the same --out replaces the previous run's files: those it
+does not write again are removed once the new continuation.json is in place.
 """
 from __future__ import annotations
 
@@ -125,24 +129,65 @@ def _number(opt: str, v, *, lo=None, lo_open=False):
     return v
 
 
+def _fix_values(items, sysm) -> dict[str, float]:
+    """``--fix NAME=VALUE`` items, errors naming ``--fix``."""
+    from casgear.cli.sweep import _param_name
+
+    out = {}
+    for it in items:
+        if "=" not in it:
+            raise InputError(f"--fix {it!r}: must be NAME=VALUE, e.g. --fix backlash=2")
+        k, v = it.split("=", 1)
+        try:
+            val = float(v)
+        except ValueError:
+            raise InputError(f"--fix {it!r}: the value {v!r} is not a number") from None
+        if not math.isfinite(val):
+            raise InputError(f"--fix {it!r}: the value must be finite")
+        try:
+            name = _param_name(k.strip(), sysm)
+        except InputError:
+            raise InputError(f"--fix {it!r}: {k.strip()!r} is not a parameter of {sysm.name!r}; parameters: "
+                             f"{', '.join(sysm.params)}") from None
+        out[name] = val
+    return out
+
+
+def _check_range(opt: str, name: str, lo: float, hi: float, sysm) -> None:
+    """``[lo, hi]`` inside the parameter's allowed range."""
+    plo, phi = sysm.param_bounds.get(name, (-math.inf, math.inf))
+    if lo < plo or hi > phi:
+        raise InputError(f"{opt} {lo:g} {hi:g}: {name} must lie in [{plo:g}, {phi:g}] (its allowed range)")
+
+
+def _stale(out: Path, keep: set[str]) -> list[Path]:
+    """Files of a previous ``casgear continue`` run in ``out`` that this run did not write."""
+    import re
+
+    pat = re.compile(r"^(P\d+.*\.parquet|special_points\.parquet|cascade\.parquet|codim2_.*\.(parquet|png)|"
+                     r"branches\.png)$")
+    return sorted(f for f in out.iterdir() if f.is_file() and pat.match(f.name) and f.name not in keep)
+
+
 def run(args) -> int:
     warnings.showwarning = _one_line_warning
-    from casgear.cli.orbit import _parse_seed
-    from casgear.cli.sweep import _fixes, _param_name
+    from casgear.cli.orbit import _parse_seed, check_sizes
+    from casgear.cli.sweep import _param_name
     from casgear.model.planetary import build_planetary
     from casgear.orbits import ContinuationSettings, MultipleShooting, as_method, find_orbit, seed_from_sweep
     from casgear.solve import RK4
     from casgear.solve.settings import check_int
     from casgear.spec import load_model
 
+    import numpy as np
+
+    from casgear.errors import ConvergenceError
+
     # --- every input checked before anything is built or written ------------
-    check_int("--steps-per-period", args.steps_per_period, 4, "RK4 steps per mesh period")
-    check_int("--transient", args.transient, 0, "mesh periods")
-    check_int("--switch-pd", args.switch_pd, 0, "levels")
+    check_sizes(args)
+    check_int("--switch-pd", args.switch_pd, 0, "levels", hi=20)
     if args.periods is not None:
-        check_int("--periods", args.periods, 1, "mesh periods")
-    if args.max_steps is not None:
-        check_int("--max-steps", args.max_steps, 1, "steps")
+        check_int("--periods", args.periods, 1, "mesh periods", hi=10_000)
     lo, hi = args.range1
     if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
         raise InputError(f"--range {lo} {hi}: must be two finite numbers LO < HI")
@@ -162,9 +207,17 @@ def run(args) -> int:
             raise InputError(f"--two-param {' '.join(args.two_param)}: must be NAME LO HI with LO < HI")
         two = (name2, a, b)
     seed_kind, sweep_dir, row = _parse_seed(args.seed)
+    sweeps = {}
     for opt, d in (("--sweep", args.sweep), ("--sweep2", args.sweep2)):
-        if d is not None and not Path(d).is_dir():
-            raise InputError(f"{opt} {d}: not a directory (give the --out of a casgear sweep)")
+        if d is not None:
+            if not Path(d).is_dir():
+                raise InputError(f"{opt} {d}: not a directory (give the --out of a casgear sweep)")
+            from casgear.dynamics import load_sweep
+
+            try:
+                sweeps[opt] = load_sweep(d)
+            except InputError as exc:
+                raise InputError(f"{opt} {d}: not a readable casgear sweep ({str(exc).splitlines()[0]})") from None
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out}: exists and is not a directory")
@@ -172,16 +225,26 @@ def run(args) -> int:
     spec = load_model(args.model, args.overrides)
     sysm = build_planetary(spec)
     param = _param_name(args.param, sysm)
-    fix = _fixes(args.fix, sysm)
+    _check_range("--range", param, lo, hi, sysm)
+    fix = _fix_values(args.fix, sysm)
+    if param in fix:
+        raise InputError(f"--fix {param}=...: {param} is the continuation parameter; give --start instead")
     for k, v in (("omega", args.omega), ("backlash", args.backlash)):
         if v is not None:
             if k == param:
                 raise InputError(f"--{k}: it is the continuation parameter; give --start instead")
+            if k in fix and fix[k] != v:
+                raise InputError(f"--{k} {v:g} and --fix {k}={fix[k]:g}: give one of them")
             fix[k] = v
     if two is not None:
-        name2 = _param_name(two[0], sysm)
+        try:
+            name2 = _param_name(two[0], sysm)
+        except InputError:
+            raise InputError(f"--two-param {two[0]!r}: not a parameter of {sysm.name!r}; parameters: "
+                             f"{', '.join(sysm.params)}") from None
         if name2 == param:
             raise InputError(f"--two-param {two[0]}: must differ from --param {param}")
+        _check_range("--two-param " + two[0], name2, two[1], two[2], sysm)
         two = (name2, two[1], two[2])
     if args.variable is not None and args.variable not in sysm.output_names and args.variable not in sysm.states:
         raise InputError(f"--variable {args.variable!r}: not an output or state of {sysm.name!r}")
@@ -211,24 +274,45 @@ def run(args) -> int:
 
     from casgear.io import provenance, write_json, write_table
     from casgear.orbits import pd_cascade
-    from casgear.orbits.branches import _passes, child_label, switch_order, switch_period_doubling
+    from casgear.orbits.branches import _passes, child_label, clear_checkpoint, switch_order, switch_period_doubling
 
-    out.mkdir(parents=True, exist_ok=True)
-    ck = out / "checkpoints"
-    t0 = time.perf_counter()
-    # --- the first orbit -----------------------------------------------------
     x0, cycle0 = None, 0
     if seed_kind == "sweep":
+        # the sweep's point gives every parameter: an option that says otherwise is refused
         from casgear.dynamics import load_sweep
 
         kw = seed_from_sweep(load_sweep(sweep_dir), row, model=None)
         x0, cycle0 = kw["x0"], kw["cycle0"]
         p = kw["p"]
+        for k, v in fix.items():
+            sv = float(p[sysm.param_index(k)])
+            if not math.isclose(sv, v, rel_tol=1e-12, abs_tol=1e-12):
+                raise InputError(f"--seed {args.seed}: the sweep point has {k} = {sv:g}, the options say {v:g}; "
+                                 f"give one or the other")
+        if args.start is not None:
+            raise InputError(f"--start {args.start:g} and --seed {args.seed}: the sweep point fixes {param}; give "
+                             f"one or the other")
         start = float(p[sysm.param_index(param)])
         if not lo <= start <= hi:
             raise InputError(f"--seed {args.seed}: its {param} = {start:g} lies outside --range")
         integ = kw.get("integrator", integ)
-    elif seed_kind == "static":
+        if integ.steps_per_period != args.steps_per_period:
+            print(f"casgear: note: using the sweep's {integ.steps_per_period} steps per period", file=sys.stderr)
+    if two is not None:
+        v2 = float(p[sysm.param_index(two[0])])
+        if not two[1] <= v2 <= two[2]:
+            raise InputError(f"--two-param {two[0]} {two[1]:g} {two[2]:g}: the branch's {two[0]} = {v2:g} lies "
+                             f"outside")
+
+    out.mkdir(parents=True, exist_ok=True)
+    ck = out / "checkpoints"
+    if not args.resume and ck.is_dir():
+        # a fresh run: no state of a previous run may be resumed into this one later
+        for f in ck.iterdir():
+            clear_checkpoint(f)
+    t0 = time.perf_counter()
+    # --- the first orbit -----------------------------------------------------
+    if seed_kind == "static":
         from casgear.solve.poincare import static_state
 
         x0 = static_state(sysm, p)
@@ -242,8 +326,8 @@ def run(args) -> int:
 
     quiet = args.quiet
     main = continuation(orbit, param, (lo, hi), direction=args.direction, settings=st, show_progress=not quiet,
-                        checkpoint=ck / "P1.npz", resume=args.resume, label=f"P{periods}")
-    branches = [main]
+                        checkpoint=ck / "P1", resume=args.resume, label=f"P{periods}")
+    switch_errors = []
 
     def cascade(br, depth):
         if depth <= 0:
@@ -255,9 +339,16 @@ def run(args) -> int:
             name = lab.replace(">", "-")
             try:
                 child = switch_period_doubling(br, sp, show_progress=not quiet, label=lab,
-                                               checkpoint=ck / f"{name}.npz", resume=args.resume)
-            except Exception as exc:  # noqa: BLE001 - recorded, the run goes on
-                sp.info["switch_error"] = str(exc)[:300]
+                                               checkpoint=ck / name, resume=args.resume)
+            except (ConvergenceError, np.linalg.LinAlgError) as exc:
+                # a numerical failure of the switch is a result (recorded, printed, in
+                # continuation.json); anything else (a checkpoint that cannot be read, a bug)
+                # stops the run
+                msg = str(exc).splitlines()[0][:300] if str(exc) else type(exc).__name__
+                sp.info["switch_error"] = msg
+                switch_errors.append({"branch": br.label, "value": float(sp.value), "child": lab, "error": msg})
+                print(f"casgear: warning: no doubled branch from the period doubling of {br.label} at {param} = "
+                      f"{sp.value:.10g}: {msg}", file=sys.stderr)
                 continue
             br.children.append(child)
             cascade(child, depth - 1)
@@ -295,9 +386,6 @@ def run(args) -> int:
             from casgear.orbits import continuation_2p
 
             lo2, hi2 = two[1], two[2]
-            v2 = float(p[sysm.param_index(two[0])])
-            if not lo2 <= v2 <= hi2:
-                raise InputError(f"--two-param {two[0]} {lo2:g} {hi2:g}: the branch's {two[0]} = {v2:g} lies outside")
             integ2 = integ if method.name == "collocation" else None
             curve = continuation_2p(sps[0], (param, two[0]), ((lo, hi), (lo2, hi2)), show_progress=not quiet,
                                     integrator=integ2)
@@ -307,7 +395,7 @@ def run(args) -> int:
     seconds = time.perf_counter() - t0
     # --- figures ---------------------------------------------------------------
     if not args.no_figures:
-        files += _figures(out, all_br, curve, args, two)
+        files += _figures(out, all_br, curve, args, two, sweeps)
     summary = {"model": sysm.name, "param": param, "range": [lo, hi], "start": start, "method": method.name,
                "periods": int(periods), "seconds": seconds, "branches": [
                    {"label": b.label, "file": names[id(b)], "status": b.status.code, "message": b.status.message,
@@ -315,10 +403,15 @@ def run(args) -> int:
                     "special_points": [sp.summary() | {"text": sp.describe(param)} for sp in b.special_points]}
                    for b in all_br],
                "cascade": casc.to_dict("records") if casc is not None else None,
+               "switch_errors": switch_errors,
                "codim2": ({"param2": two[0], "status": curve.status.code, "stops": curve.stops,
                            "points": len(curve.points), "leaps": curve.leaps} if curve is not None else None),
                "provenance": meta}
+    stale = _stale(out, set(files))
+    summary["files"] = sorted(set(files)) + ["continuation.json"]
     files.append(write_json(out / "continuation.json", summary).name)
+    for f in stale:      # only now: the new summary lists what belongs to this run
+        f.unlink(missing_ok=True)
     _print(all_br, casc, curve, param, two, seconds)
     print(f"files in {out}: {', '.join(sorted(set(files)))}")
     failed = [b for b in all_br if not b.ok] + ([curve] if curve is not None and not curve.ok else [])
@@ -355,7 +448,7 @@ def _print(all_br, casc, curve, param, two, seconds) -> None:
     print(f"total {seconds:.1f} s")
 
 
-def _figures(out: Path, branches, curve, args, two) -> list[str]:
+def _figures(out: Path, branches, curve, args, two, sweeps) -> list[str]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -365,11 +458,7 @@ def _figures(out: Path, branches, curve, args, two) -> list[str]:
     from casgear.plots.branches import plot_branches, plot_codim2
 
     files = []
-    sweep = None
-    if args.sweep:
-        from casgear.dynamics import load_sweep
-
-        sweep = load_sweep(args.sweep)
+    sweep = sweeps.get("--sweep")
     fig = plot_branches(branches[0], sweep=sweep, variable=args.variable,
                         title=f"{branches[0].system.name}: branches in {branches[0].param}")
     fig.set_size_inches(max(fig.get_size_inches()[0], 9.0), max(fig.get_size_inches()[1], 5.0))
@@ -378,11 +467,7 @@ def _figures(out: Path, branches, curve, args, two) -> list[str]:
     finally:
         plt.close(fig)
     if curve is not None:
-        sweep2 = None
-        if args.sweep2:
-            from casgear.dynamics import load_sweep
-
-            sweep2 = load_sweep(args.sweep2)
+        sweep2 = sweeps.get("--sweep2")
         fig = plot_codim2(curve, sweep=sweep2, title=f"{curve.kind} curve in ({curve.params[0]}, {curve.params[1]})")
         try:
             files.append(atomic_write(out / f"codim2_{two[0]}.png",

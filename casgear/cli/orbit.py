@@ -75,6 +75,36 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+#: Sizes beyond which a run is refused (what it would need is in the message).
+MAX_STEPS_PER_PERIOD = 1 << 16
+MAX_TRANSIENT = 10 ** 6
+MAX_BRANCH_STEPS = 100_000
+
+
+def check_sizes(args) -> None:
+    """``--steps-per-period``, ``--transient`` and ``--max-steps`` within bounds,
+    the refusal saying what the run would need (``casgear orbit`` and ``casgear continue``)."""
+    from casgear.solve.settings import check_int
+
+    S = check_int("--steps-per-period", args.steps_per_period, 4, "RK4 steps per mesh period")
+    if S > MAX_STEPS_PER_PERIOD:
+        # the period map's memory grows with the steps: measured 106 MB at 1024, 199 MB at
+        # 8192, 625 MB at 32768 steps (the healthy planetary model, find_orbit): ~16 kB a step
+        raise InputError(f"--steps-per-period = {S}: at most {MAX_STEPS_PER_PERIOD} RK4 steps per mesh period "
+                         f"(about 16 kB of memory a step: {S * 16e3 / 2 ** 30:.3g} GiB for {S}); 256 gives "
+                         f"1e-6-ish accuracy")
+    P = check_int("--transient", args.transient, 0, "mesh periods")
+    if P > MAX_TRANSIENT:
+        raise InputError(f"--transient = {P}: at most {MAX_TRANSIENT} mesh periods ({P * S:.3g} RK4 steps of "
+                         f"seeding simulation); 500 reaches the attractor of a damped gearbox")
+    n = getattr(args, "max_steps", None)
+    if n is not None:
+        n = check_int("--max-steps", n, 1, "steps")
+        if n > MAX_BRANCH_STEPS:
+            raise InputError(f"--max-steps = {n}: at most {MAX_BRANCH_STEPS} steps per direction (every accepted "
+                             f"point is kept in memory with its orbit, monodromy and tangent)")
+
+
 def _one_line_warning(message, category, filename, lineno, file=None, line=None):
     print(f"casgear: warning: {str(message).splitlines()[0]}", file=sys.stderr if file is None else file)
 
@@ -103,10 +133,9 @@ def run(args) -> int:
     from casgear.solve.settings import check_int
 
     # validate everything before anything is built or written
-    check_int("--steps-per-period", args.steps_per_period, 4, "RK4 steps per mesh period")
-    check_int("--transient", args.transient, 0, "mesh periods")
+    check_sizes(args)
     if args.periods is not None:
-        check_int("--periods", args.periods, 1, "mesh periods")
+        check_int("--periods", args.periods, 1, "mesh periods", hi=10_000)
     for opt, v, lo_open in (("--omega", args.omega, True), ("--backlash", args.backlash, False)):
         if v is not None and not (math.isfinite(v) and (v > 0 if lo_open else v >= 0)):
             raise InputError(f"{opt} = {v} (-): must be a finite number {'> 0' if lo_open else '>= 0'}")

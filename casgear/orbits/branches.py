@@ -83,6 +83,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import time
 from dataclasses import asdict, dataclass, field
 from typing import Any, Callable, Iterable, Sequence
@@ -361,11 +362,15 @@ def continuation(orbit: PeriodicOrbit, param: str, bounds: Sequence[float], *, d
     show_progress : bool
         A progress bar per direction.
     checkpoint : path, optional
-        Write the branch's state there (``.npz``, atomically) after every
-        few accepted steps and at the end of each direction.
+        A directory for the branch's state: an append-only log, one file
+        (atomic) per few accepted steps and at the end of each direction,
+        each holding only the new points with their complete engine state.
+        Without ``resume`` an old log there is removed first.
     resume : bool
         With ``checkpoint``: continue from the state stored there (same
-        definition required), keeping every point already found.
+        definition required; InputError naming the file for a truncated or
+        corrupt one), keeping every point already found: the result is the
+        uninterrupted run's, bit for bit.
     label : str, optional
         The branch's label (default ``P<periods>``).
 
@@ -393,13 +398,22 @@ def continuation(orbit: PeriodicOrbit, param: str, bounds: Sequence[float], *, d
         raise InputError(f"param = {param!r}: not a parameter of {sysm.name!r} ({', '.join(sysm.params)})")
     st = _settings(settings, ds=ds, ds_min=ds_min, ds_max=ds_max, max_steps=max_steps, detect=detect)
     lo, hi = _bounds(bounds, param)
+    plo, phi = sysm.param_bounds.get(param, (-math.inf, math.inf))
+    if lo < plo or hi > phi:
+        raise InputError(f"bounds = ({lo:g}, {hi:g}): {param} must lie in [{plo:g}, {phi:g}] (its allowed range, "
+                         f"System.param_bounds)")
     idx = sysm.param_index(param)
     lam0 = float(orbit.p[idx])
     if not lo <= lam0 <= hi:
         raise InputError(f"bounds = ({lo:g}, {hi:g}): the orbit's {param} = {lam0:g} lies outside")
     if direction not in _DIRECTIONS:
         raise InputError(f"direction = {direction!r}: must be 'both', 'forward' or 'backward'")
-    switch_pd = check_int("switch_pd", switch_pd, 0, "levels")
+    switch_pd = check_int("switch_pd", switch_pd, 0, "levels", hi=20)
+    for nm, flag in (("resume", resume), ("show_progress", show_progress)):
+        if not isinstance(flag, (bool, np.bool_)):
+            raise InputError(f"{nm} = {flag!r}: must be True or False")
+    if resume and checkpoint is None:
+        raise InputError("resume = True needs checkpoint= (the directory of the interrupted run's state)")
     meth = method_of(orbit, idx)
     eng = Engine(meth, st, (lo, hi), param, show_progress)
     ctx, w = meth.start(orbit)
@@ -419,6 +433,11 @@ def _settings(settings, **over) -> ContinuationSettings:
     if not isinstance(st, ContinuationSettings):
         raise InputError(f"settings: got {type(st).__name__}, must be a ContinuationSettings(...)")
     ch = {k: v for k, v in over.items() if v is not None}
+    for k, v in ch.items():
+        if k == "detect":
+            continue
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+            raise InputError(f"{k} = {v!r}: must be a number (see ContinuationSettings)")
     if "ds" in ch or "ds_min" in ch or "ds_max" in ch:
         ds_ = ch.get("ds", st.ds)
         dmin = ch.get("ds_min", min(st.ds_min, ds_))
@@ -452,6 +471,8 @@ def _run(eng: Engine, start: Point, dirs, orbit, param, bounds, st, *, store=Non
          first_step_detect=True, parent_periods=None) -> Branch:
     halves: dict[int, dict] = {}
     restored = store.load(eng, start) if (store is not None and resume) else {}
+    if store is not None:
+        store.begin(resume)
     status = Status()
     stops: dict[str, str] = {}
     closed = False
@@ -537,6 +558,12 @@ def switch_period_doubling(branch: Branch, sp: SpecialPoint, *, ds: float | None
         orbit); ``parent`` is ``sp``.
     """
     t_start = time.perf_counter()
+    if not isinstance(branch, Branch):
+        raise InputError(f"branch: got {type(branch).__name__}, must be a Branch (casgear.orbits.continuation)")
+    if not isinstance(sp, SpecialPoint):
+        raise InputError(f"sp: got {type(sp).__name__}, must be a SpecialPoint of the branch (branch.special_points)")
+    if not any(q is sp for q in branch.special_points):
+        raise InputError(f"sp: the {sp.kind} at {sp.value:.10g} is not a special point of this branch")
     if sp.kind != "period-doubling":
         raise InputError(f"sp: a {sp.kind} point; branch switching here is at period doublings")
     if sp._pt is None:
@@ -662,6 +689,8 @@ def pd_cascade(branch: Branch):
     """
     import pandas as pd
 
+    if not isinstance(branch, Branch):
+        raise InputError(f"branch: got {type(branch).__name__}, must be a Branch (casgear.orbits.continuation)")
     rows = []
     b = branch
     level = 0
@@ -744,88 +773,183 @@ def period1_branches(system, param: str, bounds: Sequence[float], p: Any = None,
 # checkpoints
 # ---------------------------------------------------------------------------
 class _Checkpoint:
-    """The state of a running continuation in one ``.npz`` (atomic writes):
-    every accepted point's unknowns, parameter and tangent orientation, the
-    special points, and the directions done; no pickles."""
+    """The state of a running continuation: an append-only log in a directory.
+
+    ``definition.json`` (what is continued: model, parameter, bounds,
+    settings, start) and one ``NNNNNN-d<+1|-1>.npz`` per save holding only the
+    points and special points accepted since the previous save, with the
+    direction's state (step size, done, stop reason) at that moment; each file
+    written atomically, none ever rewritten (the cost of a save does not grow
+    with the branch).  Every point is stored with its complete engine state
+    (unknowns, parameter, unit tangent in ``w`` and ``(x0, lam)``,
+    multipliers, determinant sign, arclength, iterations, the method's
+    context), so a resumed continuation repeats the uninterrupted one bit for
+    bit.  No pickles.
+    """
 
     every = 5
+    _CHUNK = re.compile(r"^(\d{6})-d([+-]1)\.npz$")
 
     def __init__(self, path, orbit, param, bounds, st, direction, label=""):
         from pathlib import Path
 
-        self.path = Path(path)
-        self.definition = {"system": orbit.system.code_hash(), "model": orbit.system.name, "param": param,
-                           "bounds": list(bounds), "settings": st.as_dict(), "direction": direction,
-                           "periods": int(orbit.periods), "method": orbit.method, "label": label,
+        self.dir = Path(path)
+        self.definition = {"format": "casgear-continuation-log/1", "system": orbit.system.code_hash(),
+                           "model": orbit.system.name, "param": param, "bounds": list(bounds),
+                           "settings": st.as_dict(), "direction": direction, "periods": int(orbit.periods),
+                           "method": orbit.method, "label": label,
                            "x0": [float(v) for v in np.round(orbit.x0, 12)],
                            "p": [float(v) for v in np.round(orbit.p, 12)]}
+        self.seq = 0
+        self.saved: dict[int, tuple[int, int]] = {}     # direction -> (points, special points) written
+
+    # --- writing -------------------------------------------------------------------
+    def begin(self, resume: bool) -> None:
+        """A fresh log (``resume`` False: the old one removed), or the old one
+        checked against this definition (``resume``)."""
+        from casgear.io import write_json
+
+        if resume and (self.dir / "definition.json").exists():
+            return
+        clear_checkpoint(self.dir)
+        write_json(self.dir / "definition.json", self.definition)
 
     def save(self, eng, start, halves):
         from casgear.io import atomic_write, jsonable
 
-        arrays: dict[str, np.ndarray] = {}
-        meta = {"definition": self.definition, "halves": {}}
         for d, h in halves.items():
-            hm = {"done": bool(h["done"]), "reason": h["reason"], "ds": float(h.get("ds", 0.0)), "pts": [],
-                  "special": []}
-            for i, pt in enumerate(h["pts"]):
-                key = f"d{d}_p{i}"
-                arrays[key] = np.asarray(pt.w, dtype=float)
-                hm["pts"].append(self._pt_meta(eng, pt))
-            for i, sp in enumerate(h["special"]):
-                key = f"d{d}_s{i}"
-                arrays[key] = np.asarray(sp._pt.w, dtype=float)
-                spm = {k: v for k, v in sp.summary().items()}
-                spm.update(self._pt_meta(eng, sp._pt), s_local=float(sp.s), info=jsonable(sp.info))
-                hm["special"].append(spm)
-            meta["halves"][str(d)] = hm
-        arrays["meta"] = np.frombuffer(json.dumps(jsonable(meta)).encode(), dtype=np.uint8)
-        atomic_write(self.path, lambda tmp: np.savez(tmp, **arrays))
+            n_p, n_s = self.saved.get(d, (0, 0))
+            state = {"done": bool(h["done"]), "reason": h["reason"], "ds": float(h.get("ds", 0.0))}
+            if n_p == len(h["pts"]) and n_s == len(h["special"]) and state == h.get("_saved_state"):
+                continue
+            arrays: dict[str, np.ndarray] = {}
+            meta = {"direction": int(d), "first_point": n_p, "first_special": n_s, "state": state, "pts": [],
+                    "special": []}
+            for i, pt in enumerate(h["pts"][n_p:]):
+                meta["pts"].append(self._pack(eng, pt, f"p{i}", arrays))
+            for i, sp in enumerate(h["special"][n_s:]):
+                spm = dict(sp.summary())
+                spm.update(self._pack(eng, sp._pt, f"s{i}", arrays), s_local=float(sp.s), info=jsonable(sp.info))
+                meta["special"].append(spm)
+            arrays["meta"] = np.frombuffer(json.dumps(jsonable(meta)).encode(), dtype=np.uint8)
+            self.seq += 1
+            name = f"{self.seq:06d}-d{'+1' if d > 0 else '-1'}.npz"
+            atomic_write(self.dir / name, lambda tmp: np.savez(tmp, **arrays))
+            self.saved[d] = (len(h["pts"]), len(h["special"]))
+            h["_saved_state"] = state
 
     @staticmethod
-    def _pt_meta(eng, pt):
-        return {"lam": float(pt.lam), "tx": [float(v) for v in pt.tx], "tl": float(pt.tl), "s": float(pt.s),
-                "iters": int(pt.iters), "ctx": eng.m.ctx_state(pt.ctx)}
+    def _pack(eng, pt, key, arrays) -> dict:
+        """The point's complete engine state: arrays into ``arrays``, the rest as JSON."""
+        arrays[key + "_w"] = np.asarray(pt.w, dtype=float)
+        arrays[key + "_tx"] = np.asarray(pt.tx, dtype=float)
+        arrays[key + "_tw"] = np.asarray(pt.tw, dtype=float)
+        arrays[key + "_mu"] = np.asarray(pt.mu, dtype=complex)
+        arrays[key + "_num"] = np.array([pt.lam, pt.tl, pt.det, pt.s], dtype=float)
+        return {"key": key, "iters": int(pt.iters), "ctx": eng.m.ctx_state(pt.ctx)}
+
+    # --- reading ---------------------------------------------------------------------
+    def _corrupt(self, path, exc) -> InputError:
+        return InputError(f"{path}: truncated or corrupt continuation checkpoint ({type(exc).__name__}: {exc}); "
+                          f"remove {self.dir} to compute the branch again, or run without resume")
 
     def load(self, eng, start) -> dict:
-        if not self.path.exists():
+        import zipfile
+
+        from casgear.io import read_json
+
+        if not self.dir.exists():
             return {}
-        try:
-            with np.load(self.path) as z:
-                meta = json.loads(bytes(z["meta"]).decode())
-                arrays = {k: z[k] for k in z.files if k != "meta"}
-        except (OSError, ValueError, KeyError) as exc:
-            raise InputError(f"{self.path}: not a readable continuation checkpoint ({exc})") from None
-        if meta.get("definition") != json.loads(json.dumps(self.definition)):
-            raise InputError(f"{self.path}: the checkpoint belongs to another continuation (model, parameter, "
+        if not self.dir.is_dir():
+            raise InputError(f"{self.dir}: not a continuation checkpoint (a directory with definition.json and "
+                             f"the log; an old single-file checkpoint cannot be resumed: remove it)")
+        dfile = self.dir / "definition.json"
+        if not dfile.exists():
+            raise InputError(f"{dfile}: missing; {self.dir} is not a continuation checkpoint (remove it)")
+        definition = read_json(dfile)
+        if definition != json.loads(json.dumps(self.definition)):
+            raise InputError(f"{self.dir}: the checkpoint belongs to another continuation (model, parameter, "
                              "bounds, settings or start differ); remove it or drop resume")
-        out = {}
-        for ds_, hm in meta["halves"].items():
-            d = int(ds_)
-            pts = []
-            for i, pm in enumerate(hm["pts"]):
-                pts.append(self._rebuild(eng, arrays[f"d{d}_p{i}"], pm))
-            sps = []
-            for i, spm in enumerate(hm["special"]):
-                pt = self._rebuild(eng, arrays[f"d{d}_s{i}"], spm)
-                num = lambda v: float("nan") if v is None else float(v)  # noqa: E731 - JSON null is NaN
-                mu = complex(num(spm["multiplier_re"]), num(spm["multiplier_im"]))
-                sp = SpecialPoint(kind=spm["kind"], value=spm["value"], orbit=pt.orbit, s=spm["s_local"],
-                                  multiplier=mu, angle=num(spm["angle"]), multiplicity=spm["multiplicity"],
-                                  error=num(spm["error"]), converged=spm["converged"], mesh=spm["mesh"] or None,
-                                  meshes=tuple(x for x in spm["meshes"].split(",") if x), flank=spm["flank"] or None,
-                                  event=spm["event"] or None, appears=spm["appears"] or None, info=spm.get("info", {}))
-                sp._pt = pt
-                sps.append(sp)
-            out[d] = {"pts": pts, "special": sps, "done": hm["done"], "reason": hm["reason"], "ds": hm["ds"]}
+        chunks = []
+        for f in self.dir.iterdir():
+            mt = self._CHUNK.match(f.name)
+            if mt:
+                chunks.append((int(mt.group(1)), int(mt.group(2)), f))
+            elif f.suffix == ".npz":
+                raise InputError(f"{f}: not part of the continuation log in {self.dir} (remove it)")
+        chunks.sort()
+        out: dict[int, dict] = {}
+        for k, (seq, d, f) in enumerate(chunks):
+            if seq != k + 1:
+                raise InputError(f"{self.dir}: the continuation log lacks entry {k + 1:06d} (found {f.name}); "
+                                 f"remove {self.dir} to compute the branch again")
+            try:
+                # the file opened here: np.load leaves its own handle open when the zip is bad
+                with open(f, "rb") as fh, np.load(fh) as z:
+                    meta = json.loads(bytes(z["meta"]).decode())
+                    arrays = {n: z[n] for n in z.files if n != "meta"}
+            except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, UnicodeDecodeError) as exc:
+                raise self._corrupt(f, exc) from None
+            h = out.setdefault(d, {"pts": [], "special": [], "done": False, "reason": "", "ds": eng.st.ds})
+            if meta["first_point"] != len(h["pts"]) or meta["first_special"] != len(h["special"]):
+                raise InputError(f"{f}: out of order in the continuation log of {self.dir}; remove it to compute "
+                                 f"the branch again")
+            try:
+                for pm in meta["pts"]:
+                    h["pts"].append(self._rebuild(eng, arrays, pm))
+                for spm in meta["special"]:
+                    h["special"].append(self._special(eng, arrays, spm))
+            except KeyError as exc:
+                raise self._corrupt(f, exc) from None
+            h.update(meta["state"])
+            self.saved[d] = (len(h["pts"]), len(h["special"]))
+            h["_saved_state"] = dict(meta["state"])
+        self.seq = len(chunks)
         return out
 
+    def _special(self, eng, arrays, spm) -> SpecialPoint:
+        pt = self._rebuild(eng, arrays, spm)
+        num = lambda v: float("nan") if v is None else float(v)  # noqa: E731 - JSON null is NaN
+        mu = complex(num(spm["multiplier_re"]), num(spm["multiplier_im"]))
+        sp = SpecialPoint(kind=spm["kind"], value=spm["value"], orbit=pt.orbit, s=spm["s_local"],
+                          multiplier=mu, angle=num(spm["angle"]), multiplicity=spm["multiplicity"],
+                          error=num(spm["error"]), converged=spm["converged"], mesh=spm["mesh"] or None,
+                          meshes=tuple(x for x in spm["meshes"].split(",") if x), flank=spm["flank"] or None,
+                          event=spm["event"] or None, appears=spm["appears"] or None, info=spm.get("info", {}))
+        sp._pt = pt
+        return sp
+
     @staticmethod
-    def _rebuild(eng, w, pm) -> Point:
+    def _rebuild(eng, arrays, pm) -> Point:
         m = eng.m
-        ctx = m.ctx_from_state(pm["ctx"], pm["lam"]) if pm["ctx"] is not None else None
-        lin = m.linearize(ctx, w, pm["lam"])
-        pt = Point(m, lin.ctx, w, pm["lam"], lin, pm["iters"])
-        eng.finish(pt, (np.asarray(pm["tx"]), pm["tl"]))
-        pt.s = pm["s"]
+        k = pm["key"]
+        w = arrays[k + "_w"]
+        lam, tl, det, s = (float(v) for v in arrays[k + "_num"])
+        ctx = m.ctx_from_state(pm["ctx"], lam) if pm["ctx"] is not None else None
+        lin = m.linearize(ctx, w, lam)
+        pt = Point(m, lin.ctx, w, lam, lin, pm["iters"])
+        pt.tx, pt.tl, pt.tw = arrays[k + "_tx"], tl, arrays[k + "_tw"]
+        pt.mu, pt.det, pt.s = arrays[k + "_mu"], det, s
+        pt.key = m.key(pt.ctx)
         return pt
+
+
+def clear_checkpoint(path) -> None:
+    """Remove a continuation checkpoint (the log's files, then the directory
+    if that leaves it empty; an old single-file checkpoint too)."""
+    from pathlib import Path
+
+    path = Path(path)
+    if path.is_file():
+        path.unlink()
+        return
+    if not path.is_dir():
+        return
+    for f in path.iterdir():
+        if f.name == "definition.json" or _Checkpoint._CHUNK.match(f.name) or \
+                (f.name.startswith(".") and ".tmp" in f.name):
+            f.unlink()
+    try:
+        path.rmdir()
+    except OSError:
+        pass

@@ -105,6 +105,10 @@ class Engine:
         self.st = settings
         self.lo, self.hi = bounds
         self.param = param
+        # bounds on the parameter's allowed limits (System.param_bounds): a step beyond
+        # them fails in the corrector instead of crossing them
+        plo, phi = meth.system.param_bounds.get(param, (-math.inf, math.inf))
+        self.at_limit = (self.lo <= plo, self.hi >= phi)
         nx = meth.nx
         self._sb = 1.0
         self._jump = False
@@ -647,6 +651,7 @@ def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store,
         # multipliers) is accepted
         turned, last_bad = 0, None
         while n_done < st.max_steps:
+            edge = None
             try:
                 new = eng.step_from(cur, ds_)
                 cosang = eng.dot(cur.tx, cur.tl, new.tx, new.tl)
@@ -670,18 +675,32 @@ def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store,
                         ds_ = max(0.25 * ds_, st.ds_min)
                         continue
             except (ConvergenceError, np.linalg.LinAlgError, ValueError) as exc:
+                edge = None
                 if not isinstance(exc, _Turned):
                     turned, last_bad = 0, None
-                if ds_ <= st.ds_min * 1.0001:
-                    h["reason"] = (f"corrector failed at {eng.param} = {cur.lam:.10g} with the step shrunk to "
-                                   f"ds_min = {st.ds_min:g} ({exc})")
-                    break
-                ds_ = max(0.5 * ds_, st.ds_min)
-                continue
+                    # a step beyond the bound may fail where the parameter leaves its
+                    # allowed range (the bound is its limit): the point on the bound instead
+                    pred = cur.lam + ds_ * cur.tl
+                    if (pred < lo and eng.at_limit[0]) or (pred > hi and eng.at_limit[1]):
+                        try:
+                            edge = eng.natural(cur, hi if pred > hi else lo)
+                        except (ConvergenceError, np.linalg.LinAlgError, ValueError):
+                            edge = None
+                if edge is None:
+                    if ds_ <= st.ds_min * 1.0001:
+                        h["reason"] = (f"corrector failed at {eng.param} = {cur.lam:.10g} with the step shrunk to "
+                                       f"ds_min = {st.ds_min:g} ({exc})")
+                        break
+                    ds_ = max(0.5 * ds_, st.ds_min)
+                    continue
+                new = edge
             turned, last_bad = 0, None
             sigma = ds_
             out_of = new.lam < lo or new.lam > hi
-            if out_of:
+            if edge is not None:
+                out_of = True
+                sigma = eng.dot(cur.tx, cur.tl, new.x0 - cur.x0, new.lam - cur.lam)
+            elif out_of:
                 bound = hi if new.lam > hi else lo
                 try:
                     edge = eng.natural(cur, bound)

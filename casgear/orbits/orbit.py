@@ -405,8 +405,22 @@ class PeriodicOrbit(HasStatus):
                 df[k] = v
         return df
 
+    #: What a summary of an orbit that was not found leaves out (no orbit, no stability).
+    _ORBIT_FIELDS = ("stable", "instability", "max_abs_multiplier", "max_multiplier_arg", "liouville_defect",
+                     "accuracy", "multipliers", "trivial_multiplier", "extrema", "contact")
+
     def summary(self) -> dict[str, Any]:
-        """Everything but the arrays' bulk: plain types (for printing, JSON, tables)."""
+        """Everything but the arrays' bulk: plain types (for printing, JSON, tables).
+
+        An orbit that was not found (``not ok``) has no stability, multipliers,
+        accuracy, extrema or contact fields: ``x0`` is then the last iterate."""
+        d = self._summary()
+        if not self.ok:
+            for k in self._ORBIT_FIELDS:
+                d.pop(k, None)
+        return d
+
+    def _summary(self) -> dict[str, Any]:
         mu = self.multipliers
         return {
             "system": self.system.name,
@@ -445,8 +459,9 @@ class PeriodicOrbit(HasStatus):
         from casgear.io import provenance
 
         d = self.summary()
-        d["monodromy"] = np.asarray(self.monodromy, dtype=float).tolist()
-        d["points"] = np.asarray(self.points, dtype=float).tolist()
+        if self.ok:
+            d["monodromy"] = np.asarray(self.monodromy, dtype=float).tolist()
+            d["points"] = np.asarray(self.points, dtype=float).tolist()
         d["iterations_history"] = list(map(float, self.iterations_history))
         d["provenance"] = provenance(self.system)
         return d
