@@ -16,12 +16,16 @@ from __future__ import annotations
 
 import importlib
 
-try:
-    from importlib.metadata import PackageNotFoundError, version as _version
 
-    __version__ = _version("casgear")
-except PackageNotFoundError:  # pragma: no cover - running from a source tree
-    __version__ = "0.1.0"
+
+def _package_version() -> str:
+    # importlib.metadata costs ~0.1-0.25 s to import (email, zipfile, ...): only on first use
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("casgear")
+    except PackageNotFoundError:  # pragma: no cover - running from a source tree
+        return "0.1.0"
 
 
 def _lazy_attributes(package: str, exports: dict[str, str]):
@@ -52,7 +56,7 @@ def _lazy_attributes(package: str, exports: dict[str, str]):
     return __getattr__, __dir__
 
 
-__getattr__, __dir__ = _lazy_attributes(__name__, {
+_getattr, __dir__ = _lazy_attributes(__name__, {
     "ModelSpec": "casgear.spec",
     "SpecError": "casgear.spec",
     "load_model": "casgear.spec",
@@ -60,6 +64,18 @@ __getattr__, __dir__ = _lazy_attributes(__name__, {
     "System": "casgear.model.system",
     "TableExcitation": "casgear.model.system",
 })
+
+
+def __getattr__(name: str):
+    if name == "__version__":
+        v = _package_version()
+        globals()["__version__"] = v
+        return v
+    return _getattr(name)
+
+
+__getattr__.exports = _getattr.exports
+
 
 __all__ = [
     "__version__",

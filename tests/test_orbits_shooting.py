@@ -451,3 +451,21 @@ def test_parameter_tangent_compiled_matches_interpreted(tmp_path):
     pm2 = period_map(sysm, RK4(steps_per_period=32, cache_dir=str(tmp_path)))
     pm2.advance_tangent_p(x0, None)  # found by the index: nothing compiled
     assert len(list(tmp_path.glob("*.so"))) == n_before + 1
+
+
+def test_simpson_exact_for_quadratics_on_irregular_points_and_fourth_order():
+    # the trace integral's rule (numpy only: no scipy.integrate at start-up)
+    from casgear.orbits.shooting import simpson
+
+    rng = np.random.default_rng(7)
+    for n in (3, 4, 5, 10, 11, 256, 257):
+        x = np.sort(rng.uniform(0.0, 3.0, n))
+        exact = lambda t: t + t ** 2 - t ** 3  # noqa: E731 - antiderivative of 1 + 2t - 3t^2
+        got = simpson(1 + 2 * x - 3 * x ** 2, x)
+        assert abs(got - (exact(x[-1]) - exact(x[0]))) <= 1e-13 * 30, n
+    # fourth order on a smooth integrand (errors fall 16x per halving, within a margin)
+    errs = []
+    for n in (33, 65, 129):
+        x = np.linspace(0.0, np.pi, n)
+        errs.append(abs(simpson(np.sin(x), x) - 2.0))
+    assert 12 < errs[0] / errs[1] < 20 and 12 < errs[1] / errs[2] < 20, errs

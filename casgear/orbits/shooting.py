@@ -193,12 +193,40 @@ def rhs_along(system: System, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S=N
     return np.asarray(F(tau[None, :], X.T, np.repeat(p[:, None], n, 1), S)).T
 
 
+def simpson(y: np.ndarray, x: np.ndarray) -> float:
+    """Composite Simpson's rule on irregularly spaced points (numpy only).
+
+    Pairs of intervals ``(h0, h1)`` give ``(h0 + h1)/6 [(2 - h1/h0) y0 +
+    (h0 + h1)^2/(h0 h1) y1 + (2 - h0/h1) y2]``, exact for quadratics; an odd
+    last interval adds the quadratic through the last three points
+    integrated over it (Cartwright's correction, as scipy >= 1.11 does), so
+    the rule is exact for quadratics for every number of points >= 3."""
+    y = np.asarray(y, dtype=float)
+    x = np.asarray(x, dtype=float)
+    n = y.size
+    if n < 2:
+        return 0.0
+    h = np.diff(x)
+    if n == 2:
+        return float(0.5 * h[0] * (y[0] + y[1]))
+    m = (n - 1) // 2 * 2          # intervals handled in pairs
+    h0, h1 = h[0:m:2], h[1:m:2]
+    y0, y1, y2 = y[0:m:2], y[1:m + 1:2], y[2:m + 1:2]
+    hs = h0 + h1
+    total = float(np.sum(hs / 6.0 * ((2.0 - h1 / h0) * y0 + hs * hs / (h0 * h1) * y1 + (2.0 - h0 / h1) * y2)))
+    if m < n - 1:
+        a, b = h[-2], h[-1]
+        alpha = (2 * b * b + 3 * a * b) / (6 * (a + b))
+        beta = (b * b + 3 * a * b) / (6 * a)
+        eta = b ** 3 / (6 * a * (a + b))
+        total += float(alpha * y[-1] + beta * y[-2] - eta * y[-3])
+    return total
+
+
 def trace_integral(system, p, tau, X, Sx=None) -> float:
     """``int tr J dtau`` along a dense orbit: composite Simpson on the step
-    points (irregular spacing allowed; exact for a constant trace such as the
-    gearbox's)."""
-    from scipy.integrate import simpson
-
+    points (:func:`simpson`; irregular spacing allowed; exact for a constant
+    trace such as the gearbox's)."""
     n = tau.size
     Sx = system.excitation_at(tau, p) if Sx is None else Sx
     fn = _mapped(system, "orbits_trace_map", _trace_fn(system), n)
