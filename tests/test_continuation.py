@@ -268,7 +268,8 @@ def test_failing_corrector_is_a_status(dzsys):
     st = ContinuationSettings(ds=0.01, ds_min=0.0025, max_iter=1, tol=1e-16)
     br = continuation(o, "omega", (0.5, 0.7), settings=st, direction="forward")
     assert br.status == "not-converged"
-    assert "forward" in br.status.message and "ds_min" in br.stops["forward"]
+    assert br.stops["forward"] == "corrector-failed" and "ds_min" in br.stop_messages["forward"]
+    assert "forward" in br.status.message and "ds_min" in br.status.message
     assert len(br.points) == 1   # the start only
 
 
@@ -278,6 +279,8 @@ def test_one_direction_and_max_steps(dzsys):
                    estimate_accuracy=False)
     br = continuation(o, "omega", (0.5, 0.7), direction="up", max_steps=3, ds=0.01, ds_max=0.01)
     assert br.stops == {"forward": "max-steps"}
+    # a budget that ran out before the bound: the branch is incomplete, not "ok"
+    assert br.status == "not-converged" and "max_steps = 3" in br.status.message
     assert len(br.points) == 4
     assert np.all(np.diff(br.values) > 0)
     br = continuation(o, "omega", (0.55, 0.7), direction="down", ds=0.02)
@@ -480,3 +483,24 @@ def test_an_orbit_not_found_reports_no_stability(duff_c):
     for k in ("stable", "instability", "multipliers", "max_abs_multiplier", "monodromy", "accuracy",
               "liouville_defect"):
         assert k not in d, k
+
+
+@pytest.mark.parametrize("method,tol", [("collocation", 1e-9), ("shooting", 1e-6)])
+def test_lightly_damped_duffing_reaches_both_folds_at_the_defaults(method, tol):
+    # issue 17.4: x'' + 0.05 x' + x + 0.1 x^3 = 0.18 cos(W tau), W in [0.9, 1.5], default settings.
+    # The multipliers stay within 0.15 of the unit circle on the whole branch, so a step cap
+    # there (needed only where a map's multipliers jump: switching surfaces) stalled shooting.
+    P = dict(delta=0.05, alpha=1.0, beta=0.1, gamma=0.18)
+    s = duffing(**P, omega=0.9)
+    o = find_orbit(s, s.p(omega=0.9), method=method, estimate_accuracy=False)
+    br = continuation(o, "omega", (0.9, 1.5))
+    assert br.ok and br.stops == {"forward": "bound", "backward": "bound"}, br.stop_messages
+    folds = br.special("fold")
+    assert len(folds) == 2
+    hb = df.HB(25)
+    for sp in folds:
+        # the independent reference: harmonic balance's fold from this orbit's Fourier coefficients
+        tau, X = sp.orbit.dense(hb.N)
+        ref = df.hb_fold(dict(P), omega_guess=sp.value, c_guess=hb.P @ np.asarray(X)[:hb.N, 0])
+        assert ref["residual"] < 1e-12
+        assert abs(sp.value - ref["omega"]) <= tol * ref["omega"], (method, sp.value, ref["omega"])

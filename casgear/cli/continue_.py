@@ -399,7 +399,8 @@ def run(args) -> int:
     summary = {"model": sysm.name, "param": param, "range": [lo, hi], "start": start, "method": method.name,
                "periods": int(periods), "seconds": seconds, "branches": [
                    {"label": b.label, "file": names[id(b)], "status": b.status.code, "message": b.status.message,
-                    "stops": b.stops, "points": len(b.points), "seconds": b.seconds,
+                    "stops": {k: str(v) for k, v in b.stops.items()}, "stop_messages": b.stop_messages,
+                    "points": len(b.points), "seconds": b.seconds,
                     "special_points": [sp.summary() | {"text": sp.describe(param)} for sp in b.special_points]}
                    for b in all_br],
                "cascade": casc.to_dict("records") if casc is not None else None,

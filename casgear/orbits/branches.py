@@ -93,7 +93,7 @@ import numpy as np
 from casgear.errors import ConvergenceError, InputError, Status
 from casgear.orbits import protocol
 from casgear.orbits.engine import Engine, Point, run_direction
-from casgear.orbits.kinds import SPECIAL_KINDS
+from casgear.orbits.kinds import SPECIAL_KINDS, Stop
 from casgear.orbits.orbit import PeriodicOrbit
 from casgear.orbits.points import ContinuationSettings, SpecialPoint
 from casgear.solve.settings import check_int
@@ -136,11 +136,16 @@ class Branch:
     special_points : list of SpecialPoint
         In order along the branch.
     status : Status
-        ``ok``, or ``not-converged`` when a direction stopped on a failing
-        corrector (``stops`` says which and why).
+        ``ok``, or ``not-converged`` when a direction is incomplete: a
+        failing corrector or a step budget that ran out before a bound
+        (``stops`` says which, ``stop_messages`` why).
     stops : dict
-        ``{"forward": reason, "backward": reason}``: ``bound``, ``max-steps``,
-        ``closed-loop``, ``merged``, or the corrector failure.
+        ``{"forward": Stop, "backward": Stop}``
+        (:class:`casgear.orbits.kinds.Stop`, a string enum): ``bound``,
+        ``closed-loop``, ``merged`` (complete), ``max-steps``,
+        ``corrector-failed`` (incomplete).
+    stop_messages : dict
+        The same keys: where and why (the corrector's failure, the budget).
     settings : ContinuationSettings
     children : list of Branch
         Branches switched to from this one's period doublings.
@@ -160,13 +165,14 @@ class Branch:
     s: np.ndarray
     special_points: list[SpecialPoint]
     status: Status
-    stops: dict[str, str]
+    stops: dict[str, Stop]
     settings: ContinuationSettings
     p: np.ndarray = field(repr=False, default=None)
     cycle0: int = 0
     children: list["Branch"] = field(default_factory=list, repr=False)
     parent: SpecialPoint | None = field(default=None, repr=False)
     label: str = "P1"
+    stop_messages: dict = field(default_factory=dict)
     seconds: float = 0.0
     _records: list[dict] = field(default_factory=list, repr=False)
     _pts: list[Any] = field(default_factory=list, repr=False)
@@ -275,7 +281,8 @@ class Branch:
             "param": self.param, "bounds": list(self.bounds), "method": self.method, "periods": int(self.periods),
             "cycle0": int(self.cycle0), "p": [float(v) for v in self.p], "label": self.label,
             "settings": self.settings.as_dict(), "status": self.status.code, "message": self.status.message,
-            "stops": dict(self.stops), "seconds": float(self.seconds),
+            "stops": {k: str(v) for k, v in self.stops.items()}, "stop_messages": dict(self.stop_messages),
+            "seconds": float(self.seconds),
             "orbit_settings": (self.points[0].settings.as_dict() if self.points and
                                hasattr(self.points[0].settings, "as_dict") else None),
             "integrator": (self.points[0].integrator.as_dict() if self.points and
@@ -474,25 +481,30 @@ def _run(eng: Engine, start: Point, dirs, orbit, param, bounds, st, *, store=Non
     if store is not None:
         store.begin(resume)
     status = Status()
-    stops: dict[str, str] = {}
+    stops: dict[str, Stop] = {}
+    messages: dict[str, str] = {}
     closed = False
     for d in dirs:
         name = "forward" if d > 0 else "backward"
         if closed:
-            stops[name] = "closed-loop (the other direction closed the loop)"
+            stops[name] = Stop.CLOSED_LOOP
+            messages[name] = "the other direction closed the loop"
             continue
         h = restored.get(d)
         if h is None:
-            h = {"pts": [], "special": [], "done": False, "reason": "", "ds": st.ds}
+            h = {"pts": [], "special": [], "done": False, "reason": "", "message": "", "ds": st.ds}
         if not h["done"]:
             run_direction(eng, start, d, h, bounds, st, store, halves, restored_first=first_step_detect,
                           parent_periods=parent_periods)
         halves[d] = h
-        stops[name] = h["reason"]
-        if h["reason"].startswith("closed-loop"):
+        stop = Stop(h["reason"])
+        stops[name] = stop
+        messages[name] = h.get("message", "")
+        if stop == Stop.CLOSED_LOOP:
             closed = True
-        if h["reason"].startswith("corrector"):
-            status = Status("not-converged", f"{name}: {h['reason']}")
+        if not stop.complete and status.ok:
+            # a corrector that failed, or a step budget that ran out: the branch is incomplete
+            status = Status("not-converged", f"{name}: {messages[name] or stop.value}")
     # assemble in branch order
     back = halves.get(-1, {"pts": [], "special": []})
     fwd = halves.get(1, {"pts": [], "special": []})
@@ -501,7 +513,8 @@ def _run(eng: Engine, start: Point, dirs, orbit, param, bounds, st, *, store=Non
         p_.slim()
     branch = Branch(system=orbit.system, param=param, bounds=tuple(bounds), method=eng.m.name,
                     periods=eng.m.periods, points=[p_.orbit for p_ in pts], s=np.array([p_.s for p_ in pts]),
-                    special_points=[], status=status, stops=stops, settings=st, p=eng.m.p_base.copy(),
+                    special_points=[], status=status, stops=stops, stop_messages=messages, settings=st,
+                    p=eng.m.p_base.copy(),
                     cycle0=eng.m.cycle0, label=label)
     branch._pts = pts
     branch._method = eng.m
@@ -819,7 +832,8 @@ class _Checkpoint:
 
         for d, h in halves.items():
             n_p, n_s = self.saved.get(d, (0, 0))
-            state = {"done": bool(h["done"]), "reason": h["reason"], "ds": float(h.get("ds", 0.0))}
+            state = {"done": bool(h["done"]), "reason": str(h["reason"]), "message": h.get("message", ""),
+                     "ds": float(h.get("ds", 0.0))}
             if n_p == len(h["pts"]) and n_s == len(h["special"]) and state == h.get("_saved_state"):
                 continue
             arrays: dict[str, np.ndarray] = {}

@@ -23,7 +23,7 @@ import math
 import numpy as np
 
 from casgear.errors import ConvergenceError
-from casgear.orbits.kinds import Kind
+from casgear.orbits.kinds import Kind, Stop
 from casgear.orbits.newton import newton
 from casgear.orbits.points import ContinuationSettings, SpecialPoint
 
@@ -626,7 +626,8 @@ def _crossings(mu_a: np.ndarray, mu_b: np.ndarray) -> list[dict]:
 def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store, halves, restored_first=True,
                   parent_periods=None):
     """One direction ``d`` (+1 / -1) of a branch from ``start``, into ``h``
-    (``pts``, ``special``, ``done``, ``reason``, ``ds``: a checkpoint's half)."""
+    (``pts``, ``special``, ``done``, ``reason`` (a :class:`Stop` value),
+    ``message``, ``ds``: a checkpoint's half)."""
     lo, hi = bounds
     bar = None
     if eng.show_progress:
@@ -688,7 +689,8 @@ def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store,
                             edge = None
                 if edge is None:
                     if ds_ <= st.ds_min * 1.0001:
-                        h["reason"] = (f"corrector failed at {eng.param} = {cur.lam:.10g} with the step shrunk to "
+                        h["reason"] = Stop.CORRECTOR_FAILED.value
+                        h["message"] = (f"corrector failed at {eng.param} = {cur.lam:.10g} with the step shrunk to "
                                        f"ds_min = {st.ds_min:g} ({exc})")
                         break
                     ds_ = max(0.5 * ds_, st.ds_min)
@@ -724,15 +726,18 @@ def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store,
                 bar.update(1)
                 bar.set_postfix({eng.param: f"{new.lam:.5g}", "ds": f"{ds_:.2g}"})
             if parent_periods and any(sp.kind == "fold" and _merged(sp, parent_periods) for sp in sps):
-                h["reason"] = "merged (the doubled branch returned to its parent at a period doubling)"
+                h["reason"] = Stop.MERGED.value
+                h["message"] = "the doubled branch returned to its parent at a period doubling"
                 break
             if out_of:
-                h["reason"] = "bound"
+                h["reason"] = Stop.BOUND.value
+                h["message"] = f"{eng.param} = {new.lam:.10g}"
                 break
             if st.closed_loop and n_done >= 3:
                 dist = eng.norm(new.x0 - start.x0, new.lam - start.lam)
                 if dist < 0.75 * sigma and eng.dot(new.tx, new.tl, *(flipped(start, d).tx, flipped(start, d).tl)) > 0:
-                    h["reason"] = "closed-loop"
+                    h["reason"] = Stop.CLOSED_LOOP.value
+                    h["message"] = "the branch returned to its start"
                     break
             cap = step_cap(eng, new)
             if new.iters <= st.fast_iter:
@@ -747,7 +752,9 @@ def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store,
             if store is not None and n_done % store.every == 0:
                 store.save(eng, start, halves | {d: h})
         else:
-            h["reason"] = "max-steps"
+            h["reason"] = Stop.MAX_STEPS.value
+            h["message"] = (f"the step budget max_steps = {st.max_steps} ran out at {eng.param} = {cur.lam:.10g}, "
+                            f"before a bound; raise max_steps or ds_max")
         h["done"] = True
         if store is not None:
             store.save(eng, start, halves | {d: h})

@@ -675,9 +675,15 @@ class ShootingMethod(OrbitMethod):
     """Shooting and multiple shooting on the RK4 map (module docstring)."""
 
     supports_chord = True
-    #: The RK4 map's multipliers jump where a contact change crosses a stage time:
-    #: parameter steps near the unit circle are capped (ContinuationSettings.near_step).
-    near_step_default = 5e-4
+
+    @property
+    def near_step_default(self) -> float:
+        """The RK4 map's multipliers jump where a contact change crosses a stage
+        time: on a system with switching surfaces (dead zones) parameter steps
+        near the unit circle are capped (ContinuationSettings.near_step); a
+        smooth system's map has no jumps, and a cap would stall a lightly damped
+        oscillator, whose multipliers stay near the circle all along."""
+        return 5e-4 if self.system.switching is not None else 0.0
 
     def __init__(self, system, p, *, index=None, periods=1, cycle0=0, settings=None, autonomous=False,
                  integrator=None):
