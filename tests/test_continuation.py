@@ -504,3 +504,61 @@ def test_lightly_damped_duffing_reaches_both_folds_at_the_defaults(method, tol):
         ref = df.hb_fold(dict(P), omega_guess=sp.value, c_guess=hb.P @ np.asarray(X)[:hb.N, 0])
         assert ref["residual"] < 1e-12
         assert abs(sp.value - ref["omega"]) <= tol * ref["omega"], (method, sp.value, ref["omega"])
+
+
+# ---------------------------------------------------------------------------
+# autonomous orbits: van der Pol, the period an unknown (issue 17.2)
+# ---------------------------------------------------------------------------
+def _vdp_period(mu: float, x0, T: float) -> float:
+    """An independent reference: DOP853 at rtol 1e-13 from a point of the cycle ``x0``
+    (the orbit's start: on the attracting cycle to ~1e-10, which moves the return time by
+    as little), the time between two upward zero crossings of x (the integrator's event
+    root finding) over 2.5 periods."""
+    from scipy.integrate import solve_ivp
+
+    def up(t, y):
+        return y[0]
+
+    up.direction = 1
+    sol = solve_ivp(lambda t, y: [y[1], mu * (1 - y[0] ** 2) * y[1] - y[0]], (0.0, 2.5 * T), list(x0),
+                    method="DOP853", rtol=1e-13, atol=1e-13, events=up)
+    te = sol.t_events[0]
+    return float(te[-1] - te[-2])
+
+
+@pytest.mark.parametrize("method,tol", [("collocation", 1e-9), ("shooting", 1e-6)])
+def test_van_der_pol_orbit_without_a_period_guess(method, tol):
+    from casgear.model.examples import van_der_pol
+
+    o = find_orbit(van_der_pol(mu=1.0), method=method)
+    assert o.ok and o.autonomous
+    assert abs(o.period - 6.663286859323130) <= tol * 6.663286859323130, o.period
+    # the trivial multiplier, reported apart: 1 up to the discretisation
+    assert abs(o.trivial_multiplier - 1) < 1e-9
+    assert o.nontrivial_multipliers.size == 1 and abs(o.nontrivial_multipliers[0]) < 1e-3
+    assert o.summary()["trivial_multiplier"]["defect"] < 1e-9
+
+
+@pytest.mark.slow
+def test_van_der_pol_branch_in_mu_with_the_period_unknown():
+    from casgear.model.examples import van_der_pol
+    from casgear.orbits import Collocation
+
+    s = van_der_pol(mu=1.0)
+    # the uniform mesh of 160 intervals keeps the relaxation oscillation at mu = 5 to 1e-8
+    # (64, the default: 1.5e-6 there, 6e-10 at mu = 2; an adaptive mesh is not written yet);
+    # shooting's RK4 map at 256 steps per period: 9e-5 at mu = 5, 1e-6 at mu <= 2.5
+    for method, tol, mus in ((Collocation(intervals_per_period=160), 1e-8, (0.1, 1.0, 2.5, 5.0)),
+                             ("collocation", 1e-9, (0.1, 1.0, 2.0)), ("shooting", 2e-4, (0.1, 2.5, 5.0))):
+        o = find_orbit(s, method=method, estimate_accuracy=False)
+        br = continuation(o, "mu", (0.1, 5.0))
+        assert br.ok and br.stops == {"forward": "bound", "backward": "bound"}, br.stop_messages
+        assert not br.special_points          # the trivial multiplier is no crossing
+        mu_b = np.array([q.p[0] for q in br.points])
+        T_b = np.array([q.period for q in br.points])
+        assert mu_b[0] == 0.1 and mu_b[-1] == pytest.approx(5.0, abs=1e-12)
+        for mu in mus:
+            i = int(np.argmin(np.abs(mu_b - mu)))
+            ref = _vdp_period(float(mu_b[i]), br.points[i].x0, T_b[i])
+            assert abs(T_b[i] - ref) <= tol * ref, (method, mu_b[i], T_b[i], ref)
+        assert np.all(np.diff(T_b) > 0)           # the period grows with mu

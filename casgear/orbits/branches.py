@@ -348,7 +348,9 @@ def continuation(orbit: PeriodicOrbit, param: str, bounds: Sequence[float], *, d
     ----------
     orbit : PeriodicOrbit
         A converged orbit (``orbit.ok``); its method, settings, integrator,
-        ``periods`` and ``cycle0`` are used all along the branch.
+        ``periods`` and ``cycle0`` are used all along the branch.  An
+        autonomous orbit keeps its period an unknown (with a phase condition);
+        its trivial multiplier takes no part in the tests.
     param : str
         Any scalar parameter of the orbit's System (``omega``, ``backlash``,
         ``zeta_sp``, ``ste``, ``load``, ...).
@@ -398,8 +400,6 @@ def continuation(orbit: PeriodicOrbit, param: str, bounds: Sequence[float], *, d
         raise InputError(f"orbit: got {type(orbit).__name__}, must be a PeriodicOrbit (casgear.orbits.find_orbit)")
     if not orbit.ok:
         raise InputError(f"orbit: status {orbit.status.code} ({orbit.status.message}); continue a converged orbit")
-    if orbit.autonomous:
-        raise InputError("orbit: continuation of autonomous orbits (unknown period) is not implemented")
     sysm = orbit.system
     if param not in sysm.params:
         raise InputError(f"param = {param!r}: not a parameter of {sysm.name!r} ({', '.join(sysm.params)})")

@@ -52,6 +52,15 @@ class Point:
         self.key = None
 
     @property
+    def mut(self) -> np.ndarray:
+        """The multipliers the tests see: all of a forced orbit's; an autonomous
+        orbit's without its trivial one (the one nearest 1: the flow's direction)."""
+        mu = self.mu
+        if mu is None or not self.meth.autonomous or mu.size == 0 or not np.all(np.isfinite(mu)):
+            return mu
+        return np.delete(mu, int(np.argmin(np.abs(mu - 1.0))))
+
+    @property
     def profile(self):
         if self._profile is None:
             self._profile = self.meth.profile(self.ctx, self.w, self.lam, self.lin)
@@ -237,7 +246,7 @@ class Engine:
         stage time, so a crossing and its return may both lie inside one
         step), and every sub-interval is searched."""
         n = self.st.scan if self.st.scan is not None else 0
-        near = min(float(np.min(np.abs(np.abs(p.mu) - 1.0))) if np.all(np.isfinite(p.mu)) else 1.0
+        near = min(float(np.min(np.abs(np.abs(p.mut) - 1.0))) if p.mut.size and np.all(np.isfinite(p.mut)) else 1.0
                    for p in (a, b))
         if n <= 0 or near > 0.1 or not self.st.detect or abs(sigma_b) < 4 * self.st.ds_min or \
                 abs(b.lam - a.lam) < 1e-4 * max(1.0, abs(a.lam)):
@@ -266,7 +275,7 @@ class Engine:
             return []
         found: list[SpecialPoint] = []
         fold = np.sign(a.tl) != np.sign(b.tl) and a.tl != 0 and b.tl != 0 and not switched
-        crossings = _crossings(a.mu, b.mu)
+        crossings = _crossings(a.mut, b.mut)
         plus = [c for c in crossings if c["type"] == "+1"] if not switched else []
         if fold:
             if plus:
@@ -313,7 +322,7 @@ class Engine:
                 return float(pt.tl)
             if use_det:
                 return float(pt.det)
-            mu = pt.mu
+            mu = pt.mut
             cand = mu
             if s in known:
                 est = known[s]
@@ -336,7 +345,7 @@ class Engine:
         if kind != "fold" and not use_det:
             c = known[self._best_s]
         else:
-            c = pt.mu[np.argmin(np.abs(pt.mu - 1.0))]
+            c = pt.mut[np.argmin(np.abs(pt.mut - 1.0))] if pt.mut.size else complex(1.0)
         if kind in ("period-doubling", "neimark-sacker", "branch-point") and not use_det:
             # the localised multiplier decides the kind (a crossing near -1 that is complex is NS)
             real = abs(c.imag) <= 1e-6 * max(abs(c), 1e-300)
@@ -657,7 +666,7 @@ def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store,
                 new = eng.step_from(cur, ds_)
                 cosang = eng.dot(cur.tx, cur.tl, new.tx, new.tl)
                 ang = math.acos(max(-1.0, min(1.0, cosang)))
-                dmu = _mu_move(cur.mu, new.mu)
+                dmu = _mu_move(cur.mut, new.mut)
                 # a k-period map's multipliers are products of k factors: their moves
                 # (and a non-smooth map's jumps) scale with k
                 bad = max(ang / st.max_angle, dmu / (st.max_dmu * eng.m.periods))
@@ -770,7 +779,8 @@ def step_cap(eng: Engine, pt: Point) -> float:
     ``near_step`` (the RK4 map's multipliers jump where contact changes cross
     stage times)."""
     st = eng.st
-    near = float(np.min(np.abs(np.abs(pt.mu) - 1.0))) if pt.mu is not None and np.all(np.isfinite(pt.mu)) else 1.0
+    mu = pt.mut
+    near = float(np.min(np.abs(np.abs(mu) - 1.0))) if mu is not None and mu.size and np.all(np.isfinite(mu)) else 1.0
     cap = st.ds_max * min(1.0, max(near / 0.05, 0.1))
     if near < 0.15 and eng.near_step and pt.tl is not None and abs(pt.tl) > 0:
         cap = min(cap, eng.near_step * max(1.0, abs(pt.lam)) / abs(pt.tl))
