@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import casadi as ca
 import numpy as np
@@ -267,7 +268,8 @@ def test_failing_corrector_is_a_status(dzsys):
     st = ContinuationSettings(ds=0.01, ds_min=0.0025, max_iter=1, tol=1e-16)
     br = continuation(o, "omega", (0.5, 0.7), settings=st, direction="forward")
     assert br.status == "not-converged"
-    assert "forward" in br.status.message and "ds_min" in br.stops["forward"]
+    assert br.stops["forward"] == "corrector-failed" and "ds_min" in br.stop_messages["forward"]
+    assert "forward" in br.status.message and "ds_min" in br.status.message
     assert len(br.points) == 1   # the start only
 
 
@@ -277,6 +279,8 @@ def test_one_direction_and_max_steps(dzsys):
                    estimate_accuracy=False)
     br = continuation(o, "omega", (0.5, 0.7), direction="up", max_steps=3, ds=0.01, ds_max=0.01)
     assert br.stops == {"forward": "max-steps"}
+    # a budget that ran out before the bound: the branch is incomplete, not "ok"
+    assert br.status == "not-converged" and "max_steps = 3" in br.status.message
     assert len(br.points) == 4
     assert np.all(np.diff(br.values) > 0)
     br = continuation(o, "omega", (0.55, 0.7), direction="down", ds=0.02)
@@ -316,9 +320,9 @@ def test_checkpoint_resume_gives_the_same_branch(dzsys, tmp_path, monkeypatch):
     o = find_orbit(dzsys, _dzp(q, 0.6), x0=dz.CASES["hysteresis_small"]["x_guess"],
                    integrator=RK4(steps_per_period=256), estimate_accuracy=False)
     ref = continuation(o, "omega", (0.42, 0.9), ds=0.02)
-    ck = tmp_path / "branch.npz"
+    ck = tmp_path / "branch"
     calls = {"n": 0}
-    real = B._Engine.step_from
+    real = B.Engine.step_from
 
     def interrupted(self, *a, **kw):
         calls["n"] += 1
@@ -326,19 +330,33 @@ def test_checkpoint_resume_gives_the_same_branch(dzsys, tmp_path, monkeypatch):
             raise KeyboardInterrupt
         return real(self, *a, **kw)
 
-    monkeypatch.setattr(B._Engine, "step_from", interrupted)
+    monkeypatch.setattr(B.Engine, "step_from", interrupted)
     with pytest.raises(KeyboardInterrupt):
         continuation(o, "omega", (0.42, 0.9), ds=0.02, checkpoint=ck)
-    monkeypatch.setattr(B._Engine, "step_from", real)
+    monkeypatch.setattr(B.Engine, "step_from", real)
     assert ck.exists()
+    log = {f.name: f.read_bytes() for f in ck.iterdir()}
+    assert "definition.json" in log and len(log) >= 3
     br = continuation(o, "omega", (0.42, 0.9), ds=0.02, checkpoint=ck, resume=True)
+    # bit for bit the uninterrupted branch: every point, tangent-driven step and special point
     assert len(br.points) == len(ref.points)
-    assert np.allclose(br.values, ref.values, rtol=0, atol=1e-12)
-    assert [sp.kind for sp in br.special_points] == [sp.kind for sp in ref.special_points]
-    assert np.allclose([sp.value for sp in br.special_points], [sp.value for sp in ref.special_points], atol=1e-12)
+    assert np.array_equal(br.values, ref.values) and np.array_equal(br.s, ref.s)
+    assert np.array_equal(np.array([q.x0 for q in br.points]), np.array([q.x0 for q in ref.points]))
+    assert [repr(sp.summary()) for sp in br.special_points] == [repr(sp.summary()) for sp in ref.special_points]
+    # append-only: the interrupted run's log is still there, unchanged; the resumed run added to it
+    after = {f.name: f.read_bytes() for f in ck.iterdir()}
+    assert all(after[k] == v for k, v in log.items()) and len(after) > len(log)
     # another definition refuses the checkpoint
     with pytest.raises(InputError, match="another continuation"):
         continuation(o, "omega", (0.42, 0.8), ds=0.02, checkpoint=ck, resume=True)
+    # a truncated log entry: an error naming the file (not a zip error), nothing resumed
+    entry = sorted(f for f in ck.iterdir() if f.suffix == ".npz")[1]
+    entry.write_bytes(entry.read_bytes()[:100])
+    with pytest.raises(InputError, match=re.escape(f"{entry.name}: truncated or corrupt continuation checkpoint")):
+        continuation(o, "omega", (0.42, 0.9), ds=0.02, checkpoint=ck, resume=True)
+    # without resume the old log is replaced
+    continuation(o, "omega", (0.42, 0.9), ds=0.02, checkpoint=ck, max_steps=3)
+    assert entry.name not in {f.name for f in ck.iterdir()} or entry.read_bytes() != log[entry.name][:100]
 
 
 # ---------------------------------------------------------------------------
@@ -397,3 +415,150 @@ def test_branch_point_of_a_pitchfork():
     assert bp.info["bordered_det_changes"]
     assert not br.special("fold")
     assert abs(bp.multiplier - 1) < 1e-8
+
+
+# ---------------------------------------------------------------------------
+# bad API input, bounds (issue 19: 5, 10, 12)
+# ---------------------------------------------------------------------------
+def _duffing_c():
+    """``x'' + 0.1 x' + x + c x^3 = 0.3 cos(tau)``, ``c >= 0`` (param_bounds)."""
+    x, p, t = ca.SX.sym("x", 2), ca.SX.sym("p", 1), ca.SX.sym("tau")
+    rhs = ca.vertcat(x[1], -0.1 * x[1] - x[0] - p[0] * x[0] ** 3 + 0.3 * ca.cos(t))
+    import dataclasses
+
+    sysm = System.from_ode("duffing_c", x, rhs, p=p, tau=t, states=("x", "v"), params=("c",), defaults=[0.1],
+                           period=2 * ca.pi)
+    return dataclasses.replace(sysm, param_bounds={"c": (0.0, np.inf)})
+
+
+@pytest.fixture(scope="module")
+def duff_c():
+    sysm = _duffing_c()
+    return sysm, find_orbit(sysm, estimate_accuracy=False)
+
+
+def test_a_branch_reaching_the_parameters_limit_stops_on_it(duff_c):
+    # c < 0 is outside the allowed range: the step across c = 0 cannot be corrected,
+    # so the branch ends on the bound itself, complete ("bound", not a corrector failure)
+    sysm, o = duff_c
+    br = continuation(o, "c", (0.0, 0.2), ds=0.05)
+    assert br.ok and br.stops == {"forward": "bound", "backward": "bound"}
+    assert br.values[0] == 0.0 and br.values[-1] == pytest.approx(0.2, abs=1e-12)
+    with pytest.raises(InputError, match=re.escape("bounds = (-1, 0.2): c must lie in [0, inf]")):
+        continuation(o, "c", (-1.0, 0.2))
+
+
+@pytest.mark.parametrize("call,needle", [
+    (lambda o, b: switch_period_doubling(None, None), "branch: got NoneType, must be a Branch"),
+    (lambda o, b: switch_period_doubling(o, None), "branch: got PeriodicOrbit"),
+    (lambda o, b: switch_period_doubling(b, None), "sp: got NoneType, must be a SpecialPoint"),
+    (lambda o, b: switch_period_doubling(b, 3), "sp: got int"),
+    (lambda o, b: pd_cascade(None), "branch: got NoneType"),
+    (lambda o, b: pd_cascade(o), "branch: got PeriodicOrbit"),
+    (lambda o, b: continuation(o, "c", (0, 1), detect=42), "detect = 42"),
+    (lambda o, b: continuation(o, "c", (0, 1), ds="abc"), "ds = 'abc': must be a number"),
+    (lambda o, b: continuation(o, "c", (0, 1), resume="yes"), "resume = 'yes': must be True or False"),
+    (lambda o, b: continuation(o, "c", (0, 1), resume=True), "resume = True needs checkpoint="),
+    (lambda o, b: continuation(o, "c", (0, 1), switch_pd=10 ** 6), "switch_pd = 1000000"),
+    (lambda o, b: find_orbit(o.system, x0="abc"), "x0 = 'abc'"),
+    (lambda o, b: find_orbit(o.system, cycle0=1e20), "cycle0 = 1e+20"),
+    (lambda o, b: find_orbit(o.system, estimate_accuracy="no"), "estimate_accuracy = 'no': must be True or False"),
+])
+def test_bad_api_arguments_are_named(duff_c, call, needle):
+    sysm, o = duff_c
+    b = continuation(o, "c", (0.05, 0.15), max_steps=2)
+    with pytest.raises(InputError) as ei:     # InputError is a ValueError
+        call(o, b)
+    assert isinstance(ei.value, ValueError) and needle in str(ei.value) and "\n" not in str(ei.value)
+
+
+def test_an_orbit_not_found_reports_no_stability(duff_c):
+    from casgear.orbits import Shooting
+
+    sysm, _ = duff_c
+    o = find_orbit(sysm, x0=[40.0, -30.0], method=Shooting(max_iter=1), estimate_accuracy=False)
+    assert not o.ok
+    d = o.as_dict()
+    assert d["status"] != "ok" and "x0" in d
+    for k in ("stable", "instability", "multipliers", "max_abs_multiplier", "monodromy", "accuracy",
+              "liouville_defect"):
+        assert k not in d, k
+
+
+@pytest.mark.parametrize("method,tol", [("collocation", 1e-9), ("shooting", 1e-6)])
+def test_lightly_damped_duffing_reaches_both_folds_at_the_defaults(method, tol):
+    # issue 17.4: x'' + 0.05 x' + x + 0.1 x^3 = 0.18 cos(W tau), W in [0.9, 1.5], default settings.
+    # The multipliers stay within 0.15 of the unit circle on the whole branch, so a step cap
+    # there (needed only where a map's multipliers jump: switching surfaces) stalled shooting.
+    P = dict(delta=0.05, alpha=1.0, beta=0.1, gamma=0.18)
+    s = duffing(**P, omega=0.9)
+    o = find_orbit(s, s.p(omega=0.9), method=method, estimate_accuracy=False)
+    br = continuation(o, "omega", (0.9, 1.5))
+    assert br.ok and br.stops == {"forward": "bound", "backward": "bound"}, br.stop_messages
+    folds = br.special("fold")
+    assert len(folds) == 2
+    hb = df.HB(25)
+    for sp in folds:
+        # the independent reference: harmonic balance's fold from this orbit's Fourier coefficients
+        tau, X = sp.orbit.dense(hb.N)
+        ref = df.hb_fold(dict(P), omega_guess=sp.value, c_guess=hb.P @ np.asarray(X)[:hb.N, 0])
+        assert ref["residual"] < 1e-12
+        assert abs(sp.value - ref["omega"]) <= tol * ref["omega"], (method, sp.value, ref["omega"])
+
+
+# ---------------------------------------------------------------------------
+# autonomous orbits: van der Pol, the period an unknown (issue 17.2)
+# ---------------------------------------------------------------------------
+def _vdp_period(mu: float, x0, T: float) -> float:
+    """An independent reference: DOP853 at rtol 1e-13 from a point of the cycle ``x0``
+    (the orbit's start: on the attracting cycle to ~1e-10, which moves the return time by
+    as little), the time between two upward zero crossings of x (the integrator's event
+    root finding) over 2.5 periods."""
+    from scipy.integrate import solve_ivp
+
+    def up(t, y):
+        return y[0]
+
+    up.direction = 1
+    sol = solve_ivp(lambda t, y: [y[1], mu * (1 - y[0] ** 2) * y[1] - y[0]], (0.0, 2.5 * T), list(x0),
+                    method="DOP853", rtol=1e-13, atol=1e-13, events=up)
+    te = sol.t_events[0]
+    return float(te[-1] - te[-2])
+
+
+@pytest.mark.parametrize("method,tol", [("collocation", 1e-9), ("shooting", 1e-6)])
+def test_van_der_pol_orbit_without_a_period_guess(method, tol):
+    from casgear.model.examples import van_der_pol
+
+    o = find_orbit(van_der_pol(mu=1.0), method=method)
+    assert o.ok and o.autonomous
+    assert abs(o.period - 6.663286859323130) <= tol * 6.663286859323130, o.period
+    # the trivial multiplier, reported apart: 1 up to the discretisation
+    assert abs(o.trivial_multiplier - 1) < 1e-9
+    assert o.nontrivial_multipliers.size == 1 and abs(o.nontrivial_multipliers[0]) < 1e-3
+    assert o.summary()["trivial_multiplier"]["defect"] < 1e-9
+
+
+@pytest.mark.slow
+def test_van_der_pol_branch_in_mu_with_the_period_unknown():
+    from casgear.model.examples import van_der_pol
+    from casgear.orbits import Collocation
+
+    s = van_der_pol(mu=1.0)
+    # the uniform mesh of 160 intervals keeps the relaxation oscillation at mu = 5 to 1e-8
+    # (64, the default: 1.5e-6 there, 6e-10 at mu = 2; an adaptive mesh is not written yet);
+    # shooting's RK4 map at 256 steps per period: 9e-5 at mu = 5, 1e-6 at mu <= 2.5
+    for method, tol, mus in ((Collocation(intervals_per_period=160), 1e-8, (0.1, 1.0, 2.5, 5.0)),
+                             ("collocation", 1e-9, (0.1, 1.0, 2.0)), ("shooting", 2e-4, (0.1, 2.5, 5.0))):
+        o = find_orbit(s, method=method, estimate_accuracy=False)
+        br = continuation(o, "mu", (0.1, 5.0))
+        assert br.ok and br.stops == {"forward": "bound", "backward": "bound"}, br.stop_messages
+        assert not br.special_points          # the trivial multiplier is no crossing
+        mu_b = np.array([q.p[0] for q in br.points])
+        T_b = np.array([q.period for q in br.points])
+        assert mu_b[0] == 0.1 and mu_b[-1] == pytest.approx(5.0, abs=1e-12)
+        for mu in mus:
+            i = int(np.argmin(np.abs(mu_b - mu)))
+            ref = _vdp_period(float(mu_b[i]), br.points[i].x0, T_b[i])
+            assert abs(T_b[i] - ref) <= tol * ref, (method, mu_b[i], T_b[i], ref)
+        assert np.all(np.diff(T_b) > 0)           # the period grows with mu
