@@ -437,4 +437,4 @@ def test_three_state_grid(grid_result):
     row = df[(df.x1 == b.axes["x1"][2]) & (df.v1 == b.axes["v1"][1]) & (df.x2 == b.axes["x2"][0])]
     assert row["label"].item() == b.labels[2, 1, 0]
     fig = plot_basins(b)
-    assert "x2 = 0)" in fig.axes[0].get_title()  # the middle slice
+    assert fig.axes[0].get_title().endswith(", x2 = 0")  # the middle slice

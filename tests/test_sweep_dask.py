@@ -13,7 +13,10 @@ distributed = pytest.importorskip("distributed")
 
 @pytest.fixture(scope="module")
 def cluster():
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+    # dashboard_address=":0": the scheduler's HTTP server (started even without a dashboard) on a free
+    # port; None means the default 8787, and a busy 8787 (another cluster on the machine) is a warning,
+    # which this suite turns into an error
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
                                   silence_logs=40) as c:
         yield c
 
