@@ -17,8 +17,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from casgear.model.components import dead_zone
-from casgear.model.system import Switching, System
+from casgear.model.system import System
 
 __all__ = ["duffing", "ueda", "mathieu", "lorenz", "deadzone_oscillator", "van_der_pol"]
 
@@ -99,21 +98,11 @@ def deadzone_oscillator(*, zeta: float = 0.05, F_m: float = 0.1, F_a: float = 0.
                            params=("zeta", "F_m", "F_a", "omega", "b"), defaults=[zeta, F_m, F_a, omega, b],
                            period=2 * ca.pi / w, outputs={"x": x[0]},
                            meta={"equation": "x'' + 2 zeta x' + f_b(x) = F_m + F_a cos(omega tau)"})
+    # nothing declared: the dead zone is found in the graph (sysm.switching)
     import dataclasses
 
-    # the dead zone's smooth branches, the same arithmetic with f on branch m
-    m = ca.SX.sym("m", 1)
-    s0 = ca.SX(0, 1)
-    fm = dead_zone(x[0], bb, "mode", mode=m[0])
-    rhs_m = ca.vertcat(x[1], -2 * ze * x[1] - fm + Fm + Fa * ca.cos(w * t))
-    args, argn = [t, x, p, s0], ["tau", "x", "p", "s"]
-    switching = Switching(
-        names=("x",),
-        deflection=ca.Function("deadzone_oscillator_deflection", args, [x[0]], argn, ["d"]),
-        half_width=ca.Function("deadzone_oscillator_half_width", [p], [bb], ["p"], ["b"]),
-        rhs_mode=ca.Function("deadzone_oscillator_rhs_mode", args + [m], [rhs_m], argn + ["m"], ["xdot"]))
     return dataclasses.replace(sysm, param_bounds={"zeta": (0.0, np.inf), "omega": (1e-9, np.inf),
-                                                   "b": (0.0, np.inf)}, switching=switching)
+                                                   "b": (0.0, np.inf)})
 
 
 def van_der_pol(*, mu: float = 1.0, sample: float = 1.0) -> System:

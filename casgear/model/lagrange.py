@@ -55,9 +55,9 @@ import numpy as np
 from casgear.model.components import Body, Coupling, Ground, Load
 from casgear.errors import InputError
 
-__all__ = ["Assembly", "Equations", "derive", "null_space", "switching_spec", "DEAD_ZONE_LAWS"]
+__all__ = ["Assembly", "Equations", "derive", "null_space", "switching_hints", "DEAD_ZONE_LAWS"]
 
-#: Backlash laws whose dead zone switches (non-smooth): they get a switching spec.
+#: Backlash laws whose dead zone switches (non-smooth): their couplings are hinted to the detector.
 DEAD_ZONE_LAWS = ("exact", "exact_if_else")
 
 
@@ -492,37 +492,30 @@ def derive(assembly: Assembly, *, relative: tuple[Sequence[str], np.ndarray] | N
     )
 
 
-def switching_spec(assembly: Assembly, *, tau, p, s, relative: tuple[Sequence[str], np.ndarray] | None = None,
-                   rigid: np.ndarray | None = None, forces: str = "constitutive", name: str = "model",
-                   cse: bool = False):
-    """The :class:`~casgear.model.system.Switching` of an assembly: its exact
-    dead zones as switching surfaces and the smooth branches of its rhs.
+def switching_hints(assembly: Assembly, equations: Equations, *, tau, p, s, name: str = "model"):
+    """Names for the dead zones of an assembly's rhs (a hint for the detector).
 
-    Every coupling with an exact dead zone (:data:`DEAD_ZONE_LAWS`) becomes a
-    switching variable; the assembly is derived once more with those
-    couplings on law ``"mode"`` (:func:`casgear.model.components.dead_zone`),
-    their branches ``m`` a new input, so ``rhs_mode(tau, x, p, s, m)`` is
-    the same expression graph as the rhs with each ``max``/``min`` pair
-    replaced by its branch.
+    The switching surfaces themselves are found in the rhs's CasADi graph
+    (:func:`casgear.model.switching.detect`); this only tells the detector
+    which deflection is which coupling, so that a gearbox's dead zones are
+    named after its meshes (``sp1``, ...).  Every coupling with an exact dead
+    zone (:data:`DEAD_ZONE_LAWS`) is hinted with its deflection
+    ``equations.deflections[j]``.
 
     Parameters
     ----------
     assembly : Assembly
-        As passed to :func:`derive` for the system's rhs.
+    equations : Equations
+        ``derive(assembly, ...)``: the equations the rhs was built from.
     tau, p, s : CasADi SX symbols
-        The rhs's inputs (time, parameters, excitation); the state is the
-        derived ``[q; q']``, in the same coordinates when ``relative`` and
-        ``rigid`` are the ones the rhs was derived with.
-    relative, rigid, forces :
-        As :func:`derive`.
+        The rhs's inputs (time, parameters, excitation); the state is
+        ``[q; q']`` of ``equations``.
     name : str
-        Prefix of the CasADi function names.
-    cse : bool
-        Apply ``casadi.cse`` to ``rhs_mode`` (when the rhs was).
+        Prefix of the CasADi function name.
 
     Returns
     -------
-    Switching or None
+    casgear.model.switching.SwitchingHints or None
         None when no coupling has an exact dead zone.
 
     Raises
@@ -530,31 +523,18 @@ def switching_spec(assembly: Assembly, *, tau, p, s, relative: tuple[Sequence[st
     InputError
         A backlash that depends on anything but the parameters ``p``.
     """
-    from dataclasses import replace
-
-    from casgear.model.system import Switching
+    from casgear.model.switching import SwitchingHints
 
     idx = [j for j, c in enumerate(assembly.couplings) if c.law in DEAD_ZONE_LAWS]
     if not idx:
         return None
-    m = ca.SX.sym("m", len(idx))
-    couplings = list(assembly.couplings)
-    for k, j in enumerate(idx):
-        couplings[j] = replace(couplings[j], law="mode", mode=m[k])
-    eq = derive(Assembly(assembly.bodies, couplings, assembly.loads, assembly.grounds), relative=relative,
-                rigid=rigid, forces=forces)
-    x, xdot = eq.first_order()
-    if cse:
-        xdot = ca.cse(xdot)
-    args, argn = [tau, x, p, s], ["tau", "x", "p", "s"]
+    x, _ = equations.first_order()
     b = ca.vertcat(*[_as_sx(assembly.couplings[j].backlash) for j in idx])
     if ca.depends_on(b, ca.vertcat(tau, x, s)):
-        raise InputError("switching_spec: a backlash depends on time, state or excitation; it must be a "
+        raise InputError("switching_hints: a backlash depends on time, state or excitation; it must be a "
                          "function of the parameters only")
-    return Switching(
+    args, argn = [tau, x, p, s], ["tau", "x", "p", "s"]
+    return SwitchingHints(
         names=tuple(assembly.couplings[j].name for j in idx),
-        deflection=ca.Function(f"{name}_deflection", args, [ca.vertcat(*[eq.deflections[j] for j in idx])],
-                               argn, ["d"]),
-        half_width=ca.Function(f"{name}_half_width", [p], [b], ["p"], ["b"]),
-        rhs_mode=ca.Function(f"{name}_rhs_mode", args + [m], [xdot], argn + ["m"], ["xdot"]),
-    )
+        deflection=ca.Function(f"{name}_deflection_hint", args,
+                               [ca.vertcat(*[equations.deflections[j] for j in idx])], argn, ["d"]))

@@ -49,7 +49,7 @@ import casadi as ca
 import numpy as np
 
 from casgear.model.components import Body, Coupling, Ground, Load, contact_state
-from casgear.model.lagrange import Assembly, Equations, derive, switching_spec
+from casgear.model.lagrange import Assembly, Equations, derive, switching_hints
 from casgear.errors import InputError, SpecError
 from casgear.model.system import SNAP, Excitation, System, chebyshev_casadi, wrap_phase
 from casgear.spec import ModelSpec
@@ -706,13 +706,12 @@ def planetary_model(spec: ModelSpec, backlash: str = "exact", *, smooth_width: f
         "period_cycles": int(tvms.period_cycles),
         "n_planets": n,
     }
-    # the meshes' dead zones as switching surfaces (exact backlash only: the smooth law has none)
-    switching = switching_spec(asm, tau=tau, p=p, s=s, relative=(qnames, C), rigid=R, forces=forces, name=fname,
-                               cse=True)
+    # the surfaces are found in the rhs (System.switching); the meshes' names are a hint
+    hints = switching_hints(asm, eq, tau=tau, p=p, s=s, name=fname)
     system = System(name=sysname, states=states, params=pnames, defaults=np.array([defaults[k] for k in pnames]),
                     rhs=rhs, period=period, excitation=excitation, outputs=outputs, output_names=tuple(onames),
                     output_units=units, meta=meta, param_bounds=PARAM_BOUNDS, static_guess=static, energy=energy,
-                    switching=switching)
+                    switching_hints=hints)
     system.check_params(system.defaults)
     return PlanetaryModel(system=system, equations=eq, geometry=geo, scales=scales, tvms=tvms, spec=spec,
                           backlash=backlash, smooth_width=float(smooth_width), ste_weights=(w_sp, w_rp),

@@ -18,7 +18,7 @@ import casadi as ca
 import numpy as np
 
 from casgear.model.components import Body, Coupling, Load, contact_state
-from casgear.model.lagrange import Assembly, derive, switching_spec
+from casgear.model.lagrange import Assembly, derive, switching_hints
 from casgear.model.system import Excitation, System
 from casgear.errors import InputError
 
@@ -133,5 +133,5 @@ def build_spur_pair(*, stiffness: float | Callable = None, period_cycles: int = 
               "equation": "x'' + 2 zeta x' + k(tau) f(x) = F_m + F_e Omega^2 cos(Omega tau)"},
         param_bounds={"omega": (1e-9, np.inf), "zeta": (0.0, np.inf), "backlash": (0.0, np.inf)},
         energy=energy,
-        switching=switching_spec(asm, tau=tau, p=p, s=s, name=name, cse=True),
+        switching_hints=switching_hints(asm, eq, tau=tau, p=p, s=s, name=name),
     )

@@ -50,7 +50,10 @@ from typing import Any, Callable, Mapping, Sequence
 import casadi as ca
 import numpy as np
 
-__all__ = ["Excitation", "TableExcitation", "Switching", "System", "chebyshev_casadi", "wrap_phase", "SNAP"]
+from casgear.model.switching import Switching, SwitchingHints
+
+__all__ = ["Excitation", "TableExcitation", "Switching", "SwitchingHints", "System", "chebyshev_casadi",
+           "wrap_phase", "SNAP"]
 
 
 #: Snapping tolerance (cycles) of the symbolic piece selection: a selector phase
@@ -297,83 +300,29 @@ class TableExcitation:
         return ca.vertcat(*rows)
 
 
-@dataclass(frozen=True, eq=False)
-class Switching:
-    """Where a system's dead zones are: the switching surfaces ``d_i = +-b_i``.
+class _SwitchingField:
+    """``System.switching``: the switching structure found in the rhs.
 
-    A piecewise-smooth system built with exact dead zones (backlash) is smooth
-    between contact changes; this object names its switching variables and
-    gives each smooth branch of the vector field, so that an orbit method can
-    put a segment boundary on every contact change (the multi-segment
-    collocation of :mod:`casgear.orbits.collocation`).  The model layer builds
-    it from the couplings (:func:`casgear.model.lagrange.switching_spec`);
-    nothing in it knows gears.
+    A data descriptor used as the dataclass field's default: ``System(...,
+    switching=obj)`` (or ``dataclasses.replace``) stores an explicit object,
+    ``None`` (the default) means *detect*: the first read walks the rhs
+    (:func:`casgear.model.switching.detect`, a few ms) and caches the
+    result on the System; building a System costs nothing.  A detected
+    object copied by ``dataclasses.replace`` is kept only if the rhs and the
+    hints are the same objects (else it is detected again)."""
 
-    Parameters
-    ----------
-    names : tuple of str
-        One per dead-zone variable (the meshes ``sp1..spN, rp1..rpN``).
-    deflection : casadi.Function
-        ``(tau, x, p, s) -> d[n]``, the deflections.
-    half_width : casadi.Function
-        ``(p) -> b[n]``, the dead zones' half-widths (>= 0).
-    rhs_mode : casadi.Function
-        ``(tau, x, p, s, m[n]) -> xdot``: the vector field with dead zone
-        ``i`` on its smooth branch ``m_i`` (+1 drive flank ``f = d - b``, 0
-        separated ``f = 0``, -1 back flank ``f = d + b``).  With ``m =
-        contact(d)`` it equals the system's ``rhs`` (bit for bit up to the
-        sign of a zero; tested).
+    _KEY = "_switching_given"
 
-    Notes
-    -----
-    The dead zone ``f`` is continuous, so the vector field is continuous
-    across every switching surface: the two branches agree on it.  Hence the
-    saltation matrix of a contact change is the identity (docs/orbits.md).
-    """
+    def __get__(self, obj, owner=None):
+        if obj is None:  # the dataclass asks for the default
+            return None
+        given = obj.__dict__.get(self._KEY)
+        if given is not None:
+            return given
+        return obj.cached("switching", obj._detect_switching)
 
-    names: tuple[str, ...]
-    deflection: ca.Function
-    half_width: ca.Function
-    rhs_mode: ca.Function
-
-    #: Branch codes and their names.
-    MODES = {1: "drive", 0: "separated", -1: "back"}
-
-    def __post_init__(self):
-        object.__setattr__(self, "names", tuple(str(v) for v in self.names))
-        n = len(self.names)
-        if self.deflection.n_in() != 4 or tuple(self.deflection.size_out(0)) != (n, 1):
-            raise ValueError(f"Switching: deflection must be (tau, x, p, s) -> d[{n}], got "
-                             f"{self.deflection.n_in()} inputs and output {self.deflection.size_out(0)}")
-        if self.half_width.n_in() != 1 or tuple(self.half_width.size_out(0)) != (n, 1):
-            raise ValueError(f"Switching: half_width must be (p) -> b[{n}]")
-        if self.rhs_mode.n_in() != 5 or tuple(self.rhs_mode.size_in(4)) != (n, 1):
-            raise ValueError(f"Switching: rhs_mode must be (tau, x, p, s, m[{n}]) -> xdot")
-
-    @property
-    def n(self) -> int:
-        return len(self.names)
-
-    @staticmethod
-    def contact(d: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """Branch codes ``+1`` (``d > b``), ``-1`` (``d < -b``), else 0, as
-        :func:`casgear.model.components.contact_state`; ``d`` of shape
-        ``(n, ...)`` and ``b`` of ``(n,)``."""
-        d = np.asarray(d, dtype=float)
-        b = np.asarray(b, dtype=float).reshape((-1,) + (1,) * (d.ndim - 1))
-        return np.where(d > b, 1, np.where(d < -b, -1, 0)).astype(int)
-
-    def check(self, system: "System") -> None:
-        """Raise ``ValueError`` unless the functions fit ``system``'s sizes."""
-        want = [(1, 1), (system.nx, 1), (system.n_params, 1), (system.n_exc, 1)]
-        for fn, what in ((self.deflection, "deflection"), (self.rhs_mode, "rhs_mode")):
-            got = [tuple(fn.size_in(i)) for i in range(4)]
-            if got != want:
-                raise ValueError(f"System {system.name!r}: switching.{what} takes {got}, expected {want} (+ m)")
-        if tuple(self.rhs_mode.size_out(0)) != (system.nx, 1):
-            raise ValueError(f"System {system.name!r}: switching.rhs_mode must return x'[{system.nx}]")
-        if tuple(self.half_width.size_in(0)) != (system.n_params, 1):
-            raise ValueError(f"System {system.name!r}: switching.half_width must take p[{system.n_params}]")
+    def __set__(self, obj, value):
+        obj.__dict__[self._KEY] = None if isinstance(value, _SwitchingField) else value
 
 
 @dataclass(frozen=True)
@@ -429,9 +378,15 @@ class System:
     #: Optional energy terms ``(tau, x, p, s) -> (T, V, P_loads, P_error,
     #: P_dissipated)`` for energy-balance checks.
     energy: ca.Function | None = None
-    #: Optional dead-zone switching surfaces and the smooth branches of
-    #: ``rhs`` (:class:`Switching`); None for smooth systems or when unknown.
-    switching: Switching | None = None
+    #: The switching surfaces of ``rhs`` and its smooth branches
+    #: (:class:`casgear.model.switching.Switching`, with the dead-zone view
+    #: the orbit layer reads), found in the CasADi graph on first use; None
+    #: for a smooth system (time-only non-smooth operations do not count).
+    #: Leave it to the detector: an explicit object overrides it (tests).
+    switching: Switching | None = field(default=_SwitchingField(), repr=False, compare=False)
+    #: Names for the dead zones the detector finds (a builder's hint,
+    #: :class:`casgear.model.switching.SwitchingHints`: e.g. the meshes).
+    switching_hints: SwitchingHints | None = field(default=None, repr=False, compare=False)
     #: Per-object caches keyed by content (mapped functions, mean excitation);
     #: never compared, hashed, printed or pickled.
     _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False, hash=False)
@@ -448,8 +403,31 @@ class System:
             raise ValueError(f"System {self.name!r}: {len(self.defaults)} defaults for {npar} params")
         object.__setattr__(self, "defaults", np.asarray(self.defaults, dtype=float).copy())
         self.defaults.setflags(write=False)
-        if self.switching is not None:
-            self.switching.check(self)
+        given = self.__dict__.get(_SwitchingField._KEY)
+        if given is not None:
+            origin = getattr(given, "origin", None)
+            if origin is not None:  # a detected object: valid for the same rhs and hints only
+                object.__setattr__(self, "switching", None)
+                if origin[0] is self.rhs and origin[1] is self.switching_hints:
+                    self._cache["switching"] = given
+            else:
+                given.check(self)
+        if self.switching_hints is not None:
+            h = self.switching_hints
+            want = [(1, 1), (nx, 1), (npar, 1), (ns, 1)]
+            if [tuple(h.deflection.size_in(i)) for i in range(4)] != want:
+                raise ValueError(f"System {self.name!r}: switching_hints.deflection must take (tau, x, p, s) "
+                                 f"of sizes {want}")
+
+    def _detect_switching(self):
+        from casgear.model.switching import detect
+
+        s_ref = None
+        if self.excitation is not None:  # a typical excitation value for the sample points
+            pc = self.excitation.period_cycles
+            s_ref = self.excitation.sample(np.arange(64 * pc) / 64.0).mean(axis=1)
+        return detect(self.rhs, defaults=self.defaults, states=self.states, s_ref=s_ref,
+                      hints=self.switching_hints, name=self.name)
 
     # --- pickling: drop the caches (workers rebuild what they need) ---------
     def __getstate__(self):

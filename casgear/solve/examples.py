@@ -26,8 +26,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from casgear.model.components import dead_zone
-from casgear.model.system import SNAP, Excitation, Switching, System, TableExcitation, wrap_phase
+from casgear.model.system import SNAP, Excitation, System, TableExcitation, wrap_phase
+from casgear.model.switching import SwitchingHints
 
 __all__ = [
     "forced_oscillator",
@@ -186,15 +186,12 @@ def table_oscillator(*, period_cycles: int = 3, points_per_cycle: int = 64, omeg
         exc = Excitation(("k", "cos", "sin"), period_cycles, TableExcitation(vals, period_cycles),
                          table_points_per_cycle=points_per_cycle)
     out = ca.Function(f"{name}_out", [tau, x, p, s], [d], ["tau", "x", "p", "s"], ["y"])
-    m = ca.SX.sym("m", 1)
-    rhs_m = ca.vertcat(x[1], -2 * ze * x[1] - s[0] * dead_zone(d, b, "mode", mode=m[0]) + F)
-    args, argn = [tau, x, p, s], ["tau", "x", "p", "s"]
-    switching = Switching(names=("mesh",), deflection=ca.Function(f"{name}_deflection", args, [d], argn, ["d"]),
-                          half_width=ca.Function(f"{name}_half_width", [p], [b], ["p"], ["b"]),
-                          rhs_mode=ca.Function(f"{name}_rhs_mode", args + [m], [rhs_m], argn + ["m"], ["xdot"]))
+    # the dead zone is found in the rhs; the hint names it after the mesh
+    hints = SwitchingHints(("mesh",), ca.Function(f"{name}_deflection_hint", [tau, x, p, s], [d],
+                                                  ["tau", "x", "p", "s"], ["d"]))
     return System(name=name, states=("x", "v"), params=("omega", "zeta", "b", "F", "ste"),
                   defaults=np.array([omega, zeta, backlash, load, ste]), rhs=f, period=T, excitation=exc,
-                  outputs=out, output_names=("dte",), switching=switching)
+                  outputs=out, output_names=("dte",), switching_hints=hints)
 
 
 class _SmoothK:
