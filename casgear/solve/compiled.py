@@ -191,17 +191,44 @@ def generator_digest(module_file: str) -> str:
     return h.hexdigest()
 
 
+#: Functions whose CasADi name ends so are *cold*: the event-located
+#: step's event stage (:mod:`casgear.solve.events`), run on the few steps
+#: that contain a switching event.  gcc compiles them at this level instead
+#: of the library's: at -O3 the planetary stage (20k lines of C with its
+#: tangent) took the compile from 5 s to 44 s; at -O1 the whole library
+#: takes 18 s, and the stage's share of the run time stays small.
+COLD_SUFFIX = "_stage"
+COLD_LEVEL = "O1"
+
+
+def _cold_pragmas(src: str) -> str:
+    """Wrap every cold function (``COLD_SUFFIX``) of CasADi's generated C in
+    ``#pragma GCC optimize`` (gcc only; other compilers see nothing)."""
+    out, inside = [], False
+    for line in src.split("\n"):
+        if line.startswith("/* cg_") and line.split(":", 1)[0].endswith(COLD_SUFFIX):
+            out += ["#if defined(__GNUC__) && !defined(__clang__)", "#pragma GCC push_options",
+                    f'#pragma GCC optimize ("{COLD_LEVEL}")', "#endif"]
+            inside = True
+        out.append(line)
+        if inside and line == "}":
+            out += ["#if defined(__GNUC__) && !defined(__clang__)", "#pragma GCC pop_options", "#endif"]
+            inside = False
+    return "\n".join(out)
+
+
 def generate_source(functions: Iterable[ca.Function], *, inline_minmax: bool = True) -> str:
     """C source of ``functions`` in one translation unit (CasADi CodeGenerator),
     with ``casadi_fmax``/``casadi_fmin`` made inlinable (see ``_MINMAX_PATCH``;
-    ``inline_minmax=False`` keeps CasADi's libm calls, to measure the difference)."""
+    ``inline_minmax=False`` keeps CasADi's libm calls, to measure the difference)
+    and cold functions compiled at ``COLD_LEVEL`` (:data:`COLD_SUFFIX`)."""
     cg = ca.CodeGenerator("casgear_gen.c", {"with_header": False, "verbose": False})
     for fn in functions:
         cg.add(fn)
     src = cg.dump()
     for old, new in _MINMAX_PATCH if inline_minmax else ():
         src = src.replace(old, new)
-    return src
+    return _cold_pragmas(src) if COLD_SUFFIX + ":" in src else src
 
 
 def _key(source: str, cc_id: str, flags: tuple[str, ...]) -> str:

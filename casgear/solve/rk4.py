@@ -295,9 +295,20 @@ def compact_samples(E: np.ndarray, ns: int) -> np.ndarray:
     return np.ascontiguousarray(np.vstack([E[:1], E[1 + ns:1 + 3 * ns]]))
 
 
+def _event_step(system: System, S: int, aligned: bool, events: bool):
+    """The :class:`casgear.solve.events.EventStep` builder, or None (plain grid,
+    or a system without state-dependent switching surfaces)."""
+    if not events:
+        return None
+    from casgear.solve.events import EventStep, event_switching
+
+    sw = event_switching(system)
+    return None if sw is None else EventStep(system, sw, S, aligned)
+
+
 def build_functions(system: System, steps_per_period: int = 256, *, block_periods: int = 64,
                     tangent_dirs: int | None = None, loop_base: int = 10,
-                    hoist: bool = False, grid: str = "uniform") -> dict[str, ca.Function]:
+                    hoist: bool = False, grid: str = "uniform", events: bool = False) -> dict[str, ca.Function]:
     """Build the CasADi period-map functions (see the module docstring).
 
     Parameters
@@ -317,12 +328,20 @@ def build_functions(system: System, steps_per_period: int = 256, *, block_period
         square roots, divisions by Omega) into ``W(p, c)``, evaluated once
         per base period.  Measured neutral on the planetary model, compiled
         and interpreted (gcc inlines the step into the unrolled loop levels
-        and moves the invariants itself), so off by default.
+        and moves the invariants itself), so off by default (and not
+        available with ``events``).
     grid : {"uniform", "aligned"}
         ``"aligned"``: the step reads its phase increment and all three
         stage samples from the table (:func:`aligned_samples`) and nothing
         is carried from step to step; the functions keep their signatures
         (``s0`` is then unused).
+    events : bool
+        The event-located step (:mod:`casgear.solve.events`): the loop also
+        carries the modes ``sigma`` of the switching surfaces and a status
+        code, and ``block``, ``exc``, ``base``, ``small`` and ``dense`` have
+        a second output ``code`` (one per column: 0 ok, else
+        :data:`casgear.solve.events.CODE_MESSAGES`).  A system without
+        state-dependent surfaces gets the plain functions.
 
     Returns
     -------
@@ -337,6 +356,8 @@ def build_functions(system: System, steps_per_period: int = 256, *, block_period
     aligned = grid == "aligned"
     ne = 2 + 3 * ns if aligned else 1 + 2 * ns
     nc = 0 if aligned else ns  # excitation carried in the accumulator
+    ev = _event_step(system, S, aligned, events)
+    nk = ev.carry if ev is not None else nc  # rows of the accumulator between x and the tangent
     f, T, Sym = _symbolic_rhs(system)
     opts_sx = {"cse": True} if Sym is ca.SX else {}
     e, p, c = Sym.sym("e", ne), Sym.sym("p", npar), Sym.sym("c")
@@ -356,7 +377,11 @@ def build_functions(system: System, steps_per_period: int = 256, *, block_period
         return stepf, W
 
     def make_step(name: str, k: int):
-        """Accumulator ``z = [x; s_start; vec(Q)]`` (``Q`` nx x k, k = 0: no tangent)."""
+        """Accumulator ``z = [x; carry; vec(Q)]`` (``Q`` nx x k, k = 0: no tangent)."""
+        if ev is not None:
+            ps, cs = ca.SX.sym("p", npar), ca.SX.sym("c")
+            W = ca.Function(f"{name}_w", [ps, cs], [ca.vertcat(ps, cs)], ["p", "c"], ["w"])
+            return ev.functions(name, k), W
         z = Sym.sym("z", nx + nc + nx * k)
         if aligned:
             xz = z[:nx]
@@ -371,40 +396,52 @@ def build_functions(system: System, steps_per_period: int = 256, *, block_period
             out.append(ca.vec(ca.jtimes(xn, xz, Q)))
         return hoisted(name, z, ca.vertcat(*out))
 
+    def start(X, S0_, Emat, P_, C_):
+        """The accumulator's first rows ``[x; carry]`` at the start of a call."""
+        if ev is not None:
+            s_start = Emat[2:2 + ns, 0] if aligned else S0_
+            return ca.vertcat(X, ev.init_carry(X, s_start, P_, C_))
+        return X if aligned else ca.vertcat(X, S0_)
+
+    def outs_of(Z):
+        """``[X]`` or, with events, ``[X, code]`` of accumulator columns ``Z``."""
+        return [Z[:nx, :]] + ([Z[nx + nk - 1, :]] if ev is not None else [])
+
+    onames = ["X", "code"] if ev is not None else ["X"]
     lo = {"base": loop_base}
     step, W = make_step("cg_step", 0)
     X0, S0, P, C = ca.MX.sym("x0", nx), ca.MX.sym("s0", ns), ca.MX.sym("p", npar), ca.MX.sym("c")
-    Z0 = X0 if aligned else ca.vertcat(X0, S0)
     Ec = ca.MX.sym("E", ne, S)
     fold = step.fold(S)
-    zs = ca.MX.sym("z0", nx + nc)
+    zs = ca.MX.sym("z0", nx + nk)
     base_z = ca.Function("cg_base_z", [zs, Ec, P, C], [fold(zs, Ec, W(P, C))], ["z0", "E", "p", "c"], ["zf"])
-    base = ca.Function("cg_base", [X0, S0, Ec, P, C], [base_z(Z0, Ec, P, C)[:nx]],
-                       ["x0", "s0", "E", "p", "c"], ["xf"])
+    zb = base_z(start(X0, S0, Ec, P, C), Ec, P, C)
+    base = ca.Function("cg_base", [X0, S0, Ec, P, C], outs_of(zb), ["x0", "s0", "E", "p", "c"],
+                       ["xf"] + onames[1:])
     dense_acc = step.mapaccum("cg_dense_acc", S, 1, lo)
-    dense = ca.Function("cg_dense", [X0, S0, Ec, P, C], [dense_acc(Z0, Ec, W(P, C))[:nx, :]],
-                        ["x0", "s0", "E", "p", "c"], ["X"])
+    dense = ca.Function("cg_dense", [X0, S0, Ec, P, C], outs_of(dense_acc(start(X0, S0, Ec, P, C), Ec, W(P, C))),
+                        ["x0", "s0", "E", "p", "c"], onames)
 
     Ee = ca.MX.sym("E", ne, S * pc)
     cyc = C + ca.DM(np.arange(pc, dtype=float)).T
     exc_acc = base_z.mapaccum("cg_exc_acc", pc, 1, lo)
     exc_z = ca.Function("cg_exc_z", [zs, Ee, P, C], [exc_acc(zs, Ee, P, cyc)], ["z0", "E", "p", "c"], ["Z"])
-    exc = ca.Function("cg_exc", [X0, S0, Ee, P, C], [exc_z(Z0, Ee, P, C)[:nx, :]],
-                      ["x0", "s0", "E", "p", "c"], ["X"])
+    Z0e = start(X0, S0, Ee, P, C)
+    exc = ca.Function("cg_exc", [X0, S0, Ee, P, C], outs_of(exc_z(Z0e, Ee, P, C)), ["x0", "s0", "E", "p", "c"], onames)
+
+    def chained(nodes: int):
+        zc, cols = Z0e, []
+        for i in range(nodes):  # call nodes sharing the one table E (no repmat copies)
+            Zi = exc_z(zc, Ee, P, C + i * pc)
+            cols.append(Zi)
+            zc = Zi[:, -1]
+        return outs_of(ca.horzcat(*cols))
 
     m = max(1, math.ceil(block_periods / pc))
-    zc, outs = Z0, []
-    for i in range(m):  # m call nodes sharing the one table E (no repmat copies)
-        Zi = exc_z(zc, Ee, P, C + i * pc)
-        outs.append(Zi[:nx, :])
-        zc = Zi[:, -1]
-    block = ca.Function("cg_block", [X0, S0, Ee, P, C], [ca.horzcat(*outs)], ["x0", "s0", "E", "p", "c"], ["X"])
-    zc, outs = Z0, []
-    for i in range(max(1, math.ceil(8 / pc))):  # at least 8 base periods: remainders without a call per period
-        Zi = exc_z(zc, Ee, P, C + i * pc)
-        outs.append(Zi[:nx, :])
-        zc = Zi[:, -1]
-    small = ca.Function("cg_small", [X0, S0, Ee, P, C], [ca.horzcat(*outs)], ["x0", "s0", "E", "p", "c"], ["X"])
+    block = ca.Function("cg_block", [X0, S0, Ee, P, C], chained(m), ["x0", "s0", "E", "p", "c"], onames)
+    # at least 8 base periods: remainders without a call per period
+    small = ca.Function("cg_small", [X0, S0, Ee, P, C], chained(max(1, math.ceil(8 / pc))),
+                        ["x0", "s0", "E", "p", "c"], onames)
 
     fns = {"block": block, "exc": exc, "base": base, "dense": dense, "small": small}
     kn = nx if tangent_dirs is None else int(tangent_dirs)
@@ -412,19 +449,18 @@ def build_functions(system: System, steps_per_period: int = 256, *, block_period
         tstep, TW = make_step(f"cg_tstep_{k}", k)
         tf = tstep.fold(S)
         Zt = ca.MX.sym("z0", nx * (1 + k))  # [x; vec(Q)]
-        if aligned:
-            zf = tf(Zt, Ec, TW(P, C))
-        else:
-            zf = tf(ca.vertcat(Zt[:nx], S0, Zt[nx:]), Ec, TW(P, C))
-        fns[key] = ca.Function(f"cg_{key}", [Zt, S0, Ec, P, C], [ca.vertcat(zf[:nx], _rows(zf, nx + nc, zf.numel()))],
+        zf = tf(ca.vertcat(start(Zt[:nx], S0, Ec, P, C), Zt[nx:]), Ec, TW(P, C))
+        fns[key] = ca.Function(f"cg_{key}", [Zt, S0, Ec, P, C], [ca.vertcat(zf[:nx], _rows(zf, nx + nk, zf.numel()))],
                                ["z0", "s0", "E", "p", "c"], ["zf"])
         if k == 1:
             t1_fold, t1_w = tf, TW
-    fns.update(_lle_functions(t1_fold, t1_w, nx, npar, nc, ns, pc, S, ne, m, lo))
+    fns.update(_lle_functions(t1_fold, t1_w, nx, npar, nk, ns, pc, S, ne, m, lo,
+                              lambda X, S0_, E_, P_, C_: start(X, S0_, E_, P_, C_)[nx:]))
     return fns
 
 
-def _lle_functions(tfold, TW, nx: int, npar: int, nc: int, ns: int, pc: int, S: int, ne: int, m: int, lo):
+def _lle_functions(tfold, TW, nx: int, npar: int, nc: int, ns: int, pc: int, S: int, ne: int, m: int, lo,
+                   carry0=None):
     """``lle_block`` and ``lle_small``: many base periods of the state and one
     tangent direction, the direction renormalised after every period, in one
     call (Benettin's loop for the largest exponent without a Python call per
@@ -433,8 +469,9 @@ def _lle_functions(tfold, TW, nx: int, npar: int, nc: int, ns: int, pc: int, S: 
     ``X`` with one column ``[x; log |v|]`` per base period and ``v`` the
     unit direction at the end.  ``lle_block`` covers the periods of
     ``block``, ``lle_small`` one excitation period (at least 8 base
-    periods)."""
-    zz = ca.MX.sym("zz", nx + nc + nx + 1)  # [x; s_start; v; log|v| of the period before (unused)]
+    periods).  ``nc`` rows of carry follow ``x`` in the accumulator;
+    ``carry0(x, s0, E, p, c)`` gives them at the start (default ``s0[:nc]``)."""
+    zz = ca.MX.sym("zz", nx + nc + nx + 1)  # [x; carry; v; log|v| of the period before (unused)]
     Ec = ca.MX.sym("E", ne, S)
     P, C = ca.MX.sym("p", npar), ca.MX.sym("c")
     zf = tfold(zz[:-1], Ec, TW(P, C))
@@ -447,7 +484,8 @@ def _lle_functions(tfold, TW, nx: int, npar: int, nc: int, ns: int, pc: int, S: 
     acc = per.mapaccum("cg_lle_acc", pc, 1, lo)
     exc_z = ca.Function("cg_lle_exc_z", [zz, Ee, P, C], [acc(zz, Ee, P, cyc)], ["z0", "E", "p", "c"], ["Z"])
     Zt, S0 = ca.MX.sym("z0", 2 * nx), ca.MX.sym("s0", ns)
-    z0 = ca.vertcat(Zt[:nx], _rows(S0, 0, nc), Zt[nx:], ca.MX(0))
+    carry = _rows(S0, 0, nc) if carry0 is None else carry0(Zt[:nx], S0, Ee, P, C)
+    z0 = ca.vertcat(Zt[:nx], carry, Zt[nx:], ca.MX(0))
     out = {}
     for key, nodes in (("lle_block", m), ("lle_small", max(1, math.ceil(8 / pc)))):
         zc, cols = z0, []
@@ -460,13 +498,31 @@ def _lle_functions(tfold, TW, nx: int, npar: int, nc: int, ns: int, pc: int, S: 
     return out
 
 
-def build_param_tangent(system: System, steps_per_period: int = 256, *, grid: str = "uniform") -> dict[str, ca.Function]:
+def build_param_tangent(system: System, steps_per_period: int = 256, *, grid: str = "uniform",
+                        events: bool = False) -> dict[str, ca.Function]:
     """The parameter-tangent function ``cg_tangent_xp`` of a period map
     (keys :data:`PARAM_TANGENT_NAMES`), built like :func:`build_functions`
-    builds the others: the same step, stage phases and table."""
+    builds the others: the same step, stage phases and table (and with
+    ``events`` the same event-located step, its event times differentiated
+    in ``p`` too)."""
     S = int(steps_per_period)
     nx, npar, ns = system.nx, system.n_params, system.n_exc
     aligned = grid == "aligned"
+    ev = _event_step(system, S, aligned, events)
+    if ev is not None:
+        nd = nx + npar
+        stepf = ev.functions("cg_tstep_xp", nd, p_dirs=True)
+        ps, cs = ca.SX.sym("p", npar), ca.SX.sym("c")
+        W = ca.Function("cg_tstep_xp_w", [ps, cs], [ca.vertcat(ps, cs)], ["p", "c"], ["w"])
+        X0, S0, P, C = ca.MX.sym("x0", nx), ca.MX.sym("s0", ns), ca.MX.sym("p", npar), ca.MX.sym("c")
+        Ec = ca.MX.sym("E", 2 + 3 * ns if aligned else 1 + 2 * ns, S)
+        Zt = ca.MX.sym("z0", nx * (1 + nd))  # [x; vec(A); vec(B)]
+        s_start = Ec[2:2 + ns, 0] if aligned else S0
+        z0 = ca.vertcat(Zt[:nx], ev.init_carry(Zt[:nx], s_start, P, C), Zt[nx:])
+        zf = stepf.fold(S)(z0, Ec, W(P, C))
+        fn = ca.Function("cg_tangent_xp", [Zt, S0, Ec, P, C], [ca.vertcat(zf[:nx], _rows(zf, nx + ev.carry, zf.numel()))],
+                         ["z0", "s0", "E", "p", "c"], ["zf"])
+        return {"tangent_xp": fn}
     ne = 2 + 3 * ns if aligned else 1 + 2 * ns
     nc = 0 if aligned else ns
     f, T, Sym = _symbolic_rhs(system)
@@ -538,6 +594,13 @@ class PeriodMap:
         What actually runs ("rk4" after a compiler fallback).
     grid : {"uniform", "aligned"}
         The step grid (:func:`period_map`).
+    events : bool
+        Whether the event-located step runs (``RK4(events=True)`` and a
+        system with state-dependent switching surfaces;
+        :mod:`casgear.solve.events`); False: the plain fixed grid.
+    last_status : str or None
+        Set when the event-located map stopped a run (the states NaN from
+        there): sliding motion or too many events in one step.
     period_cycles : int
     block_periods : int
         Base periods advanced per compiled call.
@@ -548,8 +611,13 @@ class PeriodMap:
 
     def __init__(self, system: System, steps_per_period: int, method: str, fns: dict[str, ca.Function],
                  library_path: Path | None, E: np.ndarray, block_periods: int, tangent_dirs: int,
-                 grid: str = "uniform", cache_dir: str | None = None, block_periods_asked: int | None = None):
+                 grid: str = "uniform", cache_dir: str | None = None, block_periods_asked: int | None = None,
+                 events: bool = False, events_asked: bool | None = None):
         self.system = system
+        self.events = bool(events)
+        self.events_asked = self.events if events_asked is None else bool(events_asked)
+        #: Why the last call stopped early (sliding, too many events), or None.
+        self.last_status: str | None = None
         self.cache_dir = cache_dir
         self.block_periods_asked = int(block_periods_asked or block_periods)
         self.steps_per_period = int(steps_per_period)
@@ -578,13 +646,15 @@ class PeriodMap:
     # --- pickling: ship the library path, rebuild nothing -----------------
     def __reduce__(self):
         return (_restore, (self.system, self.steps_per_period, self.method, self.library_path,
-                           self.block_periods, self.tangent_dirs, self.grid, self.cache_dir, self.block_periods_asked))
+                           self.block_periods, self.tangent_dirs, self.grid, self.cache_dir, self.block_periods_asked,
+                           self.events, self.events_asked))
 
     def __repr__(self) -> str:
         lib = f", library={self.library_path.name}" if self.library_path else ""
         grid = f", grid={self.grid!r}" if self.grid != "uniform" else ""
+        ev = ", events=True" if self.events else ""
         return (f"PeriodMap({self.system.name!r}, steps_per_period={self.steps_per_period}, "
-                f"method={self.method!r}{grid}, period_cycles={self.period_cycles}{lib})")
+                f"method={self.method!r}{grid}{ev}, period_cycles={self.period_cycles}{lib})")
 
     # --- excitation tables as cached DMs (no copy per call) ---------------
     def _table_phase(self, r: int) -> ca.DM:
@@ -614,7 +684,21 @@ class PeriodMap:
         """The :class:`~casgear.solve.RK4` settings of what actually runs
         (``compiled=False`` after a compiler fallback)."""
         return RK4(steps_per_period=self.steps_per_period, grid=self.grid, compiled=self.method == "compiled",
-                   cache_dir=self.cache_dir, block_periods=self.block_periods_asked)
+                   cache_dir=self.cache_dir, block_periods=self.block_periods_asked, events=self.events_asked)
+
+    def _run(self, fn, *args) -> np.ndarray:
+        """``fn(*args)`` as an array; with the event map, its status codes
+        read into :attr:`last_status` (the states are NaN from a stop on)."""
+        out = fn(*args)
+        if isinstance(out, (list, tuple)):
+            code = np.asarray(out[1].full()).ravel()
+            bad = code > 0
+            if bad.any():
+                from casgear.solve.events import CODE_MESSAGES
+
+                self.last_status = CODE_MESSAGES.get(int(code[bad][0]), f"event map status {int(code[bad][0])}")
+            return out[0].full()
+        return out.full()
 
     def period(self, p=None) -> float:
         """Base period ``T(p)`` (dimensionless time)."""
@@ -654,13 +738,13 @@ class PeriodMap:
         while j < n:
             left = n - j
             if left >= B:
-                X = self._f["block"](x, self._s_start[c % pc], self._table_phase(c % pc), pd, c).full()
+                X = self._run(self._f["block"], x, self._s_start[c % pc], self._table_phase(c % pc), pd, c)
             elif small is not None and left >= q:
-                X = small(x, self._s_start[c % pc], self._table_phase(c % pc), pd, c).full()
+                X = self._run(small, x, self._s_start[c % pc], self._table_phase(c % pc), pd, c)
             elif left >= pc and pc > 1:
-                X = self._f["exc"](x, self._s_start[c % pc], self._table_phase(c % pc), pd, c).full()
+                X = self._run(self._f["exc"], x, self._s_start[c % pc], self._table_phase(c % pc), pd, c)
             else:
-                X = self._f["base"](x, self._s_start[c % pc], self._table_cycle(c % pc), pd, c).full()
+                X = self._run(self._f["base"], x, self._s_start[c % pc], self._table_cycle(c % pc), pd, c)
             k = X.shape[1]
             bad = ~np.all(np.isfinite(X), axis=0)
             if bad.any():
@@ -703,7 +787,7 @@ class PeriodMap:
             if not np.all(np.isfinite(x)):
                 break
             c = cycle0 + i
-            Xi = self._f["dense"](x, self._s_start[c % pc], self._table_cycle(c % pc), pd, c).full().T
+            Xi = self._run(self._f["dense"], x, self._s_start[c % pc], self._table_cycle(c % pc), pd, c).T
             X[1 + i * S:1 + (i + 1) * S] = Xi
             x = Xi[-1]
         bad = ~np.all(np.isfinite(X), axis=1)
@@ -882,15 +966,15 @@ class PeriodMap:
         fn = self._f.get("tangent_xp")
         if fn is not None:
             return fn
-        sysm, S, grid = self.system, self.steps_per_period, self.grid
+        sysm, S, grid, ev = self.system, self.steps_per_period, self.grid, self.events
         fns = None
         if self.method == "compiled":
             from casgear.solve import compiled
-            fp = _fingerprint(sysm, S, 0, grid) + ":tangent_xp"
+            fp = _fingerprint(sysm, S, 0, grid, ev) + ":tangent_xp"
             try:
                 path = compiled.index_lookup(fp, cache_dir=self.cache_dir)
                 if path is None:
-                    built = build_param_tangent(sysm, S, grid=grid)
+                    built = build_param_tangent(sysm, S, grid=grid, events=ev)
                     path = compiled.build_library([built[k] for k in PARAM_TANGENT_NAMES],
                                                   label=f"{sysm.name} (parameter tangent)", cache_dir=self.cache_dir)
                     compiled.index_store(fp, path, cache_dir=self.cache_dir)
@@ -899,7 +983,7 @@ class PeriodMap:
                 warnings.warn(f"casgear: cannot compile the parameter tangent of {sysm.name!r} ({exc}); "
                               f"using the interpreted graph (same results, slower)", RuntimeWarning, stacklevel=3)
         if fns is None:
-            fns = build_param_tangent(sysm, S, grid=grid)
+            fns = build_param_tangent(sysm, S, grid=grid, events=ev)
         self._f = {**self._f, "tangent_xp": fns["tangent_xp"]}
         return self._f["tangent_xp"]
 
@@ -922,16 +1006,17 @@ class PeriodMap:
 
 
 def _restore(system, S, method, library_path, block_periods, tangent_dirs, grid="uniform", cache_dir=None,
-             block_asked=None):
+             block_asked=None, events=False, events_asked=None):
     """Unpickle a PeriodMap: load the compiled library by path (no code
     generation) when it is there, else rebuild."""
     if method == "compiled" and library_path is not None and Path(library_path).exists():
         from casgear.solve import compiled
         fns = compiled.load_library(Path(library_path), FUNCTION_NAMES)
         return PeriodMap(system, S, "compiled", fns, Path(library_path), _samples(system, S, grid),
-                         block_periods, tangent_dirs, grid, cache_dir, block_asked)
+                         block_periods, tangent_dirs, grid, cache_dir, block_asked, events, events_asked)
     return period_map(system, RK4(steps_per_period=S, grid=grid, compiled=method == "compiled", cache_dir=cache_dir,
-                                  block_periods=block_asked or block_periods))
+                                  block_periods=block_asked or block_periods,
+                                  events=bool(events if events_asked is None else events_asked)))
 
 
 def _samples(system: System, S: int, grid: str) -> np.ndarray:
@@ -941,7 +1026,7 @@ def _samples(system: System, S: int, grid: str) -> np.ndarray:
 def period_map(system: System, settings: RK4 | None = None, *, steps_per_period: int | None = None,
                method: str | None = None, grid: str | None = None, cache_dir: str | Path | None = None,
                block_periods: int | None = None, compiler: str | None = None,
-               flags: tuple[str, ...] | None = None) -> PeriodMap:
+               flags: tuple[str, ...] | None = None, events: bool | None = None) -> PeriodMap:
     """The RK4 base-period map of ``system``.
 
     Parameters
@@ -973,6 +1058,12 @@ def period_map(system: System, settings: RK4 | None = None, *, steps_per_period:
     block_periods : int
         Minimum base periods per compiled call (rounded up to whole
         excitation periods).
+    events : bool
+        ``True`` (the default of :class:`~casgear.solve.RK4`): the
+        event-located step (:mod:`casgear.solve.events`), fourth order
+        across the switching surfaces found in the rhs
+        (``System.switching``); a smooth system gets the plain map.
+        ``False``: the plain fixed grid (the paper's scheme).
     compiler, flags : optional
         C compiler (default ``$CASGEAR_CC``, ``$CC`` or ``gcc``) and flags
         (default ``$CASGEAR_CFLAGS`` or ``-O3``; ``-fPIC -shared``
@@ -995,20 +1086,21 @@ def period_map(system: System, settings: RK4 | None = None, *, steps_per_period:
         raise InputError(f"method = {method!r}: must be 'rk4' or 'compiled'")
     over = {k: v for k, v in dict(steps_per_period=steps_per_period, grid=grid,
                                   cache_dir=None if cache_dir is None else str(cache_dir),
-                                  block_periods=block_periods).items() if v is not None}
+                                  block_periods=block_periods, events=events).items() if v is not None}
     if method is not None:
         over["compiled"] = method == "compiled"
     st = dataclasses.replace(settings, **over) if over else settings
     S, B, grid = st.steps_per_period, st.block_periods, st.grid
+    ev = bool(st.events) and _event_step(system, S, grid == "aligned", True) is not None
     E = _samples(system, S, grid)
     pc = system.period_cycles
     Bp = max(1, math.ceil(B / pc)) * pc
     kn = system.nx
-    extra = (st.cache_dir, B)
+    extra = (st.cache_dir, B, ev, st.events)
     if st.compiled:
         from casgear.solve import compiled
         opts = dict(cache_dir=st.cache_dir, compiler=compiler, flags=flags)
-        fp = _fingerprint(system, S, B, grid)
+        fp = _fingerprint(system, S, B, grid, ev)
         path = compiled.index_lookup(fp, **opts)
         if path is not None:  # fast cache hit: no graph, no code generation
             try:
@@ -1016,9 +1108,10 @@ def period_map(system: System, settings: RK4 | None = None, *, steps_per_period:
                                  grid, *extra)
             except compiled.CompileError:
                 pass
-        fns = build_functions(system, S, block_periods=B, grid=grid)
+        fns = build_functions(system, S, block_periods=B, grid=grid, events=ev)
         try:
             label = system.name if grid == "uniform" else f"{system.name} ({grid} grid)"
+            label += " (event-located)" if ev else ""
             path = compiled.build_library([fns[k] for k in FUNCTION_NAMES], label=label, **opts)
             loaded = compiled.load_library(path, FUNCTION_NAMES)
             compiled.index_store(fp, path, **opts)
@@ -1028,11 +1121,11 @@ def period_map(system: System, settings: RK4 | None = None, *, steps_per_period:
                           f"falling back to the interpreted RK4 (same results, much slower)",
                           RuntimeWarning, stacklevel=2)
         return PeriodMap(system, S, "rk4", fns, None, E, Bp, kn, grid, *extra)
-    return PeriodMap(system, S, "rk4", build_functions(system, S, block_periods=B, grid=grid), None, E, Bp, kn, grid,
-                     *extra)
+    return PeriodMap(system, S, "rk4", build_functions(system, S, block_periods=B, grid=grid, events=ev), None, E, Bp,
+                     kn, grid, *extra)
 
 
-def _fingerprint(system: System, S: int, B: int, grid: str = "uniform") -> str:
+def _fingerprint(system: System, S: int, B: int, grid: str = "uniform", events: bool = False) -> str:
     """Everything the generated source depends on (keys the cache index only)."""
     from casgear.solve import compiled
 
@@ -1044,4 +1137,12 @@ def _fingerprint(system: System, S: int, B: int, grid: str = "uniform") -> str:
                    ca.__version__, compiled.generator_digest(__file__))).encode())
     if grid != "uniform":  # the uniform key as before
         h.update(grid.encode())
+    if events:  # the event-located step depends on the switching functions and events.py too
+        from casgear.solve import events as _ev
+
+        sw = system.switching
+        for fn in (sw.g, sw.rhs_sigma):
+            ser = fn.serialize()
+            h.update(ser.encode() if isinstance(ser, str) else bytes(ser))
+        h.update(("events:" + compiled.generator_digest(_ev.__file__)).encode())
     return h.hexdigest()

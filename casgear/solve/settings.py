@@ -147,11 +147,20 @@ class RK4:
     block_periods : int
         Minimum base periods per compiled call (rounded up to whole
         excitation periods).
+    events : bool
+        ``True`` (default): the event-located step -- a step in which a
+        switching function of the state (``fmax``/``fmin``/``fabs``/``sign``/
+        comparisons found in the rhs: ``System.switching``) changes sign is
+        split at the located crossing, so the map stays fourth order across
+        contact changes (:mod:`casgear.solve.events`, docs/events.md).
+        ``False``: the plain fixed grid (the paper's scheme, first order
+        across a contact change).  A smooth system runs the plain map either
+        way.
 
     Examples
     --------
     >>> RK4(steps_per_period=512, grid="aligned")
-    RK4(steps_per_period=512, grid='aligned', compiled=True, cache_dir=None, block_periods=64)
+    RK4(steps_per_period=512, grid='aligned', compiled=True, cache_dir=None, block_periods=64, events=True)
     """
 
     steps_per_period: int = 256
@@ -159,6 +168,7 @@ class RK4:
     compiled: bool = True
     cache_dir: str | None = None
     block_periods: int = 64
+    events: bool = True
 
     #: Name of the method family (results record it).
     kind = "rk4"
@@ -175,6 +185,9 @@ class RK4:
         if self.cache_dir is not None:
             object.__setattr__(self, "cache_dir", str(self.cache_dir))
         object.__setattr__(self, "block_periods", check_int("block_periods", self.block_periods, 1, "base periods"))
+        if not isinstance(self.events, (bool, np.bool_)):
+            raise InputError(f"events = {self.events!r}: must be True (event-located step) or False (plain grid)")
+        object.__setattr__(self, "events", bool(self.events))
 
     @property
     def method(self) -> str:
