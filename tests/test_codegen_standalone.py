@@ -79,7 +79,7 @@ def test_matches_python_rk4(fault_build, omega):
     system, gen = fault_build
     p = system.p(omega=omega, backlash=2.0)
     x0 = _static(system, p)
-    pm = period_map(system, steps_per_period=128, method="rk4")
+    pm = period_map(system, steps_per_period=128, method="rk4", events=False)
     X = np.vstack([x0, pm.advance(x0, p, 60)])  # X[k]: the state at the start of cycle k
     scale = np.abs(X).max()
     for k in (0, 7, 24, 41, 59):
@@ -103,7 +103,7 @@ def test_default_start_is_the_static_deflection(fault_build):
     # one period from it agrees with one period from casgear.solve.static_state
     system, gen = fault_build
     p = system.p(omega=0.5, backlash=2.0)
-    X = period_map(system, steps_per_period=128).advance(_static(system, p), p, 1)
+    X = period_map(system, steps_per_period=128, events=False).advance(_static(system, p), p, 1)
     df = _csv(_run(gen, 0.5, 2.0, 0, 1))
     assert np.abs(df[list(system.states)].to_numpy() - X).max() <= 1e-9 * np.abs(X).max()
 
@@ -113,7 +113,7 @@ def test_fault_section_given_x0_and_continuation(fault_build):
     pc = system.period_cycles
     p = system.p(omega=0.5, backlash=2.0)
     x0 = _static(system, p) + 0.1
-    pm = period_map(system, steps_per_period=128, method="rk4")
+    pm = period_map(system, steps_per_period=128, method="rk4", events=False)
     X = pm.advance(x0, p, 3 * pc)
     x0s = ",".join(f"{v:.17g}" for v in x0)
     full = _csv(_run(gen, 0.5, 2.0, 0, 3 * pc, "--x0", x0s))
@@ -131,7 +131,7 @@ def test_other_parameters_by_name(fault_build):
     system, gen = fault_build
     p = system.p(omega=0.5, backlash=1.0, zeta_sp=0.08)
     x0 = _static(system, p)
-    X = period_map(system, steps_per_period=128).advance(x0, p, 10)
+    X = period_map(system, steps_per_period=128, events=False).advance(x0, p, 10)
     df = _csv(_run(gen, 0.5, 1.0, 0, 10, "--set", "zeta_sp=0.08"))
     assert np.abs(df[list(system.states)].to_numpy() - X).max() <= 1e-10 * np.abs(X).max()
 
@@ -152,7 +152,7 @@ def test_generic_system_without_closed_form_static(tmp_path):
     subprocess.run(["make", "-s"], cwd=tmp_path, check=True, capture_output=True)
     p = system.p(omega=0.8, b=0.5)
     x0 = np.array([0.3, -0.1])
-    X = period_map(system, steps_per_period=64).advance(x0, p, 12)
+    X = period_map(system, steps_per_period=64, events=False).advance(x0, p, 12)
     df = _csv(_run(gen, 0.8, 0.5, 0, 12, "--x0", "0.3,-0.1"))
     assert np.abs(df[["x", "v"]].to_numpy() - X).max() <= 1e-12
     # default start: the static deflection (Newton stalls in the dead zone at x = 0, relaxation
@@ -161,7 +161,7 @@ def test_generic_system_without_closed_form_static(tmp_path):
     assert "warning" not in r.stderr, r.stderr
     xs = _static(system, p)
     assert abs(xs[0]) > 0.5  # out of the dead zone |x| <= b = 0.5: a real contact state
-    X0 = period_map(system, steps_per_period=64).advance(xs, p, 3)
+    X0 = period_map(system, steps_per_period=64, events=False).advance(xs, p, 3)
     assert np.abs(_csv(r)[["x", "v"]].to_numpy() - X0).max() <= 1e-8
 
 

@@ -268,3 +268,43 @@ def test_unusable_cache_dir_falls_back_to_a_private_one(tmp_path, monkeypatch, k
     assert pm.method == "compiled" and bad not in pm.library_path.parents
     ref = period_map(duffing(), steps_per_period=20, method="rk4").advance([0.1, 0.0], None, 3)
     np.testing.assert_allclose(pm.advance([0.1, 0.0], None, 3), ref, rtol=1e-12, atol=1e-14)
+
+
+def _readonly_bind_works(d) -> bool:
+    import shutil
+
+    if shutil.which("unshare") is None:
+        return False
+    r = subprocess.run(["unshare", "-m", "sh", "-c", f"mount --bind -o ro '{d}' '{d}' && ! touch '{d}/probe'"],
+                       capture_output=True)
+    return r.returncode == 0
+
+
+def test_read_only_cache_holding_the_library_is_used(tmp_path):
+    """Issue 19.11: a cache directory mounted read-only (a read-only bind: root
+    ignores chmod) that already holds the library is used as it is -- same
+    library path, no compile, no warning, no temporary fallback cache left in
+    $TMPDIR."""
+    cache = tmp_path / "shared-cache"
+    cache.mkdir()
+    if not _readonly_bind_works(cache):
+        pytest.skip("no read-only bind mount here (needs unshare -m and mount as root)")
+    path = period_map(duffing(), steps_per_period=20, method="compiled", cache_dir=cache).library_path
+    tmpdir = tmp_path / "tmp"
+    tmpdir.mkdir()
+    script = textwrap.dedent(f"""
+        import time, warnings
+        warnings.simplefilter("error")
+        from casgear.model.examples import duffing
+        from casgear.solve import period_map
+        t = time.perf_counter()
+        pm = period_map(duffing(), steps_per_period=20, method="compiled", cache_dir={str(cache)!r})
+        x = pm.advance([0.1, 0.0], None, 2)[-1]
+        print(pm.method, pm.library_path)
+    """)
+    r = subprocess.run(["unshare", "-m", "sh", "-c",
+                        f"mount --bind -o ro '{cache}' '{cache}' && TMPDIR='{tmpdir}' '{sys.executable}' -c \"$0\"",
+                        script], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.split() == ["compiled", str(path)]
+    assert list(tmpdir.iterdir()) == []  # no fresh temporary cache

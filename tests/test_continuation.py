@@ -263,8 +263,8 @@ def test_failing_corrector_is_a_status(dzsys):
     case = dz.CASES["double_sided_p1"]
     o = find_orbit(dzsys, _dzp(case["params"], 0.6), x0=case["x_guess"], integrator=RK4(steps_per_period=128),
                    estimate_accuracy=False)
-    # one Newton iteration at an impossible tolerance: every corrector fails, the step shrinks to ds_min
-    st = ContinuationSettings(ds=0.01, ds_min=0.0025, max_iter=1, tol=1e-16)
+    # one Newton iteration at a tolerance no step reaches in one iteration (the start, converged to 4e-16, passes)
+    st = ContinuationSettings(ds=0.01, ds_min=0.0025, max_iter=1, tol=1e-15)
     br = continuation(o, "omega", (0.5, 0.7), settings=st, direction="forward")
     assert br.status == "not-converged"
     assert "forward" in br.status.message and "ds_min" in br.stops["forward"]

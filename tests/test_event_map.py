@@ -210,3 +210,25 @@ def test_gearbox_orbit_against_cvodes():
     print("gearbox errors", errs, "order", _order(Ss, errs), "plain aligned at 256:", plain)
     assert abs(_order(Ss, errs) - 4) < 0.4
     assert errs[1] < plain / 4
+
+
+@pytest.mark.parametrize("name", [k for k, v in dz.CASES.items() if "x0" in v])
+def test_default_shooting_on_the_exact_deadzone_orbits(name):
+    """find_orbit's default (shooting on the event-located RK4 map, 256
+    steps) against the oracle's exact orbits of period 1, 2 and 4, stable and
+    unstable: measured |x0 error| <= 5.1e-7 and |multiplier| errors <= 4e-7
+    relative (the plain grid: up to 1.8e-3 and 300 %, tests nothing here).
+    Bounds: the O(h^4) map error (3.5e-7 per 3 periods above) amplified by
+    the conditioning 1 / |1 - mu| of the fixed point: 1e-6, 2x the largest (period 2)."""
+    from casgear.orbits import find_orbit
+    from tests.oracles._common import sort_multipliers
+
+    c = dz.CASES[name]
+    q = c["params"]
+    ex = dz.periodic_orbit(c["x_guess"], q, k=c["k"])
+    sysm = deadzone_oscillator(zeta=q["zeta"], F_m=q["F_m"], F_a=q["F_a"], omega=q["Omega"], b=q["b"])
+    o = find_orbit(sysm, periods=c["k"], x0=ex["x0"], integrator=RK4(compiled=False), estimate_accuracy=False)
+    assert o.ok and o.stable == c["stable"]
+    mu, mue = sort_multipliers(o.multipliers), sort_multipliers(ex["multipliers"])
+    assert np.abs(o.x0 - ex["x0"]).max() < 1e-6
+    assert np.max(np.abs(np.abs(mu) - np.abs(mue)) / np.abs(mue)) < 1e-5

@@ -225,7 +225,9 @@ def deadzone():
 @pytest.mark.slow
 def test_deadzone_orbit_converges_to_the_exact_orbit(deadzone):
     sysm, x_ref, events, T = deadzone
-    Ss = np.array([256, 512, 1024, 2048])
+    # the event-located map (the default) is fourth order: S from 64 (at 2048 the error, ~1e-13, is
+    # below Newton's tolerance and the start x_ref is already converged)
+    Ss = np.array([64, 128, 256, 512])
     errs = []
     for S in Ss:
         o = find_orbit(sysm, x0=x_ref, integrator=RK4(steps_per_period=int(S), **INTERP), estimate_accuracy=False)
@@ -233,8 +235,7 @@ def test_deadzone_orbit_converges_to_the_exact_orbit(deadzone):
         errs.append(np.max(np.abs(o.x0 - x_ref)))
     order = -np.polyfit(np.log(Ss), np.log(errs), 1)[0]
     print(f"\ndead zone: |x0 - exact| for S = {Ss.tolist()}: {errs}; fitted order {order:.2f}")
-    # the switchings fall inside steps: the order drops from 4 and scatters with where they fall
-    assert order > 1.5 and errs[-1] < errs[0] / 50 and errs[-1] < 2e-6
+    assert order > 3.5 and errs[-1] < 1e-7
 
 
 class _StandIn:

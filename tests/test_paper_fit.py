@@ -131,10 +131,12 @@ def test_window_and_bracket(pf):
 @pytest.mark.slow
 def test_interval_end_of_the_default_model_is_its_period_doubling_where_the_sweep_ends(pf):
     """tests/test_continuation_gearbox.py: the branch's first PD along it is 0.5349 (stretch A), the cold
-    sweep's period-1 ends at the PD of stretch C, 0.5379, where the union of stable stretches ends."""
+    sweep's period-1 ends at the PD of stretch C, where the union of stable stretches ends: 0.5387 on the
+    event-located map (the default; 0.5379 on the plain grid, 0.53937 for the exact flow: the rest is the
+    uniform grid's TVMS jumps inside steps)."""
     ends = pf.interval_ends(pf.DEFAULT, which=("omega",), omega_hi=0.56)
     assert ends["omega_p1_kind"] == "period-doubling"
-    assert ends["omega_p1_end"] == pytest.approx(0.5379, abs=5e-4)
+    assert ends["omega_p1_end"] == pytest.approx(0.5387, abs=5e-4)
 
 
 @pytest.mark.slow
@@ -143,12 +145,14 @@ def test_fitted_file_reproduces_its_declared_first_end(pf, rec):
     which the fit computed on the default system with b scaled by s."""
     from casgear.model import build_planetary
     from casgear.orbits import continuation, find_orbit
+    from casgear.solve import RK4
 
     e = rec["ends"]["omega_p1_end"]
     sysm = build_planetary(load_model("paper-fitted"))
     o = None
     for start in pf.OMEGA_STARTS:
-        o = find_orbit(sysm, {"omega": start, "backlash": 2.0}, estimate_accuracy=False)
+        # the fit (fit.ends in the file) was computed on the plain grid, before the event-located map
+        o = find_orbit(sysm, {"omega": start, "backlash": 2.0}, estimate_accuracy=False, integrator=RK4(events=False))
         if o.ok and o.stable:
             break
     br = continuation(o, "omega", (start, 1.6), direction="forward", detect=pf.DETECT, max_steps=1500)

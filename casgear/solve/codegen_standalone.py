@@ -27,7 +27,9 @@ The excitation is data, not code: the table is
 and the exact excitation at the RK4 stage phases of step ``k`` of base cycle
 ``c``), and the step repeats the arithmetic of :mod:`casgear.solve.rk4`
 (``t0 = (c + k/N) T``, ``h = T/N``), so the standalone solver reproduces
-``period_map(system, method="rk4")`` to rounding (tests: 1e-10).  The steps
+``period_map(system, method="rk4", events=False)`` to rounding (tests:
+1e-10): it is the plain fixed grid, not the event-located default map
+(docs/events.md).  The steps
 per period are fixed at generation (the table is sampled for them); every
 parameter (Omega, b, damping, load ...) stays a run-time input.
 

@@ -289,6 +289,9 @@ def build_library(functions: Sequence[ca.Function], *, cache_dir: str | Path | N
     src = generate_source(functions) if source is None else source
     t_gen = time.perf_counter() - t0
     key = _key(src, cc_id, fl)[:24]
+    ro = _readonly_hit(cache_dir, f"casgear_{key}.so")
+    if ro is not None:  # a read-only cache that already holds it: used as it is
+        return ro
     d = _cache_dir(cache_dir)
     so = d / f"casgear_{key}.so"
     if so.exists() and verify_library(so) is None:
@@ -345,6 +348,29 @@ def build_library(functions: Sequence[ca.Function], *, cache_dir: str | Path | N
     return so
 
 
+def _readonly_hit(cache_dir_arg, name: str) -> Path | None:
+    """``name`` in the cache directory as asked, if that directory is there
+    but not writable and holds a sound copy: read from it without creating
+    the private temporary fallback (:func:`casgear.cachedir.cache_dir`),
+    so a shared read-only cache is used with no recompile and nothing left
+    behind."""
+    raw = _shared_cache_dir(cache_dir_arg, create=False)
+    if not (name.startswith("casgear_") and name.endswith(".so") and Path(name).name == name):
+        return None
+    if not raw.is_dir() or (os.access(raw, os.W_OK | os.X_OK) and _writable_fs(raw)):
+        return None
+    so = raw / name
+    return so if so.exists() and verify_library(so) is None else None
+
+
+def _writable_fs(d: Path) -> bool:
+    """``os.access`` says nothing true for root on a read-only mount: ask the file system."""
+    try:
+        return not (os.statvfs(d).f_flag & os.ST_RDONLY)
+    except OSError:
+        return True
+
+
 def _index_file(d: Path, fingerprint: str, cc_id: str, flags: tuple[str, ...]) -> Path:
     h = hashlib.sha256(f"{fingerprint}\0{cc_id}\0{' '.join(flags)}".encode()).hexdigest()[:24]
     return d / f"casgear_index_{h}"
@@ -357,6 +383,12 @@ def index_lookup(fingerprint: str, *, cache_dir: str | Path | None = None, compi
         cc_id = _compiler_identity(compiler_command(compiler))
     except CompileError:
         return None
+    raw = _shared_cache_dir(cache_dir, create=False)
+    name = _index_file(raw, fingerprint, cc_id, default_flags(flags)).name
+    with contextlib.suppress(OSError):  # a read-only cache: read its index where it is
+        so = _readonly_hit(cache_dir, (raw / name).read_text().strip())
+        if so is not None:
+            return so
     d = _cache_dir(cache_dir)
     idx = _index_file(d, fingerprint, cc_id, default_flags(flags))
     try:

@@ -58,9 +58,14 @@ from casgear.errors import InputError
 __all__ = ["EventStep", "MAX_EVENTS", "NEWTON_ITERATIONS", "CODE_OK", "CODE_SLIDING", "CODE_TOO_MANY",
            "CODE_MESSAGES", "event_switching"]
 
-#: Events located in one step at most (the gearbox has 12 surfaces; at 256
-#: steps per period two events in one step are rare, four never seen).
-MAX_EVENTS = 4
+#: Events located in one step at most (crossings within
+#: :data:`GROUP_TOL` of each other count as one event: the planets of a
+#: symmetric gear set cross their surfaces at the same instant).
+MAX_EVENTS = 8
+#: Crossings this close (fraction of the step left) to the earliest one are
+#: switched with it: an error O((GROUP_TOL h)^2) where the field is
+#: continuous, and no separate event for the symmetric copies of one mesh.
+GROUP_TOL = 1e-10
 #: Safeguarded Newton iterations on the Hermite cubic (quadratic convergence
 #: from the secant start: round-off after 4-5).
 NEWTON_ITERATIONS = 6
@@ -84,9 +89,9 @@ def event_switching(system):
         (``floor``, ``ceil``, ``fmod``, ``remainder``).
     """
     sw = system.switching
-    if sw is None or sw.g is None or sw.rhs_sigma is None:
-        return None
-    if sw.unsupported:
+    if sw is None or getattr(sw, "g", None) is None or getattr(sw, "rhs_sigma", None) is None:
+        return None  # nothing found, or a hand-made object without surfaces: the plain grid
+    if getattr(sw, "unsupported", ()):
         raise InputError(f"system {system.name!r}: the event-located RK4 map cannot locate "
                          f"{', '.join(sw.unsupported)} (infinitely many switching surfaces); use "
                          f"RK4(events=False), the plain grid")
@@ -236,10 +241,11 @@ class EventStep:
             u = ca.if_else(ok, un, 0.5 * (lo + hi))
         uu = ca.if_else(mism, u, 2)
         umin = ca.mmin(uu)
-        flip = mism * (uu <= umin)
+        first = mism * (uu <= umin)  # the earliest surface: its root is the event time
+        flip = mism * (uu <= umin + GROUP_TOL)  # switched together with it
         # the differentiable root: one Newton correction from the held u_c
-        P = ca.sum1(flip * (c0 + uc * (c1 + uc * (c2 + uc * c3))))
-        dP = ca.sum1(flip * (c1 + uc * (2 * c2 + uc * 3 * c3)))
+        P = ca.sum1(first * (c0 + uc * (c1 + uc * (c2 + uc * c3))))
+        dP = ca.sum1(first * (c1 + uc * (2 * c2 + uc * 3 * c3)))
         ud = uc - P / ca.if_else(dP != 0, dP, 1)
         the = tha + L * ud
         xe, _ = self._sub(xa, tha, the, sig, geo, p, end_one=False)

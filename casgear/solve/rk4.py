@@ -455,7 +455,7 @@ def build_functions(system: System, steps_per_period: int = 256, *, block_period
         if k == 1:
             t1_fold, t1_w = tf, TW
     fns.update(_lle_functions(t1_fold, t1_w, nx, npar, nk, ns, pc, S, ne, m, lo,
-                              lambda X, S0_, E_, P_, C_: start(X, S0_, E_, P_, C_)[nx:]))
+                              lambda X, S0_, E_, P_, C_: _rows(start(X, S0_, E_, P_, C_), nx, nx + nk)))
     return fns
 
 
