@@ -91,6 +91,11 @@ def test_compiled_equals_interpreted_and_pickles(tmp_path):
     starts = np.vstack([X0_DZ, X[:-1]])
     for j, x in enumerate(starts):
         assert np.abs(pmc.advance(x, None, 1, cycle0=j)[0] - X[j]).max() < 1e-12
+    # advance runs the chunked fold (plain steps, a chunk redone with events where g changed sign),
+    # dense the event step at every step: the same map
+    for pm in (pmc, pmi):
+        tau, D = pm.dense(X0_DZ, None, 4)
+        assert np.abs(D[-1] - pm.advance(X0_DZ, None, 4)[-1]).max() < 1e-13
     back = pickle.loads(pickle.dumps(pmc))
     assert back.events and back.library_path == pmc.library_path
     assert "events=True" in repr(back)
