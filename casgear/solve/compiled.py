@@ -191,17 +191,44 @@ def generator_digest(module_file: str) -> str:
     return h.hexdigest()
 
 
+#: Functions whose CasADi name ends so are *cold*: the event-located
+#: step's event stage (:mod:`casgear.solve.events`), run on the few steps
+#: that contain a switching event.  gcc compiles them at this level instead
+#: of the library's: at -O3 the planetary stage (20k lines of C with its
+#: tangent) took the compile from 5 s to 44 s; at -O1 the whole library
+#: takes 18 s, and the stage's share of the run time stays small.
+COLD_SUFFIX = "_stage"
+COLD_LEVEL = "O1"
+
+
+def _cold_pragmas(src: str) -> str:
+    """Wrap every cold function (``COLD_SUFFIX``) of CasADi's generated C in
+    ``#pragma GCC optimize`` (gcc only; other compilers see nothing)."""
+    out, inside = [], False
+    for line in src.split("\n"):
+        if line.startswith("/* cg_") and line.split(":", 1)[0].endswith(COLD_SUFFIX):
+            out += ["#if defined(__GNUC__) && !defined(__clang__)", "#pragma GCC push_options",
+                    f'#pragma GCC optimize ("{COLD_LEVEL}")', "#endif"]
+            inside = True
+        out.append(line)
+        if inside and line == "}":
+            out += ["#if defined(__GNUC__) && !defined(__clang__)", "#pragma GCC pop_options", "#endif"]
+            inside = False
+    return "\n".join(out)
+
+
 def generate_source(functions: Iterable[ca.Function], *, inline_minmax: bool = True) -> str:
     """C source of ``functions`` in one translation unit (CasADi CodeGenerator),
     with ``casadi_fmax``/``casadi_fmin`` made inlinable (see ``_MINMAX_PATCH``;
-    ``inline_minmax=False`` keeps CasADi's libm calls, to measure the difference)."""
+    ``inline_minmax=False`` keeps CasADi's libm calls, to measure the difference)
+    and cold functions compiled at ``COLD_LEVEL`` (:data:`COLD_SUFFIX`)."""
     cg = ca.CodeGenerator("casgear_gen.c", {"with_header": False, "verbose": False})
     for fn in functions:
         cg.add(fn)
     src = cg.dump()
     for old, new in _MINMAX_PATCH if inline_minmax else ():
         src = src.replace(old, new)
-    return src
+    return _cold_pragmas(src) if COLD_SUFFIX + ":" in src else src
 
 
 def _key(source: str, cc_id: str, flags: tuple[str, ...]) -> str:
@@ -262,6 +289,9 @@ def build_library(functions: Sequence[ca.Function], *, cache_dir: str | Path | N
     src = generate_source(functions) if source is None else source
     t_gen = time.perf_counter() - t0
     key = _key(src, cc_id, fl)[:24]
+    ro = _readonly_hit(cache_dir, f"casgear_{key}.so")
+    if ro is not None:  # a read-only cache that already holds it: used as it is
+        return ro
     d = _cache_dir(cache_dir)
     so = d / f"casgear_{key}.so"
     if so.exists() and verify_library(so) is None:
@@ -318,6 +348,29 @@ def build_library(functions: Sequence[ca.Function], *, cache_dir: str | Path | N
     return so
 
 
+def _readonly_hit(cache_dir_arg, name: str) -> Path | None:
+    """``name`` in the cache directory as asked, if that directory is there
+    but not writable and holds a sound copy: read from it without creating
+    the private temporary fallback (:func:`casgear.cachedir.cache_dir`),
+    so a shared read-only cache is used with no recompile and nothing left
+    behind."""
+    raw = _shared_cache_dir(cache_dir_arg, create=False)
+    if not (name.startswith("casgear_") and name.endswith(".so") and Path(name).name == name):
+        return None
+    if not raw.is_dir() or (os.access(raw, os.W_OK | os.X_OK) and _writable_fs(raw)):
+        return None
+    so = raw / name
+    return so if so.exists() and verify_library(so) is None else None
+
+
+def _writable_fs(d: Path) -> bool:
+    """``os.access`` says nothing true for root on a read-only mount: ask the file system."""
+    try:
+        return not (os.statvfs(d).f_flag & os.ST_RDONLY)
+    except OSError:
+        return True
+
+
 def _index_file(d: Path, fingerprint: str, cc_id: str, flags: tuple[str, ...]) -> Path:
     h = hashlib.sha256(f"{fingerprint}\0{cc_id}\0{' '.join(flags)}".encode()).hexdigest()[:24]
     return d / f"casgear_index_{h}"
@@ -330,6 +383,12 @@ def index_lookup(fingerprint: str, *, cache_dir: str | Path | None = None, compi
         cc_id = _compiler_identity(compiler_command(compiler))
     except CompileError:
         return None
+    raw = _shared_cache_dir(cache_dir, create=False)
+    name = _index_file(raw, fingerprint, cc_id, default_flags(flags)).name
+    with contextlib.suppress(OSError):  # a read-only cache: read its index where it is
+        so = _readonly_hit(cache_dir, (raw / name).read_text().strip())
+        if so is not None:
+            return so
     d = _cache_dir(cache_dir)
     idx = _index_file(d, fingerprint, cc_id, default_flags(flags))
     try:
