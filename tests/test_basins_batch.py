@@ -47,7 +47,7 @@ def test_lanes_equal_the_scalar_map_with_their_own_start_cycles(duff):
 
 def test_three_cycle_excitation():
     s = table_oscillator(period_cycles=3)
-    pm = period_map(s)
+    pm = period_map(s, events=False)  # the batch kernel is the plain grid (a dead zone: the default locates events)
     bm = BatchMap(s)
     X = np.array([[0.1, 0.0], [0.8, -0.3], [-0.5, 0.2]])
     cyc = np.array([0, 3, 9])
@@ -71,7 +71,7 @@ def test_gearbox_lanes():
         s = build_planetary(load_model("paper-health"))
     p = s.p_vector({"omega": 0.5, "backlash": 2.0})
     xs = static_state(s, p)
-    pm = period_map(s)
+    pm = period_map(s, events=False)  # the plain grid: the batch kernel's map, not the event-located default
     bm = BatchMap(s)
     X = xs + np.random.default_rng(1).uniform(-1, 1, (6, 8))
     Y = bm.advance(X, p, 3, np.zeros(6))
