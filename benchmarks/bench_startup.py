@@ -7,7 +7,7 @@ between machines and with load, ratios do not (DESIGN.md, performance bar).
 The TVMS and compiled-code caches are warmed first, so the figures are the
 fixed cost a user pays on every command, not the first run's.
 
-    python benchmarks/bench_startup.py                        # this tree
+    python benchmarks/bench_startup.py                        # this tree (CLI commands and a small continuation)
     python benchmarks/bench_startup.py --baseline /path/to/old/checkout
     python benchmarks/bench_startup.py --importtime           # import breakdown of the sweep command
 
@@ -33,8 +33,27 @@ SWEEP = ["sweep", "paper-fault", "--param", "omega", "--range", "0.5", "0.6", "-
          "--transient", "10", "--samples", "10", "--quiet"]
 SIMULATE = ["simulate", "paper-fault", "--transient", "10", "--samples", "10", "--no-figures"]
 
+#: A small continuation in a fresh process (issue 19): a 2-state ``System.from_ode`` (the forced Duffing
+#: oscillator), its orbit and 20 continuation steps by shooting; its figure less the bare
+#: ``import casadi, numpy`` is the fixed cost a Python user pays (target <= 0.5 s).
+CONTINUE_JOB = """
+import casadi as ca
+from casgear.model.system import System
+from casgear.orbits import continuation, find_orbit
+x, p, t = ca.SX.sym("x", 2), ca.SX.sym("p", 1), ca.SX.sym("tau")
+rhs = ca.vertcat(x[1], -0.05 * x[1] - x[0] - 0.1 * x[0] ** 3 + 0.18 * ca.cos(p[0] * t))
+s = System.from_ode("duffing", x, rhs, p=p, tau=t, states=("x", "v"), params=("W",), defaults=[0.9],
+                    period=2 * ca.pi / p[0])
+br = continuation(find_orbit(s, estimate_accuracy=False), "W", (0.9, 1.0), max_steps=20, detect=False)
+assert len(br.points) > 10
+"""
+CONTINUE_LABEL = "from_ode + find_orbit + 20 continuation steps"
+BARE_LABEL = "import casadi, numpy"
+
 CASES = [
     ("python -c pass", ["-c", "pass"], False),
+    (BARE_LABEL, ["-c", "import casadi, numpy"], False),
+    (CONTINUE_LABEL, ["-c", CONTINUE_JOB], True),
     ("import numpy", ["-c", "import numpy"], False),
     ("import casadi", ["-c", "import casadi"], False),
     ("import casgear", ["-c", "import casgear"], True),
@@ -140,6 +159,8 @@ def main(argv=None) -> int:
                 b = statistics.median(res[(label, "baseline")])
                 line += f" {b:>10.3f} {b / a:>8.2f}x"
             print(line)
+        fixed = statistics.median(res[(CONTINUE_LABEL, "this")]) - statistics.median(res[(BARE_LABEL, "this")])
+        print(f"fixed cost of the continuation job beyond '{BARE_LABEL}': {fixed:.3f} s (target <= 0.5 s)")
         if args.importtime:
             for name, tree in trees:
                 print(f"\nimport breakdown of the sweep command ({name} tree, -X importtime):")
