@@ -176,9 +176,21 @@ class Terminated(KeyboardInterrupt):
     run (worker pools stopped, temporary files removed), finished files and checkpoints are kept."""
 
 
+#: The signal that stopped this command (SIGTERM or SIGINT), set by the handlers below: the
+#: exception a handler raises can reach the command as another one when it is raised inside a C
+#: extension's call (a CasADi function returning None instead), and the run is still an interrupted one.
+_SIGNALLED: list[int] = []
+
+
 def _raise_terminated(signum, frame):
     signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second SIGTERM must not interrupt the clean-up
+    _SIGNALLED.append(signum)
     raise Terminated
+
+
+def _raise_interrupt(signum, frame):
+    _SIGNALLED.append(signum)
+    raise KeyboardInterrupt
 
 
 @contextlib.contextmanager
@@ -190,10 +202,16 @@ def sigterm_as_interrupt():
     except ValueError:  # not the main thread
         yield
         return
+    old_int = signal.getsignal(signal.SIGINT)
+    if old_int is signal.default_int_handler:  # Ctrl-C as before, remembered
+        signal.signal(signal.SIGINT, _raise_interrupt)
+    _SIGNALLED.clear()
     try:
         yield
     finally:
         signal.signal(signal.SIGTERM, old)
+        if old_int is signal.default_int_handler:
+            signal.signal(signal.SIGINT, old_int)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -214,6 +232,26 @@ def _run(args) -> int:
         use_agg_backend()
         with one_line_warnings():
             return int(args.func(args) or 0)
+    except Exception:
+        if not _SIGNALLED:
+            return _failed(args)
+        # the signal's exception came out as another one (raised inside a C extension's call)
+        return _interrupted(Terminated() if _SIGNALLED[0] == signal.SIGTERM else KeyboardInterrupt())
+    except KeyboardInterrupt as exc:
+        return _interrupted(exc)
+
+
+def _interrupted(exc: KeyboardInterrupt) -> int:
+    what = "terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted"
+    print(f"casgear: {what}; finished work is kept (resume with --resume where offered)", file=sys.stderr)
+    return 130
+
+
+def _failed(args) -> int:
+    """Exit status and one line for the exception being handled: 2 bad input, 1 a solver or the
+    machine; anything else propagates (a bug: its traceback)."""
+    try:
+        raise
     except InputError as exc:
         print(f"casgear: error: {_first_line(exc)}", file=sys.stderr)
         return 2
@@ -225,10 +263,6 @@ def _run(args) -> int:
         print(f"casgear: error: {where}{exc.strerror or _first_line(exc) or type(exc).__name__} "
               f"({type(exc).__name__}); finished files are kept{_full_disk_hint(exc, args)}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt as exc:
-        what = "terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted"
-        print(f"casgear: {what}; finished work is kept (resume with --resume where offered)", file=sys.stderr)
-        return 130
 
 
 def _full_disk_hint(exc: OSError, args) -> str:
