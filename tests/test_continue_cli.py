@@ -115,6 +115,7 @@ def _tables(out):
 
 def test_sigterm_resume_corrupt_child_and_rerun(tmp_path, capsys):
     import os
+    import shutil
     import signal
     import subprocess
     import sys
@@ -128,6 +129,7 @@ def test_sigterm_resume_corrupt_child_and_rerun(tmp_path, capsys):
     out = tmp_path / "r"
     child_ck = out / "checkpoints" / "P1-P2"
     for _attempt in range(3):      # a loaded machine may starve this process until the run is over: again
+        shutil.rmtree(out, ignore_errors=True)  # the checkpoint waited for is this attempt's, not the last one's
         proc = subprocess.Popen([sys.executable, "-m", "casgear.cli.main", *SW, "--out", str(out)],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                 env={**os.environ, "PYTHONWARNINGS": "ignore"})
@@ -136,7 +138,10 @@ def test_sigterm_resume_corrupt_child_and_rerun(tmp_path, capsys):
             time.sleep(0.002)
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=120)
-        if proc.returncode != 0:
+        # the run may be over before the signal comes: exit 0, or killed by the default action once the
+        # command has finished and its handler is gone (its continuation.json written): again
+        late = proc.returncode == -signal.SIGTERM and (out / "continuation.json").exists()
+        if proc.returncode != 0 and not late:
             break
     assert proc.returncode == 130, err
     assert "terminated (SIGTERM)" in err and "--resume" in err

@@ -125,7 +125,8 @@ def _ranges(opt: str, items, system, with_n: bool) -> dict:
 
 
 def run(args) -> int:
-    from casgear.cli.sweep import _fixes, _param_name, _values
+    from casgear.cli.options import param_name as _param_name, parse_fixes as _fixes
+    from casgear.cli.sweep import _values
     from casgear.dynamics.sweep import check_output_dir
     from casgear.model.planetary import build_planetary
 

@@ -25,7 +25,6 @@ import dataclasses
 import math
 import sys
 import time
-import warnings
 from pathlib import Path
 
 from casgear.cli.main import add_model_args
@@ -102,10 +101,6 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _one_line_warning(message, category, filename, lineno, file=None, line=None):
-    print(f"casgear: warning: {str(message).splitlines()[0]}", file=sys.stderr if file is None else file)
-
-
 def _detect(text: str):
     from casgear.orbits import SPECIAL_KINDS
 
@@ -129,30 +124,6 @@ def _number(opt: str, v, *, lo=None, lo_open=False):
     return v
 
 
-def _fix_values(items, sysm) -> dict[str, float]:
-    """``--fix NAME=VALUE`` items, errors naming ``--fix``."""
-    from casgear.cli.sweep import _param_name
-
-    out = {}
-    for it in items:
-        if "=" not in it:
-            raise InputError(f"--fix {it!r}: must be NAME=VALUE, e.g. --fix backlash=2")
-        k, v = it.split("=", 1)
-        try:
-            val = float(v)
-        except ValueError:
-            raise InputError(f"--fix {it!r}: the value {v!r} is not a number") from None
-        if not math.isfinite(val):
-            raise InputError(f"--fix {it!r}: the value must be finite")
-        try:
-            name = _param_name(k.strip(), sysm)
-        except InputError:
-            raise InputError(f"--fix {it!r}: {k.strip()!r} is not a parameter of {sysm.name!r}; parameters: "
-                             f"{', '.join(sysm.params)}") from None
-        out[name] = val
-    return out
-
-
 def _check_range(opt: str, name: str, lo: float, hi: float, sysm) -> None:
     """``[lo, hi]`` inside the parameter's allowed range."""
     plo, phi = sysm.param_bounds.get(name, (-math.inf, math.inf))
@@ -170,9 +141,8 @@ def _stale(out: Path, keep: set[str]) -> list[Path]:
 
 
 def run(args) -> int:
-    warnings.showwarning = _one_line_warning
-    from casgear.cli.orbit import _parse_seed, check_sizes
-    from casgear.cli.sweep import _param_name
+    from casgear.cli.options import param_name, parse_fixes, parse_seed
+    from casgear.cli.orbit import check_sizes
     from casgear.model.planetary import build_planetary
     from casgear.orbits import ContinuationSettings, MultipleShooting, as_method, find_orbit, seed_from_sweep
     from casgear.solve import RK4
@@ -206,7 +176,7 @@ def run(args) -> int:
         if not (math.isfinite(a) and math.isfinite(b) and a < b):
             raise InputError(f"--two-param {' '.join(args.two_param)}: must be NAME LO HI with LO < HI")
         two = (name2, a, b)
-    seed_kind, sweep_dir, row = _parse_seed(args.seed)
+    seed_kind, sweep_dir, row = parse_seed(args.seed)
     sweeps = {}
     for opt, d in (("--sweep", args.sweep), ("--sweep2", args.sweep2)):
         if d is not None:
@@ -224,9 +194,9 @@ def run(args) -> int:
 
     spec = load_model(args.model, args.overrides)
     sysm = build_planetary(spec)
-    param = _param_name(args.param, sysm)
+    param = param_name(args.param, sysm)
     _check_range("--range", param, lo, hi, sysm)
-    fix = _fix_values(args.fix, sysm)
+    fix = parse_fixes(args.fix, sysm)
     if param in fix:
         raise InputError(f"--fix {param}=...: {param} is the continuation parameter; give --start instead")
     for k, v in (("omega", args.omega), ("backlash", args.backlash)):
@@ -238,7 +208,7 @@ def run(args) -> int:
             fix[k] = v
     if two is not None:
         try:
-            name2 = _param_name(two[0], sysm)
+            name2 = param_name(two[0], sysm)
         except InputError:
             raise InputError(f"--two-param {two[0]!r}: not a parameter of {sysm.name!r}; parameters: "
                              f"{', '.join(sysm.params)}") from None

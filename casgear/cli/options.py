@@ -75,7 +75,11 @@ def parse_fixes(items, system) -> dict[str, float]:
             raise InputError(f"--fix {it!r}: the value {v!r} is not a number") from None
         if not math.isfinite(val):
             raise InputError(f"--fix {it!r}: the value must be a finite number")
-        name = param_name(k.strip(), system, "--fix")
+        try:
+            name = param_name(k.strip(), system, "--fix")
+        except InputError:  # the whole item in the message, as the other checks here
+            raise InputError(f"--fix {it!r}: {k.strip()!r} is not a parameter of {system.name!r}; parameters: "
+                             f"{', '.join(system.params)}") from None
         if name in out and out[name] != val:
             raise InputError(f"--fix {it!r}: {name} is already fixed at {out[name]:g}; give it once")
         out[name] = val

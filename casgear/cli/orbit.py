@@ -19,11 +19,11 @@ import json
 import math
 import sys
 import time
-import warnings
 from pathlib import Path
 
 
 from casgear.cli.main import add_model_args
+from casgear.cli.options import parse_seed
 from casgear.errors import InputError
 
 EPILOG = """\
@@ -105,27 +105,7 @@ def check_sizes(args) -> None:
                              f"point is kept in memory with its orbit, monodromy and tangent)")
 
 
-def _one_line_warning(message, category, filename, lineno, file=None, line=None):
-    print(f"casgear: warning: {str(message).splitlines()[0]}", file=sys.stderr if file is None else file)
-
-
-def _parse_seed(text: str):
-    if text in ("simulate", "static"):
-        return text, None, None
-    if ":" not in text:
-        raise InputError(f"--seed {text!r}: must be 'simulate', 'static' or SWEEP_DIR:ROW (e.g. results/omega:12)")
-    d, row = text.rsplit(":", 1)
-    try:
-        r = int(row)
-    except ValueError:
-        raise InputError(f"--seed {text!r}: ROW {row!r} is not an integer (SWEEP_DIR:ROW)") from None
-    if not Path(d).is_dir():
-        raise InputError(f"--seed {text!r}: {d} is not a directory (give the --out of a casgear sweep)")
-    return "sweep", d, r
-
-
 def run(args) -> int:
-    warnings.showwarning = _one_line_warning
     from casgear.spec import load_model
     from casgear.model.planetary import build_planetary
     from casgear.orbits import MultipleShooting, as_method, find_orbit, seed_from_static, seed_from_sweep
@@ -139,7 +119,7 @@ def run(args) -> int:
     for opt, v, lo_open in (("--omega", args.omega, True), ("--backlash", args.backlash, False)):
         if v is not None and not (math.isfinite(v) and (v > 0 if lo_open else v >= 0)):
             raise InputError(f"{opt} = {v} (-): must be a finite number {'> 0' if lo_open else '>= 0'}")
-    kind, sweep_dir, row = _parse_seed(args.seed)
+    kind, sweep_dir, row = parse_seed(args.seed)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out}: exists and is not a directory")

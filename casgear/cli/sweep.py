@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from casgear.cli.main import add_model_args
-# _fixes and _param_name: cli/continue_.py still imports them from here
+# the shared options under the names this module has always used
 from casgear.cli.options import (FAULT_PERIOD_RULE, canonical as _canonical, check_size,
                                  param_name as _param_name, parse_fixes as _fixes, section_text, speed_number)
 from casgear.io import write_json
