@@ -76,6 +76,7 @@ def test_fraction_mode(tmp_path, capsys):
     (["--param", "omega"], ["--range"]),
     (["--grid", "z=0:1:5", "y1=0:1:5", "--max-periods", "0"], ["--max-periods = 0"]),
     (["--grid", "z=0:1:5", "y1=0:1:5", "--omega", "-1"], ["omega"]),
+    (["--grid", "z=0:1:5", "y1=0:1:5", "--scheduler", "tcp://127.0.0.1:1"], ["scheduler", "cannot connect"]),
 ])
 def test_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys, extra, words):
     out = tmp_path / "x"

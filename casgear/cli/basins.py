@@ -74,6 +74,8 @@ def register(sub) -> None:
     g.add_argument("--no-refine", action="store_true", help="do not refine periodic attractors by find_orbit")
     g = p.add_argument_group("execution")
     g.add_argument("--workers", type=int, default=None, metavar="N", help="local processes (default: every core)")
+    g.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler, e.g. tcp://host:8786 (the chunks run "
+                   "on its workers; --workers is then ignored)")
     g.add_argument("--chunk-size", type=int, default=None, metavar="N", help="starts per checkpoint chunk")
     g.add_argument("--resume", action="store_true", help="continue the interrupted run in --out")
     g.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -146,6 +148,11 @@ def run(args) -> int:
         raise SpecError(f"--workers = {args.workers}: must be an integer >= 1")
     if args.chunk_size is not None and args.chunk_size < 1:
         raise SpecError(f"--chunk-size = {args.chunk_size} (starts): must be an integer >= 1")
+    scheduler = None
+    if args.scheduler:
+        from casgear.dynamics.execution import check_scheduler
+
+        scheduler = check_scheduler(args.scheduler)  # syntax and reachability, before any work
     out = Path(args.out)
     check_output_dir(out)
     spec = load_model(args.model, args.overrides)
@@ -162,11 +169,12 @@ def run(args) -> int:
     from casgear.solve import RK4, static_state
 
     workers = args.workers or default_workers()
+    where = f"Dask at {scheduler}" if scheduler else f"{workers} workers"
     finder = None
     if not args.no_refine:
         from casgear.orbits import find_orbit as finder
     kw = dict(integrator=RK4(args.steps_per_period), find_orbit=finder, cell=args.cell, hits=args.hits,
-              max_periods=args.max_periods, workers=workers, chunk_size=args.chunk_size,
+              max_periods=args.max_periods, workers=workers, scheduler=scheduler, chunk_size=args.chunk_size,
               show_progress=not args.quiet)
     t0 = time.perf_counter()
     if args.grid is not None:
@@ -175,7 +183,7 @@ def run(args) -> int:
             raise SpecError(f"--grid: {len(grid)} state(s) given; a basin picture needs two or three")
         p = system.p(fix)
         res = basins(system, p, grid, out=out, resume=args.resume, **kw)
-        print(f"{len(res.labels.ravel())} starts in {time.perf_counter() - t0:.1f} s ({workers} workers), "
+        print(f"{len(res.labels.ravel())} starts in {time.perf_counter() - t0:.1f} s ({where}), "
               f"median {int(np.median(res.periods))} excitation periods -> {out}")
         for a in res.attractors:
             mu = (f", max |multiplier| {np.max(np.abs(a.orbit.multipliers)):.4g}" if a.orbit is not None
@@ -206,7 +214,7 @@ def run(args) -> int:
         box = {s: (float(x) - 1.0, float(x) + 1.0) for s, x in zip(system.states, xs)}
     df = attractor_continuation(system, param, values, p=system.p(fix), samples=args.samples, box=box,
                                 seed=args.seed, out=out, resume=args.resume, **kw)
-    print(f"{len(values)} values x {args.samples} starts in {time.perf_counter() - t0:.1f} s ({workers} workers)"
+    print(f"{len(values)} values x {args.samples} starts in {time.perf_counter() - t0:.1f} s ({where})"
           f" -> {out}")
     att = df[df["attractor"] >= 0]
     for gid, g in att.groupby("attractor"):

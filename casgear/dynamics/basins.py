@@ -781,13 +781,15 @@ def _kernel_for(system, pm, p, x0, choice: str):
 
 
 def _run(system, pm, p, X0, *, st: dict, scale, find_orbit, classify, workers: int, chunk_size: int | None,
-         out: Path | None, show_progress: bool, desc: str, dhash: str, meta: dict, kernel=None) -> _Run:
+         out: Path | None, show_progress: bool, desc: str, dhash: str, meta: dict, kernel=None,
+         scheduler=None) -> _Run:
     """Run the starts in chunks: in this process (``workers=1``; each chunk
-    seeded with the attractors found so far) or in the worker pool (the
-    first chunk here, then the others in parallel, seeded with its
-    attractors); each finished chunk is checkpointed in ``out/chunks`` and
-    reused by a resumed run.  Merged in chunk order, so the result does not
-    depend on ``workers``."""
+    seeded with the attractors found so far), in the worker pool or on a
+    Dask cluster (``scheduler``; the first chunk here, then the others in
+    parallel, seeded with its attractors); each finished chunk is
+    checkpointed in ``out/chunks`` and reused by a resumed run.  Merged in
+    chunk order, so the result does not depend on ``workers`` or on where
+    the chunks ran."""
     from casgear.io import read_json
 
     t0 = time.perf_counter()
@@ -823,7 +825,7 @@ def _run(system, pm, p, X0, *, st: dict, scale, find_orbit, classify, workers: i
         return list(merger.known.items)
 
     todo = [k for k in range(len(bounds)) if k not in done]
-    if workers <= 1 or len(todo) <= 1:
+    if (workers <= 1 and scheduler is None) or len(todo) <= 1:
         for k in todo:
             seeds = merged_seeds()
             merger = _Merger(scale, st["cell"])
@@ -840,7 +842,10 @@ def _run(system, pm, p, X0, *, st: dict, scale, find_orbit, classify, workers: i
             todo = todo[1:]
         seeds = [_strip(a) for a in merged_seeds()]
         merger = _Merger(scale, st["cell"])
-        _pool_chunks(system, pm, p, X0, bounds, todo, seeds, kw, workers, store, bar)
+        if scheduler is not None:
+            _dask_chunks(scheduler, system, pm, p, X0, bounds, todo, seeds, kw, store, bar)
+        else:
+            _pool_chunks(system, pm, p, X0, bounds, todo, seeds, kw, workers, store, bar)
     if bar is not None:
         bar.close()
     merger = _Merger(scale, st["cell"])
@@ -900,13 +905,56 @@ def _pool_chunks(system, pm, p, X0, bounds, todo, seeds, kw, workers, store, bar
             pool.shutdown()
 
 
+def _dask_chunks(scheduler, system, pm, p, X0, bounds, todo, seeds, kw, store, bar):
+    """The chunks on a Dask cluster: the model (System, period map -- which
+    pickles as its compiled library's path --, parameters, settings)
+    scattered once to every worker, one task per chunk; finished chunks are
+    stored (checkpointed) as they arrive.  A chunk whose task fails is
+    missing, never a result: the run stops naming it, and ``resume``
+    continues from the stored chunks."""
+    import contextlib
+
+    import distributed
+
+    from casgear.dynamics.execution import DASK_CONNECT_TIMEOUT
+
+    own = not isinstance(scheduler, distributed.Client)
+    client = distributed.Client(scheduler, timeout=DASK_CONNECT_TIMEOUT) if own else scheduler
+    futs = {}
+    try:
+        payload = client.scatter((system, pm, p, kw), broadcast=True, hash=False)
+        for k in todo:
+            lo, hi = bounds[k]
+            futs[client.submit(_chunk_task, payload, X0[lo:hi], seeds, pure=False)] = k
+        for f in distributed.as_completed(list(futs)):
+            k = futs[f]
+            try:
+                res = f.result()
+            except Exception as exc:  # noqa: BLE001 - the worker's failure, named; finished chunks are kept
+                where = f" at {client.scheduler.address}" if getattr(client, "scheduler", None) else ""
+                raise InputError(f"chunk {k} of the starts failed on the Dask cluster{where} "
+                                 f"({type(exc).__name__}: {str(exc)[:200]}); rerun with resume to continue "
+                                 f"from the finished chunks") from None
+            store(k, res)
+            if bar is not None:
+                bar.update(bounds[k][1] - bounds[k][0])
+    except BaseException:
+        with contextlib.suppress(Exception):
+            client.cancel(list(futs))
+        raise
+    finally:
+        if own:
+            with contextlib.suppress(Exception):
+                client.close(timeout=5)
+
+
 # --- the verbs ------------------------------------------------------------------------------------------------
 def basins(system, p=None, grid=None, *, base=None, integrator=None, find_orbit: Callable | None = None,
            cell: float = 0.01, hits: int = 3, batch: int = 8, lanes: int = 32, max_periods: int = 600,
            max_period: int = 16,
            rtol: float = 1e-3, escape: float | None = None, scale: Mapping[str, float] | None = None,
            cloud_samples: int = 200, classify: Mapping[str, Any] | None = None, kernel: str = "auto",
-           workers: int = 1,
+           workers: int = 1, scheduler=None,
            chunk_size: int | None = None, out: str | Path | None = None, resume: bool = False,
            show_progress: bool = False) -> Basins:
     """Basins of attraction on a grid of initial conditions.
@@ -964,6 +1012,10 @@ def basins(system, p=None, grid=None, *, base=None, integrator=None, find_orbit:
         in N worker processes (:mod:`casgear.dynamics.pool`, as sweeps),
         seeded with the first chunk's attractors; the merged result is the
         same for every ``workers``.
+    scheduler : str or distributed.Client, optional
+        A Dask scheduler (``tcp://host:8786``) or client: the chunks after
+        the first run on its workers (``workers`` is then ignored); same
+        merged result.  The address is checked before any work.
     chunk_size : int, optional
         Starts per chunk (checkpoint granularity; default ``max(64, N/16)``).
     out : path, optional
@@ -997,17 +1049,18 @@ def basins(system, p=None, grid=None, *, base=None, integrator=None, find_orbit:
         X0[:, system.states.index(s)] = m.ravel()
     st["escape"] = _escape(st["escape"], X0, x_base)
     workers = _check_positive("workers", workers, integer=True)
+    scheduler = _check_scheduler(scheduler)
     if chunk_size is not None:
         chunk_size = _check_positive("chunk_size (starts)", chunk_size, integer=True)
     bm = _kernel_for(system, pm, p, x_base, kernel)
     dhash = _definition_hash(system, p, X0, st)
     outp = _check_out(out, resume, dhash, "basins")
     info = {"integrator": _settings_dict(pm), "scale": sc.tolist(), "refined": find_orbit is not None,
-            "workers": workers, "kernel": "batch" if bm is not None else "scalar"}
+            "workers": workers, "scheduler": _where(scheduler), "kernel": "batch" if bm is not None else "scalar"}
     meta = provenance(system, analysis="basins", p=[float(v) for v in p], settings={**st, **info})
     r = _run(system, pm, p, X0, st=st, scale=sc, find_orbit=find_orbit, classify=classify or {}, workers=workers,
              chunk_size=chunk_size, out=outp, show_progress=show_progress, desc="basins", dhash=dhash, meta=meta,
-             kernel=bm)
+             kernel=bm, scheduler=scheduler)
     _finish(r.attractors, r.labels)
     shape = mesh[0].shape
     st.update(info)
@@ -1016,6 +1069,29 @@ def basins(system, p=None, grid=None, *, base=None, integrator=None, find_orbit:
     if outp is not None:
         res.save(outp)
     return res
+
+
+def _check_scheduler(scheduler):
+    """``scheduler``: None, a ``distributed.Client`` or an address checked
+    (syntax, reachability) before any work, as for sweeps."""
+    if scheduler is None:
+        return None
+    try:
+        import distributed
+    except ImportError:  # pragma: no cover - dask[distributed] is a dependency
+        raise InputError(f"scheduler = {scheduler!r}: needs the distributed package (pip install distributed)") from None
+    if isinstance(scheduler, distributed.Client):
+        return scheduler
+    from casgear.dynamics.execution import check_scheduler
+
+    return check_scheduler(scheduler)
+
+
+def _where(scheduler) -> str | None:
+    """A scheduler as recorded in the settings (its address)."""
+    if scheduler is None or isinstance(scheduler, str):
+        return scheduler
+    return getattr(getattr(scheduler, "scheduler", None), "address", None) or "client"
 
 
 def _settings_dict(pm) -> dict:
@@ -1037,7 +1113,7 @@ def basin_fractions(system, p=None, *, samples: int = 1000, box=None, seed: int 
                     max_periods: int = 600, max_period: int = 16, rtol: float = 1e-3, escape: float | None = None,
                     scale: Mapping[str, float] | None = None, cloud_samples: int = 200,
                     classify: Mapping[str, Any] | None = None, kernel: str = "auto", workers: int = 1,
-                    chunk_size: int | None = None,
+                    scheduler=None, chunk_size: int | None = None,
                     out: str | Path | None = None, resume: bool = False,
                     show_progress: bool = False) -> Fractions:
     """Monte-Carlo basin fractions with binomial standard errors.
@@ -1070,6 +1146,7 @@ def basin_fractions(system, p=None, *, samples: int = 1000, box=None, seed: int 
         X0[:, system.states.index(k)] = rng.uniform(lo, hi, n)
     st["escape"] = _escape(st["escape"], X0, x_base)
     workers = _check_positive("workers", workers, integer=True)
+    scheduler = _check_scheduler(scheduler)
     if chunk_size is not None:
         chunk_size = _check_positive("chunk_size (starts)", chunk_size, integer=True)
     bm = _kernel_for(system, pm, p, x_base, kernel)
@@ -1077,11 +1154,11 @@ def basin_fractions(system, p=None, *, samples: int = 1000, box=None, seed: int 
     outp = _check_out(out, resume, dhash, "fractions")
     info = {"integrator": _settings_dict(pm), "scale": sc.tolist(), "seed": int(seed), "samples": n,
             "box": {k: list(v) for k, v in bx.items()}, "refined": find_orbit is not None, "workers": workers,
-            "kernel": "batch" if bm is not None else "scalar"}
+            "scheduler": _where(scheduler), "kernel": "batch" if bm is not None else "scalar"}
     meta = provenance(system, analysis="basin_fractions", p=[float(v) for v in p], settings={**st, **info})
     r = _run(system, pm, p, X0, st=st, scale=sc, find_orbit=find_orbit, classify=classify or {}, workers=workers,
              chunk_size=chunk_size, out=outp, show_progress=show_progress, desc="fractions", dhash=dhash, meta=meta,
-             kernel=bm)
+             kernel=bm, scheduler=scheduler)
     _finish(r.attractors, r.labels)
     st.update(info)
     res = Fractions(system, p, bx, X0, r.labels, r.periods, r.attractors, _binomial(r.labels, UNDECIDED),
