@@ -116,11 +116,37 @@ def test_default_fault_samples_are_what_the_help_promises(tmp_path, capsys):
 
 
 def test_help_texts_name_no_shipped_tooth_count(capsys):
-    for cmd in ("simulate", "sweep", "stiffness", "modes"):
+    for cmd in ("simulate", "sweep", "stiffness", "modes", "orbit", "continue", "basins", "diagnose"):
         with pytest.raises(SystemExit):
             main([cmd, "--help"])
-        text = capsys.readouterr().out
-        assert "z_s = 18" not in text and "18/18/54" not in text, cmd
+        text = " ".join(capsys.readouterr().out.split())
+        assert "z_s = 18" not in text and "18/18/54" not in text and "1 or z_s" not in text, cmd
+        if cmd in ("orbit", "continue"):
+            assert "the chipped gear's tooth count" in text, cmd
+
+
+def test_orbit_advice_changes_with_what_was_tried():
+    """Issue 23 item 4: the advice names what was tried and never suggests it again."""
+    from casgear.cli.options import orbit_advice, strip_generic_advice
+
+    a = orbit_advice(method="shooting", seed="simulate", transient=500, periods=25, omega=0.5, period_cycles=25)
+    assert a.startswith("tried: shooting from a simulated guess (500 transient mesh periods), a period-25 orbit")
+    assert "--method multiple-shooting" in a and "--method collocation" in a and "--method shooting" not in a
+    assert "--transient 2000" in a and "--seed static" in a and "0.475" in a and "0.525" in a
+    b = orbit_advice(method="multiple-shooting", seed="static", transient=500, periods=25, period_cycles=25)
+    assert "--method multiple-shooting" not in b and "--method shooting" in b and "--method collocation" in b
+    assert "--seed static" not in b and "--seed simulate" in b and "--transient" not in b
+    c = orbit_advice(method="collocation", seed="runs/sw:3", transient=500, periods=25, period_cycles=25,
+                     simulated_period=50)
+    assert "the sweep point runs/sw:3" in c and "--seed SWEEP_DIR:ROW" not in c
+    assert "repeats after 50 mesh periods: --periods 50" in c
+    d = orbit_advice(method="shooting", seed="simulate", transient=500, periods=1, simulated_period=3,
+                     period_cycles=25)
+    assert "--periods 75" in d                       # a multiple of the excitation period
+    e = orbit_advice(method="shooting", seed="simulate", transient=500, periods=25, simulated_period=0,
+                     period_cycles=25)
+    assert "does not repeat" in e
+    assert strip_generic_advice("Newton diverged; try another x0 or multiple shooting") == "Newton diverged"
 
 
 def test_sweep_title_names_its_poincare_section():

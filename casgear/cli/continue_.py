@@ -50,8 +50,15 @@ the very RK4 map the sweeps iterate; collocation the ODE's own orbit.
 --resume: finished branches are read back, a running one continues from
 its checkpoint.
 
-Exit status: 0 done; 1 a corrector failed (recorded, the other results are
-written); 2 bad input; 130 interrupted (rerun with --resume).
+The branch must cover --range: where it does not (it turns back at a fold
+and returns to the bound it came from, or a corrector fails), the command
+says which part it covered, which it did not and what to try (another
+--start, a --seed from a sweep), and exits 1; continuation.json records
+the covered interval ("coverage").
+
+Exit status: 0 done, the whole --range covered; 1 a corrector failed or the
+branch did not cover --range (recorded, the results are written); 2 bad
+input; 130 interrupted (rerun with --resume).
 """
 
 
@@ -72,7 +79,8 @@ def register(sub) -> None:
     g.add_argument("--seed", default="simulate", metavar="simulate|static|SWEEP_DIR:ROW",
                    help="initial guess of the first orbit (default simulate)")
     g.add_argument("--periods", type=int, default=None, metavar="K",
-                   help="mesh periods of the orbit (default: the excitation period, 1 or z_s)")
+                   help="mesh periods of the orbit (default: the model's excitation period: 1 when healthy, "
+                        "the chipped gear's tooth count with a chip)")
     g.add_argument("--method", choices=("shooting", "multiple-shooting", "collocation"), default="shooting",
                    help="orbit method (default shooting on the sweeps' RK4 map)")
     g.add_argument("--steps-per-period", type=int, default=256, metavar="S", help="RK4 steps per mesh period")
@@ -289,8 +297,12 @@ def run(args) -> int:
     orbit = find_orbit(sysm, p, periods=periods, x0=x0, cycle0=cycle0, method=method, integrator=integ,
                        transient=args.transient, estimate_accuracy=False)
     if not orbit.ok:
-        raise InputError(f"no periodic orbit at {param} = {start:g} ({orbit.status.message}); try --seed static, "
-                         f"--start, --transient or --periods")
+        from casgear.cli.options import orbit_advice, strip_generic_advice
+
+        advice = orbit_advice(method=method.name, seed=args.seed, transient=args.transient, periods=periods,
+                              param=param, period_cycles=sysm.period_cycles)
+        raise InputError(f"no periodic orbit at {param} = {start:g} ({strip_generic_advice(orbit.status.message)}); "
+                         f"{advice}; --start another {param} in --range (where a sweep shows a periodic motion)")
     # --- the branch, the cascade (a checkpoint each), the curve -------------
     from casgear.orbits import continuation
 
@@ -371,13 +383,15 @@ def run(args) -> int:
                    {"label": b.label, "file": names[id(b)], "status": b.status.code, "message": b.status.message,
                     "stops": {k: str(v) for k, v in b.stops.items()}, "stop_messages": b.stop_messages,
                     "points": len(b.points), "seconds": b.seconds,
-                    "special_points": [sp.summary() | {"text": sp.describe(param)} for sp in b.special_points]}
+                    "special_points": [sp.summary() | {"text": sp.describe(param)} for sp in b.special_points],
+                    "special_groups": [{k: v for k, v in g.items() if k != "points"} for g in _groups(b)]}
                    for b in all_br],
                "cascade": casc.to_dict("records") if casc is not None else None,
                "switch_errors": switch_errors,
                "codim2": ({"param2": two[0], "status": curve.status.code, "stops": curve.stops,
                            "points": len(curve.points), "leaps": curve.leaps} if curve is not None else None),
                "provenance": meta}
+    summary["coverage"] = coverage(main, lo, hi, start, args.direction)
     stale = _stale(out, set(files))
     summary["files"] = sorted(set(files)) + ["continuation.json"]
     files.append(write_json(out / "continuation.json", summary).name)
@@ -390,8 +404,71 @@ def run(args) -> int:
         for b in failed:
             lab = getattr(b, "label", "two-parameter curve")
             print(f"casgear: error: {lab}: {b.status.code}: {b.status.message}", file=sys.stderr)
-        return 1
-    return 0
+    gap = summary["coverage"]
+    if gap["uncovered"]:
+        print(f"casgear: error: {gap['text']}", file=sys.stderr)
+    return 1 if failed or gap["uncovered"] else 0
+
+
+def coverage(branch, lo: float, hi: float, start: float, direction: str = "both") -> dict:
+    """Which part of the asked interval the branch covers, and why it stopped.
+
+    The asked interval is ``[lo, hi]`` (``[start, hi]`` forward only, ``[lo,
+    start]`` backward only); the branch covers the interval its points span
+    (a branch is connected, so its parameter values fill ``[min, max]``).
+
+    Returns
+    -------
+    dict
+        ``asked`` [a, b], ``covered`` [c, d], ``fraction`` (of the asked
+        width), ``uncovered`` (a list of [u, v]: empty when the branch reaches
+        both ends), ``text`` (one line: covered, uncovered, why, what to try).
+    """
+    import numpy as np
+
+    a, b = (start, hi) if direction == "forward" else (lo, start) if direction == "backward" else (lo, hi)
+    # the special points too: a fold is where the branch turns, between two regular points
+    vals = np.concatenate([np.asarray(branch.values, dtype=float),
+                           np.array([sp.value for sp in branch.special_points], dtype=float)])
+    vals = vals[np.isfinite(vals)]
+    c, d = (float(vals.min()), float(vals.max())) if vals.size else (start, start)
+    tol = 1e-9 * max(1.0, abs(a), abs(b))
+    gaps = [[a, c]] if c > a + tol else []
+    if d < b - tol:
+        gaps.append([d, b])
+    width = b - a
+    frac = (min(d, b) - max(c, a)) / width if width > 0 else 1.0
+    p = branch.param
+    out = {"asked": [a, b], "covered": [c, d], "fraction": frac, "uncovered": gaps, "text": ""}
+    if not gaps:
+        out["text"] = f"the branch covers {p} in [{a:.6g}, {b:.6g}]"
+        return out
+    why = []
+    for end, side in ((d, "upper"), (c, "lower")):
+        if not any(abs(g[0] - end) <= tol or abs(g[1] - end) <= tol for g in gaps):
+            continue
+        folds = [sp for sp in branch.special_points if sp.kind == "fold" and abs(sp.value - end) <= 1e-3 * max(
+            1.0, abs(end)) + 1e-6]
+        if folds:
+            why.append(f"it turns back at the fold at {p} = {folds[0].value:.6g} (another branch goes on beyond it)")
+        else:
+            stops = "; ".join(f"{k}: {v}" + (f" ({branch.stop_messages[k]})" if branch.stop_messages.get(k) else "")
+                              for k, v in branch.stops.items() if str(v) != "bound")
+            why.append(f"it ends at {p} = {end:.6g}" + (f" ({stops})" if stops else ""))
+    un = ", ".join(f"({u:.6g}, {v:.6g}]" if v == b else f"[{u:.6g}, {v:.6g})" for u, v in gaps)
+    big = max(gaps, key=lambda g: g[1] - g[0])
+    mid = 0.5 * (big[0] + big[1])
+    out["text"] = (f"the branch covers only {p} in [{c:.6g}, {d:.6g}] of [{a:.6g}, {b:.6g}] ({100 * frac:.0f} %): "
+                   + "; ".join(dict.fromkeys(why)) + f"; not covered: {un}. Try --start {mid:.4g} (inside the "
+                   f"uncovered part), or --seed SWEEP_DIR:ROW from a casgear sweep of the range, which shows where "
+                   f"the stable motions are; the files written hold the covered part")
+    return out
+
+
+def _groups(branch):
+    from casgear.plots.special import special_groups
+
+    return special_groups(branch)
 
 
 def _command(args, spec) -> dict:
@@ -403,8 +480,10 @@ def _print(all_br, casc, curve, param, two, seconds) -> None:
     for b in all_br:
         print(f"{b.label}: {len(b.points)} orbits ({b.method}, period {b.periods}), {b.status.code}; stops: "
               + ", ".join(f"{k} {v}" for k, v in b.stops.items()) + f"; {b.seconds:.1f} s")
-        for sp in b.special_points:
-            print(f"  {sp.describe(param)}")
+        from casgear.plots.special import special_groups
+
+        for g in special_groups(b):
+            print(f"  {g['text']}")
     if casc is not None and len(casc):
         print("period-doubling cascade: " + ", ".join(f"P{int(r.periods)} at {r.value:.10g}" for r in casc.itertuples()))
         rt = [f"{v:.6g}" for v in casc["ratio"] if v == v]
@@ -426,12 +505,13 @@ def _figures(out: Path, branches, curve, args, two, sweeps) -> list[str]:
     import matplotlib.pyplot as plt
 
     from casgear.io import atomic_write
+    from casgear.plots.base import model_label
     from casgear.plots.branches import plot_branches, plot_codim2
 
     files = []
     sweep = sweeps.get("--sweep")
     fig = plot_branches(branches[0], sweep=sweep, variable=args.variable,
-                        title=f"{branches[0].system.name}: branches in {branches[0].param}")
+                        title=f"{model_label(branches[0].system)}: branches in {branches[0].param}")
     fig.set_size_inches(max(fig.get_size_inches()[0], 9.0), max(fig.get_size_inches()[1], 5.0))
     try:
         files.append(atomic_write(out / "branches.png", lambda t: fig.savefig(t, dpi=120, format="png")).name)
@@ -439,7 +519,8 @@ def _figures(out: Path, branches, curve, args, two, sweeps) -> list[str]:
         plt.close(fig)
     if curve is not None:
         sweep2 = sweeps.get("--sweep2")
-        fig = plot_codim2(curve, sweep=sweep2, title=f"{curve.kind} curve in ({curve.params[0]}, {curve.params[1]})")
+        fig = plot_codim2(curve, sweep=sweep2, title=f"{model_label(branches[0].system)}: {curve.kind} curve in "
+                                                              f"({curve.params[0]}, {curve.params[1]})")
         try:
             files.append(atomic_write(out / f"codim2_{two[0]}.png",
                                       lambda t: fig.savefig(t, dpi=120, format="png")).name)

@@ -8,7 +8,9 @@
   (named, with the reason, before any work starts);
 * texts that depend on the model at hand: :func:`section_text` (what
   "the fault section" is for this gear set), :func:`speed_text` (Omega in
-  mesh Hz and input rpm).
+  mesh Hz and input rpm);
+* what to try when no periodic orbit is found (:func:`orbit_advice`: it
+  changes with what was tried).
 
 Only the standard library and casgear's light modules are imported here
 (``--help`` and input errors stay fast); the command modules import this
@@ -24,7 +26,8 @@ from pathlib import Path
 from casgear.errors import InputError
 
 __all__ = ["ALIASES", "canonical", "param_name", "parse_fixes", "parse_seed", "add_stiffness_arg", "tvms_from_args",
-           "check_size", "memory_budget", "section_text", "speed_text", "speed_number", "FAULT_PERIOD_RULE"]
+           "check_size", "memory_budget", "section_text", "speed_text", "speed_number", "FAULT_PERIOD_RULE",
+           "orbit_advice", "strip_generic_advice"]
 
 #: Friendly aliases of System parameter names.
 ALIASES = {"b": "backlash", "Omega": "omega", "Om": "omega", "zeta": "zeta_sp", "e": "ste"}
@@ -206,3 +209,84 @@ def speed_number(v) -> str:
     """A speed or frequency as an engineer writes it: ``10733`` (not ``1.073e+04``), ``466.7``, ``0.5``."""
     v = float(v)
     return f"{v:.0f}" if abs(v) >= 1000 else f"{v:.4g}"
+
+
+#: The orbit layer's one-size advice, replaced by :func:`orbit_advice` in the CLI.
+_GENERIC_ADVICE = ("; try another x0 or multiple shooting", " try another x0 or multiple shooting")
+
+_METHOD_HINT = {
+    "shooting": "--method shooting (one segment: the sweeps' own map)",
+    "multiple-shooting": "--method multiple-shooting (one segment per mesh period: for long or unstable orbits)",
+    "collocation": "--method collocation (the ODE's own orbit, segmented at the contact changes)",
+}
+
+
+def strip_generic_advice(message: str) -> str:
+    """The orbit layer's status message without its generic "try another x0 or
+    multiple shooting" (the CLI says what to try from what it tried)."""
+    for g in _GENERIC_ADVICE:
+        message = message.replace(g, "")
+    return message
+
+
+def orbit_advice(*, method: str, seed: str, transient: int, periods: int, omega: float | None = None,
+                 simulated_period: int | None = None, period_cycles: int = 1, param: str = "omega") -> str:
+    """What was tried and what to try next when no periodic orbit was found.
+
+    Parameters
+    ----------
+    method : {"shooting", "multiple-shooting", "collocation"}
+        The method that failed; the advice names the others.
+    seed : str
+        ``simulate``, ``static`` or ``SWEEP_DIR:ROW`` (as given).
+    transient : int
+        Mesh periods of the seeding simulation (``seed == "simulate"``).
+    periods : int
+        Mesh periods of the orbit sought.
+    omega : float, optional
+        The parameter value (for the "nearby value" advice).
+    simulated_period : int, optional
+        The least period (in mesh periods) of the simulated motion, 0 when
+        it did not repeat within the samples, None when not measured.  A
+        motion that repeats after another number of periods than the one
+        asked for, or never, is the most common reason.
+    period_cycles : int
+        The model's excitation period (mesh periods): the multiple any
+        ``--periods`` must be.
+    param : str
+        The parameter's name in the texts.
+
+    Returns
+    -------
+    str
+        ``"tried: ...; try: ..."`` (one line).
+    """
+    seed_txt = (f"a simulated guess ({transient} transient mesh periods)" if seed == "simulate" else
+                "the static deflection" if seed == "static" else f"the sweep point {seed}")
+    tried = f"tried: {method} from {seed_txt}, a period-{periods} orbit"
+    todo = []
+    if simulated_period is not None and simulated_period != periods:
+        if simulated_period == 0:
+            todo.append("the simulated motion does not repeat (quasi-periodic or chaotic here?): an unstable "
+                        "period-k orbit may still exist; seed it from a nearby stable one with casgear continue")
+        elif simulated_period % period_cycles == 0:
+            todo.append(f"the simulated motion repeats after {simulated_period} mesh periods: --periods "
+                        f"{simulated_period}")
+        else:
+            k = simulated_period * period_cycles // math.gcd(simulated_period, period_cycles)
+            todo.append(f"the simulated motion repeats after {simulated_period} mesh periods: --periods {k}")
+    todo += [h for m, h in _METHOD_HINT.items() if m != method]
+    if seed == "simulate":
+        todo.append(f"--transient {max(4 * transient, 2000)} (the motion may not have settled)")
+        todo.append("--seed static (near the static deflection: low speed, light load)")
+    elif seed == "static":
+        todo.append("--seed simulate (start from the attractor a simulation reaches)")
+    else:
+        todo.append("--seed simulate")
+    if seed in ("simulate", "static"):
+        todo.append("--seed SWEEP_DIR:ROW (a casgear sweep's point at this operating point)")
+    if omega is not None and math.isfinite(omega):
+        lo, hi = omega * 0.95, omega * 1.05
+        todo.append(f"find the orbit at a nearby {param} ({lo:.4g} or {hi:.4g}) and continue it across "
+                    f"{param} = {omega:.4g} (casgear continue --start {hi:.4g} --range {lo:.4g} {hi:.4g})")
+    return tried + "; try: " + "; ".join(todo)

@@ -40,8 +40,14 @@ cycle, parameters and detected period of row ROW of a stored sweep
 (casgear sweep --out SWEEP_DIR).
 
 The orbit is the fixed point of the same RK4 map the sweeps iterate (same
---steps-per-period): a period-k orbit repeats after k mesh periods (k a
-multiple of z_s = 18 with a chipped sun tooth).
+--steps-per-period): a period-k orbit repeats after k mesh periods, k a
+multiple of the model's excitation period (the fault period: the chipped
+gear's tooth count of mesh periods, z_s for a chipped sun tooth, z_p for a
+chipped planet tooth; 1 when healthy).  The summary names the model's own
+set (its name, the chipped gear and its tooth count).
+
+When no orbit is found, the error says what was tried and what to try next
+(another seed, another method, a nearby Omega to continue from).
 
 Exit status: 0 orbit found; 1 Newton did not converge (recorded in
 orbit.json); 2 bad input.
@@ -58,7 +64,8 @@ def register(sub) -> None:
     g.add_argument("--backlash", type=float, metavar="B", help="dimensionless backlash b (default: the model's)")
     g = p.add_argument_group("orbit")
     g.add_argument("--periods", type=int, default=None, metavar="K",
-                   help="base (mesh) periods of the orbit (default: the excitation period, 1 or z_s)")
+                   help="base (mesh) periods of the orbit (default: the model's excitation period: 1 when healthy, "
+                        "the chipped gear's tooth count with a chip)")
     g.add_argument("--method", choices=("shooting", "multiple-shooting", "collocation"), default="shooting",
                    help="shooting (default), multiple-shooting (one segment per mesh period) or collocation")
     g.add_argument("--seed", default="simulate", metavar="simulate|static|SWEEP_DIR:ROW",
@@ -207,16 +214,35 @@ def run(args) -> int:
         _print_text(orbit, summ, t_orbit)
     print(f"files in {out}: {', '.join(files)}", file=sys.stderr if args.json else sys.stdout)
     if not orbit.ok:
-        print(f"casgear: error: orbit: {orbit.status.code}: {orbit.status.message} (recorded in {out / 'orbit.json'})",
-              file=sys.stderr)
+        from casgear.cli.options import orbit_advice, strip_generic_advice
+
+        advice = orbit_advice(method=method.name, seed=args.seed, transient=args.transient, periods=periods,
+                              omega=float(dict(zip(sysm.params, p)).get("omega", float("nan"))),
+                              simulated_period=_simulated_period(attractor_sol), period_cycles=sysm.period_cycles)
+        print(f"casgear: error: orbit: {orbit.status.code}: {strip_generic_advice(orbit.status.message)} (recorded "
+              f"in {out / 'orbit.json'}); {advice}", file=sys.stderr)
         return 1
     return 0
+
+
+def _simulated_period(sol) -> int | None:
+    """Least period in mesh periods of a seeding simulation's samples (0: none
+    within half the samples; None: no usable simulation)."""
+    if sol is None or not sol.ok or sol.samples is None or len(sol.samples) < 4:
+        return None
+    from casgear.dynamics.classify import find_period
+
+    n, _ = find_period(sol.samples, max_period=len(sol.samples) // 2)
+    per = 1 if sol.section.kind == "mesh" else int(sol.period_cycles)
+    return int(n) * per
 
 
 def _print_text(orbit, summ, seconds) -> None:
     sysm = orbit.system
     pv = dict(zip(sysm.params, orbit.p))
-    print(f"{sysm.name}: omega = {pv.get('omega', float('nan')):g}, backlash = {pv.get('backlash', float('nan')):g}: "
+    from casgear.plots.base import model_label
+
+    print(f"{model_label(sysm)}: omega = {pv.get('omega', float('nan')):g}, backlash = {pv.get('backlash', float('nan')):g}: "
           f"{orbit.status.code} by {orbit.method}, {orbit.iterations} Newton iterations, residual "
           f"{orbit.residual:.2e}, {seconds:.3f} s")
     print(f"  period-{orbit.periods} orbit (mesh periods), period {orbit.period:.6g} (tau), starts at base cycle "
