@@ -22,7 +22,8 @@ from casgear.cli.main import main
 pytestmark = pytest.mark.xdist_group("smoke_report")
 
 STUDIES = ["fig04_05_tvms", "fig06_09_omega", "fig10_omega_backlash", "fig11_15_phase_omega",
-           "fig16_19_backlash", "fig20_backlash_omega", "fig21_24_phase_backlash", "paper_fit"]
+           "fig16_19_backlash", "fig20_backlash_omega", "fig21_24_phase_backlash", "paper_fit", "beyond_basins",
+           "beyond_diagnosis"]
 
 
 @pytest.fixture(scope="module")
@@ -35,8 +36,9 @@ def test_every_figure_in_index(smoke):
     html = (smoke / "index.html").read_text()
     pngs = sorted(p.relative_to(smoke).as_posix() for p in (smoke / "figures").glob("*.png"))
     # Figs 4-5, 6, 7, 8, 9, 10, 2 x (11..15), 16, 17, 18, 19, 20, 2 x (21..24); the continued branches over
-    # Figs 6, 9 and 16 (tests/test_reproduce_branches.py)
-    assert len(pngs) == 1 + 4 + 1 + 10 + 4 + 1 + 8 + 3
+    # Figs 6, 9 and 16 (tests/test_reproduce_branches.py); beyond the paper: basin fractions and picture,
+    # the ring sensor's signal and spectrum (no detectability map in the smoke mode)
+    assert len(pngs) == 1 + 4 + 1 + 10 + 4 + 1 + 8 + 3 + 2 + 2
     for p in pngs:
         assert f"src='{p}'" in html, p
     doc = json.loads((smoke / "reproduce.json").read_text())

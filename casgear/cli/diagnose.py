@@ -276,8 +276,8 @@ def _run_point(args, skw, out: Path) -> int:
                     "energy_outside_sideband_rule": {lab: energy_outside(s) for lab, s in spec_.items()},
                     "indicators": ind, "design": des, "seconds": time.perf_counter() - t0})
     if not args.no_figures:
-        files.append(_signal_figure(sig, out / "signal.png").name)
-        files.append(_spectrum_figure(spec_, sig["faulty"], out / "spectrum.png").name)
+        files.append(_signal_figure(sig, out / "signal.png", fsys).name)
+        files.append(_spectrum_figure(spec_, sig["faulty"], out / "spectrum.png", fsys).name)
     files.append(write_json(out / "diagnose.json",
                             _provenance(args, {"summary": summary, "provenance": provenance(fsys)})).name)
     if not args.quiet:
@@ -311,7 +311,7 @@ def _run_map(args, rng, depths, names, skw, out: Path) -> int:
     files = [atomic_write(out / "map.csv", lambda t: m.table.to_csv(t, index=False)).name,
              atomic_write(out / "points.csv", lambda t: m.points.to_csv(t, index=False)).name]
     if not args.no_figures:
-        files.append(_map_figure(m, out / "map.png").name)
+        files.append(_map_figure(m, out / "map.png", spec=_spec_of(fsrc, args.overrides)).name)
     t = m.table
     summ = {"settings": m.settings, "seconds": m.seconds, "points": int(len(m.points)),
             "detected_fraction": {n: float(g.detected.mean()) for n, g in t.groupby("indicator")},
@@ -340,122 +340,36 @@ def _save(fig, path: Path) -> Path:
         plt.close(fig)
 
 
-def _title(sig) -> str:
-    return (f"Omega = {sig.omega:g}: mesh {sig.mesh_hz:.0f} Hz, carrier {60 * sig.carrier_hz:.0f} rpm; "
-            f"{sig.n_planets} planets, z_r = {sig.teeth_ring}")
+def _signal_figure(sig, path: Path, system=None) -> Path:
+    from casgear.plots.base import model_label
+    from casgear.plots.diagnosis import fault_label, signal_figure
+
+    kw = {"model": model_label(system), "fault": fault_label(system)} if system is not None else {}
+    return _save(signal_figure(sig, **kw), path)
 
 
-def _signal_figure(sig, path: Path) -> Path:
-    import matplotlib.pyplot as plt
-    import numpy as np
+def _spectrum_figure(spec, sig, path: Path, system=None) -> Path:
+    from casgear.plots.base import model_label
+    from casgear.plots.diagnosis import fault_label, spectrum_figure
 
-    h, f = sig["healthy"], sig["faulty"]
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 5.6), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
-    deg = np.degrees(f.angle)
-    a1.plot(deg, f.values, lw=0.7, color="C3", label="chipped sun tooth")
-    a1.plot(deg, h.values, lw=0.7, color="0.35", label="healthy (same motion)")
-    a1.set_ylabel(f"ring sensor ({f.unit})")
-    a1.set_title("Time-synchronous average over one carrier revolution\n" + _title(f), fontsize=10)
-    a1.legend(loc="upper right", fontsize=8)
-    for i, w in enumerate(f.windows):
-        a2.plot(deg, w, lw=1.0, label=f"planet {i + 1}")
-    a2.set_ylabel("window")
-    a2.set_xlabel("carrier angle (deg) from planet 1's start position")
-    a2.set_xlim(0, 360)
-    a2.legend(loc="upper right", fontsize=7, ncol=f.n_planets)
-    fig.tight_layout()
-    return _save(fig, path)
+    kw = {"model": model_label(system), "fault": fault_label(system)} if system is not None else {}
+    return _save(spectrum_figure(spec, sig, **kw), path)
 
 
-def _spectrum_figure(spec, sig, path: Path) -> Path:
-    import matplotlib.pyplot as plt
-    import numpy as np
+def _spec_of(src, overrides):
+    from casgear.spec import load_model
 
-    from casgear.diagnosis import allowed_orders, energy_outside
-
-    zr, n = sig.teeth_ring, sig.n_planets
-    top = int(min(4 * zr + zr // 2, spec["faulty"].orders[-1]))
-    peak = max(s.amplitude[1:top + 1].max() for s in spec.values())
-    floor = peak * 1e-8
-    fig, axes = plt.subplots(2, 1, figsize=(10.5, 6.4), sharex=True, sharey=True)
-    for ax, lab in zip(axes, ("healthy", "faulty")):
-        s = spec[lab]
-        o = s.orders[1:top + 1]
-        a = np.maximum(s.amplitude[1:top + 1], floor)
-        ok = allowed_orders(o, n)
-        ax.vlines(o[ok], floor, a[ok], color="C0", lw=1.0, label=f"k z_r + n = 0 (mod {n}): the sideband rule")
-        ax.vlines(o[~ok], floor, a[~ok], color="C1", lw=1.0,
-                  label=f"off the rule (energy fraction {energy_outside(s):.1e})")
-        ax.set_yscale("log")
-        ax.set_ylim(floor, 3 * peak)
-        for k in range(1, top // zr + 1):
-            ax.axvline(k * zr, color="0.5", lw=0.6, ls=":")
-            ax.text(k * zr + 0.8, 1.2 * peak, f"{k} f_m" if k > 1 else "f_m", color="0.3", fontsize=8)
-        ax.axvline(n * sig.fault_order, color="C3", lw=0.8, ls="--",
-                   label=f"chipped tooth meets any planet: {n * sig.fault_order:g} orders")
-        ax.set_ylabel(f"{lab}\namplitude ({sig.unit})")
-        ax.legend(loc="lower right", fontsize=7, framealpha=0.9)
-    axes[-1].set_xlim(0, top)
-    axes[-1].set_xlabel(f"carrier order (x f_c = {sig.carrier_hz:.2f} Hz; mesh frequency f_m = order z_r = {zr})")
-    axes[0].set_title("Order spectrum at the ring sensor (exact: TSA of periodic orbits)\n" + _title(sig), fontsize=10)
-    fig.tight_layout()
-    return _save(fig, path)
+    return load_model(src, list(overrides))
 
 
-def _map_figure(m, path: Path) -> Path:
-    import matplotlib.pyplot as plt
-    import numpy as np
+def _map_figure(m, path: Path, spec=None) -> Path:
+    from casgear.plots.diagnosis import map_figure
 
-    t = m.table
-    par = m.settings.get("param", "omega")
-    avail = list(dict.fromkeys(t["indicator"]))
-    pick = [n for n in ("fm4", "er", "na4", "m6a", "kurtosis", "fm0") if n in avail][:4] or avail[:4]
-    pts = m.points
-    om = np.sort(t[par].unique())
-    dep = np.sort(t["depth_mm"].unique())
-    g = pts.drop_duplicates("omega").set_index("omega")
-    w0 = float(g.index[0])
-    hz_per_omega = float(g["mesh_hz"].iloc[0] / w0)
-    rpm_per_omega = float(g["carrier_rpm"].iloc[0] / w0)
-    fig, axes = plt.subplots(len(pick), 1, figsize=(10, 2.3 * len(pick) + 2.4), sharex=True, squeeze=False)
-    for ax, name in zip(axes[:, 0], pick):
-        sub = t[t.indicator == name]
-        C = sub.pivot(index="depth_mm", columns=par, values="change").loc[dep, om].to_numpy()
-        D = sub.pivot(index="depth_mm", columns=par, values="detected").loc[dep, om].to_numpy().astype(bool)
-        F = sub.drop_duplicates(par).set_index(par).loc[om, "false_alarm"].to_numpy().astype(bool)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            L = np.log10(np.abs(C))
-        y = np.arange(dep.size)
-        im = ax.pcolormesh(om, y, np.ma.masked_invalid(L), shading="nearest", cmap="viridis", vmin=-3, vmax=1)
-        yy, xx = np.nonzero(D)
-        dw = 0.5 * (np.diff(om).min() if om.size > 1 else 0.05)
-        for w in om[F]:
-            ax.axvspan(w - dw, w + dw, facecolor="none", edgecolor="C3", hatch="///", lw=0.0)
-        ax.plot(om[xx], y[yy], "o", ms=3.5, mfc="none", mec="w")
-        ax.set_yticks(y, [f"{d:g}" for d in dep])
-        ax.set_ylabel(f"{name}\nchip depth (mm)", fontsize=9)
-        cb = fig.colorbar(im, ax=ax, pad=0.01)
-        cb.set_label("log10 |change|", fontsize=8)
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
-
-    handles = [Line2D([], [], ls="none", marker="o", mfc="none", mec="k", label=f"detected: |change| >= {m.threshold:g}"),
-               Patch(facecolor="none", edgecolor="C3", hatch="///",
-                     label=f"false alarm: the healthy gearbox's own bifurcation changes it by >= {m.threshold:g}"),
-               Patch(facecolor="w", edgecolor="0.5", label="white: no orbit of z_s mesh periods found (chaos, other period)")]
-    fig.legend(handles=handles, loc="lower center", ncol=1, fontsize=8, frameon=False)
-    if par == "omega":
-        axes[-1, 0].set_xlabel("Omega = w_m / w_n")
-        top = axes[0, 0].secondary_xaxis("top", functions=(lambda w: w * hz_per_omega, lambda f: f / hz_per_omega))
-        top.set_xlabel("mesh frequency (Hz)", fontsize=8)
-        bot = axes[-1, 0].secondary_xaxis(-0.45, functions=(lambda w: w * rpm_per_omega,
-                                                             lambda r: r / rpm_per_omega))
-        bot.set_xlabel("input (carrier) speed (rpm)", fontsize=8)
-        fixed = f"b = {float(t['backlash'].iloc[0]):g}"
-    else:
-        axes[-1, 0].set_xlabel("backlash b = b_real / b_c (b_c = 10 um)")
-        fixed = (f"Omega = {w0:g}: mesh {w0 * hz_per_omega:.0f} Hz, carrier {w0 * rpm_per_omega:.0f} rpm")
-    fig.suptitle(f"Where the chipped sun tooth shows: relative indicator change over the healthy value on the same "
-                 f"motion\n({fixed})", fontsize=10)
-    fig.tight_layout(rect=(0, 0.08, 1, 1))
-    return _save(fig, path)
+    kw = {}
+    if spec is not None:
+        f = spec.values.get("fault") or {}
+        gear = f.get("gear") if f.get("type") not in (None, "none") else None
+        kw = {"model": spec.name, "fault": (f"chipped {gear}" + (f" {f.get('planet')}" if gear == "planet" and
+                                                                f.get("planet") else "") + " tooth") if gear else
+              "chip"}
+    return _save(map_figure(m, **kw), path)

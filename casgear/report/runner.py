@@ -93,7 +93,8 @@ def studies_dir() -> Path:
 
 
 def discover(directory: Path | None = None) -> list[tuple[str, Path]]:
-    """The study scripts ``fig*.py``, in paper order, then ``paper_fit.py``."""
+    """The study scripts ``fig*.py``, in paper order, then ``paper_fit.py``, then
+    the sections beyond the paper ``beyond_*.py`` (in name order)."""
     d = Path(directory) if directory is not None else studies_dir()
     if not d.is_dir():
         raise InputError(f"studies directory {str(d)!r} not found: the studies ship with casgear "
@@ -101,6 +102,8 @@ def discover(directory: Path | None = None) -> list[tuple[str, Path]]:
     found = [(p.stem, p) for p in sorted(d.glob("fig*.py"))]
     # beyond the paper, after its figures: the fit of the unknown parameters (docs/paper-fit.md)
     found += [(p.stem, p) for p in [d / "paper_fit.py"] if p.exists()]
+    # which motion a start reaches (basins), what a sensor sees (diagnosis)
+    found += [(p.stem, p) for p in sorted(d.glob("beyond_*.py"))]
     return found
 
 

@@ -1,0 +1,161 @@
+"""Figures of what a sensor sees (:mod:`casgear.diagnosis`): the ring sensor's
+time-synchronous average, its order spectrum and the detectability map.
+
+* :func:`signal_figure` -- the healthy and faulty TSA over one carrier
+  revolution with each planet's pass window below;
+* :func:`spectrum_figure` -- both order spectra on a log scale, the orders the
+  sideband rule allows (``k z_r + n = 0 (mod N)``) in one colour, the others in
+  another, the mesh harmonics and the chipped tooth's order marked;
+* :func:`map_figure` -- a :class:`~casgear.diagnosis.DetectabilityMap`: per
+  indicator the relative change over the healthy value on the same motion
+  (log colour), detected cells ringed, the healthy gearbox's own false alarms
+  hatched, Omega also in mesh Hz and input rpm.
+
+Each returns a matplotlib Figure (``casgear diagnose`` and the report save
+them).  ``model`` (the model's name, :func:`casgear.plots.base.model_label`)
+and ``fault`` (what is chipped, e.g. "chipped planet 1 tooth") put the
+model's own words in titles and legends.
+"""
+from __future__ import annotations
+
+__all__ = ["signal_figure", "spectrum_figure", "map_figure", "fault_label"]
+
+
+def fault_label(system) -> str:
+    """``"chipped sun tooth"`` / ``"chipped planet 1 tooth"`` of a planetary System ("chip" when unknown)."""
+    try:
+        from casgear.model.speeds import fault_period
+
+        fp = fault_period(system)
+    except Exception:  # noqa: BLE001 - a System without gear-set metadata
+        return "chip"
+    if fp.gear is None:
+        return "chip"
+    return f"chipped {fp.gear}" + (f" {fp.planet}" if fp.planet else "") + " tooth"
+
+
+def _title(sig, model=None) -> str:
+    return ((f"{model}: " if model else "") + f"Omega = {sig.omega:g}: mesh {sig.mesh_hz:.0f} Hz, carrier {60 * sig.carrier_hz:.0f} rpm; "
+            f"{sig.n_planets} planets, z_r = {sig.teeth_ring}")
+
+
+def signal_figure(sig, *, model: str | None = None, fault: str = "chip"):
+    """The healthy and faulty TSA (``sig``: {"healthy": SensorSignal, "faulty": SensorSignal}) and the
+    planet-pass windows."""
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    h, f = sig["healthy"], sig["faulty"]
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 5.6), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
+    deg = np.degrees(f.angle)
+    a1.plot(deg, f.values, lw=0.7, color="C3", label=fault)
+    a1.plot(deg, h.values, lw=0.7, color="0.35", label="healthy (same motion)")
+    a1.set_ylabel(f"ring sensor ({f.unit})")
+    a1.set_title("Time-synchronous average over one carrier revolution\n" + _title(f, model), fontsize=10)
+    a1.legend(loc="upper right", fontsize=8)
+    for i, w in enumerate(f.windows):
+        a2.plot(deg, w, lw=1.0, label=f"planet {i + 1}")
+    a2.set_ylabel("window")
+    a2.set_xlabel("carrier angle (deg) from planet 1's start position")
+    a2.set_xlim(0, 360)
+    a2.legend(loc="upper right", fontsize=7, ncol=f.n_planets)
+    fig.tight_layout()
+    return fig
+
+
+def spectrum_figure(spec, sig, *, model: str | None = None, fault: str = "chip"):
+    """Order spectra (``spec``: {"healthy": OrderSpectrum, "faulty": OrderSpectrum}) of ``sig`` (the faulty
+    SensorSignal: orders, planets, units)."""
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from casgear.diagnosis import allowed_orders, energy_outside
+
+    zr, n = sig.teeth_ring, sig.n_planets
+    top = int(min(4 * zr + zr // 2, spec["faulty"].orders[-1]))
+    peak = max(s.amplitude[1:top + 1].max() for s in spec.values())
+    floor = peak * 1e-8
+    fig, axes = plt.subplots(2, 1, figsize=(10.5, 6.4), sharex=True, sharey=True)
+    for ax, lab in zip(axes, ("healthy", "faulty")):
+        s = spec[lab]
+        o = s.orders[1:top + 1]
+        a = np.maximum(s.amplitude[1:top + 1], floor)
+        ok = allowed_orders(o, n)
+        ax.vlines(o[ok], floor, a[ok], color="C0", lw=1.0, label=f"k z_r + n = 0 (mod {n}): the sideband rule")
+        ax.vlines(o[~ok], floor, a[~ok], color="C1", lw=1.0,
+                  label=f"off the rule (energy fraction {energy_outside(s):.1e})")
+        ax.set_yscale("log")
+        ax.set_ylim(floor, 3 * peak)
+        for k in range(1, top // zr + 1):
+            ax.axvline(k * zr, color="0.5", lw=0.6, ls=":")
+            ax.text(k * zr + 0.8, 1.2 * peak, f"{k} f_m" if k > 1 else "f_m", color="0.3", fontsize=8)
+        ax.axvline(n * sig.fault_order, color="C3", lw=0.8, ls="--",
+                   label=f"{fault} meets any planet: {n * sig.fault_order:g} orders")
+        ax.set_ylabel(f"{lab}\namplitude ({sig.unit})")
+        ax.legend(loc="lower right", fontsize=7, framealpha=0.9)
+    axes[-1].set_xlim(0, top)
+    axes[-1].set_xlabel(f"carrier order (x f_c = {sig.carrier_hz:.2f} Hz; mesh frequency f_m = order z_r = {zr})")
+    axes[0].set_title("Order spectrum at the ring sensor (exact: TSA of periodic orbits)\n" + _title(sig, model),
+                      fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def map_figure(m, *, model: str | None = None, fault: str = "chip"):
+    """A :class:`~casgear.diagnosis.DetectabilityMap` (four indicators at most: FM4, ER, NA4, M6A first)."""
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    t = m.table
+    par = m.settings.get("param", "omega")
+    avail = list(dict.fromkeys(t["indicator"]))
+    pick = [n for n in ("fm4", "er", "na4", "m6a", "kurtosis", "fm0") if n in avail][:4] or avail[:4]
+    pts = m.points
+    om = np.sort(t[par].unique())
+    dep = np.sort(t["depth_mm"].unique())
+    g = pts.drop_duplicates("omega").set_index("omega")
+    w0 = float(g.index[0])
+    hz_per_omega = float(g["mesh_hz"].iloc[0] / w0)
+    rpm_per_omega = float(g["carrier_rpm"].iloc[0] / w0)
+    fig, axes = plt.subplots(len(pick), 1, figsize=(10, 2.3 * len(pick) + 2.4), sharex=True, squeeze=False)
+    for ax, name in zip(axes[:, 0], pick):
+        sub = t[t.indicator == name]
+        C = sub.pivot(index="depth_mm", columns=par, values="change").loc[dep, om].to_numpy()
+        D = sub.pivot(index="depth_mm", columns=par, values="detected").loc[dep, om].to_numpy().astype(bool)
+        F = sub.drop_duplicates(par).set_index(par).loc[om, "false_alarm"].to_numpy().astype(bool)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            L = np.log10(np.abs(C))
+        y = np.arange(dep.size)
+        im = ax.pcolormesh(om, y, np.ma.masked_invalid(L), shading="nearest", cmap="viridis", vmin=-3, vmax=1)
+        yy, xx = np.nonzero(D)
+        dw = 0.5 * (np.diff(om).min() if om.size > 1 else 0.05)
+        for w in om[F]:
+            ax.axvspan(w - dw, w + dw, facecolor="none", edgecolor="C3", hatch="///", lw=0.0)
+        ax.plot(om[xx], y[yy], "o", ms=3.5, mfc="none", mec="w")
+        ax.set_yticks(y, [f"{d:g}" for d in dep])
+        ax.set_ylabel(f"{name}\nchip depth (mm)", fontsize=9)
+        cb = fig.colorbar(im, ax=ax, pad=0.01)
+        cb.set_label("log10 |change|", fontsize=8)
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    handles = [Line2D([], [], ls="none", marker="o", mfc="none", mec="k", label=f"detected: |change| >= {m.threshold:g}"),
+               Patch(facecolor="none", edgecolor="C3", hatch="///",
+                     label=f"false alarm: the healthy gearbox's own bifurcation changes it by >= {m.threshold:g}"),
+               Patch(facecolor="w", edgecolor="0.5", label="white: no orbit of the fault period found (chaos, another period)")]
+    fig.legend(handles=handles, loc="lower center", ncol=1, fontsize=8, frameon=False)
+    if par == "omega":
+        axes[-1, 0].set_xlabel("Omega = w_m / w_n")
+        top = axes[0, 0].secondary_xaxis("top", functions=(lambda w: w * hz_per_omega, lambda f: f / hz_per_omega))
+        top.set_xlabel("mesh frequency (Hz)", fontsize=8)
+        bot = axes[-1, 0].secondary_xaxis(-0.45, functions=(lambda w: w * rpm_per_omega,
+                                                             lambda r: r / rpm_per_omega))
+        bot.set_xlabel("input (carrier) speed (rpm)", fontsize=8)
+        fixed = f"b = {float(t['backlash'].iloc[0]):g}"
+    else:
+        axes[-1, 0].set_xlabel("backlash b = b_real / b_c (b_c = 10 um)")
+        fixed = (f"Omega = {w0:g}: mesh {w0 * hz_per_omega:.0f} Hz, carrier {w0 * rpm_per_omega:.0f} rpm")
+    fig.suptitle((f"{model}: " if model else "") + f"where the {fault} shows: relative indicator change over the "
+                 f"healthy value on the same motion\n({fixed})", fontsize=10)
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    return fig

@@ -1,0 +1,223 @@
+"""Report section "Beyond the paper: which motion a start reaches" (issue 20 item 4).
+
+The healthy default model at b = 2 has two stable period-1 orbits for
+0.4399 < Omega < 0.5349 (continuation; docs/basins.md).  A brute-force
+diagram shows one of them at each Omega, the one its start (the static
+deflection) happens to reach.  This section measures which start reaches
+which: basin fractions with their confidence intervals along Omega through
+the coexistence interval (:func:`casgear.dynamics.attractor_continuation`:
+Monte-Carlo starts in a box around the static deflection, the attractors
+matched from value to value) and the basin picture in the (z, y1) plane at
+Omega = 0.5 (:func:`casgear.dynamics.basins`), each periodic attractor refined
+into a periodic orbit with its Floquet multipliers.
+
+Sizes per mode (:data:`SIZES`): the quick mode adds a few seconds to
+``casgear reproduce --quick`` (docs/reproduce.md gives the measured cost).
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+__all__ = ["NAME", "TITLE", "SIZES", "BOX", "BACKLASH", "compute"]
+
+NAME = "beyond_basins"
+TITLE = "Beyond the paper: which motion a start reaches (basins of attraction, healthy model, b = 2)"
+
+#: The backlash of the Omega diagrams (Figs 6, 9).
+BACKLASH = 2.0
+#: Starts: uniform in this box of the four positions (the rates start at 0, as the static deflection's):
+#: +-1 b_c around the static deflection (z = 4.14, y_i = 2.05 at b = 2), the excursions of the orbits.
+BOX = {"z": (3.0, 5.0), "y1": (1.0, 3.0), "y2": (1.0, 3.0), "y3": (1.0, 3.0)}
+#: Sizes per mode: Omega values of the fractions, starts per value, basin grid (n x n), its Omega.
+SIZES = {"smoke": {"omegas": (0.46, 0.50), "samples": 16, "grid": 5, "omega_grid": 0.5},
+         "quick": {"omegas": (0.42, 0.46, 0.50, 0.54), "samples": 120, "grid": 16, "omega_grid": 0.5},
+         "full": {"omegas": tuple(np.round(np.arange(0.40, 0.5601, 0.02), 4)), "samples": 1000, "grid": 48,
+                  "omega_grid": 0.5}}
+#: Two-sided 95 % normal quantile of the binomial confidence intervals.
+Z95 = 1.959964
+
+
+def _cold_start_attractor(system, p, frame, value_index: int, integrator, transient: int) -> int | None:
+    """The global id of the attractor the cold start (the sweeps' protocol: the static deflection,
+    ``transient`` mesh periods) reaches, by the nearest attractor's section points."""
+    from casgear.solve import simulate, static_state
+
+    sol = simulate(system, p, x0=static_state(system, p), transient=transient, samples=4, integrator=integrator)
+    if not sol.ok:
+        return None
+    x = sol.samples[-1]
+    best, gid = math.inf, None
+    for (vi, g), pts in frame.attrs.get("points", {}).items():
+        if vi != value_index or g < 0:
+            continue
+        d = float(np.min(np.max(np.abs(np.asarray(pts) - x), axis=1)))
+        if d < best:
+            best, gid = d, int(g)
+    return gid
+
+
+def wilson(f: float, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson's score interval of a binomial fraction ``f`` of ``n`` trials (95 % by default): unlike
+    ``f +- z se`` it does not collapse to a point at ``f = 0`` or ``1`` (Wilson 1927; Brown, Cai &
+    DasGupta 2001)."""
+    den = 1 + z * z / n
+    mid = (f + z * z / (2 * n)) / den
+    half = z * math.sqrt(f * (1 - f) / n + z * z / (4 * n * n)) / den
+    return max(0.0, mid - half), min(1.0, mid + half)
+
+
+def _same_ids(frame, value_index, bas):
+    """Renumber the fractions' attractors so that those also in the basin picture ``bas`` (at the
+    value ``value_index``) carry its ids: one colour and one name per attractor in both figures."""
+    if value_index is None:
+        return frame
+    pts = frame.attrs.get("points", {})
+    mapping = {}
+    for a in bas.attractors:
+        best, gid = math.inf, None
+        for (vi, g), P in pts.items():
+            if vi != value_index or g < 0 or g in mapping:
+                continue
+            d = float(np.min([np.max(np.abs(np.asarray(P) - x)) for x in np.asarray(a.points)]))
+            if d < best:
+                best, gid = d, g
+        if gid is not None:
+            mapping[gid] = a.id
+    taken = set(mapping.values())
+    spare = (k for k in range(1000) if k not in taken)
+    for g in sorted({int(g) for g in frame["attractor"] if g >= 0} - set(mapping)):
+        mapping[g] = next(spare)
+    out = frame.copy()
+    out["attractor"] = [mapping.get(int(g), int(g)) if g >= 0 else int(g) for g in frame["attractor"]]
+    out.attrs = dict(frame.attrs)
+    out.attrs["points"] = {(vi, mapping.get(int(g), int(g)) if g >= 0 else g): P for (vi, g), P in pts.items()}
+    return out
+
+
+def compute(ctx):
+    """The basin section: fractions along Omega, the basin picture, the claims rows.
+
+    Returns
+    -------
+    casgear.report.StudyResult
+    """
+    import matplotlib.pyplot as plt
+
+    from casgear.dynamics import attractor_continuation, basins
+    from casgear.orbits import find_orbit
+    from casgear.plots import plot_basins, plot_fractions
+    from casgear.plots.base import model_label
+    from casgear.report import Claim, StudyResult
+    from casgear.solve import RK4, static_state
+
+    size = SIZES[ctx.mode.name]
+    system = ctx.system("health")
+    name = model_label(system)
+    integ = RK4(steps_per_period=ctx.mode.steps_per_period)
+    t0 = time.perf_counter()
+    om = [float(v) for v in size["omegas"]]
+    df = attractor_continuation(system, "omega", om, p={"backlash": BACKLASH}, samples=size["samples"], box=BOX,
+                                seed=0, integrator=integ, find_orbit=find_orbit)
+    t_frac = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    pg = system.p_vector({"omega": size["omega_grid"], "backlash": BACKLASH})
+    n = size["grid"]
+    bas = basins(system, pg, {"z": (*BOX["z"], n), "y1": (*BOX["y1"], n)}, integrator=integ, find_orbit=find_orbit)
+    t_grid = time.perf_counter() - t1
+
+    df = _same_ids(df, om.index(size["omega_grid"]) if size["omega_grid"] in om else None, bas)
+    cold = {w: _cold_start_attractor(system, system.p_vector({"omega": w, "backlash": BACKLASH}), df, i, integ,
+                                     ctx.mode.transient) for i, w in enumerate(om)}
+
+    # --- figures -------------------------------------------------------------
+    fig, ax = plt.subplots(figsize=(8.0, 4.4))
+    plot_fractions(df, "omega", ax=ax, title=f"{name}: basin fractions along Omega at b = {BACKLASH:g} "
+                                            f"({size['samples']} starts per value, +-1 standard error)")
+    for w, g in cold.items():
+        if g is not None:
+            row = df[(df["omega"] == w) & (df["attractor"] == g)]
+            if len(row):
+                ax.plot([w], [float(row["fraction"].iloc[0])], "k*", ms=11, mfc="none")
+    ax.plot([], [], "k*", ms=11, mfc="none", label="reached by the cold start (the sweeps' static start)")
+    ax.legend(fontsize=7, loc="center left")
+    ax.set_xlabel(r"$\Omega = \omega_m/\omega_n$")
+    fig.tight_layout()
+    f1 = ctx.save(fig, "beyond_basin_fractions",
+                  f"Basin fractions of the attractors of {name} at b = {BACKLASH:g} along Omega: "
+                  f"{size['samples']} starts per value, uniform in z in [3, 5], y1..y3 in [1, 3] (rates 0; the "
+                  f"static deflection is z = 4.14, y = 2.05), the same starts at every value; each attractor found "
+                  f"by recurrence and matched from value to value (scaled Hausdorff distance of its section points); "
+                  f"bands: +-1 binomial standard error (the table gives Wilson 95 % intervals). Stars: the attractor the sweeps' cold start (static "
+                  f"deflection, {ctx.mode.transient} transient periods) reaches.")
+    fig = plot_basins(bas, title=f"{name}: basins of attraction at Omega = {size['omega_grid']:g}, b = "
+                                 f"{BACKLASH:g}\n(z, y1) grid {n} x {n}; y2, y3 and the rates from the static "
+                                 f"deflection")
+    st = static_state(system, pg)
+    ax = fig.axes[0]
+    from matplotlib.lines import Line2D
+
+    ax.plot([st[system.states.index("z")]], [st[system.states.index("y1")]], "k+", ms=12, mew=1.6)
+    leg = ax.get_legend()
+    handles = list(leg.legend_handles if hasattr(leg, "legend_handles") else leg.legendHandles) if leg else []
+    labels = [t.get_text() for t in leg.get_texts()] if leg else []
+    handles.append(Line2D([], [], ls="none", marker="+", ms=10, mew=1.6, color="k"))
+    labels.append("static deflection (cold start)")
+    ax.legend(handles, labels, loc="upper right", fontsize=7, framealpha=0.85)
+    f2 = ctx.save(fig, "beyond_basins_grid",
+                  f"Basins of attraction of {name} at Omega = {size['omega_grid']:g}, b = {BACKLASH:g} on a {n} x {n} "
+                  f"grid of initial z and y1 (the other states from the static deflection, the cross): the colour "
+                  f"says which attractor a start reaches; the attractors' section points are drawn on top.")
+
+    # --- tables, claims --------------------------------------------------------
+    rows = []
+    for r in df.itertuples(index=False):
+        if r.attractor < 0 and r.fraction == 0:
+            continue
+        lo, hi = wilson(float(r.fraction), int(size["samples"]))
+        rows.append({"omega": float(r.omega), "attractor": (f"A{int(r.attractor)}" if r.attractor >= 0 else
+                                                            str(r.kind)),
+                     "kind": str(r.kind), "fraction": round(float(r.fraction), 4),
+                     "ci95": f"[{lo:.3f}, {hi:.3f}]", "starts": int(size["samples"]),
+                     "cold start": "yes" if cold.get(float(r.omega)) == int(r.attractor) else ""})
+    orbit_rows = []
+    for a in bas.attractors:
+        o = a.orbit
+        orbit_rows.append({"attractor": f"A{a.id}", "kind": a.kind, "grid fraction": round(float(a.fraction), 4),
+                           "orbit": ("stable" if o.stable else "unstable") if o is not None and o.ok else "not refined",
+                           "max |mu|": round(float(abs(o.max_multiplier)), 4) if o is not None and o.ok else None,
+                           "dte_sp1 range": (f"{o.extrema['dte_sp1'][0]:.4g} .. {o.extrema['dte_sp1'][1]:.4g}"
+                                             if o is not None and o.ok and "dte_sp1" in o.extrema else "")})
+    two = [w for w in om if (df[(df["omega"] == w) & (df["attractor"] >= 0)]["fraction"] > 0).sum() >= 2]
+    stable_orbits = [r for r in orbit_rows if r["orbit"] == "stable"]
+    if two:
+        frac_txt = "; ".join(
+            f"Omega = {w:g}: " + ", ".join(f"{r['attractor']} ({r['kind']}) {r['fraction']:.2f} {r['ci95']}"
+                                          + (" <- cold start" if r["cold start"] else "")
+                                          for r in rows if r["omega"] == w and r["attractor"].startswith("A"))
+            for w in two)
+        ours = (f"Two or more attractors coexist at Omega = {', '.join(f'{w:g}' for w in two)} (b = {BACKLASH:g}); "
+                f"fractions of {size['samples']} starts near the static deflection, 95 % intervals: {frac_txt}. At "
+                f"Omega = {size['omega_grid']:g} the {n} x {n} basin picture has {len(stable_orbits)} stable "
+                f"periodic orbits (refined, |mu| < 1). A diagram drawn from one start shows one of them: the "
+                f"cold start's, marked.")
+        agree = "partly"
+    else:
+        ours = (f"No coexisting attractors found at Omega = {', '.join(f'{w:g}' for w in om)} with "
+                f"{size['samples']} starts (too few starts in this mode)")
+        agree = "n/a"
+    claims = [Claim(where="Figs 6, 9 (b = 2)",
+                    paper="Period-1 motion for Omega in 0..0.69: one periodic motion, the diagram a single curve.",
+                    ours=ours, agree=agree,
+                    note="the motions are period-1 as the paper says, but there are two of them; which one a "
+                         "gearbox runs on depends on its start, so a single-start diagram (the paper's) shows one "
+                         "and can jump between them")]
+    notes = [f"Cost ({ctx.mode.name} mode): fractions {t_frac:.1f} s ({len(om)} values x {size['samples']} starts), "
+             f"basin grid {t_grid:.1f} s ({n} x {n} starts), RK4 {ctx.mode.steps_per_period} steps per mesh period; "
+             f"attractors found by recurrence, so most starts stop after a few tens of periods (docs/basins.md)."]
+    tables = {"basin fractions along Omega (b = 2)": rows, f"attractors at Omega = {size['omega_grid']:g}": orbit_rows}
+    return StudyResult(NAME, TITLE, [f1, f2], claims, notes=notes, tables=tables)
+

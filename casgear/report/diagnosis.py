@@ -1,0 +1,193 @@
+"""Report section "Beyond the paper: can the chip be detected?" (issue 21).
+
+What a transducer on the fixed ring sees of the default fault model (the
+chipped sun tooth, 1.5 mm deep) against the same gearbox without the chip, on
+the exact periodic orbits (no transient, no noise; :mod:`casgear.diagnosis`):
+
+* at Omega = 0.5, b = 2 (a stable period-1 motion of the healthy gearbox):
+  the time-synchronous average over one carrier revolution, its order
+  spectrum (the sideband rule of in-phase planets: only ``k z_r + n = 0 (mod
+  N)`` survive when healthy; the chip breaks it), the condition indicators
+  healthy vs faulty and which of them cross the detection threshold;
+* the detectability map (:func:`casgear.diagnosis.detectability_map`): chip
+  depth x Omega at b = 2, each indicator's change over the healthy value on
+  the same motion, and where the healthy gearbox's own bifurcations change it
+  more than the threshold (the false alarms a nonlinear model predicts).
+
+Sizes per mode (:data:`SIZES`); the map is the costly part (docs/diagnosis.md).
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+__all__ = ["NAME", "TITLE", "SIZES", "OMEGA", "BACKLASH", "THRESHOLD", "compute"]
+
+NAME = "beyond_diagnosis"
+TITLE = "Beyond the paper: can the chip be detected? (ring sensor, condition indicators, detectability map)"
+
+#: The operating point of the signal, spectrum and indicator table.
+OMEGA, BACKLASH = 0.5, 2.0
+#: Relative indicator change that counts as a detection (docs/diagnosis.md).
+THRESHOLD = 0.1
+#: The map per mode: Omega values (b = 2), chip depths (mm) and worker processes (the quick map is
+#: faster in this process than with a pool's start-up: measured 5.9 s vs 8.3 s); smoke: no map.
+SIZES = {"smoke": None,
+         "quick": {"omegas": (0.3, 0.4, 0.5, 0.6, 0.7), "depths": (0.5, 1.5), "workers": 1},
+         "full": {"omegas": tuple(np.round(np.linspace(0.3, 1.6, 27), 4)), "depths": (0.25, 0.5, 1.0, 1.5),
+                  "workers": None}}
+#: Indicators named in the verdict, in this order.
+VERDICT = ("fm4", "m6a", "m8a", "er", "na4", "kurtosis", "crest", "fm0", "rms", "slf")
+
+
+def _systems():
+    """The fault model and the same model with chip depth 0 (the healthy gearbox on the same fault
+    period, so that every comparison is on the same motion)."""
+    import warnings
+
+    from casgear.model import build_planetary
+    from casgear.report.modes import MODELS
+    from casgear.spec import load_model
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")   # Sainsot's fit range: said once per run by the report
+        f = build_planetary(load_model(MODELS["fault"]))
+        h = build_planetary(load_model(MODELS["fault"], ["fault.depth_mm=0"]))
+    return h, f
+
+
+def compute(ctx):
+    """Signal, spectrum, indicators at one point; the detectability map; the claims rows.
+
+    Returns
+    -------
+    casgear.report.StudyResult
+    """
+    from casgear.diagnosis import (INDICATORS, detectability_map, energy_outside, indicator_values,
+                                   order_spectrum, sensor_signal)
+    from casgear.orbits import find_orbit
+    from casgear.plots.base import model_label
+    from casgear.plots.diagnosis import fault_label, map_figure, signal_figure, spectrum_figure
+    from casgear.report import Claim, StudyResult
+    from casgear.report.modes import MODELS
+    from casgear.solve import RK4
+
+    t0 = time.perf_counter()
+    hsys, fsys = _systems()
+    name, fault = model_label(fsys), fault_label(fsys)
+    depth = float(fsys.meta["gear_set"]["fault"]["depth_m"]) * 1e3
+    p = fsys.p_vector({"omega": OMEGA, "backlash": BACKLASH})
+    k = int(fsys.period_cycles)
+    integ = RK4(steps_per_period=ctx.mode.steps_per_period)
+    orbs = {lab: find_orbit(s, p, periods=k, integrator=integ, estimate_accuracy=False)
+            for lab, s in (("healthy", hsys), ("faulty", fsys))}
+    figures, claims, notes, tables = [], [], [], {}
+    if not all(o.ok for o in orbs.values()):
+        bad = [lab for lab, o in orbs.items() if not o.ok]
+        notes.append(f"No {' and no '.join(bad)} orbit of {k} mesh periods at Omega = {OMEGA:g}, b = {BACKLASH:g}: "
+                     f"{orbs[bad[0]].status.message}")
+        return StudyResult(NAME, TITLE, figures, claims, notes=notes)
+    sig = {lab: sensor_signal(s, orbs[lab]) for lab, s in (("healthy", hsys), ("faulty", fsys))}
+    spec = {lab: order_spectrum(v) for lab, v in sig.items()}
+    ind = {lab: indicator_values(v) for lab, v in sig.items()}
+    t_point = time.perf_counter() - t0
+    f_sig = sig["faulty"]
+    speed = f"{f_sig.mesh_hz:.0f} Hz mesh, {60 * f_sig.carrier_hz:.0f} rpm carrier"
+    figures.append(ctx.save(signal_figure(sig, model=name, fault=fault), "beyond_diagnosis_signal",
+                            f"What a sensor on the fixed ring sees at Omega = {OMEGA:g} ({speed}), b = {BACKLASH:g}: "
+                            f"the time-synchronous average over one carrier revolution of each planet's ring- and "
+                            f"sun-mesh forces through its planet-pass window (Hann, half-width 1 rad; McFadden & "
+                            f"Smith 1985), in {f_sig.unit}, from the exact periodic orbits ({k} mesh periods) of "
+                            f"{name} with the {fault} ({depth:g} mm deep) and without it (same motion). Below: the "
+                            f"windows."))
+    figures.append(ctx.save(spectrum_figure(spec, f_sig, model=name, fault=fault), "beyond_diagnosis_spectrum",
+                            f"Order spectra (carrier orders) of the two signals: blue the orders the sideband rule of "
+                            f"{f_sig.n_planets} in-phase planets allows (k z_r + n = 0 mod {f_sig.n_planets}), orange "
+                            f"the others, with the fraction of the AC energy they carry; dotted the mesh harmonics, "
+                            f"dashed the order at which the {fault} meets a planet."))
+    rows = []
+    for n_, (kind, definition, source) in INDICATORS.items():
+        h, f = ind["healthy"][n_], ind["faulty"][n_]
+        ch = (f - h) / abs(h) if np.isfinite(h) and h != 0 else float("nan")
+        rows.append({"indicator": n_, "healthy": float(f"{h:.5g}"), "faulty": float(f"{f:.5g}"),
+                     "change": round(float(ch), 4), "detected": bool(np.isfinite(ch) and abs(ch) >= THRESHOLD),
+                     "signal": kind, "source": source})
+    tables[f"condition indicators at Omega = {OMEGA:g}, b = {BACKLASH:g} (threshold {THRESHOLD:g})"] = rows
+    off = {lab: energy_outside(s) for lab, s in spec.items()}
+    det = [r["indicator"] for r in sorted(rows, key=lambda r: VERDICT.index(r["indicator"])
+                                          if r["indicator"] in VERDICT else 99) if r["detected"]]
+    miss = [r["indicator"] for r in rows if not r["detected"]]
+    claims.append(Claim(
+        where="Sec. 1, Conclusions (purpose)",
+        paper="The model gives theoretical support for the fault diagnosis of planetary gear trains with a tooth "
+              "tip chip.",
+        ours=(f"At Omega = {OMEGA:g} ({speed}), b = {BACKLASH:g}, a ring sensor's TSA shows the {depth:g} mm "
+              f"{fault}: {', '.join(det) or 'no indicator'} change by more than {100 * THRESHOLD:g} % over the "
+              f"healthy gearbox on the same motion ("
+              + ", ".join(f"{r['indicator']} {100 * r['change']:+.0f} %" for r in rows if r["detected"])
+              + f"); {', '.join(miss)} do not. The sideband rule of in-phase planets holds when healthy (energy off "
+              f"it {off['healthy']:.1e} of the AC energy) and is broken by the chip ({off['faulty']:.1e})."),
+        agree="n/a", note="beyond the paper: the paper computes no sensor signal; exact periodic orbits, no noise"))
+
+    size = SIZES[ctx.mode.name]
+    if size is not None:
+        t1 = time.perf_counter()
+        m = detectability_map(MODELS["health"], MODELS["fault"], omega=list(size["omegas"]),
+                              depths_mm=list(size["depths"]), backlash=BACKLASH, threshold=THRESHOLD,
+                              workers=size["workers"] if size["workers"] is not None else ctx.mode.workers)
+        t_map = time.perf_counter() - t1
+        figures.append(ctx.save(map_figure(m, model=name, fault=fault), "beyond_diagnosis_map",
+                                f"Detectability map of the {fault} at b = {BACKLASH:g}: for each indicator and chip "
+                                f"depth, log10 of the relative change over the healthy value on the same motion "
+                                f"(orbits of {k} mesh periods continued along Omega, {len(size['omegas'])} values x "
+                                f"{len(size['depths'])} depths); ringed: detected (|change| >= {THRESHOLD:g}); "
+                                f"hatched: false alarms, where the healthy gearbox's own motion (its period-1 orbit "
+                                f"unstable, another attractor) changes the indicator by more than the threshold; "
+                                f"white: no orbit of the fault period found."))
+        t = m.table
+        mrows = []
+        for n_, g in t.groupby("indicator", sort=False):
+            mrows.append({"indicator": n_, "detected cells": f"{int(g.detected.sum())} / {len(g)}",
+                          "false-alarm Omega": ", ".join(f"{w:g}" for w in sorted(g.loc[g.false_alarm, "omega"]
+                                                                                   .unique())) or "none",
+                          "detected at every depth for Omega <=": _all_detected_up_to(g)})
+        tables[f"detectability map ({len(size['omegas'])} Omega x {len(size['depths'])} depths, b = {BACKLASH:g})"] = \
+            mrows
+        fa = sorted(t.loc[t.false_alarm, "omega"].unique())
+        # detected wherever the comparison means something: a fault orbit exists, no false alarm there
+        fair = t[np.isfinite(t["change"]) & ~t["false_alarm"].astype(bool)]
+        best = [n_ for n_, g in fair.groupby("indicator", sort=False) if len(g) and bool(g["detected"].all())]
+        best = [n_ for n_ in VERDICT if n_ in best]
+        lost = sorted(t.loc[~np.isfinite(t["change"]), "omega"].unique())
+        claims.append(Claim(
+            where="Sec. 1, Conclusions (purpose)",
+            paper="The dynamic responses of the faulty system differ from the healthy one's, which supports "
+                  "fault diagnosis.",
+            ours=(f"Over Omega {size['omegas'][0]:g}..{size['omegas'][-1]:g} at b = {BACKLASH:g}, depths "
+                  f"{', '.join(f'{d:g}' for d in size['depths'])} mm: "
+                  + (f"{', '.join(best)} detect every depth wherever a fault orbit exists and the healthy motion "
+                     f"does not itself change them; " if best else "no indicator detects every depth; ")
+                  + (f"the healthy gearbox itself changes the indicators by more than {100 * THRESHOLD:g} % at "
+                     f"Omega = {', '.join(f'{w:g}' for w in fa)} (its own bifurcations: false alarms a linear "
+                     f"model cannot predict)" if fa else "no false alarms in this range")
+                  + (f"; no orbit of the fault period at Omega = {', '.join(f'{w:g}' for w in lost)} (another "
+                     f"period or chaos: no same-motion comparison there)" if lost else "") + "."),
+            agree="n/a", note="beyond the paper: detectability_map on continued periodic orbits"))
+        notes.append(f"Cost ({ctx.mode.name} mode): the point {t_point:.1f} s (two orbits, signals, spectra, "
+                     f"indicators), the map {t_map:.1f} s ({len(size['omegas'])} x {len(size['depths'])}).")
+    else:
+        notes.append(f"Cost ({ctx.mode.name} mode): the point {t_point:.1f} s; no map in this mode.")
+    return StudyResult(NAME, TITLE, figures, claims, notes=notes, tables=tables)
+
+
+def _all_detected_up_to(g) -> str:
+    """The largest Omega up to which every depth is detected (from the lowest Omega), or "-"."""
+    om = sorted(g["omega"].unique())
+    last = None
+    for w in om:
+        if bool(g.loc[g["omega"] == w, "detected"].all()):
+            last = w
+        else:
+            break
+    return "-" if last is None else f"{last:g}"
