@@ -267,6 +267,18 @@ def test_workers_and_resume_give_the_same_labels(system, tmp_path):
         basins(system, {"omega": 1.5}, grid, base=[0.0, 0.0], chunk_size=64, out=tmp_path / "a", resume=True)
 
 
+def test_corrupt_checkpoint_is_named_and_recomputed(system, tmp_path):
+    """A truncated chunk checkpoint: a warning naming the file, the chunk computed again, the same labels."""
+    grid = {"x": (-3.0, 3.0, 12), "v": (-3.0, 3.0, 12)}
+    one = basins(system, None, grid, base=[0.0, 0.0], chunk_size=48, out=tmp_path / "a")
+    bad = sorted((tmp_path / "a" / "chunks").glob("chunk_*.json"))[1]
+    bad.write_text(bad.read_text()[: 40])
+    with pytest.warns(RuntimeWarning, match=rf"{bad.name}: unreadable checkpoint .*chunk 1 is computed again"):
+        again = basins(system, None, grid, base=[0.0, 0.0], chunk_size=48, out=tmp_path / "a", resume=True)
+    np.testing.assert_array_equal(one.labels, again.labels)
+    assert bad.exists() and bad.read_text().startswith("{")      # written again, whole
+
+
 def test_continuation_matches_attractors_along_omega(system):
     from casgear.dynamics import attractor_continuation
 

@@ -64,6 +64,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -805,8 +806,12 @@ def _run(system, pm, p, X0, *, st: dict, scale, find_orbit, classify, workers: i
         if f is not None and f.exists():
             try:
                 done[k] = _chunk_from_json(read_json(f))
-            except (InputError, KeyError, TypeError, ValueError):
-                pass  # a corrupt checkpoint is recomputed
+            except (InputError, KeyError, TypeError, ValueError) as exc:
+                # as the sweep's checkpoints (dynamics.plan.load_checkpoints): said, removed, computed again
+                why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                warnings.warn(f"{f}: unreadable checkpoint ({why}); chunk {k} is computed again", RuntimeWarning,
+                              stacklevel=3)
+                f.unlink(missing_ok=True)
     bar = _progress(show_progress, N, desc)
     if bar is not None:
         bar.update(sum(bounds[k][1] - bounds[k][0] for k in done))
