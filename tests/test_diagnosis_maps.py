@@ -79,3 +79,20 @@ def test_backlash_map():
     assert list(m.detected("fm4").columns) == [1.5, 2.0]
     with pytest.raises(InputError, match="both sequences"):
         detectability_map("paper-health", "paper-fault", omega=[0.4, 0.5], backlash=[1.0, 2.0], depths_mm=[1.0])
+
+
+def test_chipped_branches_skip_where_the_healthy_motion_has_no_orbit(dmap):
+    """At Omega = 1.0 (b = 2, reached from 0.5) the healthy gearbox has no orbit of the fault period (18 T): the chipped
+    branch is not sought there ("skipped", NaN change, nothing detected), and the values where it is
+    sought are the same as in a map without that Omega (0.45 and 0.5 come first: the branch is the same)."""
+    m = detectability_map("paper-health", "paper-fault", omega=[0.45, 0.5, 1.0], depths_mm=[0.0, 1.5],
+                          backlash=2.0, indicators=["fm4", "er", "rms"], workers=1)
+    pts = m.points
+    at = pts[pts.omega == 1.0]
+    assert not at.healthy_ok.any() and set(at.fault_how) == {"skipped"} and not at.fault_ok.any()
+    t = m.table
+    assert t[t.omega == 1.0].change.isna().all() and not t[t.omega == 1.0].detected.any()
+    a = t[t.omega < 0.6].reset_index(drop=True)
+    b = dmap.table.reset_index(drop=True)
+    np.testing.assert_array_equal(a[["faulty", "healthy", "period1"]].to_numpy(), b[["faulty", "healthy",
+                                                                                     "period1"]].to_numpy())

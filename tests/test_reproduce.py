@@ -208,3 +208,42 @@ def test_interrupted_run_is_marked_incomplete(tmp_path, monkeypatch, capsys):
     assert main(["reproduce", "--smoke", "--quiet", "--resume", "--only", "fig04_05_tvms", "--out", str(tmp_path)]) == 0
     assert "Incomplete run" not in (tmp_path / "index.html").read_text()
     assert not (tmp_path / "claims.md").read_text().startswith("**Incomplete")
+
+
+@pytest.mark.slow
+def test_beyond_sections(smoke):
+    """The basins and diagnosis sections beyond the paper: their figures, tables and claims rows; the
+    healthy ring sensor obeys the in-phase sideband rule (energy off it below 1e-9 of the AC energy)."""
+    html = (smoke / "index.html").read_text()
+    for stem in ("beyond_basin_fractions", "beyond_basins_grid", "beyond_diagnosis_signal",
+                 "beyond_diagnosis_spectrum"):
+        assert f"src='figures/{stem}.png'" in html, stem
+    doc = json.loads((smoke / "reproduce.json").read_text())
+    st = {s["name"]: s for s in doc["studies"]}
+    bas = st["beyond_basins"]
+    rows = bas["tables"]["basin fractions along Omega (b = 2)"]
+    assert {r["omega"] for r in rows} == {0.46, 0.5}
+    for r in rows:
+        lo, hi = (float(v) for v in r["ci95"].strip("[]").split(","))
+        assert lo <= r["fraction"] <= hi
+    assert bas["claims"] and "Figs 6, 9" in bas["claims"][0]["where"]
+    dia = st["beyond_diagnosis"]
+    ind = next(v for k, v in dia["tables"].items() if k.startswith("condition indicators"))
+    assert len(ind) == 10 and all(r["detected"] == (abs(r["change"]) >= 0.1) for r in ind)
+    text = dia["claims"][0]["ours"]
+    healthy_off = float(re.search(r"holds when healthy \(energy off it ([0-9.e+-]+) of", text).group(1))
+    assert healthy_off < 1e-9
+
+
+def test_wilson_interval_against_the_quadratic():
+    """Wilson's interval: the p with (f - p)^2 = z^2 p (1 - p) / n, solved here as a quadratic."""
+    from casgear.report.basins import Z95, wilson
+
+    for f, n in ((0.0, 120), (1.0, 120), (0.25, 120), (0.74, 200), (0.5, 16)):
+        a = 1 + Z95 ** 2 / n
+        roots = np.sort(np.roots([a, -(2 * f + Z95 ** 2 / n), f * f]).real)
+        lo, hi = wilson(f, n)
+        assert lo == pytest.approx(max(0.0, roots[0]), abs=1e-12) and hi == pytest.approx(min(1.0, roots[1]),
+                                                                                          abs=1e-12)
+        assert lo <= f <= hi
+    assert wilson(1.0, 120)[0] < 1.0 and wilson(0.0, 120)[1] > 0.0     # no collapse at the ends

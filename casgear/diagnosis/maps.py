@@ -31,7 +31,11 @@ the healthy gearbox has period-doubled or jumped to another branch; and
 ``false_alarm`` (``|bifurcation_change| >= threshold``): a threshold set on the
 period-1 baseline raises an alarm there with no fault at all, the false alarm
 a nonlinear model predicts.  A point where an orbit is not found (chaos, a
-period that does not divide ``z_s``) has NaN values.
+period that does not divide ``z_s``) has NaN values.  The chipped branches are
+computed after the depth-0 branch and skip the values where it has no orbit
+(``fault_how`` "skipped" in ``points``): without the healthy gearbox on the
+same motion there is no change to compute, and in the chaotic stretches
+this saves five of the seven branches' transients.
 """
 from __future__ import annotations
 
@@ -156,8 +160,32 @@ def _iterate(system, p, periods: int, x0, cycle0: int, transient: int, tol: floa
     return (sol if sol.ok else None), r, end
 
 
+def _run_branches(jobs, nw: int, om, p_fix, skw, show_progress: bool, cold_start: bool, param: str) -> list:
+    """:func:`_branch` of every ``(system, periods, label, skip)`` job, on ``nw`` worker processes (the
+    sweeps' persistent pool) or here when ``nw == 1`` or the pool is busy."""
+    def here():
+        return [_branch(s_, k_, om, p_fix, skw, lab, show_progress, cold_start, param, sk) for s_, k_, lab, sk in jobs]
+
+    nw = min(nw, len(jobs))
+    if nw == 1:
+        return here()
+    # the sweeps' persistent worker processes (casgear.dynamics.pool): spawned once, reused, die with us
+    from casgear.dynamics.pool import worker_pool
+
+    pool = worker_pool(nw)
+    with pool.acquire() as got:
+        if not got:                                          # another thread holds the pool: run here
+            return here()
+        tasks = [pool.submit(_branch, (s_, k_, om, p_fix, skw, lab, show_progress, cold_start, param, sk))
+                 for s_, k_, lab, sk in jobs]
+        pending = set(tasks)
+        while pending:
+            pending -= pool.wait(pending)
+        return [t.result() for t in tasks]
+
+
 def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: bool,
-            cold_start: bool = False, param: str = "omega") -> list[dict]:
+            cold_start: bool = False, param: str = "omega", skip=None) -> list[dict]:
     """Orbits of ``system`` continued along the values ``om`` of ``param``, with each orbit's
     indicators and design outputs (plain dicts: runs in a worker process).
 
@@ -176,7 +204,11 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
     anyway, which finds the unstable period-1 orbit amid a period-doubled or
     chaotic attractor; with ``cold_start`` the other branches try
     :func:`casgear.orbits.find_orbit` from the static state there (a
-    coexisting attractor the warm start missed, at the cost of a sweep point)."""
+    coexisting attractor the warm start missed, at the cost of a sweep point).
+
+    ``skip[i]`` True: no orbit is sought at ``om[i]`` (record ``how = "skipped"``): the
+    faulty branches skip the values where the healthy gearbox on the same
+    motion (depth 0) has no orbit, where no change could be computed anyway."""
     from casgear.orbits import Shooting, find_orbit
 
     # a long orbit's failed Newton solve costs ~10 of its periods' tangents per iteration: give up early
@@ -188,7 +220,15 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
     settle += (-settle) % periods
     recs, x, c = [], None, 0
     last = None                                      # (state, cycle) of the branch's last simulation
-    for w in om:
+    for i, w in enumerate(om):
+        if skip is not None and skip[i]:
+            # nothing to compare with here; the next value starts from the branch's last state
+            recs.append({"ok": False, "stable": False, "mu": float("nan"), "how": "skipped", "values": {},
+                         "design": {}})
+            x, c = None, 0
+            if show_progress:
+                print(f"{label}, {param} = {w:g}: skipped (no healthy orbit of the same period)", flush=True)
+            continue
         p = system.p({**p_fix, param: float(w)})
         src, how, stable, mu = None, "", False, float("nan")
         if x is not None:
@@ -344,28 +384,15 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
 
     t0 = time.perf_counter()
 
-    jobs = [(hsys, 1, "healthy period-1")] + [(fs, int(fs.period_cycles), f"depth {d:g} mm")
-                                               for d, fs in zip(levels, fsys)]
-    nw = _workers(workers, len(jobs))
-    if nw == 1:
-        res = [_branch(s_, k_, om, p_fix, skw, lab, show_progress, cold_start, param) for s_, k_, lab in jobs]
-    else:
-        # the sweeps' persistent worker processes (casgear.dynamics.pool): spawned once, reused, die with us
-        from casgear.dynamics.pool import worker_pool
-
-        pool = worker_pool(nw)
-        with pool.acquire() as got:
-            if got:
-                tasks = [pool.submit(_branch, (s_, k_, om, p_fix, skw, lab, show_progress, cold_start, param))
-                         for s_, k_, lab in jobs]
-                pending = set(tasks)
-                while pending:
-                    pending -= pool.wait(pending)
-                res = [t.result() for t in tasks]
-            else:                                            # another thread holds the pool: run here
-                res = [_branch(s_, k_, om, p_fix, skw, lab, show_progress, cold_start, param) for s_, k_, lab in jobs]
-    base, runs = res[0], res[1:]
-    ref = runs[0]
+    # two stages: the baselines (healthy period-1, depth 0), then the chipped branches, which skip the
+    # values where depth 0 has no orbit of the fault period (no same-motion change exists there: in the
+    # chaotic stretches this saves 5 of 7 branches' transients)
+    jobs = [(hsys, 1, "healthy period-1", None), (fsys[0], int(fsys[0].period_cycles), "depth 0 mm", None)]
+    nw = _workers(workers, len(levels) + 1)
+    base, ref = _run_branches(jobs, nw, om, p_fix, skw, show_progress, cold_start, param)
+    skip = [not r["ok"] for r in ref]
+    jobs = [(fs, int(fs.period_cycles), f"depth {d:g} mm", skip) for d, fs in zip(levels[1:], fsys[1:])]
+    runs = [ref] + _run_branches(jobs, nw, om, p_fix, skw, show_progress, cold_start, param)
 
     rows, pts = [], []
     for d, fs, run in zip(levels[1:], fsys[1:], runs[1:]):
@@ -374,7 +401,8 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
             wo, wb = float(pv[fs.param_index("omega")]), float(pv[fs.param_index("backlash")])
             sp = operating_speeds(fs, wo)
             pt = {"depth_mm": d, "omega": wo, "backlash": wb, "mesh_hz": float(sp.mesh_hz), "carrier_rpm": float(sp.carrier_rpm),
-                  "fault_ok": f["ok"], "fault_stable": f["stable"], "fault_max_multiplier": f["mu"],
+                  "fault_ok": f["ok"], "fault_how": f["how"], "fault_stable": f["stable"],
+                  "fault_max_multiplier": f["mu"],
                   "healthy_ok": h["ok"], "healthy_stable": h["stable"], "healthy_max_multiplier": h["mu"],
                   "period1_ok": b1["ok"], "period1_stable": b1["stable"], "period1_max_multiplier": b1["mu"]}
             pt.update({f"fault_{k}": v for k, v in f["design"].items() if k not in ("mesh_hz", "carrier_rpm")})

@@ -35,7 +35,8 @@ def fault_label(system) -> str:
 
 
 def _title(sig, model=None) -> str:
-    return ((f"{model}: " if model else "") + f"Omega = {sig.omega:g}: mesh {sig.mesh_hz:.0f} Hz, carrier {60 * sig.carrier_hz:.0f} rpm; "
+    return ((f"{model}: " if model else "") + f"Omega = {sig.omega:g}: mesh {sig.mesh_hz:.0f} Hz, carrier "
+            f"{60 * sig.carrier_hz:.0f} rpm; "
             f"{sig.n_planets} planets, z_r = {sig.teeth_ring}")
 
 

@@ -67,7 +67,8 @@ def wilson(f: float, n: int, z: float = Z95) -> tuple[float, float]:
     den = 1 + z * z / n
     mid = (f + z * z / (2 * n)) / den
     half = z * math.sqrt(f * (1 - f) / n + z * z / (4 * n * n)) / den
-    return max(0.0, mid - half), min(1.0, mid + half)
+    # the interval always holds f (exactly so at f = 0 and 1, where rounding would put an end past it)
+    return min(f, max(0.0, mid - half)), max(f, min(1.0, mid + half))
 
 
 def _same_ids(frame, value_index, bas):
@@ -151,7 +152,8 @@ def compute(ctx):
                   f"{size['samples']} starts per value, uniform in z in [3, 5], y1..y3 in [1, 3] (rates 0; the "
                   f"static deflection is z = 4.14, y = 2.05), the same starts at every value; each attractor found "
                   f"by recurrence and matched from value to value (scaled Hausdorff distance of its section points); "
-                  f"bands: +-1 binomial standard error (the table gives Wilson 95 % intervals). Stars: the attractor the sweeps' cold start (static "
+                  f"bands: +-1 binomial standard error (the table gives Wilson 95 % intervals). Stars: the "
+                  f"attractor the sweeps' cold start (static "
                   f"deflection, {ctx.mode.transient} transient periods) reaches.")
     fig = plot_basins(bas, title=f"{name}: basins of attraction at Omega = {size['omega_grid']:g}, b = "
                                  f"{BACKLASH:g}\n(z, y1) grid {n} x {n}; y2, y3 and the rates from the static "
