@@ -41,9 +41,9 @@ SIZES = {"smoke": None,
 VERDICT = ("fm4", "m6a", "m8a", "er", "na4", "kurtosis", "crest", "fm0", "rms", "slf")
 
 
-def _systems():
-    """The fault model and the same model with chip depth 0 (the healthy gearbox on the same fault
-    period, so that every comparison is on the same motion)."""
+def _systems(ctx):
+    """The fault model (the report's, built once per process) and the same model with chip depth 0
+    (the healthy gearbox on the same fault period, so that every comparison is on the same motion)."""
     import warnings
 
     from casgear.model import build_planetary
@@ -52,9 +52,8 @@ def _systems():
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")   # Sainsot's fit range: said once per run by the report
-        f = build_planetary(load_model(MODELS["fault"]))
         h = build_planetary(load_model(MODELS["fault"], ["fault.depth_mm=0"]))
-    return h, f
+    return h, ctx.system("fault")
 
 
 def compute(ctx):
@@ -74,7 +73,7 @@ def compute(ctx):
     from casgear.solve import RK4
 
     t0 = time.perf_counter()
-    hsys, fsys = _systems()
+    hsys, fsys = _systems(ctx)
     name, fault = model_label(fsys), fault_label(fsys)
     depth = float(fsys.meta["gear_set"]["fault"]["depth_m"]) * 1e3
     p = fsys.p_vector({"omega": OMEGA, "backlash": BACKLASH})
