@@ -444,7 +444,7 @@ def coverage(branch, lo: float, hi: float, start: float, direction: str = "both"
         out["text"] = f"the branch covers {p} in [{a:.6g}, {b:.6g}]"
         return out
     why = []
-    for end, side in ((d, "upper"), (c, "lower")):
+    for end in (d, c):
         if not any(abs(g[0] - end) <= tol or abs(g[1] - end) <= tol for g in gaps):
             continue
         folds = [sp for sp in branch.special_points if sp.kind == "fold" and abs(sp.value - end) <= 1e-3 * max(
