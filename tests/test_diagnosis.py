@@ -175,3 +175,22 @@ def test_attractor_source(health):
     assert sig.source == "attractor" and sig.revolutions == 2
     a = sensor_signal(s, orb).values
     np.testing.assert_allclose(sig.values, a, atol=1e-7 * np.abs(a).max())
+
+
+def test_fault_orders_follow_the_chipped_gear():
+    """The spectrum's fault marker: a chipped sun tooth meets one of the N planets every z_s / N mesh
+    periods (N z_r / z_s carrier orders: 9 on 18/18/54 x 3); a chipped planet tooth meets the sun and the
+    ring once per z_p mesh periods (z_r / z_p orders: 71 / 25 on newgear-A)."""
+    import numpy as np
+
+    from casgear.diagnosis import SensorSignal
+    from casgear.model.speeds import FaultPeriod
+    from casgear.plots.diagnosis import fault_orders
+
+    default = SensorSignal.from_values(np.zeros(54 * 8), teeth_ring=54, n_planets=3, teeth_sun=18)
+    assert fault_orders(default, FaultPeriod("sun", None, 18, "z_s"))[0] == pytest.approx(9.0)
+    assert fault_orders(default)[0] == pytest.approx(9.0)
+    new = SensorSignal.from_values(np.zeros(71 * 8), teeth_ring=71, n_planets=4, teeth_sun=21)
+    o, words = fault_orders(new, FaultPeriod("planet", 1, 25, "z_p"))
+    assert o == pytest.approx(71 / 25) and "z_r / z_p" in words
+    assert fault_orders(new, FaultPeriod("sun", None, 21, "z_s"))[0] == pytest.approx(4 * 71 / 21)

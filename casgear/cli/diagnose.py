@@ -352,7 +352,11 @@ def _spectrum_figure(spec, sig, path: Path, system=None) -> Path:
     from casgear.plots.base import model_label
     from casgear.plots.diagnosis import fault_label, spectrum_figure
 
-    kw = {"model": model_label(system), "fault": fault_label(system)} if system is not None else {}
+    kw = {}
+    if system is not None:
+        from casgear.model.speeds import fault_period
+
+        kw = {"model": model_label(system), "fault": fault_label(system), "fault_period": fault_period(system)}
     return _save(spectrum_figure(spec, sig, **kw), path)
 
 

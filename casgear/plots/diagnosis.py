@@ -18,7 +18,7 @@ model's own words in titles and legends.
 """
 from __future__ import annotations
 
-__all__ = ["signal_figure", "spectrum_figure", "map_figure", "fault_label"]
+__all__ = ["signal_figure", "spectrum_figure", "map_figure", "fault_label", "fault_orders"]
 
 
 def fault_label(system) -> str:
@@ -64,9 +64,28 @@ def signal_figure(sig, *, model: str | None = None, fault: str = "chip"):
     return fig
 
 
-def spectrum_figure(spec, sig, *, model: str | None = None, fault: str = "chip"):
+def fault_orders(sig, fault_period=None) -> tuple[float, str]:
+    """The carrier order at which the chipped tooth meets its mating teeth, and its words.
+
+    A sun tooth meets a given planet ``z_r / z_s`` times per carrier revolution
+    (``f_m / z_s``), so a chipped sun tooth hits one of the ``N`` planets at
+    ``N z_r / z_s`` orders.  A planet tooth meets the sun, and the ring, once
+    per revolution of its planet relative to the carrier, every ``z_p`` mesh
+    periods: ``z_r / z_p`` orders.  ``fault_period``: a
+    :class:`casgear.model.speeds.FaultPeriod` (None: a sun chip, the default model's).
+    """
+    n, zr = int(sig.n_planets), int(sig.teeth_ring)
+    if fault_period is not None and fault_period.gear == "planet":
+        o = zr / int(fault_period.cycles)
+        return o, f"meets the sun and the ring: z_r / z_p = {o:.4g} orders"
+    o = n * zr / int(sig.teeth_sun)
+    return o, f"meets any planet: N z_r / z_s = {o:.4g} orders"
+
+
+def spectrum_figure(spec, sig, *, model: str | None = None, fault: str = "chip", fault_period=None):
     """Order spectra (``spec``: {"healthy": OrderSpectrum, "faulty": OrderSpectrum}) of ``sig`` (the faulty
-    SensorSignal: orders, planets, units)."""
+    SensorSignal: orders, planets, units); the chipped tooth's order from ``fault_period``
+    (:func:`fault_orders`)."""
     import matplotlib.pyplot as plt
     import numpy as np
 
@@ -90,8 +109,8 @@ def spectrum_figure(spec, sig, *, model: str | None = None, fault: str = "chip")
         for k in range(1, top // zr + 1):
             ax.axvline(k * zr, color="0.5", lw=0.6, ls=":")
             ax.text(k * zr + 0.8, 1.2 * peak, f"{k} f_m" if k > 1 else "f_m", color="0.3", fontsize=8)
-        ax.axvline(n * sig.fault_order, color="C3", lw=0.8, ls="--",
-                   label=f"{fault} meets any planet: {n * sig.fault_order:g} orders")
+        fo, words = fault_orders(sig, fault_period)
+        ax.axvline(fo, color="C3", lw=0.8, ls="--", label=f"{fault} {words}")
         ax.set_ylabel(f"{lab}\namplitude ({sig.unit})")
         ax.legend(loc="lower right", fontsize=7, framealpha=0.9)
     axes[-1].set_xlim(0, top)

@@ -100,7 +100,10 @@ def compute(ctx):
                             f"Smith 1985), in {f_sig.unit}, from the exact periodic orbits ({k} mesh periods) of "
                             f"{name} with the {fault} ({depth:g} mm deep) and without it (same motion). Below: the "
                             f"windows."))
-    figures.append(ctx.save(spectrum_figure(spec, f_sig, model=name, fault=fault), "beyond_diagnosis_spectrum",
+    from casgear.model.speeds import fault_period
+
+    figures.append(ctx.save(spectrum_figure(spec, f_sig, model=name, fault=fault, fault_period=fault_period(fsys)),
+                            "beyond_diagnosis_spectrum",
                             f"Order spectra (carrier orders) of the two signals: blue the orders the sideband rule of "
                             f"{f_sig.n_planets} in-phase planets allows (k z_r + n = 0 mod {f_sig.n_planets}), orange "
                             f"the others, with the fraction of the AC energy they carry; dotted the mesh harmonics, "
