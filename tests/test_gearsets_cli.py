@@ -291,3 +291,12 @@ def test_a_warning_is_said_once_per_process_with_its_fix(tmp_path):
     # the sun's h_fi = r_f / r_bore = 23.25 / 18 = 1.29 is below 1.4: bores of r_f / 7 .. r_f / 1.4 fit
     assert "h_fi = r_f/r_bore = 1.29 (sun, z = 18)" in said[0]
     assert "gears.bore_radius_sun_mm = 3.32..16.6 mm brings it inside" in said[0]
+
+
+def test_orbit_names_the_model_and_its_fault_period(tmp_path, capsys):
+    """Issue 23 items 3, 6: `orbit` prints the model's own name and the period its chip sets."""
+    assert main(["orbit", "paper-fault", "--omega", "0.5", "--backlash", "2", "--transient", "50", "--no-figures",
+                 "--no-accuracy", "--out", str(tmp_path / "o")]) == 0
+    text = capsys.readouterr().out
+    assert text.startswith("paper-fault: omega = 0.5") and "planetary_paper" not in text
+    assert "the excitation repeats after 18 mesh periods (chipped sun tooth: fault period z_s = 18" in text

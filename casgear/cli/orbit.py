@@ -247,6 +247,10 @@ def _print_text(orbit, summ, seconds) -> None:
           f"{orbit.residual:.2e}, {seconds:.3f} s")
     print(f"  period-{orbit.periods} orbit (mesh periods), period {orbit.period:.6g} (tau), starts at base cycle "
           f"{orbit.cycle0}")
+    from casgear.model.speeds import fault_period, speed_meta
+
+    if speed_meta(sysm) is not None and fault_period(sysm).gear is not None:
+        print(f"  the excitation repeats after {sysm.period_cycles} mesh periods ({fault_period(sysm).text()})")
     if not orbit.ok:
         print(f"  {orbit.status.message}")
         return
