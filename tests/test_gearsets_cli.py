@@ -300,3 +300,29 @@ def test_orbit_names_the_model_and_its_fault_period(tmp_path, capsys):
     text = capsys.readouterr().out
     assert text.startswith("paper-fault: omega = 0.5") and "planetary_paper" not in text
     assert "the excitation repeats after 18 mesh periods (chipped sun tooth: fault period z_s = 18" in text
+
+
+def test_continue_on_the_symmetric_default_set_groups_planet_modes_and_states_coverage(tmp_path, capsys):
+    """Issue 23 items 1, 2 on the shipped 3-planet in-phase set: the permutation symmetry of identical
+    in-phase planets makes every planet-mode multiplier exactly double, so a planet-mode period doubling is
+    one point of multiplicity N - 1 = 2 whose critical eigenvectors have sun and carrier at rest (share 1);
+    folds pass |mu - 1|; the branch from 0.5 turns back at its upper fold before 0.7 and the command says
+    so (exit 1, the covered interval ends at that fold)."""
+    out = tmp_path / "c"
+    rc = main(["continue", "paper-health", "--param", "omega", "--range", "0.45", "0.7", "--start", "0.5",
+               "--backlash", "2", "--transient", "200", "--quiet", "--no-figures", "--out", str(out)])
+    cap = capsys.readouterr()
+    s = json.loads((out / "continuation.json").read_text())
+    groups = s["branches"][0]["special_groups"]
+    planet = [g for g in groups if g["planet_mode"] is not None and g["planet_mode"] > 0.99]
+    assert planet, groups
+    for g in planet:
+        assert g["multiplicity"] == 2 and g["expected"] == 2
+    assert "= N - 1 = 2 for 3 identical planets" in cap.out
+    folds = [g for g in groups if g["kind"] == "fold"]
+    assert folds and all(g["fold"]["smooth"] for g in folds)
+    cov = s["coverage"]
+    top = max(g["value"] for g in folds)
+    assert rc == 1 and cov["uncovered"] == [[cov["covered"][1], 0.7]] and cov["covered"][1] == top < 0.7
+    err = [ln for ln in cap.err.splitlines() if ln.startswith("casgear: error:")]
+    assert len(err) == 1 and f"turns back at the fold at omega = {top:.6g}" in err[0] and "--start" in err[0]
