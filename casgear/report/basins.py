@@ -197,7 +197,7 @@ def compute(ctx):
     stable_orbits = [r for r in orbit_rows if r["orbit"] == "stable"]
     if two:
         frac_txt = "; ".join(
-            f"Omega = {w:g}: " + ", ".join(f"{r['attractor']} ({r['kind']}) {r['fraction']:.2f} {r['ci95']}"
+            f"Omega = {w:g}: " + ", ".join(f"{r['attractor']} ({r['kind']}) {r['fraction']:.3f} {r['ci95']}"
                                           + (" <- cold start" if r["cold start"] else "")
                                           for r in rows if r["omega"] == w and r["attractor"].startswith("A"))
             for w in two)
