@@ -201,11 +201,23 @@ def compute(ctx):
                                           + (" <- cold start" if r["cold start"] else "")
                                           for r in rows if r["omega"] == w and r["attractor"].startswith("A"))
             for w in two)
+        # where the cold start changes attractor between neighbouring values while both attractors still
+        # exist at the later value: the single-start diagram jumps there without a bifurcation of the
+        # attractor it left
+        jumps = []
+        for w0, w1 in zip(om[:-1], om[1:]):
+            a, b = cold.get(w0), cold.get(w1)
+            alive = set(int(g) for g in df[(df["omega"] == w1) & (df["fraction"] > 0)]["attractor"] if g >= 0)
+            if a is not None and b is not None and a != b and a in alive:
+                jumps.append(f"from A{a} to A{b} between Omega = {w0:g} and {w1:g} (A{a} still attracts "
+                             f"there)")
+        jump_txt = (" The cold start changes attractor " + "; ".join(jumps) + ": the diagram's jump there is a "
+                    "change of basin, not a bifurcation." if jumps else "")
         ours = (f"Two or more attractors coexist at Omega = {', '.join(f'{w:g}' for w in two)} (b = {BACKLASH:g}); "
                 f"fractions of {size['samples']} starts near the static deflection, 95 % intervals: {frac_txt}. At "
                 f"Omega = {size['omega_grid']:g} the {n} x {n} basin picture has {len(stable_orbits)} stable "
                 f"periodic orbits (refined, |mu| < 1). A diagram drawn from one start shows one of them: the "
-                f"cold start's, marked.")
+                f"cold start's, marked." + jump_txt)
         agree = "partly"
     else:
         ours = (f"No coexisting attractors found at Omega = {', '.join(f'{w:g}' for w in om)} with "
