@@ -81,6 +81,7 @@ def test_backlash_map():
         detectability_map("paper-health", "paper-fault", omega=[0.4, 0.5], backlash=[1.0, 2.0], depths_mm=[1.0])
 
 
+@pytest.mark.slow
 def test_chipped_branches_skip_where_the_healthy_motion_has_no_orbit(dmap):
     """At Omega = 1.0 (b = 2, reached from 0.5) the healthy gearbox has no orbit of the fault period (18 T): the chipped
     branch is not sought there ("skipped", NaN change, nothing detected), and the values where it is
