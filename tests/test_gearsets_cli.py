@@ -116,11 +116,37 @@ def test_default_fault_samples_are_what_the_help_promises(tmp_path, capsys):
 
 
 def test_help_texts_name_no_shipped_tooth_count(capsys):
-    for cmd in ("simulate", "sweep", "stiffness", "modes"):
+    for cmd in ("simulate", "sweep", "stiffness", "modes", "orbit", "continue", "basins", "diagnose"):
         with pytest.raises(SystemExit):
             main([cmd, "--help"])
-        text = capsys.readouterr().out
-        assert "z_s = 18" not in text and "18/18/54" not in text, cmd
+        text = " ".join(capsys.readouterr().out.split())
+        assert "z_s = 18" not in text and "18/18/54" not in text and "1 or z_s" not in text, cmd
+        if cmd in ("orbit", "continue"):
+            assert "the chipped gear's tooth count" in text, cmd
+
+
+def test_orbit_advice_changes_with_what_was_tried():
+    """Issue 23 item 4: the advice names what was tried and never suggests it again."""
+    from casgear.cli.options import orbit_advice, strip_generic_advice
+
+    a = orbit_advice(method="shooting", seed="simulate", transient=500, periods=25, omega=0.5, period_cycles=25)
+    assert a.startswith("tried: shooting from a simulated guess (500 transient mesh periods), a period-25 orbit")
+    assert "--method multiple-shooting" in a and "--method collocation" in a and "--method shooting" not in a
+    assert "--transient 2000" in a and "--seed static" in a and "0.475" in a and "0.525" in a
+    b = orbit_advice(method="multiple-shooting", seed="static", transient=500, periods=25, period_cycles=25)
+    assert "--method multiple-shooting" not in b and "--method shooting" in b and "--method collocation" in b
+    assert "--seed static" not in b and "--seed simulate" in b and "--transient" not in b
+    c = orbit_advice(method="collocation", seed="runs/sw:3", transient=500, periods=25, period_cycles=25,
+                     simulated_period=50)
+    assert "the sweep point runs/sw:3" in c and "--seed SWEEP_DIR:ROW" not in c
+    assert "repeats after 50 mesh periods: --periods 50" in c
+    d = orbit_advice(method="shooting", seed="simulate", transient=500, periods=1, simulated_period=3,
+                     period_cycles=25)
+    assert "--periods 75" in d                       # a multiple of the excitation period
+    e = orbit_advice(method="shooting", seed="simulate", transient=500, periods=25, simulated_period=0,
+                     period_cycles=25)
+    assert "does not repeat" in e
+    assert strip_generic_advice("Newton diverged; try another x0 or multiple shooting") == "Newton diverged"
 
 
 def test_sweep_title_names_its_poincare_section():
@@ -265,3 +291,38 @@ def test_a_warning_is_said_once_per_process_with_its_fix(tmp_path):
     # the sun's h_fi = r_f / r_bore = 23.25 / 18 = 1.29 is below 1.4: bores of r_f / 7 .. r_f / 1.4 fit
     assert "h_fi = r_f/r_bore = 1.29 (sun, z = 18)" in said[0]
     assert "gears.bore_radius_sun_mm = 3.32..16.6 mm brings it inside" in said[0]
+
+
+def test_orbit_names_the_model_and_its_fault_period(tmp_path, capsys):
+    """Issue 23 items 3, 6: `orbit` prints the model's own name and the period its chip sets."""
+    assert main(["orbit", "paper-fault", "--omega", "0.5", "--backlash", "2", "--transient", "50", "--no-figures",
+                 "--no-accuracy", "--out", str(tmp_path / "o")]) == 0
+    text = capsys.readouterr().out
+    assert text.startswith("paper-fault: omega = 0.5") and "planetary_paper" not in text
+    assert "the excitation repeats after 18 mesh periods (chipped sun tooth: fault period z_s = 18" in text
+
+
+def test_continue_on_the_symmetric_default_set_groups_planet_modes_and_states_coverage(tmp_path, capsys):
+    """Issue 23 items 1, 2 on the shipped 3-planet in-phase set: the permutation symmetry of identical
+    in-phase planets makes every planet-mode multiplier exactly double, so a planet-mode period doubling is
+    one point of multiplicity N - 1 = 2 whose critical eigenvectors have sun and carrier at rest (share 1);
+    folds pass |mu - 1|; the branch from 0.5 turns back at its upper fold before 0.7 and the command says
+    so (exit 1, the covered interval ends at that fold)."""
+    out = tmp_path / "c"
+    rc = main(["continue", "paper-health", "--param", "omega", "--range", "0.45", "0.7", "--start", "0.5",
+               "--backlash", "2", "--transient", "200", "--quiet", "--no-figures", "--out", str(out)])
+    cap = capsys.readouterr()
+    s = json.loads((out / "continuation.json").read_text())
+    groups = s["branches"][0]["special_groups"]
+    planet = [g for g in groups if g["planet_mode"] is not None and g["planet_mode"] > 0.99]
+    assert planet, groups
+    for g in planet:
+        assert g["multiplicity"] == 2 and g["expected"] == 2
+    assert "= N - 1 = 2 for 3 identical planets" in cap.out
+    folds = [g for g in groups if g["kind"] == "fold"]
+    assert folds and all(g["fold"]["smooth"] for g in folds)
+    cov = s["coverage"]
+    top = max(g["value"] for g in folds)
+    assert rc == 1 and cov["uncovered"] == [[cov["covered"][1], 0.7]] and cov["covered"][1] == top < 0.7
+    err = [ln for ln in cap.err.splitlines() if ln.startswith("casgear: error:")]
+    assert len(err) == 1 and f"turns back at the fold at omega = {top:.6g}" in err[0] and "--start" in err[0]
