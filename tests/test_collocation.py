@@ -18,6 +18,7 @@ from casgear.errors import InputError
 from casgear.model.examples import deadzone_oscillator, mathieu, van_der_pol, duffing
 from casgear.orbits.collocation import (product_eigenvalues, resegment, saltation_defects,
                                         solve_collocation, tableau)
+from casgear.orbits.find import find_orbit
 from casgear.orbits.orbit import Collocation, sort_multipliers
 from casgear.solve.examples import table_oscillator
 from casgear.solve.settings import RK4
@@ -156,7 +157,10 @@ def _errors(sysm, p, case, degree, events, meshes):
     ex = dz.periodic_orbit(case["x_guess"], case["params"])
     out = []
     for n in meshes:
-        st = Collocation(degree=degree, intervals_per_period=n, events=events, estimate_accuracy=False)
+        # equal intervals: the order with and without event boundaries (the adaptive
+        # mesh recovers much of the order lost at the kinks by itself)
+        st = Collocation(degree=degree, intervals_per_period=n, events=events, estimate_accuracy=False,
+                         adaptive_mesh=False)
         o = solve_collocation(sysm, p, periods=1, x0=case["x_guess"], integrator=SEED, settings=st)
         assert o.ok, o.status
         out.append(np.max(np.abs(o.x0 - ex["x0"])))
@@ -378,7 +382,7 @@ def test_table_oscillator_jumps_and_dead_zone():
     assert orb.accuracy < 1e-8
     # a uniform mesh, blind to both kinds of event, is far off
     un = solve_collocation(sysm, p, periods=3, x0=x, integrator=pm,
-                           settings=Collocation(events=False, estimate_accuracy=False))
+                           settings=Collocation(events=False, estimate_accuracy=False, adaptive_mesh=False))
     assert un.ok and np.max(np.abs(un.x0 - orb.x0)) > 1e3 * max(orb.accuracy, 1e-13)
 
 
@@ -463,3 +467,71 @@ def test_gearbox_fault_period_orbit():
                     integrator=RK4(steps_per_period=512, grid="aligned"))
     assert sh.ok and np.max(np.abs(sh.x0 - col.x0)) < 1e-6
     assert np.max(np.abs(sh.multipliers - col.multipliers)) < 1e-6
+
+
+# ---------------------------------------------------------------------------
+# the adaptive mesh (issue 17.3)
+# ---------------------------------------------------------------------------
+def test_adaptive_mesh_van_der_pol_relaxation_period():
+    """Van der Pol at mu = 5 (a relaxation oscillation: fast jumps, slow drifts).
+    The reference period: DOP853 at rtol 1e-13 from the orbit's start (on the
+    strongly attracting cycle), between two upward zero crossings of x.  The
+    adaptive mesh of 64 intervals reaches what 64 equal ones miss by five orders
+    (measured 6.5e-10 against 1.4e-4); the refined-mesh estimate (twice the
+    intervals, superconvergent order 2d = 8 at the mesh points: the coarse error
+    is the difference to within a factor 1 + 2^-8; 10 % allowed for a refined
+    mesh that is not exactly half as wide) bounds the error, with the
+    reference's own ~1e-12."""
+    from scipy.integrate import solve_ivp
+
+    from casgear.orbits.coll_problem import equidistributed_mesh
+
+    mu = 5.0
+    sysm = van_der_pol(mu=mu)
+
+    def ref_period(x0, T):
+        def up(t, y):
+            return y[0]
+
+        up.direction = 1
+        sol = solve_ivp(lambda t, y: [y[1], mu * (1 - y[0] ** 2) * y[1] - y[0]], (0.0, 2.5 * T), list(x0),
+                        method="DOP853", rtol=1e-13, atol=1e-13, events=up)
+        te = sol.t_events[0]
+        return float(te[-1] - te[-2])
+
+    ad = find_orbit(sysm, method=Collocation(), estimate_accuracy=True)
+    un = find_orbit(sysm, method=Collocation(adaptive_mesh=False), estimate_accuracy=True)
+    assert ad.ok and un.ok
+    ref = ref_period(ad.x0, ad.period)
+    err_ad, err_un = abs(ad.period - ref), abs(un.period - ref)
+    assert err_ad <= 1e-9 * ref, (ad.period, ref)
+    assert err_un > 100 * err_ad
+    assert err_ad <= 1.1 * ad.extra["period_accuracy"] + 1e-11 * ref
+    # the solved mesh is equidistributed (ratio near 1), the uniform one far from it;
+    # the number of intervals and the segment boundaries are kept
+    prob, X, tb = ad.extra["_problem"], ad.extra["_X"], ad.extra["_tb"]
+    assert prob.M == 64
+    assert equidistributed_mesh(prob, X, tb, 64)[1] < 1.5
+    uprob = un.extra["_problem"]
+    assert equidistributed_mesh(uprob, un.extra["_X"], un.extra["_tb"], 64)[1] > 3
+
+
+def test_equidistributed_mesh_keeps_segments_and_counts():
+    """The dead-zone orbit's segments (between events) keep their boundaries; the
+    intervals in all stay the requested number, at least one per segment; the
+    fractions run from 0 to 1, increasing."""
+    from casgear.orbits.coll_problem import equidistributed_mesh
+
+    case = dz.CASES["double_sided_p1"]
+    sysm = deadzone_oscillator()
+    orb = solve_collocation(sysm, _p(sysm, case["params"]), periods=1, x0=case["x_guess"], integrator=SEED,
+                            settings=Collocation(estimate_accuracy=False))
+    prob, X, tb = orb.extra["_problem"], orb.extra["_X"], orb.extra["_tb"]
+    for n in (prob.nb - 1, 40, 64, 200):
+        mesh, ratio = equidistributed_mesh(prob, X, tb, n)
+        assert len(mesh) == prob.nb - 1
+        assert sum(m.size - 1 for m in mesh) == n
+        for m in mesh:
+            assert m[0] == 0.0 and m[-1] == 1.0 and np.all(np.diff(m) > 0)
+    ex = dz.periodic_orbit(case["x_guess"], case["params"])
+    assert np.max(np.abs(orb.x0 - ex["x0"])) < 1e-10

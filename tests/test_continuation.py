@@ -545,11 +545,12 @@ def test_van_der_pol_branch_in_mu_with_the_period_unknown():
     from casgear.orbits import Collocation
 
     s = van_der_pol(mu=1.0)
-    # the uniform mesh of 160 intervals keeps the relaxation oscillation at mu = 5 to 1e-8
-    # (64, the default: 1.5e-6 there, 6e-10 at mu = 2; an adaptive mesh is not written yet);
-    # shooting's RK4 map at 256 steps per period: 9e-5 at mu = 5, 1e-6 at mu <= 2.5
-    for method, tol, mus in ((Collocation(intervals_per_period=160), 1e-8, (0.1, 1.0, 2.5, 5.0)),
-                             ("collocation", 1e-9, (0.1, 1.0, 2.0)), ("shooting", 2e-4, (0.1, 2.5, 5.0))):
+    # the default adaptive mesh of 64 intervals keeps the relaxation oscillation at mu = 5 to
+    # 1e-9 (measured 2e-10; 64 equal intervals: 1.5e-6 there, 6e-10 at mu = 2); shooting's RK4
+    # map at 256 steps per period: 9e-5 at mu = 5, 1e-6 at mu <= 2.5
+    for method, tol, mus in (("collocation", 1e-9, (0.1, 1.0, 2.5, 5.0)),
+                             (Collocation(adaptive_mesh=False), 1e-9, (0.1, 1.0, 2.0)),
+                             ("shooting", 2e-4, (0.1, 2.5, 5.0))):
         o = find_orbit(s, method=method, estimate_accuracy=False)
         br = continuation(o, "mu", (0.1, 5.0))
         assert br.ok and br.stops == {"forward": "bound", "backward": "bound"}, br.stop_messages

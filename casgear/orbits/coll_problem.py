@@ -30,6 +30,7 @@ matrices whose product is the monodromy (:meth:`Problem.factors`).
 """
 from __future__ import annotations
 
+import math
 from typing import Any, Callable
 
 import numpy as np
@@ -38,7 +39,22 @@ from casgear.errors import ConvergenceError
 from casgear.orbits.coll_signature import Signature, collocation_functions, tableau
 from casgear.orbits.switching import DeadZones
 
-__all__ = ["Problem", "Chain", "uniform_mesh"]
+__all__ = ["Problem", "Chain", "uniform_mesh", "equidistributed_mesh", "MESH_FLOOR", "REMESH_RATIO", "REMESH_SETTLE", "MAX_REMESH"]
+
+#: Floor of the mesh monitor's density, as a fraction of its mean: every
+#: segment keeps a share of the intervals near its share of the window, and a
+#: stretch where the solution is a polynomial of degree <= d still gets some.
+MESH_FLOOR = 0.1
+#: Re-mesh when the largest interval's share of the monitor exceeds the mean
+#: share by this factor (about ``REMESH_RATIO^(d+1)`` = 7.6 at d = 4 in the
+#: error indicator); a freshly equidistributed mesh is near 1.
+REMESH_RATIO = 1.5
+#: Once re-meshed, a solution is re-meshed again (at most :data:`MAX_REMESH`
+#: times in all) while its ratio exceeds this.
+REMESH_SETTLE = 1.15
+#: Successive re-meshes of one solve (a coarse solution's monitor is rough: the
+#: first re-mesh from equal intervals may need another).
+MAX_REMESH = 2
 
 
 def uniform_mesh(intervals: int, durations: np.ndarray, total: float) -> list[np.ndarray]:
@@ -46,6 +62,90 @@ def uniform_mesh(intervals: int, durations: np.ndarray, total: float) -> list[np
     total))`` equal intervals (the fractions ``0, 1/N_j, ..., 1``)."""
     N = np.maximum(1, np.round(intervals * np.asarray(durations) / total).astype(int))
     return [np.linspace(0.0, 1.0, int(n) + 1) for n in N]
+
+
+def _allocate(weights: np.ndarray, total: int) -> np.ndarray:
+    """``total`` intervals over segments in proportion to ``weights``, at least
+    one each (largest remainder; more segments than ``total``: one each)."""
+    n = weights.size
+    if total <= n:
+        return np.ones(n, dtype=int)
+    share = weights / weights.sum() * (total - n)
+    N = np.floor(share).astype(int)
+    rest = total - n - int(N.sum())
+    if rest > 0:
+        N[np.argsort(-(share - N), kind="stable")[:rest]] += 1
+    return N + 1
+
+
+def equidistributed_mesh(prob: "Problem", X: np.ndarray, tb: np.ndarray, intervals: int,
+                         floor: float = MESH_FLOOR) -> tuple[list[np.ndarray], float]:
+    """The mesh that equidistributes the collocation error indicator of the
+    solution ``X`` (boundary times ``tb``) over ``intervals`` intervals, and
+    how far the current mesh is from it.
+
+    The indicator is AUTO-07p's: on interval ``i`` of width ``h_i`` the
+    polynomial's ``d``-th derivative ``x^(d)_i`` is constant; the ``(d+1)``-th
+    is estimated by the differences of ``x^(d)`` between neighbouring intervals
+    of the same segment (one-sided at the segment's ends; a segment of one
+    interval: ``|x^(d)| / h``), in the max-norm over the state, and the
+    monitor density is ``rho = |x^(d+1)|^(1/(d+1))`` (plus ``floor`` times its
+    mean), so that ``h_i^(d+1) |x^(d+1)|`` (the local error) is the same on
+    every interval when ``h_i rho_i`` is.  The intervals are allotted to the
+    segments by their integrals of ``rho`` (at least one each; segment
+    boundaries, the events and the excitation's breakpoints, stay put) and
+    placed inside each segment at equal increments of the integral of the
+    piecewise-constant density.
+
+    Returns
+    -------
+    mesh : list of ndarray
+        Interval fractions per segment (for :class:`Problem`).
+    ratio : float
+        ``max_i h_i rho_i`` over the mean ``sum_i h_i rho_i / M`` on the
+        current mesh: 1 when it is equidistributed.
+    """
+    d = prob.tab.degree
+    t0, h = prob.interval_times(tb)
+    lead = prob.tab.coef[d]                                   # d-th derivative of l_k, over d!
+    Dd = math.factorial(d) * np.einsum("k,ikx->ix", lead, X) / h[:, None] ** d
+    seg = prob.seg_of
+    M = prob.M
+    q = np.zeros(M)
+    cnt = np.zeros(M)
+    same = seg[1:] == seg[:-1]
+    if M > 1:
+        g = np.max(np.abs(Dd[1:] - Dd[:-1]), axis=1) / (0.5 * (h[1:] + h[:-1]))
+        g = np.where(same, g, 0.0)
+        q[:-1] += g
+        q[1:] += g
+        cnt[:-1] += same
+        cnt[1:] += same
+    alone = cnt == 0
+    q = np.where(alone, np.max(np.abs(Dd), axis=1) / h, q / np.maximum(cnt, 1))
+    rho = q ** (1.0 / (d + 1))
+    if not np.all(np.isfinite(rho)):
+        raise ConvergenceError("mesh monitor: non-finite derivatives")
+    Ttot = float(np.sum(h))
+    mean = float(np.sum(h * rho)) / Ttot
+    rho = rho + (floor * mean if mean > 0 else 1.0)
+    m = h * rho
+    ratio = float(np.max(m) / (m.sum() / M))
+    nseg = prob.nb - 1
+    Iseg = np.bincount(seg, weights=m, minlength=nseg)
+    Nseg = _allocate(Iseg, int(intervals))
+    mesh = []
+    for j in range(nseg):
+        sel = seg == j
+        wf = prob.wfrac[sel]
+        cum = np.concatenate([[0.0], np.cumsum(m[sel])])
+        cum /= cum[-1]
+        edges = np.concatenate([[0.0], np.cumsum(wf)])
+        edges /= edges[-1]
+        fr = np.interp(np.linspace(0.0, 1.0, int(Nseg[j]) + 1), cum, edges)
+        fr[0], fr[-1] = 0.0, 1.0
+        mesh.append(fr)
+    return mesh, ratio
 
 
 class Chain:
@@ -120,6 +220,10 @@ class Problem:
         self.fns = collocation_functions(system, self.use_modes, bool(getattr(settings, "compiled", False)))
         self._exc_cache = None
         self.x_ref = self.f_ref = None   # phase condition (autonomous)
+        # successive adaptive re-meshes that made this mesh: at most MAX_REMESH before the
+        # next continuation step (its predictor clears the count), so a monitor that does
+        # not settle (a kink inside an interval) cannot loop
+        self.remeshed = 0
 
     # --- layout -------------------------------------------------------------
     @property

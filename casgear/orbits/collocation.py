@@ -66,7 +66,7 @@ import numpy as np
 
 from casgear.errors import ConvergenceError, InputError, Status
 from casgear.orbits import floquet
-from casgear.orbits.coll_problem import Chain, Problem, uniform_mesh
+from casgear.orbits.coll_problem import MAX_REMESH, REMESH_RATIO, REMESH_SETTLE, Chain, Problem, equidistributed_mesh, uniform_mesh
 from casgear.orbits.coll_signature import (MERGE_TOL, MODE_TOL, SIMULTANEOUS_TOL, Boundary, Signature, Tableau,
                                            fixed_sigmas, lam_functions, signature_from_trajectory, tableau)
 from casgear.orbits.orbit import Collocation, PeriodicOrbit, sort_multipliers
@@ -368,8 +368,12 @@ class CollocationMethod(OrbitMethod):
     # --- consistency, re-segmentation, re-meshing ---------------------------------------
     def accept(self, ctx, w, lam, lin):
         """A deflection off its segment's branch -> the re-segmented problem;
-        segments far from their share of the intervals (an excursion born at a
-        grazing starts with one) -> the re-meshed one."""
+        a mesh far from equidistributing the error indicator
+        (:func:`~casgear.orbits.coll_problem.equidistributed_mesh`, ratio above
+        :data:`~casgear.orbits.coll_problem.REMESH_RATIO`; ``adaptive_mesh``
+        off: segments far from their share of the intervals, e.g. an excursion
+        born at a grazing) -> the re-meshed one, with the same number of
+        intervals."""
         prob = lin.prob
         viol = prob.mode_violation(w)
         X, te, Ttot = prob.unpack(w)
@@ -378,10 +382,23 @@ class CollocationMethod(OrbitMethod):
             sig = resegment((prob, X, tb))
             newp = self.new_problem(sig, prob.p, Ttot=Ttot, like=prob)
             return False, newp, newp.initial_values(prob.trajectory(X, tb))
-        want = np.maximum(1, np.round(self.intervals * np.diff(tb) / Ttot))
-        if np.any(np.abs(want - prob.N) > np.maximum(1.0, 0.3 * want)):
+        mesh = None
+        adapted = False
+        if self.settings.adaptive_mesh:
+            if prob.remeshed < MAX_REMESH:
+                mesh, ratio = equidistributed_mesh(prob, X, tb, self.intervals)
+                # a mesh this step's re-mesh made is taken closer to equidistribution
+                adapted = ratio > (REMESH_SETTLE if prob.remeshed else REMESH_RATIO)
+                if not adapted:
+                    mesh = None
+        else:
+            want = np.maximum(1, np.round(self.intervals * np.diff(tb) / Ttot))
+            if np.any(np.abs(want - prob.N) > np.maximum(1.0, 0.3 * want)):
+                mesh = uniform_mesh(self.intervals, np.diff(tb), Ttot)
+        if mesh is not None:
             sig = Signature(prob.sig.boundaries, prob.sig.modes, tb.copy(), prob.sig.names)
-            newp = self.new_problem(sig, prob.p, Ttot=Ttot, like=prob)
+            newp = self.new_problem(sig, prob.p, Ttot=Ttot, mesh=mesh, like=prob)
+            newp.remeshed = prob.remeshed + 1 if adapted else 0
             return False, newp, newp.initial_values(prob.trajectory(X, tb))
         return True, ctx, w
 
@@ -406,6 +423,10 @@ class CollocationMethod(OrbitMethod):
         wn = w + sigma * tw
         ln = lam + sigma * tl
         prob = self.problem_at(ctx, ln)
+        if prob.remeshed:
+            # a new step: its solution may re-mesh again
+            prob = copy.copy(prob)
+            prob.remeshed = 0
         if self.autonomous:
             prob = copy.copy(prob)
             try:

@@ -189,6 +189,13 @@ class Collocation:
         Generate and compile C for the functions evaluated at the
         collocation nodes (cached on disk by content hash); False: CasADi's
         interpreter.
+    adaptive_mesh : bool
+        Re-mesh (the same number of intervals) to equidistribute the
+        collocation error indicator ``h |x^(d+1)|^(1/(d+1))``, as AUTO-07p
+        does, after ``find_orbit``'s Newton and between continuation steps,
+        whenever the mesh is far from it (segment boundaries stay on the
+        events and breakpoints); False: equal intervals per segment, in
+        proportion to the segments' durations.
     """
 
     degree: int = 4
@@ -201,6 +208,7 @@ class Collocation:
     max_resegment: int = 4
     estimate_accuracy: bool = True
     compiled: bool = True
+    adaptive_mesh: bool = True
 
     name = "collocation"
 
@@ -217,6 +225,7 @@ class Collocation:
         object.__setattr__(self, "max_resegment", check_int("max_resegment", self.max_resegment, 0, "-"))
         object.__setattr__(self, "estimate_accuracy", bool(self.estimate_accuracy))
         object.__setattr__(self, "compiled", bool(self.compiled))
+        object.__setattr__(self, "adaptive_mesh", bool(self.adaptive_mesh))
 
     def as_dict(self) -> dict[str, Any]:
         return {"method": self.name, **asdict(self)}
