@@ -385,7 +385,9 @@ class CollocationMethod(OrbitMethod):
         mesh = None
         adapted = False
         if self.settings.adaptive_mesh:
-            if prob.remeshed < MAX_REMESH:
+            # along a branch the predictor re-meshes (from the accepted point, as AUTO-07p
+            # does: no extra correction); here only find_orbit's solve (lam None)
+            if lam is None and prob.remeshed < MAX_REMESH:
                 mesh, ratio = equidistributed_mesh(prob, X, tb, self.intervals)
                 # a mesh this step's re-mesh made is taken closer to equidistribution
                 adapted = ratio > (REMESH_SETTLE if prob.remeshed else REMESH_RATIO)
@@ -433,6 +435,19 @@ class CollocationMethod(OrbitMethod):
                 self._set_phase(prob, wn[:self.nx])
             except InputError:
                 pass
+        if not force and self.settings.adaptive_mesh and np.min(prob.durations(wn)) > 1e-9 * prob.Ttot:
+            X, te, Ttot = ctx.unpack(w)
+            mesh, ratio = equidistributed_mesh(ctx, X, ctx.boundary_times(te, Ttot), self.intervals)
+            if ratio > REMESH_SETTLE:
+                # the accepted orbit's mesh is far from equidistributing its error: the
+                # predicted orbit on the equidistributed mesh, the predicted boundary times
+                xf = self._predicted_trajectory(ctx, w, lam, tw, tl, sigma)
+                _, te_n, T_n = prob.unpack(wn)
+                p = self.p_at(ln)
+                tau0, Tw = self._window(p, T_n)
+                sig = Signature(prob.sig.boundaries, prob.sig.modes, prob.boundary_times(te_n, T_n), prob.sig.names)
+                newp = self.new_problem(sig, p, Ttot=Tw, mesh=mesh, like=prob)
+                return newp, newp.initial_values(xf), ln
         if force or np.min(prob.durations(wn)) <= 1e-9 * prob.Ttot:
             xf = self._predicted_trajectory(ctx, w, lam, tw, tl, sigma)
             p = self.p_at(ln)

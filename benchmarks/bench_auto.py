@@ -1,0 +1,401 @@
+"""casgear against AUTO-07p on the same problems, in one run (issue 17.5).
+
+Problems (each solved by both codes, alternating, one thread each):
+
+* **Duffing** ``x'' + 0.05 x' + x + 0.1 x^3 = 0.18 cos(W t)``, ``W`` from 0.9
+  to 1.5: the two folds, against harmonic balance (``tests/oracles/duffing.py``,
+  ``hb_fold`` with 25 harmonics, ~1e-15).  AUTO: the forcing by an appended
+  oscillator (``u3 = sin W t``, ``u4 = cos W t``), the period ``PAR(11)``,
+  started at ``F = 0`` (``x = 0``, exact), continued in ``F`` to 0.18 (not
+  timed), then in ``W`` with fold detection (``ILP = 1``, timed), NTST 40.
+* **Van der Pol** ``x'' - mu (1 - x^2) x' + x = 0``, ``mu`` from 0.1 to 5: the
+  periods at ``mu = 1, 2, 5`` against DOP853 at rtol 1e-13 from the orbit's own
+  start (between two upward zero crossings).  AUTO: started from the
+  harmonic ``2 cos t`` at ``mu = 0.1``, NTST 100.
+
+casgear: ``find_orbit`` then ``continuation`` at the defaults (collocation,
+adaptive mesh of 64 intervals, degree 4), the ``find_orbit`` inside the timing
+(AUTO's start is too); a warm-up run first (code generation and the compiled
+cache are not timed).  AUTO: the equation compiled once with gfortran and
+linked with the package's objects; each run is one process with
+``OMP_NUM_THREADS=1`` (its start-up, a few ms, inside the timing).  Times are
+CPU seconds (the machine is shared: wall time measures the load, not the
+code): casgear's ``time.process_time`` (BLAS on one thread), AUTO's from
+``getrusage(RUSAGE_CHILDREN)``.  Its
+solution and branch files (fort.8 / fort.7) parsed here (the package's Python
+layer cannot read them with numpy 2.x).  Best of ``--repeat`` runs each.
+
+Run: ``PYTHONPATH=. python benchmarks/bench_auto.py [--repeat 3]``.  Without
+AUTO-07p (``apt-get install auto-07p gfortran``) it prints why and exits 0.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import resource
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+AUTO_DIR = Path(os.environ.get("AUTO_DIR", "/usr/lib/auto-07p"))
+
+_STUBS = """
+SUBROUTINE BCND
+END SUBROUTINE BCND
+SUBROUTINE ICND
+END SUBROUTINE ICND
+SUBROUTINE FOPT
+END SUBROUTINE FOPT
+SUBROUTINE PVLS
+END SUBROUTINE PVLS
+"""
+
+_HEAD = """SUBROUTINE FUNC(NDIM,U,ICP,PAR,IJAC,F,DFDU,DFDP)
+  IMPLICIT NONE
+  INTEGER, INTENT(IN) :: NDIM, ICP(*), IJAC
+  DOUBLE PRECISION, INTENT(IN) :: U(NDIM), PAR(*)
+  DOUBLE PRECISION, INTENT(OUT) :: F(NDIM)
+  DOUBLE PRECISION, INTENT(INOUT) :: DFDU(NDIM,NDIM), DFDP(NDIM,*)
+"""
+
+_STPNT = """SUBROUTINE STPNT(NDIM,U,PAR,T)
+  IMPLICIT NONE
+  INTEGER, INTENT(IN) :: NDIM
+  DOUBLE PRECISION, INTENT(INOUT) :: U(NDIM),PAR(*)
+  DOUBLE PRECISION, INTENT(IN) :: T
+  DOUBLE PRECISION, PARAMETER :: PI = 3.14159265358979324D0
+"""
+
+#: Duffing, PAR(1) = W, PAR(2) = F; u3, u4 the forcing oscillator (sin, cos of W t).
+DUFFING_F90 = _HEAD + """  DOUBLE PRECISION R
+  R = U(3)**2 + U(4)**2
+  F(1) = U(2)
+  F(2) = -0.05D0*U(2) - U(1) - 0.1D0*U(1)**3 + PAR(2)*U(4)
+  F(3) = U(3) + PAR(1)*U(4) - U(3)*R
+  F(4) = -PAR(1)*U(3) + U(4) - U(4)*R
+END SUBROUTINE FUNC
+""" + _STPNT + """  PAR(1) = 0.9D0
+  PAR(2) = 0.0D0
+  PAR(11) = 2.0D0*PI/PAR(1)
+  U(1) = 0.0D0
+  U(2) = 0.0D0
+  U(3) = SIN(2.0D0*PI*T)
+  U(4) = COS(2.0D0*PI*T)
+END SUBROUTINE STPNT
+""" + _STUBS
+
+#: Van der Pol, PAR(1) = mu; the start: the harmonic 2 cos t at mu = 0.1.
+VDP_F90 = _HEAD + """  F(1) = U(2)
+  F(2) = PAR(1)*(1.0D0 - U(1)**2)*U(2) - U(1)
+  IF (IJAC == 0) RETURN
+  DFDU(1,1) = 0.0D0
+  DFDU(1,2) = 1.0D0
+  DFDU(2,1) = -2.0D0*PAR(1)*U(1)*U(2) - 1.0D0
+  DFDU(2,2) = PAR(1)*(1.0D0 - U(1)**2)
+  IF (IJAC == 1) RETURN
+  DFDP(1,1) = 0.0D0
+  DFDP(2,1) = (1.0D0 - U(1)**2)*U(2)
+END SUBROUTINE FUNC
+""" + _STPNT + """  PAR(1) = 0.1D0
+  PAR(11) = 2.0D0*PI
+  U(1) = 2.0D0*COS(2.0D0*PI*T)
+  U(2) = -2.0D0*SIN(2.0D0*PI*T)
+END SUBROUTINE STPNT
+""" + _STUBS
+
+_COMMON = "NPR=10000, MXBF=0, IID=0, ITMX=12, ITNW=10, NWTN=3, IPLT=0, NBC=0, NINT=0, ISW=1, IADS=1\n"
+
+DUFFING_C_FORCE = """NDIM=4, IPS=2, IRS=0, ILP=0, ISP=0
+ICP=[2, 11]
+NTST={ntst}, NCOL=4, IAD=3, JAC=0, NMX=200
+EPSL=1e-10, EPSU=1e-10, EPSS=1e-8
+DS=0.02, DSMIN=1e-6, DSMAX=0.05
+UZSTOP={{2: 0.18}}
+""" + _COMMON
+
+DUFFING_C_OMEGA = """s='{s}'
+NDIM=4, IPS=2, IRS={irs}, ILP=1, ISP=0
+ICP=[1, 11]
+NTST={ntst}, NCOL=4, IAD=3, JAC=0, NMX=1000
+EPSL=1e-11, EPSU=1e-11, EPSS=1e-10
+DS=0.01, DSMIN=1e-6, DSMAX={dsmax}
+UZSTOP={{1: 1.5}}
+""" + _COMMON
+
+VDP_C = """NDIM=2, IPS=2, IRS=0, ILP=0, ISP=0
+ICP=[1, 11]
+NTST={ntst}, NCOL=4, IAD=3, JAC=1, NMX=1000
+EPSL=1e-11, EPSU=1e-11, EPSS=1e-8
+DS=0.02, DSMIN=1e-6, DSMAX={dsmax}
+UZR={{1: [1.0, 2.0]}}
+UZSTOP={{1: 5.0}}
+""" + _COMMON
+
+
+# ---------------------------------------------------------------------------
+# AUTO-07p: build, run, read its files
+# ---------------------------------------------------------------------------
+def auto_missing() -> str | None:
+    """Why AUTO-07p cannot run here (None: it can)."""
+    if not (AUTO_DIR / "lib").is_dir() or not list((AUTO_DIR / "lib").glob("*.o")):
+        return f"AUTO-07p not found ({AUTO_DIR}/lib/*.o; apt-get install auto-07p, or set AUTO_DIR)"
+    if shutil.which("gfortran") is None:
+        return "gfortran not found (AUTO-07p's equations are compiled with it: apt-get install gfortran)"
+    return None
+
+
+def build(workdir: Path, name: str, source: str) -> Path:
+    src = workdir / f"{name}.f90"
+    src.write_text(source)
+    obj, exe = workdir / f"{name}.o", workdir / f"{name}.exe"
+    subprocess.run(["gfortran", "-O2", "-fopenmp", "-c", str(src), "-o", str(obj)], check=True, cwd=workdir)
+    subprocess.run(["gfortran", "-O2", "-fopenmp", str(obj), "-o", str(exe), *map(str, sorted((AUTO_DIR / "lib").glob("*.o")))],
+                   check=True, cwd=workdir)
+    return exe
+
+
+def run_auto(exe: Path, constants: str, workdir: Path) -> tuple[float, str, str]:
+    """One AUTO run (constants on stdin, as its ``@r`` does): ``(CPU seconds of
+    the process, b-file text, s-file text)``."""
+    for f in ("fort.7", "fort.8", "fort.9"):
+        (workdir / f).unlink(missing_ok=True)
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    subprocess.run([str(exe)], input=constants, text=True, cwd=workdir, env=env, check=True,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    dt = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    return dt, (workdir / "fort.7").read_text(), (workdir / "fort.8").read_text()
+
+
+
+
+def _floats(line: str) -> list[float]:
+    # AUTO writes exponents of three digits without the E (1.0-100)
+    out = []
+    for tok in line.split():
+        tok = tok.replace("D", "E").replace("d", "E")
+        if "E" not in tok and re.search(r"\d[-+]\d+$", tok):
+            tok = re.sub(r"(\d)([-+]\d+)$", r"\1E\2", tok)
+        out.append(float(tok))
+    return out
+
+
+def parse_s(text: str) -> list[dict]:
+    """Solutions of an AUTO-07p s-file: ``label``, ``type``, ``par`` (PAR(1..)),
+    ``t`` (scaled times), ``u`` (states at them)."""
+    lines = text.splitlines()
+    out, i = [], 0
+    while i < len(lines):
+        h = lines[i].split()
+        i += 1
+        if len(h) < 12:
+            continue
+        ibr, ntot, itp, lab, nfpr, isw, ntpl, nar, nrowpr, ntst, ncol, npar = (int(v) for v in h[:12])
+        block = lines[i:i + nrowpr]
+        i += nrowpr
+        rows_per_pt = -(-nar // 7)
+        vals = []
+        for ln in block[:ntpl * rows_per_pt]:
+            vals += _floats(ln)
+        tu = np.array(vals).reshape(ntpl, nar)
+        rest = []
+        for ln in block[ntpl * rows_per_pt:]:
+            rest += _floats(ln)
+        par = np.array(rest[-npar:])
+        out.append({"label": lab, "type": itp, "par": par, "t": tu[:, 0], "u": tu[:, 1:], "ntst": ntst})
+    return out
+
+
+def parse_b(text: str) -> list[dict]:
+    """The labelled points of an AUTO-07p b-file: ``type`` (its code: 2 LP,
+    -4 UZ, 9 EP, ...), ``label``, ``values`` (the printed columns)."""
+    out = []
+    for ln in text.splitlines():
+        f = ln.split()
+        if len(f) < 5 or f[0] == "0":
+            continue
+        try:
+            pt, ty, lab = int(f[1]), int(f[2]), int(f[3])
+        except ValueError:
+            continue
+        if lab:
+            out.append({"point": abs(pt), "type": ty, "label": lab, "values": _floats(" ".join(f[4:]))})
+    return out
+
+
+def n_points(btext: str) -> int:
+    return max((p["point"] for p in parse_b_all(btext)), default=0)
+
+
+def parse_b_all(text: str) -> list[dict]:
+    out = []
+    for ln in text.splitlines():
+        f = ln.split()
+        if len(f) < 5 or f[0] == "0":
+            continue
+        try:
+            out.append({"point": abs(int(f[1])), "type": int(f[2]), "label": int(f[3])})
+        except ValueError:
+            continue
+    return out
+
+
+# ---------------------------------------------------------------------------
+# the references
+# ---------------------------------------------------------------------------
+def vdp_period(mu: float, x0, T: float) -> float:
+    """DOP853 at rtol 1e-13 from a point of the cycle: the time between two
+    upward zero crossings of x (as tests/test_continuation.py)."""
+    from scipy.integrate import solve_ivp
+
+    def up(t, y):
+        return y[0]
+
+    up.direction = 1
+    sol = solve_ivp(lambda t, y: [y[1], mu * (1 - y[0] ** 2) * y[1] - y[0]], (0.0, 2.5 * T), list(x0),
+                    method="DOP853", rtol=1e-13, atol=1e-13, events=up)
+    te = sol.t_events[0]
+    return float(te[-1] - te[-2])
+
+
+DUFF = dict(delta=0.05, alpha=1.0, beta=0.1, gamma=0.18)
+
+
+def duffing_fold_refs(fold_orbits) -> list[float]:
+    """The two folds by harmonic balance (25 harmonics, ~1e-15), each seeded
+    with the Fourier coefficients of an orbit near it (as
+    tests/test_continuation.py)."""
+    from tests.oracles import duffing as df
+
+    hb = df.HB(25)
+    out = []
+    for sp in fold_orbits:
+        tau, X = sp.orbit.dense(hb.N)
+        r = df.hb_fold(dict(DUFF), omega_guess=sp.value, c_guess=hb.P @ np.asarray(X)[:hb.N, 0])
+        out.append(float(r["omega"]))
+    return sorted(out)
+
+
+# ---------------------------------------------------------------------------
+# the runs
+# ---------------------------------------------------------------------------
+def casgear_duffing(intervals: int):
+    from casgear.model.examples import duffing
+    from casgear.orbits import Collocation, continuation, find_orbit
+
+    s = duffing(**DUFF, omega=0.9)
+    t = time.process_time()
+    o = find_orbit(s, s.p(omega=0.9), method=Collocation(intervals_per_period=intervals), estimate_accuracy=False)
+    br = continuation(o, "omega", (0.9, 1.5))
+    dt = time.process_time() - t
+    casgear_duffing.folds = br.special("fold")
+    return dt, sorted(sp.value for sp in br.special("fold")), len(br.points)
+
+
+def auto_duffing(exe: Path, workdir: Path, ntst: int, dsmax: float):
+    _, _, s1 = run_auto(exe, DUFFING_C_FORCE.format(ntst=ntst), workdir)
+    sols = parse_s(s1)
+    lab = [q["label"] for q in sols if abs(q["par"][1] - 0.18) < 1e-9][-1]
+    (workdir / "s.force").write_text(s1)
+    dt, b, s2 = run_auto(exe, DUFFING_C_OMEGA.format(s="force", irs=lab, ntst=ntst, dsmax=dsmax), workdir)
+    folds = sorted(q["par"][0] for q in parse_s(s2) if q["type"] == 5)
+    return dt, folds, n_points(b)
+
+
+def casgear_vdp(intervals: int, adaptive: bool = True):
+    from casgear.model.examples import van_der_pol
+    from casgear.orbits import Collocation, continuation, find_orbit
+
+    s = van_der_pol(mu=0.1)
+    t = time.process_time()
+    # the start AUTO gets: the harmonic 2 cos t and its period 2 pi
+    o = find_orbit(s, x0=[2.0, 0.0], period_guess=2 * np.pi,
+                   method=Collocation(intervals_per_period=intervals, adaptive_mesh=adaptive), estimate_accuracy=False)
+    br = continuation(o, "mu", (0.1, 5.0))
+    dt = time.process_time() - t
+    mu_b = np.array([q.p[0] for q in br.points])
+    errs = {}
+    for mu in (1.0, 2.0, 5.0):
+        i = int(np.argmin(np.abs(mu_b - mu)))
+        q = br.points[i]
+        ref = vdp_period(float(mu_b[i]), q.x0, q.period)
+        errs[mu] = abs(q.period - ref) / ref
+    return dt, errs, len(br.points)
+
+
+def auto_vdp(exe: Path, workdir: Path, ntst: int, dsmax: float):
+    dt, b, s = run_auto(exe, VDP_C.format(ntst=ntst, dsmax=dsmax), workdir)
+    errs = {}
+    for q in parse_s(s):
+        mu = float(q["par"][0])
+        for m in (1.0, 2.0, 5.0):
+            if abs(mu - m) < 1e-6:
+                T = float(q["par"][10])
+                ref = vdp_period(mu, q["u"][0], T)
+                errs[m] = abs(T - ref) / ref
+    return dt, errs, n_points(b)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--repeat", type=int, default=3, help="runs of each code per problem (best taken)")
+    args = ap.parse_args(argv)
+    why = auto_missing()
+    if why:
+        print(f"bench_auto: skipped: {why}")
+        return 0
+    with tempfile.TemporaryDirectory(prefix="bench_auto_") as tmp:
+        wd = Path(tmp)
+        exe_d = build(wd, "duf", DUFFING_F90)
+        exe_v = build(wd, "vdp", VDP_F90)
+        print("one thread each, alternating; CPU seconds, best of", args.repeat, "runs; errors relative")
+        # --- Duffing folds
+        casgear_duffing(64)                       # warm-up: code generation, compiled cache
+        refs = duffing_fold_refs(casgear_duffing.folds)
+        rows = {}
+        for _ in range(args.repeat):
+            for key, fn in ((("AUTO-07p", "NTST 40"), lambda: auto_duffing(exe_d, wd, 40, 0.05)),
+                            (("casgear", "64 adaptive"), lambda: casgear_duffing(64)),
+                            (("casgear", "40 adaptive"), lambda: casgear_duffing(40))):
+                dt, folds, npts = fn()
+                best = rows.get(key)
+                if best is None or dt < best[0]:
+                    rows[key] = (dt, folds, npts)
+        print(f"\nDuffing folds (W 0.9..1.5), harmonic-balance folds {refs[0]:.12f}, {refs[1]:.12f}")
+        base = rows[("AUTO-07p", "NTST 40")][0]
+        for (code, mesh), (dt, folds, npts) in rows.items():
+            err = max(abs(f - r) / r for f, r in zip(folds, refs)) if len(folds) == 2 else float("nan")
+            print(f"  {code:9s} {mesh:12s} {dt:7.3f} s  x{dt / base:5.2f}  points {npts:4d}  folds {len(folds)}  "
+                  f"max error {err:.1e}")
+        # --- van der Pol periods
+        casgear_vdp(64)
+        rows = {}
+        for _ in range(args.repeat):
+            for key, fn in ((("AUTO-07p", "NTST 100"), lambda: auto_vdp(exe_v, wd, 100, 0.2)),
+                            (("casgear", "64 adaptive"), lambda: casgear_vdp(64)),
+                            (("casgear", "64 uniform"), lambda: casgear_vdp(64, adaptive=False))):
+                dt, errs, npts = fn()
+                best = rows.get(key)
+                if best is None or dt < best[0]:
+                    rows[key] = (dt, errs, npts)
+        print("\nVan der Pol (mu 0.1..5), period error against DOP853 rtol 1e-13")
+        base = rows[("AUTO-07p", "NTST 100")][0]
+        for (code, mesh), (dt, errs, npts) in rows.items():
+            e = "  ".join(f"mu={m:g}: {errs.get(m, float('nan')):.1e}" for m in (1.0, 2.0, 5.0))
+            print(f"  {code:9s} {mesh:12s} {dt:7.3f} s  x{dt / base:5.2f}  points {npts:4d}  {e}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    sys.exit(main())
