@@ -219,6 +219,8 @@ class Problem:
         self.wfrac = np.concatenate([np.diff(m) for m in self.mesh])  # interval width, fraction of its segment
         self.fns = collocation_functions(system, self.use_modes, bool(getattr(settings, "compiled", False)))
         self._exc_cache = None
+        self._blocks0 = None             # the constant parts of the interval blocks
+        self._T_memo: dict = {}
         self.x_ref = self.f_ref = None   # phase condition (autonomous)
         # successive adaptive re-meshes that made this mesh: at most MAX_REMESH before the
         # next continuation step (its predictor clears the count), so a monitor that does
@@ -274,7 +276,13 @@ class Problem:
         q = copy.copy(self)
         q.p = np.asarray(p, dtype=float)
         if not self.autonomous:
-            T = float(self.system.base_period(q.p))
+            memo = self._T_memo                          # shared by the copies: T(p) once per p
+            key = q.p.tobytes()
+            T = memo.get(key)
+            if T is None:
+                if len(memo) > 64:
+                    memo.clear()
+                T = memo[key] = float(self.system.base_period(q.p))
             q.T = T
             q.Ttot = self.periods * T
             q.tau0 = self.cycle0 * T
@@ -381,14 +389,15 @@ class Problem:
         times move with them)."""
         tab, nx, M, d = self.tab, self.nx, self.M, self.tab.degree
         h = ev["h"]
-        I = np.eye(nx)
-        A = np.zeros((M, d, nx, d, nx))
-        for j in range(d):
-            for k in range(d):
-                A[:, j, :, k, :] = tab.C[j, k + 1] * I
-            A[:, j, :, j, :] -= h[:, None, None] * ev["fx"][:, j]
-        A = A.reshape(M, d * nx, d * nx)
-        Bm = np.kron(tab.C[:, :1], I)                    # (d nx, nx)
+        if self._blocks0 is None:
+            I = np.eye(nx)
+            self._blocks0 = (np.kron(tab.C[:, 1:], I), np.kron(tab.C[:, :1], I))   # (d nx, d nx), (d nx, nx)
+        C0, Bm = self._blocks0
+        A = np.broadcast_to(C0, (M, d * nx, d * nx)).copy()
+        # minus h f_x on the diagonal blocks (node j of interval i)
+        A5 = A.reshape(M, d, nx, d, nx)
+        j = np.arange(d)
+        A5[:, j, :, j, :] -= h[None, :, None, None] * ev["fx"].transpose(1, 0, 2, 3)
         f, ft = ev["f"], ev["ft"]
         dr_dt0 = -(h[:, None, None] * ft)                # (M, d, nx)
         dr_dh = -f - h[:, None, None] * tab.c[None, :, None] * ft

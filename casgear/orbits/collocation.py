@@ -173,7 +173,11 @@ class CollocationMethod(OrbitMethod):
 
             P = ca.MX.sym("p", self.system.n_params)
             self._dTfun = ca.Function("dT", [P], [ca.jtimes(self.system.period(P), P, ca.DM(self._e))])
-        return float(self._dTfun(p))
+            self._dT_last = (None, 0.0)
+        key = np.asarray(p, dtype=float).tobytes()
+        if self._dT_last[0] != key:        # one CasADi call per parameter vector, not per use
+            self._dT_last = (key, float(self._dTfun(p)))
+        return self._dT_last[1]
 
     def _window(self, p, period_guess=None):
         if self.autonomous:

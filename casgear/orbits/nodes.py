@@ -9,6 +9,7 @@ cached on disk by content hash) and loaded lazily: nothing is built at import.
 from __future__ import annotations
 
 import hashlib
+import threading
 import warnings
 from typing import Callable
 
@@ -17,16 +18,29 @@ import numpy as np
 
 __all__ = ["NodeFunctions", "node_functions", "call"]
 
+#: ``(id(F), thread) -> (F, buffer, run, input sizes, output sizes)`` (F kept, so its id stays its own).
+_BUFFERS: dict = {}
+
 
 def call(F: ca.Function, args) -> list[np.ndarray]:
     """Evaluate ``F`` on numpy arrays through ``Function.buffer`` (no DM
     conversions: 30x faster than a DM call for ~10^4 columns).  An argument
     with a single column is broadcast over a mapped function's columns.
-    Outputs are dense ``(rows, cols)`` arrays."""
-    buf, run = F.buffer()
+    Outputs are dense ``(rows, cols)`` arrays, new on every call.  The buffer
+    and the sizes of a Function are made once per thread (a buffer is not
+    shared between threads)."""
+    key = (id(F), threading.get_ident())
+    ent = _BUFFERS.get(key)
+    if ent is None or ent[0] is not F:
+        if len(_BUFFERS) > 512:
+            _BUFFERS.clear()
+        buf, run = F.buffer()
+        ent = _BUFFERS[key] = (F, buf, run, [F.size_in(i) for i in range(F.n_in())],
+                               [F.size_out(i) for i in range(F.n_out())])
+    _, buf, run, size_in, size_out = ent
     keep = []
     for i, a in enumerate(args):
-        r, c = F.size_in(i)
+        r, c = size_in[i]
         a = np.asarray(a, dtype=float)
         if a.size == r * c:
             a = a.reshape(c, r) if a.ndim == 1 or c == 1 else a.reshape(r, c).T
@@ -38,8 +52,7 @@ def call(F: ca.Function, args) -> list[np.ndarray]:
         keep.append(a)
         buf.set_arg(i, memoryview(a))
     outs = []
-    for i in range(F.n_out()):
-        r, c = F.size_out(i)
+    for i, (r, c) in enumerate(size_out):
         o = np.empty((c, r))
         outs.append(o)
         buf.set_res(i, memoryview(o))
