@@ -117,6 +117,9 @@ def test_pd_cascade_two_levels(dzsys):
     assert list(c["periods"]) == [1, 2]
     for v, ref in zip(c["value"], pts):
         assert abs(v - ref["value"]) <= 1e-8 * ref["value"], (v, ref["value"])   # measured 4e-13, 1e-13
+    # the error estimates bound the true errors (issue 17.4)
+    for sp, ref in zip((br.special("period-doubling")[0], br.children[0].special("period-doubling")[0]), pts):
+        assert abs(sp.value - ref["value"]) <= sp.error, (sp.value, ref["value"], sp.error)
     child = br.children[0]
     assert child.parent is br.special("period-doubling")[0]
     assert child.periods == 2 and child.label == "P1>P2"
@@ -145,6 +148,35 @@ def test_pd_cascade_to_period_8_and_ratios(dzsys):
     for sp in p4.special("fold"):
         ex = dz.locate_fold(ref["params"], "Omega", x_guess=sp.orbit.x0, lam_guess=sp.value, k=4)
         assert abs(ex["value"] - sp.value) < 1e-8
+
+
+# ---------------------------------------------------------------------------
+# a period doubling next to a grazing (issue 17.4)
+# ---------------------------------------------------------------------------
+def test_period_doubling_below_a_back_flank_grazing(dzsys):
+    """F_a = 0.2, b = 1: going down in Omega the period-1 orbit gains a back-flank
+    contact at a grazing (0.54413), then doubles its period 6.4e-5 lower (exact
+    0.544068585178721) and turns at a fold.  The default step crosses all three at
+    once; the multipliers are continuous but not smooth at the grazing, so the
+    localisation must not bracket across it.  Oracles: the exact piecewise-linear
+    flow's period doubling (Brent on det(M + I)) and fold (Newton on the
+    augmented map).  Every located point's error estimate bounds its true error."""
+    q = {"zeta": 0.05, "F_m": 0.1, "F_a": 0.2, "b": 1.0}
+    o = find_orbit(dzsys, {**q, "omega": 0.6}, x0=[1.35, 0.42], method=COLL)
+    br = continuation(o, "omega", (0.5, 0.6), ds=0.02, direction="backward")
+    assert br.ok
+    (pd,) = br.special("period-doubling")
+    (gr,) = br.special("grazing")
+    (fold,) = br.special("fold")
+    ex_pd = dz.locate_period_doubling(q, bracket=(0.5438, 0.54412), x_guess=pd.orbit.x0)
+    ex_fold = dz.locate_fold(q, "Omega", x_guess=fold.orbit.x0, lam_guess=fold.value)
+    assert abs(ex_pd["value"] - 0.544068585178721) < 1e-12
+    assert abs(pd.value - ex_pd["value"]) <= 1e-8, (pd.value, ex_pd["value"])    # measured 1.2e-13
+    assert abs(pd.value - ex_pd["value"]) <= pd.error, (pd.value, pd.error)
+    assert abs(fold.value - ex_fold["value"]) <= fold.error, (fold.value, ex_fold["value"], fold.error)
+    assert pd.value < gr.value and gr.value - pd.value > 5e-5
+    assert gr.flank == "back" and gr.event == "back-contact"
+    assert fold.value < pd.value
 
 
 # ---------------------------------------------------------------------------
@@ -504,6 +536,8 @@ def test_lightly_damped_duffing_reaches_both_folds_at_the_defaults(method, tol):
         ref = df.hb_fold(dict(P), omega_guess=sp.value, c_guess=hb.P @ np.asarray(X)[:hb.N, 0])
         assert ref["residual"] < 1e-12
         assert abs(sp.value - ref["omega"]) <= tol * ref["omega"], (method, sp.value, ref["omega"])
+        # the estimate (the bracket and the refined discretisation's fold) bounds the error
+        assert abs(sp.value - ref["omega"]) <= sp.error, (method, sp.value, ref["omega"], sp.error)
 
 
 # ---------------------------------------------------------------------------

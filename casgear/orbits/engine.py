@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from casgear.errors import ConvergenceError
+from casgear.errors import ConvergenceError, InputError
 from casgear.orbits.kinds import Kind, Stop
 from casgear.orbits.newton import newton
 from casgear.orbits.points import ContinuationSettings, SpecialPoint
@@ -273,6 +273,10 @@ class Engine:
             kinds = tuple(k for k in kinds if k in ("period-doubling", "neimark-sacker", "grazing"))
         if not kinds:
             return []
+        if a.key != b.key and any(k != "grazing" for k in kinds):
+            split = self._split_at_signature(a, b, sigma_b, switched)
+            if split is not None:
+                return split
         found: list[SpecialPoint] = []
         fold = np.sign(a.tl) != np.sign(b.tl) and a.tl != 0 and b.tl != 0 and not switched
         crossings = _crossings(a.mut, b.mut)
@@ -297,6 +301,65 @@ class Engine:
         if "grazing" in kinds:
             found += self.grazings(a, b, sigma_b)
         return [sp for sp in found if sp is not None]
+
+    def _split_at_signature(self, a: Point, b: Point, sigma_b: float, switched: bool) -> list[SpecialPoint] | None:
+        """A step across a change of the contact signature (a grazing): the
+        orbit's multipliers are continuous there but not smooth (a square
+        root), so a crossing test bracketed across it misplaces its zero
+        (issue 17.4: a period doubling 6.4e-5 below a back-flank grazing was
+        put on the grazing's other side).  The step is cut where the signature
+        changes (bisection on ``sigma``, to ``loc_tol``) into two pieces of
+        one signature each; their crossings are detected and localised on
+        their own (a piece whose multipliers move by more than ``max_dmu``
+        is halved again), the grazing on the whole step.  None: no clean cut
+        (a trial failed or found a third signature)."""
+        st = self.st
+        pa, sa, pb, sb = a, 0.0, b, float(sigma_b)
+        scale = max(1.0, abs(a.lam))
+        for _ in range(60):
+            if abs(pb.lam - pa.lam) <= st.loc_tol * scale or abs(sb - sa) <= 1e-14 * abs(sigma_b):
+                break
+            sm = 0.5 * (sa + sb)
+            self._sb = sigma_b
+            pt = self.trial(a, b, sm)
+            if pt is None:
+                return None
+            if pt.key == a.key:
+                pa, sa = pt, sm
+            elif pt.key == b.key:
+                pb, sb = pt, sm
+            else:
+                return None
+        out: list[SpecialPoint] = []
+        kinds = self.st.detect
+        if "grazing" in kinds:
+            self._sb = sigma_b
+            out += self.grazings(a, b, sigma_b)
+        for p0, s0, p1, first in ((a, 0.0, pa, switched), (pb, sb, b, False)):
+            if p0 is p1:
+                continue
+            sub = self.dot(p0.tx, p0.tl, p1.x0 - p0.x0, p1.lam - p0.lam)
+            for sp in self._detect_smooth(p0, p1, sub, first, 0):
+                sp.s += self.dot(a.tx, a.tl, p0.x0 - a.x0, p0.lam - a.lam)
+                out.append(sp)
+        return out
+
+    def _detect_smooth(self, p0: Point, p1: Point, sub: float, switched: bool, depth: int) -> list[SpecialPoint]:
+        """Crossings between two points of one signature; halved while the
+        multipliers move by more than ``max_dmu`` (at most 5 times)."""
+        if depth < 5 and abs(sub) > 4 * self.st.ds_min and _wide_move(p0.mut, p1.mut, self.st.max_dmu * self.m.periods):
+            self._sb = sub
+            mid = self.trial(p0, p1, 0.5 * sub)
+            if mid is not None and mid.key == p0.key:
+                s_mid = self.dot(p0.tx, p0.tl, mid.x0 - p0.x0, mid.lam - p0.lam)
+                left = self._detect_smooth(p0, mid, s_mid, switched, depth + 1)
+                right = self._detect_smooth(mid, p1, self.dot(mid.tx, mid.tl, p1.x0 - mid.x0, p1.lam - mid.lam),
+                                            False, depth + 1)
+                for sp in right:
+                    sp.s += s_mid
+                return left + right
+        self._sb = sub
+        return self._detect_pair(p0, p1, sub, switched)
 
     def trial(self, a: Point, b: Point, sigma: float) -> Point | None:
         """Corrected point on ``a``'s hyperplane at ``sigma``, from ``a``'s
@@ -355,15 +418,59 @@ class Engine:
                 kind = "branch-point" if kind != "fold" else kind
             else:
                 kind = "neimark-sacker"
+        slope = (fb - fa) / (b.lam - a.lam) if b.lam != a.lam else float("nan")
+        disc = self._discretisation(pt, kind if not use_det else "det", c, slope)
         sp = SpecialPoint(kind=kind, value=pt.lam, orbit=pt.orbit, multiplier=complex(c), angle=float(abs(np.angle(c))),
-                          multiplicity=int(cross["n"]) if cross else 1, error=err, converged=conv,
+                          multiplicity=int(cross["n"]) if cross else 1,
+                          error=err + disc if np.isfinite(disc) else err, converged=conv,
                           info={"test": "t_param" if kind == "fold" else ("bordered determinant" if use_det else
                                                                           "|mu| - 1"),
                                 "trials": trials, "bordered_det_changes": bool(a.det != b.det),
-                                "test_jumps": bool(self._jump)})
+                                "test_jumps": bool(self._jump), "bracket": float(err),
+                                "discretisation": float(disc)})
         sp._pt = pt
         sp.s = float(self.dot(a.tx, a.tl, pt.x0 - a.x0, pt.lam - a.lam))
         return sp
+
+    def _discretisation(self, pt: Point, kind: str, c: complex, slope: float) -> float:
+        """The located point's error from the discretisation: its orbit solved
+        again by the method at twice the resolution (``refined``), at the same
+        parameter.
+
+        * fold: on the hyperplane of the fold's tangent (which is normal to
+          the parameter axis there, so the refined orbit on it sits at the
+          refined branch's fold to second order): ``2 |lam' - lam|``;
+        * multiplier crossings: ``2 |psi' - psi| / |dpsi/dlam|``, ``psi = |mu|
+          - 1`` of the crossing multiplier, the slope the secant over the step.
+
+        The difference to the refined solution is the coarse error less the
+        refined one (2^-8 of it for collocation, 2^-4 for RK4 in their
+        asymptotic ranges); the factor 2 covers that, the secant's slope and
+        the second-order terms.
+
+        NaN when the refined solve fails or the test has no such estimate
+        (the bordered determinant)."""
+        if kind == "det":
+            return float("nan")
+        try:
+            m2 = self.m.refined()
+            ctx2, w2 = m2.transfer(pt.orbit)
+            if kind == "fold":
+                row = self.row(pt)
+                target = float(row[0] @ pt.x0 + row[1] * pt.lam)
+                out = newton(m2, ctx2, w2, pt.lam, tol=self.st.tol, max_iter=self.st.max_iter, row=row,
+                             target=target, line_search=False)
+                return 2.0 * abs(float(out.lam) - pt.lam) if out.ok else float("nan")
+            out = newton(m2, ctx2, w2, pt.lam, tol=self.st.tol, max_iter=self.st.max_iter, line_search=False)
+            if not out.ok or not (np.isfinite(slope) and slope != 0):
+                return float("nan")
+            mu2 = np.asarray(out.lin.multipliers(), dtype=complex)
+            if self.m.autonomous and mu2.size > 1:
+                mu2 = np.delete(mu2, int(np.argmin(np.abs(mu2 - 1.0))))
+            c2 = complex(mu2[np.argmin(np.abs(mu2 - c))])
+            return 2.0 * abs((abs(c2) - 1.0) - (abs(c) - 1.0)) / abs(slope)
+        except (ConvergenceError, np.linalg.LinAlgError, ValueError, InputError):
+            return float("nan")
 
     def _illinois(self, a, b, s0, f0, s1, f1, psi, kind):
         """Illinois (modified regula falsi) on ``psi(trial(sigma))``."""
@@ -573,6 +680,21 @@ def _mu_move(mu_a, mu_b) -> float:
         if any(0.5 <= v <= 2.0 for v in r):
             out = max(out, float(abs(mu_a[i] - mu_b[j])))
     return out
+
+
+def _wide_move(mu_a, mu_b, tol: float) -> bool:
+    """Whether a matched multiplier moves by more than ``tol`` where it may
+    have crossed the unit circle on the way: near it at either end (``|mu|``
+    in [1/2, 2]) or from one side of the imaginary axis to the other (+4 to
+    -2 passes the circle twice, or goes round it)."""
+    mu_a, mu_b = np.asarray(mu_a, complex), np.asarray(mu_b, complex)
+    if mu_a.size != mu_b.size or not (np.all(np.isfinite(mu_a)) and np.all(np.isfinite(mu_b))):
+        return False
+    for i, j in _match(mu_a, mu_b):
+        a, b = mu_a[i], mu_b[j]
+        if abs(a - b) > tol and (min(abs(a), abs(b)) <= 2.0 or a.real * b.real < 0):
+            return True
+    return False
 
 
 def _crossings(mu_a: np.ndarray, mu_b: np.ndarray) -> list[dict]:
