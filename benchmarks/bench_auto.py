@@ -8,6 +8,14 @@ Problems (each solved by both codes, alternating, one thread each):
   oscillator (``u3 = sin W t``, ``u4 = cos W t``), the period ``PAR(11)``,
   started at ``F = 0`` (``x = 0``, exact), continued in ``F`` to 0.18 (not
   timed), then in ``W`` with fold detection (``ILP = 1``, timed), NTST 40.
+* **Dead-zone oscillator** ``x'' + 0.1 x' + f_b(x) = 0.1 + 0.05 cos(W t)``,
+  ``b = 2``, ``W`` from 0.4 to 1.3: the two folds against the exact
+  piecewise-linear flow (``tests/oracles/deadzone.py``), the two grazings
+  against their closed form (casgear only: AUTO has no such test).  casgear:
+  the events on segment boundaries (exact); AUTO: ``f_b`` smoothed by
+  softplus at ``eps`` 1e-2 and 1e-3 (started at ``F = 0`` on the equilibrium
+  ``x = 2.1``, continued in ``F`` to 0.05, not timed, then both directions in
+  ``W``, timed), NTST 100.
 * **Van der Pol** ``x'' - mu (1 - x^2) x' + x = 0``, ``mu`` from 0.1 to 5: the
   periods at ``mu = 1, 2, 5`` against DOP853 at rtol 1e-13 from the orbit's own
   start (between two upward zero crossings).  AUTO: started from the
@@ -112,6 +120,30 @@ END SUBROUTINE FUNC
 END SUBROUTINE STPNT
 """ + _STUBS
 
+#: The dead-zone oscillator x'' + 0.1 x' + f(x) = 0.1 + F cos(W t), b = 2, f smoothed by
+#: softplus: eps [sp((x - b)/eps) - sp((-x - b)/eps)], sp(z) = log(1 + e^z) (PAR(3) = eps).
+DEADZONE_F90 = _HEAD + """  DOUBLE PRECISION R, E, ZP, ZM, FB
+  R = U(3)**2 + U(4)**2
+  E = PAR(3)
+  ZP = (U(1) - 2.0D0)/E
+  ZM = (-U(1) - 2.0D0)/E
+  FB = E*(MAX(ZP, 0.0D0) + LOG(1.0D0 + EXP(-ABS(ZP)))) - E*(MAX(ZM, 0.0D0) + LOG(1.0D0 + EXP(-ABS(ZM))))
+  F(1) = U(2)
+  F(2) = -0.1D0*U(2) - FB + 0.1D0 + PAR(2)*U(4)
+  F(3) = U(3) + PAR(1)*U(4) - U(3)*R
+  F(4) = -PAR(1)*U(3) + U(4) - U(4)*R
+END SUBROUTINE FUNC
+""" + _STPNT + """  PAR(1) = 0.6D0
+  PAR(2) = 0.0D0
+  PAR(3) = {eps}D0
+  PAR(11) = 2.0D0*PI/PAR(1)
+  U(1) = 2.1D0
+  U(2) = 0.0D0
+  U(3) = SIN(2.0D0*PI*T)
+  U(4) = COS(2.0D0*PI*T)
+END SUBROUTINE STPNT
+""" + _STUBS
+
 _COMMON = "NPR=10000, MXBF=0, IID=0, ITMX=12, ITNW=10, NWTN=3, IPLT=0, NBC=0, NINT=0, ISW=1, IADS=1\n"
 
 DUFFING_C_FORCE = """NDIM=4, IPS=2, IRS=0, ILP=0, ISP=0
@@ -129,6 +161,23 @@ NTST={ntst}, NCOL=4, IAD=3, JAC=0, NMX=1000
 EPSL=1e-11, EPSU=1e-11, EPSS=1e-10
 DS=0.01, DSMIN=1e-6, DSMAX={dsmax}
 UZSTOP={{1: 1.5}}
+""" + _COMMON
+
+DEADZONE_C_FORCE = """NDIM=4, IPS=2, IRS=0, ILP=0, ISP=0
+ICP=[2, 11]
+NTST={ntst}, NCOL=4, IAD=3, JAC=0, NMX=200
+EPSL=1e-10, EPSU=1e-10, EPSS=1e-8
+DS=0.005, DSMIN=1e-6, DSMAX=0.01
+UZSTOP={{2: 0.05}}
+""" + _COMMON
+
+DEADZONE_C_OMEGA = """s='{s}'
+NDIM=4, IPS=2, IRS={irs}, ILP=1, ISP=0
+ICP=[1, 11]
+NTST={ntst}, NCOL=4, IAD=3, JAC=0, NMX=2000
+EPSL=1e-11, EPSU=1e-11, EPSS=1e-10
+DS={ds}, DSMIN=1e-7, DSMAX={dsmax}
+UZSTOP={{1: [0.4, 1.3]}}
 """ + _COMMON
 
 VDP_C = """NDIM=2, IPS=2, IRS=0, ILP=0, ISP=0
@@ -312,6 +361,39 @@ def auto_duffing(exe: Path, workdir: Path, ntst: int, dsmax: float):
     return dt, folds, n_points(b)
 
 
+DZ = {"zeta": 0.05, "F_m": 0.1, "F_a": 0.05, "b": 2.0}
+
+
+def casgear_deadzone():
+    from casgear.model.examples import deadzone_oscillator
+    from casgear.orbits import Collocation, continuation, find_orbit
+    from tests.oracles import deadzone as dz
+
+    s = deadzone_oscillator()
+    t = time.process_time()
+    o = find_orbit(s, {**DZ, "omega": 0.6}, x0=dz.CASES["hysteresis_small"]["x_guess"],
+                   method=Collocation(estimate_accuracy=False))
+    br = continuation(o, "omega", (0.4, 1.3), ds=0.02)
+    dt = time.process_time() - t
+    return dt, sorted(sp.value for sp in br.special("fold")), len(br.points), \
+        sorted(sp.value for sp in br.special("grazing"))
+
+
+def auto_deadzone(exe: Path, workdir: Path, ntst: int, dsmax: float):
+    """Both directions from Omega = 0.6 (two runs, both timed)."""
+    _, _, s1 = run_auto(exe, DEADZONE_C_FORCE.format(ntst=ntst), workdir)
+    lab = [q["label"] for q in parse_s(s1) if abs(q["par"][1] - 0.05) < 1e-9][-1]
+    (workdir / "s.dzforce").write_text(s1)
+    total, folds, npts = 0.0, [], 0
+    for ds in (0.005, -0.005):
+        dt, b, s2 = run_auto(exe, DEADZONE_C_OMEGA.format(s="dzforce", irs=lab, ntst=ntst, ds=ds, dsmax=dsmax),
+                             workdir)
+        total += dt
+        folds += [q["par"][0] for q in parse_s(s2) if q["type"] == 5]
+        npts += n_points(b)
+    return total, sorted(folds), npts
+
+
 def casgear_vdp(intervals: int, adaptive: bool = True):
     from casgear.model.examples import van_der_pol
     from casgear.orbits import Collocation, continuation, find_orbit
@@ -377,6 +459,35 @@ def main(argv=None) -> int:
             err = max(abs(f - r) / r for f, r in zip(folds, refs)) if len(folds) == 2 else float("nan")
             print(f"  {code:9s} {mesh:12s} {dt:7.3f} s  x{dt / base:5.2f}  points {npts:4d}  folds {len(folds)}  "
                   f"max error {err:.1e}")
+        # --- the dead-zone oscillator: casgear's events against AUTO's smoothing
+        from tests.oracles import deadzone as dz
+
+        want = sorted(f["value"] for f in dz.CASES["resonance_folds"]["folds"])
+        graz = sorted(dz.grazing_omegas(DZ["zeta"], DZ["F_m"], DZ["F_a"]))
+        exes = {eps: build(wd, f"dz{i}", DEADZONE_F90.replace("{eps}", repr(eps)))
+                for i, eps in enumerate((1e-2, 1e-3))}
+        casgear_deadzone()
+        rows = {}
+        for _ in range(args.repeat):
+            for key, fn in [(("casgear", "events, 64"), casgear_deadzone)] + \
+                    [(("AUTO-07p", f"eps {eps:g}, NTST 100"), lambda e=exe: auto_deadzone(e, wd, 100, 0.02))
+                     for eps, exe in exes.items()]:
+                r = fn()
+                best = rows.get(key)
+                if best is None or r[0] < best[0]:
+                    rows[key] = r
+        print(f"\nDead-zone oscillator (b = 2, F_a = 0.05, Omega 0.4..1.3), exact folds {want[0]:.12f}, "
+              f"{want[1]:.12f}, grazings {graz[0]:.10f}, {graz[1]:.10f}")
+        base = rows[("casgear", "events, 64")][0]
+        for (code, how), r in rows.items():
+            dt, folds, npts = r[:3]
+            err = max(abs(f - w) / w for f, w in zip(folds, want)) if len(folds) == 2 else float("nan")
+            extra = ""
+            if len(r) > 3:
+                ge = max(abs(g - w) / w for g, w in zip(r[3], graz)) if len(r[3]) == 2 else float("nan")
+                extra = f"  grazings {len(r[3])}  max error {ge:.1e}"
+            print(f"  {code:9s} {how:20s} {dt:7.3f} s  x{dt / base:5.2f} of casgear  points {npts:4d}  "
+                  f"folds {len(folds)}  max error {err:.1e}{extra}")
         # --- van der Pol periods
         casgear_vdp(64)
         rows = {}

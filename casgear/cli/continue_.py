@@ -149,10 +149,6 @@ def run(args) -> int:
     from casgear.solve.settings import check_int
     from casgear.spec import load_model
 
-    import numpy as np
-
-    from casgear.errors import ConvergenceError
-
     # --- every input checked before anything is built or written ------------
     check_sizes(args)
     check_int("--switch-pd", args.switch_pd, 0, "levels", hi=20)
@@ -244,7 +240,7 @@ def run(args) -> int:
 
     from casgear.io import provenance, write_json, write_table
     from casgear.orbits import pd_cascade
-    from casgear.orbits.branches import _passes, child_label, clear_checkpoint, switch_order, switch_period_doubling
+    from casgear.orbits.branches import clear_checkpoint, switch_cascade
 
     x0, cycle0 = None, 0
     if seed_kind == "sweep":
@@ -297,35 +293,12 @@ def run(args) -> int:
     quiet = args.quiet
     main = continuation(orbit, param, (lo, hi), direction=args.direction, settings=st, show_progress=not quiet,
                         checkpoint=ck / "P1", resume=args.resume, label=f"P{periods}")
-    switch_errors = []
+    def warn(rec):
+        print(f"casgear: warning: no doubled branch from the period doubling of {rec['branch']} at {param} = "
+              f"{rec['value']:.10g}: {rec['error']}", file=sys.stderr)
 
-    def cascade(br, depth):
-        if depth <= 0:
-            return
-        for sp in switch_order(br)[: st.max_switch]:
-            if any(c.parent is sp or _passes(c, sp) for c in br.children):
-                continue
-            lab = child_label(br)
-            name = lab.replace(">", "-")
-            try:
-                child = switch_period_doubling(br, sp, show_progress=not quiet, label=lab,
-                                               checkpoint=ck / name, resume=args.resume)
-            except (ConvergenceError, np.linalg.LinAlgError) as exc:
-                # a numerical failure of the switch is a result (recorded, printed, in
-                # continuation.json); anything else (a checkpoint that cannot be read, a bug)
-                # stops the run
-                msg = str(exc).splitlines()[0][:300] if str(exc) else type(exc).__name__
-                sp.info["switch_error"] = msg
-                switch_errors.append({"branch": br.label, "value": float(sp.value), "child": lab, "error": msg})
-                print(f"casgear: warning: no doubled branch from the period doubling of {br.label} at {param} = "
-                      f"{sp.value:.10g}: {msg}", file=sys.stderr)
-                continue
-            br.children.append(child)
-            cascade(child, depth - 1)
-            if child.stops.get("forward", "").startswith("merged"):
-                continue
-
-    cascade(main, args.switch_pd)
+    switch_errors = switch_cascade(main, args.switch_pd, show_progress=not quiet, checkpoint=ck, resume=args.resume,
+                                   on_error=warn)
     all_br = main.all_branches()
     files = []
     names = {}

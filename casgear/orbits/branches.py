@@ -86,6 +86,7 @@ import math
 import re
 import time
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
@@ -110,6 +111,7 @@ __all__ = [
     "switchable",
     "switch_order",
     "child_label",
+    "switch_cascade",
 ]
 
 _DIRECTIONS = {"both": (1, -1), "forward": (1,), "up": (1,), "+": (1,), "backward": (-1,), "down": (-1,), "-": (-1,)}
@@ -430,7 +432,7 @@ def continuation(orbit: PeriodicOrbit, param: str, bounds: Sequence[float], *, d
                   label=label or f"P{orbit.periods}")
     branch.seconds = time.perf_counter() - t_start
     if switch_pd:
-        _switch_all(branch, switch_pd, show_progress)
+        switch_cascade(branch, switch_pd, show_progress=show_progress)
     branch.seconds = time.perf_counter() - t_start
     return branch
 
@@ -654,21 +656,66 @@ def child_label(branch: Branch) -> str:
     return base if n == 0 else base + "bcdefghijklmnopqrstuvwxyz"[min(n - 1, 24)]
 
 
-def _switch_all(branch: Branch, depth: int, show_progress: bool) -> None:
-    if depth <= 0:
-        return
-    pds = switch_order(branch)[: branch.settings.max_switch]
-    for sp in pds:
-        # a PD the previous child already reached (a period-doubling bubble) gives the same branch
-        if any(_passes(c, sp) for c in branch.children):
-            continue
-        try:
-            child = switch_period_doubling(branch, sp, show_progress=show_progress, label=child_label(branch))
-        except (InputError, ConvergenceError, np.linalg.LinAlgError) as exc:
-            sp.info["switch_error"] = str(exc)
-            continue
-        branch.children.append(child)
-        _switch_all(child, depth - 1, show_progress)
+def switch_cascade(branch: Branch, depth: int, *, show_progress: bool = False, checkpoint=None, resume: bool = False,
+                   on_error: Callable[[dict], None] | None = None) -> list[dict]:
+    """The period-doubling cascade by branch switching, ``depth`` levels deep,
+    into ``branch.children`` (and theirs): from each branch its switchable
+    period doublings (:func:`switch_order`, at most ``settings.max_switch``),
+    skipping those a child already reached (a period-doubling bubble), each
+    child labelled by :func:`child_label`.  ``continuation(..., switch_pd=)``
+    and ``casgear continue --switch-pd`` both use it.
+
+    Parameters
+    ----------
+    checkpoint : path, optional
+        A directory: each child checkpoints into ``checkpoint / label`` (with
+        ``>`` written ``-``), and ``resume`` continues from there.
+    on_error : callable, optional
+        Called with each switch failure's record (a numerical failure of a
+        switch is a result, not an error; anything else, e.g. a checkpoint
+        that cannot be read, propagates).
+
+    Returns
+    -------
+    list of dict
+        The failures: ``branch``, ``value``, ``child``, ``error`` (also in
+        ``sp.info["switch_error"]``).  An autonomous branch is not switched
+        (one record; not implemented).
+    """
+    errors: list[dict] = []
+
+    def fail(br, sp, lab, msg):
+        sp.info["switch_error"] = msg
+        rec = {"branch": br.label, "value": float(sp.value), "child": lab, "error": msg}
+        errors.append(rec)
+        if on_error is not None:
+            on_error(rec)
+
+    def go(br: Branch, level: int) -> None:
+        if level <= 0:
+            return
+        pds = switch_order(br)[: br.settings.max_switch]
+        if pds and br.points and br.points[0].autonomous:
+            for sp in pds:
+                fail(br, sp, child_label(br), "period-doubling switching of autonomous orbits is not implemented")
+            return
+        for sp in pds:
+            # a PD the previous child already reached (a period-doubling bubble) gives the same branch
+            if any(c.parent is sp or _passes(c, sp) for c in br.children):
+                continue
+            lab = child_label(br)
+            ck = None if checkpoint is None else Path(checkpoint) / lab.replace(">", "-")
+            try:
+                child = switch_period_doubling(br, sp, show_progress=show_progress, label=lab, checkpoint=ck,
+                                               resume=resume)
+            except (ConvergenceError, np.linalg.LinAlgError) as exc:
+                fail(br, sp, lab, str(exc).splitlines()[0][:300] if str(exc) else type(exc).__name__)
+                continue
+            br.children.append(child)
+            go(child, level - 1)
+
+    go(branch, int(depth))
+    return errors
 
 
 def _passes(child: Branch, sp: SpecialPoint) -> bool:

@@ -277,6 +277,15 @@ class Engine:
             split = self._split_at_signature(a, b, sigma_b, switched)
             if split is not None:
                 return split
+        return self._detect_pair_plain(a, b, sigma_b, switched)
+
+    def _detect_pair_plain(self, a: Point, b: Point, sigma_b: float, switched: bool = False,
+                           grazing: bool = True) -> list[SpecialPoint]:
+        kinds = self.st.detect if grazing else tuple(k for k in self.st.detect if k != "grazing")
+        if switched:
+            kinds = tuple(k for k in kinds if k in ("period-doubling", "neimark-sacker", "grazing"))
+        if not kinds:
+            return []
         found: list[SpecialPoint] = []
         fold = np.sign(a.tl) != np.sign(b.tl) and a.tl != 0 and b.tl != 0 and not switched
         crossings = _crossings(a.mut, b.mut)
@@ -307,17 +316,70 @@ class Engine:
         orbit's multipliers are continuous there but not smooth (a square
         root), so a crossing test bracketed across it misplaces its zero
         (issue 17.4: a period doubling 6.4e-5 below a back-flank grazing was
-        put on the grazing's other side).  The step is cut where the signature
-        changes (bisection on ``sigma``, to ``loc_tol``) into two pieces of
-        one signature each; their crossings are detected and localised on
-        their own (a piece whose multipliers move by more than ``max_dmu``
-        is halved again), the grazing on the whole step.  None: no clean cut
-        (a trial failed or found a third signature)."""
-        st = self.st
+        put on the grazing's other side).  The step is cut at the grazing into
+        two pieces of one signature each: the grazing's localisation ends on
+        a point of its excursion's side next to it; on the other side a trial
+        a little beyond it (``1e-8`` of the step, then ten times more until
+        the signature is the other one); when the grazing's localisation did
+        not converge to 1e-9, bisection on ``sigma`` instead.  The crossings and folds of each
+        piece are detected and localised on their own (a piece whose
+        multipliers move by more than ``max_dmu`` is halved again), those of
+        the gap between them (<= ~1e-8 of the step) across it.  None: no clean
+        cut (a failed trial, a third signature)."""
+        gr = self.grazings(a, b, sigma_b)
+        scale = max(1.0, abs(a.lam))
+        near = [g for g in gr if getattr(g, "_pt", None) is not None and g._pt.key in (a.key, b.key)
+                and g.converged and g.error <= 1e-9 * scale]
+        cut = self._cut_beside(a, b, sigma_b, min(near, key=lambda g_: g_.s)) if near else None
+        if cut is None:
+            cut = self._bisect_signature(a, b, sigma_b)
+        if cut is None:
+            return None
+        pa, sa, pb, sb = cut
+        out: list[SpecialPoint] = list(gr) if "grazing" in self.st.detect else []
+        pieces = ((a, 0.0, pa, switched), (pa, sa, pb, False), (pb, sb, b, False))
+        for p0, s0, p1, first in pieces:
+            if p0 is p1:
+                continue
+            sub = self.dot(p0.tx, p0.tl, p1.x0 - p0.x0, p1.lam - p0.lam)
+            if p0 is pa and p1 is pb:
+                # the gap across the grazing: only crossings (its ends' keys differ)
+                if not _crossings(pa.mut, pb.mut) and np.sign(pa.tl) == np.sign(pb.tl):
+                    continue
+                found = self._detect_pair_plain(p0, p1, sub, first, grazing=False)
+            else:
+                found = self._detect_smooth(p0, p1, sub, first, 0)
+            for sp in found:
+                sp.s += self.dot(a.tx, a.tl, p0.x0 - a.x0, p0.lam - a.lam)
+                out.append(sp)
+        return out
+
+    def _cut_beside(self, a: Point, b: Point, sigma_b: float, g: SpecialPoint):
+        """``(pa, sa, pb, sb)``: the localised grazing's point and a trial on
+        its other side (1e-8 of the step beyond it, then ten times more), or
+        None."""
+        pg, sg = g._pt, float(g.s)
+        on_a = pg.key == a.key
+        other = b.key if on_a else a.key
+        for k in range(7):
+            off = abs(sigma_b) * 1e-8 * 10.0 ** k * (1.0 if sigma_b > 0 else -1.0)
+            s_try = sg + off if on_a else sg - off
+            if not (min(0.0, sigma_b) < s_try < max(0.0, sigma_b)):
+                return None
+            self._sb = sigma_b
+            pt = self.trial(a, b, s_try)
+            if pt is not None and pt.key == other:
+                return (pg, sg, pt, s_try) if on_a else (pt, s_try, pg, sg)
+        return None
+
+    def _bisect_signature(self, a: Point, b: Point, sigma_b: float):
+        """``(pa, sa, pb, sb)``: the last points of either signature by
+        bisection on ``sigma`` (to ``loc_tol`` in the parameter), or None (a
+        failed trial, a third signature)."""
         pa, sa, pb, sb = a, 0.0, b, float(sigma_b)
         scale = max(1.0, abs(a.lam))
         for _ in range(60):
-            if abs(pb.lam - pa.lam) <= st.loc_tol * scale or abs(sb - sa) <= 1e-14 * abs(sigma_b):
+            if abs(pb.lam - pa.lam) <= self.st.loc_tol * scale or abs(sb - sa) <= 1e-14 * abs(sigma_b):
                 break
             sm = 0.5 * (sa + sb)
             self._sb = sigma_b
@@ -330,19 +392,7 @@ class Engine:
                 pb, sb = pt, sm
             else:
                 return None
-        out: list[SpecialPoint] = []
-        kinds = self.st.detect
-        if "grazing" in kinds:
-            self._sb = sigma_b
-            out += self.grazings(a, b, sigma_b)
-        for p0, s0, p1, first in ((a, 0.0, pa, switched), (pb, sb, b, False)):
-            if p0 is p1:
-                continue
-            sub = self.dot(p0.tx, p0.tl, p1.x0 - p0.x0, p1.lam - p0.lam)
-            for sp in self._detect_smooth(p0, p1, sub, first, 0):
-                sp.s += self.dot(a.tx, a.tl, p0.x0 - a.x0, p0.lam - a.lam)
-                out.append(sp)
-        return out
+        return pa, sa, pb, sb
 
     def _detect_smooth(self, p0: Point, p1: Point, sub: float, switched: bool, depth: int) -> list[SpecialPoint]:
         """Crossings between two points of one signature; halved while the
