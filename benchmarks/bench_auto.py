@@ -494,6 +494,7 @@ def main(argv=None) -> int:
         for _ in range(args.repeat):
             for key, fn in ((("AUTO-07p", "NTST 100"), lambda: auto_vdp(exe_v, wd, 100, 0.2)),
                             (("casgear", "64 adaptive"), lambda: casgear_vdp(64)),
+                            (("casgear", "100 adaptive"), lambda: casgear_vdp(100)),
                             (("casgear", "64 uniform"), lambda: casgear_vdp(64, adaptive=False))):
                 dt, errs, npts = fn()
                 best = rows.get(key)

@@ -62,7 +62,7 @@ def test_resonance_folds_against_exact_flow(resonance):
     got = sorted(sp.value for sp in folds)
     assert len(got) == 2
     for g, w in zip(got, want):
-        assert abs(g - w) <= 1e-8 * w, (g, w)        # measured: 4e-13 and 5e-15
+        assert abs(g - w) <= 1e-8 * w, (g, w)        # measured: 4e-12 and 3e-10 (earlier 4e-13, 5e-15)
     for sp in folds:
         assert abs(sp.multiplier - 1) < 1e-6
         assert sp.converged

@@ -472,7 +472,8 @@ class Engine:
         disc = self._discretisation(pt, kind if not use_det else "det", c, slope)
         sp = SpecialPoint(kind=kind, value=pt.lam, orbit=pt.orbit, multiplier=complex(c), angle=float(abs(np.angle(c))),
                           multiplicity=int(cross["n"]) if cross else 1,
-                          error=err + disc if np.isfinite(disc) else err, converged=conv,
+                          error=err + (disc + self.st.tol * max(1.0, abs(pt.lam)) if np.isfinite(disc) else 0.0),
+                          converged=conv,
                           info={"test": "t_param" if kind == "fold" else ("bordered determinant" if use_det else
                                                                           "|mu| - 1"),
                                 "trials": trials, "bordered_det_changes": bool(a.det != b.det),
@@ -493,6 +494,8 @@ class Engine:
         * multiplier crossings: ``2 |psi' - psi| / |dpsi/dlam|``, ``psi = |mu|
           - 1`` of the crossing multiplier, the slope the secant over the step.
 
+        The error reported adds to it the corrector's tolerance (``tol``
+        relative to the parameter: the located orbit is a solution to that).
         The difference to the refined solution is the coarse error less the
         refined one (2^-8 of it for collocation, 2^-4 for RK4 in their
         asymptotic ranges); the factor 2 covers that, the secant's slope and

@@ -18,26 +18,21 @@ import numpy as np
 
 __all__ = ["NodeFunctions", "node_functions", "call"]
 
-#: ``(id(F), thread) -> (F, buffer, run, input sizes, output sizes)`` (F kept, so its id stays its own).
-_BUFFERS: dict = {}
-
-
-def call(F: ca.Function, args) -> list[np.ndarray]:
+def call(F: ca.Function, args, buffers: dict | None = None) -> list[np.ndarray]:
     """Evaluate ``F`` on numpy arrays through ``Function.buffer`` (no DM
     conversions: 30x faster than a DM call for ~10^4 columns).  An argument
     with a single column is broadcast over a mapped function's columns.
-    Outputs are dense ``(rows, cols)`` arrays, new on every call.  The buffer
-    and the sizes of a Function are made once per thread (a buffer is not
-    shared between threads)."""
-    key = (id(F), threading.get_ident())
-    ent = _BUFFERS.get(key)
-    if ent is None or ent[0] is not F:
-        if len(_BUFFERS) > 512:
-            _BUFFERS.clear()
+    Outputs are dense ``(rows, cols)`` arrays, new on every call.
+    ``buffers``: the caller's dict for ``F`` alone, where the buffer and the
+    sizes are kept per thread (a buffer is not shared between threads)."""
+    key = threading.get_ident()
+    ent = None if buffers is None else buffers.get(key)
+    if ent is None:
         buf, run = F.buffer()
-        ent = _BUFFERS[key] = (F, buf, run, [F.size_in(i) for i in range(F.n_in())],
-                               [F.size_out(i) for i in range(F.n_out())])
-    _, buf, run, size_in, size_out = ent
+        ent = (buf, run, [F.size_in(i) for i in range(F.n_in())], [F.size_out(i) for i in range(F.n_out())])
+        if buffers is not None:
+            buffers[key] = ent
+    buf, run, size_in, size_out = ent
     keep = []
     for i, a in enumerate(args):
         r, c = size_in[i]
@@ -77,7 +72,7 @@ class NodeFunctions:
             if len(self._maps) > 96:
                 self._maps.clear()
             F = self.fns[name].map(int(n)) if n > 1 else self.fns[name]
-            self._maps[k] = lambda *args, F=F: call(F, args)
+            self._maps[k] = lambda *args, F=F, bufs={}: call(F, args, bufs)  # noqa: B006 - this map's buffers
         return self._maps[k]
 
 
