@@ -9,6 +9,7 @@ cached on disk by content hash) and loaded lazily: nothing is built at import.
 from __future__ import annotations
 
 import hashlib
+import threading
 import warnings
 from typing import Callable
 
@@ -17,16 +18,24 @@ import numpy as np
 
 __all__ = ["NodeFunctions", "node_functions", "call"]
 
-
-def call(F: ca.Function, args) -> list[np.ndarray]:
+def call(F: ca.Function, args, buffers: dict | None = None) -> list[np.ndarray]:
     """Evaluate ``F`` on numpy arrays through ``Function.buffer`` (no DM
     conversions: 30x faster than a DM call for ~10^4 columns).  An argument
     with a single column is broadcast over a mapped function's columns.
-    Outputs are dense ``(rows, cols)`` arrays."""
-    buf, run = F.buffer()
+    Outputs are dense ``(rows, cols)`` arrays, new on every call.
+    ``buffers``: the caller's dict for ``F`` alone, where the buffer and the
+    sizes are kept per thread (a buffer is not shared between threads)."""
+    key = threading.get_ident()
+    ent = None if buffers is None else buffers.get(key)
+    if ent is None:
+        buf, run = F.buffer()
+        ent = (buf, run, [F.size_in(i) for i in range(F.n_in())], [F.size_out(i) for i in range(F.n_out())])
+        if buffers is not None:
+            buffers[key] = ent
+    buf, run, size_in, size_out = ent
     keep = []
     for i, a in enumerate(args):
-        r, c = F.size_in(i)
+        r, c = size_in[i]
         a = np.asarray(a, dtype=float)
         if a.size == r * c:
             a = a.reshape(c, r) if a.ndim == 1 or c == 1 else a.reshape(r, c).T
@@ -38,8 +47,7 @@ def call(F: ca.Function, args) -> list[np.ndarray]:
         keep.append(a)
         buf.set_arg(i, memoryview(a))
     outs = []
-    for i in range(F.n_out()):
-        r, c = F.size_out(i)
+    for i, (r, c) in enumerate(size_out):
         o = np.empty((c, r))
         outs.append(o)
         buf.set_res(i, memoryview(o))
@@ -64,7 +72,7 @@ class NodeFunctions:
             if len(self._maps) > 96:
                 self._maps.clear()
             F = self.fns[name].map(int(n)) if n > 1 else self.fns[name]
-            self._maps[k] = lambda *args, F=F: call(F, args)
+            self._maps[k] = lambda *args, F=F, bufs={}: call(F, args, bufs)  # noqa: B006 - this map's buffers
         return self._maps[k]
 
 
