@@ -119,10 +119,10 @@ def test_symmetric_period_doubling_one_group_of_multiplicity_n_minus_1(symmetric
     assert groups[1]["value"] - groups[0]["value"] > 0.1
 
 
-@pytest.mark.xfail(strict=True, reason="orbits engine: N - 1 nearly equal multipliers (a split degeneracy) are "
-                                       "each localised onto the same crossing (issue 23 item 2; reported to the "
-                                       "lead, casgear/orbits/engine.py localise)")
 def test_split_degeneracy_located_separately():
+    """Four oscillators with slightly different stiffnesses (the symmetry split): three transverse
+    multipliers cross -1 about 1.8e-3 apart in Omega, inside one continuation step; each is located on its
+    own root (the engine's rank test function), against det(M + I) = 0 of the DOP853 monodromy."""
     eps = (0.0, 2e-3, 4e-3, 6e-3)
     s = coupled(4, eps)
     o = find_orbit(s, {"omega": 2.4}, periods=1, integrator=RK4(steps_per_period=256), estimate_accuracy=False)

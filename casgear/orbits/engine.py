@@ -289,6 +289,7 @@ class Engine:
         found: list[SpecialPoint] = []
         fold = np.sign(a.tl) != np.sign(b.tl) and a.tl != 0 and b.tl != 0 and not switched
         crossings = _crossings(a.mut, b.mut)
+        _rank_crossings(crossings, a.mut)
         plus = [c for c in crossings if c["type"] == "+1"] if not switched else []
         if fold:
             if plus:
@@ -436,6 +437,12 @@ class Engine:
             if use_det:
                 return float(pt.det)
             mu = pt.mut
+            if cross is not None and "rank" in cross and mu.size > cross["rank"]:
+                # one of several real multipliers crossing in this step: the rank-th largest modulus
+                # (an order statistic: continuous, and its root is this crossing, not a neighbour's)
+                c = complex(mu[np.argsort(-np.abs(mu), kind="stable")[cross["rank"]]])
+                known[s] = c
+                return float(abs(c) - 1.0)
             cand = mu
             if s in known:
                 est = known[s]
@@ -748,6 +755,27 @@ def _wide_move(mu_a, mu_b, tol: float) -> bool:
         if abs(a - b) > tol and (min(abs(a), abs(b)) <= 2.0 or a.real * b.real < 0):
             return True
     return False
+
+
+def _rank_crossings(crossings: list[dict], mu_a: np.ndarray) -> None:
+    """Several simple real crossings in one step, all in one direction
+    (nearly equal multipliers of a split symmetry leaving or entering the
+    unit circle a little apart): each gets ``rank``, the position in the
+    moduli sorted in decreasing order whose crossing of 1 is that crossing.
+    Outward, with ``m`` moduli above 1 at the step's start, the ``j``-th
+    crossing is where the ``(m + j)``-th largest modulus reaches 1; inward,
+    the ``(m - 1 - j)``-th.  Tracking "the multiplier nearest the
+    interpolated one" instead lands every localisation on the same root.
+    Left alone when complex crossings share the step (a pair takes two
+    ranks) or the multiplicities are not 1."""
+    if len(crossings) < 2 or any(c["type"] == "complex" or c.get("n", 1) != 1 for c in crossings):
+        return
+    out = [abs(c["mu_b"]) > 1.0 for c in crossings]
+    if len(set(out)) != 1:
+        return
+    m = int(np.sum(np.abs(np.asarray(mu_a)) > 1.0))
+    for j, c in enumerate(crossings):
+        c["rank"] = m + j if out[0] else m - 1 - j
 
 
 def _crossings(mu_a: np.ndarray, mu_b: np.ndarray) -> list[dict]:
