@@ -317,8 +317,31 @@ def declared_fit(path: str | Path | None = None) -> dict[str, Any]:
 
 
 def fitted_params(path=None) -> Params | None:
+    """The fitted set as :class:`Params` when the file was written by this module's continuation fit (one
+    damping ratio); None for the protocol search's record (studies/paper_search.py: :func:`fitted_point`)."""
     rec = declared_fit(path)
-    return Params(**rec["params"]) if "params" in rec else None
+    return Params(**rec["params"]) if "params" in rec and "zeta" in rec["params"] else None
+
+
+def search_module():
+    """studies/paper_search.py as a module (the global search by the paper's protocol, issue 22)."""
+    import importlib.util
+
+    name = "casgear_studies.paper_search"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name("paper_search.py"))
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        spec.loader.exec_module(mod)
+    return sys.modules[name]
+
+
+def fitted_point(path=None):
+    """The fitted set (:class:`paper_search.Point`) of the protocol search's record, or None."""
+    rec = declared_fit(path)
+    if "params" not in rec or "zeta_sp" not in rec["params"]:
+        return None
+    return search_module().Point(**rec["params"])
 
 
 def model_text(par: Params, ends: dict[str, Any], extra: dict[str, Any], *, fault: bool = False) -> str:
@@ -505,7 +528,9 @@ def fit_main(argv=None) -> int:
     ap.add_argument("--which", nargs="+", choices=("omega", "b"), default=["omega", "b"],
                     help="sweeps whose ends enter the objective (the record always has both)")
     ap.add_argument("--out", default="results/paper_fit")
-    ap.add_argument("--models", default=None, help="where to write the model files (default: the bundled models/)")
+    ap.add_argument("--models", default=None,
+                    help="where to write the model files (default: --out; the shipped models/paper-fitted*.toml "
+                         "come from studies/paper_search.py, the protocol search)")
     a = ap.parse_args(argv)
     start = Params(**json.loads(a.start)) if a.start else None
     res = fit(phasings=tuple(a.phasing), max_evals=a.max_evals, start=start, free=tuple(a.free),
@@ -515,7 +540,7 @@ def fit_main(argv=None) -> int:
     extra = {"objective": objective(residuals(ends)), "evaluations": res["evaluations"],
              "fit_seconds": round(res["seconds"], 1),
              "command": "python studies/paper_fit.py fit" + _cmdline(argv if argv is not None else sys.argv[2:])}
-    mdir = Path(a.models) if a.models else models_dir()
+    mdir = Path(a.models) if a.models else Path(a.out)
     write_text(mdir / f"{FITTED_MODEL}.toml", model_text(par, ends, extra))
     write_text(mdir / f"{FITTED_MODEL}-fault.toml", model_text(par, ends, extra, fault=True))
     write_json(Path(a.out) / "paper_fit_log.json", {"best": par.as_dict(), "ends": ends, "log": res["log"]})
@@ -794,44 +819,58 @@ def _fitted_claims(ctx: StudyContext, quick: bool) -> dict[str, list[dict]]:
     return out
 
 
+def _verdict(v, t):
+    """yes: within 0.03 of the paper (the issue's tolerance for 0.69); partly: within 10 %; else no."""
+    if v is None or not math.isfinite(v):
+        return "no"
+    return "yes" if abs(v - t) <= 0.03 else "partly" if abs(v - t) <= 0.1 * t else "no"
+
+
 def compute(ctx: StudyContext) -> StudyResult:
-    """Interval ends by continuation (default and fitted model), their brute-force confirmation, the
-    sensitivity to each unknown parameter (full mode), and the paper's sweep claims on the fitted model."""
+    """Interval ends of the default model by continuation, of the fitted model by the paper's protocol
+    (declared by the search, every end checked afresh on a 0.0025 grid), the sensitivity to each unknown
+    parameter (full mode), and the paper's sweep claims on the fitted model."""
     from casgear.io import write_json
 
     mode = ctx.mode.name
     work = ctx.out / "paper_fit"
     work.mkdir(parents=True, exist_ok=True)
-    fitted = fitted_params()
+    fitted = fitted_point()
     rec = declared_fit()
     figs, claims, notes, tables = [], [], [], {}
     if fitted is None:
-        notes.append("models/paper-fitted.toml is missing: run `python studies/paper_fit.py fit`.")
+        notes.append("models/paper-fitted.toml carries no record of the protocol search: run studies/paper_search.py "
+                     "(docs/paper-fit.md).")
+    ends_fit = {k: v for k, v in (rec.get("ends") or {}).items() if v is not None}
     if mode == "smoke":
         notes.append("smoke mode: no continuation or sweep; the fitted model's declared interval ends only.")
-        ends_def, ends_fit = {}, {k: v for k, v in (rec.get("ends") or {}).items() if v is not None}
+        ends_def = {}
     elif mode == "full":
         ends_def = interval_ends(DEFAULT)
-        ends_fit = interval_ends(fitted) if fitted is not None else {}
-    else:  # quick: the first end of the Omega sweep afresh, the others as declared by the fit
+    else:  # quick: the first end of the default model's Omega sweep afresh
         ends_def = interval_ends(DEFAULT, which=("omega",), omega_hi=0.56)
         ends_def = {k: ends_def[k] for k in ("omega_p1_end", "omega_p1_kind")}
-        ends_fit = {k: v for k, v in (rec.get("ends") or {}).items() if v is not None}
         notes.append("quick mode: the default model's first end of the Omega sweep is continued afresh (up to "
-                     "Omega = 0.56); the fitted model's ends are the fit's declared values "
-                     "(models/paper-fitted.toml; the full run continues them afresh), checked here by the "
-                     "brute-force sweeps.")
+                     "Omega = 0.56).")
+    fine = {}
+    if mode != "smoke" and fitted is not None:
+        ps = search_module()
+        fine = {r["end"]: r for r in ps.fine_check(FITTED_MODEL, ends_fit)}
     fnum = lambda v: f"{v:.4g}" if isinstance(v, (int, float)) and v is not None and math.isfinite(v) else "-"  # noqa: E731
     rows = []
     for k, t in TARGETS.items():
-        rows.append({"interval end": k, "paper": t, "default model": ends_def.get(k, float("nan")),
-                     "fitted model": ends_fit.get(k, float("nan")) if ends_fit.get(k) is not None else float("nan"),
-                     "residual (fitted - paper)": (ends_fit[k] - t) if ends_fit.get(k) is not None else float("nan")})
-    tables["interval ends by continuation (b in the paper's units)"] = rows
+        f = ends_fit.get(k)
+        rows.append({"interval end": k, "paper": t, "default model (continuation)": ends_def.get(k, float("nan")),
+                     "fitted model (protocol, step 0.01)": f if f is not None else float("nan"),
+                     "residual (fitted - paper)": (f - t) if f is not None else float("nan"),
+                     "fitted, 0.0025 grid": fine[k]["fine_end"] if k in fine else float("nan")})
+    tables["interval ends: default model by continuation, fitted model by the paper's protocol (b in the paper's "
+           "units)"] = rows
     if fitted is not None:
-        notes.append(f"Fitted model (models/paper-fitted.toml): {fitted}; declared objective "
-                     f"{rec.get('objective', float('nan')):.4g} after {rec.get('evaluations', '?')} continuation runs.")
-    # the interval-end claims, both models
+        notes.append(f"Fitted model (models/paper-fitted.toml): {fitted}; torque {rec.get('torque', 100)} N m; "
+                     f"R_omega {rec.get('R_omega', float('nan')):.4g}, R_b {rec.get('R_b', float('nan')):.4g} by the "
+                     f"protocol; evaluations {rec.get('evaluations')}.")
+    # the interval-end claims: default model by continuation, fitted model by the protocol
     for k, paper in (("omega_p1_end", "Health, b = 2: period-1 up to Omega = 0.69 (first end of the Omega sweep)."),
                      ("omega_window_lo", "Health, b = 2: periodic (period-1) again from Omega = 1.28."),
                      ("omega_window_hi", "Health, b = 2: ... up to Omega = 1.48."),
@@ -840,32 +879,39 @@ def compute(ctx: StudyContext) -> StudyResult:
                      ("b_window_hi", "Health, Omega = 1.6: ... up to b = 1.53.")):
         t = TARGETS[k]
         d, f = ends_def.get(k), ends_fit.get(k)
-
-        def verdict(v):
-            if v is None or not math.isfinite(v):
-                return "no"
-            return "yes" if abs(v - t) <= 0.02 * max(1.0, t) else "partly" if abs(v - t) <= 0.1 * t else "no"
-        c = Claim(where="Secs. 3.1-3.2 (interval ends)", paper=paper,
-                  ours=(f"continuation: {fnum(d)}" if d is not None else "not computed in this mode"),
-                  agree=verdict(d) if d is not None else "n/a",
-                  fitted=f"continuation: {fnum(f)} (residual {fnum(f - t) if f is not None else '-'})"
-                  if f is not None else "", fitted_agree=verdict(f) if f is not None else "",
-                  note="where the union of the stable stretches of the healthy period-1 branch ends; windows: "
-                       "the next interval of that union nearest the paper's (docs/paper-fit.md)")
-        claims.append(c)
-    # brute-force confirmation of the fitted ends
-    if mode != "smoke" and fitted is not None:
-        conf = confirm(ctx, "fitted", ends_fit)
-        tables["brute-force confirmation of the fitted model's interval ends (500 transient periods, RK4)"] = conf
-        for r in conf:
+        if fitted is None:
+            fcol, fag = "", ""
+        elif f is None:
+            fcol, fag = "protocol: no such interval in the cold-start sweep (step 0.01)", "no"
+        else:
+            fr = fine.get(k)
+            fcol = (f"protocol: {f:.3f} (residual {f - t:+.3f}; step 0.01)"
+                    + (f"; 0.0025 grid: {fr['fine_end']:.4f} (residual {fr['fine_end'] - t:+.4f})"
+                       if fr and math.isfinite(fr["fine_end"]) else "; 0.0025 grid: no change within 0.0075"
+                       if fr else ""))
+            fv = fr["fine_end"] if fr and math.isfinite(fr["fine_end"]) else f
+            fag = _verdict(fv, t)
+        claims.append(Claim(where="Secs. 3.1-3.2 (interval ends)", paper=paper,
+                            ours=(f"continuation: {fnum(d)}" if d is not None else "not computed in this mode"),
+                            agree=_verdict(d, t) if d is not None else "n/a", fitted=fcol, fitted_agree=fag,
+                            note="default model: where the union of the stable stretches of the healthy period-1 "
+                                 "branch ends; fitted model: cold-start sweeps by the paper's protocol "
+                                 "(docs/paper-fit.md); yes = within 0.03, partly = within 10 %"))
+    # acceptance: every end of the fitted model by the protocol on the 0.0025 grid
+    if fine:
+        tables["acceptance: every end of the fitted model by the protocol on a 0.0025 grid (500 transient periods, "
+               "aligned event-located RK4)"] = [
+            {"end": r["end"], "sweep (step 0.01)": r["declared"], "0.0025 grid": r["fine_end"],
+             "residual": r["residual_fine"], "labels": r["labels"], "values": f"{r['values'][0]:g}..{r['values'][-1]:g}",
+             "confirmed": "yes" if r["confirmed"] else "no"} for r in fine.values()]
+        for r in fine.values():
             claims.append(Claim(where="acceptance (docs/paper-fit.md)",
-                                paper=f"The fitted model's {r['end']} (continuation) is where the brute-force sweep's "
-                                      f"period-1 changes.", ours="(fitted model only)", agree="n/a",
-                                fitted=(f"continuation {fnum(r['continuation'])}; brute force: period-1 at "
-                                        f"{fnum(r['brute force: last period-1'])}, not at "
-                                        f"{fnum(r['brute force: first other'])} (step {r['grid step']:g})"),
-                                fitted_agree="yes" if r["confirmed"] == "yes" else
-                                "partly" if r["confirmed"] == "within a step" else "no"))
+                                paper=f"The fitted model's {r['end']} of the step-0.01 protocol sweep is where a "
+                                      f"0.0025-grid protocol sweep's period-1 changes.", ours="(fitted model only)",
+                                agree="n/a",
+                                fitted=(f"sweep {r['declared']:.3f}; 0.0025 grid {fnum(r['fine_end'])} (labels "
+                                        f"{r['labels']} at {r['values'][0]:g}..{r['values'][-1]:g})"),
+                                fitted_agree="yes" if r["confirmed"] else "no"))
     # sensitivity and stability charts (full mode)
     if mode == "full":
         sens = sensitivity(work)
@@ -878,21 +924,30 @@ def compute(ctx: StudyContext) -> StudyResult:
         figs.append(ctx.save(_chart_figure(sens), "paper_fit_stability_chart",
                              "Stability chart in (Omega, parameter) at b = 2: where the healthy period-1 orbit "
                              "(continued from Omega = 0.3) is stable, for each value of the sensitivity scan."))
-        if fitted is not None:
-            tables["local sensitivity of the Omega sweep's ends at the fitted model (central differences)"] = \
-                local_sensitivity(work, fitted)
         tables["sensitivity (one at a time around the default model)"] = [
             {k: r[k] for k in ("param", "value", "omega_p1_end", "omega_window_lo", "omega_window_hi", "b_p1_end",
                                "seconds")} for r in sens["rows"]]
     else:
         notes.append("The sensitivity figures (interval ends against each parameter, stability chart) are drawn in "
                      "the full run only (about 25 continuation runs).")
+    pareto_png = Path(__file__).resolve().parent.parent / "docs" / "img" / "paper_search_pareto.png"
+    if pareto_png.exists():  # drawn by the search (studies/paper_search.py figure), not recomputed here
+        from casgear.io import atomic_write
+        from casgear.report.records import Figure
+
+        data = pareto_png.read_bytes()
+        atomic_write(ctx.fig_dir / "paper_search_pareto.png", data)
+        figs.append(Figure(f"{ctx.fig_dir.name}/paper_search_pareto.png",
+                           "The global search by cold-start sweeps (docs/paper-fit.md): every screened and refined "
+                           "set's RMS residual of the Omega-sweep ends (b = 2) against that of the b-sweep ends "
+                           "(Omega = 1.6), the Pareto front, and the finals by the paper's protocol (drawn by "
+                           "studies/paper_search.py figure)."))
     # the paper's sweep claims on the fitted model
     fc = {}
     if mode != "smoke" and fitted is not None:
         fc = _fitted_claims(ctx, quick=(mode != "full"))
-    write_json(work / "ends.json", {"default": ends_def, "fitted": ends_fit,
-                                    "fitted_params": fitted.as_dict() if fitted else None})
+    write_json(work / "ends.json", {"default": ends_def, "fitted": ends_fit, "fine": fine,
+                                    "fitted_params": dataclasses.asdict(fitted) if fitted else None})
     return StudyResult(NAME, TITLE, figs, claims, notes=notes, tables=tables, fitted_claims=fc)
 
 

@@ -179,3 +179,96 @@ def test_claims_table_gets_the_fitted_column(tmp_path):
     assert claims_markdown([a]).splitlines()[0].endswith("| agree? |")  # no fitted model: no column
     html = write_index(tmp_path, [a, b], {"mode": "smoke"}).read_text()
     assert "fitted model (models/paper-fitted.toml)" in html and "to 0.66" in html
+
+
+# ---------------------------------------------------------------------------
+# the global search by the paper's protocol (studies/paper_search.py, issue 22)
+# ---------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def ps():
+    import importlib.util
+    import sys
+
+    from casgear.report import studies_dir
+
+    spec = importlib.util.spec_from_file_location("casgear_studies.paper_search", studies_dir() / "paper_search.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _labels(x, p1):
+    return [("period-1 (mesh)" if p1(v) else "chaotic") for v in x]
+
+
+def test_sweep_ends_of_a_synthetic_sweep_with_known_ends(ps):
+    """The paper's Omega sequence on a 0.01 grid: period-1 to 0.69, chaos, period-1 1.28..1.48, chaos;
+    every end at the midpoint between the last period-1 value and the next one, so exactly 0.695 etc."""
+    x = np.round(np.arange(0.3, 2.0 + 1e-9, 0.01), 9)
+    lab = _labels(x, lambda v: v <= 0.69 + 1e-9 or 1.28 - 1e-9 <= v <= 1.48 + 1e-9)
+    lab[50] = "period-2 (mesh)"  # 0.80: another non-period-1 motion changes nothing
+    e = ps.sweep_ends(x, lab, (0.69, 1.28, 1.48))
+    assert e == pytest.approx((0.695, 1.275, 1.485), abs=1e-12)
+    sc = ps.score(dict(zip(ps.OMEGA_KEYS, e)))
+    assert sc["residuals"]["omega_p1_end"] == pytest.approx(0.005, abs=1e-12)
+    assert sc["R_omega"] == pytest.approx(0.005, abs=1e-12)
+    # the b sweep is missing: every end costs CAP
+    assert sc["R_b"] == pytest.approx(ps.CAP) and sc["J"] == pytest.approx(0.005 ** 2 + ps.CAP ** 2)
+
+
+def test_sweep_ends_windows_missing_ends_and_caps(ps):
+    x = np.round(np.arange(0.0, 3.0 + 1e-9, 0.05), 9)
+    # period-1 only at b = 0 and 0.05, an isolated period-1 point at 1.0 (shorter than MIN_RUN), a window
+    # 2.0..2.5 and one 1.3..1.5: the latter is nearer the paper's 1.29..1.53
+    lab = _labels(x, lambda v: v <= 0.05 + 1e-9 or abs(v - 1.0) < 1e-9 or 2.0 - 1e-9 <= v <= 2.5 + 1e-9
+                  or 1.3 - 1e-9 <= v <= 1.5 + 1e-9)
+    e = ps.sweep_ends(x, lab, (1.095, 1.29, 1.53))
+    assert e == pytest.approx((0.075, 1.275, 1.525), abs=1e-12)
+    sc = ps.score(dict(zip(ps.B_KEYS, e)))
+    assert sc["residuals"]["b_p1_end"] == pytest.approx(0.075 - 1.095)
+    # capped: |r| = 1.02 costs CAP like a missing end
+    assert sc["R_b"] == pytest.approx(math.sqrt((ps.CAP ** 2 + 0.015 ** 2 + 0.005 ** 2) / 3))
+    # the start not period-1: no first end; period-1 everywhere: no end either (the run reaches the bound)
+    assert math.isnan(ps.sweep_ends(x, _labels(x, lambda v: v > 1), (1.095, 1.29, 1.53))[0])
+    assert all(math.isnan(v) for v in ps.sweep_ends(x, _labels(x, lambda v: True), (1.095, 1.29, 1.53)))
+    with pytest.raises(InputError, match="increasing"):
+        ps.sweep_ends([0.1, 0.1], ["chaotic", "chaotic"], (1, 2, 3))
+
+
+def test_design_covers_every_range_stratum_by_stratum(ps):
+    """A Latin hypercube: each continuous unknown's n equal strata (on its own axis, log or linear) hold
+    exactly one set; both phasings appear half the time each; every value inside its stated range."""
+    n = 64
+    pts = ps.design(n, seed=3)
+    assert len({p.key() for p in pts}) == n
+    U = np.array([ps.to_unit(p) for p in pts])
+    for j, d in enumerate(ps.DIMS):
+        lo, hi, ax = ps.RANGES[d]
+        if ax == "cat":
+            vals = [getattr(p, d) for p in pts]
+            assert vals.count(lo) == n // 2 and vals.count(hi) == n // 2, d
+            continue
+        v = np.array([getattr(p, d) for p in pts])
+        assert v.min() >= lo and v.max() <= hi, d
+        assert sorted(np.floor(U[:, j] * n).astype(int)) == list(range(n)), d
+    p = pts[5]
+    q = ps.from_unit(ps.to_unit(p))
+    for d in ps.DIMS:
+        if ps.RANGES[d][2] != "cat":
+            assert getattr(q, d) == pytest.approx(getattr(p, d), rel=1e-9)
+    with pytest.raises(InputError, match="zeta_sp"):
+        ps.Point(zeta_sp=0.0)
+
+
+def test_label_compression_round_trips(ps):
+    lab = ["period-1 (mesh)", "chaotic", "period-12 (mesh)", "quasi-periodic", "period-2 (mesh)"]
+    s = ps._compress(lab)
+    assert s == "1Cp12,Qp2,"
+    assert ps.expand(s) == lab
+
+
+def test_pareto_front(ps):
+    recs = [{"key": str(i), "R_omega": a, "R_b": b} for i, (a, b) in
+            enumerate([(0.1, 0.5), (0.2, 0.3), (0.3, 0.35), (0.4, 0.1), (0.05, 0.5)])]
+    assert [r["key"] for r in ps.pareto(recs)] == ["4", "1", "3"]
