@@ -462,39 +462,69 @@ def centres(recs: Sequence[dict], top: int) -> list[dict]:
     return out
 
 
+def first_ends_distance(rec: dict) -> float:
+    """|omega_p1_end - 0.69| + |b_p1_end - 1.095| (a missing end: CAP): how near a set is to the paper's pair
+    of first ends, the two ends the Pareto front trades against each other."""
+    tot = 0.0
+    for k in ("omega_p1_end", "b_p1_end"):
+        v = rec["ends"].get(k)
+        tot += CAP if v is None else min(abs(v - TARGETS[k]), CAP)
+    return tot
+
+
 def _point(rec) -> Point:
     return Point(**rec["point"])
 
 
 def figure(recs: Sequence[dict], png: str | Path, finals: Sequence[dict] = ()) -> None:
-    """Pareto figure: every screened/refined set in (R_omega, R_b), the front, the finals by the protocol."""
+    """Left: every screened/refined set in (R_omega, R_b), the Pareto front, the finals by the protocol.
+    Right: the two first ends against each other (Omega sweep's ``omega_p1_end`` vs b sweep's ``b_p1_end``;
+    a missing end drawn at the axis), the paper's pair marked: where the two sweeps pull apart."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from casgear.io import atomic_write
 
-    fig, ax = plt.subplots(figsize=(7.5, 5.5))
-    for stage, c, m in (("screen", "0.6", "o"), ("refine", "tab:blue", "s")):
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(13, 5.6))
+    groups = (("screen", "0.55", "o", "screen"), ("refine", "tab:blue", "s", "refine"))
+    for stage, c, m, name in groups:
         rr = [r for r in recs if r.get("label", r["stage"]) == stage]
-        if rr:
-            ax.scatter([r["R_omega"] for r in rr], [r["R_b"] for r in rr], s=14, c=c, marker=m, alpha=0.7,
-                       label=f"{stage} ({len(rr)} sets, coarse grid, adaptive transient)")
+        if not rr:
+            continue
+        ax.scatter([r["R_omega"] for r in rr], [r["R_b"] for r in rr], s=14, c=c, marker=m, alpha=0.7,
+                   label=f"{name}: {len(rr)} sets (coarse grid, adaptive transient)")
+        e1 = np.array([np.nan if r["ends"]["omega_p1_end"] is None else r["ends"]["omega_p1_end"] for r in rr])
+        b1 = np.array([np.nan if r["ends"]["b_p1_end"] is None else r["ends"]["b_p1_end"] for r in rr])
+        both = np.isfinite(e1) & np.isfinite(b1)
+        bx.scatter(e1[both], b1[both], s=14, c=c, marker=m, alpha=0.7, label=name)
+        bx.scatter(np.where(np.isfinite(e1), e1, 0.29)[~both], np.where(np.isfinite(b1), b1, -0.05)[~both], s=18,
+                   facecolors="none", edgecolors=c, marker=m, alpha=0.7,
+                   label=f"{name}, one end missing (drawn on the axis)")
     front = pareto(recs)
     ax.plot([r["R_omega"] for r in front], [r["R_b"] for r in front], "k-", lw=1, label="Pareto front (screening)")
     if finals:
-        ax.scatter([r["R_omega"] for r in finals], [r["R_b"] for r in finals], s=60, c="tab:red", marker="*",
+        ax.scatter([r["R_omega"] for r in finals], [r["R_b"] for r in finals], s=90, c="tab:red", marker="*",
                    label=f"finals by the paper's protocol ({len(finals)})", zorder=5)
-    ax.set_xlabel("R_omega: RMS residual of the Omega-sweep ends (b = 2)")
-    ax.set_ylabel("R_b: RMS residual of the b-sweep ends (Omega = 1.6)")
+        bx.scatter([np.nan if r["ends"]["omega_p1_end"] is None else r["ends"]["omega_p1_end"] for r in finals],
+                   [np.nan if r["ends"]["b_p1_end"] is None else r["ends"]["b_p1_end"] for r in finals], s=90,
+                   c="tab:red", marker="*", label="finals (protocol)", zorder=5)
+    ax.set_xlabel("R_omega: RMS residual of the three Omega-sweep ends (b = 2)")
+    ax.set_ylabel("R_b: RMS residual of the three b-sweep ends (Omega = 1.6)")
     ax.set_xlim(0, CAP * 1.05)
     ax.set_ylim(0, CAP * 1.05)
-    ax.axhline(CAP, color="0.8", lw=0.8, ls=":")
-    ax.axvline(CAP, color="0.8", lw=0.8, ls=":")
-    ax.set_title("Residuals of the paper's interval ends, cold-start sweeps\n(capped at 0.5; a missing end costs 0.5)",
-                 fontsize=10)
+    ax.set_title("Residuals by cold-start sweeps (|residual| capped at 0.5; a missing end costs 0.5)", fontsize=10)
     ax.legend(fontsize=8, loc="lower left")
+    bx.plot([TARGETS["omega_p1_end"]], [TARGETS["b_p1_end"]], "kx", ms=14, mew=2.5, label="the paper (0.69, 1.095)")
+    bx.axvspan(TARGETS["omega_p1_end"] - FIRST_END_TOL, TARGETS["omega_p1_end"] + FIRST_END_TOL, color="tab:green",
+               alpha=0.15, label="0.69 +- 0.03 (the issue's acceptance)")
+    bx.set_xlabel("end of period-1, Omega sweep at b = 2 (omega_p1_end)")
+    bx.set_ylabel("end of period-1, b sweep at Omega = 1.6 (b_p1_end)")
+    bx.set_xlim(0.28, 2.02)
+    bx.set_ylim(-0.08, 3.02)
+    bx.set_title("The two first ends of every set", fontsize=10)
+    bx.legend(fontsize=8, loc="upper right")
     fig.tight_layout()
-    atomic_write(png, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    atomic_write(png, lambda tmp: fig.savefig(tmp, dpi=100, format="png"))
     plt.close(fig)
 
 
@@ -667,6 +697,9 @@ def main(argv=None) -> int:
     ap.add_argument("--per", type=int, default=12, help="refine: local sets per centre")
     ap.add_argument("--radius", type=float, default=0.08, help="refine: half-width of the local box (unit cube)")
     ap.add_argument("--shard", default="0/1", help="I/K: this process evaluates sets I, I+K, ...")
+    ap.add_argument("--focus", choices=("J", "first-ends"), default="J",
+                    help="refine: centres by J (and the acceptance and the Pareto ends: centres()) or the sets "
+                         "nearest the paper's pair of first ends (first_ends_distance)")
     ap.add_argument("--png", help="figure: output PNG")
     a = ap.parse_args(argv)
     i, k = (int(v) for v in a.shard.split("/"))
@@ -675,8 +708,10 @@ def main(argv=None) -> int:
     elif a.stage == "refine":
         recs = [r for r in read_records(a.src) if r["stage"] == "screen"]
         pts = []
-        for j, r in enumerate(centres(recs, a.top)):
-            pts += local_design(_point(r), a.per, a.radius, seed=100 + j)
+        cs = centres(recs, a.top) if a.focus == "J" else \
+            sorted({r["key"]: r for r in recs}.values(), key=first_ends_distance)[:a.top]
+        for j, r in enumerate(cs):
+            pts += local_design(_point(r), a.per, a.radius, seed=(100 if a.focus == "J" else 200) + j)
         run(pts, a.out, "screen", (i, k), label="refine")
     elif a.stage == "final":
         recs = [r for r in read_records(a.src) if r["stage"] == "screen"]
