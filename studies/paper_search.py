@@ -472,6 +472,20 @@ def first_ends_distance(rec: dict) -> float:
     return tot
 
 
+def choose(fin: Sequence[dict]) -> dict:
+    """The shipped set among the protocol records: the least J among those meeting the issue's acceptance
+    (first end within :data:`FIRST_END_TOL` of 0.69); if none does, the one whose first end is nearest 0.69
+    (the acceptance is what the file is judged on), ties by J."""
+    ok = [r for r in fin if first_end_ok(r)]
+    if ok:
+        return min(ok, key=lambda r: r["J"])
+
+    def miss(r):
+        e = r["ends"].get("omega_p1_end")
+        return math.inf if e is None else abs(e - TARGETS["omega_p1_end"])
+    return min(fin, key=lambda r: (miss(r), r["J"]))
+
+
 def _point(rec) -> Point:
     return Point(**rec["point"])
 
@@ -641,7 +655,8 @@ def model_text(pt: Point, rec: dict[str, Any], fine: list[dict], extra: dict[str
             head.append(f"#   {k:16s} paper {t:<6g} not in the sweep")
         else:
             fs = (f"; 0.0025 grid: {f['fine_end']:.4f} (residual {f['residual_fine']:+.4f})"
-                  if f and f["residual_fine"] is not None else "; 0.0025 grid: no change next to it" if f else "")
+                  if f and f["residual_fine"] is not None else
+                  f"; 0.0025 grid: no change within +-{FINE_N * FINE_STEP:g} (labels {f['labels']})" if f else "")
             head.append(f"#   {k:16s} paper {t:<6g} sweep {v:.3f}  residual {v - t:+.3f}{fs}")
     head.append(f"# R_omega = {rec['R_omega']:.4f}, R_b = {rec['R_b']:.4f} (RMS of each sweep's residuals, capped at "
                 f"{CAP}; a missing end costs {CAP}), J = {rec['J']:.4f}")
@@ -668,15 +683,14 @@ def ship(final_dirs: Sequence[str | Path], all_dirs: Sequence[str | Path], model
     fin = [r for r in read_records(final_dirs) if r["stage"] == "protocol"]
     if not fin:
         raise InputError(f"no protocol records in {', '.join(map(str, final_dirs))}")
-    ok = [r for r in fin if first_end_ok(r)]
-    rec = min(ok or fin, key=lambda r: r["J"])  # the least J among those meeting the acceptance, if any
+    rec = choose(fin)
     pt = _point(rec)
     allr = read_records(all_dirs)
     scr = [r for r in allr if r["stage"] == "screen"]
     mdir = Path(models_dir) if models_dir else bundled_model_path("paper-health").parent
     extra = {"evaluations": {"screen": sum(1 for r in scr if r.get("label") == "screen"),
                              "refine": sum(1 for r in scr if r.get("label") == "refine"), "protocol": len(fin)},
-             "core_seconds": round(sum(r["seconds"] for r in allr), 1),
+             "wall_seconds_summed": round(sum(r["seconds"] for r in allr), 1),
              "command": command or "studies/paper_search.py (screen, refine, final, ship)"}
     # the fine check runs on the model file itself: write it first (the checks read it), then again with them
     write_text(mdir / f"{FITTED}.toml", model_text(pt, rec, [], extra))
@@ -697,27 +711,36 @@ def main(argv=None) -> int:
     ap.add_argument("--per", type=int, default=12, help="refine: local sets per centre")
     ap.add_argument("--radius", type=float, default=0.08, help="refine: half-width of the local box (unit cube)")
     ap.add_argument("--shard", default="0/1", help="I/K: this process evaluates sets I, I+K, ...")
-    ap.add_argument("--focus", choices=("J", "first-ends"), default="J",
-                    help="refine: centres by J (and the acceptance and the Pareto ends: centres()) or the sets "
-                         "nearest the paper's pair of first ends (first_ends_distance)")
+    ap.add_argument("--focus", choices=("J", "first-ends", "accepted"), default="J",
+                    help="refine/final: centres by J (and the acceptance and the Pareto ends: centres()) or the "
+                         "--top sets nearest the paper's pair of first ends (first_ends_distance); refine only: "
+                         "'accepted', around the protocol records that meet the acceptance")
     ap.add_argument("--png", help="figure: output PNG")
     a = ap.parse_args(argv)
     i, k = (int(v) for v in a.shard.split("/"))
     if a.stage == "screen":
         run(design(a.n, a.seed), a.out, "screen", (i, k))
     elif a.stage == "refine":
-        recs = [r for r in read_records(a.src) if r["stage"] == "screen"]
+        allr = read_records(a.src)
+        recs = [r for r in allr if r["stage"] == "screen"]
         pts = []
-        cs = centres(recs, a.top) if a.focus == "J" else \
-            sorted({r["key"]: r for r in recs}.values(), key=first_ends_distance)[:a.top]
+        if a.focus == "accepted":  # around the protocol records meeting the acceptance, best J first
+            cs = sorted([r for r in allr if r["stage"] == "protocol" and first_end_ok(r)], key=lambda r: r["J"])[:a.top]
+        else:
+            cs = centres(recs, a.top) if a.focus == "J" else \
+                sorted({r["key"]: r for r in recs}.values(), key=first_ends_distance)[:a.top]
         for j, r in enumerate(cs):
-            pts += local_design(_point(r), a.per, a.radius, seed=(100 if a.focus == "J" else 200) + j)
+            pts += local_design(_point(r), a.per, a.radius,
+                                seed={"J": 100, "first-ends": 200, "accepted": 300}[a.focus] + j)
         run(pts, a.out, "screen", (i, k), label="refine")
     elif a.stage == "final":
         recs = [r for r in read_records(a.src) if r["stage"] == "screen"]
-        run([_point(r) for r in centres(recs, a.top)], a.out, "protocol", (i, k), label="final")
+        cs = centres(recs, a.top) if a.focus == "J" else \
+            sorted({r["key"]: r for r in recs}.values(), key=first_ends_distance)[:a.top]
+        run([_point(r) for r in cs], a.out, "protocol", (i, k), label="final")
     elif a.stage == "ship":
-        res = ship(a.src[:1], a.src, command="python studies/paper_search.py ship --from " + " ".join(a.src))
+        res = ship(a.src, a.src, command="python studies/paper_search.py ship --from " + " ".join(
+            "RUNS/" + Path(d).name for d in a.src))
         print(json.dumps({"record": {k: res["record"][k] for k in ("point", "ends", "residuals", "R_omega", "R_b", "J")},
                           "fine": [{k: r[k] for k in ("end", "declared", "fine_end", "labels", "confirmed")}
                                    for r in res["fine"]]}, indent=1))

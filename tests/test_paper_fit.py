@@ -1,9 +1,11 @@
 """The fit of the unknown parameters to the paper's interval ends (studies/paper_fit.py, docs/paper-fit.md).
 
-Fast: the fitted model files load, say what they are, carry the fitted values they declare, and their
-declared residuals are the declared ends minus the paper's; the interval-end logic on synthetic branches.
-Slow: a fresh continuation of the default model gives its first period doubling (0.535), and a fresh
-continuation of the *fitted model file* (its own b_c, b = 2) reproduces the declared first end.
+Fast: the fitted model files load, say what they are, carry the fitted values they declare, their
+declared residuals and score follow from the declared ends, and a protocol recomputation of the model file
+at the two grid values next to its first end reproduces it; the interval-end logic on synthetic branches;
+the protocol search's scoring on synthetic classified sweeps with known ends and its design's coverage.
+Slow: a fresh continuation of the default model gives its period doubling where the union of its stable
+stretches ends.
 """
 from __future__ import annotations
 
@@ -44,35 +46,67 @@ def test_fitted_model_files_load_and_are_labelled(pf, rec):
 
 
 def test_declared_parameters_are_the_files_values_and_plausible(pf, rec):
-    par = pf.Params(**rec["params"])
+    """The record of the protocol search (studies/paper_search.py) names the file's own values, inside the
+    search's stated ranges; everything else is the default model's."""
+    pt = pf.fitted_point()
+    assert pt is not None, "models/paper-fitted.toml carries no record of the protocol search"
+    ps = pf.search_module()
     raw = load_model("paper-fitted").raw
-    assert raw["mesh"]["ste_amplitude_sun_planet_um"] == pytest.approx(par.ste_um, rel=1e-5)
-    assert raw["mesh"]["ste_amplitude_ring_planet_um"] == pytest.approx(par.ste_um, rel=1e-5)
-    assert raw["mesh"]["damping_ratio_sun_planet"] == pytest.approx(par.zeta, rel=1e-5)
-    assert raw["mesh"]["damping_ratio_ring_planet"] == pytest.approx(par.zeta, rel=1e-5)
-    assert raw["load"]["input_torque_N_m"] == pytest.approx(par.torque, rel=1e-5)
-    assert raw["mesh"]["ste_phasing"] == par.phasing
-    assert raw["dynamics"]["length_scale_m"] == pytest.approx(par.scale * 1e-5, rel=1e-5)
-    for k, (lo, hi) in pf.RANGES.items():
-        assert lo <= getattr(par, k) <= hi, k
-    # everything else is the default model's
+    m = raw["mesh"]
+    assert m["ste_amplitude_sun_planet_um"] == pytest.approx(pt.ste_um, rel=1e-5)
+    assert m["ste_amplitude_ring_planet_um"] == pytest.approx(pt.ste_um, rel=1e-5)
+    assert m["damping_ratio_sun_planet"] == pytest.approx(pt.zeta_sp, rel=1e-5)
+    assert m["damping_ratio_ring_planet"] == pytest.approx(pt.zeta_rp, rel=1e-5)
+    assert m["ste_phasing"] == pt.phasing
+    assert m["ste_phase_deg"] == pytest.approx(pt.ste_phase_deg % 360, abs=1e-4)
+    assert raw["load"]["input_torque_N_m"] == pytest.approx(rec["torque"]) == ps.TORQUE
+    assert raw["dynamics"]["length_scale_m"] == pytest.approx(pt.scale * 1e-5, rel=1e-5)
+    for k, (lo, hi, ax) in ps.RANGES.items():
+        v = getattr(pt, k)
+        assert (v in (lo, hi)) if ax == "cat" else (lo <= v <= hi), k
     d = load_model("paper-health").raw
     for sec in ("gears", "bodies", "material", "planets"):
         assert raw[sec] == d[sec], sec
 
 
-def test_declared_residuals_are_ends_minus_paper(pf, rec):
+def test_declared_residuals_and_score_follow_from_the_declared_ends(pf, rec):
+    """Residual = end - paper; R_omega, R_b, J are the scoring of those ends (paper_search.score); the
+    protocol is the paper's (500 transient periods, step 0.01) on the aligned event-located map."""
+    ps = pf.search_module()
     ends, res = rec["ends"], rec["residuals"]
-    assert set(res) == set(pf.TARGETS)
+    assert set(res) == set(pf.TARGETS) == set(ps.TARGETS)
     for k, t in pf.TARGETS.items():
         if ends.get(k) is None:
             assert res[k] is None
         else:
             assert res[k] == pytest.approx(ends[k] - t, abs=1e-12)
-    assert ends["omega_p1_end"] is not None and math.isfinite(ends["omega_p1_end"])
-    # the objective declared is the objective of the declared residuals
-    r = {k: (float("nan") if v is None else v) for k, v in res.items()}
-    assert rec["objective"] == pytest.approx(pf.objective(r), rel=1e-9)
+    sc = ps.score({k: (float("nan") if v is None else v) for k, v in ends.items()})
+    for k in ("R_omega", "R_b", "J"):
+        assert rec[k] == pytest.approx(sc[k], rel=1e-12), k
+    pr = rec["protocol"]
+    assert pr["transient"] == 500 and pr["samples"] == 200
+    assert pr["grids"]["omega"][2] == 0.01 and pr["grids"]["backlash"][2] == 0.01
+    assert "aligned" in pr["map"] and "events=True" in pr["map"]
+    # the issue's acceptance: the cold-start Omega sweep leaves period-1 within 0.03 of 0.69
+    assert abs(ends["omega_p1_end"] - 0.69) <= 0.03
+
+
+def test_fitted_file_reproduces_its_declared_first_end_by_the_protocol(pf, rec):
+    """A recomputation of one cheap end: the model file itself (its own b_c, the paper's b = 2), cold
+    starts with 500 transient periods on the aligned event-located map, at the two values of the 0.0025
+    grid next to the declared fine first end: period-1 below, not period-1 above, as the header says."""
+    ps = pf.search_module()
+    e, labels = rec["fine"]["omega_p1_end"]
+    assert e is not None
+    x = [e - ps.FINE_STEP / 2, e + ps.FINE_STEP / 2]
+    lab = ps.file_labels("paper-fitted", "omega", x)
+    assert lab[0] == ps.P1 and lab[1] != ps.P1, lab
+    # the same labels as the declared 0.0025-grid check at those values
+    declared = ps.expand(labels)
+    vals = np.round(rec["ends"]["omega_p1_end"] + ps.FINE_STEP * (np.arange(-ps.FINE_N, ps.FINE_N) + 0.5), 6)
+    for v, lb in zip(x, lab):
+        j = int(np.argmin(np.abs(vals - v)))
+        assert abs(vals[j] - v) < 1e-6 and declared[j] == lb
 
 
 def test_params_are_validated(pf):
@@ -137,29 +171,6 @@ def test_interval_end_of_the_default_model_is_its_period_doubling_where_the_swee
     ends = pf.interval_ends(pf.DEFAULT, which=("omega",), omega_hi=0.56)
     assert ends["omega_p1_kind"] == "period-doubling"
     assert ends["omega_p1_end"] == pytest.approx(0.5387, abs=5e-4)
-
-
-@pytest.mark.slow
-def test_fitted_file_reproduces_its_declared_first_end(pf, rec):
-    """The fitted model file (its own b_c, the paper's b = 2) continued afresh: the declared first end,
-    which the fit computed on the default system with b scaled by s."""
-    from casgear.model import build_planetary
-    from casgear.orbits import continuation, find_orbit
-    from casgear.solve import RK4
-
-    e = rec["ends"]["omega_p1_end"]
-    sysm = build_planetary(load_model("paper-fitted"))
-    o = None
-    for start in pf.OMEGA_STARTS:
-        # the fit (fit.ends in the file) was computed on the plain grid, before the event-located map
-        o = find_orbit(sysm, {"omega": start, "backlash": 2.0}, estimate_accuracy=False, integrator=RK4(events=False))
-        if o.ok and o.stable:
-            break
-    br = continuation(o, "omega", (start, 1.6), direction="forward", detect=pf.DETECT, max_steps=1500)
-    assert br.stops["forward"] == "bound", br.stops
-    v, kind = pf.p1_end(br, start)
-    assert kind == rec["ends"]["omega_p1_kind"]
-    assert v == pytest.approx(e, abs=1e-4)  # the same RK4 map in other length units
 
 
 def test_claims_table_gets_the_fitted_column(tmp_path):
@@ -272,3 +283,10 @@ def test_pareto_front(ps):
     recs = [{"key": str(i), "R_omega": a, "R_b": b} for i, (a, b) in
             enumerate([(0.1, 0.5), (0.2, 0.3), (0.3, 0.35), (0.4, 0.1), (0.05, 0.5)])]
     assert [r["key"] for r in ps.pareto(recs)] == ["4", "1", "3"]
+
+
+def test_choose_prefers_the_acceptance_then_the_nearest_first_end(ps):
+    def rec(k, e1, J):
+        return {"key": k, "J": J, "ends": {"omega_p1_end": e1}}
+    assert ps.choose([rec("a", 0.5, 0.1), rec("b", 0.70, 0.3), rec("c", 0.675, 0.2)])["key"] == "c"
+    assert ps.choose([rec("a", 0.5, 0.1), rec("b", 0.60, 0.3), rec("c", None, 0.05)])["key"] == "b"
