@@ -904,7 +904,16 @@ def compute(ctx: StudyContext) -> StudyResult:
             {"end": r["end"], "sweep (step 0.01)": r["declared"], "0.0025 grid": r["fine_end"],
              "residual": r["residual_fine"], "labels": r["labels"], "values": f"{r['values'][0]:g}..{r['values'][-1]:g}",
              "confirmed": "yes" if r["confirmed"] else "no"} for r in fine.values()]
+        bounds = {k: ps.GRIDS["protocol"]["omega" if k.startswith("omega") else "backlash"][1] for k in TARGETS}
         for r in fine.values():
+            if not math.isfinite(r["fine_end"]) and abs(r["declared"] - bounds[r["end"]]) < 1e-9:
+                claims.append(Claim(where="acceptance (docs/paper-fit.md)",
+                                    paper=f"The fitted model's {r['end']} of the step-0.01 protocol sweep is where a "
+                                          f"0.0025-grid protocol sweep's period-1 changes.", ours="(fitted model only)",
+                                    agree="n/a", fitted=(f"the period-1 run reaches the sweep's last value "
+                                                         f"({r['declared']:g}): an end at the bound, period-1 on "
+                                                         f"both sides (labels {r['labels']})"), fitted_agree="n/a"))
+                continue
             claims.append(Claim(where="acceptance (docs/paper-fit.md)",
                                 paper=f"The fitted model's {r['end']} of the step-0.01 protocol sweep is where a "
                                       f"0.0025-grid protocol sweep's period-1 changes.", ours="(fitted model only)",
