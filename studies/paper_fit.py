@@ -940,7 +940,7 @@ def compute(ctx: StudyContext) -> StudyResult:
         notes.append("The sensitivity figures (interval ends against each parameter, stability chart) are drawn in "
                      "the full run only (about 25 continuation runs).")
     pareto_png = Path(__file__).resolve().parent.parent / "docs" / "img" / "paper_search_pareto.png"
-    if pareto_png.exists():  # drawn by the search (studies/paper_search.py figure), not recomputed here
+    if pareto_png.exists() and mode != "smoke":  # drawn by the search (paper_search.py figure), not recomputed
         from casgear.io import atomic_write
         from casgear.report.records import Figure
 
