@@ -522,6 +522,12 @@ def figure(recs: Sequence[dict], png: str | Path, finals: Sequence[dict] = ()) -
         bx.scatter([np.nan if r["ends"]["omega_p1_end"] is None else r["ends"]["omega_p1_end"] for r in finals],
                    [np.nan if r["ends"]["b_p1_end"] is None else r["ends"]["b_p1_end"] for r in finals], s=90,
                    c="tab:red", marker="*", label="finals (protocol)", zorder=5)
+    if finals:
+        sh = choose(finals)
+        ax.scatter([sh["R_omega"]], [sh["R_b"]], s=260, facecolors="none", edgecolors="k", lw=1.5, zorder=6,
+                   label="shipped (models/paper-fitted.toml)")
+        bx.scatter([sh["ends"]["omega_p1_end"]], [sh["ends"]["b_p1_end"]], s=260, facecolors="none",
+                   edgecolors="k", lw=1.5, zorder=6, label="shipped")
     ax.set_xlabel("R_omega: RMS residual of the three Omega-sweep ends (b = 2)")
     ax.set_ylabel("R_b: RMS residual of the three b-sweep ends (Omega = 1.6)")
     ax.set_xlim(0, CAP * 1.05)
