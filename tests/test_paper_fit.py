@@ -1,9 +1,11 @@
 """The fit of the unknown parameters to the paper's interval ends (studies/paper_fit.py, docs/paper-fit.md).
 
-Fast: the fitted model files load, say what they are, carry the fitted values they declare, and their
-declared residuals are the declared ends minus the paper's; the interval-end logic on synthetic branches.
-Slow: a fresh continuation of the default model gives its first period doubling (0.535), and a fresh
-continuation of the *fitted model file* (its own b_c, b = 2) reproduces the declared first end.
+Fast: the fitted model files load, say what they are, carry the fitted values they declare, their
+declared residuals and score follow from the declared ends, and a protocol recomputation of the model file
+at the two grid values next to its first end reproduces it; the interval-end logic on synthetic branches;
+the protocol search's scoring on synthetic classified sweeps with known ends and its design's coverage.
+Slow: a fresh continuation of the default model gives its period doubling where the union of its stable
+stretches ends.
 """
 from __future__ import annotations
 
@@ -44,35 +46,67 @@ def test_fitted_model_files_load_and_are_labelled(pf, rec):
 
 
 def test_declared_parameters_are_the_files_values_and_plausible(pf, rec):
-    par = pf.Params(**rec["params"])
+    """The record of the protocol search (studies/paper_search.py) names the file's own values, inside the
+    search's stated ranges; everything else is the default model's."""
+    pt = pf.fitted_point()
+    assert pt is not None, "models/paper-fitted.toml carries no record of the protocol search"
+    ps = pf.search_module()
     raw = load_model("paper-fitted").raw
-    assert raw["mesh"]["ste_amplitude_sun_planet_um"] == pytest.approx(par.ste_um, rel=1e-5)
-    assert raw["mesh"]["ste_amplitude_ring_planet_um"] == pytest.approx(par.ste_um, rel=1e-5)
-    assert raw["mesh"]["damping_ratio_sun_planet"] == pytest.approx(par.zeta, rel=1e-5)
-    assert raw["mesh"]["damping_ratio_ring_planet"] == pytest.approx(par.zeta, rel=1e-5)
-    assert raw["load"]["input_torque_N_m"] == pytest.approx(par.torque, rel=1e-5)
-    assert raw["mesh"]["ste_phasing"] == par.phasing
-    assert raw["dynamics"]["length_scale_m"] == pytest.approx(par.scale * 1e-5, rel=1e-5)
-    for k, (lo, hi) in pf.RANGES.items():
-        assert lo <= getattr(par, k) <= hi, k
-    # everything else is the default model's
+    m = raw["mesh"]
+    assert m["ste_amplitude_sun_planet_um"] == pytest.approx(pt.ste_um, rel=1e-5)
+    assert m["ste_amplitude_ring_planet_um"] == pytest.approx(pt.ste_um, rel=1e-5)
+    assert m["damping_ratio_sun_planet"] == pytest.approx(pt.zeta_sp, rel=1e-5)
+    assert m["damping_ratio_ring_planet"] == pytest.approx(pt.zeta_rp, rel=1e-5)
+    assert m["ste_phasing"] == pt.phasing
+    assert m["ste_phase_deg"] == pytest.approx(pt.ste_phase_deg % 360, abs=1e-4)
+    assert raw["load"]["input_torque_N_m"] == pytest.approx(rec["torque"]) == ps.TORQUE
+    assert raw["dynamics"]["length_scale_m"] == pytest.approx(pt.scale * 1e-5, rel=1e-5)
+    for k, (lo, hi, ax) in ps.RANGES.items():
+        v = getattr(pt, k)
+        assert (v in (lo, hi)) if ax == "cat" else (lo <= v <= hi), k
     d = load_model("paper-health").raw
     for sec in ("gears", "bodies", "material", "planets"):
         assert raw[sec] == d[sec], sec
 
 
-def test_declared_residuals_are_ends_minus_paper(pf, rec):
+def test_declared_residuals_and_score_follow_from_the_declared_ends(pf, rec):
+    """Residual = end - paper; R_omega, R_b, J are the scoring of those ends (paper_search.score); the
+    protocol is the paper's (500 transient periods, step 0.01) on the aligned event-located map."""
+    ps = pf.search_module()
     ends, res = rec["ends"], rec["residuals"]
-    assert set(res) == set(pf.TARGETS)
+    assert set(res) == set(pf.TARGETS) == set(ps.TARGETS)
     for k, t in pf.TARGETS.items():
         if ends.get(k) is None:
             assert res[k] is None
         else:
             assert res[k] == pytest.approx(ends[k] - t, abs=1e-12)
-    assert ends["omega_p1_end"] is not None and math.isfinite(ends["omega_p1_end"])
-    # the objective declared is the objective of the declared residuals
-    r = {k: (float("nan") if v is None else v) for k, v in res.items()}
-    assert rec["objective"] == pytest.approx(pf.objective(r), rel=1e-9)
+    sc = ps.score({k: (float("nan") if v is None else v) for k, v in ends.items()})
+    for k in ("R_omega", "R_b", "J"):
+        assert rec[k] == pytest.approx(sc[k], rel=1e-12), k
+    pr = rec["protocol"]
+    assert pr["transient"] == 500 and pr["samples"] == 200
+    assert pr["grids"]["omega"][2] == 0.01 and pr["grids"]["backlash"][2] == 0.01
+    assert "aligned" in pr["map"] and "events=True" in pr["map"]
+    # the issue's acceptance: the cold-start Omega sweep leaves period-1 within 0.03 of 0.69
+    assert abs(ends["omega_p1_end"] - 0.69) <= 0.03
+
+
+def test_fitted_file_reproduces_its_declared_first_end_by_the_protocol(pf, rec):
+    """A recomputation of one cheap end: the model file itself (its own b_c, the paper's b = 2), cold
+    starts with 500 transient periods on the aligned event-located map, at the two values of the 0.0025
+    grid next to the declared fine first end: period-1 below, not period-1 above, as the header says."""
+    ps = pf.search_module()
+    e, labels = rec["fine"]["omega_p1_end"]
+    assert e is not None
+    x = [e - ps.FINE_STEP / 2, e + ps.FINE_STEP / 2]
+    lab = ps.file_labels("paper-fitted", "omega", x)
+    assert lab[0] == ps.P1 and lab[1] != ps.P1, lab
+    # the same labels as the declared 0.0025-grid check at those values
+    declared = ps.expand(labels)
+    vals = np.round(rec["ends"]["omega_p1_end"] + ps.FINE_STEP * (np.arange(-ps.FINE_N, ps.FINE_N) + 0.5), 6)
+    for v, lb in zip(x, lab):
+        j = int(np.argmin(np.abs(vals - v)))
+        assert abs(vals[j] - v) < 1e-6 and declared[j] == lb
 
 
 def test_params_are_validated(pf):
@@ -139,29 +173,6 @@ def test_interval_end_of_the_default_model_is_its_period_doubling_where_the_swee
     assert ends["omega_p1_end"] == pytest.approx(0.5387, abs=5e-4)
 
 
-@pytest.mark.slow
-def test_fitted_file_reproduces_its_declared_first_end(pf, rec):
-    """The fitted model file (its own b_c, the paper's b = 2) continued afresh: the declared first end,
-    which the fit computed on the default system with b scaled by s."""
-    from casgear.model import build_planetary
-    from casgear.orbits import continuation, find_orbit
-    from casgear.solve import RK4
-
-    e = rec["ends"]["omega_p1_end"]
-    sysm = build_planetary(load_model("paper-fitted"))
-    o = None
-    for start in pf.OMEGA_STARTS:
-        # the fit (fit.ends in the file) was computed on the plain grid, before the event-located map
-        o = find_orbit(sysm, {"omega": start, "backlash": 2.0}, estimate_accuracy=False, integrator=RK4(events=False))
-        if o.ok and o.stable:
-            break
-    br = continuation(o, "omega", (start, 1.6), direction="forward", detect=pf.DETECT, max_steps=1500)
-    assert br.stops["forward"] == "bound", br.stops
-    v, kind = pf.p1_end(br, start)
-    assert kind == rec["ends"]["omega_p1_kind"]
-    assert v == pytest.approx(e, abs=1e-4)  # the same RK4 map in other length units
-
-
 def test_claims_table_gets_the_fitted_column(tmp_path):
     """A study's ``fitted_claims`` fill the fitted-model column of another study's matching rows."""
     from casgear.report import Claim, StudyResult, claims_markdown, write_index
@@ -179,3 +190,103 @@ def test_claims_table_gets_the_fitted_column(tmp_path):
     assert claims_markdown([a]).splitlines()[0].endswith("| agree? |")  # no fitted model: no column
     html = write_index(tmp_path, [a, b], {"mode": "smoke"}).read_text()
     assert "fitted model (models/paper-fitted.toml)" in html and "to 0.66" in html
+
+
+# ---------------------------------------------------------------------------
+# the global search by the paper's protocol (studies/paper_search.py, issue 22)
+# ---------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def ps():
+    import importlib.util
+    import sys
+
+    from casgear.report import studies_dir
+
+    spec = importlib.util.spec_from_file_location("casgear_studies.paper_search", studies_dir() / "paper_search.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _labels(x, p1):
+    return [("period-1 (mesh)" if p1(v) else "chaotic") for v in x]
+
+
+def test_sweep_ends_of_a_synthetic_sweep_with_known_ends(ps):
+    """The paper's Omega sequence on a 0.01 grid: period-1 to 0.69, chaos, period-1 1.28..1.48, chaos;
+    every end at the midpoint between the last period-1 value and the next one, so exactly 0.695 etc."""
+    x = np.round(np.arange(0.3, 2.0 + 1e-9, 0.01), 9)
+    lab = _labels(x, lambda v: v <= 0.69 + 1e-9 or 1.28 - 1e-9 <= v <= 1.48 + 1e-9)
+    lab[50] = "period-2 (mesh)"  # 0.80: another non-period-1 motion changes nothing
+    e = ps.sweep_ends(x, lab, (0.69, 1.28, 1.48))
+    assert e == pytest.approx((0.695, 1.275, 1.485), abs=1e-12)
+    sc = ps.score(dict(zip(ps.OMEGA_KEYS, e)))
+    assert sc["residuals"]["omega_p1_end"] == pytest.approx(0.005, abs=1e-12)
+    assert sc["R_omega"] == pytest.approx(0.005, abs=1e-12)
+    # the b sweep is missing: every end costs CAP
+    assert sc["R_b"] == pytest.approx(ps.CAP) and sc["J"] == pytest.approx(0.005 ** 2 + ps.CAP ** 2)
+
+
+def test_sweep_ends_windows_missing_ends_and_caps(ps):
+    x = np.round(np.arange(0.0, 3.0 + 1e-9, 0.05), 9)
+    # period-1 only at b = 0 and 0.05, an isolated period-1 point at 1.0 (shorter than MIN_RUN), a window
+    # 2.0..2.5 and one 1.3..1.5: the latter is nearer the paper's 1.29..1.53
+    lab = _labels(x, lambda v: v <= 0.05 + 1e-9 or abs(v - 1.0) < 1e-9 or 2.0 - 1e-9 <= v <= 2.5 + 1e-9
+                  or 1.3 - 1e-9 <= v <= 1.5 + 1e-9)
+    e = ps.sweep_ends(x, lab, (1.095, 1.29, 1.53))
+    assert e == pytest.approx((0.075, 1.275, 1.525), abs=1e-12)
+    sc = ps.score(dict(zip(ps.B_KEYS, e)))
+    assert sc["residuals"]["b_p1_end"] == pytest.approx(0.075 - 1.095)
+    # capped: |r| = 1.02 costs CAP like a missing end
+    assert sc["R_b"] == pytest.approx(math.sqrt((ps.CAP ** 2 + 0.015 ** 2 + 0.005 ** 2) / 3))
+    # the start not period-1: no first end; period-1 everywhere: no end either (the run reaches the bound)
+    assert math.isnan(ps.sweep_ends(x, _labels(x, lambda v: v > 1), (1.095, 1.29, 1.53))[0])
+    assert all(math.isnan(v) for v in ps.sweep_ends(x, _labels(x, lambda v: True), (1.095, 1.29, 1.53)))
+    with pytest.raises(InputError, match="increasing"):
+        ps.sweep_ends([0.1, 0.1], ["chaotic", "chaotic"], (1, 2, 3))
+
+
+def test_design_covers_every_range_stratum_by_stratum(ps):
+    """A Latin hypercube: each continuous unknown's n equal strata (on its own axis, log or linear) hold
+    exactly one set; both phasings appear half the time each; every value inside its stated range."""
+    n = 64
+    pts = ps.design(n, seed=3)
+    assert len({p.key() for p in pts}) == n
+    U = np.array([ps.to_unit(p) for p in pts])
+    for j, d in enumerate(ps.DIMS):
+        lo, hi, ax = ps.RANGES[d]
+        if ax == "cat":
+            vals = [getattr(p, d) for p in pts]
+            assert vals.count(lo) == n // 2 and vals.count(hi) == n // 2, d
+            continue
+        v = np.array([getattr(p, d) for p in pts])
+        assert v.min() >= lo and v.max() <= hi, d
+        assert sorted(np.floor(U[:, j] * n).astype(int)) == list(range(n)), d
+    p = pts[5]
+    q = ps.from_unit(ps.to_unit(p))
+    for d in ps.DIMS:
+        if ps.RANGES[d][2] != "cat":
+            assert getattr(q, d) == pytest.approx(getattr(p, d), rel=1e-9)
+    with pytest.raises(InputError, match="zeta_sp"):
+        ps.Point(zeta_sp=0.0)
+
+
+def test_label_compression_round_trips(ps):
+    lab = ["period-1 (mesh)", "chaotic", "period-12 (mesh)", "quasi-periodic", "period-2 (mesh)"]
+    s = ps._compress(lab)
+    assert s == "1Cp12,Qp2,"
+    assert ps.expand(s) == lab
+
+
+def test_pareto_front(ps):
+    recs = [{"key": str(i), "R_omega": a, "R_b": b} for i, (a, b) in
+            enumerate([(0.1, 0.5), (0.2, 0.3), (0.3, 0.35), (0.4, 0.1), (0.05, 0.5)])]
+    assert [r["key"] for r in ps.pareto(recs)] == ["4", "1", "3"]
+
+
+def test_choose_prefers_the_acceptance_then_the_nearest_first_end(ps):
+    def rec(k, e1, J):
+        return {"key": k, "J": J, "ends": {"omega_p1_end": e1}}
+    assert ps.choose([rec("a", 0.5, 0.1), rec("b", 0.70, 0.3), rec("c", 0.675, 0.2)])["key"] == "c"
+    assert ps.choose([rec("a", 0.5, 0.1), rec("b", 0.60, 0.3), rec("c", None, 0.05)])["key"] == "b"
