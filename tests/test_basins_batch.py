@@ -1,12 +1,14 @@
-"""The batch kernel (casgear.dynamics.batch): the uniform-grid RK4 period map, many lanes in lock step.
+"""The batch kernel (casgear.dynamics.batch): the plain-step RK4 period map on the jump-aligned (default)
+or uniform grid, many lanes in lock step.
 
 Oracle: the scalar PeriodMap of casgear.solve, the same discrete map.  The two differ only by the order of
 floating-point operations (-ffast-math reassociates; SIMD lanes and the scalar epilogue use FMA alike), so
 over a few non-chaotic periods they agree to round-off times the map's Lipschitz growth: 1e-10 relative is
 a bound with room (measured 1e-15 .. 1e-14).  Checked on a time-forced system (Duffing: tau enters the
 rhs, so the per-lane start cycle matters), on a three-cycle table excitation (period_cycles = 3: the
-section is every third base period, the table column (c mod 3) S + k), on the dead-zone gearbox, and with a
-diverging lane among finite ones.
+section is every third base period, the table column (c mod 3) S + k), on the dead-zone gearbox on both
+grids (the aligned grid's steps differ in length: the TVMS jumps of the gearbox are step boundaries), and
+with a diverging lane among finite ones.
 """
 from __future__ import annotations
 
@@ -59,7 +61,8 @@ def test_three_cycle_excitation():
         bm.advance(X, None, 1, [0, 1, 3])
 
 
-def test_gearbox_lanes():
+@pytest.mark.parametrize("grid", ["aligned", "uniform"])
+def test_gearbox_lanes(grid):
     import warnings
 
     from casgear import load_model
@@ -71,12 +74,16 @@ def test_gearbox_lanes():
         s = build_planetary(load_model("paper-health"))
     p = s.p_vector({"omega": 0.5, "backlash": 2.0})
     xs = static_state(s, p)
-    pm = period_map(s, events=False)  # the plain grid: the batch kernel's map, not the event-located default
-    bm = BatchMap(s)
+    # plain steps: the batch kernel's map (it has no event location, which the default adds)
+    pm = period_map(s, events=False, grid=grid)
+    bm = BatchMap(s, grid=grid)
     X = xs + np.random.default_rng(1).uniform(-1, 1, (6, 8))
     Y = bm.advance(X, p, 3, np.zeros(6))
     for l in range(6):
         assert _rel(Y[l], pm.advance(X[l], p, 3)) <= TOL
+    # the other grid's kernel is another map (the uniform grid's TVMS error, ~1e-3): refused by matches
+    other = BatchMap(s, grid="uniform" if grid == "aligned" else "aligned")
+    assert bm.matches(pm, p, X[0]) and not other.matches(pm, p, X[0])
 
 
 def test_a_diverging_lane_leaves_the_others_alone(duff):

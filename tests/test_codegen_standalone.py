@@ -183,3 +183,34 @@ def test_cli_codegen_builds_and_runs(tmp_path, capsys):
     assert "gcc -O3 -ffp-contract=off" in text and "built" in text
     r = subprocess.run([str(out / "casgear_solver"), "0.5", "2", "2", "3"], capture_output=True, text=True)
     assert r.returncode == 0 and len(r.stdout.strip().splitlines()) == 4  # header + 3 samples
+
+
+def test_uniform_grid_matches_the_uniform_plain_map(tmp_path):
+    # grid="uniform": the paper's equal steps; the C is period_map(grid="uniform", events=False), the plain
+    # map on that grid (the standalone never generates the event-located step).  The aligned default
+    # differs from it by the uniform grid's first-order TVMS error (~1e-3 |x|), so matching both grids
+    # to 1e-10 checks that each table and step is the one asked for.
+    system = _fault_system()
+    gen = generate(system, tmp_path, steps_per_period=64, grid="uniform")
+    assert gen.grid == "uniform"
+    subprocess.run(gen.gcc_line, shell=True, cwd=tmp_path, check=True, capture_output=True)
+    p = system.p(omega=0.5, backlash=2.0)
+    x0 = _static(system, p)
+    X = period_map(system, steps_per_period=64, grid="uniform", events=False).advance(x0, p, 4)
+    Xa = period_map(system, steps_per_period=64, grid="aligned", events=False).advance(x0, p, 4)
+    df = _csv(_run(gen, 0.5, 2.0, 0, 4))
+    got = df[list(system.states)].to_numpy()
+    scale = np.abs(X).max()
+    assert np.abs(got - X).max() <= 1e-10 * scale
+    assert np.abs(got - Xa).max() > 1e-6 * scale  # the grids are really different maps here
+    assert "uniform grid" in (tmp_path / "README.txt").read_text()
+
+
+def test_events_and_bad_grid_are_refused_before_writing(tmp_path):
+    from casgear.errors import InputError
+    system = table_oscillator()
+    with pytest.raises(InputError, match="event-located step"):
+        generate(system, tmp_path / "a", steps_per_period=16, events=True)
+    with pytest.raises(InputError, match="grid"):
+        generate(system, tmp_path / "b", steps_per_period=16, grid="jumpy")
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()

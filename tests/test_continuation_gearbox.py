@@ -7,10 +7,11 @@ must end at a period doubling of the branch (within the sweep's grid step).
 
 What the branch shows (docs/continuation.md): two stable period-1 orbits
 coexist for 0.44 < Omega < 0.535; the one reached from low speed (stretch
-A) doubles at Omega = 0.5349 (RK4 map; the ODE, by collocation: 0.5351), the
-one the cold-start sweep sits on above Omega ~ 0.5 (stretch C) at 0.5379
-(ODE: 0.5394): that is where the sweep's period-1 ends.  A third stable
-stretch (B, 0.543..0.558) is a hidden attractor the cold sweep never finds.
+A) doubles near Omega = 0.535, the one the cold-start sweep sits on above
+Omega ~ 0.5 (stretch C) at 0.53937 (the exact flow: 0.5393722; the default
+map is the jump-aligned event-located RK4, fourth order): that is where the
+sweep's period-1 ends.  A third stable stretch (B, 0.543..0.558) is a
+hidden attractor the cold sweep never finds.
 """
 from __future__ import annotations
 
@@ -67,10 +68,20 @@ def test_first_pd_where_the_sweeps_period_1_ends(health, branch):
     per = P["period"].to_numpy()
     last1 = float(P["omega"][per == 1].max())
     first2 = float(P["omega"][(per == 2) & (P["omega"] > last1)].min())
-    assert first2 - last1 == pytest.approx(0.001)
     pds = [sp.value for sp in branch.special("period-doubling")]
-    # a period doubling of the branch inside the sweep's last grid step
+    # a period doubling of the branch between the sweep's last period-1 and first period-2 point
     assert any(last1 <= v <= first2 for v in pds), (pds, last1, first2)
+    # points between them are not settled: the multiplier there is close to -1 (critical slowing down at
+    # the doubling), so the transient of at most 500 periods cannot reach the period test's tolerance
+    # (|mu|^500 > 1e-3, the recurrence tolerance, for |mu| > 0.986); here the one grid point 3.7e-4 below
+    # the doubling (0.539)
+    between = P[(P["omega"] > last1) & (P["omega"] < first2)]
+    assert len(between) <= 1 and (between["period"] != 1).all() and (between["period"] != 2).all()
+    for om in between["omega"]:
+        near = [idx for lo, hi, stable, idx in _stretches(branch) if stable and lo <= om <= hi]
+        assert near, om
+        mu = abs(_orbit_at(health, branch, near[0], float(om)).max_multiplier)
+        assert mu > 0.986, (om, mu)
     # ... on the stretch the sweep follows: the sweep's attractor at last1 is the branch's orbit there
     row = P[P["omega"] == last1].iloc[0]
     xf = row[[f"xf_{s}" for s in health.states]].to_numpy(float)
@@ -112,9 +123,13 @@ def test_stable_stretches_coincide_with_the_sweep(health, branch):
 
 def test_collocation_agrees_with_the_rk4_branch_to_its_discretisation_error(health, branch):
     """The ODE's orbit (collocation) against the RK4 map's at one point of
-    each stable stretch: the difference is the sweep's discretisation error
-    (the map and the ODE differ by ~1e-4 here), and the ODE's first PD of
-    stretch A is 2e-4 above the map's."""
+    each stable stretch: the difference is the map's discretisation error.
+    The default map (jump-aligned, event-located, 256 steps) is fourth order:
+    its one-period error on this branch is 4e-8 (docs/events.md: 7.4e-8 over
+    two periods against CVODES at rtol 1e-12), the fixed point's error that
+    times ||(I - M)^-1|| <= 1 / (1 - |mu|) ~ 2 (|mu| <= 0.6 in the middle of
+    the stable stretches): ~1e-7, bounded here by 1e-6; the uniform grid's
+    first-order map differed from the ODE by ~1e-4."""
     from casgear.orbits import Collocation
 
     for lo, hi, stable, idx in _stretches(branch):
@@ -124,5 +139,5 @@ def test_collocation_agrees_with_the_rk4_branch_to_its_discretisation_error(heal
         o = _orbit_at(health, branch, idx, om)
         oc = find_orbit(health, o.p, x0=o.x0, method=Collocation(estimate_accuracy=False))
         assert oc.ok
-        assert 1e-7 < np.max(np.abs(oc.x0 - o.x0)) < 1e-2
+        assert np.max(np.abs(oc.x0 - o.x0)) < 1e-6, (om, np.max(np.abs(oc.x0 - o.x0)))
         assert oc.stable

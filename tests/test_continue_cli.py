@@ -12,7 +12,14 @@ from casgear.cli.main import main
 from casgear.io import read_table
 
 #: a short stretch of the healthy period-1 branch at b = 2 around the ring-planet
-#: meshes' first contact loss (a grazing near Omega = 0.421)
+#: meshes' first contact loss (a grazing near Omega = 0.4205)
+#: Independent references for that stretch (b = 2): the ODE's special points by collocation
+#: (`casgear continue ... --method collocation`), which the jump-aligned RK4 map at 1024 steps per
+#: period reproduces to 1.5e-9: grazing 0.42052756, folds 0.43143260 and 0.43078504.  The default
+#: map (aligned, event-located, 256 steps) is fourth order; its values differ by its discretisation
+#: error, measured 2.1e-7 (grazing) and 7e-8 (folds); TOL leaves a factor 10 on the largest.  (The
+#: uniform grid's first-order map put the grazing at 0.4210, 5e-4 off.)
+REF_GRAZING, REF_FOLDS, TOL = 0.42052756, (0.43143260, 0.43078504), 2e-6
 RUN = ["continue", "paper-health", "--param", "omega", "--range", "0.40", "0.44", "--start", "0.41", "--backlash",
        "2", "--transient", "200", "--quiet"]
 
@@ -22,8 +29,13 @@ def test_continue_writes_tables_figure_and_prints_special_points(tmp_path, capsy
     rc = main([*RUN, "--out", str(out)])
     text = capsys.readouterr().out
     assert rc == 0
-    assert "grazing at omega = 0.421" in text and "contact-loss on rp1,rp2,rp3" in text
-    assert "fold of the period-1 orbit at omega = 0.43" in text
+    import re
+
+    graz = [float(v) for v in re.findall(r"grazing at omega = ([0-9.]+)", text)]
+    folds = [float(v) for v in re.findall(r"fold of the period-1 orbit at omega = ([0-9.]+)", text)]
+    assert len(graz) == 1 and abs(graz[0] - REF_GRAZING) < TOL, graz
+    assert "contact-loss on rp1,rp2,rp3" in text
+    assert len(folds) == 2 and all(abs(f - r) < TOL for f, r in zip(sorted(folds), sorted(REF_FOLDS))), folds
     df, meta = read_table(out / "P1.parquet")
     assert {"omega", "stable", "mu_max_abs", "dte_sp1_min", "dte_rp1_min", "special"} <= set(df.columns)
     assert df["omega"].min() == pytest.approx(0.40) and df["omega"].max() == pytest.approx(0.44)

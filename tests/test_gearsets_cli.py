@@ -109,7 +109,9 @@ def test_default_fault_samples_are_what_the_help_promises(tmp_path, capsys):
     assert "z_s = 18" not in helptext and "18" not in helptext
     assert "max(20, 360/P) fault periods" in helptext
     assert _run("simulate", NEWGEAR, "--omega", 0.7, "--transient", 0, "--section", "fault", "--no-figures",
-                "--steps-per-period", "16", "--method", "rk4", "--out", tmp_path / "r") == 0
+                # 32 steps: the default jump-aligned grid needs >= 17 per mesh period here (newgear-A's
+                # TVMS jumps cut a mesh cycle into 17 pieces); the sample count does not depend on it
+                "--steps-per-period", "32", "--method", "rk4", "--out", tmp_path / "r") == 0
     poi = pd.read_csv(tmp_path / "r" / "newgear-A.poincare.csv")
     assert len(poi) == max(20, math.ceil(360 / 25)) == 20
     assert "20 fault samples" in capsys.readouterr().out

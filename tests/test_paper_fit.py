@@ -131,12 +131,19 @@ def test_window_and_bracket(pf):
 @pytest.mark.slow
 def test_interval_end_of_the_default_model_is_its_period_doubling_where_the_sweep_ends(pf):
     """tests/test_continuation_gearbox.py: the branch's first PD along it is 0.5349 (stretch A), the cold
-    sweep's period-1 ends at the PD of stretch C, where the union of stable stretches ends: 0.5387 on the
-    event-located map (the default; 0.5379 on the plain grid, 0.53937 for the exact flow: the rest is the
-    uniform grid's TVMS jumps inside steps)."""
-    ends = pf.interval_ends(pf.DEFAULT, which=("omega",), omega_hi=0.56)
+    sweep's period-1 ends at the PD of stretch C, where the union of stable stretches ends.  The exact
+    flow has that PD at 0.5393722 (collocation; the jump-aligned event-located map, the default, within
+    1e-6 of it: docs/events.md).  ``p1_end`` is the last stable point of the branch, so the exact PD lies
+    between it and the branch's next point (one continuation step; 0.5387 on the uniform grid's
+    first-order map, 0.5379 on its plain steps)."""
+    branches = {}
+    ends = pf.interval_ends(pf.DEFAULT, which=("omega",), omega_hi=0.56, branches=branches)
     assert ends["omega_p1_kind"] == "period-doubling"
-    assert ends["omega_p1_end"] == pytest.approx(0.5387, abs=5e-4)
+    e, br = ends["omega_p1_end"], branches["omega"]
+    i = int(np.flatnonzero(np.isclose(br.values, e, rtol=0, atol=1e-12))[0])
+    nxt = float(br.values[i + 1])
+    assert br.points[i].stable and not br.points[i + 1].stable
+    assert e - 1e-6 <= 0.5393722 <= nxt + 1e-6, (e, nxt)
 
 
 @pytest.mark.slow
@@ -151,8 +158,10 @@ def test_fitted_file_reproduces_its_declared_first_end(pf, rec):
     sysm = build_planetary(load_model("paper-fitted"))
     o = None
     for start in pf.OMEGA_STARTS:
-        # the fit (fit.ends in the file) was computed on the plain grid, before the event-located map
-        o = find_orbit(sysm, {"omega": start, "backlash": 2.0}, estimate_accuracy=False, integrator=RK4(events=False))
+        # the fit (fit.ends in the file) was computed on the plain uniform grid, before the event-located
+        # map and the jump-aligned default grid (the file is the fit helper's: its numbers stay as computed)
+        o = find_orbit(sysm, {"omega": start, "backlash": 2.0}, estimate_accuracy=False,
+                       integrator=RK4(events=False, grid="uniform"))
         if o.ok and o.stable:
             break
     br = continuation(o, "omega", (start, 1.6), direction="forward", detect=pf.DETECT, max_steps=1500)

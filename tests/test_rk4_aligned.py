@@ -154,7 +154,10 @@ def test_multi_cycle_excitation_exact_and_bookkeeping():
     # simulate passes the grid through
     sol = simulate(sysm, p, x0=x0, samples=3, transient=4, cycle0=2, integrator=RK4(24, grid="aligned"))
     assert np.array_equal(sol.samples, X[4:]) and sol.integrator.grid == "aligned"
-    assert simulate(sysm, p, x0=x0, samples=3, transient=4).integrator.grid == "uniform"
+    # the default grid is the aligned one (RK4()); the paper's equal steps on request
+    assert simulate(sysm, p, x0=x0, samples=3, transient=4).integrator.grid == "aligned"
+    assert simulate(sysm, p, x0=x0, samples=3, transient=4, integrator=RK4(24, grid="uniform")).integrator.grid \
+        == "uniform"
     with pytest.raises(InputError, match="grid"):
         period_map(sysm, grid="adaptive")
     with pytest.raises(InputError, match="grid"):
@@ -190,7 +193,7 @@ def test_compiled_matches_interpreted_and_pickles(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a compiler fallback would hide the compiled path
         pc = period_map(sysm, steps_per_period=16, grid="aligned", method="compiled", cache_dir=tmp_path)
-        pu = period_map(sysm, steps_per_period=16, method="compiled", cache_dir=tmp_path)
+        pu = period_map(sysm, steps_per_period=16, grid="uniform", method="compiled", cache_dir=tmp_path)
     assert pc.method == "compiled" and pc.library_path != pu.library_path  # its own graph, own hash
     a, b = pc.advance(x0, p, 200, cycle0=1), pi.advance(x0, p, 200, cycle0=1)
     assert np.abs(a - b).max() <= 1e-12 * np.abs(b).max()

@@ -52,10 +52,18 @@ def test_single_run_files_and_samples_match_the_solver(tmp_path, fault_system):
     assert len(ts) == 80 * 64 + 1
     assert {"tau", "cycle", "dte_sp1", "dte_sp1_rate", "z", "y1_dot"} <= set(ts.columns)
     assert ts["cycle"].iloc[0] == pytest.approx(40) and ts["cycle"].iloc[-1] == pytest.approx(120)
-    # the rate column is the derivative of the signal: integrating it back gives the signal
+    # the rate column is the derivative of the signal: integrated back over each mesh period (trapezoid
+    # rule) it gives the signal to the rule's error bound T h^2 / 12 max|y''| (y'' from differences of the
+    # rate; it is bounded but jumps where the TVMS does).  Over one period, not the whole record: the
+    # rule's O(h^2) error is systematic and adds up over the 80 periods.
     y, yd, tau = ts["dte_sp1"].to_numpy(), ts["dte_sp1_rate"].to_numpy(), ts["tau"].to_numpy()
-    back = y[0] + np.concatenate([[0], np.cumsum(0.5 * (yd[1:] + yd[:-1]) * np.diff(tau))])
-    assert np.max(np.abs(back - y)) < 1e-2 * np.ptp(y)
+    assert np.allclose(np.diff(tau), tau[1] - tau[0], rtol=1e-9)  # the file's grid is uniform
+    S, h = 64, tau[1] - tau[0]
+    bound = S * h * h * h / 12 * np.abs(np.gradient(yd, tau)).max()
+    for c in range(80):
+        sl = slice(c * S, (c + 1) * S + 1)
+        back = y[sl][0] + np.concatenate([[0], np.cumsum(0.5 * (yd[sl][1:] + yd[sl][:-1]) * h)])
+        assert np.max(np.abs(back - y[sl])) <= bound, c
 
 
 def test_continue_is_seamless(tmp_path):

@@ -139,11 +139,13 @@ def test_cli_refuses_a_grid_over_one_parameter_twice(tmp_path, capsys):
     assert not out.exists()
 
 
-@pytest.mark.slow  # builds the fault model and compiles its 4-step map
+@pytest.mark.slow  # builds the fault model and compiles its 6-step map
 def test_cli_fault_sweep_at_a_coarse_step_keeps_diverged_points_out_of_samples_and_figures(tmp_path):
     """The issue's case (range up to 1.5 instead of 0.6 so that some points
-    survive): RK4 with 4 steps per mesh period diverges at low Omega; the diverged points are in the points table (status, period,
-    tau), their samples are not, and the diagram's axis fits the good points."""
+    survive): RK4 with 6 steps per mesh period diverges at low Omega; the diverged points are in the points table (status, period,
+    tau), their samples are not, and the diagram's axis fits the good points.  (6, not the issue's 4: the
+    default jump-aligned grid needs at least 5 steps per mesh period on this model, one per piece between
+    TVMS jumps; at 6 the lower 5 points diverge and the upper 3 survive.)"""
     import subprocess
     import sys
 
@@ -152,7 +154,7 @@ def test_cli_fault_sweep_at_a_coarse_step_keeps_diverged_points_out_of_samples_a
 
     out = tmp_path / "sw"
     r = subprocess.run([sys.executable, "-m", "casgear.cli.main", "sweep", "paper-fault", "--param", "omega",
-                        "--range", "0.02", "1.5", "--points", "8", "--steps-per-period", "4", "--samples", "20",
+                        "--range", "0.02", "1.5", "--points", "8", "--steps-per-period", "6", "--samples", "20",
                         "--workers", "1", "--quiet", "--out", str(out)],
                        capture_output=True, text=True, timeout=900, cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-3000:]

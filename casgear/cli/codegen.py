@@ -20,8 +20,13 @@ with the one gcc line.  Build and run without Python:
   ./casgear_solver 1.0 2.0 500 200 > poincare.csv     # OMEGA B N_TRANSIENT N_KEPT
   ./casgear_solver 0.5 2.0 500 200 --section fault --set zeta_sp=0.08 --out p.csv
 
-The solver reproduces `casgear simulate --method rk4` to rounding (same
-steps, same excitation samples; bit-identical with the default flags).
+The solver is the plain RK4 map on the chosen grid: `period_map(system,
+grid=GRID, events=False)` to rounding (same steps, same excitation samples).
+--grid aligned (the default, as casgear's own RK4) puts every mesh-stiffness
+jump on a step boundary; --grid uniform is the paper's equal steps.  The
+event-located step of casgear's default map (contact changes located inside
+a step, docs/events.md) is not generated: across a contact change the
+standalone map is first order.
 """
 
 
@@ -36,6 +41,9 @@ def register(sub) -> None:
     p.add_argument("--out", metavar="DIR", required=True, help="output directory (created; files replaced)")
     p.add_argument("--steps-per-period", metavar="S", type=int, default=256,
                    help="RK4 steps per mesh period, fixed in the generated code (default 256)")
+    p.add_argument("--grid", choices=("aligned", "uniform"), default="aligned",
+                   help="RK4 grid: aligned (default; every mesh-stiffness jump on a step boundary) or uniform "
+                        "(the paper's equal steps); plain steps either way, no event location")
     p.add_argument("--prefix", default="casgear", help="C identifier prefix of the generated symbols (default casgear)")
     p.add_argument("--build", action="store_true", help="also run the gcc line and report the binary")
     p.set_defaults(func=run)
@@ -50,11 +58,11 @@ def run(args) -> int:
     spec = load_model(args.model, args.overrides)
     t0 = time.perf_counter()
     system = build_planetary(spec)
-    gen = generate(system, args.out, steps_per_period=args.steps_per_period, prefix=args.prefix)
+    gen = generate(system, args.out, steps_per_period=args.steps_per_period, prefix=args.prefix, grid=args.grid)
     t_gen = time.perf_counter() - t0
     out = Path(args.out)
     print(f"standalone solver of {spec.name} ({system.nx} states, {system.n_params} parameters, "
-          f"{args.steps_per_period} RK4 steps per mesh period, excitation period {system.period_cycles} "
+          f"{args.steps_per_period} RK4 steps per mesh period on the {args.grid} grid, excitation period {system.period_cycles} "
           f"mesh periods) written in {t_gen:.1f} s:")
     for f in sorted(out.iterdir()):
         if f.is_file() and not f.name.startswith("."):

@@ -137,6 +137,10 @@ def describe(model) -> dict:
             "mesh_frequency_hz_at_default_omega": P["omega"] * sc["f_n"],
         },
         "n_planets": n,
+        # what the event-located RK4 map switches on (found in the rhs graph, docs/events.md)
+        "switching": None if sysm.switching is None else sysm.switching.as_dict(),
+        "switching_text": (["0 switching surfaces (a smooth model: the event-located map runs as the plain map)"]
+                           if sysm.switching is None else sysm.switching.describe()),
     }
 
 
@@ -164,6 +168,9 @@ def _text(d: dict) -> str:
         L.append(f"    {fl['force']},  {fl['ste']}")
     L.append(f"  c_sp = 2 zeta_sp sqrt(k_mean_sp) = {d['damping']['c_sp']:.6g},  "
              f"c_rp = 2 zeta_rp sqrt(k_mean_rp m_p/m_e) = {d['damping']['c_rp']:.6g}")
+    L.append("")
+    L.append("Switching surfaces (found in the rhs; the event-located RK4 map splits a step at each crossing):")
+    L += [f"  {line}" for line in d["switching_text"]]
     L.append("")
     L.append("Parameters (symbolic; changing them never rebuilds the model):")
     L.append(f"  {'name':<10} {'default':>12}  {'unit':<4}  meaning")

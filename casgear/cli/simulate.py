@@ -3,7 +3,10 @@
 Writes into ``--out DIR`` (every file under a temporary name, then
 ``os.replace``: nothing on disk is ever half-written)::
 
-    <model>.timeseries.parquet   kept trajectory on the RK4 grid: tau, cycle
+    <model>.timeseries.parquet   kept trajectory on the uniform grid of S points
+                                 per mesh period (the default jump-aligned RK4
+                                 steps resampled by their cubic Hermite
+                                 interpolant, uniform_dense): tau, cycle
                                  (tau / T), states, outputs, <signal>_rate
     <model>.poincare.csv         the Poincaré samples (section mesh or fault)
     run.json                     versions, model hashes, solver settings,
@@ -164,6 +167,7 @@ class Run:
     files: dict = field(default_factory=dict)
     period_text: str = ""
     period_n: int | None = None
+    tau: np.ndarray | None = None        # the uniform dense grid (the aligned RK4 steps resampled)
     y: np.ndarray | None = None          # the signal on the dense grid, its rate, at the samples
     ydot: np.ndarray | None = None
     y_p: np.ndarray | None = None
@@ -443,8 +447,16 @@ def run(args) -> int:
             r.period_n = _period(sol.samples) if fin.all() else None
             r.period_text = _period_text(r.period_n, args.section, sysm.period_cycles, int(fin.sum()))
         if sol.tau is not None and len(sol.tau):
-            ok = np.all(np.isfinite(sol.X), axis=1)
-            tau, X = sol.tau[ok], sol.X[ok]
+            tau_d, X_d = sol.tau, sol.X
+            if getattr(sol.integrator, "grid", "uniform") == "aligned":
+                # the aligned steps are not equally spaced; the file, the spectrum (FFT) and the
+                # periodic trapezoid rule want S equal steps per period: O(h^4) Hermite resampling
+                from casgear.solve.simulation import uniform_dense
+
+                tau_d, X_d = uniform_dense(sysm, r.p, tau_d, X_d, args.steps_per_period)
+            r.tau = tau_d
+            ok = np.all(np.isfinite(X_d), axis=1)
+            tau, X = tau_d[ok], X_d[ok]
             # every output and the signal's rate in one vectorised pass (compiled for long runs)
             outs, rates = along(sysm, tau, X, r.p, [args.signal])
             r.y, r.ydot = signal(sysm, args.signal, tau, X, r.p, outs), rates[args.signal]
@@ -484,14 +496,14 @@ def run(args) -> int:
             omega = float(r.p[sysm.param_index("omega")])
             pc = sysm.period_cycles
             fm, ff = mesh_markers(omega, pc)
-            dt = float(np.median(np.diff(sol.tau)))
+            dt = float(np.median(np.diff(r.tau)))
             n_sp = trim_to_periods(len(r.y) - 1, args.steps_per_period, pc)
             spec = amplitude_spectrum(r.y[-n_sp:], dt, window=args.window)
             sbs = sidebands(spec, fm, ff, harmonics=3, orders=4)
             lab, unit = signal_label(sysm, args.signal)
             traces.append(Trace(label=r.label, omega=omega, backlash=float(r.p[sysm.param_index("backlash")]),
                                 section=args.section, period_cycles=pc, T=sysm.base_period(r.p), signal=args.signal,
-                                signal_label=lab, signal_unit=unit, tau=sol.tau, y=r.y, ydot=r.ydot,
+                                signal_label=lab, signal_unit=unit, tau=r.tau, y=r.y, ydot=r.ydot,
                                 tau_p=sol.tau_samples, y_p=r.y_p, ydot_p=r.ydot_p, spectrum=spec, sidebands=sbs,
                                 f_mesh=fm, f_fault=ff, period_guess=r.period_text,
                                 fault_symbol=fault_period(sysm).symbol, speed=speed_meta(sysm)))

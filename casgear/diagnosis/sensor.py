@@ -310,7 +310,7 @@ def _uniform(tau: np.ndarray, T: float, what: str) -> int:
     S = int(round(T / d.mean())) if d.size else 0
     if S < 4 or not np.allclose(d, T / S, rtol=1e-9, atol=1e-12 * T) or abs(tau[0] / T - round(tau[0] / T)) > 1e-9:
         raise InputError(f"{what}: its dense output is not a uniform grid of whole base periods "
-                         f"(an RK4 'aligned' grid or CVODES?); simulate with RK4(grid='uniform') and dense=True")
+                         f"(resample it with casgear.solve.simulation.uniform_dense)")
     return S
 
 
@@ -384,20 +384,27 @@ def mesh_forces(system, source, *, samples_per_mesh: int | None = None, revoluti
             raise InputError(f"source: an orbit of system {source.system.name!r}, not of {system.name!r}")
         k = int(source.periods)
         T = float(source.period) / k
+        p = np.asarray(source.p, dtype=float)
+        tau, X = source.dense()
         if samples_per_mesh is None:
-            tau, X = source.dense()
             try:
                 S = _uniform(tau, T, "orbit")
             except InputError:
                 S = 256
-                tau, X = source.dense(S)
         else:
             S = int(samples_per_mesh)
             if S < 4:
                 raise InputError(f"samples_per_mesh = {samples_per_mesh!r}: must be an integer >= 4")
-            tau, X = source.dense(S)
+        try:
+            if _uniform(tau, T, "orbit") != S:
+                raise InputError("resample")
+        except InputError:
+            # the orbit's own points (the jump-aligned RK4 grid, collocation nodes) resampled on the
+            # phases j / S with the one-sided slopes at the TVMS jumps (uniform_dense: O(h^4))
+            from casgear.solve.simulation import uniform_dense
+
+            tau, X = uniform_dense(system, p, tau, X, S)
         tau, X = tau[:-1], X[:-1]                    # one period, endpoint excluded
-        p = np.asarray(source.p, dtype=float)
         out = _outputs(system, tau, X, p, S)
         c0 = int(round(tau[0] / T))
         L = k * zr // math.gcd(k, zr)                # signal period (mesh cycles)
@@ -412,15 +419,25 @@ def mesh_forces(system, source, *, samples_per_mesh: int | None = None, revoluti
         if not source.ok:
             raise InputError(f"source: the simulation did not finish ({source.status.message})")
         T = float(source.period)
-        S = _uniform(source.tau, T, "solution")
-        ncyc = (source.tau.size - 1) // S
+        p = np.asarray(source.p, dtype=float)
+        tau, X = source.tau, source.X
+        try:
+            S = _uniform(tau, T, "solution")
+        except InputError:
+            # the jump-aligned RK4 grid (the default) or CVODES: resampled at the run's own steps per
+            # period on the uniform phases j / S by the O(h^4) cubic Hermite interpolant
+            from casgear.solve.simulation import uniform_dense
+
+            S = int(getattr(source.integrator, "steps_per_period", 256))
+            tau, X = uniform_dense(system, p, tau, X, S)
+            S = _uniform(tau, T, "solution")
+        ncyc = (tau.size - 1) // S
         ncyc -= ncyc % zr                           # whole carrier revolutions only: the rest is not averaged
         if ncyc < zr:
-            raise InputError(f"source: the record holds {(source.tau.size - 1) // S} mesh cycles, fewer than one "
+            raise InputError(f"source: the record holds {(tau.size - 1) // S} mesh cycles, fewer than one "
                              f"carrier revolution "
                              f"(z_r = {zr} mesh cycles); simulate with samples >= {zr} and dense=True")
-        tau, X = source.tau[:ncyc * S], source.X[:ncyc * S]
-        p = np.asarray(source.p, dtype=float)
+        tau, X = tau[:ncyc * S], X[:ncyc * S]
         return tau / T, _outputs(system, tau, X, p, S), p, "solution"
     if hasattr(source, "x_final") and hasattr(source, "cycle_final") and hasattr(source, "p"):  # an attractor
         from casgear.solve.poincare import simulate

@@ -8,15 +8,21 @@ per SX instruction) inside a ``#pragma omp simd`` loop over the lanes, so
 that the C compiler vectorises across initial conditions (gcc ``-O3
 -march=native -ffast-math -fopenmp-simd``: 4 lanes per AVX2 instruction).  The loop
 over the steps of a base period is outside the lane loop: every lane reads
-the same excitation column (the stage samples of
-:func:`casgear.solve.rk4.excitation_samples`).
+the same excitation column.  The grid is the period map's: ``"aligned"``
+(the default, as :class:`casgear.solve.RK4`'s) reads the columns of
+:func:`casgear.solve.rk4.aligned_samples` (``[f_k; dphi_k; s1; s2; s3]``:
+a fixed, non-uniform step list per excitation period with every TVMS jump
+on a step boundary, the same for every lane, so SIMD is unaffected);
+``"uniform"`` those of :func:`casgear.solve.rk4.excitation_samples`.
 
-It is the same discrete map as the uniform-grid :class:`casgear.solve.PeriodMap`
-(the same RK4 formula, excitation samples, ``tau = (c + k/S) T(p)``), to
-round-off: :meth:`BatchMap.matches` checks it against a given period map,
-and :func:`casgear.dynamics.basins` uses the batch kernel only where that
-check passes (it falls back to calling the period map per start
-otherwise, e.g. for an event-located or aligned-grid map).
+It is the same discrete map as the plain-step :class:`casgear.solve.PeriodMap`
+on that grid (the same RK4 formula and excitation samples), to round-off:
+:meth:`BatchMap.matches` checks it against a given period map, and
+:func:`casgear.dynamics.basins` uses the batch kernel only where that check
+passes (it falls back to calling the period map per start otherwise, e.g.
+for another grid).  The kernel has plain steps only: the event-located step
+is not in it, so it is the default map only where no contact changes
+inside a step (the check's period from the first start must have none).
 
 Early retirement is the caller's: :meth:`advance` moves whatever lanes it
 is given, and the recurrence engine of :mod:`casgear.dynamics.basins`
@@ -64,23 +70,30 @@ _BINARY = {"OP_ADD": "({0}+{1})", "OP_SUB": "({0}-{1})", "OP_MUL": "({0}*{1})", 
 _OPS = {getattr(ca, k): k for k in dir(ca) if k.startswith("OP_")}
 
 
-def _step_sx(system, S: int) -> ca.Function:
-    """One uniform-grid RK4 step ``(x, e, p, c) -> x+`` as an SX function,
-    ``e`` a column of :func:`excitation_samples` (``[k/S; s_start; s_mid; s_end]``)."""
+def _rows(ns: int, grid: str) -> int:
+    """Rows of one excitation column: ``[k/S; s1; s2; s3]`` or ``[f_k; dphi_k; s1; s2; s3]``."""
+    return (2 if grid == "aligned" else 1) + 3 * ns
+
+
+def _step_sx(system, S: int, grid: str = "aligned") -> ca.Function:
+    """One RK4 step ``(x, e, p, c) -> x+`` as an SX function, ``e`` a column of
+    :func:`excitation_samples` (``[k/S; s_start; s_mid; s_end]``, ``h = T/S``) or,
+    on the aligned grid, of :func:`aligned_samples` (``[f_k; dphi_k; ...]``, ``h = dphi_k T``)."""
     f, T = system.rhs, system.period
     if not f.is_a("SXFunction"):
         f = f.expand()
     if not T.is_a("SXFunction"):
         T = T.expand()
     nx, ns, npar = system.nx, system.n_exc, system.n_params
-    x, e, p, c = ca.SX.sym("x", nx), ca.SX.sym("e", 1 + 3 * ns), ca.SX.sym("p", npar), ca.SX.sym("c")
+    x, e, p, c = ca.SX.sym("x", nx), ca.SX.sym("e", _rows(ns, grid)), ca.SX.sym("p", npar), ca.SX.sym("c")
+    o = 1 if grid == "aligned" else 0
 
     def rows(a, b):
         return e[a:b] if b > a else ca.SX(0, 1)
 
-    s1, s2, s3 = rows(1, 1 + ns), rows(1 + ns, 1 + 2 * ns), rows(1 + 2 * ns, 1 + 3 * ns)
+    s1, s2, s3 = rows(1 + o, 1 + o + ns), rows(1 + o + ns, 1 + o + 2 * ns), rows(1 + o + 2 * ns, 1 + o + 3 * ns)
     Tp = T(p)
-    h = Tp / S
+    h = e[1] * Tp if grid == "aligned" else Tp / S
     t0 = (c + e[0]) * Tp
     k1 = f(t0, x, p, s1)
     k2 = f(t0 + h / 2, x + (h / 2) * k1, p, s2)
@@ -113,19 +126,19 @@ def _c_body(fn: ca.Function) -> tuple[str, int]:
     return "\n            ".join(lines).replace("inf;", "INFINITY;").replace("nan;", "NAN;"), fn.sz_w()
 
 
-def _source(system, S: int) -> str:
-    fn = _step_sx(system, S)
+def _source(system, S: int, grid: str = "aligned") -> str:
+    fn = _step_sx(system, S, grid)
     body, nw = _c_body(fn)
     nx = system.nx
     decl = ", ".join(f"w{j}" for j in range(nw))
     ydecl = ", ".join(f"Y{j}" for j in range(nx))
     store = " ".join(f"X{j}[l] = Y{j};" for j in range(nx))
     rows = " ".join(f"double *restrict X{j} = X + {j}L * nl;" for j in range(nx))
-    return f"""/* casgear batch kernel: {system.name}, {S} RK4 steps per base period, lanes in lock step */
+    return f"""/* casgear batch kernel: {system.name}, {S} RK4 steps per base period ({grid} grid), lanes in lock step */
 #include <math.h>
 #include <string.h>
 #define NX {nx}
-#define NE {1 + 3 * system.n_exc}
+#define NE {_rows(system.n_exc, grid)}
 
 /* Advance nl lanes (X: NX x nl, structure of arrays, in place) by ncyc base periods starting at cycle
    cyc[l] (a multiple of pc, so every lane reads excitation column (c % pc) * S + k); after every pc-th
@@ -208,24 +221,32 @@ class BatchMap:
     ----------
     system : System
     steps_per_period : int
+    grid : {"aligned", "uniform"}
+        The RK4 grid (default ``"aligned"``, as :class:`casgear.solve.RK4`).
     library_path : pathlib.Path
     """
 
-    def __init__(self, system, steps_per_period: int = 256, *, cache_dir: str | Path | None = None):
-        from casgear.solve.rk4 import excitation_samples
+    def __init__(self, system, steps_per_period: int = 256, *, cache_dir: str | Path | None = None,
+                 grid: str = "aligned"):
+        from casgear.solve.rk4 import aligned_samples, excitation_samples
+        from casgear.solve.settings import GRIDS
 
+        if grid not in GRIDS:
+            raise InputError(f"grid = {grid!r}: must be one of {', '.join(repr(g) for g in GRIDS)}")
         self.system = system
+        self.grid = grid
         self.steps_per_period = S = int(steps_per_period)
-        self.library_path = _library(_source(system, S), cache_dir)
+        self.library_path = _library(_source(system, S, grid), cache_dir)
         self._lib = ctypes.CDLL(str(self.library_path))
         self._fn = self._lib.casgear_batch
         dp = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
         self._fn.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int, dp, dp, dp, dp, dp]
         self._fn.restype = None
-        self._E = np.ascontiguousarray(excitation_samples(system, S).T)  # one contiguous column per step
+        E = aligned_samples(system, S) if grid == "aligned" else excitation_samples(system, S)
+        self._E = np.ascontiguousarray(E.T)  # one contiguous column per step
 
     def __reduce__(self):  # workers rebuild it from the cache (the library is found by its source hash)
-        return (BatchMap, (self.system, self.steps_per_period))
+        return (_rebuild, (self.system, self.steps_per_period, self.grid))
 
     def advance(self, X0, p, n_sections: int, cycle0) -> np.ndarray:
         """Section samples of every lane.
@@ -268,9 +289,14 @@ class BatchMap:
         return bool(np.all(np.isfinite(a)) and np.max(np.abs(a - b)) <= rtol * max(1.0, float(np.max(np.abs(a)))))
 
 
-def batch_map(system, steps_per_period: int = 256, *, cache_dir=None) -> BatchMap | None:
-    """A :class:`BatchMap`, or None when it cannot be built (an operation it does not know, no compiler)."""
+def _rebuild(system, steps_per_period, grid):
+    return BatchMap(system, steps_per_period, grid=grid)
+
+
+def batch_map(system, steps_per_period: int = 256, *, cache_dir=None, grid: str = "aligned") -> BatchMap | None:
+    """A :class:`BatchMap`, or None when it cannot be built (an operation it does not know, no compiler,
+    ``steps_per_period`` below the aligned grid's pieces per base period)."""
     try:
-        return BatchMap(system, steps_per_period, cache_dir=cache_dir)
-    except (CompileError, OSError, RuntimeError):
+        return BatchMap(system, steps_per_period, cache_dir=cache_dir, grid=grid)
+    except (CompileError, OSError, RuntimeError, InputError):
         return None

@@ -4,7 +4,7 @@ alone (no Python, no CasADi runtime) and writes Poincaré samples.
 What is generated (``generate(system, out_dir)``)::
 
     <prefix>_map.c, <prefix>_map.h    CasADi CodeGenerator output (with_header):
-        <prefix>_period(x0[nx], p[np], cycle[1], E[1 + 3 ns, N]) -> x1[nx]
+        <prefix>_period(x0[nx], p[np], cycle[1], E[rows, N]) -> x1[nx]
             one base (mesh) period of N fixed RK4 steps from the start of base
             cycle ``cycle`` (tau0 = cycle T(p)); E is that cycle's block of the
             excitation table below.
@@ -22,14 +22,24 @@ What is generated (``generate(system, out_dir)``)::
     main.c      command-line driver (see README.txt)
     Makefile, README.txt (with the one gcc line)
 
-The excitation is data, not code: the table is
-:func:`casgear.solve.rk4.excitation_samples` (column ``c N + k`` holds ``k/N``
-and the exact excitation at the RK4 stage phases of step ``k`` of base cycle
-``c``), and the step repeats the arithmetic of :mod:`casgear.solve.rk4`
-(``t0 = (c + k/N) T``, ``h = T/N``), so the standalone solver reproduces
-``period_map(system, method="rk4", events=False)`` to rounding (tests:
-1e-10): it is the plain fixed grid, not the event-located default map
-(docs/events.md).  The steps
+The excitation is data, not code: the table is the one of
+:mod:`casgear.solve.rk4` for the chosen grid, and the step repeats its
+arithmetic, so the standalone solver reproduces
+``period_map(system, method="rk4", grid=grid, events=False)`` to rounding
+(tests: 1e-10):
+
+* ``grid="aligned"`` (the default, as ``RK4``'s):
+  :func:`casgear.solve.rk4.aligned_samples`, column ``c N + k`` =
+  ``[f_k; dphi_k; s(start+); s(mid); s(end-)]``, ``t0 = (c + f_k) T``,
+  ``h = dphi_k T``: every TVMS jump on a step boundary (fourth order there);
+* ``grid="uniform"``: :func:`casgear.solve.rk4.excitation_samples`, column
+  ``c N + k`` = ``[k/N; s at the three stage phases]``, ``t0 = (c + k/N) T``,
+  ``h = T/N`` (the paper's scheme).
+
+It is the plain step on that grid, never the event-located one: the event
+step (locating a contact change inside a step, docs/events.md) is not
+generated, so across a contact change the standalone map is first order
+where the default ``RK4()`` map is fourth order.  The steps
 per period are fixed at generation (the table is sampled for them); every
 parameter (Omega, b, damping, load ...) stays a run-time input.
 
@@ -51,7 +61,8 @@ import casadi as ca
 import numpy as np
 
 from casgear.model.system import System
-from casgear.solve.rk4 import excitation_samples
+from casgear.solve.rk4 import aligned_samples, excitation_samples
+from casgear.solve.settings import GRIDS
 from casgear.errors import InputError
 from casgear.io import atomic_write
 
@@ -76,6 +87,7 @@ class StandaloneSolver:
     period_cycles: int
     positional: tuple[str, ...]
     table_bytes: int
+    grid: str = "aligned"
 
 
 #: Times per base period of the averaged static residual (as casgear.solve.static_state).
@@ -92,18 +104,26 @@ def _symbolic(fn: ca.Function) -> ca.Function:
         return fn
 
 
-def _step_function(system: System, N: int) -> ca.Function:
+def _rows_per_step(ns: int, grid: str) -> int:
+    """Rows of one column of the excitation table: ``[k/N; s1; s2; s3]`` or
+    ``[f_k; dphi_k; s1; s2; s3]`` (aligned)."""
+    return (2 if grid == "aligned" else 1) + 3 * ns
+
+
+def _step_function(system: System, N: int, grid: str = "aligned") -> ca.Function:
     """One RK4 step, the same arithmetic as :mod:`casgear.solve.rk4` (so the
-    results agree to rounding): ``t0 = (c + k/N) T``, ``h = T/N``,
-    ``x + (h/6)(k1 + 2 k2 + 2 k3 + k4)``; ``e = [k/N; s(t0); s(t0 + h/2); s(t0 + h)]``."""
+    results agree to rounding), ``x + (h/6)(k1 + 2 k2 + 2 k3 + k4)``; uniform:
+    ``t0 = (c + k/N) T``, ``h = T/N``, ``e = [k/N; s(t0); s(t0 + h/2); s(t0 + h)]``;
+    aligned: ``t0 = (c + f_k) T``, ``h = dphi_k T``, ``e = [f_k; dphi_k; s1; s2; s3]``."""
     nx, npar, ns = system.nx, system.n_params, system.n_exc
     f, T = _symbolic(system.rhs), _symbolic(system.period)
     Sym = ca.SX if (f.is_a("SXFunction") and T.is_a("SXFunction")) else ca.MX
-    x, e, p, c = Sym.sym("x", nx), Sym.sym("e", 1 + 3 * ns), Sym.sym("p", npar), Sym.sym("c")
+    o = 1 if grid == "aligned" else 0
+    x, e, p, c = Sym.sym("x", nx), Sym.sym("e", _rows_per_step(ns, grid)), Sym.sym("p", npar), Sym.sym("c")
     Tp = T(p)
-    h = Tp / N
+    h = e[1] * Tp if grid == "aligned" else Tp / N
     t0 = (c + e[0]) * Tp
-    s1, s2, s3 = e[1:1 + ns], e[1 + ns:1 + 2 * ns], e[1 + 2 * ns:1 + 3 * ns]
+    s1, s2, s3 = e[1 + o:1 + o + ns], e[1 + o + ns:1 + o + 2 * ns], e[1 + o + 2 * ns:1 + o + 3 * ns]
     k1 = f(t0, x, p, s1)
     k2 = f(t0 + h / 2, x + (h / 2) * k1, p, s2)
     k3 = f(t0 + h / 2, x + (h / 2) * k2, p, s2)
@@ -113,14 +133,14 @@ def _step_function(system: System, N: int) -> ca.Function:
                        {"cse": True} if Sym is ca.SX else {})
 
 
-def _functions(system: System, N: int, prefix: str) -> list[ca.Function]:
+def _functions(system: System, N: int, prefix: str, grid: str = "aligned") -> list[ca.Function]:
     nx, npar, ns = system.nx, system.n_params, system.n_exc
-    step = _step_function(system, N)
+    step = _step_function(system, N, grid)
     fold = step.fold(N)  # a loop in the generated C, never unrolled
     x0 = ca.MX.sym("x0", nx)
     p = ca.MX.sym("p", npar)
     cyc = ca.MX.sym("cycle")
-    E = ca.MX.sym("E", 1 + 3 * ns, N)
+    E = ca.MX.sym("E", _rows_per_step(ns, grid), N)
     x1 = fold(x0, E, p, cyc)
     # densify: main.c indexes every result as a dense column-major array
     fns = [ca.Function(f"{prefix}_period", [x0, p, cyc, E], [ca.densify(x1)], ["x0", "p", "cycle", "E"], ["x1"])]
@@ -176,7 +196,8 @@ def _find_param(system: System, candidates) -> str:
 
 
 def generate(system: System, out_dir: str | os.PathLike, *, steps_per_period: int = 256,
-             prefix: str = "casgear", positional: tuple[str, ...] | None = None) -> StandaloneSolver:
+             prefix: str = "casgear", positional: tuple[str, ...] | None = None,
+             grid: str = "aligned", events: bool = False) -> StandaloneSolver:
     """Write the standalone C solver of ``system`` into ``out_dir``.
 
     Parameters
@@ -194,6 +215,19 @@ def generate(system: System, out_dir: str | os.PathLike, *, steps_per_period: in
         Parameters set by the leading positional arguments of ``main.c``.
         Default: the mesh frequency and backlash, ``("omega", "backlash")``
         (also accepted: ``Omega``, ``b``).
+    grid : {"aligned", "uniform"}
+        The RK4 grid (default ``"aligned"``, as :class:`casgear.solve.RK4`):
+        the map is ``period_map(system, grid=grid, events=False)``.
+    events : bool
+        Must be False: the event-located step is not generated (an
+        ``InputError`` says so); the standalone map is the plain step on
+        ``grid``.
+
+    Raises
+    ------
+    InputError
+        Bad ``steps_per_period``, ``prefix``, ``grid``, ``events=True``, or
+        ``steps_per_period`` below the aligned grid's pieces per base period.
 
     Returns
     -------
@@ -204,6 +238,14 @@ def generate(system: System, out_dir: str | os.PathLike, *, steps_per_period: in
     if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", prefix):
         raise InputError(f"prefix = {prefix!r}: must be a C identifier")
     N = int(steps_per_period)
+    if grid not in GRIDS:
+        raise InputError(f"--grid = {grid!r}: must be one of {', '.join(GRIDS)}")
+    if events:
+        raise InputError("events = True: the standalone C solver does not generate the event-located step "
+                         "(locating contact changes inside a step needs the event stage and its status "
+                         "codes, docs/events.md); it is the plain RK4 step on the aligned or uniform grid, "
+                         "i.e. period_map(system, grid=..., events=False). Use casgear's own RK4() map for "
+                         "the event-located one")
     if positional is None:
         positional = (_find_param(system, ("omega", "Omega")), _find_param(system, ("backlash", "b")))
     for name in positional:
@@ -215,7 +257,7 @@ def generate(system: System, out_dir: str | os.PathLike, *, steps_per_period: in
     ny = len(system.output_names) if system.outputs is not None else 0
 
     # --- CasADi-generated functions -------------------------------------------------
-    fns = _functions(system, N, prefix)
+    fns = _functions(system, N, prefix, grid)
     with tempfile.TemporaryDirectory(dir=out) as tmp:
         cg = ca.CodeGenerator(f"{prefix}_map", {"with_header": True, "casadi_real": "double",
                                                 "casadi_int": "long long int"})
@@ -227,8 +269,12 @@ def generate(system: System, out_dir: str | os.PathLike, *, steps_per_period: in
 
     # --- excitation table, names, defaults ---------------------------------------------
     # the very table casgear.solve's RK4 uses: column c*N + k = [k/N; s at the three stage phases]
-    E = excitation_samples(system, N)
-    table = E.ravel(order="F")               # C layout [cycle][step][1 + 3 ns]
+    # (uniform) or [f_k; dphi_k; s(start+); s(mid); s(end-)] (aligned)
+    E = aligned_samples(system, N) if grid == "aligned" else excitation_samples(system, N)
+    ne = _rows_per_step(ns, grid)
+    if E.shape[0] != ne:  # aligned_samples of a system without excitation: [f; dphi] only
+        raise InputError(f"internal: excitation table has {E.shape[0]} rows, expected {ne}")
+    table = E.ravel(order="F")               # C layout [cycle][step][rows]
     s_mean = _mean_excitation(system)
     hdr = f"""/* Generated by casgear (casgear.solve.codegen_standalone): model data of {system.name!r}.
  * Excitation pre-sampled exactly at the RK4 stage phases; do not edit. */
@@ -240,6 +286,9 @@ def generate(system: System, out_dir: str | os.PathLike, *, steps_per_period: in
 #define {prefix.upper()}_NY {ny}
 #define {prefix.upper()}_STEPS {N}
 #define {prefix.upper()}_PERIOD_CYCLES {pc}
+#define {prefix.upper()}_NE {ne}
+#define {prefix.upper()}_S_START_ROW {ne - 3 * ns}
+#define {prefix.upper()}_GRID "{grid}"
 extern const char *{prefix}_model_name;
 extern const char *{prefix}_code_hash;
 extern const char *{prefix}_state_names[];
@@ -247,7 +296,7 @@ extern const char *{prefix}_param_names[];
 extern const char *{prefix}_output_names[];
 extern const double {prefix}_param_defaults[];
 extern const double {prefix}_exc_mean[];
-/* [cycle][step][k/N, s(stage 1), s(stages 2, 3), s(stage 4)]: {pc} x {N} x {1 + 3 * ns} doubles */
+/* {grid} grid, [cycle][step][{"f_k, dphi_k" if grid == "aligned" else "k/N"}, s(stage 1), s(stages 2, 3), s(stage 4)]: {pc} x {N} x {ne} doubles */
 extern const double {prefix}_exc[];
 #endif
 """
@@ -279,13 +328,13 @@ clean:
 \trm -f {binary}
 .PHONY: clean
 """)
-    atomic_write(out / "README.txt", _readme(system, prefix, positional, gcc, binary, N, pc, ny))
+    atomic_write(out / "README.txt", _readme(system, prefix, positional, gcc, binary, N, pc, ny, grid))
     return StandaloneSolver(out_dir=out, prefix=prefix, sources=tuple(out / s for s in sources),
                             gcc_line=gcc, binary=binary, steps_per_period=N, period_cycles=pc,
-                            positional=tuple(positional), table_bytes=int(table.size * 8))
+                            positional=tuple(positional), table_bytes=int(table.size * 8), grid=grid)
 
 
-def _readme(system, prefix, positional, gcc, binary, N, pc, ny) -> str:
+def _readme(system, prefix, positional, gcc, binary, N, pc, ny, grid="aligned") -> str:
     a, b = positional
     pars = "\n".join(f"    {n:<28s} {v:.17g}" for n, v in zip(system.params, system.defaults))
     return f"""Standalone RK4 solver of the casgear model {system.name!r}
@@ -320,9 +369,11 @@ period (2 pi / Omega).  Numbers have 17 significant digits.
 Exit status 0; 3 if the state became NaN/inf (rows up to then are written);
 2 for bad arguments.
 
-Fixed at generation: {N} RK4 steps per base period; the excitation repeats
-every {pc} base period(s) and is stored pre-sampled at the RK4 stage phases
-in {prefix}_data.c.
+Fixed at generation: {N} RK4 steps per base period on the {grid} grid
+({"every jump of the mesh stiffness on a step boundary" if grid == "aligned" else "equal steps"}; plain
+RK4 steps, contact changes inside a step are not located); the excitation
+repeats every {pc} base period(s) and is stored pre-sampled at the RK4 stage
+phases in {prefix}_data.c.
 
 Parameters and defaults:
 {pars}
@@ -351,7 +402,7 @@ def _main_c(prefix: str, positional, system: System, closed_static: bool) -> str
 #define NY {P}_NY
 #define NSTEP {P}_STEPS
 #define PC {P}_PERIOD_CYCLES
-#define NE (1 + 3 * NS)
+#define NE {P}_NE
 {"#define HAVE_CLOSED_STATIC 1" if closed_static else ""}
 
 typedef struct {{
@@ -585,7 +636,7 @@ int main(int argc, char **argv) {{
 #if NY > 0
       double tau = (double)cend * T;
       yo.arg[0] = &tau; yo.arg[1] = x; yo.arg[2] = p;
-      yo.arg[3] = {prefix}_exc + (size_t)(cend % PC) * NSTEP * NE + 1;  /* s at phase 0 of the cycle */
+      yo.arg[3] = {prefix}_exc + (size_t)(cend % PC) * NSTEP * NE + {P}_S_START_ROW;  /* s at phase 0 of the cycle */
       yo.res[0] = y;
       {prefix}_output(yo.arg, yo.res, yo.iw, yo.w, yo.mem);
       for (int i = 0; i < NY; ++i) fprintf(out, ",%.17g", y[i]);

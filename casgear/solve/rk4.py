@@ -191,7 +191,8 @@ def aligned_grid(system: System, steps_per_period: int) -> dict[str, np.ndarray]
         edges = np.concatenate([[0.0], inner, [1.0]])
         if edges.size - 1 > S:
             raise InputError(f"steps_per_period = {S}: the aligned grid needs at least {edges.size - 1} steps per base "
-                      f"period (base cycle {r} of the excitation has {edges.size - 1} pieces between breakpoints)")
+                      f"period (base cycle {r} of the excitation has {edges.size - 1} pieces between breakpoints); "
+                             f"use at least {edges.size - 1} steps, or RK4(grid='uniform') for the paper's equal steps")
         n = _allocate(np.diff(edges), S)
         start_bp = [r in on_cycle] + [True] * inner.size
         end_bp = [True] * inner.size + [(r + 1) % pc in on_cycle]
@@ -1034,7 +1035,7 @@ def period_map(system: System, settings: RK4 | None = None, *, steps_per_period:
     system : System
     settings : RK4, optional
         The integrator settings (default ``RK4()``: 256 steps per base
-        period, uniform grid, compiled).  The keywords below, when given,
+        period, jump-aligned grid, event-located, compiled).  The keywords below, when given,
         replace the corresponding fields (a shorthand for tests and
         scripts: ``period_map(system, steps_per_period=64)``).
     steps_per_period : int
@@ -1046,7 +1047,8 @@ def period_map(system: System, settings: RK4 | None = None, *, steps_per_period:
         the C source, compiler and flags.  Falls back to ``"rk4"`` with a
         warning if no compiler works.
     grid : {"uniform", "aligned"}
-        ``"uniform"``: ``h = T(p)/S``, the paper's scheme.  ``"aligned"``:
+        ``"uniform"``: ``h = T(p)/S``, the paper's scheme.  ``"aligned"``
+        (the default of :class:`~casgear.solve.RK4`):
         still ``S`` steps per base period, spread over the pieces between
         the excitation's breakpoints so that every jump of the TVMS is a
         step boundary, sampled from inside each step (:func:`aligned_grid`);

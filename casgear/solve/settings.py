@@ -132,11 +132,14 @@ class RK4:
     steps_per_period : int
         ``S`` steps per base period (``h = T(p) / S``), ``>= 4``; default
         256, the paper's order of resolution.
-    grid : {"uniform", "aligned"}
-        ``"uniform"``: equal steps (the paper's scheme).  ``"aligned"``:
-        still ``S`` steps per base period, spread over the pieces between
-        the excitation's breakpoints, so every jump of the TVMS is a step
-        boundary (fourth order again across the jumps).
+    grid : {"aligned", "uniform"}
+        ``"aligned"`` (default): still ``S`` steps per base period, spread
+        over the pieces between the excitation's breakpoints, so every jump
+        of the TVMS is a step boundary (fourth order again across the
+        jumps; needs ``S`` at least the pieces per base period).
+        ``"uniform"``: equal steps (the paper's scheme; first order where
+        the TVMS jumps inside a step).  On a system without breakpoints the
+        two are the same steps.
     compiled : bool
         Generate C, compile it (``gcc -O3``) and cache it by content hash
         (default); falls back to the interpreted CasADi graph with one
@@ -164,7 +167,7 @@ class RK4:
     """
 
     steps_per_period: int = 256
-    grid: str = "uniform"
+    grid: str = "aligned"
     compiled: bool = True
     cache_dir: str | None = None
     block_periods: int = 64

@@ -25,9 +25,10 @@ import numpy as np
 
 from casgear.errors import HasStatus, InputError, StaticStateError, Status
 from casgear.model.system import System
-from casgear.solve.settings import CVODES, RK4, Section
+from casgear.solve.settings import CVODES, RK4, Section, check_int
 
-__all__ = ["Solution", "simulate", "static_state", "solver_for", "initial_state", "hyperplane_section"]
+__all__ = ["Solution", "simulate", "static_state", "solver_for", "initial_state", "hyperplane_section",
+           "uniform_dense"]
 
 
 @dataclass(frozen=True)
@@ -476,6 +477,74 @@ def _advance(solver, x0, p, total: int, cycle0: int, show_progress: bool, name: 
 def _hermite(s, y0, y1, m0, m1):
     s2, s3 = s * s, s * s * s
     return ((2 * s3 - 3 * s2 + 1) * y0 + (s3 - 2 * s2 + s) * m0 + (-2 * s3 + 3 * s2) * y1 + (s3 - s2) * m1)
+
+
+def uniform_dense(system: System, p, tau, X, steps_per_period: int) -> tuple[np.ndarray, np.ndarray]:
+    """A dense output resampled on the uniform grid ``tau_j = (c0 + j / S) T(p)``.
+
+    For a dense output whose points are not equally spaced (the jump-aligned
+    RK4 grid, the default; CVODES' output): ``c0 = tau[0] / T`` must be a
+    whole base cycle, the record is cut to whole ``1 / S`` steps of phase.
+
+    Parameters
+    ----------
+    system : System
+    p : array
+        Parameter vector of the run.
+    tau, X : array (m,), (m, nx)
+        Increasing times and states (NaN rows: the result is NaN from the
+        first interval that touches one).
+    steps_per_period : int
+        ``S``, points per base period of the result (``>= 4``).
+
+    Returns
+    -------
+    tau_u, X_u : ndarray (n,), (n, nx)
+        ``n = floor((tau[-1] - tau[0]) S / T + 1e-9) + 1`` points, start included.
+
+    Notes
+    -----
+    On each interval ``[tau_i, tau_i+1]`` every state is the cubic Hermite
+    interpolant of the values and of ``f`` at both ends, error ``O(h^4)``:
+    the order of RK4 itself.  The excitation in ``f`` is the one-sided limit
+    from inside the interval (``ONE_SIDED_EPS`` cycles in): a TVMS jump on
+    an aligned-grid node changes ``f``, and the value from the wrong side
+    would cost an ``O(h)`` error in that interval.  An interval containing a
+    contact change (a kink of ``f`` inside a step) is interpolated to
+    ``O(h^3)`` only.
+    """
+    from casgear.solve.rk4 import ONE_SIDED_EPS
+
+    pv = system.p_vector(p)
+    tau = np.asarray(tau, dtype=float).ravel()
+    X = np.atleast_2d(np.asarray(X, dtype=float))
+    if X.shape[0] != tau.size or tau.size < 2:
+        raise InputError(f"X: {X.shape[0]} rows for {tau.size} times; a dense output needs >= 2 matching rows")
+    S = check_int("steps_per_period", steps_per_period, 4, "points per base period")
+    T = float(system.period(pv))
+    c0 = tau[0] / T
+    if abs(c0 - round(c0)) > 1e-9:
+        raise InputError(f"tau[0] = {tau[0]!r}: the record must start on a whole base cycle (tau / T = {c0!r})")
+    c0 = round(c0)
+    n = int(np.floor((tau[-1] / T - c0) * S + 1e-9)) + 1
+    t = (c0 + np.arange(n) / S) * T
+    phi = tau / T
+    n_nodes = tau.size
+    Fm = system.cached(("uniform_dense_rhs", n_nodes), lambda: system.rhs.map(n_nodes))
+    P = np.repeat(pv[:, None], n_nodes, 1)
+    Xt = X.T
+
+    def slopes(shift):
+        s = system.excitation.sample(phi + shift) if system.excitation is not None else np.zeros((0, n_nodes))
+        return np.asarray(Fm(tau[None, :], Xt, P, s)).T
+
+    F_right, F_left = slopes(ONE_SIDED_EPS), slopes(-ONE_SIDED_EPS)
+    i = np.clip(np.searchsorted(tau, t, side="right") - 1, 0, n_nodes - 2)
+    h = (tau[i + 1] - tau[i])[:, None]
+    s = ((t - tau[i]) / (tau[i + 1] - tau[i]))[:, None]
+    with np.errstate(all="ignore"):  # a diverged record: huge or non-finite rows stay so
+        Xu = _hermite(s, X[i], X[i + 1], h * F_right[i], h * F_left[i + 1])
+    return t, Xu
 
 
 def hyperplane_section(tau, X, index, value: float = 0.0, direction: int = +1, *, dX=None,
