@@ -67,6 +67,23 @@ def test_model_json_consistent_with_system(capsys):
     assert np.allclose(K, [[3, -1, -1, -1], [-1, 2.25, 0, 0], [-1, 0, 2.25, 0], [-1, 0, 0, 2.25]])
 
 
+def test_model_prints_the_switching_surfaces(capsys):
+    # issue 18: what the event-located map switches on.  Exact backlash: one dead zone per mesh (3 sun-planet
+    # and 3 ring-planet meshes), two continuous surfaces each (drive flank d - b, back flank d + b)
+    assert main(["model", "paper-health", "--mean-stiffness", "4e8", "5e8"]) == 0
+    text = capsys.readouterr().out
+    assert "Switching surfaces" in text
+    assert "12 switching surfaces (12 continuous, 0 discontinuous), 6 dead zones: sp1, sp2, sp3, rp1, rp2, rp3" in text
+    d = _json(capsys, ["model", "paper-health", "--mean-stiffness", "4e8", "5e8", "--json"])
+    surf = d["switching"]["surfaces"]
+    assert len(surf) == 12 and all(s["continuous"] for s in surf)
+    assert {s["name"] for s in surf} == {f"{m}:{f}" for m in ("sp1", "sp2", "sp3", "rp1", "rp2", "rp3")
+                                         for f in ("drive", "back")}
+    # the smoothed law has no surface: the event-located map runs as the plain map
+    assert main(["model", "paper-health", "--mean-stiffness", "4e8", "5e8", "--backlash", "smooth"]) == 0
+    assert "0 switching surfaces" in capsys.readouterr().out
+
+
 @pytest.mark.parametrize("argv, words", [
     (["modes", "paper-health", "--mean-stiffness", "0", "5e8"], ["--mean-stiffness K_SP", "0", "> 0"]),
     (["modes", "paper-health", "--set", "bodies.sun_inertia_kg_m2=-1", "--mean-stiffness", "1e8", "1e8"],
