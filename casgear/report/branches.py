@@ -119,7 +119,7 @@ def stretches(branch) -> list[dict[str, Any]]:
 
 
 def _name(sp, branch, param: str) -> str:
-    """'period doubling at omega = 0.53790' (a branch point of a doubled orbit
+    """'period doubling at omega = 0.53937' (a branch point of a doubled orbit
     whose halves agree is the period doubling of the half-period orbit)."""
     if sp is None:
         return "-"

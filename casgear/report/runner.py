@@ -66,7 +66,11 @@ def run_metadata(mode: Mode, *, wall_s: float | None = None, studies: Sequence[S
         spec, _, system = _build(kind)
         meta[f"model_{kind}"] = f"{MODELS[kind]} (model hash {spec.model_hash()}, code hash {system.code_hash()}, " \
                                 f"excitation {system.excitation.digest() if system.excitation else 'none'})"
-    meta["solver"] = (f"RK4 fixed step, {mode.steps_per_period} steps per mesh period, generated C (compiled, "
+    from casgear.solve import RK4
+
+    rk = RK4()
+    meta["solver"] = (f"RK4 fixed step, {mode.steps_per_period} steps per mesh period on the {rk.grid} grid"
+                      f"{', event-located' if rk.events else ''}, generated C (compiled, "
                       f"cached by content hash); cold start from the static deflection at every point; "
                       f"{mode.transient_text()}")
     meta["sizes"] = {k: v for k, v in mode.as_dict().items() if k not in ("name", "dpi")}
