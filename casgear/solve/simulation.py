@@ -479,6 +479,29 @@ def _hermite(s, y0, y1, m0, m1):
     return ((2 * s3 - 3 * s2 + 1) * y0 + (s3 - 2 * s2 + s) * m0 + (-2 * s3 + 3 * s2) * y1 + (s3 - s2) * m1)
 
 
+def _one_sided_slopes(system: System, p: np.ndarray, tau: np.ndarray, X: np.ndarray):
+    """``f`` at every row of a dense output with the excitation's right limit
+    (``F_right``, the slope at the start of the interval after the node) and
+    its left limit (``F_left``, at the end of the interval before), each
+    ``ONE_SIDED_EPS`` cycles off the node.  They differ only at an
+    excitation jump (an aligned-grid node); elsewhere by ~1e-12 relative."""
+    from casgear.solve.rk4 import ONE_SIDED_EPS
+
+    T = float(system.period(p))
+    phi = tau / T
+    n = tau.size
+    Fm = system.cached(("one_sided_rhs", n), lambda: system.rhs.map(n))
+    P = np.repeat(np.asarray(p, dtype=float)[:, None], n, 1)
+    Xt = np.asarray(X, dtype=float).T
+
+    def slopes(shift):
+        s = system.excitation.sample(phi + shift) if system.excitation is not None else np.zeros((0, n))
+        with np.errstate(all="ignore"):
+            return np.asarray(Fm(tau[None, :], Xt, P, s)).T
+
+    return slopes(ONE_SIDED_EPS), slopes(-ONE_SIDED_EPS)
+
+
 def uniform_dense(system: System, p, tau, X, steps_per_period: int) -> tuple[np.ndarray, np.ndarray]:
     """A dense output resampled on the uniform grid ``tau_j = (c0 + j / S) T(p)``.
 
@@ -513,8 +536,6 @@ def uniform_dense(system: System, p, tau, X, steps_per_period: int) -> tuple[np.
     contact change (a kink of ``f`` inside a step) is interpolated to
     ``O(h^3)`` only.
     """
-    from casgear.solve.rk4 import ONE_SIDED_EPS
-
     pv = system.p_vector(p)
     tau = np.asarray(tau, dtype=float).ravel()
     X = np.atleast_2d(np.asarray(X, dtype=float))
@@ -528,17 +549,8 @@ def uniform_dense(system: System, p, tau, X, steps_per_period: int) -> tuple[np.
     c0 = round(c0)
     n = int(np.floor((tau[-1] / T - c0) * S + 1e-9)) + 1
     t = (c0 + np.arange(n) / S) * T
-    phi = tau / T
     n_nodes = tau.size
-    Fm = system.cached(("uniform_dense_rhs", n_nodes), lambda: system.rhs.map(n_nodes))
-    P = np.repeat(pv[:, None], n_nodes, 1)
-    Xt = X.T
-
-    def slopes(shift):
-        s = system.excitation.sample(phi + shift) if system.excitation is not None else np.zeros((0, n_nodes))
-        return np.asarray(Fm(tau[None, :], Xt, P, s)).T
-
-    F_right, F_left = slopes(ONE_SIDED_EPS), slopes(-ONE_SIDED_EPS)
+    F_right, F_left = _one_sided_slopes(system, pv, tau, X)
     i = np.clip(np.searchsorted(tau, t, side="right") - 1, 0, n_nodes - 2)
     h = (tau[i + 1] - tau[i])[:, None]
     s = ((t - tau[i]) / (tau[i + 1] - tau[i]))[:, None]
@@ -607,21 +619,22 @@ def hyperplane_section(tau, X, index, value: float = 0.0, direction: int = +1, *
         return np.zeros(0), np.zeros((0, X.shape[1]))
     if dX is None:
         if system is not None:
-            pp = system.p_vector(p)
-            S = system.excitation_at(tau, pp)
-            F = system.rhs.map(tau.size)
-            dX = np.asarray(F(tau[None, :], X.T, np.repeat(pp[:, None], tau.size, 1), S)).T
+            # one-sided slopes: on the jump-aligned grid a TVMS jump is a node, and the slope from the
+            # wrong side of it would cost the crossing time O(h) in the interval beside it
+            dX, dX_left = _one_sided_slopes(system, system.p_vector(p), tau, X)
         else:
             warnings.warn("hyperplane_section: no dX or system given; derivatives from numpy.gradient "
                           "(second-order accurate crossings)", RuntimeWarning, stacklevel=2)
-            dX = np.gradient(X, tau, axis=0)
-    dX = np.asarray(dX, dtype=float)
+            dX = dX_left = np.gradient(X, tau, axis=0)
+    else:
+        dX_left = dX
+    dX, dX_left = np.asarray(dX, dtype=float), np.asarray(dX_left, dtype=float)
     tc = np.empty(idx.size)
     Xc = np.empty((idx.size, X.shape[1]))
     for n, i in enumerate(idx):
         h = tau[i + 1] - tau[i]
         y0, y1 = X[i], X[i + 1]
-        m0, m1 = h * dX[i], h * dX[i + 1]
+        m0, m1 = h * dX[i], h * dX_left[i + 1]
         # cubic in s for the index component: c3 s^3 + c2 s^2 + c1 s + c0
         Y0, Y1, M0, M1 = y0[index] - value, y1[index] - value, m0[index], m1[index]
         c3 = 2 * Y0 + M0 - 2 * Y1 + M1
