@@ -213,4 +213,7 @@ def test_events_and_bad_grid_are_refused_before_writing(tmp_path):
         generate(system, tmp_path / "a", steps_per_period=16, events=True)
     with pytest.raises(InputError, match="grid"):
         generate(system, tmp_path / "b", steps_per_period=16, grid="jumpy")
-    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+    # too few steps for the aligned grid (the fault model's mesh cycle has 5 pieces between TVMS jumps)
+    with pytest.raises(InputError, match="at least 5 steps"):
+        generate(_fault_system(), tmp_path / "c", steps_per_period=4)
+    assert not any((tmp_path / d).exists() for d in ("a", "b", "c"))
