@@ -84,3 +84,29 @@ def test_bad_records():
         uniform_dense(sysm, p, tau - 0.5 * T, np.zeros((9, 2)), 2)
     with pytest.raises(InputError, match="rows"):
         uniform_dense(sysm, p, tau - 0.5 * T, np.zeros((8, 2)), 16)
+
+
+def test_orbit_dense_output_is_fourth_order_across_the_jumps():
+    """The shooting orbit's dense output (orbit.dense(n), its extrema) on the default jump-aligned map:
+    the Hermite interpolant uses the slope of each side of a jump node (casgear.orbits.shooting.
+    dense_slopes).  Oracle: the exact flow from the orbit's own nodes (so only interpolation is tested),
+    error <= 2 x (node error) + h^4 / 384 max|y''''|; one slope for both sides would add ~F2 h / 2."""
+    from casgear.orbits import find_orbit
+
+    sysm = square_oscillator(EDGES1)
+    p = sysm.defaults
+    T = 2 * np.pi / p[0]
+    o = find_orbit(sysm, p, periods=1, method="shooting", estimate_accuracy=False)
+    assert o.ok
+    tau, X = o.dense()                                     # the aligned nodes
+    node_err = np.abs(X - _exact(sysm, o.x0, p, tau)).max()
+    tu, Xu = o.dense(512)
+    err = np.abs(Xu - _exact(sysm, o.x0, p, tu)).max()
+    h = float(np.max(np.diff(tau)))
+    bound = 2 * node_err + h ** 4 / 384 * _d4_bound(p, X)
+    assert err <= bound, (err, bound, node_err)
+    assert 0.5 * p[3] * h > 100 * bound                    # the test can tell the wrong-side slope apart
+    # the extrema of the interpolant: within the same bound of the exact orbit's, sampled finely
+    fine = _exact(sysm, o.x0, p, np.linspace(0, T, 8001))
+    assert abs(o.extrema["x"][1] - fine[:, 0].max()) <= bound + 1e-6 and \
+        abs(o.extrema["x"][0] - fine[:, 0].min()) <= bound + 1e-6

@@ -773,11 +773,13 @@ def _kernel_for(system, pm, p, x0, choice: str):
         return None
     from casgear.dynamics.batch import batch_map
 
-    bm = batch_map(system, pm.steps_per_period, cache_dir=getattr(pm, "cache_dir", None))
+    bm = batch_map(system, pm.steps_per_period, cache_dir=getattr(pm, "cache_dir", None),
+                   grid=getattr(pm, "grid", "aligned"))
     ok = bm is not None and bm.matches(pm, p, x0)
     if choice == "batch" and not ok:
-        raise InputError("kernel = 'batch': the batch kernel is not this integrator's map (it is the uniform-grid "
-                         "RK4 map) or could not be compiled; use kernel='auto' or 'scalar'")
+        raise InputError("kernel = 'batch': the batch kernel is not this integrator's map (it takes plain RK4 "
+                         "steps, RK4(events=False), on the integrator's grid) or could not be compiled; use "
+                         "kernel='auto' or 'scalar'")
     return bm if ok else None
 
 

@@ -62,7 +62,7 @@ from casgear.solve.poincare import solver_for
 from casgear.solve.settings import RK4, as_integrator
 
 __all__ = ["ShootingMethod", "autonomous_system", "subdivided_system", "orbit_extrema", "contact_statistics",
-           "hermite_eval", "LazyMapping", "rhs_along"]
+           "hermite_eval", "LazyMapping", "rhs_along", "dense_slopes"]
 
 
 class LazyMapping(Mapping):
@@ -239,23 +239,48 @@ def trace_integral(system, p, tau, X, Sx=None) -> float:
 # --------------------------------------------------------------------------
 # dense orbit, Hermite refinement, extrema, contact
 # --------------------------------------------------------------------------
-def hermite_eval(tau: np.ndarray, X: np.ndarray, F: np.ndarray, t: np.ndarray) -> np.ndarray:
+def dense_slopes(system: System, tau: np.ndarray, X: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The slopes of a dense output for its Hermite interpolant: ``(F_right,
+    F_left)``, ``f`` at every node with the excitation's right and left
+    limits (:func:`casgear.solve.simulation.one_sided_slopes`).  On the
+    jump-aligned RK4 grid (the default) a TVMS jump is a node: the interval
+    after it starts with ``F_right``, the one before ends with ``F_left``;
+    one slope for both sides would cost ``O(h)`` beside every jump (3.8e-3 in
+    the gearbox's dense orbit at 256 steps, against 1.6e-6)."""
+    if system.excitation is None:  # no excitation, no time jumps (autonomous systems among them)
+        F = rhs_along(system, np.asarray(tau, dtype=float), X, np.asarray(p, dtype=float))
+        return F, F
+    from casgear.solve.simulation import one_sided_slopes
+
+    return one_sided_slopes(system, np.asarray(p, dtype=float), np.asarray(tau, dtype=float), X)
+
+
+def _ends(F) -> tuple[np.ndarray, np.ndarray]:
+    """``(start, end)`` slopes: an interval ``i`` starts with ``start[i]`` and ends with ``end[i + 1]``
+    (``F`` one array, or the pair of :func:`dense_slopes`)."""
+    return F if isinstance(F, tuple) else (F, F)
+
+
+def hermite_eval(tau: np.ndarray, X: np.ndarray, F, t: np.ndarray) -> np.ndarray:
     """Cubic Hermite interpolation of a dense output (values ``X`` and
-    derivatives ``F`` at increasing ``tau``) at times ``t`` (clipped to the
-    range): ``O(h^4)``, the order of RK4."""
+    derivatives ``F`` at increasing ``tau``: one array, or the one-sided pair
+    of :func:`dense_slopes`) at times ``t`` (clipped to the range):
+    ``O(h^4)``, the order of RK4."""
+    Fs, Fe = _ends(F)
     t = np.clip(np.asarray(t, dtype=float), tau[0], tau[-1])
     i = np.clip(np.searchsorted(tau, t, side="right") - 1, 0, tau.size - 2)
     h = (tau[i + 1] - tau[i])[:, None]
     s = ((t - tau[i])[:, None]) / h
     s2, s3 = s * s, s * s * s
-    return ((2 * s3 - 3 * s2 + 1) * X[i] + (s3 - 2 * s2 + s) * h * F[i] + (-2 * s3 + 3 * s2) * X[i + 1]
-            + (s3 - s2) * h * F[i + 1])
+    return ((2 * s3 - 3 * s2 + 1) * X[i] + (s3 - 2 * s2 + s) * h * Fs[i] + (-2 * s3 + 3 * s2) * X[i + 1]
+            + (s3 - s2) * h * Fe[i + 1])
 
 
 def _state_extrema(tau, X, F) -> tuple[np.ndarray, np.ndarray]:
     """Exact extrema of the piecewise cubic Hermite interpolant, per state."""
     h = np.diff(tau)[:, None]
-    y0, y1, m0, m1 = X[:-1], X[1:], h * F[:-1], h * F[1:]
+    Fs, Fe = _ends(F)
+    y0, y1, m0, m1 = X[:-1], X[1:], h * Fs[:-1], h * Fe[1:]
     a = 6 * y0 + 3 * m0 - 6 * y1 + 3 * m1
     b = -6 * y0 - 4 * m0 + 6 * y1 - 2 * m1
     c = m0
@@ -319,7 +344,7 @@ def orbit_extrema(system: System, p: np.ndarray, tau: np.ndarray, X: np.ndarray,
     33 points around the coarse minimum and maximum (outputs may jump with
     the TVMS, so no derivative of theirs is used).
     """
-    F = rhs_along(system, tau, X, p) if F is None else F
+    F = dense_slopes(system, tau, X, p) if F is None else F
     lo, hi = _state_extrema(tau, X, F)
     ext = {n: (float(lo[i]), float(hi[i])) for i, n in enumerate(system.states)}
     if system.outputs is not None and system.output_names:
@@ -351,7 +376,7 @@ def contact_statistics(system: System, p: np.ndarray, tau: np.ndarray, X: np.nda
     dz = DeadZones.of(system)
     if dz is None:
         return {}
-    F = rhs_along(system, tau, X, p) if F is None else F
+    F = dense_slopes(system, tau, X, p) if F is None else F
     names = list(dz.names)
     bvec = dz.half_width(p)
 
@@ -851,7 +876,7 @@ class ShootingMethod(OrbitMethod):
         else:
             p = pa
             tau, X = _dense_segments(self.pm_base, p, points, self.cycle0 + np.arange(self.periods))
-        return tau, X, rhs_along(self.system, tau, X, p)
+        return tau, X, dense_slopes(self.system, tau, X, p)
 
     def orbit(self, ctx, w, lam, lin, *, mu=None, iterations=0, status=None, history=(), full=False):
         sysm, k = self.system, self.periods

@@ -479,7 +479,7 @@ def _hermite(s, y0, y1, m0, m1):
     return ((2 * s3 - 3 * s2 + 1) * y0 + (s3 - 2 * s2 + s) * m0 + (-2 * s3 + 3 * s2) * y1 + (s3 - s2) * m1)
 
 
-def _one_sided_slopes(system: System, p: np.ndarray, tau: np.ndarray, X: np.ndarray):
+def one_sided_slopes(system: System, p: np.ndarray, tau: np.ndarray, X: np.ndarray):
     """``f`` at every row of a dense output with the excitation's right limit
     (``F_right``, the slope at the start of the interval after the node) and
     its left limit (``F_left``, at the end of the interval before), each
@@ -550,7 +550,7 @@ def uniform_dense(system: System, p, tau, X, steps_per_period: int) -> tuple[np.
     n = int(np.floor((tau[-1] / T - c0) * S + 1e-9)) + 1
     t = (c0 + np.arange(n) / S) * T
     n_nodes = tau.size
-    F_right, F_left = _one_sided_slopes(system, pv, tau, X)
+    F_right, F_left = one_sided_slopes(system, pv, tau, X)
     i = np.clip(np.searchsorted(tau, t, side="right") - 1, 0, n_nodes - 2)
     h = (tau[i + 1] - tau[i])[:, None]
     s = ((t - tau[i]) / (tau[i + 1] - tau[i]))[:, None]
@@ -621,7 +621,7 @@ def hyperplane_section(tau, X, index, value: float = 0.0, direction: int = +1, *
         if system is not None:
             # one-sided slopes: on the jump-aligned grid a TVMS jump is a node, and the slope from the
             # wrong side of it would cost the crossing time O(h) in the interval beside it
-            dX, dX_left = _one_sided_slopes(system, system.p_vector(p), tau, X)
+            dX, dX_left = one_sided_slopes(system, system.p_vector(p), tau, X)
         else:
             warnings.warn("hyperplane_section: no dX or system given; derivatives from numpy.gradient "
                           "(second-order accurate crossings)", RuntimeWarning, stacklevel=2)
