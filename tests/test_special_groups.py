@@ -196,6 +196,9 @@ def test_coverage_of_a_branch_that_folds_back(duffing_from_upper):
     assert len(cov["uncovered"]) == 1 and cov["uncovered"][0][1] == 2.0
     assert cov["fraction"] == pytest.approx((fold - 1.45) / 0.55, abs=1e-6)
     assert "turns back at the fold at omega = 1.65767" in cov["text"] and "--start" in cov["text"]
+    # the API states the same: Branch.covered, and Branch.uncovered against its own bounds
+    assert br.covered == tuple(cov["covered"])
+    assert tuple(br.bounds) == (1.45, 2.0) and br.uncovered == [(br.covered[1], 2.0)]
     full = coverage(br, 1.45, 1.6, 1.5)
     assert full["uncovered"] == [] and "covers" in full["text"]
     fwd = coverage(br, 1.45, 2.0, 1.5, "backward")

@@ -400,11 +400,9 @@ def coverage(branch, lo: float, hi: float, start: float, direction: str = "both"
     import numpy as np
 
     a, b = (start, hi) if direction == "forward" else (lo, start) if direction == "backward" else (lo, hi)
-    # the special points too: a fold is where the branch turns, between two regular points
-    vals = np.concatenate([np.asarray(branch.values, dtype=float),
-                           np.array([sp.value for sp in branch.special_points], dtype=float)])
-    vals = vals[np.isfinite(vals)]
-    c, d = (float(vals.min()), float(vals.max())) if vals.size else (start, start)
+    c, d = branch.covered  # the special points too: a fold is where the branch turns
+    if not np.isfinite(c):
+        c = d = start
     tol = 1e-9 * max(1.0, abs(a), abs(b))
     gaps = [[a, c]] if c > a + tol else []
     if d < b - tol:

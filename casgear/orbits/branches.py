@@ -189,6 +189,27 @@ class Branch:
         """The parameter along the branch."""
         return np.array([r["value"] for r in self._records])
 
+    @property
+    def covered(self) -> tuple[float, float]:
+        """The parameter interval the branch covers: ``(min, max)`` over its
+        points and special points (a fold, where the branch turns, lies
+        between two points; a branch is connected, so it fills the interval)."""
+        vals = np.concatenate([self.values, np.array([sp.value for sp in self.special_points], dtype=float)])
+        vals = vals[np.isfinite(vals)]
+        return (float(vals.min()), float(vals.max())) if vals.size else (float("nan"), float("nan"))
+
+    @property
+    def uncovered(self) -> list[tuple[float, float]]:
+        """The parts of ``bounds`` the branch does not cover (empty when it
+        reaches both bounds; e.g. it folded back to the bound it came from,
+        or a direction stopped on ``max-steps``: ``stops`` says why)."""
+        lo, hi = (float(v) for v in self.bounds)
+        c, d = self.covered
+        if not np.isfinite(c):
+            return [(lo, hi)]
+        tol = 1e-9 * max(1.0, abs(lo), abs(hi))
+        return ([(lo, c)] if c > lo + tol else []) + ([(d, hi)] if d < hi - tol else [])
+
     def all_branches(self) -> list["Branch"]:
         """This branch and its descendants (depth first)."""
         out = [self]
