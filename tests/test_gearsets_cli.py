@@ -177,7 +177,7 @@ def test_labels_follow_the_chipped_gear():
     sysA = build_planetary(family_spec("4-sequential-planet-chip"))
     assert fault_symbol(sysA) == "z_p" and fault_period(sysA).cycles == 25
     assert fault_period(sysA).text() == "chipped planet 1 tooth: fault period z_p = 25 mesh periods"
-    assert model_label(sysA) == "newgear-A" != sysA.name
+    assert model_label(sysA) == sysA.label == "newgear-A" != sysA.name
     lo, hi = operating_speeds(sysA, [0.2, 2.0]).mesh_hz, operating_speeds(sysA, [0.2, 2.0]).carrier_rpm
     assert hi[0] == pytest.approx(60 * lo[0] / 71, rel=1e-14)  # z_r = 71 ring teeth pass per carrier turn
     # the secondary axes map Omega exactly; what a sweep keeps of the System draws the same axes

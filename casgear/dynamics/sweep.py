@@ -306,7 +306,7 @@ def _run(system, ex, chunks, chains, done, outp, n_points, dhash, meta_all, back
 
     n_done_pts = sum(len(d.points) for d in done.values())
     bar = tqdm(total=n_points, initial=n_done_pts, disable=not show_progress, unit="pt",
-               desc=f"sweep {system.name} {'x'.join(n for n, _ in axes)}", smoothing=0.1)
+               desc=f"sweep {system.label} {'x'.join(n for n, _ in axes)}", smoothing=0.1)
     t0 = time.perf_counter()
     n_resumed = len(done)
     inflight: dict[Any, int] = {}
@@ -348,7 +348,7 @@ def _run(system, ex, chunks, chains, done, outp, n_points, dhash, meta_all, back
     wall = time.perf_counter() - t0
     events = ex.events()
     for e in events:
-        warnings.warn(f"sweep {system.name}: {e}" + ("" if lost else "; its chunk ran again on another worker"),
+        warnings.warn(f"sweep {system.label}: {e}" + ("" if lost else "; its chunk ran again on another worker"),
                       RuntimeWarning, stacklevel=3)
 
     P = [d.points for d in done.values()]
@@ -366,7 +366,7 @@ def _run(system, ex, chunks, chains, done, outp, n_points, dhash, meta_all, back
                  "give out= to keep the finished chunks and resume")
         result = SweepResult(points, samples_df, meta_all, outp, False)
         raise SweepIncompleteError(
-            f"sweep {system.name}: {len(missing)} of {n_points} points missing ({len(missing_chunks)} chunk(s) "
+            f"sweep {system.label}: {len(missing)} of {n_points} points missing ({len(missing_chunks)} chunk(s) "
             f"not computed: {why}); {where}", missing=missing, n_points=n_points, result=result)
     result = SweepResult(points, samples_df, meta_all, outp, True)
     if outp is not None:

@@ -452,6 +452,15 @@ class System:
 
     # --- sizes and names ---------------------------------------------------
     @property
+    def label(self) -> str:
+        """The name to show a user: the model's own ``meta["model_name"]``
+        (``newgear-A``) for a gearbox built from a model file, not the
+        identifier of its CasADi functions (``planetary_newgear_A_exact``);
+        ``name`` otherwise."""
+        meta = self.meta if isinstance(self.meta, Mapping) else {}
+        return str(meta.get("model_name") or self.name or "")
+
+    @property
     def nx(self) -> int:
         return len(self.states)
 

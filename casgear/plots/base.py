@@ -111,8 +111,8 @@ def model_label(system) -> str:
     """The name a figure gives a System: the model's own ``meta.name``
     (``newgear-A``) for a gearbox, not the identifier of its CasADi functions
     (``planetary_newgear_A_exact``); ``system.name`` otherwise."""
-    meta = getattr(system, "meta", None) or {}
-    return str(meta.get("model_name") or getattr(system, "name", "") or "")
+    label = getattr(system, "label", None)  # System.label; a duck-typed stand-in may only have a name
+    return str(label if isinstance(label, str) else getattr(system, "name", "") or "")
 
 
 def omega_label(param: str = OMEGA_PARAM) -> str:

@@ -393,7 +393,7 @@ def simulate(system: System, p=None, *, x0=None, cycle0: int = 0, transient: int
     rows = np.full((total, nx), np.nan)
     tau_d = X_d = None
     if status.ok:
-        rows, status = _advance(solver, x0v, p, total, cycle0, show_progress, system.name)
+        rows, status = _advance(solver, x0v, p, total, cycle0, show_progress, system.label)
         if want_dense and status.ok:
             xs = x0v if ntr == 0 else rows[ntr - 1]
             if used.kind == "cvodes":
