@@ -303,18 +303,10 @@ def parse_b_all(text: str) -> list[dict]:
 # the references
 # ---------------------------------------------------------------------------
 def vdp_period(mu: float, x0, T: float) -> float:
-    """DOP853 at rtol 1e-13 from a point of the cycle: the time between two
-    upward zero crossings of x (as tests/test_continuation.py)."""
-    from scipy.integrate import solve_ivp
+    """DOP853 at rtol 1e-13 from a point of the cycle (tests/oracles/smooth.py)."""
+    from tests.oracles.smooth import van_der_pol_period
 
-    def up(t, y):
-        return y[0]
-
-    up.direction = 1
-    sol = solve_ivp(lambda t, y: [y[1], mu * (1 - y[0] ** 2) * y[1] - y[0]], (0.0, 2.5 * T), list(x0),
-                    method="DOP853", rtol=1e-13, atol=1e-13, events=up)
-    te = sol.t_events[0]
-    return float(te[-1] - te[-2])
+    return van_der_pol_period(mu, x0, T)
 
 
 DUFF = dict(delta=0.05, alpha=1.0, beta=0.1, gamma=0.18)

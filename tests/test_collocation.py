@@ -23,6 +23,7 @@ from casgear.orbits.orbit import Collocation, sort_multipliers
 from casgear.solve.examples import table_oscillator
 from casgear.solve.settings import RK4
 from tests.oracles import deadzone as dz
+from tests.oracles.smooth import van_der_pol_period
 
 SEED = RK4(steps_per_period=512, compiled=False)
 FAST = Collocation(estimate_accuracy=False)
@@ -482,22 +483,13 @@ def test_adaptive_mesh_van_der_pol_relaxation_period():
     is the difference to within a factor 1 + 2^-8; 10 % allowed for a refined
     mesh that is not exactly half as wide) bounds the error, with the
     reference's own ~1e-12."""
-    from scipy.integrate import solve_ivp
-
     from casgear.orbits.coll_problem import equidistributed_mesh
 
     mu = 5.0
     sysm = van_der_pol(mu=mu)
 
     def ref_period(x0, T):
-        def up(t, y):
-            return y[0]
-
-        up.direction = 1
-        sol = solve_ivp(lambda t, y: [y[1], mu * (1 - y[0] ** 2) * y[1] - y[0]], (0.0, 2.5 * T), list(x0),
-                        method="DOP853", rtol=1e-13, atol=1e-13, events=up)
-        te = sol.t_events[0]
-        return float(te[-1] - te[-2])
+        return van_der_pol_period(mu, x0, T)   # DOP853 at rtol 1e-13 (tests/oracles/smooth.py)
 
     ad = find_orbit(sysm, method=Collocation(), estimate_accuracy=True)
     un = find_orbit(sysm, method=Collocation(adaptive_mesh=False), estimate_accuracy=True)

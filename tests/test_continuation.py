@@ -544,20 +544,10 @@ def test_lightly_damped_duffing_reaches_both_folds_at_the_defaults(method, tol):
 # autonomous orbits: van der Pol, the period an unknown (issue 17.2)
 # ---------------------------------------------------------------------------
 def _vdp_period(mu: float, x0, T: float) -> float:
-    """An independent reference: DOP853 at rtol 1e-13 from a point of the cycle ``x0``
-    (the orbit's start: on the attracting cycle to ~1e-10, which moves the return time by
-    as little), the time between two upward zero crossings of x (the integrator's event
-    root finding) over 2.5 periods."""
-    from scipy.integrate import solve_ivp
+    """The independent reference period (tests/oracles/smooth.py: DOP853 at rtol 1e-13)."""
+    from tests.oracles.smooth import van_der_pol_period
 
-    def up(t, y):
-        return y[0]
-
-    up.direction = 1
-    sol = solve_ivp(lambda t, y: [y[1], mu * (1 - y[0] ** 2) * y[1] - y[0]], (0.0, 2.5 * T), list(x0),
-                    method="DOP853", rtol=1e-13, atol=1e-13, events=up)
-    te = sol.t_events[0]
-    return float(te[-1] - te[-2])
+    return van_der_pol_period(mu, x0, T)
 
 
 @pytest.mark.parametrize("method,tol", [("collocation", 1e-9), ("shooting", 1e-6)])

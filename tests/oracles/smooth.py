@@ -30,8 +30,27 @@ from ._common import sort_multipliers
 __all__ = [
     "linear_orbit", "linear_monodromy", "linear_rhs",
     "stuart_landau_rhs", "stuart_landau_orbit",
-    "van_der_pol_rhs", "VAN_DER_POL_MU1", "van_der_pol_taylor_orbit", "sort_multipliers",
+    "van_der_pol_rhs", "VAN_DER_POL_MU1", "van_der_pol_taylor_orbit", "van_der_pol_period", "sort_multipliers",
 ]
+
+
+def van_der_pol_period(mu: float, x0, T: float) -> float:
+    """The period of van der Pol's cycle at any ``mu``, independently of
+    casgear: scipy's DOP853 at rtol = atol = 1e-13 from a point ``x0`` of the
+    cycle (an orbit's start: on the attracting cycle to ~1e-10, which moves the
+    return time by as little), the time between the last two upward zero
+    crossings of ``x`` (the integrator's event root finding) over ``2.5 T``
+    (``T`` a guess of the period)."""
+    from scipy.integrate import solve_ivp
+
+    def up(t, y):
+        return y[0]
+
+    up.direction = 1
+    sol = solve_ivp(lambda t, y: [y[1], mu * (1 - y[0] ** 2) * y[1] - y[0]], (0.0, 2.5 * T), list(x0),
+                    method="DOP853", rtol=1e-13, atol=1e-13, events=up)
+    te = sol.t_events[0]
+    return float(te[-1] - te[-2])
 
 
 
