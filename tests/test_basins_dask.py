@@ -1,14 +1,13 @@
 """Basins and basin fractions on a real Dask cluster (distributed.LocalCluster,
 two worker processes) give the labels and fractions of the run in this
 process, and every worker takes part."""
+import distributed  # a dependency (dask[distributed]): never skipped
 import numpy as np
 import pytest
 
 from casgear.dynamics import basin_fractions, basins
 from casgear.errors import InputError
 from casgear.model.examples import duffing
-
-distributed = pytest.importorskip("distributed")
 
 # the bistable forced Duffing oscillator of tests/test_basins.py (two period-1 attractors)
 SYSTEM = dict(delta=0.1, alpha=1.0, beta=1.0, gamma=0.3, omega=1.6)
