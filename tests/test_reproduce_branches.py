@@ -117,3 +117,35 @@ def test_smoke_report_has_overlays_and_beyond_section(smoke_report):
     assert {r["figure"] for r in meth} == {"6", "9", "16"}
     assert all(r["method"] == "shooting" and r["mode"] == "smoke" for r in meth)
     assert "by <b>shooting</b>" in html
+
+
+def test_one_stretch_continued_in_two_pieces_is_not_two_stretches():
+    """Two continuations of the same stable orbit family over neighbouring ranges (a sweep interval's
+    two ends seeded separately, as the report does) end where their ranges end: one stretch in two
+    pieces (the report once called the gap between such pieces a "cut" of the period-3 window).  A
+    stretch that ends at a fold is a real end."""
+    from casgear.model.examples import duffing
+    from casgear.orbits import continuation, find_orbit
+    from casgear.report.branches import pieces_of_one_stretch
+    from casgear.solve import RK4
+
+    from tests.oracles import duffing as df
+
+    s = duffing(delta=0.2, alpha=1.0, beta=0.1, gamma=0.05, omega=0.5)   # weakly forced: no folds
+    rk = RK4(steps_per_period=128)
+    a = continuation(find_orbit(s, {"omega": 0.5}, integrator=rk, estimate_accuracy=False), "omega",
+                     (0.5, 0.7), show_progress=False)
+    b = continuation(find_orbit(s, {"omega": 0.72}, integrator=rk, estimate_accuracy=False), "omega",
+                     (0.71, 0.9), show_progress=False)
+    (sa,), (sb,) = stretches(a), stretches(b)
+    assert sa["stable"] and sb["stable"] and not a.special("fold") and not b.special("fold")
+    assert pieces_of_one_stretch(sa, sb)
+    # the large-amplitude branch of the resonance: its stable stretch ends at the upper fold
+    c = df.CASE
+    big = continuation(find_orbit(duffing(**c["params"], omega=1.5), {"omega": 1.5}, x0=c["branch"][2]["x0"],
+                                  integrator=RK4(steps_per_period=256), estimate_accuracy=False),
+                       "omega", (1.45, 2.0), ds=0.05, show_progress=False)
+    st = [x for x in stretches(big) if x["stable"]]
+    up = max(st, key=lambda x: x["hi"])
+    assert up["ends"][1] is not None and up["ends"][1].kind == "fold"
+    assert not pieces_of_one_stretch(up, sb | {"lo": up["hi"] + 0.01, "hi": up["hi"] + 0.1})

@@ -84,6 +84,18 @@ def periodic_runs(result, param: str, *, min_points: int = 2) -> list[dict[str, 
     return out
 
 
+def pieces_of_one_stretch(low: dict[str, Any], high: dict[str, Any]) -> bool:
+    """Whether two stable stretches (of :func:`stretches`; ``low`` the one
+    matched at a sweep interval's low end, ``high`` at its high end) are one
+    stretch continued in two pieces: ``low`` ends towards higher parameter
+    and ``high`` begins towards lower parameter without a special point --
+    where their branches' continuation ranges end, not where stability is
+    lost.  Then nothing separates them (the report once read such a gap,
+    0.7251..0.7261 in the period-3 window, as a "cut" of the window)."""
+    return bool(low["stable"] and high["stable"] and low["ends"][1] is None and high["ends"][0] is None
+                and low["hi"] <= high["hi"] and high["lo"] >= low["lo"])
+
+
 def stretches(branch) -> list[dict[str, Any]]:
     """Stretches of equal stability along a branch, in order of arclength:
     ``{"stable", "lo", "hi", "i0", "i1", "ends": (SpecialPoint or None at the
@@ -423,9 +435,14 @@ class BranchStudy:
         if lo_match is not None and hi_match is not None and \
                 (lo_match[0] is not hi_match[0] or lo_match[1]["i0"] != hi_match[1]["i0"]):
             s0, s1 = lo_match[1], hi_match[1]
-            rec["ends"] += (f" (the sweep's interval spans two stable stretches: {s0['lo']:.4g}..{s0['hi']:.4g} "
-                            f"and {s1['lo']:.4g}..{s1['hi']:.4g}"
-                            + (", coexisting" if s0["hi"] > s1["lo"] else "") + ")")
+            if pieces_of_one_stretch(s0, s1):
+                rec["ends"] += (f" (continued in two pieces, {s0['lo']:.4g}..{s0['hi']:.4g} and "
+                                f"{s1['lo']:.4g}..{s1['hi']:.4g}, each ending where its continuation range "
+                                f"ends, not at a bifurcation)")
+            else:
+                rec["ends"] += (f" (the sweep's interval spans two stable stretches: {s0['lo']:.4g}..{s0['hi']:.4g} "
+                                f"and {s1['lo']:.4g}..{s1['hi']:.4g}"
+                                + (", coexisting" if s0["hi"] > s1["lo"] else "") + ")")
         return rec
 
     def _collect(self):
