@@ -36,9 +36,9 @@ def test_every_figure_in_index(smoke):
     html = (smoke / "index.html").read_text()
     pngs = sorted(p.relative_to(smoke).as_posix() for p in (smoke / "figures").glob("*.png"))
     # Figs 4-5, 6, 7, 8, 9, 10, 2 x (11..15), 16, 17, 18, 19, 20, 2 x (21..24); the continued branches over
-    # Figs 6, 9 and 16 (tests/test_reproduce_branches.py); beyond the paper: basin fractions and picture,
+    # Figs 6, 9 and 16 (tests/test_reproduce_branches.py); beyond the paper: basin fractions (Omega, b) and picture,
     # the ring sensor's signal and spectrum (no detectability map in the smoke mode)
-    assert len(pngs) == 1 + 4 + 1 + 10 + 4 + 1 + 8 + 3 + 2 + 2
+    assert len(pngs) == 1 + 4 + 1 + 10 + 4 + 1 + 8 + 3 + 3 + 2
     for p in pngs:
         assert f"src='{p}'" in html, p
     doc = json.loads((smoke / "reproduce.json").read_text())
@@ -215,8 +215,8 @@ def test_beyond_sections(smoke):
     """The basins and diagnosis sections beyond the paper: their figures, tables and claims rows; the
     healthy ring sensor obeys the in-phase sideband rule (energy off it below 1e-9 of the AC energy)."""
     html = (smoke / "index.html").read_text()
-    for stem in ("beyond_basin_fractions", "beyond_basins_grid", "beyond_diagnosis_signal",
-                 "beyond_diagnosis_spectrum"):
+    for stem in ("beyond_basin_fractions", "beyond_basin_fractions_b", "beyond_basins_grid",
+                 "beyond_diagnosis_signal", "beyond_diagnosis_spectrum"):
         assert f"src='figures/{stem}.png'" in html, stem
     doc = json.loads((smoke / "reproduce.json").read_text())
     st = {s["name"]: s for s in doc["studies"]}
@@ -227,6 +227,12 @@ def test_beyond_sections(smoke):
         lo, hi = (float(v) for v in r["ci95"].strip("[]").split(","))
         assert lo <= r["fraction"] <= hi
     assert bas["claims"] and "Figs 6, 9" in bas["claims"][0]["where"]
+    # the b sweep at Omega = 1.6 (Fig 16's jump): fractions per value summing to 1, its own claims row
+    rows_b = bas["tables"]["basin fractions along b (Omega = 1.6)"]
+    assert {r["backlash"] for r in rows_b} == {0.12, 0.135}
+    for b in (0.12, 0.135):
+        assert sum(r["fraction"] for r in rows_b if r["backlash"] == b) == pytest.approx(1.0, abs=1e-9)
+    assert any("Fig 16" in c["where"] for c in bas["claims"])
     dia = st["beyond_diagnosis"]
     ind = next(v for k, v in dia["tables"].items() if k.startswith("condition indicators"))
     assert len(ind) == 10 and all(r["detected"] == (abs(r["change"]) >= 0.1) for r in ind)

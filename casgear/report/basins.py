@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["NAME", "TITLE", "SIZES", "BOX", "BACKLASH", "compute"]
+__all__ = ["NAME", "TITLE", "SIZES", "BOX", "BACKLASH", "B_OMEGA", "B_SIZES", "compute"]
 
 NAME = "beyond_basins"
 TITLE = "Beyond the paper: which motion a start reaches (basins of attraction, healthy model, b = 2)"
@@ -37,6 +37,13 @@ SIZES = {"smoke": {"omegas": (0.46, 0.50), "samples": 16, "grid": 5, "omega_grid
          "quick": {"omegas": (0.42, 0.46, 0.50, 0.54), "samples": 120, "grid": 16, "omega_grid": 0.5},
          "full": {"omegas": tuple(np.round(np.arange(0.40, 0.5601, 0.02), 4)), "samples": 1000, "grid": 48,
                   "omega_grid": 0.5}}
+#: The b sweep's speed (Figs 16-19) and its values per mode: through the end of the period-1 interval, where
+#: the healthy period-1 orbit loses stability at a subcritical period doubling (b = 0.12834, continuation)
+#: and the period-2 orbit it meets turns at a fold near 0.117 (docs/continuation.md): the diagram's jump.
+B_OMEGA = 1.6
+B_SIZES = {"smoke": {"values": (0.12, 0.135), "samples": 12},
+           "quick": {"values": (0.11, 0.12, 0.125, 0.13, 0.14), "samples": 60},
+           "full": {"values": tuple(np.round(np.arange(0.10, 0.1601, 0.005), 4)), "samples": 500}}
 #: Two-sided 95 % normal quantile of the binomial confidence intervals.
 Z95 = 1.959964
 
@@ -99,6 +106,59 @@ def _same_ids(frame, value_index, bas):
     return out
 
 
+def _basin_jumps(df, param: str, values, cold: dict) -> list[str]:
+    """Where the cold start changes attractor between neighbouring values while the attractor it left
+    still attracts starts at the later value: a single-start diagram jumps there without a bifurcation
+    of the attractor it left (a change of basin)."""
+    out = []
+    for v0, v1 in zip(values[:-1], values[1:]):
+        a, b = cold.get(v0), cold.get(v1)
+        alive = set(int(g) for g in df[(df[param] == v1) & (df["fraction"] > 0)]["attractor"] if g >= 0)
+        if a is not None and b is not None and a != b and a in alive:
+            out.append(f"from A{a} to A{b} between {param} = {v0:g} and {v1:g} (A{a} still attracts there)")
+    return out
+
+
+def _fraction_rows(df, param: str, samples: int, cold: dict) -> list[dict]:
+    """The table rows of a fractions frame: attractor, kind, fraction, Wilson 95 % interval, cold start."""
+    rows = []
+    for r in df.to_dict("records"):
+        if r["attractor"] < 0 and r["fraction"] == 0:
+            continue
+        lo, hi = wilson(float(r["fraction"]), int(samples))
+        rows.append({param: float(r[param]), "attractor": (f"A{int(r['attractor'])}" if r["attractor"] >= 0 else
+                                                           str(r["kind"])),
+                     "kind": str(r["kind"]), "fraction": round(float(r["fraction"]), 4),
+                     "ci95": f"[{lo:.3f}, {hi:.3f}]", "starts": int(samples),
+                     "cold start": "yes" if cold.get(float(r[param])) == int(r["attractor"]) else ""})
+    return rows
+
+
+def _coexisting(df, param: str, values) -> list[float]:
+    """The values at which two or more attractors attract starts."""
+    return [v for v in values if (df[(df[param] == v) & (df["attractor"] >= 0)]["fraction"] > 0).sum() >= 2]
+
+
+def _fractions_figure(ctx, df, param: str, cold: dict, title: str, stem: str, caption: str):
+    import matplotlib.pyplot as plt
+
+    from casgear.plots import plot_fractions
+
+    fig, ax = plt.subplots(figsize=(8.0, 4.4))
+    plot_fractions(df, param, ax=ax, title=title)
+    for v, g in cold.items():
+        if g is not None:
+            row = df[(df[param] == v) & (df["attractor"] == g)]
+            if len(row):
+                ax.plot([v], [float(row["fraction"].iloc[0])], "k*", ms=11, mfc="none")
+    ax.plot([], [], "k*", ms=11, mfc="none", label="reached by the cold start (the sweeps' static start)")
+    ax.legend(fontsize=7, loc="center left")
+    if param == "omega":
+        ax.set_xlabel(r"$\Omega = \omega_m/\omega_n$")
+    fig.tight_layout()
+    return ctx.save(fig, stem, caption)
+
+
 def compute(ctx):
     """The basin section: fractions along Omega, the basin picture, the claims rows.
 
@@ -106,11 +166,9 @@ def compute(ctx):
     -------
     casgear.report.StudyResult
     """
-    import matplotlib.pyplot as plt
-
     from casgear.dynamics import attractor_continuation, basins
     from casgear.orbits import find_orbit
-    from casgear.plots import plot_basins, plot_fractions
+    from casgear.plots import plot_basins
     from casgear.plots.base import model_label
     from casgear.report import Claim, StudyResult
     from casgear.solve import RK4, static_state
@@ -134,27 +192,38 @@ def compute(ctx):
     cold = {w: _cold_start_attractor(system, system.p_vector({"omega": w, "backlash": BACKLASH}), df, i, integ,
                                      ctx.mode.transient) for i, w in enumerate(om)}
 
+    # --- the b sweep at Omega = 1.6: the jump at the end of the period-1 interval --------------------------
+    bsz = B_SIZES[ctx.mode.name]
+    bv = [float(v) for v in bsz["values"]]
+    t2 = time.perf_counter()
+    xb = static_state(system, system.p_vector({"omega": B_OMEGA, "backlash": bv[len(bv) // 2]}))
+    box_b = {k: (float(xb[system.states.index(k)]) - 1.0, float(xb[system.states.index(k)]) + 1.0)
+             for k in ("z", "y1", "y2", "y3")}
+    dfb = attractor_continuation(system, "backlash", bv, p={"omega": B_OMEGA}, samples=bsz["samples"], box=box_b,
+                                 seed=0, integrator=integ, find_orbit=find_orbit)
+    cold_b = {b: _cold_start_attractor(system, system.p_vector({"omega": B_OMEGA, "backlash": b}), dfb, i, integ,
+                                       ctx.mode.transient) for i, b in enumerate(bv)}
+    t_b = time.perf_counter() - t2
+
     # --- figures -------------------------------------------------------------
-    fig, ax = plt.subplots(figsize=(8.0, 4.4))
-    plot_fractions(df, "omega", ax=ax, title=f"{name}: basin fractions along Omega at b = {BACKLASH:g} "
-                                            f"({size['samples']} starts per value, +-1 standard error)")
-    for w, g in cold.items():
-        if g is not None:
-            row = df[(df["omega"] == w) & (df["attractor"] == g)]
-            if len(row):
-                ax.plot([w], [float(row["fraction"].iloc[0])], "k*", ms=11, mfc="none")
-    ax.plot([], [], "k*", ms=11, mfc="none", label="reached by the cold start (the sweeps' static start)")
-    ax.legend(fontsize=7, loc="center left")
-    ax.set_xlabel(r"$\Omega = \omega_m/\omega_n$")
-    fig.tight_layout()
-    f1 = ctx.save(fig, "beyond_basin_fractions",
-                  f"Basin fractions of the attractors of {name} at b = {BACKLASH:g} along Omega: "
-                  f"{size['samples']} starts per value, uniform in z in [3, 5], y1..y3 in [1, 3] (rates 0; the "
-                  f"static deflection is z = 4.14, y = 2.05), the same starts at every value; each attractor found "
-                  f"by recurrence and matched from value to value (scaled Hausdorff distance of its section points); "
-                  f"bands: +-1 binomial standard error (the table gives Wilson 95 % intervals). Stars: the "
-                  f"attractor the sweeps' cold start (static "
-                  f"deflection, {ctx.mode.transient} transient periods) reaches.")
+    f1 = _fractions_figure(
+        ctx, df, "omega", cold, f"{name}: basin fractions along Omega at b = {BACKLASH:g} "
+                                f"({size['samples']} starts per value, +-1 standard error)", "beyond_basin_fractions",
+        f"Basin fractions of the attractors of {name} at b = {BACKLASH:g} along Omega: "
+        f"{size['samples']} starts per value, uniform in z in [3, 5], y1..y3 in [1, 3] (rates 0; the "
+        f"static deflection is z = 4.14, y = 2.05), the same starts at every value; each attractor found "
+        f"by recurrence and matched from value to value (scaled Hausdorff distance of its section points); "
+        f"bands: +-1 binomial standard error (the table gives Wilson 95 % intervals). Stars: the "
+        f"attractor the sweeps' cold start (static "
+        f"deflection, {ctx.mode.transient} transient periods) reaches.")
+    f3 = _fractions_figure(
+        ctx, dfb, "backlash", cold_b, f"{name}: basin fractions along b at Omega = {B_OMEGA:g} "
+                                      f"({bsz['samples']} starts per value, +-1 standard error)",
+        "beyond_basin_fractions_b",
+        f"Basin fractions of the attractors of {name} at Omega = {B_OMEGA:g} along the backlash b, through the "
+        f"end of the b sweep's period-1 interval (Fig 16's jump): {bsz['samples']} starts per value, the "
+        f"positions uniform within +-1 of the static deflection at b = {bv[len(bv) // 2]:g} (rates 0), the same "
+        f"starts at every value, attractors matched as above. Stars: the cold start's attractor.")
     fig = plot_basins(bas, title=f"{name}: basins of attraction at Omega = {size['omega_grid']:g}, b = "
                                  f"{BACKLASH:g}\n(z, y1) grid {n} x {n}; y2, y3 and the rates from the static "
                                  f"deflection")
@@ -175,16 +244,8 @@ def compute(ctx):
                   f"says which attractor a start reaches; the attractors' section points are drawn on top.")
 
     # --- tables, claims --------------------------------------------------------
-    rows = []
-    for r in df.itertuples(index=False):
-        if r.attractor < 0 and r.fraction == 0:
-            continue
-        lo, hi = wilson(float(r.fraction), int(size["samples"]))
-        rows.append({"omega": float(r.omega), "attractor": (f"A{int(r.attractor)}" if r.attractor >= 0 else
-                                                            str(r.kind)),
-                     "kind": str(r.kind), "fraction": round(float(r.fraction), 4),
-                     "ci95": f"[{lo:.3f}, {hi:.3f}]", "starts": int(size["samples"]),
-                     "cold start": "yes" if cold.get(float(r.omega)) == int(r.attractor) else ""})
+    rows = _fraction_rows(df, "omega", size["samples"], cold)
+    rows_b = _fraction_rows(dfb, "backlash", bsz["samples"], cold_b)
     orbit_rows = []
     for a in bas.attractors:
         o = a.orbit
@@ -193,7 +254,7 @@ def compute(ctx):
                            "max |mu|": round(float(abs(o.max_multiplier)), 4) if o is not None and o.ok else None,
                            "dte_sp1 range": (f"{o.extrema['dte_sp1'][0]:.4g} .. {o.extrema['dte_sp1'][1]:.4g}"
                                              if o is not None and o.ok and "dte_sp1" in o.extrema else "")})
-    two = [w for w in om if (df[(df["omega"] == w) & (df["attractor"] >= 0)]["fraction"] > 0).sum() >= 2]
+    two = _coexisting(df, "omega", om)
     stable_orbits = [r for r in orbit_rows if r["orbit"] == "stable"]
     if two:
         frac_txt = "; ".join(
@@ -201,18 +262,9 @@ def compute(ctx):
                                           + (" <- cold start" if r["cold start"] else "")
                                           for r in rows if r["omega"] == w and r["attractor"].startswith("A"))
             for w in two)
-        # where the cold start changes attractor between neighbouring values while both attractors still
-        # exist at the later value: the single-start diagram jumps there without a bifurcation of the
-        # attractor it left
-        jumps = []
-        for w0, w1 in zip(om[:-1], om[1:]):
-            a, b = cold.get(w0), cold.get(w1)
-            alive = set(int(g) for g in df[(df["omega"] == w1) & (df["fraction"] > 0)]["attractor"] if g >= 0)
-            if a is not None and b is not None and a != b and a in alive:
-                jumps.append(f"from A{a} to A{b} between Omega = {w0:g} and {w1:g} (A{a} still attracts "
-                             f"there)")
-        jump_txt = (" The cold start changes attractor " + "; ".join(jumps) + ": the diagram's jump there is a "
-                    "change of basin, not a bifurcation." if jumps else "")
+        jumps = _basin_jumps(df, "omega", om, cold)
+        jump_txt = (" The cold start changes attractor " + "; ".join(jumps).replace("omega", "Omega") +
+                    ": the diagram's jump there is a change of basin, not a bifurcation." if jumps else "")
         ours = (f"Two or more attractors coexist at Omega = {', '.join(f'{w:g}' for w in two)} (b = {BACKLASH:g}); "
                 f"fractions of {size['samples']} starts near the static deflection, 95 % intervals: {frac_txt}. At "
                 f"Omega = {size['omega_grid']:g} the {n} x {n} basin picture has {len(stable_orbits)} stable "
@@ -229,9 +281,39 @@ def compute(ctx):
                     note="the motions are period-1 as the paper says, but there are two of them; which one a "
                          "gearbox runs on depends on its start, so a single-start diagram (the paper's) shows one "
                          "and can jump between them")]
+    two_b = _coexisting(dfb, "backlash", bv)
+    jumps_b = _basin_jumps(dfb, "backlash", bv, cold_b)
+    if two_b or jumps_b:
+        frac_b = "; ".join(
+            f"b = {b:g}: " + ", ".join(f"{r['attractor']} ({r['kind']}) {r['fraction']:.3f} {r['ci95']}"
+                                      + (" <- cold start" if r["cold start"] else "")
+                                      for r in rows_b if r["backlash"] == b and r["attractor"].startswith("A"))
+            for b in two_b)
+        ours_b = ((f"At Omega = {B_OMEGA:g} two or more attractors coexist at b = "
+                   f"{', '.join(f'{b:g}' for b in two_b)}: {frac_b}." if two_b else "")
+                  + (" The cold start changes attractor " + "; ".join(jumps_b) + ": a change of basin."
+                     if jumps_b else " The cold start's attractor changes only where the one it left is gone "
+                                     "(a loss of stability, not a change of basin)")
+                  + ("; below that, the attractor it moves to already coexists with it: hysteresis (a sweep down "
+                     "in b would leave it at another b)." if two_b and not jumps_b and
+                     min(two_b) < max((b for b, g in cold_b.items() if g == cold_b.get(bv[0])), default=bv[0])
+                     else "."))
+        agree_b = "partly"
+    else:
+        ours_b = (f"No coexisting attractors found at Omega = {B_OMEGA:g}, b = {', '.join(f'{b:g}' for b in bv)} "
+                  f"with {bsz['samples']} starts")
+        agree_b = "n/a"
+    claims.append(Claim(where="Fig 16 (Omega = 1.6)",
+                        paper="Health: a jump in the motion at b = 1.095 (the end of the period-1 interval).",
+                        ours=ours_b, agree=agree_b,
+                        note=f"our model's period-1 interval ends at b ~ 0.128 (a subcritical period doubling, "
+                             f"docs/continuation.md), not at 1.095; the fractions say which motion a start reaches "
+                             f"on either side of the jump ({bsz['samples']} starts per value)"))
     notes = [f"Cost ({ctx.mode.name} mode): fractions {t_frac:.1f} s ({len(om)} values x {size['samples']} starts), "
+             f"b-sweep fractions {t_b:.1f} s ({len(bv)} values x {bsz['samples']} starts), "
              f"basin grid {t_grid:.1f} s ({n} x {n} starts), RK4 {ctx.mode.steps_per_period} steps per mesh period; "
              f"attractors found by recurrence, so most starts stop after a few tens of periods (docs/basins.md)."]
-    tables = {"basin fractions along Omega (b = 2)": rows, f"attractors at Omega = {size['omega_grid']:g}": orbit_rows}
-    return StudyResult(NAME, TITLE, [f1, f2], claims, notes=notes, tables=tables)
+    tables = {"basin fractions along Omega (b = 2)": rows, f"attractors at Omega = {size['omega_grid']:g}": orbit_rows,
+              f"basin fractions along b (Omega = {B_OMEGA:g})": rows_b}
+    return StudyResult(NAME, TITLE, [f1, f2, f3], claims, notes=notes, tables=tables)
 
