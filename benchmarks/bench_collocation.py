@@ -22,7 +22,7 @@ import numpy as np  # noqa: E402
 from casgear.model.planetary import build_planetary  # noqa: E402
 from casgear.orbits.collocation import solve_collocation  # noqa: E402
 from casgear.orbits.orbit import Collocation  # noqa: E402
-from casgear.solve.poincare import solver_for, static_state  # noqa: E402
+from casgear.solve.simulation import solver_for, static_state  # noqa: E402
 from casgear.solve.settings import RK4  # noqa: E402
 from casgear.spec import load_model  # noqa: E402
 

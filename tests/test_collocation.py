@@ -371,7 +371,7 @@ def _piece(ev, phi, at):
 def test_table_oscillator_jumps_and_dead_zone():
     sysm = table_oscillator(period_cycles=3, points_per_cycle=16, omega=1.2, backlash=0.5, ste=0.5, load=0.2)
     p = sysm.defaults
-    from casgear.solve.poincare import solver_for
+    from casgear.solve.simulation import solver_for
 
     pm = solver_for(sysm, SEED)
     x = pm.advance([1.0, 0.0], p, 300)[-1]
@@ -420,7 +420,7 @@ def test_gearbox_health_against_shooting(health):
     """Omega = 0.5, b = 2: collocation is the ODE's orbit; shooting on the RK4
     map (aligned grid) converges to it as S grows, fourth order."""
     from casgear.orbits.find import find_orbit
-    from casgear.solve.poincare import solver_for, static_state
+    from casgear.solve.simulation import solver_for, static_state
 
     p = health.p(omega=0.5, backlash=2.0)
     pm = solver_for(health, RK4(steps_per_period=256))
@@ -452,7 +452,7 @@ def test_gearbox_fault_period_orbit():
     """The chipped sun's 18-period orbit (Omega = 0.5, b = 2) against shooting."""
     from casgear.model.planetary import build_planetary
     from casgear.orbits.find import find_orbit
-    from casgear.solve.poincare import solver_for, static_state
+    from casgear.solve.simulation import solver_for, static_state
     from casgear.spec import load_model
 
     with warnings.catch_warnings():

@@ -7,7 +7,7 @@ from casgear.model.system import System
 from casgear.solve import CVODES, RK4, Section, hyperplane_section, period_map, simulate, static_state
 from casgear.model.examples import duffing
 from casgear.solve.examples import forced_oscillator, forced_oscillator_exact, table_oscillator
-from casgear.solve.poincare import mean_excitation
+from casgear.solve.simulation import mean_excitation
 from casgear.errors import InputError
 
 
@@ -141,3 +141,13 @@ def test_hyperplane_section_in_simulate():
     np.testing.assert_allclose(phase, 1.5 * np.pi, atol=1e-6)
     np.testing.assert_allclose(sol.samples[:, 0], 0.0, atol=1e-12)
     np.testing.assert_allclose(sol.samples[:, 1], abs(H) * om, rtol=1e-6)
+
+
+def test_former_module_name_still_imports():
+    """casgear.solve.poincare, the module's former name, gives the same objects (compatibility for users'
+    scripts; the package itself imports casgear.solve.simulation)."""
+    import casgear.solve.poincare as old
+    import casgear.solve.simulation as new
+
+    assert old.simulate is new.simulate and old.static_state is new.static_state
+    assert set(old.__all__) == set(new.__all__)

@@ -287,7 +287,7 @@ def run(args) -> int:
     t0 = time.perf_counter()
     # --- the first orbit -----------------------------------------------------
     if seed_kind == "static":
-        from casgear.solve.poincare import static_state
+        from casgear.solve.simulation import static_state
 
         x0 = static_state(sysm, p)
     orbit = find_orbit(sysm, p, periods=periods, x0=x0, cycle0=cycle0, method=method, integrator=integ,

@@ -440,7 +440,7 @@ def mesh_forces(system, source, *, samples_per_mesh: int | None = None, revoluti
         tau, X = tau[:ncyc * S], X[:ncyc * S]
         return tau / T, _outputs(system, tau, X, p, S), p, "solution"
     if hasattr(source, "x_final") and hasattr(source, "cycle_final") and hasattr(source, "p"):  # an attractor
-        from casgear.solve.poincare import simulate
+        from casgear.solve.simulation import simulate
         p = np.asarray(source.p, dtype=float)
         n = _int("revolutions", revolutions, 1)
         c = int(source.cycle_final)

@@ -42,7 +42,7 @@ import pandas as pd
 from casgear.dynamics.point import _compute_point, _Settings, fault_period
 from casgear.dynamics.results import POINTS
 from casgear.errors import InputError
-from casgear.solve.poincare import solver_for
+from casgear.solve.simulation import solver_for
 
 __all__ = ["default_workers"]
 

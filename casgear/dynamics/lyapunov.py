@@ -182,7 +182,7 @@ def lyapunov_spectrum(system, p: Any = None, *, x0=None, cycle0: int = 0, transi
     -------
     ndarray (k,) or LyapunovResult
     """
-    from casgear.solve.poincare import initial_state, section_transient, solver_for
+    from casgear.solve.simulation import initial_state, section_transient, solver_for
     from casgear.solve.settings import as_integrator, as_section
 
     p = system.p_vector(p)

@@ -39,7 +39,7 @@ import pandas as pd
 from casgear.dynamics.classify import Motion, _size, classify_motion, find_period, same_attractor
 from casgear.dynamics.lyapunov import _initial_tangent
 from casgear.errors import HasStatus, InputError, Status
-from casgear.solve.poincare import initial_state, solver_for, static_state
+from casgear.solve.simulation import initial_state, solver_for, static_state
 from casgear.solve.settings import RK4, as_integrator, as_section, check_float, check_int
 
 __all__ = ["Attractor", "AutoTransient", "attractor", "fault_period"]

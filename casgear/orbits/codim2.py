@@ -212,7 +212,7 @@ class _Shoot2:
     """The k-period RK4 map and its derivatives in ``(x, p1, p2)``."""
 
     def __init__(self, orbit: PeriodicOrbit, i1: int, i2: int):
-        from casgear.solve.poincare import solver_for
+        from casgear.solve.simulation import solver_for
 
         self.system = orbit.system
         self.pm = solver_for(orbit.system, orbit.integrator)

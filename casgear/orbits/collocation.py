@@ -215,7 +215,7 @@ class CollocationMethod(OrbitMethod):
 
     # --- unknowns -----------------------------------------------------------------
     def initial(self, x0, *, period_guess=None, lam=None):
-        from casgear.solve.poincare import solver_for
+        from casgear.solve.simulation import solver_for
         from casgear.solve.settings import RK4
 
         p = self.p_at(lam)
@@ -1060,7 +1060,7 @@ def solve_collocation(system, p=None, *, periods: int = 1, x0=None, cycle0: int 
             ctx, w = m.from_guess(guess, p, period_guess=period_guess, signature=signature)
         else:
             if x0 is None:
-                from casgear.solve.poincare import solver_for, static_state
+                from casgear.solve.simulation import solver_for, static_state
                 from casgear.solve.settings import RK4
 
                 pm = solver_for(system, RK4(steps_per_period=256) if integrator is None else integrator)
@@ -1084,7 +1084,7 @@ def solve_collocation(system, p=None, *, periods: int = 1, x0=None, cycle0: int 
 
 def _hermite_of(m: CollocationMethod, prob: Problem, x0, p):
     """The seeding trajectory of :meth:`CollocationMethod.initial` again (a forced signature)."""
-    from casgear.solve.poincare import solver_for
+    from casgear.solve.simulation import solver_for
     from casgear.solve.settings import RK4
 
     pm = solver_for(m.system, RK4(steps_per_period=256))

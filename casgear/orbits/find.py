@@ -23,7 +23,7 @@ from casgear.model.system import System
 from casgear.orbits.newton import newton
 from casgear.orbits.orbit import PeriodicOrbit, as_method, failed_orbit
 from casgear.orbits.protocol import method_for
-from casgear.solve.poincare import hyperplane_section, simulate, solver_for, static_state
+from casgear.solve.simulation import hyperplane_section, simulate, solver_for, static_state
 from casgear.solve.settings import RK4, as_integrator, check_float, check_int
 
 __all__ = ["find_orbit", "is_autonomous", "seed_from_solution", "seed_from_sweep", "seed_from_static", "solve",

@@ -58,7 +58,7 @@ from casgear.orbits.profile import deflection_extrema, poincare_outputs
 from casgear.orbits.protocol import (CondensedLinearisation, GrazingTest, Linearisation, OrbitMethod,
                                      bordered_sign)
 from casgear.orbits.switching import DeadZones
-from casgear.solve.poincare import solver_for
+from casgear.solve.simulation import solver_for
 from casgear.solve.settings import RK4, as_integrator
 
 __all__ = ["ShootingMethod", "autonomous_system", "subdivided_system", "orbit_extrema", "contact_statistics",
