@@ -1,5 +1,6 @@
 """Compiled period map: same numbers as the interpreted graph, content-hash
 cache (hit, concurrency, key), loading by path in workers, compiler fallback."""
+import os
 import pickle
 import subprocess
 import sys
@@ -287,8 +288,12 @@ def test_read_only_cache_holding_the_library_is_used(tmp_path):
     $TMPDIR."""
     cache = tmp_path / "shared-cache"
     cache.mkdir()
-    if not _readonly_bind_works(cache):
-        pytest.skip("no read-only bind mount here (needs unshare -m and mount as root)")
+    # read-only for real: as root only a read-only bind mount (root ignores permissions); as another user
+    # the permission bits (checked below by a failing write)
+    root = os.geteuid() == 0
+    if root and not _readonly_bind_works(cache):
+        pytest.skip("running as root without a read-only bind mount (unshare -m and mount): root ignores the "
+                    "permission bits, so no read-only directory can be made")
     path = period_map(duffing(), steps_per_period=20, method="compiled", cache_dir=cache).library_path
     tmpdir = tmp_path / "tmp"
     tmpdir.mkdir()
@@ -302,9 +307,22 @@ def test_read_only_cache_holding_the_library_is_used(tmp_path):
         x = pm.advance([0.1, 0.0], None, 2)[-1]
         print(pm.method, pm.library_path)
     """)
-    r = subprocess.run(["unshare", "-m", "sh", "-c",
-                        f"mount --bind -o ro '{cache}' '{cache}' && TMPDIR='{tmpdir}' '{sys.executable}' -c \"$0\"",
-                        script], capture_output=True, text=True)
+    if root:
+        r = subprocess.run(["unshare", "-m", "sh", "-c",
+                            f"mount --bind -o ro '{cache}' '{cache}' && TMPDIR='{tmpdir}' '{sys.executable}' -c \"$0\"",
+                            script], capture_output=True, text=True)
+    else:
+        dirs = [cache] + [d for d in cache.rglob("*") if d.is_dir()]
+        for d in dirs:
+            d.chmod(0o555)
+        try:
+            with pytest.raises(PermissionError):
+                (cache / "probe").touch()
+            r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                               env={**os.environ, "TMPDIR": str(tmpdir)})
+        finally:
+            for d in dirs:
+                d.chmod(0o755)
     assert r.returncode == 0, r.stderr[-2000:]
     assert r.stdout.split() == ["compiled", str(path)]
     assert list(tmpdir.iterdir()) == []  # no fresh temporary cache

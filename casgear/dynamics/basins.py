@@ -1054,21 +1054,10 @@ def basins(system, p=None, grid=None, *, base=None, integrator=None, find_orbit:
     X0 = np.repeat(x_base[None, :], mesh[0].size, axis=0)
     for s, m in zip(names, mesh):
         X0[:, system.states.index(s)] = m.ravel()
-    st["escape"] = _escape(st["escape"], X0, x_base)
-    workers = _check_positive("workers", workers, integer=True)
-    scheduler = _check_scheduler(scheduler)
-    if chunk_size is not None:
-        chunk_size = _check_positive("chunk_size (starts)", chunk_size, integer=True)
-    bm = _kernel_for(system, pm, p, x_base, kernel)
-    dhash = _definition_hash(system, p, X0, st)
-    outp = _check_out(out, resume, dhash, "basins")
-    info = {"integrator": _settings_dict(pm), "scale": sc.tolist(), "refined": find_orbit is not None,
-            "workers": workers, "scheduler": _where(scheduler), "kernel": "batch" if bm is not None else "scalar"}
-    meta = provenance(system, analysis="basins", p=[float(v) for v in p], settings={**st, **info})
-    r = _run(system, pm, p, X0, st=st, scale=sc, find_orbit=find_orbit, classify=classify or {}, workers=workers,
-             chunk_size=chunk_size, out=outp, show_progress=show_progress, desc="basins", dhash=dhash, meta=meta,
-             kernel=bm, scheduler=scheduler)
-    _finish(r.attractors, r.labels)
+    r, info, outp, meta = _start(system, pm, p, X0, x_base, st, sc, what="basins", analysis="basins", extra={},
+                                 find_orbit=find_orbit, classify=classify, kernel=kernel, workers=workers,
+                                 scheduler=scheduler, chunk_size=chunk_size, out=out, resume=resume,
+                                 show_progress=show_progress)
     shape = mesh[0].shape
     st.update(info)
     res = Basins(system, p, axes, x_base, r.labels.reshape(shape), r.periods.reshape(shape), r.attractors,
@@ -1083,10 +1072,8 @@ def _check_scheduler(scheduler):
     (syntax, reachability) before any work, as for sweeps."""
     if scheduler is None:
         return None
-    try:
-        import distributed
-    except ImportError:  # pragma: no cover - dask[distributed] is a dependency
-        raise InputError(f"scheduler = {scheduler!r}: needs the distributed package (pip install distributed)") from None
+    import distributed
+
     if isinstance(scheduler, distributed.Client):
         return scheduler
     from casgear.dynamics.execution import check_scheduler
@@ -1099,6 +1086,31 @@ def _where(scheduler) -> str | None:
     if scheduler is None or isinstance(scheduler, str):
         return scheduler
     return getattr(getattr(scheduler, "scheduler", None), "address", None) or "client"
+
+
+def _start(system, pm, p, X0, x_base, st: dict, sc, *, what: str, analysis: str, extra: dict, find_orbit, classify,
+           kernel, workers, scheduler, chunk_size, out, resume, show_progress):
+    """What basins and basin_fractions share once their starts ``X0`` are made: the execution options
+    checked (before any work), the kernel chosen, the output directory checked against its definition,
+    the chunks run (:func:`_run`) and the attractors finished.  Returns the run, the settings it adds
+    (``info``: integrator, scale, ``extra``, refined, workers, scheduler, kernel), the output path and the
+    provenance of its files."""
+    st["escape"] = _escape(st["escape"], X0, x_base)
+    workers = _check_positive("workers", workers, integer=True)
+    scheduler = _check_scheduler(scheduler)
+    if chunk_size is not None:
+        chunk_size = _check_positive("chunk_size (starts)", chunk_size, integer=True)
+    bm = _kernel_for(system, pm, p, x_base, kernel)
+    dhash = _definition_hash(system, p, X0, st)
+    outp = _check_out(out, resume, dhash, what)
+    info = {"integrator": _settings_dict(pm), "scale": sc.tolist(), **extra, "refined": find_orbit is not None,
+            "workers": workers, "scheduler": _where(scheduler), "kernel": "batch" if bm is not None else "scalar"}
+    meta = provenance(system, analysis=analysis, p=[float(v) for v in p], settings={**st, **info})
+    r = _run(system, pm, p, X0, st=st, scale=sc, find_orbit=find_orbit, classify=classify or {}, workers=workers,
+             chunk_size=chunk_size, out=outp, show_progress=show_progress, desc=what, dhash=dhash, meta=meta,
+             kernel=bm, scheduler=scheduler)
+    _finish(r.attractors, r.labels)
+    return r, info, outp, meta
 
 
 def _settings_dict(pm) -> dict:
@@ -1151,22 +1163,11 @@ def basin_fractions(system, p=None, *, samples: int = 1000, box=None, seed: int 
     X0 = np.repeat(x_base[None, :], n, axis=0)
     for k, (lo, hi) in bx.items():
         X0[:, system.states.index(k)] = rng.uniform(lo, hi, n)
-    st["escape"] = _escape(st["escape"], X0, x_base)
-    workers = _check_positive("workers", workers, integer=True)
-    scheduler = _check_scheduler(scheduler)
-    if chunk_size is not None:
-        chunk_size = _check_positive("chunk_size (starts)", chunk_size, integer=True)
-    bm = _kernel_for(system, pm, p, x_base, kernel)
-    dhash = _definition_hash(system, p, X0, st)
-    outp = _check_out(out, resume, dhash, "fractions")
-    info = {"integrator": _settings_dict(pm), "scale": sc.tolist(), "seed": int(seed), "samples": n,
-            "box": {k: list(v) for k, v in bx.items()}, "refined": find_orbit is not None, "workers": workers,
-            "scheduler": _where(scheduler), "kernel": "batch" if bm is not None else "scalar"}
-    meta = provenance(system, analysis="basin_fractions", p=[float(v) for v in p], settings={**st, **info})
-    r = _run(system, pm, p, X0, st=st, scale=sc, find_orbit=find_orbit, classify=classify or {}, workers=workers,
-             chunk_size=chunk_size, out=outp, show_progress=show_progress, desc="fractions", dhash=dhash, meta=meta,
-             kernel=bm, scheduler=scheduler)
-    _finish(r.attractors, r.labels)
+    r, info, outp, meta = _start(system, pm, p, X0, x_base, st, sc, what="fractions", analysis="basin_fractions",
+                                 extra={"seed": int(seed), "samples": n, "box": {k: list(v) for k, v in bx.items()}},
+                                 find_orbit=find_orbit, classify=classify, kernel=kernel, workers=workers,
+                                 scheduler=scheduler, chunk_size=chunk_size, out=out, resume=resume,
+                                 show_progress=show_progress)
     st.update(info)
     res = Fractions(system, p, bx, X0, r.labels, r.periods, r.attractors, _binomial(r.labels, UNDECIDED),
                     _binomial(r.labels, DIVERGED), r.seconds, _jsonable_settings(st))

@@ -391,6 +391,15 @@ def _deflection_along(system, p, trajectory, tf, compiled: bool = True):
 # ---------------------------------------------------------------------------
 
 
+def _field(system, dz, use_modes: bool, tau, x, p, s):
+    """``(m, f)``: the mode symbols and the vector field on them -- each dead zone's branch chosen by
+    ``m`` (``use_modes``; the event-aware collocation) or the system's own ``rhs`` (``m`` empty)."""
+    if use_modes:
+        m = ca.SX.sym("m", dz.n)
+        return m, dz.rhs_mode_sym(tau, x, p, s, m)
+    return ca.SX.sym("m", 0), system.rhs(tau, x, p, s)
+
+
 def _make_functions(sysm, use_modes: bool) -> dict[str, ca.Function]:
     """``f``, ``fj`` (f, df/dx, total df/dtau), ``g`` (deflections and their
     derivatives), ``defl``, ``out`` (outputs), ``exc``/``exc_plain``
@@ -402,12 +411,7 @@ def _make_functions(sysm, use_modes: bool) -> dict[str, ca.Function]:
     s = ca.SX.sym("s", ns)
     sd = ca.SX.sym("sd", ns)  # ds/dtau
     dz = DeadZones.of(sysm)
-    if use_modes:
-        m = ca.SX.sym("m", dz.n)
-        f = dz.rhs_mode_sym(tau, x, p, s, m)
-    else:
-        m = ca.SX.sym("m", 0)
-        f = sysm.rhs(tau, x, p, s)
+    m, f = _field(sysm, dz, use_modes, tau, x, p, s)
     dn = ca.densify
     fx = ca.jacobian(f, x)
     ft = ca.jacobian(f, tau) + (ca.mtimes(ca.jacobian(f, s), sd) if ns else 0)
@@ -457,12 +461,7 @@ def lam_functions(system, use_modes: bool, compiled: bool = True) -> NodeFunctio
         e = ca.SX.sym("e", npar)
         v = ca.SX.sym("v", ns)
         dz = DeadZones.of(system)
-        if use_modes:
-            m = ca.SX.sym("m", dz.n)
-            f = dz.rhs_mode_sym(tau, x, p, s, m)
-        else:
-            m = ca.SX.sym("m", 0)
-            f = system.rhs(tau, x, p, s)
+        m, f = _field(system, dz, use_modes, tau, x, p, s)
         dn = ca.densify
         fl = ca.jtimes(f, p, e) + (ca.jtimes(f, s, v) if ns else 0)
         out = {"fl": ca.Function("cont_fl", [tau, x, p, s, m, e, v], [dn(fl)])}

@@ -741,18 +741,11 @@ class CollocationMethod(OrbitMethod):
         return out
 
     # --- more problems ------------------------------------------------------------
-    def _like(self, **change):
-        kw = dict(index=self.index, periods=self.periods, cycle0=self.cycle0, settings=self.settings,
-                  autonomous=self.autonomous, integrator=self.integrator)
-        kw.update(change)
-        p = kw.pop("p", self.p_base)
-        return type(self)(self.system, p, **kw)
-
     def doubled(self, ctx, w, lam):
         """The parent's boundaries, modes and mesh twice over, the orbit run twice."""
         if self.autonomous:
             raise InputError("period-doubling switching of autonomous orbits is not implemented")
-        m2 = self._like(p=self.p_at(lam), periods=2 * self.periods)
+        m2 = self.like(p=self.p_at(lam), periods=2 * self.periods)
         prob = self.problem_at(ctx, lam)
         X, te, Ttot = prob.unpack(w)
         tb = prob.boundary_times(te, Ttot)
@@ -773,7 +766,7 @@ class CollocationMethod(OrbitMethod):
     def refined(self):
         st = dataclasses.replace(self.settings, intervals_per_period=2 * self.settings.intervals_per_period,
                                  estimate_accuracy=False)
-        return self._like(settings=st)
+        return self.like(settings=st)
 
     accuracy_method = "orbit on a mesh refined twice (max-norm difference of x0)"
 

@@ -302,6 +302,18 @@ class OrbitMethod(ABC):
         """:attr:`short_step` for a context (collocation: only where it has events)."""
         return self.short_step
 
+    #: The attribute holding the integrator a method was made with (passed on by :meth:`like`).
+    integrator_attr: str = "integrator"
+
+    def like(self, **change) -> "OrbitMethod":
+        """A method of the same kind and problem with some constructor arguments changed (``p``,
+        ``periods``, ``settings``, ``integrator``, ...): the doubled orbit, a refined discretisation."""
+        kw = dict(index=self.index, periods=self.periods, cycle0=self.cycle0, settings=self.settings,
+                  autonomous=self.autonomous, integrator=getattr(self, self.integrator_attr))
+        kw.update(change)
+        p = kw.pop("p", self.p_base)
+        return type(self)(self.system, p, **kw)
+
     # --- parameters -------------------------------------------------------------
     @property
     def param(self) -> str | None:

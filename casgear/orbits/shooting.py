@@ -700,6 +700,7 @@ class ShootingMethod(OrbitMethod):
     """Shooting and multiple shooting on the RK4 map (module docstring)."""
 
     supports_chord = True
+    integrator_attr = "rk"  # the RK4 settings (like() passes them on)
 
     @property
     def near_step_default(self) -> float:
@@ -984,22 +985,15 @@ class ShootingMethod(OrbitMethod):
         return out
 
     # --- more problems ------------------------------------------------------------
-    def _like(self, **change):
-        kw = dict(index=self.index, periods=self.periods, cycle0=self.cycle0, settings=self.settings,
-                  autonomous=self.autonomous, integrator=self.rk)
-        kw.update(change)
-        p = kw.pop("p", self.p_base)
-        return type(self)(self.system, p, **kw)
-
     def doubled(self, ctx, w, lam):
         if self.autonomous:
             raise InputError("period-doubling switching of autonomous orbits is not implemented")
-        m2 = self._like(p=self.p_at(lam), periods=2 * self.periods, integrator=self.pm_base)
+        m2 = self.like(p=self.p_at(lam), periods=2 * self.periods, integrator=self.pm_base)
         w2 = np.concatenate([w, w]) if self.multiple else np.asarray(w, dtype=float).copy()
         return m2, None, w2
 
     def refined(self):
-        return self._like(integrator=dataclasses.replace(self.rk, steps_per_period=2 * self.rk.steps_per_period))
+        return self.like(integrator=dataclasses.replace(self.rk, steps_per_period=2 * self.rk.steps_per_period))
 
     accuracy_method = "orbit of the map at 2S steps (max-norm difference of x0)"
 
