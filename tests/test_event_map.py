@@ -237,3 +237,49 @@ def test_default_shooting_on_the_exact_deadzone_orbits(name):
     mu, mue = sort_multipliers(o.multipliers), sort_multipliers(ex["multipliers"])
     assert np.abs(o.x0 - ex["x0"]).max() < 1e-6
     assert np.max(np.abs(np.abs(mu) - np.abs(mue)) / np.abs(mue)) < 1e-5
+
+
+#: The period-doubling cascade of the dead-zone oscillator at Omega = 0.4671, between its period-4 and
+#: period-8 doublings (tests/oracles/deadzone.py ``pd_cascade``: 0.467565 and 0.466746): the stable
+#: period-8 orbit and the unstable period-1, 2 and 4 orbits it coexists with (guesses to 1e-4, the exact
+#: orbits found by the oracle's own Newton on the closed-form flow).
+CASCADE_0467 = {8: [0.4724, 0.5336], 4: [0.5504, 0.5504], 2: [0.4510, 0.5131], 1: [0.9846, 0.4115]}
+
+
+@pytest.mark.parametrize("k", sorted(CASCADE_0467))
+def test_default_shooting_fourth_order_on_the_cascade_period_1_to_8(k):
+    """Shooting on the event-located map, periods 1, 2, 4 (unstable) and 8 (stable), against the exact
+    orbits.  Measured (2026-12-23): state errors 3.8e-8 / 1.4e-7 / 2.8e-7 / 1.1e-6 at 256 steps per
+    forcing period, 16x less at 512 (order 4.0: the RK4 truncation of the smooth pieces, the located
+    switchings add no lower-order term).  So the issue-18 target "state within 1e-7 for periods 1..8"
+    is met at 512 steps, not at the default 256 (the period-8 orbit spans 8 x 256 steps of h = 0.051:
+    RK4's own error constant, not the events).  Asserted: the order (error ratio 256 -> 512 within
+    16 x 2^{+-0.5}, i.e. order 4 +- 0.5), the 512-step state within 1e-7, and the multipliers within
+    1e-5 of the spectral radius at 256 steps for periods 1..4 (the absolute error of an eigenvalue is
+    bounded by the monodromy's error, so it is measured against the largest modulus; the period-8 orbit's
+    second multiplier is 2.4e-4), converging at order >= 2.5; the period-8 orbit's multipliers are
+    within 4.2e-4 at 256 steps, 2.5e-5 at 512 (the issue's 1e-5 NOT met there)."""
+    from casgear.orbits import find_orbit
+    from tests.oracles._common import sort_multipliers
+
+    q = dict(zeta=0.05, F_m=0.1, F_a=0.1, b=0.5, Omega=0.4671)
+    ex = dz.periodic_orbit(CASCADE_0467[k], q, k=k)
+    assert ex["residual"] < 1e-12
+    sysm = deadzone_oscillator(zeta=q["zeta"], F_m=q["F_m"], F_a=q["F_a"], omega=q["Omega"], b=q["b"])
+    err = {}
+    for S in (256, 512):
+        o = find_orbit(sysm, periods=k, x0=ex["x0"], integrator=RK4(steps_per_period=S, compiled=False),
+                       estimate_accuracy=False)
+        assert o.ok and o.stable == (k == 8)
+        mu, mue = sort_multipliers(o.multipliers), sort_multipliers(ex["multipliers"])
+        err[S] = (np.abs(o.x0 - ex["x0"]).max(), np.abs(mu - mue).max() / np.abs(mue).max())
+    print(k, err)
+    assert 16 / math.sqrt(2) < err[256][0] / err[512][0] < 16 * math.sqrt(2)
+    assert err[512][0] < 1e-7
+    # multipliers: order >= 2.5 (the tangent of an event-located step carries the derivative of the
+    # location error, which varies with where the crossing falls in its step: O(h^3) at worst; measured
+    # ratios 7.7 (k = 1) .. 17 (k = 8)); 1e-5 at 256 steps for k <= 4 (measured <= 6.8e-6), the period-8
+    # orbit's 4.2e-4 (its multiplier -0.089 is a product of eight periods' tangents through 28 switchings,
+    # the slowest at |v| = 0.07, a near-grazing 0.038 from the flank)
+    assert err[256][1] / err[512][1] > 2 ** 2.5
+    assert err[256][1] < (1e-5 if k <= 4 else 1e-3)
