@@ -149,3 +149,26 @@ def test_one_stretch_continued_in_two_pieces_is_not_two_stretches():
     up = max(st, key=lambda x: x["hi"])
     assert up["ends"][1] is not None and up["ends"][1].kind == "fold"
     assert not pieces_of_one_stretch(up, sb | {"lo": up["hi"] + 0.01, "hi": up["hi"] + 0.1})
+
+
+@pytest.mark.slow
+def test_a_subcritical_doubling_and_its_fold_are_named_as_such(tmp_path):
+    """Over b at Omega = 1.6 the period-1 orbit doubles subcritically (b = 0.12834): the period-2
+    branch is born unstable towards smaller b and gains its stability at a fold (b = 0.11708;
+    docs/continuation.md).  The period-2 interval of the sweep begins at that fold, and the record
+    says so and names the doubling; the period-1 interval ends at the doubling."""
+    import dataclasses
+
+    mode = dataclasses.replace(MODES["smoke"], name="quick")
+    ctx = StudyContext(tmp_path, mode, workers=1, show_progress=False)
+    bvals = np.round(np.linspace(0.105, 0.15, 13), 6)
+    res = ctx.sweep("pdb", "health", {"backlash": bvals}, fix={"omega": 1.6}, transient=300, samples=64)
+    bs = BranchStudy(ctx, res, "backlash", {"omega": 1.6}, "16").run()
+    p1 = [r for r in bs.intervals if r["motion"] == "period-1 (mesh)"]
+    p2 = [r for r in bs.intervals if r["motion"] == "period-2 (mesh)"]
+    assert p1 and p2, [r["motion"] for r in bs.intervals]
+    pd = p1[0]["end_value"]
+    assert p1[0]["end_kind"] == "period-doubling" and abs(pd - 0.12834) < 1e-3
+    assert p2[0]["begin_kind"] == "fold", p2[0]["begins"]
+    assert p2[0]["begin_value"] < pd and abs(p2[0]["begin_value"] - 0.11708) < 1e-3
+    assert "subcritical period doubling" in p2[0]["begins"] and f"{pd:.6f}" in p2[0]["begins"]

@@ -18,7 +18,7 @@ from casgear.spec import SpecError
 
 EPILOG = """\
 examples:
-  casgear reproduce --quick --out results/quick          # about 3.5 minutes on 2 cores
+  casgear reproduce --quick --out results/quick          # about 2 minutes on 2 cores (README)
   casgear reproduce --out results/full                   # the full figure set (see docs/reproduce.md)
   casgear reproduce --out results/full --resume          # continue an interrupted run
   casgear reproduce --quick --only fig06_09_omega --out results/q

@@ -130,18 +130,45 @@ def stretches(branch) -> list[dict[str, Any]]:
     return out
 
 
+def _halves_agree(sp) -> bool:
+    """The special point's orbit is a period-2k orbit whose two halves agree: the period-k orbit
+    traversed twice, i.e. where the doubled branch meets the orbit it doubles (its period doubling)."""
+    if sp.orbit is None or sp.orbit.periods % 2:
+        return False
+    pts = np.asarray(sp.orbit.points)
+    h = sp.orbit.periods // 2
+    return float(np.max(np.abs(pts[h] - pts[0]))) <= 1e-4 * (1 + float(np.max(np.abs(pts[0]))))
+
+
 def _name(sp, branch, param: str) -> str:
-    """'period doubling at omega = 0.53937' (a branch point of a doubled orbit
-    whose halves agree is the period doubling of the half-period orbit)."""
+    """'period doubling at omega = 0.53937' (a fold or branch point of a doubled orbit
+    whose halves agree is the period doubling of the half-period orbit: the doubled
+    branch's turning point in the parameter where it meets that orbit)."""
     if sp is None:
         return "-"
     kind = _NAMES.get(sp.kind, sp.kind)
-    if sp.kind == "branch-point" and sp.orbit is not None and sp.orbit.periods % 2 == 0:
-        pts = np.asarray(sp.orbit.points)
-        h = sp.orbit.periods // 2
-        if float(np.max(np.abs(pts[h] - pts[0]))) <= 1e-4 * (1 + float(np.max(np.abs(pts[0])))):
-            kind = f"period doubling of the period-{h} orbit"
+    if sp.kind in ("branch-point", "fold") and _halves_agree(sp):
+        kind = f"period doubling of the period-{sp.orbit.periods // 2} orbit"
     return f"{kind} at {param} = {sp.value:.6f}"
+
+
+def _born_at(branch, sp) -> float | None:
+    """Where the doubled branch through the fold ``sp`` is born, when the fold ends an unstable stretch
+    that reaches back to a period doubling of the half-period orbit (a subcritical doubling: the
+    doubled orbits are unstable there and gain their stability at this fold); None otherwise.  The
+    doubling is the branch's start (a branch switched at its parent's doubling) or a point of the
+    unstable stretch whose orbit's halves agree (a branch seeded on the doubled orbit itself)."""
+    if sp is None or sp.kind != "fold" or branch.periods % 2:
+        return None
+    # the unstable stretch beside the fold (a special point sits after its stretch's last point)
+    st = [t for t in stretches(branch) if not t["stable"] and sp.index in (t["i1"], t["i0"] - 1)]
+    for t in st:
+        if t["i0"] == 0 and branch.parent is not None and branch.parent.kind == "period-doubling":
+            return float(branch.parent.value)
+        for q in branch.special_points:
+            if q is not sp and t["i0"] - 1 <= q.index <= t["i1"] and _halves_agree(q):
+                return float(q.value)
+    return None
 
 
 def _poincare_values(branch, i: int, variable: str) -> np.ndarray:
@@ -318,8 +345,8 @@ class BranchStudy:
                 sp = None
                 break
             b.children.append(child)
-            # the doubled branch's first stable stretch that ends at a period doubling (near its
-            # start the RK4 map's multiplier jumps may cut a few short stretches first)
+            # the doubled branch's first stable stretch that ends at a period doubling (after a
+            # subcritical doubling the child is unstable at first and gains its stability at a fold)
             st = [s for s in stretches(child) if s["stable"] and s["ends"][1] is not None
                   and s["ends"][1].kind == "period-doubling"]
             nxt = st[0]["ends"][1] if st else None
@@ -400,22 +427,24 @@ class BranchStudy:
             labels.append(branch.label)
             sp = s["ends"][0 if key == "begin" else 1]
             edge = s["lo"] if key == "begin" else s["hi"]
-            # folds only (no period doubling or Neimark-Sacker point) between the switched
-            # branch's start and this stretch, close to the start
-            flicker = all(q.kind in ("fold", "branch-point") for q in branch.special_points
-                          if q.kind != "grazing" and q.index < s["i0"])
-            near = branch.parent is not None and abs(edge - branch.parent.value) <= \
-                max(2 * run["step"], 0.01 * (self.bounds[1] - self.bounds[0]))
-            if key == "begin" and branch.parent is not None and (
-                    (sp is None and s["i0"] == 0 and abs(edge - branch.parent.value) <= 1e-9 * (1 + abs(edge)))
-                    or (s["i0"] > 0 and flicker and near)):
-                # a switched branch begins at its parent's period doubling (the RK4 map's
-                # multipliers may jump across the unit circle a few times next to it)
-                note = "" if s["i0"] == 0 else (f" (the doubled branch's stability flickers next to it, folds of "
-                                                 f"the RK4 map up to {p} = {edge:.4g})")
+            if key == "begin" and branch.parent is not None and sp is None and s["i0"] == 0 \
+                    and abs(edge - branch.parent.value) <= 1e-9 * (1 + abs(edge)):
+                # a switched branch stable from its start: it begins at its parent's (supercritical)
+                # period doubling
                 sp = branch.parent
                 rec[f"{key}s"] = (f"period doubling of the period-{branch.periods // 2} orbit at {p} = "
-                                  f"{sp.value:.6f}{note}")
+                                  f"{sp.value:.6f}")
+                rec[f"{key}_kind"] = sp.kind
+                rec[f"{key}_value"] = float(sp.value)
+                continue
+            born = _born_at(branch, sp) if key == "begin" else None
+            if born is not None:
+                # a doubled branch born unstable (a subcritical period doubling) that gains its
+                # stability at a fold: the stretch begins at the fold, the doubling is where the
+                # half-period orbit loses its stability (hysteresis between the two)
+                rec[f"{key}s"] = (f"{_name(sp, branch, p)} (the period-{branch.periods} branch born unstable "
+                                  f"at the subcritical period doubling of the period-{branch.periods // 2} "
+                                  f"orbit at {p} = {born:.6f} turns there)")
                 rec[f"{key}_kind"] = sp.kind
                 rec[f"{key}_value"] = float(sp.value)
                 continue
