@@ -141,3 +141,26 @@ def test_collocation_agrees_with_the_rk4_branch_to_its_discretisation_error(heal
         assert oc.ok
         assert np.max(np.abs(oc.x0 - o.x0)) < 1e-6, (om, np.max(np.abs(oc.x0 - o.x0)))
         assert oc.stable
+
+
+def test_branch_to_the_zero_backlash_bound_keeps_its_order(health):
+    """Collocation over b in [0, 0.05] at Omega = 1.6 from b = 0.01, both directions.  At b = 0 the
+    dead zone closes (the back flank meets the drive flank): the point on the bound is a Newton
+    solve at fixed b that need not lie ahead along the last tangent, and the back-flank grazing there
+    is degenerate.  The branch has no fold here, so its points in arclength order must have monotone
+    b (the bound point's arclength is its chord's length: a signed projection once put it in the
+    middle of the forward half), and every special point lies inside the bounds (an unconverged
+    grazing secant once reported b = 0.2657)."""
+    from casgear.orbits import Collocation
+
+    o = find_orbit(health, {"omega": 1.6, "backlash": 0.01}, method=Collocation(), estimate_accuracy=False)
+    assert o.ok
+    br = continuation(o, "backlash", (0.0, 0.05))
+    assert not br.special("fold")
+    assert np.all(np.diff(br.values) > 0), br.values
+    f = br.frame()
+    f = f[f["point_type"] == "regular"].sort_values("s")
+    assert np.all(np.diff(f["backlash"].to_numpy()) > 0), f[["s", "backlash"]]
+    assert br.values[0] == pytest.approx(0.0, abs=1e-12) and br.values[-1] == pytest.approx(0.05, abs=1e-12)
+    for sp in br.special_points:
+        assert 0.0 <= sp.value <= 0.05, (sp.kind, sp.value, sp.converged)

@@ -579,14 +579,17 @@ class CollocationMethod(OrbitMethod):
         var0, lev = exc["vars"][0], exc["level"]
         inside, outside = exc["inside"], exc["outside"]
         above = (lev > 0 and inside == 1) or (lev < 0 and inside == 0)
-        ref = {"t0": self._exc_times(side.ctx, side.w, exc)[0], "exc": {id(side): exc}}
+        # the excursion found per point, keyed by id and holding the point itself: a freed trial
+        # point's id may be reused by the next one (another mesh, other boundary indices)
+        ref = {"t0": self._exc_times(side.ctx, side.w, exc)[0], "exc": {id(side): (side, exc)}}
 
         def find(pt):
             """The excursion in ``pt``'s signature (events may have moved past
             fixed boundaries or the window's end): same variables and level,
             start nearest to the last one's."""
-            if id(pt) in ref["exc"]:
-                return ref["exc"][id(pt)]
+            hit = ref["exc"].get(id(pt))
+            if hit is not None and hit[0] is pt:
+                return hit[1]
             prob = pt.ctx
             Tw = prob.Ttot if not prob.autonomous else float(prob.unpack(pt.w)[2])
             cands = [e for e in self._excursions(prob) if e["level"] == lev and set(e["vars"]) == set(exc["vars"])
@@ -599,7 +602,7 @@ class CollocationMethod(OrbitMethod):
                 return min(d_, Tw - d_)
 
             e = min(cands, key=gap)
-            ref["exc"][id(pt)] = e
+            ref["exc"][id(pt)] = (pt, e)
             return e
 
         def depth(pt):

@@ -698,8 +698,11 @@ class Engine:
                 accepted(pt)
             cur, s_in = pt, target
             hist.append((target, Dn, dn))
-        # the parameter at the zero of the depth (first order from the last valid trial)
+        # the parameter at the zero of the depth (first order from the last valid trial); an
+        # unconverged secant may point far outside: the grazing lies between a and b
         lam_g = cur.lam + (s_g - s_in) * dlds(cur)
+        if not conv:
+            lam_g = min(max(lam_g, min(a.lam, b.lam)), max(a.lam, b.lam))
         sp = SpecialPoint(kind=Kind.GRAZING, value=float(lam_g), orbit=cur.orbit, error=abs(lam_g - cur.lam),
                           converged=conv, mesh=test.mesh, meshes=test.meshes, flank=test.flank, event=test.event,
                           appears="increasing" if side.lam > other.lam else "decreasing",
@@ -913,12 +916,14 @@ def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store,
             out_of = new.lam < lo or new.lam > hi
             if edge is not None:
                 out_of = True
-                sigma = eng.dot(cur.tx, cur.tl, new.x0 - cur.x0, new.lam - cur.lam)
+                # the chord's length: the point on the bound need not lie ahead along cur's
+                # tangent (a corrector at fixed parameter may land off the predictor's line)
+                sigma = eng.norm(new.x0 - cur.x0, new.lam - cur.lam)
             elif out_of:
                 bound = hi if new.lam > hi else lo
                 try:
                     edge = eng.natural(cur, bound)
-                    sigma = eng.dot(cur.tx, cur.tl, edge.x0 - cur.x0, edge.lam - cur.lam)
+                    sigma = eng.norm(edge.x0 - cur.x0, edge.lam - cur.lam)
                     new = edge
                 except (ConvergenceError, np.linalg.LinAlgError):
                     pass

@@ -156,15 +156,19 @@ def _born_at(branch, sp) -> float | None:
     """Where the doubled branch through the fold ``sp`` is born, when the fold ends an unstable stretch
     that reaches back to a period doubling of the half-period orbit (a subcritical doubling: the
     doubled orbits are unstable there and gain their stability at this fold); None otherwise.  The
-    doubling is the branch's start (a branch switched at its parent's doubling) or a point of the
-    unstable stretch whose orbit's halves agree (a branch seeded on the doubled orbit itself)."""
+    doubling is the branch's start (a branch switched at its parent's doubling, continued either way
+    from it) or a point of the unstable stretch whose orbit's halves agree (a branch seeded on the
+    doubled orbit itself)."""
     if sp is None or sp.kind != "fold" or branch.periods % 2:
         return None
     # the unstable stretch beside the fold (a special point sits after its stretch's last point)
     st = [t for t in stretches(branch) if not t["stable"] and sp.index in (t["i1"], t["i0"] - 1)]
     for t in st:
-        if t["i0"] == 0 and branch.parent is not None and branch.parent.kind == "period-doubling":
-            return float(branch.parent.value)
+        par = branch.parent
+        if par is not None and par.kind == "period-doubling" and \
+                t["lo"] - 1e-9 * (1 + abs(t["lo"])) <= par.value <= t["hi"] + 1e-9 * (1 + abs(t["hi"])):
+            # the switched branch's start (the parent's doubling) lies on this unstable stretch
+            return float(par.value)
         for q in branch.special_points:
             if q is not sp and t["i0"] - 1 <= q.index <= t["i1"] and _halves_agree(q):
                 return float(q.value)
