@@ -172,3 +172,15 @@ def test_a_subcritical_doubling_and_its_fold_are_named_as_such(tmp_path):
     assert p2[0]["begin_kind"] == "fold", p2[0]["begins"]
     assert p2[0]["begin_value"] < pd and abs(p2[0]["begin_value"] - 0.11708) < 1e-3
     assert "subcritical period doubling" in p2[0]["begins"] and f"{pd:.6f}" in p2[0]["begins"]
+    # the same fold reached on the branch switched at the doubling (continued both ways from it)
+    from casgear.orbits import continuation, find_orbit
+    from casgear.report.branches import _born_at
+
+    o = find_orbit(ctx.system("health"), {"omega": 1.6, "backlash": 0.11}, integrator=ctx.period_map("health"),
+                   estimate_accuracy=False)
+    child = [b for b in continuation(o, "backlash", (0.1, 0.14), switch_pd=1).all_branches()
+             if b.parent is not None and b.periods == 2][0]
+    folds = child.special("fold")
+    assert folds and abs(folds[0].value - p2[0]["begin_value"]) < 1e-3
+    assert _born_at(child, folds[0]) == pytest.approx(child.parent.value, abs=1e-12)
+    assert abs(child.parent.value - pd) < 1e-3

@@ -924,9 +924,14 @@ def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store,
                 try:
                     edge = eng.natural(cur, bound)
                     sigma = eng.norm(edge.x0 - cur.x0, edge.lam - cur.lam)
+                    if sigma > 2 * ds_ and ds_ > st.ds_min * 1.0001:
+                        # the solve at the bound landed far from the step's chord (another
+                        # orbit, or the branch turns fast in between): a shorter step first
+                        ds_ = max(0.5 * ds_, st.ds_min)
+                        continue
                     new = edge
                 except (ConvergenceError, np.linalg.LinAlgError):
-                    pass
+                    edge = None
             # the first step from a switching point starts on a multiplier +1 (the
             # doubled map's pitchfork): only grazings and -1/complex crossings there
             sps = eng.detect(cur, new, sigma, switched=not detect_first)

@@ -165,8 +165,10 @@ def _born_at(branch, sp) -> float | None:
     st = [t for t in stretches(branch) if not t["stable"] and sp.index in (t["i1"], t["i0"] - 1)]
     for t in st:
         par = branch.parent
+        # the stretch with its neighbours: the doubling itself (|mu| = 1) may count either way
+        near = np.asarray(branch.values)[max(t["i0"] - 1, 0):t["i1"] + 2]
         if par is not None and par.kind == "period-doubling" and \
-                t["lo"] - 1e-9 * (1 + abs(t["lo"])) <= par.value <= t["hi"] + 1e-9 * (1 + abs(t["hi"])):
+                near.min() - 1e-9 * (1 + abs(near.min())) <= par.value <= near.max() + 1e-9 * (1 + abs(near.max())):
             # the switched branch's start (the parent's doubling) lies on this unstable stretch
             return float(par.value)
         for q in branch.special_points:
@@ -236,6 +238,12 @@ class BranchStudy:
         self.bounds = (float(x.min()), float(x.max())) if bounds is None else tuple(map(float, bounds))
         self.mode = ctx.mode.name
         self.method = METHOD_BY_MODE.get(self.mode, "shooting")
+        if self.method == "collocation" and param == "backlash" and self.bounds[0] <= 0 and np.any(x > 0):
+            # collocation's event segments need a dead zone of nonzero width: at b = 0 the drive and
+            # back flanks meet, the separated segments have zero length and the solve at the bound
+            # converges to a spurious orbit (x0_z -0.50 where shooting gives -0.66 at Omega 1.6): the
+            # branches end at the sweep's smallest positive b
+            self.bounds = (float(x[x > 0].min()), self.bounds[1])
         self.branches: list[Any] = []       # roots (each with its children)
         self.intervals: list[dict[str, Any]] = []
         self.cascade: list[dict[str, Any]] = []
