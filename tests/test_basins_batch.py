@@ -103,3 +103,107 @@ def test_basins_same_labels_with_either_kernel(duff):
     assert a.settings["kernel"] == "batch" and b.settings["kernel"] == "scalar"
     np.testing.assert_array_equal(a.labels, b.labels)
     np.testing.assert_array_equal(a.periods, b.periods)
+
+
+# --- the batch kernel with located events (the default map, RK4(events=True)) ----------------------------
+#
+# Oracle: the scalar default map period_map(system) (RK4(): aligned grid, events located), lane by lane.
+# Both evaluate the same SX instructions of EventStep (the fast step, the event-located step), so they
+# differ only by rounding: the kernel's SIMD loop is compiled with -ffast-math (reassociation, FMA), the
+# event step with the scalar map's flags.  Bound: each of the n_ops instructions of a step rounds
+# differently by at most eps times the state's size X (a conservative stand-in for its operands' size),
+# a local difference delta = n_ops eps X per step; the difference after N steps is at most
+# sum_k |Phi(N, k)| delta <= N delta G, with G = prod_i max(1, |M_i|) over the periods' monodromy matrices
+# M_i of the lane (the growth of a difference made inside period i is taken as that period's).  A lane
+# whose event were missed or misplaced differs by O(h^2) (the plain kernel: 1e-4 .. 1e-3 on both systems).
+
+
+def _event_bound(pm, bm, X0, p, n_periods):
+    from casgear.dynamics.batch import _event_parts
+
+    parts = _event_parts(pm.system, pm.steps_per_period)
+    n_ops = parts["fast"].n_instructions()
+    eps = np.finfo(float).eps
+    bounds = []
+    for x in X0:
+        G, xs, size = 1.0, np.array(x, dtype=float), max(1.0, float(np.max(np.abs(x))))
+        for i in range(n_periods):
+            xs, M = pm.monodromy(xs, p, cycle0=i)
+            G *= max(1.0, float(np.linalg.norm(M, 2)))
+            size = max(size, float(np.max(np.abs(xs))))
+        bounds.append(n_periods * pm.steps_per_period * n_ops * eps * size * G)
+    return np.array(bounds)
+
+
+def test_event_kernel_is_the_default_map_on_the_deadzone_oscillator():
+    from casgear.model.examples import deadzone_oscillator
+
+    s = deadzone_oscillator(zeta=0.1, b=1.0)  # a period-4 attractor with contact loss (zeta 0.05: chaotic)
+    pm = period_map(s)  # the default: aligned grid, events located
+    assert pm.events
+    bm = BatchMap(s, events=True)
+    plain = BatchMap(s)
+    assert bm.events and not plain.events
+    rng = np.random.default_rng(3)
+    X = rng.uniform(-3, 3, (64, 2))
+    cyc = np.arange(64) % 7 * 3  # own start cycles: tau enters the forcing
+    n = 6
+    Y, Yp = bm.advance(X, None, n, cyc), plain.advance(X, None, n, cyc)
+    bound = _event_bound(pm, bm, X, None, n)
+    worst_plain = 0.0
+    for l in range(64):
+        ref = pm.advance(X[l], None, n, cycle0=int(cyc[l]))
+        assert np.max(np.abs(Y[l] - ref)) <= bound[l], l
+        worst_plain = max(worst_plain, float(np.max(np.abs(Yp[l] - ref))))
+    assert worst_plain > 100 * bound.max()  # the oracle tells the plain kernel from the event map
+    assert bm.matches(pm, None, X[0]) and not plain.matches(pm, None, X[0])
+
+
+def test_event_kernel_is_the_default_map_on_the_gearbox():
+    import warnings
+
+    from casgear import load_model
+    from casgear.model import build_planetary
+    from casgear.solve import static_state
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        s = build_planetary(load_model("paper-health"))
+    p = s.p_vector({"omega": 0.5, "backlash": 2.0})
+    pm = period_map(s)
+    bm = BatchMap(s, events=True)
+    assert bm.events and bm.chunk_steps == 8
+    X = static_state(s, p) + np.random.default_rng(4).uniform(-1.5, 1.5, (24, 8))
+    n = 4
+    Y = bm.advance(X, p, n, np.zeros(24))
+    bound = _event_bound(pm, bm, X, p, n)
+    for l in range(24):
+        ref = pm.advance(X[l], p, n)
+        assert np.max(np.abs(Y[l] - ref)) <= bound[l], l
+    assert bm.matches(pm, p, X[0])
+    assert not BatchMap(s).matches(pm, p, X[0])  # the plain kernel is not the default map
+
+
+def test_events_on_the_uniform_grid_are_refused_and_basins_fall_back():
+    from casgear.model.examples import deadzone_oscillator
+    from casgear.solve import RK4
+
+    s = deadzone_oscillator(b=1.0)
+    with pytest.raises(Exception, match="aligned grid only"):
+        BatchMap(s, grid="uniform", events=True)
+    pm = period_map(s, RK4(grid="uniform"))
+    grid = {"x": (-2.0, 2.0, 3), "v": (-2.0, 2.0, 3)}
+    with pytest.raises(Exception, match="kernel = 'batch'"):
+        basins(s, None, grid, base=[0.0, 0.0], integrator=pm, kernel="batch")
+
+
+def test_basins_on_the_default_map_use_the_event_kernel():
+    from casgear.model.examples import deadzone_oscillator
+
+    s = deadzone_oscillator(zeta=0.1, b=1.0)  # not chaotic: the stopping decisions see round-off only
+    grid = {"x": (-3.0, 3.0, 10), "v": (-3.0, 3.0, 10)}
+    a = basins(s, None, grid, base=[0.0, 0.0])
+    b = basins(s, None, grid, base=[0.0, 0.0], kernel="scalar")
+    assert a.settings["kernel"] == "batch" and b.settings["kernel"] == "scalar"
+    np.testing.assert_array_equal(a.labels, b.labels)
+    np.testing.assert_array_equal(a.periods, b.periods)

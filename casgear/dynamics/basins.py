@@ -774,11 +774,12 @@ def _kernel_for(system, pm, p, x0, choice: str):
     from casgear.dynamics.batch import batch_map
 
     bm = batch_map(system, pm.steps_per_period, cache_dir=getattr(pm, "cache_dir", None),
-                   grid=getattr(pm, "grid", "aligned"))
+                   grid=getattr(pm, "grid", "aligned"), events=bool(getattr(pm, "events", False)))
     ok = bm is not None and bm.matches(pm, p, x0)
     if choice == "batch" and not ok:
-        raise InputError("kernel = 'batch': the batch kernel is not this integrator's map (it takes plain RK4 "
-                         "steps, RK4(events=False), on the integrator's grid) or could not be compiled; use "
+        raise InputError("kernel = 'batch': the batch kernel is not this integrator's map (it is the RK4 map "
+                         "on the integrator's grid, plain or with located events on the aligned grid, "
+                         "RK4(grid='uniform', events=True) excepted) or could not be compiled; use "
                          "kernel='auto' or 'scalar'")
     return bm if ok else None
 
@@ -1011,8 +1012,11 @@ def basins(system, p=None, grid=None, *, base=None, integrator=None, find_orbit:
         More keywords of :func:`casgear.dynamics.classify_motion`.
     kernel : {"auto", "batch", "scalar"}
         "auto": the batch kernel (:mod:`casgear.dynamics.batch`: all lanes
-        in lock step, compiled SIMD C) when it is ``integrator``'s map
-        (checked on one period), else one period-map call per start;
+        in lock step, compiled SIMD C; with ``RK4(events=True)``, the
+        default, the event-located map: a lane whose contact changed in a
+        chunk of steps has it redone by the scalar map's event step) when it
+        is ``integrator``'s map (same grid, steps and event location, and
+        checked on one period), else one period-map call per start;
         "batch" requires it, "scalar" never uses it.
     workers : int
         1 (default): in this process.  N: the first chunk here, the others

@@ -16,13 +16,29 @@ on a step boundary, the same for every lane, so SIMD is unaffected);
 ``"uniform"`` those of :func:`casgear.solve.rk4.excitation_samples`.
 
 It is the same discrete map as the plain-step :class:`casgear.solve.PeriodMap`
-on that grid (the same RK4 formula and excitation samples), to round-off:
-:meth:`BatchMap.matches` checks it against a given period map, and
-:func:`casgear.dynamics.basins` uses the batch kernel only where that check
-passes (it falls back to calling the period map per start otherwise, e.g.
-for another grid).  The kernel has plain steps only: the event-located step
-is not in it, so it is the default map only where no contact changes
-inside a step (the check's period from the first start must have none).
+on that grid (the same RK4 formula and excitation samples), to round-off.
+
+**Located events** (``BatchMap(..., events=True)``, the default map
+``RK4(events=True)`` on the aligned grid): the kernel is the event-located map
+of :mod:`casgear.solve.events`, built from the scalar map's own
+:class:`~casgear.solve.events.EventStep`.  Every lane carries the modes
+``sigma`` of the switching surfaces (``NG x L``, set from ``sign g`` at the
+start of a call, as the scalar map does).  Per chunk of ``C`` steps (the
+scalar map's chunks, :meth:`EventStep.chunk_steps`) all lanes take the plain
+RK4 step of their branch ``rhs_sigma(., sigma)`` in the SIMD loop and check
+``g sigma < 0`` at each step's end (the vectorised common path); after the
+chunk, every lane whose check fired has the chunk redone from its start,
+lane by lane, by the event-located step (CasADi's C of
+``EventStep.functions``, compiled into the same library with the scalar
+map's flags), exactly as the scalar map's chunk does.  So each lane follows
+the event map; tests/test_basins_batch.py bounds the difference (round-off
+of the operation order, times the lanes' monodromy growth).  A stop of the
+event step (sliding, too many events) leaves the lane NaN (the caller's
+"diverged", as the scalar map's NaN rows).  Events on the uniform grid are
+not offered (``InputError``; basins then uses the scalar map).
+:meth:`BatchMap.matches` checks the kernel against a given period map (grid,
+steps, event location, one period from a start), and
+:func:`casgear.dynamics.basins` uses the batch kernel only where it passes.
 
 Early retirement is the caller's: :meth:`advance` moves whatever lanes it
 is given, and the recurrence engine of :mod:`casgear.dynamics.basins`
@@ -103,9 +119,10 @@ def _step_sx(system, S: int, grid: str = "aligned") -> ca.Function:
     return ca.Function("batch_step", [x, e, p, c], [xn], {"cse": True})
 
 
-def _c_body(fn: ca.Function) -> tuple[str, int]:
-    """C statements of ``fn`` for one lane: inputs ``x`` (lane-strided), ``e``, ``p`` (shared), ``cc``."""
-    src = {0: "X{nz}[l]", 1: "e[{nz}]", 2: "p[{nz}]", 3: "cc"}
+def _c_body(fn: ca.Function, src: dict[int, str] | None = None) -> tuple[str, int]:
+    """C statements of ``fn`` for one lane: inputs ``x`` (lane-strided), ``e``, ``p`` (shared), ``cc``
+    (``src``: input index -> C expression with ``{nz}``); the outputs' nonzeros go to ``Y0, Y1, ...``."""
+    src = src or {0: "X{nz}[l]", 1: "e[{nz}]", 2: "p[{nz}]", 3: "cc"}
     lines = []
     for k in range(fn.n_instructions()):
         op = _OPS.get(fn.instruction_id(k), "?")
@@ -166,6 +183,135 @@ void casgear_batch(int nl, int ncyc, int pc, int S, double *restrict X, const do
 """
 
 
+#: Name of the event-located step in the generated C (CasADi's code generator; the scalar map's own).
+_EV_NAME = "cg_batch_event_step"
+
+
+def _event_parts(system, S: int):
+    """The event-located pieces of the batch kernel, or None (no state-dependent switching surface: the
+    event map is the plain map there).  Built from :class:`casgear.solve.events.EventStep`, the builder
+    of the scalar default map itself: ``fast`` ``(x, sigma, e, p, c) -> [x1; flag]`` (its common path:
+    the RK4 step of branch ``sigma`` and the check ``g sigma < 0`` at the step's end), ``init``
+    ``(x, e, p, c) -> sigma`` (the modes at the start of a call, as the scalar map's), ``step``
+    ``(z, e, w) -> zf`` the event-located step (``z = [x; sigma; code]``, ``w = [p; c]``) and ``C`` the
+    steps per chunk (:meth:`EventStep.chunk_steps`)."""
+    from casgear.solve.events import EventStep, event_switching
+
+    sw = event_switching(system)
+    if sw is None:
+        return None
+    ev = EventStep(system, sw, S, aligned=True)
+    nx, ng, ns, npar = system.nx, ev.ng, system.n_exc, system.n_params
+    x, sg, e, p, c = (ca.SX.sym("x", nx), ca.SX.sym("sg", ng), ca.SX.sym("e", ev.ne), ca.SX.sym("p", npar),
+                      ca.SX.sym("c"))
+    x1, flag, _ = ev.fast_step(x, sg, e, p, c)
+    fast = ca.Function("batch_fast", [x, sg, e, p, c], [ca.vertcat(x1, flag)], {"cse": True})
+    s_start = e[2:2 + ns] if ns else ca.SX(0, 1)
+    init = ca.Function("batch_sigma0", [x, e, p, c], [ev.init_carry(x, s_start, p, c)[:ng]], {"cse": True})
+    return {"ev": ev, "fast": fast, "init": init, "step": ev.functions(_EV_NAME, 0), "C": ev.chunk_steps(S),
+            "ng": ng}
+
+
+def _event_source(system, S: int, parts) -> str:
+    """C of the batch kernel with located events (module docstring): the lanes' plain steps in a SIMD
+    loop per step, per chunk of ``C`` steps; a lane whose check saw a sign change has its chunk redone
+    from the chunk's start by the event-located step (CasADi's C of it, another translation unit)."""
+    nx, ng, C = system.nx, parts["ng"], parts["C"]
+    fast, init, step = parts["fast"], parts["init"], parts["step"]
+    body, nw = _c_body(fast, {0: "X{nz}[l]", 1: "G{nz}[l]", 2: "e[{nz}]", 3: "p[{nz}]", 4: "cc"})
+    ibody, niw = _c_body(init, {0: "X{nz}[l]", 1: "e[{nz}]", 2: "p[{nz}]", 3: "cc"})
+    decl = ", ".join(f"w{j}" for j in range(nw))
+    idecl = ", ".join(f"w{j}" for j in range(niw))
+    ydecl = ", ".join(f"Y{j}" for j in range(nx + 1))
+    iydecl = ", ".join(f"Y{j}" for j in range(ng))
+    store = " ".join(f"X{j}[l] = Y{j};" for j in range(nx)) + f" F[l] = fmax(F[l], Y{nx});"
+    istore = " ".join(f"G{j}[l] = Y{j};" for j in range(ng))
+    rows = (" ".join(f"double *restrict X{j} = X + {j}L * nl;" for j in range(nx)) + " "
+            + " ".join(f"double *restrict G{j} = SG + {j}L * nl;" for j in range(ng)))
+    nz = nx + ng + 1
+    return f"""/* casgear batch kernel with located events: {system.name}, {S} RK4 steps per base period (aligned
+   grid), chunks of {C} steps, lanes in lock step; a lane whose switching functions changed sign in a chunk
+   has that chunk redone by the event-located step {_EV_NAME} */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#define NX {nx}
+#define NG {ng}
+#define NZ {nz}
+#define NP {system.n_params}
+#define NE {parts['ev'].ne}
+#define CH {C}
+int {_EV_NAME}(const double **arg, double **res, long long int *iw, double *w, int mem);
+
+static void sigma0(int nl, const double *restrict X, double *restrict SG, const double *restrict cyc,
+                   const double *restrict p, const double *restrict e) {{
+    {rows.replace("double *restrict X", "const double *restrict X")}
+#pragma omp simd
+    for (int l = 0; l < nl; ++l) {{
+        const double cc = cyc[l];
+        double {idecl};
+        double {iydecl};
+        {ibody}
+        {istore}
+    }}
+}}
+
+/* As casgear_batch, with the modes SG (NG x nl, +-1) of every lane; X0c, SG0c (chunk starts) and F (nl)
+   are scratch.  Returns 0, or -1 if the event step's work space could not be allocated. */
+int casgear_batch_events(int nl, int ncyc, int pc, int S, double *restrict X, double *restrict SG,
+                         const double *restrict cyc, const double *restrict p, const double *restrict E,
+                         double *restrict out, double *restrict X0c, double *restrict SG0c, double *restrict F) {{
+    long long int *iw = (long long int *)malloc(sizeof(long long int) * ({step.sz_iw()} + 1));
+    double *wk = (double *)malloc(sizeof(double) * ({step.sz_w()} + 1));
+    const double *arg[{step.sz_arg()} + 1];
+    double *res[{step.sz_res()} + 1];
+    double z[NZ], zf[NZ], wv[NP + 1];
+    if (!iw || !wk) {{ free(iw); free(wk); return -1; }}
+    sigma0(nl, X, SG, cyc, p, E);
+    for (int i = 0; i < NP; ++i) wv[i] = p[i];
+    for (int c = 0; c < ncyc; ++c) {{
+        const int r = c % pc;
+        for (int k0 = 0; k0 < S; k0 += CH) {{
+            memcpy(X0c, X, sizeof(double) * NX * nl);
+            memcpy(SG0c, SG, sizeof(double) * NG * nl);
+            memset(F, 0, sizeof(double) * nl);
+            for (int k = k0; k < k0 + CH; ++k) {{
+                const double *restrict e = E + (long)(r * S + k) * NE;
+                {rows}
+#pragma omp simd
+                for (int l = 0; l < nl; ++l) {{
+                const double cc = cyc[l] + (double)c;
+                double {decl};
+                double {ydecl};
+                {body}
+                {store}
+                }}
+            }}
+            for (int l = 0; l < nl; ++l) {{
+                if (!(F[l] > 0.0)) continue;
+                for (int j = 0; j < NX; ++j) z[j] = X0c[(long)j * nl + l];
+                for (int j = 0; j < NG; ++j) z[NX + j] = SG0c[(long)j * nl + l];
+                z[NX + NG] = 0.0;
+                wv[NP] = cyc[l] + (double)c;
+                for (int k = k0; k < k0 + CH; ++k) {{
+                    arg[0] = z; arg[1] = E + (long)(r * S + k) * NE; arg[2] = wv; res[0] = zf;
+                    {_EV_NAME}(arg, res, iw, wk, 0);
+                    memcpy(z, zf, sizeof(double) * NZ);
+                }}
+                for (int j = 0; j < NX; ++j) X[(long)j * nl + l] = z[j];
+                for (int j = 0; j < NG; ++j) SG[(long)j * nl + l] = z[NX + j];
+            }}
+        }}
+        if ((c + 1) % pc == 0)
+            memcpy(out + (long)((c + 1) / pc - 1) * NX * nl, X, sizeof(double) * NX * nl);
+    }}
+    free(iw);
+    free(wk);
+    return 0;
+}}
+"""
+
+
 def _flags() -> tuple[str, ...]:
     env = os.environ.get("CASGEAR_BATCH_CFLAGS")
     return tuple(shlex.split(env)) if env else BATCH_FLAGS
@@ -184,13 +330,19 @@ def _cpu() -> str:
     return platform.processor() or platform.machine()
 
 
-def _library(source: str, cache_dir: str | Path | None) -> Path:
+def _library(source: str, cache_dir: str | Path | None, extra: str | None = None) -> Path:
+    """The shared library of ``source`` (compiled with :func:`_flags`) and, if given, of ``extra`` (CasADi's
+    C of the event-located step: compiled apart with the scalar map's flags,
+    :func:`casgear.solve.compiled.default_flags`, no ``-ffast-math``; linked ``-Bsymbolic`` so that its
+    symbols bind inside this library)."""
     from casgear.cachedir import cache_dir as shared
-    from casgear.solve.compiled import compiler_command
+    from casgear.solve.compiled import compiler_command, default_flags
 
     cc = compiler_command()
     flags = _flags()
-    key = hashlib.sha256("\0".join([source, cc, " ".join(flags), _cpu()]).encode()).hexdigest()[:24]
+    eflags = default_flags()
+    parts = [source, cc, " ".join(flags), _cpu()] + ([extra, " ".join(eflags)] if extra is not None else [])
+    key = hashlib.sha256("\0".join(parts).encode()).hexdigest()[:24]
     d = Path(cache_dir) if cache_dir is not None else Path(shared())
     d.mkdir(parents=True, exist_ok=True)
     so = d / f"casgear_batch_{key}.so"
@@ -199,16 +351,27 @@ def _library(source: str, cache_dir: str | Path | None) -> Path:
     c = d / f"casgear_batch_{key}.c"
     tmp_c = d / f".casgear_batch_{key}.{os.getpid()}.c"
     tmp_so = d / f".casgear_batch_{key}.{os.getpid()}.so"
-    try:
-        tmp_c.write_text(source)
-        r = subprocess.run([cc, *flags, "-fPIC", "-shared", "-o", str(tmp_so), str(tmp_c), "-lm"],
-                           capture_output=True, text=True)
+    tmp_e = d / f".casgear_batch_{key}.{os.getpid()}.ev.c"
+    tmp_o = [d / f".casgear_batch_{key}.{os.getpid()}.{i}.o" for i in range(2)]
+
+    def run(cmd):
+        r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode != 0:
             raise CompileError(f"batch kernel: {cc} failed ({r.stderr.strip().splitlines()[-1:]})")
+
+    try:
+        tmp_c.write_text(source)
+        if extra is None:
+            run([cc, *flags, "-fPIC", "-shared", "-o", str(tmp_so), str(tmp_c), "-lm"])
+        else:
+            tmp_e.write_text(extra)
+            run([cc, *flags, "-fPIC", "-c", "-o", str(tmp_o[0]), str(tmp_c)])
+            run([cc, *eflags, "-fPIC", "-c", "-o", str(tmp_o[1]), str(tmp_e)])
+            run([cc, "-shared", "-Wl,-Bsymbolic", "-o", str(tmp_so), str(tmp_o[0]), str(tmp_o[1]), "-lm"])
         os.replace(tmp_c, c)
         os.replace(tmp_so, so)
     finally:
-        for t in (tmp_c, tmp_so):
+        for t in (tmp_c, tmp_so, tmp_e, *tmp_o):
             if t.exists():
                 t.unlink()
     return so
@@ -223,11 +386,16 @@ class BatchMap:
     steps_per_period : int
     grid : {"aligned", "uniform"}
         The RK4 grid (default ``"aligned"``, as :class:`casgear.solve.RK4`).
+    events : bool
+        Whether the kernel is the event-located map (``RK4(events=True)``, the default map; asked with
+        ``events=True`` and the system has switching surfaces), else the plain-step map.
+    chunk_steps : int or None
+        Steps per chunk of the event kernel (the scalar map's, :meth:`EventStep.chunk_steps`).
     library_path : pathlib.Path
     """
 
     def __init__(self, system, steps_per_period: int = 256, *, cache_dir: str | Path | None = None,
-                 grid: str = "aligned"):
+                 grid: str = "aligned", events: bool = False):
         from casgear.solve.rk4 import aligned_samples, excitation_samples
         from casgear.solve.settings import GRIDS
 
@@ -235,18 +403,37 @@ class BatchMap:
             raise InputError(f"grid = {grid!r}: must be one of {', '.join(repr(g) for g in GRIDS)}")
         self.system = system
         self.grid = grid
+        self.events_asked = bool(events)
         self.steps_per_period = S = int(steps_per_period)
-        self.library_path = _library(_source(system, S, grid), cache_dir)
-        self._lib = ctypes.CDLL(str(self.library_path))
-        self._fn = self._lib.casgear_batch
-        dp = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
-        self._fn.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int, dp, dp, dp, dp, dp]
-        self._fn.restype = None
         E = aligned_samples(system, S) if grid == "aligned" else excitation_samples(system, S)
+        parts = _event_parts(system, S) if events else None
+        if parts is not None and grid != "aligned":
+            raise InputError(f"grid = {grid!r} with events: the batch kernel locates events on the aligned grid "
+                             f"only; use RK4(grid='aligned') or the scalar period map")
+        self.events = parts is not None
+        self.chunk_steps = parts["C"] if parts is not None else None
+        self._ng = parts["ng"] if parts is not None else 0
+        dp = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
+        ci = ctypes.c_int
+        if parts is None:
+            self.library_path = _library(_source(system, S, grid), cache_dir)
+            self._lib = ctypes.CDLL(str(self.library_path))
+            self._fn = self._lib.casgear_batch
+            self._fn.argtypes = [ci, ci, ci, ci, dp, dp, dp, dp, dp]
+            self._fn.restype = None
+        else:
+            from casgear.solve.compiled import generate_source
+
+            self.library_path = _library(_event_source(system, S, parts), cache_dir,
+                                         extra=generate_source([parts["step"]]))
+            self._lib = ctypes.CDLL(str(self.library_path))
+            self._fn = self._lib.casgear_batch_events
+            self._fn.argtypes = [ci, ci, ci, ci, dp, dp, dp, dp, dp, dp, dp, dp, dp]
+            self._fn.restype = ci
         self._E = np.ascontiguousarray(E.T)  # one contiguous column per step
 
     def __reduce__(self):  # workers rebuild it from the cache (the library is found by its source hash)
-        return (_rebuild, (self.system, self.steps_per_period, self.grid))
+        return (_rebuild, (self.system, self.steps_per_period, self.grid, self.events_asked))
 
     def advance(self, X0, p, n_sections: int, cycle0) -> np.ndarray:
         """Section samples of every lane.
@@ -277,26 +464,52 @@ class BatchMap:
         out = np.empty(int(n_sections) * nx * L)
         pv = np.ascontiguousarray(sysm.p_vector(p), dtype=float)
         with np.errstate(all="ignore"):
-            self._fn(L, int(n_sections) * pc, pc, self.steps_per_period, X, cyc, pv, self._E, out)
+            if not self.events:
+                self._fn(L, int(n_sections) * pc, pc, self.steps_per_period, X, cyc, pv, self._E, out)
+            else:
+                ng = self._ng
+                SG, X0c, SG0c, F = np.empty(ng * L), np.empty(nx * L), np.empty(ng * L), np.empty(L)
+                if self._fn(L, int(n_sections) * pc, pc, self.steps_per_period, X, SG, cyc, pv, self._E, out,
+                            X0c, SG0c, F):
+                    raise MemoryError("batch kernel: no memory for the event-located step's work space")
         return out.reshape(int(n_sections), nx, L).transpose(2, 0, 1)
 
     def matches(self, pm, p, x0, *, rtol: float = 1e-9) -> bool:
-        """Whether this kernel is ``pm``'s map: one excitation period from ``x0`` by both agrees to
-        ``rtol`` of the state's size (round-off of a different operation order is ~1e-14)."""
+        """Whether this kernel is ``pm``'s map: the same system, steps, grid and event location (a plain
+        kernel is not an event map even where one period has no contact change), and one excitation
+        period from ``x0`` by both agrees to ``rtol`` of the state's size (round-off of a different
+        operation order is ~1e-14)."""
+        if (getattr(pm, "system", self.system) is not self.system
+                or int(getattr(pm, "steps_per_period", self.steps_per_period)) != self.steps_per_period
+                or getattr(pm, "grid", self.grid) != self.grid):
+            return False
+        if self.events != bool(getattr(pm, "events", False)) and _event_parts_cheap(self.system):
+            return False
         pc = int(self.system.period_cycles)
         a = pm.advance(np.asarray(x0, dtype=float), p, pc)[-1]
         b = self.advance(np.asarray(x0, dtype=float)[None, :], p, 1, [0])[0, -1]
         return bool(np.all(np.isfinite(a)) and np.max(np.abs(a - b)) <= rtol * max(1.0, float(np.max(np.abs(a)))))
 
 
-def _rebuild(system, steps_per_period, grid):
-    return BatchMap(system, steps_per_period, grid=grid)
+def _event_parts_cheap(system) -> bool:
+    """Whether ``system`` has switching surfaces the event map locates (then plain and event maps differ)."""
+    from casgear.solve.events import event_switching
 
-
-def batch_map(system, steps_per_period: int = 256, *, cache_dir=None, grid: str = "aligned") -> BatchMap | None:
-    """A :class:`BatchMap`, or None when it cannot be built (an operation it does not know, no compiler,
-    ``steps_per_period`` below the aligned grid's pieces per base period)."""
     try:
-        return BatchMap(system, steps_per_period, cache_dir=cache_dir, grid=grid)
+        return event_switching(system) is not None
+    except InputError:
+        return False
+
+
+def _rebuild(system, steps_per_period, grid, events=False):
+    return BatchMap(system, steps_per_period, grid=grid, events=events)
+
+
+def batch_map(system, steps_per_period: int = 256, *, cache_dir=None, grid: str = "aligned",
+              events: bool = False) -> BatchMap | None:
+    """A :class:`BatchMap`, or None when it cannot be built (an operation it does not know, no compiler,
+    ``steps_per_period`` below the aligned grid's pieces per base period, events on the uniform grid)."""
+    try:
+        return BatchMap(system, steps_per_period, cache_dir=cache_dir, grid=grid, events=events)
     except (CompileError, OSError, RuntimeError, InputError):
         return None

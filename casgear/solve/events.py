@@ -398,6 +398,23 @@ class EventStep:
     #: Steps per chunk at most (:meth:`chunked`).
     CHUNK = 8
 
+    @classmethod
+    def chunk_steps(cls, S: int) -> int:
+        """Steps per chunk of :meth:`chunked`: the largest divisor of ``S`` up to :attr:`CHUNK`."""
+        return max(c for c in range(1, min(cls.CHUNK, int(S)) + 1) if int(S) % c == 0)
+
+    def fast_step(self, x, sig, e, p, c, s_carry=None):
+        """The common path of one step (SX): the RK4 step of branch ``sig``
+        and the check at its end.  Returns ``(x1, flag, s_end)``: ``flag``
+        1 if some ``g_i sigma_i < 0`` there (the step must be redone by the
+        event-located step), ``s_end`` the excitation at the end (the
+        uniform grid's carry).  :meth:`chunked` and the batch kernel
+        (:mod:`casgear.dynamics.batch`) are built on it."""
+        geo = self._geometry(e, s_carry, p, c)
+        x1 = self._plain(x, sig, geo, p)
+        g1 = self.G(geo["t0"] + geo["h"], x1, p, geo["s1"])
+        return x1, self._any((g1 * sig) < 0), geo["s1"]
+
     def chunked(self, name: str, S: int, step: ca.Function) -> ca.Function:
         """``fold`` of the state-only event step over ``S`` steps, in chunks:
         each chunk of ``C`` steps (the largest divisor of ``S`` up to
@@ -412,7 +429,7 @@ class EventStep:
         (planetary model, 256 steps, same run: the event map cost 1.6x the
         plain map per period with a call per step; 1.32x / 1.21x / 1.22x
         with chunks of 16 / 8 / 4 steps)."""
-        C = max(c for c in range(1, min(self.CHUNK, S) + 1) if S % c == 0)
+        C = self.chunk_steps(S)
         if C == 1:
             return step.fold(S)
         nx, npar, ng, nc, ne = self.nx, self.npar, self.ng, self.nc, self.ne
@@ -423,11 +440,8 @@ class EventStep:
         x0 = z[:nx]
         s_c = _rows(z, nx, nx + nc)
         sig = _rows(z, nx + nc, nx + nc + ng)
-        geo = self._geometry(e, s_c, p, c)
-        x1 = self._plain(x0, sig, geo, p)
-        g1 = self.G(geo["t0"] + geo["h"], x1, p, geo["s1"])
-        flag = self._any((g1 * sig) < 0)
-        carry = ([geo["s1"]] if nc else []) + [sig, z[nz - 1]]
+        x1, flag, s_end = self.fast_step(x0, sig, e, p, c, s_c)
+        carry = ([s_end] if nc else []) + [sig, z[nz - 1]]
         fast = ca.Function(f"{name}_fast", [z, e, w], [ca.vertcat(x1, *carry, ca.fmax(z[nz], flag))],
                            ["z", "e", "w"], ["zf"], {"cse": True})
         zm, Em, wm = ca.MX.sym("z", nz), ca.MX.sym("E", ne, C), ca.MX.sym("w", npar + 1)
