@@ -377,9 +377,8 @@ def test_gearbox_fractions_over_all_eight_states():
     xs = static_state(s, p)
     box = {name: (x - 0.5, x + 0.5) for name, x in zip(s.states, xs)}
     fr = basin_fractions(s, p, samples=40, box=box, seed=5, find_orbit=find_orbit)
-    # the default map locates the contact changes (fourth order across them); the batch kernel is the plain
-    # grid, so the starts run through the event-located scalar map
-    assert fr.settings["kernel"] == "scalar"
+    # the default map locates the contact changes (fourth order across them); so does the batch kernel
+    assert fr.settings["kernel"] == "batch"
     assert fr.samples.shape == (40, 8) and np.all(np.ptp(fr.samples, axis=0) > 0.5)
     assert [a.kind for a in fr.attractors] == ["period-1 (mesh)"] * 2
     for a in fr.attractors:

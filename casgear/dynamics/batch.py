@@ -26,11 +26,14 @@ of :mod:`casgear.solve.events`, built from the scalar map's own
 start of a call, as the scalar map does).  Per chunk of ``C`` steps (the
 scalar map's chunks, :meth:`EventStep.chunk_steps`) all lanes take the plain
 RK4 step of their branch ``rhs_sigma(., sigma)`` in the SIMD loop and check
-``g sigma < 0`` at each step's end (the vectorised common path); after the
-chunk, every lane whose check fired has the chunk redone from its start,
-lane by lane, by the event-located step (CasADi's C of
+``g sigma < 0`` at each step's end (the vectorised common path); a lane whose
+check fired keeps its state at the start of that step (select, still
+vectorised), and after the chunk it is redone from that step to the chunk's
+end, lane by lane, by the event-located step (CasADi's C of
 ``EventStep.functions``, compiled into the same library with the scalar
-map's flags), exactly as the scalar map's chunk does.  So each lane follows
+map's flags).  The scalar map redoes the whole chunk by the event step; on
+the steps before the first sign change that is the same plain step and
+check, so the two differ only by rounding.  So each lane follows
 the event map; tests/test_basins_batch.py bounds the difference (round-off
 of the operation order, times the lanes' monodromy growth).  A stop of the
 event step (sliding, too many events) leaves the lane NaN (the caller's
@@ -220,18 +223,22 @@ def _event_source(system, S: int, parts) -> str:
     fast, init, step = parts["fast"], parts["init"], parts["step"]
     body, nw = _c_body(fast, {0: "X{nz}[l]", 1: "G{nz}[l]", 2: "e[{nz}]", 3: "p[{nz}]", 4: "cc"})
     ibody, niw = _c_body(init, {0: "X{nz}[l]", 1: "e[{nz}]", 2: "p[{nz}]", 3: "cc"})
+    sbody, _ = _c_body(fast, {0: "x[{nz}]", 1: "sg[{nz}]", 2: "e[{nz}]", 3: "p[{nz}]", 4: "cc"})
+    sstore = " ".join(f"y[{j}] = Y{j};" for j in range(nx + 1))
     decl = ", ".join(f"w{j}" for j in range(nw))
     idecl = ", ".join(f"w{j}" for j in range(niw))
     ydecl = ", ".join(f"Y{j}" for j in range(nx + 1))
     iydecl = ", ".join(f"Y{j}" for j in range(ng))
-    store = " ".join(f"X{j}[l] = Y{j};" for j in range(nx)) + f" F[l] = fmax(F[l], Y{nx});"
+    # a lane flagged in this chunk keeps its state at the start of its first flagged step (K: that step)
+    store = (f"const double fl = fmax(F[l], Y{nx}); K[l] = (F[l] > 0.0 || !(Y{nx} > 0.0)) ? K[l] : (double)k; "
+             + " ".join(f"X{j}[l] = (fl > 0.0) ? X{j}[l] : Y{j};" for j in range(nx)) + " F[l] = fl;")
     istore = " ".join(f"G{j}[l] = Y{j};" for j in range(ng))
     rows = (" ".join(f"double *restrict X{j} = X + {j}L * nl;" for j in range(nx)) + " "
             + " ".join(f"double *restrict G{j} = SG + {j}L * nl;" for j in range(ng)))
     nz = nx + ng + 1
     return f"""/* casgear batch kernel with located events: {system.name}, {S} RK4 steps per base period (aligned
    grid), chunks of {C} steps, lanes in lock step; a lane whose switching functions changed sign in a chunk
-   has that chunk redone by the event-located step {_EV_NAME} */
+   has that chunk redone by the event-located step {_EV_NAME}, from the first step whose check fired */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -256,24 +263,32 @@ static void sigma0(int nl, const double *restrict X, double *restrict SG, const 
     }}
 }}
 
-/* As casgear_batch, with the modes SG (NG x nl, +-1) of every lane; X0c, SG0c (chunk starts) and F (nl)
-   are scratch.  Returns 0, or -1 if the event step's work space could not be allocated. */
+/* One lane's fast step (the SIMD loop's body): y = [x1; flag]. */
+static void fast1(const double *restrict x, const double *restrict sg, const double *restrict e,
+                  const double *restrict p, const double cc, double *restrict y) {{
+    double {decl};
+    double {ydecl};
+    {sbody}
+    {sstore}
+}}
+
+/* As casgear_batch, with the modes SG (NG x nl, +-1) of every lane; F and K (nl) are scratch.  Returns the number of (lane, chunk) pairs redone by the event step, or -1 if its work
+   space could not be allocated. */
 int casgear_batch_events(int nl, int ncyc, int pc, int S, double *restrict X, double *restrict SG,
                          const double *restrict cyc, const double *restrict p, const double *restrict E,
-                         double *restrict out, double *restrict X0c, double *restrict SG0c, double *restrict F) {{
+                         double *restrict out, double *restrict F, double *restrict K) {{
     long long int *iw = (long long int *)malloc(sizeof(long long int) * ({step.sz_iw()} + 1));
     double *wk = (double *)malloc(sizeof(double) * ({step.sz_w()} + 1));
     const double *arg[{step.sz_arg()} + 1];
     double *res[{step.sz_res()} + 1];
-    double z[NZ], zf[NZ], wv[NP + 1];
+    double z[NZ], zf[NZ], y[NX + 1], wv[NP + 1];
+    int redone = 0;
     if (!iw || !wk) {{ free(iw); free(wk); return -1; }}
     sigma0(nl, X, SG, cyc, p, E);
     for (int i = 0; i < NP; ++i) wv[i] = p[i];
     for (int c = 0; c < ncyc; ++c) {{
         const int r = c % pc;
         for (int k0 = 0; k0 < S; k0 += CH) {{
-            memcpy(X0c, X, sizeof(double) * NX * nl);
-            memcpy(SG0c, SG, sizeof(double) * NG * nl);
             memset(F, 0, sizeof(double) * nl);
             for (int k = k0; k < k0 + CH; ++k) {{
                 const double *restrict e = E + (long)(r * S + k) * NE;
@@ -289,12 +304,18 @@ int casgear_batch_events(int nl, int ncyc, int pc, int S, double *restrict X, do
             }}
             for (int l = 0; l < nl; ++l) {{
                 if (!(F[l] > 0.0)) continue;
-                for (int j = 0; j < NX; ++j) z[j] = X0c[(long)j * nl + l];
-                for (int j = 0; j < NG; ++j) z[NX + j] = SG0c[(long)j * nl + l];
+                ++redone;
+                for (int j = 0; j < NX; ++j) z[j] = X[(long)j * nl + l];
+                for (int j = 0; j < NG; ++j) z[NX + j] = SG[(long)j * nl + l];
                 z[NX + NG] = 0.0;
                 wv[NP] = cyc[l] + (double)c;
-                for (int k = k0; k < k0 + CH; ++k) {{
-                    arg[0] = z; arg[1] = E + (long)(r * S + k) * NE; arg[2] = wv; res[0] = zf;
+                for (int k = (int)K[l]; k < k0 + CH; ++k) {{
+                    const double *e = E + (long)(r * S + k) * NE;
+                    if (k > (int)K[l]) {{  /* the fast step first: the event step only where its check fires */
+                        fast1(z, z + NX, e, p, wv[NP], y);
+                        if (!(y[NX] > 0.0)) {{ memcpy(z, y, sizeof(double) * NX); continue; }}
+                    }}
+                    arg[0] = z; arg[1] = e; arg[2] = wv; res[0] = zf;
                     {_EV_NAME}(arg, res, iw, wk, 0);
                     memcpy(z, zf, sizeof(double) * NZ);
                 }}
@@ -307,7 +328,7 @@ int casgear_batch_events(int nl, int ncyc, int pc, int S, double *restrict X, do
     }}
     free(iw);
     free(wk);
-    return 0;
+    return redone;
 }}
 """
 
@@ -413,6 +434,8 @@ class BatchMap:
         self.events = parts is not None
         self.chunk_steps = parts["C"] if parts is not None else None
         self._ng = parts["ng"] if parts is not None else 0
+        #: (lane, chunk) pairs the event step redid in the last :meth:`advance` (events only).
+        self.last_redone = 0
         dp = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
         ci = ctypes.c_int
         if parts is None:
@@ -428,7 +451,7 @@ class BatchMap:
                                          extra=generate_source([parts["step"]]))
             self._lib = ctypes.CDLL(str(self.library_path))
             self._fn = self._lib.casgear_batch_events
-            self._fn.argtypes = [ci, ci, ci, ci, dp, dp, dp, dp, dp, dp, dp, dp, dp]
+            self._fn.argtypes = [ci, ci, ci, ci, dp, dp, dp, dp, dp, dp, dp, dp]
             self._fn.restype = ci
         self._E = np.ascontiguousarray(E.T)  # one contiguous column per step
 
@@ -467,11 +490,11 @@ class BatchMap:
             if not self.events:
                 self._fn(L, int(n_sections) * pc, pc, self.steps_per_period, X, cyc, pv, self._E, out)
             else:
-                ng = self._ng
-                SG, X0c, SG0c, F = np.empty(ng * L), np.empty(nx * L), np.empty(ng * L), np.empty(L)
-                if self._fn(L, int(n_sections) * pc, pc, self.steps_per_period, X, SG, cyc, pv, self._E, out,
-                            X0c, SG0c, F):
+                SG, F, K = np.empty(self._ng * L), np.empty(L), np.zeros(L)
+                n = self._fn(L, int(n_sections) * pc, pc, self.steps_per_period, X, SG, cyc, pv, self._E, out, F, K)
+                if n < 0:
                     raise MemoryError("batch kernel: no memory for the event-located step's work space")
+                self.last_redone = int(n)
         return out.reshape(int(n_sections), nx, L).transpose(2, 0, 1)
 
     def matches(self, pm, p, x0, *, rtol: float = 1e-9) -> bool:
