@@ -531,8 +531,21 @@ def _rebuild(system, steps_per_period, grid, events=False):
 def batch_map(system, steps_per_period: int = 256, *, cache_dir=None, grid: str = "aligned",
               events: bool = False) -> BatchMap | None:
     """A :class:`BatchMap`, or None when it cannot be built (an operation it does not know, no compiler,
-    ``steps_per_period`` below the aligned grid's pieces per base period, events on the uniform grid)."""
+    ``steps_per_period`` below the aligned grid's pieces per base period, events on the uniform grid).
+    Kept per process for the same system object (the kernel holds no state between calls)."""
+    key = (id(system), int(steps_per_period), grid, bool(events), str(cache_dir))
+    hit = _BUILT.get(key)
+    if hit is not None and hit.system is system:  # built before in this process (attractor_continuation)
+        return hit
     try:
-        return BatchMap(system, steps_per_period, cache_dir=cache_dir, grid=grid, events=events)
+        bm = BatchMap(system, steps_per_period, cache_dir=cache_dir, grid=grid, events=events)
     except (CompileError, OSError, RuntimeError, InputError):
         return None
+    while len(_BUILT) >= 8:
+        _BUILT.pop(next(iter(_BUILT)))
+    _BUILT[key] = bm
+    return bm
+
+
+#: Batch kernels built in this process, by system (identity), steps, grid, events and cache directory.
+_BUILT: dict = {}
