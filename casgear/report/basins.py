@@ -46,6 +46,49 @@ B_SIZES = {"smoke": {"values": (0.12, 0.135), "samples": 12},
            "full": {"values": tuple(np.round(np.arange(0.10, 0.1601, 0.005), 4)), "samples": 500}}
 #: Two-sided 95 % normal quantile of the binomial confidence intervals.
 Z95 = 1.959964
+#: The report's Omega zoom at b = 2 (Fig 9; studies/fig06_09_omega.py sweeps it as ``omega_zoom``, ZOOM):
+#: its health sweep's directory under ``out/sweeps`` and its range.  The fractions along Omega are drawn on
+#: the branches the report continues from that sweep (:func:`zoom_branches`).
+ZOOM_SWEEP = "omega_zoom-health"
+ZOOM = (0.40, 0.80)
+
+
+def zoom_branches(ctx, lo: float, hi: float):
+    """The report's continued branches of the Omega zoom at b = 2 between ``lo`` and ``hi``.
+
+    The zoom's health sweep (Fig 9's, ``out/sweeps/omega_zoom-health``: loaded when a complete one is
+    there, as after the Figs 6-9 study of the same run; else swept here with the same definition) cut
+    to ``lo..hi``, and its periodic intervals continued by the report's own
+    :class:`casgear.report.branches.BranchStudy` (Fig 9's, without the period-doubling cascade): the
+    same branches, from the same sweep, by the same code, as the zoom's overlay figure draws there.
+
+    Returns
+    -------
+    (branches, study) : list of Branch (every branch and switched child), the BranchStudy (or None when
+    the sweep has no periodic point there)
+    """
+    from casgear.dynamics import SweepResult, load_sweep
+    from casgear.report.branches import BranchStudy
+
+    d = ctx.sweep_dir / ZOOM_SWEEP
+    hz = None
+    if (d / "points.parquet").exists() or (d / "sweep.json").exists():
+        try:
+            hz = load_sweep(d)
+        except Exception:  # noqa: BLE001 - an unreadable or foreign directory: sweep it again below
+            hz = None
+        if hz is not None and not hz.complete:
+            hz = None
+    if hz is None:
+        hz = ctx.sweep(ZOOM_SWEEP, "health", {"omega": np.linspace(*ZOOM, ctx.mode.zoom_points)},
+                       fix={"backlash": BACKLASH})
+    P = hz.points[(hz.points["omega"] >= lo) & (hz.points["omega"] <= hi)]
+    if not len(P):
+        return [], None
+    S = hz.samples[hz.samples["point"].isin(P["point"])] if len(hz.samples) else hz.samples
+    cut = SweepResult(P.reset_index(drop=True), S.reset_index(drop=True), dict(hz.meta), hz.path, hz.complete)
+    bs = BranchStudy(ctx, cut, "omega", {"backlash": BACKLASH}, "9", bounds=(lo, hi)).run(cascade=False)
+    return [b for r in bs.branches for b in r.all_branches()], bs
 
 
 def _cold_start_attractor(system, p, frame, value_index: int, integrator, transient: int) -> int | None:
@@ -159,6 +202,89 @@ def _fractions_figure(ctx, df, param: str, cold: dict, title: str, stem: str, ca
     return ctx.save(fig, stem, caption)
 
 
+def _stretch_values(b, name: str, variable: str):
+    """(parameter values, Poincaré values per point) of the stable stretch ``"<label>/<k>"`` of branch ``b``."""
+    from casgear.report.branches import _poincare_values
+
+    stable = np.array([bool(getattr(o, "stable", False)) for o in b.points])
+    if not stable.any() or not name.startswith(f"{b.label}/"):
+        return None
+    k = np.cumsum(np.concatenate([[stable[0]], stable[1:] & ~stable[:-1]]))
+    sel = np.flatnonzero(stable & (k == int(name.rsplit("/", 1)[1])))
+    if not sel.size:
+        return None
+    vals = np.asarray(b.values, dtype=float)[sel]
+    ys = [np.sort(_poincare_values(b, int(i), variable)) for i in sel]
+    n = min(len(y) for y in ys)
+    return vals, np.array([y[:n] for y in ys]) if n else None
+
+
+def _branches_figure(ctx, system, df, branches, sweep, p_fix: dict, title: str, stem: str, caption: str):
+    """Two panels over Omega: the continued branches of the zoom (stable solid, unstable dashed, special
+    points; the zoom sweep's Poincaré samples in grey) with each attractor's stable stretch in its colour
+    and its section points at every value; below, the basin fractions with the stretches as bars."""
+    import matplotlib.pyplot as plt
+
+    from casgear.plots import plot_fractions
+    from casgear.plots.basins import _color
+    from casgear.plots.branches import plot_branches
+    from casgear.report.modes import VARIABLE
+
+    fig, (ax0, ax1) = plt.subplots(2, 1, figsize=(11.0, 8.0), sharex=True, gridspec_kw={"height_ratios": [1.4, 1]})
+    if branches:
+        plot_branches(branches, ax=ax0, sweep=sweep, variable=VARIABLE, legend=False)
+    named = df[(df["attractor"] >= 0) & (df.get("branch", "") != "")] if "branch" in df else df.iloc[:0]
+    for name, g in named.groupby("branch"):
+        gid = int(g["attractor"].iloc[0])
+        for b in branches:
+            sv = _stretch_values(b, name, VARIABLE)
+            if sv is None or sv[1] is None:
+                continue
+            for j in range(sv[1].shape[1]):
+                ax0.plot(sv[0], sv[1][:, j], "-", color=_color(gid), lw=6, alpha=0.35, solid_capstyle="butt",
+                         label=f"A{gid} = stable stretch {name}" if j == 0 else None)
+    values = sorted(df["omega"].unique())
+    pts = df.attrs.get("points", {})
+    seen = set()
+    for (vi, gid), P in pts.items():
+        if gid < 0 or not len(P):
+            continue
+        pv = system.p_vector({"omega": float(values[vi]), **p_fix})
+        P = np.asarray(P, dtype=float)
+        y = system.output(np.zeros(len(P)), P, pv).get(VARIABLE)
+        if y is None:
+            continue
+        ax0.plot(np.full(len(y), values[vi]), y, "o", color=_color(int(gid)), ms=5, mec="k", mew=0.5,
+                 label=f"A{gid}: attractor's section points" if gid not in seen else None)
+        seen.add(gid)
+    ax0.set_ylabel(f"{VARIABLE} (Poincaré section)")
+    ax0.set_xlabel("")
+    ax0.set_title(title, fontsize=9)
+    ax0.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+    plot_fractions(df, "omega", ax=ax1, branches=branches)
+    ax1.set_title("")
+    ax1.set_xlabel(r"$\Omega = \omega_m/\omega_n$")
+    ax1.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+    lo, hi = min(values), max(values)
+    pad = 0.04 * (hi - lo) + 1e-3
+    ax1.set_xlim(lo - pad, hi + pad)
+    for t in ax1.texts:  # a stretch's name at its end: inside the frame when the stretch runs past it
+        x, y = t.get_position()
+        if x > hi + pad:
+            t.set_position((hi + pad, y))
+            t.set_horizontalalignment("right")
+    if len(sweep.samples) if sweep is not None else False:
+        S = sweep.samples[(sweep.samples["omega"] >= lo - pad) & (sweep.samples["omega"] <= hi + pad)] \
+            if "omega" in sweep.samples else sweep.samples
+        if len(S) and VARIABLE in S:
+            y = S[VARIABLE].to_numpy(float)
+            m = 0.15 * float(np.ptp(y)) + 1e-6
+            ax0.set_ylim(float(y.min()) - m, float(y.max()) + m)
+    fig.tight_layout()
+    fig.subplots_adjust(right=0.74)
+    return ctx.save(fig, stem, caption)
+
+
 def compute(ctx):
     """The basin section: fractions along Omega, the basin picture, the claims rows.
 
@@ -179,9 +305,14 @@ def compute(ctx):
     integ = RK4(steps_per_period=ctx.mode.steps_per_period)
     t0 = time.perf_counter()
     om = [float(v) for v in size["omegas"]]
+    # the branches of the report's Omega zoom over the fractions' range (a grid step beyond each end)
+    step = float(np.min(np.diff(om))) if len(om) > 1 else 0.02
+    t3 = time.perf_counter()
+    zb, zstudy = zoom_branches(ctx, min(om) - step / 2, max(om) + step / 2)
+    t_branches = time.perf_counter() - t3
     df = attractor_continuation(system, "omega", om, p={"backlash": BACKLASH}, samples=size["samples"], box=BOX,
-                                seed=0, integrator=integ, find_orbit=find_orbit)
-    t_frac = time.perf_counter() - t0
+                                seed=0, integrator=integ, find_orbit=find_orbit, branches=zb)
+    t_frac = time.perf_counter() - t0 - t_branches
     t1 = time.perf_counter()
     pg = system.p_vector({"omega": size["omega_grid"], "backlash": BACKLASH})
     n = size["grid"]
@@ -224,6 +355,22 @@ def compute(ctx):
         f"end of the b sweep's period-1 interval (Fig 16's jump): {bsz['samples']} starts per value, the "
         f"positions uniform within +-1 of the static deflection at b = {bv[len(bv) // 2]:g} (rates 0), the same "
         f"starts at every value, attractors matched as above. Stars: the cold start's attractor.")
+    named = sorted({(int(g), str(b)) for g, b in zip(df["attractor"], df["branch"]) if g >= 0 and b}) \
+        if "branch" in df else []
+    f4 = _branches_figure(
+        ctx, system, df, zb, zstudy.result if zstudy is not None else None, {"backlash": BACKLASH},
+        f"{name}, b = {BACKLASH:g}: the attractors on the continued branches of the Omega zoom",
+        "beyond_basin_branches",
+        f"Top: the branches the report continues from the Omega zoom's health sweep (Fig 9; "
+        f"{zstudy.method_text() if zstudy is not None else 'none continued'}) over Omega "
+        f"{min(om):g}..{max(om):g}: stable solid, unstable dashed, special points marked (F fold, PD period "
+        f"doubling, NS Neimark-Sacker, G grazing), the sweep's Poincaré samples in grey. Each attractor of the "
+        f"basin fractions is matched to the stable stretch it lies on (its section points within 0.1 of the "
+        f"stretch's orbit at that Omega, scaled Hausdorff distance) and that stretch is drawn thick in its "
+        f"colour; its section points at each Omega are the dots. Bottom: the basin fractions ({size['samples']} "
+        f"starts per value, +-1 standard error) with the stable stretches as bars above"
+        + (": " + ", ".join(f"A{g} = {b}" for g, b in named) if named else
+           ": no attractor matched a stable stretch") + ".")
     fig = plot_basins(bas, title=f"{name}: basins of attraction at Omega = {size['omega_grid']:g}, b = "
                                  f"{BACKLASH:g}\n(z, y1) grid {n} x {n}; y2, y3 and the rates from the static "
                                  f"deflection")
@@ -315,5 +462,9 @@ def compute(ctx):
              f"attractors found by recurrence, so most starts stop after a few tens of periods (docs/basins.md)."]
     tables = {"basin fractions along Omega (b = 2)": rows, f"attractors at Omega = {size['omega_grid']:g}": orbit_rows,
               f"basin fractions along b (Omega = {B_OMEGA:g})": rows_b}
-    return StudyResult(NAME, TITLE, [f1, f2, f3], claims, notes=notes, tables=tables)
+    notes.append(f"Branches of the Omega zoom under the fractions: {len(zb)} continued over "
+                 f"{min(om):g}..{max(om):g} in {t_branches:.1f} s"
+                 + ("; attractors on stable stretches: " + ", ".join(f"A{g} = {b}" for g, b in named) if named
+                    else "; no attractor matched a stable stretch") + ".")
+    return StudyResult(NAME, TITLE, [f1, f4, f2, f3], claims, notes=notes, tables=tables)
 
