@@ -84,20 +84,30 @@ def main() -> None:
             rb, rs = L * periods / tb, L * periods / ts
             print(f"  scattered {periods:3d} periods/call, {L:4d} lanes: batch {rb:8.0f}, scalar {rs:8.0f}: "
                   f"ratio {rb / rs:5.2f}")
-    # end to end: basin_fractions on the default map with either kernel (the same starts; no refinement)
+    # end to end: basin_fractions on the default map with either kernel (the same starts; no refinement);
+    # the kernel's build (SX graph, C source, library load: once per process and system) timed apart
     from casgear.dynamics import basin_fractions
+    from casgear.dynamics.batch import _BUILT, batch_map
 
+    _BUILT.clear()
+    t = time.perf_counter()
+    batch_map(s, 256, grid="aligned", events=True)
+    t_build = time.perf_counter() - t
     box = {name: (x - 0.5, x + 0.5) for name, x in zip(s.states, xs)}
-    runs = {}
-    for kernel in ("batch", "scalar"):
-        t = time.perf_counter()
-        runs[kernel] = basin_fractions(s, p, samples=256, box=box, seed=5, kernel=kernel)
-        runs[kernel + "_t"] = time.perf_counter() - t
-    a, b = runs["batch"], runs["scalar"]
-    same = float(np.mean(a.labels == b.labels))
-    print(f"basin_fractions, 256 starts in all 8 states, default map: batch kernel {runs['batch_t']:.2f} s, "
-          f"scalar {runs['scalar_t']:.2f} s: {runs['scalar_t'] / runs['batch_t']:.2f}x; labels equal on "
-          f"{100 * same:.1f} % of the starts; median periods per start {np.median(a.periods):.0f}; {a!r}")
+    for kernel in ("batch", "scalar"):  # warm-up: the period map's library loaded, first calls made
+        basin_fractions(s, p, samples=8, box=box, seed=1, kernel=kernel)
+    for n in (256, 1024):
+        runs = {}
+        for kernel in ("batch", "scalar"):
+            t = time.perf_counter()
+            runs[kernel] = basin_fractions(s, p, samples=n, box=box, seed=5, kernel=kernel)
+            runs[kernel + "_t"] = time.perf_counter() - t
+        a, b = runs["batch"], runs["scalar"]
+        same = float(np.mean(a.labels == b.labels))
+        print(f"basin_fractions, {n} starts in all 8 states, default map: batch kernel {runs['batch_t']:.2f} s "
+              f"(kernel built before, {t_build:.2f} s once per process), scalar {runs['scalar_t']:.2f} s: "
+              f"{runs['scalar_t'] / runs['batch_t']:.2f}x; labels equal on {100 * same:.1f} % of the starts; "
+              f"{int(a.periods.sum())} start-periods (median {np.median(a.periods):.0f}); {a!r}")
     print(f"load average after: {_load()}")
 
 
