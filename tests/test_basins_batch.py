@@ -207,3 +207,28 @@ def test_basins_on_the_default_map_use_the_event_kernel():
     assert a.settings["kernel"] == "batch" and b.settings["kernel"] == "scalar"
     np.testing.assert_array_equal(a.labels, b.labels)
     np.testing.assert_array_equal(a.periods, b.periods)
+
+
+def test_one_parameter_vector_per_lane():
+    # a sweep's points as lanes: P (L, n_params), each lane its own forcing frequency and dead zone
+    from casgear.model.examples import deadzone_oscillator
+
+    s = deadzone_oscillator(zeta=0.1, b=1.0)
+    pm = period_map(s)
+    bm = BatchMap(s, events=True)
+    L = 12
+    P = np.tile(s.defaults, (L, 1))
+    P[:, s.params.index("omega")] = np.linspace(0.8, 1.3, L)
+    P[:, s.params.index("b")] = np.linspace(0.5, 1.5, L)
+    X = np.random.default_rng(5).uniform(-3, 3, (L, 2))
+    Y = bm.advance(X, P, 5, np.zeros(L))
+    for l in range(L):
+        bound = _event_bound(pm, bm, X[l:l + 1], P[l], 5)[0]
+        assert np.max(np.abs(Y[l] - pm.advance(X[l], P[l], 5))) <= bound, l
+    # the same vector in every lane is the shared-parameter call (to rounding: the per-lane entry point
+    # reads p in the lane loop, the shared one lets the compiler hoist it)
+    same = bm.advance(X, np.tile(s.defaults, (L, 1)), 5, np.zeros(L))
+    shared = bm.advance(X, None, 5, np.zeros(L))
+    assert np.max(np.abs(same - shared)) <= _event_bound(pm, bm, X, None, 5).max()
+    with pytest.raises(Exception, match="one parameter vector per lane"):
+        bm.advance(X, P[:3], 1, np.zeros(L))

@@ -58,6 +58,7 @@ import hashlib
 import os
 import shlex
 import subprocess
+from collections.abc import Mapping
 from pathlib import Path
 
 import casadi as ca
@@ -147,23 +148,30 @@ def _c_body(fn: ca.Function, src: dict[int, str] | None = None) -> tuple[str, in
 
 
 def _source(system, S: int, grid: str = "aligned") -> str:
+    """C of the plain-step kernel: ``casgear_batch`` (one parameter vector) and ``casgear_batch_pl`` (one
+    per lane, ``NP x nl``)."""
     fn = _step_sx(system, S, grid)
-    body, nw = _c_body(fn)
     nx = system.nx
-    decl = ", ".join(f"w{j}" for j in range(nw))
-    ydecl = ", ".join(f"Y{j}" for j in range(nx))
-    store = " ".join(f"X{j}[l] = Y{j};" for j in range(nx))
-    rows = " ".join(f"double *restrict X{j} = X + {j}L * nl;" for j in range(nx))
-    return f"""/* casgear batch kernel: {system.name}, {S} RK4 steps per base period ({grid} grid), lanes in lock step */
+    head = f"""/* casgear batch kernel: {system.name}, {S} RK4 steps per base period ({grid} grid), lanes in lock step */
 #include <math.h>
 #include <string.h>
 #define NX {nx}
 #define NE {_rows(system.n_exc, grid)}
-
+"""
+    out = [head]
+    for per_lane in (False, True):
+        body, nw = _c_body(fn, {0: "X{nz}[l]", 1: "e[{nz}]", 2: "P{nz}[l]" if per_lane else "p[{nz}]", 3: "cc"})
+        decl = ", ".join(f"w{j}" for j in range(nw))
+        ydecl = ", ".join(f"Y{j}" for j in range(nx))
+        store = " ".join(f"X{j}[l] = Y{j};" for j in range(nx))
+        rows = " ".join(f"double *restrict X{j} = X + {j}L * nl;" for j in range(nx))
+        if per_lane:
+            rows += " " + " ".join(f"const double *restrict P{j} = p + {j}L * nl;" for j in range(system.n_params))
+        out.append(f"""
 /* Advance nl lanes (X: NX x nl, structure of arrays, in place) by ncyc base periods starting at cycle
    cyc[l] (a multiple of pc, so every lane reads excitation column (c % pc) * S + k); after every pc-th
-   period the states go to out[(c + 1) / pc - 1] (NX x nl each). */
-void casgear_batch(int nl, int ncyc, int pc, int S, double *restrict X, const double *restrict cyc,
+   period the states go to out[(c + 1) / pc - 1] (NX x nl each).  p: {"NP x nl (per lane)" if per_lane else "NP"}. */
+void casgear_batch{"_pl" if per_lane else ""}(int nl, int ncyc, int pc, int S, double *restrict X, const double *restrict cyc,
                    const double *restrict p, const double *restrict E, double *restrict out) {{
     for (int c = 0; c < ncyc; ++c) {{
         const int r = c % pc;
@@ -183,7 +191,8 @@ void casgear_batch(int nl, int ncyc, int pc, int S, double *restrict X, const do
             memcpy(out + (long)((c + 1) / pc - 1) * NX * nl, X, sizeof(double) * NX * nl);
     }}
 }}
-"""
+""")
+    return "".join(out)
 
 
 #: Name of the event-located step in the generated C (CasADi's code generator; the scalar map's own).
@@ -218,25 +227,17 @@ def _event_parts(system, S: int):
 def _event_source(system, S: int, parts) -> str:
     """C of the batch kernel with located events (module docstring): the lanes' plain steps in a SIMD
     loop per step, per chunk of ``C`` steps; a lane whose check saw a sign change has its chunk redone
-    from the chunk's start by the event-located step (CasADi's C of it, another translation unit)."""
+    from its first flagged step by the event-located step (CasADi's C of it, another translation unit).
+    Two entry points: ``casgear_batch_events`` (one parameter vector for all lanes) and
+    ``casgear_batch_events_pl`` (a parameter vector per lane, ``NP x nl``: a sweep's points)."""
     nx, ng, C = system.nx, parts["ng"], parts["C"]
-    fast, init, step = parts["fast"], parts["init"], parts["step"]
-    body, nw = _c_body(fast, {0: "X{nz}[l]", 1: "G{nz}[l]", 2: "e[{nz}]", 3: "p[{nz}]", 4: "cc"})
-    ibody, niw = _c_body(init, {0: "X{nz}[l]", 1: "e[{nz}]", 2: "p[{nz}]", 3: "cc"})
-    sbody, _ = _c_body(fast, {0: "x[{nz}]", 1: "sg[{nz}]", 2: "e[{nz}]", 3: "p[{nz}]", 4: "cc"})
+    fast, step = parts["fast"], parts["step"]
+    sbody, nw = _c_body(fast, {0: "x[{nz}]", 1: "sg[{nz}]", 2: "e[{nz}]", 3: "p[{nz}]", 4: "cc"})
     sstore = " ".join(f"y[{j}] = Y{j};" for j in range(nx + 1))
     decl = ", ".join(f"w{j}" for j in range(nw))
-    idecl = ", ".join(f"w{j}" for j in range(niw))
     ydecl = ", ".join(f"Y{j}" for j in range(nx + 1))
-    iydecl = ", ".join(f"Y{j}" for j in range(ng))
-    # a lane flagged in this chunk keeps its state at the start of its first flagged step (K: that step)
-    store = (f"const double fl = fmax(F[l], Y{nx}); K[l] = (F[l] > 0.0 || !(Y{nx} > 0.0)) ? K[l] : (double)k; "
-             + " ".join(f"X{j}[l] = (fl > 0.0) ? X{j}[l] : Y{j};" for j in range(nx)) + " F[l] = fl;")
-    istore = " ".join(f"G{j}[l] = Y{j};" for j in range(ng))
-    rows = (" ".join(f"double *restrict X{j} = X + {j}L * nl;" for j in range(nx)) + " "
-            + " ".join(f"double *restrict G{j} = SG + {j}L * nl;" for j in range(ng)))
     nz = nx + ng + 1
-    return f"""/* casgear batch kernel with located events: {system.name}, {S} RK4 steps per base period (aligned
+    head = f"""/* casgear batch kernel with located events: {system.name}, {S} RK4 steps per base period (aligned
    grid), chunks of {C} steps, lanes in lock step; a lane whose switching functions changed sign in a chunk
    has that chunk redone by the event-located step {_EV_NAME}, from the first step whose check fired */
 #include <math.h>
@@ -250,7 +251,40 @@ def _event_source(system, S: int, parts) -> str:
 #define CH {C}
 int {_EV_NAME}(const double **arg, double **res, long long int *iw, double *w, int mem);
 
-static void sigma0(int nl, const double *restrict X, double *restrict SG, const double *restrict cyc,
+/* One lane's fast step (the SIMD loop's body): y = [x1; flag]. */
+static void fast1(const double *restrict x, const double *restrict sg, const double *restrict e,
+                  const double *restrict p, const double cc, double *restrict y) {{
+    double {decl};
+    double {ydecl};
+    {sbody}
+    {sstore}
+}}
+"""
+    return head + _event_variant(system, parts, False) + _event_variant(system, parts, True)
+
+
+def _event_variant(system, parts, per_lane: bool) -> str:
+    """One entry point of :func:`_event_source`: ``p`` shared, or per lane (``per_lane``: ``P{i}[l]``)."""
+    nx, ng, npar = system.nx, parts["ng"], system.n_params
+    fast, init, step = parts["fast"], parts["init"], parts["step"]
+    ps = "P{nz}[l]" if per_lane else "p[{nz}]"
+    body, nw = _c_body(fast, {0: "X{nz}[l]", 1: "G{nz}[l]", 2: "e[{nz}]", 3: ps, 4: "cc"})
+    ibody, niw = _c_body(init, {0: "X{nz}[l]", 1: "e[{nz}]", 2: ps, 3: "cc"})
+    decl = ", ".join(f"w{j}" for j in range(nw))
+    idecl = ", ".join(f"w{j}" for j in range(niw))
+    ydecl = ", ".join(f"Y{j}" for j in range(nx + 1))
+    iydecl = ", ".join(f"Y{j}" for j in range(ng))
+    # a lane flagged in this chunk keeps its state at the start of its first flagged step (K: that step)
+    store = (f"const double fl = fmax(F[l], Y{nx}); K[l] = (F[l] > 0.0 || !(Y{nx} > 0.0)) ? K[l] : (double)k; "
+             + " ".join(f"X{j}[l] = (fl > 0.0) ? X{j}[l] : Y{j};" for j in range(nx)) + " F[l] = fl;")
+    istore = " ".join(f"G{j}[l] = Y{j};" for j in range(ng))
+    prow = " ".join(f"const double *restrict P{j} = p + {j}L * nl;" for j in range(npar)) if per_lane else ""
+    rows = (" ".join(f"double *restrict X{j} = X + {j}L * nl;" for j in range(nx)) + " "
+            + " ".join(f"double *restrict G{j} = SG + {j}L * nl;" for j in range(ng)) + " " + prow)
+    sfx = "_pl" if per_lane else ""
+    lane_p = ("for (int i = 0; i < NP; ++i) wv[i] = p[(long)i * nl + l];" if per_lane else "")
+    return f"""
+static void sigma0{sfx}(int nl, const double *restrict X, double *restrict SG, const double *restrict cyc,
                    const double *restrict p, const double *restrict e) {{
     {rows.replace("double *restrict X", "const double *restrict X")}
 #pragma omp simd
@@ -263,18 +297,11 @@ static void sigma0(int nl, const double *restrict X, double *restrict SG, const 
     }}
 }}
 
-/* One lane's fast step (the SIMD loop's body): y = [x1; flag]. */
-static void fast1(const double *restrict x, const double *restrict sg, const double *restrict e,
-                  const double *restrict p, const double cc, double *restrict y) {{
-    double {decl};
-    double {ydecl};
-    {sbody}
-    {sstore}
-}}
-
-/* As casgear_batch, with the modes SG (NG x nl, +-1) of every lane; F and K (nl) are scratch.  Returns the number of (lane, chunk) pairs redone by the event step, or -1 if its work
-   space could not be allocated. */
-int casgear_batch_events(int nl, int ncyc, int pc, int S, double *restrict X, double *restrict SG,
+/* As casgear_batch, with the modes SG (NG x nl, +-1) of every lane; F and K (nl) are scratch; p has
+   {"NP x nl values (one parameter vector per lane, structure of arrays)" if per_lane else "NP values"}.
+   Returns the number of (lane, chunk) pairs redone by the event step, or -1 if its work space could not
+   be allocated. */
+int casgear_batch_events{sfx}(int nl, int ncyc, int pc, int S, double *restrict X, double *restrict SG,
                          const double *restrict cyc, const double *restrict p, const double *restrict E,
                          double *restrict out, double *restrict F, double *restrict K) {{
     long long int *iw = (long long int *)malloc(sizeof(long long int) * ({step.sz_iw()} + 1));
@@ -284,7 +311,7 @@ int casgear_batch_events(int nl, int ncyc, int pc, int S, double *restrict X, do
     double z[NZ], zf[NZ], y[NX + 1], wv[NP + 1];
     int redone = 0;
     if (!iw || !wk) {{ free(iw); free(wk); return -1; }}
-    sigma0(nl, X, SG, cyc, p, E);
+    sigma0{sfx}(nl, X, SG, cyc, p, E);
     for (int i = 0; i < NP; ++i) wv[i] = p[i];
     for (int c = 0; c < ncyc; ++c) {{
         const int r = c % pc;
@@ -305,6 +332,7 @@ int casgear_batch_events(int nl, int ncyc, int pc, int S, double *restrict X, do
             for (int l = 0; l < nl; ++l) {{
                 if (!(F[l] > 0.0)) continue;
                 ++redone;
+                {lane_p}
                 for (int j = 0; j < NX; ++j) z[j] = X[(long)j * nl + l];
                 for (int j = 0; j < NG; ++j) z[NX + j] = SG[(long)j * nl + l];
                 z[NX + NG] = 0.0;
@@ -312,7 +340,7 @@ int casgear_batch_events(int nl, int ncyc, int pc, int S, double *restrict X, do
                 for (int k = (int)K[l]; k < k0 + CH; ++k) {{
                     const double *e = E + (long)(r * S + k) * NE;
                     if (k > (int)K[l]) {{  /* the fast step first: the event step only where its check fires */
-                        fast1(z, z + NX, e, p, wv[NP], y);
+                        fast1(z, z + NX, e, wv, wv[NP], y);
                         if (!(y[NX] > 0.0)) {{ memcpy(z, y, sizeof(double) * NX); continue; }}
                     }}
                     arg[0] = z; arg[1] = e; arg[2] = wv; res[0] = zf;
@@ -441,18 +469,20 @@ class BatchMap:
         if parts is None:
             self.library_path = _library(_source(system, S, grid), cache_dir)
             self._lib = ctypes.CDLL(str(self.library_path))
-            self._fn = self._lib.casgear_batch
-            self._fn.argtypes = [ci, ci, ci, ci, dp, dp, dp, dp, dp]
-            self._fn.restype = None
+            self._fn, self._fn_pl = self._lib.casgear_batch, self._lib.casgear_batch_pl
+            for f in (self._fn, self._fn_pl):
+                f.argtypes = [ci, ci, ci, ci, dp, dp, dp, dp, dp]
+                f.restype = None
         else:
             from casgear.solve.compiled import generate_source
 
             self.library_path = _library(_event_source(system, S, parts), cache_dir,
                                          extra=generate_source([parts["step"]]))
             self._lib = ctypes.CDLL(str(self.library_path))
-            self._fn = self._lib.casgear_batch_events
-            self._fn.argtypes = [ci, ci, ci, ci, dp, dp, dp, dp, dp, dp, dp, dp]
-            self._fn.restype = ci
+            self._fn, self._fn_pl = self._lib.casgear_batch_events, self._lib.casgear_batch_events_pl
+            for f in (self._fn, self._fn_pl):
+                f.argtypes = [ci, ci, ci, ci, dp, dp, dp, dp, dp, dp, dp, dp]
+                f.restype = ci
         self._E = np.ascontiguousarray(E.T)  # one contiguous column per step
 
     def __reduce__(self):  # workers rebuild it from the cache (the library is found by its source hash)
@@ -465,7 +495,9 @@ class BatchMap:
         ----------
         X0 : array (L, nx)
             States at the start of base cycle ``cycle0[l]``.
-        p : array (n_params,)
+        p : array (n_params,), mapping, or array (L, n_params)
+            One parameter vector for every lane, or one per lane (a sweep's points: the entry point
+            ``*_pl`` of the library, parameters read per lane, nothing hoisted out of the lane loop).
         n_sections : int
             Excitation periods (``period_cycles`` base periods each).
         cycle0 : array (L,) of int
@@ -485,13 +517,22 @@ class BatchMap:
             raise InputError(f"cycle0: {cyc.size} start cycles for {L} lanes, each a multiple of period_cycles = {pc}")
         X = np.ascontiguousarray(X0.T).ravel().copy()
         out = np.empty(int(n_sections) * nx * L)
-        pv = np.ascontiguousarray(sysm.p_vector(p), dtype=float)
+        per_lane = not isinstance(p, Mapping) and p is not None and np.ndim(p) == 2
+        if per_lane:
+            P = np.asarray(p, dtype=float)
+            if P.shape != (L, sysm.n_params):
+                raise InputError(f"p: shape {P.shape} for {L} lanes; give ({L}, {sysm.n_params}) (one parameter "
+                                 f"vector per lane: {', '.join(sysm.params)}) or one vector for all")
+            pv = np.ascontiguousarray(np.vstack([sysm.p_vector(row) for row in P]).T).ravel()
+        else:
+            pv = np.ascontiguousarray(sysm.p_vector(p), dtype=float)
+        fn = self._fn_pl if per_lane else self._fn
         with np.errstate(all="ignore"):
             if not self.events:
-                self._fn(L, int(n_sections) * pc, pc, self.steps_per_period, X, cyc, pv, self._E, out)
+                fn(L, int(n_sections) * pc, pc, self.steps_per_period, X, cyc, pv, self._E, out)
             else:
                 SG, F, K = np.empty(self._ng * L), np.empty(L), np.zeros(L)
-                n = self._fn(L, int(n_sections) * pc, pc, self.steps_per_period, X, SG, cyc, pv, self._E, out, F, K)
+                n = fn(L, int(n_sections) * pc, pc, self.steps_per_period, X, SG, cyc, pv, self._E, out, F, K)
                 if n < 0:
                     raise MemoryError("batch kernel: no memory for the event-located step's work space")
                 self.last_redone = int(n)
