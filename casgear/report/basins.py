@@ -60,7 +60,8 @@ def zoom_branches(ctx, lo: float, hi: float):
     there, as after the Figs 6-9 study of the same run; else swept here with the same definition) cut
     to ``lo..hi``, and its periodic intervals continued by the report's own
     :class:`casgear.report.branches.BranchStudy` (Fig 9's, without the period-doubling cascade): the
-    same branches, from the same sweep, by the same code, as the zoom's overlay figure draws there.
+    same branches, from the same sweep, by the same code, as the zoom's overlay figure draws there (by
+    shooting on the RK4 map in every mode, as the quick report: the attractors' own map).
 
     Returns
     -------
@@ -87,7 +88,12 @@ def zoom_branches(ctx, lo: float, hi: float):
         return [], None
     S = hz.samples[hz.samples["point"].isin(P["point"])] if len(hz.samples) else hz.samples
     cut = SweepResult(P.reset_index(drop=True), S.reset_index(drop=True), dict(hz.meta), hz.path, hz.complete)
-    bs = BranchStudy(ctx, cut, "omega", {"backlash": BACKLASH}, "9", bounds=(lo, hi)).run(cascade=False)
+    bs = BranchStudy(ctx, cut, "omega", {"backlash": BACKLASH}, "9", bounds=(lo, hi))
+    # shooting on the report's RK4 map in every mode: the attractors are that map's, so its branches are
+    # their fixed points exactly (the full mode's collocation would differ by the map's discretisation error
+    # and cost minutes without Fig 6's branches to reuse)
+    bs.method = "shooting"
+    bs.run(cascade=False)
     return [b for r in bs.branches for b in r.all_branches()], bs
 
 
