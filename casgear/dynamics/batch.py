@@ -43,6 +43,11 @@ not offered (``InputError``; basins then uses the scalar map).
 steps, event location, one period from a start), and
 :func:`casgear.dynamics.basins` uses the batch kernel only where it passes.
 
+**Parameters per lane**: ``advance(X0, P)`` with ``P`` of shape ``(L, n_params)``
+runs every lane at its own parameters (the library's ``*_pl`` entry points read
+them in the lane loop): a sweep's points as lanes
+(benchmarks/bench_basins_sweep.py).
+
 Early retirement is the caller's: :meth:`advance` moves whatever lanes it
 is given, and the recurrence engine of :mod:`casgear.dynamics.basins`
 drops finished starts and refills the lanes between calls.
