@@ -1,7 +1,7 @@
 """A batch kernel: the RK4 period map advancing many states in lock step.
 
 :class:`BatchMap` integrates ``L`` initial conditions of one System at one
-parameter vector together.  The states are stored as a structure of arrays
+parameter vector (or one per lane) together.  The states are stored as a structure of arrays
 (``X[i * L + l]``: state ``i`` of lane ``l``), and the RK4 step is generated
 as C straight from the CasADi SX graph of ``system.rhs`` (one C statement
 per SX instruction) inside a ``#pragma omp simd`` loop over the lanes, so
