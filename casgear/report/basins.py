@@ -274,10 +274,14 @@ def _branches_figure(ctx, system, df, branches, sweep, p_fix: dict, title: str, 
     lo, hi = min(values), max(values)
     pad = 0.04 * (hi - lo) + 1e-3
     ax1.set_xlim(lo - pad, hi + pad)
-    for t in ax1.texts:  # a stretch's name at its end: inside the frame when the stretch runs past it
+    fig.canvas.draw()  # the names' extents
+    right = ax1.get_window_extent().x1
+    for t in ax1.texts:  # a stretch's name after its end: before it when it would leave the frame
         x, y = t.get_position()
         if x > hi + pad:
             t.set_position((hi + pad, y))
+            t.set_horizontalalignment("right")
+        elif t.get_window_extent().x1 > right:
             t.set_horizontalalignment("right")
     if len(sweep.samples) if sweep is not None else False:
         S = sweep.samples[(sweep.samples["omega"] >= lo - pad) & (sweep.samples["omega"] <= hi + pad)] \
