@@ -1,7 +1,7 @@
 """A batch kernel: the RK4 period map advancing many states in lock step.
 
 :class:`BatchMap` integrates ``L`` initial conditions of one System at one
-parameter vector together.  The states are stored as a structure of arrays
+parameter vector (or one per lane) together.  The states are stored as a structure of arrays
 (``X[i * L + l]``: state ``i`` of lane ``l``), and the RK4 step is generated
 as C straight from the CasADi SX graph of ``system.rhs`` (one C statement
 per SX instruction) inside a ``#pragma omp simd`` loop over the lanes, so
@@ -16,13 +16,37 @@ on a step boundary, the same for every lane, so SIMD is unaffected);
 ``"uniform"`` those of :func:`casgear.solve.rk4.excitation_samples`.
 
 It is the same discrete map as the plain-step :class:`casgear.solve.PeriodMap`
-on that grid (the same RK4 formula and excitation samples), to round-off:
-:meth:`BatchMap.matches` checks it against a given period map, and
-:func:`casgear.dynamics.basins` uses the batch kernel only where that check
-passes (it falls back to calling the period map per start otherwise, e.g.
-for another grid).  The kernel has plain steps only: the event-located step
-is not in it, so it is the default map only where no contact changes
-inside a step (the check's period from the first start must have none).
+on that grid (the same RK4 formula and excitation samples), to round-off.
+
+**Located events** (``BatchMap(..., events=True)``, the default map
+``RK4(events=True)`` on the aligned grid): the kernel is the event-located map
+of :mod:`casgear.solve.events`, built from the scalar map's own
+:class:`~casgear.solve.events.EventStep`.  Every lane carries the modes
+``sigma`` of the switching surfaces (``NG x L``, set from ``sign g`` at the
+start of a call, as the scalar map does).  Per chunk of ``C`` steps (the
+scalar map's chunks, :meth:`EventStep.chunk_steps`) all lanes take the plain
+RK4 step of their branch ``rhs_sigma(., sigma)`` in the SIMD loop and check
+``g sigma < 0`` at each step's end (the vectorised common path); a lane whose
+check fired keeps its state at the start of that step (select, still
+vectorised), and after the chunk it is redone from that step to the chunk's
+end, lane by lane, by the event-located step (CasADi's C of
+``EventStep.functions``, compiled into the same library with the scalar
+map's flags).  The scalar map redoes the whole chunk by the event step; on
+the steps before the first sign change that is the same plain step and
+check, so the two differ only by rounding.  So each lane follows
+the event map; tests/test_basins_batch.py bounds the difference (round-off
+of the operation order, times the lanes' monodromy growth).  A stop of the
+event step (sliding, too many events) leaves the lane NaN (the caller's
+"diverged", as the scalar map's NaN rows).  Events on the uniform grid are
+not offered (``InputError``; basins then uses the scalar map).
+:meth:`BatchMap.matches` checks the kernel against a given period map (grid,
+steps, event location, one period from a start), and
+:func:`casgear.dynamics.basins` uses the batch kernel only where it passes.
+
+**Parameters per lane**: ``advance(X0, P)`` with ``P`` of shape ``(L, n_params)``
+runs every lane at its own parameters (the library's ``*_pl`` entry points read
+them in the lane loop): a sweep's points as lanes
+(benchmarks/bench_basins_sweep.py).
 
 Early retirement is the caller's: :meth:`advance` moves whatever lanes it
 is given, and the recurrence engine of :mod:`casgear.dynamics.basins`
@@ -39,6 +63,7 @@ import hashlib
 import os
 import shlex
 import subprocess
+from collections.abc import Mapping
 from pathlib import Path
 
 import casadi as ca
@@ -103,9 +128,10 @@ def _step_sx(system, S: int, grid: str = "aligned") -> ca.Function:
     return ca.Function("batch_step", [x, e, p, c], [xn], {"cse": True})
 
 
-def _c_body(fn: ca.Function) -> tuple[str, int]:
-    """C statements of ``fn`` for one lane: inputs ``x`` (lane-strided), ``e``, ``p`` (shared), ``cc``."""
-    src = {0: "X{nz}[l]", 1: "e[{nz}]", 2: "p[{nz}]", 3: "cc"}
+def _c_body(fn: ca.Function, src: dict[int, str] | None = None) -> tuple[str, int]:
+    """C statements of ``fn`` for one lane: inputs ``x`` (lane-strided), ``e``, ``p`` (shared), ``cc``
+    (``src``: input index -> C expression with ``{nz}``); the outputs' nonzeros go to ``Y0, Y1, ...``."""
+    src = src or {0: "X{nz}[l]", 1: "e[{nz}]", 2: "p[{nz}]", 3: "cc"}
     lines = []
     for k in range(fn.n_instructions()):
         op = _OPS.get(fn.instruction_id(k), "?")
@@ -127,23 +153,30 @@ def _c_body(fn: ca.Function) -> tuple[str, int]:
 
 
 def _source(system, S: int, grid: str = "aligned") -> str:
+    """C of the plain-step kernel: ``casgear_batch`` (one parameter vector) and ``casgear_batch_pl`` (one
+    per lane, ``NP x nl``)."""
     fn = _step_sx(system, S, grid)
-    body, nw = _c_body(fn)
     nx = system.nx
-    decl = ", ".join(f"w{j}" for j in range(nw))
-    ydecl = ", ".join(f"Y{j}" for j in range(nx))
-    store = " ".join(f"X{j}[l] = Y{j};" for j in range(nx))
-    rows = " ".join(f"double *restrict X{j} = X + {j}L * nl;" for j in range(nx))
-    return f"""/* casgear batch kernel: {system.name}, {S} RK4 steps per base period ({grid} grid), lanes in lock step */
+    head = f"""/* casgear batch kernel: {system.name}, {S} RK4 steps per base period ({grid} grid), lanes in lock step */
 #include <math.h>
 #include <string.h>
 #define NX {nx}
 #define NE {_rows(system.n_exc, grid)}
-
+"""
+    out = [head]
+    for per_lane in (False, True):
+        body, nw = _c_body(fn, {0: "X{nz}[l]", 1: "e[{nz}]", 2: "P{nz}[l]" if per_lane else "p[{nz}]", 3: "cc"})
+        decl = ", ".join(f"w{j}" for j in range(nw))
+        ydecl = ", ".join(f"Y{j}" for j in range(nx))
+        store = " ".join(f"X{j}[l] = Y{j};" for j in range(nx))
+        rows = " ".join(f"double *restrict X{j} = X + {j}L * nl;" for j in range(nx))
+        if per_lane:
+            rows += " " + " ".join(f"const double *restrict P{j} = p + {j}L * nl;" for j in range(system.n_params))
+        out.append(f"""
 /* Advance nl lanes (X: NX x nl, structure of arrays, in place) by ncyc base periods starting at cycle
    cyc[l] (a multiple of pc, so every lane reads excitation column (c % pc) * S + k); after every pc-th
-   period the states go to out[(c + 1) / pc - 1] (NX x nl each). */
-void casgear_batch(int nl, int ncyc, int pc, int S, double *restrict X, const double *restrict cyc,
+   period the states go to out[(c + 1) / pc - 1] (NX x nl each).  p: {"NP x nl (per lane)" if per_lane else "NP"}. */
+void casgear_batch{"_pl" if per_lane else ""}(int nl, int ncyc, int pc, int S, double *restrict X, const double *restrict cyc,
                    const double *restrict p, const double *restrict E, double *restrict out) {{
     for (int c = 0; c < ncyc; ++c) {{
         const int r = c % pc;
@@ -162,6 +195,173 @@ void casgear_batch(int nl, int ncyc, int pc, int S, double *restrict X, const do
         if ((c + 1) % pc == 0)
             memcpy(out + (long)((c + 1) / pc - 1) * NX * nl, X, sizeof(double) * NX * nl);
     }}
+}}
+""")
+    return "".join(out)
+
+
+#: Name of the event-located step in the generated C (CasADi's code generator; the scalar map's own).
+_EV_NAME = "cg_batch_event_step"
+
+
+def _event_parts(system, S: int):
+    """The event-located pieces of the batch kernel, or None (no state-dependent switching surface: the
+    event map is the plain map there).  Built from :class:`casgear.solve.events.EventStep`, the builder
+    of the scalar default map itself: ``fast`` ``(x, sigma, e, p, c) -> [x1; flag]`` (its common path:
+    the RK4 step of branch ``sigma`` and the check ``g sigma < 0`` at the step's end), ``init``
+    ``(x, e, p, c) -> sigma`` (the modes at the start of a call, as the scalar map's), ``step``
+    ``(z, e, w) -> zf`` the event-located step (``z = [x; sigma; code]``, ``w = [p; c]``) and ``C`` the
+    steps per chunk (:meth:`EventStep.chunk_steps`)."""
+    from casgear.solve.events import EventStep, event_switching
+
+    sw = event_switching(system)
+    if sw is None:
+        return None
+    ev = EventStep(system, sw, S, aligned=True)
+    nx, ng, ns, npar = system.nx, ev.ng, system.n_exc, system.n_params
+    x, sg, e, p, c = (ca.SX.sym("x", nx), ca.SX.sym("sg", ng), ca.SX.sym("e", ev.ne), ca.SX.sym("p", npar),
+                      ca.SX.sym("c"))
+    x1, flag, _ = ev.fast_step(x, sg, e, p, c)
+    fast = ca.Function("batch_fast", [x, sg, e, p, c], [ca.vertcat(x1, flag)], {"cse": True})
+    s_start = e[2:2 + ns] if ns else ca.SX(0, 1)
+    init = ca.Function("batch_sigma0", [x, e, p, c], [ev.init_carry(x, s_start, p, c)[:ng]], {"cse": True})
+    return {"ev": ev, "fast": fast, "init": init, "step": ev.functions(_EV_NAME, 0), "C": ev.chunk_steps(S),
+            "ng": ng}
+
+
+def _event_source(system, S: int, parts) -> str:
+    """C of the batch kernel with located events (module docstring): the lanes' plain steps in a SIMD
+    loop per step, per chunk of ``C`` steps; a lane whose check saw a sign change has its chunk redone
+    from its first flagged step by the event-located step (CasADi's C of it, another translation unit).
+    Two entry points: ``casgear_batch_events`` (one parameter vector for all lanes) and
+    ``casgear_batch_events_pl`` (a parameter vector per lane, ``NP x nl``: a sweep's points)."""
+    nx, ng, C = system.nx, parts["ng"], parts["C"]
+    fast, step = parts["fast"], parts["step"]
+    sbody, nw = _c_body(fast, {0: "x[{nz}]", 1: "sg[{nz}]", 2: "e[{nz}]", 3: "p[{nz}]", 4: "cc"})
+    sstore = " ".join(f"y[{j}] = Y{j};" for j in range(nx + 1))
+    decl = ", ".join(f"w{j}" for j in range(nw))
+    ydecl = ", ".join(f"Y{j}" for j in range(nx + 1))
+    nz = nx + ng + 1
+    head = f"""/* casgear batch kernel with located events: {system.name}, {S} RK4 steps per base period (aligned
+   grid), chunks of {C} steps, lanes in lock step; a lane whose switching functions changed sign in a chunk
+   has that chunk redone by the event-located step {_EV_NAME}, from the first step whose check fired */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#define NX {nx}
+#define NG {ng}
+#define NZ {nz}
+#define NP {system.n_params}
+#define NE {parts['ev'].ne}
+#define CH {C}
+int {_EV_NAME}(const double **arg, double **res, long long int *iw, double *w, int mem);
+
+/* One lane's fast step (the SIMD loop's body): y = [x1; flag]. */
+static void fast1(const double *restrict x, const double *restrict sg, const double *restrict e,
+                  const double *restrict p, const double cc, double *restrict y) {{
+    double {decl};
+    double {ydecl};
+    {sbody}
+    {sstore}
+}}
+"""
+    return head + _event_variant(system, parts, False) + _event_variant(system, parts, True)
+
+
+def _event_variant(system, parts, per_lane: bool) -> str:
+    """One entry point of :func:`_event_source`: ``p`` shared, or per lane (``per_lane``: ``P{i}[l]``)."""
+    nx, ng, npar = system.nx, parts["ng"], system.n_params
+    fast, init, step = parts["fast"], parts["init"], parts["step"]
+    ps = "P{nz}[l]" if per_lane else "p[{nz}]"
+    body, nw = _c_body(fast, {0: "X{nz}[l]", 1: "G{nz}[l]", 2: "e[{nz}]", 3: ps, 4: "cc"})
+    ibody, niw = _c_body(init, {0: "X{nz}[l]", 1: "e[{nz}]", 2: ps, 3: "cc"})
+    decl = ", ".join(f"w{j}" for j in range(nw))
+    idecl = ", ".join(f"w{j}" for j in range(niw))
+    ydecl = ", ".join(f"Y{j}" for j in range(nx + 1))
+    iydecl = ", ".join(f"Y{j}" for j in range(ng))
+    # a lane flagged in this chunk keeps its state at the start of its first flagged step (K: that step)
+    store = (f"const double fl = fmax(F[l], Y{nx}); K[l] = (F[l] > 0.0 || !(Y{nx} > 0.0)) ? K[l] : (double)k; "
+             + " ".join(f"X{j}[l] = (fl > 0.0) ? X{j}[l] : Y{j};" for j in range(nx)) + " F[l] = fl;")
+    istore = " ".join(f"G{j}[l] = Y{j};" for j in range(ng))
+    prow = " ".join(f"const double *restrict P{j} = p + {j}L * nl;" for j in range(npar)) if per_lane else ""
+    rows = (" ".join(f"double *restrict X{j} = X + {j}L * nl;" for j in range(nx)) + " "
+            + " ".join(f"double *restrict G{j} = SG + {j}L * nl;" for j in range(ng)) + " " + prow)
+    sfx = "_pl" if per_lane else ""
+    lane_p = ("for (int i = 0; i < NP; ++i) wv[i] = p[(long)i * nl + l];" if per_lane else "")
+    return f"""
+static void sigma0{sfx}(int nl, const double *restrict X, double *restrict SG, const double *restrict cyc,
+                   const double *restrict p, const double *restrict e) {{
+    {rows.replace("double *restrict X", "const double *restrict X")}
+#pragma omp simd
+    for (int l = 0; l < nl; ++l) {{
+        const double cc = cyc[l];
+        double {idecl};
+        double {iydecl};
+        {ibody}
+        {istore}
+    }}
+}}
+
+/* As casgear_batch, with the modes SG (NG x nl, +-1) of every lane; F and K (nl) are scratch; p has
+   {"NP x nl values (one parameter vector per lane, structure of arrays)" if per_lane else "NP values"}.
+   Returns the number of (lane, chunk) pairs redone by the event step, or -1 if its work space could not
+   be allocated. */
+int casgear_batch_events{sfx}(int nl, int ncyc, int pc, int S, double *restrict X, double *restrict SG,
+                         const double *restrict cyc, const double *restrict p, const double *restrict E,
+                         double *restrict out, double *restrict F, double *restrict K) {{
+    long long int *iw = (long long int *)malloc(sizeof(long long int) * ({step.sz_iw()} + 1));
+    double *wk = (double *)malloc(sizeof(double) * ({step.sz_w()} + 1));
+    const double *arg[{step.sz_arg()} + 1];
+    double *res[{step.sz_res()} + 1];
+    double z[NZ], zf[NZ], y[NX + 1], wv[NP + 1];
+    int redone = 0;
+    if (!iw || !wk) {{ free(iw); free(wk); return -1; }}
+    sigma0{sfx}(nl, X, SG, cyc, p, E);
+    for (int i = 0; i < NP; ++i) wv[i] = p[i];
+    for (int c = 0; c < ncyc; ++c) {{
+        const int r = c % pc;
+        for (int k0 = 0; k0 < S; k0 += CH) {{
+            memset(F, 0, sizeof(double) * nl);
+            for (int k = k0; k < k0 + CH; ++k) {{
+                const double *restrict e = E + (long)(r * S + k) * NE;
+                {rows}
+#pragma omp simd
+                for (int l = 0; l < nl; ++l) {{
+                const double cc = cyc[l] + (double)c;
+                double {decl};
+                double {ydecl};
+                {body}
+                {store}
+                }}
+            }}
+            for (int l = 0; l < nl; ++l) {{
+                if (!(F[l] > 0.0)) continue;
+                ++redone;
+                {lane_p}
+                for (int j = 0; j < NX; ++j) z[j] = X[(long)j * nl + l];
+                for (int j = 0; j < NG; ++j) z[NX + j] = SG[(long)j * nl + l];
+                z[NX + NG] = 0.0;
+                wv[NP] = cyc[l] + (double)c;
+                for (int k = (int)K[l]; k < k0 + CH; ++k) {{
+                    const double *e = E + (long)(r * S + k) * NE;
+                    if (k > (int)K[l]) {{  /* the fast step first: the event step only where its check fires */
+                        fast1(z, z + NX, e, wv, wv[NP], y);
+                        if (!(y[NX] > 0.0)) {{ memcpy(z, y, sizeof(double) * NX); continue; }}
+                    }}
+                    arg[0] = z; arg[1] = e; arg[2] = wv; res[0] = zf;
+                    {_EV_NAME}(arg, res, iw, wk, 0);
+                    memcpy(z, zf, sizeof(double) * NZ);
+                }}
+                for (int j = 0; j < NX; ++j) X[(long)j * nl + l] = z[j];
+                for (int j = 0; j < NG; ++j) SG[(long)j * nl + l] = z[NX + j];
+            }}
+        }}
+        if ((c + 1) % pc == 0)
+            memcpy(out + (long)((c + 1) / pc - 1) * NX * nl, X, sizeof(double) * NX * nl);
+    }}
+    free(iw);
+    free(wk);
+    return redone;
 }}
 """
 
@@ -184,13 +384,19 @@ def _cpu() -> str:
     return platform.processor() or platform.machine()
 
 
-def _library(source: str, cache_dir: str | Path | None) -> Path:
+def _library(source: str, cache_dir: str | Path | None, extra: str | None = None) -> Path:
+    """The shared library of ``source`` (compiled with :func:`_flags`) and, if given, of ``extra`` (CasADi's
+    C of the event-located step: compiled apart with the scalar map's flags,
+    :func:`casgear.solve.compiled.default_flags`, no ``-ffast-math``; linked ``-Bsymbolic`` so that its
+    symbols bind inside this library)."""
     from casgear.cachedir import cache_dir as shared
-    from casgear.solve.compiled import compiler_command
+    from casgear.solve.compiled import compiler_command, default_flags
 
     cc = compiler_command()
     flags = _flags()
-    key = hashlib.sha256("\0".join([source, cc, " ".join(flags), _cpu()]).encode()).hexdigest()[:24]
+    eflags = default_flags()
+    parts = [source, cc, " ".join(flags), _cpu()] + ([extra, " ".join(eflags)] if extra is not None else [])
+    key = hashlib.sha256("\0".join(parts).encode()).hexdigest()[:24]
     d = Path(cache_dir) if cache_dir is not None else Path(shared())
     d.mkdir(parents=True, exist_ok=True)
     so = d / f"casgear_batch_{key}.so"
@@ -199,16 +405,27 @@ def _library(source: str, cache_dir: str | Path | None) -> Path:
     c = d / f"casgear_batch_{key}.c"
     tmp_c = d / f".casgear_batch_{key}.{os.getpid()}.c"
     tmp_so = d / f".casgear_batch_{key}.{os.getpid()}.so"
-    try:
-        tmp_c.write_text(source)
-        r = subprocess.run([cc, *flags, "-fPIC", "-shared", "-o", str(tmp_so), str(tmp_c), "-lm"],
-                           capture_output=True, text=True)
+    tmp_e = d / f".casgear_batch_{key}.{os.getpid()}.ev.c"
+    tmp_o = [d / f".casgear_batch_{key}.{os.getpid()}.{i}.o" for i in range(2)]
+
+    def run(cmd):
+        r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode != 0:
             raise CompileError(f"batch kernel: {cc} failed ({r.stderr.strip().splitlines()[-1:]})")
+
+    try:
+        tmp_c.write_text(source)
+        if extra is None:
+            run([cc, *flags, "-fPIC", "-shared", "-o", str(tmp_so), str(tmp_c), "-lm"])
+        else:
+            tmp_e.write_text(extra)
+            run([cc, *flags, "-fPIC", "-c", "-o", str(tmp_o[0]), str(tmp_c)])
+            run([cc, *eflags, "-fPIC", "-c", "-o", str(tmp_o[1]), str(tmp_e)])
+            run([cc, "-shared", "-Wl,-Bsymbolic", "-o", str(tmp_so), str(tmp_o[0]), str(tmp_o[1]), "-lm"])
         os.replace(tmp_c, c)
         os.replace(tmp_so, so)
     finally:
-        for t in (tmp_c, tmp_so):
+        for t in (tmp_c, tmp_so, tmp_e, *tmp_o):
             if t.exists():
                 t.unlink()
     return so
@@ -223,11 +440,16 @@ class BatchMap:
     steps_per_period : int
     grid : {"aligned", "uniform"}
         The RK4 grid (default ``"aligned"``, as :class:`casgear.solve.RK4`).
+    events : bool
+        Whether the kernel is the event-located map (``RK4(events=True)``, the default map; asked with
+        ``events=True`` and the system has switching surfaces), else the plain-step map.
+    chunk_steps : int or None
+        Steps per chunk of the event kernel (the scalar map's, :meth:`EventStep.chunk_steps`).
     library_path : pathlib.Path
     """
 
     def __init__(self, system, steps_per_period: int = 256, *, cache_dir: str | Path | None = None,
-                 grid: str = "aligned"):
+                 grid: str = "aligned", events: bool = False):
         from casgear.solve.rk4 import aligned_samples, excitation_samples
         from casgear.solve.settings import GRIDS
 
@@ -235,18 +457,41 @@ class BatchMap:
             raise InputError(f"grid = {grid!r}: must be one of {', '.join(repr(g) for g in GRIDS)}")
         self.system = system
         self.grid = grid
+        self.events_asked = bool(events)
         self.steps_per_period = S = int(steps_per_period)
-        self.library_path = _library(_source(system, S, grid), cache_dir)
-        self._lib = ctypes.CDLL(str(self.library_path))
-        self._fn = self._lib.casgear_batch
-        dp = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
-        self._fn.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int, dp, dp, dp, dp, dp]
-        self._fn.restype = None
         E = aligned_samples(system, S) if grid == "aligned" else excitation_samples(system, S)
+        parts = _event_parts(system, S) if events else None
+        if parts is not None and grid != "aligned":
+            raise InputError(f"grid = {grid!r} with events: the batch kernel locates events on the aligned grid "
+                             f"only; use RK4(grid='aligned') or the scalar period map")
+        self.events = parts is not None
+        self.chunk_steps = parts["C"] if parts is not None else None
+        self._ng = parts["ng"] if parts is not None else 0
+        #: (lane, chunk) pairs the event step redid in the last :meth:`advance` (events only).
+        self.last_redone = 0
+        dp = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
+        ci = ctypes.c_int
+        if parts is None:
+            self.library_path = _library(_source(system, S, grid), cache_dir)
+            self._lib = ctypes.CDLL(str(self.library_path))
+            self._fn, self._fn_pl = self._lib.casgear_batch, self._lib.casgear_batch_pl
+            for f in (self._fn, self._fn_pl):
+                f.argtypes = [ci, ci, ci, ci, dp, dp, dp, dp, dp]
+                f.restype = None
+        else:
+            from casgear.solve.compiled import generate_source
+
+            self.library_path = _library(_event_source(system, S, parts), cache_dir,
+                                         extra=generate_source([parts["step"]]))
+            self._lib = ctypes.CDLL(str(self.library_path))
+            self._fn, self._fn_pl = self._lib.casgear_batch_events, self._lib.casgear_batch_events_pl
+            for f in (self._fn, self._fn_pl):
+                f.argtypes = [ci, ci, ci, ci, dp, dp, dp, dp, dp, dp, dp, dp]
+                f.restype = ci
         self._E = np.ascontiguousarray(E.T)  # one contiguous column per step
 
     def __reduce__(self):  # workers rebuild it from the cache (the library is found by its source hash)
-        return (_rebuild, (self.system, self.steps_per_period, self.grid))
+        return (_rebuild, (self.system, self.steps_per_period, self.grid, self.events_asked))
 
     def advance(self, X0, p, n_sections: int, cycle0) -> np.ndarray:
         """Section samples of every lane.
@@ -255,7 +500,9 @@ class BatchMap:
         ----------
         X0 : array (L, nx)
             States at the start of base cycle ``cycle0[l]``.
-        p : array (n_params,)
+        p : array (n_params,), mapping, or array (L, n_params)
+            One parameter vector for every lane, or one per lane (a sweep's points: the entry point
+            ``*_pl`` of the library, parameters read per lane, nothing hoisted out of the lane loop).
         n_sections : int
             Excitation periods (``period_cycles`` base periods each).
         cycle0 : array (L,) of int
@@ -275,28 +522,76 @@ class BatchMap:
             raise InputError(f"cycle0: {cyc.size} start cycles for {L} lanes, each a multiple of period_cycles = {pc}")
         X = np.ascontiguousarray(X0.T).ravel().copy()
         out = np.empty(int(n_sections) * nx * L)
-        pv = np.ascontiguousarray(sysm.p_vector(p), dtype=float)
+        per_lane = not isinstance(p, Mapping) and p is not None and np.ndim(p) == 2
+        if per_lane:
+            P = np.asarray(p, dtype=float)
+            if P.shape != (L, sysm.n_params):
+                raise InputError(f"p: shape {P.shape} for {L} lanes; give ({L}, {sysm.n_params}) (one parameter "
+                                 f"vector per lane: {', '.join(sysm.params)}) or one vector for all")
+            pv = np.ascontiguousarray(np.vstack([sysm.p_vector(row) for row in P]).T).ravel()
+        else:
+            pv = np.ascontiguousarray(sysm.p_vector(p), dtype=float)
+        fn = self._fn_pl if per_lane else self._fn
         with np.errstate(all="ignore"):
-            self._fn(L, int(n_sections) * pc, pc, self.steps_per_period, X, cyc, pv, self._E, out)
+            if not self.events:
+                fn(L, int(n_sections) * pc, pc, self.steps_per_period, X, cyc, pv, self._E, out)
+            else:
+                SG, F, K = np.empty(self._ng * L), np.empty(L), np.zeros(L)
+                n = fn(L, int(n_sections) * pc, pc, self.steps_per_period, X, SG, cyc, pv, self._E, out, F, K)
+                if n < 0:
+                    raise MemoryError("batch kernel: no memory for the event-located step's work space")
+                self.last_redone = int(n)
         return out.reshape(int(n_sections), nx, L).transpose(2, 0, 1)
 
     def matches(self, pm, p, x0, *, rtol: float = 1e-9) -> bool:
-        """Whether this kernel is ``pm``'s map: one excitation period from ``x0`` by both agrees to
-        ``rtol`` of the state's size (round-off of a different operation order is ~1e-14)."""
+        """Whether this kernel is ``pm``'s map: the same system, steps, grid and event location (a plain
+        kernel is not an event map even where one period has no contact change), and one excitation
+        period from ``x0`` by both agrees to ``rtol`` of the state's size (round-off of a different
+        operation order is ~1e-14)."""
+        if (getattr(pm, "system", self.system) is not self.system
+                or int(getattr(pm, "steps_per_period", self.steps_per_period)) != self.steps_per_period
+                or getattr(pm, "grid", self.grid) != self.grid):
+            return False
+        if self.events != bool(getattr(pm, "events", False)) and _event_parts_cheap(self.system):
+            return False
         pc = int(self.system.period_cycles)
         a = pm.advance(np.asarray(x0, dtype=float), p, pc)[-1]
         b = self.advance(np.asarray(x0, dtype=float)[None, :], p, 1, [0])[0, -1]
         return bool(np.all(np.isfinite(a)) and np.max(np.abs(a - b)) <= rtol * max(1.0, float(np.max(np.abs(a)))))
 
 
-def _rebuild(system, steps_per_period, grid):
-    return BatchMap(system, steps_per_period, grid=grid)
+def _event_parts_cheap(system) -> bool:
+    """Whether ``system`` has switching surfaces the event map locates (then plain and event maps differ)."""
+    from casgear.solve.events import event_switching
 
-
-def batch_map(system, steps_per_period: int = 256, *, cache_dir=None, grid: str = "aligned") -> BatchMap | None:
-    """A :class:`BatchMap`, or None when it cannot be built (an operation it does not know, no compiler,
-    ``steps_per_period`` below the aligned grid's pieces per base period)."""
     try:
-        return BatchMap(system, steps_per_period, cache_dir=cache_dir, grid=grid)
+        return event_switching(system) is not None
+    except InputError:
+        return False
+
+
+def _rebuild(system, steps_per_period, grid, events=False):
+    return BatchMap(system, steps_per_period, grid=grid, events=events)
+
+
+def batch_map(system, steps_per_period: int = 256, *, cache_dir=None, grid: str = "aligned",
+              events: bool = False) -> BatchMap | None:
+    """A :class:`BatchMap`, or None when it cannot be built (an operation it does not know, no compiler,
+    ``steps_per_period`` below the aligned grid's pieces per base period, events on the uniform grid).
+    Kept per process for the same system object (the kernel holds no state between calls)."""
+    key = (id(system), int(steps_per_period), grid, bool(events), str(cache_dir))
+    hit = _BUILT.get(key)
+    if hit is not None and hit.system is system:  # built before in this process (attractor_continuation)
+        return hit
+    try:
+        bm = BatchMap(system, steps_per_period, cache_dir=cache_dir, grid=grid, events=events)
     except (CompileError, OSError, RuntimeError, InputError):
         return None
+    while len(_BUILT) >= 8:
+        _BUILT.pop(next(iter(_BUILT)))
+    _BUILT[key] = bm
+    return bm
+
+
+#: Batch kernels built in this process, by system (identity), steps, grid, events and cache directory.
+_BUILT: dict = {}
