@@ -37,9 +37,9 @@ def test_every_figure_in_index(smoke):
     pngs = sorted(p.relative_to(smoke).as_posix() for p in (smoke / "figures").glob("*.png"))
     # Figs 4-5, 6, 7, 8, 9, 10, 2 x (11..15), 16, 17, 18, 19, 20, 2 x (21..24); the continued branches over
     # Figs 6, 9 and 16 (tests/test_reproduce_branches.py); beyond the paper: basin fractions (Omega, b), the
-    # fractions on the zoom's branches and the picture, the ring sensor's signal and spectrum (no detectability
-    # map in the smoke mode)
-    assert len(pngs) == 1 + 4 + 1 + 10 + 4 + 1 + 8 + 3 + 4 + 2
+    # fractions on the zoom's and the b sweep's branches and the picture, the ring sensor's signal and spectrum
+    # (no detectability map in the smoke mode)
+    assert len(pngs) == 1 + 4 + 1 + 10 + 4 + 1 + 8 + 3 + 5 + 2
     for p in pngs:
         assert f"src='{p}'" in html, p
     doc = json.loads((smoke / "reproduce.json").read_text())
@@ -217,7 +217,7 @@ def test_beyond_sections(smoke):
     healthy ring sensor obeys the in-phase sideband rule (energy off it below 1e-9 of the AC energy)."""
     html = (smoke / "index.html").read_text()
     for stem in ("beyond_basin_fractions", "beyond_basin_fractions_b", "beyond_basins_grid", "beyond_basin_branches",
-                 "beyond_diagnosis_signal", "beyond_diagnosis_spectrum"):
+                 "beyond_basin_branches_b", "beyond_diagnosis_signal", "beyond_diagnosis_spectrum"):
         assert f"src='figures/{stem}.png'" in html, stem
     doc = json.loads((smoke / "reproduce.json").read_text())
     st = {s["name"]: s for s in doc["studies"]}

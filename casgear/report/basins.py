@@ -53,6 +53,12 @@ ZOOM_SWEEP = "omega_zoom-health"
 ZOOM = (0.40, 0.80)
 
 
+#: Fig 16's health sweep over b at Omega = 1.6 (studies/fig16_19_backlash.py, ``b_om1.6``); when it is not
+#: there (a run of this section alone) the fractions' b range is swept under its own name.
+B_SWEEP = "b_om1.6-health"
+B_OWN_SWEEP = "basins_b_om1.6-health"
+
+
 def zoom_branches(ctx, lo: float, hi: float):
     """The report's continued branches of the Omega zoom at b = 2 between ``lo`` and ``hi``.
 
@@ -68,10 +74,32 @@ def zoom_branches(ctx, lo: float, hi: float):
     (branches, study) : list of Branch (every branch and switched child), the BranchStudy (or None when
     the sweep has no periodic point there)
     """
+    return sweep_branches(ctx, ZOOM_SWEEP, "omega", {"backlash": BACKLASH}, lo, hi, "9",
+                          lambda: ctx.sweep(ZOOM_SWEEP, "health", {"omega": np.linspace(*ZOOM, ctx.mode.zoom_points)},
+                                            fix={"backlash": BACKLASH}))
+
+
+def b_branches(ctx, lo: float, hi: float):
+    """The continued branches of Fig 16's b sweep at Omega = 1.6 between ``lo`` and ``hi`` (as
+    :func:`zoom_branches`; Fig 16's sweep ``out/sweeps/b_om1.6-health`` when it is there with as many
+    points in the range as the zoom's point density gives (at least 9), else the range swept at that
+    density under its own name)."""
+    n = max(9, int(round(ctx.mode.zoom_points * (hi - lo) / (ZOOM[1] - ZOOM[0]))))
+    return sweep_branches(ctx, B_SWEEP, "backlash", {"omega": B_OMEGA}, lo, hi, "16",
+                          lambda: ctx.sweep(B_OWN_SWEEP, "health", {"backlash": np.linspace(lo, hi, n)},
+                                            fix={"omega": B_OMEGA}), min_points=n)
+
+
+def sweep_branches(ctx, sweep_name: str, param: str, fix: dict, lo: float, hi: float, figure: str, sweep_here,
+                   min_points: int = 0):
+    """The periodic intervals of the health sweep ``out/sweeps/<sweep_name>`` (``sweep_here()`` when no
+    complete one is there, or when it has fewer than ``min_points`` points between ``lo`` and ``hi``)
+    between ``lo`` and ``hi``, continued in ``param`` by the report's
+    :class:`casgear.report.branches.BranchStudy` (shooting, no cascade).  Returns ``(branches, study)``."""
     from casgear.dynamics import SweepResult, load_sweep
     from casgear.report.branches import BranchStudy
 
-    d = ctx.sweep_dir / ZOOM_SWEEP
+    d = ctx.sweep_dir / sweep_name
     hz = None
     if (d / "points.parquet").exists() or (d / "sweep.json").exists():
         try:
@@ -80,15 +108,16 @@ def zoom_branches(ctx, lo: float, hi: float):
             hz = None
         if hz is not None and not hz.complete:
             hz = None
+        if hz is not None and int(((hz.points[param] >= lo) & (hz.points[param] <= hi)).sum()) < min_points:
+            hz = None                           # too coarse here (the quick run's Fig 16): a finer one
     if hz is None:
-        hz = ctx.sweep(ZOOM_SWEEP, "health", {"omega": np.linspace(*ZOOM, ctx.mode.zoom_points)},
-                       fix={"backlash": BACKLASH})
-    P = hz.points[(hz.points["omega"] >= lo) & (hz.points["omega"] <= hi)]
+        hz = sweep_here()
+    P = hz.points[(hz.points[param] >= lo) & (hz.points[param] <= hi)]
     if not len(P):
         return [], None
     S = hz.samples[hz.samples["point"].isin(P["point"])] if len(hz.samples) else hz.samples
     cut = SweepResult(P.reset_index(drop=True), S.reset_index(drop=True), dict(hz.meta), hz.path, hz.complete)
-    bs = BranchStudy(ctx, cut, "omega", {"backlash": BACKLASH}, "9", bounds=(lo, hi))
+    bs = BranchStudy(ctx, cut, param, dict(fix), figure, bounds=(lo, hi))
     # shooting on the report's RK4 map in every mode: the attractors are that map's, so its branches are
     # their fixed points exactly (the full mode's collocation would differ by the map's discretisation error
     # and cost minutes without Fig 6's branches to reuse)
@@ -225,9 +254,10 @@ def _stretch_values(b, name: str, variable: str):
     return vals, np.array([y[:n] for y in ys]) if n else None
 
 
-def _branches_figure(ctx, system, df, branches, sweep, p_fix: dict, title: str, stem: str, caption: str):
-    """Two panels over Omega: the continued branches of the zoom (stable solid, unstable dashed, special
-    points; the zoom sweep's Poincaré samples in grey) with each attractor's stable stretch in its colour
+def _branches_figure(ctx, system, df, branches, sweep, p_fix: dict, title: str, stem: str, caption: str,
+                     param: str = "omega"):
+    """Two panels over ``param``: the continued branches (stable solid, unstable dashed, special
+    points; the sweep's Poincaré samples in grey) with each attractor's stable stretch in its colour
     and its section points at every value; below, the basin fractions with the stretches as bars."""
     import matplotlib.pyplot as plt
 
@@ -249,13 +279,13 @@ def _branches_figure(ctx, system, df, branches, sweep, p_fix: dict, title: str, 
             for j in range(sv[1].shape[1]):
                 ax0.plot(sv[0], sv[1][:, j], "-", color=_color(gid), lw=6, alpha=0.35, solid_capstyle="butt",
                          label=f"A{gid} = stable stretch {name}" if j == 0 else None)
-    values = sorted(df["omega"].unique())
+    values = sorted(df[param].unique())
     pts = df.attrs.get("points", {})
     seen = set()
     for (vi, gid), P in pts.items():
         if gid < 0 or not len(P):
             continue
-        pv = system.p_vector({"omega": float(values[vi]), **p_fix})
+        pv = system.p_vector({param: float(values[vi]), **p_fix})
         P = np.asarray(P, dtype=float)
         y = system.output(np.zeros(len(P)), P, pv).get(VARIABLE)
         if y is None:
@@ -267,9 +297,9 @@ def _branches_figure(ctx, system, df, branches, sweep, p_fix: dict, title: str, 
     ax0.set_xlabel("")
     ax0.set_title(title, fontsize=9)
     ax0.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
-    plot_fractions(df, "omega", ax=ax1, branches=branches)
+    plot_fractions(df, param, ax=ax1, branches=branches)
     ax1.set_title("")
-    ax1.set_xlabel(r"$\Omega = \omega_m/\omega_n$")
+    ax1.set_xlabel(r"$\Omega = \omega_m/\omega_n$" if param == "omega" else param)
     ax1.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     lo, hi = min(values), max(values)
     pad = 0.04 * (hi - lo) + 1e-3
@@ -284,8 +314,8 @@ def _branches_figure(ctx, system, df, branches, sweep, p_fix: dict, title: str, 
         elif t.get_window_extent().x1 > right:
             t.set_horizontalalignment("right")
     if len(sweep.samples) if sweep is not None else False:
-        S = sweep.samples[(sweep.samples["omega"] >= lo - pad) & (sweep.samples["omega"] <= hi + pad)] \
-            if "omega" in sweep.samples else sweep.samples
+        S = sweep.samples[(sweep.samples[param] >= lo - pad) & (sweep.samples[param] <= hi + pad)] \
+            if param in sweep.samples else sweep.samples
         if len(S) and VARIABLE in S:
             y = S[VARIABLE].to_numpy(float)
             m = 0.15 * float(np.ptp(y)) + 1e-6
@@ -340,8 +370,12 @@ def compute(ctx):
     xb = static_state(system, system.p_vector({"omega": B_OMEGA, "backlash": bv[len(bv) // 2]}))
     box_b = {k: (float(xb[system.states.index(k)]) - 1.0, float(xb[system.states.index(k)]) + 1.0)
              for k in ("z", "y1", "y2", "y3")}
+    bstep = float(np.min(np.diff(bv))) if len(bv) > 1 else 0.005
+    t4 = time.perf_counter()
+    bb, bstudy = b_branches(ctx, min(bv) - bstep / 2, max(bv) + bstep / 2)
+    t_bbranches = time.perf_counter() - t4
     dfb = attractor_continuation(system, "backlash", bv, p={"omega": B_OMEGA}, samples=bsz["samples"], box=box_b,
-                                 seed=0, integrator=integ, find_orbit=find_orbit)
+                                 seed=0, integrator=integ, find_orbit=find_orbit, branches=bb)
     cold_b = {b: _cold_start_attractor(system, system.p_vector({"omega": B_OMEGA, "backlash": b}), dfb, i, integ,
                                        ctx.mode.transient) for i, b in enumerate(bv)}
     t_b = time.perf_counter() - t2
@@ -381,6 +415,17 @@ def compute(ctx):
         f"starts per value, +-1 standard error) with the stable stretches as bars above"
         + (": " + ", ".join(f"A{g} = {b}" for g, b in named) if named else
            ": no attractor matched a stable stretch") + ".")
+    named_b = sorted({(int(g), str(b)) for g, b in zip(dfb["attractor"], dfb["branch"]) if g >= 0 and b}) \
+        if "branch" in dfb else []
+    f5 = _branches_figure(
+        ctx, system, dfb, bb, bstudy.result if bstudy is not None else None, {"omega": B_OMEGA},
+        f"{name}, Omega = {B_OMEGA:g}: the attractors on the continued branches of the b sweep",
+        "beyond_basin_branches_b",
+        f"As the figure above, over the backlash b at Omega = {B_OMEGA:g} through Fig 16's jump: the branches "
+        f"continued from the b sweep's health diagram ({bstudy.method_text() if bstudy is not None else 'none continued'}) "
+        f"over b {min(bv):g}..{max(bv):g}, each attractor of the fractions on the stable stretch it lies on"
+        + (": " + ", ".join(f"A{g} = {b}" for g, b in named_b) if named_b else
+           ": no attractor matched a stable stretch") + ".", param="backlash")
     fig = plot_basins(bas, title=f"{name}: basins of attraction at Omega = {size['omega_grid']:g}, b = "
                                  f"{BACKLASH:g}\n(z, y1) grid {n} x {n}; y2, y3 and the rates from the static "
                                  f"deflection")
@@ -476,5 +521,9 @@ def compute(ctx):
                  f"{min(om):g}..{max(om):g} in {t_branches:.1f} s"
                  + ("; attractors on stable stretches: " + ", ".join(f"A{g} = {b}" for g, b in named) if named
                     else "; no attractor matched a stable stretch") + ".")
-    return StudyResult(NAME, TITLE, [f1, f4, f2, f3], claims, notes=notes, tables=tables)
+    notes.append(f"Branches of the b sweep at Omega = {B_OMEGA:g} under its fractions: {len(bb)} continued over "
+                 f"{min(bv):g}..{max(bv):g} in {t_bbranches:.1f} s"
+                 + ("; attractors on stable stretches: " + ", ".join(f"A{g} = {b}" for g, b in named_b) if named_b
+                    else "; no attractor matched a stable stretch") + ".")
+    return StudyResult(NAME, TITLE, [f1, f4, f2, f3, f5], claims, notes=notes, tables=tables)
 
