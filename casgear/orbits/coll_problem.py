@@ -36,7 +36,7 @@ from typing import Any, Callable
 import numpy as np
 
 from casgear.errors import ConvergenceError
-from casgear.orbits.coll_signature import Signature, collocation_functions, tableau
+from casgear.orbits.coll_signature import Signature, collocation_functions, linearisation_functions, tableau
 from casgear.orbits.switching import DeadZones
 
 __all__ = ["Problem", "Chain", "uniform_mesh", "equidistributed_mesh", "MESH_FLOOR", "REMESH_RATIO", "REMESH_SETTLE", "MAX_REMESH"]
@@ -219,6 +219,10 @@ class Problem:
         self.wfrac = np.concatenate([np.diff(m) for m in self.mesh])  # interval width, fraction of its segment
         self.fns = collocation_functions(system, self.use_modes, bool(getattr(settings, "compiled", False)))
         self._exc_cache = None
+        # the fused linearisation (one compiled call for every interval's residuals and
+        # condensed transition; False: the numpy path, also where d nx is too large)
+        self.fused = True
+        self._linfns = None
         self._blocks0 = None             # the constant parts of the interval blocks
         self._T_memo: dict = {}
         self.x_ref = self.f_ref = None   # phase condition (autonomous)
@@ -327,7 +331,26 @@ class Problem:
         return np.asarray(S).reshape(ns, t.size), np.asarray(dS).reshape(ns, t.size) / self.T
 
     # --- residual and linearisation ----------------------------------------
-    def evaluate(self, w, jac: bool = True) -> dict[str, Any]:
+    def linearisation_functions(self):
+        """The fused linearisation's functions (:func:`~casgear.orbits.coll_signature.linearisation_functions`),
+        None when not used."""
+        if not self.fused:
+            return None
+        if self._linfns is None:
+            fns = linearisation_functions(self.system, self.use_modes, self.tab,
+                                          bool(getattr(self.settings, "compiled", False)))
+            self._linfns = False if fns is None else fns
+        return self._linfns or None
+
+    def evaluate(self, w, jac: bool = True, lam=None) -> dict[str, Any]:
+        """Residuals at ``w`` and (``jac``) the linearisation.
+
+        With the fused linearisation (:meth:`linearisation_functions`) the
+        interval condensation is done here, in one compiled call (``Y``,
+        ``Aint``, their running products ``prefix``/``segp``); ``lam = (e,
+        dT_dlam)`` (the continuation parameter's unit vector and the base
+        period's rate) adds its column, :meth:`chain` then only chains the
+        segments."""
         tab, nx, M, d = self.tab, self.nx, self.M, self.tab.degree
         X, te, Ttot = self.unpack(w)
         tb = self.boundary_times(te, Ttot)
@@ -339,19 +362,23 @@ class Problem:
         Xn = X[:, 1:, :].reshape(M * d, nx).T             # (nx, M d)
         mn = self.sig.modes[seg_n].T.astype(float) if self.nsw else np.zeros((0, M * d))
         N = M * d
-        if jac:
+        lf = self.linearisation_functions() if jac else None
+        if lf is not None:
+            out = self._fused(lf, X, te, Ttot, tb, t0, h, tn, S, dS, mn, lam)
+        elif jac:
             f, fx, ft = self.fns.mapped("fj", N)(tflat[None, :], Xn, self.p, S, dS, mn)
             fx = np.asarray(fx).reshape(nx, N, nx).transpose(1, 0, 2).reshape(M, d, nx, nx)
             ft = np.asarray(ft).reshape(nx, N).T.reshape(M, d, nx)
         else:
             f = self.fns.mapped("f", N)(tflat[None, :], Xn, self.p, S, mn)[0]
-        f = np.asarray(f).reshape(nx, N).T.reshape(M, d, nx)
-        rcol = np.einsum("jk,ikn->ijn", tab.C, X) - h[:, None, None] * f
-        Xend = np.einsum("k,ikn->in", tab.D, X)
-        Xnext = np.roll(X[:, 0, :], -1, axis=0)
-        rcont = Xnext - Xend
-        out = {"X": X, "te": te, "Ttot": Ttot, "tb": tb, "t0": t0, "h": h, "tn": tn, "f": f,
-               "rcol": rcol, "rcont": rcont}
+        if lf is None:
+            f = np.asarray(f).reshape(nx, N).T.reshape(M, d, nx)
+            rcol = np.einsum("jk,ikn->ijn", tab.C, X) - h[:, None, None] * f
+            Xend = np.einsum("k,ikn->in", tab.D, X)
+            Xnext = np.roll(X[:, 0, :], -1, axis=0)
+            rcont = Xnext - Xend
+            out = {"X": X, "te": te, "Ttot": Ttot, "tb": tb, "t0": t0, "h": h, "tn": tn, "f": f,
+                   "rcol": rcol, "rcont": rcont}
         # switching conditions at the events: the state at an event is the start of the next segment
         if self.E:
             Xe = X[self.first[self.ev_b], 0, :]          # (E, nx)
@@ -369,8 +396,45 @@ class Problem:
             out["rev"] = np.zeros(0)
         if self.autonomous:
             out["rphase"] = np.array([self.f_ref @ (X[0, 0] - self.x_ref)])
-        if jac:
+        if jac and lf is None:
             out["fx"], out["ft"] = fx, ft
+        return out
+
+    def _fused(self, lf, X, te, Ttot, tb, t0, h, tn, S, dS, mn, lam) -> dict[str, Any]:
+        """The fused linearisation (:meth:`evaluate`): one call of the mapped
+        interval function, one of the running product (restarted at each
+        segment's first interval)."""
+        nx, M, d = self.nx, self.M, self.tab.degree
+        n4 = nx + 4
+
+        def cols(a, k):                                   # (k, M d) node-major -> (d k, M)
+            return a.reshape(k, M, d).transpose(2, 0, 1).reshape(d * k, M)
+
+        ns = S.shape[0]
+        if lam is None:
+            e = np.zeros(self.system.n_params)
+            V = np.zeros((ns, M * d))
+        else:
+            e, dTl = lam
+            V = -dS * tn.ravel()[None, :] * (dTl / self.T) if ns else np.zeros((0, M * d))
+        nsw = mn.shape[0]
+        rcol, rcont, Aint, Y, trJ = lf.mapped("blk", M)(
+            X.reshape(M, (d + 1) * nx).T, np.roll(X[:, 0, :], -1, axis=0).T, tn.T, h[None, :],
+            self.frac[None, :], self.wfrac[None, :], self.p, cols(S, ns), cols(dS, ns), cols(mn, nsw), e,
+            cols(V, ns))
+        if not (np.all(np.isfinite(Aint)) and np.all(np.isfinite(Y))):
+            raise ConvergenceError("collocation: singular interval block")
+        reset = np.zeros(M)
+        reset[self.first] = 1.0
+        Pn, Pin = lf.accumulated("acc", M)(np.eye(n4).ravel(), Aint, reset[None, :])
+        last = self.first + self.N - 1
+        out = {"X": X, "te": te, "Ttot": Ttot, "tb": tb, "t0": t0, "h": h, "tn": tn,
+               "rcol": rcol.T.reshape(M, d, nx), "rcont": rcont.T.copy(), "trJ": trJ.T.copy(),
+               "Aint": Aint.T.reshape(M, n4, n4).transpose(0, 2, 1),
+               "Y": Y.T.reshape(M, n4, d * nx).transpose(0, 2, 1),
+               "prefix": Pin.T.reshape(M, n4, n4).transpose(0, 2, 1),
+               "segp": Pn[:, last].T.reshape(-1, n4, n4).transpose(0, 2, 1),
+               "lam": lam is not None}
         return out
 
     @staticmethod
@@ -412,10 +476,12 @@ class Problem:
         ``fl`` (M, d, nx) and ``gl`` (E,): the explicit parameter derivatives of
         the field at the nodes and of the switching conditions (None: no
         parameter); ``dT_dlam``: the base period's (forced orbits)."""
-        if "_chain" in ev and fl is None:
+        if "_chain" in ev and fl is None and gl is None:
             return ev["_chain"]
         tab, nx, M, d = self.tab, self.nx, self.M, self.tab.degree
         I = np.eye(nx)
+        if "segp" in ev:
+            return self._chain_segments(ev, ev["prefix"], ev["segp"], ev["Y"], gl, dT_dlam, cache=not ev["lam"])
         A, Bm, ga, gb = self.interval_blocks(ev)
         h = ev["h"]
         glam = np.zeros((M, d, nx)) if fl is None else -(h[:, None, None] * fl)
@@ -444,6 +510,14 @@ class Problem:
                 prefix[i] = P
                 P = Aint[i] @ P
             segp[j] = P
+        return self._chain_segments(ev, prefix, segp, Y, gl, dT_dlam, cache=fl is None)
+
+    def _chain_segments(self, ev, prefix, segp, Y, gl, dT_dlam, cache: bool) -> Chain:
+        """The segments' transitions ``segp`` chained over the window, the event
+        times eliminated (:meth:`chain`)."""
+        nx = self.nx
+        I = np.eye(nx)
+        nb, nseg = self.nb, self.nb - 1
         aut = self.autonomous
         nz = nx + int(aut) + 1
         i_T = nx if aut else -1
@@ -485,7 +559,7 @@ class Problem:
         ch = Chain()
         ch.Pseg, ch.qseg, ch.tP, ch.tq, ch.P, ch.q = Pseg, qseg, tP, tq, P, q
         ch.prefix, ch.segp, ch.Y, ch.nz, ch.i_T, ch.i_l = prefix, segp, Y, nz, i_T, i_l
-        if fl is None:
+        if cache:
             ev["_chain"] = ch
         return ch
 

@@ -473,3 +473,114 @@ def lam_functions(system, use_modes: bool, compiled: bool = True) -> NodeFunctio
 
     return node_functions(system, ("collocation_lam", bool(use_modes)), make, compiled=compiled,
                           label=f"{system.name} (collocation, parameter derivatives)")
+
+
+# ---------------------------------------------------------------------------
+# the compiled linearisation (all intervals in one call)
+# ---------------------------------------------------------------------------
+#: Largest ``d nx`` (an interval block's size) for which the interval
+#: condensation is generated as C with a symbolic dense solve
+#: (:func:`linearisation_functions`); above it the numpy path (batched LAPACK
+#: solves) is used, since the symbolic solve grows as ``(d nx)^3``.
+COMPILED_BLOCK_MAX = 32
+
+
+def _make_linearisation(system, use_modes: bool, tab) -> dict[str, ca.Function]:
+    """``blk``: one interval's residuals and condensed transition, and ``acc``:
+    one step of the transitions' running product (restarted at a segment's
+    first interval).  The same algebra as :meth:`Problem.interval_blocks` and
+    :meth:`Problem.chain` (module docstring), for one interval:
+
+    inputs ``X`` ((d+1) nx: the interval's states, node after node), ``xn``
+    (the next interval's start state), ``tn`` (d node times), ``h``, ``fr``,
+    ``wf`` (the interval's width and its start and width as fractions of its
+    segment), ``p``, ``s``/``sd``/``m`` (ns d, ns d, nsw d: excitation, its
+    rate and modes at the nodes), ``e``, ``v`` (the continuation parameter's
+    unit vector and ``ds/dlam`` at the nodes; zero without a parameter);
+    outputs ``rcol`` (d nx), ``rcont`` (nx), ``Aint`` ((nx+4)^2, column-major:
+    the interval transition in ``(x, a, b, lam, 1)``), ``Y`` (d nx x (nx+4),
+    the eliminated collocation states) and ``trJ`` (d: trace of ``f_x`` at the
+    nodes, the Liouville integral's)."""
+    nx, npar, ns = system.nx, system.n_params, system.n_exc
+    d = tab.degree
+    dz = DeadZones.of(system)
+    nsw = dz.n if use_modes else 0
+    tau = ca.SX.sym("tau")
+    x = ca.SX.sym("x", nx)
+    p = ca.SX.sym("p", npar)
+    s = ca.SX.sym("s", ns)
+    sd = ca.SX.sym("sd", ns)
+    e = ca.SX.sym("e", npar)
+    v = ca.SX.sym("v", ns)
+    m, f = _field(system, dz, use_modes, tau, x, p, s)
+    fx = ca.jacobian(f, x)
+    ft = ca.jacobian(f, tau) + (ca.mtimes(ca.jacobian(f, s), sd) if ns else 0)
+    fl = ca.jtimes(f, p, e) + (ca.jtimes(f, s, v) if ns else 0)
+    node = ca.Function("node", [tau, x, p, s, sd, m, e, v], [f, fx, ft, fl])
+
+    Xv = ca.SX.sym("X", (d + 1) * nx)
+    xn = ca.SX.sym("xn", nx)
+    tn = ca.SX.sym("tn", d)
+    h, fr, wf = ca.SX.sym("h"), ca.SX.sym("fr"), ca.SX.sym("wf")
+    S, SD, Mo, V = (ca.SX.sym("s", ns * d), ca.SX.sym("sd", ns * d), ca.SX.sym("m", nsw * d),
+                    ca.SX.sym("v", ns * d))
+    Xk = [Xv[k * nx:(k + 1) * nx] for k in range(d + 1)]
+    I = ca.SX.eye(nx)
+    A = ca.SX.zeros(d * nx, d * nx)
+    rhs = ca.SX.zeros(d * nx, nx + 4)
+    rcol, trJ = [], []
+    for j in range(d):
+        fj, fxj, ftj, flj = node(tn[j], Xk[j + 1], p, S[j * ns:(j + 1) * ns], SD[j * ns:(j + 1) * ns],
+                                 Mo[j * nsw:(j + 1) * nsw], e, V[j * ns:(j + 1) * ns])
+        r = -h * fj
+        for k in range(d + 1):
+            if tab.C[j, k] != 0.0:
+                r = r + float(tab.C[j, k]) * Xk[k]
+        rcol.append(r)
+        trJ.append(ca.trace(fxj))
+        rows = slice(j * nx, (j + 1) * nx)
+        for k in range(d):
+            A[rows, k * nx:(k + 1) * nx] = float(tab.C[j, k + 1]) * I
+        A[rows, j * nx:(j + 1) * nx] = A[rows, j * nx:(j + 1) * nx] - h * fxj
+        dr_dt0 = -h * ftj
+        dr_dh = -fj - h * float(tab.c[j]) * ftj
+        rhs[rows, :nx] = float(tab.C[j, 0]) * I
+        rhs[rows, nx] = dr_dt0 * (1 - fr) - dr_dh * wf
+        rhs[rows, nx + 1] = dr_dt0 * fr + dr_dh * wf
+        rhs[rows, nx + 2] = -h * flj
+        rhs[rows, nx + 3] = r
+    rcol = ca.vertcat(*rcol)
+    Y = ca.solve(A, rhs)
+    DcY = ca.SX.zeros(nx, nx + 4)
+    xend = ca.SX.zeros(nx)
+    for k in range(d + 1):
+        xend = xend + float(tab.D[k]) * Xk[k]
+        if k:
+            DcY = DcY + float(tab.D[k]) * Y[(k - 1) * nx:k * nx, :]
+    rcont = xn - xend
+    Aint = ca.SX.zeros(nx + 4, nx + 4)
+    Aint[:nx, :] = -DcY
+    Aint[:nx, :nx] = Aint[:nx, :nx] + float(tab.D[0]) * I
+    Aint[:nx, nx + 3] = Aint[:nx, nx + 3] - rcont
+    Aint[nx:, nx:] = ca.SX.eye(4)
+    dn = ca.densify
+    blk = ca.Function("coll_lin_blk", [Xv, xn, tn, h, fr, wf, p, S, SD, Mo, e, V],
+                      [dn(rcol), dn(rcont), dn(ca.vec(Aint)), dn(ca.vec(Y)), dn(ca.vertcat(*trJ))])
+    n4 = nx + 4
+    P = ca.SX.sym("P", n4 * n4)
+    Ai = ca.SX.sym("Ai", n4 * n4)
+    r0 = ca.SX.sym("r0")
+    Pin = r0 * ca.vec(ca.SX.eye(n4)) + (1 - r0) * P
+    Pn = ca.mtimes(ca.reshape(Ai, n4, n4), ca.reshape(Pin, n4, n4))
+    acc = ca.Function("coll_lin_acc", [P, Ai, r0], [dn(ca.vec(Pn)), dn(Pin)])
+    return {"blk": blk, "acc": acc}
+
+
+def linearisation_functions(system, use_modes: bool, tab, compiled: bool = True) -> NodeFunctions | None:
+    """The functions of :func:`_make_linearisation`, compiled once per system,
+    degree and scheme; None where ``d nx`` exceeds :data:`COMPILED_BLOCK_MAX`."""
+    if tab.degree * system.nx > COMPILED_BLOCK_MAX:
+        return None
+    return node_functions(system, ("collocation_lin", bool(use_modes), tab.degree, tab.scheme),
+                          lambda: _make_linearisation(system, use_modes, tab), compiled=compiled,
+                          label=f"{system.name} (collocation linearisation, degree {tab.degree})")

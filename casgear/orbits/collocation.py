@@ -307,6 +307,15 @@ class CollocationMethod(OrbitMethod):
             raise ConvergenceError("collocation: non-finite unknowns")
         if np.min(prob.durations(w)) <= 0:
             raise ConvergenceError("collocation: a segment collapsed (an event passed its neighbour boundary)")
+        if prob.linearisation_functions() is not None:
+            # fused: the parameter column comes with the interval condensation
+            lam_rate = None if self.index is None else (self._e, self.dT(prob.p))
+            ev = prob.evaluate(w, lam=lam_rate)
+            if self.index is not None:
+                ch = prob.chain(ev, None, self._lam_events(prob, ev), self.dT(prob.p))
+            else:
+                ch = prob.chain(ev)
+            return _CollLin(prob, w, ev, ch)
         ev = prob.evaluate(w)
         if self.index is not None:
             fl, gl = self._lam_terms(prob, ev)
@@ -341,8 +350,14 @@ class CollocationMethod(OrbitMethod):
         N = M * d
         fl = fns.mapped("fl", N)(tflat[None, :], Xn, prob.p, S, mn, self._e, V)[0]
         fl = np.asarray(fl).reshape(nx, N).T.reshape(M, d, nx)
+        return fl, self._lam_events(prob, ev)
+
+    def _lam_events(self, prob: Problem, ev) -> np.ndarray:
+        """``d (g - level b) / d lam`` at the events, at fixed times (:meth:`_lam_terms`)."""
         gl = np.zeros(prob.E)
         if prob.E:
+            fns = lam_functions(self.system, prob.use_modes, bool(self.settings.compiled))
+            dTl = self.dT(prob.p)
             te = ev["te"]
             Xe = ev["X"][prob.first[prob.ev_b], 0, :]
             Se, dSe = prob.excitation_points(te, prob.ev_b)
@@ -351,7 +366,7 @@ class CollocationMethod(OrbitMethod):
             g = np.asarray(g).reshape(prob.dz.n, prob.E)
             e = np.arange(prob.E)
             gl = g[prob.ev_var, e] - prob.ev_level * prob.dz.half_width_rate(prob.p, self.index)[prob.ev_var]
-        return fl, gl
+        return gl
 
     def max_step(self, ctx, w, dw):
         prob = ctx
@@ -681,7 +696,7 @@ class CollocationMethod(OrbitMethod):
                 mu_ = floquet.multipliers(facs) if mu is None else mu
                 extra["factors"] = np.array(facs)
                 ev = lin.ev
-                trJ = np.trace(ev["fx"], axis1=2, axis2=3)          # (M, d)
+                trJ = ev["trJ"] if "trJ" in ev else np.trace(ev["fx"], axis1=2, axis2=3)   # (M, d)
                 integral = float(np.sum(ev["h"][:, None] * prob.tab.weights[None, :] * trJ))
                 logdet = sum(np.linalg.slogdet(f)[1] for f in facs)
                 sgn = np.prod([np.linalg.slogdet(f)[0] for f in facs])

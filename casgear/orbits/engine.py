@@ -585,7 +585,7 @@ class Engine:
             scale = max(1.0, abs(pt.lam))
             hist.append(abs(f))
             if len(hist) >= 5 and min(hist[-2:]) > 0.1 * min(hist[-5:-2]) and \
-                    dl <= 1e-7 * scale and min(hist[-2:]) > 1e-8:
+                    dl <= (1e-9 if kind == "fold" else 1e-7) * scale and min(hist[-2:]) > 1e-8:
                 # (a test function stalled at its round-off, 1e-14, is converged, not jumping;
                 # the RK4 map's jumps are 1e-3..1e-1)
                 # |psi| stops decreasing while the bracket shrinks: the test function

@@ -75,6 +75,17 @@ class NodeFunctions:
             self._maps[k] = lambda *args, F=F, bufs={}: call(F, args, bufs)  # noqa: B006 - this map's buffers
         return self._maps[k]
 
+    def accumulated(self, name: str, n: int) -> Callable[..., list[np.ndarray]]:
+        """``(*args) -> outputs`` of ``fns[name].mapaccum(n)``: the first input
+        and output carried from column to column (``Function.mapaccum``)."""
+        k = (name, int(n), "accum")
+        if k not in self._maps:
+            if len(self._maps) > 96:
+                self._maps.clear()
+            F = self.fns[name].mapaccum(int(n))
+            self._maps[k] = lambda *args, F=F, bufs={}: call(F, args, bufs)  # noqa: B006 - this map's buffers
+        return self._maps[k]
+
 
 def _compile(label: str, fns: dict[str, ca.Function]) -> dict[str, ca.Function]:
     """``fns`` as compiled C (cached by content hash); the interpreted
