@@ -36,7 +36,8 @@ from typing import Any, Callable
 import numpy as np
 
 from casgear.errors import ConvergenceError
-from casgear.orbits.coll_signature import Signature, collocation_functions, linearisation_functions, tableau
+from casgear.orbits.coll_signature import (FUSED_CHUNK, Signature, collocation_functions, linearisation_functions,
+                                           period_functions, tableau)
 from casgear.orbits.switching import DeadZones
 
 __all__ = ["Problem", "Chain", "uniform_mesh", "equidistributed_mesh", "MESH_FLOOR", "REMESH_RATIO", "REMESH_SETTLE", "MAX_REMESH"]
@@ -55,6 +56,14 @@ REMESH_SETTLE = 1.15
 #: Successive re-meshes of one solve (a coarse solution's monitor is rough: the
 #: first re-mesh from equal intervals may need another).
 MAX_REMESH = 2
+
+
+def base_period(system, p, e=None):
+    """``T(p)`` (and with ``e``, ``(T, dT/dp e)``) through the buffered
+    :func:`~casgear.orbits.coll_signature.period_functions`."""
+    p = np.asarray(p, dtype=float)
+    T, dT = period_functions(system).mapped("T", 1)(p, np.zeros_like(p) if e is None else e)
+    return float(T[0, 0]) if e is None else (float(T[0, 0]), float(dT[0, 0]))
 
 
 def uniform_mesh(intervals: int, durations: np.ndarray, total: float) -> list[np.ndarray]:
@@ -185,7 +194,7 @@ class Problem:
         self.nx = system.nx
         self.tau0 = float(tau0)
         self.Ttot = float(Ttot)
-        self.T = float(system.base_period(p)) if not autonomous else float("nan")
+        self.T = base_period(system, self.p) if not autonomous else float("nan")
         bd = sig.boundaries
         self.nb = len(bd)
         self.kind = np.array([b.kind == "event" for b in bd])
@@ -286,7 +295,7 @@ class Problem:
             if T is None:
                 if len(memo) > 64:
                     memo.clear()
-                T = memo[key] = float(self.system.base_period(q.p))
+                T = memo[key] = base_period(self.system, q.p)
             q.T = T
             q.Ttot = self.periods * T
             q.tau0 = self.cycle0 * T
@@ -401,11 +410,14 @@ class Problem:
         return out
 
     def _fused(self, lf, X, te, Ttot, tb, t0, h, tn, S, dS, mn, lam) -> dict[str, Any]:
-        """The fused linearisation (:meth:`evaluate`): one call of the mapped
-        interval function, one of the running product (restarted at each
-        segment's first interval)."""
+        """The fused linearisation (:meth:`evaluate`): one call of the compiled
+        interval function mapped over the chunks of intervals, one of the
+        running product (restarted at each segment's first interval)."""
         nx, M, d = self.nx, self.M, self.tab.degree
         n4 = nx + 4
+        K = FUSED_CHUNK
+        nc = -(-M // K)
+        Mp = nc * K
 
         def cols(a, k):                                   # (k, M d) node-major -> (d k, M)
             return a.reshape(k, M, d).transpose(2, 0, 1).reshape(d * k, M)
@@ -413,29 +425,44 @@ class Problem:
         ns = S.shape[0]
         if lam is None:
             e = np.zeros(self.system.n_params)
-            V = np.zeros((ns, M * d))
         else:
             e, dTl = lam
-            V = -dS * tn.ravel()[None, :] * (dTl / self.T) if ns else np.zeros((0, M * d))
         nsw = mn.shape[0]
-        rcol, rcont, Aint, Y, trJ = lf.mapped("blk", M)(
-            X.reshape(M, (d + 1) * nx).T, np.roll(X[:, 0, :], -1, axis=0).T, tn.T, h[None, :],
-            self.frac[None, :], self.wfrac[None, :], self.p, cols(S, ns), cols(dS, ns), cols(mn, nsw), e,
-            cols(V, ns))
-        if not (np.all(np.isfinite(Aint)) and np.all(np.isfinite(Y))):
+        rows = [X.reshape(M, (d + 1) * nx).T, np.roll(X[:, 0, :], -1, axis=0).T, tn.T, h[None, :],
+                self.frac[None, :], self.wfrac[None, :]]
+        if ns:
+            V = np.zeros((ns, M * d)) if lam is None else -dS * tn.ravel()[None, :] * (dTl / self.T)
+            rows += [cols(S, ns), cols(dS, ns)]
+        if nsw:
+            rows.append(cols(mn, nsw))
+        if ns:
+            rows.append(cols(V, ns))
+        nrow = sum(r.shape[0] for r in rows)
+        Z = np.zeros((Mp, nrow))                          # column-major (rows, Mp) as the buffer wants
+        o = 0
+        for r in rows:
+            Z[:M, o:o + r.shape[0]] = r.T
+            o += r.shape[0]
+        out = lf.mapped("blk", nc)(Z.T, self.p, e)[0]     # (rows, Mp)
+        nA, nY = nx * n4, d * nx * n4
+        o1, o2, o3 = d * nx + nx, d * nx + nx + nA, d * nx + nx + nA + nY
+        At, Yv = out[o1:o2, :M], out[o2:o3, :M]
+        if not (np.all(np.isfinite(At)) and np.all(np.isfinite(Yv))):
             raise ConvergenceError("collocation: singular interval block")
-        reset = np.zeros(M)
-        reset[self.first] = 1.0
-        Pn, Pin = lf.accumulated("acc", M)(np.eye(n4).ravel(), Aint, reset[None, :])
+        Atp = np.empty((nA, Mp))
+        Atp[:, :M] = At
+        Atp[:, M:] = np.eye(nx, n4).ravel(order="F")[:, None]
+        reset = np.zeros((1, Mp))
+        reset[0, self.first] = 1.0
+        _, Pn, Pin = lf.accumulated("acc", nc)(np.eye(nx, n4).ravel(order="F"), Atp, reset)
         last = self.first + self.N - 1
-        out = {"X": X, "te": te, "Ttot": Ttot, "tb": tb, "t0": t0, "h": h, "tn": tn,
-               "rcol": rcol.T.reshape(M, d, nx), "rcont": rcont.T.copy(), "trJ": trJ.T.copy(),
-               "Aint": Aint.T.reshape(M, n4, n4).transpose(0, 2, 1),
-               "Y": Y.T.reshape(M, n4, d * nx).transpose(0, 2, 1),
-               "prefix": Pin.T.reshape(M, n4, n4).transpose(0, 2, 1),
-               "segp": Pn[:, last].T.reshape(-1, n4, n4).transpose(0, 2, 1),
-               "lam": lam is not None}
-        return out
+        return {"X": X, "te": te, "Ttot": Ttot, "tb": tb, "t0": t0, "h": h, "tn": tn,
+                "rcol": out[:d * nx, :M].T.reshape(M, d, nx), "rcont": out[d * nx:o1, :M].T,
+                "trJ": out[o3:, :M].T,
+                "Y": Yv.T.reshape(M, n4, d * nx).transpose(0, 2, 1),
+                "prefix": Pin[:, :M].T.reshape(M, n4, nx).transpose(0, 2, 1),
+                "segp": Pn[:, last].T.reshape(-1, n4, nx).transpose(0, 2, 1),
+                "lam": lam is not None}
 
     @staticmethod
     def residual_vector(ev) -> np.ndarray:

@@ -441,6 +441,19 @@ def _make_functions(sysm, use_modes: bool) -> dict[str, ca.Function]:
 
 
 
+def period_functions(system) -> NodeFunctions:
+    """``T(p, e) -> (T, dT/dp e)``: the base period and its derivative along
+    ``e``, called through buffers (a DM call of ``system.period`` costs ~50x
+    more; the collocation problem asks for ``T`` at every Newton iterate)."""
+    def make():
+        p = ca.SX.sym("p", system.n_params)
+        e = ca.SX.sym("e", system.n_params)
+        T = system.period(p)
+        return {"T": ca.Function("coll_T", [p, e], [ca.densify(T), ca.densify(ca.jtimes(T, p, e))])}
+
+    return node_functions(system, ("collocation_period",), make, compiled=False)
+
+
 def collocation_functions(system, use_modes: bool, compiled: bool = True) -> NodeFunctions:
     """The node functions of :func:`_make_functions`, compiled once per system."""
     return node_functions(system, ("collocation", bool(use_modes)), lambda: _make_functions(system, use_modes),
@@ -483,28 +496,83 @@ def lam_functions(system, use_modes: bool, compiled: bool = True) -> NodeFunctio
 #: (:func:`linearisation_functions`); above it the numpy path (batched LAPACK
 #: solves) is used, since the symbolic solve grows as ``(d nx)^3``.
 COMPILED_BLOCK_MAX = 32
+#: Intervals per call of the compiled fused functions (the problem's intervals
+#: are padded to a multiple of it; the mapped call runs over the chunks).
+FUSED_CHUNK = 8
+
+
+def _pivot_order(C: np.ndarray) -> list[int]:
+    """Row order of Gaussian elimination with partial pivoting on ``C``."""
+    A = np.array(C, dtype=float)
+    n = A.shape[0]
+    perm = list(range(n))
+    for k in range(n):
+        q = k + int(np.argmax(np.abs(A[k:, k])))
+        A[[k, q]] = A[[q, k]]
+        perm[k], perm[q] = perm[q], perm[k]
+        A[k + 1:, k:] -= np.outer(A[k + 1:, k] / A[k, k], A[k, k:])
+    return perm
+
+
+def _block_solve(A, B, order: list[int], nx: int):
+    """``A \\ B`` (SX) for the collocation block ``A = C (x) I - h diag(f_x)``:
+    Gaussian elimination in the block-row order that partial pivoting gives
+    ``C`` (the node blocks' constant part; ``h f_x`` is a perturbation of it
+    on a mesh that resolves the orbit), rows inside a block in their order.
+    The structural zeros of the ``c I`` blocks are skipped (SX simplifies
+    ``0 x``), so this costs about half of a general symbolic solve."""
+    rows = [k * nx + i for k in order for i in range(nx)]
+    A = A[rows, :]
+    B = B[rows, :]
+    n = A.shape[0]
+    U = [[A[i, j] for j in range(n)] for i in range(n)]
+    R = [B[i, :] for i in range(n)]
+    for k in range(n):
+        inv = 1 / U[k][k]
+        for i in range(k + 1, n):
+            if ca.is_equal(U[i][k], 0):
+                continue
+            lik = U[i][k] * inv
+            for j in range(k + 1, n):
+                if not ca.is_equal(U[k][j], 0):
+                    U[i][j] = U[i][j] - lik * U[k][j]
+            R[i] = R[i] - lik * R[k]
+    Xr = [None] * n
+    for i in range(n - 1, -1, -1):
+        r = R[i]
+        for j in range(i + 1, n):
+            if not ca.is_equal(U[i][j], 0):
+                r = r - U[i][j] * Xr[j]
+        Xr[i] = r / U[i][i]
+    return ca.vertcat(*Xr)
 
 
 def _make_linearisation(system, use_modes: bool, tab) -> dict[str, ca.Function]:
-    """``blk``: one interval's residuals and condensed transition, and ``acc``:
-    one step of the transitions' running product (restarted at a segment's
-    first interval).  The same algebra as :meth:`Problem.interval_blocks` and
-    :meth:`Problem.chain` (module docstring), for one interval:
+    """``blk``: the residuals and the condensed transition of
+    :data:`FUSED_CHUNK` intervals, and ``acc``: the running product of their
+    transitions (restarted at each segment's first interval).  The algebra of
+    :meth:`Problem.interval_blocks` and :meth:`Problem.chain` (module docstring
+    of :mod:`~casgear.orbits.coll_problem`), for one interval:
 
-    inputs ``X`` ((d+1) nx: the interval's states, node after node), ``xn``
-    (the next interval's start state), ``tn`` (d node times), ``h``, ``fr``,
-    ``wf`` (the interval's width and its start and width as fractions of its
-    segment), ``p``, ``s``/``sd``/``m`` (ns d, ns d, nsw d: excitation, its
-    rate and modes at the nodes), ``e``, ``v`` (the continuation parameter's
-    unit vector and ``ds/dlam`` at the nodes; zero without a parameter);
-    outputs ``rcol`` (d nx), ``rcont`` (nx), ``Aint`` ((nx+4)^2, column-major:
-    the interval transition in ``(x, a, b, lam, 1)``), ``Y`` (d nx x (nx+4),
-    the eliminated collocation states) and ``trJ`` (d: trace of ``f_x`` at the
-    nodes, the Liouville integral's)."""
+    input ``Z`` (one column per interval): the interval's states ``X`` ((d+1)
+    nx, node after node), the next interval's start state (nx), the node times
+    (d), ``h``, ``fr``, ``wf`` (the width, its start and width as fractions of
+    the segment), the excitation, its rate, the modes and ``v = ds/dlam`` at
+    the nodes (ns d, ns d, nsw d, ns d); ``p`` and ``e`` (the continuation
+    parameter's unit vector, zero without one).  Output (one column per
+    interval): ``rcol`` (d nx), ``rcont`` (nx), the transition's top rows
+    ``At`` (nx x (nx+4), column-major; its bottom rows are ``[0 I]``: the
+    transition in ``(x, a, b, lam, 1)``), ``Y`` (d nx x (nx+4), the
+    eliminated collocation states) and the trace of ``f_x`` at the nodes (d,
+    the Liouville integral's).  ``acc(P, At, r)``: the top rows ``P`` carried
+    through the chunk (``r = 1``: an interval that starts a segment, ``P``
+    restarts at ``[I 0]``), returning the last ``P``, ``P`` after and before
+    every interval."""
     nx, npar, ns = system.nx, system.n_params, system.n_exc
     d = tab.degree
     dz = DeadZones.of(system)
     nsw = dz.n if use_modes else 0
+    n4 = nx + 4
     tau = ca.SX.sym("tau")
     x = ca.SX.sym("x", nx)
     p = ca.SX.sym("p", npar)
@@ -518,16 +586,19 @@ def _make_linearisation(system, use_modes: bool, tab) -> dict[str, ca.Function]:
     fl = ca.jtimes(f, p, e) + (ca.jtimes(f, s, v) if ns else 0)
     node = ca.Function("node", [tau, x, p, s, sd, m, e, v], [f, fx, ft, fl])
 
-    Xv = ca.SX.sym("X", (d + 1) * nx)
-    xn = ca.SX.sym("xn", nx)
-    tn = ca.SX.sym("tn", d)
-    h, fr, wf = ca.SX.sym("h"), ca.SX.sym("fr"), ca.SX.sym("wf")
-    S, SD, Mo, V = (ca.SX.sym("s", ns * d), ca.SX.sym("sd", ns * d), ca.SX.sym("m", nsw * d),
-                    ca.SX.sym("v", ns * d))
+    sizes = [("X", (d + 1) * nx), ("xn", nx), ("tn", d), ("h", 1), ("fr", 1), ("wf", 1), ("s", ns * d),
+             ("sd", ns * d), ("m", nsw * d), ("v", ns * d)]
+    Z = ca.SX.sym("Z", sum(n for _, n in sizes))
+    part, o = {}, 0
+    for nm, n in sizes:
+        part[nm] = Z[o:o + n]
+        o += n
+    Xv, xn, tn, h, fr, wf = (part[k] for k in ("X", "xn", "tn", "h", "fr", "wf"))
+    S, SD, Mo, V = part["s"], part["sd"], part["m"], part["v"]
     Xk = [Xv[k * nx:(k + 1) * nx] for k in range(d + 1)]
     I = ca.SX.eye(nx)
     A = ca.SX.zeros(d * nx, d * nx)
-    rhs = ca.SX.zeros(d * nx, nx + 4)
+    rhs = ca.SX.zeros(d * nx, n4)
     rcol, trJ = [], []
     for j in range(d):
         fj, fxj, ftj, flj = node(tn[j], Xk[j + 1], p, S[j * ns:(j + 1) * ns], SD[j * ns:(j + 1) * ns],
@@ -549,30 +620,37 @@ def _make_linearisation(system, use_modes: bool, tab) -> dict[str, ca.Function]:
         rhs[rows, nx + 1] = dr_dt0 * fr + dr_dh * wf
         rhs[rows, nx + 2] = -h * flj
         rhs[rows, nx + 3] = r
-    rcol = ca.vertcat(*rcol)
-    Y = ca.solve(A, rhs)
-    DcY = ca.SX.zeros(nx, nx + 4)
+    Y = _block_solve(A, rhs, _pivot_order(tab.C[:, 1:]), nx)
+    DcY = ca.SX.zeros(nx, n4)
     xend = ca.SX.zeros(nx)
     for k in range(d + 1):
         xend = xend + float(tab.D[k]) * Xk[k]
         if k:
             DcY = DcY + float(tab.D[k]) * Y[(k - 1) * nx:k * nx, :]
     rcont = xn - xend
-    Aint = ca.SX.zeros(nx + 4, nx + 4)
-    Aint[:nx, :] = -DcY
-    Aint[:nx, :nx] = Aint[:nx, :nx] + float(tab.D[0]) * I
-    Aint[:nx, nx + 3] = Aint[:nx, nx + 3] - rcont
-    Aint[nx:, nx:] = ca.SX.eye(4)
+    At = -DcY
+    At[:, :nx] = At[:, :nx] + float(tab.D[0]) * I
+    At[:, nx + 3] = At[:, nx + 3] - rcont
     dn = ca.densify
-    blk = ca.Function("coll_lin_blk", [Xv, xn, tn, h, fr, wf, p, S, SD, Mo, e, V],
-                      [dn(rcol), dn(rcont), dn(ca.vec(Aint)), dn(ca.vec(Y)), dn(ca.vertcat(*trJ))])
-    n4 = nx + 4
-    P = ca.SX.sym("P", n4 * n4)
-    Ai = ca.SX.sym("Ai", n4 * n4)
-    r0 = ca.SX.sym("r0")
-    Pin = r0 * ca.vec(ca.SX.eye(n4)) + (1 - r0) * P
-    Pn = ca.mtimes(ca.reshape(Ai, n4, n4), ca.reshape(Pin, n4, n4))
-    acc = ca.Function("coll_lin_acc", [P, Ai, r0], [dn(ca.vec(Pn)), dn(Pin)])
+    out = ca.vertcat(ca.vertcat(*rcol), rcont, ca.vec(At), ca.vec(Y), ca.vertcat(*trJ))
+    one = ca.Function("coll_lin_one", [Z, p, e], [dn(out)])
+    K = FUSED_CHUNK
+    blk = one.map("coll_lin_blk", "serial", K, [1, 2], [])
+    blk = ca.Function("coll_lin_blk", blk.mx_in(), blk.call(blk.mx_in()))
+    P = ca.SX.sym("P", nx * n4)
+    Ats = ca.SX.sym("At", nx * n4, K)
+    rs = ca.SX.sym("r", 1, K)
+    E0 = ca.vec(ca.horzcat(I, ca.SX.zeros(nx, 4)))
+    Pk, nexts, ins = P, [], []
+    for k in range(K):
+        Pin = rs[k] * E0 + (1 - rs[k]) * Pk
+        Ak = ca.reshape(Ats[:, k], nx, n4)
+        Pm = ca.mtimes(Ak[:, :nx], ca.reshape(Pin, nx, n4))
+        Pm[:, nx:] = Pm[:, nx:] + Ak[:, nx:]
+        Pk = ca.vec(Pm)
+        ins.append(Pin)
+        nexts.append(Pk)
+    acc = ca.Function("coll_lin_acc", [P, Ats, rs], [dn(Pk), dn(ca.horzcat(*nexts)), dn(ca.horzcat(*ins))])
     return {"blk": blk, "acc": acc}
 
 
@@ -581,6 +659,6 @@ def linearisation_functions(system, use_modes: bool, tab, compiled: bool = True)
     degree and scheme; None where ``d nx`` exceeds :data:`COMPILED_BLOCK_MAX`."""
     if tab.degree * system.nx > COMPILED_BLOCK_MAX:
         return None
-    return node_functions(system, ("collocation_lin", bool(use_modes), tab.degree, tab.scheme),
+    return node_functions(system, ("collocation_lin", bool(use_modes), tab.degree, tab.scheme, FUSED_CHUNK),
                           lambda: _make_linearisation(system, use_modes, tab), compiled=compiled,
                           label=f"{system.name} (collocation linearisation, degree {tab.degree})")

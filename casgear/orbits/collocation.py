@@ -66,7 +66,7 @@ import numpy as np
 
 from casgear.errors import ConvergenceError, InputError, Status
 from casgear.orbits import floquet
-from casgear.orbits.coll_problem import MAX_REMESH, REMESH_RATIO, REMESH_SETTLE, Chain, Problem, equidistributed_mesh, uniform_mesh
+from casgear.orbits.coll_problem import MAX_REMESH, base_period, REMESH_RATIO, REMESH_SETTLE, Chain, Problem, equidistributed_mesh, uniform_mesh
 from casgear.orbits.coll_signature import (MERGE_TOL, MODE_TOL, SIMULTANEOUS_TOL, Boundary, Signature, Tableau,
                                            fixed_sigmas, lam_functions, signature_from_trajectory, tableau)
 from casgear.orbits.orbit import Collocation, PeriodicOrbit, sort_multipliers
@@ -152,7 +152,7 @@ class CollocationMethod(OrbitMethod):
         self._e = np.zeros(system.n_params)
         if self.index is not None:
             self._e[self.index] = 1.0
-        self._dTfun = None
+        self._dT_last = (None, 0.0)
 
     def short_step_for(self, ctx) -> float:
         # repeatedly short steps mean a signature that does not fit (a switching the
@@ -168,15 +168,9 @@ class CollocationMethod(OrbitMethod):
         """``dT/dlam`` of the base period (0 for autonomous orbits or without a parameter)."""
         if self.autonomous or self.index is None:
             return 0.0
-        if self._dTfun is None:
-            import casadi as ca
-
-            P = ca.MX.sym("p", self.system.n_params)
-            self._dTfun = ca.Function("dT", [P], [ca.jtimes(self.system.period(P), P, ca.DM(self._e))])
-            self._dT_last = (None, 0.0)
         key = np.asarray(p, dtype=float).tobytes()
-        if self._dT_last[0] != key:        # one CasADi call per parameter vector, not per use
-            self._dT_last = (key, float(self._dTfun(p)))
+        if self._dT_last[0] != key:        # one call per parameter vector, not per use
+            self._dT_last = (key, base_period(self.system, p, self._e)[1])
         return self._dT_last[1]
 
     def _window(self, p, period_guess=None):

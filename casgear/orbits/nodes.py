@@ -82,7 +82,7 @@ class NodeFunctions:
         if k not in self._maps:
             if len(self._maps) > 96:
                 self._maps.clear()
-            F = self.fns[name].mapaccum(int(n))
+            F = self.fns[name].mapaccum(int(n)) if n > 1 else self.fns[name]
             self._maps[k] = lambda *args, F=F, bufs={}: call(F, args, bufs)  # noqa: B006 - this map's buffers
         return self._maps[k]
 
