@@ -527,3 +527,54 @@ def test_equidistributed_mesh_keeps_segments_and_counts():
             assert m[0] == 0.0 and m[-1] == 1.0 and np.all(np.diff(m) > 0)
     ex = dz.periodic_orbit(case["x_guess"], case["params"])
     assert np.max(np.abs(orb.x0 - ex["x0"])) < 1e-10
+
+
+# ---------------------------------------------------------------------------
+# the fused (compiled) linearisation against the numpy condensation (issue 17.5)
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize("which", ["events", "autonomous"])
+def test_fused_linearisation_matches_the_numpy_condensation(dzsys, which):
+    """Both paths compute the same condensed system; they differ only by the
+    elimination order inside an interval block (static pivots against LAPACK's
+    partial pivoting), so by round-off times the blocks' condition (~1e2 here):
+    1e-11 relative is a bound with margin, a wrong sign or column gives O(1)."""
+    import copy
+
+    from casgear.orbits.collocation import CollocationMethod
+
+    if which == "events":
+        case = dz.CASES["double_sided_p1"]
+        # 60 intervals over 5 segments: not a multiple of the chunk, segment starts inside chunks
+        settings = Collocation(intervals_per_period=60, estimate_accuracy=False)
+        orb = solve_collocation(dzsys, _p(dzsys, case["params"]), x0=case["x_guess"], integrator=SEED,
+                                settings=settings)
+        assert orb.ok and len(orb.extra["events"]) == 4
+        system, par = dzsys, "omega"
+    else:
+        system = van_der_pol(mu=2.0)
+        orb = find_orbit(system, x0=[2.0, 0.0], period_guess=7.6,
+                         method=Collocation(intervals_per_period=44, estimate_accuracy=False))
+        assert orb.ok
+        par = "mu"
+    m = CollocationMethod(system, orb.p, index=list(system.params).index(par), autonomous=orb.autonomous,
+                          settings=orb.settings)
+    ctx, w = m.start(orb)
+    assert ctx.linearisation_functions() is not None and ctx.M % 8 != 0
+    w = w * (1 + 1e-6 * np.sin(np.arange(w.size)))       # off the solution: the residual columns matter
+    lam = float(orb.p[m.index])
+    plain = copy.copy(ctx)
+    plain.fused = False
+    a, b = m.linearize(ctx, w, lam), m.linearize(plain, w, lam)
+    assert "segp" in a.ev and "segp" not in b.ev
+    for name in ("A", "b", "q"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert np.max(np.abs(x - y)) <= 1e-11 * (1 + np.max(np.abs(y))), name
+    assert np.max(np.abs(a.F - b.F)) <= 1e-13 * a.xscale
+    cx = np.ones(system.nx)
+    for res in (True, False):
+        z = np.cos(np.arange(a.ch.nz))
+        da, db = ctx.back(a.ch, z, res), plain.back(b.ch, z, res)
+        assert np.max(np.abs(da - db)) <= 1e-11 * np.max(np.abs(db))
+    (d1, l1), (d2, l2) = a.solve(cx, 0.3, 0.1), b.solve(cx, 0.3, 0.1)
+    assert np.max(np.abs(d1 - d2)) <= 1e-11 * np.max(np.abs(d2)) and abs(l1 - l2) <= 1e-11 * abs(l2)
+    assert np.max(np.abs(a.multipliers() - b.multipliers())) <= 1e-11

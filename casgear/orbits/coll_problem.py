@@ -88,7 +88,7 @@ def _allocate(weights: np.ndarray, total: int) -> np.ndarray:
 
 
 def equidistributed_mesh(prob: "Problem", X: np.ndarray, tb: np.ndarray, intervals: int,
-                         floor: float = MESH_FLOOR) -> tuple[list[np.ndarray], float]:
+                         floor: float = MESH_FLOOR, above: float = 0.0) -> tuple[list[np.ndarray] | None, float]:
     """The mesh that equidistributes the collocation error indicator of the
     solution ``X`` (boundary times ``tb``) over ``intervals`` intervals, and
     how far the current mesh is from it.
@@ -113,6 +113,9 @@ def equidistributed_mesh(prob: "Problem", X: np.ndarray, tb: np.ndarray, interva
     ratio : float
         ``max_i h_i rho_i`` over the mean ``sum_i h_i rho_i / M`` on the
         current mesh: 1 when it is equidistributed.
+
+    With ``above``, the mesh is None when ``ratio <= above`` (not built: the
+    caller keeps the current one).
     """
     d = prob.tab.degree
     t0, h = prob.interval_times(tb)
@@ -140,6 +143,8 @@ def equidistributed_mesh(prob: "Problem", X: np.ndarray, tb: np.ndarray, interva
     rho = rho + (floor * mean if mean > 0 else 1.0)
     m = h * rho
     ratio = float(np.max(m) / (m.sum() / M))
+    if ratio <= above:
+        return None, ratio
     nseg = prob.nb - 1
     Iseg = np.bincount(seg, weights=m, minlength=nseg)
     Nseg = _allocate(Iseg, int(intervals))
@@ -163,7 +168,7 @@ class Chain:
     sensitivities ``tP``/``tq`` (in ``z``), the window-end ``P``/``q``, and
     what the back-substitution needs (``prefix``, ``segp``, ``Y``)."""
 
-    __slots__ = ("Pseg", "qseg", "tP", "tq", "P", "q", "prefix", "segp", "Y", "nz", "i_T", "i_l")
+    __slots__ = ("Pseg", "qseg", "tP", "tq", "P", "q", "prefix", "segp", "Y", "nz", "i_T", "i_l", "fused")
 
 
 class Problem:
@@ -457,6 +462,7 @@ class Problem:
         _, Pn, Pin = lf.accumulated("acc", nc)(np.eye(nx, n4).ravel(order="F"), Atp, reset)
         last = self.first + self.N - 1
         return {"X": X, "te": te, "Ttot": Ttot, "tb": tb, "t0": t0, "h": h, "tn": tn,
+                "_fused": (lf, nc, Pin, out[o2:o3]),
                 "rcol": out[:d * nx, :M].T.reshape(M, d, nx), "rcont": out[d * nx:o1, :M].T,
                 "trJ": out[o3:, :M].T,
                 "Y": Yv.T.reshape(M, n4, d * nx).transpose(0, 2, 1),
@@ -586,6 +592,7 @@ class Problem:
         ch = Chain()
         ch.Pseg, ch.qseg, ch.tP, ch.tq, ch.P, ch.q = Pseg, qseg, tP, tq, P, q
         ch.prefix, ch.segp, ch.Y, ch.nz, ch.i_T, ch.i_l = prefix, segp, Y, nz, i_T, i_l
+        ch.fused = ev.get("_fused")
         if cache:
             ev["_chain"] = ch
         return ch
@@ -600,6 +607,15 @@ class Problem:
         seg = self.seg_of
         one = np.ones((M, 1)) if residual else np.zeros((M, 1))
         v = np.concatenate([dXs[seg], tb_d[seg][:, None], tb_d[seg + 1][:, None], np.full((M, 1), dl), one], axis=1)
+        if ch.fused is not None:
+            lf, nc, Pin, Yraw = ch.fused
+            vp = np.zeros((Pin.shape[1], nx + 4))
+            vp[:M] = v
+            dX = lf.mapped("back", nc)(Pin, Yraw, vp.T)[0][:, :M].T.reshape(M, d + 1, nx)
+            parts = [dX.ravel(), tb_d[self.ev_b]]
+            if self.autonomous:
+                parts.append([z[ch.i_T]])
+            return np.concatenate(parts)
         dX0 = np.einsum("imk,ik->im", ch.prefix[:, :nx, :], v)
         da, db = tb_d[seg], tb_d[seg + 1]
         Y = ch.Y

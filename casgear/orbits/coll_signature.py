@@ -651,7 +651,18 @@ def _make_linearisation(system, use_modes: bool, tab) -> dict[str, ca.Function]:
         ins.append(Pin)
         nexts.append(Pk)
     acc = ca.Function("coll_lin_acc", [P, Ats, rs], [dn(Pk), dn(ca.horzcat(*nexts)), dn(ca.horzcat(*ins))])
-    return {"blk": blk, "acc": acc}
+    # back-substitution: the interval's start state from its segment's (the top rows P of
+    # the running product before it, applied to v = (dx_seg, da, db, dlam, 1 or 0)), then
+    # its collocation states from Y
+    Pb = ca.SX.sym("P", nx * n4)
+    Yb = ca.SX.sym("Y", d * nx * n4)
+    vb = ca.SX.sym("v", n4)
+    dx0 = ca.mtimes(ca.reshape(Pb, nx, n4), vb)
+    dxc = -ca.mtimes(ca.reshape(Yb, d * nx, n4), ca.vertcat(dx0, vb[nx:]))
+    bk1 = ca.Function("coll_lin_back1", [Pb, Yb, vb], [dn(ca.vertcat(dx0, dxc))])
+    bk = bk1.map("coll_lin_back", "serial", K, [], [])
+    bk = ca.Function("coll_lin_back", bk.mx_in(), bk.call(bk.mx_in()))
+    return {"blk": blk, "acc": acc, "back": bk}
 
 
 def linearisation_functions(system, use_modes: bool, tab, compiled: bool = True) -> NodeFunctions | None:

@@ -401,11 +401,10 @@ class CollocationMethod(OrbitMethod):
             # along a branch the predictor re-meshes (from the accepted point, as AUTO-07p
             # does: no extra correction); here only find_orbit's solve (lam None)
             if lam is None and prob.remeshed < MAX_REMESH:
-                mesh, ratio = equidistributed_mesh(prob, X, tb, self.intervals)
                 # a mesh this step's re-mesh made is taken closer to equidistribution
-                adapted = ratio > (REMESH_SETTLE if prob.remeshed else REMESH_RATIO)
-                if not adapted:
-                    mesh = None
+                mesh, ratio = equidistributed_mesh(prob, X, tb, self.intervals,
+                                                   above=REMESH_SETTLE if prob.remeshed else REMESH_RATIO)
+                adapted = mesh is not None
         else:
             want = np.maximum(1, np.round(self.intervals * np.diff(tb) / Ttot))
             if np.any(np.abs(want - prob.N) > np.maximum(1.0, 0.3 * want)):
@@ -450,8 +449,9 @@ class CollocationMethod(OrbitMethod):
                 pass
         if not force and self.settings.adaptive_mesh and np.min(prob.durations(wn)) > 1e-9 * prob.Ttot:
             X, te, Ttot = ctx.unpack(w)
-            mesh, ratio = equidistributed_mesh(ctx, X, ctx.boundary_times(te, Ttot), self.intervals)
-            if ratio > REMESH_SETTLE:
+            mesh, ratio = equidistributed_mesh(ctx, X, ctx.boundary_times(te, Ttot), self.intervals,
+                                               above=REMESH_SETTLE)
+            if mesh is not None:
                 # the accepted orbit's mesh is far from equidistributing its error: the
                 # predicted orbit on the equidistributed mesh, the predicted boundary times
                 xf = self._predicted_trajectory(ctx, w, lam, tw, tl, sigma)
