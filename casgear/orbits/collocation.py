@@ -120,12 +120,15 @@ class _CollLin(CondensedLinearisation):
         self.A, self.b, self.q = A, b, q
         self.Px = P[:, :nx].copy()
         self.Pl = P[:, ch.i_l].copy()
+        self._factors = None
 
     def back(self, z, dl, residual):
         return self.prob.back(self.ch, np.append(z, dl), residual)
 
     def factors(self):
-        return self.prob.factors(self.ev, ch=self.ch)
+        if self._factors is None:        # the orbit's and the multipliers' (one linearisation, one product)
+            self._factors = self.prob.factors(self.ev, ch=self.ch)
+        return self._factors
 
 
 # ---------------------------------------------------------------------------
@@ -704,10 +707,8 @@ class CollocationMethod(OrbitMethod):
                                         "x_ref": prob.x_ref.tolist(), "normal": prob.f_ref.tolist()}
             if np.all(np.isfinite(mu_)):
                 extra["trivial_multiplier_defect"] = float(np.min(np.abs(np.asarray(mu_) - 1.0)))
-        xf = prob.trajectory(X, tb)
         k = prob.periods
-        points = xf(prob.tau0 + np.arange(k) * Ttot / k)
-        points[0] = X[0, 0]
+        points = _section_points(prob, X, tb, Ttot)
         good = st.ok and np.all(np.isfinite(w))
         return PeriodicOrbit(
             system=self.system, p=prob.p.copy(), x0=X[0, 0].copy(), periods=k, cycle0=prob.cycle0,
@@ -742,10 +743,7 @@ class CollocationMethod(OrbitMethod):
             out["extrema"] = ext
         else:
             out["extrema"] = {nm: (float(Xs[:, i].min()), float(Xs[:, i].max())) for i, nm in enumerate(sysm.states)}
-        k = prob.periods
-        xf = prob.trajectory(X, tb)
-        pts = xf(prob.tau0 + np.arange(k) * Ttot / k)
-        pts[0] = X[0, 0]
+        pts = _section_points(prob, X, tb, Ttot)
         out["poincare"] = poincare_outputs(sysm, prob.p, pts, prob.cycle0, prob.T if not prob.autonomous else Ttot)
         return out
 
@@ -947,6 +945,17 @@ def resegment(orbit_or_problem, *, fixed=None) -> Signature:
     return signature_from_trajectory(prob.system, prob.p, xf, tau0=prob.tau0, duration=float(tb[-1] - tb[0]),
                                      fixed=fixed, samples=samples, events=prob.settings.events,
                                      compiled=prob.settings.compiled)
+
+
+def _section_points(prob: Problem, X, tb, Ttot) -> np.ndarray:
+    """The orbit's states at the window's base-period boundaries (the first is
+    the start state ``X[0, 0]`` itself)."""
+    k = prob.periods
+    if k == 1:
+        return X[0, 0][None, :].copy()
+    points = prob.trajectory(X, tb)(prob.tau0 + np.arange(k) * Ttot / k)
+    points[0] = X[0, 0]
+    return points
 
 
 def saltation_defects(orbit: PeriodicOrbit) -> dict[str, float]:

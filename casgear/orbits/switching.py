@@ -46,9 +46,23 @@ class DeadZones:
         return system.cached("orbits_dead_zones", lambda: cls(system))
 
     # --- numbers ---------------------------------------------------------------
+    def _hw_fns(self):
+        """``hw(p, e) -> (b, db/dp e)`` through buffers (a DM call costs ~50x more:
+        collocation asks at every Newton iterate)."""
+        from casgear.orbits.nodes import node_functions
+
+        def make():
+            P = ca.SX.sym("p", self.system.n_params)
+            E = ca.SX.sym("e", self.system.n_params)
+            b = self._sw.half_width(P)
+            return {"hw": ca.Function("dz_hw", [P, E], [ca.densify(b), ca.densify(ca.jtimes(b, P, E))])}
+
+        return node_functions(self.system, "dead_zone_half_widths", make, compiled=False)
+
     def half_width(self, p) -> np.ndarray:
         """``b[n]`` at the parameter vector ``p`` (numeric)."""
-        return np.asarray(self._sw.half_width(np.asarray(p, dtype=float)), dtype=float).ravel()
+        p = np.asarray(p, dtype=float)
+        return self._hw_fns().mapped("hw", 1)(p, np.zeros_like(p))[0].ravel()
 
     def contact(self, d: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Branch codes (+1, 0, -1) of deflections ``d`` (shape ``(n, ...)``)."""
@@ -71,16 +85,10 @@ class DeadZones:
         return self._sw.rhs_mode(tau, x, p, s, m)
 
     def half_width_rate(self, p: np.ndarray, index: int) -> np.ndarray:
-        """``d b / d p[index]`` (numeric; a compiled-once CasADi function)."""
-        def make():
-            P = ca.MX.sym("p", self.system.n_params)
-            E = ca.MX.sym("e", self.system.n_params)
-            return ca.Function("db", [P, E], [ca.jtimes(self._sw.half_width(P), P, E)])
-
-        fn = self.system.cached("orbits_dead_zones_db", make)
+        """``d b / d p[index]`` (numeric)."""
         e = np.zeros(self.system.n_params)
         e[index] = 1.0
-        return np.asarray(fn(np.asarray(p, dtype=float), e), dtype=float).ravel()
+        return self._hw_fns().mapped("hw", 1)(np.asarray(p, dtype=float), e)[1].ravel()
 
     # --- along a trajectory ---------------------------------------------------
     def _defl_fns(self, compiled: bool):
