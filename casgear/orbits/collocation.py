@@ -196,7 +196,12 @@ class CollocationMethod(OrbitMethod):
         return prob
 
     def _set_phase(self, prob: Problem, x_ref) -> None:
-        g = self.system.f(0.0, np.asarray(x_ref, dtype=float), prob.p)
+        x_ref = np.asarray(x_ref, dtype=float)
+        if self.system.n_exc == 0 and not prob.use_modes:
+            # the node function (buffered; System.f is a DM call)
+            g = prob.fns.mapped("f", 1)(0.0, x_ref, prob.p, np.zeros(0), np.zeros(0))[0].ravel()
+        else:
+            g = self.system.f(0.0, x_ref, prob.p)
         gn = float(np.linalg.norm(g))
         if not (np.isfinite(gn) and gn > 0):
             raise InputError("x0: the vector field vanishes there (an equilibrium); an autonomous orbit's guess must "

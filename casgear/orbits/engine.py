@@ -37,14 +37,14 @@ class Point:
     """An accepted (or trial) point: the method's context and unknowns, the
     linearisation there, the unit tangent in ``(x0, lam)`` and ``w``."""
 
-    __slots__ = ("ctx", "w", "lam", "lin", "x0", "tx", "tl", "tw", "mu", "det", "iters", "s", "_profile",
+    __slots__ = ("ctx", "w", "lam", "lin", "x0", "tx", "tl", "tw", "_mu", "_mut", "det", "iters", "s", "_profile",
                  "_orbit", "meth", "key")
 
     def __init__(self, meth, ctx, w, lam, lin, iters=0):
         self.meth, self.ctx, self.w, self.lam, self.lin, self.iters = meth, ctx, w, float(lam), lin, iters
         self.x0 = np.asarray(lin.x0, dtype=float).copy()
         self.tx = self.tl = self.tw = None
-        self.mu = None
+        self._mu = self._mut = None
         self.det = 0.0
         self.s = 0.0
         self._profile = None
@@ -52,13 +52,24 @@ class Point:
         self.key = None
 
     @property
+    def mu(self):
+        return self._mu
+
+    @mu.setter
+    def mu(self, value):
+        self._mu = value
+        self._mut = None
+
+    @property
     def mut(self) -> np.ndarray:
         """The multipliers the tests see: all of a forced orbit's; an autonomous
         orbit's without its trivial one (the one nearest 1: the flow's direction)."""
-        mu = self.mu
+        mu = self._mu
         if mu is None or not self.meth.autonomous or mu.size == 0 or not np.all(np.isfinite(mu)):
             return mu
-        return np.delete(mu, int(np.argmin(np.abs(mu - 1.0))))
+        if self._mut is None:        # once per point (the tests ask many times)
+            self._mut = np.delete(mu, int(np.argmin(np.abs(mu - 1.0))))
+        return self._mut
 
     @property
     def profile(self):
