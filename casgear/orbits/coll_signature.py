@@ -670,6 +670,31 @@ def linearisation_functions(system, use_modes: bool, tab, compiled: bool = True)
     degree and scheme; None where ``d nx`` exceeds :data:`COMPILED_BLOCK_MAX`."""
     if tab.degree * system.nx > COMPILED_BLOCK_MAX:
         return None
+    fp = None
+    if compiled:
+        fp = system.cached(("collocation_lin_fingerprint", bool(use_modes), tab.degree, tab.scheme),
+                           lambda: _linearisation_fingerprint(system, use_modes, tab))
     return node_functions(system, ("collocation_lin", bool(use_modes), tab.degree, tab.scheme, FUSED_CHUNK),
                           lambda: _make_linearisation(system, use_modes, tab), compiled=compiled,
-                          label=f"{system.name} (collocation linearisation, degree {tab.degree})")
+                          label=f"{system.name} (collocation linearisation, degree {tab.degree})",
+                          fingerprint=fp, names={"blk": "coll_lin_blk", "acc": "coll_lin_acc",
+                                                 "back": "coll_lin_back"})
+
+
+def _linearisation_fingerprint(system, use_modes: bool, tab) -> str:
+    """Everything :func:`_make_linearisation`'s functions depend on: the vector
+    field's CasADi function (the system's ``rhs``; with modes the dead zones'
+    ``rhs_mode``), the dimensions, the tableau, the chunk, CasADi's version and
+    the generator's source (this module, :mod:`casgear.solve.compiled`)."""
+    import hashlib
+
+    from casgear.solve import compiled as cmod
+
+    field = DeadZones.of(system)._sw.rhs_mode if use_modes else system.rhs
+    ser = field.serialize()
+    h = hashlib.sha256()
+    h.update(ser.encode() if isinstance(ser, str) else bytes(ser))
+    dz = DeadZones.of(system)
+    h.update(repr(("collocation_lin", system.nx, system.n_params, system.n_exc, dz.n if use_modes else 0,
+                   tab.degree, tab.scheme, FUSED_CHUNK, ca.__version__, cmod.generator_digest(__file__))).encode())
+    return h.hexdigest()

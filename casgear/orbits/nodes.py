@@ -87,9 +87,10 @@ class NodeFunctions:
         return self._maps[k]
 
 
-def _compile(label: str, fns: dict[str, ca.Function]) -> dict[str, ca.Function]:
+def _compile(label: str, fns: dict[str, ca.Function], fingerprint: str | None = None) -> dict[str, ca.Function]:
     """``fns`` as compiled C (cached by content hash); the interpreted
-    functions, with one warning, when no compiler works."""
+    functions, with one warning, when no compiler works.  ``fingerprint``:
+    also record the library under it (:func:`node_functions`)."""
     from casgear.solve import compiled
 
     names = sorted(fns)
@@ -104,6 +105,8 @@ def _compile(label: str, fns: dict[str, ca.Function]) -> dict[str, ca.Function]:
         if path is None:
             path = compiled.build_library([fns[nm] for nm in names], label=label)
             compiled.index_store(fp, path)
+        if fingerprint is not None:
+            compiled.index_store(fingerprint, path)
         try:
             return {nm: ca.external(fns[nm].name(), str(path)) for nm in names}
         except RuntimeError as exc:
@@ -115,13 +118,30 @@ def _compile(label: str, fns: dict[str, ca.Function]) -> dict[str, ca.Function]:
 
 
 def node_functions(system, key, make: Callable[[], dict[str, ca.Function]], *, compiled: bool = True,
-                   label: str = "") -> NodeFunctions:
+                   label: str = "", fingerprint: str | None = None,
+                   names: dict[str, str] | None = None) -> NodeFunctions:
     """The :class:`NodeFunctions` ``make()`` builds, compiled or not, cached on
-    ``system`` under ``key``."""
+    ``system`` under ``key``.
+
+    ``fingerprint`` (with ``names``, the CasADi name of every function
+    ``make()`` returns): a digest of everything ``make()``'s functions depend
+    on (the model's CasADi functions, the generator's source, the settings).
+    A library recorded under it is loaded without calling ``make()`` -- for
+    functions whose construction costs more than their use (the fused
+    collocation linearisation: ~0.1 s of SX building per System object)."""
     def build():
+        if compiled and fingerprint is not None and names:
+            from casgear.solve import compiled as cmod
+
+            try:
+                path = cmod.index_lookup(fingerprint)
+                if path is not None:
+                    return NodeFunctions({k: ca.external(v, str(path)) for k, v in names.items()})
+            except (RuntimeError, OSError, cmod.CompileError):
+                pass                      # build it (below)
         fns = make()
         if compiled:
-            fns = _compile(label or f"{system.name} (orbit nodes)", fns)
+            fns = _compile(label or f"{system.name} (orbit nodes)", fns, fingerprint=fingerprint)
         return NodeFunctions(fns)
 
     return system.cached(("orbit_nodes", key, bool(compiled)), build)
