@@ -22,8 +22,9 @@ Problems (each solved by both codes, alternating, one thread each):
   harmonic ``2 cos t`` at ``mu = 0.1``, NTST 100.
 
 casgear: ``find_orbit`` then ``continuation`` at the defaults (collocation,
-adaptive mesh of 64 intervals, degree 4), the ``find_orbit`` inside the timing
-(AUTO's start is too); a warm-up run first (code generation and the compiled
+adaptive mesh of 64 intervals, degree 4; one van der Pol row with AUTO's step
+bound ``ds_max = 0.2`` instead of the default 0.05), the ``find_orbit`` inside
+the timing (AUTO's start is too); a warm-up run first (code generation and the compiled
 cache are not timed).  AUTO: the equation compiled once with gfortran and
 linked with the package's objects; each run is one process with
 ``OMP_NUM_THREADS=1`` (its start-up, a few ms, inside the timing).  Times are
@@ -386,7 +387,7 @@ def auto_deadzone(exe: Path, workdir: Path, ntst: int, dsmax: float):
     return total, sorted(folds), npts
 
 
-def casgear_vdp(intervals: int, adaptive: bool = True):
+def casgear_vdp(intervals: int, adaptive: bool = True, ds_max: float | None = None):
     from casgear.model.examples import van_der_pol
     from casgear.orbits import Collocation, continuation, find_orbit
 
@@ -395,7 +396,7 @@ def casgear_vdp(intervals: int, adaptive: bool = True):
     # the start AUTO gets: the harmonic 2 cos t and its period 2 pi
     o = find_orbit(s, x0=[2.0, 0.0], period_guess=2 * np.pi,
                    method=Collocation(intervals_per_period=intervals, adaptive_mesh=adaptive), estimate_accuracy=False)
-    br = continuation(o, "mu", (0.1, 5.0))
+    br = continuation(o, "mu", (0.1, 5.0), ds_max=ds_max)
     dt = time.process_time() - t
     mu_b = np.array([q.p[0] for q in br.points])
     errs = {}
@@ -487,7 +488,9 @@ def main(argv=None) -> int:
             for key, fn in ((("AUTO-07p", "NTST 100"), lambda: auto_vdp(exe_v, wd, 100, 0.2)),
                             (("casgear", "64 adaptive"), lambda: casgear_vdp(64)),
                             (("casgear", "100 adaptive"), lambda: casgear_vdp(100)),
-                            (("casgear", "64 uniform"), lambda: casgear_vdp(64, adaptive=False))):
+                            (("casgear", "64 uniform"), lambda: casgear_vdp(64, adaptive=False)),
+                            # AUTO's step bound (DSMAX 0.2, in its own norm) instead of the default 0.05
+                            (("casgear", "64 ad., ds_max .2"), lambda: casgear_vdp(64, ds_max=0.2))):
                 dt, errs, npts = fn()
                 best = rows.get(key)
                 if best is None or dt < best[0]:
@@ -496,7 +499,7 @@ def main(argv=None) -> int:
         base = rows[("AUTO-07p", "NTST 100")][0]
         for (code, mesh), (dt, errs, npts) in rows.items():
             e = "  ".join(f"mu={m:g}: {errs.get(m, float('nan')):.1e}" for m in (1.0, 2.0, 5.0))
-            print(f"  {code:9s} {mesh:12s} {dt:7.3f} s  x{dt / base:5.2f}  points {npts:4d}  {e}")
+            print(f"  {code:9s} {mesh:17s} {dt:7.3f} s  x{dt / base:5.2f}  points {npts:4d}  {e}")
     return 0
 
 

@@ -578,3 +578,36 @@ def test_fused_linearisation_matches_the_numpy_condensation(dzsys, which):
     (d1, l1), (d2, l2) = a.solve(cx, 0.3, 0.1), b.solve(cx, 0.3, 0.1)
     assert np.max(np.abs(d1 - d2)) <= 1e-11 * np.max(np.abs(d2)) and abs(l1 - l2) <= 1e-11 * abs(l2)
     assert np.max(np.abs(a.multipliers() - b.multipliers())) <= 1e-11
+
+
+# ---------------------------------------------------------------------------
+# an accuracy target instead of an interval count (issue 17.3)
+# ---------------------------------------------------------------------------
+def test_accuracy_target_grows_the_mesh_until_the_estimate_meets_it():
+    from casgear.orbits import continuation
+
+    mu = 2.0
+    sysm = van_der_pol(mu=mu)
+    coarse = find_orbit(sysm, method=Collocation(intervals_per_period=8))
+    assert coarse.ok and coarse.accuracy > 1e-7            # 8 intervals are far from the target
+    orb = find_orbit(sysm, method=Collocation(intervals_per_period=8, accuracy=1e-10))
+    assert orb.ok
+    rec = orb.extra["accuracy_target"]
+    assert rec["met"] and rec["rounds"] >= 1 and rec["intervals_first"] == 8
+    assert orb.accuracy <= 1e-10
+    n = orb.settings.intervals_per_period
+    assert n > 8 and orb.extra["intervals"] == n == rec["intervals"]
+    # the estimate is honest: the period against DOP853 (rtol 1e-13) from the orbit's own start
+    ref = van_der_pol_period(mu, orb.x0, orb.period)
+    assert abs(orb.period - ref) <= 1e-9 * ref
+    assert abs(orb.period - ref) <= 1.1 * orb.extra["period_accuracy"] + 1e-11 * ref
+    # a continuation from it keeps the mesh size the target asked for
+    br = continuation(orb, "mu", (2.0, 2.1))
+    assert br.ok and all(q.extra["intervals"] == n for q in br.points)
+
+
+def test_accuracy_target_is_validated():
+    for bad in (0.0, -1e-9, float("nan"), "1e-9x"):
+        with pytest.raises(InputError, match="accuracy"):
+            Collocation(accuracy=bad)
+    assert Collocation().accuracy is None and Collocation(accuracy=1e-9).accuracy == 1e-9

@@ -92,6 +92,10 @@ __all__ = [
 ]
 
 
+#: Most intervals per base period an accuracy target may ask for (``Collocation(accuracy=)``).
+ACCURACY_MAX_INTERVALS = 4096
+
+
 # ---------------------------------------------------------------------------
 # the linearisation
 # ---------------------------------------------------------------------------
@@ -774,6 +778,21 @@ class CollocationMethod(OrbitMethod):
         t0 = prob.tau0
         w2 = prob2.initial_values(lambda t: xf(t0 + np.mod(np.atleast_1d(t) - t0, Ttot)))
         return m2, prob2, w2
+
+    def grown(self, accuracy, target):
+        """Intervals for the accuracy target: ``x0`` is a mesh point, where the
+        error falls as ``M^-q`` (``q = 2d`` Gauss-Legendre, ``2d - 1`` Radau),
+        so ``M (accuracy / target)^(1/q)``, times 1.25 (a margin against the
+        pre-asymptotic range), at least 1.25x and at most 8x per round, capped
+        at :data:`ACCURACY_MAX_INTERVALS` per base period."""
+        st = self.settings
+        n = st.intervals_per_period
+        if n >= ACCURACY_MAX_INTERVALS or not (math.isfinite(accuracy) and accuracy > target):
+            return None
+        q = 2 * st.degree if st.scheme == "legendre" else 2 * st.degree - 1
+        f = min(max(1.25 * (accuracy / target) ** (1.0 / q), 1.25), 8.0)
+        n2 = min(ACCURACY_MAX_INTERVALS, max(int(math.ceil(n * f)), n + 1))
+        return self.like(settings=dataclasses.replace(st, intervals_per_period=n2))
 
     def refined(self):
         st = dataclasses.replace(self.settings, intervals_per_period=2 * self.settings.intervals_per_period,

@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 import time
 from typing import Any
 
@@ -240,10 +241,12 @@ def _loop(m, ctx, w, *, tol, max_iter, max_reseg, line_search=True, show_progres
 
 
 def solve(m, ctx, w, *, estimate_accuracy: bool = True, show_progress: bool = False,
-          t_start: float | None = None) -> PeriodicOrbit:
+          t_start: float | None = None, grow: bool = True) -> PeriodicOrbit:
     """The orbit of a method from its initial unknowns: the shared Newton loop
     (:func:`_loop`), the :class:`PeriodicOrbit` (with the checks of a
-    dense pass), and the accuracy estimate at twice the resolution."""
+    dense pass), the accuracy estimate at twice the resolution, and (``grow``,
+    settings with an ``accuracy`` target) more resolution until it is met
+    (:func:`_meet_accuracy`)."""
     t_start = time.perf_counter() if t_start is None else t_start
     st = m.settings
     out, resegs, history, iters, status = _loop(m, ctx, w, tol=st.tol, max_iter=st.max_iter,
@@ -265,11 +268,47 @@ def solve(m, ctx, w, *, estimate_accuracy: bool = True, show_progress: bool = Fa
                                  iterations=iters, history=history)
     if "resegmentations" in orbit.extra:
         orbit.extra["resegmentations"] = resegs
-    if orbit.ok and estimate_accuracy:
+    target = getattr(st, "accuracy", None) if grow else None
+    if orbit.ok and (estimate_accuracy or target is not None):
         acc, info = _accuracy(m, orbit)
         orbit.extra.update(info)
         orbit = orbit.replace(accuracy=acc)
+    if target is not None and orbit.ok:
+        orbit = _meet_accuracy(m, orbit, target, t_start)
     return orbit.replace(seconds=time.perf_counter() - t_start)
+
+
+#: Re-solves an accuracy target may take (``Collocation(accuracy=)``).
+ACCURACY_ROUNDS = 4
+
+
+def _meet_accuracy(m, orbit, target: float, t_start: float):
+    """Solve on more resolution (:meth:`OrbitMethod.grown`) until the accuracy
+    estimate is at most ``target``; ``extra["accuracy_target"]`` records the
+    outcome, and a target not met warns (the orbit stays a solution)."""
+    first = orbit.extra.get("intervals")
+    rounds = 0
+    while not (orbit.accuracy <= target) and rounds < ACCURACY_ROUNDS:
+        m2 = m.grown(float(orbit.accuracy), target)
+        if m2 is None:
+            break
+        try:
+            ctx, w = m2.transfer(orbit)
+        except (ConvergenceError, InputError):
+            break
+        new = solve(m2, ctx, w, estimate_accuracy=True, t_start=t_start, grow=False)
+        if not new.ok:
+            break
+        m, orbit = m2, new
+        rounds += 1
+    met = bool(orbit.accuracy <= target)
+    orbit.extra["accuracy_target"] = {"target": float(target), "met": met, "rounds": rounds,
+                                      "intervals_first": first, "intervals": orbit.extra.get("intervals")}
+    if not met:
+        warnings.warn(f"accuracy = {target:g}: not met (estimate {orbit.accuracy:.3g} after {rounds} re-solves at "
+                      f"{orbit.extra.get('intervals')} intervals); the orbit is the last solve's", RuntimeWarning,
+                      stacklevel=3)
+    return orbit
 
 
 def _accuracy(m, orbit) -> tuple[float, dict]:

@@ -196,6 +196,16 @@ class Collocation:
         whenever the mesh is far from it (segment boundaries stay on the
         events and breakpoints); False: equal intervals per segment, in
         proportion to the segments' durations.
+    accuracy : float, optional
+        An accuracy target instead of an interval count (issue 17.3):
+        ``find_orbit`` solves again on more intervals (``intervals_per_period``
+        is the first count) until the orbit's accuracy estimate
+        (``orbit.accuracy``, the max-norm change of ``x0`` on a mesh refined
+        twice) is at most this, in at most :data:`ACCURACY_ROUNDS` rounds and
+        :data:`ACCURACY_MAX_INTERVALS` intervals per base period.  The
+        orbit's settings carry the count reached, so a continuation from it
+        keeps that mesh size; ``orbit.extra["accuracy_target"]`` says whether
+        the target was met.  None (default): the interval count as given.
     """
 
     degree: int = 4
@@ -209,6 +219,7 @@ class Collocation:
     estimate_accuracy: bool = True
     compiled: bool = True
     adaptive_mesh: bool = True
+    accuracy: float | None = None
 
     name = "collocation"
 
@@ -226,6 +237,8 @@ class Collocation:
         object.__setattr__(self, "estimate_accuracy", bool(self.estimate_accuracy))
         object.__setattr__(self, "compiled", bool(self.compiled))
         object.__setattr__(self, "adaptive_mesh", bool(self.adaptive_mesh))
+        if self.accuracy is not None:
+            object.__setattr__(self, "accuracy", check_float("accuracy", self.accuracy, "-", lo=0, lo_open=True))
 
     def as_dict(self) -> dict[str, Any]:
         return {"method": self.name, **asdict(self)}

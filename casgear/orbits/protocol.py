@@ -371,6 +371,12 @@ class OrbitMethod(ABC):
             return None
         return ctx, w + sigma * tw, lam + sigma * tl
 
+    def grown(self, accuracy: float, target: float) -> "OrbitMethod | None":
+        """A method of more resolution, expected to bring the accuracy estimate
+        ``accuracy`` to ``target`` (the settings' accuracy target), or None
+        when the method has no such setting or reached its limit."""
+        return None
+
     def accept(self, ctx, w, lam, lin) -> tuple[bool, Any, np.ndarray]:
         """``(ok, ctx, w)`` of a converged point: ok False with a new context and
         unknowns when the point does not fit its context (collocation: a
