@@ -183,7 +183,7 @@ class CollocationMethod(OrbitMethod):
     def _window(self, p, period_guess=None):
         if self.autonomous:
             return 0.0, float(period_guess)
-        T = self.system.base_period(p)
+        T = base_period(self.system, p)
         return self.cycle0 * T, self.periods * T
 
     def _fixed(self):
@@ -524,7 +524,7 @@ class CollocationMethod(OrbitMethod):
         if self.autonomous:
             Ttot_new, tau0_new = Ttot + sigma * dTtot, 0.0
         else:
-            T_new = float(self.system.base_period(p_new))
+            T_new = base_period(self.system, p_new)
             Ttot_new, tau0_new = prob.periods * T_new, prob.cycle0 * T_new
 
         def xf(tau):

@@ -23,36 +23,42 @@ def call(F: ca.Function, args, buffers: dict | None = None) -> list[np.ndarray]:
     conversions: 30x faster than a DM call for ~10^4 columns).  An argument
     with a single column is broadcast over a mapped function's columns.
     Outputs are dense ``(rows, cols)`` arrays, new on every call.
-    ``buffers``: the caller's dict for ``F`` alone, where the buffer and the
-    sizes are kept per thread (a buffer is not shared between threads)."""
+    ``buffers``: the caller's dict for ``F`` alone, where the buffer, the
+    sizes and the input arrays (bound to the buffer once, the arguments copied
+    in) are kept per thread (a buffer is not shared between threads)."""
     key = threading.get_ident()
     ent = None if buffers is None else buffers.get(key)
     if ent is None:
         buf, run = F.buffer()
-        ent = (buf, run, [F.size_in(i) for i in range(F.n_in())], [F.size_out(i) for i in range(F.n_out())])
+        size_in = [F.size_in(i) for i in range(F.n_in())]
+        ins = [np.empty((c, r)) for r, c in size_in]
+        for i, a in enumerate(ins):
+            buf.set_arg(i, memoryview(a))
+        ent = (buf, run, size_in, [F.size_out(i) for i in range(F.n_out())], ins)
         if buffers is not None:
             buffers[key] = ent
-    buf, run, size_in, size_out = ent
-    keep = []
+    buf, run, size_in, size_out, ins = ent
     for i, a in enumerate(args):
         r, c = size_in[i]
         a = np.asarray(a, dtype=float)
-        if a.size == r * c:
+        n = a.size
+        if n == r * c:
             a = a.reshape(c, r) if a.ndim == 1 or c == 1 else a.reshape(r, c).T
-        elif a.size == r:
-            a = np.broadcast_to(a.reshape(1, r), (c, r))
+        elif n == r:
+            a = a.reshape(1, r)                      # broadcast over the columns
         else:
             raise ValueError(f"{F.name()}: input {i} has {a.size} values, expected {r} x {c}")
-        a = np.ascontiguousarray(a)
-        keep.append(a)
-        buf.set_arg(i, memoryview(a))
+        np.copyto(ins[i], a)
     outs = []
     for i, (r, c) in enumerate(size_out):
         o = np.empty((c, r))
         outs.append(o)
-        buf.set_res(i, memoryview(o))
+        _set_res(buf, i, memoryview(o))
     run()
     return [o.T for o in outs]
+
+
+_set_res = ca._casadi.FunctionBuffer_set_res
 
 
 class NodeFunctions:
