@@ -40,7 +40,7 @@ from casgear.orbits.coll_signature import (FUSED_CHUNK, Signature, collocation_f
                                            period_functions, tableau)
 from casgear.orbits.switching import DeadZones
 
-__all__ = ["Problem", "Chain", "uniform_mesh", "equidistributed_mesh", "MESH_FLOOR", "REMESH_RATIO", "REMESH_SETTLE", "MAX_REMESH"]
+__all__ = ["Problem", "Chain", "uniform_mesh", "equidistributed_mesh", "sample_polynomials", "MESH_FLOOR", "REMESH_RATIO", "REMESH_SETTLE", "MAX_REMESH"]
 
 #: Floor of the mesh monitor's density, as a fraction of its mean: every
 #: segment keeps a share of the intervals near its share of the window, and a
@@ -56,6 +56,15 @@ REMESH_SETTLE = 1.15
 #: Successive re-meshes of one solve (a coarse solution's monitor is rough: the
 #: first re-mesh from equal intervals may need another).
 MAX_REMESH = 2
+
+
+def sample_polynomials(Bv: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """The interval polynomials ``X`` (M, d+1, nx) at the samples whose basis
+    values are ``Bv`` (ns, d+1): ``(M ns, nx)``, interval after interval (one
+    matrix product; an ``einsum`` over the intervals costs ~6x more)."""
+    M, k, nx = X.shape
+    Y = Bv @ X.transpose(1, 0, 2).reshape(k, M * nx)        # (ns, M nx)
+    return Y.reshape(Bv.shape[0], M, nx).transpose(1, 0, 2).reshape(-1, nx)
 
 
 def base_period(system, p, e=None):
@@ -693,7 +702,7 @@ class Problem:
         s = (np.arange(ns_) + 0.5) / ns_
         tt = (t0[:, None] + s[None, :] * h[:, None]).ravel()
         Bv = tab.basis(s)
-        Xs = np.einsum("sk,ikx->isx", Bv, X).reshape(-1, self.nx)
+        Xs = sample_polynomials(Bv, X)
         seg = np.repeat(self.seg_of, ns_)
         S, _ = self.excitation_points(tt, seg)
         n = tt.size

@@ -66,7 +66,7 @@ import numpy as np
 
 from casgear.errors import ConvergenceError, InputError, Status
 from casgear.orbits import floquet
-from casgear.orbits.coll_problem import MAX_REMESH, base_period, REMESH_RATIO, REMESH_SETTLE, Chain, Problem, equidistributed_mesh, uniform_mesh
+from casgear.orbits.coll_problem import MAX_REMESH, base_period, sample_polynomials, REMESH_RATIO, REMESH_SETTLE, Chain, Problem, equidistributed_mesh, uniform_mesh
 from casgear.orbits.coll_signature import (MERGE_TOL, MODE_TOL, SIMULTANEOUS_TOL, Boundary, Signature, Tableau,
                                            fixed_sigmas, lam_functions, signature_from_trajectory, tableau)
 from casgear.orbits.orbit import Collocation, PeriodicOrbit, sort_multipliers
@@ -739,7 +739,7 @@ class CollocationMethod(OrbitMethod):
         s = np.arange(ns_) / ns_
         tt = (t0[:, None] + s[None, :] * h[:, None]).ravel()
         Bv = tab.basis(s)
-        Xs = np.einsum("sk,ikx->isx", Bv, X).reshape(-1, prob.nx)
+        Xs = sample_polynomials(Bv, X)
         out: dict[str, Any] = {}
         if prob.dz is not None:
             seg = np.repeat(prob.seg_of, ns_)
