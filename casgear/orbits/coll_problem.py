@@ -217,6 +217,10 @@ class Problem:
         self.E = self.ev_b.size
         self.ev_var = np.array([bd[j].var for j in self.ev_b], dtype=int)
         self.ev_level = np.array([bd[j].level for j in self.ev_b], dtype=float)
+        # no event and a fixed window: every segment's duration is fixed and positive
+        # (no step can collapse one: Newton's admissible fraction is 1 without a check)
+        self.rigid = (self.E == 0 and not autonomous and self.nb > 1
+                      and float(np.min(np.diff(self.sigma))) >= 1e-12)
         self.dz = DeadZones.of(system)
         self.use_modes = bool(settings.events) and self.dz is not None
         self.nsw = self.dz.n if self.use_modes else 0

@@ -311,7 +311,7 @@ class CollocationMethod(OrbitMethod):
         w = np.asarray(w, dtype=float)
         if not np.all(np.isfinite(w)):
             raise ConvergenceError("collocation: non-finite unknowns")
-        if np.min(prob.durations(w)) <= 0:
+        if not prob.rigid and np.min(prob.durations(w)) <= 0:
             raise ConvergenceError("collocation: a segment collapsed (an event passed its neighbour boundary)")
         if prob.linearisation_functions() is not None:
             # fused: the parameter column comes with the interval condensation
@@ -376,6 +376,8 @@ class CollocationMethod(OrbitMethod):
 
     def max_step(self, ctx, w, dw):
         prob = ctx
+        if prob.rigid:
+            return 1.0
         X, te, Ttot = prob.unpack(w)
         tb = prob.boundary_times(te, Ttot)
         dX, dte, dT = prob.unpack(dw)
