@@ -373,11 +373,11 @@ class Problem:
         """Residuals at ``w`` and (``jac``) the linearisation.
 
         With the fused linearisation (:meth:`linearisation_functions`) the
-        interval condensation is done here, in one compiled call (``Y``,
-        ``Aint``, their running products ``prefix``/``segp``); ``lam = (e,
-        dT_dlam)`` (the continuation parameter's unit vector and the base
-        period's rate) adds its column, :meth:`chain` then only chains the
-        segments."""
+        interval condensation is done here, in two compiled calls (``Y`` and
+        the transitions' top rows, then their running products ``prefix`` and
+        ``segp``, restarted at each segment); ``lam = (e, dT_dlam)`` (the
+        continuation parameter's unit vector and the base period's rate) adds
+        its column; :meth:`chain` then only chains the segments."""
         tab, nx, M, d = self.tab, self.nx, self.M, self.tab.degree
         X, te, Ttot = self.unpack(w)
         tb = self.boundary_times(te, Ttot)
