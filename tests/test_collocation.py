@@ -527,3 +527,87 @@ def test_equidistributed_mesh_keeps_segments_and_counts():
             assert m[0] == 0.0 and m[-1] == 1.0 and np.all(np.diff(m) > 0)
     ex = dz.periodic_orbit(case["x_guess"], case["params"])
     assert np.max(np.abs(orb.x0 - ex["x0"])) < 1e-10
+
+
+# ---------------------------------------------------------------------------
+# the fused (compiled) linearisation against the numpy condensation (issue 17.5)
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize("which", ["events", "autonomous"])
+def test_fused_linearisation_matches_the_numpy_condensation(dzsys, which):
+    """Both paths compute the same condensed system; they differ only by the
+    elimination order inside an interval block (static pivots against LAPACK's
+    partial pivoting), so by round-off times the blocks' condition (~1e2 here):
+    1e-11 relative is a bound with margin, a wrong sign or column gives O(1)."""
+    import copy
+
+    from casgear.orbits.collocation import CollocationMethod
+
+    if which == "events":
+        case = dz.CASES["double_sided_p1"]
+        # 60 intervals over 5 segments: not a multiple of the chunk, segment starts inside chunks
+        settings = Collocation(intervals_per_period=60, estimate_accuracy=False)
+        orb = solve_collocation(dzsys, _p(dzsys, case["params"]), x0=case["x_guess"], integrator=SEED,
+                                settings=settings)
+        assert orb.ok and len(orb.extra["events"]) == 4
+        system, par = dzsys, "omega"
+    else:
+        system = van_der_pol(mu=2.0)
+        orb = find_orbit(system, x0=[2.0, 0.0], period_guess=7.6,
+                         method=Collocation(intervals_per_period=44, estimate_accuracy=False))
+        assert orb.ok
+        par = "mu"
+    m = CollocationMethod(system, orb.p, index=list(system.params).index(par), autonomous=orb.autonomous,
+                          settings=orb.settings)
+    ctx, w = m.start(orb)
+    assert ctx.linearisation_functions() is not None and ctx.M % 8 != 0
+    w = w * (1 + 1e-6 * np.sin(np.arange(w.size)))       # off the solution: the residual columns matter
+    lam = float(orb.p[m.index])
+    plain = copy.copy(ctx)
+    plain.fused = False
+    a, b = m.linearize(ctx, w, lam), m.linearize(plain, w, lam)
+    assert "segp" in a.ev and "segp" not in b.ev
+    for name in ("A", "b", "q"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert np.max(np.abs(x - y)) <= 1e-11 * (1 + np.max(np.abs(y))), name
+    assert np.max(np.abs(a.F - b.F)) <= 1e-13 * a.xscale
+    cx = np.ones(system.nx)
+    for res in (True, False):
+        z = np.cos(np.arange(a.ch.nz))
+        da, db = ctx.back(a.ch, z, res), plain.back(b.ch, z, res)
+        assert np.max(np.abs(da - db)) <= 1e-11 * np.max(np.abs(db))
+    (d1, l1), (d2, l2) = a.solve(cx, 0.3, 0.1), b.solve(cx, 0.3, 0.1)
+    assert np.max(np.abs(d1 - d2)) <= 1e-11 * np.max(np.abs(d2)) and abs(l1 - l2) <= 1e-11 * abs(l2)
+    assert np.max(np.abs(a.multipliers() - b.multipliers())) <= 1e-11
+
+
+# ---------------------------------------------------------------------------
+# an accuracy target instead of an interval count (issue 17.3)
+# ---------------------------------------------------------------------------
+def test_accuracy_target_grows_the_mesh_until_the_estimate_meets_it():
+    from casgear.orbits import continuation
+
+    mu = 2.0
+    sysm = van_der_pol(mu=mu)
+    coarse = find_orbit(sysm, method=Collocation(intervals_per_period=8))
+    assert coarse.ok and coarse.accuracy > 1e-7            # 8 intervals are far from the target
+    orb = find_orbit(sysm, method=Collocation(intervals_per_period=8, accuracy=1e-10))
+    assert orb.ok
+    rec = orb.extra["accuracy_target"]
+    assert rec["met"] and rec["rounds"] >= 1 and rec["intervals_first"] == 8
+    assert orb.accuracy <= 1e-10
+    n = orb.settings.intervals_per_period
+    assert n > 8 and orb.extra["intervals"] == n == rec["intervals"]
+    # the estimate is honest: the period against DOP853 (rtol 1e-13) from the orbit's own start
+    ref = van_der_pol_period(mu, orb.x0, orb.period)
+    assert abs(orb.period - ref) <= 1e-9 * ref
+    assert abs(orb.period - ref) <= 1.1 * orb.extra["period_accuracy"] + 1e-11 * ref
+    # a continuation from it keeps the mesh size the target asked for
+    br = continuation(orb, "mu", (2.0, 2.1))
+    assert br.ok and all(q.extra["intervals"] == n for q in br.points)
+
+
+def test_accuracy_target_is_validated():
+    for bad in (0.0, -1e-9, float("nan"), "1e-9x"):
+        with pytest.raises(InputError, match="accuracy"):
+            Collocation(accuracy=bad)
+    assert Collocation().accuracy is None and Collocation(accuracy=1e-9).accuracy == 1e-9

@@ -36,10 +36,11 @@ from typing import Any, Callable
 import numpy as np
 
 from casgear.errors import ConvergenceError
-from casgear.orbits.coll_signature import Signature, collocation_functions, tableau
+from casgear.orbits.coll_signature import (FUSED_CHUNK, Signature, collocation_functions, linearisation_functions,
+                                           period_functions, tableau)
 from casgear.orbits.switching import DeadZones
 
-__all__ = ["Problem", "Chain", "uniform_mesh", "equidistributed_mesh", "MESH_FLOOR", "REMESH_RATIO", "REMESH_SETTLE", "MAX_REMESH"]
+__all__ = ["Problem", "Chain", "uniform_mesh", "equidistributed_mesh", "sample_polynomials", "MESH_FLOOR", "REMESH_RATIO", "REMESH_SETTLE", "MAX_REMESH"]
 
 #: Floor of the mesh monitor's density, as a fraction of its mean: every
 #: segment keeps a share of the intervals near its share of the window, and a
@@ -55,6 +56,23 @@ REMESH_SETTLE = 1.15
 #: Successive re-meshes of one solve (a coarse solution's monitor is rough: the
 #: first re-mesh from equal intervals may need another).
 MAX_REMESH = 2
+
+
+def sample_polynomials(Bv: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """The interval polynomials ``X`` (M, d+1, nx) at the samples whose basis
+    values are ``Bv`` (ns, d+1): ``(M ns, nx)``, interval after interval (one
+    matrix product; an ``einsum`` over the intervals costs ~6x more)."""
+    M, k, nx = X.shape
+    Y = Bv @ X.transpose(1, 0, 2).reshape(k, M * nx)        # (ns, M nx)
+    return Y.reshape(Bv.shape[0], M, nx).transpose(1, 0, 2).reshape(-1, nx)
+
+
+def base_period(system, p, e=None):
+    """``T(p)`` (and with ``e``, ``(T, dT/dp e)``) through the buffered
+    :func:`~casgear.orbits.coll_signature.period_functions`."""
+    p = np.asarray(p, dtype=float)
+    T, dT = period_functions(system).mapped("T", 1)(p, np.zeros_like(p) if e is None else e)
+    return float(T[0, 0]) if e is None else (float(T[0, 0]), float(dT[0, 0]))
 
 
 def uniform_mesh(intervals: int, durations: np.ndarray, total: float) -> list[np.ndarray]:
@@ -79,7 +97,7 @@ def _allocate(weights: np.ndarray, total: int) -> np.ndarray:
 
 
 def equidistributed_mesh(prob: "Problem", X: np.ndarray, tb: np.ndarray, intervals: int,
-                         floor: float = MESH_FLOOR) -> tuple[list[np.ndarray], float]:
+                         floor: float = MESH_FLOOR, above: float = 0.0) -> tuple[list[np.ndarray] | None, float]:
     """The mesh that equidistributes the collocation error indicator of the
     solution ``X`` (boundary times ``tb``) over ``intervals`` intervals, and
     how far the current mesh is from it.
@@ -104,6 +122,9 @@ def equidistributed_mesh(prob: "Problem", X: np.ndarray, tb: np.ndarray, interva
     ratio : float
         ``max_i h_i rho_i`` over the mean ``sum_i h_i rho_i / M`` on the
         current mesh: 1 when it is equidistributed.
+
+    With ``above``, the mesh is None when ``ratio <= above`` (not built: the
+    caller keeps the current one).
     """
     d = prob.tab.degree
     t0, h = prob.interval_times(tb)
@@ -131,6 +152,8 @@ def equidistributed_mesh(prob: "Problem", X: np.ndarray, tb: np.ndarray, interva
     rho = rho + (floor * mean if mean > 0 else 1.0)
     m = h * rho
     ratio = float(np.max(m) / (m.sum() / M))
+    if ratio <= above:
+        return None, ratio
     nseg = prob.nb - 1
     Iseg = np.bincount(seg, weights=m, minlength=nseg)
     Nseg = _allocate(Iseg, int(intervals))
@@ -154,7 +177,7 @@ class Chain:
     sensitivities ``tP``/``tq`` (in ``z``), the window-end ``P``/``q``, and
     what the back-substitution needs (``prefix``, ``segp``, ``Y``)."""
 
-    __slots__ = ("Pseg", "qseg", "tP", "tq", "P", "q", "prefix", "segp", "Y", "nz", "i_T", "i_l")
+    __slots__ = ("Pseg", "qseg", "tP", "tq", "P", "q", "prefix", "segp", "Y", "nz", "i_T", "i_l", "fused")
 
 
 class Problem:
@@ -185,7 +208,7 @@ class Problem:
         self.nx = system.nx
         self.tau0 = float(tau0)
         self.Ttot = float(Ttot)
-        self.T = float(system.base_period(p)) if not autonomous else float("nan")
+        self.T = base_period(system, self.p) if not autonomous else float("nan")
         bd = sig.boundaries
         self.nb = len(bd)
         self.kind = np.array([b.kind == "event" for b in bd])
@@ -194,6 +217,10 @@ class Problem:
         self.E = self.ev_b.size
         self.ev_var = np.array([bd[j].var for j in self.ev_b], dtype=int)
         self.ev_level = np.array([bd[j].level for j in self.ev_b], dtype=float)
+        # no event and a fixed window: every segment's duration is fixed and positive
+        # (no step can collapse one: Newton's admissible fraction is 1 without a check)
+        self.rigid = (self.E == 0 and not autonomous and self.nb > 1
+                      and float(np.min(np.diff(self.sigma))) >= 1e-12)
         self.dz = DeadZones.of(system)
         self.use_modes = bool(settings.events) and self.dz is not None
         self.nsw = self.dz.n if self.use_modes else 0
@@ -219,6 +246,10 @@ class Problem:
         self.wfrac = np.concatenate([np.diff(m) for m in self.mesh])  # interval width, fraction of its segment
         self.fns = collocation_functions(system, self.use_modes, bool(getattr(settings, "compiled", False)))
         self._exc_cache = None
+        # the fused linearisation (one compiled call for every interval's residuals and
+        # condensed transition; False: the numpy path, also where d nx is too large)
+        self.fused = True
+        self._linfns = None
         self._blocks0 = None             # the constant parts of the interval blocks
         self._T_memo: dict = {}
         self.x_ref = self.f_ref = None   # phase condition (autonomous)
@@ -282,7 +313,7 @@ class Problem:
             if T is None:
                 if len(memo) > 64:
                     memo.clear()
-                T = memo[key] = float(self.system.base_period(q.p))
+                T = memo[key] = base_period(self.system, q.p)
             q.T = T
             q.Ttot = self.periods * T
             q.tau0 = self.cycle0 * T
@@ -327,7 +358,26 @@ class Problem:
         return np.asarray(S).reshape(ns, t.size), np.asarray(dS).reshape(ns, t.size) / self.T
 
     # --- residual and linearisation ----------------------------------------
-    def evaluate(self, w, jac: bool = True) -> dict[str, Any]:
+    def linearisation_functions(self):
+        """The fused linearisation's functions (:func:`~casgear.orbits.coll_signature.linearisation_functions`),
+        None when not used."""
+        if not self.fused:
+            return None
+        if self._linfns is None:
+            fns = linearisation_functions(self.system, self.use_modes, self.tab,
+                                          bool(getattr(self.settings, "compiled", False)))
+            self._linfns = False if fns is None else fns
+        return self._linfns or None
+
+    def evaluate(self, w, jac: bool = True, lam=None) -> dict[str, Any]:
+        """Residuals at ``w`` and (``jac``) the linearisation.
+
+        With the fused linearisation (:meth:`linearisation_functions`) the
+        interval condensation is done here, in two compiled calls (``Y`` and
+        the transitions' top rows, then their running products ``prefix`` and
+        ``segp``, restarted at each segment); ``lam = (e, dT_dlam)`` (the
+        continuation parameter's unit vector and the base period's rate) adds
+        its column; :meth:`chain` then only chains the segments."""
         tab, nx, M, d = self.tab, self.nx, self.M, self.tab.degree
         X, te, Ttot = self.unpack(w)
         tb = self.boundary_times(te, Ttot)
@@ -339,19 +389,23 @@ class Problem:
         Xn = X[:, 1:, :].reshape(M * d, nx).T             # (nx, M d)
         mn = self.sig.modes[seg_n].T.astype(float) if self.nsw else np.zeros((0, M * d))
         N = M * d
-        if jac:
+        lf = self.linearisation_functions() if jac else None
+        if lf is not None:
+            out = self._fused(lf, X, te, Ttot, tb, t0, h, tn, S, dS, mn, lam)
+        elif jac:
             f, fx, ft = self.fns.mapped("fj", N)(tflat[None, :], Xn, self.p, S, dS, mn)
             fx = np.asarray(fx).reshape(nx, N, nx).transpose(1, 0, 2).reshape(M, d, nx, nx)
             ft = np.asarray(ft).reshape(nx, N).T.reshape(M, d, nx)
         else:
             f = self.fns.mapped("f", N)(tflat[None, :], Xn, self.p, S, mn)[0]
-        f = np.asarray(f).reshape(nx, N).T.reshape(M, d, nx)
-        rcol = np.einsum("jk,ikn->ijn", tab.C, X) - h[:, None, None] * f
-        Xend = np.einsum("k,ikn->in", tab.D, X)
-        Xnext = np.roll(X[:, 0, :], -1, axis=0)
-        rcont = Xnext - Xend
-        out = {"X": X, "te": te, "Ttot": Ttot, "tb": tb, "t0": t0, "h": h, "tn": tn, "f": f,
-               "rcol": rcol, "rcont": rcont}
+        if lf is None:
+            f = np.asarray(f).reshape(nx, N).T.reshape(M, d, nx)
+            rcol = np.einsum("jk,ikn->ijn", tab.C, X) - h[:, None, None] * f
+            Xend = np.einsum("k,ikn->in", tab.D, X)
+            Xnext = np.roll(X[:, 0, :], -1, axis=0)
+            rcont = Xnext - Xend
+            out = {"X": X, "te": te, "Ttot": Ttot, "tb": tb, "t0": t0, "h": h, "tn": tn, "f": f,
+                   "rcol": rcol, "rcont": rcont}
         # switching conditions at the events: the state at an event is the start of the next segment
         if self.E:
             Xe = X[self.first[self.ev_b], 0, :]          # (E, nx)
@@ -369,9 +423,65 @@ class Problem:
             out["rev"] = np.zeros(0)
         if self.autonomous:
             out["rphase"] = np.array([self.f_ref @ (X[0, 0] - self.x_ref)])
-        if jac:
+        if jac and lf is None:
             out["fx"], out["ft"] = fx, ft
         return out
+
+    def _fused(self, lf, X, te, Ttot, tb, t0, h, tn, S, dS, mn, lam) -> dict[str, Any]:
+        """The fused linearisation (:meth:`evaluate`): one call of the compiled
+        interval function mapped over the chunks of intervals, one of the
+        running product (restarted at each segment's first interval)."""
+        nx, M, d = self.nx, self.M, self.tab.degree
+        n4 = nx + 4
+        K = FUSED_CHUNK
+        nc = -(-M // K)
+        Mp = nc * K
+
+        def cols(a, k):                                   # (k, M d) node-major -> (d k, M)
+            return a.reshape(k, M, d).transpose(2, 0, 1).reshape(d * k, M)
+
+        ns = S.shape[0]
+        if lam is None:
+            e = np.zeros(self.system.n_params)
+        else:
+            e, dTl = lam
+        nsw = mn.shape[0]
+        rows = [X.reshape(M, (d + 1) * nx).T, np.roll(X[:, 0, :], -1, axis=0).T, tn.T, h[None, :],
+                self.frac[None, :], self.wfrac[None, :]]
+        if ns:
+            V = np.zeros((ns, M * d)) if lam is None else -dS * tn.ravel()[None, :] * (dTl / self.T)
+            rows += [cols(S, ns), cols(dS, ns)]
+        if nsw:
+            rows.append(cols(mn, nsw))
+        if ns:
+            rows.append(cols(V, ns))
+        nrow = sum(r.shape[0] for r in rows)
+        Z = np.zeros((Mp, nrow))                          # column-major (rows, Mp) as the buffer wants
+        o = 0
+        for r in rows:
+            Z[:M, o:o + r.shape[0]] = r.T
+            o += r.shape[0]
+        out = lf.mapped("blk", nc)(Z.T, self.p, e)[0]     # (rows, Mp)
+        nA, nY = nx * n4, d * nx * n4
+        o1, o2, o3 = d * nx + nx, d * nx + nx + nA, d * nx + nx + nA + nY
+        At, Yv = out[o1:o2, :M], out[o2:o3, :M]
+        if not (np.all(np.isfinite(At)) and np.all(np.isfinite(Yv))):
+            raise ConvergenceError("collocation: singular interval block")
+        Atp = np.empty((nA, Mp))
+        Atp[:, :M] = At
+        Atp[:, M:] = np.eye(nx, n4).ravel(order="F")[:, None]
+        reset = np.zeros((1, Mp))
+        reset[0, self.first] = 1.0
+        _, Pn, Pin = lf.accumulated("acc", nc)(np.eye(nx, n4).ravel(order="F"), Atp, reset)
+        last = self.first + self.N - 1
+        return {"X": X, "te": te, "Ttot": Ttot, "tb": tb, "t0": t0, "h": h, "tn": tn,
+                "_fused": (lf, nc, Pin, out[o2:o3]),
+                "rcol": out[:d * nx, :M].T.reshape(M, d, nx), "rcont": out[d * nx:o1, :M].T,
+                "trJ": out[o3:, :M].T,
+                "Y": Yv.T.reshape(M, n4, d * nx).transpose(0, 2, 1),
+                "prefix": Pin[:, :M].T.reshape(M, n4, nx).transpose(0, 2, 1),
+                "segp": Pn[:, last].T.reshape(-1, n4, nx).transpose(0, 2, 1),
+                "lam": lam is not None}
 
     @staticmethod
     def residual_vector(ev) -> np.ndarray:
@@ -412,10 +522,12 @@ class Problem:
         ``fl`` (M, d, nx) and ``gl`` (E,): the explicit parameter derivatives of
         the field at the nodes and of the switching conditions (None: no
         parameter); ``dT_dlam``: the base period's (forced orbits)."""
-        if "_chain" in ev and fl is None:
+        if "_chain" in ev and fl is None and gl is None:
             return ev["_chain"]
         tab, nx, M, d = self.tab, self.nx, self.M, self.tab.degree
         I = np.eye(nx)
+        if "segp" in ev:
+            return self._chain_segments(ev, ev["prefix"], ev["segp"], ev["Y"], gl, dT_dlam, cache=not ev["lam"])
         A, Bm, ga, gb = self.interval_blocks(ev)
         h = ev["h"]
         glam = np.zeros((M, d, nx)) if fl is None else -(h[:, None, None] * fl)
@@ -444,6 +556,14 @@ class Problem:
                 prefix[i] = P
                 P = Aint[i] @ P
             segp[j] = P
+        return self._chain_segments(ev, prefix, segp, Y, gl, dT_dlam, cache=fl is None)
+
+    def _chain_segments(self, ev, prefix, segp, Y, gl, dT_dlam, cache: bool) -> Chain:
+        """The segments' transitions ``segp`` chained over the window, the event
+        times eliminated (:meth:`chain`)."""
+        nx = self.nx
+        I = np.eye(nx)
+        nb, nseg = self.nb, self.nb - 1
         aut = self.autonomous
         nz = nx + int(aut) + 1
         i_T = nx if aut else -1
@@ -485,7 +605,8 @@ class Problem:
         ch = Chain()
         ch.Pseg, ch.qseg, ch.tP, ch.tq, ch.P, ch.q = Pseg, qseg, tP, tq, P, q
         ch.prefix, ch.segp, ch.Y, ch.nz, ch.i_T, ch.i_l = prefix, segp, Y, nz, i_T, i_l
-        if fl is None:
+        ch.fused = ev.get("_fused")
+        if cache:
             ev["_chain"] = ch
         return ch
 
@@ -499,6 +620,15 @@ class Problem:
         seg = self.seg_of
         one = np.ones((M, 1)) if residual else np.zeros((M, 1))
         v = np.concatenate([dXs[seg], tb_d[seg][:, None], tb_d[seg + 1][:, None], np.full((M, 1), dl), one], axis=1)
+        if ch.fused is not None:
+            lf, nc, Pin, Yraw = ch.fused
+            vp = np.zeros((Pin.shape[1], nx + 4))
+            vp[:M] = v
+            dX = lf.mapped("back", nc)(Pin, Yraw, vp.T)[0][:, :M].T.reshape(M, d + 1, nx)
+            parts = [dX.ravel(), tb_d[self.ev_b]]
+            if self.autonomous:
+                parts.append([z[ch.i_T]])
+            return np.concatenate(parts)
         dX0 = np.einsum("imk,ik->im", ch.prefix[:, :nx, :], v)
         da, db = tb_d[seg], tb_d[seg + 1]
         Y = ch.Y
@@ -576,7 +706,7 @@ class Problem:
         s = (np.arange(ns_) + 0.5) / ns_
         tt = (t0[:, None] + s[None, :] * h[:, None]).ravel()
         Bv = tab.basis(s)
-        Xs = np.einsum("sk,ikx->isx", Bv, X).reshape(-1, self.nx)
+        Xs = sample_polynomials(Bv, X)
         seg = np.repeat(self.seg_of, ns_)
         S, _ = self.excitation_points(tt, seg)
         n = tt.size

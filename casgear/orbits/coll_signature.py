@@ -441,6 +441,19 @@ def _make_functions(sysm, use_modes: bool) -> dict[str, ca.Function]:
 
 
 
+def period_functions(system) -> NodeFunctions:
+    """``T(p, e) -> (T, dT/dp e)``: the base period and its derivative along
+    ``e``, called through buffers (a DM call of ``system.period`` costs ~50x
+    more; the collocation problem asks for ``T`` at every Newton iterate)."""
+    def make():
+        p = ca.SX.sym("p", system.n_params)
+        e = ca.SX.sym("e", system.n_params)
+        T = system.period(p)
+        return {"T": ca.Function("coll_T", [p, e], [ca.densify(T), ca.densify(ca.jtimes(T, p, e))])}
+
+    return node_functions(system, ("collocation_period",), make, compiled=False)
+
+
 def collocation_functions(system, use_modes: bool, compiled: bool = True) -> NodeFunctions:
     """The node functions of :func:`_make_functions`, compiled once per system."""
     return node_functions(system, ("collocation", bool(use_modes)), lambda: _make_functions(system, use_modes),
@@ -473,3 +486,215 @@ def lam_functions(system, use_modes: bool, compiled: bool = True) -> NodeFunctio
 
     return node_functions(system, ("collocation_lam", bool(use_modes)), make, compiled=compiled,
                           label=f"{system.name} (collocation, parameter derivatives)")
+
+
+# ---------------------------------------------------------------------------
+# the compiled linearisation (all intervals in one call)
+# ---------------------------------------------------------------------------
+#: Largest ``d nx`` (an interval block's size) for which the interval
+#: condensation is generated as C with a symbolic dense solve
+#: (:func:`linearisation_functions`); above it the numpy path (batched LAPACK
+#: solves) is used, since the symbolic solve grows as ``(d nx)^3``.
+COMPILED_BLOCK_MAX = 32
+#: Intervals per call of the compiled fused functions (the problem's intervals
+#: are padded to a multiple of it; the mapped call runs over the chunks).
+FUSED_CHUNK = 8
+
+
+def _pivot_order(C: np.ndarray) -> list[int]:
+    """Row order of Gaussian elimination with partial pivoting on ``C``."""
+    A = np.array(C, dtype=float)
+    n = A.shape[0]
+    perm = list(range(n))
+    for k in range(n):
+        q = k + int(np.argmax(np.abs(A[k:, k])))
+        A[[k, q]] = A[[q, k]]
+        perm[k], perm[q] = perm[q], perm[k]
+        A[k + 1:, k:] -= np.outer(A[k + 1:, k] / A[k, k], A[k, k:])
+    return perm
+
+
+def _block_solve(A, B, order: list[int], nx: int):
+    """``A \\ B`` (SX) for the collocation block ``A = C (x) I - h diag(f_x)``:
+    Gaussian elimination in the block-row order that partial pivoting gives
+    ``C`` (the node blocks' constant part; ``h f_x`` is a perturbation of it
+    on a mesh that resolves the orbit), rows inside a block in their order.
+    The structural zeros of the ``c I`` blocks are skipped (SX simplifies
+    ``0 x``), so this costs about half of a general symbolic solve."""
+    rows = [k * nx + i for k in order for i in range(nx)]
+    A = A[rows, :]
+    B = B[rows, :]
+    n = A.shape[0]
+    U = [[A[i, j] for j in range(n)] for i in range(n)]
+    R = [B[i, :] for i in range(n)]
+    for k in range(n):
+        inv = 1 / U[k][k]
+        for i in range(k + 1, n):
+            if ca.is_equal(U[i][k], 0):
+                continue
+            lik = U[i][k] * inv
+            for j in range(k + 1, n):
+                if not ca.is_equal(U[k][j], 0):
+                    U[i][j] = U[i][j] - lik * U[k][j]
+            R[i] = R[i] - lik * R[k]
+    Xr = [None] * n
+    for i in range(n - 1, -1, -1):
+        r = R[i]
+        for j in range(i + 1, n):
+            if not ca.is_equal(U[i][j], 0):
+                r = r - U[i][j] * Xr[j]
+        Xr[i] = r / U[i][i]
+    return ca.vertcat(*Xr)
+
+
+def _make_linearisation(system, use_modes: bool, tab) -> dict[str, ca.Function]:
+    """``blk``: the residuals and the condensed transition of
+    :data:`FUSED_CHUNK` intervals, and ``acc``: the running product of their
+    transitions (restarted at each segment's first interval).  The algebra of
+    :meth:`Problem.interval_blocks` and :meth:`Problem.chain` (module docstring
+    of :mod:`~casgear.orbits.coll_problem`), for one interval:
+
+    input ``Z`` (one column per interval): the interval's states ``X`` ((d+1)
+    nx, node after node), the next interval's start state (nx), the node times
+    (d), ``h``, ``fr``, ``wf`` (the width, its start and width as fractions of
+    the segment), the excitation, its rate, the modes and ``v = ds/dlam`` at
+    the nodes (ns d, ns d, nsw d, ns d); ``p`` and ``e`` (the continuation
+    parameter's unit vector, zero without one).  Output (one column per
+    interval): ``rcol`` (d nx), ``rcont`` (nx), the transition's top rows
+    ``At`` (nx x (nx+4), column-major; its bottom rows are ``[0 I]``: the
+    transition in ``(x, a, b, lam, 1)``), ``Y`` (d nx x (nx+4), the
+    eliminated collocation states) and the trace of ``f_x`` at the nodes (d,
+    the Liouville integral's).  ``acc(P, At, r)``: the top rows ``P`` carried
+    through the chunk (``r = 1``: an interval that starts a segment, ``P``
+    restarts at ``[I 0]``), returning the last ``P``, ``P`` after and before
+    every interval."""
+    nx, npar, ns = system.nx, system.n_params, system.n_exc
+    d = tab.degree
+    dz = DeadZones.of(system)
+    nsw = dz.n if use_modes else 0
+    n4 = nx + 4
+    tau = ca.SX.sym("tau")
+    x = ca.SX.sym("x", nx)
+    p = ca.SX.sym("p", npar)
+    s = ca.SX.sym("s", ns)
+    sd = ca.SX.sym("sd", ns)
+    e = ca.SX.sym("e", npar)
+    v = ca.SX.sym("v", ns)
+    m, f = _field(system, dz, use_modes, tau, x, p, s)
+    fx = ca.jacobian(f, x)
+    ft = ca.jacobian(f, tau) + (ca.mtimes(ca.jacobian(f, s), sd) if ns else 0)
+    fl = ca.jtimes(f, p, e) + (ca.jtimes(f, s, v) if ns else 0)
+    node = ca.Function("node", [tau, x, p, s, sd, m, e, v], [f, fx, ft, fl])
+
+    sizes = [("X", (d + 1) * nx), ("xn", nx), ("tn", d), ("h", 1), ("fr", 1), ("wf", 1), ("s", ns * d),
+             ("sd", ns * d), ("m", nsw * d), ("v", ns * d)]
+    Z = ca.SX.sym("Z", sum(n for _, n in sizes))
+    part, o = {}, 0
+    for nm, n in sizes:
+        part[nm] = Z[o:o + n]
+        o += n
+    Xv, xn, tn, h, fr, wf = (part[k] for k in ("X", "xn", "tn", "h", "fr", "wf"))
+    S, SD, Mo, V = part["s"], part["sd"], part["m"], part["v"]
+    Xk = [Xv[k * nx:(k + 1) * nx] for k in range(d + 1)]
+    I = ca.SX.eye(nx)
+    A = ca.SX.zeros(d * nx, d * nx)
+    rhs = ca.SX.zeros(d * nx, n4)
+    rcol, trJ = [], []
+    for j in range(d):
+        fj, fxj, ftj, flj = node(tn[j], Xk[j + 1], p, S[j * ns:(j + 1) * ns], SD[j * ns:(j + 1) * ns],
+                                 Mo[j * nsw:(j + 1) * nsw], e, V[j * ns:(j + 1) * ns])
+        r = -h * fj
+        for k in range(d + 1):
+            if tab.C[j, k] != 0.0:
+                r = r + float(tab.C[j, k]) * Xk[k]
+        rcol.append(r)
+        trJ.append(ca.trace(fxj))
+        rows = slice(j * nx, (j + 1) * nx)
+        for k in range(d):
+            A[rows, k * nx:(k + 1) * nx] = float(tab.C[j, k + 1]) * I
+        A[rows, j * nx:(j + 1) * nx] = A[rows, j * nx:(j + 1) * nx] - h * fxj
+        dr_dt0 = -h * ftj
+        dr_dh = -fj - h * float(tab.c[j]) * ftj
+        rhs[rows, :nx] = float(tab.C[j, 0]) * I
+        rhs[rows, nx] = dr_dt0 * (1 - fr) - dr_dh * wf
+        rhs[rows, nx + 1] = dr_dt0 * fr + dr_dh * wf
+        rhs[rows, nx + 2] = -h * flj
+        rhs[rows, nx + 3] = r
+    Y = _block_solve(A, rhs, _pivot_order(tab.C[:, 1:]), nx)
+    DcY = ca.SX.zeros(nx, n4)
+    xend = ca.SX.zeros(nx)
+    for k in range(d + 1):
+        xend = xend + float(tab.D[k]) * Xk[k]
+        if k:
+            DcY = DcY + float(tab.D[k]) * Y[(k - 1) * nx:k * nx, :]
+    rcont = xn - xend
+    At = -DcY
+    At[:, :nx] = At[:, :nx] + float(tab.D[0]) * I
+    At[:, nx + 3] = At[:, nx + 3] - rcont
+    dn = ca.densify
+    out = ca.vertcat(ca.vertcat(*rcol), rcont, ca.vec(At), ca.vec(Y), ca.vertcat(*trJ))
+    one = ca.Function("coll_lin_one", [Z, p, e], [dn(out)])
+    K = FUSED_CHUNK
+    blk = one.map("coll_lin_blk", "serial", K, [1, 2], [])
+    blk = ca.Function("coll_lin_blk", blk.mx_in(), blk.call(blk.mx_in()))
+    P = ca.SX.sym("P", nx * n4)
+    Ats = ca.SX.sym("At", nx * n4, K)
+    rs = ca.SX.sym("r", 1, K)
+    E0 = ca.vec(ca.horzcat(I, ca.SX.zeros(nx, 4)))
+    Pk, nexts, ins = P, [], []
+    for k in range(K):
+        Pin = rs[k] * E0 + (1 - rs[k]) * Pk
+        Ak = ca.reshape(Ats[:, k], nx, n4)
+        Pm = ca.mtimes(Ak[:, :nx], ca.reshape(Pin, nx, n4))
+        Pm[:, nx:] = Pm[:, nx:] + Ak[:, nx:]
+        Pk = ca.vec(Pm)
+        ins.append(Pin)
+        nexts.append(Pk)
+    acc = ca.Function("coll_lin_acc", [P, Ats, rs], [dn(Pk), dn(ca.horzcat(*nexts)), dn(ca.horzcat(*ins))])
+    # back-substitution: the interval's start state from its segment's (the top rows P of
+    # the running product before it, applied to v = (dx_seg, da, db, dlam, 1 or 0)), then
+    # its collocation states from Y
+    Pb = ca.SX.sym("P", nx * n4)
+    Yb = ca.SX.sym("Y", d * nx * n4)
+    vb = ca.SX.sym("v", n4)
+    dx0 = ca.mtimes(ca.reshape(Pb, nx, n4), vb)
+    dxc = -ca.mtimes(ca.reshape(Yb, d * nx, n4), ca.vertcat(dx0, vb[nx:]))
+    bk1 = ca.Function("coll_lin_back1", [Pb, Yb, vb], [dn(ca.vertcat(dx0, dxc))])
+    bk = bk1.map("coll_lin_back", "serial", K, [], [])
+    bk = ca.Function("coll_lin_back", bk.mx_in(), bk.call(bk.mx_in()))
+    return {"blk": blk, "acc": acc, "back": bk}
+
+
+def linearisation_functions(system, use_modes: bool, tab, compiled: bool = True) -> NodeFunctions | None:
+    """The functions of :func:`_make_linearisation`, compiled once per system,
+    degree and scheme; None where ``d nx`` exceeds :data:`COMPILED_BLOCK_MAX`."""
+    if tab.degree * system.nx > COMPILED_BLOCK_MAX:
+        return None
+    fp = None
+    if compiled:
+        fp = system.cached(("collocation_lin_fingerprint", bool(use_modes), tab.degree, tab.scheme),
+                           lambda: _linearisation_fingerprint(system, use_modes, tab))
+    return node_functions(system, ("collocation_lin", bool(use_modes), tab.degree, tab.scheme, FUSED_CHUNK),
+                          lambda: _make_linearisation(system, use_modes, tab), compiled=compiled,
+                          label=f"{system.name} (collocation linearisation, degree {tab.degree})",
+                          fingerprint=fp, names={"blk": "coll_lin_blk", "acc": "coll_lin_acc",
+                                                 "back": "coll_lin_back"})
+
+
+def _linearisation_fingerprint(system, use_modes: bool, tab) -> str:
+    """Everything :func:`_make_linearisation`'s functions depend on: the vector
+    field's CasADi function (the system's ``rhs``; with modes the dead zones'
+    ``rhs_mode``), the dimensions, the tableau, the chunk, CasADi's version and
+    the generator's source (this module, :mod:`casgear.solve.compiled`)."""
+    import hashlib
+
+    from casgear.solve import compiled as cmod
+
+    field = DeadZones.of(system)._sw.rhs_mode if use_modes else system.rhs
+    ser = field.serialize()
+    h = hashlib.sha256()
+    h.update(ser.encode() if isinstance(ser, str) else bytes(ser))
+    dz = DeadZones.of(system)
+    h.update(repr(("collocation_lin", system.nx, system.n_params, system.n_exc, dz.n if use_modes else 0,
+                   tab.degree, tab.scheme, FUSED_CHUNK, ca.__version__, cmod.generator_digest(__file__))).encode())
+    return h.hexdigest()

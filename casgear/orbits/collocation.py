@@ -66,7 +66,7 @@ import numpy as np
 
 from casgear.errors import ConvergenceError, InputError, Status
 from casgear.orbits import floquet
-from casgear.orbits.coll_problem import MAX_REMESH, REMESH_RATIO, REMESH_SETTLE, Chain, Problem, equidistributed_mesh, uniform_mesh
+from casgear.orbits.coll_problem import MAX_REMESH, base_period, sample_polynomials, REMESH_RATIO, REMESH_SETTLE, Chain, Problem, equidistributed_mesh, uniform_mesh
 from casgear.orbits.coll_signature import (MERGE_TOL, MODE_TOL, SIMULTANEOUS_TOL, Boundary, Signature, Tableau,
                                            fixed_sigmas, lam_functions, signature_from_trajectory, tableau)
 from casgear.orbits.orbit import Collocation, PeriodicOrbit, sort_multipliers
@@ -90,6 +90,10 @@ __all__ = [
     "MERGE_TOL",
     "SIMULTANEOUS_TOL",
 ]
+
+
+#: Most intervals per base period an accuracy target may ask for (``Collocation(accuracy=)``).
+ACCURACY_MAX_INTERVALS = 4096
 
 
 # ---------------------------------------------------------------------------
@@ -120,12 +124,15 @@ class _CollLin(CondensedLinearisation):
         self.A, self.b, self.q = A, b, q
         self.Px = P[:, :nx].copy()
         self.Pl = P[:, ch.i_l].copy()
+        self._factors = None
 
     def back(self, z, dl, residual):
         return self.prob.back(self.ch, np.append(z, dl), residual)
 
     def factors(self):
-        return self.prob.factors(self.ev, ch=self.ch)
+        if self._factors is None:        # the orbit's and the multipliers' (one linearisation, one product)
+            self._factors = self.prob.factors(self.ev, ch=self.ch)
+        return self._factors
 
 
 # ---------------------------------------------------------------------------
@@ -152,7 +159,7 @@ class CollocationMethod(OrbitMethod):
         self._e = np.zeros(system.n_params)
         if self.index is not None:
             self._e[self.index] = 1.0
-        self._dTfun = None
+        self._dT_last = (None, 0.0)
 
     def short_step_for(self, ctx) -> float:
         # repeatedly short steps mean a signature that does not fit (a switching the
@@ -168,21 +175,15 @@ class CollocationMethod(OrbitMethod):
         """``dT/dlam`` of the base period (0 for autonomous orbits or without a parameter)."""
         if self.autonomous or self.index is None:
             return 0.0
-        if self._dTfun is None:
-            import casadi as ca
-
-            P = ca.MX.sym("p", self.system.n_params)
-            self._dTfun = ca.Function("dT", [P], [ca.jtimes(self.system.period(P), P, ca.DM(self._e))])
-            self._dT_last = (None, 0.0)
         key = np.asarray(p, dtype=float).tobytes()
-        if self._dT_last[0] != key:        # one CasADi call per parameter vector, not per use
-            self._dT_last = (key, float(self._dTfun(p)))
+        if self._dT_last[0] != key:        # one call per parameter vector, not per use
+            self._dT_last = (key, base_period(self.system, p, self._e)[1])
         return self._dT_last[1]
 
     def _window(self, p, period_guess=None):
         if self.autonomous:
             return 0.0, float(period_guess)
-        T = self.system.base_period(p)
+        T = base_period(self.system, p)
         return self.cycle0 * T, self.periods * T
 
     def _fixed(self):
@@ -199,7 +200,12 @@ class CollocationMethod(OrbitMethod):
         return prob
 
     def _set_phase(self, prob: Problem, x_ref) -> None:
-        g = self.system.f(0.0, np.asarray(x_ref, dtype=float), prob.p)
+        x_ref = np.asarray(x_ref, dtype=float)
+        if self.system.n_exc == 0 and not prob.use_modes:
+            # the node function (buffered; System.f is a DM call)
+            g = prob.fns.mapped("f", 1)(0.0, x_ref, prob.p, np.zeros(0), np.zeros(0))[0].ravel()
+        else:
+            g = self.system.f(0.0, x_ref, prob.p)
         gn = float(np.linalg.norm(g))
         if not (np.isfinite(gn) and gn > 0):
             raise InputError("x0: the vector field vanishes there (an equilibrium); an autonomous orbit's guess must "
@@ -305,8 +311,17 @@ class CollocationMethod(OrbitMethod):
         w = np.asarray(w, dtype=float)
         if not np.all(np.isfinite(w)):
             raise ConvergenceError("collocation: non-finite unknowns")
-        if np.min(prob.durations(w)) <= 0:
+        if not prob.rigid and np.min(prob.durations(w)) <= 0:
             raise ConvergenceError("collocation: a segment collapsed (an event passed its neighbour boundary)")
+        if prob.linearisation_functions() is not None:
+            # fused: the parameter column comes with the interval condensation
+            lam_rate = None if self.index is None else (self._e, self.dT(prob.p))
+            ev = prob.evaluate(w, lam=lam_rate)
+            if self.index is not None:
+                ch = prob.chain(ev, None, self._lam_events(prob, ev), self.dT(prob.p))
+            else:
+                ch = prob.chain(ev)
+            return _CollLin(prob, w, ev, ch)
         ev = prob.evaluate(w)
         if self.index is not None:
             fl, gl = self._lam_terms(prob, ev)
@@ -341,8 +356,14 @@ class CollocationMethod(OrbitMethod):
         N = M * d
         fl = fns.mapped("fl", N)(tflat[None, :], Xn, prob.p, S, mn, self._e, V)[0]
         fl = np.asarray(fl).reshape(nx, N).T.reshape(M, d, nx)
+        return fl, self._lam_events(prob, ev)
+
+    def _lam_events(self, prob: Problem, ev) -> np.ndarray:
+        """``d (g - level b) / d lam`` at the events, at fixed times (:meth:`_lam_terms`)."""
         gl = np.zeros(prob.E)
         if prob.E:
+            fns = lam_functions(self.system, prob.use_modes, bool(self.settings.compiled))
+            dTl = self.dT(prob.p)
             te = ev["te"]
             Xe = ev["X"][prob.first[prob.ev_b], 0, :]
             Se, dSe = prob.excitation_points(te, prob.ev_b)
@@ -351,10 +372,12 @@ class CollocationMethod(OrbitMethod):
             g = np.asarray(g).reshape(prob.dz.n, prob.E)
             e = np.arange(prob.E)
             gl = g[prob.ev_var, e] - prob.ev_level * prob.dz.half_width_rate(prob.p, self.index)[prob.ev_var]
-        return fl, gl
+        return gl
 
     def max_step(self, ctx, w, dw):
         prob = ctx
+        if prob.rigid:
+            return 1.0
         X, te, Ttot = prob.unpack(w)
         tb = prob.boundary_times(te, Ttot)
         dX, dte, dT = prob.unpack(dw)
@@ -392,11 +415,10 @@ class CollocationMethod(OrbitMethod):
             # along a branch the predictor re-meshes (from the accepted point, as AUTO-07p
             # does: no extra correction); here only find_orbit's solve (lam None)
             if lam is None and prob.remeshed < MAX_REMESH:
-                mesh, ratio = equidistributed_mesh(prob, X, tb, self.intervals)
                 # a mesh this step's re-mesh made is taken closer to equidistribution
-                adapted = ratio > (REMESH_SETTLE if prob.remeshed else REMESH_RATIO)
-                if not adapted:
-                    mesh = None
+                mesh, ratio = equidistributed_mesh(prob, X, tb, self.intervals,
+                                                   above=REMESH_SETTLE if prob.remeshed else REMESH_RATIO)
+                adapted = mesh is not None
         else:
             want = np.maximum(1, np.round(self.intervals * np.diff(tb) / Ttot))
             if np.any(np.abs(want - prob.N) > np.maximum(1.0, 0.3 * want)):
@@ -441,8 +463,9 @@ class CollocationMethod(OrbitMethod):
                 pass
         if not force and self.settings.adaptive_mesh and np.min(prob.durations(wn)) > 1e-9 * prob.Ttot:
             X, te, Ttot = ctx.unpack(w)
-            mesh, ratio = equidistributed_mesh(ctx, X, ctx.boundary_times(te, Ttot), self.intervals)
-            if ratio > REMESH_SETTLE:
+            mesh, ratio = equidistributed_mesh(ctx, X, ctx.boundary_times(te, Ttot), self.intervals,
+                                               above=REMESH_SETTLE)
+            if mesh is not None:
                 # the accepted orbit's mesh is far from equidistributing its error: the
                 # predicted orbit on the equidistributed mesh, the predicted boundary times
                 xf = self._predicted_trajectory(ctx, w, lam, tw, tl, sigma)
@@ -503,7 +526,7 @@ class CollocationMethod(OrbitMethod):
         if self.autonomous:
             Ttot_new, tau0_new = Ttot + sigma * dTtot, 0.0
         else:
-            T_new = float(self.system.base_period(p_new))
+            T_new = base_period(self.system, p_new)
             Ttot_new, tau0_new = prob.periods * T_new, prob.cycle0 * T_new
 
         def xf(tau):
@@ -684,7 +707,7 @@ class CollocationMethod(OrbitMethod):
                 mu_ = floquet.multipliers(facs) if mu is None else mu
                 extra["factors"] = np.array(facs)
                 ev = lin.ev
-                trJ = np.trace(ev["fx"], axis1=2, axis2=3)          # (M, d)
+                trJ = ev["trJ"] if "trJ" in ev else np.trace(ev["fx"], axis1=2, axis2=3)   # (M, d)
                 integral = float(np.sum(ev["h"][:, None] * prob.tab.weights[None, :] * trJ))
                 logdet = sum(np.linalg.slogdet(f)[1] for f in facs)
                 sgn = np.prod([np.linalg.slogdet(f)[0] for f in facs])
@@ -698,10 +721,8 @@ class CollocationMethod(OrbitMethod):
                                         "x_ref": prob.x_ref.tolist(), "normal": prob.f_ref.tolist()}
             if np.all(np.isfinite(mu_)):
                 extra["trivial_multiplier_defect"] = float(np.min(np.abs(np.asarray(mu_) - 1.0)))
-        xf = prob.trajectory(X, tb)
         k = prob.periods
-        points = xf(prob.tau0 + np.arange(k) * Ttot / k)
-        points[0] = X[0, 0]
+        points = _section_points(prob, X, tb, Ttot)
         good = st.ok and np.all(np.isfinite(w))
         return PeriodicOrbit(
             system=self.system, p=prob.p.copy(), x0=X[0, 0].copy(), periods=k, cycle0=prob.cycle0,
@@ -723,7 +744,7 @@ class CollocationMethod(OrbitMethod):
         s = np.arange(ns_) / ns_
         tt = (t0[:, None] + s[None, :] * h[:, None]).ravel()
         Bv = tab.basis(s)
-        Xs = np.einsum("sk,ikx->isx", Bv, X).reshape(-1, prob.nx)
+        Xs = sample_polynomials(Bv, X)
         out: dict[str, Any] = {}
         if prob.dz is not None:
             seg = np.repeat(prob.seg_of, ns_)
@@ -736,10 +757,7 @@ class CollocationMethod(OrbitMethod):
             out["extrema"] = ext
         else:
             out["extrema"] = {nm: (float(Xs[:, i].min()), float(Xs[:, i].max())) for i, nm in enumerate(sysm.states)}
-        k = prob.periods
-        xf = prob.trajectory(X, tb)
-        pts = xf(prob.tau0 + np.arange(k) * Ttot / k)
-        pts[0] = X[0, 0]
+        pts = _section_points(prob, X, tb, Ttot)
         out["poincare"] = poincare_outputs(sysm, prob.p, pts, prob.cycle0, prob.T if not prob.autonomous else Ttot)
         return out
 
@@ -765,6 +783,21 @@ class CollocationMethod(OrbitMethod):
         t0 = prob.tau0
         w2 = prob2.initial_values(lambda t: xf(t0 + np.mod(np.atleast_1d(t) - t0, Ttot)))
         return m2, prob2, w2
+
+    def grown(self, accuracy, target):
+        """Intervals for the accuracy target: ``x0`` is a mesh point, where the
+        error falls as ``M^-q`` (``q = 2d`` Gauss-Legendre, ``2d - 1`` Radau),
+        so ``M (accuracy / target)^(1/q)``, times 1.25 (a margin against the
+        pre-asymptotic range), at least 1.25x and at most 8x per round, capped
+        at :data:`ACCURACY_MAX_INTERVALS` per base period."""
+        st = self.settings
+        n = st.intervals_per_period
+        if n >= ACCURACY_MAX_INTERVALS or not (math.isfinite(accuracy) and accuracy > target):
+            return None
+        q = 2 * st.degree if st.scheme == "legendre" else 2 * st.degree - 1
+        f = min(max(1.25 * (accuracy / target) ** (1.0 / q), 1.25), 8.0)
+        n2 = min(ACCURACY_MAX_INTERVALS, max(int(math.ceil(n * f)), n + 1))
+        return self.like(settings=dataclasses.replace(st, intervals_per_period=n2))
 
     def refined(self):
         st = dataclasses.replace(self.settings, intervals_per_period=2 * self.settings.intervals_per_period,
@@ -941,6 +974,17 @@ def resegment(orbit_or_problem, *, fixed=None) -> Signature:
     return signature_from_trajectory(prob.system, prob.p, xf, tau0=prob.tau0, duration=float(tb[-1] - tb[0]),
                                      fixed=fixed, samples=samples, events=prob.settings.events,
                                      compiled=prob.settings.compiled)
+
+
+def _section_points(prob: Problem, X, tb, Ttot) -> np.ndarray:
+    """The orbit's states at the window's base-period boundaries (the first is
+    the start state ``X[0, 0]`` itself)."""
+    k = prob.periods
+    if k == 1:
+        return X[0, 0][None, :].copy()
+    points = prob.trajectory(X, tb)(prob.tau0 + np.arange(k) * Ttot / k)
+    points[0] = X[0, 0]
+    return points
 
 
 def saltation_defects(orbit: PeriodicOrbit) -> dict[str, float]:

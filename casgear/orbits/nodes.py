@@ -23,36 +23,42 @@ def call(F: ca.Function, args, buffers: dict | None = None) -> list[np.ndarray]:
     conversions: 30x faster than a DM call for ~10^4 columns).  An argument
     with a single column is broadcast over a mapped function's columns.
     Outputs are dense ``(rows, cols)`` arrays, new on every call.
-    ``buffers``: the caller's dict for ``F`` alone, where the buffer and the
-    sizes are kept per thread (a buffer is not shared between threads)."""
+    ``buffers``: the caller's dict for ``F`` alone, where the buffer, the
+    sizes and the input arrays (bound to the buffer once, the arguments copied
+    in) are kept per thread (a buffer is not shared between threads)."""
     key = threading.get_ident()
     ent = None if buffers is None else buffers.get(key)
     if ent is None:
         buf, run = F.buffer()
-        ent = (buf, run, [F.size_in(i) for i in range(F.n_in())], [F.size_out(i) for i in range(F.n_out())])
+        size_in = [F.size_in(i) for i in range(F.n_in())]
+        ins = [np.empty((c, r)) for r, c in size_in]
+        for i, a in enumerate(ins):
+            buf.set_arg(i, memoryview(a))
+        ent = (buf, run, size_in, [F.size_out(i) for i in range(F.n_out())], ins)
         if buffers is not None:
             buffers[key] = ent
-    buf, run, size_in, size_out = ent
-    keep = []
+    buf, run, size_in, size_out, ins = ent
     for i, a in enumerate(args):
         r, c = size_in[i]
         a = np.asarray(a, dtype=float)
-        if a.size == r * c:
+        n = a.size
+        if n == r * c:
             a = a.reshape(c, r) if a.ndim == 1 or c == 1 else a.reshape(r, c).T
-        elif a.size == r:
-            a = np.broadcast_to(a.reshape(1, r), (c, r))
+        elif n == r:
+            a = a.reshape(1, r)                      # broadcast over the columns
         else:
             raise ValueError(f"{F.name()}: input {i} has {a.size} values, expected {r} x {c}")
-        a = np.ascontiguousarray(a)
-        keep.append(a)
-        buf.set_arg(i, memoryview(a))
+        np.copyto(ins[i], a)
     outs = []
     for i, (r, c) in enumerate(size_out):
         o = np.empty((c, r))
         outs.append(o)
-        buf.set_res(i, memoryview(o))
+        _set_res(buf, i, memoryview(o))
     run()
     return [o.T for o in outs]
+
+
+_set_res = ca._casadi.FunctionBuffer_set_res
 
 
 class NodeFunctions:
@@ -75,10 +81,22 @@ class NodeFunctions:
             self._maps[k] = lambda *args, F=F, bufs={}: call(F, args, bufs)  # noqa: B006 - this map's buffers
         return self._maps[k]
 
+    def accumulated(self, name: str, n: int) -> Callable[..., list[np.ndarray]]:
+        """``(*args) -> outputs`` of ``fns[name].mapaccum(n)``: the first input
+        and output carried from column to column (``Function.mapaccum``)."""
+        k = (name, int(n), "accum")
+        if k not in self._maps:
+            if len(self._maps) > 96:
+                self._maps.clear()
+            F = self.fns[name].mapaccum(int(n)) if n > 1 else self.fns[name]
+            self._maps[k] = lambda *args, F=F, bufs={}: call(F, args, bufs)  # noqa: B006 - this map's buffers
+        return self._maps[k]
 
-def _compile(label: str, fns: dict[str, ca.Function]) -> dict[str, ca.Function]:
+
+def _compile(label: str, fns: dict[str, ca.Function], fingerprint: str | None = None) -> dict[str, ca.Function]:
     """``fns`` as compiled C (cached by content hash); the interpreted
-    functions, with one warning, when no compiler works."""
+    functions, with one warning, when no compiler works.  ``fingerprint``:
+    also record the library under it (:func:`node_functions`)."""
     from casgear.solve import compiled
 
     names = sorted(fns)
@@ -93,6 +111,8 @@ def _compile(label: str, fns: dict[str, ca.Function]) -> dict[str, ca.Function]:
         if path is None:
             path = compiled.build_library([fns[nm] for nm in names], label=label)
             compiled.index_store(fp, path)
+        if fingerprint is not None:
+            compiled.index_store(fingerprint, path)
         try:
             return {nm: ca.external(fns[nm].name(), str(path)) for nm in names}
         except RuntimeError as exc:
@@ -104,13 +124,30 @@ def _compile(label: str, fns: dict[str, ca.Function]) -> dict[str, ca.Function]:
 
 
 def node_functions(system, key, make: Callable[[], dict[str, ca.Function]], *, compiled: bool = True,
-                   label: str = "") -> NodeFunctions:
+                   label: str = "", fingerprint: str | None = None,
+                   names: dict[str, str] | None = None) -> NodeFunctions:
     """The :class:`NodeFunctions` ``make()`` builds, compiled or not, cached on
-    ``system`` under ``key``."""
+    ``system`` under ``key``.
+
+    ``fingerprint`` (with ``names``, the CasADi name of every function
+    ``make()`` returns): a digest of everything ``make()``'s functions depend
+    on (the model's CasADi functions, the generator's source, the settings).
+    A library recorded under it is loaded without calling ``make()`` -- for
+    functions whose construction costs more than their use (the fused
+    collocation linearisation: ~0.1 s of SX building per System object)."""
     def build():
+        if compiled and fingerprint is not None and names:
+            from casgear.solve import compiled as cmod
+
+            try:
+                path = cmod.index_lookup(fingerprint)
+                if path is not None:
+                    return NodeFunctions({k: ca.external(v, str(path)) for k, v in names.items()})
+            except (RuntimeError, OSError, cmod.CompileError):
+                pass                      # build it (below)
         fns = make()
         if compiled:
-            fns = _compile(label or f"{system.name} (orbit nodes)", fns)
+            fns = _compile(label or f"{system.name} (orbit nodes)", fns, fingerprint=fingerprint)
         return NodeFunctions(fns)
 
     return system.cached(("orbit_nodes", key, bool(compiled)), build)
