@@ -254,6 +254,13 @@ def _stretch_values(b, name: str, variable: str):
     return vals, np.array([y[:n] for y in ys]) if n else None
 
 
+def _named(df) -> list[tuple[int, str]]:
+    """``(attractor id, stable stretch name)`` of every attractor of the fractions matched to a stretch."""
+    if "branch" not in df:
+        return []
+    return sorted({(int(g), str(b)) for g, b in zip(df["attractor"], df["branch"]) if g >= 0 and b})
+
+
 def _branches_figure(ctx, system, df, branches, sweep, p_fix: dict, title: str, stem: str, caption: str,
                      param: str = "omega"):
     """Two panels over ``param``: the continued branches (stable solid, unstable dashed, special
@@ -399,8 +406,7 @@ def compute(ctx):
         f"end of the b sweep's period-1 interval (Fig 16's jump): {bsz['samples']} starts per value, the "
         f"positions uniform within +-1 of the static deflection at b = {bv[len(bv) // 2]:g} (rates 0), the same "
         f"starts at every value, attractors matched as above. Stars: the cold start's attractor.")
-    named = sorted({(int(g), str(b)) for g, b in zip(df["attractor"], df["branch"]) if g >= 0 and b}) \
-        if "branch" in df else []
+    named = _named(df)
     f4 = _branches_figure(
         ctx, system, df, zb, zstudy.result if zstudy is not None else None, {"backlash": BACKLASH},
         f"{name}, b = {BACKLASH:g}: the attractors on the continued branches of the Omega zoom",
@@ -415,8 +421,7 @@ def compute(ctx):
         f"starts per value, +-1 standard error) with the stable stretches as bars above"
         + (": " + ", ".join(f"A{g} = {b}" for g, b in named) if named else
            ": no attractor matched a stable stretch") + ".")
-    named_b = sorted({(int(g), str(b)) for g, b in zip(dfb["attractor"], dfb["branch"]) if g >= 0 and b}) \
-        if "branch" in dfb else []
+    named_b = _named(dfb)
     f5 = _branches_figure(
         ctx, system, dfb, bb, bstudy.result if bstudy is not None else None, {"omega": B_OMEGA},
         f"{name}, Omega = {B_OMEGA:g}: the attractors on the continued branches of the b sweep",
