@@ -97,3 +97,35 @@ def test_chipped_branches_skip_where_the_healthy_motion_has_no_orbit(dmap):
     b = dmap.table.reset_index(drop=True)
     np.testing.assert_array_equal(a[["faulty", "healthy", "period1"]].to_numpy(), b[["faulty", "healthy",
                                                                                      "period1"]].to_numpy())
+
+
+def test_recurrent_record_is_the_newton_orbit():
+    """The map's shortcut: where the map iterated from a neighbour recurs to RECURRENCE_TOL, one period of
+    the simulation (a PeriodicRecord) stands for the orbit.  Newton from that state converges to the same
+    orbit (its start state within the recurrence tolerance), and the sensor signal of the record equals the
+    orbit's and that of the whole signal period simulated (54 mesh cycles, the former way) to the
+    recurrence times the signal's sensitivity (1e-9 in the state: 1e-7 of the peak allowed)."""
+    from casgear.diagnosis import sensor_signal
+    from casgear.diagnosis.maps import RECURRENCE_TOL, _iterate
+    from casgear.diagnosis.sensor import PeriodicRecord
+    from casgear.model import build_planetary
+    from casgear.orbits import find_orbit
+    from casgear.solve import simulate
+    from casgear.spec import load_model
+
+    fs = build_planetary(load_model("paper-fault", ["fault.depth_mm=1.5"]))
+    p = fs.p({"omega": 0.5, "backlash": 2.0})
+    rec, r, end = _iterate(fs, p, 18, None, 0, 500)
+    assert isinstance(rec, PeriodicRecord) and r <= RECURRENCE_TOL
+    assert rec.cycle0 == end[1] and rec.cycle_final == end[1] + 18 and rec.tau.size == 18 * 256 + 1
+    scale = 1 + np.max(np.abs(rec.x0))
+    assert np.max(np.abs(rec.x_final - rec.x0)) / scale <= 10 * RECURRENCE_TOL
+    orb = find_orbit(fs, p, periods=18, x0=rec.x0, cycle0=rec.cycle0, estimate_accuracy=False)
+    assert orb.ok and orb.stable
+    assert np.max(np.abs(orb.x0 - rec.x0)) / scale <= 10 * RECURRENCE_TOL
+    sol = simulate(fs, p, x0=rec.x0, cycle0=rec.cycle0, transient=0, samples=54, dense=True)
+    a, b, c = (sensor_signal(fs, s).values for s in (rec, orb, sol))
+    peak = np.max(np.abs(b))
+    assert np.max(np.abs(a - b)) <= 1e-7 * peak and np.max(np.abs(a - c)) <= 1e-7 * peak
+    with pytest.raises(InputError, match="record of system"):
+        sensor_signal(build_planetary(load_model("paper-health")), rec)

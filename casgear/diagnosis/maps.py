@@ -48,7 +48,7 @@ import numpy as np
 
 from casgear.errors import InputError
 from casgear.diagnosis.condition import INDICATORS, indicator_values
-from casgear.diagnosis.sensor import sensor_signal
+from casgear.diagnosis.sensor import PeriodicRecord, sensor_signal
 from casgear.model.speeds import operating_speeds
 
 __all__ = ["design_outputs", "DetectabilityMap", "detectability_map", "RECURRENCE_TOL"]
@@ -137,17 +137,16 @@ def _iterate(system, p, periods: int, x0, cycle0: int, transient: int, tol: floa
     """Iterate the map from ``x0`` (at base cycle ``cycle0``; None: the static
     state) for ``transient`` base periods and one orbit period more, and test
     the recurrence ``r = max|x(t + kT) - x(t)| / (1 + max|x|)`` of that last
-    orbit period; only when ``r <= tol`` record the signal period
-    ``lcm(periods, z_r)`` densely from there (a failed test costs no dense
-    record).
+    orbit period; only when ``r <= tol`` record one orbit period (``periods``
+    base periods) densely from there, as a :class:`PeriodicRecord` (its
+    signal is an orbit's, repeated over ``lcm(periods, z_r)``: exact to the
+    recurrence; a failed test costs no dense record).
 
-    Returns ``(solution or None, r, (x_end, cycle_end))``: the dense record
-    when ``r <= tol``, the recurrence (NaN after a divergence) and the state
+    Returns ``(record or None, r, (x_end, cycle_end))``: the record when
+    ``r <= tol``, the recurrence (NaN after a divergence) and the state
     reached (None after a divergence)."""
     from casgear.solve import simulate
 
-    zr = int(system.meta["gear_set"]["teeth_ring"])
-    L = periods * zr // math.gcd(periods, zr)
     probe = simulate(system, p, x0=x0, cycle0=cycle0, transient=transient, samples=periods + 1)
     if not probe.ok or probe.samples.shape[0] <= periods:
         return None, float("nan"), None
@@ -156,8 +155,8 @@ def _iterate(system, p, periods: int, x0, cycle0: int, transient: int, tol: floa
     end = (probe.x_final, int(probe.cycle_final))
     if not r <= tol:
         return None, r, end
-    sol = simulate(system, p, x0=end[0], cycle0=end[1], transient=0, samples=L, dense=True)
-    return (sol if sol.ok else None), r, end
+    sol = simulate(system, p, x0=end[0], cycle0=end[1], transient=0, samples=periods, dense=True)
+    return (PeriodicRecord.from_solution(system, sol, periods, r) if sol.ok else None), r, end
 
 
 def _run_branches(jobs, nw: int, om, p_fix, skw, show_progress: bool, cold_start: bool, param: str) -> list:

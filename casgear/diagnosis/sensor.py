@@ -91,7 +91,8 @@ import numpy as np
 from casgear.errors import InputError
 from casgear.model.speeds import gear_set, operating_speeds
 
-__all__ = ["PlanetPassWindow", "Structure", "SensorSignal", "SENSORS", "sensor_signal", "mesh_forces"]
+__all__ = ["PlanetPassWindow", "Structure", "SensorSignal", "SENSORS", "sensor_signal", "mesh_forces",
+           "PeriodicRecord"]
 
 #: Sensors :func:`sensor_signal` offers: ``ring`` (a transducer on the ring,
 #: planet-pass windows), ``torque`` (the ring's reaction: the plain sum of the
@@ -357,6 +358,84 @@ def _outputs(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S: int) -> d
     return {name: yb[:, i].copy() for i, name in enumerate(system.output_names)}
 
 
+def _periodic(system, tau, X, p, k: int, T: float, samples_per_mesh, zr: int):
+    """:func:`mesh_forces` of one period (``k`` base periods) of a periodic motion, ``(tau, X)`` its
+    dense record from a whole base cycle to one period later: resampled on the phases ``j / S`` when
+    its grid is not that one, the outputs of that period repeated over the signal period
+    ``lcm(k, z_r)``."""
+    if samples_per_mesh is None:
+        try:
+            S = _uniform(tau, T, "orbit")
+        except InputError:
+            S = 256
+    else:
+        S = int(samples_per_mesh)
+        if S < 4:
+            raise InputError(f"samples_per_mesh = {samples_per_mesh!r}: must be an integer >= 4")
+    try:
+        if _uniform(tau, T, "orbit") != S:
+            raise InputError("resample")
+    except InputError:
+        # the orbit's own points (the jump-aligned RK4 grid, collocation nodes) resampled on the
+        # phases j / S with the one-sided slopes at the TVMS jumps (uniform_dense: O(h^4))
+        from casgear.solve.simulation import uniform_dense
+
+        tau, X = uniform_dense(system, p, tau, X, S)
+    tau, X = tau[:-1], X[:-1]                    # one period, endpoint excluded
+    out = _outputs(system, tau, X, p, S)
+    c0 = int(round(tau[0] / T))
+    L = k * zr // math.gcd(k, zr)                # signal period (mesh cycles)
+    # absolute cycles 0..L: the orbit's sample at phase phi is at index ((phi - c0) mod k) * S
+    j = np.arange(L * S)
+    idx = (j - c0 * S) % (k * S)
+    phi = j / S
+    return phi, {n: v[idx] for n, v in out.items()}, p, "orbit"
+
+
+@dataclass(frozen=True, eq=False)
+class PeriodicRecord:
+    """One period of a simulated motion that recurs after ``periods`` base
+    periods (``max|x(t + kT) - x(t)| / (1 + max|x|) = recurrence``): a
+    source of :func:`sensor_signal` treated as a periodic orbit, its outputs
+    repeated over the signal period (exact to the recurrence).
+
+    ``tau``, ``X``: the dense record from ``tau[0] = cycle0 T`` (a whole base
+    cycle) to one period later (``simulate(..., transient=0,
+    samples=periods, dense=True)``), ``p`` the parameter vector, ``period``
+    ``periods * T``; ``x0``/``cycle0`` and ``x_final``/``cycle_final`` its
+    first and last states.  What :func:`casgear.diagnosis.detectability_map`
+    builds where the map iterated from a neighbour recurs."""
+
+    system: Any
+    p: Any
+    periods: int
+    period: float
+    tau: Any
+    X: Any
+    recurrence: float
+    cycle0: int
+    ok: bool = True
+
+    @property
+    def x0(self):
+        return self.X[0]
+
+    @property
+    def x_final(self):
+        return self.X[-1]
+
+    @property
+    def cycle_final(self) -> int:
+        return int(self.cycle0) + int(self.periods)
+
+    @classmethod
+    def from_solution(cls, system, sol, periods: int, recurrence: float) -> "PeriodicRecord":
+        """From ``simulate(..., transient=0, samples=periods, dense=True)`` started on the motion."""
+        k = int(periods)
+        return cls(system=system, p=np.asarray(sol.p, dtype=float), periods=k, period=k * float(sol.period),
+                   tau=sol.tau, X=sol.X, recurrence=float(recurrence), cycle0=int(sol.cycle0))
+
+
 def mesh_forces(system, source, *, samples_per_mesh: int | None = None, revolutions: int = 1):
     """The outputs of ``system`` along ``source`` on a uniform grid of whole
     mesh cycles: ``(phi, outputs, p, kind)``.
@@ -367,15 +446,23 @@ def mesh_forces(system, source, *, samples_per_mesh: int | None = None, revoluti
 
     Parameters
     ----------
-    source : PeriodicOrbit, Solution (``simulate(..., dense=True)``) or an
+    source : PeriodicOrbit, PeriodicRecord, Solution (``simulate(..., dense=True)``) or an
         attractor (``x_final``, ``cycle_final``, ``p``: simulated on for
-        ``revolutions`` carrier revolutions from its end).
+        ``revolutions`` carrier revolutions from its end).  A
+        :class:`PeriodicRecord` (one period of a recurrent simulation) is
+        treated as an orbit.
     samples_per_mesh : int, optional
         Orbit only: resample to ``S`` points per mesh cycle (default: the
         orbit's own RK4 steps when uniform, else 256).
     """
     gs = gear_set(system)
     zr = int(gs["teeth_ring"])
+    if isinstance(source, PeriodicRecord):
+        if source.system is not system and getattr(source.system, "name", None) != system.name:
+            raise InputError(f"source: a record of system {source.system.name!r}, not of {system.name!r}")
+        k = int(source.periods)
+        return _periodic(system, source.tau, source.X, np.asarray(source.p, dtype=float), k,
+                         float(source.period) / k, samples_per_mesh, zr)
     if hasattr(source, "periods") and hasattr(source, "dense") and hasattr(source, "x0"):  # PeriodicOrbit
         if not getattr(source, "ok", False):
             raise InputError(f"source: the periodic orbit did not converge (status {source.status.code}); "
@@ -383,36 +470,9 @@ def mesh_forces(system, source, *, samples_per_mesh: int | None = None, revoluti
         if source.system is not system and getattr(source.system, "name", None) != system.name:
             raise InputError(f"source: an orbit of system {source.system.name!r}, not of {system.name!r}")
         k = int(source.periods)
-        T = float(source.period) / k
-        p = np.asarray(source.p, dtype=float)
         tau, X = source.dense()
-        if samples_per_mesh is None:
-            try:
-                S = _uniform(tau, T, "orbit")
-            except InputError:
-                S = 256
-        else:
-            S = int(samples_per_mesh)
-            if S < 4:
-                raise InputError(f"samples_per_mesh = {samples_per_mesh!r}: must be an integer >= 4")
-        try:
-            if _uniform(tau, T, "orbit") != S:
-                raise InputError("resample")
-        except InputError:
-            # the orbit's own points (the jump-aligned RK4 grid, collocation nodes) resampled on the
-            # phases j / S with the one-sided slopes at the TVMS jumps (uniform_dense: O(h^4))
-            from casgear.solve.simulation import uniform_dense
-
-            tau, X = uniform_dense(system, p, tau, X, S)
-        tau, X = tau[:-1], X[:-1]                    # one period, endpoint excluded
-        out = _outputs(system, tau, X, p, S)
-        c0 = int(round(tau[0] / T))
-        L = k * zr // math.gcd(k, zr)                # signal period (mesh cycles)
-        # absolute cycles 0..L: the orbit's sample at phase phi is at index ((phi - c0) mod k) * S
-        j = np.arange(L * S)
-        idx = (j - c0 * S) % (k * S)
-        phi = j / S
-        return phi, {n: v[idx] for n, v in out.items()}, p, "orbit"
+        return _periodic(system, tau, X, np.asarray(source.p, dtype=float), k, float(source.period) / k,
+                         samples_per_mesh, zr)
     if hasattr(source, "tau") and hasattr(source, "X") and hasattr(source, "section"):  # Solution
         if source.X is None or source.tau is None:
             raise InputError("source: a Solution without dense output; simulate(..., dense=True)")
@@ -480,9 +540,10 @@ def sensor_signal(system, source, *, sensor: str = "ring", sensor_angle: float =
     ----------
     system : casgear.System
         A planetary model (:func:`casgear.model.build_planetary`).
-    source : PeriodicOrbit, Solution or attractor
+    source : PeriodicOrbit, PeriodicRecord, Solution or attractor
         A periodic orbit (:func:`casgear.orbits.find_orbit`; exact, no
-        transient), a simulation with dense output
+        transient) or one period of a recurrent simulation
+        (:class:`PeriodicRecord`, the same to its recurrence), a simulation with dense output
         (``simulate(..., dense=True)``, uniform RK4 grid, at least ``z_r``
         mesh cycles), or an attractor (``x_final``, ``cycle_final``, ``p``:
         simulated on for ``revolutions`` carrier revolutions).
