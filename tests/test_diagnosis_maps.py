@@ -129,3 +129,25 @@ def test_recurrent_record_is_the_newton_orbit():
     assert np.max(np.abs(a - b)) <= 1e-7 * peak and np.max(np.abs(a - c)) <= 1e-7 * peak
     with pytest.raises(InputError, match="record of system"):
         sensor_signal(build_planetary(load_model("paper-health")), rec)
+
+
+def test_resample_is_uniform_dense():
+    """sensor._resample (cached node excitation, buffer calls) is solve.uniform_dense's interpolant: the same
+    grid and the same states to round-off (1e-13 of the largest), on one period of a fault record and on 40
+    mesh cycles starting 5 cycles into the 18-cycle excitation period (the table's wrap at its end)."""
+    from casgear.diagnosis.maps import _iterate
+    from casgear.diagnosis.sensor import _resample
+    from casgear.model import build_planetary
+    from casgear.solve import simulate
+    from casgear.solve.simulation import uniform_dense
+    from casgear.spec import load_model
+
+    fs = build_planetary(load_model("paper-fault", ["fault.depth_mm=1.5"]))
+    p = fs.p({"omega": 0.5, "backlash": 2.0})
+    rec, _, _ = _iterate(fs, p, 18, None, 0, 500)
+    sol = simulate(fs, p, x0=rec.X[5 * 256], cycle0=rec.cycle0 + 5, transient=0, samples=40, dense=True)
+    for tau, X in ((rec.tau, rec.X), (sol.tau, sol.X)):
+        ta, Xa = uniform_dense(fs, p, tau, X, 256)
+        tb, Xb = _resample(fs, p, tau, X, 256)
+        np.testing.assert_array_equal(ta, tb)
+        assert np.max(np.abs(Xa - Xb)) <= 1e-13 * np.max(np.abs(Xa))

@@ -358,6 +358,72 @@ def _outputs(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S: int) -> d
     return {name: yb[:, i].copy() for i, name in enumerate(system.output_names)}
 
 
+def _resample(system, p: np.ndarray, tau: np.ndarray, X: np.ndarray, S: int):
+    """:func:`casgear.solve.simulation.uniform_dense` (the cubic Hermite
+    interpolant with the one-sided slopes, ``O(h^4)``) of a record on the
+    jump-aligned RK4 grid, with its two costs cut: the excitation at the
+    grid's nodes (``+-ONE_SIDED_EPS`` cycles, as there) is sampled once per
+    system and reused at every Omega (it depends on the phase only), and the
+    right-hand side is called through CasADi's buffer interface (no DM
+    conversion: 6x faster on 4608 nodes).  A record whose nodes are not the
+    aligned grid's (another integrator) goes to ``uniform_dense`` itself."""
+    from casgear.solve.rk4 import ONE_SIDED_EPS, aligned_grid
+    from casgear.solve.simulation import _hermite, uniform_dense
+
+    T = float(system.period(p))
+    ph = tau / T
+    c0 = round(float(ph[0]))
+    pc = int(system.period_cycles)
+    if system.excitation is None or abs(ph[0] - c0) > 1e-9 or tau.size < 2:
+        return uniform_dense(system, p, tau, X, S)
+    n_grid = int(S * pc)
+
+    def table():
+        g = aligned_grid(system, S)["phi"]
+        exc = system.excitation
+        right = np.ascontiguousarray(exc.sample(g + ONE_SIDED_EPS).T)
+        left = np.ascontiguousarray(exc.sample(np.append(g[1:], float(pc)) - ONE_SIDED_EPS).T)
+        return np.append(g, float(pc)), right, left
+
+    try:
+        g, right, left = system.cached(("diagnosis_aligned_nodes", S), table)
+    except InputError:                                   # S below the grid's pieces: not this record's grid
+        return uniform_dense(system, p, tau, X, S)
+    loc = np.mod(ph, pc)                                 # phase in the excitation period
+    j = np.clip(np.searchsorted(g, loc - 1e-9), 0, n_grid)
+    if np.max(np.abs(g[j] - loc)) > 1e-9:
+        return uniform_dense(system, p, tau, X, S)
+    j %= n_grid                                          # node index in the excitation period
+    n = tau.size
+    # node i's slope from the right uses the step starting there (right[j_i]); from the left the step
+    # ending there (left[j_i - 1]): the excitation tables hold both limits
+    Sr = np.ascontiguousarray(right[j])
+    Sl = np.ascontiguousarray(left[(j - 1) % n_grid])
+    F = system.cached(("diagnosis_rhs_map", n), lambda: system.rhs.map(n))
+    tb = np.ascontiguousarray(tau, dtype=float).reshape(n, 1)
+    xb = np.ascontiguousarray(X, dtype=float)
+    pb = np.ascontiguousarray(np.repeat(np.asarray(p, dtype=float)[None, :], n, 0))
+    slopes = []
+    for Sx in (Sr, Sl):
+        yb = np.empty((n, system.nx))
+        buf, run = F.buffer()
+        for i, arr in enumerate((tb, xb, pb, Sx)):
+            buf.set_arg(i, memoryview(arr))
+        buf.set_res(0, memoryview(yb))
+        with np.errstate(all="ignore"):
+            run()
+        slopes.append(yb)
+    F_right, F_left = slopes
+    m = int(np.floor((tau[-1] / T - c0) * S + 1e-9)) + 1
+    t = (c0 + np.arange(m) / S) * T
+    i = np.clip(np.searchsorted(tau, t, side="right") - 1, 0, n - 2)
+    h = (tau[i + 1] - tau[i])[:, None]
+    s_ = ((t - tau[i]) / (tau[i + 1] - tau[i]))[:, None]
+    with np.errstate(all="ignore"):
+        Xu = _hermite(s_, X[i], X[i + 1], h * F_right[i], h * F_left[i + 1])
+    return t, Xu
+
+
 def _periodic(system, tau, X, p, k: int, T: float, samples_per_mesh, zr: int):
     """:func:`mesh_forces` of one period (``k`` base periods) of a periodic motion, ``(tau, X)`` its
     dense record from a whole base cycle to one period later: resampled on the phases ``j / S`` when
@@ -378,9 +444,7 @@ def _periodic(system, tau, X, p, k: int, T: float, samples_per_mesh, zr: int):
     except InputError:
         # the orbit's own points (the jump-aligned RK4 grid, collocation nodes) resampled on the
         # phases j / S with the one-sided slopes at the TVMS jumps (uniform_dense: O(h^4))
-        from casgear.solve.simulation import uniform_dense
-
-        tau, X = uniform_dense(system, p, tau, X, S)
+        tau, X = _resample(system, p, tau, X, S)
     tau, X = tau[:-1], X[:-1]                    # one period, endpoint excluded
     out = _outputs(system, tau, X, p, S)
     c0 = int(round(tau[0] / T))
@@ -486,10 +550,8 @@ def mesh_forces(system, source, *, samples_per_mesh: int | None = None, revoluti
         except InputError:
             # the jump-aligned RK4 grid (the default) or CVODES: resampled at the run's own steps per
             # period on the uniform phases j / S by the O(h^4) cubic Hermite interpolant
-            from casgear.solve.simulation import uniform_dense
-
             S = int(getattr(source.integrator, "steps_per_period", 256))
-            tau, X = uniform_dense(system, p, tau, X, S)
+            tau, X = _resample(system, p, tau, X, S)
             S = _uniform(tau, T, "solution")
         ncyc = (tau.size - 1) // S
         ncyc -= ncyc % zr                           # whole carrier revolutions only: the rest is not averaged
