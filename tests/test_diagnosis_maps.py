@@ -151,3 +151,28 @@ def test_resample_is_uniform_dense():
         tb, Xb = _resample(fs, p, tau, X, 256)
         np.testing.assert_array_equal(ta, tb)
         assert np.max(np.abs(Xa - Xb)) <= 1e-13 * np.max(np.abs(Xa))
+
+
+def test_extended_iteration_reaches_the_newton_orbit():
+    """The second shortcut: a recurrence that shrinks geometrically (a stable orbit approached at the rate
+    of its multiplier) is iterated on until it reaches RECURRENCE_TOL instead of going to Newton.  At
+    Omega = 0.641 (1.5 mm, b = 2; |mu| = 0.23 measured) a start 1e-3 off the orbit does not recur within
+    the probe (4 orbit periods: 0.23^4 ~ 3e-3 of the offset is left), the extended iteration does, and
+    its state is Newton's orbit to the recurrence over (1 - |mu|) (1e-9 / 0.77; 1e-8 allowed)."""
+    from casgear.diagnosis.maps import RECURRENCE_TOL, _iterate
+    from casgear.model import build_planetary
+    from casgear.orbits import find_orbit
+    from casgear.spec import load_model
+
+    fs = build_planetary(load_model("paper-fault", ["fault.depth_mm=1.5"]))
+    p = fs.p({"omega": 0.641, "backlash": 2.0})
+    rec, _, _ = _iterate(fs, p, 18, None, 0, 500)
+    orb = find_orbit(fs, p, periods=18, x0=rec.x0, cycle0=rec.cycle0, estimate_accuracy=False)
+    assert orb.ok and orb.stable and abs(orb.max_multiplier) < 0.9
+    x = orb.x0 * (1 + 1e-3)
+    short, r_short, _ = _iterate(fs, p, 18, x, orb.cycle0, 36, extend=0)
+    assert short is None and r_short > RECURRENCE_TOL            # the probe alone does not recur
+    ext, r, end = _iterate(fs, p, 18, x, orb.cycle0, 36)
+    assert ext is not None and r <= RECURRENCE_TOL and end[1] - orb.cycle0 > 72
+    scale = 1 + np.max(np.abs(orb.x0))
+    assert np.max(np.abs(ext.x0 - orb.x0)) / scale <= 1e-8

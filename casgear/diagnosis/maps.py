@@ -51,7 +51,7 @@ from casgear.diagnosis.condition import INDICATORS, indicator_values
 from casgear.diagnosis.sensor import PeriodicRecord, sensor_signal
 from casgear.model.speeds import operating_speeds
 
-__all__ = ["design_outputs", "DetectabilityMap", "detectability_map", "RECURRENCE_TOL"]
+__all__ = ["design_outputs", "DetectabilityMap", "detectability_map", "RECURRENCE_TOL", "EXTEND_PERIODS"]
 
 #: Relative recurrence ``max|x(t + kT) - x(t)| / (1 + max|x|)`` below which an
 #: iterated motion counts as the period-k orbit (the map's fixed point to this
@@ -133,30 +133,88 @@ def _workers(workers, jobs: int) -> int:
     return int(max(1, min(workers, jobs)))
 
 
-def _iterate(system, p, periods: int, x0, cycle0: int, transient: int, tol: float = RECURRENCE_TOL):
+#: Extra base periods :func:`_iterate` may spend on a motion whose recurrence
+#: shrinks geometrically (a stable orbit approached at the rate of its
+#: largest multiplier) to reach :data:`RECURRENCE_TOL`: 720, about what one
+#: point of a brute-force sweep integrates (500 + 200), and well below the
+#: cost of a Newton solve of an 18-period orbit (its tangents and its dense
+#: post-processing, ~0.2 s against ~0.05 s for 720 periods).
+EXTEND_PERIODS = 720
+
+#: The largest rate (recurrence ratio over one orbit period) :func:`_iterate`
+#: extends on: slower convergence goes to Newton.
+EXTEND_RATE = 0.95
+
+
+def _recurrence(samples, periods: int, at: int) -> float:
+    """``max|x_{at} - x_{at - k}| / (1 + max|x_{at}|)`` of Poincare samples (one per base period)."""
+    a, b = samples[at - periods], samples[at]
+    return float(np.max(np.abs(b - a)) / (1 + np.max(np.abs(b))))
+
+
+def _converging(rs, tol: float, k: int, left: int) -> bool:
+    """Three successive recurrences ``rs`` shrinking geometrically, each ratio below
+    :data:`EXTEND_RATE`, the last below 1e-3 (nearly periodic), and the periods predicted to
+    reach ``tol`` at the last rate within ``left`` base periods: a stable orbit
+    approached at the rate of its largest multiplier (a chaotic motion's recurrences
+    fluctuate and are far larger)."""
+    r0, r1, r2 = rs[-3:]
+    if not (np.isfinite(r2) and 0 < r2 < r1 < r0 and r2 <= 1e-3):
+        return False
+    rate = r2 / r1
+    if rate >= EXTEND_RATE or r1 / r0 >= EXTEND_RATE:
+        return False
+    return math.ceil(math.log(tol / r2) / math.log(rate)) * k <= left
+
+
+def _iterate(system, p, periods: int, x0, cycle0: int, transient: int, tol: float = RECURRENCE_TOL,
+             extend: int = EXTEND_PERIODS):
     """Iterate the map from ``x0`` (at base cycle ``cycle0``; None: the static
-    state) for ``transient`` base periods and one orbit period more, and test
-    the recurrence ``r = max|x(t + kT) - x(t)| / (1 + max|x|)`` of that last
-    orbit period; only when ``r <= tol`` record one orbit period (``periods``
-    base periods) densely from there, as a :class:`PeriodicRecord` (its
-    signal is an orbit's, repeated over ``lcm(periods, z_r)``: exact to the
-    recurrence; a failed test costs no dense record).
+    state) for ``transient`` base periods (at least three orbit periods) and
+    one orbit period more, and test the recurrence ``r = max|x(t + kT) -
+    x(t)| / (1 + max|x|)`` of that last orbit period.  When ``r`` exceeds
+    ``tol`` but the last three recurrences shrank geometrically (each ratio
+    below :data:`EXTEND_RATE`, the last ``r <= 1e-3``: a stable orbit
+    approached at the rate of its largest multiplier, ``r ~ |mu|^n``; a
+    chaotic motion's recurrences are far larger and fluctuate), iterate on
+    for the ``log(tol / r) / log(rate)`` orbit periods predicted (at most
+    ``extend`` base periods in all, and only if the prediction fits in them)
+    and test again.  Only when ``r <= tol`` record one orbit period
+    (``periods`` base periods) densely from there, as a
+    :class:`PeriodicRecord` (its signal is an orbit's, repeated over
+    ``lcm(periods, z_r)``: exact to the recurrence; its state is the orbit's
+    to ``tol / (1 - |mu|)``; a failed test costs no dense record).
 
     Returns ``(record or None, r, (x_end, cycle_end))``: the record when
-    ``r <= tol``, the recurrence (NaN after a divergence) and the state
+    ``r <= tol``, the last recurrence (NaN after a divergence) and the state
     reached (None after a divergence)."""
     from casgear.solve import simulate
 
-    probe = simulate(system, p, x0=x0, cycle0=cycle0, transient=transient, samples=periods + 1)
-    if not probe.ok or probe.samples.shape[0] <= periods:
+    k = int(periods)
+    n0 = max(int(transient), 3 * k) + k                   # three recurrences at least: two rates
+    probe = simulate(system, p, x0=x0, cycle0=cycle0, transient=0, samples=n0)
+    if not probe.ok or probe.samples.shape[0] < n0:
         return None, float("nan"), None
-    a, b = probe.samples[-1 - periods], probe.samples[-1]
-    r = float(np.max(np.abs(b - a)) / (1 + np.max(np.abs(b))))
+    smp = probe.samples
+    rs = [_recurrence(smp, k, n0 - 1 - j * k) for j in (2, 1, 0)]
     end = (probe.x_final, int(probe.cycle_final))
+    left = int(extend)
+    while not rs[-1] <= tol and left >= k and _converging(rs, tol, k, left):
+        rate = rs[-1] / rs[-2]
+        need = math.ceil(math.log(tol / rs[-1]) / math.log(rate)) + 1   # orbit periods predicted, one spare
+        n = min(max(need, 2) * k, left - left % k)
+        more = simulate(system, p, x0=end[0], cycle0=end[1], transient=0, samples=n)
+        if not more.ok or more.samples.shape[0] < n:
+            return None, float("nan"), None
+        left -= n
+        smp = np.vstack([smp[-k:], more.samples])         # the last k states before, then the new ones
+        rs = [rs[-1], _recurrence(smp, k, smp.shape[0] - 1 - k), _recurrence(smp, k, smp.shape[0] - 1)]
+        end = (more.x_final, int(more.cycle_final))
+    r = rs[-1]
     if not r <= tol:
         return None, r, end
-    sol = simulate(system, p, x0=end[0], cycle0=end[1], transient=0, samples=periods, dense=True)
-    return (PeriodicRecord.from_solution(system, sol, periods, r) if sol.ok else None), r, end
+    sol = simulate(system, p, x0=end[0], cycle0=end[1], transient=0, samples=k, dense=True)
+    return (PeriodicRecord.from_solution(system, sol, k, r) if sol.ok else None), r, end
 
 
 def _run_branches(jobs, nw: int, om, p_fix, skw, show_progress: bool, cold_start: bool, param: str) -> list:
@@ -189,14 +247,15 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
     indicators and design outputs (plain dicts: runs in a worker process).
 
     At each Omega, from the previous orbit: (1) the map is iterated ``2 z_s``
-    mesh periods (a stable orbit is the attractor, reached from its neighbour
-    at the rate of its multipliers; the same count on every branch, so that
-    the healthy branches follow the same attractor where two coexist) and accepted when it recurs to
-    :data:`RECURRENCE_TOL`; (2) else Newton from the neighbour
+    mesh periods and one orbit period (at least four orbit periods; a stable
+    orbit is the attractor, reached from its neighbour at the rate of its
+    multipliers) and accepted when it recurs to :data:`RECURRENCE_TOL`,
+    iterated on when the recurrence shrinks geometrically (:func:`_iterate`,
+    at most :data:`EXTEND_PERIODS` more); (2) else Newton from the neighbour
     (:func:`casgear.orbits.find_orbit`, unstable orbits too); (3) else, with no
     neighbour, a transient (500 base periods from the static state, 100 from
     the last simulated state of the branch, as a warm sweep would), accepted
-    when it recurs, refined by Newton (its full budget) when it nearly does
+    when it recurs (after the same extension), refined by Newton when it nearly does
     (1e-3), given up
     otherwise (chaos, a period that does not divide ``periods``); a period-1
     branch (cheap, and the baseline everywhere) tries Newton from that state
@@ -211,7 +270,8 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
     from casgear.orbits import Shooting, find_orbit
 
     # a long orbit's failed Newton solve costs ~10 of its periods' tangents per iteration: give up early
-    # on those; the period-1 orbits are cheap and are the baseline everywhere, so they get the full budget
+    # on those (10 iterations, also after a nearly periodic transient: the solves that converge there
+    # take 2-9); the period-1 orbits are cheap and are the baseline everywhere, so they get the full budget
     newton = Shooting(max_iter=10) if periods > 1 else Shooting()
     # iterate the same number of mesh periods on every branch (2 z_s), so that the healthy
     # period-1 branch and the depth-0 branch follow the same attractor where two coexist
@@ -245,8 +305,9 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
                 last = end
             if sol is not None:
                 src, how, stable = sol, "transient", True
-            elif end is not None and r <= 1e-3:              # nearly periodic: worth Newton's full budget
-                orb = find_orbit(system, p, periods=periods, x0=end[0], cycle0=end[1], estimate_accuracy=False)
+            elif end is not None and r <= 1e-3:              # nearly periodic: worth a Newton solve
+                orb = find_orbit(system, p, periods=periods, x0=end[0], cycle0=end[1], method=newton,
+                                 estimate_accuracy=False)
                 if orb.ok:
                     src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
             if src is None and (periods == 1 or cold_start):
