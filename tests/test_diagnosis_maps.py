@@ -132,9 +132,11 @@ def test_recurrent_record_is_the_newton_orbit():
 
 
 def test_resample_is_uniform_dense():
-    """sensor._resample (cached node excitation, buffer calls) is solve.uniform_dense's interpolant: the same
-    grid and the same states to round-off (1e-13 of the largest), on one period of a fault record and on 40
-    mesh cycles starting 5 cycles into the 18-cycle excitation period (the table's wrap at its end)."""
+    """sensor._resample (cached node excitation, buffer calls, the left slope apart only at the excitation's
+    jumps) is solve.uniform_dense's interpolant: the same grid and the same states to 1e-12 of the largest
+    (measured 8e-15: off the jumps the two one-sided limits differ by the 1e-12-cycle shift only), on one
+    period of a fault record and on 40 mesh cycles starting 5 cycles into the 18-cycle excitation period
+    (the table's wrap at its end)."""
     from casgear.diagnosis.maps import _iterate
     from casgear.diagnosis.sensor import _resample
     from casgear.model import build_planetary
@@ -150,7 +152,7 @@ def test_resample_is_uniform_dense():
         ta, Xa = uniform_dense(fs, p, tau, X, 256)
         tb, Xb = _resample(fs, p, tau, X, 256)
         np.testing.assert_array_equal(ta, tb)
-        assert np.max(np.abs(Xa - Xb)) <= 1e-13 * np.max(np.abs(Xa))
+        assert np.max(np.abs(Xa - Xb)) <= 1e-12 * np.max(np.abs(Xa))
 
 
 def test_extended_iteration_reaches_the_newton_orbit():

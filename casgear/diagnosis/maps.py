@@ -146,6 +146,17 @@ EXTEND_PERIODS = 720
 EXTEND_RATE = 0.95
 
 
+def _blocks(pm, n: int, k: int) -> int:
+    """``n`` base periods rounded up to whole compiled blocks of the map ``pm`` (``block_periods``,
+    a multiple of the excitation period; 72 for the 18-cycle fault model) when ``n`` exceeds
+    half a block, and to a multiple of ``k``: a block costs about what 4/7 of its periods cost
+    in the smaller calls that would make up the rest (measured: 72 periods 4.3 ms, 55 periods 4.8 ms)."""
+    B = int(getattr(pm, "block_periods", 1) or 1)
+    if n > B // 2:
+        n = -(-n // B) * B
+    return n + (-n) % k
+
+
 def _recurrence(samples, periods: int, at: int) -> float:
     """``max|x_{at} - x_{at - k}| / (1 + max|x_{at}|)`` of Poincare samples (one per base period)."""
     a, b = samples[at - periods], samples[at]
@@ -190,8 +201,11 @@ def _iterate(system, p, periods: int, x0, cycle0: int, transient: int, tol: floa
     reached (None after a divergence)."""
     from casgear.solve import simulate
 
+    from casgear.solve.simulation import solver_for
+
     k = int(periods)
-    n0 = max(int(transient), 3 * k) + k                   # three recurrences at least: two rates
+    pm = solver_for(system, None)                         # simulate's own map (the default RK4)
+    n0 = _blocks(pm, max(int(transient), 3 * k) + k, k)   # three recurrences at least: two rates
     probe = simulate(system, p, x0=x0, cycle0=cycle0, transient=0, samples=n0)
     if not probe.ok or probe.samples.shape[0] < n0:
         return None, float("nan"), None
@@ -202,7 +216,7 @@ def _iterate(system, p, periods: int, x0, cycle0: int, transient: int, tol: floa
     while not rs[-1] <= tol and left >= k and _converging(rs, tol, k, left):
         rate = rs[-1] / rs[-2]
         need = math.ceil(math.log(tol / rs[-1]) / math.log(rate)) + 1   # orbit periods predicted, one spare
-        n = min(max(need, 2) * k, left - left % k)
+        n = min(_blocks(pm, max(need, 2) * k, k), left - left % k)
         more = simulate(system, p, x0=end[0], cycle0=end[1], transient=0, samples=n)
         if not more.ok or more.samples.shape[0] < n:
             return None, float("nan"), None
@@ -213,8 +227,12 @@ def _iterate(system, p, periods: int, x0, cycle0: int, transient: int, tol: floa
     r = rs[-1]
     if not r <= tol:
         return None, r, end
-    sol = simulate(system, p, x0=end[0], cycle0=end[1], transient=0, samples=k, dense=True)
-    return (PeriodicRecord.from_solution(system, sol, k, r) if sol.ok else None), r, end
+    tau, X = pm.dense(end[0], p, k, cycle0=end[1])       # the steps of one orbit period, start included
+    if not np.all(np.isfinite(X)):
+        return None, float("nan"), None
+    pv = system.p_vector(p)
+    return PeriodicRecord(system=system, p=pv, periods=k, period=k * float(pm.period(pv)), tau=tau, X=X,
+                          recurrence=r, cycle0=int(end[1])), r, end
 
 
 def _run_branches(jobs, nw: int, om, p_fix, skw, show_progress: bool, cold_start: bool, param: str) -> list:

@@ -366,7 +366,10 @@ def _resample(system, p: np.ndarray, tau: np.ndarray, X: np.ndarray, S: int):
     system and reused at every Omega (it depends on the phase only), and the
     right-hand side is called through CasADi's buffer interface (no DM
     conversion: 6x faster on 4608 nodes).  A record whose nodes are not the
-    aligned grid's (another integrator) goes to ``uniform_dense`` itself."""
+    aligned grid's (another integrator) goes to ``uniform_dense`` itself.
+    The slope from the left is evaluated apart only at the nodes where the
+    excitation jumps (elsewhere both one-sided limits agree to ~1e-12
+    relative, and so do the two slopes)."""
     from casgear.solve.rk4 import ONE_SIDED_EPS, aligned_grid
     from casgear.solve.simulation import _hermite, uniform_dense
 
@@ -379,14 +382,18 @@ def _resample(system, p: np.ndarray, tau: np.ndarray, X: np.ndarray, S: int):
     n_grid = int(S * pc)
 
     def table():
-        g = aligned_grid(system, S)["phi"]
+        a = aligned_grid(system, S)
+        g = a["phi"]
         exc = system.excitation
         right = np.ascontiguousarray(exc.sample(g + ONE_SIDED_EPS).T)
         left = np.ascontiguousarray(exc.sample(np.append(g[1:], float(pc)) - ONE_SIDED_EPS).T)
-        return np.append(g, float(pc)), right, left
+        # a node where the excitation jumps (a breakpoint: the start of a step marked so); elsewhere
+        # the two one-sided limits agree to ~1e-12 and one slope serves both sides
+        jump = np.asarray(a["jump_start"], dtype=bool)
+        return np.append(g, float(pc)), right, left, jump
 
     try:
-        g, right, left = system.cached(("diagnosis_aligned_nodes", S), table)
+        g, right, left, jump = system.cached(("diagnosis_aligned_nodes", S), table)
     except InputError:                                   # S below the grid's pieces: not this record's grid
         return uniform_dense(system, p, tau, X, S)
     loc = np.mod(ph, pc)                                 # phase in the excitation period
@@ -395,25 +402,30 @@ def _resample(system, p: np.ndarray, tau: np.ndarray, X: np.ndarray, S: int):
         return uniform_dense(system, p, tau, X, S)
     j %= n_grid                                          # node index in the excitation period
     n = tau.size
-    # node i's slope from the right uses the step starting there (right[j_i]); from the left the step
-    # ending there (left[j_i - 1]): the excitation tables hold both limits
-    Sr = np.ascontiguousarray(right[j])
-    Sl = np.ascontiguousarray(left[(j - 1) % n_grid])
-    F = system.cached(("diagnosis_rhs_map", n), lambda: system.rhs.map(n))
-    tb = np.ascontiguousarray(tau, dtype=float).reshape(n, 1)
-    xb = np.ascontiguousarray(X, dtype=float)
-    pb = np.ascontiguousarray(np.repeat(np.asarray(p, dtype=float)[None, :], n, 0))
-    slopes = []
-    for Sx in (Sr, Sl):
-        yb = np.empty((n, system.nx))
+    pv = np.asarray(p, dtype=float)
+
+    def rhs(rows, Sx):
+        m = rows.size
+        F = system.cached(("diagnosis_rhs_map", m), lambda: system.rhs.map(m))
+        yb = np.empty((m, system.nx))
         buf, run = F.buffer()
-        for i, arr in enumerate((tb, xb, pb, Sx)):
+        # the arguments must outlive run(): the buffer holds their memory, not the arrays
+        args = (np.ascontiguousarray(tau[rows], dtype=float).reshape(m, 1), np.ascontiguousarray(X[rows], dtype=float),
+                np.ascontiguousarray(np.repeat(pv[None, :], m, 0)), np.ascontiguousarray(Sx))
+        for i, arr in enumerate(args):
             buf.set_arg(i, memoryview(arr))
         buf.set_res(0, memoryview(yb))
         with np.errstate(all="ignore"):
             run()
-        slopes.append(yb)
-    F_right, F_left = slopes
+        return yb
+
+    # node i's slope from the right uses the step starting there (right[j_i]); from the left the step
+    # ending there (left[j_i - 1]): the excitation tables hold both limits
+    F_right = rhs(np.arange(n), right[j])
+    F_left = F_right.copy()
+    at = np.flatnonzero(jump[j])
+    if at.size:
+        F_left[at] = rhs(at, left[(j[at] - 1) % n_grid])
     m = int(np.floor((tau[-1] / T - c0) * S + 1e-9)) + 1
     t = (c0 + np.arange(m) / S) * T
     i = np.clip(np.searchsorted(tau, t, side="right") - 1, 0, n - 2)
@@ -464,8 +476,9 @@ class PeriodicRecord:
     repeated over the signal period (exact to the recurrence).
 
     ``tau``, ``X``: the dense record from ``tau[0] = cycle0 T`` (a whole base
-    cycle) to one period later (``simulate(..., transient=0,
-    samples=periods, dense=True)``), ``p`` the parameter vector, ``period``
+    cycle) to one period later (the RK4 map's ``dense(x, p, periods,
+    cycle0=cycle0)``, or ``simulate(..., transient=0, samples=periods,
+    dense=True)``), ``p`` the parameter vector, ``period``
     ``periods * T``; ``x0``/``cycle0`` and ``x_final``/``cycle_final`` its
     first and last states.  What :func:`casgear.diagnosis.detectability_map`
     builds where the map iterated from a neighbour recurs."""
@@ -491,13 +504,6 @@ class PeriodicRecord:
     @property
     def cycle_final(self) -> int:
         return int(self.cycle0) + int(self.periods)
-
-    @classmethod
-    def from_solution(cls, system, sol, periods: int, recurrence: float) -> "PeriodicRecord":
-        """From ``simulate(..., transient=0, samples=periods, dense=True)`` started on the motion."""
-        k = int(periods)
-        return cls(system=system, p=np.asarray(sol.p, dtype=float), periods=k, period=k * float(sol.period),
-                   tau=sol.tau, X=sol.X, recurrence=float(recurrence), cycle0=int(sol.cycle0))
 
 
 def mesh_forces(system, source, *, samples_per_mesh: int | None = None, revolutions: int = 1):
@@ -671,7 +677,14 @@ def sensor_signal(system, source, *, sensor: str = "ring", sensor_angle: float =
     contact = {name: np.roll(out[name][:M], first) for name in system.output_names if name.startswith("contact_")}
     theta = 2 * np.pi * np.arange(M) / M
     if sensor == "ring":
-        windows = np.array([window(theta + psi[i] - theta_s) for i in range(n)])
+        # the same for every source of this system and grid: computed once (read-only, shared)
+        key = ("diagnosis_windows", M, theta_s, tuple(sorted(window.as_dict().items())))
+
+        def make():
+            w = np.array([window(theta + psi[i] - theta_s) for i in range(n)])
+            w.flags.writeable = False
+            return w
+        windows = system.cached(key, make)
     else:
         windows = np.ones((n, M))
     s = np.zeros(M)
