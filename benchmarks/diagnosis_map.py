@@ -8,13 +8,15 @@ Rows, measured in one run:
   periods, 200 Poincare samples), every core;
 * ``map``: :func:`casgear.diagnosis.detectability_map` over the same Omega
   values and 5 depths: 7 branches of orbits (the period-1 healthy baseline,
-  depth 0 and the 5 depths of z_s = 18 mesh periods), each point a Newton
-  solve from its neighbour plus its sensor signal and indicators.
+  depth 0 and the 5 depths of z_s = 18 mesh periods; the chipped depths only
+  where depth 0 has an orbit), each point the map iterated from its
+  neighbour (Newton where that does not recur) plus its sensor signal and
+  indicators; on every core, then in one process.
 
 Model building and the compiled-code cache are outside the timings (a
 warm-up builds them).  Wall time and CPU time (this process plus the sweep's
-worker processes; the serial map runs in this process): on a loaded machine
-the CPU ratio is the fairer one.  ``--quick`` runs 20 Omega values instead of 100.
+worker processes, for the sweep and the map on every core; the serial map
+runs in this process): on a loaded machine the CPU ratio is the fairer one.  ``--quick`` runs 20 Omega values instead of 100.
 Run: ``PYTHONPATH=. python benchmarks/diagnosis_map.py [--quick]``.
 """
 from __future__ import annotations
@@ -48,7 +50,9 @@ def main():
         res = sweep(fault, {"omega": omega, "backlash": 2.0}, transient=500, samples=200)
         t_sweep = time.perf_counter() - t
         c_sweep = time.process_time() - cpu0 + pool.cpu_seconds() - w0
+        cpu0, w0 = time.process_time(), pool.cpu_seconds()
         m = detectability_map("paper-health", "paper-fault", omega=omega, depths_mm=depths, backlash=2.0)
+        c_par = time.process_time() - cpu0 + pool.cpu_seconds() - w0
         cpu0 = time.process_time()
         m1 = detectability_map("paper-health", "paper-fault", omega=omega, depths_mm=depths, backlash=2.0,
                                workers=1)
@@ -56,10 +60,12 @@ def main():
     pts = m.points
     print(f"{'row':58s} {'wall s':>9s} {'CPU s':>9s}")
     print(f"{f'sweep: fault model, {n} Omega, 500 + 200 periods, all cores':58s} {t_sweep:9.1f} {c_sweep:9.1f}")
-    print(f"{f'map: {n} Omega x {len(depths)} depths, 7 branches, all cores':58s} {m.seconds:9.1f} {'':>9s}  "
-          f"(wall = {m.seconds / t_sweep:.2f} sweeps; target <= 1)")
+    print(f"{f'map: {n} Omega x {len(depths)} depths, 7 branches, all cores':58s} {m.seconds:9.1f} {c_par:9.1f}  "
+          f"(wall = {m.seconds / t_sweep:.2f} sweeps, CPU = {c_par / c_sweep:.2f}; target <= 1)")
     print(f"{f'map: the same, one process':58s} {m1.seconds:9.1f} {c_map:9.1f}  "
           f"(CPU = {c_map / c_sweep:.2f} sweeps)")
+    same = m.table.drop(columns=[]).equals(m1.table) and m.points.equals(m1.points)
+    print(f"  serial and all-core maps identical (table and points): {same}")
     print(f"  orbits found: faulty {pts.fault_ok.mean():.0%}, healthy same motion {pts.healthy_ok.mean():.0%}, "
           f"period-1 {pts.period1_ok.mean():.0%}; sweep points ok {float(np.mean(res.points['status'] == 'ok')):.0%}")
 

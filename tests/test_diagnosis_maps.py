@@ -178,3 +178,12 @@ def test_extended_iteration_reaches_the_newton_orbit():
     assert ext is not None and r <= RECURRENCE_TOL and end[1] - orb.cycle0 > 72
     scale = 1 + np.max(np.abs(orb.x0))
     assert np.max(np.abs(ext.x0 - orb.x0)) / scale <= 1e-8
+
+
+@pytest.mark.slow
+def test_all_core_map_equals_serial(dmap):
+    """The branches as pool tasks (depth 0 and period 1 side by side, then every chipped depth per segment
+    of values where depth 0 has an orbit, each from the depth-0 orbit) give the serial map's table exactly."""
+    m2 = detectability_map("paper-health", "paper-fault", omega=[0.45, 0.5], depths_mm=[0.0, 1.5], backlash=2.0,
+                           indicators=["fm4", "er", "rms"], workers=2)
+    assert m2.table.equals(dmap.table) and m2.points.equals(dmap.points)

@@ -235,32 +235,100 @@ def _iterate(system, p, periods: int, x0, cycle0: int, transient: int, tol: floa
                           recurrence=r, cycle0=int(end[1])), r, end
 
 
-def _run_branches(jobs, nw: int, om, p_fix, skw, show_progress: bool, cold_start: bool, param: str) -> list:
-    """:func:`_branch` of every ``(system, periods, label, skip)`` job, on ``nw`` worker processes (the
-    sweeps' persistent pool) or here when ``nw == 1`` or the pool is busy."""
-    def here():
-        return [_branch(s_, k_, om, p_fix, skw, lab, show_progress, cold_start, param, sk) for s_, k_, lab, sk in jobs]
+def _segments(ok) -> list[tuple[int, int]]:
+    """``(start, stop)`` of the maximal runs of True in ``ok``."""
+    out, i, n = [], 0, len(ok)
+    while i < n:
+        if ok[i]:
+            j = i
+            while j < n and ok[j]:
+                j += 1
+            out.append((i, j))
+            i = j
+        else:
+            i += 1
+    return out
 
-    nw = min(nw, len(jobs))
+
+def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, cold_start: bool, param: str):
+    """The map's branches: ``(period-1 records, depth-0 records, [records of each chipped depth])``.
+
+    The depth-0 branch (the healthy gearbox on the fault period) and the
+    healthy period-1 branch run first, side by side; as soon as depth 0 is
+    done, every chipped depth is continued over each maximal run of values
+    where depth 0 has an orbit (a *segment*), starting from the depth-0
+    orbit at the segment's first value (the same motion without the chip),
+    and records "skipped" elsewhere (no same-motion change exists there).
+    The segments are independent tasks (longest first), so the chipped
+    depths spread evenly over the workers; ``nw == 1`` (or a busy pool) runs
+    the same tasks here, in the same order of values: the same table."""
+    zs = int(fsys[0].period_cycles)
+    j_p1 = (hsys, 1, om, "healthy period-1", None)
+    j_d0 = (fsys[0], zs, om, "depth 0 mm", None)
+
+    def seg_jobs(ref):
+        jobs = []
+        for lev, (d, fs) in enumerate(zip(levels[1:], fsys[1:])):
+            for a, b in _segments([r["ok"] for r in ref]):
+                jobs.append(((lev, a, b), (fs, zs, om[a:b], f"depth {d:g} mm", (ref[a]["x0"], ref[a]["cycle0"]))))
+        # a depth's segments one after another, longest first: a worker keeps the few systems it was
+        # sent (pool payloads), so consecutive tasks of one depth reuse its caches
+        jobs.sort(key=lambda j: (j[0][0], -(j[0][2] - j[0][1])))
+        return jobs
+
+    def assemble(ref, done):
+        skipped = {"ok": False, "stable": False, "mu": float("nan"), "how": "skipped", "values": {}, "design": {}}
+        runs = [[dict(skipped) for _ in om] for _ in levels[1:]]
+        for (lev, a, b), recs in done:
+            runs[lev][a:b] = recs
+        return runs
+
+    def call(job):
+        sys_, k, w, lab, st = job
+        return _branch(sys_, k, w, p_fix, skw, lab, show_progress, cold_start, param, None, st)
+
+    def here():
+        ref = call(j_d0)
+        base = call(j_p1)
+        return base, ref, assemble(ref, [(key, call(job)) for key, job in seg_jobs(ref)])
+
     if nw == 1:
         return here()
-    # the sweeps' persistent worker processes (casgear.dynamics.pool): spawned once, reused, die with us
     from casgear.dynamics.pool import worker_pool
 
     pool = worker_pool(nw)
     with pool.acquire() as got:
         if not got:                                          # another thread holds the pool: run here
             return here()
-        tasks = [pool.submit(_branch, (s_, k_, om, p_fix, skw, lab, show_progress, cold_start, param, sk))
-                 for s_, k_, lab, sk in jobs]
-        pending = set(tasks)
+
+        import hashlib
+        import pickle
+
+        tokens = {}
+
+        def submit(job):
+            # each System goes to a worker once (a pool payload, kept with its caches: the period map,
+            # the excitation tables, the mapped functions), not with every task
+            sys_, k, w, lab, st = job
+            if id(sys_) not in tokens:                       # named by content: a later map reuses it
+                blob = pickle.dumps(sys_, protocol=pickle.HIGHEST_PROTOCOL)
+                tokens[id(sys_)] = "diagnosis-" + hashlib.sha1(blob).hexdigest()
+                pool.register(tokens[id(sys_)], blob)
+            return pool.submit(_branch, (k, w, p_fix, skw, lab, show_progress, cold_start, param, None, st),
+                               token=tokens[id(sys_)])
+        t_d0, t_p1 = submit(j_d0), submit(j_p1)
+        while not t_d0.done():
+            pool.wait({t_d0})
+        ref = t_d0.result()
+        tasks = [(key, submit(job)) for key, job in seg_jobs(ref)]
+        pending = {t for _, t in tasks} | {t_p1}
         while pending:
             pending -= pool.wait(pending)
-        return [t.result() for t in tasks]
+        return t_p1.result(), ref, assemble(ref, [(key, t.result()) for key, t in tasks])
 
 
 def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: bool,
-            cold_start: bool = False, param: str = "omega", skip=None) -> list[dict]:
+            cold_start: bool = False, param: str = "omega", skip=None, start=None) -> list[dict]:
     """Orbits of ``system`` continued along the values ``om`` of ``param``, with each orbit's
     indicators and design outputs (plain dicts: runs in a worker process).
 
@@ -282,9 +350,11 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
     :func:`casgear.orbits.find_orbit` from the static state there (a
     coexisting attractor the warm start missed, at the cost of a sweep point).
 
-    ``skip[i]`` True: no orbit is sought at ``om[i]`` (record ``how = "skipped"``): the
-    faulty branches skip the values where the healthy gearbox on the same
-    motion (depth 0) has no orbit, where no change could be computed anyway."""
+    ``skip[i]`` True: no orbit is sought at ``om[i]`` (record ``how = "skipped"``).
+    ``start``: ``(state, cycle)`` taken as the neighbour at ``om[0]`` (the
+    chipped branches start from the depth-0 orbit there, the same motion
+    without the chip); default none (a transient from the static state).
+    Each record carries its orbit's start state (``x0``, ``cycle0``)."""
     from casgear.orbits import Shooting, find_orbit
 
     # a long orbit's failed Newton solve costs ~10 of its periods' tangents per iteration: give up early
@@ -297,6 +367,9 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
     settle += (-settle) % periods
     recs, x, c = [], None, 0
     last = None                                      # (state, cycle) of the branch's last simulation
+    if start is not None:
+        x, c = np.asarray(start[0], dtype=float), int(start[1])
+        last = (x, c)
     for i, w in enumerate(om):
         if skip is not None and skip[i]:
             # nothing to compare with here; the next value starts from the branch's last state
@@ -342,6 +415,7 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
             rec["values"], rec["design"] = indicator_values(sig), design_outputs(sig)
             x, c = (src.x_final, int(src.cycle_final)) if how in ("iterated", "transient") else (src.x0, int(src.cycle0))
             last = (x, c)
+            rec["x0"], rec["cycle0"] = np.asarray(src.x0, dtype=float).copy(), int(src.cycle0)
         else:
             x, c = None, 0
         recs.append(rec)
@@ -462,15 +536,9 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
 
     t0 = time.perf_counter()
 
-    # two stages: the baselines (healthy period-1, depth 0), then the chipped branches, which skip the
-    # values where depth 0 has no orbit of the fault period (no same-motion change exists there: in the
-    # chaotic stretches this saves 5 of 7 branches' transients)
-    jobs = [(hsys, 1, "healthy period-1", None), (fsys[0], int(fsys[0].period_cycles), "depth 0 mm", None)]
     nw = _workers(workers, len(levels) + 1)
-    base, ref = _run_branches(jobs, nw, om, p_fix, skw, show_progress, cold_start, param)
-    skip = [not r["ok"] for r in ref]
-    jobs = [(fs, int(fs.period_cycles), f"depth {d:g} mm", skip) for d, fs in zip(levels[1:], fsys[1:])]
-    runs = [ref] + _run_branches(jobs, nw, om, p_fix, skw, show_progress, cold_start, param)
+    base, ref, runs = _run_map(hsys, fsys, levels, nw, om, p_fix, skw, show_progress, cold_start, param)
+    runs = [ref] + runs
 
     rows, pts = [], []
     for d, fs, run in zip(levels[1:], fsys[1:], runs[1:]):
