@@ -14,15 +14,14 @@ periodic motion):
 * ``mesh_hz``, ``carrier_rpm``: the operating point in the model's physical
   units (:func:`casgear.model.operating_speeds`).
 
-Detectability (item 4).  For every fault severity (chip depth, at the model
-file's chip length unless given) the fault model's orbit of ``z_s`` mesh
-periods is continued in Omega (natural-parameter continuation from the orbit
-at the previous Omega: the map iterated where the orbit is stable, Newton by
-:func:`casgear.orbits.find_orbit` with ``x0`` where it is not, a transient
-where the branch is lost; :func:`_branch`), and so is the same model at depth 0, the healthy
-tooth *on the same motion* (zero depth gives back the healthy TVMS exactly,
-so this is the healthy gearbox, counted in fault periods), and the healthy
-model's period-1 orbit, the baseline a linear or design calculation expects.
+Detectability (item 4).  Three kinds of orbit branch are continued in Omega
+(natural-parameter continuation, each value from the orbit at the one
+before; :func:`_branch`): the fault model's orbit of ``z_s`` mesh periods at
+every chip depth (at the model file's chip length unless given), the same
+model at depth 0, the healthy tooth *on the same motion* (zero depth gives
+back the healthy TVMS exactly, so this is the healthy gearbox, counted in
+fault periods), and the healthy model's period-1 orbit, the baseline a
+linear or design calculation expects.
 Columns per (depth, Omega, indicator): ``period1``, ``healthy`` (depth 0),
 ``faulty``; ``change = (faulty - healthy) / |healthy|``; ``detected`` (``|change|
 >= threshold``); ``bifurcation_change = (healthy - period1) / |period1|``, zero
@@ -31,11 +30,35 @@ the healthy gearbox has period-doubled or jumped to another branch; and
 ``false_alarm`` (``|bifurcation_change| >= threshold``): a threshold set on the
 period-1 baseline raises an alarm there with no fault at all, the false alarm
 a nonlinear model predicts.  A point where an orbit is not found (chaos, a
-period that does not divide ``z_s``) has NaN values.  The chipped branches are
-computed after the depth-0 branch and skip the values where it has no orbit
-(``fault_how`` "skipped" in ``points``): without the healthy gearbox on the
-same motion there is no change to compute, and in the chaotic stretches
-this saves five of the seven branches' transients.
+period that does not divide ``z_s``) has NaN values.
+
+How a value is reached (``points.fault_how`` for the chipped depths;
+:func:`_iterate`):
+
+* ``iterated``: the map iterated from the neighbour's orbit (four orbit
+  periods, at least ``2 z_s`` mesh periods) recurs to :data:`RECURRENCE_TOL`,
+  or its recurrence shrinks geometrically (a stable orbit approached at the
+  rate of its largest multiplier) and it is iterated on for the periods that
+  rate predicts (at most :data:`EXTEND_PERIODS`) until it does: one orbit
+  period of that simulation (a :class:`~casgear.diagnosis.sensor.PeriodicRecord`)
+  is the orbit, to the recurrence over ``1 - |mu|``;
+* ``newton``: else Newton by :func:`casgear.orbits.find_orbit` from the
+  neighbour (unstable orbits too; 10 iterations on the long branches);
+* ``transient``: with no neighbour, 100 base periods from the branch's last
+  state (500 from the static state at the start of the period-1 and depth-0
+  branches), accepted as above, refined by Newton when nearly periodic;
+* ``skipped``: the chipped depths are continued only over the segments of
+  values where depth 0 has an orbit (elsewhere there is no same-motion change
+  to compute), each segment starting from the depth-0 orbit at its first
+  value (the same motion without the chip).
+
+Only an orbit found gets a dense record, a sensor signal and indicators.  The
+depth-0 and period-1 branches run side by side; then the chipped segments,
+as independent tasks, on the sweeps' worker processes (the same table as one
+process).  Cost (benchmarks/diagnosis_map.py, docs/benchmarks.md): 100 Omega
+x 5 depths in about 1.3 times the CPU time of one brute-force 100-point
+sweep of the fault model (4.5 times before these shortcuts, on the same
+machine).
 """
 from __future__ import annotations
 
@@ -250,6 +273,14 @@ def _segments(ok) -> list[tuple[int, int]]:
     return out
 
 
+def _segment_task(system, periods: int, om, segments, starts, p_fix, skw, label: str, show_progress: bool,
+                  cold_start: bool, param: str) -> list:
+    """:func:`_branch` over each ``(a, b)`` of ``segments`` (values ``om[a:b]``) from its start state:
+    ``[((a, b), records), ...]`` (one pool task: the System is sent to one worker once)."""
+    return [((a, b), _branch(system, periods, om[a:b], p_fix, skw, label, show_progress, cold_start, param, None, st))
+            for (a, b), st in zip(segments, starts)]
+
+
 def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, cold_start: bool, param: str):
     """The map's branches: ``(period-1 records, depth-0 records, [records of each chipped depth])``.
 
@@ -259,32 +290,33 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
     where depth 0 has an orbit (a *segment*), starting from the depth-0
     orbit at the segment's first value (the same motion without the chip),
     and records "skipped" elsewhere (no same-motion change exists there).
-    The segments are independent tasks (longest first), so the chipped
-    depths spread evenly over the workers; ``nw == 1`` (or a busy pool) runs
-    the same tasks here, in the same order of values: the same table."""
+    Each chipped depth is one task (its segments in turn), so its System is
+    built in one worker only; ``nw == 1`` (or a busy pool) runs the same
+    tasks here: the same table."""
     zs = int(fsys[0].period_cycles)
     j_p1 = (hsys, 1, om, "healthy period-1", None)
     j_d0 = (fsys[0], zs, om, "depth 0 mm", None)
 
     def seg_jobs(ref):
-        jobs = []
-        for lev, (d, fs) in enumerate(zip(levels[1:], fsys[1:])):
-            for a, b in _segments([r["ok"] for r in ref]):
-                jobs.append(((lev, a, b), (fs, zs, om[a:b], f"depth {d:g} mm", (ref[a]["x0"], ref[a]["cycle0"]))))
-        # a depth's segments one after another, longest first: a worker keeps the few systems it was
-        # sent (pool payloads), so consecutive tasks of one depth reuse its caches
-        jobs.sort(key=lambda j: (j[0][0], -(j[0][2] - j[0][1])))
-        return jobs
+        # one task per chipped depth, its segments one after another: a System goes to one worker
+        # only (its caches built once), and the values of a segment are computed in order
+        segs = _segments([r["ok"] for r in ref])
+        starts = [(ref[a]["x0"], ref[a]["cycle0"]) for a, _ in segs]
+        return [(lev, (fs, zs, om, f"depth {d:g} mm", (segs, starts)))
+                for lev, (d, fs) in enumerate(zip(levels[1:], fsys[1:]))]
 
     def assemble(ref, done):
         skipped = {"ok": False, "stable": False, "mu": float("nan"), "how": "skipped", "values": {}, "design": {}}
         runs = [[dict(skipped) for _ in om] for _ in levels[1:]]
-        for (lev, a, b), recs in done:
-            runs[lev][a:b] = recs
+        for lev, pieces in done:
+            for (a, b), recs in pieces:
+                runs[lev][a:b] = recs
         return runs
 
     def call(job):
         sys_, k, w, lab, st = job
+        if isinstance(st, tuple) and len(st) == 2 and isinstance(st[0], list):      # a depth's segments
+            return _segment_task(sys_, k, w, st[0], st[1], p_fix, skw, lab, show_progress, cold_start, param)
         return _branch(sys_, k, w, p_fix, skw, lab, show_progress, cold_start, param, None, st)
 
     def here():
@@ -314,6 +346,9 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
                 blob = pickle.dumps(sys_, protocol=pickle.HIGHEST_PROTOCOL)
                 tokens[id(sys_)] = "diagnosis-" + hashlib.sha1(blob).hexdigest()
                 pool.register(tokens[id(sys_)], blob)
+            if isinstance(st, tuple) and len(st) == 2 and isinstance(st[0], list):  # a depth's segments
+                return pool.submit(_segment_task, (k, w, st[0], st[1], p_fix, skw, lab, show_progress, cold_start,
+                                                   param), token=tokens[id(sys_)])
             return pool.submit(_branch, (k, w, p_fix, skw, lab, show_progress, cold_start, param, None, st),
                                token=tokens[id(sys_)])
         t_d0, t_p1 = submit(j_d0), submit(j_p1)
