@@ -56,9 +56,9 @@ Only an orbit found gets a dense record, a sensor signal and indicators.  The
 depth-0 and period-1 branches run side by side; then the chipped segments,
 as independent tasks, on the sweeps' worker processes (the same table as one
 process).  Cost (benchmarks/diagnosis_map.py, docs/benchmarks.md): 100 Omega
-x 5 depths in about 1.3 times the CPU time of one brute-force 100-point
-sweep of the fault model (4.5 times before these shortcuts, on the same
-machine).
+x 5 depths in 1.1-1.25 times the CPU time of one brute-force 100-point
+sweep of the fault model in one process, 1.6-1.7 on every core (4.5 times
+before these shortcuts, on the same loaded machine).
 """
 from __future__ import annotations
 
