@@ -97,3 +97,93 @@ def test_chipped_branches_skip_where_the_healthy_motion_has_no_orbit(dmap):
     b = dmap.table.reset_index(drop=True)
     np.testing.assert_array_equal(a[["faulty", "healthy", "period1"]].to_numpy(), b[["faulty", "healthy",
                                                                                      "period1"]].to_numpy())
+
+
+def test_recurrent_record_is_the_newton_orbit():
+    """The map's shortcut: where the map iterated from a neighbour recurs to RECURRENCE_TOL, one period of
+    the simulation (a PeriodicRecord) stands for the orbit.  Newton from that state converges to the same
+    orbit (its start state within the recurrence tolerance), and the sensor signal of the record equals the
+    orbit's and that of the whole signal period simulated (54 mesh cycles, the former way) to the
+    recurrence times the signal's sensitivity (1e-9 in the state: 1e-7 of the peak allowed)."""
+    from casgear.diagnosis import sensor_signal
+    from casgear.diagnosis.maps import RECURRENCE_TOL, _iterate
+    from casgear.diagnosis.sensor import PeriodicRecord
+    from casgear.model import build_planetary
+    from casgear.orbits import find_orbit
+    from casgear.solve import simulate
+    from casgear.spec import load_model
+
+    fs = build_planetary(load_model("paper-fault", ["fault.depth_mm=1.5"]))
+    p = fs.p({"omega": 0.5, "backlash": 2.0})
+    rec, r, end = _iterate(fs, p, 18, None, 0, 500)
+    assert isinstance(rec, PeriodicRecord) and r <= RECURRENCE_TOL
+    assert rec.cycle0 == end[1] and rec.cycle_final == end[1] + 18 and rec.tau.size == 18 * 256 + 1
+    scale = 1 + np.max(np.abs(rec.x0))
+    assert np.max(np.abs(rec.x_final - rec.x0)) / scale <= 10 * RECURRENCE_TOL
+    orb = find_orbit(fs, p, periods=18, x0=rec.x0, cycle0=rec.cycle0, estimate_accuracy=False)
+    assert orb.ok and orb.stable
+    assert np.max(np.abs(orb.x0 - rec.x0)) / scale <= 10 * RECURRENCE_TOL
+    sol = simulate(fs, p, x0=rec.x0, cycle0=rec.cycle0, transient=0, samples=54, dense=True)
+    a, b, c = (sensor_signal(fs, s).values for s in (rec, orb, sol))
+    peak = np.max(np.abs(b))
+    assert np.max(np.abs(a - b)) <= 1e-7 * peak and np.max(np.abs(a - c)) <= 1e-7 * peak
+    with pytest.raises(InputError, match="record of system"):
+        sensor_signal(build_planetary(load_model("paper-health")), rec)
+
+
+def test_resample_is_uniform_dense():
+    """sensor._resample (cached node excitation, buffer calls, the left slope apart only at the excitation's
+    jumps) is solve.uniform_dense's interpolant: the same grid and the same states to 1e-12 of the largest
+    (measured 8e-15: off the jumps the two one-sided limits differ by the 1e-12-cycle shift only), on one
+    period of a fault record and on 40 mesh cycles starting 5 cycles into the 18-cycle excitation period
+    (the table's wrap at its end)."""
+    from casgear.diagnosis.maps import _iterate
+    from casgear.diagnosis.sensor import _resample
+    from casgear.model import build_planetary
+    from casgear.solve import simulate
+    from casgear.solve.simulation import uniform_dense
+    from casgear.spec import load_model
+
+    fs = build_planetary(load_model("paper-fault", ["fault.depth_mm=1.5"]))
+    p = fs.p({"omega": 0.5, "backlash": 2.0})
+    rec, _, _ = _iterate(fs, p, 18, None, 0, 500)
+    sol = simulate(fs, p, x0=rec.X[5 * 256], cycle0=rec.cycle0 + 5, transient=0, samples=40, dense=True)
+    for tau, X in ((rec.tau, rec.X), (sol.tau, sol.X)):
+        ta, Xa = uniform_dense(fs, p, tau, X, 256)
+        tb, Xb = _resample(fs, p, tau, X, 256)
+        np.testing.assert_array_equal(ta, tb)
+        assert np.max(np.abs(Xa - Xb)) <= 1e-12 * np.max(np.abs(Xa))
+
+
+def test_extended_iteration_reaches_the_newton_orbit():
+    """The second shortcut: a recurrence that shrinks geometrically (a stable orbit approached at the rate
+    of its multiplier) is iterated on until it reaches RECURRENCE_TOL instead of going to Newton.  At
+    Omega = 0.641 (1.5 mm, b = 2; |mu| = 0.23 measured) a start 1e-3 off the orbit does not recur within
+    the probe (4 orbit periods: 0.23^4 ~ 3e-3 of the offset is left), the extended iteration does, and
+    its state is Newton's orbit to the recurrence over (1 - |mu|) (1e-9 / 0.77; 1e-8 allowed)."""
+    from casgear.diagnosis.maps import RECURRENCE_TOL, _iterate
+    from casgear.model import build_planetary
+    from casgear.orbits import find_orbit
+    from casgear.spec import load_model
+
+    fs = build_planetary(load_model("paper-fault", ["fault.depth_mm=1.5"]))
+    p = fs.p({"omega": 0.641, "backlash": 2.0})
+    rec, _, _ = _iterate(fs, p, 18, None, 0, 500)
+    orb = find_orbit(fs, p, periods=18, x0=rec.x0, cycle0=rec.cycle0, estimate_accuracy=False)
+    assert orb.ok and orb.stable and abs(orb.max_multiplier) < 0.9
+    x = orb.x0 * (1 + 1e-3)
+    short, r_short, _ = _iterate(fs, p, 18, x, orb.cycle0, 36, extend=0)
+    assert short is None and r_short > RECURRENCE_TOL            # the probe alone does not recur
+    ext, r, end = _iterate(fs, p, 18, x, orb.cycle0, 36)
+    assert ext is not None and r <= RECURRENCE_TOL and end[1] - orb.cycle0 > 72
+    scale = 1 + np.max(np.abs(orb.x0))
+    assert np.max(np.abs(ext.x0 - orb.x0)) / scale <= 1e-8
+
+
+@pytest.mark.slow
+def test_all_core_map_equals_serial(dmap):
+    """The branches as pool tasks (depth 0 and period 1 side by side, then every chipped depth per segment
+    of values where depth 0 has an orbit, each from the depth-0 orbit) give the serial map's table exactly."""
+    m2 = detectability_map("paper-health", "paper-fault", omega=[0.45, 0.5], depths_mm=[0.0, 1.5], backlash=2.0,
+                           indicators=["fm4", "er", "rms"], workers=2)
+    assert m2.table.equals(dmap.table) and m2.points.equals(dmap.points)

@@ -14,15 +14,14 @@ periodic motion):
 * ``mesh_hz``, ``carrier_rpm``: the operating point in the model's physical
   units (:func:`casgear.model.operating_speeds`).
 
-Detectability (item 4).  For every fault severity (chip depth, at the model
-file's chip length unless given) the fault model's orbit of ``z_s`` mesh
-periods is continued in Omega (natural-parameter continuation from the orbit
-at the previous Omega: the map iterated where the orbit is stable, Newton by
-:func:`casgear.orbits.find_orbit` with ``x0`` where it is not, a transient
-where the branch is lost; :func:`_branch`), and so is the same model at depth 0, the healthy
-tooth *on the same motion* (zero depth gives back the healthy TVMS exactly,
-so this is the healthy gearbox, counted in fault periods), and the healthy
-model's period-1 orbit, the baseline a linear or design calculation expects.
+Detectability (item 4).  Three kinds of orbit branch are continued in Omega
+(natural-parameter continuation, each value from the orbit at the one
+before; :func:`_branch`): the fault model's orbit of ``z_s`` mesh periods at
+every chip depth (at the model file's chip length unless given), the same
+model at depth 0, the healthy tooth *on the same motion* (zero depth gives
+back the healthy TVMS exactly, so this is the healthy gearbox, counted in
+fault periods), and the healthy model's period-1 orbit, the baseline a
+linear or design calculation expects.
 Columns per (depth, Omega, indicator): ``period1``, ``healthy`` (depth 0),
 ``faulty``; ``change = (faulty - healthy) / |healthy|``; ``detected`` (``|change|
 >= threshold``); ``bifurcation_change = (healthy - period1) / |period1|``, zero
@@ -31,11 +30,35 @@ the healthy gearbox has period-doubled or jumped to another branch; and
 ``false_alarm`` (``|bifurcation_change| >= threshold``): a threshold set on the
 period-1 baseline raises an alarm there with no fault at all, the false alarm
 a nonlinear model predicts.  A point where an orbit is not found (chaos, a
-period that does not divide ``z_s``) has NaN values.  The chipped branches are
-computed after the depth-0 branch and skip the values where it has no orbit
-(``fault_how`` "skipped" in ``points``): without the healthy gearbox on the
-same motion there is no change to compute, and in the chaotic stretches
-this saves five of the seven branches' transients.
+period that does not divide ``z_s``) has NaN values.
+
+How a value is reached (``points.fault_how`` for the chipped depths;
+:func:`_iterate`):
+
+* ``iterated``: the map iterated from the neighbour's orbit (four orbit
+  periods, at least ``2 z_s`` mesh periods) recurs to :data:`RECURRENCE_TOL`,
+  or its recurrence shrinks geometrically (a stable orbit approached at the
+  rate of its largest multiplier) and it is iterated on for the periods that
+  rate predicts (at most :data:`EXTEND_PERIODS`) until it does: one orbit
+  period of that simulation (a :class:`~casgear.diagnosis.sensor.PeriodicRecord`)
+  is the orbit, to the recurrence over ``1 - |mu|``;
+* ``newton``: else Newton by :func:`casgear.orbits.find_orbit` from the
+  neighbour (unstable orbits too; 10 iterations on the long branches);
+* ``transient``: with no neighbour, 100 base periods from the branch's last
+  state (500 from the static state at the start of the period-1 and depth-0
+  branches), accepted as above, refined by Newton when nearly periodic;
+* ``skipped``: the chipped depths are continued only over the segments of
+  values where depth 0 has an orbit (elsewhere there is no same-motion change
+  to compute), each segment starting from the depth-0 orbit at its first
+  value (the same motion without the chip).
+
+Only an orbit found gets a dense record, a sensor signal and indicators.  The
+depth-0 and period-1 branches run side by side; then the chipped segments,
+as independent tasks, on the sweeps' worker processes (the same table as one
+process).  Cost (benchmarks/diagnosis_map.py, docs/benchmarks.md): 100 Omega
+x 5 depths in 1.1-1.25 times the CPU time of one brute-force 100-point
+sweep of the fault model in one process, 1.6-1.7 on every core (4.5 times
+before these shortcuts, on the same loaded machine).
 """
 from __future__ import annotations
 
@@ -48,10 +71,10 @@ import numpy as np
 
 from casgear.errors import InputError
 from casgear.diagnosis.condition import INDICATORS, indicator_values
-from casgear.diagnosis.sensor import sensor_signal
+from casgear.diagnosis.sensor import PeriodicRecord, sensor_signal
 from casgear.model.speeds import operating_speeds
 
-__all__ = ["design_outputs", "DetectabilityMap", "detectability_map", "RECURRENCE_TOL"]
+__all__ = ["design_outputs", "DetectabilityMap", "detectability_map", "RECURRENCE_TOL", "EXTEND_PERIODS"]
 
 #: Relative recurrence ``max|x(t + kT) - x(t)| / (1 + max|x|)`` below which an
 #: iterated motion counts as the period-k orbit (the map's fixed point to this
@@ -133,71 +156,227 @@ def _workers(workers, jobs: int) -> int:
     return int(max(1, min(workers, jobs)))
 
 
-def _iterate(system, p, periods: int, x0, cycle0: int, transient: int, tol: float = RECURRENCE_TOL):
-    """Iterate the map from ``x0`` (at base cycle ``cycle0``; None: the static
-    state) for ``transient`` base periods and one orbit period more, and test
-    the recurrence ``r = max|x(t + kT) - x(t)| / (1 + max|x|)`` of that last
-    orbit period; only when ``r <= tol`` record the signal period
-    ``lcm(periods, z_r)`` densely from there (a failed test costs no dense
-    record).
+#: Extra base periods :func:`_iterate` may spend on a motion whose recurrence
+#: shrinks geometrically (a stable orbit approached at the rate of its
+#: largest multiplier) to reach :data:`RECURRENCE_TOL`: 720, about what one
+#: point of a brute-force sweep integrates (500 + 200), and well below the
+#: cost of a Newton solve of an 18-period orbit (its tangents and its dense
+#: post-processing, ~0.2 s against ~0.05 s for 720 periods).
+EXTEND_PERIODS = 720
 
-    Returns ``(solution or None, r, (x_end, cycle_end))``: the dense record
-    when ``r <= tol``, the recurrence (NaN after a divergence) and the state
+#: The largest rate (recurrence ratio over one orbit period) :func:`_iterate`
+#: extends on: slower convergence goes to Newton.
+EXTEND_RATE = 0.95
+
+
+def _blocks(pm, n: int, k: int) -> int:
+    """``n`` base periods rounded up to whole compiled blocks of the map ``pm`` (``block_periods``,
+    a multiple of the excitation period; 72 for the 18-cycle fault model) when ``n`` exceeds
+    half a block, and to a multiple of ``k``: a block costs about what 4/7 of its periods cost
+    in the smaller calls that would make up the rest (measured: 72 periods 4.3 ms, 55 periods 4.8 ms)."""
+    B = int(getattr(pm, "block_periods", 1) or 1)
+    if n > B // 2:
+        n = -(-n // B) * B
+    return n + (-n) % k
+
+
+def _recurrence(samples, periods: int, at: int) -> float:
+    """``max|x_{at} - x_{at - k}| / (1 + max|x_{at}|)`` of Poincare samples (one per base period)."""
+    a, b = samples[at - periods], samples[at]
+    return float(np.max(np.abs(b - a)) / (1 + np.max(np.abs(b))))
+
+
+def _converging(rs, tol: float, k: int, left: int) -> bool:
+    """Three successive recurrences ``rs`` shrinking geometrically, each ratio below
+    :data:`EXTEND_RATE`, the last below 1e-3 (nearly periodic), and the periods predicted to
+    reach ``tol`` at the last rate within ``left`` base periods: a stable orbit
+    approached at the rate of its largest multiplier (a chaotic motion's recurrences
+    fluctuate and are far larger)."""
+    r0, r1, r2 = rs[-3:]
+    if not (np.isfinite(r2) and 0 < r2 < r1 < r0 and r2 <= 1e-3):
+        return False
+    rate = r2 / r1
+    if rate >= EXTEND_RATE or r1 / r0 >= EXTEND_RATE:
+        return False
+    return math.ceil(math.log(tol / r2) / math.log(rate)) * k <= left
+
+
+def _iterate(system, p, periods: int, x0, cycle0: int, transient: int, tol: float = RECURRENCE_TOL,
+             extend: int = EXTEND_PERIODS):
+    """Iterate the map from ``x0`` (at base cycle ``cycle0``; None: the static
+    state) for ``transient`` base periods (at least three orbit periods) and
+    one orbit period more, and test the recurrence ``r = max|x(t + kT) -
+    x(t)| / (1 + max|x|)`` of that last orbit period.  When ``r`` exceeds
+    ``tol`` but the last three recurrences shrank geometrically (each ratio
+    below :data:`EXTEND_RATE`, the last ``r <= 1e-3``: a stable orbit
+    approached at the rate of its largest multiplier, ``r ~ |mu|^n``; a
+    chaotic motion's recurrences are far larger and fluctuate), iterate on
+    for the ``log(tol / r) / log(rate)`` orbit periods predicted (at most
+    ``extend`` base periods in all, and only if the prediction fits in them)
+    and test again.  Only when ``r <= tol`` record one orbit period
+    (``periods`` base periods) densely from there, as a
+    :class:`PeriodicRecord` (its signal is an orbit's, repeated over
+    ``lcm(periods, z_r)``: exact to the recurrence; its state is the orbit's
+    to ``tol / (1 - |mu|)``; a failed test costs no dense record).
+
+    Returns ``(record or None, r, (x_end, cycle_end))``: the record when
+    ``r <= tol``, the last recurrence (NaN after a divergence) and the state
     reached (None after a divergence)."""
     from casgear.solve import simulate
 
-    zr = int(system.meta["gear_set"]["teeth_ring"])
-    L = periods * zr // math.gcd(periods, zr)
-    probe = simulate(system, p, x0=x0, cycle0=cycle0, transient=transient, samples=periods + 1)
-    if not probe.ok or probe.samples.shape[0] <= periods:
+    from casgear.solve.simulation import solver_for
+
+    k = int(periods)
+    pm = solver_for(system, None)                         # simulate's own map (the default RK4)
+    n0 = _blocks(pm, max(int(transient), 3 * k) + k, k)   # three recurrences at least: two rates
+    probe = simulate(system, p, x0=x0, cycle0=cycle0, transient=0, samples=n0)
+    if not probe.ok or probe.samples.shape[0] < n0:
         return None, float("nan"), None
-    a, b = probe.samples[-1 - periods], probe.samples[-1]
-    r = float(np.max(np.abs(b - a)) / (1 + np.max(np.abs(b))))
+    smp = probe.samples
+    rs = [_recurrence(smp, k, n0 - 1 - j * k) for j in (2, 1, 0)]
     end = (probe.x_final, int(probe.cycle_final))
+    left = int(extend)
+    while not rs[-1] <= tol and left >= k and _converging(rs, tol, k, left):
+        rate = rs[-1] / rs[-2]
+        need = math.ceil(math.log(tol / rs[-1]) / math.log(rate)) + 1   # orbit periods predicted, one spare
+        n = min(_blocks(pm, max(need, 2) * k, k), left - left % k)
+        more = simulate(system, p, x0=end[0], cycle0=end[1], transient=0, samples=n)
+        if not more.ok or more.samples.shape[0] < n:
+            return None, float("nan"), None
+        left -= n
+        smp = np.vstack([smp[-k:], more.samples])         # the last k states before, then the new ones
+        rs = [rs[-1], _recurrence(smp, k, smp.shape[0] - 1 - k), _recurrence(smp, k, smp.shape[0] - 1)]
+        end = (more.x_final, int(more.cycle_final))
+    r = rs[-1]
     if not r <= tol:
         return None, r, end
-    sol = simulate(system, p, x0=end[0], cycle0=end[1], transient=0, samples=L, dense=True)
-    return (sol if sol.ok else None), r, end
+    tau, X = pm.dense(end[0], p, k, cycle0=end[1])       # the steps of one orbit period, start included
+    if not np.all(np.isfinite(X)):
+        return None, float("nan"), None
+    pv = system.p_vector(p)
+    return PeriodicRecord(system=system, p=pv, periods=k, period=k * float(pm.period(pv)), tau=tau, X=X,
+                          recurrence=r, cycle0=int(end[1])), r, end
 
 
-def _run_branches(jobs, nw: int, om, p_fix, skw, show_progress: bool, cold_start: bool, param: str) -> list:
-    """:func:`_branch` of every ``(system, periods, label, skip)`` job, on ``nw`` worker processes (the
-    sweeps' persistent pool) or here when ``nw == 1`` or the pool is busy."""
+def _segments(ok) -> list[tuple[int, int]]:
+    """``(start, stop)`` of the maximal runs of True in ``ok``."""
+    out, i, n = [], 0, len(ok)
+    while i < n:
+        if ok[i]:
+            j = i
+            while j < n and ok[j]:
+                j += 1
+            out.append((i, j))
+            i = j
+        else:
+            i += 1
+    return out
+
+
+def _segment_task(system, periods: int, om, segments, starts, p_fix, skw, label: str, show_progress: bool,
+                  cold_start: bool, param: str) -> list:
+    """:func:`_branch` over each ``(a, b)`` of ``segments`` (values ``om[a:b]``) from its start state:
+    ``[((a, b), records), ...]`` (one pool task: the System is sent to one worker once)."""
+    return [((a, b), _branch(system, periods, om[a:b], p_fix, skw, label, show_progress, cold_start, param, None, st))
+            for (a, b), st in zip(segments, starts)]
+
+
+def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, cold_start: bool, param: str):
+    """The map's branches: ``(period-1 records, depth-0 records, [records of each chipped depth])``.
+
+    The depth-0 branch (the healthy gearbox on the fault period) and the
+    healthy period-1 branch run first, side by side; as soon as depth 0 is
+    done, every chipped depth is continued over each maximal run of values
+    where depth 0 has an orbit (a *segment*), starting from the depth-0
+    orbit at the segment's first value (the same motion without the chip),
+    and records "skipped" elsewhere (no same-motion change exists there).
+    Each chipped depth is one task (its segments in turn), so its System is
+    built in one worker only; ``nw == 1`` (or a busy pool) runs the same
+    tasks here: the same table."""
+    zs = int(fsys[0].period_cycles)
+    j_p1 = (hsys, 1, om, "healthy period-1", None)
+    j_d0 = (fsys[0], zs, om, "depth 0 mm", None)
+
+    def seg_jobs(ref):
+        # one task per chipped depth, its segments one after another: a System goes to one worker
+        # only (its caches built once), and the values of a segment are computed in order
+        segs = _segments([r["ok"] for r in ref])
+        starts = [(ref[a]["x0"], ref[a]["cycle0"]) for a, _ in segs]
+        return [(lev, (fs, zs, om, f"depth {d:g} mm", (segs, starts)))
+                for lev, (d, fs) in enumerate(zip(levels[1:], fsys[1:]))]
+
+    def assemble(ref, done):
+        skipped = {"ok": False, "stable": False, "mu": float("nan"), "how": "skipped", "values": {}, "design": {}}
+        runs = [[dict(skipped) for _ in om] for _ in levels[1:]]
+        for lev, pieces in done:
+            for (a, b), recs in pieces:
+                runs[lev][a:b] = recs
+        return runs
+
+    def call(job):
+        sys_, k, w, lab, st = job
+        if isinstance(st, tuple) and len(st) == 2 and isinstance(st[0], list):      # a depth's segments
+            return _segment_task(sys_, k, w, st[0], st[1], p_fix, skw, lab, show_progress, cold_start, param)
+        return _branch(sys_, k, w, p_fix, skw, lab, show_progress, cold_start, param, None, st)
+
     def here():
-        return [_branch(s_, k_, om, p_fix, skw, lab, show_progress, cold_start, param, sk) for s_, k_, lab, sk in jobs]
+        ref = call(j_d0)
+        base = call(j_p1)
+        return base, ref, assemble(ref, [(key, call(job)) for key, job in seg_jobs(ref)])
 
-    nw = min(nw, len(jobs))
     if nw == 1:
         return here()
-    # the sweeps' persistent worker processes (casgear.dynamics.pool): spawned once, reused, die with us
     from casgear.dynamics.pool import worker_pool
 
     pool = worker_pool(nw)
     with pool.acquire() as got:
         if not got:                                          # another thread holds the pool: run here
             return here()
-        tasks = [pool.submit(_branch, (s_, k_, om, p_fix, skw, lab, show_progress, cold_start, param, sk))
-                 for s_, k_, lab, sk in jobs]
-        pending = set(tasks)
+
+        import hashlib
+        import pickle
+
+        tokens = {}
+
+        def submit(job):
+            # each System goes to a worker once (a pool payload, kept with its caches: the period map,
+            # the excitation tables, the mapped functions), not with every task
+            sys_, k, w, lab, st = job
+            if id(sys_) not in tokens:                       # named by content: a later map reuses it
+                blob = pickle.dumps(sys_, protocol=pickle.HIGHEST_PROTOCOL)
+                tokens[id(sys_)] = "diagnosis-" + hashlib.sha1(blob).hexdigest()
+                pool.register(tokens[id(sys_)], blob)
+            if isinstance(st, tuple) and len(st) == 2 and isinstance(st[0], list):  # a depth's segments
+                return pool.submit(_segment_task, (k, w, st[0], st[1], p_fix, skw, lab, show_progress, cold_start,
+                                                   param), token=tokens[id(sys_)])
+            return pool.submit(_branch, (k, w, p_fix, skw, lab, show_progress, cold_start, param, None, st),
+                               token=tokens[id(sys_)])
+        t_d0, t_p1 = submit(j_d0), submit(j_p1)
+        while not t_d0.done():
+            pool.wait({t_d0})
+        ref = t_d0.result()
+        tasks = [(key, submit(job)) for key, job in seg_jobs(ref)]
+        pending = {t for _, t in tasks} | {t_p1}
         while pending:
             pending -= pool.wait(pending)
-        return [t.result() for t in tasks]
+        return t_p1.result(), ref, assemble(ref, [(key, t.result()) for key, t in tasks])
 
 
 def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: bool,
-            cold_start: bool = False, param: str = "omega", skip=None) -> list[dict]:
+            cold_start: bool = False, param: str = "omega", skip=None, start=None) -> list[dict]:
     """Orbits of ``system`` continued along the values ``om`` of ``param``, with each orbit's
     indicators and design outputs (plain dicts: runs in a worker process).
 
     At each Omega, from the previous orbit: (1) the map is iterated ``2 z_s``
-    mesh periods (a stable orbit is the attractor, reached from its neighbour
-    at the rate of its multipliers; the same count on every branch, so that
-    the healthy branches follow the same attractor where two coexist) and accepted when it recurs to
-    :data:`RECURRENCE_TOL`; (2) else Newton from the neighbour
+    mesh periods and one orbit period (at least four orbit periods; a stable
+    orbit is the attractor, reached from its neighbour at the rate of its
+    multipliers) and accepted when it recurs to :data:`RECURRENCE_TOL`,
+    iterated on when the recurrence shrinks geometrically (:func:`_iterate`,
+    at most :data:`EXTEND_PERIODS` more); (2) else Newton from the neighbour
     (:func:`casgear.orbits.find_orbit`, unstable orbits too); (3) else, with no
     neighbour, a transient (500 base periods from the static state, 100 from
     the last simulated state of the branch, as a warm sweep would), accepted
-    when it recurs, refined by Newton (its full budget) when it nearly does
+    when it recurs (after the same extension), refined by Newton when it nearly does
     (1e-3), given up
     otherwise (chaos, a period that does not divide ``periods``); a period-1
     branch (cheap, and the baseline everywhere) tries Newton from that state
@@ -206,13 +385,16 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
     :func:`casgear.orbits.find_orbit` from the static state there (a
     coexisting attractor the warm start missed, at the cost of a sweep point).
 
-    ``skip[i]`` True: no orbit is sought at ``om[i]`` (record ``how = "skipped"``): the
-    faulty branches skip the values where the healthy gearbox on the same
-    motion (depth 0) has no orbit, where no change could be computed anyway."""
+    ``skip[i]`` True: no orbit is sought at ``om[i]`` (record ``how = "skipped"``).
+    ``start``: ``(state, cycle)`` taken as the neighbour at ``om[0]`` (the
+    chipped branches start from the depth-0 orbit there, the same motion
+    without the chip); default none (a transient from the static state).
+    Each record carries its orbit's start state (``x0``, ``cycle0``)."""
     from casgear.orbits import Shooting, find_orbit
 
     # a long orbit's failed Newton solve costs ~10 of its periods' tangents per iteration: give up early
-    # on those; the period-1 orbits are cheap and are the baseline everywhere, so they get the full budget
+    # on those (10 iterations, also after a nearly periodic transient: the solves that converge there
+    # take 2-9); the period-1 orbits are cheap and are the baseline everywhere, so they get the full budget
     newton = Shooting(max_iter=10) if periods > 1 else Shooting()
     # iterate the same number of mesh periods on every branch (2 z_s), so that the healthy
     # period-1 branch and the depth-0 branch follow the same attractor where two coexist
@@ -220,6 +402,9 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
     settle += (-settle) % periods
     recs, x, c = [], None, 0
     last = None                                      # (state, cycle) of the branch's last simulation
+    if start is not None:
+        x, c = np.asarray(start[0], dtype=float), int(start[1])
+        last = (x, c)
     for i, w in enumerate(om):
         if skip is not None and skip[i]:
             # nothing to compare with here; the next value starts from the branch's last state
@@ -246,8 +431,9 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
                 last = end
             if sol is not None:
                 src, how, stable = sol, "transient", True
-            elif end is not None and r <= 1e-3:              # nearly periodic: worth Newton's full budget
-                orb = find_orbit(system, p, periods=periods, x0=end[0], cycle0=end[1], estimate_accuracy=False)
+            elif end is not None and r <= 1e-3:              # nearly periodic: worth a Newton solve
+                orb = find_orbit(system, p, periods=periods, x0=end[0], cycle0=end[1], method=newton,
+                                 estimate_accuracy=False)
                 if orb.ok:
                     src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
             if src is None and (periods == 1 or cold_start):
@@ -264,6 +450,7 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
             rec["values"], rec["design"] = indicator_values(sig), design_outputs(sig)
             x, c = (src.x_final, int(src.cycle_final)) if how in ("iterated", "transient") else (src.x0, int(src.cycle0))
             last = (x, c)
+            rec["x0"], rec["cycle0"] = np.asarray(src.x0, dtype=float).copy(), int(src.cycle0)
         else:
             x, c = None, 0
         recs.append(rec)
@@ -384,15 +571,9 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
 
     t0 = time.perf_counter()
 
-    # two stages: the baselines (healthy period-1, depth 0), then the chipped branches, which skip the
-    # values where depth 0 has no orbit of the fault period (no same-motion change exists there: in the
-    # chaotic stretches this saves 5 of 7 branches' transients)
-    jobs = [(hsys, 1, "healthy period-1", None), (fsys[0], int(fsys[0].period_cycles), "depth 0 mm", None)]
     nw = _workers(workers, len(levels) + 1)
-    base, ref = _run_branches(jobs, nw, om, p_fix, skw, show_progress, cold_start, param)
-    skip = [not r["ok"] for r in ref]
-    jobs = [(fs, int(fs.period_cycles), f"depth {d:g} mm", skip) for d, fs in zip(levels[1:], fsys[1:])]
-    runs = [ref] + _run_branches(jobs, nw, om, p_fix, skw, show_progress, cold_start, param)
+    base, ref, runs = _run_map(hsys, fsys, levels, nw, om, p_fix, skw, show_progress, cold_start, param)
+    runs = [ref] + runs
 
     rows, pts = [], []
     for d, fs, run in zip(levels[1:], fsys[1:], runs[1:]):

@@ -91,7 +91,8 @@ import numpy as np
 from casgear.errors import InputError
 from casgear.model.speeds import gear_set, operating_speeds
 
-__all__ = ["PlanetPassWindow", "Structure", "SensorSignal", "SENSORS", "sensor_signal", "mesh_forces"]
+__all__ = ["PlanetPassWindow", "Structure", "SensorSignal", "SENSORS", "sensor_signal", "mesh_forces",
+           "PeriodicRecord"]
 
 #: Sensors :func:`sensor_signal` offers: ``ring`` (a transducer on the ring,
 #: planet-pass windows), ``torque`` (the ring's reaction: the plain sum of the
@@ -357,6 +358,154 @@ def _outputs(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S: int) -> d
     return {name: yb[:, i].copy() for i, name in enumerate(system.output_names)}
 
 
+def _resample(system, p: np.ndarray, tau: np.ndarray, X: np.ndarray, S: int):
+    """:func:`casgear.solve.simulation.uniform_dense` (the cubic Hermite
+    interpolant with the one-sided slopes, ``O(h^4)``) of a record on the
+    jump-aligned RK4 grid, with its two costs cut: the excitation at the
+    grid's nodes (``+-ONE_SIDED_EPS`` cycles, as there) is sampled once per
+    system and reused at every Omega (it depends on the phase only), and the
+    right-hand side is called through CasADi's buffer interface (no DM
+    conversion: 6x faster on 4608 nodes).  A record whose nodes are not the
+    aligned grid's (another integrator) goes to ``uniform_dense`` itself.
+    The slope from the left is evaluated apart only at the nodes where the
+    excitation jumps (elsewhere both one-sided limits agree to ~1e-12
+    relative, and so do the two slopes)."""
+    from casgear.solve.rk4 import ONE_SIDED_EPS, aligned_grid
+    from casgear.solve.simulation import _hermite, uniform_dense
+
+    T = float(system.period(p))
+    ph = tau / T
+    c0 = round(float(ph[0]))
+    pc = int(system.period_cycles)
+    if system.excitation is None or abs(ph[0] - c0) > 1e-9 or tau.size < 2:
+        return uniform_dense(system, p, tau, X, S)
+    n_grid = int(S * pc)
+
+    def table():
+        a = aligned_grid(system, S)
+        g = a["phi"]
+        exc = system.excitation
+        right = np.ascontiguousarray(exc.sample(g + ONE_SIDED_EPS).T)
+        left = np.ascontiguousarray(exc.sample(np.append(g[1:], float(pc)) - ONE_SIDED_EPS).T)
+        # a node where the excitation jumps (a breakpoint: the start of a step marked so); elsewhere
+        # the two one-sided limits agree to ~1e-12 and one slope serves both sides
+        jump = np.asarray(a["jump_start"], dtype=bool)
+        return np.append(g, float(pc)), right, left, jump
+
+    try:
+        g, right, left, jump = system.cached(("diagnosis_aligned_nodes", S), table)
+    except InputError:                                   # S below the grid's pieces: not this record's grid
+        return uniform_dense(system, p, tau, X, S)
+    loc = np.mod(ph, pc)                                 # phase in the excitation period
+    j = np.clip(np.searchsorted(g, loc - 1e-9), 0, n_grid)
+    if np.max(np.abs(g[j] - loc)) > 1e-9:
+        return uniform_dense(system, p, tau, X, S)
+    j %= n_grid                                          # node index in the excitation period
+    n = tau.size
+    pv = np.asarray(p, dtype=float)
+
+    def rhs(rows, Sx):
+        m = rows.size
+        F = system.cached(("diagnosis_rhs_map", m), lambda: system.rhs.map(m))
+        yb = np.empty((m, system.nx))
+        buf, run = F.buffer()
+        # the arguments must outlive run(): the buffer holds their memory, not the arrays
+        args = (np.ascontiguousarray(tau[rows], dtype=float).reshape(m, 1), np.ascontiguousarray(X[rows], dtype=float),
+                np.ascontiguousarray(np.repeat(pv[None, :], m, 0)), np.ascontiguousarray(Sx))
+        for i, arr in enumerate(args):
+            buf.set_arg(i, memoryview(arr))
+        buf.set_res(0, memoryview(yb))
+        with np.errstate(all="ignore"):
+            run()
+        return yb
+
+    # node i's slope from the right uses the step starting there (right[j_i]); from the left the step
+    # ending there (left[j_i - 1]): the excitation tables hold both limits
+    F_right = rhs(np.arange(n), right[j])
+    F_left = F_right.copy()
+    at = np.flatnonzero(jump[j])
+    if at.size:
+        F_left[at] = rhs(at, left[(j[at] - 1) % n_grid])
+    m = int(np.floor((tau[-1] / T - c0) * S + 1e-9)) + 1
+    t = (c0 + np.arange(m) / S) * T
+    i = np.clip(np.searchsorted(tau, t, side="right") - 1, 0, n - 2)
+    h = (tau[i + 1] - tau[i])[:, None]
+    s_ = ((t - tau[i]) / (tau[i + 1] - tau[i]))[:, None]
+    with np.errstate(all="ignore"):
+        Xu = _hermite(s_, X[i], X[i + 1], h * F_right[i], h * F_left[i + 1])
+    return t, Xu
+
+
+def _periodic(system, tau, X, p, k: int, T: float, samples_per_mesh, zr: int):
+    """:func:`mesh_forces` of one period (``k`` base periods) of a periodic motion, ``(tau, X)`` its
+    dense record from a whole base cycle to one period later: resampled on the phases ``j / S`` when
+    its grid is not that one, the outputs of that period repeated over the signal period
+    ``lcm(k, z_r)``."""
+    if samples_per_mesh is None:
+        try:
+            S = _uniform(tau, T, "orbit")
+        except InputError:
+            S = 256
+    else:
+        S = int(samples_per_mesh)
+        if S < 4:
+            raise InputError(f"samples_per_mesh = {samples_per_mesh!r}: must be an integer >= 4")
+    try:
+        if _uniform(tau, T, "orbit") != S:
+            raise InputError("resample")
+    except InputError:
+        # the orbit's own points (the jump-aligned RK4 grid, collocation nodes) resampled on the
+        # phases j / S with the one-sided slopes at the TVMS jumps (uniform_dense: O(h^4))
+        tau, X = _resample(system, p, tau, X, S)
+    tau, X = tau[:-1], X[:-1]                    # one period, endpoint excluded
+    out = _outputs(system, tau, X, p, S)
+    c0 = int(round(tau[0] / T))
+    L = k * zr // math.gcd(k, zr)                # signal period (mesh cycles)
+    # absolute cycles 0..L: the orbit's sample at phase phi is at index ((phi - c0) mod k) * S
+    j = np.arange(L * S)
+    idx = (j - c0 * S) % (k * S)
+    phi = j / S
+    return phi, {n: v[idx] for n, v in out.items()}, p, "orbit"
+
+
+@dataclass(frozen=True, eq=False)
+class PeriodicRecord:
+    """One period of a simulated motion that recurs after ``periods`` base
+    periods (``max|x(t + kT) - x(t)| / (1 + max|x|) = recurrence``): a
+    source of :func:`sensor_signal` treated as a periodic orbit, its outputs
+    repeated over the signal period (exact to the recurrence).
+
+    ``tau``, ``X``: the dense record from ``tau[0] = cycle0 T`` (a whole base
+    cycle) to one period later (the RK4 map's ``dense(x, p, periods,
+    cycle0=cycle0)``, or ``simulate(..., transient=0, samples=periods,
+    dense=True)``), ``p`` the parameter vector, ``period``
+    ``periods * T``; ``x0``/``cycle0`` and ``x_final``/``cycle_final`` its
+    first and last states.  What :func:`casgear.diagnosis.detectability_map`
+    builds where the map iterated from a neighbour recurs."""
+
+    system: Any
+    p: Any
+    periods: int
+    period: float
+    tau: Any
+    X: Any
+    recurrence: float
+    cycle0: int
+    ok: bool = True
+
+    @property
+    def x0(self):
+        return self.X[0]
+
+    @property
+    def x_final(self):
+        return self.X[-1]
+
+    @property
+    def cycle_final(self) -> int:
+        return int(self.cycle0) + int(self.periods)
+
+
 def mesh_forces(system, source, *, samples_per_mesh: int | None = None, revolutions: int = 1):
     """The outputs of ``system`` along ``source`` on a uniform grid of whole
     mesh cycles: ``(phi, outputs, p, kind)``.
@@ -367,15 +516,23 @@ def mesh_forces(system, source, *, samples_per_mesh: int | None = None, revoluti
 
     Parameters
     ----------
-    source : PeriodicOrbit, Solution (``simulate(..., dense=True)``) or an
+    source : PeriodicOrbit, PeriodicRecord, Solution (``simulate(..., dense=True)``) or an
         attractor (``x_final``, ``cycle_final``, ``p``: simulated on for
-        ``revolutions`` carrier revolutions from its end).
+        ``revolutions`` carrier revolutions from its end).  A
+        :class:`PeriodicRecord` (one period of a recurrent simulation) is
+        treated as an orbit.
     samples_per_mesh : int, optional
         Orbit only: resample to ``S`` points per mesh cycle (default: the
         orbit's own RK4 steps when uniform, else 256).
     """
     gs = gear_set(system)
     zr = int(gs["teeth_ring"])
+    if isinstance(source, PeriodicRecord):
+        if source.system is not system and getattr(source.system, "name", None) != system.name:
+            raise InputError(f"source: a record of system {source.system.name!r}, not of {system.name!r}")
+        k = int(source.periods)
+        return _periodic(system, source.tau, source.X, np.asarray(source.p, dtype=float), k,
+                         float(source.period) / k, samples_per_mesh, zr)
     if hasattr(source, "periods") and hasattr(source, "dense") and hasattr(source, "x0"):  # PeriodicOrbit
         if not getattr(source, "ok", False):
             raise InputError(f"source: the periodic orbit did not converge (status {source.status.code}); "
@@ -383,36 +540,9 @@ def mesh_forces(system, source, *, samples_per_mesh: int | None = None, revoluti
         if source.system is not system and getattr(source.system, "name", None) != system.name:
             raise InputError(f"source: an orbit of system {source.system.name!r}, not of {system.name!r}")
         k = int(source.periods)
-        T = float(source.period) / k
-        p = np.asarray(source.p, dtype=float)
         tau, X = source.dense()
-        if samples_per_mesh is None:
-            try:
-                S = _uniform(tau, T, "orbit")
-            except InputError:
-                S = 256
-        else:
-            S = int(samples_per_mesh)
-            if S < 4:
-                raise InputError(f"samples_per_mesh = {samples_per_mesh!r}: must be an integer >= 4")
-        try:
-            if _uniform(tau, T, "orbit") != S:
-                raise InputError("resample")
-        except InputError:
-            # the orbit's own points (the jump-aligned RK4 grid, collocation nodes) resampled on the
-            # phases j / S with the one-sided slopes at the TVMS jumps (uniform_dense: O(h^4))
-            from casgear.solve.simulation import uniform_dense
-
-            tau, X = uniform_dense(system, p, tau, X, S)
-        tau, X = tau[:-1], X[:-1]                    # one period, endpoint excluded
-        out = _outputs(system, tau, X, p, S)
-        c0 = int(round(tau[0] / T))
-        L = k * zr // math.gcd(k, zr)                # signal period (mesh cycles)
-        # absolute cycles 0..L: the orbit's sample at phase phi is at index ((phi - c0) mod k) * S
-        j = np.arange(L * S)
-        idx = (j - c0 * S) % (k * S)
-        phi = j / S
-        return phi, {n: v[idx] for n, v in out.items()}, p, "orbit"
+        return _periodic(system, tau, X, np.asarray(source.p, dtype=float), k, float(source.period) / k,
+                         samples_per_mesh, zr)
     if hasattr(source, "tau") and hasattr(source, "X") and hasattr(source, "section"):  # Solution
         if source.X is None or source.tau is None:
             raise InputError("source: a Solution without dense output; simulate(..., dense=True)")
@@ -426,10 +556,8 @@ def mesh_forces(system, source, *, samples_per_mesh: int | None = None, revoluti
         except InputError:
             # the jump-aligned RK4 grid (the default) or CVODES: resampled at the run's own steps per
             # period on the uniform phases j / S by the O(h^4) cubic Hermite interpolant
-            from casgear.solve.simulation import uniform_dense
-
             S = int(getattr(source.integrator, "steps_per_period", 256))
-            tau, X = uniform_dense(system, p, tau, X, S)
+            tau, X = _resample(system, p, tau, X, S)
             S = _uniform(tau, T, "solution")
         ncyc = (tau.size - 1) // S
         ncyc -= ncyc % zr                           # whole carrier revolutions only: the rest is not averaged
@@ -480,9 +608,10 @@ def sensor_signal(system, source, *, sensor: str = "ring", sensor_angle: float =
     ----------
     system : casgear.System
         A planetary model (:func:`casgear.model.build_planetary`).
-    source : PeriodicOrbit, Solution or attractor
+    source : PeriodicOrbit, PeriodicRecord, Solution or attractor
         A periodic orbit (:func:`casgear.orbits.find_orbit`; exact, no
-        transient), a simulation with dense output
+        transient) or one period of a recurrent simulation
+        (:class:`PeriodicRecord`, the same to its recurrence), a simulation with dense output
         (``simulate(..., dense=True)``, uniform RK4 grid, at least ``z_r``
         mesh cycles), or an attractor (``x_final``, ``cycle_final``, ``p``:
         simulated on for ``revolutions`` carrier revolutions).
@@ -548,7 +677,14 @@ def sensor_signal(system, source, *, sensor: str = "ring", sensor_angle: float =
     contact = {name: np.roll(out[name][:M], first) for name in system.output_names if name.startswith("contact_")}
     theta = 2 * np.pi * np.arange(M) / M
     if sensor == "ring":
-        windows = np.array([window(theta + psi[i] - theta_s) for i in range(n)])
+        # the same for every source of this system and grid: computed once (read-only, shared)
+        key = ("diagnosis_windows", M, theta_s, tuple(sorted(window.as_dict().items())))
+
+        def make():
+            w = np.array([window(theta + psi[i] - theta_s) for i in range(n)])
+            w.flags.writeable = False
+            return w
+        windows = system.cached(key, make)
     else:
         windows = np.ones((n, M))
     s = np.zeros(M)
