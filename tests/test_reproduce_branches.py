@@ -184,3 +184,25 @@ def test_a_subcritical_doubling_and_its_fold_are_named_as_such(tmp_path):
     assert folds and abs(folds[0].value - p2[0]["begin_value"]) < 1e-3
     assert _born_at(child, folds[0]) == pytest.approx(child.parent.value, abs=1e-12)
     assert abs(child.parent.value - pd) < 1e-3
+
+
+def test_an_interval_over_two_coexisting_stretches_is_continued_from_both_ends(tmp_path):
+    """At b = 2 the cold-start sweep's period-1 interval runs on stretch A (from low speed) up to
+    Omega ~ 0.5 and on stretch C above it (docs/continuation.md: two stable period-1 orbits coexist
+    for 0.44 < Omega < 0.535).  The branch continued from the interval's last point (C) does not reach
+    its first point, so the study continues from that one too, also when the interval begins at the
+    diagram's start: two period-1 branches (P1, P1b), and the record says the interval spans two
+    stable stretches."""
+    import dataclasses
+
+    mode = dataclasses.replace(MODES["smoke"], name="quick")
+    ctx = StudyContext(tmp_path, mode, workers=1, show_progress=False)
+    om = np.round(np.linspace(0.42, 0.54, 13), 6)
+    res = ctx.sweep("ac", "health", {"omega": om}, fix={"backlash": 2.0}, transient=300, samples=64)
+    bs = BranchStudy(ctx, res, "omega", {"backlash": 2.0}, "9").run(cascade=False)
+    p1 = [r for r in bs.intervals if r["motion"] == "period-1 (mesh)"][0]
+    assert p1["lo"] == pytest.approx(0.42)
+    labels = [b.label for b in bs.branches]
+    assert labels[:2] == ["P1", "P1b"], labels
+    assert "spans two stable stretches" in p1["ends"], p1
+    assert p1["end_kind"] == "period-doubling" and abs(p1["end_value"] - 0.53937) < 1e-3

@@ -278,7 +278,14 @@ class BranchStudy:
     def _continue(self, orbit, lo: float, hi: float, switch_pd: int = 0):
         from casgear.orbits import continuation
 
-        return continuation(orbit, self.param, (lo, hi), switch_pd=switch_pd, settings=self._settings())
+        # one name per branch in the figures and records: a second period-k branch (another stretch
+        # of the same interval, or another window) is "Pkb", a third "Pkc", ...
+        base = f"P{orbit.periods}"
+        used = {b.label for b in self.branches}
+        label, n = base, 0
+        while label in used:
+            label, n = base + "bcdefghijklmnopqrstuvwxyz"[min(n, 24)], n + 1
+        return continuation(orbit, self.param, (lo, hi), switch_pd=switch_pd, settings=self._settings(), label=label)
 
     def _all(self):
         return [b for r in self.branches for b in r.all_branches()]
@@ -323,13 +330,16 @@ class BranchStudy:
                 b, s_ = found["hi"]
                 if s_["lo"] <= run["lo"] + run["step"]:
                     found["lo"] = found["hi"]
-            if found["lo"] is None and found["hi"] is not None and run["lo"] <= lo_b + 1e-12:
-                # the interval begins at the diagram's start: nothing to bound it there
-                found["lo"] = "start"
             if found["lo"] is None and run["points"] >= 2:
+                # the stretch the interval ends on does not reach its first point (another stable
+                # orbit there: two coexisting stretches, e.g. A and C below Omega 0.535 at b = 2):
+                # continue from the first point too, also when the interval begins at the diagram's start
                 pad = self._pad(run)
                 self._seed(run, run["rows"][0], max(lo_b, run["lo"] - pad), min(hi_b, run["hi"] + pad), 0)
                 found["lo"] = self._find(run, res, tol, "lo")
+            if found["lo"] is None and found["hi"] is not None and run["lo"] <= lo_b + 1e-12:
+                # the interval begins at the diagram's start: nothing to bound it there
+                found["lo"] = "start"
             self.intervals.append(self._record(run, found["lo"], found["hi"]))
         self._collect()
         self.seconds = time.perf_counter() - t0
