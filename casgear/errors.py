@@ -39,6 +39,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 __all__ = [
+    "STOP_SIGNALS",
+    "stop_requested",
     "HasStatus",
     "CasgearError",
     "InputError",
@@ -196,3 +198,17 @@ class HasStatus:
     def message(self) -> str:
         """The status message (empty when ok)."""
         return self.status.message
+
+
+#: Signals (SIGTERM, SIGINT) that asked this process to stop, appended by the command line's handlers
+#: (:func:`casgear.cli.main.sigterm_as_interrupt`).  A handler raises ``KeyboardInterrupt``, but raised
+#: inside a C extension's call it can come out as another exception; a loop that records a failed item
+#: and goes on (a sweep point, a sweep chunk) checks :func:`stop_requested` there, so that the run
+#: stops all the same (exit status 130, finished work kept) instead of recording the interrupt as a
+#: failure and running to its end.
+STOP_SIGNALS: list[int] = []
+
+
+def stop_requested() -> bool:
+    """True after a stop signal (:data:`STOP_SIGNALS`) in this process."""
+    return bool(STOP_SIGNALS)

@@ -99,3 +99,27 @@ def test_a_write_that_fails_in_the_kernel_keeps_the_finished_result(tmp_path):
     assert len(err) == 1 and "finished files are kept" in err[0] and "ulimit -f" in err[0], err
     assert "Traceback" not in proc.stderr
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_a_stop_signal_is_not_recorded_as_a_failed_point(monkeypatch):
+    """A stop signal's exception raised inside a C call can come out as another exception; a sweep
+    point that catches it must stop the run (KeyboardInterrupt), not record a failed point and go on
+    (that let a SIGTERMed sweep run to its end with exit status 0).  Without the signal the same
+    failure is a recorded "failed" point.  The exception a C call turns the signal into is played by
+    a RuntimeError from the point's first step (its static state)."""
+    from casgear import errors
+    from casgear.dynamics import attractor, point
+    from casgear.model.examples import deadzone_oscillator
+
+    def converted(*args, **kw):
+        raise RuntimeError("a CasADi call returned None")
+
+    sysm = deadzone_oscillator(omega=0.8, b=1.0)
+    monkeypatch.setattr(point, "static_state", converted)
+    assert attractor(sysm, None, transient=2, samples=2).status.code == "failed"
+    errors.STOP_SIGNALS.append(15)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            attractor(sysm, None, transient=2, samples=2)
+    finally:
+        errors.STOP_SIGNALS.clear()

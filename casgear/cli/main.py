@@ -38,7 +38,7 @@ import warnings
 from pathlib import Path
 
 from casgear import __version__
-from casgear.errors import InputError, SolverError
+from casgear.errors import STOP_SIGNALS, InputError, SolverError
 
 #: Subcommand modules, in the order ``--help`` lists them.
 COMMANDS = [
@@ -179,7 +179,7 @@ class Terminated(KeyboardInterrupt):
 #: The signal that stopped this command (SIGTERM or SIGINT), set by the handlers below: the
 #: exception a handler raises can reach the command as another one when it is raised inside a C
 #: extension's call (a CasADi function returning None instead), and the run is still an interrupted one.
-_SIGNALLED: list[int] = []
+_SIGNALLED: list[int] = STOP_SIGNALS  # one list: the lower layers' loops check it (casgear.errors)
 
 
 def _raise_terminated(signum, frame):

@@ -38,7 +38,7 @@ import pandas as pd
 
 from casgear.dynamics.classify import Motion, _size, classify_motion, find_period, same_attractor
 from casgear.dynamics.lyapunov import _initial_tangent
-from casgear.errors import HasStatus, InputError, Status
+from casgear.errors import HasStatus, InputError, Status, stop_requested
 from casgear.solve.simulation import initial_state, solver_for, static_state
 from casgear.solve.settings import RK4, as_integrator, as_section, check_float, check_int
 
@@ -451,6 +451,8 @@ def _compute_point(pm, system, p: np.ndarray, x0: np.ndarray | None, cycle0: int
                          np.asarray(x_final, dtype=float), int(cycle_final), Status(), st.section,
                          tuple(system.states), xs, int(ntr))
     except Exception as exc:  # a sweep records the failure and goes on
+        if stop_requested():  # a stop signal that came out of a C call as another exception
+            raise KeyboardInterrupt from exc
         msg = f"{type(exc).__name__}: {exc}".replace("\n", " ")[:500]
         nanx = np.full(nx, np.nan)
         return Attractor(p, empty, np.empty(0), np.empty(0, int), {}, Motion("failed", section=st.section),

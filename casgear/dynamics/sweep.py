@@ -53,7 +53,7 @@ from casgear.dynamics.hysteresis import hysteresis
 from casgear.dynamics.plan import (_axes, _chunk_paths, _clear, _def_hash, _default_chunk, _definition, _plan,
                                    first_tasks, load_checkpoints, task_for)
 from casgear.dynamics.results import SweepResult, _sort, write_table
-from casgear.errors import InputError, SweepIncompleteError
+from casgear.errors import InputError, SweepIncompleteError, stop_requested
 from casgear.io import provenance, read_json, write_json
 
 __all__ = ["Attractor", "attractor", "sweep", "orbit_diagram", "hysteresis", "default_workers", "check_output_dir"]
@@ -327,6 +327,8 @@ def _run(system, ex, chunks, chains, done, outp, n_points, dhash, meta_all, back
                 try:
                     res = f.result()
                 except Exception as exc:  # noqa: BLE001 - infrastructure: the chunk is missing, not a result
+                    if stop_requested():  # a stop signal that came out of a C call as another exception
+                        raise KeyboardInterrupt from exc
                     why = getattr(ex, "failure_reason", None)
                     lost[cid] = why(exc) if why else f"{type(exc).__name__}: {exc}".replace("\n", " ")[:300]
                     continue
