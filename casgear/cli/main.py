@@ -238,7 +238,8 @@ def _run(args) -> int:
         # the signal's exception came out as another one (raised inside a C extension's call)
         return _interrupted(Terminated() if _SIGNALLED[0] == signal.SIGTERM else KeyboardInterrupt())
     except KeyboardInterrupt as exc:
-        return _interrupted(exc)
+        # a lower layer re-raises a stop signal as a plain KeyboardInterrupt (casgear.errors.stop_requested)
+        return _interrupted(Terminated() if _SIGNALLED and _SIGNALLED[0] == signal.SIGTERM else exc)
 
 
 def _interrupted(exc: KeyboardInterrupt) -> int:
