@@ -206,3 +206,16 @@ def test_an_interval_over_two_coexisting_stretches_is_continued_from_both_ends(t
     assert labels[:2] == ["P1", "P1b"], labels
     assert "spans two stable stretches" in p1["ends"], p1
     assert p1["end_kind"] == "period-doubling" and abs(p1["end_value"] - 0.53937) < 1e-3
+    # a narrower diagram over the same sweep reusing these branches (as Fig 9's zoom reuses Fig 6's):
+    # its period-1 interval begins on a stretch that is stable from before the diagram's start
+    from casgear.dynamics import SweepResult
+
+    P = res.points[res.points["omega"] >= 0.43 - 1e-9].reset_index(drop=True)
+    S = res.samples[res.samples["point"].isin(P["point"])].reset_index(drop=True)
+    zoom = BranchStudy(ctx, SweepResult(P, S, dict(res.meta), res.path, res.complete), "omega",
+                       {"backlash": 2.0}, "9z", bounds=(0.43, 0.54))
+    zoom.pool = list(bs.branches)
+    zoom.run(cascade=False)
+    z1 = [r for r in zoom.intervals if r["motion"] == "period-1 (mesh)"][0]
+    assert z1["begins"].startswith("stable from before the diagram's start (the stable stretch reaches omega = "), z1
+    assert z1["begin_value"] < 0.43

@@ -473,9 +473,18 @@ class BranchStudy:
             if sp is None:
                 at_bound = abs(edge - (self.bounds[0] if key == "begin" else self.bounds[1])) <= \
                     1e-6 * (self.bounds[1] - self.bounds[0])
-                rec[f"{key}s"] = (f"stable {'from' if key == 'begin' else 'to'} the diagram's "
-                                  f"{'start' if key == 'begin' else 'end'}" if at_bound else
-                                  f"stable beyond the continued range ({p} = {edge:.4g})")
+                outside = edge < self.bounds[0] if key == "begin" else edge > self.bounds[1]
+                if at_bound:
+                    rec[f"{key}s"] = (f"stable {'from' if key == 'begin' else 'to'} the diagram's "
+                                      f"{'start' if key == 'begin' else 'end'}")
+                elif outside:
+                    # a branch continued for another, wider diagram (Fig 9's zoom reuses Fig 6's)
+                    rec[f"{key}s"] = (f"stable {'from before' if key == 'begin' else 'to after'} the diagram's "
+                                      f"{'start' if key == 'begin' else 'end'} (the stable stretch reaches "
+                                      f"{p} = {edge:.4g})")
+                else:
+                    # the branch's continuation range ended inside the diagram, the orbit still stable
+                    rec[f"{key}s"] = f"stable beyond the continued range ({p} = {edge:.4g})"
                 rec[f"{key}_kind"] = "bound"
                 rec[f"{key}_value"] = float(edge)
             else:
