@@ -181,16 +181,7 @@ void casgear_batch{"_pl" if per_lane else ""}(int nl, int ncyc, int pc, int S, d
     for (int c = 0; c < ncyc; ++c) {{
         const int r = c % pc;
         for (int k = 0; k < S; ++k) {{
-            const double *restrict e = E + (long)(r * S + k) * NE;
-            {rows}
-#pragma omp simd
-            for (int l = 0; l < nl; ++l) {{
-            const double cc = cyc[l] + (double)c;
-            double {decl};
-            double {ydecl};
-            {body}
-            {store}
-            }}
+{_lane_loop(rows, decl, ydecl, body, store, "            ")}
         }}
         if ((c + 1) % pc == 0)
             memcpy(out + (long)((c + 1) / pc - 1) * NX * nl, X, sizeof(double) * NX * nl);
@@ -198,6 +189,21 @@ void casgear_batch{"_pl" if per_lane else ""}(int nl, int ncyc, int pc, int S, d
 }}
 """)
     return "".join(out)
+
+
+def _lane_loop(rows: str, decl: str, ydecl: str, body: str, store: str, pad: str) -> str:
+    """C text of one step k for every lane: the excitation column, the lanes' state rows and the SIMD
+    loop over lanes (structure of arrays), shared by the plain and the event-located kernels."""
+    return (f"{pad}const double *restrict e = E + (long)(r * S + k) * NE;\n"
+            f"{pad}{rows}\n"
+            "#pragma omp simd\n"
+            f"{pad}for (int l = 0; l < nl; ++l) {{\n"
+            f"{pad}const double cc = cyc[l] + (double)c;\n"
+            f"{pad}double {decl};\n"
+            f"{pad}double {ydecl};\n"
+            f"{pad}{body}\n"
+            f"{pad}{store}\n"
+            f"{pad}}}")
 
 
 #: Name of the event-located step in the generated C (CasADi's code generator; the scalar map's own).
@@ -323,16 +329,7 @@ int casgear_batch_events{sfx}(int nl, int ncyc, int pc, int S, double *restrict 
         for (int k0 = 0; k0 < S; k0 += CH) {{
             memset(F, 0, sizeof(double) * nl);
             for (int k = k0; k < k0 + CH; ++k) {{
-                const double *restrict e = E + (long)(r * S + k) * NE;
-                {rows}
-#pragma omp simd
-                for (int l = 0; l < nl; ++l) {{
-                const double cc = cyc[l] + (double)c;
-                double {decl};
-                double {ydecl};
-                {body}
-                {store}
-                }}
+{_lane_loop(rows, decl, ydecl, body, store, "                ")}
             }}
             for (int l = 0; l < nl; ++l) {{
                 if (!(F[l] > 0.0)) continue;
