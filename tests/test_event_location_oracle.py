@@ -61,3 +61,30 @@ def test_exactly_located_rk4_misses_1e_7_on_period_8_at_256_steps():
     print("exact-location RK4, period 8:", e256, e512)
     assert e256 > 1e-7 > e512
     assert 16 / np.sqrt(2) < e256 / e512 < 16 * np.sqrt(2)  # h^4: the method's truncation, not a defect
+
+
+def test_period_8_multiplier_error_is_the_rk4_maps_own(system):
+    """The default map's tangent is the derivative of the map: its period-8 multipliers equal central
+    differences of the exact-location oracle map (step 1e-7; their error is O(step): 1.5e-3 / 1.5e-5 /
+    4.9e-7 at 1e-5 / 1e-6 / 1e-7, measured) within 10 % of their distance to the exact flow's
+    (3.7e-5 at 256 steps, i.e. 4.2e-4 of the spectral radius 0.089: issue 18's 1e-5 relative is beyond
+    RK4 at this step, as the state's 1e-7 is)."""
+    from casgear.orbits import find_orbit
+    from tests.oracles.deadzone_rk4 import period_map_rk4
+
+    k, S, eps = 8, 256, 1e-7
+    ex = dz.periodic_orbit(GUESSES[k], Q, k=k)
+    Me = dz.period_map(ex["x0"], Q, k)[1]
+    xo = fixed_point_rk4(ex["x0"], Me, Q, S=S, k=k, iterations=3)
+    J = np.column_stack([(period_map_rk4(xo + eps * d, Q, S, k) - period_map_rk4(xo - eps * d, Q, S, k)) / (2 * eps)
+                         for d in np.eye(2)])
+    o = find_orbit(system, periods=k, x0=ex["x0"], integrator=RK4(steps_per_period=S, compiled=False),
+                   estimate_accuracy=False)
+    assert np.isreal(np.linalg.eigvals(Me)).all() and np.isreal(np.asarray(o.multipliers)).all()
+    mu_fd = np.sort(np.linalg.eigvals(J).real)  # both real here (sorted ascending)
+    mu = np.sort(np.asarray(o.multipliers).real)
+    mu_exact = np.sort(np.linalg.eigvals(Me).real)
+    err = np.abs(mu - mu_exact).max()
+    print("casgear - FD of the oracle", np.abs(mu - mu_fd).max(), "casgear - exact", err)
+    assert err > 1e-5 * np.abs(mu_exact).max()
+    assert np.abs(mu - mu_fd).max() < 0.1 * err
