@@ -1,7 +1,7 @@
 """The default RK4 map (jump-aligned grid, event-located) against the other grid/step choices, in one run.
 
     python benchmarks/bench_events.py [--model paper-health] [--omega 0.5] [--backlash 2]
-                                      [--periods 640] [--repeat 5] [--steps 256]
+                                      [--periods 640] [--repeat 5] [--steps 256] [--grids aligned,uniform]
 
 Rows: the compiled period map on both grids (``grid="aligned"``, the
 default: every TVMS jump on a step boundary; ``grid="uniform"``: the paper's
@@ -39,6 +39,8 @@ def main(argv=None) -> None:
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--steps", type=int, default=256)
     ap.add_argument("--accuracy-periods", type=int, default=4)
+    ap.add_argument("--grids", default="uniform,aligned",
+                    help="grids to run (comma-separated; the default map's grid, aligned, is always run)")
     ap.add_argument("--cache-dir", default=None, help="library cache (default: a fresh temporary one)")
     a = ap.parse_args(argv)
 
@@ -51,7 +53,8 @@ def main(argv=None) -> None:
         sysm = build_planetary(load_model(a.model))
     p = sysm.p_vector({"omega": a.omega, "backlash": a.backlash})
     cache = a.cache_dir or tempfile.mkdtemp(prefix="casgear-bench-events-")
-    keys = [(g, ev) for g in ("uniform", "aligned") for ev in (False, True)]
+    grids = [g for g in ("uniform", "aligned") if g in a.grids.split(",") or g == "aligned"]
+    keys = [(g, ev) for g in grids for ev in (False, True)]
     maps, compile_s = {}, {}
     for k in keys:
         t = time.perf_counter()
@@ -89,12 +92,14 @@ def main(argv=None) -> None:
         return (f"best {max(rates[den]) / max(rates[num]):.3f}, "
                 f"median {statistics.median(rates[den]) / statistics.median(rates[num]):.3f}")
 
-    print(f"cost per period, events/plain: aligned {ratio(('aligned', True), ('aligned', False))}; "
-          f"uniform {ratio(('uniform', True), ('uniform', False))} (target <= 1.25)")
-    print(f"cost per period, aligned/uniform (both event-located: the new default against the old): "
-          f"{ratio(('aligned', True), ('uniform', True))}")
-    print(f"cost per period, default against the paper's plain uniform map: "
-          f"{ratio(('aligned', True), ('uniform', False))}")
+    uni = "uniform" in grids
+    print(f"cost per period, events/plain: aligned {ratio(('aligned', True), ('aligned', False))}"
+          + (f"; uniform {ratio(('uniform', True), ('uniform', False))}" if uni else "") + " (target <= 1.25)")
+    if uni:
+        print(f"cost per period, aligned/uniform (both event-located: the new default against the old): "
+              f"{ratio(('aligned', True), ('uniform', True))}")
+        print(f"cost per period, default against the paper's plain uniform map: "
+              f"{ratio(('aligned', True), ('uniform', False))}")
     print(f"steps containing a switching event: {100 * ev_steps:.2f} %")
     print(f"error: period-end state after {a.accuracy_periods} periods against the default map "
           f"at {8 * a.steps} steps")

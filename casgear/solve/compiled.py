@@ -192,11 +192,15 @@ def generator_digest(module_file: str) -> str:
 
 
 #: Functions whose CasADi name ends so are *cold*: the event-located
-#: step's event stage (:mod:`casgear.solve.events`), run on the few steps
-#: that contain a switching event.  gcc compiles them at this level instead
-#: of the library's: at -O3 the planetary stage (20k lines of C with its
-#: tangent) took the compile from 5 s to 44 s; at -O1 the whole library
-#: takes 18 s, and the stage's share of the run time stays small.
+#: step's tangent-carrying event stage (:mod:`casgear.solve.events`,
+#: monodromy, LLE, ``dP/dp``), run on the few steps that contain a
+#: switching event.  gcc compiles them at this level instead of the
+#: library's: at -O3 the planetary stage (20k lines of C with its tangent)
+#: took the compile from 5 s to 44 s; at -O1 the whole library takes 18 s.
+#: The state-only stage (``events.STATE_STAGE_NAME``, ``advance`` and
+#: sweeps, 5k lines) is not cold: it is compiled with the library's flags
+#: (planetary model, 256 steps: events/plain 1.31x -> 1.29x best, 1.29x ->
+#: 1.25x median, the library's compile 7.7 s -> 12.3 s; docs/events.md).
 COLD_SUFFIX = "_stage"
 COLD_LEVEL = "O1"
 

@@ -70,6 +70,10 @@ GROUP_TOL = 1e-10
 #: from the secant start: round-off after 4-5).
 NEWTON_ITERATIONS = 6
 
+#: CasADi name of the state-only event stage (``EventStep.stage_function(tangent=False)``):
+#: not a cold name (:data:`casgear.solve.compiled.COLD_SUFFIX`), so it is compiled with the hot path's flags.
+STATE_STAGE_NAME = "cg_event_stage_x"
+
 CODE_OK, CODE_SLIDING, CODE_TOO_MANY = 0, 1, 2
 CODE_MESSAGES = {
     CODE_SLIDING: "sliding motion (Filippov): both sides of a discontinuous switching surface push into it; "
@@ -272,57 +276,75 @@ class EventStep:
     def _nu(self, k: int) -> int:
         return 2 * self.nx + 1 + self.ng + 1 + self.nc + 2 * self.nx * k + k
 
-    def stage_function(self) -> ca.Function:
-        """The one event stage of this system, with ONE tangent direction
-        ``(dx_a, dx_b, dtheta_a)`` and its parameter direction ``dp``:
-        ``(u, e, w, dp) -> (u_next, flag)``.  Every step function (any
-        number of tangent directions, with or without parameter directions)
-        calls this one function once per direction, so the generated C holds
-        it once (it is cold code: :data:`casgear.solve.compiled.COLD_SUFFIX`)."""
-        if "stage" in self._passes:
-            return self._passes["stage"]
-        nx, npar, ne = self.nx, self.npar, self.ne
-        us, e, w, dp = ca.SX.sym("u", self._nu(1)), ca.SX.sym("e", ne), ca.SX.sym("w", npar + 1), ca.SX.sym("dp", npar)
+    def stage_function(self, tangent: bool = True) -> ca.Function:
+        """The one event stage of this system.
+
+        ``tangent=True``: with ONE tangent direction ``(dx_a, dx_b,
+        dtheta_a)`` and its parameter direction ``dp``: ``(u, e, w, dp) ->
+        (u_next, flag)``.  Every tangent step function (any number of
+        directions, with or without parameter directions) calls this one
+        function once per direction, so the generated C holds it once (it is
+        cold code, compiled at :data:`casgear.solve.compiled.COLD_LEVEL`:
+        its name ends with :data:`~casgear.solve.compiled.COLD_SUFFIX`).
+
+        ``tangent=False``: the state-only stage ``(u, e, w) -> (u_next,
+        flag)`` with ``u = [x_a; x_b; theta_a; sigma; code; s_start]`` (no
+        tangent rows): the same value expressions (the same located root, the
+        same pieces), without the forward derivative, for the state-only
+        step (``functions(name, 0)``: ``advance``, sweeps, the batch
+        kernel).  Its name does not end with the cold suffix: it is compiled
+        with the library's own flags (the hot path's)."""
+        key = "stage" if tangent else "stage_x"
+        if key in self._passes:
+            return self._passes[key]
+        npar, ne = self.npar, self.ne
+        k = 1 if tangent else 0
+        us, e, w, dp = ca.SX.sym("u", self._nu(k)), ca.SX.sym("e", ne), ca.SX.sym("w", npar + 1), ca.SX.sym("dp", npar)
         p, c = _rows(w, 0, npar), w[npar]
-        q = self._unpack(us, 1)
+        q = self._unpack(us, k)
         geo = self._geometry(e, q["s0"], p, c)
         uc = ca.SX.sym("uc")
         st = self._stage(q["xa"], q["xb"], q["tha"], q["sig"], geo, p, uc)
-        vals = ca.vertcat(st["xe"], st["xb"], st["the"])
-        v = ca.vertcat(q["xa"], q["xb"], q["tha"], p)
-        V = ca.vertcat(q["Qa"], q["Qb"], q["dth"], dp)
-        J = ca.jtimes(vals, v, V)
         code = ca.fmax(q["code"], st["slide"] * CODE_SLIDING)
-        u_new = ca.vertcat(st["xe"], st["xb"], st["the"], st["sig"], code, q["s0"], J)
+        parts = [st["xe"], st["xb"], st["the"], st["sig"], code, q["s0"]]
+        if tangent:
+            vals = ca.vertcat(st["xe"], st["xb"], st["the"])
+            v = ca.vertcat(q["xa"], q["xb"], q["tha"], p)
+            V = ca.vertcat(q["Qa"], q["Qb"], q["dth"], dp)
+            parts.append(ca.jtimes(vals, v, V))
+        u_new = ca.vertcat(*parts)
         flag = st["mism"] * (code == 0)
+        # the value of the held root is the located one (its Newton correction is then ~0)
         u_new, flag = ca.substitute([u_new, flag], [uc], [st["umin"]])
-        fn = ca.Function("cg_event_stage", [us, e, w, dp], [u_new, flag], ["u", "e", "w", "dp"], ["u_next", "flag"],
-                         {"cse": True})
-        self._passes["stage"] = fn
+        if tangent:
+            fn = ca.Function("cg_event_stage", [us, e, w, dp], [u_new, flag], ["u", "e", "w", "dp"],
+                             ["u_next", "flag"], {"cse": True})
+        else:
+            fn = ca.Function(STATE_STAGE_NAME, [us, e, w], [u_new, flag], ["u", "e", "w"], ["u_next", "flag"],
+                             {"cse": True})
+        self._passes[key] = fn
         return fn
 
     def _stage_k(self, name: str, k: int, pseed) -> ca.Function:
         """``(u, e, w) -> (u_next, flag)`` for ``k`` directions (MX): the
         single-direction stage mapped over the directions (the values are
-        recomputed per direction: event steps are few)."""
+        recomputed per direction: event steps are few); ``k = 0``: the
+        state-only stage (``stage_function(tangent=False)``)."""
         nx, npar, ne = self.nx, self.npar, self.ne
-        st1 = self.stage_function()
         um, em, wm = ca.MX.sym("u", self._nu(k)), ca.MX.sym("e", ne), ca.MX.sym("w", npar + 1)
+        if not k:  # the state only: the stage without its tangent (compiled hot)
+            Un, fl = self.stage_function(tangent=False)(um, em, wm)
+            return ca.Function(f"{name}_stages", [um, em, wm], [Un, fl], ["u", "e", "w"], ["u_next", "flag"])
+        st1 = self.stage_function()
         q = self._unpack(um, k)
         head = ca.vertcat(q["xa"], q["xb"], q["tha"], q["sig"], q["code"], q["s0"])
-        kk = max(k, 1)
-        if k:
-            Qa, Qb = ca.reshape(q["Qa"], nx, k), ca.reshape(q["Qb"], nx, k)
-            U = ca.vertcat(ca.repmat(head, 1, k), Qa, Qb, ca.reshape(q["dth"], 1, k))
-        else:
-            U = ca.vertcat(head, ca.MX.zeros(2 * nx + 1, 1))
-        D = ca.DM(pseed) if pseed is not None else ca.DM.zeros(npar, kk)
-        mapped = st1 if kk == 1 else st1.map(f"{name}_stage_map", "serial", kk, [1, 2], [])
+        Qa, Qb = ca.reshape(q["Qa"], nx, k), ca.reshape(q["Qb"], nx, k)
+        U = ca.vertcat(ca.repmat(head, 1, k), Qa, Qb, ca.reshape(q["dth"], 1, k))
+        D = ca.DM(pseed) if pseed is not None else ca.DM.zeros(npar, k)
+        mapped = st1 if k == 1 else st1.map(f"{name}_stage_map", "serial", k, [1, 2], [])
         Un, fl = mapped(U, em, wm, D)
         nh = head.numel()
-        outs = [Un[:nh, 0]]
-        if k:
-            outs += [ca.vec(Un[nh:nh + nx, :]), ca.vec(Un[nh + nx:nh + 2 * nx, :]), ca.vec(Un[nh + 2 * nx, :])]
+        outs = [Un[:nh, 0], ca.vec(Un[nh:nh + nx, :]), ca.vec(Un[nh + nx:nh + 2 * nx, :]), ca.vec(Un[nh + 2 * nx, :])]
         return ca.Function(f"{name}_stages", [um, em, wm], [ca.vertcat(*outs), fl[0]], ["u", "e", "w"],
                            ["u_next", "flag"])
 
