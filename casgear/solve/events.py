@@ -210,6 +210,47 @@ class EventStep:
     def _any(v):
         return ca.sum1(v) > 0 if v.numel() else ca.SX(0)
 
+    # --- the root of one surface's Hermite cubic -------------------------------
+    def _root_function(self) -> ca.Function:
+        """``(mism, g_a, g_b, c1, c2, c3, sigma) -> u``: the root in ``[0, 1]``
+        of the cubic ``P(u) = g_a + u (c1 + u (c2 + u c3))`` (one surface), by
+        the safeguarded Newton iteration (bracket ``[lo, hi]``, the
+        ``sigma`` side at ``lo``, from the secant start; Newton steps kept
+        inside the bracket, bisection otherwise; :data:`NEWTON_ITERATIONS`),
+        if ``mism`` (the surface changed sign in the step), else 2.  A
+        CasADi conditional called once per surface from the stage's SX
+        graph, so the generated C runs the iteration only for the surfaces
+        that changed sign (one or a few of the gearbox's 12: the 6
+        iterations on every surface were half of the stage's instructions,
+        docs/events.md)."""
+        if "root" in self._passes:
+            return self._passes["root"]
+        ga, gb, c1, c2, c3, sig = (ca.SX.sym(n) for n in ("ga", "gb", "c1", "c2", "c3", "sig"))
+        c0 = ga
+        den = ga - gb
+        u = ca.if_else(den != 0, ga / ca.if_else(den != 0, den, 1), 0.5)
+        u = ca.fmin(ca.fmax(u, 0), 1)
+        lo, hi = ca.SX(0), ca.SX(1)
+        for _ in range(NEWTON_ITERATIONS):
+            pu = c0 + u * (c1 + u * (c2 + u * c3))
+            dpu = c1 + u * (2 * c2 + u * 3 * c3)
+            same = (pu * sig) > 0  # still on the start side: the root is above u
+            lo = ca.if_else(same, u, lo)
+            hi = ca.if_else(same, hi, u)
+            un = u - pu / ca.if_else(dpu != 0, dpu, 1)
+            ok = (dpu != 0) * (un > lo) * (un < hi)
+            u = ca.if_else(ok, un, 0.5 * (lo + hi))
+        ins = [ga, gb, c1, c2, c3, sig]
+        names = ["ga", "gb", "c1", "c2", "c3", "sig"]
+        newton = ca.Function("cg_event_root_newton", ins, [u], names, ["u"], {"cse": True})
+        none = ca.Function("cg_event_root_none", ins, [ca.SX(2)], names, ["u"])
+        cond = ca.Function.conditional("cg_event_root_cond", [none], newton)
+        # inside an MX function that SX graphs call as a function (as _switch): the C branches
+        mx = [ca.MX.sym(n) for n in ["mism"] + names]
+        fn = ca.Function("cg_event_root", mx, [cond(*mx)], ["mism"] + names, ["u"], {"never_inline": True})
+        self._passes["root"] = fn
+        return fn
+
     # --- the stage: one located event ----------------------------------------
     def _stage(self, xa, xb, tha, sig, geo, p, uc):
         """Value expressions of one event stage (module docstring, step 3);
@@ -229,21 +270,10 @@ class EventStep:
         c2 = -3 * ga - 2 * da + 3 * gb - db
         c3 = 2 * ga + da - 2 * gb + db
         mism = (gb * sig) < 0
-        # safeguarded Newton on every surface at once (bracket [lo, hi], sigma-side at lo)
-        den = ga - gb
-        u = ca.if_else(den != 0, ga / ca.if_else(den != 0, den, 1), 0.5)
-        u = ca.fmin(ca.fmax(u, 0), 1)
-        lo, hi = ca.SX.zeros(ng), ca.SX.ones(ng)
-        for _ in range(NEWTON_ITERATIONS):
-            pu = c0 + u * (c1 + u * (c2 + u * c3))
-            dpu = c1 + u * (2 * c2 + u * 3 * c3)
-            same = (pu * sig) > 0  # still on the start side: the root is above u
-            lo = ca.if_else(same, u, lo)
-            hi = ca.if_else(same, hi, u)
-            un = u - pu / ca.if_else(dpu != 0, dpu, 1)
-            ok = (dpu != 0) * (un > lo) * (un < hi)
-            u = ca.if_else(ok, un, 0.5 * (lo + hi))
-        uu = ca.if_else(mism, u, 2)
+        # the located root of each surface that changed sign (2 for the others): one call per surface
+        # of a conditional that runs the Newton iteration only where the sign changed
+        root = self._root_function()
+        uu = ca.vertcat(*[root(mism[i], ga[i], gb[i], c1[i], c2[i], c3[i], sig[i]) for i in range(ng)])
         umin = ca.mmin(uu)
         first = mism * (uu <= umin)  # the earliest surface: its root is the event time
         flip = mism * (uu <= umin + GROUP_TOL)  # switched together with it
