@@ -210,6 +210,19 @@ class EventStep:
     def _any(v):
         return ca.sum1(v) > 0 if v.numel() else ca.SX(0)
 
+    @staticmethod
+    def _crossed(g, sig):
+        """1 if some ``g_i sigma_i < 0`` (a surface on the other side than its
+        mode): the smallest product against 0, by a pairwise ``fmin`` tree
+        (``n - 1`` minima and one comparison instead of ``n`` comparisons and
+        ``n - 1`` additions; the check runs at every step)."""
+        v = [g[i] * sig[i] for i in range(g.numel())]
+        if not v:
+            return ca.SX(0)
+        while len(v) > 1:
+            v = [ca.fmin(v[i], v[i + 1]) for i in range(0, len(v) - 1, 2)] + (v[-1:] if len(v) % 2 else [])
+        return v[0] < 0
+
     # --- the root of one surface's Hermite cubic -------------------------------
     def _root_function(self) -> ca.Function:
         """``(mism, g_a, g_b, c1, c2, c3, sigma) -> u``: the root in ``[0, 1]``
@@ -436,7 +449,7 @@ class EventStep:
         else:
             tan0 = []
         g1 = self.G(geo["t0"] + geo["h"], x1, p, geo["s1"])
-        flag = self._any((g1 * sig) < 0)
+        flag = self._crossed(g1, sig)
         u0 = ca.vertcat(x0, x1, ca.SX(0), sig, ca.SX(0), s_c, *tan0)
         out = first(flag, u0, e, w)
         xo = out[:nx]
@@ -465,7 +478,7 @@ class EventStep:
         geo = self._geometry(e, s_carry, p, c)
         x1 = self._plain(x, sig, geo, p)
         g1 = self.G(geo["t0"] + geo["h"], x1, p, geo["s1"])
-        return x1, self._any((g1 * sig) < 0), geo["s1"]
+        return x1, self._crossed(g1, sig), geo["s1"]
 
     def chunked(self, name: str, S: int, step: ca.Function) -> ca.Function:
         """``fold`` of the state-only event step over ``S`` steps, in chunks:
