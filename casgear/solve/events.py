@@ -493,7 +493,10 @@ class EventStep:
         path makes one conditional call per chunk instead of one per step
         (planetary model, 256 steps, same run: the event map cost 1.6x the
         plain map per period with a call per step; 1.32x / 1.21x / 1.22x
-        with chunks of 16 / 8 / 4 steps)."""
+        with chunks of 16 / 8 / 4 steps, uniform grid).  Redoing a chunk
+        from its first flagged step only (the state frozen there by a select
+        in every fast step, as the batch kernel does) measured slower on the
+        gearbox, and chunks of 4 no faster than 8 (docs/events.md, "Cost")."""
         C = self.chunk_steps(S)
         if C == 1:
             return step.fold(S)
