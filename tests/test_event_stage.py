@@ -118,3 +118,18 @@ def test_tangent_paths_keep_the_tangent_carrying_stage():
     st1, st0 = ev.stage_function(), ev.stage_function(tangent=False)
     assert st1.size1_in(0) == st0.size1_in(0) + 2 * sysm.nx + 1
     assert st0.n_in() == 3 and st1.n_in() == 4
+
+
+def test_the_check_is_any_surface_on_the_wrong_side():
+    """The per-step check (``EventStep._crossed``: one pairwise ``fmin`` of
+    ``g_i sigma_i`` against 0) flags exactly the steps where some
+    ``g_i sigma_i < 0``, for 1..13 surfaces (odd and even counts of the
+    tree), values with exact zeros and signed zeros included."""
+    rng = np.random.default_rng(3)
+    for n in range(1, 14):
+        g, sg = ca.SX.sym("g", n), ca.SX.sym("s", n)
+        F = ca.Function("F", [g, sg], [EventStep._crossed(g, sg)])
+        for _ in range(200):
+            gv = rng.choice([-1.0, -0.0, 0.0, 1.0], n) * rng.uniform(0.5, 2.0, n)
+            sv = rng.choice([-1.0, 1.0], n)
+            assert float(F(gv, sv)) == float(np.any(gv * sv < 0)), (gv, sv)
