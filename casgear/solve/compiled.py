@@ -197,10 +197,12 @@ def generator_digest(module_file: str) -> str:
 #: switching event.  gcc compiles them at this level instead of the
 #: library's: at -O3 the planetary stage (20k lines of C with its tangent)
 #: took the compile from 5 s to 44 s; at -O1 the whole library takes 18 s.
-#: The state-only stage (``events.STATE_STAGE_NAME``, ``advance`` and
-#: sweeps, 5k lines) is not cold: it is compiled with the library's flags
+#: The state-only stage (``events.STATE_STAGE_NAME``: ``advance``, sweeps,
+#: the batch kernel) is not cold: it is compiled with the library's flags
 #: (planetary model, 256 steps: events/plain 1.31x -> 1.29x best, 1.29x ->
-#: 1.25x median, the library's compile 7.7 s -> 12.3 s; docs/events.md).
+#: 1.25x median; with the Newton iteration only where a sign changed,
+#: ``events.EventStep._root_function``, the library compiles in 7.5 s as
+#: before; docs/events.md).
 COLD_SUFFIX = "_stage"
 COLD_LEVEL = "O1"
 
