@@ -70,6 +70,10 @@ GROUP_TOL = 1e-10
 #: from the secant start: round-off after 4-5).
 NEWTON_ITERATIONS = 6
 
+#: CasADi name of the state-only event stage (``EventStep.stage_function(tangent=False)``):
+#: not a cold name (:data:`casgear.solve.compiled.COLD_SUFFIX`), so it is compiled with the hot path's flags.
+STATE_STAGE_NAME = "cg_event_stage_x"
+
 CODE_OK, CODE_SLIDING, CODE_TOO_MANY = 0, 1, 2
 CODE_MESSAGES = {
     CODE_SLIDING: "sliding motion (Filippov): both sides of a discontinuous switching surface push into it; "
@@ -206,6 +210,60 @@ class EventStep:
     def _any(v):
         return ca.sum1(v) > 0 if v.numel() else ca.SX(0)
 
+    @staticmethod
+    def _crossed(g, sig):
+        """1 if some ``g_i sigma_i < 0`` (a surface on the other side than its
+        mode): the smallest product against 0, by a pairwise ``fmin`` tree
+        (``n - 1`` minima and one comparison instead of ``n`` comparisons and
+        ``n - 1`` additions; the check runs at every step)."""
+        v = [g[i] * sig[i] for i in range(g.numel())]
+        if not v:
+            return ca.SX(0)
+        while len(v) > 1:
+            v = [ca.fmin(v[i], v[i + 1]) for i in range(0, len(v) - 1, 2)] + (v[-1:] if len(v) % 2 else [])
+        return v[0] < 0
+
+    # --- the root of one surface's Hermite cubic -------------------------------
+    def _root_function(self) -> ca.Function:
+        """``(mism, g_a, g_b, c1, c2, c3, sigma) -> u``: the root in ``[0, 1]``
+        of the cubic ``P(u) = g_a + u (c1 + u (c2 + u c3))`` (one surface), by
+        the safeguarded Newton iteration (bracket ``[lo, hi]``, the
+        ``sigma`` side at ``lo``, from the secant start; Newton steps kept
+        inside the bracket, bisection otherwise; :data:`NEWTON_ITERATIONS`),
+        if ``mism`` (the surface changed sign in the step), else 2.  A
+        CasADi conditional called once per surface from the stage's SX
+        graph, so the generated C runs the iteration only for the surfaces
+        that changed sign (one or a few of the gearbox's 12: the 6
+        iterations on every surface were half of the stage's instructions,
+        docs/events.md)."""
+        if "root" in self._passes:
+            return self._passes["root"]
+        ga, gb, c1, c2, c3, sig = (ca.SX.sym(n) for n in ("ga", "gb", "c1", "c2", "c3", "sig"))
+        c0 = ga
+        den = ga - gb
+        u = ca.if_else(den != 0, ga / ca.if_else(den != 0, den, 1), 0.5)
+        u = ca.fmin(ca.fmax(u, 0), 1)
+        lo, hi = ca.SX(0), ca.SX(1)
+        for _ in range(NEWTON_ITERATIONS):
+            pu = c0 + u * (c1 + u * (c2 + u * c3))
+            dpu = c1 + u * (2 * c2 + u * 3 * c3)
+            same = (pu * sig) > 0  # still on the start side: the root is above u
+            lo = ca.if_else(same, u, lo)
+            hi = ca.if_else(same, hi, u)
+            un = u - pu / ca.if_else(dpu != 0, dpu, 1)
+            ok = (dpu != 0) * (un > lo) * (un < hi)
+            u = ca.if_else(ok, un, 0.5 * (lo + hi))
+        ins = [ga, gb, c1, c2, c3, sig]
+        names = ["ga", "gb", "c1", "c2", "c3", "sig"]
+        newton = ca.Function("cg_event_root_newton", ins, [u], names, ["u"], {"cse": True})
+        none = ca.Function("cg_event_root_none", ins, [ca.SX(2)], names, ["u"])
+        cond = ca.Function.conditional("cg_event_root_cond", [none], newton)
+        # inside an MX function that SX graphs call as a function (as _switch): the C branches
+        mx = [ca.MX.sym(n) for n in ["mism"] + names]
+        fn = ca.Function("cg_event_root", mx, [cond(*mx)], ["mism"] + names, ["u"], {"never_inline": True})
+        self._passes["root"] = fn
+        return fn
+
     # --- the stage: one located event ----------------------------------------
     def _stage(self, xa, xb, tha, sig, geo, p, uc):
         """Value expressions of one event stage (module docstring, step 3);
@@ -225,21 +283,10 @@ class EventStep:
         c2 = -3 * ga - 2 * da + 3 * gb - db
         c3 = 2 * ga + da - 2 * gb + db
         mism = (gb * sig) < 0
-        # safeguarded Newton on every surface at once (bracket [lo, hi], sigma-side at lo)
-        den = ga - gb
-        u = ca.if_else(den != 0, ga / ca.if_else(den != 0, den, 1), 0.5)
-        u = ca.fmin(ca.fmax(u, 0), 1)
-        lo, hi = ca.SX.zeros(ng), ca.SX.ones(ng)
-        for _ in range(NEWTON_ITERATIONS):
-            pu = c0 + u * (c1 + u * (c2 + u * c3))
-            dpu = c1 + u * (2 * c2 + u * 3 * c3)
-            same = (pu * sig) > 0  # still on the start side: the root is above u
-            lo = ca.if_else(same, u, lo)
-            hi = ca.if_else(same, hi, u)
-            un = u - pu / ca.if_else(dpu != 0, dpu, 1)
-            ok = (dpu != 0) * (un > lo) * (un < hi)
-            u = ca.if_else(ok, un, 0.5 * (lo + hi))
-        uu = ca.if_else(mism, u, 2)
+        # the located root of each surface that changed sign (2 for the others): one call per surface
+        # of a conditional that runs the Newton iteration only where the sign changed
+        root = self._root_function()
+        uu = ca.vertcat(*[root(mism[i], ga[i], gb[i], c1[i], c2[i], c3[i], sig[i]) for i in range(ng)])
         umin = ca.mmin(uu)
         first = mism * (uu <= umin)  # the earliest surface: its root is the event time
         flip = mism * (uu <= umin + GROUP_TOL)  # switched together with it
@@ -272,57 +319,75 @@ class EventStep:
     def _nu(self, k: int) -> int:
         return 2 * self.nx + 1 + self.ng + 1 + self.nc + 2 * self.nx * k + k
 
-    def stage_function(self) -> ca.Function:
-        """The one event stage of this system, with ONE tangent direction
-        ``(dx_a, dx_b, dtheta_a)`` and its parameter direction ``dp``:
-        ``(u, e, w, dp) -> (u_next, flag)``.  Every step function (any
-        number of tangent directions, with or without parameter directions)
-        calls this one function once per direction, so the generated C holds
-        it once (it is cold code: :data:`casgear.solve.compiled.COLD_SUFFIX`)."""
-        if "stage" in self._passes:
-            return self._passes["stage"]
-        nx, npar, ne = self.nx, self.npar, self.ne
-        us, e, w, dp = ca.SX.sym("u", self._nu(1)), ca.SX.sym("e", ne), ca.SX.sym("w", npar + 1), ca.SX.sym("dp", npar)
+    def stage_function(self, tangent: bool = True) -> ca.Function:
+        """The one event stage of this system.
+
+        ``tangent=True``: with ONE tangent direction ``(dx_a, dx_b,
+        dtheta_a)`` and its parameter direction ``dp``: ``(u, e, w, dp) ->
+        (u_next, flag)``.  Every tangent step function (any number of
+        directions, with or without parameter directions) calls this one
+        function once per direction, so the generated C holds it once (it is
+        cold code, compiled at :data:`casgear.solve.compiled.COLD_LEVEL`:
+        its name ends with :data:`~casgear.solve.compiled.COLD_SUFFIX`).
+
+        ``tangent=False``: the state-only stage ``(u, e, w) -> (u_next,
+        flag)`` with ``u = [x_a; x_b; theta_a; sigma; code; s_start]`` (no
+        tangent rows): the same value expressions (the same located root, the
+        same pieces), without the forward derivative, for the state-only
+        step (``functions(name, 0)``: ``advance``, sweeps, the batch
+        kernel).  Its name does not end with the cold suffix: it is compiled
+        with the library's own flags (the hot path's)."""
+        key = "stage" if tangent else "stage_x"
+        if key in self._passes:
+            return self._passes[key]
+        npar, ne = self.npar, self.ne
+        k = 1 if tangent else 0
+        us, e, w, dp = ca.SX.sym("u", self._nu(k)), ca.SX.sym("e", ne), ca.SX.sym("w", npar + 1), ca.SX.sym("dp", npar)
         p, c = _rows(w, 0, npar), w[npar]
-        q = self._unpack(us, 1)
+        q = self._unpack(us, k)
         geo = self._geometry(e, q["s0"], p, c)
         uc = ca.SX.sym("uc")
         st = self._stage(q["xa"], q["xb"], q["tha"], q["sig"], geo, p, uc)
-        vals = ca.vertcat(st["xe"], st["xb"], st["the"])
-        v = ca.vertcat(q["xa"], q["xb"], q["tha"], p)
-        V = ca.vertcat(q["Qa"], q["Qb"], q["dth"], dp)
-        J = ca.jtimes(vals, v, V)
         code = ca.fmax(q["code"], st["slide"] * CODE_SLIDING)
-        u_new = ca.vertcat(st["xe"], st["xb"], st["the"], st["sig"], code, q["s0"], J)
+        parts = [st["xe"], st["xb"], st["the"], st["sig"], code, q["s0"]]
+        if tangent:
+            vals = ca.vertcat(st["xe"], st["xb"], st["the"])
+            v = ca.vertcat(q["xa"], q["xb"], q["tha"], p)
+            V = ca.vertcat(q["Qa"], q["Qb"], q["dth"], dp)
+            parts.append(ca.jtimes(vals, v, V))
+        u_new = ca.vertcat(*parts)
         flag = st["mism"] * (code == 0)
+        # the value of the held root is the located one (its Newton correction is then ~0)
         u_new, flag = ca.substitute([u_new, flag], [uc], [st["umin"]])
-        fn = ca.Function("cg_event_stage", [us, e, w, dp], [u_new, flag], ["u", "e", "w", "dp"], ["u_next", "flag"],
-                         {"cse": True})
-        self._passes["stage"] = fn
+        if tangent:
+            fn = ca.Function("cg_event_stage", [us, e, w, dp], [u_new, flag], ["u", "e", "w", "dp"],
+                             ["u_next", "flag"], {"cse": True})
+        else:
+            fn = ca.Function(STATE_STAGE_NAME, [us, e, w], [u_new, flag], ["u", "e", "w"], ["u_next", "flag"],
+                             {"cse": True})
+        self._passes[key] = fn
         return fn
 
     def _stage_k(self, name: str, k: int, pseed) -> ca.Function:
         """``(u, e, w) -> (u_next, flag)`` for ``k`` directions (MX): the
         single-direction stage mapped over the directions (the values are
-        recomputed per direction: event steps are few)."""
+        recomputed per direction: event steps are few); ``k = 0``: the
+        state-only stage (``stage_function(tangent=False)``)."""
         nx, npar, ne = self.nx, self.npar, self.ne
-        st1 = self.stage_function()
         um, em, wm = ca.MX.sym("u", self._nu(k)), ca.MX.sym("e", ne), ca.MX.sym("w", npar + 1)
+        if not k:  # the state only: the stage without its tangent (compiled hot)
+            Un, fl = self.stage_function(tangent=False)(um, em, wm)
+            return ca.Function(f"{name}_stages", [um, em, wm], [Un, fl], ["u", "e", "w"], ["u_next", "flag"])
+        st1 = self.stage_function()
         q = self._unpack(um, k)
         head = ca.vertcat(q["xa"], q["xb"], q["tha"], q["sig"], q["code"], q["s0"])
-        kk = max(k, 1)
-        if k:
-            Qa, Qb = ca.reshape(q["Qa"], nx, k), ca.reshape(q["Qb"], nx, k)
-            U = ca.vertcat(ca.repmat(head, 1, k), Qa, Qb, ca.reshape(q["dth"], 1, k))
-        else:
-            U = ca.vertcat(head, ca.MX.zeros(2 * nx + 1, 1))
-        D = ca.DM(pseed) if pseed is not None else ca.DM.zeros(npar, kk)
-        mapped = st1 if kk == 1 else st1.map(f"{name}_stage_map", "serial", kk, [1, 2], [])
+        Qa, Qb = ca.reshape(q["Qa"], nx, k), ca.reshape(q["Qb"], nx, k)
+        U = ca.vertcat(ca.repmat(head, 1, k), Qa, Qb, ca.reshape(q["dth"], 1, k))
+        D = ca.DM(pseed) if pseed is not None else ca.DM.zeros(npar, k)
+        mapped = st1 if k == 1 else st1.map(f"{name}_stage_map", "serial", k, [1, 2], [])
         Un, fl = mapped(U, em, wm, D)
         nh = head.numel()
-        outs = [Un[:nh, 0]]
-        if k:
-            outs += [ca.vec(Un[nh:nh + nx, :]), ca.vec(Un[nh + nx:nh + 2 * nx, :]), ca.vec(Un[nh + 2 * nx, :])]
+        outs = [Un[:nh, 0], ca.vec(Un[nh:nh + nx, :]), ca.vec(Un[nh + nx:nh + 2 * nx, :]), ca.vec(Un[nh + 2 * nx, :])]
         return ca.Function(f"{name}_stages", [um, em, wm], [ca.vertcat(*outs), fl[0]], ["u", "e", "w"],
                            ["u_next", "flag"])
 
@@ -384,7 +449,7 @@ class EventStep:
         else:
             tan0 = []
         g1 = self.G(geo["t0"] + geo["h"], x1, p, geo["s1"])
-        flag = self._any((g1 * sig) < 0)
+        flag = self._crossed(g1, sig)
         u0 = ca.vertcat(x0, x1, ca.SX(0), sig, ca.SX(0), s_c, *tan0)
         out = first(flag, u0, e, w)
         xo = out[:nx]
@@ -413,7 +478,7 @@ class EventStep:
         geo = self._geometry(e, s_carry, p, c)
         x1 = self._plain(x, sig, geo, p)
         g1 = self.G(geo["t0"] + geo["h"], x1, p, geo["s1"])
-        return x1, self._any((g1 * sig) < 0), geo["s1"]
+        return x1, self._crossed(g1, sig), geo["s1"]
 
     def chunked(self, name: str, S: int, step: ca.Function) -> ca.Function:
         """``fold`` of the state-only event step over ``S`` steps, in chunks:
@@ -428,7 +493,10 @@ class EventStep:
         path makes one conditional call per chunk instead of one per step
         (planetary model, 256 steps, same run: the event map cost 1.6x the
         plain map per period with a call per step; 1.32x / 1.21x / 1.22x
-        with chunks of 16 / 8 / 4 steps)."""
+        with chunks of 16 / 8 / 4 steps, uniform grid).  Redoing a chunk
+        from its first flagged step only (the state frozen there by a select
+        in every fast step, as the batch kernel does) measured slower on the
+        gearbox, and chunks of 4 no faster than 8 (docs/events.md, "Cost")."""
         C = self.chunk_steps(S)
         if C == 1:
             return step.fold(S)
