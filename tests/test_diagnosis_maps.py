@@ -180,10 +180,36 @@ def test_extended_iteration_reaches_the_newton_orbit():
     assert np.max(np.abs(ext.x0 - orb.x0)) / scale <= 1e-8
 
 
+def test_branch_in_pieces_equals_one_run():
+    """A branch cut into pieces, each continued from the state the piece before ended with (what the
+    map's pool tasks do), gives exactly the records of one run over all the values: the state carried is
+    everything one value hands to the next (the orbit reached, or the last simulated state after a value
+    with no orbit; Omega = 1.0 has none of the fault period at b = 2, reached from 0.55)."""
+    from casgear.diagnosis.maps import _branch
+    from casgear.model import build_planetary
+    from casgear.spec import load_model
+
+    fs = build_planetary(load_model("paper-fault", ["fault.depth_mm=1.5"]))
+    om = np.array([0.5, 0.55, 1.0, 1.02])
+    fix = {"backlash": 2.0}
+    one = _branch(fs, 18, om, fix, {}, "", False)
+    assert [r["ok"] for r in one] == [True, True, False, False]
+    a, st = _branch(fs, 18, om[:1], fix, {}, "", False, return_state=True)
+    b, st = _branch(fs, 18, om[1:3], fix, {}, "", False, state=st, return_state=True)
+    c = _branch(fs, 18, om[3:], fix, {}, "", False, state=st)
+    joined = a + b + c
+    for r1, r2 in zip(one, joined):
+        assert r1["how"] == r2["how"] and r1["values"] == r2["values"] and r1["design"] == r2["design"]
+
+
 @pytest.mark.slow
-def test_all_core_map_equals_serial(dmap):
-    """The branches as pool tasks (depth 0 and period 1 side by side, then every chipped depth per segment
-    of values where depth 0 has an orbit, each from the depth-0 orbit) give the serial map's table exactly."""
+def test_all_core_map_equals_serial(dmap, monkeypatch):
+    """The branches as pool tasks, cut into pieces of one value (depth 0 and period 1 side by side, every
+    chipped depth a piece behind depth 0, each segment of values where depth 0 has an orbit from the
+    depth-0 orbit) give the serial map's table (one piece per branch) exactly."""
+    from casgear.diagnosis import maps
+
+    monkeypatch.setattr(maps, "PIECE_VALUES", 1)
     m2 = detectability_map("paper-health", "paper-fault", omega=[0.45, 0.5], depths_mm=[0.0, 1.5], backlash=2.0,
                            indicators=["fm4", "er", "rms"], workers=2)
     assert m2.table.equals(dmap.table) and m2.points.equals(dmap.points)

@@ -273,97 +273,206 @@ def _segments(ok) -> list[tuple[int, int]]:
     return out
 
 
-def _segment_task(system, periods: int, om, segments, starts, p_fix, skw, label: str, show_progress: bool,
-                  cold_start: bool, param: str) -> list:
-    """:func:`_branch` over each ``(a, b)`` of ``segments`` (values ``om[a:b]``) from its start state:
-    ``[((a, b), records), ...]`` (one pool task: the System is sent to one worker once)."""
-    return [((a, b), _branch(system, periods, om[a:b], p_fix, skw, label, show_progress, cold_start, param, None, st))
-            for (a, b), st in zip(segments, starts)]
+#: Values of the swept parameter per task of a branch (:func:`_run_map`): a branch is cut into
+#: pieces of this many values, continued piece by piece from the state the piece before ended
+#: with, so that the chipped depths can follow the depth-0 branch a piece behind it and both
+#: workers stay busy to the end (the table does not depend on it).
+PIECE_VALUES = 8
+
+#: Rough CPU seconds per value of the map's branches (measured on the default model, b = 2):
+#: only the order in which :func:`_run_map` hands pieces to workers depends on them.
+_COST_PER_VALUE = {"period1": 0.03, "depth0": 0.035, "chipped": 0.06}
+
+#: What a worker pays to take a System it does not hold (unpickling, the period map's tables,
+#: the mapped output functions: ~0.3-0.5 s measured), in the same units.
+_LOAD_COST = 0.5
+
+
+def _piece_task(system, periods: int, om, runs, p_fix, skw, label: str, show_progress: bool, cold_start: bool,
+                param: str):
+    """One piece of a branch (one pool task): :func:`_branch` over each ``(i0, i1, start, state)`` of
+    ``runs`` (values ``om[i0:i1]``, from the orbit ``start`` or the carried ``state``), returning
+    ``([((i0, i1), records), ...], state after the last run)``."""
+    out, st = [], None
+    for i0, i1, start, state in runs:
+        recs, st = _branch(system, periods, om[i0:i1], p_fix, skw, label, show_progress, cold_start, param,
+                           None, start, state, return_state=True)
+        out.append(((i0, i1), recs))
+    return out, st
 
 
 def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, cold_start: bool, param: str):
     """The map's branches: ``(period-1 records, depth-0 records, [records of each chipped depth])``.
 
-    The depth-0 branch (the healthy gearbox on the fault period) and the
-    healthy period-1 branch run first, side by side; as soon as depth 0 is
-    done, every chipped depth is continued over each maximal run of values
-    where depth 0 has an orbit (a *segment*), starting from the depth-0
-    orbit at the segment's first value (the same motion without the chip),
-    and records "skipped" elsewhere (no same-motion change exists there).
-    Each chipped depth is one task (its segments in turn), so its System is
-    built in one worker only; ``nw == 1`` (or a busy pool) runs the same
-    tasks here: the same table."""
+    Every branch is cut into pieces of :data:`PIECE_VALUES` values, each continued from the
+    state the piece before it ended with (:func:`_branch` ``state``: the same records as one
+    run).  The healthy period-1 branch and the depth-0 branch (the healthy gearbox on the fault
+    period) have no other dependency; a chipped depth's piece needs the depth-0 piece over the
+    same values (it is continued only over the runs of values where depth 0 has an orbit, the
+    *segments*, each starting from the depth-0 orbit at its first value: the same motion
+    without the chip; "skipped" elsewhere) and its own piece before (the state a segment
+    crossing the cut carries on with).  With ``nw > 1`` the pieces run on the sweeps' worker
+    pool, one per idle worker, the depth-0 piece first (everything else waits for it), then
+    the one whose branch has the most work left (the critical path), preferring a worker that
+    already holds the piece's System (each System a pool payload named by content); ``nw ==
+    1`` (or a busy pool) runs the same pieces here in branch order: the same table."""
     zs = int(fsys[0].period_cycles)
-    j_p1 = (hsys, 1, om, "healthy period-1", None)
-    j_d0 = (fsys[0], zs, om, "depth 0 mm", None)
+    n = len(om)
+    P = max(1, int(PIECE_VALUES))
+    cuts = [(a, min(a + P, n)) for a in range(0, n, P)]
+    skipped = {"ok": False, "stable": False, "mu": float("nan"), "how": "skipped", "values": {}, "design": {}}
+    # branches: name -> (System, periods, label, kind)
+    branches = {"d0": (fsys[0], zs, "depth 0 mm", "depth0"), "p1": (hsys, 1, "healthy period-1", "period1")}
+    for lev, (d, fs) in enumerate(zip(levels[1:], fsys[1:])):
+        branches[lev] = (fs, zs, f"depth {d:g} mm", "chipped")
+    recs = {b: [None] * n for b in branches}
+    states = {b: {} for b in branches}              # piece index -> the state the piece ended with
+    done = {b: set() for b in branches}
 
-    def seg_jobs(ref):
-        # one task per chipped depth, its segments one after another: a System goes to one worker
-        # only (its caches built once), and the values of a segment are computed in order
-        segs = _segments([r["ok"] for r in ref])
-        starts = [(ref[a]["x0"], ref[a]["cycle0"]) for a, _ in segs]
-        return [(lev, (fs, zs, om, f"depth {d:g} mm", (segs, starts)))
-                for lev, (d, fs) in enumerate(zip(levels[1:], fsys[1:]))]
+    def runs_of(b, j):
+        """The runs of piece ``j`` of branch ``b`` (local indices), or None: nothing to compute."""
+        a0, a1 = cuts[j]
+        if b in ("d0", "p1"):
+            return [(0, a1 - a0, None, states[b].get(j - 1))]
+        ok = [bool(r["ok"]) for r in recs["d0"][a0:a1]]
+        out = []
+        for i0, i1 in _segments(ok):
+            if i0 == 0 and a0 > 0 and recs["d0"][a0 - 1]["ok"]:      # the segment began in the piece before
+                out.append((i0, i1, None, states[b].get(j - 1)))
+            else:
+                r = recs["d0"][a0 + i0]
+                out.append((i0, i1, (r["x0"], r["cycle0"]), None))
+        return out or None
 
-    def assemble(ref, done):
-        skipped = {"ok": False, "stable": False, "mu": float("nan"), "how": "skipped", "values": {}, "design": {}}
-        runs = [[dict(skipped) for _ in om] for _ in levels[1:]]
-        for lev, pieces in done:
-            for (a, b), recs in pieces:
-                runs[lev][a:b] = recs
-        return runs
+    def ready(b, j):
+        if j in done[b] or (j > 0 and j - 1 not in done[b]):
+            return False
+        return b in ("d0", "p1") or j in done["d0"]
 
-    def call(job):
-        sys_, k, w, lab, st = job
-        if isinstance(st, tuple) and len(st) == 2 and isinstance(st[0], list):      # a depth's segments
-            return _segment_task(sys_, k, w, st[0], st[1], p_fix, skw, lab, show_progress, cold_start, param)
-        return _branch(sys_, k, w, p_fix, skw, lab, show_progress, cold_start, param, None, st)
+    def finish(b, j, result):
+        a0, a1 = cuts[j]
+        if result is None:                                          # no segment here: all skipped
+            recs[b][a0:a1] = [dict(skipped) for _ in range(a0, a1)]
+            states[b][j] = None
+        else:
+            pieces, st = result
+            if b not in ("d0", "p1"):
+                recs[b][a0:a1] = [dict(skipped) for _ in range(a0, a1)]
+            for (i0, i1), rr in pieces:
+                recs[b][a0 + i0:a0 + i1] = rr
+            states[b][j] = st
+        done[b].add(j)
+
+    def args(b, j, runs):
+        sys_, k, lab, _ = branches[b]
+        a0, a1 = cuts[j]
+        return sys_, (k, om[a0:a1], runs, p_fix, skw, lab, show_progress, cold_start, param)
+
+    def result():
+        return recs["p1"], recs["d0"], [recs[lev] for lev in range(len(levels) - 1)]
+
+    order = ["d0"] + list(range(len(levels) - 1)) + ["p1"]
 
     def here():
-        ref = call(j_d0)
-        base = call(j_p1)
-        return base, ref, assemble(ref, [(key, call(job)) for key, job in seg_jobs(ref)])
+        for j in range(len(cuts)):
+            for b in order:
+                runs = runs_of(b, j)
+                if runs is None:
+                    finish(b, j, None)
+                else:
+                    sys_, a = args(b, j, runs)
+                    finish(b, j, _piece_task(sys_, *a))
+        return result()
 
     if nw == 1:
         return here()
-    from casgear.dynamics.pool import worker_pool
+    from casgear.dynamics.pool import PAYLOADS_PER_WORKER, worker_pool
 
     pool = worker_pool(nw)
     with pool.acquire() as got:
         if not got:                                          # another thread holds the pool: run here
             return here()
 
+        import collections
         import hashlib
         import pickle
 
-        tokens = {}
+        tokens, holds = {}, collections.defaultdict(collections.OrderedDict)   # pid -> tokens (the pool's LRU)
 
-        def submit(job):
+        def token(sys_):
             # each System goes to a worker once (a pool payload, kept with its caches: the period map,
             # the excitation tables, the mapped functions), not with every task
-            sys_, k, w, lab, st = job
             if id(sys_) not in tokens:                       # named by content: a later map reuses it
                 blob = pickle.dumps(sys_, protocol=pickle.HIGHEST_PROTOCOL)
                 tokens[id(sys_)] = "diagnosis-" + hashlib.sha1(blob).hexdigest()
                 pool.register(tokens[id(sys_)], blob)
-            if isinstance(st, tuple) and len(st) == 2 and isinstance(st[0], list):  # a depth's segments
-                return pool.submit(_segment_task, (k, w, st[0], st[1], p_fix, skw, lab, show_progress, cold_start,
-                                                   param), token=tokens[id(sys_)])
-            return pool.submit(_branch, (k, w, p_fix, skw, lab, show_progress, cold_start, param, None, st),
-                               token=tokens[id(sys_)])
-        t_d0, t_p1 = submit(j_d0), submit(j_p1)
-        while not t_d0.done():
-            pool.wait({t_d0})
-        ref = t_d0.result()
-        tasks = [(key, submit(job)) for key, job in seg_jobs(ref)]
-        pending = {t for _, t in tasks} | {t_p1}
-        while pending:
-            pending -= pool.wait(pending)
-        return t_p1.result(), ref, assemble(ref, [(key, t.result()) for key, t in tasks])
+            return tokens[id(sys_)]
+
+        def left(b):
+            """Estimated CPU seconds left on branch ``b`` (its pieces not done)."""
+            kind = branches[b][3]
+            m = 0.0
+            for j, (a0, a1) in enumerate(cuts):
+                if j in done[b]:
+                    continue
+                if kind == "chipped" and j in done["d0"]:
+                    m += sum(1 for r in recs["d0"][a0:a1] if r["ok"])
+                elif kind == "chipped":
+                    m += 0.5 * (a1 - a0)
+                else:
+                    m += a1 - a0
+            return m * _COST_PER_VALUE[kind]
+
+        nxt = {b: 0 for b in branches}                        # each branch's first piece not started
+        running = {}                                          # task -> (branch, piece)
+
+        def pick(pid):
+            best, score = None, -math.inf
+            for b in order:
+                j = nxt[b]
+                if j >= len(cuts) or any(rb == b for rb, _ in running.values()) or not ready(b, j):
+                    continue
+                s = math.inf if b == "d0" else left(b) - (0.0 if token(branches[b][0]) in holds[pid] else _LOAD_COST)
+                if s > score:
+                    best, score = b, s
+            return best
+
+        def start_pieces():
+            while len(running) < nw:
+                busy = {t.worker for t in running}
+                idle = [q for q in pool.pids if q not in busy]
+                pid = idle[0] if idle else None
+                b = pick(pid)
+                if b is None:
+                    return
+                j = nxt[b]
+                nxt[b] += 1
+                runs = runs_of(b, j)
+                if runs is None:                              # nothing to compute in this piece
+                    finish(b, j, None)
+                    continue
+                sys_, a = args(b, j, runs)
+                t = pool.submit(_piece_task, a, token=token(sys_))
+                if t.worker is not None:
+                    h = holds[t.worker]
+                    h[token(sys_)] = None
+                    h.move_to_end(token(sys_))
+                    while len(h) > PAYLOADS_PER_WORKER:
+                        h.popitem(last=False)
+                running[t] = (b, j)
+
+        start_pieces()
+        while running:
+            for t in pool.wait(set(running)):
+                b, j = running.pop(t)
+                finish(b, j, t.result())
+            start_pieces()
+        return result()
 
 
 def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: bool,
-            cold_start: bool = False, param: str = "omega", skip=None, start=None) -> list[dict]:
+            cold_start: bool = False, param: str = "omega", skip=None, start=None, state=None,
+            return_state: bool = False):
     """Orbits of ``system`` continued along the values ``om`` of ``param``, with each orbit's
     indicators and design outputs (plain dicts: runs in a worker process).
 
@@ -389,7 +498,12 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
     ``start``: ``(state, cycle)`` taken as the neighbour at ``om[0]`` (the
     chipped branches start from the depth-0 orbit there, the same motion
     without the chip); default none (a transient from the static state).
-    Each record carries its orbit's start state (``x0``, ``cycle0``)."""
+    Each record carries its orbit's start state (``x0``, ``cycle0``).
+
+    ``state``: the ``(x, cycle, last)`` a run over the values before ``om`` ended with
+    (``return_state=True`` returns ``(records, state)``): a branch cut into pieces and
+    continued piece by piece computes exactly what one run over all the values does
+    (these three are everything one value hands to the next)."""
     from casgear.orbits import Shooting, find_orbit
 
     # a long orbit's failed Newton solve costs ~10 of its periods' tangents per iteration: give up early
@@ -405,6 +519,8 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
     if start is not None:
         x, c = np.asarray(start[0], dtype=float), int(start[1])
         last = (x, c)
+    if state is not None:
+        x, c, last = state
     for i, w in enumerate(om):
         if skip is not None and skip[i]:
             # nothing to compare with here; the next value starts from the branch's last state
@@ -456,7 +572,7 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
         recs.append(rec)
         if show_progress:
             print(f"{label}, {param} = {w:g}: {how or 'no orbit'}, stable {stable}", flush=True)
-    return recs
+    return (recs, (x, c, last)) if return_state else recs
 
 
 def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[float], backlash=None, length_mm: float | None = None, threshold: float = 0.1,
