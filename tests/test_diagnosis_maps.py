@@ -213,3 +213,27 @@ def test_all_core_map_equals_serial(dmap, monkeypatch):
     m2 = detectability_map("paper-health", "paper-fault", omega=[0.45, 0.5], depths_mm=[0.0, 1.5], backlash=2.0,
                            indicators=["fm4", "er", "rms"], workers=2)
     assert m2.table.equals(dmap.table) and m2.points.equals(dmap.points)
+
+
+def test_find_orbit_without_checks_is_the_same_orbit():
+    """The map's Newton solves skip the orbit's Liouville/determinant checks (find_orbit(checks=False)): the
+    same Newton iterates, so the same orbit bit for bit (start state, multipliers, dense steps, resampled
+    profile); only the checks are missing (NaN).  The 18-period fault orbit at Omega = 0.5, b = 2."""
+    from casgear.model import build_planetary
+    from casgear.orbits import find_orbit
+    from casgear.spec import load_model
+
+    fs = build_planetary(load_model("paper-fault", ["fault.depth_mm=1.5"]))
+    p = fs.p({"omega": 0.5, "backlash": 2.0})
+    full = find_orbit(fs, p, periods=18, estimate_accuracy=False)
+    fast = find_orbit(fs, p, periods=18, estimate_accuracy=False, checks=False)
+    assert full.ok and fast.ok and np.isfinite(full.liouville_defect) and np.isnan(fast.liouville_defect)
+    assert "trace_integral" in full.extra and "trace_integral" not in fast.extra
+    np.testing.assert_array_equal(full.x0, fast.x0)
+    np.testing.assert_array_equal(full.multipliers, fast.multipliers)
+    for a, b in zip(full.dense(), fast.dense()):
+        np.testing.assert_array_equal(a, b)
+    for a, b in zip(full.dense(64), fast.dense(64)):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(InputError, match="checks"):
+        find_orbit(fs, p, periods=18, checks="no")

@@ -537,7 +537,8 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
             if sol is not None:
                 src, how, stable = sol, "iterated", True
             else:
-                orb = find_orbit(system, p, periods=periods, x0=x, cycle0=c, method=newton, estimate_accuracy=False)
+                orb = find_orbit(system, p, periods=periods, x0=x, cycle0=c, method=newton, estimate_accuracy=False,
+                                 checks=False)
                 if orb.ok:
                     src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
         if src is None:
@@ -549,7 +550,7 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
                 src, how, stable = sol, "transient", True
             elif end is not None and r <= 1e-3:              # nearly periodic: worth a Newton solve
                 orb = find_orbit(system, p, periods=periods, x0=end[0], cycle0=end[1], method=newton,
-                                 estimate_accuracy=False)
+                                 estimate_accuracy=False, checks=False)
                 if orb.ok:
                     src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
             if src is None and (periods == 1 or cold_start):
@@ -557,7 +558,7 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
                 # than the warm start's, from the static state (a sweep point's cost)
                 warm = end is not None and periods == 1
                 orb = find_orbit(system, p, periods=periods, x0=end[0] if warm else None,
-                                 cycle0=end[1] if warm else 0, estimate_accuracy=False)
+                                 cycle0=end[1] if warm else 0, estimate_accuracy=False, checks=False)
                 if orb.ok:
                     src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
         rec = {"ok": src is not None, "stable": stable, "mu": mu, "how": how, "values": {}, "design": {}}

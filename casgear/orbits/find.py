@@ -74,7 +74,7 @@ def _flag(name: str, value) -> bool:
 def find_orbit(system: System, p: Any = None, *, periods: int = 1, x0=None, cycle0: int = 0, method="shooting",
                integrator=None, transient: int = 500, autonomous: bool | None = None,
                period_guess: float | None = None, show_progress: bool = False,
-               estimate_accuracy: bool = True) -> PeriodicOrbit:
+               estimate_accuracy: bool = True, checks: bool = True) -> PeriodicOrbit:
     """A periodic orbit of ``system`` at one parameter point, with its Floquet
     multipliers.
 
@@ -124,6 +124,12 @@ def find_orbit(system: System, p: Any = None, *, periods: int = 1, x0=None, cycl
         Solve again at twice the resolution (shooting: twice the RK4 steps;
         collocation: twice the intervals) and report the change of ``x0`` as
         ``orbit.accuracy`` (costs about one more solve).
+    checks : bool
+        The converged orbit's Liouville and determinant checks
+        (``liouville_defect``, ``extra["trace_integral"]``, ``extra["det_defect"]``:
+        a dense pass over the orbit with its slopes).  False skips them
+        (``liouville_defect`` NaN) for a caller that needs only the orbit
+        and its multipliers (a detectability map's hundreds of solves).
 
     Returns
     -------
@@ -145,6 +151,7 @@ def find_orbit(system: System, p: Any = None, *, periods: int = 1, x0=None, cycl
     transient = check_int("transient", transient, 0, "base periods")
     show_progress = _flag("show_progress", show_progress)
     estimate_accuracy = _flag("estimate_accuracy", estimate_accuracy)
+    checks = _flag("checks", checks)
     st = as_method(method)
     if autonomous is None:
         aut = is_autonomous(system)
@@ -190,7 +197,8 @@ def find_orbit(system: System, p: Any = None, *, periods: int = 1, x0=None, cycl
         return failed_orbit(system, pv, periods=k, cycle0=cycle0, method=st.name, settings=st, integrator=None,
                             status=Status("diverged", str(exc)), x0=x_seed, autonomous=aut,
                             period=period_guess if aut else None, seconds=time.perf_counter() - t_start)
-    return solve(m, ctx, w, estimate_accuracy=estimate_accuracy, show_progress=show_progress, t_start=t_start)
+    return solve(m, ctx, w, estimate_accuracy=estimate_accuracy, show_progress=show_progress, t_start=t_start,
+                 checks=checks)
 
 
 def _seed_map(system, integ):
@@ -241,10 +249,10 @@ def _loop(m, ctx, w, *, tol, max_iter, max_reseg, line_search=True, show_progres
 
 
 def solve(m, ctx, w, *, estimate_accuracy: bool = True, show_progress: bool = False,
-          t_start: float | None = None, grow: bool = True) -> PeriodicOrbit:
+          t_start: float | None = None, grow: bool = True, checks: bool = True) -> PeriodicOrbit:
     """The orbit of a method from its initial unknowns: the shared Newton loop
     (:func:`_loop`), the :class:`PeriodicOrbit` (with the checks of a
-    dense pass), the accuracy estimate at twice the resolution, and (``grow``,
+    dense pass, unless ``checks`` is False), the accuracy estimate at twice the resolution, and (``grow``,
     settings with an ``accuracy`` target) more resolution until it is met
     (:func:`_meet_accuracy`)."""
     t_start = time.perf_counter() if t_start is None else t_start
@@ -260,7 +268,7 @@ def solve(m, ctx, w, *, estimate_accuracy: bool = True, show_progress: bool = Fa
     else:
         try:
             orbit = m.orbit(out.ctx, out.w, None, out.lin, iterations=iters, status=status, history=history,
-                            full=status.ok)
+                            full=status.ok and checks)
         except (np.linalg.LinAlgError, ConvergenceError, ValueError) as exc:
             orbit = failed_orbit(m.system, m.p_base, periods=m.periods, cycle0=m.cycle0, method=m.name, settings=st,
                                  integrator=None, x0=m.x0(out.ctx, out.w), autonomous=m.autonomous,

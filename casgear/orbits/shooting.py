@@ -869,15 +869,12 @@ class ShootingMethod(OrbitMethod):
         return pts[::self.sp] if self.multiple else pts
 
     def _dense(self, pa, points, T):
-        """``(tau, X, F)`` over the whole orbit from the Poincaré points."""
+        """``(tau, X, p)`` over the whole orbit from the Poincaré points (``p`` without the period)."""
         if self.autonomous:
             ts, X = self.pm_base.dense(points[0], pa, 1)
-            tau = ts * T
-            p = pa[:-1]
-        else:
-            p = pa
-            tau, X = _dense_segments(self.pm_base, p, points, self.cycle0 + np.arange(self.periods))
-        return tau, X, dense_slopes(self.system, tau, X, p)
+            return ts * T, X, pa[:-1]
+        tau, X = _dense_segments(self.pm_base, pa, points, self.cycle0 + np.arange(self.periods))
+        return tau, X, pa
 
     def orbit(self, ctx, w, lam, lin, *, mu=None, iterations=0, status=None, history=(), full=False):
         sysm, k = self.system, self.periods
@@ -894,15 +891,23 @@ class ShootingMethod(OrbitMethod):
             period, t0 = k * T, self.cycle0 * T
         cache: dict = {}
 
+        def dense_steps():
+            if "x" not in cache:
+                cache["x"] = self._dense(pa, points, T_aut)
+            return cache["x"]
+
         def dense_data():
+            # the slopes (one-sided at the TVMS jumps) only when asked for: the steps alone need none
             if "d" not in cache:
-                cache["d"] = self._dense(pa, points, T_aut)
+                tau, Xd, pp = dense_steps()
+                cache["d"] = (tau, Xd, dense_slopes(self.system, tau, Xd, pp))
             return cache["d"]
 
         def dense_fn(points_per_period=None):
-            tau, Xd, F = dense_data()
             if points_per_period is None:
+                tau, Xd, _ = dense_steps()
                 return tau.copy(), Xd.copy()
+            tau, Xd, F = dense_data()
             return _resample(tau, Xd, F, t0, T, k, points_per_period)
 
         st = status or Status()
