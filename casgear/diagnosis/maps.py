@@ -393,11 +393,10 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
         if not got:                                          # another thread holds the pool: run here
             return here()
 
-        import collections
         import hashlib
         import pickle
 
-        tokens, holds = {}, collections.defaultdict(collections.OrderedDict)   # pid -> tokens (the pool's LRU)
+        tokens = {}
 
         def token(sys_):
             # each System goes to a worker once (a pool payload, kept with its caches: the period map,
@@ -425,24 +424,45 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
 
         nxt = {b: 0 for b in branches}                        # each branch's first piece not started
         running = {}                                          # task -> (branch, piece)
+        # each branch has a home worker (the one holding its System and its caches); a worker takes
+        # at most PAYLOADS_PER_WORKER branches not yet finished (the pool keeps that many payloads:
+        # one more evicts a System that would have to be sent and set up again)
+        home: dict = {b: None for b in branches}
+
+        def live(pid):
+            return [b for b in branches if home[b] == pid and nxt[b] < len(cuts)]
 
         def pick(pid):
+            cands = [b for b in order if nxt[b] < len(cuts) and ready(b, nxt[b])
+                     and not any(rb == b for rb, _ in running.values())]
+            room = len(live(pid)) < PAYLOADS_PER_WORKER
             best, score = None, -math.inf
-            for b in order:
-                j = nxt[b]
-                if j >= len(cuts) or any(rb == b for rb, _ in running.values()) or not ready(b, j):
+            for b in cands:
+                if home[b] == pid:
+                    s = math.inf if b == "d0" else left(b)
+                elif home[b] is None and room:
+                    s = math.inf if b == "d0" else left(b) - _LOAD_COST
+                else:
                     continue
-                s = math.inf if b == "d0" else left(b) - (0.0 if token(branches[b][0]) in holds[pid] else _LOAD_COST)
                 if s > score:
                     best, score = b, s
+            if best is None and room:
+                # nothing of its own: take over another worker's branch with enough work left to be
+                # worth setting its System up here (its home moves: no back and forth)
+                steal = [b for b in cands if left(b) > 2 * _LOAD_COST]
+                if steal:
+                    best = max(steal, key=left)
+            if best is not None:
+                home[best] = pid
             return best
 
         def start_pieces():
             while len(running) < nw:
                 busy = {t.worker for t in running}
                 idle = [q for q in pool.pids if q not in busy]
-                pid = idle[0] if idle else None
-                b = pick(pid)
+                if not idle:
+                    return
+                b = pick(idle[0])
                 if b is None:
                     return
                 j = nxt[b]
@@ -454,11 +474,7 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
                 sys_, a = args(b, j, runs)
                 t = pool.submit(_piece_task, a, token=token(sys_))
                 if t.worker is not None:
-                    h = holds[t.worker]
-                    h[token(sys_)] = None
-                    h.move_to_end(token(sys_))
-                    while len(h) > PAYLOADS_PER_WORKER:
-                        h.popitem(last=False)
+                    home[b] = t.worker
                 running[t] = (b, j)
 
         start_pieces()
@@ -466,6 +482,8 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
             for t in pool.wait(set(running)):
                 b, j = running.pop(t)
                 finish(b, j, t.result())
+                if t.worker is not None:
+                    home[b] = t.worker
             start_pieces()
         return result()
 
