@@ -435,6 +435,12 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
         def pick(pid):
             cands = [b for b in order if nxt[b] < len(cuts) and ready(b, nxt[b])
                      and not any(rb == b for rb, _ in running.values())]
+            if cands and not running:
+                # nothing in flight: the pool gives the piece to its first idle worker, whichever
+                # branch it is (else nothing would run); the heaviest first
+                best = max(cands, key=lambda b: math.inf if b == "d0" else left(b))
+                home[best] = pid
+                return best
             room = len(live(pid)) < PAYLOADS_PER_WORKER
             best, score = None, -math.inf
             for b in cands:
@@ -485,6 +491,8 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
                 if t.worker is not None:
                     home[b] = t.worker
             start_pieces()
+        if any(len(done[b]) < len(cuts) for b in branches):       # cannot happen: a piece is always ready
+            raise RuntimeError("detectability_map: pieces left unscheduled (a bug in _run_map)")
         return result()
 
 
