@@ -237,3 +237,28 @@ def test_find_orbit_without_checks_is_the_same_orbit():
         np.testing.assert_array_equal(a, b)
     with pytest.raises(InputError, match="checks"):
         find_orbit(fs, p, periods=18, checks="no")
+
+
+def test_compiled_signal_functions_are_the_interpreted_ones():
+    """The sensor signals call the system's rhs and outputs compiled to C (sensor._compiled): the same
+    IEEE operations in the same order as CasADi's virtual machine (gcc -O3, no fast-math), so the same
+    values up to a libm last bit (measured equal): 1e-13 of the largest allowed, on one period of an
+    18-period fault orbit (4608 points, every contact state of the meshes)."""
+    from casgear.diagnosis.maps import _iterate
+    from casgear.diagnosis.sensor import _compiled
+    from casgear.model import build_planetary
+    from casgear.spec import load_model
+
+    fs = build_planetary(load_model("paper-fault", ["fault.depth_mm=1.5"]))
+    p = fs.p({"omega": 0.5, "backlash": 2.0})
+    rec, _, _ = _iterate(fs, p, 18, None, 0, 500)
+    tau = np.asarray(rec.tau, dtype=float).ravel()
+    n = tau.size
+    S = np.asarray(fs.excitation.sample(np.mod(tau / float(fs.period(p)), fs.period_cycles)), dtype=float)
+    pv = np.asarray(p, dtype=float).ravel()
+    args = (tau.reshape(1, n), np.asarray(rec.X, dtype=float).T, np.repeat(pv.reshape(-1, 1), n, 1), S)
+    for which in ("rhs", "outputs"):
+        f, g = getattr(fs, which), _compiled(fs, which)
+        assert g is not f                                     # a compiler is there: the C version runs
+        a, b = np.asarray(f.map(n)(*args)), np.asarray(g.map(n)(*args))
+        assert np.all(np.isfinite(a)) and np.max(np.abs(a - b)) <= 1e-13 * np.max(np.abs(a))

@@ -315,6 +315,34 @@ def _uniform(tau: np.ndarray, T: float, what: str) -> int:
     return S
 
 
+def _compiled(system, which: str):
+    """``system.rhs`` or ``system.outputs`` generated as C and compiled
+    (:func:`casgear.solve.compiled.build_library`: cached on disk by the
+    content hash of the source, so every depth of a fault model and its
+    healthy model share one library; the same arithmetic as CasADi's
+    virtual machine, measured equal to the last bit), 5-7x faster than the
+    interpreted function over an orbit's 4608 points (0.8 ms against 4-5.6
+    ms).  The interpreted function when no compiler works."""
+
+    def make():
+        import casadi as ca
+
+        from casgear.errors import CompileError
+        from casgear.solve.compiled import build_library, load_library
+
+        f = getattr(system, which)
+        name = f"diagnosis_{which}"
+        try:
+            g = f if f.is_a("SXFunction") else f.expand()
+            g = ca.Function(f"cg_{name}", g.sx_in(), g.call(g.sx_in()))
+            so = build_library([g], label=f"{system.name}: {which} (casgear.diagnosis signals)")
+            return load_library(so, [name])[name]
+        except (CompileError, OSError, RuntimeError):      # no compiler, unwritable cache: interpreted
+            return f
+
+    return system.cached(("diagnosis_compiled", which), make)
+
+
 def _outputs(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S: int) -> dict[str, np.ndarray]:
     """The system's outputs along ``X`` with the excitation sampled at the
     exact grid phases ``j / S`` (reduced over the excitation period in
@@ -328,7 +356,7 @@ def _outputs(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S: int) -> d
     the value the RK4 step that starts there uses; the same in every
     revolution and for a healthy and a zero-depth chipped model alike (off a
     breakpoint the shift changes a value by ~1e-12 relative).  Sampled once
-    per distinct phase.  The outputs function is mapped and called through
+    per distinct phase.  The outputs function (compiled, :func:`_compiled`) is mapped and called through
     CasADi's buffer interface (no DM conversion: what
     :func:`casgear.dynamics.signals.along` does, which samples ``tau / T``).
     """
@@ -345,7 +373,7 @@ def _outputs(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S: int) -> d
         Sx = np.ascontiguousarray(table[j])
     else:
         Sx = np.zeros((n, 0))
-    F = system.cached(("diagnosis_outputs_map", n), lambda: system.outputs.map(n))
+    F = system.cached(("diagnosis_outputs_map", n), lambda: _compiled(system, "outputs").map(n))
     tb = np.ascontiguousarray(tau, dtype=float).reshape(n, 1)
     xb = np.ascontiguousarray(X, dtype=float)
     pb = np.ascontiguousarray(np.repeat(np.asarray(p, dtype=float)[None, :], n, 0))
@@ -406,7 +434,7 @@ def _resample(system, p: np.ndarray, tau: np.ndarray, X: np.ndarray, S: int):
 
     def rhs(rows, Sx):
         m = rows.size
-        F = system.cached(("diagnosis_rhs_map", m), lambda: system.rhs.map(m))
+        F = system.cached(("diagnosis_rhs_map", m), lambda: _compiled(system, "rhs").map(m))
         yb = np.empty((m, system.nx))
         buf, run = F.buffer()
         # the arguments must outlive run(): the buffer holds their memory, not the arrays
