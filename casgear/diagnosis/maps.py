@@ -532,10 +532,10 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
     (these three are everything one value hands to the next)."""
     from casgear.orbits import Shooting, find_orbit
 
-    # a long orbit's failed Newton solve costs ~10 of its periods' tangents per iteration: give up early
-    # on those (10 iterations, also after a nearly periodic transient: the solves that converge there
-    # take 2-9); the period-1 orbits are cheap and are the baseline everywhere, so they get the full budget
-    newton = Shooting(max_iter=10) if periods > 1 else Shooting()
+    # a failed Newton solve runs to its budget: give up early.  The 18-period solves that converge
+    # take 2-9 iterations (10 allowed; a failed one costs ~0.25 s), the period-1 ones 2-6 on the
+    # default model's 100 x 5 map (12 allowed: the 5 that fail there cost 0.13 s each at 40)
+    newton = Shooting(max_iter=10) if periods > 1 else Shooting(max_iter=12)
     # iterate the same number of mesh periods on every branch (2 z_s), so that the healthy
     # period-1 branch and the depth-0 branch follow the same attractor where two coexist
     settle = 2 * int(system.meta["gear_set"]["teeth_sun"])
@@ -584,7 +584,8 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
                 # than the warm start's, from the static state (a sweep point's cost)
                 warm = end is not None and periods == 1
                 orb = find_orbit(system, p, periods=periods, x0=end[0] if warm else None,
-                                 cycle0=end[1] if warm else 0, estimate_accuracy=False, checks=False)
+                                 cycle0=end[1] if warm else 0, method=newton if periods == 1 else "shooting",
+                                 estimate_accuracy=False, checks=False)
                 if orb.ok:
                     src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
         rec = {"ok": src is not None, "stable": stable, "mu": mu, "how": how, "values": {}, "design": {}}
