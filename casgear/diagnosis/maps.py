@@ -294,9 +294,9 @@ def _piece_task(system, periods: int, om, runs, p_fix, skw, label: str, show_pro
     ``runs`` (values ``om[i0:i1]``, from the orbit ``start`` or the carried ``state``), returning
     ``([((i0, i1), records), ...], state after the last run)``."""
     out, st = [], None
-    for i0, i1, start, state in runs:
+    for i0, i1, start, state, guide in runs:
         recs, st = _branch(system, periods, om[i0:i1], p_fix, skw, label, show_progress, cold_start, param,
-                           None, start, state, return_state=True)
+                           None, start, state, return_state=True, guide=guide)
         out.append(((i0, i1), recs))
     return out, st
 
@@ -333,15 +333,16 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
         """The runs of piece ``j`` of branch ``b`` (local indices), or None: nothing to compute."""
         a0, a1 = cuts[j]
         if b in ("d0", "p1"):
-            return [(0, a1 - a0, None, states[b].get(j - 1))]
+            return [(0, a1 - a0, None, states[b].get(j - 1), None)]
         ok = [bool(r["ok"]) for r in recs["d0"][a0:a1]]
         out = []
         for i0, i1 in _segments(ok):
+            guide = [(r["x0"], r["cycle0"]) for r in recs["d0"][a0 + i0:a0 + i1]]    # Newton's first start
             if i0 == 0 and a0 > 0 and recs["d0"][a0 - 1]["ok"]:      # the segment began in the piece before
-                out.append((i0, i1, None, states[b].get(j - 1)))
+                out.append((i0, i1, None, states[b].get(j - 1), guide))
             else:
                 r = recs["d0"][a0 + i0]
-                out.append((i0, i1, (r["x0"], r["cycle0"]), None))
+                out.append((i0, i1, (r["x0"], r["cycle0"]), None, guide))
         return out or None
 
     def ready(b, j):
@@ -498,7 +499,7 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
 
 def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: bool,
             cold_start: bool = False, param: str = "omega", skip=None, start=None, state=None,
-            return_state: bool = False):
+            return_state: bool = False, guide=None):
     """Orbits of ``system`` continued along the values ``om`` of ``param``, with each orbit's
     indicators and design outputs (plain dicts: runs in a worker process).
 
@@ -529,7 +530,12 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
     ``state``: the ``(x, cycle, last)`` a run over the values before ``om`` ended with
     (``return_state=True`` returns ``(records, state)``): a branch cut into pieces and
     continued piece by piece computes exactly what one run over all the values does
-    (these three are everything one value hands to the next)."""
+    (these three are everything one value hands to the next).
+
+    ``guide[i]``: ``(state, cycle)`` of another branch's orbit at ``om[i]`` (the chipped
+    depths: the depth-0 orbit, the same motion without the chip), or None: where the
+    iteration from the neighbour does not recur, Newton starts there first (closer than the
+    neighbour at the previous value: 2-4 iterations instead of 4-7), then from the neighbour."""
     from casgear.orbits import Shooting, find_orbit
 
     # a failed Newton solve runs to its budget: give up early.  The 18-period solves that converge
@@ -563,10 +569,13 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
             if sol is not None:
                 src, how, stable = sol, "iterated", True
             else:
-                orb = find_orbit(system, p, periods=periods, x0=x, cycle0=c, method=newton, estimate_accuracy=False,
-                                 checks=False)
-                if orb.ok:
-                    src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
+                g = guide[i] if guide is not None else None
+                for gx, gc in ([g] if g is not None else []) + [(x, c)]:
+                    orb = find_orbit(system, p, periods=periods, x0=gx, cycle0=gc, method=newton,
+                                     estimate_accuracy=False, checks=False)
+                    if orb.ok:
+                        src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
+                        break
         if src is None:
             x0, c0, tr = (None, 0, 500) if last is None else (last[0], last[1], 100)
             sol, r, end = _iterate(system, p, periods, x0, c0, tr)
