@@ -14,13 +14,26 @@ Rows, measured in one run:
   indicators; on every core, then in one process.
 
 Model building and the compiled-code cache are outside the timings (a
-warm-up builds them).  Wall time and CPU time (this process plus the sweep's
+warm-up builds them: the fault model's period map, and a two-value map for
+the signals' compiled rhs and outputs).  The load average is printed before
+and after (the machine's other work stretches every wall time).
+
+Allocator: the period map's compiled calls go through CasADi's DM call,
+which allocates and zeroes the function's work (3.7 MB for the 72-period
+block of the fault model) at every call; glibc maps and unmaps such blocks
+each time until something frees a larger one (its dynamic mmap threshold),
+so a process's CPU time depends on what it allocated before (this process,
+after the sweep, runs the serial map ~25 % faster than a fresh worker
+would).  ``MALLOC_MMAP_THRESHOLD_=33554432 MALLOC_TRIM_THRESHOLD_=134217728``
+in the environment (inherited by the workers) removes the effect for the
+sweep and the map alike.  Wall time and CPU time (this process plus the sweep's
 worker processes, for the sweep and the map on every core; the serial map
 runs in this process): on a loaded machine the CPU ratio is the fairer one.  ``--quick`` runs 20 Omega values instead of 100.
 Run: ``PYTHONPATH=. python benchmarks/diagnosis_map.py [--quick]``.
 """
 from __future__ import annotations
 
+import os
 import sys
 import time
 import warnings
@@ -42,6 +55,8 @@ def main():
         warnings.simplefilter("ignore")
         fault = build_planetary(load_model("paper-fault"))
         find_orbit(fault, {"omega": 0.5, "backlash": 2.0}, periods=18, estimate_accuracy=False)   # warm-up
+        detectability_map("paper-health", "paper-fault", omega=[0.5, 0.51], depths_mm=[1.0], backlash=2.0, workers=1)
+        load0 = os.getloadavg()
         from casgear.dynamics.pool import worker_pool
 
         pool = worker_pool(2)
@@ -57,7 +72,10 @@ def main():
         m1 = detectability_map("paper-health", "paper-fault", omega=omega, depths_mm=depths, backlash=2.0,
                                workers=1)
         c_map = time.process_time() - cpu0
+    load1 = os.getloadavg()
     pts = m.points
+    print(f"load average (1, 5, 15 min) before {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}, "
+          f"after {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f} ({os.cpu_count()} cores)")
     print(f"{'row':58s} {'wall s':>9s} {'CPU s':>9s}")
     print(f"{f'sweep: fault model, {n} Omega, 500 + 200 periods, all cores':58s} {t_sweep:9.1f} {c_sweep:9.1f}")
     print(f"{f'map: {n} Omega x {len(depths)} depths, 7 branches, all cores':58s} {m.seconds:9.1f} {c_par:9.1f}  "
