@@ -52,13 +52,15 @@ How a value is reached (``points.fault_how`` for the chipped depths;
   to compute), each segment starting from the depth-0 orbit at its first
   value (the same motion without the chip).
 
-Only an orbit found gets a dense record, a sensor signal and indicators.  The
-depth-0 and period-1 branches run side by side; then the chipped segments,
-as independent tasks, on the sweeps' worker processes (the same table as one
-process).  Cost (benchmarks/diagnosis_map.py, docs/benchmarks.md): 100 Omega
-x 5 depths in 1.1-1.25 times the CPU time of one brute-force 100-point
-sweep of the fault model in one process, 1.6-1.7 on every core (4.5 times
-before these shortcuts, on the same loaded machine).
+Only an orbit found gets a dense record, a sensor signal and indicators.
+Every branch is cut into pieces of :data:`PIECE_VALUES` values continued
+from the carried state (the same records as one run); the chipped depths'
+pieces follow the depth-0 ones, on the sweeps' worker processes one piece
+per idle worker (:func:`_run_map`; the same table as one process).  Cost
+(benchmarks/diagnosis_map.py, docs/benchmarks.md): 100 Omega x 5 depths in
+1.3-1.4 times one brute-force 100-point sweep of the fault model on every
+core (wall and CPU, machine at load 4-5), about one sweep of CPU in one
+process (4.5 times before the shortcuts, on the same machine).
 """
 from __future__ import annotations
 
@@ -279,9 +281,11 @@ def _segments(ok) -> list[tuple[int, int]]:
 #: workers stay busy to the end (the table does not depend on it).
 PIECE_VALUES = 8
 
-#: Rough CPU seconds per value of the map's branches (measured on the default model, b = 2):
-#: only the order in which :func:`_run_map` hands pieces to workers depends on them.
-_COST_PER_VALUE = {"period1": 0.03, "depth0": 0.035, "chipped": 0.06}
+#: Rough CPU seconds per value of the map's branches (measured on the default model, b = 2,
+#: 100 x 5 map: period 1 1.5 s / 100 values, depth 0 2.6 s / 100, a chipped depth 1.3 s / 36
+#: values where depth 0 has an orbit): only the order in which :func:`_run_map` hands pieces to
+#: workers depends on them, never a result.
+_COST_PER_VALUE = {"period1": 0.015, "depth0": 0.026, "chipped": 0.035}
 
 #: What a worker pays to take a System it does not hold (unpickling, the period map's tables,
 #: the mapped output functions: ~0.3-0.5 s measured), in the same units.
@@ -645,8 +649,9 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
     sensor_kw : mapping, optional
         Keywords of :func:`sensor_signal` (sensor, window, gains, structure).
     workers : int, optional
-        Processes running the branches (``2 + len(depths_mm)`` of them) side
-        by side; default every core.  1: serial, in this process.
+        Worker processes running the branches' pieces (``2 + len(depths_mm)``
+        branches) side by side; default every core.  1: serial, in this
+        process (the same table).
     cold_start : bool
         Where a branch is lost, also seek its orbit from the static state
         (finds coexisting attractors a warm start misses; measured on the
