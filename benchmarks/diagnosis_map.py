@@ -11,7 +11,9 @@ Rows, measured in one run:
   depth 0 and the 5 depths of z_s = 18 mesh periods; the chipped depths only
   where depth 0 has an orbit), each point the map iterated from its
   neighbour (Newton where that does not recur) plus its sensor signal and
-  indicators; on every core, then in one process.
+  indicators; on every core, on every core again (the workers hold the 7
+  Systems and their caches from the first map: what a second map of the same
+  models costs), then in one process.
 
 Model building and the compiled-code cache are outside the timings (a
 warm-up builds them: the fault model's period map, and a two-value map for
@@ -68,6 +70,9 @@ def main():
         cpu0, w0 = time.process_time(), pool.cpu_seconds()
         m = detectability_map("paper-health", "paper-fault", omega=omega, depths_mm=depths, backlash=2.0)
         c_par = time.process_time() - cpu0 + pool.cpu_seconds() - w0
+        cpu0, w0 = time.process_time(), pool.cpu_seconds()
+        m2 = detectability_map("paper-health", "paper-fault", omega=omega, depths_mm=depths, backlash=2.0)
+        c_again = time.process_time() - cpu0 + pool.cpu_seconds() - w0
         cpu0 = time.process_time()
         m1 = detectability_map("paper-health", "paper-fault", omega=omega, depths_mm=depths, backlash=2.0,
                                workers=1)
@@ -80,10 +85,12 @@ def main():
     print(f"{f'sweep: fault model, {n} Omega, 500 + 200 periods, all cores':58s} {t_sweep:9.1f} {c_sweep:9.1f}")
     print(f"{f'map: {n} Omega x {len(depths)} depths, 7 branches, all cores':58s} {m.seconds:9.1f} {c_par:9.1f}  "
           f"(wall = {m.seconds / t_sweep:.2f} sweeps, CPU = {c_par / c_sweep:.2f}; target <= 1)")
+    print(f"{f'map: again, every core (Systems set up in the workers)':58s} {m2.seconds:9.1f} {c_again:9.1f}  "
+          f"(wall = {m2.seconds / t_sweep:.2f} sweeps, CPU = {c_again / c_sweep:.2f})")
     print(f"{f'map: the same, one process':58s} {m1.seconds:9.1f} {c_map:9.1f}  "
           f"(CPU = {c_map / c_sweep:.2f} sweeps)")
-    same = m.table.drop(columns=[]).equals(m1.table) and m.points.equals(m1.points)
-    print(f"  serial and all-core maps identical (table and points): {same}")
+    same = all(x.table.equals(m1.table) and x.points.equals(m1.points) for x in (m, m2))
+    print(f"  serial and all-core maps (both) identical (table and points): {same}")
     print(f"  orbits found: faulty {pts.fault_ok.mean():.0%}, healthy same motion {pts.healthy_ok.mean():.0%}, "
           f"period-1 {pts.period1_ok.mean():.0%}; sweep points ok {float(np.mean(res.points['status'] == 'ok')):.0%}")
 
