@@ -294,8 +294,9 @@ _LOAD_COST = 0.5
 
 def _piece_task(system, periods: int, om, runs, p_fix, skw, label: str, show_progress: bool, cold_start: bool,
                 param: str):
-    """One piece of a branch (one pool task): :func:`_branch` over each ``(i0, i1, start, state)`` of
-    ``runs`` (values ``om[i0:i1]``, from the orbit ``start`` or the carried ``state``), returning
+    """One piece of a branch (one pool task): :func:`_branch` over each ``(i0, i1, start, state,
+    guide)`` of ``runs`` (values ``om[i0:i1]``, from the orbit ``start`` or the carried ``state``;
+    ``guide``: the depth-0 orbits there, Newton's first start, or None), returning
     ``([((i0, i1), records), ...], state after the last run)``."""
     out, st = [], None
     for i0, i1, start, state, guide in runs:
@@ -317,9 +318,12 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
     without the chip; "skipped" elsewhere) and its own piece before (the state a segment
     crossing the cut carries on with).  With ``nw > 1`` the pieces run on the sweeps' worker
     pool, one per idle worker, the depth-0 piece first (everything else waits for it), then
-    the one whose branch has the most work left (the critical path), preferring a worker that
-    already holds the piece's System (each System a pool payload named by content); ``nw ==
-    1`` (or a busy pool) runs the same pieces here in branch order: the same table."""
+    the one whose branch has the most work left (the critical path, :data:`_COST_PER_VALUE`).
+    Each branch has a home worker that holds its System (a pool payload named by content,
+    set up once there: :data:`_LOAD_COST`); a worker takes at most ``PAYLOADS_PER_WORKER``
+    unfinished branches (the payloads the pool keeps) and takes over another's only when it
+    has nothing of its own and that branch has enough work left.  ``nw == 1`` (or a busy
+    pool) runs the same pieces here in branch order: the same table."""
     zs = int(fsys[0].period_cycles)
     n = len(om)
     P = max(1, int(PIECE_VALUES))
