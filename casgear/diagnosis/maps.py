@@ -58,7 +58,7 @@ from the carried state (the same records as one run); the chipped depths'
 pieces follow the depth-0 ones, on the sweeps' worker processes one piece
 per idle worker (:func:`_run_map`; the same table as one process).  Cost
 (benchmarks/diagnosis_map.py, docs/benchmarks.md): 100 Omega x 5 depths in
-1.24-1.41 times one brute-force 100-point sweep of the fault model on every
+1.21-1.41 times one brute-force 100-point sweep of the fault model on every
 core (wall and CPU, machine at load 4-5), about one sweep of CPU in one
 process (4.5 times before the shortcuts, on the same machine).
 """
