@@ -11,16 +11,31 @@ Rows, measured in one run:
   depth 0 and the 5 depths of z_s = 18 mesh periods; the chipped depths only
   where depth 0 has an orbit), each point the map iterated from its
   neighbour (Newton where that does not recur) plus its sensor signal and
-  indicators; on every core, then in one process.
+  indicators; on every core, on every core again (the workers hold the 7
+  Systems and their caches from the first map: what a second map of the same
+  models costs), then in one process.
 
 Model building and the compiled-code cache are outside the timings (a
-warm-up builds them).  Wall time and CPU time (this process plus the sweep's
+warm-up builds them: the fault model's period map, and a two-value map for
+the signals' compiled rhs and outputs).  The load average is printed before
+and after (the machine's other work stretches every wall time).
+
+Allocator: the period map's compiled calls go through CasADi's DM call,
+which allocates and zeroes the function's work (3.7 MB for the 72-period
+block of the fault model) at every call; glibc maps and unmaps such blocks
+each time until something frees a larger one (its dynamic mmap threshold),
+so a process's CPU time depends on what it allocated before (this process,
+after the sweep, runs the serial map ~25 % faster than a fresh worker
+would).  ``MALLOC_MMAP_THRESHOLD_=33554432 MALLOC_TRIM_THRESHOLD_=134217728``
+in the environment (inherited by the workers) removes the effect for the
+sweep and the map alike.  Wall time and CPU time (this process plus the sweep's
 worker processes, for the sweep and the map on every core; the serial map
 runs in this process): on a loaded machine the CPU ratio is the fairer one.  ``--quick`` runs 20 Omega values instead of 100.
 Run: ``PYTHONPATH=. python benchmarks/diagnosis_map.py [--quick]``.
 """
 from __future__ import annotations
 
+import os
 import sys
 import time
 import warnings
@@ -42,6 +57,8 @@ def main():
         warnings.simplefilter("ignore")
         fault = build_planetary(load_model("paper-fault"))
         find_orbit(fault, {"omega": 0.5, "backlash": 2.0}, periods=18, estimate_accuracy=False)   # warm-up
+        detectability_map("paper-health", "paper-fault", omega=[0.5, 0.51], depths_mm=[1.0], backlash=2.0, workers=1)
+        load0 = os.getloadavg()
         from casgear.dynamics.pool import worker_pool
 
         pool = worker_pool(2)
@@ -53,19 +70,27 @@ def main():
         cpu0, w0 = time.process_time(), pool.cpu_seconds()
         m = detectability_map("paper-health", "paper-fault", omega=omega, depths_mm=depths, backlash=2.0)
         c_par = time.process_time() - cpu0 + pool.cpu_seconds() - w0
+        cpu0, w0 = time.process_time(), pool.cpu_seconds()
+        m2 = detectability_map("paper-health", "paper-fault", omega=omega, depths_mm=depths, backlash=2.0)
+        c_again = time.process_time() - cpu0 + pool.cpu_seconds() - w0
         cpu0 = time.process_time()
         m1 = detectability_map("paper-health", "paper-fault", omega=omega, depths_mm=depths, backlash=2.0,
                                workers=1)
         c_map = time.process_time() - cpu0
+    load1 = os.getloadavg()
     pts = m.points
+    print(f"load average (1, 5, 15 min) before {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}, "
+          f"after {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f} ({os.cpu_count()} cores)")
     print(f"{'row':58s} {'wall s':>9s} {'CPU s':>9s}")
     print(f"{f'sweep: fault model, {n} Omega, 500 + 200 periods, all cores':58s} {t_sweep:9.1f} {c_sweep:9.1f}")
     print(f"{f'map: {n} Omega x {len(depths)} depths, 7 branches, all cores':58s} {m.seconds:9.1f} {c_par:9.1f}  "
           f"(wall = {m.seconds / t_sweep:.2f} sweeps, CPU = {c_par / c_sweep:.2f}; target <= 1)")
+    print(f"{f'map: again, every core (Systems set up in the workers)':58s} {m2.seconds:9.1f} {c_again:9.1f}  "
+          f"(wall = {m2.seconds / t_sweep:.2f} sweeps, CPU = {c_again / c_sweep:.2f})")
     print(f"{f'map: the same, one process':58s} {m1.seconds:9.1f} {c_map:9.1f}  "
           f"(CPU = {c_map / c_sweep:.2f} sweeps)")
-    same = m.table.drop(columns=[]).equals(m1.table) and m.points.equals(m1.points)
-    print(f"  serial and all-core maps identical (table and points): {same}")
+    same = all(x.table.equals(m1.table) and x.points.equals(m1.points) for x in (m, m2))
+    print(f"  serial and all-core maps (both) identical (table and points): {same}")
     print(f"  orbits found: faulty {pts.fault_ok.mean():.0%}, healthy same motion {pts.healthy_ok.mean():.0%}, "
           f"period-1 {pts.period1_ok.mean():.0%}; sweep points ok {float(np.mean(res.points['status'] == 'ok')):.0%}")
 

@@ -180,10 +180,85 @@ def test_extended_iteration_reaches_the_newton_orbit():
     assert np.max(np.abs(ext.x0 - orb.x0)) / scale <= 1e-8
 
 
+def test_branch_in_pieces_equals_one_run():
+    """A branch cut into pieces, each continued from the state the piece before ended with (what the
+    map's pool tasks do), gives exactly the records of one run over all the values: the state carried is
+    everything one value hands to the next (the orbit reached, or the last simulated state after a value
+    with no orbit; Omega = 1.0 has none of the fault period at b = 2, reached from 0.55)."""
+    from casgear.diagnosis.maps import _branch
+    from casgear.model import build_planetary
+    from casgear.spec import load_model
+
+    fs = build_planetary(load_model("paper-fault", ["fault.depth_mm=1.5"]))
+    om = np.array([0.5, 0.55, 1.0, 1.02])
+    fix = {"backlash": 2.0}
+    one = _branch(fs, 18, om, fix, {}, "", False)
+    assert [r["ok"] for r in one] == [True, True, False, False]
+    a, st = _branch(fs, 18, om[:1], fix, {}, "", False, return_state=True)
+    b, st = _branch(fs, 18, om[1:3], fix, {}, "", False, state=st, return_state=True)
+    c = _branch(fs, 18, om[3:], fix, {}, "", False, state=st)
+    joined = a + b + c
+    for r1, r2 in zip(one, joined):
+        assert r1["how"] == r2["how"] and r1["values"] == r2["values"] and r1["design"] == r2["design"]
+
+
 @pytest.mark.slow
-def test_all_core_map_equals_serial(dmap):
-    """The branches as pool tasks (depth 0 and period 1 side by side, then every chipped depth per segment
-    of values where depth 0 has an orbit, each from the depth-0 orbit) give the serial map's table exactly."""
+def test_all_core_map_equals_serial(dmap, monkeypatch):
+    """The branches as pool tasks, cut into pieces of one value (depth 0 and period 1 side by side, every
+    chipped depth a piece behind depth 0, each segment of values where depth 0 has an orbit from the
+    depth-0 orbit) give the serial map's table (one piece per branch) exactly."""
+    from casgear.diagnosis import maps
+
+    monkeypatch.setattr(maps, "PIECE_VALUES", 1)
     m2 = detectability_map("paper-health", "paper-fault", omega=[0.45, 0.5], depths_mm=[0.0, 1.5], backlash=2.0,
                            indicators=["fm4", "er", "rms"], workers=2)
     assert m2.table.equals(dmap.table) and m2.points.equals(dmap.points)
+
+
+def test_find_orbit_without_checks_is_the_same_orbit():
+    """The map's Newton solves skip the orbit's Liouville/determinant checks (find_orbit(checks=False)): the
+    same Newton iterates, so the same orbit bit for bit (start state, multipliers, dense steps, resampled
+    profile); only the checks are missing (NaN).  The 18-period fault orbit at Omega = 0.5, b = 2."""
+    from casgear.model import build_planetary
+    from casgear.orbits import find_orbit
+    from casgear.spec import load_model
+
+    fs = build_planetary(load_model("paper-fault", ["fault.depth_mm=1.5"]))
+    p = fs.p({"omega": 0.5, "backlash": 2.0})
+    full = find_orbit(fs, p, periods=18, estimate_accuracy=False)
+    fast = find_orbit(fs, p, periods=18, estimate_accuracy=False, checks=False)
+    assert full.ok and fast.ok and np.isfinite(full.liouville_defect) and np.isnan(fast.liouville_defect)
+    assert "trace_integral" in full.extra and "trace_integral" not in fast.extra
+    np.testing.assert_array_equal(full.x0, fast.x0)
+    np.testing.assert_array_equal(full.multipliers, fast.multipliers)
+    for a, b in zip(full.dense(), fast.dense()):
+        np.testing.assert_array_equal(a, b)
+    for a, b in zip(full.dense(64), fast.dense(64)):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(InputError, match="checks"):
+        find_orbit(fs, p, periods=18, checks="no")
+
+
+def test_compiled_signal_functions_are_the_interpreted_ones():
+    """The sensor signals call the system's rhs and outputs compiled to C (sensor._compiled): the same
+    IEEE operations in the same order as CasADi's virtual machine (gcc -O3, no fast-math), so the same
+    values up to a libm last bit (measured equal): 1e-13 of the largest allowed, on one period of an
+    18-period fault orbit (4608 points, every contact state of the meshes)."""
+    from casgear.diagnosis.maps import _iterate
+    from casgear.diagnosis.sensor import _compiled
+    from casgear.model import build_planetary
+    from casgear.spec import load_model
+
+    fs = build_planetary(load_model("paper-fault", ["fault.depth_mm=1.5"]))
+    p = fs.p({"omega": 0.5, "backlash": 2.0})
+    rec, _, _ = _iterate(fs, p, 18, None, 0, 500)
+    tau = np.asarray(rec.tau, dtype=float).ravel()
+    n = tau.size
+    S = np.asarray(fs.excitation.sample(np.mod(tau / float(fs.period(p)), fs.period_cycles)), dtype=float)
+    pv = np.asarray(p, dtype=float).ravel()
+    args = (tau.reshape(1, n), np.asarray(rec.X, dtype=float).T, np.repeat(pv.reshape(-1, 1), n, 1), S)
+    for which in ("rhs", "outputs"):
+        f, g = getattr(fs, which), _compiled(fs, which)
+        assert g is not f                                     # a compiler is there: the C version runs
+        a, b = np.asarray(f.map(n)(*args)), np.asarray(g.map(n)(*args))
+        assert np.all(np.isfinite(a)) and np.max(np.abs(a - b)) <= 1e-13 * np.max(np.abs(a))
