@@ -54,6 +54,7 @@ import numpy as np
 
 from casgear.errors import ConvergenceError, InputError, Status
 from casgear.orbits.orbit import PeriodicOrbit, Shooting, sort_multipliers
+from casgear.solve.buffered import Buffered
 from casgear.solve.settings import check_float, check_int
 
 __all__ = ["continuation_2p", "Curve2p", "CODIM2_KINDS"]
@@ -144,28 +145,6 @@ class Curve2p:
         return write_table(self.frame(), path, self.metadata())
 
 
-class _Buffered:
-    """A CasADi function called through ``Function.buffer`` on numpy arrays
-    (no DM conversions; the per-call cost of the PeriodMap wrappers is
-    several times the compiled loop's own for one base period)."""
-
-    def __init__(self, fn):
-        self.fn = fn
-        self.buf, self.run = fn.buffer()
-        self.outs = [np.empty(fn.nnz_out(i)) for i in range(fn.n_out())]
-        for i, o in enumerate(self.outs):
-            self.buf.set_res(i, memoryview(o))
-        self.keep = [None] * fn.n_in()
-
-    def __call__(self, *args):
-        for i, a in enumerate(args):
-            a = np.ascontiguousarray(a, dtype=float).ravel()
-            self.keep[i] = a
-            self.buf.set_arg(i, memoryview(a))
-        self.run()
-        return [o.copy() for o in self.outs]
-
-
 class _FastMap:
     """One base period of a PeriodMap (state and parameter tangents) through
     buffered calls of its compiled functions; the PeriodMap's public methods
@@ -177,8 +156,8 @@ class _FastMap:
         self.pc = pm.period_cycles
         self._st: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         try:
-            self.base = _Buffered(pm._f["base"])
-            self.tang = _Buffered(pm._param_tangent())
+            self.base = Buffered(pm._f["base"])
+            self.tang = Buffered(pm._param_tangent())
             self.ok = True
         except Exception:  # noqa: BLE001 - fall back to the public methods
             self.ok = False
@@ -195,7 +174,7 @@ class _FastMap:
         if not self.ok:
             return self.pm.advance(x, p, 1, cycle0=c)[0]
         s0, E = self._static(c)
-        return self.base(x, s0, E, p, float(c))[0]
+        return self.base(x, s0, E, p, float(c))[0].ravel()
 
     def tangent_p(self, x, p, c):
         if not self.ok:
@@ -203,7 +182,7 @@ class _FastMap:
         nx, npar = self.nx, self.npar
         z0 = np.concatenate([x, np.eye(nx).ravel(order="F"), np.zeros(nx * npar)])
         s0, E = self._static(c)
-        z = self.tang(z0, s0, E, p, float(c))[0]
+        z = self.tang(z0, s0, E, p, float(c))[0].ravel()
         AB = z[nx:].reshape(nx, nx + npar, order="F")
         return z[:nx], AB[:, :nx], AB[:, nx:]
 

@@ -77,6 +77,7 @@ import numpy as np
 
 from casgear.errors import InputError
 from casgear.model.system import System
+from casgear.solve.buffered import Buffered
 from casgear.solve.settings import GRIDS, RK4, check_int
 
 __all__ = ["PeriodMap", "period_map", "excitation_samples", "compact_samples", "aligned_grid",
@@ -643,6 +644,7 @@ class PeriodMap:
                              for r in range(self.period_cycles)]
         self._E_phase: dict[int, ca.DM] = {}
         self._E_cycle: dict[int, ca.DM] = {}
+        self._buf: dict[int, Buffered] = {}
 
     # --- pickling: ship the library path, rebuild nothing -----------------
     def __reduce__(self):
@@ -687,19 +689,26 @@ class PeriodMap:
         return RK4(steps_per_period=self.steps_per_period, grid=self.grid, compiled=self.method == "compiled",
                    cache_dir=self.cache_dir, block_periods=self.block_periods_asked, events=self.events_asked)
 
+    def _call(self, fn, *args) -> list[np.ndarray]:
+        """``fn(*args)`` through its per-thread buffer (:mod:`casgear.solve.buffered`:
+        no work vector allocated and zeroed per call); dense outputs."""
+        b = self._buf.get(id(fn))
+        if b is None or b.fn is not fn:
+            b = self._buf[id(fn)] = Buffered(fn)
+        return b(*args)
+
     def _run(self, fn, *args) -> np.ndarray:
         """``fn(*args)`` as an array; with the event map, its status codes
         read into :attr:`last_status` (the states are NaN from a stop on)."""
-        out = fn(*args)
-        if isinstance(out, (list, tuple)):
-            code = np.asarray(out[1].full()).ravel()
+        out = self._call(fn, *args)
+        if len(out) > 1:
+            code = out[1].ravel()
             bad = code > 0
             if bad.any():
                 from casgear.solve.events import CODE_MESSAGES
 
                 self.last_status = CODE_MESSAGES.get(int(code[bad][0]), f"event map status {int(code[bad][0])}")
-            return out[0].full()
-        return out.full()
+        return out[0]
 
     def period(self, p=None) -> float:
         """Base period ``T(p)`` (dimensionless time)."""
@@ -815,7 +824,7 @@ class PeriodMap:
         E, s0 = self._table_cycle(r), self._s_start[r]
         pd = ca.DM(p)
         if k == 1:
-            z = self._f["tangent_1"](np.concatenate([x0, Q0[:, 0]]), s0, E, pd, cycle0).full().ravel()
+            z = self._call(self._f["tangent_1"], np.concatenate([x0, Q0[:, 0]]), s0, E, pd, cycle0)[0].ravel()
             x1, Q1 = z[:nx], z[nx:].reshape(nx, 1)
         else:
             kn = self.tangent_dirs
@@ -823,7 +832,8 @@ class PeriodMap:
             for a in range(0, k, kn):  # chunks of kn directions, zero-padded
                 Qc = np.zeros((nx, kn))
                 Qc[:, :min(kn, k - a)] = Q0[:, a:a + kn]
-                z = self._f["tangent_n"](np.concatenate([x0, Qc.ravel(order="F")]), s0, E, pd, cycle0).full().ravel()
+                z = self._call(self._f["tangent_n"], np.concatenate([x0, Qc.ravel(order="F")]), s0, E, pd,
+                               cycle0)[0].ravel()
                 x1 = z[:nx]
                 cols.append(z[nx:].reshape(nx, kn, order="F")[:, :min(kn, k - a)])
             Q1 = np.hstack(cols)
@@ -884,8 +894,8 @@ class PeriodMap:
                 left, r = n - j, (cycle0 + j) % pc
                 if blk is not None and left >= q:
                     fn, cnt = (blk, B) if left >= B else (small, q)
-                    Xo, vo = fn(np.concatenate([x, v]), self._s_start[r], self._table_phase(r), pd_, r)
-                    Xo, vo = Xo.full(), vo.full().ravel()
+                    Xo, vo = self._call(fn, np.concatenate([x, v]), self._s_start[r], self._table_phase(r), pd_, r)
+                    vo = vo.ravel()
                     good = np.all(np.isfinite(Xo), axis=0)
                     if not good.all() or not np.all(np.isfinite(vo)):
                         i = int(np.argmin(good)) if not good.all() else cnt - 1
@@ -895,7 +905,7 @@ class PeriodMap:
                     x, v = Xo[:nx, -1], vo
                     j += cnt
                     continue
-                z1 = f1(np.concatenate([x, v]), self._s_start[r], self._table_cycle(r), pd_, r).full().ravel()
+                z1 = self._call(f1, np.concatenate([x, v]), self._s_start[r], self._table_cycle(r), pd_, r)[0].ravel()
                 v1 = z1[nx:]
                 nv = math.sqrt(float(v1 @ v1))
                 if not (np.all(np.isfinite(z1)) and math.isfinite(nv) and nv > 0):
@@ -957,7 +967,7 @@ class PeriodMap:
             raise InputError(f"B0: shape {B0.shape}, must be ({nx}, {npar})")
         r = cycle0 % self.period_cycles
         z0 = np.concatenate([x0, A0.ravel(order="F"), B0.ravel(order="F")])
-        z = self._param_tangent()(z0, self._s_start[r], self._table_cycle(r), ca.DM(p), cycle0).full().ravel()
+        z = self._call(self._param_tangent(), z0, self._s_start[r], self._table_cycle(r), p, cycle0)[0].ravel()
         AB = z[nx:].reshape(nx, nx + npar, order="F")
         return z[:nx], AB[:, :nx], AB[:, nx:]
 
