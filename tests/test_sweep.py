@@ -62,10 +62,24 @@ def test_cold_sweep_table_and_metadata(cache, tmp_path):
     first = S[S["point"] == 0]
     assert first["cycle"].tolist() == list(range(151, 231))
     assert np.allclose(first["tau"], first["cycle"] * T)
-    # a point equals the single-point analysis with the same settings
-    a = attractor(s, {"gamma": g[3]}, integrator=RK4(64, cache_dir=cache), **{k: v for k, v in KW.items() if k != "show_progress"})
-    assert np.array_equal(S[S["point"] == 3][["x", "v"]].to_numpy(), a.samples)
-    assert P.loc[3, "label"] == a.motion.label
+    # a point equals the single-point analysis with the same settings: exactly on the scalar path
+    # (attractor() is that path); the default kernel="auto" runs the cold transients as lanes of the
+    # batch kernel, the same map to round-off (tests/test_sweep_batch.py), so there the period-1 point 0
+    # agrees within the derived round-off bound of a periodic orbit and the chaotic point 3 only in kind
+    # (a chaotic trajectory amplifies the round-off to the attractor's size within the 150 periods)
+    assert res.meta["sweep"]["kernel_used"] == "batch"
+    kw = {k: v for k, v in KW.items() if k != "show_progress"}
+    sc = sweep(s, {"gamma": g[:4]}, workers=1, integrator=RK4(64, cache_dir=cache), kernel="scalar", **KW)
+    a = attractor(s, {"gamma": g[3]}, integrator=RK4(64, cache_dir=cache), **kw)
+    assert np.array_equal(sc.samples[sc.samples["point"] == 3][["x", "v"]].to_numpy(), a.samples)
+    assert P.loc[3, "label"] == a.motion.label == sc.points.loc[3, "label"]
+    assert a.motion.kind == "chaotic"
+    a0 = attractor(s, {"gamma": g[0]}, integrator=RK4(64, cache_dir=cache), **kw)
+    from tests.test_sweep_batch import orbit_bound
+
+    S0 = S[S["point"] == 0][["x", "v"]].to_numpy()
+    assert np.max(np.abs(S0 - a0.samples)) <= orbit_bound(a0.samples[:1], S0[:1], s, a0.p, 1, int(first["cycle"].iloc[0]),
+                                                          RK4(64, cache_dir=cache))
     # the period-1 point at small forcing, chaos somewhere in the range
     assert P.loc[0, "label"] == "period-1 (mesh)"
     assert "chaotic" in set(P["motion"])

@@ -766,22 +766,10 @@ def _check_out(out, resume: bool, dhash: str, what: str):
 
 
 def _kernel_for(system, pm, p, x0, choice: str):
-    """The batch kernel for ``pm`` (``choice`` "auto": when it builds and is ``pm``'s map), or None."""
-    if choice not in ("auto", "batch", "scalar"):
-        raise InputError(f"kernel = {choice!r}: must be 'auto', 'batch' or 'scalar'")
-    if choice == "scalar":
-        return None
-    from casgear.dynamics.batch import batch_map
+    """The batch kernel for ``pm`` (:func:`casgear.dynamics.batch.kernel_for`), or None."""
+    from casgear.dynamics.batch import kernel_for
 
-    bm = batch_map(system, pm.steps_per_period, cache_dir=getattr(pm, "cache_dir", None),
-                   grid=getattr(pm, "grid", "aligned"), events=bool(getattr(pm, "events", False)))
-    ok = bm is not None and bm.matches(pm, p, x0)
-    if choice == "batch" and not ok:
-        raise InputError("kernel = 'batch': the batch kernel is not this integrator's map (it is the RK4 map "
-                         "on the integrator's grid, plain or with located events on the aligned grid, "
-                         "RK4(grid='uniform', events=True) excepted) or could not be compiled; use "
-                         "kernel='auto' or 'scalar'")
-    return bm if ok else None
+    return kernel_for(system, pm, p, x0, choice)
 
 
 def _run(system, pm, p, X0, *, st: dict, scale, find_orbit, classify, workers: int, chunk_size: int | None,

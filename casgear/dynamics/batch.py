@@ -71,7 +71,7 @@ import numpy as np
 
 from casgear.errors import CompileError, InputError
 
-__all__ = ["BatchMap", "batch_map", "BATCH_FLAGS"]
+__all__ = ["BatchMap", "batch_map", "kernel_for", "KERNELS", "BATCH_FLAGS"]
 
 #: Compiler flags of the batch kernel (``$CASGEAR_BATCH_CFLAGS`` replaces them).
 #: ``-ffast-math``: gcc vectorises ``fmax``/``fmin`` (the dead zones) only with finite-math semantics and
@@ -592,3 +592,38 @@ def batch_map(system, steps_per_period: int = 256, *, cache_dir=None, grid: str 
 
 #: Batch kernels built in this process, by system (identity), steps, grid, events and cache directory.
 _BUILT: dict = {}
+
+
+#: The ``kernel`` choices of basins, basin_fractions, attractor_continuation and sweep.
+KERNELS = ("auto", "batch", "scalar")
+
+
+def check_kernel(choice) -> str:
+    """``kernel`` checked (one of :data:`KERNELS`)."""
+    if choice not in KERNELS:
+        raise InputError(f"kernel = {choice!r}: must be 'auto', 'batch' or 'scalar'")
+    return choice
+
+
+def batch_map_for(system, pm) -> BatchMap | None:
+    """:func:`batch_map` with the period map ``pm``'s steps, grid, event setting and cache directory (not
+    checked against ``pm``: :func:`kernel_for` does that)."""
+    return batch_map(system, pm.steps_per_period, cache_dir=getattr(pm, "cache_dir", None),
+                     grid=getattr(pm, "grid", "aligned"), events=bool(getattr(pm, "events", False)))
+
+
+def kernel_for(system, pm, p, x0, choice: str) -> BatchMap | None:
+    """The batch kernel for the period map ``pm`` (``choice`` "auto": when it builds and is ``pm``'s map,
+    :meth:`BatchMap.matches` at ``p`` from ``x0``), or None ("scalar", or "auto" where it is not);
+    "batch" raises :class:`InputError` where it is not ``pm``'s map."""
+    check_kernel(choice)
+    if choice == "scalar":
+        return None
+    bm = batch_map_for(system, pm)
+    ok = bm is not None and bm.matches(pm, p, x0)
+    if choice == "batch" and not ok:
+        raise InputError("kernel = 'batch': the batch kernel is not this integrator's map (it is the RK4 map "
+                         "on the integrator's grid, plain or with located events on the aligned grid, "
+                         "RK4(grid='uniform', events=True) excepted) or could not be compiled; use "
+                         "kernel='auto' or 'scalar'")
+    return bm if ok else None

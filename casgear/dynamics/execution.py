@@ -39,10 +39,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from casgear.dynamics.point import _compute_point, _Settings, fault_period
+from casgear.dynamics.point import _compute_point, _Settings, batch_transients, fault_period
 from casgear.dynamics.results import POINTS
-from casgear.errors import InputError
-from casgear.solve.simulation import solver_for
+from casgear.errors import InputError, stop_requested
+from casgear.solve.simulation import solver_for, static_state
 
 __all__ = ["default_workers"]
 
@@ -65,6 +65,9 @@ class _Context:
     base_p: np.ndarray
     param_idx: tuple[int, ...]
     param_names: tuple[str, ...]
+    #: "batch": a cold chunk's transients run as lanes of the batch kernel (:func:`_batch_pre`); "scalar":
+    #: point after point (the sweep's ``kernel`` option, resolved by the driver).
+    kernel: str = "scalar"
 
 
 @dataclass(frozen=True)
@@ -107,14 +110,20 @@ def _run_task(model: _Model, ctx: _Context, task: _Task) -> _ChunkOut:
     prev_c = int(task.cycle0)
     prow, srows = [], []
     sname = list(system.states)
+    pvs = []
     for (pid, i, j, *vals) in task.points:
         p = ctx.base_p.copy()
         for k, v in zip(ctx.param_idx, vals):
             p[k] = v
+        pvs.append(p)
+    pre, pre_wall = _batch_pre(model, ctx, task, pm, pvs)
+    for q, (pid, i, j, *vals) in enumerate(task.points):
+        p = pvs[q]
         warm_here = task.warm and prev_x is not None
         t0 = time.perf_counter()
-        a = _compute_point(pm, system, p, prev_x if warm_here else None, prev_c if warm_here else 0, st)
-        wall = time.perf_counter() - t0
+        a = _compute_point(pm, system, p, prev_x if warm_here else None, prev_c if warm_here else 0, st,
+                           pre=pre[q])
+        wall = time.perf_counter() - t0 + pre_wall[q]
         m = a.motion
         pf, label = fault_period(m, system.period_cycles)
         row = POINTS.row(
@@ -153,6 +162,49 @@ def _run_task(model: _Model, ctx: _Context, task: _Task) -> _ChunkOut:
         samples.insert(0, "model", system.name)
     xf = prev_x if prev_x is not None else np.full(system.nx, np.nan)
     return _ChunkOut(task.chunk, task.chain, points, samples, xf, prev_c, prev_x is not None)
+
+
+#: Cold starts a chunk needs for its transients to run on the batch kernel (a single lane gains nothing).
+BATCH_MIN_LANES = 2
+
+
+def _batch_pre(model: _Model, ctx: _Context, task: _Task, pm, pvs: list) -> tuple[list, np.ndarray]:
+    """The transients of a cold chunk's points as lanes of the batch kernel (``ctx.kernel == "batch"``;
+    :func:`casgear.dynamics.point.batch_transients`), one record per point for ``_compute_point(pre=)``
+    (None: the point runs its transient itself, as every point of a warm chunk or of the scalar kernel),
+    and the batch's wall time shared out over the points by the base periods each lane ran."""
+    n = len(pvs)
+    none = [None] * n, np.zeros(n)
+    if ctx.kernel != "batch" or task.warm or n < BATCH_MIN_LANES:
+        return none
+    from casgear.dynamics.batch import batch_map_for
+
+    system, st = model.system, ctx.settings
+    bm = batch_map_for(system, pm)  # kept per process: a worker builds (loads) it once per model
+    if bm is None:
+        return none
+    t0 = time.perf_counter()
+    idx, XS = [], []
+    for q, p in enumerate(pvs):  # the cold start of each point (a point whose start fails runs scalar: its message)
+        try:
+            xs = static_state(system, p) if st.x0 is None else np.asarray(st.x0, dtype=float)
+        except Exception:  # noqa: BLE001 - recorded by the point's own scalar run
+            if stop_requested():
+                raise KeyboardInterrupt from None
+            continue
+        if np.all(np.isfinite(xs)):
+            idx.append(q)
+            XS.append(np.asarray(xs, dtype=float))
+    if len(idx) < BATCH_MIN_LANES:
+        return none
+    got = batch_transients(bm, system, np.vstack([pvs[q] for q in idx]), np.vstack(XS), st, pm)
+    pre = [None] * n
+    work = np.zeros(n)
+    for q, g in zip(idx, got):
+        pre[q] = g
+        work[q] = g.diverged if g.diverged else max(len(g.H), 1)
+    wall = time.perf_counter() - t0
+    return pre, wall * work / max(float(work.sum()), 1.0)
 
 
 def default_workers() -> int:

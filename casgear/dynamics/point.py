@@ -364,6 +364,26 @@ def _align(n: int, cycle0: int, c: int) -> int:
     return int(n) + (-(int(cycle0) + int(n))) % int(c)
 
 
+def _auto_next(t: int, B: int, Z: int, nsp: int) -> int:
+    """Where the next block of ``transient="auto"`` ends (base periods): the next multiple of ``B``, or
+    sooner the watch's targets ``max - samples`` and ``max``."""
+    return min([(t // B + 1) * B] + [q for q in (max(Z - nsp, 0), Z) if q > t])
+
+
+def _auto_check(watch: _Watch, H: np.ndarray, t: int, Z: int, nsp: int, cycle0: int, c: int):
+    """The watch's decision after a block ending at ``t`` (``H`` the ``t`` period-end states so far):
+    ``(ntr, final, rec)`` when the transient ends there (settled at ``rec``, or ``max`` reached, or a
+    stationary non-periodic motion sampled provisionally: ``final`` False), else None (go on)."""
+    rec = watch.settled(H, t)
+    if rec is not None:
+        return _align(rec[0], cycle0, c), True, rec
+    if t >= Z:
+        return _align(Z, cycle0, c), True, None
+    if t >= Z - nsp and watch.stationary(H, t):
+        return _align(t, cycle0, c), False, None
+    return None
+
+
 def _auto_run(pm, xs, p, cycle0: int, c: int, nsp: int, st: _Settings, watch: _Watch):
     """``transient="auto"``: returns ``(ntr, H, final, rec)`` with ``H`` the
     period-end states integrated so far (``ntr`` may be below ``len(H)``)
@@ -374,26 +394,101 @@ def _auto_run(pm, xs, p, cycle0: int, c: int, nsp: int, st: _Settings, watch: _W
     B = max(int(getattr(pm, "block_periods", 64)), 1)
     H = np.empty((0, nx))
     t, x = 0, xs
-    targets = sorted({Z, max(Z - nsp, 0)})
     while True:
-        nxt = min([(t // B + 1) * B] + [q for q in targets if q > t])
+        nxt = _auto_next(t, B, Z, nsp)
         X = np.asarray(pm.advance(x, p, nxt - t, cycle0=cycle0 + t), dtype=float).reshape(-1, nx)
         bad = _first_bad(X)
         if bad is not None:
             raise _Diverged(t + bad + 1)
         H = np.vstack([H, X])
         t, x = nxt, X[-1]
-        rec = watch.settled(H, t)
-        if rec is not None:
-            return _align(rec[0], cycle0, c), H, True, rec
-        if t >= Z:
-            return _align(Z, cycle0, c), H, True, None
-        if t >= Z - nsp and watch.stationary(H, t):
-            return _align(t, cycle0, c), H, False, None
+        got = _auto_check(watch, H, t, Z, nsp, cycle0, c)
+        if got is not None:
+            ntr, final, rec = got
+            return ntr, H, final, rec
 
 
-def _compute_point(pm, system, p: np.ndarray, x0: np.ndarray | None, cycle0: int, st: _Settings) -> Attractor:
-    """Transient, samples (and tangent) at one point; never raises."""
+class _Transient(NamedTuple):
+    """A point's transient computed outside :func:`_compute_point` (the lanes of a batch kernel,
+    :func:`batch_transients`): the start state ``xs``, and either ``diverged`` (the base period in which
+    the lane became non-finite, > 0) or what :func:`_auto_run` returns (``ntr, H, final, rec``; for a
+    fixed transient ``H`` holds its ``ntr`` states, ``final`` True, ``rec`` None)."""
+
+    xs: np.ndarray
+    ntr: int
+    H: np.ndarray
+    final: bool
+    rec: tuple | None
+    diverged: int = 0
+
+
+def batch_transients(bm, system, P: np.ndarray, XS: np.ndarray, st: _Settings, pm=None) -> list[_Transient]:
+    """The transients of cold starts ``XS[i]`` (at base cycle 0) at parameters ``P[i]``, all as lanes of
+    the batch kernel ``bm`` (:class:`casgear.dynamics.batch.BatchMap`, one parameter vector per lane), in
+    the blocks of the scalar path (``block_periods`` of the period map ``pm``, 64 base periods) with the
+    same per-point decisions between blocks (:func:`_auto_check` for ``transient="auto"``, else the fixed
+    number of periods rounded up to the section's phase); a lane retires when its transient ends or it
+    diverges.  :func:`_compute_point` finishes each point from its record (``pre=``) with the scalar map.
+    Only for ``period_cycles == 1`` (the watch reads every base period; the kernel returns one state per
+    excitation period)."""
+    if int(system.period_cycles) != 1:
+        raise InputError(f"batch transients: period_cycles = {system.period_cycles}; the batch kernel's "
+                         f"transients are for models whose excitation period is one mesh cycle")
+    L, nx = XS.shape
+    c = 1
+    auto = isinstance(st.transient, AutoTransient)
+    nsp = st.samples * c
+    B = max(int(getattr(pm, "block_periods", 64)), 1)
+    if auto:
+        Z = st.transient.max
+        cl = dict(st.classify)
+        watches = [_Watch(system, st, cl) for _ in range(L)]
+    else:
+        Z = _align(st.transient, 0, c)
+    out: list[_Transient | None] = [None] * L
+    Hs: list[list[np.ndarray]] = [[] for _ in range(L)]
+    live = np.arange(L)
+    X = np.asarray(XS, dtype=float).copy()
+    t = 0
+    while live.size:
+        if stop_requested():
+            raise KeyboardInterrupt
+        nxt = _auto_next(t, B, Z, nsp) if auto else min((t // B + 1) * B, Z)
+        if nxt <= t:  # a fixed transient of 0 periods
+            for i in live:
+                out[i] = _Transient(XS[i], 0, np.empty((0, nx)), True, None)
+            break
+        Y = bm.advance(X[live], P[live], nxt - t, np.full(live.size, t))
+        keep = []
+        for q, i in enumerate(live):
+            Yi = Y[q]
+            bad = _first_bad(Yi)
+            if bad is not None:
+                out[i] = _Transient(XS[i], 0, np.empty((0, nx)), True, None, t + bad + 1)
+                continue
+            Hs[i].append(Yi)
+            X[i] = Yi[-1]
+            if auto:
+                H = np.vstack(Hs[i]) if len(Hs[i]) > 1 else Hs[i][0]
+                Hs[i] = [H]
+                got = _auto_check(watches[i], H, nxt, Z, nsp, 0, c)
+                if got is not None:
+                    out[i] = _Transient(XS[i], got[0], H, got[1], got[2])
+                    continue
+            elif nxt >= Z:
+                out[i] = _Transient(XS[i], Z, np.vstack(Hs[i]), True, None)
+                continue
+            keep.append(i)
+        live = np.asarray(keep, dtype=int)
+        t = nxt
+    return out
+
+
+def _compute_point(pm, system, p: np.ndarray, x0: np.ndarray | None, cycle0: int, st: _Settings,
+                   pre: _Transient | None = None) -> Attractor:
+    """Transient, samples (and tangent) at one point; never raises.  ``pre``: the transient already
+    computed from the cold start ``pre.xs`` (:func:`batch_transients`, cycle 0): the point goes on from
+    there (samples, orbit refinement, classification) by the scalar map."""
     nx = system.nx
     c = system.period_cycles if st.section == "fault" else 1
     pc = max(int(system.period_cycles), 1)
@@ -403,7 +498,9 @@ def _compute_point(pm, system, p: np.ndarray, x0: np.ndarray | None, cycle0: int
     xs = None
     auto = isinstance(st.transient, AutoTransient)
     try:
-        if x0 is None:
+        if pre is not None:
+            xs = np.asarray(pre.xs, dtype=float)
+        elif x0 is None:
             xs = static_state(system, p) if st.x0 is None else np.asarray(st.x0, dtype=float)
         else:
             xs = np.asarray(x0, dtype=float).ravel()
@@ -413,7 +510,12 @@ def _compute_point(pm, system, p: np.ndarray, x0: np.ndarray | None, cycle0: int
         T = system.base_period(p)
         k = st.lyapunov
         try:
-            if auto:
+            if pre is not None:
+                if pre.diverged:
+                    raise _Diverged(pre.diverged)
+                watch = _Watch(system, st, cl) if auto else None
+                ntr, H, final, rec = pre.ntr, pre.H, pre.final, pre.rec
+            elif auto:
                 watch = _Watch(system, st, cl)
                 ntr, H, final, rec = _auto_run(pm, xs, p, cycle0, c, nsp, st, watch)
             else:

@@ -34,6 +34,7 @@ is recorded with its status and message; the sweep goes on.
 """
 from __future__ import annotations
 
+import math
 import os
 import shutil
 import time
@@ -55,10 +56,13 @@ from casgear.dynamics.plan import (_axes, _chunk_paths, _clear, _def_hash, _defa
 from casgear.dynamics.results import SweepResult, _sort, write_table
 from casgear.errors import InputError, SweepIncompleteError, stop_requested
 from casgear.io import provenance, read_json, write_json
+from casgear.solve.simulation import static_state
 
 __all__ = ["Attractor", "attractor", "sweep", "orbit_diagram", "hysteresis", "default_workers", "check_output_dir"]
 
 _WARM = (None, "up", "down", "both")
+#: Points per chunk at least (as the sweep allows) when the cold starts run on the batch kernel: its lanes.
+BATCH_CHUNK = 8
 
 
 def sweep(system, p, *, fix: Mapping[str, float] | None = None, x0=None, transient: "int | str" = "auto",
@@ -66,7 +70,7 @@ def sweep(system, p, *, fix: Mapping[str, float] | None = None, x0=None, transie
           warm: str | None = None, outputs: bool = True, keep_samples: int | None = None,
           workers: int | None = None, scheduler=None, chunk_size: int | None = None, out: str | Path | None = None,
           resume: bool = False, show_progress: bool = False, classify: Mapping[str, Any] | None = None,
-          meta: Mapping[str, Any] | None = None) -> SweepResult:
+          meta: Mapping[str, Any] | None = None, kernel: str = "auto") -> SweepResult:
     """Sweep one parameter (a bifurcation diagram) or two (a grid).
 
     Parameters
@@ -105,7 +109,9 @@ def sweep(system, p, *, fix: Mapping[str, float] | None = None, x0=None, transie
         instead of local processes.
     chunk_size : int, optional
         Points per chunk (checkpoint granularity); default from the number
-        of points (independent of the workers).
+        of points (independent of the workers: a 32nd of them, at most 64;
+        with the batch kernel at least 8 or a quarter of them, the lanes of
+        one call).
     out : path, optional
         Directory for the tables and the per-chunk checkpoints.  Without
         ``out`` nothing is written and nothing can be resumed.
@@ -116,6 +122,24 @@ def sweep(system, p, *, fix: Mapping[str, float] | None = None, x0=None, transie
         Keywords of :func:`casgear.dynamics.classify_motion`.
     meta : mapping
         Extra metadata stored with the tables (e.g. the model file).
+    kernel : {"auto", "batch", "scalar"}
+        Where the cold starts' transients run.  "auto" (default): the
+        points of a chunk integrate their transients together, as the lanes
+        of the batch kernel (:mod:`casgear.dynamics.batch`: the same RK4
+        map, events located, compiled SIMD C, one parameter vector per
+        lane), each lane with the per-point decisions of ``transient`` (the
+        auto watch between blocks: a settled lane retires), and each point
+        is then finished from its lane's end state by the scalar map
+        (samples, orbit refinement, exponents, classification) -- where the
+        kernel is ``integrator``'s map (:func:`casgear.dynamics.batch.kernel_for`),
+        the starts are cold (``warm=None``: warm chains run point after
+        point) and the excitation period is one mesh cycle
+        (``period_cycles == 1``); else the scalar path.  "batch" requires
+        it (``InputError`` where it cannot be used), "scalar" never uses it.
+        The two agree to round-off at periodic points (chaotic ones only in
+        kind: a chaotic trajectory amplifies any round-off).  Recorded in
+        ``meta["sweep"]`` (``kernel``, ``kernel_used``, ``kernel_note``); not
+        part of the definition hash (a resume may mix chunks of both).
 
     Returns
     -------
@@ -155,6 +179,7 @@ def sweep(system, p, *, fix: Mapping[str, float] | None = None, x0=None, transie
                                 section=section, lyapunov=lyapunov, outputs=outputs, keep_samples=keep_samples,
                                 x0=x0, classify=classify)
     t_build = time.perf_counter() - t_build
+    kernel_used, kernel_note = _sweep_kernel(system, pm, st, warm, kernel, base_p, axes)
     swept = {n for n, _ in axes}
     clash = swept & set(fix or {})
     if clash:
@@ -196,6 +221,8 @@ def sweep(system, p, *, fix: Mapping[str, float] | None = None, x0=None, transie
                                      f"--resume (resume=False) to recompute it") from None
     if chunk_size is None:
         chunk_size = _default_chunk(n_total_guess, warm)
+        if kernel_used == "batch":  # a chunk's cold starts are the kernel's lanes: 4 and more pay (2.4x at 4, 2.7x at 8)
+            chunk_size = max(chunk_size, min(BATCH_CHUNK, math.ceil(n_total_guess / 4)))
     chunks, chains, n_points = _plan(axes, warm, int(chunk_size))
 
     if scheduler is not None:
@@ -210,7 +237,7 @@ def sweep(system, p, *, fix: Mapping[str, float] | None = None, x0=None, transie
     # The period map was built (and compiled) once, above: workers load its library.
     model = _Model(system, pm)
     ctx = _Context(uuid.uuid4().hex, st, base_p, tuple(system.param_index(n) for n, _ in axes),
-                   tuple(n for n, _ in axes))
+                   tuple(n for n, _ in axes), kernel_used)
 
     sweep_meta = {
         "params": [n for n, _ in axes],
@@ -223,6 +250,9 @@ def sweep(system, p, *, fix: Mapping[str, float] | None = None, x0=None, transie
         "chunk_size": int(chunk_size),
         "definition_hash": dhash,
         **st.as_dict(),
+        "kernel": kernel,
+        "kernel_used": kernel_used,
+        "kernel_note": kernel_note,
     }
     solver_meta = {**st.integrator.as_dict(), "method": st.integrator.method, "build_s": t_build}
     meta_all = provenance(system, sweep=sweep_meta, solver=solver_meta, **dict(meta or {}))
@@ -249,6 +279,37 @@ def sweep(system, p, *, fix: Mapping[str, float] | None = None, x0=None, transie
     finally:
         ex.close()
     return result
+
+
+def _sweep_kernel(system, pm, st, warm, kernel, base_p, axes) -> tuple[str, str]:
+    """The ``kernel`` option resolved (:func:`sweep`): ``("batch" | "scalar", why)``; "batch" asked
+    where it cannot be used raises :class:`InputError` before any work."""
+    from casgear.dynamics.batch import check_kernel, kernel_for
+
+    check_kernel(kernel)
+    if kernel == "scalar":
+        return "scalar", "kernel = 'scalar' asked"
+    why = None
+    if warm is not None:
+        why = "warm chains run point after point (each point starts from the previous one's end)"
+    elif int(system.period_cycles) != 1:
+        why = (f"the excitation period spans {system.period_cycles} mesh cycles (the transient's watch reads "
+               f"every mesh period; the batch kernel returns one state per excitation period)")
+    if why is None:
+        p0 = base_p.copy()
+        for name, vals in axes:
+            p0[system.param_index(name)] = vals[0]
+        try:
+            x0 = static_state(system, p0) if st.x0 is None else np.asarray(st.x0, dtype=float)
+        except Exception as exc:  # noqa: BLE001 - the points themselves report it
+            x0, why = None, f"no start to check the kernel at ({type(exc).__name__})"
+        if x0 is not None:
+            if kernel_for(system, pm, p0, x0, kernel) is not None:  # "batch" raises where it is not pm's map
+                return "batch", "cold starts' transients as lanes of the batch kernel"
+            why = "the batch kernel is not this integrator's map, or could not be built"
+    if kernel == "batch":
+        raise InputError(f"kernel = 'batch': {why}; use kernel='auto' or 'scalar'")
+    return "scalar", why
 
 
 def check_output_dir(outp: str | Path) -> None:
