@@ -122,16 +122,24 @@ def _compare(system, a, b, integrator=None):
     return len(per), worst
 
 
-def test_deadzone_oscillator_batch_equals_scalar():
-    s = deadzone_oscillator(zeta=0.05, b=1.0)  # period-1, period-8 and chaotic points over omega
+@pytest.fixture(scope="module")
+def dz():
+    return deadzone_oscillator(zeta=0.05, b=1.0)  # period-1, period-8 and chaotic points over omega
+
+
+@pytest.mark.parametrize("transient, lyapunov", [("auto", True), (200, False)])
+def test_deadzone_oscillator_batch_equals_scalar(dz, transient, lyapunov):
+    # auto with exponents: the transients in the kernel; a fixed one without: the samples too
+    s = dz
     om = np.linspace(0.5, 0.95, 8)
-    kw = dict(workers=1, transient=AutoTransient(max=250), samples=64, lyapunov=True)
+    tr = AutoTransient(max=250) if transient == "auto" else transient
+    kw = dict(workers=1, transient=tr, samples=64, lyapunov=lyapunov, x0=[0.0, 0.0])  # (its static state: a slow root solve)
     a = sweep(s, {"omega": om}, kernel="scalar", **kw)
     b = sweep(s, {"omega": om}, kernel="batch", **kw)
     assert a.meta["sweep"]["kernel_used"] == "scalar" and b.meta["sweep"]["kernel_used"] == "batch"
     assert b.meta["sweep"]["kernel"] == "batch"
     n_per, worst = _compare(s, a, b)
-    assert n_per >= 4 and {"periodic", "chaotic"} <= set(a.points["motion"])
+    assert n_per >= 4 and "chaotic" in set(a.points["motion"])
     assert worst < 1.0
 
 
@@ -183,12 +191,12 @@ def test_batch_transients_follow_the_scalar_watch_lane_by_lane():
         assert np.max(np.abs(g.H[-1] - H[-1])) <= trajectory_bound(pm, XS[q], P[q], len(H))
 
 
-def test_kernel_option():
+def test_kernel_option(dz):
     from casgear.solve.examples import table_oscillator
 
-    s = deadzone_oscillator(zeta=0.1, b=1.0)
+    s = dz
     om = np.linspace(0.8, 1.0, 4)
-    kw = dict(workers=1, transient=20, samples=8)
+    kw = dict(workers=1, transient=20, samples=8, x0=[0.0, 0.0])
     with pytest.raises(InputError, match="kernel = 'fast'"):
         sweep(s, {"omega": om}, kernel="fast", **kw)
     # warm chains run point after point: "auto" says so, "batch" is refused before any work
@@ -213,3 +221,12 @@ def test_kernel_option():
     a = sweep(s, {"omega": om}, kernel="scalar", **kw)
     b = sweep(s, {"omega": om}, kernel="batch", **kw)
     assert (a.points["label"] == b.points["label"]).all() and (a.points["transient"] == 20).all()
+    # no transient: the samples are the kernel's lanes from the start, within the trajectory bound
+    a = sweep(s, {"omega": om}, kernel="scalar", **{**kw, "transient": 0})
+    b = sweep(s, {"omega": om}, kernel="batch", **{**kw, "transient": 0})
+    pm = period_map(s)
+    for pid, w in enumerate(om):
+        A = a.samples[a.samples["point"] == pid][["x", "v"]].to_numpy()
+        B = b.samples[b.samples["point"] == pid][["x", "v"]].to_numpy()
+        p = s.p_vector({"omega": w})
+        assert np.max(np.abs(A - B)) <= trajectory_bound(pm, np.zeros(2), p, 8)

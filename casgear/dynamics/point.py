@@ -429,7 +429,9 @@ def batch_transients(bm, system, P: np.ndarray, XS: np.ndarray, st: _Settings, p
     same per-point decisions between blocks (:func:`_auto_check` for ``transient="auto"``, else the fixed
     number of periods rounded up to the section's phase); a lane retires when its transient ends or it
     diverges.  :func:`_compute_point` finishes each point from its record (``pre=``) with the scalar map.
-    Only for ``period_cycles == 1`` (the watch reads every base period; the kernel returns one state per
+    Where the scalar path would then integrate the samples plainly in one go (no exponents, a final start
+    that is not a recurrence: a fixed transient, or ``max`` reached), the lane integrates them too and
+    ``H`` holds them (``_sample`` takes the samples already in ``H``).  Only for ``period_cycles == 1`` (the watch reads every base period; the kernel returns one state per
     excitation period)."""
     if int(system.period_cycles) != 1:
         raise InputError(f"batch transients: period_cycles = {system.period_cycles}; the batch kernel's "
@@ -447,37 +449,61 @@ def batch_transients(bm, system, P: np.ndarray, XS: np.ndarray, st: _Settings, p
         Z = _align(st.transient, 0, c)
     out: list[_Transient | None] = [None] * L
     Hs: list[list[np.ndarray]] = [[] for _ in range(L)]
+    # samples in the kernel as well where the scalar path would integrate them plainly in one go: no
+    # exponents (no tangent) and a final start (not a provisional one, whose samples the watch checks)
+    # that is not a recurrence (those are refined by the monodromy, or sampled by _sample)
+    plain = st.lyapunov == 0
+    goal: dict[int, _Transient] = {}  # lanes whose transient ended, integrating their samples
     live = np.arange(L)
     X = np.asarray(XS, dtype=float).copy()
     t = 0
+
+    def finish(i, rec: _Transient) -> bool:
+        """Record lane ``i``'s transient; True if it goes on integrating its samples."""
+        if plain and rec.final and rec.rec is None and not rec.diverged and len(rec.H) < rec.ntr + nsp:
+            goal[i] = rec
+            return True
+        out[i] = rec
+        return False
+
     while live.size:
         if stop_requested():
             raise KeyboardInterrupt
-        nxt = _auto_next(t, B, Z, nsp) if auto else min((t // B + 1) * B, Z)
+        ends = [goal[i].ntr + nsp for i in live if i in goal]
+        if len(ends) == live.size:  # only samples left: in blocks (the stop check), no watch
+            nxt = min((t // B + 1) * B, max(ends))
+        else:
+            nxt = _auto_next(t, B, Z, nsp) if auto else min((t // B + 1) * B, Z)
         if nxt <= t:  # a fixed transient of 0 periods
             for i in live:
-                out[i] = _Transient(XS[i], 0, np.empty((0, nx)), True, None)
-            break
+                finish(i, _Transient(XS[i], 0, np.empty((0, nx)), True, None))
+            live = np.asarray([i for i in live if i in goal], dtype=int)
+            continue
         Y = bm.advance(X[live], P[live], nxt - t, np.full(live.size, t))
         keep = []
         for q, i in enumerate(live):
             Yi = Y[q]
             bad = _first_bad(Yi)
             if bad is not None:
+                goal.pop(i, None)
                 out[i] = _Transient(XS[i], 0, np.empty((0, nx)), True, None, t + bad + 1)
                 continue
             Hs[i].append(Yi)
             X[i] = Yi[-1]
-            if auto:
+            if i in goal:
+                if nxt >= goal[i].ntr + nsp:
+                    g = goal.pop(i)
+                    out[i] = g._replace(H=np.vstack(Hs[i]))
+                    continue
+            elif auto:
                 H = np.vstack(Hs[i]) if len(Hs[i]) > 1 else Hs[i][0]
                 Hs[i] = [H]
                 got = _auto_check(watches[i], H, nxt, Z, nsp, 0, c)
-                if got is not None:
-                    out[i] = _Transient(XS[i], got[0], H, got[1], got[2])
+                if got is not None and not finish(i, _Transient(XS[i], got[0], H, got[1], got[2])):
                     continue
             elif nxt >= Z:
-                out[i] = _Transient(XS[i], Z, np.vstack(Hs[i]), True, None)
-                continue
+                if not finish(i, _Transient(XS[i], Z, np.vstack(Hs[i]), True, None)):
+                    continue
             keep.append(i)
         live = np.asarray(keep, dtype=int)
         t = nxt
