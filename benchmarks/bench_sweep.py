@@ -12,6 +12,15 @@ Prints, each measured in this run:
 * warm start (up; and up + down on two workers) against cold start: wall
   time and agreement of the motion labels and attractors.
 
+``--kernels``: the real ``sweep`` end to end with ``kernel="scalar"`` (every
+point on the scalar period map) against ``kernel="auto"`` (a chunk's cold
+starts as the lanes of the batch kernel, casgear.dynamics.batch), in one
+run, alternated, best of ``--repeat`` rounds, on 1 worker and on every core:
+the report's Omega zoom (b = 2, 0.40..0.80, the quick mode's protocol:
+auto transient up to 300 periods, 144 samples, LLE, its 12 chunks) and the
+paper's diagram (``--points`` values, 500 + 200 periods, no LLE), beside
+the bare scalar advance loop (the integration floor) of the paper's points.
+
 The machine's load average is printed before and after: other work on the
 machine makes the parallel figures worse than they are.
 
@@ -19,6 +28,7 @@ Usage::
 
     python benchmarks/bench_sweep.py              # the full benchmark
     python benchmarks/bench_sweep.py --points 200 # a quicker look
+    python benchmarks/bench_sweep.py --kernels --repeat 2   # batch kernel against scalar
 """
 from __future__ import annotations
 
@@ -51,9 +61,15 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1, help="rounds of the cold 1-worker / W-worker pair")
     ap.add_argument("--auto", type=int, default=0, metavar="N",
                     help="only the adaptive-transient comparison: N Omega values of the Fig 6/7 sweeps")
+    ap.add_argument("--kernels", action="store_true",
+                    help="only sweep(kernel='scalar') against kernel='auto' (the batch kernel), end to end: the "
+                         "report's zoom (quick protocol) and the paper's --points diagram")
+    ap.add_argument("--case", choices=("zoom", "paper", "both"), default="both", help="with --kernels: which sweeps")
     args = ap.parse_args()
     if args.auto:
         return bench_auto(args.auto, args.steps_per_period, args.workers)
+    if args.kernels:
+        return bench_kernels(args.points, args.workers, args.repeat, args.case)
 
     from casgear.dynamics import default_workers, same_attractor, sweep
     from casgear.solve import static_state as _static
@@ -202,6 +218,81 @@ def _bare_parallel(W: int, om, n_per: int, steps: int) -> float:
         with ctx.Pool(W) as pool:
             times = pool.map(_bare_loop, [(barrier, om[k::W], n_per, steps) for k in range(W)])
     return max(times)
+
+
+def bench_kernels(points: int, workers, repeat: int, case: str = "both") -> None:
+    """``sweep(kernel="scalar")`` against ``kernel="auto"`` end to end (module docstring)."""
+    import math
+    import warnings
+
+    from casgear.dynamics import default_workers, sweep
+    from casgear.model.planetary import build_planetary
+    from casgear.report.modes import MODES
+    from casgear.solve import period_map
+    from casgear.solve import static_state as _static
+    from casgear.spec import load_model
+
+    W = workers or default_workers()
+    print(f"cores: {default_workers()}; load average before: {os.getloadavg()}")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        system = build_planetary(load_model("paper-health"))
+    pm = period_map(system)
+    q = MODES["quick"]
+    zoom = np.linspace(0.40, 0.80, q.zoom_points)
+    paper = np.linspace(0.1, 2.0, points)
+    cases = [
+        (f"zoom {len(zoom)} pts, quick (auto <= {q.transient} + {q.samples_health}, LLE)", zoom,
+         dict(transient=q.transient_setting(), samples=q.samples_health, lyapunov=True,
+              keep_samples=q.samples_health, classify={"rtol": q.rtol}, chunk_size=math.ceil(len(zoom) / q.chunks))),
+        (f"paper {len(paper)} pts (500 + 200, no LLE)", paper, dict(transient=500, samples=200)),
+    ]
+    cases = [c for c in cases if case == "both" or c[0].startswith(case)]
+    t_floor = None
+    if case != "zoom":  # the integration floor of the paper's points: one scalar advance call per point, one core
+        x0 = _static(system, system.p(omega=1.0, backlash=2.0))
+        pm.advance(x0, system.p(omega=1.0, backlash=2.0), 2)
+        c0, t = time.process_time(), time.perf_counter()
+        for w in paper:
+            pm.advance(x0, system.p(omega=w, backlash=2.0), 700)
+        t_floor, c_floor = time.perf_counter() - t, time.process_time() - c0
+        print(f"floor: bare scalar advance loop over the paper's {len(paper)} points, 700 periods, 1 core: "
+              f"{t_floor:.2f} s wall, {c_floor:.2f} s CPU")
+    for name, om, extra in cases:
+        kw = dict(fix={"backlash": 2.0}, integrator=pm, show_progress=False, **extra)
+        best: dict = {}
+        res = {}
+        for rnd in range(repeat):
+            for nw in sorted({1, W}):
+                for kernel in ("scalar", "auto"):
+                    c0, t = _cpu(), time.perf_counter()
+                    r = sweep(system, {"omega": om}, workers=nw, kernel=kernel, **kw)
+                    wall, cpu = time.perf_counter() - t, _cpu() - c0
+                    key = (nw, kernel)
+                    b = best.get(key, (np.inf, np.inf))
+                    best[key] = (min(b[0], wall), min(b[1], cpu))
+                    res[key] = r
+                    print(f"[round {rnd + 1}] {name}: {nw} worker(s), kernel {kernel:6s} ({r.meta['sweep']['kernel_used']}, "
+                          f"chunks of {r.meta['sweep']['chunk_size']}): {wall:6.2f} s wall, {cpu:6.2f} s CPU; "
+                          f"load {os.getloadavg()[0]:.2f}")
+        for nw in sorted({1, W}):
+            (ws, cs), (wa, ca) = best[(nw, "scalar")], best[(nw, "auto")]
+            print(f"{name}, {nw} worker(s): scalar / auto = {ws / wa:.2f}x wall, {cs / ca:.2f}x CPU "
+                  f"(best: scalar {ws:.2f} s, auto {wa:.2f} s wall)")
+        a, b = res[(1, "scalar")].points, res[(1, "auto")].points
+        same = a["label"].to_numpy() == b["label"].to_numpy()
+        per = (a["motion"] == "periodic").to_numpy() & (b["motion"] == "periodic").to_numpy()
+        st = list(system.states)
+        dx = np.max(np.abs(a.loc[per, [f"xf_{n}" for n in st]].to_numpy()
+                           - b.loc[per, [f"xf_{n}" for n in st]].to_numpy())) if per.any() else float("nan")
+        print(f"  same label at {same.mean():.1%} of {len(same)} points; periodic at both {per.sum()}, their "
+              f"final states differ by at most {dx:.2e} (phase shifts by the watch included); transient equal "
+              f"at {np.mean(a['transient'].to_numpy() == b['transient'].to_numpy()):.1%}")
+        if name.startswith("paper"):
+            (wa, ca) = best[(1, "auto")]
+            print(f"  the floor (bare scalar loop, 1 core) / sweep auto 1 worker: {t_floor / wa:.2f}x wall, "
+                  f"{c_floor / ca:.2f}x CPU")
+    print(f"load average after: {os.getloadavg()}")
 
 
 def bench_auto(points: int, steps: int, workers) -> None:

@@ -113,6 +113,10 @@ def register(sub) -> None:
     g.add_argument("--chunk-size", type=int, default=None, metavar="N", help="points per checkpoint chunk")
     g.add_argument("--resume", action="store_true", help="continue the interrupted sweep in --out")
     g.add_argument("--quiet", action="store_true", help="no progress bar")
+    g.add_argument("--kernel", choices=("auto", "batch", "scalar"), default="auto",
+                   help="where cold starts integrate: auto (default) runs a chunk's cold starts as the lanes of "
+                        "the batch kernel where it is the period map (cold starts, one mesh cycle per "
+                        "excitation period), else point after point; batch requires it; scalar never uses it")
     g = p.add_argument_group("output")
     g.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     g.add_argument("--variable", default=None, metavar="NAME",
@@ -216,6 +220,15 @@ def run(args) -> int:
                 raise SpecError(f"--variable {variable!r}: not an output or state of {sysm.name!r}; "
                                 f"e.g. {', '.join(sysm.output_names[:6])} or {', '.join(sysm.states[:4])}")
     lyap = (s0.nx if args.spectrum else 1) if (args.lyapunov or args.spectrum) else False
+    if args.kernel == "batch":  # before any model is swept (the sweep itself checks the map)
+        if args.warm:
+            raise SpecError(f"--kernel batch with --warm {args.warm}: warm chains run point after point (each "
+                            f"point starts from the previous one's end); use --kernel auto or scalar")
+        for sysm, lab in zip(systems, labels):
+            if int(sysm.period_cycles) != 1:
+                raise SpecError(f"--kernel batch: model {lab!r} has an excitation period of {sysm.period_cycles} "
+                                f"mesh cycles (a fault); the batch kernel's sweeps need one; use --kernel auto "
+                                f"(it falls back there) or scalar")
     from casgear.solve import RK4
 
     results = []
@@ -230,13 +243,14 @@ def run(args) -> int:
                     section=args.section, warm=args.warm,
                     lyapunov=lyap, workers=args.workers, scheduler=scheduler,
                     chunk_size=args.chunk_size, out=d, resume=args.resume, show_progress=not args.quiet,
-                    keep_samples=args.keep_samples,
+                    keep_samples=args.keep_samples, kernel=args.kernel,
                     meta={"model_file": spec.source, "model_label": lab, "command": " ".join(sys.argv),
                           "model_name": spec.name, "speeds": speed_meta(sysm)})
         results.append(res)
         ex = res.meta.get("execution", {})
         print(f"{lab}: {len(res.points)} points in {ex.get('wall_s', float('nan')):.1f} s "
-              f"({ex.get('backend')}, {ex.get('workers')} workers) -> {d}")
+              f"({ex.get('backend')}, {ex.get('workers')} workers, {res.meta['sweep'].get('kernel_used', 'scalar')} "
+              f"kernel) -> {d}")
         print(f"  Poincaré section: {args.section} ({section_text(sysm)})")
         _print_summary(res, sysm)
     if not args.no_figures:

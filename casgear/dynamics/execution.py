@@ -197,7 +197,12 @@ def _batch_pre(model: _Model, ctx: _Context, task: _Task, pm, pvs: list) -> tupl
             XS.append(np.asarray(xs, dtype=float))
     if len(idx) < BATCH_MIN_LANES:
         return none
-    got = batch_transients(bm, system, np.vstack([pvs[q] for q in idx]), np.vstack(XS), st, pm)
+    try:
+        got = batch_transients(bm, system, np.vstack([pvs[q] for q in idx]), np.vstack(XS), st, pm)
+    except Exception:  # noqa: BLE001 - the kernel failed (no memory for its work space): the scalar path
+        if stop_requested():
+            raise KeyboardInterrupt from None
+        return none
     pre = [None] * n
     work = np.zeros(n)
     for q, g in zip(idx, got):
