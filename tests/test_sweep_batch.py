@@ -221,6 +221,12 @@ def test_kernel_option(dz):
     a = sweep(s, {"omega": om}, kernel="scalar", **kw)
     b = sweep(s, {"omega": om}, kernel="batch", **kw)
     assert (a.points["label"] == b.points["label"]).all() and (a.points["transient"] == 20).all()
+    # a 2-D grid (each lane its own omega and dead zone), on 2 worker processes: the same labels
+    g2 = {"omega": np.linspace(0.8, 1.0, 3), "b": np.array([0.8, 1.2])}
+    a2 = sweep(s, g2, kernel="scalar", **kw)
+    b2 = sweep(s, g2, kernel="batch", **{**kw, "workers": 2})
+    assert b2.meta["sweep"]["kernel_used"] == "batch" and b2.meta["execution"]["backend"] == "processes"
+    assert a2.points["label"].tolist() == b2.points["label"].tolist()
     # no transient: the samples are the kernel's lanes from the start, within the trajectory bound
     a = sweep(s, {"omega": om}, kernel="scalar", **{**kw, "transient": 0})
     b = sweep(s, {"omega": om}, kernel="batch", **{**kw, "transient": 0})
@@ -230,3 +236,22 @@ def test_kernel_option(dz):
         B = b.samples[b.samples["point"] == pid][["x", "v"]].to_numpy()
         p = s.p_vector({"omega": w})
         assert np.max(np.abs(A - B)) <= trajectory_bound(pm, np.zeros(2), p, 8)
+
+
+def test_cli_kernel_flag(tmp_path, capsys):
+    # --kernel batch where it cannot run is bad input (exit 2, nothing written) before any model is swept;
+    # --kernel scalar / the default run and say which kernel ran
+    from casgear.cli.main import main
+
+    base = ["sweep", "--param", "omega", "--range", "0.5", "0.6", "--points", "4", "--fix", "backlash=2",
+            "--transient", "8", "--samples", "4", "--workers", "1", "--no-figures", "--quiet"]
+    out = tmp_path / "bad"
+    assert main([*base, "paper-health", "paper-fault", "--kernel", "batch", "--out", str(out)]) == 2
+    assert "paper-fault" in capsys.readouterr().err and not out.exists()
+    assert main([*base, "paper-health", "--warm", "up", "--kernel", "batch", "--out", str(out)]) == 2
+    assert "--warm" in capsys.readouterr().err and not out.exists()
+    assert main([*base, "paper-health", "--out", str(tmp_path / "auto")]) == 0
+    assert "batch kernel" in capsys.readouterr().out
+    from casgear.dynamics import load_sweep
+
+    assert load_sweep(tmp_path / "auto").meta["sweep"]["kernel_used"] == "batch"
