@@ -17,7 +17,8 @@ point on the scalar period map) against ``kernel="auto"`` (a chunk's cold
 starts as the lanes of the batch kernel, casgear.dynamics.batch), in one
 run, alternated, best of ``--repeat`` rounds, on 1 worker and on every core:
 the report's Omega zoom (b = 2, 0.40..0.80, the quick mode's protocol:
-auto transient up to 300 periods, 144 samples, LLE, its 12 chunks) and the
+auto transient up to 300 periods, 144 samples, LLE, its 12 chunks; the
+healthy and the chipped-sun model, 12 fault periods sampled) and the
 paper's diagram (``--points`` values, 500 + 200 periods, no LLE), beside
 the bare scalar advance loop (the integration floor) of the paper's points.
 
@@ -64,7 +65,8 @@ def main() -> None:
     ap.add_argument("--kernels", action="store_true",
                     help="only sweep(kernel='scalar') against kernel='auto' (the batch kernel), end to end: the "
                          "report's zoom (quick protocol) and the paper's --points diagram")
-    ap.add_argument("--case", choices=("zoom", "paper", "both"), default="both", help="with --kernels: which sweeps")
+    ap.add_argument("--case", choices=("zoom", "fault", "paper", "all"), default="all",
+                    help="with --kernels: which sweeps (zoom: health and fault)")
     args = ap.parse_args()
     if args.auto:
         return bench_auto(args.auto, args.steps_per_period, args.workers)
@@ -220,7 +222,7 @@ def _bare_parallel(W: int, om, n_per: int, steps: int) -> float:
     return max(times)
 
 
-def bench_kernels(points: int, workers, repeat: int, case: str = "both") -> None:
+def bench_kernels(points: int, workers, repeat: int, case: str = "all") -> None:
     """``sweep(kernel="scalar")`` against ``kernel="auto"`` end to end (module docstring)."""
     import math
     import warnings
@@ -241,15 +243,24 @@ def bench_kernels(points: int, workers, repeat: int, case: str = "both") -> None
     q = MODES["quick"]
     zoom = np.linspace(0.40, 0.80, q.zoom_points)
     paper = np.linspace(0.1, 2.0, points)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fault = build_planetary(load_model("paper-fault"))
+    pm_fault = period_map(fault)
+    nf = q.fault_periods * fault.period_cycles
     cases = [
         (f"zoom {len(zoom)} pts, quick (auto <= {q.transient} + {q.samples_health}, LLE)", zoom,
          dict(transient=q.transient_setting(), samples=q.samples_health, lyapunov=True,
               keep_samples=q.samples_health, classify={"rtol": q.rtol}, chunk_size=math.ceil(len(zoom) / q.chunks))),
+        (f"fault zoom {len(zoom)} pts, quick (chipped sun, auto <= {q.transient} + {nf}, LLE)", zoom,
+         dict(transient=q.transient_setting(), samples=nf, lyapunov=True, keep_samples=nf,
+              classify={"rtol": q.rtol}, chunk_size=math.ceil(len(zoom) / q.chunks), _system=fault,
+              integrator=pm_fault)),
         (f"paper {len(paper)} pts (500 + 200, no LLE)", paper, dict(transient=500, samples=200)),
     ]
-    cases = [c for c in cases if case == "both" or c[0].startswith(case)]
+    cases = [c for c in cases if case == "all" or c[0].startswith(case) or (case == "zoom" and "zoom" in c[0])]
     t_floor = None
-    if case != "zoom":  # the integration floor of the paper's points: one scalar advance call per point, one core
+    if case in ("paper", "all"):  # the integration floor of the paper's points: one scalar advance call per point, one core
         x0 = _static(system, system.p(omega=1.0, backlash=2.0))
         pm.advance(x0, system.p(omega=1.0, backlash=2.0), 2)
         c0, t = time.process_time(), time.perf_counter()
@@ -259,14 +270,16 @@ def bench_kernels(points: int, workers, repeat: int, case: str = "both") -> None
         print(f"floor: bare scalar advance loop over the paper's {len(paper)} points, 700 periods, 1 core: "
               f"{t_floor:.2f} s wall, {c_floor:.2f} s CPU")
     for name, om, extra in cases:
-        kw = dict(fix={"backlash": 2.0}, integrator=pm, show_progress=False, **extra)
+        extra = dict(extra)
+        sysm = extra.pop("_system", system)
+        kw = {**dict(fix={"backlash": 2.0}, integrator=pm, show_progress=False), **extra}
         best: dict = {}
         res = {}
         for rnd in range(repeat):
             for nw in sorted({1, W}):
                 for kernel in ("scalar", "auto"):
                     c0, t = _cpu(), time.perf_counter()
-                    r = sweep(system, {"omega": om}, workers=nw, kernel=kernel, **kw)
+                    r = sweep(sysm, {"omega": om}, workers=nw, kernel=kernel, **kw)
                     wall, cpu = time.perf_counter() - t, _cpu() - c0
                     key = (nw, kernel)
                     b = best.get(key, (np.inf, np.inf))
@@ -282,7 +295,7 @@ def bench_kernels(points: int, workers, repeat: int, case: str = "both") -> None
         a, b = res[(1, "scalar")].points, res[(1, "auto")].points
         same = a["label"].to_numpy() == b["label"].to_numpy()
         per = (a["motion"] == "periodic").to_numpy() & (b["motion"] == "periodic").to_numpy()
-        st = list(system.states)
+        st = list(sysm.states)
         dx = np.max(np.abs(a.loc[per, [f"xf_{n}" for n in st]].to_numpy()
                            - b.loc[per, [f"xf_{n}" for n in st]].to_numpy())) if per.any() else float("nan")
         print(f"  same label at {same.mean():.1%} of {len(same)} points; periodic at both {per.sum()}, their "

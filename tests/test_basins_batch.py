@@ -59,6 +59,14 @@ def test_three_cycle_excitation():
         assert _rel(Y[l], ref) <= TOL
     with pytest.raises(Exception, match="multiple of period_cycles"):
         bm.advance(X, None, 1, [0, 1, 3])
+    # every base period, from cycles of one phase (1 mod 3): what a sweep's watch reads
+    cyc = np.array([1, 4, 10])
+    Y = bm.advance_periods(X, None, 7, cyc)
+    assert Y.shape == (3, 7, 2)
+    for l in range(3):
+        assert _rel(Y[l], pm.advance(X[l], None, 7, cycle0=int(cyc[l]))) <= TOL
+    with pytest.raises(Exception, match="one phase"):
+        bm.advance_periods(X, None, 1, [1, 2, 4])
 
 
 @pytest.mark.parametrize("grid", ["aligned", "uniform"])

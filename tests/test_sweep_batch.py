@@ -63,17 +63,18 @@ def trajectory_bound(pm, x0, p, n: int, cycle0: int = 0) -> float:
     return delta * total
 
 
-def orbit_bound(A, B, system, p, n: int, cycle0: int, integrator=None) -> np.ndarray:
-    """Bound on ``max |A_j - B_j|`` for two kernels' samples ``A_j``, ``B_j`` of one period-``n`` orbit at
-    the same phase, sample ``j`` at base cycle ``cycle0 + j`` (module docstring); one bound per row."""
+def orbit_bound(A, B, system, p, n: int, cycle0: int, integrator=None, step: int = 1) -> np.ndarray:
+    """Bound on ``max |A_j - B_j|`` for two kernels' samples ``A_j``, ``B_j`` of one orbit of ``n`` base
+    periods at the same phase, sample ``j`` at base cycle ``cycle0 + j step`` (module docstring); one bound
+    per row."""
     pm = period_map(system, integrator)
     out = []
     for j in range(len(A)):
         total = 0.0
         for x in (np.asarray(A[j], float), np.asarray(B[j], float)):
-            xe, M = pm.monodromy(x, p, n_periods=n, cycle0=cycle0 + j)
+            xe, M = pm.monodromy(x, p, n_periods=n, cycle0=cycle0 + j * step)
             F = float(np.max(np.abs(xe - x)))
-            rho = trajectory_bound(pm, x, p, n, cycle0 + j)
+            rho = trajectory_bound(pm, x, p, n, cycle0 + j * step)
             K = float(np.linalg.norm(np.linalg.inv(M - np.eye(len(x))), np.inf))
             total += 2.0 * K * (F + 2.0 * rho)
         out.append(total)
@@ -89,7 +90,7 @@ def _gearbox():
         return build_planetary(load_model("paper-health"))
 
 
-def _compare(system, a, b, integrator=None):
+def _compare(system, a, b, integrator=None, section="mesh"):
     """The scalar sweep ``a`` against the batch sweep ``b``: classification equal; periodic points'
     transients equal and their samples within :func:`orbit_bound`; chaotic ones in kind only.
     Returns (periodic points compared, largest |difference| / bound)."""
@@ -112,7 +113,8 @@ def _compare(system, a, b, integrator=None):
         pv = np.array(a.meta["sweep"]["base_p"], dtype=float)
         for k in a.params:
             pv[system.param_index(k)] = float(Pa.loc[pid, k])
-        bound = orbit_bound(A, B, system, pv, n, int(sa["cycle"].iloc[0]), integrator)
+        c = int(system.period_cycles) if section == "fault" else 1
+        bound = orbit_bound(A, B, system, pv, n * c, int(sa["cycle"].iloc[0]), integrator, step=c)
         d = np.max(np.abs(A - B), axis=1)
         assert np.all(d <= bound), (pid, d, bound)
         worst = max(worst, float(np.max(d / bound)))
@@ -192,8 +194,6 @@ def test_batch_transients_follow_the_scalar_watch_lane_by_lane():
 
 
 def test_kernel_option(dz):
-    from casgear.solve.examples import table_oscillator
-
     s = dz
     om = np.linspace(0.8, 1.0, 4)
     kw = dict(workers=1, transient=20, samples=8, x0=[0.0, 0.0])
@@ -204,12 +204,6 @@ def test_kernel_option(dz):
     assert r.meta["sweep"]["kernel_used"] == "scalar" and "warm" in r.meta["sweep"]["kernel_note"]
     with pytest.raises(InputError, match="kernel = 'batch': warm chains"):
         sweep(s, {"omega": om}, warm="up", kernel="batch", **kw)
-    # an excitation period of three base cycles: the scalar path
-    t3 = table_oscillator(period_cycles=3)
-    r3 = sweep(t3, {t3.params[0]: np.linspace(0.9, 1.1, 4) * t3.defaults[0]}, **kw)
-    assert r3.meta["sweep"]["kernel_used"] == "scalar" and "3 mesh cycles" in r3.meta["sweep"]["kernel_note"]
-    with pytest.raises(InputError, match="kernel = 'batch'"):
-        sweep(t3, {t3.params[0]: [t3.defaults[0]] * 2}, kernel="batch", **kw)
     # the uniform grid with events is no batch kernel's map: auto falls back, batch is refused
     from casgear.solve import RK4
 
@@ -246,8 +240,6 @@ def test_cli_kernel_flag(tmp_path, capsys):
     base = ["sweep", "--param", "omega", "--range", "0.5", "0.6", "--points", "4", "--fix", "backlash=2",
             "--transient", "8", "--samples", "4", "--workers", "1", "--no-figures", "--quiet"]
     out = tmp_path / "bad"
-    assert main([*base, "paper-health", "paper-fault", "--kernel", "batch", "--out", str(out)]) == 2
-    assert "paper-fault" in capsys.readouterr().err and not out.exists()
     assert main([*base, "paper-health", "--warm", "up", "--kernel", "batch", "--out", str(out)]) == 2
     assert "--warm" in capsys.readouterr().err and not out.exists()
     assert main([*base, "paper-health", "--out", str(tmp_path / "auto")]) == 0
@@ -255,3 +247,21 @@ def test_cli_kernel_flag(tmp_path, capsys):
     from casgear.dynamics import load_sweep
 
     assert load_sweep(tmp_path / "auto").meta["sweep"]["kernel_used"] == "batch"
+
+
+@pytest.mark.parametrize("section", ["mesh", "fault"])
+def test_three_cycle_excitation_batch_equals_scalar(section):
+    # an excitation period of three base cycles (a table with a weaker first cycle, the chipped tooth's
+    # caricature; dead zone: events located): the watch reads every base period (BatchMap.advance_periods),
+    # blocks of whole excitation periods, samples on the section's phase
+    from casgear.solve.examples import table_oscillator
+
+    s = table_oscillator(period_cycles=3)
+    om = np.linspace(0.7, 0.9, 6)
+    kw = dict(workers=1, transient=AutoTransient(max=240), samples=40, lyapunov=True, section=section,
+              x0=[0.0, 0.0])
+    a = sweep(s, {"omega": om}, kernel="scalar", **kw)
+    b = sweep(s, {"omega": om}, kernel="batch", **kw)
+    assert b.meta["sweep"]["kernel_used"] == "batch"
+    n_per, worst = _compare(s, a, b, section=section)
+    assert n_per >= 3 and worst < 1.0

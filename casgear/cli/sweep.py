@@ -115,8 +115,8 @@ def register(sub) -> None:
     g.add_argument("--quiet", action="store_true", help="no progress bar")
     g.add_argument("--kernel", choices=("auto", "batch", "scalar"), default="auto",
                    help="where cold starts integrate: auto (default) runs a chunk's cold starts as the lanes of "
-                        "the batch kernel where it is the period map (cold starts, one mesh cycle per "
-                        "excitation period), else point after point; batch requires it; scalar never uses it")
+                        "the batch kernel where it is the period map (cold starts), else point after point; "
+                        "batch requires it; scalar never uses it")
     g = p.add_argument_group("output")
     g.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     g.add_argument("--variable", default=None, metavar="NAME",
@@ -224,11 +224,6 @@ def run(args) -> int:
         if args.warm:
             raise SpecError(f"--kernel batch with --warm {args.warm}: warm chains run point after point (each "
                             f"point starts from the previous one's end); use --kernel auto or scalar")
-        for sysm, lab in zip(systems, labels):
-            if int(sysm.period_cycles) != 1:
-                raise SpecError(f"--kernel batch: model {lab!r} has an excitation period of {sysm.period_cycles} "
-                                f"mesh cycles (a fault); the batch kernel's sweeps need one; use --kernel auto "
-                                f"(it falls back there) or scalar")
     from casgear.solve import RK4
 
     results = []

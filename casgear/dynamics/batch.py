@@ -174,17 +174,18 @@ def _source(system, S: int, grid: str = "aligned") -> str:
             rows += " " + " ".join(f"const double *restrict P{j} = p + {j}L * nl;" for j in range(system.n_params))
         out.append(f"""
 /* Advance nl lanes (X: NX x nl, structure of arrays, in place) by ncyc base periods starting at cycle
-   cyc[l] (a multiple of pc, so every lane reads excitation column (c % pc) * S + k); after every pc-th
-   period the states go to out[(c + 1) / pc - 1] (NX x nl each).  p: {"NP x nl (per lane)" if per_lane else "NP"}. */
-void casgear_batch{"_pl" if per_lane else ""}(int nl, int ncyc, int pc, int S, double *restrict X, const double *restrict cyc,
+   cyc[l] (all lanes at the same phase r0 = cyc[l] mod pc, so every lane reads excitation column
+   ((c + r0) % pc) * S + k); after every every-th period (pc: the sections; 1: every base period) the
+   states go to out[(c + 1) / every - 1] (NX x nl each).  p: {"NP x nl (per lane)" if per_lane else "NP"}. */
+void casgear_batch{"_pl" if per_lane else ""}(int nl, int ncyc, int pc, int r0, int every, int S, double *restrict X, const double *restrict cyc,
                    const double *restrict p, const double *restrict E, double *restrict out) {{
     for (int c = 0; c < ncyc; ++c) {{
-        const int r = c % pc;
+        const int r = (c + r0) % pc;
         for (int k = 0; k < S; ++k) {{
 {_lane_loop(rows, decl, ydecl, body, store, "            ")}
         }}
-        if ((c + 1) % pc == 0)
-            memcpy(out + (long)((c + 1) / pc - 1) * NX * nl, X, sizeof(double) * NX * nl);
+        if ((c + 1) % every == 0)
+            memcpy(out + (long)((c + 1) / every - 1) * NX * nl, X, sizeof(double) * NX * nl);
     }}
 }}
 """)
@@ -312,7 +313,7 @@ static void sigma0{sfx}(int nl, const double *restrict X, double *restrict SG, c
    {"NP x nl values (one parameter vector per lane, structure of arrays)" if per_lane else "NP values"}.
    Returns the number of (lane, chunk) pairs redone by the event step, or -1 if its work space could not
    be allocated. */
-int casgear_batch_events{sfx}(int nl, int ncyc, int pc, int S, double *restrict X, double *restrict SG,
+int casgear_batch_events{sfx}(int nl, int ncyc, int pc, int r0, int every, int S, double *restrict X, double *restrict SG,
                          const double *restrict cyc, const double *restrict p, const double *restrict E,
                          double *restrict out, double *restrict F, double *restrict K) {{
     long long int *iw = (long long int *)malloc(sizeof(long long int) * ({step.sz_iw()} + 1));
@@ -322,10 +323,10 @@ int casgear_batch_events{sfx}(int nl, int ncyc, int pc, int S, double *restrict 
     double z[NZ], zf[NZ], y[NX + 1], wv[NP + 1];
     int redone = 0;
     if (!iw || !wk) {{ free(iw); free(wk); return -1; }}
-    sigma0{sfx}(nl, X, SG, cyc, p, E);
+    sigma0{sfx}(nl, X, SG, cyc, p, E + (long)r0 * S * NE);  /* the excitation at the call's start */
     for (int i = 0; i < NP; ++i) wv[i] = p[i];
     for (int c = 0; c < ncyc; ++c) {{
-        const int r = c % pc;
+        const int r = (c + r0) % pc;
         for (int k0 = 0; k0 < S; k0 += CH) {{
             memset(F, 0, sizeof(double) * nl);
             for (int k = k0; k < k0 + CH; ++k) {{
@@ -353,8 +354,8 @@ int casgear_batch_events{sfx}(int nl, int ncyc, int pc, int S, double *restrict 
                 for (int j = 0; j < NG; ++j) SG[(long)j * nl + l] = z[NX + j];
             }}
         }}
-        if ((c + 1) % pc == 0)
-            memcpy(out + (long)((c + 1) / pc - 1) * NX * nl, X, sizeof(double) * NX * nl);
+        if ((c + 1) % every == 0)
+            memcpy(out + (long)((c + 1) / every - 1) * NX * nl, X, sizeof(double) * NX * nl);
     }}
     free(iw);
     free(wk);
@@ -473,7 +474,7 @@ class BatchMap:
             self._lib = ctypes.CDLL(str(self.library_path))
             self._fn, self._fn_pl = self._lib.casgear_batch, self._lib.casgear_batch_pl
             for f in (self._fn, self._fn_pl):
-                f.argtypes = [ci, ci, ci, ci, dp, dp, dp, dp, dp]
+                f.argtypes = [ci, ci, ci, ci, ci, ci, dp, dp, dp, dp, dp]
                 f.restype = None
         else:
             from casgear.solve.compiled import generate_source
@@ -483,7 +484,7 @@ class BatchMap:
             self._lib = ctypes.CDLL(str(self.library_path))
             self._fn, self._fn_pl = self._lib.casgear_batch_events, self._lib.casgear_batch_events_pl
             for f in (self._fn, self._fn_pl):
-                f.argtypes = [ci, ci, ci, ci, dp, dp, dp, dp, dp, dp, dp, dp]
+                f.argtypes = [ci, ci, ci, ci, ci, ci, dp, dp, dp, dp, dp, dp, dp, dp]
                 f.restype = ci
         self._E = np.ascontiguousarray(E.T)  # one contiguous column per step
 
@@ -510,15 +511,39 @@ class BatchMap:
         ndarray (L, n_sections, nx)
             The state after each excitation period (NaN/inf once a lane diverged).
         """
+        pc = int(self.system.period_cycles)
+        cyc = np.ascontiguousarray(np.asarray(cycle0, dtype=float).ravel())
+        L = np.asarray(X0).shape[0]
+        if cyc.size != L or np.any(np.mod(cyc, pc) != 0):
+            raise InputError(f"cycle0: {cyc.size} start cycles for {L} lanes, each a multiple of period_cycles = {pc}")
+        return self._call(X0, p, int(n_sections) * pc, cyc, 0, pc)
+
+    def advance_periods(self, X0, p, n_periods: int, cycle0) -> np.ndarray:
+        """The state of every lane after each base period (not only each excitation period).
+
+        As :meth:`advance`, but ``n_periods`` counts base periods and the start cycles ``cycle0`` (L,)
+        may be any cycles of one phase (``cycle0[l] mod period_cycles`` the same for all lanes: every
+        lane reads the same excitation column); returns ``(L, n_periods, nx)``.  What a sweep's watch of
+        the transient reads (:func:`casgear.dynamics.point.batch_transients`)."""
+        pc = int(self.system.period_cycles)
+        cyc = np.ascontiguousarray(np.asarray(cycle0, dtype=float).ravel())
+        L = np.asarray(X0).shape[0]
+        ph = np.mod(cyc, pc)
+        if cyc.size != L or np.any(ph != ph[0]) or np.any(cyc != np.round(cyc)):
+            raise InputError(f"cycle0: {cyc.size} start cycles for {L} lanes, whole cycles of one phase modulo "
+                             f"period_cycles = {pc}")
+        return self._call(X0, p, int(n_periods), cyc, int(ph[0]) if L else 0, 1)
+
+    def _call(self, X0, p, ncyc: int, cyc: np.ndarray, r0: int, every: int) -> np.ndarray:
+        """One call of the library: ``ncyc`` base periods from cycles ``cyc`` (phase ``r0``), the states
+        after every ``every``-th period, ``(L, ncyc // every, nx)``."""
         sysm = self.system
         X0 = np.asarray(X0, dtype=float)
         L, nx = X0.shape
         pc = int(sysm.period_cycles)
-        cyc = np.ascontiguousarray(np.asarray(cycle0, dtype=float).ravel())
-        if cyc.size != L or np.any(np.mod(cyc, pc) != 0):
-            raise InputError(f"cycle0: {cyc.size} start cycles for {L} lanes, each a multiple of period_cycles = {pc}")
+        n_out = ncyc // every
         X = np.ascontiguousarray(X0.T).ravel().copy()
-        out = np.empty(int(n_sections) * nx * L)
+        out = np.empty(n_out * nx * L)
         per_lane = not isinstance(p, Mapping) and p is not None and np.ndim(p) == 2
         if per_lane:
             P = np.asarray(p, dtype=float)
@@ -529,16 +554,17 @@ class BatchMap:
         else:
             pv = np.ascontiguousarray(sysm.p_vector(p), dtype=float)
         fn = self._fn_pl if per_lane else self._fn
+        S = self.steps_per_period
         with np.errstate(all="ignore"):
             if not self.events:
-                fn(L, int(n_sections) * pc, pc, self.steps_per_period, X, cyc, pv, self._E, out)
+                fn(L, ncyc, pc, r0, every, S, X, cyc, pv, self._E, out)
             else:
                 SG, F, K = np.empty(self._ng * L), np.empty(L), np.zeros(L)
-                n = fn(L, int(n_sections) * pc, pc, self.steps_per_period, X, SG, cyc, pv, self._E, out, F, K)
+                n = fn(L, ncyc, pc, r0, every, S, X, SG, cyc, pv, self._E, out, F, K)
                 if n < 0:
                     raise MemoryError("batch kernel: no memory for the event-located step's work space")
                 self.last_redone = int(n)
-        return out.reshape(int(n_sections), nx, L).transpose(2, 0, 1)
+        return out.reshape(n_out, nx, L).transpose(2, 0, 1)
 
     def matches(self, pm, p, x0, *, rtol: float = 1e-9) -> bool:
         """Whether this kernel is ``pm``'s map: the same system, steps, grid and event location (a plain

@@ -431,13 +431,12 @@ def batch_transients(bm, system, P: np.ndarray, XS: np.ndarray, st: _Settings, p
     diverges.  :func:`_compute_point` finishes each point from its record (``pre=``) with the scalar map.
     Where the scalar path would then integrate the samples plainly in one go (no exponents, a final start
     that is not a recurrence: a fixed transient, or ``max`` reached), the lane integrates them too and
-    ``H`` holds them (``_sample`` takes the samples already in ``H``).  Only for ``period_cycles == 1`` (the watch reads every base period; the kernel returns one state per
-    excitation period)."""
-    if int(system.period_cycles) != 1:
-        raise InputError(f"batch transients: period_cycles = {system.period_cycles}; the batch kernel's "
-                         f"transients are for models whose excitation period is one mesh cycle")
+    ``H`` holds them (``_sample`` takes the samples already in ``H``).  The watch reads every base period
+    (:meth:`BatchMap.advance_periods`), so an excitation period of several base cycles (a chipped tooth)
+    is as the scalar path: blocks of ``block_periods`` (whole excitation periods), samples on the
+    section's phase."""
     L, nx = XS.shape
-    c = 1
+    c = int(system.period_cycles) if st.section == "fault" else 1
     auto = isinstance(st.transient, AutoTransient)
     nsp = st.samples * c
     B = max(int(getattr(pm, "block_periods", 64)), 1)
@@ -479,7 +478,7 @@ def batch_transients(bm, system, P: np.ndarray, XS: np.ndarray, st: _Settings, p
                 finish(i, _Transient(XS[i], 0, np.empty((0, nx)), True, None))
             live = np.asarray([i for i in live if i in goal], dtype=int)
             continue
-        Y = bm.advance(X[live], P[live], nxt - t, np.full(live.size, t))
+        Y = bm.advance_periods(X[live], P[live], nxt - t, np.full(live.size, t))
         keep = []
         for q, i in enumerate(live):
             Yi = Y[q]

@@ -131,10 +131,9 @@ def sweep(system, p, *, fix: Mapping[str, float] | None = None, x0=None, transie
         auto watch between blocks: a settled lane retires), and each point
         is then finished from its lane's end state by the scalar map
         (samples, orbit refinement, exponents, classification) -- where the
-        kernel is ``integrator``'s map (:func:`casgear.dynamics.batch.kernel_for`),
-        the starts are cold (``warm=None``: warm chains run point after
-        point) and the excitation period is one mesh cycle
-        (``period_cycles == 1``); else the scalar path.  "batch" requires
+        kernel is ``integrator``'s map (:func:`casgear.dynamics.batch.kernel_for`)
+        and the starts are cold (``warm=None``: warm chains run point after
+        point); else the scalar path.  "batch" requires
         it (``InputError`` where it cannot be used), "scalar" never uses it.
         The two agree to round-off at periodic points (chaotic ones only in
         kind: a chaotic trajectory amplifies any round-off).  Recorded in
@@ -292,9 +291,6 @@ def _sweep_kernel(system, pm, st, warm, kernel, base_p, axes) -> tuple[str, str]
     why = None
     if warm is not None:
         why = "warm chains run point after point (each point starts from the previous one's end)"
-    elif int(system.period_cycles) != 1:
-        why = (f"the excitation period spans {system.period_cycles} mesh cycles (the transient's watch reads "
-               f"every mesh period; the batch kernel returns one state per excitation period)")
     if why is None:
         p0 = base_p.copy()
         for name, vals in axes:
