@@ -18,9 +18,9 @@ Omega over the report's zoom 0.40..0.80 (periodic and chaotic points), the quick
   scalar run's motion (periodic by ``find_period`` on its 144 samples to 1e-6, or not): periodic points
   must agree; chaotic ones amplify the round-off difference and need not.
 
-A real sweep also has its adaptive transient (``transient="auto"``: periodic points retire early, which a
-batch would do by refilling lanes as basins do) and the largest Lyapunov exponent (a tangent per point,
-not in the batch kernel); those are not measured here.
+A real sweep also has its adaptive transient (``transient="auto"``) and the largest Lyapunov exponent (a
+tangent per point, scalar); ``sweep(kernel="auto")`` now runs a chunk's cold starts as lanes of this kernel
+with those decisions per lane: ``benchmarks/bench_sweep.py --kernels`` measures the real sweep end to end.
 
 Usage::
 

@@ -45,8 +45,11 @@ steps, event location, one period from a start), and
 
 **Parameters per lane**: ``advance(X0, P)`` with ``P`` of shape ``(L, n_params)``
 runs every lane at its own parameters (the library's ``*_pl`` entry points read
-them in the lane loop): a sweep's points as lanes
-(benchmarks/bench_basins_sweep.py).
+them in the lane loop): a sweep's points as lanes (``sweep(kernel="auto")``,
+:func:`casgear.dynamics.point.batch_transients`).  :meth:`BatchMap.advance_periods`
+returns the state after every base period (not only every excitation period), from
+start cycles of one phase of the excitation period: what a sweep's watch of the
+transient reads.
 
 Early retirement is the caller's: :meth:`advance` moves whatever lanes it
 is given, and the recurrence engine of :mod:`casgear.dynamics.basins`
