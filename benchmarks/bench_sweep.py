@@ -299,7 +299,8 @@ def bench_kernels(points: int, workers, repeat: int, case: str = "all") -> None:
         dx = np.max(np.abs(a.loc[per, [f"xf_{n}" for n in st]].to_numpy()
                            - b.loc[per, [f"xf_{n}" for n in st]].to_numpy())) if per.any() else float("nan")
         print(f"  same label at {same.mean():.1%} of {len(same)} points; periodic at both {per.sum()}, their "
-              f"final states differ by at most {dx:.2e} (phase shifts by the watch included); transient equal "
+              f"final states differ by at most {dx:.2e} (a chaotic transient may end on another phase of the orbit, "
+              f"or the watch a window later: compare orbits, tests/test_sweep_batch.py); transient equal "
               f"at {np.mean(a['transient'].to_numpy() == b['transient'].to_numpy()):.1%}")
         if name.startswith("paper"):
             (wa, ca) = best[(1, "auto")]
