@@ -45,8 +45,11 @@ steps, event location, one period from a start), and
 
 **Parameters per lane**: ``advance(X0, P)`` with ``P`` of shape ``(L, n_params)``
 runs every lane at its own parameters (the library's ``*_pl`` entry points read
-them in the lane loop): a sweep's points as lanes
-(benchmarks/bench_basins_sweep.py).
+them in the lane loop): a sweep's points as lanes (``sweep(kernel="auto")``,
+:func:`casgear.dynamics.point.batch_transients`).  :meth:`BatchMap.advance_periods`
+returns the state after every base period (not only every excitation period), from
+start cycles of one phase of the excitation period: what a sweep's watch of the
+transient reads.
 
 Early retirement is the caller's: :meth:`advance` moves whatever lanes it
 is given, and the recurrence engine of :mod:`casgear.dynamics.basins`
@@ -71,7 +74,7 @@ import numpy as np
 
 from casgear.errors import CompileError, InputError
 
-__all__ = ["BatchMap", "batch_map", "BATCH_FLAGS"]
+__all__ = ["BatchMap", "batch_map", "kernel_for", "KERNELS", "BATCH_FLAGS"]
 
 #: Compiler flags of the batch kernel (``$CASGEAR_BATCH_CFLAGS`` replaces them).
 #: ``-ffast-math``: gcc vectorises ``fmax``/``fmin`` (the dead zones) only with finite-math semantics and
@@ -174,17 +177,18 @@ def _source(system, S: int, grid: str = "aligned") -> str:
             rows += " " + " ".join(f"const double *restrict P{j} = p + {j}L * nl;" for j in range(system.n_params))
         out.append(f"""
 /* Advance nl lanes (X: NX x nl, structure of arrays, in place) by ncyc base periods starting at cycle
-   cyc[l] (a multiple of pc, so every lane reads excitation column (c % pc) * S + k); after every pc-th
-   period the states go to out[(c + 1) / pc - 1] (NX x nl each).  p: {"NP x nl (per lane)" if per_lane else "NP"}. */
-void casgear_batch{"_pl" if per_lane else ""}(int nl, int ncyc, int pc, int S, double *restrict X, const double *restrict cyc,
+   cyc[l] (all lanes at the same phase r0 = cyc[l] mod pc, so every lane reads excitation column
+   ((c + r0) % pc) * S + k); after every every-th period (pc: the sections; 1: every base period) the
+   states go to out[(c + 1) / every - 1] (NX x nl each).  p: {"NP x nl (per lane)" if per_lane else "NP"}. */
+void casgear_batch{"_pl" if per_lane else ""}(int nl, int ncyc, int pc, int r0, int every, int S, double *restrict X, const double *restrict cyc,
                    const double *restrict p, const double *restrict E, double *restrict out) {{
     for (int c = 0; c < ncyc; ++c) {{
-        const int r = c % pc;
+        const int r = (c + r0) % pc;
         for (int k = 0; k < S; ++k) {{
 {_lane_loop(rows, decl, ydecl, body, store, "            ")}
         }}
-        if ((c + 1) % pc == 0)
-            memcpy(out + (long)((c + 1) / pc - 1) * NX * nl, X, sizeof(double) * NX * nl);
+        if ((c + 1) % every == 0)
+            memcpy(out + (long)((c + 1) / every - 1) * NX * nl, X, sizeof(double) * NX * nl);
     }}
 }}
 """)
@@ -312,7 +316,7 @@ static void sigma0{sfx}(int nl, const double *restrict X, double *restrict SG, c
    {"NP x nl values (one parameter vector per lane, structure of arrays)" if per_lane else "NP values"}.
    Returns the number of (lane, chunk) pairs redone by the event step, or -1 if its work space could not
    be allocated. */
-int casgear_batch_events{sfx}(int nl, int ncyc, int pc, int S, double *restrict X, double *restrict SG,
+int casgear_batch_events{sfx}(int nl, int ncyc, int pc, int r0, int every, int S, double *restrict X, double *restrict SG,
                          const double *restrict cyc, const double *restrict p, const double *restrict E,
                          double *restrict out, double *restrict F, double *restrict K) {{
     long long int *iw = (long long int *)malloc(sizeof(long long int) * ({step.sz_iw()} + 1));
@@ -322,10 +326,10 @@ int casgear_batch_events{sfx}(int nl, int ncyc, int pc, int S, double *restrict 
     double z[NZ], zf[NZ], y[NX + 1], wv[NP + 1];
     int redone = 0;
     if (!iw || !wk) {{ free(iw); free(wk); return -1; }}
-    sigma0{sfx}(nl, X, SG, cyc, p, E);
+    sigma0{sfx}(nl, X, SG, cyc, p, E + (long)r0 * S * NE);  /* the excitation at the call's start */
     for (int i = 0; i < NP; ++i) wv[i] = p[i];
     for (int c = 0; c < ncyc; ++c) {{
-        const int r = c % pc;
+        const int r = (c + r0) % pc;
         for (int k0 = 0; k0 < S; k0 += CH) {{
             memset(F, 0, sizeof(double) * nl);
             for (int k = k0; k < k0 + CH; ++k) {{
@@ -353,8 +357,8 @@ int casgear_batch_events{sfx}(int nl, int ncyc, int pc, int S, double *restrict 
                 for (int j = 0; j < NG; ++j) SG[(long)j * nl + l] = z[NX + j];
             }}
         }}
-        if ((c + 1) % pc == 0)
-            memcpy(out + (long)((c + 1) / pc - 1) * NX * nl, X, sizeof(double) * NX * nl);
+        if ((c + 1) % every == 0)
+            memcpy(out + (long)((c + 1) / every - 1) * NX * nl, X, sizeof(double) * NX * nl);
     }}
     free(iw);
     free(wk);
@@ -473,7 +477,7 @@ class BatchMap:
             self._lib = ctypes.CDLL(str(self.library_path))
             self._fn, self._fn_pl = self._lib.casgear_batch, self._lib.casgear_batch_pl
             for f in (self._fn, self._fn_pl):
-                f.argtypes = [ci, ci, ci, ci, dp, dp, dp, dp, dp]
+                f.argtypes = [ci, ci, ci, ci, ci, ci, dp, dp, dp, dp, dp]
                 f.restype = None
         else:
             from casgear.solve.compiled import generate_source
@@ -483,7 +487,7 @@ class BatchMap:
             self._lib = ctypes.CDLL(str(self.library_path))
             self._fn, self._fn_pl = self._lib.casgear_batch_events, self._lib.casgear_batch_events_pl
             for f in (self._fn, self._fn_pl):
-                f.argtypes = [ci, ci, ci, ci, dp, dp, dp, dp, dp, dp, dp, dp]
+                f.argtypes = [ci, ci, ci, ci, ci, ci, dp, dp, dp, dp, dp, dp, dp, dp]
                 f.restype = ci
         self._E = np.ascontiguousarray(E.T)  # one contiguous column per step
 
@@ -510,15 +514,39 @@ class BatchMap:
         ndarray (L, n_sections, nx)
             The state after each excitation period (NaN/inf once a lane diverged).
         """
+        pc = int(self.system.period_cycles)
+        cyc = np.ascontiguousarray(np.asarray(cycle0, dtype=float).ravel())
+        L = np.asarray(X0).shape[0]
+        if cyc.size != L or np.any(np.mod(cyc, pc) != 0):
+            raise InputError(f"cycle0: {cyc.size} start cycles for {L} lanes, each a multiple of period_cycles = {pc}")
+        return self._call(X0, p, int(n_sections) * pc, cyc, 0, pc)
+
+    def advance_periods(self, X0, p, n_periods: int, cycle0) -> np.ndarray:
+        """The state of every lane after each base period (not only each excitation period).
+
+        As :meth:`advance`, but ``n_periods`` counts base periods and the start cycles ``cycle0`` (L,)
+        may be any cycles of one phase (``cycle0[l] mod period_cycles`` the same for all lanes: every
+        lane reads the same excitation column); returns ``(L, n_periods, nx)``.  What a sweep's watch of
+        the transient reads (:func:`casgear.dynamics.point.batch_transients`)."""
+        pc = int(self.system.period_cycles)
+        cyc = np.ascontiguousarray(np.asarray(cycle0, dtype=float).ravel())
+        L = np.asarray(X0).shape[0]
+        ph = np.mod(cyc, pc)
+        if cyc.size != L or np.any(ph != ph[0]) or np.any(cyc != np.round(cyc)):
+            raise InputError(f"cycle0: {cyc.size} start cycles for {L} lanes, whole cycles of one phase modulo "
+                             f"period_cycles = {pc}")
+        return self._call(X0, p, int(n_periods), cyc, int(ph[0]) if L else 0, 1)
+
+    def _call(self, X0, p, ncyc: int, cyc: np.ndarray, r0: int, every: int) -> np.ndarray:
+        """One call of the library: ``ncyc`` base periods from cycles ``cyc`` (phase ``r0``), the states
+        after every ``every``-th period, ``(L, ncyc // every, nx)``."""
         sysm = self.system
         X0 = np.asarray(X0, dtype=float)
         L, nx = X0.shape
         pc = int(sysm.period_cycles)
-        cyc = np.ascontiguousarray(np.asarray(cycle0, dtype=float).ravel())
-        if cyc.size != L or np.any(np.mod(cyc, pc) != 0):
-            raise InputError(f"cycle0: {cyc.size} start cycles for {L} lanes, each a multiple of period_cycles = {pc}")
+        n_out = ncyc // every
         X = np.ascontiguousarray(X0.T).ravel().copy()
-        out = np.empty(int(n_sections) * nx * L)
+        out = np.empty(n_out * nx * L)
         per_lane = not isinstance(p, Mapping) and p is not None and np.ndim(p) == 2
         if per_lane:
             P = np.asarray(p, dtype=float)
@@ -529,16 +557,17 @@ class BatchMap:
         else:
             pv = np.ascontiguousarray(sysm.p_vector(p), dtype=float)
         fn = self._fn_pl if per_lane else self._fn
+        S = self.steps_per_period
         with np.errstate(all="ignore"):
             if not self.events:
-                fn(L, int(n_sections) * pc, pc, self.steps_per_period, X, cyc, pv, self._E, out)
+                fn(L, ncyc, pc, r0, every, S, X, cyc, pv, self._E, out)
             else:
                 SG, F, K = np.empty(self._ng * L), np.empty(L), np.zeros(L)
-                n = fn(L, int(n_sections) * pc, pc, self.steps_per_period, X, SG, cyc, pv, self._E, out, F, K)
+                n = fn(L, ncyc, pc, r0, every, S, X, SG, cyc, pv, self._E, out, F, K)
                 if n < 0:
                     raise MemoryError("batch kernel: no memory for the event-located step's work space")
                 self.last_redone = int(n)
-        return out.reshape(int(n_sections), nx, L).transpose(2, 0, 1)
+        return out.reshape(n_out, nx, L).transpose(2, 0, 1)
 
     def matches(self, pm, p, x0, *, rtol: float = 1e-9) -> bool:
         """Whether this kernel is ``pm``'s map: the same system, steps, grid and event location (a plain
@@ -592,3 +621,38 @@ def batch_map(system, steps_per_period: int = 256, *, cache_dir=None, grid: str 
 
 #: Batch kernels built in this process, by system (identity), steps, grid, events and cache directory.
 _BUILT: dict = {}
+
+
+#: The ``kernel`` choices of basins, basin_fractions, attractor_continuation and sweep.
+KERNELS = ("auto", "batch", "scalar")
+
+
+def check_kernel(choice) -> str:
+    """``kernel`` checked (one of :data:`KERNELS`)."""
+    if choice not in KERNELS:
+        raise InputError(f"kernel = {choice!r}: must be 'auto', 'batch' or 'scalar'")
+    return choice
+
+
+def batch_map_for(system, pm) -> BatchMap | None:
+    """:func:`batch_map` with the period map ``pm``'s steps, grid, event setting and cache directory (not
+    checked against ``pm``: :func:`kernel_for` does that)."""
+    return batch_map(system, pm.steps_per_period, cache_dir=getattr(pm, "cache_dir", None),
+                     grid=getattr(pm, "grid", "aligned"), events=bool(getattr(pm, "events", False)))
+
+
+def kernel_for(system, pm, p, x0, choice: str) -> BatchMap | None:
+    """The batch kernel for the period map ``pm`` (``choice`` "auto": when it builds and is ``pm``'s map,
+    :meth:`BatchMap.matches` at ``p`` from ``x0``), or None ("scalar", or "auto" where it is not);
+    "batch" raises :class:`InputError` where it is not ``pm``'s map."""
+    check_kernel(choice)
+    if choice == "scalar":
+        return None
+    bm = batch_map_for(system, pm)
+    ok = bm is not None and bm.matches(pm, p, x0)
+    if choice == "batch" and not ok:
+        raise InputError("kernel = 'batch': the batch kernel is not this integrator's map (it is the RK4 map "
+                         "on the integrator's grid, plain or with located events on the aligned grid, "
+                         "RK4(grid='uniform', events=True) excepted) or could not be compiled; use "
+                         "kernel='auto' or 'scalar'")
+    return bm if ok else None
