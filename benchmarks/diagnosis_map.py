@@ -20,14 +20,10 @@ warm-up builds them: the fault model's period map, and a two-value map for
 the signals' compiled rhs and outputs).  The load average is printed before
 and after (the machine's other work stretches every wall time).
 
-Allocator: the period map's compiled calls go through CasADi's DM call,
-which allocates and zeroes the function's work (3.7 MB for the 72-period
-block of the fault model) at every call; glibc maps and unmaps such blocks
-each time until something frees a larger one (its dynamic mmap threshold),
-so a process's CPU time depends on what it allocated before (this process,
-after the sweep, runs the serial map ~25 % faster than a fresh worker
-would).  ``MALLOC_MMAP_THRESHOLD_=33554432 MALLOC_TRIM_THRESHOLD_=134217728``
-in the environment (inherited by the workers) removes the effect for the
+Allocator: the period map's compiled calls used to go through CasADi's DM call, which allocated and
+zeroed the function's work (3.7 MB for the fault model's block) at every call, so a process's CPU time
+depended on what it had allocated before; since commit c8dabab they go through a preallocated
+``Function.buffer`` (casgear.solve.buffered), and the effect is gone for the
 sweep and the map alike.  Wall time and CPU time (this process plus the sweep's
 worker processes, for the sweep and the map on every core; the serial map
 runs in this process): on a loaded machine the CPU ratio is the fairer one.  ``--quick`` runs 20 Omega values instead of 100.
