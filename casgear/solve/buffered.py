@@ -12,9 +12,8 @@ call copies nothing but its outputs.
 
 Arguments are dense numpy arrays (any shape with the input's number of
 entries, read column-major as CasADi stores them), scalars, or ``DM``s
-(converted; large DMs, the excitation tables, are converted once and kept by
-identity with a reference, so a table cached by its owner costs nothing per
-call).  Outputs come back as ``DM``-shaped dense arrays ``(rows, cols)``, new
+(converted once and kept by identity with a reference, so a table or start
+value cached by its owner costs nothing per call).  Outputs come back as ``DM``-shaped dense arrays ``(rows, cols)``, new
 on every call.  A function with a sparse input or output is called the plain
 way (its arguments as given).
 """
@@ -27,8 +26,10 @@ import numpy as np
 
 __all__ = ["Buffered"]
 
-#: DM arguments with more entries than this are converted once and kept (by identity).
-_KEEP_ENTRIES = 1024
+#: DM arguments are converted once and kept by identity (with a reference, so an identity is never
+#: reused while kept), at most this many per function: a caller that makes a new DM per call only
+#: refills the cache (pass numpy arrays for values that change).
+_KEEP_DMS = 64
 
 
 class Buffered:
@@ -52,13 +53,13 @@ class Buffered:
 
     def _array(self, i: int, a) -> np.ndarray:
         if isinstance(a, ca.DM):
-            if a.numel() > _KEEP_ENTRIES:
-                hit = self._kept.get(id(a))
-                if hit is None or hit[0] is not a:
-                    hit = (a, np.ascontiguousarray(np.asarray(a.full(), dtype=float).ravel(order="F")))
-                    self._kept[id(a)] = hit
-                return hit[1]
-            a = a.full()
+            hit = self._kept.get(id(a))
+            if hit is None or hit[0] is not a:
+                if len(self._kept) >= _KEEP_DMS:
+                    self._kept.clear()
+                hit = (a, np.ascontiguousarray(np.asarray(a.full(), dtype=float).ravel(order="F")))
+                self._kept[id(a)] = hit
+            return hit[1]
         a = np.asarray(a, dtype=float)
         a = a.ravel(order="F") if a.ndim > 1 else a.reshape(-1)
         a = np.ascontiguousarray(a)

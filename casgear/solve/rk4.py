@@ -740,7 +740,7 @@ class PeriodMap:
         out = np.full((n, nx), np.nan)
         if not np.all(np.isfinite(x0)):
             return out
-        pd = ca.DM(p)
+        pd = p  # numpy: the buffered call reads it as is
         B = self.block_periods
         small = self._f.get("small")
         q = pc * max(1, math.ceil(8 / pc))
@@ -792,7 +792,7 @@ class PeriodMap:
             tau = (cycle0 + g // S + (g % S) / S) * T
         X = np.full((n * S + 1, nx), np.nan)
         X[0] = x0
-        pd, x = ca.DM(p), x0
+        pd, x = p, x0
         for i in range(n):
             if not np.all(np.isfinite(x)):
                 break
@@ -822,7 +822,7 @@ class PeriodMap:
         k = Q0.shape[1]
         r = cycle0 % self.period_cycles
         E, s0 = self._table_cycle(r), self._s_start[r]
-        pd = ca.DM(p)
+        pd = p
         if k == 1:
             z = self._call(self._f["tangent_1"], np.concatenate([x0, Q0[:, 0]]), s0, E, pd, cycle0)[0].ravel()
             x1, Q1 = z[:nx], z[nx:].reshape(nx, 1)
@@ -881,7 +881,7 @@ class PeriodMap:
         k = Q.shape[1]
         X = np.empty((n, nx))
         logR = np.empty((n, k))
-        pd_ = ca.DM(p)
+        pd_ = p
         x = np.asarray(x0, dtype=float)
         j = 0
         if k == 1:
