@@ -360,6 +360,7 @@ def _outputs(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S: int) -> d
     CasADi's buffer interface (no DM conversion: what
     :func:`casgear.dynamics.signals.along` does, which samples ``tau / T``).
     """
+    from casgear.solve.buffered import Buffered
     from casgear.solve.rk4 import ONE_SIDED_EPS
 
     T = float(system.period(p))
@@ -373,17 +374,11 @@ def _outputs(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S: int) -> d
         Sx = np.ascontiguousarray(table[j])
     else:
         Sx = np.zeros((n, 0))
-    F = system.cached(("diagnosis_outputs_map", n), lambda: _compiled(system, "outputs").map(n))
-    tb = np.ascontiguousarray(tau, dtype=float).reshape(n, 1)
-    xb = np.ascontiguousarray(X, dtype=float)
-    pb = np.ascontiguousarray(np.repeat(np.asarray(p, dtype=float)[None, :], n, 0))
-    yb = np.empty((n, len(system.output_names)))
-    buf, run = F.buffer()
-    for i, arr in enumerate((tb, xb, pb, Sx)):
-        buf.set_arg(i, memoryview(arr))
-    buf.set_res(0, memoryview(yb))
-    run()
-    return {name: yb[:, i].copy() for i, name in enumerate(system.output_names)}
+    F = system.cached(("diagnosis_outputs_map", n), lambda: Buffered(_compiled(system, "outputs").map(n)))
+    # (points, rows) C-ordered blocks are rows x points matrices column-major: passed transposed, no copy
+    P = np.repeat(np.asarray(p, dtype=float)[None, :], n, 0)
+    Y = F(np.asarray(tau, dtype=float).reshape(1, n), np.asarray(X, dtype=float).T, P.T, Sx.T)[0]
+    return {name: Y[i].copy() for i, name in enumerate(system.output_names)}
 
 
 def _resample(system, p: np.ndarray, tau: np.ndarray, X: np.ndarray, S: int):
@@ -398,6 +393,7 @@ def _resample(system, p: np.ndarray, tau: np.ndarray, X: np.ndarray, S: int):
     The slope from the left is evaluated apart only at the nodes where the
     excitation jumps (elsewhere both one-sided limits agree to ~1e-12
     relative, and so do the two slopes)."""
+    from casgear.solve.buffered import Buffered
     from casgear.solve.rk4 import ONE_SIDED_EPS, aligned_grid
     from casgear.solve.simulation import _hermite, uniform_dense
 
@@ -434,18 +430,11 @@ def _resample(system, p: np.ndarray, tau: np.ndarray, X: np.ndarray, S: int):
 
     def rhs(rows, Sx):
         m = rows.size
-        F = system.cached(("diagnosis_rhs_map", m), lambda: _compiled(system, "rhs").map(m))
-        yb = np.empty((m, system.nx))
-        buf, run = F.buffer()
-        # the arguments must outlive run(): the buffer holds their memory, not the arrays
-        args = (np.ascontiguousarray(tau[rows], dtype=float).reshape(m, 1), np.ascontiguousarray(X[rows], dtype=float),
-                np.ascontiguousarray(np.repeat(pv[None, :], m, 0)), np.ascontiguousarray(Sx))
-        for i, arr in enumerate(args):
-            buf.set_arg(i, memoryview(arr))
-        buf.set_res(0, memoryview(yb))
+        F = system.cached(("diagnosis_rhs_map", m), lambda: Buffered(_compiled(system, "rhs").map(m)))
         with np.errstate(all="ignore"):
-            run()
-        return yb
+            Y = F(np.asarray(tau[rows], dtype=float).reshape(1, m), np.asarray(X[rows], dtype=float).T,
+                  np.repeat(pv[None, :], m, 0).T, np.asarray(Sx).T)[0]
+        return Y.T
 
     # node i's slope from the right uses the step starting there (right[j_i]); from the left the step
     # ending there (left[j_i - 1]): the excitation tables hold both limits
