@@ -16,6 +16,12 @@ entries, read column-major as CasADi stores them), scalars, or ``DM``s
 value cached by its owner costs nothing per call).  Outputs come back as ``DM``-shaped dense arrays ``(rows, cols)``, new
 on every call.  A function with a sparse input or output is called the plain
 way (its arguments as given).
+
+Its sibling :func:`casgear.orbits.nodes.call` serves the collocation node
+functions: small inputs copied into arrays bound once (cheaper than binding
+per call at that size) and a single column broadcast over a mapped
+function's columns.  Here the inputs are bound per call and never copied,
+which is what a 2 MB excitation table needs.
 """
 from __future__ import annotations
 
