@@ -10,7 +10,7 @@
 
 Formulation (a minimally extended system, Govaerts 2000)
 --------------------------------------------------------
-Unknowns ``u = (x, p1, p2)``, ``x`` the start state of a ``k``-period orbit of
+Unknowns ``(x, p1, p2)``, ``x`` the start state of a ``k``-period orbit of
 the RK4 map (shooting), equations
 
 * the orbit: ``F(x, p) = P^k(x; p) - x = 0`` (``nx`` equations);
@@ -22,18 +22,44 @@ the RK4 map (shooting), equations
       [ c^T  0 ] [ g ] = [ 1 ]
 
   ``b``, ``c`` approximate the left and right null vectors of ``A`` (taken
-  at the start, refreshed along the curve); ``g`` vanishes exactly where
-  ``A`` is singular, and is regular there when the null space is simple
-  (a Jordan block, e.g. the conservative Mathieu boundary, is fine).
+  at the start by SVD, refreshed at every converged point); ``g`` vanishes
+  exactly where ``A`` is singular, and is regular there when the null space
+  is simple (a Jordan block, e.g. the conservative Mathieu boundary, is fine).
 
-``nx + 1`` equations in ``nx + 2`` unknowns: a curve, followed by
-pseudo-arclength in ``(x, p1, p2)`` with the metric ``theta/nx |dx|^2 +
-(1 - theta)(dp1^2 + dp2^2)``.  The Jacobian: ``[M - I, dP/dp1, dP/dp2]``
-from the compiled state-and-parameter tangent (``advance_tangent_p``,
-exact for the discrete map), and ``g_z = -w^T (dA/dz) v`` (``w`` the
-bordered system's left solution) by central differences of ``w^T M(z) v``
-(second derivatives of the map; only the Newton matrix, not the residual,
-uses them, so they cost convergence speed, not accuracy).
+``nx + 1`` equations in ``nx + 2`` unknowns: a curve.
+
+On the method protocol
+----------------------
+The extended system is a method of :mod:`casgear.orbits.protocol`
+(:class:`CurveMethod`), so the curve is followed by the one Newton
+(:func:`casgear.orbits.newton.newton`) and the one pseudo-arclength engine
+(:func:`casgear.orbits.engine.run_direction`), as a branch is; this module
+has no corrector, tangent or step loop of its own.
+
+* unknowns ``w = (x, p2)``, the continuation parameter ``lam = p1``, the
+  start vector the metric sees ``x0 = (x, p2)`` (``nx + 1`` entries), with
+  the weights ``theta / nx`` on ``x`` and ``1 - theta`` on ``p2`` (as on
+  ``p1``): the metric ``theta/nx |dx|^2 + (1 - theta)(dp1^2 + dp2^2)``
+  (:meth:`CurveMethod.metric`);
+* the context ``ctx`` of a point: the borders ``(b, c)``; a linearisation
+  keeps the ones refreshed at its point (``w / |w|``, ``v / |v|``), so every
+  step starts from its start point's null vectors;
+* the linearisation is condensed (:class:`~casgear.orbits.protocol.CondensedLinearisation`):
+  ``A = [[M - I, dP/dp2], [g_x, g_p2]]``, ``b = [dP/dp1; g_p1]``.  The map,
+  ``M`` and ``dP/dp1``, ``dP/dp2`` are the shooting method's
+  (:meth:`ShootingMethod.sweep_at`: the compiled state-and-parameter
+  tangent, exact for the discrete map); ``g_z = -w^T (dA/dz) v`` (``w`` the
+  bordered system's left solution) by central differences of ``w^T M(z) v``
+  (:meth:`ShootingMethod.tangent_apply`; second derivatives of the map: only
+  the Newton matrix, not the residual, uses them, so they cost convergence
+  speed, not accuracy);
+* the convergence test ``max|F| <= tol (1 + max|x|)`` and ``|g| <= tol``
+  (``lin.res = max(max|F|, |g| (1 + max|x|))``);
+* the second parameter's box is an engine limit (``Engine(limits=...)``:
+  the last point is corrected onto its edge); the engine's multiplier tests
+  see no multiplier (:meth:`CurveMethod.tested`: the critical one is on the
+  circle everywhere), so no caps near the unit circle; kinks of the RK4 map
+  are leapt over (:attr:`CurveMethod.leap_kinks`).
 
 The method is shooting on the RK4 map of the orbit (its integrator and
 ``periods``), which is what the brute-force 2-D motion maps iterate: the
@@ -44,8 +70,6 @@ shooting on ``RK4(steps_per_period=...)`` given as ``integrator``.
 """
 from __future__ import annotations
 
-import dataclasses
-import math
 import time
 from dataclasses import dataclass, field
 from typing import Any, Sequence
@@ -53,11 +77,15 @@ from typing import Any, Sequence
 import numpy as np
 
 from casgear.errors import ConvergenceError, InputError, Status
-from casgear.orbits.orbit import PeriodicOrbit, Shooting, sort_multipliers
-from casgear.solve.buffered import Buffered
+from casgear.orbits import protocol
+from casgear.orbits.engine import Engine, Point, run_direction
+from casgear.orbits.kinds import Stop
+from casgear.orbits.orbit import PeriodicOrbit, Shooting
+from casgear.orbits.points import ContinuationSettings
+from casgear.orbits.protocol import CondensedLinearisation, OrbitMethod
 from casgear.solve.settings import check_float, check_int
 
-__all__ = ["continuation_2p", "Curve2p", "CODIM2_KINDS"]
+__all__ = ["continuation_2p", "Curve2p", "CODIM2_KINDS", "CurveMethod"]
 
 #: Bifurcations that :func:`continuation_2p` follows.
 CODIM2_KINDS = ("period-doubling", "fold")
@@ -145,112 +173,180 @@ class Curve2p:
         return write_table(self.frame(), path, self.metadata())
 
 
-class _FastMap:
-    """One base period of a PeriodMap (state and parameter tangents) through
-    buffered calls of its compiled functions; the PeriodMap's public methods
-    when its internals are not what this expects."""
+class _Borders:
+    """The context of a curve point: the borders ``b``, ``c`` of the bordered test function."""
 
-    def __init__(self, pm):
-        self.pm = pm
-        self.nx, self.npar = pm.system.nx, pm.system.n_params
-        self.pc = pm.period_cycles
-        self._st: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        try:
-            self.base = Buffered(pm._f["base"])
-            self.tang = Buffered(pm._param_tangent())
-            self.ok = True
-        except Exception:  # noqa: BLE001 - fall back to the public methods
-            self.ok = False
+    __slots__ = ("b", "c")
 
-    def _static(self, c: int):
-        r = c % self.pc
-        if r not in self._st:
-            s0 = np.asarray(self.pm._s_start[r].full(), dtype=float).ravel(order="F")
-            E = np.asarray(self.pm._table_cycle(r).full(), dtype=float).ravel(order="F")
-            self._st[r] = (s0, E)
-        return self._st[r]
+    def __init__(self, b, c):
+        self.b, self.c = np.asarray(b, dtype=float).copy(), np.asarray(c, dtype=float).copy()
 
-    def advance(self, x, p, c):
-        if not self.ok:
-            return self.pm.advance(x, p, 1, cycle0=c)[0]
-        s0, E = self._static(c)
-        return self.base(x, s0, E, p, float(c))[0].ravel()
-
-    def tangent_p(self, x, p, c):
-        if not self.ok:
-            return self.pm.advance_tangent_p(x, p, cycle0=c)
-        nx, npar = self.nx, self.npar
-        z0 = np.concatenate([x, np.eye(nx).ravel(order="F"), np.zeros(nx * npar)])
-        s0, E = self._static(c)
-        z = self.tang(z0, s0, E, p, float(c))[0].ravel()
-        AB = z[nx:].reshape(nx, nx + npar, order="F")
-        return z[:nx], AB[:, :nx], AB[:, nx:]
+    @classmethod
+    def of(cls, A) -> "_Borders":
+        """From the singular vectors of ``A``'s smallest singular value."""
+        U, _, Vt = np.linalg.svd(A)
+        return cls(U[:, -1], Vt[-1])
 
 
-class _Shoot2:
-    """The k-period RK4 map and its derivatives in ``(x, p1, p2)``."""
+class _CurveLin(CondensedLinearisation):
+    """The extended system's linearisation at one point (module docstring)."""
 
-    def __init__(self, orbit: PeriodicOrbit, i1: int, i2: int):
-        from casgear.solve.simulation import solver_for
+    def __init__(self, inner, F, g, A, b, ctx, x0, xscale, res):
+        self.inner = inner                      # the shooting method's linearisation of the orbit
+        self.nx = x0.size                       # x and p2: what cx of a bordering row acts on
+        self.x0 = x0
+        self.F = F
+        self.q = F
+        self.g = g
+        self.A, self.b = A, b
+        self.ctx = ctx
+        self.xscale = xscale
+        self.res = res
+        self.Px = inner.Px
+        self.Pl = inner.Pl
 
-        self.system = orbit.system
-        self.pm = solver_for(orbit.system, orbit.integrator)
-        self.fast = _FastMap(self.pm)
-        self.k, self.c0 = int(orbit.periods), int(orbit.cycle0)
-        self.p0 = np.asarray(orbit.p, dtype=float).copy()
-        self.i1, self.i2 = i1, i2
-        self.nx = orbit.system.nx
+    def back(self, z, dl, residual):
+        return z
 
-    def p_at(self, q):
-        p = self.p0.copy()
-        p[self.i1], p[self.i2] = q
+    def condensed_rhs(self, F):
+        return self.q if F is None else F
+
+    def factors(self):
+        return self.inner.factors()
+
+
+class CurveMethod(OrbitMethod):
+    """The curve of folds or period doublings of one orbit's map in two
+    parameters as a method of the protocol (module docstring).
+
+    Parameters
+    ----------
+    shoot : ShootingMethod
+        Single shooting of the forced orbit, its ``index`` the first
+        parameter; its map and tangents are the curve's.
+    i2 : int
+        Index of the second parameter.
+    kind : {"period-doubling", "fold"}
+    """
+
+    supports_chord = False     # a residual costs the linearisation's sweep (g needs M)
+    leap_kinks = True
+    near_step_default = 0.0
+
+    def __init__(self, shoot, i2: int, kind: str):
+        super().__init__(shoot.system, shoot.p_base, index=shoot.index, periods=shoot.periods,
+                         cycle0=shoot.cycle0, settings=shoot.settings)
+        self.shoot = shoot
+        self.i2 = int(i2)
+        self.kind = kind
+        self.sign = 1.0 if kind == "period-doubling" else -1.0
+        self.n = shoot.nx                      # states
+        self.nx = self.n + 1                   # the start vector the metric sees: (x, p2)
+        self.name = f"{kind} curve ({shoot.name})"
+
+    # --- the problem ------------------------------------------------------------------
+    def metric(self, theta):
+        A = np.full(self.nx, theta / self.n)
+        A[-1] = 1.0 - theta
+        return A, 1.0 - theta
+
+    def tested(self, mu):
+        return np.zeros(0, dtype=complex)
+
+    def p_full(self, lam, p2) -> np.ndarray:
+        """The full parameter vector at ``(p1, p2) = (lam, p2)``; ConvergenceError outside their ranges."""
+        self.check_lam(lam)
+        name = self.system.params[self.i2]
+        lo, hi = self.system.param_bounds.get(name, (-np.inf, np.inf))
+        if not (np.isfinite(p2) and lo <= p2 <= hi):
+            raise ConvergenceError(f"{name} = {p2!r} left its allowed range [{lo}, {hi}]")
+        p = self.p_at(lam)
+        p[self.i2] = p2
         return p
 
-    def check(self, q):
-        sysm = self.system
-        for i, v in zip((self.i1, self.i2), q):
-            name = sysm.params[i]
-            lo, hi = sysm.param_bounds.get(name, (-np.inf, np.inf))
-            if not (np.isfinite(v) and lo <= v <= hi):
-                raise ConvergenceError(f"{name} = {v!r} left its allowed range [{lo}, {hi}]")
+    def initial(self, x0, *, period_guess=None, lam=None):
+        x = np.asarray(x0, dtype=float).ravel()
+        p2 = float(self.p_base[self.i2])
+        lin, _ = self.shoot.sweep_at(x, self.p_full(lam, p2))
+        return _Borders.of(lin.Px + self.sign * np.eye(self.n)), np.append(x, p2)
 
-    def lin(self, x, q):
-        """``F``, the period Jacobians, ``M`` and ``[dP/dp1, dP/dp2]``."""
-        self.check(q)
-        p = self.p_at(q)
-        xj = np.asarray(x, dtype=float)
-        Js = []
-        Bt = np.zeros((self.nx, 2))
-        for j in range(self.k):
-            xj, A, B = self.fast.tangent_p(xj, p, self.c0 + j)
-            if not (np.all(np.isfinite(xj)) and np.all(np.isfinite(A))):
-                raise ConvergenceError("the RK4 map diverged")
-            Bt = A @ Bt + B[:, [self.i1, self.i2]]
-            Js.append(A)
-        from casgear.orbits import floquet
+    def start(self, orbit):
+        return self.initial(orbit.x0, lam=float(orbit.p[self.index]))
 
-        return xj - x, Js, floquet.product(Js), Bt
+    def x0(self, ctx, w):
+        return np.asarray(w[:self.nx], dtype=float)
 
-    def Mv(self, x, q, v):
-        """``M(x, q) v``: the k-period tangent map applied to ``v``."""
-        self.check(q)
-        p = self.p_at(q)
-        xj = np.asarray(x, dtype=float)
-        for j in range(self.k):
-            xj, A, _ = self.fast.tangent_p(xj, p, self.c0 + j)
-            v = A @ v
-        return v
+    def _split(self, w):
+        w = np.asarray(w, dtype=float)
+        return w[:self.n], float(w[self.n])
 
+    # --- residual and linearisation -------------------------------------------------
+    def _g(self, M, ctx):
+        A = M + self.sign * np.eye(self.n)
+        v, g = protocol.bordered_solve(A, ctx.b, ctx.c, 0.0, np.zeros(self.n), 1.0)
+        wl, _ = protocol.bordered_solve(A.T, ctx.c, ctx.b, 0.0, np.zeros(self.n), 1.0)
+        return g, v, wl
 
-def _bordered_g(A, b, c):
-    n = A.shape[0]
-    K = np.zeros((n + 1, n + 1))
-    K[:n, :n] = A
-    K[:n, n] = b
-    K[n, :n] = c
-    sol = np.linalg.solve(K, np.append(np.zeros(n), 1.0))
-    solT = np.linalg.solve(K.T, np.append(np.zeros(n), 1.0))
-    return float(sol[n]), sol[:n], solT[:n]
+    def residual(self, ctx, w, lam):
+        x, p2 = self._split(w)
+        lin, _ = self.shoot.sweep_at(x, self.p_full(lam, p2))
+        g, _, _ = self._g(lin.Px, ctx)
+        return np.append(lin.F, g), lin.xscale
+
+    def linearize(self, ctx, w, lam):
+        n = self.n
+        x, p2 = self._split(w)
+        p = self.p_full(lam, p2)
+        lin, Pc = self.shoot.sweep_at(x, p, cols=(self.i2,))
+        g, v, wl = self._g(lin.Px, ctx)
+        if not (np.isfinite(g) and np.all(np.isfinite(v)) and np.all(np.isfinite(wl))):
+            raise ConvergenceError("the bordered test function is not finite")
+        # g_z = -w^T (dA/dz) v = -d/dz (w^T M(z) v), central differences in z = (x, p1, p2)
+        u = np.concatenate([x, [lam, p2]])
+        gz = np.empty(n + 2)
+        for j in range(n + 2):
+            h = 1e-6 * (1.0 + abs(u[j]))
+            vals = []
+            for hj in (h, -h):
+                xs, ps = x.copy(), p.copy()
+                if j < n:
+                    xs[j] += hj
+                else:
+                    ps[self.index if j == n else self.i2] += hj
+                vals.append(float(wl @ self.shoot.tangent_apply(xs, ps, v)))
+            gz[j] = -(vals[0] - vals[1]) / (2 * h)
+        A = np.empty((n + 1, n + 1))
+        A[:n, :n] = lin.Px - np.eye(n)
+        A[:n, n] = Pc[:, 0]
+        A[n, :n] = gz[:n]
+        A[n, n] = gz[n + 1]
+        b = np.append(lin.Pl, gz[n])
+        xs = lin.xscale
+        res = max(lin.res, abs(g) * xs)
+        # the borders refreshed to this point's null vectors: the context a converged point keeps
+        fresh = _Borders(wl / np.linalg.norm(wl), v / np.linalg.norm(v))
+        return _CurveLin(lin, np.append(lin.F, g), float(g), A, b, fresh, np.append(x, p2), xs, res)
+
+    # --- results ------------------------------------------------------------------------
+    def _shoot_at(self, lam, p2):
+        return self.shoot.like(p=self.p_full(lam, p2))
+
+    def orbit(self, ctx, w, lam, lin, *, mu=None, iterations=0, status=None, history=(), full=False):
+        x, p2 = self._split(w)
+        o = self._shoot_at(lam, p2).orbit(None, x, lam, lin.inner, mu=mu, iterations=iterations, status=status,
+                                          history=history, full=full)
+        o.extra["codim2"] = self.kind
+        return o
+
+    def profile(self, ctx, w, lam, lin):
+        x, p2 = self._split(w)
+        return self._shoot_at(lam, p2).profile(None, x, lam, lin.inner)
+
+    def doubled(self, ctx, w, lam):
+        raise InputError("a curve of bifurcations has no period-doubling switching")
+
+    def refined(self):
+        raise InputError("a curve of bifurcations has no refined method")
 
 
 def continuation_2p(point, params: Sequence[str], bounds, *, kind: str | None = None, ds: float = 0.01,
@@ -275,9 +371,15 @@ def continuation_2p(point, params: Sequence[str], bounds, *, kind: str | None = 
         Default: the special point's.
     ds, ds_min, ds_max, max_steps, direction, theta :
         As :class:`~casgear.orbits.ContinuationSettings` (steps in the
-        metric of the module docstring; ``max_steps`` per direction).
+        metric of the module docstring; ``max_steps`` per direction; ``ds``
+        above ``ds_max`` is taken as ``ds_max``).  The step control is the
+        engine's (:func:`casgear.orbits.engine.run_direction`: grown 1.5x
+        after at most 3 corrector iterations, shrunk 0.7x after 6 or more, a
+        step whose tangent turns by more than 0.5 rad retried shorter).
     tol : float
         Newton: ``max|F| <= tol (1 + max|x|)``, ``|g| <= tol``.
+    max_iter : int
+        Newton iterations per step (25 for a leap over a kink).
     integrator : RK4, optional
         The map (default: the orbit's; required for a collocated point).
 
@@ -334,233 +436,68 @@ def continuation_2p(point, params: Sequence[str], bounds, *, kind: str | None = 
     elif orbit.integrator is None:
         raise InputError("point: the orbit has no RK4 map; give integrator=")
     i1, i2 = sysm.param_index(params[0]), sysm.param_index(params[1])
-    m = _Shoot2(orbit, i1, i2)
-    nx = m.nx
-    sign = 1.0 if kind == "period-doubling" else -1.0
-    Wx, Wp = theta / nx, 1.0 - theta
     q0 = np.array([orbit.p[i1], orbit.p[i2]], dtype=float)
     if not (lo1 <= q0[0] <= hi1 and lo2 <= q0[1] <= hi2):
         raise InputError(f"bounds: the point ({params[0]} = {q0[0]:g}, {params[1]} = {q0[1]:g}) lies outside")
-
-    state = {"b": None, "c": None}
-
-    def borders(M):
-        A = M + sign * np.eye(nx)
-        U, S, Vt = np.linalg.svd(A)
-        state["b"], state["c"] = U[:, -1].copy(), Vt[-1].copy()
-
-    def evaluate(u, jac=True):
-        x, q = u[:nx], u[nx:]
-        F, Js, M, Bq = m.lin(x, q)
-        A = M + sign * np.eye(nx)
-        g, v, w = _bordered_g(A, state["b"], state["c"])
-        out = {"F": F, "g": g, "M": M, "Bq": Bq, "Js": Js, "v": v, "w": w}
-        if jac:
-            # g_z = -w^T (dA/dz) v = -d/dz (w^T M(z) v), central differences
-            gz = np.zeros(nx + 2)
-            for j in range(nx + 2):
-                h = 1e-6 * (1.0 + abs(u[j]))
-                up, um = u.copy(), u.copy()
-                up[j] += h
-                um[j] -= h
-                fp = w @ m.Mv(up[:nx], up[nx:], v)
-                fm = w @ m.Mv(um[:nx], um[nx:], v)
-                gz[j] = -(fp - fm) / (2 * h)
-            out["gz"] = gz
-            J = np.zeros((nx + 1, nx + 2))
-            J[:nx, :nx] = M - np.eye(nx)
-            J[:nx, nx:] = Bq
-            J[nx] = gz
-            out["J"] = J
-        return out
-
-    def converged(u, ev):
-        return (float(np.max(np.abs(ev["F"]))) <= tol * (1 + float(np.max(np.abs(u[:nx])))) and
-                abs(ev["g"]) <= tol)
-
-    def correct(u, row, target, max_it=None):
-        """Newton on ``F = 0, g = 0, row . u = target``."""
-        res0 = None
-        max_it = max_iter if max_it is None else max_it
-        for it in range(max_it + 1):
-            ev = evaluate(u)
-            N = float(row @ u - target)
-            r = max(float(np.max(np.abs(ev["F"]))), abs(ev["g"]))
-            if not np.isfinite(r):
-                raise ConvergenceError("non-finite residual")
-            if converged(u, ev) and abs(N) <= tol * (1 + abs(target)):
-                return u, ev, it
-            if it == max_it or (res0 is not None and r > 1e3 * max(res0, tol)):
-                break
-            res0 = r if res0 is None else min(res0, r)
-            K = np.vstack([ev["J"], row[None, :]])
-            du = np.linalg.solve(K, -np.concatenate([ev["F"], [ev["g"], N]]))
-            if not np.all(np.isfinite(du)):
-                raise ConvergenceError("singular Newton matrix")
-            u = u + du
-        raise ConvergenceError(f"no convergence in {max_it} iterations")
-
-    def tangent(ev, ref):
-        K = np.vstack([ev["J"], (np.concatenate([Wx * ref[:nx], Wp * ref[nx:]]))[None, :]])
-        t = np.linalg.solve(K, np.append(np.zeros(nx + 1), 1.0))
-        nrm = math.sqrt(Wx * t[:nx] @ t[:nx] + Wp * t[nx:] @ t[nx:])
-        return t / nrm
-
-    def dot(a, b):
-        return float(Wx * a[:nx] @ b[:nx] + Wp * a[nx:] @ b[nx:])
-
-    # --- onto the curve: the first parameter free, the second held ---------
-    u0 = np.concatenate([orbit.x0, q0])
-    _, _, M0, _ = m.lin(orbit.x0, q0)
-    borders(M0)
-    row = np.zeros(nx + 2)
-    row[nx + 1] = 1.0
+    st = ContinuationSettings(ds=min(ds, ds_max), ds_min=min(ds_min, ds), ds_max=ds_max, max_steps=max_steps,
+                              theta=theta, tol=tol, max_iter=max_iter, grow=1.5, shrink=0.7, fast_iter=3,
+                              slow_iter=6, max_angle=0.5, scan=0, near_step=0.0, detect=(), closed_loop=True)
+    shoot = protocol.method_for(Shooting(), sysm, orbit.p, index=i1, periods=orbit.periods, cycle0=orbit.cycle0,
+                                integrator=orbit.integrator)
+    meth = CurveMethod(shoot, i2, kind)
+    nx = meth.nx
+    e2 = np.zeros(nx)
+    e2[-1] = 1.0
+    eng = Engine(meth, st, (lo1, hi1), params[0], show_progress=show_progress, limits=[(e2, lo2, hi2, params[1])])
+    # --- onto the curve: the first parameter free, the second held -------------------------
     try:
-        u0, ev0, _ = correct(u0, row, q0[1])
+        ctx, w = meth.start(orbit)
+        ctx, w, lam, lin, it = eng.correct(ctx, w, float(q0[0]), (e2, 0.0), float(q0[1]))
+        start = eng.finish(Point(meth, ctx, w, lam, lin, it), None)
     except (ConvergenceError, np.linalg.LinAlgError) as exc:
         raise InputError(f"point: no {kind} curve found near it ({exc}); start from a localised special point") \
             from None
-    borders(ev0["M"])
-    ev0 = evaluate(u0)
-    ref0 = np.zeros(nx + 2)
-    ref0[nx] = 1.0
-    try:
-        t0 = tangent(ev0, ref0)
-    except np.linalg.LinAlgError:
-        ref0 = np.zeros(nx + 2)
-        ref0[nx + 1] = 1.0
-        t0 = tangent(ev0, ref0)
-
-    def record(u, ev, step, s):
-        x, q = u[:nx], u[nx:]
-        from casgear.orbits import floquet
-
-        mu = floquet.multipliers(ev["Js"])
-        i_c = int(np.argmin(np.abs(mu + sign)))
-        crit = mu[i_c]
-        others = np.delete(mu, i_c)
-        r = {"step": int(step), "s": float(s), params[0]: float(q[0]), params[1]: float(q[1]),
-             "mu_re": float(crit.real), "mu_im": float(crit.imag),
-             "n_unstable_other": int(np.sum(np.abs(others) > 1 + 1e-9)), "g": float(ev["g"])}
-        for i, st_ in enumerate(sysm.states):
-            r[f"x0_{st_}"] = float(x[i])
-        p = m.p_at(q)
-        T = sysm.base_period(p)
-        orb = PeriodicOrbit(system=sysm, p=p, x0=x.copy(), periods=m.k, cycle0=m.c0, period=m.k * T,
-                            autonomous=False, method="shooting", settings=Shooting(), integrator=m.pm.settings,
-                            status=Status(), residual=float(np.max(np.abs(ev["F"]))), iterations=0,
-                            monodromy=ev["M"], multipliers=sort_multipliers(mu), points=x[None, :].copy(),
-                            extra={"codim2": kind})
-        return r, orb
-
-    halves = {}
-    stops = {}
-    leaps: list[tuple[float, float]] = []
+    # --- both directions by the engine ------------------------------------------------
+    halves: dict[int, dict] = {}
+    stops: dict[str, str] = {}
     status = Status()
-    dirs = {"both": (1, -1), "forward": (1,), "backward": (-1,)}[direction]
-    bar = None
-    if show_progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=max_steps * len(dirs), desc=f"{kind} curve", unit="step", leave=False)
-    box = ((lo1, hi1), (lo2, hi2))
-    try:
-        for d in dirs:
-            name = "forward" if d > 0 else "backward"
-            u, ev, t = u0.copy(), ev0, d * t0
-            state_b, state_c = state["b"].copy(), state["c"].copy()
-            pts = []
-            h = ds
-            s_acc = 0.0
-            reason = "max-steps"
-            n = 0
-            while n < max_steps:
-                try:
-                    pred = u + h * t
-                    row = np.concatenate([Wx * t[:nx], Wp * t[nx:]])
-                    un, evn, it = correct(pred, row, row @ u + h)
-                    tn = tangent(evn, t)
-                    if dot(tn, t) < math.cos(0.5) and h > 4 * ds_min:
-                        raise ConvergenceError("tangent turned too much")
-                except (ConvergenceError, np.linalg.LinAlgError) as exc:
-                    if h <= ds_min * 1.0001:
-                        # the RK4 map is only piecewise smooth: where the orbit crosses a
-                        # kink (a contact change passing an RK4 stage) the test function
-                        # jumps and the curve has a gap; leap over it
-                        leap = None
-                        for hl in ds_min * np.array([30.0, 300.0, 3000.0, 30000.0]):
-                            if hl > ds_max:
-                                break
-                            try:
-                                row = np.concatenate([Wx * t[:nx], Wp * t[nx:]])
-                                un, evn, it = correct(u + hl * t, row, row @ u + hl, max_it=25)
-                                tn = tangent(evn, t)
-                                leap = hl
-                                break
-                            except (ConvergenceError, np.linalg.LinAlgError):
-                                continue
-                        if leap is None:
-                            reason = (f"corrector failed at {params[0]} = {u[nx]:.8g}, {params[1]} = "
-                                      f"{u[nx + 1]:.8g} ({exc})")
-                            status = Status("not-converged", f"{name}: {reason}")
-                            break
-                        leaps.append((float(u[nx]), float(u[nx + 1])))
-                        h = leap
-                    else:
-                        h = max(0.5 * h, ds_min)
-                        continue
-                out = [j for j in range(2) if not (box[j][0] <= un[nx + j] <= box[j][1])]
-                if out:
-                    j = out[0]
-                    edge = box[j][1] if un[nx + j] > box[j][1] else box[j][0]
-                    frac = (edge - u[nx + j]) / (un[nx + j] - u[nx + j])
-                    row_e = np.zeros(nx + 2)
-                    row_e[nx + j] = 1.0
-                    try:
-                        ue, eve, _ = correct(u + frac * (un - u), row_e, edge)
-                        s_acc += frac * h
-                        pts.append((ue, eve, s_acc))
-                    except (ConvergenceError, np.linalg.LinAlgError):
-                        pass  # the last point inside stays the end
-                    reason = "bound"
-                    break
-                s_acc += h
-                pts.append((un, evn, s_acc))
-                n += 1
-                if bar is not None:
-                    bar.update(1)
-                if n >= 3 and math.sqrt(dot(un - u0, un - u0)) < 0.75 * h:
-                    reason = "closed-loop"
-                    break
-                u, ev, t = un, evn, tn
-                # refresh the borders to the current null vectors (keeps the bordered matrix well conditioned)
-                state["b"], state["c"] = evn["w"] / np.linalg.norm(evn["w"]), evn["v"] / np.linalg.norm(evn["v"])
-                ev = evaluate(u)
-                if it <= 3:
-                    h = min(1.5 * h, ds_max)
-                elif it >= 6:
-                    h = max(0.7 * h, ds_min)
-            state["b"], state["c"] = state_b, state_c
-            halves[d] = pts
-            stops[name] = reason
-            if reason == "closed-loop":
-                break
-    finally:
-        if bar is not None:
-            bar.close()
-    ordered = []
-    for un, evn, s in reversed(halves.get(-1, [])):
-        ordered.append((un, evn, -s))
-    ordered.append((u0, ev0, 0.0))
-    for un, evn, s in halves.get(1, []):
-        ordered.append((un, evn, s))
+    for d in {"both": (1, -1), "forward": (1,), "backward": (-1,)}[direction]:
+        name = "forward" if d > 0 else "backward"
+        h = {"pts": [], "special": [], "done": False, "reason": "", "message": "", "ds": st.ds}
+        run_direction(eng, start, d, h, (lo1, hi1), st, None, halves)
+        halves[d] = h
+        stop = Stop(h["reason"])
+        if stop == Stop.CORRECTOR_FAILED:
+            stops[name] = h["message"]
+            status = Status("not-converged", f"{name}: {h['message']}")
+        else:
+            stops[name] = stop.value
+        if stop == Stop.CLOSED_LOOP:
+            break
+    pts = list(reversed(halves.get(-1, {"pts": []})["pts"])) + [start] + halves.get(1, {"pts": []})["pts"]
+    leaps = [(float(p_.lam), float(p_.x0[-1])) for d in (1, -1) for p_ in halves.get(d, {}).get("leaps", [])]
     rows, orbits = [], []
-    for i, (un, evn, s) in enumerate(ordered):
-        r, o = record(un, evn, i, s)
+    for i, p_ in enumerate(pts):
+        r, o = _record(meth, p_, i, params)
         rows.append(r)
         orbits.append(o)
-    return Curve2p(system=sysm, kind=kind, params=params, bounds=box, periods=m.k, points=orbits,
-                   s=np.array([r["s"] for r in rows]), status=status, stops=stops,
+    return Curve2p(system=sysm, kind=kind, params=params, bounds=((lo1, hi1), (lo2, hi2)), periods=meth.periods,
+                   points=orbits, s=np.array([r["s"] for r in rows]), status=status, stops=stops,
                    seconds=time.perf_counter() - t_start,
                    settings={"ds": ds, "ds_min": ds_min, "ds_max": ds_max, "max_steps": max_steps, "theta": theta,
                              "tol": tol, "max_iter": max_iter}, leaps=leaps, _rows=rows)
+
+
+def _record(meth: CurveMethod, pt: Point, step: int, params) -> tuple[dict, PeriodicOrbit]:
+    """A row of :meth:`Curve2p.frame` and the critical orbit of a curve point."""
+    mu = np.asarray(pt.mu, dtype=complex)
+    i_c = int(np.argmin(np.abs(mu + meth.sign)))
+    crit = mu[i_c]
+    others = np.delete(mu, i_c)
+    x, p2 = pt.x0[:meth.n], float(pt.x0[-1])
+    r = {"step": int(step), "s": float(pt.s), params[0]: float(pt.lam), params[1]: p2,
+         "mu_re": float(crit.real), "mu_im": float(crit.imag),
+         "n_unstable_other": int(np.sum(np.abs(others) > 1 + 1e-9)), "g": float(pt.lin.g)}
+    for i, st_ in enumerate(meth.system.states):
+        r[f"x0_{st_}"] = float(x[i])
+    return r, meth.orbit(pt.ctx, pt.w, pt.lam, pt.lin, mu=pt.mu, iterations=pt.iters)

@@ -62,13 +62,13 @@ class Point:
 
     @property
     def mut(self) -> np.ndarray:
-        """The multipliers the tests see: all of a forced orbit's; an autonomous
-        orbit's without its trivial one (the one nearest 1: the flow's direction)."""
+        """The multipliers the tests see (:meth:`OrbitMethod.tested`): all of a
+        forced orbit's; an autonomous orbit's without its trivial one."""
         mu = self._mu
-        if mu is None or not self.meth.autonomous or mu.size == 0 or not np.all(np.isfinite(mu)):
+        if mu is None:
             return mu
         if self._mut is None:        # once per point (the tests ask many times)
-            self._mut = np.delete(mu, int(np.argmin(np.abs(mu - 1.0))))
+            self._mut = self.meth.tested(mu)
         return self._mut
 
     @property
@@ -118,10 +118,15 @@ class Engine:
     bounds : (lo, hi)
     param : str
     show_progress : bool
+    limits : sequence of (cx, lo, hi, name)
+        Further bounds of the continuation, on linear functionals ``cx . x0``
+        of the start vector (the two-parameter curves' second parameter): a
+        step beyond one ends the direction on it, as the parameter's bound.
     """
 
-    def __init__(self, meth, settings: ContinuationSettings, bounds, param: str, show_progress=False):
+    def __init__(self, meth, settings: ContinuationSettings, bounds, param: str, show_progress=False, limits=()):
         self.m = meth
+        self.limits = [(np.asarray(cx, dtype=float), float(a), float(b), str(nm)) for cx, a, b, nm in limits]
         self.st = settings
         self.lo, self.hi = bounds
         self.param = param
@@ -134,11 +139,15 @@ class Engine:
         self._jump = False
         self._best_s = 0.0
         self.near_step = settings.near_step if settings.near_step is not None else float(meth.near_step_default)
-        self.A, self.B = settings.theta / nx, 1.0 - settings.theta
+        # the metric's weights (the method's: theta / nx, or one per entry of x0)
+        self.A, self.B = meth.metric(settings.theta)
+        self._wx = np.ndim(self.A) > 0
         self.show_progress = show_progress
 
     # --- metric ---------------------------------------------------------------
     def dot(self, x1, l1, x2, l2) -> float:
+        if self._wx:
+            return float(np.dot(self.A * x1, x2) + self.B * l1 * l2)
         return float(self.A * np.dot(x1, x2) + self.B * l1 * l2)
 
     def norm(self, x, l) -> float:
@@ -197,9 +206,10 @@ class Engine:
         """``(ctx, w, lam)`` of the method's predictor (None: no fallback)."""
         return self.m.predict(pt.ctx, pt.w, pt.lam, pt.tw, pt.tl, sigma, force=force)
 
-    def step_from(self, pt: Point, sigma: float, anchor: Point | None = None) -> Point:
+    def step_from(self, pt: Point, sigma: float, anchor: Point | None = None, max_iter=None) -> Point:
         """Predictor from ``pt``, corrector on the hyperplane of ``anchor``
-        (default ``pt``) at ``sigma`` from it.  Raises ConvergenceError."""
+        (default ``pt``) at ``sigma`` from it (``max_iter``: the settings'
+        by default).  Raises ConvergenceError."""
         anchor = pt if anchor is None else anchor
         if anchor is pt:
             dsig = sigma
@@ -210,7 +220,7 @@ class Engine:
         row, target = self.row(anchor), self.arc_target(anchor, sigma)
         ctx, w, lam = self.predict(pt, dsig)
         try:
-            ctx, w, lam, lin, it = self.correct(ctx, w, lam, row, target, chord=pt.lin)
+            ctx, w, lam, lin, it = self.correct(ctx, w, lam, row, target, max_iter=max_iter, chord=pt.lin)
         except ConvergenceError:
             # the method's fallback predictor (collocation: an event may cross a
             # boundary inside the corrector: the signature of the predicted orbit)
@@ -230,12 +240,18 @@ class Engine:
         new = Point(self.m, ctx, w, lam, lin, it)
         return self.finish(new, (anchor.tx, anchor.tl))
 
-    def natural(self, pt: Point, lam_target: float) -> Point:
-        """The point at ``lam = lam_target`` near ``pt`` (a bound)."""
-        sig = (lam_target - pt.lam) / pt.tl if abs(pt.tl) > 1e-12 else 0.0
+    def natural(self, pt: Point, lam_target: float, cx=None) -> Point:
+        """The point at ``lam = lam_target`` near ``pt`` (a bound); with
+        ``cx``, the point where ``cx . x0 = lam_target`` instead (a limit)."""
+        if cx is None:
+            sig = (lam_target - pt.lam) / pt.tl if abs(pt.tl) > 1e-12 else 0.0
+            row = (np.zeros(self.m.nx), 1.0)
+        else:
+            rate = float(cx @ pt.tx)
+            sig = (lam_target - float(cx @ pt.x0)) / rate if abs(rate) > 1e-12 else 0.0
+            row = (np.asarray(cx, dtype=float), 0.0)
         ctx, w, lam = self.predict(pt, sig)
-        row = (np.zeros(self.m.nx), 1.0)
-        ctx, w, lam, lin, it = self.correct(ctx, w, lam_target, row, lam_target)
+        ctx, w, lam, lin, it = self.correct(ctx, w, lam_target if cx is None else lam, row, lam_target)
         ok, ctx2, w2 = self.m.accept(ctx, w, lam, lin)
         if not ok:
             ctx, w, lam, lin, it = self.correct(ctx2, w2, lam, row, lam_target)
@@ -914,18 +930,35 @@ def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store,
                         except (ConvergenceError, np.linalg.LinAlgError, ValueError):
                             edge = None
                 if edge is None:
-                    if ds_ <= st.ds_min * 1.0001:
+                    if ds_ > st.ds_min * 1.0001:
+                        ds_ = max(0.5 * ds_, st.ds_min)
+                        continue
+                    leapt = _leap(eng, cur, st) if eng.m.leap_kinks else None
+                    if leapt is None:
                         h["reason"] = Stop.CORRECTOR_FAILED.value
                         h["message"] = (f"corrector failed at {eng.param} = {cur.lam:.10g} with the step shrunk to "
                                        f"ds_min = {st.ds_min:g} ({exc})")
                         break
-                    ds_ = max(0.5 * ds_, st.ds_min)
-                    continue
-                new = edge
+                    new, ds_ = leapt
+                    h.setdefault("leaps", []).append(cur)
+                else:
+                    new = edge
             turned, last_bad = 0, None
             sigma = ds_
             out_of = new.lam < lo or new.lam > hi
-            if edge is not None:
+            lim = None if (out_of or edge is not None) else _beyond(eng, new)
+            if lim is not None:
+                # another bounded functional (limits): the point on its bound ends the direction
+                cx, level, nm = lim
+                try:
+                    new = eng.natural(cur, level, cx=cx)
+                except (ConvergenceError, np.linalg.LinAlgError, ValueError):
+                    h["reason"] = Stop.BOUND.value       # the last point inside is the end
+                    h["message"] = f"{nm} = {level:.10g} (the point on it not found)"
+                    break
+                edge, out_of = new, True
+                sigma = eng.norm(new.x0 - cur.x0, new.lam - cur.lam)
+            elif edge is not None:
                 out_of = True
                 # the chord's length: the point on the bound need not lie ahead along cur's
                 # tangent (a corrector at fixed parameter may land off the predictor's line)
@@ -964,7 +997,7 @@ def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store,
                 break
             if out_of:
                 h["reason"] = Stop.BOUND.value
-                h["message"] = f"{eng.param} = {new.lam:.10g}"
+                h["message"] = f"{lim[2]} = {lim[1]:.10g}" if lim is not None else f"{eng.param} = {new.lam:.10g}"
                 break
             if st.closed_loop and n_done >= 3:
                 dist = eng.norm(new.x0 - start.x0, new.lam - start.lam)
@@ -994,6 +1027,28 @@ def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store,
     finally:
         if bar is not None:
             bar.close()
+
+
+def _leap(eng: Engine, cur: Point, st):
+    """``(point, step)`` of the first longer step that converges from ``cur``
+    (:attr:`OrbitMethod.leap_kinks`), or None."""
+    for hl in st.ds_min * np.array([30.0, 300.0, 3000.0, 30000.0]):
+        if hl > st.ds_max:
+            break
+        try:
+            return eng.step_from(cur, float(hl), max_iter=25), float(hl)
+        except (ConvergenceError, np.linalg.LinAlgError, ValueError):
+            continue
+    return None
+
+
+def _beyond(eng: Engine, pt: Point):
+    """``(cx, level, name)`` of the first limit (:class:`Engine` ``limits``) ``pt`` lies beyond, or None."""
+    for cx, a, b, nm in eng.limits:
+        v = float(cx @ pt.x0)
+        if v < a or v > b:
+            return cx, (b if v > b else a), nm
+    return None
 
 
 def step_cap(eng: Engine, pt: Point) -> float:

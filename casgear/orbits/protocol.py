@@ -268,7 +268,9 @@ class OrbitMethod(ABC):
     name : str
         The method's name (``orbit.method``).
     nx : int
-        States.
+        The length of ``x0``, the start vector the arclength metric sees: the
+        states (the two-parameter curves' method counts its second parameter
+        too, :mod:`casgear.orbits.codim2`).
     supports_chord : bool
         :meth:`Linearisation.matrix` and a cheap :meth:`residual` make the
         quasi-Newton (Broyden) corrector worth it.
@@ -280,12 +282,19 @@ class OrbitMethod(ABC):
     near_step_default : float
         The continuation's ``near_step`` when the settings leave it None
         (a relative parameter step cap near the unit circle; 0: none).
+    leap_kinks : bool
+        Where the corrector fails down to ``ds_min``, the engine tries one
+        longer step (30, 300, 3000, 30000 ``ds_min``, at most ``ds_max``)
+        before it stops: a piecewise-smooth map (the RK4 map across a contact
+        change passing a stage) may have no solution next to its kink; the
+        gap is recorded (``leaps``).  Default False (a branch stops there).
     """
 
     name: str = "?"
     supports_chord: bool = False
     short_step: float = 0.0
     near_step_default: float = 0.0
+    leap_kinks: bool = False
 
     def __init__(self, system, p, *, index: int | None, periods: int, cycle0: int, settings,
                  autonomous: bool = False):
@@ -297,6 +306,23 @@ class OrbitMethod(ABC):
         self.settings = settings
         self.autonomous = bool(autonomous)
         self.nx = system.nx
+
+    def metric(self, theta: float):
+        """``(A, B)`` of the arclength metric ``A . (x1 * x2) + B l1 l2`` on
+        ``(x0, lam)``: ``A = theta / nx`` (a number, or one weight per entry of
+        ``x0``), ``B = 1 - theta`` (docs/continuation.md).  The two-parameter
+        curves weight their second parameter as the first."""
+        return theta / self.nx, 1.0 - theta
+
+    def tested(self, mu: np.ndarray) -> np.ndarray:
+        """The multipliers the engine's crossing tests and step control see
+        (:attr:`casgear.orbits.engine.Point.mut`): a forced orbit's all; an
+        autonomous orbit's without its trivial one (the one nearest 1, the
+        flow's direction).  A curve of bifurcations returns none (its
+        critical multiplier is on the unit circle by construction)."""
+        if not self.autonomous or mu.size == 0 or not np.all(np.isfinite(mu)):
+            return mu
+        return np.delete(mu, int(np.argmin(np.abs(mu - 1.0))))
 
     def short_step_for(self, ctx) -> float:
         """:attr:`short_step` for a context (collocation: only where it has events)."""

@@ -459,8 +459,9 @@ class _Phase:
 class _Sweep:
     """The segments evaluated at one point: ends, Jacobians, parameter columns."""
 
-    def __init__(self, starts, ends, Js, Bs, Cs):
+    def __init__(self, starts, ends, Js, Bs, Cs, Es=()):
         self.starts, self.ends, self.Js, self.Bs, self.Cs = starts, ends, Js, Bs, Cs
+        self.Es = list(Es)        # further parameter columns per segment (sweep_at's cols)
 
 
 class _SingleLin(CondensedLinearisation):
@@ -781,13 +782,14 @@ class ShootingMethod(OrbitMethod):
         return np.asarray(w[:self.nx], dtype=float)
 
     # --- evaluation -------------------------------------------------------------
-    def _sweep(self, X, pa, tangent: bool) -> _Sweep:
+    def _sweep(self, X, pa, tangent: bool, cols=()) -> _Sweep:
         nx, m = self.nx, self.m
         I = np.eye(nx)
         multiple = self.multiple
         starts = [X[0] if multiple else X]
-        ends, Js, Bs, Cs = [], [], [], []
-        need_p = bool(self._cols)
+        ends, Js, Bs, Cs, Es = [], [], [], [], []
+        cols = list(cols)
+        need_p = bool(self._cols) or bool(cols)
         xj = starts[0]
         zero = np.zeros(nx)
         for j in range(m):
@@ -802,6 +804,8 @@ class ShootingMethod(OrbitMethod):
                 e, A, B = self.seg_pm.advance_tangent_p(xj, pa, cycle0=c)
                 Bs.append(B[:, self._cols[0]] if self.index is not None else zero)
                 Cs.append(B[:, -1] if self.autonomous else zero)
+                if cols:
+                    Es.append(B[:, cols])
             else:
                 e, A = self.seg_pm.advance_tangent(xj, I, pa, cycle0=c)
                 Bs.append(zero)
@@ -815,7 +819,7 @@ class ShootingMethod(OrbitMethod):
                 xj = e
                 if j < m - 1:
                     starts.append(e)
-        return _Sweep(np.asarray(starts), np.asarray(ends), Js, Bs, Cs)
+        return _Sweep(np.asarray(starts), np.asarray(ends), Js, Bs, Cs, Es)
 
     def linearize(self, ctx, w, lam) -> Linearisation:
         self.check_lam(lam)
@@ -850,6 +854,45 @@ class ShootingMethod(OrbitMethod):
         if self.autonomous:
             F = np.append(F, ctx.residual(x0))
         return F, xs
+
+    # --- the map at a full parameter vector (two-parameter curves) ------------------
+    def _forced_single(self, what: str) -> None:
+        if self.multiple or self.autonomous:
+            raise InputError(f"{what}: single shooting of a forced orbit only (settings {self.settings.name}, "
+                             f"autonomous {self.autonomous})")
+
+    def sweep_at(self, x0, p, cols=()) -> tuple[Linearisation, np.ndarray]:
+        """The single-shooting linearisation at ``x0`` and a *full* parameter
+        vector ``p`` (not ``p_at(lam)``: every parameter may differ from
+        ``p_base``), and ``d x_end / d p[cols]`` ``(nx, len(cols))`` chained
+        over the ``k`` periods from the same compiled state-and-parameter
+        tangent calls.  The map and tangents the two-parameter curves use
+        (:mod:`casgear.orbits.codim2`); ``lin.Pl`` is the column of ``index``.
+        Raises ConvergenceError where the map diverges."""
+        self._forced_single("sweep_at")
+        x = np.asarray(x0, dtype=float)
+        if not np.all(np.isfinite(x)):
+            raise ConvergenceError("shooting: non-finite state")
+        sw = self._sweep(x, np.asarray(p, dtype=float), True, cols=cols)
+        lin = _SingleLin(self, x, sw, None)
+        Pc = np.zeros((self.nx, len(sw.Es[0]) if sw.Es else 0))
+        for J, E in zip(sw.Js, sw.Es):
+            Pc = J @ Pc + E
+        return lin, Pc
+
+    def tangent_apply(self, x0, p, v) -> np.ndarray:
+        """``M(x0; p) v``: the ``k``-period tangent map at a full parameter
+        vector applied to one vector (one tangent direction through the
+        compiled loop, :meth:`PeriodMap.advance_tangent`)."""
+        self._forced_single("tangent_apply")
+        x = np.asarray(x0, dtype=float)
+        v = np.asarray(v, dtype=float)
+        p = np.asarray(p, dtype=float)
+        for j in range(self.m):
+            x, v = self.seg_pm.advance_tangent(x, v, p, cycle0=self.c0 + j)
+            if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
+                raise ConvergenceError(f"shooting: the RK4 map diverged (segment {j})")
+        return v
 
     def predict(self, ctx, w, lam, tw, tl, sigma, *, force=False):
         if force:
