@@ -468,8 +468,11 @@ def continuation_2p(point, params: Sequence[str], bounds, *, kind: str | None = 
         halves[d] = h
         stop = Stop(h["reason"])
         if stop == Stop.CORRECTOR_FAILED:
-            stops[name] = h["message"]
-            status = Status("not-converged", f"{name}: {h['message']}")
+            last = h["pts"][-1] if h["pts"] else start
+            why = h["message"].split(" (", 1)[1][:-1] if " (" in h["message"] else h["message"]
+            stops[name] = (f"corrector failed at {params[0]} = {last.lam:.8g}, {params[1]} = {last.x0[-1]:.8g} "
+                           f"({why})")
+            status = Status("not-converged", f"{name}: {stops[name]}")
         else:
             stops[name] = stop.value
         if stop == Stop.CLOSED_LOOP:
