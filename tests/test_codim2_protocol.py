@@ -174,3 +174,23 @@ def test_codim2_has_no_corrector_tangent_or_step_loop_of_its_own():
               {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
     assert "casgear.orbits.shooting" not in imports and "casgear.solve.simulation" not in imports
     assert issubclass(codim2.CurveMethod, OrbitMethod)
+
+
+def test_curve_table_save_and_metadata(damped_pd, tmp_path):
+    """The table's columns (as before the protocol), values() and the saved parquet with its metadata."""
+    import pandas as pd
+
+    from casgear.io import read_table
+
+    s, curve = damped_pd
+    f = curve.frame()
+    assert list(f.columns) == ["kind", "step", "s", "delta", "epsilon", "mu_re", "mu_im", "n_unstable_other", "g",
+                               "x0_x", "x0_v"]
+    assert np.array_equal(curve.values, f[["delta", "epsilon"]].to_numpy())
+    assert np.all(np.diff(curve.s) > 0) and curve.s[f.index[f["step"] == 0][0]] <= 0.0
+    assert all(o.method == "shooting" and o.extra["codim2"] == "period-doubling" for o in curve.points)
+    df, meta = read_table(curve.save(tmp_path / "curve.parquet"))
+    pd.testing.assert_frame_equal(df.reset_index(drop=True), f.reset_index(drop=True))
+    c2 = meta["codim2"]
+    assert c2["kind"] == "period-doubling" and c2["params"] == ["delta", "epsilon"] and c2["status"] == "ok"
+    assert c2["integrator"]["steps_per_period"] == 512

@@ -163,7 +163,7 @@ class Curve2p:
             "kind": self.kind, "params": list(self.params), "bounds": [list(b) for b in self.bounds],
             "periods": int(self.periods), "status": self.status.code, "message": self.status.message,
             "stops": dict(self.stops), "seconds": float(self.seconds), "settings": dict(self.settings),
-            "integrator": o.integrator.as_dict() if o is not None and hasattr(o.integrator, "as_dict") else None,
+            "integrator": o.integrator.as_dict() if o is not None else None,
             "p": [float(v) for v in o.p] if o is not None else None})
 
     def save(self, path) -> Any:

@@ -134,7 +134,6 @@ class Engine:
         # them fails in the corrector instead of crossing them
         plo, phi = meth.system.param_bounds.get(param, (-math.inf, math.inf))
         self.at_limit = (self.lo <= plo, self.hi >= phi)
-        nx = meth.nx
         self._sb = 1.0
         self._jump = False
         self._best_s = 0.0
