@@ -47,12 +47,16 @@ def _kappa(M, lam):
     return complex(w[i]), 1.0 / abs(np.vdot(l_, r))
 
 
-def _check_multipliers(curve, sysm, crit):
-    """Every curve point's orbit solved again by find_orbit: a multiplier ``crit`` within the bound."""
+def _check_multipliers(curve, sysm, crit, rows=None):
+    """Every curve point's (or the ``rows``') orbit solved again by find_orbit: a multiplier
+    ``crit`` within the bound."""
     f = curve.frame()
     assert len(f) >= 5
+    pts = curve.points
+    if rows is not None:
+        f, pts = f.iloc[rows], [pts[i] for i in rows]
     worst = 0.0
-    for row, orb in zip(f.itertuples(), curve.points):
+    for row, orb in zip(f.itertuples(), pts):
         p = dict(zip(sysm.params, orb.p))
         o = find_orbit(sysm, p, x0=orb.x0, integrator=orb.integrator, estimate_accuracy=False, checks=False)
         assert o.ok, o.status
@@ -194,3 +198,26 @@ def test_curve_table_save_and_metadata(damped_pd, tmp_path):
     c2 = meta["codim2"]
     assert c2["kind"] == "period-doubling" and c2["params"] == ["delta", "epsilon"] and c2["status"] == "ok"
     assert c2["integrator"]["steps_per_period"] == 512
+
+
+def test_leaps_over_the_kinks_of_a_rough_map():
+    """On the dead zone's RK4 map of 64 steps per period the PD curve meets kinks of the map
+    (contact changes crossing stage times: the test function jumps, the corrector finds no
+    point just beyond): the engine leaps over them (``CurveMethod.leap_kinks``), reports
+    them, and reaches the bound; the points on either side of every leap are period
+    doublings within the bound."""
+    s = deadzone_oscillator(zeta=0.05, F_m=0.1, F_a=0.1, b=0.5, omega=0.4875644024746648)
+    o = find_orbit(s, {"omega": 0.4875644024746648}, x0=[0.9803067004580863, 0.42526040289617634],
+                   integrator=RK4(steps_per_period=64), estimate_accuracy=False)
+    c = continuation_2p(o, ("omega", "F_a"), ((0.38, 0.7), (0.02, 0.3)), kind="period-doubling", ds=0.01,
+                        direction="backward")
+    assert c.ok and c.stops == {"backward": "bound"}, c.stops
+    assert c.values[0, 0] == pytest.approx(0.38, abs=1e-12)
+    assert len(c.leaps) >= 1
+    vals = c.values
+    near = set()
+    for p1, p2 in c.leaps:
+        i = int(np.argmin(np.hypot(vals[:, 0] - p1, vals[:, 1] - p2)))
+        assert np.hypot(vals[i, 0] - p1, vals[i, 1] - p2) <= 1e-12     # a leap starts at a curve point
+        near |= {max(i - 1, 0), i}                                        # it and the point beyond it
+    _check_multipliers(c, s, -1.0, rows=sorted(near | set(range(0, len(vals), 20))))
