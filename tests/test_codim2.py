@@ -81,3 +81,20 @@ def test_codim2_inputs():
         continuation_2p(o, ("delta", "epsilon"), ((0.3, 1), (0, 1)), kind="fold")
     with pytest.raises(InputError, match="point"):
         continuation_2p("orbit", ("delta", "epsilon"), ((0, 1), (0, 1)), kind="fold")
+
+
+def test_a_curve_cut_by_max_steps_is_not_ok():
+    """A direction that ends on the step budget before a bound is incomplete
+    (issue 17.4): status not-converged, its stop says max-steps, as a Branch."""
+    s = mathieu(delta=0.25, epsilon=0.1, zeta=0.0)
+    eps = 0.1
+    o = find_orbit(s, {"delta": mt.tongue_series(eps, -1, order=3), "epsilon": eps, "zeta": 0.0}, x0=[0.0, 0.0],
+                   integrator=MAP, estimate_accuracy=False)
+    c = continuation_2p(o, ("delta", "epsilon"), ((0.0, 0.6), (0.005, 0.4)), kind="period-doubling", ds=0.02,
+                        max_steps=2)
+    assert not c.ok
+    assert c.status.code == "not-converged"
+    assert "max-steps" in c.stops.values()
+    assert "max_steps" in c.status.message
+    full = continuation_2p(o, ("delta", "epsilon"), ((0.0, 0.6), (0.005, 0.4)), kind="period-doubling", ds=0.02)
+    assert full.ok and set(full.stops.values()) == {"bound"}

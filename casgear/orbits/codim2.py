@@ -387,7 +387,8 @@ def continuation_2p(point, params: Sequence[str], bounds, *, kind: str | None = 
     -------
     Curve2p
         ``status`` ``not-converged`` when a direction stopped on a failing
-        corrector (``stops`` says where).
+        corrector or ran out of ``max_steps`` before a bound (``stops`` says
+        where), as :class:`~casgear.orbits.Branch`.
 
     Raises
     ------
@@ -475,6 +476,9 @@ def continuation_2p(point, params: Sequence[str], bounds, *, kind: str | None = 
             status = Status("not-converged", f"{name}: {stops[name]}")
         else:
             stops[name] = stop.value
+            if not stop.complete and status.ok:
+                # the step budget ran out before a bound: the curve is incomplete (as a Branch)
+                status = Status("not-converged", f"{name}: {h['message'] or stop.value}")
         if stop == Stop.CLOSED_LOOP:
             break
     pts = list(reversed(halves.get(-1, {"pts": []})["pts"])) + [start] + halves.get(1, {"pts": []})["pts"]
