@@ -98,6 +98,31 @@ def _step(signal, sideband_order) -> int:
     return int(s)
 
 
+def _masks(M: int, zr: int, s: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(mesh, regular)`` masks of the ``M // 2 + 1`` one-sided orders ``m = k z_r + n`` (module
+    docstring); ``mesh | low`` is the residual's removed part.  Cached per ``(M, z_r, s)``: the
+    same for every signal of a map."""
+    key = (int(M), int(zr), int(s))
+    got = _MASKS.get(key)
+    if got is None:
+        m = np.arange(M // 2 + 1)
+        k = np.rint(m / zr).astype(int)
+        n = m - k * zr
+        mesh = (k >= 1) & (n == 0)
+        low = (m >= 1) & (m <= s)
+        regular = mesh | low | ((k >= 1) & (np.abs(n) == s))
+        got = (mesh, regular, mesh | low)
+        for a in got:
+            a.flags.writeable = False
+        if len(_MASKS) > 64:
+            _MASKS.clear()
+        _MASKS[key] = got
+    return got
+
+
+_MASKS: dict = {}
+
+
 def split_signal(signal, *, sideband_order: int | None = None) -> dict[str, np.ndarray]:
     """The mean-free raw TSA and its ``regular``, ``difference`` and
     ``residual`` parts (module docstring), each ``(M,)``, plus ``mesh``
@@ -108,25 +133,26 @@ def split_signal(signal, *, sideband_order: int | None = None) -> dict[str, np.n
     s = _step(signal, sideband_order)
     X = np.fft.rfft(x)
     X[0] = 0.0
-    m = np.arange(X.size)
-    k = np.rint(m / zr).astype(int)
-    n = m - k * zr
-    mesh = (k >= 1) & (n == 0)
-    low = (m >= 1) & (m <= s)
-    regular = mesh | low | ((k >= 1) & (np.abs(n) == s))
+    mesh, regular, removed = _masks(M, zr, s)
     amp = np.abs(X) * 2.0 / M
     if M % 2 == 0:
         amp[-1] /= 2.0
-    return {"raw": np.fft.irfft(X, n=M),
-            "regular": np.fft.irfft(np.where(regular, X, 0), n=M),
-            "difference": np.fft.irfft(np.where(regular, 0, X), n=M),
-            "residual": np.fft.irfft(np.where(mesh | low, 0, X), n=M),
-            "mesh": amp[mesh], "amplitude": amp}
+    # the four inverse transforms in one call (pocketfft runs them row by row: the same values)
+    raw, reg, diff, res = np.fft.irfft(np.stack([X, np.where(regular, X, 0), np.where(regular, 0, X),
+                                                 np.where(removed, 0, X)]), n=M, axis=-1)
+    return {"raw": raw, "regular": reg, "difference": diff, "residual": res, "mesh": amp[mesh], "amplitude": amp}
 
 
-def _moment(v: np.ndarray, p: int) -> float:
+def _moments(v: np.ndarray, top: int) -> tuple[float, ...]:
+    """Central moments ``(m_2, m_4, ..., m_top)`` of ``v`` (``top`` even), from one centring and
+    products of ``c^2`` (equal to ``mean(c ** p)`` to round-off: a few ulp of each power)."""
     c = v - v.mean()
-    return float(np.mean(c ** p))
+    c2 = c * c
+    out, cp = [float(np.mean(c2))], c2
+    for _ in range(4, top + 1, 2):
+        cp = cp * c2
+        out.append(float(np.mean(cp)))
+    return tuple(out)
 
 
 def _ratio(num: float, den: float, level: float, scale: float) -> float:
@@ -144,25 +170,26 @@ def indicator_values(signal, *, reference: Sequence[Any] = (), sideband_order: i
     x, d, r, y = parts["raw"], parts["difference"], parts["residual"], parts["regular"]
     zr = int(signal.teeth_ring)
     s = _step(signal, sideband_order)
-    m2x = _moment(x, 2)
+    m2x, m4x = _moments(x, 4)
     rms = float(np.sqrt(m2x))
-    m2d = _moment(d, 2)
-    ref_var = [_moment(split_signal(ref, sideband_order=sideband_order)["residual"], 2) for ref in reference]
-    var_run = float(np.mean(ref_var + [_moment(r, 2)]))
+    m2d, m4d, m6d, m8d = _moments(d, 8)
+    m2r, m4r = _moments(r, 4)
+    ref_var = [_moments(split_signal(ref, sideband_order=sideband_order)["residual"], 2)[0] for ref in reference]
+    var_run = float(np.mean(ref_var + [m2r]))
     amp = parts["amplitude"]
     big = float(amp.sum())                       # the amplitude scale of the whole signal
     rd, rr = float(np.sqrt(m2d)), float(np.sqrt(var_run))
-    ry = float(np.sqrt(_moment(y, 2)))
+    ry = float(np.sqrt(_moments(y, 2)[0]))
     mesh = float(parts["mesh"].sum())
     return {
         "rms": rms,
         "crest": _ratio(float(np.max(np.abs(x - x.mean()))), rms, rms, big),
-        "kurtosis": _ratio(_moment(x, 4), m2x ** 2, rms, big),
+        "kurtosis": _ratio(m4x, m2x ** 2, rms, big),
         "fm0": _ratio(float(x.max() - x.min()), mesh, mesh, big),
-        "fm4": _ratio(_moment(d, 4), m2d ** 2, rd, big),
-        "na4": _ratio(_moment(r, 4), var_run ** 2, rr, big),
-        "m6a": _ratio(_moment(d, 6), m2d ** 3, rd, big),
-        "m8a": _ratio(_moment(d, 8), m2d ** 4, rd, big),
+        "fm4": _ratio(m4d, m2d ** 2, rd, big),
+        "na4": _ratio(m4r, var_run ** 2, rr, big),
+        "m6a": _ratio(m6d, m2d ** 3, rd, big),
+        "m8a": _ratio(m8d, m2d ** 4, rd, big),
         "er": _ratio(rd, ry, ry, big),
         "slf": _ratio(float(amp[zr - s] + (amp[zr + s] if zr + s < amp.size else 0.0)), rms, rms, big),
     }
