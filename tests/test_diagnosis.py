@@ -194,3 +194,28 @@ def test_fault_orders_follow_the_chipped_gear():
     o, words = fault_orders(new, FaultPeriod("planet", 1, 25, "z_p"))
     assert o == pytest.approx(71 / 25) and "z_r / z_p" in words
     assert fault_orders(new, FaultPeriod("sun", None, 21, "z_s"))[0] == pytest.approx(4 * 71 / 21)
+
+
+@pytest.mark.parametrize("periods", [1, 4])
+def test_orbit_signal_is_its_outputs_averaged_and_rolled(health, periods):
+    # an orbit's forces, DTE and contact in sensor_signal (built from the one-period outputs by
+    # contiguous copies) equal the public mesh_forces outputs over the signal period, averaged over
+    # its revolutions and rolled to theta = 0 (the general path), exactly; periods = 4 on the 54-tooth
+    # ring: a signal period of lcm(4, 54) = 108 mesh cycles, two revolutions
+    from casgear.diagnosis import mesh_forces
+
+    s, orb = health
+    if periods > 1:
+        orb = find_orbit(s, P, periods=periods, x0=orb.x0, estimate_accuracy=False)
+        assert orb.ok
+    sig = sensor_signal(s, orb)
+    phi, out, _, kind = mesh_forces(s, orb)
+    S, zr = sig.samples_per_mesh, 54
+    M = S * zr
+    R = phi.size // M
+    assert kind == "orbit" and sig.revolutions == R == (1 if periods == 1 else 2)
+    first = int(round(phi[0] * S)) % M
+    for name, v in {**sig.forces, **sig.dte_m}.items():
+        np.testing.assert_array_equal(v, np.roll(out[name].reshape(R, M).mean(axis=0), first))
+    for name, v in sig.contact.items():
+        np.testing.assert_array_equal(v, np.roll(out[name][:M], first))

@@ -84,6 +84,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from collections.abc import Mapping as _AbcMapping
 from typing import Any, Mapping
 
 import numpy as np
@@ -453,11 +454,36 @@ def _resample(system, p: np.ndarray, tau: np.ndarray, X: np.ndarray, S: int):
     return t, Xu
 
 
-def _periodic(system, tau, X, p, k: int, T: float, samples_per_mesh, zr: int):
+class _Repeated(_AbcMapping):
+    """The outputs of one orbit period (``P`` samples) repeated over the signal period (``n``
+    samples, a multiple of ``P``), sample ``i`` the period's ``(start + i) mod P``; built on
+    access by contiguous copies (:func:`sensor_signal` reads only the outputs it uses, and
+    :meth:`rolled` builds the TSA of one revolution rolled to ``theta = 0`` in one go: the same
+    values as gathering and rolling)."""
+
+    def __init__(self, base: dict, start: int, n: int):
+        self.base, self.start, self.n = base, int(start), int(n)
+
+    def rolled(self, name, shift: int) -> np.ndarray:
+        """``np.roll(self[name], shift)``."""
+        v = self.base[name]
+        return np.resize(np.roll(v, -((self.start - shift) % v.size)), self.n)
+
+    def __getitem__(self, name):
+        return self.rolled(name, 0)
+
+    def __iter__(self):
+        return iter(self.base)
+
+    def __len__(self):
+        return len(self.base)
+
+
+def _periodic(system, tau, X, p, k: int, T: float, samples_per_mesh, zr: int, lazy: bool = False):
     """:func:`mesh_forces` of one period (``k`` base periods) of a periodic motion, ``(tau, X)`` its
     dense record from a whole base cycle to one period later: resampled on the phases ``j / S`` when
     its grid is not that one, the outputs of that period repeated over the signal period
-    ``lcm(k, z_r)``."""
+    ``lcm(k, z_r)`` (``lazy``: as a :class:`_Repeated`, gathered on access)."""
     if samples_per_mesh is None:
         try:
             S = _uniform(tau, T, "orbit")
@@ -480,9 +506,9 @@ def _periodic(system, tau, X, p, k: int, T: float, samples_per_mesh, zr: int):
     L = k * zr // math.gcd(k, zr)                # signal period (mesh cycles)
     # absolute cycles 0..L: the orbit's sample at phase phi is at index ((phi - c0) mod k) * S
     j = np.arange(L * S)
-    idx = (j - c0 * S) % (k * S)
     phi = j / S
-    return phi, {n: v[idx] for n, v in out.items()}, p, "orbit"
+    rep = _Repeated(out, (-c0 * S) % (k * S), L * S)
+    return phi, (rep if lazy else {n: rep[n] for n in out}), p, "orbit"
 
 
 @dataclass(frozen=True, eq=False)
@@ -542,6 +568,11 @@ def mesh_forces(system, source, *, samples_per_mesh: int | None = None, revoluti
         Orbit only: resample to ``S`` points per mesh cycle (default: the
         orbit's own RK4 steps when uniform, else 256).
     """
+    return _mesh_forces(system, source, samples_per_mesh=samples_per_mesh, revolutions=revolutions)
+
+
+def _mesh_forces(system, source, *, samples_per_mesh: int | None = None, revolutions: int = 1, lazy: bool = False):
+    """:func:`mesh_forces`; ``lazy``: an orbit's outputs as a :class:`_Repeated` (gathered on access)."""
     gs = gear_set(system)
     zr = int(gs["teeth_ring"])
     if isinstance(source, PeriodicRecord):
@@ -549,7 +580,7 @@ def mesh_forces(system, source, *, samples_per_mesh: int | None = None, revoluti
             raise InputError(f"source: a record of system {source.system.name!r}, not of {system.name!r}")
         k = int(source.periods)
         return _periodic(system, source.tau, source.X, np.asarray(source.p, dtype=float), k,
-                         float(source.period) / k, samples_per_mesh, zr)
+                         float(source.period) / k, samples_per_mesh, zr, lazy)
     if hasattr(source, "periods") and hasattr(source, "dense") and hasattr(source, "x0"):  # PeriodicOrbit
         if not getattr(source, "ok", False):
             raise InputError(f"source: the periodic orbit did not converge (status {source.status.code}); "
@@ -559,7 +590,7 @@ def mesh_forces(system, source, *, samples_per_mesh: int | None = None, revoluti
         k = int(source.periods)
         tau, X = source.dense()
         return _periodic(system, tau, X, np.asarray(source.p, dtype=float), k, float(source.period) / k,
-                         samples_per_mesh, zr)
+                         samples_per_mesh, zr, lazy)
     if hasattr(source, "tau") and hasattr(source, "X") and hasattr(source, "section"):  # Solution
         if source.X is None or source.tau is None:
             raise InputError("source: a Solution without dense output; simulate(..., dense=True)")
@@ -681,17 +712,32 @@ def sensor_signal(system, source, *, sensor: str = "ring", sensor_angle: float =
     zs, zr, n = int(gs["teeth_sun"]), int(gs["teeth_ring"]), int(gs["n_planets"])
     psi = np.asarray(gs["planet_angles_rad"], dtype=float)
 
-    phi, out, p, kind = mesh_forces(system, source, samples_per_mesh=samples_per_mesh, revolutions=revolutions)
+    phi, out, p, kind = _mesh_forces(system, source, samples_per_mesh=samples_per_mesh, revolutions=revolutions,
+                                     lazy=True)
     S = int(round(1.0 / (phi[1] - phi[0])))
     M = S * zr
     forces, dte, R = {}, {}, 1
+    first = int(round(phi[0] * S)) % M
+    if isinstance(out, _Repeated) and phi.size == M:
+        # one revolution (the orbit's signal period is z_r mesh cycles): its TSA is the record itself
+        # (the mean of one row), rolled to theta = 0: built by contiguous copies (_Repeated.rolled)
+        def tsa(name):
+            return out.rolled(name, first)
+        roll = tsa
+    else:
+        def tsa(name):
+            nonlocal R
+            v, R = _tsa(phi, out[name], S, zr)
+            return v
+
+        def roll(name):
+            return np.roll(out[name][:M], first)
     for name in system.output_names:
         if name.startswith("force_") and name.endswith("_N"):
-            forces[name], R = _tsa(phi, out[name], S, zr)
+            forces[name] = tsa(name)
         elif name.startswith("dte_") and name.endswith("_m"):
-            dte[name], _ = _tsa(phi, out[name], S, zr)
-    first = int(round(phi[0] * S)) % M
-    contact = {name: np.roll(out[name][:M], first) for name in system.output_names if name.startswith("contact_")}
+            dte[name] = tsa(name)
+    contact = {name: roll(name) for name in system.output_names if name.startswith("contact_")}
     theta = 2 * np.pi * np.arange(M) / M
     if sensor == "ring":
         # the same for every source of this system and grid: computed once (read-only, shared)
