@@ -575,6 +575,11 @@ class System:
         p = np.asarray(p, dtype=float).ravel()
         if p.size != self.n_params:
             raise InputError(f"System {self.name!r}: parameter vector has {p.size} values, expected {self.n_params}")
+        inf = (-np.inf, np.inf)
+        lo = np.array([self.param_bounds.get(n, inf)[0] for n in self.params], dtype=float)
+        hi = np.array([self.param_bounds.get(n, inf)[1] for n in self.params], dtype=float)
+        if np.all(np.isfinite(p) & (lo <= p) & (p <= hi)):    # the common case in one pass; else name the first
+            return
         for i, name in enumerate(self.params):
             v = p[i]
             unit = self.param_unit(name)
