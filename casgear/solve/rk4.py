@@ -642,7 +642,7 @@ class PeriodMap:
             m = self.steps_per_period * self.period_cycles
             self._s_start = [ca.DM(E[1 + 2 * ns:1 + 3 * ns, (r * self.steps_per_period - 1) % m])
                              for r in range(self.period_cycles)]
-        self._E_phase: dict[int, ca.DM] = {}
+        self._E_phase: dict[int, np.ndarray] = {}
         self._E_cycle: dict[int, ca.DM] = {}
         self._buf: dict[int, Buffered] = {}
 
@@ -659,11 +659,17 @@ class PeriodMap:
         return (f"PeriodMap({self.system.name!r}, steps_per_period={self.steps_per_period}, "
                 f"method={self.method!r}{grid}{ev}, period_cycles={self.period_cycles}{lib})")
 
-    # --- excitation tables as cached DMs (no copy per call) ---------------
-    def _table_phase(self, r: int) -> ca.DM:
+    # --- excitation tables, cached (no copy per call) -----------------------
+    def _table_phase(self, r: int) -> np.ndarray:
+        """The whole table rolled to phase ``r``, flat in CasADi's column-major order: what the
+        buffered calls bind as is (a DM would be built once and then converted to that array by
+        every function it is passed to: ~6 ms per phase and function for the fault model's
+        56 x 4608 table, measured)."""
         if r not in self._E_phase:
             S = self.steps_per_period
-            self._E_phase[r] = ca.DM(np.roll(self._E, -r * S, axis=1))
+            t = np.ascontiguousarray(np.roll(self._E, -r * S, axis=1).ravel(order="F"))
+            t.flags.writeable = False
+            self._E_phase[r] = t
         return self._E_phase[r]
 
     def _table_cycle(self, r: int) -> ca.DM:
