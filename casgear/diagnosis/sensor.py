@@ -467,7 +467,13 @@ class _Repeated(_AbcMapping):
     def rolled(self, name, shift: int) -> np.ndarray:
         """``np.roll(self[name], shift)``."""
         v = self.base[name]
-        return np.resize(np.roll(v, -((self.start - shift) % v.size)), self.n)
+        P = v.size
+        o = (self.start - shift) % P                 # out[i] = v[(o + i) mod P]
+        out = np.empty(self.n, dtype=v.dtype)
+        rows = out.reshape(self.n // P, P)           # the period's copies, each from phase o
+        rows[:, :P - o] = v[o:]
+        rows[:, P - o:] = v[:o]
+        return out
 
     def __getitem__(self, name):
         return self.rolled(name, 0)
