@@ -511,7 +511,8 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
     """Orbits of ``system`` continued along the values ``om`` of ``param``, with each orbit's
     indicators and design outputs (plain dicts: runs in a worker process).
 
-    At each Omega, from the previous orbit: (1) the map is iterated ``2 z_s``
+    At each Omega, from the previous orbit (a period-1 branch: Newton from it first, then
+    (1) where Newton fails): (1) the map is iterated ``2 z_s``
     mesh periods and one orbit period (at least four orbit periods; a stable
     orbit is the attractor, reached from its neighbour at the rate of its
     multipliers) and accepted when it recurs to :data:`RECURRENCE_TOL`,
@@ -572,7 +573,21 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
             continue
         p = system.p({**p_fix, param: float(w)})
         src, how, stable, mu = None, "", False, float("nan")
-        if x is not None:
+        if x is not None and periods == 1:
+            # period 1: Newton from the neighbour first (2-6 one-period iterations, ~4 ms), the
+            # iteration only where it fails: the healthy period-1 orbit is unstable over most of the
+            # range (78 of the 96 found on the default 100-value map, |mu| up to 2.9), where the
+            # iteration (3.5 ms) cannot recur and Newton followed anyway; where it is stable Newton
+            # gives it more exactly (the iteration's orbit is exact to tol / (1 - |mu|))
+            orb = find_orbit(system, p, periods=1, x0=x, cycle0=c, method=newton, estimate_accuracy=False,
+                             checks=False)
+            if orb.ok:
+                src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
+            else:
+                sol, r, _ = _iterate(system, p, periods, x, c, settle)
+                if sol is not None:
+                    src, how, stable = sol, "iterated", True
+        elif x is not None:
             sol, r, _ = _iterate(system, p, periods, x, c, settle)
             if sol is not None:
                 src, how, stable = sol, "iterated", True
