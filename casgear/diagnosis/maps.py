@@ -230,32 +230,42 @@ def _iterate(system, p, periods: int, x0, cycle0: int, transient: int, tol: floa
 
     k = int(periods)
     pm = solver_for(system, None)                         # simulate's own map (the default RK4)
+    pv = system.p_vector(p)
     n0 = _blocks(pm, max(int(transient), 3 * k) + k, k)   # three recurrences at least: two rates
-    probe = simulate(system, p, x0=x0, cycle0=cycle0, transient=0, samples=n0)
-    if not probe.ok or probe.samples.shape[0] < n0:
+
+    def run(x, c, n):
+        """The states after each of ``n`` base periods from ``x`` at cycle ``c`` (what
+        ``simulate(..., transient=0, samples=n)`` samples: the map's ``advance``), None after a
+        divergence."""
+        if x is None:
+            sol = simulate(system, pv, x0=None, cycle0=c, transient=0, samples=n)   # the static state
+            return sol.samples if sol.ok and sol.samples.shape[0] == n else None
+        rows = pm.advance(x, pv, n, cycle0=c)
+        return rows if np.all(np.isfinite(rows)) else None
+
+    smp = run(x0, int(cycle0), n0)
+    if smp is None:
         return None, float("nan"), None
-    smp = probe.samples
     rs = [_recurrence(smp, k, n0 - 1 - j * k) for j in (2, 1, 0)]
-    end = (probe.x_final, int(probe.cycle_final))
+    end = (smp[-1].copy(), int(cycle0) + n0)
     left = int(extend)
     while not rs[-1] <= tol and left >= k and _converging(rs, tol, k, left):
         rate = rs[-1] / rs[-2]
         need = math.ceil(math.log(tol / rs[-1]) / math.log(rate)) + 1   # orbit periods predicted, one spare
         n = min(_blocks(pm, max(need, 2) * k, k), left - left % k)
-        more = simulate(system, p, x0=end[0], cycle0=end[1], transient=0, samples=n)
-        if not more.ok or more.samples.shape[0] < n:
+        more = run(end[0], end[1], n)
+        if more is None:
             return None, float("nan"), None
         left -= n
-        smp = np.vstack([smp[-k:], more.samples])         # the last k states before, then the new ones
+        smp = np.vstack([smp[-k:], more])                 # the last k states before, then the new ones
         rs = [rs[-1], _recurrence(smp, k, smp.shape[0] - 1 - k), _recurrence(smp, k, smp.shape[0] - 1)]
-        end = (more.x_final, int(more.cycle_final))
+        end = (more[-1].copy(), end[1] + n)
     r = rs[-1]
     if not r <= tol:
         return None, r, end
-    tau, X = pm.dense(end[0], p, k, cycle0=end[1])       # the steps of one orbit period, start included
+    tau, X = pm.dense(end[0], pv, k, cycle0=end[1])      # the steps of one orbit period, start included
     if not np.all(np.isfinite(X)):
         return None, float("nan"), None
-    pv = system.p_vector(p)
     return PeriodicRecord(system=system, p=pv, periods=k, period=k * float(pm.period(pv)), tau=tau, X=X,
                           recurrence=r, cycle0=int(end[1])), r, end
 
