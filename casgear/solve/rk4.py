@@ -644,6 +644,7 @@ class PeriodMap:
                              for r in range(self.period_cycles)]
         self._E_phase: dict[int, np.ndarray] = {}
         self._E_cycle: dict[int, ca.DM] = {}
+        self._E_cycle_flat: dict[int, np.ndarray] = {}
         self._buf: dict[int, Buffered] = {}
 
     # --- pickling: ship the library path, rebuild nothing -----------------
@@ -672,7 +673,18 @@ class PeriodMap:
             self._E_phase[r] = t
         return self._E_phase[r]
 
+    def _cycle_table(self, r: int) -> np.ndarray:
+        """Base cycle ``r``'s columns of the table, flat column-major (as :meth:`_table_phase`):
+        what this map's own calls pass."""
+        if r not in self._E_cycle_flat:
+            S = self.steps_per_period
+            t = np.ascontiguousarray(self._E[:, r * S:(r + 1) * S].ravel(order="F"))
+            t.flags.writeable = False
+            self._E_cycle_flat[r] = t
+        return self._E_cycle_flat[r]
+
     def _table_cycle(self, r: int) -> ca.DM:
+        """Base cycle ``r``'s columns of the table as a DM (for callers outside this class)."""
         if r not in self._E_cycle:
             S = self.steps_per_period
             self._E_cycle[r] = ca.DM(np.ascontiguousarray(self._E[:, r * S:(r + 1) * S]))
@@ -760,7 +772,7 @@ class PeriodMap:
             elif left >= pc and pc > 1:
                 X = self._run(self._f["exc"], x, self._s_start[c % pc], self._table_phase(c % pc), pd, c)
             else:
-                X = self._run(self._f["base"], x, self._s_start[c % pc], self._table_cycle(c % pc), pd, c)
+                X = self._run(self._f["base"], x, self._s_start[c % pc], self._cycle_table(c % pc), pd, c)
             k = X.shape[1]
             bad = ~np.all(np.isfinite(X), axis=0)
             if bad.any():
@@ -803,7 +815,7 @@ class PeriodMap:
             if not np.all(np.isfinite(x)):
                 break
             c = cycle0 + i
-            Xi = self._run(self._f["dense"], x, self._s_start[c % pc], self._table_cycle(c % pc), pd, c).T
+            Xi = self._run(self._f["dense"], x, self._s_start[c % pc], self._cycle_table(c % pc), pd, c).T
             X[1 + i * S:1 + (i + 1) * S] = Xi
             x = Xi[-1]
         bad = ~np.all(np.isfinite(X), axis=1)
@@ -827,7 +839,7 @@ class PeriodMap:
             raise InputError(f"Q0: shape {np.shape(Q0)}, must be ({nx}, k) or ({nx},)")
         k = Q0.shape[1]
         r = cycle0 % self.period_cycles
-        E, s0 = self._table_cycle(r), self._s_start[r]
+        E, s0 = self._cycle_table(r), self._s_start[r]
         pd = p
         if k == 1:
             z = self._call(self._f["tangent_1"], np.concatenate([x0, Q0[:, 0]]), s0, E, pd, cycle0)[0].ravel()
@@ -911,7 +923,7 @@ class PeriodMap:
                     x, v = Xo[:nx, -1], vo
                     j += cnt
                     continue
-                z1 = self._call(f1, np.concatenate([x, v]), self._s_start[r], self._table_cycle(r), pd_, r)[0].ravel()
+                z1 = self._call(f1, np.concatenate([x, v]), self._s_start[r], self._cycle_table(r), pd_, r)[0].ravel()
                 v1 = z1[nx:]
                 nv = math.sqrt(float(v1 @ v1))
                 if not (np.all(np.isfinite(z1)) and math.isfinite(nv) and nv > 0):
@@ -973,7 +985,7 @@ class PeriodMap:
             raise InputError(f"B0: shape {B0.shape}, must be ({nx}, {npar})")
         r = cycle0 % self.period_cycles
         z0 = np.concatenate([x0, A0.ravel(order="F"), B0.ravel(order="F")])
-        z = self._call(self._param_tangent(), z0, self._s_start[r], self._table_cycle(r), p, cycle0)[0].ravel()
+        z = self._call(self._param_tangent(), z0, self._s_start[r], self._cycle_table(r), p, cycle0)[0].ravel()
         AB = z[nx:].reshape(nx, nx + npar, order="F")
         return z[:nx], AB[:, :nx], AB[:, nx:]
 
