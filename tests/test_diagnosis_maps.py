@@ -262,3 +262,41 @@ def test_compiled_signal_functions_are_the_interpreted_ones():
         assert g is not f                                     # a compiler is there: the C version runs
         a, b = np.asarray(f.map(n)(*args)), np.asarray(g.map(n)(*args))
         assert np.all(np.isfinite(a)) and np.max(np.abs(a - b)) <= 1e-13 * np.max(np.abs(a))
+
+
+def test_period1_branch_is_newtons_orbit_stable_and_unstable():
+    """The period-1 branch continues by Newton from the neighbour first: at stable (Omega 0.5,
+    0.51, |mu| < 0.5) and unstable values (0.7, 0.9: the healthy period-1 orbit has lost stability
+    there) each record's start state is a fixed point of the one-period map (to Newton's 1e-10
+    relative tolerance, times the map's Lipschitz factor: 1e-8 allowed), and its indicators are
+    the orbit's: a Newton solve polished from that state gives them to far below 1e-6 (the
+    indicators are smooth in the state; another orbit would differ by percents).  At 0.5 it is the
+    stable orbit a cold start finds (coexisting period-1 orbits elsewhere: at 0.51 a cold start
+    lands on another one, twice the RMS)."""
+    from casgear.diagnosis import indicator_values, sensor_signal
+    from casgear.diagnosis.maps import _branch
+    from casgear.model import build_planetary
+    from casgear.orbits import find_orbit
+    from casgear.solve.simulation import solver_for
+    from casgear.spec import load_model
+
+    hs = build_planetary(load_model("paper-health"))
+    pm = solver_for(hs, None)
+    om = np.array([0.5, 0.51, 0.7, 0.9])
+    recs = _branch(hs, 1, om, {"backlash": 2.0}, {}, "", False)
+    assert all(r["ok"] for r in recs)
+    assert [r["how"] for r in recs[1:]] == ["newton"] * 3
+    for w, r in zip(om, recs):
+        p = hs.p({"omega": float(w), "backlash": 2.0})
+        x0 = r["x0"]
+        x1 = pm.advance(x0, p, 1, cycle0=r["cycle0"])[-1]
+        assert np.max(np.abs(x1 - x0)) <= 1e-8 * (1 + np.max(np.abs(x0))), w
+        orb = find_orbit(hs, p, x0=x0, cycle0=r["cycle0"], estimate_accuracy=False)
+        assert orb.ok
+        ref = indicator_values(sensor_signal(hs, orb))
+        for k, v in ref.items():
+            assert r["values"][k] == pytest.approx(v, rel=1e-6), (w, k)
+    cold = find_orbit(hs, {"omega": 0.5, "backlash": 2.0}, estimate_accuracy=False)
+    assert np.max(np.abs(cold.x0 - recs[0]["x0"])) <= 1e-8 * (1 + np.max(np.abs(cold.x0)))
+    assert recs[1]["stable"] and recs[1]["mu"] < 0.5
+    assert not recs[2]["stable"] and recs[2]["mu"] > 1 and not recs[3]["stable"]
