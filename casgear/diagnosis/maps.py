@@ -58,9 +58,13 @@ from the carried state (the same records as one run); the chipped depths'
 pieces follow the depth-0 ones, on the sweeps' worker processes one piece
 per idle worker (:func:`_run_map`; the same table as one process).  Cost
 (benchmarks/diagnosis_map.py, docs/benchmarks.md): 100 Omega x 5 depths in
-1.21-1.41 times one brute-force 100-point sweep of the fault model on every
-core (wall and CPU, machine at load 4-5), about one sweep of CPU in one
-process (4.5 times before the shortcuts, on the same machine).
+2.2-2.4 times one brute-force 100-point sweep of the fault model on every
+core by wall time (the sweep on the batch kernel; 2026-12-24, machine at
+load 2-5; the target, one sweep, not met).
+
+The healthy period-1 branch tries Newton from the neighbour before the
+iteration (its orbit is unstable over most of the default range, where the
+iteration cannot recur).
 """
 from __future__ import annotations
 
@@ -230,32 +234,42 @@ def _iterate(system, p, periods: int, x0, cycle0: int, transient: int, tol: floa
 
     k = int(periods)
     pm = solver_for(system, None)                         # simulate's own map (the default RK4)
+    pv = system.p_vector(p)
     n0 = _blocks(pm, max(int(transient), 3 * k) + k, k)   # three recurrences at least: two rates
-    probe = simulate(system, p, x0=x0, cycle0=cycle0, transient=0, samples=n0)
-    if not probe.ok or probe.samples.shape[0] < n0:
+
+    def run(x, c, n):
+        """The states after each of ``n`` base periods from ``x`` at cycle ``c`` (what
+        ``simulate(..., transient=0, samples=n)`` samples: the map's ``advance``), None after a
+        divergence."""
+        if x is None:
+            sol = simulate(system, pv, x0=None, cycle0=c, transient=0, samples=n)   # the static state
+            return sol.samples if sol.ok and sol.samples.shape[0] == n else None
+        rows = pm.advance(x, pv, n, cycle0=c)
+        return rows if np.all(np.isfinite(rows)) else None
+
+    smp = run(x0, int(cycle0), n0)
+    if smp is None:
         return None, float("nan"), None
-    smp = probe.samples
     rs = [_recurrence(smp, k, n0 - 1 - j * k) for j in (2, 1, 0)]
-    end = (probe.x_final, int(probe.cycle_final))
+    end = (smp[-1].copy(), int(cycle0) + n0)
     left = int(extend)
     while not rs[-1] <= tol and left >= k and _converging(rs, tol, k, left):
         rate = rs[-1] / rs[-2]
         need = math.ceil(math.log(tol / rs[-1]) / math.log(rate)) + 1   # orbit periods predicted, one spare
         n = min(_blocks(pm, max(need, 2) * k, k), left - left % k)
-        more = simulate(system, p, x0=end[0], cycle0=end[1], transient=0, samples=n)
-        if not more.ok or more.samples.shape[0] < n:
+        more = run(end[0], end[1], n)
+        if more is None:
             return None, float("nan"), None
         left -= n
-        smp = np.vstack([smp[-k:], more.samples])         # the last k states before, then the new ones
+        smp = np.vstack([smp[-k:], more])                 # the last k states before, then the new ones
         rs = [rs[-1], _recurrence(smp, k, smp.shape[0] - 1 - k), _recurrence(smp, k, smp.shape[0] - 1)]
-        end = (more.x_final, int(more.cycle_final))
+        end = (more[-1].copy(), end[1] + n)
     r = rs[-1]
     if not r <= tol:
         return None, r, end
-    tau, X = pm.dense(end[0], p, k, cycle0=end[1])       # the steps of one orbit period, start included
+    tau, X = pm.dense(end[0], pv, k, cycle0=end[1])      # the steps of one orbit period, start included
     if not np.all(np.isfinite(X)):
         return None, float("nan"), None
-    pv = system.p_vector(p)
     return PeriodicRecord(system=system, p=pv, periods=k, period=k * float(pm.period(pv)), tau=tau, X=X,
                           recurrence=r, cycle0=int(end[1])), r, end
 
@@ -511,7 +525,8 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
     """Orbits of ``system`` continued along the values ``om`` of ``param``, with each orbit's
     indicators and design outputs (plain dicts: runs in a worker process).
 
-    At each Omega, from the previous orbit: (1) the map is iterated ``2 z_s``
+    At each Omega, from the previous orbit (a period-1 branch: Newton from it first, then
+    (1) where Newton fails): (1) the map is iterated ``2 z_s``
     mesh periods and one orbit period (at least four orbit periods; a stable
     orbit is the attractor, reached from its neighbour at the rate of its
     multipliers) and accepted when it recurs to :data:`RECURRENCE_TOL`,
@@ -572,7 +587,21 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
             continue
         p = system.p({**p_fix, param: float(w)})
         src, how, stable, mu = None, "", False, float("nan")
-        if x is not None:
+        if x is not None and periods == 1:
+            # period 1: Newton from the neighbour first (2-6 one-period iterations, ~4 ms), the
+            # iteration only where it fails: the healthy period-1 orbit is unstable over most of the
+            # range (78 of the 96 found on the default 100-value map, |mu| up to 2.9), where the
+            # iteration (3.5 ms) cannot recur and Newton followed anyway; where it is stable Newton
+            # gives it more exactly (the iteration's orbit is exact to tol / (1 - |mu|))
+            orb = find_orbit(system, p, periods=1, x0=x, cycle0=c, method=newton, estimate_accuracy=False,
+                             checks=False)
+            if orb.ok:
+                src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
+            else:
+                sol, r, _ = _iterate(system, p, periods, x, c, settle)
+                if sol is not None:
+                    src, how, stable = sol, "iterated", True
+        elif x is not None:
             sol, r, _ = _iterate(system, p, periods, x, c, settle)
             if sol is not None:
                 src, how, stable = sol, "iterated", True
