@@ -643,7 +643,6 @@ class PeriodMap:
             self._s_start = [ca.DM(E[1 + 2 * ns:1 + 3 * ns, (r * self.steps_per_period - 1) % m])
                              for r in range(self.period_cycles)]
         self._E_phase: dict[int, np.ndarray] = {}
-        self._E_cycle: dict[int, ca.DM] = {}
         self._E_cycle_flat: dict[int, np.ndarray] = {}
         self._buf: dict[int, Buffered] = {}
 
@@ -682,13 +681,6 @@ class PeriodMap:
             t.flags.writeable = False
             self._E_cycle_flat[r] = t
         return self._E_cycle_flat[r]
-
-    def _table_cycle(self, r: int) -> ca.DM:
-        """Base cycle ``r``'s columns of the table as a DM (for callers outside this class)."""
-        if r not in self._E_cycle:
-            S = self.steps_per_period
-            self._E_cycle[r] = ca.DM(np.ascontiguousarray(self._E[:, r * S:(r + 1) * S]))
-        return self._E_cycle[r]
 
     def _check(self, x0, p, cycle0):
         sysm = self.system
