@@ -22,8 +22,8 @@ Problems (each solved by both codes, alternating, one thread each):
   harmonic ``2 cos t`` at ``mu = 0.1``, NTST 100.
 
 casgear: ``find_orbit`` then ``continuation`` at the defaults (collocation,
-adaptive mesh of 64 intervals, degree 4; one van der Pol row with AUTO's step
-bound ``ds_max = 0.2`` instead of the default 0.05), the ``find_orbit`` inside
+adaptive mesh of 64 intervals, degree 4; one van der Pol row with the step bound
+``ds_max = 0.05``, the default before issue 17.5, instead of 0.2), the ``find_orbit`` inside
 the timing (AUTO's start is too); a warm-up run first (code generation and the compiled
 cache are not timed).  AUTO: the equation compiled once with gfortran and
 linked with the package's objects; each run is one process with
@@ -489,8 +489,8 @@ def main(argv=None) -> int:
                             (("casgear", "64 adaptive"), lambda: casgear_vdp(64)),
                             (("casgear", "100 adaptive"), lambda: casgear_vdp(100)),
                             (("casgear", "64 uniform"), lambda: casgear_vdp(64, adaptive=False)),
-                            # AUTO's step bound (DSMAX 0.2, in its own norm) instead of the default 0.05
-                            (("casgear", "64 ad., ds_max .2"), lambda: casgear_vdp(64, ds_max=0.2))):
+                            # the default step bound before issue 17.5 (0.05; now 0.2)
+                            (("casgear", "64 ad., ds_max .05"), lambda: casgear_vdp(64, ds_max=0.05))):
                 dt, errs, npts = fn()
                 best = rows.get(key)
                 if best is None or dt < best[0]:

@@ -31,6 +31,8 @@ __all__ = ["Engine", "Point", "run_direction", "flipped", "step_cap"]
 
 #: Multipliers closer than this (relative) to each other are one crossing.
 _SAME_MU = 1e-6
+#: The smallest step cap next to the unit circle (:func:`step_cap`).
+NEAR_CAP_MIN = 0.005
 
 
 class Point:
@@ -1005,7 +1007,10 @@ def step_cap(eng: Engine, pt: Point) -> float:
     st = eng.st
     mu = pt.mut
     near = float(np.min(np.abs(np.abs(mu) - 1.0))) if mu is not None and mu.size and np.all(np.isfinite(mu)) else 1.0
-    cap = st.ds_max * min(1.0, max(near / 0.05, 0.1))
+    # the step's arclength at most the distance of the nearest multiplier to the unit
+    # circle (and 0.005 at the least): independent of ds_max, so a larger ds_max only
+    # lengthens steps where no multiplier is near a crossing
+    cap = min(st.ds_max, max(near, NEAR_CAP_MIN))
     if near < 0.15 and eng.near_step and pt.tl is not None and abs(pt.tl) > 0:
         cap = min(cap, eng.near_step * max(1.0, abs(pt.lam)) / abs(pt.tl))
     return cap
