@@ -587,3 +587,109 @@ def test_van_der_pol_branch_in_mu_with_the_period_unknown():
             ref = _vdp_period(float(mu_b[i]), br.points[i].x0, T_b[i])
             assert abs(T_b[i] - ref) <= tol * ref, (method, mu_b[i], T_b[i], ref)
         assert np.all(np.diff(T_b) > 0)           # the period grows with mu
+
+
+# ---------------------------------------------------------------------------
+# the second-order predictor (issue 17.5): tangents compared across meshes
+# ---------------------------------------------------------------------------
+def test_a_tangent_transported_to_another_mesh_is_exact_for_polynomials():
+    # dw's node values from a cubic in the segment fraction: the interval polynomials (degree 4)
+    # hold it exactly, so its values at another mesh's nodes are the cubic's there (round-off)
+    from casgear.orbits.branches import method_of
+
+    s = duffing(delta=0.05, alpha=1.0, beta=0.1, gamma=0.18, omega=1.0)
+    o = find_orbit(s, s.p(omega=1.0), method=Collocation(intervals_per_period=16, estimate_accuracy=False))
+    m = method_of(o, s.param_index("omega"))
+    a, w = m.start(o)
+    X, te, T = a.unpack(w)
+    mesh = [np.sort(np.concatenate([[0.0, 1.0], np.random.default_rng(1).uniform(0.02, 0.98, 22)]))]
+    b = m.new_problem(a.sig, a.p, mesh=mesh)
+    assert b.M == 23 and not np.array_equal(b.frac[:16], a.frac)
+
+    def cubic(u):
+        return np.stack([1 - 2 * u + 3 * u ** 3, 0.5 + u ** 2], axis=-1)
+
+    def nodes(prob):
+        u = np.arange(prob.nb, dtype=float)
+        t0, h = prob.interval_times(u)
+        return np.concatenate([t0[:, None], prob.node_times(t0, h)], axis=1)
+
+    dw = a.pack(cubic(nodes(a)), te)
+    out = m.transported(a, dw, b)
+    assert out.shape == (b.n_unknowns,)
+    assert np.max(np.abs(out - b.pack(cubic(nodes(b)), te))) < 1e-13
+    assert m.transported(a, dw, a) is dw
+    # the protocol's default (a method that cannot compare tangents): None, first order
+    from casgear.orbits.protocol import OrbitMethod
+    assert OrbitMethod.transported(m, a, dw, b) is None
+
+
+def test_the_second_order_predictor_lands_closer_and_the_branch_is_the_same():
+    # Duffing's resonance branch from W = 1.05 over its two folds (1.2696, 1.1157): the predictor residual with the tangent's rate is
+    # smaller than the first-order one at the same steps (a Taylor term of the branch), and
+    # the converged points, the folds, do not depend on the predictor (to the localisation)
+    from casgear.orbits import engine
+
+    P = dict(delta=0.05, alpha=1.0, beta=0.1, gamma=0.18)
+    s = duffing(**P, omega=1.05)
+    o = find_orbit(s, s.p(omega=1.05), method=COLL)
+    out = {}
+    r0 = {}
+    orig = engine.newton
+    try:
+        for so in (False, True):
+            engine.Engine.second_order = so
+            hist = []
+
+            def spy(*a, **k):
+                res = orig(*a, **k)
+                hist.append(res.history[0] if res.history else np.nan)
+                return res
+
+            engine.newton = spy
+            out[so] = continuation(o, "omega", (1.05, 1.3), direction="forward", ds=0.05, ds_max=0.05,
+                                   detect="fold")
+            r0[so] = np.array(hist)
+            engine.newton = orig
+    finally:
+        engine.newton = orig
+        engine.Engine.second_order = True
+    a, b = out[False], out[True]
+    assert a.ok and b.ok
+    fa, fb = a.special("fold"), b.special("fold")
+    assert len(fa) == len(fb) == 2                # over the upper fold, down to the lower one
+    for x, y in zip(fa, fb):
+        assert abs(x.value - y.value) <= x.error + y.error, (x.value, y.value)
+    # the corrector's first residuals (the start's, then one per step) of the first steps (the
+    # same lengths: ds_max throughout), from the second step on (a predecessor known): at least
+    # 5x smaller each (measured 12x: 1.9e-4 -> 1.6e-5)
+    n = 6
+    assert len(r0[False]) > n and len(r0[True]) > n
+    assert np.all(r0[True][2:n] < r0[False][2:n] / 5), (r0[False][:n], r0[True][:n])
+
+
+def test_checkpoint_resume_keeps_the_second_order_predictor(tmp_path, monkeypatch):
+    # collocation: the tangent's rate is part of a point's stored state (bit for bit again)
+    import casgear.orbits.branches as B
+
+    s = duffing(delta=0.05, alpha=1.0, beta=0.1, gamma=0.18, omega=1.05)
+    o = find_orbit(s, s.p(omega=1.05), method=COLL)
+    kw = dict(direction="forward", ds=0.05, ds_max=0.05, detect="fold")
+    ref = continuation(o, "omega", (1.05, 1.2), **kw)
+    calls = {"n": 0}
+    real = B.Engine.step_from
+
+    def interrupted(self, *a, **k):
+        calls["n"] += 1
+        if calls["n"] == 8:
+            raise KeyboardInterrupt
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(B.Engine, "step_from", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        continuation(o, "omega", (1.05, 1.2), checkpoint=tmp_path / "b", **kw)
+    monkeypatch.setattr(B.Engine, "step_from", real)
+    br = continuation(o, "omega", (1.05, 1.2), checkpoint=tmp_path / "b", resume=True, **kw)
+    assert len(br.points) == len(ref.points) > 8
+    assert np.array_equal(br.values, ref.values)
+    assert np.array_equal(np.array([q.x0 for q in br.points]), np.array([q.x0 for q in ref.points]))

@@ -928,6 +928,9 @@ class _Checkpoint:
         arrays[key + "_tw"] = np.asarray(pt.tw, dtype=float)
         arrays[key + "_mu"] = np.asarray(pt.mu, dtype=complex)
         arrays[key + "_num"] = np.array([pt.lam, pt.tl, pt.det, pt.s], dtype=float)
+        if pt.curv is not None:                  # the second-order predictor's tangent rate
+            arrays[key + "_kw"] = np.asarray(pt.curv[0], dtype=float)
+            arrays[key + "_kl"] = np.array([pt.curv[1]], dtype=float)
         return {"key": key, "iters": int(pt.iters), "ctx": eng.m.ctx_state(pt.ctx)}
 
     # --- reading ---------------------------------------------------------------------
@@ -1012,6 +1015,8 @@ class _Checkpoint:
         pt = Point(m, lin.ctx, w, lam, lin, pm["iters"])
         pt.tx, pt.tl, pt.tw = arrays[k + "_tx"], tl, arrays[k + "_tw"]
         pt.mu, pt.det, pt.s = arrays[k + "_mu"], det, s
+        if k + "_kw" in arrays:
+            pt.curv = (arrays[k + "_kw"], float(arrays[k + "_kl"][0]))
         pt.key = m.key(pt.ctx)
         return pt
 

@@ -446,6 +446,28 @@ class CollocationMethod(OrbitMethod):
     def key(self, ctx):
         return ctx.signature_key()
 
+    def transported(self, ctx_from, dw, ctx_to):
+        """``dw`` on ``ctx_to``'s mesh: the node values are rates at a fixed
+        fraction of their segment (the nodes move with the boundaries), smooth
+        in that fraction within a segment, so the interval polynomials of
+        ``dw`` are evaluated at the new nodes' fractions; the event times' and
+        the period's rates carry over.  Only within one signature."""
+        if ctx_from is ctx_to:
+            return dw
+        if ctx_from.autonomous != ctx_to.autonomous or ctx_from.E != ctx_to.E or \
+                ctx_from.tab.degree != ctx_to.tab.degree or not ctx_from.sig.same_pattern(ctx_to.sig):
+            return None
+        if ctx_from.M == ctx_to.M and np.array_equal(ctx_from.frac, ctx_to.frac) and \
+                np.array_equal(ctx_from.wfrac, ctx_to.wfrac):
+            return dw
+        dX, dte, dT = ctx_from.unpack(dw)
+        u = np.arange(ctx_from.nb, dtype=float)          # a boundary at every integer: u = segment + fraction
+        f = ctx_from.trajectory(dX, u)
+        t0, h = ctx_to.interval_times(u)
+        pts = np.concatenate([t0[:, None], ctx_to.node_times(t0, h)], axis=1)
+        X = f(pts.ravel()).reshape(ctx_to.M, ctx_to.tab.degree + 1, ctx_to.nx)
+        return ctx_to.pack(X, dte, dT)
+
     # --- continuation: predictor ----------------------------------------------------
     def predict(self, ctx, w, lam, tw, tl, sigma, *, force=False):
         wn = w + sigma * tw

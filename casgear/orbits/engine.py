@@ -40,7 +40,7 @@ class Point:
     linearisation there, the unit tangent in ``(x0, lam)`` and ``w``."""
 
     __slots__ = ("ctx", "w", "lam", "lin", "x0", "tx", "tl", "tw", "_mu", "_mut", "det", "iters", "s", "_profile",
-                 "_orbit", "meth", "key")
+                 "_orbit", "meth", "key", "curv")
 
     def __init__(self, meth, ctx, w, lam, lin, iters=0):
         self.meth, self.ctx, self.w, self.lam, self.lin, self.iters = meth, ctx, w, float(lam), lin, iters
@@ -52,6 +52,7 @@ class Point:
         self._profile = None
         self._orbit = None
         self.key = None
+        self.curv = None
 
     @property
     def mu(self):
@@ -121,6 +122,9 @@ class Engine:
     param : str
     show_progress : bool
     """
+
+    #: The second-order predictor where the method can compare tangents (:meth:`predict`).
+    second_order = True
 
     def __init__(self, meth, settings: ContinuationSettings, bounds, param: str, show_progress=False):
         self.m = meth
@@ -196,8 +200,28 @@ class Engine:
 
     # --- one step --------------------------------------------------------------
     def predict(self, pt: Point, sigma: float, force: bool = False):
-        """``(ctx, w, lam)`` of the method's predictor (None: no fallback)."""
-        return self.m.predict(pt.ctx, pt.w, pt.lam, pt.tw, pt.tl, sigma, force=force)
+        """``(ctx, w, lam)`` of the method's predictor (None: no fallback).
+
+        Second order where ``pt`` knows its predecessor on the branch in the
+        same layout of unknowns (``pt.curv``, :meth:`curvature`): the tangent
+        moved half-way along the step, ``t + (sigma / 2) dt/ds``."""
+        tw, tl = pt.tw, pt.tl
+        if pt.curv is not None and not force and self.second_order:
+            kw, kl = pt.curv
+            tw, tl = tw + 0.5 * sigma * kw, tl + 0.5 * sigma * kl
+        return self.m.predict(pt.ctx, pt.w, pt.lam, tw, tl, sigma, force=force)
+
+    def curvature(self, prev: Point, pt: Point, sigma: float) -> None:
+        """``pt.curv``: the tangent's rate ``(t(pt) - t(prev)) / sigma`` along
+        the step ``sigma`` from ``prev`` to ``pt`` (None where the two points'
+        tangents cannot be compared: :meth:`OrbitMethod.transported`)."""
+        pt.curv = None
+        if prev is None or prev.tw is None or not sigma:
+            return
+        tw0 = self.m.transported(prev.ctx, prev.tw, pt.ctx)
+        if tw0 is None or tw0.shape != pt.tw.shape:
+            return
+        pt.curv = ((pt.tw - tw0) / sigma, (pt.tl - prev.tl) / sigma)
 
     def step_from(self, pt: Point, sigma: float, anchor: Point | None = None) -> Point:
         """Predictor from ``pt``, corrector on the hyperplane of ``anchor``
@@ -983,6 +1007,8 @@ def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store,
                 ds_ = min(ds_ * (1 + 0.2 * (st.grow - 1)), cap)
             ds_ = max(ds_, st.ds_min)
             h["ds"] = ds_
+            if edge is None:
+                eng.curvature(cur, new, sigma)
             cur = new
             if store is not None and n_done % store.every == 0:
                 store.save(eng, start, halves | {d: h})

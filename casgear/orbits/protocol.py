@@ -393,6 +393,14 @@ class OrbitMethod(ABC):
         level); two points with different keys have a grazing between them."""
         return None
 
+    def transported(self, ctx_from, dw: np.ndarray, ctx_to) -> np.ndarray | None:
+        """A direction ``dw`` of ``ctx_from``'s unknowns (a tangent) in the
+        layout of ``ctx_to``'s (another mesh of the same signature), so that
+        two points' tangents can be differenced: the continuation's
+        second-order predictor.  None: not comparable (the predictor stays
+        first order).  Default: None."""
+        return None
+
     # --- results ------------------------------------------------------------------
     @abstractmethod
     def orbit(self, ctx, w, lam, lin: Linearisation, *, mu=None, iterations: int = 0, status=None,
