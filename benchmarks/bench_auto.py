@@ -316,14 +316,16 @@ DUFF = dict(delta=0.05, alpha=1.0, beta=0.1, gamma=0.18)
 def duffing_fold_refs(fold_orbits) -> list[float]:
     """The two folds by harmonic balance (25 harmonics, ~1e-15), each seeded
     with the Fourier coefficients of an orbit near it (as
-    tests/test_continuation.py)."""
+    tests/test_continuation.py); ``fold_orbits``: ``(special point, side)``,
+    the side of the fold where the branch's neighbouring point lies."""
     from tests.oracles import duffing as df
 
     hb = df.HB(25)
     out = []
-    for sp in fold_orbits:
+    for sp, side in fold_orbits:
+        # the fixed-omega seed solve 1e-7 inside the branch (at the fold's omega it may diverge)
         tau, X = sp.orbit.dense(hb.N)
-        r = df.hb_fold(dict(DUFF), omega_guess=sp.value, c_guess=hb.P @ np.asarray(X)[:hb.N, 0])
+        r = df.hb_fold(dict(DUFF), omega_guess=sp.value + 1e-7 * side, c_guess=hb.P @ np.asarray(X)[:hb.N, 0])
         out.append(float(r["omega"]))
     return sorted(out)
 
@@ -340,7 +342,8 @@ def casgear_duffing(intervals: int):
     o = find_orbit(s, s.p(omega=0.9), method=Collocation(intervals_per_period=intervals), estimate_accuracy=False)
     br = continuation(o, "omega", (0.9, 1.5))
     dt = time.process_time() - t
-    casgear_duffing.folds = br.special("fold")
+    casgear_duffing.folds = [(sp, float(np.sign(br.points[sp.index].p[s.param_index("omega")] - sp.value)))
+                             for sp in br.special("fold")]
     return dt, sorted(sp.value for sp in br.special("fold")), len(br.points)
 
 

@@ -531,9 +531,12 @@ def test_lightly_damped_duffing_reaches_both_folds_at_the_defaults(method, tol):
     assert len(folds) == 2
     hb = df.HB(25)
     for sp in folds:
-        # the independent reference: harmonic balance's fold from this orbit's Fourier coefficients
+        # the independent reference: harmonic balance's fold from this orbit's Fourier coefficients,
+        # its first (fixed-omega) solve 1e-7 inside the branch: at the fold's own omega, the edge of
+        # the fixed-omega solutions' existence, that Newton may diverge (it did, 3e-12 beyond HB's fold)
         tau, X = sp.orbit.dense(hb.N)
-        ref = df.hb_fold(dict(P), omega_guess=sp.value, c_guess=hb.P @ np.asarray(X)[:hb.N, 0])
+        side = math.copysign(1.0, br.points[sp.index].p[4] - sp.value)
+        ref = df.hb_fold(dict(P), omega_guess=sp.value + 1e-7 * side, c_guess=hb.P @ np.asarray(X)[:hb.N, 0])
         assert ref["residual"] < 1e-12
         assert abs(sp.value - ref["omega"]) <= tol * ref["omega"], (method, sp.value, ref["omega"])
         # the estimate (the bracket and the refined discretisation's fold) bounds the error

@@ -7,6 +7,7 @@ Every use of the dead zones goes through :class:`casgear.orbits.switching.DeadZo
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
@@ -83,6 +84,13 @@ def tableau(degree: int, scheme: str = "legendre") -> Tableau:
     d = check_int("degree", degree, 1, "-", hi=12)
     if scheme not in ("legendre", "radau"):
         raise InputError(f"scheme = {scheme!r}: must be 'legendre' or 'radau'")
+    return _tableau(d, scheme)
+
+
+@functools.lru_cache(maxsize=None)
+def _tableau(d: int, scheme: str) -> Tableau:
+    """:func:`tableau` once per ``(degree, scheme)`` (a new problem per step of a
+    continuation asked for it again: ~0.1 ms each); its arrays read-only."""
     c = np.array(ca.collocation_points(d, scheme), dtype=float)
     tp = np.concatenate([[0.0], c])
     coef = np.linalg.inv(np.vander(tp, d + 1, increasing=True))
@@ -92,6 +100,8 @@ def tableau(degree: int, scheme: str = "legendre") -> Tableau:
     D = coef.sum(axis=0)
     coef_c = np.linalg.inv(np.vander(c, d, increasing=True))
     weights = (1.0 / (np.arange(d) + 1.0)) @ coef_c
+    for a in (c, C, D, weights, coef):
+        a.setflags(write=False)
     return Tableau(d, scheme, c, C, D, weights, coef)
 
 

@@ -485,8 +485,10 @@ class CollocationMethod(OrbitMethod):
                 pass
         if not force and self.settings.adaptive_mesh and np.min(prob.durations(wn)) > 1e-9 * prob.Ttot:
             X, te, Ttot = ctx.unpack(w)
+            # REMESH_RATIO (not REMESH_SETTLE: a re-mesh at every step of a changing orbit, each
+            # costing a new problem and a first residual of the interpolation's size)
             mesh, ratio = equidistributed_mesh(ctx, X, ctx.boundary_times(te, Ttot), self.intervals,
-                                               above=REMESH_SETTLE)
+                                               above=REMESH_RATIO)
             if mesh is not None:
                 # the accepted orbit's mesh is far from equidistributing its error: the
                 # predicted orbit on the equidistributed mesh, the predicted boundary times
