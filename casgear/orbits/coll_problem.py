@@ -251,6 +251,7 @@ class Problem:
         self.fused = True
         self._linfns = None
         self._blocks0 = None             # the constant parts of the interval blocks
+        self._fused_const = None         # the fused linearisation's constant inputs (read only)
         self._T_memo: dict = {}
         self.x_ref = self.f_ref = None   # phase condition (autonomous)
         # successive adaptive re-meshes that made this mesh: at most MAX_REMESH before the
@@ -446,33 +447,49 @@ class Problem:
         else:
             e, dTl = lam
         nsw = mn.shape[0]
-        rows = [X.reshape(M, (d + 1) * nx).T, np.roll(X[:, 0, :], -1, axis=0).T, tn.T, h[None, :],
-                self.frac[None, :], self.wfrac[None, :]]
+        # per interval (a row of Z, column-major (rows, Mp) as the buffer wants): its states,
+        # the next interval's start, node times, width, mesh fractions, then the excitation
+        m1 = (d + 1) * nx
+        nrow = m1 + nx + d + 3 + ns * d * 3 + nsw * d
+        Z = np.zeros((Mp, nrow))
+        Z[:M, :m1] = X.reshape(M, m1)
+        Z[:M - 1, m1:m1 + nx] = X[1:, 0, :]
+        Z[M - 1, m1:m1 + nx] = X[0, 0, :]
+        o = m1 + nx
+        Z[:M, o:o + d] = tn
+        Z[:M, o + d] = h
+        Z[:M, o + d + 1] = self.frac
+        Z[:M, o + d + 2] = self.wfrac
+        o += d + 3
+        extra = []
         if ns:
             V = np.zeros((ns, M * d)) if lam is None else -dS * tn.ravel()[None, :] * (dTl / self.T)
-            rows += [cols(S, ns), cols(dS, ns)]
+            extra += [cols(S, ns), cols(dS, ns)]
         if nsw:
-            rows.append(cols(mn, nsw))
+            extra.append(cols(mn, nsw))
         if ns:
-            rows.append(cols(V, ns))
-        nrow = sum(r.shape[0] for r in rows)
-        Z = np.zeros((Mp, nrow))                          # column-major (rows, Mp) as the buffer wants
-        o = 0
-        for r in rows:
+            extra.append(cols(V, ns))
+        for r in extra:
             Z[:M, o:o + r.shape[0]] = r.T
             o += r.shape[0]
         out = lf.mapped("blk", nc)(Z.T, self.p, e)[0]     # (rows, Mp)
         nA, nY = nx * n4, d * nx * n4
         o1, o2, o3 = d * nx + nx, d * nx + nx + nA, d * nx + nx + nA + nY
         At, Yv = out[o1:o2, :M], out[o2:o3, :M]
-        if not (np.all(np.isfinite(At)) and np.all(np.isfinite(Yv))):
+        # one sum: a NaN or an infinity anywhere makes it non-finite
+        if not math.isfinite(float(np.sum(out[o1:o3, :M]))):
             raise ConvergenceError("collocation: singular interval block")
+        c = self._fused_const
+        if c is None or c[0] != Mp:
+            eye_f = np.eye(nx, n4).ravel(order="F")
+            reset = np.zeros((1, Mp))
+            reset[0, self.first] = 1.0
+            c = self._fused_const = (Mp, eye_f, reset)
+        _, eye_f, reset = c
         Atp = np.empty((nA, Mp))
         Atp[:, :M] = At
-        Atp[:, M:] = np.eye(nx, n4).ravel(order="F")[:, None]
-        reset = np.zeros((1, Mp))
-        reset[0, self.first] = 1.0
-        _, Pn, Pin = lf.accumulated("acc", nc)(np.eye(nx, n4).ravel(order="F"), Atp, reset)
+        Atp[:, M:] = eye_f[:, None]
+        _, Pn, Pin = lf.accumulated("acc", nc)(eye_f, Atp, reset)
         last = self.first + self.N - 1
         return {"X": X, "te": te, "Ttot": Ttot, "tb": tb, "t0": t0, "h": h, "tn": tn,
                 "_fused": (lf, nc, Pin, out[o2:o3]),

@@ -33,6 +33,9 @@ __all__ = ["Engine", "Point", "run_direction", "flipped", "step_cap"]
 _SAME_MU = 1e-6
 #: The smallest step cap next to the unit circle (:func:`step_cap`).
 NEAR_CAP_MIN = 0.005
+#: The next step's share of the angle and multiplier-move limits, extrapolated
+#: linearly from the accepted step's (:func:`run_direction`).
+MOVE_TARGET = 0.8
 
 
 class Point:
@@ -950,6 +953,9 @@ def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store,
                 new = edge
             turned, last_bad = 0, None
             sigma = ds_
+            # the accepted step's share of the angle and multiplier-move limits (None: a point
+            # on a bound, or a step accepted over them: a move that does not scale with the step)
+            moved = bad if edge is None and bad <= 1.0 else None
             out_of = new.lam < lo or new.lam > hi
             if edge is not None:
                 out_of = True
@@ -1005,6 +1011,11 @@ def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store,
                 ds_ = max(ds_ * st.shrink, st.ds_min)
             else:
                 ds_ = min(ds_ * (1 + 0.2 * (st.grow - 1)), cap)
+            if moved:
+                # the tangent's turn and the multipliers' moves grow with the step: the next one
+                # at most MOVE_TARGET of the limits (a step grown by 1.5 past them is rejected
+                # and halved: the dead zone's branch had 43 such rejections in 126 steps)
+                ds_ = min(ds_, sigma * MOVE_TARGET / moved)
             ds_ = max(ds_, st.ds_min)
             h["ds"] = ds_
             if edge is None:
