@@ -23,7 +23,7 @@ Problems (each solved by both codes, alternating, one thread each):
 
 casgear: ``find_orbit`` then ``continuation`` at the defaults (collocation,
 adaptive mesh of 64 intervals, degree 4; one van der Pol row with the step bound
-``ds_max = 0.05``, the default before issue 17.5, instead of 0.2), the ``find_orbit`` inside
+``ds_max = 0.05``, the default before issue 17.5, instead of 0.5), the ``find_orbit`` inside
 the timing (AUTO's start is too); a warm-up run first (code generation and the compiled
 cache are not timed).  AUTO: the equation compiled once with gfortran and
 linked with the package's objects; each run is one process with
@@ -492,7 +492,7 @@ def main(argv=None) -> int:
                             (("casgear", "64 adaptive"), lambda: casgear_vdp(64)),
                             (("casgear", "100 adaptive"), lambda: casgear_vdp(100)),
                             (("casgear", "64 uniform"), lambda: casgear_vdp(64, adaptive=False)),
-                            # the default step bound before issue 17.5 (0.05; now 0.2)
+                            # the default step bound before issue 17.5 (0.05; now 0.5)
                             (("casgear", "64 ad., ds_max .05"), lambda: casgear_vdp(64, ds_max=0.05))):
                 dt, errs, npts = fn()
                 best = rows.get(key)

@@ -94,7 +94,7 @@ class ContinuationSettings:
 
     ds: float = 0.01
     ds_min: float = 1e-6
-    ds_max: float = 0.2
+    ds_max: float = 0.5
     max_steps: int = 400
     theta: float = 0.5
     tol: float = 1e-11
