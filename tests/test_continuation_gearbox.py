@@ -164,3 +164,37 @@ def test_branch_to_the_zero_backlash_bound_keeps_its_order(health):
     assert br.values[0] == pytest.approx(0.0, abs=1e-12) and br.values[-1] == pytest.approx(0.05, abs=1e-12)
     for sp in br.special_points:
         assert 0.0 <= sp.value <= 0.05, (sp.kind, sp.value, sp.converged)
+
+
+def test_two_excursions_born_close_together_are_both_localised(health):
+    # Omega 0.658..0.671 on the period-1 collocation branch (b = 2): each sun-planet mesh gains
+    # two contact-loss excursions, at 0.6622644 and 0.6672810 (0.005 apart). The grazing tests
+    # localise one excursion per mesh and level, so a step across both reported only one; the
+    # engine now shortens a step where two of one mesh and level change
+    # (OrbitMethod.contact_changes). Both found at the default step bound, at the same values
+    # as with short steps (the path does not matter).
+    from casgear.orbits import Collocation
+
+    o = find_orbit(health, {"omega": 0.655, "backlash": 2.0}, method=Collocation(estimate_accuracy=False))
+    assert o.ok
+    vals = {}
+    for dsm in (0.5, 0.01):
+        br = continuation(o, "omega", (0.655, 0.672), direction="forward", ds_max=dsm, ds=min(0.01, dsm))
+        assert br.ok, br.stop_messages
+        vals[dsm] = sorted(sp.value for sp in br.special("grazing"))
+    assert len(vals[0.5]) == len(vals[0.01]) == 2, vals
+    assert np.allclose(vals[0.5], [0.6622644, 0.6672810], atol=2e-7), vals
+    assert np.allclose(vals[0.5], vals[0.01], atol=1e-9), vals
+
+
+def test_contact_changes_counts_excursions_per_mesh_and_level():
+    from collections import Counter
+
+    from casgear.orbits.collocation import CollocationMethod
+
+    cc = CollocationMethod.contact_changes
+    a = Counter({(3, 1): 2, (4, 1): 2})
+    assert cc(None, a, a) == 0
+    assert cc(None, a, Counter({(3, 1): 2, (4, 1): 2, (0, 1): 2})) == 1
+    assert cc(None, a, Counter({(3, 1): 2, (4, 1): 2, (0, 1): 4, (1, 1): 4})) == 2
+    assert cc(None, a, Counter({(4, 1): 2})) == 1

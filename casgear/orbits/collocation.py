@@ -446,6 +446,12 @@ class CollocationMethod(OrbitMethod):
     def key(self, ctx):
         return ctx.signature_key()
 
+    def contact_changes(self, key_a, key_b):
+        # an excursion beyond a level enters and leaves through it: two events of one (var, level)
+        if key_a is None or key_b is None or key_a == key_b:
+            return 0
+        return max(abs(key_a.get(k, 0) - key_b.get(k, 0)) for k in set(key_a) | set(key_b)) // 2
+
     def transported(self, ctx_from, dw, ctx_to):
         """``dw`` on ``ctx_to``'s mesh: the node values are rates at a fixed
         fraction of their segment (the nodes move with the boundaries), smooth

@@ -921,6 +921,10 @@ def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store,
                     turned += 1
                     last_bad = bad
                     raise _Turned(f"tangent turned by {math.degrees(ang):.1f} deg, a multiplier moved by {dmu:.3g}")
+                if ds_ > st.ds_min * 1.0001 and eng.m.contact_changes(cur.key, new.key) > 1:
+                    # two excursions of one variable and level born (or gone) in one step: the
+                    # grazing tests localise one of them; shorter steps until one at a time
+                    raise _Turned("two contact excursions of one variable changed in one step")
                 if not detect_first and ds_ > st.ds_min * 1.0001:
                     # leaving a pitchfork (a switched branch): lam - lam* ~ c sigma^2, so the
                     # half step must lie on the same side, closer; otherwise the branch turns

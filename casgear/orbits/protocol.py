@@ -393,6 +393,13 @@ class OrbitMethod(ABC):
         level); two points with different keys have a grazing between them."""
         return None
 
+    def contact_changes(self, key_a, key_b) -> int:
+        """How many contact excursions of one variable and level appear or
+        vanish between two points' keys (:meth:`key`).  The grazing tests localise
+        one per variable and level, so the engine shortens a step where this
+        exceeds 1.  Default: 0 (no contact structure)."""
+        return 0
+
     def transported(self, ctx_from, dw: np.ndarray, ctx_to) -> np.ndarray | None:
         """A direction ``dw`` of ``ctx_from``'s unknowns (a tangent) in the
         layout of ``ctx_to``'s (another mesh of the same signature), so that
