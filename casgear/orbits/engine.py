@@ -142,6 +142,7 @@ class Engine:
         self._sb = 1.0
         self._jump = False
         self._best_s = 0.0
+        self._trials: list = []          # (anchor, sigma, point) of recent localisation trials
         self.near_step = settings.near_step if settings.near_step is not None else float(meth.near_step_default)
         self.A, self.B = settings.theta / nx, 1.0 - settings.theta
         self.show_progress = show_progress
@@ -453,13 +454,25 @@ class Engine:
         return self._detect_pair(p0, p1, sub, switched)
 
     def trial(self, a: Point, b: Point, sigma: float) -> Point | None:
-        """Corrected point on ``a``'s hyperplane at ``sigma``, from ``a``'s
-        context first, then from ``b``'s."""
-        for start in ((a, b) if sigma <= 0.5 * self._sb else (b, a)):
+        """Corrected point on ``a``'s hyperplane at ``sigma``: from the nearest
+        earlier trial on it when that is nearer than ``a`` and ``b`` (a
+        localisation's trials close in: its predictor lands closer, the
+        corrector needs fewer iterations), then from the nearer of ``a``'s and
+        ``b``'s contexts, then the other."""
+        starts = [a, b] if sigma <= 0.5 * self._sb else [b, a]
+        near = [(abs(s_ - sigma), pt) for anc, s_, pt in self._trials if anc is a]
+        if near:
+            dist, pt = min(near, key=lambda q: q[0])
+            if dist < min(abs(sigma), abs(self._sb - sigma)) and pt.key in (a.key, b.key):
+                starts.insert(0, pt)
+        for start in starts:
             try:
-                return self.step_from(start, sigma, anchor=a)
+                new = self.step_from(start, sigma, anchor=a)
             except (ConvergenceError, np.linalg.LinAlgError, ValueError):
                 continue
+            self._trials.append((a, sigma, new))
+            del self._trials[:-8]
+            return new
         return None
 
     def localise(self, a: Point, b: Point, sigma_b: float, kind: str, cross: dict | None) -> SpecialPoint | None:
