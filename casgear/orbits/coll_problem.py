@@ -579,7 +579,6 @@ class Problem:
         """The segments' transitions ``segp`` chained over the window, the event
         times eliminated (:meth:`chain`)."""
         nx = self.nx
-        I = np.eye(nx)
         nb, nseg = self.nb, self.nb - 1
         aut = self.autonomous
         nz = nx + int(aut) + 1
@@ -593,21 +592,21 @@ class Problem:
         else:
             # fixed boundaries tau0 + sigma k T move with T(lam)
             tP[fixed, i_l] = (self.cycle0 + self.sigma[fixed] * self.periods) * dT_dlam
-        el = np.zeros(nz)
-        el[i_l] = 1.0
         P = np.zeros((nx, nz))
-        P[:, :nx] = I
+        P[range(nx), range(nx)] = 1.0
         q = np.zeros(nx)
         Pseg = np.zeros((nseg, nx, nz))
         qseg = np.zeros((nseg, nx))
-        ev_pos = {int(bi): e for e, bi in enumerate(self.ev_b)}
+        kind = self.kind
+        ev_pos = {int(bi): e for e, bi in enumerate(self.ev_b)} if self.E else {}
         for j in range(nseg):
             Pseg[j], qseg[j] = P, q
             S = segp[j]
             Phi, ab, bb, lb, cb = S[:nx, :nx], S[:nx, nx], S[:nx, nx + 1], S[:nx, nx + 2], S[:nx, nx + 3]
-            P = Phi @ P + np.outer(ab, tP[j]) + np.outer(lb, el)
+            P = Phi @ P + np.outer(ab, tP[j])
+            P[:, i_l] += lb                               # the parameter's own column
             q = Phi @ q + ab * tq[j] + cb
-            if self.kind[j + 1]:
+            if kind[j + 1]:
                 e = ev_pos[j + 1]
                 gx, gt = ev["gx"][e], ev["gt"][e]
                 den = gx @ bb + gt
@@ -615,9 +614,10 @@ class Problem:
                     raise ConvergenceError("collocation: a switching condition is tangent to the orbit "
                                            "(grazing): its event time is undetermined")
                 gle = 0.0 if gl is None else gl[e]
-                tP[j + 1] = -(gx @ P + gle * el) / den
+                tP[j + 1] = -(gx @ P) / den
+                tP[j + 1, i_l] -= gle / den
                 tq[j + 1] = -(ev["rev"][e] + gx @ q) / den
-            P = P + np.outer(bb, tP[j + 1])
+            P += np.outer(bb, tP[j + 1])
             q = q + bb * tq[j + 1]
         ch = Chain()
         ch.Pseg, ch.qseg, ch.tP, ch.tq, ch.P, ch.q = Pseg, qseg, tP, tq, P, q
@@ -632,20 +632,29 @@ class Problem:
         inhomogeneous part included."""
         nx, M, d = self.nx, self.M, self.tab.degree
         dl = float(z[ch.i_l])
-        dXs = np.einsum("jna,a->jn", ch.Pseg, z) + (ch.qseg if residual else 0.0)
-        tb_d = ch.tP @ z + (ch.tq if residual else 0.0)
+        dXs = ch.Pseg @ z
+        tb_d = ch.tP @ z
+        if residual:
+            dXs = dXs + ch.qseg
+            tb_d = tb_d + ch.tq
         seg = self.seg_of
-        one = np.ones((M, 1)) if residual else np.zeros((M, 1))
-        v = np.concatenate([dXs[seg], tb_d[seg][:, None], tb_d[seg + 1][:, None], np.full((M, 1), dl), one], axis=1)
         if ch.fused is not None:
             lf, nc, Pin, Yraw = ch.fused
+            # v per interval: its start's rate, its segment's end times' rates, dl, the residual's weight
             vp = np.zeros((Pin.shape[1], nx + 4))
-            vp[:M] = v
+            vp[:M, :nx] = dXs[seg]
+            vp[:M, nx] = tb_d[seg]
+            vp[:M, nx + 1] = tb_d[seg + 1]
+            vp[:M, nx + 2] = dl
+            if residual:
+                vp[:M, nx + 3] = 1.0
             dX = lf.mapped("back", nc)(Pin, Yraw, vp.T)[0][:, :M].T.reshape(M, d + 1, nx)
             parts = [dX.ravel(), tb_d[self.ev_b]]
             if self.autonomous:
                 parts.append([z[ch.i_T]])
             return np.concatenate(parts)
+        one = np.ones((M, 1)) if residual else np.zeros((M, 1))
+        v = np.concatenate([dXs[seg], tb_d[seg][:, None], tb_d[seg + 1][:, None], np.full((M, 1), dl), one], axis=1)
         dX0 = np.einsum("imk,ik->im", ch.prefix[:, :nx, :], v)
         da, db = tb_d[seg], tb_d[seg + 1]
         Y = ch.Y
