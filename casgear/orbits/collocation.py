@@ -159,7 +159,7 @@ class CollocationMethod(OrbitMethod):
         self._e = np.zeros(system.n_params)
         if self.index is not None:
             self._e[self.index] = 1.0
-        self._dT_last = (None, 0.0)
+        self._dT_last = (None, 0.0, float("nan"))   # (p's bytes, dT/dlam, T) of the last p
 
     def short_step_for(self, ctx) -> float:
         # repeatedly short steps mean a signature that does not fit (a switching the
@@ -177,7 +177,8 @@ class CollocationMethod(OrbitMethod):
             return 0.0
         key = np.asarray(p, dtype=float).tobytes()
         if self._dT_last[0] != key:        # one call per parameter vector, not per use
-            self._dT_last = (key, base_period(self.system, p, self._e)[1])
+            T, dT = base_period(self.system, p, self._e)
+            self._dT_last = (key, dT, T)
         return self._dT_last[1]
 
     def _window(self, p, period_guess=None):
@@ -217,6 +218,14 @@ class CollocationMethod(OrbitMethod):
         p = self.p_at(lam)
         if np.array_equal(p, prob.p):
             return prob
+        if not self.autonomous and self.index is not None:
+            # T(p) with its rate in one call (the linearisation asks for the rate next): the
+            # problem's memo of T gets it
+            self.dT(p)
+            memo = prob._T_memo
+            if len(memo) > 64:
+                memo.clear()
+            memo[self._dT_last[0]] = self._dT_last[2]
         return prob.at(p)
 
     # --- unknowns -----------------------------------------------------------------
