@@ -22,8 +22,8 @@ Problems (each solved by both codes, alternating, one thread each):
   harmonic ``2 cos t`` at ``mu = 0.1``, NTST 100.
 
 casgear: ``find_orbit`` then ``continuation`` at the defaults (collocation,
-adaptive mesh of 64 intervals, degree 4; one van der Pol row with AUTO's step
-bound ``ds_max = 0.2`` instead of the default 0.05), the ``find_orbit`` inside
+adaptive mesh of 64 intervals, degree 4; one van der Pol row with the step bound
+``ds_max = 0.05``, the default before issue 17.5, instead of 0.5), the ``find_orbit`` inside
 the timing (AUTO's start is too); a warm-up run first (code generation and the compiled
 cache are not timed).  AUTO: the equation compiled once with gfortran and
 linked with the package's objects; each run is one process with
@@ -316,14 +316,16 @@ DUFF = dict(delta=0.05, alpha=1.0, beta=0.1, gamma=0.18)
 def duffing_fold_refs(fold_orbits) -> list[float]:
     """The two folds by harmonic balance (25 harmonics, ~1e-15), each seeded
     with the Fourier coefficients of an orbit near it (as
-    tests/test_continuation.py)."""
+    tests/test_continuation.py); ``fold_orbits``: ``(special point, side)``,
+    the side of the fold where the branch's neighbouring point lies."""
     from tests.oracles import duffing as df
 
     hb = df.HB(25)
     out = []
-    for sp in fold_orbits:
+    for sp, side in fold_orbits:
+        # the fixed-omega seed solve 1e-7 inside the branch (at the fold's omega it may diverge)
         tau, X = sp.orbit.dense(hb.N)
-        r = df.hb_fold(dict(DUFF), omega_guess=sp.value, c_guess=hb.P @ np.asarray(X)[:hb.N, 0])
+        r = df.hb_fold(dict(DUFF), omega_guess=sp.value + 1e-7 * side, c_guess=hb.P @ np.asarray(X)[:hb.N, 0])
         out.append(float(r["omega"]))
     return sorted(out)
 
@@ -340,7 +342,8 @@ def casgear_duffing(intervals: int):
     o = find_orbit(s, s.p(omega=0.9), method=Collocation(intervals_per_period=intervals), estimate_accuracy=False)
     br = continuation(o, "omega", (0.9, 1.5))
     dt = time.process_time() - t
-    casgear_duffing.folds = br.special("fold")
+    casgear_duffing.folds = [(sp, float(np.sign(br.points[sp.index].p[s.param_index("omega")] - sp.value)))
+                             for sp in br.special("fold")]
     return dt, sorted(sp.value for sp in br.special("fold")), len(br.points)
 
 
@@ -489,8 +492,8 @@ def main(argv=None) -> int:
                             (("casgear", "64 adaptive"), lambda: casgear_vdp(64)),
                             (("casgear", "100 adaptive"), lambda: casgear_vdp(100)),
                             (("casgear", "64 uniform"), lambda: casgear_vdp(64, adaptive=False)),
-                            # AUTO's step bound (DSMAX 0.2, in its own norm) instead of the default 0.05
-                            (("casgear", "64 ad., ds_max .2"), lambda: casgear_vdp(64, ds_max=0.2))):
+                            # the default step bound before issue 17.5 (0.05; now 0.5)
+                            (("casgear", "64 ad., ds_max .05"), lambda: casgear_vdp(64, ds_max=0.05))):
                 dt, errs, npts = fn()
                 best = rows.get(key)
                 if best is None or dt < best[0]:

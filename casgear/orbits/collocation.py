@@ -159,7 +159,7 @@ class CollocationMethod(OrbitMethod):
         self._e = np.zeros(system.n_params)
         if self.index is not None:
             self._e[self.index] = 1.0
-        self._dT_last = (None, 0.0)
+        self._dT_last = (None, 0.0, float("nan"))   # (p's bytes, dT/dlam, T) of the last p
 
     def short_step_for(self, ctx) -> float:
         # repeatedly short steps mean a signature that does not fit (a switching the
@@ -177,7 +177,8 @@ class CollocationMethod(OrbitMethod):
             return 0.0
         key = np.asarray(p, dtype=float).tobytes()
         if self._dT_last[0] != key:        # one call per parameter vector, not per use
-            self._dT_last = (key, base_period(self.system, p, self._e)[1])
+            T, dT = base_period(self.system, p, self._e)
+            self._dT_last = (key, dT, T)
         return self._dT_last[1]
 
     def _window(self, p, period_guess=None):
@@ -217,6 +218,14 @@ class CollocationMethod(OrbitMethod):
         p = self.p_at(lam)
         if np.array_equal(p, prob.p):
             return prob
+        if not self.autonomous and self.index is not None:
+            # T(p) with its rate in one call (the linearisation asks for the rate next): the
+            # problem's memo of T gets it
+            self.dT(p)
+            memo = prob._T_memo
+            if len(memo) > 64:
+                memo.clear()
+            memo[self._dT_last[0]] = self._dT_last[2]
         return prob.at(p)
 
     # --- unknowns -----------------------------------------------------------------
@@ -446,6 +455,34 @@ class CollocationMethod(OrbitMethod):
     def key(self, ctx):
         return ctx.signature_key()
 
+    def contact_changes(self, key_a, key_b):
+        # an excursion beyond a level enters and leaves through it: two events of one (var, level)
+        if key_a is None or key_b is None or key_a == key_b:
+            return 0
+        return max(abs(key_a.get(k, 0) - key_b.get(k, 0)) for k in set(key_a) | set(key_b)) // 2
+
+    def transported(self, ctx_from, dw, ctx_to):
+        """``dw`` on ``ctx_to``'s mesh: the node values are rates at a fixed
+        fraction of their segment (the nodes move with the boundaries), smooth
+        in that fraction within a segment, so the interval polynomials of
+        ``dw`` are evaluated at the new nodes' fractions; the event times' and
+        the period's rates carry over.  Only within one signature."""
+        if ctx_from is ctx_to:
+            return dw
+        if ctx_from.autonomous != ctx_to.autonomous or ctx_from.E != ctx_to.E or \
+                ctx_from.tab.degree != ctx_to.tab.degree or not ctx_from.sig.same_pattern(ctx_to.sig):
+            return None
+        if ctx_from.M == ctx_to.M and np.array_equal(ctx_from.frac, ctx_to.frac) and \
+                np.array_equal(ctx_from.wfrac, ctx_to.wfrac):
+            return dw
+        dX, dte, dT = ctx_from.unpack(dw)
+        u = np.arange(ctx_from.nb, dtype=float)          # a boundary at every integer: u = segment + fraction
+        f = ctx_from.trajectory(dX, u)
+        t0, h = ctx_to.interval_times(u)
+        pts = np.concatenate([t0[:, None], ctx_to.node_times(t0, h)], axis=1)
+        X = f(pts.ravel()).reshape(ctx_to.M, ctx_to.tab.degree + 1, ctx_to.nx)
+        return ctx_to.pack(X, dte, dT)
+
     # --- continuation: predictor ----------------------------------------------------
     def predict(self, ctx, w, lam, tw, tl, sigma, *, force=False):
         wn = w + sigma * tw
@@ -463,8 +500,10 @@ class CollocationMethod(OrbitMethod):
                 pass
         if not force and self.settings.adaptive_mesh and np.min(prob.durations(wn)) > 1e-9 * prob.Ttot:
             X, te, Ttot = ctx.unpack(w)
+            # REMESH_RATIO (not REMESH_SETTLE: a re-mesh at every step of a changing orbit, each
+            # costing a new problem and a first residual of the interpolation's size)
             mesh, ratio = equidistributed_mesh(ctx, X, ctx.boundary_times(te, Ttot), self.intervals,
-                                               above=REMESH_SETTLE)
+                                               above=REMESH_RATIO)
             if mesh is not None:
                 # the accepted orbit's mesh is far from equidistributing its error: the
                 # predicted orbit on the equidistributed mesh, the predicted boundary times

@@ -31,6 +31,11 @@ __all__ = ["Engine", "Point", "run_direction", "flipped", "step_cap"]
 
 #: Multipliers closer than this (relative) to each other are one crossing.
 _SAME_MU = 1e-6
+#: The smallest step cap next to the unit circle (:func:`step_cap`).
+NEAR_CAP_MIN = 0.005
+#: The next step's share of the angle and multiplier-move limits, extrapolated
+#: linearly from the accepted step's (:func:`run_direction`).
+MOVE_TARGET = 0.8
 
 
 class Point:
@@ -38,7 +43,7 @@ class Point:
     linearisation there, the unit tangent in ``(x0, lam)`` and ``w``."""
 
     __slots__ = ("ctx", "w", "lam", "lin", "x0", "tx", "tl", "tw", "_mu", "_mut", "det", "iters", "s", "_profile",
-                 "_orbit", "meth", "key")
+                 "_orbit", "meth", "key", "curv")
 
     def __init__(self, meth, ctx, w, lam, lin, iters=0):
         self.meth, self.ctx, self.w, self.lam, self.lin, self.iters = meth, ctx, w, float(lam), lin, iters
@@ -50,6 +55,7 @@ class Point:
         self._profile = None
         self._orbit = None
         self.key = None
+        self.curv = None
 
     @property
     def mu(self):
@@ -124,6 +130,9 @@ class Engine:
         step beyond one ends the direction on it, as the parameter's bound.
     """
 
+    #: The second-order predictor where the method can compare tangents (:meth:`predict`).
+    second_order = True
+
     def __init__(self, meth, settings: ContinuationSettings, bounds, param: str, show_progress=False, limits=()):
         self.m = meth
         self.limits = [(np.asarray(cx, dtype=float), float(a), float(b), str(nm)) for cx, a, b, nm in limits]
@@ -137,6 +146,7 @@ class Engine:
         self._sb = 1.0
         self._jump = False
         self._best_s = 0.0
+        self._trials: list = []          # (anchor, sigma, point) of recent localisation trials
         self.near_step = settings.near_step if settings.near_step is not None else float(meth.near_step_default)
         # the metric's weights (the method's: theta / nx, or one per entry of x0)
         self.A, self.B = meth.metric(settings.theta)
@@ -202,8 +212,28 @@ class Engine:
 
     # --- one step --------------------------------------------------------------
     def predict(self, pt: Point, sigma: float, force: bool = False):
-        """``(ctx, w, lam)`` of the method's predictor (None: no fallback)."""
-        return self.m.predict(pt.ctx, pt.w, pt.lam, pt.tw, pt.tl, sigma, force=force)
+        """``(ctx, w, lam)`` of the method's predictor (None: no fallback).
+
+        Second order where ``pt`` knows its predecessor on the branch in the
+        same layout of unknowns (``pt.curv``, :meth:`curvature`): the tangent
+        moved half-way along the step, ``t + (sigma / 2) dt/ds``."""
+        tw, tl = pt.tw, pt.tl
+        if pt.curv is not None and not force and self.second_order:
+            kw, kl = pt.curv
+            tw, tl = tw + 0.5 * sigma * kw, tl + 0.5 * sigma * kl
+        return self.m.predict(pt.ctx, pt.w, pt.lam, tw, tl, sigma, force=force)
+
+    def curvature(self, prev: Point, pt: Point, sigma: float) -> None:
+        """``pt.curv``: the tangent's rate ``(t(pt) - t(prev)) / sigma`` along
+        the step ``sigma`` from ``prev`` to ``pt`` (None where the two points'
+        tangents cannot be compared: :meth:`OrbitMethod.transported`)."""
+        pt.curv = None
+        if prev is None or prev.tw is None or not sigma:
+            return
+        tw0 = self.m.transported(prev.ctx, prev.tw, pt.ctx)
+        if tw0 is None or tw0.shape != pt.tw.shape:
+            return
+        pt.curv = ((pt.tw - tw0) / sigma, (pt.tl - prev.tl) / sigma)
 
     def step_from(self, pt: Point, sigma: float, anchor: Point | None = None, max_iter=None) -> Point:
         """Predictor from ``pt``, corrector on the hyperplane of ``anchor``
@@ -439,13 +469,25 @@ class Engine:
         return self._detect_pair(p0, p1, sub, switched)
 
     def trial(self, a: Point, b: Point, sigma: float) -> Point | None:
-        """Corrected point on ``a``'s hyperplane at ``sigma``, from ``a``'s
-        context first, then from ``b``'s."""
-        for start in ((a, b) if sigma <= 0.5 * self._sb else (b, a)):
+        """Corrected point on ``a``'s hyperplane at ``sigma``: from the nearest
+        earlier trial on it when that is nearer than ``a`` and ``b`` (a
+        localisation's trials close in: its predictor lands closer, the
+        corrector needs fewer iterations), then from the nearer of ``a``'s and
+        ``b``'s contexts, then the other."""
+        starts = [a, b] if sigma <= 0.5 * self._sb else [b, a]
+        near = [(abs(s_ - sigma), pt) for anc, s_, pt in self._trials if anc is a]
+        if near:
+            dist, pt = min(near, key=lambda q: q[0])
+            if dist < min(abs(sigma), abs(self._sb - sigma)) and pt.key in (a.key, b.key):
+                starts.insert(0, pt)
+        for start in starts:
             try:
-                return self.step_from(start, sigma, anchor=a)
+                new = self.step_from(start, sigma, anchor=a)
             except (ConvergenceError, np.linalg.LinAlgError, ValueError):
                 continue
+            self._trials.append((a, sigma, new))
+            del self._trials[:-8]
+            return new
         return None
 
     def localise(self, a: Point, b: Point, sigma_b: float, kind: str, cross: dict | None) -> SpecialPoint | None:
@@ -907,6 +949,10 @@ def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store,
                     turned += 1
                     last_bad = bad
                     raise _Turned(f"tangent turned by {math.degrees(ang):.1f} deg, a multiplier moved by {dmu:.3g}")
+                if ds_ > st.ds_min * 1.0001 and eng.m.contact_changes(cur.key, new.key) > 1:
+                    # two excursions of one variable and level born (or gone) in one step: the
+                    # grazing tests localise one of them; shorter steps until one at a time
+                    raise _Turned("two contact excursions of one variable changed in one step")
                 if not detect_first and ds_ > st.ds_min * 1.0001:
                     # leaving a pitchfork (a switched branch): lam - lam* ~ c sigma^2, so the
                     # half step must lie on the same side, closer; otherwise the branch turns
@@ -944,6 +990,9 @@ def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store,
                     new = edge
             turned, last_bad = 0, None
             sigma = ds_
+            # the accepted step's share of the angle and multiplier-move limits (None: a point
+            # on a bound, or a step accepted over them: a move that does not scale with the step)
+            moved = bad if edge is None and bad <= 1.0 else None
             out_of = new.lam < lo or new.lam > hi
             lim = None if (out_of or edge is not None) else _beyond(eng, new)
             if lim is not None:
@@ -1011,8 +1060,15 @@ def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store,
                 ds_ = max(ds_ * st.shrink, st.ds_min)
             else:
                 ds_ = min(ds_ * (1 + 0.2 * (st.grow - 1)), cap)
+            if moved:
+                # the tangent's turn and the multipliers' moves grow with the step: the next one
+                # at most MOVE_TARGET of the limits (a step grown by 1.5 past them is rejected
+                # and halved: the dead zone's branch had 43 such rejections in 126 steps)
+                ds_ = min(ds_, sigma * MOVE_TARGET / moved)
             ds_ = max(ds_, st.ds_min)
             h["ds"] = ds_
+            if edge is None:
+                eng.curvature(cur, new, sigma)
             cur = new
             if store is not None and n_done % store.every == 0:
                 store.save(eng, start, halves | {d: h})
@@ -1059,7 +1115,10 @@ def step_cap(eng: Engine, pt: Point) -> float:
     st = eng.st
     mu = pt.mut
     near = float(np.min(np.abs(np.abs(mu) - 1.0))) if mu is not None and mu.size and np.all(np.isfinite(mu)) else 1.0
-    cap = st.ds_max * min(1.0, max(near / 0.05, 0.1))
+    # the step's arclength at most the distance of the nearest multiplier to the unit
+    # circle (and 0.005 at the least): independent of ds_max, so a larger ds_max only
+    # lengthens steps where no multiplier is near a crossing
+    cap = min(st.ds_max, max(near, NEAR_CAP_MIN))
     if near < 0.15 and eng.near_step and pt.tl is not None and abs(pt.tl) > 0:
         cap = min(cap, eng.near_step * max(1.0, abs(pt.lam)) / abs(pt.tl))
     return cap
