@@ -205,19 +205,26 @@ def test_leaps_over_the_kinks_of_a_rough_map():
     (contact changes crossing stage times: the test function jumps, the corrector finds no
     point just beyond): the engine leaps over them (``CurveMethod.leap_kinks``), reports
     them, and reaches the bound; the points on either side of every leap are period
-    doublings within the bound."""
+    doublings within the bound.  Whether a step lands just beyond a kink depends on the
+    step sequence (the step control's): three settings (first step, ds_min; the leaps are
+    30..30000 ds_min), each must reach the bound, and together they must leap (measured:
+    4, 1 and 1 leaps).  Never a point outside the box (a leap across the bound ends on it)."""
     s = deadzone_oscillator(zeta=0.05, F_m=0.1, F_a=0.1, b=0.5, omega=0.4875644024746648)
     o = find_orbit(s, {"omega": 0.4875644024746648}, x0=[0.9803067004580863, 0.42526040289617634],
                    integrator=RK4(steps_per_period=64), estimate_accuracy=False)
-    c = continuation_2p(o, ("omega", "F_a"), ((0.38, 0.7), (0.02, 0.3)), kind="period-doubling", ds=0.01,
-                        direction="backward")
-    assert c.ok and c.stops == {"backward": "bound"}, c.stops
-    assert c.values[0, 0] == pytest.approx(0.38, abs=1e-12)
-    assert len(c.leaps) >= 1
-    vals = c.values
-    near = set()
-    for p1, p2 in c.leaps:
-        i = int(np.argmin(np.hypot(vals[:, 0] - p1, vals[:, 1] - p2)))
-        assert np.hypot(vals[i, 0] - p1, vals[i, 1] - p2) <= 1e-12     # a leap starts at a curve point
-        near |= {max(i - 1, 0), i}                                        # it and the point beyond it
-    _check_multipliers(c, s, -1.0, rows=sorted(near | set(range(0, len(vals), 20))))
+    n_leaps = 0
+    for ds, ds_min in ((0.005, 1e-5), (0.005, 1e-4), (0.003, 1e-6)):
+        c = continuation_2p(o, ("omega", "F_a"), ((0.38, 0.7), (0.02, 0.3)), kind="period-doubling", ds=ds,
+                            ds_min=ds_min, direction="backward")
+        assert np.all(c.values[:, 0] >= 0.38 - 1e-12) and np.all(c.values[:, 1] >= 0.02 - 1e-12)
+        assert c.ok and c.stops == {"backward": "bound"}, c.stops
+        assert c.values[0, 0] == pytest.approx(0.38, abs=1e-12)
+        n_leaps += len(c.leaps)
+        vals = c.values
+        near = set()
+        for p1, p2 in c.leaps:
+            i = int(np.argmin(np.hypot(vals[:, 0] - p1, vals[:, 1] - p2)))
+            assert np.hypot(vals[i, 0] - p1, vals[i, 1] - p2) <= 1e-12     # a leap starts at a curve point
+            near |= {max(i - 1, 0), i}                                        # it and the point beyond it
+        _check_multipliers(c, s, -1.0, rows=sorted(near | set(range(0, len(vals), 20))))
+    assert n_leaps >= 1

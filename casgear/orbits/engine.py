@@ -935,7 +935,7 @@ def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store,
         # multipliers) is accepted
         turned, last_bad = 0, None
         while n_done < st.max_steps:
-            edge = None
+            edge, bad = None, None
             try:
                 new = eng.step_from(cur, ds_)
                 cosang = eng.dot(cur.tx, cur.tl, new.tx, new.tl)
@@ -992,7 +992,7 @@ def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store,
             sigma = ds_
             # the accepted step's share of the angle and multiplier-move limits (None: a point
             # on a bound, or a step accepted over them: a move that does not scale with the step)
-            moved = bad if edge is None and bad <= 1.0 else None
+            moved = bad if edge is None and bad is not None and bad <= 1.0 else None
             out_of = new.lam < lo or new.lam > hi
             lim = None if (out_of or edge is not None) else _beyond(eng, new)
             if lim is not None:
@@ -1001,8 +1001,10 @@ def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store,
                 try:
                     new = eng.natural(cur, level, cx=cx)
                 except (ConvergenceError, np.linalg.LinAlgError, ValueError):
-                    h["reason"] = Stop.BOUND.value       # the last point inside is the end
-                    h["message"] = f"{nm} = {level:.10g} (the point on it not found)"
+                    # the last point inside ends the direction, incomplete
+                    h["reason"] = Stop.CORRECTOR_FAILED.value
+                    h["message"] = (f"corrector failed at {eng.param} = {cur.lam:.10g} (no point on the bound "
+                                    f"{nm} = {level:.10g})")
                     break
                 edge, out_of = new, True
                 sigma = eng.norm(new.x0 - cur.x0, new.lam - cur.lam)
@@ -1024,6 +1026,20 @@ def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store,
                     new = edge
                 except (ConvergenceError, np.linalg.LinAlgError):
                     edge = None
+                if edge is None:
+                    # from the point beyond the bound (a kink of a non-smooth map, leapt over,
+                    # may lie between the last point and the bound)
+                    try:
+                        edge = eng.natural(new, bound)
+                        sigma = eng.norm(edge.x0 - cur.x0, edge.lam - cur.lam)
+                        new = edge
+                    except (ConvergenceError, np.linalg.LinAlgError, ValueError):
+                        # no point on the bound: the last point inside ends the direction
+                        # (never a point outside the bounds), incomplete
+                        h["reason"] = Stop.CORRECTOR_FAILED.value
+                        h["message"] = (f"corrector failed at {eng.param} = {cur.lam:.10g} (no point on the bound "
+                                        f"{eng.param} = {bound:.10g}, from either side)")
+                        break
             # the first step from a switching point starts on a multiplier +1 (the
             # doubled map's pitchfork): only grazings and -1/complex crossings there
             sps = eng.detect(cur, new, sigma, switched=not detect_first)
