@@ -87,8 +87,11 @@ def register(sub) -> None:
     g.add_argument("--transient", type=int, default=500, metavar="P", help="mesh periods of the seeding simulation")
     g = p.add_argument_group("continuation")
     g.add_argument("--direction", choices=("both", "forward", "backward"), default="both")
-    g.add_argument("--ds", type=float, default=None, metavar="DS", help="first step (arclength)")
-    g.add_argument("--ds-max", type=float, default=None, metavar="DS", help="largest step")
+    g.add_argument("--ds", type=float, default=None, metavar="DS", help="first step (arclength; default 0.01)")
+    g.add_argument("--ds-max", type=float, default=None, metavar="DS",
+                   help="largest step (default 0.5; whatever this is, a step is at most the distance of the "
+                        "nearest multiplier to the unit circle, 0.005 at the least; 0.05 gives the finer "
+                        "branches of casgear before 2026-12-24)")
     g.add_argument("--max-steps", type=int, default=None, metavar="N", help="steps per direction (default 400)")
     g.add_argument("--detect", default="all", metavar="KINDS",
                    help="special points to detect: all, none, or a comma list of fold, period-doubling, "
