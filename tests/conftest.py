@@ -15,6 +15,32 @@ def smoke_report(tmp_path_factory):
     return out
 
 
+@pytest.fixture
+def interrupt_steps(monkeypatch):
+    """``interrupt_steps(n)``: the continuation engine's ``n``-th step raises
+    KeyboardInterrupt (a Ctrl-C in the middle of a branch); ``interrupt_steps(None)``
+    restores the real step (before a resumed run)."""
+    import casgear.orbits.engine as E
+
+    real = E.Engine.step_from
+
+    def arm(n):
+        if n is None:
+            monkeypatch.setattr(E.Engine, "step_from", real)
+            return
+        calls = {"n": 0}
+
+        def interrupted(self, *a, **kw):
+            calls["n"] += 1
+            if calls["n"] == n:
+                raise KeyboardInterrupt
+            return real(self, *a, **kw)
+
+        monkeypatch.setattr(E.Engine, "step_from", interrupted)
+
+    return arm
+
+
 def pytest_collection_modifyitems(config, items):
     """Keep each test module on one xdist worker (its module-scoped fixtures are built once), except the
     modules marked ``xdist_group("smoke_report")``, which share one worker (and the one smoke run)."""

@@ -345,27 +345,16 @@ def test_save_tables_with_metadata(resonance, tmp_path):
     assert {"j", "cycle", "x", "v", "omega", "stable"} <= set(pc.columns)
 
 
-def test_checkpoint_resume_gives_the_same_branch(dzsys, tmp_path, monkeypatch):
-    import casgear.orbits.branches as B
-
+def test_checkpoint_resume_gives_the_same_branch(dzsys, tmp_path, interrupt_steps):
     q = dz.CASES["resonance_folds"]["params"]
     o = find_orbit(dzsys, _dzp(q, 0.6), x0=dz.CASES["hysteresis_small"]["x_guess"],
                    integrator=RK4(steps_per_period=256), estimate_accuracy=False)
     ref = continuation(o, "omega", (0.42, 0.9), ds=0.02)
     ck = tmp_path / "branch"
-    calls = {"n": 0}
-    real = B.Engine.step_from
-
-    def interrupted(self, *a, **kw):
-        calls["n"] += 1
-        if calls["n"] == 40:
-            raise KeyboardInterrupt
-        return real(self, *a, **kw)
-
-    monkeypatch.setattr(B.Engine, "step_from", interrupted)
+    interrupt_steps(40)
     with pytest.raises(KeyboardInterrupt):
         continuation(o, "omega", (0.42, 0.9), ds=0.02, checkpoint=ck)
-    monkeypatch.setattr(B.Engine, "step_from", real)
+    interrupt_steps(None)
     assert ck.exists()
     log = {f.name: f.read_bytes() for f in ck.iterdir()}
     assert "definition.json" in log and len(log) >= 3
@@ -671,27 +660,16 @@ def test_the_second_order_predictor_lands_closer_and_the_branch_is_the_same():
     assert np.all(r0[True][2:n] < r0[False][2:n] / 5), (r0[False][:n], r0[True][:n])
 
 
-def test_checkpoint_resume_keeps_the_second_order_predictor(tmp_path, monkeypatch):
+def test_checkpoint_resume_keeps_the_second_order_predictor(tmp_path, interrupt_steps):
     # collocation: the tangent's rate is part of a point's stored state (bit for bit again)
-    import casgear.orbits.branches as B
-
     s = duffing(delta=0.05, alpha=1.0, beta=0.1, gamma=0.18, omega=1.05)
     o = find_orbit(s, s.p(omega=1.05), method=COLL)
     kw = dict(direction="forward", ds=0.05, ds_max=0.05, detect="fold")
     ref = continuation(o, "omega", (1.05, 1.2), **kw)
-    calls = {"n": 0}
-    real = B.Engine.step_from
-
-    def interrupted(self, *a, **k):
-        calls["n"] += 1
-        if calls["n"] == 8:
-            raise KeyboardInterrupt
-        return real(self, *a, **k)
-
-    monkeypatch.setattr(B.Engine, "step_from", interrupted)
+    interrupt_steps(8)
     with pytest.raises(KeyboardInterrupt):
         continuation(o, "omega", (1.05, 1.2), checkpoint=tmp_path / "b", **kw)
-    monkeypatch.setattr(B.Engine, "step_from", real)
+    interrupt_steps(None)
     br = continuation(o, "omega", (1.05, 1.2), checkpoint=tmp_path / "b", resume=True, **kw)
     assert len(br.points) == len(ref.points) > 8
     assert np.array_equal(br.values, ref.values)

@@ -51,28 +51,17 @@ def test_continue_writes_tables_figure_and_prints_special_points(tmp_path, capsy
     assert set(pc["point_type"]) == {"regular", "special"}
 
 
-def test_interrupted_run_resumes_to_the_same_tables(tmp_path, capsys, monkeypatch):
-    import casgear.orbits.branches as B
-
+def test_interrupted_run_resumes_to_the_same_tables(tmp_path, capsys, interrupt_steps):
     ref = tmp_path / "ref"
     assert main([*RUN, "--no-figures", "--out", str(ref)]) == 0
     want, _ = read_table(ref / "P1.parquet")
     out = tmp_path / "r"
-    calls = {"n": 0}
-    real = B.Engine.step_from
-
-    def interrupted(self, *a, **kw):
-        calls["n"] += 1
-        if calls["n"] == 30:
-            raise KeyboardInterrupt
-        return real(self, *a, **kw)
-
-    monkeypatch.setattr(B.Engine, "step_from", interrupted)
+    interrupt_steps(30)
     assert main([*RUN, "--no-figures", "--out", str(out)]) == 130
     assert "resume" in capsys.readouterr().err
     assert (out / "checkpoints" / "P1" / "definition.json").exists()
     assert not (out / "P1.parquet").exists()       # nothing half-written
-    monkeypatch.setattr(B.Engine, "step_from", real)
+    interrupt_steps(None)
     assert main([*RUN, "--no-figures", "--resume", "--out", str(out)]) == 0
     got, _ = read_table(out / "P1.parquet")
     # the resumed run is the uninterrupted one, bit for bit
