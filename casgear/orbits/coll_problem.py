@@ -136,22 +136,22 @@ def equidistributed_mesh(prob: "Problem", X: np.ndarray, tb: np.ndarray, interva
     cnt = np.zeros(M)
     same = seg[1:] == seg[:-1]
     if M > 1:
-        g = np.max(np.abs(Dd[1:] - Dd[:-1]), axis=1) / (0.5 * (h[1:] + h[:-1]))
+        g = np.abs(Dd[1:] - Dd[:-1]).max(axis=1) / (0.5 * (h[1:] + h[:-1]))
         g = np.where(same, g, 0.0)
         q[:-1] += g
         q[1:] += g
         cnt[:-1] += same
         cnt[1:] += same
     alone = cnt == 0
-    q = np.where(alone, np.max(np.abs(Dd), axis=1) / h, q / np.maximum(cnt, 1))
+    q = np.where(alone, np.abs(Dd).max(axis=1) / h, q / np.maximum(cnt, 1))
     rho = q ** (1.0 / (d + 1))
-    if not np.all(np.isfinite(rho)):
+    if not np.isfinite(rho).all():
         raise ConvergenceError("mesh monitor: non-finite derivatives")
-    Ttot = float(np.sum(h))
-    mean = float(np.sum(h * rho)) / Ttot
+    Ttot = float(h.sum())
+    mean = float((h * rho).sum()) / Ttot
     rho = rho + (floor * mean if mean > 0 else 1.0)
     m = h * rho
-    ratio = float(np.max(m) / (m.sum() / M))
+    ratio = float(m.max() / (m.sum() / M))
     if ratio <= above:
         return None, ratio
     nseg = prob.nb - 1
@@ -387,10 +387,11 @@ class Problem:
         seg_n = np.repeat(self.seg_of, d)
         tflat = tn.ravel()
         S, dS = self.excitation(tflat, seg_n)
-        Xn = X[:, 1:, :].reshape(M * d, nx).T             # (nx, M d)
         mn = self.sig.modes[seg_n].T.astype(float) if self.nsw else np.zeros((0, M * d))
         N = M * d
         lf = self.linearisation_functions() if jac else None
+        if lf is None:
+            Xn = X[:, 1:, :].reshape(M * d, nx).T         # (nx, M d)
         if lf is not None:
             out = self._fused(lf, X, te, Ttot, tb, t0, h, tn, S, dS, mn, lam)
         elif jac:
@@ -552,7 +553,7 @@ class Problem:
                               gb.reshape(M, d * nx, 1), glam.reshape(M, d * nx, 1),
                               ev["rcol"].reshape(M, d * nx, 1)], axis=2)
         Y = np.linalg.solve(A, rhs)                      # (M, d nx, nx + 4)
-        if not np.all(np.isfinite(Y)):
+        if not np.isfinite(Y).all():
             raise ConvergenceError("collocation: singular interval block")
         Yr = Y.reshape(M, d, nx, nx + 4)
         DcY = np.einsum("k,ikna->ina", tab.D[1:], Yr)    # (M, nx, nx + 4)
@@ -592,8 +593,7 @@ class Problem:
         else:
             # fixed boundaries tau0 + sigma k T move with T(lam)
             tP[fixed, i_l] = (self.cycle0 + self.sigma[fixed] * self.periods) * dT_dlam
-        P = np.zeros((nx, nz))
-        P[range(nx), range(nx)] = 1.0
+        P = np.eye(nx, nz)
         q = np.zeros(nx)
         Pseg = np.zeros((nseg, nx, nz))
         qseg = np.zeros((nseg, nx))

@@ -110,12 +110,13 @@ class _CollLin(CondensedLinearisation):
         X = ev["X"]
         self.x0 = X[0, 0].copy()
         self.F = prob.residual_vector(ev)
-        self.res = float(np.max(np.abs(self.F))) if self.F.size else 0.0
-        self.xscale = 1.0 + float(np.max(np.abs(X)))
+        self.res = float(np.abs(self.F).max()) if self.F.size else 0.0
+        self.xscale = 1.0 + float(np.abs(X).max())
         P, q = ch.P, ch.q
         nzc = nx + int(prob.autonomous)
         A = P[:, :nzc].copy()
-        A[:, :nx] -= np.eye(nx)
+        i = np.arange(nx)
+        A[i, i] -= 1.0                                    # minus the identity (the diagonal only: x - 0 = x)
         b = P[:, ch.i_l].copy()
         if prob.autonomous:
             A = np.vstack([A, np.concatenate([prob.f_ref, [0.0]])])
@@ -216,7 +217,8 @@ class CollocationMethod(OrbitMethod):
 
     def problem_at(self, prob: Problem, lam) -> Problem:
         p = self.p_at(lam)
-        if np.array_equal(p, prob.p):
+        q = prob.p
+        if p is q or (p.shape == q.shape and bool((p == q).all())):
             return prob
         if not self.autonomous and self.index is not None:
             # T(p) with its rate in one call (the linearisation asks for the rate next): the
@@ -235,7 +237,7 @@ class CollocationMethod(OrbitMethod):
 
         p = self.p_at(lam)
         x0 = np.asarray(x0, dtype=float).ravel()
-        if x0.size != self.nx or not np.all(np.isfinite(x0)):
+        if x0.size != self.nx or not np.isfinite(x0).all():
             raise InputError(f"x0: must be {self.nx} finite values ({', '.join(self.system.states)})")
         integ = self.integrator
         kind = getattr(integ, "kind", None) or getattr(getattr(integ, "settings", None), "kind", None)
@@ -251,7 +253,7 @@ class CollocationMethod(OrbitMethod):
             x_seed = _rk4_refine(pm, x0, p, self.periods, self.cycle0) if self.settings.refine_guess else x0
             tau_d, X_d = pm.dense(x_seed, p, self.periods, cycle0=self.cycle0)
             x_ref = x_seed
-        if not np.all(np.isfinite(X_d)):
+        if not np.isfinite(X_d).all():
             raise ConvergenceError("the seeding simulation diverged")
         xf = _hermite(self.system, p, tau_d, X_d)
         tau0, Tw = self._window(p, period_guess)
@@ -318,7 +320,7 @@ class CollocationMethod(OrbitMethod):
         self.check_lam(lam)
         prob = self.problem_at(ctx, lam)
         w = np.asarray(w, dtype=float)
-        if not np.all(np.isfinite(w)):
+        if not np.isfinite(w).all():
             raise ConvergenceError("collocation: non-finite unknowns")
         if not prob.rigid and np.min(prob.durations(w)) <= 0:
             raise ConvergenceError("collocation: a segment collapsed (an event passed its neighbour boundary)")
@@ -343,10 +345,10 @@ class CollocationMethod(OrbitMethod):
         self.check_lam(lam)
         prob = self.problem_at(ctx, lam)
         w = np.asarray(w, dtype=float)
-        if not np.all(np.isfinite(w)) or np.min(prob.durations(w)) <= 0:
+        if not np.isfinite(w).all() or np.min(prob.durations(w)) <= 0:
             raise ConvergenceError("collocation: inadmissible unknowns")
         ev = prob.evaluate(w, jac=False)
-        return prob.residual_vector(ev), 1.0 + float(np.max(np.abs(ev["X"])))
+        return prob.residual_vector(ev), 1.0 + float(np.abs(ev["X"]).max())
 
     def _lam_terms(self, prob: Problem, ev):
         """Explicit ``d f / d lam`` at the nodes and ``d (g - level b) / d lam``
@@ -739,7 +741,7 @@ class CollocationMethod(OrbitMethod):
         sig_solved = Signature(prob.sig.boundaries, prob.sig.modes, tb.copy(), prob.sig.names)
         extra["signature_object"] = sig_solved
         extra["events"] = sig_solved.events()
-        if np.all(np.isfinite(w)):
+        if np.isfinite(w).all():
             try:
                 facs = lin.factors()
                 mono = _prod(facs)
@@ -748,8 +750,9 @@ class CollocationMethod(OrbitMethod):
                 ev = lin.ev
                 trJ = ev["trJ"] if "trJ" in ev else np.trace(ev["fx"], axis1=2, axis2=3)   # (M, d)
                 integral = float(np.sum(ev["h"][:, None] * prob.tab.weights[None, :] * trJ))
-                logdet = sum(np.linalg.slogdet(f)[1] for f in facs)
-                sgn = np.prod([np.linalg.slogdet(f)[0] for f in facs])
+                sld = [np.linalg.slogdet(f) for f in facs]       # once per factor
+                logdet = sum(v[1] for v in sld)
+                sgn = np.prod([v[0] for v in sld])
                 liou = float(abs(sgn * math.exp(logdet - integral) - 1.0)) if sgn != 0 else float("inf")
                 extra["liouville_integral"] = integral
             except (np.linalg.LinAlgError, ConvergenceError, ValueError, OverflowError) as exc:
@@ -758,11 +761,11 @@ class CollocationMethod(OrbitMethod):
             extra["phase_condition"] = {"kind": "orthogonal hyperplane through a reference point: "
                                                 "f(x_ref) . (x - x_ref) = 0",
                                         "x_ref": prob.x_ref.tolist(), "normal": prob.f_ref.tolist()}
-            if np.all(np.isfinite(mu_)):
+            if np.isfinite(mu_).all():
                 extra["trivial_multiplier_defect"] = float(np.min(np.abs(np.asarray(mu_) - 1.0)))
         k = prob.periods
         points = _section_points(prob, X, tb, Ttot)
-        good = st.ok and np.all(np.isfinite(w))
+        good = st.ok and np.isfinite(w).all()
         return PeriodicOrbit(
             system=self.system, p=prob.p.copy(), x0=X[0, 0].copy(), periods=k, cycle0=prob.cycle0,
             period=float(Ttot), autonomous=prob.autonomous, method="collocation", settings=self.settings,
@@ -961,11 +964,11 @@ def _rk4_refine(pm, x0, p, periods, cycle0, iters: int = 8):
         return pm.advance(xx, p, periods, cycle0=cycle0)[-1] - xx
 
     r = res(x)
-    if not np.all(np.isfinite(r)):
+    if not np.isfinite(r).all():
         return x0
     for _ in range(iters):
-        nr = np.max(np.abs(r))
-        if nr <= 1e-12 * (1 + np.max(np.abs(x))):
+        nr = np.abs(r).max()
+        if nr <= 1e-12 * (1 + np.abs(x).max()):
             break
         _, M = pm.monodromy(x, p, n_periods=periods, cycle0=cycle0)
         try:
@@ -976,7 +979,7 @@ def _rk4_refine(pm, x0, p, periods, cycle0, iters: int = 8):
         while a > 1 / 64:
             xn = x + a * dx
             rn = res(xn)
-            if np.all(np.isfinite(rn)) and np.max(np.abs(rn)) < nr:
+            if np.isfinite(rn).all() and np.abs(rn).max() < nr:
                 break
             a /= 2
         else:
@@ -1056,11 +1059,11 @@ def saltation_defects(orbit: PeriodicOrbit) -> dict[str, float]:
         n = ev["gx"][e]
         den = n @ fm + ev["gt"][e]
         Sm = np.eye(prob.nx) + np.outer(fp - fm, n) / den
-        jump = max(jump, float(np.max(np.abs(fp - fm))))
-        salt = max(salt, float(np.max(np.abs(Sm - np.eye(prob.nx)))))
+        jump = max(jump, float(np.abs(fp - fm).max()))
+        salt = max(salt, float(np.abs(Sm - np.eye(prob.nx)).max()))
     M = _prod(prob.factors(ev))
     Mf = _prod(prob.factors(ev, frozen_events=True))
-    return {"jump": jump, "saltation": salt, "frozen": float(np.max(np.abs(M - Mf)) / np.max(np.abs(M)))}
+    return {"jump": jump, "saltation": salt, "frozen": float(np.abs(M - Mf).max() / np.abs(M).max())}
 
 
 def solve_collocation(system, p=None, *, periods: int = 1, x0=None, cycle0: int = 0,
@@ -1146,7 +1149,7 @@ def solve_collocation(system, p=None, *, periods: int = 1, x0=None, cycle0: int 
                 x0 = pm.advance(static_state(system, p), p, 200 * periods * max(1, system.period_cycles),
                                 cycle0=cycle0)[-1]
             x0 = np.asarray(x0, dtype=float).ravel()
-            if x0.size != system.nx or not np.all(np.isfinite(x0)):
+            if x0.size != system.nx or not np.isfinite(x0).all():
                 raise InputError(f"x0: must be {system.nx} finite values ({', '.join(system.states)})")
             ctx, w = m.initial(x0, period_guess=period_guess)
             if signature is not None:

@@ -302,7 +302,7 @@ class Engine:
         stage time, so a crossing and its return may both lie inside one
         step), and every sub-interval is searched."""
         n = self.st.scan if self.st.scan is not None else 0
-        near = min(float(np.min(np.abs(np.abs(p.mut) - 1.0))) if p.mut.size and np.all(np.isfinite(p.mut)) else 1.0
+        near = min(float(np.min(np.abs(np.abs(p.mut) - 1.0))) if p.mut.size and np.isfinite(p.mut).all() else 1.0
                    for p in (a, b))
         if n <= 0 or near > 0.1 or not self.st.detect or abs(sigma_b) < 4 * self.st.ds_min or \
                 abs(b.lam - a.lam) < 1e-4 * max(1.0, abs(a.lam)):
@@ -803,7 +803,7 @@ def _mu_move(mu_a, mu_b) -> float:
     those near the unit circle (``|mu|`` in [1/2, 2] at either point: only
     these can cross it)."""
     mu_a, mu_b = np.asarray(mu_a, complex), np.asarray(mu_b, complex)
-    if mu_a.size != mu_b.size or not (np.all(np.isfinite(mu_a)) and np.all(np.isfinite(mu_b))):
+    if mu_a.size != mu_b.size or not (np.isfinite(mu_a).all() and np.isfinite(mu_b).all()):
         return 0.0
     out = 0.0
     for i, j in _match(mu_a, mu_b):
@@ -819,7 +819,7 @@ def _wide_move(mu_a, mu_b, tol: float) -> bool:
     in [1/2, 2]) or from one side of the imaginary axis to the other (+4 to
     -2 passes the circle twice, or goes round it)."""
     mu_a, mu_b = np.asarray(mu_a, complex), np.asarray(mu_b, complex)
-    if mu_a.size != mu_b.size or not (np.all(np.isfinite(mu_a)) and np.all(np.isfinite(mu_b))):
+    if mu_a.size != mu_b.size or not (np.isfinite(mu_a).all() and np.isfinite(mu_b).all()):
         return False
     for i, j in _match(mu_a, mu_b):
         a, b = mu_a[i], mu_b[j]
@@ -855,7 +855,7 @@ def _crossings(mu_a: np.ndarray, mu_b: np.ndarray) -> list[dict]:
     crossing, ``n`` how many equal ones cross together."""
     mu_a = np.asarray(mu_a, dtype=complex)
     mu_b = np.asarray(mu_b, dtype=complex)
-    if mu_a.size != mu_b.size or not (np.all(np.isfinite(mu_a)) and np.all(np.isfinite(mu_b))):
+    if mu_a.size != mu_b.size or not (np.isfinite(mu_a).all() and np.isfinite(mu_b).all()):
         return []
     pairs = _match(mu_a, mu_b)
     raw = []
@@ -1130,7 +1130,7 @@ def step_cap(eng: Engine, pt: Point) -> float:
     stage times)."""
     st = eng.st
     mu = pt.mut
-    near = float(np.min(np.abs(np.abs(mu) - 1.0))) if mu is not None and mu.size and np.all(np.isfinite(mu)) else 1.0
+    near = float(np.min(np.abs(np.abs(mu) - 1.0))) if mu is not None and mu.size and np.isfinite(mu).all() else 1.0
     # the step's arclength at most the distance of the nearest multiplier to the unit
     # circle (and 0.005 at the least): independent of ds_max, so a larger ds_max only
     # lengthens steps where no multiplier is near a crossing
@@ -1147,7 +1147,7 @@ def _merged(sp: SpecialPoint, parent_periods: int) -> bool:
         return False
     pts = np.asarray(o.points)
     half = pts[parent_periods]
-    return float(np.max(np.abs(half - pts[0]))) <= 1e-5 * (1 + float(np.max(np.abs(pts[0]))))
+    return float(np.abs(half - pts[0]).max()) <= 1e-5 * (1 + float(np.abs(pts[0]).max()))
 
 
 def flipped(pt: Point, d: int) -> Point:

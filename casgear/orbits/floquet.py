@@ -76,7 +76,7 @@ def _check(jacobians) -> list[np.ndarray]:
     for i, J in enumerate(Js):
         if J.ndim != 2 or J.shape != (n, n):
             raise InputError(f"jacobians[{i}]: shape {J.shape}, every segment Jacobian must be square ({n} x {n})")
-        if not np.all(np.isfinite(J)):
+        if not np.isfinite(J).all():
             raise InputError(f"jacobians[{i}]: non-finite entries")
     return Js
 
@@ -206,7 +206,7 @@ def liouville_defect(mu: np.ndarray, trace_integral: float) -> float:
     ``det M`` is taken from the multipliers, so the defect checks the small
     ones too (their product is most of ``det M`` when it is tiny)."""
     mu = np.asarray(mu, dtype=complex)
-    if mu.size == 0 or not np.all(np.isfinite(mu)) or np.any(mu == 0):
+    if mu.size == 0 or not np.isfinite(mu).all() or np.any(mu == 0):
         return float("nan")
     logdet = complex(np.sum(np.log(mu)))
     return float(abs(np.exp(logdet - trace_integral) - 1.0))

@@ -124,7 +124,7 @@ def newton(method, ctx, w, lam, *, tol: float, max_iter: int, row=None, target: 
                                     f"the residual cannot be evaluated at Newton iteration {it} ({exc}); "
                                     f"give a better x0")
             N = 0.0 if row is None else float(row[0] @ lin.x0 + row[1] * lam - target)
-            if not (np.isfinite(lin.res) and np.all(np.isfinite(lin.F)) and np.isfinite(N)):
+            if not (np.isfinite(lin.res) and np.isfinite(lin.F).all() and np.isfinite(N)):
                 return NewtonResult(ctx, w, lam, lin, it, hist, "diverged",
                                     f"the residual is not finite at Newton iteration {it}; give a better x0")
             hist.append(lin.res)
@@ -147,7 +147,7 @@ def newton(method, ctx, w, lam, *, tol: float, max_iter: int, row=None, target: 
                 return NewtonResult(ctx, w, lam, lin, it, hist, "not-converged",
                                     f"singular Newton matrix at iteration {it} ({exc}); an orbit with a "
                                     f"multiplier 1 (fold, branch point) or a bad guess")
-            if not (np.all(np.isfinite(dw)) and np.isfinite(dl)):
+            if not (np.isfinite(dw).all() and np.isfinite(dl)):
                 return NewtonResult(ctx, w, lam, lin, it, hist, "not-converged",
                                     f"singular Newton matrix at iteration {it} (non-finite step)")
             a = min(1.0, float(method.max_step(ctx, w, dw)))
@@ -204,7 +204,7 @@ def _broyden(method, ctx, w, lam, row, target, lin0, tol, max_iter) -> NewtonRes
         H = np.linalg.inv(K)
     except np.linalg.LinAlgError:
         return None
-    if not np.all(np.isfinite(H)):
+    if not np.isfinite(H).all():
         return None
     G_old = du_old = None
     prev = None
@@ -215,9 +215,9 @@ def _broyden(method, ctx, w, lam, row, target, lin0, tol, max_iter) -> NewtonRes
         except ConvergenceError:
             return None
         N = float(cx @ method.x0(ctx, w) + cl * lam - target)
-        if not (np.all(np.isfinite(F)) and np.isfinite(N)):
+        if not (np.isfinite(F).all() and np.isfinite(N)):
             return None
-        r = float(np.max(np.abs(F)))
+        r = float(np.abs(F).max())
         hist.append(r)
         if r <= tol * xs and abs(N) <= tol * (1.0 + abs(target)):
             try:
@@ -239,7 +239,7 @@ def _broyden(method, ctx, w, lam, row, target, lin0, tol, max_iter) -> NewtonRes
             if abs(den) > 1e-300:
                 H = H + np.outer(du_old - Hy, du_old @ H) / den
         du = -(H @ G)
-        if not np.all(np.isfinite(du)):
+        if not np.isfinite(du).all():
             return None
         G_old, du_old = G, du
         w = w + du[:-1]

@@ -354,7 +354,7 @@ class PeriodicOrbit(HasStatus):
     def trivial_index(self) -> int | None:
         """Index in :attr:`multipliers` of the trivial multiplier (autonomous
         orbits: the one nearest 1, the flow's direction along the orbit), else None."""
-        if not self.autonomous or self.multipliers.size == 0 or not np.all(np.isfinite(self.multipliers)):
+        if not self.autonomous or self.multipliers.size == 0 or not np.isfinite(self.multipliers).all():
             return None
         return int(np.argmin(np.abs(self.multipliers - 1.0)))
 
@@ -374,7 +374,7 @@ class PeriodicOrbit(HasStatus):
     @property
     def stable(self) -> bool:
         """Every multiplier (but the trivial one) inside the unit circle."""
-        if not self.ok or not np.all(np.isfinite(self.multipliers)):
+        if not self.ok or not np.isfinite(self.multipliers).all():
             return False
         return self.instability == "none"
 
@@ -422,7 +422,7 @@ class PeriodicOrbit(HasStatus):
         df.insert(0, "tau", (self.cycle0 + j) * T)
         df.insert(0, "cycle", self.cycle0 + j)
         df.insert(0, "j", j)
-        if sysm.outputs is not None and len(self.points) and np.all(np.isfinite(self.points)):
+        if sysm.outputs is not None and len(self.points) and np.isfinite(self.points).all():
             for k, v in sysm.output(df["tau"].to_numpy(), self.points, self.p).items():
                 df[k] = v
         return df

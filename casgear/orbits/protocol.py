@@ -63,7 +63,7 @@ def _bordered(A: np.ndarray, b: np.ndarray, cz: np.ndarray, cl: float) -> np.nda
 def bordered_solve(A, b, cz, cl, rhs_top, rhs_bot) -> tuple[np.ndarray, float]:
     """Solve ``[[A, b], [cz, cl]] [z; l] = [rhs_top; rhs_bot]`` (dense)."""
     sol = np.linalg.solve(_bordered(A, b, cz, cl), np.concatenate([rhs_top, [rhs_bot]]))
-    if not np.all(np.isfinite(sol)):
+    if not np.isfinite(sol).all():
         raise ConvergenceError("bordered Newton matrix singular (non-finite step)")
     return sol[:-1], float(sol[-1])
 
@@ -185,7 +185,7 @@ class CondensedLinearisation(Linearisation):
         except np.linalg.LinAlgError as exc:
             raise ConvergenceError(f"singular Newton matrix ({exc}): a multiplier 1 (fold, branch point) or "
                                    f"a bad guess") from None
-        if not np.all(np.isfinite(z)):
+        if not np.isfinite(z).all():
             raise ConvergenceError("singular Newton matrix (non-finite step)")
         return self.back(z, 0.0, True)
 
@@ -320,7 +320,7 @@ class OrbitMethod(ABC):
         autonomous orbit's without its trivial one (the one nearest 1, the
         flow's direction).  A curve of bifurcations returns none (its
         critical multiplier is on the unit circle by construction)."""
-        if not self.autonomous or mu.size == 0 or not np.all(np.isfinite(mu)):
+        if not self.autonomous or mu.size == 0 or not np.isfinite(mu).all():
             return mu
         return np.delete(mu, int(np.argmin(np.abs(mu - 1.0))))
 
