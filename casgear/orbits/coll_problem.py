@@ -384,7 +384,9 @@ class Problem:
         tb = self.boundary_times(te, Ttot)
         t0, h = self.interval_times(tb)
         tn = self.node_times(t0, h)                      # (M, d)
-        seg_n = np.repeat(self.seg_of, d)
+        seg_n = getattr(self, "_seg_n", None)
+        if seg_n is None:                                # the nodes' segments (the mesh is fixed per problem)
+            seg_n = self._seg_n = np.repeat(self.seg_of, d)
         tflat = tn.ravel()
         S, dS = self.excitation(tflat, seg_n)
         mn = self.sig.modes[seg_n].T.astype(float) if self.nsw else np.zeros((0, M * d))
@@ -485,13 +487,12 @@ class Problem:
             eye_f = np.eye(nx, n4).ravel(order="F")
             reset = np.zeros((1, Mp))
             reset[0, self.first] = 1.0
-            c = self._fused_const = (Mp, eye_f, reset)
-        _, eye_f, reset = c
+            c = self._fused_const = (Mp, eye_f, reset, self.first + self.N - 1)
+        _, eye_f, reset, last = c
         Atp = np.empty((nA, Mp))
         Atp[:, :M] = At
         Atp[:, M:] = eye_f[:, None]
         _, Pn, Pin = lf.accumulated("acc", nc)(eye_f, Atp, reset)
-        last = self.first + self.N - 1
         return {"X": X, "te": te, "Ttot": Ttot, "tb": tb, "t0": t0, "h": h, "tn": tn,
                 "_fused": (lf, nc, Pin, out[o2:o3]),
                 "rcol": out[:d * nx, :M].T.reshape(M, d, nx), "rcont": out[d * nx:o1, :M].T,
