@@ -36,7 +36,8 @@ from typing import Any, Callable
 import numpy as np
 
 from casgear.errors import ConvergenceError
-from casgear.orbits.coll_signature import (FUSED_CHUNK, Signature, collocation_functions, linearisation_functions,
+from casgear.orbits.coll_signature import (FUSED_CHUNK, Signature, collocation_functions, deflections_at,
+                                           linearisation_functions,
                                            period_functions, tableau)
 from casgear.orbits.switching import DeadZones
 
@@ -737,7 +738,7 @@ class Problem:
         seg = np.repeat(self.seg_of, ns_)
         S, _ = self.excitation_points(tt, seg)
         n = tt.size
-        D = self.fns.mapped("defl", n)(tt[None, :], Xs.T, self.p, S)[0].reshape(self.nsw, n)
+        D = deflections_at(self.fns, tt, Xs.T, self.p, S).reshape(self.nsw, n)
         m = self.sig.modes[seg].T
         b = self.b[:, None]
         viol = np.where(m > 0, b - D, np.where(m < 0, D + b, np.abs(D) - b))
@@ -747,8 +748,7 @@ class Problem:
         """Deflections ``(nsw, len(tt))`` at states ``xs`` of segments ``seg``."""
         S, _ = self.excitation_points(tt, seg)
         n = np.size(tt)
-        return self.fns.mapped("defl", n)(np.atleast_1d(tt)[None, :], np.atleast_2d(xs).T, self.p,
-                                          S)[0].reshape(self.dz.n, n)
+        return deflections_at(self.fns, np.atleast_1d(tt), np.atleast_2d(xs).T, self.p, S).reshape(self.dz.n, n)
 
     def signature_key(self):
         """Events per (variable, level): changes between neighbours mean a grazing."""

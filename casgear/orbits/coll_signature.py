@@ -390,7 +390,7 @@ def _deflection_along(system, p, trajectory, tf, compiled: bool = True):
             S = fns.mapped("exc", t.size)(t[None, :] / T, at[None, :])[0]
         else:
             S = np.zeros((0, t.size))
-        D = fns.mapped("defl", t.size)(t[None, :], X.T, p, S)[0]
+        D = deflections_at(fns, t, X.T, p, S)
         return np.asarray(D).reshape(sw.n, t.size)
 
     return dfun
@@ -408,6 +408,30 @@ def _field(system, dz, use_modes: bool, tau, x, p, s):
         m = ca.SX.sym("m", dz.n)
         return m, dz.rhs_mode_sym(tau, x, p, s, m)
     return ca.SX.sym("m", 0), system.rhs(tau, x, p, s)
+
+
+#: Columns per call of ``defl_k`` (:func:`deflections_at`).
+DEFL_CHUNK = 64
+
+
+def deflections_at(fns, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """The node functions' ``defl`` at the columns of ``tau`` (n,), ``X``
+    (nx, n), ``S`` (ns, n): ``(nsw, n)``, through ``defl_k`` (the same
+    function over :data:`DEFL_CHUNK` columns per compiled call; the last
+    chunk padded with zeros) where ``fns`` has it."""
+    tau = np.asarray(tau, dtype=float).ravel()
+    n = tau.size
+    if "defl_k" not in fns or n < 2:
+        return np.asarray(fns.mapped("defl", n)(tau[None, :], X, p, S)[0])
+    K = DEFL_CHUNK
+    nc = -(-n // K)
+    if nc * K != n:
+        pad = nc * K - n
+        tau = np.concatenate([tau, np.zeros(pad)])
+        X = np.concatenate([np.asarray(X, dtype=float), np.zeros((X.shape[0], pad))], axis=1)
+        S = np.concatenate([np.asarray(S, dtype=float), np.zeros((S.shape[0], pad))], axis=1)
+    D = fns.mapped("defl_k", nc)(tau[None, :], X, p, S)[0]
+    return np.asarray(D)[:, :n]
 
 
 def _make_functions(sysm, use_modes: bool) -> dict[str, ca.Function]:
@@ -433,6 +457,9 @@ def _make_functions(sysm, use_modes: bool) -> dict[str, ca.Function]:
                                [dn(dd), dn(ca.jacobian(dd, x)),
                                 dn(ca.jacobian(dd, tau) + (ca.mtimes(ca.jacobian(dd, s), sd) if ns else 0))])
         out["defl"] = ca.Function("coll_defl", [tau, x, p, s], [dn(dd)])
+        # the same over DEFL_CHUNK columns in one compiled call (the loop in C: mapping the
+        # one-column function costs ~0.3 us per column, 0.2 ms per consistency check)
+        out["defl_k"] = out["defl"].map(DEFL_CHUNK)
     if sysm.outputs is not None:
         out["out"] = ca.Function("coll_out", [tau, x, p, s], [dn(sysm.outputs(tau, x, p, s))])
     if ns:
