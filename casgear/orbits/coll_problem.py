@@ -59,6 +59,23 @@ REMESH_SETTLE = 1.15
 MAX_REMESH = 2
 
 
+_SAMPLE_BASIS: dict = {}
+
+
+def sample_basis(tab, ns: int, shift: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """``s = (arange(ns) + shift) / ns`` and the basis values ``tab.basis(s)``
+    (ns, d+1), computed once per tableau and sampling (read-only arrays)."""
+    key = (tab.degree, tab.scheme, int(ns), float(shift))
+    got = _SAMPLE_BASIS.get(key)
+    if got is None:
+        sv = (np.arange(ns) + shift) / ns
+        Bv = tab.basis(sv)
+        sv.setflags(write=False)
+        Bv.setflags(write=False)
+        got = _SAMPLE_BASIS[key] = (sv, Bv)
+    return got
+
+
 def sample_polynomials(Bv: np.ndarray, X: np.ndarray) -> np.ndarray:
     """The interval polynomials ``X`` (M, d+1, nx) at the samples whose basis
     values are ``Bv`` (ns, d+1): ``(M ns, nx)``, interval after interval (one
@@ -731,9 +748,8 @@ class Problem:
         tab = self.tab
         t0, h = self.interval_times(tb)
         ns_ = 2 * tab.degree + 2
-        s = (np.arange(ns_) + 0.5) / ns_
+        s, Bv = sample_basis(tab, ns_, 0.5)
         tt = (t0[:, None] + s[None, :] * h[:, None]).ravel()
-        Bv = tab.basis(s)
         Xs = sample_polynomials(Bv, X)
         seg = np.repeat(self.seg_of, ns_)
         S, _ = self.excitation_points(tt, seg)

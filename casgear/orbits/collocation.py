@@ -66,7 +66,7 @@ import numpy as np
 
 from casgear.errors import ConvergenceError, InputError, Status
 from casgear.orbits import floquet
-from casgear.orbits.coll_problem import MAX_REMESH, base_period, sample_polynomials, REMESH_RATIO, REMESH_SETTLE, Chain, Problem, equidistributed_mesh, uniform_mesh
+from casgear.orbits.coll_problem import MAX_REMESH, base_period, sample_basis, sample_polynomials, REMESH_RATIO, REMESH_SETTLE, Chain, Problem, equidistributed_mesh, uniform_mesh
 from casgear.orbits.coll_signature import (MERGE_TOL, MODE_TOL, SIMULTANEOUS_TOL, Boundary, Signature, Tableau,
                                            fixed_sigmas, lam_functions, signature_from_trajectory, tableau)
 from casgear.orbits.orbit import Collocation, PeriodicOrbit, sort_multipliers
@@ -749,7 +749,7 @@ class CollocationMethod(OrbitMethod):
                 extra["factors"] = np.array(facs)
                 ev = lin.ev
                 trJ = ev["trJ"] if "trJ" in ev else np.trace(ev["fx"], axis1=2, axis2=3)   # (M, d)
-                integral = float(np.sum(ev["h"][:, None] * prob.tab.weights[None, :] * trJ))
+                integral = float((ev["h"][:, None] * prob.tab.weights[None, :] * trJ).sum())
                 sld = [np.linalg.slogdet(f) for f in facs]       # once per factor
                 logdet = sum(v[1] for v in sld)
                 sgn = np.prod([v[0] for v in sld])
@@ -783,9 +783,8 @@ class CollocationMethod(OrbitMethod):
         tab = prob.tab
         t0, h = prob.interval_times(tb)
         ns_ = 2 * tab.degree + 2
-        s = np.arange(ns_) / ns_
+        s, Bv = sample_basis(tab, ns_)
         tt = (t0[:, None] + s[None, :] * h[:, None]).ravel()
-        Bv = tab.basis(s)
         Xs = sample_polynomials(Bv, X)
         out: dict[str, Any] = {}
         if prob.dz is not None:
