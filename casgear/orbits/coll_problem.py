@@ -36,7 +36,8 @@ from typing import Any, Callable
 import numpy as np
 
 from casgear.errors import ConvergenceError
-from casgear.orbits.coll_signature import (FUSED_CHUNK, Signature, collocation_functions, linearisation_functions,
+from casgear.orbits.coll_signature import (FUSED_CHUNK, Signature, collocation_functions, deflections_at,
+                                           linearisation_functions,
                                            period_functions, tableau)
 from casgear.orbits.switching import DeadZones
 
@@ -56,6 +57,23 @@ REMESH_SETTLE = 1.15
 #: Successive re-meshes of one solve (a coarse solution's monitor is rough: the
 #: first re-mesh from equal intervals may need another).
 MAX_REMESH = 2
+
+
+_SAMPLE_BASIS: dict = {}
+
+
+def sample_basis(tab, ns: int, shift: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """``s = (arange(ns) + shift) / ns`` and the basis values ``tab.basis(s)``
+    (ns, d+1), computed once per tableau and sampling (read-only arrays)."""
+    key = (tab.degree, tab.scheme, int(ns), float(shift))
+    got = _SAMPLE_BASIS.get(key)
+    if got is None:
+        sv = (np.arange(ns) + shift) / ns
+        Bv = tab.basis(sv)
+        sv.setflags(write=False)
+        Bv.setflags(write=False)
+        got = _SAMPLE_BASIS[key] = (sv, Bv)
+    return got
 
 
 def sample_polynomials(Bv: np.ndarray, X: np.ndarray) -> np.ndarray:
@@ -136,22 +154,22 @@ def equidistributed_mesh(prob: "Problem", X: np.ndarray, tb: np.ndarray, interva
     cnt = np.zeros(M)
     same = seg[1:] == seg[:-1]
     if M > 1:
-        g = np.max(np.abs(Dd[1:] - Dd[:-1]), axis=1) / (0.5 * (h[1:] + h[:-1]))
+        g = np.abs(Dd[1:] - Dd[:-1]).max(axis=1) / (0.5 * (h[1:] + h[:-1]))
         g = np.where(same, g, 0.0)
         q[:-1] += g
         q[1:] += g
         cnt[:-1] += same
         cnt[1:] += same
     alone = cnt == 0
-    q = np.where(alone, np.max(np.abs(Dd), axis=1) / h, q / np.maximum(cnt, 1))
+    q = np.where(alone, np.abs(Dd).max(axis=1) / h, q / np.maximum(cnt, 1))
     rho = q ** (1.0 / (d + 1))
-    if not np.all(np.isfinite(rho)):
+    if not np.isfinite(rho).all():
         raise ConvergenceError("mesh monitor: non-finite derivatives")
-    Ttot = float(np.sum(h))
-    mean = float(np.sum(h * rho)) / Ttot
+    Ttot = float(h.sum())
+    mean = float((h * rho).sum()) / Ttot
     rho = rho + (floor * mean if mean > 0 else 1.0)
     m = h * rho
-    ratio = float(np.max(m) / (m.sum() / M))
+    ratio = float(m.max() / (m.sum() / M))
     if ratio <= above:
         return None, ratio
     nseg = prob.nb - 1
@@ -384,13 +402,16 @@ class Problem:
         tb = self.boundary_times(te, Ttot)
         t0, h = self.interval_times(tb)
         tn = self.node_times(t0, h)                      # (M, d)
-        seg_n = np.repeat(self.seg_of, d)
+        seg_n = getattr(self, "_seg_n", None)
+        if seg_n is None:                                # the nodes' segments (the mesh is fixed per problem)
+            seg_n = self._seg_n = np.repeat(self.seg_of, d)
         tflat = tn.ravel()
         S, dS = self.excitation(tflat, seg_n)
-        Xn = X[:, 1:, :].reshape(M * d, nx).T             # (nx, M d)
         mn = self.sig.modes[seg_n].T.astype(float) if self.nsw else np.zeros((0, M * d))
         N = M * d
         lf = self.linearisation_functions() if jac else None
+        if lf is None:
+            Xn = X[:, 1:, :].reshape(M * d, nx).T         # (nx, M d)
         if lf is not None:
             out = self._fused(lf, X, te, Ttot, tb, t0, h, tn, S, dS, mn, lam)
         elif jac:
@@ -484,13 +505,12 @@ class Problem:
             eye_f = np.eye(nx, n4).ravel(order="F")
             reset = np.zeros((1, Mp))
             reset[0, self.first] = 1.0
-            c = self._fused_const = (Mp, eye_f, reset)
-        _, eye_f, reset = c
+            c = self._fused_const = (Mp, eye_f, reset, self.first + self.N - 1)
+        _, eye_f, reset, last = c
         Atp = np.empty((nA, Mp))
         Atp[:, :M] = At
         Atp[:, M:] = eye_f[:, None]
         _, Pn, Pin = lf.accumulated("acc", nc)(eye_f, Atp, reset)
-        last = self.first + self.N - 1
         return {"X": X, "te": te, "Ttot": Ttot, "tb": tb, "t0": t0, "h": h, "tn": tn,
                 "_fused": (lf, nc, Pin, out[o2:o3]),
                 "rcol": out[:d * nx, :M].T.reshape(M, d, nx), "rcont": out[d * nx:o1, :M].T,
@@ -552,7 +572,7 @@ class Problem:
                               gb.reshape(M, d * nx, 1), glam.reshape(M, d * nx, 1),
                               ev["rcol"].reshape(M, d * nx, 1)], axis=2)
         Y = np.linalg.solve(A, rhs)                      # (M, d nx, nx + 4)
-        if not np.all(np.isfinite(Y)):
+        if not np.isfinite(Y).all():
             raise ConvergenceError("collocation: singular interval block")
         Yr = Y.reshape(M, d, nx, nx + 4)
         DcY = np.einsum("k,ikna->ina", tab.D[1:], Yr)    # (M, nx, nx + 4)
@@ -592,8 +612,7 @@ class Problem:
         else:
             # fixed boundaries tau0 + sigma k T move with T(lam)
             tP[fixed, i_l] = (self.cycle0 + self.sigma[fixed] * self.periods) * dT_dlam
-        P = np.zeros((nx, nz))
-        P[range(nx), range(nx)] = 1.0
+        P = np.eye(nx, nz)
         q = np.zeros(nx)
         Pseg = np.zeros((nseg, nx, nz))
         qseg = np.zeros((nseg, nx))
@@ -729,14 +748,13 @@ class Problem:
         tab = self.tab
         t0, h = self.interval_times(tb)
         ns_ = 2 * tab.degree + 2
-        s = (np.arange(ns_) + 0.5) / ns_
+        s, Bv = sample_basis(tab, ns_, 0.5)
         tt = (t0[:, None] + s[None, :] * h[:, None]).ravel()
-        Bv = tab.basis(s)
         Xs = sample_polynomials(Bv, X)
         seg = np.repeat(self.seg_of, ns_)
         S, _ = self.excitation_points(tt, seg)
         n = tt.size
-        D = self.fns.mapped("defl", n)(tt[None, :], Xs.T, self.p, S)[0].reshape(self.nsw, n)
+        D = deflections_at(self.fns, tt, Xs.T, self.p, S).reshape(self.nsw, n)
         m = self.sig.modes[seg].T
         b = self.b[:, None]
         viol = np.where(m > 0, b - D, np.where(m < 0, D + b, np.abs(D) - b))
@@ -746,8 +764,7 @@ class Problem:
         """Deflections ``(nsw, len(tt))`` at states ``xs`` of segments ``seg``."""
         S, _ = self.excitation_points(tt, seg)
         n = np.size(tt)
-        return self.fns.mapped("defl", n)(np.atleast_1d(tt)[None, :], np.atleast_2d(xs).T, self.p,
-                                          S)[0].reshape(self.dz.n, n)
+        return deflections_at(self.fns, np.atleast_1d(tt), np.atleast_2d(xs).T, self.p, S).reshape(self.dz.n, n)
 
     def signature_key(self):
         """Events per (variable, level): changes between neighbours mean a grazing."""
