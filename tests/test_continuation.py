@@ -628,6 +628,7 @@ def test_the_second_order_predictor_lands_closer_and_the_branch_is_the_same():
     out = {}
     r0 = {}
     orig = engine.newton
+    engine_default = engine.Engine.second_order
     try:
         for so in (False, True):
             engine.Engine.second_order = so
@@ -645,7 +646,7 @@ def test_the_second_order_predictor_lands_closer_and_the_branch_is_the_same():
             engine.newton = orig
     finally:
         engine.newton = orig
-        engine.Engine.second_order = True
+        engine.Engine.second_order = engine_default
     a, b = out[False], out[True]
     assert a.ok and b.ok
     fa, fb = a.special("fold"), b.special("fold")
@@ -660,8 +661,11 @@ def test_the_second_order_predictor_lands_closer_and_the_branch_is_the_same():
     assert np.all(r0[True][2:n] < r0[False][2:n] / 5), (r0[False][:n], r0[True][:n])
 
 
-def test_checkpoint_resume_keeps_the_second_order_predictor(tmp_path, interrupt_steps):
+def test_checkpoint_resume_keeps_the_second_order_predictor(tmp_path, interrupt_steps, monkeypatch):
     # collocation: the tangent's rate is part of a point's stored state (bit for bit again)
+    from casgear.orbits import engine
+
+    monkeypatch.setattr(engine.Engine, "second_order", True)    # an option (off by default)
     s = duffing(delta=0.05, alpha=1.0, beta=0.1, gamma=0.18, omega=1.05)
     o = find_orbit(s, s.p(omega=1.05), method=COLL)
     kw = dict(direction="forward", ds=0.05, ds_max=0.05, detect="fold")
@@ -674,3 +678,29 @@ def test_checkpoint_resume_keeps_the_second_order_predictor(tmp_path, interrupt_
     assert len(br.points) == len(ref.points) > 8
     assert np.array_equal(br.values, ref.values)
     assert np.array_equal(np.array([q.x0 for q in br.points]), np.array([q.x0 for q in ref.points]))
+
+
+def test_a_switch_never_returns_the_parent_orbit_traversed_twice(dzsys):
+    """Branch switching at a period doubling: the doubled map's pitchfork carries the parent
+    orbit traversed twice as well; a first step that falls back onto it is not a doubled branch
+    (the full report once drew such a "P8" branch: the P4 orbit twice over). The test that
+    tells them apart (branches._parent_twice) on both: the switched branch (its first step's
+    halves differ by about the step) and the parent continued as a 2-period orbit (halves equal
+    to the corrector's tolerance)."""
+    from casgear.orbits.branches import _parent_twice
+
+    case = dz.CASES["double_sided_p1"]
+    p = _dzp(case["params"], case["params"]["Omega"])
+    o = find_orbit(dzsys, p, x0=case["x_guess"], method=COLL)
+    br = continuation(o, "omega", (0.468, 0.6), ds=0.02, direction="backward", detect="period-doubling")
+    pd = br.special("period-doubling")[0]
+    child = switch_period_doubling(br, pd)
+    assert not _parent_twice(child, 1)
+    d1 = np.abs(child.points[1].points[1] - child.points[1].points[0]).max()
+    assert d1 > 1e-4, d1
+    # the parent orbit as a 2-period orbit, continued: its halves agree all along
+    twice = find_orbit(dzsys, p, x0=o.x0, periods=2, method=COLL)
+    assert np.abs(twice.points[1] - twice.points[0]).max() < 1e-8
+    bt = continuation(twice, "omega", (case["params"]["Omega"] - 0.02, case["params"]["Omega"]), ds=0.01,
+                      direction="backward", detect=False, max_steps=3)
+    assert _parent_twice(bt, 1)

@@ -622,20 +622,44 @@ def switch_period_doubling(branch: Branch, sp: SpecialPoint, *, ds: float | None
     dz, dl = v - c * tx, -c * tl
     nrm = eng.norm(dz, dl)
     dz, dl = dz / nrm, dl / nrm
-    start = Point(m2, lin2.ctx, w2, pt.lam, lin2, 0)
-    start.tx, start.tl = dz, dl
-    start.tw = lin2.direction(dz, dl)
-    start.mu = lin2.multipliers()
-    start.det = lin2.bordered_sign(eng.A * dz, eng.B * dl)
-    start.key = m2.key(start.ctx)
     lab = label or f"{branch.label}>P{2 * k}"
-    store = (_Checkpoint(checkpoint, start.orbit, branch.param, branch.bounds, st, "forward", label=lab)
-             if checkpoint is not None else None)
-    child = _run(eng, start, (1,), start.orbit, branch.param, branch.bounds, st, label=lab, first_step_detect=False,
-                 parent_periods=k, store=store, resume=resume)
+    # the other side of the pitchfork too (its orbits are the same shifted by k periods) when the
+    # first side's corrector fell back onto the parent orbit traversed twice; a checkpointed run
+    # takes one side (its checkpoint is that side's)
+    for sgn in ((1.0,) if checkpoint is not None else (1.0, -1.0)):
+        start = Point(m2, lin2.ctx, w2, pt.lam, lin2, 0)
+        start.tx, start.tl = sgn * dz, sgn * dl
+        start.tw = lin2.direction(start.tx, start.tl)
+        start.mu = lin2.multipliers()
+        start.det = lin2.bordered_sign(eng.A * start.tx, eng.B * start.tl)
+        start.key = m2.key(start.ctx)
+        store = (_Checkpoint(checkpoint, start.orbit, branch.param, branch.bounds, st, "forward", label=lab)
+                 if checkpoint is not None else None)
+        child = _run(eng, start, (1,), start.orbit, branch.param, branch.bounds, st, label=lab,
+                     first_step_detect=False, parent_periods=k, store=store, resume=resume)
+        if not _parent_twice(child, k):
+            break
+    else:
+        raise ConvergenceError(f"switching at the period doubling at {branch.param} = {sp.value:.10g}: the "
+                               f"corrector fell back onto the period-{k} orbit traversed twice (the first "
+                               f"step's halves agree); no period-{2 * k} branch found")
     child.parent = sp
     child.seconds = time.perf_counter() - t_start
     return child
+
+
+def _parent_twice(child: Branch, k: int) -> bool:
+    """The first point after the start of a branch switched at a period doubling is the
+    period-``k`` parent orbit traversed twice (its Poincare points ``k`` apart agree to
+    1e-7 of the state's size): the corrector fell back onto the parent's branch, which
+    passes through the pitchfork too.  A point of the doubled branch one first step away
+    differs there by about twice that step's length in the state (>= ds_min = 1e-6)."""
+    if len(child.points) < 2 or child.points[1] is None:
+        return False
+    pts = np.asarray(child.points[1].points, dtype=float)
+    if pts.ndim != 2 or pts.shape[0] < 2 * k:
+        return False
+    return float(np.abs(pts[k] - pts[0]).max()) <= 1e-7 * (1.0 + float(np.abs(pts[0]).max()))
 
 
 def switchable(sp: SpecialPoint) -> bool:

@@ -468,7 +468,14 @@ class CollocationMethod(OrbitMethod):
         fraction of their segment (the nodes move with the boundaries), smooth
         in that fraction within a segment, so the interval polynomials of
         ``dw`` are evaluated at the new nodes' fractions; the event times' and
-        the period's rates carry over.  Only within one signature."""
+        the period's rates carry over.  Only within one signature, and only
+        for a system without switching surfaces (None: first order): where
+        contacts change, the branch is only piecewise smooth and the tangents'
+        difference is no Taylor term (with it, the full report's gearbox
+        cascade went wrong past the period-4 doubling at Omega 0.648081:
+        docs/continuation.md)."""
+        if DeadZones.of(self.system) is not None:
+            return None
         if ctx_from is ctx_to:
             return dw
         if ctx_from.autonomous != ctx_to.autonomous or ctx_from.E != ctx_to.E or \

@@ -130,7 +130,8 @@ class Engine:
         step beyond one ends the direction on it, as the parameter's bound.
     """
 
-    #: The second-order predictor where the method can compare tangents (:meth:`predict`).
+    #: The second-order predictor where the method can compare tangents (:meth:`predict`,
+    #: :meth:`OrbitMethod.transported`: collocation of systems without switching surfaces).
     second_order = True
 
     def __init__(self, meth, settings: ContinuationSettings, bounds, param: str, show_progress=False, limits=()):
