@@ -654,12 +654,9 @@ def _parent_twice(child: Branch, k: int) -> bool:
     1e-7 of the state's size): the corrector fell back onto the parent's branch, which
     passes through the pitchfork too.  A point of the doubled branch one first step away
     differs there by about twice that step's length in the state (>= ds_min = 1e-6)."""
-    if len(child.points) < 2 or child.points[1] is None:
+    if len(child.points) < 2 or child.points[1] is None or child.points[1].periods != 2 * k:
         return False
-    pts = np.asarray(child.points[1].points, dtype=float)
-    if pts.ndim != 2 or pts.shape[0] < 2 * k:
-        return False
-    return float(np.abs(pts[k] - pts[0]).max()) <= 1e-7 * (1.0 + float(np.abs(pts[0]).max()))
+    return child.points[1].halves_agree(1e-7)
 
 
 def switchable(sp: SpecialPoint) -> bool:

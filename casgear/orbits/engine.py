@@ -1144,11 +1144,7 @@ def step_cap(eng: Engine, pt: Point) -> float:
 def _merged(sp: SpecialPoint, parent_periods: int) -> bool:
     """The doubled orbit equals its parent twice over (its halves agree)."""
     o = sp.orbit
-    if o is None or o.periods != 2 * parent_periods:
-        return False
-    pts = np.asarray(o.points)
-    half = pts[parent_periods]
-    return float(np.abs(half - pts[0]).max()) <= 1e-5 * (1 + float(np.abs(pts[0]).max()))
+    return o is not None and o.periods == 2 * parent_periods and o.halves_agree(1e-5)
 
 
 def flipped(pt: Point, d: int) -> Point:

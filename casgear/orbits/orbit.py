@@ -391,6 +391,17 @@ class PeriodicOrbit(HasStatus):
             mu = np.delete(mu, self.trivial_index)
         return complex(mu[0]) if mu.size else complex("nan")
 
+    def halves_agree(self, rtol: float) -> bool:
+        """A period-``2k`` orbit whose two halves agree: its Poincare points ``k``
+        apart equal to ``rtol (1 + max|x|)`` -- the period-``k`` orbit traversed
+        twice (where a doubled branch meets the orbit it doubles).  False for an
+        odd number of periods or without points."""
+        pts = np.asarray(self.points, dtype=float)
+        if self.periods % 2 or pts.ndim != 2 or pts.shape[0] < self.periods:
+            return False
+        h = self.periods // 2
+        return float(np.abs(pts[h] - pts[0]).max()) <= rtol * (1.0 + float(np.abs(pts[0]).max()))
+
     @property
     def tau0(self) -> float:
         """Start time ``cycle0 * T(p)``."""

@@ -133,11 +133,7 @@ def stretches(branch) -> list[dict[str, Any]]:
 def _halves_agree(sp) -> bool:
     """The special point's orbit is a period-2k orbit whose two halves agree: the period-k orbit
     traversed twice, i.e. where the doubled branch meets the orbit it doubles (its period doubling)."""
-    if sp.orbit is None or sp.orbit.periods % 2:
-        return False
-    pts = np.asarray(sp.orbit.points)
-    h = sp.orbit.periods // 2
-    return float(np.max(np.abs(pts[h] - pts[0]))) <= 1e-4 * (1 + float(np.max(np.abs(pts[0]))))
+    return sp.orbit is not None and sp.orbit.halves_agree(1e-4)
 
 
 def _name(sp, branch, param: str) -> str:
