@@ -875,7 +875,7 @@ class ShootingMethod(OrbitMethod):
             raise ConvergenceError("shooting: non-finite state")
         sw = self._sweep(x, np.asarray(p, dtype=float), True, cols=cols)
         lin = _SingleLin(self, x, sw, None)
-        Pc = np.zeros((self.nx, len(sw.Es[0]) if sw.Es else 0))
+        Pc = np.zeros((self.nx, len(cols)))
         for J, E in zip(sw.Js, sw.Es):
             Pc = J @ Pc + E
         return lin, Pc
