@@ -228,3 +228,28 @@ def test_leaps_over_the_kinks_of_a_rough_map():
             near |= {max(i - 1, 0), i}                                        # it and the point beyond it
         _check_multipliers(c, s, -1.0, rows=sorted(near | set(range(0, len(vals), 20))))
     assert n_leaps >= 1
+
+
+def test_sweep_at_parameter_columns_are_the_maps_derivatives(damped_pd):
+    """``ShootingMethod.sweep_at(x, p, cols)``: one column per parameter asked, each the
+    map's derivative in that parameter (central differences of ``lin.F``, step 1e-5: error
+    ~ h^2 |P'''| + eps |P| / h < 1e-8 here), and ``lin.Pl`` the method's own parameter's."""
+    s, curve = damped_pd
+    orb = curve.points[len(curve.points) // 2]
+    from casgear.orbits import protocol
+    from casgear.orbits.orbit import Shooting
+
+    i1, i2 = s.param_index("delta"), s.param_index("epsilon")
+    shoot = protocol.method_for(Shooting(), s, orb.p, index=i1, periods=1, cycle0=0, integrator=orb.integrator)
+    p = np.asarray(orb.p, dtype=float)
+    lin, Pc = shoot.sweep_at(orb.x0, p, cols=(i1, i2))
+    assert Pc.shape == (s.nx, 2)
+    h = 1e-5
+    for c, i in enumerate((i1, i2)):
+        e = np.zeros_like(p)
+        e[i] = h
+        fd = (shoot.sweep_at(orb.x0, p + e)[0].F - shoot.sweep_at(orb.x0, p - e)[0].F) / (2 * h)
+        assert np.abs(Pc[:, c] - fd).max() <= 1e-7 * (1 + np.abs(fd).max()), (c, Pc[:, c], fd)
+    assert np.allclose(Pc[:, 0], lin.Pl, rtol=0, atol=1e-12 * (1 + np.abs(lin.Pl).max()))
+    assert shoot.sweep_at(orb.x0, p)[1].shape == (s.nx, 0)
+    assert shoot.sweep_at(orb.x0, p, cols=(i2,))[1].shape == (s.nx, 1)     # (nx, nx) before 2026-12-24
