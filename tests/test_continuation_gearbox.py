@@ -198,3 +198,53 @@ def test_contact_changes_counts_excursions_per_mesh_and_level():
     assert cc(None, a, Counter({(3, 1): 2, (4, 1): 2, (0, 1): 2})) == 1
     assert cc(None, a, Counter({(3, 1): 2, (4, 1): 2, (0, 1): 4, (1, 1): 4})) == 2
     assert cc(None, a, Counter({(4, 1): 2})) == 1
+
+
+def _excursions_below(health, orbit, mesh: str, n: int = 4000) -> int:
+    """How many contact-loss excursions (local minima of the deflection below
+    the drive-flank level ``+b``) ``mesh`` makes over ``orbit``'s period,
+    from the orbit's dense samples (parabola-refined minima): independent of
+    the engine's grazing tests."""
+    from casgear.orbits.profile import parabola_extremum, phase_samples
+    from casgear.orbits.switching import DeadZones
+
+    dz = DeadZones.of(health)
+    tau, X = orbit.dense(n)
+    tau, X = tau[:-1], X[:-1]
+    p = health.p_vector(orbit.p)
+    S = phase_samples(health, np.round(tau / float(health.base_period(p)), 12))
+    i = list(dz.names).index(mesh)
+    d = dz.deflections(tau, X, p, S)[i] - dz.half_width(p)[i]
+    k = [j for j in range(d.size) if d[j] < d[j - 1] and d[j] <= d[(j + 1) % d.size]]
+    return sum(parabola_extremum(tau, d, j, 1.0) < 0.0 for j in k)
+
+
+def test_a_grazing_past_a_period_doubling_is_found_where_the_excursion_is_born(health):
+    # The period-4 branch (collocation, b = 2) doubles at Omega 0.648081 and, on the unstable
+    # orbit beyond, each sun-planet mesh gains a fourth contact-loss excursion at 0.6482927 (an
+    # independent scan of fixed-Omega orbits: the new local minimum's depth +9.02e-5 at 0.6482,
+    # -7.03e-6 at 0.6483, the same on 64 and 256 intervals to 1e-9). The one-sided localisation
+    # took a corrector that failed on its first, long trial as the excursion's end: its trials
+    # closed in on that failed point and reported it, 0.6483668 with error 0.0. The check here is
+    # that independent count, on orbits solved at the reported value -+ (its error + 2e-7).
+    from casgear.orbits import Collocation
+
+    o = find_orbit(health, {"omega": 0.645, "backlash": 2.0}, periods=4, estimate_accuracy=False)
+    oc = find_orbit(health, o.p, periods=4, x0=o.x0, cycle0=o.cycle0, method=Collocation(estimate_accuracy=False))
+    assert o.ok and oc.ok
+    br = continuation(oc, "omega", (0.643, 0.650))
+    assert br.ok, br.stop_messages
+    pd = br.special("period-doubling")
+    assert len(pd) == 1 and abs(pd[0].value - 0.648081) < 1e-6, [sp.value for sp in pd]
+    gz = [sp for sp in br.special("grazing") if sp.value > pd[0].value]
+    assert len(gz) == 1 and gz[0].converged, [(sp.value, sp.error) for sp in br.special("grazing")]
+    v, e = gz[0].value, gz[0].error
+    assert e < 1e-9, e
+    near = br.points[int(np.argmin(np.abs(br.values - v)))]
+    counts = []
+    for w in (v - e - 2e-7, v + e + 2e-7):
+        q = find_orbit(health, {"omega": w, "backlash": 2.0}, periods=4, x0=near.x0, cycle0=near.cycle0,
+                       method=Collocation(estimate_accuracy=False))
+        assert q.ok
+        counts.append([_excursions_below(health, q, m) for m in ("sp1", "sp2", "sp3")])
+    assert counts == [[3, 3, 3], [4, 4, 4]], (v, e, counts)

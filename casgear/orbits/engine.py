@@ -711,7 +711,17 @@ class Engine:
         duration goes like a square root.  The first step is Newton on the
         squared duration (its rate from the tangent), then secant steps on
         the depth, each damped to 0.9 so the trials stay on the valid side;
-        the value is the secant's zero."""
+        the value is the secant's zero.
+
+        A trial beyond the grazing (the excursion gone, or the events per
+        mesh changed) bounds the search there (``s_out``).  A corrector that
+        fails says nothing of the side (a trial too far from the last valid
+        one, e.g. the first, on the squared duration's Newton step): the next
+        trial goes half as far from the last valid one, and the far end stays
+        (with the failure taken as a bound, the trials once closed in on a
+        failed point 7.4e-5 short of a gearbox grazing and reported it as
+        converged, error 0).  Not converged: the error is the whole interval
+        left between the last valid trial and the far end."""
         self._sb = sigma_b
         side = test.side
         other = a if side is b else b
@@ -729,13 +739,21 @@ class Engine:
         D0 = test.psi(cur)
         if D0 is None:
             return None
-        hist = [(s_in, D0, test.duration(cur))]        # (sigma, depth, duration) of valid trials
+        hist = [(s_in, D0, test.duration(cur), cur.lam)]      # (sigma, depth, duration, lam) of valid trials
         trials, conv = 0, False
         s_g = s_in
+        reach = None    # after a failed corrector: the longest trial from cur
+        floor = 100.0 * self.st.tol * (1.0 + float(np.abs(cur.x0).max()))
+        noise = 0.0
         for _ in range(self.st.loc_max_iter):
-            s_c, D_c, d_c = hist[-1]
-            if len(hist) >= 2 and hist[-2][1] != D_c:
-                s_p, D_p, _ = hist[-2]
+            s_c, D_c, d_c, _ = hist[-1]
+            if len(hist) >= 3 and D_c > 0.5 * hist[-2][1] and D_c <= floor:
+                # the depth no longer falls: at the corrector's round-off (tol); the
+                # last trial is the answer, its depth over the depth's rate the error
+                s_g, conv, noise = s_c, True, D_c
+                break
+            if len(hist) >= 2 and hist[-2][1] != D_c and hist[-2][0] != s_c:
+                s_p, D_p = hist[-2][:2]
                 s_g = s_c - D_c * (s_c - s_p) / (D_c - D_p)
             else:
                 r = rate(cur)
@@ -749,34 +767,44 @@ class Engine:
                 conv = True
                 break
             target = s_in + 0.9 * step
+            if reach is not None and abs(target - s_in) > reach:
+                target = s_in + math.copysign(reach, step)
             if not (min(s_in, s_out) < target < max(s_in, s_out)):
                 target = 0.5 * (s_in + s_out)
+            if target == s_in:
+                break
             trials += 1
             try:
                 pt = self.step_from(cur, target, anchor=a)
-                if pt.key != side.key:
-                    raise ConvergenceError("the events per mesh changed")
-                Dn = test.psi(pt)
-                if Dn is None or not Dn > 0:
-                    raise ConvergenceError("excursion gone")
-                dn = test.duration(pt)
             except (ConvergenceError, np.linalg.LinAlgError, ValueError):
+                # no word on the side: a shorter trial from cur next
+                reach = 0.5 * abs(target - s_in)
+                continue
+            Dn = test.psi(pt) if pt.key == side.key else None
+            if Dn is None or not Dn > 0:
+                # beyond the grazing: the excursion gone, or the events per mesh changed
                 s_out = target
                 continue
+            dn = test.duration(pt)
             if accepted is not None:
                 accepted(pt)
-            cur, s_in = pt, target
-            hist.append((target, Dn, dn))
+            cur, s_in, reach = pt, target, None
+            hist.append((target, Dn, dn, pt.lam))
         # the parameter at the zero of the depth (first order from the last valid trial); an
         # unconverged secant may point far outside: the grazing lies between a and b
         lam_g = cur.lam + (s_g - s_in) * dlds(cur)
+        err = abs(lam_g - cur.lam)
+        if noise and hist[1][3] != hist[0][3]:
+            err = max(err, noise * abs((hist[1][3] - hist[0][3]) / (hist[1][1] - hist[0][1])))
         if not conv:
             lam_g = min(max(lam_g, min(a.lam, b.lam)), max(a.lam, b.lam))
-        sp = SpecialPoint(kind=Kind.GRAZING, value=float(lam_g), orbit=cur.orbit, error=abs(lam_g - cur.lam),
+            err = max(abs(lam_g - cur.lam), abs((s_out - s_in) * dlds(cur)))
+        sp = SpecialPoint(kind=Kind.GRAZING, value=float(lam_g), orbit=cur.orbit, error=err,
                           converged=conv, mesh=test.mesh, meshes=test.meshes, flank=test.flank, event=test.event,
                           appears="increasing" if side.lam > other.lam else "decreasing",
                           info={"test": test.test, "trials": trials, "depth": float(hist[-1][1]),
-                                "duration": float(hist[-1][2]), "distance": float(abs(lam_g - cur.lam))})
+                                "duration": float(hist[-1][2]), "distance": float(abs(lam_g - cur.lam)),
+                                "round_off": bool(noise)})
         sp._pt = cur
         sp.s = float(self.dot(a.tx, a.tl, cur.x0 - a.x0, cur.lam - a.lam))
         return sp
