@@ -219,3 +219,17 @@ def test_an_interval_over_two_coexisting_stretches_is_continued_from_both_ends(t
     z1 = [r for r in zoom.intervals if r["motion"] == "period-1 (mesh)"][0]
     assert z1["begins"].startswith("stable from before the diagram's start (the stable stretch reaches omega = "), z1
     assert z1["begin_value"] < 0.43
+
+
+def test_a_special_point_not_localised_says_so_with_its_error():
+    # A localisation that did not converge (its error is the interval it left, e.g. 4.3e-4 for a
+    # grazing on the gearbox's period-4 branch found with the second-order predictor) must not read
+    # like a six-digit value in the report's claims.
+    from casgear.orbits import SpecialPoint
+    from casgear.report.branches import _at, _name
+
+    ok = SpecialPoint(kind="period-doubling", value=0.6480810125, orbit=None, error=1e-11, converged=True)
+    bad = SpecialPoint(kind="grazing", value=0.6487181306, orbit=None, error=4.25e-4, converged=False)
+    assert _name(ok, None, "omega") == "period doubling at omega = 0.648081"
+    assert _at(bad, "omega") == "omega = 0.648718 (not localised: within 4.2e-04)"
+    assert _name(bad, None, "omega").endswith("(not localised: within 4.2e-04)")
