@@ -720,8 +720,12 @@ class Engine:
         trial goes half as far from the last valid one, and the far end stays
         (with the failure taken as a bound, the trials once closed in on a
         failed point 7.4e-5 short of a gearbox grazing and reported it as
-        converged, error 0).  Not converged: the error is the whole interval
-        left between the last valid trial and the far end."""
+        converged, error 0).  Where the last valid trial and the far end
+        close in to ``loc_tol``, the signature changes there: that is the
+        grazing, whatever the depth says (the depth may follow another
+        excursion of the same mesh, one that does not vanish: a period-2
+        orbit has several per mesh).  Not converged: the error is the whole
+        interval left between the last valid trial and the far end."""
         self._sb = sigma_b
         side = test.side
         other = a if side is b else b
@@ -744,9 +748,16 @@ class Engine:
         s_g = s_in
         reach = None    # after a failed corrector: the longest trial from cur
         floor = 100.0 * self.st.tol * (1.0 + float(np.abs(cur.x0).max()))
-        noise = 0.0
+        noise = err_b = 0.0
         for _ in range(self.st.loc_max_iter):
             s_c, D_c, d_c, _ = hist[-1]
+            if abs((s_out - s_in) * dlds(cur)) <= self.st.loc_tol * max(1.0, abs(cur.lam)):
+                # the excursions per mesh change between the last valid trial and the far end
+                # (both seen): the grazing is bracketed there, whatever the depth says (it may
+                # follow another excursion of the same mesh, whose depth does not vanish)
+                s_g, conv = s_in, True
+                err_b = abs((s_out - s_in) * dlds(cur))
+                break
             if len(hist) >= 3 and D_c > 0.5 * hist[-2][1] and D_c <= floor:
                 # the depth no longer falls: at the corrector's round-off (tol); the
                 # last trial is the answer, its depth over the depth's rate the error
@@ -759,8 +770,8 @@ class Engine:
                 r = rate(cur)
                 s_g = s_c - 0.5 * d_c / r if r else float("nan")
             if not np.isfinite(s_g):
-                s_g = s_c
-                break
+                # no secant, no duration rate (a depth that does not change): bisect on the signature
+                s_g = 0.5 * (s_in + s_out)
             step = s_g - s_c
             if abs(step) <= 1e-13 * abs(sigma_b) or \
                     abs(step * dlds(cur)) <= self.st.loc_tol * max(1.0, abs(cur.lam)):
@@ -793,7 +804,7 @@ class Engine:
         # the parameter at the zero of the depth (first order from the last valid trial); an
         # unconverged secant may point far outside: the grazing lies between a and b
         lam_g = cur.lam + (s_g - s_in) * dlds(cur)
-        err = abs(lam_g - cur.lam)
+        err = max(abs(lam_g - cur.lam), err_b)
         if noise and hist[1][3] != hist[0][3]:
             err = max(err, noise * abs((hist[1][3] - hist[0][3]) / (hist[1][1] - hist[0][1])))
         if not conv:
@@ -804,7 +815,7 @@ class Engine:
                           appears="increasing" if side.lam > other.lam else "decreasing",
                           info={"test": test.test, "trials": trials, "depth": float(hist[-1][1]),
                                 "duration": float(hist[-1][2]), "distance": float(abs(lam_g - cur.lam)),
-                                "round_off": bool(noise)})
+                                "round_off": bool(noise), "bracketed": bool(err_b)})
         sp._pt = cur
         sp.s = float(self.dot(a.tx, a.tl, cur.x0 - a.x0, cur.lam - a.lam))
         return sp
