@@ -300,3 +300,87 @@ def test_period1_branch_is_newtons_orbit_stable_and_unstable():
     assert np.max(np.abs(cold.x0 - recs[0]["x0"])) <= 1e-8 * (1 + np.max(np.abs(cold.x0)))
     assert recs[1]["stable"] and recs[1]["mu"] < 0.5
     assert not recs[2]["stable"] and recs[2]["mu"] > 1 and not recs[3]["stable"]
+
+
+class _Geometric:
+    """A test problem for :func:`casgear.orbits.newton.newton`: ``F(w) = w`` with a Newton
+    matrix ``1 / (1 - q)`` (a wrong slope), so every step multiplies the residual by ``q``
+    exactly: the best of the last ``n`` residuals over the best before them is ``q^n``."""
+
+    supports_chord = False
+
+    def __init__(self, q):
+        self.q = q
+
+    def linearize(self, ctx, w, lam):
+        q = self.q
+
+        class Lin:
+            F = np.array(w, dtype=float)
+            res = float(np.max(np.abs(w)))
+            xscale = 1.0
+            x0 = F
+
+            @staticmethod
+            def step():
+                return -(1.0 - q) * np.array(w, dtype=float)
+
+        return Lin()
+
+    def residual(self, ctx, w, lam):
+        return np.array(w, dtype=float), None
+
+    def max_step(self, ctx, w, dw):
+        return 1.0
+
+    def x0(self, ctx, w):
+        return np.array(w, dtype=float)
+
+
+@pytest.mark.parametrize("q,stall,stops", [(0.98, 4, True), (0.97, 4, False), (0.5, 1, False), (0.95, 1, True)])
+def test_newton_stall_stop_closed_form(q, stall, stops):
+    """The stall stop ends a solve whose best residual gains less than 10 % over ``stall``
+    iterations (``q^stall > 0.9``), at iteration ``stall``, and leaves one that gains more alone
+    (the same iterates as without it)."""
+    from casgear.orbits.newton import STALL_FACTOR, newton
+
+    assert (q ** stall > STALL_FACTOR) == stops
+    on = newton(_Geometric(q), None, np.array([1.0]), None, tol=1e-3, max_iter=400, stall=stall)
+    off = newton(_Geometric(q), None, np.array([1.0]), None, tol=1e-3, max_iter=400)
+    assert off.ok
+    if stops:
+        assert on.code == "not-converged" and on.iterations == stall and "stalled" in on.message
+        assert on.history == off.history[:stall + 1]
+    else:
+        assert on.ok and on.history == off.history
+
+
+def test_map_newton_stall_stops_a_plateau_and_keeps_a_slow_convergence():
+    """The map's two 18-period solves at Omega = 0.6545, depth 0.5 mm (b = 2; start states from
+    the 100 x 5 map of benchmarks/diagnosis_map.py): from the depth-0 orbit Newton stagnates
+    (residual 5.4e-3 .. 5.2e-3 for 8 of its 10 iterations): the map's stall stop
+    (NEWTON_STALL) ends it at iteration 6; from the neighbour it converges after a plateau
+    (1.7e-2, 1.47e-2, 1.48e-2, 1.48e-2, then 8.9e-3, 8.1e-4, ...), which the stop lets through:
+    the same iterations and orbit as without the stop."""
+    from casgear.diagnosis.maps import NEWTON_STALL
+    from casgear.model import build_planetary
+    from casgear.orbits import Shooting, find_orbit
+    from casgear.spec import load_model
+
+    s = build_planetary(load_model("paper-fault", ["fault.depth_mm=0.5"]))
+    p = s.p(omega=0.6545454545454545, backlash=2.0)
+    guide = [3.841788434113788, 1.717426759197017, 1.7174267591970171, 1.7174267591970165, 0.290431293274443,
+             0.14109373579515233, 0.14109373579515244, 0.1410937357951532]
+    neighbour = [3.836643094641382, 1.718106938340799, 1.7180047319837453, 1.7187604640552503,
+                 0.29762228611001107, 0.14211841964140468, 0.14217796972394234, 0.14175496300876478]
+    kw = dict(periods=18, estimate_accuracy=False, checks=False)
+    stop = Shooting(max_iter=10, stall=NEWTON_STALL)
+    a = find_orbit(s, p, x0=guide, cycle0=3060, method=stop, **kw)
+    assert a.status.code == "not-converged" and a.iterations < 10
+    h = a.iterations_history
+    assert min(h[-NEWTON_STALL:]) > 0.9 * min(h[:-NEWTON_STALL]) and h[-1] > 1e-3    # a plateau, far from tol
+    b = find_orbit(s, p, x0=neighbour, cycle0=3762, method=stop, **kw)
+    b0 = find_orbit(s, p, x0=neighbour, cycle0=3762, method=Shooting(max_iter=10), **kw)
+    assert b.ok and b0.ok and b.iterations == b0.iterations >= 7       # converged after its plateau
+    assert b.iterations_history == b0.iterations_history
+    np.testing.assert_array_equal(b.x0, b0.x0)

@@ -162,6 +162,11 @@ def _workers(workers, jobs: int) -> int:
     return int(max(1, min(workers, jobs)))
 
 
+#: The map's Newton solves give up after this many iterations without a 10 % gain on their
+#: best residual (:func:`casgear.orbits.newton.newton` ``stall``): a failed solve is not used
+#: (the value goes on to a transient), so stopping it early changes nothing but its cost.
+NEWTON_STALL = 4
+
 #: Extra base periods :func:`_iterate` may spend on a motion whose recurrence
 #: shrinks geometrically (a stable orbit approached at the rate of its
 #: largest multiplier) to reach :data:`RECURRENCE_TOL`: 720, about what one
@@ -563,8 +568,11 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
 
     # a failed Newton solve runs to its budget: give up early.  The 18-period solves that converge
     # take 2-9 iterations (10 allowed; a failed one costs ~0.25 s), the period-1 ones 2-6 on the
-    # default model's 100 x 5 map (12 allowed: the 5 that fail there cost 0.13 s each at 40)
-    newton = Shooting(max_iter=10) if periods > 1 else Shooting(max_iter=12)
+    # default model's 100 x 5 map (12 allowed: the 5 that fail there cost 0.13 s each at 40).
+    # NEWTON_STALL: the failed ones plateau (the residual within 1-3 % for their last 5-8
+    # iterations); the converged ones never gain less than 10 % over 4 iterations (at most 42 %
+    # of their best residual before, at a plateau 2.6e-2, 1.7e-2, 1.47e-2, 1.48e-2, 1.48e-2, 8.9e-3)
+    newton = Shooting(max_iter=10 if periods > 1 else 12, stall=NEWTON_STALL)
     # iterate the same number of mesh periods on every branch (2 z_s), so that the healthy
     # period-1 branch and the depth-0 branch follow the same attractor where two coexist
     settle = 2 * int(system.meta["gear_set"]["teeth_sun"])

@@ -21,6 +21,12 @@ target``: the pseudo-arclength corrector, a bound, a localisation trial).
   Broyden's rank-one formula (good Broyden, superlinear), with the method's
   cheap residuals; the full linearisation is taken once, at the converged
   point.  Falls back to Newton when it does not contract.
+* **Stall stop** (opt-in, ``stall=n >= 1``): the best ``max|F|`` of the last
+  ``n`` iterations not below :data:`STALL_FACTOR` times the best before them
+  (a plateau of ``n`` iterations without a 10 % gain) ends the solve as
+  ``not-converged``.  For callers that give up on a failed solve anyway
+  (``detectability_map``): a solve that converges after a plateau shorter
+  than that still converges, with the same iterates.
 
 Failures are outcomes (:class:`NewtonResult` ``code``), never exceptions.
 """
@@ -33,12 +39,15 @@ import numpy as np
 
 from casgear.errors import ConvergenceError
 
-__all__ = ["newton", "NewtonResult", "LINE_SEARCH_FLOOR"]
+__all__ = ["newton", "NewtonResult", "LINE_SEARCH_FLOOR", "STALL_FACTOR"]
 
 #: Smallest line-search fraction; a step cut to it is taken and counted.
 LINE_SEARCH_FLOOR = 2.0 ** -10
 #: Steps at the floor in a row that make a stagnation.
 STAGNATION = 3
+#: The gain the stall stop (``newton(stall=n)``) asks of ``n`` iterations: the best residual
+#: among them at most this fraction of the best before them.
+STALL_FACTOR = 0.9
 
 
 @dataclass
@@ -78,7 +87,7 @@ class NewtonResult:
 
 def newton(method, ctx, w, lam, *, tol: float, max_iter: int, row=None, target: float | None = None,
            line_search: bool = True, broyden=None, show_progress: bool = False, label: str = "orbit",
-           short_step: float = 0.0) -> NewtonResult:
+           short_step: float = 0.0, stall: int = 0) -> NewtonResult:
     """Newton on the method's residual (module docstring).
 
     Parameters
@@ -100,6 +109,10 @@ def newton(method, ctx, w, lam, *, tol: float, max_iter: int, row=None, target: 
     short_step : float
         Line-search fractions below this count towards a stagnation
         (:meth:`OrbitMethod.short_step_for`); 0: only steps cut to the floor.
+    stall : int
+        0 (default): off.  ``n >= 1``: stop (``not-converged``) when the best
+        residual of the last ``n`` iterations is above :data:`STALL_FACTOR`
+        times the best before them (module docstring).
     """
     w = np.asarray(w, dtype=float).copy()
     if broyden is not None and row is not None and method.supports_chord:
@@ -134,6 +147,10 @@ def newton(method, ctx, w, lam, *, tol: float, max_iter: int, row=None, target: 
                 return NewtonResult(ctx, w, lam, lin, it, hist, "ok")
             if it == max_iter:
                 break
+            if stall and it >= stall and min(hist[-stall:]) > STALL_FACTOR * min(hist[:-stall]):
+                return NewtonResult(ctx, w, lam, lin, it, hist, "not-converged",
+                                    f"Newton stalled: residual {lin.res:.3e}, no {1 - STALL_FACTOR:.0%} gain "
+                                    f"over {stall} iterations (tol {tol:g}); try a better x0")
             if not line_search and best is not None and lin.res > 1e3 * max(best, tol):
                 return NewtonResult(ctx, w, lam, lin, it, hist, "diverged",
                                     f"corrector diverging (residual {lin.res:.3g})")

@@ -106,17 +106,23 @@ class Shooting:
         Newton iterations.
     line_search : bool
         Globalise Newton by backtracking on ``|P^k(x) - x|``.
+    stall : int
+        0 (default): off.  ``n >= 1``: give up when ``n`` iterations gain less
+        than 10 % on the best residual before them
+        (:func:`casgear.orbits.newton.newton`, ``stall``).
     """
 
     tol: float = 1e-11
     max_iter: int = 40
     line_search: bool = True
+    stall: int = 0
 
     name = "shooting"
 
     def __post_init__(self):
         object.__setattr__(self, "tol", check_float("tol", self.tol, "-", lo=0, lo_open=True))
         object.__setattr__(self, "max_iter", check_int("max_iter", self.max_iter, 1, "iterations"))
+        object.__setattr__(self, "stall", check_int("stall", self.stall, 0, "iterations"))
 
     def as_dict(self) -> dict[str, Any]:
         return {"method": self.name, **asdict(self)}
