@@ -384,3 +384,27 @@ def test_map_newton_stall_stops_a_plateau_and_keeps_a_slow_convergence():
     assert b.ok and b0.ok and b.iterations == b0.iterations >= 7       # converged after its plateau
     assert b.iterations_history == b0.iterations_history
     np.testing.assert_array_equal(b.x0, b0.x0)
+
+
+@pytest.mark.parametrize("n,cycle0", [(18, 720), (40, 7), (2, 17)])
+def test_dense_record_in_one_call_is_the_per_period_loop(n, cycle0):
+    """PeriodMap.dense runs up to one excitation period per call (the per-period function
+    chained by mapaccum: the record :func:`_iterate` takes of an 18-period orbit); it must be
+    the per-period calls bit for bit, over several excitation periods and across the wrap."""
+    from casgear.model import build_planetary
+    from casgear.solve.simulation import solver_for
+    from casgear.spec import load_model
+
+    s = build_planetary(load_model("paper-fault", ["fault.depth_mm=0.5"]))
+    pm = solver_for(s, None)
+    p = s.p(omega=0.5, backlash=2.0)
+    x = pm.advance(np.full(s.nx, 0.1), p, 100)[-1]
+    tau, X = pm.dense(x, p, n, cycle0=cycle0)
+    rows, xx, pc = [x], x, pm.period_cycles
+    for i in range(n):
+        c = cycle0 + i
+        Xi = pm._run(pm._f["dense"], xx, pm._s_start[c % pc], pm._cycle_table(c % pc), p, c).T
+        rows.append(Xi)
+        xx = Xi[-1]
+    assert X.shape == (n * pm.steps_per_period + 1, s.nx) and tau.shape == (X.shape[0],)
+    np.testing.assert_array_equal(X, np.vstack(rows))
