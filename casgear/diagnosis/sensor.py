@@ -490,19 +490,17 @@ def _periodic(system, tau, X, p, k: int, T: float, samples_per_mesh, zr: int, la
     dense record from a whole base cycle to one period later: resampled on the phases ``j / S`` when
     its grid is not that one, the outputs of that period repeated over the signal period
     ``lcm(k, z_r)`` (``lazy``: as a :class:`_Repeated`, gathered on access)."""
-    if samples_per_mesh is None:
-        try:
-            S = _uniform(tau, T, "orbit")
-        except InputError:
-            S = 256
-    else:
+    if samples_per_mesh is not None:
         S = int(samples_per_mesh)
         if S < 4:
             raise InputError(f"samples_per_mesh = {samples_per_mesh!r}: must be an integer >= 4")
     try:
-        if _uniform(tau, T, "orbit") != S:
-            raise InputError("resample")
+        own = _uniform(tau, T, "orbit")          # the record's own uniform grid (tested once)
     except InputError:
+        own = None
+    if samples_per_mesh is None:
+        S = 256 if own is None else own
+    if own != S:
         # the orbit's own points (the jump-aligned RK4 grid, collocation nodes) resampled on the
         # phases j / S with the one-sided slopes at the TVMS jumps (uniform_dense: O(h^4))
         tau, X = _resample(system, p, tau, X, S)
