@@ -344,6 +344,28 @@ def _compiled(system, which: str):
     return system.cached(("diagnosis_compiled", which), make)
 
 
+#: ``Buffered(fn.map(n))`` by the compiled function and ``n``: shared by every System whose
+#: library is the same file (every chip depth of a fault model and its healthy model: the
+#: same rhs, the excitation is an input; casgear.solve.compiled.load_library gives them the
+#: same function object), so a System set up again maps nothing (3 maps, ~13 ms).  The
+#: function is kept in the value: its id is never reused while cached.
+_MAPPED: dict[tuple[int, int], tuple[Any, Any]] = {}
+
+
+def _mapped(system, which: str, n: int):
+    """:func:`_compiled` ``(system, which)`` mapped over ``n`` points, through a buffer."""
+    from casgear.solve.buffered import Buffered
+
+    fn = _compiled(system, which)
+    key = (id(fn), int(n))
+    hit = _MAPPED.get(key)
+    if hit is None or hit[0] is not fn:
+        if len(_MAPPED) >= 64:
+            _MAPPED.clear()
+        hit = _MAPPED[key] = (fn, Buffered(fn.map(int(n))))
+    return hit[1]
+
+
 def _outputs(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S: int) -> dict[str, np.ndarray]:
     """The system's outputs along ``X`` with the excitation sampled at the
     exact grid phases ``j / S`` (reduced over the excitation period in
@@ -361,7 +383,6 @@ def _outputs(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S: int) -> d
     CasADi's buffer interface (no DM conversion: what
     :func:`casgear.dynamics.signals.along` does, which samples ``tau / T``).
     """
-    from casgear.solve.buffered import Buffered
     from casgear.solve.rk4 import ONE_SIDED_EPS
 
     T = float(system.period(p))
@@ -375,7 +396,7 @@ def _outputs(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S: int) -> d
         Sx = np.ascontiguousarray(table[j])
     else:
         Sx = np.zeros((n, 0))
-    F = system.cached(("diagnosis_outputs_map", n), lambda: Buffered(_compiled(system, "outputs").map(n)))
+    F = _mapped(system, "outputs", n)
     # (points, rows) C-ordered blocks are rows x points matrices column-major: passed transposed, no copy
     P = np.repeat(np.asarray(p, dtype=float)[None, :], n, 0)
     Y = F(np.asarray(tau, dtype=float).reshape(1, n), np.asarray(X, dtype=float).T, P.T, Sx.T)[0]
@@ -394,7 +415,6 @@ def _resample(system, p: np.ndarray, tau: np.ndarray, X: np.ndarray, S: int):
     The slope from the left is evaluated apart only at the nodes where the
     excitation jumps (elsewhere both one-sided limits agree to ~1e-12
     relative, and so do the two slopes)."""
-    from casgear.solve.buffered import Buffered
     from casgear.solve.rk4 import ONE_SIDED_EPS, aligned_grid
     from casgear.solve.simulation import _hermite, uniform_dense
 
@@ -431,7 +451,7 @@ def _resample(system, p: np.ndarray, tau: np.ndarray, X: np.ndarray, S: int):
 
     def rhs(rows, Sx):
         m = rows.size
-        F = system.cached(("diagnosis_rhs_map", m), lambda: Buffered(_compiled(system, "rhs").map(m)))
+        F = _mapped(system, "rhs", m)
         with np.errstate(all="ignore"):
             Y = F(np.asarray(tau[rows], dtype=float).reshape(1, m), np.asarray(X[rows], dtype=float).T,
                   np.repeat(pv[None, :], m, 0).T, np.asarray(Sx).T)[0]

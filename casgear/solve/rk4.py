@@ -580,6 +580,35 @@ def _int_arg(name: str, value: Any, lo: int) -> int:
     return check_int(name, value, lo)
 
 
+#: ``(dense, Buffered(chain))`` by ``(id(dense), m)``: :meth:`PeriodMap.dense`'s chained calls,
+#: shared by the maps whose libraries are the same file (every chip depth of a fault model:
+#: casgear.solve.compiled.load_library gives them the same function objects).
+_DENSE_CHAINS: dict[tuple[int, int], tuple[ca.Function, Buffered]] = {}
+
+
+def _dense_chain_function(d: ca.Function, m: int) -> ca.Function:
+    """``m`` calls of the per-period dense function ``d(x0, s0, E, p, c) -> (X, code...)``
+    chained (each from the last state of the one before) in one MX function of
+    ``(x0, s0[:, m], E[:, m W], p[:, m], c[1, m]) -> (x_end, X[:, m W], code[:, m W]...)``:
+    written out call by call (10 ms to build for 18 periods; ``Function.mapaccum`` of the
+    same took 104 ms, and runs no faster, measured)."""
+    W = d.size_in(2)[1]
+    x = ca.MX.sym("x0", d.sparsity_in(0))
+    S0 = ca.MX.sym("s0", d.size_in(1)[0], m)
+    E = ca.MX.sym("E", d.size_in(2)[0], W * m)
+    P = ca.MX.sym("p", d.size_in(3)[0], m)
+    C = ca.MX.sym("c", 1, m)
+    outs = [[] for _ in range(d.n_out())]
+    xx = x
+    for i in range(m):
+        o = d.call([xx, S0[:, i], E[:, i * W:(i + 1) * W], P[:, i], C[0, i]])
+        for k, v in enumerate(o):
+            outs[k].append(v)
+        xx = o[0][:, -1]
+    return ca.Function(f"dense_chain_{m}", [x, S0, E, P, C], [xx] + [ca.horzcat(*v) for v in outs],
+                       ["x0", "s0", "E", "p", "c"], ["x_end"] + [d.name_out(k) for k in range(d.n_out())])
+
+
 class PeriodMap:
     """The RK4 base-period map ``P(x0, p)`` of a system, interpreted or compiled.
 
@@ -830,16 +859,17 @@ class PeriodMap:
 
     def _dense_chain(self, m: int, x, p, c: int) -> np.ndarray:
         """The steps of ``m <= period_cycles`` base periods from cycle ``c``, ``(m S, nx)``: the
-        per-period ``dense`` function mapped with its end state carried (built once per ``m``;
-        the inputs of period ``i`` are the loop's: ``s_start``, the cycle's table columns, ``c + i``)."""
-        key = ("dense_chain", m)
-        b = self._buf.get(key)
-        if b is None:
-            d = self._f["dense"]
-            ins = [ca.MX.sym(d.name_in(k), d.sparsity_in(k)) for k in range(d.n_in())]
-            outs = d.call(ins)
-            step = ca.Function("dense_step", ins, [outs[0][:, -1], *outs])
-            b = self._buf[key] = Buffered(step.mapaccum(f"dense_chain_{m}", m))
+        per-period ``dense`` function chained (:func:`_dense_chain_function`, built once per
+        function and ``m`` in a process, :data:`_DENSE_CHAINS`; the inputs of period ``i`` are
+        the loop's: ``s_start``, the cycle's table columns, ``c + i``)."""
+        d = self._f["dense"]
+        key = (id(d), m)
+        hit = _DENSE_CHAINS.get(key)
+        if hit is None or hit[0] is not d:
+            if len(_DENSE_CHAINS) >= 64:
+                _DENSE_CHAINS.clear()
+            hit = _DENSE_CHAINS[key] = (d, Buffered(_dense_chain_function(d, m)))
+        b = hit[1]
         pc = self.period_cycles
         if not hasattr(self, "_s_start_cols"):
             self._s_start_cols = np.hstack([np.asarray(v, dtype=float).reshape(-1, 1) for v in self._s_start])
