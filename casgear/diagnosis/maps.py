@@ -58,9 +58,9 @@ from the carried state (the same records as one run); the chipped depths'
 pieces follow the depth-0 ones, on the sweeps' worker processes one piece
 per idle worker (:func:`_run_map`; the same table as one process).  Cost
 (benchmarks/diagnosis_map.py, docs/benchmarks.md): 100 Omega x 5 depths in
-2.2-2.4 times one brute-force 100-point sweep of the fault model on every
-core by wall time (the sweep on the batch kernel; 2026-12-24, machine at
-load 2-5; the target, one sweep, not met).
+1.8-2.4 times the CPU of one brute-force 100-point sweep of the fault model on
+every core (the sweep on the batch kernel; 2026-12-24, machine at load 1-5.6;
+the target, one sweep, not met).
 
 The healthy period-1 branch tries Newton from the neighbour before the
 iteration (its orbit is unstable over most of the default range, where the
