@@ -101,9 +101,10 @@ def verify_library(path: str | Path) -> str | None:
     so = Path(path)
     meta_file = so.with_suffix(".json")
     try:
-        size = so.stat().st_size
+        st = so.stat()
     except OSError:
         return "missing"
+    size = st.st_size
     if size == 0:
         return "empty file"
     try:
@@ -113,9 +114,21 @@ def verify_library(path: str | Path) -> str | None:
         return _NO_METADATA
     if size != want_bytes:
         return f"size {size} bytes, {want_bytes} recorded (truncated?)"
+    ident = (str(so), size, st.st_mtime_ns, st.st_ino, want_hash)
+    if ident in _SOUND:                  # hashed already, and the file is the same one since
+        return None
     if _file_digest(so) != want_hash:
         return "content differs from the recorded SHA-256"
+    if len(_SOUND) >= 256:
+        _SOUND.clear()
+    _SOUND.add(ident)
     return None
+
+
+#: Libraries this process found sound, by path, size, modification time, inode and recorded
+#: hash: the next check of the same file reads no more than its metadata (hashing the fault
+#: model's 2.4 MB library takes 4.4 ms; every period map built checks its library twice).
+_SOUND: set[tuple] = set()
 
 
 def _discard(so: Path) -> None:
