@@ -595,7 +595,16 @@ class System:
         (unchecked vectors are evaluated as given)."""
         if p is None or isinstance(p, Mapping):
             p = self.p_vector(p)
-        return float(self.period(np.asarray(p, dtype=float)))
+        p = np.asarray(p, dtype=float)
+        # the last vector's period kept: the verbs of one parameter point ask again and again
+        # (~1100 times per detectability map, 0.12 ms each through the CasADi call)
+        key = p.tobytes()
+        last = self._cache.get("base_period_last")
+        if last is not None and last[0] == key:
+            return last[1]
+        T = float(self.period(p))
+        self._cache["base_period_last"] = (key, T)
+        return T
 
     # --- numeric helpers ---------------------------------------------------
     def excitation_at(self, tau: float | np.ndarray, p: np.ndarray) -> np.ndarray:
