@@ -344,26 +344,13 @@ def _compiled(system, which: str):
     return system.cached(("diagnosis_compiled", which), make)
 
 
-#: ``Buffered(fn.map(n))`` by the compiled function and ``n``: shared by every System whose
-#: library is the same file (every chip depth of a fault model and its healthy model: the
-#: same rhs, the excitation is an input; casgear.solve.compiled.load_library gives them the
-#: same function object), so a System set up again maps nothing (3 maps, ~13 ms).  The
-#: function is kept in the value: its id is never reused while cached.
-_MAPPED: dict[tuple[int, int], tuple[Any, Any]] = {}
-
-
 def _mapped(system, which: str, n: int):
-    """:func:`_compiled` ``(system, which)`` mapped over ``n`` points, through a buffer."""
+    """:func:`_compiled` ``(system, which)`` mapped over ``n`` points, through a buffer (cached on
+    the System)."""
     from casgear.solve.buffered import Buffered
 
-    fn = _compiled(system, which)
-    key = (id(fn), int(n))
-    hit = _MAPPED.get(key)
-    if hit is None or hit[0] is not fn:
-        if len(_MAPPED) >= 64:
-            _MAPPED.clear()
-        hit = _MAPPED[key] = (fn, Buffered(fn.map(int(n))))
-    return hit[1]
+    return system.cached((f"diagnosis_{which}_map", int(n)),
+                         lambda: Buffered(_compiled(system, which).map(int(n))))
 
 
 def _outputs(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S: int) -> dict[str, np.ndarray]:

@@ -427,42 +427,19 @@ def index_store(fingerprint: str, library: Path, *, cache_dir: str | Path | None
     atomic_write(_index_file(d, fingerprint, cc_id, default_flags(flags)), Path(library).name)
 
 
-#: Functions loaded in this process, by (path, names) and the file's identity (size,
-#: modification time, inode): a library loaded again (the next System of the same model, e.g.
-#: every chip depth of a fault model in a worker) is neither hashed again (verify_library reads
-#: and hashes the whole file: 4.4 ms for the fault model's 2.4 MB) nor wrapped again (9
-#: ``casadi.external``: ~10 ms), measured.  A replaced or rewritten file is loaded afresh.
-_LOADED: dict[tuple, dict[str, ca.Function]] = {}
-
-
 def load_library(path: str | Path, names: Iterable[str]) -> dict[str, ca.Function]:
     """Load functions ``cg_<name>`` from a library built by :func:`build_library`.
 
-    Returns a dict ``name -> casadi.Function`` (``casadi.external``), a new
-    dict each call; the functions of a library already loaded by this
-    process, unchanged on disk since, are the same objects (:data:`_LOADED`).
+    Returns a dict ``name -> casadi.Function`` (``casadi.external``).
     """
-    names = tuple(names)
-    try:
-        st = os.stat(path)
-        key = (str(Path(path)), names, st.st_size, st.st_mtime_ns, st.st_ino)
-    except OSError:
-        key = None
-    if key is not None and key in _LOADED:
-        return dict(_LOADED[key])
     why = verify_library(path)
     if why is not None:
         raise CompileError(f"cannot load {path}: {why}")
     path = str(Path(path))
     try:
-        fns = {n: ca.external(f"cg_{n}", path) for n in names}
+        return {n: ca.external(f"cg_{n}", path) for n in names}
     except RuntimeError as exc:
         raise CompileError(f"cannot load {path}: {str(exc).splitlines()[0][:200]}") from None
-    if key is not None:
-        if len(_LOADED) >= 64:
-            _LOADED.clear()
-        _LOADED[key] = fns
-    return dict(fns)
 
 
 def cache_entries(path: str | Path | None = None) -> list[dict]:

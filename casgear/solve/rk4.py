@@ -580,12 +580,6 @@ def _int_arg(name: str, value: Any, lo: int) -> int:
     return check_int(name, value, lo)
 
 
-#: ``(dense, Buffered(chain))`` by ``(id(dense), m)``: :meth:`PeriodMap.dense`'s chained calls,
-#: shared by the maps whose libraries are the same file (every chip depth of a fault model:
-#: casgear.solve.compiled.load_library gives them the same function objects).
-_DENSE_CHAINS: dict[tuple[int, int], tuple[ca.Function, Buffered]] = {}
-
-
 def _dense_chain_function(d: ca.Function, m: int) -> ca.Function:
     """``m`` calls of the per-period dense function ``d(x0, s0, E, p, c) -> (X, code...)``
     chained (each from the last state of the one before) in one MX function of
@@ -860,16 +854,12 @@ class PeriodMap:
     def _dense_chain(self, m: int, x, p, c: int) -> np.ndarray:
         """The steps of ``m <= period_cycles`` base periods from cycle ``c``, ``(m S, nx)``: the
         per-period ``dense`` function chained (:func:`_dense_chain_function`, built once per
-        function and ``m`` in a process, :data:`_DENSE_CHAINS`; the inputs of period ``i`` are
-        the loop's: ``s_start``, the cycle's table columns, ``c + i``)."""
-        d = self._f["dense"]
-        key = (id(d), m)
-        hit = _DENSE_CHAINS.get(key)
-        if hit is None or hit[0] is not d:
-            if len(_DENSE_CHAINS) >= 64:
-                _DENSE_CHAINS.clear()
-            hit = _DENSE_CHAINS[key] = (d, Buffered(_dense_chain_function(d, m)))
-        b = hit[1]
+        ``m`` for this map; the inputs of period ``i`` are the loop's: ``s_start``, the cycle's
+        table columns, ``c + i``)."""
+        key = ("dense_chain", m)
+        b = self._buf.get(key)
+        if b is None:
+            b = self._buf[key] = Buffered(_dense_chain_function(self._f["dense"], m))
         pc = self.period_cycles
         if not hasattr(self, "_s_start_cols"):
             self._s_start_cols = np.hstack([np.asarray(v, dtype=float).reshape(-1, 1) for v in self._s_start])
