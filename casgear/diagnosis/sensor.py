@@ -344,6 +344,15 @@ def _compiled(system, which: str):
     return system.cached(("diagnosis_compiled", which), make)
 
 
+def _mapped(system, which: str, n: int):
+    """:func:`_compiled` ``(system, which)`` mapped over ``n`` points, through a buffer (cached on
+    the System)."""
+    from casgear.solve.buffered import Buffered
+
+    return system.cached((f"diagnosis_{which}_map", int(n)),
+                         lambda: Buffered(_compiled(system, which).map(int(n))))
+
+
 def _outputs(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S: int) -> dict[str, np.ndarray]:
     """The system's outputs along ``X`` with the excitation sampled at the
     exact grid phases ``j / S`` (reduced over the excitation period in
@@ -361,7 +370,6 @@ def _outputs(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S: int) -> d
     CasADi's buffer interface (no DM conversion: what
     :func:`casgear.dynamics.signals.along` does, which samples ``tau / T``).
     """
-    from casgear.solve.buffered import Buffered
     from casgear.solve.rk4 import ONE_SIDED_EPS
 
     T = float(system.period(p))
@@ -375,7 +383,7 @@ def _outputs(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S: int) -> d
         Sx = np.ascontiguousarray(table[j])
     else:
         Sx = np.zeros((n, 0))
-    F = system.cached(("diagnosis_outputs_map", n), lambda: Buffered(_compiled(system, "outputs").map(n)))
+    F = _mapped(system, "outputs", n)
     # (points, rows) C-ordered blocks are rows x points matrices column-major: passed transposed, no copy
     P = np.repeat(np.asarray(p, dtype=float)[None, :], n, 0)
     Y = F(np.asarray(tau, dtype=float).reshape(1, n), np.asarray(X, dtype=float).T, P.T, Sx.T)[0]
@@ -394,7 +402,6 @@ def _resample(system, p: np.ndarray, tau: np.ndarray, X: np.ndarray, S: int):
     The slope from the left is evaluated apart only at the nodes where the
     excitation jumps (elsewhere both one-sided limits agree to ~1e-12
     relative, and so do the two slopes)."""
-    from casgear.solve.buffered import Buffered
     from casgear.solve.rk4 import ONE_SIDED_EPS, aligned_grid
     from casgear.solve.simulation import _hermite, uniform_dense
 
@@ -431,7 +438,7 @@ def _resample(system, p: np.ndarray, tau: np.ndarray, X: np.ndarray, S: int):
 
     def rhs(rows, Sx):
         m = rows.size
-        F = system.cached(("diagnosis_rhs_map", m), lambda: Buffered(_compiled(system, "rhs").map(m)))
+        F = _mapped(system, "rhs", m)
         with np.errstate(all="ignore"):
             Y = F(np.asarray(tau[rows], dtype=float).reshape(1, m), np.asarray(X[rows], dtype=float).T,
                   np.repeat(pv[None, :], m, 0).T, np.asarray(Sx).T)[0]
@@ -490,19 +497,17 @@ def _periodic(system, tau, X, p, k: int, T: float, samples_per_mesh, zr: int, la
     dense record from a whole base cycle to one period later: resampled on the phases ``j / S`` when
     its grid is not that one, the outputs of that period repeated over the signal period
     ``lcm(k, z_r)`` (``lazy``: as a :class:`_Repeated`, gathered on access)."""
-    if samples_per_mesh is None:
-        try:
-            S = _uniform(tau, T, "orbit")
-        except InputError:
-            S = 256
-    else:
+    if samples_per_mesh is not None:
         S = int(samples_per_mesh)
         if S < 4:
             raise InputError(f"samples_per_mesh = {samples_per_mesh!r}: must be an integer >= 4")
     try:
-        if _uniform(tau, T, "orbit") != S:
-            raise InputError("resample")
+        own = _uniform(tau, T, "orbit")          # the record's own uniform grid (tested once)
     except InputError:
+        own = None
+    if samples_per_mesh is None:
+        S = 256 if own is None else own
+    if own != S:
         # the orbit's own points (the jump-aligned RK4 grid, collocation nodes) resampled on the
         # phases j / S with the one-sided slopes at the TVMS jumps (uniform_dense: O(h^4))
         tau, X = _resample(system, p, tau, X, S)
