@@ -532,6 +532,62 @@ def test_equidistributed_mesh_keeps_segments_and_counts():
 # ---------------------------------------------------------------------------
 # the fused (compiled) linearisation against the numpy condensation (issue 17.5)
 # ---------------------------------------------------------------------------
+@pytest.mark.parametrize("which", ["forced", "events"])
+def test_one_call_linearisation_matches_the_two_call_path(dzsys, which):
+    """``Problem._fused_direct`` (the node times and the interval rows formed
+    inside the one compiled call) against ``Problem._fused`` (formed in numpy,
+    the same compiled code), and the one-segment chain written out
+    (``_chain_one``) against the general segment loop (``_chain_segments``):
+    the same floating-point operations on the same numbers (the loop adds exact
+    zeros), so the bound is 0; a wrong row, column, time or sign gives O(1)."""
+    from casgear.orbits.collocation import CollocationMethod
+
+    if which == "forced":
+        system = duffing(delta=0.05, alpha=1.0, beta=0.1, gamma=0.18, omega=1.2)
+        # 44 intervals: not a multiple of the chunk (padded columns)
+        orb = find_orbit(system, system.p(omega=1.2),
+                         method=Collocation(intervals_per_period=44, estimate_accuracy=False))
+        par = "omega"
+    else:
+        case = dz.CASES["double_sided_p1"]
+        orb = solve_collocation(dzsys, _p(dzsys, case["params"]), x0=case["x_guess"], integrator=SEED,
+                                settings=Collocation(intervals_per_period=60, estimate_accuracy=False))
+        system, par = dzsys, "omega"
+    assert orb.ok
+    m = CollocationMethod(system, orb.p, index=list(system.params).index(par), settings=orb.settings)
+    ctx, w = m.start(orb)
+    lf = ctx.linearisation_functions()
+    assert lf is not None and system.n_exc == 0 and ctx.M % 8 != 0
+    assert (ctx.nb == 2 and ctx.E == 0) if which == "forced" else ctx.E == 4
+    w = w * (1 + 1e-6 * np.sin(np.arange(w.size)))       # off the solution: the residual columns matter
+    lam = float(orb.p[m.index]) * (1 + 1e-7)
+    prob = m.problem_at(ctx, lam)
+    lr = (m._e, m.dT(prob.p))
+    X, te, Ttot = prob.unpack(w)
+    tb = prob.boundary_times(te, Ttot)
+    t0, h = prob.interval_times(tb)
+    tn = prob.node_times(t0, h)
+    n = tn.size
+    seg_n = np.repeat(prob.seg_of, prob.tab.degree)
+    mn = prob.sig.modes[seg_n].T.astype(float) if prob.nsw else np.zeros((0, n))
+    a = prob._fused_direct(lf, X, te, Ttot, tb, lr)
+    b = prob._fused(lf, X, te, Ttot, tb, t0, h, tn, np.zeros((0, n)), np.zeros((0, n)), mn, lr)
+    for key in ("rcol", "rcont", "trJ", "Y", "prefix", "segp"):
+        assert np.array_equal(a[key], b[key]), key
+    for key, ref in (("t0", t0), ("h", h), ("tn", tn)):
+        assert np.array_equal(a[key], ref), key
+    if which == "forced":
+        ev = prob.evaluate(w, lam=lr)
+        gl = m._lam_events(prob, ev)
+        one = prob.chain(ev, None, gl, lr[1])
+        loop = prob._chain_segments(ev, ev["prefix"], ev["segp"], ev["Y"], gl, lr[1], cache=False)
+        for key in ("P", "q", "Pseg", "qseg", "tP", "tq"):
+            assert np.array_equal(getattr(one, key), getattr(loop, key)), key
+        z = np.cos(np.arange(one.nz))
+        for res in (True, False):
+            assert np.array_equal(prob.back(one, z, res), prob.back(loop, z, res))
+
+
 @pytest.mark.parametrize("which", ["events", "autonomous"])
 def test_fused_linearisation_matches_the_numpy_condensation(dzsys, which):
     """Both paths compute the same condensed system; they differ only by the

@@ -39,6 +39,7 @@ from casgear.errors import ConvergenceError
 from casgear.orbits.coll_signature import (FUSED_CHUNK, Signature, collocation_functions, deflections_at,
                                            linearisation_functions,
                                            period_functions, tableau)
+from casgear.orbits.nodes import call as _call
 from casgear.orbits.switching import DeadZones
 
 __all__ = ["Problem", "Chain", "uniform_mesh", "equidistributed_mesh", "sample_polynomials", "MESH_FLOOR", "REMESH_RATIO", "REMESH_SETTLE", "MAX_REMESH"]
@@ -187,6 +188,64 @@ def equidistributed_mesh(prob: "Problem", X: np.ndarray, tb: np.ndarray, interva
         fr[0], fr[-1] = 0.0, 1.0
         mesh.append(fr)
     return mesh, ratio
+
+
+def _fused_function(lf, nc: int, M: int, nx: int, d: int, direct=None):
+    """The fused linearisation's two compiled functions as one call (an MX
+    function of the loaded ones, built once per library and mesh size): ``blk``
+    mapped over ``nc`` chunks, its transitions' top rows padded with ``[I 0]``
+    to the chunks' multiple, ``acc`` accumulated over them, and the sum of
+    ``At`` and ``Y`` over the ``M`` intervals (a finiteness test).  Inputs
+    ``(Z, p, e, reset)``; outputs ``(out, Pn, Pin, sum)`` as the two calls'
+    (:meth:`Problem._fused`), evaluated by the same compiled code."""
+    key = ("fused", int(nc), int(M)) if direct is None else ("fused", int(nc), int(M), tuple(direct[0]), direct[1])
+    F = lf._maps.get(key)
+    if F is None:
+        import casadi as ca
+
+        n4 = nx + 4
+        Mp = nc * FUSED_CHUNK
+        blk = lf.fns["blk"].map(int(nc)) if nc > 1 else lf.fns["blk"]
+        acc = lf.fns["acc"].mapaccum(int(nc)) if nc > 1 else lf.fns["acc"]
+        ps = ca.MX.sym("p", blk.size1_in(1))
+        es = ca.MX.sym("e", blk.size1_in(2))
+        rs = ca.MX.sym("r", 1, Mp)
+        if direct is None:
+            Zs = ca.MX.sym("Z", blk.size1_in(0), blk.size2_in(0))
+            ins = [Zs]
+        else:
+            # Z from the states and (a, b, fr, wf) per interval, as Problem.interval_times,
+            # node_times and _fused form it (the same operations in the same order)
+            cn, nsw = direct
+            Xs = ca.MX.sym("X", (d + 1) * nx, M)
+            ABs = ca.MX.sym("ab", 4, M)
+            ins = [Xs, ABs]
+            a, b, fr, wf = ABs[0, :], ABs[1, :], ABs[2, :], ABs[3, :]
+            bma = b - a
+            h = bma * wf
+            t0 = a + bma * fr
+            tn = ca.vertcat(*[t0 + float(cj) * h for cj in cn])
+            xn = ca.horzcat(Xs[:nx, 1:], Xs[:nx, :1]) if M > 1 else Xs[:nx, :]
+            rows = [Xs, xn, tn, h, fr, wf]
+            if nsw:
+                MOs = ca.MX.sym("m", nsw * d, M)
+                ins.append(MOs)
+                rows.append(MOs)
+            Zs = ca.vertcat(*rows)
+            if Mp > M:
+                Zs = ca.horzcat(Zs, ca.MX.zeros(Zs.size1(), Mp - M))
+            tt = ca.vertcat(t0, h, tn)
+        out = blk(Zs, ca.repmat(ps, 1, blk.size2_in(1)), ca.repmat(es, 1, blk.size2_in(2)))
+        o1, o2, o3 = d * nx + nx, d * nx + nx + nx * n4, d * nx + nx + nx * n4 + d * nx * n4
+        eye_f = ca.DM(np.eye(nx, n4).ravel(order="F"))
+        At = out[o1:o2, :M]
+        Atp = ca.horzcat(At, ca.repmat(eye_f, 1, Mp - M)) if Mp > M else At
+        _, Pn, Pin = acc(eye_f, Atp, rs)
+        fin = ca.sum1(ca.sum2(out[o1:o3, :M]))
+        outs = [out, Pn, Pin, fin] + ([] if direct is None else [tt])
+        F = ca.Function("coll_lin_fused", ins + [ps, es, rs], outs)
+        F = lf._maps[key] = (lambda *args, F=F, bufs={}: _call(F, args, bufs))  # noqa: B006 - its buffers
+    return F
 
 
 class Chain:
@@ -400,6 +459,8 @@ class Problem:
         tab, nx, M, d = self.tab, self.nx, self.M, self.tab.degree
         X, te, Ttot = self.unpack(w)
         tb = self.boundary_times(te, Ttot)
+        if jac and self.system.n_exc == 0 and self.linearisation_functions() is not None:
+            return self._events(self._fused_direct(self.linearisation_functions(), X, te, Ttot, tb, lam), X, te)
         t0, h = self.interval_times(tb)
         tn = self.node_times(t0, h)                      # (M, d)
         seg_n = getattr(self, "_seg_n", None)
@@ -428,6 +489,11 @@ class Problem:
             rcont = Xnext - Xend
             out = {"X": X, "te": te, "Ttot": Ttot, "tb": tb, "t0": t0, "h": h, "tn": tn, "f": f,
                    "rcol": rcol, "rcont": rcont}
+        return self._events(out, X, te, fx_ft=(fx, ft) if jac and lf is None else None)
+
+    def _events(self, out, X, te, fx_ft=None):
+        """:meth:`evaluate`'s switching conditions and phase row."""
+        nx = self.nx
         # switching conditions at the events: the state at an event is the start of the next segment
         if self.E:
             Xe = X[self.first[self.ev_b], 0, :]          # (E, nx)
@@ -445,9 +511,52 @@ class Problem:
             out["rev"] = np.zeros(0)
         if self.autonomous:
             out["rphase"] = np.array([self.f_ref @ (X[0, 0] - self.x_ref)])
-        if jac and lf is None:
-            out["fx"], out["ft"] = fx, ft
+        if fx_ft is not None:
+            out["fx"], out["ft"] = fx_ft
         return out
+
+    def _fused_direct(self, lf, X, te, Ttot, tb, lam) -> dict[str, Any]:
+        """:meth:`_fused` without an excitation input (``n_exc = 0``): the node
+        times and the interval rows ``Z`` formed inside the one call
+        (:func:`_fused_function` with ``direct``), the same numbers."""
+        nx, M, d = self.nx, self.M, self.tab.degree
+        n4 = nx + 4
+        nc = -(-M // FUSED_CHUNK)
+        Mp = nc * FUSED_CHUNK
+        e = np.zeros(self.system.n_params) if lam is None else lam[0]
+        c = self._fused_const
+        if c is None or c[0] != Mp:
+            reset = np.zeros((1, Mp))
+            reset[0, self.first] = 1.0
+            c = self._fused_const = (Mp, reset, self.first + self.N - 1)
+        _, reset, last = c
+        seg = self.seg_of
+        ab = np.empty((4, M))
+        ab[0] = tb[seg]
+        ab[1] = tb[seg + 1]
+        ab[2] = self.frac
+        ab[3] = self.wfrac
+        args = [X.reshape(M, (d + 1) * nx).T, ab]
+        if self.nsw:
+            mc = getattr(self, "_mode_cols", None)
+            if mc is None:                               # the modes at the nodes, (nsw d, M) (fixed per problem)
+                mn = self.sig.modes[np.repeat(seg, d)].T.astype(float)
+                mc = self._mode_cols = mn.reshape(self.nsw, M, d).transpose(2, 0, 1).reshape(d * self.nsw, M)
+            args.append(mc)
+        out, Pn, Pin, fin, tt = _fused_function(lf, nc, M, nx, d, direct=(self.tab.c, self.nsw))(
+            *args, self.p, e, reset)
+        if not math.isfinite(float(fin[0, 0])):
+            raise ConvergenceError("collocation: singular interval block")
+        o1, o2, o3 = d * nx + nx, d * nx + nx + nx * n4, d * nx + nx + nx * n4 + d * nx * n4
+        Yv = out[o2:o3, :M]
+        return {"X": X, "te": te, "Ttot": Ttot, "tb": tb, "t0": tt[0], "h": tt[1], "tn": tt[2:].T,
+                "_fused": (lf, nc, Pin, out[o2:o3]),
+                "rcol": out[:d * nx, :M].T.reshape(M, d, nx), "rcont": out[d * nx:o1, :M].T,
+                "trJ": out[o3:, :M].T,
+                "Y": Yv.T.reshape(M, n4, d * nx).transpose(0, 2, 1),
+                "prefix": Pin[:, :M].T.reshape(M, n4, nx).transpose(0, 2, 1),
+                "segp": Pn[:, last].T.reshape(-1, n4, nx).transpose(0, 2, 1),
+                "lam": lam is not None}
 
     def _fused(self, lf, X, te, Ttot, tb, t0, h, tn, S, dS, mn, lam) -> dict[str, Any]:
         """The fused linearisation (:meth:`evaluate`): one call of the compiled
@@ -493,24 +602,20 @@ class Problem:
         for r in extra:
             Z[:M, o:o + r.shape[0]] = r.T
             o += r.shape[0]
-        out = lf.mapped("blk", nc)(Z.T, self.p, e)[0]     # (rows, Mp)
-        nA, nY = nx * n4, d * nx * n4
-        o1, o2, o3 = d * nx + nx, d * nx + nx + nA, d * nx + nx + nA + nY
-        At, Yv = out[o1:o2, :M], out[o2:o3, :M]
-        # one sum: a NaN or an infinity anywhere makes it non-finite
-        if not math.isfinite(float(np.sum(out[o1:o3, :M]))):
-            raise ConvergenceError("collocation: singular interval block")
         c = self._fused_const
         if c is None or c[0] != Mp:
-            eye_f = np.eye(nx, n4).ravel(order="F")
             reset = np.zeros((1, Mp))
             reset[0, self.first] = 1.0
-            c = self._fused_const = (Mp, eye_f, reset, self.first + self.N - 1)
-        _, eye_f, reset, last = c
-        Atp = np.empty((nA, Mp))
-        Atp[:, :M] = At
-        Atp[:, M:] = eye_f[:, None]
-        _, Pn, Pin = lf.accumulated("acc", nc)(eye_f, Atp, reset)
+            c = self._fused_const = (Mp, reset, self.first + self.N - 1)
+        _, reset, last = c
+        # one call: the interval function over the chunks, then the running product
+        # (_fused_function); the finiteness of At and Y summed inside
+        out, Pn, Pin, fin = _fused_function(lf, nc, M, nx, d)(Z.T, self.p, e, reset)
+        # a NaN or an infinity anywhere makes the sum non-finite
+        if not math.isfinite(float(fin[0, 0])):
+            raise ConvergenceError("collocation: singular interval block")
+        o1, o2, o3 = d * nx + nx, d * nx + nx + nx * n4, d * nx + nx + nx * n4 + d * nx * n4
+        Yv = out[o2:o3, :M]
         return {"X": X, "te": te, "Ttot": Ttot, "tb": tb, "t0": t0, "h": h, "tn": tn,
                 "_fused": (lf, nc, Pin, out[o2:o3]),
                 "rcol": out[:d * nx, :M].T.reshape(M, d, nx), "rcont": out[d * nx:o1, :M].T,
@@ -563,8 +668,9 @@ class Problem:
             return ev["_chain"]
         tab, nx, M, d = self.tab, self.nx, self.M, self.tab.degree
         I = np.eye(nx)
+        chain = self._chain_one if self.nb == 2 and not self.E and not self.autonomous else self._chain_segments
         if "segp" in ev:
-            return self._chain_segments(ev, ev["prefix"], ev["segp"], ev["Y"], gl, dT_dlam, cache=not ev["lam"])
+            return chain(ev, ev["prefix"], ev["segp"], ev["Y"], gl, dT_dlam, cache=not ev["lam"])
         A, Bm, ga, gb = self.interval_blocks(ev)
         h = ev["h"]
         glam = np.zeros((M, d, nx)) if fl is None else -(h[:, None, None] * fl)
@@ -593,7 +699,7 @@ class Problem:
                 prefix[i] = P
                 P = Aint[i] @ P
             segp[j] = P
-        return self._chain_segments(ev, prefix, segp, Y, gl, dT_dlam, cache=fl is None)
+        return chain(ev, prefix, segp, Y, gl, dT_dlam, cache=fl is None)
 
     def _chain_segments(self, ev, prefix, segp, Y, gl, dT_dlam, cache: bool) -> Chain:
         """The segments' transitions ``segp`` chained over the window, the event
@@ -641,6 +747,30 @@ class Problem:
         ch = Chain()
         ch.Pseg, ch.qseg, ch.tP, ch.tq, ch.P, ch.q = Pseg, qseg, tP, tq, P, q
         ch.prefix, ch.segp, ch.Y, ch.nz, ch.i_T, ch.i_l = prefix, segp, Y, nz, i_T, i_l
+        ch.fused = ev.get("_fused")
+        if cache:
+            ev["_chain"] = ch
+        return ch
+
+    def _chain_one(self, ev, prefix, segp, Y, gl, dT_dlam, cache: bool) -> Chain:
+        """:meth:`_chain_segments` of one segment without events (a forced
+        orbit of a smooth system): the same numbers, written out (the
+        window's ends move with ``T(lam)``; ``P = [Phi, l + a t_a + b t_b]``,
+        ``q = c``)."""
+        nx = self.nx
+        nz = nx + 1
+        sg = self.sigma
+        tP = np.zeros((2, nz))
+        tP[0, nx] = (self.cycle0 + sg[0] * self.periods) * dT_dlam
+        tP[1, nx] = (self.cycle0 + sg[1] * self.periods) * dT_dlam
+        S = segp[0]
+        P = np.empty((nx, nz))
+        P[:, :nx] = S[:nx, :nx]
+        P[:, nx] = (S[:nx, nx] * tP[0, nx] + S[:nx, nx + 2]) + S[:nx, nx + 1] * tP[1, nx]
+        ch = Chain()
+        ch.Pseg, ch.qseg, ch.tP, ch.tq = np.eye(nx, nz)[None], np.zeros((1, nx)), tP, np.zeros(2)
+        ch.P, ch.q = P, S[:nx, nx + 3].copy()
+        ch.prefix, ch.segp, ch.Y, ch.nz, ch.i_T, ch.i_l = prefix, segp, Y, nz, -1, nz - 1
         ch.fused = ev.get("_fused")
         if cache:
             ev["_chain"] = ch
