@@ -61,6 +61,7 @@ MAX_REMESH = 2
 
 
 _SAMPLE_BASIS: dict = {}
+_ONE_SEGMENT: dict = {}
 
 
 def sample_basis(tab, ns: int, shift: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
@@ -90,8 +91,17 @@ def base_period(system, p, e=None):
     """``T(p)`` (and with ``e``, ``(T, dT/dp e)``) through the buffered
     :func:`~casgear.orbits.coll_signature.period_functions`."""
     p = np.asarray(p, dtype=float)
-    T, dT = period_functions(system).mapped("T", 1)(p, np.zeros_like(p) if e is None else e)
-    return float(T[0, 0]) if e is None else (float(T[0, 0]), float(dT[0, 0]))
+    pf = period_functions(system)
+    F = pf._maps.get("T_pe")
+    if F is None:                     # one input (p, e) and one output (T, dT): one buffer each
+        import casadi as ca
+
+        n = p.size
+        pe = ca.MX.sym("pe", 2 * n)
+        T2 = ca.Function("coll_T_pe", [pe], [ca.vertcat(*pf.fns["T"](pe[:n], pe[n:]))])
+        F = pf._maps["T_pe"] = (lambda *args, F=T2, bufs={}: _call(F, args, bufs))  # noqa: B006 - its buffers
+    out = F(np.concatenate([p, np.zeros_like(p) if e is None else np.asarray(e, dtype=float)]))[0]
+    return float(out[0, 0]) if e is None else (float(out[0, 0]), float(out[1, 0]))
 
 
 def uniform_mesh(intervals: int, durations: np.ndarray, total: float) -> list[np.ndarray]:
@@ -217,10 +227,11 @@ def _fused_function(lf, nc: int, M: int, nx: int, d: int, direct=None):
             # Z from the states and (a, b, fr, wf) per interval, as Problem.interval_times,
             # node_times and _fused form it (the same operations in the same order)
             cn, nsw = direct
-            Xs = ca.MX.sym("X", (d + 1) * nx, M)
-            ABs = ca.MX.sym("ab", 4, M)
-            ins = [Xs, ABs]
-            a, b, fr, wf = ABs[0, :], ABs[1, :], ABs[2, :], ABs[3, :]
+            m1 = (d + 1) * nx
+            XAs = ca.MX.sym("X", m1 + 4, M)
+            ins = [XAs]
+            Xs = XAs[:m1, :]
+            a, b, fr, wf = XAs[m1, :], XAs[m1 + 1, :], XAs[m1 + 2, :], XAs[m1 + 3, :]
             bma = b - a
             h = bma * wf
             t0 = a + bma * fr
@@ -235,6 +246,9 @@ def _fused_function(lf, nc: int, M: int, nx: int, d: int, direct=None):
             if Mp > M:
                 Zs = ca.horzcat(Zs, ca.MX.zeros(Zs.size1(), Mp - M))
             tt = ca.vertcat(t0, h, tn)
+        if direct is not None:
+            pes = ca.MX.sym("pe", 2 * ps.size1())
+            ps, es = pes[:ps.size1()], pes[ps.size1():]
         out = blk(Zs, ca.repmat(ps, 1, blk.size2_in(1)), ca.repmat(es, 1, blk.size2_in(2)))
         o1, o2, o3 = d * nx + nx, d * nx + nx + nx * n4, d * nx + nx + nx * n4 + d * nx * n4
         eye_f = ca.DM(np.eye(nx, n4).ravel(order="F"))
@@ -242,8 +256,15 @@ def _fused_function(lf, nc: int, M: int, nx: int, d: int, direct=None):
         Atp = ca.horzcat(At, ca.repmat(eye_f, 1, Mp - M)) if Mp > M else At
         _, Pn, Pin = acc(eye_f, Atp, rs)
         fin = ca.sum1(ca.sum2(out[o1:o3, :M]))
-        outs = [out, Pn, Pin, fin] + ([] if direct is None else [tt])
-        F = ca.Function("coll_lin_fused", ins + [ps, es, rs], outs)
+        if direct is None:
+            F = ca.Function("coll_lin_fused", ins + [ps, es, rs], [out, Pn, Pin, fin])
+        else:
+            # one output (one buffer to bind): out, Pn, Pin, the times (padded) and a row
+            # of (the finiteness sum, max |rcol, rcont|, max |X|) -- maxima are exact in any order
+            stats = ca.horzcat(fin, ca.mmax(ca.fabs(out[:o1, :M])), ca.mmax(ca.fabs(Xs)))
+            rows = [out, Pn, Pin, ca.horzcat(tt, ca.MX.zeros(tt.size1(), Mp - M)) if Mp > M else tt,
+                    ca.horzcat(stats, ca.MX.zeros(1, Mp - 3))]
+            F = ca.Function("coll_lin_fused", ins + [pes, rs], [ca.vertcat(*rows)])
         F = lf._maps[key] = (lambda *args, F=F, bufs={}: _call(F, args, bufs))  # noqa: B006 - its buffers
     return F
 
@@ -380,9 +401,8 @@ class Problem:
     def at(self, p) -> "Problem":
         """The same signature and mesh at another parameter vector (the window
         follows ``T(p)``)."""
-        import copy
-
-        q = copy.copy(self)
+        q = object.__new__(type(self))                  # copy.copy (a plain instance dict), faster
+        q.__dict__.update(self.__dict__)
         q.p = np.asarray(p, dtype=float)
         if not self.autonomous:
             memo = self._T_memo                          # shared by the copies: T(p) once per p
@@ -531,25 +551,33 @@ class Problem:
             c = self._fused_const = (Mp, reset, self.first + self.N - 1)
         _, reset, last = c
         seg = self.seg_of
-        ab = np.empty((4, M))
-        ab[0] = tb[seg]
-        ab[1] = tb[seg + 1]
-        ab[2] = self.frac
-        ab[3] = self.wfrac
-        args = [X.reshape(M, (d + 1) * nx).T, ab]
+        m1 = (d + 1) * nx
+        xa = np.empty((m1 + 4, M))                      # the states and (a, b, fr, wf) per interval
+        xa[:m1] = X.reshape(M, m1).T
+        xa[m1] = tb[seg]
+        xa[m1 + 1] = tb[seg + 1]
+        xa[m1 + 2] = self.frac
+        xa[m1 + 3] = self.wfrac
+        args = [xa]
         if self.nsw:
             mc = getattr(self, "_mode_cols", None)
             if mc is None:                               # the modes at the nodes, (nsw d, M) (fixed per problem)
                 mn = self.sig.modes[np.repeat(seg, d)].T.astype(float)
                 mc = self._mode_cols = mn.reshape(self.nsw, M, d).transpose(2, 0, 1).reshape(d * self.nsw, M)
             args.append(mc)
-        out, Pn, Pin, fin, tt = _fused_function(lf, nc, M, nx, d, direct=(self.tab.c, self.nsw))(
-            *args, self.p, e, reset)
-        if not math.isfinite(float(fin[0, 0])):
+        pk = _fused_function(lf, nc, M, nx, d, direct=(self.tab.c, self.nsw))(
+            *args, np.concatenate([self.p, e]), reset)[0]
+        nA = nx * n4
+        o1, o2, o3 = d * nx + nx, d * nx + nx + nA, d * nx + nx + nA + d * nx * n4
+        no = o3 + d
+        st = pk[-1]
+        if not math.isfinite(float(st[0])):
             raise ConvergenceError("collocation: singular interval block")
-        o1, o2, o3 = d * nx + nx, d * nx + nx + nx * n4, d * nx + nx + nx * n4 + d * nx * n4
+        out, Pn, Pin = pk[:no], pk[no:no + nA], pk[no + nA:no + 2 * nA]
+        tt = pk[no + 2 * nA:no + 2 * nA + d + 2, :M]
         Yv = out[o2:o3, :M]
         return {"X": X, "te": te, "Ttot": Ttot, "tb": tb, "t0": tt[0], "h": tt[1], "tn": tt[2:].T,
+                "_res": float(st[1]), "_xmax": float(st[2]),
                 "_fused": (lf, nc, Pin, out[o2:o3]),
                 "rcol": out[:d * nx, :M].T.reshape(M, d, nx), "rcont": out[d * nx:o1, :M].T,
                 "trJ": out[o3:, :M].T,
@@ -667,10 +695,10 @@ class Problem:
         if "_chain" in ev and fl is None and gl is None:
             return ev["_chain"]
         tab, nx, M, d = self.tab, self.nx, self.M, self.tab.degree
-        I = np.eye(nx)
         chain = self._chain_one if self.nb == 2 and not self.E and not self.autonomous else self._chain_segments
         if "segp" in ev:
             return chain(ev, ev["prefix"], ev["segp"], ev["Y"], gl, dT_dlam, cache=not ev["lam"])
+        I = np.eye(nx)
         A, Bm, ga, gb = self.interval_blocks(ev)
         h = ev["h"]
         glam = np.zeros((M, d, nx)) if fl is None else -(h[:, None, None] * fl)
@@ -768,7 +796,12 @@ class Problem:
         P[:, :nx] = S[:nx, :nx]
         P[:, nx] = (S[:nx, nx] * tP[0, nx] + S[:nx, nx + 2]) + S[:nx, nx + 1] * tP[1, nx]
         ch = Chain()
-        ch.Pseg, ch.qseg, ch.tP, ch.tq = np.eye(nx, nz)[None], np.zeros((1, nx)), tP, np.zeros(2)
+        c = _ONE_SEGMENT.get(nx)
+        if c is None:                                    # read-only constants
+            c = _ONE_SEGMENT[nx] = (np.eye(nx, nz)[None], np.zeros((1, nx)), np.zeros(2))
+            for a in c:
+                a.setflags(write=False)
+        ch.Pseg, ch.qseg, ch.tP, ch.tq = c[0], c[1], tP, c[2]
         ch.P, ch.q = P, S[:nx, nx + 3].copy()
         ch.prefix, ch.segp, ch.Y, ch.nz, ch.i_T, ch.i_l = prefix, segp, Y, nz, -1, nz - 1
         ch.fused = ev.get("_fused")

@@ -99,6 +99,18 @@ ACCURACY_MAX_INTERVALS = 4096
 # ---------------------------------------------------------------------------
 # the linearisation
 # ---------------------------------------------------------------------------
+_EYES: dict = {}
+
+
+def _eye(n: int, m: int) -> np.ndarray:
+    """``np.eye(n, m)``, read-only, made once."""
+    e = _EYES.get((n, m))
+    if e is None:
+        e = _EYES[(n, m)] = np.eye(n, m)
+        e.setflags(write=False)
+    return e
+
+
 class _CollLin(CondensedLinearisation):
     """The condensed collocation system (:meth:`Problem.chain`)."""
 
@@ -110,13 +122,21 @@ class _CollLin(CondensedLinearisation):
         X = ev["X"]
         self.x0 = X[0, 0].copy()
         self.F = prob.residual_vector(ev)
-        self.res = float(np.abs(self.F).max()) if self.F.size else 0.0
-        self.xscale = 1.0 + float(np.abs(X).max())
+        if "_res" in ev:
+            # max |rcol, rcont| and max |X| from the compiled call (maxima: exact in any order)
+            res = ev["_res"]
+            if ev["rev"].size:
+                res = max(res, float(np.abs(ev["rev"]).max()))
+            if "rphase" in ev:
+                res = max(res, float(np.abs(ev["rphase"]).max()))
+            self.res = res
+            self.xscale = 1.0 + ev["_xmax"]
+        else:
+            self.res = float(np.abs(self.F).max()) if self.F.size else 0.0
+            self.xscale = 1.0 + float(np.abs(X).max())
         P, q = ch.P, ch.q
         nzc = nx + int(prob.autonomous)
-        A = P[:, :nzc].copy()
-        i = np.arange(nx)
-        A[i, i] -= 1.0                                    # minus the identity (the diagonal only: x - 0 = x)
+        A = P[:, :nzc] - _eye(nx, nzc)                    # minus the identity (x - 0 = x off the diagonal)
         b = P[:, ch.i_l].copy()
         if prob.autonomous:
             A = np.vstack([A, np.concatenate([prob.f_ref, [0.0]])])
