@@ -210,6 +210,11 @@ def _fused_function(lf, nc: int, M: int, nx: int, d: int, direct=None):
     (:meth:`Problem._fused`), evaluated by the same compiled code."""
     key = ("fused", int(nc), int(M)) if direct is None else ("fused", int(nc), int(M), tuple(direct[0]), direct[1])
     F = lf._maps.get(key)
+    if F is None and lf.fingerprint is not None:
+        # the same library (a new System object of the same model): its composition (~3 ms to build)
+        F = _FUSED_SHARED.get((lf.fingerprint, key))
+        if F is not None:
+            lf._maps[key] = F
     if F is None:
         import casadi as ca
 
@@ -266,7 +271,16 @@ def _fused_function(lf, nc: int, M: int, nx: int, d: int, direct=None):
                     ca.horzcat(stats, ca.MX.zeros(1, Mp - 3))]
             F = ca.Function("coll_lin_fused", ins + [pes, rs], [ca.vertcat(*rows)])
         F = lf._maps[key] = (lambda *args, F=F, bufs={}: _call(F, args, bufs))  # noqa: B006 - its buffers
+        if lf.fingerprint is not None:
+            if len(_FUSED_SHARED) > 64:
+                _FUSED_SHARED.clear()
+            _FUSED_SHARED[(lf.fingerprint, key)] = F
     return F
+
+
+#: :func:`_fused_function`'s compositions by (library fingerprint, key), shared by the
+#: NodeFunctions of one library (the buffers inside are per thread)
+_FUSED_SHARED: dict = {}
 
 
 class Chain:

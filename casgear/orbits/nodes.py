@@ -64,9 +64,12 @@ _set_res = ca._casadi.FunctionBuffer_set_res
 class NodeFunctions:
     """A set of CasADi functions of one system, mapped over ``n`` columns on demand."""
 
-    def __init__(self, fns: dict[str, ca.Function]):
+    def __init__(self, fns: dict[str, ca.Function], fingerprint: str | None = None):
         self.fns = fns
         self._maps: dict = {}
+        #: the compiled library's fingerprint (:func:`node_functions`), None if unknown: functions
+        #: built from these (an MX composition) may be shared by every NodeFunctions of the same one
+        self.fingerprint = fingerprint
 
     def __contains__(self, name: str) -> bool:
         return name in self.fns
@@ -142,12 +145,14 @@ def node_functions(system, key, make: Callable[[], dict[str, ca.Function]], *, c
             try:
                 path = cmod.index_lookup(fingerprint)
                 if path is not None:
-                    return NodeFunctions({k: ca.external(v, str(path)) for k, v in names.items()})
+                    return NodeFunctions({k: ca.external(v, str(path)) for k, v in names.items()}, fingerprint)
             except (RuntimeError, OSError, cmod.CompileError):
                 pass                      # build it (below)
         fns = make()
         if compiled:
             fns = _compile(label or f"{system.name} (orbit nodes)", fns, fingerprint=fingerprint)
-        return NodeFunctions(fns)
+            if any(not f.is_a("External") for f in fns.values()):
+                return NodeFunctions(fns)          # the interpreted functions (no compiler)
+        return NodeFunctions(fns, fingerprint if compiled else None)
 
     return system.cached(("orbit_nodes", key, bool(compiled)), build)
