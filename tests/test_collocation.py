@@ -536,7 +536,8 @@ def test_equidistributed_mesh_keeps_segments_and_counts():
 def test_one_call_linearisation_matches_the_two_call_path(dzsys, which):
     """``Problem._fused_direct`` (the node times and the interval rows formed
     inside the one compiled call) against ``Problem._fused`` (formed in numpy,
-    the same compiled code), and the one-segment chain written out
+    the same compiled code), the back-substitution's one call against the
+    per-interval packing, and the one-segment chain written out
     (``_chain_one``) against the general segment loop (``_chain_segments``):
     the same floating-point operations on the same numbers (the loop adds exact
     zeros), so the bound is 0; a wrong row, column, time or sign gives O(1)."""
@@ -576,6 +577,17 @@ def test_one_call_linearisation_matches_the_two_call_path(dzsys, which):
         assert np.array_equal(a[key], b[key]), key
     for key, ref in (("t0", t0), ("h", h), ("tn", tn)):
         assert np.array_equal(a[key], ref), key
+    # the back-substitution with the segments' vectors spread inside the call against the
+    # per-interval packing (also exact: products with 1, sums with 0)
+    ev = prob.evaluate(w, lam=lr)
+    ch = prob.chain(ev, None, m._lam_events(prob, ev), lr[1])
+    z = np.cos(np.arange(ch.nz))
+    for res in (True, False):
+        dw = prob.back(ch, z, res)
+        dXs, tb_d = ch.Pseg @ z + (ch.qseg if res else 0.0), ch.tP @ z + (ch.tq if res else 0.0)
+        ref = prob._back_intervals(ch, dXs, tb_d, float(z[ch.i_l]), res)
+        assert np.array_equal(dw[:ref.size], ref.ravel())
+        assert np.array_equal(dw[ref.size:], tb_d[prob.ev_b])
     if which == "forced":
         ev = prob.evaluate(w, lam=lr)
         gl = m._lam_events(prob, ev)

@@ -278,6 +278,43 @@ def _fused_function(lf, nc: int, M: int, nx: int, d: int, direct=None):
     return F
 
 
+def _back_function(lf, nc: int, M: int, nx: int, d: int, nseg: int):
+    """The fused back-substitution as one call: ``(vt, G, Pin, Y) -> dX``, the
+    per-segment vectors ``vt`` ((nx+4), nseg) spread over the intervals by the
+    one-hot ``G`` (nseg, M padded: products with 1 and sums with 0, exact),
+    ``back`` mapped over the chunks, the ``M`` intervals' states as one column
+    (``dX.ravel()`` of :meth:`Problem.back`)."""
+    key = ("back1", int(nc), int(M), int(nseg))
+    F = lf._maps.get(key)
+    if F is None and lf.fingerprint is not None:
+        F = _FUSED_SHARED.get((lf.fingerprint, key))
+        if F is not None:
+            lf._maps[key] = F
+    if F is None:
+        import casadi as ca
+
+        n4 = nx + 4
+        Mp = nc * FUSED_CHUNK
+        bk = lf.fns["back"].map(int(nc)) if nc > 1 else lf.fns["back"]
+        vts = ca.MX.sym("vt", n4, nseg)
+        Gs = ca.MX.sym("G", nseg, Mp)
+        Ps = ca.MX.sym("P", nx * n4, Mp)
+        Ys = ca.MX.sym("Y", d * nx * n4, Mp)
+        v = vts if nseg == 1 and Mp == 1 else ca.mtimes(vts, Gs)
+        dX = bk(Ps, Ys, v)[:, :M]
+        F = ca.Function("coll_back_one", [vts, Gs, Ps, Ys], [ca.vec(dX)])
+        F = lf._maps[key] = (lambda *args, F=F, bufs={}: _call(F, args, bufs))  # noqa: B006 - its buffers
+        if lf.fingerprint is not None:
+            if len(_FUSED_SHARED) > 64:
+                _FUSED_SHARED.clear()
+            _FUSED_SHARED[(lf.fingerprint, key)] = F
+    return F
+
+
+#: Segments up to which :meth:`Problem.back` spreads the segments' vectors in the
+#: compiled call (a one-hot product of nseg x intervals)
+_BACK_SEGMENTS = 16
+
 #: :func:`_fused_function`'s compositions by (library fingerprint, key), shared by the
 #: NodeFunctions of one library (the buffers inside are per thread)
 _FUSED_SHARED: dict = {}
@@ -834,17 +871,31 @@ class Problem:
             dXs = dXs + ch.qseg
             tb_d = tb_d + ch.tq
         seg = self.seg_of
-        if ch.fused is not None:
+        if ch.fused is not None and self.nb - 1 <= _BACK_SEGMENTS:
             lf, nc, Pin, Yraw = ch.fused
-            # v per interval: its start's rate, its segment's end times' rates, dl, the residual's weight
-            vp = np.zeros((Pin.shape[1], nx + 4))
-            vp[:M, :nx] = dXs[seg]
-            vp[:M, nx] = tb_d[seg]
-            vp[:M, nx + 1] = tb_d[seg + 1]
-            vp[:M, nx + 2] = dl
-            if residual:
-                vp[:M, nx + 3] = 1.0
-            dX = lf.mapped("back", nc)(Pin, Yraw, vp.T)[0][:, :M].T.reshape(M, d + 1, nx)
+            # v per segment (its start's rate, its end times' rates, dl, the residual's weight),
+            # spread over its intervals inside the call (_back_function)
+            nseg = self.nb - 1
+            vt = np.empty((nx + 4, nseg))
+            vt[:nx] = dXs.T
+            vt[nx] = tb_d[:-1]
+            vt[nx + 1] = tb_d[1:]
+            vt[nx + 2] = dl
+            vt[nx + 3] = 1.0 if residual else 0.0
+            G = self.__dict__.get("_gather")
+            if G is None or G.shape[1] != Pin.shape[1]:
+                G = np.zeros((nseg, Pin.shape[1]))
+                G[seg, np.arange(M)] = 1.0
+                self._gather = G
+            dX = _back_function(lf, nc, M, nx, d, nseg)(vt, G, Pin, Yraw)[0]
+            if not self.E and not self.autonomous:
+                return dX.ravel()
+            parts = [dX.ravel(), tb_d[self.ev_b]]
+            if self.autonomous:
+                parts.append([z[ch.i_T]])
+            return np.concatenate(parts)
+        if ch.fused is not None:
+            dX = self._back_intervals(ch, dXs, tb_d, dl, residual)
             parts = [dX.ravel(), tb_d[self.ev_b]]
             if self.autonomous:
                 parts.append([z[ch.i_T]])
@@ -863,6 +914,22 @@ class Problem:
         if self.autonomous:
             parts.append([z[ch.i_T]])
         return np.concatenate(parts)
+
+    def _back_intervals(self, ch: Chain, dXs, tb_d, dl: float, residual: bool) -> np.ndarray:
+        """The fused back-substitution with ``v`` formed per interval in numpy
+        (:meth:`back` beyond :data:`_BACK_SEGMENTS` segments): ``dX`` (M, d+1, nx)."""
+        nx, M, d = self.nx, self.M, self.tab.degree
+        seg = self.seg_of
+        lf, nc, Pin, Yraw = ch.fused
+        # v per interval: its start's rate, its segment's end times' rates, dl, the residual's weight
+        vp = np.zeros((Pin.shape[1], nx + 4))
+        vp[:M, :nx] = dXs[seg]
+        vp[:M, nx] = tb_d[seg]
+        vp[:M, nx + 1] = tb_d[seg + 1]
+        vp[:M, nx + 2] = dl
+        if residual:
+            vp[:M, nx + 3] = 1.0
+        return lf.mapped("back", nc)(Pin, Yraw, vp.T)[0][:, :M].T.reshape(M, d + 1, nx)
 
     def factors(self, ev, *, frozen_events: bool = False, ch: Chain | None = None) -> list[np.ndarray]:
         """Transition matrices of the linearised collocation equations from
