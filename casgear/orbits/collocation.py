@@ -248,6 +248,8 @@ class CollocationMethod(OrbitMethod):
             if len(memo) > 64:
                 memo.clear()
             memo[self._dT_last[0]] = self._dT_last[2]
+            if prob.use_modes:
+                prob.dz.half_widths(p, self.index)       # b and its rate in one call (at() and _lam_events)
         return prob.at(p)
 
     # --- unknowns -----------------------------------------------------------------
@@ -527,7 +529,8 @@ class CollocationMethod(OrbitMethod):
                 self._set_phase(prob, wn[:self.nx])
             except InputError:
                 pass
-        if not force and self.settings.adaptive_mesh and np.min(prob.durations(wn)) > 1e-9 * prob.Ttot:
+        dmin = float(np.min(prob.durations(wn)))         # (once: both tests below)
+        if not force and self.settings.adaptive_mesh and dmin > 1e-9 * prob.Ttot:
             X, te, Ttot = ctx.unpack(w)
             # REMESH_RATIO (not REMESH_SETTLE: a re-mesh at every step of a changing orbit, each
             # costing a new problem and a first residual of the interpolation's size)
@@ -543,7 +546,7 @@ class CollocationMethod(OrbitMethod):
                 sig = Signature(prob.sig.boundaries, prob.sig.modes, prob.boundary_times(te_n, T_n), prob.sig.names)
                 newp = self.new_problem(sig, p, Ttot=Tw, mesh=mesh, like=prob)
                 return newp, newp.initial_values(xf), ln
-        if force or np.min(prob.durations(wn)) <= 1e-9 * prob.Ttot:
+        if force or dmin <= 1e-9 * prob.Ttot:
             xf = self._predicted_trajectory(ctx, w, lam, tw, tl, sigma)
             p = self.p_at(ln)
             Tn = float(prob.unpack(wn)[2])

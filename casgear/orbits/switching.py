@@ -62,7 +62,24 @@ class DeadZones:
     def half_width(self, p) -> np.ndarray:
         """``b[n]`` at the parameter vector ``p`` (numeric)."""
         p = np.asarray(p, dtype=float)
+        last = getattr(self, "_hw_last", None)           # (p's bytes, index, b, db): one tuple, read once
+        if last is not None and last[0] == p.tobytes():
+            return last[2].copy()
         return self._hw_fns().mapped("hw", 1)(p, np.zeros_like(p))[0].ravel()
+
+    def half_widths(self, p, index: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(b, d b / d p[index])`` in one call, kept for the next
+        :meth:`half_width` and :meth:`half_width_rate` at the same ``p``
+        (collocation asks for both at every Newton iterate)."""
+        p = np.asarray(p, dtype=float)
+        key = p.tobytes()
+        last = getattr(self, "_hw_last", None)
+        if last is None or last[0] != key or last[1] != index:
+            e = np.zeros(self.system.n_params)
+            e[index] = 1.0
+            b, db = self._hw_fns().mapped("hw", 1)(p, e)
+            last = self._hw_last = (key, int(index), b.ravel(), db.ravel())
+        return last[2].copy(), last[3].copy()
 
     def contact(self, d: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Branch codes (+1, 0, -1) of deflections ``d`` (shape ``(n, ...)``)."""
@@ -86,9 +103,13 @@ class DeadZones:
 
     def half_width_rate(self, p: np.ndarray, index: int) -> np.ndarray:
         """``d b / d p[index]`` (numeric)."""
+        p = np.asarray(p, dtype=float)
+        last = getattr(self, "_hw_last", None)
+        if last is not None and last[0] == p.tobytes() and last[1] == index:
+            return last[3].copy()
         e = np.zeros(self.system.n_params)
         e[index] = 1.0
-        return self._hw_fns().mapped("hw", 1)(np.asarray(p, dtype=float), e)[1].ravel()
+        return self._hw_fns().mapped("hw", 1)(p, e)[1].ravel()
 
     # --- along a trajectory ---------------------------------------------------
     def _defl_fns(self, compiled: bool):
