@@ -96,6 +96,46 @@ class NodeFunctions:
         return self._maps[k]
 
 
+#: Environment that decides which library an index entry names (cache directory, compiler, flags).
+_ENV_KEYS = ("CASGEAR_CACHE_DIR", "CASGEAR_CC", "CC", "CASGEAR_CFLAGS", "HOME")
+_LOOKUPS: dict = {}
+_LOADED: dict = {}
+
+
+def _index_lookup(fp: str):
+    """:func:`casgear.solve.compiled.index_lookup`, remembered for this process
+    (a new System of a model already loaded skips the index read and the
+    library's verification; the entry is checked to still exist): ~1-3 ms per
+    library and System object."""
+    import os
+
+    from casgear.solve import compiled
+
+    key = (fp,) + tuple(os.environ.get(k) for k in _ENV_KEYS)
+    path = _LOOKUPS.get(key)
+    if path is not None and path.exists():
+        return path
+    path = compiled.index_lookup(fp)
+    if path is not None:
+        if len(_LOOKUPS) > 256:
+            _LOOKUPS.clear()
+        _LOOKUPS[key] = path
+    return path
+
+
+def _external(name: str, path) -> ca.Function:
+    """``casadi.external(name, path)``, loaded once per process (the functions
+    are stateless; every caller keeps its own buffers)."""
+    key = (name, str(path))
+    f = _LOADED.get(key)
+    if f is None:
+        f = ca.external(name, str(path))
+        if len(_LOADED) > 512:
+            _LOADED.clear()
+        _LOADED[key] = f
+    return f
+
+
 def _compile(label: str, fns: dict[str, ca.Function], fingerprint: str | None = None) -> dict[str, ca.Function]:
     """``fns`` as compiled C (cached by content hash); the interpreted
     functions, with one warning, when no compiler works.  ``fingerprint``:
@@ -110,14 +150,14 @@ def _compile(label: str, fns: dict[str, ca.Function], fingerprint: str | None = 
     h.update(("orbit-nodes", ca.__version__).__repr__().encode())
     fp = h.hexdigest()
     try:
-        path = compiled.index_lookup(fp)
+        path = _index_lookup(fp)
         if path is None:
             path = compiled.build_library([fns[nm] for nm in names], label=label)
             compiled.index_store(fp, path)
         if fingerprint is not None:
             compiled.index_store(fingerprint, path)
         try:
-            return {nm: ca.external(fns[nm].name(), str(path)) for nm in names}
+            return {nm: _external(fns[nm].name(), path) for nm in names}
         except RuntimeError as exc:
             raise compiled.CompileError(f"cannot load {path}: {str(exc).splitlines()[0][:200]}") from None
     except compiled.CompileError as exc:
@@ -143,9 +183,9 @@ def node_functions(system, key, make: Callable[[], dict[str, ca.Function]], *, c
             from casgear.solve import compiled as cmod
 
             try:
-                path = cmod.index_lookup(fingerprint)
+                path = _index_lookup(fingerprint)
                 if path is not None:
-                    return NodeFunctions({k: ca.external(v, str(path)) for k, v in names.items()}, fingerprint)
+                    return NodeFunctions({k: _external(v, path) for k, v in names.items()}, fingerprint)
             except (RuntimeError, OSError, cmod.CompileError):
                 pass                      # build it (below)
         fns = make()
