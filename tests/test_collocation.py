@@ -533,14 +533,14 @@ def test_equidistributed_mesh_keeps_segments_and_counts():
 # the fused (compiled) linearisation against the numpy condensation (issue 17.5)
 # ---------------------------------------------------------------------------
 @pytest.mark.parametrize("which", ["forced", "events"])
-def test_one_call_linearisation_matches_the_two_call_path(dzsys, which):
-    """``Problem._fused_direct`` (the node times and the interval rows formed
-    inside the one compiled call) against ``Problem._fused`` (formed in numpy,
-    the same compiled code), the back-substitution's one call against the
-    per-interval packing, and the one-segment chain written out
-    (``_chain_one``) against the general segment loop (``_chain_segments``):
-    the same floating-point operations on the same numbers (the loop adds exact
-    zeros), so the bound is 0; a wrong row, column, time or sign gives O(1)."""
+def test_one_call_back_substitution_and_one_segment_chain_match(dzsys, which):
+    """The fused back-substitution as one call (``Problem.back``: the segments'
+    vectors spread over their intervals by a one-hot product inside the call)
+    against the per-interval packing (``Problem._back_intervals``), and the
+    one-segment chain written out (``_chain_one``) against the general segment
+    loop (``_chain_segments``): the same floating-point operations on the same
+    numbers (products with 1, sums with exact zeros), so the bound is 0; a
+    wrong segment, column or sign gives O(1)."""
     from casgear.orbits.collocation import CollocationMethod
 
     if which == "forced":
@@ -557,30 +557,15 @@ def test_one_call_linearisation_matches_the_two_call_path(dzsys, which):
     assert orb.ok
     m = CollocationMethod(system, orb.p, index=list(system.params).index(par), settings=orb.settings)
     ctx, w = m.start(orb)
-    lf = ctx.linearisation_functions()
-    assert lf is not None and system.n_exc == 0 and ctx.M % 8 != 0
+    assert ctx.linearisation_functions() is not None and ctx.M % 8 != 0
     assert (ctx.nb == 2 and ctx.E == 0) if which == "forced" else ctx.E == 4
     w = w * (1 + 1e-6 * np.sin(np.arange(w.size)))       # off the solution: the residual columns matter
     lam = float(orb.p[m.index]) * (1 + 1e-7)
     prob = m.problem_at(ctx, lam)
     lr = (m._e, m.dT(prob.p))
-    X, te, Ttot = prob.unpack(w)
-    tb = prob.boundary_times(te, Ttot)
-    t0, h = prob.interval_times(tb)
-    tn = prob.node_times(t0, h)
-    n = tn.size
-    seg_n = np.repeat(prob.seg_of, prob.tab.degree)
-    mn = prob.sig.modes[seg_n].T.astype(float) if prob.nsw else np.zeros((0, n))
-    a = prob._fused_direct(lf, X, te, Ttot, tb, lr)
-    b = prob._fused(lf, X, te, Ttot, tb, t0, h, tn, np.zeros((0, n)), np.zeros((0, n)), mn, lr)
-    for key in ("rcol", "rcont", "trJ", "Y", "prefix", "segp"):
-        assert np.array_equal(a[key], b[key]), key
-    for key, ref in (("t0", t0), ("h", h), ("tn", tn)):
-        assert np.array_equal(a[key], ref), key
-    # the back-substitution with the segments' vectors spread inside the call against the
-    # per-interval packing (also exact: products with 1, sums with 0)
     ev = prob.evaluate(w, lam=lr)
-    ch = prob.chain(ev, None, m._lam_events(prob, ev), lr[1])
+    gl = m._lam_events(prob, ev)
+    ch = prob.chain(ev, None, gl, lr[1])
     z = np.cos(np.arange(ch.nz))
     for res in (True, False):
         dw = prob.back(ch, z, res)
@@ -589,15 +574,11 @@ def test_one_call_linearisation_matches_the_two_call_path(dzsys, which):
         assert np.array_equal(dw[:ref.size], ref.ravel())
         assert np.array_equal(dw[ref.size:], tb_d[prob.ev_b])
     if which == "forced":
-        ev = prob.evaluate(w, lam=lr)
-        gl = m._lam_events(prob, ev)
-        one = prob.chain(ev, None, gl, lr[1])
         loop = prob._chain_segments(ev, ev["prefix"], ev["segp"], ev["Y"], gl, lr[1], cache=False)
         for key in ("P", "q", "Pseg", "qseg", "tP", "tq"):
-            assert np.array_equal(getattr(one, key), getattr(loop, key)), key
-        z = np.cos(np.arange(one.nz))
+            assert np.array_equal(getattr(ch, key), getattr(loop, key)), key
         for res in (True, False):
-            assert np.array_equal(prob.back(one, z, res), prob.back(loop, z, res))
+            assert np.array_equal(prob.back(ch, z, res), prob.back(loop, z, res))
 
 
 @pytest.mark.parametrize("which", ["events", "autonomous"])

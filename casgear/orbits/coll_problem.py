@@ -200,84 +200,6 @@ def equidistributed_mesh(prob: "Problem", X: np.ndarray, tb: np.ndarray, interva
     return mesh, ratio
 
 
-def _fused_function(lf, nc: int, M: int, nx: int, d: int, direct=None):
-    """The fused linearisation's two compiled functions as one call (an MX
-    function of the loaded ones, built once per library and mesh size): ``blk``
-    mapped over ``nc`` chunks, its transitions' top rows padded with ``[I 0]``
-    to the chunks' multiple, ``acc`` accumulated over them, and the sum of
-    ``At`` and ``Y`` over the ``M`` intervals (a finiteness test).  Inputs
-    ``(Z, p, e, reset)``; outputs ``(out, Pn, Pin, sum)`` as the two calls'
-    (:meth:`Problem._fused`), evaluated by the same compiled code."""
-    key = ("fused", int(nc), int(M)) if direct is None else ("fused", int(nc), int(M), tuple(direct[0]), direct[1])
-    F = lf._maps.get(key)
-    if F is None and lf.fingerprint is not None:
-        # the same library (a new System object of the same model): its composition (~3 ms to build)
-        F = _FUSED_SHARED.get((lf.fingerprint, key))
-        if F is not None:
-            lf._maps[key] = F
-    if F is None:
-        import casadi as ca
-
-        n4 = nx + 4
-        Mp = nc * FUSED_CHUNK
-        blk = lf.fns["blk"].map(int(nc)) if nc > 1 else lf.fns["blk"]
-        acc = lf.fns["acc"].mapaccum(int(nc)) if nc > 1 else lf.fns["acc"]
-        ps = ca.MX.sym("p", blk.size1_in(1))
-        es = ca.MX.sym("e", blk.size1_in(2))
-        rs = ca.MX.sym("r", 1, Mp)
-        if direct is None:
-            Zs = ca.MX.sym("Z", blk.size1_in(0), blk.size2_in(0))
-            ins = [Zs]
-        else:
-            # Z from the states and (a, b, fr, wf) per interval, as Problem.interval_times,
-            # node_times and _fused form it (the same operations in the same order)
-            cn, nsw = direct
-            m1 = (d + 1) * nx
-            XAs = ca.MX.sym("X", m1 + 4, M)
-            ins = [XAs]
-            Xs = XAs[:m1, :]
-            a, b, fr, wf = XAs[m1, :], XAs[m1 + 1, :], XAs[m1 + 2, :], XAs[m1 + 3, :]
-            bma = b - a
-            h = bma * wf
-            t0 = a + bma * fr
-            tn = ca.vertcat(*[t0 + float(cj) * h for cj in cn])
-            xn = ca.horzcat(Xs[:nx, 1:], Xs[:nx, :1]) if M > 1 else Xs[:nx, :]
-            rows = [Xs, xn, tn, h, fr, wf]
-            if nsw:
-                MOs = ca.MX.sym("m", nsw * d, M)
-                ins.append(MOs)
-                rows.append(MOs)
-            Zs = ca.vertcat(*rows)
-            if Mp > M:
-                Zs = ca.horzcat(Zs, ca.MX.zeros(Zs.size1(), Mp - M))
-            tt = ca.vertcat(t0, h, tn)
-        if direct is not None:
-            pes = ca.MX.sym("pe", 2 * ps.size1())
-            ps, es = pes[:ps.size1()], pes[ps.size1():]
-        out = blk(Zs, ca.repmat(ps, 1, blk.size2_in(1)), ca.repmat(es, 1, blk.size2_in(2)))
-        o1, o2, o3 = d * nx + nx, d * nx + nx + nx * n4, d * nx + nx + nx * n4 + d * nx * n4
-        eye_f = ca.DM(np.eye(nx, n4).ravel(order="F"))
-        At = out[o1:o2, :M]
-        Atp = ca.horzcat(At, ca.repmat(eye_f, 1, Mp - M)) if Mp > M else At
-        _, Pn, Pin = acc(eye_f, Atp, rs)
-        fin = ca.sum1(ca.sum2(out[o1:o3, :M]))
-        if direct is None:
-            F = ca.Function("coll_lin_fused", ins + [ps, es, rs], [out, Pn, Pin, fin])
-        else:
-            # one output (one buffer to bind): out, Pn, Pin, the times (padded) and a row
-            # of (the finiteness sum, max |rcol, rcont|, max |X|) -- maxima are exact in any order
-            stats = ca.horzcat(fin, ca.mmax(ca.fabs(out[:o1, :M])), ca.mmax(ca.fabs(Xs)))
-            rows = [out, Pn, Pin, ca.horzcat(tt, ca.MX.zeros(tt.size1(), Mp - M)) if Mp > M else tt,
-                    ca.horzcat(stats, ca.MX.zeros(1, Mp - 3))]
-            F = ca.Function("coll_lin_fused", ins + [pes, rs], [ca.vertcat(*rows)])
-        F = lf._maps[key] = (lambda *args, F=F, bufs={}: _call(F, args, bufs))  # noqa: B006 - its buffers
-        if lf.fingerprint is not None:
-            if len(_FUSED_SHARED) > 64:
-                _FUSED_SHARED.clear()
-            _FUSED_SHARED[(lf.fingerprint, key)] = F
-    return F
-
-
 def _back_function(lf, nc: int, M: int, nx: int, d: int, nseg: int):
     """The fused back-substitution as one call: ``(vt, G, Pin, Y) -> dX``, the
     per-segment vectors ``vt`` ((nx+4), nseg) spread over the intervals by the
@@ -286,11 +208,7 @@ def _back_function(lf, nc: int, M: int, nx: int, d: int, nseg: int):
     (``dX.ravel()`` of :meth:`Problem.back`)."""
     key = ("back1", int(nc), int(M), int(nseg))
     F = lf._maps.get(key)
-    if F is None and lf.fingerprint is not None:
-        F = _FUSED_SHARED.get((lf.fingerprint, key))
-        if F is not None:
-            lf._maps[key] = F
-    if F is None:
+    if F is None:                         # ~0.4 ms to build, kept on the System's functions
         import casadi as ca
 
         n4 = nx + 4
@@ -304,21 +222,12 @@ def _back_function(lf, nc: int, M: int, nx: int, d: int, nseg: int):
         dX = bk(Ps, Ys, v)[:, :M]
         F = ca.Function("coll_back_one", [vts, Gs, Ps, Ys], [ca.vec(dX)])
         F = lf._maps[key] = (lambda *args, F=F, bufs={}: _call(F, args, bufs))  # noqa: B006 - its buffers
-        if lf.fingerprint is not None:
-            if len(_FUSED_SHARED) > 64:
-                _FUSED_SHARED.clear()
-            _FUSED_SHARED[(lf.fingerprint, key)] = F
     return F
 
 
 #: Segments up to which :meth:`Problem.back` spreads the segments' vectors in the
 #: compiled call (a one-hot product of nseg x intervals)
 _BACK_SEGMENTS = 16
-
-#: :func:`_fused_function`'s compositions by (library fingerprint, key), shared by the
-#: NodeFunctions of one library (the buffers inside are per thread)
-_FUSED_SHARED: dict = {}
-
 
 class Chain:
     """The condensation of one linearisation (module docstring): the
@@ -530,8 +439,6 @@ class Problem:
         tab, nx, M, d = self.tab, self.nx, self.M, self.tab.degree
         X, te, Ttot = self.unpack(w)
         tb = self.boundary_times(te, Ttot)
-        if jac and self.system.n_exc == 0 and self.linearisation_functions() is not None:
-            return self._events(self._fused_direct(self.linearisation_functions(), X, te, Ttot, tb, lam), X, te)
         t0, h = self.interval_times(tb)
         tn = self.node_times(t0, h)                      # (M, d)
         seg_n = getattr(self, "_seg_n", None)
@@ -586,57 +493,6 @@ class Problem:
             out["fx"], out["ft"] = fx_ft
         return out
 
-    def _fused_direct(self, lf, X, te, Ttot, tb, lam) -> dict[str, Any]:
-        """:meth:`_fused` without an excitation input (``n_exc = 0``): the node
-        times and the interval rows ``Z`` formed inside the one call
-        (:func:`_fused_function` with ``direct``), the same numbers."""
-        nx, M, d = self.nx, self.M, self.tab.degree
-        n4 = nx + 4
-        nc = -(-M // FUSED_CHUNK)
-        Mp = nc * FUSED_CHUNK
-        e = np.zeros(self.system.n_params) if lam is None else lam[0]
-        c = self._fused_const
-        if c is None or c[0] != Mp:
-            reset = np.zeros((1, Mp))
-            reset[0, self.first] = 1.0
-            c = self._fused_const = (Mp, reset, self.first + self.N - 1)
-        _, reset, last = c
-        seg = self.seg_of
-        m1 = (d + 1) * nx
-        xa = np.empty((m1 + 4, M))                      # the states and (a, b, fr, wf) per interval
-        xa[:m1] = X.reshape(M, m1).T
-        xa[m1] = tb[seg]
-        xa[m1 + 1] = tb[seg + 1]
-        xa[m1 + 2] = self.frac
-        xa[m1 + 3] = self.wfrac
-        args = [xa]
-        if self.nsw:
-            mc = getattr(self, "_mode_cols", None)
-            if mc is None:                               # the modes at the nodes, (nsw d, M) (fixed per problem)
-                mn = self.sig.modes[np.repeat(seg, d)].T.astype(float)
-                mc = self._mode_cols = mn.reshape(self.nsw, M, d).transpose(2, 0, 1).reshape(d * self.nsw, M)
-            args.append(mc)
-        pk = _fused_function(lf, nc, M, nx, d, direct=(self.tab.c, self.nsw))(
-            *args, np.concatenate([self.p, e]), reset)[0]
-        nA = nx * n4
-        o1, o2, o3 = d * nx + nx, d * nx + nx + nA, d * nx + nx + nA + d * nx * n4
-        no = o3 + d
-        st = pk[-1]
-        if not math.isfinite(float(st[0])):
-            raise ConvergenceError("collocation: singular interval block")
-        out, Pn, Pin = pk[:no], pk[no:no + nA], pk[no + nA:no + 2 * nA]
-        tt = pk[no + 2 * nA:no + 2 * nA + d + 2, :M]
-        Yv = out[o2:o3, :M]
-        return {"X": X, "te": te, "Ttot": Ttot, "tb": tb, "t0": tt[0], "h": tt[1], "tn": tt[2:].T,
-                "_res": float(st[1]), "_xmax": float(st[2]),
-                "_fused": (lf, nc, Pin, out[o2:o3]),
-                "rcol": out[:d * nx, :M].T.reshape(M, d, nx), "rcont": out[d * nx:o1, :M].T,
-                "trJ": out[o3:, :M].T,
-                "Y": Yv.T.reshape(M, n4, d * nx).transpose(0, 2, 1),
-                "prefix": Pin[:, :M].T.reshape(M, n4, nx).transpose(0, 2, 1),
-                "segp": Pn[:, last].T.reshape(-1, n4, nx).transpose(0, 2, 1),
-                "lam": lam is not None}
-
     def _fused(self, lf, X, te, Ttot, tb, t0, h, tn, S, dS, mn, lam) -> dict[str, Any]:
         """The fused linearisation (:meth:`evaluate`): one call of the compiled
         interval function mapped over the chunks of intervals, one of the
@@ -681,20 +537,24 @@ class Problem:
         for r in extra:
             Z[:M, o:o + r.shape[0]] = r.T
             o += r.shape[0]
+        out = lf.mapped("blk", nc)(Z.T, self.p, e)[0]     # (rows, Mp)
+        nA, nY = nx * n4, d * nx * n4
+        o1, o2, o3 = d * nx + nx, d * nx + nx + nA, d * nx + nx + nA + nY
+        At, Yv = out[o1:o2, :M], out[o2:o3, :M]
+        # one sum: a NaN or an infinity anywhere makes it non-finite
+        if not math.isfinite(float(np.sum(out[o1:o3, :M]))):
+            raise ConvergenceError("collocation: singular interval block")
         c = self._fused_const
         if c is None or c[0] != Mp:
+            eye_f = np.eye(nx, n4).ravel(order="F")
             reset = np.zeros((1, Mp))
             reset[0, self.first] = 1.0
-            c = self._fused_const = (Mp, reset, self.first + self.N - 1)
-        _, reset, last = c
-        # one call: the interval function over the chunks, then the running product
-        # (_fused_function); the finiteness of At and Y summed inside
-        out, Pn, Pin, fin = _fused_function(lf, nc, M, nx, d)(Z.T, self.p, e, reset)
-        # a NaN or an infinity anywhere makes the sum non-finite
-        if not math.isfinite(float(fin[0, 0])):
-            raise ConvergenceError("collocation: singular interval block")
-        o1, o2, o3 = d * nx + nx, d * nx + nx + nx * n4, d * nx + nx + nx * n4 + d * nx * n4
-        Yv = out[o2:o3, :M]
+            c = self._fused_const = (Mp, eye_f, reset, self.first + self.N - 1)
+        _, eye_f, reset, last = c
+        Atp = np.empty((nA, Mp))
+        Atp[:, :M] = At
+        Atp[:, M:] = eye_f[:, None]
+        _, Pn, Pin = lf.accumulated("acc", nc)(eye_f, Atp, reset)
         return {"X": X, "te": te, "Ttot": Ttot, "tb": tb, "t0": t0, "h": h, "tn": tn,
                 "_fused": (lf, nc, Pin, out[o2:o3]),
                 "rcol": out[:d * nx, :M].T.reshape(M, d, nx), "rcont": out[d * nx:o1, :M].T,

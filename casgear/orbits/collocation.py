@@ -122,18 +122,8 @@ class _CollLin(CondensedLinearisation):
         X = ev["X"]
         self.x0 = X[0, 0].copy()
         self.F = prob.residual_vector(ev)
-        if "_res" in ev:
-            # max |rcol, rcont| and max |X| from the compiled call (maxima: exact in any order)
-            res = ev["_res"]
-            if ev["rev"].size:
-                res = max(res, float(np.abs(ev["rev"]).max()))
-            if "rphase" in ev:
-                res = max(res, float(np.abs(ev["rphase"]).max()))
-            self.res = res
-            self.xscale = 1.0 + ev["_xmax"]
-        else:
-            self.res = float(np.abs(self.F).max()) if self.F.size else 0.0
-            self.xscale = 1.0 + float(np.abs(X).max())
+        self.res = float(np.abs(self.F).max()) if self.F.size else 0.0
+        self.xscale = 1.0 + float(np.abs(X).max())
         P, q = ch.P, ch.q
         nzc = nx + int(prob.autonomous)
         A = P[:, :nzc] - _eye(nx, nzc)                    # minus the identity (x - 0 = x off the diagonal)

@@ -64,12 +64,9 @@ _set_res = ca._casadi.FunctionBuffer_set_res
 class NodeFunctions:
     """A set of CasADi functions of one system, mapped over ``n`` columns on demand."""
 
-    def __init__(self, fns: dict[str, ca.Function], fingerprint: str | None = None):
+    def __init__(self, fns: dict[str, ca.Function]):
         self.fns = fns
         self._maps: dict = {}
-        #: the compiled library's fingerprint (:func:`node_functions`), None if unknown: functions
-        #: built from these (an MX composition) may be shared by every NodeFunctions of the same one
-        self.fingerprint = fingerprint
 
     def __contains__(self, name: str) -> bool:
         return name in self.fns
@@ -99,14 +96,14 @@ class NodeFunctions:
 #: Environment that decides which library an index entry names (cache directory, compiler, flags).
 _ENV_KEYS = ("CASGEAR_CACHE_DIR", "CASGEAR_CC", "CC", "CASGEAR_CFLAGS", "HOME")
 _LOOKUPS: dict = {}
-_LOADED: dict = {}
 
 
 def _index_lookup(fp: str):
     """:func:`casgear.solve.compiled.index_lookup`, remembered for this process
     (a new System of a model already loaded skips the index read and the
     library's verification; the entry is checked to still exist): ~1-3 ms per
-    library and System object."""
+    library and System object.  Only paths are kept here: the loaded functions
+    live on their System (tests/test_sweep.py)."""
     import os
 
     from casgear.solve import compiled
@@ -121,19 +118,6 @@ def _index_lookup(fp: str):
             _LOOKUPS.clear()
         _LOOKUPS[key] = path
     return path
-
-
-def _external(name: str, path) -> ca.Function:
-    """``casadi.external(name, path)``, loaded once per process (the functions
-    are stateless; every caller keeps its own buffers)."""
-    key = (name, str(path))
-    f = _LOADED.get(key)
-    if f is None:
-        f = ca.external(name, str(path))
-        if len(_LOADED) > 512:
-            _LOADED.clear()
-        _LOADED[key] = f
-    return f
 
 
 def _compile(label: str, fns: dict[str, ca.Function], fingerprint: str | None = None) -> dict[str, ca.Function]:
@@ -157,7 +141,7 @@ def _compile(label: str, fns: dict[str, ca.Function], fingerprint: str | None = 
         if fingerprint is not None:
             compiled.index_store(fingerprint, path)
         try:
-            return {nm: _external(fns[nm].name(), path) for nm in names}
+            return {nm: ca.external(fns[nm].name(), str(path)) for nm in names}
         except RuntimeError as exc:
             raise compiled.CompileError(f"cannot load {path}: {str(exc).splitlines()[0][:200]}") from None
     except compiled.CompileError as exc:
@@ -185,14 +169,12 @@ def node_functions(system, key, make: Callable[[], dict[str, ca.Function]], *, c
             try:
                 path = _index_lookup(fingerprint)
                 if path is not None:
-                    return NodeFunctions({k: _external(v, path) for k, v in names.items()}, fingerprint)
+                    return NodeFunctions({k: ca.external(v, str(path)) for k, v in names.items()})
             except (RuntimeError, OSError, cmod.CompileError):
                 pass                      # build it (below)
         fns = make()
         if compiled:
             fns = _compile(label or f"{system.name} (orbit nodes)", fns, fingerprint=fingerprint)
-            if any(not f.is_a("External") for f in fns.values()):
-                return NodeFunctions(fns)          # the interpreted functions (no compiler)
-        return NodeFunctions(fns, fingerprint if compiled else None)
+        return NodeFunctions(fns)
 
     return system.cached(("orbit_nodes", key, bool(compiled)), build)
