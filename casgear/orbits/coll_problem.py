@@ -229,6 +229,7 @@ def _back_function(lf, nc: int, M: int, nx: int, d: int, nseg: int):
 #: compiled call (a one-hot product of nseg x intervals)
 _BACK_SEGMENTS = 16
 
+
 class Chain:
     """The condensation of one linearisation (module docstring): the
     per-segment start sensitivities ``Pseg``/``qseg``, the boundary-time
