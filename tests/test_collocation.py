@@ -532,6 +532,55 @@ def test_equidistributed_mesh_keeps_segments_and_counts():
 # ---------------------------------------------------------------------------
 # the fused (compiled) linearisation against the numpy condensation (issue 17.5)
 # ---------------------------------------------------------------------------
+@pytest.mark.parametrize("which", ["forced", "events"])
+def test_one_call_back_substitution_and_one_segment_chain_match(dzsys, which):
+    """The fused back-substitution as one call (``Problem.back``: the segments'
+    vectors spread over their intervals by a one-hot product inside the call)
+    against the per-interval packing (``Problem._back_intervals``), and the
+    one-segment chain written out (``_chain_one``) against the general segment
+    loop (``_chain_segments``): the same floating-point operations on the same
+    numbers (products with 1, sums with exact zeros), so the bound is 0; a
+    wrong segment, column or sign gives O(1)."""
+    from casgear.orbits.collocation import CollocationMethod
+
+    if which == "forced":
+        system = duffing(delta=0.05, alpha=1.0, beta=0.1, gamma=0.18, omega=1.2)
+        # 44 intervals: not a multiple of the chunk (padded columns)
+        orb = find_orbit(system, system.p(omega=1.2),
+                         method=Collocation(intervals_per_period=44, estimate_accuracy=False))
+        par = "omega"
+    else:
+        case = dz.CASES["double_sided_p1"]
+        orb = solve_collocation(dzsys, _p(dzsys, case["params"]), x0=case["x_guess"], integrator=SEED,
+                                settings=Collocation(intervals_per_period=60, estimate_accuracy=False))
+        system, par = dzsys, "omega"
+    assert orb.ok
+    m = CollocationMethod(system, orb.p, index=list(system.params).index(par), settings=orb.settings)
+    ctx, w = m.start(orb)
+    assert ctx.linearisation_functions() is not None and ctx.M % 8 != 0
+    assert (ctx.nb == 2 and ctx.E == 0) if which == "forced" else ctx.E == 4
+    w = w * (1 + 1e-6 * np.sin(np.arange(w.size)))       # off the solution: the residual columns matter
+    lam = float(orb.p[m.index]) * (1 + 1e-7)
+    prob = m.problem_at(ctx, lam)
+    lr = (m._e, m.dT(prob.p))
+    ev = prob.evaluate(w, lam=lr)
+    gl = m._lam_events(prob, ev)
+    ch = prob.chain(ev, None, gl, lr[1])
+    z = np.cos(np.arange(ch.nz))
+    for res in (True, False):
+        dw = prob.back(ch, z, res)
+        dXs, tb_d = ch.Pseg @ z + (ch.qseg if res else 0.0), ch.tP @ z + (ch.tq if res else 0.0)
+        ref = prob._back_intervals(ch, dXs, tb_d, float(z[ch.i_l]), res)
+        assert np.array_equal(dw[:ref.size], ref.ravel())
+        assert np.array_equal(dw[ref.size:], tb_d[prob.ev_b])
+    if which == "forced":
+        loop = prob._chain_segments(ev, ev["prefix"], ev["segp"], ev["Y"], gl, lr[1], cache=False)
+        for key in ("P", "q", "Pseg", "qseg", "tP", "tq"):
+            assert np.array_equal(getattr(ch, key), getattr(loop, key)), key
+        for res in (True, False):
+            assert np.array_equal(prob.back(ch, z, res), prob.back(loop, z, res))
+
+
 @pytest.mark.parametrize("which", ["events", "autonomous"])
 def test_fused_linearisation_matches_the_numpy_condensation(dzsys, which):
     """Both paths compute the same condensed system; they differ only by the

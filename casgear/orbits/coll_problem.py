@@ -39,6 +39,7 @@ from casgear.errors import ConvergenceError
 from casgear.orbits.coll_signature import (FUSED_CHUNK, Signature, collocation_functions, deflections_at,
                                            linearisation_functions,
                                            period_functions, tableau)
+from casgear.orbits.nodes import call as _call
 from casgear.orbits.switching import DeadZones
 
 __all__ = ["Problem", "Chain", "uniform_mesh", "equidistributed_mesh", "sample_polynomials", "MESH_FLOOR", "REMESH_RATIO", "REMESH_SETTLE", "MAX_REMESH"]
@@ -60,6 +61,7 @@ MAX_REMESH = 2
 
 
 _SAMPLE_BASIS: dict = {}
+_ONE_SEGMENT: dict = {}
 
 
 def sample_basis(tab, ns: int, shift: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
@@ -89,8 +91,17 @@ def base_period(system, p, e=None):
     """``T(p)`` (and with ``e``, ``(T, dT/dp e)``) through the buffered
     :func:`~casgear.orbits.coll_signature.period_functions`."""
     p = np.asarray(p, dtype=float)
-    T, dT = period_functions(system).mapped("T", 1)(p, np.zeros_like(p) if e is None else e)
-    return float(T[0, 0]) if e is None else (float(T[0, 0]), float(dT[0, 0]))
+    pf = period_functions(system)
+    F = pf._maps.get("T_pe")
+    if F is None:                     # one input (p, e) and one output (T, dT): one buffer each
+        import casadi as ca
+
+        n = p.size
+        pe = ca.MX.sym("pe", 2 * n)
+        T2 = ca.Function("coll_T_pe", [pe], [ca.vertcat(*pf.fns["T"](pe[:n], pe[n:]))])
+        F = pf._maps["T_pe"] = (lambda *args, F=T2, bufs={}: _call(F, args, bufs))  # noqa: B006 - its buffers
+    out = F(np.concatenate([p, np.zeros_like(p) if e is None else np.asarray(e, dtype=float)]))[0]
+    return float(out[0, 0]) if e is None else (float(out[0, 0]), float(out[1, 0]))
 
 
 def uniform_mesh(intervals: int, durations: np.ndarray, total: float) -> list[np.ndarray]:
@@ -187,6 +198,36 @@ def equidistributed_mesh(prob: "Problem", X: np.ndarray, tb: np.ndarray, interva
         fr[0], fr[-1] = 0.0, 1.0
         mesh.append(fr)
     return mesh, ratio
+
+
+def _back_function(lf, nc: int, M: int, nx: int, d: int, nseg: int):
+    """The fused back-substitution as one call: ``(vt, G, Pin, Y) -> dX``, the
+    per-segment vectors ``vt`` ((nx+4), nseg) spread over the intervals by the
+    one-hot ``G`` (nseg, M padded: products with 1 and sums with 0, exact),
+    ``back`` mapped over the chunks, the ``M`` intervals' states as one column
+    (``dX.ravel()`` of :meth:`Problem.back`)."""
+    key = ("back1", int(nc), int(M), int(nseg))
+    F = lf._maps.get(key)
+    if F is None:                         # ~0.4 ms to build, kept on the System's functions
+        import casadi as ca
+
+        n4 = nx + 4
+        Mp = nc * FUSED_CHUNK
+        bk = lf.fns["back"].map(int(nc)) if nc > 1 else lf.fns["back"]
+        vts = ca.MX.sym("vt", n4, nseg)
+        Gs = ca.MX.sym("G", nseg, Mp)
+        Ps = ca.MX.sym("P", nx * n4, Mp)
+        Ys = ca.MX.sym("Y", d * nx * n4, Mp)
+        v = vts if nseg == 1 and Mp == 1 else ca.mtimes(vts, Gs)
+        dX = bk(Ps, Ys, v)[:, :M]
+        F = ca.Function("coll_back_one", [vts, Gs, Ps, Ys], [ca.vec(dX)])
+        F = lf._maps[key] = (lambda *args, F=F, bufs={}: _call(F, args, bufs))  # noqa: B006 - its buffers
+    return F
+
+
+#: Segments up to which :meth:`Problem.back` spreads the segments' vectors in the
+#: compiled call (a one-hot product of nseg x intervals)
+_BACK_SEGMENTS = 16
 
 
 class Chain:
@@ -321,9 +362,8 @@ class Problem:
     def at(self, p) -> "Problem":
         """The same signature and mesh at another parameter vector (the window
         follows ``T(p)``)."""
-        import copy
-
-        q = copy.copy(self)
+        q = object.__new__(type(self))                  # copy.copy (a plain instance dict), faster
+        q.__dict__.update(self.__dict__)
         q.p = np.asarray(p, dtype=float)
         if not self.autonomous:
             memo = self._T_memo                          # shared by the copies: T(p) once per p
@@ -428,6 +468,11 @@ class Problem:
             rcont = Xnext - Xend
             out = {"X": X, "te": te, "Ttot": Ttot, "tb": tb, "t0": t0, "h": h, "tn": tn, "f": f,
                    "rcol": rcol, "rcont": rcont}
+        return self._events(out, X, te, fx_ft=(fx, ft) if jac and lf is None else None)
+
+    def _events(self, out, X, te, fx_ft=None):
+        """:meth:`evaluate`'s switching conditions and phase row."""
+        nx = self.nx
         # switching conditions at the events: the state at an event is the start of the next segment
         if self.E:
             Xe = X[self.first[self.ev_b], 0, :]          # (E, nx)
@@ -445,8 +490,8 @@ class Problem:
             out["rev"] = np.zeros(0)
         if self.autonomous:
             out["rphase"] = np.array([self.f_ref @ (X[0, 0] - self.x_ref)])
-        if jac and lf is None:
-            out["fx"], out["ft"] = fx, ft
+        if fx_ft is not None:
+            out["fx"], out["ft"] = fx_ft
         return out
 
     def _fused(self, lf, X, te, Ttot, tb, t0, h, tn, S, dS, mn, lam) -> dict[str, Any]:
@@ -562,9 +607,10 @@ class Problem:
         if "_chain" in ev and fl is None and gl is None:
             return ev["_chain"]
         tab, nx, M, d = self.tab, self.nx, self.M, self.tab.degree
-        I = np.eye(nx)
+        chain = self._chain_one if self.nb == 2 and not self.E and not self.autonomous else self._chain_segments
         if "segp" in ev:
-            return self._chain_segments(ev, ev["prefix"], ev["segp"], ev["Y"], gl, dT_dlam, cache=not ev["lam"])
+            return chain(ev, ev["prefix"], ev["segp"], ev["Y"], gl, dT_dlam, cache=not ev["lam"])
+        I = np.eye(nx)
         A, Bm, ga, gb = self.interval_blocks(ev)
         h = ev["h"]
         glam = np.zeros((M, d, nx)) if fl is None else -(h[:, None, None] * fl)
@@ -593,7 +639,7 @@ class Problem:
                 prefix[i] = P
                 P = Aint[i] @ P
             segp[j] = P
-        return self._chain_segments(ev, prefix, segp, Y, gl, dT_dlam, cache=fl is None)
+        return chain(ev, prefix, segp, Y, gl, dT_dlam, cache=fl is None)
 
     def _chain_segments(self, ev, prefix, segp, Y, gl, dT_dlam, cache: bool) -> Chain:
         """The segments' transitions ``segp`` chained over the window, the event
@@ -646,6 +692,35 @@ class Problem:
             ev["_chain"] = ch
         return ch
 
+    def _chain_one(self, ev, prefix, segp, Y, gl, dT_dlam, cache: bool) -> Chain:
+        """:meth:`_chain_segments` of one segment without events (a forced
+        orbit of a smooth system): the same numbers, written out (the
+        window's ends move with ``T(lam)``; ``P = [Phi, l + a t_a + b t_b]``,
+        ``q = c``)."""
+        nx = self.nx
+        nz = nx + 1
+        sg = self.sigma
+        tP = np.zeros((2, nz))
+        tP[0, nx] = (self.cycle0 + sg[0] * self.periods) * dT_dlam
+        tP[1, nx] = (self.cycle0 + sg[1] * self.periods) * dT_dlam
+        S = segp[0]
+        P = np.empty((nx, nz))
+        P[:, :nx] = S[:nx, :nx]
+        P[:, nx] = (S[:nx, nx] * tP[0, nx] + S[:nx, nx + 2]) + S[:nx, nx + 1] * tP[1, nx]
+        ch = Chain()
+        c = _ONE_SEGMENT.get(nx)
+        if c is None:                                    # read-only constants
+            c = _ONE_SEGMENT[nx] = (np.eye(nx, nz)[None], np.zeros((1, nx)), np.zeros(2))
+            for a in c:
+                a.setflags(write=False)
+        ch.Pseg, ch.qseg, ch.tP, ch.tq = c[0], c[1], tP, c[2]
+        ch.P, ch.q = P, S[:nx, nx + 3].copy()
+        ch.prefix, ch.segp, ch.Y, ch.nz, ch.i_T, ch.i_l = prefix, segp, Y, nz, -1, nz - 1
+        ch.fused = ev.get("_fused")
+        if cache:
+            ev["_chain"] = ch
+        return ch
+
     def back(self, ch: Chain, z: np.ndarray, residual: bool) -> np.ndarray:
         """``dw`` from the condensed ``z = (dx0[, dT], dlam)``; ``residual``: the
         inhomogeneous part included."""
@@ -657,17 +732,31 @@ class Problem:
             dXs = dXs + ch.qseg
             tb_d = tb_d + ch.tq
         seg = self.seg_of
-        if ch.fused is not None:
+        if ch.fused is not None and self.nb - 1 <= _BACK_SEGMENTS:
             lf, nc, Pin, Yraw = ch.fused
-            # v per interval: its start's rate, its segment's end times' rates, dl, the residual's weight
-            vp = np.zeros((Pin.shape[1], nx + 4))
-            vp[:M, :nx] = dXs[seg]
-            vp[:M, nx] = tb_d[seg]
-            vp[:M, nx + 1] = tb_d[seg + 1]
-            vp[:M, nx + 2] = dl
-            if residual:
-                vp[:M, nx + 3] = 1.0
-            dX = lf.mapped("back", nc)(Pin, Yraw, vp.T)[0][:, :M].T.reshape(M, d + 1, nx)
+            # v per segment (its start's rate, its end times' rates, dl, the residual's weight),
+            # spread over its intervals inside the call (_back_function)
+            nseg = self.nb - 1
+            vt = np.empty((nx + 4, nseg))
+            vt[:nx] = dXs.T
+            vt[nx] = tb_d[:-1]
+            vt[nx + 1] = tb_d[1:]
+            vt[nx + 2] = dl
+            vt[nx + 3] = 1.0 if residual else 0.0
+            G = self.__dict__.get("_gather")
+            if G is None or G.shape[1] != Pin.shape[1]:
+                G = np.zeros((nseg, Pin.shape[1]))
+                G[seg, np.arange(M)] = 1.0
+                self._gather = G
+            dX = _back_function(lf, nc, M, nx, d, nseg)(vt, G, Pin, Yraw)[0]
+            if not self.E and not self.autonomous:
+                return dX.ravel()
+            parts = [dX.ravel(), tb_d[self.ev_b]]
+            if self.autonomous:
+                parts.append([z[ch.i_T]])
+            return np.concatenate(parts)
+        if ch.fused is not None:
+            dX = self._back_intervals(ch, dXs, tb_d, dl, residual)
             parts = [dX.ravel(), tb_d[self.ev_b]]
             if self.autonomous:
                 parts.append([z[ch.i_T]])
@@ -686,6 +775,22 @@ class Problem:
         if self.autonomous:
             parts.append([z[ch.i_T]])
         return np.concatenate(parts)
+
+    def _back_intervals(self, ch: Chain, dXs, tb_d, dl: float, residual: bool) -> np.ndarray:
+        """The fused back-substitution with ``v`` formed per interval in numpy
+        (:meth:`back` beyond :data:`_BACK_SEGMENTS` segments): ``dX`` (M, d+1, nx)."""
+        nx, M, d = self.nx, self.M, self.tab.degree
+        seg = self.seg_of
+        lf, nc, Pin, Yraw = ch.fused
+        # v per interval: its start's rate, its segment's end times' rates, dl, the residual's weight
+        vp = np.zeros((Pin.shape[1], nx + 4))
+        vp[:M, :nx] = dXs[seg]
+        vp[:M, nx] = tb_d[seg]
+        vp[:M, nx + 1] = tb_d[seg + 1]
+        vp[:M, nx + 2] = dl
+        if residual:
+            vp[:M, nx + 3] = 1.0
+        return lf.mapped("back", nc)(Pin, Yraw, vp.T)[0][:, :M].T.reshape(M, d + 1, nx)
 
     def factors(self, ev, *, frozen_events: bool = False, ch: Chain | None = None) -> list[np.ndarray]:
         """Transition matrices of the linearised collocation equations from

@@ -93,6 +93,33 @@ class NodeFunctions:
         return self._maps[k]
 
 
+#: Environment that decides which library an index entry names (cache directory, compiler, flags).
+_ENV_KEYS = ("CASGEAR_CACHE_DIR", "CASGEAR_CC", "CC", "CASGEAR_CFLAGS", "HOME")
+_LOOKUPS: dict = {}
+
+
+def _index_lookup(fp: str):
+    """:func:`casgear.solve.compiled.index_lookup`, remembered for this process
+    (a new System of a model already loaded skips the index read and the
+    library's verification; the entry is checked to still exist): ~1-3 ms per
+    library and System object.  Only paths are kept here: the loaded functions
+    live on their System (tests/test_sweep.py)."""
+    import os
+
+    from casgear.solve import compiled
+
+    key = (fp,) + tuple(os.environ.get(k) for k in _ENV_KEYS)
+    path = _LOOKUPS.get(key)
+    if path is not None and path.exists():
+        return path
+    path = compiled.index_lookup(fp)
+    if path is not None:
+        if len(_LOOKUPS) > 256:
+            _LOOKUPS.clear()
+        _LOOKUPS[key] = path
+    return path
+
+
 def _compile(label: str, fns: dict[str, ca.Function], fingerprint: str | None = None) -> dict[str, ca.Function]:
     """``fns`` as compiled C (cached by content hash); the interpreted
     functions, with one warning, when no compiler works.  ``fingerprint``:
@@ -107,7 +134,7 @@ def _compile(label: str, fns: dict[str, ca.Function], fingerprint: str | None = 
     h.update(("orbit-nodes", ca.__version__).__repr__().encode())
     fp = h.hexdigest()
     try:
-        path = compiled.index_lookup(fp)
+        path = _index_lookup(fp)
         if path is None:
             path = compiled.build_library([fns[nm] for nm in names], label=label)
             compiled.index_store(fp, path)
@@ -140,7 +167,7 @@ def node_functions(system, key, make: Callable[[], dict[str, ca.Function]], *, c
             from casgear.solve import compiled as cmod
 
             try:
-                path = cmod.index_lookup(fingerprint)
+                path = _index_lookup(fingerprint)
                 if path is not None:
                     return NodeFunctions({k: ca.external(v, str(path)) for k, v in names.items()})
             except (RuntimeError, OSError, cmod.CompileError):
