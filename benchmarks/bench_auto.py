@@ -15,7 +15,7 @@ Problems (each solved by both codes, alternating, one thread each):
   the events on segment boundaries (exact); AUTO: ``f_b`` smoothed by
   softplus at ``eps`` 1e-2 and 1e-3 (started at ``F = 0`` on the equilibrium
   ``x = 2.1``, continued in ``F`` to 0.05, not timed, then both directions in
-  ``W``, timed), NTST 100.
+  ``W``, timed), NTST 100 (eps 1e-3 also NTST 400).
 * **Van der Pol** ``x'' - mu (1 - x^2) x' + x = 0``, ``mu`` from 0.1 to 5: the
   periods at ``mu = 1, 2, 5`` against DOP853 at rtol 1e-13 from the orbit's own
   start (between two upward zero crossings).  AUTO: started from the
@@ -465,9 +465,10 @@ def main(argv=None) -> int:
         casgear_deadzone()
         rows = {}
         for _ in range(args.repeat):
+            # AUTO at eps 1e-3 also on a 4x finer mesh (it still loses a fold there: docs/benchmarks.md)
             for key, fn in [(("casgear", "events, 64"), casgear_deadzone)] + \
-                    [(("AUTO-07p", f"eps {eps:g}, NTST 100"), lambda e=exe: auto_deadzone(e, wd, 100, 0.02))
-                     for eps, exe in exes.items()]:
+                    [(("AUTO-07p", f"eps {eps:g}, NTST {n}"), lambda e=exe, n=n: auto_deadzone(e, wd, n, 0.02))
+                     for eps, exe in exes.items() for n in ((100, 400) if eps == 1e-3 else (100,))]:
                 r = fn()
                 best = rows.get(key)
                 if best is None or r[0] < best[0]:
