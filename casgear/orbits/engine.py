@@ -749,13 +749,14 @@ class Engine:
         reach = None    # after a failed corrector: the longest trial from cur
         floor = 100.0 * self.st.tol * (1.0 + float(np.abs(cur.x0).max()))
         noise = err_b = 0.0
+        bracketed = False
         for _ in range(self.st.loc_max_iter):
             s_c, D_c, d_c, _ = hist[-1]
             if abs((s_out - s_in) * dlds(cur)) <= self.st.loc_tol * max(1.0, abs(cur.lam)):
                 # the excursions per mesh change between the last valid trial and the far end
                 # (both seen): the grazing is bracketed there, whatever the depth says (it may
                 # follow another excursion of the same mesh, whose depth does not vanish)
-                s_g, conv = s_in, True
+                s_g, conv, bracketed = s_in, True, True
                 err_b = abs((s_out - s_in) * dlds(cur))
                 break
             if len(hist) >= 3 and D_c > 0.5 * hist[-2][1] and D_c <= floor:
@@ -805,7 +806,7 @@ class Engine:
         # unconverged secant may point far outside: the grazing lies between a and b
         lam_g = cur.lam + (s_g - s_in) * dlds(cur)
         err = max(abs(lam_g - cur.lam), err_b)
-        if noise and hist[1][3] != hist[0][3]:
+        if noise and hist[1][3] != hist[0][3] and hist[1][1] != hist[0][1]:
             err = max(err, noise * abs((hist[1][3] - hist[0][3]) / (hist[1][1] - hist[0][1])))
         if not conv:
             lam_g = min(max(lam_g, min(a.lam, b.lam)), max(a.lam, b.lam))
@@ -815,7 +816,7 @@ class Engine:
                           appears="increasing" if side.lam > other.lam else "decreasing",
                           info={"test": test.test, "trials": trials, "depth": float(hist[-1][1]),
                                 "duration": float(hist[-1][2]), "distance": float(abs(lam_g - cur.lam)),
-                                "round_off": bool(noise), "bracketed": bool(err_b)})
+                                "round_off": bool(noise), "bracketed": bracketed})
         sp._pt = cur
         sp.s = float(self.dot(a.tx, a.tl, cur.x0 - a.x0, cur.lam - a.lam))
         return sp
