@@ -226,10 +226,13 @@ def test_a_special_point_not_localised_says_so_with_its_error():
     # grazing on the gearbox's period-4 branch found with the second-order predictor) must not read
     # like a six-digit value in the report's claims.
     from casgear.orbits import SpecialPoint
-    from casgear.report.branches import _at, _name
+    from casgear.report.branches import _name
 
     ok = SpecialPoint(kind="period-doubling", value=0.6480810125, orbit=None, error=1e-11, converged=True)
     bad = SpecialPoint(kind="grazing", value=0.6487181306, orbit=None, error=4.25e-4, converged=False)
     assert _name(ok, None, "omega") == "period doubling at omega = 0.648081"
-    assert _at(bad, "omega") == "omega = 0.648718 (not localised: within 4.2e-04)"
+    assert bad.at("omega", ".6f") == "omega = 0.648718 (not localised: within 4.2e-04)"
     assert _name(bad, None, "omega").endswith("(not localised: within 4.2e-04)")
+    # the CLI's line (SpecialPoint.describe) says so too
+    assert bad.describe("omega").startswith("grazing at omega = 0.6487181306 (not localised: within 4.2e-04)")
+    assert ok.at("omega") == "omega = 0.6480810125"

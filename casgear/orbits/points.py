@@ -225,9 +225,18 @@ class SpecialPoint:
                 "meshes": ",".join(self.meshes), "flank": self.flank or "", "event": self.event or "",
                 "appears": self.appears or "", "periods": int(self.orbit.periods) if self.orbit is not None else 0}
 
+    def at(self, param: str = "lambda", fmt: str = ".10g") -> str:
+        """``omega = 0.5393721852``, or with ``(not localised: within 4.2e-04)``
+        where the localisation did not converge (its error is then the
+        interval it left): the value as the CLI and the report write it."""
+        out = f"{param} = {self.value:{fmt}}"
+        if not self.converged:
+            out += f" (not localised: within {self.error:.1e})"
+        return out
+
     def describe(self, param: str = "lambda") -> str:
         """One line, e.g. ``period-doubling of the period-1 orbit at omega = 0.5371 (mu = -1)``."""
-        v = f"{param} = {self.value:.10g}"
+        v = self.at(param)
         if self.kind == Kind.GRAZING:
             return (f"grazing at {v}: {self.event} on {','.join(self.meshes) or self.mesh} ({self.flank} edge), "
                     f"for {self.appears} {param}")

@@ -136,15 +136,6 @@ def _halves_agree(sp) -> bool:
     return sp.orbit is not None and sp.orbit.halves_agree(1e-4)
 
 
-def _at(sp, param: str) -> str:
-    """'omega = 0.539372', or with '(not localised: within 4.3e-04)' where the
-    localisation did not converge (its error is then the interval it left)."""
-    out = f"{param} = {sp.value:.6f}"
-    if not sp.converged:
-        out += f" (not localised: within {sp.error:.1e})"
-    return out
-
-
 def _name(sp, branch, param: str) -> str:
     """'period doubling at omega = 0.53937' (a fold or branch point of a doubled orbit
     whose halves agree is the period doubling of the half-period orbit: the doubled
@@ -154,7 +145,7 @@ def _name(sp, branch, param: str) -> str:
     kind = _NAMES.get(sp.kind, sp.kind)
     if sp.kind in ("branch-point", "fold") and _halves_agree(sp):
         kind = f"period doubling of the period-{sp.orbit.periods // 2} orbit"
-    return f"{kind} at {_at(sp, param)}"
+    return f"{kind} at {sp.at(param, '.6f')}"
 
 
 def _born_at(branch, sp) -> float | None:
@@ -526,7 +517,7 @@ class BranchStudy:
                     "event": sp.event or "", "appears": sp.appears or "",
                     "error": float(sp.error), "converged": bool(sp.converged),
                     "text": f"{sp.event} on {','.join(sp.meshes) or sp.mesh} ({sp.flank} flank) at "
-                            f"{_at(sp, p)}, for {sp.appears} {p} (branch {b.label}, "
+                            f"{sp.at(p, '.6f')}, for {sp.appears} {p} (branch {b.label}, "
                             f"{'stable' if sp.orbit is not None and sp.orbit.stable else 'unstable'} orbit)"})
         self.grazings.sort(key=lambda r: r["value"])
 
