@@ -39,7 +39,6 @@ from casgear.errors import ConvergenceError
 from casgear.orbits.coll_signature import (FUSED_CHUNK, Signature, collocation_functions, deflections_at,
                                            linearisation_functions,
                                            period_functions, tableau)
-from casgear.orbits.nodes import call as _call
 from casgear.orbits.switching import DeadZones
 
 __all__ = ["Problem", "Chain", "uniform_mesh", "equidistributed_mesh", "sample_polynomials", "MESH_FLOOR", "REMESH_RATIO", "REMESH_SETTLE", "MAX_REMESH"]
@@ -92,14 +91,15 @@ def base_period(system, p, e=None):
     :func:`~casgear.orbits.coll_signature.period_functions`."""
     p = np.asarray(p, dtype=float)
     pf = period_functions(system)
-    F = pf._maps.get("T_pe")
-    if F is None:                     # one input (p, e) and one output (T, dT): one buffer each
+
+    def build():                      # one input (p, e) and one output (T, dT): one buffer each
         import casadi as ca
 
         n = p.size
         pe = ca.MX.sym("pe", 2 * n)
-        T2 = ca.Function("coll_T_pe", [pe], [ca.vertcat(*pf.fns["T"](pe[:n], pe[n:]))])
-        F = pf._maps["T_pe"] = (lambda *args, F=T2, bufs={}: _call(F, args, bufs))  # noqa: B006 - its buffers
+        return ca.Function("coll_T_pe", [pe], [ca.vertcat(*pf.fns["T"](pe[:n], pe[n:]))])
+
+    F = pf.composed("T_pe", build)
     out = F(np.concatenate([p, np.zeros_like(p) if e is None else np.asarray(e, dtype=float)]))[0]
     return float(out[0, 0]) if e is None else (float(out[0, 0]), float(out[1, 0]))
 
@@ -206,9 +206,7 @@ def _back_function(lf, nc: int, M: int, nx: int, d: int, nseg: int):
     one-hot ``G`` (nseg, M padded: products with 1 and sums with 0, exact),
     ``back`` mapped over the chunks, the ``M`` intervals' states as one column
     (``dX.ravel()`` of :meth:`Problem.back`)."""
-    key = ("back1", int(nc), int(M), int(nseg))
-    F = lf._maps.get(key)
-    if F is None:                         # ~0.4 ms to build, kept on the System's functions
+    def build():                          # ~0.4 ms, kept on the System's functions
         import casadi as ca
 
         n4 = nx + 4
@@ -220,9 +218,9 @@ def _back_function(lf, nc: int, M: int, nx: int, d: int, nseg: int):
         Ys = ca.MX.sym("Y", d * nx * n4, Mp)
         v = vts if nseg == 1 and Mp == 1 else ca.mtimes(vts, Gs)
         dX = bk(Ps, Ys, v)[:, :M]
-        F = ca.Function("coll_back_one", [vts, Gs, Ps, Ys], [ca.vec(dX)])
-        F = lf._maps[key] = (lambda *args, F=F, bufs={}: _call(F, args, bufs))  # noqa: B006 - its buffers
-    return F
+        return ca.Function("coll_back_one", [vts, Gs, Ps, Ys], [ca.vec(dX)])
+
+    return lf.composed(("back1", int(nc), int(M), int(nseg)), build)
 
 
 #: Segments up to which :meth:`Problem.back` spreads the segments' vectors in the
@@ -749,18 +747,21 @@ class Problem:
                 G[seg, np.arange(M)] = 1.0
                 self._gather = G
             dX = _back_function(lf, nc, M, nx, d, nseg)(vt, G, Pin, Yraw)[0]
-            if not self.E and not self.autonomous:
-                return dX.ravel()
-            parts = [dX.ravel(), tb_d[self.ev_b]]
-            if self.autonomous:
-                parts.append([z[ch.i_T]])
-            return np.concatenate(parts)
-        if ch.fused is not None:
+        elif ch.fused is not None:
             dX = self._back_intervals(ch, dXs, tb_d, dl, residual)
-            parts = [dX.ravel(), tb_d[self.ev_b]]
-            if self.autonomous:
-                parts.append([z[ch.i_T]])
-            return np.concatenate(parts)
+        else:
+            dX = self._back_numpy(ch, dXs, tb_d, dl, residual)
+        if not self.E and not self.autonomous:
+            return dX.ravel()
+        parts = [dX.ravel(), tb_d[self.ev_b]]
+        if self.autonomous:
+            parts.append([z[ch.i_T]])
+        return np.concatenate(parts)
+
+    def _back_numpy(self, ch: Chain, dXs, tb_d, dl: float, residual: bool) -> np.ndarray:
+        """The back-substitution in numpy (no fused functions): ``dX`` (M, d+1, nx)."""
+        nx, M, d = self.nx, self.M, self.tab.degree
+        seg = self.seg_of
         one = np.ones((M, 1)) if residual else np.zeros((M, 1))
         v = np.concatenate([dXs[seg], tb_d[seg][:, None], tb_d[seg + 1][:, None], np.full((M, 1), dl), one], axis=1)
         dX0 = np.einsum("imk,ik->im", ch.prefix[:, :nx, :], v)
@@ -770,11 +771,7 @@ class Problem:
                 + Y[:, :, nx + 1] * db[:, None] + Y[:, :, nx + 2] * dl)
         if residual:
             dXc = dXc - Y[:, :, nx + 3]
-        dX = np.concatenate([dX0[:, None, :], dXc.reshape(M, d, nx)], axis=1)
-        parts = [dX.ravel(), tb_d[self.ev_b]]
-        if self.autonomous:
-            parts.append([z[ch.i_T]])
-        return np.concatenate(parts)
+        return np.concatenate([dX0[:, None, :], dXc.reshape(M, d, nx)], axis=1)
 
     def _back_intervals(self, ch: Chain, dXs, tb_d, dl: float, residual: bool) -> np.ndarray:
         """The fused back-substitution with ``v`` formed per interval in numpy

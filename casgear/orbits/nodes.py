@@ -16,7 +16,7 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
-__all__ = ["NodeFunctions", "node_functions", "call"]
+__all__ = ["NodeFunctions", "node_functions", "call", "buffered"]
 
 def call(F: ca.Function, args, buffers: dict | None = None) -> list[np.ndarray]:
     """Evaluate ``F`` on numpy arrays through ``Function.buffer`` (no DM
@@ -61,6 +61,11 @@ def call(F: ca.Function, args, buffers: dict | None = None) -> list[np.ndarray]:
 _set_res = ca._casadi.FunctionBuffer_set_res
 
 
+def buffered(F: ca.Function) -> Callable[..., list[np.ndarray]]:
+    """``(*args) -> outputs`` of ``F`` through :func:`call`, with its own buffers."""
+    return lambda *args, F=F, bufs={}: call(F, args, bufs)  # noqa: B006 - this function's buffers
+
+
 class NodeFunctions:
     """A set of CasADi functions of one system, mapped over ``n`` columns on demand."""
 
@@ -77,8 +82,7 @@ class NodeFunctions:
         if k not in self._maps:
             if len(self._maps) > 96:
                 self._maps.clear()
-            F = self.fns[name].map(int(n)) if n > 1 else self.fns[name]
-            self._maps[k] = lambda *args, F=F, bufs={}: call(F, args, bufs)  # noqa: B006 - this map's buffers
+            self._maps[k] = buffered(self.fns[name].map(int(n)) if n > 1 else self.fns[name])
         return self._maps[k]
 
     def accumulated(self, name: str, n: int) -> Callable[..., list[np.ndarray]]:
@@ -88,8 +92,17 @@ class NodeFunctions:
         if k not in self._maps:
             if len(self._maps) > 96:
                 self._maps.clear()
-            F = self.fns[name].mapaccum(int(n)) if n > 1 else self.fns[name]
-            self._maps[k] = lambda *args, F=F, bufs={}: call(F, args, bufs)  # noqa: B006 - this map's buffers
+            self._maps[k] = buffered(self.fns[name].mapaccum(int(n)) if n > 1 else self.fns[name])
+        return self._maps[k]
+
+    def composed(self, key, build: Callable[[], ca.Function]) -> Callable[..., list[np.ndarray]]:
+        """``(*args) -> outputs`` of a function composed of these (``build()``,
+        called once per ``key``), kept with the mapped ones."""
+        k = ("composed", key)
+        if k not in self._maps:
+            if len(self._maps) > 96:
+                self._maps.clear()
+            self._maps[k] = buffered(build())
         return self._maps[k]
 
 

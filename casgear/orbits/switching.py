@@ -37,6 +37,8 @@ class DeadZones:
         self._sw = system.switching
         self.names: tuple[str, ...] = tuple(str(v) for v in self._sw.names)
         self.n = len(self.names)
+        #: (p's bytes, index, b, db/dp[index]) of the last :meth:`half_widths` call
+        self._hw_last: tuple | None = None
 
     @classmethod
     def of(cls, system) -> "DeadZones | None":
@@ -62,7 +64,7 @@ class DeadZones:
     def half_width(self, p) -> np.ndarray:
         """``b[n]`` at the parameter vector ``p`` (numeric)."""
         p = np.asarray(p, dtype=float)
-        last = getattr(self, "_hw_last", None)           # (p's bytes, index, b, db): one tuple, read once
+        last = self._hw_last                             # one tuple, read once
         if last is not None and last[0] == p.tobytes():
             return last[2].copy()
         return self._hw_fns().mapped("hw", 1)(p, np.zeros_like(p))[0].ravel()
@@ -73,7 +75,7 @@ class DeadZones:
         (collocation asks for both at every Newton iterate)."""
         p = np.asarray(p, dtype=float)
         key = p.tobytes()
-        last = getattr(self, "_hw_last", None)
+        last = self._hw_last
         if last is None or last[0] != key or last[1] != index:
             e = np.zeros(self.system.n_params)
             e[index] = 1.0
@@ -104,7 +106,7 @@ class DeadZones:
     def half_width_rate(self, p: np.ndarray, index: int) -> np.ndarray:
         """``d b / d p[index]`` (numeric)."""
         p = np.asarray(p, dtype=float)
-        last = getattr(self, "_hw_last", None)
+        last = self._hw_last
         if last is not None and last[0] == p.tobytes() and last[1] == index:
             return last[3].copy()
         e = np.zeros(self.system.n_params)

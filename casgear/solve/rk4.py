@@ -829,7 +829,7 @@ class PeriodMap:
         i = 0
         while i < n and pc > 1 and n - i >= 2:
             # up to one excitation period in one call: the per-period dense function chained
-            # (Function.mapaccum), the very calls of the loop below (the same bits) without
+            # (_dense_chain_function), the very calls of the loop below (the same bits) without
             # a Python round trip per period (18 periods: 2.6 -> 1.9 ms, measured)
             if not np.all(np.isfinite(x)):
                 break
