@@ -61,6 +61,16 @@ MAX_REMESH = 2
 
 _SAMPLE_BASIS: dict = {}
 _ONE_SEGMENT: dict = {}
+_EYES: dict = {}
+
+
+def _eye(n: int, m: int) -> np.ndarray:
+    """``np.eye(n, m)``, read-only, made once."""
+    e = _EYES.get((n, m))
+    if e is None:
+        e = _EYES[(n, m)] = np.eye(n, m)
+        e.setflags(write=False)
+    return e
 
 
 def sample_basis(tab, ns: int, shift: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
@@ -708,7 +718,7 @@ class Problem:
         ch = Chain()
         c = _ONE_SEGMENT.get(nx)
         if c is None:                                    # read-only constants
-            c = _ONE_SEGMENT[nx] = (np.eye(nx, nz)[None], np.zeros((1, nx)), np.zeros(2))
+            c = _ONE_SEGMENT[nx] = (_eye(nx, nz)[None], np.zeros((1, nx)), np.zeros(2))
             for a in c:
                 a.setflags(write=False)
         ch.Pseg, ch.qseg, ch.tP, ch.tq = c[0], c[1], tP, c[2]

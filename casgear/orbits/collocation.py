@@ -66,7 +66,7 @@ import numpy as np
 
 from casgear.errors import ConvergenceError, InputError, Status
 from casgear.orbits import floquet
-from casgear.orbits.coll_problem import MAX_REMESH, base_period, sample_basis, sample_polynomials, REMESH_RATIO, REMESH_SETTLE, Chain, Problem, equidistributed_mesh, uniform_mesh
+from casgear.orbits.coll_problem import MAX_REMESH, _eye, base_period, sample_basis, sample_polynomials, REMESH_RATIO, REMESH_SETTLE, Chain, Problem, equidistributed_mesh, uniform_mesh
 from casgear.orbits.coll_signature import (MERGE_TOL, MODE_TOL, SIMULTANEOUS_TOL, Boundary, Signature, Tableau,
                                            fixed_sigmas, lam_functions, signature_from_trajectory, tableau)
 from casgear.orbits.orbit import Collocation, PeriodicOrbit, sort_multipliers
@@ -99,18 +99,6 @@ ACCURACY_MAX_INTERVALS = 4096
 # ---------------------------------------------------------------------------
 # the linearisation
 # ---------------------------------------------------------------------------
-_EYES: dict = {}
-
-
-def _eye(n: int, m: int) -> np.ndarray:
-    """``np.eye(n, m)``, read-only, made once."""
-    e = _EYES.get((n, m))
-    if e is None:
-        e = _EYES[(n, m)] = np.eye(n, m)
-        e.setflags(write=False)
-    return e
-
-
 class _CollLin(CondensedLinearisation):
     """The condensed collocation system (:meth:`Problem.chain`)."""
 
