@@ -408,3 +408,84 @@ def test_dense_record_in_one_call_is_the_per_period_loop(n, cycle0):
         xx = Xi[-1]
     assert X.shape == (n * pm.steps_per_period + 1, s.nx) and tau.shape == (X.shape[0],)
     np.testing.assert_array_equal(X, np.vstack(rows))
+
+
+class _Slope(_Geometric):
+    """:class:`_Geometric` for the fixed-parameter quasi-Newton (``newton(quasi=True)``): its
+    linearisation condenses to ``w`` (``A`` the wrong slope ``1 / (1 - q)``), so the first step
+    multiplies the residual by ``q``; Broyden's secant update then has the exact slope 1 (one
+    unknown) and the next step lands on 0.  Counts its linearisations."""
+
+    supports_chord = True
+
+    def __init__(self, q):
+        super().__init__(q)
+        self.lins = 0
+
+    def linearize(self, ctx, w, lam):
+        self.lins += 1
+        lin = super().linearize(ctx, w, lam)
+        lin.A = np.array([[1.0 / (1.0 - self.q)]])
+        return lin
+
+    def residual(self, ctx, w, lam):
+        return np.array(w, dtype=float), 1.0                # xscale 1, as the linearisation's
+
+
+def test_quasi_newton_fixed_parameter_closed_form_and_fallback():
+    """Contracting (q = 0.3 <= QUASI_CONTRACTION): the Broyden steps reach w = 0 exactly in two
+    steps, with two linearisations (the start, the converged point) where Newton needs
+    log(tol) / log(q) of them.  Not contracting (q = 0.9): Newton from the start, with the same
+    iterates, history and outcome as without ``quasi`` (the start's linearisation reused)."""
+    from casgear.orbits.newton import QUASI_CONTRACTION, newton
+
+    m = _Slope(0.3)
+    assert m.q <= QUASI_CONTRACTION
+    on = newton(m, None, np.array([1.0]), None, tol=1e-12, max_iter=40, quasi=True)
+    assert on.ok and on.w[0] == 0.0 and on.iterations == 2 and m.lins == 2
+    assert on.history[0] == 1.0 and abs(on.history[1] - 0.3) <= 1e-15 and on.history[2] == 0.0
+    plain = _Slope(0.3)
+    off = newton(plain, None, np.array([1.0]), None, tol=1e-12, max_iter=40)
+    assert off.ok and plain.lins == off.iterations + 1 == int(np.ceil(np.log(1e-12) / np.log(0.3))) + 1
+    slow, slow0 = _Slope(0.9), _Slope(0.9)
+    a = newton(slow, None, np.array([1.0]), None, tol=1e-3, max_iter=100, quasi=True)
+    b = newton(slow0, None, np.array([1.0]), None, tol=1e-3, max_iter=100)
+    assert a.ok and b.ok and a.history == b.history and a.iterations == b.iterations
+    assert a.w[0] == b.w[0] and slow.lins == slow0.lins
+    # bordered mode and methods that do not condense to w: quasi is ignored
+    g = newton(_Geometric(0.3), None, np.array([1.0]), None, tol=1e-12, max_iter=40, quasi=True)
+    g0 = newton(_Geometric(0.3), None, np.array([1.0]), None, tol=1e-12, max_iter=40)
+    assert g.history == g0.history
+
+
+def test_quasi_newton_shooting_finds_newtons_orbit_of_the_deadzone_oscillator():
+    """Shooting(quasi=True) on the dead-zone oscillator (a nonlinear map: contact changes along
+    the orbit) from a start 5 % off: the same orbit as Newton's to the tolerance (both satisfy
+    max|P(x) - x| <= tol (1 + |x|); their distance is bounded by that over the smallest singular
+    value of P' - I), the multipliers of the full linearisation at its point (to that distance
+    times their sensitivity), fewer linearisations, and the exact orbit (closed-form flow,
+    tests/oracles/deadzone.py) to the RK4 map's own error."""
+    from casgear.model.examples import deadzone_oscillator
+    from casgear.orbits import Shooting, find_orbit
+    from casgear.solve import RK4
+    from tests.oracles import deadzone as dz_oracle
+
+    s = deadzone_oscillator(omega=0.8, F_a=0.6, F_m=0.1, b=1.0, zeta=0.05)
+    rk = RK4(steps_per_period=512, compiled=False)
+    ref = find_orbit(s, integrator=rk, estimate_accuracy=False, checks=False)
+    assert ref.ok
+    start = ref.x0 * 1.05
+    tol = 1e-11
+    n = find_orbit(s, x0=start, integrator=rk, method=Shooting(tol=tol), estimate_accuracy=False, checks=False)
+    q = find_orbit(s, x0=start, integrator=rk, method=Shooting(tol=tol, quasi=True), estimate_accuracy=False,
+                   checks=False)
+    assert n.ok and q.ok
+    sig = np.linalg.svd(n.monodromy - np.eye(2), compute_uv=False)[-1]
+    bound = 2 * tol * (1 + np.max(np.abs(n.x0))) / sig
+    assert np.max(np.abs(q.x0 - n.x0)) <= bound
+    np.testing.assert_allclose(np.sort_complex(q.multipliers), np.sort_complex(n.multipliers), atol=1e-6)
+    # quasi-Newton: more residuals than Newton's iterations, but only two linearisations
+    assert len(q.iterations_history) > len(n.iterations_history) > 2
+    ex = dz_oracle.periodic_orbit(n.x0, dict(zeta=0.05, F_m=0.1, F_a=0.6, Omega=0.8, b=1.0))
+    assert ex["residual"] < 1e-12
+    assert np.max(np.abs(q.x0 - ex["x0"])) < 1e-6

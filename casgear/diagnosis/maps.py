@@ -572,7 +572,7 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
     # NEWTON_STALL: the failed ones plateau (the residual within 1-3 % for their last 5-8
     # iterations); the converged ones never gain less than 10 % over 4 iterations (at most 42 %
     # of their best residual before, at a plateau 2.6e-2, 1.7e-2, 1.47e-2, 1.48e-2, 1.48e-2, 8.9e-3)
-    newton = Shooting(max_iter=10 if periods > 1 else 12, stall=NEWTON_STALL)
+    newton = Shooting(max_iter=10 if periods > 1 else 12, stall=NEWTON_STALL, quasi=guide is not None)
     # iterate the same number of mesh periods on every branch (2 z_s), so that the healthy
     # period-1 branch and the depth-0 branch follow the same attractor where two coexist
     settle = 2 * int(system.meta["gear_set"]["teeth_sun"])

@@ -210,7 +210,8 @@ def _seed_map(system, integ):
 # --------------------------------------------------------------------------
 # the solve loop (every method)
 # --------------------------------------------------------------------------
-def _loop(m, ctx, w, *, tol, max_iter, max_reseg, line_search=True, show_progress=False, stall=0):
+def _loop(m, ctx, w, *, tol, max_iter, max_reseg, line_search=True, show_progress=False, stall=0,
+          quasi=False):
     """Newton, then the method's consistency check; a re-segmented (or
     re-meshed) problem, or a repaired one after a stagnation, is solved again,
     at most ``max_reseg`` times.  Returns ``(result, resegmentations,
@@ -221,7 +222,7 @@ def _loop(m, ctx, w, *, tol, max_iter, max_reseg, line_search=True, show_progres
     while True:
         out = newton(m, ctx, w, None, tol=tol, max_iter=max_iter, line_search=line_search,
                      show_progress=show_progress, label=m.system.name, short_step=m.short_step_for(ctx),
-                     stall=stall)
+                     stall=stall, quasi=quasi)
         history += out.history
         iters += out.iterations
         if out.ok:
@@ -261,7 +262,8 @@ def solve(m, ctx, w, *, estimate_accuracy: bool = True, show_progress: bool = Fa
     out, resegs, history, iters, status = _loop(m, ctx, w, tol=st.tol, max_iter=st.max_iter,
                                                  max_reseg=getattr(st, "max_resegment", 0),
                                                  line_search=getattr(st, "line_search", True),
-                                                 show_progress=show_progress, stall=getattr(st, "stall", 0))
+                                                 show_progress=show_progress, stall=getattr(st, "stall", 0),
+                                                 quasi=getattr(st, "quasi", False))
     if out.lin is None:
         orbit = failed_orbit(m.system, m.p_base, periods=m.periods, cycle0=m.cycle0, method=m.name, settings=st,
                              integrator=None, status=status, x0=m.x0(out.ctx, out.w), autonomous=m.autonomous,

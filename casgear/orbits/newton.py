@@ -21,6 +21,17 @@ target``: the pseudo-arclength corrector, a bound, a localisation trial).
   Broyden's rank-one formula (good Broyden, superlinear), with the method's
   cheap residuals; the full linearisation is taken once, at the converged
   point.  Falls back to Newton when it does not contract.
+* **Fixed-parameter quasi-Newton** (opt-in, ``quasi=True``, ``row=None``,
+  methods whose linearisation condenses to the unknowns themselves: single
+  shooting): the linearisation at the start ``w0`` (Newton's first),
+  its matrix inverted once and updated by good Broyden, then the method's
+  cheap residuals (an orbit period's integration, no tangents); converged
+  when ``max|F| <= tol * xscale`` there, confirmed by the full linearisation
+  at that point (the orbit's multipliers; the same test as Newton's, and
+  Newton goes on from there if that fails).  A residual above
+  :data:`QUASI_CONTRACTION` times the one before, a non-finite one or
+  ``2 max_iter`` steps: Newton from ``w0`` with the linearisation already
+  taken (the same iterates as without ``quasi``).
 * **Stall stop** (opt-in, ``stall=n >= 1``): the best ``max|F|`` of the last
   ``n`` iterations not below :data:`STALL_FACTOR` times the best before them
   (a plateau of ``n`` iterations without a 10 % gain) ends the solve as
@@ -39,7 +50,7 @@ import numpy as np
 
 from casgear.errors import ConvergenceError
 
-__all__ = ["newton", "NewtonResult", "LINE_SEARCH_FLOOR", "STALL_FACTOR"]
+__all__ = ["newton", "NewtonResult", "LINE_SEARCH_FLOOR", "STALL_FACTOR", "QUASI_CONTRACTION"]
 
 #: Smallest line-search fraction; a step cut to it is taken and counted.
 LINE_SEARCH_FLOOR = 2.0 ** -10
@@ -48,6 +59,9 @@ STAGNATION = 3
 #: The gain the stall stop (``newton(stall=n)``) asks of ``n`` iterations: the best residual
 #: among them at most this fraction of the best before them.
 STALL_FACTOR = 0.9
+#: The fixed-parameter quasi-Newton (``newton(quasi=True)``) gives up (Newton from the start) when a
+#: residual exceeds this fraction of the one before (the bordered ``broyden`` corrector's test).
+QUASI_CONTRACTION = 0.5
 
 
 @dataclass
@@ -87,7 +101,7 @@ class NewtonResult:
 
 def newton(method, ctx, w, lam, *, tol: float, max_iter: int, row=None, target: float | None = None,
            line_search: bool = True, broyden=None, show_progress: bool = False, label: str = "orbit",
-           short_step: float = 0.0, stall: int = 0) -> NewtonResult:
+           short_step: float = 0.0, stall: int = 0, quasi: bool = False) -> NewtonResult:
     """Newton on the method's residual (module docstring).
 
     Parameters
@@ -113,10 +127,23 @@ def newton(method, ctx, w, lam, *, tol: float, max_iter: int, row=None, target: 
         0 (default): off.  ``n >= 1``: stop (``not-converged``) when the best
         residual of the last ``n`` iterations is above :data:`STALL_FACTOR`
         times the best before them (module docstring).
+    quasi : bool
+        Fixed parameter only (``row=None``; ignored otherwise, and for
+        methods whose linearisation does not condense to the unknowns):
+        good Broyden from the first linearisation with cheap residuals, the
+        full linearisation once at the converged point, Newton when it does
+        not contract (module docstring).  ``iterations`` then counts the
+        quasi-Newton steps, ``history`` holds every residual.
     """
     w = np.asarray(w, dtype=float).copy()
     if broyden is not None and row is not None and method.supports_chord:
         out = _broyden(method, ctx, w, lam, row, target, broyden, tol, max_iter)
+        if out is not None:
+            return out
+    first = None                                     # a linearisation at w already taken
+    pre: list[float] = []                            # residuals before the Newton iterations
+    if quasi and row is None and method.supports_chord:
+        out, w, first, pre = _quasi_fixed(method, ctx, w, lam, tol, max_iter)
         if out is not None:
             return out
     bar = None
@@ -124,14 +151,14 @@ def newton(method, ctx, w, lam, *, tol: float, max_iter: int, row=None, target: 
         from tqdm.auto import tqdm
 
         bar = tqdm(total=max_iter, desc=f"newton {label}", unit="it", leave=False)
-    hist: list[float] = []
+    hist: list[float] = list(pre)
     best = None
     small = 0
     lin = None
     try:
         for it in range(max_iter + 1):
             try:
-                lin = method.linearize(ctx, w, lam)
+                lin = first if (it == 0 and first is not None) else method.linearize(ctx, w, lam)
             except ConvergenceError as exc:
                 return NewtonResult(ctx, w, lam, None, it, hist, "diverged",
                                     f"the residual cannot be evaluated at Newton iteration {it} ({exc}); "
@@ -147,7 +174,7 @@ def newton(method, ctx, w, lam, *, tol: float, max_iter: int, row=None, target: 
                 return NewtonResult(ctx, w, lam, lin, it, hist, "ok")
             if it == max_iter:
                 break
-            if stall and it >= stall and min(hist[-stall:]) > STALL_FACTOR * min(hist[:-stall]):
+            if stall and it >= stall and min(hist[len(pre):][-stall:]) > STALL_FACTOR * min(hist[len(pre):][:-stall]):
                 return NewtonResult(ctx, w, lam, lin, it, hist, "not-converged",
                                     f"Newton stalled: residual {lin.res:.3e}, no {1 - STALL_FACTOR:.0%} gain "
                                     f"over {stall} iterations (tol {tol:g}); try a better x0")
@@ -209,6 +236,63 @@ def newton(method, ctx, w, lam, *, tol: float, max_iter: int, row=None, target: 
     return NewtonResult(ctx, w, lam, lin, max_iter, hist, "not-converged",
                         f"Newton stopped after {max_iter} iterations at residual {hist[-1]:.3e} (tol {tol:g}); "
                         f"try a better x0, more max_iter or another method")
+
+
+def _quasi_fixed(method, ctx, w, lam, tol, max_iter):
+    """The fixed-parameter quasi-Newton (module docstring).  Returns ``(result, w, lin, pre)``:
+    ``result`` the converged solve, or None with the point ``w`` Newton goes on from, its
+    linearisation ``lin`` (None: Newton takes it) and the residuals to put before Newton's
+    (``[]`` when Newton starts again from the start: the same history as without ``quasi``)."""
+    w0 = w
+    try:
+        lin0 = method.linearize(ctx, w0, lam)
+    except ConvergenceError:
+        return None, w0, None, []
+    A = getattr(lin0, "A", None)
+    F = np.asarray(getattr(lin0, "F", np.full(w0.size, np.nan)), dtype=float)
+    if (A is None or np.shape(A) != (w0.size, w0.size) or F.shape != w0.shape or not np.isfinite(A).all()
+            or not np.isfinite(F).all() or lin0.res <= tol * lin0.xscale):
+        return None, w0, lin0, []                    # not condensed to w, not finite, or converged: Newton
+    try:
+        H = np.linalg.inv(A)
+    except np.linalg.LinAlgError:
+        return None, w0, lin0, []
+    if not np.isfinite(H).all():
+        return None, w0, lin0, []
+    hist = [float(lin0.res)]
+    x = w0
+    dx = -(H @ F)
+    for it in range(1, 2 * max_iter + 1):
+        if not np.isfinite(dx).all():
+            break
+        x = x + dx
+        try:
+            F1, xs = method.residual(ctx, x, lam)
+        except ConvergenceError:
+            break
+        F1 = np.asarray(F1, dtype=float)
+        r = float(np.max(np.abs(F1))) if F1.size else 0.0
+        if not np.isfinite(F1).all():
+            break
+        hist.append(r)
+        if r <= tol * xs:
+            try:
+                lin = method.linearize(ctx, x, lam)
+            except ConvergenceError:
+                break
+            if np.isfinite(lin.res) and np.isfinite(lin.F).all() and lin.res <= tol * lin.xscale:
+                return NewtonResult(ctx, x, lam, lin, it, hist, "ok"), x, lin, hist
+            return None, x, lin, hist[:-1]           # Newton from here (its first residual is lin's)
+        if r > QUASI_CONTRACTION * hist[-2]:
+            break                                    # not contracting
+        y = F1 - F
+        Hy = H @ y
+        den = float(dx @ Hy)
+        if abs(den) > 1e-300:
+            H = H + np.outer(dx - Hy, dx @ H) / den
+        F = F1
+        dx = -(H @ F)
+    return None, w0, lin0, []
 
 
 def _broyden(method, ctx, w, lam, row, target, lin0, tol, max_iter) -> NewtonResult | None:

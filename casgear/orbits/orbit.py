@@ -110,12 +110,19 @@ class Shooting:
         0 (default): off.  ``n >= 1``: give up when ``n`` iterations gain less
         than 10 % on the best residual before them
         (:func:`casgear.orbits.newton.newton`, ``stall``).
+    quasi : bool
+        False (default): Newton.  True: quasi-Newton (good Broyden from the
+        first linearisation, cheap residuals, the full linearisation once at
+        the converged point, Newton where it does not contract;
+        :func:`casgear.orbits.newton.newton`, ``quasi``): the same
+        convergence test, fewer tangent integrations.
     """
 
     tol: float = 1e-11
     max_iter: int = 40
     line_search: bool = True
     stall: int = 0
+    quasi: bool = False
 
     name = "shooting"
 
@@ -123,6 +130,9 @@ class Shooting:
         object.__setattr__(self, "tol", check_float("tol", self.tol, "-", lo=0, lo_open=True))
         object.__setattr__(self, "max_iter", check_int("max_iter", self.max_iter, 1, "iterations"))
         object.__setattr__(self, "stall", check_int("stall", self.stall, 0, "iterations"))
+        if not isinstance(self.quasi, (bool, np.bool_)):
+            raise InputError(f"quasi = {self.quasi!r}: must be True (quasi-Newton) or False (Newton)")
+        object.__setattr__(self, "quasi", bool(self.quasi))
 
     def as_dict(self) -> dict[str, Any]:
         return {"method": self.name, **asdict(self)}
