@@ -43,7 +43,14 @@ How a value is reached (``points.fault_how`` for the chipped depths;
   period of that simulation (a :class:`~casgear.diagnosis.sensor.PeriodicRecord`)
   is the orbit, to the recurrence over ``1 - |mu|``;
 * ``newton``: else Newton by :func:`casgear.orbits.find_orbit` from the
-  neighbour (unstable orbits too; 10 iterations on the long branches);
+  neighbour (unstable orbits too; 10 iterations on the long branches); the
+  chipped depths' solves are quasi-Newton (``Shooting(quasi=True)``: good
+  Broyden from the first linearisation with cheap residuals, Newton where it
+  does not contract; the same convergence test, 2 linearisations instead of
+  3-10), the depth-0 and period-1 branches' plain Newton (their states lead
+  the continuation into depth 0's chaotic stretch, where a change at
+  round-off moves which values have an orbit; a one-period linearisation
+  costs only ~4 residuals);
 * ``transient``: with no neighbour, 100 base periods from the branch's last
   state (500 from the static state at the start of the period-1 and depth-0
   branches), accepted as above, refined by Newton when nearly periodic;
@@ -58,9 +65,9 @@ from the carried state (the same records as one run); the chipped depths'
 pieces follow the depth-0 ones, on the sweeps' worker processes one piece
 per idle worker (:func:`_run_map`; the same table as one process).  Cost
 (benchmarks/diagnosis_map.py, docs/benchmarks.md): 100 Omega x 5 depths in
-1.8-2.4 times the CPU of one brute-force 100-point sweep of the fault model on
-every core (the sweep on the batch kernel; 2026-12-24, machine at load 1-5.6;
-the target, one sweep, not met).
+1.7-2.2 times the CPU of one brute-force 100-point sweep of the fault model on
+every core, 1.7-2.6 by wall (the sweep on the batch kernel; 2026-12-24 08:10-,
+machine at load 0.6-2; the target, one sweep, not met).
 
 The healthy period-1 branch tries Newton from the neighbour before the
 iteration (its orbit is unstable over most of the default range, where the
@@ -571,7 +578,13 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
     # default model's 100 x 5 map (12 allowed: the 5 that fail there cost 0.13 s each at 40).
     # NEWTON_STALL: the failed ones plateau (the residual within 1-3 % for their last 5-8
     # iterations); the converged ones never gain less than 10 % over 4 iterations (at most 42 %
-    # of their best residual before, at a plateau 2.6e-2, 1.7e-2, 1.47e-2, 1.48e-2, 1.48e-2, 8.9e-3)
+    # of their best residual before, at a plateau 2.6e-2, 1.7e-2, 1.47e-2, 1.48e-2, 1.48e-2, 8.9e-3).
+    # quasi: the chipped depths (guide given) only: their 18-period solves converge by Broyden at
+    # 20-31 ms instead of 33-84 (two linearisations, 3-8 residuals; 17 of 21 on the default map,
+    # the other 4 go on by Newton from the start, the same iterates); their states feed no other
+    # branch.  Not on depth 0 (its states lead into the chaotic stretch, where the round-off-level
+    # change of the orbit moved 3 values' found / lost) nor period 1 (slower there: 0.51-0.59 s
+    # against 0.38 s for 100 solves)
     newton = Shooting(max_iter=10 if periods > 1 else 12, stall=NEWTON_STALL, quasi=guide is not None)
     # iterate the same number of mesh periods on every branch (2 z_s), so that the healthy
     # period-1 branch and the depth-0 branch follow the same attractor where two coexist
