@@ -489,3 +489,17 @@ def test_quasi_newton_shooting_finds_newtons_orbit_of_the_deadzone_oscillator():
     ex = dz_oracle.periodic_orbit(n.x0, dict(zeta=0.05, F_m=0.1, F_a=0.6, Omega=0.8, b=1.0))
     assert ex["residual"] < 1e-12
     assert np.max(np.abs(q.x0 - ex["x0"])) < 1e-6
+
+
+def test_shooting_quasi_setting_is_checked_and_recorded():
+    """Shooting(quasi=) takes a bool only (the key and the value in the message) and is recorded
+    in the settings (``as_dict``), default False."""
+    from casgear.errors import InputError
+    from casgear.orbits import Shooting
+
+    assert Shooting().quasi is False and Shooting().as_dict()["quasi"] is False
+    assert Shooting(quasi=True).as_dict()["quasi"] is True
+    with pytest.raises(InputError, match=r"quasi = 'yes'"):
+        Shooting(quasi="yes")
+    with pytest.raises(InputError, match=r"quasi = 1"):
+        Shooting(quasi=1)
