@@ -13,7 +13,11 @@ Rows, measured in one run:
   neighbour (Newton where that does not recur) plus its sensor signal and
   indicators; on every core, on every core again (the workers hold the 7
   Systems and their caches from the first map: what a second map of the same
-  models costs), then in one process.
+  models costs), then in one process;
+* ``map, Newton``: the one-process map again with the chipped depths' solves
+  by plain Newton instead of quasi-Newton (``maps.QUASI_NEWTON = False``): the
+  quasi-Newton's effect in the same run, and how far the table moves (the
+  same orbits to Newton's tolerance: booleans equal, values to ~1e-10).
 
 Model building and the compiled-code cache are outside the timings (a
 warm-up builds them: the fault model's period map, and a two-value map for
@@ -73,6 +77,16 @@ def main():
         m1 = detectability_map("paper-health", "paper-fault", omega=omega, depths_mm=depths, backlash=2.0,
                                workers=1)
         c_map = time.process_time() - cpu0
+        import casgear.diagnosis.maps as maps
+
+        maps.QUASI_NEWTON = False
+        try:
+            cpu0 = time.process_time()
+            mn = detectability_map("paper-health", "paper-fault", omega=omega, depths_mm=depths, backlash=2.0,
+                                   workers=1)
+            c_newton = time.process_time() - cpu0
+        finally:
+            maps.QUASI_NEWTON = True
     load1 = os.getloadavg()
     pts = m.points
     print(f"load average (1, 5, 15 min) before {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}, "
@@ -85,8 +99,18 @@ def main():
           f"(wall = {m2.seconds / t_sweep:.2f} sweeps, CPU = {c_again / c_sweep:.2f})")
     print(f"{f'map: the same, one process':58s} {m1.seconds:9.1f} {c_map:9.1f}  "
           f"(CPU = {c_map / c_sweep:.2f} sweeps)")
+    print(f"{f'map: one process, chipped depths by plain Newton':58s} {mn.seconds:9.1f} {c_newton:9.1f}  "
+          f"(CPU = {c_newton / c_sweep:.2f} sweeps; quasi-Newton / Newton = {c_map / c_newton:.3f})")
     same = all(x.table.equals(m1.table) and x.points.equals(m1.points) for x in (m, m2))
     print(f"  serial and all-core maps (both) identical (table and points): {same}")
+    flags = ["detected", "false_alarm", "fault_ok", "fault_stable", "healthy_stable"]
+    a, b = m1.table, mn.table
+    f1, f2 = a["faulty"].to_numpy(float), b["faulty"].to_numpy(float)
+    both = np.isfinite(f1) & np.isfinite(f2)
+    rel = np.abs(f1[both] - f2[both]) / np.maximum(np.abs(f2[both]), 1e-300)
+    print(f"  quasi-Newton against Newton: flags equal {all(a[c].equals(b[c]) for c in flags)}, "
+          f"how equal {m1.points['fault_how'].equals(mn.points['fault_how'])}, "
+          f"faulty values max relative difference {rel.max() if rel.size else 0.0:.1e}")
     print(f"  orbits found: faulty {pts.fault_ok.mean():.0%}, healthy same motion {pts.healthy_ok.mean():.0%}, "
           f"period-1 {pts.period1_ok.mean():.0%}; sweep points ok {float(np.mean(res.points['status'] == 'ok')):.0%}")
 

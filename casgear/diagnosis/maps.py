@@ -174,6 +174,11 @@ def _workers(workers, jobs: int) -> int:
 #: (the value goes on to a transient), so stopping it early changes nothing but its cost.
 NEWTON_STALL = 4
 
+#: The chipped depths' Newton solves are quasi-Newton (``Shooting(quasi=True)``: good Broyden
+#: from the first linearisation with cheap residuals; :func:`_branch`); False: plain Newton, the
+#: baseline benchmarks/diagnosis_map.py runs beside it (read at each call: a serial map only).
+QUASI_NEWTON = True
+
 #: Extra base periods :func:`_iterate` may spend on a motion whose recurrence
 #: shrinks geometrically (a stable orbit approached at the rate of its
 #: largest multiplier) to reach :data:`RECURRENCE_TOL`: 720, about what one
@@ -585,7 +590,8 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
     # branch.  Not on depth 0 (its states lead into the chaotic stretch, where the round-off-level
     # change of the orbit moved 3 values' found / lost) nor period 1 (slower there: 0.51-0.59 s
     # against 0.38 s for 100 solves)
-    newton = Shooting(max_iter=10 if periods > 1 else 12, stall=NEWTON_STALL, quasi=guide is not None)
+    newton = Shooting(max_iter=10 if periods > 1 else 12, stall=NEWTON_STALL,
+                      quasi=bool(QUASI_NEWTON) and guide is not None)
     # iterate the same number of mesh periods on every branch (2 z_s), so that the healthy
     # period-1 branch and the depth-0 branch follow the same attractor where two coexist
     settle = 2 * int(system.meta["gear_set"]["teeth_sun"])
