@@ -452,10 +452,109 @@ def test_quasi_newton_fixed_parameter_closed_form_and_fallback():
     b = newton(slow0, None, np.array([1.0]), None, tol=1e-3, max_iter=100)
     assert a.ok and b.ok and a.history == b.history and a.iterations == b.iterations
     assert a.w[0] == b.w[0] and slow.lins == slow0.lins
-    # bordered mode and methods that do not condense to w: quasi is ignored
+    # methods without the quasi-Newton (supports_chord False) and a linearisation that does not
+    # condense to w (no matrix A): quasi is ignored, the same iterates as Newton's
     g = newton(_Geometric(0.3), None, np.array([1.0]), None, tol=1e-12, max_iter=40, quasi=True)
     g0 = newton(_Geometric(0.3), None, np.array([1.0]), None, tol=1e-12, max_iter=40)
     assert g.history == g0.history
+
+    class _NoA(_Geometric):
+        supports_chord = True
+
+    h = newton(_NoA(0.3), None, np.array([1.0]), None, tol=1e-12, max_iter=40, quasi=True)
+    assert h.ok and h.history == g0.history and h.iterations == g0.iterations
+
+
+class _Linear2:
+    """``F(w) = J w`` in two unknowns (``J`` non-symmetric) with a linearisation whose matrix is
+    ``B0`` (not ``J``: a nearby point's), for the fixed-parameter quasi-Newton.  ``bias`` is
+    added to the full linearisation's residual only (the cheap residual misses it, so its test
+    passes where the full linearisation's does not).  Counts linearisations and residuals."""
+
+    supports_chord = True
+    J = np.array([[2.0, 0.7], [-0.4, 1.5]])
+    B0 = np.array([[2.2, 0.5], [-0.2, 1.4]])   # good Broyden contracts by < 1/2 at every step from x0 below
+
+    def __init__(self, bias=0.0):
+        self.bias, self.lins, self.res = bias, 0, 0
+
+    def linearize(self, ctx, w, lam):
+        self.lins += 1
+        F = self.J @ np.asarray(w, dtype=float) + self.bias
+        B0 = self.B0
+
+        class Lin:
+            A = B0
+            res = float(np.max(np.abs(F)))
+            xscale = 1.0
+            x0 = np.asarray(w, dtype=float)
+
+            @staticmethod
+            def step():
+                return -np.linalg.solve(B0, F)
+
+        Lin.F = F
+        return Lin()
+
+    def residual(self, ctx, w, lam):
+        self.res += 1
+        return self.J @ np.asarray(w, dtype=float), 1.0
+
+    def max_step(self, ctx, w, dw):
+        return 1.0
+
+    def x0(self, ctx, w):
+        return np.array(w, dtype=float)
+
+
+def _good_broyden_direct(J, B, x, tol, n):
+    """The oracle: good Broyden in its direct form (``B += (y - B s) s^T / (s^T s)``, a solve with
+    ``B`` at every step; the code under test updates the inverse by Sherman-Morrison), on
+    ``F(x) = J x``: the residuals ``max|F|`` until ``tol``."""
+    F = J @ x
+    out = [float(np.max(np.abs(F)))]
+    for _ in range(n):
+        s = -np.linalg.solve(B, F)
+        x = x + s
+        F1 = J @ x
+        out.append(float(np.max(np.abs(F1))))
+        if out[-1] <= tol:
+            break
+        B = B + np.outer(F1 - F - B @ s, s) / (s @ s)
+        F = F1
+    return out
+
+
+def test_quasi_newton_two_unknowns_follows_good_broyden_and_confirms_with_the_full_linearisation():
+    """Two unknowns, a non-symmetric Jacobian and a wrong first matrix: the quasi-Newton's
+    residuals are good Broyden's (the direct-form oracle above; a transposed or 'bad' update
+    gives other iterates), with two linearisations only (the start, the converged point) and
+    ``iterations`` the steps taken.  Round-off: each residual is a few dozen operations on O(1)
+    numbers with matrices of condition ~3 and the sequence contracts, so relative differences
+    stay ~1e-14 (1e-10 allowed).  When the cheap residual misses a term of the full one (its
+    test passes where the full linearisation's does not), the point is not 'ok' by the cheap
+    test: Newton goes on from there to the full residual's zero ``-J^-1 bias``, and
+    ``iterations`` counts the quasi-Newton steps and Newton's."""
+    from casgear.orbits.newton import newton
+
+    tol = 1e-12
+    x0 = np.array([1.0, -0.6])
+    m = _Linear2()
+    q = newton(m, None, x0, None, tol=tol, max_iter=20, quasi=True)
+    ref = _good_broyden_direct(m.J, m.B0, x0, tol, 40)
+    assert q.ok and m.lins == 2
+    assert len(q.history) == len(ref) >= 5 and q.iterations == len(ref) - 1
+    np.testing.assert_allclose(q.history, ref, rtol=1e-10, atol=1e-14 * ref[0])
+    assert np.max(np.abs(m.J @ q.w)) <= tol
+    # the full residual has a bias 1e-8 the cheap one misses: the quasi-Newton's test passes at
+    # J x = 0, the full linearisation's (1e-8 > tol) does not; Newton finishes at -J^-1 bias
+    # (without the line search, which reads the cheap residual: this model's two residuals differ)
+    bias = np.array([1e-8, -2e-8])
+    u = _Linear2(bias=bias)
+    r = newton(u, None, x0, None, tol=tol, max_iter=60, quasi=True, line_search=False)
+    assert r.ok and r.lin.res <= tol * r.lin.xscale and np.max(np.abs(u.J @ r.w + bias)) <= tol
+    assert np.max(np.abs(r.w + np.linalg.solve(u.J, bias))) <= 10 * tol
+    assert u.lins >= 3 and r.iterations == len(r.history) - 1 > len(ref) - 1
 
 
 def test_quasi_newton_shooting_finds_newtons_orbit_of_the_deadzone_oscillator():
@@ -481,10 +580,13 @@ def test_quasi_newton_shooting_finds_newtons_orbit_of_the_deadzone_oscillator():
                    checks=False)
     assert n.ok and q.ok
     sig = np.linalg.svd(n.monodromy - np.eye(2), compute_uv=False)[-1]
-    bound = 2 * tol * (1 + np.max(np.abs(n.x0))) / sig
+    # max-norm residuals: the 2-norm is at most sqrt(nx) times larger, and each solve's distance to
+    # the orbit at most its 2-norm residual over the smallest singular value
+    bound = 2 * np.sqrt(2) * tol * (1 + np.max(np.abs(n.x0))) / sig
     assert np.max(np.abs(q.x0 - n.x0)) <= bound
     np.testing.assert_allclose(np.sort_complex(q.multipliers), np.sort_complex(n.multipliers), atol=1e-6)
-    # quasi-Newton: more residuals than Newton's iterations, but only two linearisations
+    # quasi-Newton: more (cheap) residuals than Newton's iterations (the count of linearisations is
+    # asserted on the two-unknown problem above)
     assert len(q.iterations_history) > len(n.iterations_history) > 2
     ex = dz_oracle.periodic_orbit(n.x0, dict(zeta=0.05, F_m=0.1, F_a=0.6, Omega=0.8, b=1.0))
     assert ex["residual"] < 1e-12

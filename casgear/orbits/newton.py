@@ -132,8 +132,11 @@ def newton(method, ctx, w, lam, *, tol: float, max_iter: int, row=None, target: 
         methods whose linearisation does not condense to the unknowns):
         good Broyden from the first linearisation with cheap residuals, the
         full linearisation once at the converged point, Newton when it does
-        not contract (module docstring).  ``iterations`` then counts the
-        quasi-Newton steps, ``history`` holds every residual.
+        not contract (module docstring).  ``iterations`` then counts every
+        step taken (the quasi-Newton steps, and Newton's after a fallback
+        from the quasi-Newton point), ``history`` holds every residual.  The
+        work is then bounded by ``2 max_iter`` cheap steps plus ``max_iter``
+        Newton steps.
     """
     w = np.asarray(w, dtype=float).copy()
     if broyden is not None and row is not None and method.supports_chord:
@@ -152,6 +155,7 @@ def newton(method, ctx, w, lam, *, tol: float, max_iter: int, row=None, target: 
 
         bar = tqdm(total=max_iter, desc=f"newton {label}", unit="it", leave=False)
     hist: list[float] = list(pre)
+    k0 = len(pre)                                    # quasi-Newton steps taken before Newton goes on
     best = None
     small = 0
     lin = None
@@ -160,26 +164,26 @@ def newton(method, ctx, w, lam, *, tol: float, max_iter: int, row=None, target: 
             try:
                 lin = first if (it == 0 and first is not None) else method.linearize(ctx, w, lam)
             except ConvergenceError as exc:
-                return NewtonResult(ctx, w, lam, None, it, hist, "diverged",
+                return NewtonResult(ctx, w, lam, None, k0 + it, hist, "diverged",
                                     f"the residual cannot be evaluated at Newton iteration {it} ({exc}); "
                                     f"give a better x0")
             N = 0.0 if row is None else float(row[0] @ lin.x0 + row[1] * lam - target)
             if not (np.isfinite(lin.res) and np.isfinite(lin.F).all() and np.isfinite(N)):
-                return NewtonResult(ctx, w, lam, lin, it, hist, "diverged",
+                return NewtonResult(ctx, w, lam, lin, k0 + it, hist, "diverged",
                                     f"the residual is not finite at Newton iteration {it}; give a better x0")
             hist.append(lin.res)
             if bar is not None:
                 bar.set_postfix(residual=f"{lin.res:.2e}")
             if lin.res <= tol * lin.xscale and (row is None or abs(N) <= tol * (1.0 + abs(target))):
-                return NewtonResult(ctx, w, lam, lin, it, hist, "ok")
+                return NewtonResult(ctx, w, lam, lin, k0 + it, hist, "ok")
             if it == max_iter:
                 break
             if stall and it >= stall and min(hist[len(pre):][-stall:]) > STALL_FACTOR * min(hist[len(pre):][:-stall]):
-                return NewtonResult(ctx, w, lam, lin, it, hist, "not-converged",
+                return NewtonResult(ctx, w, lam, lin, k0 + it, hist, "not-converged",
                                     f"Newton stalled: residual {lin.res:.3e}, no {1 - STALL_FACTOR:.0%} gain "
                                     f"over {stall} iterations (tol {tol:g}); try a better x0")
             if not line_search and best is not None and lin.res > 1e3 * max(best, tol):
-                return NewtonResult(ctx, w, lam, lin, it, hist, "diverged",
+                return NewtonResult(ctx, w, lam, lin, k0 + it, hist, "diverged",
                                     f"corrector diverging (residual {lin.res:.3g})")
             best = lin.res if best is None else min(best, lin.res)
             try:
@@ -188,15 +192,15 @@ def newton(method, ctx, w, lam, *, tol: float, max_iter: int, row=None, target: 
                 else:
                     dw, dl = lin.solve(row[0], row[1], N)
             except (np.linalg.LinAlgError, ConvergenceError) as exc:
-                return NewtonResult(ctx, w, lam, lin, it, hist, "not-converged",
+                return NewtonResult(ctx, w, lam, lin, k0 + it, hist, "not-converged",
                                     f"singular Newton matrix at iteration {it} ({exc}); an orbit with a "
                                     f"multiplier 1 (fold, branch point) or a bad guess")
             if not (np.isfinite(dw).all() and np.isfinite(dl)):
-                return NewtonResult(ctx, w, lam, lin, it, hist, "not-converged",
+                return NewtonResult(ctx, w, lam, lin, k0 + it, hist, "not-converged",
                                     f"singular Newton matrix at iteration {it} (non-finite step)")
             a = min(1.0, float(method.max_step(ctx, w, dw)))
             if a < 1e-10:
-                return NewtonResult(ctx, w, lam, lin, it, hist, "collapsed",
+                return NewtonResult(ctx, w, lam, lin, k0 + it, hist, "collapsed",
                                     "a segment collapsed (an event reached its neighbour boundary)")
             if line_search:
                 n0 = float(np.linalg.norm(np.append(lin.F, N)))
@@ -213,7 +217,7 @@ def newton(method, ctx, w, lam, *, tol: float, max_iter: int, row=None, target: 
                         break
                     a *= 0.5
                 if not np.isfinite(nt):
-                    return NewtonResult(ctx, w, lam, lin, it, hist, "not-converged",
+                    return NewtonResult(ctx, w, lam, lin, k0 + it, hist, "not-converged",
                                         f"line search failed at iteration {it} (residual {lin.res:.3e}): no "
                                         f"finite residual along the Newton step; try another x0 or multiple shooting")
                 # a step cut to the floor, or (collocation) repeatedly short, means the
@@ -221,7 +225,7 @@ def newton(method, ctx, w, lam, *, tol: float, max_iter: int, row=None, target: 
                 small = small + 1 if (not descent or a < short_step) else 0
                 if small >= STAGNATION:
                     w = w + a * dw
-                    return NewtonResult(ctx, w, lam if lam is None else lam + a * dl, None, it + 1, hist,
+                    return NewtonResult(ctx, w, lam if lam is None else lam + a * dl, None, k0 + it + 1, hist,
                                         "stagnated", f"line search failed at iteration {it} (residual "
                                                      f"{lin.res:.3e}): no descent along the Newton step; try "
                                                      f"another x0 or multiple shooting")
@@ -233,7 +237,7 @@ def newton(method, ctx, w, lam, *, tol: float, max_iter: int, row=None, target: 
     finally:
         if bar is not None:
             bar.close()
-    return NewtonResult(ctx, w, lam, lin, max_iter, hist, "not-converged",
+    return NewtonResult(ctx, w, lam, lin, k0 + max_iter, hist, "not-converged",
                         f"Newton stopped after {max_iter} iterations at residual {hist[-1]:.3e} (tol {tol:g}); "
                         f"try a better x0, more max_iter or another method")
 
