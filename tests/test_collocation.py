@@ -660,3 +660,21 @@ def test_accuracy_target_is_validated():
         with pytest.raises(InputError, match="accuracy"):
             Collocation(accuracy=bad)
     assert Collocation().accuracy is None and Collocation(accuracy=1e-9).accuracy == 1e-9
+
+
+def test_the_accuracy_estimate_follows_the_methods_flag_unless_find_orbit_says(dzsys):
+    """One concept, one answer: ``find_orbit(estimate_accuracy=None)`` (default) takes
+    ``Collocation(estimate_accuracy=...)``; an explicit True / False overrides it.  An estimate
+    is the max-norm change of x0 on the mesh refined twice (finite, and at this mesh far below the
+    orbit's size); none is NaN."""
+    q = dz.CASES["hysteresis_small"]
+    p = _p(dzsys, q["params"])
+    kw = dict(x0=q["x_guess"], integrator=SEED, checks=False)
+    off = find_orbit(dzsys, p, method=FAST, **kw)
+    on = find_orbit(dzsys, p, method=Collocation(), **kw)
+    forced = find_orbit(dzsys, p, method=FAST, estimate_accuracy=True, **kw)
+    skipped = find_orbit(dzsys, p, method=Collocation(), estimate_accuracy=False, **kw)
+    assert off.ok and on.ok and forced.ok and skipped.ok
+    assert np.isnan(off.accuracy) and np.isnan(skipped.accuracy)
+    assert 0 <= on.accuracy < 1e-6 and on.accuracy == forced.accuracy
+    np.testing.assert_array_equal(off.x0, on.x0)

@@ -483,7 +483,7 @@ def test_a_branch_reaching_the_parameters_limit_stops_on_it(duff_c):
     (lambda o, b: continuation(o, "c", (0, 1), switch_pd=10 ** 6), "switch_pd = 1000000"),
     (lambda o, b: find_orbit(o.system, x0="abc"), "x0 = 'abc'"),
     (lambda o, b: find_orbit(o.system, cycle0=1e20), "cycle0 = 1e+20"),
-    (lambda o, b: find_orbit(o.system, estimate_accuracy="no"), "estimate_accuracy = 'no': must be True or False"),
+    (lambda o, b: find_orbit(o.system, estimate_accuracy="no"), "estimate_accuracy = 'no': must be None (the method's own setting), True or False"),
 ])
 def test_bad_api_arguments_are_named(duff_c, call, needle):
     sysm, o = duff_c

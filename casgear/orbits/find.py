@@ -74,7 +74,7 @@ def _flag(name: str, value) -> bool:
 def find_orbit(system: System, p: Any = None, *, periods: int = 1, x0=None, cycle0: int = 0, method="shooting",
                integrator=None, transient: int = 500, autonomous: bool | None = None,
                period_guess: float | None = None, show_progress: bool = False,
-               estimate_accuracy: bool = True, checks: bool = True) -> PeriodicOrbit:
+               estimate_accuracy: bool | None = None, checks: bool = True) -> PeriodicOrbit:
     """A periodic orbit of ``system`` at one parameter point, with its Floquet
     multipliers.
 
@@ -120,10 +120,13 @@ def find_orbit(system: System, p: Any = None, *, periods: int = 1, x0=None, cycl
         a simulation of ``200`` base periods after the transient (any method).
     show_progress : bool
         A progress bar over the Newton iterations.
-    estimate_accuracy : bool
+    estimate_accuracy : bool, optional
         Solve again at twice the resolution (shooting: twice the RK4 steps;
         collocation: twice the intervals) and report the change of ``x0`` as
-        ``orbit.accuracy`` (costs about one more solve).
+        ``orbit.accuracy`` (costs about one more solve).  None (default): the
+        method's own setting where it has one
+        (``Collocation(estimate_accuracy=...)``), else True; True or False
+        here overrides it.
     checks : bool
         The converged orbit's Liouville and determinant checks
         (``liouville_defect``, ``extra["trace_integral"]``, ``extra["det_defect"]``:
@@ -150,9 +153,14 @@ def find_orbit(system: System, p: Any = None, *, periods: int = 1, x0=None, cycl
     cycle0 = check_int("cycle0", cycle0, 0, "base cycles", hi=MAX_CYCLE0)
     transient = check_int("transient", transient, 0, "base periods")
     show_progress = _flag("show_progress", show_progress)
-    estimate_accuracy = _flag("estimate_accuracy", estimate_accuracy)
+    if estimate_accuracy is not None and not isinstance(estimate_accuracy, (bool, np.bool_)):
+        raise InputError(f"estimate_accuracy = {estimate_accuracy!r}: must be None (the method's own setting), "
+                         f"True or False")
     checks = _flag("checks", checks)
     st = as_method(method)
+    if estimate_accuracy is None:
+        # one concept, one answer: the method's own flag (Collocation has one) unless given here
+        estimate_accuracy = bool(getattr(st, "estimate_accuracy", True))
     if autonomous is None:
         aut = is_autonomous(system)
     elif isinstance(autonomous, (bool, np.bool_)):
