@@ -260,6 +260,36 @@ def test_closed_loop_and_its_folds():
 # ---------------------------------------------------------------------------
 # statuses, inputs, settings
 # ---------------------------------------------------------------------------
+def test_multiplier_move_limit_grows_with_the_distance_to_the_unit_circle():
+    """Step control (docs/continuation.md): within FAR_MU of the circle the old
+    limit exactly; far from it a rotation may move its chord up to (d_a + d_b) / 2,
+    a radial move keeps max_dmu, and a chord long enough to reach the circle and
+    come back is still refused."""
+    from casgear.orbits import engine as E
+
+    tol = 0.2
+    rot = lambda r, phi: np.array([r * np.exp(1j * phi), r * np.exp(-1j * phi)])  # noqa: E731
+    # near: a multiplier 0.1 from the circle at one end -> the old share, bit for bit
+    a, b = np.array([0.9 + 0j, 0.3 + 0j]), np.array([0.95 + 0j, 0.3 + 0j])
+    assert E._move_share(a, b, tol) == E._mu_move(a, b) / tol
+    a, b = rot(0.6, 1.0), rot(0.85, 1.5)
+    assert E._move_share(a, b, tol) == E._mu_move(a, b) / tol
+    # far: a complex pair of modulus 0.6 rotating by 0.5 rad (chord 2 0.6 sin 0.25 = 0.297)
+    a, b = rot(0.6, 1.0), rot(0.6, 1.5)
+    chord = 2 * 0.6 * math.sin(0.25)
+    assert E._mu_move(a, b) / tol == pytest.approx(chord / tol)               # 1.48: rejected before
+    assert E._move_share(a, b, tol) == pytest.approx(chord / 0.4, rel=1e-12)   # (0.4 + 0.4) / 2
+    assert not E._wide_move(a, b, tol)
+    # far, real: the chord is the radial move, whose limit stays max_dmu
+    a, b = np.array([0.5 + 0j, 0.1 + 0j]), np.array([0.75 + 0j, 0.1 + 0j])
+    assert E._move_share(a, b, tol) == pytest.approx(0.25 / tol, rel=1e-12)
+    assert E._wide_move(a, b, tol)
+    # far, but a chord of 0.51 at 0.25 from the circle: it could reach it and come back
+    a, b = rot(0.75, 0.3), rot(0.75, 1.0)
+    assert E._move_share(a, b, tol) == pytest.approx(2 * 0.75 * math.sin(0.35) / 0.25, rel=1e-12)
+    assert E._move_share(a, b, tol) > 1 and E._wide_move(a, b, tol)
+
+
 def test_settings_validated():
     with pytest.raises(InputError, match="ds"):
         ContinuationSettings(ds=-1)
