@@ -319,6 +319,7 @@ class Problem:
         self._linfns = None
         self._blocks0 = None             # the constant parts of the interval blocks
         self._fused_const = None         # the fused linearisation's constant inputs (read only)
+        self._segments_const = None      # the segment chain's per-problem constants
         self._T_memo: dict = {}
         self.x_ref = self.f_ref = None   # phase condition (autonomous)
         # successive adaptive re-meshes that made this mesh: at most MAX_REMESH before the
@@ -494,6 +495,7 @@ class Problem:
             out["rev"] = g[self.ev_var, e] - self.ev_level * self.b[self.ev_var]
             out["gx"] = gx[self.ev_var, e, :]
             out["gt"] = gt[self.ev_var, e]
+            out["ev_at"] = (Xe, Se, dSe)                 # (the parameter column's events reuse them)
         else:
             out["rev"] = np.zeros(0)
         if self.autonomous:
@@ -658,39 +660,50 @@ class Problem:
         nz = nx + int(aut) + 1
         i_T = nx if aut else -1
         i_l = nz - 1
+        c = self._segments_const
+        if c is None:
+            # per problem: the fixed boundaries, the event of each boundary (None: fixed)
+            fixed = ~self.kind
+            ev_of = [None] * nb
+            for e, bi in enumerate(self.ev_b):
+                ev_of[int(bi)] = e
+            c = self._segments_const = (fixed, self.sigma[fixed], ev_of)
+        fixed, sg_fixed, ev_of = c
         tP = np.zeros((nb, nz))
         tq = np.zeros(nb)
-        fixed = ~self.kind
         if aut:
-            tP[fixed, i_T] = self.sigma[fixed]
+            tP[fixed, i_T] = sg_fixed
         else:
             # fixed boundaries tau0 + sigma k T move with T(lam)
-            tP[fixed, i_l] = (self.cycle0 + self.sigma[fixed] * self.periods) * dT_dlam
+            tP[fixed, i_l] = (self.cycle0 + sg_fixed * self.periods) * dT_dlam
         P = np.eye(nx, nz)
         q = np.zeros(nx)
-        Pseg = np.zeros((nseg, nx, nz))
-        qseg = np.zeros((nseg, nx))
-        kind = self.kind
-        ev_pos = {int(bi): e for e, bi in enumerate(self.ev_b)} if self.E else {}
+        Pseg = np.empty((nseg, nx, nz))
+        qseg = np.empty((nseg, nx))
+        if self.E:
+            gxs, gts, revs = ev["gx"], ev["gt"], ev["rev"]
         for j in range(nseg):
-            Pseg[j], qseg[j] = P, q
+            Pseg[j] = P
+            qseg[j] = q
             S = segp[j]
-            Phi, ab, bb, lb, cb = S[:nx, :nx], S[:nx, nx], S[:nx, nx + 1], S[:nx, nx + 2], S[:nx, nx + 3]
-            P = Phi @ P + np.outer(ab, tP[j])
+            Phi = S[:nx, :nx]
+            ab, bb, lb, cb = S[:nx, nx], S[:nx, nx + 1], S[:nx, nx + 2], S[:nx, nx + 3]
+            P = Phi @ P + ab[:, None] * tP[j]
             P[:, i_l] += lb                               # the parameter's own column
             q = Phi @ q + ab * tq[j] + cb
-            if kind[j + 1]:
-                e = ev_pos[j + 1]
-                gx, gt = ev["gx"][e], ev["gt"][e]
-                den = gx @ bb + gt
-                if not np.isfinite(den) or abs(den) < 1e-300:
+            e = ev_of[j + 1]
+            if e is not None:
+                gx = gxs[e]
+                den = float(gx @ bb + gts[e])
+                if not math.isfinite(den) or abs(den) < 1e-300:
                     raise ConvergenceError("collocation: a switching condition is tangent to the orbit "
                                            "(grazing): its event time is undetermined")
                 gle = 0.0 if gl is None else gl[e]
-                tP[j + 1] = -(gx @ P) / den
-                tP[j + 1, i_l] -= gle / den
-                tq[j + 1] = -(ev["rev"][e] + gx @ q) / den
-            P += np.outer(bb, tP[j + 1])
+                row = tP[j + 1]
+                row[:] = -(gx @ P) / den
+                row[i_l] -= gle / den
+                tq[j + 1] = -(revs[e] + gx @ q) / den
+            P += bb[:, None] * tP[j + 1]
             q = q + bb * tq[j + 1]
         ch = Chain()
         ch.Pseg, ch.qseg, ch.tP, ch.tq, ch.P, ch.q = Pseg, qseg, tP, tq, P, q
