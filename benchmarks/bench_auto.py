@@ -367,8 +367,10 @@ def casgear_deadzone():
 
     s = deadzone_oscillator()
     t = time.process_time()
+    # (find_orbit's own flag, as in the other rows: the settings' estimate_accuracy is
+    # read by solve_collocation, not by find_orbit, which solved again at twice the mesh here)
     o = find_orbit(s, {**DZ, "omega": 0.6}, x0=dz.CASES["hysteresis_small"]["x_guess"],
-                   method=Collocation(estimate_accuracy=False))
+                   method=Collocation(estimate_accuracy=False), estimate_accuracy=False)
     br = continuation(o, "omega", (0.4, 1.3), ds=0.02)
     dt = time.process_time() - t
     return dt, sorted(sp.value for sp in br.special("fold")), len(br.points), \

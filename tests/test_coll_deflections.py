@@ -39,3 +39,27 @@ def test_chunked_deflections_equal_the_column_map(make, n):
     assert np.all(np.isfinite(ref))
     bound = 8 * np.finfo(float).eps * (1.0 + np.abs(ref).max())
     assert np.max(np.abs(got - ref)) <= bound
+
+
+def test_event_search_stops_at_an_exact_zero_and_at_round_off():
+    """coll_signature._locate (the events of a predicted trajectory): a bracket whose
+    trial hits an exact zero is done, and one whose function is at its round-off near
+    the root stops when its trial no longer moves; before, the exact zero kept the
+    search going all 60 iterations (62 evaluations, as on the dead zone's grazing
+    steps).  Roots: exact, and within the round-off over the slope."""
+    from casgear.orbits.coll_signature import _locate
+
+    calls = {"n": 0}
+    r1, r2 = 0.375, 2.0 / 3.0          # r1 exact in binary: regula falsi lands on it (g = 0)
+
+    def g(t):
+        calls["n"] += 1
+        t = np.asarray(t, dtype=float)
+        u = float(t[1])
+        noise = 1e-15 * (1.0 if int(u * 2.0 ** 53) % 2 else -1.0)     # a round-off of either sign, never 0
+        return np.array([8.0 * (t[0] - r1), 1e-2 * (u - r2) + (u - r2) ** 2 + noise])
+
+    out = _locate(g, np.array([0.0, 0.66]), np.array([1.0, 0.9]))
+    assert out[0] == r1
+    assert abs(out[1] - r2) <= 2 * 1e-15 / 1e-2
+    assert calls["n"] <= 40, calls["n"]

@@ -342,29 +342,39 @@ def signature_from_trajectory(system, p, trajectory: Callable[[np.ndarray], np.n
 def _locate(g: Callable[[np.ndarray], np.ndarray], a: np.ndarray, b: np.ndarray, iters: int = 60) -> np.ndarray:
     """Roots of ``g_q(t)`` in brackets ``[a_q, b_q]``, all at once (one
     vectorised call per step): Illinois regula falsi, which keeps a bracket
-    and converges superlinearly; where a bracket has no sign change its
-    midpoint is returned."""
+    and converges superlinearly; a bracket without a sign change is bisected
+    (towards one of its ends) and the midpoint of what is left of it is
+    returned.  A bracket is done (and left as it is) when it is
+    one rounding wide, when ``g`` is exactly 0 at the trial, or when the
+    trial no longer moves (by one rounding): near the root ``g`` is at its
+    round-off and the kept end's halved value moves the trial by nothing
+    (before, such a bracket, or one at an exact zero, ran all 60 iterations:
+    ~9 ms of a dead-zone step across a grazing)."""
     a, b = np.asarray(a, dtype=float).copy(), np.asarray(b, dtype=float).copy()
     fa, fb = g(a), g(b)
     ok = fa * fb <= 0
     side = np.zeros(a.size, dtype=int)
+    done = np.zeros(a.size, dtype=bool)
+    t_prev = np.full(a.size, np.nan)
     for _ in range(iters):
         width = b - a
-        if np.all(width <= 4e-16 * np.maximum(1.0, np.abs(a))):
+        done |= width <= 4e-16 * np.maximum(1.0, np.abs(a))
+        if np.all(done):
             break
         denom = fb - fa
         t = np.where(ok & (denom != 0), b - fb * width / np.where(denom != 0, denom, 1.0), 0.5 * (a + b))
         t = np.clip(t, a, b)
         ft = g(t)
+        live = ~done
         left = fa * ft > 0           # root in [t, b]
         # Illinois: halve the value kept twice in a row
-        fb = np.where(left & (side == 1), 0.5 * fb, fb)
-        fa = np.where(~left & (side == -1), 0.5 * fa, fa)
-        a, fa = np.where(left, t, a), np.where(left, ft, fa)
-        b, fb = np.where(left, b, t), np.where(left, fb, ft)
-        side = np.where(left, 1, -1)
-        if np.all(ft == 0):
-            break
+        fb = np.where(live & left & (side == 1), 0.5 * fb, fb)
+        fa = np.where(live & ~left & (side == -1), 0.5 * fa, fa)
+        a, fa = np.where(live & left, t, a), np.where(live & left, ft, fa)
+        b, fb = np.where(live & ~left, t, b), np.where(live & ~left, ft, fb)
+        side = np.where(live, np.where(left, 1, -1), side)
+        done |= ok & ((ft == 0) | (np.abs(t - t_prev) <= 4e-16 * np.maximum(1.0, np.abs(t))))
+        t_prev = t
     out = np.where(np.abs(fa) < np.abs(fb), a, b)
     return np.where(ok, out, 0.5 * (a + b))
 
