@@ -861,10 +861,10 @@ def _mu_move(mu_a, mu_b) -> float:
 
 def _far(mu_a, mu_b) -> bool:
     """Every multiplier of both points at least :data:`FAR_MU` from the unit circle."""
-    mu_a, mu_b = np.asarray(mu_a, complex), np.asarray(mu_b, complex)
-    if mu_a.size != mu_b.size or not mu_a.size or not (np.isfinite(mu_a).all() and np.isfinite(mu_b).all()):
+    if mu_a is None or mu_b is None or len(mu_a) != len(mu_b) or not len(mu_a):
         return False
-    return bool(min(np.abs(np.abs(mu_a) - 1.0).min(), np.abs(np.abs(mu_b) - 1.0).min()) >= FAR_MU)
+    d = np.abs(np.abs(np.concatenate((mu_a, mu_b))) - 1.0)      # (once per step: kept cheap)
+    return bool(np.isfinite(d).all() and d.min() >= FAR_MU)
 
 
 def _allowed(a: complex, b: complex, tol: float) -> float:
