@@ -26,7 +26,7 @@ def call(F: ca.Function, args, buffers: dict | None = None) -> list[np.ndarray]:
     ``buffers``: the caller's dict for ``F`` alone, where the buffer, the
     sizes and the input arrays (bound to the buffer once, the arguments copied
     in) are kept per thread (a buffer is not shared between threads)."""
-    key = threading.get_ident()
+    key = _get_ident()
     ent = None if buffers is None else buffers.get(key)
     if ent is None:
         buf, run = F.buffer()
@@ -34,30 +34,34 @@ def call(F: ca.Function, args, buffers: dict | None = None) -> list[np.ndarray]:
         ins = [np.empty((c, r)) for r, c in size_in]
         for i, a in enumerate(ins):
             buf.set_arg(i, memoryview(a))
-        ent = (buf, run, size_in, [F.size_out(i) for i in range(F.n_out())], ins)
+        spec = [(r, c, r * c, a) for (r, c), a in zip(size_in, ins)]
+        ent = (buf, run, spec, [(c, r) for r, c in (F.size_out(i) for i in range(F.n_out()))])
         if buffers is not None:
             buffers[key] = ent
-    buf, run, size_in, size_out, ins = ent
+    buf, run, spec, shape_out = ent
     for i, a in enumerate(args):
-        r, c = size_in[i]
-        a = np.asarray(a, dtype=float)
+        r, c, rc, dst = spec[i]
+        if type(a) is not np.ndarray or a.dtype != _F64:
+            a = np.asarray(a, dtype=float)
         n = a.size
-        if n == r * c:
+        if n == rc:
             a = a.reshape(c, r) if a.ndim == 1 or c == 1 else a.reshape(r, c).T
         elif n == r:
             a = a.reshape(1, r)                      # broadcast over the columns
         else:
             raise ValueError(f"{F.name()}: input {i} has {a.size} values, expected {r} x {c}")
-        np.copyto(ins[i], a)
+        np.copyto(dst, a)
     outs = []
-    for i, (r, c) in enumerate(size_out):
-        o = np.empty((c, r))
-        outs.append(o)
+    for i, sh in enumerate(shape_out):
+        o = np.empty(sh)
         _set_res(buf, i, memoryview(o))
+        outs.append(o.T)
     run()
-    return [o.T for o in outs]
+    return outs
 
 
+_get_ident = threading.get_ident
+_F64 = np.dtype(float)
 _set_res = ca._casadi.FunctionBuffer_set_res
 
 
