@@ -66,8 +66,7 @@ def test_resonance_folds_against_exact_flow(resonance):
     for sp in folds:
         assert abs(sp.multiplier - 1) < 1e-6
         assert sp.converged
-        # the reported error bounds the true one (2026-12-24, 70 points: 4.5e-11 and 7.1e-11 against
-        # 1.0e-10 and 1.8e-10)
+        # the reported error bounds the true one
         w = min(want, key=lambda v: abs(v - sp.value))
         assert abs(sp.value - w) <= sp.error, (sp.value, w, sp.error)
 
@@ -265,34 +264,40 @@ def test_closed_loop_and_its_folds():
 # ---------------------------------------------------------------------------
 # statuses, inputs, settings
 # ---------------------------------------------------------------------------
-def test_multiplier_move_limit_grows_with_the_distance_to_the_unit_circle():
-    """Step control (docs/continuation.md): within FAR_MU of the circle the old
-    limit exactly; far from it a rotation may move its chord up to (d_a + d_b) / 2,
-    a radial move keeps max_dmu, and a chord long enough to reach the circle and
-    come back is still refused."""
-    from casgear.orbits import engine as E
+def _ns_bubble(l0):
+    """``x'' + 2 zeta(l) x' + (3 + 6 l) x = cos tau`` (base period 2 pi): the complex
+    pair's modulus is ``exp(-2 pi zeta(l))``, ``zeta = z0 - c exp(-((l - l0)/0.012)^2)``
+    with ``z0 = ln 2 / (2 pi)`` (modulus 1/2, 0.5 from the unit circle) and ``c`` so
+    that the modulus peaks at 3: the pair leaves the circle of radius 1/2, crosses
+    ``|mu| = 1`` at ``l0 -+ 0.012 sqrt(ln(c / z0))`` (two Neimark-Sacker points, exact)
+    and comes back, rotating with ``k(l)`` (review F4, 2026-12-24)."""
+    T = 2 * math.pi
+    z0, zmin = math.log(2.0) / T, -math.log(3.0) / T
+    c = z0 - zmin
+    x = ca.SX.sym("x", 2)
+    p = ca.SX.sym("p", 1)
+    t = ca.SX.sym("tau")
+    zeta = z0 - c * ca.exp(-((p[0] - l0) / 0.012) ** 2)
+    rhs = ca.vertcat(x[1], -2 * zeta * x[1] - (3.0 + 6.0 * p[0]) * x[0] + ca.cos(t))
+    s = System.from_ode("nsbump", x, rhs, p=p, tau=t, states=("x", "v"), params=("lam",), defaults=[0.0],
+                        period=T)
+    w = 0.012 * math.sqrt(math.log(c / z0))
+    return s, (l0 - w, l0 + w)
 
-    tol = 0.2
-    rot = lambda r, phi: np.array([r * np.exp(1j * phi), r * np.exp(-1j * phi)])  # noqa: E731
-    # near: a multiplier 0.1 from the circle at one end -> the old share, bit for bit
-    a, b = np.array([0.9 + 0j, 0.3 + 0j]), np.array([0.95 + 0j, 0.3 + 0j])
-    assert E._move_share(a, b, tol) == E._mu_move(a, b) / tol
-    a, b = rot(0.6, 1.0), rot(0.85, 1.5)
-    assert E._move_share(a, b, tol) == E._mu_move(a, b) / tol
-    # far: a complex pair of modulus 0.6 rotating by 0.5 rad (chord 2 0.6 sin 0.25 = 0.297)
-    a, b = rot(0.6, 1.0), rot(0.6, 1.5)
-    chord = 2 * 0.6 * math.sin(0.25)
-    assert E._mu_move(a, b) / tol == pytest.approx(chord / tol)               # 1.48: rejected before
-    assert E._move_share(a, b, tol) == pytest.approx(chord / 0.4, rel=1e-12)   # (0.4 + 0.4) / 2
-    assert not E._wide_move(a, b, tol)
-    # far, real: the chord is the radial move, whose limit stays max_dmu
-    a, b = np.array([0.5 + 0j, 0.1 + 0j]), np.array([0.75 + 0j, 0.1 + 0j])
-    assert E._move_share(a, b, tol) == pytest.approx(0.25 / tol, rel=1e-12)
-    assert E._wide_move(a, b, tol)
-    # far, but a chord of 0.51 at 0.25 from the circle: it could reach it and come back
-    a, b = rot(0.75, 0.3), rot(0.75, 1.0)
-    assert E._move_share(a, b, tol) == pytest.approx(2 * 0.75 * math.sin(0.35) / 0.25, rel=1e-12)
-    assert E._move_share(a, b, tol) > 1 and E._wide_move(a, b, tol)
+
+def test_a_narrow_neimark_sacker_bubble_far_from_the_circle_is_not_stepped_over():
+    """A pair 0.5 from the unit circle at both ends of a step may still have been
+    outside it in between: the multiplier-move limit does not grow with the
+    distance to the circle (a rule that let the chord reach half the two distances
+    stepped 0.58 -> 0.70 over this bubble, docs/continuation.md, "Step control")."""
+    s, want = _ns_bubble(0.66)
+    o = find_orbit(s, estimate_accuracy=False)
+    br = continuation(o, "lam", (0.0, 1.2), ds=0.02)
+    ns = sorted(br.special("neimark-sacker"), key=lambda sp: sp.value)
+    assert len(ns) == 2, [sp.value for sp in ns]
+    # measured (shooting, default integrator): 1.1e-9 and 1.2e-9 from exact, errors 3.8e-9 and 5.2e-9
+    for sp, w in zip(ns, want):
+        assert abs(sp.value - w) <= sp.error, (sp.value, w, sp.error)
 
 
 def test_settings_validated():

@@ -36,11 +36,6 @@ NEAR_CAP_MIN = 0.005
 #: The next step's share of the angle and multiplier-move limits, extrapolated
 #: linearly from the accepted step's (:func:`run_direction`).
 MOVE_TARGET = 0.8
-#: Multipliers all at least this far from the unit circle (at both ends of a step): their
-#: moves are limited by their distance to it, not by ``max_dmu`` (:func:`_move_share`).
-FAR_MU = 0.2
-#: The longest path of a multiplier over one step, in chords (:func:`_allowed`).
-PATH_CHORD = 2.0
 
 
 class Point:
@@ -859,64 +854,17 @@ def _mu_move(mu_a, mu_b) -> float:
     return out
 
 
-def _far(mu_a, mu_b) -> bool:
-    """Every multiplier of both points at least :data:`FAR_MU` from the unit circle."""
-    if mu_a is None or mu_b is None or len(mu_a) != len(mu_b) or not len(mu_a):
-        return False
-    d = np.abs(np.abs(np.concatenate((mu_a, mu_b))) - 1.0)      # (once per step: kept cheap)
-    return bool(np.isfinite(d).all() and d.min() >= FAR_MU)
-
-
-def _allowed(a: complex, b: complex, tol: float) -> float:
-    """The chord ``|b - a|`` a multiplier may move over one step far from
-    the unit circle: ``max(tol, (d_a + d_b) / PATH_CHORD)``, ``d`` the
-    distances ``||mu| - 1|`` at the ends.  Crossing the circle and coming
-    back takes a path of at least ``d_a + d_b``; the path is taken to be at
-    most :data:`PATH_CHORD` times the chord."""
-    return max(tol, (abs(abs(a) - 1.0) + abs(abs(b) - 1.0)) / PATH_CHORD)
-
-
-def _move_share(mu_a, mu_b, tol: float) -> float:
-    """The step's multiplier move as a share of its limit (> 1: too far).
-
-    Where some multiplier of either point lies within :data:`FAR_MU` of the
-    unit circle: :func:`_mu_move` over ``tol`` (``max_dmu`` times the base
-    periods), as before.  Where all lie farther, per matched multiplier
-    (``|mu|`` in [1/2, 2] at either point) the larger of its radial move
-    ``||b| - |a||`` over ``tol`` (towards the circle or away from it: as
-    before) and its chord over :func:`_allowed`: a multiplier that rotates
-    (a lightly damped forced oscillator's complex pair, whose modulus
-    Liouville's formula fixes) cannot cross the circle in a step shorter
-    than its distance to it (docs/continuation.md, "Step control").  A real
-    multiplier's chord is its radial move: its limit is the old one."""
-    if not _far(mu_a, mu_b):
-        return _mu_move(mu_a, mu_b) / tol
-    mu_a, mu_b = np.asarray(mu_a, complex), np.asarray(mu_b, complex)
-    out = 0.0
-    for i, j in _match(mu_a, mu_b):
-        a, b = mu_a[i], mu_b[j]
-        if 0.5 <= abs(a) <= 2.0 or 0.5 <= abs(b) <= 2.0:
-            c = float(abs(a - b))
-            out = max(out, abs(abs(b) - abs(a)) / tol, c / _allowed(a, b, tol))
-    return out
-
-
 def _wide_move(mu_a, mu_b, tol: float) -> bool:
     """Whether a matched multiplier moves by more than ``tol`` where it may
     have crossed the unit circle on the way: near it at either end (``|mu|``
     in [1/2, 2]) or from one side of the imaginary axis to the other (+4 to
-    -2 passes the circle twice, or goes round it).  Where every multiplier of
-    both points lies at least :data:`FAR_MU` from the circle, the radial move
-    by more than ``tol`` or the chord by more than :func:`_allowed` (as the
-    step control, :func:`_move_share`)."""
+    -2 passes the circle twice, or goes round it)."""
     mu_a, mu_b = np.asarray(mu_a, complex), np.asarray(mu_b, complex)
     if mu_a.size != mu_b.size or not (np.isfinite(mu_a).all() and np.isfinite(mu_b).all()):
         return False
-    far = _far(mu_a, mu_b)
     for i, j in _match(mu_a, mu_b):
         a, b = mu_a[i], mu_b[j]
-        wide = (abs(abs(b) - abs(a)) > tol or abs(a - b) > _allowed(a, b, tol)) if far else abs(a - b) > tol
-        if wide and (min(abs(a), abs(b)) <= 2.0 or a.real * b.real < 0):
+        if abs(a - b) > tol and (min(abs(a), abs(b)) <= 2.0 or a.real * b.real < 0):
             return True
     return False
 
@@ -1028,24 +976,19 @@ def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store,
         # multipliers) is accepted
         turned, last_bad = 0, None
         while n_done < st.max_steps:
-            edge, bad, retry = None, None, 0.5
+            edge, bad = None, None
             try:
                 new = eng.step_from(cur, ds_)
                 cosang = eng.dot(cur.tx, cur.tl, new.tx, new.tl)
                 ang = math.acos(max(-1.0, min(1.0, cosang)))
                 dmu = _mu_move(cur.mut, new.mut)
                 # a k-period map's multipliers are products of k factors: their moves
-                # (and a non-smooth map's jumps) scale with k; far from the unit circle a
-                # move is limited by the distance to it (_move_share)
-                bad = max(ang / st.max_angle, _move_share(cur.mut, new.mut, st.max_dmu * eng.m.periods))
+                # (and a non-smooth map's jumps) scale with k
+                bad = max(ang / st.max_angle, dmu / (st.max_dmu * eng.m.periods))
                 if bad > 1 and ds_ > st.ds_min * 1.0001 and turned < 3 and \
                         (last_bad is None or bad < 0.9 * last_bad):
                     turned += 1
                     last_bad = bad
-                    if _far(cur.mut, new.mut):
-                        # far from the unit circle the retry is aimed at MOVE_TARGET of the
-                        # limits (they grow with the step), not at half the step
-                        retry = MOVE_TARGET / bad
                     raise _Turned(f"tangent turned by {math.degrees(ang):.1f} deg, a multiplier moved by {dmu:.3g}")
                 if ds_ > st.ds_min * 1.0001 and eng.m.contact_changes(cur.key, new.key) > 1:
                     # two excursions of one variable and level born (or gone) in one step: the
@@ -1074,7 +1017,7 @@ def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store,
                             edge = None
                 if edge is None:
                     if ds_ > st.ds_min * 1.0001:
-                        ds_ = max(retry * ds_, st.ds_min)
+                        ds_ = max(0.5 * ds_, st.ds_min)
                         continue
                     leapt = _leap(eng, cur, st) if eng.m.leap_kinks else None
                     if leapt is None:

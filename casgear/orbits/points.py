@@ -69,10 +69,7 @@ class ContinuationSettings:
         times the orbit's number of base periods, so that two crossings close
         together (a period doubling and its reverse) are not stepped over; as
         for the angle, three rejections in a row accept the step (a
-        non-smooth map's multipliers jump).  Where every multiplier of both
-        points lies at least 0.2 from the unit circle only the radial move
-        is held to it; the move along the chord may reach half the two
-        distances to the circle (docs/continuation.md, "Step control").
+        non-smooth map's multipliers jump).
     scan : int, optional
         Interior points at which a step is sampled before the search for
         special points when a multiplier is near the unit circle (within
