@@ -63,3 +63,20 @@ def test_event_search_stops_at_an_exact_zero_and_at_round_off():
     assert out[0] == r1
     assert abs(out[1] - r2) <= 2 * 1e-15 / 1e-2
     assert calls["n"] <= 40, calls["n"]
+
+
+@pytest.mark.parametrize("g,root", [
+    (lambda t: np.expm1(40.0 * (t - 0.1)), 0.1),      # |g(0)| / |g(1)| = 4e-18: the trials stall at t = 0
+    (lambda t: 1e-16 - t ** 2, 1e-8),                  # an end 1e-16 above a tangency (a near grazing)
+    (lambda t: 1e-17 - t ** 2, np.sqrt(1e-17)),
+])
+def test_event_search_does_not_stop_on_a_wide_bracket(g, root):
+    """coll_signature._locate: where regula falsi's trials stall at one end of a
+    wide bracket (the kept end's value many orders below the other's), the search
+    goes on by bisection and stops only at an exact zero or a bracket one rounding
+    wide (review F6: a stop at the stalled trial returned 4e-16 for the root 0.1,
+    and 1e-16 - t^2 off by 1e-8).  Bound: the width tolerance, 4e-16 max(1, |t|)."""
+    from casgear.orbits.coll_signature import _locate
+
+    out = _locate(lambda t: g(np.asarray(t, dtype=float)), np.array([0.0]), np.array([1.0]))
+    assert abs(out[0] - root) <= 4e-16, (out[0], root)

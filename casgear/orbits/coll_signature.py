@@ -344,26 +344,40 @@ def _locate(g: Callable[[np.ndarray], np.ndarray], a: np.ndarray, b: np.ndarray,
     vectorised call per step): Illinois regula falsi, which keeps a bracket
     and converges superlinearly; a bracket without a sign change is bisected
     (towards one of its ends) and the midpoint of what is left of it is
-    returned.  A bracket is done (and left as it is) when it is
-    one rounding wide, when ``g`` is exactly 0 at the trial, or when the
-    trial no longer moves (by one rounding): near the root ``g`` is at its
-    round-off and the kept end's halved value moves the trial by nothing
-    (before, such a bracket, or one at an exact zero, ran all 60 iterations:
-    ~9 ms of a dead-zone step across a grazing)."""
+    returned.  A bracket is done (and left as it is) when it is one
+    rounding wide or when ``g`` is exactly 0 at the trial (before, a bracket
+    at an exact zero ran all 60 iterations: ~9 ms of a dead-zone step across
+    a grazing).  A trial that would not shrink the bracket (within one
+    rounding of an end, or of the last trial: the kept end's value is many
+    orders below the other's, or ``g`` is at its round-off) is replaced by
+    the bracket's midpoint: Illinois's halvings alone would take ~50 steps
+    there, and a stop there could leave a wide bracket (review F6:
+    ``expm1(40 (t - 0.1))`` on [0, 1] stopped at 4e-16)."""
     a, b = np.asarray(a, dtype=float).copy(), np.asarray(b, dtype=float).copy()
     fa, fb = g(a), g(b)
     ok = fa * fb <= 0
     side = np.zeros(a.size, dtype=int)
     done = np.zeros(a.size, dtype=bool)
     t_prev = np.full(a.size, np.nan)
+    stalls = np.zeros(a.size, dtype=int)
     for _ in range(iters):
         width = b - a
         done |= width <= 4e-16 * np.maximum(1.0, np.abs(a))
         if np.all(done):
             break
         denom = fb - fa
-        t = np.where(ok & (denom != 0), b - fb * width / np.where(denom != 0, denom, 1.0), 0.5 * (a + b))
+        mid = 0.5 * (a + b)
+        t = np.where(ok & (denom != 0), b - fb * width / np.where(denom != 0, denom, 1.0), mid)
         t = np.clip(t, a, b)
+        r = 4e-16 * np.maximum(1.0, np.abs(t))
+        at_a, at_b = t - a <= r, b - t <= r
+        stuck = ok & ~done & (at_a | at_b | (np.abs(t - t_prev) <= r))
+        # the first stall: the root within half the width tolerance of that end (then the
+        # bracket is done)?  later ones: the midpoint
+        tol_a = 2e-16 * np.maximum(1.0, np.abs(a))
+        nudge = np.where(at_b & ~at_a, b - tol_a, a + tol_a)
+        t = np.where(stuck, np.where(stalls == 0, nudge, mid), t)
+        stalls = stalls + stuck
         ft = g(t)
         live = ~done
         left = fa * ft > 0           # root in [t, b]
@@ -373,7 +387,7 @@ def _locate(g: Callable[[np.ndarray], np.ndarray], a: np.ndarray, b: np.ndarray,
         a, fa = np.where(live & left, t, a), np.where(live & left, ft, fa)
         b, fb = np.where(live & ~left, t, b), np.where(live & ~left, ft, fb)
         side = np.where(live, np.where(left, 1, -1), side)
-        done |= ok & ((ft == 0) | (np.abs(t - t_prev) <= 4e-16 * np.maximum(1.0, np.abs(t))))
+        done |= ok & (ft == 0)
         t_prev = t
     out = np.where(np.abs(fa) < np.abs(fb), a, b)
     return np.where(ok, out, 0.5 * (a + b))
