@@ -201,6 +201,10 @@ def test_grazing_of_no_impact_orbit(dzsys, method, tol):
     closed = (1 - W) ** 2 + 4 * q["zeta"] ** 2 * W - (q["F_a"] / q["F_m"]) ** 2
     assert abs(sp.value - g["omegas"][0]) <= tol * g["omegas"][0], (sp.value, g["omegas"][0])
     assert abs(closed) < 1e3 * tol
+    # the reported error bounds the true one: shooting's includes the map's discretisation (the test
+    # on the map at twice the steps; measured 2.7e-10 against 6.0e-10; before, the bracket alone:
+    # 6e-14), collocation's the corrector's tolerance (1.2e-14 against 1.5e-11)
+    assert abs(sp.value - g["omegas"][0]) <= sp.error, (sp.value, g["omegas"][0], sp.error, sp.info)
     assert sp.event == "contact-loss" and sp.flank == "drive" and sp.appears == "decreasing"
 
 

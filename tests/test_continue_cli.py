@@ -42,6 +42,13 @@ def test_continue_writes_tables_figure_and_prints_special_points(tmp_path, capsy
     assert meta["continuation"]["param"] == "omega" and meta["continuation"]["method"] == "shooting"
     sp, _ = read_table(out / "special_points.parquet")
     assert {"grazing", "fold"} <= set(sp["kind"])
+    # every reported error bounds the distance to the ODE's value (the references, good to ~5e-9): the
+    # map's discretisation is in it (measured: grazing 2.1e-7 off, error 4.6e-7; folds 6.7e-8 / 7.3e-8,
+    # errors 1.3e-7 / 1.4e-7; before 2026-12-24 the grazing's error was its bracket's alone)
+    refs = {"grazing": (REF_GRAZING,), "fold": REF_FOLDS}
+    for kind, v, e in zip(sp["kind"], sp["value"], sp["error"]):
+        r = min(refs[kind], key=lambda r_: abs(r_ - v))
+        assert abs(v - r) + 5e-9 <= e, (kind, v, r, e)
     s = json.loads((out / "continuation.json").read_text())
     assert s["branches"][0]["label"] == "P1" and s["branches"][0]["status"] == "ok"
     assert s["provenance"]["model"].startswith("planetary")

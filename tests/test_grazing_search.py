@@ -43,6 +43,12 @@ class _Search:
         self.st = ContinuationSettings()
         self.reach, self.fail, self.trials = reach, fail, 0
 
+    _reported = Engine._reported
+
+    @staticmethod
+    def _graze_discretisation(pt, psi, f, slope):
+        return float("nan")           # a branch written out by hand: no discretisation
+
     @staticmethod
     def dot(tx1, tl1, tx2, tl2):
         return float(tx1 @ tx2 + tl1 * tl2)

@@ -51,10 +51,12 @@ Conventions
   ==================  ==============================================  ==========================
 
   ``SpecialPoint.value`` is the parameter at the localised point and
-  ``SpecialPoint.error`` the width of the last bracket in the parameter (an
-  estimate of the localisation error; for a fold the parameter is
-  stationary there, so its error is much smaller than the bracket in
-  arclength suggests).  Multipliers are matched between consecutive points
+  ``SpecialPoint.error`` the width of the last bracket in the parameter
+  (``info["bracket"]``: the localisation's error; for a fold the parameter
+  is stationary there, so its error is much smaller than the bracket in
+  arclength suggests) plus, for folds, multiplier crossings and grazings,
+  the discretisation's share and the corrector's tolerance
+  (docs/continuation.md, "Error of a special point").  Multipliers are matched between consecutive points
   by proximity; crossings of several equal multipliers (the identical
   planets of a symmetric gear set) are one special point with
   ``multiplicity`` > 1.

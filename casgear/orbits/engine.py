@@ -387,7 +387,7 @@ class Engine:
         gr = self.grazings(a, b, sigma_b)
         scale = max(1.0, abs(a.lam))
         near = [g for g in gr if getattr(g, "_pt", None) is not None and g._pt.key in (a.key, b.key)
-                and g.converged and g.error <= 1e-9 * scale]
+                and g.converged and g.info.get("bracket", g.error) <= 1e-9 * scale]   # the localisation's own
         cut = self._cut_beside(a, b, sigma_b, min(near, key=lambda g_: g_.s)) if near else None
         if cut is None:
             cut = self._bisect_signature(a, b, sigma_b)
@@ -548,7 +548,7 @@ class Engine:
         disc = self._discretisation(pt, kind if not use_det else "det", c, slope)
         sp = SpecialPoint(kind=kind, value=pt.lam, orbit=pt.orbit, multiplier=complex(c), angle=float(abs(np.angle(c))),
                           multiplicity=int(cross["n"]) if cross else 1,
-                          error=err + (disc + self.st.tol * max(1.0, abs(pt.lam)) if np.isfinite(disc) else 0.0),
+                          error=self._reported(err, disc, pt.lam),
                           converged=conv,
                           info={"test": "t_param" if kind == "fold" else ("bordered determinant" if use_det else
                                                                           "|mu| - 1"),
@@ -600,6 +600,35 @@ class Engine:
             return 2.0 * abs((abs(c2) - 1.0) - (abs(c) - 1.0)) / abs(slope)
         except (ConvergenceError, np.linalg.LinAlgError, ValueError, InputError):
             return float("nan")
+
+    def _graze_discretisation(self, pt: Point, psi, f: float, slope: float) -> float:
+        """A grazing's error from the discretisation, as :meth:`_discretisation`
+        for a multiplier crossing: the located (or last valid) orbit ``pt``
+        solved again by ``refined()`` at the same parameter, its grazing test
+        ``psi`` there against ``f`` here, ``2 |psi' - psi| / |dpsi/dlam|``.
+        NaN when the refined solve fails, the test is not defined on the
+        refined orbit or the slope is unknown."""
+        if not (np.isfinite(slope) and slope != 0 and f is not None and np.isfinite(f)):
+            return float("nan")
+        try:
+            m2 = self.m.refined()
+            ctx2, w2 = m2.transfer(pt.orbit)
+            out = newton(m2, ctx2, w2, pt.lam, tol=self.st.tol, max_iter=self.st.max_iter, line_search=False)
+            if not out.ok:
+                return float("nan")
+            f2 = psi(Point(m2, out.ctx, out.w, pt.lam, out.lin, 0))
+        except (ConvergenceError, np.linalg.LinAlgError, ValueError, InputError, KeyError, IndexError):
+            return float("nan")
+        if f2 is None or not np.isfinite(f2):
+            return float("nan")
+        return 2.0 * abs(float(f2) - float(f)) / abs(slope)
+
+    def _reported(self, err: float, disc: float, lam: float) -> float:
+        """A special point's error: the localisation's (bracket, secant
+        distance) plus, where the discretisation's is known, that and the
+        corrector's tolerance relative to the parameter (the located orbit
+        is a solution to it)."""
+        return err + (disc + self.st.tol * max(1.0, abs(lam)) if np.isfinite(disc) else 0.0)
 
     def _illinois(self, a, b, s0, f0, s1, f1, psi, kind):
         """Illinois (modified regula falsi) on ``psi(trial(sigma))``."""
@@ -697,10 +726,13 @@ class Engine:
             return None
         pt, err, conv, trials = best
         exc, other = (b, a) if test.exists_at is b else (a, b)
-        sp = SpecialPoint(kind=Kind.GRAZING, value=pt.lam, orbit=pt.orbit, error=err, converged=conv, mesh=test.mesh,
-                          meshes=test.meshes, flank=test.flank, event=test.event,
+        slope = (fb - fa) / (b.lam - a.lam) if b.lam != a.lam else float("nan")
+        disc = self._graze_discretisation(pt, test.psi, psi(pt), slope)
+        sp = SpecialPoint(kind=Kind.GRAZING, value=pt.lam, orbit=pt.orbit, error=self._reported(err, disc, pt.lam),
+                          converged=conv, mesh=test.mesh, meshes=test.meshes, flank=test.flank, event=test.event,
                           appears="increasing" if exc.lam > other.lam else "decreasing",
-                          info={"test": test.test, "trials": trials})
+                          info={"test": test.test, "trials": trials, "bracket": float(err),
+                                "discretisation": float(disc)})
         sp._pt = pt
         sp.s = float(self.dot(a.tx, a.tl, pt.x0 - a.x0, pt.lam - a.lam))
         return sp
@@ -811,12 +843,21 @@ class Engine:
         if not conv:
             lam_g = min(max(lam_g, min(a.lam, b.lam)), max(a.lam, b.lam))
             err = max(abs(lam_g - cur.lam), abs((s_out - s_in) * dlds(cur)))
+        # the discretisation's share: the last valid trial's depth on the refined method, over
+        # the depth's slope (the secant of the last two valid trials)
+        disc = float("nan")
+        if len(hist) >= 2 and hist[-1][3] != hist[-2][3] and hist[-1][1] != hist[-2][1]:
+            disc = self._graze_discretisation(cur, test.psi, hist[-1][1],
+                                              (hist[-1][1] - hist[-2][1]) / (hist[-1][3] - hist[-2][3]))
+        loc_err = err
+        err = self._reported(err, disc, lam_g)
         sp = SpecialPoint(kind=Kind.GRAZING, value=float(lam_g), orbit=cur.orbit, error=err,
                           converged=conv, mesh=test.mesh, meshes=test.meshes, flank=test.flank, event=test.event,
                           appears="increasing" if side.lam > other.lam else "decreasing",
                           info={"test": test.test, "trials": trials, "depth": float(hist[-1][1]),
                                 "duration": float(hist[-1][2]), "distance": float(abs(lam_g - cur.lam)),
-                                "round_off": bool(noise), "bracketed": bracketed})
+                                "round_off": bool(noise), "bracketed": bracketed, "bracket": float(loc_err),
+                                "discretisation": float(disc)})
         sp._pt = cur
         sp.s = float(self.dot(a.tx, a.tl, cur.x0 - a.x0, cur.lam - a.lam))
         return sp

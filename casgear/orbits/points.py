@@ -178,8 +178,9 @@ class SpecialPoint:
         equal planet-mode multipliers cross at one parameter value).
     error : float
         An estimate of ``|value - exact|`` (docs/continuation.md, "Error of a
-        special point"): the localisation's bracket and, where estimated,
-        the discretisation's share.
+        special point"): the localisation's bracket and, where estimated
+        (folds, multiplier crossings, grazings), the discretisation's share
+        and the corrector's tolerance.
     converged : bool
         The localisation met its tolerance.
     mesh : str or None
