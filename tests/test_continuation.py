@@ -78,7 +78,7 @@ def test_resonance_grazings_against_closed_form(resonance):
     assert [round(sp.value, 6) for sp in gr] == [round(w, 6) for w in want]
     for sp, w in zip(gr, want):
         assert abs(sp.value - w) <= 1e-10 * w, (sp.value, w)   # measured: 7e-14, 1.4e-14
-        assert abs(sp.value - w) <= sp.error, (sp.value, w, sp.error)   # 5.5e-14 / 6.4e-15 within 7e-13 / 2.6e-13
+        assert abs(sp.value - w) <= sp.error, (sp.value, w, sp.error)   # 5.5e-14 / 6.4e-15 within 1.0e-11 / 1.2e-11
         assert sp.mesh == "x" and sp.flank == "drive" and sp.event == "contact-loss"
     # below the low grazing the contact loss exists for increasing Omega, above the high one for decreasing
     assert [sp.appears for sp in gr] == ["increasing", "decreasing"]
