@@ -66,6 +66,9 @@ def test_resonance_folds_against_exact_flow(resonance):
     for sp in folds:
         assert abs(sp.multiplier - 1) < 1e-6
         assert sp.converged
+        # the reported error bounds the true one
+        w = min(want, key=lambda v: abs(v - sp.value))
+        assert abs(sp.value - w) <= sp.error, (sp.value, w, sp.error)
 
 
 def test_resonance_grazings_against_closed_form(resonance):
@@ -75,6 +78,7 @@ def test_resonance_grazings_against_closed_form(resonance):
     assert [round(sp.value, 6) for sp in gr] == [round(w, 6) for w in want]
     for sp, w in zip(gr, want):
         assert abs(sp.value - w) <= 1e-10 * w, (sp.value, w)   # measured: 7e-14, 1.4e-14
+        assert abs(sp.value - w) <= sp.error, (sp.value, w, sp.error)   # 5.5e-14 / 6.4e-15 within 1.0e-11 / 1.2e-11
         assert sp.mesh == "x" and sp.flank == "drive" and sp.event == "contact-loss"
     # below the low grazing the contact loss exists for increasing Omega, above the high one for decreasing
     assert [sp.appears for sp in gr] == ["increasing", "decreasing"]
@@ -197,6 +201,10 @@ def test_grazing_of_no_impact_orbit(dzsys, method, tol):
     closed = (1 - W) ** 2 + 4 * q["zeta"] ** 2 * W - (q["F_a"] / q["F_m"]) ** 2
     assert abs(sp.value - g["omegas"][0]) <= tol * g["omegas"][0], (sp.value, g["omegas"][0])
     assert abs(closed) < 1e3 * tol
+    # the reported error bounds the true one: shooting's includes the map's discretisation (the test
+    # on the map at twice the steps; measured 2.7e-10 against 6.0e-10; before, the bracket alone:
+    # 6e-14), collocation's the corrector's tolerance (1.2e-14 against 1.5e-11)
+    assert abs(sp.value - g["omegas"][0]) <= sp.error, (sp.value, g["omegas"][0], sp.error, sp.info)
     assert sp.event == "contact-loss" and sp.flank == "drive" and sp.appears == "decreasing"
 
 
@@ -260,6 +268,42 @@ def test_closed_loop_and_its_folds():
 # ---------------------------------------------------------------------------
 # statuses, inputs, settings
 # ---------------------------------------------------------------------------
+def _ns_bubble(l0):
+    """``x'' + 2 zeta(l) x' + (3 + 6 l) x = cos tau`` (base period 2 pi): the complex
+    pair's modulus is ``exp(-2 pi zeta(l))``, ``zeta = z0 - c exp(-((l - l0)/0.012)^2)``
+    with ``z0 = ln 2 / (2 pi)`` (modulus 1/2, 0.5 from the unit circle) and ``c`` so
+    that the modulus peaks at 3: the pair leaves the circle of radius 1/2, crosses
+    ``|mu| = 1`` at ``l0 -+ 0.012 sqrt(ln(c / z0))`` (two Neimark-Sacker points, exact)
+    and comes back, rotating with ``k(l)`` (review F4, 2026-12-24)."""
+    T = 2 * math.pi
+    z0, zmin = math.log(2.0) / T, -math.log(3.0) / T
+    c = z0 - zmin
+    x = ca.SX.sym("x", 2)
+    p = ca.SX.sym("p", 1)
+    t = ca.SX.sym("tau")
+    zeta = z0 - c * ca.exp(-((p[0] - l0) / 0.012) ** 2)
+    rhs = ca.vertcat(x[1], -2 * zeta * x[1] - (3.0 + 6.0 * p[0]) * x[0] + ca.cos(t))
+    s = System.from_ode("nsbump", x, rhs, p=p, tau=t, states=("x", "v"), params=("lam",), defaults=[0.0],
+                        period=T)
+    w = 0.012 * math.sqrt(math.log(c / z0))
+    return s, (l0 - w, l0 + w)
+
+
+def test_a_narrow_neimark_sacker_bubble_far_from_the_circle_is_not_stepped_over():
+    """A pair 0.5 from the unit circle at both ends of a step may still have been
+    outside it in between: the multiplier-move limit does not grow with the
+    distance to the circle (a rule that let the chord reach half the two distances
+    stepped 0.58 -> 0.70 over this bubble, docs/continuation.md, "Step control")."""
+    s, want = _ns_bubble(0.66)
+    o = find_orbit(s, estimate_accuracy=False)
+    br = continuation(o, "lam", (0.0, 1.2), ds=0.02)
+    ns = sorted(br.special("neimark-sacker"), key=lambda sp: sp.value)
+    assert len(ns) == 2, [sp.value for sp in ns]
+    # measured (shooting, default integrator): 1.1e-9 and 1.2e-9 from exact, errors 3.8e-9 and 5.2e-9
+    for sp, w in zip(ns, want):
+        assert abs(sp.value - w) <= sp.error, (sp.value, w, sp.error)
+
+
 def test_settings_validated():
     with pytest.raises(InputError, match="ds"):
         ContinuationSettings(ds=-1)
