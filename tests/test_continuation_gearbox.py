@@ -185,6 +185,10 @@ def test_two_excursions_born_close_together_are_both_localised(health):
     assert len(vals[0.5]) == len(vals[0.01]) == 2, vals
     assert np.allclose(vals[0.5], [0.6622644, 0.6672810], atol=2e-7), vals
     assert np.allclose(vals[0.5], vals[0.01], atol=1e-9), vals
+    # the meshes that graze together are listed in the system's order (sp1, sp2, sp3), whichever
+    # was found first (the report printed "sp2,sp1,sp3" for the same set)
+    for sp in br.special("grazing"):
+        assert len(sp.meshes) == 3 and sp.meshes == ("sp1", "sp2", "sp3"), sp.meshes
 
 
 def test_contact_changes_counts_excursions_per_mesh_and_level():

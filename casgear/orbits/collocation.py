@@ -729,7 +729,7 @@ class CollocationMethod(OrbitMethod):
                 ref["t0"] = self._exc_times(pt.ctx, pt.w, e)[0]
 
         names = DeadZones.of(self.system).names
-        return GrazingTest(psi=depth, two_sided=False, mesh=names[var0], meshes=tuple(names[v] for v in exc["vars"]),
+        return GrazingTest(psi=depth, two_sided=False, mesh=names[var0], meshes=tuple(names[v] for v in sorted(exc["vars"])),
                            flank="drive" if lev > 0 else "back",
                            event=_EXCURSION_EVENT.get((lev, outside, inside), f"{outside}->{inside}"), side=side,
                            duration=duration, duration_rate=duration_rate, key=(tuple(exc["vars"]), lev),

@@ -184,8 +184,10 @@ class SpecialPoint:
     converged : bool
         The localisation met its tolerance.
     mesh : str or None
-        Grazing: the dead zone (the mesh, e.g. ``"sp1"``); ``meshes`` all
-        that graze together.
+        Grazing: the dead zone (the mesh, e.g. ``"sp1"``) whose depth the
+        localisation followed; ``meshes`` all that graze together, in the
+        system's order of its dead zones (a set: which one was found first
+        does not show).
     flank : {"drive", "back"} or None
         Grazing: the dead-zone edge ``d = +b`` ("drive") or the back flank ``d = -b``.
     event : str or None

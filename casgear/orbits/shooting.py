@@ -1025,7 +1025,7 @@ class ShootingMethod(OrbitMethod):
 
             gb = eb[names[i0]][ext] - lev * bb[i0]
             exists_b = (gb < 0) if ext == 0 else (gb > 0)
-            out.append(GrazingTest(psi=psi, two_sided=True, mesh=names[i0], meshes=tuple(names[i] for i in idx),
+            out.append(GrazingTest(psi=psi, two_sided=True, mesh=names[i0], meshes=tuple(names[i] for i in sorted(idx)),
                                    flank="drive" if lev > 0 else "back", event=_GRAZE_EVENT[test],
                                    exists_at=b if exists_b else a,
                                    test=f"{'min' if ext == 0 else 'max'} d {'-' if lev > 0 else '+'} b "
