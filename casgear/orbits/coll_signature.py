@@ -349,8 +349,10 @@ def _locate(g: Callable[[np.ndarray], np.ndarray], a: np.ndarray, b: np.ndarray,
     at an exact zero ran all 60 iterations: ~9 ms of a dead-zone step across
     a grazing).  A trial that would not shrink the bracket (within one
     rounding of an end, or of the last trial: the kept end's value is many
-    orders below the other's, or ``g`` is at its round-off) is replaced by
-    the bracket's midpoint: Illinois's halvings alone would take ~50 steps
+    orders below the other's, or ``g`` is at its round-off) is replaced, the
+    first time by a trial half the width tolerance from that end (a root
+    there closes the bracket), later by the bracket's midpoint: Illinois's
+    halvings alone would take ~50 steps
     there, and a stop there could leave a wide bracket (review F6:
     ``expm1(40 (t - 0.1))`` on [0, 1] stopped at 4e-16)."""
     a, b = np.asarray(a, dtype=float).copy(), np.asarray(b, dtype=float).copy()
