@@ -584,13 +584,22 @@ def test_quasi_newton_shooting_finds_newtons_orbit_of_the_deadzone_oscillator():
     # the orbit at most its 2-norm residual over the smallest singular value
     bound = 2 * np.sqrt(2) * tol * (1 + np.max(np.abs(n.x0))) / sig
     assert np.max(np.abs(q.x0 - n.x0)) <= bound
-    np.testing.assert_allclose(np.sort_complex(q.multipliers), np.sort_complex(n.multipliers), atol=1e-6)
+    # the multipliers move with x0 at the rate d(mu)/dx0 (measured ~0.07 here: 8e-13 for a distance
+    # 1.2e-11): 1e3 times the distance bound leaves a margin of ~1e4 over that
+    np.testing.assert_allclose(np.sort_complex(q.multipliers), np.sort_complex(n.multipliers), atol=1e3 * bound)
     # quasi-Newton: more (cheap) residuals than Newton's iterations (the count of linearisations is
     # asserted on the two-unknown problem above)
     assert len(q.iterations_history) > len(n.iterations_history) > 2
     ex = dz_oracle.periodic_orbit(n.x0, dict(zeta=0.05, F_m=0.1, F_a=0.6, Omega=0.8, b=1.0))
     assert ex["residual"] < 1e-12
-    assert np.max(np.abs(q.x0 - ex["x0"])) < 1e-6
+    # the RK4 map's own error at 512 steps: fourth order (the events located; measured 8.5e-8, 5.2e-9,
+    # 3.2e-10 at 256 / 512 / 1024 steps), so Richardson from 256 steps, |x_256 - x_512| / 15, with a
+    # factor 2 for the pre-asymptotic ratio (16.4 measured) and the solves' distance bound
+    half = find_orbit(s, x0=ref.x0, integrator=RK4(steps_per_period=256, compiled=False), estimate_accuracy=False,
+                      checks=False)
+    assert half.ok
+    rk4_err = 2 * np.max(np.abs(half.x0 - n.x0)) / 15 + bound
+    assert np.max(np.abs(q.x0 - ex["x0"])) <= rk4_err, (np.max(np.abs(q.x0 - ex["x0"])), rk4_err)
 
 
 def test_shooting_quasi_setting_is_checked_and_recorded():
