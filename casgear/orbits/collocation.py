@@ -376,12 +376,7 @@ class CollocationMethod(OrbitMethod):
             fns = lam_functions(self.system, prob.use_modes, bool(self.settings.compiled))
             dTl = self.dT(prob.p)
             te = ev["te"]
-            at = ev.get("ev_at")
-            if at is not None:
-                Xe, Se, dSe = at
-            else:
-                Xe = ev["X"][prob.first[prob.ev_b], 0, :]
-                Se, dSe = prob.excitation_points(te, prob.ev_b)
+            Xe, Se, dSe = ev["ev_at"]      # the events' states and excitation (Problem._events)
             Ve = -dSe * te[None, :] * (dTl / prob.T) if Se.shape[0] else np.zeros((0, te.size))
             g = fns.mapped("gl", prob.E)(te[None, :], Xe.T, prob.p, Se, self._e, Ve)[0]
             g = np.asarray(g).reshape(prob.dz.n, prob.E)

@@ -582,24 +582,30 @@ class Engine:
         if kind == "det":
             return float("nan")
         try:
-            m2 = self.m.refined()
-            ctx2, w2 = m2.transfer(pt.orbit)
             if kind == "fold":
                 row = self.row(pt)
-                target = float(row[0] @ pt.x0 + row[1] * pt.lam)
-                out = newton(m2, ctx2, w2, pt.lam, tol=self.st.tol, max_iter=self.st.max_iter, row=row,
-                             target=target, line_search=False)
+                _, out = self._refined_solve(pt, row, float(row[0] @ pt.x0 + row[1] * pt.lam))
                 return 2.0 * abs(float(out.lam) - pt.lam) if out.ok else float("nan")
-            out = newton(m2, ctx2, w2, pt.lam, tol=self.st.tol, max_iter=self.st.max_iter, line_search=False)
-            if not out.ok or not (np.isfinite(slope) and slope != 0):
+            _, out = self._refined_solve(pt)
+            if not out.ok:
                 return float("nan")
             mu2 = np.asarray(out.lin.multipliers(), dtype=complex)
             if self.m.autonomous and mu2.size > 1:
                 mu2 = np.delete(mu2, int(np.argmin(np.abs(mu2 - 1.0))))
             c2 = complex(mu2[np.argmin(np.abs(mu2 - c))])
-            return 2.0 * abs((abs(c2) - 1.0) - (abs(c) - 1.0)) / abs(slope)
+            return _test_share(abs(c) - 1.0, abs(c2) - 1.0, slope)
         except (ConvergenceError, np.linalg.LinAlgError, ValueError, InputError):
             return float("nan")
+
+    def _refined_solve(self, pt: Point, row=None, target=None):
+        """``(refined method, Newton result)``: ``pt``'s orbit solved again by
+        the method's ``refined()`` at the same parameter (``row``: on that
+        hyperplane instead, the parameter free), the discretisation errors'
+        reference."""
+        m2 = self.m.refined()
+        ctx2, w2 = m2.transfer(pt.orbit)
+        return m2, newton(m2, ctx2, w2, pt.lam, tol=self.st.tol, max_iter=self.st.max_iter, row=row, target=target,
+                          line_search=False)
 
     def _graze_discretisation(self, pt: Point, psi, f: float, slope: float) -> float:
         """A grazing's error from the discretisation, as :meth:`_discretisation`
@@ -611,9 +617,7 @@ class Engine:
         if not (np.isfinite(slope) and slope != 0 and f is not None and np.isfinite(f)):
             return float("nan")
         try:
-            m2 = self.m.refined()
-            ctx2, w2 = m2.transfer(pt.orbit)
-            out = newton(m2, ctx2, w2, pt.lam, tol=self.st.tol, max_iter=self.st.max_iter, line_search=False)
+            m2, out = self._refined_solve(pt)
             if not out.ok:
                 return float("nan")
             f2 = psi(Point(m2, out.ctx, out.w, pt.lam, out.lin, 0))
@@ -621,7 +625,7 @@ class Engine:
             return float("nan")
         if f2 is None or not np.isfinite(f2):
             return float("nan")
-        return 2.0 * abs(float(f2) - float(f)) / abs(slope)
+        return _test_share(f, f2, slope)
 
     def _reported(self, err: float, disc: float, lam: float) -> float:
         """A special point's error: the localisation's (bracket, secant
@@ -878,6 +882,15 @@ def _match(mu_a: np.ndarray, mu_b: np.ndarray) -> list[tuple[int, int]]:
         if len(pairs) == n:
             break
     return pairs
+
+
+def _test_share(f: float, f2: float, slope: float) -> float:
+    """The discretisation's share in a special point's error from its test
+    function: ``2 |f' - f| / |df/dlam|`` (``f'`` on the refined orbit;
+    :meth:`Engine._discretisation`); NaN where the slope is unknown or 0."""
+    if not (np.isfinite(slope) and slope != 0):
+        return float("nan")
+    return 2.0 * abs(float(f2) - float(f)) / abs(slope)
 
 
 def _mu_move(mu_a, mu_b) -> float:

@@ -178,7 +178,7 @@ def newton(method, ctx, w, lam, *, tol: float, max_iter: int, row=None, target: 
                 return NewtonResult(ctx, w, lam, lin, k0 + it, hist, "ok")
             if it == max_iter:
                 break
-            if stall and it >= stall and min(hist[len(pre):][-stall:]) > STALL_FACTOR * min(hist[len(pre):][:-stall]):
+            if stall and it >= stall and min(hist[k0:][-stall:]) > STALL_FACTOR * min(hist[k0:][:-stall]):
                 return NewtonResult(ctx, w, lam, lin, k0 + it, hist, "not-converged",
                                     f"Newton stalled: residual {lin.res:.3e}, no {1 - STALL_FACTOR:.0%} gain "
                                     f"over {stall} iterations (tol {tol:g}); try a better x0")
@@ -253,7 +253,7 @@ def _quasi_fixed(method, ctx, w, lam, tol, max_iter):
     except ConvergenceError:
         return None, w0, None, []
     A = getattr(lin0, "A", None)
-    F = np.asarray(getattr(lin0, "F", np.full(w0.size, np.nan)), dtype=float)
+    F = np.asarray(lin0.F, dtype=float)
     if (A is None or np.shape(A) != (w0.size, w0.size) or F.shape != w0.shape or not np.isfinite(A).all()
             or not np.isfinite(F).all() or lin0.res <= tol * lin0.xscale):
         return None, w0, lin0, []                    # not condensed to w, not finite, or converged: Newton
