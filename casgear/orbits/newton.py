@@ -242,6 +242,18 @@ def newton(method, ctx, w, lam, *, tol: float, max_iter: int, row=None, target: 
                         f"try a better x0, more max_iter or another method")
 
 
+def _good_broyden(H: np.ndarray, s: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Good Broyden's update of an inverse Jacobian ``H`` after the step ``s``
+    changed the residual by ``y`` (Sherman-Morrison form of ``B += (y - B s)
+    s^T / (s^T s)``): ``H + (s - H y) s^T H / (s^T H y)``; ``H`` unchanged
+    where that denominator vanishes."""
+    Hy = H @ y
+    den = float(s @ Hy)
+    if abs(den) > 1e-300:
+        H = H + np.outer(s - Hy, s @ H) / den
+    return H
+
+
 def _quasi_fixed(method, ctx, w, lam, tol, max_iter):
     """The fixed-parameter quasi-Newton (module docstring).  Returns ``(result, w, lin, pre)``:
     ``result`` the converged solve, or None with the point ``w`` Newton goes on from, its
@@ -289,11 +301,7 @@ def _quasi_fixed(method, ctx, w, lam, tol, max_iter):
             return None, x, lin, hist[:-1]           # Newton from here (its first residual is lin's)
         if r > QUASI_CONTRACTION * hist[-2]:
             break                                    # not contracting
-        y = F1 - F
-        Hy = H @ y
-        den = float(dx @ Hy)
-        if abs(den) > 1e-300:
-            H = H + np.outer(dx - Hy, dx @ H) / den
+        H = _good_broyden(H, dx, F1 - F)
         F = F1
         dx = -(H @ F)
     return None, w0, lin0, []
@@ -338,11 +346,7 @@ def _broyden(method, ctx, w, lam, row, target, lin0, tol, max_iter) -> NewtonRes
         prev = r
         G = np.append(F, N)
         if G_old is not None:
-            y = G - G_old
-            Hy = H @ y
-            den = du_old @ Hy
-            if abs(den) > 1e-300:
-                H = H + np.outer(du_old - Hy, du_old @ H) / den
+            H = _good_broyden(H, du_old, G - G_old)
         du = -(H @ G)
         if not np.isfinite(du).all():
             return None
