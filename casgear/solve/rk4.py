@@ -665,6 +665,8 @@ class PeriodMap:
             m = self.steps_per_period * self.period_cycles
             self._s_start = [ca.DM(E[1 + 2 * ns:1 + 3 * ns, (r * self.steps_per_period - 1) % m])
                              for r in range(self.period_cycles)]
+        # the same start values as columns (the chained dense record's input, _dense_chain)
+        self._s_start_cols = np.hstack([np.asarray(v, dtype=float).reshape(-1, 1) for v in self._s_start])
         self._E_phase: dict[int, np.ndarray] = {}
         self._E_cycle_flat: dict[int, np.ndarray] = {}
         self._buf: dict = {}
@@ -861,8 +863,6 @@ class PeriodMap:
         if b is None:
             b = self._buf[key] = Buffered(_dense_chain_function(self._f["dense"], m))
         pc = self.period_cycles
-        if not hasattr(self, "_s_start_cols"):
-            self._s_start_cols = np.hstack([np.asarray(v, dtype=float).reshape(-1, 1) for v in self._s_start])
         cols = (c + np.arange(m)) % pc
         E = self._table_phase(c % pc)[:m * self._cycle_table(0).size]      # columns of cycles c .. c + m - 1
         P = np.repeat(np.asarray(p, dtype=float).reshape(-1, 1), m, axis=1)
