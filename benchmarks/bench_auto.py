@@ -15,7 +15,10 @@ Problems (each solved by both codes, alternating, one thread each):
   the events on segment boundaries (exact); AUTO: ``f_b`` smoothed by
   softplus at ``eps`` 1e-2 and 1e-3 (started at ``F = 0`` on the equilibrium
   ``x = 2.1``, continued in ``F`` to 0.05, not timed, then both directions in
-  ``W``, timed), NTST 100 (eps 1e-3 also NTST 400).
+  ``W``, timed), NTST 100 at DSMAX 0.02 (eps 1e-3 also NTST 400, and NTST 100
+  at DSMAX 0.015 and 0.005: at DSMAX 0.02 AUTO steps over the upper fold on
+  every mesh; NTST 100 / DSMAX 0.015 is the cheapest run of a scan,
+  ``--scan``, that finds exactly the two folds, and the target's baseline).
 * **Van der Pol** ``x'' - mu (1 - x^2) x' + x = 0``, ``mu`` from 0.1 to 5: the
   periods at ``mu = 1, 2, 5`` against DOP853 at rtol 1e-13 from the orbit's own
   start (between two upward zero crossings).  AUTO: started from the
@@ -34,7 +37,7 @@ code): casgear's ``time.process_time`` (BLAS on one thread), AUTO's from
 solution and branch files (fort.8 / fort.7) parsed here (the package's Python
 layer cannot read them with numpy 2.x).  Best of ``--repeat`` runs each.
 
-Run: ``PYTHONPATH=. python benchmarks/bench_auto.py [--repeat 3]``.  Without
+Run: ``PYTHONPATH=. python benchmarks/bench_auto.py [--repeat 3] [--scan]``.  Without
 AUTO-07p (``apt-get install auto-07p gfortran``) it prints why and exits 0.
 """
 from __future__ import annotations
@@ -360,6 +363,22 @@ def auto_duffing(exe: Path, workdir: Path, ntst: int, dsmax: float):
 DZ = {"zeta": 0.05, "F_m": 0.1, "F_a": 0.05, "b": 2.0}
 
 
+#: The AUTO-07p dead-zone runs: (eps, NTST, DSMAX).  At eps 1e-3 and DSMAX 0.02 (the step bound
+#: of the eps 1e-2 run) AUTO steps over the upper fold on every mesh tried (NTST 100, 200, 400,
+#: 800).  A scan of eps 1e-3 over NTST 25, 50, 100, 200, 400, 800 and DSMAX 0.02, 0.015, 0.01,
+#: 0.0075, 0.005 (lead, 2026-12-24, ``--scan``): NTST 25 and 50 give 3-6 folds (spurious ones near
+#: the lower fold) at every DSMAX; NTST 100 gives exactly the two folds at DSMAX 0.015, 0.0075 and
+#: 0.005 (three at 0.01: a spurious pair); NTST 200-800 two folds at DSMAX 0.005 and take longer.
+#: The cheapest run with the right answer, NTST 100 / DSMAX 0.015, is the target's baseline.
+DEADZONE_AUTO_RUNS = ((1e-2, 100, 0.02), (1e-3, 100, 0.02), (1e-3, 400, 0.02), (1e-3, 100, 0.015),
+                      (1e-3, 100, 0.005))
+DEADZONE_AUTO_CORRECT = (1e-3, 100, 0.015)
+
+
+def _dz_label(eps: float, ntst: int, dsmax: float) -> str:
+    return f"eps {eps:g}, NTST {ntst}, DSMAX {dsmax:g}"
+
+
 def casgear_deadzone():
     from casgear.model.examples import deadzone_oscillator
     from casgear.orbits import Collocation, continuation, find_orbit
@@ -426,9 +445,28 @@ def auto_vdp(exe: Path, workdir: Path, ntst: int, dsmax: float):
     return dt, errs, n_points(b)
 
 
+def scan_deadzone(wd: Path) -> int:
+    """AUTO-07p on the dead zone at eps 1e-3 over NTST x DSMAX, one run each: CPU s, points, folds
+    and their largest error against the exact flow (where there are exactly two)."""
+    from tests.oracles import deadzone as dz
+
+    want = sorted(f["value"] for f in dz.CASES["resonance_folds"]["folds"])
+    exe = build(wd, "dzscan", DEADZONE_F90.replace("{eps}", repr(1e-3)))
+    print(f"AUTO-07p, dead zone, eps 1e-3; exact folds {want[0]:.10f}, {want[1]:.10f}")
+    for ntst in (25, 50, 100, 200, 400, 800):
+        for dsmax in (0.02, 0.015, 0.01, 0.0075, 0.005):
+            dt, folds, npts = auto_deadzone(exe, wd, ntst, dsmax)
+            err = max(abs(f - w) / w for f, w in zip(folds, want)) if len(folds) == 2 else float("nan")
+            print(f"  NTST {ntst:4d}  DSMAX {dsmax:<7g} {dt:7.3f} s  points {npts:4d}  folds {len(folds)}  "
+                  f"max error {err:.1e}", flush=True)
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeat", type=int, default=3, help="runs of each code per problem (best taken)")
+    ap.add_argument("--scan", action="store_true",
+                    help="only the AUTO-07p dead-zone scan at eps 1e-3 (NTST x DSMAX: time, points, folds)")
     args = ap.parse_args(argv)
     why = auto_missing()
     if why:
@@ -436,6 +474,8 @@ def main(argv=None) -> int:
         return 0
     with tempfile.TemporaryDirectory(prefix="bench_auto_") as tmp:
         wd = Path(tmp)
+        if args.scan:
+            return scan_deadzone(wd)
         exe_d = build(wd, "duf", DUFFING_F90)
         exe_v = build(wd, "vdp", VDP_F90)
         print("one thread each, alternating; CPU seconds, best of", args.repeat, "runs; errors relative")
@@ -467,10 +507,11 @@ def main(argv=None) -> int:
         casgear_deadzone()
         rows = {}
         for _ in range(args.repeat):
-            # AUTO at eps 1e-3 also on a 4x finer mesh (it still loses a fold there: docs/benchmarks.md)
+            # AUTO at eps 1e-3: at DSMAX 0.02 it steps over the upper fold on every mesh (NTST 100-800);
+            # DEADZONE_AUTO_CORRECT is the cheapest run of a scan that finds exactly the two folds
             for key, fn in [(("casgear", "events, 64"), casgear_deadzone)] + \
-                    [(("AUTO-07p", f"eps {eps:g}, NTST {n}"), lambda e=exe, n=n: auto_deadzone(e, wd, n, 0.02))
-                     for eps, exe in exes.items() for n in ((100, 400) if eps == 1e-3 else (100,))]:
+                    [(("AUTO-07p", _dz_label(eps, n, dm)), lambda e=exes[eps], n=n, dm=dm: auto_deadzone(e, wd, n, dm))
+                     for eps, n, dm in DEADZONE_AUTO_RUNS]:
                 r = fn()
                 best = rows.get(key)
                 if best is None or r[0] < best[0]:
@@ -485,8 +526,12 @@ def main(argv=None) -> int:
             if len(r) > 3:
                 ge = max(abs(g - w) / w for g, w in zip(r[3], graz)) if len(r[3]) == 2 else float("nan")
                 extra = f"  grazings {len(r[3])}  max error {ge:.1e}"
-            print(f"  {code:9s} {how:20s} {dt:7.3f} s  x{dt / base:5.2f} of casgear  points {npts:4d}  "
+            print(f"  {code:9s} {how:27s} {dt:7.3f} s  x{dt / base:5.2f} of casgear  points {npts:4d}  "
                   f"folds {len(folds)}  max error {err:.1e}{extra}")
+        ref = rows[("AUTO-07p", _dz_label(*DEADZONE_AUTO_CORRECT))]
+        print(f"  target (casgear >= 3x faster than AUTO-07p at eps 1e-3 where it finds both folds, "
+              f"{_dz_label(*DEADZONE_AUTO_CORRECT)}): casgear {ref[0] / base:.2f}x faster "
+              f"(that run's folds this time: {len(ref[1])})")
         # --- van der Pol periods
         casgear_vdp(64)
         rows = {}
