@@ -364,12 +364,12 @@ DZ = {"zeta": 0.05, "F_m": 0.1, "F_a": 0.05, "b": 2.0}
 
 
 #: The AUTO-07p dead-zone runs: (eps, NTST, DSMAX).  At eps 1e-3 and DSMAX 0.02 (the step bound
-#: of the eps 1e-2 run) AUTO steps over the upper fold on every mesh tried (NTST 100, 200, 400,
-#: 800).  A scan of eps 1e-3 over NTST 25, 50, 100, 200, 400, 800 and DSMAX 0.02, 0.015, 0.01,
-#: 0.0075, 0.005 (lead, 2026-12-24, ``--scan``): NTST 25 and 50 give 3-6 folds (spurious ones near
-#: the lower fold) at every DSMAX; NTST 100 gives exactly the two folds at DSMAX 0.015, 0.0075 and
-#: 0.005 (three at 0.01: a spurious pair); NTST 200-800 two folds at DSMAX 0.005 and take longer.
-#: The cheapest run with the right answer, NTST 100 / DSMAX 0.015, is the target's baseline.
+#: of the eps 1e-2 run) AUTO steps over the upper fold on every mesh from NTST 100 on (100-800).
+#: The scan ``--scan`` (eps 1e-3, NTST 25, 50, 100, 200, 400, 800 x DSMAX 0.02, 0.015, 0.01,
+#: 0.0075, 0.005; docs/benchmarks.md, 2026-12-24): NTST 25 and 50 give spurious folds at every
+#: DSMAX; NTST 100 finds exactly the two at DSMAX 0.015, 0.0075 and 0.005 (three at 0.01); finer
+#: meshes find them at smaller DSMAX and cost 2x and more.  The cheapest run with the right answer,
+#: NTST 100 / DSMAX 0.015, is the target's baseline (its fold count is printed with it).
 DEADZONE_AUTO_RUNS = ((1e-2, 100, 0.02), (1e-3, 100, 0.02), (1e-3, 400, 0.02), (1e-3, 100, 0.015),
                       (1e-3, 100, 0.005))
 DEADZONE_AUTO_CORRECT = (1e-3, 100, 0.015)
