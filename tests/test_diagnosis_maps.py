@@ -131,28 +131,91 @@ def test_recurrent_record_is_the_newton_orbit():
         sensor_signal(build_planetary(load_model("paper-health")), rec)
 
 
-def test_resample_is_uniform_dense():
-    """sensor._resample (cached node excitation, buffer calls, the left slope apart only at the excitation's
-    jumps) is solve.uniform_dense's interpolant: the same grid and the same states to 1e-12 of the largest
-    (measured 8e-15: off the jumps the two one-sided limits differ by the 1e-12-cycle shift only), on one
-    period of a fault record and on 40 mesh cycles starting 5 cycles into the 18-cycle excitation period
-    (the table's wrap at its end)."""
+@pytest.fixture(scope="module")
+def fault_record():
     from casgear.diagnosis.maps import _iterate
-    from casgear.diagnosis.sensor import _resample
     from casgear.model import build_planetary
     from casgear.solve import simulate
-    from casgear.solve.simulation import uniform_dense
     from casgear.spec import load_model
 
     fs = build_planetary(load_model("paper-fault", ["fault.depth_mm=1.5"]))
     p = fs.p({"omega": 0.5, "backlash": 2.0})
     rec, _, _ = _iterate(fs, p, 18, None, 0, 500)
+    # 40 mesh cycles starting 5 cycles into the 18-cycle excitation period (the table's wrap at its end)
     sol = simulate(fs, p, x0=rec.X[5 * 256], cycle0=rec.cycle0 + 5, transient=0, samples=40, dense=True)
+    return fs, p, rec, sol
+
+
+def _fraction_bound(tau, X):
+    """How far uniform_dense's interpolant may be from the same interpolant with exact fractions:
+    its fraction s = (t - tau_i) / (tau_i+1 - tau_i) rounds by ~2 eps tau / h (two differences of
+    numbers of size tau), and |dX/ds| <= 1.5 max |X_i+1 - X_i| (the cubic Hermite's slope, up to
+    the O(h^2) slope mismatch): 4 eps (tau_end / h_min) max |X_i+1 - X_i|."""
+    return 4 * np.finfo(float).eps * tau[-1] / np.diff(tau).min() * np.max(np.abs(np.diff(X, axis=0)))
+
+
+def test_resample_is_uniform_dense(fault_record):
+    """sensor._resample (the phase-only plan cached on the System: node excitation, each uniform
+    phase's step and Hermite weights as one sparse matrix; buffer calls; the left slope apart only
+    at the excitation's jumps) is solve.uniform_dense's interpolant: the same grid and the same
+    states within the rounding of uniform_dense's own fractions (_fraction_bound, ~1e-12 here;
+    measured 2e-13), on one period of a fault record and on 40 mesh cycles starting 5 cycles into
+    the 18-cycle excitation period (the table's wrap at its end)."""
+    from casgear.diagnosis.sensor import _resample
+    from casgear.solve.simulation import uniform_dense
+
+    fs, p, rec, sol = fault_record
     for tau, X in ((rec.tau, rec.X), (sol.tau, sol.X)):
         ta, Xa = uniform_dense(fs, p, tau, X, 256)
         tb, Xb = _resample(fs, p, tau, X, 256)
         np.testing.assert_array_equal(ta, tb)
-        assert np.max(np.abs(Xa - Xb)) <= 1e-12 * np.max(np.abs(Xa))
+        assert np.max(np.abs(Xa - Xb)) <= _fraction_bound(tau, X)
+        # a record cut inside a base cycle (not a whole number of cycles): the same
+        cut = 7 * 256 + 100
+        ta, Xa = uniform_dense(fs, p, tau[:cut], X[:cut], 256)
+        tb, Xb = _resample(fs, p, tau[:cut], X[:cut], 256)
+        np.testing.assert_array_equal(ta, tb)
+        assert np.max(np.abs(Xa - Xb)) <= _fraction_bound(tau[:cut], X[:cut])
+
+
+def test_fast_outputs_are_the_reference_paths(fault_record):
+    """The outputs sensor_signal reads along a record (_resample's states, the excitation rows it
+    hands to _outputs) against the reference path (uniform_dense's states, _outputs sampling the
+    excitation from tau / T itself): contact states equal, every output within its first-order
+    change over the state difference plus its own rounding, sum_i |dy/dx_i| (|dX_i| + 8 eps |X_i|)
+    + 8 eps max |y| (the outputs' Jacobian at every sample: a force is a difference of large state
+    terms, so its round-off scales with them as well as with the force; measured up to 1.0001 of
+    the first-order term alone, which the difference is at every sample to ~1e-4)."""
+    import casadi as ca
+
+    from casgear.diagnosis.sensor import _cyclic, _outputs, _resample
+    from casgear.solve.simulation import uniform_dense
+
+    fs, p, rec, _ = fault_record
+    ta, Xa = uniform_dense(fs, p, rec.tau, rec.X, 256)
+    tb, Xb, Sx = _resample(fs, p, rec.tau, rec.X, 256, with_excitation=True)
+    ref = _outputs(fs, ta[:-1], Xa[:-1], p, 256)
+    new = _outputs(fs, tb[:-1], Xb[:-1], p, 256, Sx[:-1])
+    f = fs.outputs
+    t, x, pp, s = (ca.MX.sym(n, *f.sparsity_in(i).shape) for i, n in enumerate(("t", "x", "p", "s")))
+    J = ca.Function("J", [t, x, pp, s], [ca.jacobian(f(t, x, pp, s), x)]).map(ta.size - 1)
+    m = ta.size - 1
+    # the mapped Jacobians side by side: sample i's (ny, nx) block in columns i nx .. (i + 1) nx
+    Jv = np.asarray(J(ta[None, :-1], Xa[:-1].T, np.repeat(np.asarray(p)[:, None], m, 1), Sx[:-1].T))
+    Jv = Jv.reshape(len(fs.output_names), m, fs.nx)
+    dX = np.abs(Xa[:-1] - Xb[:-1])
+    for k, name in enumerate(fs.output_names):
+        a, b = new[name], ref[name]
+        if name.startswith("contact_"):
+            np.testing.assert_array_equal(a, b)
+            continue
+        eps = np.finfo(float).eps
+        bound = np.einsum("ij,ij->i", np.abs(Jv[k]), dX + 8 * eps * np.abs(Xa[:-1])) + 8 * eps * np.max(np.abs(b))
+        assert np.all(np.abs(a - b) <= bound), name
+    # the cyclic rows are numpy's gather
+    tab = np.arange(30.0).reshape(10, 3)
+    for start, count in ((0, 10), (7, 3), (7, 4), (3, 25), (12, 1)):
+        np.testing.assert_array_equal(_cyclic(tab, start, count), tab[(start + np.arange(count)) % 10])
 
 
 def test_extended_iteration_reaches_the_newton_orbit():

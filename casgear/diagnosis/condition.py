@@ -137,10 +137,13 @@ def split_signal(signal, *, sideband_order: int | None = None) -> dict[str, np.n
     amp = np.abs(X) * 2.0 / M
     if M % 2 == 0:
         amp[-1] /= 2.0
-    # the four inverse transforms in one call (pocketfft runs them row by row: the same values)
-    raw, reg, diff, res = np.fft.irfft(np.stack([X, np.where(regular, X, 0), np.where(regular, 0, X),
-                                                 np.where(removed, 0, X)]), n=M, axis=-1)
-    return {"raw": raw, "regular": reg, "difference": diff, "residual": res, "mesh": amp[mesh], "amplitude": amp}
+    # two inverse transforms in one call (pocketfft runs them row by row: the same values as apart);
+    # the raw signal is x without its mean and the regular one the raw minus the difference (the
+    # same signals as their own inverse transforms to round-off: a few ulp of max |x|)
+    diff, res = np.fft.irfft(np.stack([np.where(regular, 0, X), np.where(removed, 0, X)]), n=M, axis=-1)
+    raw = x - x.mean()
+    return {"raw": raw, "regular": raw - diff, "difference": diff, "residual": res, "mesh": amp[mesh],
+            "amplitude": amp}
 
 
 def _moments(v: np.ndarray, top: int) -> tuple[float, ...]:

@@ -310,7 +310,10 @@ def _uniform(tau: np.ndarray, T: float, what: str) -> int:
     """Samples per base period of a uniform grid starting on a base cycle, else InputError."""
     d = np.diff(tau)
     S = int(round(T / d.mean())) if d.size else 0
-    if S < 4 or not np.allclose(d, T / S, rtol=1e-9, atol=1e-12 * T) or abs(tau[0] / T - round(tau[0] / T)) > 1e-9:
+    # np.allclose's test on the first steps first: a quick no for the jump-aligned grid
+    quick_no = S >= 4 and bool(np.any(np.abs(d[:64] - T / S) > 1e-12 * T + 1e-9 * T / S))
+    if (S < 4 or quick_no or not np.allclose(d, T / S, rtol=1e-9, atol=1e-12 * T)
+            or abs(tau[0] / T - round(tau[0] / T)) > 1e-9):
         raise InputError(f"{what}: its dense output is not a uniform grid of whole base periods "
                          f"(resample it with casgear.solve.simulation.uniform_dense)")
     return S
@@ -353,7 +356,8 @@ def _mapped(system, which: str, n: int):
                          lambda: Buffered(_compiled(system, which).map(int(n))))
 
 
-def _outputs(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S: int) -> dict[str, np.ndarray]:
+def _outputs(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S: int,
+             Sx: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """The system's outputs along ``X`` with the excitation sampled at the
     exact grid phases ``j / S`` (reduced over the excitation period in
     integers), from the right.
@@ -366,98 +370,204 @@ def _outputs(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S: int) -> d
     the value the RK4 step that starts there uses; the same in every
     revolution and for a healthy and a zero-depth chipped model alike (off a
     breakpoint the shift changes a value by ~1e-12 relative).  Sampled once
-    per distinct phase.  The outputs function (compiled, :func:`_compiled`) is mapped and called through
+    per distinct phase (:func:`_phase_excitation`).  ``Sx`` (rows of that
+    table, one per point): given by a caller that knows the points' grid
+    phases (:func:`_resample`), the same rows.  The outputs function
+    (compiled, :func:`_compiled`) is mapped and called through
     CasADi's buffer interface (no DM conversion: what
     :func:`casgear.dynamics.signals.along` does, which samples ``tau / T``).
     """
-    from casgear.solve.rk4 import ONE_SIDED_EPS
-
-    T = float(system.period(p))
     n = tau.size
-    G = system.period_cycles * S
-    j = np.rint(tau / T * S).astype(np.int64) % G
-    if system.excitation is not None:
-        # the grid phases are the same at every Omega: sample them once per system and grid
-        table = system.cached(("diagnosis_excitation", S),
-                              lambda: np.ascontiguousarray(system.excitation.sample(np.arange(G) / S + ONE_SIDED_EPS).T))
-        Sx = np.ascontiguousarray(table[j])
-    else:
-        Sx = np.zeros((n, 0))
+    if Sx is None:
+        if system.excitation is not None:
+            T = float(system.period(p))
+            j = np.rint(tau / T * S).astype(np.int64) % (system.period_cycles * S)
+            Sx = np.ascontiguousarray(_phase_excitation(system, S)[j])
+        else:
+            Sx = np.zeros((n, 0))
     F = _mapped(system, "outputs", n)
     # (points, rows) C-ordered blocks are rows x points matrices column-major: passed transposed, no copy
     P = np.repeat(np.asarray(p, dtype=float)[None, :], n, 0)
     Y = F(np.asarray(tau, dtype=float).reshape(1, n), np.asarray(X, dtype=float).T, P.T, Sx.T)[0]
-    return {name: Y[i].copy() for i, name in enumerate(system.output_names)}
+    Y = np.array(Y)                              # one copy out of the call's buffer; rows are views of it
+    return {name: Y[i] for i, name in enumerate(system.output_names)}
 
 
-def _resample(system, p: np.ndarray, tau: np.ndarray, X: np.ndarray, S: int):
+def _phase_excitation(system, S: int) -> np.ndarray:
+    """The excitation at the grid phases ``j / S + ONE_SIDED_EPS`` (``j`` over the excitation
+    period, ``(period_cycles S, n_exc)``): the same at every Omega, sampled once per system and
+    grid (:func:`_outputs`)."""
+    from casgear.solve.rk4 import ONE_SIDED_EPS
+
+    G = system.period_cycles * S
+    return system.cached(("diagnosis_excitation", S),
+                         lambda: np.ascontiguousarray(system.excitation.sample(np.arange(G) / S + ONE_SIDED_EPS).T))
+
+
+def _cyclic(table: np.ndarray, start: int, count: int) -> np.ndarray:
+    """Rows ``(start + i) mod len(table)``, ``i < count``, of ``table`` by contiguous copies
+    (``table[(start + arange(count)) % len(table)]``, the same values)."""
+    G = table.shape[0]
+    start %= G
+    if start + count <= G:
+        return table[start:start + count]
+    parts, left, at = [], count, start
+    while left > 0:
+        k = min(G - at, left)
+        parts.append(table[at:at + k])
+        left -= k
+        at = 0
+    return np.concatenate(parts)
+
+
+def _aligned_plan(system, S: int) -> dict:
+    """What :func:`_resample` needs of the jump-aligned grid of ``S`` steps per base cycle, over
+    one excitation period of ``G = S period_cycles`` nodes and as many uniform phases
+    ``u_q = q / S``: all of it depends on the phase only, so it is computed once per system and
+    grid (:meth:`System.cached`) and serves every Omega and every record.
+
+    ``phi`` the nodes' phases (``G + 1``, the period's end appended); ``right``/``left`` the
+    excitation at node ``q`` from the right (``+ONE_SIDED_EPS``, the step starting there) and from
+    the left (``-ONE_SIDED_EPS``, the step ending there); ``jump`` (the excitation jumps at the
+    node: only there do the two slopes differ); for the uniform phase ``u_q``: ``loc`` (the step
+    of its base cycle holding it, ``0 <= loc < S``) and ``coef`` ``(G, 4)``, the cubic Hermite
+    weights of ``y_0``, ``y_1``, ``T f_0``, ``T f_1`` at its fraction ``s`` of that step
+    (``h = dphi T``: the slopes' weights carry ``dphi``).  Raises InputError (``S`` below the
+    grid's pieces) as :func:`casgear.solve.rk4.aligned_grid` does."""
+    from casgear.solve.rk4 import ONE_SIDED_EPS, aligned_grid
+
+    def make():
+        a = aligned_grid(system, S)
+        g = a["phi"]
+        pc = int(system.period_cycles)
+        G = g.size
+        exc = system.excitation
+        gg = np.append(g, float(pc))
+        right = np.ascontiguousarray(exc.sample(g + ONE_SIDED_EPS).T)
+        # from the left at node q: the end of step q - 1 (the period's end for q = 0)
+        left = np.ascontiguousarray(np.roll(exc.sample(gg[1:] - ONE_SIDED_EPS).T, 1, axis=0))
+        u = np.arange(G) / S
+        # a phase within 1e-12 cycles of a node belongs to the step starting there (s = 0)
+        iv = np.clip(np.searchsorted(gg, u + 1e-12, side="right") - 1, 0, G - 1)
+        loc = iv - (np.arange(G) // S) * S
+        if loc.min() < 0 or loc.max() >= S:            # every base cycle starts on a node: cannot happen
+            raise InputError(f"steps_per_period = {S}: the aligned grid's steps do not tile the base cycles")
+        dphi = gg[iv + 1] - gg[iv]
+        s = np.clip((u - gg[iv]) / dphi, 0.0, 1.0)
+        s2, s3 = s * s, s * s * s
+        coef = np.column_stack([2 * s3 - 3 * s2 + 1, -2 * s3 + 3 * s2, (s3 - 2 * s2 + s) * dphi, (s3 - s2) * dphi])
+        out = {"phi": gg, "right": right, "left": left, "jump": np.asarray(a["jump_start"], dtype=bool),
+               "loc": loc.astype(np.int64), "coef": coef, "G": G, "pc": pc}
+        for v in out.values():
+            if isinstance(v, np.ndarray):
+                v.flags.writeable = False
+        out["matrices"] = {}                           # _hermite_matrix's, per (start node, nodes, samples)
+        return out
+
+    return system.cached(("diagnosis_aligned_plan", int(S)), make)
+
+
+def _hermite_matrix(plan: dict, S: int, r: int, n: int, m: int):
+    """The uniform samples ``j < m`` of a record of ``n`` aligned nodes starting at node ``r S`` of
+    the excitation period (:func:`_aligned_plan`) as a sparse ``(k, 2 n + n_jump)`` matrix on the
+    rows ``[X; T F_right; T F_left(at)]``: sample ``j`` in step ``i`` at fraction ``s`` weighs
+    ``X_i``, ``X_i+1``, ``T F_right,i`` and ``T F_left,i+1`` by the cubic Hermite weights
+    (``F_left,i+1`` is ``F_right,i+1`` unless node ``i + 1`` is a jump node: its own row among
+    ``at``, the record's jump nodes).  Returns ``(W, at)``; ``W`` has ``k = m`` rows, or ``m - 1``
+    when the last sample is the last node.  Depends on the phase only: cached in the plan per
+    ``(r, n, m)``."""
+    key = (int(r), int(n), int(m))
+    cache = plan["matrices"]
+    got = cache.get(key)
+    if got is not None:
+        return got
+    from scipy.sparse import csr_matrix
+
+    j = np.arange(m)
+    i = j - j % S + _cyclic(plan["loc"], r * S, m)       # the step holding sample j
+    k = m if i[-1] < n - 1 else m - 1
+    i = i[:k]
+    cf = _cyclic(plan["coef"], r * S, k)
+    jump = _cyclic(plan["jump"], r * S, n)
+    at = np.flatnonzero(jump)
+    pos = np.full(n, -1)
+    pos[at] = np.arange(at.size)
+    left = np.where(jump[i + 1], 2 * n + pos[i + 1], n + i + 1)
+    cols = np.column_stack([i, i + 1, n + i, left])
+    W = csr_matrix((cf.ravel(), cols.ravel(), np.arange(0, 4 * k + 1, 4)), shape=(k, 2 * n + at.size))
+    if len(cache) > 64:
+        cache.clear()
+    cache[key] = (W, at)
+    return W, at
+
+
+def _resample(system, p: np.ndarray, tau: np.ndarray, X: np.ndarray, S: int, with_excitation: bool = False):
     """:func:`casgear.solve.simulation.uniform_dense` (the cubic Hermite
     interpolant with the one-sided slopes, ``O(h^4)``) of a record on the
-    jump-aligned RK4 grid, with its two costs cut: the excitation at the
-    grid's nodes (``+-ONE_SIDED_EPS`` cycles, as there) is sampled once per
-    system and reused at every Omega (it depends on the phase only), and the
-    right-hand side is called through CasADi's buffer interface (no DM
-    conversion: 6x faster on 4608 nodes).  A record whose nodes are not the
-    aligned grid's (another integrator) goes to ``uniform_dense`` itself.
-    The slope from the left is evaluated apart only at the nodes where the
-    excitation jumps (elsewhere both one-sided limits agree to ~1e-12
-    relative, and so do the two slopes)."""
-    from casgear.solve.rk4 import ONE_SIDED_EPS, aligned_grid
-    from casgear.solve.simulation import _hermite, uniform_dense
+    jump-aligned RK4 grid, with its costs cut: everything that depends on the
+    phase only (the excitation at the nodes, ``+-ONE_SIDED_EPS`` cycles as
+    there, the step and the Hermite weights of every uniform phase) is
+    computed once per system and grid (:func:`_aligned_plan`) and taken by
+    contiguous copies at the record's start phase; the right-hand side is
+    called through CasADi's buffer interface (no DM conversion: 6x faster on
+    4608 nodes).  A record whose nodes are not the aligned grid's (another
+    integrator) goes to ``uniform_dense`` itself.  The slope from the left is
+    evaluated apart only at the nodes where the excitation jumps (elsewhere
+    both one-sided limits agree to ~1e-12 relative, and so do the two
+    slopes).  The same interpolant as ``uniform_dense`` to round-off: the
+    fraction and the step of each sample from the phases, ``s = (u - phi_i)
+    / dphi_i`` and ``h = dphi_i T``, not from ``tau`` (a few ulp of
+    ``tau / h``).
+
+    ``with_excitation``: also the rows of :func:`_phase_excitation` at the
+    samples (what :func:`_outputs` samples), ``None`` after the fallback."""
+    from casgear.solve.simulation import uniform_dense
+
+    def fallback():
+        t_, X_ = uniform_dense(system, p, tau, X, S)
+        return (t_, X_, None) if with_excitation else (t_, X_)
 
     T = float(system.period(p))
     ph = tau / T
     c0 = round(float(ph[0]))
-    pc = int(system.period_cycles)
     if system.excitation is None or abs(ph[0] - c0) > 1e-9 or tau.size < 2:
-        return uniform_dense(system, p, tau, X, S)
-    n_grid = int(S * pc)
-
-    def table():
-        a = aligned_grid(system, S)
-        g = a["phi"]
-        exc = system.excitation
-        right = np.ascontiguousarray(exc.sample(g + ONE_SIDED_EPS).T)
-        left = np.ascontiguousarray(exc.sample(np.append(g[1:], float(pc)) - ONE_SIDED_EPS).T)
-        # a node where the excitation jumps (a breakpoint: the start of a step marked so); elsewhere
-        # the two one-sided limits agree to ~1e-12 and one slope serves both sides
-        jump = np.asarray(a["jump_start"], dtype=bool)
-        return np.append(g, float(pc)), right, left, jump
-
+        return fallback()
     try:
-        g, right, left, jump = system.cached(("diagnosis_aligned_nodes", S), table)
+        plan = _aligned_plan(system, S)
     except InputError:                                   # S below the grid's pieces: not this record's grid
-        return uniform_dense(system, p, tau, X, S)
-    loc = np.mod(ph, pc)                                 # phase in the excitation period
-    j = np.clip(np.searchsorted(g, loc - 1e-9), 0, n_grid)
-    if np.max(np.abs(g[j] - loc)) > 1e-9:
-        return uniform_dense(system, p, tau, X, S)
-    j %= n_grid                                          # node index in the excitation period
+        return fallback()
+    G, pc, gg = plan["G"], plan["pc"], plan["phi"]
     n = tau.size
+    r = c0 % pc                                          # the record starts at node r S of the period
+    idx = r * S + np.arange(n)
+    if np.max(np.abs(ph - ((c0 - r) + gg[idx % G] + pc * (idx // G)))) > 1e-9:
+        return fallback()
     pv = np.asarray(p, dtype=float)
 
-    def rhs(rows, Sx):
-        m = rows.size
+    def rhs(m, tau_, X_, Sx):
         F = _mapped(system, "rhs", m)
         with np.errstate(all="ignore"):
-            Y = F(np.asarray(tau[rows], dtype=float).reshape(1, m), np.asarray(X[rows], dtype=float).T,
+            Y = F(np.asarray(tau_, dtype=float).reshape(1, m), np.asarray(X_, dtype=float).T,
                   np.repeat(pv[None, :], m, 0).T, np.asarray(Sx).T)[0]
         return Y.T
 
-    # node i's slope from the right uses the step starting there (right[j_i]); from the left the step
-    # ending there (left[j_i - 1]): the excitation tables hold both limits
-    F_right = rhs(np.arange(n), right[j])
-    F_left = F_right.copy()
-    at = np.flatnonzero(jump[j])
-    if at.size:
-        F_left[at] = rhs(at, left[(j[at] - 1) % n_grid])
-    m = int(np.floor((tau[-1] / T - c0) * S + 1e-9)) + 1
+    m = int(np.floor((ph[-1] - c0) * S + 1e-9)) + 1
     t = (c0 + np.arange(m) / S) * T
-    i = np.clip(np.searchsorted(tau, t, side="right") - 1, 0, n - 2)
-    h = (tau[i + 1] - tau[i])[:, None]
-    s_ = ((t - tau[i]) / (tau[i + 1] - tau[i]))[:, None]
+    W, at = _hermite_matrix(plan, S, r, n, m)
+    # node i's slope from the right uses the step starting there; from the left the step ending there
+    # (apart only at the jump nodes, at): the rows [X; T F_right; T F_left(at)] that W weighs
+    Z = np.empty((2 * n + at.size, X.shape[1]))
+    Z[:n] = X
     with np.errstate(all="ignore"):
-        Xu = _hermite(s_, X[i], X[i + 1], h * F_right[i], h * F_left[i + 1])
+        np.multiply(rhs(n, tau, X, _cyclic(plan["right"], r * S, n)), T, out=Z[n:2 * n])
+        if at.size:
+            np.multiply(rhs(at.size, tau[at], X[at], plan["left"][(r * S + at) % G]), T, out=Z[2 * n:])
+        Xu = np.empty((m, X.shape[1]))
+        Xu[:W.shape[0]] = W @ Z
+    if W.shape[0] < m:                                   # a last sample on the last node: that node itself
+        Xu[W.shape[0]:] = X[n - 1]
+    if with_excitation:
+        return t, Xu, _cyclic(_phase_excitation(system, S), r * S, m)
     return t, Xu
 
 
@@ -507,12 +617,13 @@ def _periodic(system, tau, X, p, k: int, T: float, samples_per_mesh, zr: int, la
         own = None
     if samples_per_mesh is None:
         S = 256 if own is None else own
+    Sx = None
     if own != S:
         # the orbit's own points (the jump-aligned RK4 grid, collocation nodes) resampled on the
         # phases j / S with the one-sided slopes at the TVMS jumps (uniform_dense: O(h^4))
-        tau, X = _resample(system, p, tau, X, S)
+        tau, X, Sx = _resample(system, p, tau, X, S, with_excitation=True)
     tau, X = tau[:-1], X[:-1]                    # one period, endpoint excluded
-    out = _outputs(system, tau, X, p, S)
+    out = _outputs(system, tau, X, p, S, None if Sx is None else Sx[:-1])
     c0 = int(round(tau[0] / T))
     L = k * zr // math.gcd(k, zr)                # signal period (mesh cycles)
     # absolute cycles 0..L: the orbit's sample at phase phi is at index ((phi - c0) mod k) * S
