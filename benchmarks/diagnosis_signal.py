@@ -7,13 +7,15 @@ cycle): an 18-period :class:`~casgear.diagnosis.PeriodicRecord` (what ``maps._it
 nodes), the same orbit found by Newton (a ``PeriodicOrbit``: its ``dense()`` is part of the signal),
 and the healthy model's period-1 orbit.
 
-Rows per source, best of ``--repeat`` (default 30) calls, ms: ``dense`` (``PeriodMap.dense`` of one
+Rows per source, best of ``--repeat`` (default 30) calls, old and new called alternately, ms: ``dense`` (``PeriodMap.dense`` of one
 orbit period; ``advance`` of as many periods beside it), ``sensor_signal`` (an orbit's own dense
 record is computed once and kept by the orbit: not in this row), ``indicator_values``,
 ``design_outputs``, and their sum with ``dense`` (what every orbit a map finds costs once).  The baseline is
-``casgear/diagnosis/sensor.py`` and ``condition.py`` of git revision ``--baseline`` (default
-4ad47b2, the branch's start) loaded as modules beside this tree's (the solve layer is this tree's
-for both).  Differences: ``max |new - old| / max |old|`` of the signal, of every force / DTE /
+``casgear/diagnosis/sensor.py``, ``condition.py`` and ``casgear/solve/rk4.py`` of git revision
+``--baseline`` (default 4ad47b2, the branch's start) loaded as modules beside this tree's (the
+baseline's ``PeriodMap`` class on this tree's compiled library: its ``dense`` chains the per-period
+function in one MX function, this tree's calls the library's ``dense_exc``; both records are
+compared bit for bit).  Differences: ``max |new - old| / max |old|`` of the signal, of every force / DTE /
 contact array, and ``|new - old| / |old|`` of every indicator and design value (the values are the
 same to round-off: the interpolant's fraction from the phase, not from ``tau``; the regular signal
 as the raw minus the difference).
@@ -60,6 +62,17 @@ def best(fn, repeat):
     return 1e3 * min(ts)
 
 
+def best_pair(fo, fn, repeat):
+    """``best`` of two functions called alternately (a load change hits both alike)."""
+    to, tn = [], []
+    for _ in range(repeat):
+        for f, ts in ((fo, to), (fn, tn)):
+            t = time.perf_counter()
+            f()
+            ts.append(time.perf_counter() - t)
+    return 1e3 * min(to), 1e3 * min(tn)
+
+
 def rel_dict(a: dict, b: dict) -> float:
     worst = 0.0
     for k in b:
@@ -86,6 +99,7 @@ def main():
 
     old_s = baseline_module(rev, "casgear/diagnosis/sensor.py", "casgear_baseline_sensor")
     old_c = baseline_module(rev, "casgear/diagnosis/condition.py", "casgear_baseline_condition")
+    old_r = baseline_module(rev, "casgear/solve/rk4.py", "casgear_baseline_rk4")
     P = {"omega": 0.5, "backlash": 2.0}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -105,8 +119,14 @@ def main():
         k = int(src.periods)
         x0, c0 = np.asarray(src.x0, dtype=float), int(src.cycle0)
         t_adv = best(lambda: pm.advance(x0, pv, k, cycle0=c0), repeat)
-        t_dense = best(lambda: pm.dense(x0, pv, k, cycle0=c0), repeat)
-        t_dense_new = t_dense
+        # the baseline's PeriodMap class on this tree's library (its dense: the per-period function
+        # chained in one MX function; this tree's: the library's dense_exc per excitation period)
+        pm_o = old_r.PeriodMap(s, pm.steps_per_period, pm.method, pm._f, pm.library_path,
+                               old_r._samples(s, pm.steps_per_period, pm.grid), pm.block_periods, pm.tangent_dirs,
+                               pm.grid, pm.cache_dir, pm.block_periods_asked, pm.events, pm.events_asked)
+        t_dense, t_dense_new = best_pair(lambda: pm_o.dense(x0, pv, k, cycle0=c0),
+                                         lambda: pm.dense(x0, pv, k, cycle0=c0), repeat)
+        same = all(np.array_equal(a, b) for a, b in zip(pm_o.dense(x0, pv, k, cycle0=c0), pm.dense(x0, pv, k, cycle0=c0)))
         src_o = src
         if isinstance(src, sensor.PeriodicRecord):   # the baseline's own class (its isinstance test)
             src_o = old_s.PeriodicRecord(**{f: getattr(src, f) for f in src.__dataclass_fields__})
@@ -119,9 +139,9 @@ def main():
         tot_o, tot_n = t_dense, t_dense_new
         print(f"{label + ': advance (' + str(k) + ' periods)':48s} {t_adv:8.2f} {t_adv:8.2f}")
         print(f"{label + ': dense (' + str(k) + ' periods)':48s} {t_dense:8.2f} {t_dense_new:8.2f} "
-              f"{t_dense_new / t_dense:8.2f}")
+              f"{t_dense_new / t_dense:8.2f}  (tau, X bit for bit: {same})")
         for name, fo, fn in rows:
-            a, b = best(fo, repeat), best(fn, repeat)
+            a, b = best_pair(fo, fn, repeat)
             tot_o += a
             tot_n += b
             print(f"{label + ': ' + name:48s} {a:8.2f} {b:8.2f} {b / a:8.2f}")

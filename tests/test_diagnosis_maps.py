@@ -451,9 +451,11 @@ def test_map_newton_stall_stops_a_plateau_and_keeps_a_slow_convergence():
 
 @pytest.mark.parametrize("n,cycle0", [(18, 720), (40, 7), (2, 17)])
 def test_dense_record_in_one_call_is_the_per_period_loop(n, cycle0):
-    """PeriodMap.dense runs up to one excitation period per call (the per-period function
-    chained by mapaccum: the record :func:`_iterate` takes of an 18-period orbit); it must be
-    the per-period calls bit for bit, over several excitation periods and across the wrap."""
+    """PeriodMap.dense runs up to one excitation period per call (a whole excitation period by
+    the library's ``dense_exc``, the per-period function chained in C: the record :func:`_iterate`
+    takes of an 18-period orbit; fewer periods by the per-period function chained in one MX
+    function); it must be the per-period calls bit for bit, over several excitation periods
+    (18 + 18 + 4 from cycle 7) and across the wrap."""
     from casgear.model import build_planetary
     from casgear.solve.simulation import solver_for
     from casgear.spec import load_model

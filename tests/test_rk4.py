@@ -122,6 +122,27 @@ def test_dense_matches_advance():
     np.testing.assert_allclose(X[32::32], pm.advance(x0, None, 4, cycle0=2), rtol=0, atol=1e-14)
 
 
+@pytest.mark.parametrize("method,grid", [("compiled", "uniform"), ("rk4", "uniform"), ("compiled", "aligned")])
+def test_dense_is_the_per_period_loop_bit_for_bit(method, grid):
+    """Dense over whole excitation periods (the library's dense_exc, one call per excitation
+    period) and a remainder (the per-period function chained) is the per-period dense calls bit
+    for bit; on the uniform grid the excitation at a cycle's start is carried from the step before."""
+    sysm = table_oscillator(period_cycles=3)
+    pm = period_map(sysm, steps_per_period=32, method=method, grid=grid)
+    assert pm.grid == grid
+    assert "dense_exc" in pm._f
+    x0 = np.array([1.5, 0.0])
+    tau, X = pm.dense(x0, None, 8, cycle0=2)
+    p = sysm.p_vector(None)
+    rows, x = [x0[None, :]], x0
+    for i in range(8):
+        c = 2 + i
+        Xi = pm._run(pm._f["dense"], x, pm._s_start[c % 3], pm._cycle_table(c % 3), p, c).T
+        rows.append(Xi)
+        x = Xi[-1]
+    np.testing.assert_array_equal(X, np.vstack(rows))
+
+
 def _rk4_stability_matrix(A, h):
     Z = h * A
     I = np.eye(A.shape[0])

@@ -11,6 +11,10 @@ vector ``p`` is an input, so one build and one compiled library serve every
                                     of one excitation period (period-end states)
     block(x0, s0, E, p, c0) -> X    m calls of ``exc`` (m * period_cycles base periods)
     dense(x0, s0, E_c, p, c) -> X   mapaccum of ``step``: the state after every step
+    dense_exc(x0, S0, E, p, c0)     mapaccum of ``dense`` over the period_cycles cycles of one
+                                    excitation period (each cycle from its own start, ``S0`` the
+                                    cycles' start excitations): the dense record of a whole
+                                    excitation period in one call
     tangent_k(z0, s0, E_c, p, c)    fold of the RK4 step and its forward derivative:
                                     z = [x; vec(Q)], Q (nx x k) pushed through every step
     tangent_xp(z0, s0, E_c, p, c)   the same with the parameter derivative as well:
@@ -85,7 +89,8 @@ __all__ = ["PeriodMap", "period_map", "excitation_samples", "compact_samples", "
            "GRIDS", "ONE_SIDED_EPS"]
 
 #: Names of the functions in a period-map library, in generation order.
-FUNCTION_NAMES = ("block", "exc", "base", "dense", "tangent_1", "tangent_n", "lle_block", "lle_small", "small")
+FUNCTION_NAMES = ("block", "exc", "base", "dense", "tangent_1", "tangent_n", "lle_block", "lle_small", "small",
+                  "dense_exc")
 
 #: The parameter-tangent library (pseudo-arclength continuation), compiled
 #: on the first :meth:`PeriodMap.advance_tangent_p`.  Not part of the main
@@ -445,7 +450,17 @@ def build_functions(system: System, steps_per_period: int = 256, *, block_period
     small = ca.Function("cg_small", [X0, S0, Ee, P, C], chained(max(1, math.ceil(8 / pc))),
                         ["x0", "s0", "E", "p", "c"], onames)
 
-    fns = {"block": block, "exc": exc, "base": base, "dense": dense, "small": small}
+    # the dense record of a whole excitation period in one call: ``dense`` of every cycle (its own
+    # start: the same calls as the per-period loop) chained in C, the cycles' tables read in place
+    xd = ca.MX.sym("x", nx)
+    Od = dense.call([xd, S0, Ec, P, C])
+    dense_cyc = ca.Function("cg_dense_cyc", [xd, S0, Ec, P, C], [Od[0][:, -1]] + Od,
+                            ["x0", "s0", "E", "p", "c"], ["xf"] + onames)
+    S0e = ca.MX.sym("s0", ns, pc)
+    Od = dense_cyc.mapaccum("cg_dense_exc_acc", pc, 1, lo).call([X0, S0e, Ee, P, cyc])
+    dense_exc = ca.Function("cg_dense_exc", [X0, S0e, Ee, P, C], Od[1:], ["x0", "s0", "E", "p", "c"], onames)
+
+    fns = {"block": block, "exc": exc, "base": base, "dense": dense, "small": small, "dense_exc": dense_exc}
     kn = nx if tangent_dirs is None else int(tangent_dirs)
     for key, k in (("tangent_1", 1), ("tangent_n", kn)):
         tstep, TW = make_step(f"cg_tstep_{k}", k)
@@ -848,8 +863,8 @@ class PeriodMap:
             Xi = self._run(self._f["dense"], x, self._s_start[c % pc], self._cycle_table(c % pc), pd, c).T
             X[1 + i * S:1 + (i + 1) * S] = Xi
             x = Xi[-1]
-        bad = ~np.all(np.isfinite(X), axis=1)
-        if bad.any():
+        if not np.isfinite(X).all():                   # (the row test alone costs 0.16 ms on 4609 rows)
+            bad = ~np.all(np.isfinite(X), axis=1)
             X[int(np.argmax(bad)):] = np.nan
         return tau, X
 
@@ -858,16 +873,23 @@ class PeriodMap:
         per-period ``dense`` function chained (:func:`_dense_chain_function`, built once per
         ``m`` for this map; the inputs of period ``i`` are the loop's: ``s_start``, the cycle's
         table columns, ``c + i``)."""
-        key = ("dense_chain", m)
-        b = self._buf.get(key)
-        if b is None:
-            b = self._buf[key] = Buffered(_dense_chain_function(self._f["dense"], m))
         pc = self.period_cycles
         cols = (c + np.arange(m)) % pc
         E = self._table_phase(c % pc)[:m * self._cycle_table(0).size]      # columns of cycles c .. c + m - 1
-        P = np.repeat(np.asarray(p, dtype=float).reshape(-1, 1), m, axis=1)
-        C = (c + np.arange(m, dtype=float)).reshape(1, -1)
-        out = b(x, self._s_start_cols[:, cols], E, P, C)
+        whole = self._f.get("dense_exc")
+        if m == pc and whole is not None:
+            # the library's own chain over one excitation period (the same calls, in C: no copies of
+            # the tables between them; planetary, 18 periods: 1.45 -> 1.19 ms, measured)
+            out = self._call(whole, x, self._s_start_cols[:, cols], E, np.asarray(p, dtype=float), float(c))
+            out = [None] + list(out)
+        else:
+            key = ("dense_chain", m)
+            b = self._buf.get(key)
+            if b is None:
+                b = self._buf[key] = Buffered(_dense_chain_function(self._f["dense"], m))
+            P = np.repeat(np.asarray(p, dtype=float).reshape(-1, 1), m, axis=1)
+            C = (c + np.arange(m, dtype=float)).reshape(1, -1)
+            out = b(x, self._s_start_cols[:, cols], E, P, C)
         if len(out) > 2:                                   # the event map's status codes
             # those of the periods the loop would have run: up to the first non-finite one
             fin = np.isfinite(out[1]).all(axis=0).reshape(m, -1).all(axis=1)
