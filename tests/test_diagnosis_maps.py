@@ -178,6 +178,25 @@ def test_resample_is_uniform_dense(fault_record):
         assert np.max(np.abs(Xa - Xb)) <= _fraction_bound(tau[:cut], X[:cut])
 
 
+def test_compiled_maps_are_the_mapped_function_bit_for_bit(fault_record):
+    """_mapped from MAP_COMPILED_FROM points on compiles the map itself (the loop in C): the rhs and
+    the outputs over a record's nodes are those of the compiled single-point function mapped by
+    CasADi (below the threshold, and the reference) bit for bit."""
+    from casgear.diagnosis.sensor import MAP_COMPILED_FROM, _compiled, _mapped
+    from casgear.solve.buffered import Buffered
+
+    fs, p, rec, _ = fault_record
+    n = rec.tau.size
+    assert n >= MAP_COMPILED_FROM
+    P = np.repeat(np.asarray(p, dtype=float)[:, None], n, 1)
+    Sx = np.ascontiguousarray(fs.excitation.sample(rec.tau / float(fs.period(p))))
+    for which in ("rhs", "outputs"):
+        args = (rec.tau[None, :], rec.X.T, P, Sx)
+        a = np.array(_mapped(fs, which, n)(*args)[0])
+        b = np.array(Buffered(_compiled(fs, which).map(n))(*args)[0])
+        np.testing.assert_array_equal(a, b)
+
+
 def test_fast_outputs_are_the_reference_paths(fault_record):
     """The outputs sensor_signal reads along a record (_resample's states, the excitation rows it
     hands to _outputs) against the reference path (uniform_dense's states, _outputs sampling the
