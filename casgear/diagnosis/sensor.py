@@ -308,11 +308,12 @@ def _unit_tag(unit: str) -> str:
 
 def _uniform(tau: np.ndarray, T: float, what: str) -> int:
     """Samples per base period of a uniform grid starting on a base cycle, else InputError."""
-    d = np.diff(tau)
-    S = int(round(T / d.mean())) if d.size else 0
+    n = tau.size - 1
+    span = float(tau[-1] - tau[0]) if n > 0 else 0.0
+    S = int(round(T * n / span)) if span > 0 else 0     # T over the mean step
     # np.allclose's test on the first steps first: a quick no for the jump-aligned grid
-    quick_no = S >= 4 and bool(np.any(np.abs(d[:64] - T / S) > 1e-12 * T + 1e-9 * T / S))
-    if (S < 4 or quick_no or not np.allclose(d, T / S, rtol=1e-9, atol=1e-12 * T)
+    quick_no = S >= 4 and bool(np.any(np.abs(np.diff(tau[:65]) - T / S) > 1e-12 * T + 1e-9 * T / S))
+    if (S < 4 or quick_no or not np.allclose(np.diff(tau), T / S, rtol=1e-9, atol=1e-12 * T)
             or abs(tau[0] / T - round(tau[0] / T)) > 1e-9):
         raise InputError(f"{what}: its dense output is not a uniform grid of whole base periods "
                          f"(resample it with casgear.solve.simulation.uniform_dense)")
@@ -497,6 +498,24 @@ def _aligned_plan(system, S: int) -> dict:
     return system.cached(("diagnosis_aligned_plan", int(S)), make)
 
 
+def _node_phases(plan: dict, S: int, r: int, n: int) -> np.ndarray:
+    """The phases of the ``n`` aligned nodes from node ``r S`` of the excitation period on, less
+    ``r`` (cycles: node ``i`` of a record starting at cycle ``c0`` is at ``c0 - r +`` this);
+    cached in the plan per ``(r, n)``."""
+    key = ("phases", int(r), int(n))
+    cache = plan["matrices"]
+    got = cache.get(key)
+    if got is None:
+        G, pc, gg = plan["G"], plan["pc"], plan["phi"]
+        idx = r * S + np.arange(n)
+        got = gg[idx % G] + pc * (idx // G)
+        got.flags.writeable = False
+        if len(cache) > 64:
+            cache.clear()
+        cache[key] = got
+    return got
+
+
 def _hermite_matrix(plan: dict, S: int, r: int, n: int, m: int):
     """The uniform samples ``j < m`` of a record of ``n`` aligned nodes starting at node ``r S`` of
     the excitation period (:func:`_aligned_plan`) as a sparse ``(k, 2 n + n_jump)`` matrix on the
@@ -531,7 +550,8 @@ def _hermite_matrix(plan: dict, S: int, r: int, n: int, m: int):
     return W, at
 
 
-def _resample(system, p: np.ndarray, tau: np.ndarray, X: np.ndarray, S: int, with_excitation: bool = False):
+def _resample(system, p: np.ndarray, tau: np.ndarray, X: np.ndarray, S: int, with_excitation: bool = False,
+              T: float | None = None):
     """:func:`casgear.solve.simulation.uniform_dense` (the cubic Hermite
     interpolant with the one-sided slopes, ``O(h^4)``) of a record on the
     jump-aligned RK4 grid, with its costs cut: everything that depends on the
@@ -550,14 +570,15 @@ def _resample(system, p: np.ndarray, tau: np.ndarray, X: np.ndarray, S: int, wit
     ``tau / h``).
 
     ``with_excitation``: also the rows of :func:`_phase_excitation` at the
-    samples (what :func:`_outputs` samples), ``None`` after the fallback."""
+    samples (what :func:`_outputs` samples), ``None`` after the fallback.
+    ``T``: the base period ``system.period(p)`` when the caller has it."""
     from casgear.solve.simulation import uniform_dense
 
     def fallback():
         t_, X_ = uniform_dense(system, p, tau, X, S)
         return (t_, X_, None) if with_excitation else (t_, X_)
 
-    T = float(system.period(p))
+    T = float(system.period(p)) if T is None else float(T)
     ph = tau / T
     c0 = round(float(ph[0]))
     if system.excitation is None or abs(ph[0] - c0) > 1e-9 or tau.size < 2:
@@ -569,8 +590,7 @@ def _resample(system, p: np.ndarray, tau: np.ndarray, X: np.ndarray, S: int, wit
     G, pc, gg = plan["G"], plan["pc"], plan["phi"]
     n = tau.size
     r = c0 % pc                                          # the record starts at node r S of the period
-    idx = r * S + np.arange(n)
-    if np.max(np.abs(ph - ((c0 - r) + gg[idx % G] + pc * (idx // G)))) > 1e-9:
+    if np.max(np.abs(ph - (c0 - r) - _node_phases(plan, S, r, n))) > 1e-9:
         return fallback()
     pv = np.asarray(p, dtype=float)
 
@@ -651,7 +671,7 @@ def _periodic(system, tau, X, p, k: int, T: float, samples_per_mesh, zr: int, la
     if own != S:
         # the orbit's own points (the jump-aligned RK4 grid, collocation nodes) resampled on the
         # phases j / S with the one-sided slopes at the TVMS jumps (uniform_dense: O(h^4))
-        tau, X, Sx = _resample(system, p, tau, X, S, with_excitation=True)
+        tau, X, Sx = _resample(system, p, tau, X, S, with_excitation=True, T=T)
     tau, X = tau[:-1], X[:-1]                    # one period, endpoint excluded
     out = _outputs(system, tau, X, p, S, None if Sx is None else Sx[:-1])
     c0 = int(round(tau[0] / T))
@@ -904,7 +924,10 @@ def sensor_signal(system, source, *, sensor: str = "ring", sensor_angle: float =
         windows = np.ones((n, M))
     s = np.zeros(M)
     for i in range(n):
-        s += windows[i] * (g_r * forces[f"force_rp{i + 1}_N"] + g_s * forces[f"force_sp{i + 1}_N"])
+        if g_s == 0.0 and g_r == 1.0:                # the default gains: the same sum, two products fewer
+            s += windows[i] * forces[f"force_rp{i + 1}_N"]
+        else:
+            s += windows[i] * (g_r * forces[f"force_rp{i + 1}_N"] + g_s * forces[f"force_sp{i + 1}_N"])
     omega = float(p[system.param_index("omega")])
     sp = operating_speeds(system, omega)
     unit = "N"

@@ -833,8 +833,10 @@ class PeriodMap:
         S, nx, pc = self.steps_per_period, self.system.nx, self.period_cycles
         T = self.period(p)
         if self.grid == "aligned":
-            frac = self._E[0].reshape(pc, S)  # start phase of every step within its base cycle
-            ends = np.hstack([frac[:, 1:], np.ones((pc, 1))])
+            ends = self._buf.get("step_ends")
+            if ends is None:  # the end phase of every step within its base cycle (the next one's start)
+                frac = self._E[0].reshape(pc, S)  # start phase of every step within its base cycle
+                ends = self._buf["step_ends"] = np.hstack([frac[:, 1:], np.ones((pc, 1))])
             cyc = cycle0 + np.arange(n)
             tau = np.concatenate([[float(cycle0)], (cyc[:, None] + ends[cyc % pc]).ravel()]) * T
         else:
