@@ -156,7 +156,7 @@ def _fraction_bound(tau, X):
 
 def test_resample_is_uniform_dense(fault_record):
     """sensor._resample (the phase-only plan cached on the System: node excitation, each uniform
-    phase's step and Hermite weights as one sparse matrix; buffer calls; the left slope apart only
+    phase's step and Hermite weights, the sums compiled; buffer calls; the left slope apart only
     at the excitation's jumps) is solve.uniform_dense's interpolant: the same grid and the same
     states within the rounding of uniform_dense's own fractions (_fraction_bound, ~1e-12 here;
     measured 2e-13), on one period of a fault record and on 40 mesh cycles starting 5 cycles into
@@ -170,12 +170,13 @@ def test_resample_is_uniform_dense(fault_record):
         tb, Xb = _resample(fs, p, tau, X, 256)
         np.testing.assert_array_equal(ta, tb)
         assert np.max(np.abs(Xa - Xb)) <= _fraction_bound(tau, X)
-        # a record cut inside a base cycle (not a whole number of cycles): the same
-        cut = 7 * 256 + 100
-        ta, Xa = uniform_dense(fs, p, tau[:cut], X[:cut], 256)
-        tb, Xb = _resample(fs, p, tau[:cut], X[:cut], 256)
-        np.testing.assert_array_equal(ta, tb)
-        assert np.max(np.abs(Xa - Xb)) <= _fraction_bound(tau[:cut], X[:cut])
+        # records cut inside a base cycle (not a whole number of cycles): the same; 150 nodes: fewer
+        # samples than MAP_COMPILED_FROM (the Hermite sums mapped by CasADi, not compiled)
+        for cut in (7 * 256 + 100, 150):
+            ta, Xa = uniform_dense(fs, p, tau[:cut], X[:cut], 256)
+            tb, Xb = _resample(fs, p, tau[:cut], X[:cut], 256)
+            np.testing.assert_array_equal(ta, tb)
+            assert np.max(np.abs(Xa - Xb)) <= _fraction_bound(tau[:cut], X[:cut])
 
 
 def test_compiled_maps_are_the_mapped_function_bit_for_bit(fault_record):

@@ -360,6 +360,20 @@ def _mapped(system, which: str, n: int):
     arithmetic bit for bit, 4x faster than :func:`_compiled`'s function mapped by CasADi, which
     calls the loaded library once per point (the fault model's outputs over 4608 samples 0.68 ->
     0.17 ms, measured).  Below, and when no compiler works, :func:`_compiled` mapped."""
+
+    def point():
+        f = getattr(system, which)
+        return f if f.is_a("SXFunction") else f.expand()
+
+    return _compiled_map(system, which, point, n, lambda: _compiled(system, which).map(int(n)))
+
+
+def _compiled_map(system, which: str, point, n: int, small):
+    """The SX function ``point()`` (one point) mapped over ``n`` points with the loop generated
+    as C and compiled (:func:`casgear.solve.compiled.build_library`, cached on disk by the
+    source's hash), through a buffer, cached on the System per ``(which, n)``; ``small()`` (a
+    CasADi function of ``n`` points) below :data:`MAP_COMPILED_FROM` points and when no compiler
+    works."""
     from casgear.solve.buffered import Buffered
 
     n = int(n)
@@ -371,10 +385,9 @@ def _mapped(system, which: str, n: int):
             from casgear.errors import CompileError
             from casgear.solve.compiled import build_library, load_library
 
-            f = getattr(system, which)
             name = f"diagnosis_{which}_map{n}"
             try:
-                g = f if f.is_a("SXFunction") else f.expand()
+                g = point()
                 g = ca.Function(f"cg_diagnosis_{which}", g.sx_in(), g.call(g.sx_in())).map(n)
                 args = g.mx_in()
                 g = ca.Function(f"cg_{name}", args, g.call(args))
@@ -382,9 +395,21 @@ def _mapped(system, which: str, n: int):
                 return Buffered(load_library(so, [name])[name])
             except (CompileError, OSError, RuntimeError):  # no compiler, unwritable cache: as below
                 pass
-        return Buffered(_compiled(system, which).map(n))
+        return Buffered(small())
 
     return system.cached(("diagnosis_map", which, n), make)
+
+
+def _hermite_point(nx: int):
+    """``(g, c) -> y``: one uniform sample of the cubic Hermite interpolant, ``y = c_0 g_0 + c_1
+    g_1 + c_2 g_2 + c_3 g_3`` over the four rows ``g_j`` (``nx`` each: ``X_i``, ``X_i+1``, ``T
+    F_right,i``, ``T F_left,i+1``) with the weights ``c`` (:func:`_hermite_rows`), summed in
+    that order."""
+    import casadi as ca
+
+    g, c = ca.SX.sym("g", 4 * nx), ca.SX.sym("c", 4)
+    y = c[0] * g[:nx] + c[1] * g[nx:2 * nx] + c[2] * g[2 * nx:3 * nx] + c[3] * g[3 * nx:]
+    return ca.Function("hermite", [g, c], [y])
 
 
 def _outputs(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S: int,
@@ -492,7 +517,7 @@ def _aligned_plan(system, S: int) -> dict:
         for v in out.values():
             if isinstance(v, np.ndarray):
                 v.flags.writeable = False
-        out["matrices"] = {}                           # _hermite_matrix's, per (start node, nodes, samples)
+        out["matrices"] = {}                           # _hermite_rows and _node_phases, per start node and sizes
         return out
 
     return system.cached(("diagnosis_aligned_plan", int(S)), make)
@@ -516,38 +541,37 @@ def _node_phases(plan: dict, S: int, r: int, n: int) -> np.ndarray:
     return got
 
 
-def _hermite_matrix(plan: dict, S: int, r: int, n: int, m: int):
+def _hermite_rows(plan: dict, S: int, r: int, n: int, m: int):
     """The uniform samples ``j < m`` of a record of ``n`` aligned nodes starting at node ``r S`` of
-    the excitation period (:func:`_aligned_plan`) as a sparse ``(k, 2 n + n_jump)`` matrix on the
-    rows ``[X; T F_right; T F_left(at)]``: sample ``j`` in step ``i`` at fraction ``s`` weighs
-    ``X_i``, ``X_i+1``, ``T F_right,i`` and ``T F_left,i+1`` by the cubic Hermite weights
+    the excitation period (:func:`_aligned_plan`) as rows of ``Z = [X; T F_right; T F_left(at)]``
+    and their weights: sample ``j`` in step ``i`` at fraction ``s`` weighs ``X_i``, ``X_i+1``, ``T
+    F_right,i`` and ``T F_left,i+1`` (rows ``rows[j]``) by the cubic Hermite weights ``coef[j]``
     (``F_left,i+1`` is ``F_right,i+1`` unless node ``i + 1`` is a jump node: its own row among
-    ``at``, the record's jump nodes).  Returns ``(W, at)``; ``W`` has ``k = m`` rows, or ``m - 1``
-    when the last sample is the last node.  Depends on the phase only: cached in the plan per
-    ``(r, n, m)``."""
+    ``at``, the record's jump nodes).  Returns ``(rows (4 k,), coef (k, 4), at)``, ``k = m``, or
+    ``m - 1`` when the last sample is the last node.  Depends on the phase only: cached in the
+    plan per ``(r, n, m)``."""
     key = (int(r), int(n), int(m))
     cache = plan["matrices"]
     got = cache.get(key)
     if got is not None:
         return got
-    from scipy.sparse import csr_matrix
-
     j = np.arange(m)
     i = j - j % S + _cyclic(plan["loc"], r * S, m)       # the step holding sample j
     k = m if i[-1] < n - 1 else m - 1
     i = i[:k]
-    cf = _cyclic(plan["coef"], r * S, k)
+    coef = np.ascontiguousarray(_cyclic(plan["coef"], r * S, k))
     jump = _cyclic(plan["jump"], r * S, n)
     at = np.flatnonzero(jump)
     pos = np.full(n, -1)
     pos[at] = np.arange(at.size)
     left = np.where(jump[i + 1], 2 * n + pos[i + 1], n + i + 1)
-    cols = np.column_stack([i, i + 1, n + i, left])
-    W = csr_matrix((cf.ravel(), cols.ravel(), np.arange(0, 4 * k + 1, 4)), shape=(k, 2 * n + at.size))
+    rows = np.ascontiguousarray(np.column_stack([i, i + 1, n + i, left]).ravel().astype(np.intp))
+    for v in (rows, coef, at):
+        v.flags.writeable = False
     if len(cache) > 64:
         cache.clear()
-    cache[key] = (W, at)
-    return W, at
+    cache[key] = (rows, coef, at)
+    return rows, coef, at
 
 
 def _resample(system, p: np.ndarray, tau: np.ndarray, X: np.ndarray, S: int, with_excitation: bool = False,
@@ -603,19 +627,22 @@ def _resample(system, p: np.ndarray, tau: np.ndarray, X: np.ndarray, S: int, wit
 
     m = int(np.floor((ph[-1] - c0) * S + 1e-9)) + 1
     t = (c0 + np.arange(m) / S) * T
-    W, at = _hermite_matrix(plan, S, r, n, m)
+    rows, coef, at = _hermite_rows(plan, S, r, n, m)
+    k, nx = coef.shape[0], X.shape[1]
     # node i's slope from the right uses the step starting there; from the left the step ending there
-    # (apart only at the jump nodes, at): the rows [X; T F_right; T F_left(at)] that W weighs
-    Z = np.empty((2 * n + at.size, X.shape[1]))
+    # (apart only at the jump nodes, at): the rows [X; T F_right; T F_left(at)] the samples weigh
+    Z = np.empty((2 * n + at.size, nx))
     Z[:n] = X
+    Xu = np.empty((m, nx))
     with np.errstate(all="ignore"):
         np.multiply(rhs(n, tau, X, _cyclic(plan["right"], r * S, n)), T, out=Z[n:2 * n])
         if at.size:
             np.multiply(rhs(at.size, tau[at], X[at], plan["left"][(r * S + at) % G]), T, out=Z[2 * n:])
-        Xu = np.empty((m, X.shape[1]))
-        Xu[:W.shape[0]] = W @ Z
-    if W.shape[0] < m:                                   # a last sample on the last node: that node itself
-        Xu[W.shape[0]:] = X[n - 1]
+        # each sample's four rows side by side, (k, 4 nx): the Hermite sums compiled with their loop
+        H = _compiled_map(system, "hermite", lambda: _hermite_point(nx), k, lambda: _hermite_point(nx).map(k))
+        Xu[:k] = H(np.take(Z, rows, axis=0).reshape(k, 4 * nx).T, coef.T)[0].T
+    if k < m:                                            # a last sample on the last node: that node itself
+        Xu[k:] = X[n - 1]
     if with_excitation:
         return t, Xu, _cyclic(_phase_excitation(system, S), r * S, m)
     return t, Xu
