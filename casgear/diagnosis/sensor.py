@@ -308,9 +308,13 @@ def _unit_tag(unit: str) -> str:
 
 def _uniform(tau: np.ndarray, T: float, what: str) -> int:
     """Samples per base period of a uniform grid starting on a base cycle, else InputError."""
-    d = np.diff(tau)
-    S = int(round(T / d.mean())) if d.size else 0
-    if S < 4 or not np.allclose(d, T / S, rtol=1e-9, atol=1e-12 * T) or abs(tau[0] / T - round(tau[0] / T)) > 1e-9:
+    n = tau.size - 1
+    span = float(tau[-1] - tau[0]) if n > 0 else 0.0
+    S = int(round(T * n / span)) if span > 0 else 0     # T over the mean step
+    # np.allclose's test on the first steps first: a quick no for the jump-aligned grid
+    quick_no = S >= 4 and bool(np.any(np.abs(np.diff(tau[:65]) - T / S) > 1e-12 * T + 1e-9 * T / S))
+    if (S < 4 or quick_no or not np.allclose(np.diff(tau), T / S, rtol=1e-9, atol=1e-12 * T)
+            or abs(tau[0] / T - round(tau[0] / T)) > 1e-9):
         raise InputError(f"{what}: its dense output is not a uniform grid of whole base periods "
                          f"(resample it with casgear.solve.simulation.uniform_dense)")
     return S
@@ -344,16 +348,72 @@ def _compiled(system, which: str):
     return system.cached(("diagnosis_compiled", which), make)
 
 
+#: From this many points on :func:`_mapped` compiles the map itself (the loop in C).
+MAP_COMPILED_FROM = 256
+
+
 def _mapped(system, which: str, n: int):
-    """:func:`_compiled` ``(system, which)`` mapped over ``n`` points, through a buffer (cached on
-    the System)."""
+    """``system.rhs`` or ``system.outputs`` mapped over ``n`` points, through a buffer (cached on
+    the System).  From :data:`MAP_COMPILED_FROM` points on the map itself is generated as C and
+    compiled (the loop over the points in C; cached on disk per ``n``, as :func:`_compiled`: the
+    map's sizes recur, one orbit period of ``k S`` samples and ``k S + 1`` nodes): the same
+    arithmetic bit for bit, 4x faster than :func:`_compiled`'s function mapped by CasADi, which
+    calls the loaded library once per point (the fault model's outputs over 4608 samples 0.68 ->
+    0.17 ms, measured).  Below, and when no compiler works, :func:`_compiled` mapped."""
+
+    def point():
+        f = getattr(system, which)
+        return f if f.is_a("SXFunction") else f.expand()
+
+    return _compiled_map(system, which, point, n, lambda: _compiled(system, which).map(int(n)))
+
+
+def _compiled_map(system, which: str, point, n: int, small):
+    """The SX function ``point()`` (one point) mapped over ``n`` points with the loop generated
+    as C and compiled (:func:`casgear.solve.compiled.build_library`, cached on disk by the
+    source's hash), through a buffer, cached on the System per ``(which, n)``; ``small()`` (a
+    CasADi function of ``n`` points) below :data:`MAP_COMPILED_FROM` points and when no compiler
+    works."""
     from casgear.solve.buffered import Buffered
 
-    return system.cached((f"diagnosis_{which}_map", int(n)),
-                         lambda: Buffered(_compiled(system, which).map(int(n))))
+    n = int(n)
+
+    def make():
+        if n >= MAP_COMPILED_FROM:
+            import casadi as ca
+
+            from casgear.errors import CompileError
+            from casgear.solve.compiled import build_library, load_library
+
+            name = f"diagnosis_{which}_map{n}"
+            try:
+                g = point()
+                g = ca.Function(f"cg_diagnosis_{which}", g.sx_in(), g.call(g.sx_in())).map(n)
+                args = g.mx_in()
+                g = ca.Function(f"cg_{name}", args, g.call(args))
+                so = build_library([g], label=f"{system.name}: {which} over {n} points (casgear.diagnosis signals)")
+                return Buffered(load_library(so, [name])[name])
+            except (CompileError, OSError, RuntimeError):  # no compiler, unwritable cache: as below
+                pass
+        return Buffered(small())
+
+    return system.cached(("diagnosis_map", which, n), make)
 
 
-def _outputs(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S: int) -> dict[str, np.ndarray]:
+def _hermite_point(nx: int):
+    """``(g, c) -> y``: one uniform sample of the cubic Hermite interpolant, ``y = c_0 g_0 + c_1
+    g_1 + c_2 g_2 + c_3 g_3`` over the four rows ``g_j`` (``nx`` each: ``X_i``, ``X_i+1``, ``T
+    F_right,i``, ``T F_left,i+1``) with the weights ``c`` (:func:`_hermite_rows`), summed in
+    that order."""
+    import casadi as ca
+
+    g, c = ca.SX.sym("g", 4 * nx), ca.SX.sym("c", 4)
+    y = c[0] * g[:nx] + c[1] * g[nx:2 * nx] + c[2] * g[2 * nx:3 * nx] + c[3] * g[3 * nx:]
+    return ca.Function("hermite", [g, c], [y])
+
+
+def _outputs(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S: int,
+             Sx: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """The system's outputs along ``X`` with the excitation sampled at the
     exact grid phases ``j / S`` (reduced over the excitation period in
     integers), from the right.
@@ -366,98 +426,225 @@ def _outputs(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S: int) -> d
     the value the RK4 step that starts there uses; the same in every
     revolution and for a healthy and a zero-depth chipped model alike (off a
     breakpoint the shift changes a value by ~1e-12 relative).  Sampled once
-    per distinct phase.  The outputs function (compiled, :func:`_compiled`) is mapped and called through
+    per distinct phase (:func:`_phase_excitation`).  ``Sx`` (rows of that
+    table, one per point): given by a caller that knows the points' grid
+    phases (:func:`_resample`), the same rows.  The outputs function
+    (compiled, :func:`_compiled`) is mapped and called through
     CasADi's buffer interface (no DM conversion: what
     :func:`casgear.dynamics.signals.along` does, which samples ``tau / T``).
     """
-    from casgear.solve.rk4 import ONE_SIDED_EPS
-
-    T = float(system.period(p))
     n = tau.size
-    G = system.period_cycles * S
-    j = np.rint(tau / T * S).astype(np.int64) % G
-    if system.excitation is not None:
-        # the grid phases are the same at every Omega: sample them once per system and grid
-        table = system.cached(("diagnosis_excitation", S),
-                              lambda: np.ascontiguousarray(system.excitation.sample(np.arange(G) / S + ONE_SIDED_EPS).T))
-        Sx = np.ascontiguousarray(table[j])
-    else:
-        Sx = np.zeros((n, 0))
+    if Sx is None:
+        if system.excitation is not None:
+            T = float(system.period(p))
+            j = np.rint(tau / T * S).astype(np.int64) % (system.period_cycles * S)
+            Sx = np.ascontiguousarray(_phase_excitation(system, S)[j])
+        else:
+            Sx = np.zeros((n, 0))
     F = _mapped(system, "outputs", n)
     # (points, rows) C-ordered blocks are rows x points matrices column-major: passed transposed, no copy
     P = np.repeat(np.asarray(p, dtype=float)[None, :], n, 0)
     Y = F(np.asarray(tau, dtype=float).reshape(1, n), np.asarray(X, dtype=float).T, P.T, Sx.T)[0]
-    return {name: Y[i].copy() for i, name in enumerate(system.output_names)}
+    Y = np.array(Y)                              # one copy out of the call's buffer; rows are views of it
+    return {name: Y[i] for i, name in enumerate(system.output_names)}
 
 
-def _resample(system, p: np.ndarray, tau: np.ndarray, X: np.ndarray, S: int):
-    """:func:`casgear.solve.simulation.uniform_dense` (the cubic Hermite
-    interpolant with the one-sided slopes, ``O(h^4)``) of a record on the
-    jump-aligned RK4 grid, with its two costs cut: the excitation at the
-    grid's nodes (``+-ONE_SIDED_EPS`` cycles, as there) is sampled once per
-    system and reused at every Omega (it depends on the phase only), and the
-    right-hand side is called through CasADi's buffer interface (no DM
-    conversion: 6x faster on 4608 nodes).  A record whose nodes are not the
-    aligned grid's (another integrator) goes to ``uniform_dense`` itself.
-    The slope from the left is evaluated apart only at the nodes where the
-    excitation jumps (elsewhere both one-sided limits agree to ~1e-12
-    relative, and so do the two slopes)."""
+def _phase_excitation(system, S: int) -> np.ndarray:
+    """The excitation at the grid phases ``j / S + ONE_SIDED_EPS`` (``j`` over the excitation
+    period, ``(period_cycles S, n_exc)``): the same at every Omega, sampled once per system and
+    grid (:func:`_outputs`)."""
+    from casgear.solve.rk4 import ONE_SIDED_EPS
+
+    G = system.period_cycles * S
+    return system.cached(("diagnosis_excitation", S),
+                         lambda: np.ascontiguousarray(system.excitation.sample(np.arange(G) / S + ONE_SIDED_EPS).T))
+
+
+def _cyclic(table: np.ndarray, start: int, count: int) -> np.ndarray:
+    """Rows ``(start + i) mod len(table)``, ``i < count``, of ``table`` by contiguous copies
+    (``table[(start + arange(count)) % len(table)]``, the same values)."""
+    G = table.shape[0]
+    start %= G
+    if start + count <= G:
+        return table[start:start + count]
+    parts, left, at = [], count, start
+    while left > 0:
+        k = min(G - at, left)
+        parts.append(table[at:at + k])
+        left -= k
+        at = 0
+    return np.concatenate(parts)
+
+
+def _aligned_plan(system, S: int) -> dict:
+    """What :func:`_resample` needs of the jump-aligned grid of ``S`` steps per base cycle, over
+    one excitation period of ``G = S period_cycles`` nodes and as many uniform phases
+    ``u_q = q / S``: all of it depends on the phase only, so it is computed once per system and
+    grid (:meth:`System.cached`) and serves every Omega and every record.
+
+    ``phi`` the nodes' phases (``G + 1``, the period's end appended); ``right``/``left`` the
+    excitation at node ``q`` from the right (``+ONE_SIDED_EPS``, the step starting there) and from
+    the left (``-ONE_SIDED_EPS``, the step ending there); ``jump`` (the excitation jumps at the
+    node: only there do the two slopes differ); for the uniform phase ``u_q``: ``loc`` (the step
+    of its base cycle holding it, ``0 <= loc < S``) and ``coef`` ``(G, 4)``, the cubic Hermite
+    weights of ``y_0``, ``y_1``, ``T f_0``, ``T f_1`` at its fraction ``s`` of that step
+    (``h = dphi T``: the slopes' weights carry ``dphi``).  Raises InputError (``S`` below the
+    grid's pieces) as :func:`casgear.solve.rk4.aligned_grid` does."""
     from casgear.solve.rk4 import ONE_SIDED_EPS, aligned_grid
-    from casgear.solve.simulation import _hermite, uniform_dense
 
-    T = float(system.period(p))
-    ph = tau / T
-    c0 = round(float(ph[0]))
-    pc = int(system.period_cycles)
-    if system.excitation is None or abs(ph[0] - c0) > 1e-9 or tau.size < 2:
-        return uniform_dense(system, p, tau, X, S)
-    n_grid = int(S * pc)
-
-    def table():
+    def make():
         a = aligned_grid(system, S)
         g = a["phi"]
+        pc = int(system.period_cycles)
+        G = g.size
         exc = system.excitation
+        gg = np.append(g, float(pc))
         right = np.ascontiguousarray(exc.sample(g + ONE_SIDED_EPS).T)
-        left = np.ascontiguousarray(exc.sample(np.append(g[1:], float(pc)) - ONE_SIDED_EPS).T)
-        # a node where the excitation jumps (a breakpoint: the start of a step marked so); elsewhere
-        # the two one-sided limits agree to ~1e-12 and one slope serves both sides
-        jump = np.asarray(a["jump_start"], dtype=bool)
-        return np.append(g, float(pc)), right, left, jump
+        # from the left at node q: the end of step q - 1 (the period's end for q = 0)
+        left = np.ascontiguousarray(np.roll(exc.sample(gg[1:] - ONE_SIDED_EPS).T, 1, axis=0))
+        u = np.arange(G) / S
+        # a phase within 1e-12 cycles of a node belongs to the step starting there (s = 0)
+        iv = np.clip(np.searchsorted(gg, u + 1e-12, side="right") - 1, 0, G - 1)
+        loc = iv - (np.arange(G) // S) * S
+        if loc.min() < 0 or loc.max() >= S:            # every base cycle starts on a node: cannot happen
+            raise InputError(f"steps_per_period = {S}: the aligned grid's steps do not tile the base cycles")
+        dphi = gg[iv + 1] - gg[iv]
+        s = np.clip((u - gg[iv]) / dphi, 0.0, 1.0)
+        s2, s3 = s * s, s * s * s
+        coef = np.column_stack([2 * s3 - 3 * s2 + 1, -2 * s3 + 3 * s2, (s3 - 2 * s2 + s) * dphi, (s3 - s2) * dphi])
+        out = {"phi": gg, "right": right, "left": left, "jump": np.asarray(a["jump_start"], dtype=bool),
+               "loc": loc.astype(np.int64), "coef": coef, "G": G, "pc": pc}
+        for v in out.values():
+            if isinstance(v, np.ndarray):
+                v.flags.writeable = False
+        out["matrices"] = {}                           # _hermite_rows and _node_phases, per start node and sizes
+        return out
 
+    return system.cached(("diagnosis_aligned_plan", int(S)), make)
+
+
+def _node_phases(plan: dict, S: int, r: int, n: int) -> np.ndarray:
+    """The phases of the ``n`` aligned nodes from node ``r S`` of the excitation period on, less
+    ``r`` (cycles: node ``i`` of a record starting at cycle ``c0`` is at ``c0 - r +`` this);
+    cached in the plan per ``(r, n)``."""
+    key = ("phases", int(r), int(n))
+    cache = plan["matrices"]
+    got = cache.get(key)
+    if got is None:
+        G, pc, gg = plan["G"], plan["pc"], plan["phi"]
+        idx = r * S + np.arange(n)
+        got = gg[idx % G] + pc * (idx // G)
+        got.flags.writeable = False
+        if len(cache) > 64:
+            cache.clear()
+        cache[key] = got
+    return got
+
+
+def _hermite_rows(plan: dict, S: int, r: int, n: int, m: int):
+    """The uniform samples ``j < m`` of a record of ``n`` aligned nodes starting at node ``r S`` of
+    the excitation period (:func:`_aligned_plan`) as rows of ``Z = [X; T F_right; T F_left(at)]``
+    and their weights: sample ``j`` in step ``i`` at fraction ``s`` weighs ``X_i``, ``X_i+1``, ``T
+    F_right,i`` and ``T F_left,i+1`` (rows ``rows[j]``) by the cubic Hermite weights ``coef[j]``
+    (``F_left,i+1`` is ``F_right,i+1`` unless node ``i + 1`` is a jump node: its own row among
+    ``at``, the record's jump nodes).  Returns ``(rows (4 k,), coef (k, 4), at)``, ``k = m``, or
+    ``m - 1`` when the last sample is the last node.  Depends on the phase only: cached in the
+    plan per ``(r, n, m)``."""
+    key = (int(r), int(n), int(m))
+    cache = plan["matrices"]
+    got = cache.get(key)
+    if got is not None:
+        return got
+    j = np.arange(m)
+    i = j - j % S + _cyclic(plan["loc"], r * S, m)       # the step holding sample j
+    k = m if i[-1] < n - 1 else m - 1
+    i = i[:k]
+    coef = np.ascontiguousarray(_cyclic(plan["coef"], r * S, k))
+    jump = _cyclic(plan["jump"], r * S, n)
+    at = np.flatnonzero(jump)
+    pos = np.full(n, -1)
+    pos[at] = np.arange(at.size)
+    left = np.where(jump[i + 1], 2 * n + pos[i + 1], n + i + 1)
+    rows = np.ascontiguousarray(np.column_stack([i, i + 1, n + i, left]).ravel().astype(np.intp))
+    for v in (rows, coef, at):
+        v.flags.writeable = False
+    if len(cache) > 64:
+        cache.clear()
+    cache[key] = (rows, coef, at)
+    return rows, coef, at
+
+
+def _resample(system, p: np.ndarray, tau: np.ndarray, X: np.ndarray, S: int, with_excitation: bool = False,
+              T: float | None = None):
+    """:func:`casgear.solve.simulation.uniform_dense` (the cubic Hermite
+    interpolant with the one-sided slopes, ``O(h^4)``) of a record on the
+    jump-aligned RK4 grid, with its costs cut: everything that depends on the
+    phase only (the excitation at the nodes, ``+-ONE_SIDED_EPS`` cycles as
+    there, the step and the Hermite weights of every uniform phase) is
+    computed once per system and grid (:func:`_aligned_plan`) and taken by
+    contiguous copies at the record's start phase; the right-hand side is
+    called through CasADi's buffer interface (no DM conversion: 6x faster on
+    4608 nodes).  A record whose nodes are not the aligned grid's (another
+    integrator) goes to ``uniform_dense`` itself.  The slope from the left is
+    evaluated apart only at the nodes where the excitation jumps (elsewhere
+    both one-sided limits agree to ~1e-12 relative, and so do the two
+    slopes).  The same interpolant as ``uniform_dense`` to round-off: the
+    fraction and the step of each sample from the phases, ``s = (u - phi_i)
+    / dphi_i`` and ``h = dphi_i T``, not from ``tau`` (a few ulp of
+    ``tau / h``).
+
+    ``with_excitation``: also the rows of :func:`_phase_excitation` at the
+    samples (what :func:`_outputs` samples), ``None`` after the fallback.
+    ``T``: the base period ``system.period(p)`` when the caller has it."""
+    from casgear.solve.simulation import uniform_dense
+
+    def fallback():
+        t_, X_ = uniform_dense(system, p, tau, X, S)
+        return (t_, X_, None) if with_excitation else (t_, X_)
+
+    T = float(system.period(p)) if T is None else float(T)
+    ph = tau / T
+    c0 = round(float(ph[0]))
+    if system.excitation is None or abs(ph[0] - c0) > 1e-9 or tau.size < 2:
+        return fallback()
     try:
-        g, right, left, jump = system.cached(("diagnosis_aligned_nodes", S), table)
+        plan = _aligned_plan(system, S)
     except InputError:                                   # S below the grid's pieces: not this record's grid
-        return uniform_dense(system, p, tau, X, S)
-    loc = np.mod(ph, pc)                                 # phase in the excitation period
-    j = np.clip(np.searchsorted(g, loc - 1e-9), 0, n_grid)
-    if np.max(np.abs(g[j] - loc)) > 1e-9:
-        return uniform_dense(system, p, tau, X, S)
-    j %= n_grid                                          # node index in the excitation period
+        return fallback()
+    G, pc, gg = plan["G"], plan["pc"], plan["phi"]
     n = tau.size
+    r = c0 % pc                                          # the record starts at node r S of the period
+    if np.max(np.abs(ph - (c0 - r) - _node_phases(plan, S, r, n))) > 1e-9:
+        return fallback()
     pv = np.asarray(p, dtype=float)
 
-    def rhs(rows, Sx):
-        m = rows.size
+    def rhs(m, tau_, X_, Sx):
         F = _mapped(system, "rhs", m)
         with np.errstate(all="ignore"):
-            Y = F(np.asarray(tau[rows], dtype=float).reshape(1, m), np.asarray(X[rows], dtype=float).T,
+            Y = F(np.asarray(tau_, dtype=float).reshape(1, m), np.asarray(X_, dtype=float).T,
                   np.repeat(pv[None, :], m, 0).T, np.asarray(Sx).T)[0]
         return Y.T
 
-    # node i's slope from the right uses the step starting there (right[j_i]); from the left the step
-    # ending there (left[j_i - 1]): the excitation tables hold both limits
-    F_right = rhs(np.arange(n), right[j])
-    F_left = F_right.copy()
-    at = np.flatnonzero(jump[j])
-    if at.size:
-        F_left[at] = rhs(at, left[(j[at] - 1) % n_grid])
-    m = int(np.floor((tau[-1] / T - c0) * S + 1e-9)) + 1
+    m = int(np.floor((ph[-1] - c0) * S + 1e-9)) + 1
     t = (c0 + np.arange(m) / S) * T
-    i = np.clip(np.searchsorted(tau, t, side="right") - 1, 0, n - 2)
-    h = (tau[i + 1] - tau[i])[:, None]
-    s_ = ((t - tau[i]) / (tau[i + 1] - tau[i]))[:, None]
+    rows, coef, at = _hermite_rows(plan, S, r, n, m)
+    k, nx = coef.shape[0], X.shape[1]
+    # node i's slope from the right uses the step starting there; from the left the step ending there
+    # (apart only at the jump nodes, at): the rows [X; T F_right; T F_left(at)] the samples weigh
+    Z = np.empty((2 * n + at.size, nx))
+    Z[:n] = X
+    Xu = np.empty((m, nx))
     with np.errstate(all="ignore"):
-        Xu = _hermite(s_, X[i], X[i + 1], h * F_right[i], h * F_left[i + 1])
+        np.multiply(rhs(n, tau, X, _cyclic(plan["right"], r * S, n)), T, out=Z[n:2 * n])
+        if at.size:
+            np.multiply(rhs(at.size, tau[at], X[at], plan["left"][(r * S + at) % G]), T, out=Z[2 * n:])
+        # each sample's four rows side by side, (k, 4 nx): the Hermite sums compiled with their loop
+        H = _compiled_map(system, "hermite", lambda: _hermite_point(nx), k, lambda: _hermite_point(nx).map(k))
+        Xu[:k] = H(np.take(Z, rows, axis=0).reshape(k, 4 * nx).T, coef.T)[0].T
+    if k < m:                                            # a last sample on the last node: that node itself
+        Xu[k:] = X[n - 1]
+    if with_excitation:
+        return t, Xu, _cyclic(_phase_excitation(system, S), r * S, m)
     return t, Xu
 
 
@@ -507,12 +694,13 @@ def _periodic(system, tau, X, p, k: int, T: float, samples_per_mesh, zr: int, la
         own = None
     if samples_per_mesh is None:
         S = 256 if own is None else own
+    Sx = None
     if own != S:
         # the orbit's own points (the jump-aligned RK4 grid, collocation nodes) resampled on the
         # phases j / S with the one-sided slopes at the TVMS jumps (uniform_dense: O(h^4))
-        tau, X = _resample(system, p, tau, X, S)
+        tau, X, Sx = _resample(system, p, tau, X, S, with_excitation=True, T=T)
     tau, X = tau[:-1], X[:-1]                    # one period, endpoint excluded
-    out = _outputs(system, tau, X, p, S)
+    out = _outputs(system, tau, X, p, S, None if Sx is None else Sx[:-1])
     c0 = int(round(tau[0] / T))
     L = k * zr // math.gcd(k, zr)                # signal period (mesh cycles)
     # absolute cycles 0..L: the orbit's sample at phase phi is at index ((phi - c0) mod k) * S
@@ -763,7 +951,10 @@ def sensor_signal(system, source, *, sensor: str = "ring", sensor_angle: float =
         windows = np.ones((n, M))
     s = np.zeros(M)
     for i in range(n):
-        s += windows[i] * (g_r * forces[f"force_rp{i + 1}_N"] + g_s * forces[f"force_sp{i + 1}_N"])
+        if g_s == 0.0 and g_r == 1.0:                # the default gains: the same sum, two products fewer
+            s += windows[i] * forces[f"force_rp{i + 1}_N"]
+        else:
+            s += windows[i] * (g_r * forces[f"force_rp{i + 1}_N"] + g_s * forces[f"force_sp{i + 1}_N"])
     omega = float(p[system.param_index("omega")])
     sp = operating_speeds(system, omega)
     unit = "N"
