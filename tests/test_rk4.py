@@ -143,6 +143,53 @@ def test_dense_is_the_per_period_loop_bit_for_bit(method, grid):
     np.testing.assert_array_equal(X, np.vstack(rows))
 
 
+@pytest.mark.parametrize("method,grid", [("compiled", "uniform"), ("rk4", "uniform"), ("compiled", "aligned")])
+def test_dense_from_is_one_dense_call_per_period_bit_for_bit(method, grid):
+    """dense_from (each base period from its own start, one call per excitation period) equals
+    dense(starts[i], p, 1, cycle0=c0 + i) per period bit for bit (each without its first row but
+    the first); a NaN start leaves only its own period NaN; starts not on one trajectory (the
+    Poincare points of an unstable orbit are not) are taken as given."""
+    sysm = table_oscillator(period_cycles=3)
+    pm = period_map(sysm, steps_per_period=32, method=method, grid=grid)
+    rng = np.random.default_rng(3)
+    starts = rng.normal(size=(8, 2))
+    starts[5] = np.nan
+    tau, X = pm.dense_from(starts, None, cycle0=2)
+    taus, rows = [], []
+    for i, x in enumerate(starts):
+        t, Xi = pm.dense(x, None, 1, cycle0=2 + i)
+        taus.append(t if i == 0 else t[1:])
+        rows.append(Xi if i == 0 else Xi[1:])
+    np.testing.assert_array_equal(tau, np.concatenate(taus))
+    np.testing.assert_array_equal(X, np.vstack(rows))
+    assert np.isnan(X[1 + 5 * 32:1 + 6 * 32]).all() and np.isfinite(X[1 + 6 * 32:]).all()
+    with pytest.raises(InputError, match="starts"):
+        pm.dense_from(np.zeros((3, 5)), None)
+
+
+def test_dense_from_on_the_planetary_event_map_is_the_per_period_calls():
+    """The gearbox's event-located map (aligned grid, 18-cycle excitation): dense_from over 20
+    periods from a cycle inside the excitation period (a whole excitation period in one call,
+    then a remainder) equals dense per period bit for bit."""
+    import warnings
+
+    from casgear.model import build_planetary
+    from casgear.solve.simulation import solver_for
+    from casgear.spec import load_model
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sysm = build_planetary(load_model("paper-fault"))
+    pm = solver_for(sysm, None)
+    p = sysm.p({"omega": 0.5, "backlash": 2.0})
+    x = pm.advance(np.zeros(sysm.nx), p, 40)
+    starts = x[-20:] * (1 + 1e-3 * np.arange(20))[:, None]     # not one trajectory
+    tau, X = pm.dense_from(starts, p, cycle0=5)
+    rows = [pm.dense(s, p, 1, cycle0=5 + i)[1][(0 if i == 0 else 1):] for i, s in enumerate(starts)]
+    np.testing.assert_array_equal(X, np.vstack(rows))
+    np.testing.assert_array_equal(tau, pm.dense(starts[0], p, 20, cycle0=5)[0])
+
+
 def _rk4_stability_matrix(A, h):
     Z = h * A
     I = np.eye(A.shape[0])

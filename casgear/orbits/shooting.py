@@ -407,8 +407,17 @@ def contact_statistics(system: System, p: np.ndarray, tau: np.ndarray, X: np.nda
 
 
 def _dense_segments(pm, p, starts: np.ndarray, cycles) -> tuple[np.ndarray, np.ndarray]:
-    """Dense RK4 output of consecutive base periods, each from its own start
-    (an unstable orbit is not integrated across the whole period)."""
+    """Dense output of consecutive base periods, each from its own start (an
+    unstable orbit is not integrated across the whole period): the RK4 map's
+    :meth:`~casgear.solve.rk4.PeriodMap.dense_from` (one call per excitation
+    period, the same numbers as a call per period), else (CVODES) its
+    ``dense`` period by period."""
+    cycles = np.asarray(cycles, dtype=int)
+    starts = np.asarray(starts, dtype=float).reshape(cycles.size, -1)
+    from casgear.solve.rk4 import PeriodMap
+
+    if isinstance(pm, PeriodMap) and (cycles.size < 2 or np.all(np.diff(cycles) == 1)):
+        return pm.dense_from(starts, p, cycle0=int(cycles[0]))
     taus, Xs = [], []
     for j, (x, c) in enumerate(zip(starts, cycles)):
         t, X = pm.dense(x, p, 1, cycle0=int(c))

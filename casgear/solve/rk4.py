@@ -15,6 +15,8 @@ vector ``p`` is an input, so one build and one compiled library serve every
                                     excitation period (each cycle from its own start, ``S0`` the
                                     cycles' start excitations): the dense record of a whole
                                     excitation period in one call
+    dense_starts(X0, S0, E, p, c0)  ``dense`` mapped over the period_cycles cycles, cycle ``i``
+                                    from its own start ``X0[:, i]`` (an orbit's Poincare points)
     tangent_k(z0, s0, E_c, p, c)    fold of the RK4 step and its forward derivative:
                                     z = [x; vec(Q)], Q (nx x k) pushed through every step
     tangent_xp(z0, s0, E_c, p, c)   the same with the parameter derivative as well:
@@ -90,7 +92,7 @@ __all__ = ["PeriodMap", "period_map", "excitation_samples", "compact_samples", "
 
 #: Names of the functions in a period-map library, in generation order.
 FUNCTION_NAMES = ("block", "exc", "base", "dense", "tangent_1", "tangent_n", "lle_block", "lle_small", "small",
-                  "dense_exc")
+                  "dense_exc", "dense_starts")
 
 #: The parameter-tangent library (pseudo-arclength continuation), compiled
 #: on the first :meth:`PeriodMap.advance_tangent_p`.  Not part of the main
@@ -459,8 +461,13 @@ def build_functions(system: System, steps_per_period: int = 256, *, block_period
     S0e = ca.MX.sym("s0", ns, pc)
     Od = dense_cyc.mapaccum("cg_dense_exc_acc", pc, 1, lo).call([X0, S0e, Ee, P, cyc])
     dense_exc = ca.Function("cg_dense_exc", [X0, S0e, Ee, P, C], Od[1:], ["x0", "s0", "E", "p", "c"], onames)
+    # the same cycles, each from its own given start (an orbit's Poincare points): dense mapped in C
+    X0s = ca.MX.sym("x0", nx, pc)
+    Os = dense.map("cg_dense_starts_map", "serial", pc, [3], []).call([X0s, S0e, Ee, P, cyc])
+    dense_starts = ca.Function("cg_dense_starts", [X0s, S0e, Ee, P, C], Os, ["x0", "s0", "E", "p", "c"], onames)
 
-    fns = {"block": block, "exc": exc, "base": base, "dense": dense, "small": small, "dense_exc": dense_exc}
+    fns = {"block": block, "exc": exc, "base": base, "dense": dense, "small": small, "dense_exc": dense_exc,
+           "dense_starts": dense_starts}
     kn = nx if tangent_dirs is None else int(tangent_dirs)
     for key, k in (("tangent_1", 1), ("tangent_n", kn)):
         tstep, TW = make_step(f"cg_tstep_{k}", k)
@@ -617,6 +624,27 @@ def _dense_chain_function(d: ca.Function, m: int) -> ca.Function:
     return ca.Function(f"dense_chain_{m}", [x, S0, E, P, C], [xx] + [ca.horzcat(*v) for v in outs],
                        ["x0", "s0", "E", "p", "c"], ["x_end"] + [d.name_out(k) for k in range(d.n_out())])
 
+
+
+def _dense_starts_function(d: ca.Function, m: int) -> ca.Function:
+    """``m`` calls of the per-period dense function ``d(x0, s0, E, p, c) -> (X, code...)``,
+    call ``i`` from its own start ``x0[:, i]`` (not chained: :meth:`PeriodMap.dense_from`), in one
+    MX function of ``(x0[:, m], s0[:, m], E[:, m W], p[:, m], c[1, m]) -> (X[:, m W], code...)``:
+    the very calls of a loop over the periods (the same bits), without a Python call per period."""
+    W = d.size_in(2)[1]
+    nx = d.size_in(0)[0]
+    x = ca.MX.sym("x0", nx, m)
+    S0 = ca.MX.sym("s0", d.size_in(1)[0], m)
+    E = ca.MX.sym("E", d.size_in(2)[0], W * m)
+    P = ca.MX.sym("p", d.size_in(3)[0], m)
+    C = ca.MX.sym("c", 1, m)
+    outs = [[] for _ in range(d.n_out())]
+    for i in range(m):
+        o = d.call([x[:, i], S0[:, i], E[:, i * W:(i + 1) * W], P[:, i], C[0, i]])
+        for k, v in enumerate(o):
+            outs[k].append(v)
+    return ca.Function(f"dense_starts_{m}", [x, S0, E, P, C], [ca.horzcat(*v) for v in outs],
+                       ["x0", "s0", "E", "p", "c"], [d.name_out(k) for k in range(d.n_out())])
 
 class PeriodMap:
     """The RK4 base-period map ``P(x0, p)`` of a system, interpreted or compiled.
@@ -831,17 +859,7 @@ class PeriodMap:
         x0, p, cycle0 = self._check(x0, p, cycle0)
         n = _int_arg("n_periods", n_periods, 0)
         S, nx, pc = self.steps_per_period, self.system.nx, self.period_cycles
-        T = self.period(p)
-        if self.grid == "aligned":
-            ends = self._buf.get("step_ends")
-            if ends is None:  # the end phase of every step within its base cycle (the next one's start)
-                frac = self._E[0].reshape(pc, S)  # start phase of every step within its base cycle
-                ends = self._buf["step_ends"] = np.hstack([frac[:, 1:], np.ones((pc, 1))])
-            cyc = cycle0 + np.arange(n)
-            tau = np.concatenate([[float(cycle0)], (cyc[:, None] + ends[cyc % pc]).ravel()]) * T
-        else:
-            g = np.arange(n * S + 1)
-            tau = (cycle0 + g // S + (g % S) / S) * T
+        tau = self._dense_times(n, p, cycle0)
         X = np.full((n * S + 1, nx), np.nan)
         X[0] = x0
         pd, x = p, x0
@@ -869,6 +887,21 @@ class PeriodMap:
             bad = ~np.all(np.isfinite(X), axis=1)
             X[int(np.argmax(bad)):] = np.nan
         return tau, X
+
+    def _dense_times(self, n: int, p, cycle0: int) -> np.ndarray:
+        """The times of :meth:`dense`'s rows over ``n`` base periods from cycle ``cycle0``: the
+        start, then every step's end (on the aligned grid not equally spaced)."""
+        S, pc = self.steps_per_period, self.period_cycles
+        T = self.period(p)
+        if self.grid == "aligned":
+            ends = self._buf.get("step_ends")
+            if ends is None:  # the end phase of every step within its base cycle (the next one's start)
+                frac = self._E[0].reshape(pc, S)  # start phase of every step within its base cycle
+                ends = self._buf["step_ends"] = np.hstack([frac[:, 1:], np.ones((pc, 1))])
+            cyc = cycle0 + np.arange(n)
+            return np.concatenate([[float(cycle0)], (cyc[:, None] + ends[cyc % pc]).ravel()]) * T
+        g = np.arange(n * S + 1)
+        return (cycle0 + g // S + (g % S) / S) * T
 
     def _dense_chain(self, m: int, x, p, c: int) -> np.ndarray:
         """The steps of ``m <= period_cycles`` base periods from cycle ``c``, ``(m S, nx)``: the
@@ -903,6 +936,74 @@ class PeriodMap:
 
                 self.last_status = CODE_MESSAGES.get(int(code[bad][0]), f"event map status {int(code[bad][0])}")
         return out[1].T
+
+    def dense_from(self, starts, p=None, *, cycle0: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """Every RK4 step over ``len(starts)`` consecutive base periods from cycle ``cycle0``,
+        period ``i`` integrated from its own start ``starts[i]`` (the Poincare points of an
+        orbit: an unstable orbit is not integrated across the whole period).
+
+        The same numbers as ``dense(starts[i], p, 1, cycle0=cycle0 + i)`` for every ``i``, each
+        without its first row except the first (the same calls, bit for bit), in one call per
+        ``period_cycles`` periods.
+
+        Returns
+        -------
+        tau : ndarray (n S + 1,)
+            As :meth:`dense` of ``n`` periods.
+        X : ndarray (n S + 1, nx)
+            ``X[0] = starts[0]``; within each period NaN from its first non-finite state on.
+        """
+        starts = np.asarray(starts, dtype=float)
+        nx = self.system.nx
+        if starts.ndim != 2 or starts.shape[1] != nx or starts.shape[0] < 1:
+            raise InputError(f"starts: shape {starts.shape}, must be (n, {nx}) with n >= 1")
+        x0, p, cycle0 = self._check(starts[0], p, cycle0)
+        n, S, pc = starts.shape[0], self.steps_per_period, self.period_cycles
+        tau = self._dense_times(n, p, cycle0)
+        X = np.full((n * S + 1, nx), np.nan)
+        X[0] = x0
+        good = np.isfinite(starts).all(axis=1)
+        i = 0
+        while i < n:
+            m = min(n - i, pc)
+            c = cycle0 + i
+            if m == 1 or not good[i:i + m].all():
+                for j in range(i, i + m):                 # the loop itself (a non-finite start: no call)
+                    if good[j]:
+                        cj = cycle0 + j
+                        X[1 + j * S:1 + (j + 1) * S] = self._run(self._f["dense"], starts[j], self._s_start[cj % pc],
+                                                                 self._cycle_table(cj % pc), p, cj).T
+            else:
+                cols = (c + np.arange(m)) % pc
+                E = self._table_phase(c % pc)[:m * self._cycle_table(0).size]
+                X0 = np.ascontiguousarray(starts[i:i + m].T)
+                whole = self._f.get("dense_starts")
+                if m == pc and whole is not None:          # the library's own map over one excitation period
+                    out = self._call(whole, X0, self._s_start_cols[:, cols], E, np.asarray(p, dtype=float), float(c))
+                else:
+                    key = ("dense_starts", m)
+                    b = self._buf.get(key)
+                    if b is None:
+                        b = self._buf[key] = Buffered(_dense_starts_function(self._f["dense"], m))
+                    P = np.repeat(np.asarray(p, dtype=float).reshape(-1, 1), m, axis=1)
+                    C = (c + np.arange(m, dtype=float)).reshape(1, -1)
+                    out = b(X0, self._s_start_cols[:, cols], E, P, C)
+                X[1 + i * S:1 + (i + m) * S] = out[0].T
+                if len(out) > 1:                           # the event map's status codes, as _run reads them
+                    code = out[1].ravel()
+                    bad = code > 0
+                    if bad.any():
+                        from casgear.solve.events import CODE_MESSAGES
+
+                        self.last_status = CODE_MESSAGES.get(int(code[bad][0]),
+                                                             f"event map status {int(code[bad][0])}")
+            i += m
+        for j in range(n):                                 # NaN within a period from its first bad row
+            blk = X[1 + j * S:1 + (j + 1) * S]
+            if not np.isfinite(blk).all():
+                bad = ~np.all(np.isfinite(blk), axis=1)
+                blk[int(np.argmax(bad)):] = np.nan
+        return tau, X
 
     def advance_tangent(self, x0, Q0, p=None, *, cycle0: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """One base period of the state and its tangent map.
