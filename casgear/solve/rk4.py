@@ -605,7 +605,7 @@ def _int_arg(name: str, value: Any, lo: int) -> int:
 def _dense_chain_function(d: ca.Function, m: int) -> ca.Function:
     """``m`` calls of the per-period dense function ``d(x0, s0, E, p, c) -> (X, code...)``
     chained (each from the last state of the one before) in one MX function of
-    ``(x0, s0[:, m], E[:, m W], p[:, m], c[1, m]) -> (x_end, X[:, m W], code[:, m W]...)``:
+    ``(x0, s0[:, m], E[:, m W], p[:, m], c[1, m]) -> (X[:, m W], code[:, m W]...)``:
     written out call by call (10 ms to build for 18 periods; ``Function.mapaccum`` of the
     same took 104 ms, and runs no faster, measured)."""
     W = d.size_in(2)[1]
@@ -621,8 +621,8 @@ def _dense_chain_function(d: ca.Function, m: int) -> ca.Function:
         for k, v in enumerate(o):
             outs[k].append(v)
         xx = o[0][:, -1]
-    return ca.Function(f"dense_chain_{m}", [x, S0, E, P, C], [xx] + [ca.horzcat(*v) for v in outs],
-                       ["x0", "s0", "E", "p", "c"], ["x_end"] + [d.name_out(k) for k in range(d.n_out())])
+    return ca.Function(f"dense_chain_{m}", [x, S0, E, P, C], [ca.horzcat(*v) for v in outs],
+                       ["x0", "s0", "E", "p", "c"], [d.name_out(k) for k in range(d.n_out())])
 
 
 
@@ -780,13 +780,18 @@ class PeriodMap:
         read into :attr:`last_status` (the states are NaN from a stop on)."""
         out = self._call(fn, *args)
         if len(out) > 1:
-            code = out[1].ravel()
-            bad = code > 0
-            if bad.any():
-                from casgear.solve.events import CODE_MESSAGES
-
-                self.last_status = CODE_MESSAGES.get(int(code[bad][0]), f"event map status {int(code[bad][0])}")
+            self._read_status(out[1])
         return out[0]
+
+    def _read_status(self, code: np.ndarray) -> None:
+        """The first failure among the event map's status codes ``code`` (0 ok) into
+        :attr:`last_status`."""
+        code = np.asarray(code).ravel()
+        bad = code > 0
+        if bad.any():
+            from casgear.solve.events import CODE_MESSAGES
+
+            self.last_status = CODE_MESSAGES.get(int(code[bad][0]), f"event map status {int(code[bad][0])}")
 
     def period(self, p=None) -> float:
         """Base period ``T(p)`` (dimensionless time)."""
@@ -903,39 +908,39 @@ class PeriodMap:
         g = np.arange(n * S + 1)
         return (cycle0 + g // S + (g % S) / S) * T
 
-    def _dense_chain(self, m: int, x, p, c: int) -> np.ndarray:
-        """The steps of ``m <= period_cycles`` base periods from cycle ``c``, ``(m S, nx)``: the
-        per-period ``dense`` function chained (:func:`_dense_chain_function`, built once per
-        ``m`` for this map; the inputs of period ``i`` are the loop's: ``s_start``, the cycle's
-        table columns, ``c + i``)."""
+    def _cycles(self, whole: str, make, x, m: int, p, c: int) -> list[np.ndarray]:
+        """``m <= period_cycles`` base periods from cycle ``c`` by the per-period ``dense``
+        function: the library's function ``whole`` when ``m`` is the excitation period (the
+        calls in C, no copies of the tables between them), else ``make(dense, m)``, an MX
+        function of the ``m`` calls (built once per ``m`` for this map).  The inputs of period
+        ``i`` are the per-period loop's (``s_start``, the cycle's table columns, ``c + i``), so
+        the outputs ``[X, code...]`` are its bits."""
         pc = self.period_cycles
         cols = (c + np.arange(m)) % pc
         E = self._table_phase(c % pc)[:m * self._cycle_table(0).size]      # columns of cycles c .. c + m - 1
-        whole = self._f.get("dense_exc")
-        if m == pc and whole is not None:
-            # the library's own chain over one excitation period (the same calls, in C: no copies of
-            # the tables between them; planetary, 18 periods: 1.45 -> 1.19 ms, measured)
-            out = self._call(whole, x, self._s_start_cols[:, cols], E, np.asarray(p, dtype=float), float(c))
-            out = [None] + list(out)
-        else:
-            key = ("dense_chain", m)
-            b = self._buf.get(key)
-            if b is None:
-                b = self._buf[key] = Buffered(_dense_chain_function(self._f["dense"], m))
-            P = np.repeat(np.asarray(p, dtype=float).reshape(-1, 1), m, axis=1)
-            C = (c + np.arange(m, dtype=float)).reshape(1, -1)
-            out = b(x, self._s_start_cols[:, cols], E, P, C)
-        if len(out) > 2:                                   # the event map's status codes
-            # those of the periods the loop would have run: up to the first non-finite one
-            fin = np.isfinite(out[1]).all(axis=0).reshape(m, -1).all(axis=1)
-            k = m if fin.all() else int(np.argmin(fin)) + 1
-            code = out[2][:, :k * (out[2].shape[1] // m)].ravel()
-            bad = code > 0
-            if bad.any():
-                from casgear.solve.events import CODE_MESSAGES
+        fn = self._f.get(whole)
+        if m == pc and fn is not None:
+            return list(self._call(fn, x, self._s_start_cols[:, cols], E, np.asarray(p, dtype=float), float(c)))
+        key = (whole, m)
+        b = self._buf.get(key)
+        if b is None:
+            b = self._buf[key] = Buffered(make(self._f["dense"], m))
+        P = np.repeat(np.asarray(p, dtype=float).reshape(-1, 1), m, axis=1)
+        C = (c + np.arange(m, dtype=float)).reshape(1, -1)
+        return list(b(x, self._s_start_cols[:, cols], E, P, C))
 
-                self.last_status = CODE_MESSAGES.get(int(code[bad][0]), f"event map status {int(code[bad][0])}")
-        return out[1].T
+    def _dense_chain(self, m: int, x, p, c: int) -> np.ndarray:
+        """The steps of ``m <= period_cycles`` base periods from cycle ``c``, ``(m S, nx)``: the
+        per-period ``dense`` function chained (the library's ``dense_exc`` over a whole
+        excitation period, planetary 18 periods 1.45 -> 1.19 ms measured; else
+        :func:`_dense_chain_function`; :meth:`_cycles`)."""
+        out = self._cycles("dense_exc", _dense_chain_function, x, m, p, c)
+        if len(out) > 1:                                   # the event map's status codes
+            # those of the periods the loop would have run: up to the first non-finite one
+            fin = np.isfinite(out[0]).all(axis=0).reshape(m, -1).all(axis=1)
+            k = m if fin.all() else int(np.argmin(fin)) + 1
+            self._read_status(out[1][:, :k * (out[1].shape[1] // m)])
+        return out[0].T
 
     def dense_from(self, starts, p=None, *, cycle0: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """Every RK4 step over ``len(starts)`` consecutive base periods from cycle ``cycle0``,
@@ -974,29 +979,11 @@ class PeriodMap:
                         X[1 + j * S:1 + (j + 1) * S] = self._run(self._f["dense"], starts[j], self._s_start[cj % pc],
                                                                  self._cycle_table(cj % pc), p, cj).T
             else:
-                cols = (c + np.arange(m)) % pc
-                E = self._table_phase(c % pc)[:m * self._cycle_table(0).size]
-                X0 = np.ascontiguousarray(starts[i:i + m].T)
-                whole = self._f.get("dense_starts")
-                if m == pc and whole is not None:          # the library's own map over one excitation period
-                    out = self._call(whole, X0, self._s_start_cols[:, cols], E, np.asarray(p, dtype=float), float(c))
-                else:
-                    key = ("dense_starts", m)
-                    b = self._buf.get(key)
-                    if b is None:
-                        b = self._buf[key] = Buffered(_dense_starts_function(self._f["dense"], m))
-                    P = np.repeat(np.asarray(p, dtype=float).reshape(-1, 1), m, axis=1)
-                    C = (c + np.arange(m, dtype=float)).reshape(1, -1)
-                    out = b(X0, self._s_start_cols[:, cols], E, P, C)
+                out = self._cycles("dense_starts", _dense_starts_function, np.ascontiguousarray(starts[i:i + m].T),
+                                   m, p, c)
                 X[1 + i * S:1 + (i + m) * S] = out[0].T
-                if len(out) > 1:                           # the event map's status codes, as _run reads them
-                    code = out[1].ravel()
-                    bad = code > 0
-                    if bad.any():
-                        from casgear.solve.events import CODE_MESSAGES
-
-                        self.last_status = CODE_MESSAGES.get(int(code[bad][0]),
-                                                             f"event map status {int(code[bad][0])}")
+                if len(out) > 1:                           # the event map's status codes
+                    self._read_status(out[1])
             i += m
         for j in range(n):                                 # NaN within a period from its first bad row
             blk = X[1 + j * S:1 + (j + 1) * S]
