@@ -150,8 +150,15 @@ def _fraction_bound(tau, X):
     """How far uniform_dense's interpolant may be from the same interpolant with exact fractions:
     its fraction s = (t - tau_i) / (tau_i+1 - tau_i) rounds by ~2 eps tau / h (two differences of
     numbers of size tau), and |dX/ds| <= 1.5 max |X_i+1 - X_i| (the cubic Hermite's slope, up to
-    the O(h^2) slope mismatch): 4 eps (tau_end / h_min) max |X_i+1 - X_i|."""
-    return 4 * np.finfo(float).eps * tau[-1] / np.diff(tau).min() * np.max(np.abs(np.diff(X, axis=0)))
+    the O(h^2) slope mismatch): 4 eps (tau_end / h_min) max |X_i+1 - X_i|; plus each interpolant's
+    own rounding, whatever tau is (review F4: near cycle 0 the first term alone is below it): the
+    weights of X_i and X_i+1, cubics in s with three roundings each, within 4 eps, times max |X|,
+    three sums within eps max |X| each, the slope terms h F ~ max |X_i+1 - X_i| the same: 11 eps
+    (max |X| + max |X_i+1 - X_i|) for each of the two, 32 eps allowed (measured up to 25 eps max |X|
+    on 3-cycle records from cycle 0)."""
+    eps = np.finfo(float).eps
+    dX = np.max(np.abs(np.diff(X, axis=0)))
+    return 4 * eps * tau[-1] / np.diff(tau).min() * dX + 32 * eps * (np.max(np.abs(X)) + dX)
 
 
 def test_resample_is_uniform_dense(fault_record):
@@ -211,27 +218,38 @@ def test_fast_outputs_are_the_reference_paths(fault_record):
     from casgear.diagnosis.sensor import _cyclic, _outputs, _resample
     from casgear.solve.simulation import uniform_dense
 
-    fs, p, rec, _ = fault_record
-    ta, Xa = uniform_dense(fs, p, rec.tau, rec.X, 256)
-    tb, Xb, Sx = _resample(fs, p, rec.tau, rec.X, 256, with_excitation=True)
-    ref = _outputs(fs, ta[:-1], Xa[:-1], p, 256)
-    new = _outputs(fs, tb[:-1], Xb[:-1], p, 256, Sx[:-1])
-    f = fs.outputs
-    t, x, pp, s = (ca.MX.sym(n, *f.sparsity_in(i).shape) for i, n in enumerate(("t", "x", "p", "s")))
-    J = ca.Function("J", [t, x, pp, s], [ca.jacobian(f(t, x, pp, s), x)]).map(ta.size - 1)
-    m = ta.size - 1
-    # the mapped Jacobians side by side: sample i's (ny, nx) block in columns i nx .. (i + 1) nx
-    Jv = np.asarray(J(ta[None, :-1], Xa[:-1].T, np.repeat(np.asarray(p)[:, None], m, 1), Sx[:-1].T))
-    Jv = Jv.reshape(len(fs.output_names), m, fs.nx)
-    dX = np.abs(Xa[:-1] - Xb[:-1])
-    for k, name in enumerate(fs.output_names):
-        a, b = new[name], ref[name]
-        if name.startswith("contact_"):
-            np.testing.assert_array_equal(a, b)
-            continue
-        eps = np.finfo(float).eps
-        bound = np.einsum("ij,ij->i", np.abs(Jv[k]), dX + 8 * eps * np.abs(Xa[:-1])) + 8 * eps * np.max(np.abs(b))
-        assert np.all(np.abs(a - b) <= bound), name
+    from casgear.diagnosis.sensor import _phase_excitation
+
+    fs, p, rec, sol = fault_record
+    T, G = float(fs.period(p)), fs.period_cycles * 256
+    # one orbit period from a whole excitation period, and 40 cycles from cycle 5 of it (the rows of the
+    # excitation table then start 5 S rows in: every sun-mesh force reads them)
+    for tau, X in ((rec.tau, rec.X), (sol.tau, sol.X)):
+        ta, Xa = uniform_dense(fs, p, tau, X, 256)
+        tb, Xb, Sx = _resample(fs, p, tau, X, 256, with_excitation=True)
+        assert Sx is not None                         # the fast path ran (the fallback hands over no rows)
+        # its excitation rows are those _outputs gathers from tau / T itself
+        j = np.rint(tb / T * 256).astype(np.int64) % G
+        np.testing.assert_array_equal(Sx, _phase_excitation(fs, 256)[j])
+        ref = _outputs(fs, ta[:-1], Xa[:-1], p, 256)
+        new = _outputs(fs, tb[:-1], Xb[:-1], p, 256, Sx[:-1])
+        f = fs.outputs
+        t, x, pp, s = (ca.MX.sym(n, *f.sparsity_in(i).shape) for i, n in enumerate(("t", "x", "p", "s")))
+        m = ta.size - 1
+        J = ca.Function("J", [t, x, pp, s], [ca.jacobian(f(t, x, pp, s), x)]).map(m)
+        # the mapped Jacobians side by side: sample i's (ny, nx) block in columns i nx .. (i + 1) nx
+        Jv = np.asarray(J(ta[None, :-1], Xa[:-1].T, np.repeat(np.asarray(p)[:, None], m, 1), Sx[:-1].T))
+        Jv = Jv.reshape(len(fs.output_names), m, fs.nx)
+        dX = np.abs(Xa[:-1] - Xb[:-1])
+        for k, name in enumerate(fs.output_names):
+            a, b = new[name], ref[name]
+            if name.startswith("contact_"):
+                np.testing.assert_array_equal(a, b)
+                continue
+            eps = np.finfo(float).eps
+            bound = (np.einsum("ij,ij->i", np.abs(Jv[k]), dX + 8 * eps * np.abs(Xa[:-1]))
+                     + 8 * eps * np.max(np.abs(b)))
+            assert np.all(np.abs(a - b) <= bound), name
     # the cyclic rows are numpy's gather
     tab = np.arange(30.0).reshape(10, 3)
     for start, count in ((0, 10), (7, 3), (7, 4), (3, 25), (12, 1)):

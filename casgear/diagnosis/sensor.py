@@ -348,54 +348,98 @@ def _compiled(system, which: str):
     return system.cached(("diagnosis_compiled", which), make)
 
 
-#: From this many points on :func:`_mapped` compiles the map itself (the loop in C).
-MAP_COMPILED_FROM = 256
+#: Block sizes (points) of the compiled maps (:func:`_compiled_map`): ``n`` points are evaluated as
+#: whole blocks of these sizes, largest first, and a remainder below the smallest through CasADi's
+#: map of the compiled point function.  One library per size and function, whatever ``n`` is (a
+#: library per ``n`` would fill the cache: CasADi's map code carries a zero array of its size).
+MAP_BLOCKS = (4096, 256)
+
+#: From this many points on :func:`_mapped` uses the compiled blocks (the smallest block).
+MAP_COMPILED_FROM = MAP_BLOCKS[-1]
 
 
 def _mapped(system, which: str, n: int):
-    """``system.rhs`` or ``system.outputs`` mapped over ``n`` points, through a buffer (cached on
-    the System).  From :data:`MAP_COMPILED_FROM` points on the map itself is generated as C and
-    compiled (the loop over the points in C; cached on disk per ``n``, as :func:`_compiled`: the
-    map's sizes recur, one orbit period of ``k S`` samples and ``k S + 1`` nodes): the same
-    arithmetic bit for bit, 4x faster than :func:`_compiled`'s function mapped by CasADi, which
-    calls the loaded library once per point (the fault model's outputs over 4608 samples 0.68 ->
-    0.17 ms, measured).  Below, and when no compiler works, :func:`_compiled` mapped."""
+    """``system.rhs`` or ``system.outputs`` mapped over ``n`` points (:func:`_compiled_map`): the
+    same arithmetic bit for bit as :func:`_compiled`'s function mapped by CasADi, which calls the
+    loaded library once per point, 4x slower (the fault model's outputs over 4608 samples 0.68 ->
+    0.17 ms, measured)."""
 
     def point():
         f = getattr(system, which)
         return f if f.is_a("SXFunction") else f.expand()
 
-    return _compiled_map(system, which, point, n, lambda: _compiled(system, which).map(int(n)))
+    return _compiled_map(system, which, point, n, lambda m: _compiled(system, which).map(int(m)))
+
+
+class _Blocked:
+    """A point function over ``n`` points: whole blocks of :data:`MAP_BLOCKS` points (each a
+    compiled map with its loop in C), then the remainder (``small(r)``, CasADi's map of the point
+    function); the same per-point code throughout, so the same bits as one map of ``n`` points.
+    Called as a :class:`~casgear.solve.buffered.Buffered` map: every argument ``(rows, n)``
+    (column-major views: a column slice is contiguous), outputs ``(rows, n)``."""
+
+    def __init__(self, blocks: dict, small, n: int):
+        self.blocks, self.small, self.n = blocks, small, int(n)
+        plan, a = [], 0
+        for B in sorted(blocks, reverse=True):
+            while self.n - a >= B:
+                plan.append((a, a + B, blocks[B]))
+                a += B
+        if a < self.n:
+            plan.append((a, self.n, small(self.n - a)))
+        self.plan = plan
+
+    def __call__(self, *args):
+        args = [np.asarray(x, dtype=float) for x in args]
+        outs = None
+        for a, b, f in self.plan:
+            got = f(*[x[:, a:b] for x in args])
+            if outs is None:
+                outs = [np.empty((g.shape[0], self.n)) for g in got]
+            for o, g in zip(outs, got):
+                o[:, a:b] = g
+        return outs
 
 
 def _compiled_map(system, which: str, point, n: int, small):
-    """The SX function ``point()`` (one point) mapped over ``n`` points with the loop generated
-    as C and compiled (:func:`casgear.solve.compiled.build_library`, cached on disk by the
-    source's hash), through a buffer, cached on the System per ``(which, n)``; ``small()`` (a
-    CasADi function of ``n`` points) below :data:`MAP_COMPILED_FROM` points and when no compiler
-    works."""
+    """The SX function ``point()`` (one point) over ``n`` points, through buffers, cached on the
+    System per ``(which, n)``: from :data:`MAP_COMPILED_FROM` points on a :class:`_Blocked` of
+    compiled maps of the :data:`MAP_BLOCKS` sizes (the loop generated as C,
+    :func:`casgear.solve.compiled.build_library`, cached on disk by the source's hash: one library
+    per size and function), the remainder by ``small(r)`` (a CasADi function of ``r`` points);
+    ``small(n)`` alone below, and when no compiler works."""
     from casgear.solve.buffered import Buffered
 
     n = int(n)
 
-    def make():
-        if n >= MAP_COMPILED_FROM:
+    def block(B: int):
+        def make():
             import casadi as ca
 
-            from casgear.errors import CompileError
             from casgear.solve.compiled import build_library, load_library
 
-            name = f"diagnosis_{which}_map{n}"
+            name = f"diagnosis_{which}_map{B}"
+            g = point()
+            g = ca.Function(f"cg_diagnosis_{which}", g.sx_in(), g.call(g.sx_in())).map(B)
+            args = g.mx_in()
+            g = ca.Function(f"cg_{name}", args, g.call(args))
+            so = build_library([g], label=f"{system.name}: {which} over {B} points (casgear.diagnosis signals)")
+            return Buffered(load_library(so, [name])[name])
+
+        return system.cached(("diagnosis_map_block", which, B), make)
+
+    def rest(r: int):
+        return system.cached(("diagnosis_map_small", which, int(r)), lambda: Buffered(small(r)))
+
+    def make():
+        if n >= MAP_COMPILED_FROM:
+            from casgear.errors import CompileError
+
             try:
-                g = point()
-                g = ca.Function(f"cg_diagnosis_{which}", g.sx_in(), g.call(g.sx_in())).map(n)
-                args = g.mx_in()
-                g = ca.Function(f"cg_{name}", args, g.call(args))
-                so = build_library([g], label=f"{system.name}: {which} over {n} points (casgear.diagnosis signals)")
-                return Buffered(load_library(so, [name])[name])
+                return _Blocked({B: block(B) for B in MAP_BLOCKS if B <= n}, rest, n)
             except (CompileError, OSError, RuntimeError):  # no compiler, unwritable cache: as below
                 pass
-        return Buffered(small())
+        return rest(n)
 
     return system.cached(("diagnosis_map", which, n), make)
 
@@ -445,7 +489,7 @@ def _outputs(system, tau: np.ndarray, X: np.ndarray, p: np.ndarray, S: int,
     # (points, rows) C-ordered blocks are rows x points matrices column-major: passed transposed, no copy
     P = np.repeat(np.asarray(p, dtype=float)[None, :], n, 0)
     Y = F(np.asarray(tau, dtype=float).reshape(1, n), np.asarray(X, dtype=float).T, P.T, Sx.T)[0]
-    Y = np.array(Y)                              # one copy out of the call's buffer; rows are views of it
+    Y = np.ascontiguousarray(Y)                  # (the call returns a new column-major array): rows contiguous
     return {name: Y[i] for i, name in enumerate(system.output_names)}
 
 
@@ -524,9 +568,9 @@ def _aligned_plan(system, S: int) -> dict:
 
 
 def _node_phases(plan: dict, S: int, r: int, n: int) -> np.ndarray:
-    """The phases of the ``n`` aligned nodes from node ``r S`` of the excitation period on, less
-    ``r`` (cycles: node ``i`` of a record starting at cycle ``c0`` is at ``c0 - r +`` this);
-    cached in the plan per ``(r, n)``."""
+    """The phases of the ``n`` aligned nodes from node ``r S`` of the excitation period on, in
+    cycles from the period's start (the first is ``r``; node ``i`` of a record starting at cycle
+    ``c0`` is at ``c0 - r +`` this); cached in the plan per ``(r, n)``."""
     key = ("phases", int(r), int(n))
     cache = plan["matrices"]
     got = cache.get(key)
@@ -639,7 +683,7 @@ def _resample(system, p: np.ndarray, tau: np.ndarray, X: np.ndarray, S: int, wit
         if at.size:
             np.multiply(rhs(at.size, tau[at], X[at], plan["left"][(r * S + at) % G]), T, out=Z[2 * n:])
         # each sample's four rows side by side, (k, 4 nx): the Hermite sums compiled with their loop
-        H = _compiled_map(system, "hermite", lambda: _hermite_point(nx), k, lambda: _hermite_point(nx).map(k))
+        H = _compiled_map(system, "hermite", lambda: _hermite_point(nx), k, lambda r: _hermite_point(nx).map(r))
         Xu[:k] = H(np.take(Z, rows, axis=0).reshape(k, 4 * nx).T, coef.T)[0].T
     if k < m:                                            # a last sample on the last node: that node itself
         Xu[k:] = X[n - 1]
