@@ -110,3 +110,34 @@ def test_orbit_dense_output_is_fourth_order_across_the_jumps():
     fine = _exact(sysm, o.x0, p, np.linspace(0, T, 8001))
     assert abs(o.extrema["x"][1] - fine[:, 0].max()) <= bound + 1e-6 and \
         abs(o.extrema["x"][0] - fine[:, 0].min()) <= bound + 1e-6
+
+
+def test_one_sided_slopes_stay_one_sided_at_large_cycle_numbers():
+    """Past 2^14 cycles tau / T rounds by more than ONE_SIDED_EPS: a fixed offset rounded back onto
+    the node and both slopes of an excitation jump came from one side (an O(h) error at every jump:
+    4.6e-5 relative at cycle 16391, review of 2026-12-24).  The same motion recorded from a
+    phase-equivalent small cycle (the excitation is periodic: the records are equal) must resample to
+    the same states within the fraction rounding of uniform_dense, 4 eps (tau / h) max |dX| (each
+    record's own) plus the interpolants' rounding 32 eps max |X| (tests/test_diagnosis_maps.py)."""
+    import warnings
+
+    from casgear.model import build_planetary
+    from casgear.solve.simulation import solver_for
+    from casgear.spec import load_model
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        s = build_planetary(load_model("paper-fault"))
+    p = s.p_vector({"omega": 0.5, "backlash": 2.0})
+    pm = solver_for(s, None)
+    x = pm.advance(np.zeros(s.nx), p, 300)[-1]
+    eps = np.finfo(float).eps
+    for big in (16391, 72011):
+        small = 11 + (big - 11) % s.period_cycles
+        tb, Xb = pm.dense(x, p, 20, cycle0=big)
+        ts, Xs = pm.dense(x, p, 20, cycle0=small)
+        np.testing.assert_array_equal(Xb, Xs)
+        ub, us = uniform_dense(s, p, tb, Xb, 256)[1], uniform_dense(s, p, ts, Xs, 256)[1]
+        dX = np.max(np.abs(np.diff(Xb, axis=0)))
+        bound = 4 * eps * (tb[-1] + ts[-1]) / np.diff(ts).min() * dX + 64 * eps * np.max(np.abs(Xb))
+        assert np.max(np.abs(ub - us)) <= bound, big

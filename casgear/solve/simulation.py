@@ -484,7 +484,13 @@ def one_sided_slopes(system: System, p: np.ndarray, tau: np.ndarray, X: np.ndarr
     (``F_right``, the slope at the start of the interval after the node) and
     its left limit (``F_left``, at the end of the interval before), each
     ``ONE_SIDED_EPS`` cycles off the node.  They differ only at an
-    excitation jump (an aligned-grid node); elsewhere by ~1e-12 relative."""
+    excitation jump (an aligned-grid node); elsewhere by ~1e-12 relative.
+
+    The offset grows with the phase where ``tau / T`` itself rounds by more:
+    ``max(ONE_SIDED_EPS, 8 eps |phi|)`` (from ~560 cycles on; at 16384 cycles
+    and beyond a fixed 1e-12 rounded back onto the node, and both slopes of a
+    jump came from one side: an O(h) error at every jump, 4.6e-5 relative in
+    ``uniform_dense``, review of 2026-12-24)."""
     from casgear.solve.rk4 import ONE_SIDED_EPS
 
     T = float(system.period(p))
@@ -493,13 +499,14 @@ def one_sided_slopes(system: System, p: np.ndarray, tau: np.ndarray, X: np.ndarr
     Fm = system.cached(("one_sided_rhs", n), lambda: system.rhs.map(n))
     P = np.repeat(np.asarray(p, dtype=float)[:, None], n, 1)
     Xt = np.asarray(X, dtype=float).T
+    off = np.maximum(ONE_SIDED_EPS, 8 * np.finfo(float).eps * np.abs(phi))
 
     def slopes(shift):
         s = system.excitation.sample(phi + shift) if system.excitation is not None else np.zeros((0, n))
         with np.errstate(all="ignore"):
             return np.asarray(Fm(tau[None, :], Xt, P, s)).T
 
-    return slopes(ONE_SIDED_EPS), slopes(-ONE_SIDED_EPS)
+    return slopes(off), slopes(-off)
 
 
 def uniform_dense(system: System, p, tau, X, steps_per_period: int) -> tuple[np.ndarray, np.ndarray]:
