@@ -6,15 +6,16 @@ Problems (each solved by both codes, alternating, one thread each):
   to 1.5: the two folds, against harmonic balance (``tests/oracles/duffing.py``,
   ``hb_fold`` with 25 harmonics, ~1e-15).  AUTO: the forcing by an appended
   oscillator (``u3 = sin W t``, ``u4 = cos W t``), the period ``PAR(11)``,
-  started at ``F = 0`` (``x = 0``, exact), continued in ``F`` to 0.18 (not
-  timed), then in ``W`` with fold detection (``ILP = 1``, timed), NTST 40.
+  started at ``F = 0`` (``x = 0``, exact), continued in ``F`` to 0.18, then
+  in ``W`` with fold detection (``ILP = 1``), NTST 40; both timed (since
+  2026-12-24: casgear's start, ``find_orbit`` from a transient, always was).
 * **Dead-zone oscillator** ``x'' + 0.1 x' + f_b(x) = 0.1 + 0.05 cos(W t)``,
   ``b = 2``, ``W`` from 0.4 to 1.3: the two folds against the exact
   piecewise-linear flow (``tests/oracles/deadzone.py``), the two grazings
   against their closed form (casgear only: AUTO has no such test).  casgear:
   the events on segment boundaries (exact); AUTO: ``f_b`` smoothed by
   softplus at ``eps`` 1e-2 and 1e-3 (started at ``F = 0`` on the equilibrium
-  ``x = 2.1``, continued in ``F`` to 0.05, not timed, then both directions in
+  ``x = 2.1``, continued in ``F`` to 0.05 (timed, as casgear's start), then both directions in
   ``W``, timed), NTST 100 at DSMAX 0.02 (eps 1e-3 also NTST 400, and NTST 100
   at DSMAX 0.015 and 0.005: at DSMAX 0.02 AUTO steps over the upper fold on
   every mesh; NTST 100 / DSMAX 0.015 is the cheapest run of a scan,
@@ -351,13 +352,17 @@ def casgear_duffing(intervals: int):
 
 
 def auto_duffing(exe: Path, workdir: Path, ntst: int, dsmax: float):
-    _, _, s1 = run_auto(exe, DUFFING_C_FORCE.format(ntst=ntst), workdir)
+    """The start (the continuation in F from the exact F = 0 solution to 0.18) and the branch in
+    W, both timed: casgear's time includes its start (``find_orbit`` from a transient) too.
+    ``auto_duffing.start``: the start's share of the last call."""
+    t0, _, s1 = run_auto(exe, DUFFING_C_FORCE.format(ntst=ntst), workdir)
     sols = parse_s(s1)
     lab = [q["label"] for q in sols if abs(q["par"][1] - 0.18) < 1e-9][-1]
     (workdir / "s.force").write_text(s1)
     dt, b, s2 = run_auto(exe, DUFFING_C_OMEGA.format(s="force", irs=lab, ntst=ntst, dsmax=dsmax), workdir)
     folds = sorted(q["par"][0] for q in parse_s(s2) if q["type"] == 5)
-    return dt, folds, n_points(b)
+    auto_duffing.start = t0
+    return t0 + dt, folds, n_points(b)
 
 
 DZ = {"zeta": 0.05, "F_m": 0.1, "F_a": 0.05, "b": 2.0}
@@ -397,11 +402,12 @@ def casgear_deadzone():
 
 
 def auto_deadzone(exe: Path, workdir: Path, ntst: int, dsmax: float):
-    """Both directions from Omega = 0.6 (two runs, both timed)."""
-    _, _, s1 = run_auto(exe, DEADZONE_C_FORCE.format(ntst=ntst), workdir)
+    """The start (the continuation in F from the equilibrium to 0.05) and both directions from
+    Omega = 0.6 (two runs), all timed, as casgear's ``find_orbit`` is."""
+    t0, _, s1 = run_auto(exe, DEADZONE_C_FORCE.format(ntst=ntst), workdir)
     lab = [q["label"] for q in parse_s(s1) if abs(q["par"][1] - 0.05) < 1e-9][-1]
     (workdir / "s.dzforce").write_text(s1)
-    total, folds, npts = 0.0, [], 0
+    total, folds, npts = t0, [], 0
     for ds in (0.005, -0.005):
         dt, b, s2 = run_auto(exe, DEADZONE_C_OMEGA.format(s="dzforce", irs=lab, ntst=ntst, ds=ds, dsmax=dsmax),
                              workdir)
@@ -491,7 +497,9 @@ def main(argv=None) -> int:
                 best = rows.get(key)
                 if best is None or dt < best[0]:
                     rows[key] = (dt, folds, npts)
-        print(f"\nDuffing folds (W 0.9..1.5), harmonic-balance folds {refs[0]:.12f}, {refs[1]:.12f}")
+        print(f"\nDuffing folds (W 0.9..1.5), harmonic-balance folds {refs[0]:.12f}, {refs[1]:.12f}; "
+              f"each code's start timed (AUTO's continuation in F: {auto_duffing.start:.3f} s in its last run; "
+              f"casgear's find_orbit)")
         base = rows[("AUTO-07p", "NTST 40")][0]
         for (code, mesh), (dt, folds, npts) in rows.items():
             err = max(abs(f - r) / r for f, r in zip(folds, refs)) if len(folds) == 2 else float("nan")
