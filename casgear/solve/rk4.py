@@ -602,14 +602,16 @@ def _int_arg(name: str, value: Any, lo: int) -> int:
     return check_int(name, value, lo)
 
 
-def _dense_chain_function(d: ca.Function, m: int) -> ca.Function:
-    """``m`` calls of the per-period dense function ``d(x0, s0, E, p, c) -> (X, code...)``
-    chained (each from the last state of the one before) in one MX function of
-    ``(x0, s0[:, m], E[:, m W], p[:, m], c[1, m]) -> (X[:, m W], code[:, m W]...)``:
-    written out call by call (10 ms to build for 18 periods; ``Function.mapaccum`` of the
-    same took 104 ms, and runs no faster, measured)."""
+def _dense_calls_function(d: ca.Function, m: int, chained: bool) -> ca.Function:
+    """``m`` calls of the per-period dense function ``d(x0, s0, E, p, c) -> (X, code...)`` in one
+    MX function of ``(x0, s0[:, m], E[:, m W], p[:, m], c[1, m]) -> (X[:, m W], code[:, m W]...)``:
+    ``chained``, each call from the last state of the one before (``x0`` one start); else call
+    ``i`` from its own start ``x0[:, i]`` (:meth:`PeriodMap.dense_from`).  The very calls of a loop
+    over the periods (the same bits), written out call by call (10 ms to build for 18 periods;
+    ``Function.mapaccum`` of the same took 104 ms, and runs no faster, measured)."""
     W = d.size_in(2)[1]
-    x = ca.MX.sym("x0", d.sparsity_in(0))
+    nx = d.size_in(0)[0]
+    x = ca.MX.sym("x0", nx, 1 if chained else m)
     S0 = ca.MX.sym("s0", d.size_in(1)[0], m)
     E = ca.MX.sym("E", d.size_in(2)[0], W * m)
     P = ca.MX.sym("p", d.size_in(3)[0], m)
@@ -617,34 +619,14 @@ def _dense_chain_function(d: ca.Function, m: int) -> ca.Function:
     outs = [[] for _ in range(d.n_out())]
     xx = x
     for i in range(m):
-        o = d.call([xx, S0[:, i], E[:, i * W:(i + 1) * W], P[:, i], C[0, i]])
+        o = d.call([xx if chained else x[:, i], S0[:, i], E[:, i * W:(i + 1) * W], P[:, i], C[0, i]])
         for k, v in enumerate(o):
             outs[k].append(v)
         xx = o[0][:, -1]
-    return ca.Function(f"dense_chain_{m}", [x, S0, E, P, C], [ca.horzcat(*v) for v in outs],
-                       ["x0", "s0", "E", "p", "c"], [d.name_out(k) for k in range(d.n_out())])
+    return ca.Function(f"dense_{'chain' if chained else 'starts'}_{m}", [x, S0, E, P, C],
+                       [ca.horzcat(*v) for v in outs], ["x0", "s0", "E", "p", "c"],
+                       [d.name_out(k) for k in range(d.n_out())])
 
-
-
-def _dense_starts_function(d: ca.Function, m: int) -> ca.Function:
-    """``m`` calls of the per-period dense function ``d(x0, s0, E, p, c) -> (X, code...)``,
-    call ``i`` from its own start ``x0[:, i]`` (not chained: :meth:`PeriodMap.dense_from`), in one
-    MX function of ``(x0[:, m], s0[:, m], E[:, m W], p[:, m], c[1, m]) -> (X[:, m W], code...)``:
-    the very calls of a loop over the periods (the same bits), without a Python call per period."""
-    W = d.size_in(2)[1]
-    nx = d.size_in(0)[0]
-    x = ca.MX.sym("x0", nx, m)
-    S0 = ca.MX.sym("s0", d.size_in(1)[0], m)
-    E = ca.MX.sym("E", d.size_in(2)[0], W * m)
-    P = ca.MX.sym("p", d.size_in(3)[0], m)
-    C = ca.MX.sym("c", 1, m)
-    outs = [[] for _ in range(d.n_out())]
-    for i in range(m):
-        o = d.call([x[:, i], S0[:, i], E[:, i * W:(i + 1) * W], P[:, i], C[0, i]])
-        for k, v in enumerate(o):
-            outs[k].append(v)
-    return ca.Function(f"dense_starts_{m}", [x, S0, E, P, C], [ca.horzcat(*v) for v in outs],
-                       ["x0", "s0", "E", "p", "c"], [d.name_out(k) for k in range(d.n_out())])
 
 class PeriodMap:
     """The RK4 base-period map ``P(x0, p)`` of a system, interpreted or compiled.
@@ -871,7 +853,7 @@ class PeriodMap:
         i = 0
         while i < n and pc > 1 and n - i >= 2:
             # up to one excitation period in one call: the per-period dense function chained
-            # (_dense_chain_function), the very calls of the loop below (the same bits) without
+            # (_dense_calls_function), the very calls of the loop below (the same bits) without
             # a Python round trip per period (18 periods: 2.6 -> 1.9 ms, measured)
             if not np.all(np.isfinite(x)):
                 break
@@ -908,11 +890,12 @@ class PeriodMap:
         g = np.arange(n * S + 1)
         return (cycle0 + g // S + (g % S) / S) * T
 
-    def _cycles(self, whole: str, make, x, m: int, p, c: int) -> list[np.ndarray]:
+    def _cycles(self, whole: str, chained: bool, x, m: int, p, c: int) -> list[np.ndarray]:
         """``m <= period_cycles`` base periods from cycle ``c`` by the per-period ``dense``
         function: the library's function ``whole`` when ``m`` is the excitation period (the
-        calls in C, no copies of the tables between them), else ``make(dense, m)``, an MX
-        function of the ``m`` calls (built once per ``m`` for this map).  The inputs of period
+        calls in C, no copies of the tables between them), else an MX function of the ``m``
+        calls, ``chained`` or each from its own start (:func:`_dense_calls_function`, built once
+        per ``m`` for this map).  The inputs of period
         ``i`` are the per-period loop's (``s_start``, the cycle's table columns, ``c + i``), so
         the outputs ``[X, code...]`` are its bits."""
         pc = self.period_cycles
@@ -924,7 +907,7 @@ class PeriodMap:
         key = (whole, m)
         b = self._buf.get(key)
         if b is None:
-            b = self._buf[key] = Buffered(make(self._f["dense"], m))
+            b = self._buf[key] = Buffered(_dense_calls_function(self._f["dense"], m, chained))
         P = np.repeat(np.asarray(p, dtype=float).reshape(-1, 1), m, axis=1)
         C = (c + np.arange(m, dtype=float)).reshape(1, -1)
         return list(b(x, self._s_start_cols[:, cols], E, P, C))
@@ -933,8 +916,8 @@ class PeriodMap:
         """The steps of ``m <= period_cycles`` base periods from cycle ``c``, ``(m S, nx)``: the
         per-period ``dense`` function chained (the library's ``dense_exc`` over a whole
         excitation period, planetary 18 periods 1.45 -> 1.19 ms measured; else
-        :func:`_dense_chain_function`; :meth:`_cycles`)."""
-        out = self._cycles("dense_exc", _dense_chain_function, x, m, p, c)
+        :func:`_dense_calls_function`; :meth:`_cycles`)."""
+        out = self._cycles("dense_exc", True, x, m, p, c)
         if len(out) > 1:                                   # the event map's status codes
             # those of the periods the loop would have run: up to the first non-finite one
             fin = np.isfinite(out[0]).all(axis=0).reshape(m, -1).all(axis=1)
@@ -979,7 +962,7 @@ class PeriodMap:
                         X[1 + j * S:1 + (j + 1) * S] = self._run(self._f["dense"], starts[j], self._s_start[cj % pc],
                                                                  self._cycle_table(cj % pc), p, cj).T
             else:
-                out = self._cycles("dense_starts", _dense_starts_function, np.ascontiguousarray(starts[i:i + m].T),
+                out = self._cycles("dense_starts", False, np.ascontiguousarray(starts[i:i + m].T),
                                    m, p, c)
                 X[1 + i * S:1 + (i + m) * S] = out[0].T
                 if len(out) > 1:                           # the event map's status codes
