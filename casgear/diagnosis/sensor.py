@@ -995,10 +995,7 @@ def sensor_signal(system, source, *, sensor: str = "ring", sensor_angle: float =
         windows = np.ones((n, M))
     s = np.zeros(M)
     for i in range(n):
-        if g_s == 0.0 and g_r == 1.0:                # the default gains: the same sum, two products fewer
-            s += windows[i] * forces[f"force_rp{i + 1}_N"]
-        else:
-            s += windows[i] * (g_r * forces[f"force_rp{i + 1}_N"] + g_s * forces[f"force_sp{i + 1}_N"])
+        s += windows[i] * (g_r * forces[f"force_rp{i + 1}_N"] + g_s * forces[f"force_sp{i + 1}_N"])
     omega = float(p[system.param_index("omega")])
     sp = operating_speeds(system, omega)
     unit = "N"
