@@ -537,7 +537,8 @@ def uniform_dense(system: System, p, tau, X, steps_per_period: int) -> tuple[np.
     On each interval ``[tau_i, tau_i+1]`` every state is the cubic Hermite
     interpolant of the values and of ``f`` at both ends, error ``O(h^4)``:
     the order of RK4 itself.  The excitation in ``f`` is the one-sided limit
-    from inside the interval (``ONE_SIDED_EPS`` cycles in): a TVMS jump on
+    from inside the interval (``ONE_SIDED_EPS`` cycles in, more where the phase itself
+    rounds by more: :func:`one_sided_slopes`): a TVMS jump on
     an aligned-grid node changes ``f``, and the value from the wrong side
     would cost an ``O(h)`` error in that interval.  An interval containing a
     contact change (a kink of ``f`` inside a step) is interpolated to
