@@ -50,6 +50,7 @@ from typing import Any, Callable, Mapping, Sequence
 import casadi as ca
 import numpy as np
 
+from casgear.errors import InputError
 from casgear.model.switching import Switching, SwitchingHints
 
 __all__ = ["Excitation", "TableExcitation", "Switching", "SwitchingHints", "System", "chebyshev_casadi",
@@ -517,9 +518,9 @@ class System:
             :attr:`param_bounds` (naming the parameter, the value, its unit
             and the allowed range).
         """
-        from casgear.errors import InputError
-
-        if p is None:
+        if type(p) is np.ndarray and p.shape == (self.n_params,) and p.dtype == np.float64:
+            out = p.copy()                                   # the verbs' common case, first
+        elif p is None:
             out = self.defaults.copy()
         elif isinstance(p, Mapping):
             out = self.defaults.copy()
@@ -540,8 +541,6 @@ class System:
         return out
 
     def _index_or_error(self, name: Any) -> int:
-        from casgear.errors import InputError
-
         if isinstance(name, str) and name in self.params:
             return self.params.index(name)
         import difflib
@@ -552,8 +551,6 @@ class System:
                          f"parameters: {', '.join(self.params)}")
 
     def _number(self, name: str, v: Any) -> float:
-        from casgear.errors import InputError
-
         unit = self.param_unit(name)
         if isinstance(v, (bool, np.bool_)):
             raise InputError(f"parameter {name} = {v!r} ({unit}): must be a number")
@@ -570,15 +567,18 @@ class System:
     def check_params(self, p: np.ndarray) -> None:
         """Raise :class:`casgear.errors.InputError` naming the first parameter
         of ``p`` outside :attr:`param_bounds` (or not finite)."""
-        from casgear.errors import InputError
-
-        p = np.asarray(p, dtype=float).ravel()
+        if not (type(p) is np.ndarray and p.ndim == 1 and p.dtype == np.float64):
+            p = np.asarray(p, dtype=float).ravel()
         if p.size != self.n_params:
             raise InputError(f"System {self.name!r}: parameter vector has {p.size} values, expected {self.n_params}")
-        inf = (-np.inf, np.inf)
-        lo = np.array([self.param_bounds.get(n, inf)[0] for n in self.params], dtype=float)
-        hi = np.array([self.param_bounds.get(n, inf)[1] for n in self.params], dtype=float)
-        if np.all(np.isfinite(p) & (lo <= p) & (p <= hi)):    # the common case in one pass; else name the first
+        bounds = self._cache.get("param_bounds")
+        if bounds is None:                                   # the frozen bounds as two arrays, once
+            inf = (-np.inf, np.inf)
+            bounds = self._cache["param_bounds"] = (
+                np.array([self.param_bounds.get(n, inf)[0] for n in self.params], dtype=float),
+                np.array([self.param_bounds.get(n, inf)[1] for n in self.params], dtype=float))
+        lo, hi = bounds
+        if ((lo <= p) & (p <= hi)).all() and np.isfinite(p).all():  # the common case; else name the first
             return
         for i, name in enumerate(self.params):
             v = p[i]

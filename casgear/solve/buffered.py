@@ -20,8 +20,10 @@ way (its arguments as given).
 Its sibling :func:`casgear.orbits.nodes.call` serves the collocation node
 functions: small inputs copied into arrays bound once (cheaper than binding
 per call at that size) and a single column broadcast over a mapped
-function's columns.  Here the inputs are bound per call and never copied,
-which is what a 2 MB excitation table needs.
+function's columns.  Here the inputs are never copied, which is what a 2 MB
+excitation table needs; an input is bound again only when it is another array
+than the one bound last (kept referenced until replaced, so its memory cannot
+move: a cached table or parameter vector passed call after call is bound once).
 """
 from __future__ import annotations
 
@@ -66,9 +68,10 @@ class Buffered:
                 hit = (a, np.ascontiguousarray(np.asarray(a.full(), dtype=float).ravel(order="F")))
                 self._kept[id(a)] = hit
             return hit[1]
-        a = np.asarray(a, dtype=float)
-        a = a.ravel(order="F") if a.ndim > 1 else a.reshape(-1)
-        a = np.ascontiguousarray(a)
+        if not (type(a) is np.ndarray and a.ndim == 1 and a.dtype == np.float64 and a.flags.c_contiguous):
+            a = np.asarray(a, dtype=float)
+            a = a.ravel(order="F") if a.ndim > 1 else a.reshape(-1)
+            a = np.ascontiguousarray(a)
         if a.size != self.nnz_in[i]:
             raise ValueError(f"{self.fn.name()}: input {i} has {a.size} values, expected {self.nnz_in[i]}")
         return a
@@ -81,11 +84,13 @@ class Buffered:
         key = threading.get_ident()
         ent = self._threads.get(key)
         if ent is None:
-            ent = self._threads[key] = self.fn.buffer()
-        buf, run = ent
-        keep = [self._array(i, a) for i, a in enumerate(args)]  # alive until run() returns
-        for i, a in enumerate(keep):
-            buf.set_arg(i, memoryview(a))
+            ent = self._threads[key] = (*self.fn.buffer(), [None] * self.n_in)
+        buf, run, bound = ent
+        for i, a in enumerate(args):
+            a = self._array(i, a)
+            if a is not bound[i]:         # the array bound last stays referenced: its memory cannot move
+                buf.set_arg(i, memoryview(a))
+                bound[i] = a
         outs = []
         for i, (r, c) in enumerate(self.size_out):
             o = np.empty((c, r))

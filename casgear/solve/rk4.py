@@ -769,8 +769,8 @@ class PeriodMap:
         """The first failure among the event map's status codes ``code`` (0 ok) into
         :attr:`last_status`."""
         code = np.asarray(code).ravel()
-        bad = code > 0
-        if bad.any():
+        if code.size and code.max() > 0:
+            bad = code > 0
             from casgear.solve.events import CODE_MESSAGES
 
             self.last_status = CODE_MESSAGES.get(int(code[bad][0]), f"event map status {int(code[bad][0])}")
@@ -803,7 +803,7 @@ class PeriodMap:
         n = _int_arg("n_periods", n_periods, 0)
         nx, pc = self.system.nx, self.period_cycles
         out = np.full((n, nx), np.nan)
-        if not np.all(np.isfinite(x0)):
+        if not np.isfinite(x0).all():
             return out
         pd = p  # numpy: the buffered call reads it as is
         B = self.block_periods
@@ -821,8 +821,8 @@ class PeriodMap:
             else:
                 X = self._run(self._f["base"], x, self._s_start[c % pc], self._cycle_table(c % pc), pd, c)
             k = X.shape[1]
-            bad = ~np.all(np.isfinite(X), axis=0)
-            if bad.any():
+            if not np.isfinite(X).all():
+                bad = ~np.isfinite(X).all(axis=0)
                 first = int(np.argmax(bad))
                 out[j:j + first] = X[:, :first].T
                 return out
