@@ -104,6 +104,28 @@ def test_resonance_stability_and_order(resonance):
     assert abs(df_[df_.point_type == "regular"]["x_min"].iloc[i] - lo) < 1e-6
 
 
+def test_a_long_step_does_not_jump_over_the_fold_pair(dzsys):
+    """With the multiplier guard off (max_dmu 1.6) a step from the small branch
+    just below its fold (Omega 0.73) converged on the large branch at 0.93: the
+    S between, both folds with it, lost, and the branch said "ok".  The step's
+    chord (3.7 times its arclength) tells: halved until it stays on the branch."""
+    case = dz.CASES["resonance_folds"]
+    o = find_orbit(dzsys, _dzp(case["params"], 0.6), x0=dz.CASES["hysteresis_small"]["x_guess"],
+                   method="shooting", integrator=RK4(steps_per_period=256))
+    br = continuation(o, "omega", (0.4, 1.3), settings=ContinuationSettings(ds=0.02, max_angle=0.5, max_dmu=1.6))
+    assert br.ok, br.status.message
+    want = sorted(f["value"] for f in case["folds"])
+    got = sorted(sp.value for sp in br.special("fold"))
+    assert len(got) == 2, got
+    for g, w in zip(got, want):
+        # the event-located RK4 map, fourth order: 3.4e-8 at 256 steps a period (measured)
+        assert abs(g - w) <= 1e-6 * w, (g, w)
+    q = case["params"]
+    graz = sorted(sp.value for sp in br.special("grazing"))
+    want_g = sorted(dz.grazing_omegas(q["zeta"], q["F_m"], q["F_a"]))
+    assert len(graz) == 2 and all(abs(g - w) <= 1e-6 * w for g, w in zip(graz, want_g)), (graz, want_g)
+
+
 # ---------------------------------------------------------------------------
 # dead zone: period-doubling cascade by branch switching
 # ---------------------------------------------------------------------------

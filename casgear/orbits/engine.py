@@ -1001,6 +1001,13 @@ def _crossings(mu_a: np.ndarray, mu_b: np.ndarray) -> list[dict]:
 # ---------------------------------------------------------------------------
 # one direction
 # ---------------------------------------------------------------------------
+#: A step whose chord (in the engine's metric) exceeds this many times its
+#: arclength landed on another branch: it is halved (as a failed corrector).  A
+#: step along a smooth branch has chord ``ds (1 + O(ds^2 kappa^2))``; a corner of
+#: a non-smooth branch with turn angle ``a`` about ``ds / cos a``.
+JUMP_CHORD = 2.0
+
+
 def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store, halves, restored_first=True,
                   parent_periods=None):
     """One direction ``d`` (+1 / -1) of a branch from ``start``, into ``h``
@@ -1033,6 +1040,12 @@ def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store,
             edge, bad = None, None
             try:
                 new = eng.step_from(cur, ds_)
+                if ds_ > st.ds_min * 1.0001 and eng.norm(new.x0 - cur.x0, new.lam - cur.lam) > JUMP_CHORD * ds_:
+                    # the corrector moved far off the predictor's hyperplane point: another
+                    # branch (a jump over a fold pair: the dead zone's S at max_dmu 1.6 lost both
+                    # folds this way, chord 3.7 ds; a step along the branch has chord ~ ds)
+                    ds_ = max(0.5 * ds_, st.ds_min)
+                    continue
                 cosang = eng.dot(cur.tx, cur.tl, new.tx, new.tl)
                 ang = math.acos(max(-1.0, min(1.0, cosang)))
                 dmu = _mu_move(cur.mut, new.mut)
