@@ -384,18 +384,40 @@ def _dz_label(eps: float, ntst: int, dsmax: float) -> str:
     return f"eps {eps:g}, NTST {ntst}, DSMAX {dsmax:g}"
 
 
-def casgear_deadzone():
+#: casgear's shooting rows: the event-located RK4 map (the default integrator's map) at this
+#: many steps per period (folds within 2.4e-9, grazings within 3.2e-10 of the exact flow's; at
+#: 256 steps 3.4e-8 / 6.3e-9, at 1024 1.6e-10 / 2.3e-11: fourth order).
+DEADZONE_RK4_STEPS = 512
+
+#: casgear's own cheapest correct dead-zone run (``--scan``, as for AUTO: method x the step
+#: control's two path limits ``max_angle`` x ``max_dmu``, the cheapest run that finds exactly
+#: the two folds and the two grazings; docs/benchmarks.md, 2026-12-24 fifth session).
+DEADZONE_CASGEAR_CHEAPEST = ("shooting", {"max_angle": 0.5, "max_dmu": 0.8})
+
+#: The scan's grid of casgear's step control (its defaults 0.35 and 0.2 the first).
+DEADZONE_CASGEAR_SCAN = ((0.35, 0.5, 0.7, 1.0), (0.2, 0.4, 0.8, 1.6))
+
+
+def casgear_deadzone(method: str = "collocation", **settings):
+    """One dead-zone branch: ``method`` "collocation" (events on segment boundaries, the
+    default 64 intervals) or "shooting" (the event-located RK4 map, DEADZONE_RK4_STEPS);
+    ``settings``: ContinuationSettings' fields beside ``ds = 0.02``."""
     from casgear.model.examples import deadzone_oscillator
-    from casgear.orbits import Collocation, continuation, find_orbit
+    from casgear.orbits import Collocation, ContinuationSettings, Shooting, continuation, find_orbit
+    from casgear.solve import RK4
     from tests.oracles import deadzone as dz
 
     s = deadzone_oscillator()
     t = time.process_time()
     # (find_orbit's own flag, as in the other rows: the settings' estimate_accuracy is
     # read by solve_collocation, not by find_orbit, which solved again at twice the mesh here)
-    o = find_orbit(s, {**DZ, "omega": 0.6}, x0=dz.CASES["hysteresis_small"]["x_guess"],
-                   method=Collocation(estimate_accuracy=False), estimate_accuracy=False)
-    br = continuation(o, "omega", (0.4, 1.3), ds=0.02)
+    if method == "collocation":
+        how = dict(method=Collocation(estimate_accuracy=False))
+    else:
+        how = dict(method=Shooting(), integrator=RK4(steps_per_period=DEADZONE_RK4_STEPS))
+    o = find_orbit(s, {**DZ, "omega": 0.6}, x0=dz.CASES["hysteresis_small"]["x_guess"], estimate_accuracy=False,
+                   **how)
+    br = continuation(o, "omega", (0.4, 1.3), settings=ContinuationSettings(ds=0.02, **settings))
     dt = time.process_time() - t
     return dt, sorted(sp.value for sp in br.special("fold")), len(br.points), \
         sorted(sp.value for sp in br.special("grazing"))
@@ -465,14 +487,45 @@ def scan_deadzone(wd: Path) -> int:
             err = max(abs(f - w) / w for f, w in zip(folds, want)) if len(folds) == 2 else float("nan")
             print(f"  NTST {ntst:4d}  DSMAX {dsmax:<7g} {dt:7.3f} s  points {npts:4d}  folds {len(folds)}  "
                   f"max error {err:.1e}", flush=True)
+    scan_casgear_deadzone()
     return 0
+
+
+def _dz_errors(r, want, graz) -> str:
+    """A dead-zone row's counts and largest relative errors (folds; grazings where given)."""
+    folds = r[1]
+    err = max(abs(f - w) / w for f, w in zip(folds, want)) if len(folds) == 2 else float("nan")
+    out = f"folds {len(folds)}  max error {err:.1e}"
+    if len(r) > 3:
+        ge = max(abs(g - w) / w for g, w in zip(r[3], graz)) if len(r[3]) == 2 else float("nan")
+        out += f"  grazings {len(r[3])}  max error {ge:.1e}"
+    return out
+
+
+def scan_casgear_deadzone() -> None:
+    """casgear on the dead zone over method x max_angle x max_dmu (DEADZONE_CASGEAR_SCAN), as
+    AUTO's scan: one run each after a warm-up, CPU s, points, folds and grazings with their
+    largest errors."""
+    from tests.oracles import deadzone as dz
+
+    want = sorted(f["value"] for f in dz.CASES["resonance_folds"]["folds"])
+    graz = sorted(dz.grazing_omegas(DZ["zeta"], DZ["F_m"], DZ["F_a"]))
+    print(f"\ncasgear, dead zone (events exact); ContinuationSettings(ds=0.02, max_angle, max_dmu)")
+    for method in ("collocation", "shooting"):
+        casgear_deadzone(method)
+        for ang in DEADZONE_CASGEAR_SCAN[0]:
+            for dmu in DEADZONE_CASGEAR_SCAN[1]:
+                r = casgear_deadzone(method, max_angle=ang, max_dmu=dmu)
+                print(f"  {method:11s} max_angle {ang:<5g} max_dmu {dmu:<5g} {r[0]:7.3f} s  points {r[2]:4d}  "
+                      f"{_dz_errors(r, want, graz)}", flush=True)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeat", type=int, default=3, help="runs of each code per problem (best taken)")
     ap.add_argument("--scan", action="store_true",
-                    help="only the AUTO-07p dead-zone scan at eps 1e-3 (NTST x DSMAX: time, points, folds)")
+                    help="only the dead-zone scans: AUTO-07p at eps 1e-3 (NTST x DSMAX) and casgear (method x "
+                         "max_angle x max_dmu): time, points, folds (and grazings)")
     args = ap.parse_args(argv)
     why = auto_missing()
     if why:
@@ -513,11 +566,18 @@ def main(argv=None) -> int:
         exes = {eps: build(wd, f"dz{i}", DEADZONE_F90.replace("{eps}", repr(eps)))
                 for i, eps in enumerate((1e-2, 1e-3))}
         casgear_deadzone()
+        casgear_deadzone("shooting")
+        cheap_m, cheap_kw = DEADZONE_CASGEAR_CHEAPEST
+        cheap = ("casgear", f"{cheap_m}, cheapest correct")
         rows = {}
         for _ in range(args.repeat):
             # AUTO at eps 1e-3: at DSMAX 0.02 it steps over the upper fold on every mesh (NTST 100-800);
-            # DEADZONE_AUTO_CORRECT is the cheapest run of a scan that finds exactly the two folds
-            for key, fn in [(("casgear", "events, 64"), casgear_deadzone)] + \
+            # DEADZONE_AUTO_CORRECT is the cheapest run of a scan that finds exactly the two folds;
+            # casgear's cheapest correct run found the same way (DEADZONE_CASGEAR_CHEAPEST)
+            for key, fn in [(("casgear", "events, 64"), casgear_deadzone),
+                            (("casgear", f"shooting, RK4 {DEADZONE_RK4_STEPS} ev."),
+                             lambda: casgear_deadzone("shooting")),
+                            (cheap, lambda: casgear_deadzone(cheap_m, **cheap_kw))] + \
                     [(("AUTO-07p", _dz_label(eps, n, dm)), lambda e=exes[eps], n=n, dm=dm: auto_deadzone(e, wd, n, dm))
                      for eps, n, dm in DEADZONE_AUTO_RUNS]:
                 r = fn()
@@ -528,18 +588,16 @@ def main(argv=None) -> int:
               f"{want[1]:.12f}, grazings {graz[0]:.10f}, {graz[1]:.10f}")
         base = rows[("casgear", "events, 64")][0]
         for (code, how), r in rows.items():
-            dt, folds, npts = r[:3]
-            err = max(abs(f - w) / w for f, w in zip(folds, want)) if len(folds) == 2 else float("nan")
-            extra = ""
-            if len(r) > 3:
-                ge = max(abs(g - w) / w for g, w in zip(r[3], graz)) if len(r[3]) == 2 else float("nan")
-                extra = f"  grazings {len(r[3])}  max error {ge:.1e}"
-            print(f"  {code:9s} {how:27s} {dt:7.3f} s  x{dt / base:5.2f} of casgear  points {npts:4d}  "
-                  f"folds {len(folds)}  max error {err:.1e}{extra}")
+            print(f"  {code:9s} {how:30s} {r[0]:7.3f} s  x{r[0] / base:5.2f} of casgear  points {r[2]:4d}  "
+                  f"{_dz_errors(r, want, graz)}")
         ref = rows[("AUTO-07p", _dz_label(*DEADZONE_AUTO_CORRECT))]
-        print(f"  target (casgear >= 3x faster than AUTO-07p at eps 1e-3 where it finds both folds, "
-              f"{_dz_label(*DEADZONE_AUTO_CORRECT)}): casgear {ref[0] / base:.2f}x faster "
-              f"(that run's folds this time: {len(ref[1])})")
+        print(f"  AUTO-07p at eps 1e-3 where it finds both folds ({_dz_label(*DEADZONE_AUTO_CORRECT)}, "
+              f"its folds this time: {len(ref[1])}) against casgear:")
+        for key in (("casgear", "events, 64"), ("casgear", f"shooting, RK4 {DEADZONE_RK4_STEPS} ev."), cheap):
+            print(f"    {key[1]:30s} casgear {ref[0] / rows[key][0]:.2f}x faster")
+        print(f"  target (casgear >= 3x faster, each code's cheapest correct run, {cheap_m} {cheap_kw}): "
+              f"{ref[0] / rows[cheap][0]:.2f}x (casgear's folds {len(rows[cheap][1])}, "
+              f"grazings {len(rows[cheap][3])})")
         # --- van der Pol periods
         casgear_vdp(64)
         rows = {}
