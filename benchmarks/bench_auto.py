@@ -20,12 +20,18 @@ Problems (each solved by both codes, alternating, one thread each):
   at DSMAX 0.015 and 0.005: at DSMAX 0.02 AUTO steps over the upper fold on
   every mesh; NTST 100 / DSMAX 0.015 is the cheapest run of a scan,
   ``--scan``, that finds exactly the two folds, and the target's baseline).
+  casgear's rows: collocation (events on segment boundaries, 64 intervals),
+  shooting on the event-located RK4 map (``DEADZONE_RK4_STEPS`` a period) at
+  the default step control, and shooting at casgear's own cheapest correct
+  step control (``DEADZONE_CASGEAR_CHEAPEST``, from the same ``--scan``: method
+  x ``max_angle`` x ``max_dmu``); the target compares the two codes' cheapest
+  correct runs.
 * **Van der Pol** ``x'' - mu (1 - x^2) x' + x = 0``, ``mu`` from 0.1 to 5: the
   periods at ``mu = 1, 2, 5`` against DOP853 at rtol 1e-13 from the orbit's own
   start (between two upward zero crossings).  AUTO: started from the
   harmonic ``2 cos t`` at ``mu = 0.1``, NTST 100.
 
-casgear: ``find_orbit`` then ``continuation`` at the defaults (collocation,
+casgear (Duffing, van der Pol): ``find_orbit`` then ``continuation`` at the defaults (collocation,
 adaptive mesh of 64 intervals, degree 4; one van der Pol row with the step bound
 ``ds_max = 0.05``, the default before issue 17.5, instead of 0.5), the ``find_orbit`` inside
 the timing (AUTO's start is too); a warm-up run first (code generation and the compiled
@@ -385,8 +391,8 @@ def _dz_label(eps: float, ntst: int, dsmax: float) -> str:
 
 
 #: casgear's shooting rows: the event-located RK4 map (the default integrator's map) at this
-#: many steps per period (folds within 2.4e-9, grazings within 3.2e-10 of the exact flow's; at
-#: 256 steps 3.4e-8 / 6.3e-9, at 1024 1.6e-10 / 2.3e-11: fourth order).
+#: many steps per period (folds within 2.4e-9, grazings within 3.0e-10 of the exact flow's,
+#: absolute; at 256 steps 3.4e-8 / 6.3e-9, at 1024 1.6e-10 / 2.3e-11: fourth order).
 DEADZONE_RK4_STEPS = 512
 
 #: casgear's own cheapest correct dead-zone run (``--scan``, as for AUTO: method x the step
