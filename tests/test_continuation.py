@@ -124,6 +124,11 @@ def test_a_long_step_does_not_jump_over_the_fold_pair(dzsys):
     graz = sorted(sp.value for sp in br.special("grazing"))
     want_g = sorted(dz.grazing_omegas(q["zeta"], q["F_m"], q["F_a"]))
     assert len(graz) == 2 and all(abs(g - w) <= 1e-6 * w for g, w in zip(graz, want_g)), (graz, want_g)
+    # each reported error bounds the true one (the map's discretisation error included:
+    # measured 3.4e-8 within 6.4e-8, 2.0e-9 within 4.1e-9)
+    for sp in br.special_points:
+        w = min(want if sp.kind == "fold" else want_g, key=lambda v: abs(v - sp.value))
+        assert abs(sp.value - w) <= sp.error, (sp.kind, sp.value, w, sp.error)
 
 
 # ---------------------------------------------------------------------------
