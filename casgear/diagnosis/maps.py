@@ -634,7 +634,12 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
                 src, how, stable = sol, "iterated", True
             else:
                 g = guide[i] if guide is not None else None
-                for gx, gc in ([g] if g is not None else []) + [(x, c)]:
+                starts = [(x, c)]
+                if g is not None:
+                    # the guide first; the neighbour after it unless it is the same start (a
+                    # segment's first value starts from the depth-0 orbit there: the same solve)
+                    starts = [g] if g[1] == c and np.array_equal(g[0], x) else [g, (x, c)]
+                for gx, gc in starts:
                     orb = find_orbit(system, p, periods=periods, x0=gx, cycle0=gc, method=newton,
                                      estimate_accuracy=False, checks=False)
                     if orb.ok:
