@@ -118,7 +118,8 @@ def test_a_long_step_does_not_jump_over_the_fold_pair(dzsys):
     got = sorted(sp.value for sp in br.special("fold"))
     assert len(got) == 2, got
     for g, w in zip(got, want):
-        # the event-located RK4 map, fourth order: 3.4e-8 at 256 steps a period (measured)
+        # a coarse cap: the event-located RK4 map's own error, fourth order, is 3.4e-8 at 256 steps
+        # a period (measured; 2.4e-9 at 512); the derived check is the reported error, below
         assert abs(g - w) <= 1e-6 * w, (g, w)
     q = case["params"]
     graz = sorted(sp.value for sp in br.special("grazing"))

@@ -160,6 +160,21 @@ def test_parameter_bounds_for_every_form_of_p(system, name, value, needles):
         one_line(ei, *needles)
 
 
+def test_bounds_changed_after_a_check_are_the_ones_checked():
+    """check_params keeps the bounds as arrays; a bound changed afterwards (param_bounds is a
+    plain dict, and a model may share one between its Systems) is the one checked."""
+    from casgear.model.examples import deadzone_oscillator
+
+    s = deadzone_oscillator()
+    s.p_vector({"zeta": 0.05})                                  # checked once: the arrays built
+    s.param_bounds["zeta"] = (0.1, np.inf)
+    with pytest.raises(InputError) as ei:
+        s.p_vector({"zeta": 0.05})
+    one_line(ei, "parameter zeta = 0.05", "0.1")
+    s.param_bounds["zeta"] = (0.0, np.inf)
+    assert s.p_vector({"zeta": 0.05})[s.param_index("zeta")] == 0.05
+
+
 def test_omega_upper_bound_is_the_documented_one(system):
     assert PARAM_BOUNDS["omega"] == (1e-9, OMEGA_MAX) and OMEGA_MAX == 100.0
     assert system.p(omega=OMEGA_MAX)[system.param_index("omega")] == OMEGA_MAX

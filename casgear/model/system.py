@@ -572,12 +572,15 @@ class System:
         if p.size != self.n_params:
             raise InputError(f"System {self.name!r}: parameter vector has {p.size} values, expected {self.n_params}")
         bounds = self._cache.get("param_bounds")
-        if bounds is None:                                   # the frozen bounds as two arrays, once
+        if bounds is None or bounds[0] != self.param_bounds:
+            # the bounds as two arrays, built again only when the dict changed (it is a plain,
+            # mutable dict, and a model may share one between its Systems)
             inf = (-np.inf, np.inf)
             bounds = self._cache["param_bounds"] = (
+                dict(self.param_bounds),
                 np.array([self.param_bounds.get(n, inf)[0] for n in self.params], dtype=float),
                 np.array([self.param_bounds.get(n, inf)[1] for n in self.params], dtype=float))
-        lo, hi = bounds
+        _, lo, hi = bounds
         if ((lo <= p) & (p <= hi)).all() and np.isfinite(p).all():  # the common case; else name the first
             return
         for i, name in enumerate(self.params):

@@ -769,8 +769,8 @@ class PeriodMap:
         """The first failure among the event map's status codes ``code`` (0 ok) into
         :attr:`last_status`."""
         code = np.asarray(code).ravel()
-        if code.size and code.max() > 0:
-            bad = code > 0
+        bad = code > 0
+        if bad.any():
             from casgear.solve.events import CODE_MESSAGES
 
             self.last_status = CODE_MESSAGES.get(int(code[bad][0]), f"event map status {int(code[bad][0])}")
