@@ -1040,10 +1040,14 @@ def run_direction(eng: Engine, start: Point, d: int, h: dict, bounds, st, store,
             edge, bad = None, None
             try:
                 new = eng.step_from(cur, ds_)
-                if ds_ > st.ds_min * 1.0001 and eng.norm(new.x0 - cur.x0, new.lam - cur.lam) > JUMP_CHORD * ds_:
+                if detect_first and ds_ > st.ds_min * 1.0001 and \
+                        eng.norm(new.x0 - cur.x0, new.lam - cur.lam) > JUMP_CHORD * ds_:
                     # the corrector moved far off the predictor's hyperplane point: another
                     # branch (a jump over a fold pair: the dead zone's S at max_dmu 1.6 lost both
-                    # folds this way, chord 3.7 ds; a step along the branch has chord ~ ds)
+                    # folds this way, chord 3.7 ds; a step along the branch has chord ~ ds).  Not
+                    # the first step from a switching point: its own test is the half step below,
+                    # and a fall-back onto the parent orbit (chord ~ sqrt(2 ds / curvature)) is
+                    # the switch's to handle (the pitchfork's other side), not a shorter step's
                     ds_ = max(0.5 * ds_, st.ds_min)
                     continue
                 cosang = eng.dot(cur.tx, cur.tl, new.tx, new.tl)
