@@ -572,7 +572,11 @@ class System:
         if p.size != self.n_params:
             raise InputError(f"System {self.name!r}: parameter vector has {p.size} values, expected {self.n_params}")
         bounds = self._cache.get("param_bounds")
-        if bounds is None or bounds[0] != self.param_bounds:
+        try:
+            stale = bounds is None or bounds[0] != self.param_bounds
+        except (TypeError, ValueError):                      # bounds given as arrays: compare no further
+            stale = True
+        if stale:
             # the bounds as two arrays, built again only when the dict changed (it is a plain,
             # mutable dict, and a model may share one between its Systems)
             inf = (-np.inf, np.inf)
