@@ -489,10 +489,9 @@ def scan_deadzone(wd: Path) -> int:
     print(f"AUTO-07p, dead zone, eps 1e-3; exact folds {want[0]:.10f}, {want[1]:.10f}")
     for ntst in (25, 50, 100, 200, 400, 800):
         for dsmax in (0.02, 0.015, 0.01, 0.0075, 0.005):
-            dt, folds, npts = auto_deadzone(exe, wd, ntst, dsmax)
-            err = max(abs(f - w) / w for f, w in zip(folds, want)) if len(folds) == 2 else float("nan")
-            print(f"  NTST {ntst:4d}  DSMAX {dsmax:<7g} {dt:7.3f} s  points {npts:4d}  folds {len(folds)}  "
-                  f"max error {err:.1e}", flush=True)
+            r = auto_deadzone(exe, wd, ntst, dsmax)
+            print(f"  NTST {ntst:4d}  DSMAX {dsmax:<7g} {r[0]:7.3f} s  points {r[2]:4d}  {_dz_errors(r, want, ())}",
+                  flush=True)
     scan_casgear_deadzone()
     return 0
 
