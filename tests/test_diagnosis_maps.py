@@ -281,6 +281,116 @@ def test_extended_iteration_reaches_the_newton_orbit():
     assert np.max(np.abs(ext.x0 - orb.x0)) / scale <= 1e-8
 
 
+@pytest.fixture(scope="module")
+def lane_starts():
+    """Starts for the batch-kernel iteration (1.5 mm chip, b = 2): the depth-0 orbits (healthy tooth, fault
+    period) at Omega 0.45, 0.5 and 0.641 (the chip added to the healthy motion: the map's chipped cells), a
+    start 1e-3 off the chipped orbit at 0.641 (|mu| = 0.23: recurs only after an extension), and one at
+    Omega 1.0, where the fault period has no orbit reached from there (no recurrence)."""
+    from casgear.model import build_planetary
+    from casgear.orbits import find_orbit
+    from casgear.spec import load_model
+
+    h = build_planetary(load_model("paper-fault", ["fault.depth_mm=0"]))
+    fs = build_planetary(load_model("paper-fault", ["fault.depth_mm=1.5"]))
+    om = [0.45, 0.5, 0.641, 0.641, 1.0]
+    starts, orbs = [], []
+    for w in om[:3]:
+        o = find_orbit(h, {"omega": w, "backlash": 2.0}, periods=18, estimate_accuracy=False)
+        assert o.ok
+        starts.append((o.x0, o.cycle0))
+    o = find_orbit(fs, {"omega": 0.641, "backlash": 2.0}, periods=18, x0=starts[2][0], cycle0=starts[2][1],
+                   estimate_accuracy=False)
+    assert o.ok and o.stable and abs(o.max_multiplier) < 0.9
+    starts.append((o.x0 * (1 + 1e-3), o.cycle0))
+    starts.append(starts[1])
+    P = [fs.p({"omega": w, "backlash": 2.0}) for w in om]
+    return fs, P, starts, o
+
+
+def test_lanes_follow_the_scalar_iteration(lane_starts):
+    """_iterate_lanes (the chipped cells' first run on the batch kernel, lanes padded) against _iterate on
+    the scalar map, start by start: the same decisions (recur, extend, give up: the maps differ by
+    round-off, ~1e-14 over a period, far from the decisions' margins), and where both recur the same orbit:
+    each record's state is within its recurrence over (1 - |mu|) of the fixed point (1e-9 / 0.5 for
+    |mu| < 0.5 at 0.45-0.641), so the two within 1e-8 of the state's size; the extended start is Newton's
+    orbit to that bound too.  The record's recurrence is measured on the scalar map (<= tol)."""
+    from casgear.diagnosis.maps import RECURRENCE_TOL, _iterate, _iterate_lanes
+
+    fs, P, starts, orb = lane_starts
+    lanes = _iterate_lanes(fs, P, [s[0] for s in starts], [s[1] for s in starts], 18, 36)
+    for p, (x, c), (rec, r, end) in zip(P, starts, lanes):
+        ref, r_ref, end_ref = _iterate(fs, p, 18, x, c, 36)
+        assert (rec is None) == (ref is None)
+        if ref is None:
+            assert r > 1e-3 and r_ref > 1e-3 and end[1] == end_ref[1]
+            continue
+        assert rec.recurrence <= RECURRENCE_TOL and rec.cycle0 == end[1] and rec.cycle0 % 18 == c % 18
+        scale = 1 + np.max(np.abs(ref.x0))
+        X0, X1 = rec.x0, ref.X[(rec.cycle0 - ref.cycle0) % 18 * 256]     # the same phase of the orbit
+        assert np.max(np.abs(X0 - X1)) / scale <= 1e-8
+    assert lanes[3][2][1] - starts[3][1] > 72                              # the off-orbit start was extended
+    assert np.max(np.abs(lanes[3][0].x0 - orb.x0)) / (1 + np.max(np.abs(orb.x0))) <= 1e-8
+    assert lanes[4][0] is None
+
+
+def test_a_lanes_bits_do_not_depend_on_the_others(lane_starts):
+    """With the lanes padded to LANE_MULTIPLE, a start's record is the same to the last bit alone, with
+    others, or in another order (so the map's table does not depend on how its values are cut into tasks)."""
+    from casgear.diagnosis.maps import _iterate_lanes
+
+    fs, P, starts, _ = lane_starts
+    X, C = [s[0] for s in starts], [s[1] for s in starts]
+    allof = _iterate_lanes(fs, P, X, C, 18, 36)
+    for order in ([0], [1, 0], [2, 1, 0, 4, 3], [4, 2]):
+        part = _iterate_lanes(fs, [P[i] for i in order], [X[i] for i in order], [C[i] for i in order], 18, 36)
+        for i, (rec, r, end) in zip(order, part):
+            ref = allof[i]
+            assert r == ref[1] and end[1] == ref[2][1] and np.array_equal(end[0], ref[2][0])
+            assert (rec is None) == (ref[0] is None)
+            if rec is not None:
+                assert np.array_equal(rec.X, ref[0].X) and rec.recurrence == ref[0].recurrence
+
+
+def test_lanes_without_the_batch_kernel_are_the_scalar_iteration(lane_starts, monkeypatch):
+    """Where the batch kernel is not the period map (no compiler, another integrator), _iterate_lanes is
+    _iterate start by start, bit for bit."""
+    import casgear.dynamics.batch as batch
+    from casgear.diagnosis.maps import _iterate, _iterate_lanes
+
+    fs, P, starts, _ = lane_starts
+    monkeypatch.setattr(batch, "kernel_for", lambda *a, **k: None)
+    lanes = _iterate_lanes(fs, P[:2], [s[0] for s in starts[:2]], [s[1] for s in starts[:2]], 18, 36)
+    for p, (x, c), (rec, r, end) in zip(P, starts, lanes):
+        ref, r_ref, end_ref = _iterate(fs, p, 18, x, c, 36)
+        assert r == r_ref and np.array_equal(rec.X, ref.X)
+
+
+def test_a_lane_the_scalar_map_does_not_confirm_goes_on_by_the_scalar_iteration(lane_starts, monkeypatch):
+    """A lane that recurs on the batch kernel but whose record, on the scalar map, does not (forced here: the
+    record's last state moved by 1e-6) is not taken; the start goes on by _iterate from the lane's end,
+    whose record recurs on the scalar map."""
+    from casgear.diagnosis import maps
+
+    fs, P, starts, _ = lane_starts
+    real, calls = maps._record, []
+
+    def spoiled(*a, **k):
+        rec = real(*a, **k)
+        calls.append(rec)
+        if len(calls) == 1:
+            X = rec.X.copy()
+            X[-1] += 1e-6 * (1 + np.max(np.abs(X[-1])))
+            return maps.replace(rec, X=X)
+        return rec
+
+    monkeypatch.setattr(maps, "_record", spoiled)
+    (rec, r, end), = maps._iterate_lanes(fs, P[:1], [starts[0][0]], [starts[0][1]], 18, 36)
+    assert len(calls) == 2 and rec is not None and rec.recurrence <= maps.RECURRENCE_TOL
+    assert np.max(np.abs(rec.X[-1] - rec.X[0])) / (1 + np.max(np.abs(rec.X[-1]))) <= maps.RECURRENCE_TOL
+    assert rec.cycle0 > calls[0].cycle0                  # iterated on from the lane's end
+
+
 def test_branch_in_pieces_equals_one_run():
     """A branch cut into pieces, each continued from the state the piece before ended with (what the
     map's pool tasks do), gives exactly the records of one run over all the values: the state carried is
@@ -306,11 +416,12 @@ def test_branch_in_pieces_equals_one_run():
 @pytest.mark.slow
 def test_all_core_map_equals_serial(dmap, monkeypatch):
     """The branches as pool tasks, cut into pieces of one value (depth 0 and period 1 side by side, every
-    chipped depth a piece behind depth 0, each segment of values where depth 0 has an orbit from the
-    depth-0 orbit) give the serial map's table (one piece per branch) exactly."""
+    chipped depth a task per depth-0 piece, from the depth-0 orbits there, its lanes padded) give the
+    serial map's table (one piece per branch) exactly."""
     from casgear.diagnosis import maps
 
     monkeypatch.setattr(maps, "PIECE_VALUES", 1)
+    monkeypatch.setattr(maps, "CHIPPED_PIECES", 1)
     m2 = detectability_map("paper-health", "paper-fault", omega=[0.45, 0.5], depths_mm=[0.0, 1.5], backlash=2.0,
                            indicators=["fm4", "er", "rms"], workers=2)
     assert m2.table.equals(dmap.table) and m2.points.equals(dmap.points)

@@ -14,14 +14,21 @@ periodic motion):
 * ``mesh_hz``, ``carrier_rpm``: the operating point in the model's physical
   units (:func:`casgear.model.operating_speeds`).
 
-Detectability (item 4).  Three kinds of orbit branch are continued in Omega
-(natural-parameter continuation, each value from the orbit at the one
-before; :func:`_branch`): the fault model's orbit of ``z_s`` mesh periods at
-every chip depth (at the model file's chip length unless given), the same
-model at depth 0, the healthy tooth *on the same motion* (zero depth gives
-back the healthy TVMS exactly, so this is the healthy gearbox, counted in
-fault periods), and the healthy model's period-1 orbit, the baseline a
-linear or design calculation expects.
+Detectability (item 4).  Three kinds of orbit: the fault model at depth 0
+(the healthy tooth *on the same motion*: zero depth gives back the healthy
+TVMS exactly, so this is the healthy gearbox, counted in fault periods) and
+the healthy model's period-1 orbit (the baseline a linear or design
+calculation expects) are branches continued in Omega (natural-parameter
+continuation, each value from the orbit at the one before; :func:`_branch`);
+the fault model's orbit of ``z_s`` mesh periods at every chip depth (at the
+model file's chip length unless given) is sought at every value where depth 0
+has an orbit, *from that orbit* (:func:`_chipped`): the motion the chipped
+gearbox settles on when the chip is added to the healthy motion at the same
+operating point.  These cells are independent of each other (no continuation
+in Omega at a fixed chip: where two orbits of the chipped gearbox coexist, the
+map reports the one the healthy motion leads to; on the default model at
+b = 2, depths 1.0 and 1.5 mm at Omega 0.56-0.64 have another orbit on the branch
+continued in Omega at that chip, docs/diagnosis.md).
 Columns per (depth, Omega, indicator): ``period1``, ``healthy`` (depth 0),
 ``faulty``; ``change = (faulty - healthy) / |healthy|``; ``detected`` (``|change|
 >= threshold``); ``bifurcation_change = (healthy - period1) / |period1|``, zero
@@ -30,50 +37,47 @@ the healthy gearbox has period-doubled or jumped to another branch; and
 ``false_alarm`` (``|bifurcation_change| >= threshold``): a threshold set on the
 period-1 baseline raises an alarm there with no fault at all, the false alarm
 a nonlinear model predicts.  A point where an orbit is not found (chaos, a
-period that does not divide ``z_s``, or the continued orbit ended at a fold
-between two values: at Omega 1.0485 of benchmarks/diagnosis_map.py's map (100
-values 0.3..1.6, b = 2), depths 0.5-1.5, the
-branch through the orbits at 1.0354 folds at 1.047 and comes back past 1.0485
-only on its third sheet, docs/benchmarks.md) has NaN values.
+period that does not divide ``z_s``, a continued depth-0 orbit that ended at a
+fold between two values, or a chip that moves the motion off every orbit of
+the fault period near the healthy one) has NaN values.
 
-How a value is reached (``points.fault_how`` for the chipped depths;
-:func:`_iterate`):
+How a value is reached (``points.fault_how`` for the chipped depths):
 
-* ``iterated``: the map iterated from the neighbour's orbit (four orbit
-  periods, at least ``2 z_s`` mesh periods) recurs to :data:`RECURRENCE_TOL`,
+* ``iterated``: the map iterated from the neighbour's orbit (depth 0, period
+  1) or from the depth-0 orbit at the same value (the chipped depths: every
+  value a lane of the batch kernel, :func:`_iterate_lanes`) for four orbit
+  periods, at least ``2 z_s`` mesh periods, recurs to :data:`RECURRENCE_TOL`,
   or its recurrence shrinks geometrically (a stable orbit approached at the
   rate of its largest multiplier) and it is iterated on for the periods that
   rate predicts (at most :data:`EXTEND_PERIODS`) until it does: one orbit
-  period of that simulation (a :class:`~casgear.diagnosis.sensor.PeriodicRecord`)
-  is the orbit, to the recurrence over ``1 - |mu|``;
+  period of that simulation (a :class:`~casgear.diagnosis.sensor.PeriodicRecord`,
+  on the scalar period map) is the orbit, to the recurrence over ``1 - |mu|``;
 * ``newton``: else Newton by :func:`casgear.orbits.find_orbit` from the
-  neighbour (unstable orbits too; 10 iterations on the long branches); the
-  chipped depths' solves are quasi-Newton (``Shooting(quasi=True)``: good
-  Broyden from the first linearisation with cheap residuals, Newton where it
-  does not contract; the same convergence test, 2 linearisations instead of
-  3-10), the depth-0 and period-1 branches' plain Newton (their states lead
-  the continuation into depth 0's chaotic stretch, where a change at
-  round-off moves which values have an orbit; a one-period linearisation
-  costs only ~4 residuals);
-* ``transient``: with no neighbour, 100 base periods from the branch's last
-  state (500 from the static state at the start of the period-1 and depth-0
-  branches), accepted as above, refined by Newton when nearly periodic;
-* ``skipped``: the chipped depths are continued only over the segments of
-  values where depth 0 has an orbit (elsewhere there is no same-motion change
-  to compute), each segment starting from the depth-0 orbit at its first
-  value (the same motion without the chip).
+  neighbour (depth 0, period 1: plain Newton; their states lead the
+  continuation into depth 0's chaotic stretch, where a change at round-off
+  moves which values have an orbit; a one-period linearisation costs only ~4
+  residuals) or from the depth-0 orbit, then from the iteration's last state
+  where it was nearly periodic (the chipped depths: quasi-Newton,
+  ``Shooting(quasi=True)``: good Broyden from the first linearisation with
+  cheap residuals, Newton where it does not contract; the same convergence
+  test, 2 linearisations instead of 3-10); unstable orbits too, 10 iterations
+  on the long branches;
+* ``transient``: depth 0 and period 1 with no neighbour, 100 base periods
+  from the branch's last state (500 from the static state at the start),
+  accepted as above, refined by Newton when nearly periodic;
+* ``skipped``: the chipped depths are sought only where depth 0 has an orbit
+  (elsewhere there is no same-motion change to compute).
 
-Only an orbit found gets a dense record, a sensor signal and indicators.
-Every branch is cut into pieces of :data:`PIECE_VALUES` values continued
-from the carried state (the same records as one run); the chipped depths'
-pieces follow the depth-0 ones, on the sweeps' worker processes one piece
-per idle worker (:func:`_run_map`; the same table as one process).  Cost
+Only an orbit found gets a dense record, a sensor signal and indicators.  The
+two continued branches are cut into pieces of :data:`PIECE_VALUES` values
+continued from the carried state (the same records as one run); the chipped
+depths' tasks take the values of :data:`CHIPPED_PIECES` depth-0 pieces once
+those are done; on the sweeps' worker processes one task per idle worker
+(:func:`_run_map`; the same table as one process).  Cost
 (benchmarks/diagnosis_map.py, docs/benchmarks.md): 100 Omega x 5 depths in
-1.7-2.2 times the CPU of one brute-force 100-point sweep of the fault model on
-every core, 1.7-2.6 by wall (the sweep on the batch kernel; 2026-12-24 08:10-,
-machine at load 0.6-2; on a second machine of the kind, 12:43-12:46, 2.2-2.5 by wall
-and 2.3-2.6 by CPU; on an AVX-512 machine, 13:30-15:10, 1.9-2.6 by wall and 2.1-2.7 by CPU,
-where the sweep's batch kernel runs 8 lanes per instruction; the target, one sweep, not met:
+about 2 times the CPU and the wall time of one brute-force 100-point sweep of
+the fault model on every core (the sweep on the batch kernel, 8 lanes per
+AVX-512 instruction on the machine measured; the target, one sweep, not met:
 docs/benchmarks.md has where the CPU goes).
 
 The healthy period-1 branch tries Newton from the neighbour before the
@@ -84,7 +88,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -275,55 +279,130 @@ def _iterate(system, p, periods: int, x0, cycle0: int, transient: int, tol: floa
     if smp is None:
         return None, float("nan"), None
     rs = [_recurrence(smp, k, n0 - 1 - j * k) for j in (2, 1, 0)]
-    end = (smp[-1].copy(), int(cycle0) + n0)
-    left = int(extend)
+    return _extend(system, pm, pv, k, smp[-k:], rs, (smp[-1].copy(), int(cycle0) + n0), int(extend), tol)
+
+
+def _extend(system, pm, pv, k: int, tail, rs, end, left: int, tol: float):
+    """:func:`_iterate` after its first run, on the period map ``pm``: ``tail`` the last ``k`` states
+    (one per base period), ``rs`` the last three recurrences, ``end = (x, cycle)`` the state reached,
+    ``left`` the extension budget (base periods).  Iterates on while :func:`_converging`, by the
+    periods the rate predicts, then records one orbit period where the recurrence is <= ``tol``."""
     while not rs[-1] <= tol and left >= k and _converging(rs, tol, k, left):
         rate = rs[-1] / rs[-2]
         need = math.ceil(math.log(tol / rs[-1]) / math.log(rate)) + 1   # orbit periods predicted, one spare
         n = min(_blocks(pm, max(need, 2) * k, k), left - left % k)
-        more = run(end[0], end[1], n)
-        if more is None:
+        more = pm.advance(end[0], pv, n, cycle0=end[1])
+        if not np.all(np.isfinite(more)):
             return None, float("nan"), None
         left -= n
-        smp = np.vstack([smp[-k:], more])                 # the last k states before, then the new ones
+        smp = np.vstack([tail, more])                    # the last k states before, then the new ones
         rs = [rs[-1], _recurrence(smp, k, smp.shape[0] - 1 - k), _recurrence(smp, k, smp.shape[0] - 1)]
-        end = (more[-1].copy(), end[1] + n)
+        end, tail = (more[-1].copy(), end[1] + n), more[-k:]
     r = rs[-1]
     if not r <= tol:
         return None, r, end
+    rec = _record(system, pm, pv, k, end, r)
+    return (rec, r, end) if rec is not None else (None, float("nan"), None)
+
+
+def _record(system, pm, pv, k: int, end, r: float):
+    """The dense record of one orbit period (``k`` base periods) from ``end = (x, cycle)`` on the
+    period map ``pm``, as a :class:`PeriodicRecord` of recurrence ``r``; None where it diverges."""
     tau, X = pm.dense(end[0], pv, k, cycle0=end[1])      # the steps of one orbit period, start included
     if not np.all(np.isfinite(X)):
-        return None, float("nan"), None
+        return None
     return PeriodicRecord(system=system, p=pv, periods=k, period=k * float(pm.period(pv)), tau=tau, X=X,
-                          recurrence=r, cycle0=int(end[1])), r, end
+                          recurrence=r, cycle0=int(end[1]))
 
 
-def _segments(ok) -> list[tuple[int, int]]:
-    """``(start, stop)`` of the maximal runs of True in ``ok``."""
-    out, i, n = [], 0, len(ok)
-    while i < n:
-        if ok[i]:
-            j = i
-            while j < n and ok[j]:
-                j += 1
-            out.append((i, j))
-            i = j
-        else:
-            i += 1
+#: The lanes of every batch-kernel call of :func:`_iterate_lanes` are padded to a multiple of
+#: this many (copies of the first lane): the vectorised loop then takes every lane through the
+#: same instructions (a lane left to the loop's remainder is computed with others, and its bits
+#: differ by round-off), so a lane's result does not depend on which lanes it runs with, and the
+#: map's table not on how its values are cut into tasks (tests/test_diagnosis_maps.py).  8 = one
+#: AVX-512 vector of doubles, two AVX2 ones.
+LANE_MULTIPLE = 8
+
+
+def _advance_lanes(bm, X, P, n: int, C):
+    """``bm.advance_periods(X, P, n, C)`` with the lanes padded to :data:`LANE_MULTIPLE`."""
+    X, P, C = np.asarray(X, dtype=float), np.asarray(P, dtype=float), np.asarray(C, dtype=float)
+    L = X.shape[0]
+    m = (-L) % LANE_MULTIPLE
+    if m:
+        X = np.vstack([X, np.repeat(X[:1], m, axis=0)])
+        P = np.vstack([P, np.repeat(P[:1], m, axis=0)])
+        C = np.concatenate([C, np.repeat(C[:1], m)])
+    return bm.advance_periods(X, P, int(n), C)[:L]
+
+
+def _iterate_lanes(system, P, X0, C, periods: int, transient: int, tol: float = RECURRENCE_TOL,
+                   extend: int = EXTEND_PERIODS):
+    """:func:`_iterate` of many starts ``X0[i]`` (at cycles ``C[i]``, parameters ``P[i]``), the first
+    run of every start at once on the batch kernel (:class:`casgear.dynamics.batch.BatchMap`: the
+    same event-located RK4 map, lanes in lock step, ~3.5x cheaper per period than the scalar map
+    with 8 or more lanes) where it is the period map (``kernel_for(..., "auto")``), else
+    :func:`_iterate` itself.
+
+    The first run (``max(transient, 3 periods) + periods`` base periods, whole blocks) and its three
+    recurrences are :func:`_iterate`'s, for every start in one call per start phase (lanes padded,
+    :data:`LANE_MULTIPLE`: a start's bits do not depend on the others); a start that does not recur
+    but converges goes on alone on the scalar period map (:func:`_extend`: few do, and a lane alone
+    costs more than the scalar map).  A start that recurs to ``tol`` is recorded densely on the
+    scalar map from its last state; the record's ``recurrence`` is the larger of the run's and the
+    scalar map's over the recorded orbit period (they differ by round-off), and where the scalar
+    map's exceeds ``tol`` that start goes on by :func:`_iterate` from there.  Returns
+    :func:`_iterate`'s triple for every start."""
+    from casgear.dynamics.batch import kernel_for
+    from casgear.solve.simulation import solver_for
+
+    k = int(periods)
+    n = len(X0)
+    pm = solver_for(system, None)
+    P = [system.p_vector(p) for p in P]
+    X0 = [np.asarray(x, dtype=float) for x in X0]
+    C = [int(c) for c in C]
+    bm = kernel_for(system, pm, P[0], X0[0], "auto") if n else None
+    if bm is None:
+        return [_iterate(system, P[i], k, X0[i], C[i], transient, tol, extend) for i in range(n)]
+    pc = int(system.period_cycles)
+    n0 = _blocks(pm, max(int(transient), 3 * k) + k, k)
+    groups: dict = {}
+    for i in range(n):
+        groups.setdefault(C[i] % pc, []).append(i)
+    out: list = [None] * n
+    for g in groups.values():
+        smp = _advance_lanes(bm, [X0[i] for i in g], [P[i] for i in g], n0, [C[i] for i in g])
+        for rows, i in zip(smp, g):
+            if not np.all(np.isfinite(rows)):
+                out[i] = (None, float("nan"), None)
+                continue
+            rs = [_recurrence(rows, k, n0 - 1 - j * k) for j in (2, 1, 0)]
+            out[i] = _extend(system, pm, P[i], k, rows[-k:], rs, (rows[-1].copy(), C[i] + n0), int(extend), tol)
+            rec, r, end = out[i]
+            if rec is not None:
+                own = _recurrence(rec.X[[0, -1]], 1, 1)       # the scalar map over the recorded period
+                out[i] = ((replace(rec, recurrence=max(r, own)), r, end) if own <= tol else
+                          _iterate(system, P[i], k, end[0], end[1], transient, tol, extend))
     return out
 
 
-#: Values of the swept parameter per task of a branch (:func:`_run_map`): a branch is cut into
-#: pieces of this many values, continued piece by piece from the state the piece before ended
-#: with, so that the chipped depths can follow the depth-0 branch a piece behind it and both
+#: Values of the swept parameter per task of the depth-0 and period-1 branches (:func:`_run_map`):
+#: a branch is cut into pieces of this many values, continued piece by piece from the state the
+#: piece before ended with, so that the chipped depths can follow the depth-0 branch and both
 #: workers stay busy to the end (the table does not depend on it).
 PIECE_VALUES = 8
 
+#: Depth-0 pieces per task of a chipped depth (:func:`_chipped` over the values of that many
+#: pieces where depth 0 has an orbit, every one a lane of the batch kernel): more lanes per call
+#: (cheaper per lane) against a later start behind depth 0.  The table does not depend on it.
+CHIPPED_PIECES = 3
+
 #: Rough CPU seconds per value of the map's branches (measured on the default model, b = 2,
-#: 100 x 5 map: period 1 1.5 s / 100 values, depth 0 2.6 s / 100, a chipped depth 1.3 s / 36
+#: 100 x 5 map: period 1 0.3 s / 100 values, depth 0 1.1 s / 100, a chipped depth 0.25 s / 38
 #: values where depth 0 has an orbit): only the order in which :func:`_run_map` hands pieces to
 #: workers depends on them, never a result.
-_COST_PER_VALUE = {"period1": 0.015, "depth0": 0.026, "chipped": 0.035}
+_COST_PER_VALUE = {"period1": 0.003, "depth0": 0.011, "chipped": 0.007}
 
 #: What a worker pays to take a System it does not hold (unpickling, the period map's tables,
 #: the mapped output functions: ~0.3-0.5 s measured), in the same units.
@@ -332,103 +411,112 @@ _LOAD_COST = 0.5
 
 def _piece_task(system, periods: int, om, runs, p_fix, skw, label: str, show_progress: bool, cold_start: bool,
                 param: str):
-    """One piece of a branch (one pool task): :func:`_branch` over each ``(i0, i1, start, state,
-    guide)`` of ``runs`` (values ``om[i0:i1]``, from the orbit ``start`` or the carried ``state``;
-    ``guide``: the depth-0 orbits there, Newton's first start, or None), returning
-    ``([((i0, i1), records), ...], state after the last run)``."""
-    out, st = [], None
-    for i0, i1, start, state, guide in runs:
-        recs, st = _branch(system, periods, om[i0:i1], p_fix, skw, label, show_progress, cold_start, param,
-                           None, start, state, return_state=True, guide=guide)
-        out.append(((i0, i1), recs))
-    return out, st
+    """One piece of a branch (one pool task).  Depth 0 and period 1 (``runs = (state,)``): :func:`_branch`
+    over the values ``om`` continued from the carried ``state`` (None: the branch's start), returning
+    ``(records, state after the last value)``.  A chipped depth (``runs = (indices, guides)``):
+    :func:`_chipped` at the values ``om[indices]`` from the depth-0 orbits ``guides`` there,
+    returning ``(records of those values, None)``."""
+    if len(runs) == 1:
+        return _branch(system, periods, om, p_fix, skw, label, show_progress, cold_start, param,
+                       None, None, runs[0], return_state=True)
+    idx, guides = runs
+    return _chipped(system, periods, [om[i] for i in idx], guides, p_fix, skw, label, show_progress, cold_start,
+                    param), None
 
 
 def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, cold_start: bool, param: str):
     """The map's branches: ``(period-1 records, depth-0 records, [records of each chipped depth])``.
 
-    Every branch is cut into pieces of :data:`PIECE_VALUES` values, each continued from the
-    state the piece before it ended with (:func:`_branch` ``state``: the same records as one
-    run).  The healthy period-1 branch and the depth-0 branch (the healthy gearbox on the fault
-    period) have no other dependency; a chipped depth's piece needs the depth-0 piece over the
-    same values (it is continued only over the runs of values where depth 0 has an orbit, the
-    *segments*, each starting from the depth-0 orbit at its first value: the same motion
-    without the chip; "skipped" elsewhere) and its own piece before (the state a segment
-    crossing the cut carries on with).  With ``nw > 1`` the pieces run on the sweeps' worker
-    pool, one per idle worker, the depth-0 piece first (everything else waits for it), then
-    the one whose branch has the most work left (the critical path, :data:`_COST_PER_VALUE`).
-    Each branch has a home worker that holds its System (a pool payload named by content,
-    set up once there: :data:`_LOAD_COST`); a worker takes at most ``PAYLOADS_PER_WORKER``
-    unfinished branches (the payloads the pool keeps) and takes over another's only when it
-    has nothing of its own and that branch has enough work left.  ``nw == 1`` (or a busy
-    pool) runs the same pieces here in branch order: the same table."""
+    The healthy period-1 branch and the depth-0 branch (the healthy gearbox on the fault period)
+    are cut into pieces of :data:`PIECE_VALUES` values, each continued from the state the piece
+    before it ended with (:func:`_branch` ``state``: the same records as one run); they have no
+    other dependency.  A chipped depth is sought at every value where depth 0 has an orbit, from
+    that orbit (:func:`_chipped`: the values are independent), in tasks of the values of
+    :data:`CHIPPED_PIECES` depth-0 pieces, each ready once those pieces are done ("skipped" where
+    depth 0 has no orbit).  With ``nw > 1`` the tasks run on the sweeps' worker pool, one per idle
+    worker, the depth-0 piece first (everything else waits for it), then the one whose branch has
+    the most work left (the critical path, :data:`_COST_PER_VALUE`).  Each branch has a home worker
+    that holds its System (a pool payload named by content, set up once there: :data:`_LOAD_COST`);
+    a worker takes at most ``PAYLOADS_PER_WORKER`` unfinished branches (the payloads the pool keeps)
+    and takes over another's only when it has nothing of its own and that branch has enough work
+    left.  ``nw == 1`` (or a busy pool) runs the same tasks here: the same table."""
     zs = int(fsys[0].period_cycles)
     n = len(om)
     P = max(1, int(PIECE_VALUES))
     cuts = [(a, min(a + P, n)) for a in range(0, n, P)]
+    G = max(1, int(CHIPPED_PIECES))
+    groups = [list(range(a, min(a + G, len(cuts)))) for a in range(0, len(cuts), G)]   # d0 pieces per chipped task
     skipped = {"ok": False, "stable": False, "mu": float("nan"), "how": "skipped", "values": {}, "design": {}}
     # branches: name -> (System, periods, label, kind)
     branches = {"d0": (fsys[0], zs, "depth 0 mm", "depth0"), "p1": (hsys, 1, "healthy period-1", "period1")}
     for lev, (d, fs) in enumerate(zip(levels[1:], fsys[1:])):
         branches[lev] = (fs, zs, f"depth {d:g} mm", "chipped")
+
+    def chipped(b):
+        return b not in ("d0", "p1")
+
+    def span(b, j):
+        """The values ``(a0, a1)`` of task ``j`` of branch ``b``."""
+        if not chipped(b):
+            return cuts[j]
+        return cuts[groups[j][0]][0], cuts[groups[j][-1]][1]
+
+    tasks = {b: (len(groups) if chipped(b) else len(cuts)) for b in branches}
     recs = {b: [None] * n for b in branches}
     states = {b: {} for b in branches}              # piece index -> the state the piece ended with
     done = {b: set() for b in branches}
 
     def runs_of(b, j):
-        """The runs of piece ``j`` of branch ``b`` (local indices), or None: nothing to compute."""
-        a0, a1 = cuts[j]
-        if b in ("d0", "p1"):
-            return [(0, a1 - a0, None, states[b].get(j - 1), None)]
-        ok = [bool(r["ok"]) for r in recs["d0"][a0:a1]]
-        out = []
-        for i0, i1 in _segments(ok):
-            guide = [(r["x0"], r["cycle0"]) for r in recs["d0"][a0 + i0:a0 + i1]]    # Newton's first start
-            if i0 == 0 and a0 > 0 and recs["d0"][a0 - 1]["ok"]:      # the segment began in the piece before
-                out.append((i0, i1, None, states[b].get(j - 1), guide))
-            else:
-                r = recs["d0"][a0 + i0]
-                out.append((i0, i1, (r["x0"], r["cycle0"]), None, guide))
-        return out or None
+        """The work of task ``j`` of branch ``b``, or None: nothing to compute."""
+        if not chipped(b):
+            return (states[b].get(j - 1),)
+        a0, a1 = span(b, j)
+        idx = [i for i in range(a1 - a0) if recs["d0"][a0 + i]["ok"]]
+        if not idx:
+            return None
+        return idx, [(recs["d0"][a0 + i]["x0"], recs["d0"][a0 + i]["cycle0"]) for i in idx]
 
     def ready(b, j):
-        if j in done[b] or (j > 0 and j - 1 not in done[b]):
+        if j in done[b]:
             return False
-        return b in ("d0", "p1") or j in done["d0"]
+        if chipped(b):
+            return all(q in done["d0"] for q in groups[j])
+        return j == 0 or j - 1 in done[b]
 
-    def finish(b, j, result):
-        a0, a1 = cuts[j]
-        if result is None:                                          # no segment here: all skipped
+    def finish(b, j, runs, result):
+        a0, a1 = span(b, j)
+        if chipped(b):
             recs[b][a0:a1] = [dict(skipped) for _ in range(a0, a1)]
-            states[b][j] = None
+            if result is not None:
+                for i, r in zip(runs[0], result[0]):
+                    recs[b][a0 + i] = r
         else:
-            pieces, st = result
-            if b not in ("d0", "p1"):
-                recs[b][a0:a1] = [dict(skipped) for _ in range(a0, a1)]
-            for (i0, i1), rr in pieces:
-                recs[b][a0 + i0:a0 + i1] = rr
-            states[b][j] = st
+            recs[b][a0:a1], states[b][j] = result
         done[b].add(j)
 
     def args(b, j, runs):
         sys_, k, lab, _ = branches[b]
-        a0, a1 = cuts[j]
+        a0, a1 = span(b, j)
         return sys_, (k, om[a0:a1], runs, p_fix, skw, lab, show_progress, cold_start, param)
 
     def result():
         return recs["p1"], recs["d0"], [recs[lev] for lev in range(len(levels) - 1)]
 
     order = ["d0"] + list(range(len(levels) - 1)) + ["p1"]
+    nxt = {b: 0 for b in branches}                        # each branch's first task not started
 
     def here():
-        for j in range(len(cuts)):
+        while any(nxt[b] < tasks[b] for b in branches):
             for b in order:
-                runs = runs_of(b, j)
-                if runs is None:
-                    finish(b, j, None)
-                else:
-                    sys_, a = args(b, j, runs)
-                    finish(b, j, _piece_task(sys_, *a))
+                while nxt[b] < tasks[b] and ready(b, nxt[b]):
+                    j = nxt[b]
+                    nxt[b] += 1
+                    runs = runs_of(b, j)
+                    if runs is None:
+                        finish(b, j, None, None)
+                    else:
+                        sys_, a = args(b, j, runs)
+                        finish(b, j, runs, _piece_task(sys_, *a))
         return result()
 
     if nw == 1:
@@ -455,35 +543,34 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
             return tokens[id(sys_)]
 
         def left(b):
-            """Estimated CPU seconds left on branch ``b`` (its pieces not done)."""
+            """Estimated CPU seconds left on branch ``b`` (its tasks not done)."""
             kind = branches[b][3]
             m = 0.0
-            for j, (a0, a1) in enumerate(cuts):
+            for j in range(tasks[b]):
                 if j in done[b]:
                     continue
-                if kind == "chipped" and j in done["d0"]:
-                    m += sum(1 for r in recs["d0"][a0:a1] if r["ok"])
-                elif kind == "chipped":
-                    m += 0.5 * (a1 - a0)
+                a0, a1 = span(b, j)
+                if kind == "chipped":
+                    m += sum(1 for r in recs["d0"][a0:a1] if r is not None and r["ok"]) if ready(b, j) \
+                        else 0.4 * (a1 - a0)
                 else:
                     m += a1 - a0
             return m * _COST_PER_VALUE[kind]
 
-        nxt = {b: 0 for b in branches}                        # each branch's first piece not started
-        running = {}                                          # task -> (branch, piece)
+        running = {}                                          # task -> (branch, task index, work)
         # each branch has a home worker (the one holding its System and its caches); a worker takes
         # at most PAYLOADS_PER_WORKER branches not yet finished (the pool keeps that many payloads:
         # one more evicts a System that would have to be sent and set up again)
         home: dict = {b: None for b in branches}
 
         def live(pid):
-            return [b for b in branches if home[b] == pid and nxt[b] < len(cuts)]
+            return [b for b in branches if home[b] == pid and nxt[b] < tasks[b]]
 
         def pick(pid):
-            cands = [b for b in order if nxt[b] < len(cuts) and ready(b, nxt[b])
-                     and not any(rb == b for rb, _ in running.values())]
+            cands = [b for b in order if nxt[b] < tasks[b] and ready(b, nxt[b])
+                     and not any(rb == b for rb, _, _ in running.values())]
             if cands and not running:
-                # nothing in flight: the pool gives the piece to its first idle worker, whichever
+                # nothing in flight: the pool gives the task to its first idle worker, whichever
                 # branch it is (else nothing would run); the heaviest first
                 best = max(cands, key=lambda b: math.inf if b == "d0" else left(b))
                 home[best] = pid
@@ -509,7 +596,7 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
                 home[best] = pid
             return best
 
-        def start_pieces():
+        def start_tasks():
             while len(running) < nw:
                 busy = {t.worker for t in running}
                 idle = [q for q in pool.pids if q not in busy]
@@ -521,31 +608,31 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
                 j = nxt[b]
                 nxt[b] += 1
                 runs = runs_of(b, j)
-                if runs is None:                              # nothing to compute in this piece
-                    finish(b, j, None)
+                if runs is None:                              # nothing to compute in this task
+                    finish(b, j, None, None)
                     continue
                 sys_, a = args(b, j, runs)
                 t = pool.submit(_piece_task, a, token=token(sys_))
                 if t.worker is not None:
                     home[b] = t.worker
-                running[t] = (b, j)
+                running[t] = (b, j, runs)
 
-        start_pieces()
+        start_tasks()
         while running:
             for t in pool.wait(set(running)):
-                b, j = running.pop(t)
-                finish(b, j, t.result())
+                b, j, runs = running.pop(t)
+                finish(b, j, runs, t.result())
                 if t.worker is not None:
                     home[b] = t.worker
-            start_pieces()
-        if any(len(done[b]) < len(cuts) for b in branches):       # cannot happen: a piece is always ready
-            raise RuntimeError("detectability_map: pieces left unscheduled (a bug in _run_map)")
+            start_tasks()
+        if any(len(done[b]) < tasks[b] for b in branches):       # cannot happen: a task is always ready
+            raise RuntimeError("detectability_map: tasks left unscheduled (a bug in _run_map)")
         return result()
 
 
 def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: bool,
             cold_start: bool = False, param: str = "omega", skip=None, start=None, state=None,
-            return_state: bool = False, guide=None):
+            return_state: bool = False):
     """Orbits of ``system`` continued along the values ``om`` of ``param``, with each orbit's
     indicators and design outputs (plain dicts: runs in a worker process).
 
@@ -577,12 +664,8 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
     ``state``: the ``(x, cycle, last)`` a run over the values before ``om`` ended with
     (``return_state=True`` returns ``(records, state)``): a branch cut into pieces and
     continued piece by piece computes exactly what one run over all the values does
-    (these three are everything one value hands to the next).
-
-    ``guide[i]``: ``(state, cycle)`` of another branch's orbit at ``om[i]`` (the chipped
-    depths: the depth-0 orbit, the same motion without the chip), or None: where the
-    iteration from the neighbour does not recur, Newton starts there first (closer than the
-    neighbour at the previous value: 2-4 iterations instead of 4-7), then from the neighbour."""
+    (these three are everything one value hands to the next).  The depth-0 and period-1 branches
+    of :func:`detectability_map` (the chipped depths: :func:`_chipped`)."""
     from casgear.orbits import Shooting, find_orbit
 
     # a failed Newton solve runs to its budget: give up early.  The 18-period solves that converge
@@ -591,14 +674,10 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
     # NEWTON_STALL: the failed ones plateau (the residual within 1-3 % for their last 5-8
     # iterations); the converged ones never gain less than 10 % over 4 iterations (at most 42 %
     # of their best residual before, at a plateau 2.6e-2, 1.7e-2, 1.47e-2, 1.48e-2, 1.48e-2, 8.9e-3).
-    # quasi: the chipped depths (guide given) only: their 18-period solves converge by Broyden at
-    # 20-31 ms instead of 33-84 (two linearisations, 3-8 residuals; 17 of 21 on the default map,
-    # the other 4 go on by Newton from the start, the same iterates); their states feed no other
-    # branch.  Not on depth 0 (its states lead into the chaotic stretch, where the round-off-level
-    # change of the orbit moved 3 values' found / lost) nor period 1 (slower there: 0.51-0.59 s
-    # against 0.38 s for 100 solves)
-    newton = Shooting(max_iter=10 if periods > 1 else 12, stall=NEWTON_STALL,
-                      quasi=bool(QUASI_NEWTON) and guide is not None)
+    # plain Newton (the chipped depths' quasi-Newton: _chipped): depth 0's states lead the
+    # continuation into its chaotic stretch, where a round-off-level change of the orbit moved 3
+    # values' found / lost; on period 1 quasi-Newton is slower (0.51-0.59 s against 0.38 s for 100 solves)
+    newton = Shooting(max_iter=10 if periods > 1 else 12, stall=NEWTON_STALL)
     # iterate the same number of mesh periods on every branch (2 z_s), so that the healthy
     # period-1 branch and the depth-0 branch follow the same attractor where two coexist
     settle = 2 * int(system.meta["gear_set"]["teeth_sun"])
@@ -640,18 +719,10 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
             if sol is not None:
                 src, how, stable = sol, "iterated", True
             else:
-                g = guide[i] if guide is not None else None
-                starts = [(x, c)]
-                if g is not None:
-                    # the guide first; the neighbour after it unless it is the same start (a
-                    # segment's first value starts from the depth-0 orbit there: the same solve)
-                    starts = [g] if g[1] == c and np.array_equal(g[0], x) else [g, (x, c)]
-                for gx, gc in starts:
-                    orb = find_orbit(system, p, periods=periods, x0=gx, cycle0=gc, method=newton,
-                                     estimate_accuracy=False, checks=False)
-                    if orb.ok:
-                        src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
-                        break
+                orb = find_orbit(system, p, periods=periods, x0=x, cycle0=c, method=newton,
+                                 estimate_accuracy=False, checks=False)
+                if orb.ok:
+                    src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
         if src is None:
             x0, c0, tr = (None, 0, 500) if last is None else (last[0], last[1], 100)
             sol, r, end = _iterate(system, p, periods, x0, c0, tr)
@@ -673,19 +744,73 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
                                  estimate_accuracy=False, checks=False)
                 if orb.ok:
                     src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
-        rec = {"ok": src is not None, "stable": stable, "mu": mu, "how": how, "values": {}, "design": {}}
+        rec = _cell(system, src, how, stable, mu, skw)
         if src is not None:
-            sig = sensor_signal(system, src, **skw)
-            rec["values"], rec["design"] = indicator_values(sig), design_outputs(sig)
             x, c = (src.x_final, int(src.cycle_final)) if how in ("iterated", "transient") else (src.x0, int(src.cycle0))
             last = (x, c)
-            rec["x0"], rec["cycle0"] = np.asarray(src.x0, dtype=float).copy(), int(src.cycle0)
         else:
             x, c = None, 0
         recs.append(rec)
         if show_progress:
             print(f"{label}, {param} = {w:g}: {how or 'no orbit'}, stable {stable}", flush=True)
     return (recs, (x, c, last)) if return_state else recs
+
+
+def _cell(system, src, how: str, stable: bool, mu: float, skw) -> dict:
+    """The record of one value of a branch (a plain dict: it crosses process boundaries): the orbit
+    ``src``'s indicators and design outputs (its sensor signal) and start state, or an empty record
+    where ``src`` is None."""
+    rec = {"ok": src is not None, "stable": stable, "mu": mu, "how": how, "values": {}, "design": {}}
+    if src is not None:
+        sig = sensor_signal(system, src, **skw)
+        rec["values"], rec["design"] = indicator_values(sig), design_outputs(sig)
+        rec["x0"], rec["cycle0"] = np.asarray(src.x0, dtype=float).copy(), int(src.cycle0)
+    return rec
+
+
+def _chipped(system, periods: int, om, guide, p_fix, skw, label: str, show_progress: bool, cold_start: bool = False,
+             param: str = "omega") -> list[dict]:
+    """The chipped gearbox's orbits at the values ``om`` of ``param``, each sought from ``guide[i] =
+    (state, cycle)``, the depth-0 orbit there (the healthy tooth on the same motion), with each
+    orbit's indicators and design outputs (the records of :func:`_branch`).
+
+    Every value is independent of the others (the chip added to the healthy motion at that
+    operating point): (1) the map iterated from the guide ``2 z_s`` mesh periods and one orbit
+    period, accepted when it recurs to :data:`RECURRENCE_TOL`, extended while the recurrence
+    shrinks geometrically (:func:`_iterate_lanes`: every value a lane of the batch kernel);
+    (2) else Newton from the guide (quasi-Newton, :data:`QUASI_NEWTON`; unstable orbits too), then
+    from the iteration's last state where that was nearly periodic (recurrence <= 1e-3); (3) with
+    ``cold_start``, :func:`casgear.orbits.find_orbit` from the static state.  Otherwise no orbit
+    (NaN values): the chip moved the motion off every orbit of the fault period near the healthy
+    one (chaos, another period, or past a fold of the chipped branch)."""
+    from casgear.orbits import Shooting, find_orbit
+
+    newton = Shooting(max_iter=10, stall=NEWTON_STALL, quasi=bool(QUASI_NEWTON))
+    settle = 2 * int(system.meta["gear_set"]["teeth_sun"])
+    settle += (-settle) % periods
+    ps = [system.p({**p_fix, param: float(w)}) for w in om]
+    probes = _iterate_lanes(system, ps, [g[0] for g in guide], [g[1] for g in guide], periods, settle)
+    recs = []
+    for w, p, g, (sol, r, end) in zip(om, ps, guide, probes):
+        src, how, stable, mu = None, "", False, float("nan")
+        if sol is not None:
+            src, how, stable = sol, "iterated", True
+        else:
+            starts = [g] + ([end] if end is not None and r <= 1e-3 else [])
+            for gx, gc in starts:
+                orb = find_orbit(system, p, periods=periods, x0=gx, cycle0=gc, method=newton,
+                                 estimate_accuracy=False, checks=False)
+                if orb.ok:
+                    src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
+                    break
+        if src is None and cold_start:
+            orb = find_orbit(system, p, periods=periods, estimate_accuracy=False, checks=False)
+            if orb.ok:
+                src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
+        recs.append(_cell(system, src, how, stable, mu, skw))
+        if show_progress:
+            print(f"{label}, {param} = {w:g}: {how or 'no orbit'}, stable {stable}", flush=True)
+    return recs
 
 
 def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[float], backlash=None, length_mm: float | None = None, threshold: float = 0.1,
