@@ -240,3 +240,36 @@ def test_one_parameter_vector_per_lane():
     assert np.max(np.abs(same - shared)) <= _event_bound(pm, bm, X, None, 5).max()
     with pytest.raises(Exception, match="one parameter vector per lane"):
         bm.advance(X, P[:3], 1, np.zeros(L))
+
+
+def test_a_kernel_is_found_by_its_fingerprint_without_generating_its_c(tmp_path, monkeypatch):
+    """The batch kernel's library is recorded under a fingerprint of everything its C depends on (the
+    period map's fingerprint, this generator, compiler, flags, CPU): two chip depths (the same code, other
+    TVMS tables) share one library, and the second finds it without building the event step's graphs or
+    generating C; both advance as their own tables say (the second equals a kernel built the full way).  A
+    record pointing to a missing library is ignored (the kernel is built again), and the kernel is
+    rebuilt under another fingerprint when the code changes (here: the flags)."""
+    import casgear.dynamics.batch as batch
+    from casgear.model import build_planetary
+    from casgear.solve.simulation import solver_for
+    from casgear.spec import load_model
+
+    a, b = (build_planetary(load_model("paper-fault", [f"fault.depth_mm={d}"])) for d in (0.5, 1.5))
+    p = a.p({"omega": 0.7, "backlash": 2.0})
+    x = solver_for(a, None).advance(np.zeros(a.nx), p, 36)[-1]
+    ka = batch.BatchMap(a, 256, cache_dir=tmp_path, events=True)
+    full = batch.BatchMap(b, 256, cache_dir=tmp_path / "other", events=True)    # the full way, elsewhere
+    built = []
+    real = batch._event_parts
+    monkeypatch.setattr(batch, "_event_parts", lambda *a_, **k: built.append(1) or real(*a_, **k))
+    kb = batch.BatchMap(b, 256, cache_dir=tmp_path, events=True)
+    assert not built and kb.library_path == ka.library_path and kb.events and kb.chunk_steps == full.chunk_steps
+    X = np.array([x, x * (1 + 1e-4)])
+    np.testing.assert_array_equal(kb.advance_periods(X, p, 36, [0, 0]), full.advance_periods(X, p, 36, [0, 0]))
+    assert not np.array_equal(kb.advance_periods(X, p, 36, [0, 0]), ka.advance_periods(X, p, 36, [0, 0]))
+    fp = batch._fingerprint(b, 256, "aligned", True)
+    (tmp_path / f"casgear_batch_index_{fp[:24]}").write_text("casgear_batch_missing.so")
+    kc = batch.BatchMap(b, 256, cache_dir=tmp_path, events=True)
+    assert built and kc.library_path == ka.library_path                  # built again, the same library
+    monkeypatch.setenv("CASGEAR_BATCH_CFLAGS", "-O2 -fopenmp-simd")
+    assert batch._fingerprint(b, 256, "aligned", True) != fp

@@ -476,6 +476,28 @@ def test_compiled_signal_functions_are_the_interpreted_ones():
         assert np.all(np.isfinite(a)) and np.max(np.abs(a - b)) <= 1e-13 * np.max(np.abs(a))
 
 
+def test_signal_blocks_of_another_depth_are_found_without_generating_their_c(fault_record, monkeypatch):
+    """The compiled signal blocks (rhs and outputs over 4096 and 256 points) are indexed by a fingerprint of
+    the point function: a System of another chip depth (the same code, other tables) loads them without
+    building or compiling anything (build_library made to fail here), and its signal is the one computed
+    with the blocks built for it (the same library: equal bits)."""
+    import casgear.solve.compiled as compiled
+    from casgear.diagnosis import sensor_signal
+    from casgear.model import build_planetary
+    from casgear.spec import load_model
+
+    fs, p, rec, _ = fault_record
+    a = sensor_signal(fs, rec).values                                # fs's blocks: built (or indexed)
+    other = build_planetary(load_model("paper-fault", ["fault.depth_mm=1.5"]))
+    again = build_planetary(load_model("paper-fault", ["fault.depth_mm=1.5"]))
+    b = sensor_signal(again, rec.__class__(**{**rec.__dict__, "system": again})).values
+    calls = []
+    monkeypatch.setattr(compiled, "build_library", lambda *a_, **k: calls.append(1) or (_ for _ in ()).throw(
+        compiled.CompileError("no compiler here")))
+    c = sensor_signal(other, rec.__class__(**{**rec.__dict__, "system": other})).values
+    assert not calls and np.array_equal(b, c) and np.array_equal(a, c)
+
+
 def test_period1_branch_is_newtons_orbit_stable_and_unstable():
     """The period-1 branch continues by Newton from the neighbour first: at stable (Omega 0.5,
     0.51, |mu| < 0.5) and unstable values (0.7, 0.9: the healthy period-1 orbit has lost stability

@@ -311,3 +311,23 @@ def test_planetary_against_cvodes(fault_models, tmp_path):
         err[grid] = np.abs(pmS.advance(xs, p, 20 * pc, cycle0=c0)[-1] - Xc[-1]).max()
     print(err)
     assert err["uniform"] > 3e-4 and err["aligned"] < 3e-6
+
+
+def test_aligned_samples_are_computed_once_per_system_and_read_only():
+    """The scalar map and the batch kernel read one stage table per System and S (computed once: the TVMS
+    sampling is most of a period map's set-up); it is read-only, so no reader can change another's; a
+    System with other excitation data (a shared cache would be wrong) gets its own, the direct
+    computation's."""
+    from casgear.model import build_planetary
+    from casgear.solve.rk4 import _aligned_samples
+    from casgear.spec import load_model
+
+    a, b = (build_planetary(load_model("paper-fault", [f"fault.depth_mm={d}"])) for d in (0.5, 1.5))
+    E = aligned_samples(a, 64)
+    assert aligned_samples(a, 64) is E and not E.flags.writeable
+    with pytest.raises(ValueError):
+        E[0, 0] = 1.0
+    np.testing.assert_array_equal(E, _aligned_samples(a, 64))
+    Eb = aligned_samples(b, 64)
+    assert Eb is not E and not np.array_equal(Eb, E)
+    np.testing.assert_array_equal(Eb, _aligned_samples(b, 64))

@@ -320,6 +320,31 @@ def _uniform(tau: np.ndarray, T: float, what: str) -> int:
     return S
 
 
+def _library_function(point, name: str, wrap, label: str):
+    """The compiled function ``cg_<name>`` of ``wrap(point)`` (a CasADi function of the SX function
+    ``point``), loaded from its library (:func:`casgear.solve.compiled.build_library`).  The library is
+    recorded under a fingerprint of ``point``, ``name`` and the generators (this module,
+    compiled.py, CasADi's version): a System of the same code (another chip depth, one rebuilt in a
+    worker) finds it without generating the C."""
+    import hashlib
+
+    import casadi as ca
+
+    from casgear.solve.compiled import build_library, generator_digest, index_lookup, index_store, load_library
+
+    ser = point.serialize()
+    fp = hashlib.sha256((ser if isinstance(ser, bytes) else ser.encode())
+                        + repr((name, ca.__version__, generator_digest(__file__))).encode()).hexdigest()
+    so = index_lookup(fp)
+    if so is None:
+        so = build_library([wrap(point)], label=label)
+        try:
+            index_store(fp, so)
+        except (OSError, InputError):              # a cache that takes no index: generated again next time
+            pass
+    return load_library(so, [name])[name]
+
+
 def _compiled(system, which: str):
     """``system.rhs`` or ``system.outputs`` generated as C and compiled
     (:func:`casgear.solve.compiled.build_library`: cached on disk by the
@@ -333,15 +358,13 @@ def _compiled(system, which: str):
         import casadi as ca
 
         from casgear.errors import CompileError
-        from casgear.solve.compiled import build_library, load_library
 
         f = getattr(system, which)
         name = f"diagnosis_{which}"
         try:
             g = f if f.is_a("SXFunction") else f.expand()
-            g = ca.Function(f"cg_{name}", g.sx_in(), g.call(g.sx_in()))
-            so = build_library([g], label=f"{system.name}: {which} (casgear.diagnosis signals)")
-            return load_library(so, [name])[name]
+            return _library_function(g, name, lambda g: ca.Function(f"cg_{name}", g.sx_in(), g.call(g.sx_in())),
+                                     f"{system.name}: {which} (casgear.diagnosis signals)")
         except (CompileError, OSError, RuntimeError):      # no compiler, unwritable cache: interpreted
             return f
 
@@ -416,15 +439,15 @@ def _compiled_map(system, which: str, point, n: int, small):
         def make():
             import casadi as ca
 
-            from casgear.solve.compiled import build_library, load_library
-
             name = f"diagnosis_{which}_map{B}"
-            g = point()
-            g = ca.Function(f"cg_diagnosis_{which}", g.sx_in(), g.call(g.sx_in())).map(B)
-            args = g.mx_in()
-            g = ca.Function(f"cg_{name}", args, g.call(args))
-            so = build_library([g], label=f"{system.name}: {which} over {B} points (casgear.diagnosis signals)")
-            return Buffered(load_library(so, [name])[name])
+
+            def wrap(g):
+                g = ca.Function(f"cg_diagnosis_{which}", g.sx_in(), g.call(g.sx_in())).map(B)
+                args = g.mx_in()
+                return ca.Function(f"cg_{name}", args, g.call(args))
+
+            return Buffered(_library_function(point(), name, wrap,
+                                              f"{system.name}: {which} over {B} points (casgear.diagnosis signals)"))
 
         return system.cached(("diagnosis_map_block", which, B), make)
 

@@ -214,7 +214,7 @@ def _lane_loop(rows: str, decl: str, ydecl: str, body: str, store: str, pad: str
 _EV_NAME = "cg_batch_event_step"
 
 
-def _event_parts(system, S: int):
+def _event_parts(system, S: int, ev=None):
     """The event-located pieces of the batch kernel, or None (no state-dependent switching surface: the
     event map is the plain map there).  Built from :class:`casgear.solve.events.EventStep`, the builder
     of the scalar default map itself: ``fast`` ``(x, sigma, e, p, c) -> [x1; flag]`` (its common path:
@@ -224,10 +224,11 @@ def _event_parts(system, S: int):
     steps per chunk (:meth:`EventStep.chunk_steps`)."""
     from casgear.solve.events import EventStep, event_switching
 
-    sw = event_switching(system)
-    if sw is None:
-        return None
-    ev = EventStep(system, sw, S, aligned=True)
+    if ev is None:
+        sw = event_switching(system)
+        if sw is None:
+            return None
+        ev = EventStep(system, sw, S, aligned=True)
     nx, ng, ns, npar = system.nx, ev.ng, system.n_exc, system.n_params
     x, sg, e, p, c = (ca.SX.sym("x", nx), ca.SX.sym("sg", ng), ca.SX.sym("e", ev.ne), ca.SX.sym("p", npar),
                       ca.SX.sym("c"))
@@ -237,6 +238,75 @@ def _event_parts(system, S: int):
     init = ca.Function("batch_sigma0", [x, e, p, c], [ev.init_carry(x, s_start, p, c)[:ng]], {"cse": True})
     return {"ev": ev, "fast": fast, "init": init, "step": ev.functions(_EV_NAME, 0), "C": ev.chunk_steps(S),
             "ng": ng}
+
+
+class _EventParts:
+    """The event-located kernel's sizes (``C``, ``ng``: cheap, from :class:`casgear.solve.events.EventStep`)
+    and, built on demand (:meth:`full`: tens of ms of CasADi graphs, only to generate a library not
+    yet in the cache), :func:`_event_parts`."""
+
+    def __init__(self, system, S: int, ev):
+        self.system, self.S, self.ev = system, int(S), ev
+        self.C, self.ng = ev.chunk_steps(self.S), ev.ng
+        self._full = None
+
+    @classmethod
+    def of(cls, system, S: int):
+        """The parts of ``system`` on ``S`` steps, or None (no state-dependent switching surface)."""
+        from casgear.solve.events import EventStep, event_switching
+
+        sw = event_switching(system)
+        return None if sw is None else cls(system, S, EventStep(system, sw, S, aligned=True))
+
+    def __getitem__(self, key):
+        return {"C": self.C, "ng": self.ng}[key]
+
+    def full(self) -> dict:
+        if self._full is None:
+            self._full = _event_parts(self.system, self.S, self.ev)
+        return self._full
+
+
+def _fingerprint(system, S: int, grid: str, events: bool) -> str:
+    """Everything the kernel's C depends on (keys the index, :func:`_index_lookup`): the period map's own
+    fingerprint (the rhs, period, sizes, switching functions, CasADi and the generators rk4.py, events.py,
+    compiled.py), this module, the compiler, both flag sets and the CPU (``-march=native``)."""
+    from casgear.solve import compiled
+    from casgear.solve.rk4 import _fingerprint as map_fingerprint
+
+    parts = [map_fingerprint(system, S, 0, grid, events), compiled.generator_digest(__file__),
+             compiled.compiler_command(), " ".join(_flags()), " ".join(compiled.default_flags()), _cpu()]
+    return hashlib.sha256("\0".join(parts).encode()).hexdigest()
+
+
+def _index_dir(cache_dir) -> Path:
+    from casgear.cachedir import cache_dir as shared
+
+    return Path(cache_dir) if cache_dir is not None else Path(shared())
+
+
+def _index_lookup(fp: str, cache_dir) -> Path | None:
+    """The library a kernel of fingerprint ``fp`` was built as (no graph, no C generated: a System
+    rebuilt in a worker, or one chip depth after another, the same code with other tables), if recorded
+    and present."""
+    d = _index_dir(cache_dir)
+    try:
+        name = (d / f"casgear_batch_index_{fp[:24]}").read_text().strip()
+    except OSError:
+        return None
+    so = d / name
+    ok = name.startswith("casgear_batch_") and name.endswith(".so") and Path(name).name == name and so.exists()
+    return so if ok else None
+
+
+def _index_store(fp: str, library: Path, cache_dir) -> None:
+    """Record ``library`` as the kernel of ``fp`` (atomic; a read-only cache keeps no index)."""
+    from casgear.io import atomic_write
+
+    try:
+        atomic_write(_index_dir(cache_dir) / f"casgear_batch_index_{fp[:24]}", Path(library).name)
+    except (OSError, InputError):     # a read-only or full cache: the next build generates the C again
+        pass
 
 
 def _event_source(system, S: int, parts) -> str:
@@ -455,7 +525,7 @@ class BatchMap:
         self.events_asked = bool(events)
         self.steps_per_period = S = int(steps_per_period)
         E = aligned_samples(system, S) if grid == "aligned" else excitation_samples(system, S)
-        parts = _event_parts(system, S) if events else None
+        parts = _EventParts.of(system, S) if events else None
         if parts is not None and grid != "aligned":
             raise InputError(f"grid = {grid!r} with events: the batch kernel locates events on the aligned grid "
                              f"only; use RK4(grid='aligned') or the scalar period map")
@@ -466,18 +536,25 @@ class BatchMap:
         self.last_redone = 0
         dp = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
         ci = ctypes.c_int
+        fp = _fingerprint(system, S, grid, parts is not None)
+        path = _index_lookup(fp, cache_dir)
+        if path is None:
+            if parts is None:
+                path = _library(_source(system, S, grid), cache_dir)
+            else:
+                from casgear.solve.compiled import generate_source
+
+                path = _library(_event_source(system, S, parts.full()), cache_dir,
+                                extra=generate_source([parts.full()["step"]]))
+            _index_store(fp, path, cache_dir)
+        self.library_path = path
         if parts is None:
-            self.library_path = _library(_source(system, S, grid), cache_dir)
             self._lib = ctypes.CDLL(str(self.library_path))
             self._fn, self._fn_pl = self._lib.casgear_batch, self._lib.casgear_batch_pl
             for f in (self._fn, self._fn_pl):
                 f.argtypes = [ci, ci, ci, ci, ci, ci, dp, dp, dp, dp, dp]
                 f.restype = None
         else:
-            from casgear.solve.compiled import generate_source
-
-            self.library_path = _library(_event_source(system, S, parts), cache_dir,
-                                         extra=generate_source([parts["step"]]))
             self._lib = ctypes.CDLL(str(self.library_path))
             self._fn, self._fn_pl = self._lib.casgear_batch_events, self._lib.casgear_batch_events_pl
             for f in (self._fn, self._fn_pl):

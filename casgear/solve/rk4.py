@@ -225,7 +225,18 @@ def aligned_samples(system: System, steps_per_period: int) -> np.ndarray:
     excitation at the stage phases ``c + f_k``, ``c + f_k + dphi_k / 2`` and
     ``c + f_k + dphi_k``; a start (end) on a breakpoint is sampled
     ``ONE_SIDED_EPS`` cycles later (earlier): the limit from inside the step.
+    Computed once per System and ``S`` (the scalar map and the batch kernel read the same table;
+    read-only).
     """
+    def make():
+        E = _aligned_samples(system, int(steps_per_period))
+        E.flags.writeable = False
+        return E
+
+    return system.cached(("aligned_samples", int(steps_per_period)), make)
+
+
+def _aligned_samples(system: System, steps_per_period: int) -> np.ndarray:
     g = aligned_grid(system, steps_per_period)
     phi, dphi = g["phi"], g["dphi"]
     if system.n_exc == 0:
