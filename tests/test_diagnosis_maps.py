@@ -589,6 +589,50 @@ def test_newton_stall_stop_closed_form(q, stall, stops):
         assert on.ok and on.history == off.history
 
 
+class _Overshoot(_Geometric):
+    """Newton steps ``-K w``: a full step overshoots to ``(1 - K) w``; the line search halves the fraction
+    ``a`` until ``|1 - a K| <= 1 - 1e-4 a``, i.e. to ``a = 2^-5`` for ``K = 40`` (``1 - 40 / 32 = -1/4``:
+    the residual falls by 4x per iteration)."""
+
+    def linearize(self, ctx, w, lam):
+        lin = super().linearize(ctx, w, lam)
+        lin.step = staticmethod(lambda: -40.0 * np.array(w, dtype=float))
+        return lin
+
+
+@pytest.mark.parametrize("short,stops", [(0.125, True), (2.0 ** -6, False), (0.0, False)])
+def test_short_line_search_steps_end_a_solve(short, stops):
+    """Shooting(short_step=s): steps the line search cut below ``s`` count towards a stagnation, three in a
+    row end the solve.  Closed form (_Overshoot): every step is cut to 2^-5, so s = 1/8 stops the solve at
+    its third step ("stagnated"), s = 2^-6 and 0 leave it alone (converged, the same iterates)."""
+    from casgear.orbits import Shooting
+    from casgear.orbits.newton import newton
+
+    on = newton(_Overshoot(0.0), None, np.array([1.0]), None, tol=1e-6, max_iter=50, short_step=short)
+    off = newton(_Overshoot(0.0), None, np.array([1.0]), None, tol=1e-6, max_iter=50)
+    assert off.ok and off.history[1] == 0.25 * off.history[0]
+    if stops:
+        assert on.code == "stagnated" and on.iterations == 3 and on.history == off.history[:3]
+    else:
+        assert on.ok and on.history == off.history
+    assert Shooting(short_step=short).as_dict()["short_step"] == short
+    with pytest.raises(InputError, match="short_step"):
+        Shooting(short_step=1.0)
+
+
+def test_shooting_short_step_reaches_newton(monkeypatch):
+    """find_orbit hands Shooting's short_step to the Newton of the orbit layer."""
+    import casgear.orbits.find as find
+    from casgear.model.examples import duffing
+    from casgear.orbits import Shooting, find_orbit
+
+    seen = []
+    real = find.newton
+    monkeypatch.setattr(find, "newton", lambda *a, **k: seen.append(k["short_step"]) or real(*a, **k))
+    orb = find_orbit(duffing(), {"omega": 1.2}, method=Shooting(short_step=0.25), estimate_accuracy=False)
+    assert orb.ok and seen and set(seen) == {0.25}
+
+
 def test_map_newton_stall_stops_a_plateau_and_keeps_a_slow_convergence():
     """The map's two 18-period solves at Omega = 0.6545, depth 0.5 mm (b = 2; start states from
     the 100 x 5 map of benchmarks/diagnosis_map.py): from the depth-0 orbit Newton stagnates

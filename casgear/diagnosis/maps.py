@@ -185,6 +185,13 @@ def _workers(workers, jobs: int) -> int:
 #: (the value goes on to a transient), so stopping it early changes nothing but its cost.
 NEWTON_STALL = 4
 
+#: The map's Newton solves also give up after three line-search steps in a row cut below this
+#: fraction (:class:`casgear.orbits.Shooting` ``short_step``): on the default model's 100 x 5 map the
+#: converged solves took 2 such steps in all (2^-6 and 2^-4, never two in a row), the failed ones
+#: most of theirs (69 of 126, down to the floor 2^-10); a failed solve's result is not used, so
+#: stopping it early changes nothing but its cost.
+NEWTON_SHORT_STEP = 0.125
+
 #: The chipped depths' Newton solves are quasi-Newton (``Shooting(quasi=True)``: good Broyden
 #: from the first linearisation with cheap residuals; :func:`_branch`); False: plain Newton, the
 #: baseline benchmarks/diagnosis_map.py runs beside it (read at each call: a serial map only).
@@ -677,7 +684,7 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
     # plain Newton (the chipped depths' quasi-Newton: _chipped): depth 0's states lead the
     # continuation into its chaotic stretch, where a round-off-level change of the orbit moved 3
     # values' found / lost; on period 1 quasi-Newton is slower (0.51-0.59 s against 0.38 s for 100 solves)
-    newton = Shooting(max_iter=10 if periods > 1 else 12, stall=NEWTON_STALL)
+    newton = Shooting(max_iter=10 if periods > 1 else 12, stall=NEWTON_STALL, short_step=NEWTON_SHORT_STEP)
     # iterate the same number of mesh periods on every branch (2 z_s), so that the healthy
     # period-1 branch and the depth-0 branch follow the same attractor where two coexist
     settle = 2 * int(system.meta["gear_set"]["teeth_sun"])
@@ -785,7 +792,7 @@ def _chipped(system, periods: int, om, guide, p_fix, skw, label: str, show_progr
     one (chaos, another period, or past a fold of the chipped branch)."""
     from casgear.orbits import Shooting, find_orbit
 
-    newton = Shooting(max_iter=10, stall=NEWTON_STALL, quasi=bool(QUASI_NEWTON))
+    newton = Shooting(max_iter=10, stall=NEWTON_STALL, quasi=bool(QUASI_NEWTON), short_step=NEWTON_SHORT_STEP)
     settle = 2 * int(system.meta["gear_set"]["teeth_sun"])
     settle += (-settle) % periods
     ps = [system.p({**p_fix, param: float(w)}) for w in om]

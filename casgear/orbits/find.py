@@ -219,7 +219,7 @@ def _seed_map(system, integ):
 # the solve loop (every method)
 # --------------------------------------------------------------------------
 def _loop(m, ctx, w, *, tol, max_iter, max_reseg, line_search=True, show_progress=False, stall=0,
-          quasi=False):
+          quasi=False, short_step=0.0):
     """Newton, then the method's consistency check; a re-segmented (or
     re-meshed) problem, or a repaired one after a stagnation, is solved again,
     at most ``max_reseg`` times.  Returns ``(result, resegmentations,
@@ -229,8 +229,8 @@ def _loop(m, ctx, w, *, tol, max_iter, max_reseg, line_search=True, show_progres
     resegs = 0
     while True:
         out = newton(m, ctx, w, None, tol=tol, max_iter=max_iter, line_search=line_search,
-                     show_progress=show_progress, label=m.system.name, short_step=m.short_step_for(ctx),
-                     stall=stall, quasi=quasi)
+                     show_progress=show_progress, label=m.system.name,
+                     short_step=max(m.short_step_for(ctx), short_step), stall=stall, quasi=quasi)
         history += out.history
         iters += out.iterations
         if out.ok:
@@ -271,7 +271,8 @@ def solve(m, ctx, w, *, estimate_accuracy: bool = True, show_progress: bool = Fa
                                                  max_reseg=getattr(st, "max_resegment", 0),
                                                  line_search=getattr(st, "line_search", True),
                                                  show_progress=show_progress, stall=getattr(st, "stall", 0),
-                                                 quasi=getattr(st, "quasi", False))
+                                                 quasi=getattr(st, "quasi", False),
+                                                 short_step=getattr(st, "short_step", 0.0))
     if out.lin is None:
         orbit = failed_orbit(m.system, m.p_base, periods=m.periods, cycle0=m.cycle0, method=m.name, settings=st,
                              integrator=None, status=status, x0=m.x0(out.ctx, out.w), autonomous=m.autonomous,

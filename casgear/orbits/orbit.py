@@ -116,6 +116,12 @@ class Shooting:
         the converged point, Newton where it does not contract;
         :func:`casgear.orbits.newton.newton`, ``quasi``): the same
         convergence test, fewer tangent integrations.
+    short_step : float
+        0 (default): only line-search steps cut to the floor (2^-10) count
+        towards a stagnation.  In (0, 1): so do steps the line search cut
+        below this fraction; three in a row end the solve (``stagnated``):
+        a solve that makes its way only by short damped steps is given up
+        (:func:`casgear.orbits.newton.newton`, ``short_step``).
     """
 
     tol: float = 1e-11
@@ -123,6 +129,7 @@ class Shooting:
     line_search: bool = True
     stall: int = 0
     quasi: bool = False
+    short_step: float = 0.0
 
     name = "shooting"
 
@@ -133,6 +140,8 @@ class Shooting:
         if not isinstance(self.quasi, (bool, np.bool_)):
             raise InputError(f"quasi = {self.quasi!r}: must be True (quasi-Newton) or False (Newton)")
         object.__setattr__(self, "quasi", bool(self.quasi))
+        object.__setattr__(self, "short_step", check_float("short_step", self.short_step, "-", lo=0, hi=1,
+                                                           hi_open=True))
 
     def as_dict(self) -> dict[str, Any]:
         return {"method": self.name, **asdict(self)}
