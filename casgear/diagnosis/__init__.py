@@ -19,7 +19,7 @@ and uses the orbit layer only through its public API.
 * :func:`detectability_map` -- chip depth x Omega: indicator change, threshold
   crossing, the healthy system's own false alarms, and the design outputs
   (:func:`design_outputs`: dynamic factor K_v, separation and back-flank
-  fractions, DTE in micrometres) along the continued orbits.
+  fractions, DTE in micrometres) on the orbits of every (depth, Omega).
 """
 from casgear import _lazy_attributes
 

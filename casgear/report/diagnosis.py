@@ -142,7 +142,8 @@ def compute(ctx):
         figures.append(ctx.save(map_figure(m, model=name, fault=fault), "beyond_diagnosis_map",
                                 f"Detectability map of the {fault} at b = {BACKLASH:g}: for each indicator and chip "
                                 f"depth, log10 of the relative change over the healthy value on the same motion "
-                                f"(orbits of {k} mesh periods continued along Omega, {len(size['omegas'])} values x "
+                                f"(the healthy orbits of {k} mesh periods continued along Omega, each chipped orbit "
+                                f"sought from the healthy one at the same Omega; {len(size['omegas'])} values x "
                                 f"{len(size['depths'])} depths); ringed: detected (|change| >= {THRESHOLD:g}); "
                                 f"hatched: false alarms, where the healthy gearbox's own motion (its period-1 orbit "
                                 f"unstable, another attractor) changes the indicator by more than the threshold; "
@@ -173,10 +174,12 @@ def compute(ctx):
                   + (f"the healthy gearbox itself changes the indicators by more than {100 * THRESHOLD:g} % at "
                      f"Omega = {', '.join(f'{w:g}' for w in fa)} (its own bifurcations: false alarms a linear "
                      f"model cannot predict)" if fa else "no false alarms in this range")
-                  + (f"; no orbit of the fault period at Omega = {', '.join(f'{w:g}' for w in lost)} (another "
-                     f"period, chaos, or the continued orbit ended at a fold: no same-motion comparison "
-                     f"there)" if lost else "") + "."),
-            agree="n/a", note="beyond the paper: detectability_map on continued periodic orbits"))
+                  + (f"; no orbit of the fault period at Omega = {', '.join(f'{w:g}' for w in lost)} (the healthy "
+                     f"motion has another period or is chaotic, its continued orbit ended at a fold, or the "
+                     f"chip moves the motion off every orbit of the fault period near it: no same-motion "
+                     f"comparison there)" if lost else "") + "."),
+            agree="n/a", note="beyond the paper: detectability_map on exact periodic orbits (the healthy ones "
+                             "continued in Omega, the chipped ones from the healthy orbit at each Omega)"))
         notes.append(f"Cost ({ctx.mode.name} mode): the point {t_point:.1f} s (two orbits, signals, spectra, "
                      f"indicators), the map {t_map:.1f} s ({len(size['omegas'])} x {len(size['depths'])}).")
     else:
