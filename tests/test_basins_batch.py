@@ -273,3 +273,25 @@ def test_a_kernel_is_found_by_its_fingerprint_without_generating_its_c(tmp_path,
     assert built and kc.library_path == ka.library_path                  # built again, the same library
     monkeypatch.setenv("CASGEAR_BATCH_CFLAGS", "-O2 -fopenmp-simd")
     assert batch._fingerprint(b, 256, "aligned", True) != fp
+
+
+def test_the_fingerprints_see_each_surfaces_continuity():
+    """A surface's continuity is a constant of the event step (its sliding test), decided by measurement for
+    surfaces not built from fmax/fmin/fabs (at the System's defaults and mean excitation) or given by hand:
+    two Systems of the same graphs whose surfaces differ in it get different fingerprints, the period map's
+    and the batch kernel's (no index can hand one the other's library)."""
+    import dataclasses
+
+    import casgear.dynamics.batch as batch
+    from casgear.model.examples import deadzone_oscillator
+    from casgear.solve.rk4 import _fingerprint
+
+    a = deadzone_oscillator()
+    sw = a.switching
+    flipped = dataclasses.replace(sw, surfaces=tuple(dataclasses.replace(s, continuous=not s.continuous)
+                                                     for s in sw.surfaces))
+    b = dataclasses.replace(a, switching=flipped)
+    assert b.rhs is a.rhs and [s.continuous for s in b.switching.surfaces] != [s.continuous for s in sw.surfaces]
+    assert _fingerprint(a, 64, 8, "aligned", True) != _fingerprint(b, 64, 8, "aligned", True)
+    assert batch._fingerprint(a, 64, "aligned", True) != batch._fingerprint(b, 64, "aligned", True)
+    assert _fingerprint(a, 64, 8, "aligned", True) == _fingerprint(dataclasses.replace(a), 64, 8, "aligned", True)

@@ -336,13 +336,18 @@ def test_lanes_follow_the_scalar_iteration(lane_starts):
 
 def test_a_lanes_bits_do_not_depend_on_the_others(lane_starts):
     """With the lanes padded to LANE_MULTIPLE, a start's record is the same to the last bit alone, with
-    others, or in another order (so the map's table does not depend on how its values are cut into tasks)."""
+    others, or in another order, in calls of one vector of lanes or two (so the map's table does not depend
+    on how its values are cut into tasks)."""
     from casgear.diagnosis.maps import _iterate_lanes
 
     fs, P, starts, _ = lane_starts
-    X, C = [s[0] for s in starts], [s[1] for s in starts]
+    P, X, C = list(P), [s[0] for s in starts], [s[1] for s in starts]     # copies: the fixture is shared
+    for j in range(7):                     # 12 starts: calls of 9-12 lanes span two vectors (padded to 16)
+        X.append(X[j % 3] * (1 + 1e-7 * (j + 1)))
+        C.append(C[j % 3])
+        P.append(P[j % 3])
     allof = _iterate_lanes(fs, P, X, C, 18, 36)
-    for order in ([0], [1, 0], [2, 1, 0, 4, 3], [4, 2]):
+    for order in ([0], [1, 0], [2, 1, 0, 4, 3], [4, 2], list(range(12))[::-1], list(range(2, 11)), [11, 5]):
         part = _iterate_lanes(fs, [P[i] for i in order], [X[i] for i in order], [C[i] for i in order], 18, 36)
         for i, (rec, r, end) in zip(order, part):
             ref = allof[i]
@@ -427,6 +432,33 @@ def test_all_core_map_equals_serial(dmap, monkeypatch):
     assert m2.table.equals(dmap.table) and m2.points.equals(dmap.points)
 
 
+def test_the_kernel_check_does_not_depend_on_the_cutting(dmap, monkeypatch):
+    """Whether the chipped cells run on the batch kernel is decided at one point for the whole map (its first
+    depth-0 orbit), not at each task's first cell: with the kernel's check made to fail at Omega = 0.5 only,
+    a map cut into tasks of one value (whose second task starts at 0.5) is still the one-task map, bit for
+    bit (both on the kernel: the check at 0.45 passes)."""
+    import casgear.dynamics.batch as batch
+    from casgear.diagnosis import maps
+
+    real, seen = batch.BatchMap.matches, []
+
+    def picky(self, pm, p, x0, **k):
+        w = float(np.asarray(p)[self.system.param_index("omega")])
+        seen.append(w)
+        return False if abs(w - 0.5) < 1e-12 else real(self, pm, p, x0, **k)
+
+    monkeypatch.setattr(batch.BatchMap, "matches", picky)
+    one = detectability_map("paper-health", "paper-fault", omega=[0.45, 0.5], depths_mm=[0.0, 1.5], backlash=2.0,
+                            indicators=["fm4", "er", "rms"], workers=1)
+    monkeypatch.setattr(maps, "PIECE_VALUES", 1)
+    monkeypatch.setattr(maps, "CHIPPED_PIECES", 1)
+    cut = detectability_map("paper-health", "paper-fault", omega=[0.45, 0.5], depths_mm=[0.0, 1.5], backlash=2.0,
+                            indicators=["fm4", "er", "rms"], workers=1)
+    assert seen and set(seen) == {0.45}
+    assert cut.table.equals(one.table) and cut.points.equals(one.points)
+    assert one.table.equals(dmap.table)
+
+
 def test_find_orbit_without_checks_is_the_same_orbit():
     """The map's Newton solves skip the orbit's Liouville/determinant checks (find_orbit(checks=False)): the
     same Newton iterates, so the same orbit bit for bit (start state, multipliers, dense steps, resampled
@@ -479,23 +511,24 @@ def test_compiled_signal_functions_are_the_interpreted_ones():
 def test_signal_blocks_of_another_depth_are_found_without_generating_their_c(fault_record, monkeypatch):
     """The compiled signal blocks (rhs and outputs over 4096 and 256 points) are indexed by a fingerprint of
     the point function: a System of another chip depth (the same code, other tables) loads them without
-    building or compiling anything (build_library made to fail here), and its signal is the one computed
-    with the blocks built for it (the same library: equal bits)."""
+    building or compiling anything (build_library made to fail here), and its signal is that of a System of
+    the same depth set up the usual way, bit for bit (and not the 1.5 mm one: its own tables)."""
     import casgear.solve.compiled as compiled
     from casgear.diagnosis import sensor_signal
     from casgear.model import build_planetary
     from casgear.spec import load_model
 
     fs, p, rec, _ = fault_record
-    a = sensor_signal(fs, rec).values                                # fs's blocks: built (or indexed)
-    other = build_planetary(load_model("paper-fault", ["fault.depth_mm=1.5"]))
-    again = build_planetary(load_model("paper-fault", ["fault.depth_mm=1.5"]))
+    a = sensor_signal(fs, rec).values                                # fs's blocks (1.5 mm): built or indexed
+    other = build_planetary(load_model("paper-fault", ["fault.depth_mm=0.5"]))
+    again = build_planetary(load_model("paper-fault", ["fault.depth_mm=0.5"]))
     b = sensor_signal(again, rec.__class__(**{**rec.__dict__, "system": again})).values
     calls = []
     monkeypatch.setattr(compiled, "build_library", lambda *a_, **k: calls.append(1) or (_ for _ in ()).throw(
         compiled.CompileError("no compiler here")))
     c = sensor_signal(other, rec.__class__(**{**rec.__dict__, "system": other})).values
-    assert not calls and np.array_equal(b, c) and np.array_equal(a, c)
+    assert not calls and np.array_equal(b, c)
+    assert not np.array_equal(a, c)                   # another depth: its own TVMS in the outputs
 
 
 def test_period1_branch_is_newtons_orbit_stable_and_unstable():
@@ -613,6 +646,7 @@ def test_short_line_search_steps_end_a_solve(short, stops):
     assert off.ok and off.history[1] == 0.25 * off.history[0]
     if stops:
         assert on.code == "stagnated" and on.iterations == 3 and on.history == off.history[:3]
+        assert "3 steps in a row cut below 0.125" in on.message
     else:
         assert on.ok and on.history == off.history
     assert Shooting(short_step=short).as_dict()["short_step"] == short

@@ -193,7 +193,7 @@ NEWTON_STALL = 4
 NEWTON_SHORT_STEP = 0.125
 
 #: The chipped depths' Newton solves are quasi-Newton (``Shooting(quasi=True)``: good Broyden
-#: from the first linearisation with cheap residuals; :func:`_branch`); False: plain Newton, the
+#: from the first linearisation with cheap residuals; :func:`_chipped`); False: plain Newton, the
 #: baseline benchmarks/diagnosis_map.py runs beside it (read at each call: a serial map only).
 QUASI_NEWTON = True
 
@@ -344,7 +344,7 @@ def _advance_lanes(bm, X, P, n: int, C):
 
 
 def _iterate_lanes(system, P, X0, C, periods: int, transient: int, tol: float = RECURRENCE_TOL,
-                   extend: int = EXTEND_PERIODS):
+                   extend: int = EXTEND_PERIODS, ref=None):
     """:func:`_iterate` of many starts ``X0[i]`` (at cycles ``C[i]``, parameters ``P[i]``), the first
     run of every start at once on the batch kernel (:class:`casgear.dynamics.batch.BatchMap`: the
     same event-located RK4 map, lanes in lock step, ~3.5x cheaper per period than the scalar map
@@ -358,8 +358,12 @@ def _iterate_lanes(system, P, X0, C, periods: int, transient: int, tol: float = 
     costs more than the scalar map).  A start that recurs to ``tol`` is recorded densely on the
     scalar map from its last state; the record's ``recurrence`` is the larger of the run's and the
     scalar map's over the recorded orbit period (they differ by round-off), and where the scalar
-    map's exceeds ``tol`` that start goes on by :func:`_iterate` from there.  Returns
-    :func:`_iterate`'s triple for every start."""
+    map's exceeds ``tol`` that start goes on by :func:`_iterate` from there (a fresh probe and
+    extension budget: a rare path, where the two maps disagree at the tolerance).  ``ref = (p, x)``:
+    where :meth:`~casgear.dynamics.batch.BatchMap.matches` checks that the kernel is the period map
+    (default the first start; the map passes one point for all its tasks, so that whether a cell runs
+    on the batch kernel does not depend on the cells it runs with).  Returns :func:`_iterate`'s triple
+    for every start."""
     from casgear.dynamics.batch import kernel_for
     from casgear.solve.simulation import solver_for
 
@@ -369,7 +373,9 @@ def _iterate_lanes(system, P, X0, C, periods: int, transient: int, tol: float = 
     P = [system.p_vector(p) for p in P]
     X0 = [np.asarray(x, dtype=float) for x in X0]
     C = [int(c) for c in C]
-    bm = kernel_for(system, pm, P[0], X0[0], "auto") if n else None
+    if ref is None and n:
+        ref = (P[0], X0[0])
+    bm = kernel_for(system, pm, system.p_vector(ref[0]), np.asarray(ref[1], dtype=float), "auto") if n else None
     if bm is None:
         return [_iterate(system, P[i], k, X0[i], C[i], transient, tol, extend) for i in range(n)]
     pc = int(system.period_cycles)
@@ -406,10 +412,10 @@ PIECE_VALUES = 8
 CHIPPED_PIECES = 3
 
 #: Rough CPU seconds per value of the map's branches (measured on the default model, b = 2,
-#: 100 x 5 map: period 1 0.3 s / 100 values, depth 0 1.1 s / 100, a chipped depth 0.25 s / 38
-#: values where depth 0 has an orbit): only the order in which :func:`_run_map` hands pieces to
-#: workers depends on them, never a result.
-_COST_PER_VALUE = {"period1": 0.003, "depth0": 0.011, "chipped": 0.007}
+#: 100 x 5 map, 2026-12-24 afternoon: period 1 0.3 s / 100 values, depth 0 1.1 s / 100, a chipped
+#: depth 0.34 s / 38 values where depth 0 has an orbit): only the order in which :func:`_run_map`
+#: hands tasks to workers depends on them, never a result.
+_COST_PER_VALUE = {"period1": 0.003, "depth0": 0.011, "chipped": 0.009}
 
 #: What a worker pays to take a System it does not hold (unpickling, the period map's tables,
 #: the mapped output functions: ~0.3-0.5 s measured), in the same units.
@@ -418,17 +424,17 @@ _LOAD_COST = 0.5
 
 def _piece_task(system, periods: int, om, runs, p_fix, skw, label: str, show_progress: bool, cold_start: bool,
                 param: str):
-    """One piece of a branch (one pool task).  Depth 0 and period 1 (``runs = (state,)``): :func:`_branch`
-    over the values ``om`` continued from the carried ``state`` (None: the branch's start), returning
-    ``(records, state after the last value)``.  A chipped depth (``runs = (indices, guides)``):
-    :func:`_chipped` at the values ``om[indices]`` from the depth-0 orbits ``guides`` there,
-    returning ``(records of those values, None)``."""
-    if len(runs) == 1:
+    """One task of a branch (one pool task).  ``runs = ("branch", state)`` (depth 0, period 1):
+    :func:`_branch` over the values ``om`` continued from the carried ``state`` (None: the branch's
+    start), returning ``(records, state after the last value)``.  ``runs = ("chipped", indices, guides,
+    ref)``: :func:`_chipped` at the values ``om[indices]`` from the depth-0 orbits ``guides`` there
+    (``ref``: the map's one kernel check point), returning ``(records of those values, None)``."""
+    if runs[0] == "branch":
         return _branch(system, periods, om, p_fix, skw, label, show_progress, cold_start, param,
-                       None, None, runs[0], return_state=True)
-    idx, guides = runs
+                       state=runs[1], return_state=True)
+    _, idx, guides, ref = runs
     return _chipped(system, periods, [om[i] for i in idx], guides, p_fix, skw, label, show_progress, cold_start,
-                    param), None
+                    param, ref), None
 
 
 def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, cold_start: bool, param: str):
@@ -476,12 +482,16 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
     def runs_of(b, j):
         """The work of task ``j`` of branch ``b``, or None: nothing to compute."""
         if not chipped(b):
-            return (states[b].get(j - 1),)
+            return ("branch", states[b].get(j - 1))
         a0, a1 = span(b, j)
         idx = [i for i in range(a1 - a0) if recs["d0"][a0 + i]["ok"]]
         if not idx:
             return None
-        return idx, [(recs["d0"][a0 + i]["x0"], recs["d0"][a0 + i]["cycle0"]) for i in idx]
+        # every chipped task checks its kernel at the map's first depth-0 orbit (done before any task that
+        # has an orbit of its own: the depth-0 pieces finish in order)
+        first = next(i for i in range(n) if recs["d0"][i] is not None and recs["d0"][i]["ok"])
+        ref = (float(om[first]), recs["d0"][first]["x0"])
+        return ("chipped", idx, [(recs["d0"][a0 + i]["x0"], recs["d0"][a0 + i]["cycle0"]) for i in idx], ref)
 
     def ready(b, j):
         if j in done[b]:
@@ -495,7 +505,7 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
         if chipped(b):
             recs[b][a0:a1] = [dict(skipped) for _ in range(a0, a1)]
             if result is not None:
-                for i, r in zip(runs[0], result[0]):
+                for i, r in zip(runs[1], result[0]):
                     recs[b][a0 + i] = r
         else:
             recs[b][a0:a1], states[b][j] = result
@@ -638,8 +648,7 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
 
 
 def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: bool,
-            cold_start: bool = False, param: str = "omega", skip=None, start=None, state=None,
-            return_state: bool = False):
+            cold_start: bool = False, param: str = "omega", state=None, return_state: bool = False):
     """Orbits of ``system`` continued along the values ``om`` of ``param``, with each orbit's
     indicators and design outputs (plain dicts: runs in a worker process).
 
@@ -662,11 +671,8 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
     :func:`casgear.orbits.find_orbit` from the static state there (a
     coexisting attractor the warm start missed, at the cost of a sweep point).
 
-    ``skip[i]`` True: no orbit is sought at ``om[i]`` (record ``how = "skipped"``).
-    ``start``: ``(state, cycle)`` taken as the neighbour at ``om[0]`` (the
-    chipped branches start from the depth-0 orbit there, the same motion
-    without the chip); default none (a transient from the static state).
-    Each record carries its orbit's start state (``x0``, ``cycle0``).
+    The branch starts with a transient from the static state.  Each record carries its orbit's start
+    state (``x0``, ``cycle0``).
 
     ``state``: the ``(x, cycle, last)`` a run over the values before ``om`` ended with
     (``return_state=True`` returns ``(records, state)``): a branch cut into pieces and
@@ -691,20 +697,9 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
     settle += (-settle) % periods
     recs, x, c = [], None, 0
     last = None                                      # (state, cycle) of the branch's last simulation
-    if start is not None:
-        x, c = np.asarray(start[0], dtype=float), int(start[1])
-        last = (x, c)
     if state is not None:
         x, c, last = state
-    for i, w in enumerate(om):
-        if skip is not None and skip[i]:
-            # nothing to compare with here; the next value starts from the branch's last state
-            recs.append({"ok": False, "stable": False, "mu": float("nan"), "how": "skipped", "values": {},
-                         "design": {}})
-            x, c = None, 0
-            if show_progress:
-                print(f"{label}, {param} = {w:g}: skipped (no healthy orbit of the same period)", flush=True)
-            continue
+    for w in om:
         p = system.p({**p_fix, param: float(w)})
         src, how, stable, mu = None, "", False, float("nan")
         if x is not None and periods == 1:
@@ -776,7 +771,7 @@ def _cell(system, src, how: str, stable: bool, mu: float, skw) -> dict:
 
 
 def _chipped(system, periods: int, om, guide, p_fix, skw, label: str, show_progress: bool, cold_start: bool = False,
-             param: str = "omega") -> list[dict]:
+             param: str = "omega", ref=None) -> list[dict]:
     """The chipped gearbox's orbits at the values ``om`` of ``param``, each sought from ``guide[i] =
     (state, cycle)``, the depth-0 orbit there (the healthy tooth on the same motion), with each
     orbit's indicators and design outputs (the records of :func:`_branch`).
@@ -789,14 +784,17 @@ def _chipped(system, periods: int, om, guide, p_fix, skw, label: str, show_progr
     from the iteration's last state where that was nearly periodic (recurrence <= 1e-3); (3) with
     ``cold_start``, :func:`casgear.orbits.find_orbit` from the static state.  Otherwise no orbit
     (NaN values): the chip moved the motion off every orbit of the fault period near the healthy
-    one (chaos, another period, or past a fold of the chipped branch)."""
+    one (chaos, another period, or past a fold of the chipped branch).  ``ref = (value, state)``: where
+    the batch kernel is checked against the period map (:func:`_iterate_lanes`; default the first
+    value and its guide)."""
     from casgear.orbits import Shooting, find_orbit
 
     newton = Shooting(max_iter=10, stall=NEWTON_STALL, quasi=bool(QUASI_NEWTON), short_step=NEWTON_SHORT_STEP)
     settle = 2 * int(system.meta["gear_set"]["teeth_sun"])
     settle += (-settle) % periods
     ps = [system.p({**p_fix, param: float(w)}) for w in om]
-    probes = _iterate_lanes(system, ps, [g[0] for g in guide], [g[1] for g in guide], periods, settle)
+    at = None if ref is None else (system.p({**p_fix, param: float(ref[0])}), ref[1])
+    probes = _iterate_lanes(system, ps, [g[0] for g in guide], [g[1] for g in guide], periods, settle, ref=at)
     recs = []
     for w, p, g, (sol, r, end) in zip(om, ps, guide, probes):
         src, how, stable, mu = None, "", False, float("nan")

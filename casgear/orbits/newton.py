@@ -225,9 +225,11 @@ def newton(method, ctx, w, lam, *, tol: float, max_iter: int, row=None, target: 
                 small = small + 1 if (not descent or a < short_step) else 0
                 if small >= STAGNATION:
                     w = w + a * dw
+                    why = ("no descent along the Newton step" if not descent else
+                           f"{STAGNATION} steps in a row cut below {short_step:g} of the Newton step")
                     return NewtonResult(ctx, w, lam if lam is None else lam + a * dl, None, k0 + it + 1, hist,
                                         "stagnated", f"line search failed at iteration {it} (residual "
-                                                     f"{lin.res:.3e}): no descent along the Newton step; try "
+                                                     f"{lin.res:.3e}): {why}; try "
                                                      f"another x0 or multiple shooting")
             w = w + a * dw
             if lam is not None:

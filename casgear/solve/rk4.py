@@ -1339,9 +1339,16 @@ def _fingerprint(system: System, S: int, B: int, grid: str = "uniform", events: 
     if events:  # the event-located step depends on the switching functions and events.py too
         from casgear.solve import events as _ev
 
+        from casgear.model import switching as _sw
+
         sw = system.switching
         for fn in (sw.g, sw.rhs_sigma):
             ser = fn.serialize()
             h.update(ser.encode() if isinstance(ser, str) else bytes(ser))
-        h.update(("events:" + compiled.generator_digest(_ev.__file__)).encode())
+        # each surface's continuity is a constant of the event step (its sliding test): measured for
+        # surfaces not built from fmax/fmin/fabs (at the system's defaults and mean excitation, which
+        # differ between Systems of the same code) or given by hand, so not a function of the graphs
+        h.update(repr(tuple(bool(x.continuous) for x in sw.surfaces)).encode())
+        h.update(("events:" + compiled.generator_digest(_ev.__file__) + compiled.generator_digest(_sw.__file__))
+                 .encode())
     return h.hexdigest()
