@@ -236,6 +236,27 @@ def test_isa_flags_only_where_the_cpu_has_every_x86_64_v3_feature(monkeypatch):
     assert compiled.default_flags() == ("-O2", "-g")                  # the environment wins
 
 
+def test_native_builds_are_keyed_by_the_cpus_features(monkeypatch):
+    """A -march=native library (the batch kernel, CASGEAR_CFLAGS=-march=native) depends on the CPU's
+    instruction set, not only its model name: a virtual machine may hide AVX-512 under the same name.  The
+    key sees the feature flags (the same flags in another order: the same key), and the batch kernel's
+    library key and fingerprint use it."""
+    import casgear.dynamics.batch as batch
+
+    info = {"model name": "AMD EPYC", "flags": "fpu sse2 avx2 avx512f avx512bw"}
+    monkeypatch.setattr(compiled, "_cpuinfo", lambda field: info.get(field))
+    a = compiled._cpu_key()
+    info["flags"] = "avx512bw avx2 fpu sse2 avx512f"
+    assert compiled._cpu_key() == a and a.startswith("AMD EPYC")
+    info["flags"] = "fpu sse2 avx2"                                   # AVX-512 hidden, same model name
+    assert compiled._cpu_key() != a and batch._cpu() == compiled._cpu_key()
+    src = "int f(void) { return 0; }"
+    k_hidden = compiled._key(src, "gcc 12", ("-O3", "-march=native"))
+    info["flags"] = "fpu sse2 avx2 avx512f avx512bw"
+    assert compiled._key(src, "gcc 12", ("-O3", "-march=native")) != k_hidden
+    assert compiled._key(src, "gcc 12", ("-O3",)) == compiled._key(src, "gcc 12", ("-O3",))
+
+
 def test_the_flags_check_is_kept_in_the_cache_directory(tmp_path, monkeypatch):
     """The first check of a compiler and flags compiles a small function; a yes is a file in the
     cache directory, so the next process reads it instead of running the compiler.  A no is not kept

@@ -443,10 +443,11 @@ def _flags() -> tuple[str, ...]:
 
 
 def _cpu() -> str:
-    """The CPU model (``-march=native`` builds for this CPU: a shared cache must not serve another)."""
-    from casgear.solve.compiled import _cpu_model
+    """The CPU model and its feature flags (``-march=native`` builds for this CPU: a shared cache must not
+    serve another, nor the same model with instructions hidden; :func:`casgear.solve.compiled._cpu_key`)."""
+    from casgear.solve.compiled import _cpu_key
 
-    return _cpu_model()
+    return _cpu_key()
 
 
 def _library(source: str, cache_dir: str | Path | None, extra: str | None = None) -> Path:

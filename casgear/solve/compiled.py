@@ -39,8 +39,9 @@ that the library holds no FMA instruction).  A CPU without x86-64-v3 gets
 ``-O3`` and another cache key, so the cache never serves it such a library;
 a library reached by path (a pickled map on another host) is checked by
 :func:`runs_here`.  ``-fPIC -shared`` are always added.  With
-``-march=native`` the CPU model enters the key too (a library built for one
-CPU is not served to another that shares the cache directory).
+``-march=native`` the CPU model and a digest of its feature flags enter the key
+too (a library built for one CPU is not served to another that shares the
+cache directory, nor to a virtual machine that hides some of its instructions).
 """
 from __future__ import annotations
 
@@ -304,8 +305,16 @@ def _compiler_identity(cc: str) -> str:
 
 @lru_cache(maxsize=1)
 def _cpu_model() -> str:
-    """The CPU model (``-march=native`` builds for this CPU: a shared cache must not serve another)."""
+    """The CPU model name."""
     return _cpuinfo("model name") or platform.processor() or platform.machine()
+
+
+def _cpu_key() -> str:
+    """What a ``-march=native`` build depends on: the CPU model and a digest of its feature flags (a virtual
+    machine may hide instructions, AVX-512 say, under the same model name: a shared cache must not serve
+    it a library built where they were there)."""
+    flags = " ".join(sorted(_cpu_flags()))
+    return f"{_cpu_model()} [{hashlib.sha256(flags.encode()).hexdigest()[:12]}]"
 
 
 # CasADi's C99 branch of casadi_fmax/fmin calls libm fmax/fmin: gcc cannot
@@ -386,7 +395,7 @@ def _key(source: str, cc_id: str, flags: tuple[str, ...]) -> str:
     h.update(source.encode())
     h.update(b"\0" + cc_id.encode() + b"\0" + " ".join(flags).encode())
     if any(f.startswith(("-march=native", "-mtune=native", "-mcpu=native")) for f in flags):
-        h.update(b"\0" + _cpu_model().encode() + platform.machine().encode())
+        h.update(b"\0" + _cpu_key().encode() + platform.machine().encode())
     return h.hexdigest()
 
 
