@@ -28,7 +28,12 @@ operating point.  These cells are independent of each other (no continuation
 in Omega at a fixed chip: where two orbits of the chipped gearbox coexist, the
 map reports the one the healthy motion leads to; on the default model at
 b = 2, depths 1.0 and 1.5 mm at Omega 0.56-0.64 have another orbit on the branch
-continued in Omega at that chip, docs/diagnosis.md).
+continued in Omega at that chip, docs/diagnosis.md).  Where the chip moves the
+motion to another attractor only after a long transient (at 0.25 mm, Omega
+0.4313 there: ~12 orbit periods, onto a motion coexisting with the healthy one)
+the probe does not recur and the cell is empty; a jump within the probe's four
+orbit periods would be taken for the same motion (not tested: a continuation
+in chip depth would).
 Columns per (depth, Omega, indicator): ``period1``, ``healthy`` (depth 0),
 ``faulty``; ``change = (faulty - healthy) / |healthy|``; ``detected`` (``|change|
 >= threshold``); ``bifurcation_change = (healthy - period1) / |period1|``, zero
