@@ -215,6 +215,18 @@ EXTEND_PERIODS = 720
 EXTEND_RATE = 0.95
 
 
+def _by_newton(orb):
+    """``(source, how, stable, |largest multiplier|)`` of a cell whose orbit Newton found."""
+    return orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
+
+
+def _last_recurrences(smp, k: int) -> list[float]:
+    """The recurrences over the last three orbit periods (``k`` base periods) of the samples ``smp``
+    (one state per base period, at least ``4 k``), oldest first."""
+    n = smp.shape[0]
+    return [_recurrence(smp, k, n - 1 - j * k) for j in (2, 1, 0)]
+
+
 def _blocks(pm, n: int, k: int) -> int:
     """``n`` base periods rounded up to whole compiled blocks of the map ``pm`` (``block_periods``,
     a multiple of the excitation period; 72 for the 18-cycle fault model) when ``n`` exceeds
@@ -290,7 +302,7 @@ def _iterate(system, p, periods: int, x0, cycle0: int, transient: int, tol: floa
     smp = run(x0, int(cycle0), n0)
     if smp is None:
         return None, float("nan"), None
-    rs = [_recurrence(smp, k, n0 - 1 - j * k) for j in (2, 1, 0)]
+    rs = _last_recurrences(smp, k)
     return _extend(system, pm, pv, k, smp[-k:], rs, (smp[-1].copy(), int(cycle0) + n0), int(extend), tol)
 
 
@@ -395,7 +407,7 @@ def _iterate_lanes(system, P, X0, C, periods: int, transient: int, tol: float = 
             if not np.all(np.isfinite(rows)):
                 out[i] = (None, float("nan"), None)
                 continue
-            rs = [_recurrence(rows, k, n0 - 1 - j * k) for j in (2, 1, 0)]
+            rs = _last_recurrences(rows, k)
             out[i] = _extend(system, pm, P[i], k, rows[-k:], rs, (rows[-1].copy(), C[i] + n0), int(extend), tol)
             rec, r, end = out[i]
             if rec is not None:
@@ -716,7 +728,7 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
             orb = find_orbit(system, p, periods=1, x0=x, cycle0=c, method=newton, estimate_accuracy=False,
                              checks=False)
             if orb.ok:
-                src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
+                src, how, stable, mu = _by_newton(orb)
             else:
                 sol, r, _ = _iterate(system, p, periods, x, c, settle)
                 if sol is not None:
@@ -729,7 +741,7 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
                 orb = find_orbit(system, p, periods=periods, x0=x, cycle0=c, method=newton,
                                  estimate_accuracy=False, checks=False)
                 if orb.ok:
-                    src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
+                    src, how, stable, mu = _by_newton(orb)
         if src is None:
             x0, c0, tr = (None, 0, 500) if last is None else (last[0], last[1], 100)
             sol, r, end = _iterate(system, p, periods, x0, c0, tr)
@@ -741,7 +753,7 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
                 orb = find_orbit(system, p, periods=periods, x0=end[0], cycle0=end[1], method=newton,
                                  estimate_accuracy=False, checks=False)
                 if orb.ok:
-                    src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
+                    src, how, stable, mu = _by_newton(orb)
             if src is None and (periods == 1 or cold_start):
                 # period 1: the unstable orbit amid other attractors; cold_start: another attractor
                 # than the warm start's, from the static state (a sweep point's cost)
@@ -750,7 +762,7 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
                                  cycle0=end[1] if warm else 0, method=newton if periods == 1 else "shooting",
                                  estimate_accuracy=False, checks=False)
                 if orb.ok:
-                    src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
+                    src, how, stable, mu = _by_newton(orb)
         rec = _cell(system, src, how, stable, mu, skw)
         if src is not None:
             x, c = (src.x_final, int(src.cycle_final)) if how in ("iterated", "transient") else (src.x0, int(src.cycle0))
@@ -811,12 +823,12 @@ def _chipped(system, periods: int, om, guide, p_fix, skw, label: str, show_progr
                 orb = find_orbit(system, p, periods=periods, x0=gx, cycle0=gc, method=newton,
                                  estimate_accuracy=False, checks=False)
                 if orb.ok:
-                    src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
+                    src, how, stable, mu = _by_newton(orb)
                     break
         if src is None and cold_start:
             orb = find_orbit(system, p, periods=periods, estimate_accuracy=False, checks=False)
             if orb.ok:
-                src, how, stable, mu = orb, "newton", bool(orb.stable), float(abs(orb.max_multiplier))
+                src, how, stable, mu = _by_newton(orb)
         recs.append(_cell(system, src, how, stable, mu, skw))
         if show_progress:
             print(f"{label}, {param} = {w:g}: {how or 'no orbit'}, stable {stable}", flush=True)

@@ -258,9 +258,6 @@ class _EventParts:
         sw = event_switching(system)
         return None if sw is None else cls(system, S, EventStep(system, sw, S, aligned=True))
 
-    def __getitem__(self, key):
-        return {"C": self.C, "ng": self.ng}[key]
-
     def full(self) -> dict:
         if self._full is None:
             self._full = _event_parts(self.system, self.S, self.ev)
@@ -531,8 +528,8 @@ class BatchMap:
             raise InputError(f"grid = {grid!r} with events: the batch kernel locates events on the aligned grid "
                              f"only; use RK4(grid='aligned') or the scalar period map")
         self.events = parts is not None
-        self.chunk_steps = parts["C"] if parts is not None else None
-        self._ng = parts["ng"] if parts is not None else 0
+        self.chunk_steps = parts.C if parts is not None else None
+        self._ng = parts.ng if parts is not None else 0
         #: (lane, chunk) pairs the event step redid in the last :meth:`advance` (events only).
         self.last_redone = 0
         dp = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
