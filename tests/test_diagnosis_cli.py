@@ -26,6 +26,25 @@ def test_point(tmp_path, capsys):
     assert sp.loc[54, "label"] == "f_m" and "healthy_N" in sp and "faulty_N" in sp
 
 
+def test_map(tmp_path, capsys):
+    """``--param omega --range``: the map's files, its table (2 values x 1 depth x 10 indicators), every chipped
+    orbit checked to be on the healthy motion (in points.csv and the summary), the figure written, nothing
+    half-written left behind."""
+    out = tmp_path / "m"
+    rc = main(["diagnose", "paper-health", "paper-fault", "--param", "omega", "--range", "0.45", "0.5", "2",
+               "--depths", "1.5", "--backlash", "2", "--out", str(out)])
+    assert rc == 0
+    names = {p.name for p in out.iterdir()}
+    assert names == {"map.csv", "points.csv", "map.png", "diagnose.json"}
+    t = pd.read_csv(out / "map.csv")
+    assert len(t) == 2 * 10 and set(t.depth_mm) == {1.5} and t.fault_ok.all()
+    pts = pd.read_csv(out / "points.csv")
+    assert pts.fault_same_motion.tolist() == ["same", "same"]
+    d = json.loads((out / "diagnose.json").read_text())["summary"]
+    assert d["same_motion"] == {"same": 2} and d["points"] == 2
+    assert "on the healthy motion: same 2" in capsys.readouterr().out
+
+
 @pytest.mark.parametrize("argv,match", [
     (["--omega", "-1"], "--omega"),
     (["--window", "200"], "--window"),

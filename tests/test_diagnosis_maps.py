@@ -928,3 +928,90 @@ def test_shooting_quasi_setting_is_checked_and_recorded():
         Shooting(quasi="yes")
     with pytest.raises(InputError, match=r"quasi = 1"):
         Shooting(quasi=1)
+
+
+@pytest.mark.parametrize("D,r,verdict", [
+    ([1e-2, 1e-4, 1e-6, 1e-8], 1e-9, "same"),           # returns to the orbit to the tolerance
+    ([4e-3, 3e-3, 2e-3] + [3e-4] * 2, 1e-4, "same"),    # a slow return: below 1e-3 and a tenth of the first
+    ([4e-3, 3e-3, 2e-3, 1e-3], 1e-4, "undecided"),      # not yet a tenth of the first
+    ([9e-3] * 4, 1e-12, "other"),                       # settled on an orbit 9e-3 away
+    ([9e-3] * 4, 1e-3, "undecided"),                    # 9e-3 away but not settled (a transient, chaos)
+    ([1e-2, np.nan, 1e-6, 1e-8], 1e-9, "undecided"),    # a divergence
+])
+def test_same_motion_verdict(D, r, verdict):
+    from casgear.diagnosis.maps import _verdict
+
+    assert _verdict(np.asarray(D), r) == verdict
+
+
+def test_same_motion_tells_a_jump_to_the_coexisting_healthy_motion():
+    """At b = 2, Omega = 0.4313 the healthy gearbox has two stable motions: A, continued from Omega = 0.3 (the
+    map's depth-0 orbit), and B, found by Newton from the static state (|mu| = 0.064), 8.7e-3 apart (relative).
+    A 0.25 mm chip added to A moves the gearbox onto the chipped orbit near B (after ~12 orbit periods: 40
+    simulated, then Newton).  Oracle: B, computed independently.  Removing the chip from that chipped orbit, the
+    healthy gearbox settles on B (to 1e-9) and stays 8.7e-3 from A: the check says "other" (the map would
+    compare two motions).  The map's own chipped cell at the value before (the chip added to A there) is
+    "same"; with the depth-0 orbit unstable the check does not apply ("n/a"); no orbit: ""."""
+    from casgear.diagnosis import maps
+    from casgear.model import build_planetary
+    from casgear.orbits import find_orbit
+    from casgear.solve.simulation import solver_for
+    from casgear.spec import load_model
+
+    om = np.linspace(0.3, 1.6, 100)[:11]
+    h = build_planetary(load_model("paper-fault", ["fault.depth_mm=0"]))
+    fs = build_planetary(load_model("paper-fault", ["fault.depth_mm=0.25"]))
+    fix = {"backlash": 2.0}
+    recs = maps._branch(h, 18, om, fix, {}, "", False)
+    A, before = recs[-1], recs[-2]
+    assert A["ok"] and A["stable"] and before["ok"] and before["stable"]
+    p0 = h.p({"omega": om[-1], **fix})
+    B = find_orbit(h, p0, periods=18, estimate_accuracy=False)
+    assert B.ok and B.stable
+
+    def away(X, cyc, orbit_points, orbit_cycle0):
+        return float(maps._distance(X, orbit_points[(cyc - orbit_cycle0) % 18]).max())
+
+    assert away(B.points, B.cycle0 + np.arange(18), A["points"], A["cycle0"]) > 5e-3      # two motions
+    pf = fs.p({"omega": om[-1], **fix})
+    rows = solver_for(fs, None).advance(A["x0"], fs.p_vector(pf), 18 * 40, cycle0=A["cycle0"])
+    C = find_orbit(fs, pf, periods=18, x0=rows[-1], cycle0=A["cycle0"] + 18 * 40, estimate_accuracy=False)
+    assert C.ok and C.stable
+    crec = maps._cell(fs, C, "newton", True, float(abs(C.max_multiplier)), {})
+    assert maps._same_motion(h, [p0], [A], [crec]) == ["other"]
+    run = solver_for(h, None).advance(C.x0, h.p_vector(p0), 144, cycle0=C.cycle0)
+    cyc = C.cycle0 + 1 + np.arange(144)
+    assert away(run[-18:], cyc[-18:], B.points, B.cycle0) < 1e-9
+    assert away(run[-18:], cyc[-18:], A["points"], A["cycle0"]) > 5e-3
+    # the map's own cells: from A at the value before (found, "same"), at 0.4313 (no orbit within the probe)
+    p1 = h.p({"omega": om[-2], **fix})
+    cells = maps._chipped(fs, 18, [om[-2], om[-1]], [(before["x0"], before["cycle0"]), (A["x0"], A["cycle0"])],
+                          fix, {}, "", False)
+    assert [c["ok"] for c in cells] == [True, False]
+    unstable = dict(before, stable=False)
+    assert maps._same_motion(h, [p1, p0, p1], [before, A, unstable], cells + [cells[0]]) == ["same", "", "n/a"]
+
+
+def test_a_chipped_cell_on_another_motion_is_dropped(dmap, monkeypatch):
+    """Where the check says "other", the map drops the chipped cell (no faulty values, nothing detected,
+    ``fault_how = "other motion"``) and keeps the rest; every cell of the default map is "same" (the chip
+    added to the healthy period-1 orbit at Omega = 0.45, 0.5)."""
+    from casgear.diagnosis import maps
+
+    assert (dmap.points.fault_same_motion == "same").all()
+    real = maps._same_motion
+
+    def first_other(*a, **k):
+        out = real(*a, **k)
+        return ["other"] + out[1:]
+
+    monkeypatch.setattr(maps, "_same_motion", first_other)
+    m = detectability_map("paper-health", "paper-fault", omega=[0.45, 0.5], depths_mm=[0.0, 1.5], backlash=2.0,
+                          indicators=["fm4", "er", "rms"], workers=1)
+    pts, t = m.points, m.table
+    gone = (pts.depth_mm == 0.0) & (pts.omega == 0.45)
+    assert pts[gone].fault_how.tolist() == ["other motion"] and pts[gone].fault_same_motion.tolist() == ["other"]
+    assert not pts[gone].fault_ok.any() and (pts[~gone].fault_same_motion == "same").all()
+    rows = (t.depth_mm == 0.0) & (t.omega == 0.45)
+    assert t[rows].faulty.isna().all() and not t[rows].detected.any()
+    assert t[~rows].equals(dmap.table[~rows])

@@ -20,7 +20,8 @@ One operating point (``--omega``, ``--backlash``) writes into ``--out DIR``
 
 A map (``--param omega|backlash --range START STOP N`` with ``--depths``) writes
 ``map.csv`` (one row per depth, Omega and indicator), ``points.csv`` (the
-orbits and the design outputs), ``map.png`` (indicator change over chip depth
+orbits, whether each chipped one is on the healthy motion, ``fault_same_motion``,
+and the design outputs), ``map.png`` (indicator change over chip depth
 and Omega, detections and false alarms) and ``diagnose.json``.
 """
 from __future__ import annotations
@@ -317,10 +318,12 @@ def _run_map(args, rng, depths, names, skw, out: Path) -> int:
     t = m.table
     summ = {"settings": m.settings, "seconds": m.seconds, "points": int(len(m.points)),
             "detected_fraction": {n: float(g.detected.mean()) for n, g in t.groupby("indicator")},
-            "false_alarm_fraction": {n: float(g.false_alarm.mean()) for n, g in t.groupby("indicator")}}
+            "false_alarm_fraction": {n: float(g.false_alarm.mean()) for n, g in t.groupby("indicator")},
+            "same_motion": {str(k): int(v) for k, v in m.points["fault_same_motion"].value_counts().items() if k}}
     files.append(write_json(out / "diagnose.json", _provenance(args, {"summary": summ})).name)
     if not args.quiet:
-        print(f"map: {len(depths)} depths x {len(vals)} {args.param} values in {m.seconds:.1f} s")
+        print(f"map: {len(depths)} depths x {len(vals)} {args.param} values in {m.seconds:.1f} s; chipped orbits "
+              f"on the healthy motion: " + (", ".join(f"{k} {v}" for k, v in summ["same_motion"].items()) or "none"))
         print(pd.DataFrame({"detected": summ["detected_fraction"],
                             "false alarm": summ["false_alarm_fraction"]}).to_string(float_format=lambda v: f"{v:.2f}"))
     print(f"files in {out}: {', '.join(files)}")

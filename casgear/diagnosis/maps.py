@@ -31,9 +31,15 @@ b = 2, depths 1.0 and 1.5 mm at Omega 0.56-0.64 have another orbit on the branch
 continued in Omega at that chip, docs/diagnosis.md).  Where the chip moves the
 motion to another attractor only after a long transient (at 0.25 mm, Omega
 0.4313 there: ~12 orbit periods, onto a motion coexisting with the healthy one)
-the probe does not recur and the cell is empty; a jump within the probe's four
-orbit periods would be taken for the same motion (not tested: a continuation
-in chip depth would).
+the probe does not recur and the cell is empty.  Every chipped orbit found is
+then checked to be on the healthy motion it is compared with
+(:func:`_same_motion`, ``points.fault_same_motion``): the chip is removed
+again and the healthy gearbox iterated from the chipped orbit (every cell a
+lane of the batch kernel); where it settles on another orbit ("other": the
+chip moved the motion to another attractor, e.g. within the probe's four
+orbit periods) the cell is dropped (``fault_how = "other motion"``); "same"
+where it returns to the depth-0 orbit, "undecided" where neither happens
+within 20 orbit periods, "n/a" where the depth-0 orbit is unstable.
 Columns per (depth, Omega, indicator): ``period1``, ``healthy`` (depth 0),
 ``faulty``; ``change = (faulty - healthy) / |healthy|``; ``detected`` (``|change|
 >= threshold``); ``bifurcation_change = (healthy - period1) / |period1|``, zero
@@ -71,7 +77,9 @@ How a value is reached (``points.fault_how`` for the chipped depths):
   from the branch's last state (500 from the static state at the start),
   accepted as above, refined by Newton when nearly periodic;
 * ``skipped``: the chipped depths are sought only where depth 0 has an orbit
-  (elsewhere there is no same-motion change to compute).
+  (elsewhere there is no same-motion change to compute);
+* ``other motion``: a chipped orbit was found, but on another motion than the
+  depth-0 one (the same-motion check above): no values.
 
 Only an orbit found gets a dense record, a sensor signal and indicators.  The
 two continued branches are cut into pieces of :data:`PIECE_VALUES` values
@@ -152,7 +160,10 @@ class DetectabilityMap:
         ``healthy_stable``, ``fault_stable``, ``fault_ok`` (module docstring).
     points : pandas.DataFrame
         One row per (depth_mm, omega): each orbit's status, stability and
-        largest multiplier (``fault_``, ``healthy_``, ``period1_``), and the
+        largest multiplier (``fault_``, ``healthy_``, ``period1_``), how the
+        chipped orbit was reached (``fault_how``) and whether it is on the
+        healthy motion (``fault_same_motion``: "same", "other", "undecided",
+        "n/a", "" where there is no orbit; :func:`_same_motion`), and the
         design outputs (:func:`design_outputs`) of the faulty motion
         (prefixed ``fault_``) and of the healthy one (``health_``).
     threshold : float
@@ -395,25 +406,34 @@ def _iterate_lanes(system, P, X0, C, periods: int, transient: int, tol: float = 
     bm = kernel_for(system, pm, system.p_vector(ref[0]), np.asarray(ref[1], dtype=float), "auto") if n else None
     if bm is None:
         return [_iterate(system, P[i], k, X0[i], C[i], transient, tol, extend) for i in range(n)]
-    pc = int(system.period_cycles)
     n0 = _blocks(pm, max(int(transient), 3 * k) + k, k)
-    groups: dict = {}
-    for i in range(n):
-        groups.setdefault(C[i] % pc, []).append(i)
     out: list = [None] * n
+    for i, rows in enumerate(_lane_runs(bm, P, X0, C, n0)):
+        if not np.all(np.isfinite(rows)):
+            out[i] = (None, float("nan"), None)
+            continue
+        rs = _last_recurrences(rows, k)
+        out[i] = _extend(system, pm, P[i], k, rows[-k:], rs, (rows[-1].copy(), C[i] + n0), int(extend), tol)
+        rec, r, end = out[i]
+        if rec is not None:
+            own = _recurrence(rec.X[[0, -1]], 1, 1)       # the scalar map over the recorded period
+            out[i] = ((replace(rec, recurrence=max(r, own)), r, end) if own <= tol else
+                      _iterate(system, P[i], k, end[0], end[1], transient, tol, extend))
+    return out
+
+
+def _lane_runs(bm, P, X0, C, n: int) -> list[np.ndarray]:
+    """The states after each of ``n`` base periods from every start ``X0[i]`` (cycle ``C[i]``, parameter
+    vector ``P[i]``) on the batch kernel ``bm``, ``(n, nx)`` per start, in the order given: one call per
+    start phase (``C[i]`` modulo the excitation period), its lanes padded (:func:`_advance_lanes`)."""
+    pc = int(bm.system.period_cycles)
+    groups: dict = {}
+    for i, c in enumerate(C):
+        groups.setdefault(int(c) % pc, []).append(i)
+    out: list = [None] * len(X0)
     for g in groups.values():
-        smp = _advance_lanes(bm, [X0[i] for i in g], [P[i] for i in g], n0, [C[i] for i in g])
-        for rows, i in zip(smp, g):
-            if not np.all(np.isfinite(rows)):
-                out[i] = (None, float("nan"), None)
-                continue
-            rs = _last_recurrences(rows, k)
-            out[i] = _extend(system, pm, P[i], k, rows[-k:], rs, (rows[-1].copy(), C[i] + n0), int(extend), tol)
-            rec, r, end = out[i]
-            if rec is not None:
-                own = _recurrence(rec.X[[0, -1]], 1, 1)       # the scalar map over the recorded period
-                out[i] = ((replace(rec, recurrence=max(r, own)), r, end) if own <= tol else
-                          _iterate(system, P[i], k, end[0], end[1], transient, tol, extend))
+        for i, rows in zip(g, _advance_lanes(bm, [X0[i] for i in g], [P[i] for i in g], n, [C[i] for i in g])):
+            out[i] = rows
     return out
 
 
@@ -784,7 +804,20 @@ def _cell(system, src, how: str, stable: bool, mu: float, skw) -> dict:
         sig = sensor_signal(system, src, **skw)
         rec["values"], rec["design"] = indicator_values(sig), design_outputs(sig)
         rec["x0"], rec["cycle0"] = np.asarray(src.x0, dtype=float).copy(), int(src.cycle0)
+        rec["points"] = _poincare_points(src)
     return rec
+
+
+def _poincare_points(src) -> np.ndarray:
+    """The states of an orbit at the start of each of its base periods, ``(k, nx)``, row ``j`` at
+    cycle ``cycle0 + j``: a :class:`PeriodicRecord`'s dense rows at whole periods (the RK4 steps of a
+    period are the same number in every period), a :class:`~casgear.orbits.PeriodicOrbit`'s own
+    ``points``."""
+    if isinstance(src, PeriodicRecord):
+        k = int(src.periods)
+        S = (np.asarray(src.X).shape[0] - 1) // k
+        return np.asarray(src.X, dtype=float)[0:k * S:S].copy()
+    return np.asarray(src.points, dtype=float).copy()
 
 
 def _chipped(system, periods: int, om, guide, p_fix, skw, label: str, show_progress: bool, cold_start: bool = False,
@@ -833,6 +866,116 @@ def _chipped(system, periods: int, om, guide, p_fix, skw, label: str, show_progr
         if show_progress:
             print(f"{label}, {param} = {w:g}: {how or 'no orbit'}, stable {stable}", flush=True)
     return recs
+
+
+#: The same-motion check (:func:`_same_motion`): base periods the healthy gearbox is iterated from
+#: every chipped orbit (the chip removed; four orbit periods of the 18-period fault model, one
+#: compiled block), the further base periods for the cells that run leaves undecided (a slow return:
+#: 16 orbit periods more), and the relative distance to the healthy orbit below which it has returned.
+SAME_MOTION_PERIODS = 72
+SAME_MOTION_MORE = 288
+SAME_MOTION_TOL = 1e-6
+
+
+def _distance(x, a) -> np.ndarray:
+    """``max|x - a| / (1 + max|a|)`` row by row (the recurrence's measure)."""
+    return np.max(np.abs(x - a), axis=-1) / (1 + np.max(np.abs(a), axis=-1))
+
+
+def _verdict(D, r: float) -> str:
+    """:func:`_same_motion`'s verdict from ``D[j]``, the largest distance to the healthy orbit over
+    orbit period ``j`` of the run, and ``r``, the run's own recurrence over its last orbit period."""
+    last = D[-1]
+    if not (np.all(np.isfinite(D)) and np.isfinite(r)):
+        return "undecided"
+    if last <= SAME_MOTION_TOL or (last <= 1e-3 and last <= 0.1 * D[0]):
+        return "same"
+    if r <= SAME_MOTION_TOL and last > 1e-3:
+        return "other"
+    return "undecided"
+
+
+def _same_motion(system0, ps, healthy, faulty, ref=None) -> list[str]:
+    """Whether each chipped orbit is on the healthy motion it is compared with: the chip is removed
+    (the depth-0 system ``system0``, the healthy gearbox) and the gearbox iterated from the chipped
+    orbit's first state, every cell a lane of the batch kernel (:func:`_lanes`):
+    :data:`SAME_MOTION_PERIODS` base periods, and :data:`SAME_MOTION_MORE` more where that leaves
+    the verdict undecided.  ``ps[i]`` the parameters, ``healthy[i]`` / ``faulty[i]`` the records
+    (:func:`_cell`) of the depth-0 and the chipped orbit there.  With ``D[j]`` the largest relative
+    distance (:func:`_distance`) to the depth-0 orbit's state at the same cycle over orbit period
+    ``j`` of the run, the verdicts (:func:`_verdict`):
+
+    * ``"same"``: the healthy gearbox returns to the depth-0 orbit: the last ``D`` <=
+      :data:`SAME_MOTION_TOL`, or <= 1e-3 and an order of magnitude below the first (a stable
+      orbit approached at the rate of its multipliers; a motion drawn to another attractor keeps its
+      distance, a chaotic one fluctuates);
+    * ``"other"``: it settles (recurs over one orbit period to :data:`SAME_MOTION_TOL`) on another
+      orbit, > 1e-3 from the depth-0 one: the chip moved the motion to another attractor, and the
+      change the map would report compares two different motions (the map drops such a cell:
+      ``fault_how = "other motion"``);
+    * ``"undecided"``: neither (a transient longer than the runs, a divergence);
+    * ``"n/a"``: the depth-0 orbit is unstable (no motion to return to);
+    * ``""``: no chipped or no depth-0 orbit there."""
+    from casgear.solve.simulation import solver_for
+
+    out = ["" for _ in faulty]
+    todo = []
+    for i, (h, f) in enumerate(zip(healthy, faulty)):
+        if not (f["ok"] and h["ok"]):
+            continue
+        if not h["stable"]:
+            out[i] = "n/a"
+            continue
+        todo.append(i)
+    if not todo:
+        return out
+    pm = solver_for(system0, None)
+
+    def peaks(i, rows, c):
+        """``D`` of the rows ``rows`` (the states after each base period from cycle ``c``)."""
+        pts, c0 = healthy[i]["points"], int(healthy[i]["cycle0"])
+        k = pts.shape[0]
+        cyc = c + 1 + np.arange(rows.shape[0])
+        d = _distance(rows, pts[(cyc - c0) % k])
+        return d[:d.size - d.size % k].reshape(-1, k).max(axis=1), k
+
+    n, more = int(SAME_MOTION_PERIODS), int(SAME_MOTION_MORE)
+    runs = _lanes(system0, pm, [ps[i] for i in todo], [faulty[i]["x0"] for i in todo],
+                  [faulty[i]["cycle0"] for i in todo], n, ref)
+    again, D = [], {}
+    for i, rows in zip(todo, runs):
+        D[i], k = peaks(i, rows, int(faulty[i]["cycle0"]))
+        out[i] = _verdict(D[i], _recurrence(rows, k, n - 1) if n >= 2 * k else float("nan"))
+        if out[i] == "undecided" and more > 0 and np.all(np.isfinite(rows[-1])):
+            again.append((i, rows[-1], int(faulty[i]["cycle0"]) + n))
+    if again:
+        runs = _lanes(system0, pm, [ps[i] for i, _, _ in again], [x for _, x, _ in again],
+                      [c for _, _, c in again], more, ref)
+        for (i, _, c), rows in zip(again, runs):
+            Dm, k = peaks(i, rows, c)
+            out[i] = _verdict(np.concatenate([D[i], Dm]), _recurrence(rows, k, more - 1) if more >= 2 * k
+                              else float("nan"))
+    return out
+
+
+def _lanes(system, pm, P, X0, C, n: int, ref=None) -> list[np.ndarray]:
+    """The states after each of ``n`` base periods from every start ``X0[i]`` (cycle ``C[i]``,
+    parameters ``P[i]``), ``(n, nx)`` per start: the batch kernel's lanes (padded,
+    :func:`_advance_lanes`; one call per start phase) where it is the period map ``pm``
+    (checked at ``ref = (p, x)``, default the first start), else ``pm.advance`` start by start."""
+    from casgear.dynamics.batch import kernel_for
+
+    P = [system.p_vector(p) for p in P]
+    X0 = [np.asarray(x, dtype=float) for x in X0]
+    C = [int(c) for c in C]
+    if not X0:
+        return []
+    if ref is None:
+        ref = (P[0], X0[0])
+    bm = kernel_for(system, pm, system.p_vector(ref[0]), np.asarray(ref[1], dtype=float), "auto")
+    if bm is None:
+        return [pm.advance(X0[i], P[i], n, cycle0=C[i]) for i in range(len(X0))]
+    return _lane_runs(bm, P, X0, C, n)
 
 
 def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[float], backlash=None, length_mm: float | None = None, threshold: float = 0.1,
@@ -950,16 +1093,28 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
 
     nw = _workers(workers, len(levels) + 1)
     base, ref, runs = _run_map(hsys, fsys, levels, nw, om, p_fix, skw, show_progress, cold_start, param)
+    # the same-motion check of every chipped orbit at once (one set of lanes of the healthy gearbox)
+    ps0 = [fsys[0].p({**p_fix, param: float(w)}) for w in om]
+    first = next((i for i, h in enumerate(ref) if h["ok"]), None)
+    at = None if first is None else (ps0[first], ref[first]["x0"])
+    verdicts = _same_motion(fsys[0], ps0 * len(runs), ref * len(runs), [f for run in runs for f in run], at)
+    same = [verdicts[j * n:(j + 1) * n] for j, n in enumerate([len(om)] * len(runs))]
+    for run, vs in zip(runs, same):
+        for i, v in enumerate(vs):
+            if v == "other":                  # another motion than the healthy one it would be compared with
+                run[i] = {"ok": False, "stable": False, "mu": float("nan"), "how": "other motion", "values": {},
+                          "design": {}}
     runs = [ref] + runs
+    same = [None] + same
 
     rows, pts = [], []
-    for d, fs, run in zip(levels[1:], fsys[1:], runs[1:]):
-        for w, b1, h, f in zip(om, base, ref, run):
+    for d, fs, run, vs in zip(levels[1:], fsys[1:], runs[1:], same[1:]):
+        for w, b1, h, f, v in zip(om, base, ref, run, vs):
             pv = fs.p({**p_fix, param: float(w)})
             wo, wb = float(pv[fs.param_index("omega")]), float(pv[fs.param_index("backlash")])
             sp = operating_speeds(fs, wo)
             pt = {"depth_mm": d, "omega": wo, "backlash": wb, "mesh_hz": float(sp.mesh_hz), "carrier_rpm": float(sp.carrier_rpm),
-                  "fault_ok": f["ok"], "fault_how": f["how"], "fault_stable": f["stable"],
+                  "fault_ok": f["ok"], "fault_how": f["how"], "fault_same_motion": v, "fault_stable": f["stable"],
                   "fault_max_multiplier": f["mu"],
                   "healthy_ok": h["ok"], "healthy_stable": h["stable"], "healthy_max_multiplier": h["mu"],
                   "period1_ok": b1["ok"], "period1_stable": b1["stable"], "period1_max_multiplier": b1["mu"]}

@@ -152,6 +152,9 @@ def map_figure(m, *, model: str | None = None, fault: str = "chip"):
         for w in om[F]:
             ax.axvspan(w - dw, w + dw, facecolor="none", edgecolor="C3", hatch="///", lw=0.0)
         ax.plot(om[xx], y[yy], "o", ms=3.5, mfc="none", mec="w")
+        U = ~sub.pivot(index="depth_mm", columns=par, values="healthy_stable").loc[dep, om].to_numpy().astype(bool)
+        uy, ux = np.nonzero(U & np.isfinite(C))
+        ax.plot(om[ux], y[uy], "x", ms=4.0, color="C1", mew=1.0)
         ax.set_yticks(y, [f"{d:g}" for d in dep])
         ax.set_ylabel(f"{name}\nchip depth (mm)", fontsize=9)
         cb = fig.colorbar(im, ax=ax, pad=0.01)
@@ -162,7 +165,10 @@ def map_figure(m, *, model: str | None = None, fault: str = "chip"):
     handles = [Line2D([], [], ls="none", marker="o", mfc="none", mec="k", label=f"detected: |change| >= {m.threshold:g}"),
                Patch(facecolor="none", edgecolor="C3", hatch="///",
                      label=f"false alarm: the healthy gearbox's own bifurcation changes it by >= {m.threshold:g}"),
-               Patch(facecolor="w", edgecolor="0.5", label="white: no orbit of the fault period found (chaos, another period, past a fold)")]
+               Line2D([], [], ls="none", marker="x", color="C1",
+                      label="the healthy orbit is unstable: a sensor sees another motion there"),
+               Patch(facecolor="w", edgecolor="0.5", label="white: no orbit of the fault period found (chaos, another "
+                                                          "period, past a fold), or the chip moves the motion onto another one")]
     fig.legend(handles=handles, loc="lower center", ncol=1, fontsize=8, frameon=False)
     if par == "omega":
         axes[-1, 0].set_xlabel("Omega = w_m / w_n")

@@ -143,7 +143,8 @@ def compute(ctx):
                                 f"Detectability map of the {fault} at b = {BACKLASH:g}: for each indicator and chip "
                                 f"depth, log10 of the relative change over the healthy value on the same motion "
                                 f"(the healthy orbits of {k} mesh periods continued along Omega, each chipped orbit "
-                                f"sought from the healthy one at the same Omega; {len(size['omegas'])} values x "
+                                f"sought from the healthy one at the same Omega and checked to lead back to it "
+                                f"without the chip; {len(size['omegas'])} values x "
                                 f"{len(size['depths'])} depths); ringed: detected (|change| >= {THRESHOLD:g}); "
                                 f"hatched: false alarms, where the healthy gearbox's own motion (its period-1 orbit "
                                 f"unstable, another attractor) changes the indicator by more than the threshold; "
@@ -176,15 +177,27 @@ def compute(ctx):
                      f"model cannot predict)" if fa else "no false alarms in this range")
                   + (f"; no orbit of the fault period at Omega = {', '.join(f'{w:g}' for w in lost)} (the healthy "
                      f"motion has another period or is chaotic, its continued orbit ended at a fold, or the "
-                     f"chip moves the motion off every orbit of the fault period near it: no same-motion "
-                     f"comparison there)" if lost else "") + "."),
+                     f"chip moves the motion off every orbit of the fault period near it or onto another "
+                     f"motion: no same-motion comparison there)" if lost else "") + "."),
             agree="n/a", note="beyond the paper: detectability_map on exact periodic orbits (the healthy ones "
-                             "continued in Omega, the chipped ones from the healthy orbit at each Omega)"))
+                             "continued in Omega, the chipped ones from the healthy orbit at each Omega; "
+                             + _same_motion_note(m.points) + ")"))
         notes.append(f"Cost ({ctx.mode.name} mode): the point {t_point:.1f} s (two orbits, signals, spectra, "
                      f"indicators), the map {t_map:.1f} s ({len(size['omegas'])} x {len(size['depths'])}).")
     else:
         notes.append(f"Cost ({ctx.mode.name} mode): the point {t_point:.1f} s; no map in this mode.")
     return StudyResult(NAME, TITLE, figures, claims, notes=notes, tables=tables)
+
+
+def _same_motion_note(points) -> str:
+    """How many chipped orbits the map's same-motion check found on the healthy motion, and how many not."""
+    v = points["fault_same_motion"].value_counts()
+    n = int(v.drop("", errors="ignore").sum())
+    parts = [f"{int(v.get(key, 0))} {what}" for key, what in
+             (("same", "lead back to the healthy orbit without the chip"), ("other", "on another motion "
+              "(dropped)"), ("undecided", "undecided"), ("n/a", "from an unstable healthy orbit"))
+             if int(v.get(key, 0))]
+    return f"of the {n} chipped orbits found, " + ", ".join(parts) if n else "no chipped orbit found"
 
 
 def _all_detected_up_to(g) -> str:
