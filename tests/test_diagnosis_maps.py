@@ -1015,3 +1015,24 @@ def test_a_chipped_cell_on_another_motion_is_dropped(dmap, monkeypatch):
     rows = (t.depth_mm == 0.0) & (t.omega == 0.45)
     assert t[rows].faulty.isna().all() and not t[rows].detected.any()
     assert t[~rows].equals(dmap.table[~rows])
+
+
+def test_same_motion_runs_on_where_the_first_run_leaves_it_undecided(monkeypatch):
+    """A start 1 % off the healthy period-1 orbit at Omega = 0.5 (b = 2) returns to it.  With the first run cut
+    to one orbit period (18 base periods) the distance has not fallen to 1e-6 nor to a tenth: undecided; the
+    second run (SAME_MOTION_MORE) decides "same"; without it the verdict stays "undecided"."""
+    from casgear.diagnosis import maps
+    from casgear.model import build_planetary
+    from casgear.orbits import find_orbit
+    from casgear.spec import load_model
+
+    h = build_planetary(load_model("paper-fault", ["fault.depth_mm=0"]))
+    p = h.p({"omega": 0.5, "backlash": 2.0})
+    A = find_orbit(h, p, periods=18, estimate_accuracy=False)
+    assert A.ok and A.stable
+    arec = maps._cell(h, A, "newton", True, float(abs(A.max_multiplier)), {})
+    off = {"ok": True, "x0": A.x0 * 1.01, "cycle0": int(A.cycle0)}
+    monkeypatch.setattr(maps, "SAME_MOTION_PERIODS", 18)
+    assert maps._same_motion(h, [p], [arec], [off]) == ["same"]
+    monkeypatch.setattr(maps, "SAME_MOTION_MORE", 0)
+    assert maps._same_motion(h, [p], [arec], [off]) == ["undecided"]
