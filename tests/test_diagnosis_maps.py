@@ -932,11 +932,17 @@ def test_shooting_quasi_setting_is_checked_and_recorded():
 
 @pytest.mark.parametrize("D,r,verdict", [
     ([1e-2, 1e-4, 1e-6, 1e-8], 1e-9, "same"),           # returns to the orbit to the tolerance
-    ([4e-3, 3e-3, 2e-3] + [3e-4] * 2, 1e-4, "same"),    # a slow return: below 1e-3 and a tenth of the first
+    ([4e-3, 3e-3, 2e-3, 1e-3, 3e-4], 1e-4, "same"),     # a slow return: below 1e-3, a tenth of the first, falling
     ([4e-3, 3e-3, 2e-3, 1e-3], 1e-4, "undecided"),      # not yet a tenth of the first
+    ([1e-2, 2e-3, 9e-4, 9e-4], 1e-12, "undecided"),     # settled 9e-4 away: not falling, not moving
+    ([1e-2, 3e-3, 2e-3, 9e-4], 1e-12, "undecided"),     # falling, but it has stopped moving 9e-4 away
+    ([1e-2, 5e-3, 8e-3, 9e-4], 5e-3, "undecided"),      # fluctuating, one dip below 1e-3
+    ([1e-3, 6e-4, 5e-4, 5e-4], 1e-12, "undecided"),     # settled within 1e-3: not "other"
     ([9e-3] * 4, 1e-12, "other"),                       # settled on an orbit 9e-3 away
+    ([1e-2 * 0.99995 ** j for j in range(20)], 5e-7, "undecided"),   # a return at mu = 0.99995: not "other"
     ([9e-3] * 4, 1e-3, "undecided"),                    # 9e-3 away but not settled (a transient, chaos)
     ([1e-2, np.nan, 1e-6, 1e-8], 1e-9, "undecided"),    # a divergence
+    ([1e-2, 1e-8], 1e-9, "undecided"),                  # fewer than three orbit periods
 ])
 def test_same_motion_verdict(D, r, verdict):
     from casgear.diagnosis.maps import _verdict
@@ -993,46 +999,98 @@ def test_same_motion_tells_a_jump_to_the_coexisting_healthy_motion():
 
 
 def test_a_chipped_cell_on_another_motion_is_dropped(dmap, monkeypatch):
-    """Where the check says "other", the map drops the chipped cell (no faulty values, nothing detected,
+    """Where the check says "other", the map drops that chipped cell (no faulty values, nothing detected,
     ``fault_how = "other motion"``) and keeps the rest; every cell of the default map is "same" (the chip
-    added to the healthy period-1 orbit at Omega = 0.45, 0.5)."""
+    added to the healthy period-1 orbit at Omega = 0.45, 0.5).  The verdict marked is the third of the
+    check's list (depth-major: 1.5 mm at 0.45), which an interleaved split would give to another cell."""
     from casgear.diagnosis import maps
 
     assert (dmap.points.fault_same_motion == "same").all()
     real = maps._same_motion
 
-    def first_other(*a, **k):
+    def third_other(*a, **k):                  # the verdicts of depth 0.0 at 0.45, 0.5, then of 1.5 mm
         out = real(*a, **k)
-        return ["other"] + out[1:]
+        return out[:2] + ["other"] + out[3:]
 
-    monkeypatch.setattr(maps, "_same_motion", first_other)
+    monkeypatch.setattr(maps, "_same_motion", third_other)
     m = detectability_map("paper-health", "paper-fault", omega=[0.45, 0.5], depths_mm=[0.0, 1.5], backlash=2.0,
                           indicators=["fm4", "er", "rms"], workers=1)
     pts, t = m.points, m.table
-    gone = (pts.depth_mm == 0.0) & (pts.omega == 0.45)
+    gone = (pts.depth_mm == 1.5) & (pts.omega == 0.45)
     assert pts[gone].fault_how.tolist() == ["other motion"] and pts[gone].fault_same_motion.tolist() == ["other"]
     assert not pts[gone].fault_ok.any() and (pts[~gone].fault_same_motion == "same").all()
-    rows = (t.depth_mm == 0.0) & (t.omega == 0.45)
+    rows = (t.depth_mm == 1.5) & (t.omega == 0.45)
     assert t[rows].faulty.isna().all() and not t[rows].detected.any()
     assert t[~rows].equals(dmap.table[~rows])
 
 
-def test_same_motion_runs_on_where_the_first_run_leaves_it_undecided(monkeypatch):
-    """A start 1 % off the healthy period-1 orbit at Omega = 0.5 (b = 2) returns to it.  With the first run cut
-    to one orbit period (18 base periods) the distance has not fallen to 1e-6 nor to a tenth: undecided; the
-    second run (SAME_MOTION_MORE) decides "same"; without it the verdict stays "undecided"."""
+@pytest.fixture(scope="module")
+def chipped_orbit():
+    """The 1.5 mm chipped orbit at Omega = 0.5, b = 2 (stable, and genuinely 18-periodic: shifted by one
+    base period its points are 1.8e-3 from themselves) as a Newton orbit (cycle0 0) and as a recorded
+    iteration (cycle0 113 = 5 mod 18), both as the map's records."""
     from casgear.diagnosis import maps
     from casgear.model import build_planetary
     from casgear.orbits import find_orbit
     from casgear.spec import load_model
 
-    h = build_planetary(load_model("paper-fault", ["fault.depth_mm=0"]))
-    p = h.p({"omega": 0.5, "backlash": 2.0})
-    A = find_orbit(h, p, periods=18, estimate_accuracy=False)
-    assert A.ok and A.stable
-    arec = maps._cell(h, A, "newton", True, float(abs(A.max_multiplier)), {})
-    off = {"ok": True, "x0": A.x0 * 1.01, "cycle0": int(A.cycle0)}
-    monkeypatch.setattr(maps, "SAME_MOTION_PERIODS", 18)
-    assert maps._same_motion(h, [p], [arec], [off]) == ["same"]
+    fs = build_planetary(load_model("paper-fault", ["fault.depth_mm=1.5"]))
+    p = fs.p({"omega": 0.5, "backlash": 2.0})
+    o = find_orbit(fs, p, periods=18, estimate_accuracy=False)
+    assert o.ok and o.stable
+    rec, r, _ = maps._iterate(fs, p, 18, o.x0, 113 - 72, 54)
+    assert rec is not None and int(rec.cycle0) == 113
+    as_orbit = maps._cell(fs, o, "newton", True, float(abs(o.max_multiplier)), {})
+    as_record = maps._cell(fs, rec, "iterated", True, float("nan"), {})
+    shifted = maps._distance(as_orbit["points"], np.roll(as_orbit["points"], 1, axis=0)).max()
+    assert shifted > 1e-3
+    return fs, p, as_orbit, as_record
+
+
+def test_same_motion_compares_the_states_at_the_same_cycle(chipped_orbit):
+    """An orbit of 18 distinct base periods against itself, from either source and start cycle: "same" (the
+    distance is round-off).  The reference's points said to be one base period later (what an off-by-one
+    between the run's rows and the reference's cycles would do): the run still settles on the orbit, now
+    1.8e-3 from the states it is compared with, and the verdict is "other"."""
+    from casgear.diagnosis import maps
+
+    fs, p, a, b = chipped_orbit
+    assert maps._same_motion(fs, [p] * 4, [a, b, a, b], [a, a, b, b]) == ["same"] * 4
+    for ref in (a, b):
+        late = dict(ref, cycle0=ref["cycle0"] + 1)
+        assert maps._same_motion(fs, [p, p], [late, late], [a, b]) == ["other", "other"]
+
+
+def test_same_motion_runs_on_where_the_first_run_leaves_it_undecided(monkeypatch):
+    """The 1.5 mm chipped orbit at Omega = 0.641, b = 2 (|mu| 0.23), as its own reference, and a start 10 %
+    off it.  That start settles on another orbit, 0.12 away: after the first run (three orbit periods here)
+    it is not yet settled (undecided), the second run decides "other" on the distances of both runs
+    together; without the second run the verdict stays "undecided".  A start 1 % off returns: "same"."""
+    from casgear.diagnosis import maps
+    from casgear.model import build_planetary
+    from casgear.orbits import find_orbit
+    from casgear.spec import load_model
+
+    fs = build_planetary(load_model("paper-fault", ["fault.depth_mm=1.5"]))
+    p = fs.p({"omega": 0.641, "backlash": 2.0})
+    o = find_orbit(fs, p, periods=18, estimate_accuracy=False)
+    assert o.ok and o.stable
+    a = maps._cell(fs, o, "newton", True, float(abs(o.max_multiplier)), {})
+    off = dict(a, x0=a["x0"] * 1.1)
+    seen = []
+    real = maps._verdict
+
+    def spy(D, r):
+        seen.append((np.asarray(D).copy(), r))
+        return real(D, r)
+
+    monkeypatch.setattr(maps, "_verdict", spy)
+    monkeypatch.setattr(maps, "SAME_MOTION_PERIODS", 54)
+    assert maps._same_motion(fs, [p, p], [a, a], [off, dict(a, x0=a["x0"] * 1.01)]) == ["other", "same"]
+    (D1, r1), (D1b, r1b), (D2, r2) = seen
+    assert real(D1, r1) == "undecided" and D1.size == 3 and real(D1b, r1b) == "same"
+    assert D2.size == 3 + maps.SAME_MOTION_MORE // 18 and np.array_equal(D2[:3], D1)
+    assert D2[-1] > 0.1 and r2 < 1e-9
+    seen.clear()
     monkeypatch.setattr(maps, "SAME_MOTION_MORE", 0)
-    assert maps._same_motion(h, [p], [arec], [off]) == ["undecided"]
+    assert maps._same_motion(fs, [p], [a], [off]) == ["undecided"] and len(seen) == 1

@@ -39,7 +39,9 @@ lane of the batch kernel); where it settles on another orbit ("other": the
 chip moved the motion to another attractor, e.g. within the probe's four
 orbit periods) the cell is dropped (``fault_how = "other motion"``); "same"
 where it returns to the depth-0 orbit, "undecided" where neither happens
-within 20 orbit periods, "n/a" where the depth-0 orbit is unstable.
+within 20 orbit periods, "n/a" where the depth-0 orbit is unstable (a test
+that the chipped orbit lies in the healthy orbit's basin: necessary for the
+same motion, not a proof; a continuation in chip depth would be one).
 Columns per (depth, Omega, indicator): ``period1``, ``healthy`` (depth 0),
 ``faulty``; ``change = (faulty - healthy) / |healthy|``; ``detected`` (``|change|
 >= threshold``); ``bifurcation_change = (healthy - period1) / |period1|``, zero
@@ -884,13 +886,26 @@ def _distance(x, a) -> np.ndarray:
 
 def _verdict(D, r: float) -> str:
     """:func:`_same_motion`'s verdict from ``D[j]``, the largest distance to the healthy orbit over
-    orbit period ``j`` of the run, and ``r``, the run's own recurrence over its last orbit period."""
-    last = D[-1]
-    if not (np.all(np.isfinite(D)) and np.isfinite(r)):
+    orbit period ``j`` of the run (at least three), and ``r``, the run's own recurrence over its last
+    orbit period.  A run approaching the healthy orbit at the rate ``rho`` of its multipliers moves
+    ``r ~ (1 - rho) D`` per orbit period; one that has settled on another orbit keeps its distance
+    and stops moving (``r / D -> 0``).
+
+    * ``"same"``: the last ``D`` <= :data:`SAME_MOTION_TOL`; or it is <= 1e-3, a tenth of the first
+      or less, the last three fall, and the run still moves (``r >= 1e-3 D``: a return at a rate
+      up to 0.999 per orbit period);
+    * ``"other"``: the last ``D`` > 1e-3 and the run moves less than a millionth of it per orbit
+      period (``r <= 1e-6 D``: a return would need a multiplier within 1e-6 of 1);
+    * ``"undecided"``: anything else, and non-finite values."""
+    D = np.asarray(D, dtype=float)
+    if D.size < 3 or not (np.all(np.isfinite(D)) and np.isfinite(r)):
         return "undecided"
-    if last <= SAME_MOTION_TOL or (last <= 1e-3 and last <= 0.1 * D[0]):
+    last = float(D[-1])
+    if last <= SAME_MOTION_TOL:
         return "same"
-    if r <= SAME_MOTION_TOL and last > 1e-3:
+    if last <= 1e-3 and last <= 0.1 * D[0] and D[-3] > D[-2] > D[-1] and r >= 1e-3 * last:
+        return "same"
+    if last > 1e-3 and r <= 1e-6 * last:
         return "other"
     return "undecided"
 
@@ -900,22 +915,25 @@ def _same_motion(system0, ps, healthy, faulty, ref=None) -> list[str]:
     (the depth-0 system ``system0``, the healthy gearbox) and the gearbox iterated from the chipped
     orbit's first state, every cell a lane of the batch kernel (:func:`_lanes`):
     :data:`SAME_MOTION_PERIODS` base periods, and :data:`SAME_MOTION_MORE` more where that leaves
-    the verdict undecided.  ``ps[i]`` the parameters, ``healthy[i]`` / ``faulty[i]`` the records
-    (:func:`_cell`) of the depth-0 and the chipped orbit there.  With ``D[j]`` the largest relative
-    distance (:func:`_distance`) to the depth-0 orbit's state at the same cycle over orbit period
-    ``j`` of the run, the verdicts (:func:`_verdict`):
+    the verdict undecided (each at least three orbit periods).  ``ps[i]`` the parameters,
+    ``healthy[i]`` / ``faulty[i]`` the records (:func:`_cell`) of the depth-0 and the chipped orbit
+    there.  With ``D[j]`` the largest relative distance (:func:`_distance`) to the depth-0 orbit's
+    state at the same cycle over orbit period ``j`` of the run (both runs together), the verdicts
+    (:func:`_verdict` has the rule):
 
-    * ``"same"``: the healthy gearbox returns to the depth-0 orbit: the last ``D`` <=
-      :data:`SAME_MOTION_TOL`, or <= 1e-3 and an order of magnitude below the first (a stable
-      orbit approached at the rate of its multipliers; a motion drawn to another attractor keeps its
-      distance, a chaotic one fluctuates);
-    * ``"other"``: it settles (recurs over one orbit period to :data:`SAME_MOTION_TOL`) on another
-      orbit, > 1e-3 from the depth-0 one: the chip moved the motion to another attractor, and the
-      change the map would report compares two different motions (the map drops such a cell:
-      ``fault_how = "other motion"``);
-    * ``"undecided"``: neither (a transient longer than the runs, a divergence);
-    * ``"n/a"``: the depth-0 orbit is unstable (no motion to return to);
-    * ``""``: no chipped or no depth-0 orbit there."""
+    * ``"same"``: the healthy gearbox returns to the depth-0 orbit (to :data:`SAME_MOTION_TOL`, or
+      falling towards it at the rate of a stable orbit's multipliers);
+    * ``"other"``: it has settled on another orbit more than 1e-3 away: the chip moved the motion to
+      another attractor, and the change the map would report compares two different motions (the
+      map drops such a cell: ``fault_how = "other motion"``);
+    * ``"undecided"``: neither (a transient longer than the runs, a divergence; the cell is kept);
+    * ``"n/a"``: the depth-0 orbit is unstable (no motion to return to; kept);
+    * ``""``: no chipped or no depth-0 orbit there.
+
+    What this tests is that the chipped orbit lies in the basin of the depth-0 orbit it is compared
+    with: a necessary condition for being that orbit with the chip added, not a proof (a large chip
+    could carry the orbit's own continuation into another basin, and an orbit continued from another
+    attractor could lie in this one's; a continuation in chip depth would tell)."""
     from casgear.solve.simulation import solver_for
 
     out = ["" for _ in faulty]
@@ -939,13 +957,15 @@ def _same_motion(system0, ps, healthy, faulty, ref=None) -> list[str]:
         d = _distance(rows, pts[(cyc - c0) % k])
         return d[:d.size - d.size % k].reshape(-1, k).max(axis=1), k
 
-    n, more = int(SAME_MOTION_PERIODS), int(SAME_MOTION_MORE)
+    kmax = max(int(healthy[i]["points"].shape[0]) for i in todo)
+    n = max(int(SAME_MOTION_PERIODS), 3 * kmax)                   # three orbit periods at least
+    more = max(int(SAME_MOTION_MORE), 3 * kmax) if SAME_MOTION_MORE > 0 else 0
     runs = _lanes(system0, pm, [ps[i] for i in todo], [faulty[i]["x0"] for i in todo],
                   [faulty[i]["cycle0"] for i in todo], n, ref)
     again, D = [], {}
     for i, rows in zip(todo, runs):
         D[i], k = peaks(i, rows, int(faulty[i]["cycle0"]))
-        out[i] = _verdict(D[i], _recurrence(rows, k, n - 1) if n >= 2 * k else float("nan"))
+        out[i] = _verdict(D[i], _recurrence(rows, k, n - 1))
         if out[i] == "undecided" and more > 0 and np.all(np.isfinite(rows[-1])):
             again.append((i, rows[-1], int(faulty[i]["cycle0"]) + n))
     if again:
@@ -953,8 +973,7 @@ def _same_motion(system0, ps, healthy, faulty, ref=None) -> list[str]:
                       [c for _, _, c in again], more, ref)
         for (i, _, c), rows in zip(again, runs):
             Dm, k = peaks(i, rows, c)
-            out[i] = _verdict(np.concatenate([D[i], Dm]), _recurrence(rows, k, more - 1) if more >= 2 * k
-                              else float("nan"))
+            out[i] = _verdict(np.concatenate([D[i], Dm]), _recurrence(rows, k, more - 1))
     return out
 
 
