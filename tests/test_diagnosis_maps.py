@@ -1094,3 +1094,16 @@ def test_same_motion_runs_on_where_the_first_run_leaves_it_undecided(monkeypatch
     seen.clear()
     monkeypatch.setattr(maps, "SAME_MOTION_MORE", 0)
     assert maps._same_motion(fs, [p], [a], [off]) == ["undecided"] and len(seen) == 1
+
+
+def test_a_cold_start_onto_another_motion_is_dropped_by_the_map():
+    """The map itself, with ``cold_start`` (a lost chipped cell sought from the static state), at b = 2 over
+    Omega 0.3..0.4313 with a 0.25 mm chip: at 0.4313 the chipped orbit found from the static state is the one
+    near the other healthy motion B (see the test above), so the check says "other" and the map drops the
+    cell; the cells before (the chip added to the continued healthy orbit) are "same"."""
+    m = detectability_map("paper-health", "paper-fault", omega=np.linspace(0.3, 1.6, 100)[:11], depths_mm=[0.25],
+                          backlash=2.0, cold_start=True, workers=1, indicators=["fm4"])
+    pts = m.points
+    assert pts.fault_same_motion.tolist() == ["same"] * 10 + ["other"]
+    assert pts.fault_how.iloc[-1] == "other motion" and not pts.fault_ok.iloc[-1]
+    assert np.isnan(m.table.faulty.iloc[-1]) and m.table.faulty.iloc[:-1].notna().all()
