@@ -88,9 +88,10 @@ two continued branches are cut into pieces of :data:`PIECE_VALUES` values
 continued from the carried state (the same records as one run); the chipped
 depths' tasks take the values of :data:`CHIPPED_PIECES` depth-0 pieces once
 those are done; on the sweeps' worker processes one task per idle worker
-(:func:`_run_map`; the same table as one process).  Cost
+(:func:`_run_map`; the same table as one process); the same-motion check then
+runs here, on every chipped orbit at once.  Cost
 (benchmarks/diagnosis_map.py, docs/benchmarks.md): 100 Omega x 5 depths in
-about 2 times the CPU and the wall time of one brute-force 100-point sweep of
+about 2.0-2.4 times the CPU and the wall time of one brute-force 100-point sweep of
 the fault model on every core (the sweep on the batch kernel, 8 lanes per
 AVX-512 instruction on the machine measured; the target, one sweep, not met:
 docs/benchmarks.md has where the CPU goes).
