@@ -159,8 +159,9 @@ def compute(ctx):
         tables[f"detectability map ({len(size['omegas'])} Omega x {len(size['depths'])} depths, b = {BACKLASH:g})"] = \
             mrows
         fa = sorted(t.loc[t.false_alarm, "omega"].unique())
-        # detected wherever the comparison means something: a fault orbit exists, no false alarm there
-        fair = t[np.isfinite(t["change"]) & ~t["false_alarm"].astype(bool)]
+        # detected wherever the comparison means something: a fault orbit exists, the healthy orbit is
+        # stable (a motion a sensor can see), no false alarm there
+        fair = t[np.isfinite(t["change"]) & ~t["false_alarm"].astype(bool) & t["healthy_stable"].astype(bool)]
         best = [n_ for n_, g in fair.groupby("indicator", sort=False) if len(g) and bool(g["detected"].all())]
         best = [n_ for n_ in VERDICT if n_ in best]
         lost = sorted(t.loc[~np.isfinite(t["change"]), "omega"].unique())
@@ -170,8 +171,8 @@ def compute(ctx):
                   "fault diagnosis.",
             ours=(f"Over Omega {size['omegas'][0]:g}..{size['omegas'][-1]:g} at b = {BACKLASH:g}, depths "
                   f"{', '.join(f'{d:g}' for d in size['depths'])} mm: "
-                  + (f"{', '.join(best)} detect every depth wherever a fault orbit exists and the healthy motion "
-                     f"does not itself change them; " if best else "no indicator detects every depth; ")
+                  + (f"{', '.join(best)} detect every depth wherever a fault orbit exists on a stable healthy "
+                     f"motion that does not itself change them; " if best else "no indicator detects every depth; ")
                   + (f"the healthy gearbox itself changes the indicators by more than {100 * THRESHOLD:g} % at "
                      f"Omega = {', '.join(f'{w:g}' for w in fa)} (its own bifurcations: false alarms a linear "
                      f"model cannot predict)" if fa else "no false alarms in this range")
