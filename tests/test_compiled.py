@@ -257,6 +257,34 @@ def test_native_builds_are_keyed_by_the_cpus_features(monkeypatch):
     assert compiled._key(src, "gcc 12", ("-O3",)) == compiled._key(src, "gcc 12", ("-O3",))
 
 
+def test_batch_kernels_are_keyed_by_the_compilers_identity(faulty, monkeypatch):
+    """The batch kernel's library key and its index's fingerprint name the compiler by its resolved path and
+    version line (as the scalar libraries do), not by its command: an upgraded compiler under the same command
+    builds its own kernels and is not served the old ones through the index; a compiler that does not run
+    leaves the command in the key (its build then fails and says why)."""
+    import casgear.dynamics.batch as batch
+    from casgear.errors import CompileError
+
+    src = "int f(void) { return 0; }"
+    monkeypatch.setattr(compiled, "compiler_command", lambda compiler=None: "cc")
+    monkeypatch.setattr(compiled, "_compiler_identity", lambda cc: "/usr/bin/gcc-12|gcc (Debian 12.2.0-14) 12.2.0")
+    def keys():
+        return (batch._compiler(), batch._library_key(src), batch._library_key(src, "extra"),
+                batch._fingerprint(faulty, 64, "aligned", False))
+
+    old = keys()
+    assert old[0] == "/usr/bin/gcc-12|gcc (Debian 12.2.0-14) 12.2.0"
+    monkeypatch.setattr(compiled, "_compiler_identity", lambda cc: "/usr/bin/gcc-12|gcc (Debian 12.3.0-1) 12.3.0")
+    new = keys()
+    assert all(a != b for a, b in zip(old, new))
+
+    def broken(cc):
+        raise CompileError("C compiler 'cc' does not run")
+
+    monkeypatch.setattr(compiled, "_compiler_identity", broken)
+    assert batch._compiler() == "cc"
+
+
 def test_the_flags_check_is_kept_in_the_cache_directory(tmp_path, monkeypatch):
     """The first check of a compiler and flags compiles a small function; a yes is a file in the
     cache directory, so the next process reads it instead of running the compiler.  A no is not kept

@@ -272,7 +272,7 @@ def _fingerprint(system, S: int, grid: str, events: bool) -> str:
     from casgear.solve.rk4 import _fingerprint as map_fingerprint
 
     parts = [map_fingerprint(system, S, 0, grid, events), compiled.generator_digest(__file__),
-             compiled.compiler_command(), " ".join(_flags()), " ".join(compiled.default_flags()), _cpu()]
+             _compiler(), " ".join(_flags()), " ".join(compiled.default_flags()), _cpu()]
     return hashlib.sha256("\0".join(parts).encode()).hexdigest()
 
 
@@ -447,6 +447,29 @@ def _cpu() -> str:
     return _cpu_key()
 
 
+def _compiler() -> str:
+    """The C compiler as the cache keys name it: its resolved path and the first line of its ``--version``
+    (:func:`casgear.solve.compiled._compiler_identity`, once per process), so that an upgraded compiler
+    builds its own kernels; the command itself where it does not run (the build then says why)."""
+    from casgear.solve import compiled
+
+    cc = compiled.compiler_command()
+    try:
+        return compiled._compiler_identity(cc)
+    except CompileError:
+        return cc
+
+
+def _library_key(source: str, extra: str | None = None) -> str:
+    """The cache key of a kernel library (:func:`_library`): its C, the compiler (:func:`_compiler`), both
+    flag sets and the CPU."""
+    from casgear.solve.compiled import default_flags
+
+    parts = [source, _compiler(), " ".join(_flags()), _cpu()] + \
+        ([extra, " ".join(default_flags())] if extra is not None else [])
+    return hashlib.sha256("\0".join(parts).encode()).hexdigest()[:24]
+
+
 def _library(source: str, cache_dir: str | Path | None, extra: str | None = None) -> Path:
     """The shared library of ``source`` (compiled with :func:`_flags`) and, if given, of ``extra`` (CasADi's
     C of the event-located step: compiled apart with the scalar map's flags,
@@ -458,8 +481,7 @@ def _library(source: str, cache_dir: str | Path | None, extra: str | None = None
     cc = compiler_command()
     flags = _flags()
     eflags = default_flags()
-    parts = [source, cc, " ".join(flags), _cpu()] + ([extra, " ".join(eflags)] if extra is not None else [])
-    key = hashlib.sha256("\0".join(parts).encode()).hexdigest()[:24]
+    key = _library_key(source, extra)
     d = Path(cache_dir) if cache_dir is not None else Path(shared())
     d.mkdir(parents=True, exist_ok=True)
     so = d / f"casgear_batch_{key}.so"
