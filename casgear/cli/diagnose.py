@@ -88,7 +88,8 @@ def register(sub) -> None:
                    help="sweep this parameter (a detectability map; backlash: at --omega)")
     g.add_argument("--range", nargs=3, metavar=("START", "STOP", "N"), default=None,
                    help="START STOP N: N values from START to STOP (the healthy orbits continued in this "
-                        "order; each chipped orbit sought from the healthy one at its value)")
+                        "order; each chipped orbit sought from the healthy one at its value, and dropped where "
+                        "it leads, without the chip, to another motion: points.csv fault_same_motion)")
     g.add_argument("--depths", default="0.5,1.0,1.5", metavar="MM,MM,...",
                    help="chip depths (mm) of the map (default 0.5,1.0,1.5)")
     g.add_argument("--threshold", type=float, default=0.1, metavar="X",
@@ -96,7 +97,8 @@ def register(sub) -> None:
     g.add_argument("--indicators", default=None, metavar="NAME,...", help="indicators of the map (default all)")
     g.add_argument("--cold-start", action="store_true",
                    help="where no orbit is found from the neighbour (healthy branches) or from the healthy "
-                        "orbit (chipped cells), also seek one from the static state (more orbits, slower)")
+                        "orbit (chipped cells), also seek one from the static state (more orbits, slower; "
+                        "a chipped one on another motion is dropped)")
     g = p.add_argument_group("output")
     g.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     g.add_argument("--no-figures", action="store_true", help="tables and JSON only")
