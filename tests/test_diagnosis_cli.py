@@ -27,22 +27,24 @@ def test_point(tmp_path, capsys):
 
 
 def test_map(tmp_path, capsys):
-    """``--param omega --range``: the map's files, its table (2 values x 1 depth x 10 indicators), every chipped
-    orbit checked to be on the healthy motion (in points.csv and the summary), the figure written, nothing
-    half-written left behind."""
+    """``--param omega --range`` with ``--lengths``: the map's files, its table (2 values x 1 depth x 2 lengths x
+    10 indicators), every chipped orbit checked to be on the healthy motion (in points.csv and the summary),
+    the figure written, nothing half-written left behind."""
     out = tmp_path / "m"
     rc = main(["diagnose", "paper-health", "paper-fault", "--param", "omega", "--range", "0.45", "0.5", "2",
-               "--depths", "1.5", "--backlash", "2", "--out", str(out)])
+               "--depths", "1.5", "--lengths", "10,20", "--backlash", "2", "--out", str(out)])
     assert rc == 0
     names = {p.name for p in out.iterdir()}
     assert names == {"map.csv", "points.csv", "map.png", "diagnose.json"}
     t = pd.read_csv(out / "map.csv")
-    assert len(t) == 2 * 10 and set(t.depth_mm) == {1.5} and t.fault_ok.all()
+    assert len(t) == 2 * 2 * 10 and set(t.depth_mm) == {1.5} and set(t.length_mm) == {10.0, 20.0}
+    assert t.fault_ok.all()
     pts = pd.read_csv(out / "points.csv")
-    assert pts.fault_same_motion.tolist() == ["same", "same"]
+    assert pts.fault_same_motion.tolist() == ["same"] * 4
     d = json.loads((out / "diagnose.json").read_text())["summary"]
-    assert d["same_motion"] == {"same": 2} and d["points"] == 2
-    assert "on the healthy motion: same 2" in capsys.readouterr().out
+    assert d["same_motion"] == {"same": 4} and d["points"] == 4
+    printed = capsys.readouterr().out
+    assert "1 depths x 2 lengths x 2 omega values" in printed and "on the healthy motion: same 4" in printed
 
 
 @pytest.mark.parametrize("argv,match", [
@@ -56,6 +58,9 @@ def test_map(tmp_path, capsys):
     (["--accel", "--mode-zeta", "2"], "--mode-zeta"),
     (["--backlash", "2", "--param", "backlash", "--range", "0", "3", "4"], "--backlash"),
     (["--param", "backlash", "--range", "-1", "3", "4"], "--range START"),
+    (["--lengths", "0", "--param", "omega", "--range", "0.4", "0.6", "3"], "--lengths = 0.0 (mm): must be > 0"),
+    (["--lengths", "5", "--length", "5", "--param", "omega", "--range", "0.4", "0.6", "3"], "not both"),
+    (["--lengths", "5"], "--lengths is a map's"),
 ])
 def test_bad_input(tmp_path, capsys, argv, match):
     out = tmp_path / "bad"

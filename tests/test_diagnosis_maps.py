@@ -60,13 +60,36 @@ def test_design_outputs(dmap):
 @pytest.mark.parametrize("kw,match", [
     ({"omega": []}, "omega"), ({"omega": [0.5, -1]}, "omega"), ({"depths_mm": [-0.1]}, "depths_mm"),
     ({"threshold": 0}, "threshold"), ({"indicators": ["fm5"]}, "indicators"), ({"backlash": -1.0}, "backlash"),
-    ({"workers": 0}, "workers")])
+    ({"workers": 0}, "workers"), ({"lengths_mm": [0.0]}, "lengths_mm = .* \\(mm\\)"), ({"lengths_mm": []}, "lengths_mm"),
+    ({"lengths_mm": 5.0}, "lengths_mm"), ({"lengths_mm": [5.0], "length_mm": 5.0}, "not both"),
+    ({"lengths_mm": [10.0, 30.0]}, "fault.length_mm = 30.0 \\(mm\\): longer than the face width")])
 def test_bad_input(kw, match):
     args = {"omega": [0.5], "depths_mm": [1.0], **kw}
     with pytest.raises(InputError, match=match):
         detectability_map("paper-health", "paper-fault", **args)
     with pytest.raises(InputError, match="no fault"):
         detectability_map("paper-health", omega=[0.5], depths_mm=[1.0])
+
+
+def test_chip_length_axis(dmap):
+    """Severity as depth x length (``lengths_mm``): at 1.5 mm deep, chips of 5, 10 and 20 mm along the 20 mm
+    face.  Oracles: the 20 mm rows are the default map's 1.5 mm rows (the model's own length) bit for bit; the
+    energy ratio's change (the difference signal's energy over the regular one's: the part of the signal the
+    chip adds) grows with the length at both Omega values (measured 3.5 %, 18 %, 124 % at 0.45), as the
+    stiffness the chip removes does; detected() has a row per (depth, length)."""
+    m = detectability_map("paper-health", "paper-fault", omega=[0.45, 0.5], depths_mm=[1.5],
+                          lengths_mm=[5.0, 10.0, 20.0], backlash=2.0, indicators=["fm4", "er", "rms"], workers=1)
+    t = m.table
+    assert sorted(t.length_mm.unique()) == [5.0, 10.0, 20.0] and (t.depth_mm == 1.5).all()
+    full = t[t.length_mm == 20.0].drop(columns="length_mm").reset_index(drop=True)
+    ref = dmap.table[dmap.table.depth_mm == 1.5].drop(columns="length_mm").reset_index(drop=True)
+    assert full.equals(ref) and (dmap.table.length_mm == 20.0).all()
+    for w in (0.45, 0.5):
+        er = t[(t.indicator == "er") & (t.omega == w)].sort_values("length_mm").change.to_numpy()
+        assert np.all(er > 0) and np.all(np.diff(er) > 0)
+    det = m.detected("er")
+    assert list(det.index) == [(1.5, 5.0), (1.5, 10.0), (1.5, 20.0)]
+    assert m.points.fault_same_motion.eq("same").all() and m.settings["lengths_mm"] == [5.0, 10.0, 20.0]
 
 
 def test_backlash_map():

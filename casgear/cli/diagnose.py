@@ -18,7 +18,8 @@ One operating point (``--omega``, ``--backlash``) writes into ``--out DIR``
                      planet-pass sidebands and the chip's order marked
     diagnose.json    summary and provenance
 
-A map (``--param omega|backlash --range START STOP N`` with ``--depths``) writes
+A map (``--param omega|backlash --range START STOP N`` with ``--depths``, and ``--lengths`` for a
+chip-length axis too) writes
 ``map.csv`` (one row per depth, Omega and indicator), ``points.csv`` (the
 orbits, whether each chipped one is on the healthy motion, ``fault_same_motion``,
 and the design outputs), ``map.png`` (indicator change over chip depth
@@ -92,6 +93,9 @@ def register(sub) -> None:
                         "it leads, without the chip, to another motion: points.csv fault_same_motion)")
     g.add_argument("--depths", default="0.5,1.0,1.5", metavar="MM,MM,...",
                    help="chip depths (mm) of the map (default 0.5,1.0,1.5)")
+    g.add_argument("--lengths", default=None, metavar="MM,MM,...",
+                   help="chip lengths (mm, > 0, at most the face width) of the map: every depth with every "
+                        "length (default the fault model's length, or --length)")
     g.add_argument("--threshold", type=float, default=0.1, metavar="X",
                    help="relative indicator change counted as a detection (default 0.1)")
     g.add_argument("--indicators", default=None, metavar="NAME,...", help="indicators of the map (default all)")
@@ -176,6 +180,15 @@ def run(args) -> int:
             raise InputError(f"--range N = {n}: must be an integer >= 1")
         rng = (a, b, n)
     depths = _floats("--depths", args.depths, "mm")
+    lengths = None
+    if args.lengths is not None:
+        if args.length is not None:
+            raise InputError("--length and --lengths: give the one chip length or the map's lengths, not both")
+        lengths = _floats("--lengths", args.lengths, "mm")
+        for v in lengths:
+            _finite("--lengths", v, lo=0.0, lo_open=True, unit="mm")
+        if rng is None:
+            raise InputError("--lengths is a map's severity axis: give --param and --range (one point: --length)")
     names = None
     if args.indicators is not None:
         from casgear.diagnosis import INDICATORS
@@ -188,7 +201,7 @@ def run(args) -> int:
     if not args.no_figures:
         use_agg_backend()
     if rng is not None:
-        return _run_map(args, rng, depths, names, skw, out)
+        return _run_map(args, rng, depths, lengths, names, skw, out)
     return _run_point(args, skw, out)
 
 
@@ -294,7 +307,7 @@ def _run_point(args, skw, out: Path) -> int:
     return 0
 
 
-def _run_map(args, rng, depths, names, skw, out: Path) -> int:
+def _run_map(args, rng, depths, lengths, names, skw, out: Path) -> int:
     import numpy as np
     import pandas as pd
 
@@ -309,7 +322,7 @@ def _run_map(args, rng, depths, names, skw, out: Path) -> int:
 
         omega = float(load_model(fsrc, args.overrides).get("dynamics.omega"))
     m = detectability_map(args.model, fsrc, omega=omega, depths_mm=depths, backlash=backlash,
-                          length_mm=args.length, threshold=args.threshold, indicators=names,
+                          length_mm=args.length, lengths_mm=lengths, threshold=args.threshold, indicators=names,
                           overrides=list(args.overrides), sensor_kw=skw, cold_start=args.cold_start,
                           show_progress=not args.quiet)
     out.mkdir(parents=True, exist_ok=True)
@@ -324,7 +337,8 @@ def _run_map(args, rng, depths, names, skw, out: Path) -> int:
             "same_motion": {str(k): int(v) for k, v in m.points["fault_same_motion"].value_counts().items() if k}}
     files.append(write_json(out / "diagnose.json", _provenance(args, {"summary": summ})).name)
     if not args.quiet:
-        print(f"map: {len(depths)} depths x {len(vals)} {args.param} values in {m.seconds:.1f} s; chipped orbits "
+        sev = f"{len(depths)} depths" + (f" x {len(lengths)} lengths" if lengths else "")
+        print(f"map: {sev} x {len(vals)} {args.param} values in {m.seconds:.1f} s; chipped orbits "
               f"on the healthy motion: " + (", ".join(f"{k} {v}" for k, v in summ["same_motion"].items()) or "none"))
         print(pd.DataFrame({"detected": summ["detected_fraction"],
                             "false alarm": summ["false_alarm_fraction"]}).to_string(float_format=lambda v: f"{v:.2f}"))

@@ -42,7 +42,9 @@ where it returns to the depth-0 orbit, "undecided" where neither happens
 within 20 orbit periods, "n/a" where the depth-0 orbit is unstable (a test
 that the chipped orbit lies in the healthy orbit's basin: necessary for the
 same motion, not a proof; a continuation in chip depth would be one).
-Columns per (depth, Omega, indicator): ``period1``, ``healthy`` (depth 0),
+The severities are the chip depths, at the fault model's chip length or at each
+of ``lengths_mm`` (every depth with every length; ``depth_mm`` and ``length_mm``
+name them).  Columns per (severity, Omega, indicator): ``period1``, ``healthy`` (depth 0),
 ``faulty``; ``change = (faulty - healthy) / |healthy|``; ``detected`` (``|change|
 >= threshold``); ``bifurcation_change = (healthy - period1) / |period1|``, zero
 to round-off where the healthy motion is the period-1 orbit and large where
@@ -156,13 +158,13 @@ class DetectabilityMap:
     Attributes
     ----------
     table : pandas.DataFrame
-        Tidy: one row per (depth_mm, swept value, indicator) with ``omega``,
+        Tidy: one row per (depth_mm, length_mm, swept value, indicator) with ``omega``,
         ``backlash``, ``mesh_hz``,
         ``carrier_rpm``, ``period1``, ``healthy``, ``faulty``, ``change``,
         ``detected``, ``bifurcation_change``, ``false_alarm``,
         ``healthy_stable``, ``fault_stable``, ``fault_ok`` (module docstring).
     points : pandas.DataFrame
-        One row per (depth_mm, omega): each orbit's status, stability and
+        One row per (depth_mm, length_mm, omega): each orbit's status, stability and
         largest multiplier (``fault_``, ``healthy_``, ``period1_``), how the
         chipped orbit was reached (``fault_how``) and whether it is on the
         healthy motion (``fault_same_motion``: "same", "other", "undecided",
@@ -182,11 +184,13 @@ class DetectabilityMap:
     settings: Mapping[str, Any] = field(default_factory=dict)
 
     def detected(self, indicator: str):
-        """``depth_mm x <swept parameter>`` boolean table of one indicator's threshold crossing."""
+        """``depth_mm x <swept parameter>`` boolean table of one indicator's threshold crossing (rows
+        ``(depth_mm, length_mm)`` where the map has several chip lengths)."""
         t = self.table[self.table["indicator"] == indicator]
         if t.empty:
             raise InputError(f"indicator = {indicator!r}: not in this map ({', '.join(self.table['indicator'].unique())})")
-        return t.pivot(index="depth_mm", columns=self.settings.get("param", "omega"), values="detected")
+        rows = ["depth_mm", "length_mm"] if t["length_mm"].nunique() > 1 else "depth_mm"
+        return t.pivot(index=rows, columns=self.settings.get("param", "omega"), values="detected")
 
 
 def _workers(workers, jobs: int) -> int:
@@ -478,7 +482,8 @@ def _piece_task(system, periods: int, om, runs, p_fix, skw, label: str, show_pro
 
 
 def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, cold_start: bool, param: str):
-    """The map's branches: ``(period-1 records, depth-0 records, [records of each chipped depth])``.
+    """The map's branches: ``(period-1 records, depth-0 records, [records of each chipped depth])``;
+    ``levels[i] = (depth, length)`` (mm) of ``fsys[i]``, the first the depth-0 System.
 
     The healthy period-1 branch and the depth-0 branch (the healthy gearbox on the fault period)
     are cut into pieces of :data:`PIECE_VALUES` values, each continued from the state the piece
@@ -502,8 +507,9 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
     skipped = {"ok": False, "stable": False, "mu": float("nan"), "how": "skipped", "values": {}, "design": {}}
     # branches: name -> (System, periods, label, kind)
     branches = {"d0": (fsys[0], zs, "depth 0 mm", "depth0"), "p1": (hsys, 1, "healthy period-1", "period1")}
-    for lev, (d, fs) in enumerate(zip(levels[1:], fsys[1:])):
-        branches[lev] = (fs, zs, f"depth {d:g} mm", "chipped")
+    several = len({L for _, L in levels[1:]}) > 1
+    for lev, ((d, L), fs) in enumerate(zip(levels[1:], fsys[1:])):
+        branches[lev] = (fs, zs, f"depth {d:g} mm" + (f", length {L:g} mm" if several else ""), "chipped")
 
     def chipped(b):
         return b not in ("d0", "p1")
@@ -998,7 +1004,8 @@ def _lanes(system, pm, P, X0, C, n: int, ref=None) -> list[np.ndarray]:
     return _lane_runs(bm, P, X0, C, n)
 
 
-def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[float], backlash=None, length_mm: float | None = None, threshold: float = 0.1,
+def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[float], backlash=None,
+                      length_mm: float | None = None, lengths_mm: Sequence[float] | None = None, threshold: float = 0.1,
                       indicators: Sequence[str] | None = None, overrides: Sequence[str] = (),
                       sensor_kw: Mapping[str, Any] | None = None, workers: int | None = None,
                       cold_start: bool = False, show_progress: bool = False) -> DetectabilityMap:
@@ -1022,6 +1029,10 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
         sweeps ``b`` at the one ``omega`` (a severity x b map).
     length_mm : float, optional
         Chip length (mm) along the face width (default the fault model's).
+    lengths_mm : sequence of float, optional
+        Chip lengths (mm) of the severity axis instead of one length: the
+        severities are every depth with every length (depth-major; the table's
+        ``depth_mm`` and ``length_mm`` name each).  Not with ``length_mm``.
     threshold : float
         Relative indicator change that counts as a detection, > 0.
     indicators : sequence of str, optional
@@ -1031,8 +1042,8 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
     sensor_kw : mapping, optional
         Keywords of :func:`sensor_signal` (sensor, window, gains, structure).
     workers : int, optional
-        Worker processes running the branches' pieces (``2 + len(depths_mm)``
-        branches) side by side; default every core.  1: serial, in this
+        Worker processes running the branches' pieces (``2 +`` the number of
+        severities) side by side; default every core.  1: serial, in this
         process (the same table).
     cold_start : bool
         Where a branch is lost, also seek its orbit from the static state
@@ -1047,8 +1058,9 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
     Raises
     ------
     InputError
-        Before any work: empty or invalid Omega or depths, unknown
-        indicators, a threshold <= 0, a fault model without a fault.
+        Before any work: empty or invalid Omega, depths or lengths (a length
+        longer than the face width too), unknown indicators, a threshold
+        <= 0, a fault model without a fault.
     """
     import pandas as pd
 
@@ -1105,9 +1117,19 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
     hsys = build_planetary(spec(model, ["fault.type=none"]))
     for v in om:                                            # validates every value before any work
         hsys.p({**p_fix, param: float(v)})
-    extra_len = [] if length_mm is None else [f"fault.length_mm={float(length_mm)}"]
-    levels = [0.0] + [float(d) for d in dep]                 # depth 0: the healthy tooth on the same motion
-    fsys = [build_planetary(spec(fsrc, [f"fault.depth_mm={d}"] + extra_len)) for d in levels]
+    if length_mm is not None and lengths_mm is not None:
+        raise InputError(f"length_mm = {length_mm!r} and lengths_mm = {lengths_mm!r}: give one chip length or a "
+                         "sequence of them, not both")
+    if lengths_mm is not None:
+        lens = np.asarray(lengths_mm, dtype=float).ravel() if np.ndim(lengths_mm) else np.array([np.nan])
+        if lens.size == 0 or not np.all(np.isfinite(lens)) or np.any(lens <= 0):
+            raise InputError(f"lengths_mm = {lengths_mm!r} (mm): must be a non-empty sequence of finite numbers > 0 "
+                             "(at most the face width)")
+    else:
+        lens = np.array([float(fspec0.get("fault.length")) * 1e3 if length_mm is None else float(length_mm)])
+    # the severities (depth, length), depth-major; depth 0 first: the healthy tooth on the same motion
+    levels = [(0.0, float(lens[0]))] + [(float(d), float(L)) for d in dep for L in lens]
+    fsys = [build_planetary(spec(fsrc, [f"fault.depth_mm={d}", f"fault.length_mm={L}"])) for d, L in levels]
 
     t0 = time.perf_counter()
 
@@ -1128,12 +1150,12 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
     same = [None] + same
 
     rows, pts = [], []
-    for d, fs, run, vs in zip(levels[1:], fsys[1:], runs[1:], same[1:]):
+    for (d, L), fs, run, vs in zip(levels[1:], fsys[1:], runs[1:], same[1:]):
         for w, b1, h, f, v in zip(om, base, ref, run, vs):
             pv = fs.p({**p_fix, param: float(w)})
             wo, wb = float(pv[fs.param_index("omega")]), float(pv[fs.param_index("backlash")])
             sp = operating_speeds(fs, wo)
-            pt = {"depth_mm": d, "omega": wo, "backlash": wb, "mesh_hz": float(sp.mesh_hz), "carrier_rpm": float(sp.carrier_rpm),
+            pt = {"depth_mm": d, "length_mm": L, "omega": wo, "backlash": wb, "mesh_hz": float(sp.mesh_hz), "carrier_rpm": float(sp.carrier_rpm),
                   "fault_ok": f["ok"], "fault_how": f["how"], "fault_same_motion": v, "fault_stable": f["stable"],
                   "fault_max_multiplier": f["mu"],
                   "healthy_ok": h["ok"], "healthy_stable": h["stable"], "healthy_max_multiplier": h["mu"],
@@ -1145,13 +1167,14 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
                 hval, fval, bval = (r["values"].get(n, np.nan) for r in (h, f, b1))
                 ch = (fval - hval) / abs(hval) if np.isfinite(hval) and hval != 0 else np.nan
                 bch = (hval - bval) / abs(bval) if np.isfinite(bval) and bval != 0 else np.nan
-                rows.append({"depth_mm": d, "omega": wo, "backlash": wb, "mesh_hz": pt["mesh_hz"],
+                rows.append({"depth_mm": d, "length_mm": L, "omega": wo, "backlash": wb, "mesh_hz": pt["mesh_hz"],
                              "carrier_rpm": pt["carrier_rpm"], "indicator": n, "period1": bval, "healthy": hval,
                              "faulty": fval, "change": ch, "detected": bool(np.isfinite(ch) and abs(ch) >= threshold),
                              "bifurcation_change": bch,
                              "false_alarm": bool(np.isfinite(bch) and abs(bch) >= threshold),
                              "healthy_stable": h["stable"], "fault_stable": f["stable"], "fault_ok": f["ok"]})
     settings = {"param": param, "fixed": dict(p_fix), "length_mm": length_mm,
+                "lengths_mm": [float(L) for L in lens],
                 "threshold": float(threshold), "indicators": names, "cold_start": bool(cold_start),
                 "overrides": ov, "sensor": {k: (v.as_dict() if hasattr(v, "as_dict") else v) for k, v in skw.items()},
                 "healthy_model": hsys.meta.get("model_name"), "fault_model": fspec0.name}

@@ -132,7 +132,15 @@ def map_figure(m, *, model: str | None = None, fault: str = "chip"):
     pick = [n for n in ("fm4", "er", "na4", "m6a", "kurtosis", "fm0") if n in avail][:4] or avail[:4]
     pts = m.points
     om = np.sort(t[par].unique())
-    dep = np.sort(t["depth_mm"].unique())
+    # the severity rows: every depth, or every (depth, length) where the map has several chip lengths
+    several = "length_mm" in t and t["length_mm"].nunique() > 1
+    idx = ["depth_mm", "length_mm"] if several else "depth_mm"
+    sev = t[["depth_mm", "length_mm"] if several else ["depth_mm"]].drop_duplicates().sort_values(idx)
+    dep = [tuple(r) for r in sev.to_numpy()] if several else sev["depth_mm"].to_numpy()
+    labels = [f"{d:g} x {L:g}" for d, L in dep] if several else [f"{d:g}" for d in dep]
+
+    def grid(sub, col):
+        return sub.pivot(index=idx, columns=par, values=col).loc[dep, om].to_numpy()
     g = pts.drop_duplicates("omega").set_index("omega")
     w0 = float(g.index[0])
     hz_per_omega = float(g["mesh_hz"].iloc[0] / w0)
@@ -140,23 +148,23 @@ def map_figure(m, *, model: str | None = None, fault: str = "chip"):
     fig, axes = plt.subplots(len(pick), 1, figsize=(10, 2.3 * len(pick) + 2.4), sharex=True, squeeze=False)
     for ax, name in zip(axes[:, 0], pick):
         sub = t[t.indicator == name]
-        C = sub.pivot(index="depth_mm", columns=par, values="change").loc[dep, om].to_numpy()
-        D = sub.pivot(index="depth_mm", columns=par, values="detected").loc[dep, om].to_numpy().astype(bool)
+        C = grid(sub, "change")
+        D = grid(sub, "detected").astype(bool)
         F = sub.drop_duplicates(par).set_index(par).loc[om, "false_alarm"].to_numpy().astype(bool)
         with np.errstate(divide="ignore", invalid="ignore"):
             L = np.log10(np.abs(C))
-        y = np.arange(dep.size)
+        y = np.arange(len(dep))
         im = ax.pcolormesh(om, y, np.ma.masked_invalid(L), shading="nearest", cmap="viridis", vmin=-3, vmax=1)
         yy, xx = np.nonzero(D)
         dw = 0.5 * (np.diff(om).min() if om.size > 1 else 0.05)
         for w in om[F]:
             ax.axvspan(w - dw, w + dw, facecolor="none", edgecolor="C3", hatch="///", lw=0.0)
         ax.plot(om[xx], y[yy], "o", ms=3.5, mfc="none", mec="w")
-        U = ~sub.pivot(index="depth_mm", columns=par, values="healthy_stable").loc[dep, om].to_numpy().astype(bool)
+        U = ~grid(sub, "healthy_stable").astype(bool)
         uy, ux = np.nonzero(U & np.isfinite(C))
         ax.plot(om[ux], y[uy], "x", ms=4.0, color="C1", mew=1.0)
-        ax.set_yticks(y, [f"{d:g}" for d in dep])
-        ax.set_ylabel(f"{name}\nchip depth (mm)", fontsize=9)
+        ax.set_yticks(y, labels)
+        ax.set_ylabel(f"{name}\nchip depth" + (" x length" if several else "") + " (mm)", fontsize=9)
         cb = fig.colorbar(im, ax=ax, pad=0.01)
         cb.set_label("log10 |change|", fontsize=8)
     from matplotlib.lines import Line2D
