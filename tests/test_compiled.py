@@ -278,11 +278,14 @@ def test_batch_kernels_are_keyed_by_the_compilers_identity(faulty, monkeypatch):
     new = keys()
     assert all(a != b for a, b in zip(old, new))
 
+    asked = []
+
     def broken(cc):
+        asked.append(cc)
         raise CompileError("C compiler 'cc' does not run")
 
     monkeypatch.setattr(compiled, "_compiler_identity", broken)
-    assert batch._compiler() == "cc"
+    assert batch._compiler() == "cc" and batch._compiler() == "cc" and asked == ["cc"]   # asked once
 
 
 def test_the_flags_check_is_kept_in_the_cache_directory(tmp_path, monkeypatch):

@@ -61,6 +61,10 @@ def test_map(tmp_path, capsys):
     (["--lengths", "0", "--param", "omega", "--range", "0.4", "0.6", "3"], "--lengths = 0.0 (mm): must be > 0"),
     (["--lengths", "5", "--length", "5", "--param", "omega", "--range", "0.4", "0.6", "3"], "not both"),
     (["--lengths", "5"], "--lengths is a map's"),
+    (["--lengths", "-1", "--param", "omega", "--range", "0.4", "0.6", "3"], "--lengths = -1.0 (mm): must be > 0"),
+    (["--lengths", "10,10", "--param", "omega", "--range", "0.4", "0.6", "3"], "each value once"),
+    (["--depths", "1.5,1.5", "--param", "omega", "--range", "0.4", "0.6", "3"], "each value once"),
+    (["--depth", "1", "--param", "omega", "--range", "0.4", "0.6", "3"], "--depth is the single point's"),
 ])
 def test_bad_input(tmp_path, capsys, argv, match):
     out = tmp_path / "bad"

@@ -62,7 +62,10 @@ def test_design_outputs(dmap):
     ({"threshold": 0}, "threshold"), ({"indicators": ["fm5"]}, "indicators"), ({"backlash": -1.0}, "backlash"),
     ({"workers": 0}, "workers"), ({"lengths_mm": [0.0]}, "lengths_mm = .* \\(mm\\)"), ({"lengths_mm": []}, "lengths_mm"),
     ({"lengths_mm": 5.0}, "lengths_mm"), ({"lengths_mm": [5.0], "length_mm": 5.0}, "not both"),
-    ({"lengths_mm": [10.0, 30.0]}, "fault.length_mm = 30.0 \\(mm\\): longer than the face width")])
+    ({"lengths_mm": [10.0, 30.0]}, "fault.length_mm = 30.0 \\(mm\\): longer than the face width"),
+    ({"lengths_mm": [10.0, 10.0]}, "lengths_mm .* each value once"), ({"depths_mm": [1.5, 1.5]}, "depths_mm .* once"),
+    ({"lengths_mm": ["a"]}, "lengths_mm"), ({"depths_mm": ["x"]}, "depths_mm"), ({"length_mm": 0.0}, "length_mm"),
+    ({"length_mm": float("nan")}, "length_mm")])
 def test_bad_input(kw, match):
     args = {"omega": [0.5], "depths_mm": [1.0], **kw}
     with pytest.raises(InputError, match=match):
@@ -961,6 +964,8 @@ def test_shooting_quasi_setting_is_checked_and_recorded():
     ([1e-2, 3e-3, 2e-3, 9e-4], 1e-12, "undecided"),     # falling, but it has stopped moving 9e-4 away
     ([1e-2, 5e-3, 8e-3, 9e-4], 5e-3, "undecided"),      # fluctuating, one dip below 1e-3
     ([1e-3, 6e-4, 5e-4, 5e-4], 1e-12, "undecided"),     # settled within 1e-3: not "other"
+    ([1e-4, 8e-5, 6e-5, 5e-5], 1e-12, "undecided"),     # settled 5e-5 away: above the tolerance 1e-6
+    ([1e-4, 1e-5, 1e-6, 9e-7], 1e-12, "same"),          # within the tolerance
     ([9e-3] * 4, 1e-12, "other"),                       # settled on an orbit 9e-3 away
     ([1e-2 * 0.99995 ** j for j in range(20)], 5e-7, "undecided"),   # a return at mu = 0.99995: not "other"
     ([9e-3] * 4, 1e-3, "undecided"),                    # 9e-3 away but not settled (a transient, chaos)
@@ -1084,6 +1089,30 @@ def test_same_motion_compares_the_states_at_the_same_cycle(chipped_orbit):
         assert maps._same_motion(fs, [p, p], [late, late], [a, b]) == ["other", "other"]
 
 
+def test_same_motion_takes_the_healthy_orbits_other_phase_as_the_same_motion():
+    """At b = 2, Omega = 0.5626 the healthy gearbox's stable orbit is period 2 (its points shifted by one base
+    period are 0.047 from themselves, by two 3e-15): the copy shifted by one period is the same motion in its
+    other phase.  A start on that copy is "same" with the healthy gearbox's own period (1 base cycle: every
+    shift admissible, as the map passes it); compared at the same cycle only (the default period of the
+    depth-0 System, 18) it is "other"."""
+    from casgear.diagnosis import maps
+    from casgear.model import build_planetary
+    from casgear.orbits import find_orbit
+    from casgear.spec import load_model
+
+    h = build_planetary(load_model("paper-fault", ["fault.depth_mm=0"]))
+    p = h.p({"omega": 0.5626, "backlash": 2.0})
+    o = find_orbit(h, p, periods=18, estimate_accuracy=False)
+    assert o.ok and o.stable
+    a = maps._cell(h, o, "newton", True, float(abs(o.max_multiplier)), {})
+    pts = a["points"]
+    assert maps._distance(pts, np.roll(pts, -1, axis=0)).max() > 0.04 > 1e-12 > maps._distance(
+        pts, np.roll(pts, -2, axis=0)).max()
+    other_phase = dict(a, x0=pts[1])                 # the state one base period on, at the orbit's first cycle
+    assert maps._same_motion(h, [p], [a], [other_phase], period=1) == ["same"]
+    assert maps._same_motion(h, [p], [a], [other_phase]) == ["other"]
+
+
 def test_same_motion_runs_on_where_the_first_run_leaves_it_undecided(monkeypatch):
     """The 1.5 mm chipped orbit at Omega = 0.641, b = 2 (|mu| 0.23), as its own reference, and a start 10 %
     off it.  That start settles on another orbit, 0.12 away: after the first run (three orbit periods here)
@@ -1108,7 +1137,7 @@ def test_same_motion_runs_on_where_the_first_run_leaves_it_undecided(monkeypatch
         return real(D, r)
 
     monkeypatch.setattr(maps, "_verdict", spy)
-    monkeypatch.setattr(maps, "SAME_MOTION_PERIODS", 54)
+    monkeypatch.setattr(maps, "SAME_MOTION_PERIODS", 18)      # raised to three orbit periods (54)
     assert maps._same_motion(fs, [p, p], [a, a], [off, dict(a, x0=a["x0"] * 1.01)]) == ["other", "same"]
     (D1, r1), (D1b, r1b), (D2, r2) = seen
     assert real(D1, r1) == "undecided" and D1.size == 3 and real(D1b, r1b) == "same"

@@ -19,11 +19,11 @@ One operating point (``--omega``, ``--backlash``) writes into ``--out DIR``
     diagnose.json    summary and provenance
 
 A map (``--param omega|backlash --range START STOP N`` with ``--depths``, and ``--lengths`` for a
-chip-length axis too) writes
-``map.csv`` (one row per depth, Omega and indicator), ``points.csv`` (the
+chip-length axis too: every depth with every length) writes
+``map.csv`` (one row per depth, length, swept value and indicator), ``points.csv`` (the
 orbits, whether each chipped one is on the healthy motion, ``fault_same_motion``,
-and the design outputs), ``map.png`` (indicator change over chip depth
-and Omega, detections and false alarms) and ``diagnose.json``.
+and the design outputs), ``map.png`` (indicator change over the severity, a row per depth or
+per (depth, length), and the swept value; detections and false alarms) and ``diagnose.json``.
 """
 from __future__ import annotations
 
@@ -122,7 +122,7 @@ def _finite(opt, v, *, lo=None, lo_open=False, hi=None, unit="-"):
     return float(v)
 
 
-def _floats(opt, text, unit):
+def _floats(opt, text, unit, lo_open=False):
     try:
         vals = [float(t) for t in str(text).split(",") if t.strip()]
     except ValueError:
@@ -130,7 +130,9 @@ def _floats(opt, text, unit):
     if not vals:
         raise InputError(f"{opt} {text!r} ({unit}): give at least one value")
     for v in vals:
-        _finite(opt, v, lo=0.0, unit=unit)
+        _finite(opt, v, lo=0.0, lo_open=lo_open, unit=unit)
+    if len(set(vals)) != len(vals):
+        raise InputError(f"{opt} {text!r} ({unit}): give each value once")
     return vals
 
 
@@ -167,6 +169,8 @@ def run(args) -> int:
         raise InputError("--omega is the single operating point; a map sweeps it with --param omega --range ...")
     if args.param == "backlash" and args.backlash is not None:
         raise InputError("--backlash is the single operating point; a map sweeps it with --param backlash --range ...")
+    if args.param is not None and args.depth is not None:
+        raise InputError("--depth is the single point's chip depth; a map takes --depths MM,MM,...")
     rng = None
     if args.range is not None:
         try:
@@ -184,9 +188,7 @@ def run(args) -> int:
     if args.lengths is not None:
         if args.length is not None:
             raise InputError("--length and --lengths: give the one chip length or the map's lengths, not both")
-        lengths = _floats("--lengths", args.lengths, "mm")
-        for v in lengths:
-            _finite("--lengths", v, lo=0.0, lo_open=True, unit="mm")
+        lengths = _floats("--lengths", args.lengths, "mm", lo_open=True)
         if rng is None:
             raise InputError("--lengths is a map's severity axis: give --param and --range (one point: --length)")
     names = None

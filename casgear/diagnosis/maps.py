@@ -917,7 +917,7 @@ def _verdict(D, r: float) -> str:
     return "undecided"
 
 
-def _same_motion(system0, ps, healthy, faulty, ref=None) -> list[str]:
+def _same_motion(system0, ps, healthy, faulty, ref=None, period=None) -> list[str]:
     """Whether each chipped orbit is on the healthy motion it is compared with: the chip is removed
     (the depth-0 system ``system0``, the healthy gearbox) and the gearbox iterated from the chipped
     orbit's first state, every cell a lane of the batch kernel (:func:`_lanes`):
@@ -926,7 +926,12 @@ def _same_motion(system0, ps, healthy, faulty, ref=None) -> list[str]:
     ``healthy[i]`` / ``faulty[i]`` the records (:func:`_cell`) of the depth-0 and the chipped orbit
     there.  With ``D[j]`` the largest relative distance (:func:`_distance`) to the depth-0 orbit's
     state at the same cycle over orbit period ``j`` of the run (both runs together), the verdicts
-    (:func:`_verdict` has the rule):
+    (:func:`_verdict` has the rule; ``r`` is the largest distance of a state of the run's last orbit
+    period from the state one orbit period before).  ``period``: the healthy gearbox's own excitation
+    period in base cycles (default ``system0.period_cycles``; the map passes the healthy model's, 1
+    for the default gearbox): the depth-0 orbit shifted by a multiple of it is the same motion in
+    another phase (a period-2 orbit's two halves), so ``D`` is taken against every such shift and the
+    verdict against the one nearest at the end of the run.
 
     * ``"same"``: the healthy gearbox returns to the depth-0 orbit (to :data:`SAME_MOTION_TOL`, or
       falling towards it at the rate of a stable orbit's multipliers);
@@ -957,13 +962,26 @@ def _same_motion(system0, ps, healthy, faulty, ref=None) -> list[str]:
     pm = solver_for(system0, None)
 
     def peaks(i, rows, c):
-        """``D`` of the rows ``rows`` (the states after each base period from cycle ``c``)."""
+        """``D`` of the rows ``rows`` (the states after each base period from cycle ``c``) against every
+        admissible shift of the depth-0 orbit, ``(shifts, orbit periods)``."""
         pts, c0 = healthy[i]["points"], int(healthy[i]["cycle0"])
         k = pts.shape[0]
         cyc = c + 1 + np.arange(rows.shape[0])
-        d = _distance(rows, pts[(cyc - c0) % k])
-        return d[:d.size - d.size % k].reshape(-1, k).max(axis=1), k
+        shifts = np.arange(0, k, step) if step and k % step == 0 else np.zeros(1, dtype=int)
+        d = _distance(rows[None], pts[(cyc[None] - c0 - shifts[:, None]) % k])       # (shifts, rows)
+        m = d.shape[1] - d.shape[1] % k
+        return d[:, :m].reshape(shifts.size, -1, k).max(axis=2), k
 
+    def moved(rows, k):
+        """The run's own recurrence over its last orbit period: the largest :func:`_distance` of a state
+        there from the state one orbit period before."""
+        return float(_distance(rows[-k:], rows[-2 * k:-k]).max())
+
+    def judge(Dall, r):
+        """The verdict on the shift nearest at the end (the phase the run settles in)."""
+        return _verdict(Dall[int(np.argmin(Dall[:, -1]))], r) if np.all(np.isfinite(Dall[:, -1])) else "undecided"
+
+    step = int(system0.period_cycles if period is None else period)
     kmax = max(int(healthy[i]["points"].shape[0]) for i in todo)
     n = max(int(SAME_MOTION_PERIODS), 3 * kmax)                   # three orbit periods at least
     more = max(int(SAME_MOTION_MORE), 3 * kmax) if SAME_MOTION_MORE > 0 else 0
@@ -972,7 +990,7 @@ def _same_motion(system0, ps, healthy, faulty, ref=None) -> list[str]:
     again, D = [], {}
     for i, rows in zip(todo, runs):
         D[i], k = peaks(i, rows, int(faulty[i]["cycle0"]))
-        out[i] = _verdict(D[i], _recurrence(rows, k, n - 1))
+        out[i] = judge(D[i], moved(rows, k))
         if out[i] == "undecided" and more > 0 and np.all(np.isfinite(rows[-1])):
             again.append((i, rows[-1], int(faulty[i]["cycle0"]) + n))
     if again:
@@ -980,7 +998,7 @@ def _same_motion(system0, ps, healthy, faulty, ref=None) -> list[str]:
                       [c for _, _, c in again], more, ref)
         for (i, _, c), rows in zip(again, runs):
             Dm, k = peaks(i, rows, c)
-            out[i] = _verdict(np.concatenate([D[i], Dm]), _recurrence(rows, k, more - 1))
+            out[i] = judge(np.concatenate([D[i], Dm], axis=1), moved(rows, k))
     return out
 
 
@@ -1091,9 +1109,21 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
     else:
         raise InputError(f"backlash = {backlash!r}: give a sequence to sweep it, or omega values")
     om = sweep_vals
-    dep = np.asarray(depths_mm, dtype=float).ravel()
-    if dep.size == 0 or not np.all(np.isfinite(dep)) or np.any(dep < 0):
-        raise InputError(f"depths_mm = {depths_mm!r} (mm): must be a non-empty sequence of finite numbers >= 0")
+    def severities(name, v, lo_open):
+        """The distinct values of a severity axis (mm), or an InputError naming it."""
+        what = "> 0 (at most the face width)" if lo_open else ">= 0"
+        try:
+            a = np.asarray(v, dtype=float).ravel() if np.ndim(v) else np.array([np.nan])
+        except (TypeError, ValueError):
+            a = np.array([np.nan])
+        if a.size == 0 or not np.all(np.isfinite(a)) or np.any(a <= 0 if lo_open else a < 0):
+            raise InputError(f"{name} = {v!r} (mm): must be a non-empty sequence of finite numbers {what}")
+        if np.unique(a).size != a.size:
+            raise InputError(f"{name} = {v!r} (mm): give each value once (a repeated severity would be computed "
+                             "twice and its rows could not be told apart)")
+        return a
+
+    dep = severities("depths_mm", depths_mm, False)
     if not (isinstance(threshold, (int, float)) and np.isfinite(threshold) and threshold > 0):
         raise InputError(f"threshold = {threshold!r} (-): the relative indicator change must be a number > 0")
     names = list(INDICATORS) if indicators is None else list(indicators)
@@ -1121,12 +1151,14 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
         raise InputError(f"length_mm = {length_mm!r} and lengths_mm = {lengths_mm!r}: give one chip length or a "
                          "sequence of them, not both")
     if lengths_mm is not None:
-        lens = np.asarray(lengths_mm, dtype=float).ravel() if np.ndim(lengths_mm) else np.array([np.nan])
-        if lens.size == 0 or not np.all(np.isfinite(lens)) or np.any(lens <= 0):
-            raise InputError(f"lengths_mm = {lengths_mm!r} (mm): must be a non-empty sequence of finite numbers > 0 "
-                             "(at most the face width)")
+        lens = severities("lengths_mm", lengths_mm, True)
+    elif length_mm is not None:
+        if isinstance(length_mm, bool) or not isinstance(length_mm, (int, float, np.integer, np.floating)) \
+                or not (np.isfinite(length_mm) and length_mm > 0):
+            raise InputError(f"length_mm = {length_mm!r} (mm): must be a finite number > 0 (at most the face width)")
+        lens = np.array([float(length_mm)])
     else:
-        lens = np.array([float(fspec0.get("fault.length")) * 1e3 if length_mm is None else float(length_mm)])
+        lens = np.array([float(fspec0.get("fault.length")) * 1e3])
     # the severities (depth, length), depth-major; depth 0 first: the healthy tooth on the same motion
     levels = [(0.0, float(lens[0]))] + [(float(d), float(L)) for d in dep for L in lens]
     fsys = [build_planetary(spec(fsrc, [f"fault.depth_mm={d}", f"fault.length_mm={L}"])) for d, L in levels]
@@ -1139,7 +1171,8 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
     ps0 = [fsys[0].p({**p_fix, param: float(w)}) for w in om]
     first = next((i for i, h in enumerate(ref) if h["ok"]), None)
     at = None if first is None else (ps0[first], ref[first]["x0"])
-    verdicts = _same_motion(fsys[0], ps0 * len(runs), ref * len(runs), [f for run in runs for f in run], at)
+    verdicts = _same_motion(fsys[0], ps0 * len(runs), ref * len(runs), [f for run in runs for f in run], at,
+                            period=int(hsys.period_cycles))
     same = [verdicts[j * n:(j + 1) * n] for j, n in enumerate([len(om)] * len(runs))]
     for run, vs in zip(runs, same):
         for i, v in enumerate(vs):

@@ -67,6 +67,7 @@ import os
 import shlex
 import subprocess
 from collections.abc import Mapping
+from functools import lru_cache
 from pathlib import Path
 
 import casadi as ca
@@ -449,13 +450,18 @@ def _cpu() -> str:
 
 def _compiler() -> str:
     """The C compiler as the cache keys name it: its resolved path and the first line of its ``--version``
-    (:func:`casgear.solve.compiled._compiler_identity`, once per process), so that an upgraded compiler
-    builds its own kernels; the command itself where it does not run (the build then says why)."""
+    (:func:`casgear.solve.compiled._compiler_identity`), so that an upgraded compiler builds its own
+    kernels; the command itself where it does not run (the build then says why).  Once per process and
+    command, a failure too (a compiler that hangs is not asked again for every key)."""
     from casgear.solve import compiled
 
-    cc = compiled.compiler_command()
+    return _compiler_of(compiled.compiler_command(), compiled._compiler_identity)
+
+
+@lru_cache(maxsize=8)
+def _compiler_of(cc: str, identity) -> str:
     try:
-        return compiled._compiler_identity(cc)
+        return identity(cc)
     except CompileError:
         return cc
 
