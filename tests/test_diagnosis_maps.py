@@ -93,6 +93,25 @@ def test_chip_length_axis(dmap):
     det = m.detected("er")
     assert list(det.index) == [(1.5, 5.0), (1.5, 10.0), (1.5, 20.0)]
     assert m.points.fault_same_motion.eq("same").all() and m.settings["lengths_mm"] == [5.0, 10.0, 20.0]
+    # the figure: a row per (depth, length), each drawing log10 |change| of its own rows of the table
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from casgear.plots.diagnosis import map_figure
+
+    fig = map_figure(m)
+    try:
+        panels = [ax for ax in fig.axes if ax.collections and ax.get_ylabel().endswith("(mm)")]
+        assert [ax.get_ylabel().split("\n")[0] for ax in panels] == ["fm4", "er"]     # the figure's own choice
+        for ax, name in zip(panels, ["fm4", "er"]):
+            assert [tk.get_text() for tk in ax.get_yticklabels()] == ["1.5 x 5", "1.5 x 10", "1.5 x 20"]
+            drawn = np.asarray(ax.collections[0].get_array()).reshape(3, 2)
+            want = np.log10(np.abs(t[t.indicator == name].sort_values(["length_mm", "omega"]).change.to_numpy()))
+            assert np.allclose(drawn, want.reshape(3, 2), rtol=0, atol=1e-12)
+    finally:
+        plt.close(fig)
 
 
 def test_backlash_map():
