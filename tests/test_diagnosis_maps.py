@@ -1048,18 +1048,21 @@ def test_same_motion_tells_a_jump_to_the_coexisting_healthy_motion():
 def test_a_chipped_cell_on_another_motion_is_dropped(dmap, monkeypatch):
     """Where the check says "other", the map drops that chipped cell (no faulty values, nothing detected,
     ``fault_how = "other motion"``) and keeps the rest; every cell of the default map is "same" (the chip
-    added to the healthy period-1 orbit at Omega = 0.45, 0.5).  The verdict marked is the third of the
-    check's list (depth-major: 1.5 mm at 0.45), which an interleaved split would give to another cell."""
+    added to the healthy period-1 orbit at Omega = 0.45, 0.5).  The verdict marked is the first of the
+    check's second call (one call per chipped task: 1.5 mm at 0.45): it must land on that cell only."""
     from casgear.diagnosis import maps
 
     assert (dmap.points.fault_same_motion == "same").all()
     real = maps._same_motion
 
-    def third_other(*a, **k):                  # the verdicts of depth 0.0 at 0.45, 0.5, then of 1.5 mm
-        out = real(*a, **k)
-        return out[:2] + ["other"] + out[3:]
+    calls = []
 
-    monkeypatch.setattr(maps, "_same_motion", third_other)
+    def second_call_first_other(*a, **k):      # one call per chipped task: depth 0.0 (0.45, 0.5), then 1.5 mm
+        out = real(*a, **k)
+        calls.append(len(out))
+        return ["other"] + out[1:] if len(calls) == 2 else out
+
+    monkeypatch.setattr(maps, "_same_motion", second_call_first_other)
     m = detectability_map("paper-health", "paper-fault", omega=[0.45, 0.5], depths_mm=[0.0, 1.5], backlash=2.0,
                           indicators=["fm4", "er", "rms"], workers=1)
     pts, t = m.points, m.table
@@ -1068,7 +1071,7 @@ def test_a_chipped_cell_on_another_motion_is_dropped(dmap, monkeypatch):
     assert not pts[gone].fault_ok.any() and (pts[~gone].fault_same_motion == "same").all()
     rows = (t.depth_mm == 1.5) & (t.omega == 0.45)
     assert t[rows].faulty.isna().all() and not t[rows].detected.any()
-    assert t[~rows].equals(dmap.table[~rows])
+    assert t[~rows].equals(dmap.table[~rows]) and calls == [2, 2]
 
 
 @pytest.fixture(scope="module")

@@ -90,8 +90,9 @@ two continued branches are cut into pieces of :data:`PIECE_VALUES` values
 continued from the carried state (the same records as one run); the chipped
 depths' tasks take the values of :data:`CHIPPED_PIECES` depth-0 pieces once
 those are done; on the sweeps' worker processes one task per idle worker
-(:func:`_run_map`; the same table as one process); the same-motion check then
-runs here, on every chipped orbit at once.  Cost
+(:func:`_run_map`; the same table as one process); the same-motion check runs
+in the calling process, task by task as the chipped tasks finish (while the
+workers go on).  Cost
 (benchmarks/diagnosis_map.py, docs/benchmarks.md): 100 Omega x 5 depths in
 about 2.0-2.4 times the CPU and the wall time of one brute-force 100-point sweep of
 the fault model on every core (the sweep on the batch kernel, 8 lanes per
@@ -482,8 +483,10 @@ def _piece_task(system, periods: int, om, runs, p_fix, skw, label: str, show_pro
 
 
 def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, cold_start: bool, param: str):
-    """The map's branches: ``(period-1 records, depth-0 records, [records of each chipped depth])``;
-    ``levels[i] = (depth, length)`` (mm) of ``fsys[i]``, the first the depth-0 System.
+    """The map's branches: ``(period-1 records, depth-0 records, [records of each chipped depth],
+    [same-motion verdicts of each chipped depth])``; ``levels[i] = (depth, length)`` (mm) of ``fsys[i]``,
+    the first the depth-0 System.  Every chipped task's cells are checked (:func:`_same_motion`) here as
+    the task finishes (with a pool, while the workers go on), and a cell on another motion is dropped.
 
     The healthy period-1 branch and the depth-0 branch (the healthy gearbox on the fault period)
     are cut into pieces of :data:`PIECE_VALUES` values, each continued from the state the piece
@@ -553,9 +556,29 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
             if result is not None:
                 for i, r in zip(runs[1], result[0]):
                     recs[b][a0 + i] = r
+                pending.append((b, a0, a1))                # its same-motion check (check_pending)
         else:
             recs[b][a0:a1], states[b][j] = result
         done[b].add(j)
+
+    # the same-motion check of the chipped cells (_same_motion), here, task by task as they finish (with a
+    # pool: while the workers compute; the lanes are padded, so the verdicts are those of one call over all)
+    ps0 = [fsys[0].p({**p_fix, param: float(w)}) for w in om]
+    same = {b: [""] * n for b in branches if chipped(b)}
+    pending: list = []
+
+    def check_pending():
+        while pending:
+            b, a0, a1 = pending.pop(0)
+            first = next(i for i in range(n) if recs["d0"][i] is not None and recs["d0"][i]["ok"])
+            at = (ps0[first], recs["d0"][first]["x0"])     # the map's one kernel check point, as the tasks'
+            v = _same_motion(fsys[0], ps0[a0:a1], recs["d0"][a0:a1], recs[b][a0:a1], at,
+                             period=int(hsys.period_cycles))
+            same[b][a0:a1] = v
+            for i, vi in enumerate(v):
+                if vi == "other":          # another motion than the healthy one it would be compared with
+                    recs[b][a0 + i] = {"ok": False, "stable": False, "mu": float("nan"), "how": "other motion",
+                                       "values": {}, "design": {}}
 
     def args(b, j, runs):
         sys_, k, lab, _ = branches[b]
@@ -563,7 +586,9 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
         return sys_, (k, om[a0:a1], runs, p_fix, skw, lab, show_progress, cold_start, param)
 
     def result():
-        return recs["p1"], recs["d0"], [recs[lev] for lev in range(len(levels) - 1)]
+        check_pending()
+        lev = range(len(levels) - 1)
+        return recs["p1"], recs["d0"], [recs[i] for i in lev], [same[i] for i in lev]
 
     order = ["d0"] + list(range(len(levels) - 1)) + ["p1"]
     nxt = {b: 0 for b in branches}                        # each branch's first task not started
@@ -580,6 +605,7 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
                     else:
                         sys_, a = args(b, j, runs)
                         finish(b, j, runs, _piece_task(sys_, *a))
+                        check_pending()
         return result()
 
     if nw == 1:
@@ -688,6 +714,7 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
                 if t.worker is not None:
                     home[b] = t.worker
             start_tasks()
+            check_pending()                                   # while the workers compute
         if any(len(done[b]) < tasks[b] for b in branches):       # cannot happen: a task is always ready
             raise RuntimeError("detectability_map: tasks left unscheduled (a bug in _run_map)")
         return result()
@@ -1166,19 +1193,7 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
     t0 = time.perf_counter()
 
     nw = _workers(workers, len(levels) + 1)
-    base, ref, runs = _run_map(hsys, fsys, levels, nw, om, p_fix, skw, show_progress, cold_start, param)
-    # the same-motion check of every chipped orbit at once (one set of lanes of the healthy gearbox)
-    ps0 = [fsys[0].p({**p_fix, param: float(w)}) for w in om]
-    first = next((i for i, h in enumerate(ref) if h["ok"]), None)
-    at = None if first is None else (ps0[first], ref[first]["x0"])
-    verdicts = _same_motion(fsys[0], ps0 * len(runs), ref * len(runs), [f for run in runs for f in run], at,
-                            period=int(hsys.period_cycles))
-    same = [verdicts[j * n:(j + 1) * n] for j, n in enumerate([len(om)] * len(runs))]
-    for run, vs in zip(runs, same):
-        for i, v in enumerate(vs):
-            if v == "other":                  # another motion than the healthy one it would be compared with
-                run[i] = {"ok": False, "stable": False, "mu": float("nan"), "how": "other motion", "values": {},
-                          "design": {}}
+    base, ref, runs, same = _run_map(hsys, fsys, levels, nw, om, p_fix, skw, show_progress, cold_start, param)
     runs = [ref] + runs
     same = [None] + same
 
