@@ -1181,3 +1181,57 @@ def test_a_cold_start_onto_another_motion_is_dropped_by_the_map():
     assert pts.fault_same_motion.tolist() == ["same"] * 10 + ["other"]
     assert pts.fault_how.iloc[-1] == "other motion" and not pts.fault_ok.iloc[-1]
     assert np.isnan(m.table.faulty.iloc[-1]) and m.table.faulty.iloc[:-1].notna().all()
+
+
+def test_same_motion_runs_on_for_a_slow_return(monkeypatch):
+    """A slow return runs on for the periods its rate predicts.  The healthy orbit at Omega = 0.6414, b = 2 has
+    the multiplier -0.80 per orbit period; a start 1e-3 off it along that multiplier's eigenvector falls at
+    0.80 per orbit period (measured 2.67e-4, 2.12e-4, 1.72e-4, ...).  With first and second runs of three orbit
+    periods each it is undecided (8.8e-5 after six, not a tenth of the first); the third run takes the
+    ceil(log(2.67e-5 / 8.8e-5) / log 0.80) + 1 = 7 orbit periods predicted and decides "same" (1.9e-5).
+    Without the budget for it (SAME_MOTION_LONG) the verdict stays "undecided"."""
+    from casgear.diagnosis import maps
+    from casgear.model import build_planetary
+    from casgear.orbits import find_orbit
+    from casgear.spec import load_model
+
+    h = build_planetary(load_model("paper-fault", ["fault.depth_mm=0"]))
+    p = h.p({"omega": 0.6414, "backlash": 2.0})
+    o = find_orbit(h, p, periods=18, estimate_accuracy=False)
+    assert o.ok and o.stable and 0.75 < abs(o.max_multiplier) < 0.85
+    w, V = np.linalg.eig(o.monodromy)
+    j = int(np.argmax(np.abs(w)))
+    assert abs(w[j].imag) < 1e-12
+    v = np.real(V[:, j]) / np.max(np.abs(V[:, j]))
+    a = maps._cell(h, o, "newton", True, float(abs(o.max_multiplier)), {})
+    start = dict(a, x0=a["x0"] + 1e-3 * v)
+    seen = []
+    real = maps._verdict
+
+    def spy(D, r):
+        seen.append((len(D), real(D, r)))
+        return real(D, r)
+
+    monkeypatch.setattr(maps, "_verdict", spy)
+    monkeypatch.setattr(maps, "SAME_MOTION_PERIODS", 54)
+    monkeypatch.setattr(maps, "SAME_MOTION_MORE", 54)
+    assert maps._same_motion(h, [p], [a], [start], period=1) == ["same"]
+    assert seen == [(3, "undecided"), (6, "undecided"), (13, "same")]
+    seen.clear()
+    monkeypatch.setattr(maps, "SAME_MOTION_LONG", 108)
+    assert maps._same_motion(h, [p], [a], [start], period=1) == ["undecided"]
+    assert seen == [(3, "undecided"), (6, "undecided")]
+
+
+def test_slow_return_prediction_closed_form():
+    """_slow_return on geometric series: the orbit periods to a tenth of the first D at the last rate, plus
+    one; none where the series does not fall by a rate below 0.99 over its last three periods."""
+    from casgear.diagnosis.maps import _slow_return
+
+    D = np.array([1e-4 * 0.9 ** j for j in range(6)])
+    assert _slow_return(D) == math.ceil(math.log(1e-5 / D[-1]) / math.log(0.9)) + 1 == 18
+    assert _slow_return(np.array([1e-4, 1e-4, 1e-4])) == 0                  # not falling
+    assert _slow_return(np.array([1e-4, 0.995e-4, 0.99e-4])) == 0           # falling too slowly
+    assert _slow_return(np.array([1e-4, 5e-5, 2e-5, 3e-5])) == 0            # not falling over the last three
+    assert _slow_return(np.array([2e-3 * 0.5 ** j for j in range(3)])) == math.ceil(math.log(0.4) / math.log(0.5)) + 1
+    assert _slow_return(np.array([1e-2, 5e-3, 9e-4])) == 1               # at its goal already: one period more

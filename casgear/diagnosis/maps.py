@@ -39,7 +39,8 @@ lane of the batch kernel); where it settles on another orbit ("other": the
 chip moved the motion to another attractor, e.g. within the probe's four
 orbit periods) the cell is dropped (``fault_how = "other motion"``); "same"
 where it returns to the depth-0 orbit, "undecided" where neither happens
-within 20 orbit periods, "n/a" where the depth-0 orbit is unstable (a test
+within 20 orbit periods (a slow return: within the periods its rate predicts),
+"n/a" where the depth-0 orbit is unstable (a test
 that the chipped orbit lies in the healthy orbit's basin: necessary for the
 same motion, not a proof; a continuation in chip depth would be one).
 The severities are the chip depths, at the fault model's chip length or at each
@@ -911,6 +912,8 @@ def _chipped(system, periods: int, om, guide, p_fix, skw, label: str, show_progr
 SAME_MOTION_PERIODS = 72
 SAME_MOTION_MORE = 288
 SAME_MOTION_TOL = 1e-6
+#: A slow return (:func:`_slow_return`) runs on to at most this many base periods in all (80 orbit periods).
+SAME_MOTION_LONG = 1440
 
 
 def _distance(x, a) -> np.ndarray:
@@ -949,7 +952,8 @@ def _same_motion(system0, ps, healthy, faulty, ref=None, period=None) -> list[st
     (the depth-0 system ``system0``, the healthy gearbox) and the gearbox iterated from the chipped
     orbit's first state, every cell a lane of the batch kernel (:func:`_lanes`):
     :data:`SAME_MOTION_PERIODS` base periods, and :data:`SAME_MOTION_MORE` more where that leaves
-    the verdict undecided (each at least three orbit periods).  ``ps[i]`` the parameters,
+    the verdict undecided (each at least three orbit periods), then, for a slow return
+    (:func:`_slow_return`), the orbit periods its rate predicts (to :data:`SAME_MOTION_LONG` in all).  ``ps[i]`` the parameters,
     ``healthy[i]`` / ``faulty[i]`` the records (:func:`_cell`) of the depth-0 and the chipped orbit
     there.  With ``D[j]`` the largest relative distance (:func:`_distance`) to the depth-0 orbit's
     state at the same cycle over orbit period ``j`` of the run (both runs together), the verdicts
@@ -1020,13 +1024,42 @@ def _same_motion(system0, ps, healthy, faulty, ref=None, period=None) -> list[st
         out[i] = judge(D[i], moved(rows, k))
         if out[i] == "undecided" and more > 0 and np.all(np.isfinite(rows[-1])):
             again.append((i, rows[-1], int(faulty[i]["cycle0"]) + n))
+    slow = []
     if again:
         runs = _lanes(system0, pm, [ps[i] for i, _, _ in again], [x for _, x, _ in again],
                       [c for _, _, c in again], more, ref)
         for (i, _, c), rows in zip(again, runs):
             Dm, k = peaks(i, rows, c)
-            out[i] = judge(np.concatenate([D[i], Dm], axis=1), moved(rows, k))
+            D[i] = np.concatenate([D[i], Dm], axis=1)
+            out[i] = judge(D[i], moved(rows, k))
+            need = _slow_return(D[i][int(np.argmin(D[i][:, -1]))])
+            if out[i] == "undecided" and need and np.all(np.isfinite(rows[-1])):
+                slow.append((i, rows[-1], c + more, need * k))
+    if slow:
+        # a slow return (falling geometrically, not yet to a tenth): on for the periods its rate predicts
+        # (at most SAME_MOTION_LONG base periods in all), then judged on all three runs
+        last = min(max(m for *_, m in slow), max(0, int(SAME_MOTION_LONG) - n - more))
+        if last >= 3 * kmax:
+            last -= last % kmax
+            runs = _lanes(system0, pm, [ps[i] for i, *_ in slow], [x for _, x, _, _ in slow],
+                          [c for _, _, c, _ in slow], last, ref)
+            for (i, _, c, _), rows in zip(slow, runs):
+                Dm, k = peaks(i, rows, c)
+                out[i] = judge(np.concatenate([D[i], Dm], axis=1), moved(rows, k))
     return out
+
+
+def _slow_return(D) -> int:
+    """The orbit periods more that a run falling geometrically over its last three orbit periods (``D``
+    as in :func:`_verdict`, each ratio below 0.99) needs, at its last rate, to reach a tenth of its first
+    ``D`` (and 1e-3); 0 where it does not fall so."""
+    if D.size < 3 or not np.all(np.isfinite(D[-3:])) or not (D[-3] > D[-2] > D[-1] > 0):
+        return 0
+    rate = float(D[-1] / D[-2])
+    if not (D[-2] / D[-3] < 0.99 and rate < 0.99):
+        return 0
+    goal = min(0.1 * float(D[0]), 1e-3)
+    return max(1, math.ceil(math.log(goal / float(D[-1])) / math.log(rate)) + 1) if D[-1] > goal else 1
 
 
 def _lanes(system, pm, P, X0, C, n: int, ref=None) -> list[np.ndarray]:
