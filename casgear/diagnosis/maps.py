@@ -907,8 +907,8 @@ def _chipped(system, periods: int, om, guide, p_fix, skw, label: str, show_progr
 
 #: The same-motion check (:func:`_same_motion`): base periods the healthy gearbox is iterated from
 #: every chipped orbit (the chip removed; four orbit periods of the 18-period fault model, one
-#: compiled block), the further base periods for the cells that run leaves undecided (a slow return:
-#: 16 orbit periods more), and the relative distance to the healthy orbit below which it has returned.
+#: compiled block), the further base periods for the cells that run leaves undecided (16 orbit periods
+#: more), and the relative distance to the healthy orbit below which it has returned.
 SAME_MOTION_PERIODS = 72
 SAME_MOTION_MORE = 288
 SAME_MOTION_TOL = 1e-6
@@ -953,8 +953,8 @@ def _same_motion(system0, ps, healthy, faulty, ref=None, period=None) -> list[st
     orbit's first state, every cell a lane of the batch kernel (:func:`_lanes`):
     :data:`SAME_MOTION_PERIODS` base periods, and :data:`SAME_MOTION_MORE` more where that leaves
     the verdict undecided (each at least three orbit periods), then, for a slow return
-    (:func:`_slow_return`), the orbit periods its rate predicts (to :data:`SAME_MOTION_LONG` in all).  ``ps[i]`` the parameters,
-    ``healthy[i]`` / ``faulty[i]`` the records (:func:`_cell`) of the depth-0 and the chipped orbit
+    (:func:`_slow_return`), the orbit periods its rate predicts (to :data:`SAME_MOTION_LONG` in all).
+    ``ps[i]`` the parameters, ``healthy[i]`` / ``faulty[i]`` the records (:func:`_cell`) of the depth-0 and the chipped orbit
     there.  With ``D[j]`` the largest relative distance (:func:`_distance`) to the depth-0 orbit's
     state at the same cycle over orbit period ``j`` of the run (both runs together), the verdicts
     (:func:`_verdict` has the rule; ``r`` is the largest distance of a state of the run's last orbit
@@ -1038,8 +1038,8 @@ def _same_motion(system0, ps, healthy, faulty, ref=None, period=None) -> list[st
     if slow:
         # a slow return (falling geometrically, not yet to a tenth): on for the periods its rate predicts
         # (at most SAME_MOTION_LONG base periods in all), then judged on all three runs
-        last = min(max(m for *_, m in slow), max(0, int(SAME_MOTION_LONG) - n - more))
-        if last >= 3 * kmax:
+        last = min(max(3 * kmax, max(m for *_, m in slow)), max(0, int(SAME_MOTION_LONG) - n - more))
+        if last >= 3 * kmax:                             # three orbit periods at least, as the others
             last -= last % kmax
             runs = _lanes(system0, pm, [ps[i] for i, *_ in slow], [x for _, x, _, _ in slow],
                           [c for _, _, c, _ in slow], last, ref)
