@@ -954,9 +954,10 @@ def _same_motion(system0, ps, healthy, faulty, ref=None, period=None) -> list[st
     :data:`SAME_MOTION_PERIODS` base periods, and :data:`SAME_MOTION_MORE` more where that leaves
     the verdict undecided (each at least three orbit periods), then, for a slow return
     (:func:`_slow_return`), the orbit periods its rate predicts (to :data:`SAME_MOTION_LONG` in all).
-    ``ps[i]`` the parameters, ``healthy[i]`` / ``faulty[i]`` the records (:func:`_cell`) of the depth-0 and the chipped orbit
-    there.  With ``D[j]`` the largest relative distance (:func:`_distance`) to the depth-0 orbit's
-    state at the same cycle over orbit period ``j`` of the run (both runs together), the verdicts
+    ``ps[i]`` the parameters, ``healthy[i]`` / ``faulty[i]`` the records (:func:`_cell`) of the
+    depth-0 and the chipped orbit there.  With ``D[j]`` the largest relative distance
+    (:func:`_distance`) to the depth-0 orbit's state at the same cycle over orbit period ``j`` of the
+    run (all runs together), the verdicts
     (:func:`_verdict` has the rule; ``r`` is the largest distance of a state of the run's last orbit
     period from the state one orbit period before).  ``period``: the healthy gearbox's own excitation
     period in base cycles (default ``system0.period_cycles``; the map passes the healthy model's, 1
