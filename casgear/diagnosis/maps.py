@@ -191,8 +191,15 @@ class DetectabilityMap:
         t = self.table[self.table["indicator"] == indicator]
         if t.empty:
             raise InputError(f"indicator = {indicator!r}: not in this map ({', '.join(self.table['indicator'].unique())})")
-        rows = ["depth_mm", "length_mm"] if t["length_mm"].nunique() > 1 else "depth_mm"
-        return t.pivot(index=rows, columns=self.settings.get("param", "omega"), values="detected")
+        rows = self.severity_columns()
+        return t.pivot(index=rows if len(rows) > 1 else rows[0], columns=self.settings.get("param", "omega"),
+                       values="detected")
+
+    def severity_columns(self) -> list[str]:
+        """The columns that name a severity: ``["depth_mm"]``, or ``["depth_mm", "length_mm"]`` where the
+        map has several chip lengths."""
+        several = "length_mm" in self.table and self.table["length_mm"].nunique() > 1
+        return ["depth_mm", "length_mm"] if several else ["depth_mm"]
 
 
 def _workers(workers, jobs: int) -> int:
@@ -258,10 +265,15 @@ def _blocks(pm, n: int, k: int) -> int:
     return n + (-n) % k
 
 
+def _distance(x, a) -> np.ndarray:
+    """``max|x - a| / (1 + max|a|)`` row by row (the recurrence's measure)."""
+    return np.max(np.abs(x - a), axis=-1) / (1 + np.max(np.abs(a), axis=-1))
+
+
 def _recurrence(samples, periods: int, at: int) -> float:
-    """``max|x_{at} - x_{at - k}| / (1 + max|x_{at}|)`` of Poincare samples (one per base period)."""
-    a, b = samples[at - periods], samples[at]
-    return float(np.max(np.abs(b - a)) / (1 + np.max(np.abs(b))))
+    """``max|x_{at} - x_{at - k}| / (1 + max|x_{at}|)`` of Poincare samples (one per base period): the
+    :func:`_distance` of the earlier state from the later."""
+    return float(_distance(samples[at - periods], samples[at]))
 
 
 def _converging(rs, tol: float, k: int, left: int) -> bool:
@@ -537,11 +549,14 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
         idx = [i for i in range(a1 - a0) if recs["d0"][a0 + i]["ok"]]
         if not idx:
             return None
-        # every chipped task checks its kernel at the map's first depth-0 orbit (done before any task that
-        # has an orbit of its own: the depth-0 pieces finish in order)
-        first = next(i for i in range(n) if recs["d0"][i] is not None and recs["d0"][i]["ok"])
+        first = first_orbit()
         ref = (float(om[first]), recs["d0"][first]["x0"])
         return ("chipped", idx, [(recs["d0"][a0 + i]["x0"], recs["d0"][a0 + i]["cycle0"]) for i in idx], ref)
+
+    def first_orbit() -> int:
+        """The map's first depth-0 orbit: where every chipped task and the same-motion check test the batch
+        kernel (known before any task with an orbit of its own: the depth-0 pieces finish in order)."""
+        return next(i for i in range(n) if recs["d0"][i] is not None and recs["d0"][i]["ok"])
 
     def ready(b, j):
         if j in done[b]:
@@ -571,7 +586,7 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
     def check_pending():
         while pending:
             b, a0, a1 = pending.pop(0)
-            first = next(i for i in range(n) if recs["d0"][i] is not None and recs["d0"][i]["ok"])
+            first = first_orbit()
             at = (ps0[first], recs["d0"][first]["x0"])     # the map's one kernel check point, as the tasks'
             v = _same_motion(fsys[0], ps0[a0:a1], recs["d0"][a0:a1], recs[b][a0:a1], at,
                              period=int(hsys.period_cycles))
@@ -841,20 +856,8 @@ def _cell(system, src, how: str, stable: bool, mu: float, skw) -> dict:
         sig = sensor_signal(system, src, **skw)
         rec["values"], rec["design"] = indicator_values(sig), design_outputs(sig)
         rec["x0"], rec["cycle0"] = np.asarray(src.x0, dtype=float).copy(), int(src.cycle0)
-        rec["points"] = _poincare_points(src)
+        rec["points"] = np.asarray(src.points, dtype=float).copy()   # one state per base period
     return rec
-
-
-def _poincare_points(src) -> np.ndarray:
-    """The states of an orbit at the start of each of its base periods, ``(k, nx)``, row ``j`` at
-    cycle ``cycle0 + j``: a :class:`PeriodicRecord`'s dense rows at whole periods (the RK4 steps of a
-    period are the same number in every period), a :class:`~casgear.orbits.PeriodicOrbit`'s own
-    ``points``."""
-    if isinstance(src, PeriodicRecord):
-        k = int(src.periods)
-        S = (np.asarray(src.X).shape[0] - 1) // k
-        return np.asarray(src.X, dtype=float)[0:k * S:S].copy()
-    return np.asarray(src.points, dtype=float).copy()
 
 
 def _chipped(system, periods: int, om, guide, p_fix, skw, label: str, show_progress: bool, cold_start: bool = False,
@@ -914,11 +917,6 @@ SAME_MOTION_MORE = 288
 SAME_MOTION_TOL = 1e-6
 #: A slow return (:func:`_slow_return`) runs on to at most this many base periods in all (80 orbit periods).
 SAME_MOTION_LONG = 1440
-
-
-def _distance(x, a) -> np.ndarray:
-    """``max|x - a| / (1 + max|a|)`` row by row (the recurrence's measure)."""
-    return np.max(np.abs(x - a), axis=-1) / (1 + np.max(np.abs(a), axis=-1))
 
 
 def _verdict(D, r: float) -> str:
@@ -1017,36 +1015,33 @@ def _same_motion(system0, ps, healthy, faulty, ref=None, period=None) -> list[st
     kmax = max(int(healthy[i]["points"].shape[0]) for i in todo)
     n = max(int(SAME_MOTION_PERIODS), 3 * kmax)                   # three orbit periods at least
     more = max(int(SAME_MOTION_MORE), 3 * kmax) if SAME_MOTION_MORE > 0 else 0
-    runs = _lanes(system0, pm, [ps[i] for i in todo], [faulty[i]["x0"] for i in todo],
-                  [faulty[i]["cycle0"] for i in todo], n, ref)
-    again, D = [], {}
-    for i, rows in zip(todo, runs):
-        D[i], k = peaks(i, rows, int(faulty[i]["cycle0"]))
-        out[i] = judge(D[i], moved(rows, k))
-        if out[i] == "undecided" and more > 0 and np.all(np.isfinite(rows[-1])):
-            again.append((i, rows[-1], int(faulty[i]["cycle0"]) + n))
-    slow = []
-    if again:
-        runs = _lanes(system0, pm, [ps[i] for i, _, _ in again], [x for _, x, _ in again],
-                      [c for _, _, c in again], more, ref)
-        for (i, _, c), rows in zip(again, runs):
+    D: dict = {}
+
+    def stage(cells, m):
+        """Run ``cells = [(i, x, cycle)]`` on for ``m`` base periods (lanes), add each run's ``D`` to the
+        runs before, judge it; returns ``(the undecided cells with where they ended, their orbit period)``."""
+        runs = _lanes(system0, pm, [ps[i] for i, _, _ in cells], [x for _, x, _ in cells],
+                      [c for _, _, c in cells], m, ref)
+        left = []
+        for (i, _, c), rows in zip(cells, runs):
             Dm, k = peaks(i, rows, c)
-            D[i] = np.concatenate([D[i], Dm], axis=1)
+            D[i] = Dm if i not in D else np.concatenate([D[i], Dm], axis=1)
             out[i] = judge(D[i], moved(rows, k))
-            need = _slow_return(D[i][int(np.argmin(D[i][:, -1]))])
-            if out[i] == "undecided" and need and np.all(np.isfinite(rows[-1])):
-                slow.append((i, rows[-1], c + more, need * k))
-    if slow:
+            if out[i] == "undecided" and np.all(np.isfinite(rows[-1])):
+                left.append(((i, rows[-1], c + m), k))
+        return left
+
+    left = stage([(i, faulty[i]["x0"], int(faulty[i]["cycle0"])) for i in todo], n)
+    if left and more > 0:
+        left = stage([cell for cell, _ in left], more)
         # a slow return (falling geometrically, not yet to a tenth): on for the periods its rate predicts
         # (at most SAME_MOTION_LONG base periods in all), then judged on all three runs
-        last = min(max(3 * kmax, max(m for *_, m in slow)), max(0, int(SAME_MOTION_LONG) - n - more))
-        if last >= 3 * kmax:                             # three orbit periods at least, as the others
-            last -= last % kmax
-            runs = _lanes(system0, pm, [ps[i] for i, *_ in slow], [x for _, x, _, _ in slow],
-                          [c for _, _, c, _ in slow], last, ref)
-            for (i, _, c, _), rows in zip(slow, runs):
-                Dm, k = peaks(i, rows, c)
-                out[i] = judge(np.concatenate([D[i], Dm], axis=1), moved(rows, k))
+        slow = [(cell, _slow_return(D[cell[0]][int(np.argmin(D[cell[0]][:, -1]))]) * k) for cell, k in left]
+        slow = [(cell, m) for cell, m in slow if m]
+        if slow:
+            last = min(max(3 * kmax, max(m for _, m in slow)), max(0, int(SAME_MOTION_LONG) - n - more))
+            if last >= 3 * kmax:                         # three orbit periods at least, as the others
+                stage([cell for cell, _ in slow], last - last % kmax)
     return out
 
 

@@ -814,6 +814,16 @@ class PeriodicRecord:
     def cycle_final(self) -> int:
         return int(self.cycle0) + int(self.periods)
 
+    @property
+    def points(self) -> np.ndarray:
+        """The Poincare points, one per base period, as a :class:`~casgear.orbits.PeriodicOrbit`'s:
+        row ``j`` the state at cycle ``cycle0 + j`` (the dense rows at whole periods: every period of the
+        record has the same number of RK4 steps)."""
+        k = int(self.periods)
+        X = np.asarray(self.X, dtype=float)
+        S = (X.shape[0] - 1) // k
+        return X[0:k * S:S].copy()
+
 
 def mesh_forces(system, source, *, samples_per_mesh: int | None = None, revolutions: int = 1):
     """The outputs of ``system`` along ``source`` on a uniform grid of whole

@@ -133,9 +133,10 @@ def map_figure(m, *, model: str | None = None, fault: str = "chip"):
     pts = m.points
     om = np.sort(t[par].unique())
     # the severity rows: every depth, or every (depth, length) where the map has several chip lengths
-    several = "length_mm" in t and t["length_mm"].nunique() > 1
-    idx = ["depth_mm", "length_mm"] if several else "depth_mm"
-    sev = t[["depth_mm", "length_mm"] if several else ["depth_mm"]].drop_duplicates().sort_values(idx)
+    cols = m.severity_columns()
+    several = len(cols) > 1
+    idx = cols if several else cols[0]
+    sev = t[cols].drop_duplicates().sort_values(idx)
     dep = [tuple(r) for r in sev.to_numpy()] if several else sev["depth_mm"].to_numpy()
     labels = [f"{d:g} x {L:g}" for d, L in dep] if several else [f"{d:g}" for d in dep]
 
