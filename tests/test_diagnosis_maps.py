@@ -126,6 +126,30 @@ def test_backlash_map():
         detectability_map("paper-health", "paper-fault", omega=[0.4, 0.5], backlash=[1.0, 2.0], depths_mm=[1.0])
 
 
+def test_a_second_map_of_the_same_models_builds_nothing_and_computes_the_same(monkeypatch):
+    # maps.built keeps the Systems by model content: a second map derives no System, and the Systems
+    # it reuses (their period maps, kernels and sensor plans set up by the first) give the same table
+    import casgear.model
+    from casgear.diagnosis import maps
+
+    monkeypatch.setattr(maps, "_BUILT", {})
+    kw = dict(omega=[0.45, 0.5], depths_mm=[1.5], backlash=2.0, indicators=["fm4", "er"], workers=1)
+    first = detectability_map("paper-health", "paper-fault", **kw)
+    assert len(maps._BUILT) == 3                        # the healthy model, depth 0, 1.5 mm
+    calls = []
+    real = casgear.model.build_planetary
+    monkeypatch.setattr(casgear.model, "build_planetary", lambda *a, **k: calls.append(a) or real(*a, **k))
+    again = detectability_map("paper-health", "paper-fault", **kw)
+    assert calls == []
+    assert again.table.equals(first.table) and again.points.equals(first.points)
+    other = detectability_map("paper-health", "paper-fault", **{**kw, "depths_mm": [1.0]})
+    assert len(calls) == 1 and calls[0][0].get("fault.depth") == pytest.approx(1e-3)   # only the new depth
+    assert not other.table.faulty.equals(first.table.faulty)
+    monkeypatch.setattr(maps, "SYSTEMS_KEPT", 2)                # the last used kept
+    detectability_map("paper-health", "paper-fault", **kw)
+    assert len(maps._BUILT) == 2
+
+
 @pytest.mark.slow
 def test_chipped_branches_skip_where_the_healthy_motion_has_no_orbit(dmap):
     """At Omega = 1.0 (b = 2, reached from 0.5) the healthy gearbox has no orbit of the fault period (18 T): the chipped

@@ -118,12 +118,36 @@ from casgear.diagnosis.condition import INDICATORS, indicator_values
 from casgear.diagnosis.sensor import PeriodicRecord, sensor_signal
 from casgear.model.speeds import operating_speeds
 
-__all__ = ["design_outputs", "DetectabilityMap", "detectability_map", "RECURRENCE_TOL", "EXTEND_PERIODS"]
+__all__ = ["built", "design_outputs", "DetectabilityMap", "detectability_map", "RECURRENCE_TOL", "EXTEND_PERIODS"]
 
 #: Relative recurrence ``max|x(t + kT) - x(t)| / (1 + max|x|)`` below which an
 #: iterated motion counts as the period-k orbit (the map's fixed point to this
 #: tolerance, far below the indicators' resolution).
 RECURRENCE_TOL = 1e-9
+
+#: How many Systems :func:`built` keeps (the last used; a map of 5 depths builds 7).
+SYSTEMS_KEPT = 16
+_BUILT: dict = {}
+
+
+def built(spec):
+    """``build_planetary(spec)`` (the defaults: exact backlash, the model's own TVMS), built once
+    per model content in this process: the map's Systems (the healthy model, depth 0 and every
+    severity) are taken from here, so a second map of the same models in a session (a notebook,
+    the report after a CLI run) derives, compiles and sets up nothing again, and their caches
+    (the period maps, kernels, sensor plans) carry over.  Keyed by
+    :meth:`casgear.spec.ModelSpec.model_hash` (every file-unit value after overrides, the name
+    included): an edited model file is a new key.  The :data:`SYSTEMS_KEPT` last used are kept."""
+    from casgear.model import build_planetary
+
+    key = spec.model_hash()
+    sys_ = _BUILT.pop(key, None)
+    if sys_ is None:
+        sys_ = build_planetary(spec)
+    _BUILT[key] = sys_                                  # the last used last
+    while len(_BUILT) > SYSTEMS_KEPT:
+        _BUILT.pop(next(iter(_BUILT)))
+    return sys_
 
 
 def design_outputs(signal) -> dict[str, float]:
@@ -1138,7 +1162,6 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
     """
     import pandas as pd
 
-    from casgear.model import build_planetary
     from casgear.spec import ModelSpec, load_model
 
     def values(name, v, lo_open):
@@ -1200,7 +1223,7 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
     if not fspec0.has_fault:
         raise InputError(f"fault model {fspec0.name!r}: has no fault (fault.type = 'none'); give MODEL_FAULT "
                          "with a tip chip (e.g. paper-fault)")
-    hsys = build_planetary(spec(model, ["fault.type=none"]))
+    hsys = built(spec(model, ["fault.type=none"]))
     for v in om:                                            # validates every value before any work
         hsys.p({**p_fix, param: float(v)})
     if length_mm is not None and lengths_mm is not None:
@@ -1217,7 +1240,7 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
         lens = np.array([float(fspec0.get("fault.length")) * 1e3])
     # the severities (depth, length), depth-major; depth 0 first: the healthy tooth on the same motion
     levels = [(0.0, float(lens[0]))] + [(float(d), float(L)) for d in dep for L in lens]
-    fsys = [build_planetary(spec(fsrc, [f"fault.depth_mm={d}", f"fault.length_mm={L}"])) for d, L in levels]
+    fsys = [built(spec(fsrc, [f"fault.depth_mm={d}", f"fault.length_mm={L}"])) for d, L in levels]
 
     t0 = time.perf_counter()
 

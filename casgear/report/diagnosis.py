@@ -46,13 +46,13 @@ def _systems(ctx):
     (the healthy gearbox on the same fault period, so that every comparison is on the same motion)."""
     import warnings
 
-    from casgear.model import build_planetary
+    from casgear.diagnosis.maps import built
     from casgear.report.modes import MODELS
     from casgear.spec import load_model
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")   # Sainsot's fit range: said once per run by the report
-        h = build_planetary(load_model(MODELS["fault"], ["fault.depth_mm=0"]))
+        h = built(load_model(MODELS["fault"], ["fault.depth_mm=0"]))
     return h, ctx.system("fault")
 
 
