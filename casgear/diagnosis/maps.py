@@ -125,19 +125,22 @@ __all__ = ["built", "design_outputs", "DetectabilityMap", "detectability_map", "
 #: tolerance, far below the indicators' resolution).
 RECURRENCE_TOL = 1e-9
 
-#: How many Systems :func:`built` keeps (the last used; a map of 5 depths builds 7).
-SYSTEMS_KEPT = 16
+#: How many Systems :func:`built` keeps (the last used; a map of 5 depths builds 7).  A System
+#: kept with the caches a map sets up holds ~17 MB (measured on the default model: 12 kept after
+#: three 100 x 5 maps, 690 MB resident against 490 MB when none is kept).
+SYSTEMS_KEPT = 8
 _BUILT: dict = {}
 
 
 def built(spec):
     """``build_planetary(spec)`` (the defaults: exact backlash, the model's own TVMS), built once
     per model content in this process: the map's Systems (the healthy model, depth 0 and every
-    severity) are taken from here, so a second map of the same models in a session (a notebook,
-    the report after a CLI run) derives, compiles and sets up nothing again, and their caches
+    severity) are taken from here, so a second map of the same models in a session (a notebook;
+    the report's map and its own depth-0 System) derives, compiles and sets up nothing again, and their caches
     (the period maps, kernels, sensor plans) carry over.  Keyed by
     :meth:`casgear.spec.ModelSpec.model_hash` (every file-unit value after overrides, the name
-    included): an edited model file is a new key.  The :data:`SYSTEMS_KEPT` last used are kept."""
+    included): an edited model file is a new key.  The :data:`SYSTEMS_KEPT` last used are kept
+    (``maps._BUILT.clear()`` frees them)."""
     from casgear.model import build_planetary
 
     key = spec.model_hash()
