@@ -268,9 +268,10 @@ def test_a_kernel_is_found_by_its_fingerprint_without_generating_its_c(tmp_path,
     np.testing.assert_array_equal(kb.advance_periods(X, p, 36, [0, 0]), full.advance_periods(X, p, 36, [0, 0]))
     assert not np.array_equal(kb.advance_periods(X, p, 36, [0, 0]), ka.advance_periods(X, p, 36, [0, 0]))
     fp = batch._fingerprint(b, 256, "aligned", True)
-    (tmp_path / f"casgear_batch_index_{fp[:24]}").write_text("casgear_batch_missing.so")
+    batch._index_store(fp, tmp_path / "casgear_batch_missing.so", tmp_path)   # a record of a missing library
     kc = batch.BatchMap(b, 256, cache_dir=tmp_path, events=True)
     assert built and kc.library_path == ka.library_path                  # built again, the same library
+    assert batch._index_lookup(fp, tmp_path) == ka.library_path         # and recorded again
     monkeypatch.setenv("CASGEAR_BATCH_CFLAGS", "-O2 -fopenmp-simd")
     assert batch._fingerprint(b, 256, "aligned", True) != fp
 

@@ -458,11 +458,64 @@ def _readonly_bind_works(d) -> bool:
     return r.returncode == 0
 
 
-def test_read_only_cache_holding_the_library_is_used(tmp_path):
+#: How a test builds each kind of library casgear compiles (in this process and in a fresh one): the
+#: scalar period map's and the batch kernel's, both cached by compiled.cached_library.
+_LIBRARIES = {
+    "period map": ("from casgear.solve import period_map\n"
+                   "lib = period_map(duffing(), steps_per_period=20, method='compiled', cache_dir=CACHE)\n"
+                   "x = lib.advance([0.1, 0.0], None, 2)[-1]\n"
+                   "print(lib.method, lib.library_path)\n"),
+    "batch kernel": ("from casgear.dynamics.batch import BatchMap\n"
+                     "lib = BatchMap(duffing(), 20, cache_dir=CACHE)\n"
+                     "x = lib.advance([[0.1, 0.0]], None, 2, [0])\n"
+                     "print('compiled', lib.library_path)\n"),
+}
+
+
+def _library_script(what: str, cache) -> str:
+    return ("import numpy as np, warnings\nfrom casgear.model.examples import duffing\n"
+            f"CACHE = {str(cache)!r}\n" + _LIBRARIES[what])
+
+
+def _library_path(what: str, cache):
+    ns: dict = {}
+    exec(_library_script(what, cache).replace("print(", "(lambda *a: None)("), ns)
+    return ns["lib"].library_path
+
+
+@pytest.mark.slow
+def test_a_damaged_batch_kernel_is_rebuilt_not_loaded(tmp_path):
+    """The batch kernel's library is checked as the scalar maps' are (compiled.cached_library): a
+    truncated copy in the cache is rebuilt, with one warning, in a fresh process (dlopen of the damaged
+    file would crash it), and the rebuilt kernel computes what the first did."""
+    from casgear.dynamics.batch import BatchMap
+
+    bm = BatchMap(duffing(), 20, cache_dir=tmp_path)
+    so = bm.library_path
+    ref = bm.advance([[0.1, 0.0]], None, 3, [0])
+    assert compiled.verify_library(so) is None and so.name.startswith("casgear_batch_")
+    bad = tmp_path / "damaged.tmp"
+    bad.write_bytes(so.read_bytes()[: so.stat().st_size // 3])
+    bad.replace(so)
+    assert compiled.verify_library(so) is not None
+    script = _library_script("batch kernel", tmp_path).replace(
+        "lib = BatchMap", "warnings.simplefilter('always')\nwith warnings.catch_warnings(record=True) as w:\n"
+                          "    lib = BatchMap") + (
+        f"np.save({str(tmp_path / 'x.npy')!r}, lib.advance([[0.1, 0.0]], None, 3, [0]))\n"
+        "print([str(m.message) for m in w])\n")
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "rebuilding" in r.stdout and f"compiled {so}" in r.stdout
+    np.testing.assert_array_equal(np.load(tmp_path / "x.npy"), ref)
+    assert compiled.verify_library(so) is None  # rebuilt in place
+
+
+@pytest.mark.parametrize("what", list(_LIBRARIES))
+def test_read_only_cache_holding_the_library_is_used(tmp_path, what):
     """Issue 19.11: a cache directory mounted read-only (a read-only bind: root
     ignores chmod) that already holds the library is used as it is -- same
     library path, no compile, no warning, no temporary fallback cache left in
-    $TMPDIR."""
+    $TMPDIR; the scalar period map's library and the batch kernel's alike."""
     cache = tmp_path / "shared-cache"
     cache.mkdir()
     # read-only for real: as root only a read-only bind mount (root ignores permissions); as another user
@@ -471,19 +524,10 @@ def test_read_only_cache_holding_the_library_is_used(tmp_path):
     if root and not _readonly_bind_works(cache):
         pytest.skip("running as root without a read-only bind mount (unshare -m and mount): root ignores the "
                     "permission bits, so no read-only directory can be made")
-    path = period_map(duffing(), steps_per_period=20, method="compiled", cache_dir=cache).library_path
+    path = _library_path(what, cache)
     tmpdir = tmp_path / "tmp"
     tmpdir.mkdir()
-    script = textwrap.dedent(f"""
-        import time, warnings
-        warnings.simplefilter("error")
-        from casgear.model.examples import duffing
-        from casgear.solve import period_map
-        t = time.perf_counter()
-        pm = period_map(duffing(), steps_per_period=20, method="compiled", cache_dir={str(cache)!r})
-        x = pm.advance([0.1, 0.0], None, 2)[-1]
-        print(pm.method, pm.library_path)
-    """)
+    script = "import warnings\nwarnings.simplefilter('error')\n" + _library_script(what, cache)
     if root:
         r = subprocess.run(["unshare", "-m", "sh", "-c",
                             f"mount --bind -o ro '{cache}' '{cache}' && TMPDIR='{tmpdir}' '{sys.executable}' -c \"$0\"",

@@ -66,6 +66,7 @@ import hashlib
 import os
 import shlex
 import subprocess
+import time
 from collections.abc import Mapping
 from functools import lru_cache
 from pathlib import Path
@@ -277,33 +278,24 @@ def _fingerprint(system, S: int, grid: str, events: bool) -> str:
     return hashlib.sha256("\0".join(parts).encode()).hexdigest()
 
 
-def _index_dir(cache_dir) -> Path:
-    from casgear.cachedir import cache_dir as shared
-
-    return Path(cache_dir) if cache_dir is not None else Path(shared())
-
-
 def _index_lookup(fp: str, cache_dir) -> Path | None:
     """The library a kernel of fingerprint ``fp`` was built as (no graph, no C generated: a System
     rebuilt in a worker, or one chip depth after another, the same code with other tables), if recorded
-    and present."""
-    d = _index_dir(cache_dir)
-    try:
-        name = (d / f"casgear_batch_index_{fp[:24]}").read_text().strip()
-    except OSError:
-        return None
-    so = d / name
-    ok = name.startswith("casgear_batch_") and name.endswith(".so") and Path(name).name == name and so.exists()
-    return so if ok else None
+    and sound: the library cache's own index (:func:`casgear.solve.compiled.index_lookup`, a read-only
+    cache's too), under the kernel's flags."""
+    from casgear.solve import compiled
+
+    return compiled.index_lookup(fp, cache_dir=cache_dir, flags=_flags())
 
 
 def _index_store(fp: str, library: Path, cache_dir) -> None:
-    """Record ``library`` as the kernel of ``fp`` (atomic; a read-only cache keeps no index)."""
-    from casgear.io import atomic_write
+    """Record ``library`` as the kernel of ``fp`` (:func:`casgear.solve.compiled.index_store`; a cache
+    that cannot be written keeps no index: the next build generates the C again)."""
+    from casgear.solve import compiled
 
     try:
-        atomic_write(_index_dir(cache_dir) / f"casgear_batch_index_{fp[:24]}", Path(library).name)
-    except (OSError, InputError):     # a read-only or full cache: the next build generates the C again
+        compiled.index_store(fp, library, cache_dir=cache_dir, flags=_flags())
+    except (OSError, InputError, CompileError):
         pass
 
 
@@ -480,46 +472,50 @@ def _library(source: str, cache_dir: str | Path | None, extra: str | None = None
     """The shared library of ``source`` (compiled with :func:`_flags`) and, if given, of ``extra`` (CasADi's
     C of the event-located step: compiled apart with the scalar map's flags,
     :func:`casgear.solve.compiled.default_flags`, no ``-ffast-math``; linked ``-Bsymbolic`` so that its
-    symbols bind inside this library)."""
-    from casgear.cachedir import cache_dir as shared
-    from casgear.solve.compiled import compiler_command, default_flags
+    symbols bind inside this library), ``casgear_batch_<key>.so`` in the library cache
+    (:func:`casgear.solve.compiled.cached_library`: checked against its recorded size and SHA-256 before
+    it is loaded, built under a lock, a read-only cache's copy used as it is)."""
+    from casgear.solve.compiled import cached_library, compiler_command, default_flags
 
     cc = compiler_command()
     flags = _flags()
     eflags = default_flags()
     key = _library_key(source, extra)
-    d = Path(cache_dir) if cache_dir is not None else Path(shared())
-    d.mkdir(parents=True, exist_ok=True)
-    so = d / f"casgear_batch_{key}.so"
-    if so.exists():
-        return so
-    c = d / f"casgear_batch_{key}.c"
-    tmp_c = d / f".casgear_batch_{key}.{os.getpid()}.c"
-    tmp_so = d / f".casgear_batch_{key}.{os.getpid()}.so"
-    tmp_e = d / f".casgear_batch_{key}.{os.getpid()}.ev.c"
-    tmp_o = [d / f".casgear_batch_{key}.{os.getpid()}.{i}.o" for i in range(2)]
 
     def run(cmd):
-        r = subprocess.run(cmd, capture_output=True, text=True)
+        try:
+            r = subprocess.run(cmd, capture_output=True, text=True)
+        except OSError as exc:
+            raise CompileError(f"batch kernel: {cc!r} failed to start: {exc}") from None
         if r.returncode != 0:
             raise CompileError(f"batch kernel: {cc} failed ({r.stderr.strip().splitlines()[-1:]})")
 
-    try:
-        tmp_c.write_text(source)
-        if extra is None:
-            run([cc, *flags, "-fPIC", "-shared", "-o", str(tmp_so), str(tmp_c), "-lm"])
-        else:
-            tmp_e.write_text(extra)
-            run([cc, *flags, "-fPIC", "-c", "-o", str(tmp_o[0]), str(tmp_c)])
-            run([cc, *eflags, "-fPIC", "-c", "-o", str(tmp_o[1]), str(tmp_e)])
-            run([cc, "-shared", "-Wl,-Bsymbolic", "-o", str(tmp_so), str(tmp_o[0]), str(tmp_o[1]), "-lm"])
-        os.replace(tmp_c, c)
-        os.replace(tmp_so, so)
-    finally:
-        for t in (tmp_c, tmp_so, tmp_e, *tmp_o):
-            if t.exists():
-                t.unlink()
-    return so
+    def build(d: Path, tmp_so: str) -> dict:
+        from casgear.io import atomic_write
+
+        c = d / f"casgear_batch_{key}.c"
+        stem = f".casgear_batch_{key}.{os.getpid()}"
+        tmp_e = d / f"{stem}.ev.c"
+        tmp_o = [d / f"{stem}.{i}.o" for i in range(2)]
+        t0 = time.perf_counter()
+        try:
+            atomic_write(c, source)                       # kept for inspection, as the scalar maps' C
+            if extra is None:
+                run([cc, *flags, "-fPIC", "-shared", "-o", tmp_so, str(c), "-lm"])
+            else:
+                tmp_e.write_text(extra)
+                run([cc, *flags, "-fPIC", "-c", "-o", str(tmp_o[0]), str(c)])
+                run([cc, *eflags, "-fPIC", "-c", "-o", str(tmp_o[1]), str(tmp_e)])
+                run([cc, "-shared", "-Wl,-Bsymbolic", "-o", tmp_so, str(tmp_o[0]), str(tmp_o[1]), "-lm"])
+        finally:
+            for t in (tmp_e, *tmp_o):
+                if t.exists():
+                    t.unlink()
+        return {"label": "batch kernel", "compiler": _compiler(), "flags": list(flags),
+                "event_step_flags": list(eflags) if extra is not None else None, "source_bytes": len(source),
+                "seconds_compile": round(time.perf_counter() - t0, 3)}
+
+    return cached_library(key, build, cache_dir=cache_dir, prefix="casgear_batch_")
 
 
 class BatchMap:

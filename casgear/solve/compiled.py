@@ -11,6 +11,8 @@ cache directory (``$CASGEAR_CACHE_DIR``, default ``~/.cache/casgear``)::
     casgear_<key24>.lock   flock'ed while compiling
     casgear_index_<f24>    the library name for a graph fingerprint (below)
     casgear_flags_<h24>    "ok": the compiler builds with the x86-64-v3 flags (:func:`isa_flags`)
+    casgear_batch_<key24>.{c,so,json,lock}   a batch kernel (:mod:`casgear.dynamics.batch`), cached
+                           the same way (:func:`cached_library`), its index entries among the above
 
 A cache hit has to regenerate the C source to compute its hash; to skip
 even that, callers may give a *fingerprint* of everything that determines
@@ -76,6 +78,7 @@ __all__ = [
     "library_compiler",
     "generate_source",
     "build_library",
+    "cached_library",
     "load_library",
     "index_lookup",
     "index_store",
@@ -448,13 +451,75 @@ def build_library(functions: Sequence[ca.Function], *, cache_dir: str | Path | N
     src = generate_source(functions) if source is None else source
     t_gen = time.perf_counter() - t0
     key = _key(src, cc_id, fl)[:24]
-    ro = _readonly_hit(cache_dir, f"casgear_{key}.so")
+
+    def build(d: Path, tmp_so: str) -> dict:
+        c_file = d / f"casgear_{key}.c"
+        atomic_write(c_file, src)
+        t1 = time.perf_counter()
+        cmd = [shutil.which(cc) or cc, *fl, *_ALWAYS, str(c_file), "-o", tmp_so, "-lm"]
+        try:
+            r = subprocess.run(cmd, capture_output=True, text=True)
+        except OSError as exc:
+            raise CompileError(f"{cc!r} failed to start: {exc}") from None
+        if r.returncode != 0:
+            err = " | ".join(r.stderr.strip().splitlines()[:3])
+            raise CompileError(f"{' '.join(cmd[:1] + list(fl))} failed (exit {r.returncode}): {err}")
+        return {"label": label, "functions": [f.name() for f in functions], "compiler": cc_id,
+                "flags": list(fl) + list(_ALWAYS), "casadi": ca.__version__, "source_bytes": len(src),
+                "seconds_generate": round(t_gen, 3), "seconds_compile": round(time.perf_counter() - t1, 3)}
+
+    return cached_library(key, build, cache_dir=cache_dir)
+
+
+def cached_library(key: str, build, *, cache_dir: str | Path | None = None, prefix: str = "casgear_") -> Path:
+    """The shared library ``<prefix><key>.so`` of the cache, built once: the cache's part of
+    :func:`build_library`, and of every other library casgear compiles (the batch kernels,
+    :mod:`casgear.dynamics.batch`), so that all are found, checked and written the same way.
+
+    A sound copy (:func:`verify_library`: its recorded size and SHA-256) is returned as it is, in a
+    read-only cache too (:func:`_readonly_hit`).  Otherwise, under the key's ``flock``
+    (``<prefix><key>.lock``; a process that waited finds the library there), a damaged copy is
+    discarded (one warning; a library of an older casgear without metadata silently) and
+    ``build(d, tmp_so)`` is called: it writes the library to the temporary path ``tmp_so`` in the
+    cache directory ``d`` (raising :class:`CompileError` on failure: nothing is left behind) and
+    returns its metadata, to which the creation time, size and SHA-256 are added.  The metadata
+    is written first, then the library moved into place (``os.replace``): a reader never sees a
+    library without its record.  ``key`` must name everything the library depends on (its
+    source, compiler and flags)."""
+    name = f"{prefix}{key}.so"
+    ro = _readonly_hit(cache_dir, name)
     if ro is not None:  # a read-only cache that already holds it: used as it is
         return ro
     d = _cache_dir(cache_dir)
-    so = d / f"casgear_{key}.so"
+    so = d / name
     if so.exists() and verify_library(so) is None:
         return so
+    with _locked(d / f"{prefix}{key}.lock"):
+        if so.exists():  # another process may have compiled it while we waited
+            why = verify_library(so)
+            if why is None:
+                return so
+            if why != _NO_METADATA:  # a library of an older casgear has none: rebuilt silently
+                import warnings
+
+                warnings.warn(f"casgear: cached library {so.name} is corrupt ({why}); rebuilding it",
+                              RuntimeWarning, stacklevel=3)
+            _discard(so)
+        fd, tmp_so = tempfile.mkstemp(dir=d, prefix=f".{prefix}{key}.", suffix=".so")
+        os.close(fd)
+        try:
+            meta = dict(build(d, tmp_so))
+            os.chmod(tmp_so, 0o755)
+            meta.update(created=time.strftime("%Y-%m-%dT%H:%M:%S"), library_bytes=os.path.getsize(tmp_so),
+                        library_sha256=_file_digest(Path(tmp_so)))
+            # metadata first: a library without it is never loaded (verify_library)
+            atomic_write(d / f"{prefix}{key}.json", json.dumps(meta, indent=1))
+            os.replace(tmp_so, so)
+        finally:
+            with contextlib.suppress(OSError):
+                if os.path.exists(tmp_so):
+                    os.unlink(tmp_so)
+    return so
     with _locked(d / f"casgear_{key}.lock"):
         if so.exists():  # another process may have compiled it while we waited
             why = verify_library(so)
