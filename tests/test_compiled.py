@@ -257,7 +257,7 @@ def test_native_builds_are_keyed_by_the_cpus_features(monkeypatch):
     assert compiled._key(src, "gcc 12", ("-O3",)) == compiled._key(src, "gcc 12", ("-O3",))
 
 
-def test_batch_kernels_are_keyed_by_the_compilers_identity(faulty, monkeypatch):
+def test_batch_kernels_are_keyed_by_the_compilers_identity(faulty, monkeypatch, tmp_path):
     """The batch kernel's library key and its index's fingerprint name the compiler by its resolved path and
     version line (as the scalar libraries do), not by its command: an upgraded compiler under the same command
     builds its own kernels and is not served the old ones through the index; a compiler that does not run
@@ -286,6 +286,9 @@ def test_batch_kernels_are_keyed_by_the_compilers_identity(faulty, monkeypatch):
 
     monkeypatch.setattr(compiled, "_compiler_identity", broken)
     assert batch._compiler() == "cc" and batch._compiler() == "cc" and asked == ["cc"]   # asked once
+    # the kernel's index lookup (the library cache's own) does not ask it again either
+    assert batch._index_lookup(old[3], tmp_path) is None and batch._index_lookup(old[3], tmp_path) is None
+    assert asked == ["cc"]
 
 
 def test_the_flags_check_is_kept_in_the_cache_directory(tmp_path, monkeypatch):

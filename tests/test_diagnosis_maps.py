@@ -131,6 +131,7 @@ def test_a_second_map_of_the_same_models_builds_nothing_and_computes_the_same(mo
     # it reuses (their period maps, kernels and sensor plans set up by the first) give the same table
     import casgear.model
     from casgear.diagnosis import maps
+    from casgear.spec import load_model
 
     monkeypatch.setattr(maps, "_BUILT", {})
     kw = dict(omega=[0.45, 0.5], depths_mm=[1.5], backlash=2.0, indicators=["fm4", "er"], workers=1)
@@ -145,9 +146,21 @@ def test_a_second_map_of_the_same_models_builds_nothing_and_computes_the_same(mo
     other = detectability_map("paper-health", "paper-fault", **{**kw, "depths_mm": [1.0]})
     assert len(calls) == 1 and calls[0][0].get("fault.depth") == pytest.approx(1e-3)   # only the new depth
     assert not other.table.faulty.equals(first.table.faulty)
-    monkeypatch.setattr(maps, "SYSTEMS_KEPT", 2)                # the last used kept
+    monkeypatch.setattr(maps, "SYSTEMS_KEPT", 2)
+    maps._BUILT.clear()
     detectability_map("paper-health", "paper-fault", **kw)
-    assert len(maps._BUILT) == 2
+    assert len(maps._BUILT) == 3                                # a map keeps all of its own Systems
+    last = list(maps._BUILT)[-1]
+    extra = load_model("paper-fault", ["fault.depth_mm=0.7"])
+    maps.built(extra)                                           # then the SYSTEMS_KEPT last used
+    assert list(maps._BUILT) == [last, extra.model_hash()]
+    # a map of more Systems than SYSTEMS_KEPT run again builds none of them (nothing of its own evicted)
+    calls.clear()
+    big = {**kw, "omega": [0.5], "depths_mm": [0.5, 1.5], "lengths_mm": [10.0, 20.0]}   # 1 + 1 + 4 Systems
+    detectability_map("paper-health", "paper-fault", **big)
+    n = len(calls)
+    detectability_map("paper-health", "paper-fault", **big)
+    assert n >= 4 and len(calls) == n
 
 
 @pytest.mark.slow

@@ -12,7 +12,9 @@ import time
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("cache", help="show or clear the compiled-library cache",
-                       description="Show (info) or delete (clear) the compiled period-map libraries.")
+                       description="Show the compiled libraries (info: period maps, their tangents, batch "
+                                   "kernels, signal functions) or delete everything casgear cached there "
+                                   "(clear: the libraries and the stiffness tables).")
     p.add_argument("action", choices=["info", "clear"], help="info: list libraries; clear: delete them")
     p.add_argument("--cache-dir", default=None, metavar="DIR",
                    help="cache directory (default $CASGEAR_CACHE_DIR or ~/.cache/casgear)")

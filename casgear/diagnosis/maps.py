@@ -125,22 +125,24 @@ __all__ = ["built", "design_outputs", "DetectabilityMap", "detectability_map", "
 #: tolerance, far below the indicators' resolution).
 RECURRENCE_TOL = 1e-9
 
-#: How many Systems :func:`built` keeps (the last used; a map of 5 depths builds 7).  A System
-#: kept with the caches a map sets up holds ~17 MB (measured on the default model: 12 kept after
-#: three 100 x 5 maps, 690 MB resident against 490 MB when none is kept).
+#: How many Systems :func:`built` keeps at least (the last used; a map of 5 depths builds 7, and a
+#: map keeps all of its own however many: :func:`detectability_map` asks for them).  A System kept
+#: with the caches a map sets up holds ~17 MB (measured on the default model: 12 kept after three
+#: 100 x 5 maps, 690 MB resident against 490 MB when none is kept).
 SYSTEMS_KEPT = 8
 _BUILT: dict = {}
 
 
-def built(spec):
+def built(spec, keep: int = 0):
     """``build_planetary(spec)`` (the defaults: exact backlash, the model's own TVMS), built once
     per model content in this process: the map's Systems (the healthy model, depth 0 and every
     severity) are taken from here, so a second map of the same models in a session (a notebook;
-    the report's map and its own depth-0 System) derives, compiles and sets up nothing again, and their caches
-    (the period maps, kernels, sensor plans) carry over.  Keyed by
+    the report's map and its own depth-0 System) derives, compiles and sets up nothing again,
+    and their caches (the period maps, kernels, sensor plans) carry over.  Keyed by
     :meth:`casgear.spec.ModelSpec.model_hash` (every file-unit value after overrides, the name
-    included): an edited model file is a new key.  The :data:`SYSTEMS_KEPT` last used are kept
-    (``maps._BUILT.clear()`` frees them)."""
+    included): an edited model file is a new key.  The ``max(keep, SYSTEMS_KEPT)`` last used are
+    kept (a map passes its own count: it evicts none of its own); ``maps._BUILT.clear()`` frees
+    them.  The System returned is shared: treat it as read-only (its ``meta`` is a plain dict)."""
     from casgear.model import build_planetary
 
     key = spec.model_hash()
@@ -148,7 +150,7 @@ def built(spec):
     if sys_ is None:
         sys_ = build_planetary(spec)
     _BUILT[key] = sys_                                  # the last used last
-    while len(_BUILT) > SYSTEMS_KEPT:
+    while len(_BUILT) > max(int(keep), SYSTEMS_KEPT):
         _BUILT.pop(next(iter(_BUILT)))
     return sys_
 
@@ -1226,9 +1228,6 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
     if not fspec0.has_fault:
         raise InputError(f"fault model {fspec0.name!r}: has no fault (fault.type = 'none'); give MODEL_FAULT "
                          "with a tip chip (e.g. paper-fault)")
-    hsys = built(spec(model, ["fault.type=none"]))
-    for v in om:                                            # validates every value before any work
-        hsys.p({**p_fix, param: float(v)})
     if length_mm is not None and lengths_mm is not None:
         raise InputError(f"length_mm = {length_mm!r} and lengths_mm = {lengths_mm!r}: give one chip length or a "
                          "sequence of them, not both")
@@ -1243,7 +1242,11 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
         lens = np.array([float(fspec0.get("fault.length")) * 1e3])
     # the severities (depth, length), depth-major; depth 0 first: the healthy tooth on the same motion
     levels = [(0.0, float(lens[0]))] + [(float(d), float(L)) for d in dep for L in lens]
-    fsys = [built(spec(fsrc, [f"fault.depth_mm={d}", f"fault.length_mm={L}"])) for d, L in levels]
+    keep = len(levels) + 1                                  # this map's Systems, all kept (maps.built)
+    hsys = built(spec(model, ["fault.type=none"]), keep)
+    for v in om:                                            # validates every value before any work
+        hsys.p({**p_fix, param: float(v)})
+    fsys = [built(spec(fsrc, [f"fault.depth_mm={d}", f"fault.length_mm={L}"]), keep) for d, L in levels]
 
     t0 = time.perf_counter()
 

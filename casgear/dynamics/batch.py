@@ -282,10 +282,11 @@ def _index_lookup(fp: str, cache_dir) -> Path | None:
     """The library a kernel of fingerprint ``fp`` was built as (no graph, no C generated: a System
     rebuilt in a worker, or one chip depth after another, the same code with other tables), if recorded
     and sound: the library cache's own index (:func:`casgear.solve.compiled.index_lookup`, a read-only
-    cache's too), under the kernel's flags."""
+    cache's too), under the kernel's flags and compiler (:func:`_compiler`: a compiler that does not run
+    is not asked again)."""
     from casgear.solve import compiled
 
-    return compiled.index_lookup(fp, cache_dir=cache_dir, flags=_flags())
+    return compiled.index_lookup(fp, cache_dir=cache_dir, flags=_flags(), compiler_id=_compiler())
 
 
 def _index_store(fp: str, library: Path, cache_dir) -> None:
@@ -294,7 +295,7 @@ def _index_store(fp: str, library: Path, cache_dir) -> None:
     from casgear.solve import compiled
 
     try:
-        compiled.index_store(fp, library, cache_dir=cache_dir, flags=_flags())
+        compiled.index_store(fp, library, cache_dir=cache_dir, flags=_flags(), compiler_id=_compiler())
     except (OSError, InputError, CompileError):
         pass
 
@@ -468,7 +469,7 @@ def _library_key(source: str, extra: str | None = None) -> str:
     return hashlib.sha256("\0".join(parts).encode()).hexdigest()[:24]
 
 
-def _library(source: str, cache_dir: str | Path | None, extra: str | None = None) -> Path:
+def _library(source: str, cache_dir: str | Path | None, extra: str | None = None, label: str = "") -> Path:
     """The shared library of ``source`` (compiled with :func:`_flags`) and, if given, of ``extra`` (CasADi's
     C of the event-located step: compiled apart with the scalar map's flags,
     :func:`casgear.solve.compiled.default_flags`, no ``-ffast-math``; linked ``-Bsymbolic`` so that its
@@ -511,7 +512,8 @@ def _library(source: str, cache_dir: str | Path | None, extra: str | None = None
             for t in (tmp_e, *tmp_o):
                 if t.exists():
                     t.unlink()
-        return {"label": "batch kernel", "compiler": _compiler(), "flags": list(flags),
+        return {"label": f"{label} (batch kernel)" if label else "batch kernel", "compiler": _compiler(),
+                "flags": list(flags),
                 "event_step_flags": list(eflags) if extra is not None else None, "source_bytes": len(source),
                 "seconds_compile": round(time.perf_counter() - t0, 3)}
 
@@ -562,12 +564,12 @@ class BatchMap:
         path = _index_lookup(fp, cache_dir)
         if path is None:
             if parts is None:
-                path = _library(_source(system, S, grid), cache_dir)
+                path = _library(_source(system, S, grid), cache_dir, label=f"{system.name}, {grid} grid")
             else:
                 from casgear.solve.compiled import generate_source
 
                 path = _library(_event_source(system, S, parts.full()), cache_dir,
-                                extra=generate_source([parts.full()["step"]]))
+                                extra=generate_source([parts.full()["step"]]), label=f"{system.name}, events")
             _index_store(fp, path, cache_dir)
         self.library_path = path
         if parts is None:

@@ -481,7 +481,8 @@ def cached_library(key: str, build, *, cache_dir: str | Path | None = None, pref
     (``<prefix><key>.lock``; a process that waited finds the library there), a damaged copy is
     discarded (one warning; a library of an older casgear without metadata silently) and
     ``build(d, tmp_so)`` is called: it writes the library to the temporary path ``tmp_so`` in the
-    cache directory ``d`` (raising :class:`CompileError` on failure: nothing is left behind) and
+    cache directory ``d`` (raising :class:`CompileError` on failure: no temporary file is left behind;
+    the C source a build writes next to it stays, for inspection) and
     returns its metadata, to which the creation time, size and SHA-256 are added.  The metadata
     is written first, then the library moved into place (``os.replace``): a reader never sees a
     library without its record.  ``key`` must name everything the library depends on (its
@@ -520,56 +521,6 @@ def cached_library(key: str, build, *, cache_dir: str | Path | None = None, pref
                 if os.path.exists(tmp_so):
                     os.unlink(tmp_so)
     return so
-    with _locked(d / f"casgear_{key}.lock"):
-        if so.exists():  # another process may have compiled it while we waited
-            why = verify_library(so)
-            if why is None:
-                return so
-            if why != _NO_METADATA:  # a library of an older casgear has none: rebuilt silently
-                import warnings
-
-                warnings.warn(f"casgear: cached library {so.name} is corrupt ({why}); rebuilding it",
-                              RuntimeWarning, stacklevel=2)
-            _discard(so)
-        c_file = d / f"casgear_{key}.c"
-        atomic_write(c_file, src)
-        t1 = time.perf_counter()
-
-        fd, tmp_so = tempfile.mkstemp(dir=d, prefix=f".casgear_{key}.", suffix=".so")
-        os.close(fd)
-        cmd = [shutil.which(cc) or cc, *fl, *_ALWAYS, str(c_file), "-o", tmp_so, "-lm"]
-        try:
-            try:
-                r = subprocess.run(cmd, capture_output=True, text=True)
-            except OSError as exc:
-                raise CompileError(f"{cc!r} failed to start: {exc}") from None
-            if r.returncode != 0:
-                err = " | ".join(r.stderr.strip().splitlines()[:3])
-                raise CompileError(f"{' '.join(cmd[:1] + list(fl))} failed (exit {r.returncode}): {err}")
-            t_cc = time.perf_counter() - t1
-            os.chmod(tmp_so, 0o755)
-            lib_bytes, lib_hash = os.path.getsize(tmp_so), _file_digest(Path(tmp_so))
-            meta = {
-                "label": label,
-                "functions": [f.name() for f in functions],
-                "compiler": cc_id,
-                "flags": list(fl) + list(_ALWAYS),
-                "casadi": ca.__version__,
-                "source_bytes": len(src),
-                "seconds_generate": round(t_gen, 3),
-                "seconds_compile": round(t_cc, 3),
-                "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
-                "library_bytes": lib_bytes,
-                "library_sha256": lib_hash,
-            }
-            # metadata first: a library without it is never loaded (verify_library)
-            atomic_write(d / f"casgear_{key}.json", json.dumps(meta, indent=1))
-            os.replace(tmp_so, so)
-        finally:
-            with contextlib.suppress(OSError):
-                if os.path.exists(tmp_so):
-                    os.unlink(tmp_so)
-    return so
 
 
 def _readonly_hit(cache_dir_arg, name: str) -> Path | None:
@@ -601,10 +552,11 @@ def _index_file(d: Path, fingerprint: str, cc_id: str, flags: tuple[str, ...]) -
 
 
 def index_lookup(fingerprint: str, *, cache_dir: str | Path | None = None, compiler: str | None = None,
-                 flags: Sequence[str] | None = None) -> Path | None:
-    """The library recorded for ``fingerprint`` (and compiler, flags), if it exists."""
+                 flags: Sequence[str] | None = None, compiler_id: str | None = None) -> Path | None:
+    """The library recorded for ``fingerprint`` (and compiler, flags), if it exists.  ``compiler_id``:
+    the compiler's identity as the caller already has it (not asked again)."""
     try:
-        cc_id = _compiler_identity(compiler_command(compiler))
+        cc_id = _compiler_identity(compiler_command(compiler)) if compiler_id is None else str(compiler_id)
     except CompileError:
         return None
     raw = _shared_cache_dir(cache_dir, create=False)
@@ -625,9 +577,11 @@ def index_lookup(fingerprint: str, *, cache_dir: str | Path | None = None, compi
 
 
 def index_store(fingerprint: str, library: Path, *, cache_dir: str | Path | None = None,
-                compiler: str | None = None, flags: Sequence[str] | None = None) -> None:
-    """Record ``library`` as the build of ``fingerprint`` (atomic write)."""
-    cc_id = _compiler_identity(compiler_command(compiler))
+                compiler: str | None = None, flags: Sequence[str] | None = None,
+                compiler_id: str | None = None) -> None:
+    """Record ``library`` as the build of ``fingerprint`` (atomic write); ``compiler_id`` as in
+    :func:`index_lookup`."""
+    cc_id = _compiler_identity(compiler_command(compiler)) if compiler_id is None else str(compiler_id)
     d = _cache_dir(cache_dir)
     atomic_write(_index_file(d, fingerprint, cc_id, default_flags(flags, compiler)), Path(library).name)
 
