@@ -376,7 +376,7 @@ def lane_starts():
     h = build_planetary(load_model("paper-fault", ["fault.depth_mm=0"]))
     fs = build_planetary(load_model("paper-fault", ["fault.depth_mm=1.5"]))
     om = [0.45, 0.5, 0.641, 0.641, 1.0]
-    starts, orbs = [], []
+    starts = []
     for w in om[:3]:
         o = find_orbit(h, {"omega": w, "backlash": 2.0}, periods=18, estimate_accuracy=False)
         assert o.ok

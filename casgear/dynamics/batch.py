@@ -307,7 +307,7 @@ def _event_source(system, S: int, parts) -> str:
     Two entry points: ``casgear_batch_events`` (one parameter vector for all lanes) and
     ``casgear_batch_events_pl`` (a parameter vector per lane, ``NP x nl``: a sweep's points)."""
     nx, ng, C = system.nx, parts["ng"], parts["C"]
-    fast, step = parts["fast"], parts["step"]
+    fast = parts["fast"]
     sbody, nw = _c_body(fast, {0: "x[{nz}]", 1: "sg[{nz}]", 2: "e[{nz}]", 3: "p[{nz}]", 4: "cc"})
     sstore = " ".join(f"y[{j}] = Y{j};" for j in range(nx + 1))
     decl = ", ".join(f"w{j}" for j in range(nw))
