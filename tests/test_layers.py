@@ -119,3 +119,20 @@ def test_pyproject_lists_every_package():
     found = {".".join(p.parent.relative_to(ROOT).parts) for p in PKG.rglob("__init__.py")}
     assert found <= listed, f"packages missing from pyproject.toml: {sorted(found - listed)}"
     assert conf["package-dir"] == {"casgear.models": "models", "casgear.studies": "studies"}
+
+
+def test_every_name_a_module_exports_exists():
+    """Each module's ``__all__`` names only what the module has (``from module import *`` fails
+    otherwise: ``casgear.report.analysis`` listed ``fault_section``, which lives in
+    ``casgear.dynamics.results``)."""
+    import importlib
+
+    missing = []
+    for path in sorted(PKG.rglob("*.py")):
+        mod = ".".join(path.relative_to(ROOT).with_suffix("").parts)
+        if mod.endswith(".__main__"):
+            continue
+        mod = mod.removesuffix(".__init__")
+        m = importlib.import_module(mod)
+        missing += [f"{mod}.{n}" for n in getattr(m, "__all__", ()) if not hasattr(m, n)]
+    assert missing == []

@@ -16,7 +16,7 @@ from casgear.report.records import Claim, Figure
 if TYPE_CHECKING:
     from casgear.report.context import Portrait, StudyContext
 
-__all__ = ["complexity_rank", "coarse_kind", "fault_section", "intervals_text", "chaotic_amplitude",
+__all__ = ["complexity_rank", "coarse_kind", "intervals_text", "chaotic_amplitude",
            "back_contact", "amplitudes", "compare_motions", "complexity_summary", "line_results", "relabel",
            "matches", "portrait_figures", "pair_diagrams", "lle_figure", "true_runs"]
 
