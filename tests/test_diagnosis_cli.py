@@ -43,8 +43,11 @@ def test_map(tmp_path, capsys):
     assert pts.fault_same_motion.tolist() == ["same"] * 4
     d = json.loads((out / "diagnose.json").read_text())["summary"]
     assert d["same_motion"] == {"same": 4} and d["points"] == 4
-    printed = capsys.readouterr().out
+    cap = capsys.readouterr()
+    printed = cap.out
     assert "1 depths x 2 lengths x 2 omega values" in printed and "on the healthy motion: same 4" in printed
+    # the progress bar counts every cell: 2 values of period 1, depth 0 and the two severities
+    assert "detectability map" in cap.err and "8/8" in cap.err
 
 
 @pytest.mark.parametrize("argv,match", [

@@ -106,7 +106,7 @@ def register(sub) -> None:
     g = p.add_argument_group("output")
     g.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     g.add_argument("--no-figures", action="store_true", help="tables and JSON only")
-    g.add_argument("--quiet", action="store_true", help="no progress lines")
+    g.add_argument("--quiet", action="store_true", help="no progress output (a map's bar, a point's lines)")
     p.set_defaults(func=run)
 
 

@@ -596,6 +596,7 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
 
     def finish(b, j, runs, result):
         a0, a1 = span(b, j)
+        bar.update(a1 - a0)
         if chipped(b):
             recs[b][a0:a1] = [dict(skipped) for _ in range(a0, a1)]
             if result is not None:
@@ -610,6 +611,11 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
     # pool: while the workers compute; the lanes are padded, so the verdicts are those of one call over all)
     ps0 = [fsys[0].p({**p_fix, param: float(w)}) for w in om]
     same = {b: [""] * n for b in branches if chipped(b)}
+    from tqdm.auto import tqdm
+
+    # progress: the cells of every branch (each value of the period-1 and depth-0 branches and of every
+    # severity, a chipped value without a depth-0 orbit too), counted as their tasks finish
+    bar = tqdm(total=n * len(branches), desc="detectability map", unit="cell", disable=not show_progress)
     pending: list = []
 
     def check_pending():
@@ -628,10 +634,11 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
     def args(b, j, runs):
         sys_, k, lab, _ = branches[b]
         a0, a1 = span(b, j)
-        return sys_, (k, om[a0:a1], runs, p_fix, skw, lab, show_progress, cold_start, param)
+        return sys_, (k, om[a0:a1], runs, p_fix, skw, lab, False, cold_start, param)   # the bar says it
 
     def result():
         check_pending()
+        bar.close()
         lev = range(len(levels) - 1)
         return recs["p1"], recs["d0"], [recs[i] for i in lev], [same[i] for i in lev]
 
@@ -1153,6 +1160,10 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
         (finds coexisting attractors a warm start misses; measured on the
         default model at b = 2, 27 Omega values 0.3..1.6, 4 depths: 44 %
         instead of 29 % of the fault orbits found, at 3 times the CPU time).
+    show_progress : bool
+        A progress bar (tqdm, on stderr) over the map's cells: every value of
+        the period-1 and depth-0 branches and of every severity, counted as
+        their tasks finish.
 
     Returns
     -------
