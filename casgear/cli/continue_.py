@@ -9,6 +9,7 @@ Writes into ``--out DIR`` (each file atomically: nothing half-written)::
     <LABEL>_poincare.parquet   the orbits' Poincaré points (the diagram's coordinates)
     special_points.parquet     every branch's special points in one table
     cascade.parquet            the period-doubling cascade and its ratios (--switch-pd)
+    design.parquet             every orbit's design outputs: K_v, separation, back flank, DTE (--design)
     codim2_<NAME>.parquet      the two-parameter curve (--two-param)
     continuation.json          summary: special points, stops, statuses, timings, command, provenance
     branches.png, codim2_<NAME>.png
@@ -107,6 +108,9 @@ def register(sub) -> None:
     g.add_argument("--sweep", metavar="DIR", default=None, help="draw the branches over this sweep (casgear sweep)")
     g.add_argument("--sweep2", metavar="DIR", default=None, help="draw the two-parameter curve over this grid sweep")
     g.add_argument("--variable", default=None, metavar="NAME", help="diagram ordinate (default dte_sp1)")
+    g.add_argument("--design", action="store_true",
+                   help="design.parquet: every orbit's dynamic factor K_v of each mesh, separation and back-flank "
+                        "fractions, DTE in um, mesh Hz and input rpm (casgear.diagnosis.design_along)")
     g.add_argument("--no-figures", action="store_true", help="tables only")
     g.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -335,6 +339,11 @@ def run(args) -> int:
     if args.switch_pd:
         casc = pd_cascade(main)
         files.append(write_table(casc, out / "cascade.parquet", meta).name)
+    if args.design:
+        from casgear.diagnosis import design_along
+
+        files.append(write_table(design_along(sysm, main, show_progress=not quiet), out / "design.parquet",
+                                 meta).name)
     curve = None
     curve_path = None
     if two is not None:

@@ -8,6 +8,8 @@ Writes into ``--out DIR`` (one subdirectory per model when several are given)::
                        states and outputs (dte_sp1 ... the dynamic
                        transmission errors)
     sweep.json         versions, git revision, model hash, solver and sweep settings
+    design.parquet     (--design) one row per point: dynamic factor K_v of every mesh, separation and
+                       back-flank fractions, DTE in um, mesh Hz, input rpm (casgear.diagnosis.design_along)
     bifurcation.png    (1-D) the sun-planet DTE over the parameter, one panel
                        per model, motion bands under each, the LLE under all
     motion_map_<model>.png   (2-D) motion type over the grid
@@ -123,6 +125,10 @@ def register(sub) -> None:
                    help="diagram ordinate: an output or state (default dte_sp1, the sun-planet DTE of planet 1)")
     g.add_argument("--keep-samples", type=int, default=None, metavar="N",
                    help="samples per point kept in samples.parquet (default: all; 16 for a grid)")
+    g.add_argument("--design", nargs="?", type=int, const=1, default=None, metavar="REVOLUTIONS",
+                   help="design.parquet: every point's dynamic factor K_v of each mesh, separation and back-flank "
+                        "fractions, DTE in um, mesh Hz and input rpm, over REVOLUTIONS carrier revolutions of its "
+                        "attractor (default 1; casgear.diagnosis.design_along)")
     g.add_argument("--no-figures", action="store_true", help="tables only")
     p.set_defaults(func=run)
 
@@ -174,6 +180,8 @@ def run(args) -> int:
         raise SpecError(f"--workers = {args.workers}: must be an integer >= 1")
     if args.chunk_size is not None and args.chunk_size < 1:
         raise SpecError(f"--chunk-size = {args.chunk_size} (points): must be an integer >= 1")
+    if args.design is not None and args.design < 1:
+        raise SpecError(f"--design {args.design} (carrier revolutions): must be an integer >= 1")
     if args.keep_samples is not None and args.keep_samples < 0:
         raise SpecError(f"--keep-samples = {args.keep_samples}: must be an integer >= 0")
     if (args.param2 is None) != (args.range2 is None):
@@ -248,6 +256,18 @@ def run(args) -> int:
               f"kernel) -> {d}")
         print(f"  Poincaré section: {args.section} ({section_text(sysm)})")
         _print_summary(res, sysm)
+        if args.design is not None:
+            from casgear.diagnosis import design_along
+            from casgear.io import write_table
+
+            des = design_along(sysm, res, revolutions=args.design, show_progress=not args.quiet)
+            pth = write_table(des, d / "design.parquet", {"command": " ".join(sys.argv), "model": sysm.name,
+                                                          "revolutions": int(args.design)})
+            kv = des[[c for c in ("kv_sp", "kv_rp") if c in des]].max()
+            print(f"  design outputs ({args.design} carrier revolution{'s' * (args.design > 1)} per point): "
+                  + ", ".join(f"max {k} {v:.3g}" for k, v in kv.items()) + f" -> {pth}")
+        else:      # a former run's design table would not match this sweep's points: only now, after it
+            (d / "design.parquet").unlink(missing_ok=True)
     if not args.no_figures:
         from casgear.plots import save_sweep_figures
 

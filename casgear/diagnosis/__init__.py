@@ -20,6 +20,9 @@ and uses the orbit layer only through its public API.
   crossing, the healthy system's own false alarms, and the design outputs
   (:func:`design_outputs`: dynamic factor K_v, separation and back-flank
   fractions, DTE in micrometres) on the orbits of every (depth, Omega).
+* :func:`design_along` -- the design outputs at every point of a sweep (each
+  attractor simulated on for whole carrier revolutions) or along a continued
+  branch (each orbit exactly).
 """
 from casgear import _lazy_attributes
 
@@ -40,6 +43,7 @@ __getattr__, __dir__ = _lazy_attributes(__name__, {
     "indicator_values": "casgear.diagnosis.condition",
     "split_signal": "casgear.diagnosis.condition",
     "design_outputs": "casgear.diagnosis.maps",
+    "design_along": "casgear.diagnosis.design",
     "DetectabilityMap": "casgear.diagnosis.maps",
     "detectability_map": "casgear.diagnosis.maps",
 })
@@ -61,6 +65,7 @@ __all__ = [
     "indicator_values",
     "split_signal",
     "design_outputs",
+    "design_along",
     "DetectabilityMap",
     "detectability_map",
 ]
