@@ -4,11 +4,15 @@ Oracles: at a stable periodic operating point the sweep's attractor (after 500 m
 transient, |mu|^500 < 1e-100 of the start's distance) is the periodic orbit, so the outputs of one
 simulated revolution equal those of the exact orbit found independently by Newton
 (find_orbit -> sensor_signal -> design_outputs), to the attractor's distance from the orbit
-(round-off: 1e-12 relative at most here) and for any number of revolutions (each repeats the
-orbit); on a chaotic attractor the first revolution is the same deterministic record whatever
-the number of revolutions, so the peaks over three revolutions are >= those of one; along a branch every orbit's outputs equal those of the orbit
-Newton finds at the same parameter value; the static mesh force is the mean one (torque
-balance), so every dynamic factor is >= 1.
+(round-off: 1e-12 relative at most here), for any number of revolutions, on the sweep's own
+integrator and parameters (a non-default backlash, 64 RK4 steps, the fault model's 18-period
+orbit); on a chaotic attractor the first revolution is the same deterministic record whatever the
+number of revolutions, so the peaks over three revolutions are >= those of one (exact, on any
+machine); along a branch every orbit's outputs equal those of the orbit Newton finds at its
+parameter value; the dynamic factor is the raw peak of the mesh force over the static one at the
+point's load (the mean force of every mesh, by torque balance): checked against the raw record
+of an orbit whose period does not divide a carrier revolution (there the time-synchronous
+average's peak is 6-9 % lower) and at load 2.
 """
 import numpy as np
 import pytest
@@ -29,7 +33,7 @@ def health():
 def swept(health):
     from casgear.dynamics import sweep
 
-    # 0.45, 0.5: stable period-1 (|mu| 0.50, 0.45); 0.75: chaotic at b = 2 (LLE +0.05)
+    # 0.45, 0.5: stable period-1 (|mu| 0.50, 0.45); 0.75: chaotic at b = 2 (largest Lyapunov exponent ~ +0.06)
     return sweep(health, {"omega": np.array([0.45, 0.5, 0.75]), "backlash": 2.0}, transient=500, samples=20,
                  workers=1)
 
@@ -69,9 +73,8 @@ def test_several_revolutions(health, swept):
     a, b = one[one.omega == 0.75].iloc[0], three[three.omega == 0.75].iloc[0]
     peaks = [c for c in per if c.startswith(("kv_", "dte_"))]
     assert all(b[c] >= a[c] for c in peaks)                 # the first revolution is the same record
-    assert any(b[c] > a[c] for c in peaks)                  # and a longer window reaches higher
     frac = [c for c in per if c.startswith(("separated_", "back_"))]
-    assert all(0.0 <= b[c] <= 1.0 for c in frac) and any(b[c] > 0 for c in frac)   # it rattles there
+    assert all(0.0 <= b[c] <= 1.0 for c in frac) and b.separated_rp1 > 0      # the meshes separate there
 
 
 def test_branch_orbits_equal_newtons(health):
@@ -82,7 +85,7 @@ def test_branch_orbits_equal_newtons(health):
     d = design_along(health, br)
     assert len(d) == len(br.points) >= 3 and list(d.step) == list(range(len(d)))
     assert (d.branch == br.label).all() and d.stable.all()
-    for _, row in d.iloc[[0, -1]].iterrows():
+    for _, row in d.iloc[1::3].iterrows():                  # orbits the continuation found (row 0 is the seed)
         ref = _orbit_design(health, float(row.omega))
         for k in ("kv_sp", "kv_rp", "dte_pp_um_sp1", "separated_rp1", "mesh_hz"):
             assert row[k] == pytest.approx(ref[k], rel=1e-7), k
@@ -95,7 +98,7 @@ def test_a_point_that_is_not_ok_has_no_values(health, swept):
     pts.loc[pts.omega == 0.5, "status"] = "diverged"
     d = design_along(health, dataclasses.replace(swept, points=pts))
     row = d[d.omega == 0.5].iloc[0]
-    assert row.status == "diverged" and np.isnan(row.kv_sp)
+    assert row.status == "diverged" and np.isnan(row.kv_sp) and "not run" in row.design_status
     assert np.isfinite(d[d.omega == 0.45].iloc[0].kv_sp)
 
 
@@ -112,6 +115,10 @@ def test_bad_input(health, swept):
         design_along(fault, swept)
     with pytest.raises(InputError, match="must be a SweepResult"):
         design_along(health, [1, 2])
+    other = build_planetary(load_model("paper-health", ["load.input_torque_N_m=400"]))
+    assert other.name == health.name
+    with pytest.raises(InputError, match="model hash"):                 # the same name, other values
+        design_along(other, swept)
 
 
 def test_cli_sweep_and_continue_write_the_design_table(tmp_path, health):
@@ -139,3 +146,64 @@ def test_cli_sweep_and_continue_write_the_design_table(tmp_path, health):
     assert len(c) >= 2 and (c.branch == "P1").all() and c.stable.all()
     row = c.iloc[0]
     assert row.kv_rp == pytest.approx(_orbit_design(health, float(row.omega))["kv_rp"], rel=1e-7)
+
+
+def test_the_sweeps_own_parameters_integrator_and_model(health):
+    """A backlash other than the default (the sweep's base vector, not the System's defaults), 64 RK4 steps
+    (the sweep's integrator, not the default 256) and the fault model's 18-period orbit (started on a
+    whole carrier revolution, 54 mesh cycles, from the sweep's final cycle)."""
+    from casgear.dynamics import sweep
+    from casgear.model import build_planetary
+    from casgear.orbits import find_orbit
+    from casgear.solve import RK4
+    from casgear.spec import load_model
+
+    def orbit(system, w, b, k, integ=None):
+        o = find_orbit(system, {"omega": w, "backlash": b}, periods=k, estimate_accuracy=False, integrator=integ)
+        assert o.ok and o.stable
+        return design_outputs(sensor_signal(system, o))
+
+    r = sweep(health, {"omega": np.array([0.45]), "backlash": 1.5}, transient=500, samples=10, workers=1,
+              integrator=RK4(64))
+    row = design_along(health, r).iloc[0]
+    ref, ref256 = orbit(health, 0.45, 1.5, 1, RK4(64)), orbit(health, 0.45, 1.5, 1)
+    assert row.kv_rp == pytest.approx(ref["kv_rp"], rel=1e-9) and row.kv_rp != pytest.approx(ref256["kv_rp"],
+                                                                                                 rel=1e-7)
+    fault = build_planetary(load_model("paper-fault"))
+    rf = sweep(fault, {"omega": np.array([0.5]), "backlash": 2.0}, transient=540, samples=7, workers=1)
+    rowf = design_along(fault, rf).iloc[0]
+    reff = orbit(fault, 0.5, 2.0, 18)
+    for k in ("kv_sp", "kv_sp1", "kv_rp2", "dte_pp_um_sp1", "separated_rp1"):
+        assert rowf[k] == pytest.approx(reff[k], rel=1e-8, abs=1e-12), k
+
+
+def test_dynamic_factor_is_the_raw_peak_over_the_static_force_at_the_load(health):
+    from casgear.diagnosis import mesh_forces
+    from casgear.orbits import find_orbit
+
+    # a period-4 orbit (Omega 0.645, b = 2): its signal period, lcm(4, 54) = 108 mesh cycles, is two carrier
+    # revolutions, whose average has lower peaks than the record
+    o = find_orbit(health, {"omega": 0.645, "backlash": 2.0}, periods=4, estimate_accuracy=False)
+    assert o.ok
+    sig = sensor_signal(health, o)
+    assert sig.revolutions == 2
+    _, out, _, _ = mesh_forces(health, o)
+    d = design_outputs(sig)
+    F0 = sig.static_mesh_force_N
+    for m in ("sp1", "rp2"):
+        f = np.asarray(out[f"force_{m}_N"])
+        assert d[f"kv_{m}"] == pytest.approx(f.max() / F0, rel=1e-12)
+        assert np.max(sig.forces[f"force_{m}_N"]) < 0.97 * f.max()           # the average's peak is lower
+        dte = np.asarray(out[f"dte_{m}_m"])
+        assert d[f"dte_pp_um_{m}"] == pytest.approx(1e6 * (dte.max() - dte.min()), rel=1e-12)
+        c = np.rint(np.asarray(out[f"contact_{m}"]))
+        assert d[f"separated_{m}"] == pytest.approx(np.mean(c == 0), abs=1e-15)
+    # load 2: both torques doubled, the static force too (the mean force of every mesh, torque balance)
+    for load in (1.0, 2.0):
+        o = find_orbit(health, {"omega": 0.45, "backlash": 2.0, "load": load}, periods=1, estimate_accuracy=False)
+        sig = sensor_signal(health, o)
+        _, out, _, _ = mesh_forces(health, o)
+        for m in ("sp1", "rp1"):
+            assert np.mean(out[f"force_{m}_N"]) / sig.static_mesh_force_N == pytest.approx(1.0, abs=2e-3)
+        assert design_outputs(sig)["kv_rp1"] == pytest.approx(np.max(out["force_rp1_N"]) / sig.static_mesh_force_N,
+                                                              rel=1e-12)

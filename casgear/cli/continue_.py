@@ -150,8 +150,8 @@ def _stale(out: Path, keep: set[str]) -> list[Path]:
     """Files of a previous ``casgear continue`` run in ``out`` that this run did not write."""
     import re
 
-    pat = re.compile(r"^(P\d+.*\.parquet|special_points\.parquet|cascade\.parquet|codim2_.*\.(parquet|png)|"
-                     r"branches\.png)$")
+    pat = re.compile(r"^(P\d+.*\.parquet|special_points\.parquet|cascade\.parquet|design\.parquet|"
+                     r"codim2_.*\.(parquet|png)|branches\.png)$")
     return sorted(f for f in out.iterdir() if f.is_file() and pat.match(f.name) and f.name not in keep)
 
 

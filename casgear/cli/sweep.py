@@ -261,11 +261,15 @@ def run(args) -> int:
             from casgear.io import write_table
 
             des = design_along(sysm, res, revolutions=args.design, show_progress=not args.quiet)
-            pth = write_table(des, d / "design.parquet", {"command": " ".join(sys.argv), "model": sysm.name,
-                                                          "revolutions": int(args.design)})
+            pth = write_table(des, d / "design.parquet",
+                              {"command": " ".join(sys.argv), "model": sysm.name, "revolutions": int(args.design),
+                               **{k: res.meta[k] for k in ("model_hash", "casgear_version", "git_revision", "solver")
+                                  if k in res.meta}})
             kv = des[[c for c in ("kv_sp", "kv_rp") if c in des]].max()
+            bad = int((des["design_status"] != "ok").sum())
             print(f"  design outputs ({args.design} carrier revolution{'s' * (args.design > 1)} per point): "
-                  + ", ".join(f"max {k} {v:.3g}" for k, v in kv.items()) + f" -> {pth}")
+                  + ", ".join(f"max {k} {v:.3g}" for k, v in kv.items())
+                  + (f"; {bad} point(s) without (design_status)" if bad else "") + f" -> {pth}")
         else:      # a former run's design table would not match this sweep's points: only now, after it
             (d / "design.parquet").unlink(missing_ok=True)
     if not args.no_figures:

@@ -2,28 +2,26 @@
 
 :func:`casgear.diagnosis.design_outputs` reads them from one sensor signal: the dynamic factor
 of every mesh (``kv_<mesh>``: peak dynamic mesh force over the static one, the quantity ISO 6336
-calls ``K_v``; ``kv_sp``/``kv_rp`` the largest over the planets), the fractions of the carrier
-revolution each mesh spends separated (``separated_<mesh>``) and on the back flank
-(``back_<mesh>``: rattle), and the dynamic transmission error in micrometres
+calls ``K_v``, at the point's load; ``kv_sp``/``kv_rp`` the largest over the planets), the
+fractions of the record each mesh spends separated (``separated_<mesh>``) and on the back flank
+(``back_<mesh>``; either is rattle), and the dynamic transmission error in micrometres
 (``dte_pp_um_<mesh>`` peak to peak, ``dte_max_um_<mesh>``), with the mesh frequency (Hz) and the
 input (carrier) speed (rpm) of the model.  :func:`design_along` gives them for every point of
 
 * a sweep (:class:`casgear.dynamics.SweepResult`): each point's attractor (its final state
-  after the transient and the samples) is simulated on for ``revolutions`` whole carrier
-  revolutions on the sweep's own RK4 map, one revolution (``z_r`` mesh cycles, started on a
-  whole revolution) at a time.  Per revolution the outputs are those of the raw record (a
-  revolution's time-synchronous average is the record itself); over several the peaks are the
-  largest (``kv_*``, ``dte_*``) and the fractions the mean.  A periodic attractor gives the same
-  values for any number of revolutions (each one repeats it); a chaotic one gives the peak of
-  the window simulated, which grows with the window (the design value of a chaotic motion is a
-  statistic, not a number: say how many revolutions).  A point that is not ``ok`` (diverged,
-  failed) has no values (NaN);
+  after the transient and the samples, :func:`casgear.orbits.seed_from_sweep`) is simulated on
+  for ``revolutions`` whole carrier revolutions (started on a whole revolution) on the sweep's
+  own RK4 map, and the outputs are read from that whole record: the largest force, the DTE's
+  range, the fractions of the whole window.  A periodic attractor whose period divides the
+  window gives its orbit's values; a chaotic one the peaks of the window simulated, which grow
+  with the window (its design value is a statistic: give the revolutions with it).  A point that
+  is not ``ok`` is not run (NaN); ``design_status`` says why, or why the simulation failed;
 * a continued branch (:class:`casgear.orbits.Branch`, with the branches switched to from it):
-  each orbit's exact outputs (:func:`casgear.diagnosis.sensor_signal` of the orbit: no
-  transient, one signal period).
+  each orbit's exact outputs over one orbit period (no transient, stable and unstable orbits
+  alike).
 
 The values are the healthy or faulty gearbox's according to the system given: the model the
-sweep or the branch was computed on (checked by name)."""
+sweep or the branch was computed on (checked by name, and a sweep's by model hash)."""
 from __future__ import annotations
 
 from typing import Any, Mapping
@@ -35,33 +33,21 @@ from casgear.errors import InputError
 __all__ = ["design_along"]
 
 
-def _aggregate(rows: list[dict]) -> dict:
-    """Design outputs of several revolutions of one attractor: peaks the largest, fractions the mean."""
-    out = dict(rows[0])
-    for k in out:
-        vals = [r[k] for r in rows]
-        if k.startswith(("separated_", "back_")):
-            out[k] = float(np.mean(vals))
-        elif k.startswith(("kv_", "dte_")):
-            out[k] = float(np.max(vals))
-    return out
-
-
-def _attractor(system, x, cycle: int, p, revolutions: int, skw) -> dict:
-    """:func:`design_outputs` of ``revolutions`` carrier revolutions simulated on from ``(x, cycle)``."""
+def _attractor(system, seed: dict, revolutions: int, skw) -> dict:
+    """:func:`design_outputs` of ``revolutions`` whole carrier revolutions simulated on from a sweep point
+    (``seed``: :func:`casgear.orbits.seed_from_sweep`'s ``x0``, ``cycle0``, ``p`` and the sweep's
+    ``integrator``), read from the whole record; ``design_status`` says whether it ran."""
     from casgear.diagnosis.maps import design_outputs
     from casgear.diagnosis.sensor import gear_set, sensor_signal
     from casgear.solve.simulation import simulate
 
     zr = int(gear_set(system)["teeth_ring"])
-    rows = []
-    for _ in range(revolutions):
-        sol = simulate(system, p, x0=x, cycle0=cycle, transient=(-cycle) % zr, samples=zr, dense=True)
-        if not sol.ok:
-            return {}
-        rows.append(design_outputs(sensor_signal(system, sol, **skw)))
-        x, cycle = sol.x_final, int(sol.cycle_final)
-    return _aggregate(rows)
+    c = int(seed["cycle0"])
+    sol = simulate(system, seed["p"], x0=seed["x0"], cycle0=c, transient=(-c) % zr, samples=revolutions * zr,
+                   dense=True, integrator=seed.get("integrator"))
+    if not sol.ok:
+        return {"design_status": f"{sol.status.code}: {sol.status.message}"}
+    return {"design_status": "ok", **design_outputs(sensor_signal(system, sol, **skw))}
 
 
 def _check_system(system, name: str, what: str) -> None:
@@ -97,15 +83,15 @@ def design_along(system, source, *, revolutions: int = 1, sensor_kw: Mapping[str
     -------
     pandas.DataFrame
         A sweep: one row per point of the model (``model``, ``point``, ``direction``, ``i``,
-        ``j``, the swept parameters, ``status``, ``label``, then the design outputs;
-        ``revolutions``).  A branch: one row per orbit (``branch``, ``step``, the parameter,
+        ``j``, the swept parameters, ``status``, ``label``, ``design_status``, then the design
+        outputs; ``revolutions``).  A branch: one row per orbit (``branch``, ``step``, the parameter,
         ``stable``, then the design outputs).
 
     Raises
     ------
     InputError
         ``revolutions`` not an integer >= 1, a source of another kind, a sweep or branch of another
-        model, a system without gear-set metadata.
+        model (by name, and for a sweep by model hash), a system without gear-set metadata.
     """
     import pandas as pd
     from tqdm.auto import tqdm
@@ -118,6 +104,7 @@ def design_along(system, source, *, revolutions: int = 1, sensor_kw: Mapping[str
     skw = dict(sensor_kw or {})
     if hasattr(source, "points") and hasattr(source, "samples") and hasattr(source, "meta"):   # a sweep
         from casgear.diagnosis.sensor import gear_set
+        from casgear.orbits import seed_from_sweep
 
         gear_set(system)                                # an InputError for a system that is no planetary gearbox
         pts = source.points
@@ -125,22 +112,22 @@ def design_along(system, source, *, revolutions: int = 1, sensor_kw: Mapping[str
         if system.name not in models:
             raise InputError(f"system {system.name!r}: the sweep holds the models {models}; give the System "
                              "of one of them (build_planetary of the same model file and overrides)")
-        meta = source.meta if "sweep" in source.meta else source.meta["runs"][system.name]
-        params = list(meta["sweep"]["params"])
-        base = np.asarray(meta["sweep"]["base_p"], dtype=float)
+        meta = source.meta if "sweep" in source.meta else source.meta.get("runs", {}).get(system.name, {})
+        want, have = meta.get("model_hash"), (system.meta or {}).get("model_hash")
+        if want not in (None, "n/a") and have is not None and want != have:
+            raise InputError(f"system {system.name!r}: model hash {have}, the sweep's {want}: the same name, "
+                             "other model values (overrides, an edited file); build the System the sweep ran on")
+        params = list(meta.get("sweep", {}).get("params", []))
         rows = pts[pts["model"] == system.name]
         keys = [c for c in ("model", "point", "direction", "i", "j", *params, "status", "label") if c in rows]
-        xcols = [f"xf_{s}" for s in system.states]
         out = []
-        for _, r in tqdm(rows.iterrows(), total=len(rows), desc="design outputs", unit="pt",
-                         disable=not show_progress):
+        for i, (_, r) in enumerate(tqdm(rows.iterrows(), total=len(rows), desc="design outputs", unit="pt",
+                                        disable=not show_progress)):
             rec = {k: r[k] for k in keys}
-            x = r[xcols].to_numpy(dtype=float) if all(c in r for c in xcols) else None
-            if r.get("status") == "ok" and x is not None and np.all(np.isfinite(x)):
-                p = base.copy()
-                for n in params:
-                    p[system.param_index(n)] = float(r[n])
-                rec.update(_attractor(system, x, int(r["cycle_final"]), p, int(revolutions), skw))
+            if r.get("status") == "ok":
+                rec.update(_attractor(system, seed_from_sweep(source, i, model=system.name), int(revolutions), skw))
+            else:
+                rec["design_status"] = f"not run: the point is {r.get('status')!r}"
             rec["revolutions"] = int(revolutions)
             out.append(rec)
         return pd.DataFrame(out)

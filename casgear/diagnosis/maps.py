@@ -158,25 +158,29 @@ def built(spec, keep: int = 0):
 def design_outputs(signal) -> dict[str, float]:
     """Dynamic factor, separation and back-flank fractions and DTE (um) of
     every mesh of a sensor signal (module docstring), plus ``kv_sp`` /
-    ``kv_rp`` (the largest over the planets) and the operating speeds."""
+    ``kv_rp`` (the largest over the planets) and the operating speeds.
+
+    Read from the signal's whole record, not its average (:attr:`SensorSignal.extremes`,
+    :attr:`SensorSignal.contact_fractions`): an orbit's one period, a simulation's every
+    revolution.  ``kv_<mesh>`` is the largest mesh force over the static one at the signal's load
+    (``T_s / (N r_bs)`` times ``load``: the mean force of every mesh), ``dte_pp_um_<mesh>`` the
+    DTE's range over the record."""
     out: dict[str, float] = {"mesh_hz": float(signal.mesh_hz), "carrier_rpm": float(60.0 * signal.carrier_hz)}
     F0 = float(signal.static_mesh_force_N)
+    ext, frac = signal.extremes, signal.contact_fractions
     for kind in ("sp", "rp"):
         kv = []
         for i in range(1, int(signal.n_planets) + 1):
             m = f"{kind}{i}"
-            f = signal.forces.get(f"force_{m}_N")
-            if f is not None:
-                out[f"kv_{m}"] = float(np.max(f) / F0)
+            if f"force_{m}_N" in ext:
+                out[f"kv_{m}"] = float(ext[f"force_{m}_N"][1] / F0)
                 kv.append(out[f"kv_{m}"])
-            c = signal.contact.get(f"contact_{m}")
-            if c is not None:
-                out[f"separated_{m}"] = float(np.mean(np.rint(c) == 0))
-                out[f"back_{m}"] = float(np.mean(np.rint(c) < 0))
-            d = signal.dte_m.get(f"dte_{m}_m")
-            if d is not None:
-                out[f"dte_pp_um_{m}"] = float(1e6 * (d.max() - d.min()))
-                out[f"dte_max_um_{m}"] = float(1e6 * d.max())
+            if f"contact_{m}" in frac:
+                out[f"separated_{m}"], out[f"back_{m}"] = (float(v) for v in frac[f"contact_{m}"])
+            if f"dte_{m}_m" in ext:
+                lo, hi = ext[f"dte_{m}_m"]
+                out[f"dte_pp_um_{m}"] = float(1e6 * (hi - lo))
+                out[f"dte_max_um_{m}"] = float(1e6 * hi)
         if kv:
             out[f"kv_{kind}"] = float(max(kv))
     return out

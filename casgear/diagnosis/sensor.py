@@ -216,6 +216,14 @@ class SensorSignal:
     mesh_hz, carrier_hz : float
         ``f_m``, ``f_c`` (Hz) at ``omega``.
     static_mesh_force_N : float
+        ``T_s / (N r_bs)`` at the signal's ``load`` (the mean mesh force of every mesh: torque balance).
+    extremes : dict name -> (min, max)
+        Of every mesh force (N) and DTE (m) over the whole record, not averaged: an orbit's one
+        period (exact), a simulation's or an attractor's every revolution (what the design
+        outputs read: the peak of an average is no peak).
+    contact_fractions : dict name -> (separated, back)
+        The fraction of the record each mesh spends separated and on the back flank, over the same
+        record as :attr:`extremes`.
     sensor : str
     source : str
         ``"orbit"``, ``"solution"`` or ``"attractor"``.
@@ -242,6 +250,8 @@ class SensorSignal:
     sensor: str
     source: str
     settings: Mapping[str, Any] = field(default_factory=dict)
+    extremes: Mapping[str, tuple] = field(default_factory=dict)
+    contact_fractions: Mapping[str, tuple] = field(default_factory=dict)
 
     @classmethod
     def from_values(cls, values, *, teeth_ring: int, n_planets: int, teeth_sun: int | None = None,
@@ -906,6 +916,12 @@ def _mesh_forces(system, source, *, samples_per_mesh: int | None = None, revolut
                      "(simulate(..., dense=True)) or an attractor (x_final, cycle_final, p)")
 
 
+def _load(system, p) -> float:
+    """The load multiplier of the parameter vector ``p`` (1 for a model without one): both torques scale
+    with it, so does the static mesh force."""
+    return float(p[system.param_index("load")]) if "load" in system.params else 1.0
+
+
 def _int(name: str, v: Any, lo: int) -> int:
     if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < lo:
         raise InputError(f"{name} = {v!r}: must be an integer >= {lo}")
@@ -1014,6 +1030,14 @@ def sensor_signal(system, source, *, sensor: str = "ring", sensor_angle: float =
         elif name.startswith("dte_") and name.endswith("_m"):
             dte[name] = tsa(name)
     contact = {name: roll(name) for name in system.output_names if name.startswith("contact_")}
+
+    def raw(name):
+        """The whole record of output ``name``: an orbit's one period (the record repeats it), else all of it."""
+        return out.base[name] if isinstance(out, _Repeated) else out[name]
+
+    extremes = {name: (float(np.min(v)), float(np.max(v))) for name in list(forces) + list(dte) for v in (raw(name),)}
+    fractions = {name: (float(np.mean(c == 0)), float(np.mean(c < 0))) for name in contact
+                 for c in (np.rint(raw(name)),)}
     theta = 2 * np.pi * np.arange(M) / M
     if sensor == "ring":
         # the same for every source of this system and grid: computed once (read-only, shared)
@@ -1042,5 +1066,5 @@ def sensor_signal(system, source, *, sensor: str = "ring", sensor_angle: float =
     return SensorSignal(angle=theta, values=s, unit=unit, samples_per_mesh=S, revolutions=int(R), forces=forces,
                         dte_m=dte, contact=contact, windows=windows, omega=omega, teeth_sun=zs, teeth_ring=zr,
                         n_planets=n, mesh_hz=float(sp.mesh_hz), carrier_hz=float(sp.carrier_hz),
-                        static_mesh_force_N=float(gs["static_mesh_force_N"]), sensor=sensor, source=kind,
-                        settings=settings)
+                        static_mesh_force_N=float(gs["static_mesh_force_N"]) * _load(system, p), sensor=sensor,
+                        source=kind, settings=settings, extremes=extremes, contact_fractions=fractions)
