@@ -89,6 +89,12 @@ def test_branch_orbits_equal_newtons(health):
         ref = _orbit_design(health, float(row.omega))
         for k in ("kv_sp", "kv_rp", "dte_pp_um_sp1", "separated_rp1", "mesh_hz"):
             assert row[k] == pytest.approx(ref[k], rel=1e-7), k
+    from casgear.model import build_planetary
+    from casgear.spec import load_model
+
+    other = build_planetary(load_model("paper-health", ["load.input_torque_N_m=400"]))
+    with pytest.raises(InputError, match="model hash"):                 # the same name, other values
+        design_along(other, br)
 
 
 def test_a_point_that_is_not_ok_has_no_values(health, swept):
@@ -146,6 +152,16 @@ def test_cli_sweep_and_continue_write_the_design_table(tmp_path, health):
     assert len(c) >= 2 and (c.branch == "P1").all() and c.stable.all()
     row = c.iloc[0]
     assert row.kv_rp == pytest.approx(_orbit_design(health, float(row.omega))["kv_rp"], rel=1e-7)
+    # a rerun without --design: the former table goes (it would not match the new branch)
+    assert main(["continue", "paper-health", "--param", "omega", "--range", "0.45", "0.46", "--start", "0.45",
+                 "--fix", "backlash=2", "--out", str(co), "--no-figures", "--quiet"]) == 0
+    assert not (co / "design.parquet").exists()
+    # a fresh sweep into the directory clears it with the former points, before it computes anything
+    assert main(argv + ["--design"]) == 0 and (sw / "design.parquet").exists()
+    from casgear.dynamics import sweep
+
+    sweep(health, {"omega": np.array([0.45]), "backlash": 2.0}, transient=10, samples=2, workers=1, out=sw)
+    assert not (sw / "design.parquet").exists()
 
 
 def test_the_sweeps_own_parameters_integrator_and_model(health):
@@ -169,6 +185,11 @@ def test_the_sweeps_own_parameters_integrator_and_model(health):
     ref, ref256 = orbit(health, 0.45, 1.5, 1, RK4(64)), orbit(health, 0.45, 1.5, 1)
     assert row.kv_rp == pytest.approx(ref["kv_rp"], rel=1e-9) and row.kv_rp != pytest.approx(ref256["kv_rp"],
                                                                                                  rel=1e-7)
+    from casgear.orbits import seed_from_sweep
+
+    plain = sweep(health, {"omega": np.array([0.45]), "backlash": 1.5}, transient=50, samples=2, workers=1,
+                  integrator=RK4(64, events=False))
+    assert seed_from_sweep(plain, 0)["integrator"].as_dict()["events"] is False     # not the default's True
     fault = build_planetary(load_model("paper-fault"))
     rf = sweep(fault, {"omega": np.array([0.5]), "backlash": 2.0}, transient=540, samples=7, workers=1)
     rowf = design_along(fault, rf).iloc[0]
@@ -207,3 +228,7 @@ def test_dynamic_factor_is_the_raw_peak_over_the_static_force_at_the_load(health
             assert np.mean(out[f"force_{m}_N"]) / sig.static_mesh_force_N == pytest.approx(1.0, abs=2e-3)
         assert design_outputs(sig)["kv_rp1"] == pytest.approx(np.max(out["force_rp1_N"]) / sig.static_mesh_force_N,
                                                               rel=1e-12)
+    import dataclasses
+
+    d0 = design_outputs(dataclasses.replace(sig, static_mesh_force_N=0.0))       # no torque: no dynamic factor
+    assert np.isnan(d0["kv_rp1"]) and np.isfinite(d0["dte_pp_um_rp1"])

@@ -21,7 +21,7 @@ input (carrier) speed (rpm) of the model.  :func:`design_along` gives them for e
   alike).
 
 The values are the healthy or faulty gearbox's according to the system given: the model the
-sweep or the branch was computed on (checked by name, and a sweep's by model hash)."""
+sweep or the branch was computed on (checked by name and model hash)."""
 from __future__ import annotations
 
 from typing import Any, Mapping
@@ -50,13 +50,23 @@ def _attractor(system, seed: dict, revolutions: int, skw) -> dict:
     return {"design_status": "ok", **design_outputs(sensor_signal(system, sol, **skw))}
 
 
-def _check_system(system, name: str, what: str) -> None:
+def _check_model_hash(system, want, what: str) -> None:
+    """The same model values as ``what`` was computed with (``want``: its model hash, None: unknown)."""
+    have = (system.meta or {}).get("model_hash")
+    if want not in (None, "n/a") and have is not None and want != have:
+        raise InputError(f"system {system.name!r}: model hash {have}, {what}'s {want}: the same name, other "
+                         f"model values (overrides, an edited file); build the System {what} was computed on")
+
+
+def _check_system(system, other, what: str) -> None:
+    """``system`` is the planetary model ``other`` (the System ``what`` was computed on): name and hash."""
     from casgear.diagnosis.sensor import gear_set
 
     gear_set(system)                                    # an InputError for a system that is no planetary gearbox
-    if name != system.name:
-        raise InputError(f"system {system.name!r}: {what} was computed on {name!r}; give that model's System "
-                         f"(build_planetary of the same model file and overrides)")
+    if other.name != system.name:
+        raise InputError(f"system {system.name!r}: {what} was computed on {other.name!r}; give that model's "
+                         f"System (build_planetary of the same model file and overrides)")
+    _check_model_hash(system, (other.meta or {}).get("model_hash"), what)
 
 
 def design_along(system, source, *, revolutions: int = 1, sensor_kw: Mapping[str, Any] | None = None,
@@ -91,7 +101,7 @@ def design_along(system, source, *, revolutions: int = 1, sensor_kw: Mapping[str
     ------
     InputError
         ``revolutions`` not an integer >= 1, a source of another kind, a sweep or branch of another
-        model (by name, and for a sweep by model hash), a system without gear-set metadata.
+        model (by name and model hash), a system without gear-set metadata.
     """
     import pandas as pd
     from tqdm.auto import tqdm
@@ -113,10 +123,7 @@ def design_along(system, source, *, revolutions: int = 1, sensor_kw: Mapping[str
             raise InputError(f"system {system.name!r}: the sweep holds the models {models}; give the System "
                              "of one of them (build_planetary of the same model file and overrides)")
         meta = source.meta if "sweep" in source.meta else source.meta.get("runs", {}).get(system.name, {})
-        want, have = meta.get("model_hash"), (system.meta or {}).get("model_hash")
-        if want not in (None, "n/a") and have is not None and want != have:
-            raise InputError(f"system {system.name!r}: model hash {have}, the sweep's {want}: the same name, "
-                             "other model values (overrides, an edited file); build the System the sweep ran on")
+        _check_model_hash(system, meta.get("model_hash"), "the sweep")
         params = list(meta.get("sweep", {}).get("params", []))
         rows = pts[pts["model"] == system.name]
         keys = [c for c in ("model", "point", "direction", "i", "j", *params, "status", "label") if c in rows]
@@ -132,7 +139,7 @@ def design_along(system, source, *, revolutions: int = 1, sensor_kw: Mapping[str
             out.append(rec)
         return pd.DataFrame(out)
     if hasattr(source, "all_branches") and hasattr(source, "param"):                                # a branch
-        _check_system(system, source.system.name, "the branch")
+        _check_system(system, source.system, "the branch")
         out = []
         branches = source.all_branches()
         bar = tqdm(total=sum(len(b.points) for b in branches), desc="design outputs", unit="orbit",

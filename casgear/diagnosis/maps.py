@@ -1,16 +1,17 @@
 """Where a chipped sun tooth can be detected: :func:`detectability_map`, and
 the design engineer's outputs of one operating point (:func:`design_outputs`).
 
-Design outputs (issue 21 item 6), from a :class:`~casgear.diagnosis.SensorSignal`
-(the TSA of every mesh over one carrier revolution; for an orbit the exact
-periodic motion):
+Design outputs (issue 21 item 6), from a :class:`~casgear.diagnosis.SensorSignal`'s whole
+record (:attr:`~casgear.diagnosis.SensorSignal.extremes`, ``contact_fractions``: an orbit's one
+period, exact; a simulation's every revolution), not its average:
 
 * ``kv_<mesh>``: dynamic factor, peak dynamic mesh force over the static one
-  ``T_s / (N r_bs)`` (the quantity ISO 6336-1 calls ``K_v``);
-* ``separated_<mesh>``, ``back_<mesh>``: fraction of the samples with the
-  mesh in the dead zone (contact lost) and on its back flank (rattle);
-* ``dte_pp_um_<mesh>``, ``dte_max_um_<mesh>``: peak-to-peak and largest
-  dynamic transmission error (micrometres);
+  ``T_s / (N r_bs)`` at the signal's load (the mean force of every mesh; the quantity
+  ISO 6336-1 calls ``K_v``; NaN for a model without torque);
+* ``separated_<mesh>``, ``back_<mesh>``: fraction of the record with the
+  mesh in the dead zone (contact lost) and on its back flank (either: rattle);
+* ``dte_pp_um_<mesh>``, ``dte_max_um_<mesh>``: range and largest
+  dynamic transmission error over the record (micrometres);
 * ``mesh_hz``, ``carrier_rpm``: the operating point in the model's physical
   units (:func:`casgear.model.operating_speeds`).
 
@@ -173,7 +174,7 @@ def design_outputs(signal) -> dict[str, float]:
         for i in range(1, int(signal.n_planets) + 1):
             m = f"{kind}{i}"
             if f"force_{m}_N" in ext:
-                out[f"kv_{m}"] = float(ext[f"force_{m}_N"][1] / F0)
+                out[f"kv_{m}"] = float(ext[f"force_{m}_N"][1] / F0) if F0 > 0 else float("nan")   # no torque
                 kv.append(out[f"kv_{m}"])
             if f"contact_{m}" in frac:
                 out[f"separated_{m}"], out[f"back_{m}"] = (float(v) for v in frac[f"contact_{m}"])

@@ -202,7 +202,7 @@ class SensorSignal:
         Carrier revolutions averaged (for an orbit: ``lcm(k, z_r) / z_r``, exact).
     forces : dict name -> ndarray (M,)
         The TSA of every mesh force (N), ``force_sp1_N`` ... ``force_rpN_N``,
-        before any window (item 6 reads the dynamic factor from them).
+        before any window (the design outputs read :attr:`extremes`, the record's own).
     dte_m : dict name -> ndarray (M,)
         The TSA of every mesh's dynamic transmission error (m), ``dte_sp1_m`` ...
     contact : dict name -> ndarray (M,)

@@ -486,7 +486,8 @@ def seed_from_sweep(result, row: int, *, model: str | None = None) -> dict[str, 
     out = {"p": p, "x0": x0, "cycle0": int(r["cycle_final"]), "periods": k}
     solver = meta.get("solver", {})
     if solver.get("integrator") == "RK4":
-        fields = {f: solver[f] for f in ("steps_per_period", "grid", "compiled", "block_periods") if f in solver}
+        fields = {f: solver[f] for f in ("steps_per_period", "grid", "compiled", "block_periods", "events")
+                  if f in solver}
         out["integrator"] = RK4(**fields)
     return out
 
