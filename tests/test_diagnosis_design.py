@@ -162,6 +162,10 @@ def test_cli_sweep_and_continue_write_the_design_table(tmp_path, health):
 
     sweep(health, {"omega": np.array([0.45]), "backlash": 2.0}, transient=10, samples=2, workers=1, out=sw)
     assert not (sw / "design.parquet").exists()
+    # with figures: design.png next to the table (and gone with it)
+    assert main([a for a in argv if a != "--no-figures"] + ["--design"]) == 0
+    assert (sw / "design.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(argv) == 0 and not (sw / "design.png").exists()
 
 
 def test_the_sweeps_own_parameters_integrator_and_model(health):
@@ -232,3 +236,28 @@ def test_dynamic_factor_is_the_raw_peak_over_the_static_force_at_the_load(health
 
     d0 = design_outputs(dataclasses.replace(sig, static_mesh_force_N=0.0))       # no torque: no dynamic factor
     assert np.isnan(d0["kv_rp1"]) and np.isfinite(d0["dte_pp_um_rp1"])
+
+
+def test_design_figure_draws_the_table(health, swept):
+    """The figure's points are the table's values (K_v of each mesh kind, the largest fractions and DTE
+    ranges), periodic points filled and the others hollow, Omega also in mesh Hz and input rpm."""
+    import matplotlib.pyplot as plt
+
+    from casgear.plots.diagnosis import design_figure
+
+    d = design_along(health, swept)
+    fig = design_figure(d, health)
+    axes = [a for a in fig.axes if a.get_ylabel()]
+    assert len(axes) == 3 and "K_v" in axes[0].get_ylabel()
+    labels = " ".join(c.get_xlabel() for a in fig.axes for c in [a, *a.child_axes])
+    assert "mesh frequency [Hz]" in labels and "rpm" in labels
+    filled = {ln.get_label(): ln for ln in axes[0].lines if ln.get_label() in ("sun-planet", "ring-planet")}
+    periodic = d.label.str.startswith("period-").to_numpy()
+    for name, col in (("sun-planet", "kv_sp"), ("ring-planet", "kv_rp")):
+        x, y = filled[name].get_data()
+        np.testing.assert_array_equal(x, d.omega.to_numpy()[periodic])
+        np.testing.assert_array_equal(y, d[col].to_numpy()[periodic])
+    dte = [ln for ln in axes[2].lines if ln.get_label() == "ring-planet"][0].get_ydata()
+    cols = [c for c in d.columns if c.startswith("dte_pp_um_rp")]
+    np.testing.assert_array_equal(dte, d[cols].max(axis=1).to_numpy()[periodic])
+    plt.close(fig)

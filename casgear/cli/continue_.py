@@ -10,6 +10,7 @@ Writes into ``--out DIR`` (each file atomically: nothing half-written)::
     special_points.parquet     every branch's special points in one table
     cascade.parquet            the period-doubling cascade and its ratios (--switch-pd)
     design.parquet             every orbit's design outputs: K_v, separation, back flank, DTE (--design)
+    design.png                 those over the parameter (--design)
     codim2_<NAME>.parquet      the two-parameter curve (--two-param)
     continuation.json          summary: special points, stops, statuses, timings, command, provenance
     branches.png, codim2_<NAME>.png
@@ -150,7 +151,7 @@ def _stale(out: Path, keep: set[str]) -> list[Path]:
     """Files of a previous ``casgear continue`` run in ``out`` that this run did not write."""
     import re
 
-    pat = re.compile(r"^(P\d+.*\.parquet|special_points\.parquet|cascade\.parquet|design\.parquet|"
+    pat = re.compile(r"^(P\d+.*\.parquet|special_points\.parquet|cascade\.parquet|design\.(parquet|png)|"
                      r"codim2_.*\.(parquet|png)|branches\.png)$")
     return sorted(f for f in out.iterdir() if f.is_file() and pat.match(f.name) and f.name not in keep)
 
@@ -342,8 +343,17 @@ def run(args) -> int:
     if args.design:
         from casgear.diagnosis import design_along
 
-        files.append(write_table(design_along(sysm, main, show_progress=not quiet), out / "design.parquet",
-                                 meta).name)
+        des = design_along(sysm, main, show_progress=not quiet)
+        files.append(write_table(des, out / "design.parquet", meta).name)
+        if not args.no_figures:
+            import matplotlib.pyplot as plt
+
+            from casgear.io import atomic_write
+            from casgear.plots.diagnosis import design_figure
+
+            fig = design_figure(des, sysm, param=param)
+            files.append(atomic_write(out / "design.png", lambda t: fig.savefig(t, dpi=130, format="png")).name)
+            plt.close(fig)
     curve = None
     curve_path = None
     if two is not None:

@@ -10,6 +10,7 @@ Writes into ``--out DIR`` (one subdirectory per model when several are given)::
     sweep.json         versions, git revision, model hash, solver and sweep settings
     design.parquet     (--design) one row per point: dynamic factor K_v of every mesh, separation and
                        back-flank fractions, DTE in um, mesh Hz, input rpm (casgear.diagnosis.design_along)
+    design.png         (--design, 1-D) those over the parameter (casgear.plots.diagnosis.design_figure)
     bifurcation.png    (1-D) the sun-planet DTE over the parameter, one panel
                        per model, motion bands under each, the LLE under all
     motion_map_<model>.png   (2-D) motion type over the grid
@@ -266,12 +267,22 @@ def run(args) -> int:
                                **{k: res.meta[k] for k in ("model_hash", "casgear_version", "git_revision", "solver")
                                   if k in res.meta}})
             kv = des[[c for c in ("kv_sp", "kv_rp") if c in des]].max()
+            if not args.no_figures and len(res.params) == 1:
+                from casgear.io import atomic_write
+                from casgear.plots.diagnosis import design_figure
+
+                fig = design_figure(des, sysm, param=res.params[0])
+                print(f"  figure: {atomic_write(d / 'design.png', lambda t: fig.savefig(t, dpi=130, format='png'))}")
+                import matplotlib.pyplot as plt
+
+                plt.close(fig)
             bad = int((des["design_status"] != "ok").sum())
             print(f"  design outputs ({args.design} carrier revolution{'s' * (args.design > 1)} per point): "
                   + ", ".join(f"max {k} {v:.3g}" for k, v in kv.items())
                   + (f"; {bad} point(s) without (design_status)" if bad else "") + f" -> {pth}")
         else:      # a former run's design table would not match this sweep's points: only now, after it
-            (d / "design.parquet").unlink(missing_ok=True)
+            for name in ("design.parquet", "design.png"):
+                (d / name).unlink(missing_ok=True)
     if not args.no_figures:
         from casgear.plots import save_sweep_figures
 

@@ -133,8 +133,8 @@ def _chunk_paths(out: Path, cid: int) -> tuple[Path, Path]:
 
 
 def _clear(out: Path) -> None:
-    # design.parquet: the design outputs of the former points (casgear sweep --design), derived from them
-    for name in ("points.parquet", "samples.parquet", "sweep.json", "design.parquet"):
+    # design.parquet/png: the design outputs of the former points (casgear sweep --design), derived from them
+    for name in ("points.parquet", "samples.parquet", "sweep.json", "design.parquet", "design.png"):
         (out / name).unlink(missing_ok=True)
     if (out / "chunks").is_dir():
         shutil.rmtree(out / "chunks")

@@ -9,7 +9,10 @@ time-synchronous average, its order spectrum and the detectability map.
 * :func:`map_figure` -- a :class:`~casgear.diagnosis.DetectabilityMap`: per
   indicator the relative change over the healthy value on the same motion
   (log colour), detected cells ringed, the healthy gearbox's own false alarms
-  hatched, Omega also in mesh Hz and input rpm.
+  hatched, Omega also in mesh Hz and input rpm;
+* :func:`design_figure` -- the design outputs along a sweep or branch
+  (:func:`casgear.diagnosis.design_along`): K_v, separation and back-flank
+  fractions, DTE range over the parameter, Omega also in mesh Hz and rpm.
 
 Each returns a matplotlib Figure (``casgear diagnose`` and the report save
 them).  ``model`` (the model's name, :func:`casgear.plots.base.model_label`)
@@ -18,7 +21,7 @@ model's own words in titles and legends.
 """
 from __future__ import annotations
 
-__all__ = ["signal_figure", "spectrum_figure", "map_figure", "fault_label", "fault_orders"]
+__all__ = ["signal_figure", "spectrum_figure", "map_figure", "design_figure", "fault_label", "fault_orders"]
 
 
 def fault_label(system) -> str:
@@ -193,4 +196,75 @@ def map_figure(m, *, model: str | None = None, fault: str = "chip"):
     fig.suptitle((f"{model}: " if model else "") + f"where the {fault} shows: relative indicator change over the "
                  f"healthy value on the same motion\n({fixed})", fontsize=10)
     fig.tight_layout(rect=(0, 0.08, 1, 1))
+    return fig
+
+
+def design_figure(table, system, *, param: str = "omega", title: str | None = None):
+    """The design outputs along a sweep or branch (:func:`casgear.diagnosis.design_along`'s table) over
+    ``param``: the dynamic factor of the sun-planet and ring-planet meshes (the largest over the
+    planets), the largest fraction of the record any mesh of each kind spends separated or on the back
+    flank, and the largest DTE range (um); Omega also in mesh Hz and input rpm.  A branch's unstable
+    orbits are hollow; a sweep's points are marked by their motion (periodic filled, others hollow).
+    Returns the Figure."""
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from casgear.plots.base import model_label, omega_label, speed_axes
+
+    # a branch in its own order (it may fold back: a line through the sheets, not across them), one line
+    # per branch; a sweep sorted by the parameter, one line per direction of its warm chains
+    key = "branch" if "branch" in table else ("direction" if "direction" in table else None)
+    d = table if key == "branch" else table.sort_values(param, kind="stable")
+    groups = [np.flatnonzero((d[key] == g).to_numpy()) for g in dict.fromkeys(d[key])] if key else [np.arange(len(d))]
+    x = d[param].to_numpy(float)
+    if "stable" in d:
+        filled = d["stable"].to_numpy(bool)
+        how = ("stable orbits", "unstable orbits")
+    else:
+        lab = d["label"].astype(str) if "label" in d else np.array([""] * len(d))
+        filled = np.array([s.startswith("period-") for s in lab])
+        how = ("periodic motions", "other motions (chaos, quasi-periodic)")
+
+    def cols(prefix, kind):
+        return [c for c in d.columns if c.startswith(f"{prefix}{kind}") and c[len(prefix) + len(kind):].isdigit()]
+
+    fig, axes = plt.subplots(3, 1, figsize=(7.2, 7.4), sharex=True, constrained_layout=True)
+    colours = {"sp": "tab:blue", "rp": "tab:red"}
+    names = {"sp": "sun-planet", "rp": "ring-planet"}
+    for kind in ("sp", "rp"):
+        c = colours[kind]
+        panels = [(axes[0], d[f"kv_{kind}"].to_numpy(float) if f"kv_{kind}" in d else None, ""),
+                  (axes[1], d[cols("separated_", kind)].max(axis=1).to_numpy(float) if cols("separated_", kind)
+                   else None, ", separated"),
+                  (axes[1], d[cols("back_", kind)].max(axis=1).to_numpy(float) if cols("back_", kind) else None,
+                   ", back flank"),
+                  (axes[2], d[cols("dte_pp_um_", kind)].max(axis=1).to_numpy(float) if cols("dte_pp_um_", kind)
+                   else None, "")]
+        for ax, y, what in panels:
+            if y is None:
+                continue
+            mk = "s" if what == ", back flank" else "o"
+            for j, g in enumerate(groups):                # one line style per branch (or direction)
+                ax.plot(x[g], y[g], ("-", "--", ":", "-.")[j % 4], color=c, lw=0.8, alpha=0.6)
+            ax.plot(x[filled], y[filled], mk, color=c, ms=3.5, label=f"{names[kind]}{what}")
+            ax.plot(x[~filled], y[~filled], mk, mfc="none", color=c, ms=3.5)
+    axes[0].axhline(1.0, color="0.5", lw=0.6, ls=":")
+    axes[0].set_ylabel("dynamic factor $K_v$\n(peak / static force)")
+    axes[1].set_ylabel("fraction of the record\n(largest mesh)")
+    axes[2].set_ylabel("DTE peak to peak (um)\n(largest mesh)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7, loc="best")
+    axes[1].legend(fontsize=7, loc="best")
+    axes[0].plot([], [], "o", color="0.3", ms=3.5, label=how[0])
+    axes[0].plot([], [], "o", mfc="none", color="0.3", ms=3.5, label=how[1])
+    axes[0].legend(fontsize=7, loc="best")
+    axes[2].set_xlabel(omega_label(param))
+    rev = f", {int(d['revolutions'].iloc[0])} carrier revolution(s) per point" if "revolutions" in d and len(d) else ""
+    lines = f"; {len(groups)} branches: {', '.join(map(str, dict.fromkeys(d[key])))}, one line style each" \
+        if key == "branch" and len(groups) > 1 else ""
+    fig.suptitle(title or f"{model_label(system)}: design outputs over {param}{rev}{lines}", fontsize=10)
+    if param == "omega":
+        fig.canvas.draw()                               # the layout first: speed_axes offsets the rpm axis by it
+        speed_axes(axes[0], system, fontsize=7.5)
     return fig
