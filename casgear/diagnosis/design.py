@@ -38,13 +38,9 @@ def _attractor(system, seed: dict, revolutions: int, skw) -> dict:
     (``seed``: :func:`casgear.orbits.seed_from_sweep`'s ``x0``, ``cycle0``, ``p`` and the sweep's
     ``integrator``), read from the whole record; ``design_status`` says whether it ran."""
     from casgear.diagnosis.maps import design_outputs
-    from casgear.diagnosis.sensor import gear_set, sensor_signal
-    from casgear.solve.simulation import simulate
+    from casgear.diagnosis.sensor import continue_attractor, sensor_signal
 
-    zr = int(gear_set(system)["teeth_ring"])
-    c = int(seed["cycle0"])
-    sol = simulate(system, seed["p"], x0=seed["x0"], cycle0=c, transient=(-c) % zr, samples=revolutions * zr,
-                   dense=True, integrator=seed.get("integrator"))
+    sol = continue_attractor(system, seed["x0"], seed["cycle0"], seed["p"], revolutions, seed.get("integrator"))
     if not sol.ok:
         return {"design_status": f"{sol.status.code}: {sol.status.message}"}
     return {"design_status": "ok", **design_outputs(sensor_signal(system, sol, **skw))}
@@ -60,9 +56,6 @@ def _check_model_hash(system, want, what: str) -> None:
 
 def _check_system(system, other, what: str) -> None:
     """``system`` is the planetary model ``other`` (the System ``what`` was computed on): name and hash."""
-    from casgear.diagnosis.sensor import gear_set
-
-    gear_set(system)                                    # an InputError for a system that is no planetary gearbox
     if other.name != system.name:
         raise InputError(f"system {system.name!r}: {what} was computed on {other.name!r}; give that model's "
                          f"System (build_planetary of the same model file and overrides)")
@@ -112,11 +105,19 @@ def design_along(system, source, *, revolutions: int = 1, sensor_kw: Mapping[str
     if isinstance(revolutions, (bool, np.bool_)) or not isinstance(revolutions, (int, np.integer)) or revolutions < 1:
         raise InputError(f"revolutions = {revolutions!r} (carrier revolutions): must be an integer >= 1")
     skw = dict(sensor_kw or {})
-    if hasattr(source, "points") and hasattr(source, "samples") and hasattr(source, "meta"):   # a sweep
-        from casgear.diagnosis.sensor import gear_set
+    is_sweep = hasattr(source, "points") and hasattr(source, "samples") and hasattr(source, "meta")
+    if not is_sweep and not (hasattr(source, "all_branches") and hasattr(source, "param")):
+        if hasattr(source, "x_final") and hasattr(source, "cycle_final") and hasattr(source, "p"):
+            raise InputError(f"source = {type(source).__name__}: one attractor; its design outputs are "
+                             "design_outputs(sensor_signal(system, source))")
+        raise InputError(f"source = {type(source).__name__}: must be a SweepResult (casgear.dynamics.sweep) or a "
+                         "Branch (casgear.orbits.continuation)")
+    from casgear.diagnosis.sensor import gear_set
+
+    gear_set(system)                                    # an InputError for a system that is no planetary gearbox
+    if is_sweep:
         from casgear.orbits import seed_from_sweep
 
-        gear_set(system)                                # an InputError for a system that is no planetary gearbox
         pts = source.points
         models = list(dict.fromkeys(pts["model"])) if len(pts) else []
         if system.name not in models:
@@ -138,23 +139,16 @@ def design_along(system, source, *, revolutions: int = 1, sensor_kw: Mapping[str
             rec["revolutions"] = int(revolutions)
             out.append(rec)
         return pd.DataFrame(out)
-    if hasattr(source, "all_branches") and hasattr(source, "param"):                                # a branch
-        _check_system(system, source.system, "the branch")
-        out = []
-        branches = source.all_branches()
-        bar = tqdm(total=sum(len(b.points) for b in branches), desc="design outputs", unit="orbit",
-                   disable=not show_progress)
-        for b in branches:
-            for step, (orb, v) in enumerate(zip(b.points, b.values)):
-                rec = {"branch": b.label, "step": step, b.param: float(v), "stable": bool(orb.stable)}
-                rec.update(design_outputs(sensor_signal(system, orb, **skw)))
-                out.append(rec)
-                bar.update(1)
-        bar.close()
-        return pd.DataFrame(out)
-    # the same idea as sensor_signal's own check: name what is accepted
-    if hasattr(source, "x_final") and hasattr(source, "cycle_final") and hasattr(source, "p"):
-        raise InputError(f"source = {type(source).__name__}: one attractor; its design outputs are "
-                         "design_outputs(sensor_signal(system, source))")
-    raise InputError(f"source = {type(source).__name__}: must be a SweepResult (casgear.dynamics.sweep) or a "
-                     "Branch (casgear.orbits.continuation)")
+    _check_system(system, source.system, "the branch")                                        # a branch
+    out = []
+    branches = source.all_branches()
+    bar = tqdm(total=sum(len(b.points) for b in branches), desc="design outputs", unit="orbit",
+               disable=not show_progress)
+    for b in branches:
+        for step, (orb, v) in enumerate(zip(b.points, b.values)):
+            rec = {"branch": b.label, "step": step, b.param: float(v), "stable": bool(orb.stable)}
+            rec.update(design_outputs(sensor_signal(system, orb, **skw)))
+            out.append(rec)
+            bar.update(1)
+    bar.close()
+    return pd.DataFrame(out)

@@ -137,13 +137,14 @@ _BUILT: dict = {}
 def built(spec, keep: int = 0):
     """``build_planetary(spec)`` (the defaults: exact backlash, the model's own TVMS), built once
     per model content in this process: the map's Systems (the healthy model, depth 0 and every
-    severity) are taken from here, so a second map of the same models in a session (a notebook;
-    the report's map and its own depth-0 System) derives, compiles and sets up nothing again,
+    severity) and the report's are taken from here, so a second map of the same models in a session
+    (a notebook; the report's map and its own Systems) derives, compiles and sets up nothing again,
     and their caches (the period maps, kernels, sensor plans) carry over.  Keyed by
     :meth:`casgear.spec.ModelSpec.model_hash` (every file-unit value after overrides, the name
     included): an edited model file is a new key.  The ``max(keep, SYSTEMS_KEPT)`` last used are
     kept (a map passes its own count: it evicts none of its own); ``maps._BUILT.clear()`` frees
-    them.  The System returned is shared: treat it as read-only (its ``meta`` is a plain dict)."""
+    them.  The System returned is shared: treat it as read-only (its ``meta`` is a plain dict).  Here,
+    not in the model layer: no module of the analysis layers keeps Systems (tests/test_sweep.py)."""
     from casgear.model import build_planetary
 
     key = spec.model_hash()
@@ -548,6 +549,8 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
     a worker takes at most ``PAYLOADS_PER_WORKER`` unfinished branches (the payloads the pool keeps)
     and takes over another's only when it has nothing of its own and that branch has enough work
     left.  ``nw == 1`` (or a busy pool) runs the same tasks here: the same table."""
+    from tqdm.auto import tqdm
+
     zs = int(fsys[0].period_cycles)
     n = len(om)
     P = max(1, int(PIECE_VALUES))
@@ -616,8 +619,6 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
     # pool: while the workers compute; the lanes are padded, so the verdicts are those of one call over all)
     ps0 = [fsys[0].p({**p_fix, param: float(w)}) for w in om]
     same = {b: [""] * n for b in branches if chipped(b)}
-    from tqdm.auto import tqdm
-
     # progress: the cells of every branch (each value of the period-1 and depth-0 branches and of every
     # severity, a chipped value without a depth-0 orbit too), counted as their tasks finish
     bar = tqdm(total=n * len(branches), desc="detectability map", unit="cell", disable=not show_progress)

@@ -902,18 +902,27 @@ def _mesh_forces(system, source, *, samples_per_mesh: int | None = None, revolut
         tau, X = tau[:ncyc * S], X[:ncyc * S]
         return tau / T, _outputs(system, tau, X, p, S), p, "solution"
     if hasattr(source, "x_final") and hasattr(source, "cycle_final") and hasattr(source, "p"):  # an attractor
-        from casgear.solve.simulation import simulate
-        p = np.asarray(source.p, dtype=float)
         n = _int("revolutions", revolutions, 1)
-        c = int(source.cycle_final)
-        # start on a whole carrier revolution so the record covers n of them
-        sol = simulate(system, p, x0=source.x_final, cycle0=c, transient=(-c) % zr, samples=n * zr, dense=True)
+        sol = continue_attractor(system, source.x_final, int(source.cycle_final), source.p, n)
         if not sol.ok:
             raise InputError(f"source: continuing the attractor failed ({sol.status.message})")
         phi, out, p, _ = mesh_forces(system, sol)
         return phi, out, p, "attractor"
     raise InputError(f"source = {type(source).__name__}: must be a PeriodicOrbit (find_orbit), a Solution "
                      "(simulate(..., dense=True)) or an attractor (x_final, cycle_final, p)")
+
+
+def continue_attractor(system, x, cycle: int, p, revolutions: int, integrator=None):
+    """The dense record of ``revolutions`` whole carrier revolutions of the motion through ``x`` at base
+    cycle ``cycle`` (an attractor's last state), on ``integrator`` (default RK4): simulated on to the next
+    whole revolution (``cycle`` a multiple of ``z_r``), then the revolutions; a Solution (``ok`` false
+    where the simulation failed)."""
+    from casgear.solve.simulation import simulate
+
+    zr = int(gear_set(system)["teeth_ring"])
+    c = int(cycle)
+    return simulate(system, np.asarray(p, dtype=float), x0=x, cycle0=c, transient=(-c) % zr,
+                    samples=int(revolutions) * zr, dense=True, integrator=integrator)
 
 
 def _load(system, p) -> float:

@@ -26,7 +26,8 @@ def _build(kind: str):
     if hit is None:
         import warnings
 
-        from casgear.model import build_planetary, default_tvms
+        from casgear.diagnosis.maps import built
+        from casgear.model import default_tvms
         from casgear.spec import load_model
 
         spec = load_model(MODELS[kind])
@@ -34,7 +35,8 @@ def _build(kind: str):
             # Sainsot's fit range warning: documented in docs/stiffness.md, said once per run in the report
             warnings.simplefilter("ignore")
             tvms = default_tvms(spec)
-            system = build_planetary(spec, tvms=tvms)
+            system = built(spec)        # the process's one System of this model (the map's too): the same
+            #                             as build_planetary(spec, tvms=tvms), its pickle bit for bit
         hit = _BUILT[kind] = (spec, tvms, system)
     return hit
 
