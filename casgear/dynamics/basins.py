@@ -1252,7 +1252,10 @@ def attractor_continuation(system, param: str, values: Sequence[float], *, p=Non
         One row per (value, attractor): ``param``, ``attractor`` (global
         id), ``kind``, ``fraction``, ``stderr``, ``count``, and the
         ``undecided`` / ``diverged`` fractions as rows with ids -1 / -2;
-        ``df.attrs["points"]`` maps (value index, global id) to the section points.
+        ``df.attrs["points"]`` maps (value index, global id) to the section points;
+        ``df.attrs["speeds"]`` is :func:`casgear.model.speeds.speed_meta` of ``system`` (None
+        without a gear set): what :func:`casgear.plots.plot_fractions` labels Omega with in
+        mesh Hz and input rpm.
     """
     if param not in system.params:
         raise InputError(f"param = {param!r}: not a parameter of {system.name!r}; parameters: "
@@ -1304,5 +1307,8 @@ def attractor_continuation(system, param: str, values: Sequence[float], *, p=Non
                     provenance(system, analysis="attractor_continuation", param=param, values=vals.tolist(),
                                p=[float(v) for v in base_p], samples=samples, seed=seed, match=match,
                                box={k: list(v) for k, v in dict(box or {}).items()}))
+    from casgear.model.speeds import speed_meta
+
     df.attrs["points"] = points
+    df.attrs["speeds"] = speed_meta(system)
     return df

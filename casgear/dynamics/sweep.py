@@ -121,7 +121,10 @@ def sweep(system, p, *, fix: Mapping[str, float] | None = None, x0=None, transie
     classify : mapping
         Keywords of :func:`casgear.dynamics.classify_motion`.
     meta : mapping
-        Extra metadata stored with the tables (e.g. the model file).
+        Extra metadata stored with the tables (e.g. the model file).  ``meta["model_name"]``
+        defaults to ``system.label`` (the name figures show), ``meta["speeds"]`` to :func:`casgear.model.speeds.speed_meta` of ``system`` (its gear set and
+        ``f_n``; None for a model without one): what the figures over Omega read to label it in
+        mesh Hz and input rpm (:func:`casgear.plots.base.speed_axes`).
     kernel : {"auto", "batch", "scalar"}
         Where the cold starts' transients run.  "auto" (default): the
         points of a chunk integrate their transients together, as the lanes
@@ -254,7 +257,10 @@ def sweep(system, p, *, fix: Mapping[str, float] | None = None, x0=None, transie
         "kernel_note": kernel_note,
     }
     solver_meta = {**st.integrator.as_dict(), "method": st.integrator.method, "build_s": t_build}
-    meta_all = provenance(system, sweep=sweep_meta, solver=solver_meta, **dict(meta or {}))
+    from casgear.model.speeds import speed_meta
+
+    meta_all = provenance(system, sweep=sweep_meta, solver=solver_meta,
+                          **{"speeds": speed_meta(system), "model_name": system.label, **dict(meta or {})})
 
     # the backend starts (the scheduler answers, the workers run) before the directory changes
     if backend == "serial":

@@ -24,7 +24,7 @@ import matplotlib.pyplot as plt
 from casgear.io import atomic_write
 
 __all__ = ["save_figure", "render_pickled_figure", "signal_label", "new_axes", "model_label", "omega_label",
-           "speed_axes", "OMEGA_PARAM"]
+           "speed_axes", "has_speed_axes", "SPEED_LABELS", "OMEGA_PARAM"]
 
 #: The System parameter that is the dimensionless mesh frequency.
 OMEGA_PARAM = "omega"
@@ -121,6 +121,15 @@ def omega_label(param: str = OMEGA_PARAM) -> str:
     return r"$\Omega = \omega_m/\omega_n$" if param == OMEGA_PARAM else param
 
 
+#: The labels :func:`speed_axes` gives its axes (how :func:`has_speed_axes` knows them).
+SPEED_LABELS = ("mesh frequency [Hz]", "frequency [Hz]")
+
+
+def has_speed_axes(ax) -> bool:
+    """Whether :func:`speed_axes` has labelled ``ax`` already (a secondary axis of its labels)."""
+    return any(a.get_xlabel() in SPEED_LABELS or a.get_ylabel() in SPEED_LABELS for a in ax.child_axes)
+
+
 def speed_axes(ax, source, *, axis: str = "x", kind: str = "omega", rpm: bool = True, fontsize: float = 8.0):
     """The engineer's units of an Omega (or frequency) axis as secondary axes.
 
@@ -164,7 +173,7 @@ def speed_axes(ax, source, *, axis: str = "x", kind: str = "omega", rpm: bool = 
         a.tick_params(labelsize=fontsize)
 
     a = make(where, functions=(lambda w: w * f_n, lambda f: f / f_n))
-    label(a, "mesh frequency [Hz]" if kind == "omega" else "frequency [Hz]")
+    label(a, SPEED_LABELS[0] if kind == "omega" else SPEED_LABELS[1])
     out.append(a)
     if rpm and kind == "omega":
         # 0.45 in beyond the Hz axis (its ticks and label), whatever the axes' size

@@ -92,14 +92,22 @@ def plot_basins(result, ax=None, *, slice_index: int | None = None, points: bool
     return fig
 
 
-def plot_fractions(frame, param: str, ax=None, *, branches=(), title: str | None = None):
+def plot_fractions(frame, param: str, ax=None, *, branches=(), title: str | None = None, speeds=None):
     """Fractions along ``param`` from :func:`~casgear.dynamics.attractor_continuation`: one line per
     matched attractor (label "A<id>: kind", plus "= <branch>" when the table names the continued
     branch it lies on), a band of +-1 standard error; diverged and undecided starts as dashed lines
     when present.  ``branches``: continued branches whose stable stretches are drawn as bars above the
     fractions, one bar per stable stretch ("<label>/<k>", in the colour of the attractor matched to
-    it)."""
+    it).  Along Omega, also in mesh Hz and input rpm (:func:`casgear.plots.base.speed_axes`) of
+    ``speeds`` (a System or its :func:`~casgear.model.speeds.speed_meta`; default the table's own,
+    ``frame.attrs["speeds"]``; False: none), the title above them."""
+    from casgear.plots.base import omega_label, speed_axes
+
     fig, ax = new_axes(ax)
+    if speeds is None:
+        speeds = frame.attrs.get("speeds")
+    if param != "omega" or speeds is False:
+        speeds = None
     for gid, g in frame.groupby("attractor", sort=True):
         g = g.sort_values(param)
         if gid < 0 and not (g["fraction"] > 0).any():
@@ -134,10 +142,12 @@ def plot_fractions(frame, param: str, ax=None, *, branches=(), title: str | None
                     solid_capstyle="butt")
             ax.text(vals[sel].max(), y, f" {name} stable", va="center", fontsize=7)
             top, row = y + 0.04, row + 1
-    ax.set_xlabel(param)
+    ax.set_xlabel(omega_label(param))
     ax.set_ylabel("basin fraction")
     ax.set_ylim(-0.02, top)
     ax.legend(fontsize=7)
+    if speeds is not None:
+        speed_axes(ax, speeds, fontsize=7.0)
     if title:
-        ax.set_title(title, fontsize=9)
+        ax.set_title(title, fontsize=9)       # matplotlib places it above the secondary axes
     return fig

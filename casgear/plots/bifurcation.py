@@ -323,13 +323,19 @@ def _diagram_into(ax, results, variable, *, j, markersize, ylabel):
 
 
 def plot_lle(results: SweepResult | Sequence[SweepResult], *, ax=None, j: int | None = None,
-             labels: dict[str, str] | None = None):
+             labels: dict[str, str] | None = None, speeds: bool | None = None):
     """The largest Lyapunov exponent over the first swept parameter, one
     curve per model and direction (per unit dimensionless time); ``labels``
-    maps model names to legend names.  Returns the figure."""
+    maps model names to legend names.  ``speeds``: Omega also in mesh Hz and
+    input rpm (:func:`casgear.plots.base.speed_axes`, when the results share one
+    gear set's scale); default True on a figure of its own (``ax`` None), False
+    on a given axes (:func:`plot_bifurcation` labels its top diagram instead).
+    Returns the figure."""
     res_list = [results] if isinstance(results, SweepResult) else list(results)
-    fig, ax = new_axes(ax, figsize=(8, 2.2))
+    own = ax is None
     param = res_list[0].params[0]
+    sp = _shared_speeds(res_list) if param == "omega" and (own if speeds is None else speeds) else None
+    fig, ax = new_axes(ax, figsize=(8, 3.1 if sp else 2.2))
     ci = 0
     for r in res_list:
         P = r.points
@@ -346,8 +352,11 @@ def plot_lle(results: SweepResult | Sequence[SweepResult], *, ax=None, j: int | 
             ci += 1
     ax.axhline(0.0, color="k", lw=0.6)
     ax.set_ylabel("LLE")
+    ax.set_xlabel(omega_label(param))
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="best", fontsize=7, ncol=2, framealpha=0.8)
+    if sp:
+        speed_axes(ax, sp, fontsize=7.0)
     return fig
 
 
@@ -390,10 +399,13 @@ def plot_motion_map(result: SweepResult, *, model: str | None = None, direction:
     used = [c for c in _CATS if c in set(cats)]
     ax.legend([Patch(color=MOTION_COLORS[c]) for c in used], used, loc="upper left", bbox_to_anchor=(1.01, 1.0),
               fontsize=8, frameon=False)
-    ax.set_xlabel(p1)
+    ax.set_xlabel(omega_label(p1))
     ax.set_ylabel(p2)
-    ax.set_title(title or f"{model}: motion type" + ("" if direction == "cold" else f" ({direction} sweep)"),
+    ax.set_title(title or f"{_display_name([result], model)}: motion type"
+                 + ("" if direction == "cold" else f" ({direction} sweep)"),
                  fontsize=10)
+    if p1 == "omega":       # also in mesh Hz and input rpm (the sweep's gear set); the title goes above them
+        speed_axes(ax, result.meta.get("speeds"), fontsize=7.0)
     fig.tight_layout()
     return fig
 

@@ -309,7 +309,9 @@ def plot_codim2(curves, ax=None, sweep=None, *, model: str | None = None, direct
             ax = fig.axes[0]
         else:
             fig, ax = plt.subplots(figsize=(7.0, 5.0))
+        own = sweep is None
     else:
+        own = False
         fig = ax.figure
         if sweep is not None:
             raise InputError("plot_codim2: give either ax or sweep (the motion map makes its own axes)")
@@ -321,12 +323,24 @@ def plot_codim2(curves, ax=None, sweep=None, *, model: str | None = None, direct
         seen.add(kind)
         ax.plot(df[p1], df[p2], ls, color="white", lw=linewidth + 1.6, zorder=4)
         ax.plot(df[p1], df[p2], ls, color=col, lw=linewidth, zorder=5, label=lab)
-    ax.set_xlabel(p1)
+    from casgear.plots.base import has_speed_axes, omega_label, speed_axes
+
+    ax.set_xlabel(omega_label(p1))
     ax.set_ylabel(p2)
+    # Omega on x: also in mesh Hz and input rpm (a motion map under the curves has drawn them already)
+    drawn = has_speed_axes(ax)
+    system = next((c.system for c in curves if isinstance(c, Curve2p)), None)
+    if p1 == "omega" and not drawn and system is not None:
+        if own:
+            fig.subplots_adjust(top=0.78)
+        speed_axes(ax, system, fontsize=7.0)
     if title:
-        ax.set_title(title, fontsize=10)
+        ax.set_title(title, fontsize=10)      # matplotlib places it above the secondary axes
     if legend:
         handles, labels = ax.get_legend_handles_labels()
         if handles:
+            under = ax.get_legend()                     # the motion map's colours: kept beside the curves'
             ax.legend(handles, labels, loc="lower left", fontsize=7, framealpha=0.85)
+            if under is not None:
+                ax.add_artist(under)
     return fig

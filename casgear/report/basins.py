@@ -222,8 +222,11 @@ def _fractions_figure(ctx, df, param: str, cold: dict, title: str, stem: str, ca
 
     from casgear.plots import plot_fractions
 
-    fig, ax = plt.subplots(figsize=(8.0, 4.4))
-    plot_fractions(df, param, ax=ax, title=title)
+    from casgear.plots.base import speed_axes
+
+    sp = df.attrs.get("speeds") if param == "omega" else None
+    fig, ax = plt.subplots(figsize=(8.0, 5.4 if sp else 4.4))
+    plot_fractions(df, param, ax=ax, title=title, speeds=False)
     for v, g in cold.items():
         if g is not None:
             row = df[(df[param] == v) & (df["attractor"] == g)]
@@ -233,6 +236,8 @@ def _fractions_figure(ctx, df, param: str, cold: dict, title: str, stem: str, ca
     ax.legend(fontsize=7, loc="center left")
     if param == "omega":
         ax.set_xlabel(r"$\Omega = \omega_m/\omega_n$")
+    if sp:
+        speed_axes(ax, sp, fontsize=7.0)      # Omega also in mesh Hz and input rpm; the title above them
     fig.tight_layout()
     return ctx.save(fig, stem, caption)
 
@@ -304,7 +309,7 @@ def _branches_figure(ctx, system, df, branches, sweep, p_fix: dict, title: str, 
     ax0.set_xlabel("")
     ax0.set_title(title, fontsize=9)
     ax0.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
-    plot_fractions(df, param, ax=ax1, branches=branches)
+    plot_fractions(df, param, ax=ax1, branches=branches, speeds=False)   # the speeds over the top panel
     ax1.set_title("")
     ax1.set_xlabel(r"$\Omega = \omega_m/\omega_n$" if param == "omega" else param)
     ax1.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
@@ -327,6 +332,10 @@ def _branches_figure(ctx, system, df, branches, sweep, p_fix: dict, title: str, 
             y = S[VARIABLE].to_numpy(float)
             m = 0.15 * float(np.ptp(y)) + 1e-6
             ax0.set_ylim(float(y.min()) - m, float(y.max()) + m)
+    if param == "omega":
+        from casgear.plots.base import speed_axes
+
+        speed_axes(ax0, df.attrs.get("speeds"), fontsize=7.0)   # Omega in mesh Hz and rpm over the top panel
     fig.tight_layout()
     fig.subplots_adjust(right=0.74)
     return ctx.save(fig, stem, caption)
