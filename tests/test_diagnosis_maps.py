@@ -164,21 +164,79 @@ def test_a_second_map_of_the_same_models_builds_nothing_and_computes_the_same(mo
 
 
 @pytest.mark.slow
-def test_chipped_branches_skip_where_the_healthy_motion_has_no_orbit(dmap):
+def test_chipped_branches_skip_where_the_healthy_motion_has_no_orbit(dmap, monkeypatch):
     """At Omega = 1.0 (b = 2, reached from 0.5) the healthy gearbox has no orbit of the fault period (18 T): the chipped
     branch is not sought there ("skipped", NaN change, nothing detected), and the values where it is
-    sought are the same as in a map without that Omega (0.45 and 0.5 come first: the branch is the same)."""
+    sought are the same as in a map without that Omega (0.45 and 0.5 come first: the branch is the same).
+
+    The false alarm is still judged there, on the healthy motion itself (simulated on for a carrier
+    revolution, ``healthy_motion = "simulated"``).  Oracle, a property of any window of a chaotic motion
+    (not a trajectory: the window differs from machine to machine at round-off): its broadband content
+    puts the energy ratio (difference-signal energy over the regular meshing's) far above the period-1
+    orbit's, measured 30-67x in twelve windows of 1, 2 and 4 revolutions, and FM0 (peak-to-peak over
+    the mesh harmonics' energy) 2.4-5.2x; asserted with margin: more than 10x and 1.5x.  Serial and every core give the same table."""
     m = detectability_map("paper-health", "paper-fault", omega=[0.45, 0.5, 1.0], depths_mm=[0.0, 1.5],
-                          backlash=2.0, indicators=["fm4", "er", "rms"], workers=1)
+                          backlash=2.0, indicators=["fm4", "er", "rms", "fm0"], workers=1)
     pts = m.points
     at = pts[pts.omega == 1.0]
     assert not at.healthy_ok.any() and set(at.fault_how) == {"skipped"} and not at.fault_ok.any()
+    assert set(at.healthy_motion) == {"simulated"} and set(pts[pts.omega < 0.6].healthy_motion) == {"orbit"}
     t = m.table
     assert t[t.omega == 1.0].change.isna().all() and not t[t.omega == 1.0].detected.any()
-    a = t[t.omega < 0.6].reset_index(drop=True)
+    a = t[(t.omega < 0.6) & (t.indicator != "fm0")].reset_index(drop=True)
     b = dmap.table.reset_index(drop=True)
     np.testing.assert_array_equal(a[["faulty", "healthy", "period1"]].to_numpy(), b[["faulty", "healthy",
                                                                                      "period1"]].to_numpy())
+    assert t[t.omega < 0.6].healthy_simulated.isna().all()
+    c = t[t.omega == 1.0].set_index(["depth_mm", "indicator"])
+    for d in (0.0, 1.5):
+        assert c.loc[(d, "er"), "healthy"] != c.loc[(d, "er"), "healthy"]             # NaN: no orbit
+        assert c.loc[(d, "er"), "healthy_simulated"] > 10 * c.loc[(d, "er"), "period1"] > 0
+        assert c.loc[(d, "fm0"), "healthy_simulated"] > 1.5 * c.loc[(d, "fm0"), "period1"] > 0
+        for n in ("er", "fm0"):
+            row = c.loc[(d, n)]
+            assert row.bifurcation_change == pytest.approx(
+                (row.healthy_simulated - row.period1) / abs(row.period1), rel=1e-15)
+            assert row.false_alarm
+    from casgear.diagnosis import maps
+
+    monkeypatch.setattr(maps, "PIECE_VALUES", 1)
+    monkeypatch.setattr(maps, "CHIPPED_PIECES", 1)
+    m2 = detectability_map("paper-health", "paper-fault", omega=[0.45, 0.5, 1.0], depths_mm=[0.0, 1.5],
+                           backlash=2.0, indicators=["fm4", "er", "rms", "fm0"], workers=2)
+    assert m2.table.equals(t) and m2.points.equals(pts)
+
+
+def test_a_periodic_motion_simulated_has_its_orbits_indicators():
+    """:func:`maps._motions` on a motion that is periodic: started on the stable period-1 orbit at Omega = 0.5
+    (b = 2, the healthy tooth counted in fault periods), one carrier revolution simulated on has the
+    exact orbit's indicators (closed-form oracle: the revolution's time-synchronous average of a
+    1-periodic motion is the orbit's signal).  Bound: the orbit's start is exact to Newton's tolerance
+    (1e-10) and decays on the stable orbit (|mu| = 0.44 per period); the indicators are smooth in the
+    signal, so 1e-7 relative holds with room on any machine.  A record with an orbit, or without an end
+    state, gets nothing; ``revolutions = 0`` turns the check off."""
+    from casgear.diagnosis import maps
+    from casgear.diagnosis.condition import indicator_values
+    from casgear.diagnosis.sensor import sensor_signal
+    from casgear.orbits import find_orbit
+    from casgear.spec import load_model
+
+    f0 = maps.built(load_model("paper-fault", ["fault.depth_mm=0"]))
+    p = f0.p({"omega": 0.5, "backlash": 2.0})
+    o = find_orbit(f0, p, periods=18, estimate_accuracy=False)
+    assert o.ok and o.stable
+    want = indicator_values(sensor_signal(f0, o))
+    recs = [{"ok": False, "x_end": o.x0, "cycle_end": int(o.cycle0) + 18 * 7},
+            {"ok": True, "x_end": o.x0, "cycle_end": 0}, {"ok": False}]
+    maps._motions(f0, [p] * 3, recs, {})
+    got = recs[0]["motion_values"]
+    assert set(got) == set(want)
+    for n in want:
+        assert got[n] == pytest.approx(want[n], rel=1e-7), n
+    assert "motion_values" not in recs[1] and "motion_values" not in recs[2]
+    off = [{"ok": False, "x_end": o.x0, "cycle_end": 0}]
+    maps._motions(f0, [p], off, {}, revolutions=0)
+    assert "motion_values" not in off[0]
 
 
 def test_recurrent_record_is_the_newton_orbit():

@@ -56,7 +56,15 @@ period-1 baseline raises an alarm there with no fault at all, the false alarm
 a nonlinear model predicts.  A point where an orbit is not found (chaos, a
 period that does not divide ``z_s``, a continued depth-0 orbit that ended at a
 fold between two values, or a chip that moves the motion off every orbit of
-the fault period near the healthy one) has NaN values.
+the fault period near the healthy one) has NaN values.  Where the healthy motion
+itself has no orbit of the fault period (chaos, another period) the false-alarm check
+still runs on that motion: from where the depth-0 branch's transient there ended, the
+healthy gearbox is simulated on for :data:`MOTION_REVOLUTIONS` carrier revolution(s)
+(:func:`_motions`) and its indicators (``healthy_simulated``; a statistic of that window
+on a chaotic motion) take the healthy orbit's place in ``bifurcation_change``;
+``healthy_motion`` says which it was: ``"orbit"``, ``"simulated"``, or ``""`` (neither:
+the transient diverged).  ``healthy`` and ``change`` stay NaN there: without an orbit
+there is no same-motion comparison with the chip.
 
 How a value is reached (``points.fault_how`` for the chipped depths):
 
@@ -119,7 +127,8 @@ from casgear.diagnosis.condition import INDICATORS, indicator_values
 from casgear.diagnosis.sensor import PeriodicRecord, sensor_signal
 from casgear.model.speeds import operating_speeds
 
-__all__ = ["built", "design_outputs", "DetectabilityMap", "detectability_map", "RECURRENCE_TOL", "EXTEND_PERIODS"]
+__all__ = ["built", "design_outputs", "DetectabilityMap", "detectability_map", "RECURRENCE_TOL", "EXTEND_PERIODS",
+           "MOTION_REVOLUTIONS"]
 
 #: Relative recurrence ``max|x(t + kT) - x(t)| / (1 + max|x|)`` below which an
 #: iterated motion counts as the period-k orbit (the map's fixed point to this
@@ -198,8 +207,8 @@ class DetectabilityMap:
         Tidy: one row per (depth_mm, length_mm, swept value, indicator) with ``omega``,
         ``backlash``, ``mesh_hz``,
         ``carrier_rpm``, ``period1``, ``healthy``, ``faulty``, ``change``,
-        ``detected``, ``bifurcation_change``, ``false_alarm``,
-        ``healthy_stable``, ``fault_stable``, ``fault_ok`` (module docstring).
+        ``detected``, ``healthy_simulated``, ``healthy_motion``, ``bifurcation_change``,
+        ``false_alarm``, ``healthy_stable``, ``fault_stable``, ``fault_ok`` (module docstring).
     points : pandas.DataFrame
         One row per (depth_mm, length_mm, omega): each orbit's status, stability and
         largest multiplier (``fault_``, ``healthy_``, ``period1_``), how the
@@ -613,6 +622,8 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
                 pending.append((b, a0, a1))                # its same-motion check (check_pending)
         else:
             recs[b][a0:a1], states[b][j] = result
+            if b == "d0":
+                pending.append((b, a0, a1))                # its motions without an orbit (check_pending)
         done[b].add(j)
 
     # the same-motion check of the chipped cells (_same_motion), here, task by task as they finish (with a
@@ -627,6 +638,9 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
     def check_pending():
         while pending:
             b, a0, a1 = pending.pop(0)
+            if b == "d0":
+                _motions(fsys[0], ps0[a0:a1], recs["d0"][a0:a1], skw)
+                continue
             first = first_orbit()
             at = (ps0[first], recs["d0"][first]["x0"])     # the map's one kernel check point, as the tasks'
             v = _same_motion(fsys[0], ps0[a0:a1], recs["d0"][a0:a1], recs[b][a0:a1], at,
@@ -833,6 +847,7 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
     for w in om:
         p = system.p({**p_fix, param: float(w)})
         src, how, stable, mu = None, "", False, float("nan")
+        end = None                                   # the state a transient here reached
         if x is not None and periods == 1:
             # period 1: Newton from the neighbour first (2-6 one-period iterations, ~4 ms), the
             # iteration only where it fails: the healthy period-1 orbit is unstable over most of the
@@ -878,6 +893,10 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
                 if orb.ok:
                     src, how, stable, mu = _by_newton(orb)
         rec = _cell(system, src, how, stable, mu, skw)
+        if src is None and end is not None and periods > 1:
+            # the healthy motion here has no orbit of the fault period (chaos, another period): where its
+            # transient ended, for the false-alarm check on the motion itself (_motions; not carried on)
+            rec["x_end"], rec["cycle_end"] = np.asarray(end[0], dtype=float).copy(), int(end[1])
         if src is not None:
             x, c = (src.x_final, int(src.cycle_final)) if how in ("iterated", "transient") else (src.x0, int(src.cycle0))
             last = (x, c)
@@ -1087,6 +1106,33 @@ def _same_motion(system0, ps, healthy, faulty, ref=None, period=None) -> list[st
     return out
 
 
+#: Carrier revolutions simulated on from the healthy motion where it has no orbit of the fault period
+#: (:func:`_motions`): its indicators, from that record's time-synchronous average, for the false-alarm
+#: check on the motion itself.  On a chaotic motion they are a statistic of the window (docs/diagnosis.md
+#: has their spread window to window).  0: no such check.
+MOTION_REVOLUTIONS = 1
+
+
+def _motions(system0, ps, recs, skw, revolutions: int | None = None) -> None:
+    """The indicators of the healthy motion where it has no orbit of the fault period: for every depth-0
+    record ``recs[i]`` without an orbit whose transient ended at ``(x_end, cycle_end)`` (:func:`_branch`),
+    the healthy gearbox ``system0`` simulated on from there for ``revolutions`` whole carrier revolutions
+    (:func:`casgear.diagnosis.sensor.continue_attractor`, parameters ``ps[i]``) and its sensor signal's
+    indicators, set as ``recs[i]["motion_values"]`` (``{}`` where the simulation fails).  The map's
+    continuation is not carried on from these runs, so the orbits it finds do not depend on them.
+    ``revolutions``: default :data:`MOTION_REVOLUTIONS`, read at each call."""
+    from casgear.diagnosis.sensor import continue_attractor
+
+    revolutions = MOTION_REVOLUTIONS if revolutions is None else int(revolutions)
+    if revolutions < 1:
+        return
+    for p, r in zip(ps, recs):
+        if r is None or r["ok"] or "x_end" not in r or "motion_values" in r:
+            continue
+        sol = continue_attractor(system0, r["x_end"], int(r["cycle_end"]), system0.p_vector(p), int(revolutions))
+        r["motion_values"] = indicator_values(sensor_signal(system0, sol, **skw)) if sol.ok else {}
+
+
 def _slow_return(D) -> int:
     """The orbit periods more that a run falling geometrically over its last three orbit periods (``D``
     as in :func:`_verdict`, each ratio below 0.99) needs, at its last rate, to reach a tenth of its first
@@ -1272,6 +1318,10 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
     runs = [ref] + runs
     same = [None] + same
 
+    def motion(h):
+        """How the healthy motion's indicators were had: its orbit, a simulation where it has none."""
+        return "orbit" if h["ok"] else ("simulated" if h.get("motion_values") else "")
+
     rows, pts = [], []
     for (d, L), fs, run, vs in zip(levels[1:], fsys[1:], runs[1:], same[1:]):
         for w, b1, h, f, v in zip(om, base, ref, run, vs):
@@ -1282,17 +1332,21 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
                   "fault_ok": f["ok"], "fault_how": f["how"], "fault_same_motion": v, "fault_stable": f["stable"],
                   "fault_max_multiplier": f["mu"],
                   "healthy_ok": h["ok"], "healthy_stable": h["stable"], "healthy_max_multiplier": h["mu"],
+                  "healthy_motion": motion(h),
                   "period1_ok": b1["ok"], "period1_stable": b1["stable"], "period1_max_multiplier": b1["mu"]}
             pt.update({f"fault_{k}": v for k, v in f["design"].items() if k not in ("mesh_hz", "carrier_rpm")})
             pt.update({f"health_{k}": v for k, v in h["design"].items() if k not in ("mesh_hz", "carrier_rpm")})
             pts.append(pt)
             for n in names:
                 hval, fval, bval = (r["values"].get(n, np.nan) for r in (h, f, b1))
+                sval = float(h.get("motion_values", {}).get(n, np.nan))   # the simulated motion, no orbit
                 ch = (fval - hval) / abs(hval) if np.isfinite(hval) and hval != 0 else np.nan
-                bch = (hval - bval) / abs(bval) if np.isfinite(bval) and bval != 0 else np.nan
+                own = hval if h["ok"] else sval                 # the healthy gearbox's own motion
+                bch = (own - bval) / abs(bval) if np.isfinite(own) and np.isfinite(bval) and bval != 0 else np.nan
                 rows.append({"depth_mm": d, "length_mm": L, "omega": wo, "backlash": wb, "mesh_hz": pt["mesh_hz"],
                              "carrier_rpm": pt["carrier_rpm"], "indicator": n, "period1": bval, "healthy": hval,
                              "faulty": fval, "change": ch, "detected": bool(np.isfinite(ch) and abs(ch) >= threshold),
+                             "healthy_simulated": sval, "healthy_motion": pt["healthy_motion"],
                              "bifurcation_change": bch,
                              "false_alarm": bool(np.isfinite(bch) and abs(bch) >= threshold),
                              "healthy_stable": h["stable"], "fault_stable": f["stable"], "fault_ok": f["ok"]})

@@ -354,9 +354,8 @@ def lle_figure(pair, param: str, title: str):
 
     from casgear.plots import plot_lle
 
-    fig, ax = plt.subplots(figsize=(8, 3.0), constrained_layout=True)
-    plot_lle([relabel(pair.health, "health"), relabel(pair.fault, "fault")], ax=ax)
-    ax.set_xlabel(param)
+    fig, ax = plt.subplots(figsize=(8, 3.8 if param == "omega" else 3.0), constrained_layout=True)
+    ax.margins(x=0)                              # before the Hz and rpm axes read the limits
+    plot_lle([relabel(pair.health, "health"), relabel(pair.fault, "fault")], ax=ax, speeds=True)
     ax.set_title(title, fontsize=10)
-    ax.margins(x=0)
     return fig

@@ -65,6 +65,7 @@ def compute(ctx):
     """
     from casgear.diagnosis import (INDICATORS, detectability_map, energy_outside, indicator_values,
                                    order_spectrum, sensor_signal)
+    from casgear.diagnosis.maps import MOTION_REVOLUTIONS
     from casgear.orbits import find_orbit
     from casgear.plots.base import model_label
     from casgear.plots.diagnosis import fault_label, map_figure, signal_figure, spectrum_figure
@@ -147,7 +148,9 @@ def compute(ctx):
                                 f"without the chip; {len(size['omegas'])} values x "
                                 f"{len(size['depths'])} depths); ringed: detected (|change| >= {THRESHOLD:g}); "
                                 f"hatched: false alarms, where the healthy gearbox's own motion (its period-1 orbit "
-                                f"unstable, another attractor) changes the indicator by more than the threshold; "
+                                f"unstable, another attractor; where it has no orbit of the fault period, chaos or "
+                                f"another period, its indicators from {MOTION_REVOLUTIONS} carrier revolution(s) "
+                                f"simulated on) changes the indicator by more than the threshold; "
                                 f"white: no orbit of the fault period found."))
         t = m.table
         mrows = []
@@ -159,6 +162,7 @@ def compute(ctx):
         tables[f"detectability map ({len(size['omegas'])} Omega x {len(size['depths'])} depths, b = {BACKLASH:g})"] = \
             mrows
         fa = sorted(t.loc[t.false_alarm, "omega"].unique())
+        fa_sim = sorted(t.loc[t.false_alarm & (t.healthy_motion == "simulated"), "omega"].unique())
         # detected wherever the comparison means something: a fault orbit exists, the healthy orbit is
         # stable (a motion a sensor can see), no false alarm there
         fair = t[np.isfinite(t["change"]) & ~t["false_alarm"].astype(bool) & t["healthy_stable"].astype(bool)]
@@ -174,8 +178,10 @@ def compute(ctx):
                   + (f"{', '.join(best)} detect every depth wherever a fault orbit exists on a stable healthy "
                      f"motion that does not itself change them; " if best else "no indicator detects every depth; ")
                   + (f"the healthy gearbox itself changes the indicators by more than {100 * THRESHOLD:g} % at "
-                     f"Omega = {', '.join(f'{w:g}' for w in fa)} (its own bifurcations: false alarms a linear "
-                     f"model cannot predict)" if fa else "no false alarms in this range")
+                     f"Omega = {', '.join(f'{w:g}' for w in fa)} (its own bifurcations"
+                     + (f", at {', '.join(f'{w:g}' for w in fa_sim)} a motion with no orbit of the fault period, "
+                        f"its indicators simulated" if fa_sim else "")
+                     + ": false alarms a linear model cannot predict)" if fa else "no false alarms in this range")
                   + (f"; no orbit of the fault period at Omega = {', '.join(f'{w:g}' for w in lost)} (the healthy "
                      f"motion has another period or is chaotic, its continued orbit ended at a fold, or the "
                      f"chip moves the motion off every orbit of the fault period near it or onto another "
