@@ -95,6 +95,36 @@ def test_bifurcation_and_lle_figures_over_omega(health, sweeps):
     plt.close(fig)
 
 
+def test_a_healthy_and_a_chipped_model_share_the_axes(health, sweeps):
+    """The report's pairs (Figs 8, 9: health beside fault) are one gearbox: their speed records differ
+    by the fault entry only, so they share the Hz and rpm axes (Fig 8 had none: the whole records were
+    compared); another f_n or ring has another scale, and then no common axis is drawn."""
+    import copy
+
+    from casgear.dynamics import SweepResult
+    from casgear.plots.bifurcation import _shared_speeds, plot_lle
+
+    one, _ = sweeps
+
+    def twin(edit):
+        meta = copy.deepcopy(one.meta)
+        edit(meta["speeds"])
+        return SweepResult(one.points.assign(model="fault"), one.samples, meta, None, True)
+
+    chipped = twin(lambda s: s["gear_set"].update(fault={"type": "tip_chip", "gear": "sun", "depth_m": 0.0015}))
+    assert chipped.meta["speeds"] != one.meta["speeds"]
+    assert _shared_speeds([one, chipped]) == one.meta["speeds"]
+    fig = plot_lle([one, chipped])
+    _assert_exact(fig.axes[0], health)
+    plt.close(fig)
+    other_fn = twin(lambda s: s["scales"].update(f_n=2 * s["scales"]["f_n"]))
+    other_ring = twin(lambda s: s["gear_set"].update(teeth_ring=72))
+    assert _shared_speeds([one, other_fn]) is None and _shared_speeds([one, other_ring]) is None
+    fig = plot_lle([one, other_fn])
+    assert not has_speed_axes(fig.axes[0])
+    plt.close(fig)
+
+
 def test_two_parameter_figures(health, sweeps):
     """The motion map over (Omega, b) and the codim-2 curves drawn over it: one pair of axes, not two."""
     from casgear.plots.bifurcation import plot_motion_map

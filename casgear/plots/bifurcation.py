@@ -288,14 +288,23 @@ def _display_name(res_list, name: str) -> str:
 
 
 def _shared_speeds(res_list):
-    """``meta["speeds"]`` (:func:`casgear.model.speeds.speed_meta`) of the results when they all
-    have the same one, else None (no common Hz axis)."""
+    """``meta["speeds"]`` (:func:`casgear.model.speeds.speed_meta`) of the first result when every
+    result has one with the same scale of the Hz and rpm axes (``f_n`` and ``z_r``: a healthy and a
+    chipped model of one gearbox share it, though their gear-set records differ by the fault), else
+    None (no common Hz axis)."""
     found = []
     for r in res_list:
         metas = [m for m in (r.meta.get("runs") or {}).values()] if isinstance(r.meta.get("runs"), dict) else []
         for m in metas or [r.meta]:
             found.append(m.get("speeds") if isinstance(m, dict) else None)
-    if not found or any(f is None for f in found) or any(f != found[0] for f in found[1:]):
+
+    def scale(f):
+        try:
+            return float(f["scales"]["f_n"]), int(f["gear_set"]["teeth_ring"])
+        except (KeyError, TypeError, ValueError):
+            return None
+
+    if not found or any(scale(f) is None for f in found) or any(scale(f) != scale(found[0]) for f in found[1:]):
         return None
     return found[0]
 
