@@ -1158,6 +1158,7 @@ def test_a_chipped_cell_on_another_motion_is_dropped(dmap, monkeypatch):
         return ["other"] + out[1:] if len(calls) == 2 else out
 
     monkeypatch.setattr(maps, "_same_motion", second_call_first_other)
+    monkeypatch.setattr(maps, "FROM_REST_PERIODS", 0)          # the from-rest check calls _same_motion too
     m = detectability_map("paper-health", "paper-fault", omega=[0.45, 0.5], depths_mm=[0.0, 1.5], backlash=2.0,
                           indicators=["fm4", "er", "rms"], workers=1)
     pts, t = m.points, m.table
@@ -1166,7 +1167,9 @@ def test_a_chipped_cell_on_another_motion_is_dropped(dmap, monkeypatch):
     assert not pts[gone].fault_ok.any() and (pts[~gone].fault_same_motion == "same").all()
     rows = (t.depth_mm == 1.5) & (t.omega == 0.45)
     assert t[rows].faulty.isna().all() and not t[rows].detected.any()
-    assert t[~rows].equals(dmap.table[~rows]) and calls == [2, 2]
+    rest = ["from_rest", "from_rest_value", "coexisting_change"]       # not computed here (above)
+    assert (t.from_rest == "").all() and (dmap.table.from_rest == "same").all()
+    assert t[~rows].drop(columns=rest).equals(dmap.table[~rows].drop(columns=rest)) and calls == [2, 2]
 
 
 @pytest.fixture(scope="module")
@@ -1330,3 +1333,49 @@ def test_slow_return_prediction_closed_form():
     assert _slow_return(np.array([1e-4, 5e-5, 2e-5, 3e-5])) == 0            # not falling over the last three
     assert _slow_return(np.array([2e-3 * 0.5 ** j for j in range(3)])) == math.ceil(math.log(0.4) / math.log(0.5)) + 1
     assert _slow_return(np.array([1e-2, 5e-3, 9e-4])) == 1               # at its goal already: one period more
+
+
+def test_a_coexisting_attractor_reached_from_rest_is_a_false_alarm():
+    """Issue 21 item 4, coexisting attractors.  At b = 2 two stable period-1 orbits coexist up to
+    Omega = 0.535 (docs/basins.md).  The map's healthy motion, continued from Omega = 0.4, is the
+    period-1 baseline at 0.52 (bifurcation change at round-off), but a gearbox started from rest
+    settles on the other orbit, whose RMS is about twice as large: a false alarm with no fault, which
+    the map did not mark before (``from_rest = "other"``, ``coexisting_change``).
+
+    Independent oracle: the scalar period map (not the batch kernel the map runs its lanes on), 500
+    periods from the static state, then Newton (``find_orbit``).  It gives a stable orbit, another
+    motion than the continued one.  Its exact indicators equal ``from_rest_value``, taken from one
+    simulated revolution, to 1e-4.  The bound: the map calls a run "other" only when it has settled,
+    moving less than 1e-6 of its distance per orbit period, and that orbit's 18-period multiplier is
+    below 1e-3, so the simulated record lies within ~1e-6 of the orbit."""
+    from casgear.diagnosis import maps
+    from casgear.diagnosis.condition import indicator_values
+    from casgear.diagnosis.sensor import sensor_signal
+    from casgear.orbits import find_orbit
+    from casgear.solve import simulate
+    from casgear.spec import load_model
+
+    m = detectability_map("paper-health", "paper-fault", omega=[0.40, 0.46, 0.52], depths_mm=[1.5], backlash=2.0,
+                          indicators=["fm4", "er", "rms"], workers=1)
+    pts = m.points.set_index("omega")
+    assert list(pts.from_rest) == ["same", "same", "other"] and pts.healthy_stable.all()
+    t = m.table.set_index(["omega", "indicator"])
+    assert t.loc[[0.40, 0.46], "coexisting_change"].isna().all()
+    assert not t.loc[[0.40, 0.46], "false_alarm"].any()
+
+    f0 = maps.built(load_model("paper-fault", ["fault.depth_mm=0"]))
+    p = f0.p({"omega": 0.52, "backlash": 2.0})
+    sol = simulate(f0, p, transient=500, samples=18)
+    rest = find_orbit(f0, p, periods=18, x0=sol.x_final, cycle0=int(sol.cycle_final), estimate_accuracy=False)
+    assert rest.ok and rest.stable and abs(rest.max_multiplier) < 1e-3
+    assert m.points.iloc[2].healthy_ok
+    want = indicator_values(sensor_signal(f0, rest))
+    for n in ("fm4", "er", "rms"):
+        row = t.loc[(0.52, n)]
+        assert row.from_rest_value == pytest.approx(want[n], rel=1e-4), n
+        assert abs(row.bifurcation_change) < 1e-8                          # the continued motion: period 1
+        assert row.coexisting_change == pytest.approx((row.from_rest_value - row.period1) / abs(row.period1),
+                                                      rel=1e-15)
+    # two different motions: the one from rest has about twice the continued one's RMS (415 / 205 measured)
+    assert t.loc[(0.52, "rms"), "from_rest_value"] > 1.8 * t.loc[(0.52, "rms"), "healthy"]
+    assert t.loc[0.52, "false_alarm"].all()

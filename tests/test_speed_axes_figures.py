@@ -56,6 +56,9 @@ def _assert_exact(ax, system):
     assert got[SPEED_LABELS[0]] == pytest.approx(tuple(s.mesh_hz), rel=1e-12)
     assert got[RPM] == pytest.approx(tuple(s.carrier_rpm), rel=1e-12)
     assert got[RPM][0] == pytest.approx(60 * got[SPEED_LABELS[0]][0] / 54, rel=1e-12)   # z_r = 54 teeth per turn
+    # and not only the code's own conversion: the default gearbox's f_n = w_n / 2 pi = 9659.8 Hz
+    # (docs/gears.md, the operating_speeds example; the model file's values)
+    assert got[SPEED_LABELS[0]] == pytest.approx((lo * 9659.83, hi * 9659.83), rel=1e-5)
 
 
 def test_a_sweep_keeps_its_models_speeds(health, sweeps):
@@ -153,6 +156,14 @@ def test_two_parameter_figures(health, sweeps):
     plt.close(fig)
     fig = plot_motion_map(two)
     assert fig.axes[0].get_title() == "paper-health: motion type"      # the model's name, not the System's
+    plt.close(fig)
+    # curves layered by hand, two calls on one axes: the motion legend once and one legend of all the curves
+    # (the first call's curve legend is not kept beside it: the review found it doubled)
+    fig = plot_codim2(curve, sweep=two)
+    plot_codim2(curve.assign(kind="period-doubling"), ax=fig.axes[0])
+    legends = [c for c in fig.axes[0].get_children() if isinstance(c, Legend)]
+    texts = sorted([t.get_text() for t in leg.get_texts()] for leg in legends)
+    assert len(legends) == 2 and ["fold curve", "period-doubling curve"] in texts and ["fold curve"] not in texts
     plt.close(fig)
 
 

@@ -64,7 +64,15 @@ healthy gearbox is simulated on for :data:`MOTION_REVOLUTIONS` carrier revolutio
 on a chaotic motion) take the healthy orbit's place in ``bifurcation_change``;
 ``healthy_motion`` says which it was: ``"orbit"``, ``"simulated"``, or ``""`` (neither:
 the transient diverged).  ``healthy`` and ``change`` stay NaN there: without an orbit
-there is no same-motion comparison with the chip.
+there is no same-motion comparison with the chip.  Coexisting attractors, as a start from
+rest finds them: where the healthy motion is a stable orbit, the healthy gearbox is also
+simulated from the static state for :data:`FROM_REST_PERIODS` (the paper's cold start) and
+:func:`_same_motion` judges where it settles (``from_rest``: "same", "other", "undecided");
+where it settles on another orbit ("other"), that motion's indicators (``from_rest_value``,
+from :data:`MOTION_REVOLUTIONS` revolutions simulated on) give ``coexisting_change =
+(from_rest_value - period1) / |period1|``, and ``false_alarm`` is ``|bifurcation_change|``
+or ``|coexisting_change| >= threshold``: a gearbox started from rest may run there on a motion
+that alarms with no fault.
 
 How a value is reached (``points.fault_how`` for the chipped depths):
 
@@ -128,7 +136,7 @@ from casgear.diagnosis.sensor import PeriodicRecord, sensor_signal
 from casgear.model.speeds import operating_speeds
 
 __all__ = ["built", "design_outputs", "DetectabilityMap", "detectability_map", "RECURRENCE_TOL", "EXTEND_PERIODS",
-           "MOTION_REVOLUTIONS"]
+           "MOTION_REVOLUTIONS", "FROM_REST_PERIODS"]
 
 #: Relative recurrence ``max|x(t + kT) - x(t)| / (1 + max|x|)`` below which an
 #: iterated motion counts as the period-k orbit (the map's fixed point to this
@@ -208,7 +216,8 @@ class DetectabilityMap:
         ``backlash``, ``mesh_hz``,
         ``carrier_rpm``, ``period1``, ``healthy``, ``faulty``, ``change``,
         ``detected``, ``healthy_simulated``, ``healthy_motion``, ``bifurcation_change``,
-        ``false_alarm``, ``healthy_stable``, ``fault_stable``, ``fault_ok`` (module docstring).
+        ``from_rest``, ``from_rest_value``, ``coexisting_change``, ``false_alarm``,
+        ``healthy_stable``, ``fault_stable``, ``fault_ok`` (module docstring).
     points : pandas.DataFrame
         One row per (depth_mm, length_mm, omega): each orbit's status, stability and
         largest multiplier (``fault_``, ``healthy_``, ``period1_``), how the
@@ -640,6 +649,10 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
             b, a0, a1 = pending.pop(0)
             if b == "d0":
                 _motions(fsys[0], ps0[a0:a1], recs["d0"][a0:a1], skw)
+                if any(r["ok"] for r in recs["d0"][a0:a1]):
+                    first = first_orbit()
+                    _from_rest(fsys[0], ps0[a0:a1], recs["d0"][a0:a1], skw, (ps0[first], recs["d0"][first]["x0"]),
+                               period=int(hsys.period_cycles))
                 continue
             first = first_orbit()
             at = (ps0[first], recs["d0"][first]["x0"])     # the map's one kernel check point, as the tasks'
@@ -1133,6 +1146,42 @@ def _motions(system0, ps, recs, skw, revolutions: int | None = None) -> None:
         r["motion_values"] = indicator_values(sensor_signal(system0, sol, **skw)) if sol.ok else {}
 
 
+#: Base periods the healthy gearbox is simulated from rest (the static state at cycle 0, the paper's
+#: cold start and its 500 discarded periods) at every value where its continued motion is a stable
+#: orbit (:func:`_from_rest`): whether a start from rest settles on another attractor.  0: no such check.
+FROM_REST_PERIODS = 500
+
+
+def _from_rest(system0, ps, recs, skw, ref=None, period=None) -> None:
+    """Coexisting attractors, as a start from rest sees them: at every depth-0 record ``recs[i]`` with a
+    stable orbit, the healthy gearbox ``system0`` is simulated from the static state (cycle 0) for
+    :data:`FROM_REST_PERIODS` base periods (every value a lane of the batch kernel, :func:`_lanes`), and
+    :func:`_same_motion` judges where that run settles against the orbit (``ref``, ``period`` as
+    there).  Sets ``recs[i]["from_rest"]`` to the verdict ("same": the continued motion; "other": it
+    settled on another orbit, a coexisting attractor; "undecided": neither, e.g. a chaotic coexisting
+    motion or a transient longer than the runs), and where it is "other" ``recs[i]["rest_values"]``:
+    the indicators of :data:`MOTION_REVOLUTIONS` carrier revolutions simulated on from there (as
+    :func:`_motions`).  Records without a stable orbit are left alone."""
+    from casgear.diagnosis.sensor import continue_attractor
+    from casgear.solve import static_state
+    from casgear.solve.simulation import solver_for
+
+    n = int(FROM_REST_PERIODS)
+    idx = [i for i, r in enumerate(recs) if r is not None and r["ok"] and r["stable"] and "from_rest" not in r]
+    if n < 1 or not idx:
+        return
+    P = [system0.p_vector(ps[i]) for i in idx]
+    runs = _lanes(system0, solver_for(system0, None), P, [static_state(system0, p) for p in P], [0] * len(idx),
+                  n, ref)
+    ends = [{"ok": bool(np.all(np.isfinite(rows[-1]))), "x0": rows[-1], "cycle0": n} for rows in runs]
+    verdicts = _same_motion(system0, [ps[i] for i in idx], [recs[i] for i in idx], ends, ref, period)
+    for i, p, e, v in zip(idx, P, ends, verdicts):
+        recs[i]["from_rest"] = v if e["ok"] else "undecided"
+        if recs[i]["from_rest"] == "other" and MOTION_REVOLUTIONS >= 1:
+            sol = continue_attractor(system0, e["x0"], n, p, int(MOTION_REVOLUTIONS))
+            recs[i]["rest_values"] = indicator_values(sensor_signal(system0, sol, **skw)) if sol.ok else {}
+
+
 def _slow_return(D) -> int:
     """The orbit periods more that a run falling geometrically over its last three orbit periods (``D``
     as in :func:`_verdict`, each ratio below 0.99) needs, at its last rate, to reach a tenth of its first
@@ -1332,7 +1381,7 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
                   "fault_ok": f["ok"], "fault_how": f["how"], "fault_same_motion": v, "fault_stable": f["stable"],
                   "fault_max_multiplier": f["mu"],
                   "healthy_ok": h["ok"], "healthy_stable": h["stable"], "healthy_max_multiplier": h["mu"],
-                  "healthy_motion": motion(h),
+                  "healthy_motion": motion(h), "from_rest": h.get("from_rest", ""),
                   "period1_ok": b1["ok"], "period1_stable": b1["stable"], "period1_max_multiplier": b1["mu"]}
             pt.update({f"fault_{k}": v for k, v in f["design"].items() if k not in ("mesh_hz", "carrier_rpm")})
             pt.update({f"health_{k}": v for k, v in h["design"].items() if k not in ("mesh_hz", "carrier_rpm")})
@@ -1340,15 +1389,18 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
             for n in names:
                 hval, fval, bval = (r["values"].get(n, np.nan) for r in (h, f, b1))
                 sval = float(h.get("motion_values", {}).get(n, np.nan))   # the simulated motion, no orbit
+                rval = float(h.get("rest_values", {}).get(n, np.nan))     # another attractor, from rest
                 ch = (fval - hval) / abs(hval) if np.isfinite(hval) and hval != 0 else np.nan
                 own = hval if h["ok"] else sval                 # the healthy gearbox's own motion
                 bch = (own - bval) / abs(bval) if np.isfinite(own) and np.isfinite(bval) and bval != 0 else np.nan
+                cch = (rval - bval) / abs(bval) if np.isfinite(rval) and np.isfinite(bval) and bval != 0 else np.nan
                 rows.append({"depth_mm": d, "length_mm": L, "omega": wo, "backlash": wb, "mesh_hz": pt["mesh_hz"],
                              "carrier_rpm": pt["carrier_rpm"], "indicator": n, "period1": bval, "healthy": hval,
                              "faulty": fval, "change": ch, "detected": bool(np.isfinite(ch) and abs(ch) >= threshold),
                              "healthy_simulated": sval, "healthy_motion": pt["healthy_motion"],
-                             "bifurcation_change": bch,
-                             "false_alarm": bool(np.isfinite(bch) and abs(bch) >= threshold),
+                             "bifurcation_change": bch, "from_rest": pt["from_rest"], "from_rest_value": rval,
+                             "coexisting_change": cch,
+                             "false_alarm": bool(any(np.isfinite(c) and abs(c) >= threshold for c in (bch, cch))),
                              "healthy_stable": h["stable"], "fault_stable": f["stable"], "fault_ok": f["ok"]})
     settings = {"param": param, "fixed": dict(p_fix), "length_mm": length_mm,
                 "lengths_mm": [float(L) for L in lens],

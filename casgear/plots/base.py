@@ -146,8 +146,10 @@ def speed_axes(ax, source, *, axis: str = "x", kind: str = "omega", rpm: bool = 
     axis : {"x", "y"}
     rpm : bool
         Also the input (carrier) speed in rpm (``kind = "omega"`` only),
-        0.45 in outside the Hz axis (call this after the figure's layout is
-        set: the offset is computed from the axes' size then).
+        0.45 in outside the Hz axis (the offset is computed from the axes'
+        size at the call: call this after the layout is set, or before a
+        ``tight_layout`` / constrained layout, which then makes room for both
+        axes at a slightly different offset).
 
     Returns
     -------

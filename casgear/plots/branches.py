@@ -340,7 +340,8 @@ def plot_codim2(curves, ax=None, sweep=None, *, model: str | None = None, direct
         handles, labels = ax.get_legend_handles_labels()
         if handles:
             under = ax.get_legend()                     # the motion map's colours: kept beside the curves'
-            ax.legend(handles, labels, loc="lower left", fontsize=7, framealpha=0.85)
-            if under is not None:
+            leg = ax.legend(handles, labels, loc="lower left", fontsize=7, framealpha=0.85)
+            leg.set_gid("codim2-curves")
+            if under is not None and under.get_gid() != "codim2-curves":   # not an earlier call's curves
                 ax.add_artist(under)
     return fig

@@ -177,7 +177,8 @@ def map_figure(m, *, model: str | None = None, fault: str = "chip"):
     handles = [Line2D([], [], ls="none", marker="o", mfc="none", mec="k", label=f"detected: |change| >= {m.threshold:g}"),
                Patch(facecolor="none", edgecolor="C3", hatch="///",
                      label=f"false alarm: the healthy gearbox's own motion changes it by >= {m.threshold:g} "
-                           f"(a bifurcation; over white: chaos or another period, simulated)"),
+                           f"(a bifurcation, another attractor reached from rest; over white: chaos or another "
+                           f"period, simulated)"),
                Line2D([], [], ls="none", marker="x", color="C1",
                       label="the healthy orbit is unstable: a sensor sees another motion there"),
                Patch(facecolor="w", edgecolor="0.5", label="white: no orbit of the fault period found (chaos, another "

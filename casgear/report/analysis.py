@@ -355,7 +355,7 @@ def lle_figure(pair, param: str, title: str):
     from casgear.plots import plot_lle
 
     fig, ax = plt.subplots(figsize=(8, 3.8 if param == "omega" else 3.0), constrained_layout=True)
-    ax.margins(x=0)                              # before the Hz and rpm axes read the limits
+    ax.margins(x=0)
     plot_lle([relabel(pair.health, "health"), relabel(pair.fault, "fault")], ax=ax, speeds=True)
     ax.set_title(title, fontsize=10)
     return fig

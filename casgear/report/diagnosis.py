@@ -148,9 +148,10 @@ def compute(ctx):
                                 f"without the chip; {len(size['omegas'])} values x "
                                 f"{len(size['depths'])} depths); ringed: detected (|change| >= {THRESHOLD:g}); "
                                 f"hatched: false alarms, where the healthy gearbox's own motion (its period-1 orbit "
-                                f"unstable, another attractor; where it has no orbit of the fault period, chaos or "
-                                f"another period, its indicators from {MOTION_REVOLUTIONS} carrier revolution(s) "
-                                f"simulated on) changes the indicator by more than the threshold; "
+                                f"unstable, another attractor, or the coexisting one a start from rest settles on; "
+                                f"where it has no orbit of the fault period, chaos or another period, its "
+                                f"indicators from {MOTION_REVOLUTIONS} carrier revolution(s) simulated on) changes "
+                                f"the indicator by more than the threshold; "
                                 f"white: no orbit of the fault period found."))
         t = m.table
         mrows = []
@@ -163,6 +164,7 @@ def compute(ctx):
             mrows
         fa = sorted(t.loc[t.false_alarm, "omega"].unique())
         fa_sim = sorted(t.loc[t.false_alarm & (t.healthy_motion == "simulated"), "omega"].unique())
+        fa_rest = sorted(t.loc[t.false_alarm & (t.from_rest == "other"), "omega"].unique())
         # detected wherever the comparison means something: a fault orbit exists, the healthy orbit is
         # stable (a motion a sensor can see), no false alarm there
         fair = t[np.isfinite(t["change"]) & ~t["false_alarm"].astype(bool) & t["healthy_stable"].astype(bool)]
@@ -181,6 +183,8 @@ def compute(ctx):
                      f"Omega = {', '.join(f'{w:g}' for w in fa)} (its own bifurcations"
                      + (f", at {', '.join(f'{w:g}' for w in fa_sim)} a motion with no orbit of the fault period, "
                         f"its indicators simulated" if fa_sim else "")
+                     + (f", at {', '.join(f'{w:g}' for w in fa_rest)} a coexisting attractor a start from rest "
+                        f"settles on" if fa_rest else "")
                      + ": false alarms a linear model cannot predict)" if fa else "no false alarms in this range")
                   + (f"; no orbit of the fault period at Omega = {', '.join(f'{w:g}' for w in lost)} (the healthy "
                      f"motion has another period or is chaotic, its continued orbit ended at a fold, or the "
