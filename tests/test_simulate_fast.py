@@ -196,3 +196,35 @@ def test_save_figure_png_has_the_pixels_of_savefig(tmp_path, fig_name):
         a, b, dpi = np.asarray(ia), np.asarray(ib), ib.info["dpi"]
     assert a.shape == b.shape and np.array_equal(a, b)
     assert dpi == pytest.approx((150, 150), abs=0.05)
+
+
+@pytest.mark.parametrize("transient,samples,cycle0", [(0, 54, 7), (30, 36, 0), (3, 18, 5)])
+def test_dense_simulation_integrates_the_kept_periods_once(fault, transient, samples, cycle0, monkeypatch):
+    """A dense RK4 simulation used to advance every period and then integrate the kept ones again for
+    their dense record, whose period ends replaced the advanced rows; now only the transient is
+    advanced first.  The result is bit for bit the former one (the same steps from the same state:
+    with a progress bar the former path still runs), and the kept periods go through the period map
+    once: counted here."""
+    import contextlib
+    import io
+
+    from casgear.solve import simulation
+
+    s, p, _ = fault
+    integ = RK4(64, compiled=False)
+    with contextlib.redirect_stderr(io.StringIO()):
+        two = simulate(s, p, transient=transient, samples=samples, cycle0=cycle0, integrator=integ, dense=True,
+                       show_progress=True)
+    real = simulation._advance
+    periods = []
+
+    def counted(solver, x0, p_, total, *a, **k):
+        periods.append(total)
+        return real(solver, x0, p_, total, *a, **k)
+
+    monkeypatch.setattr(simulation, "_advance", counted)
+    one = simulate(s, p, transient=transient, samples=samples, cycle0=cycle0, integrator=integ, dense=True)
+    assert periods == [transient]
+    for k in ("samples", "tau", "X", "x_final", "tau_samples", "cycles"):
+        assert np.array_equal(getattr(one, k), getattr(two, k)), k
+    assert one.status.ok and one.cycle_final == two.cycle_final == cycle0 + transient + samples

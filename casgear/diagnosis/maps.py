@@ -1142,7 +1142,8 @@ def _motions(system0, ps, recs, skw, revolutions: int | None = None) -> None:
     for p, r in zip(ps, recs):
         if r is None or r["ok"] or "x_end" not in r or "motion_values" in r:
             continue
-        sol = continue_attractor(system0, r["x_end"], int(r["cycle_end"]), system0.p_vector(p), int(revolutions))
+        sol = continue_attractor(system0, r["x_end"], int(r["cycle_end"]), system0.p_vector(p), int(revolutions),
+                                 align=False)
         r["motion_values"] = indicator_values(sensor_signal(system0, sol, **skw)) if sol.ok else {}
 
 
@@ -1178,7 +1179,7 @@ def _from_rest(system0, ps, recs, skw, ref=None, period=None) -> None:
     for i, p, e, v in zip(idx, P, ends, verdicts):
         recs[i]["from_rest"] = v if e["ok"] else "undecided"
         if recs[i]["from_rest"] == "other" and MOTION_REVOLUTIONS >= 1:
-            sol = continue_attractor(system0, e["x0"], n, p, int(MOTION_REVOLUTIONS))
+            sol = continue_attractor(system0, e["x0"], n, p, int(MOTION_REVOLUTIONS), align=False)
             recs[i]["rest_values"] = indicator_values(sensor_signal(system0, sol, **skw)) if sol.ok else {}
 
 

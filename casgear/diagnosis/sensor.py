@@ -912,16 +912,19 @@ def _mesh_forces(system, source, *, samples_per_mesh: int | None = None, revolut
                      "(simulate(..., dense=True)) or an attractor (x_final, cycle_final, p)")
 
 
-def continue_attractor(system, x, cycle: int, p, revolutions: int, integrator=None):
+def continue_attractor(system, x, cycle: int, p, revolutions: int, integrator=None, align: bool = True):
     """The dense record of ``revolutions`` whole carrier revolutions of the motion through ``x`` at base
     cycle ``cycle`` (an attractor's last state), on ``integrator`` (default RK4): simulated on to the next
     whole revolution (``cycle`` a multiple of ``z_r``), then the revolutions; a Solution (``ok`` false
-    where the simulation failed)."""
+    where the simulation failed).  ``align=False``: the revolutions from ``cycle`` itself, ``revolutions
+    z_r`` mesh periods (the time-synchronous average rolls its start to the carrier angle, so the signal
+    of a periodic motion is the same; a chaotic motion's is that of another window), without the up to
+    ``z_r - 1`` periods simulated to reach a whole revolution."""
     from casgear.solve.simulation import simulate
 
     zr = int(gear_set(system)["teeth_ring"])
     c = int(cycle)
-    return simulate(system, np.asarray(p, dtype=float), x0=x, cycle0=c, transient=(-c) % zr,
+    return simulate(system, np.asarray(p, dtype=float), x0=x, cycle0=c, transient=(-c) % zr if align else 0,
                     samples=int(revolutions) * zr, dense=True, integrator=integrator)
 
 

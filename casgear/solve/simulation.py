@@ -393,7 +393,12 @@ def simulate(system: System, p=None, *, x0=None, cycle0: int = 0, transient: int
     rows = np.full((total, nx), np.nan)
     tau_d = X_d = None
     if status.ok:
-        rows, status = _advance(solver, x0v, p, total, cycle0, show_progress, system.label)
+        # the RK4 map's dense record gives the kept periods' end states itself (below): without a progress
+        # bar, only the transient is advanced first (the kept periods were integrated twice)
+        once = want_dense and used.kind == "rk4" and not show_progress
+        rows, status = _advance(solver, x0v, p, ntr if once else total, cycle0, show_progress, system.label)
+        if once:
+            rows = np.vstack([rows, np.full((nkeep, nx), np.nan)])
         if want_dense and status.ok:
             xs = x0v if ntr == 0 else rows[ntr - 1]
             if used.kind == "cvodes":
