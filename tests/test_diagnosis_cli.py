@@ -43,9 +43,12 @@ def test_map(tmp_path, capsys):
     assert pts.fault_same_motion.tolist() == ["same"] * 4
     d = json.loads((out / "diagnose.json").read_text())["summary"]
     assert d["same_motion"] == {"same": 4} and d["points"] == 4
+    # per swept value (not per severity): the healthy motion is an orbit at both, a start from rest reaches it
+    assert d["healthy_motion"] == {"orbit": 2} and d["from_rest"] == {"same": 2}
     cap = capsys.readouterr()
     printed = cap.out
     assert "1 depths x 2 lengths x 2 omega values" in printed and "on the healthy motion: same 4" in printed
+    assert "healthy motion per value: orbit 2" in printed and "from rest: same 2" in printed
     # the progress bar counts every cell: 2 values of period 1, depth 0 and the two severities
     assert "detectability map" in cap.err and "8/8" in cap.err
 

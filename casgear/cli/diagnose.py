@@ -337,11 +337,20 @@ def _run_map(args, rng, depths, lengths, names, skw, out: Path) -> int:
             "detected_fraction": {n: float(g.detected.mean()) for n, g in t.groupby("indicator")},
             "false_alarm_fraction": {n: float(g.false_alarm.mean()) for n, g in t.groupby("indicator")},
             "same_motion": {str(k): int(v) for k, v in m.points["fault_same_motion"].value_counts().items() if k}}
+    # the healthy motion per swept value (one row per value: the first severity's)
+    one = m.points.drop_duplicates(subset=[args.param])
+    summ["healthy_motion"] = {str(k): int(v) for k, v in one["healthy_motion"].value_counts().items() if k}
+    summ["from_rest"] = {str(k): int(v) for k, v in one["from_rest"].value_counts().items() if k}
     files.append(write_json(out / "diagnose.json", _provenance(args, {"summary": summ})).name)
     if not args.quiet:
         sev = f"{len(depths)} depths" + (f" x {len(lengths)} lengths" if lengths else "")
         print(f"map: {sev} x {len(vals)} {args.param} values in {m.seconds:.1f} s; chipped orbits "
               f"on the healthy motion: " + (", ".join(f"{k} {v}" for k, v in summ["same_motion"].items()) or "none"))
+        print("healthy motion per value: " + (", ".join(f"{k} {v}" for k, v in summ["healthy_motion"].items())
+                                              or "none") + " (simulated: no orbit of the fault period, its false "
+              "alarms from the simulated record); from rest: " + (", ".join(f"{k} {v}" for k, v in
+                                                                              summ["from_rest"].items()) or "none")
+              + " (other: a coexisting attractor a start from rest settles on)")
         print(pd.DataFrame({"detected": summ["detected_fraction"],
                             "false alarm": summ["false_alarm_fraction"]}).to_string(float_format=lambda v: f"{v:.2f}"))
     print(f"files in {out}: {', '.join(files)}")
