@@ -19,6 +19,11 @@ Rows, measured in one run:
   quasi-Newton's effect in the same run, and how far the table moves (the
   same orbits to Newton's tolerance: booleans equal, values to ~1e-10).
 
+* ``map, no checks of the healthy motion``: the one-process map without the false-alarm checks
+  on the healthy motion itself (``maps.MOTION_REVOLUTIONS = 0``: no simulated motion where it has
+  no orbit; ``maps.FROM_REST_PERIODS = 0``: no start from rest), what the map cost before the
+  tenth session added them.
+
 Model building and the compiled-code cache are outside the timings (a
 warm-up builds them: the fault model's period map, and a two-value map for
 the signals' compiled rhs and outputs).  The load average is printed before
@@ -87,6 +92,17 @@ def main():
             c_newton = time.process_time() - cpu0
         finally:
             maps.QUASI_NEWTON = True
+        # the false-alarm checks on the healthy motion itself (a simulated motion where it has no orbit,
+        # the attractor a start from rest settles on): what they cost, by leaving them out
+        motion, rest = maps.MOTION_REVOLUTIONS, maps.FROM_REST_PERIODS
+        maps.MOTION_REVOLUTIONS, maps.FROM_REST_PERIODS = 0, 0
+        try:
+            cpu0 = time.process_time()
+            mo = detectability_map("paper-health", "paper-fault", omega=omega, depths_mm=depths, backlash=2.0,
+                                   workers=1)
+            c_off = time.process_time() - cpu0
+        finally:
+            maps.MOTION_REVOLUTIONS, maps.FROM_REST_PERIODS = motion, rest
     load1 = os.getloadavg()
     pts = m.points
     print(f"load average (1, 5, 15 min) before {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}, "
@@ -101,6 +117,8 @@ def main():
           f"(CPU = {c_map / c_sweep:.2f} sweeps)")
     print(f"{f'map: one process, chipped depths by plain Newton':58s} {mn.seconds:9.1f} {c_newton:9.1f}  "
           f"(CPU = {c_newton / c_sweep:.2f} sweeps; quasi-Newton / Newton = {c_map / c_newton:.3f})")
+    print(f"{f'map: one process, no checks of the healthy motion itself':58s} {mo.seconds:9.1f} {c_off:9.1f}  "
+          f"(CPU = {c_off / c_sweep:.2f} sweeps; the checks cost {c_map - c_off:+.1f} s)")
     same = all(x.table.equals(m1.table) and x.points.equals(m1.points) for x in (m, m2))
     print(f"  serial and all-core maps (both) identical (table and points): {same}")
     flags = ["detected", "false_alarm", "fault_ok", "fault_stable", "healthy_stable"]
