@@ -54,6 +54,23 @@ from casgear.orbits import find_orbit
 from casgear.spec import load_model
 
 
+def _serial(omega, depths, **settings):
+    """``(map, CPU s)`` of the map in this process, with the module settings of
+    :mod:`casgear.diagnosis.maps` named in ``settings`` changed for its duration."""
+    import casgear.diagnosis.maps as maps
+
+    old = {k: getattr(maps, k) for k in settings}
+    for k, v in settings.items():
+        setattr(maps, k, v)
+    try:
+        cpu0 = time.process_time()
+        m = detectability_map("paper-health", "paper-fault", omega=omega, depths_mm=depths, backlash=2.0, workers=1)
+        return m, time.process_time() - cpu0
+    finally:
+        for k, v in old.items():
+            setattr(maps, k, v)
+
+
 def main():
     n = 20 if "--quick" in sys.argv else 100
     omega = np.linspace(0.3, 1.6, n)
@@ -78,31 +95,11 @@ def main():
         cpu0, w0 = time.process_time(), pool.cpu_seconds()
         m2 = detectability_map("paper-health", "paper-fault", omega=omega, depths_mm=depths, backlash=2.0)
         c_again = time.process_time() - cpu0 + pool.cpu_seconds() - w0
-        cpu0 = time.process_time()
-        m1 = detectability_map("paper-health", "paper-fault", omega=omega, depths_mm=depths, backlash=2.0,
-                               workers=1)
-        c_map = time.process_time() - cpu0
-        import casgear.diagnosis.maps as maps
-
-        maps.QUASI_NEWTON = False
-        try:
-            cpu0 = time.process_time()
-            mn = detectability_map("paper-health", "paper-fault", omega=omega, depths_mm=depths, backlash=2.0,
-                                   workers=1)
-            c_newton = time.process_time() - cpu0
-        finally:
-            maps.QUASI_NEWTON = True
+        m1, c_map = _serial(omega, depths)
+        mn, c_newton = _serial(omega, depths, QUASI_NEWTON=False)
         # the false-alarm checks on the healthy motion itself (a simulated motion where it has no orbit,
         # the attractor a start from rest settles on): what they cost, by leaving them out
-        motion, rest = maps.MOTION_REVOLUTIONS, maps.FROM_REST_PERIODS
-        maps.MOTION_REVOLUTIONS, maps.FROM_REST_PERIODS = 0, 0
-        try:
-            cpu0 = time.process_time()
-            mo = detectability_map("paper-health", "paper-fault", omega=omega, depths_mm=depths, backlash=2.0,
-                                   workers=1)
-            c_off = time.process_time() - cpu0
-        finally:
-            maps.MOTION_REVOLUTIONS, maps.FROM_REST_PERIODS = motion, rest
+        mo, c_off = _serial(omega, depths, MOTION_REVOLUTIONS=0, FROM_REST_PERIODS=0)
     load1 = os.getloadavg()
     pts = m.points
     print(f"load average (1, 5, 15 min) before {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}, "

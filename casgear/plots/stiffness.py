@@ -4,8 +4,6 @@ Plots layer: imports :mod:`casgear.gears` only (no model or solver).
 """
 from __future__ import annotations
 
-import math
-
 import matplotlib.pyplot as plt
 import numpy as np
 
@@ -84,7 +82,7 @@ def stiffness_figure(tvms: PlanetaryTVMS, *, title: str = "", points_per_cycle: 
         what = f"fault period {'z_p' if g == 'planet' else 'z_s'} = {P} mesh cycles (chipped {who} tooth)"
     else:
         what = "healthy, one mesh cycle repeats"
-    top_axes[0].set_title(f"Sun-planet mesh stiffness, {what}" + (f" (chipped pair shaded)" if faulty else ""),
+    top_axes[0].set_title(f"Sun-planet mesh stiffness, {what}" + (" (chipped pair shaded)" if faulty else ""),
                           fontsize=10)
     top_axes[-1].set_xlabel("mesh cycle $\\varphi$ (sun teeth passing a planet)")
 
