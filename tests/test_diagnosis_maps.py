@@ -1379,3 +1379,43 @@ def test_a_coexisting_attractor_reached_from_rest_is_a_false_alarm():
     # two different motions: the one from rest has about twice the continued one's RMS (415 / 205 measured)
     assert t.loc[(0.52, "rms"), "from_rest_value"] > 1.8 * t.loc[(0.52, "rms"), "healthy"]
     assert t.loc[0.52, "false_alarm"].all()
+
+
+def test_slow_returns_checked_together_are_checked_as_alone(monkeypatch):
+    """Each slow cell runs on for its own predicted periods: two starts off the healthy orbit at Omega = 0.6414
+    (b = 2) along its slow eigenvector (multiplier -0.80 per orbit period), 1e-3 and 2e-2 off, predict
+    different extensions (their goals differ: a tenth of the first distance, at most 1e-3).  Checked in one
+    call they get the verdicts, and the runs, each gets alone; before, every slow cell of a call ran as long
+    as the slowest (the review found a verdict could so depend on the cells it was checked with)."""
+    from casgear.diagnosis import maps
+    from casgear.model import build_planetary
+    from casgear.orbits import find_orbit
+    from casgear.spec import load_model
+
+    h = build_planetary(load_model("paper-fault", ["fault.depth_mm=0"]))
+    p = h.p({"omega": 0.6414, "backlash": 2.0})
+    o = find_orbit(h, p, periods=18, estimate_accuracy=False)
+    w, V = np.linalg.eig(o.monodromy)
+    v = np.real(V[:, int(np.argmax(np.abs(w)))])
+    v /= np.max(np.abs(v))
+    a = maps._cell(h, o, "newton", True, float(abs(o.max_multiplier)), {})
+    starts = [dict(a, x0=a["x0"] + e * v) for e in (1e-3, 2e-2)]
+    seen = []
+    real = maps._verdict
+
+    def spy(D, r):
+        seen.append((len(D), real(D, r)))
+        return real(D, r)
+
+    monkeypatch.setattr(maps, "_verdict", spy)
+    monkeypatch.setattr(maps, "SAME_MOTION_PERIODS", 54)
+    monkeypatch.setattr(maps, "SAME_MOTION_MORE", 54)
+    alone = []
+    for s in starts:
+        seen.clear()
+        alone.append((maps._same_motion(h, [p], [a], [s], period=1), list(seen)))
+    assert alone[0][1][-1][0] != alone[1][1][-1][0]              # two extensions of different length
+    seen.clear()
+    both = maps._same_motion(h, [p, p], [a, a], starts, period=1)
+    assert both == alone[0][0] + alone[1][0]
+    assert sorted(seen) == sorted(alone[0][1] + alone[1][1])

@@ -51,7 +51,8 @@ name them).  Columns per (severity, Omega, indicator): ``period1``, ``healthy`` 
 >= threshold``); ``bifurcation_change = (healthy - period1) / |period1|``, zero
 to round-off where the healthy motion is the period-1 orbit and large where
 the healthy gearbox has period-doubled or jumped to another branch; and
-``false_alarm`` (``|bifurcation_change| >= threshold``): a threshold set on the
+``false_alarm`` (``|bifurcation_change| >= threshold``, or ``|coexisting_change| >=
+threshold`` for the attractor a start from rest settles on, below): a threshold set on the
 period-1 baseline raises an alarm there with no fault at all, the false alarm
 a nonlinear model predicts.  A point where an orbit is not found (chaos, a
 period that does not divide ``z_s``, a continued depth-0 orbit that ended at a
@@ -1019,7 +1020,7 @@ def _verdict(D, r: float) -> str:
     return "undecided"
 
 
-def _same_motion(system0, ps, healthy, faulty, ref=None, period=None) -> list[str]:
+def _same_motion(system0, ps, healthy, faulty, ref=None, period=None, ends: dict | None = None) -> list[str]:
     """Whether each chipped orbit is on the healthy motion it is compared with: the chip is removed
     (the depth-0 system ``system0``, the healthy gearbox) and the gearbox iterated from the chipped
     orbit's first state, every cell a lane of the batch kernel (:func:`_lanes`):
@@ -1045,6 +1046,9 @@ def _same_motion(system0, ps, healthy, faulty, ref=None, period=None) -> list[st
     * ``"undecided"``: neither (a transient longer than the runs, a divergence; the cell is kept);
     * ``"n/a"``: the depth-0 orbit is unstable (no motion to return to; kept);
     * ``""``: no chipped or no depth-0 orbit there.
+
+    ``ends``: a dict to fill with ``i -> (state, cycle)`` where cell ``i``'s last run ended (a motion
+    settled there, for its values: :func:`_from_rest`).
 
     What this tests is that the chipped orbit lies in the basin of the depth-0 orbit it is compared
     with: a necessary condition for being that orbit with the chip added, not a proof (a large chip
@@ -1101,6 +1105,8 @@ def _same_motion(system0, ps, healthy, faulty, ref=None, period=None) -> list[st
             Dm, k = peaks(i, rows, c)
             D[i] = Dm if i not in D else np.concatenate([D[i], Dm], axis=1)
             out[i] = judge(D[i], moved(rows, k))
+            if ends is not None:
+                ends[i] = (rows[-1].copy(), c + m)
             if out[i] == "undecided" and np.all(np.isfinite(rows[-1])):
                 left.append(((i, rows[-1], c + m), k))
         return left
@@ -1112,10 +1118,12 @@ def _same_motion(system0, ps, healthy, faulty, ref=None, period=None) -> list[st
         # (at most SAME_MOTION_LONG base periods in all), then judged on all three runs
         slow = [(cell, _slow_return(D[cell[0]][int(np.argmin(D[cell[0]][:, -1]))]) * k) for cell, k in left]
         slow = [(cell, m) for cell, m in slow if m]
-        if slow:
-            last = min(max(3 * kmax, max(m for _, m in slow)), max(0, int(SAME_MOTION_LONG) - n - more))
+        # each cell for its own predicted periods (grouped by them), so that its verdict does not depend
+        # on the cells it is checked with
+        for want in sorted({m for _, m in slow}):
+            last = min(max(3 * kmax, want), max(0, int(SAME_MOTION_LONG) - n - more))
             if last >= 3 * kmax:                         # three orbit periods at least, as the others
-                stage([cell for cell, _ in slow], last - last % kmax)
+                stage([cell for cell, m in slow if m == want], last - last % kmax)
     return out
 
 
@@ -1161,8 +1169,9 @@ def _from_rest(system0, ps, recs, skw, ref=None, period=None) -> None:
     there).  Sets ``recs[i]["from_rest"]`` to the verdict ("same": the continued motion; "other": it
     settled on another orbit, a coexisting attractor; "undecided": neither, e.g. a chaotic coexisting
     motion or a transient longer than the runs), and where it is "other" ``recs[i]["rest_values"]``:
-    the indicators of :data:`MOTION_REVOLUTIONS` carrier revolutions simulated on from there (as
-    :func:`_motions`).  Records without a stable orbit are left alone."""
+    the indicators of :data:`MOTION_REVOLUTIONS` carrier revolutions (at least one) simulated on from
+    where the judging run ended, settled (as :func:`_motions`).  Records without a stable orbit are left
+    alone."""
     from casgear.diagnosis.sensor import continue_attractor
     from casgear.solve import static_state
     from casgear.solve.simulation import solver_for
@@ -1175,11 +1184,13 @@ def _from_rest(system0, ps, recs, skw, ref=None, period=None) -> None:
     runs = _lanes(system0, solver_for(system0, None), P, [static_state(system0, p) for p in P], [0] * len(idx),
                   n, ref)
     ends = [{"ok": bool(np.all(np.isfinite(rows[-1]))), "x0": rows[-1], "cycle0": n} for rows in runs]
-    verdicts = _same_motion(system0, [ps[i] for i in idx], [recs[i] for i in idx], ends, ref, period)
-    for i, p, e, v in zip(idx, P, ends, verdicts):
+    settled: dict = {}                                   # where each judging run ended (settled, if "other")
+    verdicts = _same_motion(system0, [ps[i] for i in idx], [recs[i] for i in idx], ends, ref, period, settled)
+    for j, (i, p, e, v) in enumerate(zip(idx, P, ends, verdicts)):
         recs[i]["from_rest"] = v if e["ok"] else "undecided"
-        if recs[i]["from_rest"] == "other" and MOTION_REVOLUTIONS >= 1:
-            sol = continue_attractor(system0, e["x0"], n, p, int(MOTION_REVOLUTIONS), align=False)
+        if recs[i]["from_rest"] == "other":
+            x, c = settled[j]
+            sol = continue_attractor(system0, x, int(c), p, max(1, int(MOTION_REVOLUTIONS)), align=False)
             recs[i]["rest_values"] = indicator_values(sensor_signal(system0, sol, **skw)) if sol.ok else {}
 
 

@@ -164,7 +164,7 @@ def compute(ctx):
             mrows
         fa = sorted(t.loc[t.false_alarm, "omega"].unique())
         fa_sim = sorted(t.loc[t.false_alarm & (t.healthy_motion == "simulated"), "omega"].unique())
-        fa_rest = sorted(t.loc[t.false_alarm & (t.from_rest == "other"), "omega"].unique())
+        fa_rest = sorted(t.loc[(t.from_rest == "other") & (t.coexisting_change.abs() >= THRESHOLD), "omega"].unique())
         # detected wherever the comparison means something: a fault orbit exists, the healthy orbit is
         # stable (a motion a sensor can see), no false alarm there
         fair = t[np.isfinite(t["change"]) & ~t["false_alarm"].astype(bool) & t["healthy_stable"].astype(bool)]
