@@ -64,7 +64,7 @@ healthy gearbox is simulated on for :data:`MOTION_REVOLUTIONS` carrier revolutio
 (:func:`_motions`) and its indicators (``healthy_simulated``; a statistic of that window
 on a chaotic motion) take the healthy orbit's place in ``bifurcation_change``;
 ``healthy_motion`` says which it was: ``"orbit"``, ``"simulated"``, or ``""`` (neither:
-the transient diverged).  ``healthy`` and ``change`` stay NaN there: without an orbit
+the transient diverged, the simulation failed, or ``MOTION_REVOLUTIONS = 0``).  ``healthy`` and ``change`` stay NaN there: without an orbit
 there is no same-motion comparison with the chip.  Coexisting attractors, as a start from
 rest finds them: where the healthy motion is a stable orbit, the healthy gearbox is also
 simulated from the static state for :data:`FROM_REST_PERIODS` (the paper's cold start) and
@@ -1130,7 +1130,8 @@ def _same_motion(system0, ps, healthy, faulty, ref=None, period=None, ends: dict
 #: Carrier revolutions simulated on from the healthy motion where it has no orbit of the fault period
 #: (:func:`_motions`): its indicators, from that record's time-synchronous average, for the false-alarm
 #: check on the motion itself.  On a chaotic motion they are a statistic of the window (docs/diagnosis.md
-#: has their spread window to window).  0: no such check.
+#: has their spread window to window).  0: no such check (the coexisting motions of :func:`_from_rest`
+#: are still simulated, for one revolution).
 MOTION_REVOLUTIONS = 1
 
 
