@@ -1281,13 +1281,11 @@ def test_a_cold_start_onto_another_motion_is_dropped_by_the_map():
     assert np.isnan(m.table.faulty.iloc[-1]) and m.table.faulty.iloc[:-1].notna().all()
 
 
-def test_same_motion_runs_on_for_a_slow_return(monkeypatch):
-    """A slow return runs on for the periods its rate predicts.  The healthy orbit at Omega = 0.6414, b = 2 has
-    the multiplier -0.80 per orbit period; a start 1e-3 off it along that multiplier's eigenvector falls at
-    0.80 per orbit period (measured 2.67e-4, 2.12e-4, 1.72e-4, ...).  With first and second runs of three orbit
-    periods each it is undecided (8.8e-5 after six, not a tenth of the first); the third run takes the
-    ceil(log(2.67e-5 / 8.8e-5) / log 0.80) + 1 = 7 orbit periods predicted and decides "same" (1.9e-5).
-    Without the budget for it (SAME_MOTION_LONG) the verdict stays "undecided"."""
+def _slow_return_setup(monkeypatch, offsets):
+    """The healthy orbit at Omega = 0.6414, b = 2 (stable, multiplier -0.80 per orbit period, real) as the
+    map's record ``a``, starts ``offsets`` off it along that multiplier's eigenvector, and the verdicts
+    ``_same_motion`` reaches (``seen``: ``(orbit periods judged, verdict)`` per call of ``_verdict``), with
+    first and second runs of three orbit periods each."""
     from casgear.diagnosis import maps
     from casgear.model import build_planetary
     from casgear.orbits import find_orbit
@@ -1302,7 +1300,6 @@ def test_same_motion_runs_on_for_a_slow_return(monkeypatch):
     assert abs(w[j].imag) < 1e-12
     v = np.real(V[:, j]) / np.max(np.abs(V[:, j]))
     a = maps._cell(h, o, "newton", True, float(abs(o.max_multiplier)), {})
-    start = dict(a, x0=a["x0"] + 1e-3 * v)
     seen = []
     real = maps._verdict
 
@@ -1313,6 +1310,19 @@ def test_same_motion_runs_on_for_a_slow_return(monkeypatch):
     monkeypatch.setattr(maps, "_verdict", spy)
     monkeypatch.setattr(maps, "SAME_MOTION_PERIODS", 54)
     monkeypatch.setattr(maps, "SAME_MOTION_MORE", 54)
+    return h, p, a, [dict(a, x0=a["x0"] + e * v) for e in offsets], seen
+
+
+def test_same_motion_runs_on_for_a_slow_return(monkeypatch):
+    """A slow return runs on for the periods its rate predicts.  The healthy orbit at Omega = 0.6414, b = 2 has
+    the multiplier -0.80 per orbit period; a start 1e-3 off it along that multiplier's eigenvector falls at
+    0.80 per orbit period (measured 2.67e-4, 2.12e-4, 1.72e-4, ...).  With first and second runs of three orbit
+    periods each it is undecided (8.8e-5 after six, not a tenth of the first); the third run takes the
+    ceil(log(2.67e-5 / 8.8e-5) / log 0.80) + 1 = 7 orbit periods predicted and decides "same" (1.9e-5).
+    Without the budget for it (SAME_MOTION_LONG) the verdict stays "undecided"."""
+    from casgear.diagnosis import maps
+
+    h, p, a, (start,), seen = _slow_return_setup(monkeypatch, (1e-3,))
     assert maps._same_motion(h, [p], [a], [start], period=1) == ["same"]
     assert seen == [(3, "undecided"), (6, "undecided"), (13, "same")]
     seen.clear()
@@ -1388,28 +1398,8 @@ def test_slow_returns_checked_together_are_checked_as_alone(monkeypatch):
     call they get the verdicts, and the runs, each gets alone; before, every slow cell of a call ran as long
     as the slowest (the review found a verdict could so depend on the cells it was checked with)."""
     from casgear.diagnosis import maps
-    from casgear.model import build_planetary
-    from casgear.orbits import find_orbit
-    from casgear.spec import load_model
 
-    h = build_planetary(load_model("paper-fault", ["fault.depth_mm=0"]))
-    p = h.p({"omega": 0.6414, "backlash": 2.0})
-    o = find_orbit(h, p, periods=18, estimate_accuracy=False)
-    w, V = np.linalg.eig(o.monodromy)
-    v = np.real(V[:, int(np.argmax(np.abs(w)))])
-    v /= np.max(np.abs(v))
-    a = maps._cell(h, o, "newton", True, float(abs(o.max_multiplier)), {})
-    starts = [dict(a, x0=a["x0"] + e * v) for e in (1e-3, 2e-2)]
-    seen = []
-    real = maps._verdict
-
-    def spy(D, r):
-        seen.append((len(D), real(D, r)))
-        return real(D, r)
-
-    monkeypatch.setattr(maps, "_verdict", spy)
-    monkeypatch.setattr(maps, "SAME_MOTION_PERIODS", 54)
-    monkeypatch.setattr(maps, "SAME_MOTION_MORE", 54)
+    h, p, a, starts, seen = _slow_return_setup(monkeypatch, (1e-3, 2e-2))
     alone = []
     for s in starts:
         seen.clear()
