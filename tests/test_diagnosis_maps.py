@@ -1409,3 +1409,38 @@ def test_slow_returns_checked_together_are_checked_as_alone(monkeypatch):
     both = maps._same_motion(h, [p, p], [a, a], starts, period=1)
     assert both == alone[0][0] + alone[1][0]
     assert sorted(seen) == sorted(alone[0][1] + alone[1][1])
+
+
+def test_the_starts_from_rest_are_each_values_own(monkeypatch):
+    """The from-rest check starts every value from its own static state (cycle 0): on a map over b, where
+    the static deflection moves with the backlash, the states handed to the same-motion test after a
+    short run (6 periods, so that they still depend on where they started) are an independent scalar
+    simulation's from the static state at that value's parameters (``simulate(x0=None)``), to round-off
+    (1e-9 relative: six periods of the batch kernel against the scalar map, the same RK4 steps)."""
+    from casgear.diagnosis import maps
+    from casgear.solve import simulate
+    from casgear.spec import load_model
+
+    got = {}
+    real = maps._same_motion
+
+    def capture(system0, ps, healthy, faulty, *a, **k):
+        if faulty and faulty[0].get("cycle0") == 6:                  # the from-rest call (6 periods)
+            got.update({float(system0.p_vector(p)[system0.param_index("backlash")]): f["x0"]
+                        for p, f in zip(ps, faulty)})
+        return real(system0, ps, healthy, faulty, *a, **k)
+
+    monkeypatch.setattr(maps, "_same_motion", capture)
+    monkeypatch.setattr(maps, "FROM_REST_PERIODS", 6)
+    bs = [1.0, 2.0, 3.0]
+    m = detectability_map("paper-health", "paper-fault", omega=0.45, backlash=bs, depths_mm=[1.5],
+                          indicators=["rms"], workers=1)
+    assert m.points.healthy_stable.all() and sorted(got) == bs
+    f0 = maps.built(load_model("paper-fault", ["fault.depth_mm=0"]))
+    ends = {}
+    for b in bs:
+        sol = simulate(f0, f0.p({"omega": 0.45, "backlash": b}), transient=0, samples=6)   # from rest
+        x, want = got[b], sol.samples[-1]                              # the state after 6 periods
+        assert np.max(np.abs(x - want)) <= 1e-9 * (1 + np.max(np.abs(want))), b
+        ends[b] = x
+    assert np.max(np.abs(ends[1.0] - ends[3.0])) > 0.1                # the starts differ with b
