@@ -346,14 +346,10 @@ def run(args) -> int:
         des = design_along(sysm, main, show_progress=not quiet)
         files.append(write_table(des, out / "design.parquet", meta).name)
         if not args.no_figures:
-            import matplotlib.pyplot as plt
-
-            from casgear.io import atomic_write
+            from casgear.plots.base import save_figure
             from casgear.plots.diagnosis import design_figure
 
-            fig = design_figure(des, sysm, param=param)
-            files.append(atomic_write(out / "design.png", lambda t: fig.savefig(t, dpi=130, format="png")).name)
-            plt.close(fig)
+            files.append(save_figure(design_figure(des, sysm, param=param), out / "design.png", dpi=130).name)
     curve = None
     curve_path = None
     if two is not None:

@@ -268,14 +268,10 @@ def run(args) -> int:
                                   if k in res.meta}})
             kv = des[[c for c in ("kv_sp", "kv_rp") if c in des]].max()
             if not args.no_figures and len(res.params) == 1:
-                from casgear.io import atomic_write
+                from casgear.plots.base import save_figure
                 from casgear.plots.diagnosis import design_figure
 
-                fig = design_figure(des, sysm, param=res.params[0])
-                print(f"  figure: {atomic_write(d / 'design.png', lambda t: fig.savefig(t, dpi=130, format='png'))}")
-                import matplotlib.pyplot as plt
-
-                plt.close(fig)
+                print(f"  figure: {save_figure(design_figure(des, sysm, param=res.params[0]), d / 'design.png', dpi=130)}")
             bad = int((des["design_status"] != "ok").sum())
             print(f"  design outputs ({args.design} carrier revolution{'s' * (args.design > 1)} per point): "
                   + ", ".join(f"max {k} {v:.3g}" for k, v in kv.items())

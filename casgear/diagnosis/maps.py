@@ -645,19 +645,20 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
     bar = tqdm(total=n * len(branches), desc="detectability map", unit="cell", disable=not show_progress)
     pending: list = []
 
+    def kernel_ref():
+        """The map's one kernel check point (parameters, state), as the chipped tasks': its first depth-0 orbit."""
+        first = first_orbit()
+        return ps0[first], recs["d0"][first]["x0"]
+
     def check_pending():
         while pending:
             b, a0, a1 = pending.pop(0)
             if b == "d0":
                 _motions(fsys[0], ps0[a0:a1], recs["d0"][a0:a1], skw)
                 if any(r["ok"] for r in recs["d0"][a0:a1]):
-                    first = first_orbit()
-                    _from_rest(fsys[0], ps0[a0:a1], recs["d0"][a0:a1], skw, (ps0[first], recs["d0"][first]["x0"]),
-                               period=int(hsys.period_cycles))
+                    _from_rest(fsys[0], ps0[a0:a1], recs["d0"][a0:a1], skw, kernel_ref(), period=int(hsys.period_cycles))
                 continue
-            first = first_orbit()
-            at = (ps0[first], recs["d0"][first]["x0"])     # the map's one kernel check point, as the tasks'
-            v = _same_motion(fsys[0], ps0[a0:a1], recs["d0"][a0:a1], recs[b][a0:a1], at,
+            v = _same_motion(fsys[0], ps0[a0:a1], recs["d0"][a0:a1], recs[b][a0:a1], kernel_ref(),
                              period=int(hsys.period_cycles))
             same[b][a0:a1] = v
             for i, vi in enumerate(v):
@@ -1143,17 +1144,29 @@ def _motions(system0, ps, recs, skw, revolutions: int | None = None) -> None:
     indicators, set as ``recs[i]["motion_values"]`` (``{}`` where the simulation fails).  The map's
     continuation is not carried on from these runs, so the orbits it finds do not depend on them.
     ``revolutions``: default :data:`MOTION_REVOLUTIONS`, read at each call."""
-    from casgear.diagnosis.sensor import continue_attractor
-
     revolutions = MOTION_REVOLUTIONS if revolutions is None else int(revolutions)
     if revolutions < 1:
         return
     for p, r in zip(ps, recs):
         if r is None or r["ok"] or "x_end" not in r or "motion_values" in r:
             continue
-        sol = continue_attractor(system0, r["x_end"], int(r["cycle_end"]), system0.p_vector(p), int(revolutions),
-                                 align=False)
-        r["motion_values"] = indicator_values(sensor_signal(system0, sol, **skw)) if sol.ok else {}
+        r["motion_values"] = _simulated_values(system0, r["x_end"], r["cycle_end"], system0.p_vector(p),
+                                               revolutions, skw)
+
+
+def _relative(value, ref) -> float:
+    """``(value - ref) / |ref|``, NaN where either is not finite or ``ref`` is 0 (the map's changes)."""
+    return (value - ref) / abs(ref) if np.isfinite(value) and np.isfinite(ref) and ref != 0 else float("nan")
+
+
+def _simulated_values(system0, x, cycle, p, revolutions: int, skw) -> dict:
+    """The indicators of ``revolutions`` carrier revolutions of ``system0`` simulated on from ``x`` at base
+    cycle ``cycle`` (parameter vector ``p``; counted from there: ``continue_attractor(align=False)``),
+    ``{}`` where the simulation fails."""
+    from casgear.diagnosis.sensor import continue_attractor
+
+    sol = continue_attractor(system0, x, int(cycle), p, int(revolutions), align=False)
+    return indicator_values(sensor_signal(system0, sol, **skw)) if sol.ok else {}
 
 
 #: Base periods the healthy gearbox is simulated from rest (the static state at cycle 0, the paper's
@@ -1173,7 +1186,6 @@ def _from_rest(system0, ps, recs, skw, ref=None, period=None) -> None:
     the indicators of :data:`MOTION_REVOLUTIONS` carrier revolutions (at least one) simulated on from
     where the judging run ended, settled (as :func:`_motions`).  Records without a stable orbit are left
     alone."""
-    from casgear.diagnosis.sensor import continue_attractor
     from casgear.solve import static_state
     from casgear.solve.simulation import solver_for
 
@@ -1190,9 +1202,7 @@ def _from_rest(system0, ps, recs, skw, ref=None, period=None) -> None:
     for j, (i, p, e, v) in enumerate(zip(idx, P, ends, verdicts)):
         recs[i]["from_rest"] = v if e["ok"] else "undecided"
         if recs[i]["from_rest"] == "other":
-            x, c = settled[j]
-            sol = continue_attractor(system0, x, int(c), p, max(1, int(MOTION_REVOLUTIONS)), align=False)
-            recs[i]["rest_values"] = indicator_values(sensor_signal(system0, sol, **skw)) if sol.ok else {}
+            recs[i]["rest_values"] = _simulated_values(system0, *settled[j], p, max(1, int(MOTION_REVOLUTIONS)), skw)
 
 
 def _slow_return(D) -> int:
@@ -1403,10 +1413,9 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
                 hval, fval, bval = (r["values"].get(n, np.nan) for r in (h, f, b1))
                 sval = float(h.get("motion_values", {}).get(n, np.nan))   # the simulated motion, no orbit
                 rval = float(h.get("rest_values", {}).get(n, np.nan))     # another attractor, from rest
-                ch = (fval - hval) / abs(hval) if np.isfinite(hval) and hval != 0 else np.nan
-                own = hval if h["ok"] else sval                 # the healthy gearbox's own motion
-                bch = (own - bval) / abs(bval) if np.isfinite(own) and np.isfinite(bval) and bval != 0 else np.nan
-                cch = (rval - bval) / abs(bval) if np.isfinite(rval) and np.isfinite(bval) and bval != 0 else np.nan
+                ch = _relative(fval, hval)
+                bch = _relative(hval if h["ok"] else sval, bval)   # the healthy gearbox's own motion
+                cch = _relative(rval, bval)
                 rows.append({"depth_mm": d, "length_mm": L, "omega": wo, "backlash": wb, "mesh_hz": pt["mesh_hz"],
                              "carrier_rpm": pt["carrier_rpm"], "indicator": n, "period1": bval, "healthy": hval,
                              "faulty": fval, "change": ch, "detected": bool(np.isfinite(ch) and abs(ch) >= threshold),

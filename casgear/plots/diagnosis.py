@@ -256,7 +256,6 @@ def design_figure(table, system, *, param: str = "omega", title: str | None = No
     axes[2].set_ylabel("DTE peak to peak (um)\n(largest mesh)")
     for ax in axes:
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7, loc="best")
     axes[1].legend(fontsize=7, loc="best")
     axes[0].plot([], [], "o", color="0.3", ms=3.5, label=how[0])
     axes[0].plot([], [], "o", mfc="none", color="0.3", ms=3.5, label=how[1])
