@@ -24,6 +24,16 @@ def test_point(tmp_path, capsys):
     assert d["mesh_hz"] == pytest.approx(0.5 * 9659.8, rel=1e-3)
     sp = pd.read_csv(out / "spectrum.csv")
     assert sp.loc[54, "label"] == "f_m" and "healthy_N" in sp and "faulty_N" in sp
+    # the point's healthy and chipped values are the map's at the same point: each model at its own
+    # parameters (the chipped TVMS's lower mean stiffness enters the damping; the healthy gearbox given
+    # the chipped one's moved FM4 by 4e-4 relative).  The map's orbits are iterated to a recurrence of
+    # 1e-9 (a stable orbit: the state to 1e-9 / (1 - |mu|)), the point's by Newton: 1e-6 is the bound
+    from casgear.diagnosis import detectability_map
+
+    m = detectability_map("paper-health", "paper-fault", omega=[0.5], depths_mm=[1.5], backlash=2.0, workers=1)
+    t = m.table.set_index("indicator")
+    for col in ("healthy", "faulty"):
+        assert ind[col].to_numpy() == pytest.approx(t.loc[ind.index, col].to_numpy(), rel=1e-6), col
 
 
 def test_map(tmp_path, capsys):
@@ -62,6 +72,7 @@ def test_map(tmp_path, capsys):
     (["--omega", "0.5", "--param", "omega", "--range", "0.4", "0.6", "3"], "--omega"),
     (["--indicators", "fm4,fm7", "--param", "omega", "--range", "0.4", "0.6", "3"], "--indicators"),
     (["--accel", "--mode-zeta", "2"], "--mode-zeta"),
+    (["--accel", "--mode-zeta", "1"], "--mode-zeta = 1.0 (-): must be > 0 and < 1"),
     (["--backlash", "2", "--param", "backlash", "--range", "0", "3", "4"], "--backlash"),
     (["--param", "backlash", "--range", "-1", "3", "4"], "--range START"),
     (["--lengths", "0", "--param", "omega", "--range", "0.4", "0.6", "3"], "--lengths = 0.0 (mm): must be > 0"),

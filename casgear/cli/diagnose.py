@@ -110,14 +110,15 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _finite(opt, v, *, lo=None, lo_open=False, hi=None, unit="-"):
+def _finite(opt, v, *, lo=None, lo_open=False, hi=None, hi_open=False, unit="-"):
     if v is None:
         return None
-    ok = math.isfinite(v) and (lo is None or (v > lo if lo_open else v >= lo)) and (hi is None or v <= hi)
+    ok = (math.isfinite(v) and (lo is None or (v > lo if lo_open else v >= lo))
+          and (hi is None or (v < hi if hi_open else v <= hi)))
     if not ok:
         rng = "finite" if lo is None else f"{'>' if lo_open else '>='} {lo:g}"
         if hi is not None:
-            rng += f" and <= {hi:g}"
+            rng += f" and {'<' if hi_open else '<='} {hi:g}"
         raise InputError(f"{opt} = {v} ({unit}): must be {rng}")
     return float(v)
 
@@ -149,7 +150,7 @@ def _sensor_kw(args):
         kw["structure"] = Structure(mass_kg=_finite("--mode-mass", args.mode_mass, lo=0.0, lo_open=True, unit="kg"),
                                     natural_hz=_finite("--mode-hz", args.mode_hz, lo=0.0, lo_open=True, unit="Hz"),
                                     damping_ratio=_finite("--mode-zeta", args.mode_zeta, lo=0.0, lo_open=True,
-                                                          hi=1.0, unit="-"))
+                                                          hi=1.0, hi_open=True, unit="-"))
     return kw
 
 
@@ -249,7 +250,9 @@ def _run_point(args, skw, out: Path) -> int:
     k = int(fsys.period_cycles)
     orbs = {}
     for label, s in (("healthy", hsys), ("faulty", fsys)):
-        orbs[label] = find_orbit(s, p, periods=k, estimate_accuracy=False)
+        # each model at its own parameters (the chipped TVMS has its own mean stiffness, which sets the
+        # damping: k_mean_sp): the healthy gearbox as the detectability map computes it
+        orbs[label] = find_orbit(s, s.p(over), periods=k, estimate_accuracy=False)
         if not args.quiet:
             o = orbs[label]
             print(f"{label}: orbit of {k} mesh periods: {o.status.code}, "
@@ -336,6 +339,7 @@ def _run_map(args, rng, depths, lengths, names, skw, out: Path) -> int:
     summ = {"settings": m.settings, "seconds": m.seconds, "points": int(len(m.points)),
             "detected_fraction": {n: float(g.detected.mean()) for n, g in t.groupby("indicator")},
             "false_alarm_fraction": {n: float(g.false_alarm.mean()) for n, g in t.groupby("indicator")},
+            "masked_fraction": {n: float(g.masked.mean()) for n, g in t.groupby("indicator")},
             "same_motion": {str(k): int(v) for k, v in m.points["fault_same_motion"].value_counts().items() if k}}
     # the healthy motion per swept value (one row per value: the first severity's)
     one = m.points.drop_duplicates(subset=[args.param])
@@ -351,8 +355,10 @@ def _run_map(args, rng, depths, lengths, names, skw, out: Path) -> int:
               "alarms from the simulated record); from rest: " + (", ".join(f"{k} {v}" for k, v in
                                                                               summ["from_rest"].items()) or "none")
               + " (other: a coexisting attractor a start from rest settles on)")
-        print(pd.DataFrame({"detected": summ["detected_fraction"],
-                            "false alarm": summ["false_alarm_fraction"]}).to_string(float_format=lambda v: f"{v:.2f}"))
+        print(pd.DataFrame({"detected": summ["detected_fraction"], "false alarm": summ["false_alarm_fraction"],
+                            "masked": summ["masked_fraction"]}).to_string(float_format=lambda v: f"{v:.2f}"))
+        print("(fractions of the cells; masked: the healthy gearbox's own motion changes the indicator more than "
+              "the chip does)")
     print(f"files in {out}: {', '.join(files)}")
     return 0
 

@@ -77,10 +77,11 @@ def compute(ctx):
     hsys, fsys = _systems(ctx)
     name, fault = model_label(fsys), fault_label(fsys)
     depth = float(fsys.meta["gear_set"]["fault"]["depth_m"]) * 1e3
-    p = fsys.p_vector({"omega": OMEGA, "backlash": BACKLASH})
     k = int(fsys.period_cycles)
     integ = RK4(steps_per_period=ctx.mode.steps_per_period)
-    orbs = {lab: find_orbit(s, p, periods=k, integrator=integ, estimate_accuracy=False)
+    # each model at its own parameters (its own mean stiffness in the damping), as the map computes them
+    orbs = {lab: find_orbit(s, s.p_vector({"omega": OMEGA, "backlash": BACKLASH}), periods=k, integrator=integ,
+                            estimate_accuracy=False)
             for lab, s in (("healthy", hsys), ("faulty", fsys))}
     figures, claims, notes, tables = [], [], [], {}
     if not all(o.ok for o in orbs.values()):
@@ -152,6 +153,8 @@ def compute(ctx):
                                 f"where it has no orbit of the fault period, chaos or another period, its "
                                 f"indicators from {MOTION_REVOLUTIONS} carrier revolution(s) simulated on) changes "
                                 f"the indicator by more than the threshold; "
+                                f"red squares: masked, the healthy gearbox's own motion changes the indicator more "
+                                f"than the chip does; "
                                 f"white: no orbit of the fault period found."))
         t = m.table
         mrows = []
@@ -159,6 +162,7 @@ def compute(ctx):
             mrows.append({"indicator": n_, "detected cells": f"{int(g.detected.sum())} / {len(g)}",
                           "false-alarm Omega": ", ".join(f"{w:g}" for w in sorted(g.loc[g.false_alarm, "omega"]
                                                                                    .unique())) or "none",
+                          "masked cells": f"{int(g.masked.sum())} / {int(np.isfinite(g['change']).sum())}",
                           "detected at every depth for Omega <=": _all_detected_up_to(g)})
         tables[f"detectability map ({len(size['omegas'])} Omega x {len(size['depths'])} depths, b = {BACKLASH:g})"] = \
             mrows
