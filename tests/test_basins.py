@@ -451,3 +451,32 @@ def test_three_state_grid(grid_result):
     assert row["label"].item() == b.labels[2, 1, 0]
     fig = plot_basins(b)
     assert fig.axes[0].get_title().endswith(", x2 = 0")  # the middle slice
+
+
+def test_a_cloud_is_filled_from_its_own_base_cycle(monkeypatch):
+    # a start undecided at max_periods is handed to _cloud with its state and the base cycle of that state:
+    # max_periods excitation periods of period_cycles = 3 base periods each, so excitation phase 0 (it was
+    # the count of excitation periods, and a cloud of a fault model was filled at a wrong excitation phase)
+    import importlib
+
+    from casgear.solve import period_map
+    from casgear.solve.examples import table_oscillator
+
+    bm = importlib.import_module("casgear.dynamics.basins")    # (the package exports the function basins)
+    s = table_oscillator(period_cycles=3)
+    seen = []
+    own = bm._cloud
+
+    def spy(system, pm, p, Hj, xj, cycle, *a):
+        seen.append((np.array(xj), cycle))
+        return own(system, pm, p, Hj, xj, cycle, *a)
+
+    monkeypatch.setattr(bm, "_cloud", spy)
+    b = basins(s, None, {"x": (1.0, 1.5, 2), "v": (-1.0, -0.5, 2)}, base=[0.0, 0.0], max_periods=2, batch=2)
+    assert seen and all(c == 2 * 3 for _, c in seen)
+    # and each state is a start's after those 6 base periods from cycle 0 (the same map, to round-off)
+    pm = period_map(s)
+    ends = [pm.advance(np.array([x, v]), None, 6, cycle0=0)[-1] for x in (1.0, 1.5) for v in (-1.0, -0.5)]
+    for xj, _ in seen:
+        assert min(np.max(np.abs(xj - e)) for e in ends) <= 1e-12 * (1 + np.max(np.abs(xj)))
+    assert b.labels.size == 4

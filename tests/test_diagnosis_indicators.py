@@ -100,7 +100,8 @@ def test_table_is_tidy():
     assert list(df["indicator"]) == list(INDICATORS)
     assert list(df.columns) == ["indicator", "value", "unit", "signal", "definition", "source"]
     assert df.set_index("indicator").loc["rms", "unit"] == "N"
-    assert (df["source"].str.len() > 0).all()
+    # every indicator names its published source: no empty or placeholder ("-") entries
+    assert all(isinstance(v, str) and v.strip().strip("-") for v in df["source"]), list(df["source"])
 
 
 @pytest.mark.parametrize("kw,match", [({"sideband_order": 0}, "sideband_order"),

@@ -1,11 +1,11 @@
 """detectability_map and design_outputs (casgear.diagnosis.maps) on the default model.
 
 Oracles: zero chip depth is the healthy tooth exactly, so its change over the
-healthy value is round-off (Newton's tolerance, 1e-8 relative); where the
+healthy value is the orbits' own tolerance (their recurrence, 1e-9, amplified: 1e-8); where the
 healthy gearbox runs on its period-1 orbit (Omega = 0.45, 0.5 at b = 2,
 |mu| < 0.5) the healthy orbit counted in fault periods is that orbit, so the
 bifurcation change is round-off and no false alarm is raised; the chip of
-1.5 mm changes FM4 by more than 10 % there (measured 1.98 = 198 %); the mean
+1.5 mm changes FM4 by more than 10 % there (measured 1.95 = 195 %); the mean
 mesh force is the static one (torque balance), so the dynamic factor is >= 1.
 """
 import math
@@ -27,7 +27,13 @@ def test_zero_depth_is_healthy(dmap):
     t = dmap.table
     z = t[t.depth_mm == 0.0]
     assert len(z) == 2 * 3 and not z.detected.any()
-    assert np.nanmax(np.abs(z.change.to_numpy())) < 1e-8
+    # the same model twice (depth 0 as a severity and as the reference), its orbits iterated to a recurrence
+    # of RECURRENCE_TOL = 1e-9 (the state to tol / (1 - |mu|) = 2e-9 at |mu| < 0.5), on the batch kernel and
+    # the scalar map: the indicators within ~5x that (their sensitivity to the state); measured 1.6e-13.
+    # Round-off itself is tested on one motion in tests/test_diagnosis_zero_depth.py
+    from casgear.diagnosis.maps import RECURRENCE_TOL
+
+    assert np.nanmax(np.abs(z.change.to_numpy())) < 10 * RECURRENCE_TOL
 
 
 def test_period1_region_has_no_false_alarm(dmap):
@@ -35,6 +41,55 @@ def test_period1_region_has_no_false_alarm(dmap):
     assert t.healthy_stable.all()
     assert np.nanmax(np.abs(t.bifurcation_change.to_numpy())) < 1e-8
     assert not t.false_alarm.any()
+    # the healthy motion is the period-1 orbit: its own change is the orbits' tolerance, below the floor
+    # (the chip's change at zero depth is that too): nothing is masked
+    assert not t.masked.any()
+
+
+def test_masked_where_the_healthy_bifurcation_outweighs_the_chip():
+    """At Omega = 0.6, b = 2 the healthy gearbox has period-doubled (a stable orbit of 2 mesh periods, its
+    period-1 orbit unstable): its energy ratio is ~20x the period-1 orbit's while a 1.5 mm chip on that
+    motion changes it by ~1 %; at 0.5 (period 1) the chip's change is all there is.  Oracle: the three
+    orbits found independently by Newton (period 1, and 18 mesh periods at depth 0 and 1.5 mm, each model
+    at its own parameters), their changes compared as the column's definition says."""
+    import warnings
+
+    from casgear.diagnosis import indicator_values, sensor_signal
+    from casgear.diagnosis.maps import MASKED_FLOOR
+    from casgear.model import build_planetary
+    from casgear.orbits import find_orbit
+    from casgear.solve import simulate
+    from casgear.spec import load_model
+
+    names = ["er", "fm4", "rms"]
+    m = detectability_map("paper-health", "paper-fault", omega=[0.5, 0.6], depths_mm=[1.5], backlash=2.0,
+                          indicators=names, workers=1)
+    t = m.table.set_index(["omega", "indicator"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        systems = [build_planetary(load_model("paper-health")),
+                   build_planetary(load_model("paper-fault", ["fault.depth_mm=0"])),
+                   build_planetary(load_model("paper-fault", ["fault.depth_mm=1.5"]))]
+    for w in (0.5, 0.6):
+        vals = []
+        for s, k in zip(systems, (1, 18, 18)):
+            p = s.p({"omega": w, "backlash": 2.0})
+            # the 18-period orbits from the attractor a transient from rest settles on (the stable motion the
+            # map follows; Newton from rest could land on the unstable period-1 orbit counted in 18 periods)
+            sol = simulate(s, p, transient=540, samples=18) if k > 1 else None
+            orb = find_orbit(s, p, periods=k, estimate_accuracy=False,
+                             **({} if sol is None else {"x0": sol.x_final, "cycle0": sol.cycle_final}))
+            assert orb.ok and (orb.stable or k == 1)
+            vals.append(indicator_values(sensor_signal(s, orb)))
+        for n in names:
+            p1, h, f = (v[n] for v in vals)
+            change, own = (f - h) / abs(h), (h - p1) / abs(p1)
+            expect = abs(own) > max(abs(change), MASKED_FLOOR)
+            assert bool(t.loc[(w, n), "masked"]) == expect, (w, n, change, own)
+    # the physics the column is for: at 0.6 the bifurcation outweighs the chip by three orders in ER
+    assert t.loc[(0.6, "er"), "masked"] and abs(t.loc[(0.6, "er"), "bifurcation_change"]) > 10
+    assert abs(t.loc[(0.6, "er"), "change"]) < 0.05
+    assert not t.loc[(0.5, "er"), "masked"] and t.loc[(0.5, "er"), "detected"]
 
 
 def test_chip_detected_by_fm4(dmap):
@@ -65,7 +120,13 @@ def test_design_outputs(dmap):
     ({"lengths_mm": [10.0, 30.0]}, "fault.length_mm = 30.0 \\(mm\\): longer than the face width"),
     ({"lengths_mm": [10.0, 10.0]}, "lengths_mm .* each value once"), ({"depths_mm": [1.5, 1.5]}, "depths_mm .* once"),
     ({"lengths_mm": ["a"]}, "lengths_mm"), ({"depths_mm": ["x"]}, "depths_mm"), ({"length_mm": 0.0}, "length_mm"),
-    ({"length_mm": float("nan")}, "length_mm")])
+    ({"length_mm": float("nan")}, "length_mm"), ({"threshold": True}, "threshold = True"),
+    ({"indicators": "fm4"}, "indicators = 'fm4': must be a sequence of names, e.g. \\['fm4'\\]; allowed: rms"),
+    ({"sensor_kw": {"sensr": "ring"}}, "sensor_kw: unknown keyword\\(s\\) 'sensr'; allowed: sensor, "),
+    ({"sensor_kw": {"samples_per_mesh": 64}}, "sensor_kw: unknown .*'samples_per_mesh'"),
+    ({"sensor_kw": ["ring"]}, "sensor_kw = \\['ring'\\]: must be a mapping"),
+    ({"sensor_kw": {"sensor": "rim"}}, "sensor = 'rim': must be one of 'ring', 'torque'"),
+    ({"sensor_kw": {"sun_gain": float("nan")}}, "sun_gain = nan \\(-\\)")])
 def test_bad_input(kw, match):
     args = {"omega": [0.5], "depths_mm": [1.0], **kw}
     with pytest.raises(InputError, match=match):

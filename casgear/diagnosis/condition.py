@@ -26,7 +26,7 @@ Definitions (Lebold, McClintic, Campbell, Byington, Maynard 2000, the review
 that collects them; original sources per line)
 -----------------------------------------------------------------------------
 ===========  ====================================================  =========================
-``rms``      ``sqrt(m_2)`` of ``x``                                 --
+``rms``      ``sqrt(m_2)`` of ``x``                                 Lebold et al. 2000
 ``crest``    ``max |x - mean| / rms`` (crest factor)                Lebold et al. 2000
 ``kurtosis`` ``m_4 / m_2^2`` of ``x`` (sine 1.5, Gaussian 3)        Lebold et al. 2000
 ``fm0``      ``(max x - min x) / sum_k A(k z_r)``: peak-to-peak      Stewart 1977
@@ -67,17 +67,18 @@ TM-2002-211491 (the same indicators on a test rig).
 """
 from __future__ import annotations
 
-from typing import Any, Mapping, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
+from casgear.diagnosis.orders import _check_signal, _describe
 from casgear.errors import InputError
 
 __all__ = ["INDICATORS", "indicators", "indicator_values", "split_signal"]
 
 #: Indicator name -> (signal it reads, definition, source).
 INDICATORS: dict[str, tuple[str, str, str]] = {
-    "rms": ("raw", "sqrt(m2) of the mean-free TSA", "-"),
+    "rms": ("raw", "sqrt(m2) of the mean-free TSA", "Lebold et al. 2000"),
     "crest": ("raw", "max|x - mean| / rms", "Lebold et al. 2000"),
     "kurtosis": ("raw", "m4 / m2^2", "Lebold et al. 2000"),
     "fm0": ("raw", "(max x - min x) / sum of mesh-harmonic amplitudes", "Stewart 1977"),
@@ -88,6 +89,24 @@ INDICATORS: dict[str, tuple[str, str, str]] = {
     "er": ("difference", "rms(difference) / rms(regular)", "Swansson 1980 (Lebold et al. 2000)"),
     "slf": ("raw", "(A(f_m - s f_c) + A(f_m + s f_c)) / rms", "Lebold et al. 2000"),
 }
+
+
+#: What the indicators read of a signal (``indicators`` also its ``unit``).
+_FIELDS = ("values", "teeth_ring", "n_planets")
+
+
+def _references(reference) -> list:
+    """``reference`` as a list of checked signals (``None``: none)."""
+    if reference is None:
+        return []
+    single = hasattr(reference, "values") and hasattr(reference, "teeth_ring")
+    if single or isinstance(reference, (str, bytes, np.ndarray)) or not hasattr(reference, "__iter__"):
+        raise InputError(f"reference = {_describe(reference)}: must be a sequence of SensorSignal (earlier "
+                         f"records of the run; [healthy] for one record) or empty")
+    refs = list(reference)
+    for i, ref in enumerate(refs):
+        _check_signal(ref, f"reference[{i}]", _FIELDS)
+    return refs
 
 
 def _step(signal, sideband_order) -> int:
@@ -127,6 +146,7 @@ def split_signal(signal, *, sideband_order: int | None = None) -> dict[str, np.n
     """The mean-free raw TSA and its ``regular``, ``difference`` and
     ``residual`` parts (module docstring), each ``(M,)``, plus ``mesh``
     (the mesh-harmonic amplitudes ``A(k z_r)``, ``k = 1, 2, ...``)."""
+    _check_signal(signal, "signal", _FIELDS)
     x = np.asarray(signal.values, dtype=float)
     M = x.size
     zr = int(signal.teeth_ring)
@@ -169,6 +189,8 @@ def indicator_values(signal, *, reference: Sequence[Any] = (), sideband_order: i
     """The indicators of :data:`INDICATORS` as a plain dict (name -> value);
     :func:`indicators` is its tidy table.  NaN where a denominator is zero
     (e.g. FM4 of a signal without a difference part)."""
+    _check_signal(signal, "signal", _FIELDS)
+    reference = _references(reference)
     parts = split_signal(signal, sideband_order=sideband_order)
     x, d, r, y = parts["raw"], parts["difference"], parts["residual"], parts["regular"]
     zr = int(signal.teeth_ring)
@@ -204,10 +226,10 @@ def indicators(signal, *, reference: Sequence[Any] = (), sideband_order: int | N
     Parameters
     ----------
     signal : SensorSignal
-    reference : sequence of SensorSignal
-        Earlier records of the run (e.g. the healthy signal): NA4 divides by
+    reference : sequence of SensorSignal, optional
+        Earlier records of the run (e.g. ``[healthy]``): NA4 divides by
         the residual variance averaged over them and ``signal``
-        (Zakrajsek et al. 1993).  Default none.
+        (Zakrajsek et al. 1993).  Default none (``()`` or ``None``).
     sideband_order : int, optional
         The first-order sideband step ``s`` (carrier orders); default the
         number of planets (module docstring).
@@ -221,6 +243,7 @@ def indicators(signal, *, reference: Sequence[Any] = (), sideband_order: int | N
     """
     import pandas as pd
 
+    _check_signal(signal, "signal", _FIELDS + ("unit",))
     vals = indicator_values(signal, reference=reference, sideband_order=sideband_order)
     rows = [{"indicator": k, "value": v, "unit": signal.unit if k == "rms" else "-", "signal": INDICATORS[k][0],
              "definition": INDICATORS[k][1], "source": INDICATORS[k][2]} for k, v in vals.items()]

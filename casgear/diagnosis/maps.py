@@ -73,7 +73,11 @@ where it settles on another orbit ("other"), that motion's indicators (``from_re
 from :data:`MOTION_REVOLUTIONS` revolutions simulated on) give ``coexisting_change =
 (from_rest_value - period1) / |period1|``, and ``false_alarm`` is ``|bifurcation_change|``
 or ``|coexisting_change| >= threshold``: a gearbox started from rest may run there on a motion
-that alarms with no fault.
+that alarms with no fault.  ``masked``: the chip's ``change`` is known and the healthy gearbox's own
+change (``bifurcation_change`` or ``coexisting_change``) is larger in magnitude, and above
+:data:`MASKED_FLOOR` (1e-6, far above the values' tolerance): the healthy system's own bifurcations
+change the indicator more than the fault does (the chip's effect is smaller than the healthy gearbox's
+own departure from the period-1 baseline a linear or design calculation expects), whatever the threshold.
 
 How a value is reached (``points.fault_how`` for the chipped depths):
 
@@ -137,7 +141,7 @@ from casgear.diagnosis.sensor import PeriodicRecord, sensor_signal
 from casgear.model.speeds import operating_speeds
 
 __all__ = ["built", "design_outputs", "DetectabilityMap", "detectability_map", "RECURRENCE_TOL", "EXTEND_PERIODS",
-           "MOTION_REVOLUTIONS", "FROM_REST_PERIODS"]
+           "MOTION_REVOLUTIONS", "FROM_REST_PERIODS", "MASKED_FLOOR"]
 
 #: Relative recurrence ``max|x(t + kT) - x(t)| / (1 + max|x|)`` below which an
 #: iterated motion counts as the period-k orbit (the map's fixed point to this
@@ -1159,6 +1163,22 @@ def _relative(value, ref) -> float:
     return (value - ref) / abs(ref) if np.isfinite(value) and np.isfinite(ref) and ref != 0 else float("nan")
 
 
+#: The smallest relative change of the healthy gearbox's own motion that :func:`_masked` counts: the map's
+#: values are exact to ~1e-8 relative (orbits iterated to :data:`RECURRENCE_TOL`, amplified), so a change
+#: below this is the orbits' tolerance, not a motion's.
+MASKED_FLOOR = 1e-6
+
+
+def _masked(change, *own) -> bool:
+    """Whether the healthy gearbox's own change of an indicator (``own``: its bifurcation change and its
+    coexisting change, NaN where there is none) is larger in magnitude than the chip's ``change`` on the
+    same motion, and above :data:`MASKED_FLOOR`: where the healthy system's own bifurcations change the
+    indicator more than the fault does (issue 21, item 4); False where the chip's change is not known."""
+    if not np.isfinite(change):
+        return False
+    return any(np.isfinite(c) and abs(c) > max(abs(change), MASKED_FLOOR) for c in own)
+
+
 def _simulated_values(system0, x, cycle, p, revolutions: int, skw) -> dict:
     """The indicators of ``revolutions`` carrier revolutions of ``system0`` simulated on from ``x`` at base
     cycle ``cycle`` (parameter vector ``p``; counted from there: ``continue_attractor(align=False)``),
@@ -1236,6 +1256,29 @@ def _lanes(system, pm, P, X0, C, n: int, ref=None) -> list[np.ndarray]:
     if bm is None:
         return [pm.advance(X0[i], P[i], n, cycle0=C[i]) for i in range(len(X0))]
     return _lane_runs(bm, P, X0, C, n)
+
+
+#: The keywords of :func:`~casgear.diagnosis.sensor_signal` a map's ``sensor_kw`` may give (the source and an
+#: attractor's revolutions are the map's own, and so is the sampling: every signal of a map, orbit or
+#: simulated motion, is sampled at its record's own RK4 steps, so that their indicators compare).
+SENSOR_KEYWORDS = ("sensor", "sensor_angle", "window", "ring_gain", "sun_gain", "structure")
+
+
+def _sensor_keywords(sensor_kw) -> dict:
+    """``sensor_kw`` as a dict of :data:`SENSOR_KEYWORDS`, or an InputError (before any work)."""
+    if sensor_kw is None:
+        return {}
+    if not isinstance(sensor_kw, Mapping):
+        raise InputError(f"sensor_kw = {sensor_kw!r}: must be a mapping of sensor_signal keywords "
+                         f"({', '.join(SENSOR_KEYWORDS)})")
+    bad = [k for k in sensor_kw if k not in SENSOR_KEYWORDS]
+    if bad:
+        raise InputError(f"sensor_kw: unknown keyword(s) {', '.join(repr(k) for k in bad)}; allowed: "
+                         f"{', '.join(SENSOR_KEYWORDS)} (sensor_signal's)")
+    from casgear.diagnosis.sensor import sensor_settings
+
+    sensor_settings(**sensor_kw)                        # their values, before any work
+    return dict(sensor_kw)
 
 
 def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[float], backlash=None,
@@ -1343,13 +1386,17 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
         return a
 
     dep = severities("depths_mm", depths_mm, False)
-    if not (isinstance(threshold, (int, float)) and np.isfinite(threshold) and threshold > 0):
+    if isinstance(threshold, (bool, np.bool_)) or not (isinstance(threshold, (int, float, np.integer, np.floating))
+                                                        and np.isfinite(threshold) and threshold > 0):
         raise InputError(f"threshold = {threshold!r} (-): the relative indicator change must be a number > 0")
+    if isinstance(indicators, str):
+        raise InputError(f"indicators = {indicators!r}: must be a sequence of names, e.g. [{indicators!r}]; "
+                         f"allowed: {', '.join(INDICATORS)}")
     names = list(INDICATORS) if indicators is None else list(indicators)
     bad = [n for n in names if n not in INDICATORS]
     if bad or not names:
         raise InputError(f"indicators = {indicators!r}: unknown {bad}; allowed: {', '.join(INDICATORS)}")
-    skw = dict(sensor_kw or {})
+    skw = _sensor_keywords(sensor_kw)
     ov = list(overrides)
     _workers(workers, 1)
 
@@ -1423,6 +1470,7 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
                              "bifurcation_change": bch, "from_rest": pt["from_rest"], "from_rest_value": rval,
                              "coexisting_change": cch,
                              "false_alarm": bool(any(np.isfinite(c) and abs(c) >= threshold for c in (bch, cch))),
+                             "masked": _masked(ch, bch, cch),
                              "healthy_stable": h["stable"], "fault_stable": f["stable"], "fault_ok": f["ok"]})
     settings = {"param": param, "fixed": dict(p_fix), "length_mm": length_mm,
                 "lengths_mm": [float(L) for L in lens],

@@ -92,9 +92,36 @@ class OrderSpectrum:
                              f"amplitude_{self.unit}": self.amplitude, "phase_rad": self.phase})
 
 
+def _describe(v) -> str:
+    """A short ``repr`` of an argument for an error message (an array by its shape, a long value
+    by its type and length)."""
+    if isinstance(v, np.ndarray):
+        return f"ndarray of shape {v.shape}"
+    if isinstance(v, (list, tuple)) and len(v) > 8:
+        return f"{type(v).__name__} of length {len(v)}"
+    r = repr(v)
+    return r if len(r) <= 60 else type(v).__name__
+
+
+#: What :func:`order_spectrum` reads of a signal.
+_SPECTRUM_FIELDS = ("values", "unit", "carrier_hz", "mesh_hz", "teeth_ring", "teeth_sun", "n_planets")
+
+
+def _check_signal(signal, name: str = "signal", fields=_SPECTRUM_FIELDS, alt: str = "") -> None:
+    """InputError unless ``signal`` has the ``fields`` a SensorSignal carries (``alt``: what else
+    the function accepts, for the message)."""
+    missing = [f for f in fields if not hasattr(signal, f)]
+    if missing:
+        raise InputError(f"{name} = {_describe(signal)}: must be a SensorSignal (casgear.diagnosis.sensor_signal, "
+                         f"or SensorSignal.from_values for given samples){alt}; it has no "
+                         f"{', '.join(missing)}")
+
+
 def order_spectrum(signal) -> OrderSpectrum:
     """The exact order spectrum of a :class:`~casgear.diagnosis.SensorSignal`
     (or any object with ``values`` over one carrier revolution and its gear data)."""
+    _check_signal(signal, alt=" or an object with values over one carrier revolution and its gear data "
+                              f"({', '.join(_SPECTRUM_FIELDS)})")
     v = np.asarray(signal.values, dtype=float)
     M = v.size
     if M < 4:

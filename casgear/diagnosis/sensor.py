@@ -92,8 +92,8 @@ import numpy as np
 from casgear.errors import InputError
 from casgear.model.speeds import gear_set, operating_speeds
 
-__all__ = ["PlanetPassWindow", "Structure", "SensorSignal", "SENSORS", "sensor_signal", "mesh_forces",
-           "PeriodicRecord"]
+__all__ = ["PlanetPassWindow", "Structure", "SensorSignal", "SENSORS", "sensor_signal", "sensor_settings",
+           "mesh_forces", "PeriodicRecord"]
 
 #: Sensors :func:`sensor_signal` offers: ``ring`` (a transducer on the ring,
 #: planet-pass windows), ``torque`` (the ring's reaction: the plain sum of the
@@ -157,7 +157,12 @@ class Structure:
     natural_hz : float
         Natural frequency (Hz), > 0.  Default 5000 Hz.
     damping_ratio : float
-        ``zeta``, in ``(0, 1)``.  Default 0.05.
+        ``zeta`` (-), in the open interval ``(0, 1)``: an underdamped mode (an
+        oscillatory one, damped natural frequency ``f_r sqrt(1 - zeta^2)``);
+        a housing mode's modal damping is a few per cent.  The accelerance
+        formula would stay finite for ``zeta >= 1``, but a critically or
+        over-damped "mode" has no oscillation and is not what this model of a
+        ring resonance stands for: refused.  Default 0.05.
 
     The defaults are illustrative, not a property of any model file.
     """
@@ -170,8 +175,11 @@ class Structure:
         object.__setattr__(self, "mass_kg", _finite("structure mass_kg", self.mass_kg, "kg", lo=0.0, lo_open=True))
         object.__setattr__(self, "natural_hz", _finite("structure natural_hz", self.natural_hz, "Hz", lo=0.0,
                                                        lo_open=True))
-        object.__setattr__(self, "damping_ratio", _finite("structure damping_ratio", self.damping_ratio, "-",
-                                                          lo=0.0, lo_open=True, hi=1.0))
+        zeta = _finite("structure damping_ratio", self.damping_ratio, "-", lo=0.0, lo_open=True)
+        if not zeta < 1.0:
+            raise InputError(f"structure damping_ratio = {zeta!r} (-): must be > 0 and < 1 "
+                             "(an underdamped structural mode; 1 is critical damping, no oscillation)")
+        object.__setattr__(self, "damping_ratio", zeta)
 
     def accelerance(self, f_hz) -> np.ndarray:
         """``A / F`` (m/s^2 per N) at frequencies ``f_hz`` (>= 0)."""
@@ -688,7 +696,7 @@ def _resample(system, p: np.ndarray, tau: np.ndarray, X: np.ndarray, S: int, wit
         plan = _aligned_plan(system, S)
     except InputError:                                   # S below the grid's pieces: not this record's grid
         return fallback()
-    G, pc, gg = plan["G"], plan["pc"], plan["phi"]
+    G, pc = plan["G"], plan["pc"]
     n = tau.size
     r = c0 % pc                                          # the record starts at node r S of the period
     if np.max(np.abs(ph - (c0 - r) - _node_phases(plan, S, r, n))) > 1e-9:
@@ -845,11 +853,21 @@ def mesh_forces(system, source, *, samples_per_mesh: int | None = None, revoluti
 
     Parameters
     ----------
-    source : PeriodicOrbit, PeriodicRecord, Solution (``simulate(..., dense=True)``) or an
-        attractor (``x_final``, ``cycle_final``, ``p``: simulated on for
-        ``revolutions`` carrier revolutions from its end).  A
-        :class:`PeriodicRecord` (one period of a recurrent simulation) is
-        treated as an orbit.
+    source : PeriodicOrbit, PeriodicRecord, Solution (``simulate(..., dense=True)``), basins attractor or
+        attractor
+        A :class:`PeriodicRecord` (one period of a recurrent simulation) is
+        treated as an orbit.  A basins attractor
+        (:class:`~casgear.dynamics.BasinAttractor`, an item of
+        ``basins(...).attractors`` or ``basin_fractions(...).attractors``):
+        its converged ``orbit`` exactly (the orbit's own outputs), else
+        simulated on for ``revolutions`` carrier revolutions from its last
+        section point ``points[-1]``, the state at base cycle
+        ``(len(points) - 1) * period_cycles`` (basins' convention: row ``j``
+        at cycle ``j * period_cycles``; the excitation phase is exact, the
+        carrier angle the convention's), at the parameters of its unconverged
+        orbit or, without one, of its run given with it as the pair
+        ``(result, attractor)``.  An attractor (``x_final``, ``cycle_final``,
+        ``p``): simulated on for ``revolutions`` carrier revolutions from its end.
     samples_per_mesh : int, optional
         Orbit only: resample to ``S`` points per mesh cycle (default: the
         orbit's own RK4 steps when uniform, else 256).
@@ -901,15 +919,92 @@ def _mesh_forces(system, source, *, samples_per_mesh: int | None = None, revolut
                              f"(z_r = {zr} mesh cycles); simulate with samples >= {zr} and dense=True")
         tau, X = tau[:ncyc * S], X[:ncyc * S]
         return tau / T, _outputs(system, tau, X, p, S), p, "solution"
+    basin = _basin_source(system, source)
+    if basin is not None:
+        orbit, x, cycle, p = basin
+        if orbit is not None:  # its converged orbit, exactly: the same signal as the orbit's
+            return _mesh_forces(system, orbit, samples_per_mesh=samples_per_mesh, revolutions=revolutions,
+                                lazy=lazy)
+        return _continued(system, x, cycle, p, revolutions, "the basins attractor")
     if hasattr(source, "x_final") and hasattr(source, "cycle_final") and hasattr(source, "p"):  # an attractor
-        n = _int("revolutions", revolutions, 1)
-        sol = continue_attractor(system, source.x_final, int(source.cycle_final), source.p, n)
-        if not sol.ok:
-            raise InputError(f"source: continuing the attractor failed ({sol.status.message})")
-        phi, out, p, _ = mesh_forces(system, sol)
-        return phi, out, p, "attractor"
-    raise InputError(f"source = {type(source).__name__}: must be a PeriodicOrbit (find_orbit), a Solution "
-                     "(simulate(..., dense=True)) or an attractor (x_final, cycle_final, p)")
+        return _continued(system, source.x_final, int(source.cycle_final), source.p, revolutions, "the attractor")
+    raise InputError(f"source = {type(source).__name__}: must be {_ACCEPTED}")
+
+
+#: What :func:`sensor_signal` and :func:`mesh_forces` accept as ``source`` (named by their InputErrors).
+_ACCEPTED = ("a PeriodicOrbit (find_orbit), a PeriodicRecord, a Solution (simulate(..., dense=True)), "
+             "a basins attractor (an item of basins(...).attractors or basin_fractions(...).attractors: its "
+             "converged orbit, else simulated on from its last section point; one without an orbit together "
+             "with its run, (result, attractor)) or an attractor (x_final, cycle_final, p)")
+
+
+def _continued(system, x, cycle: int, p, revolutions, what: str):
+    """``revolutions`` carrier revolutions simulated on from ``x`` at base cycle ``cycle``
+    (:func:`continue_attractor`): :func:`mesh_forces` of the record, kind ``"attractor"``."""
+    n = _int("revolutions", revolutions, 1)
+    sol = continue_attractor(system, x, int(cycle), p, n)
+    if not sol.ok:
+        raise InputError(f"source: continuing {what} failed ({sol.status.message})")
+    phi, out, p, _ = mesh_forces(system, sol)
+    return phi, out, p, "attractor"
+
+
+def _basin_source(system, source):
+    """A source from :mod:`casgear.dynamics.basins`: a :class:`~casgear.dynamics.BasinAttractor`, or the
+    pair ``(result, attractor)`` with its :class:`~casgear.dynamics.Basins` / ``Fractions`` run; else None.
+
+    Returns ``(orbit, None, None, None)`` when the attractor carries a converged orbit, else
+    ``(None, x, cycle, p)``: the state to simulate on from, its base cycle and the run's parameters.
+
+    Which state, cycle and parameters (what basins records): every start begins at ``cycle0 = 0`` and the
+    section is sampled every excitation period (``system.period_cycles`` base periods), so every row of
+    ``points`` is a state at excitation phase 0 (a base cycle that is a multiple of ``period_cycles``); a
+    refined orbit starts at ``points[0]`` at cycle 0 and row ``j`` is its state at cycle
+    ``j * period_cycles`` (``_refine``: ``x0 = points[0]``, ``cycle0 = 0``).  Under that convention the
+    last section point ``points[-1]`` is the state at base cycle ``(len(points) - 1) * period_cycles``:
+    the excitation phase is exact; the carrier angle is the convention's (basins does not track the
+    carrier, and a cloud's points are samples of several trajectories).  ``BasinAttractor`` holds no
+    parameter vector: it is the run's ``p`` (the pair), or that of the attractor's unconverged orbit
+    (``find_orbit`` was called with the run's ``p``)."""
+    from casgear.dynamics.basins import BasinAttractor, Basins, Fractions
+
+    run = None
+    if isinstance(source, tuple) and len(source) == 2 and isinstance(source[0], (Basins, Fractions)):
+        run, source = source
+        if not isinstance(source, BasinAttractor):
+            raise InputError(f"source = ({type(run).__name__}, {type(source).__name__}): the second item must be "
+                             f"one of its attractors (a BasinAttractor)")
+        if not any(a is source or (a.id == source.id and np.array_equal(a.points, source.points))
+                   for a in run.attractors):
+            raise InputError(f"source: attractor A{source.id} is not one of the {len(run.attractors)} attractors "
+                             f"of the {type(run).__name__} result it was paired with")
+        if run.system is not system and getattr(run.system, "name", None) != system.name:
+            raise InputError(f"source: a basins run of system {run.system.name!r}, not of {system.name!r}")
+    elif not isinstance(source, BasinAttractor):
+        return None
+    orbit = source.orbit
+    if orbit is not None and getattr(orbit, "ok", False):
+        return orbit, None, None, None
+    if orbit is not None and orbit.system is not system and getattr(orbit.system, "name", None) != system.name:
+        raise InputError(f"source: an attractor of system {orbit.system.name!r}, not of {system.name!r}")
+    if run is not None:
+        p = np.asarray(run.p, dtype=float)
+        if orbit is not None and not np.array_equal(np.asarray(orbit.p, dtype=float), p):
+            raise InputError(f"source: attractor A{source.id}'s orbit was refined at other parameters than "
+                             f"those of the {type(run).__name__} result it was paired with")
+    elif orbit is not None:
+        p = np.asarray(orbit.p, dtype=float)
+    else:
+        refine = " (or run basins with find_orbit=find_orbit: its orbit)" if source.periodic else ""
+        raise InputError(f"source: basins attractor A{source.id} ({source.kind}) has no converged periodic orbit "
+                         f"(orbit None) and carries no parameter vector, which simulating it on needs: pass it "
+                         f"with its run, source=(result, result.attractors[{source.id}]) (the Basins or "
+                         f"Fractions it came from){refine}; accepted sources: {_ACCEPTED}")
+    pts = np.asarray(source.points, dtype=float)
+    if pts.ndim != 2 or pts.shape[0] < 1 or pts.shape[1] != system.nx or not np.all(np.isfinite(pts[-1])):
+        raise InputError(f"source: basins attractor A{source.id} has no finite last section point of "
+                         f"{system.nx} states (points of shape {pts.shape}); nothing to simulate on from")
+    return None, pts[-1].copy(), (pts.shape[0] - 1) * int(system.period_cycles), p
 
 
 def continue_attractor(system, x, cycle: int, p, revolutions: int, integrator=None, align: bool = True):
@@ -950,6 +1045,26 @@ def _tsa(phi: np.ndarray, v: np.ndarray, S: int, zr: int) -> tuple[np.ndarray, i
     return np.roll(avg, start), R
 
 
+def sensor_settings(sensor: str = "ring", sensor_angle: float = 0.0, window=None, ring_gain: float = 1.0,
+                    sun_gain: float = 0.0, structure=None) -> tuple:
+    """The sensor keywords of :func:`sensor_signal` checked and completed (no System needed): ``(sensor,
+    sensor_angle, window, ring_gain, sun_gain, structure)`` with the window a :class:`PlanetPassWindow`
+    (default Hann, half-width 1 rad) and the numbers floats; an InputError naming the keyword, its value,
+    its unit and what is allowed.  What :func:`casgear.diagnosis.detectability_map` checks before any work."""
+    if sensor not in SENSORS:
+        raise InputError(f"sensor = {sensor!r}: must be one of {', '.join(repr(s) for s in SENSORS)}")
+    theta_s = _finite("sensor_angle", sensor_angle, "rad")
+    g_r = _finite("ring_gain", ring_gain, "-")
+    g_s = _finite("sun_gain", sun_gain, "-")
+    if window is None:
+        window = PlanetPassWindow()
+    elif not isinstance(window, PlanetPassWindow):
+        window = PlanetPassWindow(window)
+    if structure is not None and not isinstance(structure, Structure):
+        raise InputError(f"structure = {structure!r}: must be None (output in N) or a Structure(...)")
+    return sensor, theta_s, window, g_r, g_s, structure
+
+
 def sensor_signal(system, source, *, sensor: str = "ring", sensor_angle: float = 0.0,
                   window: PlanetPassWindow | float | None = None, ring_gain: float = 1.0, sun_gain: float = 0.0,
                   structure: Structure | None = None, samples_per_mesh: int | None = None,
@@ -960,13 +1075,21 @@ def sensor_signal(system, source, *, sensor: str = "ring", sensor_angle: float =
     ----------
     system : casgear.System
         A planetary model (:func:`casgear.model.build_planetary`).
-    source : PeriodicOrbit, PeriodicRecord, Solution or attractor
+    source : PeriodicOrbit, PeriodicRecord, Solution, basins attractor or attractor
         A periodic orbit (:func:`casgear.orbits.find_orbit`; exact, no
         transient) or one period of a recurrent simulation
         (:class:`PeriodicRecord`, the same to its recurrence), a simulation with dense output
         (``simulate(..., dense=True)``, uniform RK4 grid, at least ``z_r``
-        mesh cycles), or an attractor (``x_final``, ``cycle_final``, ``p``:
-        simulated on for ``revolutions`` carrier revolutions).
+        mesh cycles), an attractor from :func:`casgear.dynamics.basins` or
+        :func:`casgear.dynamics.basin_fractions` (a
+        :class:`~casgear.dynamics.BasinAttractor`: with a converged ``orbit``
+        that orbit, exactly the orbit's signal; else -- a cloud, an orbit that
+        did not converge, a run without ``find_orbit`` -- simulated on for
+        ``revolutions`` carrier revolutions from its last section point,
+        :func:`mesh_forces`; without an orbit it carries no parameters: give
+        it with its run, ``source=(result, attractor)``), or an attractor
+        (``x_final``, ``cycle_final``, ``p``: simulated on for
+        ``revolutions`` carrier revolutions).
     sensor : {"ring", "torque"}
         ``ring``: a transducer on the ring at ``sensor_angle`` with
         planet-pass windows (module docstring); ``torque``: the ring's
@@ -988,7 +1111,8 @@ def sensor_signal(system, source, *, sensor: str = "ring", sensor_angle: float =
     samples_per_mesh : int, optional
         Orbit only: samples per mesh cycle (default the orbit's RK4 steps).
     revolutions : int
-        Attractor only: carrier revolutions to simulate and average.
+        Attractor (or basins attractor without a converged orbit) only:
+        carrier revolutions to simulate and average.
 
     Returns
     -------
@@ -1001,17 +1125,8 @@ def sensor_signal(system, source, *, sensor: str = "ring", sensor_angle: float =
         structure, a system without gear-set metadata, a source of another
         kind, not converged, or shorter than one carrier revolution.
     """
-    if sensor not in SENSORS:
-        raise InputError(f"sensor = {sensor!r}: must be one of {', '.join(repr(s) for s in SENSORS)}")
-    theta_s = _finite("sensor_angle", sensor_angle, "rad")
-    g_r = _finite("ring_gain", ring_gain, "-")
-    g_s = _finite("sun_gain", sun_gain, "-")
-    if window is None:
-        window = PlanetPassWindow()
-    elif not isinstance(window, PlanetPassWindow):
-        window = PlanetPassWindow(window)
-    if structure is not None and not isinstance(structure, Structure):
-        raise InputError(f"structure = {structure!r}: must be None (output in N) or a Structure(...)")
+    sensor, theta_s, window, g_r, g_s, structure = sensor_settings(sensor, sensor_angle, window, ring_gain, sun_gain,
+                                                                    structure)
     gs = gear_set(system)
     zs, zr, n = int(gs["teeth_sun"]), int(gs["teeth_ring"]), int(gs["n_planets"])
     psi = np.asarray(gs["planet_angles_rad"], dtype=float)

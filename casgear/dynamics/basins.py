@@ -543,7 +543,7 @@ def _settle(system, pm, p: np.ndarray, X0: np.ndarray, *, scale: np.ndarray, cel
         if out.any():
             lab = np.full(idx.size, UNDECIDED)
             for j in np.flatnonzero(out):
-                lab[j] = _cloud(system, pm, p, H[j], x[j], int(cyc[j]), pc, section, cl, known, cloud_samples)
+                lab[j] = _cloud(system, pm, p, H[j], x[j], int(cyc[j]) * pc, pc, section, cl, known, cloud_samples)
             retire(out, lab)
     if bar is not None and own_bar:
         bar.close()
@@ -604,7 +604,8 @@ def _refine(system, pm, p, a: BasinAttractor, find_orbit, tol: float) -> None:
 
 
 def _cloud(system, pm, p, Hj, xj, cycle, pc, section, cl, known, cloud_samples) -> int:
-    """A point undecided at ``max_periods``: a chaotic / quasi-periodic cloud, or -1."""
+    """A point undecided at ``max_periods``: a chaotic / quasi-periodic cloud, or -1.  ``xj`` is its state at
+    base cycle ``cycle`` (a multiple of ``pc``: excitation phase 0), where a new cloud is filled from."""
     Hj = Hj[np.all(np.isfinite(Hj), axis=1)]
     motion = classify_motion(Hj, section=section, **cl)
     if motion.kind not in ("chaotic", "quasi-periodic"):

@@ -164,6 +164,9 @@ def map_figure(m, *, model: str | None = None, fault: str = "chip"):
         for w in om[F]:
             ax.axvspan(w - dw, w + dw, facecolor="none", edgecolor="C3", hatch="///", lw=0.0)
         ax.plot(om[xx], y[yy], "o", ms=3.5, mfc="none", mec="w")
+        if "masked" in sub:                                  # (a table written before the column existed)
+            my, mx = np.nonzero(grid(sub, "masked").astype(bool))
+            ax.plot(om[mx], y[my], "s", ms=6.5, mfc="none", mec="C3", mew=1.0)
         U = ~grid(sub, "healthy_stable").astype(bool)
         uy, ux = np.nonzero(U & np.isfinite(C))
         ax.plot(om[ux], y[uy], "x", ms=4.0, color="C1", mew=1.0)
@@ -179,6 +182,8 @@ def map_figure(m, *, model: str | None = None, fault: str = "chip"):
                      label=f"false alarm: the healthy gearbox's own motion changes it by >= {m.threshold:g} "
                            f"(a bifurcation, another attractor reached from rest; over white: chaos or another "
                            f"period, simulated)"),
+               Line2D([], [], ls="none", marker="s", mfc="none", mec="C3",
+                      label="masked: the healthy gearbox's own motion changes it more than the chip does"),
                Line2D([], [], ls="none", marker="x", color="C1",
                       label="the healthy orbit is unstable: a sensor sees another motion there"),
                Patch(facecolor="w", edgecolor="0.5", label="white: no orbit of the fault period found (chaos, another "
