@@ -689,11 +689,17 @@ def _ends_figure(sens):
     return fig
 
 
-def _chart_figure(sens):
+def _chart_figure(sens, source=None):
+    """The stability chart over Omega, one panel per scanned parameter; ``source`` (default the healthy model,
+    :func:`system`) gives the mesh Hz and input rpm axes: no scanned parameter (STE, damping, torque,
+    backlash scale) changes the natural frequency ``f_n``, so every panel shares the model's."""
     import matplotlib.pyplot as plt
 
+    from casgear.plots.base import speed_axes
+
+    source = system() if source is None else source
     keys = list(SCAN)
-    fig, axs = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.8), constrained_layout=True)
+    fig, axs = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 4.6), constrained_layout=True)
     st = [r for r in sens["stretches"] if r["sweep"] == "omega"]
     for ax, k in zip(axs, keys):
         vals = sorted({r["value"] for r in sens["rows"] if r["param"] == k})
@@ -712,8 +718,9 @@ def _chart_figure(sens):
         ax.set_ylabel(LABELS[k])
         ax.set_xlabel("Omega (b = 2)")
         ax.set_xlim(OMEGA_START - 0.02, 1.62)
+        speed_axes(ax, source)
     fig.suptitle("Stability chart of the healthy period-1 branch in (Omega, parameter): green = a stable "
-                 "period-1 orbit of the branch exists (grey: none), red = end of period-1 (where the union of "
+                 "period-1 orbit of the branch exists (grey: none),\nred = end of period-1 (where the union of "
                  "the stable stretches ends); dotted: the paper's 0.69, 1.28, 1.48", fontsize=10)
     return fig
 

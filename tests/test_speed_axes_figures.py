@@ -187,3 +187,19 @@ def test_basin_fractions_over_omega_not_over_b(health):
     assert not has_speed_axes(fig.axes[0])
     plt.close(fig)
     assert np.isfinite(df["fraction"]).all()
+
+
+def test_the_paper_fit_stability_chart(health):
+    """The report's stability chart (studies/paper_fit.py, the full run's `paper_fit_stability_chart`): every
+    panel is over Omega at b = 2 and gets the healthy model's axes (no scanned parameter changes f_n)."""
+    from casgear.report import load_study_module, studies_dir
+
+    pf = load_study_module("paper_fit", studies_dir() / "paper_fit.py")
+    rows = [{"param": k, "value": v, "omega_p1_end": 0.69} for k, vals in pf.SCAN.items() for v in vals]
+    stretches = [{"sweep": "omega", "param": k, "value": vals[0], "lo": 0.3, "hi": 0.69} for k, vals in pf.SCAN.items()]
+    fig = pf._chart_figure({"rows": rows, "stretches": stretches}, health)
+    panels = [a for a in fig.axes if a.get_xlabel().startswith("Omega")]
+    assert len(panels) == len(pf.SCAN)
+    for ax in panels:
+        _assert_exact(ax, health)
+    plt.close(fig)
