@@ -5,7 +5,10 @@ fault model (issue 21 target: the map no slower than the sweep).
 Rows, measured in one run:
 * ``sweep``: ``casgear.dynamics.sweep`` of the fault model over the same 100
   Omega values, the paper's protocol (cold starts, 500 transient mesh
-  periods, 200 Poincare samples), every core;
+  periods, 200 Poincare samples), every core: first in workers that do not hold the
+  fault model yet (each sets it up: ~0.3-0.4 s of CPU per worker, what the map's first
+  row pays for its 7 Systems), then again (the workers hold it: the baseline of the map's
+  "again" row), then in one process (the baseline of the serial map's CPU);
 * ``map``: :func:`casgear.diagnosis.detectability_map` over the same Omega
   values and 5 depths: 7 branches of orbits (the period-1 healthy baseline,
   depth 0 and the 5 depths of z_s = 18 mesh periods; the chipped depths only
@@ -36,7 +39,9 @@ depended on what it had allocated before; since commit c8dabab they go through a
 sweep and the map alike.  Wall time and CPU time (this process plus the sweep's
 worker processes, for the sweep and the map on every core; the serial map
 runs in this process): on a loaded machine the CPU ratio is the fairer one.  ``--quick`` runs 20 Omega values instead of 100.
-Run: ``PYTHONPATH=. python benchmarks/diagnosis_map.py [--quick]``.
+``--floor`` adds a row: the serial map's orbits alone, with no signal, indicator or check (a floor of
+the design: what the map would cost if all of those were free).
+Run: ``PYTHONPATH=. python benchmarks/diagnosis_map.py [--quick] [--floor]``.
 """
 from __future__ import annotations
 
@@ -71,6 +76,28 @@ def _serial(omega, depths, **settings):
             setattr(maps, k, v)
 
 
+def _orbits_only(omega, depths) -> float:
+    """CPU s of the serial map with no sensor signal, indicator or false-alarm check computed (``maps._cell``
+    replaced for the run by one that keeps only the orbit's state, ``maps._same_motion`` by no check, the
+    other checks switched off): what
+    finding its orbits alone costs.  A measurement, not a mode of the map (its table is empty)."""
+    import casgear.diagnosis.maps as maps
+
+    def cell(system, src, how, stable, mu, skw):
+        rec = {"ok": src is not None, "stable": stable, "mu": mu, "how": how, "values": {}, "design": {}}
+        if src is not None:
+            rec["x0"], rec["cycle0"] = np.asarray(src.x0, dtype=float).copy(), int(src.cycle0)
+            rec["points"] = np.asarray(src.points, dtype=float).copy()
+        return rec
+
+    own = maps._cell, maps._same_motion
+    maps._cell, maps._same_motion = cell, lambda system0, ps, healthy, faulty, *a, **k: ["" for _ in faulty]
+    try:
+        return _serial(omega, depths, MOTION_REVOLUTIONS=0, FROM_REST_PERIODS=0)[1]
+    finally:
+        maps._cell, maps._same_motion = own
+
+
 def main():
     n = 20 if "--quick" in sys.argv else 100
     omega = np.linspace(0.3, 1.6, n)
@@ -80,6 +107,7 @@ def main():
         fault = build_planetary(load_model("paper-fault"))
         find_orbit(fault, {"omega": 0.5, "backlash": 2.0}, periods=18, estimate_accuracy=False)   # warm-up
         detectability_map("paper-health", "paper-fault", omega=[0.5, 0.51], depths_mm=[1.0], backlash=2.0, workers=1)
+        sweep(fault, {"omega": omega[:2], "backlash": 2.0}, transient=500, samples=200, workers=1)   # its batch kernel
         load0 = os.getloadavg()
         from casgear.dynamics.pool import worker_pool
 
@@ -89,6 +117,14 @@ def main():
         res = sweep(fault, {"omega": omega, "backlash": 2.0}, transient=500, samples=200)
         t_sweep = time.perf_counter() - t
         c_sweep = time.process_time() - cpu0 + pool.cpu_seconds() - w0
+        # again, the workers holding the fault model (the like-for-like baseline of the map's "again" row)
+        cpu0, w0, t = time.process_time(), pool.cpu_seconds(), time.perf_counter()
+        sweep(fault, {"omega": omega, "backlash": 2.0}, transient=500, samples=200)
+        t_warm = time.perf_counter() - t
+        c_warm = time.process_time() - cpu0 + pool.cpu_seconds() - w0
+        cpu0 = time.process_time()
+        sweep(fault, {"omega": omega, "backlash": 2.0}, transient=500, samples=200, workers=1)
+        c_one = time.process_time() - cpu0
         cpu0, w0 = time.process_time(), pool.cpu_seconds()
         m = detectability_map("paper-health", "paper-fault", omega=omega, depths_mm=depths, backlash=2.0)
         c_par = time.process_time() - cpu0 + pool.cpu_seconds() - w0
@@ -100,22 +136,28 @@ def main():
         # the false-alarm checks on the healthy motion itself (a simulated motion where it has no orbit,
         # the attractor a start from rest settles on): what they cost, by leaving them out
         mo, c_off = _serial(omega, depths, MOTION_REVOLUTIONS=0, FROM_REST_PERIODS=0)
+        c_orbits = _orbits_only(omega, depths) if "--floor" in sys.argv else None
     load1 = os.getloadavg()
     pts = m.points
     print(f"load average (1, 5, 15 min) before {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}, "
           f"after {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f} ({os.cpu_count()} cores)")
     print(f"{'row':58s} {'wall s':>9s} {'CPU s':>9s}")
-    print(f"{f'sweep: fault model, {n} Omega, 500 + 200 periods, all cores':58s} {t_sweep:9.1f} {c_sweep:9.1f}")
-    print(f"{f'map: {n} Omega x {len(depths)} depths, 7 branches, all cores':58s} {m.seconds:9.1f} {c_par:9.1f}  "
+    print(f"{f'sweep: fault model, {n} Omega, 500 + 200 periods, all cores':58s} {t_sweep:9.2f} {c_sweep:9.2f}")
+    print(f"{f'sweep: again, every core (the workers hold the model)':58s} {t_warm:9.2f} {c_warm:9.2f}")
+    print(f"{f'sweep: one process':58s} {'':9s} {c_one:9.2f}")
+    print(f"{f'map: {n} Omega x {len(depths)} depths, 7 branches, all cores':58s} {m.seconds:9.2f} {c_par:9.2f}  "
           f"(wall = {m.seconds / t_sweep:.2f} sweeps, CPU = {c_par / c_sweep:.2f}; target <= 1)")
-    print(f"{f'map: again, every core (Systems set up in the workers)':58s} {m2.seconds:9.1f} {c_again:9.1f}  "
-          f"(wall = {m2.seconds / t_sweep:.2f} sweeps, CPU = {c_again / c_sweep:.2f})")
-    print(f"{f'map: the same, one process':58s} {m1.seconds:9.1f} {c_map:9.1f}  "
-          f"(CPU = {c_map / c_sweep:.2f} sweeps)")
-    print(f"{f'map: one process, chipped depths by plain Newton':58s} {mn.seconds:9.1f} {c_newton:9.1f}  "
-          f"(CPU = {c_newton / c_sweep:.2f} sweeps; quasi-Newton / Newton = {c_map / c_newton:.3f})")
-    print(f"{f'map: one process, no checks of the healthy motion itself':58s} {mo.seconds:9.1f} {c_off:9.1f}  "
-          f"(CPU = {c_off / c_sweep:.2f} sweeps; the checks cost {c_map - c_off:+.1f} s)")
+    print(f"{f'map: again, every core (Systems set up in the workers)':58s} {m2.seconds:9.2f} {c_again:9.2f}  "
+          f"(wall = {m2.seconds / t_warm:.2f} sweeps again, CPU = {c_again / c_warm:.2f})")
+    print(f"{f'map: the same, one process':58s} {m1.seconds:9.2f} {c_map:9.2f}  "
+          f"(CPU = {c_map / c_one:.2f} sweeps in one process)")
+    print(f"{f'map: one process, chipped depths by plain Newton':58s} {mn.seconds:9.2f} {c_newton:9.2f}  "
+          f"(CPU = {c_newton / c_one:.2f}; quasi-Newton / Newton = {c_map / c_newton:.3f})")
+    print(f"{f'map: one process, no checks of the healthy motion itself':58s} {mo.seconds:9.2f} {c_off:9.2f}  "
+          f"(CPU = {c_off / c_one:.2f}; the checks cost {c_map - c_off:+.2f} s)")
+    if c_orbits is not None:
+        print(f"{f'map: one process, its orbits only (no signals, no checks)':58s} {'':9s} {c_orbits:9.2f}  "
+              f"(CPU = {c_orbits / c_one:.2f}: a floor of this design)")
     same = all(x.table.equals(m1.table) and x.points.equals(m1.points) for x in (m, m2))
     print(f"  serial and all-core maps (both) identical (table and points): {same}")
     flags = ["detected", "false_alarm", "fault_ok", "fault_stable", "healthy_stable"]
