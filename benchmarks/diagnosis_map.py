@@ -22,6 +22,9 @@ Rows, measured in one run:
   quasi-Newton's effect in the same run, and how far the table moves (the
   same orbits to Newton's tolerance: booleans equal, values to ~1e-10).
 
+* ``map, the continued phase only``: the one-process map without the chip's comparison in the other phases
+  of a period-doubled healthy motion (``maps.COMPARE_PHASES = False``, the map before 2026-12-25).
+
 * ``map, no checks of the healthy motion``: the one-process map without the false-alarm checks
   on the healthy motion itself (``maps.MOTION_REVOLUTIONS = 0``: no simulated motion where it has
   no orbit; ``maps.FROM_REST_PERIODS = 0``: no start from rest), what the map cost before the
@@ -136,6 +139,7 @@ def main():
         # the false-alarm checks on the healthy motion itself (a simulated motion where it has no orbit,
         # the attractor a start from rest settles on): what they cost, by leaving them out
         mo, c_off = _serial(omega, depths, MOTION_REVOLUTIONS=0, FROM_REST_PERIODS=0)
+        mph, c_ph = _serial(omega, depths, COMPARE_PHASES=False)
         c_orbits = _orbits_only(omega, depths) if "--floor" in sys.argv else None
     load1 = os.getloadavg()
     pts = m.points
@@ -155,6 +159,8 @@ def main():
           f"(CPU = {c_newton / c_one:.2f}; quasi-Newton / Newton = {c_map / c_newton:.3f})")
     print(f"{f'map: one process, no checks of the healthy motion itself':58s} {mo.seconds:9.2f} {c_off:9.2f}  "
           f"(CPU = {c_off / c_one:.2f}; the checks cost {c_map - c_off:+.2f} s)")
+    print(f"{f'map: one process, the continued phase only':58s} {mph.seconds:9.2f} {c_ph:9.2f}  "
+          f"(CPU = {c_ph / c_one:.2f}; the other phases cost {c_map - c_ph:+.2f} s)")
     if c_orbits is not None:
         print(f"{f'map: one process, its orbits only (no signals, no checks)':58s} {'':9s} {c_orbits:9.2f}  "
               f"(CPU = {c_orbits / c_one:.2f}: a floor of this design)")

@@ -46,12 +46,19 @@ def test_period1_region_has_no_false_alarm(dmap):
     assert not t.masked.any()
 
 
-def test_masked_where_the_healthy_bifurcation_outweighs_the_chip():
-    """At Omega = 0.6, b = 2 the healthy gearbox has period-doubled (a stable orbit of 2 mesh periods, its
-    period-1 orbit unstable): its energy ratio is ~20x the period-1 orbit's while a 1.5 mm chip on that
-    motion changes it by ~1 %; at 0.5 (period 1) the chip's change is all there is.  Oracle: the three
-    orbits found independently by Newton (period 1, and 18 mesh periods at depth 0 and 1.5 mm, each model
-    at its own parameters), their changes compared as the column's definition says."""
+def test_period_doubled_healthy_motion_is_compared_in_both_phases():
+    """At Omega = 0.6, b = 2 the healthy gearbox has period-doubled (a stable orbit of 2 mesh periods): on
+    the fault period (18 mesh periods) it has two phases against the chip, two coexisting motions, and a
+    1.5 mm chip leads from each to its own stable orbit (FM4 +18 % in one, +0.1 % in the other).  Which
+    phase the continuation follows depends on the values before (the grid): ``change`` and ``detected``
+    are that phase's, while ``phases``, ``change_lo``/``change_hi``, ``detected_every_phase`` and
+    ``masked`` cover both and must not depend on the grid.
+
+    Oracle, independent of the map: the healthy model's period-2 orbit by Newton from a transient, its
+    two phases x(0) and x(T) each taken at cycle 0 as an 18-period orbit of the zero-depth model and as
+    the start of Newton for the 1.5 mm model (each trajectory is fixed in absolute time, so the map's
+    phases, started at its own cycles, are the same two motions); the period-1 orbit by Newton.  The
+    map's orbits are iterated to a recurrence of 1e-9: 1e-6 bounds the changes' difference."""
     import warnings
 
     from casgear.diagnosis import indicator_values, sensor_signal
@@ -59,37 +66,54 @@ def test_masked_where_the_healthy_bifurcation_outweighs_the_chip():
     from casgear.model import build_planetary
     from casgear.orbits import find_orbit
     from casgear.solve import simulate
+    from casgear.solve.simulation import solver_for
     from casgear.spec import load_model
 
-    names = ["er", "fm4", "rms"]
-    m = detectability_map("paper-health", "paper-fault", omega=[0.5, 0.6], depths_mm=[1.5], backlash=2.0,
-                          indicators=names, workers=1)
-    t = m.table.set_index(["omega", "indicator"])
+    names = ["er", "fm4", "m8a"]
+    a = detectability_map("paper-health", "paper-fault", omega=[0.5, 0.6], depths_mm=[1.5], backlash=2.0,
+                          indicators=names, workers=1).table.set_index(["omega", "indicator"])
+    grid = np.round(np.linspace(0.4, 0.8, 21), 12)
+    b = detectability_map("paper-health", "paper-fault", omega=grid, depths_mm=[1.5], backlash=2.0,
+                          indicators=names, workers=1).table
+    b = b.assign(omega=np.round(b.omega, 12)).set_index(["omega", "indicator"])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        systems = [build_planetary(load_model("paper-health")),
-                   build_planetary(load_model("paper-fault", ["fault.depth_mm=0"])),
-                   build_planetary(load_model("paper-fault", ["fault.depth_mm=1.5"]))]
-    for w in (0.5, 0.6):
-        vals = []
-        for s, k in zip(systems, (1, 18, 18)):
-            p = s.p({"omega": w, "backlash": 2.0})
-            # the 18-period orbits from the attractor a transient from rest settles on (the stable motion the
-            # map follows; Newton from rest could land on the unstable period-1 orbit counted in 18 periods)
-            sol = simulate(s, p, transient=540, samples=18) if k > 1 else None
-            orb = find_orbit(s, p, periods=k, estimate_accuracy=False,
-                             **({} if sol is None else {"x0": sol.x_final, "cycle0": sol.cycle_final}))
-            assert orb.ok and (orb.stable or k == 1)
-            vals.append(indicator_values(sensor_signal(s, orb)))
-        for n in names:
-            p1, h, f = (v[n] for v in vals)
-            change, own = (f - h) / abs(h), (h - p1) / abs(p1)
-            expect = abs(own) > max(abs(change), MASKED_FLOOR)
-            assert bool(t.loc[(w, n), "masked"]) == expect, (w, n, change, own)
-    # the physics the column is for: at 0.6 the bifurcation outweighs the chip by three orders in ER
-    assert t.loc[(0.6, "er"), "masked"] and abs(t.loc[(0.6, "er"), "bifurcation_change"]) > 10
-    assert abs(t.loc[(0.6, "er"), "change"]) < 0.05
-    assert not t.loc[(0.5, "er"), "masked"] and t.loc[(0.5, "er"), "detected"]
+        health = build_planetary(load_model("paper-health"))
+        zero = build_planetary(load_model("paper-fault", ["fault.depth_mm=0"]))
+        chip = build_planetary(load_model("paper-fault", ["fault.depth_mm=1.5"]))
+    P = {"omega": 0.6, "backlash": 2.0}
+    sol = simulate(health, health.p(P), transient=540, samples=4)
+    o2 = find_orbit(health, P, periods=2, x0=sol.x_final, cycle0=0, estimate_accuracy=False)
+    o1 = find_orbit(health, P, periods=1, estimate_accuracy=False)
+    assert o2.ok and o2.stable and o1.ok and not o1.stable          # period-doubled: period 1 unstable
+    x1 = solver_for(health, None).advance(np.asarray(o2.x0), health.p_vector(P), 1, cycle0=0)[-1]
+    p1 = indicator_values(sensor_signal(health, o1))
+    oracle = []
+    for x in (np.asarray(o2.x0), x1):
+        oz = find_orbit(zero, P, periods=18, x0=x, cycle0=0, estimate_accuracy=False)
+        of = find_orbit(chip, P, periods=18, x0=x, cycle0=0, estimate_accuracy=False)
+        assert oz.ok and oz.stable and of.ok and of.stable
+        oracle.append((indicator_values(sensor_signal(zero, oz)), indicator_values(sensor_signal(chip, of))))
+    for n in names:
+        ra, rb = a.loc[(0.6, n)], b.loc[(0.6, n)]
+        changes = sorted((f[n] - h[n]) / abs(h[n]) for h, f in oracle)
+        for r in (ra, rb):
+            assert r["phases"] == 2
+            assert [r["change_lo"], r["change_hi"]] == pytest.approx(changes, rel=1e-6, abs=1e-9), n
+            assert min(abs(r["change"] - c) for c in changes) <= 1e-6 * (1 + abs(r["change"]))   # one phase's
+            assert r["detected_every_phase"] == all(abs(c) >= 0.1 for c in changes)
+            # masked: in some phase the healthy gearbox's own change (from its period-1 value) exceeds the chip's
+            expect = any(abs(h[n] - p1[n]) > max(abs(f[n] - h[n]), MASKED_FLOOR * abs(p1[n])) for h, f in oracle)
+            assert bool(r["masked"]) == expect, n
+        for col in ("phases", "detected_every_phase", "masked"):
+            assert ra[col] == rb[col], (n, col)
+    # the physics: one phase shows the chip in FM4, the other does not, and the bifurcation outweighs both in ER
+    assert b.loc[(0.6, "fm4"), "change_hi"] > 0.1 > abs(b.loc[(0.6, "fm4"), "change_lo"])
+    assert not b.loc[(0.6, "fm4"), "detected_every_phase"] and b.loc[(0.6, "er"), "masked"]
+    # at 0.5 the healthy motion is the period-1 orbit: one phase, its own change round-off, nothing masked
+    for n in names:
+        r = a.loc[(0.5, n)]
+        assert r["phases"] == 1 and r["change_lo"] == r["change_hi"] == r["change"] and not r["masked"]
 
 
 def test_chip_detected_by_fm4(dmap):

@@ -339,7 +339,11 @@ def _run_map(args, rng, depths, lengths, names, skw, out: Path) -> int:
     summ = {"settings": m.settings, "seconds": m.seconds, "points": int(len(m.points)),
             "detected_fraction": {n: float(g.detected.mean()) for n, g in t.groupby("indicator")},
             "false_alarm_fraction": {n: float(g.false_alarm.mean()) for n, g in t.groupby("indicator")},
-            "masked_fraction": {n: float(g.masked.mean()) for n, g in t.groupby("indicator")},
+            # of the cells where the chip's change is known (masked is unknown elsewhere)
+            "masked_fraction": {n: float(g.masked.mean()) if g.masked.notna().any() else float("nan")
+                                for n, g in t.groupby("indicator")},
+            "detected_every_phase_fraction": {n: float(g.detected_every_phase.mean())
+                                              for n, g in t.groupby("indicator")},
             "same_motion": {str(k): int(v) for k, v in m.points["fault_same_motion"].value_counts().items() if k}}
     # the healthy motion per swept value (one row per value: the first severity's)
     one = m.points.drop_duplicates(subset=[args.param])
@@ -355,10 +359,13 @@ def _run_map(args, rng, depths, lengths, names, skw, out: Path) -> int:
               "alarms from the simulated record); from rest: " + (", ".join(f"{k} {v}" for k, v in
                                                                               summ["from_rest"].items()) or "none")
               + " (other: a coexisting attractor a start from rest settles on)")
-        print(pd.DataFrame({"detected": summ["detected_fraction"], "false alarm": summ["false_alarm_fraction"],
+        print(pd.DataFrame({"detected": summ["detected_fraction"],
+                            "in every phase": summ["detected_every_phase_fraction"],
+                            "false alarm": summ["false_alarm_fraction"],
                             "masked": summ["masked_fraction"]}).to_string(float_format=lambda v: f"{v:.2f}"))
-        print("(fractions of the cells; masked: the healthy gearbox's own motion changes the indicator more than "
-              "the chip does)")
+        print("(fractions of the cells; in every phase: detected whichever phase of a period-doubled healthy "
+              "motion the chip meets; masked, of the cells with a chipped orbit: the healthy gearbox's own "
+              "motion changes the indicator more than the chip does)")
     print(f"files in {out}: {', '.join(files)}")
     return 0
 

@@ -73,11 +73,26 @@ where it settles on another orbit ("other"), that motion's indicators (``from_re
 from :data:`MOTION_REVOLUTIONS` revolutions simulated on) give ``coexisting_change =
 (from_rest_value - period1) / |period1|``, and ``false_alarm`` is ``|bifurcation_change|``
 or ``|coexisting_change| >= threshold``: a gearbox started from rest may run there on a motion
-that alarms with no fault.  ``masked``: the chip's ``change`` is known and the healthy gearbox's own
-change (``bifurcation_change`` or ``coexisting_change``) is larger in magnitude, and above
-:data:`MASKED_FLOOR` (1e-6, far above the values' tolerance): the healthy system's own bifurcations
-change the indicator more than the fault does (the chip's effect is smaller than the healthy gearbox's
-own departure from the period-1 baseline a linear or design calculation expects), whatever the threshold.
+that alarms with no fault.  Phases: where the depth-0 orbit is stable and its least period
+``q`` (base cycles) exceeds the healthy gearbox's own excitation period (a period-doubled motion:
+``q = 2``), the same motion has ``q`` phases against the chip (:func:`_phase_shifts`: the orbit
+shifted by 1, ..., ``q - 1`` cycles), ``q`` coexisting motions of the gearbox on the fault period,
+and the chip leads from each to its own orbit (on the default model at Omega 0.6, b = 2, 1.5 mm:
+FM4 +18 % in one, +0.1 % in the other).  Which phase the continuation follows depends on the values
+swept before; ``faulty``, ``change`` and ``detected`` are that phase's, while every phase is
+sought from the depth-0 orbit shifted (:func:`_chipped`, the same method; :data:`COMPARE_PHASES`)
+and compared with that shifted orbit's own indicators: ``phases`` (the number compared: ``q``,
+1 where the healthy motion has one phase or its orbit is unstable, 0 without an orbit),
+``change_lo`` / ``change_hi`` (the smallest and largest change over the phases with a chipped
+orbit on the same motion), ``detected_every_phase`` (detected in every phase: whatever phase the
+gearbox runs in; False where a phase has no chipped orbit).  These do not depend on which phase
+the continuation follows (the grid's history), only on the healthy motion it found.
+``masked``: the healthy system's own bifurcations change the indicator more than the fault does
+(issue 21, item 4): in some phase, ``|healthy - period1|`` (or ``|from_rest_value - period1|``)
+exceeds ``|faulty - healthy|`` and :data:`MASKED_FLOOR` ``|period1|`` (1e-6, far above the values'
+tolerance), both differences in the indicator's own units; unknown (NA) where no phase has a
+chipped orbit (chaos, another period: no chipped orbit is sought there, so the fault's change is
+not known).
 
 How a value is reached (``points.fault_how`` for the chipped depths):
 
@@ -142,7 +157,7 @@ from casgear.diagnosis.sensor import PeriodicRecord, sensor_signal
 from casgear.model.speeds import operating_speeds
 
 __all__ = ["built", "design_outputs", "DetectabilityMap", "detectability_map", "RECURRENCE_TOL", "EXTEND_PERIODS",
-           "MOTION_REVOLUTIONS", "FROM_REST_PERIODS", "MASKED_FLOOR"]
+           "MOTION_REVOLUTIONS", "FROM_REST_PERIODS", "MASKED_FLOOR", "COMPARE_PHASES", "PHASE_TOL"]
 
 #: Relative recurrence ``max|x(t + kT) - x(t)| / (1 + max|x|)`` below which an
 #: iterated motion counts as the period-k orbit (the map's fixed point to this
@@ -576,6 +591,7 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
     from tqdm.auto import tqdm
 
     zs = int(fsys[0].period_cycles)
+    step = int(hsys.period_cycles)                  # the healthy gearbox's own excitation period
     n = len(om)
     P = max(1, int(PIECE_VALUES))
     cuts = [(a, min(a + P, n)) for a in range(0, n, P)]
@@ -612,7 +628,15 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
             return None
         first = first_orbit()
         ref = (float(om[first]), recs["d0"][first]["x0"])
-        return ("chipped", idx, [(recs["d0"][a0 + i]["x0"], recs["d0"][a0 + i]["cycle0"]) for i in idx], ref)
+        return ("chipped", idx, [guides(recs["d0"][a0 + i]) for i in idx], ref)
+
+    def guides(h):
+        """The starts of a chipped cell from the depth-0 record ``h``: its orbit, then the orbit in each of
+        its other phases relative to the fault period (:func:`_phase_shifts`; a function of the record
+        alone, so the same whichever task or worker takes the cell)."""
+        first = (h["x0"], h["cycle0"])
+        shifts = _compared_shifts(h, step)
+        return [first] + [(h["points"][j], h["cycle0"]) for j in shifts] if shifts else first
 
     def first_orbit() -> int:
         """The map's first depth-0 orbit: where every chipped task and the same-motion check test the batch
@@ -659,17 +683,28 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
         while pending:
             b, a0, a1 = pending.pop(0)
             if b == "d0":
+                _phase_values(fsys[0], ps0[a0:a1], recs["d0"][a0:a1], skw, step)
                 _motions(fsys[0], ps0[a0:a1], recs["d0"][a0:a1], skw)
                 if any(r["ok"] for r in recs["d0"][a0:a1]):
                     _from_rest(fsys[0], ps0[a0:a1], recs["d0"][a0:a1], skw, kernel_ref(), period=int(hsys.period_cycles))
                 continue
-            v = _same_motion(fsys[0], ps0[a0:a1], recs["d0"][a0:a1], recs[b][a0:a1], kernel_ref(),
-                             period=int(hsys.period_cycles))
-            same[b][a0:a1] = v
-            for i, vi in enumerate(v):
-                if vi == "other":          # another motion than the healthy one it would be compared with
-                    recs[b][a0 + i] = {"ok": False, "stable": False, "mu": float("nan"), "how": "other motion",
-                                       "values": {}, "design": {}}
+            # every chipped orbit, of every phase (one call: the lanes' bits do not depend on the others)
+            cells = [(a0 + i, None) for i in range(a1 - a0)]
+            cells += [(a0 + i, j) for i in range(a1 - a0) for j in range(len(recs[b][a0 + i].get("phase_recs", ())))]
+            v = _same_motion(fsys[0], [ps0[i] for i, _ in cells], [recs["d0"][i] for i, _ in cells],
+                             [recs[b][i] if j is None else recs[b][i]["phase_recs"][j] for i, j in cells],
+                             kernel_ref(), period=step)
+            gone = {"ok": False, "stable": False, "mu": float("nan"), "how": "other motion", "values": {}, "design": {}}
+            for (i, j), vi in zip(cells, v):
+                if j is None:
+                    same[b][i] = vi
+                if vi != "other":
+                    continue
+                if j is None:              # another motion than the healthy one it would be compared with
+                    recs[b][i] = {**gone, **({"phase_recs": recs[b][i]["phase_recs"]}
+                                             if "phase_recs" in recs[b][i] else {})}
+                else:
+                    recs[b][i]["phase_recs"][j] = dict(gone)
 
     def args(b, j, runs):
         sys_, k, lab, _ = branches[b]
@@ -941,6 +976,45 @@ def _cell(system, src, how: str, stable: bool, mu: float, skw) -> dict:
     return rec
 
 
+#: Relative distance (:func:`_distance`) below which two Poincare points of a depth-0 orbit count as the
+#: same state (:func:`_phase_shifts`): far above the orbits' tolerance (1e-9 recurrence, Newton's
+#: 1e-11), far below the split of a period-doubled motion's halves away from the doubling itself.
+PHASE_TOL = 1e-6
+
+
+def _phase_shifts(points, step: int, tol: float = PHASE_TOL) -> list[int]:
+    """The phases of a depth-0 orbit relative to the fault period: with ``points`` its states at each base
+    period of one fault period (``k`` rows) and ``step`` the healthy gearbox's own excitation period (base
+    cycles), its least period ``q`` (the smallest multiple of ``step`` dividing ``k`` after which the points
+    repeat to ``tol``); returns the shifts ``step, 2 step, ..., q - step`` (``[]`` for ``q = step``: one
+    phase).  The healthy gearbox shifted by ``s`` base cycles (the state ``points[s]`` at the orbit's
+    ``cycle0``) is the same motion, but the chip meets it ``s`` cycles later in its period: a period-2
+    healthy motion has two such phases, and the chip's orbit from each can differ (docs/diagnosis.md)."""
+    P = np.asarray(points, dtype=float)
+    k = P.shape[0]
+    step = max(1, int(step))
+    for q in range(step, k, step):
+        if k % q == 0 and float(np.max(_distance(np.roll(P, -q, axis=0), P))) <= tol:
+            return list(range(step, q, step))
+    return list(range(step, k, step)) if k % step == 0 else []
+
+
+#: Whether the chip is also compared in the other phases of a period-doubled (or period-q) healthy motion
+#: (:func:`_compared_shifts`; read at each call).  False: only the phase the continuation follows (the map
+#: before 2026-12-25, ~30 % cheaper on the default 100 x 5 map; ``phases`` is then 1 everywhere).
+COMPARE_PHASES = True
+
+
+def _compared_shifts(rec, step: int) -> list[int]:
+    """The phase shifts (:func:`_phase_shifts`) a depth-0 record's chip is also compared in: all of them where
+    its orbit is stable (then each shifted copy is a coexisting attractor of the healthy gearbox on the fault
+    period, a motion it runs on); none where it is unstable (no motion the gearbox settles on: a sensor sees
+    another one there, and the unstable copies would each need a Newton solve), or without an orbit."""
+    if not COMPARE_PHASES or rec is None or not rec["ok"] or not rec["stable"]:
+        return []
+    return _phase_shifts(rec["points"], step)
+
+
 def _chipped(system, periods: int, om, guide, p_fix, skw, label: str, show_progress: bool, cold_start: bool = False,
              param: str = "omega", ref=None) -> list[dict]:
     """The chipped gearbox's orbits at the values ``om`` of ``param``, each sought from ``guide[i] =
@@ -958,35 +1032,55 @@ def _chipped(system, periods: int, om, guide, p_fix, skw, label: str, show_progr
     one (chaos, another period, or past a fold of the chipped branch).  ``ref = (value, state)``: where
     the batch kernel is checked against the period map (:func:`_iterate_lanes`; default the first
     value and its guide)."""
-    from casgear.orbits import Shooting, find_orbit
+    from casgear.orbits import Shooting
 
     newton = Shooting(max_iter=10, stall=NEWTON_STALL, quasi=bool(QUASI_NEWTON), short_step=NEWTON_SHORT_STEP)
     settle = 2 * int(system.meta["gear_set"]["teeth_sun"])
     settle += (-settle) % periods
     ps = [system.p({**p_fix, param: float(w)}) for w in om]
     at = None if ref is None else (system.p({**p_fix, param: float(ref[0])}), ref[1])
-    probes = _iterate_lanes(system, ps, [g[0] for g in guide], [g[1] for g in guide], periods, settle, ref=at)
-    recs = []
-    for w, p, g, (sol, r, end) in zip(om, ps, guide, probes):
-        src, how, stable, mu = None, "", False, float("nan")
-        if sol is not None:
-            src, how, stable = sol, "iterated", True
-        else:
-            starts = [g] + ([end] if end is not None and r <= 1e-3 else [])
-            for gx, gc in starts:
-                orb = find_orbit(system, p, periods=periods, x0=gx, cycle0=gc, method=newton,
-                                 estimate_accuracy=False, checks=False)
-                if orb.ok:
-                    src, how, stable, mu = _by_newton(orb)
-                    break
-        if src is None and cold_start:
-            orb = find_orbit(system, p, periods=periods, estimate_accuracy=False, checks=False)
+    # guide[i]: one start, or a list of starts (the depth-0 orbit in each of its phases, _phase_shifts):
+    # every (value, start) a lane; the value's record is the first start's, the others its "phase_recs"
+    starts = [g if isinstance(g, list) else [g] for g in guide]
+    cells = [(i, g) for i, gs in enumerate(starts) for g in gs]
+    probes = _iterate_lanes(system, [ps[i] for i, _ in cells], [g[0] for _, g in cells], [g[1] for _, g in cells],
+                            periods, settle, ref=at)
+    got = [_chipped_cell(system, periods, ps[i], g, probe, newton, cold_start and g is starts[i][0], skw)
+           for (i, g), probe in zip(cells, probes)]
+    recs, at_cell = [], 0
+    for w, gs in zip(om, starts):
+        rec = got[at_cell]
+        if len(gs) > 1:
+            rec["phase_recs"] = got[at_cell + 1:at_cell + len(gs)]
+        at_cell += len(gs)
+        recs.append(rec)
+        if show_progress:
+            print(f"{label}, {param} = {w:g}: {rec['how'] or 'no orbit'}, stable {rec['stable']}", flush=True)
+    return recs
+
+
+def _chipped_cell(system, periods: int, p, g, probe, newton, cold_start: bool, skw) -> dict:
+    """One chipped cell of :func:`_chipped`: the probe's orbit ``probe = (record, r, end)`` from the start
+    ``g = (state, cycle)``, else Newton from ``g``, then from the probe's end where that was nearly periodic,
+    then (``cold_start``) from the static state; its record (:func:`_cell`)."""
+    from casgear.orbits import find_orbit
+
+    sol, r, end = probe
+    src, how, stable, mu = None, "", False, float("nan")
+    if sol is not None:
+        src, how, stable = sol, "iterated", True
+    else:
+        for gx, gc in [g] + ([end] if end is not None and r <= 1e-3 else []):
+            orb = find_orbit(system, p, periods=periods, x0=gx, cycle0=gc, method=newton,
+                             estimate_accuracy=False, checks=False)
             if orb.ok:
                 src, how, stable, mu = _by_newton(orb)
-        recs.append(_cell(system, src, how, stable, mu, skw))
-        if show_progress:
-            print(f"{label}, {param} = {w:g}: {how or 'no orbit'}, stable {stable}", flush=True)
-    return recs
+                break
+    if src is None and cold_start:
+        orb = find_orbit(system, p, periods=periods, estimate_accuracy=False, checks=False)
+        if orb.ok:
+            src, how, stable, mu = _by_newton(orb)
+    return _cell(system, src, how, stable, mu, skw)
 
 
 #: The same-motion check (:func:`_same_motion`): base periods the healthy gearbox is iterated from
@@ -1159,25 +1253,56 @@ def _motions(system0, ps, recs, skw, revolutions: int | None = None) -> None:
                                                revolutions, skw)
 
 
+def _phase_values(system0, ps, recs, skw, step: int) -> None:
+    """The indicators of every depth-0 orbit in each of its other phases (:func:`_compared_shifts`): for
+    every record ``recs[i]`` with a stable orbit of a least period above ``step``, the healthy gearbox
+    ``system0`` recorded densely for one fault period from ``points[s]`` at ``cycle0`` (the same motion
+    shifted by ``s`` base cycles against the chip and the carrier), its signal's indicators, as
+    ``recs[i]["phase_values"]`` (one dict per shift, ``{}`` where the record diverges), what the chipped
+    orbit of that phase is compared with."""
+    from casgear.solve.simulation import solver_for
+
+    for p, r in zip(ps, recs):
+        if r is None or "phase_values" in r:
+            continue
+        shifts = _compared_shifts(r, step)
+        if not shifts:
+            continue
+        pm = solver_for(system0, None)
+        pv = system0.p_vector(p)
+        k = int(r["points"].shape[0])
+        vals = []
+        for j in shifts:
+            rec = _record(system0, pm, pv, k, (np.asarray(r["points"][j], dtype=float), int(r["cycle0"])), 0.0)
+            vals.append(indicator_values(sensor_signal(system0, rec, **skw)) if rec is not None else {})
+        r["phase_values"] = vals
+
+
 def _relative(value, ref) -> float:
     """``(value - ref) / |ref|``, NaN where either is not finite or ``ref`` is 0 (the map's changes)."""
     return (value - ref) / abs(ref) if np.isfinite(value) and np.isfinite(ref) and ref != 0 else float("nan")
 
 
-#: The smallest relative change of the healthy gearbox's own motion that :func:`_masked` counts: the map's
-#: values are exact to ~1e-8 relative (orbits iterated to :data:`RECURRENCE_TOL`, amplified), so a change
-#: below this is the orbits' tolerance, not a motion's.
+#: The smallest change of the healthy gearbox's own motion, relative to the period-1 value, that
+#: :func:`_masked` counts: the map's values are exact to ~1e-8 relative (orbits iterated to
+#: :data:`RECURRENCE_TOL`, amplified), so a change below this is the orbits' tolerance, not a motion's.
 MASKED_FLOOR = 1e-6
 
 
-def _masked(change, *own) -> bool:
-    """Whether the healthy gearbox's own change of an indicator (``own``: its bifurcation change and its
-    coexisting change, NaN where there is none) is larger in magnitude than the chip's ``change`` on the
-    same motion, and above :data:`MASKED_FLOOR`: where the healthy system's own bifurcations change the
-    indicator more than the fault does (issue 21, item 4); False where the chip's change is not known."""
-    if not np.isfinite(change):
-        return False
-    return any(np.isfinite(c) and abs(c) > max(abs(change), MASKED_FLOOR) for c in own)
+def _masked(pairs, period1: float, *others):
+    """Whether the healthy gearbox's own motion changes an indicator more than the chip does (issue 21,
+    item 4), in the indicator's own units: ``pairs = [(faulty, healthy), ...]`` the chipped and the
+    healthy value in each phase of the healthy motion (:func:`_phase_shifts`), ``period1`` the period-1
+    orbit's value, ``others`` the values of other healthy motions (the attractor a start from rest settles
+    on).  True where, in some phase with both values, ``|healthy - period1|`` or ``|other - period1|``
+    exceeds ``|faulty - healthy|`` and ``MASKED_FLOOR |period1|``; None (unknown) where no phase has a
+    chipped and a healthy value, or there is no period-1 value (chaos: no chipped orbit is sought)."""
+    known = [(f, h) for f, h in pairs if np.isfinite(f) and np.isfinite(h)]
+    if not known or not np.isfinite(period1):
+        return None
+    floor = MASKED_FLOOR * abs(period1)
+    own_other = [abs(o - period1) for o in others if np.isfinite(o)]
+    return any(max([abs(h - period1)] + own_other) > max(abs(f - h), floor) for f, h in known)
 
 
 def _simulated_values(system0, x, cycle, p, revolutions: int, skw) -> dict:
@@ -1464,6 +1589,11 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
                 ch = _relative(fval, hval)
                 bch = _relative(hval if h["ok"] else sval, bval)   # the healthy gearbox's own motion
                 cch = _relative(rval, bval)
+                # the healthy orbit's other phases against the chip (_phase_shifts): their own pairs
+                pairs = [(fval, hval)] + [(float(fr["values"].get(n, np.nan)), float(hv.get(n, np.nan)))
+                                          for fr, hv in zip(f.get("phase_recs", ()), h.get("phase_values", ()))]
+                chs = [_relative(a, b) for a, b in pairs]
+                fin = [c for c in chs if np.isfinite(c)]
                 rows.append({"depth_mm": d, "length_mm": L, "omega": wo, "backlash": wb, "mesh_hz": pt["mesh_hz"],
                              "carrier_rpm": pt["carrier_rpm"], "indicator": n, "period1": bval, "healthy": hval,
                              "faulty": fval, "change": ch, "detected": bool(np.isfinite(ch) and abs(ch) >= threshold),
@@ -1471,12 +1601,20 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
                              "bifurcation_change": bch, "from_rest": pt["from_rest"], "from_rest_value": rval,
                              "coexisting_change": cch,
                              "false_alarm": bool(any(np.isfinite(c) and abs(c) >= threshold for c in (bch, cch))),
-                             "masked": _masked(ch, bch, cch),
+                             "masked": _masked(pairs, bval, rval),
+                             "phases": len(pairs) if h["ok"] else 0,
+                             "change_lo": min(fin) if fin else float("nan"),
+                             "change_hi": max(fin) if fin else float("nan"),
+                             "detected_every_phase": bool(h["ok"] and all(np.isfinite(c) and abs(c) >= threshold
+                                                                          for c in chs)),
                              "healthy_stable": h["stable"], "fault_stable": f["stable"], "fault_ok": f["ok"]})
     settings = {"param": param, "fixed": dict(p_fix), "length_mm": length_mm,
                 "lengths_mm": [float(L) for L in lens],
                 "threshold": float(threshold), "indicators": names, "cold_start": bool(cold_start),
                 "overrides": ov, "sensor": {k: (v.as_dict() if hasattr(v, "as_dict") else v) for k, v in skw.items()},
                 "healthy_model": hsys.meta.get("model_name"), "fault_model": fspec0.name}
-    return DetectabilityMap(table=pd.DataFrame(rows), points=pd.DataFrame(pts), threshold=float(threshold),
+    table = pd.DataFrame(rows)
+    if "masked" in table:                                   # unknown where no chipped orbit is compared
+        table["masked"] = table["masked"].astype("boolean")
+    return DetectabilityMap(table=table, points=pd.DataFrame(pts), threshold=float(threshold),
                             seconds=time.perf_counter() - t0, settings=settings)

@@ -124,6 +124,20 @@ def spectrum_figure(spec, sig, *, model: str | None = None, fault: str = "chip",
     return fig
 
 
+def _runs(values, half: float) -> list[tuple[float, float]]:
+    """``[v - half, v + half]`` around each of the sorted ``values``, the ones that touch (next value at
+    most ``2 half`` on, to 1e-9 relative) merged into one span: the same area hatched with one patch per
+    run instead of one per value (a 100-value map's false alarms: ~80 patches a panel, the figure 0.5 s)."""
+    out: list[tuple[float, float]] = []
+    for v in values:
+        v = float(v)
+        if out and v - half <= out[-1][1] * (1 + 1e-9) + 1e-12:
+            out[-1] = (out[-1][0], v + half)
+        else:
+            out.append((v - half, v + half))
+    return out
+
+
 def map_figure(m, *, model: str | None = None, fault: str = "chip"):
     """A :class:`~casgear.diagnosis.DetectabilityMap` (four indicators at most: FM4, ER, NA4, M6A first)."""
     import matplotlib.pyplot as plt
@@ -161,11 +175,12 @@ def map_figure(m, *, model: str | None = None, fault: str = "chip"):
         im = ax.pcolormesh(om, y, np.ma.masked_invalid(L), shading="nearest", cmap="viridis", vmin=-3, vmax=1)
         yy, xx = np.nonzero(D)
         dw = 0.5 * (np.diff(om).min() if om.size > 1 else 0.05)
-        for w in om[F]:
-            ax.axvspan(w - dw, w + dw, facecolor="none", edgecolor="C3", hatch="///", lw=0.0)
+        for lo, hi in _runs(om[F], dw):
+            ax.axvspan(lo, hi, facecolor="none", edgecolor="C3", hatch="///", lw=0.0)
         ax.plot(om[xx], y[yy], "o", ms=3.5, mfc="none", mec="w")
         if "masked" in sub:                                  # (a table written before the column existed)
-            my, mx = np.nonzero(grid(sub, "masked").astype(bool))
+            known = sub.assign(masked=sub["masked"].astype("boolean").fillna(False).astype(bool))
+            my, mx = np.nonzero(grid(known, "masked").astype(bool))
             ax.plot(om[mx], y[my], "s", ms=6.5, mfc="none", mec="C3", mew=1.0)
         U = ~grid(sub, "healthy_stable").astype(bool)
         uy, ux = np.nonzero(U & np.isfinite(C))

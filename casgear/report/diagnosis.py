@@ -162,7 +162,7 @@ def compute(ctx):
             mrows.append({"indicator": n_, "detected cells": f"{int(g.detected.sum())} / {len(g)}",
                           "false-alarm Omega": ", ".join(f"{w:g}" for w in sorted(g.loc[g.false_alarm, "omega"]
                                                                                    .unique())) or "none",
-                          "masked cells": f"{int(g.masked.sum())} / {int(np.isfinite(g['change']).sum())}",
+                          "masked cells": f"{int(g.masked.sum())} / {int(g.masked.notna().sum())}",
                           "detected at every depth for Omega <=": _all_detected_up_to(g)})
         tables[f"detectability map ({len(size['omegas'])} Omega x {len(size['depths'])} depths, b = {BACKLASH:g})"] = \
             mrows
