@@ -352,7 +352,7 @@ def test_recurrent_record_is_the_newton_orbit():
     a, b, c = (sensor_signal(fs, s).values for s in (rec, orb, sol))
     peak = np.max(np.abs(b))
     assert np.max(np.abs(a - b)) <= 1e-7 * peak and np.max(np.abs(a - c)) <= 1e-7 * peak
-    with pytest.raises(InputError, match="record of system"):
+    with pytest.raises(InputError, match="record of another model"):
         sensor_signal(build_planetary(load_model("paper-health")), rec)
 
 

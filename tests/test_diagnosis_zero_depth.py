@@ -59,3 +59,18 @@ def test_zero_depth_indicators_equal_healthy_to_round_off():
     vz = indicator_values(sensor_signal(zero, rz))
     for name in INDICATORS:
         assert vz[name] == pytest.approx(vh[name], rel=1e-11, abs=0.0), name
+
+
+def test_a_record_of_another_depth_is_refused():
+    # a chip-depth variant of one model file keeps the System's name: the model content tells them apart
+    from casgear.errors import InputError
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        zero = build_planetary(load_model("paper-fault", ["fault.depth_mm=0"]))
+        chip = build_planetary(load_model("paper-fault", ["fault.depth_mm=1.5"]))
+    assert zero.name == chip.name
+    rec = _record(zero, np.zeros(zero.nx), 18)
+    with pytest.raises(InputError, match="a record of another model"):
+        sensor_signal(chip, rec)
+    assert sensor_signal(zero, rec).values.size > 0

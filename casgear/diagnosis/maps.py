@@ -132,11 +132,11 @@ those are done; on the sweeps' worker processes one task per idle worker
 in the calling process, task by task as the chipped tasks finish (while the
 workers go on).  Cost
 (benchmarks/diagnosis_map.py, docs/benchmarks.md, 2026-12-25): 100 Omega x 5 depths in
-3.1-3.3 times the wall and 3.0-3.2 times the CPU of one brute-force 100-point sweep of the fault
-model on every core, both in fresh workers; 4.0-4.3 / 3.3-4.1 when both run again in workers that
-hold their models, ~3 by CPU in one process; the orbits alone (no signal, no check) ~1.6 sweeps
-(the sweep on the batch kernel's SIMD lanes; the target, one sweep, not met: docs/benchmarks.md
-has where the CPU goes).
+3.9-5.8 times the wall of one brute-force 100-point sweep of the fault model on every core, both in
+fresh workers, ~6.3 when both run again in workers that hold their models, 4.6-5.2 by CPU in one
+process; with the continued phase only (:data:`COMPARE_PHASES` False) 3.1-3.3, 4.0-4.3 and ~3 (the
+sweep on the batch kernel's SIMD lanes; the target, one sweep, not met: docs/benchmarks.md has where
+the CPU goes).
 
 The healthy period-1 branch tries Newton from the neighbour before the
 iteration (its orbit is unstable over most of the default range, where the

@@ -102,17 +102,30 @@ SENSORS = ("ring", "torque")
 
 
 def _finite(name: str, v: Any, unit: str, *, lo: float | None = None, lo_open: bool = False,
-            hi: float | None = None) -> float:
+            hi: float | None = None, hi_open: bool = False, why: str = "") -> float:
     if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
         raise InputError(f"{name} = {v!r} ({unit}): must be a number")
     v = float(v)
-    ok = math.isfinite(v) and (lo is None or (v > lo if lo_open else v >= lo)) and (hi is None or v <= hi)
+    ok = (math.isfinite(v) and (lo is None or (v > lo if lo_open else v >= lo))
+          and (hi is None or (v < hi if hi_open else v <= hi)))
     if not ok:
         rng = f"{'>' if lo_open else '>='} {lo:g}" if lo is not None else "finite"
         if hi is not None:
-            rng += f" and <= {hi:g}"
-        raise InputError(f"{name} = {v!r} ({unit}): must be {rng}")
+            rng += f" and {'<' if hi_open else '<='} {hi:g}"
+        raise InputError(f"{name} = {v!r} ({unit}): must be {rng}{why}")
     return v
+
+
+def _same_system(a, b) -> bool:
+    """Whether ``a`` and ``b`` are the same model: the same object, or the same model content
+    (``meta["model_hash"]``: a chip-depth variant of one model file has another, under the same System
+    name), or, for Systems without that record, the same name."""
+    if a is b:
+        return True
+    ha, hb = ((getattr(x, "meta", None) or {}).get("model_hash") for x in (a, b))
+    if ha is not None or hb is not None:
+        return ha == hb
+    return getattr(a, "name", None) == getattr(b, "name", None)
 
 
 @dataclass(frozen=True)
@@ -175,11 +188,9 @@ class Structure:
         object.__setattr__(self, "mass_kg", _finite("structure mass_kg", self.mass_kg, "kg", lo=0.0, lo_open=True))
         object.__setattr__(self, "natural_hz", _finite("structure natural_hz", self.natural_hz, "Hz", lo=0.0,
                                                        lo_open=True))
-        zeta = _finite("structure damping_ratio", self.damping_ratio, "-", lo=0.0, lo_open=True)
-        if not zeta < 1.0:
-            raise InputError(f"structure damping_ratio = {zeta!r} (-): must be > 0 and < 1 "
-                             "(an underdamped structural mode; 1 is critical damping, no oscillation)")
-        object.__setattr__(self, "damping_ratio", zeta)
+        object.__setattr__(self, "damping_ratio", _finite(
+            "structure damping_ratio", self.damping_ratio, "-", lo=0.0, lo_open=True, hi=1.0, hi_open=True,
+            why=" (an underdamped structural mode; 1 is critical damping, no oscillation)"))
 
     def accelerance(self, f_hz) -> np.ndarray:
         """``A / F`` (m/s^2 per N) at frequencies ``f_hz`` (>= 0)."""
@@ -880,8 +891,8 @@ def _mesh_forces(system, source, *, samples_per_mesh: int | None = None, revolut
     gs = gear_set(system)
     zr = int(gs["teeth_ring"])
     if isinstance(source, PeriodicRecord):
-        if source.system is not system and getattr(source.system, "name", None) != system.name:
-            raise InputError(f"source: a record of system {source.system.name!r}, not of {system.name!r}")
+        if not _same_system(source.system, system):
+            raise InputError(f"source: a record of another model ({source.system.name!r}), not of {system.name!r}")
         k = int(source.periods)
         return _periodic(system, source.tau, source.X, np.asarray(source.p, dtype=float), k,
                          float(source.period) / k, samples_per_mesh, zr, lazy)
@@ -889,8 +900,8 @@ def _mesh_forces(system, source, *, samples_per_mesh: int | None = None, revolut
         if not getattr(source, "ok", False):
             raise InputError(f"source: the periodic orbit did not converge (status {source.status.code}); "
                              "a sensor signal needs a converged orbit")
-        if source.system is not system and getattr(source.system, "name", None) != system.name:
-            raise InputError(f"source: an orbit of system {source.system.name!r}, not of {system.name!r}")
+        if not _same_system(source.system, system):
+            raise InputError(f"source: an orbit of another model ({source.system.name!r}), not of {system.name!r}")
         k = int(source.periods)
         tau, X = source.dense()
         return _periodic(system, tau, X, np.asarray(source.p, dtype=float), k, float(source.period) / k,
@@ -978,15 +989,15 @@ def _basin_source(system, source):
                    for a in run.attractors):
             raise InputError(f"source: attractor A{source.id} is not one of the {len(run.attractors)} attractors "
                              f"of the {type(run).__name__} result it was paired with")
-        if run.system is not system and getattr(run.system, "name", None) != system.name:
-            raise InputError(f"source: a basins run of system {run.system.name!r}, not of {system.name!r}")
+        if not _same_system(run.system, system):
+            raise InputError(f"source: a basins run of another model ({run.system.name!r}), not of {system.name!r}")
     elif not isinstance(source, BasinAttractor):
         return None
     orbit = source.orbit
     if orbit is not None and getattr(orbit, "ok", False):
         return orbit, None, None, None
-    if orbit is not None and orbit.system is not system and getattr(orbit.system, "name", None) != system.name:
-        raise InputError(f"source: an attractor of system {orbit.system.name!r}, not of {system.name!r}")
+    if orbit is not None and not _same_system(orbit.system, system):
+        raise InputError(f"source: an attractor of another model ({orbit.system.name!r}), not of {system.name!r}")
     if run is not None:
         p = np.asarray(run.p, dtype=float)
         if orbit is not None and not np.array_equal(np.asarray(orbit.p, dtype=float), p):
