@@ -1001,7 +1001,7 @@ def _phase_shifts(points, step: int, tol: float = PHASE_TOL) -> list[int]:
 
 #: Whether the chip is also compared in the other phases of a period-doubled (or period-q) healthy motion
 #: (:func:`_compared_shifts`; read at each call).  False: only the phase the continuation follows (the map
-#: before 2026-12-25, ~30 % cheaper on the default 100 x 5 map; ``phases`` is then 1 everywhere).
+#: before 2026-12-25, ~40 % less CPU on the default 100 x 5 map; ``phases`` is then at most 1).
 COMPARE_PHASES = True
 
 
