@@ -70,8 +70,9 @@ def test_period_doubled_healthy_motion_is_compared_in_both_phases():
     from casgear.spec import load_model
 
     names = ["er", "fm4", "m8a"]
-    a = detectability_map("paper-health", "paper-fault", omega=[0.5, 0.6], depths_mm=[1.5], backlash=2.0,
-                          indicators=names, workers=1).table.set_index(["omega", "indicator"])
+    ma = detectability_map("paper-health", "paper-fault", omega=[0.5, 0.6], depths_mm=[1.5], backlash=2.0,
+                           indicators=names, workers=1)
+    a = ma.table.set_index(["omega", "indicator"])
     grid = np.round(np.linspace(0.4, 0.8, 21), 12)
     b = detectability_map("paper-health", "paper-fault", omega=grid, depths_mm=[1.5], backlash=2.0,
                           indicators=names, workers=1).table
@@ -114,6 +115,20 @@ def test_period_doubled_healthy_motion_is_compared_in_both_phases():
     for n in names:
         r = a.loc[(0.5, n)]
         assert r["phases"] == 1 and r["change_lo"] == r["change_hi"] == r["change"] and not r["masked"]
+    # the figure marks a cell the chip shows in only in another phase (this grid continues the +0.1 % one)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from casgear.plots.diagnosis import map_figure
+
+    assert not a.loc[(0.6, "fm4"), "detected"]
+    fig = map_figure(ma)
+    fm4 = next(ax for ax in fig.axes if ax.get_ylabel().startswith("fm4"))
+    marks = [ln for ln in fm4.lines if ln.get_marker() == "D"]
+    assert len(marks) == 1 and list(marks[0].get_xdata()) == [0.6]
+    plt.close(fig)
 
 
 def test_chip_detected_by_fm4(dmap):

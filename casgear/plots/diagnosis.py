@@ -178,6 +178,13 @@ def map_figure(m, *, model: str | None = None, fault: str = "chip"):
         for lo, hi in _runs(om[F], dw):
             ax.axvspan(lo, hi, facecolor="none", edgecolor="C3", hatch="///", lw=0.0)
         ax.plot(om[xx], y[yy], "o", ms=3.5, mfc="none", mec="w")
+        if "change_lo" in sub:
+            # the chip shows in another phase of a period-doubled healthy motion, not in the continued one
+            lo, hi = grid(sub, "change_lo"), grid(sub, "change_hi")
+            with np.errstate(invalid="ignore"):
+                other = ~D & (np.fmax(np.abs(lo), np.abs(hi)) >= m.threshold)
+            oy, ox = np.nonzero(other)
+            ax.plot(om[ox], y[oy], "D", ms=4.0, mfc="none", mec="w", mew=0.9)
         if "masked" in sub:                                  # (a table written before the column existed)
             known = sub.assign(masked=sub["masked"].astype("boolean").fillna(False).astype(bool))
             my, mx = np.nonzero(grid(known, "masked").astype(bool))
@@ -197,6 +204,9 @@ def map_figure(m, *, model: str | None = None, fault: str = "chip"):
                      label=f"false alarm: the healthy gearbox's own motion changes it by >= {m.threshold:g} "
                            f"(a bifurcation, another attractor reached from rest; over white: chaos or another "
                            f"period, simulated)"),
+               Line2D([], [], ls="none", marker="D", mfc="none", mec="k", ms=4.0,
+                      label="detected only in another phase of the period-doubled healthy motion (change_lo/hi), "
+                            "not in the one continued"),
                Line2D([], [], ls="none", marker="s", mfc="none", mec="C3",
                       label="masked: the healthy gearbox's own motion changes it more than the chip does"),
                Line2D([], [], ls="none", marker="x", color="C1",

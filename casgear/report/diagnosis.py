@@ -154,7 +154,8 @@ def compute(ctx):
                                 f"indicators from {MOTION_REVOLUTIONS} carrier revolution(s) simulated on) changes "
                                 f"the indicator by more than the threshold; "
                                 f"red squares: masked, the healthy gearbox's own motion changes the indicator more "
-                                f"than the chip does; "
+                                f"than the chip does; diamonds: detected only in another phase of a "
+                                f"period-doubled healthy motion than the one continued; "
                                 f"white: no orbit of the fault period found."))
         t = m.table
         mrows = []
