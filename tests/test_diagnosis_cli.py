@@ -36,6 +36,29 @@ def test_point(tmp_path, capsys):
         assert ind[col].to_numpy() == pytest.approx(t.loc[ind.index, col].to_numpy(), rel=1e-6), col
 
 
+def test_point_of_a_period_doubled_motion_reports_both_phases(tmp_path, capsys):
+    """At Omega 0.6 (b = 2) the healthy gearbox has period-doubled: the point compares the chip in both phases
+    of that motion (each with the chipped orbit it leads to), as the map does; the same changes as the map's
+    phases at that value (its orbits iterated to a recurrence of 1e-9, the point's by Newton: 1e-6)."""
+    from casgear.diagnosis import detectability_map
+
+    out = tmp_path / "p"
+    assert main(["diagnose", "paper-health", "paper-fault", "--omega", "0.6", "--backlash", "2", "--depth", "1.5",
+                 "--out", str(out), "--no-figures"]) == 0
+    printed = capsys.readouterr().out
+    assert "sought from the healthy orbit" in printed and "2 phases against the chip" in printed
+    ind = pd.read_csv(out / "indicators.csv").set_index("indicator")
+    d = json.loads((out / "diagnose.json").read_text())["summary"]
+    assert d["phases"] == 2 and d["faulty_sought_from"] == "the healthy orbit"
+    m = detectability_map("paper-health", "paper-fault", omega=[0.6], depths_mm=[1.5], backlash=2.0,
+                          indicators=["fm4", "er", "m8a"], workers=1).table.set_index("indicator")
+    for n in ("fm4", "er", "m8a"):
+        assert (ind.loc[n, "phases"], m.loc[n, "phases"]) == (2, 2)
+        for col in ("change_lo", "change_hi"):
+            assert ind.loc[n, col] == pytest.approx(m.loc[n, col], rel=1e-6, abs=1e-9), (n, col)
+    assert ind.loc["fm4", "change_hi"] > 0.1 > abs(ind.loc["fm4", "change_lo"])    # one phase shows it, one not
+
+
 def test_map(tmp_path, capsys):
     """``--param omega --range`` with ``--lengths``: the map's files, its table (2 values x 1 depth x 2 lengths x
     10 indicators), every chipped orbit checked to be on the healthy motion (in points.csv and the summary),

@@ -248,15 +248,21 @@ def _run_point(args, skw, out: Path) -> int:
     over = {k: v for k, v in (("omega", args.omega), ("backlash", args.backlash)) if v is not None}
     p = fsys.p(over)
     k = int(fsys.period_cycles)
-    orbs = {}
-    for label, s in (("healthy", hsys), ("faulty", fsys)):
-        # each model at its own parameters (the chipped TVMS has its own mean stiffness, which sets the
-        # damping: k_mean_sp): the healthy gearbox as the detectability map computes it
-        orbs[label] = find_orbit(s, s.p(over), periods=k, estimate_accuracy=False)
-        if not args.quiet:
-            o = orbs[label]
+    # each model at its own parameters (the chipped TVMS has its own mean stiffness, which sets the damping:
+    # k_mean_sp), as the detectability map computes them; the chipped orbit sought from the healthy one (the
+    # motion the chip leads the healthy one to, as the map does), from rest only where that fails
+    orbs = {"healthy": find_orbit(hsys, hsys.p(over), periods=k, estimate_accuracy=False)}
+    h = orbs["healthy"]
+    start = {"x0": h.x0, "cycle0": int(h.cycle0)} if h.ok else {}
+    orbs["faulty"] = find_orbit(fsys, fsys.p(over), periods=k, estimate_accuracy=False, **start)
+    faulty_from = "the healthy orbit" if start else "rest"
+    if start and not orbs["faulty"].ok:
+        orbs["faulty"], faulty_from = find_orbit(fsys, fsys.p(over), periods=k, estimate_accuracy=False), "rest"
+    if not args.quiet:
+        for label, o in orbs.items():
             print(f"{label}: orbit of {k} mesh periods: {o.status.code}, "
-                  f"{'stable' if o.ok and o.stable else 'unstable'}, max |mu| = {abs(o.max_multiplier):.3g}")
+                  f"{'stable' if o.ok and o.stable else 'unstable'}, max |mu| = {abs(o.max_multiplier):.3g}"
+                  + (f" (sought from {faulty_from})" if label == "faulty" else ""))
     out.mkdir(parents=True, exist_ok=True)
     summary = {"omega": float(p[fsys.param_index("omega")]), "backlash": float(p[fsys.param_index("backlash")]),
                "depth_mm": depth, "orbits": {lab: o.summary() for lab, o in orbs.items()}}
@@ -269,6 +275,7 @@ def _run_point(args, skw, out: Path) -> int:
     sig = {lab: sensor_signal(s, orbs[lab], **skw) for lab, s in (("healthy", hsys), ("faulty", fsys))}
     spec_ = {lab: order_spectrum(v) for lab, v in sig.items()}
     ind = {lab: indicator_values(v) for lab, v in sig.items()}
+    phase_pairs = _other_phases(args, fsrc, hsys, fsys, over, h, skw) if faulty_from != "rest" else []
     des = {lab: design_outputs(v) for lab, v in sig.items()}
     unit = sig["faulty"].unit
 
@@ -282,9 +289,13 @@ def _run_point(args, skw, out: Path) -> int:
     sp_df.insert(len(sp_df.columns) - 1, f"healthy_{unit}", spec_["healthy"].amplitude)
     rows = []
     for n, (sig_kind, definition, source) in INDICATORS.items():
-        h, f = ind["healthy"][n], ind["faulty"][n]
-        rows.append({"indicator": n, "healthy": h, "faulty": f,
-                     "change": (f - h) / abs(h) if np.isfinite(h) and h != 0 else float("nan"),
+        hv, fv = ind["healthy"][n], ind["faulty"][n]
+        ch = [(b - a) / abs(a) for a, b in [(hv, fv)] + [(ph[n], pf[n]) for ph, pf in phase_pairs]
+              if np.isfinite(a) and a != 0 and np.isfinite(b)]
+        rows.append({"indicator": n, "healthy": hv, "faulty": fv,
+                     "change": (fv - hv) / abs(hv) if np.isfinite(hv) and hv != 0 else float("nan"),
+                     "phases": 1 + len(phase_pairs), "change_lo": min(ch) if ch else float("nan"),
+                     "change_hi": max(ch) if ch else float("nan"),
                      "unit": unit if n == "rms" else "-", "signal": sig_kind, "definition": definition,
                      "source": source})
     ind_df = pd.DataFrame(rows)
@@ -294,6 +305,7 @@ def _run_point(args, skw, out: Path) -> int:
              atomic_write(out / "spectrum.csv", lambda t: sp_df.to_csv(t, index=False)).name,
              atomic_write(out / "indicators.csv", lambda t: ind_df.to_csv(t, index=False)).name,
              atomic_write(out / "design.csv", lambda t: des_df.to_csv(t, index=False)).name]
+    summary.update({"faulty_sought_from": faulty_from, "phases": 1 + len(phase_pairs)})
     summary.update({"unit": unit, "sensor": sig["faulty"].settings, "mesh_hz": sig["faulty"].mesh_hz,
                     "carrier_rpm": 60 * sig["faulty"].carrier_hz,
                     "energy_outside_sideband_rule": {lab: energy_outside(s) for lab, s in spec_.items()},
@@ -306,10 +318,41 @@ def _run_point(args, skw, out: Path) -> int:
     if not args.quiet:
         print(f"Omega = {summary['omega']:g} ({summary['mesh_hz']:.1f} Hz mesh, {summary['carrier_rpm']:.0f} rpm "
               f"carrier), b = {summary['backlash']:g}, chip depth {depth:g} mm; sensor {args.sensor}, signal in {unit}")
-        print(ind_df[["indicator", "healthy", "faulty", "change"]].to_string(index=False,
-                                                                            float_format=lambda v: f"{v:.5g}"))
+        cols = ["indicator", "healthy", "faulty", "change"] + (["change_lo", "change_hi"] if phase_pairs else [])
+        print(ind_df[cols].to_string(index=False, float_format=lambda v: f"{v:.5g}"))
+        if phase_pairs:
+            more = "one more coexisting motion" if len(phase_pairs) == 1 else f"{len(phase_pairs)} more coexisting motions"
+            print(f"(the healthy motion has {1 + len(phase_pairs)} phases against the chip, {more}: change_lo / "
+                  f"change_hi over them all; healthy, faulty and change are those of the healthy orbit found from rest)")
     print(f"files in {out}: {', '.join(files)}")
     return 0
+
+
+def _other_phases(args, fsrc, hsys, fsys, over, h, skw) -> list:
+    """The healthy orbit ``h`` (depth 0) in its other phases against the chip, each with the chipped orbit it
+    leads to: ``[(healthy indicators, faulty indicators), ...]`` (``casgear.diagnosis.maps.phase_shifts``:
+    a stable period-doubled healthy motion has two, the same motion shifted by one mesh cycle), the phases
+    without a chipped orbit left out; ``[]`` where the healthy orbit is unstable or has one phase."""
+    import numpy as np
+
+    from casgear.diagnosis import indicator_values, sensor_signal
+    from casgear.diagnosis.maps import phase_shifts
+    from casgear.model import build_planetary
+    from casgear.orbits import find_orbit
+    from casgear.spec import load_model
+
+    if not (h.ok and h.stable):
+        return []
+    step = int(build_planetary(load_model(fsrc, list(args.overrides) + ["fault.type=none"])).period_cycles)
+    pts = np.asarray(h.points, dtype=float)
+    out = []
+    for j in phase_shifts(pts, step):
+        at = {"x0": pts[j], "cycle0": int(h.cycle0)}
+        hj = find_orbit(hsys, hsys.p(over), periods=h.periods, estimate_accuracy=False, **at)
+        fj = find_orbit(fsys, fsys.p(over), periods=h.periods, estimate_accuracy=False, **at)
+        if hj.ok and fj.ok:
+            out.append((indicator_values(sensor_signal(hsys, hj, **skw)), indicator_values(sensor_signal(fsys, fj, **skw))))
+    return out
 
 
 def _run_map(args, rng, depths, lengths, names, skw, out: Path) -> int:

@@ -75,7 +75,7 @@ from :data:`MOTION_REVOLUTIONS` revolutions simulated on) give ``coexisting_chan
 or ``|coexisting_change| >= threshold``: a gearbox started from rest may run there on a motion
 that alarms with no fault.  Phases: where the depth-0 orbit is stable and its least period
 ``q`` (base cycles) exceeds the healthy gearbox's own excitation period (a period-doubled motion:
-``q = 2``), the same motion has ``q`` phases against the chip (:func:`_phase_shifts`: the orbit
+``q = 2``), the same motion has ``q`` phases against the chip (:func:`phase_shifts`: the orbit
 shifted by 1, ..., ``q - 1`` cycles), ``q`` coexisting motions of the gearbox on the fault period,
 and the chip leads from each to its own orbit (on the default model at Omega 0.6, b = 2, 1.5 mm:
 FM4 +18 % in one, +0.1 % in the other).  Which phase the continuation follows depends on the values
@@ -157,7 +157,8 @@ from casgear.diagnosis.sensor import PeriodicRecord, sensor_signal
 from casgear.model.speeds import operating_speeds
 
 __all__ = ["built", "design_outputs", "DetectabilityMap", "detectability_map", "RECURRENCE_TOL", "EXTEND_PERIODS",
-           "MOTION_REVOLUTIONS", "FROM_REST_PERIODS", "MASKED_FLOOR", "COMPARE_PHASES", "PHASE_TOL"]
+           "MOTION_REVOLUTIONS", "FROM_REST_PERIODS", "MASKED_FLOOR", "COMPARE_PHASES", "PHASE_TOL",
+           "phase_shifts"]
 
 #: Relative recurrence ``max|x(t + kT) - x(t)| / (1 + max|x|)`` below which an
 #: iterated motion counts as the period-k orbit (the map's fixed point to this
@@ -632,7 +633,7 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
 
     def guides(h):
         """The starts of a chipped cell from the depth-0 record ``h``: its orbit, then the orbit in each of
-        its other phases relative to the fault period (:func:`_phase_shifts`; a function of the record
+        its other phases relative to the fault period (:func:`phase_shifts`; a function of the record
         alone, so the same whichever task or worker takes the cell)."""
         first = (h["x0"], h["cycle0"])
         shifts = _compared_shifts(h, step)
@@ -977,12 +978,12 @@ def _cell(system, src, how: str, stable: bool, mu: float, skw) -> dict:
 
 
 #: Relative distance (:func:`_distance`) below which two Poincare points of a depth-0 orbit count as the
-#: same state (:func:`_phase_shifts`): far above the orbits' tolerance (1e-9 recurrence, Newton's
+#: same state (:func:`phase_shifts`): far above the orbits' tolerance (1e-9 recurrence, Newton's
 #: 1e-11), far below the split of a period-doubled motion's halves away from the doubling itself.
 PHASE_TOL = 1e-6
 
 
-def _phase_shifts(points, step: int, tol: float = PHASE_TOL) -> list[int]:
+def phase_shifts(points, step: int, tol: float = PHASE_TOL) -> list[int]:
     """The phases of a depth-0 orbit relative to the fault period: with ``points`` its states at each base
     period of one fault period (``k`` rows) and ``step`` the healthy gearbox's own excitation period (base
     cycles), its least period ``q`` (the smallest multiple of ``step`` dividing ``k`` after which the points
@@ -1006,13 +1007,13 @@ COMPARE_PHASES = True
 
 
 def _compared_shifts(rec, step: int) -> list[int]:
-    """The phase shifts (:func:`_phase_shifts`) a depth-0 record's chip is also compared in: all of them where
+    """The phase shifts (:func:`phase_shifts`) a depth-0 record's chip is also compared in: all of them where
     its orbit is stable (then each shifted copy is a coexisting attractor of the healthy gearbox on the fault
     period, a motion it runs on); none where it is unstable (no motion the gearbox settles on: a sensor sees
     another one there, and the unstable copies would each need a Newton solve), or without an orbit."""
     if not COMPARE_PHASES or rec is None or not rec["ok"] or not rec["stable"]:
         return []
-    return _phase_shifts(rec["points"], step)
+    return phase_shifts(rec["points"], step)
 
 
 def _chipped(system, periods: int, om, guide, p_fix, skw, label: str, show_progress: bool, cold_start: bool = False,
@@ -1039,7 +1040,7 @@ def _chipped(system, periods: int, om, guide, p_fix, skw, label: str, show_progr
     settle += (-settle) % periods
     ps = [system.p({**p_fix, param: float(w)}) for w in om]
     at = None if ref is None else (system.p({**p_fix, param: float(ref[0])}), ref[1])
-    # guide[i]: one start, or a list of starts (the depth-0 orbit in each of its phases, _phase_shifts):
+    # guide[i]: one start, or a list of starts (the depth-0 orbit in each of its phases, phase_shifts):
     # every (value, start) a lane; the value's record is the first start's, the others its "phase_recs"
     starts = [g if isinstance(g, list) else [g] for g in guide]
     cells = [(i, g) for i, gs in enumerate(starts) for g in gs]
@@ -1292,7 +1293,7 @@ MASKED_FLOOR = 1e-6
 def _masked(pairs, period1: float, *others):
     """Whether the healthy gearbox's own motion changes an indicator more than the chip does (issue 21,
     item 4), in the indicator's own units: ``pairs = [(faulty, healthy), ...]`` the chipped and the
-    healthy value in each phase of the healthy motion (:func:`_phase_shifts`), ``period1`` the period-1
+    healthy value in each phase of the healthy motion (:func:`phase_shifts`), ``period1`` the period-1
     orbit's value, ``others`` the values of other healthy motions (the attractor a start from rest settles
     on).  True where, in some phase with both values, ``|healthy - period1|`` or ``|other - period1|``
     exceeds ``|faulty - healthy|`` and ``MASKED_FLOOR |period1|``; None (unknown) where no phase has a
@@ -1589,7 +1590,7 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
                 ch = _relative(fval, hval)
                 bch = _relative(hval if h["ok"] else sval, bval)   # the healthy gearbox's own motion
                 cch = _relative(rval, bval)
-                # the healthy orbit's other phases against the chip (_phase_shifts): their own pairs
+                # the healthy orbit's other phases against the chip (phase_shifts): their own pairs
                 pairs = [(fval, hval)] + [(float(fr["values"].get(n, np.nan)), float(hv.get(n, np.nan)))
                                           for fr, hv in zip(f.get("phase_recs", ()), h.get("phase_values", ()))]
                 chs = [_relative(a, b) for a, b in pairs]

@@ -79,10 +79,12 @@ def compute(ctx):
     depth = float(fsys.meta["gear_set"]["fault"]["depth_m"]) * 1e3
     k = int(fsys.period_cycles)
     integ = RK4(steps_per_period=ctx.mode.steps_per_period)
-    # each model at its own parameters (its own mean stiffness in the damping), as the map computes them
-    orbs = {lab: find_orbit(s, s.p_vector({"omega": OMEGA, "backlash": BACKLASH}), periods=k, integrator=integ,
-                            estimate_accuracy=False)
-            for lab, s in (("healthy", hsys), ("faulty", fsys))}
+    # each model at its own parameters (its own mean stiffness in the damping), the chipped orbit sought from
+    # the healthy one (the motion the chip leads it to), as the map computes them (casgear diagnose too)
+    at = {"omega": OMEGA, "backlash": BACKLASH}
+    orbs = {"healthy": find_orbit(hsys, hsys.p_vector(at), periods=k, integrator=integ, estimate_accuracy=False)}
+    start = {"x0": orbs["healthy"].x0, "cycle0": int(orbs["healthy"].cycle0)} if orbs["healthy"].ok else {}
+    orbs["faulty"] = find_orbit(fsys, fsys.p_vector(at), periods=k, integrator=integ, estimate_accuracy=False, **start)
     figures, claims, notes, tables = [], [], [], {}
     if not all(o.ok for o in orbs.values()):
         bad = [lab for lab, o in orbs.items() if not o.ok]
