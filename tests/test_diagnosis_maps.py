@@ -1544,3 +1544,18 @@ def test_the_starts_from_rest_are_each_values_own(monkeypatch):
         assert np.max(np.abs(x - want)) <= 1e-9 * (1 + np.max(np.abs(want))), b
         ends[b] = x
     assert np.max(np.abs(ends[1.0] - ends[3.0])) > 0.1                # the starts differ with b
+
+
+def test_false_alarm_spans_merge_where_they_touch():
+    # map_figure hatches one span per run of neighbouring false-alarm values (the same area as one per value)
+    from casgear.plots.diagnosis import _runs
+
+    w = np.round(np.linspace(0.3, 1.6, 100), 12)
+    half = 0.5 * float(np.diff(w).min())
+    got = _runs(w[[3, 4, 5, 9, 10, 40]], half)
+    assert len(got) == 3
+    assert got[0] == pytest.approx((w[3] - half, w[5] + half)) and got[1] == pytest.approx((w[9] - half, w[10] + half))
+    assert got[2] == pytest.approx((w[40] - half, w[40] + half))
+    assert _runs([], half) == []
+    # values further apart than two half-widths (a non-uniform grid) keep their own spans: no area added
+    assert _runs([0.1, 0.5], 0.1) == [(0.0, pytest.approx(0.2)), (0.4, pytest.approx(0.6))]
