@@ -290,7 +290,8 @@ def _run_point(args, skw, out: Path) -> int:
     rows = []
     for n, (sig_kind, definition, source) in INDICATORS.items():
         hv, fv = ind["healthy"][n], ind["faulty"][n]
-        ch = [(b - a) / abs(a) for a, b in [(hv, fv)] + [(ph[n], pf[n]) for ph, pf in phase_pairs]
+        ch = [(b - a) / abs(a) for a, b in [(hv, fv)] + [(ph.get(n, np.nan), pf.get(n, np.nan))
+                                                           for ph, pf in phase_pairs]
               if np.isfinite(a) and a != 0 and np.isfinite(b)]
         rows.append({"indicator": n, "healthy": hv, "faulty": fv,
                      "change": (fv - hv) / abs(hv) if np.isfinite(hv) and hv != 0 else float("nan"),
@@ -322,17 +323,20 @@ def _run_point(args, skw, out: Path) -> int:
         print(ind_df[cols].to_string(index=False, float_format=lambda v: f"{v:.5g}"))
         if phase_pairs:
             more = "one more coexisting motion" if len(phase_pairs) == 1 else f"{len(phase_pairs)} more coexisting motions"
+            lost = sum(1 for _, pf in phase_pairs if not pf)
             print(f"(the healthy motion has {1 + len(phase_pairs)} phases against the chip, {more}: change_lo / "
-                  f"change_hi over them all; healthy, faulty and change are those of the healthy orbit found from rest)")
+                  f"change_hi over them all" + (f", {lost} without a chipped orbit" if lost else "")
+                  + "; healthy, faulty and change are those of the healthy orbit found from rest)")
     print(f"files in {out}: {', '.join(files)}")
     return 0
 
 
 def _other_phases(args, fsrc, hsys, fsys, over, h, skw) -> list:
     """The healthy orbit ``h`` (depth 0) in its other phases against the chip, each with the chipped orbit it
-    leads to: ``[(healthy indicators, faulty indicators), ...]`` (``casgear.diagnosis.maps.phase_shifts``:
-    a stable period-doubled healthy motion has two, the same motion shifted by one mesh cycle), the phases
-    without a chipped orbit left out; ``[]`` where the healthy orbit is unstable or has one phase."""
+    leads to: ``[(healthy indicators, faulty indicators), ...]``, one per other phase
+    (``casgear.diagnosis.maps.phase_shifts``: a stable period-doubled healthy motion has two, the same motion
+    shifted by one mesh cycle; ``{}`` for a phase whose orbit Newton does not find, as the map counts it);
+    ``[]`` where the healthy orbit is unstable or has one phase."""
     import numpy as np
 
     from casgear.diagnosis import indicator_values, sensor_signal
@@ -350,8 +354,8 @@ def _other_phases(args, fsrc, hsys, fsys, over, h, skw) -> list:
         at = {"x0": pts[j], "cycle0": int(h.cycle0)}
         hj = find_orbit(hsys, hsys.p(over), periods=h.periods, estimate_accuracy=False, **at)
         fj = find_orbit(fsys, fsys.p(over), periods=h.periods, estimate_accuracy=False, **at)
-        if hj.ok and fj.ok:
-            out.append((indicator_values(sensor_signal(hsys, hj, **skw)), indicator_values(sensor_signal(fsys, fj, **skw))))
+        out.append((indicator_values(sensor_signal(hsys, hj, **skw)) if hj.ok else {},
+                    indicator_values(sensor_signal(fsys, fj, **skw)) if hj.ok and fj.ok else {}))
     return out
 
 
@@ -383,7 +387,7 @@ def _run_map(args, rng, depths, lengths, names, skw, out: Path) -> int:
             "detected_fraction": {n: float(g.detected.mean()) for n, g in t.groupby("indicator")},
             "false_alarm_fraction": {n: float(g.false_alarm.mean()) for n, g in t.groupby("indicator")},
             # of the cells where the chip's change is known (masked is unknown elsewhere)
-            "masked_fraction": {n: float(g.masked.mean()) if g.masked.notna().any() else float("nan")
+            "masked_fraction": {n: float(g.masked.mean()) if g.masked.notna().any() else float("nan")   # known cells
                                 for n, g in t.groupby("indicator")},
             "detected_every_phase_fraction": {n: float(g.detected_every_phase.mean())
                                               for n, g in t.groupby("indicator")},
@@ -407,8 +411,8 @@ def _run_map(args, rng, depths, lengths, names, skw, out: Path) -> int:
                             "false alarm": summ["false_alarm_fraction"],
                             "masked": summ["masked_fraction"]}).to_string(float_format=lambda v: f"{v:.2f}"))
         print("(fractions of the cells; in every phase: detected whichever phase of a period-doubled healthy "
-              "motion the chip meets; masked, of the cells with a chipped orbit: the healthy gearbox's own "
-              "motion changes the indicator more than the chip does)")
+              "motion the chip meets; masked, of the cells with a chipped and a period-1 orbit: the healthy "
+              "gearbox's own motion changes the indicator more than the chip does)")
     print(f"files in {out}: {', '.join(files)}")
     return 0
 

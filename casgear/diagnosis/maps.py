@@ -92,7 +92,11 @@ the continuation follows (the grid's history), only on the healthy motion it fou
 exceeds ``|faulty - healthy|`` and :data:`MASKED_FLOOR` ``|period1|`` (1e-6, far above the values'
 tolerance), both differences in the indicator's own units; unknown (NA) where no phase has a
 chipped orbit (chaos, another period: no chipped orbit is sought there, so the fault's change is
-not known).
+not known) or there is no period-1 orbit (no baseline for the healthy gearbox's own change).  The
+same-motion check accepts a phase's chipped orbit that returns, without the chip, to the healthy
+motion in another phase (as it does for the continued one): near a period doubling the chip can lead
+both phases to one orbit (on the benchmark map at 0.5364, 1.0 and 1.5 mm), and each phase's change is
+then that orbit against its own healthy baseline, what a detector set on that phase would see.
 
 How a value is reached (``points.fault_how`` for the chipped depths):
 

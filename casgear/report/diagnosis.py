@@ -85,6 +85,8 @@ def compute(ctx):
     orbs = {"healthy": find_orbit(hsys, hsys.p_vector(at), periods=k, integrator=integ, estimate_accuracy=False)}
     start = {"x0": orbs["healthy"].x0, "cycle0": int(orbs["healthy"].cycle0)} if orbs["healthy"].ok else {}
     orbs["faulty"] = find_orbit(fsys, fsys.p_vector(at), periods=k, integrator=integ, estimate_accuracy=False, **start)
+    if start and not orbs["faulty"].ok:                  # as casgear diagnose: from rest where that fails
+        orbs["faulty"] = find_orbit(fsys, fsys.p_vector(at), periods=k, integrator=integ, estimate_accuracy=False)
     figures, claims, notes, tables = [], [], [], {}
     if not all(o.ok for o in orbs.values()):
         bad = [lab for lab, o in orbs.items() if not o.ok]
