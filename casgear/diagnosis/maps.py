@@ -137,7 +137,7 @@ in the calling process, task by task as the chipped tasks finish (while the
 workers go on).  Cost
 (benchmarks/diagnosis_map.py, docs/benchmarks.md, 2026-12-25): 100 Omega x 5 depths in
 3.9-5.8 times the wall of one brute-force 100-point sweep of the fault model on every core, both in
-fresh workers, ~6.3 when both run again in workers that hold their models, 4.6-5.2 by CPU in one
+fresh workers, 6.3-7.4 when both run again in workers that hold their models, 4.6-5.5 by CPU in one
 process; with the continued phase only (:data:`COMPARE_PHASES` False) 3.1-3.3, 4.0-4.3 and ~3 (the
 sweep on the batch kernel's SIMD lanes; the target, one sweep, not met: docs/benchmarks.md has where
 the CPU goes).
