@@ -111,16 +111,10 @@ def register(sub) -> None:
 
 
 def _finite(opt, v, *, lo=None, lo_open=False, hi=None, hi_open=False, unit="-"):
-    if v is None:
-        return None
-    ok = (math.isfinite(v) and (lo is None or (v > lo if lo_open else v >= lo))
-          and (hi is None or (v < hi if hi_open else v <= hi)))
-    if not ok:
-        rng = "finite" if lo is None else f"{'>' if lo_open else '>='} {lo:g}"
-        if hi is not None:
-            rng += f" and {'<' if hi_open else '<='} {hi:g}"
-        raise InputError(f"{opt} = {v} ({unit}): must be {rng}")
-    return float(v)
+    """An option's number checked (None stays None): the diagnosis layer's own check, named by the option."""
+    from casgear.diagnosis.sensor import _finite as finite
+
+    return None if v is None else finite(opt, v, unit, lo=lo, lo_open=lo_open, hi=hi, hi_open=hi_open)
 
 
 def _floats(opt, text, unit, lo_open=False):
@@ -234,9 +228,9 @@ def _run_point(args, skw, out: Path) -> int:
 
     from casgear.diagnosis import (design_outputs, energy_outside, indicator_values, INDICATORS, order_spectrum,
                                    sensor_signal)
+    from casgear.diagnosis.maps import point_orbits
     from casgear.io import atomic_write, provenance, write_json
     from casgear.model import build_planetary
-    from casgear.orbits import find_orbit
     from casgear.spec import load_model
 
     fsrc, fspec = _models(args)
@@ -248,16 +242,8 @@ def _run_point(args, skw, out: Path) -> int:
     over = {k: v for k, v in (("omega", args.omega), ("backlash", args.backlash)) if v is not None}
     p = fsys.p(over)
     k = int(fsys.period_cycles)
-    # each model at its own parameters (the chipped TVMS has its own mean stiffness, which sets the damping:
-    # k_mean_sp), as the detectability map computes them; the chipped orbit sought from the healthy one (the
-    # motion the chip leads the healthy one to, as the map does), from rest only where that fails
-    orbs = {"healthy": find_orbit(hsys, hsys.p(over), periods=k, estimate_accuracy=False)}
+    orbs, faulty_from = point_orbits(hsys, fsys, over)     # as the map pairs them, each at its own parameters
     h = orbs["healthy"]
-    start = {"x0": h.x0, "cycle0": int(h.cycle0)} if h.ok else {}
-    orbs["faulty"] = find_orbit(fsys, fsys.p(over), periods=k, estimate_accuracy=False, **start)
-    faulty_from = "the healthy orbit" if start else "rest"
-    if start and not orbs["faulty"].ok:
-        orbs["faulty"], faulty_from = find_orbit(fsys, fsys.p(over), periods=k, estimate_accuracy=False), "rest"
     if not args.quiet:
         for label, o in orbs.items():
             print(f"{label}: orbit of {k} mesh periods: {o.status.code}, "

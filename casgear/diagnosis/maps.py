@@ -162,7 +162,7 @@ from casgear.model.speeds import operating_speeds
 
 __all__ = ["built", "design_outputs", "DetectabilityMap", "detectability_map", "RECURRENCE_TOL", "EXTEND_PERIODS",
            "MOTION_REVOLUTIONS", "FROM_REST_PERIODS", "MASKED_FLOOR", "COMPARE_PHASES", "PHASE_TOL",
-           "phase_shifts"]
+           "phase_shifts", "point_orbits"]
 
 #: Relative recurrence ``max|x(t + kT) - x(t)| / (1 + max|x|)`` below which an
 #: iterated motion counts as the period-k orbit (the map's fixed point to this
@@ -1018,6 +1018,26 @@ def _compared_shifts(rec, step: int) -> list[int]:
     if not COMPARE_PHASES or rec is None or not rec["ok"] or not rec["stable"]:
         return []
     return phase_shifts(rec["points"], step)
+
+
+def point_orbits(system0, system, point: Mapping[str, float], *, integrator=None) -> tuple[dict, str]:
+    """The healthy and the chipped orbit of one operating point, as the map pairs them (what ``casgear
+    diagnose``'s single point and the report's compare): the depth-0 model ``system0``'s orbit of the fault
+    period from rest, then the chipped model ``system``'s from that orbit (the motion the chip leads the
+    healthy one to), from rest only where that fails; each model at its own parameters (``point``: its
+    overrides, e.g. omega and backlash; the chipped TVMS's own mean stiffness enters its damping).
+    Returns ``({"healthy": orbit, "faulty": orbit}, where the chipped one was sought from: "the healthy
+    orbit" or "rest")``."""
+    from casgear.orbits import find_orbit
+
+    k = int(system.period_cycles)
+    kw = {"periods": k, "estimate_accuracy": False, **({} if integrator is None else {"integrator": integrator})}
+    h = find_orbit(system0, system0.p_vector(point), **kw)
+    if h.ok:
+        f = find_orbit(system, system.p_vector(point), x0=h.x0, cycle0=int(h.cycle0), **kw)
+        if f.ok:
+            return {"healthy": h, "faulty": f}, "the healthy orbit"
+    return {"healthy": h, "faulty": find_orbit(system, system.p_vector(point), **kw)}, "rest"
 
 
 def _chipped(system, periods: int, om, guide, p_fix, skw, label: str, show_progress: bool, cold_start: bool = False,

@@ -65,8 +65,7 @@ def compute(ctx):
     """
     from casgear.diagnosis import (INDICATORS, detectability_map, energy_outside, indicator_values,
                                    order_spectrum, sensor_signal)
-    from casgear.diagnosis.maps import MOTION_REVOLUTIONS
-    from casgear.orbits import find_orbit
+    from casgear.diagnosis.maps import MOTION_REVOLUTIONS, point_orbits
     from casgear.plots.base import model_label
     from casgear.plots.diagnosis import fault_label, map_figure, signal_figure, spectrum_figure
     from casgear.report import Claim, StudyResult
@@ -79,14 +78,10 @@ def compute(ctx):
     depth = float(fsys.meta["gear_set"]["fault"]["depth_m"]) * 1e3
     k = int(fsys.period_cycles)
     integ = RK4(steps_per_period=ctx.mode.steps_per_period)
-    # each model at its own parameters (its own mean stiffness in the damping), the chipped orbit sought from
-    # the healthy one (the motion the chip leads it to), as the map computes them (casgear diagnose too)
-    at = {"omega": OMEGA, "backlash": BACKLASH}
-    orbs = {"healthy": find_orbit(hsys, hsys.p_vector(at), periods=k, integrator=integ, estimate_accuracy=False)}
-    start = {"x0": orbs["healthy"].x0, "cycle0": int(orbs["healthy"].cycle0)} if orbs["healthy"].ok else {}
-    orbs["faulty"] = find_orbit(fsys, fsys.p_vector(at), periods=k, integrator=integ, estimate_accuracy=False, **start)
-    if start and not orbs["faulty"].ok:                  # as casgear diagnose: from rest where that fails
-        orbs["faulty"] = find_orbit(fsys, fsys.p_vector(at), periods=k, integrator=integ, estimate_accuracy=False)
+    # as the map pairs them (casgear diagnose too): each model at its own parameters, the chipped orbit from
+    # the healthy one
+    orbs, _ = point_orbits(hsys, fsys, {"omega": OMEGA, "backlash": BACKLASH},
+                           integrator=integ)
     figures, claims, notes, tables = [], [], [], {}
     if not all(o.ok for o in orbs.values()):
         bad = [lab for lab, o in orbs.items() if not o.ok]
