@@ -453,30 +453,25 @@ def test_three_state_grid(grid_result):
     assert fig.axes[0].get_title().endswith(", x2 = 0")  # the middle slice
 
 
-def test_a_cloud_is_filled_from_its_own_base_cycle(monkeypatch):
-    # a start undecided at max_periods is handed to _cloud with its state and the base cycle of that state:
-    # max_periods excitation periods of period_cycles = 3 base periods each, so excitation phase 0 (it was
-    # the count of excitation periods, and a cloud of a fault model was filled at a wrong excitation phase)
-    import importlib
-
+def test_a_cloud_is_filled_from_its_own_base_cycle():
+    # a start undecided at max_periods becomes a cloud filled on from its state there: the state at base cycle
+    # max_periods * period_cycles = 6 (excitation phase 0).  Oracle: the trajectory of that start from cycle 0
+    # on the scalar period map, sampled every excitation period, must be the cloud's points row for row (the
+    # fill was once continued from cycle 2, the count of excitation periods: its rows then differ by ~0.2).
     from casgear.solve import period_map
     from casgear.solve.examples import table_oscillator
 
-    bm = importlib.import_module("casgear.dynamics.basins")    # (the package exports the function basins)
     s = table_oscillator(period_cycles=3)
-    seen = []
-    own = bm._cloud
-
-    def spy(system, pm, p, Hj, xj, cycle, *a):
-        seen.append((np.array(xj), cycle))
-        return own(system, pm, p, Hj, xj, cycle, *a)
-
-    monkeypatch.setattr(bm, "_cloud", spy)
     b = basins(s, None, {"x": (1.0, 1.5, 2), "v": (-1.0, -0.5, 2)}, base=[0.0, 0.0], max_periods=2, batch=2)
-    assert seen and all(c == 2 * 3 for _, c in seen)
-    # and each state is a start's after those 6 base periods from cycle 0 (the same map, to round-off)
+    assert b.labels.size == 4 and [a.kind for a in b.attractors] == ["quasi-periodic"]
+    pts = np.asarray(b.attractors[0].points)
+    n = pts.shape[0]
+    assert n > 2 * 100                              # 2 settled samples, then the fill (3 * cloud_samples)
     pm = period_map(s)
-    ends = [pm.advance(np.array([x, v]), None, 6, cycle0=0)[-1] for x in (1.0, 1.5) for v in (-1.0, -0.5)]
-    for xj, _ in seen:
-        assert min(np.max(np.abs(xj - e)) for e in ends) <= 1e-12 * (1 + np.max(np.abs(xj)))
-    assert b.labels.size == 4
+    starts = [np.array([x, v]) for x in (1.0, 1.5) for v in (-1.0, -0.5)]
+    # the first start that became the cloud: its whole trajectory, every excitation period (3 base periods);
+    # the batch kernel (its first rows) and the scalar map (the fill) differ by round-off, which a
+    # quasi-periodic motion grows at most linearly: 1e-9 is ~1e4 x the 3e-15 measured, far below the 0.2
+    # of a fill from the wrong excitation phase
+    err = min(float(np.max(np.abs(pm.advance(x0, None, 3 * n, cycle0=0)[2::3] - pts))) for x0 in starts)
+    assert err <= 1e-9 * (1 + float(np.max(np.abs(pts))))
