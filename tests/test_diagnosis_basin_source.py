@@ -145,3 +145,31 @@ def test_structure_damping_ratio_range():
         Structure(damping_ratio=1.0)
     with pytest.raises(InputError, match="must be a number"):
         Structure(damping_ratio="0.05")
+
+
+def test_carrier_angle_of_an_orbit_matters_only_through_its_phase(health):
+    # what the basins convention (a refined orbit's first point at cycle 0) costs.  An orbit of least period
+    # one excitation period is the same motion whichever whole cycle its start is labelled with: the same
+    # signal, bit for bit, so a basins attractor's orbit of that period gives the motion's signal exactly.
+    # A longer orbit's label picks one of its phases against the carrier: labelled one cycle later it is the
+    # orbit started from its second point (to Newton's tolerance), and that signal is another one (82 % of
+    # its peak apart here) -- which is why the detectability map compares every phase.
+    p1 = {"omega": 0.5, "backlash": 2.0}
+    o1 = find_orbit(health, p1, estimate_accuracy=False)
+    s1 = sensor_signal(health, o1)
+    for k in (1, 7, 20):                  # one cycle, and beyond a third of the carrier revolution (54 cycles)
+        o = find_orbit(health, p1, x0=o1.x0, cycle0=o1.cycle0 + k, estimate_accuracy=False)
+        assert o.ok and o.cycle0 == o1.cycle0 + k
+        assert np.array_equal(sensor_signal(health, o).values, s1.values)
+    p2 = {"omega": 0.6, "backlash": 2.0}  # the stable period-2 motion of docs/diagnosis.md ("phases")
+    o2 = find_orbit(health, p2, periods=2, estimate_accuracy=False)
+    assert o2.ok and o2.stable and np.max(np.abs(o2.points[1] - o2.points[0])) > 0.1
+    s2 = sensor_signal(health, o2)
+    later = sensor_signal(health, find_orbit(health, p2, periods=2, x0=o2.x0, cycle0=o2.cycle0 + 1,
+                                             estimate_accuracy=False))
+    other = sensor_signal(health, find_orbit(health, p2, periods=2, x0=o2.points[1], cycle0=o2.cycle0,
+                                             estimate_accuracy=False))
+    scale = float(np.max(np.abs(s2.values)))
+    # the two are one orbit found twice by Newton (tolerance 1e-10 on the state): 5e-14 measured
+    assert np.max(np.abs(later.values - other.values)) <= 1e-8 * scale
+    assert np.max(np.abs(later.values - s2.values)) >= 0.1 * scale

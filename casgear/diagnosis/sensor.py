@@ -974,7 +974,9 @@ def _basin_source(system, source):
     ``j * period_cycles`` (``_refine``: ``x0 = points[0]``, ``cycle0 = 0``).  Under that convention the
     last section point ``points[-1]`` is the state at base cycle ``(len(points) - 1) * period_cycles``:
     the excitation phase is exact; the carrier angle is the convention's (basins does not track the
-    carrier, and a cloud's points are samples of several trajectories).  ``BasinAttractor`` holds no
+    carrier, and a cloud's points are samples of several trajectories).  For a converged orbit the label
+    matters only through the orbit's phase: one of least period one excitation period gives the same
+    signal under any label, a longer one that of one of its phases (docs/diagnosis.md, "Sources").  ``BasinAttractor`` holds no
     parameter vector: it is the run's ``p`` (the pair), or that of the attractor's unconverged orbit
     (``find_orbit`` was called with the run's ``p``)."""
     from casgear.dynamics.basins import BasinAttractor, Basins, Fractions
