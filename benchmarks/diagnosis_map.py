@@ -42,8 +42,11 @@ depended on what it had allocated before; since commit c8dabab they go through a
 sweep and the map alike.  Wall time and CPU time (this process plus the sweep's
 worker processes, for the sweep and the map on every core; the serial map
 runs in this process): on a loaded machine the CPU ratio is the fairer one.  ``--quick`` runs 20 Omega values instead of 100.
-``--floor`` adds a row: the serial map's orbits alone, with no signal, indicator or check (a floor of
-the design: what the map would cost if all of those were free).
+``--floor`` adds rows: the serial map's orbits alone, with no signal, indicator or check (a floor of
+the design: what the map would cost if all of those were free); the CPU its signals and indicators take
+inside a real run; and a floor of any continuation design on this signal pipeline, those signals plus
+every orbit cell found by one batch-kernel lane (72 base periods) and one dense record (no Newton, no
+extension, no check).
 Run: ``PYTHONPATH=. python benchmarks/diagnosis_map.py [--quick] [--floor]``.
 """
 from __future__ import annotations
@@ -101,6 +104,57 @@ def _orbits_only(omega, depths) -> float:
         maps._cell, maps._same_motion = own
 
 
+def _design_floor(omega, depths) -> tuple[float, float, float, int, int]:
+    """A floor of any continuation design on this signal pipeline, measured: ``(signals, orbits, floor, n_signals,
+    n_orbits)`` CPU s.  ``signals``: the CPU the serial map itself spends in ``sensor_signal``,
+    ``indicator_values`` and ``design_outputs`` (timed inside a real run: the signals it needs, orbits, motions
+    and phases alike); ``orbits``: its orbit cells (every ``_cell`` with an orbit) each found by the cheapest
+    conceivable search, one batch-kernel lane of the first run (72 base periods) and one dense record, timed on
+    as many lanes and records.  A bound, not a mode of the map: no Newton, no extension, no check."""
+    import casgear.diagnosis.maps as maps
+    from casgear.dynamics.batch import kernel_for
+    from casgear.solve.simulation import solver_for
+
+    spent, count = [0.0], [0, 0]
+    own = {k: getattr(maps, k) for k in ("sensor_signal", "indicator_values", "design_outputs", "_cell")}
+
+    def timed(name):
+        def f(*a, **k):
+            t = time.process_time()
+            try:
+                return own[name](*a, **k)
+            finally:
+                spent[0] += time.process_time() - t
+                count[0] += name == "sensor_signal"
+        return f
+
+    def cell(system, src, *a, **k):
+        count[1] += src is not None
+        return own["_cell"](system, src, *a, **k)
+
+    for k in ("sensor_signal", "indicator_values", "design_outputs"):
+        setattr(maps, k, timed(k))
+    maps._cell = cell
+    try:
+        _serial(omega, depths)
+    finally:
+        for k, v in own.items():
+            setattr(maps, k, v)
+    fault = maps.built(load_model("paper-fault"))
+    pm = solver_for(fault, None)
+    p = fault.p_vector(fault.p({"omega": float(omega[0]), "backlash": 2.0}))
+    x0 = maps._iterate(fault, p, 18, None, 0, 500)[2][0]
+    bm = kernel_for(fault, pm, p, x0, "auto")
+    n = count[1]
+    P = [fault.p_vector(fault.p({"omega": float(w), "backlash": 2.0})) for w in np.resize(omega, n)]
+    c0 = time.process_time()
+    maps._lane_runs(bm, P, np.repeat(x0[None, :], n, 0), [0] * n, 72)
+    for i in range(n):
+        maps._record(fault, pm, P[i], 18, (x0, 0), 0.0)
+    orbits = time.process_time() - c0
+    return spent[0], orbits, spent[0] + orbits, count[0], n
+
+
 def main():
     n = 20 if "--quick" in sys.argv else 100
     omega = np.linspace(0.3, 1.6, n)
@@ -141,6 +195,7 @@ def main():
         mo, c_off = _serial(omega, depths, MOTION_REVOLUTIONS=0, FROM_REST_PERIODS=0)
         mph, c_ph = _serial(omega, depths, COMPARE_PHASES=False)
         c_orbits = _orbits_only(omega, depths) if "--floor" in sys.argv else None
+        floor = _design_floor(omega, depths) if "--floor" in sys.argv else None
     load1 = os.getloadavg()
     pts = m.points
     print(f"load average (1, 5, 15 min) before {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}, "
@@ -164,6 +219,14 @@ def main():
     if c_orbits is not None:
         print(f"{f'map: one process, its orbits only (no signals, no checks)':58s} {'':9s} {c_orbits:9.2f}  "
               f"(CPU = {c_orbits / c_one:.2f}: a floor of this design)")
+    if floor is not None:
+        sig, orb, tot, ns, no = floor
+        print(f"{f'map: its {ns} signals (with indicators), timed in a run':58s} {'':9s} {sig:9.2f}  "
+              f"(CPU = {sig / c_one:.2f} sweeps)")
+        print(f"{f'map: its {no} orbits, one batch lane + record each':58s} {'':9s} {orb:9.2f}  "
+              f"(CPU = {orb / c_one:.2f}: no Newton, no extension)")
+        print(f"{f'map: the two, a floor of any continuation design':58s} {'':9s} {tot:9.2f}  "
+              f"(CPU = {tot / c_one:.2f} sweeps in one process)")
     same = all(x.table.equals(m1.table) and x.points.equals(m1.points) for x in (m, m2))
     print(f"  serial and all-core maps (both) identical (table and points): {same}")
     flags = ["detected", "false_alarm", "fault_ok", "fault_stable", "healthy_stable"]
