@@ -139,7 +139,7 @@ def test_bad_sources_name_what_is_accepted(health, periodic, chaotic):
 def test_structure_damping_ratio_range():
     assert Structure(damping_ratio=0.999).damping_ratio == 0.999
     for bad in (1.0, 1.5, 0.0, -0.1, float("nan"), float("inf")):
-        with pytest.raises(InputError, match=r"structure damping_ratio = .* \(-\): must be > 0"):
+        with pytest.raises(InputError, match=r"structure damping_ratio = .* \(-\): must be (a finite number )?> 0"):
             Structure(damping_ratio=bad)
     with pytest.raises(InputError, match=r"structure damping_ratio = 1\.0 \(-\): must be > 0 and < 1"):
         Structure(damping_ratio=1.0)

@@ -105,6 +105,16 @@ def test_map(tmp_path, capsys):
     (["--lengths", "10,10", "--param", "omega", "--range", "0.4", "0.6", "3"], "each value once"),
     (["--depths", "1.5,1.5", "--param", "omega", "--range", "0.4", "0.6", "3"], "each value once"),
     (["--depth", "1", "--param", "omega", "--range", "0.4", "0.6", "3"], "--depth is the single point's"),
+    # found by the twelfth session's user review: each was a traceback, a silent no-op or a misleading message
+    (["--param", "omega", "--range", "0.5", "0.5", "3"], "START = STOP repeats one value 3 times"),
+    (["--param", "omega", "--range", "0.4", "0.5", "1"], "one value maps START only"),
+    (["--omega", "0.5", "--mode-hz", "3000"], "--mode-hz: the structure's options need --accel"),
+    (["--omega", "0.5", "--sensor", "torque", "--window", "20"], "--window: the torque sensor"),
+    (["--omega", "0.5", "--sensor", "torque", "--sensor-angle", "90"], "--sensor-angle: the torque sensor"),
+    (["--omega", "inf"], "--omega = inf (-): must be a finite number > 0"),
+    (["--omega", "0.5", "--depth", "50"], "--depth = 50.0 (mm): deeper than the whole tooth"),
+    (["--omega", "0.5", "--length", "30"], "--length = 30.0 (mm): longer than the face width"),
+    (["--depths", "50", "--param", "omega", "--range", "0.4", "0.6", "3"], "--depths = 50.0 (mm): deeper"),
 ])
 def test_bad_input(tmp_path, capsys, argv, match):
     out = tmp_path / "bad"
@@ -117,3 +127,51 @@ def test_bad_input(tmp_path, capsys, argv, match):
 def test_healthy_model_alone_is_refused(tmp_path, capsys):
     rc = main(["diagnose", "paper-health", "--omega", "0.5", "--out", str(tmp_path / "x")])
     assert rc == 2 and "no fault" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv", [
+    ["--omega", "0.5"],
+    ["--param", "omega", "--range", "0.4", "0.6", "3"],
+])
+def test_another_gearbox_as_the_healthy_model_is_refused(tmp_path, capsys, argv):
+    # paper-fitted is another gearbox (its damping and length scale): compared with paper-fault's chip, every
+    # difference between the two would read as a false alarm (the map said so at 10 of 10 indicators)
+    out = tmp_path / "x"
+    assert main(["diagnose", "paper-fitted", "paper-fault", *argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "'paper-fitted' and fault model 'paper-fault' are not one gearbox" in err
+    assert "dynamics.length_scale_m = 7.09763e-06 against 1e-05" in err and not out.exists()
+    # and a MODEL that does not exist is refused, though the point takes its healthy tooth from MODEL_FAULT
+    assert main(["diagnose", "nosuch.toml", "paper-fault", "--omega", "0.5", "--out", str(out)]) == 2
+    assert "'nosuch.toml' not found" in capsys.readouterr().err and not out.exists()
+
+
+@pytest.mark.slow
+def test_out_keeps_a_finished_result_and_loses_stale_files(tmp_path, capsys):
+    """A run removes the files of a former run it did not write (a point's figures after --no-figures, a
+    map's files after a point); a failed point never touches a finished result; the sensor is recorded."""
+    import hashlib
+
+    out = tmp_path / "d"
+    base = ["diagnose", "paper-health", "paper-fault", "--backlash", "2", "--out", str(out), "--quiet"]
+    assert main(base + ["--param", "omega", "--range", "0.5", "0.55", "2", "--depths", "1", "--no-figures"]) == 0
+    assert {p.name for p in out.iterdir()} == {"map.csv", "points.csv", "diagnose.json"}
+    assert main(base + ["--omega", "0.5", "--sensor", "torque"]) == 0
+    point = {"signal.csv", "spectrum.csv", "indicators.csv", "design.csv", "signal.png", "spectrum.png",
+             "diagnose.json"}
+    assert {p.name for p in out.iterdir()} == point                 # the map's files are gone
+    sensor = json.loads((out / "diagnose.json").read_text())["summary"]["sensor"]
+    assert sensor["sensor"] == "torque" and sensor["window"] is None and sensor["sensor_angle_rad"] is None
+    digest = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in out.iterdir()}
+    # Omega 0.9, b = 2: no orbit (chaos): exit 1, and the finished result stays as it was, every byte
+    capsys.readouterr()
+    assert main(base + ["--omega", "0.9"]) == 1
+    assert "nothing written" in capsys.readouterr().err
+    assert {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in out.iterdir()} == digest
+    assert main(base + ["--omega", "0.5", "--no-figures"]) == 0
+    assert {p.name for p in out.iterdir()} == point - {"signal.png", "spectrum.png"}
+    # into a fresh directory the failure is recorded
+    fresh = tmp_path / "f"
+    assert main(["diagnose", "paper-health", "paper-fault", "--backlash", "2", "--omega", "0.9", "--out",
+                 str(fresh), "--quiet"]) == 1
+    assert {p.name for p in fresh.iterdir()} == {"diagnose.json"}

@@ -36,11 +36,45 @@ def test_zero_depth_is_healthy(dmap):
     assert np.nanmax(np.abs(z.change.to_numpy())) < 10 * RECURRENCE_TOL
 
 
+def test_another_gearbox_is_refused():
+    # the healthy model must be the fault model's gearbox without its fault: paper-fitted has another damping
+    # and length scale, and its period-1 baseline against paper-fault's chip read as false alarms everywhere
+    with pytest.raises(InputError, match=r"'paper-fitted' and fault model 'paper-fault' are not one gearbox: "
+                                         r"dynamics\.length_scale_m = 7\.09763e-06 against 1e-05"):
+        detectability_map("paper-fitted", "paper-fault", omega=[0.5], depths_mm=[1.0])
+    # the operating point the map sets for both may differ in the files; anything else may not
+    from casgear.diagnosis.maps import same_gearbox
+    from casgear.spec import load_model
+
+    h, f = load_model("paper-health", ["dynamics.backlash=1.0"]), load_model("paper-fault")
+    same_gearbox(h, f, set_keys=["omega", "backlash"])
+    with pytest.raises(InputError, match=r"dynamics\.backlash = 1\.0 against 2\.0"):
+        same_gearbox(h, f, set_keys=["omega"])
+
+
+def test_false_alarm_unknown_without_a_baseline_and_observable_cells():
+    # at Omega 0.88 and 0.9 (b = 2) the period-1 orbit is not found (docs/diagnosis.md: no baseline at 0.8778
+    # and 0.8909 on the benchmark map): whether the healthy motion alarms is then unknown, NA, not False
+    m = detectability_map("paper-health", "paper-fault", omega=[0.86, 0.88, 0.9], depths_mm=[0.5], backlash=2.0,
+                          indicators=["fm4", "er"], workers=1)
+    t = m.table
+    assert str(t.false_alarm.dtype) == "boolean"
+    none = t.period1.isna()
+    assert none.any() and (~none).any()
+    assert t.false_alarm[none].isna().all() and t.false_alarm[~none].notna().all()
+    # observable: both orbits exist and are stable (what a sensor sees), computed from the points' own flags
+    pts = m.points.set_index("omega")
+    want = [bool(pts.loc[w, "healthy_ok"] and pts.loc[w, "healthy_stable"] and pts.loc[w, "fault_ok"]
+                 and pts.loc[w, "fault_stable"]) for w in t.omega]
+    assert t.observable.tolist() == want
+
+
 def test_period1_region_has_no_false_alarm(dmap):
     t = dmap.table
     assert t.healthy_stable.all()
     assert np.nanmax(np.abs(t.bifurcation_change.to_numpy())) < 1e-8
-    assert not t.false_alarm.any()
+    assert not t.false_alarm.any() and t.false_alarm.notna().all()
+    assert t.observable.all()                          # both orbits stable: the comparison is one a sensor sees
     # the healthy motion is the period-1 orbit: its own change is the orbits' tolerance, below the floor
     # (the chip's change at zero depth is that too): nothing is masked
     assert not t.masked.any()
@@ -165,7 +199,8 @@ def test_design_outputs(dmap):
     ({"sensor_kw": {"samples_per_mesh": 64}}, "sensor_kw: unknown .*'samples_per_mesh'"),
     ({"sensor_kw": ["ring"]}, "sensor_kw = \\['ring'\\]: must be a mapping"),
     ({"sensor_kw": {"sensor": "rim"}}, "sensor = 'rim': must be one of 'ring', 'torque'"),
-    ({"sensor_kw": {"sun_gain": float("nan")}}, "sun_gain = nan \\(-\\)")])
+    ({"sensor_kw": {"sun_gain": float("nan")}}, "sun_gain = nan \\(-\\)"),
+    ({"omega": [0.5, 0.6, 0.5]}, "omega = \\[0.5, 0.6, 0.5\\] \\(-\\): give each value once")])
 def test_bad_input(kw, match):
     args = {"omega": [0.5], "depths_mm": [1.0], **kw}
     with pytest.raises(InputError, match=match):

@@ -24,6 +24,9 @@ chip-length axis too: every depth with every length) writes
 orbits, whether each chipped one is on the healthy motion, ``fault_same_motion``,
 and the design outputs), ``map.png`` (indicator change over the severity, a row per depth or
 per (depth, length), and the swept value; detections and false alarms) and ``diagnose.json``.
+
+A run removes the files of a former run in ``--out`` that it did not write (:data:`OUTPUTS`), once its own
+are in place; a point whose orbit is not found writes nothing where ``--out`` holds a former result.
 """
 from __future__ import annotations
 
@@ -46,14 +49,28 @@ examples:
 
 MODEL is the healthy gearbox (a fault section in it is switched off);
 MODEL_FAULT the one with the chipped sun tooth (default: MODEL itself, which
-then must have one).  The healthy reference is the fault model at chip depth
-0 on the same motion (an orbit of z_s mesh periods): zero depth is the
-healthy tooth exactly.  Orbits are exact periodic responses (shooting on the
+then must have one); the two must be one gearbox (they may differ only in
+[meta] and [fault]: another gearbox's differences would read as false
+alarms).  The healthy reference is the fault model at chip depth 0 on the
+same motion (an orbit of z_s mesh periods): zero depth is the healthy tooth
+exactly.  Orbits are exact periodic responses (shooting on the
 RK4 map), no transient and no noise in the signals.
 
+Each run replaces what a former run wrote into --out (files of the other kind
+too); a failed run leaves a finished result as it was.
+
 Exit status: 0 done; 1 an orbit was not found at the single operating point
-(recorded in diagnose.json); 2 bad input.
+(recorded in diagnose.json when --out holds no former result); 2 bad input.
 """
+
+
+#: The one-mode structure of ``--accel`` when its options are not given.
+MODE_DEFAULTS = {"mode_hz": 5000.0, "mode_mass": 2.0, "mode_zeta": 0.05}
+
+#: Everything ``casgear diagnose`` may write into ``--out`` (a point's files and a map's): a run removes the
+#: ones it did not write, once its own are in place (a former run's would read as this one's).
+OUTPUTS = ("signal.csv", "spectrum.csv", "indicators.csv", "design.csv", "signal.png", "spectrum.png",
+           "map.csv", "points.csv", "map.png", "diagnose.json")
 
 
 def register(sub) -> None:
@@ -73,7 +90,7 @@ def register(sub) -> None:
     g = p.add_argument_group("sensor")
     g.add_argument("--sensor", choices=("ring", "torque"), default="ring",
                    help="ring: transducer on the ring with planet-pass windows (default); torque: the ring's reaction")
-    g.add_argument("--sensor-angle", type=float, default=0.0, metavar="DEG",
+    g.add_argument("--sensor-angle", type=float, default=None, metavar="DEG",
                    help="sensor position (deg) from planet 1's position at t = 0, in the carrier's sense (default 0)")
     g.add_argument("--window", type=float, default=None, metavar="DEG",
                    help="planet-pass (Hann) window half-width (deg, 0 < DEG <= 180; default 57.3 = 1 rad)")
@@ -81,9 +98,12 @@ def register(sub) -> None:
                    help="path gain of the sun-mesh forces relative to the ring-mesh forces (default 0)")
     g.add_argument("--accel", action="store_true",
                    help="output in m/s^2 through a one-mode structure (--mode-hz, --mode-mass, --mode-zeta)")
-    g.add_argument("--mode-hz", type=float, default=5000.0, metavar="HZ", help="structure's natural frequency (Hz)")
-    g.add_argument("--mode-mass", type=float, default=2.0, metavar="KG", help="structure's modal mass (kg)")
-    g.add_argument("--mode-zeta", type=float, default=0.05, metavar="Z", help="structure's damping ratio")
+    g.add_argument("--mode-hz", type=float, default=None, metavar="HZ",
+                   help=f"with --accel: structure's natural frequency (Hz, default {MODE_DEFAULTS['mode_hz']:g})")
+    g.add_argument("--mode-mass", type=float, default=None, metavar="KG",
+                   help=f"with --accel: structure's modal mass (kg, default {MODE_DEFAULTS['mode_mass']:g})")
+    g.add_argument("--mode-zeta", type=float, default=None, metavar="Z",
+                   help=f"with --accel: structure's damping ratio (0 < Z < 1, default {MODE_DEFAULTS['mode_zeta']:g})")
     g = p.add_argument_group("map")
     g.add_argument("--param", choices=("omega", "backlash"), default=None,
                    help="sweep this parameter (a detectability map; backlash: at --omega)")
@@ -134,8 +154,22 @@ def _floats(opt, text, unit, lo_open=False):
 def _sensor_kw(args):
     from casgear.diagnosis import PlanetPassWindow, Structure
 
-    kw = {"sensor": args.sensor, "sensor_angle": math.radians(_finite("--sensor-angle", args.sensor_angle,
-                                                                        unit="deg")),
+    # an option that would change nothing is refused, not ignored
+    if args.sensor == "torque":
+        given = [o for o, v in (("--sensor-angle", args.sensor_angle), ("--window", args.window)) if v is not None]
+        if given:
+            raise InputError(f"{' and '.join(given)}: the torque sensor (--sensor torque) has no position and no "
+                             "planet-pass window; drop them, or use --sensor ring")
+    if not args.accel:
+        given = [f"--{k.replace('_', '-')}" for k in MODE_DEFAULTS if getattr(args, k) is not None]
+        if given:
+            raise InputError(f"{', '.join(given)}: the structure's options need --accel (without it the signal is "
+                             "the force in N)")
+    for k, v in MODE_DEFAULTS.items():
+        if getattr(args, k) is None:
+            setattr(args, k, v)
+    angle = 0.0 if args.sensor_angle is None else args.sensor_angle
+    kw = {"sensor": args.sensor, "sensor_angle": math.radians(_finite("--sensor-angle", angle, unit="deg")),
           "sun_gain": _finite("--sun-gain", args.sun_gain, unit="-")}
     if args.window is not None:
         kw["window"] = PlanetPassWindow(math.radians(_finite("--window", args.window, lo=0.0, lo_open=True,
@@ -177,6 +211,12 @@ def run(args) -> int:
         _finite("--range STOP", b, lo=0.0, lo_open=args.param == "omega")
         if n < 1:
             raise InputError(f"--range N = {n}: must be an integer >= 1")
+        if n == 1 and a != b:
+            raise InputError(f"--range {a:g} {b:g} 1: one value maps START only; give STOP = START "
+                             f"({a:g} {a:g} 1), or N >= 2")
+        if n > 1 and a == b:
+            raise InputError(f"--range {a:g} {b:g} {n}: START = STOP repeats one value {n} times; give STOP != "
+                             f"START, or N = 1")
         rng = (a, b, n)
     depths = _floats("--depths", args.depths, "mm")
     lengths = None
@@ -202,7 +242,10 @@ def run(args) -> int:
     return _run_point(args, skw, out)
 
 
-def _models(args):
+def _models(args, set_keys=()):
+    """``(MODEL_FAULT source, its spec)``, checked: it has a fault, and MODEL is the same gearbox without it
+    (:func:`casgear.diagnosis.maps.same_gearbox`; ``set_keys``: the [dynamics] values the run sets for both)."""
+    from casgear.diagnosis.maps import same_gearbox
     from casgear.spec import load_model
 
     fsrc = args.fault_model if args.fault_model is not None else args.model
@@ -210,7 +253,34 @@ def _models(args):
     if not fspec.has_fault:
         raise InputError(f"MODEL_FAULT {fsrc!r}: has no fault (fault.type = 'none'); give a model with a tip chip, "
                          "e.g. casgear diagnose paper-health paper-fault ...")
+    if args.fault_model is not None:
+        same_gearbox(load_model(args.model, list(args.overrides) + ["fault.type=none"]), fspec, set_keys=set_keys)
     return fsrc, fspec
+
+
+def _severity_spec(fsrc, overrides, extra, opts):
+    """``load_model(fsrc, overrides + extra)`` with a refusal of a chip option named by its option: ``opts`` maps
+    the override key (``fault.depth_mm``) to the option that set it (``--depth``)."""
+    from casgear.errors import SpecError
+    from casgear.spec import load_model
+
+    try:
+        return load_model(fsrc, list(overrides) + list(extra))
+    except SpecError as exc:
+        for key, opt in opts.items():
+            if key in str(exc):
+                raise InputError(f"{opt} = {str(exc).split(key, 1)[1].lstrip(' =')} (the chip of {fsrc!r}: "
+                                 f"{key})") from None
+        raise
+
+
+def _clear_stale(out: Path, written) -> None:
+    """Remove from ``out`` the outputs of a former ``casgear diagnose`` run that this run did not write
+    (:data:`OUTPUTS`): called once every file of this run is in place."""
+    keep = set(written)
+    for name in OUTPUTS:
+        if name not in keep:
+            (out / name).unlink(missing_ok=True)
 
 
 def _provenance(args, extra):
@@ -233,12 +303,14 @@ def _run_point(args, skw, out: Path) -> int:
     from casgear.model import build_planetary
     from casgear.spec import load_model
 
-    fsrc, fspec = _models(args)
+    # the point sets the operating point of both from MODEL_FAULT (the healthy one is its depth 0)
+    fsrc, fspec = _models(args, set_keys=("omega", "backlash"))
     depth = float(fspec.values["fault"]["depth"]) * 1e3 if args.depth is None else args.depth
     extra = [] if args.length is None else [f"fault.length_mm={args.length}"]
+    opts = {"fault.depth_mm": "--depth", "fault.length_mm": "--length"}
     t0 = time.perf_counter()
-    hsys = build_planetary(load_model(fsrc, list(args.overrides) + ["fault.depth_mm=0"] + extra))
-    fsys = build_planetary(load_model(fsrc, list(args.overrides) + [f"fault.depth_mm={depth}"] + extra))
+    hsys = build_planetary(_severity_spec(fsrc, args.overrides, ["fault.depth_mm=0"] + extra, opts))
+    fsys = build_planetary(_severity_spec(fsrc, args.overrides, [f"fault.depth_mm={depth}"] + extra, opts))
     over = {k: v for k, v in (("omega", args.omega), ("backlash", args.backlash)) if v is not None}
     p = fsys.p(over)
     k = int(fsys.period_cycles)
@@ -249,15 +321,21 @@ def _run_point(args, skw, out: Path) -> int:
             print(f"{label}: orbit of {k} mesh periods: {o.status.code}, "
                   f"{'stable' if o.ok and o.stable else 'unstable'}, max |mu| = {abs(o.max_multiplier):.3g}"
                   + (f" (sought from {faulty_from})" if label == "faulty" else ""))
-    out.mkdir(parents=True, exist_ok=True)
     summary = {"omega": float(p[fsys.param_index("omega")]), "backlash": float(p[fsys.param_index("backlash")]),
                "depth_mm": depth, "orbits": {lab: o.summary() for lab, o in orbs.items()}}
     if not all(o.ok for o in orbs.values()):
-        write_json(out / "diagnose.json", _provenance(args, {"summary": summary, "provenance": provenance(fsys)}))
         bad = [lab for lab, o in orbs.items() if not o.ok]
-        print(f"casgear: error: diagnose: no {' and no '.join(bad)} orbit at this point "
-              f"({orbs[bad[0]].status.message}); recorded in {out / 'diagnose.json'}", file=sys.stderr)
+        why = f"no {' and no '.join(bad)} orbit at this point ({orbs[bad[0]].status.message})"
+        former = [n for n in OUTPUTS if (out / n).exists()]
+        if former:          # a failed run never replaces a finished result, nor half of it
+            print(f"casgear: error: diagnose: {why}; nothing written: {out} keeps the former run's "
+                  f"{', '.join(former)}", file=sys.stderr)
+            return 1
+        out.mkdir(parents=True, exist_ok=True)
+        write_json(out / "diagnose.json", _provenance(args, {"summary": summary, "provenance": provenance(fsys)}))
+        print(f"casgear: error: diagnose: {why}; recorded in {out / 'diagnose.json'}", file=sys.stderr)
         return 1
+    out.mkdir(parents=True, exist_ok=True)
     sig = {lab: sensor_signal(s, orbs[lab], **skw) for lab, s in (("healthy", hsys), ("faulty", fsys))}
     spec_ = {lab: order_spectrum(v) for lab, v in sig.items()}
     ind = {lab: indicator_values(v) for lab, v in sig.items()}
@@ -302,6 +380,7 @@ def _run_point(args, skw, out: Path) -> int:
         files.append(_spectrum_figure(spec_, sig["faulty"], out / "spectrum.png", fsys).name)
     files.append(write_json(out / "diagnose.json",
                             _provenance(args, {"summary": summary, "provenance": provenance(fsys)})).name)
+    _clear_stale(out, files)
     if not args.quiet:
         print(f"Omega = {summary['omega']:g} ({summary['mesh_hz']:.1f} Hz mesh, {summary['carrier_rpm']:.0f} rpm "
               f"carrier), b = {summary['backlash']:g}, chip depth {depth:g} mm; sensor {args.sensor}, signal in {unit}")
@@ -352,7 +431,13 @@ def _run_map(args, rng, depths, lengths, names, skw, out: Path) -> int:
     from casgear.diagnosis import detectability_map
     from casgear.io import atomic_write, write_json
 
-    fsrc, _ = _models(args)
+    # the map sets the swept value for both, and b where it is given
+    fsrc, _ = _models(args, set_keys=[args.param] + (["backlash"] if args.backlash is not None else [])
+                      + (["omega"] if args.omega is not None else []))
+    for d in depths:                                    # a chip that does not fit, named by its option
+        _severity_spec(fsrc, args.overrides, [f"fault.depth_mm={d}"], {"fault.depth_mm": "--depths"})
+    for L in lengths or ():
+        _severity_spec(fsrc, args.overrides, [f"fault.length_mm={L}"], {"fault.length_mm": "--lengths"})
     vals = np.linspace(rng[0], rng[1], rng[2])
     omega, backlash = (vals, args.backlash) if args.param == "omega" else (args.omega, vals)
     if omega is None:                                   # a b map at the model file's Omega
@@ -371,7 +456,12 @@ def _run_map(args, rng, depths, lengths, names, skw, out: Path) -> int:
     t = m.table
     summ = {"settings": m.settings, "seconds": m.seconds, "points": int(len(m.points)),
             "detected_fraction": {n: float(g.detected.mean()) for n, g in t.groupby("indicator")},
-            "false_alarm_fraction": {n: float(g.false_alarm.mean()) for n, g in t.groupby("indicator")},
+            # detected where both orbits are stable (observable: motions a sensor can see), of all cells
+            "detected_observable_fraction": {n: float((g.detected & g.observable).mean())
+                                             for n, g in t.groupby("indicator")},
+            # of the cells with a period-1 baseline (false_alarm is unknown elsewhere)
+            "false_alarm_fraction": {n: float(g.false_alarm.mean()) if g.false_alarm.notna().any() else float("nan")
+                                     for n, g in t.groupby("indicator")},
             # of the cells where the chip's change is known (masked is unknown elsewhere)
             "masked_fraction": {n: float(g.masked.mean()) if g.masked.notna().any() else float("nan")   # known cells
                                 for n, g in t.groupby("indicator")},
@@ -383,6 +473,7 @@ def _run_map(args, rng, depths, lengths, names, skw, out: Path) -> int:
     summ["healthy_motion"] = {str(k): int(v) for k, v in one["healthy_motion"].value_counts().items() if k}
     summ["from_rest"] = {str(k): int(v) for k, v in one["from_rest"].value_counts().items() if k}
     files.append(write_json(out / "diagnose.json", _provenance(args, {"summary": summ})).name)
+    _clear_stale(out, files)
     if not args.quiet:
         sev = f"{len(depths)} depths" + (f" x {len(lengths)} lengths" if lengths else "")
         print(f"map: {sev} x {len(vals)} {args.param} values in {m.seconds:.1f} s; chipped orbits "
@@ -393,12 +484,15 @@ def _run_map(args, rng, depths, lengths, names, skw, out: Path) -> int:
                                                                               summ["from_rest"].items()) or "none")
               + " (other: a coexisting attractor a start from rest settles on)")
         print(pd.DataFrame({"detected": summ["detected_fraction"],
+                            "stable orbits": summ["detected_observable_fraction"],
                             "in every phase": summ["detected_every_phase_fraction"],
                             "false alarm": summ["false_alarm_fraction"],
                             "masked": summ["masked_fraction"]}).to_string(float_format=lambda v: f"{v:.2f}"))
-        print("(fractions of the cells; in every phase: detected whichever phase of a period-doubled healthy "
-              "motion the chip meets; masked, of the cells with a chipped and a period-1 orbit: the healthy "
-              "gearbox's own motion changes the indicator more than the chip does)")
+        print("(fractions of the cells; stable orbits: detected where the healthy and the chipped orbit are both "
+              "stable, motions a sensor can see; in every phase: detected whichever phase of a period-doubled "
+              "healthy motion the chip meets; false alarm, of the cells with a period-1 baseline; masked, of the "
+              "cells with a chipped and a period-1 orbit: the healthy gearbox's own motion changes the indicator "
+              "more than the chip does)")
     print(f"files in {out}: {', '.join(files)}")
     return 0
 

@@ -54,7 +54,10 @@ the healthy gearbox has period-doubled or jumped to another branch; and
 ``false_alarm`` (``|bifurcation_change| >= threshold``, or ``|coexisting_change| >=
 threshold`` for the attractor a start from rest settles on, below): a threshold set on the
 period-1 baseline raises an alarm there with no fault at all, the false alarm
-a nonlinear model predicts.  A point where an orbit is not found (chaos, a
+a nonlinear model predicts; unknown (NA, a nullable boolean column) where there is no period-1
+orbit, the baseline those changes are taken against.  ``observable``: both the healthy and the
+chipped orbit exist and are stable, motions the gearbox runs on (a detection on an unstable orbit is
+a property of the equations, not something a sensor sees).  A point where an orbit is not found (chaos, a
 period that does not divide ``z_s``, a continued depth-0 orbit that ended at a
 fold between two values, or a chip that moves the motion off every orbit of
 the fault period near the healthy one) has NaN values.  Where the healthy motion
@@ -242,8 +245,9 @@ class DetectabilityMap:
         ``backlash``, ``mesh_hz``,
         ``carrier_rpm``, ``period1``, ``healthy``, ``faulty``, ``change``,
         ``detected``, ``healthy_simulated``, ``healthy_motion``, ``bifurcation_change``,
-        ``from_rest``, ``from_rest_value``, ``coexisting_change``, ``false_alarm``,
-        ``healthy_stable``, ``fault_stable``, ``fault_ok`` (module docstring).
+        ``from_rest``, ``from_rest_value``, ``coexisting_change``, ``false_alarm`` (nullable),
+        ``masked`` (nullable), ``phases``, ``change_lo``, ``change_hi``, ``detected_every_phase``,
+        ``healthy_stable``, ``fault_stable``, ``fault_ok``, ``observable`` (module docstring).
     points : pandas.DataFrame
         One row per (depth_mm, length_mm, omega): each orbit's status, stability and
         largest multiplier (``fault_``, ``healthy_``, ``period1_``), how the
@@ -1432,6 +1436,41 @@ def _sensor_keywords(sensor_kw) -> dict:
     return dict(sensor_kw)
 
 
+#: Sections of a model file in which the healthy model and the fault model of one map may differ: its name
+#: and description, and the fault itself (:func:`same_gearbox`).
+_OWN_SECTIONS = ("meta", "fault")
+
+
+def same_gearbox(healthy, fault, *, set_keys: Sequence[str] = ()) -> None:
+    """Refuse a healthy model that is not the fault model's gearbox without its fault.
+
+    ``healthy`` and ``fault`` are :class:`~casgear.spec.ModelSpec`; they may differ only in ``[meta]``
+    (name, description) and ``[fault]``, and in the ``[dynamics]`` values named in ``set_keys`` (the
+    operating point the caller sets for both: the swept parameter and the fixed ones).  The map compares
+    the chip against the healthy gearbox's own period-1 motion: two different gearboxes (another module,
+    another load, another backlash) would turn every difference between them into a false alarm.
+
+    Raises
+    ------
+    InputError
+        Naming the first differing values (``section.key``, both values) and what may differ."""
+    skip = {("dynamics", k) for k in set_keys}
+    diff = []
+    for sec in sorted(set(healthy.raw) | set(fault.raw)):
+        if sec in _OWN_SECTIONS:
+            continue
+        a, b = healthy.raw.get(sec, {}), fault.raw.get(sec, {})
+        for key in sorted(set(a) | set(b)):
+            if (sec, key) not in skip and a.get(key) != b.get(key):
+                diff.append(f"{sec}.{key} = {a.get(key)!r} against {b.get(key)!r}")
+    if diff:
+        more = f" (and {len(diff) - 3} more)" if len(diff) > 3 else ""
+        raise InputError(f"model {healthy.name!r} and fault model {fault.name!r} are not one gearbox: "
+                         f"{'; '.join(diff[:3])}{more}.  They may differ only in [meta] and [fault] (and in the "
+                         f"operating point set for both); give the fault model's healthy twin (e.g. paper-health "
+                         f"with paper-fault), or the fault model alone")
+
+
 def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[float], backlash=None,
                       length_mm: float | None = None, lengths_mm: Sequence[float] | None = None, threshold: float = 0.1,
                       indicators: Sequence[str] | None = None, overrides: Sequence[str] = (),
@@ -1490,9 +1529,11 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
     Raises
     ------
     InputError
-        Before any work: empty or invalid Omega, depths or lengths (a length
-        longer than the face width too), unknown indicators, a threshold
-        <= 0, a fault model without a fault.
+        Before any work: empty, invalid or repeated Omega (or b) values,
+        invalid depths or lengths (a length longer than the face width too),
+        unknown indicators, a threshold <= 0, a fault model without a fault,
+        a healthy model that is not the fault model's gearbox
+        (:func:`same_gearbox`).
     """
     import pandas as pd
 
@@ -1522,6 +1563,10 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
     else:
         raise InputError(f"backlash = {backlash!r}: give a sequence to sweep it, or omega values")
     om = sweep_vals
+    if np.unique(om).size != om.size:
+        raise InputError(f"{param} = {om.tolist()!r} (-): give each value once (a repeated value would be "
+                         "continued twice and its rows could not be told apart)")
+
     def severities(name, v, lo_open):
         """The distinct values of a severity axis (mm), or an InputError naming it."""
         what = "> 0 (at most the face width)" if lo_open else ">= 0"
@@ -1576,7 +1621,9 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
     # the severities (depth, length), depth-major; depth 0 first: the healthy tooth on the same motion
     levels = [(0.0, float(lens[0]))] + [(float(d), float(L)) for d in dep for L in lens]
     keep = len(levels) + 1                                  # this map's Systems, all kept (maps.built)
-    hsys = built(spec(model, ["fault.type=none"]), keep)
+    hspec = spec(model, ["fault.type=none"])
+    same_gearbox(hspec, fspec0, set_keys=[param, *p_fix])
+    hsys = built(hspec, keep)
     for v in om:                                            # validates every value before any work
         hsys.p({**p_fix, param: float(v)})
     fsys = [built(spec(fsrc, [f"fault.depth_mm={d}", f"fault.length_mm={L}"]), keep) for d, L in levels]
@@ -1625,21 +1672,26 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
                              "healthy_simulated": sval, "healthy_motion": pt["healthy_motion"],
                              "bifurcation_change": bch, "from_rest": pt["from_rest"], "from_rest_value": rval,
                              "coexisting_change": cch,
-                             "false_alarm": bool(any(np.isfinite(c) and abs(c) >= threshold for c in (bch, cch))),
+                             # unknown (NA) without a period-1 baseline: no change of the healthy motion is known
+                             "false_alarm": (bool(any(np.isfinite(c) and abs(c) >= threshold for c in (bch, cch)))
+                                             if np.isfinite(bval) else pd.NA),
                              "masked": _masked(pairs, bval, rval),
                              "phases": len(pairs) if h["ok"] else 0,
                              "change_lo": min(fin) if fin else float("nan"),
                              "change_hi": max(fin) if fin else float("nan"),
                              "detected_every_phase": bool(h["ok"] and all(np.isfinite(c) and abs(c) >= threshold
                                                                           for c in chs)),
-                             "healthy_stable": h["stable"], "fault_stable": f["stable"], "fault_ok": f["ok"]})
+                             "healthy_stable": h["stable"], "fault_stable": f["stable"], "fault_ok": f["ok"],
+                             # both orbits stable: motions the gearbox runs on, which a sensor can see
+                             "observable": bool(h["ok"] and h["stable"] and f["ok"] and f["stable"])})
     settings = {"param": param, "fixed": dict(p_fix), "length_mm": length_mm,
                 "lengths_mm": [float(L) for L in lens],
                 "threshold": float(threshold), "indicators": names, "cold_start": bool(cold_start),
                 "overrides": ov, "sensor": {k: (v.as_dict() if hasattr(v, "as_dict") else v) for k, v in skw.items()},
                 "healthy_model": hsys.meta.get("model_name"), "fault_model": fspec0.name}
     table = pd.DataFrame(rows)
-    if "masked" in table:                                   # unknown where no chipped orbit is compared
-        table["masked"] = table["masked"].astype("boolean")
+    for col in ("masked", "false_alarm"):                   # unknown (NA) where there is nothing to compare
+        if col in table:
+            table[col] = table[col].astype("boolean")
     return DetectabilityMap(table=table, points=pd.DataFrame(pts), threshold=float(threshold),
                             seconds=time.perf_counter() - t0, settings=settings)

@@ -109,10 +109,12 @@ def _finite(name: str, v: Any, unit: str, *, lo: float | None = None, lo_open: b
     ok = (math.isfinite(v) and (lo is None or (v > lo if lo_open else v >= lo))
           and (hi is None or (v < hi if hi_open else v <= hi)))
     if not ok:
-        rng = f"{'>' if lo_open else '>='} {lo:g}" if lo is not None else "finite"
+        rng = f"{'>' if lo_open else '>='} {lo:g}" if lo is not None else ""
         if hi is not None:
-            rng += f" and {'<' if hi_open else '<='} {hi:g}"
-        raise InputError(f"{name} = {v!r} ({unit}): must be {rng}{why}")
+            rng += (" and " if rng else "") + f"{'<' if hi_open else '<='} {hi:g}"
+        if math.isfinite(v):
+            raise InputError(f"{name} = {v!r} ({unit}): must be {rng}{why}")
+        raise InputError(f"{name} = {v!r} ({unit}): must be a finite number" + (f" {rng}" if rng else "") + why)
     return v
 
 
@@ -1201,7 +1203,9 @@ def sensor_signal(system, source, *, sensor: str = "ring", sensor_angle: float =
         H = structure.accelerance(orders * float(sp.carrier_hz))
         s = np.fft.irfft(np.fft.rfft(s) * H, n=M)
         unit = "m/s^2"
-    settings = {"sensor_angle_rad": theta_s, "window": window.as_dict(), "ring_gain": g_r, "sun_gain": g_s,
+    ring = sensor == "ring"                      # the torque sensor has no position and no window
+    settings = {"sensor": sensor, "sensor_angle_rad": theta_s if ring else None,
+                "window": window.as_dict() if ring else None, "ring_gain": g_r, "sun_gain": g_s,
                 "structure": None if structure is None else structure.as_dict()}
     return SensorSignal(angle=theta, values=s, unit=unit, samples_per_mesh=S, revolutions=int(R), forces=forces,
                         dte_m=dte, contact=contact, windows=windows, omega=omega, teeth_sun=zs, teeth_ring=zr,

@@ -157,21 +157,23 @@ def compute(ctx):
                                 f"period-doubled healthy motion than the one continued; "
                                 f"white: no orbit of the fault period found."))
         t = m.table
+        alarm = t["false_alarm"].fillna(False).astype(bool)     # NA: no period-1 baseline, unknown
         mrows = []
         for n_, g in t.groupby("indicator", sort=False):
             mrows.append({"indicator": n_, "detected cells": f"{int(g.detected.sum())} / {len(g)}",
-                          "false-alarm Omega": ", ".join(f"{w:g}" for w in sorted(g.loc[g.false_alarm, "omega"]
+                          "false-alarm Omega": ", ".join(f"{w:g}" for w in sorted(g.loc[alarm[g.index], "omega"]
                                                                                    .unique())) or "none",
                           "masked cells": f"{int(g.masked.sum())} / {int(g.masked.notna().sum())}",
                           "detected at every depth for Omega <=": _all_detected_up_to(g)})
         tables[f"detectability map ({len(size['omegas'])} Omega x {len(size['depths'])} depths, b = {BACKLASH:g})"] = \
             mrows
-        fa = sorted(t.loc[t.false_alarm, "omega"].unique())
-        fa_sim = sorted(t.loc[t.false_alarm & (t.healthy_motion == "simulated"), "omega"].unique())
+        fa = sorted(t.loc[alarm, "omega"].unique())
+        fa_sim = sorted(t.loc[alarm & (t.healthy_motion == "simulated"), "omega"].unique())
         fa_rest = sorted(t.loc[(t.from_rest == "other") & (t.coexisting_change.abs() >= THRESHOLD), "omega"].unique())
-        # detected wherever the comparison means something: a fault orbit exists, the healthy orbit is
-        # stable (a motion a sensor can see), no false alarm there
-        fair = t[np.isfinite(t["change"]) & ~t["false_alarm"].astype(bool) & t["healthy_stable"].astype(bool)]
+        # detected wherever the comparison means something: the healthy and the chipped orbit are stable
+        # (observable: motions a sensor can see), and no false alarm there (known: a period-1 baseline)
+        no_alarm = t["false_alarm"].eq(False).fillna(False).astype(bool)
+        fair = t[np.isfinite(t["change"]) & no_alarm & t["observable"].astype(bool)]
         best = [n_ for n_, g in fair.groupby("indicator", sort=False) if len(g) and bool(g["detected"].all())]
         best = [n_ for n_ in VERDICT if n_ in best]
         lost = sorted(t.loc[~np.isfinite(t["change"]), "omega"].unique())
@@ -181,8 +183,8 @@ def compute(ctx):
                   "fault diagnosis.",
             ours=(f"Over Omega {size['omegas'][0]:g}..{size['omegas'][-1]:g} at b = {BACKLASH:g}, depths "
                   f"{', '.join(f'{d:g}' for d in size['depths'])} mm: "
-                  + (f"{', '.join(best)} detect every depth wherever a fault orbit exists on a stable healthy "
-                     f"motion that does not itself change them; " if best else "no indicator detects every depth; ")
+                  + (f"{', '.join(best)} detect every depth wherever a stable fault orbit exists on a stable "
+                     f"healthy motion that does not itself change them; " if best else "no indicator detects every depth; ")
                   + (f"the healthy gearbox itself changes the indicators by more than {100 * THRESHOLD:g} % at "
                      f"Omega = {', '.join(f'{w:g}' for w in fa)} (its own bifurcations"
                      + (f", at {', '.join(f'{w:g}' for w in fa_sim)} a motion with no orbit of the fault period, "
