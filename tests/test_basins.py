@@ -348,13 +348,18 @@ def test_a_chaotic_attractor_becomes_a_cloud():
     assert [a.kind for a in b.attractors] == ["chaotic"] and b.attractors[0].orbit is None
     assert np.all(b.labels == 0)
     assert np.median(b.periods) < 150  # most starts stopped at the cloud's cells
-    # the cloud against a long brute-force trajectory of the same attractor: per-state quantiles
-    x, v = np.array([1.0]), np.array([0.0])
+    # the cloud against brute-force trajectories of the same attractor: per-state quantiles.  The reference is
+    # 20 starts x 200 section points, not one trajectory of 100: a chaotic trajectory's samples differ from
+    # machine to machine at round-off, and a quantile's sampling error ~ sqrt(q (1 - q) / n_eff) / density
+    # left one trajectory's reference within 0.24 of the 0.25 bound over 60 starts moved by 1e-12 (the
+    # twelfth session's review); with 4000 points the worst of 30 such runs was 0.11
+    rng = np.random.default_rng(7)
+    x, v = rng.uniform(-4.0, 4.0, 20), rng.uniform(-6.0, 6.0, 20)
     pts = []
     x, v = _rk4_duffing(x, v, delta=0.05, alpha=0.0, beta=1.0, gamma=7.5, omega=1.0, periods=100)
-    for _ in range(100):
+    for _ in range(200):
         x, v = _rk4_duffing(x, v, delta=0.05, alpha=0.0, beta=1.0, gamma=7.5, omega=1.0, periods=1, steps=256)
-        pts.append([x[0], v[0]])
+        pts.extend(zip(x, v))
     P, C = np.array(pts), b.attractors[0].points
     size = np.ptp(P, axis=0)
     for q in (10, 50, 90):

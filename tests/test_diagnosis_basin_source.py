@@ -110,7 +110,10 @@ def test_attractor_with_failed_orbit_uses_its_points_and_parameters(health, peri
     # the state picked is the stable orbit's start: the continuation is the orbit to round-off
     orb = sensor_signal(health, a.orbit)
     scale = np.max(np.abs(orb.values))
-    assert np.max(np.abs(got.values - orb.values)) <= 1e-12 * scale   # 3e-14 measured
+    # the continuation starts at the orbit's own first point (a Newton solution to 1e-10 of the state); a
+    # stable orbit's continuation stays within that, and a force is at most ~10x as sensitive as the state:
+    # 1e-9 (3e-14 measured; the other stable orbit is 0.05 of the state away, 8 orders more)
+    assert np.max(np.abs(got.values - orb.values)) <= 1e-9 * scale
 
 
 def test_bad_sources_name_what_is_accepted(health, periodic, chaotic):

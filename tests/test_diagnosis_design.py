@@ -229,7 +229,9 @@ def test_dynamic_factor_is_the_raw_peak_over_the_static_force_at_the_load(health
         sig = sensor_signal(health, o)
         _, out, _, _ = mesh_forces(health, o)
         for m in ("sp1", "rp1"):
-            assert np.mean(out[f"force_{m}_N"]) / sig.static_mesh_force_N == pytest.approx(1.0, abs=2e-3)
+            # the mean of 256 samples a mesh period over a force that jumps with the TVMS: within
+            # sum |jump| / (2 S) ~ 3e-3 of the exact mean (tests/test_diagnosis.py); 1.6e-3 measured
+            assert np.mean(out[f"force_{m}_N"]) / sig.static_mesh_force_N == pytest.approx(1.0, abs=3e-3)
         assert design_outputs(sig)["kv_rp1"] == pytest.approx(np.max(out["force_rp1_N"]) / sig.static_mesh_force_N,
                                                               rel=1e-12)
     import dataclasses

@@ -83,7 +83,9 @@ def test_energy_ratio_and_sideband_level():
     np.testing.assert_allclose(parts["residual"], B * np.cos(10 * TH) + C * np.cos((ZR - N) * TH + 0.3)
                                + D * np.cos((ZR + N) * TH), atol=1e-12)
     # another sideband step moves the sidebands into the difference signal
-    assert indicator_values(sig(x), sideband_order=1)["slf"] == pytest.approx(0.0, abs=1e-14)
+    # (FFT round-off per bin ~ eps log2 M sum |amplitudes| ~ 1e-14 over an rms of ~3: 1e-12 with margin;
+    # 5.5e-15 measured; a wrong split gives 0.43)
+    assert indicator_values(sig(x), sideband_order=1)["slf"] == pytest.approx(0.0, abs=1e-12)
 
 
 def test_na4_run_average():

@@ -484,8 +484,8 @@ def test_fast_outputs_are_the_reference_paths(fault_record):
     """The outputs sensor_signal reads along a record (_resample's states, the excitation rows it
     hands to _outputs) against the reference path (uniform_dense's states, _outputs sampling the
     excitation from tau / T itself): contact states equal, every output within its first-order
-    change over the state difference plus its own rounding, sum_i |dy/dx_i| (|dX_i| + 8 eps |X_i|)
-    + 8 eps max |y| (the outputs' Jacobian at every sample: a force is a difference of large state
+    change over the state difference plus its own rounding, sum_i |dy/dx_i| (|dX_i| + 16 eps |X_i|)
+    + 16 eps max |y| (the outputs' Jacobian at every sample: a force is a difference of large state
     terms, so its round-off scales with them as well as with the force; measured up to 1.0001 of
     the first-order term alone, which the difference is at every sample to ~1e-4)."""
     import casadi as ca
@@ -522,8 +522,10 @@ def test_fast_outputs_are_the_reference_paths(fault_record):
                 np.testing.assert_array_equal(a, b)
                 continue
             eps = np.finfo(float).eps
-            bound = (np.einsum("ij,ij->i", np.abs(Jv[k]), dX + 8 * eps * np.abs(Xa[:-1]))
-                     + 8 * eps * np.max(np.abs(b)))
+            # 16 eps: each output sums ~10 products of state terms (8 eps), doubled for one libm ulp of the
+            # excitation tables on another machine (measured at 0.98 of the 8-eps bound, force_rp2_N)
+            bound = (np.einsum("ij,ij->i", np.abs(Jv[k]), dX + 16 * eps * np.abs(Xa[:-1]))
+                     + 16 * eps * np.max(np.abs(b)))
             assert np.all(np.abs(a - b) <= bound), name
     # the cyclic rows are numpy's gather
     tab = np.arange(30.0).reshape(10, 3)
@@ -607,6 +609,26 @@ def test_lanes_follow_the_scalar_iteration(lane_starts):
     assert lanes[3][2][1] - starts[3][1] > 72                              # the off-orbit start was extended
     assert np.max(np.abs(lanes[3][0].x0 - orb.x0)) / (1 + np.max(np.abs(orb.x0))) <= 1e-8
     assert lanes[4][0] is None
+
+
+def test_every_lane_position_gives_the_same_bits(lane_starts):
+    """What LANE_MULTIPLE rests on, checked on this machine's build of the batch kernel (-march=native,
+    -ffast-math: a lane computed in a scalar peel or a narrower epilogue loop would call scalar libm
+    instead of libmvec and contract other FMAs): one start copied into every lane of calls of 8, 16 and 24
+    lanes gives every lane the same bits, whatever its position.  batch.BATCH_FLAGS turns off peeling for
+    alignment (which would make the peeled lanes depend on the buffer's address)."""
+    from casgear.dynamics.batch import kernel_for
+    from casgear.solve.simulation import solver_for
+
+    fs, P, starts, _ = lane_starts
+    pv = fs.p_vector(P[2])
+    x, c = np.asarray(starts[2][0], dtype=float), int(starts[2][1])
+    bm = kernel_for(fs, solver_for(fs, None), pv, x, "auto")
+    assert bm is not None                               # the compiler works here: the kernel must be tested
+    for L in (8, 16, 24):
+        rows = bm.advance_periods(np.repeat(x[None, :], L, 0), np.repeat(pv[None, :], L, 0), 36, [c] * L)
+        assert np.all(np.isfinite(rows))
+        assert all(np.array_equal(rows[i], rows[0]) for i in range(L)), L
 
 
 def test_a_lanes_bits_do_not_depend_on_the_others(lane_starts):

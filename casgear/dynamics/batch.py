@@ -83,7 +83,13 @@ __all__ = ["BatchMap", "batch_map", "kernel_for", "KERNELS", "BATCH_FLAGS"]
 #: calls libmvec's vector ``sin``/``cos`` only under ``__FAST_MATH__``; without it no loop is vectorised
 #: (measured, gcc 12).  Its reassociation changes results at round-off level (:meth:`BatchMap.matches`).
 #: A lane that diverges still ends non-finite or huge; the caller tests that.
-BATCH_FLAGS = ("-O3", "-march=native", "-ffast-math", "-fopenmp-simd")
+#: ``--param=vect-max-peeling-for-alignment=0``: no lanes peeled off the vector loop to align its buffers
+#: (peeled lanes run scalar code, scalar libm and other FMA contractions, and which ones are peeled would
+#: depend on the buffer's address); with the lanes padded to a multiple of the vector width
+#: (:data:`casgear.diagnosis.maps.LANE_MULTIPLE`) every lane then runs the same instructions
+#: (tests/test_diagnosis_maps.py: every lane position the same bits).  On this machine's gcc 12 the kernel
+#: was the same without it (a detectability map identical bit for bit, 2026-12-25).
+BATCH_FLAGS = ("-O3", "-march=native", "-ffast-math", "-fopenmp-simd", "--param=vect-max-peeling-for-alignment=0")
 
 _UNARY = {"OP_NEG": "(-{0})", "OP_TWICE": "(2.0*{0})", "OP_SQ": "({0}*{0})", "OP_SQRT": "sqrt({0})",
           "OP_FABS": "fabs({0})", "OP_SIN": "sin({0})", "OP_COS": "cos({0})", "OP_TAN": "tan({0})",
