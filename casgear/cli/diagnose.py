@@ -445,6 +445,7 @@ def _spec_of(src, overrides):
 
 
 def _map_figure(m, path: Path, spec=None) -> Path:
+    """The map's figure; ``spec`` (the fault model's) names the model, the chipped tooth and ``b_c``."""
     from casgear.plots.diagnosis import map_figure
 
     kw = {}
@@ -453,5 +454,5 @@ def _map_figure(m, path: Path, spec=None) -> Path:
         gear = f.get("gear") if f.get("type") not in (None, "none") else None
         kw = {"model": spec.name, "fault": (f"chipped {gear}" + (f" {f.get('planet')}" if gear == "planet" and
                                                                 f.get("planet") else "") + " tooth") if gear else
-              "chip"}
+              "chip", "length_scale_m": float(spec.get("dynamics.length_scale"))}
     return _save(map_figure(m, **kw), path)

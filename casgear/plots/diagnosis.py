@@ -9,7 +9,8 @@ time-synchronous average, its order spectrum and the detectability map.
 * :func:`map_figure` -- a :class:`~casgear.diagnosis.DetectabilityMap`: per
   indicator the relative change over the healthy value on the same motion
   (log colour), detected cells ringed, the healthy gearbox's own false alarms
-  hatched, Omega also in mesh Hz and input rpm;
+  hatched (grey dots where no period-1 baseline tells), Omega also in mesh Hz
+  and input rpm, a backlash axis in the model's own b_c;
 * :func:`design_figure` -- the design outputs along a sweep or branch
   (:func:`casgear.diagnosis.design_along`): K_v, separation and back-flank
   fractions, DTE range over the parameter, Omega also in mesh Hz and rpm.
@@ -138,10 +139,39 @@ def _runs(values, half: float) -> list[tuple[float, float]]:
     return out
 
 
-def map_figure(m, *, model: str | None = None, fault: str = "chip"):
-    """A :class:`~casgear.diagnosis.DetectabilityMap` (four indicators at most: FM4, ER, NA4, M6A first)."""
+def _edges(values, half: float):
+    """The cell edges of a pcolormesh over the sorted ``values``: midpoints between neighbours, the outer
+    edges half a neighbouring gap out; a single value gets ``[v - half, v + half]`` (``shading="nearest"``
+    would give it a cell of zero width, drawn as nothing)."""
+    import numpy as np
+
+    v = np.asarray(values, dtype=float)
+    if v.size == 1:
+        return np.array([v[0] - half, v[0] + half])
+    mid = 0.5 * (v[1:] + v[:-1])
+    return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
+
+
+#: The styles of :func:`map_figure`'s hatches over the swept values (``gid`` names each patch drawn).
+_FALSE_ALARM = {"facecolor": "none", "edgecolor": "C3", "hatch": "///", "lw": 0.0}
+_UNKNOWN = {"facecolor": "none", "edgecolor": "0.45", "hatch": "..", "lw": 0.0}
+
+
+def map_figure(m, *, model: str | None = None, fault: str = "chip", length_scale_m: float | None = None):
+    """A :class:`~casgear.diagnosis.DetectabilityMap` (four indicators at most: FM4, ER, NA4, M6A first;
+    the title says how many of the map's indicators are shown).
+
+    One cell per (severity, swept value), edges halfway to the neighbours (a single value: the width of
+    a false-alarm span, ``+-dw``; a single row: +-0.5), so a map of one depth or one value is drawn too.
+    ``false_alarm`` may be a plain bool column or a nullable ``"boolean"`` one: ``<NA>`` (no period-1
+    baseline to compare the healthy motion with) is hatched grey and dotted (:data:`_UNKNOWN`,
+    ``gid="false_alarm_unknown"``), apart from a false alarm (:data:`_FALSE_ALARM`,
+    ``gid="false_alarm"``) and from none (no hatch).  ``length_scale_m``: the model's ``b_c`` (m), for
+    the backlash axis of a backlash map (the map's ``settings["length_scale_m"]`` first where it has
+    one; neither: the axis names no length)."""
     import matplotlib.pyplot as plt
     import numpy as np
+    import pandas as pd
 
     t = m.table
     par = m.settings.get("param", "omega")
@@ -163,35 +193,43 @@ def map_figure(m, *, model: str | None = None, fault: str = "chip"):
     w0 = float(g.index[0])
     hz_per_omega = float(g["mesh_hz"].iloc[0] / w0)
     rpm_per_omega = float(g["carrier_rpm"].iloc[0] / w0)
+    dw = 0.5 * (np.diff(om).min() if om.size > 1 else 0.05)
+    xe = _edges(om, dw)
+    y = np.arange(len(dep))
+    ye = np.arange(len(dep) + 1) - 0.5
+    any_unknown = False
     fig, axes = plt.subplots(len(pick), 1, figsize=(10, 2.3 * len(pick) + 2.4), sharex=True, squeeze=False)
     for ax, name in zip(axes[:, 0], pick):
         sub = t[t.indicator == name]
         C = grid(sub, "change")
         D = grid(sub, "detected").astype(bool)
-        F = sub.drop_duplicates(par).set_index(par).loc[om, "false_alarm"].to_numpy().astype(bool)
+        fa = pd.Series(sub.drop_duplicates(par).set_index(par).loc[om, "false_alarm"], dtype="boolean")
+        unknown = fa.isna().to_numpy()                     # no period-1 baseline: the false alarm is unknown
+        F = fa.fillna(False).to_numpy(dtype=bool)
+        any_unknown |= bool(unknown.any())
         with np.errstate(divide="ignore", invalid="ignore"):
             L = np.log10(np.abs(C))
-        y = np.arange(len(dep))
-        im = ax.pcolormesh(om, y, np.ma.masked_invalid(L), shading="nearest", cmap="viridis", vmin=-3, vmax=1)
+        im = ax.pcolormesh(xe, ye, np.ma.masked_invalid(L), shading="flat", cmap="viridis", vmin=-3, vmax=1)
         yy, xx = np.nonzero(D)
-        dw = 0.5 * (np.diff(om).min() if om.size > 1 else 0.05)
-        for lo, hi in _runs(om[F], dw):
-            ax.axvspan(lo, hi, facecolor="none", edgecolor="C3", hatch="///", lw=0.0)
-        ax.plot(om[xx], y[yy], "o", ms=3.5, mfc="none", mec="w")
+        for mask, style, gid in ((F, _FALSE_ALARM, "false_alarm"), (unknown, _UNKNOWN, "false_alarm_unknown")):
+            for lo, hi in _runs(om[mask], dw):
+                ax.axvspan(lo, hi, gid=gid, **style)
+        # the unstable-orbit x under the detection ring (both visible where they meet: the x inside the ring)
+        U = ~grid(sub, "healthy_stable").astype(bool)
+        uy, ux = np.nonzero(U & np.isfinite(C))
+        ax.plot(om[ux], y[uy], "x", ms=3.0, color="C1", mew=0.9, zorder=2.5)
+        ax.plot(om[xx], y[yy], "o", ms=6.0, mfc="none", mec="w", mew=1.1, zorder=3)
         if "change_lo" in sub:
             # the chip shows in another phase of a period-doubled healthy motion, not in the continued one
             lo, hi = grid(sub, "change_lo"), grid(sub, "change_hi")
             with np.errstate(invalid="ignore"):
                 other = ~D & (np.fmax(np.abs(lo), np.abs(hi)) >= m.threshold)
             oy, ox = np.nonzero(other)
-            ax.plot(om[ox], y[oy], "D", ms=4.0, mfc="none", mec="w", mew=0.9)
+            ax.plot(om[ox], y[oy], "D", ms=4.0, mfc="none", mec="w", mew=0.9, zorder=3)
         if "masked" in sub:                                  # (a table written before the column existed)
             known = sub.assign(masked=sub["masked"].astype("boolean").fillna(False).astype(bool))
             my, mx = np.nonzero(grid(known, "masked").astype(bool))
-            ax.plot(om[mx], y[my], "s", ms=6.5, mfc="none", mec="C3", mew=1.0)
-        U = ~grid(sub, "healthy_stable").astype(bool)
-        uy, ux = np.nonzero(U & np.isfinite(C))
-        ax.plot(om[ux], y[uy], "x", ms=4.0, color="C1", mew=1.0)
+            ax.plot(om[mx], y[my], "s", ms=7.5, mfc="none", mec="C3", mew=1.0, zorder=3)
         ax.set_yticks(y, labels)
         ax.set_ylabel(f"{name}\nchip depth" + (" x length" if several else "") + " (mm)", fontsize=9)
         cb = fig.colorbar(im, ax=ax, pad=0.01)
@@ -199,20 +237,24 @@ def map_figure(m, *, model: str | None = None, fault: str = "chip"):
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    handles = [Line2D([], [], ls="none", marker="o", mfc="none", mec="k", label=f"detected: |change| >= {m.threshold:g}"),
-               Patch(facecolor="none", edgecolor="C3", hatch="///",
+    handles = [Line2D([], [], ls="none", marker="o", ms=6.0, mfc="none", mec="k",
+                      label=f"detected: |change| >= {m.threshold:g}"),
+               Patch(**_FALSE_ALARM | {"lw": 1.0},
                      label=f"false alarm: the healthy gearbox's own motion changes it by >= {m.threshold:g} "
                            f"(a bifurcation, another attractor reached from rest; over white: chaos or another "
-                           f"period, simulated)"),
-               Line2D([], [], ls="none", marker="D", mfc="none", mec="k", ms=4.0,
-                      label="detected only in another phase of the period-doubled healthy motion (change_lo/hi), "
-                            "not in the one continued"),
-               Line2D([], [], ls="none", marker="s", mfc="none", mec="C3",
-                      label="masked: the healthy gearbox's own motion changes it more than the chip does"),
-               Line2D([], [], ls="none", marker="x", color="C1",
-                      label="the healthy orbit is unstable: a sensor sees another motion there"),
-               Patch(facecolor="w", edgecolor="0.5", label="white: no orbit of the fault period found (chaos, another "
-                                                          "period, past a fold), or the chip moves the motion onto another one")]
+                           f"period, simulated)")]
+    if any_unknown:
+        handles.append(Patch(**_UNKNOWN | {"lw": 1.0}, label="false alarm unknown: no period-1 baseline"))
+    handles += [Line2D([], [], ls="none", marker="D", mfc="none", mec="k", ms=4.0,
+                       label="detected only in another phase of the period-doubled healthy motion (change_lo/hi), "
+                             "not in the one continued"),
+                Line2D([], [], ls="none", marker="s", ms=7.5, mfc="none", mec="C3",
+                       label="masked: the healthy gearbox's own motion changes it more than the chip does"),
+                Line2D([], [], ls="none", marker="x", ms=3.0, color="C1",
+                       label="the healthy orbit is unstable: a sensor sees another motion there"),
+                Patch(facecolor="w", edgecolor="0.5", label="white: no orbit of the fault period found (chaos, another "
+                                                           "period, past a fold), or the chip moves the motion onto "
+                                                           "another one")]
     fig.legend(handles=handles, loc="lower center", ncol=1, fontsize=8, frameon=False)
     if par == "omega":
         axes[-1, 0].set_xlabel("Omega = w_m / w_n")
@@ -223,11 +265,14 @@ def map_figure(m, *, model: str | None = None, fault: str = "chip"):
         bot.set_xlabel("input (carrier) speed (rpm)", fontsize=8)
         fixed = f"b = {float(t['backlash'].iloc[0]):g}"
     else:
-        axes[-1, 0].set_xlabel("backlash b = b_real / b_c (b_c = 10 um)")
+        bc = m.settings.get("length_scale_m", length_scale_m)
+        axes[-1, 0].set_xlabel("backlash b = b_real / b_c" + (f" (b_c = {1e6 * float(bc):.4g} um)" if bc else ""))
         fixed = (f"Omega = {w0:g}: mesh {w0 * hz_per_omega:.0f} Hz, carrier {w0 * rpm_per_omega:.0f} rpm")
+    shown = (f"; {len(pick)} of {len(avail)} indicators shown ({', '.join(pick)}), the map's table (map.csv) "
+             f"has all") if len(pick) < len(avail) else ""
     fig.suptitle((f"{model}: " if model else "") + f"where the {fault} shows: relative indicator change over the "
-                 f"healthy value on the same motion\n({fixed})", fontsize=10)
-    fig.tight_layout(rect=(0, 0.08, 1, 1))
+                 f"healthy value on the same motion\n({fixed}{shown})", fontsize=10)
+    fig.tight_layout(rect=(0, 0.08 + 0.012 * any_unknown, 1, 1))
     return fig
 
 

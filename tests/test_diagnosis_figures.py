@@ -1,0 +1,177 @@
+"""The figures of casgear.plots.diagnosis draw what the map and the signal hold: a map of one depth or one
+swept value, the model's own b_c on a backlash axis, an unknown false alarm (nullable ``false_alarm``), the
+detection ring over the unstable-orbit x, and a torque sensor's signal named as what it is."""
+import matplotlib
+
+matplotlib.use("Agg")  # the tests choose the backend, as the CLI does; casgear.plots does not
+
+import copy
+import dataclasses
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+import pytest
+
+from casgear.diagnosis import detectability_map
+from casgear.plots.diagnosis import map_figure
+
+
+def _map(model, fault, **kw):
+    return detectability_map(model, fault, workers=1, **kw)
+
+
+@pytest.fixture(scope="module")
+def one_depth():
+    return _map("paper-health", "paper-fault", omega=[0.4, 0.5], depths_mm=[1.5], backlash=2.0)
+
+
+@pytest.fixture(scope="module")
+def one_value():
+    return _map("paper-health", "paper-fault", omega=[0.4], depths_mm=[0.5, 1.0], backlash=2.0)
+
+
+@pytest.fixture(scope="module")
+def no_baseline():
+    """Values 0.88 and 0.9 have no period-1 orbit (``period1`` NaN): no baseline for the false alarm."""
+    return _map("paper-health", "paper-fault", omega=np.linspace(0.86, 0.94, 5), depths_mm=[0.5], backlash=2.0)
+
+
+def _panels(fig):
+    return [ax for ax in fig.axes if ax.collections and ax.get_ylabel().endswith("(mm)")]
+
+
+@pytest.mark.parametrize("which", ["one_depth", "one_value"])
+def test_map_of_one_row_or_one_value_has_cells_of_area(which, request):
+    m = request.getfixturevalue(which)
+    t = m.table
+    fig = map_figure(m)
+    try:
+        panels = _panels(fig)
+        assert len(panels) == 4
+        for ax in panels:
+            name = ax.get_ylabel().split("\n")[0]
+            qm = ax.collections[0]
+            xy = qm.get_coordinates()                      # (rows + 1, values + 1, 2): the cell corners
+            assert xy.shape[:2] == (t.depth_mm.nunique() + 1, t.omega.nunique() + 1)
+            assert (np.diff(xy[..., 0], axis=1) > 0).all() and (np.diff(xy[..., 1], axis=0) > 0).all()
+            # each cell holds its own value, where it is
+            om = np.sort(t.omega.unique())
+            centres = 0.5 * (xy[0, 1:, 0] + xy[0, :-1, 0])
+            assert np.allclose(centres, om, rtol=0, atol=1e-12)
+            sub = t[t.indicator == name].sort_values(["depth_mm", "omega"])
+            want = np.log10(np.abs(sub.change.to_numpy()))
+            drawn = np.ma.filled(np.ma.asarray(qm.get_array()).ravel().astype(float), np.nan)
+            assert np.isfinite(want).any()
+            assert np.allclose(drawn[np.isfinite(want)], want[np.isfinite(want)], rtol=0, atol=1e-12)
+            # the detection rings are drawn where detected, white over a coloured (not masked) cell
+            rings = [ln for ln in ax.lines if ln.get_marker() == "o"]
+            det = sub[sub.detected]
+            assert len(rings) == 1 and sorted(rings[0].get_xdata()) == sorted(det.omega)
+            assert np.isfinite(det.change).all()
+    finally:
+        plt.close(fig)
+
+
+def test_map_title_says_how_many_indicators_it_shows(one_depth):
+    fig = map_figure(one_depth)
+    try:
+        n = one_depth.table.indicator.nunique()
+        assert n == 10 and f"4 of {n} indicators shown" in fig._suptitle.get_text()
+    finally:
+        plt.close(fig)
+
+
+def test_detection_ring_stays_visible_over_the_unstable_x(one_depth):
+    m = copy.deepcopy(one_depth)
+    m.table["healthy_stable"] = False                       # every cell: the healthy orbit unstable
+    fig = map_figure(m)
+    try:
+        checked = 0
+        for ax in _panels(fig):
+            ring = next(ln for ln in ax.lines if ln.get_marker() == "o")
+            x = next(ln for ln in ax.lines if ln.get_marker() == "x")
+            if not len(ring.get_xdata()):
+                continue                                    # nothing detected in this indicator
+            assert set(ring.get_xdata()) <= set(x.get_xdata())    # every ring over an x here
+            # the ring on top and wider than the x: the x sits inside it
+            assert ring.get_zorder() > x.get_zorder() and ring.get_markersize() > 1.5 * x.get_markersize()
+            checked += 1
+        assert checked == 3                                 # fm4, er, m6a detect at both values
+    finally:
+        plt.close(fig)
+
+
+def _unknown_spans(ax):
+    return [p for p in ax.patches if p.get_gid() == "false_alarm_unknown"]
+
+
+def _covered(patches, values):
+    """The values inside any of the (axvspan) patches."""
+    spans = [(p.get_x(), p.get_x() + p.get_width()) for p in patches]
+    return [float(v) for v in values if any(lo < v < hi for lo, hi in spans)]
+
+
+def test_unknown_false_alarm_is_drawn_apart_from_none(no_baseline):
+    m = copy.deepcopy(no_baseline)
+    t = m.table
+    nan = np.sort(t.loc[t.period1.isna(), "omega"].unique())
+    assert list(nan) == pytest.approx([0.88, 0.90])          # the values without a period-1 orbit
+    assert list(m.points.loc[~m.points.period1_ok, "omega"]) == pytest.approx(list(nan))
+    # the nullable column the map is moving to: <NA> where there is no period-1 baseline
+    t["false_alarm"] = t["false_alarm"].astype("boolean")
+    t.loc[t.period1.isna(), "false_alarm"] = pd.NA
+    fig = map_figure(m)
+    try:
+        om = np.sort(t.omega.unique())
+        alarm = np.sort(t.loc[t.false_alarm.fillna(False).astype(bool), "omega"].unique())
+        for ax in _panels(fig):
+            unk = _unknown_spans(ax)
+            assert unk and all(p.get_hatch() == ".." for p in unk)
+            assert _covered(unk, om) == pytest.approx(list(nan))           # exactly over them
+            fa = [p for p in ax.patches if p.get_gid() == "false_alarm"]
+            assert all(p.get_hatch() == "///" for p in fa)
+            assert _covered(fa, om) == pytest.approx(list(alarm))
+            assert not set(_covered(fa, om)) & set(_covered(unk, om))
+        legend = [tx.get_text() for tx in fig.legends[0].get_texts()]
+        assert "false alarm unknown: no period-1 baseline" in legend
+    finally:
+        plt.close(fig)
+    # the plain bool column still draws: no unknown hatch, no legend entry
+    fig = map_figure(no_baseline)
+    try:
+        assert no_baseline.table.false_alarm.dtype == bool
+        assert all(not _unknown_spans(ax) for ax in _panels(fig))
+        assert not any("unknown" in tx.get_text() for tx in fig.legends[0].get_texts())
+    finally:
+        plt.close(fig)
+
+
+@pytest.fixture(scope="module")
+def backlash_map():
+    return _map("paper-fitted", "paper-fitted-fault", omega=0.5, depths_mm=[1.5], backlash=[1.0, 2.0])
+
+
+def test_backlash_axis_names_the_models_own_length_scale(backlash_map, monkeypatch):
+    import casgear.cli.diagnose as cli
+
+    spec = cli._spec_of("paper-fitted-fault", [])
+    assert spec.get("dynamics.length_scale") == pytest.approx(7.09763e-06)
+    got = []
+    monkeypatch.setattr(cli, "_save", lambda fig, path: got.append(fig) or path)
+    cli._map_figure(backlash_map, "map.png", spec=spec)     # what casgear diagnose --param backlash draws
+    try:
+        label = _panels(got[0])[-1].get_xlabel()
+        assert "b_c = 7.098 um" in label and "10 um" not in label
+    finally:
+        plt.close(got[0])
+    # the map's own value first; neither: no number at all rather than a wrong one
+    m = dataclasses.replace(backlash_map, settings=dict(backlash_map.settings, length_scale_m=5e-6))
+    for mm, kw, want in ((m, {"length_scale_m": 7.09763e-06}, "(b_c = 5 um)"), (backlash_map, {}, None)):
+        fig = map_figure(mm, **kw)
+        try:
+            label = _panels(fig)[-1].get_xlabel()
+            assert label.startswith("backlash b = b_real / b_c")
+            assert (want in label) if want else ("um" not in label)
+        finally:
+            plt.close(fig)
