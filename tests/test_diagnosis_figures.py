@@ -175,3 +175,32 @@ def test_backlash_axis_names_the_models_own_length_scale(backlash_map, monkeypat
             assert (want in label) if want else ("um" not in label)
         finally:
             plt.close(fig)
+
+
+@pytest.mark.parametrize("sensor", ["torque", "ring"])
+def test_signal_and_spectrum_name_the_sensor(sensor, monkeypatch, tmp_path):
+    """casgear diagnose's own signal.png and spectrum.png: a torque signal is the ring's reaction force, no
+    window panel (it was titled "ring sensor" over a flat window of 1); the ring sensor keeps its windows."""
+    import casgear.cli.diagnose as cli
+    from casgear.cli.main import main
+
+    got = {}
+    monkeypatch.setattr(cli, "_save", lambda fig, path: got.setdefault(path.name, fig) and path)
+    assert main(["diagnose", "paper-health", "paper-fault", "--omega", "0.5", "--sensor", sensor,
+                 "--out", str(tmp_path / "d"), "--quiet"]) == 0
+    sig, spec = got["signal.png"], got["spectrum.png"]
+    try:
+        texts = {name: [ax.get_title() for ax in fig.axes] + [ax.get_ylabel() for ax in fig.axes]
+                 for name, fig in got.items()}
+        if sensor == "torque":
+            assert len(sig.axes) == 1                       # no planet-pass window panel
+            for name, tx in texts.items():
+                assert not any("ring sensor" in s for s in tx), (name, tx)
+                assert any("reaction force" in s and "no window" in s for s in tx[:len(got[name].axes)]), name
+            assert all("reaction force" in ax.get_ylabel() for ax in spec.axes)
+        else:
+            assert [ax.get_ylabel() for ax in sig.axes] == ["ring sensor (N)", "window"]
+            assert all(any("ring sensor (planet-pass windows)" in s for s in tx) for tx in texts.values())
+    finally:
+        for fig in got.values():
+            plt.close(fig)

@@ -1,8 +1,10 @@
-"""Figures of what a sensor sees (:mod:`casgear.diagnosis`): the ring sensor's
-time-synchronous average, its order spectrum and the detectability map.
+"""Figures of what a sensor sees (:mod:`casgear.diagnosis`): the time-synchronous
+average of the ring sensor or of the ring's reaction force (``sensor="torque"``),
+its order spectrum and the detectability map; titles and axes name the sensor
+(:func:`sensor_words`).
 
 * :func:`signal_figure` -- the healthy and faulty TSA over one carrier
-  revolution with each planet's pass window below;
+  revolution with each planet's pass window below (none for a torque signal);
 * :func:`spectrum_figure` -- both order spectra on a log scale, the orders the
   sideband rule allows (``k z_r + n = 0 (mod N)``) in one colour, the others in
   another, the mesh harmonics and the chipped tooth's order marked;
@@ -22,7 +24,8 @@ model's own words in titles and legends.
 """
 from __future__ import annotations
 
-__all__ = ["signal_figure", "spectrum_figure", "map_figure", "design_figure", "fault_label", "fault_orders"]
+__all__ = ["signal_figure", "spectrum_figure", "map_figure", "design_figure", "fault_label", "fault_orders",
+           "sensor_words"]
 
 
 def fault_label(system) -> str:
@@ -44,26 +47,47 @@ def _title(sig, model=None) -> str:
             f"{sig.n_planets} planets, z_r = {sig.teeth_ring}")
 
 
+def sensor_words(sig) -> tuple[str, str]:
+    """What the SensorSignal ``sig`` is, in a few words (an axis) and in a title's: ``sig.sensor``
+    ``"ring"`` (a transducer on the ring, planet-pass windows) or ``"torque"`` (the ring's reaction force,
+    the mesh forces summed with no window: what a torque cell under the ring sees; through a Structure,
+    unit m/s^2, the acceleration that force drives)."""
+    if getattr(sig, "sensor", "ring") != "torque":
+        return "ring sensor", "the ring sensor (planet-pass windows)"
+    if sig.unit == "N":
+        return "ring reaction force", "the ring's reaction force (mesh forces summed, no window)"
+    return "ring acceleration", "the ring's acceleration from its reaction force (mesh forces summed, no window)"
+
+
 def signal_figure(sig, *, model: str | None = None, fault: str = "chip"):
-    """The healthy and faulty TSA (``sig``: {"healthy": SensorSignal, "faulty": SensorSignal}) and the
-    planet-pass windows."""
+    """The healthy and faulty TSA (``sig``: {"healthy": SensorSignal, "faulty": SensorSignal}) and, for the
+    ring sensor, the planet-pass windows below (a torque signal has no window: one panel, its title says
+    so)."""
     import matplotlib.pyplot as plt
     import numpy as np
 
     h, f = sig["healthy"], sig["faulty"]
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 5.6), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
+    short, long = sensor_words(f)
+    windowed = getattr(f, "sensor", "ring") != "torque"
+    if windowed:
+        fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 5.6), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
+    else:
+        fig, a1 = plt.subplots(1, 1, figsize=(10, 4.4))
     deg = np.degrees(f.angle)
     a1.plot(deg, f.values, lw=0.7, color="C3", label=fault)
     a1.plot(deg, h.values, lw=0.7, color="0.35", label="healthy (same motion)")
-    a1.set_ylabel(f"ring sensor ({f.unit})")
-    a1.set_title("Time-synchronous average over one carrier revolution\n" + _title(f, model), fontsize=10)
+    a1.set_ylabel(f"{short} ({f.unit})")
+    a1.set_title(f"Time-synchronous average of {long} over one carrier revolution\n" + _title(f, model), fontsize=10)
     a1.legend(loc="upper right", fontsize=8)
-    for i, w in enumerate(f.windows):
-        a2.plot(deg, w, lw=1.0, label=f"planet {i + 1}")
-    a2.set_ylabel("window")
-    a2.set_xlabel("carrier angle (deg) from planet 1's start position")
-    a2.set_xlim(0, 360)
-    a2.legend(loc="upper right", fontsize=7, ncol=f.n_planets)
+    ax = a1
+    if windowed:
+        for i, w in enumerate(f.windows):
+            a2.plot(deg, w, lw=1.0, label=f"planet {i + 1}")
+        a2.set_ylabel("window")
+        a2.legend(loc="upper right", fontsize=7, ncol=f.n_planets)
+        ax = a2
+    ax.set_xlabel("carrier angle (deg) from planet 1's start position")
+    ax.set_xlim(0, 360)
     fig.tight_layout()
     return fig
 
@@ -115,12 +139,12 @@ def spectrum_figure(spec, sig, *, model: str | None = None, fault: str = "chip",
             ax.text(k * zr + 0.8, 1.2 * peak, f"{k} f_m" if k > 1 else "f_m", color="0.3", fontsize=8)
         fo, words = fault_orders(sig, fault_period)
         ax.axvline(fo, color="C3", lw=0.8, ls="--", label=f"{fault} {words}")
-        ax.set_ylabel(f"{lab}\namplitude ({sig.unit})")
+        ax.set_ylabel(f"{lab}: {sensor_words(sig)[0]}\namplitude ({sig.unit})", fontsize=9)
         ax.legend(loc="lower right", fontsize=7, framealpha=0.9)
     axes[-1].set_xlim(0, top)
     axes[-1].set_xlabel(f"carrier order (x f_c = {sig.carrier_hz:.2f} Hz; mesh frequency f_m = order z_r = {zr})")
-    axes[0].set_title("Order spectrum at the ring sensor (exact: TSA of periodic orbits)\n" + _title(sig, model),
-                      fontsize=10)
+    axes[0].set_title(f"Order spectrum of {sensor_words(sig)[1]}; exact: TSA of periodic orbits\n"
+                      + _title(sig, model), fontsize=10)
     fig.tight_layout()
     return fig
 
