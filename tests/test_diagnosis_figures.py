@@ -10,7 +10,6 @@ import dataclasses
 
 import matplotlib.pyplot as plt
 import numpy as np
-import pandas as pd
 import pytest
 
 from casgear.diagnosis import detectability_map
@@ -118,9 +117,9 @@ def test_unknown_false_alarm_is_drawn_apart_from_none(no_baseline):
     nan = np.sort(t.loc[t.period1.isna(), "omega"].unique())
     assert list(nan) == pytest.approx([0.88, 0.90])          # the values without a period-1 orbit
     assert list(m.points.loc[~m.points.period1_ok, "omega"]) == pytest.approx(list(nan))
-    # the nullable column the map is moving to: <NA> where there is no period-1 baseline
-    t["false_alarm"] = t["false_alarm"].astype("boolean")
-    t.loc[t.period1.isna(), "false_alarm"] = pd.NA
+    # the map's nullable column: <NA> exactly where there is no period-1 baseline
+    assert str(t.false_alarm.dtype) == "boolean"
+    assert t.false_alarm.isna().tolist() == t.period1.isna().tolist()
     fig = map_figure(m)
     try:
         om = np.sort(t.omega.unique())
@@ -137,10 +136,13 @@ def test_unknown_false_alarm_is_drawn_apart_from_none(no_baseline):
         assert "false alarm unknown: no period-1 baseline" in legend
     finally:
         plt.close(fig)
-    # the plain bool column still draws: no unknown hatch, no legend entry
-    fig = map_figure(no_baseline)
+    # a plain bool column (a table read back from a CSV, or written before the column was nullable) still
+    # draws: no unknown hatch, no legend entry
+    plain = copy.deepcopy(no_baseline)
+    plain.table["false_alarm"] = plain.table["false_alarm"].fillna(False).astype(bool)
+    fig = map_figure(plain)
     try:
-        assert no_baseline.table.false_alarm.dtype == bool
+        assert plain.table.false_alarm.dtype == bool
         assert all(not _unknown_spans(ax) for ax in _panels(fig))
         assert not any("unknown" in tx.get_text() for tx in fig.legends[0].get_texts())
     finally:

@@ -301,7 +301,6 @@ def _run_point(args, skw, out: Path) -> int:
     from casgear.diagnosis.maps import point_orbits
     from casgear.io import atomic_write, provenance, write_json
     from casgear.model import build_planetary
-    from casgear.spec import load_model
 
     # the point sets the operating point of both from MODEL_FAULT (the healthy one is its depth 0)
     fsrc, fspec = _models(args, set_keys=("omega", "backlash"))
