@@ -69,6 +69,27 @@ def test_false_alarm_unknown_without_a_baseline_and_observable_cells():
     assert t.observable.tolist() == want
 
 
+def test_an_unstable_healthy_orbit_is_judged_on_the_motion_the_gearbox_runs():
+    # at Omega 0.6545 (b = 2) the depth-0 orbit continued from 0.6414 is unstable (|mu| = 19, Newton's): the
+    # gearbox does not run on it, so its false alarms come from the motion simulated where the iteration from
+    # the neighbour went (then 100 base periods more), as where there is no orbit at all; the chipped cell there
+    # is not observable.  Before, the unstable orbit's own indicators raised them.
+    m = detectability_map("paper-health", "paper-fault", omega=[0.6414, 0.6545], depths_mm=[1.0], backlash=2.0,
+                          indicators=["fm4", "er"], workers=1)
+    pt = m.points.set_index("omega")
+    assert pt.loc[0.6545, "healthy_ok"] and not pt.loc[0.6545, "healthy_stable"]
+    assert pt.loc[0.6545, "healthy_max_multiplier"] > 2
+    assert pt.loc[0.6545, "healthy_motion"] == "simulated" and pt.loc[0.6414, "healthy_motion"] == "orbit"
+    t = m.table
+    u = t[t.omega == 0.6545]
+    assert np.all(np.isfinite(u.healthy_simulated)) and not u.observable.any()
+    want = (u.healthy_simulated - u.period1) / u.period1.abs()
+    np.testing.assert_array_equal(u.bifurcation_change.to_numpy(), want.to_numpy())
+    assert u.false_alarm.tolist() == [bool(abs(c) >= m.threshold) for c in want]
+    s = t[t.omega == 0.6414]                        # a stable orbit: its own values, no simulation
+    assert s.healthy_simulated.isna().all() and s.observable.all()
+
+
 def test_period1_region_has_no_false_alarm(dmap):
     t = dmap.table
     assert t.healthy_stable.all()
@@ -361,13 +382,16 @@ def test_a_periodic_motion_simulated_has_its_orbits_indicators():
     o = find_orbit(f0, p, periods=18, estimate_accuracy=False)
     assert o.ok and o.stable
     want = indicator_values(sensor_signal(f0, o))
+    # no orbit; a stable orbit; no end state; an unstable orbit (the gearbox runs elsewhere: simulated too)
     recs = [{"ok": False, "x_end": o.x0, "cycle_end": int(o.cycle0) + 18 * 7},
-            {"ok": True, "x_end": o.x0, "cycle_end": 0}, {"ok": False}]
-    maps._motions(f0, [p] * 3, recs, {})
-    got = recs[0]["motion_values"]
-    assert set(got) == set(want)
-    for n in want:
-        assert got[n] == pytest.approx(want[n], rel=1e-7), n
+            {"ok": True, "stable": True, "x_end": o.x0, "cycle_end": 0}, {"ok": False},
+            {"ok": True, "stable": False, "x_end": o.x0, "cycle_end": int(o.cycle0)}]
+    maps._motions(f0, [p] * 4, recs, {})
+    for r in (recs[0], recs[3]):
+        got = r["motion_values"]
+        assert set(got) == set(want)
+        for n in want:
+            assert got[n] == pytest.approx(want[n], rel=1e-7), n
     assert "motion_values" not in recs[1] and "motion_values" not in recs[2]
     off = [{"ok": False, "x_end": o.x0, "cycle_end": 0}]
     maps._motions(f0, [p], off, {}, revolutions=0)

@@ -912,6 +912,7 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
         p = system.p({**p_fix, param: float(w)})
         src, how, stable, mu = None, "", False, float("nan")
         end = None                                   # the state a transient here reached
+        probe = None                                 # the state the iteration from the neighbour reached
         if x is not None and periods == 1:
             # period 1: Newton from the neighbour first (2-6 one-period iterations, ~4 ms), the
             # iteration only where it fails: the healthy period-1 orbit is unstable over most of the
@@ -927,7 +928,7 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
                 if sol is not None:
                     src, how, stable = sol, "iterated", True
         elif x is not None:
-            sol, r, _ = _iterate(system, p, periods, x, c, settle)
+            sol, r, probe = _iterate(system, p, periods, x, c, settle)
             if sol is not None:
                 src, how, stable = sol, "iterated", True
             else:
@@ -957,10 +958,17 @@ def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: boo
                 if orb.ok:
                     src, how, stable, mu = _by_newton(orb)
         rec = _cell(system, src, how, stable, mu, skw)
-        if src is None and end is not None and periods > 1:
-            # the healthy motion here has no orbit of the fault period (chaos, another period): where its
-            # transient ended, for the false-alarm check on the motion itself (_motions; not carried on)
-            rec["x_end"], rec["cycle_end"] = np.asarray(end[0], dtype=float).copy(), int(end[1])
+        ran = end if end is not None else probe
+        if src is not None and not stable and ran is not None and periods > 1:
+            # the iteration from the neighbour ran only a few orbit periods, and may still be near the
+            # unstable orbit: 100 base periods more from there (what a transient from the branch's last
+            # state runs where it has no orbit); where that recurs, the gearbox runs on a stable orbit
+            ran = _iterate(system, p, periods, ran[0], ran[1], 100)[2] or ran
+        if (src is None or not stable) and ran is not None and periods > 1:
+            # the healthy motion here has no orbit of the fault period (chaos, another period), or only an
+            # unstable one (Newton's, which the gearbox does not run on): where the transient or the iteration
+            # from the neighbour ended, for the false-alarm check on the motion itself (_motions; not carried on)
+            rec["x_end"], rec["cycle_end"] = np.asarray(ran[0], dtype=float).copy(), int(ran[1])
         if src is not None:
             x, c = (src.x_final, int(src.cycle_final)) if how in ("iterated", "transient") else (src.x0, int(src.cycle0))
             last = (x, c)
@@ -1265,8 +1273,10 @@ MOTION_REVOLUTIONS = 1
 
 
 def _motions(system0, ps, recs, skw, revolutions: int | None = None) -> None:
-    """The indicators of the healthy motion where it has no orbit of the fault period: for every depth-0
-    record ``recs[i]`` without an orbit whose transient ended at ``(x_end, cycle_end)`` (:func:`_branch`),
+    """The indicators of the healthy motion where it has no orbit of the fault period, or only an unstable one
+    (which the gearbox does not run on): for every depth-0 record ``recs[i]`` without a stable orbit whose
+    transient (or iteration from its neighbour, 100 base periods more) ended at ``(x_end, cycle_end)``
+    (:func:`_branch`),
     the healthy gearbox ``system0`` simulated on from there for ``revolutions`` whole carrier revolutions
     (:func:`casgear.diagnosis.sensor.continue_attractor`, parameters ``ps[i]``) and its sensor signal's
     indicators, set as ``recs[i]["motion_values"]`` (``{}`` where the simulation fails).  The map's
@@ -1276,7 +1286,7 @@ def _motions(system0, ps, recs, skw, revolutions: int | None = None) -> None:
     if revolutions < 1:
         return
     for p, r in zip(ps, recs):
-        if r is None or r["ok"] or "x_end" not in r or "motion_values" in r:
+        if r is None or (r["ok"] and r.get("stable", True)) or "x_end" not in r or "motion_values" in r:
             continue
         r["motion_values"] = _simulated_values(system0, r["x_end"], r["cycle_end"], system0.p_vector(p),
                                                revolutions, skw)
@@ -1636,8 +1646,11 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
     same = [None] + same
 
     def motion(h):
-        """How the healthy motion's indicators were had: its orbit, a simulation where it has none."""
-        return "orbit" if h["ok"] else ("simulated" if h.get("motion_values") else "")
+        """How the healthy motion's indicators were had: its orbit, a simulation where it has none or only an
+        unstable one (not the motion the gearbox runs on)."""
+        if h["ok"] and (h["stable"] or not h.get("motion_values")):
+            return "orbit"
+        return "simulated" if h.get("motion_values") else ""
 
     rows, pts = [], []
     for (d, L), fs, run, vs in zip(levels[1:], fsys[1:], runs[1:], same[1:]):
@@ -1659,7 +1672,8 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
                 sval = float(h.get("motion_values", {}).get(n, np.nan))   # the simulated motion, no orbit
                 rval = float(h.get("rest_values", {}).get(n, np.nan))     # another attractor, from rest
                 ch = _relative(fval, hval)
-                bch = _relative(hval if h["ok"] else sval, bval)   # the healthy gearbox's own motion
+                # the healthy gearbox's own motion: its stable orbit, else the motion simulated where it ran
+                bch = _relative(hval if pt["healthy_motion"] == "orbit" else sval, bval)
                 cch = _relative(rval, bval)
                 # the healthy orbit's other phases against the chip (phase_shifts): their own pairs
                 pairs = [(fval, hval)] + [(float(fr["values"].get(n, np.nan)), float(hv.get(n, np.nan)))

@@ -181,7 +181,8 @@ _FALSE_ALARM = {"facecolor": "none", "edgecolor": "C3", "hatch": "///", "lw": 0.
 _UNKNOWN = {"facecolor": "none", "edgecolor": "0.45", "hatch": "..", "lw": 0.0}
 
 
-def map_figure(m, *, model: str | None = None, fault: str = "chip", length_scale_m: float | None = None):
+def map_figure(m, *, model: str | None = None, fault: str = "chip", length_scale_m: float | None = None,
+               table: str = "map.csv"):
     """A :class:`~casgear.diagnosis.DetectabilityMap` (four indicators at most: FM4, ER, NA4, M6A first;
     the title says how many of the map's indicators are shown).
 
@@ -292,7 +293,7 @@ def map_figure(m, *, model: str | None = None, fault: str = "chip", length_scale
         bc = m.settings.get("length_scale_m", length_scale_m)
         axes[-1, 0].set_xlabel("backlash b = b_real / b_c" + (f" (b_c = {1e6 * float(bc):.4g} um)" if bc else ""))
         fixed = (f"Omega = {w0:g}: mesh {w0 * hz_per_omega:.0f} Hz, carrier {w0 * rpm_per_omega:.0f} rpm")
-    shown = (f"; {len(pick)} of {len(avail)} indicators shown ({', '.join(pick)}), the map's table (map.csv) "
+    shown = (f"; {len(pick)} of {len(avail)} indicators shown ({', '.join(pick)}), the map's table ({table}) "
              f"has all") if len(pick) < len(avail) else ""
     fig.suptitle((f"{model}: " if model else "") + f"where the {fault} shows: relative indicator change over the "
                  f"healthy value on the same motion\n({fixed}{shown})", fontsize=10)

@@ -96,9 +96,10 @@ def compute(ctx):
     speed = f"{f_sig.mesh_hz:.0f} Hz mesh, {60 * f_sig.carrier_hz:.0f} rpm carrier"
     figures.append(ctx.save(signal_figure(sig, model=name, fault=fault), "beyond_diagnosis_signal",
                             f"What a sensor on the fixed ring sees at Omega = {OMEGA:g} ({speed}), b = {BACKLASH:g}: "
-                            f"the time-synchronous average over one carrier revolution of each planet's ring- and "
-                            f"sun-mesh forces through its planet-pass window (Hann, half-width 1 rad; McFadden & "
-                            f"Smith 1985), in {f_sig.unit}, from the exact periodic orbits ({k} mesh periods) of "
+                            f"the time-synchronous average over one carrier revolution of each planet's ring-mesh "
+                            f"force through its planet-pass window ({_window_words(f_sig)}; McFadden & Smith 1985; "
+                            f"the sun-mesh forces reach the ring through the planets, path gain 0), in "
+                            f"{f_sig.unit}, from the exact periodic orbits ({k} mesh periods) of "
                             f"{name} with the {fault} ({depth:g} mm deep) and without it (same motion). Below: the "
                             f"windows."))
     from casgear.model.speeds import fault_period
@@ -108,7 +109,8 @@ def compute(ctx):
                             f"Order spectra (carrier orders) of the two signals: blue the orders the sideband rule of "
                             f"{f_sig.n_planets} in-phase planets allows (k z_r + n = 0 mod {f_sig.n_planets}), orange "
                             f"the others, with the fraction of the AC energy they carry; dotted the mesh harmonics, "
-                            f"dashed the order at which the {fault} meets a planet."))
+                            f"dashed the order at which the {fault} meets the planets (any of them; one given planet "
+                            f"is met at a third of it)."))
     rows = []
     for n_, (kind, definition, source) in INDICATORS.items():
         h, f = ind["healthy"][n_], ind["faulty"][n_]
@@ -131,7 +133,7 @@ def compute(ctx):
               + ", ".join(f"{r['indicator']} {100 * r['change']:+.0f} %" for r in rows if r["detected"])
               + f"); {', '.join(miss)} do not. The sideband rule of in-phase planets holds when healthy (energy off "
               f"it {off['healthy']:.1e} of the AC energy) and is broken by the chip ({off['faulty']:.1e})."),
-        agree="n/a", note="beyond the paper: the paper computes no sensor signal; exact periodic orbits, no noise"))
+        agree="partly", note="beyond the paper: the paper computes no sensor signal; exact periodic orbits, no noise"))
 
     size = SIZES[ctx.mode.name]
     if size is not None:
@@ -140,7 +142,12 @@ def compute(ctx):
                               depths_mm=list(size["depths"]), backlash=BACKLASH, threshold=THRESHOLD,
                               workers=size["workers"] if size["workers"] is not None else ctx.mode.workers)
         t_map = time.perf_counter() - t1
-        figures.append(ctx.save(map_figure(m, model=name, fault=fault), "beyond_diagnosis_map",
+        from casgear.io import atomic_write
+
+        ctx.fig_dir.mkdir(parents=True, exist_ok=True)       # every indicator's cells, beside the figure
+        csv = atomic_write(ctx.fig_dir / "beyond_diagnosis_map.csv", lambda tmp: m.table.to_csv(tmp, index=False))
+        fig = map_figure(m, model=name, fault=fault, table=str(csv.relative_to(ctx.out)))
+        figures.append(ctx.save(fig, "beyond_diagnosis_map",
                                 f"Detectability map of the {fault} at b = {BACKLASH:g}: for each indicator and chip "
                                 f"depth, log10 of the relative change over the healthy value on the same motion "
                                 f"(the healthy orbits of {k} mesh periods continued along Omega, each chipped orbit "
@@ -155,19 +162,33 @@ def compute(ctx):
                                 f"red squares: masked, the healthy gearbox's own motion changes the indicator more "
                                 f"than the chip does; diamonds: detected only in another phase of a "
                                 f"period-doubled healthy motion than the one continued; "
-                                f"white: no orbit of the fault period found."))
+                                f"orange x: the healthy orbit is unstable (a motion the gearbox does not run on; "
+                                f"its false alarms from the motion simulated there); grey dots: false alarm "
+                                f"unknown (no period-1 baseline); white: no orbit of the fault period found.  Every "
+                                f"indicator's cells: {csv.relative_to(ctx.out)}."))
         t = m.table
-        alarm = t["false_alarm"].fillna(False).astype(bool)     # NA: no period-1 baseline, unknown
+        alarm = t["false_alarm"].fillna(False).astype(bool)     # known alarms (NA: no period-1 baseline)
+        unknown = t["false_alarm"].isna()
+        compared = np.isfinite(t["change"].to_numpy(dtype=float))
+
+        def omegas(mask) -> str:
+            return ", ".join(f"{w:g}" for w in sorted(t.loc[mask, "omega"].unique()))
+
         mrows = []
         for n_, g in t.groupby("indicator", sort=False):
-            mrows.append({"indicator": n_, "detected cells": f"{int(g.detected.sum())} / {len(g)}",
-                          "false-alarm Omega": ", ".join(f"{w:g}" for w in sorted(g.loc[alarm[g.index], "omega"]
-                                                                                   .unique())) or "none",
+            sel = t.index.isin(g.index)
+            fa_txt = omegas(alarm & sel) or "none"
+            if (unknown & sel).any():
+                fa_txt += f" (unknown at {omegas(unknown & sel)}: no period-1 baseline)"
+            mrows.append({"indicator": n_,
+                          "detected cells": f"{int(g.detected.sum())} / {int(compared[sel].sum())} compared",
+                          "false-alarm Omega": fa_txt,
                           "masked cells": f"{int(g.masked.sum())} / {int(g.masked.notna().sum())}",
                           "detected at every depth for Omega <=": _all_detected_up_to(g)})
         tables[f"detectability map ({len(size['omegas'])} Omega x {len(size['depths'])} depths, b = {BACKLASH:g})"] = \
             mrows
         fa = sorted(t.loc[alarm, "omega"].unique())
+        fa_unknown = sorted(t.loc[unknown, "omega"].unique())
         fa_sim = sorted(t.loc[alarm & (t.healthy_motion == "simulated"), "omega"].unique())
         fa_rest = sorted(t.loc[(t.from_rest == "other") & (t.coexisting_change.abs() >= THRESHOLD), "omega"].unique())
         # detected wherever the comparison means something: the healthy and the chipped orbit are stable
@@ -176,6 +197,15 @@ def compute(ctx):
         fair = t[np.isfinite(t["change"]) & no_alarm & t["observable"].astype(bool)]
         best = [n_ for n_, g in fair.groupby("indicator", sort=False) if len(g) and bool(g["detected"].all())]
         best = [n_ for n_ in VERDICT if n_ in best]
+        fair_om = sorted(fair["omega"].unique())
+        where = (f" (the cells that allows: Omega {', '.join(f'{w:g}' for w in fair_om)}; elsewhere the map's "
+                 f"table, {csv.relative_to(ctx.out)})") if fair_om else ""
+        verdict = ((f"{', '.join(best)} detect every depth wherever a stable fault orbit exists on a stable "
+                    f"healthy motion that does not itself change them{where}; ") if best else
+                   (f"no indicator detects every depth where a stable fault orbit exists on a stable healthy "
+                    f"motion that does not itself change them{where}; ") if fair_om else
+                   "no cell has a stable fault orbit on a stable healthy motion without a false alarm, so no "
+                   "indicator's detection can be judged there; ")
         lost = sorted(t.loc[~np.isfinite(t["change"]), "omega"].unique())
         claims.append(Claim(
             where="Sec. 1, Conclusions (purpose)",
@@ -183,20 +213,23 @@ def compute(ctx):
                   "fault diagnosis.",
             ours=(f"Over Omega {size['omegas'][0]:g}..{size['omegas'][-1]:g} at b = {BACKLASH:g}, depths "
                   f"{', '.join(f'{d:g}' for d in size['depths'])} mm: "
-                  + (f"{', '.join(best)} detect every depth wherever a stable fault orbit exists on a stable "
-                     f"healthy motion that does not itself change them; " if best else "no indicator detects every depth; ")
+                  + verdict
                   + (f"the healthy gearbox itself changes the indicators by more than {100 * THRESHOLD:g} % at "
                      f"Omega = {', '.join(f'{w:g}' for w in fa)} (its own bifurcations"
-                     + (f", at {', '.join(f'{w:g}' for w in fa_sim)} a motion with no orbit of the fault period, "
-                        f"its indicators simulated" if fa_sim else "")
+                     + (f", at {', '.join(f'{w:g}' for w in fa_sim)} a motion with no stable orbit of the fault "
+                        f"period, its indicators simulated" if fa_sim else "")
                      + (f", at {', '.join(f'{w:g}' for w in fa_rest)} a coexisting attractor a start from rest "
                         f"settles on" if fa_rest else "")
-                     + ": false alarms a linear model cannot predict)" if fa else "no false alarms in this range")
+                     + ": false alarms a linear model cannot predict)" if fa else
+                     "no false alarm where it is known" if fa_unknown else "no false alarms in this range")
+                  + (f" (unknown at Omega = {', '.join(f'{w:g}' for w in fa_unknown)}: no period-1 baseline)"
+                     if fa_unknown else "")
                   + (f"; no orbit of the fault period at Omega = {', '.join(f'{w:g}' for w in lost)} (the healthy "
-                     f"motion has another period or is chaotic, its continued orbit ended at a fold, or the "
-                     f"chip moves the motion off every orbit of the fault period near it or onto another "
-                     f"motion: no same-motion comparison there)" if lost else "") + "."),
-            agree="n/a", note="beyond the paper: detectability_map on exact periodic orbits (the healthy ones "
+                     f"motion continued there has another period or is chaotic, or its continued orbit ended at a "
+                     f"fold, or the chip moves the motion off every orbit of the fault period near it or onto "
+                     f"another motion: no same-motion comparison there; another attractor may coexist, which "
+                     f"a start from rest reaches: the basins section)" if lost else "") + "."),
+            agree="partly", note="beyond the paper: detectability_map on exact periodic orbits (the healthy ones "
                              "continued in Omega, the chipped ones from the healthy orbit at each Omega; "
                              + _same_motion_note(m.points) + ")"))
         notes.append(f"Cost ({ctx.mode.name} mode): the point {t_point:.1f} s (two orbits, signals, spectra, "
@@ -204,6 +237,13 @@ def compute(ctx):
     else:
         notes.append(f"Cost ({ctx.mode.name} mode): the point {t_point:.1f} s; no map in this mode.")
     return StudyResult(NAME, TITLE, figures, claims, notes=notes, tables=tables)
+
+
+def _window_words(sig) -> str:
+    """The planet-pass window of ``sig`` in words (its settings: shape and half-width)."""
+    w = (sig.settings or {}).get("window") or {}
+    shape, half = w.get("shape", "hann"), w.get("half_width_rad")
+    return f"{str(shape).capitalize()}, half-width {half:g} rad" if half is not None else str(shape)
 
 
 def _same_motion_note(points) -> str:
