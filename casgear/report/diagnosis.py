@@ -197,7 +197,8 @@ def compute(ctx):
         fair = t[np.isfinite(t["change"]) & no_alarm & t["observable"].astype(bool)]
         best = [n_ for n_, g in fair.groupby("indicator", sort=False) if len(g) and bool(g["detected"].all())]
         best = [n_ for n_ in VERDICT if n_ in best]
-        fair_om = sorted(fair["omega"].unique())
+        # the values the verdict rests on: those of the indicators it names (a false alarm is per indicator)
+        fair_om = sorted(fair.loc[fair["indicator"].isin(best) if best else slice(None), "omega"].unique())
         where = (f" (the cells that allows: Omega {', '.join(f'{w:g}' for w in fair_om)}; elsewhere the map's "
                  f"table, {csv.relative_to(ctx.out)})") if fair_om else ""
         verdict = ((f"{', '.join(best)} detect every depth wherever a stable fault orbit exists on a stable "
