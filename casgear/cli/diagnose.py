@@ -430,9 +430,10 @@ def _run_map(args, rng, depths, lengths, names, skw, out: Path) -> int:
     from casgear.diagnosis import detectability_map
     from casgear.io import atomic_write, write_json
 
-    # the map sets the swept value for both, and b where it is given
-    fsrc, _ = _models(args, set_keys=[args.param] + (["backlash"] if args.backlash is not None else [])
-                      + (["omega"] if args.omega is not None else []))
+    # the map sets the swept value for both, and the fixed one where it is given (a b map always sets Omega:
+    # --omega, else the fault model's own)
+    fsrc, _ = _models(args, set_keys=["omega", "backlash"] if args.param == "backlash" else
+                      ["omega"] + (["backlash"] if args.backlash is not None else []))
     for d in depths:                                    # a chip that does not fit, named by its option
         _severity_spec(fsrc, args.overrides, [f"fault.depth_mm={d}"], {"fault.depth_mm": "--depths"})
     for L in lengths or ():
