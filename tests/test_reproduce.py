@@ -254,3 +254,23 @@ def test_wilson_interval_against_the_quadratic():
                                                                                           abs=1e-12)
         assert lo <= f <= hi
     assert wilson(1.0, 120)[0] < 1.0 and wilson(0.0, 120)[1] > 0.0     # no collapse at the ends
+
+
+def test_detected_up_to_stops_at_a_false_alarm_or_an_unknown():
+    # the report's "detected at every depth, no false alarm, for Omega <=": every depth detected and the
+    # false alarm known to be absent, from the lowest Omega on (closed form on a hand-built table)
+    import pandas as pd
+
+    from casgear.report.diagnosis import _all_detected_up_to
+
+    def table(rows):
+        t = pd.DataFrame(rows, columns=["omega", "detected", "false_alarm"])
+        t["false_alarm"] = t["false_alarm"].astype("boolean")
+        return t
+
+    both = [(0.3, True, False), (0.3, True, False), (0.4, True, False), (0.4, True, False)]
+    assert _all_detected_up_to(table(both + [(0.5, True, True), (0.5, True, True)])) == "0.4"
+    assert _all_detected_up_to(table(both + [(0.5, True, pd.NA), (0.5, True, pd.NA)])) == "0.4"
+    assert _all_detected_up_to(table(both + [(0.5, False, False), (0.5, True, False)])) == "0.4"
+    assert _all_detected_up_to(table(both + [(0.5, True, False), (0.5, True, False)])) == "0.5"
+    assert _all_detected_up_to(table([(0.3, True, True), (0.4, True, False)])) == "-"

@@ -184,7 +184,7 @@ def compute(ctx):
                           "detected cells": f"{int(g.detected.sum())} / {int(compared[sel].sum())} compared",
                           "false-alarm Omega": fa_txt,
                           "masked cells": f"{int(g.masked.sum())} / {int(g.masked.notna().sum())}",
-                          "detected at every depth for Omega <=": _all_detected_up_to(g)})
+                          "detected at every depth, no false alarm, for Omega <=": _all_detected_up_to(g)})
         tables[f"detectability map ({len(size['omegas'])} Omega x {len(size['depths'])} depths, b = {BACKLASH:g})"] = \
             mrows
         fa = sorted(t.loc[alarm, "omega"].unique())
@@ -259,11 +259,14 @@ def _same_motion_note(points) -> str:
 
 
 def _all_detected_up_to(g) -> str:
-    """The largest Omega up to which every depth is detected (from the lowest Omega), or "-"."""
+    """The largest Omega up to which every depth is detected with no false alarm there (known: a period-1
+    baseline), from the lowest Omega, or "-": a detection where the healthy gearbox itself alarms tells
+    nothing of the chip."""
     om = sorted(g["omega"].unique())
     last = None
     for w in om:
-        if bool(g.loc[g["omega"] == w, "detected"].all()):
+        at = g[g["omega"] == w]
+        if bool(at["detected"].all()) and bool(at["false_alarm"].eq(False).fillna(False).all()):
             last = w
         else:
             break
