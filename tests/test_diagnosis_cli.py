@@ -115,6 +115,7 @@ def test_map(tmp_path, capsys):
     (["--omega", "0.5", "--depth", "50"], "--depth = 50.0 (mm): deeper than the whole tooth"),
     (["--omega", "0.5", "--length", "30"], "--length = 30.0 (mm): longer than the face width"),
     (["--depths", "50", "--param", "omega", "--range", "0.4", "0.6", "3"], "--depths = 50.0 (mm): deeper"),
+    (["--length", "30", "--param", "omega", "--range", "0.4", "0.6", "3"], "--length = 30.0 (mm): longer"),
 ])
 def test_bad_input(tmp_path, capsys, argv, match):
     out = tmp_path / "bad"
@@ -170,8 +171,27 @@ def test_out_keeps_a_finished_result_and_loses_stale_files(tmp_path, capsys):
     assert {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in out.iterdir()} == digest
     assert main(base + ["--omega", "0.5", "--no-figures"]) == 0
     assert {p.name for p in out.iterdir()} == point - {"signal.png", "spectrum.png"}
-    # into a fresh directory the failure is recorded
+    # into a fresh directory the failure is recorded, and a second failure replaces that record
     fresh = tmp_path / "f"
-    assert main(["diagnose", "paper-health", "paper-fault", "--backlash", "2", "--omega", "0.9", "--out",
-                 str(fresh), "--quiet"]) == 1
+    fail = ["diagnose", "paper-health", "paper-fault", "--backlash", "2", "--out", str(fresh), "--quiet"]
+    assert main(fail + ["--omega", "0.9"]) == 1
     assert {p.name for p in fresh.iterdir()} == {"diagnose.json"}
+    d = json.loads((fresh / "diagnose.json").read_text())
+    assert d["status"] == "failed" and d["summary"]["omega"] == 0.9
+    assert main(fail + ["--omega", "0.9", "--depth", "1"]) == 1          # the same point, another depth
+    assert json.loads((fresh / "diagnose.json").read_text())["summary"]["depth_mm"] == 1.0
+
+
+def test_out_removes_only_what_a_former_diagnose_run_wrote(tmp_path, capsys):
+    # files of the same names that diagnose did not write (another command's spectrum.png, a user's design.csv)
+    # are not a former result: they stay, whatever this run writes
+    out = tmp_path / "mixed"
+    out.mkdir()
+    (out / "spectrum.png").write_bytes(b"not diagnose's")
+    (out / "points.csv").write_text("mine\n")
+    assert main(["diagnose", "paper-health", "paper-fault", "--backlash", "2", "--omega", "0.5", "--out", str(out),
+                 "--quiet", "--no-figures"]) == 0
+    assert (out / "spectrum.png").read_bytes() == b"not diagnose's" and (out / "points.csv").read_text() == "mine\n"
+    d = json.loads((out / "diagnose.json").read_text())
+    assert d["status"] == "ok" and set(d["files"]) == {"signal.csv", "spectrum.csv", "indicators.csv", "design.csv",
+                                                        "diagnose.json"}

@@ -52,6 +52,21 @@ def test_another_gearbox_is_refused():
         same_gearbox(h, f, set_keys=["omega"])
 
 
+def test_false_alarm_unknown_without_the_healthy_motions_value(monkeypatch):
+    # with the simulation of the healthy motion off (MOTION_REVOLUTIONS = 0), a value with a period-1 baseline
+    # but no orbit of the fault period (0.86, b = 2: chaos) has no known change of the healthy motion: NA, not
+    # False (the review found False there)
+    from casgear.diagnosis import maps
+
+    monkeypatch.setattr(maps, "MOTION_REVOLUTIONS", 0)
+    m = detectability_map("paper-health", "paper-fault", omega=[0.86, 0.88], depths_mm=[0.5], backlash=2.0,
+                          indicators=["fm4", "er"], workers=1)
+    t = m.table
+    u = t[(t.omega == 0.86)]
+    assert u.period1.notna().all() and (u.healthy_motion == "").all() and u.bifurcation_change.isna().all()
+    assert u.false_alarm.isna().all()
+
+
 def test_false_alarm_unknown_without_a_baseline_and_observable_cells():
     # at Omega 0.88 and 0.9 (b = 2) the period-1 orbit is not found (docs/diagnosis.md: no baseline at 0.8778
     # and 0.8909 on the benchmark map): whether the healthy motion alarms is then unknown, NA, not False

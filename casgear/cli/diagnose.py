@@ -25,8 +25,9 @@ orbits, whether each chipped one is on the healthy motion, ``fault_same_motion``
 and the design outputs), ``map.png`` (indicator change over the severity, a row per depth or
 per (depth, length), and the swept value; detections and false alarms) and ``diagnose.json``.
 
-A run removes the files of a former run in ``--out`` that it did not write (:data:`OUTPUTS`), once its own
-are in place; a point whose orbit is not found writes nothing where ``--out`` holds a former result.
+``diagnose.json`` records the run's ``status`` ("ok", "failed") and the ``files`` it wrote.  A run removes the
+files a former diagnose run in ``--out`` listed that it did not write (:data:`OUTPUTS` only), once its own
+are in place; a point whose orbit is not found writes nothing where ``--out`` holds a finished result.
 """
 from __future__ import annotations
 
@@ -56,8 +57,9 @@ same motion (an orbit of z_s mesh periods): zero depth is the healthy tooth
 exactly.  Orbits are exact periodic responses (shooting on the
 RK4 map), no transient and no noise in the signals.
 
-Each run replaces what a former run wrote into --out (files of the other kind
-too); a failed run leaves a finished result as it was.
+Each run replaces what a former diagnose run wrote into --out (the files its
+diagnose.json lists, of the other kind too; other files are left alone); a
+failed run leaves a finished result as it was.
 
 Exit status: 0 done; 1 an orbit was not found at the single operating point
 (recorded in diagnose.json when --out holds no former result); 2 bad input.
@@ -274,12 +276,27 @@ def _severity_spec(fsrc, overrides, extra, opts):
         raise
 
 
-def _clear_stale(out: Path, written) -> None:
-    """Remove from ``out`` the outputs of a former ``casgear diagnose`` run that this run did not write
-    (:data:`OUTPUTS`): called once every file of this run is in place."""
+def _former(out: Path) -> dict | None:
+    """The ``diagnose.json`` a former ``casgear diagnose`` run left in ``out`` (its ``status`` and the
+    ``files`` it wrote), or None: none, unreadable, or another command's file of that name."""
+    import json
+
+    try:
+        d = json.loads((out / "diagnose.json").read_text())
+    except (OSError, ValueError):
+        return None
+    cmd = (d.get("command") or {}).get("argv") if isinstance(d, dict) else None
+    return d if isinstance(d, dict) and "summary" in d and (cmd is None or "diagnose" in cmd) else None
+
+
+def _clear_stale(out: Path, former: dict | None, written) -> None:
+    """Remove from ``out`` the files the former ``casgear diagnose`` run there listed (``former["files"]``,
+    :func:`_former`) that this run did not write: called once every file of this run is in place.  Only
+    files of :data:`OUTPUTS` a former run recorded as its own; anything else in ``out`` (another command's
+    ``spectrum.png``, a user's ``design.csv``) is left alone."""
     keep = set(written)
-    for name in OUTPUTS:
-        if name not in keep:
+    for name in (former or {}).get("files", ()):
+        if name in OUTPUTS and name not in keep:
             (out / name).unlink(missing_ok=True)
 
 
@@ -322,16 +339,20 @@ def _run_point(args, skw, out: Path) -> int:
                   + (f" (sought from {faulty_from})" if label == "faulty" else ""))
     summary = {"omega": float(p[fsys.param_index("omega")]), "backlash": float(p[fsys.param_index("backlash")]),
                "depth_mm": depth, "orbits": {lab: o.summary() for lab, o in orbs.items()}}
+    former = _former(out)
     if not all(o.ok for o in orbs.values()):
         bad = [lab for lab, o in orbs.items() if not o.ok]
         why = f"no {' and no '.join(bad)} orbit at this point ({orbs[bad[0]].status.message})"
-        former = [n for n in OUTPUTS if (out / n).exists()]
-        if former:          # a failed run never replaces a finished result, nor half of it
+        if former is not None and former.get("status", "ok") != "failed":
+            # a failed run never replaces a finished result, nor half of it
+            kept = [n for n in former.get("files", ["diagnose.json"]) if (out / n).exists()]
             print(f"casgear: error: diagnose: {why}; nothing written: {out} keeps the former run's "
-                  f"{', '.join(former)}", file=sys.stderr)
+                  f"{', '.join(kept)}", file=sys.stderr)
             return 1
         out.mkdir(parents=True, exist_ok=True)
-        write_json(out / "diagnose.json", _provenance(args, {"summary": summary, "provenance": provenance(fsys)}))
+        write_json(out / "diagnose.json", _provenance(args, {"status": "failed", "files": ["diagnose.json"],
+                                                             "summary": summary, "provenance": provenance(fsys)}))
+        _clear_stale(out, former, ["diagnose.json"])      # a former failure's record: replaced
         print(f"casgear: error: diagnose: {why}; recorded in {out / 'diagnose.json'}", file=sys.stderr)
         return 1
     out.mkdir(parents=True, exist_ok=True)
@@ -377,9 +398,10 @@ def _run_point(args, skw, out: Path) -> int:
     if not args.no_figures:
         files.append(_signal_figure(sig, out / "signal.png", fsys).name)
         files.append(_spectrum_figure(spec_, sig["faulty"], out / "spectrum.png", fsys).name)
-    files.append(write_json(out / "diagnose.json",
-                            _provenance(args, {"summary": summary, "provenance": provenance(fsys)})).name)
-    _clear_stale(out, files)
+    files.append("diagnose.json")
+    write_json(out / "diagnose.json", _provenance(args, {"status": "ok", "files": files, "summary": summary,
+                                                         "provenance": provenance(fsys)}))
+    _clear_stale(out, former, files)
     if not args.quiet:
         print(f"Omega = {summary['omega']:g} ({summary['mesh_hz']:.1f} Hz mesh, {summary['carrier_rpm']:.0f} rpm "
               f"carrier), b = {summary['backlash']:g}, chip depth {depth:g} mm; sensor {args.sensor}, signal in {unit}")
@@ -438,6 +460,8 @@ def _run_map(args, rng, depths, lengths, names, skw, out: Path) -> int:
         _severity_spec(fsrc, args.overrides, [f"fault.depth_mm={d}"], {"fault.depth_mm": "--depths"})
     for L in lengths or ():
         _severity_spec(fsrc, args.overrides, [f"fault.length_mm={L}"], {"fault.length_mm": "--lengths"})
+    if args.length is not None:
+        _severity_spec(fsrc, args.overrides, [f"fault.length_mm={args.length}"], {"fault.length_mm": "--length"})
     vals = np.linspace(rng[0], rng[1], rng[2])
     omega, backlash = (vals, args.backlash) if args.param == "omega" else (args.omega, vals)
     if omega is None:                                   # a b map at the model file's Omega
@@ -449,10 +473,12 @@ def _run_map(args, rng, depths, lengths, names, skw, out: Path) -> int:
                           overrides=list(args.overrides), sensor_kw=skw, cold_start=args.cold_start,
                           show_progress=not args.quiet)
     out.mkdir(parents=True, exist_ok=True)
-    files = [atomic_write(out / "map.csv", lambda t: m.table.to_csv(t, index=False)).name,
-             atomic_write(out / "points.csv", lambda t: m.points.to_csv(t, index=False)).name]
-    if not args.no_figures:
+    former = _former(out)
+    files = []
+    if not args.no_figures:     # first: a figure that fails leaves the former tables and summary together
         files.append(_map_figure(m, out / "map.png", spec=_spec_of(fsrc, args.overrides)).name)
+    files += [atomic_write(out / "map.csv", lambda t: m.table.to_csv(t, index=False)).name,
+              atomic_write(out / "points.csv", lambda t: m.points.to_csv(t, index=False)).name]
     t = m.table
     summ = {"settings": m.settings, "seconds": m.seconds, "points": int(len(m.points)),
             "detected_fraction": {n: float(g.detected.mean()) for n, g in t.groupby("indicator")},
@@ -472,14 +498,15 @@ def _run_map(args, rng, depths, lengths, names, skw, out: Path) -> int:
     one = m.points.drop_duplicates(subset=[args.param])
     summ["healthy_motion"] = {str(k): int(v) for k, v in one["healthy_motion"].value_counts().items() if k}
     summ["from_rest"] = {str(k): int(v) for k, v in one["from_rest"].value_counts().items() if k}
-    files.append(write_json(out / "diagnose.json", _provenance(args, {"summary": summ})).name)
-    _clear_stale(out, files)
+    files.append("diagnose.json")
+    write_json(out / "diagnose.json", _provenance(args, {"status": "ok", "files": files, "summary": summ}))
+    _clear_stale(out, former, files)
     if not args.quiet:
         sev = f"{len(depths)} depths" + (f" x {len(lengths)} lengths" if lengths else "")
         print(f"map: {sev} x {len(vals)} {args.param} values in {m.seconds:.1f} s; chipped orbits "
               f"on the healthy motion: " + (", ".join(f"{k} {v}" for k, v in summ["same_motion"].items()) or "none"))
         print("healthy motion per value: " + (", ".join(f"{k} {v}" for k, v in summ["healthy_motion"].items())
-                                              or "none") + " (simulated: no orbit of the fault period, its false "
+                                              or "none") + " (simulated: no stable orbit of the fault period, its false "
               "alarms from the simulated record); from rest: " + (", ".join(f"{k} {v}" for k, v in
                                                                               summ["from_rest"].items()) or "none")
               + " (other: a coexisting attractor a start from rest settles on)")

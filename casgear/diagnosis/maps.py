@@ -61,14 +61,16 @@ a property of the equations, not something a sensor sees).  A point where an orb
 period that does not divide ``z_s``, a continued depth-0 orbit that ended at a
 fold between two values, or a chip that moves the motion off every orbit of
 the fault period near the healthy one) has NaN values.  Where the healthy motion
-itself has no orbit of the fault period (chaos, another period) the false-alarm check
-still runs on that motion: from where the depth-0 branch's transient there ended, the
+itself has no orbit of the fault period (chaos, another period), or only an unstable one (which
+the gearbox does not run on), the false-alarm check runs on the motion itself: from where the
+depth-0 branch's transient (or its iteration from the neighbour, 100 base periods more) ended, the
 healthy gearbox is simulated on for :data:`MOTION_REVOLUTIONS` carrier revolution(s)
 (:func:`_motions`) and its indicators (``healthy_simulated``; a statistic of that window
-on a chaotic motion) take the healthy orbit's place in ``bifurcation_change``;
-``healthy_motion`` says which it was: ``"orbit"``, ``"simulated"``, or ``""`` (neither:
-the transient diverged, the simulation failed, or ``MOTION_REVOLUTIONS = 0``).  ``healthy`` and ``change`` stay NaN there: without an orbit
-there is no same-motion comparison with the chip.  Coexisting attractors, as a start from
+on a chaotic motion) take the healthy orbit's place in ``bifurcation_change`` (and join
+``masked``'s own change); ``healthy_motion`` says which it was: ``"orbit"`` (a stable one),
+``"simulated"``, or ``""`` (neither: the transient diverged, the simulation failed, or
+``MOTION_REVOLUTIONS = 0``; ``false_alarm`` is then NA unless a known change reaches the threshold).
+``healthy`` and ``change`` stay NaN without an orbit: there is no same-motion comparison with the chip.  Coexisting attractors, as a start from
 rest finds them: where the healthy motion is a stable orbit, the healthy gearbox is also
 simulated from the static state for :data:`FROM_REST_PERIODS` (the paper's cold start) and
 :func:`_same_motion` judges where it settles (``from_rest``: "same", "other", "undecided");
@@ -1475,10 +1477,14 @@ def same_gearbox(healthy, fault, *, set_keys: Sequence[str] = ()) -> None:
                 diff.append(f"{sec}.{key} = {a.get(key)!r} against {b.get(key)!r}")
     if diff:
         more = f" (and {len(diff) - 3} more)" if len(diff) > 3 else ""
+        point = [d.split(" = ")[0] for d in diff if d.startswith(("dynamics.omega ", "dynamics.backlash "))]
+        hint = (f"; or set {' and '.join(k.split('.')[1] for k in point)} for both (omega= / backlash=, "
+                f"--omega / --backlash)" if len(point) == len(diff) else "")
         raise InputError(f"model {healthy.name!r} and fault model {fault.name!r} are not one gearbox: "
                          f"{'; '.join(diff[:3])}{more}.  They may differ only in [meta] and [fault] (and in the "
-                         f"operating point set for both); give the fault model's healthy twin (e.g. paper-health "
-                         f"with paper-fault), or the fault model alone")
+                         f"operating point set for both); give the fault model's healthy twin (the bundled pairs: "
+                         f"paper-health with paper-fault, paper-fitted with paper-fitted-fault), or the fault "
+                         f"model alone{hint}")
 
 
 def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[float], backlash=None,
@@ -1648,9 +1654,9 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
     def motion(h):
         """How the healthy motion's indicators were had: its orbit, a simulation where it has none or only an
         unstable one (not the motion the gearbox runs on)."""
-        if h["ok"] and (h["stable"] or not h.get("motion_values")):
+        if h["ok"] and h["stable"]:
             return "orbit"
-        return "simulated" if h.get("motion_values") else ""
+        return "simulated" if h.get("motion_values") else ""           # none: the simulation failed or is off
 
     rows, pts = [], []
     for (d, L), fs, run, vs in zip(levels[1:], fsys[1:], runs[1:], same[1:]):
@@ -1686,10 +1692,14 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
                              "healthy_simulated": sval, "healthy_motion": pt["healthy_motion"],
                              "bifurcation_change": bch, "from_rest": pt["from_rest"], "from_rest_value": rval,
                              "coexisting_change": cch,
-                             # unknown (NA) without a period-1 baseline: no change of the healthy motion is known
-                             "false_alarm": (bool(any(np.isfinite(c) and abs(c) >= threshold for c in (bch, cch)))
-                                             if np.isfinite(bval) else pd.NA),
-                             "masked": _masked(pairs, bval, rval),
+                             # True where a known change reaches the threshold; False only where the healthy
+                             # motion's own change is known (a period-1 baseline and the motion's value); else NA
+                             "false_alarm": (True if any(np.isfinite(c) and abs(c) >= threshold for c in (bch, cch))
+                                             else False if np.isfinite(bch) else pd.NA),
+                             # the healthy motion's own change: its orbit's, and where that orbit is unstable
+                             # the simulated motion's too (the one its false alarm is taken from)
+                             "masked": _masked(pairs, bval, rval,
+                                               *([sval] if pt["healthy_motion"] == "simulated" else [])),
                              "phases": len(pairs) if h["ok"] else 0,
                              "change_lo": min(fin) if fin else float("nan"),
                              "change_hi": max(fin) if fin else float("nan"),

@@ -435,8 +435,15 @@ int casgear_batch_events{sfx}(int nl, int ncyc, int pc, int r0, int every, int S
 
 
 def _flags() -> tuple[str, ...]:
+    """``$CASGEAR_BATCH_CFLAGS``, else :data:`BATCH_FLAGS`, without the ``--param`` (gcc's own option) where
+    the compiler is not gcc (clang rejects gcc's parameters; it does not peel for alignment by default)."""
     env = os.environ.get("CASGEAR_BATCH_CFLAGS")
-    return tuple(shlex.split(env)) if env else BATCH_FLAGS
+    if env:
+        return tuple(shlex.split(env))
+    cc = _compiler().lower()
+    if "gcc" in cc and "clang" not in cc:
+        return BATCH_FLAGS
+    return tuple(f for f in BATCH_FLAGS if not f.startswith("--param"))
 
 
 def _cpu() -> str:
