@@ -161,6 +161,8 @@ def test_out_keeps_a_finished_result_and_loses_stale_files(tmp_path, capsys):
     point = {"signal.csv", "spectrum.csv", "indicators.csv", "design.csv", "signal.png", "spectrum.png",
              "diagnose.json"}
     assert {p.name for p in out.iterdir()} == point                 # the map's files are gone
+    # column units as signal.csv names them (N here; m_s2 through --accel, never 'm/s^2' in a column name)
+    assert "healthy_N" in pd.read_csv(out / "spectrum.csv").columns
     sensor = json.loads((out / "diagnose.json").read_text())["summary"]["sensor"]
     assert sensor["sensor"] == "torque" and sensor["window"] is None and sensor["sensor_angle_rad"] is None
     digest = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in out.iterdir()}

@@ -146,3 +146,23 @@ def test_every_indicator_cites_a_listed_reference():
         cited = CITE.findall(source)
         assert source.strip().strip("-") and cited, f"{name}: source {source!r} names no published work"
         assert any(c in listed for c in cited), f"{name}: {source!r} cites none of the References {sorted(listed)}"
+
+
+def test_spectrum_frame_names_its_unit_as_the_signal_frame_does():
+    # the tidy tables' column units: N, or m_s2 through a structure (no '/' or '^' in a column name)
+    import warnings
+
+    from casgear.diagnosis import Structure, order_spectrum, sensor_signal
+    from casgear.model import build_planetary
+    from casgear.orbits import find_orbit
+    from casgear.spec import load_model
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        s = build_planetary(load_model("paper-health"))
+    o = find_orbit(s, {"omega": 0.5, "backlash": 2.0}, estimate_accuracy=False)
+    for structure, tag in ((None, "N"), (Structure(), "m_s2")):
+        sig = sensor_signal(s, o, structure=structure)
+        assert f"signal_{tag}" in sig.frame().columns
+        cols = order_spectrum(sig).frame().columns
+        assert f"amplitude_{tag}" in cols and not any("/" in c or "^" in c for c in cols)

@@ -82,6 +82,8 @@ def test_false_alarm_unknown_without_a_baseline_and_observable_cells():
     want = [bool(pts.loc[w, "healthy_ok"] and pts.loc[w, "healthy_stable"] and pts.loc[w, "fault_ok"]
                  and pts.loc[w, "fault_stable"]) for w in t.omega]
     assert t.observable.tolist() == want
+    # units: the RMS in the signal's (N without a structure), the other indicators dimensionless
+    assert set(t.loc[t.indicator == "fm4", "unit"]) == {"-"} and set(t.loc[t.indicator == "er", "unit"]) == {"-"}
 
 
 def test_an_unstable_healthy_orbit_is_judged_on_the_motion_the_gearbox_runs():
@@ -107,6 +109,7 @@ def test_an_unstable_healthy_orbit_is_judged_on_the_motion_the_gearbox_runs():
 
 def test_period1_region_has_no_false_alarm(dmap):
     t = dmap.table
+    assert set(t.loc[t.indicator == "rms", "unit"]) == {"N"} and set(t.loc[t.indicator != "rms", "unit"]) == {"-"}
     assert t.healthy_stable.all()
     assert np.nanmax(np.abs(t.bifurcation_change.to_numpy())) < 1e-8
     assert not t.false_alarm.any() and t.false_alarm.notna().all()

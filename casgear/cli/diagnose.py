@@ -316,6 +316,7 @@ def _run_point(args, skw, out: Path) -> int:
     from casgear.diagnosis import (design_outputs, energy_outside, indicator_values, INDICATORS, order_spectrum,
                                    sensor_signal)
     from casgear.diagnosis.maps import point_orbits
+    from casgear.diagnosis.sensor import _unit_tag
     from casgear.io import atomic_write, provenance, write_json
     from casgear.model import build_planetary
 
@@ -369,8 +370,9 @@ def _run_point(args, skw, out: Path) -> int:
         df.insert(0, "motion", lab)
         frames.append(df)
     fr = spec_["faulty"].frame()
-    sp_df = fr.rename(columns={f"amplitude_{unit}": f"faulty_{unit}"}).drop(columns=["phase_rad"])
-    sp_df.insert(len(sp_df.columns) - 1, f"healthy_{unit}", spec_["healthy"].amplitude)
+    tag = _unit_tag(unit)                                  # N or m_s2, as signal.csv names its columns
+    sp_df = fr.rename(columns={f"amplitude_{tag}": f"faulty_{tag}"}).drop(columns=["phase_rad"])
+    sp_df.insert(len(sp_df.columns) - 1, f"healthy_{tag}", spec_["healthy"].amplitude)
     rows = []
     for n, (sig_kind, definition, source) in INDICATORS.items():
         hv, fv = ind["healthy"][n], ind["faulty"][n]

@@ -243,7 +243,8 @@ class DetectabilityMap:
     Attributes
     ----------
     table : pandas.DataFrame
-        Tidy: one row per (depth_mm, length_mm, swept value, indicator) with ``omega``,
+        Tidy: one row per (depth_mm, length_mm, swept value, indicator) with ``unit`` (the RMS's: N,
+        or m/s^2 through a Structure; ``-`` for the dimensionless others), ``omega``,
         ``backlash``, ``mesh_hz``,
         ``carrier_rpm``, ``period1``, ``healthy``, ``faulty``, ``change``,
         ``detected``, ``healthy_simulated``, ``healthy_motion``, ``bifurcation_change``,
@@ -1659,6 +1660,7 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
         return "simulated" if h.get("motion_values") else ""           # none: the simulation failed or is off
 
     rows, pts = [], []
+    sig_unit = "m/s^2" if skw.get("structure") is not None else "N"   # sensor_signal's output unit
     for (d, L), fs, run, vs in zip(levels[1:], fsys[1:], runs[1:], same[1:]):
         for w, b1, h, f, v in zip(om, base, ref, run, vs):
             pv = fs.p({**p_fix, param: float(w)})
@@ -1687,7 +1689,9 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
                 chs = [_relative(a, b) for a, b in pairs]
                 fin = [c for c in chs if np.isfinite(c)]
                 rows.append({"depth_mm": d, "length_mm": L, "omega": wo, "backlash": wb, "mesh_hz": pt["mesh_hz"],
-                             "carrier_rpm": pt["carrier_rpm"], "indicator": n, "period1": bval, "healthy": hval,
+                             "carrier_rpm": pt["carrier_rpm"], "indicator": n,
+                             "unit": sig_unit if n == "rms" else "-",        # RMS in the signal's unit
+                             "period1": bval, "healthy": hval,
                              "faulty": fval, "change": ch, "detected": bool(np.isfinite(ch) and abs(ch) >= threshold),
                              "healthy_simulated": sval, "healthy_motion": pt["healthy_motion"],
                              "bifurcation_change": bch, "from_rest": pt["from_rest"], "from_rest_value": rval,

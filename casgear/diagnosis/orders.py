@@ -83,13 +83,15 @@ class OrderSpectrum:
 
     def frame(self):
         """Tidy DataFrame: ``order``, ``frequency_hz``, ``harmonic_k``,
-        ``sideband_n``, ``label``, ``amplitude`` (unit), ``phase_rad``."""
+        ``sideband_n``, ``label``, ``amplitude_<unit>`` (``amplitude_N``, ``amplitude_m_s2``), ``phase_rad``."""
         import pandas as pd
+
+        from casgear.diagnosis.sensor import _unit_tag   # the column's unit as the signal's frame names it
 
         k, n = self.harmonic_sideband(self.orders)
         return pd.DataFrame({"order": self.orders, "frequency_hz": self.frequency_hz, "harmonic_k": k,
                              "sideband_n": n, "label": [self.label(int(o)) for o in self.orders],
-                             f"amplitude_{self.unit}": self.amplitude, "phase_rad": self.phase})
+                             f"amplitude_{_unit_tag(self.unit)}": self.amplitude, "phase_rad": self.phase})
 
 
 def _describe(v) -> str:
