@@ -429,13 +429,13 @@ def _other_phases(args, fsrc, hsys, fsys, over, h, skw) -> list:
 
     from casgear.diagnosis import indicator_values, sensor_signal
     from casgear.diagnosis.maps import phase_shifts
-    from casgear.model import build_planetary
     from casgear.orbits import find_orbit
     from casgear.spec import load_model
 
     if not (h.ok and h.stable):
         return []
-    step = int(build_planetary(load_model(fsrc, list(args.overrides) + ["fault.type=none"])).period_cycles)
+    # the healthy gearbox's own excitation period (base cycles), from its spec: no System built for it
+    step = int(load_model(fsrc, list(args.overrides) + ["fault.type=none"]).fault_period_cycles)
     pts = np.asarray(h.points, dtype=float)
     out = []
     for j in phase_shifts(pts, step):

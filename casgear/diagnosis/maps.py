@@ -162,7 +162,7 @@ import numpy as np
 
 from casgear.errors import InputError
 from casgear.diagnosis.condition import INDICATORS, indicator_values
-from casgear.diagnosis.sensor import PeriodicRecord, sensor_signal
+from casgear.diagnosis.sensor import PeriodicRecord, sensor_signal, signal_unit
 from casgear.model.speeds import operating_speeds
 
 __all__ = ["built", "design_outputs", "DetectabilityMap", "detectability_map", "RECURRENCE_TOL", "EXTEND_PERIODS",
@@ -1660,7 +1660,7 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
         return "simulated" if h.get("motion_values") else ""           # none: the simulation failed or is off
 
     rows, pts = [], []
-    sig_unit = "m/s^2" if skw.get("structure") is not None else "N"   # sensor_signal's output unit
+    sig_unit = signal_unit(skw.get("structure"))            # sensor_signal's output unit
     for (d, L), fs, run, vs in zip(levels[1:], fsys[1:], runs[1:], same[1:]):
         for w, b1, h, f, v in zip(om, base, ref, run, vs):
             pv = fs.p({**p_fix, param: float(w)})

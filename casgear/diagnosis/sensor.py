@@ -329,6 +329,12 @@ class SensorSignal:
         return df
 
 
+def signal_unit(structure) -> str:
+    """The unit of :func:`sensor_signal`'s values: ``"N"`` (a force), or ``"m/s^2"`` through a
+    :class:`Structure` (the acceleration it drives)."""
+    return "N" if structure is None else "m/s^2"
+
+
 def _unit_tag(unit: str) -> str:
     return {"N": "N", "m/s^2": "m_s2"}.get(unit, unit)
 
@@ -1197,12 +1203,11 @@ def sensor_signal(system, source, *, sensor: str = "ring", sensor_angle: float =
         s += windows[i] * (g_r * forces[f"force_rp{i + 1}_N"] + g_s * forces[f"force_sp{i + 1}_N"])
     omega = float(p[system.param_index("omega")])
     sp = operating_speeds(system, omega)
-    unit = "N"
+    unit = signal_unit(structure)
     if structure is not None:
         orders = np.fft.rfftfreq(M, 1.0 / M)
         H = structure.accelerance(orders * float(sp.carrier_hz))
         s = np.fft.irfft(np.fft.rfft(s) * H, n=M)
-        unit = "m/s^2"
     ring = sensor == "ring"                      # the torque sensor has no position and no window
     settings = {"sensor": sensor, "sensor_angle_rad": theta_s if ring else None,
                 "window": window.as_dict() if ring else None, "ring_gain": g_r, "sun_gain": g_s,
