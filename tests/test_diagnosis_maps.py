@@ -1590,6 +1590,74 @@ def test_a_coexisting_attractor_reached_from_rest_is_a_false_alarm():
     assert t.loc[0.52, "false_alarm"].all()
 
 
+def test_a_coexisting_orbit_from_rest_beside_a_motion_without_one_is_a_false_alarm():
+    """Issue 21 item 4, coexisting attractors where the continued healthy motion has no stable orbit.  On the
+    report's quick map (Omega 0.3..0.7, b = 2) the healthy motion continued to 0.7 is not periodic (it is
+    simulated: ``healthy_motion = "simulated"``), while a gearbox started from rest settles on a stable
+    orbit of least period 3 (the report review found it; the map tried no start from rest there before).
+    The map now marks it: ``from_rest = "other"``, and the RMS, which the continued motion changes by less
+    than the 10 % threshold (-6..-9 %: a statistic of a chaotic window, not asserted), alarms through the
+    coexisting orbit (-10.4 %, exact).
+
+    Independent oracle: the scalar period map, 500 periods from the static state, then Newton
+    (``find_orbit``): a stable orbit (multiplier 3e-4) whose points repeat after 3 base periods
+    (:func:`phase_shifts`).  Its exact indicators equal ``from_rest_value`` (one simulated revolution from
+    where the run from rest settled, to 1e-6 relative) to 1e-4; the continued motion's values differ from
+    them by 1-4 %, far above that (another motion).  Robust to round-off: the verdict and the coexisting
+    change were the same with Omega 0.6 moved by 1e-9 .. 1e-5 (measured, 2026-12-25)."""
+    from casgear.diagnosis import maps
+    from casgear.diagnosis.condition import indicator_values
+    from casgear.diagnosis.sensor import sensor_signal
+    from casgear.orbits import find_orbit
+    from casgear.solve import simulate
+    from casgear.spec import load_model
+
+    names = ["rms", "fm0", "er"]
+    m = detectability_map("paper-health", "paper-fault", omega=[0.3, 0.4, 0.5, 0.6, 0.7], depths_mm=[1.5],
+                          backlash=2.0, indicators=names, workers=1)
+    pts = m.points.set_index("omega")
+    assert list(pts.from_rest) == ["same"] * 4 + ["other"]
+    assert pts.loc[0.7, "healthy_motion"] == "simulated" and not pts.loc[0.7, "healthy_stable"]
+    f0 = maps.built(load_model("paper-fault", ["fault.depth_mm=0"]))
+    p = f0.p({"omega": 0.7, "backlash": 2.0})
+    sol = simulate(f0, p, transient=500, samples=18)
+    rest = find_orbit(f0, p, periods=18, x0=sol.x_final, cycle0=int(sol.cycle_final), estimate_accuracy=False)
+    assert rest.ok and rest.stable and abs(rest.max_multiplier) < 1e-2
+    assert maps.phase_shifts(rest.points, 1) == [1, 2]                   # least period 3 base periods
+    want = indicator_values(sensor_signal(f0, rest))
+    t = m.table.set_index(["omega", "indicator"])
+    for n in names:
+        row = t.loc[(0.7, n)]
+        assert row.from_rest_value == pytest.approx(want[n], rel=1e-4), n
+        assert abs(row.healthy_simulated - want[n]) > 1e-3 * abs(want[n]), n   # the continued motion: another
+        assert row.coexisting_change == pytest.approx((want[n] - row.period1) / abs(row.period1), rel=1e-3), n
+    rms = t.loc[(0.7, "rms")]
+    assert rms.coexisting_change < -0.1 and bool(rms.false_alarm)
+
+
+def test_settled_period_is_the_least_period_a_run_repeats_on():
+    # _settled_period: the least q (a multiple of step) whose last 2 q states repeat to the tolerance
+    from casgear.diagnosis.maps import SAME_MOTION_TOL, _settled_period
+
+    rng = np.random.default_rng(3)
+    orbit = rng.normal(size=(3, 4))                                     # a period-3 motion, 4 states
+    rows = np.vstack([orbit] * 40)
+    assert _settled_period(rows, 1, 36) == 3
+    assert _settled_period(rows, 2, 36) == 6 and _settled_period(rows, 3, 36) == 3   # multiples of step
+    assert _settled_period(rows, 1, 2) == 0                                           # longer than allowed
+    slow = 0.99 ** np.arange(rows.shape[0])[:, None]                      # a slow transient: 0.3 off at the end
+    assert _settled_period(rows + slow, 1, 36) == 0
+    fast = 0.5 ** np.arange(rows.shape[0])[:, None]                       # 2^-119: settled to round-off
+    assert _settled_period(rows + fast, 1, 36) == 3
+    near = rows.copy()
+    near[-1] += 10 * SAME_MOTION_TOL * (1 + np.abs(near[-1]).max())      # one state off by 10x the tolerance
+    assert _settled_period(near, 1, 36) == 0
+    assert _settled_period(rng.normal(size=(200, 4)), 1, 36) == 0        # no period at all
+    bad = rows.copy()
+    bad[-5, 0] = np.nan
+    assert _settled_period(bad, 1, 36) == 0
+
+
 def test_slow_returns_checked_together_are_checked_as_alone(monkeypatch):
     """Each slow cell runs on for its own predicted periods: two starts off the healthy orbit at Omega = 0.6414
     (b = 2) along its slow eigenvector (multiplier -0.80 per orbit period), 1e-3 and 2e-2 off, predict

@@ -78,7 +78,12 @@ where it settles on another orbit ("other"), that motion's indicators (``from_re
 from :data:`MOTION_REVOLUTIONS` revolutions simulated on) give ``coexisting_change =
 (from_rest_value - period1) / |period1|``, and ``false_alarm`` is ``|bifurcation_change|``
 or ``|coexisting_change| >= threshold``: a gearbox started from rest may run there on a motion
-that alarms with no fault.  Phases: where the depth-0 orbit is stable and its least period
+that alarms with no fault.  Where the healthy motion has no stable orbit but was simulated, the run
+from rest is tested for an orbit it settled on (least period up to :data:`REST_PERIOD_MAX` base
+cycles), and the continued motion, run on, for whether it returns to that orbit ("same"), settles on
+another one or never comes near it ("other": a coexisting orbit beside a chaotic motion, e.g. the
+period-3 orbit at Omega 0.7 of the report's quick map), or neither ("undecided", also where the run
+from rest settled on no orbit: two chaotic runs are not told apart; :func:`_from_rest`).  Phases: where the depth-0 orbit is stable and its least period
 ``q`` (base cycles) exceeds the healthy gearbox's own excitation period (a period-doubled motion:
 ``q = 2``), the same motion has ``q`` phases against the chip (:func:`phase_shifts`: the orbit
 shifted by 1, ..., ``q - 1`` cycles), ``q`` coexisting motions of the gearbox on the fault period,
@@ -687,9 +692,10 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
     pending: list = []
 
     def kernel_ref():
-        """The map's one kernel check point (parameters, state), as the chipped tasks': its first depth-0 orbit."""
-        first = first_orbit()
-        return ps0[first], recs["d0"][first]["x0"]
+        """The map's one kernel check point (parameters, state), as the chipped tasks': its first depth-0 orbit;
+        None before there is one (the runs from rest of a piece without: :func:`_lanes` checks its first start)."""
+        first = next((i for i in range(n) if recs["d0"][i] is not None and recs["d0"][i]["ok"]), None)
+        return None if first is None else (ps0[first], recs["d0"][first]["x0"])
 
     def check_pending():
         while pending:
@@ -697,7 +703,7 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
             if b == "d0":
                 _phase_values(fsys[0], ps0[a0:a1], recs["d0"][a0:a1], skw, step)
                 _motions(fsys[0], ps0[a0:a1], recs["d0"][a0:a1], skw)
-                if any(r["ok"] for r in recs["d0"][a0:a1]):
+                if any(r["ok"] or "x_end" in r for r in recs["d0"][a0:a1]):
                     _from_rest(fsys[0], ps0[a0:a1], recs["d0"][a0:a1], skw, kernel_ref(), period=int(hsys.period_cycles))
                 continue
             # every chipped orbit, of every phase (one call: the lanes' bits do not depend on the others)
@@ -1160,7 +1166,8 @@ def _verdict(D, r: float) -> str:
     return "undecided"
 
 
-def _same_motion(system0, ps, healthy, faulty, ref=None, period=None, ends: dict | None = None) -> list[str]:
+def _same_motion(system0, ps, healthy, faulty, ref=None, period=None, ends: dict | None = None,
+                 dists: dict | None = None) -> list[str]:
     """Whether each chipped orbit is on the healthy motion it is compared with: the chip is removed
     (the depth-0 system ``system0``, the healthy gearbox) and the gearbox iterated from the chipped
     orbit's first state, every cell a lane of the batch kernel (:func:`_lanes`):
@@ -1188,7 +1195,9 @@ def _same_motion(system0, ps, healthy, faulty, ref=None, period=None, ends: dict
     * ``""``: no chipped or no depth-0 orbit there.
 
     ``ends``: a dict to fill with ``i -> (state, cycle)`` where cell ``i``'s last run ended (a motion
-    settled there, for its values: :func:`_from_rest`).
+    settled there, for its values: :func:`_from_rest`).  ``dists``: a dict to fill with ``i -> D``, the
+    distance of cell ``i``'s runs to the nearest phase of the depth-0 orbit over each of their orbit
+    periods (all runs together; :func:`_from_rest` reads whether a run ever came near).
 
     What this tests is that the chipped orbit lies in the basin of the depth-0 orbit it is compared
     with: a necessary condition for being that orbit with the chip added, not a proof (a large chip
@@ -1247,6 +1256,8 @@ def _same_motion(system0, ps, healthy, faulty, ref=None, period=None, ends: dict
             out[i] = judge(D[i], moved(rows, k))
             if ends is not None:
                 ends[i] = (rows[-1].copy(), c + m)
+            if dists is not None:
+                dists[i] = D[i].min(axis=0)
             if out[i] == "undecided" and np.all(np.isfinite(rows[-1])):
                 left.append(((i, rows[-1], c + m), k))
         return left
@@ -1363,34 +1374,93 @@ def _simulated_values(system0, x, cycle, p, revolutions: int, skw) -> dict:
 FROM_REST_PERIODS = 500
 
 
+#: The longest least period (base cycles) :func:`_from_rest` looks for in a run from rest where the continued
+#: healthy motion has no stable orbit (:func:`_settled_period`): 36, twice the default fault period.
+REST_PERIOD_MAX = 36
+
+
+def _settled_period(rows, step: int, qmax: int, tol: float = SAME_MOTION_TOL) -> int:
+    """The least period ``q`` (a multiple of ``step``, at most ``qmax`` base cycles) on which the run ``rows``
+    (one state per base period) has settled: every state of its last ``2 q`` within ``tol`` (relative,
+    :func:`_distance`) of the state ``q`` periods before; 0 where it has settled on none (chaos, a slow
+    transient, a longer period) or the run is too short."""
+    R = np.asarray(rows, dtype=float)
+    if not np.all(np.isfinite(R[-3 * qmax:])):
+        return 0
+    step = max(1, int(step))
+    for q in range(step, int(qmax) + 1, step):
+        if R.shape[0] < 3 * q:
+            break
+        if float(np.max(_distance(R[-2 * q:], R[-3 * q:-q]))) <= tol:
+            return q
+    return 0
+
+
 def _from_rest(system0, ps, recs, skw, ref=None, period=None) -> None:
     """Coexisting attractors, as a start from rest sees them: at every depth-0 record ``recs[i]`` with a
-    stable orbit, the healthy gearbox ``system0`` is simulated from the static state (cycle 0) for
-    :data:`FROM_REST_PERIODS` base periods (every value a lane of the batch kernel, :func:`_lanes`), and
-    :func:`_same_motion` judges where that run settles against the orbit (``ref``, ``period`` as
-    there).  Sets ``recs[i]["from_rest"]`` to the verdict ("same": the continued motion; "other": it
-    settled on another orbit, a coexisting attractor; "undecided": neither, e.g. a chaotic coexisting
-    motion or a transient longer than the runs), and where it is "other" ``recs[i]["rest_values"]``:
-    the indicators of :data:`MOTION_REVOLUTIONS` carrier revolutions (at least one) simulated on from
-    where the judging run ended, settled (as :func:`_motions`).  Records without a stable orbit are left
-    alone."""
+    stable orbit, or without one but with a simulated healthy motion (``x_end``, :func:`_motions`), the
+    healthy gearbox ``system0`` is simulated from the static state (cycle 0) for :data:`FROM_REST_PERIODS`
+    base periods (every value a lane of the batch kernel, :func:`_lanes`).
+
+    * With a stable orbit, :func:`_same_motion` judges where that run settles against the orbit (``ref``,
+      ``period`` as there).
+    * Without one, where the run from rest has settled on an orbit of least period ``q`` (a multiple of
+      ``period``, at most :data:`REST_PERIOD_MAX`; :func:`_settled_period`), :func:`_same_motion` judges
+      the other way round: whether the continued motion, run on from where its transient ended, returns to
+      that orbit ("same") or settles on another orbit ("other"); where it does neither and never comes
+      within 1e-3 of any phase of the orbit over the runs (360 base periods for the default model: a
+      chaotic motion that the orbit's basin does not take in), "other" too; else "undecided", and
+      "undecided" where the run from rest has settled on no orbit (a chaotic motion from rest could be
+      the continued one: no cheap test tells).
+
+    Sets ``recs[i]["from_rest"]`` to the verdict ("same": the continued motion; "other": another attractor;
+    "undecided": neither), and where it is "other" ``recs[i]["rest_values"]``: the indicators of
+    :data:`MOTION_REVOLUTIONS` carrier revolutions (at least one) simulated on from where the run from rest
+    (or its judging run) ended, settled (as :func:`_motions`).  Other records are left alone."""
     from casgear.solve import static_state
     from casgear.solve.simulation import solver_for
 
     n = int(FROM_REST_PERIODS)
-    idx = [i for i, r in enumerate(recs) if r is not None and r["ok"] and r["stable"] and "from_rest" not in r]
-    if n < 1 or not idx:
+    todo = [i for i, r in enumerate(recs) if r is not None and "from_rest" not in r
+            and ((r["ok"] and r["stable"]) or "x_end" in r)]
+    if n < 1 or not todo:
         return
-    P = [system0.p_vector(ps[i]) for i in idx]
-    runs = _lanes(system0, solver_for(system0, None), P, [static_state(system0, p) for p in P], [0] * len(idx),
-                  n, ref)
-    ends = [{"ok": bool(np.all(np.isfinite(rows[-1]))), "x0": rows[-1], "cycle0": n} for rows in runs]
+    step = int(system0.period_cycles if period is None else period)
+    P = {i: system0.p_vector(ps[i]) for i in todo}
+    runs = dict(zip(todo, _lanes(system0, solver_for(system0, None), [P[i] for i in todo],
+                                 [static_state(system0, P[i]) for i in todo], [0] * len(todo), n, ref)))
+    orbit = [i for i in todo if recs[i]["ok"] and recs[i]["stable"]]
+    ends = [{"ok": bool(np.all(np.isfinite(runs[i][-1]))), "x0": runs[i][-1], "cycle0": n} for i in orbit]
     settled: dict = {}                                   # where each judging run ended (settled, if "other")
-    verdicts = _same_motion(system0, [ps[i] for i in idx], [recs[i] for i in idx], ends, ref, period, settled)
-    for j, (i, p, e, v) in enumerate(zip(idx, P, ends, verdicts)):
+    verdicts = _same_motion(system0, [ps[i] for i in orbit], [recs[i] for i in orbit], ends, ref, period, settled)
+    for j, (i, e, v) in enumerate(zip(orbit, ends, verdicts)):
         recs[i]["from_rest"] = v if e["ok"] else "undecided"
         if recs[i]["from_rest"] == "other":
-            recs[i]["rest_values"] = _simulated_values(system0, *settled[j], p, max(1, int(MOTION_REVOLUTIONS)), skw)
+            recs[i]["rest_values"] = _simulated_values(system0, *settled[j], P[i], max(1, int(MOTION_REVOLUTIONS)),
+                                                       skw)
+    # no stable orbit: the orbit a start from rest settles on, against the continued motion run on
+    rest, qs = [], []
+    for i in todo:
+        if i in orbit:
+            continue
+        q = _settled_period(runs[i], step, max(step, int(REST_PERIOD_MAX)))
+        recs[i]["from_rest"] = "undecided"
+        if q:
+            rest.append(i)
+            qs.append(q)
+    if not rest:
+        return
+    as_orbit = [{"ok": True, "stable": True, "points": runs[i][-q:], "cycle0": n - q + 1} for i, q in zip(rest, qs)]
+    motion = [{"ok": True, "x0": recs[i]["x_end"], "cycle0": int(recs[i]["cycle_end"])} for i in rest]
+    D: dict = {}
+    verdicts = _same_motion(system0, [ps[i] for i in rest], as_orbit, motion, ref, period, dists=D)
+    for j, (i, v) in enumerate(zip(rest, verdicts)):
+        if v == "undecided" and j in D and np.all(np.isfinite(D[j])) and float(np.min(D[j])) > 1e-3:
+            v = "other"                                  # never near the orbit: not in its basin over the runs
+        recs[i]["from_rest"] = v
+        if v == "other":
+            recs[i]["rest_values"] = _simulated_values(system0, runs[i][-1], n, P[i], max(1, int(MOTION_REVOLUTIONS)),
+                                                       skw)
 
 
 def _slow_return(D) -> int:
