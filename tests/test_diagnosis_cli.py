@@ -1,6 +1,7 @@
 """``casgear diagnose``: one operating point end to end, and bad input caught before any work."""
 import json
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -84,6 +85,27 @@ def test_map(tmp_path, capsys):
     assert "healthy motion per value: orbit 2" in printed and "from rest: same 2" in printed
     # the progress bar counts every cell: 2 values of period 1, depth 0 and the two severities
     assert "detectability map" in cap.err and "8/8" in cap.err
+    # no --chaos-windows: no statistical comparison, its fractions unknown
+    assert t.detected_simulated.isna().all()
+    assert all(v is None or v != v for v in d["detected_simulated_fraction"].values())
+
+
+def test_map_with_chaos_windows(tmp_path, capsys):
+    """``--chaos-windows``: where the healthy motion has no stable orbit (Omega 1.0, chaos) the statistical
+    comparison runs (map.csv change_simulated, detected_simulated), is recorded in the settings and the summary,
+    and the printed table has its column; at 0.5 (an orbit) it does not run."""
+    out = tmp_path / "c"
+    rc = main(["diagnose", "paper-health", "paper-fault", "--param", "omega", "--range", "0.5", "1.0", "2",
+               "--depths", "1.5", "--backlash", "2", "--indicators", "fm4,rms", "--chaos-windows", "3",
+               "--no-figures", "--out", str(out)])
+    assert rc == 0
+    t = pd.read_csv(out / "map.csv")
+    assert t[t.omega == 1.0].detected_simulated.notna().all() and np.isfinite(t[t.omega == 1.0].change_simulated).all()
+    assert t[t.omega == 0.5].detected_simulated.isna().all()
+    d = json.loads((out / "diagnose.json").read_text())
+    assert d["summary"]["settings"]["chaos_windows"] == 3
+    assert set(d["summary"]["detected_simulated_fraction"]) == {"fm4", "rms"}
+    assert "simulated" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("argv,match", [
@@ -116,6 +138,10 @@ def test_map(tmp_path, capsys):
     (["--omega", "0.5", "--length", "30"], "--length = 30.0 (mm): longer than the face width"),
     (["--depths", "50", "--param", "omega", "--range", "0.4", "0.6", "3"], "--depths = 50.0 (mm): deeper"),
     (["--length", "30", "--param", "omega", "--range", "0.4", "0.6", "3"], "--length = 30.0 (mm): longer"),
+    # map options on a single point (--cold-start was ignored there)
+    (["--omega", "0.5", "--cold-start"], "--cold-start is a map option"),
+    (["--omega", "0.5", "--chaos-windows", "8"], "--chaos-windows is a map option"),
+    (["--chaos-windows", "2", "--param", "omega", "--range", "0.4", "0.6", "3"], "--chaos-windows = 2: must be"),
 ])
 def test_bad_input(tmp_path, capsys, argv, match):
     out = tmp_path / "bad"

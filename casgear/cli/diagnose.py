@@ -125,6 +125,12 @@ def register(sub) -> None:
                    help="where no orbit is found from the neighbour (healthy branches) or from the healthy "
                         "orbit (chipped cells), also seek one from the static state (more orbits, slower; "
                         "a chipped one on another motion is dropped)")
+    g.add_argument("--chaos-windows", type=int, default=None, metavar="W",
+                   help="where the healthy motion has no stable orbit (chaos, another period), compare the chip "
+                        "statistically: W >= 3 windows of one carrier revolution each of the healthy and of every "
+                        "chipped gearbox, simulated from the healthy motion; detected where the mean change "
+                        "reaches --threshold and 4 standard errors (map.csv change_simulated, "
+                        "detected_simulated; default none: no chip comparison there)")
     g = p.add_argument_group("output")
     g.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     g.add_argument("--no-figures", action="store_true", help="tables and JSON only")
@@ -202,6 +208,13 @@ def run(args) -> int:
         raise InputError("--backlash is the single operating point; a map sweeps it with --param backlash --range ...")
     if args.param is not None and args.depth is not None:
         raise InputError("--depth is the single point's chip depth; a map takes --depths MM,MM,...")
+    for opt, given in (("--cold-start", args.cold_start), ("--chaos-windows", args.chaos_windows is not None)):
+        if given and args.param is None:
+            raise InputError(f"{opt} is a map option: give --param and --range (a single point finds its two "
+                             "orbits from rest)")
+    if args.chaos_windows is not None and args.chaos_windows < 3:
+        raise InputError(f"--chaos-windows = {args.chaos_windows}: must be an integer >= 3 (a mean and its scatter; "
+                         "leave it out for no statistical comparison)")
     rng = None
     if args.range is not None:
         try:
@@ -473,7 +486,7 @@ def _run_map(args, rng, depths, lengths, names, skw, out: Path) -> int:
     m = detectability_map(args.model, fsrc, omega=omega, depths_mm=depths, backlash=backlash,
                           length_mm=args.length, lengths_mm=lengths, threshold=args.threshold, indicators=names,
                           overrides=list(args.overrides), sensor_kw=skw, cold_start=args.cold_start,
-                          show_progress=not args.quiet)
+                          chaos_windows=args.chaos_windows or 0, show_progress=not args.quiet)
     out.mkdir(parents=True, exist_ok=True)
     former = _former(out)
     files = []
@@ -495,6 +508,9 @@ def _run_map(args, rng, depths, lengths, names, skw, out: Path) -> int:
                                 for n, g in t.groupby("indicator")},
             "detected_every_phase_fraction": {n: float(g.detected_every_phase.mean())
                                               for n, g in t.groupby("indicator")},
+            # the chaotic comparison (--chaos-windows): of the cells where it ran
+            "detected_simulated_fraction": {n: (float(g.detected_simulated.mean()) if g.detected_simulated.notna().any()
+                                                else float("nan")) for n, g in t.groupby("indicator")},
             "same_motion": {str(k): int(v) for k, v in m.points["fault_same_motion"].value_counts().items() if k}}
     # the healthy motion per swept value (one row per value: the first severity's)
     one = m.points.drop_duplicates(subset=[args.param])
@@ -516,12 +532,16 @@ def _run_map(args, rng, depths, lengths, names, skw, out: Path) -> int:
                             "stable orbits": summ["detected_observable_fraction"],
                             "in every phase": summ["detected_every_phase_fraction"],
                             "false alarm": summ["false_alarm_fraction"],
-                            "masked": summ["masked_fraction"]}).to_string(float_format=lambda v: f"{v:.2f}"))
+                            "masked": summ["masked_fraction"],
+                            **({"simulated": summ["detected_simulated_fraction"]} if args.chaos_windows else {})}
+                           ).to_string(float_format=lambda v: f"{v:.2f}"))
         print("(fractions of the cells; stable orbits: detected where the healthy and the chipped orbit are both "
               "stable, motions a sensor can see; in every phase: detected whichever phase of a period-doubled "
               "healthy motion the chip meets; false alarm, of the cells with a period-1 baseline; masked, of the "
-              "cells with a chipped and a period-1 orbit: the healthy gearbox's own motion changes the indicator "
-              "more than the chip does)")
+              "cells where the chip's change (a chipped orbit, or with --chaos-windows the simulated windows) and "
+              "a period-1 orbit are known: the healthy gearbox's own motion changes the indicator "
+              "more than the chip does" + ("; simulated: detected in the statistical comparison, of the cells "
+                                           "without a stable healthy orbit" if args.chaos_windows else "") + ")")
     print(f"files in {out}: {', '.join(files)}")
     return 0
 

@@ -137,6 +137,20 @@ How a value is reached (``points.fault_how`` for the chipped depths):
 * ``other motion``: a chipped orbit was found, but on another motion than the
   depth-0 one (the same-motion check above): no values.
 
+The chaotic comparison (``chaos_windows = W``, off by default): where the healthy motion has no stable
+orbit of the fault period (chaos, another period, an unstable orbit: it is simulated, above), there is no
+orbit pair to compare, so the map compares statistics (:func:`_motion_windows`): ``W`` consecutive windows
+of :data:`MOTION_REVOLUTIONS` carrier revolutions of the healthy gearbox and of every chipped one, all from
+where the healthy transient ended after :data:`CHAOS_SETTLE_REVOLUTIONS` revolutions (the chip added to the
+healthy motion; the same cycles for all); each window's indicators from its own time-synchronous average.
+``healthy_simulated`` and ``faulty_simulated`` are the means over the windows, ``change_simulated`` their
+relative difference and ``change_simulated_se`` its standard error; ``detected_simulated`` (nullable; NA
+where the comparison did not run) where ``|change_simulated| >= threshold`` and the difference exceeds
+:data:`CHAOS_SIGMAS` standard errors; ``masked`` is then known there too (the healthy motion's own change
+against the chip's change of the means).  A window is what a condition monitor computes from one
+revolution's average; the comparison asks whether the chip moves that number beyond its scatter on the
+same (chaotic) motion.
+
 Only an orbit found gets a dense record, a sensor signal and indicators.  The
 two continued branches are cut into pieces of :data:`PIECE_VALUES` values
 continued from the carried state (the same records as one run); the chipped
@@ -254,6 +268,8 @@ class DetectabilityMap:
         ``carrier_rpm``, ``period1``, ``healthy``, ``faulty``, ``change``,
         ``detected``, ``healthy_simulated``, ``healthy_motion``, ``bifurcation_change``,
         ``from_rest``, ``from_rest_value``, ``coexisting_change``, ``false_alarm`` (nullable),
+        ``faulty_simulated``, ``change_simulated``, ``change_simulated_se``, ``detected_simulated``
+        (nullable; the chaotic comparison, ``chaos_windows``),
         ``masked`` (nullable), ``phases``, ``change_lo``, ``change_hi``, ``detected_every_phase``,
         ``healthy_stable``, ``fault_stable``, ``fault_ok``, ``observable`` (module docstring).
     points : pandas.DataFrame
@@ -586,7 +602,8 @@ def _piece_task(system, periods: int, om, runs, p_fix, skw, label: str, show_pro
                     param, ref), None
 
 
-def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, cold_start: bool, param: str):
+def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, cold_start: bool, param: str,
+             chaos_windows: int = 0):
     """The map's branches: ``(period-1 records, depth-0 records, [records of each chipped depth],
     [same-motion verdicts of each chipped depth])``; ``levels[i] = (depth, length)`` (mm) of ``fsys[i]``,
     the first the depth-0 System.  Every chipped task's cells are checked (:func:`_same_motion`) here as
@@ -703,6 +720,9 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
             if b == "d0":
                 _phase_values(fsys[0], ps0[a0:a1], recs["d0"][a0:a1], skw, step)
                 _motions(fsys[0], ps0[a0:a1], recs["d0"][a0:a1], skw)
+                if chaos_windows:
+                    _motion_windows(fsys, [{**p_fix, param: float(w)} for w in om[a0:a1]], recs["d0"][a0:a1], skw,
+                                    chaos_windows)
                 if any(r["ok"] or "x_end" in r for r in recs["d0"][a0:a1]):
                     _from_rest(fsys[0], ps0[a0:a1], recs["d0"][a0:a1], skw, kernel_ref(), period=int(hsys.period_cycles))
                 continue
@@ -1306,6 +1326,89 @@ def _motions(system0, ps, recs, skw, revolutions: int | None = None) -> None:
                                                revolutions, skw)
 
 
+#: The chaotic comparison (:func:`_motion_windows`): carrier revolutions each chipped gearbox is simulated
+#: from the healthy motion's state before its windows (the chip's own transient), and the standard errors
+#: a change must exceed to count as significant (``detected_simulated``).  The standard errors take the
+#: windows as independent; on the default model at b = 2 (64 one-revolution windows, 2026-12-25) their
+#: lag-1 correlation reached 0.22 at Omega 1.0 (the scatter of 8-window means 0.7-1.5 times the standard
+#: error the windows give; at 1.2: 0.7-1.3), so 4 standard errors are at least ~2.7 true ones (4 / 1.5).
+CHAOS_SETTLE_REVOLUTIONS = 1
+CHAOS_SIGMAS = 4.0
+
+
+def _windows(system, x, cycle: int, p, windows: int, revolutions: int, skw, settle: int = 0) -> list[dict]:
+    """The indicators of each of ``windows`` consecutive windows of ``revolutions`` carrier revolutions of
+    ``system`` simulated on from ``x`` at base cycle ``cycle`` (parameter vector ``p``), after ``settle``
+    revolutions discarded (with ``settle = 0`` the first window is :func:`_simulated_values`'s).  ``[]``
+    where a simulation fails."""
+    from casgear.diagnosis.sensor import continue_attractor, gear_set
+    from casgear.solve import simulate
+
+    x, c = np.asarray(x, dtype=float), int(cycle)
+    if settle > 0:
+        sol = simulate(system, p, x0=x, cycle0=c, transient=0, samples=int(settle) * int(gear_set(system)["teeth_ring"]))
+        if not sol.ok:
+            return []
+        x, c = sol.x_final, int(sol.cycle_final)
+    out = []
+    for _ in range(int(windows)):
+        sol = continue_attractor(system, x, c, p, int(revolutions), align=False)
+        if not sol.ok:
+            return []
+        out.append(indicator_values(sensor_signal(system, sol, **skw)))
+        x, c = sol.x_final, int(sol.cycle_final)
+    return out
+
+
+def _motion_windows(fsys, points, recs, skw, windows: int) -> None:
+    """The chaotic comparison: at every depth-0 record ``recs[i]`` whose healthy motion was simulated
+    (:func:`_motions`: no stable orbit of the fault period), ``windows`` windows of
+    :data:`MOTION_REVOLUTIONS` revolutions each of the healthy gearbox (``fsys[0]``, as
+    ``recs[i]["motion_windows"]``) and of every chipped gearbox ``fsys[j]`` (j >= 1, as
+    ``recs[i]["chaos"][j]``), all from where the healthy transient ended, after
+    :data:`CHAOS_SETTLE_REVOLUTIONS` revolutions (the chip's own transient): lists of indicator dicts
+    (``[]`` where a simulation failed).  Every gearbox's windows start at the same cycle, so that on a
+    periodic motion of another period (whose windows differ by phase) a chip without effect gives the
+    same windows, not a phase difference.  ``points[i]``: the operating point (a mapping of parameter
+    values), each gearbox at its own parameters there (a chip's own mean mesh stiffness enters its
+    damping: :meth:`System.p`).  The map's table compares their means (module docstring,
+    ``change_simulated``)."""
+    rev = max(1, int(MOTION_REVOLUTIONS))
+    for pt, r in zip(points, recs):
+        if r is None or "motion_windows" in r or not r.get("motion_values"):
+            continue
+        x, c = r["x_end"], int(r["cycle_end"])
+        got = [_windows(fs, x, c, fs.p_vector(fs.p(pt)), windows, rev, skw, settle=CHAOS_SETTLE_REVOLUTIONS)
+               for fs in fsys]
+        r["motion_windows"], r["chaos"] = got[0], dict(enumerate(got))
+        del r["chaos"][0]
+
+
+def _window_stats(windows, name: str) -> tuple[float, float, int]:
+    """``(mean, standard error of the mean, count)`` of indicator ``name`` over the window dicts ``windows``
+    (NaN where a window lacks a finite value or there are fewer than two)."""
+    v = np.array([w.get(name, np.nan) for w in windows], dtype=float)
+    if v.size < 2 or not np.all(np.isfinite(v)):
+        return float("nan"), float("nan"), int(v.size)
+    return float(v.mean()), float(v.std(ddof=1) / math.sqrt(v.size)), int(v.size)
+
+
+def _simulated_change(healthy, faulty, name: str, threshold: float):
+    """The chaotic comparison of indicator ``name`` between the healthy and the chipped windows (lists of
+    indicator dicts, :func:`_motion_windows`): ``(healthy mean, chipped mean, change, its standard error,
+    detected)`` with ``change = (chipped - healthy) / |healthy|`` of the means, its standard error the two
+    means' (independent windows) over ``|healthy|``, and ``detected`` True where ``|change| >= threshold`` and
+    the difference exceeds :data:`CHAOS_SIGMAS` standard errors, None (unknown) where either mean is not
+    known."""
+    hm, hse, _ = _window_stats(healthy, name)
+    fm, fse, _ = _window_stats(faulty, name)
+    change = _relative(fm, hm)
+    diff_se = math.hypot(hse, fse)
+    if not (np.isfinite(change) and np.isfinite(diff_se)):
+        return hm, fm, change, float("nan"), None
+    return hm, fm, change, diff_se / abs(hm), bool(abs(change) >= threshold and abs(fm - hm) >= CHAOS_SIGMAS * diff_se)
+
+
 def _phase_values(system0, ps, recs, skw, step: int) -> None:
     """The indicators of every depth-0 orbit in each of its other phases (:func:`_compared_shifts`): for
     every record ``recs[i]`` with a stable orbit of a least period above ``step``, the healthy gearbox
@@ -1562,7 +1665,8 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
                       length_mm: float | None = None, lengths_mm: Sequence[float] | None = None, threshold: float = 0.1,
                       indicators: Sequence[str] | None = None, overrides: Sequence[str] = (),
                       sensor_kw: Mapping[str, Any] | None = None, workers: int | None = None,
-                      cold_start: bool = False, show_progress: bool = False) -> DetectabilityMap:
+                      cold_start: bool = False, chaos_windows: int = 0,
+                      show_progress: bool = False) -> DetectabilityMap:
     """Fault severity x Omega: indicator change over the healthy value, its
     threshold crossing, and the healthy system's own false alarms.
 
@@ -1604,6 +1708,17 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
         (finds coexisting attractors a warm start misses; measured on the
         default model at b = 2, 27 Omega values 0.3..1.6, 4 depths: 44 %
         instead of 29 % of the fault orbits found, at 3 times the CPU time).
+    chaos_windows : int
+        0 (default): no chip comparison where the healthy motion has no stable orbit.  ``W >= 3``: there
+        (chaos, another period, an unstable orbit), the healthy gearbox and every chipped one are simulated
+        for ``W`` windows of :data:`MOTION_REVOLUTIONS` carrier revolutions from where the healthy transient
+        ended, after :data:`CHAOS_SETTLE_REVOLUTIONS` (the chip added to the healthy motion);
+        ``healthy_simulated`` and ``faulty_simulated`` are the means of the windows' indicators,
+        ``change_simulated`` their relative difference, ``change_simulated_se`` its standard error (the
+        windows' scatter, taken as independent: a chaotic motion decorrelates within a revolution), and
+        ``detected_simulated`` (nullable) whether the change reaches the threshold and
+        :data:`CHAOS_SIGMAS` standard errors.  Costs ``(1 + severities) (W + 1)`` revolutions per such value
+        (about a sweep point each).
     show_progress : bool
         A progress bar (tqdm, on stderr) over the map's cells: every value of
         the period-1 and depth-0 branches and of every severity, counted as
@@ -1680,6 +1795,12 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
     if bad or not names:
         raise InputError(f"indicators = {indicators!r}: unknown {bad}; allowed: {', '.join(INDICATORS)}")
     skw = _sensor_keywords(sensor_kw)
+    if isinstance(chaos_windows, (bool, np.bool_)) or not isinstance(chaos_windows, (int, np.integer)) \
+            or not (chaos_windows == 0 or chaos_windows >= 3):
+        raise InputError(f"chaos_windows = {chaos_windows!r} (windows of {MOTION_REVOLUTIONS} carrier revolution(s)): "
+                         "must be 0 (no chip comparison on motions without a stable orbit) or an integer >= 3 "
+                         "(a mean and its scatter)")
+    chaos_windows = int(chaos_windows)
     ov = list(overrides)
     _workers(workers, 1)
 
@@ -1718,7 +1839,8 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
     t0 = time.perf_counter()
 
     nw = _workers(workers, len(levels) + 1)
-    base, ref, runs, same = _run_map(hsys, fsys, levels, nw, om, p_fix, skw, show_progress, cold_start, param)
+    base, ref, runs, same = _run_map(hsys, fsys, levels, nw, om, p_fix, skw, show_progress, cold_start, param,
+                                     chaos_windows)
     runs = [ref] + runs
     same = [None] + same
 
@@ -1731,7 +1853,7 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
 
     rows, pts = [], []
     sig_unit = signal_unit(skw.get("structure"))            # sensor_signal's output unit
-    for (d, L), fs, run, vs in zip(levels[1:], fsys[1:], runs[1:], same[1:]):
+    for lev, ((d, L), fs, run, vs) in enumerate(zip(levels[1:], fsys[1:], runs[1:], same[1:]), start=1):
         for w, b1, h, f, v in zip(om, base, ref, run, vs):
             pv = fs.p({**p_fix, param: float(w)})
             wo, wb = float(pv[fs.param_index("omega")]), float(pv[fs.param_index("backlash")])
@@ -1749,6 +1871,15 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
                 hval, fval, bval = (r["values"].get(n, np.nan) for r in (h, f, b1))
                 sval = float(h.get("motion_values", {}).get(n, np.nan))   # the simulated motion, no orbit
                 rval = float(h.get("rest_values", {}).get(n, np.nan))     # another attractor, from rest
+                # the chaotic comparison (chaos_windows): the means of the windows, healthy and chipped
+                fsim = csim = cse = float("nan")
+                dsim = pd.NA
+                if "motion_windows" in h:
+                    hm, fsim, csim, cse, dsim = _simulated_change(h["motion_windows"], h["chaos"].get(lev, []), n,
+                                                                  threshold)
+                    if np.isfinite(hm):
+                        sval = hm
+                    dsim = pd.NA if dsim is None else dsim
                 ch = _relative(fval, hval)
                 # the healthy gearbox's own motion: its stable orbit, else the motion simulated where it ran
                 bch = _relative(hval if pt["healthy_motion"] == "orbit" else sval, bval)
@@ -1757,6 +1888,7 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
                 pairs = [(fval, hval)] + [(float(fr["values"].get(n, np.nan)), float(hv.get(n, np.nan)))
                                           for fr, hv in zip(f.get("phase_recs", ()), h.get("phase_values", ()))]
                 chs = [_relative(a, b) for a, b in pairs]
+                sim_pair = [(fsim, sval)] if np.isfinite(fsim) and np.isfinite(sval) else []
                 fin = [c for c in chs if np.isfinite(c)]
                 rows.append({"depth_mm": d, "length_mm": L, "omega": wo, "backlash": wb, "mesh_hz": pt["mesh_hz"],
                              "carrier_rpm": pt["carrier_rpm"], "indicator": n,
@@ -1772,8 +1904,10 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
                                              else False if np.isfinite(bch) else pd.NA),
                              # the healthy motion's own change: its orbit's, and where that orbit is unstable
                              # the simulated motion's too (the one its false alarm is taken from)
-                             "masked": _masked(pairs, bval, rval,
+                             "masked": _masked(pairs + sim_pair, bval, rval,
                                                *([sval] if pt["healthy_motion"] == "simulated" else [])),
+                             "faulty_simulated": fsim, "change_simulated": csim,
+                             "change_simulated_se": cse, "detected_simulated": dsim,
                              "phases": len(pairs) if h["ok"] else 0,
                              "change_lo": min(fin) if fin else float("nan"),
                              "change_hi": max(fin) if fin else float("nan"),
@@ -1785,10 +1919,11 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
     settings = {"param": param, "fixed": dict(p_fix), "length_mm": length_mm,
                 "lengths_mm": [float(L) for L in lens],
                 "threshold": float(threshold), "indicators": names, "cold_start": bool(cold_start),
+                "chaos_windows": chaos_windows,
                 "overrides": ov, "sensor": {k: (v.as_dict() if hasattr(v, "as_dict") else v) for k, v in skw.items()},
                 "healthy_model": hsys.meta.get("model_name"), "fault_model": fspec0.name}
     table = pd.DataFrame(rows)
-    for col in ("masked", "false_alarm"):                   # unknown (NA) where there is nothing to compare
+    for col in ("masked", "false_alarm", "detected_simulated"):   # unknown (NA) where there is nothing to compare
         if col in table:
             table[col] = table[col].astype("boolean")
     return DetectabilityMap(table=table, points=pd.DataFrame(pts), threshold=float(threshold),

@@ -222,7 +222,7 @@ def map_figure(m, *, model: str | None = None, fault: str = "chip", length_scale
     xe = _edges(om, dw)
     y = np.arange(len(dep))
     ye = np.arange(len(dep) + 1) - 0.5
-    any_unknown = False
+    any_unknown = any_simulated = False
     fig, axes = plt.subplots(len(pick), 1, figsize=(10, 2.3 * len(pick) + 2.4), sharex=True, squeeze=False)
     for ax, name in zip(axes[:, 0], pick):
         sub = t[t.indicator == name]
@@ -234,7 +234,19 @@ def map_figure(m, *, model: str | None = None, fault: str = "chip", length_scale
         any_unknown |= bool(unknown.any())
         with np.errstate(divide="ignore", invalid="ignore"):
             L = np.log10(np.abs(C))
+        # the chaotic comparison (detectability_map chaos_windows): where no orbit pair exists, the change of
+        # the windows' means, drawn in the same colours and dotted (a statistic, not an orbit's value)
+        S = np.full_like(C, np.nan)
+        if "change_simulated" in sub:
+            S = np.where(np.isfinite(C), np.nan, grid(sub, "change_simulated").astype(float))
+            D = D | (np.isfinite(S) & grid(sub.assign(detected_simulated=sub["detected_simulated"].astype("boolean")
+                                                       .fillna(False).astype(bool)), "detected_simulated").astype(bool))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                L = np.where(np.isfinite(L), L, np.log10(np.abs(S)))
+        any_simulated |= bool(np.isfinite(S).any())
         im = ax.pcolormesh(xe, ye, np.ma.masked_invalid(L), shading="flat", cmap="viridis", vmin=-3, vmax=1)
+        sy, sx = np.nonzero(np.isfinite(S))
+        ax.plot(om[sx], y[sy], ".", ms=2.5, color="w", zorder=2.6, gid="simulated_change")
         yy, xx = np.nonzero(D)
         for mask, style, gid in ((F, _FALSE_ALARM, "false_alarm"), (unknown, _UNKNOWN, "false_alarm_unknown")):
             for lo, hi in _runs(om[mask], dw):
@@ -266,10 +278,14 @@ def map_figure(m, *, model: str | None = None, fault: str = "chip", length_scale
                       label=f"detected: |change| >= {m.threshold:g}"),
                Patch(**_FALSE_ALARM | {"lw": 1.0},
                      label=f"false alarm: the healthy gearbox's own motion changes it by >= {m.threshold:g} "
-                           f"(a bifurcation, another attractor reached from rest; over white: chaos or another "
-                           f"period, simulated)")]
+                           f"(a bifurcation, another attractor reached from rest; where it has no stable orbit of "
+                           f"the fault period, chaos or another period: its simulated motion)")]
     if any_unknown:
         handles.append(Patch(**_UNKNOWN | {"lw": 1.0}, label="false alarm unknown: no period-1 baseline"))
+    if any_simulated:
+        handles.append(Line2D([], [], ls="none", marker=".", ms=4.0, color="0.3",
+                              label="dot: no orbit pair there; the change of the means over simulated windows "
+                                    "(change_simulated), detected only beyond its scatter"))
     handles += [Line2D([], [], ls="none", marker="D", mfc="none", mec="k", ms=4.0,
                        label="detected only in another phase of the period-doubled healthy motion (change_lo/hi), "
                              "not in the one continued"),
@@ -279,7 +295,12 @@ def map_figure(m, *, model: str | None = None, fault: str = "chip", length_scale
                        label="the healthy orbit is unstable: a sensor sees another motion there"),
                 Patch(facecolor="w", edgecolor="0.5", label="white: no orbit of the fault period found (chaos, another "
                                                            "period, past a fold), or the chip moves the motion onto "
-                                                           "another one")]
+                                                           "another one" + ("" if not any_simulated else
+                                                                            ", and no simulated windows"))]
+    import textwrap
+
+    for hd in handles:                                    # within the figure's width (10 in at 8 pt)
+        hd.set_label(textwrap.fill(hd.get_label(), 125, subsequent_indent="  "))
     fig.legend(handles=handles, loc="lower center", ncol=1, fontsize=8, frameon=False)
     if par == "omega":
         axes[-1, 0].set_xlabel("Omega = w_m / w_n")
@@ -297,7 +318,8 @@ def map_figure(m, *, model: str | None = None, fault: str = "chip", length_scale
              f"has all") if len(pick) < len(avail) else ""
     fig.suptitle((f"{model}: " if model else "") + f"where the {fault} shows: relative indicator change over the "
                  f"healthy value on the same motion\n({fixed}{shown})", fontsize=10)
-    fig.tight_layout(rect=(0, 0.08 + 0.012 * any_unknown, 1, 1))
+    lines = sum(hd.get_label().count("\n") + 1 for hd in handles)
+    fig.tight_layout(rect=(0, 0.012 * lines + 0.005, 1, 1))
     return fig
 
 

@@ -37,6 +37,9 @@ SIZES = {"smoke": None,
          "quick": {"omegas": (0.3, 0.4, 0.5, 0.6, 0.7), "depths": (0.5, 1.5), "workers": 1},
          "full": {"omegas": tuple(np.round(np.linspace(0.3, 1.6, 27), 4)), "depths": (0.25, 0.5, 1.0, 1.5),
                   "workers": None}}
+#: Windows (one carrier revolution each) of the map's statistical comparison where the healthy motion
+#: has no stable orbit (``detectability_map(chaos_windows=...)``).
+CHAOS_WINDOWS = 8
 #: Indicators named in the verdict, in this order.
 VERDICT = ("fm4", "m6a", "m8a", "er", "na4", "kurtosis", "crest", "fm0", "rms", "slf")
 
@@ -140,6 +143,7 @@ def compute(ctx):
         t1 = time.perf_counter()
         m = detectability_map(MODELS["health"], MODELS["fault"], omega=list(size["omegas"]),
                               depths_mm=list(size["depths"]), backlash=BACKLASH, threshold=THRESHOLD,
+                              chaos_windows=CHAOS_WINDOWS,
                               workers=size["workers"] if size["workers"] is not None else ctx.mode.workers)
         t_map = time.perf_counter() - t1
         from casgear.io import atomic_write
@@ -164,7 +168,10 @@ def compute(ctx):
                                 f"period-doubled healthy motion than the one continued; "
                                 f"orange x: the healthy orbit is unstable (a motion the gearbox does not run on; "
                                 f"its false alarms from the motion simulated there); grey dots: false alarm "
-                                f"unknown (no period-1 baseline); white: no orbit of the fault period found.  Every "
+                                f"unknown (no period-1 baseline); small white dots: no orbit pair (no stable healthy "
+                                f"orbit of the fault period), the change of the means of {CHAOS_WINDOWS} simulated "
+                                f"one-revolution windows, ringed only beyond 4 standard errors; white: no orbit of "
+                                f"the fault period found and no windows.  Every "
                                 f"indicator's cells: {csv.relative_to(ctx.out)}."))
         t = m.table
         alarm = t["false_alarm"].fillna(False).astype(bool)     # known alarms (NA: no period-1 baseline)
@@ -184,7 +191,10 @@ def compute(ctx):
                           "detected cells": f"{int(g.detected.sum())} / {int(compared[sel].sum())} compared",
                           "false-alarm Omega": fa_txt,
                           "masked cells": f"{int(g.masked.sum())} / {int(g.masked.notna().sum())}",
-                          "detected at every depth, no false alarm, for Omega <=": _all_detected_up_to(g)})
+                          "detected at every depth, no false alarm, for Omega <=": _all_detected_up_to(g),
+                          # the statistical comparison where the healthy motion has no stable orbit
+                          "detected in simulated windows": (f"{int(g.detected_simulated.fillna(False).sum())} / "
+                                                            f"{int(g.detected_simulated.notna().sum())} cells")})
         tables[f"detectability map ({len(size['omegas'])} Omega x {len(size['depths'])} depths, b = {BACKLASH:g})"] = \
             mrows
         fa = sorted(t.loc[alarm, "omega"].unique())
@@ -208,6 +218,12 @@ def compute(ctx):
                    "no cell has a stable fault orbit on a stable healthy motion without a false alarm, so no "
                    "indicator's detection can be judged there; ")
         lost = sorted(t.loc[~np.isfinite(t["change"]), "omega"].unique())
+        sim = t[t["detected_simulated"].notna()]
+        sim_det = sim[sim["detected_simulated"].astype(bool)]
+        sim_txt = (f"; where the healthy motion has no stable orbit (Omega = {omegas(t['detected_simulated'].notna())}) "
+                   f"the means of {CHAOS_WINDOWS} simulated one-revolution windows show the chip beyond "
+                   f"{100 * THRESHOLD:g} % and their scatter in {len(sim_det)} of {len(sim)} cells"
+                   + (f" ({', '.join(sorted(set(sim_det['indicator'])))})" if len(sim_det) else "")) if len(sim) else ""
         claims.append(Claim(
             where="Sec. 1, Conclusions (purpose)",
             paper="The dynamic responses of the faulty system differ from the healthy one's, which supports "
@@ -229,7 +245,7 @@ def compute(ctx):
                      f"motion continued there has another period or is chaotic, or its continued orbit ended at a "
                      f"fold, or the chip moves the motion off every orbit of the fault period near it or onto "
                      f"another motion: no same-motion comparison there; another attractor may coexist, which "
-                     f"a start from rest reaches: the basins section)" if lost else "") + "."),
+                     f"a start from rest reaches: the basins section)" if lost else "") + sim_txt + "."),
             agree="partly", note="beyond the paper: detectability_map on exact periodic orbits (the healthy ones "
                              "continued in Omega, the chipped ones from the healthy orbit at each Omega; "
                              + _same_motion_note(m.points) + ")"))
