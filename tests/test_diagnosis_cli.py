@@ -18,6 +18,8 @@ def test_point(tmp_path, capsys):
     assert {"signal.csv", "spectrum.csv", "indicators.csv", "design.csv", "signal.png", "spectrum.png",
             "diagnose.json"} <= names
     assert not [n for n in names if n.startswith(".")]          # nothing half-written left behind
+    cap = capsys.readouterr()
+    assert cap.out == "" and "%" not in cap.err                   # --quiet: nothing but errors (warnings)
     ind = pd.read_csv(out / "indicators.csv").set_index("indicator")
     assert ind.loc["fm4", "change"] > 0.1                          # the chip shows in FM4 at this point
     d = json.loads((out / "diagnose.json").read_text())["summary"]

@@ -1298,7 +1298,7 @@ def test_same_motion_tells_a_jump_to_the_coexisting_healthy_motion():
     simulated, then Newton).  Oracle: B, computed independently.  Removing the chip from that chipped orbit, the
     healthy gearbox settles on B (to 1e-9) and stays 8.7e-3 from A: the check says "other" (the map would
     compare two motions).  The map's own chipped cell at the value before (the chip added to A there) is
-    "same"; with the depth-0 orbit unstable the check does not apply ("n/a"); no orbit: ""."""
+    "same"; with the depth-0 orbit unstable the check does not apply ("unstable"); no orbit: ""."""
     from casgear.diagnosis import maps
     from casgear.model import build_planetary
     from casgear.orbits import find_orbit
@@ -1336,7 +1336,7 @@ def test_same_motion_tells_a_jump_to_the_coexisting_healthy_motion():
                           fix, {}, "", False)
     assert [c["ok"] for c in cells] == [True, False]
     unstable = dict(before, stable=False)
-    assert maps._same_motion(h, [p1, p0, p1], [before, A, unstable], cells + [cells[0]]) == ["same", "", "n/a"]
+    assert maps._same_motion(h, [p1, p0, p1], [before, A, unstable], cells + [cells[0]]) == ["same", "", "unstable"]
 
 
 def test_a_chipped_cell_on_another_motion_is_dropped(dmap, monkeypatch):

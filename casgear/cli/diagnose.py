@@ -134,7 +134,7 @@ def register(sub) -> None:
     g = p.add_argument_group("output")
     g.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     g.add_argument("--no-figures", action="store_true", help="tables and JSON only")
-    g.add_argument("--quiet", action="store_true", help="no progress output (a map's bar, a point's lines)")
+    g.add_argument("--quiet", action="store_true", help="print nothing but errors (no progress bar, summary or file list)")
     p.set_defaults(func=run)
 
 
@@ -428,7 +428,8 @@ def _run_point(args, skw, out: Path) -> int:
             print(f"(the healthy motion has {1 + len(phase_pairs)} phases against the chip, {more}: change_lo / "
                   f"change_hi over them all" + (f", {lost} without a chipped orbit" if lost else "")
                   + "; healthy, faulty and change are those of the healthy orbit found from rest)")
-    print(f"files in {out}: {', '.join(files)}")
+    if not args.quiet:
+        print(f"files in {out}: {', '.join(files)}")
     return 0
 
 
@@ -542,7 +543,8 @@ def _run_map(args, rng, depths, lengths, names, skw, out: Path) -> int:
               "a period-1 orbit are known: the healthy gearbox's own motion changes the indicator "
               "more than the chip does" + ("; simulated: detected in the statistical comparison, of the cells "
                                            "without a stable healthy orbit" if args.chaos_windows else "") + ")")
-    print(f"files in {out}: {', '.join(files)}")
+    if not args.quiet:
+        print(f"files in {out}: {', '.join(files)}")
     return 0
 
 

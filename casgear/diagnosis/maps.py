@@ -41,7 +41,7 @@ chip moved the motion to another attractor, e.g. within the probe's four
 orbit periods) the cell is dropped (``fault_how = "other motion"``); "same"
 where it returns to the depth-0 orbit, "undecided" where neither happens
 within 20 orbit periods (a slow return: within the periods its rate predicts),
-"n/a" where the depth-0 orbit is unstable (a test
+"unstable" where the depth-0 orbit is unstable (a test
 that the chipped orbit lies in the healthy orbit's basin: necessary for the
 same motion, not a proof; a continuation in chip depth would be one).
 The severities are the chip depths, at the fault model's chip length or at each
@@ -277,7 +277,7 @@ class DetectabilityMap:
         largest multiplier (``fault_``, ``healthy_``, ``period1_``), how the
         chipped orbit was reached (``fault_how``) and whether it is on the
         healthy motion (``fault_same_motion``: "same", "other", "undecided",
-        "n/a", "" where there is no orbit; :func:`_same_motion`), and the
+        "unstable", "" where there is no orbit; :func:`_same_motion`), and the
         design outputs (:func:`design_outputs`) of the faulty motion
         (prefixed ``fault_``) and of the healthy one (``health_``).
     threshold : float
@@ -1211,7 +1211,8 @@ def _same_motion(system0, ps, healthy, faulty, ref=None, period=None, ends: dict
       another attractor, and the change the map would report compares two different motions (the
       map drops such a cell: ``fault_how = "other motion"``);
     * ``"undecided"``: neither (a transient longer than the runs, a divergence; the cell is kept);
-    * ``"n/a"``: the depth-0 orbit is unstable (no motion to return to; kept);
+    * ``"unstable"``: the depth-0 orbit is unstable (no motion to return to; kept; "n/a" before
+      2026-12-25, which pandas reads from a CSV as missing);
     * ``""``: no chipped or no depth-0 orbit there.
 
     ``ends``: a dict to fill with ``i -> (state, cycle)`` where cell ``i``'s last run ended (a motion
@@ -1231,7 +1232,7 @@ def _same_motion(system0, ps, healthy, faulty, ref=None, period=None, ends: dict
         if not (f["ok"] and h["ok"]):
             continue
         if not h["stable"]:
-            out[i] = "n/a"
+            out[i] = "unstable"
             continue
         todo.append(i)
     if not todo:

@@ -269,7 +269,7 @@ def _same_motion_note(points) -> str:
     n = int(v.drop("", errors="ignore").sum())
     parts = [f"{int(v.get(key, 0))} {what}" for key, what in
              (("same", "lead back to the healthy orbit without the chip"), ("other", "on another motion "
-              "(dropped)"), ("undecided", "undecided"), ("n/a", "from an unstable healthy orbit"))
+              "(dropped)"), ("undecided", "undecided"), ("unstable", "from an unstable healthy orbit"))
              if int(v.get(key, 0))]
     return f"of the {n} chipped orbits found, " + ", ".join(parts) if n else "no chipped orbit found"
 
