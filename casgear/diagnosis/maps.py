@@ -471,6 +471,28 @@ def _record(system, pm, pv, k: int, end, r: float):
 LANE_MULTIPLE = 8
 
 
+def _kernel(system, pm, p, x):
+    """``kernel_for(system, pm, p, x, "auto")``, its verdict kept on ``system`` per check point ``(p, x)``
+    (by their bits) for the same period map ``pm`` (a map checks one point for all its tasks:
+    :func:`_iterate_lanes`, :func:`_lanes`; the check runs one excitation period on both maps, ~1.4 ms).
+    Checked again where ``kernel_for`` or ``BatchMap.matches`` is another function than the one that
+    gave the kept verdict (a test's stand-in), so a kept verdict is always that function's."""
+    import casgear.dynamics.batch as batch
+
+    p, x = np.asarray(p, dtype=float), np.asarray(x, dtype=float)
+    memo = system.cached(("diagnosis_kernel_verdicts",), dict)
+    key = (p.tobytes(), x.tobytes())
+    tag = (batch.kernel_for, batch.BatchMap.matches, pm)
+    hit = memo.get(key)
+    if hit is not None and all(a is b for a, b in zip(hit[0], tag)):
+        return hit[1]
+    bm = batch.kernel_for(system, pm, p, x, "auto")
+    if len(memo) >= 64:
+        memo.clear()
+    memo[key] = (tag, bm)
+    return bm
+
+
 def _advance_lanes(bm, X, P, n: int, C):
     """``bm.advance_periods(X, P, n, C)`` with the lanes padded to :data:`LANE_MULTIPLE`."""
     X, P, C = np.asarray(X, dtype=float), np.asarray(P, dtype=float), np.asarray(C, dtype=float)
@@ -504,7 +526,6 @@ def _iterate_lanes(system, P, X0, C, periods: int, transient: int, tol: float = 
     (default the first start; the map passes one point for all its tasks, so that whether a cell runs
     on the batch kernel does not depend on the cells it runs with).  Returns :func:`_iterate`'s triple
     for every start."""
-    from casgear.dynamics.batch import kernel_for
     from casgear.solve.simulation import solver_for
 
     k = int(periods)
@@ -515,7 +536,7 @@ def _iterate_lanes(system, P, X0, C, periods: int, transient: int, tol: float = 
     C = [int(c) for c in C]
     if ref is None and n:
         ref = (P[0], X0[0])
-    bm = kernel_for(system, pm, system.p_vector(ref[0]), np.asarray(ref[1], dtype=float), "auto") if n else None
+    bm = _kernel(system, pm, system.p_vector(ref[0]), ref[1]) if n else None
     if bm is None:
         return [_iterate(system, P[i], k, X0[i], C[i], transient, tol, extend) for i in range(n)]
     n0 = _blocks(pm, max(int(transient), 3 * k) + k, k)
@@ -1481,8 +1502,6 @@ def _lanes(system, pm, P, X0, C, n: int, ref=None) -> list[np.ndarray]:
     parameters ``P[i]``), ``(n, nx)`` per start: the batch kernel's lanes (padded,
     :func:`_advance_lanes`; one call per start phase) where it is the period map ``pm``
     (checked at ``ref = (p, x)``, default the first start), else ``pm.advance`` start by start."""
-    from casgear.dynamics.batch import kernel_for
-
     P = [system.p_vector(p) for p in P]
     X0 = [np.asarray(x, dtype=float) for x in X0]
     C = [int(c) for c in C]
@@ -1490,7 +1509,7 @@ def _lanes(system, pm, P, X0, C, n: int, ref=None) -> list[np.ndarray]:
         return []
     if ref is None:
         ref = (P[0], X0[0])
-    bm = kernel_for(system, pm, system.p_vector(ref[0]), np.asarray(ref[1], dtype=float), "auto")
+    bm = _kernel(system, pm, system.p_vector(ref[0]), ref[1])
     if bm is None:
         return [pm.advance(X0[i], P[i], n, cycle0=C[i]) for i in range(len(X0))]
     return _lane_runs(bm, P, X0, C, n)

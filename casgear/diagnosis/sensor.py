@@ -224,11 +224,13 @@ class SensorSignal:
     forces : dict name -> ndarray (M,)
         The TSA of every mesh force (N), ``force_sp1_N`` ... ``force_rpN_N``,
         before any window (the design outputs read :attr:`extremes`, the record's own).
-    dte_m : dict name -> ndarray (M,)
+    dte_m : mapping name -> ndarray (M,)
         The TSA of every mesh's dynamic transmission error (m), ``dte_sp1_m`` ...
-    contact : dict name -> ndarray (M,)
+    contact : mapping name -> ndarray (M,)
         Contact state of every mesh at the samples (+1 drive flank, 0
         separated, -1 back flank), of the first revolution (not averaged).
+        For an orbit's signal both are built on first access (the same arrays; a
+        plain dict when pickled): the indicators and design outputs read neither.
     windows : ndarray (N, M)
         ``w(Delta_i)`` of each planet along the revolution.
     omega : float
@@ -783,6 +785,43 @@ class _Repeated(_AbcMapping):
         return len(self.base)
 
 
+class _LazyArrays(_AbcMapping):
+    """A mapping ``name -> array`` over the fixed keys ``names`` (in that order), each array computed by
+    ``make(name)`` on its first access and kept: the same arrays as the dict ``{n: make(n) for n in
+    names}``, built only when read (:func:`sensor_signal`'s rolled DTE and contact copies of an orbit's
+    record, which the map never reads).  Pickles as that plain dict."""
+
+    __slots__ = ("_names", "_make", "_got")
+
+    def __init__(self, names, make):
+        self._names = tuple(names)
+        self._make = make
+        self._got: dict = {}
+
+    def __getitem__(self, name):
+        got = self._got
+        if name not in got:
+            if name not in self._names:
+                raise KeyError(name)
+            got[name] = self._make(name)
+        return got[name]
+
+    def __contains__(self, name):
+        return name in self._names
+
+    def __iter__(self):
+        return iter(self._names)
+
+    def __len__(self):
+        return len(self._names)
+
+    def __reduce__(self):
+        return dict, (dict(self.items()),)
+
+    def __repr__(self):
+        return repr(dict(self.items()))
+
+
 def _periodic(system, tau, X, p, k: int, T: float, samples_per_mesh, zr: int, lazy: bool = False):
     """:func:`mesh_forces` of one period (``k`` base periods) of a periodic motion, ``(tau, X)`` its
     dense record from a whole base cycle to one period later: resampled on the phases ``j / S`` when
@@ -1156,7 +1195,7 @@ def sensor_signal(system, source, *, sensor: str = "ring", sensor_angle: float =
                                      lazy=True)
     S = int(round(1.0 / (phi[1] - phi[0])))
     M = S * zr
-    forces, dte, R = {}, {}, 1
+    forces, R = {}, 1
     first = int(round(phi[0] * S)) % M
     if isinstance(out, _Repeated) and phi.size == M:
         # one revolution (the orbit's signal period is z_r mesh cycles): its TSA is the record itself
@@ -1175,9 +1214,15 @@ def sensor_signal(system, source, *, sensor: str = "ring", sensor_angle: float =
     for name in system.output_names:
         if name.startswith("force_") and name.endswith("_N"):
             forces[name] = tsa(name)
-        elif name.startswith("dte_") and name.endswith("_m"):
-            dte[name] = tsa(name)
-    contact = {name: roll(name) for name in system.output_names if name.startswith("contact_")}
+    dte_names = [name for name in system.output_names if name.startswith("dte_") and name.endswith("_m")]
+    contact_names = [name for name in system.output_names if name.startswith("contact_")]
+    if isinstance(out, _Repeated) and phi.size == M:
+        # an orbit's one revolution: the DTE and contact copies built on first access (the same arrays;
+        # their record is one orbit period, small), the signal itself needs only the forces
+        dte, contact = _LazyArrays(dte_names, tsa), _LazyArrays(contact_names, roll)
+    else:
+        dte = {name: tsa(name) for name in dte_names}
+        contact = {name: roll(name) for name in contact_names}
 
     def raw(name):
         """The whole record of output ``name``: an orbit's one period (the record repeats it), else all of it."""
