@@ -136,3 +136,14 @@ def test_chaos_windows_refused(bad):
     with pytest.raises(InputError, match="chaos_windows"):
         detectability_map("paper-health", "paper-fault", omega=[0.5], depths_mm=[1.0], backlash=2.0,
                           chaos_windows=bad, workers=1)
+
+
+def test_the_progress_bar_counts_the_windows(capsys):
+    # 3 values x (period 1, depth 0, one severity) cells, and at the two values without a stable orbit
+    # (1.0 and 1.2, chaos) the windows of two gearboxes each: 9 + 4
+    m = detectability_map("paper-health", "paper-fault", omega=[0.5, 1.0, 1.2], depths_mm=[1.5], backlash=2.0,
+                          indicators=["fm4"], chaos_windows=3, workers=1, show_progress=True)
+    assert (m.points.healthy_motion == "simulated").sum() == 2
+    err = capsys.readouterr().err
+    last = [seg for seg in err.replace("\r", "\n").split("\n") if "detectability map" in seg][-1]
+    assert "13/13" in last                                     # the total grew from 9 as the windows were found

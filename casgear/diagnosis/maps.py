@@ -742,8 +742,13 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
                 _phase_values(fsys[0], ps0[a0:a1], recs["d0"][a0:a1], skw, step)
                 _motions(fsys[0], ps0[a0:a1], recs["d0"][a0:a1], skw)
                 if chaos_windows:
+                    # the chaotic comparison: one more unit of the bar per value it runs at (known only now)
+                    more = sum(1 for r in recs["d0"][a0:a1] if _wants_windows(r))
+                    if more:
+                        bar.total += more * (len(levels))
+                        bar.refresh()
                     _motion_windows(fsys, [{**p_fix, param: float(w)} for w in om[a0:a1]], recs["d0"][a0:a1], skw,
-                                    chaos_windows)
+                                    chaos_windows, done=lambda: bar.update(len(levels)))
                 if any(r["ok"] or "x_end" in r for r in recs["d0"][a0:a1]):
                     _from_rest(fsys[0], ps0[a0:a1], recs["d0"][a0:a1], skw, kernel_ref(), period=int(hsys.period_cycles))
                 continue
@@ -1382,7 +1387,13 @@ def _windows(system, x, cycle: int, p, windows: int, revolutions: int, skw, sett
     return out
 
 
-def _motion_windows(fsys, points, recs, skw, windows: int) -> None:
+def _wants_windows(r) -> bool:
+    """Whether :func:`_motion_windows` runs at the depth-0 record ``r``: its healthy motion was simulated and
+    has no windows yet."""
+    return r is not None and "motion_windows" not in r and bool(r.get("motion_values"))
+
+
+def _motion_windows(fsys, points, recs, skw, windows: int, done=None) -> None:
     """The chaotic comparison: at every depth-0 record ``recs[i]`` whose healthy motion was simulated
     (:func:`_motions`: no stable orbit of the fault period), ``windows`` windows of
     :data:`MOTION_REVOLUTIONS` revolutions each of the healthy gearbox (``fsys[0]``, as
@@ -1394,16 +1405,18 @@ def _motion_windows(fsys, points, recs, skw, windows: int) -> None:
     same windows, not a phase difference.  ``points[i]``: the operating point (a mapping of parameter
     values), each gearbox at its own parameters there (a chip's own mean mesh stiffness enters its
     damping: :meth:`System.p`).  The map's table compares their means (module docstring,
-    ``change_simulated``)."""
+    ``change_simulated``).  ``done``: called after each record's windows (a progress bar)."""
     rev = max(1, int(MOTION_REVOLUTIONS))
     for pt, r in zip(points, recs):
-        if r is None or "motion_windows" in r or not r.get("motion_values"):
+        if not _wants_windows(r):
             continue
         x, c = r["x_end"], int(r["cycle_end"])
         got = [_windows(fs, x, c, fs.p_vector(fs.p(pt)), windows, rev, skw, settle=CHAOS_SETTLE_REVOLUTIONS)
                for fs in fsys]
         r["motion_windows"], r["chaos"] = got[0], dict(enumerate(got))
         del r["chaos"][0]
+        if done is not None:
+            done()
 
 
 def _window_stats(windows, name: str) -> tuple[float, float, int]:
@@ -1742,7 +1755,9 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
     show_progress : bool
         A progress bar (tqdm, on stderr) over the map's cells: every value of
         the period-1 and depth-0 branches and of every severity, counted as
-        their tasks finish.
+        their tasks finish; with ``chaos_windows``, also the windows of every
+        gearbox (depth 0 and each severity) at each value without a stable
+        healthy orbit, added to the total as the depth-0 branch finds them.
 
     Returns
     -------
