@@ -35,7 +35,7 @@ def test_windows_give_the_orbits_where_the_motion_is_periodic():
     assert how == "the healthy orbit" and h.stable and f.stable
     assert abs(f.max_multiplier) < 1e-3
     rec = {"ok": False, "stable": False, "motion_values": {"rms": 1.0}, "x_end": h.x0, "cycle_end": int(h.cycle0)}
-    maps._motion_windows([s0, s1], [pt], [rec], {}, 3)
+    maps._motion_windows([s0, s1], [(0, h.x0, int(h.cycle0), pt)], [rec], {}, 3)
     hv, fv = indicator_values(sensor_signal(s0, h)), indicator_values(sensor_signal(s1, f))
     assert len(rec["motion_windows"]) == 3 and len(rec["chaos"][1]) == 3 and set(rec["chaos"]) == {1}
     for n in hv:
@@ -147,3 +147,10 @@ def test_the_progress_bar_counts_the_windows(capsys):
     err = capsys.readouterr().err
     last = [seg for seg in err.replace("\r", "\n").split("\n") if "detectability map" in seg][-1]
     assert "13/13" in last                                     # the total grew from 9 as the windows were found
+
+
+def test_the_windows_on_the_worker_pool_give_the_serial_table(chaotic_map):
+    # every gearbox's windows one pool task on the worker that holds it: the same values as in one process
+    pooled = detectability_map("paper-health", "paper-fault", omega=[1.0], depths_mm=[0.0, 1.5], backlash=2.0,
+                               indicators=["fm4", "er", "rms", "m6a"], chaos_windows=4, workers=2)
+    assert pooled.table.equals(chaotic_map.table) and pooled.points.equals(chaotic_map.points)

@@ -741,14 +741,6 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
             if b == "d0":
                 _phase_values(fsys[0], ps0[a0:a1], recs["d0"][a0:a1], skw, step)
                 _motions(fsys[0], ps0[a0:a1], recs["d0"][a0:a1], skw)
-                if chaos_windows:
-                    # the chaotic comparison: one more unit of the bar per value it runs at (known only now)
-                    more = sum(1 for r in recs["d0"][a0:a1] if _wants_windows(r))
-                    if more:
-                        bar.total += more * (len(levels))
-                        bar.refresh()
-                    _motion_windows(fsys, [{**p_fix, param: float(w)} for w in om[a0:a1]], recs["d0"][a0:a1], skw,
-                                    chaos_windows, done=lambda: bar.update(len(levels)))
                 if any(r["ok"] or "x_end" in r for r in recs["d0"][a0:a1]):
                     _from_rest(fsys[0], ps0[a0:a1], recs["d0"][a0:a1], skw, kernel_ref(), period=int(hsys.period_cycles))
                 continue
@@ -775,8 +767,24 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
         a0, a1 = span(b, j)
         return sys_, (k, om[a0:a1], runs, p_fix, skw, lab, False, cold_start, param)   # the bar says it
 
-    def result():
+    def windows(run=None):
+        """The chaotic comparison (:func:`_motion_windows`) at every value without a stable healthy orbit, once
+        the depth-0 branch is done: every gearbox's windows one task (``run(j, jobs)``: on the pool; None:
+        here), the bar's total grown by what it adds."""
+        if not chaos_windows:
+            return
+        pts = [{**p_fix, param: float(w)} for w in om]
+        jobs = [(i, recs["d0"][i]["x_end"], int(recs["d0"][i]["cycle_end"]), pts[i]) for i in range(n)
+                if _wants_windows(recs["d0"][i])]
+        if not jobs:
+            return
+        bar.total += len(jobs) * len(levels)
+        bar.refresh()
+        _motion_windows(fsys, jobs, recs["d0"], skw, chaos_windows, run=run, done=bar.update)
+
+    def result(run=None):
         check_pending()
+        windows(run)
         bar.close()
         lev = range(len(levels) - 1)
         return recs["p1"], recs["d0"], [recs[i] for i in lev], [same[i] for i in lev]
@@ -908,7 +916,18 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
             check_pending()                                   # while the workers compute
         if any(len(done[b]) < tasks[b] for b in branches):       # cannot happen: a task is always ready
             raise RuntimeError("detectability_map: tasks left unscheduled (a bug in _run_map)")
-        return result()
+
+        def run_windows(tasks_):
+            """Each gearbox's windows on the worker that holds it (its token), all at once."""
+            got = {pool.submit(_windows_task, args, token=token(fsys[j])): j for j, args in tasks_}
+            out, left_ = {}, set(got)
+            while left_:
+                for t in pool.wait(left_):
+                    out[got[t]] = t.result()
+                    left_.discard(t)
+            return out
+
+        return result(run_windows)
 
 
 def _branch(system, periods: int, om, p_fix, skw, label: str, show_progress: bool,
@@ -1393,30 +1412,44 @@ def _wants_windows(r) -> bool:
     return r is not None and "motion_windows" not in r and bool(r.get("motion_values"))
 
 
-def _motion_windows(fsys, points, recs, skw, windows: int, done=None) -> None:
-    """The chaotic comparison: at every depth-0 record ``recs[i]`` whose healthy motion was simulated
-    (:func:`_motions`: no stable orbit of the fault period), ``windows`` windows of
-    :data:`MOTION_REVOLUTIONS` revolutions each of the healthy gearbox (``fsys[0]``, as
-    ``recs[i]["motion_windows"]``) and of every chipped gearbox ``fsys[j]`` (j >= 1, as
-    ``recs[i]["chaos"][j]``), all from where the healthy transient ended, after
+def _windows_task(system, jobs, windows: int, revolutions: int, skw, settle: int) -> list[list[dict]]:
+    """:func:`_windows` of one gearbox ``system`` at every job ``(i, x, cycle, point)`` (a pool task: the
+    gearbox is the worker's payload), each at the gearbox's own parameters at ``point``."""
+    return [_windows(system, x, c, system.p_vector(system.p(pt)), windows, revolutions, skw, settle=settle)
+            for _, x, c, pt in jobs]
+
+
+def _motion_windows(fsys, jobs, recs, skw, windows: int, run=None, done=None) -> None:
+    """The chaotic comparison: at every job ``(i, x, cycle, point)`` (a depth-0 record ``recs[i]`` whose healthy
+    motion was simulated, :func:`_wants_windows`, from where its transient ended at ``(x, cycle)``, the
+    operating point a mapping of parameter values), ``windows`` windows of :data:`MOTION_REVOLUTIONS`
+    revolutions each of the healthy gearbox (``fsys[0]``, as ``recs[i]["motion_windows"]``) and of every
+    chipped gearbox ``fsys[j]`` (j >= 1, as ``recs[i]["chaos"][j]``), after
     :data:`CHAOS_SETTLE_REVOLUTIONS` revolutions (the chip's own transient): lists of indicator dicts
     (``[]`` where a simulation failed).  Every gearbox's windows start at the same cycle, so that on a
     periodic motion of another period (whose windows differ by phase) a chip without effect gives the
-    same windows, not a phase difference.  ``points[i]``: the operating point (a mapping of parameter
-    values), each gearbox at its own parameters there (a chip's own mean mesh stiffness enters its
-    damping: :meth:`System.p`).  The map's table compares their means (module docstring,
-    ``change_simulated``).  ``done``: called after each record's windows (a progress bar)."""
-    rev = max(1, int(MOTION_REVOLUTIONS))
-    for pt, r in zip(points, recs):
-        if not _wants_windows(r):
-            continue
-        x, c = r["x_end"], int(r["cycle_end"])
-        got = [_windows(fs, x, c, fs.p_vector(fs.p(pt)), windows, rev, skw, settle=CHAOS_SETTLE_REVOLUTIONS)
-               for fs in fsys]
-        r["motion_windows"], r["chaos"] = got[0], dict(enumerate(got))
-        del r["chaos"][0]
+    same windows, not a phase difference; each gearbox runs at its own parameters at the point (a chip's
+    own mean mesh stiffness enters its damping: :meth:`System.p`).  One :func:`_windows_task` per gearbox:
+    ``run([(j, args), ...]) -> {j: result}`` runs them (the map's worker pool), else they run here (the
+    same values: the same function on the same inputs).  ``done(k)``: called with the number of windows runs
+    finished (a progress bar).  The map's table compares their means (module docstring,
+    ``change_simulated``)."""
+    if not jobs:
+        return
+    args = (jobs, int(windows), max(1, int(MOTION_REVOLUTIONS)), skw, int(CHAOS_SETTLE_REVOLUTIONS))
+    if run is None:
+        got = {}
+        for j, fs in enumerate(fsys):
+            got[j] = _windows_task(fs, *args)
+            if done is not None:
+                done(len(jobs))
+    else:
+        got = run([(j, args) for j in range(len(fsys))])
         if done is not None:
-            done()
+            done(len(jobs) * len(fsys))
+    for q, (i, _, _, _) in enumerate(jobs):
+        recs[i]["motion_windows"] = got[0][q]
+        recs[i]["chaos"] = {j: got[j][q] for j in range(1, len(fsys))}
 
 
 def _window_stats(windows, name: str) -> tuple[float, float, int]:
