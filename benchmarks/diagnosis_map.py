@@ -42,12 +42,14 @@ depended on what it had allocated before; since commit c8dabab they go through a
 sweep and the map alike.  Wall time and CPU time (this process plus the sweep's
 worker processes, for the sweep and the map on every core; the serial map
 runs in this process): on a loaded machine the CPU ratio is the fairer one.  ``--quick`` runs 20 Omega values instead of 100.
+``--chaos`` adds a row: the map on every core with ``chaos_windows=8`` (the statistical comparison where
+the healthy motion has no stable orbit), after the "again" row (the workers hold the Systems).
 ``--floor`` adds rows: the serial map's orbits alone, with no signal, indicator or check (a floor of
 the design: what the map would cost if all of those were free); the CPU its signals and indicators take
 inside a real run; and a floor of any continuation design on this signal pipeline, those signals plus
 every orbit cell found by one batch-kernel lane (72 base periods) and one dense record (no Newton, no
 extension, no check).
-Run: ``PYTHONPATH=. python benchmarks/diagnosis_map.py [--quick] [--floor]``.
+Run: ``PYTHONPATH=. python benchmarks/diagnosis_map.py [--quick] [--floor] [--chaos]``.
 """
 from __future__ import annotations
 
@@ -194,6 +196,13 @@ def main():
         # the attractor a start from rest settles on): what they cost, by leaving them out
         mo, c_off = _serial(omega, depths, MOTION_REVOLUTIONS=0, FROM_REST_PERIODS=0)
         mph, c_ph = _serial(omega, depths, COMPARE_PHASES=False)
+        chaos = None
+        if "--chaos" in sys.argv:
+            # the statistical comparison on the motions without a stable orbit (8 one-revolution windows)
+            cpu0, w0 = time.process_time(), pool.cpu_seconds()
+            mc = detectability_map("paper-health", "paper-fault", omega=omega, depths_mm=depths, backlash=2.0,
+                                   chaos_windows=8)
+            chaos = (mc, time.process_time() - cpu0 + pool.cpu_seconds() - w0)
         c_orbits = _orbits_only(omega, depths) if "--floor" in sys.argv else None
         floor = _design_floor(omega, depths) if "--floor" in sys.argv else None
     load1 = os.getloadavg()
@@ -216,6 +225,11 @@ def main():
           f"(CPU = {c_off / c_one:.2f}; the checks cost {c_map - c_off:+.2f} s)")
     print(f"{f'map: one process, the continued phase only':58s} {mph.seconds:9.2f} {c_ph:9.2f}  "
           f"(CPU = {c_ph / c_one:.2f}; the other phases cost {c_map - c_ph:+.2f} s)")
+    if chaos is not None:
+        mc, c_chaos = chaos
+        cells = int(mc.table.detected_simulated.notna().sum() / mc.table.indicator.nunique())
+        print(f"{f'map: every core, chaos_windows = 8 ({cells} cells)':58s} {mc.seconds:9.2f} {c_chaos:9.2f}  "
+              f"(wall = {mc.seconds / t_warm:.2f} sweeps again; the windows cost {mc.seconds - m2.seconds:+.2f} s)")
     if c_orbits is not None:
         print(f"{f'map: one process, its orbits only (no signals, no checks)':58s} {'':9s} {c_orbits:9.2f}  "
               f"(CPU = {c_orbits / c_one:.2f}: a floor of this design)")
