@@ -98,14 +98,14 @@ def test_map_with_chaos_windows(tmp_path, capsys):
     and the printed table has its column; at 0.5 (an orbit) it does not run."""
     out = tmp_path / "c"
     rc = main(["diagnose", "paper-health", "paper-fault", "--param", "omega", "--range", "0.5", "1.0", "2",
-               "--depths", "1.5", "--backlash", "2", "--indicators", "fm4,rms", "--chaos-windows", "3",
+               "--depths", "1.5", "--backlash", "2", "--indicators", "fm4,rms", "--chaos-windows", "8",
                "--no-figures", "--out", str(out)])
     assert rc == 0
     t = pd.read_csv(out / "map.csv")
-    assert t[t.omega == 1.0].detected_simulated.notna().all() and np.isfinite(t[t.omega == 1.0].change_simulated).all()
+    assert t[t.omega == 1.0].windows_stationary.notna().all() and np.isfinite(t[t.omega == 1.0].change_simulated).all()
     assert t[t.omega == 0.5].detected_simulated.isna().all()
     d = json.loads((out / "diagnose.json").read_text())
-    assert d["summary"]["settings"]["chaos_windows"] == 3
+    assert d["summary"]["settings"]["chaos_windows"] == 8
     assert set(d["summary"]["detected_simulated_fraction"]) == {"fm4", "rms"}
     assert "simulated" in capsys.readouterr().out
 
@@ -143,7 +143,7 @@ def test_map_with_chaos_windows(tmp_path, capsys):
     # map options on a single point (--cold-start was ignored there)
     (["--omega", "0.5", "--cold-start"], "--cold-start is a map option"),
     (["--omega", "0.5", "--chaos-windows", "8"], "--chaos-windows is a map option"),
-    (["--chaos-windows", "2", "--param", "omega", "--range", "0.4", "0.6", "3"], "--chaos-windows = 2: must be"),
+    (["--chaos-windows", "5", "--param", "omega", "--range", "0.4", "0.6", "3"], "--chaos-windows = 5: must be"),
 ])
 def test_bad_input(tmp_path, capsys, argv, match):
     out = tmp_path / "bad"

@@ -209,14 +209,14 @@ def test_signal_and_spectrum_name_the_sensor(sensor, monkeypatch, tmp_path):
 
 
 def test_map_draws_the_chaotic_comparison_dotted_and_ringed_where_detected():
-    """``chaos_windows``: a cell without an orbit pair (Omega 1.0, chaos) takes the colour of its
+    """``chaos_windows``: a cell without an orbit pair (Omega 1.2, chaos) takes the colour of its
     ``change_simulated`` and a small white dot (``gid="simulated_change"``); a cell with an orbit pair
     (0.5) has no dot; a cell whose ``detected_simulated`` is set is ringed (the table edited to one True,
     since the real comparison detects nothing here: the chaotic scatter hides the 1.5 mm chip)."""
-    m = _map("paper-health", "paper-fault", omega=[0.5, 1.0], depths_mm=[1.5], backlash=2.0,
-             indicators=["fm4", "er"], chaos_windows=3)
+    m = _map("paper-health", "paper-fault", omega=[0.5, 1.2], depths_mm=[1.5], backlash=2.0,
+             indicators=["fm4", "er"], chaos_windows=8)
     t = m.table.copy()
-    row = (t.omega == 1.0) & (t.indicator == "fm4")
+    row = (t.omega == 1.2) & (t.indicator == "fm4")
     t.loc[row, "detected_simulated"] = True
     m2 = dataclasses.replace(m, table=t)
     fig = map_figure(m2)
@@ -224,18 +224,40 @@ def test_map_draws_the_chaotic_comparison_dotted_and_ringed_where_detected():
         for ax in _panels(fig):
             name = ax.get_ylabel().split("\n")[0]
             dots = [ln for ln in ax.get_lines() if ln.get_gid() == "simulated_change"]
-            assert len(dots) == 1 and list(dots[0].get_xdata()) == [1.0], name
+            assert len(dots) == 1 and list(dots[0].get_xdata()) == [1.2], name
             arr = np.ma.asarray(ax.collections[0].get_array()).reshape(-1)
             sub = t[t.indicator == name].set_index("omega")
-            assert arr[1] == pytest.approx(np.log10(abs(sub.loc[1.0, "change_simulated"])), rel=1e-12), name
+            assert arr[1] == pytest.approx(np.log10(abs(sub.loc[1.2, "change_simulated"])), rel=1e-12), name
             assert arr[0] == pytest.approx(np.log10(abs(sub.loc[0.5, "change"])), rel=1e-12), name
             rings = [ln for ln in ax.get_lines() if ln.get_marker() == "o"]
             ringed = sorted(float(x) for ln in rings for x in ln.get_xdata())
             want = sorted(float(w) for w in sub.index[(sub.detected.astype(bool)
                                                        | sub.detected_simulated.astype("boolean").fillna(False)
                                                        .astype(bool)).to_numpy()])
-            assert ringed == want and ((1.0 in ringed) == (name == "fm4")), name
+            assert ringed == want and ((1.2 in ringed) == (name == "fm4")), name
     finally:
         plt.close(fig)
     legend = " ".join(tx.get_text() for tx in fig.legends[0].get_texts())
     assert "change_simulated" in legend
+
+
+@pytest.mark.parametrize("which", ["one_depth", "one_value", "no_baseline"])
+def test_map_legend_stays_below_every_panel_and_axis(which, request):
+    """The legend (up to 11 wrapped lines) and the rpm axis under the last panel: the legend's box lies below
+    every axes' box, its decorations included (tick labels, the rpm axis).  The review found it over the rpm
+    axis with fewer than 4 panels: the rpm axis sat at a fraction of the panel's height, so the layout did
+    not converge; it now sits a fixed 38 pt below.  Drawn with 1 and 4 indicators."""
+    m = request.getfixturevalue(which)
+    for names in (None, ["fm4"]):
+        mm = m if names is None else dataclasses.replace(m, table=m.table[m.table.indicator.isin(names)])
+        fig = map_figure(mm)
+        try:
+            fig.canvas.draw()
+            r = fig.canvas.get_renderer()
+            leg = fig.legends[0].get_window_extent(r)
+            for ax in fig.axes:
+                box = ax.get_tightbbox(r)
+                assert box.y0 >= leg.y1 - 1.0, (which, names, ax.get_ylabel())      # 1 px of slack
+                assert box.y1 <= fig.bbox.y1 + 1.0
+        finally:
+            plt.close(fig)

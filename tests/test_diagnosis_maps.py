@@ -1649,6 +1649,17 @@ def test_settled_period_is_the_least_period_a_run_repeats_on():
     assert _settled_period(rows + slow, 1, 36) == 0
     fast = 0.5 ** np.arange(rows.shape[0])[:, None]                       # 2^-119: settled to round-off
     assert _settled_period(rows + fast, 1, 36) == 3
+    # a slow approach (multiplier 0.9995 per period, still 1e-4 off at the end of 600 periods): it repeats to
+    # ~5e-8 over one period (below the tolerance) but moves by ~3e-6 over a third of the run: not settled (the
+    # review's case 6: a recurrence test alone accepted it)
+    from casgear.diagnosis.maps import _distance
+
+    long = np.vstack([orbit] * 200)
+    k = np.arange(long.shape[0])[::-1]                                   # periods to the end
+    creep = long + 1e-4 * (0.9995 ** -k)[:, None] * np.array([1.0, 0, 0, 0])
+    assert float(np.max(_distance(creep[-6:], creep[-9:-3]))) < SAME_MOTION_TOL
+    assert _settled_period(creep, 1, 36) == 0
+    assert _settled_period(long, 1, 36) == 3
     near = rows.copy()
     near[-1] += 10 * SAME_MOTION_TOL * (1 + np.abs(near[-1]).max())      # one state off by 10x the tolerance
     assert _settled_period(near, 1, 36) == 0

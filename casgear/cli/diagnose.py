@@ -127,10 +127,11 @@ def register(sub) -> None:
                         "a chipped one on another motion is dropped)")
     g.add_argument("--chaos-windows", type=int, default=None, metavar="W",
                    help="where the healthy motion has no stable orbit (chaos, another period), compare the chip "
-                        "statistically: W >= 3 windows of one carrier revolution each of the healthy and of every "
+                        "statistically: W >= 8 windows of one carrier revolution each of the healthy and of every "
                         "chipped gearbox, simulated from the healthy motion; detected where the mean change "
-                        "reaches --threshold and 4 standard errors (map.csv change_simulated, "
-                        "detected_simulated; default none: no chip comparison there)")
+                        "reaches --threshold and 4 standard errors and both runs are stationary (map.csv "
+                        "change_simulated, windows_stationary, detected_simulated; default none: no chip "
+                        "comparison there; costs about (1 + depths) (W + 2) revolutions per such value)")
     g = p.add_argument_group("output")
     g.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     g.add_argument("--no-figures", action="store_true", help="tables and JSON only")
@@ -212,9 +213,9 @@ def run(args) -> int:
         if given and args.param is None:
             raise InputError(f"{opt} is a map option: give --param and --range (a single point finds its two "
                              "orbits from rest)")
-    if args.chaos_windows is not None and args.chaos_windows < 3:
-        raise InputError(f"--chaos-windows = {args.chaos_windows}: must be an integer >= 3 (a mean and its scatter; "
-                         "leave it out for no statistical comparison)")
+    if args.chaos_windows is not None and args.chaos_windows < 8:
+        raise InputError(f"--chaos-windows = {args.chaos_windows}: must be an integer >= 8 (a mean and a scatter good "
+                         "enough for a 4-standard-error test; leave it out for no statistical comparison)")
     rng = None
     if args.range is not None:
         try:

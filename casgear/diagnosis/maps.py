@@ -143,11 +143,14 @@ orbit pair to compare, so the map compares statistics (:func:`_motion_windows`):
 of :data:`MOTION_REVOLUTIONS` carrier revolutions of the healthy gearbox and of every chipped one, all from
 where the healthy transient ended after :data:`CHAOS_SETTLE_REVOLUTIONS` revolutions (the chip added to the
 healthy motion; the same cycles for all); each window's indicators from its own time-synchronous average.
-``healthy_simulated`` and ``faulty_simulated`` are the means over the windows, ``change_simulated`` their
-relative difference and ``change_simulated_se`` its standard error; ``detected_simulated`` (nullable; NA
-where the comparison did not run) where ``|change_simulated| >= threshold`` and the difference exceeds
-:data:`CHAOS_SIGMAS` standard errors; ``masked`` is then known there too (the healthy motion's own change
-against the chip's change of the means).  A window is what a condition monitor computes from one
+``healthy_windows`` and ``faulty_simulated`` are the means over the windows, ``change_simulated`` their
+relative difference and ``change_simulated_se`` its standard error; ``windows_stationary`` whether both runs
+sample one stationary motion (neither settles onto an orbit during its windows, nor drifts in the indicator
+between the first and the last half of its windows); ``detected_simulated`` (nullable; NA where the
+comparison did not run or is not stationary) where ``|change_simulated| >= threshold`` and the difference
+exceeds :data:`CHAOS_SIGMAS` standard errors; ``masked`` is then known there too (the healthy motion's own
+change, of the windows' mean, against the chip's change of the means).  ``healthy_simulated`` (one window)
+and the false alarms taken from it do not depend on ``chaos_windows``.  A window is what a condition monitor computes from one
 revolution's average; the comparison asks whether the chip moves that number beyond its scatter on the
 same (chaotic) motion.
 
@@ -268,8 +271,9 @@ class DetectabilityMap:
         ``carrier_rpm``, ``period1``, ``healthy``, ``faulty``, ``change``,
         ``detected``, ``healthy_simulated``, ``healthy_motion``, ``bifurcation_change``,
         ``from_rest``, ``from_rest_value``, ``coexisting_change``, ``false_alarm`` (nullable),
-        ``faulty_simulated``, ``change_simulated``, ``change_simulated_se``, ``detected_simulated``
-        (nullable; the chaotic comparison, ``chaos_windows``),
+        ``healthy_windows``, ``faulty_simulated``, ``change_simulated``, ``change_simulated_se``,
+        ``windows_stationary`` and ``detected_simulated`` (both nullable; the chaotic comparison,
+        ``chaos_windows``),
         ``masked`` (nullable), ``phases``, ``change_lo``, ``change_hi``, ``detected_every_phase``,
         ``healthy_stable``, ``fault_stable``, ``fault_ok``, ``observable`` (module docstring).
     points : pandas.DataFrame
@@ -778,7 +782,7 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
                 if _wants_windows(recs["d0"][i])]
         if not jobs:
             return
-        bar.total += len(jobs) * len(levels)
+        bar.total += len(jobs) * (len(levels) + int(CHAOS_REPLICAS))
         bar.refresh()
         _motion_windows(fsys, jobs, recs["d0"], skw, chaos_windows, run=run, done=bar.update)
 
@@ -918,8 +922,9 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
             raise RuntimeError("detectability_map: tasks left unscheduled (a bug in _run_map)")
 
         def run_windows(tasks_):
-            """Each gearbox's windows on the worker that holds it (its token), all at once."""
-            got = {pool.submit(_windows_task, args, token=token(fsys[j])): j for j, args in tasks_}
+            """Each windows task ``(key, gearbox index, args)`` on the worker that holds its gearbox (its
+            token), all at once: ``{key: result}``."""
+            got = {pool.submit(_windows_task, args, token=token(fsys[j])): key for key, j, args in tasks_}
             out, left_ = {}, set(got)
             while left_:
                 for t in pool.wait(left_):
@@ -1372,38 +1377,66 @@ def _motions(system0, ps, recs, skw, revolutions: int | None = None) -> None:
                                                revolutions, skw)
 
 
-#: The chaotic comparison (:func:`_motion_windows`): carrier revolutions each chipped gearbox is simulated
-#: from the healthy motion's state before its windows (the chip's own transient), and the standard errors
-#: a change must exceed to count as significant (``detected_simulated``).  The standard errors take the
-#: windows as independent; on the default model at b = 2 (64 one-revolution windows, 2026-12-25) their
-#: lag-1 correlation reached 0.22 at Omega 1.0 (the scatter of 8-window means 0.7-1.5 times the standard
-#: error the windows give; at 1.2: 0.7-1.3), so 4 standard errors are at least ~2.7 true ones (4 / 1.5).
-CHAOS_SETTLE_REVOLUTIONS = 1
+#: The chaotic comparison (:func:`_motion_windows`): carrier revolutions every gearbox is simulated from the
+#: healthy motion's state before its windows (the chip's own transient), and the standard errors a change must
+#: exceed to count as significant (``detected_simulated``).  The standard errors take the windows as
+#: independent; on the default model at b = 2 (64 one-revolution windows, 2026-12-25) their lag-1 correlation
+#: reached 0.22 at Omega 1.0 (the scatter of 8-window means 0.7-1.5 times the standard error the windows
+#: give; at 1.2: 0.7-1.3), so 4 standard errors are at least ~2.7 true ones (4 / 1.5); with the smallest
+#: allowed :data:`CHAOS_WINDOWS_MIN` windows a side the difference over its estimated error has ~14 degrees
+#: of freedom (Welch), and exceeds 4 with probability ~1e-3 for two samples of one stationary motion.
+CHAOS_SETTLE_REVOLUTIONS = 2
 CHAOS_SIGMAS = 4.0
+#: Healthy runs more, each from the healthy state perturbed by :data:`CHAOS_PERTURBATION` (relative) in one
+#: coordinate: two runs of one motion, whose difference is the null the chip's change is held against (the
+#: windows of an intermittent motion are correlated over several revolutions, so their own scatter
+#: understates how far two runs' means differ: at Omega 0.76 and 1.02-1.04 a 0.02 mm chip, nothing, changed
+#: FM0, RMS or M8A by 5-7 standard errors of the windows; measured 2026-12-25).
+CHAOS_REPLICAS = 2
+CHAOS_PERTURBATION = 1e-4
+#: The fewest windows ``chaos_windows`` may ask for (a scatter estimated from fewer is too rough for a
+#: 4-standard-error test: with 3 a side, P(|t| > 4) is ~1.6 % for one stationary motion).
+CHAOS_WINDOWS_MIN = 8
 
 
-def _windows(system, x, cycle: int, p, windows: int, revolutions: int, skw, settle: int = 0) -> list[dict]:
-    """The indicators of each of ``windows`` consecutive windows of ``revolutions`` carrier revolutions of
-    ``system`` simulated on from ``x`` at base cycle ``cycle`` (parameter vector ``p``), after ``settle``
-    revolutions discarded (with ``settle = 0`` the first window is :func:`_simulated_values`'s).  ``[]``
-    where a simulation fails."""
+def _windows(system, x, cycle: int, p, windows: int, revolutions: int, skw, settle: int = 0) -> dict:
+    """``windows`` consecutive windows of ``revolutions`` carrier revolutions of ``system`` simulated on from
+    ``x`` at base cycle ``cycle`` (parameter vector ``p``), after ``settle`` revolutions discarded (with
+    ``settle = 0`` the first window is :func:`_simulated_values`'s): ``{"values": [indicator dict per
+    window], "settling": bool}``, ``settling`` True where the run settles onto an orbit during its windows
+    (its states repeat at the end, :func:`_settled_period`, and not by its middle: a transient, not the
+    stationary motion the windows are meant to sample).  ``{"values": [], "settling": False}`` where a
+    simulation fails."""
     from casgear.diagnosis.sensor import continue_attractor, gear_set
     from casgear.solve import simulate
 
+    failed = {"values": [], "settling": False}
     x, c = np.asarray(x, dtype=float), int(cycle)
     if settle > 0:
         sol = simulate(system, p, x0=x, cycle0=c, transient=0, samples=int(settle) * int(gear_set(system)["teeth_ring"]))
         if not sol.ok:
-            return []
+            return failed
         x, c = sol.x_final, int(sol.cycle_final)
-    out = []
+    out, states = [], []
     for _ in range(int(windows)):
         sol = continue_attractor(system, x, c, p, int(revolutions), align=False)
         if not sol.ok:
-            return []
+            return failed
         out.append(indicator_values(sensor_signal(system, sol, **skw)))
+        states.append(sol.samples)
         x, c = sol.x_final, int(sol.cycle_final)
-    return out
+    R = np.vstack(states)                                # one state per base period over all the windows
+    q = int(REST_PERIOD_MAX)
+    settling = bool(_settled_period(R, 1, q)) and not _settled_period(R[:R.shape[0] // 2], 1, q)
+    return {"values": out, "settling": settling}
+
+
+def _perturbed(x, k: int):
+    """The state ``x`` moved by :data:`CHAOS_PERTURBATION` ``(1 + max|x|)`` in coordinate ``k`` (modulo its size):
+    the start of null replica ``k`` (:func:`_motion_windows`)."""
+    y = np.array(x, dtype=float, copy=True)
+    y[int(k) % y.size] += CHAOS_PERTURBATION * (1.0 + float(np.max(np.abs(y))))
+    return y
 
 
 def _wants_windows(r) -> bool:
@@ -1412,7 +1445,7 @@ def _wants_windows(r) -> bool:
     return r is not None and "motion_windows" not in r and bool(r.get("motion_values"))
 
 
-def _windows_task(system, jobs, windows: int, revolutions: int, skw, settle: int) -> list[list[dict]]:
+def _windows_task(system, jobs, windows: int, revolutions: int, skw, settle: int) -> list[dict]:
     """:func:`_windows` of one gearbox ``system`` at every job ``(i, x, cycle, point)`` (a pool task: the
     gearbox is the worker's payload), each at the gearbox's own parameters at ``point``."""
     return [_windows(system, x, c, system.p_vector(system.p(pt)), windows, revolutions, skw, settle=settle)
@@ -1425,31 +1458,37 @@ def _motion_windows(fsys, jobs, recs, skw, windows: int, run=None, done=None) ->
     operating point a mapping of parameter values), ``windows`` windows of :data:`MOTION_REVOLUTIONS`
     revolutions each of the healthy gearbox (``fsys[0]``, as ``recs[i]["motion_windows"]``) and of every
     chipped gearbox ``fsys[j]`` (j >= 1, as ``recs[i]["chaos"][j]``), after
-    :data:`CHAOS_SETTLE_REVOLUTIONS` revolutions (the chip's own transient): lists of indicator dicts
-    (``[]`` where a simulation failed).  Every gearbox's windows start at the same cycle, so that on a
-    periodic motion of another period (whose windows differ by phase) a chip without effect gives the
-    same windows, not a phase difference; each gearbox runs at its own parameters at the point (a chip's
-    own mean mesh stiffness enters its damping: :meth:`System.p`).  One :func:`_windows_task` per gearbox:
-    ``run([(j, args), ...]) -> {j: result}`` runs them (the map's worker pool), else they run here (the
-    same values: the same function on the same inputs).  ``done(k)``: called with the number of windows runs
-    finished (a progress bar).  The map's table compares their means (module docstring,
-    ``change_simulated``)."""
+    :data:`CHAOS_SETTLE_REVOLUTIONS` revolutions (the chip's own transient): :func:`_windows`'s runs.  Every
+    gearbox's windows start at the same cycle, so that on a periodic motion of another period (whose windows
+    differ by phase) a chip without effect gives the same windows, not a phase difference; each gearbox runs
+    at its own parameters at the point (a chip's own mean mesh stiffness enters its damping:
+    :meth:`System.p`).  One :func:`_windows_task` per gearbox: ``run([(j, args), ...]) -> {j: result}`` runs
+    them (the map's worker pool), else they run here (the same values: the same function on the same
+    inputs).  ``done(k)``: called with the number of windows runs finished (a progress bar).  The map's table
+    compares their means (module docstring, ``change_simulated``)."""
     if not jobs:
         return
-    args = (jobs, int(windows), max(1, int(MOTION_REVOLUTIONS)), skw, int(CHAOS_SETTLE_REVOLUTIONS))
+    rest = (int(windows), max(1, int(MOTION_REVOLUTIONS)), skw, int(CHAOS_SETTLE_REVOLUTIONS))
+    # (key, gearbox, jobs): every gearbox from the healthy state, and CHAOS_REPLICAS more healthy runs from
+    # that state perturbed (the run-to-run scatter of two runs of one motion: the null the chip's change is
+    # held against, correlations between windows included)
+    tasks = [(j, j, (jobs,) + rest) for j in range(len(fsys))]
+    tasks += [(("null", k), 0, ([(i, _perturbed(x, k), c, pt) for i, x, c, pt in jobs],) + rest)
+              for k in range(int(CHAOS_REPLICAS))]
     if run is None:
         got = {}
-        for j, fs in enumerate(fsys):
-            got[j] = _windows_task(fs, *args)
+        for key, j, args in tasks:
+            got[key] = _windows_task(fsys[j], *args)
             if done is not None:
                 done(len(jobs))
     else:
-        got = run([(j, args) for j in range(len(fsys))])
+        got = run(tasks)
         if done is not None:
-            done(len(jobs) * len(fsys))
+            done(len(jobs) * len(tasks))
     for q, (i, _, _, _) in enumerate(jobs):
         recs[i]["motion_windows"] = got[0][q]
         recs[i]["chaos"] = {j: got[j][q] for j in range(1, len(fsys))}
+        recs[i]["null_windows"] = [got[("null", k)][q] for k in range(int(CHAOS_REPLICAS))]
 
 
 def _window_stats(windows, name: str) -> tuple[float, float, int]:
@@ -1461,20 +1500,62 @@ def _window_stats(windows, name: str) -> tuple[float, float, int]:
     return float(v.mean()), float(v.std(ddof=1) / math.sqrt(v.size)), int(v.size)
 
 
-def _simulated_change(healthy, faulty, name: str, threshold: float):
-    """The chaotic comparison of indicator ``name`` between the healthy and the chipped windows (lists of
-    indicator dicts, :func:`_motion_windows`): ``(healthy mean, chipped mean, change, its standard error,
-    detected)`` with ``change = (chipped - healthy) / |healthy|`` of the means, its standard error the two
-    means' (independent windows) over ``|healthy|``, and ``detected`` True where ``|change| >= threshold`` and
-    the difference exceeds :data:`CHAOS_SIGMAS` standard errors, None (unknown) where either mean is not
-    known."""
-    hm, hse, _ = _window_stats(healthy, name)
-    fm, fse, _ = _window_stats(faulty, name)
+def _drifts(windows, name: str) -> bool:
+    """Whether indicator ``name`` drifts over the window dicts ``windows`` (a motion not yet stationary: a
+    transient, a slow approach): the means of their first and last halves differ by more than
+    :data:`CHAOS_SIGMAS` standard errors of the halves' own scatter, or the least-squares slope over the
+    windows by more than :data:`CHAOS_SIGMAS` of its standard error (a transient within the first half
+    inflates that half's scatter, not the slope's error), or the last half has settled on one value (to
+    1e-12 relative) after a first half that had not, or, with no scatter at all, the halves differ by more
+    than 1e-9 relative.  Four windows at least."""
+    v = np.array([w.get(name, np.nan) for w in windows], dtype=float)
+    h = v.size // 2
+    if h < 2 or not np.all(np.isfinite(v)):
+        return False
+    a, b = v[:h], v[-h:]
+    diff = abs(float(a.mean() - b.mean()))
+    se = math.hypot(float(a.std(ddof=1)) / math.sqrt(h), float(b.std(ddof=1)) / math.sqrt(h))
+    tiny = 1e-9 * max(abs(float(a.mean())), 1e-300)
+    if se == 0 or float(np.ptp(b)) <= 1e-3 * tiny:
+        # no scatter at all, or the last half settled (one value: an orbit whose windows repeat) after a first
+        # half that was not: a transient onto it
+        return diff > tiny or float(np.ptp(a)) > tiny
+    if diff > CHAOS_SIGMAS * se:
+        return True
+    t = np.arange(v.size) - 0.5 * (v.size - 1)
+    slope = float(t @ (v - v.mean()) / (t @ t))
+    res = v - v.mean() - slope * t
+    s2 = float(res @ res) / (v.size - 2)
+    return s2 > 0 and abs(slope) > CHAOS_SIGMAS * math.sqrt(s2 / float(t @ t)) or (s2 == 0 and slope != 0)
+
+
+def _simulated_change(healthy, faulty, name: str, threshold: float, null=()):
+    """The chaotic comparison of indicator ``name`` between the healthy and the chipped runs (:func:`_windows`'s
+    dicts): ``(healthy mean, chipped mean, change, its standard error, detected, stationary)`` with ``change =
+    (chipped - healthy) / |healthy|`` of the windows' means, its standard error the two means' (windows taken
+    as independent) over ``|healthy|``; ``stationary`` False where either run settles onto an orbit during its
+    windows or drifts in this indicator (:func:`_drifts`): then ``detected`` is None (unknown: the windows do
+    not sample one stationary motion); else ``detected`` is True where ``|change| >= threshold`` and the
+    difference exceeds :data:`CHAOS_SIGMAS` standard errors and :data:`CHAOS_SIGMAS` times the null change
+    ``null_change``, the root mean square of ``(replica - healthy) / |healthy|`` over the ``null`` runs
+    (healthy runs from perturbed states: two runs of one motion; NaN without them, and then not required).
+    Returns ``(healthy mean, chipped mean, change, its standard error, null_change, detected, stationary)``;
+    all None / NaN where either mean is not known."""
+    hv, fv = healthy.get("values", []), faulty.get("values", [])
+    hm, hse, _ = _window_stats(hv, name)
+    fm, fse, _ = _window_stats(fv, name)
     change = _relative(fm, hm)
     diff_se = math.hypot(hse, fse)
     if not (np.isfinite(change) and np.isfinite(diff_se)):
-        return hm, fm, change, float("nan"), None
-    return hm, fm, change, diff_se / abs(hm), bool(abs(change) >= threshold and abs(fm - hm) >= CHAOS_SIGMAS * diff_se)
+        return hm, fm, change, float("nan"), float("nan"), None, None
+    nulls = [_relative(_window_stats(r.get("values", []), name)[0], hm) for r in null]
+    null_change = float(np.sqrt(np.mean(np.square(nulls)))) if nulls else float("nan")
+    runs = [healthy, faulty, *null]
+    stationary = not any(r.get("settling") or _drifts(r.get("values", []), name) for r in runs) \
+        and not (nulls and not np.isfinite(null_change))
+    detected = (bool(abs(change) >= threshold and abs(fm - hm) >= CHAOS_SIGMAS * diff_se
+                     and not abs(change) < CHAOS_SIGMAS * null_change) if stationary else None)
+    return hm, fm, change, diff_se / abs(hm), null_change, detected, stationary
 
 
 def _phase_values(system0, ps, recs, skw, step: int) -> None:
@@ -1549,21 +1630,32 @@ FROM_REST_PERIODS = 500
 #: healthy motion has no stable orbit (:func:`_settled_period`): 36, twice the default fault period.
 REST_PERIOD_MAX = 36
 
+#: Base periods the continued motion is run on (:func:`_from_rest`, no stable orbit) before it is called another
+#: attractor than the orbit a start from rest settles on, where it never came within 1e-3 of that orbit in the
+#: judging runs: it must stay away that much longer (1800, to ~2200 base periods after its transient).
+REST_CONFIRM_PERIODS = 1800
+
 
 def _settled_period(rows, step: int, qmax: int, tol: float = SAME_MOTION_TOL) -> int:
     """The least period ``q`` (a multiple of ``step``, at most ``qmax`` base cycles) on which the run ``rows``
     (one state per base period) has settled: every state of its last ``2 q`` within ``tol`` (relative,
-    :func:`_distance`) of the state ``q`` periods before; 0 where it has settled on none (chaos, a slow
-    transient, a longer period) or the run is too short."""
+    :func:`_distance`) of the state ``q`` periods before, and of the state a third of the run before (a
+    whole number of ``q``): a slow approach (a multiplier near 1 per period) repeats to ``tol`` over one
+    period long before it has arrived, but moves over a third of the run.  0 where it has settled on none
+    (chaos, a slow transient, a longer period) or the run is too short."""
     R = np.asarray(rows, dtype=float)
     if not np.all(np.isfinite(R[-3 * qmax:])):
         return 0
     step = max(1, int(step))
+    N = R.shape[0]
     for q in range(step, int(qmax) + 1, step):
-        if R.shape[0] < 3 * q:
+        if N < 3 * q:
             break
         if float(np.max(_distance(R[-2 * q:], R[-3 * q:-q]))) <= tol:
-            return q
+            L = q * max(1, (N // 3) // q)
+            if N < 2 * q + L or not np.all(np.isfinite(R[-2 * q - L:])):
+                return 0
+            return q if float(np.max(_distance(R[-2 * q:], R[-2 * q - L:N - L]))) <= tol else 0
     return 0
 
 
@@ -1579,9 +1671,11 @@ def _from_rest(system0, ps, recs, skw, ref=None, period=None) -> None:
       ``period``, at most :data:`REST_PERIOD_MAX`; :func:`_settled_period`), :func:`_same_motion` judges
       the other way round: whether the continued motion, run on from where its transient ended, returns to
       that orbit ("same") or settles on another orbit ("other"); where it does neither and never comes
-      within 1e-3 of any phase of the orbit over the runs (360 base periods for the default model: a
-      chaotic motion that the orbit's basin does not take in), "other" too; else "undecided", and
-      "undecided" where the run from rest has settled on no orbit (a chaotic motion from rest could be
+      within 1e-3 of any phase of the orbit over the runs (360 base periods for the default model), it
+      is run on for :data:`REST_CONFIRM_PERIODS` more: "other" if it stays more than 1e-3 from every
+      point of the orbit (a chaotic motion the orbit's basin does not take in), "same" if it reaches the
+      orbit (to 1e-6: a long chaotic transient onto it), else "undecided"; "undecided" also where the
+      run from rest has settled on no orbit (a chaotic motion from rest could be
       the continued one: no cheap test tells).
 
     Sets ``recs[i]["from_rest"]`` to the verdict ("same": the continued motion; "other": another attractor;
@@ -1624,10 +1718,26 @@ def _from_rest(system0, ps, recs, skw, ref=None, period=None) -> None:
     as_orbit = [{"ok": True, "stable": True, "points": runs[i][-q:], "cycle0": n - q + 1} for i, q in zip(rest, qs)]
     motion = [{"ok": True, "x0": recs[i]["x_end"], "cycle0": int(recs[i]["cycle_end"])} for i in rest]
     D: dict = {}
-    verdicts = _same_motion(system0, [ps[i] for i in rest], as_orbit, motion, ref, period, dists=D)
+    ended: dict = {}
+    verdicts = _same_motion(system0, [ps[i] for i in rest], as_orbit, motion, ref, period, ends=ended, dists=D)
+    # never near the orbit over the judging runs: a candidate for another attractor, confirmed by running the
+    # continued motion on for REST_CONFIRM_PERIODS more (a chaotic transient can take ~700 base periods to
+    # fall onto the orbit: at Omega 1.0485 on the default model, found by the session's review)
+    far = [j for j, v in enumerate(verdicts) if v == "undecided" and j in D and np.all(np.isfinite(D[j]))
+           and float(np.min(D[j])) > 1e-3 and j in ended]
+    closest: dict = {}
+    if far and int(REST_CONFIRM_PERIODS) > 0:
+        more = _lanes(system0, solver_for(system0, None), [ps[rest[j]] for j in far], [ended[j][0] for j in far],
+                      [ended[j][1] for j in far], int(REST_CONFIRM_PERIODS), ref)
+        for j, rows in zip(far, more):
+            pts = as_orbit[j]["points"]
+            d = _distance(rows[:, None, :], pts[None, :, :]).min(axis=1)      # to the orbit's nearest point
+            closest[j] = float(np.min(d)) if np.all(np.isfinite(d)) else float("nan")
     for j, (i, v) in enumerate(zip(rest, verdicts)):
-        if v == "undecided" and j in D and np.all(np.isfinite(D[j])) and float(np.min(D[j])) > 1e-3:
-            v = "other"                                  # never near the orbit: not in its basin over the runs
+        if j in far:
+            c = closest.get(j, float("nan"))
+            v = ("other" if c > 1e-3 else "same" if c <= SAME_MOTION_TOL else "undecided") if np.isfinite(c) \
+                else "undecided"
         recs[i]["from_rest"] = v
         if v == "other":
             recs[i]["rest_values"] = _simulated_values(system0, runs[i][-1], n, P[i], max(1, int(MOTION_REVOLUTIONS)),
@@ -1775,16 +1885,19 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
         default model at b = 2, 27 Omega values 0.3..1.6, 4 depths: 44 %
         instead of 29 % of the fault orbits found, at 3 times the CPU time).
     chaos_windows : int
-        0 (default): no chip comparison where the healthy motion has no stable orbit.  ``W >= 3``: there
-        (chaos, another period, an unstable orbit), the healthy gearbox and every chipped one are simulated
-        for ``W`` windows of :data:`MOTION_REVOLUTIONS` carrier revolutions from where the healthy transient
-        ended, after :data:`CHAOS_SETTLE_REVOLUTIONS` (the chip added to the healthy motion);
-        ``healthy_simulated`` and ``faulty_simulated`` are the means of the windows' indicators,
-        ``change_simulated`` their relative difference, ``change_simulated_se`` its standard error (the
-        windows' scatter, taken as independent: a chaotic motion decorrelates within a revolution), and
-        ``detected_simulated`` (nullable) whether the change reaches the threshold and
-        :data:`CHAOS_SIGMAS` standard errors.  Costs ``(1 + severities) (W + 1)`` revolutions per such value
-        (about a sweep point each).
+        0 (default): no chip comparison where the healthy motion has no stable orbit.  ``W >=``
+        :data:`CHAOS_WINDOWS_MIN` (8): there (chaos, another period, an unstable orbit), the healthy gearbox
+        and every chipped one are simulated for ``W`` windows of :data:`MOTION_REVOLUTIONS` carrier
+        revolutions from where the healthy transient ended, after :data:`CHAOS_SETTLE_REVOLUTIONS` (the chip
+        added to the healthy motion); ``healthy_windows`` and ``faulty_simulated`` are the means of the
+        windows' indicators, ``change_simulated`` their relative difference, ``change_simulated_se`` its
+        standard error (windows taken as independent; :data:`CHAOS_SIGMAS` has their measured correlation),
+        ``windows_stationary`` (nullable) whether both runs sample one stationary motion (neither settles
+        onto an orbit during its windows nor drifts in the indicator: :func:`_simulated_change`), and
+        ``detected_simulated`` (nullable; NA where not stationary) whether the change reaches the threshold
+        and :data:`CHAOS_SIGMAS` standard errors.  ``healthy_simulated``, ``bifurcation_change`` and
+        ``false_alarm`` do not depend on it; ``masked`` is known where the windows are stationary.  Costs
+        ``(1 + severities) (W + CHAOS_SETTLE_REVOLUTIONS)`` revolutions per such value.
     show_progress : bool
         A progress bar (tqdm, on stderr) over the map's cells: every value of
         the period-1 and depth-0 branches and of every severity, counted as
@@ -1864,10 +1977,11 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
         raise InputError(f"indicators = {indicators!r}: unknown {bad}; allowed: {', '.join(INDICATORS)}")
     skw = _sensor_keywords(sensor_kw)
     if isinstance(chaos_windows, (bool, np.bool_)) or not isinstance(chaos_windows, (int, np.integer)) \
-            or not (chaos_windows == 0 or chaos_windows >= 3):
+            or not (chaos_windows == 0 or chaos_windows >= CHAOS_WINDOWS_MIN):
         raise InputError(f"chaos_windows = {chaos_windows!r} (windows of {MOTION_REVOLUTIONS} carrier revolution(s)): "
-                         "must be 0 (no chip comparison on motions without a stable orbit) or an integer >= 3 "
-                         "(a mean and its scatter)")
+                         f"must be 0 (no chip comparison on motions without a stable orbit) or an integer >= "
+                         f"{CHAOS_WINDOWS_MIN} (a mean and a scatter good enough for a {CHAOS_SIGMAS:g}-standard-error "
+                         "test)")
     chaos_windows = int(chaos_windows)
     ov = list(overrides)
     _workers(workers, 1)
@@ -1940,14 +2054,13 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
                 sval = float(h.get("motion_values", {}).get(n, np.nan))   # the simulated motion, no orbit
                 rval = float(h.get("rest_values", {}).get(n, np.nan))     # another attractor, from rest
                 # the chaotic comparison (chaos_windows): the means of the windows, healthy and chipped
-                fsim = csim = cse = float("nan")
-                dsim = pd.NA
+                hwin = fsim = csim = cse = cnull = float("nan")
+                dsim = steady = pd.NA
                 if "motion_windows" in h:
-                    hm, fsim, csim, cse, dsim = _simulated_change(h["motion_windows"], h["chaos"].get(lev, []), n,
-                                                                  threshold)
-                    if np.isfinite(hm):
-                        sval = hm
+                    hwin, fsim, csim, cse, cnull, dsim, steady = _simulated_change(
+                        h["motion_windows"], h["chaos"].get(lev, {}), n, threshold, h.get("null_windows", ()))
                     dsim = pd.NA if dsim is None else dsim
+                    steady = pd.NA if steady is None else steady
                 ch = _relative(fval, hval)
                 # the healthy gearbox's own motion: its stable orbit, else the motion simulated where it ran
                 bch = _relative(hval if pt["healthy_motion"] == "orbit" else sval, bval)
@@ -1956,7 +2069,9 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
                 pairs = [(fval, hval)] + [(float(fr["values"].get(n, np.nan)), float(hv.get(n, np.nan)))
                                           for fr, hv in zip(f.get("phase_recs", ()), h.get("phase_values", ()))]
                 chs = [_relative(a, b) for a, b in pairs]
-                sim_pair = [(fsim, sval)] if np.isfinite(fsim) and np.isfinite(sval) else []
+                # the windows' pair, where they sample one stationary motion (the healthy motion's own change
+                # then from the windows' mean too)
+                sim_pair = [(fsim, hwin)] if steady is True else []
                 fin = [c for c in chs if np.isfinite(c)]
                 rows.append({"depth_mm": d, "length_mm": L, "omega": wo, "backlash": wb, "mesh_hz": pt["mesh_hz"],
                              "carrier_rpm": pt["carrier_rpm"], "indicator": n,
@@ -1974,8 +2089,9 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
                              # the simulated motion's too (the one its false alarm is taken from)
                              "masked": _masked(pairs + sim_pair, bval, rval,
                                                *([sval] if pt["healthy_motion"] == "simulated" else [])),
-                             "faulty_simulated": fsim, "change_simulated": csim,
-                             "change_simulated_se": cse, "detected_simulated": dsim,
+                             "healthy_windows": hwin, "faulty_simulated": fsim, "change_simulated": csim,
+                             "change_simulated_se": cse, "change_null": cnull, "windows_stationary": steady,
+                             "detected_simulated": dsim,
                              "phases": len(pairs) if h["ok"] else 0,
                              "change_lo": min(fin) if fin else float("nan"),
                              "change_hi": max(fin) if fin else float("nan"),
@@ -1991,7 +2107,7 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
                 "overrides": ov, "sensor": {k: (v.as_dict() if hasattr(v, "as_dict") else v) for k, v in skw.items()},
                 "healthy_model": hsys.meta.get("model_name"), "fault_model": fspec0.name}
     table = pd.DataFrame(rows)
-    for col in ("masked", "false_alarm", "detected_simulated"):   # unknown (NA) where there is nothing to compare
+    for col in ("masked", "false_alarm", "detected_simulated", "windows_stationary"):   # unknown (NA): nothing known
         if col in table:
             table[col] = table[col].astype("boolean")
     return DetectabilityMap(table=table, points=pd.DataFrame(pts), threshold=float(threshold),

@@ -306,8 +306,11 @@ def map_figure(m, *, model: str | None = None, fault: str = "chip", length_scale
         axes[-1, 0].set_xlabel("Omega = w_m / w_n")
         top = axes[0, 0].secondary_xaxis("top", functions=(lambda w: w * hz_per_omega, lambda f: f / hz_per_omega))
         top.set_xlabel("mesh frequency (Hz)", fontsize=8)
-        bot = axes[-1, 0].secondary_xaxis(-0.45, functions=(lambda w: w * rpm_per_omega,
-                                                             lambda r: r / rpm_per_omega))
+        bot = axes[-1, 0].secondary_xaxis("bottom", functions=(lambda w: w * rpm_per_omega,
+                                                                lambda r: r / rpm_per_omega))
+        # below the Omega axis by a fixed 38 pt, not a fraction of the panel's height (tight_layout then
+        # converges whatever the number of panels)
+        bot.spines["bottom"].set_position(("outward", 38))
         bot.set_xlabel("input (carrier) speed (rpm)", fontsize=8)
         fixed = f"b = {float(t['backlash'].iloc[0]):g}"
     else:
@@ -318,8 +321,14 @@ def map_figure(m, *, model: str | None = None, fault: str = "chip", length_scale
              f"has all") if len(pick) < len(avail) else ""
     fig.suptitle((f"{model}: " if model else "") + f"where the {fault} shows: relative indicator change over the "
                  f"healthy value on the same motion\n({fixed}{shown})", fontsize=10)
+    # the legend below the panels, sized in inches (8 pt lines, ~0.14 in each with their spacing), as a
+    # fraction of the figure's height (tight_layout keeps the rpm axis, part of the last panel, above it)
     lines = sum(hd.get_label().count("\n") + 1 for hd in handles)
-    fig.tight_layout(rect=(0, 0.012 * lines + 0.005, 1, 1))
+    below = 0.14 * lines + 0.25                            # the legend (inches)
+    width = float(fig.get_size_inches()[0])
+    height = 2.3 * len(pick) + 2.4 + below - 1.0           # the panels keep their height, whatever the legend's
+    fig.set_size_inches(width, height)
+    fig.tight_layout(rect=(0, below / height, 1, 1))
     return fig
 
 
