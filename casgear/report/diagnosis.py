@@ -194,7 +194,8 @@ def compute(ctx):
                           "detected at every depth, no false alarm, for Omega <=": _all_detected_up_to(g),
                           # the statistical comparison where the healthy motion has no stable orbit
                           "detected in simulated windows": (f"{int(g.detected_simulated.fillna(False).sum())} / "
-                                                            f"{int(g.detected_simulated.notna().sum())} cells")})
+                                                            f"{int(g.detected_simulated.notna().sum())} stationary "
+                                                            f"cells")})
         tables[f"detectability map ({len(size['omegas'])} Omega x {len(size['depths'])} depths, b = {BACKLASH:g})"] = \
             mrows
         fa = sorted(t.loc[alarm, "omega"].unique())
@@ -218,12 +219,16 @@ def compute(ctx):
                    "no cell has a stable fault orbit on a stable healthy motion without a false alarm, so no "
                    "indicator's detection can be judged there; ")
         lost = sorted(t.loc[~np.isfinite(t["change"]), "omega"].unique())
-        sim = t[t["detected_simulated"].notna()]
+        ran = t["windows_stationary"].notna()
+        sim = t[t["detected_simulated"].notna()]                 # the stationary cells: a verdict
         sim_det = sim[sim["detected_simulated"].astype(bool)]
-        sim_txt = (f"; where the healthy motion has no stable orbit (Omega = {omegas(t['detected_simulated'].notna())}) "
-                   f"the means of {CHAOS_WINDOWS} simulated one-revolution windows show the chip beyond "
-                   f"{100 * THRESHOLD:g} % and their scatter in {len(sim_det)} of {len(sim)} cells"
-                   + (f" ({', '.join(sorted(set(sim_det['indicator'])))})" if len(sim_det) else "")) if len(sim) else ""
+        unsteady = int((ran & ~t["windows_stationary"].fillna(True).astype(bool)).sum())
+        sim_txt = (f"; where the healthy motion has no stable orbit (Omega = {omegas(ran)}) the means of "
+                   f"{CHAOS_WINDOWS} simulated one-revolution windows show the chip beyond {100 * THRESHOLD:g} %, "
+                   f"their scatter and that of two healthy runs in {len(sim_det)} of {len(sim)} cells"
+                   + (f" ({', '.join(sorted(set(sim_det['indicator'])))})" if len(sim_det) else "")
+                   + (f" ({unsteady} more not judged: a run not stationary over its windows)" if unsteady else "")
+                   ) if ran.any() else ""
         claims.append(Claim(
             where="Sec. 1, Conclusions (purpose)",
             paper="The dynamic responses of the faulty system differ from the healthy one's, which supports "
