@@ -109,8 +109,27 @@ def test_a_drift_is_told_from_a_stationary_scatter():
     assert not maps._drifts(w([5.0] * 8), "a")                             # periodic, all windows equal
     assert not maps._drifts(w([4.0, 6.0] * 4), "a")                        # two phases alternating
     assert maps._drifts(w([5.0] * 4 + [5.1] * 4), "a")                      # no scatter, a step
+    assert maps._drifts(w([6.2] * 5 + [10.0, 8.0, 12.0]), "a")              # leaving a settled value
     assert not maps._drifts(w(10 + rng.normal(size=8)), "a")               # 4.4 sigma: P ~ 1e-3; this seed 0.4
     assert not maps._drifts(w([1.0, 2.0, 3.0]), "a")                       # too few for halves
+
+
+def test_a_run_that_settles_approaches_or_leaves_an_orbit_is_not_stationary():
+    """``_settling`` on constructed runs (432 states, the 8 windows of the map): an orbit everywhere and chaos
+    everywhere are stationary; settling onto an orbit, a slow approach (the second review's Omega 1.0354:
+    recurrence 1e-5 at the start, 1e-9 later), and leaving an orbit are not."""
+    rng = np.random.default_rng(11)
+    orbit = np.vstack([rng.normal(size=(6, 5))] * 72)                    # period 6, 432 states
+    chaos = rng.normal(size=(432, 5))
+    t = np.arange(432)[:, None]
+    assert not maps._settling(orbit) and not maps._settling(chaos)
+    onto = np.vstack([chaos[:150], orbit[150:]])
+    assert maps._settling(onto)
+    slow = orbit + 1e-4 * 0.97 ** t * np.array([1.0, 0, 0, 0, 0])     # 1e-4 .. 2e-10: an approach
+    assert maps._settling(slow)
+    leave = np.vstack([orbit[:290], chaos[290:]])
+    assert maps._settling(leave)
+    assert not maps._settling(orbit[:6])                               # too short to judge
 
 
 @pytest.fixture(scope="module")
@@ -140,14 +159,15 @@ def test_a_chip_of_no_effect_is_not_detected_on_a_chaotic_motion(chaotic_map):
     """The null: a 0.02 mm chip barely changes the gearbox, but its chaotic run differs from the healthy one
     as two runs of one chaotic motion do.  It must not be detected.  Before the null replicas it was, at 8 of
     230 cells of Omega 0.69-1.10 (5-7 standard errors of the windows, where the windows of an intermittent
-    motion are correlated over several revolutions); with them, none of 225.  The margin here: every change of
-    the 0.02 mm chip is below the threshold or below 4 null changes (a statistic of this chaotic motion, not
-    asserted beyond that)."""
+    motion are correlated over several revolutions); with them, none.  A second review replayed Omega 1.2
+    sixty times with the start moved at round-off: the 0.02 mm chip passed the two-replica null test in 7
+    (ratios 4-8), stopped by the windows' scatter; with six replicas and the t quantile (6.0 null changes) the
+    null alone has a ~1e-3 chance per indicator.  Only the verdict is asserted (a statistic of a chaotic
+    motion otherwise)."""
     t = chaotic_map.table
     tiny = t[t.depth_mm == 0.02]
     assert tiny.windows_stationary.notna().all()
     assert not tiny.detected_simulated.fillna(False).astype(bool).any()
-    assert ((tiny.change_simulated.abs() < 0.1) | (tiny.change_simulated.abs() < maps.CHAOS_SIGMAS * tiny.change_null)).all()
 
 
 def test_the_chaotic_columns_follow_their_rule(chaotic_map):

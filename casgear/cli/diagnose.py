@@ -128,10 +128,11 @@ def register(sub) -> None:
     g.add_argument("--chaos-windows", type=int, default=None, metavar="W",
                    help="where the healthy motion has no stable orbit (chaos, another period), compare the chip "
                         "statistically: W >= 8 windows of one carrier revolution each of the healthy and of every "
-                        "chipped gearbox, simulated from the healthy motion; detected where the mean change "
-                        "reaches --threshold and 4 standard errors and both runs are stationary (map.csv "
-                        "change_simulated, windows_stationary, detected_simulated; default none: no chip "
-                        "comparison there; costs about (1 + depths) (W + 2) revolutions per such value)")
+                        "chipped gearbox, simulated from the healthy motion, and of 6 healthy runs from perturbed "
+                        "states (the null); detected where the mean change reaches --threshold, 4 standard errors "
+                        "and 6 null changes, every run stationary (map.csv change_simulated, change_null, "
+                        "windows_stationary, detected_simulated; default none: no chip comparison there; costs "
+                        "about (1 + depths + 6) (W + 2) revolutions per such value)")
     g = p.add_argument_group("output")
     g.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     g.add_argument("--no-figures", action="store_true", help="tables and JSON only")

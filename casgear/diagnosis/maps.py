@@ -1392,8 +1392,13 @@ CHAOS_SIGMAS = 4.0
 #: windows of an intermittent motion are correlated over several revolutions, so their own scatter
 #: understates how far two runs' means differ: at Omega 0.76 and 1.02-1.04 a 0.02 mm chip, nothing, changed
 #: FM0, RMS or M8A by 5-7 standard errors of the windows; measured 2026-12-25).
-CHAOS_REPLICAS = 2
+CHAOS_REPLICAS = 6
 CHAOS_PERTURBATION = 1e-4
+#: The chance, for a chip without effect, that its change exceeds the null test (:func:`_null_factor`): the
+#: change must exceed the replicas' root-mean-square change times the two-sided ``1 - CHAOS_NULL_LEVEL``
+#: quantile of Student's t with :data:`CHAOS_REPLICAS` degrees of freedom (5.2 for 6 replicas; the runs share
+#: the healthy one, so the ratio is t-distributed only approximately).
+CHAOS_NULL_LEVEL = 1e-3
 #: The fewest windows ``chaos_windows`` may ask for (a scatter estimated from fewer is too rough for a
 #: 4-standard-error test: with 3 a side, P(|t| > 4) is ~1.6 % for one stationary motion).
 CHAOS_WINDOWS_MIN = 8
@@ -1403,9 +1408,9 @@ def _windows(system, x, cycle: int, p, windows: int, revolutions: int, skw, sett
     """``windows`` consecutive windows of ``revolutions`` carrier revolutions of ``system`` simulated on from
     ``x`` at base cycle ``cycle`` (parameter vector ``p``), after ``settle`` revolutions discarded (with
     ``settle = 0`` the first window is :func:`_simulated_values`'s): ``{"values": [indicator dict per
-    window], "settling": bool}``, ``settling`` True where the run settles onto an orbit during its windows
-    (its states repeat at the end, :func:`_settled_period`, and not by its middle: a transient, not the
-    stationary motion the windows are meant to sample).  ``{"values": [], "settling": False}`` where a
+    window], "settling": bool}``, ``settling`` True where the run is not one stationary motion over its
+    windows (:func:`_settling`: it settles onto an orbit, approaches one slowly or leaves one; a transient,
+    not the stationary motion the windows are meant to sample).  ``{"values": [], "settling": False}`` where a
     simulation fails."""
     from casgear.diagnosis.sensor import continue_attractor, gear_set
     from casgear.solve import simulate
@@ -1426,17 +1431,46 @@ def _windows(system, x, cycle: int, p, windows: int, revolutions: int, skw, sett
         states.append(sol.samples)
         x, c = sol.x_final, int(sol.cycle_final)
     R = np.vstack(states)                                # one state per base period over all the windows
-    q = int(REST_PERIOD_MAX)
-    settling = bool(_settled_period(R, 1, q)) and not _settled_period(R[:R.shape[0] // 2], 1, q)
-    return {"values": out, "settling": settling}
+    return {"values": out, "settling": _settling(R)}
+
+
+def _recurrence_floor(R, qmax: int) -> float:
+    """The smallest, over periods ``q <= qmax``, of the largest :func:`_distance` of a state of the segment ``R``
+    from the state ``q`` periods before: ~0 on an orbit of a period up to ``qmax``, ~1e-1 on a chaotic motion."""
+    best = float("inf")
+    for q in range(1, min(int(qmax), R.shape[0] // 3) + 1):
+        best = min(best, float(np.max(_distance(R[q:], R[:-q]))))
+    return best
+
+
+def _settling(R, qmax: int | None = None) -> bool:
+    """Whether the run ``R`` (one state per base period) is not one stationary motion over its length: in its
+    thirds, the recurrence (:func:`_recurrence_floor`) is near an orbit's (<= 1e-3) in one and above an orbit's
+    own (> :data:`SAME_MOTION_TOL`) in another: it settles onto an orbit, approaches one slowly, or leaves one
+    (an orbit everywhere, or chaos everywhere, is stationary)."""
+    qmax = int(REST_PERIOD_MAX if qmax is None else qmax)
+    n = R.shape[0] // 3
+    if n < 3 or not np.all(np.isfinite(R)):
+        return False
+    r = [_recurrence_floor(R[j * n:(j + 1) * n], qmax) for j in range(3)]
+    return min(r) <= 1e-3 and max(r) > SAME_MOTION_TOL
 
 
 def _perturbed(x, k: int):
-    """The state ``x`` moved by :data:`CHAOS_PERTURBATION` ``(1 + max|x|)`` in coordinate ``k`` (modulo its size):
-    the start of null replica ``k`` (:func:`_motion_windows`)."""
+    """The start of null replica ``k`` (:func:`_motion_windows`): the state ``x`` moved by a step of length
+    :data:`CHAOS_PERTURBATION` ``(1 + max|x|)`` (the recurrence's scale, in the state's own units) along a
+    fixed pseudo-random direction (seeded by ``k``), every coordinate at once: a replica breaks any symmetry of
+    the motion (the planets' equal displacements of a symmetric motion; one coordinate alone may keep it)."""
     y = np.array(x, dtype=float, copy=True)
-    y[int(k) % y.size] += CHAOS_PERTURBATION * (1.0 + float(np.max(np.abs(y))))
-    return y
+    d = np.random.default_rng(1000 + int(k)).normal(size=y.size)
+    return y + CHAOS_PERTURBATION * (1.0 + float(np.max(np.abs(y)))) * d / float(np.linalg.norm(d))
+
+
+def _null_factor(replicas: int) -> float:
+    """How many root-mean-square null changes a chip's change must exceed (:data:`CHAOS_NULL_LEVEL`)."""
+    from scipy.stats import t as student_t
+
+    return float(student_t.ppf(1.0 - 0.5 * CHAOS_NULL_LEVEL, max(1, int(replicas))))
 
 
 def _wants_windows(r) -> bool:
@@ -1505,9 +1539,9 @@ def _drifts(windows, name: str) -> bool:
     transient, a slow approach): the means of their first and last halves differ by more than
     :data:`CHAOS_SIGMAS` standard errors of the halves' own scatter, or the least-squares slope over the
     windows by more than :data:`CHAOS_SIGMAS` of its standard error (a transient within the first half
-    inflates that half's scatter, not the slope's error), or the last half has settled on one value (to
-    1e-12 relative) after a first half that had not, or, with no scatter at all, the halves differ by more
-    than 1e-9 relative.  Four windows at least."""
+    inflates that half's scatter, not the slope's error), or one half has settled on one value (to 1e-12
+    relative) and the other not, or, with no scatter at all, the halves differ by more than 1e-9 relative.
+    Four windows at least."""
     v = np.array([w.get(name, np.nan) for w in windows], dtype=float)
     h = v.size // 2
     if h < 2 or not np.all(np.isfinite(v)):
@@ -1516,10 +1550,11 @@ def _drifts(windows, name: str) -> bool:
     diff = abs(float(a.mean() - b.mean()))
     se = math.hypot(float(a.std(ddof=1)) / math.sqrt(h), float(b.std(ddof=1)) / math.sqrt(h))
     tiny = 1e-9 * max(abs(float(a.mean())), 1e-300)
-    if se == 0 or float(np.ptp(b)) <= 1e-3 * tiny:
-        # no scatter at all, or the last half settled (one value: an orbit whose windows repeat) after a first
-        # half that was not: a transient onto it
-        return diff > tiny or float(np.ptp(a)) > tiny
+    flat_a, flat_b = float(np.ptp(a)) <= 1e-3 * tiny, float(np.ptp(b)) <= 1e-3 * tiny
+    if se == 0 or flat_a or flat_b:
+        # no scatter at all, or one half settled on one value (an orbit whose windows repeat) and the other not:
+        # a transient onto it, or a motion leaving it
+        return diff > tiny or flat_a != flat_b
     if diff > CHAOS_SIGMAS * se:
         return True
     t = np.arange(v.size) - 0.5 * (v.size - 1)
@@ -1536,9 +1571,11 @@ def _simulated_change(healthy, faulty, name: str, threshold: float, null=()):
     as independent) over ``|healthy|``; ``stationary`` False where either run settles onto an orbit during its
     windows or drifts in this indicator (:func:`_drifts`): then ``detected`` is None (unknown: the windows do
     not sample one stationary motion); else ``detected`` is True where ``|change| >= threshold`` and the
-    difference exceeds :data:`CHAOS_SIGMAS` standard errors and :data:`CHAOS_SIGMAS` times the null change
+    difference exceeds :data:`CHAOS_SIGMAS` standard errors and :func:`_null_factor` times the null change
     ``null_change``, the root mean square of ``(replica - healthy) / |healthy|`` over the ``null`` runs
-    (healthy runs from perturbed states: two runs of one motion; NaN without them, and then not required).
+    (healthy runs from perturbed states: runs of one motion; NaN without them, and then not required).
+    A replica's run that is not stationary makes the cell not stationary; one that failed (no windows)
+    leaves it unknown (``stationary`` None).
     Returns ``(healthy mean, chipped mean, change, its standard error, null_change, detected, stationary)``;
     all None / NaN where either mean is not known."""
     hv, fv = healthy.get("values", []), faulty.get("values", [])
@@ -1550,11 +1587,12 @@ def _simulated_change(healthy, faulty, name: str, threshold: float, null=()):
         return hm, fm, change, float("nan"), float("nan"), None, None
     nulls = [_relative(_window_stats(r.get("values", []), name)[0], hm) for r in null]
     null_change = float(np.sqrt(np.mean(np.square(nulls)))) if nulls else float("nan")
+    if nulls and not np.isfinite(null_change):                 # a replica failed: nothing to hold the change against
+        return hm, fm, change, diff_se / abs(hm), null_change, None, None
     runs = [healthy, faulty, *null]
-    stationary = not any(r.get("settling") or _drifts(r.get("values", []), name) for r in runs) \
-        and not (nulls and not np.isfinite(null_change))
+    stationary = not any(r.get("settling") or _drifts(r.get("values", []), name) for r in runs)
     detected = (bool(abs(change) >= threshold and abs(fm - hm) >= CHAOS_SIGMAS * diff_se
-                     and not abs(change) < CHAOS_SIGMAS * null_change) if stationary else None)
+                     and not abs(change) < _null_factor(len(nulls)) * null_change) if stationary else None)
     return hm, fm, change, diff_se / abs(hm), null_change, detected, stationary
 
 
@@ -1894,10 +1932,12 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
         standard error (windows taken as independent; :data:`CHAOS_SIGMAS` has their measured correlation),
         ``windows_stationary`` (nullable) whether both runs sample one stationary motion (neither settles
         onto an orbit during its windows nor drifts in the indicator: :func:`_simulated_change`), and
-        ``detected_simulated`` (nullable; NA where not stationary) whether the change reaches the threshold
-        and :data:`CHAOS_SIGMAS` standard errors.  ``healthy_simulated``, ``bifurcation_change`` and
-        ``false_alarm`` do not depend on it; ``masked`` is known where the windows are stationary.  Costs
-        ``(1 + severities) (W + CHAOS_SETTLE_REVOLUTIONS)`` revolutions per such value.
+        ``change_null`` the root-mean-square change of :data:`CHAOS_REPLICAS` healthy runs from perturbed
+        states (runs of one motion), ``detected_simulated`` (nullable; NA where not stationary) whether the
+        change reaches the threshold, :data:`CHAOS_SIGMAS` standard errors and the null test
+        (:data:`CHAOS_NULL_LEVEL`).  ``healthy_simulated``, ``bifurcation_change`` and ``false_alarm`` do not
+        depend on it; ``masked`` is known where the windows are stationary.  Costs ``(1 + severities +
+        CHAOS_REPLICAS) (W + CHAOS_SETTLE_REVOLUTIONS)`` revolutions per such value.
     show_progress : bool
         A progress bar (tqdm, on stderr) over the map's cells: every value of
         the period-1 and depth-0 branches and of every severity, counted as

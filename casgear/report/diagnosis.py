@@ -68,7 +68,7 @@ def compute(ctx):
     """
     from casgear.diagnosis import (INDICATORS, detectability_map, energy_outside, indicator_values,
                                    order_spectrum, sensor_signal)
-    from casgear.diagnosis.maps import MOTION_REVOLUTIONS, point_orbits
+    from casgear.diagnosis.maps import CHAOS_REPLICAS, MOTION_REVOLUTIONS, point_orbits
     from casgear.plots.base import model_label
     from casgear.plots.diagnosis import fault_label, map_figure, signal_figure, spectrum_figure
     from casgear.report import Claim, StudyResult
@@ -225,7 +225,7 @@ def compute(ctx):
         unsteady = int((ran & ~t["windows_stationary"].fillna(True).astype(bool)).sum())
         sim_txt = (f"; where the healthy motion has no stable orbit (Omega = {omegas(ran)}) the means of "
                    f"{CHAOS_WINDOWS} simulated one-revolution windows show the chip beyond {100 * THRESHOLD:g} %, "
-                   f"their scatter and that of two healthy runs in {len(sim_det)} of {len(sim)} cells"
+                   f"their scatter and that of {CHAOS_REPLICAS} healthy runs in {len(sim_det)} of {len(sim)} cells"
                    + (f" ({', '.join(sorted(set(sim_det['indicator'])))})" if len(sim_det) else "")
                    + (f" ({unsteady} more not judged: a run not stationary over its windows)" if unsteady else "")
                    ) if ran.any() else ""
