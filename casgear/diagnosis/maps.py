@@ -144,11 +144,12 @@ of :data:`MOTION_REVOLUTIONS` carrier revolutions of the healthy gearbox and of 
 where the healthy transient ended after :data:`CHAOS_SETTLE_REVOLUTIONS` revolutions (the chip added to the
 healthy motion; the same cycles for all); each window's indicators from its own time-synchronous average.
 ``healthy_windows`` and ``faulty_simulated`` are the means over the windows, ``change_simulated`` their
-relative difference and ``change_simulated_se`` its standard error; ``windows_stationary`` whether both runs
-sample one stationary motion (neither settles onto an orbit during its windows, nor drifts in the indicator
-between the first and the last half of its windows); ``detected_simulated`` (nullable; NA where the
-comparison did not run or is not stationary) where ``|change_simulated| >= threshold`` and the difference
-exceeds :data:`CHAOS_SIGMAS` standard errors; ``masked`` is then known there too (the healthy motion's own
+relative difference and ``change_simulated_se`` its standard error; ``change_null`` the root-mean-square
+change of :data:`CHAOS_REPLICAS` healthy runs from perturbed states (runs of one motion: the null);
+``windows_stationary`` whether every run samples one stationary motion (none settles onto, approaches or
+leaves an orbit over its windows, none drifts in the indicator); ``detected_simulated`` (nullable; NA where
+the comparison did not run or is not stationary) where ``|change_simulated| >= threshold`` and the
+difference exceeds :data:`CHAOS_SIGMAS` standard errors and :func:`_null_factor` null changes; ``masked`` is then known there too (the healthy motion's own
 change, of the windows' mean, against the chip's change of the means).  ``healthy_simulated`` (one window)
 and the false alarms taken from it do not depend on ``chaos_windows``.  A window is what a condition monitor computes from one
 revolution's average; the comparison asks whether the chip moves that number beyond its scatter on the
@@ -773,8 +774,8 @@ def _run_map(hsys, fsys, levels, nw: int, om, p_fix, skw, show_progress: bool, c
 
     def windows(run=None):
         """The chaotic comparison (:func:`_motion_windows`) at every value without a stable healthy orbit, once
-        the depth-0 branch is done: every gearbox's windows one task (``run(j, jobs)``: on the pool; None:
-        here), the bar's total grown by what it adds."""
+        the depth-0 branch is done: every gearbox's windows, and every null replica's, one task (``run``: on
+        the pool; None: here), the bar's total grown by what it adds."""
         if not chaos_windows:
             return
         pts = [{**p_fix, param: float(w)} for w in om]
@@ -1387,16 +1388,17 @@ def _motions(system0, ps, recs, skw, revolutions: int | None = None) -> None:
 #: of freedom (Welch), and exceeds 4 with probability ~1e-3 for two samples of one stationary motion.
 CHAOS_SETTLE_REVOLUTIONS = 2
 CHAOS_SIGMAS = 4.0
-#: Healthy runs more, each from the healthy state perturbed by :data:`CHAOS_PERTURBATION` (relative) in one
-#: coordinate: two runs of one motion, whose difference is the null the chip's change is held against (the
-#: windows of an intermittent motion are correlated over several revolutions, so their own scatter
-#: understates how far two runs' means differ: at Omega 0.76 and 1.02-1.04 a 0.02 mm chip, nothing, changed
-#: FM0, RMS or M8A by 5-7 standard errors of the windows; measured 2026-12-25).
+#: Healthy runs more, each from the healthy state moved by :data:`CHAOS_PERTURBATION` (1 + max|x|) along a
+#: pseudo-random direction (:func:`_perturbed`): runs of one motion, whose differences are the null the
+#: chip's change is held against (the windows of an intermittent motion are correlated over several
+#: revolutions, so their own scatter understates how far two runs' means differ: at Omega 0.76 and 1.02-1.04
+#: a 0.02 mm chip, nothing, changed FM0, RMS or M8A by 5-7 standard errors of the windows; with two replicas
+#: and a factor of 4 a null chip still passed ~5 % of the time per indicator; measured 2026-12-25).
 CHAOS_REPLICAS = 6
 CHAOS_PERTURBATION = 1e-4
 #: The chance, for a chip without effect, that its change exceeds the null test (:func:`_null_factor`): the
 #: change must exceed the replicas' root-mean-square change times the two-sided ``1 - CHAOS_NULL_LEVEL``
-#: quantile of Student's t with :data:`CHAOS_REPLICAS` degrees of freedom (5.2 for 6 replicas; the runs share
+#: quantile of Student's t with :data:`CHAOS_REPLICAS` degrees of freedom (6.0 for 6 replicas; the runs share
 #: the healthy one, so the ratio is t-distributed only approximately).
 CHAOS_NULL_LEVEL = 1e-3
 #: The fewest windows ``chaos_windows`` may ask for (a scatter estimated from fewer is too rough for a
@@ -1496,9 +1498,10 @@ def _motion_windows(fsys, jobs, recs, skw, windows: int, run=None, done=None) ->
     gearbox's windows start at the same cycle, so that on a periodic motion of another period (whose windows
     differ by phase) a chip without effect gives the same windows, not a phase difference; each gearbox runs
     at its own parameters at the point (a chip's own mean mesh stiffness enters its damping:
-    :meth:`System.p`).  One :func:`_windows_task` per gearbox: ``run([(j, args), ...]) -> {j: result}`` runs
-    them (the map's worker pool), else they run here (the same values: the same function on the same
-    inputs).  ``done(k)``: called with the number of windows runs finished (a progress bar).  The map's table
+    :meth:`System.p`); and :data:`CHAOS_REPLICAS` healthy runs from perturbed states (:func:`_perturbed`, as
+    ``recs[i]["null_windows"]``).  One :func:`_windows_task` per run kind: ``run([(key, gearbox index,
+    args), ...]) -> {key: result}`` runs them (the map's worker pool), else they run here (the same values:
+    the same function on the same inputs).  ``done(k)``: called with the number of windows runs finished (a progress bar).  The map's table
     compares their means (module docstring, ``change_simulated``)."""
     if not jobs:
         return
@@ -1566,16 +1569,15 @@ def _drifts(windows, name: str) -> bool:
 
 def _simulated_change(healthy, faulty, name: str, threshold: float, null=()):
     """The chaotic comparison of indicator ``name`` between the healthy and the chipped runs (:func:`_windows`'s
-    dicts): ``(healthy mean, chipped mean, change, its standard error, detected, stationary)`` with ``change =
-    (chipped - healthy) / |healthy|`` of the windows' means, its standard error the two means' (windows taken
-    as independent) over ``|healthy|``; ``stationary`` False where either run settles onto an orbit during its
-    windows or drifts in this indicator (:func:`_drifts`): then ``detected`` is None (unknown: the windows do
-    not sample one stationary motion); else ``detected`` is True where ``|change| >= threshold`` and the
+    dicts), with ``change = (chipped - healthy) / |healthy|`` of the windows' means, its standard error the two
+    means' (windows taken as independent) over ``|healthy|``; ``stationary`` False where any run (healthy,
+    chipped, null replicas) is settling onto, approaching or leaving an orbit over its windows
+    (:func:`_settling`) or drifts in this indicator (:func:`_drifts`): then ``detected`` is None (unknown: the
+    windows do not sample one stationary motion); else ``detected`` is True where ``|change| >= threshold`` and the
     difference exceeds :data:`CHAOS_SIGMAS` standard errors and :func:`_null_factor` times the null change
     ``null_change``, the root mean square of ``(replica - healthy) / |healthy|`` over the ``null`` runs
     (healthy runs from perturbed states: runs of one motion; NaN without them, and then not required).
-    A replica's run that is not stationary makes the cell not stationary; one that failed (no windows)
-    leaves it unknown (``stationary`` None).
+    A replica that failed (no windows) leaves the cell unknown (``stationary`` None).
     Returns ``(healthy mean, chipped mean, change, its standard error, null_change, detected, stationary)``;
     all None / NaN where either mean is not known."""
     hv, fv = healthy.get("values", []), faulty.get("values", [])
@@ -1930,9 +1932,9 @@ def detectability_map(model, fault_model=None, *, omega, depths_mm: Sequence[flo
         added to the healthy motion); ``healthy_windows`` and ``faulty_simulated`` are the means of the
         windows' indicators, ``change_simulated`` their relative difference, ``change_simulated_se`` its
         standard error (windows taken as independent; :data:`CHAOS_SIGMAS` has their measured correlation),
-        ``windows_stationary`` (nullable) whether both runs sample one stationary motion (neither settles
-        onto an orbit during its windows nor drifts in the indicator: :func:`_simulated_change`), and
-        ``change_null`` the root-mean-square change of :data:`CHAOS_REPLICAS` healthy runs from perturbed
+        ``windows_stationary`` (nullable) whether every run (healthy, chipped, null replicas) samples one
+        stationary motion (none settles onto, approaches or leaves an orbit over its windows, none drifts in
+        the indicator: :func:`_simulated_change`), ``change_null`` the root-mean-square change of :data:`CHAOS_REPLICAS` healthy runs from perturbed
         states (runs of one motion), ``detected_simulated`` (nullable; NA where not stationary) whether the
         change reaches the threshold, :data:`CHAOS_SIGMAS` standard errors and the null test
         (:data:`CHAOS_NULL_LEVEL`).  ``healthy_simulated``, ``bifurcation_change`` and ``false_alarm`` do not
