@@ -285,7 +285,7 @@ def map_figure(m, *, model: str | None = None, fault: str = "chip", length_scale
     if any_simulated:
         handles.append(Line2D([], [], ls="none", marker=".", ms=4.0, color="0.3",
                               label="dot: no orbit pair there; the change of the means over simulated windows "
-                                    "(change_simulated), detected only beyond its scatter"))
+                                    "(change_simulated), detected only beyond its scatter and that of healthy runs (change_null)"))
     handles += [Line2D([], [], ls="none", marker="D", mfc="none", mec="k", ms=4.0,
                        label="detected only in another phase of the period-doubled healthy motion (change_lo/hi), "
                              "not in the one continued"),

@@ -170,7 +170,8 @@ def compute(ctx):
                                 f"its false alarms from the motion simulated there); grey dots: false alarm "
                                 f"unknown (no period-1 baseline); small white dots: no orbit pair (no stable healthy "
                                 f"orbit of the fault period), the change of the means of {CHAOS_WINDOWS} simulated "
-                                f"one-revolution windows, ringed only beyond 4 standard errors; white: no orbit of "
+                                f"one-revolution windows, ringed only beyond 4 standard errors and the scatter of "
+                                f"{CHAOS_REPLICAS} healthy runs, on stationary runs; white: no orbit of "
                                 f"the fault period found and no windows.  Every "
                                 f"indicator's cells: {csv.relative_to(ctx.out)}."))
         t = m.table
