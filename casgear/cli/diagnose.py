@@ -214,9 +214,13 @@ def run(args) -> int:
         if given and args.param is None:
             raise InputError(f"{opt} is a map option: give --param and --range (a single point finds its two "
                              "orbits from rest)")
-    if args.chaos_windows is not None and args.chaos_windows < 8:
-        raise InputError(f"--chaos-windows = {args.chaos_windows}: must be an integer >= 8 (a mean and a scatter good "
-                         "enough for a 4-standard-error test; leave it out for no statistical comparison)")
+    if args.chaos_windows is not None:
+        from casgear.diagnosis.maps import CHAOS_SIGMAS, CHAOS_WINDOWS_MIN
+
+        if args.chaos_windows < CHAOS_WINDOWS_MIN:
+            raise InputError(f"--chaos-windows = {args.chaos_windows}: must be an integer >= {CHAOS_WINDOWS_MIN} (a mean "
+                             f"and a scatter good enough for a {CHAOS_SIGMAS:g}-standard-error test; leave it out for "
+                             "no statistical comparison)")
     rng = None
     if args.range is not None:
         try:

@@ -176,6 +176,7 @@ iteration cannot recur).
 """
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field, replace
@@ -1414,7 +1415,7 @@ def _windows(system, x, cycle: int, p, windows: int, revolutions: int, skw, sett
     windows (:func:`_settling`: it settles onto an orbit, approaches one slowly or leaves one; a transient,
     not the stationary motion the windows are meant to sample).  ``{"values": [], "settling": False}`` where a
     simulation fails."""
-    from casgear.diagnosis.sensor import continue_attractor, gear_set
+    from casgear.diagnosis.sensor import gear_set
     from casgear.solve import simulate
 
     failed = {"values": [], "settling": False}
@@ -1426,10 +1427,10 @@ def _windows(system, x, cycle: int, p, windows: int, revolutions: int, skw, sett
         x, c = sol.x_final, int(sol.cycle_final)
     out, states = [], []
     for _ in range(int(windows)):
-        sol = continue_attractor(system, x, c, p, int(revolutions), align=False)
-        if not sol.ok:
+        values, sol = _window(system, x, c, p, revolutions, skw)
+        if values is None:
             return failed
-        out.append(indicator_values(sensor_signal(system, sol, **skw)))
+        out.append(values)
         states.append(sol.samples)
         x, c = sol.x_final, int(sol.cycle_final)
     R = np.vstack(states)                                # one state per base period over all the windows
@@ -1469,10 +1470,18 @@ def _perturbed(x, k: int):
 
 
 def _null_factor(replicas: int) -> float:
-    """How many root-mean-square null changes a chip's change must exceed (:data:`CHAOS_NULL_LEVEL`)."""
+    """How many root-mean-square null changes a chip's change must exceed (:data:`CHAOS_NULL_LEVEL`): a
+    quantile of Student's t, ~1 ms per scipy call, asked for every cell and indicator of the table, so
+    computed once per (level, replicas)."""
+    return _t_quantile(float(CHAOS_NULL_LEVEL), max(1, int(replicas)))
+
+
+@functools.lru_cache(maxsize=16)
+def _t_quantile(level: float, dof: int) -> float:
+    """The two-sided ``1 - level`` quantile of Student's t with ``dof`` degrees of freedom."""
     from scipy.stats import t as student_t
 
-    return float(student_t.ppf(1.0 - 0.5 * CHAOS_NULL_LEVEL, max(1, int(replicas))))
+    return float(student_t.ppf(1.0 - 0.5 * level, dof))
 
 
 def _wants_windows(r) -> bool:
@@ -1650,14 +1659,21 @@ def _masked(pairs, period1: float, *others):
     return any(max([abs(h - period1)] + own_other) > max(abs(f - h), floor) for f, h in known)
 
 
-def _simulated_values(system0, x, cycle, p, revolutions: int, skw) -> dict:
-    """The indicators of ``revolutions`` carrier revolutions of ``system0`` simulated on from ``x`` at base
-    cycle ``cycle`` (parameter vector ``p``; counted from there: ``continue_attractor(align=False)``),
-    ``{}`` where the simulation fails."""
+def _window(system, x, cycle, p, revolutions: int, skw):
+    """One window: ``revolutions`` carrier revolutions of ``system`` simulated on from ``x`` at base cycle
+    ``cycle`` (parameter vector ``p``; counted from there: ``continue_attractor(align=False)``), as
+    ``(its signal's indicators, or None where the simulation fails; the Solution)``."""
     from casgear.diagnosis.sensor import continue_attractor
 
-    sol = continue_attractor(system0, x, int(cycle), p, int(revolutions), align=False)
-    return indicator_values(sensor_signal(system0, sol, **skw)) if sol.ok else {}
+    sol = continue_attractor(system, x, int(cycle), p, int(revolutions), align=False)
+    return (indicator_values(sensor_signal(system, sol, **skw)) if sol.ok else None), sol
+
+
+def _simulated_values(system0, x, cycle, p, revolutions: int, skw) -> dict:
+    """The indicators of one :func:`_window` of ``revolutions`` carrier revolutions of ``system0`` from ``x``
+    at base cycle ``cycle``, ``{}`` where the simulation fails."""
+    values, _ = _window(system0, x, cycle, p, revolutions, skw)
+    return {} if values is None else values
 
 
 #: Base periods the healthy gearbox is simulated from rest (the static state at cycle 0, the paper's

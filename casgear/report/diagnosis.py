@@ -68,7 +68,7 @@ def compute(ctx):
     """
     from casgear.diagnosis import (INDICATORS, detectability_map, energy_outside, indicator_values,
                                    order_spectrum, sensor_signal)
-    from casgear.diagnosis.maps import CHAOS_REPLICAS, MOTION_REVOLUTIONS, point_orbits
+    from casgear.diagnosis.maps import CHAOS_REPLICAS, CHAOS_SIGMAS, MOTION_REVOLUTIONS, point_orbits
     from casgear.plots.base import model_label
     from casgear.plots.diagnosis import fault_label, map_figure, signal_figure, spectrum_figure
     from casgear.report import Claim, StudyResult
@@ -170,7 +170,7 @@ def compute(ctx):
                                 f"its false alarms from the motion simulated there); grey dots: false alarm "
                                 f"unknown (no period-1 baseline); small white dots: no orbit pair (no stable healthy "
                                 f"orbit of the fault period), the change of the means of {CHAOS_WINDOWS} simulated "
-                                f"one-revolution windows, ringed only beyond 4 standard errors and the scatter of "
+                                f"one-revolution windows, ringed only beyond {CHAOS_SIGMAS:g} standard errors and the scatter of "
                                 f"{CHAOS_REPLICAS} healthy runs, on stationary runs; white: no orbit of "
                                 f"the fault period found and no windows.  Every "
                                 f"indicator's cells: {csv.relative_to(ctx.out)}."))
