@@ -502,22 +502,24 @@ def _run_map(args, rng, depths, lengths, names, skw, out: Path) -> int:
     files += [atomic_write(out / "map.csv", lambda t: m.table.to_csv(t, index=False)).name,
               atomic_write(out / "points.csv", lambda t: m.points.to_csv(t, index=False)).name]
     t = m.table
+    by = t.assign(detected_observable=t.detected & t.observable).groupby("indicator")
+
+    def fraction(col):
+        """Per indicator, the fraction of the cells where ``col`` is known (a nullable column's NA cells left
+        out) that are true; NaN where none is known."""
+        return {n: float(g[col].mean()) if g[col].notna().any() else float("nan") for n, g in by}
+
     summ = {"settings": m.settings, "seconds": m.seconds, "points": int(len(m.points)),
-            "detected_fraction": {n: float(g.detected.mean()) for n, g in t.groupby("indicator")},
+            "detected_fraction": fraction("detected"),
             # detected where both orbits are stable (observable: motions a sensor can see), of all cells
-            "detected_observable_fraction": {n: float((g.detected & g.observable).mean())
-                                             for n, g in t.groupby("indicator")},
+            "detected_observable_fraction": fraction("detected_observable"),
             # of the cells with a period-1 baseline (false_alarm is unknown elsewhere)
-            "false_alarm_fraction": {n: float(g.false_alarm.mean()) if g.false_alarm.notna().any() else float("nan")
-                                     for n, g in t.groupby("indicator")},
+            "false_alarm_fraction": fraction("false_alarm"),
             # of the cells where the chip's change is known (masked is unknown elsewhere)
-            "masked_fraction": {n: float(g.masked.mean()) if g.masked.notna().any() else float("nan")   # known cells
-                                for n, g in t.groupby("indicator")},
-            "detected_every_phase_fraction": {n: float(g.detected_every_phase.mean())
-                                              for n, g in t.groupby("indicator")},
-            # the chaotic comparison (--chaos-windows): of the cells where it ran
-            "detected_simulated_fraction": {n: (float(g.detected_simulated.mean()) if g.detected_simulated.notna().any()
-                                                else float("nan")) for n, g in t.groupby("indicator")},
+            "masked_fraction": fraction("masked"),
+            "detected_every_phase_fraction": fraction("detected_every_phase"),
+            # the chaotic comparison (--chaos-windows): of the cells where it ran and its runs are stationary
+            "detected_simulated_fraction": fraction("detected_simulated"),
             "same_motion": {str(k): int(v) for k, v in m.points["fault_same_motion"].value_counts().items() if k}}
     # the healthy motion per swept value (one row per value: the first severity's)
     one = m.points.drop_duplicates(subset=[args.param])
