@@ -214,6 +214,10 @@ def map_figure(m, *, model: str | None = None, fault: str = "chip", length_scale
 
     def grid(sub, col):
         return sub.pivot(index=idx, columns=par, values=col).loc[dep, om].to_numpy()
+
+    def true(sub, col):
+        """The grid of a boolean column, plain or nullable (``<NA>``, unknown, is not true)."""
+        return grid(sub.assign(**{col: sub[col].astype("boolean").fillna(False).astype(bool)}), col).astype(bool)
     g = pts.drop_duplicates("omega").set_index("omega")
     w0 = float(g.index[0])
     hz_per_omega = float(g["mesh_hz"].iloc[0] / w0)
@@ -239,8 +243,7 @@ def map_figure(m, *, model: str | None = None, fault: str = "chip", length_scale
         S = np.full_like(C, np.nan)
         if "change_simulated" in sub:
             S = np.where(np.isfinite(C), np.nan, grid(sub, "change_simulated").astype(float))
-            D = D | (np.isfinite(S) & grid(sub.assign(detected_simulated=sub["detected_simulated"].astype("boolean")
-                                                       .fillna(False).astype(bool)), "detected_simulated").astype(bool))
+            D = D | (np.isfinite(S) & true(sub, "detected_simulated"))
             with np.errstate(divide="ignore", invalid="ignore"):
                 L = np.where(np.isfinite(L), L, np.log10(np.abs(S)))
         any_simulated |= bool(np.isfinite(S).any())
@@ -264,8 +267,7 @@ def map_figure(m, *, model: str | None = None, fault: str = "chip", length_scale
             oy, ox = np.nonzero(other)
             ax.plot(om[ox], y[oy], "D", ms=4.0, mfc="none", mec="w", mew=0.9, zorder=3)
         if "masked" in sub:                                  # (a table written before the column existed)
-            known = sub.assign(masked=sub["masked"].astype("boolean").fillna(False).astype(bool))
-            my, mx = np.nonzero(grid(known, "masked").astype(bool))
+            my, mx = np.nonzero(true(sub, "masked"))
             ax.plot(om[mx], y[my], "s", ms=7.5, mfc="none", mec="C3", mew=1.0, zorder=3)
         ax.set_yticks(y, labels)
         ax.set_ylabel(f"{name}\nchip depth" + (" x length" if several else "") + " (mm)", fontsize=9)
